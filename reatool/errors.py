@@ -1,0 +1,44 @@
+"""Errors that reach the user as one line.
+
+`InputError` is bad input (a model, study or record file, a command-line option):
+the CLI prints ``file: key: reason`` and exits with status 2.  `ComputationError`
+is a failure of the computation itself (a divergence, a solver that gives up): exit 1.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["InputError", "ComputationError"]
+
+
+class InputError(ValueError):
+    """Bad input, located by file and key path.
+
+    Parameters
+    ----------
+    reason : str
+        What is wrong, in one sentence.
+    file : str or Path, optional
+        The file the input came from.
+    key : str, optional
+        The dotted key path inside that file (``story[2].mass``).
+    """
+
+    def __init__(self, reason: str, file: str | Path | None = None, key: str | None = None):
+        self.reason = reason
+        self.file = None if file is None else str(file)
+        self.key = key
+        super().__init__(self.__str__())
+
+    def located(self, file: str | Path | None = None, key: str | None = None) -> InputError:
+        """Return a copy with the file and/or key filled in where still missing."""
+        return InputError(self.reason, self.file or file, self.key or key)
+
+    def __str__(self) -> str:
+        parts = [p for p in (self.file, self.key) if p]
+        return ": ".join([*parts, self.reason])
+
+
+class ComputationError(RuntimeError):
+    """A computation that failed (divergence, solver failure); CLI exit status 1."""
