@@ -1,0 +1,69 @@
+"""Linearisation of the symbolic plant by automatic differentiation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from reatool.dynamics.plant import Plant
+
+__all__ = ["LinearPlant", "linearize"]
+
+
+@dataclass
+class LinearPlant:
+    """``x' = A x + B u + H w``, ``y = C x + D u + Dw w`` (deviations from the point).
+
+    Attributes carry the plant's names so that weights and outputs can be picked by name.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    H: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Dw: np.ndarray
+    state_names: list[str]
+    input_names: list[str]
+    disturbance_names: list[str]
+    output_names: list[str]
+    x0: np.ndarray
+    u0: np.ndarray
+    w0: np.ndarray
+
+    def output_index(self, name: str) -> int:
+        """Row of a named output in C, D and Dw."""
+        return self.output_names.index(name)
+
+
+def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
+    """Jacobians of the plant at an operating point (default: at rest, nominal parameters).
+
+    Parameters
+    ----------
+    plant : Plant
+    x0, u0, w0 : array-like, optional
+        Operating point; zeros by default.
+    p : array-like, optional
+        Parameter values; ``plant.p0`` by default.
+
+    Returns
+    -------
+    LinearPlant
+    """
+    x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
+    u0 = np.zeros(plant.n_u) if u0 is None else np.asarray(u0, float)
+    w0 = np.zeros(plant.n_w) if w0 is None else np.asarray(w0, float)
+    p = plant.p0 if p is None else np.asarray(p, float)
+    x, u, w = plant.x, plant.u, plant.w
+    xdot = plant.f(x, u, w, plant.p)
+    y = plant.h(x, u, w, plant.p)
+    jac = ca.Function("linearization", [x, u, w, plant.p],
+                      [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
+                       ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
+    A, B, H, C, D, Dw = (np.array(m, dtype=float).reshape(m.shape) for m in
+                         jac(x0, u0, w0, p))
+    return LinearPlant(A, B, H, C, D, Dw, list(plant.state_names), list(plant.input_names),
+                       list(plant.disturbance_names), list(plant.output_names), x0, u0, w0)

@@ -1,0 +1,318 @@
+"""Symbolic equations of motion (CasADi) of a building with mass dampers and actuators.
+
+One mechanism serves every topology (see :mod:`reatool.dynamics.topology`).  In
+ground-relative coordinates ``q`` the equations are
+
+``M_eff q'' = −Tᵀ F_link(r, r', ν) + Σ_d t_d (n_d Te_d − B_d n_d² s_d') + f − M 1 a_g``
+
+with ``r = T q`` the link displacements, ``t_d`` the row of ``T`` of damper ``d``
+(stroke ``s_d = t_dᵀ q``), and ``M_eff = M + Σ_d J_d n_d² t_d t_dᵀ`` the mass matrix
+with the rotors' reflected inertia (seed eq. 10.9–10.15).  A damper without an
+actuator takes its force ``u_d`` directly.  The state holds ``z = P q`` and ``z'``
+with ``P = T`` ("interstory", the default) or ``P = I`` ("ground"), then the
+Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from reatool.dynamics.topology import Topology, topology
+from reatool.model.schema import Damper, Model
+
+__all__ = ["Plant", "build_plant"]
+
+_EPS = 1e-300  # keeps pow(|ν|, n) differentiable in n at ν = 0
+
+
+@dataclass
+class Plant:
+    """The symbolic plant of a model.
+
+    Attributes
+    ----------
+    x, u, w, p : casadi.SX
+        State, control input, disturbance and parameter symbols (columns).
+    p0 : numpy.ndarray
+        Nominal parameter values (SI).
+    f : casadi.Function
+        ``xdot = f(x, u, w, p)``.
+    h : casadi.Function
+        ``y = h(x, u, w, p)``, every named output.
+    energy : casadi.Function
+        ``(E_kin, E_pot, P_wind, P_ground, P_actuator, P_viscous, P_hysteretic)
+        = energy(x, u, w, p)``: stored energies [J] and power flows [W].
+    state_names, input_names, disturbance_names, output_names, param_names : list of str
+    state_scale, input_scale, disturbance_scale, output_scale : numpy.ndarray
+        SI value of one model-file unit of each entry.
+    """
+
+    model: Model
+    topology: Topology
+    x: ca.SX
+    u: ca.SX
+    w: ca.SX
+    p: ca.SX
+    p0: np.ndarray
+    f: ca.Function
+    h: ca.Function
+    energy: ca.Function
+    state_names: list[str]
+    input_names: list[str]
+    disturbance_names: list[str]
+    output_names: list[str]
+    param_names: list[str]
+    state_scale: np.ndarray
+    input_scale: np.ndarray
+    disturbance_scale: np.ndarray
+    output_scale: np.ndarray
+    output_kinds: list[str] = field(default_factory=list)
+    hysteretic: bool = False
+
+    n_x = property(lambda self: self.x.numel())
+    n_u = property(lambda self: self.u.numel())
+    n_w = property(lambda self: self.w.numel())
+    n_y = property(lambda self: len(self.output_names))
+    n_p = property(lambda self: self.p.numel())
+
+    def output_index(self, name: str) -> int:
+        """Position of a named output (``floor1.drift``)."""
+        return _lookup(self.output_names, name, "output")
+
+    def state_index(self, name: str) -> int:
+        """Position of a named state (``tmd.z``)."""
+        return _lookup(self.state_names, name, "state")
+
+    def param_index(self, name: str) -> int:
+        """Position of a named parameter (``story.floor1.stiffness``)."""
+        return _lookup(self.param_names, name, "parameter")
+
+
+def _lookup(names: list[str], name: str, what: str) -> int:
+    try:
+        return names.index(name)
+    except ValueError:
+        raise KeyError(f"unknown {what} {name!r}; known: {', '.join(names)}") from None
+
+
+class _Params:
+    """Collects the physical parameters as named symbols with nominal values."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.values: list[float] = []
+
+    def add(self, name: str, value: float) -> int:
+        self.names.append(name)
+        self.values.append(float(value))
+        return len(self.names) - 1
+
+
+def _prefix(el, d_or_level) -> str:
+    if isinstance(d_or_level, Damper):
+        return f"damper.{d_or_level.name}"
+    return "base" if d_or_level.is_base else f"story.{d_or_level.name}"
+
+
+def build_plant(model: Model) -> Plant:
+    """Build the symbolic plant of a model.
+
+    Parameters
+    ----------
+    model : Model
+        A validated model (:func:`reatool.model.load_model`).
+
+    Returns
+    -------
+    Plant
+    """
+    topo = topology(model)
+    n = topo.n
+    T = topo.relative
+    P = T if model.coordinates == "interstory" else np.eye(n)
+    Pinv = np.linalg.inv(P)
+    levels, dampers = topo.levels, topo.dampers
+
+    # --- parameters ---------------------------------------------------------------
+    par = _Params()
+    idx: dict[str, dict[str, int]] = {}
+    for m in topo.masses:
+        el = m.element
+        pre = _prefix(None, el)
+        d = idx[m.name] = {k: par.add(f"{pre}.{k}", getattr(el, k))
+                           for k in ("mass", "damping", "stiffness")}
+        hy = getattr(el, "hysteresis", None)
+        if hy is not None:
+            for k in ("alpha", "A", "beta", "gamma", "n", "yield_displacement"):
+                d[f"hysteresis.{k}"] = par.add(f"{pre}.hysteresis.{k}", getattr(hy, k))
+        act = getattr(el, "actuator", None)
+        if act is not None:
+            for k in ("inertia", "damping", "screw_pitch", "screw_efficiency"):
+                d[f"actuator.{k}"] = par.add(f"{pre}.actuator.{k}", getattr(act, k))
+    p = ca.SX.sym("p", len(par.names))
+
+    def P_(name: str, key: str) -> ca.SX:
+        return p[idx[name][key]]
+
+    hyst = [i for i in levels if getattr(topo.masses[i].element, "hysteresis", None)]
+    nh = len(hyst)
+
+    # --- symbols ------------------------------------------------------------------
+    z = ca.SX.sym("z", n)
+    zd = ca.SX.sym("zd", n)
+    nu = ca.SX.sym("nu", nh)
+    x = ca.vertcat(z, zd, nu)
+    u = ca.SX.sym("u", len(dampers))
+    w = ca.SX.sym("w", len(levels) + 1)
+    ag = w[len(levels)]
+
+    q = ca.mtimes(ca.DM(Pinv), z)
+    qd = ca.mtimes(ca.DM(Pinv), zd)
+    r = ca.mtimes(ca.DM(T), q)
+    rd = ca.mtimes(ca.DM(T), qd)
+
+    mass = ca.vertcat(*[P_(m.name, "mass") for m in topo.masses])
+
+    # --- link forces (viscous + restoring, Bouc–Wen where given) ------------------
+    F_visc, F_rest, nudot = [], [], []
+    E_pot, P_hyst = 0, 0
+    for j, m in enumerate(topo.masses):
+        c, k = P_(m.name, "damping"), P_(m.name, "stiffness")
+        F_visc.append(c * rd[j])
+        if j in hyst:
+            h = hyst.index(j)
+            al, A, be, ga, ne, Dy = (P_(m.name, f"hysteresis.{s}") for s in
+                                     ("alpha", "A", "beta", "gamma", "n", "yield_displacement"))
+            a = ca.fabs(nu[h]) + _EPS
+            nudot.append((A * rd[j] - be * ca.fabs(rd[j]) * a ** (ne - 1) * nu[h]
+                          - ga * rd[j] * a ** ne) / Dy)
+            F_h = (1 - al) * k * Dy * nu[h]
+            F_rest.append(al * k * r[j] + F_h)
+            E_pot += 0.5 * al * k * r[j] ** 2
+            P_hyst += F_h * rd[j]
+        else:
+            F_rest.append(k * r[j])
+            E_pot += 0.5 * k * r[j] ** 2
+    F_link = ca.vertcat(*F_visc) + ca.vertcat(*F_rest)
+    P_visc = ca.dot(ca.vertcat(*F_visc), rd)
+
+    # --- dampers: control force, actuators (reflected inertia and damping) --------
+    Q = -ca.mtimes(ca.DM(T.T), F_link)
+    reflected: list[tuple[np.ndarray, ca.SX]] = []
+    force, torque, stroke, stroke_v = [], [], [], []
+    E_rotor = 0
+    for k, j in enumerate(dampers):
+        d = topo.masses[j].element
+        t_d = T[j, :]
+        s, sd = r[j], rd[j]
+        if d.actuator is not None:
+            nrat = 2 * ca.pi * P_(d.name, "actuator.screw_efficiency") / P_(
+                d.name, "actuator.screw_pitch")
+            J, B = P_(d.name, "actuator.inertia"), P_(d.name, "actuator.damping")
+            Fd = nrat * u[k]
+            reflected.append((t_d, J * nrat ** 2))
+            Q += ca.DM(t_d) * (Fd - B * nrat ** 2 * sd)
+            P_visc += B * nrat ** 2 * sd ** 2
+            E_rotor += 0.5 * J * nrat ** 2 * sd ** 2
+            torque.append(u[k])
+        else:
+            Fd = u[k]
+            Q += ca.DM(t_d) * Fd
+        force.append(Fd)
+        stroke.append(s)
+        stroke_v.append(sd)
+    f_lv = ca.SX.zeros(n)
+    for i, j in enumerate(levels):
+        f_lv[j] = w[i]
+    Q += f_lv - mass * ag
+
+    qdd = _solve_rank_one_updates(mass, reflected, Q)
+    zdd = ca.mtimes(ca.DM(P), qdd)
+    xdot = ca.vertcat(zd, zdd, *nudot)
+
+    # --- outputs ------------------------------------------------------------------
+    out_names, out_exprs, out_kinds = [], [], []
+
+    def out(name: str, expr, kind: str) -> None:
+        out_names.append(name)
+        out_exprs.append(expr)
+        out_kinds.append(kind)
+
+    for j in levels:
+        nm = topo.masses[j].name
+        out(f"{nm}.drift", r[j], "length")
+        out(f"{nm}.disp", q[j], "length")
+        out(f"{nm}.vel", qd[j], "velocity")
+        out(f"{nm}.acc", qdd[j] + ag, "acceleration")
+    for k, j in enumerate(dampers):
+        d = topo.masses[j].element
+        out(f"{d.name}.stroke", stroke[k], "length")
+        out(f"{d.name}.stroke_velocity", stroke_v[k], "velocity")
+        out(f"{d.name}.force", force[k], "force")
+        if d.actuator is not None:
+            out(f"{d.name}.torque", torque[k], "torque")
+        out(f"{d.name}.power", force[k] * stroke_v[k], "power")
+    y = ca.vertcat(*out_exprs)
+
+    E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor
+    P_wind = ca.dot(f_lv, qd)
+    P_ground = -ag * ca.dot(mass, qd)
+    P_act = sum((force[k] * stroke_v[k] for k in range(len(dampers))), ca.SX(0))
+    energy = ca.Function("energy", [x, u, w, p],
+                         [E_kin, E_pot, P_wind, P_ground, P_act, P_visc, P_hyst],
+                         ["x", "u", "w", "p"],
+                         ["E_kin", "E_pot", "P_wind", "P_ground", "P_actuator", "P_viscous",
+                          "P_hysteretic"])
+
+    # --- names and unit scales ----------------------------------------------------
+    U = model.units
+    names = [m.name for m in topo.masses]
+    state_names = ([f"{s}.z" for s in names] + [f"{s}.v" for s in names]
+                   + [f"{topo.masses[j].name}.bw" for j in hyst])
+    state_scale = np.array([U.scale("length")] * n + [U.scale("velocity")] * n + [1.0] * nh)
+    input_names, input_scale = [], []
+    for j in dampers:
+        d = topo.masses[j].element
+        if d.actuator is not None:
+            input_names.append(f"{d.name}.torque")
+            input_scale.append(U.scale("torque"))
+        else:
+            input_names.append(f"{d.name}.force")
+            input_scale.append(U.scale("force"))
+    dist_names = [f"{topo.masses[j].name}.wind" for j in levels] + ["ground.acc"]
+    dist_scale = np.array([U.scale("force")] * len(levels) + [U.scale("acceleration")])
+
+    return Plant(
+        model=model, topology=topo, x=x, u=u, w=w, p=p, p0=np.array(par.values),
+        f=ca.Function("f", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"]),
+        h=ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"]),
+        energy=energy,
+        state_names=state_names, input_names=input_names, disturbance_names=dist_names,
+        output_names=out_names, param_names=par.names,
+        state_scale=state_scale, input_scale=np.array(input_scale),
+        disturbance_scale=dist_scale,
+        output_scale=np.array([U.scale(k) for k in out_kinds]), output_kinds=out_kinds,
+        hysteretic=nh > 0,
+    )
+
+
+def _solve_rank_one_updates(diag: ca.SX, updates: list[tuple[np.ndarray, ca.SX]],
+                            b: ca.SX) -> ca.SX:
+    """Solve ``(diag(d) + Σ a_k t_k t_kᵀ) y = b`` by repeated Sherman–Morrison.
+
+    Exact, and keeps the symbolic expression small (no general symbolic factorisation).
+    """
+
+    def solve(k: int, rhs: ca.SX) -> ca.SX:
+        if k == 0:
+            return rhs / diag
+        t, a = updates[k - 1]
+        tt = ca.DM(t)
+        y = solve(k - 1, rhs)
+        g = solve(k - 1, tt)
+        return y - g * (a * ca.dot(tt, y) / (1 + a * ca.dot(tt, g)))
+
+    return solve(len(updates), b)

@@ -1,0 +1,277 @@
+"""Wind as a sum of sinusoids (the seed's eq. 3.166), spread over the levels of a building.
+
+``f(t) = p · Σ_k h_k sin(k ω t)``, ``k = 1 … len(harmonics)``, harmonics ``(3, 7, 5, 4)`` by
+default, amplitude ``p`` [N], fundamental frequency ``ω`` [rad/s].  Level ``i`` of ``n``
+(``i`` from 1, bottom up) receives ``w_i · f(t)`` with the weights of the profile:
+``"uniform"`` (``w_i = 1``), ``"linear"`` (``w_i = i/n``, the seed's 8-story case) or an
+explicit list.  Outside ``[start, stop)`` the force is zero.
+
+Which levels the wind acts on (the base or not, a subset of floors) is decided by the
+caller, who passes the number of loaded levels; a study table may carry a ``levels`` key,
+which is kept as given in :attr:`Wind.levels` for that caller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from reatool.errors import InputError
+from reatool.units import UnitSystem, registry, to_si
+
+__all__ = ["Wind", "DEFAULT_HARMONICS"]
+
+DEFAULT_HARMONICS: tuple[float, ...] = (3.0, 7.0, 5.0, 4.0)
+"""The seed's harmonic amplitudes ``h_k`` of eq. 3.166."""
+
+_WIND_KEYS = ("kind", "amplitude", "frequency", "harmonics", "profile", "start", "stop",
+              "levels")
+
+
+def _subkey(key: str | None, name: str) -> str:
+    """Key path of a member of a table located at ``key``."""
+    return f"{key}.{name}" if key else name
+
+
+def _check_keys(table: dict, allowed: Sequence[str], file: Any, key: str | None) -> None:
+    """Raise InputError naming the first key of ``table`` that is not in ``allowed``."""
+    if not isinstance(table, dict):
+        raise InputError(f"expected a table, got {type(table).__name__}", file, key)
+    for name in table:
+        if name not in allowed:
+            raise InputError(f"unknown key (allowed: {', '.join(allowed)})", file,
+                             _subkey(key, name))
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _finite(value: float, file: Any, key: str) -> float:
+    if not math.isfinite(value):
+        raise InputError(f"must be finite, got {value}", file, key)
+    return value
+
+
+def _angular_frequency(value: Any, units: UnitSystem, file: Any, key: str) -> float:
+    """A frequency in rad/s; ``"… Hz"`` counts cycles (×2π), since pint's Hz is just 1/s."""
+    omega = to_si(value, "frequency", units, key=key, file=file)
+    if isinstance(value, str):
+        try:
+            q = registry().Quantity(value.strip())
+            if "hertz" in str(q.units):
+                omega *= 2.0 * math.pi
+        except Exception:  # to_si already accepted the text; be lenient here
+            pass
+    return omega
+
+
+@dataclass
+class Wind:
+    """A sum-of-sinusoids wind force, eq. 3.166, on ``n`` levels.
+
+    Parameters
+    ----------
+    amplitude : float
+        ``p`` [N].
+    frequency : float
+        Fundamental angular frequency ``ω`` [rad/s], > 0.
+    harmonics : sequence of float
+        Amplitudes ``h_k`` of ``sin(k ω t)``, ``k = 1, 2, …``; default ``(3, 7, 5, 4)``.
+    profile : {"uniform", "linear"} or sequence of float
+        How the force is spread over the loaded levels (see the module docstring).
+    start, stop : float, optional
+        The force acts for ``start <= t < stop`` [s] only (the sinusoids keep their phase
+        relative to ``t = 0``); ``None`` means no limit.
+    levels : tuple, optional
+        The study's ``levels`` entry, kept for the caller (not interpreted here).
+    file, key : optional
+        Where it came from, for messages (a profile list of the wrong length is only
+        detected once the number of levels is known).
+    """
+
+    amplitude: float
+    frequency: float
+    harmonics: tuple[float, ...] = DEFAULT_HARMONICS
+    profile: str | tuple[float, ...] = "uniform"
+    start: float | None = None
+    stop: float | None = None
+    levels: tuple | None = None
+    file: str | None = field(default=None, repr=False, compare=False)
+    key: str | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        f, k = self.file, self.key
+        if isinstance(self.harmonics, np.ndarray):
+            self.harmonics = tuple(self.harmonics.ravel().tolist())
+        if isinstance(self.profile, np.ndarray):
+            self.profile = tuple(self.profile.ravel().tolist())
+        self.amplitude = _finite(float(self.amplitude), f, _subkey(k, "amplitude"))
+        self.frequency = _finite(float(self.frequency), f, _subkey(k, "frequency"))
+        if self.frequency <= 0.0:
+            raise InputError(f"must be positive, got {self.frequency}", f,
+                             _subkey(k, "frequency"))
+        if isinstance(self.harmonics, str | bytes) or not isinstance(self.harmonics, Sequence) \
+                or len(self.harmonics) == 0:
+            raise InputError("expected a non-empty list of numbers", f, _subkey(k, "harmonics"))
+        if not all(_is_number(h) or isinstance(h, np.floating) for h in self.harmonics):
+            raise InputError("expected a list of numbers", f, _subkey(k, "harmonics"))
+        self.harmonics = tuple(_finite(float(h), f, _subkey(k, "harmonics"))
+                               for h in self.harmonics)
+        if isinstance(self.profile, str):
+            if self.profile not in ("uniform", "linear"):
+                raise InputError(f"expected \"uniform\", \"linear\" or a list of weights, got "
+                                 f"{self.profile!r}", f, _subkey(k, "profile"))
+        else:
+            if not isinstance(self.profile, Sequence) or len(self.profile) == 0 or not all(
+                    _is_number(w) or isinstance(w, np.floating) for w in self.profile):
+                raise InputError("expected \"uniform\", \"linear\" or a non-empty list of "
+                                 "weights", f, _subkey(k, "profile"))
+            self.profile = tuple(_finite(float(w), f, _subkey(k, "profile"))
+                                 for w in self.profile)
+        for name in ("start", "stop"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, _finite(float(value), f, _subkey(k, name)))
+        if self.start is not None and self.stop is not None and self.stop <= self.start:
+            raise InputError(f"stop ({self.stop} s) must be after start ({self.start} s)", f,
+                             _subkey(k, "stop"))
+        if self.levels is not None:
+            self.levels = tuple(self.levels)
+            if not isinstance(self.profile, str) and len(self.profile) != len(self.levels):
+                raise InputError(f"profile has {len(self.profile)} weights but levels names "
+                                 f"{len(self.levels)} levels", f, _subkey(k, "profile"))
+
+    # -- weights and terms ---------------------------------------------------------------
+    def level_weights(self, n_levels: int) -> np.ndarray:
+        """Weight ``w_i`` of each of ``n_levels`` loaded levels (bottom up), shape ``(n,)``.
+
+        Raises
+        ------
+        InputError
+            An explicit profile whose length is not ``n_levels``.
+        """
+        n = int(n_levels)
+        if n < 1:
+            raise ValueError(f"n_levels must be at least 1, got {n_levels}")
+        if self.profile == "uniform":
+            return np.ones(n)
+        if self.profile == "linear":
+            return np.arange(1, n + 1, dtype=float) / n
+        weights = np.asarray(self.profile, dtype=float)
+        if weights.size != n:
+            raise InputError(f"profile has {weights.size} weights but the wind acts on {n} "
+                             f"levels", self.file, _subkey(self.key, "profile"))
+        return weights
+
+    def harmonic_terms(self, n_levels: int) -> list[tuple[np.ndarray, float, float]]:
+        """The sinusoids, for exact discretisation of a linear plant.
+
+        Returns
+        -------
+        list of (weights, omega_k, amplitude_k)
+            The force on the levels is ``Σ weights · amplitude_k · sin(omega_k t)`` with
+            ``weights`` of shape ``(n_levels,)``, ``omega_k = k ω`` [rad/s],
+            ``amplitude_k = p h_k`` [N] — inside the window ``[start, stop)`` only
+            (:meth:`active`); outside it the caller must switch the terms off.
+        """
+        w = self.level_weights(n_levels)
+        return [(w.copy(), k * self.frequency, self.amplitude * h)
+                for k, h in enumerate(self.harmonics, start=1)]
+
+    @property
+    def windowed(self) -> bool:
+        """Whether ``start`` or ``stop`` limits the force in time."""
+        return self.start is not None or self.stop is not None
+
+    def active(self, t: np.ndarray | float) -> np.ndarray:
+        """Boolean mask, ``start <= t < stop``."""
+        t = np.asarray(t, dtype=float)
+        mask = np.ones(t.shape, dtype=bool)
+        if self.start is not None:
+            mask &= t >= self.start
+        if self.stop is not None:
+            mask &= t < self.stop
+        return mask
+
+    # -- evaluation ------------------------------------------------------------------------
+    def scalar(self, t: np.ndarray | float) -> np.ndarray:
+        """The undistributed force ``f(t)`` [N] (weight 1), zero outside the window."""
+        t = np.asarray(t, dtype=float)
+        total = np.zeros(t.shape)
+        for k, h in enumerate(self.harmonics, start=1):
+            total += h * np.sin(k * self.frequency * t)
+        return np.where(self.active(t), self.amplitude * total, 0.0)
+
+    def force(self, t: np.ndarray | float, n_levels: int) -> np.ndarray:
+        """Force on each loaded level [N], shape ``(n_levels, len(t))``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float)).ravel()
+        return np.outer(self.level_weights(n_levels), self.scalar(t))
+
+    def symbolic(self, t: Any, n_levels: int) -> Any:
+        """The same force as a CasADi column ``(n_levels, 1)`` of a scalar time ``t``.
+
+        ``t`` may be ``casadi.SX``, ``casadi.MX`` or a number (then a ``DM`` is returned).
+        """
+        total = 0
+        for k, h in enumerate(self.harmonics, start=1):
+            total = total + h * ca.sin(k * self.frequency * t)
+        f = self.amplitude * total
+        if self.start is not None and self.stop is not None:
+            f = ca.if_else(ca.logic_and(t >= self.start, t < self.stop), f, 0)
+        elif self.start is not None:
+            f = ca.if_else(t >= self.start, f, 0)
+        elif self.stop is not None:
+            f = ca.if_else(t < self.stop, f, 0)
+        return ca.DM(self.level_weights(n_levels)) * f
+
+    # -- study files -----------------------------------------------------------------------
+    @classmethod
+    def from_table(cls, table: dict, units: UnitSystem, file: Any = None,
+                   key: str | None = None) -> Wind:
+        """Read a study's ``[[excitation]]`` table with ``kind = "wind"``.
+
+        Keys: ``amplitude`` (force, required), ``frequency`` (angular frequency, required;
+        ``"1 rad/s"``; a bare number is rad per model time unit; ``"0.2 Hz"`` means cycles
+        per second), ``harmonics`` (list, default ``[3, 7, 5, 4]``), ``profile``
+        (``"uniform"`` default, ``"linear"`` or a list of weights), ``start``, ``stop``
+        (times), ``levels`` (kept for the caller).
+
+        Raises
+        ------
+        InputError
+            Unknown or missing keys, wrong types or dimensions, ``stop <= start``.
+        """
+        _check_keys(table, _WIND_KEYS, file, key)
+        kind = table.get("kind", "wind")
+        if kind != "wind":
+            raise InputError(f"expected kind = \"wind\", got {kind!r}", file, _subkey(key, "kind"))
+        for required in ("amplitude", "frequency"):
+            if required not in table:
+                raise InputError("missing required key", file, _subkey(key, required))
+        amplitude = to_si(table["amplitude"], "force", units, key=_subkey(key, "amplitude"),
+                          file=file)
+        omega = _angular_frequency(table["frequency"], units, file, _subkey(key, "frequency"))
+        harmonics = table.get("harmonics", DEFAULT_HARMONICS)
+        if not isinstance(harmonics, list | tuple):
+            raise InputError("expected a list of numbers", file, _subkey(key, "harmonics"))
+        profile = table.get("profile", "uniform")
+        if isinstance(profile, list):
+            profile = tuple(profile)
+        times = {}
+        for name in ("start", "stop"):
+            if name in table:
+                times[name] = to_si(table[name], "time", units, key=_subkey(key, name), file=file)
+        levels = table.get("levels")
+        if levels is not None and (not isinstance(levels, list) or not levels):
+            raise InputError("expected a non-empty list of level names", file,
+                             _subkey(key, "levels"))
+        return cls(amplitude=amplitude, frequency=omega, harmonics=tuple(harmonics),
+                   profile=profile, start=times.get("start"), stop=times.get("stop"),
+                   levels=None if levels is None else tuple(levels),
+                   file=None if file is None else str(file), key=key)

@@ -1,0 +1,164 @@
+"""Load a building model file (TOML, with units) into a validated SI :class:`Model`."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from reatool.errors import InputError
+from reatool.model.schema import Actuator, Damper, Hysteresis, Level, Model
+from reatool.model.table import Table, read_toml
+from reatool.units import UnitSystem, registry
+
+__all__ = ["load_model", "model_from_dict"]
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+
+
+def load_model(path: str | Path) -> Model:
+    """Read and validate a model file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML model file.
+
+    Returns
+    -------
+    Model
+        All numbers in SI.
+
+    Raises
+    ------
+    InputError
+        One line naming the file, the key path and the reason.
+    """
+    return model_from_dict(read_toml(path), source=str(path))
+
+
+def _units(top: Table) -> UnitSystem:
+    t = top.sub("units", None)
+    if t is None:
+        return UnitSystem()
+    ureg = registry()
+    names = {}
+    for kind, dim, default in (("length", "[length]", "m"), ("force", "[force]", "N"),
+                               ("time", "[time]", "s")):
+        unit = t.string(kind, default)
+        try:
+            ok = ureg.Quantity(1.0, unit).check(dim)
+        except Exception:
+            ok = False
+        if not ok:
+            raise t.error(kind, f"{unit!r} is not a unit of {kind}")
+        names[kind] = unit
+    t.finish()
+    return UnitSystem(**names)
+
+
+def _name(t: Table, default: str, seen: dict[str, str]) -> str:
+    name = t.string("name", default)
+    if not _NAME.match(name) or name in ("base", "ground"):
+        raise t.error("name", f"{name!r} is not a valid name (letters, digits, _ and -; "
+                      "not 'base' or 'ground')")
+    if name in seen:
+        raise t.error("name", f"duplicate name {name!r} (also {seen[name]})")
+    seen[name] = t.path
+    return name
+
+
+def _hysteresis(t: Table | None) -> Hysteresis | None:
+    if t is None:
+        return None
+    h = Hysteresis(
+        alpha=t.number("alpha"),
+        A=t.number("A", 1.0, positive=True),
+        beta=t.number("beta"),
+        gamma=t.number("gamma"),
+        n=t.number("n"),
+        yield_displacement=t.quantity("yield_displacement", "length", positive=True),
+    )
+    if not 0.0 <= h.alpha <= 1.0:
+        raise t.error("alpha", f"must lie in [0, 1], got {h.alpha}")
+    if h.n < 1.0:
+        raise t.error("n", f"must be at least 1, got {h.n}")
+    t.finish()
+    return h
+
+
+def _level(t: Table, name: str, is_base: bool) -> Level:
+    lv = Level(
+        name=name,
+        mass=t.quantity("mass", "mass", positive=True),
+        damping=t.quantity("damping", "damping", 0.0, nonnegative=True),
+        stiffness=t.quantity("stiffness", "stiffness", positive=True),
+        hysteresis=None if is_base else _hysteresis(t.sub("hysteresis", None)),
+        is_base=is_base,
+    )
+    t.finish()
+    return lv
+
+
+def _pitch(t: Table) -> float:
+    # "3.3 mm/rev" means 3.3 mm per revolution; pint would divide by 2π for "rev".
+    value = t.raw("screw_pitch")
+    if isinstance(value, str):
+        value = re.sub(r"\s*/\s*(rev|revolution|turn)\b", "", value.strip())
+        t.data["screw_pitch"] = value
+    return t.quantity("screw_pitch", "length", positive=True)
+
+
+def _actuator(t: Table | None) -> Actuator | None:
+    if t is None:
+        return None
+    machine = t.sub("machine", None)
+    a = Actuator(
+        inertia=t.quantity("inertia", "inertia", positive=True),
+        damping=t.quantity("damping", "rotary_damping", 0.0, nonnegative=True),
+        screw_pitch=_pitch(t),
+        screw_efficiency=t.number("screw_efficiency", 1.0, positive=True),
+        machine=None if machine is None else dict(machine.data),
+    )
+    if a.screw_efficiency > 1.0:
+        raise t.error("screw_efficiency", f"must not exceed 1, got {a.screw_efficiency}")
+    t.finish()
+    return a
+
+
+def model_from_dict(data: dict, source: str | None = None) -> Model:
+    """Validate a model given as a parsed TOML dict (see :func:`load_model`)."""
+    top = Table(data, source, "", UnitSystem())
+    top.units = _units(top)
+    name = top.string("name", Path(source).stem if source else "model")
+    coordinates = top.string("coordinates", "interstory", ("interstory", "ground"))
+    top.raw("description", None)
+    seen: dict[str, str] = {}
+    levels = []
+    base = top.sub("base", None)
+    if base is not None:
+        seen["base"] = "base"
+        levels.append(_level(base, "base", True))
+    stories = top.subs("story", required=True)
+    for i, st in enumerate(stories):
+        levels.append(_level(st, _name(st, f"floor{i + 1}", seen), False))
+    hosts = [lv.name for lv in levels]
+    dampers = []
+    for i, dt in enumerate(top.subs("damper")):
+        dname = _name(dt, f"damper{i + 1}", seen)
+        host = dt.string("host", levels[-1].name)
+        if host not in hosts:
+            raise dt.error("host", f"unknown host {host!r} (levels: {', '.join(hosts)})")
+        dampers.append(Damper(
+            name=dname,
+            host=host,
+            mass=dt.quantity("mass", "mass", positive=True),
+            damping=dt.quantity("damping", "damping", 0.0, nonnegative=True),
+            stiffness=dt.quantity("stiffness", "stiffness", positive=True),
+            actuator=_actuator(dt.sub("actuator", None)),
+        ))
+        dt.finish()
+    top.finish()
+    if not levels:
+        raise InputError("the model has no stories", source, "story")
+    return Model(name=name, units=top.units, coordinates=coordinates, levels=tuple(levels),
+                 dampers=tuple(dampers), source=source, raw=data)

@@ -1,0 +1,103 @@
+"""The validated building model: plain dataclasses, all numbers SI."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from reatool.units import UnitSystem
+
+__all__ = ["Hysteresis", "Level", "Actuator", "Damper", "Model"]
+
+
+@dataclass(frozen=True)
+class Hysteresis:
+    """Bouc–Wen hysteresis of a story (seed eq. 3.11–3.12).
+
+    Restoring force ``F = alpha k z + (1 - alpha) k Dy nu`` with
+    ``nu' = (A z' - beta |z'| |nu|^(n-1) nu - gamma z' |nu|^n) / Dy``.
+    """
+
+    alpha: float
+    A: float
+    beta: float
+    gamma: float
+    n: float
+    yield_displacement: float
+
+
+@dataclass(frozen=True)
+class Level:
+    """A mass of the structure linked to the level below: the base or a story."""
+
+    name: str
+    mass: float
+    damping: float
+    stiffness: float
+    hysteresis: Hysteresis | None = None
+    is_base: bool = False
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Regenerative electric actuator: ball screw + PM brushless DC machine.
+
+    The screw turns a stroke ``s`` into a rotor angle ``theta = ratio * s`` with
+    ``ratio = 2 pi efficiency / pitch`` [rad/m].
+    """
+
+    inertia: float
+    damping: float
+    screw_pitch: float
+    screw_efficiency: float = 1.0
+    machine: dict | None = None
+
+    @property
+    def ratio(self) -> float:
+        """Transformation ratio n = 2π·efficiency/pitch [rad/m]."""
+        return 2.0 * math.pi * self.screw_efficiency / self.screw_pitch
+
+
+@dataclass(frozen=True)
+class Damper:
+    """A mass damper attached to a host level (a story or the base)."""
+
+    name: str
+    host: str
+    mass: float
+    damping: float
+    stiffness: float
+    actuator: Actuator | None = None
+
+
+@dataclass(frozen=True)
+class Model:
+    """A building with mass dampers, validated and in SI.
+
+    Attributes
+    ----------
+    levels : list of Level
+        The base (if any) then the stories, bottom to top.
+    dampers : list of Damper
+        In file order.
+    units : UnitSystem
+        The file's units, used for display and for weights given in file units.
+    """
+
+    name: str
+    units: UnitSystem
+    coordinates: str
+    levels: tuple[Level, ...]
+    dampers: tuple[Damper, ...] = ()
+    source: str | None = None
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def base(self) -> Level | None:
+        """The base-isolation level, or None for a fixed-base building."""
+        return self.levels[0] if self.levels and self.levels[0].is_base else None
+
+    @property
+    def stories(self) -> tuple[Level, ...]:
+        """The stories, bottom to top."""
+        return tuple(lv for lv in self.levels if not lv.is_base)
