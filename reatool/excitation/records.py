@@ -1,0 +1,444 @@
+"""Ground-acceleration records: the embedded El Centro record, PEER AT2 files, text/CSV files.
+
+A :class:`GroundRecord` is a uniformly sampled ground acceleration [m/s²] starting at time
+``start`` [s].  Readers:
+
+- :func:`read_at2` — PEER NGA AT2: four header lines, the fourth holding ``NPTS`` and ``DT``
+  (``NPTS= 5372, DT= .0100 SEC``, or the older ``5372 0.01 NPTS, DT``), then values in g
+  (converted with g = 9.80665 m/s²).
+- :func:`read_text` — one column (values, with ``record_dt``) or two columns (time [s],
+  value), separated by commas, semicolons or white space, decimal points only; ``#`` starts
+  a comment; one header line (a line that is not numbers) may precede the data.  The time
+  column must be strictly increasing and uniform (within 1e-4 of a step): non-uniform
+  records are rejected, not resampled.  A time column that starts at ``t0`` gives a record
+  with ``start = t0``.
+- :func:`load_record` — an embedded name (``"elcentro"``) or a path.
+
+Study tables (``[[excitation]]`` with ``kind = "ground"``) are read by
+:meth:`GroundRecord.from_table`; the synthetic Kanai–Tajimi motion has its own table kind
+(``kind = "synthetic"``, see :mod:`reatool.excitation.synthetic`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reatool.errors import InputError
+from reatool.excitation.wind import _check_keys, _subkey
+from reatool.units import G0, UnitSystem, to_si, unit_scale_of
+
+__all__ = ["GroundRecord", "read_at2", "read_text", "load_record", "EMBEDDED_RECORDS"]
+
+EMBEDDED_RECORDS: dict[str, tuple[str, str]] = {
+    "elcentro": (
+        "elcentro_1940_ns.AT2",
+        "1940 Imperial Valley (El Centro) earthquake, El Centro Array #9, 180° (N-S); "
+        "PEER NGA-West2 RSN6 (Ancheta et al., 2014), USGS strong-motion data",
+    ),
+}
+"""Records shipped in ``reatool/data``: name → (file, source/citation)."""
+
+_GROUND_KEYS = ("kind", "record", "unit", "record_dt", "peak", "start")
+_UNIFORM_RTOL = 1e-4
+
+
+@dataclass(eq=False)
+class GroundRecord:
+    """A uniformly sampled ground acceleration.
+
+    Parameters
+    ----------
+    dt : float
+        Sample step [s], > 0.
+    acc : ndarray
+        Accelerations [m/s²], at least two finite samples.
+    name : str
+        Short name (``"elcentro"``, a file stem).
+    source : str
+        Where it came from (citation or path).
+    start : float
+        Time of the first sample [s]; the record is zero before it and after its end.
+    """
+
+    dt: float
+    acc: np.ndarray
+    name: str = ""
+    source: str = ""
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.dt = float(self.dt)
+        self.start = float(self.start)
+        if not math.isfinite(self.dt) or self.dt <= 0.0:
+            raise InputError(f"record step dt must be positive and finite, got {self.dt}",
+                             self.source or None)
+        if not math.isfinite(self.start):
+            raise InputError(f"record start must be finite, got {self.start}",
+                             self.source or None)
+        acc = np.asarray(self.acc, dtype=float)
+        if acc.ndim != 1:
+            acc = acc.ravel()
+        if acc.size < 2:
+            raise InputError(f"record has {acc.size} samples; at least 2 are needed",
+                             self.source or None)
+        bad = np.flatnonzero(~np.isfinite(acc))
+        if bad.size:
+            raise InputError(f"record has {bad.size} non-finite values (first at sample "
+                             f"{bad[0] + 1})", self.source or None)
+        self.acc = acc
+
+    # -- properties ------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.acc.size)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times [s], ``start + i dt``."""
+        return self.start + self.dt * np.arange(self.n)
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last sample, ``(n - 1) dt`` [s]."""
+        return (self.n - 1) * self.dt
+
+    @property
+    def end(self) -> float:
+        """Time of the last sample [s]."""
+        return self.start + self.duration
+
+    @property
+    def peak(self) -> float:
+        """Peak absolute acceleration [m/s²]."""
+        return float(np.max(np.abs(self.acc)))
+
+    @property
+    def peak_time(self) -> float:
+        """Time of the (first) peak absolute acceleration [s]."""
+        return float(self.start + self.dt * int(np.argmax(np.abs(self.acc))))
+
+    # -- transformations -------------------------------------------------------------------
+    def scaled(self, peak_si: float) -> GroundRecord:
+        """The record scaled so that its peak absolute acceleration is ``peak_si`` [m/s²]."""
+        peak_si = float(peak_si)
+        if not math.isfinite(peak_si) or peak_si < 0.0:
+            raise InputError(f"target peak must be non-negative and finite, got {peak_si}")
+        if self.peak == 0.0:
+            raise InputError("cannot scale an all-zero record to a peak", self.source or None)
+        return replace(self, acc=self.acc * (peak_si / self.peak))
+
+    def shifted(self, offset: float) -> GroundRecord:
+        """The record delayed by ``offset`` [s] (it starts at ``start + offset``)."""
+        return replace(self, start=self.start + float(offset))
+
+    def resampled(self, dt: float) -> GroundRecord:
+        """The record on a new step ``dt`` [s] by linear interpolation.
+
+        The new samples are at ``start + j dt`` up to the last original sample time.
+        """
+        dt = float(dt)
+        if not math.isfinite(dt) or dt <= 0.0:
+            raise InputError(f"resampling step must be positive and finite, got {dt}")
+        m = int(math.floor(self.duration / dt * (1.0 + 1e-12) + 1e-9)) + 1
+        t_new = self.start + dt * np.arange(m)
+        return replace(self, dt=dt, acc=np.interp(t_new, self.time, self.acc))
+
+    def at(self, t: np.ndarray | float) -> np.ndarray:
+        """Acceleration at times ``t`` [m/s²], linear interpolation, zero outside the record."""
+        return np.interp(np.asarray(t, dtype=float), self.time, self.acc, left=0.0, right=0.0)
+
+    # -- study files -----------------------------------------------------------------------
+    @classmethod
+    def from_table(cls, table: dict, units: UnitSystem, file: Any = None,
+                   key: str | None = None, base_dir: str | Path | None = None) -> GroundRecord:
+        """Read a study's ``[[excitation]]`` table with ``kind = "ground"``.
+
+        Keys: ``record`` (required: an embedded name or a path relative to ``base_dir``),
+        ``unit`` (text records: unit of the values, ``"g"``, ``"m/s^2"``, ``"in/s^2"``…),
+        ``record_dt`` (one-column text records: the step; a bare number is in the model's
+        time unit), ``peak`` (scale to this peak: ``"17.53 in/s^2"``, ``"0.3 g"`` or a bare
+        number in the model's length/time²), ``start`` (time shift of the record).
+
+        Raises
+        ------
+        InputError
+            One line naming ``file`` and the key: unknown keys, a missing or bad record,
+            a unit of the wrong dimension, ``record_dt`` missing for a one-column record.
+        """
+        _check_keys(table, _GROUND_KEYS, file, key)
+        kind = table.get("kind", "ground")
+        if kind != "ground":
+            raise InputError(f"expected kind = \"ground\", got {kind!r}", file,
+                             _subkey(key, "kind"))
+        if "record" not in table:
+            raise InputError("missing required key", file, _subkey(key, "record"))
+        unit = table.get("unit")
+        if unit is not None and not isinstance(unit, str):
+            raise InputError(f"expected a unit string such as \"g\", got {unit!r}", file,
+                             _subkey(key, "unit"))
+        record_dt = None
+        if "record_dt" in table:
+            record_dt = to_si(table["record_dt"], "time", units, key=_subkey(key, "record_dt"),
+                              file=file)
+        record = load_record(table["record"], unit=unit, record_dt=record_dt, base_dir=base_dir,
+                             file=file, key=key)
+        if "peak" in table:
+            peak = to_si(table["peak"], "acceleration", units, key=_subkey(key, "peak"),
+                         file=file, gravity_g=True)
+            if not math.isfinite(peak) or peak <= 0.0:
+                raise InputError(f"must be positive, got {table['peak']!r}", file,
+                                 _subkey(key, "peak"))
+            if record.peak == 0.0:
+                raise InputError("cannot scale an all-zero record to a peak", file,
+                                 _subkey(key, "peak"))
+            record = record.scaled(peak)
+        if "start" in table:
+            shift = to_si(table["start"], "time", units, key=_subkey(key, "start"), file=file)
+            if not math.isfinite(shift):
+                raise InputError("must be finite", file, _subkey(key, "start"))
+            record = record.shifted(shift)
+        return record
+
+
+# -- readers -------------------------------------------------------------------------------
+def _fail(reason: str, path: Any, file: Any, key: str | None, member: str = "record"
+          ) -> InputError:
+    """An InputError about a record: located in the study if known, else in the record."""
+    if file is not None or key is not None:
+        return InputError(f"record {path}: {reason}", file, _subkey(key, member))
+    return InputError(reason, path)
+
+
+def _read(path: Path, file: Any, key: str | None) -> str:
+    try:
+        return path.read_text(encoding="utf-8", errors="strict")
+    except FileNotFoundError:
+        raise _fail("file not found", path, file, key) from None
+    except IsADirectoryError:
+        raise _fail("is a directory, not a record file", path, file, key) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _fail(f"cannot read the file ({exc})", path, file, key) from None
+
+
+def _parse_at2(text: str, path: Any, file: Any, key: str | None) -> tuple[float, np.ndarray,
+                                                                          str]:
+    lines = text.splitlines()
+    if len(lines) < 5:
+        raise _fail("not an AT2 record (fewer than 5 lines: 4 header lines, then data)", path,
+                    file, key)
+    header = lines[3]
+    m_n = re.search(r"NPTS\s*=\s*(\d+)", header, re.I)
+    m_dt = re.search(r"DT\s*=\s*([-+0-9.EeDd]+)", header, re.I)
+    try:
+        if m_n and m_dt:
+            npts, dt = int(m_n.group(1)), float(m_dt.group(1).replace("D", "E"))
+        else:  # older NGA format: "5372   0.0100   NPTS, DT"
+            numbers = re.findall(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][-+]?\d+)?", header)
+            npts, dt = int(float(numbers[0])), float(numbers[1].replace("D", "E"))
+    except (ValueError, IndexError):
+        raise _fail(f"AT2 header line 4 does not give NPTS and DT: {header.strip()!r}", path,
+                    file, key) from None
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise _fail(f"AT2 header gives DT = {dt}; it must be positive", path, file, key)
+    values = []
+    for lineno, line in enumerate(lines[4:], start=5):
+        for token in line.split():
+            try:
+                values.append(float(token.replace("D", "E").replace("d", "e")))
+            except ValueError:
+                raise _fail(f"line {lineno}: cannot read {token!r} as a number", path, file,
+                            key) from None
+    if not values:
+        raise _fail("the record has no values", path, file, key)
+    if len(values) != npts:
+        raise _fail(f"AT2 header says NPTS = {npts} but the file holds {len(values)} values",
+                    path, file, key)
+    acc = np.asarray(values) * G0
+    _check_values(acc, path, file, key)
+    return dt, acc, lines[1].strip()
+
+
+def _check_values(acc: np.ndarray, path: Any, file: Any, key: str | None) -> None:
+    if acc.size < 2:
+        raise _fail(f"the record has {acc.size} value(s); at least 2 are needed", path, file,
+                    key)
+    bad = np.flatnonzero(~np.isfinite(acc))
+    if bad.size:
+        raise _fail(f"the record has {bad.size} NaN or infinite values (first at sample "
+                    f"{bad[0] + 1})", path, file, key)
+
+
+def read_at2(path: str | Path, *, file: Any = None, key: str | None = None) -> GroundRecord:
+    """Read a PEER NGA AT2 record (values in g) into a :class:`GroundRecord` in m/s².
+
+    Parameters
+    ----------
+    path : str or Path
+        The AT2 file.
+    file, key : optional
+        The study file and excitation key that named it; errors are then located there.
+
+    Raises
+    ------
+    InputError
+        Missing file, bad header, a count that disagrees with NPTS, NaN or inf values.
+    """
+    p = Path(path)
+    dt, acc, title = _parse_at2(_read(p, file, key), p, file, key)
+    return GroundRecord(dt=dt, acc=acc, name=p.stem, source=f"{p} ({title})")
+
+
+_SPLIT = re.compile(r"\s*[,;]\s*|\s+")
+
+
+def read_text(path: str | Path, unit: str, record_dt: float | None = None, *,
+              file: Any = None, key: str | None = None) -> GroundRecord:
+    """Read a text/CSV record (see the module docstring for the format).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    unit : str
+        Unit of the acceleration values: ``"g"`` (9.80665 m/s²), ``"m/s^2"``,
+        ``"in/s^2"``, ``"cm/s^2"``, any pint acceleration unit.
+    record_dt : float, optional
+        Sample step [s]: required for one-column files; for two-column files it must
+        agree with the time column if given.
+    file, key : optional
+        The study file and excitation key that named it; errors are then located there.
+
+    Raises
+    ------
+    InputError
+        Missing file, no data, unreadable numbers, inconsistent column counts, NaN or
+        inf, a non-increasing or non-uniform time column, a unit that is not an
+        acceleration, ``record_dt`` missing for a one-column file.
+    """
+    p = Path(path)
+    if not isinstance(unit, str) or not unit.strip():
+        raise _fail("a unit for the values is required (\"g\", \"m/s^2\", …)", p, file, key,
+                    "unit")
+    try:
+        scale = unit_scale_of(unit, "acceleration")
+    except InputError as exc:
+        raise _fail(f"unit {unit!r}: {exc.reason}", p, file, key, "unit") from None
+    text = _read(p, file, key)
+    rows: list[list[float]] = []
+    header_seen = False
+    ncol = None
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip().rstrip(",;").strip()
+        if not line:
+            continue
+        tokens = _SPLIT.split(line)
+        try:
+            row = [float(tok) for tok in tokens]
+        except ValueError:
+            if not rows and not header_seen:
+                header_seen = True
+                continue
+            raise _fail(f"line {lineno}: cannot read {line!r} as numbers", p, file,
+                        key) from None
+        if ncol is None:
+            ncol = len(row)
+            if ncol not in (1, 2):
+                raise _fail(f"line {lineno}: expected 1 column (values) or 2 (time, value), "
+                            f"got {ncol}", p, file, key)
+        elif len(row) != ncol:
+            raise _fail(f"line {lineno}: {len(row)} columns where earlier lines have {ncol}",
+                        p, file, key)
+        rows.append(row)
+    if not rows:
+        raise _fail("the record has no values", p, file, key)
+    data = np.asarray(rows, dtype=float)
+    values = data[:, -1] * scale
+    _check_values(values, p, file, key)
+    if ncol == 1:
+        if record_dt is None:
+            raise _fail("a one-column record needs record_dt (its sample step)", p, file, key,
+                        "record_dt")
+        dt = float(record_dt)
+        if not math.isfinite(dt) or dt <= 0.0:
+            raise _fail(f"record_dt must be positive, got {record_dt}", p, file, key,
+                        "record_dt")
+        start = 0.0
+    else:
+        t = data[:, 0]
+        if not np.all(np.isfinite(t)):
+            raise _fail("the time column has NaN or infinite values", p, file, key)
+        steps = np.diff(t)
+        if np.any(steps <= 0.0):
+            i = int(np.flatnonzero(steps <= 0.0)[0])
+            raise _fail(f"the time column is not increasing (sample {i + 2}: t = {t[i + 1]} "
+                        f"after {t[i]})", p, file, key)
+        dt = float((t[-1] - t[0]) / (t.size - 1))
+        deviation = float(np.max(np.abs(steps - dt)))
+        if deviation > _UNIFORM_RTOL * dt:
+            raise _fail(f"the time column is not uniformly spaced (steps from "
+                        f"{steps.min():.6g} to {steps.max():.6g} s); resample it to a constant "
+                        f"step first", p, file, key)
+        if record_dt is not None and abs(float(record_dt) - dt) > _UNIFORM_RTOL * dt:
+            raise _fail(f"record_dt = {record_dt} s disagrees with the file's time step "
+                        f"{dt:.6g} s", p, file, key, "record_dt")
+        start = float(t[0])
+    return GroundRecord(dt=dt, acc=values, name=p.stem, source=str(p), start=start)
+
+
+def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float | None = None,
+                base_dir: str | Path | None = None, file: Any = None,
+                key: str | None = None) -> GroundRecord:
+    """Load a record by embedded name or path.
+
+    Parameters
+    ----------
+    spec : str or Path
+        An embedded record's name (:data:`EMBEDDED_RECORDS`: ``"elcentro"``,
+        case-insensitive) or a path (relative paths are taken from ``base_dir``).  Paths
+        ending in ``.AT2`` (any case) are read as PEER AT2, others as text.
+    unit : str, optional
+        Unit of text-record values (required for them); AT2 and embedded records are in g
+        and accept only ``unit = "g"``.
+    record_dt : float, optional
+        Step [s] of one-column text records; not accepted for AT2/embedded records.
+    base_dir : str or Path, optional
+        Directory for relative paths (the study file's directory).
+    file, key : optional
+        Study file and excitation key path, for messages (``record``, ``unit`` and
+        ``record_dt`` are named below ``key``).
+    """
+    if not isinstance(spec, str | Path) or not str(spec).strip():
+        raise InputError("expected an embedded record name or a path", file,
+                         _subkey(key, "record"))
+    name = str(spec).strip()
+    embedded = EMBEDDED_RECORDS.get(name.lower())
+    is_at2 = embedded is not None or name.lower().endswith(".at2")
+    if is_at2:
+        if unit is not None and unit.strip() != "g":
+            raise _fail(f"AT2 records are in g; unit = {unit!r} does not apply", name, file, key,
+                        "unit")
+        if record_dt is not None:
+            raise _fail("record_dt applies to one-column text records only (AT2 records give "
+                        "DT in their header)", name, file, key, "record_dt")
+    if embedded is not None:
+        fname, source = embedded
+        text = resources.files("reatool").joinpath("data", fname).read_text(encoding="utf-8")
+        dt, acc, _title = _parse_at2(text, name, file, key)
+        return GroundRecord(dt=dt, acc=acc, name=name.lower(), source=source)
+    path = Path(name).expanduser()
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if is_at2:
+        return read_at2(path, file=file, key=key)
+    if unit is None:
+        raise _fail("text records need a unit for their values (\"g\", \"m/s^2\", …)", path,
+                    file, key, "unit")
+    return read_text(path, unit, record_dt, file=file, key=key)
