@@ -1,0 +1,86 @@
+"""Excitations: wind (sum of sinusoids), ground-motion records, synthetic ground motion.
+
+Study files list ``[[excitation]]`` tables; :func:`excitation_from_table` reads one by its
+``kind``:
+
+- ``"wind"`` → :class:`Wind` (forces on the levels, see :mod:`reatool.excitation.wind`);
+- ``"ground"`` → :class:`GroundRecord` from a record (``record = "elcentro"`` or a path);
+- ``"synthetic"`` → :class:`GroundRecord`, a Kanai–Tajimi realisation
+  (:func:`kanai_tajimi`, keys in :func:`kanai_tajimi_from_table`).
+
+All values are SI: forces [N], accelerations [m/s²], times [s], frequencies [rad/s].
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from reatool.errors import InputError
+from reatool.excitation.records import (
+    EMBEDDED_RECORDS,
+    GroundRecord,
+    load_record,
+    read_at2,
+    read_text,
+)
+from reatool.excitation.synthetic import (
+    Envelope,
+    kanai_tajimi,
+    kanai_tajimi_from_table,
+    kanai_tajimi_psd,
+    kanai_tajimi_variance,
+)
+from reatool.excitation.wind import Wind, _subkey
+from reatool.units import UnitSystem
+
+__all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kanai_tajimi",
+           "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope", "EMBEDDED_RECORDS",
+           "excitation_from_table", "EXCITATION_KINDS"]
+
+EXCITATION_KINDS = ("wind", "ground", "synthetic")
+
+
+def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
+                          key: str | None = None, base_dir: str | Path | None = None, *,
+                          duration: float | None = None) -> Wind | GroundRecord:
+    """Read one ``[[excitation]]`` table of a study by its ``kind``.
+
+    Parameters
+    ----------
+    table : dict
+        The TOML table.
+    units : UnitSystem
+        The model's unit system (bare numbers).
+    file : str or Path, optional
+        The study file, for messages.
+    key : str, optional
+        The table's key path (``excitation[2]``), for messages.
+    base_dir : str or Path, optional
+        Directory for relative record paths (the study file's directory).
+    duration : float, optional
+        The study's duration [s], the default length of a synthetic record.
+
+    Returns
+    -------
+    Wind or GroundRecord
+
+    Raises
+    ------
+    InputError
+        A missing or unknown ``kind``, or any error of the kind's reader.
+    """
+    if not isinstance(table, dict):
+        raise InputError(f"expected a table, got {type(table).__name__}", file, key)
+    if "kind" not in table:
+        raise InputError(f"missing required key (one of {', '.join(EXCITATION_KINDS)})", file,
+                         _subkey(key, "kind"))
+    kind = table["kind"]
+    if kind == "wind":
+        return Wind.from_table(table, units, file, key)
+    if kind == "ground":
+        return GroundRecord.from_table(table, units, file, key, base_dir)
+    if kind == "synthetic":
+        return kanai_tajimi_from_table(table, units, file, key, duration=duration)
+    raise InputError(f"unknown excitation kind {kind!r} (known: "
+                     f"{', '.join(EXCITATION_KINDS)})", file, _subkey(key, "kind"))
