@@ -1,0 +1,486 @@
+"""Sliding-mode control (seed chapter 6): surface design and the diagonalisation law.
+
+For the nominal plant ``x' = A x + B u`` (``n`` states, ``m`` inputs, ``rank B = m``)
+the sliding surface is ``sigma = S x = 0`` with ``S`` an ``m x n`` matrix.
+
+Regular form (eq. 6.31-6.38).  An orthogonal ``T`` (``T^-1 = T'``) with
+``T B = [0; B2]``, ``B2`` nonsingular ``m x m``, comes from the QR decomposition
+``B = Qf [R; 0]``: ``T`` is ``Qf'`` with its rows rearranged, the last ``n - m``
+columns of ``Qf`` (a basis of the complement of ``range B``) first, then the first
+``m`` columns; ``B2 = R``.  In ``z = T x = [z1; z2]``::
+
+    z1' = A11 z1 + A12 z2
+    z2' = A21 z1 + A22 z2 + B2 u
+
+Writing ``S T' = [S1, S2]`` with ``S2 = I`` (eq. 6.43), on the surface
+``z2 = -S1 z1`` and the sliding motion is the ``(n - m)``-th order system
+``z1' = (A11 - A12 S1) z1`` (eq. 6.45): a state feedback problem with input matrix
+``A12`` and gain ``S1``.
+
+- Pole placement (eq. 6.45-6.46): ``S1`` places the eigenvalues of
+  ``A11 - A12 S1`` at the requested ``n - m`` poles; ``S = [S1, I] T``.
+- Quadratic minimisation (eq. 6.47-6.60): minimise ``integral x' Q x dt`` over the
+  sliding motion.  With ``T Q T' = [[Q11, Q12], [Q21, Q22]]``,
+  ``v = z2 + Q22^-1 Q21 z1``, ``Q* = Q11 - Q12 Q22^-1 Q21`` and
+  ``A* = A11 - A12 Q22^-1 Q21``, this is the LQR problem of ``z1' = A* z1 + A12 v``
+  with weights ``Q*`` and ``Q22``; with ``P`` its Riccati solution (eq. 6.56),
+  ``S1 = Q22^-1 (A12' P + Q21)`` (eq. 6.59) and ``S = [S1, I] T`` (eq. 6.60).
+
+Both return ``S`` in the original coordinates, normalised by ``S2 = I`` in the regular
+form.  A surface is defined up to a nonsingular left factor; the control law below is
+invariant under a scaling of ``S`` (only the boundary-layer width is not).
+
+Control law: the diagonalisation method (eq. 6.61-6.74, "method 1" with the seed's
+weighting ``Q(x, t) = I``).  The new input ``u* = (S B) u`` decouples the reaching
+motion into ``m`` first-order ones, ``sigma_i' = psi_i x + u*_i`` with
+``psi = S A`` (disturbances neglected).  With switched linear gains
+``u*_i = -sum_j k_ij x_j``, the reaching condition ``sigma_i sigma_i' < 0`` holds when
+``k_ij > psi_ij`` where ``sigma_i x_j > 0`` and ``k_ij < psi_ij`` where
+``sigma_i x_j < 0`` (eq. 6.70-6.73).  This module takes
+``k_ij = g |psi_ij| sgn(sigma_i x_j)`` with a gain margin ``g > 1``, i.e.::
+
+    u*_i = -g sgn(sigma_i) sum_j |psi_ij| |x_j|,        u = (S B)^-1 u*
+
+which gives ``sigma_i sigma_i' <= -(g - 1) |sigma_i| sum_j |psi_ij| |x_j| < 0`` off the
+surface for the nominal linear plant; the margin ``g - 1`` is what is left to
+overcome disturbances, model errors and sampling.  With a boundary layer of width
+``phi`` the switch ``sgn(sigma_i)`` is replaced by ``sat(sigma_i / phi)`` against
+chattering (the reaching condition then holds outside the layer).  The result is
+clipped to ``force_limit``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.signal import place_poles
+
+from reatool.control.base import Controller, DesignContext
+from reatool.errors import ComputationError, InputError
+
+__all__ = [
+    "regular_form",
+    "surface_pole_placement",
+    "surface_quadratic",
+    "sliding_poles",
+    "equivalent_control",
+    "SlidingController",
+]
+
+
+def _as_B(B: Any) -> np.ndarray:
+    B = np.asarray(B, dtype=float)
+    if B.ndim == 1:
+        B = B.reshape(-1, 1)
+    if B.ndim != 2:
+        raise ValueError(f"B must be a matrix, got shape {B.shape}")
+    return B
+
+
+def _as_AB(A: Any, B: Any) -> tuple[np.ndarray, np.ndarray]:
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = _as_B(B)
+    n = A.shape[0]
+    if A.shape != (n, n) or B.shape[0] != n:
+        raise ValueError(f"A must be square and B must have as many rows: {A.shape}, {B.shape}")
+    return A, B
+
+
+def regular_form(B: Any) -> np.ndarray:
+    """Orthogonal transformation to the regular form, ``T B = [0; B2]`` (eq. 6.31-6.33).
+
+    Parameters
+    ----------
+    B : array_like, shape (n, m)
+        Input matrix, rank ``m < n``.
+
+    Returns
+    -------
+    T : ndarray, shape (n, n)
+        Orthogonal (``T T' = I``); the first ``n - m`` rows span the orthogonal
+        complement of ``range B``, so the first ``n - m`` rows of ``T B`` vanish and
+        its last ``m`` rows ``B2`` (upper triangular) are nonsingular.
+
+    Raises
+    ------
+    InputError
+        ``B`` has no fewer columns than rows, or is rank deficient.
+    """
+    B = _as_B(B)
+    n, m = B.shape
+    if m >= n:
+        raise InputError(f"sliding mode needs fewer inputs than states ({m} inputs, {n} states)")
+    Qf, Rf = np.linalg.qr(B, mode="complete")
+    d = np.abs(np.diag(Rf[:m, :m]))
+    if m == 0 or d.min() <= 1e-12 * max(np.abs(B).max(), np.finfo(float).tiny):
+        raise InputError("the input matrix B must have full column rank")
+    return np.vstack([Qf[:, m:].T, Qf[:, :m].T])
+
+
+def _partition(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, ...]:
+    T = regular_form(B)
+    m = B.shape[1]
+    r = A.shape[0] - m
+    Az = T @ A @ T.T
+    return T, Az[:r, :r], Az[:r, r:], Az[r:, :r], Az[r:, r:], (T @ B)[r:, :]
+
+
+def surface_pole_placement(A: Any, B: Any, poles: Any) -> np.ndarray:
+    """Sliding surface whose sliding motion has the given poles (eq. 6.45-6.46).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    poles : sequence of complex, length n - m
+        Eigenvalues of the sliding motion (negative real parts; complex ones in
+        conjugate pairs).
+
+    Returns
+    -------
+    S : ndarray, shape (m, n)
+        ``S = [S1, I] T`` with ``eig(A11 - A12 S1) = poles``.
+
+    Raises
+    ------
+    InputError
+        Wrong number of poles, poles not in the open left half plane.
+    ComputationError
+        The poles cannot be placed (``(A, B)`` not controllable, or a pole repeated
+        more often than the reduced input matrix's rank allows).
+    """
+    A, B = _as_AB(A, B)
+    n, m = B.shape
+    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if p.size != n - m:
+        raise InputError(f"expected {n - m} poles (states minus inputs), got {p.size}",
+                         key="poles")
+    if not np.all(np.isfinite(p)) or np.any(p.real >= 0):
+        raise InputError("poles must have negative real parts", key="poles")
+    if np.all(p.imag == 0):
+        p = p.real
+    T, A11, A12, _, _, _ = _partition(A, B)
+    try:
+        S1 = place_poles(A11, A12, p).gain_matrix
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ComputationError(f"sliding surface: cannot place the poles ({exc})") from None
+    placed = np.linalg.eigvals(A11 - A12 @ S1)
+    if not _same_poles(placed, np.asarray(p, dtype=complex)):
+        raise ComputationError("sliding surface: the poles could not be placed (the plant is "
+                               "not controllable?)")
+    return np.hstack([S1, np.eye(m)]) @ T
+
+
+def _same_poles(a: np.ndarray, b: np.ndarray, rtol: float = 1e-6) -> bool:
+    a = np.sort_complex(np.asarray(a, dtype=complex))
+    b = np.sort_complex(np.asarray(b, dtype=complex))
+    return bool(np.all(np.abs(a - b) <= rtol * np.maximum(1.0, np.abs(b))))
+
+
+def surface_quadratic(A: Any, B: Any, Q: Any) -> np.ndarray:
+    """Sliding surface minimising ``integral x' Q x dt`` on the sliding motion (6.47-6.60).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    Q : array_like, shape (n, n)
+        Symmetric positive-definite state weight (positive semidefinite suffices when
+        its regular-form block ``Q22`` is positive definite and the reduced problem is
+        detectable).
+
+    Returns
+    -------
+    S : ndarray, shape (m, n)
+        ``S = [Q22^-1 (A12' P + Q21), I] T``.
+
+    Raises
+    ------
+    InputError
+        ``Q`` of the wrong size, asymmetric, or with a singular ``Q22`` block.
+    ComputationError
+        The reduced Riccati equation (6.56) has no stabilising solution.
+    """
+    A, B = _as_AB(A, B)
+    n, m = B.shape
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    if Q.shape != (n, n):
+        raise InputError(f"expected a {n}x{n} weight, got shape {Q.shape}", key="Q")
+    if not np.all(np.isfinite(Q)) or not np.allclose(Q, Q.T, rtol=1e-10, atol=0):
+        raise InputError("the weight must be finite and symmetric", key="Q")
+    T, A11, A12, _, _, _ = _partition(A, B)
+    r = n - m
+    Qz = T @ (0.5 * (Q + Q.T)) @ T.T
+    Q11, Q12, Q22 = Qz[:r, :r], Qz[:r, r:], Qz[r:, r:]
+    Q21 = Q12.T
+    if np.linalg.eigvalsh(Q22).min() <= 1e-12 * max(1.0, np.abs(Q).max()):
+        raise InputError("the weight must be positive definite on the input directions "
+                         "(Q22 of the regular form is singular)", key="Q")
+    Q22_inv_Q21 = np.linalg.solve(Q22, Q21)
+    Q_star = Q11 - Q12 @ Q22_inv_Q21  # eq. 6.52
+    A_star = A11 - A12 @ Q22_inv_Q21  # eq. 6.53
+    Q_star = 0.5 * (Q_star + Q_star.T)
+    try:
+        P = sla.solve_continuous_are(A_star, A12, Q_star, Q22)  # eq. 6.56
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ComputationError(f"sliding surface: the reduced Riccati equation has no "
+                               f"stabilising solution ({exc})") from None
+    S1 = np.linalg.solve(Q22, A12.T @ P + Q21)  # eq. 6.59
+    if not np.all(np.isfinite(S1)):
+        raise ComputationError("sliding surface: the quadratic design failed")
+    return np.hstack([S1, np.eye(m)]) @ T
+
+
+def sliding_poles(A: Any, B: Any, S: Any) -> np.ndarray:
+    """The ``n - m`` eigenvalues of the sliding motion on ``S x = 0``.
+
+    In the regular form, with ``S T' = [S1, S2]``: ``eig(A11 - A12 S2^-1 S1)``.
+    """
+    A, B = _as_AB(A, B)
+    S = np.atleast_2d(np.asarray(S, dtype=float))
+    T, A11, A12, _, _, _ = _partition(A, B)
+    r = A.shape[0] - B.shape[1]
+    ST = S @ T.T
+    S1, S2 = ST[:, :r], ST[:, r:]
+    return np.linalg.eigvals(A11 - A12 @ np.linalg.solve(S2, S1))
+
+
+def equivalent_control(A: Any, B: Any, S: Any, x: Any, Hw: Any = None) -> np.ndarray:
+    """Equivalent control: the input that keeps ``sigma' = 0``, ``-(S B)^-1 S (A x + H w)``.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Plant matrices.
+    S : array_like, shape (m, n)
+        Sliding surface.
+    x : array_like, shape (n,) or (n, k)
+        State(s).
+    Hw : array_like, shape like ``x``, optional
+        Disturbance term ``H w`` of the state equation.
+
+    Returns
+    -------
+    ndarray, shape (m,) or (m, k)
+    """
+    A, B = _as_AB(A, B)
+    S = np.atleast_2d(np.asarray(S, dtype=float))
+    x = np.asarray(x, dtype=float)
+    rhs = A @ x if Hw is None else A @ x + np.asarray(Hw, dtype=float)
+    return -np.linalg.solve(S @ B, S @ rhs)
+
+
+_METHODS = ("pole-placement", "quadratic")
+
+
+def _is_casadi(x: Any) -> bool:
+    import casadi as ca
+
+    return isinstance(x, ca.SX | ca.MX | ca.DM)
+
+
+class SlidingController(Controller):
+    """Sliding-mode control by the diagonalisation method with switched linear gains.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name in the study.
+    method : {"pole-placement", "quadratic"}
+        Surface design: :func:`surface_pole_placement` with ``poles`` or
+        :func:`surface_quadratic` with ``Q`` (SI).
+    poles : sequence of complex, optional
+        ``n - m`` sliding-motion poles [1/s] for ``"pole-placement"``.
+    Q : array_like, optional
+        SI state weight for ``"quadratic"``.
+    surface : array_like, shape (m, n), optional
+        A given surface (SI states); overrides ``method``.
+    gain_margin : float
+        ``g > 1`` in ``k_ij = g |psi_ij| sgn(sigma_i x_j)`` (module docstring); default
+        1.5.
+    boundary_layer : float or sequence of float, optional
+        Width ``phi`` (per surface, in units of ``sigma`` with ``S`` normalised as in
+        the module docstring, SI) of the layer in which ``sgn(sigma)`` is replaced by
+        ``sigma / phi``; None (default) switches discontinuously.
+    force_limit : float, optional
+        Saturation of each input, SI.
+
+    Attributes
+    ----------
+    S : ndarray, shape (m, n)
+        The surface, after :meth:`design`.
+    SB, SB_inv : ndarray, shape (m, m)
+        ``S B`` and its inverse (``u = SB_inv u*``).
+    Psi : ndarray, shape (m, n)
+        ``S A`` (the seed's ``psi``).
+    """
+
+    kind = "sliding"
+    symbolic = True
+
+    def __init__(
+        self,
+        name: str = "SM",
+        method: str = "pole-placement",
+        poles: Any = None,
+        Q: Any = None,
+        *,
+        surface: Any = None,
+        gain_margin: float = 1.5,
+        boundary_layer: Any = None,
+        force_limit: float | None = None,
+    ):
+        super().__init__(name, force_limit)
+        if method not in _METHODS:
+            raise InputError(f"unknown method {method!r} (expected one of: "
+                             f"{', '.join(_METHODS)})", key=self._key("method"))
+        try:
+            g = float(gain_margin)
+        except (TypeError, ValueError):
+            g = float("nan")
+        if not (np.isfinite(g) and g > 1.0):
+            raise InputError(f"gain margin must be a number above 1, got {gain_margin!r}",
+                             key=self._key("gain_margin"))
+        if boundary_layer is not None:
+            phi = np.atleast_1d(np.asarray(boundary_layer, dtype=float)).reshape(-1)
+            if phi.size == 0 or not np.all(np.isfinite(phi)) or np.any(phi <= 0):
+                raise InputError("boundary layer width must be positive",
+                                 key=self._key("boundary_layer"))
+            self.boundary_layer: np.ndarray | None = phi
+        else:
+            self.boundary_layer = None
+        self.method = method
+        self.poles = poles
+        self.Q = Q
+        self.surface = surface
+        self.gain_margin = g
+        self.S: np.ndarray | None = None
+        self.SB: np.ndarray | None = None
+        self.SB_inv: np.ndarray | None = None
+        self.Psi: np.ndarray | None = None
+        self.A: np.ndarray | None = None
+        self.B: np.ndarray | None = None
+        self.H: np.ndarray | None = None
+
+    def _key(self, option: str) -> str:
+        return f"controller.{self.name}.{option}"
+
+    def _relocate(self, exc: InputError) -> InputError:
+        return InputError(exc.reason, exc.file, self._key(exc.key) if exc.key else None)
+
+    def compute_surface(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """The surface ``S`` from the options (override for other designs)."""
+        n, m = B.shape
+        try:
+            if self.surface is not None:
+                S = np.atleast_2d(np.asarray(self.surface, dtype=float))
+                if S.shape != (m, n):
+                    raise InputError(f"expected a {m}x{n} surface, got shape {S.shape}",
+                                     key="surface")
+                return S
+            if self.method == "pole-placement":
+                if self.poles is None:
+                    raise InputError("pole placement needs 'poles'", key="poles")
+                return surface_pole_placement(A, B, self.poles)
+            if self.Q is None:
+                raise InputError("quadratic minimisation needs 'Q'", key="Q")
+            return surface_quadratic(A, B, self.Q)
+        except InputError as exc:
+            raise self._relocate(exc) from None
+
+    def design(self, ctx: DesignContext) -> None:
+        """Design the surface and the switched gains on ``ctx.linear``."""
+        A, B = _as_AB(ctx.linear.A, ctx.linear.B)
+        n, m = B.shape
+        S = self.compute_surface(A, B)
+        SB = S @ B
+        if not np.all(np.isfinite(SB)) or np.linalg.cond(SB) > 1e12:
+            raise ComputationError(f"controller {self.name!r}: S B is singular; the surface "
+                                   "cannot be reached")
+        if self.boundary_layer is not None and self.boundary_layer.size not in (1, m):
+            raise InputError(f"expected 1 or {m} boundary layer widths, got "
+                             f"{self.boundary_layer.size}", key=self._key("boundary_layer"))
+        H = getattr(ctx.linear, "H", None)
+        self.A, self.B = A, B
+        self.H = None if H is None else np.atleast_2d(np.asarray(H, dtype=float))
+        self.S = S
+        self.SB = SB
+        self.SB_inv = np.linalg.inv(SB)
+        self.Psi = S @ A
+        self.n_input = m
+
+    def _check(self) -> None:
+        if self.S is None:
+            raise ComputationError(f"controller {self.name!r} used before design()")
+
+    def sigma(self, x: Any) -> Any:
+        """``sigma = S x`` (numpy or CasADi)."""
+        self._check()
+        if _is_casadi(x):
+            import casadi as ca
+
+            return ca.mtimes(ca.DM(self.S), x)
+        return self.S @ np.asarray(x, dtype=float)
+
+    def unsaturated(self, x: Any) -> Any:
+        """The law before saturation: ``u = (S B)^-1 u*`` (numpy or CasADi)."""
+        self._check()
+        g = self.gain_margin
+        absPsi = np.abs(self.Psi)
+        phi = self.boundary_layer
+        if _is_casadi(x):
+            import casadi as ca
+
+            sig = ca.mtimes(ca.DM(self.S), x)
+            mag = ca.mtimes(ca.DM(absPsi), ca.fabs(x))
+            if phi is None:
+                sw = ca.sign(sig)
+            else:
+                sw = ca.fmin(ca.fmax(sig / ca.DM(np.broadcast_to(phi, (sig.shape[0],))), -1), 1)
+            return ca.mtimes(ca.DM(self.SB_inv), -g * sw * mag)
+        x = np.asarray(x, dtype=float)
+        col = x.ndim == 2
+        xv = x.reshape(-1)
+        sig = self.S @ xv
+        mag = absPsi @ np.abs(xv)
+        sw = np.sign(sig) if phi is None else np.clip(sig / phi, -1.0, 1.0)
+        u = self.SB_inv @ (-g * sw * mag)
+        return u.reshape(-1, 1) if col else u
+
+    def law(self, x: Any, w: Any, z: Any, t: Any) -> tuple[Any, Any]:
+        """``u = sat((S B)^-1 u*)``; no controller state.  Numpy or CasADi values."""
+        return self.saturate(self.unsaturated(x)), z
+
+    def reaching_condition(self, x: Any, w: Any = None) -> Any:
+        """``sigma_i * sigma_i'`` for each surface, on the nominal linear plant.
+
+        ``sigma' = S (A x + B u(x) [+ H w])`` with ``u(x)`` the saturated law; negative
+        entries mean the state approaches that surface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            State (numpy or CasADi column).
+        w : array_like, optional
+            Disturbance; used with the linearisation's ``H`` when both are known.
+
+        Returns
+        -------
+        shape (m,) (numpy) or (m, 1) (CasADi)
+        """
+        self._check()
+        u, _ = self.law(x, w, None, 0.0)
+        if _is_casadi(x):
+            import casadi as ca
+
+            xdot = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
+            if w is not None and self.H is not None:
+                xdot = xdot + ca.mtimes(ca.DM(self.H), w)
+            return self.sigma(x) * ca.mtimes(ca.DM(self.S), xdot)
+        xv = np.asarray(x, dtype=float).reshape(-1)
+        xdot = self.A @ xv + self.B @ np.asarray(u, dtype=float).reshape(-1)
+        if w is not None and self.H is not None:
+            xdot = xdot + self.H @ np.asarray(w, dtype=float).reshape(-1)
+        return (self.S @ xv) * (self.S @ xdot)
