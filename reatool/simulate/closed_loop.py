@@ -1,0 +1,303 @@
+"""The closed loop of plant, controller and excitation, run two ways.
+
+One controller sample (``Ts = n_sub·dt``) is the unit of both paths:
+
+1. the controller reads the sampled state and the measured disturbance and returns a
+   command (and its next internal state);
+2. limits (saturation, power limit) are applied and the command enters the actuator's
+   delay line (``delay`` in whole steps of ``dt``);
+3. ``n_sub`` plant steps integrate with the delayed, held input.
+
+*symbolic*: the controller is written in CasADi, the sample is one Function and the
+run its ``mapaccum`` over the samples — one compiled Function, batchable with ``map``
+and differentiable with respect to the parameters.  *stepping*: the same plant part of
+the sample as a Function, called from a Python loop that evaluates the controller
+(MPC, Python callables).  Both use the same arithmetic and agree to round-off.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.dynamics import linearize
+from reatool.errors import ComputationError
+from reatool.simulate.disturbance import disturbance
+from reatool.simulate.options import RunOptions
+from reatool.simulate.result import Result
+from reatool.simulate.step import N_FLOWS, linear_view, step_function
+
+__all__ = ["ClosedLoop", "simulate"]
+
+BLOWUP = 1e6
+"""A run whose state or output exceeds this magnitude (SI) has diverged."""
+
+
+class ClosedLoop:
+    """A closed-loop run of a plant with one controller.
+
+    Parameters
+    ----------
+    plant : Plant
+        The symbolic plant (:func:`reatool.dynamics.build_plant`).
+    controller : Controller
+    excitations : sequence
+        Wind and ground-motion objects (see :func:`reatool.simulate.disturbance`).
+    options : RunOptions
+    nonlinear : bool
+        False: run the linearisation at rest instead of the plant.
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    x0 : array-like, optional
+        Initial state (default at rest).
+    """
+
+    def __init__(self, plant, controller: Controller, excitations: Sequence,
+                 options: RunOptions, *, nonlinear: bool = True, p=None, x0=None):
+        self.options = opt = options
+        self.plant = plant
+        self.lin = linearize(plant)
+        linear = (not nonlinear) or not plant.hysteretic
+        if opt.method == "rk4" and nonlinear:
+            linear = False
+        self.model_plant = linear_view(plant, self.lin) if linear else plant
+        self.controller = controller
+        self.p = np.asarray(plant.p0 if p is None else p, float)
+        self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
+        controller.design(DesignContext(plant=plant, linear=self.lin, sample_time=opt.Ts,
+                                        dt=opt.dt, delay=opt.delay))
+        self.n_sub, self.N = opt.n_sub, opt.n_samples
+        self.D = opt.delay_steps
+        self.L = -((0 - self.D) // self.n_sub) + 1  # delay-line length in samples
+        self.step = step_function(self.model_plant, opt.dt, opt.method, opt.substeps,
+                                  opt.energy)
+        self._build_sample()
+        self._data = None
+
+    # --- the pieces of one sample -----------------------------------------------
+    def _offset(self, j: int) -> int:
+        """Which delay-line entry (0: this sample's command) acts in sub-step j."""
+        return -((j - self.D) // self.n_sub)
+
+    def _build_sample(self) -> None:
+        pl, nu, nw, n_sub = self.model_plant, self.plant.n_u, self.plant.n_w, self.n_sub
+        nx = pl.n_x
+        x = ca.SX.sym("x", nx)
+        buf = ca.SX.sym("buf", nu * self.L)
+        Wk = ca.SX.sym("W", nw * (2 * n_sub + 1))
+        p = ca.SX.sym("p", pl.n_p)
+        E = ca.SX.sym("E", N_FLOWS if self.options.energy else 0)
+        xs, ys, us, es = [], [], [], []
+        xi, Ei = x, E
+        for j in range(n_sub):
+            o = self._offset(j)
+            uj = buf[o * nu:(o + 1) * nu]
+            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+            xs.append(xi)
+            ys.append(pl.h(xi, uj, w3[:nw], p))
+            us.append(uj)
+            es.append(Ei)
+            xi, flows = self.step(xi, uj, w3, p)
+            Ei = Ei + flows
+        self.plant_sample = ca.Function(
+            "plant_sample", [x, buf, Wk, p, E],
+            [xi, Ei, ca.horzcat(*xs), ca.horzcat(*ys), ca.horzcat(*us), ca.horzcat(*es)],
+            ["x", "buf", "W", "p", "E"], ["x_next", "E_next", "X", "Y", "U", "Ework"])
+        # limits on the command, from the sampled state
+        u = ca.SX.sym("u", nu)
+        self.limit = ca.Function("limit", [u, x, p], [self._limits(u, x, p)])
+
+    def _limits(self, u, x, p):
+        opt = self.options
+        if opt.force_limit is not None:
+            u = ca.fmin(ca.fmax(u, -opt.force_limit), opt.force_limit)
+        if opt.power_limit is not None:
+            pl = self.plant
+            power = ca.vertcat(*[pl.h(x, u, ca.DM.zeros(pl.n_w), p)[pl.output_index(
+                f"{name.split('.')[0]}.power")] for name in pl.input_names])
+            g = ca.diag(ca.jacobian(power, u))  # power = u·g(x): stroke velocity (× n)
+            lim = opt.power_limit / ca.fmax(ca.fabs(g), 1e-12)
+            u = ca.fmin(ca.fmax(u, -lim), lim)
+        return u
+
+    def _law_function(self) -> ca.Function:
+        c, pl = self.controller, self.plant
+        x = ca.SX.sym("x", pl.n_x)
+        w = ca.SX.sym("w", pl.n_w)
+        z = ca.SX.sym("z", c.n_state)
+        t = ca.SX.sym("t")
+        u, zn = c.law(x, w, z, t)
+        return ca.Function("law", [x, w, z, t], [ca.vec(ca.SX(u)), ca.vec(ca.SX(zn))])
+
+    # --- data -------------------------------------------------------------------
+    def data(self, excitations) -> np.ndarray:
+        """Disturbance on the half-step grid, one column per sample (n_w·(2n_sub+1), N)."""
+        opt, n_sub, N = self.options, self.n_sub, self.N
+        t = np.arange(2 * n_sub * N + 1) * (opt.dt / 2)
+        w = disturbance(excitations, self.plant, t)  # (n_w, 2 n_sub N + 1)
+        idx = (2 * n_sub * np.arange(N))[:, None] + np.arange(2 * n_sub + 1)[None, :]
+        return w[:, idx].transpose(1, 2, 0).reshape(N, -1).T  # column k: [w(t_k + j dt/2)]
+
+    # --- symbolic path -------------------------------------------------------------
+    def symbolic_function(self, W: np.ndarray, compile: bool = False) -> ca.Function:
+        """The whole run as one Function ``run(p) -> (acc, X, Y, U, Ework)``.
+
+        The disturbance data and initial conditions are constants of the graph.
+        """
+        c, pl, nu = self.controller, self.plant, self.plant.n_u
+        law = self._law_function()
+        nx, nz, nb = self.model_plant.n_x, c.n_state, nu * self.L
+        ne = N_FLOWS if self.options.energy else 0
+        acc = ca.SX.sym("acc", nx + nz + nb + ne)
+        Wk = ca.SX.sym("W", W.shape[0])
+        tk = ca.SX.sym("t")
+        p = ca.SX.sym("p", pl.n_p)
+        x, z = acc[:nx], acc[nx:nx + nz]
+        buf, E = acc[nx + nz:nx + nz + nb], acc[nx + nz + nb:]
+        u_cmd, z_next = law(x, Wk[:pl.n_w], z, tk)
+        u_cmd = self.limit(u_cmd, x, p)
+        buf = ca.vertcat(u_cmd, buf[:nb - nu]) if nb > nu else u_cmd
+        x1, E1, X, Y, U, Ew = self.plant_sample(x, buf, Wk, p, E)
+        out = ca.vertcat(ca.vec(X), ca.vec(Y), ca.vec(U), ca.vec(Ew))
+        sample = ca.Function("sample", [acc, Wk, tk, p],
+                             [ca.vertcat(x1, z_next, buf, E1), out])
+        run = sample.mapaccum("run", self.N)
+        P = ca.MX.sym("p", pl.n_p)
+        acc0 = np.concatenate([self.x0, c.initial_state(), np.zeros(nb + ne)])
+        tgrid = np.arange(self.N) * self.options.Ts
+        A, O = run(ca.DM(acc0), ca.DM(W), ca.DM(tgrid[None, :]), P)
+        opts = {}
+        if compile:
+            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+        return ca.Function("closed_loop", [P], [A, O], ["p"], ["acc", "out"], opts)
+
+    def run(self, excitations, path: str = "auto", compile: bool = False) -> Result:
+        """Run the closed loop.
+
+        Parameters
+        ----------
+        excitations : sequence
+        path : {"auto", "symbolic", "stepping"}
+            ``auto``: symbolic for symbolic controllers.
+        compile : bool
+            JIT-compile the symbolic run with the system C compiler.
+        """
+        W = self.data(excitations)
+        if path == "auto":
+            path = "symbolic" if self.controller.symbolic else "stepping"
+        if path == "symbolic":
+            if not self.controller.symbolic:
+                raise ValueError(f"controller {self.controller.name!r} is not symbolic")
+            F = self.symbolic_function(W, compile=compile)
+            A, O = F(self.p)
+            A, O = np.array(A), np.array(O)
+            final = A[:, -1]
+        else:
+            O, final = self._stepping(W)
+        return self._result(O, final, path)
+
+    def _stepping(self, W: np.ndarray):
+        c, pl, nu = self.controller, self.plant, self.plant.n_u
+        law = self._law_function() if c.symbolic else None
+        nx = self.model_plant.n_x
+        x, z = self.x0.copy(), np.asarray(c.initial_state(), float)
+        buf = np.zeros(nu * self.L)
+        E = np.zeros(N_FLOWS if self.options.energy else 0)
+        outs = []
+        for k in range(self.N):
+            tk = k * self.options.Ts
+            wk = W[:pl.n_w, k]
+            if law is not None:
+                u, zn = law(x, wk, z, tk)
+                u, zn = np.array(u).ravel(), np.array(zn).ravel()
+            else:
+                u, zn = c.law(x, wk, z, tk)
+                u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
+            u = np.array(self.limit(u, x, self.p)).ravel()
+            buf = np.concatenate([u, buf[:buf.size - nu]])
+            x1, E1, X, Y, U, Ew = self.plant_sample(x, buf, W[:, k], self.p, E)
+            outs.append(np.concatenate([np.array(m).ravel(order="F") for m in (X, Y, U, Ew)]))
+            x, z, E = np.array(x1).ravel(), zn, np.array(E1).ravel()
+            if not np.all(np.isfinite(x)) or np.abs(x).max() > BLOWUP:
+                break
+        O = np.array(outs).T
+        final = np.concatenate([x, z, buf, E])
+        assert x.size == nx
+        return O, final
+
+    def _result(self, O: np.ndarray, final: np.ndarray, path: str) -> Result:
+        pl, n_sub = self.plant, self.n_sub
+        nx, ny, nu = self.model_plant.n_x, pl.n_y, pl.n_u
+        ne = N_FLOWS if self.options.energy else 0
+        sizes = [nx, ny, nu, ne]
+        cols = O.shape[1]
+        blocks, r = [], 0
+        for s in sizes:
+            blk = O[r:r + s * n_sub, :].reshape(s, n_sub, cols, order="F")
+            blocks.append(blk.transpose(2, 1, 0).reshape(cols * n_sub, s))
+            r += s * n_sub
+        X, Y, U, Ew = blocks
+        t = np.arange(X.shape[0]) * self.options.dt
+        nz, nb = self.controller.n_state, nu * self.L
+        x_final = final[:nx]
+        E_final = final[nx + nz + nb:]
+        work = np.vstack([Ew, E_final[None, :]]) if ne else np.zeros((X.shape[0] + 1, 0))
+        res = Result(self.controller.name, t, X, Y, U, work, x_final, list(pl.state_names),
+                     list(pl.output_names), list(pl.input_names), self.options.dt,
+                     {"path": path, "sample_time": self.options.Ts,
+                      "delay": self.options.delay})
+        _check_divergence(res)
+        return res
+
+
+def _check_divergence(res: Result) -> None:
+    bad = ~np.isfinite(res.y) | (np.abs(res.y) > BLOWUP)
+    badx = ~np.isfinite(res.x) | (np.abs(res.x) > BLOWUP)
+    rows = np.flatnonzero(bad.any(axis=1) | badx.any(axis=1))
+    if rows.size == 0 and len(res.t) * res.dt + 1e-12 >= res.info.get("duration", 0):
+        return
+    if rows.size == 0:
+        i = len(res.t) - 1
+    else:
+        i = rows[0]
+    cols = np.flatnonzero(bad[i])
+    if cols.size:
+        name = res.output_names[cols[0]]
+        value = res.y[i, cols[0]]
+    else:
+        j = np.flatnonzero(badx[i])[0]
+        name, value = res.state_names[j], res.x[i, j]
+    raise ComputationError(
+        f"the run with controller {res.controller!r} diverged at t = {res.t[i]:.4g} s: "
+        f"{name} = {value:.3g} (SI); is the feedback unstable?")
+
+
+def simulate(plant, controller: Controller, excitations: Sequence, options: RunOptions, *,
+             nonlinear: bool = True, path: str = "auto", compile: bool = False,
+             p=None, x0=None) -> Result:
+    """Run one closed loop (see :class:`ClosedLoop`).
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+    excitations : sequence
+        Wind and ground-motion objects acting together.
+    options : RunOptions
+    nonlinear : bool
+        False: run the linearised plant.
+    path : {"auto", "symbolic", "stepping"}
+    compile : bool
+        JIT-compile the symbolic run.
+    p, x0 : array-like, optional
+        Parameter values and initial state.
+
+    Returns
+    -------
+    Result
+    """
+    loop = ClosedLoop(plant, controller, excitations, options, nonlinear=nonlinear, p=p, x0=x0)
+    return loop.run(excitations, path=path, compile=compile)

@@ -1,0 +1,89 @@
+"""Options of a closed-loop run: duration, steps, sampling, delay, limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from reatool.errors import InputError
+
+__all__ = ["RunOptions"]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run is integrated and sampled (all SI).
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s].
+    dt : float
+        Integration step [s].
+    sample_time : float, optional
+        Controller sample time (zero-order hold; the seed's measurement time Tm);
+        a whole multiple of ``dt``. Default ``dt``.
+    delay : float
+        Actuator delay Td [s], a whole multiple of ``dt``.
+    force_limit : float, optional
+        Saturation of every input (force, or torque with an actuator).
+    power_limit : float, optional
+        Limit on |force × stroke velocity| of every damper [W].
+    method : str
+        ``"auto"`` (exact discretisation where the plant is linear, RK4 otherwise),
+        ``"exact"`` or ``"rk4"``.
+    substeps : int
+        RK4 sub-steps per ``dt`` (for stiff hysteresis).
+    energy : bool
+        Integrate the energy flows (for the energy balance).
+    """
+
+    duration: float
+    dt: float
+    sample_time: float | None = None
+    delay: float = 0.0
+    force_limit: float | None = None
+    power_limit: float | None = None
+    method: str = "auto"
+    substeps: int = 1
+    energy: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0:
+            raise InputError(f"must be positive, got {self.dt}", key="dt")
+        if not self.duration > 0:
+            raise InputError(f"must be positive, got {self.duration}", key="duration")
+        if self.sample_time is not None and not self.sample_time > 0:
+            raise InputError(f"must be positive, got {self.sample_time}", key="sample_time")
+        if self.delay < 0:
+            raise InputError(f"must not be negative, got {self.delay}", key="delay")
+        if self.method not in ("auto", "exact", "rk4"):
+            raise InputError(f"must be auto, exact or rk4, got {self.method!r}", key="method")
+        for name, value in (("sample_time", self.Ts), ("delay", self.delay)):
+            _multiple(name, value, self.dt)
+        _multiple("duration", self.duration, self.Ts)
+
+    @property
+    def Ts(self) -> float:
+        """The controller sample time [s]."""
+        return self.dt if self.sample_time is None else self.sample_time
+
+    @property
+    def n_sub(self) -> int:
+        """Integration steps per sample."""
+        return round(self.Ts / self.dt)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of controller samples in the run."""
+        return round(self.duration / self.Ts)
+
+    @property
+    def delay_steps(self) -> int:
+        """The actuator delay in integration steps."""
+        return round(self.delay / self.dt)
+
+
+def _multiple(name: str, value: float, dt: float) -> None:
+    ratio = value / dt
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+        raise InputError(f"{value} s is not a whole multiple of {dt} s", key=name)

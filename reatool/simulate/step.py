@@ -1,0 +1,151 @@
+"""One integration step of the plant, and one controller sample of steps.
+
+Within a step of length ``dt`` the input is held and the disturbance is the
+quadratic through its values at the start, the middle and the end of the step
+(``w3 = [w_a; w_m; w_b]``).  Two integrators share that contract:
+
+- ``rk4``: classic Runge–Kutta (``substeps`` per ``dt``), for any plant, with the
+  energy flows integrated as extra states;
+- ``exact``: the matrix exponential of the linear plant augmented with the input
+  and the disturbance polynomial — exact for the held input and the quadratic
+  disturbance; the energy flows by Simpson's rule on the exact states at the start,
+  middle and end of the step.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["N_FLOWS", "step_function", "linear_view"]
+
+N_FLOWS = 5
+"""Energy flows integrated per step: wind, ground, actuator, viscous, hysteretic."""
+
+
+def _flows(plant, x, u, w, p):
+    e = plant.energy(x, u, w, p)
+    return ca.vertcat(e[2], e[3], e[4], e[5], e[6])
+
+
+def linear_view(plant, lin):
+    """A copy of ``plant`` whose ``f`` and ``h`` are the linearisation ``lin``.
+
+    The parameters are fixed at the linearisation point (``p`` stays an unused input).
+    """
+    import copy
+
+    x, u, w, p = plant.x, plant.u, plant.w, plant.p
+    DM = ca.DM
+    xdot = ca.mtimes(DM(lin.A), x) + ca.mtimes(DM(lin.B), u) + ca.mtimes(DM(lin.H), w)
+    y = ca.mtimes(DM(lin.C), x) + ca.mtimes(DM(lin.D), u) + ca.mtimes(DM(lin.Dw), w)
+    view = copy.copy(plant)
+    view.f = ca.Function("f", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"])
+    view.h = ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"])
+    view.linear = lin
+    return view
+
+
+def _quadratic(w3, n_w, s):
+    wa, wm, wb = w3[:n_w], w3[n_w:2 * n_w], w3[2 * n_w:]
+    return (wa * (2 * s - 1) * (s - 1) + wm * 4 * s * (1 - s) + wb * s * (2 * s - 1))
+
+
+def _rk4(plant, dt, substeps, energy):
+    nx, nu, nw = plant.n_x, plant.n_u, plant.n_w
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    w3 = ca.SX.sym("w3", 3 * nw)
+    p = ca.SX.sym("p", plant.n_p)
+
+    def rhs(xe, s):
+        w = _quadratic(w3, nw, s)
+        xx = xe[:nx]
+        dx = plant.f(xx, u, w, p)
+        return ca.vertcat(dx, _flows(plant, xx, u, w, p)) if energy else dx
+
+    h = 1.0 / substeps
+    xe = ca.vertcat(x, ca.SX.zeros(N_FLOWS)) if energy else x
+    for i in range(substeps):
+        s0 = i * h
+        k1 = rhs(xe, s0)
+        k2 = rhs(xe + 0.5 * dt * h * k1, s0 + 0.5 * h)
+        k3 = rhs(xe + 0.5 * dt * h * k2, s0 + 0.5 * h)
+        k4 = rhs(xe + dt * h * k3, s0 + h)
+        xe = xe + dt * h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    e = xe[nx:] if energy else ca.SX.zeros(0)
+    return ca.Function("plant_step", [x, u, w3, p], [xe[:nx], e],
+                       ["x", "u", "w3", "p"], ["x_next", "flows"])
+
+
+def _exact_matrices(A, B, H, dt):
+    """``x(τ) = Φ(τ) x + Γu(τ) u + Γw(τ) w3`` for τ = dt/2 and dt."""
+    nx, nu, nw = A.shape[0], B.shape[1], H.shape[1]
+    # augmented state [x, u, v0, v1, v2]: w(τ) = v0, v0' = v1, v1' = v2, v2' = 0
+    n = nx + nu + 3 * nw
+    M = np.zeros((n, n))
+    M[:nx, :nx] = A
+    M[:nx, nx:nx + nu] = B
+    o = nx + nu
+    M[:nx, o:o + nw] = H
+    M[o:o + nw, o + nw:o + 2 * nw] = np.eye(nw)
+    M[o + nw:o + 2 * nw, o + 2 * nw:] = np.eye(nw)
+    # initial [v0, v1, v2] from w3 = [wa, wm, wb]: w = c0 + c1 τ + c2 τ²
+    I = np.eye(nw)
+    L = np.zeros((3 * nw, 3 * nw))
+    L[:nw, :nw] = I
+    L[nw:2 * nw] = np.hstack([-3 * I, 4 * I, -I]) / dt
+    L[2 * nw:] = 2 * np.hstack([2 * I, -4 * I, 2 * I]) / dt ** 2
+    out = []
+    for tau in (0.5 * dt, dt):
+        E = sla.expm(M * tau)[:nx]
+        out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
+    return out
+
+
+def _exact(plant, dt, energy):
+    lin = plant.linear
+    (Pm, Um, Wm), (P1, U1, W1) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    nx, nu, nw = plant.n_x, plant.n_u, plant.n_w
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    w3 = ca.SX.sym("w3", 3 * nw)
+    p = ca.SX.sym("p", plant.n_p)
+    DM = ca.DM
+    x1 = ca.mtimes(DM(P1), x) + ca.mtimes(DM(U1), u) + ca.mtimes(DM(W1), w3)
+    if energy:
+        xm = ca.mtimes(DM(Pm), x) + ca.mtimes(DM(Um), u) + ca.mtimes(DM(Wm), w3)
+        wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
+        e = dt / 6 * (_flows(plant, x, u, wa, p) + 4 * _flows(plant, xm, u, wm, p)
+                      + _flows(plant, x1, u, wb, p))
+    else:
+        e = ca.SX.zeros(0)
+    return ca.Function("plant_step", [x, u, w3, p], [x1, e],
+                       ["x", "u", "w3", "p"], ["x_next", "flows"])
+
+
+def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
+                  energy: bool = True) -> ca.Function:
+    """The plant step ``(x_next, flows) = step(x, u, w3, p)`` over one ``dt``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant, or its :func:`linear_view` (required for ``method="exact"``).
+    dt : float
+    method : {"auto", "exact", "rk4"}
+        ``auto``: exact where the plant is a linear view, RK4 otherwise.
+    substeps : int
+        RK4 sub-steps per ``dt``.
+    energy : bool
+        Also integrate the energy flows (wind, ground, actuator, viscous, hysteretic).
+    """
+    linear = getattr(plant, "linear", None) is not None
+    if method == "auto":
+        method = "exact" if linear else "rk4"
+    if method == "exact":
+        if not linear:
+            raise ValueError("exact discretisation needs a linear plant (linear_view)")
+        return _exact(plant, dt, energy)
+    return _rk4(plant, dt, substeps, energy)
