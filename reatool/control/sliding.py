@@ -174,9 +174,14 @@ def surface_pole_placement(A: Any, B: Any, poles: Any) -> np.ndarray:
 
 
 def _same_poles(a: np.ndarray, b: np.ndarray, rtol: float = 1e-6) -> bool:
-    a = np.sort_complex(np.asarray(a, dtype=complex))
-    b = np.sort_complex(np.asarray(b, dtype=complex))
-    return bool(np.all(np.abs(a - b) <= rtol * np.maximum(1.0, np.abs(b))))
+    """The two sets of eigenvalues agree (matched one to one, nearest first)."""
+    from scipy.optimize import linear_sum_assignment
+
+    a = np.asarray(a, dtype=complex).ravel()
+    b = np.asarray(b, dtype=complex).ravel()
+    dist = np.abs(a[:, None] - b[None, :])
+    i, j = linear_sum_assignment(dist)
+    return bool(np.all(dist[i, j] <= rtol * np.maximum(1.0, np.abs(b[j]))))
 
 
 def surface_quadratic(A: Any, B: Any, Q: Any) -> np.ndarray:
