@@ -286,6 +286,9 @@ def test_weight_matrix_forms():
     np.testing.assert_array_equal(weight_matrix({"floor1.z": 2000, "default": 1}, NAMES),
                                   np.diag([2000, 1, 1, 1]))
     np.testing.assert_array_equal(weight_matrix({"tmd.v": 3}, NAMES), np.diag([0, 0, 0, 3]))
+    # TOML: Q = { floor1.z = 2000, default = 1 } arrives as a nested table
+    np.testing.assert_array_equal(weight_matrix({"floor1": {"z": 2000}, "default": 1}, NAMES),
+                                  np.diag([2000, 1, 1, 1]))
 
 
 def test_weight_matrix_scale_to_si():

@@ -68,7 +68,8 @@ def weight_matrix(
         - a list of lists (or a 2-D array) ``len(names) x len(names)``: the full
           matrix (it must be symmetric);
         - a table by name, e.g. ``{"floor1.z": 2000, "default": 1}``: a diagonal
-          matrix with the named entries and ``default`` (0 when absent) elsewhere.
+          matrix with the named entries and ``default`` (0 when absent) elsewhere;
+          nested tables (TOML's unquoted ``floor1.z = 2000``) are read as dotted names.
     names : sequence of str
         Names of the weighted quantities (state or input names), in vector order.
     scale : sequence of float, optional
@@ -97,6 +98,7 @@ def weight_matrix(
     names = list(names)
     n = len(names)
     if isinstance(spec, Mapping):
+        spec = _flatten(spec)
         default = spec.get("default", 0.0)
         if not _is_number(default):
             raise _fail("'default' must be a number", file, _join(key, "default"))
@@ -154,6 +156,18 @@ def weight_matrix(
     if scale is not None:
         W = to_si_weights(W, scale)
     return W
+
+
+def _flatten(table: Mapping, prefix: str = "") -> dict:
+    """``{"floor1": {"z": 2000}}`` (TOML's unquoted dotted keys) -> ``{"floor1.z": 2000}``."""
+    flat: dict = {}
+    for k, v in table.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            flat.update(_flatten(v, name + "."))
+        else:
+            flat[name] = v
+    return flat
 
 
 def _join(key: str | None, sub: str) -> str:
