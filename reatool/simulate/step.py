@@ -30,19 +30,20 @@ def _flows(plant, x, u, w, p):
 
 
 def linear_view(plant, lin):
-    """A copy of ``plant`` whose ``f`` and ``h`` are the linearisation ``lin``.
+    """A copy of ``plant`` whose dynamics ``f`` are the linearisation ``lin``.
 
-    The parameters are fixed at the linearisation point (``p`` stays an unused input).
+    The parameters of ``f`` are fixed at the linearisation point (``p`` stays an unused
+    input).  The outputs keep the plant's ``h``: every output is linear in the state
+    (Bouc–Wen forces are linear in the drift and ν) except the power, force × stroke
+    velocity, which stays that product.
     """
     import copy
 
     x, u, w, p = plant.x, plant.u, plant.w, plant.p
     DM = ca.DM
     xdot = ca.mtimes(DM(lin.A), x) + ca.mtimes(DM(lin.B), u) + ca.mtimes(DM(lin.H), w)
-    y = ca.mtimes(DM(lin.C), x) + ca.mtimes(DM(lin.D), u) + ca.mtimes(DM(lin.Dw), w)
     view = copy.copy(plant)
     view.f = ca.Function("f", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"])
-    view.h = ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"])
     view.linear = lin
     return view
 

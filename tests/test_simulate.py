@@ -1,0 +1,167 @@
+"""The closed-loop engine against independent integrations (scipy) of the same loop."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from reatool.control.basic import Passive, StateFeedback
+from reatool.dynamics import build_plant
+from reatool.errors import ComputationError, InputError
+from reatool.excitation import Wind
+from reatool.model import model_from_dict
+from reatool.simulate.closed_loop import simulate
+from reatool.simulate.options import RunOptions
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+KIP, INCH = 4448.2216152605, 0.0254
+MS, CS, KS = 104.0, 2.08, 104.0  # kip, in, s
+MD, CD, KD = 2.08, 0.137, 1.73
+
+
+def sdof(hysteresis: bool):
+    d = tomllib.loads((MODELS / "sdof_tmd.toml").read_text())
+    if not hysteresis:
+        del d["story"][0]["hysteresis"]
+    return build_plant(model_from_dict(d))
+
+
+def wind_file_units(t):
+    return 9.75 * (3 * np.sin(t) + 7 * np.sin(2 * t) + 5 * np.sin(3 * t) + 4 * np.sin(4 * t))
+
+
+def rhs_file_units(t, x, u, bw=None):
+    """Eq. 3.14 with the damper, in kip/in/s, written out by hand (zd relative)."""
+    zs, zd, vs, vd = x[:4]
+    f = wind_file_units(t)
+    if bw is None:
+        Fs = KS * zs
+    else:
+        a, A, be, ga, n, Dy = bw
+        Fs = a * KS * zs + (1 - a) * KS * Dy * x[4]
+    acc_s = (-CS * vs - Fs + CD * vd + KD * zd - u + f) / MS
+    acc_d = (-CD * vd - KD * zd + u) / MD - acc_s
+    dx = [vs, vd, acc_s, acc_d]
+    if bw is not None:
+        a, A, be, ga, n, Dy = bw
+        nu = x[4]
+        dx.append((A * vs - be * abs(vs) * abs(nu) ** (n - 1) * nu - ga * vs * abs(nu) ** n) / Dy)
+    return dx
+
+
+def reference_loop(K_file, Ts, delay, duration, bw=None, limit=None):
+    """A solve_ivp per sample with a held, delayed input — the baseline a user writes."""
+    n = 5 if bw is not None else 4
+    x = np.zeros(n)
+    d = round(delay / Ts)
+    queue = [0.0] * d
+    out_t, out_x = [], []
+    for k in range(round(duration / Ts)):
+        u = -float(K_file @ x)
+        if limit is not None:
+            u = float(np.clip(u, -limit, limit))
+        queue.append(u)
+        ua = queue.pop(0)
+        sol = solve_ivp(rhs_file_units, (k * Ts, (k + 1) * Ts), x, args=(ua, bw), rtol=1e-11,
+                        atol=1e-13, method="DOP853")
+        x = sol.y[:, -1]
+        out_t.append((k + 1) * Ts)
+        out_x.append(x.copy())
+    return np.array(out_t), np.array(out_x)
+
+
+def si_gain(plant, K_file):
+    return (np.atleast_2d(K_file) / plant.state_scale[None, :]) * plant.input_scale[:, None]
+
+
+def wind():
+    return Wind(amplitude=9.75 * KIP, frequency=1.0)
+
+
+@pytest.mark.parametrize("hysteresis", [False, True])
+def test_sampled_delayed_saturated_feedback_matches_scipy(hysteresis):
+    plant = sdof(hysteresis)
+    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866] + ([0.0] if hysteresis else []))
+    opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, delay=0.2, force_limit=30 * KIP,
+                     substeps=2)
+    res = simulate(plant, StateFeedback(si_gain(plant, K_file), force_limit=None), [wind()],
+                   opt)
+    bw = (0.1, 1.0, 0.18, 0.18, 2.0, 1.0) if hysteresis else None
+    t_ref, x_ref = reference_loop(K_file, 0.1, 0.2, 20.0, bw=bw, limit=30.0)
+    # our states at the sample instants t = (k+1) Ts are rows (k+1)*10 of res.x
+    idx = np.round(t_ref[:-1] / 0.01).astype(int)
+    ours = res.x[idx] / plant.state_scale[None, :]
+    ref = x_ref[:-1]
+    scale = np.abs(ref[:, :4]).max(axis=0)
+    err = (np.abs(ours[:, :4] - ref[:, :4]) / scale).max()
+    assert err < (1e-7 if not hysteresis else 1e-5)
+    np.testing.assert_allclose(res.x_final / plant.state_scale, x_ref[-1],
+                               atol=1e-5 * scale.max())
+    assert np.abs(res.u).max() <= 30 * KIP * (1 + 1e-12)
+
+
+def test_symbolic_and_stepping_paths_agree():
+    plant = sdof(True)
+    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866, 0.0])
+    opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.05, delay=0.03, force_limit=25 * KIP)
+    c = StateFeedback(si_gain(plant, K_file))
+    a = simulate(plant, c, [wind()], opt, path="symbolic")
+    b = simulate(plant, c, [wind()], opt, path="stepping")
+    for name in ("y", "x", "u", "work"):
+        A, B = getattr(a, name), getattr(b, name)
+        assert np.abs(A - B).max() <= 1e-9 * np.abs(A).max()
+
+
+def test_exact_and_rk4_agree_on_a_linear_plant():
+    plant = sdof(False)
+    c = StateFeedback(si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866]))
+    ex = simulate(plant, c, [wind()], RunOptions(50.0, 0.01, 0.1, method="exact"))
+    rk = simulate(plant, c, [wind()], RunOptions(50.0, 0.01, 0.1, method="rk4", substeps=2))
+    d = ex.output("floor1.disp")
+    assert np.abs(d - rk.output("floor1.disp")).max() < 1e-8 * np.abs(d).max()
+
+
+def test_passive_wind_response_equals_solve_ivp():
+    plant = sdof(False)
+    res = simulate(plant, Passive(), [wind()], RunOptions(30.0, 0.01))
+    sol = solve_ivp(rhs_file_units, (0, 30), np.zeros(4), args=(0.0,), rtol=1e-11, atol=1e-13,
+                    t_eval=res.t, method="DOP853")
+    zs = res.output("floor1.disp") / INCH
+    assert np.abs(zs - sol.y[0]).max() < 1e-7 * np.abs(sol.y[0]).max()
+    stroke = res.output("tmd.stroke") / INCH
+    assert np.abs(stroke - sol.y[1]).max() < 1e-7 * np.abs(sol.y[1]).max()
+
+
+def test_power_limit_holds_at_every_sample():
+    plant = sdof(False)
+    c = StateFeedback(si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866]))
+    P = 2000.0  # W
+    res = simulate(plant, c, [wind()], RunOptions(20.0, 0.01, 0.1, power_limit=P))
+    # at the sample instants the commanded power is within the limit
+    k = np.arange(0, len(res.t), 10)
+    power = res.output("tmd.power")[k]
+    assert np.abs(power).max() <= P * (1 + 1e-9)
+    assert np.abs(power).max() > 0.5 * P  # the limit is active
+
+
+def test_divergence_names_time_and_output():
+    plant = sdof(False)
+    c = StateFeedback(si_gain(plant, [500.0, 0, 0, 0]))  # u = -500 zs: destabilising
+    with pytest.raises(ComputationError, match=r"diverged at t = .* s: \S+"):
+        simulate(plant, c, [wind()], RunOptions(200.0, 0.01, 0.1))
+
+
+@pytest.mark.parametrize("kw,key", [
+    (dict(duration=10, dt=0.0), "dt"),
+    (dict(duration=10, dt=-0.01), "dt"),
+    (dict(duration=10, dt=0.01, sample_time=0.015), "sample_time"),
+    (dict(duration=10, dt=0.01, delay=0.005), "delay"),
+    (dict(duration=10.05, dt=0.01, sample_time=0.1), "duration"),
+])
+def test_bad_run_options(kw, key):
+    with pytest.raises(InputError, match=key):
+        RunOptions(**kw)
