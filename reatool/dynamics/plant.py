@@ -221,6 +221,7 @@ def build_plant(model: Model) -> Plant:
         else:
             Fd = u[k]
             Q += ca.DM(t_d) * Fd
+            torque.append(None)  # keeps torque[k] aligned with damper k
         force.append(Fd)
         stroke.append(s)
         stroke_v.append(sd)
