@@ -145,3 +145,11 @@ def test_help(capsys):
         main(["check", "--help"])
     assert info.value.code == 0
     assert "--json" in capsys.readouterr().out
+
+
+def test_overflow_is_a_computation_error(write_toml, capsys):
+    """Finite but absurd numbers overflow in the linearisation: exit 1, one line."""
+    path = write_toml("[[story]]\nmass = 1e-300\nstiffness = 1e300\n", name="huge.toml")
+    assert main(["check", str(path)]) == 1
+    cap = capsys.readouterr()
+    assert cap.out == "" and len(cap.err.splitlines()) == 1 and "non-finite" in cap.err

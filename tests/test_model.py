@@ -162,3 +162,16 @@ def test_model_from_dict_without_file_names_the_key():
     with pytest.raises(InputError) as info:
         model_from_dict({"story": [{"mass": 1.0}]})
     assert str(info.value) == "story[1].stiffness: missing required key"
+
+
+def test_model_from_dict_leaves_its_input_alone(model_dict):
+    """Regression: "3.3 mm/rev" used to be rewritten in the caller's dict."""
+    import copy
+
+    data = model_dict("sdof_tmd_rea")
+    data["damper"][0]["actuator"]["screw_pitch"] = "3.3 mm/rev"
+    before = copy.deepcopy(data)
+    m = model_from_dict(data, source="x.toml")
+    assert data == before
+    assert m.dampers[0].actuator.screw_pitch == pytest.approx(3.3e-3)
+    assert model_from_dict(data).dampers == m.dampers

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reatool.dynamics.linearize import LinearPlant
+from reatool.errors import ComputationError
 
 __all__ = ["Modes", "modal_analysis"]
 
@@ -45,11 +46,16 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
 
     Notes
     -----
+    Raises `ComputationError` when ``A`` is not finite.
+
     Eigenvalues at (numerically) zero — the Bouc–Wen variables linearised at rest are
     integrators of the drift rate — are not modes and are left out.
     """
     if n_dof is None:
         n_dof = sum(name.endswith(".z") for name in lin.state_names)
+    if not np.all(np.isfinite(lin.A)):
+        raise ComputationError("the linearised plant has non-finite entries (overflow: "
+                               "check the magnitudes of masses and stiffnesses)")
     lam, vec = np.linalg.eig(lin.A)
     scale = max(np.abs(lam).max(), 1.0)
     keep = (np.abs(lam) > 1e-9 * scale) & (lam.imag >= -1e-12 * scale)

@@ -104,7 +104,7 @@ def _pitch(t: Table) -> float:
     value = t.raw("screw_pitch")
     if isinstance(value, str):
         value = re.sub(r"\s*/\s*(rev|revolution|turn)\b", "", value.strip())
-        t.data["screw_pitch"] = value
+        t.data = {**t.data, "screw_pitch": value}  # a copy: the caller's dict stays as read
     return t.quantity("screw_pitch", "length", positive=True)
 
 
