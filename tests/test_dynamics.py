@@ -96,6 +96,20 @@ def test_sdof_tmd_matrices_eq_3_31():
     np.testing.assert_allclose(plant.state_scale, [INCH, INCH, INCH, INCH], rtol=1e-12)
     np.testing.assert_allclose(plant.input_scale, [KIP], rtol=1e-12)
     np.testing.assert_allclose(plant.disturbance_scale, [KIP, INCH], rtol=1e-12)
+    # output rows in file units: absolute acceleration, ground-relative displacement
+    so = plant.output_scale
+    C = lin.C * plant.state_scale[None, :] / so[:, None]
+    D = lin.D * plant.input_scale[None, :] / so[:, None]
+    Dw = lin.Dw * plant.disturbance_scale[None, :] / so[:, None]
+    acc, disp = plant.output_index("floor1.acc"), plant.output_index("floor1.disp")
+    np.testing.assert_allclose(C[acc], A_ref[2], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(D[acc], [-1 / MS], rtol=1e-12)
+    np.testing.assert_allclose(Dw[acc], [1 / MS, 0.0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(C[disp], [1, 0, 0, 0], atol=1e-14)
+    scales = {"floor1.drift": INCH, "floor1.vel": INCH, "floor1.acc": INCH,
+              "tmd.force": KIP, "tmd.power": KIP * INCH, "tmd.stroke_velocity": INCH}
+    for name, ref in scales.items():
+        assert so[plant.output_index(name)] == pytest.approx(ref, rel=1e-12), name
 
 
 def test_lqr_ex_5_1():
