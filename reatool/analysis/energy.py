@@ -1,0 +1,236 @@
+"""Actuator energy with and without regeneration, and the energy balance of a run.
+
+Actuator power ``p_d = F_d · s_d'`` (force × stroke velocity, the output
+``<damper>.power``) is positive while the actuator motors and negative while it
+generates.  From it (seed chapters 4 and 10):
+
+- energy drawn **with regeneration** ``E(t) = Σ_d ∫₀ᵗ p_d dt`` (the recovered energy is
+  stored and used again; one source feeds all dampers), its running maximum over the
+  run ``net_peak`` (the seed's "max. energy with regeneration": the capacity the source
+  must supply) and its final value ``drawn = E(T)``;
+- energy drawn **without regeneration** ``Σ_d ∫ max(p_d, 0) dt`` (negative power is
+  dissipated as heat; each actuator separately), which never decreases, so its peak is
+  its final value ``without_regen_peak``;
+- ``recovered = Σ_d ∫ max(−p_d, 0) dt`` (so ``E(T) = without − recovered``);
+- ``reduction = 100 · (without_regen_peak − net_peak) / without_regen_peak`` [%].
+
+Integrals are trapezoidal on the samples given.  For a :class:`~reatool.simulate.Result`
+:func:`power_samples` supplies both one-sided limits at every step boundary (the input
+is held within a step and jumps at its end), so that the trapezoid of each step uses the
+force of that step only.
+
+The energy balance (all in J, at the end of the run) is
+``W_wind + W_ground + W_actuator = E_kin + E_pot + W_viscous + W_hysteretic`` with the
+cumulative flows integrated by the engine (``Result.work``) and the stored energies of
+the final state (``plant.energy``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["cumulative_trapezoid", "running_max", "ActuatorEnergy", "actuator_energy",
+           "power_samples", "result_energy", "EnergyBalance", "energy_balance"]
+
+
+def cumulative_trapezoid(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Cumulative trapezoidal integral of ``f(t)`` along axis 0, starting at 0.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Non-decreasing times (repeated times, zero-length intervals, are allowed).
+    f : numpy.ndarray, shape (N,) or (N, m)
+
+    Returns
+    -------
+    numpy.ndarray
+        Same shape as ``f``; entry ``i`` is the integral from ``t[0]`` to ``t[i]``.
+    """
+    t = np.asarray(t, float)
+    f = np.asarray(f, float)
+    if f.shape[0] != t.size:
+        raise ValueError(f"t has {t.size} samples, f has {f.shape[0]}")
+    dt = np.diff(t).reshape((-1,) + (1,) * (f.ndim - 1))
+    inc = 0.5 * dt * (f[1:] + f[:-1])
+    out = np.zeros_like(f)
+    out[1:] = np.cumsum(inc, axis=0)
+    return out
+
+
+def running_max(a: np.ndarray) -> np.ndarray:
+    """Running maximum along axis 0 (``numpy.maximum.accumulate``)."""
+    return np.maximum.accumulate(np.asarray(a, float), axis=0)
+
+
+@dataclass(frozen=True)
+class ActuatorEnergy:
+    """Energy drawn by the actuators of a run (SI: J, s).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Times of the cumulative curves.
+    net : numpy.ndarray
+        ``E(t) = Σ_d ∫ p_d dt``, with regeneration.
+    without_regen : numpy.ndarray
+        ``Σ_d ∫ max(p_d, 0) dt``.
+    recovered_curve : numpy.ndarray
+        ``Σ_d ∫ max(−p_d, 0) dt``.
+    net_peak : float
+        ``max_t E(t)`` (0 at least: ``E(0) = 0``).
+    without_regen_peak : float
+        Final (= largest) value of ``without_regen``.
+    recovered : float
+        Final value of ``recovered_curve``.
+    drawn : float
+        ``E(T)``, the net energy drawn over the run.
+    reduction : float or None
+        ``100 (without_regen_peak − net_peak) / without_regen_peak`` [%]; None when no
+        energy is drawn at all (passive runs).
+    """
+
+    t: np.ndarray
+    net: np.ndarray
+    without_regen: np.ndarray
+    recovered_curve: np.ndarray
+    net_peak: float
+    without_regen_peak: float
+    recovered: float
+    drawn: float
+    reduction: float | None
+
+    def as_dict(self) -> dict[str, float | None]:
+        """``{"net_peak", "without_regen_peak", "recovered", "reduction"}`` (J, %)."""
+        return {"net_peak": self.net_peak, "without_regen_peak": self.without_regen_peak,
+                "recovered": self.recovered, "reduction": self.reduction}
+
+
+def actuator_energy(t: np.ndarray, power: np.ndarray) -> ActuatorEnergy:
+    """Energy with and without regeneration from sampled actuator power.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times [s], non-decreasing.
+    power : numpy.ndarray, shape (N,) or (N, n_dampers)
+        Power of each actuator [W] (force × stroke velocity).
+
+    Returns
+    -------
+    ActuatorEnergy
+    """
+    t = np.asarray(t, float)
+    p = np.asarray(power, float)
+    if p.ndim == 1:
+        p = p[:, None]
+    if t.size == 0:
+        raise ValueError("no samples")
+    net = cumulative_trapezoid(t, p).sum(axis=1)
+    pos = cumulative_trapezoid(t, np.maximum(p, 0.0)).sum(axis=1)
+    neg = cumulative_trapezoid(t, np.maximum(-p, 0.0)).sum(axis=1)
+    net_peak = float(running_max(net)[-1])
+    without = float(pos[-1])
+    reduction = 100.0 * (without - net_peak) / without if without > 0 else None
+    return ActuatorEnergy(t=t, net=net, without_regen=pos, recovered_curve=neg,
+                          net_peak=net_peak, without_regen_peak=without,
+                          recovered=float(neg[-1]), drawn=float(net[-1]), reduction=reduction)
+
+
+def _damper_names(plant) -> list[str]:
+    return [d.name for d in plant.model.dampers]
+
+
+def power_samples(result, plant, p=None) -> tuple[np.ndarray, np.ndarray]:
+    """Actuator power of a run with both one-sided limits at each step boundary.
+
+    Within step ``i`` (``t_i ≤ t < t_{i+1}``) the force ``F_i`` is held; the power runs
+    from ``F_i s'(t_i)`` to ``F_i s'(t_{i+1})``.  The samples returned are
+    ``t = [t_0, t_1, t_1, t_2, t_2, …, t_N]`` with those two values per step, so that a
+    trapezoid over them integrates each step with its own force.
+
+    Parameters
+    ----------
+    result : Result
+    plant : Plant
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``); used for the stroke velocity
+        of the final state.
+
+    Returns
+    -------
+    t : numpy.ndarray, shape (2N,)
+    power : numpy.ndarray, shape (2N, n_dampers)
+    """
+    names = _damper_names(plant)
+    N = result.t.size
+    t2 = np.column_stack([result.t, result.t + result.dt]).ravel()
+    if not names:
+        return t2, np.zeros((2 * N, 0))
+    iF = [result.output_names.index(f"{d}.force") for d in names]
+    iV = [result.output_names.index(f"{d}.stroke_velocity") for d in names]
+    F = result.y[:, iF]
+    V = result.y[:, iV]
+    pv = plant.p0 if p is None else np.asarray(p, float)
+    u_last = result.u[-1] if result.u.shape[0] else np.zeros(plant.n_u)
+    y_end = np.array(plant.h(result.x_final, u_last, np.zeros(plant.n_w), pv)).ravel()
+    v_end = y_end[[plant.output_index(f"{d}.stroke_velocity") for d in names]]
+    V_next = np.vstack([V[1:], v_end[None, :]])
+    p2 = np.stack([F * V, F * V_next], axis=1).reshape(2 * N, len(names))
+    return t2, p2
+
+
+def result_energy(result, plant, p=None) -> ActuatorEnergy:
+    """:func:`actuator_energy` of a run (see :func:`power_samples`)."""
+    return actuator_energy(*power_samples(result, plant, p))
+
+
+@dataclass(frozen=True)
+class EnergyBalance:
+    """The energy balance at the end of a run [J].
+
+    ``residual = (wind + ground + actuator − kinetic − potential − viscous − hysteretic)
+    / (sum of the absolute values of those seven terms)``; 0 when all vanish.
+    """
+
+    wind: float
+    ground: float
+    actuator: float
+    viscous: float
+    hysteretic: float
+    kinetic: float
+    potential: float
+    residual: float
+
+
+def energy_balance(result, plant, p=None) -> EnergyBalance:
+    """Energy balance of a run from its integrated flows and its final state.
+
+    Parameters
+    ----------
+    result : Result
+        With ``work`` (run with ``RunOptions(energy=True)``, the default).
+    plant : Plant
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``).
+
+    Returns
+    -------
+    EnergyBalance
+        The stored energies come from ``plant.energy(x_final, u_last, 0, p)`` (kinetic
+        and potential energy depend on the state only).
+    """
+    if result.work.shape[1] < 5:
+        raise ValueError("the run has no energy flows (RunOptions(energy=False))")
+    wind, ground, act, visc, hyst = (float(v) for v in result.work[-1, :5])
+    pv = plant.p0 if p is None else np.asarray(p, float)
+    u_last = result.u[-1] if result.u.shape[0] else np.zeros(plant.n_u)
+    e = plant.energy(result.x_final, u_last, np.zeros(plant.n_w), pv)
+    kin, pot = float(e[0]), float(e[1])
+    terms = np.array([wind, ground, act, -kin, -pot, -visc, -hyst])
+    scale = float(np.abs(terms).sum())
+    residual = float(terms.sum() / scale) if scale > 0 else 0.0
+    return EnergyBalance(wind=wind, ground=ground, actuator=act, viscous=visc, hysteretic=hyst,
+                         kinetic=kin, potential=pot, residual=residual)

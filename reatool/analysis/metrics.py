@@ -1,0 +1,162 @@
+"""Metrics of a run (SI): peaks and RMS of the outputs, actuator energy, energy balance.
+
+Metric names (also used by sweeps, reference tables and reports):
+
+- ``<output>.peak`` = max |y(t)| and ``<output>.rms`` = sqrt(mean y²) over the samples
+  ``t_0 … t_{N−1}`` of every named output (``floor1.disp.peak``, ``tmd.stroke.rms``);
+- ``energy.net_peak``, ``energy.without_regen_peak``, ``energy.recovered``,
+  ``energy.drawn`` [J] and ``energy.reduction`` [%] (see :mod:`reatool.analysis.energy`);
+- ``disp_force_ratio``: peak top-floor displacement relative to the ground divided by the
+  peak actuator force, ``max_t |y_top| / max_{t,d} |F_d|`` [m/N] (the seed's
+  "displacement–force ratio", Table 9.1, in cm/kN there); None without any force;
+- ``energy_balance.residual``: relative residual of the energy balance (dimensionless).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reatool.analysis.energy import (
+    ActuatorEnergy,
+    EnergyBalance,
+    energy_balance,
+    result_energy,
+)
+
+__all__ = ["peak", "rms", "output_statistics", "displacement_force_ratio", "RunMetrics",
+           "run_metrics", "metric_names", "metric_kind", "ENERGY_METRICS"]
+
+ENERGY_METRICS = ("net_peak", "without_regen_peak", "recovered", "drawn", "reduction")
+"""Names ``energy.<name>`` of the actuator-energy metrics."""
+
+
+def peak(values: np.ndarray, axis: int = 0) -> np.ndarray | float:
+    """Largest absolute value along ``axis``."""
+    return np.max(np.abs(np.asarray(values, float)), axis=axis)
+
+
+def rms(values: np.ndarray, axis: int = 0) -> np.ndarray | float:
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(np.asarray(values, float)), axis=axis))
+
+
+def output_statistics(result) -> dict[str, dict[str, float]]:
+    """``{output: {"peak": max|y|, "rms": sqrt(mean y²)}}`` of every output of a run (SI)."""
+    pk, rm = peak(result.y), rms(result.y)
+    return {name: {"peak": float(pk[i]), "rms": float(rm[i])}
+            for i, name in enumerate(result.output_names)}
+
+
+def _top_floor(plant) -> str:
+    return plant.model.stories[-1].name
+
+
+def displacement_force_ratio(result, plant) -> float | None:
+    """``max_t |y_top(t)| / max_{t,d} |F_d(t)|`` [m/N]; None when no force acts.
+
+    ``y_top`` is the top floor's displacement relative to the ground
+    (``<top>.disp``), ``F_d`` the force of damper ``d`` (``<damper>.force``).
+    """
+    forces = [result.output_names.index(f"{d.name}.force") for d in plant.model.dampers]
+    if not forces:
+        return None
+    f_peak = float(peak(result.y[:, forces]).max())
+    if not f_peak > 0:
+        return None
+    return float(peak(result.output(f"{_top_floor(plant)}.disp")) / f_peak)
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """The metrics of one run (SI).
+
+    Attributes
+    ----------
+    controller : str
+    outputs : dict
+        ``{output: {"peak": …, "rms": …}}``.
+    energy : ActuatorEnergy
+    balance : EnergyBalance
+    disp_force_ratio : float or None
+    """
+
+    controller: str
+    outputs: dict[str, dict[str, float]]
+    energy: ActuatorEnergy
+    balance: EnergyBalance
+    disp_force_ratio: float | None
+
+    def value(self, name: str) -> float | None:
+        """A metric by name (see the module docstring).
+
+        Raises
+        ------
+        KeyError
+            An unknown metric name.
+        """
+        if name == "disp_force_ratio":
+            return self.disp_force_ratio
+        if name == "energy_balance.residual":
+            return self.balance.residual
+        if name.startswith("energy."):
+            what = name[len("energy."):]
+            if what in ENERGY_METRICS:
+                return getattr(self.energy, what)
+        out, _, stat = name.rpartition(".")
+        if stat in ("peak", "rms") and out in self.outputs:
+            return self.outputs[out][stat]
+        raise KeyError(f"unknown metric {name!r}")
+
+    def as_json(self) -> dict:
+        """The run's entry of ``reatool run --json`` (SI)."""
+        return {"controller": self.controller, "metrics": self.outputs,
+                "energy": self.energy.as_dict(),
+                "energy_balance_residual": self.balance.residual}
+
+
+def run_metrics(result, plant, p=None) -> RunMetrics:
+    """All metrics of a run.
+
+    Parameters
+    ----------
+    result : Result
+    plant : Plant
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``).
+    """
+    return RunMetrics(controller=result.controller, outputs=output_statistics(result),
+                      energy=result_energy(result, plant, p),
+                      balance=energy_balance(result, plant, p),
+                      disp_force_ratio=displacement_force_ratio(result, plant))
+
+
+def metric_names(plant) -> list[str]:
+    """Every metric name of a plant's runs."""
+    names = [f"{o}.{s}" for o in plant.output_names for s in ("peak", "rms")]
+    return names + [f"energy.{e}" for e in ENERGY_METRICS] + ["disp_force_ratio",
+                                                              "energy_balance.residual"]
+
+
+def metric_kind(name: str, plant) -> str:
+    """The kind of quantity of a metric (``"length"``, ``"energy"``, ``"percent"``,
+    ``"length/force"``, ``"dimensionless"``), for unit conversion and display.
+
+    Raises
+    ------
+    KeyError
+        An unknown metric name.
+    """
+    if name == "disp_force_ratio":
+        return "length/force"
+    if name == "energy_balance.residual":
+        return "dimensionless"
+    if name == "energy.reduction":
+        return "percent"
+    if name.startswith("energy.") and name[len("energy."):] in ENERGY_METRICS:
+        return "energy"
+    out, _, stat = name.rpartition(".")
+    if stat in ("peak", "rms") and out in plant.output_names:
+        return plant.output_kinds[plant.output_index(out)]
+    raise KeyError(f"unknown metric {name!r}")
