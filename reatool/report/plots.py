@@ -1,0 +1,149 @@
+"""Figures of a study's runs (PNG), like the seed's: displacement, interstory drifts,
+damper stroke, and actuator force, power and energy (with and without regeneration).
+
+Axes are in the study's display units.  Figures are drawn with matplotlib's
+object-oriented API on an Agg canvas (no pyplot state, no backend switch).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from reatool.analysis.energy import power_samples, result_energy
+
+__all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "plot_study"]
+
+_DPI = 110
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    return path
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_+\-]", "_", name)
+
+
+def plot_displacement(runs: Sequence, plant, units, path: str | Path) -> Path:
+    """Top-floor displacement relative to the ground of every run against time."""
+    top = plant.model.stories[-1].name
+    s = units.scale("length")
+    fig = Figure(figsize=(8, 4))
+    ax = fig.add_subplot()
+    for run in runs:
+        ax.plot(run.result.t, run.result.output(f"{top}.disp") / s, lw=0.9, label=run.name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{top} displacement [{units.label('length')}]")
+    ax.set_title(f"Displacement of {top} relative to the ground")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right")
+    return _save(fig, Path(path))
+
+
+def plot_stroke(runs: Sequence, plant, units, path: str | Path) -> Path:
+    """Stroke of every damper (one panel each) for every run against time."""
+    dampers = [d.name for d in plant.model.dampers]
+    s = units.scale("length")
+    fig = Figure(figsize=(8, 2.2 + 1.8 * max(1, len(dampers))))
+    axes = [fig.add_subplot(len(dampers), 1, i + 1) for i in range(len(dampers))]
+    for ax, d in zip(axes, dampers, strict=True):
+        for run in runs:
+            ax.plot(run.result.t, run.result.output(f"{d}.stroke") / s, lw=0.9, label=run.name)
+        ax.set_ylabel(f"{d} stroke [{units.label('length')}]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Damper stroke (damper relative to its host)")
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, Path(path))
+
+
+def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
+    """Interstory drifts: peak per story for every run (left) and the time histories of
+    every story for the first run (right)."""
+    stories = [st.name for st in plant.model.stories]
+    s = units.scale("length")
+    fig = Figure(figsize=(11, 4.5))
+    ax1 = fig.add_subplot(1, 3, 1)
+    level = np.arange(1, len(stories) + 1)
+    for run in runs:
+        peaks = [run.metrics.value(f"{st}.drift.peak") / s for st in stories]
+        ax1.plot(peaks, level, "o-", label=run.name)
+    ax1.set_yticks(level, stories)
+    ax1.set_xlabel(f"peak drift [{units.label('length')}]")
+    ax1.set_title("Peak interstory drift")
+    ax1.grid(True, alpha=0.3)
+    ax1.legend(loc="best")
+    ax2 = fig.add_subplot(1, 3, (2, 3))
+    run = runs[0]
+    for st in stories:
+        ax2.plot(run.result.t, run.result.output(f"{st}.drift") / s, lw=0.8, label=st)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel(f"drift [{units.label('length')}]")
+    ax2.set_title(f"Interstory drifts, {run.name}")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(loc="upper right", ncol=2, fontsize="small")
+    return _save(fig, Path(path))
+
+
+def plot_actuator(run, plant, units, path: str | Path) -> Path:
+    """Actuator force, power and energy of one run (seed Fig. 4.6): the energy drawn
+    with regeneration ``∫p dt`` and without it ``∫max(p, 0) dt``."""
+    dampers = [d.name for d in plant.model.dampers]
+    res = run.result
+    fs, ps, es = units.scale("force"), units.scale("power"), units.scale("energy")
+    t2, p2 = power_samples(res, plant)
+    en = result_energy(res, plant)
+    fig = Figure(figsize=(8, 7.5))
+    ax_f, ax_p, ax_e = (fig.add_subplot(3, 1, i + 1) for i in range(3))
+    for d in dampers:
+        ax_f.plot(res.t, res.output(f"{d}.force") / fs, lw=0.9, label=d)
+    for j, d in enumerate(dampers):
+        ax_p.plot(t2, p2[:, j] / ps, lw=0.8, label=d)
+    ax_e.plot(en.t, en.net / es, lw=1.2, label="with regeneration  ∫p dt")
+    ax_e.plot(en.t, en.without_regen / es, lw=1.2, ls="--",
+              label="without regeneration  ∫max(p, 0) dt")
+    ax_f.set_ylabel(f"force [{units.label('force')}]")
+    ax_p.set_ylabel(f"power [{units.label('power')}]")
+    ax_e.set_ylabel(f"energy [{units.label('energy')}]")
+    ax_f.set_title(f"Actuator force, power and energy, {run.name}")
+    ax_p.axhline(0.0, color="k", lw=0.5)
+    for ax in (ax_f, ax_p, ax_e):
+        ax.grid(True, alpha=0.3)
+    if len(dampers) > 1:
+        ax_f.legend(loc="upper right")
+    ax_e.legend(loc="upper left")
+    ax_e.set_xlabel("time [s]")
+    return _save(fig, Path(path))
+
+
+def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
+    """Every figure of a study's runs, written into ``out_dir``.
+
+    Returns
+    -------
+    list of Path
+        ``displacement.png``, ``drift.png`` (several stories), ``stroke.png`` (with
+        dampers) and ``actuator_<controller>.png`` for each run whose actuator acts.
+    """
+    out = Path(out_dir)
+    plant, units = study.plant, study.display_units
+    paths = [plot_displacement(runs, plant, units, out / "displacement.png")]
+    if len(plant.model.stories) > 1:
+        paths.append(plot_drifts(runs, plant, units, out / "drift.png"))
+    if plant.model.dampers:
+        paths.append(plot_stroke(runs, plant, units, out / "stroke.png"))
+        for run in runs:
+            if run.metrics.energy.without_regen_peak > 0 or run.metrics.value(
+                    f"{plant.model.dampers[0].name}.force.peak") > 0:
+                paths.append(plot_actuator(run, plant, units,
+                                           out / f"actuator_{_safe(run.name)}.png"))
+    return paths

@@ -1,0 +1,190 @@
+"""Tables of a study's runs: the printed metrics table, metrics.csv, time-history files.
+
+Human output is in the study's display units (the model's unless the study sets
+``display_units``); files written for machines (``metrics.csv``'s ``value_si`` column,
+NPZ and CSV time histories) are SI.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from reatool.analysis.metrics import ENERGY_METRICS, metric_kind
+from reatool.simulate.result import FLOW_NAMES
+from reatool.study.study import display_scale
+
+__all__ = ["summary_metrics", "metrics_table", "write_metrics_csv", "write_time_history",
+           "relative_difference"]
+
+
+def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
+    """The metrics a summary shows: drifts (several stories), top-floor displacement and
+    acceleration, each damper's stroke, force and power, actuator energy, the
+    displacement–force ratio and the energy-balance residual; then ``extra``."""
+    stories = [s.name for s in plant.model.stories]
+    names: list[str] = []
+    if len(stories) > 1:
+        for s in stories:
+            names += [f"{s}.drift.peak", f"{s}.drift.rms"]
+    top = stories[-1]
+    names += [f"{top}.disp.peak", f"{top}.disp.rms", f"{top}.acc.peak"]
+    for d in plant.model.dampers:
+        names += [f"{d.name}.stroke.peak", f"{d.name}.stroke.rms", f"{d.name}.force.peak",
+                  f"{d.name}.power.peak"]
+    names += [f"energy.{e}" for e in ENERGY_METRICS if e != "drawn"]
+    names += ["disp_force_ratio", "energy_balance.residual"]
+    for e in extra:
+        if e not in names:
+            names.append(e)
+    return names
+
+
+def relative_difference(value: float | None, reference: float | None) -> float | None:
+    """``100 (value − reference) / reference`` [%], None where undefined."""
+    if value is None or reference is None or reference == 0 or not math.isfinite(value):
+        return None
+    return 100.0 * (value - reference) / reference
+
+
+def _fmt(v: float | None, spec: str = ".5g") -> str:
+    if v is None:
+        return "-"
+    return format(v, spec)
+
+
+def metrics_table(study, runs) -> str:
+    """The metrics of a study's runs as text, in display units, with the study's
+    reference values (``[reference]``) and the relative difference beside ours.
+
+    Parameters
+    ----------
+    study : Study
+    runs : sequence of StudyRun
+
+    Returns
+    -------
+    str
+    """
+    plant, units = study.plant, study.display_units
+    opt = study.options
+    lines = [f"{study.name}",
+             f"  {'nonlinear' if study.nonlinear else 'linearised'} plant, "
+             f"{opt.duration:g} s, dt {opt.dt:g} s, sample time {opt.Ts:g} s, "
+             f"delay {opt.delay:g} s; units: {units.length}, {units.force}, {units.time}"]
+    has_ref = bool(study.reference)
+    if has_ref:
+        src = study.reference_source or "the study's [reference] table"
+        lines.append(f"  reference: {src}; diff = 100 (value - reference) / reference")
+    head = f"  {'controller':<12} {'metric':<28} {'unit':<12} {'value':>11}"
+    if has_ref:
+        head += f" {'reference':>11}  {'diff':>9}"
+    lines += ["", head, "  " + "-" * (len(head) - 2)]
+    for run in runs:
+        ref = study.reference.get(run.name, {})
+        m = run.metrics
+        active = m.energy.without_regen_peak > 0
+        for name in summary_metrics(plant, list(ref)):
+            if name.startswith("energy.") and not active and name not in ref:
+                continue
+            if name == "disp_force_ratio" and m.disp_force_ratio is None and name not in ref:
+                continue
+            kind = metric_kind(name, plant)
+            scale, label = display_scale(kind, units)
+            v = m.value(name)
+            shown = None if v is None else v / scale
+            spec = ".2e" if name == "energy_balance.residual" else ".5g"
+            row = f"  {run.name:<12} {name:<28} {label:<12} {_fmt(shown, spec):>11}"
+            if has_ref:
+                r = ref.get(name)
+                if r is not None:
+                    d = relative_difference(v, r)
+                    row += f" {_fmt(r / scale):>11}  {_fmt(d, '+.2f') + ' %':>9}"
+            lines.append(row.rstrip())
+    return "\n".join(lines)
+
+
+def write_metrics_csv(path: str | Path, study, runs) -> Path:
+    """Write every metric of every run: ``controller, metric, value_si, unit_si,
+    value_display, unit_display, reference_display, difference_percent``.
+
+    Returns
+    -------
+    Path
+    """
+    from reatool.analysis.metrics import metric_names
+    from reatool.units import UnitSystem
+
+    si = UnitSystem()
+    path = Path(path)
+    plant, units = study.plant, study.display_units
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["controller", "metric", "value_si", "unit_si", "value_display",
+                    "unit_display", "reference_display", "difference_percent"])
+        for run in runs:
+            ref = study.reference.get(run.name, {})
+            for name in metric_names(plant):
+                kind = metric_kind(name, plant)
+                scale, label = display_scale(kind, units)
+                _, si_label = display_scale(kind, si)
+                v = run.metrics.value(name)
+                r = ref.get(name)
+                d = relative_difference(v, r)
+                w.writerow([run.name, name, "" if v is None else repr(float(v)), si_label,
+                            "" if v is None else f"{v / scale:.10g}", label,
+                            "" if r is None else f"{r / scale:.10g}",
+                            "" if d is None else f"{d:.6g}"])
+    return path
+
+
+def _si_label(kind: str) -> str:
+    from reatool.units import UnitSystem
+
+    return UnitSystem().label(kind)
+
+
+def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Path:
+    """Write a run's time histories (SI).
+
+    ``npz``: arrays ``t``, ``x``, ``y``, ``u``, ``work`` (cumulative flows at
+    ``t_0 … t_N``), ``x_final`` and the name lists ``state_names``, ``output_names``,
+    ``input_names``, ``flow_names``.  ``csv``: one row per step, columns ``t``, the
+    outputs, the inputs and the cumulative flows at the start of the step, each header
+    with its SI unit.
+
+    Returns
+    -------
+    Path
+        The file written (``path`` with the format's suffix).
+    """
+    path = Path(path)
+    if fmt == "npz":
+        path = path.with_suffix(".npz")
+        np.savez_compressed(
+            path, t=result.t, x=result.x, y=result.y, u=result.u, work=result.work,
+            x_final=result.x_final, state_names=np.array(result.state_names),
+            output_names=np.array(result.output_names),
+            input_names=np.array(result.input_names), flow_names=np.array(FLOW_NAMES),
+            controller=np.array(result.controller))
+        return path
+    if fmt != "csv":
+        raise ValueError(f"unknown format {fmt!r} (npz or csv)")
+    path = path.with_suffix(".csv")
+    kinds = dict(zip(plant.output_names, plant.output_kinds, strict=True))
+    header = ["t [s]"]
+    header += [f"{n} [{_si_label(kinds[n])}]" for n in result.output_names]
+    header += [f"{n} [{_si_label('torque' if n.endswith('.torque') else 'force')}]"
+               for n in result.input_names]
+    header += [f"work.{n} [J]" for n in FLOW_NAMES[:result.work.shape[1]]]
+    data = np.column_stack([result.t, result.y, result.u, result.work[:-1]])
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in data:
+            w.writerow([f"{v:.10g}" for v in row])
+    return path

@@ -1,0 +1,92 @@
+"""Run every controller of a study and compute its metrics."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from reatool.analysis.metrics import RunMetrics, run_metrics
+from reatool.control.base import Controller
+from reatool.errors import ComputationError, InputError
+from reatool.simulate.closed_loop import simulate
+from reatool.simulate.result import Result
+from reatool.study.study import Study
+
+__all__ = ["StudyRun", "run_controller", "run_study"]
+
+
+@dataclass
+class StudyRun:
+    """One controller's run of a study.
+
+    Attributes
+    ----------
+    controller : Controller
+        The designed controller.
+    result : Result
+        Time histories (SI).
+    metrics : RunMetrics
+    """
+
+    controller: Controller
+    result: Result
+    metrics: RunMetrics
+
+    @property
+    def name(self) -> str:
+        """The controller's name."""
+        return self.controller.name
+
+
+def run_controller(study: Study, controller: Controller, *, path: str = "auto",
+                   compile: bool = False) -> StudyRun:
+    """Design and run one controller under the study's excitations.
+
+    Parameters
+    ----------
+    study : Study
+    controller : Controller
+    path : {"auto", "symbolic", "stepping"}
+        Engine path (see :func:`reatool.simulate.closed_loop.simulate`).
+    compile : bool
+        JIT-compile the symbolic run.
+
+    Raises
+    ------
+    InputError
+        A design that does not fit the plant (located in the study file).
+    ComputationError
+        A failed design or a diverging run (the message names the controller).
+    """
+    try:
+        result = simulate(study.plant, controller, study.excitations, study.options,
+                          nonlinear=study.nonlinear, path=path, compile=compile)
+    except InputError as exc:
+        raise exc.located(study.path) from None
+    except ComputationError as exc:
+        msg = str(exc)
+        if repr(controller.name) not in msg:
+            msg = f"controller {controller.name!r}: {msg}"
+        raise ComputationError(msg) from None
+    return StudyRun(controller, result, run_metrics(result, study.plant))
+
+
+def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",
+              compile: bool = False) -> list[StudyRun]:
+    """Run the study's controllers (all, or those named) in file order.
+
+    Parameters
+    ----------
+    study : Study
+    controllers : sequence of str, optional
+        Names of the controllers to run (default: all).
+    path, compile
+        See :func:`run_controller`.
+
+    Returns
+    -------
+    list of StudyRun
+    """
+    chosen = study.controllers if controllers is None else [study.controller(n)
+                                                            for n in controllers]
+    return [run_controller(study, c, path=path, compile=compile) for c in chosen]

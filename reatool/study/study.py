@@ -1,0 +1,321 @@
+"""Study files: a model, run options, excitations and controllers (design.md contract).
+
+TOML; paths relative to the study file; bare numbers in the model's units::
+
+    name = "Ex. 4.1"                 # optional (default: the file's stem)
+    description = "…"                # optional
+    model = "../models/sdof_tmd.toml"
+    hysteresis = true                # false: drop the model's Bouc–Wen tables (linear
+                                     # elastic stories of stiffness k, the seed's
+                                     # "linear model")
+    duration = 100.0
+    dt = 0.01                        # integration step
+    sample_time = 0.1                # controller zero-order hold (default dt)
+    delay = 0.0                      # actuator delay
+    nonlinear = true                 # false: run the plant linearised at rest
+    method = "auto"                  # optional: "auto" | "exact" | "rk4"
+    substeps = 1                     # optional: RK4 sub-steps per dt
+    display_units = { length = "cm" }   # optional: units of printed tables and plots
+                                        # (default the model's)
+
+    [[excitation]]  …                # one or more, see reatool.excitation
+    [[controller]]  …                # one or more, see reatool.control.registry
+
+    [reference]                      # optional: published values to compare with
+    source = "seed Table 4.1"
+    [reference.P]                    # a controller's name
+    "floor1.disp.peak" = 0.9765      # metric name = value (display units, or a string
+                                     # with its own unit)
+
+Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``) are
+accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
+non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
+excitation or controller raises :class:`~reatool.errors.InputError` naming the study
+file and the key.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from reatool.analysis.metrics import metric_kind, metric_names
+from reatool.control.base import Controller
+from reatool.control.registry import make_controller
+from reatool.dynamics import Plant, build_plant
+from reatool.errors import InputError
+from reatool.excitation import Wind, excitation_from_table
+from reatool.model import Model, model_from_dict
+from reatool.model.table import Table, read_toml
+from reatool.simulate.options import RunOptions
+from reatool.units import UnitSystem, registry
+
+__all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
+
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity"}
+"""Top-level keys read by other tools (sweeps, sensitivities); kept, not validated here."""
+
+
+@dataclass
+class Study:
+    """A loaded study, everything SI.
+
+    Attributes
+    ----------
+    path : Path or None
+        The study file.
+    name : str
+    model : Model
+    plant : Plant
+    options : RunOptions
+    nonlinear : bool
+        False: run the linearised plant.
+    excitations : list
+        Wind and ground-motion objects, acting together.
+    controllers : list of Controller
+        In file order (designed when run).
+    controller_tables : list of dict
+        The raw ``[[controller]]`` tables (to rebuild a controller, e.g. in a sweep).
+    reference : dict
+        ``{controller: {metric: value (SI)}}`` from the ``[reference]`` table.
+    reference_source : str or None
+    display_units : UnitSystem
+        Units of human output (the model's unless ``display_units`` is given).
+    raw : dict
+        The parsed file.
+    """
+
+    path: Path | None
+    name: str
+    model: Model
+    plant: Plant
+    options: RunOptions
+    nonlinear: bool
+    excitations: list
+    controllers: list[Controller]
+    controller_tables: list[dict] = field(default_factory=list)
+    reference: dict[str, dict[str, float]] = field(default_factory=dict)
+    reference_source: str | None = None
+    display_units: UnitSystem = field(default_factory=UnitSystem)
+    description: str | None = None
+    raw: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def base_dir(self) -> Path:
+        """Directory of relative paths (the study file's)."""
+        return Path(".") if self.path is None else self.path.parent
+
+    @property
+    def stem(self) -> str:
+        """The study file's stem (default output directory name)."""
+        return self.path.stem if self.path is not None else self.name
+
+    def controller(self, name: str) -> Controller:
+        """A controller by name."""
+        for c in self.controllers:
+            if c.name == name:
+                return c
+        raise KeyError(f"no controller {name!r}; the study has "
+                       f"{', '.join(c.name for c in self.controllers)}")
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    InputError
+        One line naming the file, the key path and the reason.
+    """
+    p = Path(path)
+    return study_from_dict(read_toml(p), p)
+
+
+def _located(exc: InputError, file: Any) -> InputError:
+    return exc.located(file)
+
+
+def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
+    value = top.raw("model")
+    if not isinstance(value, str) or not value.strip():
+        raise top.error("model", "expected the path of a model file")
+    mp = Path(value).expanduser()
+    if not mp.is_absolute():
+        mp = base_dir / mp
+    if not mp.is_file():
+        raise top.error("model", f"model file {mp} not found")
+    data = read_toml(mp)
+    if not top.boolean("hysteresis", True):
+        data = copy.deepcopy(data)
+        for st in data.get("story", []) if isinstance(data.get("story"), list) else []:
+            if isinstance(st, dict):
+                st.pop("hysteresis", None)
+    return model_from_dict(data, source=str(mp)), mp
+
+
+def _display_units(top: Table, model: Model) -> UnitSystem:
+    t = top.sub("display_units", None)
+    if t is None:
+        return model.units
+    ureg = registry()
+    names = {}
+    for kind, dim in (("length", "[length]"), ("force", "[force]"), ("time", "[time]")):
+        unit = t.string(kind, getattr(model.units, kind))
+        try:
+            ok = ureg.Quantity(1.0, unit).check(dim)
+        except Exception:
+            ok = False
+        if not ok:
+            raise t.error(kind, f"{unit!r} is not a unit of {kind}")
+        names[kind] = unit
+    t.finish()
+    return UnitSystem(**names)
+
+
+def _options(top: Table) -> RunOptions:
+    duration = top.quantity("duration", "time", positive=True)
+    dt = top.quantity("dt", "time", positive=True)
+    ts = top.quantity("sample_time", "time", None, positive=True)
+    delay = top.quantity("delay", "time", 0.0, nonnegative=True)
+    method = top.string("method", "auto", ("auto", "exact", "rk4"))
+    substeps = top.raw("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise top.error("substeps", f"expected a positive whole number, got {substeps!r}")
+    try:
+        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
+                          method=method, substeps=substeps)
+    except InputError as exc:
+        raise _located(exc, top.file) from None
+
+
+def _excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
+    out = []
+    n_levels = len([n for n in plant.disturbance_names[:-1] if n != "base.wind"])
+    for t in top.subs("excitation", required=True):
+        ex = excitation_from_table(t.data, plant.model.units, t.file, t.path, base_dir,
+                                   duration=duration)
+        if isinstance(ex, Wind):
+            if ex.levels is not None:
+                raise t.error("levels", "wind on a subset of levels is not supported by "
+                              "reatool run yet; use profile = [w1, w2, …] with zeros")
+            ex.level_weights(n_levels)  # a profile of the wrong length fails here
+        out.append(ex)
+    return out
+
+
+def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        name = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict):
+            out.update(_flatten(v, name))
+        else:
+            out[name] = v
+    return out
+
+
+def display_scale(kind: str, units: UnitSystem) -> tuple[float, str]:
+    """SI value of one display unit of a metric kind, and its label.
+
+    ``kind`` is an output kind (``"length"`` …) or one of ``"percent"``,
+    ``"length/force"``, ``"dimensionless"`` (see :func:`reatool.analysis.metric_kind`).
+    """
+    if kind == "percent":
+        return 1.0, "%"
+    if kind == "dimensionless":
+        return 1.0, "-"
+    if kind == "length/force":
+        return (units.scale("length") / units.scale("force"),
+                f"{units.label('length')}/{units.label('force')}")
+    return units.scale(kind), units.label(kind)
+
+
+def _reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
+               ) -> tuple[dict[str, dict[str, float]], str | None]:
+    from reatool.units import to_si
+
+    t = top.sub("reference", None)
+    if t is None:
+        return {}, None
+    source = t.string("source", None)
+    known = set(metric_names(plant))
+    out: dict[str, dict[str, float]] = {}
+    for cname in t.data:
+        if cname == "source":
+            continue
+        if cname not in names:
+            raise t.error(cname, f"no controller named {cname!r} in the study (controllers: "
+                          f"{', '.join(names)})")
+        sub = t.sub(cname)
+        values = {}
+        for metric, value in _flatten(sub.data).items():
+            key = sub.key(metric)
+            if metric not in known:
+                raise InputError(f"unknown metric {metric!r} (e.g. floor1.disp.peak, "
+                                 "tmd.stroke.rms, energy.net_peak)", t.file, key)
+            kind = metric_kind(metric, plant)
+            if isinstance(value, bool) or not isinstance(value, int | float | str):
+                raise InputError("expected a number (display units) or a quantity string",
+                                 t.file, key)
+            if isinstance(value, str) and kind not in ("percent", "dimensionless",
+                                                        "length/force"):
+                si = to_si(value, kind, units, key=key, file=t.file)
+            elif isinstance(value, str):
+                raise InputError("expected a number", t.file, key)
+            else:
+                si = float(value) * display_scale(kind, units)[0]
+            values[metric] = si
+        out[cname] = values
+    return out, source
+
+
+def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
+    """Validate a study given as a parsed TOML dict (see :func:`load_study`).
+
+    Parameters
+    ----------
+    data : dict
+    path : str or Path, optional
+        The study file (relative paths and messages).
+    """
+    p = None if path is None else Path(path)
+    file = None if p is None else str(p)
+    base_dir = Path(".") if p is None else p.parent
+    top = Table(data, file, "", UnitSystem())
+    name = top.string("name", p.stem if p is not None else "study")
+    description = top.string("description", None)
+    model, _ = _model(top, base_dir)
+    top.units = model.units
+    plant = build_plant(model)
+    options = _options(top)
+    nonlinear = top.boolean("nonlinear", True)
+    display = _display_units(top, model)
+    excitations = _excitations(top, plant, options.duration, base_dir)
+    controllers, tables, seen = [], [], {}
+    for ct in top.subs("controller", required=True):
+        c = make_controller(ct.data, plant, file=file, key=ct.path, options=options,
+                            base_dir=base_dir)
+        if c.name in seen:
+            raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
+                             file, f"{ct.path}.name")
+        seen[c.name] = ct.path
+        controllers.append(c)
+        tables.append(dict(ct.data))
+    reference, source = _reference(top, plant, [c.name for c in controllers], display)
+    for k in OTHER_TOOLS_KEYS:
+        top.raw(k, None)
+    top.finish()
+    return Study(path=p, name=name, model=model, plant=plant, options=options,
+                 nonlinear=nonlinear, excitations=excitations, controllers=controllers,
+                 controller_tables=tables, reference=reference, reference_source=source,
+                 display_units=display, description=description, raw=data)
