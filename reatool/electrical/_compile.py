@@ -1,0 +1,93 @@
+"""Compiling a one-step CasADi Function into a fast chunked time loop.
+
+A step ``(x, u, p) -> (x_next, y)`` becomes ``chunk(x0, U, p) -> (X, Y)`` over ``n``
+steps (``mapaccum``), compiled once with the system C compiler when one is available (the
+interpreted graph otherwise) and cached by the caller's structure key.  Long runs call the
+chunk repeatedly from Python, so the compiled size does not grow with the run.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Hashable
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["ChunkedLoop", "cached_loop"]
+
+_CACHE: dict[Hashable, ChunkedLoop] = {}
+
+
+def _jit_available() -> bool:
+    if os.environ.get("REATOOL_NO_JIT"):
+        return False
+    return shutil.which("gcc") is not None or shutil.which("cc") is not None
+
+
+class ChunkedLoop:
+    """Runs a step Function over many steps in compiled chunks.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(x, u, p) -> (x_next, y)``.
+    chunk : int
+        Steps per compiled call.
+    jit : bool, optional
+        Compile with gcc (default: when a compiler is found).
+    """
+
+    def __init__(self, step: ca.Function, chunk: int, jit: bool | None = None):
+        self.step = step
+        self.chunk = int(chunk)
+        self.nx = step.size1_in(0)
+        self.nu = step.size1_in(1)
+        self.np = step.size1_in(2)
+        self.ny = step.size1_out(1)
+        acc = step.mapaccum("acc", self.chunk)
+        x0 = ca.MX.sym("x0", self.nx)
+        u = ca.MX.sym("u", self.nu, self.chunk)
+        p = ca.MX.sym("p", self.np)
+        xs, ys = acc(x0, u, ca.repmat(p, 1, self.chunk))
+        opts: dict = {}
+        use_jit = _jit_available() if jit is None else jit
+        if use_jit:
+            opts = {"jit": True, "compiler": "shell",
+                    "jit_options": {"flags": ["-O2"], "verbose": False,
+                                    "directory": tempfile.gettempdir()}}
+        try:
+            self.fun = ca.Function("chunk", [x0, u, p], [xs, ys], opts)
+        except Exception:  # no working compiler: fall back to the interpreted graph
+            self.fun = ca.Function("chunk", [x0, u, p], [xs, ys])
+        self.jit = use_jit
+
+    def run(self, x0: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States after each step (n × nx) and outputs of each step (n × ny)."""
+        n = u.shape[1]
+        nchunks = -(-n // self.chunk)
+        pad = nchunks * self.chunk - n
+        if pad:
+            u = np.hstack([u, np.repeat(u[:, -1:], pad, axis=1)])
+        xs = np.empty((self.nx, nchunks * self.chunk))
+        ys = np.empty((self.ny, nchunks * self.chunk))
+        x = np.asarray(x0, float)
+        pv = np.asarray(p, float)
+        for c in range(nchunks):
+            sl = slice(c * self.chunk, (c + 1) * self.chunk)
+            X, Y = self.fun(x, u[:, sl], pv)
+            xs[:, sl] = np.asarray(X)
+            ys[:, sl] = np.asarray(Y)
+            x = xs[:, sl.stop - 1]
+        return xs[:, :n].T, ys[:, :n].T
+
+
+def cached_loop(key: Hashable, build: Callable[[], ca.Function], chunk: int,
+                jit: bool | None = None) -> ChunkedLoop:
+    """The loop for ``key``, building and compiling it on first use."""
+    k = (key, chunk, jit)
+    if k not in _CACHE:
+        _CACHE[k] = ChunkedLoop(build(), chunk, jit)
+    return _CACHE[k]

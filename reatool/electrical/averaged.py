@@ -1,0 +1,339 @@
+"""Averaged model of the drive, machine and store (whole runs; CasADi expressions).
+
+Over times long against the switching period the drive is a torque source with the
+current loop's bandwidth ``ω_c``: ``dTe/dt = ω_c (Te_ref - Te)``, where ``Te_ref`` is the
+command after the drive's mode, limit and store protection (`TorqueDrive.reference`) and,
+optionally, the link-voltage limit (`TorqueDrive.voltage_limited`).  With two phases
+conducting ``I = Te/(P Kb)``:
+
+    copper     2 Rs I² (+ the ripple estimate `TorqueDrive.ripple_loss`)
+    converter  2 V_on |I|
+    magnetic   Ls I²  (stored; its rate 2 Ls I dI/dt is drawn from the link)
+    link       P_dc = Te ω_m + copper + converter + d(Ls I²)/dt
+    store      i_dc from P_dc = (V_oc - R i_dc) i_dc; dx/dt = store.derivative(x, i_dc)
+
+State ``x = [Te, store state, W_dc, W_store, W_copper, W_converter, W_mechanical,
+W_store_loss]`` (the last six are energy accumulators [J]); inputs ``Te*`` and ``ω_m``.
+`AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a symbolic closed loop,
+`AveragedModel.step_function` the exact-lag discrete step for a held input, and
+`couple_to_mechanics` the form the mechanical plant needs (input: stroke velocity).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from reatool.electrical import _math as m
+from reatool.electrical._compile import cached_loop
+from reatool.electrical._params import structure_key, symbolic_twin
+from reatool.electrical.drive import TorqueDrive
+from reatool.electrical.energy import EnergyAccount
+from reatool.electrical.motion import PrescribedMotion, as_signal
+from reatool.electrical.storage import Store, VoltageSource
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["AveragedModel", "AveragedResult", "couple_to_mechanics", "OUTPUT_NAMES",
+           "STATE_NAMES"]
+
+STATE_NAMES = ["torque", "store", "W_dc", "W_store", "W_copper", "W_converter",
+               "W_mechanical", "W_store_loss"]
+OUTPUT_NAMES = ["torque", "torque_reference", "curtailment", "phase_current", "i_dc", "v_dc",
+                "state_of_charge", "p_mechanical", "p_copper", "p_converter", "p_dc"]
+_NX = len(STATE_NAMES)
+
+
+@dataclass
+class AveragedResult:
+    """Time histories of an averaged run (SI).
+
+    Attributes
+    ----------
+    t : ndarray (N+1,)
+        Times [s] (start of the run, then the step ends).
+    states : ndarray (N+1, 8)
+        States (`STATE_NAMES`).
+    outputs : dict of ndarray (N,)
+        Step outputs (`OUTPUT_NAMES`): torque values at the step ends, powers, currents and
+        voltages averaged over each step.
+    torque_command, omega_m : ndarray (N,)
+        Inputs of each step.
+    energy : EnergyAccount
+        Energies over the run.
+    dt : float
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    outputs: dict
+    torque_command: np.ndarray
+    omega_m: np.ndarray
+    energy: EnergyAccount
+    dt: float
+
+    @property
+    def torque(self) -> np.ndarray:
+        """Electromagnetic torque, including the initial value [N·m]."""
+        return self.states[:, 0]
+
+    @property
+    def store_state(self) -> np.ndarray:
+        """The store's state, including the initial value."""
+        return self.states[:, 1]
+
+
+class AveragedModel:
+    """Torque-source model of the drive with copper/converter losses and the store.
+
+    Parameters
+    ----------
+    drive : TorqueDrive
+    store : Store, optional
+        Default: a stiff source at the machine's rated voltage.
+    bandwidth : float, optional
+        Torque (current-loop) bandwidth [rad/s]; default `TorqueDrive.bandwidth` at the
+        store's initial voltage; ``math.inf`` makes the torque follow the reference at once.
+    voltage_limit : bool
+        Clip the reference to what the link voltage can drive at the present speed.
+    ripple_loss : bool
+        Add the current-ripple copper-loss estimate.
+    jit : bool, optional
+        Compile `simulate`'s loop (default: if a C compiler is found).
+    """
+
+    def __init__(self, drive: TorqueDrive, store: Store | None = None, *,
+                 bandwidth: float | None = None, voltage_limit: bool = True,
+                 ripple_loss: bool = True, jit: bool | None = None):
+        self.drive = drive
+        if store is None:
+            if not math.isfinite(drive.machine.voltage):
+                raise InputError("no store given and the machine has no rated voltage")
+            store = VoltageSource(drive.machine.voltage)
+        self.store = store
+        if bandwidth is None:
+            v0 = float(store.open_circuit_voltage(store.initial_state()))
+            bandwidth = float(drive.bandwidth(v0))
+        if not bandwidth > 0:
+            raise InputError(f"bandwidth must be positive, got {bandwidth}")
+        self.bandwidth = float(bandwidth)
+        self.voltage_limit = bool(voltage_limit)
+        self.ripple_loss = bool(ripple_loss)
+        self.jit = jit
+        twin_d, syms_d, names_d, vals_d = symbolic_twin(drive, "drive")
+        twin_s, syms_s, names_s, vals_s = symbolic_twin(store, "store")
+        self._twin = (twin_d, twin_s)
+        syms = syms_d + syms_s
+        names = names_d + names_s
+        vals = vals_d + vals_s
+        if math.isfinite(self.bandwidth):
+            self._bw: Any = ca.SX.sym("bandwidth")
+            syms.append(self._bw)
+            names.append("bandwidth")
+            vals.append(self.bandwidth)
+        else:
+            self._bw = math.inf
+        self._psyms = syms
+        self.param_names = names
+        self.p0 = np.array(vals, float)
+        self._key = ("averaged", structure_key(drive), structure_key(store),
+                     math.isfinite(self.bandwidth), self.voltage_limit, self.ripple_loss)
+
+    # -- building blocks ---------------------------------------------------------------
+    @property
+    def state_names(self) -> list[str]:
+        return list(STATE_NAMES)
+
+    @property
+    def output_names(self) -> list[str]:
+        return list(OUTPUT_NAMES)
+
+    def initial_state(self, torque: float = 0.0) -> np.ndarray:
+        """Torque ``torque``, store at its initial state, energies zero."""
+        x0 = np.zeros(_NX)
+        x0[0] = torque
+        x0[1] = self.store.initial_state()
+        return x0
+
+    def _reference(self, drive: TorqueDrive, store: Store, xs: Any, te_cmd: Any, w: Any
+                   ) -> tuple[Any, Any]:
+        te_ref, factor = drive.reference(te_cmd, w, store, xs)
+        if self.voltage_limit:
+            p_est = te_ref * w + drive.loss_power(te_ref)
+            _, v_est, _ = store.current_for_power(xs, p_est)
+            te_ref = drive.voltage_limited(te_ref, w, v_est)
+        return te_ref, factor
+
+    def _losses(self, drive: TorqueDrive, store: Store, xs: Any, te: Any, w: Any
+                ) -> tuple[Any, Any]:
+        i = drive.current_amplitude(te)
+        p_cu = 2.0 * drive.machine.Rs * i * i
+        if self.ripple_loss:
+            p_cu = p_cu + drive.ripple_loss(te, w, store.open_circuit_voltage(xs))
+        p_conv = 2.0 * drive.on_state_drop * m.fabs(i)
+        return p_cu, p_conv
+
+    def _symbols(self) -> tuple[Any, Any, Any, Any]:
+        x = ca.SX.sym("x", _NX)
+        te_cmd = ca.SX.sym("torque_command")
+        w = ca.SX.sym("omega_m")
+        p = ca.vertcat(*self._psyms) if self._psyms else ca.SX(0, 1)
+        return x, te_cmd, w, p
+
+    def ode(self) -> ca.Function:
+        """``f(x, Te*, ω_m, p) -> (dx/dt, y)`` (continuous time; stiff in ``Te``).
+
+        The torque's time constant ``1/bandwidth`` (about 60 µs) is far below a structural
+        step: integrate it with an implicit or exact scheme, or use `step_function`.
+        """
+        drive, store = self._twin
+        x, te_cmd, w, p = self._symbols()
+        te, xs = x[0], x[1]
+        te_ref, factor = self._reference(drive, store, xs, te_cmd, w)
+        if math.isinf(self._bw):
+            te_dot = 0.0 * te
+            te = te_ref
+        else:
+            te_dot = self._bw * (te_ref - te)
+        kt = drive.machine.torque_constant
+        i = te / kt
+        p_cu, p_conv = self._losses(drive, store, xs, te, w)
+        p_mag = 2.0 * drive.machine.Ls * i * te_dot / kt
+        p_mech = te * w
+        p_dc = p_mech + p_cu + p_conv + p_mag
+        i_dc, v_t, _ = store.current_for_power(xs, p_dc)
+        voc = store.open_circuit_voltage(xs)
+        xdot = ca.vertcat(te_dot, store.derivative(xs, i_dc), v_t * i_dc, voc * i_dc, p_cu,
+                          p_conv, p_mech, store.resistance * i_dc * i_dc)
+        y = ca.vertcat(te, te_ref, factor, i, i_dc, v_t, store.state_of_charge(xs), p_mech,
+                       p_cu, p_conv, v_t * i_dc)
+        return ca.Function("rea_electrical_ode", [x, te_cmd, w, p], [xdot, y],
+                           ["x", "torque_command", "omega_m", "p"], ["xdot", "y"])
+
+    def step_function(self, dt: float) -> ca.Function:
+        """``F(x, Te*, ω_m, p) -> (x_next, y)`` over ``dt`` with held inputs.
+
+        The torque lag is integrated exactly, and so are the mechanical work and the copper
+        loss (integrals of ``Te`` and ``Te²``); the store is updated with the step's mean
+        DC current and clamped to its range.  With an infinite bandwidth the torque jumps
+        to the reference at the step's start (the jump's magnetic energy is drawn in that
+        step).
+        """
+        drive, store = self._twin
+        x, te_cmd, w, p = self._symbols()
+        te0, xs = x[0], x[1]
+        te_ref, factor = self._reference(drive, store, xs, te_cmd, w)
+        if math.isinf(self._bw):
+            te1 = te_ref
+            int_te = te_ref * dt
+            int_te2 = te_ref * te_ref * dt
+        else:
+            a = ca.exp(-self._bw * dt)
+            b = 1.0 - a
+            d0 = te0 - te_ref
+            te1 = te_ref + d0 * a
+            int_te = te_ref * dt + d0 * b / self._bw
+            int_te2 = (te_ref * te_ref * dt + 2.0 * te_ref * d0 * b / self._bw
+                       + d0 * d0 * 0.5 * b * (1.0 + a) / self._bw)
+        mc = drive.machine
+        kt = mc.torque_constant
+        te_mean = int_te / dt
+        w_mech = w * int_te
+        w_cu = 2.0 * mc.Rs * int_te2 / (kt * kt)
+        if self.ripple_loss:
+            w_cu = w_cu + drive.ripple_loss(te_mean, w, store.open_circuit_voltage(xs)) * dt
+        w_conv = 2.0 * drive.on_state_drop * m.fabs(int_te) / kt
+        w_mag = mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt)
+        e_dc = w_mech + w_cu + w_conv + w_mag
+        i_dc, v_t, _ = store.current_for_power(xs, e_dc / dt)
+        xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
+        w_store = store.energy(xs) - store.energy(xs1)
+        xn = ca.vertcat(te1, xs1, x[2] + v_t * i_dc * dt, x[3] + w_store, x[4] + w_cu,
+                        x[5] + w_conv, x[6] + w_mech,
+                        x[7] + store.resistance * i_dc * i_dc * dt)
+        y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_dc, v_t, store.state_of_charge(xs1),
+                       w_mech / dt, w_cu / dt, w_conv / dt, v_t * i_dc)
+        return ca.Function("rea_electrical_step", [x, te_cmd, w, p], [xn, y],
+                           ["x", "torque_command", "omega_m", "p"], ["x_next", "y"])
+
+    def _loop_step(self, dt: float) -> ca.Function:
+        f = self.step_function(dt)
+        x = ca.SX.sym("x", _NX)
+        u = ca.SX.sym("u", 2)
+        p = ca.SX.sym("p", len(self._psyms))
+        xn, y = f(x, u[0], u[1], p)
+        return ca.Function("avg_step", [x, u, p], [xn, y])
+
+    def simulate(self, duration: float, torque_command: Any,
+                 motion: PrescribedMotion | float = 0.0, *, dt: float = 1e-3,
+                 chunk: int = 5000, x0: np.ndarray | None = None) -> AveragedResult:
+        """Run with held inputs over steps of ``dt``.
+
+        Parameters
+        ----------
+        duration : float
+            [s].
+        torque_command : float, callable or (t, values)
+            ``Te*(t)`` [N·m], read at each step start.
+        motion : PrescribedMotion or float
+            Rotor motion (speed read at each step's middle) or a constant speed [rad/s].
+        dt : float
+            Step [s] (any size: the torque lag is integrated exactly).
+        """
+        if not isinstance(motion, PrescribedMotion):
+            motion = PrescribedMotion.constant_speed(float(motion))
+        n = int(math.ceil(duration / dt - 1e-9))
+        t0 = np.arange(n) * dt
+        u = np.vstack([as_signal(torque_command)(t0), motion.speed(t0 + 0.5 * dt)])
+        loop = cached_loop(self._key + (dt,), lambda: self._loop_step(dt), chunk, self.jit)
+        x_init = self.initial_state() if x0 is None else np.asarray(x0, float)
+        xs, ys = loop.run(x_init, u, self.p0)
+        if not np.all(np.isfinite(xs[-1])):
+            raise ComputationError("averaged electrical model diverged (non-finite state)")
+        states = np.vstack([x_init, xs])
+        outputs = {name: ys[:, j] for j, name in enumerate(OUTPUT_NAMES)}
+        w = xs[-1] - x_init
+        kt = float(self.drive.machine.torque_constant)
+        w_mag = self.drive.machine.Ls * (xs[-1, 0] ** 2 - x_init[0] ** 2) / kt ** 2
+        acc = EnergyAccount(dc=float(w[2]), copper=float(w[4]), converter=float(w[5]),
+                            mechanical=float(w[6]), magnetic_change=float(w_mag),
+                            store_change=-float(w[3]), store_loss=float(w[7]))
+        return AveragedResult(t=np.concatenate([[0.0], t0 + dt]), states=states,
+                              outputs=outputs, torque_command=u[0], omega_m=u[1], energy=acc,
+                              dt=dt)
+
+
+def couple_to_mechanics(model: AveragedModel, ratio: Any) -> ca.Function:
+    """The averaged electrical model in the form the mechanical closed loop needs.
+
+    Returns ``g(x_el, Te*, stroke_velocity, p) -> (dx_el/dt, Te, y)`` with
+    ``ω_m = ratio · stroke_velocity`` (``ratio`` = the ball screw's ``n`` [rad/m], a number
+    or a CasADi symbol of the plant's parameter vector).
+
+    How to connect (for the lead): append ``x_el`` (`STATE_NAMES`, ``model.initial_state()``)
+    to the plant state; feed the plant's ``"<damper>.torque"`` input with the returned
+    ``Te`` (the electrical state's torque, which lags the controller's command ``Te*``)
+    instead of the controller output; ``stroke_velocity`` is the plant output
+    ``"<damper>.stroke_velocity"`` (``θ = n·stroke`` is not needed by the averaged model).
+    ``y`` (`OUTPUT_NAMES`) gives the link current and voltage, state of charge and the
+    power split; the accumulators in ``x_el`` are the run's energy account (mechanical work
+    ``∫ Te ω_m dt`` equals the plant's ``∫ <damper>.power dt``).  ``p`` is ``model.p0``
+    (names ``model.param_names``); the torque state is stiff (``1/bandwidth`` ≈ 60 µs), so
+    either use ``bandwidth=math.inf`` (torque = reference, algebraic) with an explicit
+    integrator, or `AveragedModel.step_function` per control step.
+    """
+    f = model.ode()
+    x = ca.SX.sym("x_el", _NX)
+    te_cmd = ca.SX.sym("torque_command")
+    v = ca.SX.sym("stroke_velocity")
+    p = ca.SX.sym("p", len(model.param_names))
+    xdot, y = f(x, te_cmd, ratio * v, p)
+    sym_in = [x, te_cmd, v, p]
+    if isinstance(ratio, ca.SX):
+        sym_in = [x, te_cmd, v, ca.vertcat(p, ratio)]
+    return ca.Function("rea_electrical_coupled", sym_in, [xdot, y[0], y],
+                       ["x_el", "torque_command", "stroke_velocity", "p"],
+                       ["x_el_dot", "torque", "y"])

@@ -1,0 +1,295 @@
+"""Torque drive of the PM brushless DC machine (seed section 10.7, Fig. 10.34).
+
+The torque command ``Te*`` becomes a current magnitude ``I* = Te*/(P Kb)`` and, with the
+rotor position, the phase-current commands ``i_k* = I* g_k(theta_e)``
+(`reatool.electrical.machine.conduction_pattern`: two phases conduct in each 60-degree
+sector).  A current controller switches the inverter's three legs:
+
+- `PWMControl`: regularly sampled PI current control with emf feed-forward and a
+  triangular carrier of frequency ``frequency`` (the seed: 25 kHz); the currents are
+  sampled at the carrier's peaks and valleys, the leg duty ratios held in between.
+- `HysteresisControl`: one comparator per phase with a band ``±band`` around the command.
+
+Regeneration needs no separate logic: a negative torque command reverses the current
+commands (phase currents 180 degrees out of phase with the emfs), and the same switches
+return power to the DC link.  ``quadrants = 2`` is the seed's 2-quadrant generation mode:
+motoring commands (``Te*·omega > 0``) are replaced by zero; `generation_command` forms
+the seed's generation-mode command (a magnitude against the direction of motion).
+
+Protection (`TorqueDrive.reference`): the command is scaled down when the store nears
+full (regenerating) or empty (motoring) and when the charging/discharging power would
+push the terminal voltage past the store's ``voltage_max``/``voltage_min`` (over-voltage
+protection curtails the regenerative torque near the upper limit).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from reatool.electrical import _math as m
+from reatool.electrical.machine import BLDCMachine, conduction_pattern
+from reatool.electrical.quantities import Field, read_fields
+from reatool.electrical.storage import Store
+from reatool.errors import InputError
+from reatool.units import UnitSystem
+
+__all__ = ["PWMControl", "HysteresisControl", "TorqueDrive", "generation_command",
+           "DRIVE_FIELDS"]
+
+_TINY = 1e-9
+
+
+@dataclass(frozen=True)
+class PWMControl:
+    """Regularly sampled PI current control of a carrier-based PWM inverter.
+
+    Attributes
+    ----------
+    frequency : float
+        Switching (carrier) frequency [Hz].
+    kp : float
+        Proportional gain [V/A]; default ``Ls · 2π frequency/10`` (current-loop bandwidth a
+        tenth of the switching frequency).
+    ki : float
+        Integral gain [V/(A·s)]; default ``kp Rs/Ls`` (the PI zero cancels the winding's
+        R-L pole, so the loop is first order with bandwidth ``kp/Ls``).
+    feedforward : bool
+        Add the emf estimate (at the middle of the coming half period) to the voltage
+        command; the PI part then sees the winding's R-L alone.
+    """
+
+    frequency: float = 25e3
+    kp: float = math.nan
+    ki: float = math.nan
+    feedforward: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.frequency, int | float) and not self.frequency > 0:
+            raise InputError(f"switching frequency must be positive, got {self.frequency!r}")
+
+    @property
+    def sample_time(self) -> float:
+        """Half a carrier period [s] (sampling at peaks and valleys)."""
+        return 0.5 / self.frequency
+
+    def gains(self, machine: BLDCMachine) -> tuple[Any, Any]:
+        """``(kp, ki)`` with the defaults filled in."""
+        kp = self.kp
+        if isinstance(kp, float) and math.isnan(kp):
+            kp = machine.Ls * 2.0 * math.pi * self.frequency / 10.0
+        ki = self.ki
+        if isinstance(ki, float) and math.isnan(ki):
+            ki = kp * machine.Rs / machine.Ls
+        return kp, ki
+
+    def bandwidth(self, machine: BLDCMachine, v_dc: Any = None) -> Any:
+        """Current (and torque) loop bandwidth ``kp/Ls`` [rad/s]."""
+        return self.gains(machine)[0] / machine.Ls
+
+
+@dataclass(frozen=True)
+class HysteresisControl:
+    """Hysteresis (bang-bang) current control, one comparator per phase.
+
+    Attributes
+    ----------
+    band : float
+        Half-width of the band [A]: a leg switches up when its current falls ``band``
+        below the command and down when it rises ``band`` above it.
+    """
+
+    band: float
+
+    def __post_init__(self) -> None:
+        if isinstance(self.band, int | float) and not self.band > 0:
+            raise InputError(f"hysteresis band must be positive, got {self.band!r}")
+
+    def bandwidth(self, machine: BLDCMachine, v_dc: Any) -> Any:
+        """Equivalent first-order bandwidth [rad/s]: the slew time of a rated-current step.
+
+        A step of ``I`` takes about ``2 Ls I / V_dc`` (two windings in series across the
+        link); ``I`` is the rated current, or 100 A when the rating is unknown.
+        """
+        i_ref = machine.rated_current
+        if isinstance(i_ref, float) and not math.isfinite(i_ref):
+            i_ref = 100.0
+        return v_dc / (2.0 * machine.Ls * i_ref)
+
+
+def generation_command(magnitude: Any, omega_m: Any) -> Any:
+    """2-quadrant generation command: ``-magnitude · sign(omega_m)`` [N·m] (seed 10.2)."""
+    return -magnitude * m.sign(omega_m)
+
+
+@dataclass(frozen=True)
+class TorqueDrive:
+    """The machine with its inverter and current controller.
+
+    Attributes
+    ----------
+    machine : BLDCMachine
+    control : PWMControl or HysteresisControl
+    quadrants : int
+        4 (motoring and generating) or 2 (generation only: motoring commands become 0).
+    torque_limit : float
+        Magnitude limit on the torque command [N·m].
+    on_state_drop : float
+        Voltage drop of a conducting switch or diode [V]; two conduct in series, so the
+        converter loss is ``2 V_on |I|`` with two phases conducting.
+    """
+
+    machine: BLDCMachine
+    control: PWMControl | HysteresisControl = field(default_factory=PWMControl)
+    quadrants: int = 4
+    torque_limit: float = math.inf
+    on_state_drop: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.quadrants not in (2, 4):
+            raise InputError(f"quadrants must be 2 or 4, got {self.quadrants!r}")
+        if isinstance(self.on_state_drop, int | float) and self.on_state_drop < 0:
+            raise InputError(f"on_state_drop must not be negative, got {self.on_state_drop}")
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], machine: BLDCMachine,
+                   units: UnitSystem | None = None, file: str | Path | None = None,
+                   key: str = "damper.actuator.drive") -> TorqueDrive:
+        """Read a ``[damper.actuator.drive]`` table.
+
+        Keys: ``control`` (``"pwm"`` or ``"hysteresis"``), ``switching_frequency``
+        (frequency; default 25 kHz), ``kp`` [V/A], ``ki`` [V/(A·s)], ``band`` [A] (required
+        for hysteresis), ``quadrants`` (4 or 2), ``torque_limit`` (torque), ``on_state_drop``
+        [V].
+        """
+        vals = read_fields(table, DRIVE_FIELDS, units or UnitSystem(), file, key)
+        fname = None if file is None else str(file)
+        if vals["control"] == "pwm":
+            if not math.isnan(vals["band"]):
+                raise InputError("only for control = \"hysteresis\"", fname, f"{key}.band")
+            ctl: PWMControl | HysteresisControl = PWMControl(
+                vals["switching_frequency"], vals["kp"], vals["ki"])
+        else:
+            if math.isnan(vals["band"]):
+                raise InputError("missing required key (control = \"hysteresis\")", fname,
+                                 f"{key}.band")
+            ctl = HysteresisControl(vals["band"])
+        return cls(machine, ctl, vals["quadrants"], vals["torque_limit"],
+                   vals["on_state_drop"])
+
+    # -- commands ------------------------------------------------------------------------
+    def current_amplitude(self, te: Any) -> Any:
+        """``I = Te/(P Kb)`` [A] (two phases conducting)."""
+        return te / self.machine.torque_constant
+
+    def current_references(self, te: Any, theta_e: Any) -> Any:
+        """Phase-current commands ``I* g_k(theta_e)`` [A] for a torque ``te``."""
+        g = conduction_pattern(theta_e)
+        i = self.current_amplitude(te)
+        if not m.symbolic(i, g):
+            import numpy as np
+
+            i = np.asarray(i, dtype=float)[..., None]
+        return g * i
+
+    def mode_command(self, te_cmd: Any, omega_m: Any) -> Any:
+        """The command after the torque limit and, with 2 quadrants, the motoring block."""
+        te = te_cmd
+        if not (isinstance(self.torque_limit, float) and math.isinf(self.torque_limit)):
+            te = m.clip(te, -self.torque_limit, self.torque_limit)
+        if self.quadrants == 2:
+            te = m.if_else(te * omega_m > 0, 0.0 * te, te)
+        return te
+
+    def loss_power(self, te: Any) -> Any:
+        """Copper and conduction losses at torque ``te`` (two phases at ``I``) [W]."""
+        i = self.current_amplitude(te)
+        return 2.0 * self.machine.Rs * i * i + 2.0 * self.on_state_drop * m.fabs(i)
+
+    def reference(self, te_cmd: Any, omega_m: Any, store: Store, x_store: Any
+                  ) -> tuple[Any, Any]:
+        """Torque reference after mode, limit and store protection, and the curtailment.
+
+        The factor is the smaller of the store's headroom (charging when the estimated link
+        power ``Te ω + 2 Rs I² + 2 V_on |I|`` is negative, discharging otherwise) and the
+        largest scale of the torque whose link power stays within the store's charge or
+        discharge power limit (the losses scale with the square of the torque, so this is a
+        root of a quadratic, not a ratio of powers).
+
+        Returns
+        -------
+        te_ref, factor
+            The torque the drive will aim for [N·m] and the factor in [0, 1] that the
+            store's headroom and terminal-voltage limits applied to the mode command.
+        """
+        te = self.mode_command(te_cmd, omega_m)
+        # link power at the scaled torque s·te: P(s) = a s² + b s (copper ∝ s², rest ∝ s)
+        i = self.current_amplitude(te)
+        a = 2.0 * self.machine.Rs * i * i
+        b = te * omega_m + 2.0 * self.on_state_drop * m.fabs(i)
+        p_est = a + b
+        # largest s with P(s) <= P_dis (positive root of a s² + b s - P_dis)
+        p_dis = store.discharge_power_limit(x_store)
+        s_dis = 2.0 * p_dis / m.fmax(b + m.sqrt(b * b + 4.0 * a * p_dis), _TINY)
+        # largest s with P(s) >= -P_ch (smaller root of a s² + b s + P_ch; none: s = 1)
+        p_ch = store.charge_power_limit(x_store)
+        disc = b * b - 4.0 * a * p_ch
+        s_ch = m.if_else(disc > 0, 2.0 * p_ch / m.fmax(-b + m.sqrt(m.fmax(disc, 0.0)), _TINY),
+                         1.0 + 0.0 * disc)
+        s_dis = m.fmin(store.discharge_headroom(x_store), s_dis)
+        s_ch = m.fmin(store.charge_headroom(x_store), s_ch)
+        s = m.clip(m.if_else(p_est > 0, s_dis, s_ch), 0.0, 1.0)
+        return s * te, s
+
+    def voltage_limited(self, te: Any, omega_m: Any, v_dc: Any) -> Any:
+        """The torque the link voltage can drive at speed ``omega_m`` (averaged model).
+
+        Two windings in series need ``2 Rs I + 2 Kb omega_e`` from a line-to-line voltage
+        in ``[-V_dc, V_dc]``: ``I`` is clipped to ``[(-V_dc - 2E)/(2Rs), (V_dc - 2E)/(2Rs)]``
+        with ``E = Kb omega_e``.  Above base speed (``2E > V_dc``) the upper bound is
+        negative: the diodes rectify and the machine brakes whatever the command.
+        """
+        mc = self.machine
+        e2 = 2.0 * mc.Kb * mc.pole_pairs * omega_m
+        lo = (-v_dc - e2) / (2.0 * mc.Rs) * mc.torque_constant
+        hi = (v_dc - e2) / (2.0 * mc.Rs) * mc.torque_constant
+        return m.clip(te, lo, hi)
+
+    def ripple_loss(self, te: Any, omega_m: Any, v_dc: Any) -> Any:
+        """Estimate of the extra copper loss of the current ripple [W].
+
+        Hysteresis: three triangular ripples of ±band, ``Rs band²``.  PWM: with the
+        conducting pair's line voltage switching between 0 and ``V_dc`` at duty
+        ``D = |2E + 2 Rs I|/V_dc`` the pair's ripple is ``V_dc D(1-D) T/(4 Ls)`` peak to
+        peak (``T`` the carrier period) and the idle phase's ``V_dc D T/(12 Ls)``.
+        """
+        mc = self.machine
+        if isinstance(self.control, HysteresisControl):
+            return mc.Rs * self.control.band ** 2 + 0.0 * te
+        i = self.current_amplitude(te)
+        e2 = 2.0 * mc.Kb * mc.pole_pairs * omega_m
+        d = m.clip(m.fabs(e2 + 2.0 * mc.Rs * i) / v_dc, 0.0, 1.0)
+        th = self.control.sample_time
+        pair = v_dc * d * (1.0 - d) * th / (2.0 * mc.Ls)
+        idle = v_dc * d * th / (6.0 * mc.Ls)
+        return mc.Rs * (2.0 * pair * pair + idle * idle) / 12.0
+
+    def bandwidth(self, v_dc: Any) -> Any:
+        """The current controller's equivalent bandwidth [rad/s]."""
+        return self.control.bandwidth(self.machine, v_dc)
+
+
+DRIVE_FIELDS = [
+    Field("control", "str", "pwm", choices=("pwm", "hysteresis")),
+    Field("switching_frequency", "frequency", 25e3, positive=True),
+    Field("kp", "resistance", math.nan, positive=True),
+    Field("ki", "number", math.nan, positive=True),
+    Field("band", "current", math.nan, positive=True),
+    Field("quadrants", "int", 4, choices=(2, 4)),
+    Field("torque_limit", "torque", math.inf, positive=True),
+    Field("on_state_drop", "voltage", 0.0, nonnegative=True),
+]
+"""Keys of ``[damper.actuator.drive]``."""

@@ -1,0 +1,64 @@
+"""Energy accounting of an electrical run (both fidelities report the same terms).
+
+Balance on the DC link (the inverter's input):
+``dc = copper + converter + mechanical + magnetic_change``, and on the store side
+``-store_change = dc + store_loss`` (energy leaving the store's internal source feeds the
+link and heats its series resistance).  ``mechanical`` is ``∫ Te ω_m dt``: positive while
+motoring, negative while the machine generates (the seed's sign of actuator power).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+__all__ = ["EnergyAccount"]
+
+
+@dataclass(frozen=True)
+class EnergyAccount:
+    """Energies over a run [J].
+
+    Attributes
+    ----------
+    dc : float
+        Delivered by the DC link into the inverter (negative when power flows back).
+    copper : float
+        Winding (copper) loss.
+    converter : float
+        Conduction loss of the inverter's switches and diodes.
+    mechanical : float
+        Mechanical work done by the electromagnetic torque, ``∫ Te ω_m dt``.
+    magnetic_change : float
+        Change of the stored magnetic energy ``Ls/2 Σ i²``.
+    store_change : float
+        Change of the store's energy (negative when it was discharged).
+    store_loss : float
+        Loss in the store's series resistance.
+    """
+
+    dc: float
+    copper: float
+    converter: float
+    mechanical: float
+    magnetic_change: float
+    store_change: float
+    store_loss: float
+
+    def residual(self) -> float:
+        """``dc - copper - converter - mechanical - magnetic_change`` [J]."""
+        return self.dc - self.copper - self.converter - self.mechanical - self.magnetic_change
+
+    def store_residual(self) -> float:
+        """``-store_change - store_loss - dc`` [J] (nonzero only if a store limit clipped)."""
+        return -self.store_change - self.store_loss - self.dc
+
+    def scale(self) -> float:
+        """The largest term's magnitude, for relative residuals."""
+        return max(abs(v) for v in asdict(self).values()) or 1.0
+
+    def as_dict(self) -> dict[str, float]:
+        """All terms plus both residuals, SI."""
+        d = asdict(self)
+        d["residual"] = self.residual()
+        d["store_residual"] = self.store_residual()
+        return d

@@ -1,0 +1,99 @@
+"""Prescribed rotor motion and command signals: the electrical models run standalone.
+
+The mechanical side enters the electrical models only through the rotor angle and speed.
+With the ball screw of ratio ``n`` [rad/m] (``reatool.model.schema.Actuator.ratio``):
+``theta_m = n · stroke`` and ``omega_m = n · stroke_velocity``
+(`PrescribedMotion.from_stroke`).  Torque commands are functions of time, constants, or
+samples held between sample instants (`held_signal`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PrescribedMotion", "held_signal", "as_signal"]
+
+Signal = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class PrescribedMotion:
+    """Mechanical rotor angle ``theta_m(t)`` [rad] and speed ``omega_m(t)`` [rad/s].
+
+    Use the constructors; ``angle`` and ``speed`` must be consistent
+    (``d angle/dt = speed``).
+    """
+
+    angle: Signal
+    speed: Signal
+
+    @classmethod
+    def constant_speed(cls, omega: float, theta0: float = 0.0) -> PrescribedMotion:
+        """Uniform rotation (``omega = 0`` holds the rotor at ``theta0``)."""
+        return cls(lambda t: theta0 + omega * np.asarray(t, float),
+                   lambda t: omega + 0.0 * np.asarray(t, float))
+
+    @classmethod
+    def sinusoidal(cls, peak_speed: float, frequency: float, theta0: float = 0.0,
+                   phase: float = 0.0) -> PrescribedMotion:
+        """``omega = peak sin(2π f t + phase)``, angle its integral from ``theta0``."""
+        w = 2.0 * np.pi * frequency
+
+        def angle(t: Any) -> np.ndarray:
+            t = np.asarray(t, float)
+            return theta0 + peak_speed / w * (np.cos(phase) - np.cos(w * t + phase))
+
+        return cls(angle, lambda t: peak_speed * np.sin(w * np.asarray(t, float) + phase))
+
+    @classmethod
+    def from_samples(cls, t: Any, omega: Any, theta0: float = 0.0) -> PrescribedMotion:
+        """Speed samples, linearly interpolated; the angle is their exact integral."""
+        t = np.asarray(t, float)
+        w = np.asarray(omega, float)
+        th = theta0 + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))])
+
+        def angle(tq: Any) -> np.ndarray:
+            tq = np.asarray(tq, float)
+            k = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 2)
+            h = tq - t[k]
+            slope = (w[k + 1] - w[k]) / (t[k + 1] - t[k])
+            return th[k] + w[k] * h + 0.5 * slope * h * h
+
+        return cls(angle, lambda tq: np.interp(np.asarray(tq, float), t, w))
+
+    @classmethod
+    def from_stroke(cls, t: Any, stroke: Any, stroke_velocity: Any, ratio: float,
+                    theta0: float = 0.0) -> PrescribedMotion:
+        """From a mechanical run: ``theta_m = theta0 + n·stroke``, ``omega_m = n·velocity``."""
+        t = np.asarray(t, float)
+        s = np.asarray(stroke, float)
+        v = np.asarray(stroke_velocity, float)
+        return cls(lambda tq: theta0 + ratio * np.interp(np.asarray(tq, float), t, s),
+                   lambda tq: ratio * np.interp(np.asarray(tq, float), t, v))
+
+
+def held_signal(t: Any, values: Any) -> Signal:
+    """Zero-order hold of ``values[k]`` on ``[t[k], t[k+1])`` (the last value after)."""
+    t = np.asarray(t, float)
+    v = np.asarray(values, float)
+
+    def f(tq: Any) -> np.ndarray:
+        k = np.clip(np.searchsorted(t, np.asarray(tq, float), side="right") - 1, 0, len(t) - 1)
+        return v[k]
+
+    return f
+
+
+def as_signal(x: Any) -> Signal:
+    """A constant, a callable of time, or ``(t, values)`` held samples, as a callable."""
+    if callable(x):
+        return lambda t: np.broadcast_to(np.asarray(x(np.asarray(t, float)), float),
+                                         np.shape(t)).copy()
+    if isinstance(x, tuple) and len(x) == 2:
+        return held_signal(*x)
+    c = float(x)
+    return lambda t: c + 0.0 * np.asarray(t, float)

@@ -1,0 +1,367 @@
+"""Electrical source and storage on the drive's DC link (seed section 10.8).
+
+Every store is an open-circuit voltage ``V_oc(x)`` behind a series resistance ``R`` with
+one state ``x``; the DC current ``i`` (positive while discharging, i.e. while the drive
+draws power) makes the terminal voltage ``V_t = V_oc - R i`` and ``dx/dt = derivative(x,
+i)``.  The energy that leaves the store's internal source is ``∫ V_oc i dt = -Δenergy(x)``.
+
+- `VoltageSource`: an ideal source behind a series resistance (a stiff supply, or the
+  seed's battery bank of Ex. 10.7 with 0.1 Ω); its state is the charge delivered [C].
+- `Battery`: charge capacity, open-circuit voltage linear in the state of charge,
+  internal resistance; state = state of charge in [0, 1].
+- `Supercapacitor`: capacitance with an ESR and a voltage window; state = capacitor
+  voltage.
+
+Limits (used by the drive to curtail its torque, `reatool.electrical.drive`):
+``charge_headroom``/``discharge_headroom`` go linearly from 1 to 0 over a band before the
+store is full/empty, and ``voltage_max``/``voltage_min`` bound the terminal voltage
+(over-voltage protection during regeneration, under-voltage while motoring), which limits
+the charging/discharging power to ``charge_power_limit``/``discharge_power_limit``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from reatool.electrical import _math as m
+from reatool.electrical.quantities import Field, read_fields
+from reatool.errors import InputError
+from reatool.units import UnitSystem
+
+__all__ = ["Store", "VoltageSource", "Battery", "Supercapacitor", "store_from_table",
+           "BIG_POWER"]
+
+BIG_POWER = 1e15
+"""Stand-in for an unlimited power [W] (keeps CasADi graphs free of inf·0)."""
+
+_R_MIN = 1e-12
+
+
+class Store:
+    """Common interface of the DC-link stores (see the module docstring)."""
+
+    resistance: Any
+    voltage_max: Any
+    voltage_min: Any
+    band: Any
+
+    # to be provided by subclasses
+    def initial_state(self) -> float:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def open_circuit_voltage(self, x: Any) -> Any:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def derivative(self, x: Any, i: Any) -> Any:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def energy(self, x: Any) -> Any:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def state_of_charge(self, x: Any) -> Any:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def charge_headroom(self, x: Any) -> Any:
+        """1 far from full, falling linearly to 0 at full."""
+        return 1.0 + 0.0 * x
+
+    def discharge_headroom(self, x: Any) -> Any:
+        """1 far from empty, falling linearly to 0 at empty."""
+        return 1.0 + 0.0 * x
+
+    def clamp(self, x: Any) -> Any:
+        """The state limited to its physical range."""
+        return x
+
+    # shared ------------------------------------------------------------------------------
+    def terminal_voltage(self, x: Any, i: Any) -> Any:
+        """``V_oc(x) - R i`` [V]."""
+        return self.open_circuit_voltage(x) - self.resistance * i
+
+    def current_for_power(self, x: Any, power: Any) -> tuple[Any, Any, Any]:
+        """DC current, terminal voltage and served power for a drawn power ``P``.
+
+        Solves ``P = (V_oc - R i) i`` for the root that tends to ``P/V_oc`` as ``R → 0``:
+        ``i = 2P / (V_oc + sqrt(V_oc² - 4 R P))``.  A demand above the source's maximum
+        ``V_oc²/(4R)`` is served at that maximum (the third value tells what was served).
+        """
+        voc = self.open_circuit_voltage(x)
+        r = self.resistance
+        pmax = voc * voc / (4.0 * m.fmax(r, _R_MIN))
+        p = m.fmin(power, pmax)
+        disc = m.fmax(voc * voc - 4.0 * r * p, 0.0)
+        i = 2.0 * p / (voc + m.sqrt(disc))
+        return i, voc - r * i, p
+
+    def charge_power_limit(self, x: Any) -> Any:
+        """Largest charging power with the terminal voltage at most ``voltage_max`` [W]."""
+        voc = self.open_circuit_voltage(x)
+        vmax = self.voltage_max
+        if isinstance(vmax, float) and math.isinf(vmax):
+            return BIG_POWER + 0.0 * voc
+        lim = vmax * m.fmax(vmax - voc, 0.0) / m.fmax(self.resistance, _R_MIN)
+        return m.fmin(lim, BIG_POWER)
+
+    def discharge_power_limit(self, x: Any) -> Any:
+        """Largest drawn power with the terminal voltage at least ``voltage_min`` [W].
+
+        Never above the maximum power transfer ``V_oc²/(4R)``.
+        """
+        voc = self.open_circuit_voltage(x)
+        r = m.fmax(self.resistance, _R_MIN)
+        vmin = m.fmax(self.voltage_min, 0.5 * voc)
+        lim = vmin * m.fmax(voc - vmin, 0.0) / r
+        return m.fmin(lim, BIG_POWER)
+
+
+def _ramp(distance: Any, band: Any) -> Any:
+    return m.clip(distance / band, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class VoltageSource(Store):
+    """An ideal voltage source behind a series resistance.
+
+    Attributes
+    ----------
+    voltage : float
+        Source (open-circuit) voltage [V].
+    resistance : float
+        Series resistance [Ω] (0 for a stiff source).
+    voltage_max, voltage_min : float
+        Terminal-voltage limits [V] (over-voltage protection; ``inf``/0 for none).
+
+    The state is the charge delivered since the start [C]; it has no limits.
+    """
+
+    voltage: float
+    resistance: float = 0.0
+    voltage_max: float = math.inf
+    voltage_min: float = 0.0
+    band: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check(self, positive=("voltage",), nonnegative=("resistance", "voltage_min"))
+
+    def initial_state(self) -> float:
+        return 0.0
+
+    def open_circuit_voltage(self, x: Any) -> Any:
+        return self.voltage + 0.0 * x
+
+    def derivative(self, x: Any, i: Any) -> Any:
+        return i + 0.0 * x
+
+    def energy(self, x: Any) -> Any:
+        return -self.voltage * x
+
+    def state_of_charge(self, x: Any) -> Any:
+        return math.nan + 0.0 * x
+
+
+@dataclass(frozen=True)
+class Battery(Store):
+    """A battery: charge capacity, open-circuit voltage linear in SOC, internal resistance.
+
+    Attributes
+    ----------
+    capacity : float
+        Charge capacity [C] (``"100 A*h"`` in a file).
+    voltage_full, voltage_empty : float
+        Open-circuit voltage at SOC 1 and 0 [V] (equal for a flat curve).
+    resistance : float
+        Internal resistance [Ω].
+    initial_soc : float
+        State of charge at the start, in [0, 1].
+    band : float
+        SOC band before full/empty over which the drive curtails torque.
+    voltage_max, voltage_min : float
+        Terminal-voltage limits [V].
+
+    The state is the state of charge ``soc = q/capacity`` in [0, 1].
+    """
+
+    capacity: float
+    voltage_full: float
+    voltage_empty: float
+    resistance: float = 0.0
+    initial_soc: float = 0.5
+    band: float = 0.02
+    voltage_max: float = math.inf
+    voltage_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(self, positive=("capacity", "voltage_full", "voltage_empty", "band"),
+               nonnegative=("resistance", "voltage_min"))
+        if isinstance(self.initial_soc, float) and not 0.0 <= self.initial_soc <= 1.0:
+            raise InputError(f"initial_soc must be in [0, 1], got {self.initial_soc}")
+
+    def initial_state(self) -> float:
+        return float(self.initial_soc)
+
+    def open_circuit_voltage(self, x: Any) -> Any:
+        return self.voltage_empty + (self.voltage_full - self.voltage_empty) * x
+
+    def derivative(self, x: Any, i: Any) -> Any:
+        return -i / self.capacity + 0.0 * x
+
+    def energy(self, x: Any) -> Any:
+        """Stored energy above empty, ``capacity ∫0^soc V_oc``, [J]."""
+        return self.capacity * (self.voltage_empty * x
+                                + 0.5 * (self.voltage_full - self.voltage_empty) * x * x)
+
+    def state_of_charge(self, x: Any) -> Any:
+        return x
+
+    def charge_headroom(self, x: Any) -> Any:
+        return _ramp(1.0 - x, self.band)
+
+    def discharge_headroom(self, x: Any) -> Any:
+        return _ramp(x, self.band)
+
+    def clamp(self, x: Any) -> Any:
+        return m.clip(x, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Supercapacitor(Store):
+    """A supercapacitor bank: capacitance with an ESR and a voltage window.
+
+    Attributes
+    ----------
+    capacitance : float
+        [F].
+    resistance : float
+        Equivalent series resistance (ESR) [Ω].
+    voltage_min, voltage_max : float
+        The usable window [V]: SOC 0 and 1; ``voltage_max`` is also the terminal limit.
+    initial_voltage : float
+        Capacitor voltage at the start [V].
+    band : float
+        Fraction of the window before full/empty over which the drive curtails torque.
+
+    The state is the capacitor voltage; the state of charge is the usable-energy fraction
+    ``(v² - v_min²)/(v_max² - v_min²)``.
+    """
+
+    capacitance: float
+    voltage_max: float
+    voltage_min: float = 0.0
+    resistance: float = 0.0
+    initial_voltage: float = math.nan
+    band: float = 0.02
+
+    def __post_init__(self) -> None:
+        _check(self, positive=("capacitance", "voltage_max", "band"),
+               nonnegative=("resistance", "voltage_min"))
+        if isinstance(self.voltage_max, float) and isinstance(self.voltage_min, float):
+            if not self.voltage_max > self.voltage_min:
+                raise InputError("voltage_max must exceed voltage_min")
+            v0 = self.initial_voltage
+            if isinstance(v0, float) and not math.isnan(v0) and not (
+                    self.voltage_min <= v0 <= self.voltage_max):
+                raise InputError(f"initial_voltage must lie in [voltage_min, voltage_max], "
+                                 f"got {v0}")
+
+    def initial_state(self) -> float:
+        v0 = self.initial_voltage
+        return float(self.voltage_max if math.isnan(v0) else v0)
+
+    def open_circuit_voltage(self, x: Any) -> Any:
+        return x
+
+    def derivative(self, x: Any, i: Any) -> Any:
+        return -i / self.capacitance + 0.0 * x
+
+    def energy(self, x: Any) -> Any:
+        """``C v²/2`` [J]."""
+        return 0.5 * self.capacitance * x * x
+
+    def state_of_charge(self, x: Any) -> Any:
+        lo2 = self.voltage_min ** 2
+        return (x * x - lo2) / (self.voltage_max ** 2 - lo2)
+
+    def charge_headroom(self, x: Any) -> Any:
+        return _ramp(self.voltage_max - x, self.band * (self.voltage_max - self.voltage_min))
+
+    def discharge_headroom(self, x: Any) -> Any:
+        return _ramp(x - self.voltage_min, self.band * (self.voltage_max - self.voltage_min))
+
+    def clamp(self, x: Any) -> Any:
+        return m.clip(x, self.voltage_min, self.voltage_max)
+
+
+def _check(obj: Any, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
+    for name in positive:
+        v = getattr(obj, name)
+        if isinstance(v, int | float) and not v > 0:
+            raise InputError(f"{name} must be positive, got {v!r}")
+    for name in nonnegative:
+        v = getattr(obj, name)
+        if isinstance(v, int | float) and not v >= 0:
+            raise InputError(f"{name} must not be negative, got {v!r}")
+
+
+_COMMON = [Field("voltage_max", "voltage", math.inf, positive=True),
+           Field("voltage_min", "voltage", 0.0, nonnegative=True)]
+
+_FIELDS: dict[str, list[Field]] = {
+    "source": [Field("voltage", "voltage", positive=True),
+               Field("resistance", "resistance", 0.0, nonnegative=True), *_COMMON],
+    "battery": [Field("capacity", "charge", positive=True),
+                Field("voltage", "voltage", math.nan, positive=True),
+                Field("voltage_full", "voltage", math.nan, positive=True),
+                Field("voltage_empty", "voltage", math.nan, positive=True),
+                Field("resistance", "resistance", 0.0, nonnegative=True),
+                Field("initial_soc", "number", 0.5, nonnegative=True),
+                Field("band", "number", 0.02, positive=True), *_COMMON],
+    "supercapacitor": [Field("capacitance", "capacitance", positive=True),
+                       Field("esr", "resistance", 0.0, nonnegative=True, attr="resistance"),
+                       Field("voltage_max", "voltage", positive=True),
+                       Field("voltage_min", "voltage", 0.0, nonnegative=True),
+                       Field("initial_voltage", "voltage", math.nan, positive=True),
+                       Field("band", "number", 0.02, positive=True)],
+}
+
+
+def store_from_table(table: Mapping[str, Any], units: UnitSystem | None = None,
+                     file: str | Path | None = None,
+                     key: str = "damper.actuator.storage") -> Store:
+    """Read a ``[damper.actuator.storage]`` table.
+
+    ``kind = "source"`` (``voltage``, ``resistance``), ``"battery"`` (``capacity``,
+    ``voltage`` or ``voltage_full`` + ``voltage_empty``, ``resistance``, ``initial_soc``,
+    ``band``) or ``"supercapacitor"`` (``capacitance``, ``esr``, ``voltage_max``,
+    ``voltage_min``, ``initial_voltage``, ``band``); sources and batteries also take
+    ``voltage_max``/``voltage_min`` (terminal limits).  Electrical bare numbers are SI.
+    """
+    fname = None if file is None else str(file)
+    if not isinstance(table, Mapping):
+        raise InputError(f"expected a table, got {type(table).__name__}", fname, key)
+    kind = table.get("kind", "source")
+    if kind not in _FIELDS:
+        raise InputError(f"must be one of {', '.join(_FIELDS)}, got {kind!r}", fname,
+                         f"{key}.kind")
+    vals = read_fields(table, _FIELDS[kind], units or UnitSystem(), file, key, ignore=("kind",))
+    try:
+        if kind == "source":
+            return VoltageSource(**vals)
+        if kind == "battery":
+            v = vals.pop("voltage")
+            for k in ("voltage_full", "voltage_empty"):
+                if math.isnan(vals[k]):
+                    if math.isnan(v):
+                        raise InputError("give voltage, or voltage_full and voltage_empty",
+                                         fname, f"{key}.{k}")
+                    vals[k] = v
+            if not 0.0 <= vals["initial_soc"] <= 1.0:
+                raise InputError(f"must be in [0, 1], got {vals['initial_soc']}", fname,
+                                 f"{key}.initial_soc")
+            return Battery(**vals)
+        return Supercapacitor(**vals)
+    except InputError as exc:
+        raise exc.located(file, key) from None
