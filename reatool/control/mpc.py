@@ -1,0 +1,375 @@
+"""Model predictive control of structures with regenerative actuators (issue 6).
+
+The prediction model is the plant's linearisation discretised (zero-order hold) at the
+controller sample time; the cost is quadratic in the states (and, through
+:func:`~reatool.control.mpc_problem.output_weights`, named outputs) and the inputs,
+with the discrete LQR's Riccati solution as terminal weight by default.  Constraints:
+force/torque limit (hard), damper stroke (soft, exact L1 penalty), actuator power and
+generation only (bilinear: successive linearisation around the previous solution's
+predicted stroke velocity), an energy store's state of charge over the horizon.
+
+Back ends sharing one formulation (:class:`~reatool.control.mpc_problem.MPCProblem`):
+
+- ``"osqp"``: condensed QP driven directly through OSQP (the fast path);
+- ``"cvxpy"``: a DPP cvxpy problem (solver OSQP, or any cvxpy solver name);
+- ``"ipopt"``: the bilinear constraints exactly, CasADi Opti + IPOPT (for comparison).
+
+What the linearised back ends guarantee is stated in
+:mod:`reatool.control.mpc_problem`: for the applied move, the force limit exactly and
+the power / generation-only constraints at the sample instant; on the prediction, the
+linearised products; violations of the true products are counted, never hidden.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.control.mpc_backend import MPCBackend, MPCSolution
+from reatool.control.mpc_model import DiscreteModel, discretize, output_weights
+from reatool.control.mpc_problem import MPCProblem
+from reatool.errors import ComputationError, InputError
+
+__all__ = [
+    "MPCController",
+    "MPCProblem",
+    "MPCSolution",
+    "DiscreteModel",
+    "discretize",
+    "output_weights",
+    "make_backend",
+    "nmpc_ipopt",
+]
+
+_REL = 1e-6
+BACKENDS = ("osqp", "cvxpy", "ipopt")
+
+
+def nmpc_ipopt(problem: MPCProblem, x0, w=None, energy: float | None = None, **options):
+    """One exact bilinear MPC solve (CasADi Opti + IPOPT); see :mod:`.mpc_nlp`."""
+    from reatool.control.mpc_nlp import nmpc_ipopt as _nmpc
+
+    return _nmpc(problem, x0, w, energy, **options)
+
+
+def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | None = None,
+                 solver_options: dict | None = None, fallback: str = "lqr",
+                 sl_iterations: int = 1) -> MPCBackend:
+    """The solver object for a problem.
+
+    Parameters
+    ----------
+    problem : MPCProblem
+    backend : {"osqp", "cvxpy", "ipopt"}
+    solver : str, optional
+        cvxpy solver name for ``backend="cvxpy"`` (default "OSQP").
+    solver_options : dict, optional
+        OSQP settings, cvxpy ``solve`` keywords, or IPOPT options.
+    fallback : {"lqr", "passive"}
+    sl_iterations : int
+        Successive linearisations per step (linear back ends).
+    """
+    if backend == "osqp":
+        from reatool.control.mpc_osqp import OSQPMPC
+
+        return OSQPMPC(problem, settings=solver_options, fallback=fallback,
+                       sl_iterations=sl_iterations)
+    if backend == "cvxpy":
+        from reatool.control.mpc_cvxpy import CvxpyMPC
+
+        return CvxpyMPC(problem, solver=solver or "OSQP", solver_options=solver_options,
+                        fallback=fallback, sl_iterations=sl_iterations)
+    if backend == "ipopt":
+        from reatool.control.mpc_nlp import IpoptMPC
+
+        return IpoptMPC(problem, ipopt_options=solver_options, fallback=fallback)
+    raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}",
+                     key="backend")
+
+
+def _damper_of(input_name: str) -> str:
+    base, _, kind = input_name.rpartition(".")
+    if kind not in ("force", "torque") or not base:
+        raise InputError(f"input {input_name!r} is not '<damper>.force' or '<damper>.torque'",
+                         key="inputs")
+    return base
+
+
+def _conjugate_velocity(ctx: DesignContext, j: int, sv_row: np.ndarray) -> np.ndarray:
+    """Row c with power_j = u_j · (c x): the stroke velocity for a force input; for a
+    torque input, the second derivative of the plant's '<damper>.power' output."""
+    lin = ctx.linear
+    name = lin.input_names[j]
+    if name.endswith(".force"):
+        return sv_row
+    plant = ctx.plant
+    out = f"{_damper_of(name)}.power"
+    try:
+        import casadi as ca
+
+        i = list(plant.output_names).index(out)
+        y = plant.h(plant.x, plant.u, plant.w, plant.p)[i]
+        d2 = ca.jacobian(ca.jacobian(y, plant.u)[j], plant.x)
+        f = ca.Function("dpower", [plant.x, plant.u, plant.w, plant.p], [d2])
+        row = np.asarray(f(np.zeros(plant.n_x), np.zeros(plant.n_u), np.zeros(plant.n_w),
+                           plant.p0)).ravel()
+    except Exception as exc:
+        raise ComputationError(f"cannot find the velocity conjugate to {name!r} from the "
+                               f"plant's {out!r} output: {exc}") from exc
+    return row
+
+
+class MPCController(Controller):
+    """MPC as a :class:`~reatool.control.base.Controller` (numeric: ``symbolic = False``).
+
+    Parameters
+    ----------
+    name : str
+    horizon : int
+        Prediction horizon N (moves of one sample time each).
+    Q, R : array_like
+        State and input weights, SI (the caller converts the study's file units).
+    force_limit : float, optional
+        |u| limit (force, or torque with an actuator), hard.
+    stroke_limit : float, optional
+        |stroke| limit [m], soft (exact penalty ``stroke_penalty``).
+    power_limit : float, optional
+        |u · conjugate velocity| limit [W].
+    generation_only : bool
+        The actuator may only absorb power (u·v <= 0).
+    storage : dict, optional
+        ``{"capacity": J, "initial": J}`` (initial default: half the capacity).
+    preview : bool or "hold"
+        False: no disturbance preview (zero over the horizon); True: the disturbance over
+        the horizon from ``preview_source`` (or ``ctx.extra["disturbance"]``), a callable
+        ``t (N,) -> w (N, n_w)``; "hold": the measured disturbance held over the horizon.
+    backend : {"osqp", "cvxpy", "ipopt"}
+    solver : str, optional
+        cvxpy solver name (backend "cvxpy").
+    terminal : "dare", None or array_like
+    stroke_penalty : float
+        Nondimensional exact-penalty weight (see :class:`MPCProblem`).
+    output_weights : dict, optional
+        Extra cost on named outputs, ``{output name: weight (SI)}``.
+    fallback : {"lqr", "passive"}
+    sl_iterations : int
+    solver_options : dict, optional
+    preview_source : callable, optional
+
+    Attributes
+    ----------
+    stats : dict
+        "solve_ms" (list, per step), "fallbacks" (int), "reasons" (list), "iterations",
+        "violations" {"force", "stroke", "power", "generation", "storage"}: samples at
+        which the measured state and the applied move break a hard limit by more than
+        1e-6 relative (the stroke, soft in the problem, is counted against its limit).
+    """
+
+    kind = "mpc"
+    symbolic = False
+
+    def __init__(self, name: str = "MPC", *, horizon: int = 20, Q=None, R=None,
+                 force_limit: float | None = None, stroke_limit: float | None = None,
+                 power_limit: float | None = None, generation_only: bool = False,
+                 storage: dict | None = None, preview: bool | str = False,
+                 backend: str = "osqp", solver: str | None = None, terminal="dare",
+                 stroke_penalty: float = 100.0, output_weights: dict | None = None,
+                 fallback: str = "lqr", sl_iterations: int = 1,
+                 solver_options: dict | None = None,
+                 preview_source: Callable | None = None):
+        super().__init__(name=name, force_limit=force_limit)
+        key = f"controller.{name}"
+        if backend not in BACKENDS:
+            raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}",
+                             key=f"{key}.backend")
+        if preview not in (True, False, "hold"):
+            raise InputError(f"preview must be true, false or 'hold', got {preview!r}",
+                             key=f"{key}.preview")
+        if Q is None or R is None:
+            raise InputError("MPC needs the weights Q and R",
+                             key=f"{key}.{'Q' if Q is None else 'R'}")
+        self.horizon, self.Q, self.R = horizon, Q, R
+        self.stroke_limit, self.power_limit = stroke_limit, power_limit
+        self.generation_only = bool(generation_only)
+        self.storage = None
+        if storage is not None:
+            if "capacity" not in storage:
+                raise InputError("storage needs a capacity", key=f"{key}.storage.capacity")
+            cap = float(storage["capacity"])
+            ini = float(storage.get("initial", 0.5 * cap))
+            if not cap > 0 or not 0 <= ini <= cap:
+                raise InputError(f"storage needs 0 <= initial <= capacity, capacity > 0; got "
+                                 f"capacity {cap}, initial {ini}", key=f"{key}.storage")
+            self.storage = {"capacity": cap, "initial": ini}
+        self.preview, self.backend_name, self.solver = preview, backend, solver
+        self.terminal, self.stroke_penalty = terminal, stroke_penalty
+        self.output_weights = output_weights or {}
+        self.fallback, self.sl_iterations = fallback, sl_iterations
+        self.solver_options = solver_options
+        self.preview_source = preview_source
+        self.problem: MPCProblem | None = None
+        self.backend: MPCBackend | None = None
+        self.stats: dict = {"solve_ms": [], "fallbacks": 0, "reasons": [], "iterations": [],
+                            "violations": {}}
+
+    # ------------------------------------------------------------------ design
+    def design(self, ctx: DesignContext) -> None:
+        """Discretise the linearisation at ``ctx.sample_time`` and build the solver."""
+        key = f"controller.{self.name}"
+        lin = ctx.linear
+        A, B = np.asarray(lin.A, float), np.asarray(lin.B, float)
+        n, m = A.shape[0], B.shape[1]
+        H = np.asarray(lin.H, float).reshape(n, -1)
+        C = np.asarray(lin.C, float)
+        D = np.asarray(lin.D, float).reshape(C.shape[0], m)
+        outs = list(lin.output_names)
+        self.n_input = m
+        dampers = [_damper_of(nm) for nm in lin.input_names]
+
+        def row(name: str) -> np.ndarray:
+            if name not in outs:
+                raise InputError(f"the plant has no output {name!r}", key=f"{key}")
+            i = outs.index(name)
+            if np.any(np.abs(D[i]) > 0):
+                raise ComputationError(f"output {name!r} depends on the input directly")
+            return C[i]
+
+        Cs = np.vstack([row(f"{d}.stroke") for d in dampers])
+        Csv = np.vstack([row(f"{d}.stroke_velocity") for d in dampers])
+        Cv = np.vstack([_conjugate_velocity(ctx, j, Csv[j]) for j in range(m)])
+        g = np.einsum("ij,ij->i", Cv, Csv) / np.einsum("ij,ij->i", Csv, Csv)
+        self._Cd = g[:, None] * Cs  # conjugate displacement, for the energy bookkeeping
+        self._Cs, self._Cv = Cs, Cv
+        Q = np.asarray(self.Q, float)
+        Q = np.diag(Q) if Q.ndim == 1 else (np.eye(n) * Q if Q.ndim == 0 else Q)
+        R = np.asarray(self.R, float)
+        R = np.diag(R) if R.ndim == 1 else (np.eye(m) * R if R.ndim == 0 else R)
+        if Q.shape != (n, n):
+            raise InputError(f"Q must be {n}x{n} or {n} diagonal entries, got {Q.shape}",
+                             key=f"{key}.Q")
+        if R.shape != (m, m):
+            raise InputError(f"R must be {m}x{m} or {m} diagonal entries, got {R.shape}",
+                             key=f"{key}.R")
+        M = np.zeros((n, m))
+        if self.output_weights:
+            names = list(self.output_weights)
+            bad = [nm for nm in names if nm not in outs]
+            if bad:
+                raise InputError(f"unknown output(s) {', '.join(bad)}",
+                                 key=f"{key}.output_weights")
+            idx = [outs.index(nm) for nm in names]
+            dQ, dR, dM = output_weights(C[idx], D[idx],
+                                        [float(self.output_weights[nm]) for nm in names])
+            Q, R, M = Q + dQ, R + dR, M + dM
+        Ts = float(ctx.sample_time)
+        self.sample_time = Ts
+        dm = discretize(A, B, H, Ts)
+        self.model = dm
+        try:
+            self.problem = MPCProblem(
+                dm.Ad, dm.Bd, Q, R, self.horizon, Ed=dm.Ed, M=M, terminal=self.terminal,
+                force_limit=self.force_limit, Cs=Cs, stroke_limit=self.stroke_limit,
+                stroke_penalty=self.stroke_penalty, Cv=Cv, power_limit=self.power_limit,
+                generation_only=self.generation_only,
+                storage_capacity=None if self.storage is None else self.storage["capacity"],
+                interval=(dm.Aq, dm.Bq, dm.Eq), sample_time=Ts)
+        except InputError as exc:
+            raise exc.located(key=f"{key}.{exc.key}" if exc.key else key) from None
+        self._source = None
+        if self.preview is True:
+            self._source = self.preview_source or ctx.extra.get("disturbance")
+            if self._source is None:
+                raise InputError("preview = true needs the disturbance over the horizon "
+                                 "(no preview source was given)", key=f"{key}.preview")
+        self.backend = make_backend(self.problem, self.backend_name, solver=self.solver,
+                                    solver_options=self.solver_options, fallback=self.fallback,
+                                    sl_iterations=self.sl_iterations)
+        self.stats = self.backend.stats
+        self.stats["violations"] = {k: 0 for k in ("force", "stroke", "power", "generation",
+                                                   "storage")}
+        self.n_state = 1 + 2 * m if self.storage is not None else 0
+        self.last_solution: MPCSolution | None = None
+        self._u_last = np.zeros(m)
+
+    def initial_state(self) -> np.ndarray:
+        """[stored energy, previous move (m), previous conjugate displacement (m)] with a
+        store; empty otherwise."""
+        if self.storage is None:
+            return np.zeros(0)
+        z = np.zeros(self.n_state)
+        z[0] = self.storage["initial"]
+        return z
+
+    # ------------------------------------------------------------------ per step
+    def _disturbance(self, w, t: float):
+        pb = self.problem
+        if self.preview is False or pb.n_w == 0:
+            return None
+        if self.preview == "hold":
+            return None if w is None else np.asarray(w, float).ravel()
+        tk = t + self.sample_time * np.arange(pb.N)
+        return np.asarray(self._source(tk), float).reshape(pb.N, pb.n_w)
+
+    def law(self, x, w, z, t):
+        """The MPC move from the sampled state (numpy); never raises on solver failure.
+
+        Returns
+        -------
+        u : numpy.ndarray (m,)
+        z_next : numpy.ndarray
+            With a store: [energy now, this move, conjugate displacement now].
+        """
+        if self.backend is None:
+            raise ComputationError(f"controller {self.name!r} used before design()")
+        pb = self.problem
+        m = pb.n_u
+        x = np.asarray(x, float).ravel()
+        energy = None
+        if self.storage is not None:
+            z = np.asarray(z, float).ravel()
+            d_now = self._Cd @ x
+            # work done by the actuators over the last hold: u_prev · Δ(conjugate disp.)
+            energy = float(z[0] - z[1 : 1 + m] @ (d_now - z[1 + m :]))
+        try:
+            W = self._disturbance(w, float(t))
+        except Exception as exc:  # a broken preview must not crash the run
+            W = None
+            self.stats["reasons"].append(f"preview failed: {exc}")
+        sol = self.backend.solve(x, W, energy)
+        self.last_solution = sol
+        u = np.asarray(sol.u0, float)
+        self._count(x, u, z, energy)
+        self._u_last = u
+        if self.storage is not None:
+            return u, np.concatenate([[energy], u, self._Cd @ x])
+        return u, z
+
+    def _count(self, x, u, z, energy) -> None:
+        """Hard-limit violations at this sample (measured state, applied move)."""
+        pb, v = self.problem, self.stats["violations"]
+        if pb.u_max is not None and np.any(np.abs(u) > pb.u_max * (1 + _REL)):
+            v["force"] += 1
+        if pb.s_max is not None and np.any(np.abs(self._Cs @ x) > pb.s_max * (1 + _REL)):
+            v["stroke"] += 1
+        vel = self._Cv @ x
+        prods = [u * vel, self._u_last * vel]  # start of this hold, end of the last one
+        if pb.p_max is not None and any(np.any(np.abs(p) > pb.p_max * (1 + _REL))
+                                        for p in prods):
+            v["power"] += 1
+        if pb.generation_only:
+            ref = pb.p_max if pb.p_max is not None else pb.su * max(np.abs(vel).max(), 1e-12)
+            if any(np.any(p > _REL * ref) for p in prods):
+                v["generation"] += 1
+        if energy is not None:
+            cap = pb.capacity
+            if energy < -_REL * cap or energy > cap * (1 + _REL):
+                v["storage"] += 1
+
+    def solver_report(self) -> dict:
+        """{"median_ms", "max_ms", "fallbacks"} for the engine's run report."""
+        t = np.asarray(self.stats.get("solve_ms", []), float)
+        return {"median_ms": float(np.median(t)) if t.size else 0.0,
+                "max_ms": float(np.max(t)) if t.size else 0.0,
+                "fallbacks": int(self.stats.get("fallbacks", 0))}

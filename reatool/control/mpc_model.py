@@ -1,0 +1,134 @@
+"""Discrete prediction models for MPC: zero-order-hold discretisation, output weights."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.errors import InputError
+
+__all__ = ["DiscreteModel", "discretize", "output_weights"]
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """A linear model discretised with a zero-order hold of u and w.
+
+    Attributes
+    ----------
+    Ad, Bd, Ed : numpy.ndarray
+        ``x[k+1] = Ad x[k] + Bd u[k] + Ed w[k]``.
+    Aq, Bq, Eq : numpy.ndarray
+        The state integrated over one hold interval:
+        ``integral_0^Ts x dt = Aq x[k] + Bq u[k] + Eq w[k]``.
+    sample_time : float
+        Ts [s].
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Ed: np.ndarray
+    Aq: np.ndarray
+    Bq: np.ndarray
+    Eq: np.ndarray
+    sample_time: float
+
+
+def discretize(A, B, H=None, sample_time: float = 0.1) -> DiscreteModel:
+    """Exact zero-order-hold discretisation of ``xdot = A x + B u + H w``.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Continuous-time state and input matrices (n×n, n×m).
+    H : array_like, optional
+        Disturbance matrix (n×p); none if omitted.
+    sample_time : float
+        Hold interval Ts [s], > 0.
+
+    Returns
+    -------
+    DiscreteModel
+        The transition matrices and the interval integrals (for energies).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    B = np.asarray(B, dtype=float).reshape(n, -1)
+    H = np.zeros((n, 0)) if H is None else np.asarray(H, dtype=float).reshape(n, -1)
+    if not np.isfinite(sample_time) or sample_time <= 0:
+        raise InputError(f"sample time must be positive, got {sample_time}", key="sample_time")
+    m, p = B.shape[1], H.shape[1]
+    G = np.hstack([B, H])
+    nz = n + m + p
+    # Y = [[Z, I], [0, 0]] with Z = [[A, G], [0, 0]]: expm(Y T) holds expm(Z T) and its
+    # integral over [0, T] (the interval integral of the state).
+    Y = np.zeros((2 * nz, 2 * nz))
+    Y[:n, :n] = A
+    Y[:n, n:nz] = G
+    Y[:nz, nz:] = np.eye(nz)
+    E = sla.expm(Y * sample_time)
+    Phi, Int = E[:nz, :nz], E[:nz, nz:]
+    return DiscreteModel(
+        Ad=Phi[:n, :n],
+        Bd=Phi[:n, n : n + m],
+        Ed=Phi[:n, n + m :],
+        Aq=Int[:n, :n],
+        Bq=Int[:n, n : n + m],
+        Eq=Int[:n, n + m :],
+        sample_time=float(sample_time),
+    )
+
+
+def output_weights(C, D, Qy):
+    """State, input and cross weights equivalent to a cost ``y' Qy y`` on outputs.
+
+    Parameters
+    ----------
+    C, D : array_like
+        ``y = C x + D u`` (the rows of the weighted outputs).
+    Qy : array_like
+        Output weight (vector: diagonal).
+
+    Returns
+    -------
+    Q, R, M : numpy.ndarray
+        ``y'Qy y = x'Q x + 2 x'M u + u'R u``.
+    """
+    C = np.atleast_2d(np.asarray(C, dtype=float))
+    D = np.asarray(D, dtype=float).reshape(C.shape[0], -1)
+    Qy = np.asarray(Qy, dtype=float)
+    Qy = np.diag(Qy) if Qy.ndim <= 1 else Qy
+    Qy = np.atleast_2d(Qy)
+    return C.T @ Qy @ C, D.T @ Qy @ D, C.T @ Qy @ D
+
+
+def _as_matrix(value, n: int, key: str) -> np.ndarray:
+    """A weight given as a scalar, a diagonal or a full matrix, as an n×n array."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.ndim == 1:
+        if a.size != n:
+            raise InputError(f"expected {n} diagonal entries, got {a.size}", key=key)
+        a = np.diag(a)
+    if a.shape != (n, n):
+        raise InputError(f"expected a {n}x{n} matrix, got shape {a.shape}", key=key)
+    if not np.all(np.isfinite(a)):
+        raise InputError("weights must be finite", key=key)
+    return 0.5 * (a + a.T)
+
+
+def _as_limit(value, size: int, key: str) -> np.ndarray | None:
+    """A positive limit (scalar or one per entry) as an array, or None."""
+    if value is None:
+        return None
+    a = np.asarray(value, dtype=float).ravel()
+    if a.size == 1:
+        a = np.full(size, float(a[0]))
+    if a.size != size:
+        raise InputError(f"expected 1 or {size} values, got {a.size}", key=key)
+    if not np.all(a > 0):
+        raise InputError(f"limits must be positive, got {a.tolist()}", key=key)
+    return a

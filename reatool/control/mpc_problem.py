@@ -1,0 +1,444 @@
+"""The linear MPC formulation shared by every back end.
+
+A :class:`MPCProblem` holds a discrete linear prediction model
+
+    x[k+1] = Ad x[k] + Bd u[k] + Ed w[k]
+
+(zero-order hold of u and w over the controller sample time), a quadratic cost
+
+    sum_{k<N} x'Q x + 2 x'M u + u'R u  +  x[N]' P x[N]
+
+(P the discrete LQR's Riccati solution by default) and the constraints of a
+regenerative-actuator installation:
+
+- force (or torque) limit ``|u_j| <= u_max`` on every move (hard);
+- damper stroke ``|Cs x[k]| <= s_max`` for k = 1..N (soft: a slack per sample with an
+  exact L1 penalty, so that the problem is always feasible; violations are reported);
+- actuator power ``|u_j v_j| <= P_max`` and generation only ``u_j v_j <= 0`` with
+  ``v = Cv x`` the velocity conjugate to each input (the stroke velocity for a force
+  input).  These are bilinear.  They are imposed at both ends of each hold interval
+  (``v[k]`` and ``v[k+1]``) with the velocity frozen at a reference trajectory (the
+  previous solution's prediction, shifted, re-simulated from the measured state), which
+  turns them into bounds on ``u[k]``;
+- an energy store ``E[k+1] = E[k] - sum_j u_j[k] * integral(v_j dt over hold k)`` with
+  ``0 <= E <= capacity`` over the horizon, the integral also taken on the reference.
+
+What is guaranteed.  For the *applied* first move: the force limit exactly, and the
+power and generation-only constraints exactly at the sample instant (``v[0] = Cv x0`` is
+measured, not predicted).  On the *predicted* trajectory: the linearised products
+``u[k] v_ref[k]`` and ``u[k] v_ref[k+1]`` meet the limits (to the solver tolerance);
+the true products ``u[k] v[k]`` with the new prediction may not — they are counted in
+:attr:`MPCSolution.violations`, and successive re-linearisation (``sl_iterations``)
+reduces them.  Nothing is guaranteed *between* samples (the stroke velocity changes
+during a hold), and the stroke constraint is soft by construction.  For the exact
+bilinear problem see :class:`reatool.control.mpc_nlp.IpoptMPC`.
+
+Scaling.  The solvers see nondimensional variables: each input divided by its limit
+(or a typical magnitude), each state by the response a full input produces over the
+horizon, strokes by their limit, energies by the capacity, and the cost divided by the
+mean diagonal of the scaled Hessian.  The stroke penalty is given in those units.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.control.mpc_model import (
+    DiscreteModel,
+    _as_limit,
+    _as_matrix,
+    discretize,
+    output_weights,
+)
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
+
+_REL = 1e-6  # "beyond a hard limit" means by more than this, relative
+
+
+class MPCProblem:
+    """Linear MPC on plain matrices (see the module docstring for the formulation).
+
+    Parameters
+    ----------
+    Ad, Bd : array_like
+        Discrete state transition (n×n) and input (n×m) matrices.
+    Q, R : array_like
+        Stage weights on x (n×n, or diagonal) and u (m×m, diagonal or scalar), SI.
+    horizon : int
+        Prediction horizon N (moves), >= 1.
+    Ed : array_like, optional
+        Disturbance matrix (n×p).
+    M : array_like, optional
+        Cross weight (n×m), stage cost ``x'Qx + 2x'Mu + u'Ru``.
+    terminal : "dare", None or array_like
+        Terminal weight P: the discrete LQR's Riccati solution (default), none, or a matrix.
+    force_limit : float or array_like, optional
+        ``|u_j| <= force_limit_j`` (hard).
+    Cs : array_like, optional
+        Stroke rows (n_s×n), with ``stroke_limit`` (soft).
+    stroke_limit : float or array_like, optional
+    stroke_penalty : float
+        Exact L1 penalty on the stroke slack, nondimensional (per unit of s/s_max in the
+        normalised cost); ``stroke_penalty_quadratic`` adds ½·w·(slack/s_max)².
+    Cv : array_like, optional
+        Conjugate velocity rows (m×n): the power of input j is ``u_j · Cv_j x``.
+        Required for ``power_limit``, ``generation_only`` and ``storage_capacity``.
+    power_limit : float or array_like, optional
+        ``|u_j v_j| <= power_limit_j``.
+    generation_only : bool
+        ``u_j v_j <= 0``.
+    storage_capacity : float, optional
+        Energy store [J]: ``0 <= E <= capacity`` over the horizon (see :meth:`solve`'s
+        ``energy`` argument of the back ends).
+    interval : tuple of (Aq, Bq, Eq), optional
+        Interval integrals of the state (:class:`DiscreteModel`), for the stored energy;
+        trapezoidal over ``sample_time`` when omitted.
+    sample_time : float, optional
+        Ts [s] (needed for the storage without ``interval``).
+    input_scale : array_like, optional
+        Typical input magnitude per input for the nondimensionalisation (default: the
+        force limit, else ``1/sqrt`` of the Hessian's diagonal).
+    """
+
+    def __init__(
+        self,
+        Ad,
+        Bd,
+        Q,
+        R,
+        horizon: int = 20,
+        *,
+        Ed=None,
+        M=None,
+        terminal: Any = "dare",
+        force_limit=None,
+        Cs=None,
+        stroke_limit=None,
+        stroke_penalty: float = 1e3,
+        stroke_penalty_quadratic: float = 1.0,
+        Cv=None,
+        power_limit=None,
+        generation_only: bool = False,
+        storage_capacity: float | None = None,
+        interval=None,
+        sample_time: float | None = None,
+        input_scale=None,
+    ):
+        self.Ad = np.atleast_2d(np.asarray(Ad, dtype=float))
+        n = self.Ad.shape[0]
+        if self.Ad.shape != (n, n):
+            raise InputError(f"Ad must be square, got shape {self.Ad.shape}", key="mpc.Ad")
+        self.Bd = np.asarray(Bd, dtype=float).reshape(n, -1)
+        m = self.Bd.shape[1]
+        self.Ed = np.zeros((n, 0)) if Ed is None else np.asarray(Ed, dtype=float).reshape(n, -1)
+        self.n_x, self.n_u, self.n_w = n, m, self.Ed.shape[1]
+        if int(horizon) != horizon or horizon < 1:
+            raise InputError(f"horizon must be a positive integer, got {horizon}", key="horizon")
+        self.N = int(horizon)
+        self.Q = _as_matrix(Q, n, "Q")
+        self.R = _as_matrix(R, m, "R")
+        self.M = np.zeros((n, m)) if M is None else np.asarray(M, dtype=float).reshape(n, m)
+        if np.min(np.linalg.eigvalsh(self.R)) <= 0:
+            raise InputError("R must be positive definite", key="R")
+        W = np.block([[self.Q, self.M], [self.M.T, self.R]])
+        if np.min(np.linalg.eigvalsh(W)) < -1e-9 * max(1.0, np.abs(W).max()):
+            raise InputError("the stage weight [[Q, M], [M', R]] must be positive semidefinite",
+                             key="Q")
+        self.K_lqr, P_dare = self._dlqr()
+        if isinstance(terminal, str):
+            if terminal != "dare":
+                raise InputError(f"terminal must be 'dare', None or a matrix, got {terminal!r}",
+                                 key="terminal")
+            self.P = P_dare
+        elif terminal is None:
+            self.P = np.zeros((n, n))
+        else:
+            self.P = _as_matrix(terminal, n, "terminal")
+        self.u_max = _as_limit(force_limit, m, "force_limit")
+        self.Cs = np.zeros((0, n)) if Cs is None else np.atleast_2d(np.asarray(Cs, float))
+        if self.Cs.shape[1] != n:
+            raise InputError(f"Cs must have {n} columns, got {self.Cs.shape[1]}", key="Cs")
+        self.n_s = self.Cs.shape[0] if stroke_limit is not None else 0
+        self.s_max = _as_limit(stroke_limit, self.Cs.shape[0], "stroke_limit")
+        if self.s_max is not None and self.Cs.shape[0] == 0:
+            raise InputError("a stroke limit needs stroke rows Cs", key="stroke_limit")
+        self.rho = float(stroke_penalty)
+        self.rho2 = float(stroke_penalty_quadratic)
+        if self.rho < 0 or self.rho2 < 0:
+            raise InputError("stroke penalties must be >= 0", key="stroke_penalty")
+        self.Cv = None if Cv is None else np.asarray(Cv, float).reshape(m, n)
+        self.p_max = _as_limit(power_limit, m, "power_limit")
+        self.generation_only = bool(generation_only)
+        self.capacity = None if storage_capacity is None else float(storage_capacity)
+        if self.capacity is not None and not self.capacity > 0:
+            raise InputError(f"storage capacity must be positive, got {self.capacity}",
+                             key="storage.capacity")
+        if (self.p_max is not None or self.generation_only or self.capacity) and self.Cv is None:
+            raise InputError("power, generation-only and storage constraints need the "
+                             "conjugate velocity rows Cv", key="power_limit")
+        self.sample_time = sample_time
+        if interval is not None:
+            self.Aq, self.Bq, self.Eq = (np.asarray(a, float) for a in interval)
+            self.Bq = self.Bq.reshape(n, m)
+            self.Eq = self.Eq.reshape(n, self.n_w)
+        else:
+            self.Aq = self.Bq = self.Eq = None
+            if self.capacity is not None and sample_time is None:
+                raise InputError("a storage constraint needs the interval integrals or the "
+                                 "sample time", key="storage")
+        self._input_scale = None if input_scale is None else _as_limit(input_scale, m,
+                                                                          "input_scale")
+        self._condense()
+        self._scale()
+
+    # ------------------------------------------------------------------ design pieces
+    @property
+    def bilinear(self) -> bool:
+        """True when power, generation-only or storage constraints are imposed."""
+        return self.p_max is not None or self.generation_only or self.capacity is not None
+
+    def _dlqr(self):
+        try:
+            P = sla.solve_discrete_are(self.Ad, self.Bd, self.Q, self.R, s=self.M)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ComputationError(f"discrete Riccati equation has no solution: {exc}") from exc
+        K = np.linalg.solve(self.R + self.Bd.T @ P @ self.Bd, self.Bd.T @ P @ self.Ad + self.M.T)
+        return K, P
+
+    def _condense(self) -> None:
+        """Prediction X = Phi x0 + Gamma U + Psi W and the condensed cost (SI)."""
+        n, m, p, N = self.n_x, self.n_u, self.n_w, self.N
+        Phi = np.zeros(((N + 1) * n, n))
+        Gam = np.zeros(((N + 1) * n, N * m))
+        Psi = np.zeros(((N + 1) * n, N * p))
+        Ak = np.eye(n)
+        powers = [Ak]
+        for _ in range(N):
+            Ak = self.Ad @ Ak
+            powers.append(Ak)
+        AB = [Pk @ self.Bd for Pk in powers]
+        AE = [Pk @ self.Ed for Pk in powers]
+        for k in range(N + 1):
+            Phi[k * n : (k + 1) * n] = powers[k]
+            for j in range(k):
+                Gam[k * n : (k + 1) * n, j * m : (j + 1) * m] = AB[k - 1 - j]
+                if p:
+                    Psi[k * n : (k + 1) * n, j * p : (j + 1) * p] = AE[k - 1 - j]
+        self.Phi, self.Gam, self.Psi = Phi, Gam, Psi
+        Qbar = sla.block_diag(*([self.Q] * N + [self.P]))
+        Mbar = np.zeros(((N + 1) * n, N * m))
+        for k in range(N):
+            Mbar[k * n : (k + 1) * n, k * m : (k + 1) * m] = self.M
+        QG = Qbar @ Gam
+        H = Gam.T @ QG + Gam.T @ Mbar + Mbar.T @ Gam + np.kron(np.eye(N), self.R)
+        self.H = 0.5 * (H + H.T)
+        F = QG.T + Mbar.T  # (Nm × (N+1)n): f = F (Phi x0 + Psi W)
+        self.Fx = F @ Phi
+        self.Fw = F @ Psi
+        # strokes at k = 1..N
+        if self.n_s:
+            ns = self.n_s
+            Cs_bar = np.kron(np.eye(N), self.Cs)
+            rows = slice(n, (N + 1) * n)
+            self.Sx = Cs_bar @ Phi[rows]
+            self.Su = Cs_bar @ Gam[rows]
+            self.Sw = Cs_bar @ Psi[rows]
+            self._s_lim = np.tile(self.s_max, N)
+            assert self.Sx.shape[0] == N * ns
+        # conjugate velocities at k = 0..N, and interval integrals for k = 0..N-1
+        if self.Cv is not None:
+            Cv_bar = np.kron(np.eye(N + 1), self.Cv)
+            self.Vx, self.Vu, self.Vw = Cv_bar @ Phi, Cv_bar @ Gam, Cv_bar @ Psi
+            if self.capacity is not None:
+                if self.Aq is not None:
+                    CA = np.kron(np.eye(N), self.Cv @ self.Aq)
+                    Xk = slice(0, N * n)
+                    self.Qx = CA @ Phi[Xk]
+                    self.Qu = CA @ Gam[Xk] + np.kron(np.eye(N), self.Cv @ self.Bq)
+                    self.Qw = CA @ Psi[Xk] + (np.kron(np.eye(N), self.Cv @ self.Eq) if p
+                                              else np.zeros((N * m, 0)))
+                else:  # trapezoid on the sampled velocities
+                    h = 0.5 * float(self.sample_time)
+                    T = np.zeros((N * m, (N + 1) * m))
+                    for k in range(N):
+                        T[k * m : (k + 1) * m, k * m : (k + 1) * m] = h * np.eye(m)
+                        T[k * m : (k + 1) * m, (k + 1) * m : (k + 2) * m] = h * np.eye(m)
+                    self.Qx, self.Qu, self.Qw = T @ self.Vx, T @ self.Vu, T @ self.Vw
+
+    def _scale(self) -> None:
+        """Nondimensionalisation shared by the back ends."""
+        N, m, n = self.N, self.n_u, self.n_x
+        if self._input_scale is not None:
+            su = self._input_scale
+        elif self.u_max is not None:
+            su = self.u_max.copy()
+        else:
+            d = np.diag(self.H).reshape(N, m).mean(axis=0)
+            su = 1.0 / np.sqrt(np.maximum(d, 1e-300))
+        self.su = su
+        self.su_full = np.tile(su, N)
+        Hs = self.H * np.outer(self.su_full, self.su_full)
+        self.cost_scale = float(np.mean(np.diag(Hs)))
+        if not self.cost_scale > 0:
+            self.cost_scale = 1.0
+        # typical state: the largest response to a full move anywhere in the horizon
+        G = np.abs(self.Gam * self.su_full).max(axis=1).reshape(N + 1, n).max(axis=0)
+        self.sx = np.where(G > 0, G, 1.0)
+
+    # ------------------------------------------------------------------ per-step pieces
+    def preview(self, w) -> np.ndarray:
+        """The disturbance over the horizon as an (N, p) array.
+
+        ``None`` gives zeros (no preview), a vector is held over the horizon, an (N, p)
+        array is a preview (a longer one is cut).
+        """
+        N, p = self.N, self.n_w
+        if w is None or p == 0:
+            return np.zeros((N, p))
+        a = np.asarray(w, dtype=float)
+        if a.ndim == 1:
+            return np.tile(a.reshape(1, p), (N, 1))
+        if a.shape[0] < N or a.shape[1] != p:
+            raise InputError(f"disturbance preview must be ({N}, {p}), got {a.shape}",
+                             key="preview")
+        return a[:N]
+
+    def predict(self, x0, U, W) -> np.ndarray:
+        """Predicted states X (N+1, n) for inputs U (N, m) and disturbances W (N, p)."""
+        X = self.Phi @ x0 + self.Gam @ np.ravel(U)
+        if self.n_w and np.any(W):
+            X = X + self.Psi @ np.ravel(W)
+        return X.reshape(self.N + 1, self.n_x)
+
+    def reference(self, x0, U_ref, W):
+        """Reference velocities (N+1, m) and interval velocity integrals (N, m) or None."""
+        Ur, Wr = np.ravel(U_ref), np.ravel(W)
+        V = self.Vx @ x0 + self.Vu @ Ur
+        if self.n_w:
+            V = V + self.Vw @ Wr
+        V = V.reshape(self.N + 1, self.n_u)
+        V[0] = self.Cv @ x0  # measured: exact
+        c = None
+        if self.capacity is not None:
+            c = self.Qx @ x0 + self.Qu @ Ur
+            if self.n_w:
+                c = c + self.Qw @ Wr
+            c = c.reshape(self.N, self.n_u)
+        return V, c
+
+    def input_bounds(self, V=None):
+        """Bounds (N, m) on the moves from the force limit and the frozen-velocity
+        power and generation-only constraints at both ends of each hold interval."""
+        N, m = self.N, self.n_u
+        lim = np.full(m, np.inf) if self.u_max is None else self.u_max
+        lo = np.tile(-lim, (N, 1))
+        hi = np.tile(lim, (N, 1))
+        if V is None:
+            return lo, hi
+        for Vend in (V[:-1], V[1:]):
+            if self.p_max is not None:
+                with np.errstate(divide="ignore"):
+                    cap = self.p_max / np.abs(Vend)
+                lo = np.maximum(lo, -cap)
+                hi = np.minimum(hi, cap)
+            if self.generation_only:
+                hi = np.where(Vend > 0, np.minimum(hi, 0.0), hi)
+                lo = np.where(Vend < 0, np.maximum(lo, 0.0), lo)
+        return lo, hi
+
+    def first_move_bounds(self, x0):
+        """Bounds on u[0] that hold exactly: force limit, power and generation at v = Cv x0."""
+        m = self.n_u
+        lim = np.full(m, np.inf) if self.u_max is None else self.u_max
+        lo, hi = -lim.copy(), lim.copy()
+        if self.Cv is not None and (self.p_max is not None or self.generation_only):
+            v = self.Cv @ x0
+            if self.p_max is not None:
+                with np.errstate(divide="ignore"):
+                    cap = self.p_max / np.abs(v)
+                lo, hi = np.maximum(lo, -cap), np.minimum(hi, cap)
+            if self.generation_only:
+                hi = np.where(v > 0, np.minimum(hi, 0.0), hi)
+                lo = np.where(v < 0, np.maximum(lo, 0.0), lo)
+        return lo, hi
+
+    def energy_bounds(self, E0: float):
+        """Allowed stored energy: [0, capacity], widened to include E0 (stays feasible)."""
+        return min(0.0, E0), max(self.capacity, E0)
+
+    def safe_action(self, x0, lo, hi, mode: str = "lqr", c0=None, E0=None) -> np.ndarray:
+        """Fallback move: the LQR move clipped to [lo, hi] (mode "lqr"), or zero ("passive").
+
+        With a store, the move is shrunk toward zero until the predicted energy after the
+        first hold stays in bounds (zero always does).
+        """
+        m = self.n_u
+        if mode == "passive":
+            return np.zeros(m)
+        u = np.clip(-self.K_lqr @ np.asarray(x0, float), lo, hi)
+        if not np.all(np.isfinite(u)):
+            return np.zeros(m)
+        if self.capacity is not None and c0 is not None and E0 is not None:
+            dE = -float(c0 @ u)
+            emin, emax = self.energy_bounds(E0)
+            t = 1.0
+            if E0 + dE > emax:
+                t = (emax - E0) / dE
+            elif E0 + dE < emin:
+                t = (emin - E0) / dE
+            u = u * min(max(t, 0.0), 1.0)
+        return u
+
+    def evaluate(self, x0, U, W, E0=None, V_ref=None, c_ref=None):
+        """Predicted trajectory and its violations with the true bilinear products.
+
+        Returns
+        -------
+        X : numpy.ndarray (N+1, n)
+        counts : dict
+            "stroke", "power", "generation", "storage" (true products on the prediction)
+            and, when the frozen references are given, "linearised_power",
+            "linearised_generation", "linearised_storage".
+        energy : numpy.ndarray or None
+        """
+        U = np.asarray(U, float).reshape(self.N, self.n_u)
+        X = self.predict(x0, U, W)
+        out = {"stroke": 0, "power": 0, "generation": 0, "storage": 0}
+        energy = None
+        if self.n_s:
+            s = X[1:] @ self.Cs.T
+            out["stroke"] = int(np.sum(np.abs(s) > self.s_max * (1 + _REL)))
+        if self.Cv is not None:
+            V = X @ self.Cv.T
+            gtol = _REL * (self.p_max if self.p_max is not None
+                           else np.maximum(self.su * np.abs(V).max(axis=0), 1e-300))
+            for key, Vv in (("", V), ("linearised_", V_ref)):
+                if Vv is None:
+                    continue
+                prods = np.stack([U * Vv[:-1], U * Vv[1:]])
+                if self.p_max is not None:
+                    out[key + "power"] = int(np.sum(
+                        np.any(np.abs(prods) > self.p_max * (1 + _REL), axis=0)))
+                if self.generation_only:
+                    out[key + "generation"] = int(np.sum(np.any(prods > gtol, axis=0)))
+            if self.capacity is not None and E0 is not None:
+                # true work per hold: u_k * Cv * integral of x over the hold (new prediction)
+                Wf = np.ravel(W) if self.n_w else np.zeros(0)
+                c = self.Qx @ x0 + self.Qu @ np.ravel(U)
+                if self.n_w:
+                    c = c + self.Qw @ Wf
+                c = c.reshape(self.N, self.n_u)
+                energy = E0 - np.concatenate([[0.0], np.cumsum(np.sum(U * c, axis=1))])
+                emin, emax = self.energy_bounds(E0)
+                tol = _REL * self.capacity
+                out["storage"] = int(np.sum((energy[1:] < emin - tol) | (energy[1:] > emax + tol)))
+                if c_ref is not None:
+                    e_lin = E0 - np.cumsum(np.sum(U * c_ref, axis=1))
+                    out["linearised_storage"] = int(np.sum((e_lin < emin - tol)
+                                                           | (e_lin > emax + tol)))
+        return X, out, energy
