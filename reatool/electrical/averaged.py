@@ -101,13 +101,20 @@ class AveragedModel:
         Clip the reference to what the link voltage can drive at the present speed.
     ripple_loss : bool
         Add the current-ripple copper-loss estimate.
+    link : {"filtered", "pulsed"}
+        What the store's series resistance sees.  ``"filtered"`` (a DC-link capacitor, as
+        in any real inverter): the mean current, loss ``R i_dc²``.  ``"pulsed"`` (no link
+        capacitor, as in `SwitchingModel`): the link current is ``|I|`` during the active
+        switching states and 0 otherwise, so its mean square is ``|i_dc| |I|``; then
+        ``V_oc i_dc - R |i_dc| |I| = P_dc`` gives ``i_dc = P_dc/(V_oc - R |I| sgn P_dc)``.
+        The mean terminal voltage is ``V_oc - R i_dc`` either way.
     jit : bool, optional
         Compile `simulate`'s loop (default: if a C compiler is found).
     """
 
     def __init__(self, drive: TorqueDrive, store: Store | None = None, *,
                  bandwidth: float | None = None, voltage_limit: bool = True,
-                 ripple_loss: bool = True, jit: bool | None = None):
+                 ripple_loss: bool = True, link: str = "filtered", jit: bool | None = None):
         self.drive = drive
         if store is None:
             if not math.isfinite(drive.machine.voltage):
@@ -122,6 +129,9 @@ class AveragedModel:
         self.bandwidth = float(bandwidth)
         self.voltage_limit = bool(voltage_limit)
         self.ripple_loss = bool(ripple_loss)
+        if link not in ("filtered", "pulsed"):
+            raise InputError(f"link must be \"filtered\" or \"pulsed\", got {link!r}")
+        self.link = link
         self.jit = jit
         twin_d, syms_d, names_d, vals_d = symbolic_twin(drive, "drive")
         twin_s, syms_s, names_s, vals_s = symbolic_twin(store, "store")
@@ -140,7 +150,8 @@ class AveragedModel:
         self.param_names = names
         self.p0 = np.array(vals, float)
         self._key = ("averaged", structure_key(drive), structure_key(store),
-                     math.isfinite(self.bandwidth), self.voltage_limit, self.ripple_loss)
+                     math.isfinite(self.bandwidth), self.voltage_limit, self.ripple_loss,
+                     self.link)
 
     # -- building blocks ---------------------------------------------------------------
     @property
@@ -166,6 +177,16 @@ class AveragedModel:
             _, v_est, _ = store.current_for_power(xs, p_est)
             te_ref = drive.voltage_limited(te_ref, w, v_est)
         return te_ref, factor
+
+    def _link(self, store: Store, xs: Any, power: Any, i_phase: Any) -> tuple[Any, Any, Any]:
+        """Mean link current, mean terminal voltage and served power for a link power."""
+        if self.link == "filtered":
+            return store.current_for_power(xs, power)
+        voc = store.open_circuit_voltage(xs)
+        r_i = store.resistance * m.fabs(i_phase)
+        den = m.fmax(voc - r_i * m.sign(power), 0.1 * voc)
+        i_dc = power / den
+        return i_dc, voc - store.resistance * i_dc, power
 
     def _losses(self, drive: TorqueDrive, store: Store, xs: Any, te: Any, w: Any
                 ) -> tuple[Any, Any]:
@@ -204,12 +225,12 @@ class AveragedModel:
         p_mag = 2.0 * drive.machine.Ls * i * te_dot / kt
         p_mech = te * w
         p_dc = p_mech + p_cu + p_conv + p_mag
-        i_dc, v_t, _ = store.current_for_power(xs, p_dc)
+        i_dc, v_t, p_served = self._link(store, xs, p_dc, i)
         voc = store.open_circuit_voltage(xs)
-        xdot = ca.vertcat(te_dot, store.derivative(xs, i_dc), v_t * i_dc, voc * i_dc, p_cu,
-                          p_conv, p_mech, store.resistance * i_dc * i_dc)
+        xdot = ca.vertcat(te_dot, store.derivative(xs, i_dc), p_served, voc * i_dc, p_cu,
+                          p_conv, p_mech, voc * i_dc - p_served)
         y = ca.vertcat(te, te_ref, factor, i, i_dc, v_t, store.state_of_charge(xs), p_mech,
-                       p_cu, p_conv, v_t * i_dc)
+                       p_cu, p_conv, p_served)
         return ca.Function("rea_electrical_ode", [x, te_cmd, w, p], [xdot, y],
                            ["x", "torque_command", "omega_m", "p"], ["xdot", "y"])
 
@@ -248,14 +269,14 @@ class AveragedModel:
         w_conv = 2.0 * drive.on_state_drop * m.fabs(int_te) / kt
         w_mag = mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt)
         e_dc = w_mech + w_cu + w_conv + w_mag
-        i_dc, v_t, _ = store.current_for_power(xs, e_dc / dt)
+        i_dc, v_t, p_served = self._link(store, xs, e_dc / dt, te_mean / kt)
         xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
         w_store = store.energy(xs) - store.energy(xs1)
-        xn = ca.vertcat(te1, xs1, x[2] + v_t * i_dc * dt, x[3] + w_store, x[4] + w_cu,
-                        x[5] + w_conv, x[6] + w_mech,
-                        x[7] + store.resistance * i_dc * i_dc * dt)
+        voc = store.open_circuit_voltage(xs)
+        xn = ca.vertcat(te1, xs1, x[2] + p_served * dt, x[3] + w_store, x[4] + w_cu,
+                        x[5] + w_conv, x[6] + w_mech, x[7] + (voc * i_dc - p_served) * dt)
         y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_dc, v_t, store.state_of_charge(xs1),
-                       w_mech / dt, w_cu / dt, w_conv / dt, v_t * i_dc)
+                       w_mech / dt, w_cu / dt, w_conv / dt, p_served)
         return ca.Function("rea_electrical_step", [x, te_cmd, w, p], [xn, y],
                            ["x", "torque_command", "omega_m", "p"], ["x_next", "y"])
 
