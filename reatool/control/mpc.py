@@ -337,7 +337,7 @@ class MPCController(Controller):
         except Exception as exc:  # a broken preview must not crash the run
             W = None
             self.stats["reasons"].append(f"preview failed: {exc}")
-        sol = self.backend.solve(x, W, energy)
+        sol = self.backend.solve(x, W, energy, w_now=w)
         self.last_solution = sol
         u = np.asarray(sol.u0, float)
         self._count(x, u, z, energy)

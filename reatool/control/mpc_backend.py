@@ -108,7 +108,7 @@ class MPCBackend:
     def _solve_qp(self, x0, W, lo, hi, c, E0):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def solve(self, x0, w=None, energy: float | None = None) -> MPCSolution:
+    def solve(self, x0, w=None, energy: float | None = None, w_now=None) -> MPCSolution:
         """One MPC step from the measured state.
 
         Parameters
@@ -120,6 +120,10 @@ class MPCBackend:
             preview.
         energy : float, optional
             Current stored energy [J] (required with a store; default half the capacity).
+        w_now : array_like, optional
+            The disturbance measured now: without a preview, it is held over the first
+            hold for the exact energy check of the first move (the prediction itself
+            keeps w = 0).
 
         Returns
         -------
@@ -136,13 +140,13 @@ class MPCBackend:
             np.zeros(pb.n_u), np.zeros(pb.n_u))
         status, ok, iters = "unsolved", False, 0
         U = slack = None
-        V = c = None
+        V = c = W = None
+        exact = getattr(self, "exact_bilinear", False)
         try:
             W = pb.preview(w)
             if not np.all(np.isfinite(x0)):
                 raise ComputationError("non-finite state")
             U_ref = self._reference_inputs(x0)
-            exact = getattr(self, "exact_bilinear", False)
             for _ in range(self.sl_iterations if pb.bilinear and not exact else 1):
                 if pb.bilinear:
                     V, c = pb.reference(x0, U_ref, W)
@@ -157,13 +161,17 @@ class MPCBackend:
             ok, status = False, f"error: {type(exc).__name__}: {exc}"
         N, m = pb.N, pb.n_u
         if ok:
-            u0 = np.clip(np.clip(U[0], lo[0], hi[0]), lo0, hi0)
+            U = np.clip(U, lo, hi)  # solver tolerance: the hard bounds hold exactly
+            u0 = np.clip(U[0], lo0, hi0)
+            if pb.capacity is not None:  # the first hold's energy exactly, not linearised
+                u0 = pb.store_safe(x0, u0, E0, self._w_first(W, w, w_now))
+            U[0] = u0
             self._U_prev = U
             X, counts, E = pb.evaluate(x0, U, W, E0, None if exact else V,
                                        None if exact else c)
         else:
-            c0 = None if c is None else c[0]
-            u0 = pb.safe_action(x0, lo0, hi0, self.fallback_mode, c0, E0)
+            u0 = pb.safe_action(x0, lo0, hi0, self.fallback_mode, E0,
+                                self._w_first(W, w, w_now))
             self._U_prev = None
             U = np.zeros((N, m))
             U[0] = u0
@@ -177,6 +185,18 @@ class MPCBackend:
         self.stats["iterations"].append(iters)
         return MPCSolution(u0=u0, U=U, X=X, slack=slack, status=status, fallback=not ok,
                            solve_ms=ms, iterations=iters, violations=counts, energy=E)
+
+    def _w_first(self, W, w, w_now):
+        """The disturbance over the first hold: the preview's, else the measured one."""
+        pb = self.problem
+        if not pb.n_w:
+            return None
+        if w is not None and isinstance(W, np.ndarray):
+            return W[0]
+        if w_now is not None:
+            a = np.asarray(w_now, float).ravel()
+            return a if a.size == pb.n_w and np.all(np.isfinite(a)) else None
+        return None
 
     def report(self) -> dict:
         """{"median_ms", "max_ms", "fallbacks"} over the steps so far."""

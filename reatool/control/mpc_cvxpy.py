@@ -41,14 +41,17 @@ class CvxpyMPC(MPCBackend):
     solver_options : dict, optional
         Passed to ``Problem.solve`` (e.g. ``{"eps_abs": 1e-8}`` for OSQP).
     fallback, sl_iterations
-        See :class:`~reatool.control.mpc_problem.MPCBackend`.
+        See :class:`~reatool.control.mpc_backend.MPCBackend`.
+    hard_first : bool
+        With a stroke limit, solve the hard-stroke problem first and the soft one only
+        when it is infeasible (as :class:`~reatool.control.mpc_osqp.OSQPMPC`).
     """
 
     name = "cvxpy"
 
     def __init__(self, problem: MPCProblem, *, solver: str = "OSQP",
                  solver_options: dict | None = None, fallback: str = "lqr",
-                 sl_iterations: int = 1):
+                 sl_iterations: int = 1, hard_first: bool = True):
         super().__init__(problem, fallback=fallback, sl_iterations=sl_iterations)
         if solver.upper() not in cp.installed_solvers():
             raise InputError(f"cvxpy solver {solver!r} is not installed "
@@ -68,37 +71,49 @@ class CvxpyMPC(MPCBackend):
                         [pb.M.T * np.outer(su, sx), pb.R * np.outer(su, su)]]) / c
         Lst = _psd_factor(Wst)
         Lp = _psd_factor(pb.P * np.outer(sx, sx) / c)
-        X = cp.Variable((N + 1, n))
-        U = cp.Variable((N, m))
         self.x0 = cp.Parameter(n)
         self.d = cp.Parameter((N, n))  # Ed w_k / sx
         self.lo = cp.Parameter((N, m))
         self.hi = cp.Parameter((N, m))
-        cons = [X[0] == self.x0, X[1:] == X[:-1] @ At.T + U @ Bt.T + self.d,
-                U >= self.lo, U <= self.hi]
-        obj = cp.sum_squares(cp.hstack([X[:-1], U]) @ Lst)
-        if Lp.size:
-            obj = obj + cp.sum_squares(X[N] @ Lp)
-        self.eps = None
-        if ns:
-            eps = cp.Variable((N, ns))
-            S = (pb.Cs * sx[None, :] / pb.s_max[:, None]).T  # n × ns
-            s = X[1:] @ S
-            cons += [s <= 1 + eps, s >= -1 - eps, eps >= 0]
-            obj = obj + pb.rho * cp.sum(eps) + 0.5 * pb.rho2 * cp.sum_squares(eps)
-            self.eps = eps
         if pb.capacity is not None:
-            E = cp.Variable(N + 1)
             self.E0 = cp.Parameter()
             self.emin = cp.Parameter()
             self.emax = cp.Parameter()
             self.cst = cp.Parameter((N, m))  # c_k,j su_j / capacity
-            cons += [E[0] == self.E0, E[1:] == E[:-1] - cp.sum(cp.multiply(self.cst, U), axis=1),
-                     E[1:] >= self.emin, E[1:] <= self.emax]
-        self.X, self.U = X, U
-        self.prob = cp.Problem(cp.Minimize(obj), cons)
-        if not self.prob.is_dcp(dpp=True):  # pragma: no cover - a formulation bug
-            raise RuntimeError("MPC problem is not DPP")
+
+        def build(soft: bool):
+            X = cp.Variable((N + 1, n))
+            U = cp.Variable((N, m))
+            cons = [X[0] == self.x0, X[1:] == X[:-1] @ At.T + U @ Bt.T + self.d,
+                    U >= self.lo, U <= self.hi]
+            obj = cp.sum_squares(cp.hstack([X[:-1], U]) @ Lst)
+            if Lp.size:
+                obj = obj + cp.sum_squares(X[N] @ Lp)
+            eps = None
+            if ns:
+                S = (pb.Cs * sx[None, :] / pb.s_max[:, None]).T  # n × ns
+                s = X[1:] @ S
+                if soft:
+                    eps = cp.Variable((N, ns))
+                    cons += [s <= 1 + eps, s >= -1 - eps, eps >= 0]
+                    obj = obj + pb.rho * cp.sum(eps) + 0.5 * pb.rho2 * cp.sum_squares(eps)
+                else:
+                    cons += [s <= 1, s >= -1]
+            if pb.capacity is not None:
+                E = cp.Variable(N + 1)
+                cons += [E[0] == self.E0,
+                         E[1:] == E[:-1] - cp.sum(cp.multiply(self.cst, U), axis=1),
+                         E[1:] >= self.emin, E[1:] <= self.emax]
+            prob = cp.Problem(cp.Minimize(obj), cons)
+            if not prob.is_dcp(dpp=True):  # pragma: no cover - a formulation bug
+                raise RuntimeError("MPC problem is not DPP")
+            return prob, U, eps
+
+        # as the OSQP back end: the hard-stroke problem first, the soft one if infeasible
+        self.stages = [build(soft=False)] if (hard_first or not ns) else []
+        if ns:
+            self.stages.append(build(soft=True))
+        self.stats["soft_solves"] = 0
 
     def _solve_qp(self, x0, W, lo, hi, c, E0):
         pb = self.problem
@@ -112,13 +127,23 @@ class CvxpyMPC(MPCBackend):
             self.emin.value = emin / pb.capacity
             self.emax.value = emax / pb.capacity
             self.cst.value = c * pb.su[None, :] / pb.capacity
-        self.prob.solve(solver=self.solver, warm_start=True, **self.solver_options)
-        status = self.prob.status
-        st = self.prob.solver_stats
-        its = int(st.num_iters or 0) if st is not None else 0
-        if status not in _OK or self.U.value is None:
-            return False, status, None, None, its
-        U = self.U.value * pb.su[None, :]
-        slack = (np.maximum(self.eps.value, 0.0) * pb.s_max[None, :] if self.eps is not None
-                 else np.zeros((pb.N, 0)))
-        return True, status, U, slack, its
+        its = 0
+        for i, (prob, U, eps) in enumerate(self.stages):
+            if eps is not None:
+                self.stats["soft_solves"] += 1
+            try:
+                prob.solve(solver=self.solver, warm_start=True, **self.solver_options)
+                status = prob.status
+            except cp.error.SolverError as exc:
+                status = f"solver error: {exc}"
+            st = prob.solver_stats
+            its += int(st.num_iters or 0) if st is not None else 0
+            if status in _OK and U.value is not None:
+                Us = U.value * pb.su[None, :]
+                slack = (np.maximum(eps.value, 0.0) * pb.s_max[None, :] if eps is not None
+                         else np.zeros((pb.N, pb.n_s)))
+                return True, status, Us, slack, its
+            if i + 1 < len(self.stages) and not str(status).startswith(("infeasible",
+                                                                       "solver error")):
+                break  # only infeasibility (or a solver that gave up) moves on to soft
+        return False, str(status), None, None, its

@@ -1,12 +1,18 @@
 """Condensed linear MPC driven directly through the OSQP Python API.
 
-Decision variables ``z = [U/su, slack/s_max]`` (inputs over the horizon, nondimensional,
-and one stroke slack per constrained stroke and sample).  The states are eliminated
-(``X = Phi x0 + Gamma U + Psi W``), so the QP matrices are built once; each step only
-updates ``q`` (linear in x0 and the preview), the bounds (stroke rows, and the input
-bounds from the force limit and the frozen-velocity power / generation constraints) and,
-with an energy store, the store rows' coefficients (which makes OSQP refactorise).
-OSQP warm-starts from the previous step's solution shifted by one sample.
+The states are eliminated (``X = Phi x0 + Gamma U + Psi W``), so the QP matrices are
+built once; each step only updates ``q`` (linear in x0 and the preview), the bounds
+(stroke rows, and the input bounds from the force limit and the frozen-velocity power /
+generation constraints) and, with an energy store, the store rows' coefficients (which
+makes OSQP refactorise).  Decision variables are nondimensional (inputs over their
+scale, strokes over their limit).
+
+The soft stroke constraint is solved in two stages: first the QP with the stroke limit
+*hard* (few rows, ADMM-friendly, and then exactly the hard solution whatever the
+penalty); only when OSQP finds it infeasible (or gives up) the soft QP with one slack per
+stroke and sample and the exact L1 penalty.  ADMM converges slowly on the soft QP's
+large, degenerate multipliers, which is why it is not the first stage.  Each stage
+warm-starts from its own previous solution shifted by one sample.
 """
 
 from __future__ import annotations
@@ -33,8 +39,146 @@ DEFAULT_OSQP_SETTINGS: dict = {
     "adaptive_rho_interval": 25,
 }
 
-_OK = {osqp.SolverStatus.OSQP_SOLVED: "solved",
-       osqp.SolverStatus.OSQP_SOLVED_INACCURATE: "solved inaccurate"}
+_S = osqp.SolverStatus
+_OK = {_S.OSQP_SOLVED: "solved", _S.OSQP_SOLVED_INACCURATE: "solved inaccurate"}
+_RETRY = {_S.OSQP_PRIMAL_INFEASIBLE, _S.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+          _S.OSQP_MAX_ITER_REACHED}
+
+
+class _CondensedQP:
+    """One OSQP instance of the condensed problem, stroke rows hard or soft."""
+
+    def __init__(self, pb: MPCProblem, settings: dict, soft: bool):
+        N, m = pb.N, pb.n_u
+        ns = pb.n_s
+        ne = N * ns if soft else 0
+        nu = N * m
+        self.pb, self.nu, self.ne, self.soft = pb, nu, ne, soft
+        c = pb.cost_scale
+        su = pb.su_full
+        # cost: J/c = ½ z'Pz + q'z (+ const), P = 2 Su H Su / c
+        Pu = 2.0 * pb.H * np.outer(su, su) / c
+        P = sp.block_diag([sp.csc_matrix(np.triu(Pu)), pb.rho2 * sp.eye(ne)], format="csc")
+        self._qx = 2.0 * (su[:, None] * pb.Fx) / c
+        self._qw = 2.0 * (su[:, None] * pb.Fw) / c
+        q = [np.zeros(nu), np.full(ne, pb.rho)]
+        blocks = [[sp.eye(nu), None]]
+        lo, hi = [np.zeros(nu)], [np.zeros(nu)]
+        # (first row, rows, rows per sample) of each block, for shifting warm starts
+        self._row_blocks = [(0, nu, m)]
+        r = nu
+        self._stroke_lo = self._stroke_hi = None
+        if ns:
+            S = sp.csc_matrix(pb.Su * su[None, :] / pb._s_lim[:, None])
+            ks = N * ns
+            if soft:  # eps >= 0;  S u + eps >= -1 - d;  S u - eps <= 1 - d
+                Ie = sp.eye(ne)
+                blocks += [[None, Ie], [S, Ie], [S, -Ie]]
+                lo += [np.zeros(ne), np.zeros(ne), np.full(ne, -np.inf)]
+                hi += [np.full(ne, np.inf), np.full(ne, np.inf), np.zeros(ne)]
+                self._row_blocks += [(r + i * ne, ne, ns) for i in range(3)]
+                self._stroke_lo = slice(r + ne, r + 2 * ne)
+                self._stroke_hi = slice(r + 2 * ne, r + 3 * ne)
+                r += 3 * ne
+            else:  # -1 - d <= S u <= 1 - d
+                blocks += [[S, None]]
+                lo.append(np.zeros(ks))
+                hi.append(np.zeros(ks))
+                self._row_blocks.append((r, ks, ns))
+                self._stroke_lo = self._stroke_hi = slice(r, r + ks)
+                r += ks
+            self._sx = pb.Sx / pb._s_lim[:, None]
+            self._sw = pb.Sw / pb._s_lim[:, None]
+        self._store_rows = None
+        if pb.capacity is not None:
+            # lower-triangular pattern: row k holds u_i, i <= k (placeholders, set per step)
+            rows, cols = np.tril_indices(N)
+            R = np.repeat(rows, m)
+            C = (cols[:, None] * m + np.arange(m)[None, :]).ravel()
+            blocks += [[sp.csc_matrix((np.ones(R.size), (R, C)), shape=(N, nu)), None]]
+            lo.append(np.zeros(N))
+            hi.append(np.zeros(N))
+            self._row_blocks.append((r, N, 1))
+            self._store_rows = slice(r, r + N)
+        if ne == 0:
+            blocks = [[b[0]] for b in blocks]
+        # A dummy variable fixed by an equality row keeps the active set non-empty: OSQP
+        # 1.x prints "Polishing not needed" to stdout, whatever `verbose` says, otherwise.
+        A = sp.block_diag([sp.bmat(blocks, format="csc"), sp.eye(1)], format="csc")
+        P = sp.block_diag([P, sp.eye(1)], format="csc")
+        A.sort_indices()
+        self._q = np.concatenate(q + [np.zeros(1)])
+        self._l = np.concatenate(lo + [np.zeros(1)])
+        self._u = np.concatenate(hi + [np.zeros(1)])
+        if self._store_rows is not None:
+            r0 = self._store_rows.start
+            col_of = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+            sel = np.nonzero((A.indices >= r0) & (A.indices < r0 + N))[0]
+            self._store_idx = sel
+            cu = col_of[sel]  # column = i*m + j
+            self._store_i, self._store_j = cu // m, cu % m
+        self.solver = osqp.OSQP()
+        # q = 0 at setup: OSQP's cost scaling then follows P, not the slack penalty
+        self.solver.setup(P, np.zeros_like(self._q), A, self._l.copy(), self._u.copy(),
+                          **settings)
+        self._z_prev = self._y_prev = None
+
+    def reset(self) -> None:
+        self._z_prev = self._y_prev = None
+
+    def _shift_rows(self, y: np.ndarray) -> np.ndarray:
+        ys = y.copy()
+        for start, size, step in self._row_blocks:
+            ys[start : start + size - step] = y[start + step : start + size]
+        return ys
+
+    def solve(self, x0, W, lo, hi, c, E0):
+        """(status value, status text, U (SI), slack (SI), iterations)."""
+        pb = self.pb
+        N, m, nu, ne = pb.N, pb.n_u, self.nu, self.ne
+        q, l, u = self._q, self._l, self._u
+        Wf = W.ravel()
+        q[:nu] = self._qx @ x0
+        if pb.n_w:
+            q[:nu] += self._qw @ Wf
+        su = pb.su_full
+        l[:nu] = lo.ravel() / su
+        u[:nu] = hi.ravel() / su
+        if self._stroke_lo is not None:
+            d = self._sx @ x0
+            if pb.n_w:
+                d += self._sw @ Wf
+            l[self._stroke_lo] = -1.0 - d
+            u[self._stroke_hi] = 1.0 - d
+        upd = {"q": q, "l": l, "u": u}
+        if self._store_rows is not None:
+            emin, emax = pb.energy_bounds(E0)
+            l[self._store_rows] = (emin - E0) / pb.capacity
+            u[self._store_rows] = (emax - E0) / pb.capacity
+            upd["Ax"] = -c[self._store_i, self._store_j] * pb.su[self._store_j] / pb.capacity
+            upd["Ax_idx"] = self._store_idx
+        self.solver.update(**upd)
+        if self._z_prev is not None:
+            self.solver.warm_start(x=self._z_prev, y=self._y_prev)
+        res = self.solver.solve(raise_error=False)
+        st = res.info.status_val
+        its = int(res.info.iter)
+        if st not in _OK:
+            self._z_prev = self._y_prev = None
+            return st, str(res.info.status), None, None, its
+        z = res.x
+        U = (z[:nu] * su).reshape(N, m)
+        if ne:
+            slack = np.maximum(z[nu : nu + ne] * np.tile(pb.s_max, N), 0.0).reshape(N, pb.n_s)
+        else:
+            slack = np.zeros((N, pb.n_s))
+        zs = z.copy()
+        zs[: nu - m] = z[m:nu]
+        if ne:
+            zs[nu : nu + ne - pb.n_s] = z[nu + pb.n_s : nu + ne]
+        self._z_prev = zs
+        self._y_prev = self._shift_rows(res.y)
+        return st, _OK[st], U, slack, its
 
 
 class OSQPMPC(MPCBackend):
@@ -46,149 +190,38 @@ class OSQPMPC(MPCBackend):
     settings : dict, optional
         OSQP settings overriding :data:`DEFAULT_OSQP_SETTINGS` (e.g. ``max_iter``).
     fallback, sl_iterations
-        See :class:`~reatool.control.mpc_problem.MPCBackend`.
-    shift : bool
-        Warm-start from the previous solution shifted by one sample (default) rather
-        than from the previous solution as it is.
+        See :class:`~reatool.control.mpc_backend.MPCBackend`.
+    hard_first : bool
+        With a stroke limit: try the hard-stroke QP first and the soft one only when it
+        is infeasible (default); False solves the soft QP every step.
     """
 
     name = "osqp"
 
     def __init__(self, problem: MPCProblem, *, settings: dict | None = None,
-                 fallback: str = "lqr", sl_iterations: int = 1, shift: bool = True):
+                 fallback: str = "lqr", sl_iterations: int = 1, hard_first: bool = True):
         super().__init__(problem, fallback=fallback, sl_iterations=sl_iterations)
-        pb = problem
-        N, m, ns = pb.N, pb.n_u, pb.n_s
-        self.shift = shift
-        nu, ne = N * m, N * ns
-        self.nu, self.ne = nu, ne
-        c = pb.cost_scale
-        su = pb.su_full
-        # cost: J/c = ½ z'Pz + q'z (+ const), P = 2 Su H Su / c
-        Pu = 2.0 * pb.H * np.outer(su, su) / c
-        P = sp.block_diag([sp.csc_matrix(np.triu(Pu)), pb.rho2 * sp.eye(ne)], format="csc")
-        self._qx = 2.0 * (su[:, None] * pb.Fx) / c
-        self._qw = 2.0 * (su[:, None] * pb.Fw) / c
-        self._q = np.concatenate([np.zeros(nu), np.full(ne, pb.rho)])
-        blocks = [[sp.eye(nu), None]]
-        lo_rows, hi_rows = [np.zeros(nu)], [np.zeros(nu)]
-        if ns:
-            S = pb.Su * su[None, :] / pb._s_lim[:, None]
-            S = sp.csc_matrix(S)
-            Ie = sp.eye(ne)
-            blocks += [[None, Ie], [S, Ie], [S, -Ie]]
-            self._sx = pb.Sx / pb._s_lim[:, None]
-            self._sw = pb.Sw / pb._s_lim[:, None]
-            lo_rows += [np.zeros(ne), np.zeros(ne), np.full(ne, -np.inf)]
-            hi_rows += [np.full(ne, np.inf), np.full(ne, np.inf), np.zeros(ne)]
-        self._store_rows = None
-        if pb.capacity is not None:
-            # lower-triangular pattern: row k holds u_i, i <= k (placeholders, set per step)
-            rows, cols = np.tril_indices(N)
-            R = np.repeat(rows, m)
-            C = (cols[:, None] * m + np.arange(m)[None, :]).ravel()
-            St = sp.csc_matrix((np.ones(R.size), (R, C)), shape=(N, nu))
-            blocks += [[St, None] if ne else [St]]
-            lo_rows.append(np.zeros(N))
-            hi_rows.append(np.zeros(N))
-        if ne == 0:
-            blocks = [[b[0]] for b in blocks]
-        # (first row, rows, rows per sample) of each block, for shifting warm starts
-        self._row_blocks = [(0, nu, m)]
-        if ns:
-            self._row_blocks += [(nu + i * ne, ne, ns) for i in range(3)]
-        if pb.capacity is not None:
-            self._row_blocks.append((nu + 3 * ne, N, 1))
-        # A dummy variable fixed by an equality row keeps the active set non-empty: OSQP
-        # 1.x prints "Polishing not needed" to stdout, whatever `verbose` says, otherwise.
-        A = sp.block_diag([sp.bmat(blocks, format="csc"), sp.eye(1)], format="csc")
-        P = sp.block_diag([P, sp.eye(1)], format="csc")
-        self._q = np.concatenate([self._q, [0.0]])
-        lo_rows.append(np.zeros(1))
-        hi_rows.append(np.zeros(1))
-        A.sort_indices()
-        self._A = A
-        self._n_rows = A.shape[0]
-        self._l = np.concatenate(lo_rows)
-        self._u = np.concatenate(hi_rows)
-        if pb.capacity is not None:
-            r0 = nu + 3 * ne
-            col_of = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
-            sel = np.nonzero((A.indices >= r0) & (A.indices < r0 + N))[0]
-            self._store_idx = sel
-            self._store_k = A.indices[sel] - r0  # row k
-            cu = col_of[sel]  # column = i*m + j
-            self._store_i, self._store_j = cu // m, cu % m
-            self._store_rows = slice(r0, r0 + N)
         self.settings = dict(DEFAULT_OSQP_SETTINGS)
         self.settings.update(settings or {})
-        self.solver = osqp.OSQP()
-        # q = 0 at setup: OSQP's cost scaling then follows P, not the large slack penalty
-        self.solver.setup(P, np.zeros_like(self._q), A, self._l.copy(), self._u.copy(),
-                          **self.settings)
-        self._z_prev = None
-        self._y_prev = None
-
-    def _shift_rows(self, y: np.ndarray) -> np.ndarray:
-        """Constraint duals moved one sample earlier, block by block."""
-        ys = y.copy()
-        for start, size, step in self._row_blocks:
-            blk = slice(start, start + size - step)
-            ys[blk] = y[start + step : start + size]
-        return ys
+        has_stroke = problem.n_s > 0
+        self.hard = (_CondensedQP(problem, self.settings, soft=False)
+                     if (hard_first or not has_stroke) else None)
+        self.soft = _CondensedQP(problem, self.settings, soft=True) if has_stroke else None
+        self.stats["soft_solves"] = 0
 
     def reset(self) -> None:
         super().reset()
-        self._z_prev = self._y_prev = None
+        self.stats["soft_solves"] = 0
+        for qp in (self.hard, self.soft):
+            if qp is not None:
+                qp.reset()
 
     def _solve_qp(self, x0, W, lo, hi, c, E0):
-        pb = self.problem
-        N, m, nu, ne = pb.N, pb.n_u, self.nu, self.ne
-        q = self._q
-        q[:nu] = self._qx @ x0
-        Wf = W.ravel()
-        if pb.n_w:
-            q[:nu] += self._qw @ Wf
-        su = pb.su_full
-        l, u = self._l, self._u
-        l[:nu] = lo.ravel() / su
-        u[:nu] = hi.ravel() / su
-        if ne:
-            d = self._sx @ x0
-            if pb.n_w:
-                d += self._sw @ Wf
-            l[nu + ne : nu + 2 * ne] = -1.0 - d
-            u[nu + 2 * ne : nu + 3 * ne] = 1.0 - d
-        upd = {"q": q, "l": l, "u": u}
-        if self._store_rows is not None:
-            vals = -c[self._store_i, self._store_j] * pb.su[self._store_j] / pb.capacity
-            emin, emax = pb.energy_bounds(E0)
-            l[self._store_rows] = (emin - E0) / pb.capacity
-            u[self._store_rows] = (emax - E0) / pb.capacity
-            upd["Ax"] = vals
-            upd["Ax_idx"] = self._store_idx
-        self.solver.update(**upd)
-        if self._z_prev is not None:
-            self.solver.warm_start(x=self._z_prev, y=self._y_prev)
-        res = self.solver.solve(raise_error=False)
-        st = res.info.status_val
-        ok = st in _OK
-        status = _OK.get(st, str(res.info.status))
-        its = int(res.info.iter)
-        if not ok:
-            self._z_prev = self._y_prev = None
-            return False, status, None, None, its
-        z = res.x
-        U = (z[:nu] * su).reshape(N, m)
-        slack = (z[nu : nu + ne] * np.tile(pb.s_max, N)).reshape(N, pb.n_s) if ne else np.zeros((N, 0))
-        if self.shift:
-            zs = z.copy()
-            zs[: nu - m] = z[m:nu]
-            if ne:
-                ns = pb.n_s
-                zs[nu : nu + ne - ns] = z[nu + ns : nu + ne]
-            self._z_prev = zs
-            self._y_prev = self._shift_rows(res.y)
-        else:
-            self._z_prev, self._y_prev = z.copy(), res.y.copy()
-        return True, status, U, np.maximum(slack, 0.0), its
+        its = 0
+        if self.hard is not None:
+            st, status, U, slack, its = self.hard.solve(x0, W, lo, hi, c, E0)
+            if st in _OK or self.soft is None or st not in _RETRY:
+                return st in _OK, status, U, slack, its
+        self.stats["soft_solves"] += 1
+        st, status, U, slack, it2 = self.soft.solve(x0, W, lo, hi, c, E0)
+        return st in _OK, status, U, slack, its + it2

@@ -371,11 +371,45 @@ class MPCProblem:
         """Allowed stored energy: [0, capacity], widened to include E0 (stays feasible)."""
         return min(0.0, E0), max(self.capacity, E0)
 
-    def safe_action(self, x0, lo, hi, mode: str = "lqr", c0=None, E0=None) -> np.ndarray:
+    def hold_integral(self, x0, u0, w0=None) -> np.ndarray:
+        """Conjugate velocity integrated over the first hold, per input (exact for the
+        linear model with u0 and w0 held)."""
+        xi = (self.Aq @ x0 + self.Bq @ u0 if self.Aq is not None else None)
+        if xi is None:  # trapezoid
+            x1 = self.Ad @ x0 + self.Bd @ u0
+            if w0 is not None and self.n_w:
+                x1 = x1 + self.Ed @ w0
+            return 0.5 * float(self.sample_time) * (self.Cv @ (x0 + x1))
+        if w0 is not None and self.n_w:
+            xi = xi + self.Eq @ w0
+        return self.Cv @ xi
+
+    def store_safe(self, x0, u0, E0: float, w0=None) -> np.ndarray:
+        """``t·u0`` with the largest t in [0, 1] keeping the energy after the first hold
+        within :meth:`energy_bounds` (exact: the work is quadratic in t)."""
+        u0 = np.asarray(u0, float)
+        if self.capacity is None or E0 is None or not np.any(u0):
+            return u0
+        emin, emax = self.energy_bounds(E0)
+        z = np.zeros(self.n_u)
+        a = float(u0 @ self.hold_integral(x0, z, w0))  # linear in t
+        b = float(u0 @ (self.hold_integral(x0, u0, w0) - self.hold_integral(x0, z, w0)))
+        # E(t) = E0 - a t - b t^2; find the first t > 0 where it leaves [emin, emax]
+        t_star = 1.0
+        for bound in (emin, emax):
+            roots = np.roots([b, a, bound - E0]) if abs(b) > 0 else (
+                np.array([(E0 - bound) / a]) if a else np.array([]))
+            roots = roots[np.isreal(roots)].real if roots.size else roots
+            pos = roots[roots > 0]
+            if pos.size:
+                t_star = min(t_star, float(pos.min()))
+        return u0 * t_star * (1.0 - 1e-12) if t_star < 1.0 else u0
+
+    def safe_action(self, x0, lo, hi, mode: str = "lqr", E0=None, w0=None) -> np.ndarray:
         """Fallback move: the LQR move clipped to [lo, hi] (mode "lqr"), or zero ("passive").
 
-        With a store, the move is shrunk toward zero until the predicted energy after the
-        first hold stays in bounds (zero always does).
+        With a store, the move is shrunk toward zero until the energy after the first
+        hold stays in bounds (zero always does).
         """
         m = self.n_u
         if mode == "passive":
@@ -383,16 +417,7 @@ class MPCProblem:
         u = np.clip(-self.K_lqr @ np.asarray(x0, float), lo, hi)
         if not np.all(np.isfinite(u)):
             return np.zeros(m)
-        if self.capacity is not None and c0 is not None and E0 is not None:
-            dE = -float(c0 @ u)
-            emin, emax = self.energy_bounds(E0)
-            t = 1.0
-            if E0 + dE > emax:
-                t = (emax - E0) / dE
-            elif E0 + dE < emin:
-                t = (emin - E0) / dE
-            u = u * min(max(t, 0.0), 1.0)
-        return u
+        return self.store_safe(x0, u, E0, w0)
 
     def evaluate(self, x0, U, W, E0=None, V_ref=None, c_ref=None):
         """Predicted trajectory and its violations with the true bilinear products.
