@@ -9,6 +9,7 @@ solved by Clarabel), independent of reatool's formulation.
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import cvxpy as cp
@@ -26,6 +27,7 @@ from reatool.control.mpc_osqp import OSQPMPC
 from reatool.errors import InputError
 
 KIP, INCH = 4448.2216152605, 0.0254
+ROOT = Path(__file__).resolve().parents[1]
 
 
 # --------------------------------------------------------------------------- models
@@ -547,3 +549,52 @@ def test_bad_input_is_reported_with_its_key(eight):
     ctx = DesignContext(plant=None, linear=lp, sample_time=0.1, dt=0.1)
     with pytest.raises(InputError, match="tmd.stroke"):
         MPCController("M", Q=eight.Q, R=eight.R).design(ctx)
+
+
+# --------------------------------------------------------------------------- with the engine
+def test_study_keys_are_converted_to_si():
+    from reatool.control.registry import make_controller
+    from reatool.dynamics import build_plant
+    from reatool.model import load_model
+
+    plant = build_plant(load_model(ROOT / "models" / "sdof_tmd.toml"))  # kip, in
+    c = make_controller({"name": "MPC", "kind": "mpc", "horizon": 25,
+                         "Q": [2000, 1, 1, 1, 0], "R": 0.1, "force_limit": 37,
+                         "stroke_limit": 20, "power_limit": "10 kW",
+                         "storage": {"capacity": "2 kJ"}, "generation_only": True}, plant)
+    assert isinstance(c, MPCController) and c.horizon == 25
+    assert c.force_limit == pytest.approx(37 * KIP)
+    assert c.stroke_limit == pytest.approx(20 * INCH)
+    assert c.power_limit == pytest.approx(1e4)
+    assert c.storage == pytest.approx({"capacity": 2e3, "initial": 1e3})
+    np.testing.assert_allclose(np.diag(c.Q)[:4], np.array([2000, 1, 1, 1]) / INCH**2)
+    assert c.R[0, 0] == pytest.approx(0.1 / KIP**2)
+    with pytest.raises(InputError, match="controller.MPC.horizon"):
+        make_controller({"name": "MPC", "kind": "mpc", "horizon": 0, "Q": 1, "R": 1}, plant)
+
+
+def test_engine_run_with_an_actuator_plant():
+    """The REA plant (torque input): the power's conjugate velocity is n·stroke velocity
+    with n = 2π·efficiency/pitch; a run through the engine meets the torque limit."""
+    from reatool.dynamics import build_plant
+    from reatool.excitation import Wind
+    from reatool.model import load_model
+    from reatool.simulate.closed_loop import simulate
+    from reatool.simulate.options import RunOptions
+
+    plant = build_plant(load_model(ROOT / "models" / "sdof_tmd_rea.toml"))
+    n = 2 * np.pi * 1.0 / 3.3e-3
+    s = np.r_[np.full(4, INCH), 1.0]
+    Q = np.diag(np.r_[2000.0, 1, 1, 1, 0] / s**2)
+    tmax = 10.0  # N·m (37 kip / n would be 86 N·m)
+    c = MPCController("MPC", horizon=20, Q=Q, R=0.1 * (n / KIP) ** 2, force_limit=tmax,
+                      stroke_limit=0.5, power_limit=2e3)
+    res = simulate(plant, c, [Wind(amplitude=9.75 * KIP, frequency=1.0)],
+                   RunOptions(duration=20.0, dt=0.01, sample_time=0.1), nonlinear=False)
+    sv = np.eye(5)[plant.state_names.index("tmd.v")]
+    np.testing.assert_allclose(c._Cv[0], n * sv, rtol=1e-9)
+    torque = res.y[:, res.output_names.index("tmd.torque")]
+    assert np.max(np.abs(torque)) <= tmax * (1 + 1e-12)
+    assert np.max(np.abs(torque)) == pytest.approx(tmax)
+    rep = c.solver_report()
+    assert rep["fallbacks"] == 0 and len(c.stats["solve_ms"]) == 200

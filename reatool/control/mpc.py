@@ -373,3 +373,46 @@ class MPCController(Controller):
         return {"median_ms": float(np.median(t)) if t.size else 0.0,
                 "max_ms": float(np.max(t)) if t.size else 0.0,
                 "fallbacks": int(self.stats.get("fallbacks", 0))}
+
+
+# --- the study's [[controller]] kind = "mpc" ---------------------------------------------
+def _register() -> None:
+    from reatool.control.registry import ControllerSpec, register
+
+    @register("mpc")
+    def _mpc(spec: ControllerSpec) -> MPCController:
+        """Keys: horizon, Q, R (model file units), force_limit, stroke_limit, power_limit,
+        generation_only, storage = {capacity, initial}, preview, backend."""
+        from reatool.control.weights import weight_matrix
+
+        pl, t = spec.plant, spec.table
+        horizon = t.raw("horizon", 20)
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise spec.error("horizon", f"expected a positive integer, got {horizon!r}")
+        Q = weight_matrix(t.raw("Q"), pl.state_names, pl.state_scale, file=spec.file,
+                          key=spec.key("Q"), require="psd")
+        R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
+                          key=spec.key("R"), require="pd")
+        storage = None
+        st = t.sub("storage", None)
+        if st is not None:
+            cap = st.quantity("capacity", "energy", positive=True)
+            ini = (st.quantity("initial", "energy", nonnegative=True) if st.has("initial")
+                   else 0.5 * cap)
+            if ini > cap:
+                raise st.error("initial", "must not exceed the capacity")
+            st.finish()
+            storage = {"capacity": cap, "initial": ini}
+        return MPCController(
+            spec.name, horizon=horizon, Q=Q, R=R, force_limit=spec.force_limit(),
+            stroke_limit=t.quantity("stroke_limit", "length", None, positive=True),
+            power_limit=t.quantity("power_limit", "power", None, positive=True),
+            generation_only=t.boolean("generation_only", False), storage=storage,
+            preview=t.boolean("preview", False),
+            backend=t.string("backend", "osqp", choices=BACKENDS))
+
+
+try:  # the registry needs the model layer; the MPC itself works on plain matrices
+    _register()
+except ImportError:  # pragma: no cover
+    pass

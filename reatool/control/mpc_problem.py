@@ -203,11 +203,34 @@ class MPCProblem:
         return self.p_max is not None or self.generation_only or self.capacity is not None
 
     def _dlqr(self):
+        """Discrete LQR gain and Riccati solution.
+
+        Where the DARE has no stabilising solution (a mode on the unit circle that the
+        input cannot reach, e.g. the redundant Bouc-Wen variable of a linearisation at
+        rest), the Riccati difference equation is iterated instead (the cost-to-go of a
+        long finite horizon, ``terminal_source = "riccati recursion"``).
+        """
+        A, B, Q, R, M = self.Ad, self.Bd, self.Q, self.R, self.M
+        self.terminal_source = "dare"
         try:
-            P = sla.solve_discrete_are(self.Ad, self.Bd, self.Q, self.R, s=self.M)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            raise ComputationError(f"discrete Riccati equation has no solution: {exc}") from exc
-        K = np.linalg.solve(self.R + self.Bd.T @ P @ self.Bd, self.Bd.T @ P @ self.Ad + self.M.T)
+            P = sla.solve_discrete_are(A, B, Q, R, s=M)
+            if not np.all(np.isfinite(P)):
+                raise ValueError("non-finite solution")
+        except (np.linalg.LinAlgError, ValueError):
+            self.terminal_source = "riccati recursion"
+            P = Q.copy()
+            for _ in range(max(2000, 50 * self.N)):
+                G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + M.T)
+                Pn = Q + A.T @ P @ A - (A.T @ P @ B + M) @ G
+                Pn = 0.5 * (Pn + Pn.T)
+                done = np.max(np.abs(Pn - P)) <= 1e-12 * max(1.0, np.max(np.abs(Pn)))
+                P = Pn
+                if done:
+                    break
+            if not np.all(np.isfinite(P)):
+                raise ComputationError("the discrete Riccati equation has no solution and "
+                                       "its recursion diverges") from None
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + M.T)
         return K, P
 
     def _condense(self) -> None:
