@@ -62,6 +62,7 @@ class CvxpyMPC(MPCBackend):
             self.solver_options.setdefault("eps_abs", 1e-6)
             self.solver_options.setdefault("eps_rel", 1e-6)
             self.solver_options.setdefault("max_iter", 4000)
+            self.solver_options.setdefault("polish", True)
         pb = problem
         N, n, m, ns = pb.N, pb.n_x, pb.n_u, pb.n_s
         sx, su, c = pb.sx, pb.su, pb.cost_scale

@@ -14,6 +14,9 @@ regenerative-actuator installation:
 - force (or torque) limit ``|u_j| <= u_max`` on every move (hard);
 - damper stroke ``|Cs x[k]| <= s_max`` for k = 1..N (soft: a slack per sample with an
   exact L1 penalty, so that the problem is always feasible; violations are reported);
+  the penalty (default 100 in the normalised units below) must exceed the hard
+  problem's multipliers to be exact: the back ends therefore solve the hard problem
+  first and fall back to the penalty only when it is infeasible;
 - actuator power ``|u_j v_j| <= P_max`` and generation only ``u_j v_j <= 0`` with
   ``v = Cv x`` the velocity conjugate to each input (the stroke velocity for a force
   input).  These are bilinear.  They are imposed at both ends of each hold interval
@@ -23,15 +26,27 @@ regenerative-actuator installation:
 - an energy store ``E[k+1] = E[k] - sum_j u_j[k] * integral(v_j dt over hold k)`` with
   ``0 <= E <= capacity`` over the horizon, the integral also taken on the reference.
 
-What is guaranteed.  For the *applied* first move: the force limit exactly, and the
-power and generation-only constraints exactly at the sample instant (``v[0] = Cv x0`` is
-measured, not predicted).  On the *predicted* trajectory: the linearised products
-``u[k] v_ref[k]`` and ``u[k] v_ref[k+1]`` meet the limits (to the solver tolerance);
-the true products ``u[k] v[k]`` with the new prediction may not — they are counted in
-:attr:`MPCSolution.violations`, and successive re-linearisation (``sl_iterations``)
-reduces them.  Nothing is guaranteed *between* samples (the stroke velocity changes
-during a hold), and the stroke constraint is soft by construction.  For the exact
-bilinear problem see :class:`reatool.control.mpc_nlp.IpoptMPC`.
+What is guaranteed (linear back ends), for the prediction model:
+
+- the *applied* first move meets the force limit exactly (it is clipped to the bounds);
+  the power and generation-only constraints exactly at the sample instant
+  (``v[0] = Cv x0`` is measured, not predicted); and the store: the energy after the
+  first hold, quadratic in u[0], is computed exactly (disturbance held at its preview or
+  measured value) and the move is shrunk toward zero until it stays in bounds;
+- the stroke limit holds on the whole prediction whenever that is feasible (the hard
+  problem is solved first; the soft one only when the hard one is infeasible, and then
+  the slack is reported);
+- on the *predicted* trajectory the linearised products ``u[k] v_ref[k]``,
+  ``u[k] v_ref[k+1]`` and the linearised store rows meet their limits (to the solver's
+  tolerance).
+
+Not guaranteed: the true products ``u[k] v[k]`` of the new prediction (counted in
+:attr:`MPCSolution.violations`; successive re-linearisation, ``sl_iterations``, reduces
+them only a little — the frozen velocity is a poor model where the move reverses it),
+the product ``u[k] v[k+1]`` at the end of the applied hold (it depends on the move and
+on the unknown disturbance), anything *between* samples, and anything where the plant
+departs from the linear prediction model (nonlinearity, delay, unpreviewed wind).  For
+the exact bilinear problem see :class:`reatool.control.mpc_nlp.IpoptMPC`.
 
 Scaling.  The solvers see nondimensional variables: each input divided by its limit
 (or a typical magnitude), each state by the response a full input produces over the
@@ -119,7 +134,7 @@ class MPCProblem:
         force_limit=None,
         Cs=None,
         stroke_limit=None,
-        stroke_penalty: float = 1e3,
+        stroke_penalty: float = 100.0,
         stroke_penalty_quadratic: float = 1.0,
         Cv=None,
         power_limit=None,
