@@ -105,7 +105,7 @@ def timed_steps(step, states):
 def do_mpc_controller(pb: MPCProblem):
     """The same problem in do-mpc (discrete model, IPOPT), in reatool's scaled variables."""
     import casadi as ca
-    import do_mpc
+    import do_mpc  # benchmark only: pip install do-mpc
 
     n, m = pb.n_x, pb.n_u
     sx, su, c = pb.sx, pb.su, pb.cost_scale
@@ -194,10 +194,13 @@ def main() -> None:
     results["reatool cvxpy DPP + Clarabel"] = timed_steps(lambda x: cv_cla.solve(x).u0, states)
     ip = IpoptMPC(pb)
     results["reatool CasADi Opti + IPOPT"] = timed_steps(lambda x: ip.solve(x).u0, states)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        dstep = do_mpc_controller(pb)
-    results["do-mpc + IPOPT"] = timed_steps(dstep, states)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            dstep = do_mpc_controller(pb)
+        results["do-mpc + IPOPT"] = timed_steps(dstep, states)
+    except ImportError:
+        say("do-mpc is not installed (pip install do-mpc): its comparison is skipped")
 
     say()
     say("per-step wall time on the same 200 states (reatool back ends: the whole step,")
@@ -215,9 +218,10 @@ def main() -> None:
             say(f"  {name:30s} / reatool OSQP = {med[name] / base:7.1f}x")
     say()
     dev = np.abs(moves - ref).max() / UMAX
-    target_ok = base <= 0.5 and med["do-mpc + IPOPT"] / base >= 50 and dev <= 1e-4
+    ratio = med.get("do-mpc + IPOPT", float("nan")) / base
+    target_ok = base <= 0.5 and ratio >= 50 and dev <= 1e-4
     say(f"targets: median <= 0.5 ms: {base:.3f} ms; >= 50x faster than do-mpc: "
-        f"{med['do-mpc + IPOPT'] / base:.0f}x; first moves within 1e-4 u_max of Clarabel: "
+        f"{ratio:.0f}x; first moves within 1e-4 u_max of Clarabel: "
         f"{dev:.1e}  ->  {'met' if target_ok else 'NOT met'}")
 
     # --- bilinear constraints: successive linearisation -------------------------------

@@ -10,7 +10,9 @@ import numpy as np
 from reatool.control.mpc_problem import MPCProblem
 from reatool.errors import ComputationError, InputError
 
-__all__ = ["MPCSolution", "MPCBackend"]
+__all__ = ["MPCSolution", "MPCBackend", "evaluate"]
+
+_REL = 1e-6  # "beyond a hard limit" means by more than this, relative
 
 
 @dataclass
@@ -167,7 +169,7 @@ class MPCBackend:
                 u0 = pb.store_safe(x0, u0, E0, self._w_first(W, w, w_now))
             U[0] = u0
             self._U_prev = U
-            X, counts, E = pb.evaluate(x0, U, W, E0, None if exact else V,
+            X, counts, E = evaluate(pb, x0, U, W, E0, None if exact else V,
                                        None if exact else c)
         else:
             u0 = pb.safe_action(x0, lo0, hi0, self.fallback_mode, E0,
@@ -206,3 +208,53 @@ class MPCBackend:
             "max_ms": float(np.max(t)) if t.size else 0.0,
             "fallbacks": int(self.stats["fallbacks"]),
         }
+
+
+def evaluate(pb: MPCProblem, x0, U, W, E0=None, V_ref=None, c_ref=None):
+    """Predicted trajectory and its violations with the true bilinear products.
+
+    Returns
+    -------
+    X : numpy.ndarray (N+1, n)
+    counts : dict
+        "stroke", "power", "generation", "storage" (true products on the prediction)
+        and, when the frozen references are given, "linearised_power",
+        "linearised_generation", "linearised_storage".
+    energy : numpy.ndarray or None
+    """
+    U = np.asarray(U, float).reshape(pb.N, pb.n_u)
+    X = pb.predict(x0, U, W)
+    out = {"stroke": 0, "power": 0, "generation": 0, "storage": 0}
+    energy = None
+    if pb.n_s:
+        s = X[1:] @ pb.Cs.T
+        out["stroke"] = int(np.sum(np.abs(s) > pb.s_max * (1 + _REL)))
+    if pb.Cv is not None:
+        V = X @ pb.Cv.T
+        gtol = _REL * (pb.p_max if pb.p_max is not None
+                       else np.maximum(pb.su * np.abs(V).max(axis=0), 1e-300))
+        for key, Vv in (("", V), ("linearised_", V_ref)):
+            if Vv is None:
+                continue
+            prods = np.stack([U * Vv[:-1], U * Vv[1:]])
+            if pb.p_max is not None:
+                out[key + "power"] = int(np.sum(
+                    np.any(np.abs(prods) > pb.p_max * (1 + _REL), axis=0)))
+            if pb.generation_only:
+                out[key + "generation"] = int(np.sum(np.any(prods > gtol, axis=0)))
+        if pb.capacity is not None and E0 is not None:
+            # true work per hold: u_k * Cv * integral of x over the hold (new prediction)
+            Wf = np.ravel(W) if pb.n_w else np.zeros(0)
+            c = pb.Qx @ x0 + pb.Qu @ np.ravel(U)
+            if pb.n_w:
+                c = c + pb.Qw @ Wf
+            c = c.reshape(pb.N, pb.n_u)
+            energy = E0 - np.concatenate([[0.0], np.cumsum(np.sum(U * c, axis=1))])
+            emin, emax = pb.energy_bounds(E0)
+            tol = _REL * pb.capacity
+            out["storage"] = int(np.sum((energy[1:] < emin - tol) | (energy[1:] > emax + tol)))
+            if c_ref is not None:
+                e_lin = E0 - np.cumsum(np.sum(U * c_ref, axis=1))
+                out["linearised_storage"] = int(np.sum((e_lin < emin - tol)
+                                                       | (e_lin > emax + tol)))
+    return X, out, energy

@@ -9,7 +9,8 @@ import scipy.linalg as sla
 
 from reatool.errors import InputError
 
-__all__ = ["DiscreteModel", "discretize", "output_weights"]
+__all__ = ["DiscreteModel", "discretize", "output_weights", "prediction_matrices",
+           "condensed_cost"]
 
 
 @dataclass(frozen=True)
@@ -132,3 +133,47 @@ def _as_limit(value, size: int, key: str) -> np.ndarray | None:
     if not np.all(a > 0):
         raise InputError(f"limits must be positive, got {a.tolist()}", key=key)
     return a
+
+
+def prediction_matrices(Ad, Bd, Ed, N: int):
+    """Stacked prediction ``X = Phi x0 + Gamma U + Psi W`` over k = 0..N.
+
+    Returns
+    -------
+    Phi : ((N+1)n × n), Gamma : ((N+1)n × Nm), Psi : ((N+1)n × Np)
+    """
+    n, m, p = Ad.shape[0], Bd.shape[1], Ed.shape[1]
+    Phi = np.zeros(((N + 1) * n, n))
+    Gam = np.zeros(((N + 1) * n, N * m))
+    Psi = np.zeros(((N + 1) * n, N * p))
+    powers = [np.eye(n)]
+    for _ in range(N):
+        powers.append(Ad @ powers[-1])
+    AB = [Pk @ Bd for Pk in powers]
+    AE = [Pk @ Ed for Pk in powers]
+    for k in range(N + 1):
+        Phi[k * n : (k + 1) * n] = powers[k]
+        for j in range(k):
+            Gam[k * n : (k + 1) * n, j * m : (j + 1) * m] = AB[k - 1 - j]
+            if p:
+                Psi[k * n : (k + 1) * n, j * p : (j + 1) * p] = AE[k - 1 - j]
+    return Phi, Gam, Psi
+
+
+def condensed_cost(Phi, Gam, Psi, Q, R, M, P, N: int):
+    """The cost ``sum x'Qx + 2x'Mu + u'Ru + x_N'P x_N`` as ``U'HU + 2 f'U + const`` with
+    ``f = Fx x0 + Fw W``.
+
+    Returns
+    -------
+    H, Fx, Fw : numpy.ndarray
+    """
+    n, m = Q.shape[0], R.shape[0]
+    Qbar = sla.block_diag(*([Q] * N + [P]))
+    Mbar = np.zeros(((N + 1) * n, N * m))
+    for k in range(N):
+        Mbar[k * n : (k + 1) * n, k * m : (k + 1) * m] = M
+    QG = Qbar @ Gam
+    H = Gam.T @ QG + Gam.T @ Mbar + Mbar.T @ Gam + np.kron(np.eye(N), R)
+    F = QG.T + Mbar.T  # (Nm × (N+1)n): f = F (Phi x0 + Psi W)
+    return 0.5 * (H + H.T), F @ Phi, F @ Psi

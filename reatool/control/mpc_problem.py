@@ -65,14 +65,14 @@ from reatool.control.mpc_model import (
     DiscreteModel,
     _as_limit,
     _as_matrix,
+    condensed_cost,
     discretize,
     output_weights,
+    prediction_matrices,
 )
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
-
-_REL = 1e-6  # "beyond a hard limit" means by more than this, relative
 
 
 class MPCProblem:
@@ -251,33 +251,10 @@ class MPCProblem:
     def _condense(self) -> None:
         """Prediction X = Phi x0 + Gamma U + Psi W and the condensed cost (SI)."""
         n, m, p, N = self.n_x, self.n_u, self.n_w, self.N
-        Phi = np.zeros(((N + 1) * n, n))
-        Gam = np.zeros(((N + 1) * n, N * m))
-        Psi = np.zeros(((N + 1) * n, N * p))
-        Ak = np.eye(n)
-        powers = [Ak]
-        for _ in range(N):
-            Ak = self.Ad @ Ak
-            powers.append(Ak)
-        AB = [Pk @ self.Bd for Pk in powers]
-        AE = [Pk @ self.Ed for Pk in powers]
-        for k in range(N + 1):
-            Phi[k * n : (k + 1) * n] = powers[k]
-            for j in range(k):
-                Gam[k * n : (k + 1) * n, j * m : (j + 1) * m] = AB[k - 1 - j]
-                if p:
-                    Psi[k * n : (k + 1) * n, j * p : (j + 1) * p] = AE[k - 1 - j]
+        Phi, Gam, Psi = prediction_matrices(self.Ad, self.Bd, self.Ed, N)
         self.Phi, self.Gam, self.Psi = Phi, Gam, Psi
-        Qbar = sla.block_diag(*([self.Q] * N + [self.P]))
-        Mbar = np.zeros(((N + 1) * n, N * m))
-        for k in range(N):
-            Mbar[k * n : (k + 1) * n, k * m : (k + 1) * m] = self.M
-        QG = Qbar @ Gam
-        H = Gam.T @ QG + Gam.T @ Mbar + Mbar.T @ Gam + np.kron(np.eye(N), self.R)
-        self.H = 0.5 * (H + H.T)
-        F = QG.T + Mbar.T  # (Nm × (N+1)n): f = F (Phi x0 + Psi W)
-        self.Fx = F @ Phi
-        self.Fw = F @ Psi
+        self.H, self.Fx, self.Fw = condensed_cost(Phi, Gam, Psi, self.Q, self.R, self.M,
+                                                  self.P, N)
         # strokes at k = 1..N
         if self.n_s:
             ns = self.n_s
@@ -456,52 +433,3 @@ class MPCProblem:
         if not np.all(np.isfinite(u)):
             return np.zeros(m)
         return self.store_safe(x0, u, E0, w0)
-
-    def evaluate(self, x0, U, W, E0=None, V_ref=None, c_ref=None):
-        """Predicted trajectory and its violations with the true bilinear products.
-
-        Returns
-        -------
-        X : numpy.ndarray (N+1, n)
-        counts : dict
-            "stroke", "power", "generation", "storage" (true products on the prediction)
-            and, when the frozen references are given, "linearised_power",
-            "linearised_generation", "linearised_storage".
-        energy : numpy.ndarray or None
-        """
-        U = np.asarray(U, float).reshape(self.N, self.n_u)
-        X = self.predict(x0, U, W)
-        out = {"stroke": 0, "power": 0, "generation": 0, "storage": 0}
-        energy = None
-        if self.n_s:
-            s = X[1:] @ self.Cs.T
-            out["stroke"] = int(np.sum(np.abs(s) > self.s_max * (1 + _REL)))
-        if self.Cv is not None:
-            V = X @ self.Cv.T
-            gtol = _REL * (self.p_max if self.p_max is not None
-                           else np.maximum(self.su * np.abs(V).max(axis=0), 1e-300))
-            for key, Vv in (("", V), ("linearised_", V_ref)):
-                if Vv is None:
-                    continue
-                prods = np.stack([U * Vv[:-1], U * Vv[1:]])
-                if self.p_max is not None:
-                    out[key + "power"] = int(np.sum(
-                        np.any(np.abs(prods) > self.p_max * (1 + _REL), axis=0)))
-                if self.generation_only:
-                    out[key + "generation"] = int(np.sum(np.any(prods > gtol, axis=0)))
-            if self.capacity is not None and E0 is not None:
-                # true work per hold: u_k * Cv * integral of x over the hold (new prediction)
-                Wf = np.ravel(W) if self.n_w else np.zeros(0)
-                c = self.Qx @ x0 + self.Qu @ np.ravel(U)
-                if self.n_w:
-                    c = c + self.Qw @ Wf
-                c = c.reshape(self.N, self.n_u)
-                energy = E0 - np.concatenate([[0.0], np.cumsum(np.sum(U * c, axis=1))])
-                emin, emax = self.energy_bounds(E0)
-                tol = _REL * self.capacity
-                out["storage"] = int(np.sum((energy[1:] < emin - tol) | (energy[1:] > emax + tol)))
-                if c_ref is not None:
-                    e_lin = E0 - np.cumsum(np.sum(U * c_ref, axis=1))
-                    out["linearised_storage"] = int(np.sum((e_lin < emin - tol)
-                                                           | (e_lin > emax + tol)))
-        return X, out, energy
