@@ -559,7 +559,8 @@ def test_study_keys_are_converted_to_si():
 
     plant = build_plant(load_model(ROOT / "models" / "sdof_tmd.toml"))  # kip, in
     c = make_controller({"name": "MPC", "kind": "mpc", "horizon": 25,
-                         "Q": [2000, 1, 1, 1, 0], "R": 0.1, "force_limit": 37,
+                         "Q": {"floor1.z": 2000, "tmd.z": 1, "floor1.v": 1, "tmd.v": 1},
+                         "R": 0.1, "force_limit": 37,
                          "stroke_limit": 20, "power_limit": "10 kW",
                          "storage": {"capacity": "2 kJ"}, "generation_only": True}, plant)
     assert isinstance(c, MPCController) and c.horizon == 25
@@ -584,14 +585,16 @@ def test_engine_run_with_an_actuator_plant():
 
     plant = build_plant(load_model(ROOT / "models" / "sdof_tmd_rea.toml"))
     n = 2 * np.pi * 1.0 / 3.3e-3
-    s = np.r_[np.full(4, INCH), 1.0]
-    Q = np.diag(np.r_[2000.0, 1, 1, 1, 0] / s**2)
+    # the states the controller measures (a plant may carry more, e.g. Bouc-Wen)
+    names = list(getattr(plant, "measured_state_names", plant.state_names))
+    q = {"floor1.z": 2000.0, "tmd.z": 1.0, "floor1.v": 1.0, "tmd.v": 1.0}
+    Q = np.diag([q.get(nm, 0.0) / INCH**2 for nm in names])
     tmax = 10.0  # N·m (37 kip / n would be 86 N·m)
     c = MPCController("MPC", horizon=20, Q=Q, R=0.1 * (n / KIP) ** 2, force_limit=tmax,
                       stroke_limit=0.5, power_limit=2e3)
     res = simulate(plant, c, [Wind(amplitude=9.75 * KIP, frequency=1.0)],
                    RunOptions(duration=20.0, dt=0.01, sample_time=0.1), nonlinear=False)
-    sv = np.eye(5)[plant.state_names.index("tmd.v")]
+    sv = np.eye(len(names))[names.index("tmd.v")]
     np.testing.assert_allclose(c._Cv[0], n * sv, rtol=1e-9)
     torque = res.y[:, res.output_names.index("tmd.torque")]
     assert np.max(np.abs(torque)) <= tmax * (1 + 1e-12)
