@@ -49,7 +49,8 @@ def seed_wind():
 
 
 def si_gain(plant, K_file):
-    return (np.atleast_2d(K_file) / plant.state_scale[None, :]) * plant.input_scale[:, None]
+    s_x = plant.measured_state_scale  # controllers measure the mechanical states
+    return (np.atleast_2d(K_file) / s_x[None, :]) * plant.input_scale[:, None]
 
 
 # --- synthetic arrays ------------------------------------------------------------------------
@@ -182,7 +183,7 @@ def test_energy_balance_of_linear_runs(case):
 def test_energy_balance_of_a_bouc_wen_run_under_ground_motion_and_wind():
     plant = sdof(hysteresis=True)
     rec = load_record("elcentro").scaled(17.53 * INCH)
-    res = simulate(plant, StateFeedback(si_gain(plant, np.append(K_LQ_FILE, 0.0))),
+    res = simulate(plant, StateFeedback(si_gain(plant, K_LQ_FILE)),
                    [seed_wind(), rec], OPT20, nonlinear=True)
     b = energy_balance(res, plant)
     assert abs(b.residual) < 1e-3

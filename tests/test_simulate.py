@@ -61,7 +61,7 @@ def reference_loop(K_file, Ts, delay, duration, bw=None, limit=None):
     queue = [0.0] * d
     out_t, out_x = [], []
     for k in range(round(duration / Ts)):
-        u = -float(K_file @ x)
+        u = -float(K_file @ x[:4])  # controllers measure the mechanical states
         if limit is not None:
             u = float(np.clip(u, -limit, limit))
         queue.append(u)
@@ -75,7 +75,8 @@ def reference_loop(K_file, Ts, delay, duration, bw=None, limit=None):
 
 
 def si_gain(plant, K_file):
-    return (np.atleast_2d(K_file) / plant.state_scale[None, :]) * plant.input_scale[:, None]
+    s_x = plant.measured_state_scale
+    return (np.atleast_2d(K_file) / s_x[None, :]) * plant.input_scale[:, None]
 
 
 def wind():
@@ -85,7 +86,7 @@ def wind():
 @pytest.mark.parametrize("hysteresis", [False, True])
 def test_sampled_delayed_saturated_feedback_matches_scipy(hysteresis):
     plant = sdof(hysteresis)
-    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866] + ([0.0] if hysteresis else []))
+    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, delay=0.2, force_limit=30 * KIP,
                      substeps=2)
     res = simulate(plant, StateFeedback(si_gain(plant, K_file), force_limit=None), [wind()],
@@ -106,7 +107,7 @@ def test_sampled_delayed_saturated_feedback_matches_scipy(hysteresis):
 
 def test_symbolic_and_stepping_paths_agree():
     plant = sdof(True)
-    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866, 0.0])
+    K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
     opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.05, delay=0.03, force_limit=25 * KIP)
     c = StateFeedback(si_gain(plant, K_file))
     a = simulate(plant, c, [wind()], opt, path="symbolic")

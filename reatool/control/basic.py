@@ -64,12 +64,13 @@ class StateFeedback(Controller):
     def design(self, ctx: DesignContext) -> None:
         """Check the gain's shape against the plant."""
         super().design(ctx)
-        if self.K.shape != (ctx.plant.n_u, ctx.plant.n_x):
+        n_x = ctx.linear.A.shape[0]
+        if self.K.shape != (ctx.plant.n_u, n_x):
             from reatool.errors import InputError
 
-            states = ", ".join(ctx.plant.state_names)
+            states = ", ".join(ctx.linear.state_names)
             raise InputError(f"gain has shape {self.K.shape}, the plant needs "
-                             f"{(ctx.plant.n_u, ctx.plant.n_x)} ({states})",
+                             f"{(ctx.plant.n_u, n_x)} ({states})",
                              key=f"controller.{self.name}.gain")
 
     def law(self, x, w, z, t):

@@ -52,21 +52,19 @@ class Proportional(Controller):
                              f"{', '.join(pl.output_names)}",
                              key=f"controller.{self.name}.output")
         self.K = _gain_vector(self.gain, pl.n_u, f"controller.{self.name}.gain")
-        iy = pl.output_index(self.output)
-        x, w = pl.x, pl.w
-        y = pl.h(x, ca.DM.zeros(pl.n_u), w, ca.DM(pl.p0))[iy]
-        if ca.depends_on(y, w):
+        lin = ctx.linear  # on the measured (mechanical) states
+        iy = lin.output_index(self.output)
+        if np.any(lin.D[iy]) or np.any(lin.Dw[iy]):
             raise InputError(f"output {self.output!r} depends on the input; feed back a "
                              "displacement, drift, velocity or stroke",
                              key=f"controller.{self.name}.output")
-        self._y = ca.Function("y", [x], [y])
-        self.C = np.array(ca.evalf(ca.jacobian(y, x))).reshape(1, -1)
+        self.C = lin.C[iy].reshape(1, -1)
 
     def measured(self, x):
         """The fed-back output from the (sampled) state."""
         if isinstance(x, ca.SX | ca.MX | ca.DM):
-            return self._y(x)
-        return float(self._y(x))
+            return ca.mtimes(ca.DM(self.C), x)
+        return float(self.C @ np.asarray(x))
 
     def law(self, x, w, z, t):
         """``u = sat(K y)``."""

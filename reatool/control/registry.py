@@ -355,13 +355,15 @@ def _state_feedback(spec: ControllerSpec) -> Controller:
     if K is None or _has_bool(value) or K.ndim not in (1, 2):
         raise spec.error("gain", "expected a list of numbers (one input) or a list of lists")
     K = np.atleast_2d(K)
-    if K.shape != (pl.n_u, pl.n_x):
-        raise spec.error("gain", f"expected {pl.n_u}x{pl.n_x} entries (inputs "
-                         f"{', '.join(pl.input_names)}; states {', '.join(pl.state_names)}), "
+    n_x = pl.n_measured
+    if K.shape != (pl.n_u, n_x):
+        raise spec.error("gain", f"expected {pl.n_u}x{n_x} entries (inputs "
+                         f"{', '.join(pl.input_names)}; states "
+                         f"{', '.join(pl.measured_state_names)}), "
                          f"got {K.shape[0]}x{K.shape[1]}")
     if not np.all(np.isfinite(K)):
         raise spec.error("gain", "must be finite")
-    return StateFeedback(gain_to_si(K, pl.input_scale, pl.state_scale), spec.name,
+    return StateFeedback(gain_to_si(K, pl.input_scale, pl.measured_state_scale), spec.name,
                          spec.force_limit())
 
 
@@ -379,7 +381,8 @@ def _lqr(spec: ControllerSpec) -> Controller:
     from reatool.control.weights import weight_matrix
 
     pl, t = spec.plant, spec.table
-    Q = weight_matrix(t.raw("Q"), pl.state_names, pl.state_scale, file=spec.file,
+    Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                      file=spec.file,
                       key=spec.key("Q"), require="psd")
     R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
                       key=spec.key("R"), require="pd")

@@ -1,9 +1,9 @@
 """Symbolic equations of motion, linearisation and modal analysis."""
 
-from reatool.dynamics.linearize import LinearPlant, linearize
+from reatool.dynamics.linearize import LinearPlant, linearize, mechanical
 from reatool.dynamics.modal import Modes, modal_analysis
 from reatool.dynamics.plant import Plant, build_plant
 from reatool.dynamics.topology import Topology, topology
 
-__all__ = ["Plant", "build_plant", "LinearPlant", "linearize", "Modes", "modal_analysis",
-           "Topology", "topology"]
+__all__ = ["Plant", "build_plant", "LinearPlant", "linearize", "mechanical", "Modes",
+           "modal_analysis", "Topology", "topology"]

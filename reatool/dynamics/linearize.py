@@ -9,7 +9,7 @@ import numpy as np
 
 from reatool.dynamics.plant import Plant
 
-__all__ = ["LinearPlant", "linearize"]
+__all__ = ["LinearPlant", "linearize", "mechanical"]
 
 
 @dataclass
@@ -67,3 +67,26 @@ def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
                          jac(x0, u0, w0, p))
     return LinearPlant(A, B, H, C, D, Dw, list(plant.state_names), list(plant.input_names),
                        list(plant.disturbance_names), list(plant.output_names), x0, u0, w0)
+
+
+def mechanical(lin: LinearPlant) -> LinearPlant:
+    """The linearisation on the mechanical states only (displacements and velocities).
+
+    Linearised at rest, each Bouc–Wen variable obeys ``ν' = (A/Dy) r'`` and so equals
+    ``(A/Dy) r`` along every motion from rest: substituting it removes the redundant
+    integrator (an uncontrollable eigenvalue at zero that no Riccati equation can
+    stabilise) and leaves the linear building the seed designs its controllers on.
+    A plant without hysteresis is returned unchanged.
+    """
+    n_mech = sum(1 for s in lin.state_names if s.endswith((".z", ".v")))
+    if n_mech == len(lin.state_names):
+        return lin
+    n = n_mech // 2
+    G = lin.A[n_mech:, n:n_mech]  # ν = G z
+    T = np.zeros((len(lin.state_names), n_mech))
+    T[:n_mech, :n_mech] = np.eye(n_mech)
+    T[n_mech:, :n] = G
+    return LinearPlant(
+        (lin.A @ T)[:n_mech], lin.B[:n_mech], lin.H[:n_mech], lin.C @ T, lin.D, lin.Dw,
+        lin.state_names[:n_mech], list(lin.input_names), list(lin.disturbance_names),
+        list(lin.output_names), lin.x0[:n_mech], lin.u0, lin.w0)

@@ -78,6 +78,25 @@ class Plant:
     n_y = property(lambda self: len(self.output_names))
     n_p = property(lambda self: self.p.numel())
 
+    @property
+    def n_measured(self) -> int:
+        """Number of mechanical states (displacements, velocities) that controllers see."""
+        return 2 * self.topology.n
+
+    @property
+    def measured_state_names(self) -> list[str]:
+        """The mechanical states: what a controller measures and what weights refer to.
+
+        The Bouc–Wen variables are internal to the hysteresis model; at rest they follow
+        from the drifts (see :func:`reatool.dynamics.mechanical`).
+        """
+        return self.state_names[:self.n_measured]
+
+    @property
+    def measured_state_scale(self) -> np.ndarray:
+        """Unit scales of :attr:`measured_state_names`."""
+        return self.state_scale[:self.n_measured]
+
     def output_index(self, name: str) -> int:
         """Position of a named output (``floor1.drift``)."""
         return _lookup(self.output_names, name, "output")

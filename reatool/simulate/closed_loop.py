@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.dynamics import linearize
+from reatool.dynamics import linearize, mechanical
 from reatool.errors import ComputationError
 from reatool.simulate.disturbance import disturbance
 from reatool.simulate.options import RunOptions
@@ -33,7 +33,8 @@ from reatool.simulate.step import N_FLOWS, linear_view, step_function
 __all__ = ["ClosedLoop", "simulate"]
 
 BLOWUP = 1e6
-"""A run whose state or output exceeds this magnitude (SI) has diverged."""
+"""A run whose displacement or velocity exceeds this magnitude (m, m/s) has diverged;
+outputs only need to stay finite (forces and powers are large numbers in SI)."""
 
 
 class ClosedLoop:
@@ -67,7 +68,9 @@ class ClosedLoop:
         self.controller = controller
         self.p = np.asarray(plant.p0 if p is None else p, float)
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
-        controller.design(DesignContext(plant=plant, linear=self.lin, sample_time=opt.Ts,
+        # controllers measure the mechanical states and design on their linearisation
+        controller.design(DesignContext(plant=plant, linear=mechanical(self.lin),
+                                        sample_time=opt.Ts,
                                         dt=opt.dt, delay=opt.delay))
         self.n_sub, self.N = opt.n_sub, opt.n_samples
         self.D = opt.delay_steps
@@ -129,15 +132,20 @@ class ClosedLoop:
         w = ca.SX.sym("w", pl.n_w)
         z = ca.SX.sym("z", c.n_state)
         t = ca.SX.sym("t")
-        u, zn = c.law(x, w, z, t)
+        u, zn = c.law(x[:pl.n_measured], w, z, t)
         return ca.Function("law", [x, w, z, t], [ca.vec(ca.SX(u)), ca.vec(ca.SX(zn))])
 
     # --- data -------------------------------------------------------------------
     def data(self, excitations) -> np.ndarray:
         """Disturbance on the half-step grid, one column per sample (n_w·(2n_sub+1), N)."""
-        opt, n_sub, N = self.options, self.n_sub, self.N
+        return self.data_of(excitations, self.plant, self.options)
+
+    @staticmethod
+    def data_of(excitations, plant, opt: RunOptions) -> np.ndarray:
+        """:meth:`data` for a plant and run options."""
+        n_sub, N = opt.n_sub, opt.n_samples
         t = np.arange(2 * n_sub * N + 1) * (opt.dt / 2)
-        w = disturbance(excitations, self.plant, t)  # (n_w, 2 n_sub N + 1)
+        w = disturbance(excitations, plant, t)  # (n_w, 2 n_sub N + 1)
         idx = (2 * n_sub * np.arange(N))[:, None] + np.arange(2 * n_sub + 1)[None, :]
         return w[:, idx].transpose(1, 2, 0).reshape(N, -1).T  # column k: [w(t_k + j dt/2)]
 
@@ -214,7 +222,7 @@ class ClosedLoop:
                 u, zn = law(x, wk, z, tk)
                 u, zn = np.array(u).ravel(), np.array(zn).ravel()
             else:
-                u, zn = c.law(x, wk, z, tk)
+                u, zn = c.law(x[:pl.n_measured], wk, z, tk)
                 u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
             u = np.array(self.limit(u, x, self.p)).ravel()
             buf = np.concatenate([u, buf[:buf.size - nu]])
@@ -254,7 +262,7 @@ class ClosedLoop:
 
 
 def _check_divergence(res: Result) -> None:
-    bad = ~np.isfinite(res.y) | (np.abs(res.y) > BLOWUP)
+    bad = ~np.isfinite(res.y)
     badx = ~np.isfinite(res.x) | (np.abs(res.x) > BLOWUP)
     rows = np.flatnonzero(bad.any(axis=1) | badx.any(axis=1))
     if rows.size == 0 and len(res.t) * res.dt + 1e-12 >= res.info.get("duration", 0):

@@ -1,0 +1,298 @@
+"""Speed of the closed-loop engine against what a user would otherwise write.
+
+Measured in one run, reported as ratios (issue 3, item 7):
+
+1. SDOF+TMD under saturated state feedback, 100 s at 100 Hz: reatool's compiled run
+   against a per-sample ``solve_ivp`` loop and against a C recurrence (exact
+   discretisation, wind computed in the loop) compiled with ``gcc -O3``.
+2. 8-story building with Bouc–Wen stories and a TMD (RK4, 20 s at 100 Hz) against a
+   per-sample ``solve_ivp`` loop.
+3. 1,000 gain sets as one batch (matrix products across the batch inside the graph)
+   against a NumPy recurrence vectorised over the gain sets and against 1,000
+   sequential compiled runs.
+
+Run: ``python benchmarks/bench_simulate.py`` (writes benchmarks/results/simulate.txt).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from reatool.control.basic import StateFeedback
+from reatool.dynamics import build_plant, linearize
+from reatool.excitation import Wind
+from reatool.model import model_from_dict
+from reatool.simulate.batch import batch_state_feedback
+from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.options import RunOptions
+from reatool.simulate.step import _exact_matrices
+
+ROOT = Path(__file__).resolve().parents[1]
+KIP = 4448.2216152605
+LINES: list[str] = []
+
+
+def say(text: str = "") -> None:
+    print(text, flush=True)
+    LINES.append(text)
+
+
+def best(fn, repeat: int = 5) -> float:
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts)
+
+
+def sdof_plant():
+    d = tomllib.loads((ROOT / "models" / "sdof_tmd.toml").read_text())
+    del d["story"][0]["hysteresis"]
+    return build_plant(model_from_dict(d))
+
+
+def wind_si():
+    return Wind(amplitude=9.75 * KIP, frequency=1.0)
+
+
+C_SOURCE = r"""
+#include <math.h>
+void run(int N, double dt, int nx, const double *Phi, const double *Gu, const double *Gw,
+         const double *K, double umax, double p, double *peak) {
+    double x[32] = {0}, xn[32];
+    for (int i = 0; i < nx; ++i) peak[i] = 0.0;
+    for (int k = 0; k < N; ++k) {
+        double t = k * dt, w[3];
+        for (int j = 0; j < 3; ++j) {
+            double s = t + 0.5 * j * dt;
+            w[j] = p * (3*sin(s) + 7*sin(2*s) + 5*sin(3*s) + 4*sin(4*s));
+        }
+        double u = 0.0;
+        for (int i = 0; i < nx; ++i) u -= K[i] * x[i];
+        if (u > umax) u = umax; else if (u < -umax) u = -umax;
+        for (int i = 0; i < nx; ++i) {
+            double a = Gu[i] * u;
+            for (int j = 0; j < nx; ++j) a += Phi[i * nx + j] * x[j];
+            for (int j = 0; j < 3; ++j) a += Gw[i * 3 + j] * w[j];
+            xn[i] = a;
+        }
+        for (int i = 0; i < nx; ++i) {
+            x[i] = xn[i];
+            if (fabs(x[i]) > peak[i]) peak[i] = fabs(x[i]);
+        }
+    }
+}
+"""
+
+
+def c_recurrence(lin, K, dt, N, umax, p):
+    """Compile the C recurrence; return a callable and the compile time."""
+    tmp = Path(tempfile.mkdtemp())
+    (tmp / "rec.c").write_text(C_SOURCE)
+    t = time.perf_counter()
+    subprocess.run(["gcc", "-O3", "-march=native", "-fPIC", "-shared", "-o", str(tmp / "rec.so"),
+                    str(tmp / "rec.c"), "-lm"], check=True)
+    t_compile = time.perf_counter() - t
+    lib = ctypes.CDLL(str(tmp / "rec.so"))
+    (_, _, _), (Phi, Gu, Gw3) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    nx = Phi.shape[0]
+    # the wind acts on floor1 only (row 0 of w); pick its three columns of Gw
+    nw = lin.H.shape[1]
+    Gw = Gw3[:, [0, nw, 2 * nw]].copy()
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.run.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_int, dp, dp, dp, dp,
+                        ctypes.c_double, ctypes.c_double, dp]
+    arrs = [np.ascontiguousarray(a, dtype=float) for a in (Phi, Gu.ravel(), Gw, K.ravel())]
+    peak = np.zeros(nx)
+
+    def call():
+        lib.run(N, dt, nx, *[a.ctypes.data_as(dp) for a in arrs], umax, p,
+                peak.ctypes.data_as(dp))
+        return peak
+
+    return call, t_compile
+
+
+def solve_ivp_loop(plant, lin_or_none, K, dt, Ts, duration, excite, umax, rtol=1e-8):
+    """The baseline: one solve_ivp per sample step with the input held."""
+    p0 = plant.p0
+    f = plant.f
+    x = np.zeros(plant.n_x)
+    n = round(duration / Ts)
+
+    def rhs(t, xx, u):
+        return np.array(f(xx, u, excite(t), p0)).ravel()
+
+    peak = np.zeros(plant.n_x)
+    for k in range(n):
+        u = np.clip(-(K @ x), -umax, umax)
+        sol = solve_ivp(rhs, (k * Ts, (k + 1) * Ts), x, args=(u,), rtol=rtol, atol=1e-12)
+        x = sol.y[:, -1]
+        peak = np.maximum(peak, np.abs(x))
+    return peak
+
+
+def bench_sdof() -> None:
+    say("## 1. SDOF+TMD, saturated LQR state feedback, 100 s at 100 Hz (dt = Ts = 0.01 s)")
+    plant = sdof_plant()
+    Kf = np.array([[-128.0780, 1.8746, 37.5252, 5.8866]])
+    K = (Kf / plant.state_scale[None, :]) * plant.input_scale[:, None]
+    umax = 20 * KIP
+    wind = wind_si()
+    opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
+    t = time.perf_counter()
+    loop = ClosedLoop(plant, StateFeedback(K), [wind], opt)
+    W = loop.data([wind])
+    F_mx = loop.symbolic_function(W)
+    t_build = time.perf_counter() - t
+    t = time.perf_counter()
+    F = loop.symbolic_function(W, compile=True)
+    t_compile = time.perf_counter() - t
+    F(plant.p0)
+    t_ours = best(lambda: F(plant.p0), 20)
+    t_mx = best(lambda: F_mx(plant.p0), 3)
+    A, O = F(plant.p0)
+    lin = linearize(plant)
+    c_call, c_compile = c_recurrence(lin, K, 0.01, 10000, umax, 9.75 * KIP)
+    c_call()
+    t_c = best(c_call, 50)
+    # the C loop and reatool compute the same answer
+    peak_c = c_call().copy()
+    X = np.array(O)[: plant.n_x, :]  # states at the step starts (one sub-step per sample)
+    peak_ours = np.maximum(np.abs(X).max(axis=1), np.abs(np.array(A)[: plant.n_x, -1]))
+    agree = np.abs(peak_c - peak_ours).max() / np.abs(peak_c).max()
+    wind_w = lambda t: np.array([wind.force(np.array([t]), 1)[0, 0], 0.0])  # noqa: E731
+    t = time.perf_counter()
+    peak_ivp = solve_ivp_loop(plant, None, K, 0.01, 0.01, 100.0, wind_w, umax)
+    t_ivp = time.perf_counter() - t
+    agree_ivp = np.abs(peak_ivp - peak_ours).max() / np.abs(peak_ivp).max()
+    say(f"reatool build (graph) {t_build:.3f} s, compile (gcc) {t_compile:.3f} s")
+    say(f"reatool compiled run      {t_ours * 1e3:8.3f} ms   (uncompiled MX: {t_mx * 1e3:.2f} ms)")
+    say(f"C recurrence gcc -O3      {t_c * 1e3:8.3f} ms   (compile {c_compile:.2f} s)")
+    say(f"solve_ivp loop            {t_ivp * 1e3:8.1f} ms")
+    say(f"speed-up vs solve_ivp loop: {t_ivp / t_ours:8.0f}x   (target >= 300x)")
+    say(f"ratio to the C recurrence:  {t_ours / t_c:8.2f}x   (target <= 5x)")
+    say(f"peak-state agreement: C {agree:.1e}, solve_ivp {agree_ivp:.1e} (relative)")
+    say()
+
+
+def bench_8story_bouc_wen() -> None:
+    say("## 2. 8-story, Bouc–Wen stories + top TMD, LQR-type feedback, RK4, 20 s at 100 Hz")
+    d = tomllib.loads((ROOT / "models" / "fixed8_tmd.toml").read_text())
+    for st in d["story"]:
+        st["hysteresis"] = {"alpha": 0.1, "A": 1.0, "beta": 0.5, "gamma": 0.5, "n": 2,
+                            "yield_displacement": 0.01}
+    plant = build_plant(model_from_dict(d))
+    wind = Wind(amplitude=43.37e3, frequency=1.0, profile="linear")
+    K = np.zeros((1, plant.n_x))
+    K[0, plant.state_index("floor8.v")] = -2e5  # a velocity feedback
+    umax = 500e3
+    opt = RunOptions(20.0, 0.01, 0.01, force_limit=umax, energy=False)
+    t = time.perf_counter()
+    loop = ClosedLoop(plant, StateFeedback(K), [wind], opt)
+    W = loop.data([wind])
+    t_build = time.perf_counter() - t
+    t = time.perf_counter()
+    F = loop.symbolic_function(W, compile=True)
+    t_compile = time.perf_counter() - t
+    F(plant.p0)
+    t_ours = best(lambda: F(plant.p0), 5)
+    A, O = F(plant.p0)
+
+    def w_of(t):
+        return np.concatenate([wind.force(np.array([t]), 8)[:, 0], [0.0]])
+
+    t = time.perf_counter()
+    peak_ivp = solve_ivp_loop(plant, None, K, 0.01, 0.01, 20.0, w_of, umax)
+    t_ivp = time.perf_counter() - t
+    X = np.array(O)[: plant.n_x, :]
+    peak = np.maximum(np.abs(X).max(axis=1), np.abs(np.array(A)[: plant.n_x, -1]))
+    agree = np.abs(peak[:18] - peak_ivp[:18]).max() / np.abs(peak_ivp[:18]).max()
+    say(f"reatool build {t_build:.3f} s, compile {t_compile:.2f} s, run {t_ours * 1e3:.2f} ms")
+    say(f"solve_ivp loop {t_ivp:.2f} s")
+    say(f"speed-up vs solve_ivp loop: {t_ivp / t_ours:8.0f}x   (target >= 50x)")
+    say(f"peak-state agreement with solve_ivp (rtol 1e-8): {agree:.1e}")
+    say()
+
+
+def bench_batch(n_sets: int = 1000) -> None:
+    say(f"## 3. {n_sets} gain sets, SDOF+TMD, 100 s at 100 Hz, peaks and RMS of every output")
+    plant = sdof_plant()
+    Kf = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
+    K0 = Kf / plant.state_scale * plant.input_scale[0]
+    rng = np.random.default_rng(1)
+    Ks = K0[None, :] * (1 + 0.3 * rng.uniform(-1, 1, (n_sets, 1)))
+    umax = 20 * KIP
+    wind = wind_si()
+    opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
+    t = time.perf_counter()
+    F, Kmat = batch_state_feedback(plant, Ks, [wind], opt, compile=True, function_only=True)
+    t_build = time.perf_counter() - t
+    F(Kmat)
+    t_batch = best(lambda: F(Kmat), 3)
+    out = np.array(F(Kmat))
+    # NumPy recurrence vectorised over the gain sets, same discretisation and outputs
+    lin = linearize(plant)
+    (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, 0.01)
+    W = ClosedLoop.data_of([wind], plant, opt)
+    C, D, Dw = lin.C, lin.D, lin.Dw
+    fr, vr = lin.output_names.index("tmd.force"), lin.output_names.index("tmd.stroke_velocity")
+    pr = lin.output_names.index("tmd.power")
+
+    def numpy_run():
+        X = np.zeros((4, n_sets))
+        peak = np.zeros((C.shape[0], n_sets))
+        sq = np.zeros_like(peak)
+        KT = Ks.T
+        for k in range(W.shape[1]):
+            w3 = W[:, k]
+            U = np.clip(-(KT * X).sum(axis=0, keepdims=True), -umax, umax)
+            Y = C @ X + D @ U + (Dw @ w3[:2])[:, None]
+            Y[pr] = Y[fr] * Y[vr]
+            np.maximum(peak, np.abs(Y), out=peak)
+            sq += Y * Y
+            X = Phi @ X + Gu @ U + (Gw @ w3)[:, None]
+        return peak, sq
+
+    t_np = best(numpy_run, 1)
+    peak_np, _ = numpy_run()
+    ny = C.shape[0]
+    agree = np.abs(out[4:4 + ny] - peak_np).max() / np.abs(peak_np).max()
+    F1, K1 = batch_state_feedback(plant, Ks[:1], [wind], opt, compile=True, function_only=True)
+    F1(K1)
+    t = time.perf_counter()
+    for b in range(n_sets):
+        F1(Ks[b:b + 1].T)
+    t_seq = time.perf_counter() - t
+    say(f"reatool batch build+compile {t_build:.2f} s, run {t_batch:.3f} s")
+    say(f"NumPy vectorised recurrence {t_np:.3f} s; "
+        f"{n_sets} sequential compiled runs {t_seq:.3f} s")
+    say(f"batch / NumPy: {t_batch / t_np:.2f}x  (target <= 2x)")
+    say(f"sequential / batch: {t_seq / t_batch:.1f}x  (target >= 10x)")
+    say(f"peak agreement with NumPy: {agree:.1e}")
+    say()
+
+
+def main() -> None:
+    py = sys.version.split()[0]
+    say(f"# reatool simulation benchmarks ({time.strftime('%Y-%m-%d')}, python {py})")
+    say()
+    bench_sdof()
+    bench_8story_bouc_wen()
+    bench_batch()
+    out = ROOT / "benchmarks" / "results" / "simulate.txt"
+    out.write_text("\n".join(LINES) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+"""Many linear state-feedback runs as one batch: the batch dimension inside the graph.
+
+For a linear plant the sample step is a matrix map, so ``B`` gain sets run together as
+``X_{k+1} = Φ X_k + Γu U_k + Γw w_k`` with ``X`` of shape (n_x, B) — one CasADi
+Function whose matrix products span the batch — while peaks, sums of squares and the
+actuator energies accumulate inside the graph (no time histories are kept).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from reatool.dynamics import linearize
+from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.options import RunOptions
+from reatool.simulate.step import _exact_matrices
+
+__all__ = ["BatchMetrics", "batch_state_feedback"]
+
+
+@dataclass
+class BatchMetrics:
+    """Peak and RMS of every output, and actuator energies, per gain set (SI).
+
+    Attributes
+    ----------
+    peak, rms : numpy.ndarray, shape (B, n_y)
+    energy_net, energy_without_regen : numpy.ndarray, shape (B,)
+        ∫ p dt and ∫ max(p, 0) dt summed over the dampers, at the end of the run.
+    output_names : list of str
+    """
+
+    peak: np.ndarray
+    rms: np.ndarray
+    energy_net: np.ndarray
+    energy_without_regen: np.ndarray
+    output_names: list[str]
+
+
+def _fold(f: ca.Function, N: int) -> ca.Function:
+    """``f`` applied ``N`` times, returning only the final accumulator.
+
+    ``mapaccum`` keeps every intermediate accumulator, which for a large batch is
+    gigabytes; two nested levels of about √N keep only √N of them.
+    """
+    inner = max((d for d in range(1, int(np.sqrt(N)) + 1) if N % d == 0), default=1)
+    outer = N // inner
+    a = ca.MX.sym("a", f.size_in(0))
+    w = ca.MX.sym("w", f.size1_in(1), inner)
+    k = ca.MX.sym("k", f.size_in(2))
+    last = f.mapaccum("fold_inner", inner)(a, w, k)[:, -f.size2_in(0):]
+    g = ca.Function("fold_step", [a, w, k], [last])
+    b = ca.MX.sym("b", f.size_in(0))
+    W = ca.MX.sym("W", f.size1_in(1), N)
+    kk = ca.MX.sym("kk", f.size_in(2))
+    out = g.mapaccum("fold_outer", outer)(b, W, kk)[:, -f.size2_in(0):]
+    return ca.Function("fold", [b, W, kk], [out])
+
+
+def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
+                         options: RunOptions, *, compile: bool = False,
+                         function_only: bool = False):
+    """Run ``u = sat(−K_b x)`` for every gain set ``K_b`` on the linearised plant.
+
+    Parameters
+    ----------
+    plant : Plant
+    gains : array-like, shape (B, n_u, n_x) or (B, n_x) for one input
+        SI gains.
+    excitations : sequence
+    options : RunOptions
+        ``force_limit`` saturates every input; zero delay.
+    compile : bool
+        JIT-compile the batch Function.
+    function_only : bool
+        Return the Function ``run(K) -> (peak, sumsq, energies)`` instead of running it
+        (for benchmarks); K of shape (B, n_u·n_x).
+
+    Returns
+    -------
+    BatchMetrics
+    """
+    K = np.asarray(gains, float)
+    if K.ndim == 2:
+        K = K[:, None, :]
+    Bn, nu, nx = K.shape
+    if options.delay:
+        raise ValueError("batch_state_feedback has no actuator delay; use ClosedLoop")
+    lin = linearize(plant)
+    dt, n_sub, N = options.dt, options.n_sub, options.n_samples
+    (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    names = lin.output_names
+    power_rows = [i for i, n in enumerate(names) if n.endswith(".power")]
+    force_rows = [names.index(n.replace(".power", ".force")) for n in
+                  (names[i] for i in power_rows)]
+    vel_rows = [names.index(n.replace(".power", ".stroke_velocity")) for n in
+                (names[i] for i in power_rows)]
+    C, D, Dw = lin.C, lin.D, lin.Dw
+    # data: per sample, the disturbance at each sub-step's 3 points (shared by the batch)
+    W = ClosedLoop.data_of(excitations, plant, options)
+    nw = plant.n_w
+    DM = ca.DM
+    ny, nd = len(names), len(power_rows)
+    # the batch runs along the rows: column slices of a (B, ·) matrix are contiguous
+    cols = np.cumsum([0, nx, ny, ny, nd, nd, 2])
+    acc = ca.MX.sym("acc", Bn, int(cols[-1]))
+    X, peak, sq, peakP, sqP, e = (acc[:, cols[i]:cols[i + 1]] for i in range(6))
+    Wk = ca.MX.sym("W", W.shape[0])
+    Ks = ca.MX.sym("K", Bn, nx * nu)  # row b = [K_b[0, :], K_b[1, :], …]
+    U = ca.horzcat(*[-ca.sum2(Ks[:, i * nx:(i + 1) * nx] * X) for i in range(nu)])
+    if options.force_limit is not None:
+        U = ca.fmin(ca.fmax(U, -options.force_limit), options.force_limit)
+    Ct, Dt, PhiT, GuT = DM(C.T), DM(D.T), DM(Phi.T), DM(Gu.T)
+    Cf, Df, Cv = DM(C[force_rows].T), DM(D[force_rows].T), DM(C[vel_rows].T)
+    for j in range(n_sub):
+        w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+        Y = ca.mtimes(X, Ct) + ca.mtimes(U, Dt) + ca.repmat(ca.mtimes(DM(Dw), w3[:nw]).T, Bn, 1)
+        peak = ca.fmax(peak, ca.fabs(Y))
+        sq = sq + Y * Y
+        if nd:
+            P = (ca.mtimes(X, Cf) + ca.mtimes(U, Df)) * ca.mtimes(X, Cv)
+            peakP = ca.fmax(peakP, ca.fabs(P))
+            sqP = sqP + P * P
+            p_tot = ca.sum2(P)
+            e = e + dt * ca.horzcat(p_tot, ca.fmax(p_tot, 0))
+        X = ca.mtimes(X, PhiT) + ca.mtimes(U, GuT) + ca.repmat(ca.mtimes(DM(Gw), w3).T, Bn, 1)
+    sample = ca.Function("batch_sample", [acc, Wk, Ks],
+                         [ca.horzcat(X, peak, sq, peakP, sqP, e)])
+    run = _fold(sample, N)
+    Kin = ca.MX.sym("K", Bn, nx * nu)
+    acc0 = ca.DM.zeros(Bn, int(cols[-1]))
+    out = run(acc0, DM(W), Kin)
+    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O3"]}} if compile \
+        else {}
+    F = ca.Function("batch", [Kin], [out], opts)
+    Kmat = K.reshape(Bn, nu * nx)
+    if function_only:
+        return F, Kmat
+    A = np.array(F(Kmat))
+    part = [A[:, cols[i]:cols[i + 1]] for i in range(6)]
+    n_steps = N * n_sub
+    peak, sq = part[1].copy(), part[2].copy()
+    peak[:, power_rows], sq[:, power_rows] = part[3], part[4]
+    return BatchMetrics(peak, np.sqrt(sq / n_steps), part[5][:, 0], part[5][:, 1],
+                        list(names))
