@@ -114,7 +114,7 @@ def _conjugate_velocity(ctx: DesignContext, j: int, sv_row: np.ndarray) -> np.nd
         d2 = ca.jacobian(ca.jacobian(y, plant.u)[j], plant.x)
         f = ca.Function("dpower", [plant.x, plant.u, plant.w, plant.p], [d2])
         row = np.asarray(f(np.zeros(plant.n_x), np.zeros(plant.n_u), np.zeros(plant.n_w),
-                           plant.p0)).ravel()
+                           plant.p0)).ravel()[:lin.A.shape[0]]  # measured states
     except Exception as exc:
         raise ComputationError(f"cannot find the velocity conjugate to {name!r} from the "
                                f"plant's {out!r} output: {exc}") from exc
@@ -389,7 +389,8 @@ def _register() -> None:
         horizon = t.raw("horizon", 20)
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise spec.error("horizon", f"expected a positive integer, got {horizon!r}")
-        Q = weight_matrix(t.raw("Q"), pl.state_names, pl.state_scale, file=spec.file,
+        Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                      file=spec.file,
                           key=spec.key("Q"), require="psd")
         R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
                           key=spec.key("R"), require="pd")
