@@ -1,0 +1,38 @@
+"""Electrical side of the regenerative actuator (seed sections 10.5-10.8).
+
+- `machine`: PM brushless DC machine in the a-b-c frame (trapezoidal emf, 3-wire star).
+- `drive`: torque drive - current commands, PWM or hysteresis current control, 2-quadrant
+  generation mode, torque curtailment near a full/empty store and the voltage limits.
+- `storage`: ideal source behind a resistance, battery, supercapacitor.
+- `switching`: PWM-resolved model for short windows (compiled exact steps).
+- `averaged`: torque-source model for whole runs (CasADi; `couple_to_mechanics`).
+- `energy`: the energy account both models report.
+- `motion`: prescribed rotor motion and command signals (standalone runs).
+- `examples`: the seed's Ex. 10.6 and 10.7 (``python -m reatool.electrical.examples``).
+"""
+
+from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics
+from reatool.electrical.drive import (
+    HysteresisControl,
+    PWMControl,
+    TorqueDrive,
+    generation_command,
+)
+from reatool.electrical.energy import EnergyAccount
+from reatool.electrical.machine import BLDCMachine, conduction_pattern, emf_shape
+from reatool.electrical.motion import PrescribedMotion, held_signal
+from reatool.electrical.storage import (
+    Battery,
+    Store,
+    Supercapacitor,
+    VoltageSource,
+    store_from_table,
+)
+from reatool.electrical.switching import SwitchingModel, SwitchingResult
+
+__all__ = [
+    "AveragedModel", "AveragedResult", "couple_to_mechanics", "HysteresisControl",
+    "PWMControl", "TorqueDrive", "generation_command", "EnergyAccount", "BLDCMachine",
+    "conduction_pattern", "emf_shape", "PrescribedMotion", "held_signal", "Battery", "Store",
+    "Supercapacitor", "VoltageSource", "store_from_table", "SwitchingModel", "SwitchingResult",
+]

@@ -47,6 +47,7 @@ class ChunkedLoop:
         self.nu = step.size1_in(1)
         self.np = step.size1_in(2)
         self.ny = step.size1_out(1)
+        self.ny2 = step.size2_out(1)
         acc = step.mapaccum("acc", self.chunk)
         x0 = ca.MX.sym("x0", self.nx)
         u = ca.MX.sym("u", self.nu, self.chunk)
@@ -65,23 +66,23 @@ class ChunkedLoop:
         self.jit = use_jit
 
     def run(self, x0: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States after each step (n × nx) and outputs of each step (n × ny)."""
+        """States after each step (n × nx) and outputs of each step (n × ny × ny2)."""
         n = u.shape[1]
         nchunks = -(-n // self.chunk)
         pad = nchunks * self.chunk - n
         if pad:
             u = np.hstack([u, np.repeat(u[:, -1:], pad, axis=1)])
         xs = np.empty((self.nx, nchunks * self.chunk))
-        ys = np.empty((self.ny, nchunks * self.chunk))
+        ys = np.empty((nchunks * self.chunk, self.ny, self.ny2))
         x = np.asarray(x0, float)
         pv = np.asarray(p, float)
         for c in range(nchunks):
             sl = slice(c * self.chunk, (c + 1) * self.chunk)
             X, Y = self.fun(x, u[:, sl], pv)
             xs[:, sl] = np.asarray(X)
-            ys[:, sl] = np.asarray(Y)
+            ys[sl] = np.asarray(Y).reshape(self.ny, self.chunk, self.ny2).transpose(1, 0, 2)
             x = xs[:, sl.stop - 1]
-        return xs[:, :n].T, ys[:, :n].T
+        return xs[:, :n].T, ys[:n]
 
 
 def cached_loop(key: Hashable, build: Callable[[], ca.Function], chunk: int,

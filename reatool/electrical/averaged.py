@@ -312,6 +312,7 @@ class AveragedModel:
         loop = cached_loop(self._key + (dt,), lambda: self._loop_step(dt), chunk, self.jit)
         x_init = self.initial_state() if x0 is None else np.asarray(x0, float)
         xs, ys = loop.run(x_init, u, self.p0)
+        ys = ys[:, :, 0]
         if not np.all(np.isfinite(xs[-1])):
             raise ComputationError("averaged electrical model diverged (non-finite state)")
         states = np.vstack([x_init, xs])

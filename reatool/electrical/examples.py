@@ -144,6 +144,7 @@ def run_ex10_6(out: Path, cfg: dict | None = None, file: str | None = None) -> d
     for case in cfg["cases"]:
         motion = PrescribedMotion.constant_speed(float(case["speed"]), float(case["angle"]))
         sm = SwitchingModel(drive, store)
+        r = sm.simulate(dur, cmd, motion)  # compiles on first use
         t0 = time.perf_counter()
         r = sm.simulate(dur, cmd, motion)
         t_sw = time.perf_counter() - t0
@@ -174,7 +175,7 @@ def run_ex10_6(out: Path, cfg: dict | None = None, file: str | None = None) -> d
             "max |avg-sw|/gross": max(abs(e_sw.dc - e_av.dc), abs(e_sw.copper - e_av.copper),
                                       abs(e_sw.mechanical - e_av.mechanical)) / gross,
             "balance residual [J]": e_sw.residual(),
-            "switching run [s]": t_sw,
+            "switching run (compiled) [s]": t_sw,
         })
     # hysteresis variant of the first case
     from reatool.electrical.drive import HysteresisControl
@@ -256,8 +257,8 @@ def run_ex10_6(out: Path, cfg: dict | None = None, file: str | None = None) -> d
 
     cols = list(rows[0].keys())
     notes = ("\n\"Settled\": samples at least 0.5 ms after a command step or a commutation.  "
-             "Expected ripple: PWM, the closed form P Kb V D(1-D) T/(2 Ls) of the conducting "
-             "pair (D = (2 Rs I + 2 E)/V, T the carrier period, idle phase neglected); "
+             "Expected ripple: PWM, the closed form (P/2) Kb V D(1-D) (T/2)/Ls of the "
+             "conducting pair (D = (2 Rs I + 2 E)/V, T the carrier period, idle phase neglected); "
              "hysteresis, the bound ±(P/2) Kb Σ|f_k| 2·band (independent comparators on a "
              "floating neutral let a current error reach twice the band).  \"gross\" = "
              "|W_mech| + E_cu + |E_dc| of the switching run.\n")

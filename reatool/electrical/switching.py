@@ -1,16 +1,18 @@
 """Switching model: the inverter's PWM or hysteresis switching resolved (short windows).
 
-State per step: the three phase currents, the PI integrators, the held leg duty ratios
-(PWM) or switch states (hysteresis), the measured link voltage, the store's state, the
-held torque reference and the energy accumulators.  Each step of ``dt`` (1 µs for 25 kHz
-PWM with 20 steps per half carrier period) applies, per leg, the exact volt-seconds of the
-switching pattern inside the step (the fraction of the step during which the carrier is
-below the leg's duty ratio), and integrates the phase equations exactly for that constant
-voltage (``i(t) = i_ss + (i_0 - i_ss) e^{-t Rs/Ls}``), with the emf at the step's middle
-angle.  The losses and works over the step are the exact integrals of that solution, so the
-link energy equals copper + converter loss + mechanical work + change of magnetic energy to
-rounding.  Hysteresis comparators act at the start of each step (choose ``dt`` small: the
-current moves up to ``V_dc dt/Ls`` past the band in one step).
+State: the three phase currents, the PI integrators, the held leg duty ratios (PWM) or
+switch states (hysteresis), the measured link voltage, the store's state, the torque
+reference and the energy accumulators.  One compiled step is one control sample: the
+regulator runs, then ``substeps`` sub-steps of ``dt`` follow (1 µs for 25 kHz PWM with 20
+sub-steps per half carrier period).  Each sub-step applies, per leg, the exact
+volt-seconds of the switching pattern inside it (the fraction of the sub-step during which
+the carrier is below the leg's duty ratio), and integrates the phase equations exactly for
+that constant voltage (``i(t) = i_ss + (i_0 - i_ss) e^{-t Rs/Ls}``), with the emf shape
+averaged over the sub-step's end points (exact where no corner of the trapezoid falls
+inside it).  The losses and works over a sub-step are the exact integrals of that
+solution, so the link energy equals copper + converter loss + mechanical work + change of
+magnetic energy to rounding.  Hysteresis comparators act at the start of each sub-step
+(choose ``dt`` small: a current moves up to ``V_dc dt/Ls`` past the band in one sub-step).
 
 The rotor motion is prescribed (`reatool.electrical.motion.PrescribedMotion`), so the model
 runs without the mechanical plant.
@@ -37,10 +39,10 @@ from reatool.errors import InputError
 
 __all__ = ["SwitchingModel", "SwitchingResult"]
 
-_NX = 17  # i(3), xi(3), hold(3), v_meas, x_store, te_held, W_dc, W_store, W_cu, W_conv, W_mech
-_NU = 7  # te_cmd, theta_e0, theta_e1, omega_m, carrier0, carrier1, sample
+_NX = 17  # i(3), xi(3), hold(3), v_meas, x_store, te_ref, W_dc, W_store, W_cu, W_conv, W_mech
 _Y = ["i_a", "i_b", "i_c", "torque", "torque_mean", "torque_ref", "v_dc", "i_dc",
-      "s_a", "s_b", "s_c", "store_loss"]
+      "s_a", "s_b", "s_c", "store_loss", "w_dc", "w_store", "w_cu", "w_conv", "w_mech",
+      "store_state"]
 
 
 @dataclass
@@ -103,36 +105,43 @@ class SwitchingResult:
 class SwitchingModel:
     """The drive, machine and DC-link store with the switching resolved.
 
+    One compiled *sample step* covers one control sample - half a carrier period for PWM
+    (the regulator runs once, then ``substeps`` exact sub-steps follow the carrier), or
+    ``substeps`` sub-steps of ``dt`` for hysteresis (the torque reference and current
+    commands are refreshed once per sample, the comparators act every sub-step).
+
     Parameters
     ----------
     drive : TorqueDrive
         Machine, current control (PWM or hysteresis), mode and limits.
     store : Store, optional
         DC-link source or store (default: a stiff source at the machine's rated voltage).
+        There is no link capacitor: the store sees the pulsed link current.
     dt : float, optional
-        Step [s]; hysteresis only (default 0.1 µs).  For PWM the step is half a carrier
-        period divided by ``substeps``.
-    substeps : int
-        Steps per half carrier period (PWM).
+        Sub-step [s]; hysteresis only (default 0.1 µs).  For PWM the sub-step is half a
+        carrier period divided by ``substeps``.
+    substeps : int, optional
+        Sub-steps per sample (default 20 for PWM: 1 µs at 25 kHz; 10 for hysteresis).
     jit : bool, optional
         Compile the loop with the C compiler (default: if one is found).
     """
 
     def __init__(self, drive: TorqueDrive, store: Store | None = None, *,
-                 dt: float | None = None, substeps: int = 20, jit: bool | None = None):
+                 dt: float | None = None, substeps: int | None = None,
+                 jit: bool | None = None):
         self.drive = drive
         if store is None:
             if not math.isfinite(drive.machine.voltage):
                 raise InputError("no store given and the machine has no rated voltage")
             store = VoltageSource(drive.machine.voltage)
         self.store = store
-        if isinstance(drive.control, PWMControl):
-            self.substeps = int(substeps)
-            if self.substeps < 1:
-                raise InputError(f"substeps must be >= 1, got {substeps}")
+        pwm = isinstance(drive.control, PWMControl)
+        self.substeps = int(substeps if substeps is not None else (20 if pwm else 10))
+        if self.substeps < 1:
+            raise InputError(f"substeps must be >= 1, got {substeps}")
+        if pwm:
             self.dt = drive.control.sample_time / self.substeps
         else:
-            self.substeps = 1
             self.dt = 1e-7 if dt is None else float(dt)
             if not self.dt > 0:
                 raise InputError(f"dt must be positive, got {dt}")
@@ -143,16 +152,22 @@ class SwitchingModel:
         self._psyms = syms_d + syms_s
         self.param_names = names_d + names_s
         self.p0 = np.array(vals_d + vals_s, float)
-        self._key = ("switching", structure_key(drive), structure_key(store), self.dt)
+        self._key = ("switching", structure_key(drive), structure_key(store), self.dt,
+                     self.substeps)
 
-    # -- the step ----------------------------------------------------------------------
+    @property
+    def n_inputs(self) -> int:
+        """Inputs per sample: command, carrier direction, N+1 angles, N speeds."""
+        return 3 + 2 * self.substeps
+
+    # -- the sample step -----------------------------------------------------------------
     def step_function(self) -> ca.Function:
-        """``step(x, u, p) -> (x_next, y)`` (see the module docstring for x, u, y)."""
+        """``step(x, u, p) -> (x_next, y)`` over one sample; ``y`` is ``len(_Y) × substeps``."""
         drive, store = self._twin
         x = ca.SX.sym("x", _NX)
-        u = ca.SX.sym("u", _NU)
+        u = ca.SX.sym("u", self.n_inputs)
         p = ca.vertcat(*self._psyms) if self._psyms else ca.SX(0, 1)
-        xn, y = _step(drive, store, self.dt, x, u)
+        xn, y = _sample_step(drive, store, self.dt, self.substeps, x, u)
         return ca.Function("switching_step", [x, u, p], [xn, y],
                            ["x", "u", "p"], ["x_next", "y"])
 
@@ -166,35 +181,23 @@ class SwitchingModel:
         return x0
 
     def inputs(self, duration: float, torque_command: Any, motion: PrescribedMotion
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Step start times and the 7 × N input matrix for a run."""
+               ) -> tuple[int, np.ndarray]:
+        """Number of sub-steps asked for and the input matrix (a column per sample)."""
         n = int(math.ceil(duration / self.dt - 1e-9))
-        k = np.arange(n)
-        t0 = k * self.dt
-        t1 = (k + 1) * self.dt
+        ns = self.substeps
+        n_smp = -(-n // ns)
+        k = np.arange(n_smp)
         pp = self.drive.machine.pole_pairs
-        cmd = as_signal(torque_command)
-        u = np.empty((_NU, n))
-        u[0] = cmd(t0)
-        u[1] = pp * motion.angle(t0)
-        u[2] = pp * motion.angle(t1)
-        u[3] = motion.speed(0.5 * (t0 + t1))
-        if isinstance(self.drive.control, PWMControl):
-            ns = self.substeps
-            j = k % (2 * ns)
-            rising = j < ns
-            c0 = np.where(rising, j / ns, 1.0 - (j - ns) / ns)
-            u[4] = c0
-            u[5] = np.where(rising, c0 + 1.0 / ns, c0 - 1.0 / ns)
-            u[6] = (j % ns == 0).astype(float)
-        else:
-            u[4] = 0.0
-            u[5] = 1.0
-            u[6] = 1.0
-        return t0, u
+        tb = (k[:, None] * ns + np.arange(ns + 1)[None, :]) * self.dt  # sub-step boundaries
+        u = np.empty((self.n_inputs, n_smp))
+        u[0] = as_signal(torque_command)(tb[:, 0])
+        u[1] = (k % 2 == 0).astype(float)  # PWM: rising carrier in even samples
+        u[2:3 + ns] = (pp * motion.angle(tb)).T
+        u[3 + ns:] = motion.speed(0.5 * (tb[:, 1:] + tb[:, :-1])).T
+        return n, u
 
     def simulate(self, duration: float, torque_command: Any,
-                 motion: PrescribedMotion | float = 0.0, *, chunk: int = 4000,
+                 motion: PrescribedMotion | float = 0.0, *, chunk: int = 250,
                  x0: np.ndarray | None = None) -> SwitchingResult:
         """Run a window.
 
@@ -203,18 +206,17 @@ class SwitchingModel:
         duration : float
             Window length [s].
         torque_command : float, callable or (t, values)
-            Torque command ``Te*(t)`` [N·m] (read at each step start; the PWM drive samples
-            it at the carrier's peaks and valleys).
+            Torque command ``Te*(t)`` [N·m], read at each sampling instant.
         motion : PrescribedMotion or float
             Rotor motion, or a constant mechanical speed [rad/s] from angle 0.
         chunk : int
-            Steps per compiled call.
+            Samples per compiled call.
         x0 : ndarray, optional
             Initial state (`initial_state` by default).
         """
         if not isinstance(motion, PrescribedMotion):
             motion = PrescribedMotion.constant_speed(float(motion))
-        t0, u = self.inputs(duration, torque_command, motion)
+        n, u = self.inputs(duration, torque_command, motion)
         loop = cached_loop(self._key, self.step_function, chunk, self.jit)
         x_init = self.initial_state() if x0 is None else np.asarray(x0, float)
         xs, ys = loop.run(x_init, u, self.p0)
@@ -222,55 +224,61 @@ class SwitchingModel:
             from reatool.errors import ComputationError
 
             raise ComputationError("switching model diverged (non-finite state)")
-        return self._result(t0, u, x_init, xs, ys)
+        ns = self.substeps
+        # whole samples are kept (the last one may run past ``duration``)
+        ys = ys.transpose(0, 2, 1).reshape(-1, len(_Y))
+        theta_end = u[3:3 + ns].T.reshape(-1)
+        cmd = np.repeat(u[0], ns)
+        omega = u[3 + ns:].T.reshape(-1)
+        return self._result(theta_end, cmd, omega, x_init, xs, ys)
 
-    def _result(self, t0: np.ndarray, u: np.ndarray, x_init: np.ndarray, xs: np.ndarray,
-                ys: np.ndarray) -> SwitchingResult:
+    def _result(self, theta_end: np.ndarray, cmd: np.ndarray, omega: np.ndarray,
+                x_init: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> SwitchingResult:
+        n = ys.shape[0]
         mc = self.drive.machine
         i_end = xs[-1, 0:3]
         w_mag = 0.5 * mc.Ls * (np.sum(i_end ** 2) - np.sum(x_init[0:3] ** 2))
         w = xs[-1, 12:17] - x_init[12:17]
-        xs_end = xs[-1, 10]
-        store_change = float(self.store.energy(xs_end) - self.store.energy(x_init[10]))
+        store_change = float(self.store.energy(xs[-1, 10]) - self.store.energy(x_init[10]))
         acc = EnergyAccount(dc=float(w[0]), copper=float(w[2]), converter=float(w[3]),
                             mechanical=float(w[4]), magnetic_change=float(w_mag),
                             store_change=store_change, store_loss=float(ys[:, 11].sum()))
-        hist = {name: xs[:, 12 + j] - x_init[12 + j]
+        hist = {name: ys[:, 12 + j].cumsum()
                 for j, name in enumerate(("dc", "store", "copper", "converter", "mechanical"))}
+        t = (np.arange(n) + 1) * self.dt
         return SwitchingResult(
-            t=t0 + self.dt, currents=ys[:, 0:3], torque=ys[:, 3], torque_mean=ys[:, 4],
-            torque_reference=ys[:, 5], torque_command=u[0].copy(), v_dc=ys[:, 6],
-            i_dc=ys[:, 7], switches=ys[:, 8:11], theta_e=u[2].copy(), omega_m=u[3].copy(),
-            store_state=xs[:, 10], energy=acc, energy_history=hist, dt=self.dt)
+            t=t, currents=ys[:, 0:3], torque=ys[:, 3], torque_mean=ys[:, 4],
+            torque_reference=ys[:, 5], torque_command=cmd, v_dc=ys[:, 6],
+            i_dc=ys[:, 7], switches=ys[:, 8:11], theta_e=theta_end, omega_m=omega,
+            store_state=ys[:, 17], energy=acc, energy_history=hist, dt=self.dt)
 
 
-def _step(drive: TorqueDrive, store: Store, dt: float, x: Any, u: Any) -> tuple[Any, Any]:
-    """One step of the switching model (CasADi SX)."""
+def _sample_step(drive: TorqueDrive, store: Store, dt: float, ns: int, x: Any, u: Any
+                 ) -> tuple[Any, Any]:
+    """One control sample of the switching model (CasADi SX): regulator, then sub-steps."""
     mc = drive.machine
-    i0 = x[0:3]
+    i = x[0:3]
     xi = x[3:6]
     hold = x[6:9]
     v_meas = x[9]
     xs = x[10]
-    te_held = x[11]
-    te_cmd, th0, th1, w, c0, c1, smp = (u[k] for k in range(_NU))
-    thm = 0.5 * (th0 + th1)
+    te_cmd, rising = u[0], u[1]
+    th = [u[2 + j] for j in range(ns + 1)]
+    om = [u[3 + ns + j] for j in range(ns)]
     ctl = drive.control
+    f_b = [emf_shape(t) for t in th]  # emf shapes at the sub-step boundaries
 
-    # sampling instant: torque reference (mode, limits, store protection), current commands
-    te_new, _ = drive.reference(te_cmd, w, store, xs)
-    is_smp = smp > 0.5
-    te_ref = ca.if_else(is_smp, te_new, te_held)
-    i_ref = drive.current_references(te_ref, th0)
-    err = i_ref - i0
-
-    if isinstance(ctl, PWMControl):
+    # the sampling instant: torque reference (mode, limits, store protection), commands
+    te_ref, _ = drive.reference(te_cmd, om[0], store, xs)
+    i_ref = drive.current_references(te_ref, th[0])
+    err = i_ref - i
+    pwm = isinstance(ctl, PWMControl)
+    if pwm:
         kp, ki = ctl.gains(mc)
-        th = ctl.sample_time
+        th_s = ctl.sample_time
         v_ff = 0.0 * err
         if ctl.feedforward:
-            w_e = mc.pole_pairs * w
-            v_ff = mc.back_emf(th0 + 0.5 * w_e * th, w)
+            v_ff = mc.back_emf(th[0] + 0.5 * mc.pole_pairs * om[0] * th_s, om[0])
         v_link = m.fmax(v_meas, 1e-6)
 
         def duty_of(xi_: Any) -> Any:
@@ -279,53 +287,58 @@ def _step(drive: TorqueDrive, store: Store, dt: float, x: Any, u: Any) -> tuple[
 
         # conditional integration (anti-windup): integrate only while no leg saturates
         free = m.as_float(m.total3(m.as_float(m.fabs(duty_of(xi) - 0.5) < 0.5)) > 2.5)
-        xi_new = xi + free * ki * th * err
-        duty = m.clip(duty_of(xi_new), 0.0, 1.0)
-        xi_next = ca.if_else(is_smp, xi_new, xi)
-        hold_next = ca.if_else(is_smp, duty, hold)
-        r = m.clip((hold_next - c0) / (c1 - c0), 0.0, 1.0)
-        frac = ca.if_else(c1 > c0, r, 1.0 - r)
-    elif isinstance(ctl, HysteresisControl):
-        h = ctl.band
-        frac = ca.if_else(err > h, 1.0 + 0.0 * hold, ca.if_else(err < -h, 0.0 * hold, hold))
-        hold_next = frac
-        xi_next = xi
-    else:  # pragma: no cover - guarded by TorqueDrive's type
+        xi = xi + free * ki * th_s * err
+        hold = m.clip(duty_of(xi), 0.0, 1.0)
+    elif not isinstance(ctl, HysteresisControl):  # pragma: no cover - guarded by the drive
         raise TypeError(type(ctl))
-
-    voc = store.open_circuit_voltage(xs)
-    r_s = store.resistance
-    i_dc0 = m.total3(frac * i0)
-    v_dc = voc - r_s * i_dc0
-    v_leg = frac * v_dc - drive.on_state_drop * ca.sign(i0)
-    e = mc.back_emf(thm, w)
-    u_ph = (v_leg - m.total3(v_leg) / 3.0) - (e - m.total3(e) / 3.0)
 
     a = ca.exp(-mc.Rs * dt / mc.Ls)
     b = 1.0 - a
     tau = mc.Ls / mc.Rs
-    i_ss = u_ph / mc.Rs
-    d0 = i0 - i_ss
-    i1 = i_ss + d0 * a
-    int_i = i_ss * dt + d0 * tau * b
-    int_i2 = i_ss * i_ss * dt + 2.0 * i_ss * d0 * tau * b + d0 * d0 * tau * 0.5 * b * (1.0 + a)
-
-    w_cu = mc.Rs * m.total3(int_i2)
-    w_mech = m.total3(e * int_i)
-    w_conv = drive.on_state_drop * m.total3(ca.sign(i0) * int_i)
-    q_dc = m.total3(frac * int_i)
-    w_dc = v_dc * q_dc
-    i_dc = q_dc / dt
-    xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
-    w_store = store.energy(xs) - store.energy(xs1)
-    store_loss = r_s * i_dc0 * q_dc
-
-    f1 = emf_shape(th1)
-    fm = emf_shape(thm)
-    te_end = mc.pole_pairs * mc.Kb * m.total3(f1 * i1)
-    te_mean = mc.pole_pairs * mc.Kb * m.total3(fm * int_i) / dt
-
-    xn = ca.vertcat(i1, xi_next, hold_next, v_dc, xs1, te_ref,
-                    x[12] + w_dc, x[13] + w_store, x[14] + w_cu, x[15] + w_conv, x[16] + w_mech)
-    y = ca.vertcat(i1, te_end, te_mean, te_ref, v_dc, i_dc, frac, store_loss)
-    return xn, y
+    voc_fn = store.open_circuit_voltage
+    r_s = store.resistance
+    acc = [x[12 + k] for k in range(5)]
+    ys = []
+    v_dc = v_meas
+    for j in range(ns):
+        if pwm:
+            up = m.clip(ns * hold - j, 0.0, 1.0)
+            down = 1.0 - m.clip(ns * (1.0 - hold) - j, 0.0, 1.0)
+            frac = rising * up + (1.0 - rising) * down
+        else:
+            h = ctl.band
+            e_i = i_ref - i
+            hold = ca.if_else(e_i > h, 1.0 + 0.0 * hold,
+                              ca.if_else(e_i < -h, 0.0 * hold, hold))
+            frac = hold
+        voc = voc_fn(xs)
+        i_dc0 = m.total3(frac * i)
+        v_dc = voc - r_s * i_dc0
+        v_leg = frac * v_dc - drive.on_state_drop * ca.sign(i)
+        fm = 0.5 * (f_b[j] + f_b[j + 1])
+        e = fm * (mc.Kb * mc.pole_pairs * om[j])
+        u_ph = (v_leg - m.total3(v_leg) / 3.0) - (e - m.total3(e) / 3.0)
+        i_ss = u_ph / mc.Rs
+        d0 = i - i_ss
+        i1 = i_ss + d0 * a
+        int_i = i_ss * dt + d0 * tau * b
+        int_i2 = (i_ss * i_ss * dt + 2.0 * i_ss * d0 * tau * b
+                  + d0 * d0 * tau * 0.5 * b * (1.0 + a))
+        w_cu = mc.Rs * m.total3(int_i2)
+        w_mech = m.total3(e * int_i)
+        w_conv = drive.on_state_drop * m.total3(ca.sign(i) * int_i)
+        q_dc = m.total3(frac * int_i)
+        w_dc = v_dc * q_dc
+        i_dc = q_dc / dt
+        xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
+        w_store = store.energy(xs) - store.energy(xs1)
+        store_loss = r_s * i_dc0 * q_dc
+        te_end = mc.pole_pairs * mc.Kb * m.total3(f_b[j + 1] * i1)
+        te_mean = mc.pole_pairs * mc.Kb * m.total3(fm * int_i) / dt
+        for k, w_k in enumerate((w_dc, w_store, w_cu, w_conv, w_mech)):
+            acc[k] = acc[k] + w_k
+        ys.append(ca.vertcat(i1, te_end, te_mean, te_ref, v_dc, i_dc, frac, store_loss,
+                             w_dc, w_store, w_cu, w_conv, w_mech, xs1))
+        i, xs = i1, xs1
+    xn = ca.vertcat(i, xi, hold, v_dc, xs, te_ref, *acc)
+    return xn, ca.horzcat(*ys)
