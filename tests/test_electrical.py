@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from reatool.electrical.averaged import AveragedModel, couple_to_mechanics
+from reatool.electrical.build import actuator_electrical, electrical_model
 from reatool.electrical.drive import (
     HysteresisControl,
     PWMControl,
@@ -319,10 +320,10 @@ def test_couple_to_mechanics_uses_n_times_stroke_velocity():
     store = VoltageSource(VDC, 0.1)
     am = AveragedModel(PWM, store)
     n = 2 * np.pi / 3.3e-3
-    g = couple_to_mechanics(am, n)
+    g = couple_to_mechanics(am)
     x = am.initial_state(torque=20.0)
     v = 0.3
-    xdot, te, y = g(x, 35.0, v, am.p0)
+    xdot, te, y = g(x, 35.0, v, am.p0, n)
     xdot2, y2 = am.ode()(x, 35.0, n * v, am.p0)
     np.testing.assert_allclose(np.asarray(xdot), np.asarray(xdot2), rtol=1e-14)
     assert float(te) == pytest.approx(20.0)
@@ -473,6 +474,23 @@ def test_drive_and_storage_tables():
                            "initial_soc": 1.5}, "initial_soc")]:
         with pytest.raises(InputError, match=words):
             store_from_table(table, file="s.toml")
+
+
+def test_actuator_tables_to_a_model_of_either_fidelity():
+    machine = {"rated_power": "50 kW", "voltage": "500 V", "Rs": "0.11 ohm", "Ls": "50 uH",
+               "Kb": "0.24588 V*s/rad"}
+    drive, store = actuator_electrical(machine)
+    assert isinstance(store, VoltageSource) and store.voltage == 500.0
+    assert drive.control.frequency == 25e3 and drive.quadrants == 4
+    drive, store = actuator_electrical(machine, {"control": "hysteresis", "band": 4.0},
+                                       {"kind": "battery", "capacity": "2 A*h",
+                                        "voltage": "480 V"}, key="damper[2].actuator")
+    assert isinstance(electrical_model(drive, store), AveragedModel)
+    assert isinstance(electrical_model(drive, store, "switching", dt=2e-7), SwitchingModel)
+    with pytest.raises(InputError, match="fidelity"):
+        electrical_model(drive, store, "quasi-static")
+    with pytest.raises(InputError, match=r"damper\[2\]\.actuator\.storage\.kind"):
+        actuator_electrical(machine, None, {"kind": "flywheel"}, key="damper[2].actuator")
 
 
 # -- studies ------------------------------------------------------------------------------------

@@ -8,10 +8,12 @@
 - `averaged`: torque-source model for whole runs (CasADi; `couple_to_mechanics`).
 - `energy`: the energy account both models report.
 - `motion`: prescribed rotor motion and command signals (standalone runs).
+- `build`: an actuator's machine/drive/storage tables to a model of the chosen fidelity.
 - `examples`: the seed's Ex. 10.6 and 10.7 (``python -m reatool.electrical.examples``).
 """
 
 from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics
+from reatool.electrical.build import actuator_electrical, electrical_model
 from reatool.electrical.drive import (
     HysteresisControl,
     PWMControl,
@@ -35,4 +37,5 @@ __all__ = [
     "PWMControl", "TorqueDrive", "generation_command", "EnergyAccount", "BLDCMachine",
     "conduction_pattern", "emf_shape", "PrescribedMotion", "held_signal", "Battery", "Store",
     "Supercapacitor", "VoltageSource", "store_from_table", "SwitchingModel", "SwitchingResult",
+    "actuator_electrical", "electrical_model",
 ]

@@ -328,34 +328,35 @@ class AveragedModel:
                               dt=dt)
 
 
-def couple_to_mechanics(model: AveragedModel, ratio: Any) -> ca.Function:
+def couple_to_mechanics(model: AveragedModel) -> ca.Function:
     """The averaged electrical model in the form the mechanical closed loop needs.
 
-    Returns ``g(x_el, Te*, stroke_velocity, p) -> (dx_el/dt, Te, y)`` with
-    ``ω_m = ratio · stroke_velocity`` (``ratio`` = the ball screw's ``n`` [rad/m], a number
-    or a CasADi symbol of the plant's parameter vector).
+    Returns ``g(x_el, Te*, stroke_velocity, p, n) -> (dx_el/dt, Te, y)`` with
+    ``ω_m = n · stroke_velocity`` (``n`` = the ball screw's ratio [rad/m],
+    ``reatool.model.schema.Actuator.ratio``; pass the plant's own expression for it to keep
+    sensitivities with respect to the pitch).
 
     How to connect (for the lead): append ``x_el`` (`STATE_NAMES`, ``model.initial_state()``)
     to the plant state; feed the plant's ``"<damper>.torque"`` input with the returned
     ``Te`` (the electrical state's torque, which lags the controller's command ``Te*``)
     instead of the controller output; ``stroke_velocity`` is the plant output
-    ``"<damper>.stroke_velocity"`` (``θ = n·stroke`` is not needed by the averaged model).
+    ``"<damper>.stroke_velocity"`` (``θ = n·stroke`` is not needed by the averaged model; the
+    switching model takes it through `reatool.electrical.motion.PrescribedMotion.from_stroke`).
     ``y`` (`OUTPUT_NAMES`) gives the link current and voltage, state of charge and the
     power split; the accumulators in ``x_el`` are the run's energy account (mechanical work
     ``∫ Te ω_m dt`` equals the plant's ``∫ <damper>.power dt``).  ``p`` is ``model.p0``
-    (names ``model.param_names``); the torque state is stiff (``1/bandwidth`` ≈ 60 µs), so
-    either use ``bandwidth=math.inf`` (torque = reference, algebraic) with an explicit
-    integrator, or `AveragedModel.step_function` per control step.
+    (names ``model.param_names``).  The torque state is stiff (``1/bandwidth`` ≈ 60 µs):
+    either build the model with ``bandwidth=math.inf`` (torque = reference, algebraic) for
+    an explicit integrator, or step the electrical part with
+    `AveragedModel.step_function` once per integration step (exact lag, held inputs).
     """
     f = model.ode()
     x = ca.SX.sym("x_el", _NX)
     te_cmd = ca.SX.sym("torque_command")
     v = ca.SX.sym("stroke_velocity")
     p = ca.SX.sym("p", len(model.param_names))
-    xdot, y = f(x, te_cmd, ratio * v, p)
-    sym_in = [x, te_cmd, v, p]
-    if isinstance(ratio, ca.SX):
-        sym_in = [x, te_cmd, v, ca.vertcat(p, ratio)]
-    return ca.Function("rea_electrical_coupled", sym_in, [xdot, y[0], y],
-                       ["x_el", "torque_command", "stroke_velocity", "p"],
+    n = ca.SX.sym("n")
+    xdot, y = f(x, te_cmd, n * v, p)
+    return ca.Function("rea_electrical_coupled", [x, te_cmd, v, p, n], [xdot, y[0], y],
+                       ["x_el", "torque_command", "stroke_velocity", "p", "n"],
                        ["x_el_dot", "torque", "y"])
