@@ -10,7 +10,7 @@ from reatool.model.schema import Actuator, Damper, Hysteresis, Level, Model
 from reatool.model.table import Table, read_toml
 from reatool.units import UnitSystem, registry
 
-__all__ = ["load_model", "model_from_dict"]
+__all__ = ["load_model", "model_from_dict", "unit_system"]
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
@@ -37,14 +37,17 @@ def load_model(path: str | Path) -> Model:
 
 
 def _units(top: Table) -> UnitSystem:
-    t = top.sub("units", None)
+    return unit_system(top.sub("units", None), UnitSystem())
+
+
+def unit_system(t: Table | None, default: UnitSystem) -> UnitSystem:
+    """Read a ``{length, force, time}`` table (missing members from ``default``)."""
     if t is None:
-        return UnitSystem()
+        return default
     ureg = registry()
     names = {}
-    for kind, dim, default in (("length", "[length]", "m"), ("force", "[force]", "N"),
-                               ("time", "[time]", "s")):
-        unit = t.string(kind, default)
+    for kind, dim in (("length", "[length]"), ("force", "[force]"), ("time", "[time]")):
+        unit = t.string(kind, getattr(default, kind))
         try:
             ok = ureg.Quantity(1.0, unit).check(dim)
         except Exception:

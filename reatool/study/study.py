@@ -48,9 +48,10 @@ from reatool.dynamics import Plant, build_plant
 from reatool.errors import InputError
 from reatool.excitation import Wind, excitation_from_table
 from reatool.model import Model, model_from_dict
+from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
-from reatool.units import UnitSystem, registry
+from reatool.units import UnitSystem
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
@@ -164,22 +165,7 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
 
 
 def _display_units(top: Table, model: Model) -> UnitSystem:
-    t = top.sub("display_units", None)
-    if t is None:
-        return model.units
-    ureg = registry()
-    names = {}
-    for kind, dim in (("length", "[length]"), ("force", "[force]"), ("time", "[time]")):
-        unit = t.string(kind, getattr(model.units, kind))
-        try:
-            ok = ureg.Quantity(1.0, unit).check(dim)
-        except Exception:
-            ok = False
-        if not ok:
-            raise t.error(kind, f"{unit!r} is not a unit of {kind}")
-        names[kind] = unit
-    t.finish()
-    return UnitSystem(**names)
+    return unit_system(top.sub("display_units", None), model.units)
 
 
 def _options(top: Table) -> RunOptions:
