@@ -30,11 +30,38 @@ from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.simulate.step import N_FLOWS, linear_view, step_function
 
-__all__ = ["ClosedLoop", "simulate"]
+__all__ = ["ClosedLoop", "simulate", "disturbance_preview"]
 
 BLOWUP = 1e6
 """A run whose displacement or velocity exceeds this magnitude (m, m/s) has diverged;
 outputs only need to stay finite (forces and powers are large numbers in SI)."""
+
+
+def disturbance_preview(excitations: Sequence, plant):
+    """The run's disturbance as a function of time, for controllers with a preview.
+
+    Parameters
+    ----------
+    excitations : sequence
+        The run's wind and ground-motion objects (see
+        :func:`reatool.simulate.disturbance.disturbance`).
+    plant : Plant
+
+    Returns
+    -------
+    callable
+        ``preview(t) -> w`` with ``t`` an array of times [s] (N,) and ``w`` of shape
+        (N, n_w), one row per time: the layout of
+        :class:`~reatool.control.mpc.MPCController`'s ``preview_source``
+        (the transpose of :func:`~reatool.simulate.disturbance.disturbance`).
+    """
+    excitations = list(excitations)
+
+    def preview(t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        return disturbance(excitations, plant, t).T
+
+    return preview
 
 
 class ClosedLoop:
@@ -68,10 +95,13 @@ class ClosedLoop:
         self.controller = controller
         self.p = np.asarray(plant.p0 if p is None else p, float)
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
-        # controllers measure the mechanical states and design on their linearisation
+        # controllers measure the mechanical states and design on their linearisation;
+        # a preview of the run's disturbance is offered to those that look ahead (MPC)
         controller.design(DesignContext(plant=plant, linear=mechanical(self.lin),
                                         sample_time=opt.Ts,
-                                        dt=opt.dt, delay=opt.delay))
+                                        dt=opt.dt, delay=opt.delay,
+                                        extra={"disturbance": disturbance_preview(
+                                            excitations, plant)}))
         self.n_sub, self.N = opt.n_sub, opt.n_samples
         self.D = opt.delay_steps
         self.L = -((0 - self.D) // self.n_sub) + 1  # delay-line length in samples
