@@ -37,6 +37,33 @@ def _clean(value):
     return value
 
 
+def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
+    """constraints_<controller>.png for every run that reports a solver (MPC)."""
+    from reatool.report.constraints import plot_constraints
+    from reatool.report.plots import _safe
+
+    return [plot_constraints(r, study.plant, study.display_units,
+                             out / f"constraints_{_safe(r.name)}.png")
+            for r in runs if r.solver_summary() is not None]
+
+
+def _solver_lines(runs) -> list[str]:
+    """One line per MPC run: solve times, fallbacks and hard-limit violations."""
+    lines = []
+    for r in runs:
+        s = r.solver_summary()
+        if s is None:
+            continue
+        v = r.violations()
+        counts = ", ".join(f"{k} {n}" for k, n in v.items())
+        lines.append(f"  {r.name:<12} solver: median {s['median_ms']:.3g} ms, max "
+                     f"{s['max_ms']:.3g} ms, fallbacks {s['fallbacks']}; "
+                     f"violations (samples): {counts}")
+    if lines:
+        lines.insert(0, "")
+    return lines
+
+
 @command("run", "run every controller of a study and report its metrics")
 def cmd_run(args: argparse.Namespace) -> int:
     """Run every controller of a study under its excitations.
@@ -45,7 +72,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     (<name>.npz or .csv, SI), metrics.csv and the figures (PNG, display units), and prints
     a metrics table in the model's display units beside the study's reference values, or
     with --json {"runs": [{"controller", "metrics", "energy",
-    "energy_balance_residual"}]} in SI.
+    "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
+    "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
+    (to the JSON, and as one line each below the table) and a figure
+    constraints_<name>.png of their constraint activity.
     """
     from reatool.report.tables import metrics_table, write_metrics_csv, write_time_history
     from reatool.study import load_study, run_study
@@ -61,10 +91,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         from reatool.report.plots import plot_study
 
         files += plot_study(study, runs, out)
+        files += _plot_constraint_activity(study, runs, out)
     if args.json:
-        print(json.dumps(_clean({"runs": [r.metrics.as_json() for r in runs]})))
+        print(json.dumps(_clean({"runs": [r.as_json() for r in runs]})))
         return 0
     print(metrics_table(study, runs))
+    for line in _solver_lines(runs):
+        print(line)
     print(f"\nwrote {len(files)} files into {out}/")
     return 0
 

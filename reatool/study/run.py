@@ -37,6 +37,39 @@ class StudyRun:
         """The controller's name."""
         return self.controller.name
 
+    def solver_summary(self) -> dict | None:
+        """{"median_ms", "max_ms", "fallbacks"} of a controller that solves a problem on
+        line (MPC: :meth:`~reatool.control.mpc.MPCController.solver_report`); else None."""
+        report = getattr(self.controller, "solver_report", None)
+        return None if report is None else dict(report())
+
+    def violations(self) -> dict | None:
+        """Samples at which the run broke a hard limit by more than 1e-6 relative (MPC).
+
+        Returns
+        -------
+        dict or None
+            ``{"force", "stroke", "power", "storage", "generation"}`` (counts; the
+            generation-only constraint is counted apart from the power limit), or None
+            for controllers that do not count them.
+        """
+        if self.solver_summary() is None:
+            return None
+        counted = getattr(self.controller, "stats", {}).get("violations", {})
+        return {k: int(counted.get(k, 0))
+                for k in ("force", "stroke", "power", "storage", "generation")}
+
+    def as_json(self) -> dict:
+        """The run's entry of ``reatool run --json`` (SI): the metrics'
+        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), plus "solver" and
+        "violations" for MPC runs."""
+        out = self.metrics.as_json()
+        solver = self.solver_summary()
+        if solver is not None:
+            out["solver"] = solver
+            out["violations"] = self.violations()
+        return out
+
 
 def run_controller(study: Study, controller: Controller, *, path: str = "auto",
                    compile: bool = False) -> StudyRun:
