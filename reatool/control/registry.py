@@ -34,7 +34,15 @@ Kinds defined here (keys besides ``name``, ``kind``):
   output unit, one or one per input), ``force_limit``;
 - ``feedforward``: ``gain`` (``u = K·f`` on the measured wind force, input per force
   unit), optionally ``disturbance`` (one disturbance name instead of the total wind
-  force), ``force_limit``.
+  force), ``force_limit``;
+- ``sliding``: ``method`` (``"pole-placement"`` with ``poles`` [1/s], numbers or
+  ``[re, im]`` pairs; or ``"quadratic"`` with ``Q``, file units by state name as for
+  ``lqr``), ``gain_margin`` (> 1, default 1.5), ``boundary_layer``, ``force_limit``
+  (see :mod:`reatool.control.sliding`);
+- ``generation``: ``command`` (force/torque magnitude, one or one per input), ``band``
+  (optional stroke velocity), ``safety = {output, limit, controller}`` with
+  ``controller`` the name of another (symbolic, 4-quadrant) controller of the same study
+  or an inline table, ``force_limit`` (see :mod:`reatool.control.generation`).
 
 ``force_limit`` saturates every input: a force, or a torque where the damper has an
 actuator (a bare number in the model's force or torque unit).
@@ -421,3 +429,133 @@ def _feedforward(spec: ControllerSpec) -> Controller:
     K = spec.number_list("gain", t.raw("gain"), pl.n_u)
     K = np.broadcast_to(K, (pl.n_u,)) * pl.input_scale / pl.disturbance_scale[iw]
     return Feedforward(K, dist, spec.name, spec.force_limit())
+
+
+def _poles(spec: ControllerSpec, value: Any) -> np.ndarray:
+    """Poles as numbers (real) or ``[re, im]`` pairs (a complex pole; give its conjugate
+    too)."""
+    if not isinstance(value, list) or not value:
+        raise spec.error("poles", "expected a list of poles [1/s]: numbers, or [re, im] "
+                         "pairs for complex poles")
+    out = []
+    for v in value:
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            out.append(complex(float(v), 0.0))
+        elif (isinstance(v, list) and len(v) == 2 and not _has_bool(v)
+              and all(isinstance(e, int | float) for e in v)):
+            out.append(complex(float(v[0]), float(v[1])))
+        else:
+            raise spec.error("poles", f"expected a number or an [re, im] pair, got {v!r}")
+    p = np.array(out)
+    if not np.all(np.isfinite(p)):
+        raise spec.error("poles", "must be finite")
+    return p.real if np.all(p.imag == 0) else p
+
+
+@register("sliding")
+def _sliding(spec: ControllerSpec) -> Controller:
+    """Keys: method ("pole-placement" | "quadratic"), poles (1/s) or Q (file units, like
+    lqr), gain_margin (> 1, default 1.5), boundary_layer (width of sigma, SI with the
+    surface normalised as in :mod:`reatool.control.sliding`), force_limit."""
+    from reatool.control.sliding import SlidingController
+    from reatool.control.weights import weight_matrix
+
+    pl, t = spec.plant, spec.table
+    method = t.string("method", "pole-placement", choices=("pole-placement", "quadratic"))
+    poles = Q = None
+    if method == "pole-placement":
+        if t.has("Q"):
+            raise spec.error("Q", "Q is for method = \"quadratic\"; pole placement uses poles")
+        poles = _poles(spec, t.raw("poles"))
+    else:
+        if t.has("poles"):
+            raise spec.error("poles", "poles are for method = \"pole-placement\"")
+        Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                          file=spec.file, key=spec.key("Q"), require="psd")
+    gm = t.number("gain_margin", 1.5)
+    bl = t.raw("boundary_layer", None)
+    if bl is not None:
+        bl = spec.number_list("boundary_layer", bl, pl.n_u)
+    try:
+        return SlidingController(spec.name, method, poles, Q, gain_margin=gm,
+                                 boundary_layer=bl, force_limit=spec.force_limit())
+    except InputError as exc:
+        raise exc.located(spec.file) from None
+
+
+def _other_controller_table(spec: ControllerSpec, name: str) -> dict:
+    """The ``[[controller]]`` table named ``name`` of the same study."""
+    tables = spec.extra.get("controller_tables")
+    if tables is None and spec.file is not None and Path(spec.file).is_file():
+        from reatool.model.table import read_toml
+
+        data = read_toml(Path(spec.file)).get("controller", [])
+        tables = data if isinstance(data, list) else []
+    for tab in tables or []:
+        if isinstance(tab, dict) and tab.get("name", tab.get("kind")) == name:
+            return tab
+    raise spec.error("safety.controller", f"no controller named {name!r} in the study")
+
+
+@register("generation")
+def _generation(spec: ControllerSpec) -> Controller:
+    """Keys: command (force/torque magnitude, one or one per input), band (optional
+    stroke velocity), safety = {output, limit, controller} (controller: the name of
+    another controller of the study, or an inline table), force_limit."""
+    from reatool.control.generation import Generation, SafetyMonitor
+
+    pl, t = spec.plant, spec.table
+    raw = t.raw("command")
+    vals = raw if isinstance(raw, list) else [raw] * pl.n_u
+    if len(vals) != pl.n_u:
+        raise spec.error("command", f"expected one command or {pl.n_u} (one per input)")
+    command = np.array([spec.input_value(v, "command", i) for i, v in enumerate(vals)])
+    if np.any(command < 0):
+        raise spec.error("command", "must be a magnitude (not negative)")
+    band = None
+    if t.has("band"):
+        braw = t.raw("band")
+        bvals = braw if isinstance(braw, list) else [braw]
+        band = np.array([to_si(v, "velocity", spec.units, key=spec.key("band"),
+                               file=spec.file) for v in bvals])
+        if not np.all(np.isfinite(band) & (band > 0)):
+            raise spec.error("band", "must be positive")
+    safety = None
+    st = t.sub("safety", None)
+    if st is not None:
+        output = st.string("output")
+        if output not in pl.output_names:
+            raise st.error("output", f"unknown output {output!r}; known: "
+                           f"{', '.join(pl.output_names)}")
+        kind = pl.output_kinds[pl.output_index(output)]
+        if kind not in ("length", "velocity"):
+            raise st.error("output", f"output {output!r} is a {kind}; monitor a "
+                           "displacement, drift, stroke or velocity")
+        limit = st.quantity("limit", kind, positive=True)
+        ref = st.raw("controller")
+        if isinstance(ref, str):
+            if ref == spec.name:
+                raise st.error("controller", "must name another controller of the study")
+            table, key = _other_controller_table(spec, ref), f"controller.{ref}"
+        elif isinstance(ref, dict):
+            table, key = ref, st.key("controller")
+        else:
+            raise st.error("controller", "expected the name of another controller of the "
+                           "study (or an inline controller table)")
+        if table.get("kind") == "generation":
+            raise st.error("controller", "must be a 4-quadrant controller, not another "
+                           "generation mode")
+        other = make_controller(table, pl, file=spec.file, key=key, options=spec.options,
+                                base_dir=spec.base_dir, units=spec.units,
+                                default_name=ref if isinstance(ref, str) else "safety")
+        if not other.symbolic:
+            raise st.error("controller", f"controller {other.name!r} ({other.kind}) is not "
+                           "symbolic; the safety monitor needs a controller written in "
+                           "CasADi (proportional, lqr, sliding, state-feedback …)")
+        st.finish()
+        safety = SafetyMonitor(output, limit, other)
+    try:
+        return Generation(spec.name, command, band=band, safety=safety,
+                          force_limit=spec.force_limit())
+    except InputError as exc:
+        raise exc.located(spec.file) from None

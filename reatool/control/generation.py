@@ -1,0 +1,223 @@
+"""2-quadrant generation mode of the regenerative actuator (seed ch. 10.2–10.3).
+
+In the generation mode the actuator works strictly as a generator (quadrants II and IV
+of the seed's Fig. 10.2): the controller commands a force or torque of a given
+magnitude whose polarity opposes the damper's stroke velocity,
+
+``u_i = −command_i · sgn(ṡ_i)``         (or ``−command_i · sat(ṡ_i / band_i)``),
+
+with ``ṡ_i`` the stroke velocity of the damper that input ``i`` drives.  The damper
+force is ``u`` itself without an actuator model and ``n·Te`` with one (``n > 0`` the
+screw ratio), so force and command have the same sign and the actuator power
+``p_i = force_i · ṡ_i = −command_i |ṡ_i|`` (or ``−command_i ṡ_i sat(ṡ_i/band_i)``) is
+never positive **where the command is decided**.
+
+What is guaranteed, and what is not.  The engine holds the command over each sample
+(zero-order hold) and may apply it ``delay`` late.  Without delay the power is
+``≤ 0`` *at every sample instant* (the state the sign was decided from); within a hold
+the stroke velocity may change sign and the power turn briefly positive (the motor then
+drives the damper until the next sample).  With ``sample_time = dt`` every integration
+step starts at a sample, so the recorded power (at the start of each step) is ``≤ 0``
+at every step — between the steps the same caveat applies.  With an actuator delay
+there is no such guarantee.  Saturation and the engine's power limit clip the
+magnitude, never the sign, so they keep the guarantee.
+
+Safety monitor (seed: "the controller has to monitor the structure's response, making
+sure that it is always within the safety limits").  With ``safety`` the controller
+hands over to another, 4-quadrant controller while ``|output| > limit`` at the sample
+(no hysteresis: back to generation at the first sample within the limit).  The switch
+is a CasADi ``if_else``, so the whole controller stays symbolic; the other controller
+must be symbolic too.  Its internal state (if any) is carried and updated at every
+sample, so that it is warm when it takes over.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.errors import InputError
+
+__all__ = ["Generation", "SafetyMonitor", "damper_of_input"]
+
+
+def damper_of_input(input_name: str) -> str:
+    """The damper that an input drives (``"tmd.torque"`` → ``"tmd"``)."""
+    return input_name.rsplit(".", 1)[0]
+
+
+def _is_casadi(x: Any) -> bool:
+    return isinstance(x, ca.SX | ca.MX | ca.DM)
+
+
+@dataclass
+class SafetyMonitor:
+    """Hand over to ``controller`` while ``|output| > limit``.
+
+    Attributes
+    ----------
+    output : str
+        A plant output that depends on the state only (a displacement, drift, stroke,
+        velocity).
+    limit : float
+        Threshold, SI (in the output's kind: m, m/s).
+    controller : Controller
+        A symbolic (4-quadrant) controller, designed together with the generation mode.
+    """
+
+    output: str
+    limit: float
+    controller: Controller
+
+
+def _row(lin, name: str, key: str) -> np.ndarray:
+    if name not in lin.output_names:
+        raise InputError(f"unknown output {name!r}; known: {', '.join(lin.output_names)}",
+                         key=key)
+    i = lin.output_index(name)
+    if np.any(np.asarray(lin.D)[i]) or np.any(np.asarray(lin.Dw)[i]):
+        raise InputError(f"output {name!r} depends on the input or the disturbance; "
+                         "monitor a displacement, drift, stroke or velocity", key=key)
+    return np.asarray(lin.C, float)[i]
+
+
+class Generation(Controller):
+    """Generation-only command ``u = −command · sgn(stroke velocity)``.
+
+    Parameters
+    ----------
+    name : str
+    command : float or sequence of float
+        Magnitude of the force (or torque, with an actuator) command, SI; one for all
+        inputs or one per input; non-negative.
+    band : float or sequence of float, optional
+        Stroke-velocity band [m/s]: ``sgn(ṡ)`` is replaced by ``sat(ṡ / band)`` (a smooth
+        start against chattering around ``ṡ = 0``; the power stays ``≤ 0``).
+    safety : SafetyMonitor, optional
+        Hand-over to a 4-quadrant controller while a response exceeds a limit.
+    force_limit : float, optional
+        Saturation of each input, SI.
+
+    Attributes
+    ----------
+    Csv : ndarray, shape (n_u, n_x)
+        Rows of the stroke velocities in the measured (mechanical) state, after design.
+    Cy : ndarray, shape (n_x,)
+        Row of the monitored output (with ``safety``).
+    """
+
+    kind = "generation"
+    symbolic = True
+
+    def __init__(self, name: str = "GEN", command: float | Sequence[float] = 0.0, *,
+                 band: float | Sequence[float] | None = None,
+                 safety: SafetyMonitor | None = None, force_limit: float | None = None):
+        super().__init__(name, force_limit)
+        c = np.atleast_1d(np.asarray(command, float)).ravel()
+        if c.size == 0 or not np.all(np.isfinite(c)) or np.any(c < 0):
+            raise InputError(f"command must be a non-negative magnitude, got {command!r}",
+                             key=self._key("command"))
+        self.command = c
+        if band is not None:
+            b = np.atleast_1d(np.asarray(band, float)).ravel()
+            if b.size == 0 or not np.all(np.isfinite(b)) or np.any(b <= 0):
+                raise InputError(f"band must be positive, got {band!r}", key=self._key("band"))
+            self.band: np.ndarray | None = b
+        else:
+            self.band = None
+        if safety is not None:
+            if not (np.isfinite(safety.limit) and safety.limit > 0):
+                raise InputError(f"must be positive, got {safety.limit!r}",
+                                 key=self._key("safety.limit"))
+            if not getattr(safety.controller, "symbolic", False):
+                raise InputError(f"controller {safety.controller.name!r} is not symbolic; "
+                                 "the safety monitor needs a controller written in CasADi "
+                                 "(proportional, lqr, sliding, state-feedback …)",
+                                 key=self._key("safety.controller"))
+            if isinstance(safety.controller, Generation):
+                raise InputError("the safety controller must be a 4-quadrant controller, "
+                                 "not another generation mode",
+                                 key=self._key("safety.controller"))
+        self.safety = safety
+        self.Csv: np.ndarray | None = None
+        self.Cy: np.ndarray | None = None
+
+    def _key(self, member: str) -> str:
+        return f"controller.{self.name}.{member}"
+
+    def design(self, ctx: DesignContext) -> None:
+        """Find the stroke velocities (and the monitored output) in the measured state."""
+        super().design(ctx)
+        lin = ctx.linear
+        m = len(lin.input_names)
+        self.n_input = m
+        for arr, what in ((self.command, "command"), (self.band, "band")):
+            if arr is not None and arr.size not in (1, m):
+                raise InputError(f"expected 1 or {m} values (one per input: "
+                                 f"{', '.join(lin.input_names)}), got {arr.size}",
+                                 key=self._key(what))
+        self._cmd = np.broadcast_to(self.command, (m,)).copy()
+        self._band = None if self.band is None else np.broadcast_to(self.band, (m,)).copy()
+        self.Csv = np.vstack([
+            _row(lin, f"{damper_of_input(nm)}.stroke_velocity", self._key("command"))
+            for nm in lin.input_names])
+        if self.safety is not None:
+            self.Cy = _row(lin, self.safety.output, self._key("safety.output"))
+            self.safety.controller.design(ctx)
+            self.n_state = self.safety.controller.n_state
+        else:
+            self.n_state = 0
+
+    def initial_state(self) -> np.ndarray:
+        """The safety controller's initial state (empty without one)."""
+        if self.safety is None:
+            return np.zeros(0)
+        return np.asarray(self.safety.controller.initial_state(), float)
+
+    def generating(self, x):
+        """The generation command (before saturation and the safety hand-over)."""
+        if self.Csv is None:
+            from reatool.errors import ComputationError
+
+            raise ComputationError(f"controller {self.name!r} used before design()")
+        if _is_casadi(x):
+            v = ca.mtimes(ca.DM(self.Csv), x)
+            if self._band is None:
+                s = ca.sign(v)
+            else:
+                s = ca.fmin(ca.fmax(v / ca.DM(self._band), -1), 1)
+            return -ca.DM(self._cmd) * s
+        v = self.Csv @ np.asarray(x, float).ravel()
+        s = np.sign(v) if self._band is None else np.clip(v / self._band, -1.0, 1.0)
+        return -self._cmd * s
+
+    def law(self, x, w, z, t):
+        """``u = sat(−command · sgn(ṡ))``, or the safety controller's while ``|y| > limit``."""
+        u = self.generating(x)
+        if self.safety is None:
+            return self.saturate(u), z
+        other = self.safety.controller
+        u_o, z_o = other.law(x, w, z, t)
+        if _is_casadi(x) or _is_casadi(u_o):
+            y = ca.mtimes(ca.DM(self.Cy).T, x) if _is_casadi(x) else float(self.Cy @ x)
+            over = ca.fabs(y) > self.safety.limit
+            u = ca.if_else(over, ca.vec(u_o), ca.vec(u))
+            z_next = ca.vec(z_o) if self.n_state else z
+            return self.saturate(u), z_next
+        y = float(self.Cy @ np.asarray(x, float).ravel())
+        over = abs(y) > self.safety.limit
+        u = np.asarray(u_o, float).ravel() if over else u
+        return self.saturate(u), z_o
+
+    def handed_over(self, x) -> bool | Any:
+        """Whether the safety controller acts at state ``x`` (numpy or CasADi)."""
+        if self.safety is None:
+            return False
+        if _is_casadi(x):
+            return ca.fabs(ca.mtimes(ca.DM(self.Cy).T, x)) > self.safety.limit
+        return abs(float(self.Cy @ np.asarray(x, float).ravel())) > self.safety.limit
