@@ -123,20 +123,37 @@ def c_recurrence(lin, K, dt, N, umax, p):
     return call, t_compile
 
 
-def solve_ivp_loop(plant, lin_or_none, K, dt, Ts, duration, excite, umax, rtol=1e-8):
+def numpy_rhs(plant, bw=None):
+    """The right-hand side a user writes in NumPy: ``A x + B u + H w`` — exact for the
+    linear building and for the z, v rows of a Bouc–Wen one (its restoring force is
+    linear in drift and ν) — with the Bouc–Wen rate law for the ν rows."""
+    lin = linearize(plant)
+    A, B, H = lin.A, lin.B, lin.H
+    n = plant.n_measured // 2
+    rows = np.arange(plant.n_measured, plant.n_x)
+    stories = [plant.state_index(s.replace(".bw", ".v")) for s in plant.state_names[2 * n:]]
+
+    def rhs(t, x, u, w):
+        dx = A @ x + B @ u + H @ w
+        if bw is not None and rows.size:
+            Ah, be, ga, ne, Dy = bw
+            zd, nu = x[stories], x[rows]
+            dx[rows] = (Ah * zd - be * np.abs(zd) * np.abs(nu) ** (ne - 1) * nu
+                        - ga * zd * np.abs(nu) ** ne) / Dy
+        return dx
+
+    return rhs
+
+
+def solve_ivp_loop(plant, rhs, K, Ts, duration, excite, umax, rtol=1e-8):
     """The baseline: one solve_ivp per sample step with the input held."""
-    p0 = plant.p0
-    f = plant.f
     x = np.zeros(plant.n_x)
     n = round(duration / Ts)
-
-    def rhs(t, xx, u):
-        return np.array(f(xx, u, excite(t), p0)).ravel()
-
     peak = np.zeros(plant.n_x)
     for k in range(n):
-        u = np.clip(-(K @ x), -umax, umax)
-        sol = solve_ivp(rhs, (k * Ts, (k + 1) * Ts), x, args=(u,), rtol=rtol, atol=1e-12)
+        u = np.clip(-(K @ x[:K.shape[1]]), -umax, umax)  # mechanical states
+        sol = solve_ivp(lambda t, xx, u=u: rhs(t, xx, u, excite(t)), (k * Ts, (k + 1) * Ts),
+                        x, rtol=rtol, atol=1e-12)
         x = sol.y[:, -1]
         peak = np.maximum(peak, np.abs(x))
     return peak
@@ -173,7 +190,7 @@ def bench_sdof() -> None:
     agree = np.abs(peak_c - peak_ours).max() / np.abs(peak_c).max()
     wind_w = lambda t: np.array([wind.force(np.array([t]), 1)[0, 0], 0.0])  # noqa: E731
     t = time.perf_counter()
-    peak_ivp = solve_ivp_loop(plant, None, K, 0.01, 0.01, 100.0, wind_w, umax)
+    peak_ivp = solve_ivp_loop(plant, numpy_rhs(plant), K, 0.01, 100.0, wind_w, umax)
     t_ivp = time.perf_counter() - t
     agree_ivp = np.abs(peak_ivp - peak_ours).max() / np.abs(peak_ivp).max()
     say(f"reatool build (graph) {t_build:.3f} s, compile (gcc) {t_compile:.3f} s")
@@ -194,7 +211,7 @@ def bench_8story_bouc_wen() -> None:
                             "yield_displacement": 0.01}
     plant = build_plant(model_from_dict(d))
     wind = Wind(amplitude=43.37e3, frequency=1.0, profile="linear")
-    K = np.zeros((1, plant.n_x))
+    K = np.zeros((1, plant.n_measured))
     K[0, plant.state_index("floor8.v")] = -2e5  # a velocity feedback
     umax = 500e3
     opt = RunOptions(20.0, 0.01, 0.01, force_limit=umax, energy=False)
@@ -213,7 +230,8 @@ def bench_8story_bouc_wen() -> None:
         return np.concatenate([wind.force(np.array([t]), 8)[:, 0], [0.0]])
 
     t = time.perf_counter()
-    peak_ivp = solve_ivp_loop(plant, None, K, 0.01, 0.01, 20.0, w_of, umax)
+    rhs = numpy_rhs(plant, bw=(1.0, 0.5, 0.5, 2.0, 0.01))
+    peak_ivp = solve_ivp_loop(plant, rhs, K, 0.01, 20.0, w_of, umax)
     t_ivp = time.perf_counter() - t
     X = np.array(O)[: plant.n_x, :]
     peak = np.maximum(np.abs(X).max(axis=1), np.abs(np.array(A)[: plant.n_x, -1]))
@@ -226,7 +244,8 @@ def bench_8story_bouc_wen() -> None:
 
 
 def bench_batch(n_sets: int = 1000) -> None:
-    say(f"## 3. {n_sets} gain sets, SDOF+TMD, 100 s at 100 Hz, peaks and RMS of every output")
+    say(f"## 3. {n_sets} gain sets, SDOF+TMD, 100 s at 100 Hz: peak and RMS of drift, "
+        "displacement, stroke, force, power; actuator energies")
     plant = sdof_plant()
     Kf = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
     K0 = Kf / plant.state_scale * plant.input_scale[0]
@@ -236,18 +255,23 @@ def bench_batch(n_sets: int = 1000) -> None:
     wind = wind_si()
     opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
-    F, Kmat = batch_state_feedback(plant, Ks, [wind], opt, compile=True, function_only=True)
+    outs = ["floor1.drift", "floor1.disp", "tmd.stroke", "tmd.force", "tmd.power"]
+    F, args = batch_state_feedback(plant, Ks, [wind], opt, outputs=outs, compile=True,
+                                   function_only=True)
     t_build = time.perf_counter() - t
-    F(Kmat)
-    t_batch = best(lambda: F(Kmat), 3)
-    out = np.array(F(Kmat))
+    F(*args)
+    t_batch = best(lambda: F(*args), 3)
+    out = np.array(F(*args)).T  # (n_acc, B)
     # NumPy recurrence vectorised over the gain sets, same discretisation and outputs
     lin = linearize(plant)
     (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, 0.01)
     W = ClosedLoop.data_of([wind], plant, opt)
-    C, D, Dw = lin.C, lin.D, lin.Dw
-    fr, vr = lin.output_names.index("tmd.force"), lin.output_names.index("tmd.stroke_velocity")
-    pr = lin.output_names.index("tmd.power")
+    sel = [lin.output_names.index(n) for n in outs]
+    C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
+    names = lin.output_names
+    Cf, Df = lin.C[names.index("tmd.force")], lin.D[names.index("tmd.force")]
+    Cv = lin.C[names.index("tmd.stroke_velocity")]
+    pr = outs.index("tmd.power")
 
     def numpy_run():
         X = np.zeros((4, n_sets))
@@ -258,7 +282,7 @@ def bench_batch(n_sets: int = 1000) -> None:
             w3 = W[:, k]
             U = np.clip(-(KT * X).sum(axis=0, keepdims=True), -umax, umax)
             Y = C @ X + D @ U + (Dw @ w3[:2])[:, None]
-            Y[pr] = Y[fr] * Y[vr]
+            Y[pr] = (Cf @ X + Df @ U) * (Cv @ X)
             np.maximum(peak, np.abs(Y), out=peak)
             sq += Y * Y
             X = Phi @ X + Gu @ U + (Gw @ w3)[:, None]
@@ -267,12 +291,15 @@ def bench_batch(n_sets: int = 1000) -> None:
     t_np = best(numpy_run, 1)
     peak_np, _ = numpy_run()
     ny = C.shape[0]
-    agree = np.abs(out[4:4 + ny] - peak_np).max() / np.abs(peak_np).max()
-    F1, K1 = batch_state_feedback(plant, Ks[:1], [wind], opt, compile=True, function_only=True)
-    F1(K1)
+    peak_b = out[4:4 + ny].copy()
+    peak_b[pr] = out[4 + 2 * ny]  # the power's peak accumulates separately
+    agree = np.abs(peak_b - peak_np).max() / np.abs(peak_np).max()
+    F1, (K1, W1) = batch_state_feedback(plant, Ks[:1], [wind], opt, outputs=outs,
+                                        compile=True, function_only=True)
+    F1(K1, W1)
     t = time.perf_counter()
     for b in range(n_sets):
-        F1(Ks[b:b + 1].T)
+        F1(Ks[b:b + 1], W1)
     t_seq = time.perf_counter() - t
     say(f"reatool batch build+compile {t_build:.2f} s, run {t_batch:.3f} s")
     say(f"NumPy vectorised recurrence {t_np:.3f} s; "

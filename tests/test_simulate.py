@@ -166,3 +166,22 @@ def test_divergence_names_time_and_output():
 def test_bad_run_options(kw, key):
     with pytest.raises(InputError, match=key):
         RunOptions(**kw)
+
+
+def test_batch_equals_single_runs():
+    from reatool.simulate.batch import batch_state_feedback
+
+    plant = sdof(False)
+    K0 = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])[0]
+    gains = np.array([K0, 0.7 * K0, 1.3 * K0])
+    opt = RunOptions(20.0, 0.01, 0.01, force_limit=15 * KIP, energy=False)
+    bm = batch_state_feedback(plant, gains, [wind()], opt)
+    for b in range(3):
+        r = simulate(plant, StateFeedback(gains[b:b + 1]), [wind()], opt)
+        np.testing.assert_allclose(bm.peak[b], np.abs(r.y).max(axis=0), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(bm.rms[b], np.sqrt((r.y ** 2).mean(axis=0)), rtol=1e-8,
+                                   atol=1e-12)
+        p = r.output("tmd.power")  # power held per step: rectangle rule on the step values
+        assert bm.energy_net[b] == pytest.approx(np.sum(p) * 0.01, rel=1e-9)
+        assert bm.energy_without_regen[b] == pytest.approx(np.sum(np.maximum(p, 0)) * 0.01,
+                                                           rel=1e-9)

@@ -62,8 +62,8 @@ def _fold(f: ca.Function, N: int) -> ca.Function:
 
 
 def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
-                         options: RunOptions, *, compile: bool = False,
-                         function_only: bool = False):
+                         options: RunOptions, *, outputs: Sequence[str] | None = None,
+                         compile: bool = False, function_only: bool = False):
     """Run ``u = sat(−K_b x)`` for every gain set ``K_b`` on the linearised plant.
 
     Parameters
@@ -74,11 +74,14 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     excitations : sequence
     options : RunOptions
         ``force_limit`` saturates every input; zero delay.
+    outputs : sequence of str, optional
+        The outputs whose peak and RMS are wanted (default: all); the actuator energies
+        are always accumulated.
     compile : bool
         JIT-compile the batch Function.
     function_only : bool
-        Return the Function ``run(K) -> (peak, sumsq, energies)`` instead of running it
-        (for benchmarks); K of shape (B, n_u·n_x).
+        Return the Function ``run(K, W)`` (final accumulators) and its arguments instead
+        of running it (for benchmarks); K of shape (B, n_u·n_x), W the disturbance data.
 
     Returns
     -------
@@ -93,18 +96,24 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     lin = linearize(plant)
     dt, n_sub, N = options.dt, options.n_sub, options.n_samples
     (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, dt)
-    names = lin.output_names
+    all_names = lin.output_names
+    power_all = [n for n in all_names if n.endswith(".power")]
+    force_rows = [all_names.index(n.replace(".power", ".force")) for n in power_all]
+    vel_rows = [all_names.index(n.replace(".power", ".stroke_velocity")) for n in power_all]
+    names = list(all_names) if outputs is None else list(outputs)
+    for n in names:
+        if n not in all_names:
+            raise KeyError(f"unknown output {n!r}; known: {', '.join(all_names)}")
+    sel = [all_names.index(n) for n in names]
     power_rows = [i for i, n in enumerate(names) if n.endswith(".power")]
-    force_rows = [names.index(n.replace(".power", ".force")) for n in
-                  (names[i] for i in power_rows)]
-    vel_rows = [names.index(n.replace(".power", ".stroke_velocity")) for n in
-                (names[i] for i in power_rows)]
-    C, D, Dw = lin.C, lin.D, lin.Dw
+    power_of = [power_all.index(names[i]) for i in power_rows]
+    C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
+    Cf, Df, Cv = lin.C[force_rows], lin.D[force_rows], lin.C[vel_rows]
     # data: per sample, the disturbance at each sub-step's 3 points (shared by the batch)
     W = ClosedLoop.data_of(excitations, plant, options)
     nw = plant.n_w
     DM = ca.DM
-    ny, nd = len(names), len(power_rows)
+    ny, nd = len(names), len(power_all)
     # the batch runs along the rows: column slices of a (B, ·) matrix are contiguous
     cols = np.cumsum([0, nx, ny, ny, nd, nd, 2])
     acc = ca.MX.sym("acc", Bn, int(cols[-1]))
@@ -115,7 +124,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     if options.force_limit is not None:
         U = ca.fmin(ca.fmax(U, -options.force_limit), options.force_limit)
     Ct, Dt, PhiT, GuT = DM(C.T), DM(D.T), DM(Phi.T), DM(Gu.T)
-    Cf, Df, Cv = DM(C[force_rows].T), DM(D[force_rows].T), DM(C[vel_rows].T)
+    Cf, Df, Cv = DM(Cf.T), DM(Df.T), DM(Cv.T)
     for j in range(n_sub):
         w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
         Y = ca.mtimes(X, Ct) + ca.mtimes(U, Dt) + ca.repmat(ca.mtimes(DM(Dw), w3[:nw]).T, Bn, 1)
@@ -132,18 +141,19 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
                          [ca.horzcat(X, peak, sq, peakP, sqP, e)])
     run = _fold(sample, N)
     Kin = ca.MX.sym("K", Bn, nx * nu)
+    Win = ca.MX.sym("W", *W.shape)  # an input, not a constant: keeps the C code small
     acc0 = ca.DM.zeros(Bn, int(cols[-1]))
-    out = run(acc0, DM(W), Kin)
+    out = run(acc0, Win, Kin)
     opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O3"]}} if compile \
         else {}
-    F = ca.Function("batch", [Kin], [out], opts)
+    F = ca.Function("batch", [Kin, Win], [out], opts)
     Kmat = K.reshape(Bn, nu * nx)
     if function_only:
-        return F, Kmat
-    A = np.array(F(Kmat))
+        return F, (Kmat, W)
+    A = np.array(F(Kmat, W))
     part = [A[:, cols[i]:cols[i + 1]] for i in range(6)]
     n_steps = N * n_sub
     peak, sq = part[1].copy(), part[2].copy()
-    peak[:, power_rows], sq[:, power_rows] = part[3], part[4]
+    peak[:, power_rows], sq[:, power_rows] = part[3][:, power_of], part[4][:, power_of]
     return BatchMetrics(peak, np.sqrt(sq / n_steps), part[5][:, 0], part[5][:, 1],
                         list(names))
