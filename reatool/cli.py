@@ -134,5 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m reatool.cli: use the imported module's registry
+    from reatool.cli import main as _main
+
+    sys.exit(_main())

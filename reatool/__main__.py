@@ -1,0 +1,7 @@
+"""``python -m reatool``: the same as the ``reatool`` command."""
+
+import sys
+
+from reatool.cli import main
+
+sys.exit(main())
