@@ -89,10 +89,17 @@ cmd_check.configure = _check_configure
 
 
 def _load_commands() -> None:
-    """Import the modules that register further sub-commands."""
+    """Import the modules that register further sub-commands: ``reatool.commands`` and
+    every ``reatool.cmd_*`` module (one per feature, so that features stay apart)."""
     import importlib
+    import pkgutil
 
-    for mod in ("reatool.commands",):
+    import reatool
+
+    names = ["reatool.commands"] + sorted(
+        f"reatool.{m.name}" for m in pkgutil.iter_modules(reatool.__path__)
+        if m.name.startswith("cmd_"))
+    for mod in names:
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
