@@ -173,6 +173,10 @@ def test_the_power_budget_changes_the_outcome(generation_runs):
     assert peak["MPC_gen"] > 1.5 * peak["MPC"]
     gen = runs["MPC_gen"].metrics.energy
     assert gen.recovered > 0 and gen.drawn < 0  # it only recovers (net)
+    # the seed's rule-based generation mode at the same force locks the damper instead
+    assert peak["GEN"] > peak["passive"] > peak["MPC_gen"]
+    assert runs["GEN"].metrics.value("tmd.stroke.peak") < 0.2 * runs["MPC_gen"].metrics.value(
+        "tmd.stroke.peak")
 
 
 # ------------------------------------------------------------------- reatool run
@@ -220,3 +224,14 @@ def test_active_fraction_closed_form():
     assert active_fraction(np.array([0.0, 0.5, 0.9995, -1.2]), 1.0) == 0.5
     assert active_fraction(np.array([[0.0, 1.0], [0.2, 0.1]]), 1.0) == 0.5
     assert active_fraction(np.array([3.0]), None) == 0.0
+
+
+def test_sdof_study_state_feedback_row_reproduces_seed_table_4_1():
+    """SF is u = +15 zs, below the 20 kip limit: the seed's P row (design.md anchors)."""
+    study = shortened("mpc_sdof_wind.toml", 100.0, ["SF"])
+    (run,) = run_study(study)
+    inch = 0.0254
+    got = [run.metrics.value(m) / inch for m in ("floor1.disp.peak", "floor1.disp.rms",
+                                                 "tmd.stroke.peak", "tmd.stroke.rms")]
+    np.testing.assert_allclose(got, [0.9765, 0.3342, 26.04, 11.58], rtol=2e-3)
+    assert run.metrics.value("tmd.force.peak") < 20.0 * KIP
