@@ -243,8 +243,32 @@ class AveragedModel:
         to the reference at the step's start (the jump's magnetic energy is drawn in that
         step).
         """
-        drive, store = self._twin
         x, te_cmd, w, p = self._symbols()
+        xn, y, _ = self._step(dt, x, te_cmd, w, w)
+        return ca.Function("rea_electrical_step", [x, te_cmd, w, p], [xn, y],
+                           ["x", "torque_command", "omega_m", "p"], ["x_next", "y"])
+
+    def coupled_step_function(self, dt: float) -> ca.Function:
+        """The step for a closed loop with the mechanical plant in it.
+
+        ``F(x, Te*, ω_ref, ω_work, p) -> (x_next, y, Te_mean)``: the drive's reference,
+        limits and losses use the speed ``ω_ref`` at the step's start (known before the
+        plant step); ``Te_mean`` (the step's mean electromagnetic torque, independent of
+        ``ω_work``) is the torque the plant sees, held over the step; the mechanical work
+        of the step is ``ω_work · ∫Te dt``, so with ``ω_work = n Δstroke/dt`` from the
+        plant's own step it is the work the plant received, ``Te_mean · n · Δstroke``.
+        """
+        x, te_cmd, w, p = self._symbols()
+        w_work = ca.SX.sym("omega_work")
+        xn, y, te_mean = self._step(dt, x, te_cmd, w, w_work)
+        return ca.Function("rea_electrical_coupled_step", [x, te_cmd, w, w_work, p],
+                           [xn, y, te_mean],
+                           ["x", "torque_command", "omega_ref", "omega_work", "p"],
+                           ["x_next", "y", "torque_mean"])
+
+    def _step(self, dt: float, x: Any, te_cmd: Any, w: Any, w_work: Any
+              ) -> tuple[Any, Any, Any]:
+        drive, store = self._twin
         te0, xs = x[0], x[1]
         te_ref, factor = self._reference(drive, store, xs, te_cmd, w)
         if math.isinf(self._bw):
@@ -262,7 +286,7 @@ class AveragedModel:
         mc = drive.machine
         kt = mc.torque_constant
         te_mean = int_te / dt
-        w_mech = w * int_te
+        w_mech = w_work * int_te
         w_cu = 2.0 * mc.Rs * int_te2 / (kt * kt)
         if self.ripple_loss:
             w_cu = w_cu + drive.ripple_loss(te_mean, w, store.open_circuit_voltage(xs)) * dt
@@ -277,8 +301,7 @@ class AveragedModel:
                         x[5] + w_conv, x[6] + w_mech, x[7] + (voc * i_dc - p_served) * dt)
         y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_dc, v_t, store.state_of_charge(xs1),
                        w_mech / dt, w_cu / dt, w_conv / dt, p_served)
-        return ca.Function("rea_electrical_step", [x, te_cmd, w, p], [xn, y],
-                           ["x", "torque_command", "omega_m", "p"], ["x_next", "y"])
+        return xn, y, te_mean
 
     def _loop_step(self, dt: float) -> ca.Function:
         f = self.step_function(dt)

@@ -114,18 +114,39 @@ def _pitch(t: Table) -> float:
 def _actuator(t: Table | None) -> Actuator | None:
     if t is None:
         return None
-    machine = t.sub("machine", None)
+    tables = {}
+    for name in ("machine", "drive", "storage"):
+        sub = t.sub(name, None)
+        tables[name] = None if sub is None else dict(sub.data)
     a = Actuator(
         inertia=t.quantity("inertia", "inertia", positive=True),
         damping=t.quantity("damping", "rotary_damping", 0.0, nonnegative=True),
         screw_pitch=_pitch(t),
         screw_efficiency=t.number("screw_efficiency", 1.0, positive=True),
-        machine=None if machine is None else dict(machine.data),
+        **tables,
     )
     if a.screw_efficiency > 1.0:
         raise t.error("screw_efficiency", f"must not exceed 1, got {a.screw_efficiency}")
+    _electrical_tables(t, tables)
     t.finish()
     return a
+
+
+def _electrical_tables(t: Table, tables: dict) -> None:
+    """Validate the machine/drive/storage tables with the electrical parsers."""
+    if tables["machine"] is None:
+        for name in ("drive", "storage"):
+            if tables[name] is not None:
+                raise t.error(name, "needs a [machine] table beside it (the drive and "
+                              "storage of an electrical actuator model)")
+        return
+    from reatool.electrical.build import actuator_electrical
+
+    try:
+        actuator_electrical(tables["machine"], tables["drive"], tables["storage"],
+                            units=t.units, file=t.file, key=t.path)
+    except InputError as exc:
+        raise exc.located(t.file, t.path) from None
 
 
 def model_from_dict(data: dict, source: str | None = None) -> Model:

@@ -51,6 +51,11 @@ class Actuator:
     screw_pitch: float
     screw_efficiency: float = 1.0
     machine: dict | None = None
+    drive: dict | None = None
+    storage: dict | None = None
+    """``machine``, ``drive`` and ``storage``: the raw electrical tables
+    (``[damper.actuator.machine]`` …), validated when loaded and read by
+    :func:`reatool.electrical.actuator_electrical`; None when absent."""
 
     @property
     def ratio(self) -> float:

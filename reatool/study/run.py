@@ -12,7 +12,7 @@ from reatool.simulate.closed_loop import simulate
 from reatool.simulate.result import Result
 from reatool.study.study import Study
 
-__all__ = ["StudyRun", "run_controller", "run_study"]
+__all__ = ["StudyRun", "run_controller", "run_study", "electrical_summary"]
 
 
 @dataclass
@@ -31,6 +31,11 @@ class StudyRun:
     controller: Controller
     result: Result
     metrics: RunMetrics
+    electrical: dict | None = None
+    """The run's electrical account (``reatool run --json`` "electrical"; see
+    :func:`electrical_summary`); None for a run made outside a study."""
+    electrical_histories: dict | None = None
+    """``{damper: ElectricalHistory}`` of a coupled run (fidelity averaged/switching)."""
 
     @property
     def name(self) -> str:
@@ -64,6 +69,8 @@ class StudyRun:
         (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), plus "solver" and
         "violations" for MPC runs."""
         out = self.metrics.as_json()
+        if self.electrical is not None:
+            out["electrical"] = self.electrical
         solver = self.solver_summary()
         if solver is not None:
             out["solver"] = solver
@@ -91,9 +98,19 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
     ComputationError
         A failed design or a diverging run (the message names the controller).
     """
+    settings = getattr(study, "electrical", None)
+    histories = None
     try:
-        result = simulate(study.plant, controller, study.excitations, study.options,
-                          nonlinear=study.nonlinear, path=path, compile=compile)
+        if settings is not None and settings.coupled:
+            from reatool.simulate.electrical_loop import simulate_electrical
+
+            run = simulate_electrical(study.plant, controller, study.excitations,
+                                      study.options, settings.models(),
+                                      nonlinear=study.nonlinear, path=path, compile=compile)
+            result, histories = run.result, run.electrical
+        else:
+            result = simulate(study.plant, controller, study.excitations, study.options,
+                              nonlinear=study.nonlinear, path=path, compile=compile)
     except InputError as exc:
         raise exc.located(study.path) from None
     except ComputationError as exc:
@@ -101,7 +118,46 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
         if repr(controller.name) not in msg:
             msg = f"controller {controller.name!r}: {msg}"
         raise ComputationError(msg) from None
-    return StudyRun(controller, result, run_metrics(result, study.plant))
+    summary = None if settings is None else electrical_summary(study, result, histories)
+    return StudyRun(controller, result, run_metrics(result, study.plant), summary, histories)
+
+
+def electrical_summary(study: Study, result: Result, histories: dict | None
+                       ) -> dict | None:
+    """The "electrical" object of a run (SI): energies at the terminals and store state.
+
+    Totals over the electrical actuators: ``mechanical``, ``copper``, ``converter``,
+    ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in`` [J],
+    ``soc_min``/``soc_max`` (None without a battery or capacitor), ``balance_residual``
+    [J]; ``fidelity``; per damper the full summary under ``dampers``
+    (:meth:`reatool.simulate.electrical_loop.ElectricalHistory.summary`); with fidelity
+    "switching" a PWM-resolved replay under ``switching_window``.  Ideal actuators: the
+    source delivers the mechanical work, no losses; None for a study whose dampers take
+    forces (no actuator) and that has no ``[electrical]`` table.
+    """
+    from reatool.electrical.coupling import ideal_summary, switching_window
+
+    settings = study.electrical
+    if not histories:
+        if not any(d.actuator is not None for d in study.model.dampers) \
+                and "electrical" not in study.raw:
+            return None  # force inputs, no actuator: nothing electrical to account for
+        return ideal_summary(result)
+    per = {name: h.summary() for name, h in histories.items()}
+    out: dict = {"fidelity": settings.fidelity}
+    for k in ("mechanical", "copper", "converter", "magnetic_change", "dc", "store_loss",
+              "store_out", "store_in", "balance_residual"):
+        out[k] = float(sum(d[k] for d in per.values()))
+    socs = [d for d in per.values() if d["soc_min"] is not None]
+    out["soc_min"] = min(d["soc_min"] for d in socs) if socs else None
+    out["soc_max"] = max(d["soc_max"] for d in socs) if socs else None
+    out["dampers"] = per
+    if settings.fidelity == "switching":
+        dampers = {d.name: d for d in study.model.dampers}
+        out["switching_window"] = {
+            name: switching_window(h, result, dampers[name].actuator.ratio, settings.window)
+            for name, h in histories.items()}
+    return out
 
 
 def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",

@@ -21,13 +21,17 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     [[excitation]]  …                # one or more, see reatool.excitation
     [[controller]]  …                # one or more, see reatool.control.registry
 
+    [electrical]                     # optional: fidelity = "ideal" | "averaged" |
+                                     # "switching" (see reatool.electrical.coupling)
+
     [reference]                      # optional: published values to compare with
     source = "seed Table 4.1"
     [reference.P]                    # a controller's name
     "floor1.disp.peak" = 0.9765      # metric name = value (display units, or a string
                                      # with its own unit)
 
-Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``) are
+Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
+``[sizing]``) are
 accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
 non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
 excitation or controller raises :class:`~reatool.errors.InputError` naming the study
@@ -55,7 +59,7 @@ from reatool.units import UnitSystem
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
-OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity"}
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing"}
 """Top-level keys read by other tools (sweeps, sensitivities); kept, not validated here."""
 
 
@@ -102,6 +106,9 @@ class Study:
     display_units: UnitSystem = field(default_factory=UnitSystem)
     description: str | None = None
     raw: dict = field(default_factory=dict, repr=False)
+    electrical: Any = None
+    """:class:`reatool.electrical.coupling.ElectricalSettings` from the ``[electrical]``
+    table (fidelity ``"ideal"`` when absent)."""
 
     @property
     def base_dir(self) -> Path:
@@ -298,10 +305,19 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
         controllers.append(c)
         tables.append(dict(ct.data))
     reference, source = _reference(top, plant, [c.name for c in controllers], display)
+    electrical = _electrical(top, model)
     for k in OTHER_TOOLS_KEYS:
         top.raw(k, None)
     top.finish()
     return Study(path=p, name=name, model=model, plant=plant, options=options,
                  nonlinear=nonlinear, excitations=excitations, controllers=controllers,
                  controller_tables=tables, reference=reference, reference_source=source,
-                 display_units=display, description=description, raw=data)
+                 display_units=display, description=description, raw=data,
+                 electrical=electrical)
+
+
+def _electrical(top: Table, model: Model) -> Any:
+    """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`)."""
+    from reatool.electrical.coupling import electrical_settings
+
+    return electrical_settings(top.raw("electrical", None), model, top.file)
