@@ -28,7 +28,7 @@ from reatool.errors import ComputationError
 from reatool.simulate.disturbance import disturbance
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
-from reatool.simulate.step import N_FLOWS, linear_view, step_function
+from reatool.simulate.step import N_FLOWS, _flows, linear_view, step_function
 
 __all__ = ["ClosedLoop", "simulate", "disturbance_preview"]
 
@@ -212,6 +212,108 @@ class ClosedLoop:
             opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
         return ca.Function("closed_loop", [P], [A, O], ["p"], ["acc", "out"], opts)
 
+    def parametric_function(self, W: np.ndarray, law=None, n_theta: int = 0,
+                            compile: bool = False) -> ca.Function:
+        """The whole run as ``run(p, theta) -> (acc, out)``, differentiable in both.
+
+        Unlike :meth:`symbolic_function`, the plant's dynamics follow ``p`` everywhere: a
+        linear run's exact discretisation is rebuilt from the linearisation at rest *as a
+        function of p* (the matrix exponential by scaling and squaring of a Taylor series,
+        equal to ``scipy.linalg.expm`` to round-off at any ``p``); an RK4 run integrates
+        ``plant.f`` with ``p`` (as :meth:`symbolic_function` does).  At ``p = self.p`` the
+        outputs equal those of :meth:`symbolic_function` to round-off.
+
+        Parameters
+        ----------
+        W : numpy.ndarray
+            Disturbance data (:meth:`data`).
+        law : callable, optional
+            ``law(x, w, z, t, theta) -> (u, z_next)`` on the measured states, written with
+            CasADi operations; default the controller's own ``law`` (``theta`` unused).
+        n_theta : int
+            Length of the controller parameter vector ``theta``.
+        compile : bool
+            JIT-compile with the system C compiler.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``p`` (n_p), ``theta`` (n_theta); outputs ``acc`` and ``out`` laid out
+            as those of :meth:`symbolic_function`.
+        """
+        c, pl, nu = self.controller, self.plant, self.plant.n_u
+        nx, nz, nb = self.model_plant.n_x, c.n_state, nu * self.L
+        ne = N_FLOWS if self.options.energy else 0
+        x = ca.SX.sym("x", pl.n_x)
+        w = ca.SX.sym("w", pl.n_w)
+        z = ca.SX.sym("z", nz)
+        t = ca.SX.sym("t")
+        th = ca.SX.sym("theta", n_theta)
+        if law is None:
+            u_law, z_law = c.law(x[:pl.n_measured], w, z, t)
+        else:
+            u_law, z_law = law(x[:pl.n_measured], w, z, t, th)
+        law_f = ca.Function("law", [x, w, z, t, th],
+                            [ca.vec(ca.SX(u_law)), ca.vec(ca.SX(z_law))])
+        step, n_d, d_of_p = self._differentiable_step()
+        acc = ca.SX.sym("acc", nx + nz + nb + ne)
+        Wk = ca.SX.sym("W", W.shape[0])
+        tk = ca.SX.sym("t")
+        p = ca.SX.sym("p", pl.n_p)
+        Dk = ca.SX.sym("D", n_d)
+        xk, zk = acc[:nx], acc[nx:nx + nz]
+        buf, E = acc[nx + nz:nx + nz + nb], acc[nx + nz + nb:]
+        u_cmd, z_next = law_f(xk, Wk[:pl.n_w], zk, tk, th)
+        u_cmd = self.limit(u_cmd, xk, p)
+        buf = ca.vertcat(u_cmd, buf[:nb - nu]) if nb > nu else u_cmd
+        mp, nw, n_sub = self.model_plant, pl.n_w, self.n_sub
+        xs, ys, us, es = [], [], [], []
+        xi, Ei = xk, E
+        for j in range(n_sub):
+            o = self._offset(j)
+            uj = buf[o * nu:(o + 1) * nu]
+            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+            xs.append(xi)
+            ys.append(mp.h(xi, uj, w3[:nw], p))
+            us.append(uj)
+            es.append(Ei)
+            xi, flows = step(xi, uj, w3, p, Dk)
+            Ei = Ei + flows
+        out = ca.vertcat(ca.vec(ca.horzcat(*xs)), ca.vec(ca.horzcat(*ys)),
+                         ca.vec(ca.horzcat(*us)), ca.vec(ca.horzcat(*es)))
+        sample = ca.Function("sample", [acc, Wk, tk, p, Dk, th],
+                             [ca.vertcat(xi, z_next, buf, Ei), out])
+        run = sample.mapaccum("run", self.N)
+        P = ca.MX.sym("p", pl.n_p)
+        TH = ca.MX.sym("theta", n_theta)
+        acc0 = np.concatenate([self.x0, c.initial_state(), np.zeros(nb + ne)])
+        tgrid = np.arange(self.N) * self.options.Ts
+        A, O = run(ca.DM(acc0), ca.DM(W), ca.DM(tgrid[None, :]), P, d_of_p(P), TH)
+        opts = {}
+        if compile:
+            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+        return ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"],
+                           ["acc", "out"], opts)
+
+    def _differentiable_step(self):
+        """``(step(x, u, w3, p, D) -> (x_next, flows), n_D, D_of_p)``: the plant step with
+        its discretisation data ``D`` as an input, and ``D`` as an MX function of ``p``
+        (empty for RK4, whose step reads ``p`` directly)."""
+        mp, opt = self.model_plant, self.options
+        linear = getattr(mp, "linear", None) is not None
+        method = opt.method
+        if method == "auto":
+            method = "exact" if linear else "rk4"
+        if method != "exact":
+            rk = step_function(mp, opt.dt, method, opt.substeps, opt.energy)
+            x, u = ca.SX.sym("x", mp.n_x), ca.SX.sym("u", mp.n_u)
+            w3, p = ca.SX.sym("w3", 3 * mp.n_w), ca.SX.sym("p", mp.n_p)
+            D = ca.SX.sym("D", 0)
+            x1, e = rk(x, u, w3, p)
+            f = ca.Function("plant_step_p", [x, u, w3, p, D], [x1, e])
+            return f, 0, lambda P: ca.MX(0, 1)
+        return _exact_parametric(self.plant, mp, opt.dt, opt.energy)
+
     def run(self, excitations, path: str = "auto", compile: bool = False) -> Result:
         """Run the closed loop.
 
@@ -289,6 +391,80 @@ class ClosedLoop:
                       "delay": self.options.delay})
         _check_divergence(res)
         return res
+
+
+def _expm_mx(M, norm0: float):
+    """``expm(M)`` of an MX matrix by scaling and squaring a degree-18 Taylor series; the
+    number of squarings comes from ``norm0``, the 1-norm of ``M`` at the nominal point."""
+    s = max(0, int(np.ceil(np.log2(max(norm0, 1e-300) / 0.25)))) if norm0 > 0.25 else 0
+    X = M / (2.0 ** s)
+    n = M.shape[0]
+    E = ca.MX.eye(n)
+    term = ca.MX.eye(n)
+    for k in range(1, 19):
+        term = ca.mtimes(term, X) / k
+        E = E + term
+    for _ in range(s):
+        E = ca.mtimes(E, E)
+    return E
+
+
+def _exact_parametric(plant, mp, dt: float, energy: bool):
+    """The exact step of a linear view with its matrices functions of ``p`` (see
+    :func:`reatool.simulate.step._exact_matrices` for the augmented exponential)."""
+    nx, nu, nw = mp.n_x, mp.n_u, mp.n_w
+    xs, us, ws, ps = plant.x, plant.u, plant.w, plant.p
+    xdot = plant.f(xs, us, ws, ps)
+    jac = ca.Function("AB", [xs, us, ws, ps], [ca.jacobian(xdot, xs), ca.jacobian(xdot, us),
+                                                ca.jacobian(xdot, ws)])
+    o = nx + nu
+    n = o + 3 * nw
+    I = np.eye(nw)
+    L = np.zeros((3 * nw, 3 * nw))
+    L[:nw, :nw] = I
+    L[nw:2 * nw] = np.hstack([-3 * I, 4 * I, -I]) / dt
+    L[2 * nw:] = 2 * np.hstack([2 * I, -4 * I, 2 * I]) / dt ** 2
+    Mc = np.zeros((n, n))
+    Mc[o:o + nw, o + nw:o + 2 * nw] = np.eye(nw)
+    Mc[o + nw:o + 2 * nw, o + 2 * nw:] = np.eye(nw)
+    M0 = Mc.copy()
+    A0, B0, H0 = (np.array(m) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(nw), mp.p0))
+    M0[:nx, :nx], M0[:nx, nx:o], M0[:nx, o:o + nw] = A0, B0, H0
+    z3 = (ca.DM.zeros(nx), ca.DM.zeros(nu), ca.DM.zeros(nw))
+
+    def d_of_p(P):
+        A, B, H = jac(*z3, P)
+        top = ca.horzcat(A, B, H, ca.MX.zeros(nx, 2 * nw))
+        M = ca.vertcat(top, ca.MX(ca.DM(Mc[nx:])))
+        parts = []
+        for tau in (dt, 0.5 * dt):
+            norm0 = float(np.abs(M0 * tau).sum(axis=0).max())
+            E = _expm_mx(M * tau, norm0)[:nx, :]
+            parts += [ca.vec(E[:, :nx]), ca.vec(E[:, nx:o]),
+                      ca.vec(ca.mtimes(E[:, o:], ca.DM(L)))]
+        return ca.vertcat(*parts)
+
+    sizes = [nx * nx, nx * nu, nx * 3 * nw] * 2
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    w3 = ca.SX.sym("w3", 3 * nw)
+    p = ca.SX.sym("p", mp.n_p)
+    D = ca.SX.sym("D", sum(sizes))
+    mats, r = [], 0
+    for s, cols in zip(sizes, [nx, nu, 3 * nw] * 2, strict=True):
+        mats.append(ca.reshape(D[r:r + s], nx, cols))
+        r += s
+    P1, U1, W1, Pm, Um, Wm = mats
+    x1 = ca.mtimes(P1, x) + ca.mtimes(U1, u) + ca.mtimes(W1, w3)
+    if energy:
+        xm = ca.mtimes(Pm, x) + ca.mtimes(Um, u) + ca.mtimes(Wm, w3)
+        wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
+        e = dt / 6 * (_flows(mp, x, u, wa, p) + 4 * _flows(mp, xm, u, wm, p)
+                      + _flows(mp, x1, u, wb, p))
+    else:
+        e = ca.SX.zeros(0)
+    f = ca.Function("plant_step_p", [x, u, w3, p, D], [x1, e])
+    return f, sum(sizes), d_of_p
 
 
 def _check_divergence(res: Result) -> None:

@@ -1,0 +1,602 @@
+"""Derivatives of run metrics with respect to model and controller parameters (AD).
+
+The whole closed-loop run is one CasADi Function of the plant parameters ``p`` and of a
+vector ``θ`` of controller numbers (:meth:`ClosedLoop.parametric_function
+<reatool.simulate.closed_loop.ClosedLoop.parametric_function>`); a metric ``J`` is an
+MX expression of its outputs, and ``dJ/dP`` comes from algorithmic differentiation of
+that graph, in forward mode (one directional derivative per parameter) or reverse
+(adjoint) mode (one sweep back through the ``mapaccum`` for all parameters), chosen by
+the number of parameters (:data:`FORWARD_MAX`).
+
+What is differentiated is the discretised run that is reported: a linear run's exact
+step (matrix exponential) is rebuilt as a function of ``p``
+(:func:`reatool.simulate.closed_loop._expm_mx`, equal to scipy's ``expm`` to
+round-off), so that its value equals ``reatool run``'s.
+
+Metrics (SI):
+
+- ``<output>.rms``: ``sqrt(mean_i y_i²)`` over the integration steps;
+- ``<output>.peak``: ``max_i |y_i|``; its derivative is that of ``|y|`` at the argmax
+  sample (defined where the argmax is unique; ``None`` on a tie);
+- ``<output>.smooth_peak``: :func:`reatool.analysis.smooth.smooth_peak` (q-mean or
+  log-sum-exp, the sharpness stated, the log-sum-exp scale the nominal peak);
+- ``energy.drawn``: ``Σ_d Σ_i F_d,i (s'_d,i + s'_d,i+1) dt / 2`` (the force held over
+  each step, trapezoidal in the stroke velocity: the convention of
+  :func:`reatool.analysis.energy.power_samples`).
+
+Parameters (design.md paths, SI values):
+
+- model: ``story.<i or name>.<key>``, ``story.<i>.hysteresis.<key>``, ``base.<key>``,
+  ``damper.<name>.<key>``, ``damper.<name>.actuator.<key>``;
+- controllers: ``controller.<name>.force_limit``; ``state-feedback``:
+  ``controller.<name>.gain.<state>`` (``.gain.<input>.<state>`` with several inputs);
+  ``proportional`` and ``feedforward``: ``controller.<name>.gain`` (or
+  ``.gain.<input>``); continuous ``lqr``: ``controller.<name>.Q.<state>`` (a diagonal
+  entry of the SI weight), ``controller.<name>.R`` (``.R.<input>``) — through the
+  implicit derivative of the Riccati equation: with ``A_cl = A − B K``,
+  ``A_clᵀ dP + dP A_cl + dAᵀP + P dA − P dB K − Kᵀ dBᵀ P + dQ + Kᵀ dR K = 0`` and
+  ``dK = R⁻¹(dBᵀ P + Bᵀ dP − dR K)``.
+
+A model parameter moves the plant *and* the designs that follow it: a continuous LQR
+is redesigned (its ``dK/dp`` from the same Riccati derivative with ``dA, dB``), so the
+derivative is the slope of a sweep of that parameter.  Gains given in the study (state
+feedback, proportional, feedforward) do not depend on the model.  Other symbolic
+controllers (sliding mode, neural, fuzzy, generation, discrete LQR) are differentiated
+with their design held fixed, and the run says so in ``notes``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
+from reatool.control.base import Controller
+from reatool.errors import InputError
+from reatool.simulate.closed_loop import ClosedLoop
+
+__all__ = ["SensitivityRun", "sensitivities", "model_parameter_paths", "controller_tunables",
+           "Tunables", "metric_expression", "FORWARD_MAX", "SENSITIVITY_METRICS"]
+
+FORWARD_MAX = 1
+"""Forward mode up to this many parameters, reverse (adjoint) mode above (one metric:
+a reverse sweep costs about as much as two forward directions, see
+benchmarks/results/sensitivity.txt)."""
+
+SENSITIVITY_METRICS = ("<output>.rms", "<output>.peak", "<output>.smooth_peak",
+                       "energy.drawn")
+"""The metric forms that can be differentiated."""
+
+RUN_OPTION_KEYS = ("delay", "sample_time", "dt", "duration")
+
+
+# --- results ------------------------------------------------------------------------------
+
+@dataclass
+class SensitivityRun:
+    """One controller × metric: the value and its derivatives (SI).
+
+    Attributes
+    ----------
+    controller, metric : str
+    value : float
+        ``J`` at the nominal parameters.
+    gradient : dict
+        ``{path: dJ/dP}`` (None where undefined: a peak whose argmax is not unique).
+    elasticity : dict
+        ``{path: (P/J)·dJ/dP}`` (None where ``J = 0`` or the gradient is undefined).
+    parameters : dict
+        ``{path: P}``, the nominal values.
+    mode : str
+        ``"forward"`` or ``"reverse"``.
+    notes : list of str
+    """
+
+    controller: str
+    metric: str
+    value: float
+    gradient: dict[str, float | None]
+    elasticity: dict[str, float | None]
+    parameters: dict[str, float]
+    mode: str
+    notes: list[str] = field(default_factory=list)
+
+    def as_json(self) -> dict:
+        """The run's entry of ``reatool sensitivity --json``."""
+        out = {"controller": self.controller, "metric": self.metric, "value": self.value,
+               "gradient": dict(self.gradient), "elasticity": dict(self.elasticity),
+               "parameters": dict(self.parameters), "mode": self.mode}
+        if self.notes:
+            out["notes"] = list(self.notes)
+        return out
+
+    def ranked(self) -> list[tuple[str, float, float | None, float | None]]:
+        """``(path, P, dJ/dP, elasticity)`` by decreasing |elasticity| (undefined last)."""
+        rows = [(k, self.parameters[k], self.gradient[k], self.elasticity[k])
+                for k in self.gradient]
+        return sorted(rows, key=lambda r: -1.0 if r[3] is None else -abs(r[3]))
+
+
+# --- model parameters ----------------------------------------------------------------------
+
+def model_parameter_paths(plant) -> dict[str, int]:
+    """Every accepted path of a model parameter → its index in ``p``.
+
+    The plant's names (``story.floor1.stiffness``) and, for stories, the same with the
+    story's number from 1 at the bottom (``story.1.stiffness``).
+    """
+    out = {n: i for i, n in enumerate(plant.param_names)}
+    for k, st in enumerate(plant.model.stories, 1):
+        pre = f"story.{st.name}."
+        for i, n in enumerate(plant.param_names):
+            if n.startswith(pre):
+                out.setdefault(f"story.{k}.{n[len(pre):]}", i)
+    return out
+
+
+# --- controller parameters -------------------------------------------------------------------
+
+@dataclass
+class Tunables:
+    """A controller's law as a function of a parameter vector ``θ``.
+
+    Attributes
+    ----------
+    theta0 : numpy.ndarray
+        Nominal ``θ`` (SI).
+    law : callable or None
+        ``law(x, w, z, t, θ) -> (u, z_next)``; None: the controller's own law (no ``θ``).
+    paths : dict
+        ``{path: (P, dθ/dP)}`` for every parameter path of this controller.
+    model_dtheta : callable or None
+        ``model_dtheta(i) -> dθ/dp_i``: how the design follows model parameter ``i``
+        (None: it does not).
+    note : str or None
+        Set when the design depends on the model but is held fixed.
+    """
+
+    theta0: np.ndarray
+    law: Callable | None
+    paths: dict[str, tuple[float, np.ndarray]]
+    model_dtheta: Callable | None = None
+    note: str | None = None
+
+
+def _sat(u, lim):
+    return ca.fmin(ca.fmax(u, -lim), lim)
+
+
+def _gain_law(K0: np.ndarray, limit: float | None, kind: str, C=None, sel=None):
+    """θ = [vec(K) row by row, (limit)]; law u = sat(-K x) | sat(K C x) | sat(K sel·w)."""
+    nu = K0.shape[0]
+    nk = K0.size
+    theta0 = np.concatenate([K0.ravel(), [] if limit is None else [float(limit)]])
+
+    def law(x, w, z, t, th):
+        K = ca.reshape(th[:nk], K0.shape[1], nu).T  # row-major θ
+        if kind == "state":
+            u = -ca.mtimes(K, x)
+        elif kind == "output":
+            u = K * ca.mtimes(ca.DM(C), x)
+        else:
+            u = K * ca.dot(ca.DM(sel), w)
+        if limit is not None:
+            u = _sat(u, th[nk])
+        return u, z
+
+    return theta0, law
+
+
+def _unit(n: int, i: int | Sequence[int]) -> np.ndarray:
+    e = np.zeros(n)
+    e[i] = 1.0
+    return e
+
+
+def _limit_path(c: Controller, paths: dict, n_theta: int) -> None:
+    if c.force_limit is not None:
+        paths[f"controller.{c.name}.force_limit"] = (float(c.force_limit),
+                                                     _unit(n_theta, n_theta - 1))
+
+
+def _vector_gain_paths(c: Controller, K: np.ndarray, input_names, n_theta, paths) -> None:
+    pre = f"controller.{c.name}.gain"
+    if np.allclose(K, K[0]):
+        paths[pre] = (float(K[0]), _unit(n_theta, list(range(K.size))))
+    if K.size > 1:
+        for i, n in enumerate(input_names):
+            paths[f"{pre}.{n}"] = (float(K[i]), _unit(n_theta, i))
+
+
+def _care_dK(A, B, Q, R, K, P, dA, dB, dQ, dR) -> np.ndarray:
+    """dK of the continuous LQR ``K = R⁻¹BᵀP`` for a change (dA, dB, dQ, dR)."""
+    Acl = A - B @ K
+    Cm = dA.T @ P + P @ dA - P @ dB @ K - K.T @ dB.T @ P + dQ + K.T @ dR @ K
+    dP = sla.solve_continuous_lyapunov(Acl.T, -Cm)
+    dP = 0.5 * (dP + dP.T)
+    return np.linalg.solve(R, dB.T @ P + B.T @ dP - dR @ K)
+
+
+def _mechanical_jacobians(plant) -> tuple[np.ndarray, np.ndarray]:
+    """dA/dp and dB/dp of the mechanical linearisation at rest: (n_p, nm, nm), (n_p, nm, nu)."""
+    x, u, w, p = plant.x, plant.u, plant.w, plant.p
+    nm = plant.n_measured
+    xdot = plant.f(x, u, w, p)
+    A = ca.jacobian(xdot, x)[:nm, :nm]
+    B = ca.jacobian(xdot, u)[:nm, :]
+    dA = ca.jacobian(ca.vec(A), p)
+    dB = ca.jacobian(ca.vec(B), p)
+    f = ca.Function("dAB", [x, u, w, p], [dA, dB])
+    dAv, dBv = (np.array(m) for m in f(np.zeros(plant.n_x), np.zeros(plant.n_u),
+                                       np.zeros(plant.n_w), plant.p0))
+    n_p = plant.n_p
+    dA3 = np.stack([dAv[:, i].reshape(nm, nm, order="F") for i in range(n_p)])
+    dB3 = np.stack([dBv[:, i].reshape(nm, plant.n_u, order="F") for i in range(n_p)])
+    return dA3, dB3
+
+
+def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
+    """The parameters of a designed controller (see the module docstring for the kinds).
+
+    Parameters
+    ----------
+    c : Controller
+        Designed (``loop`` designs it).
+    loop : ClosedLoop
+
+    Returns
+    -------
+    Tunables
+    """
+    from reatool.control.basic import OpenLoop, Passive, StateFeedback
+    from reatool.control.lqr import LQRController
+    from reatool.control.proportional import Feedforward, Proportional
+
+    pl = loop.plant
+    states = pl.measured_state_names
+    if type(c) in (Passive, OpenLoop):
+        return Tunables(np.zeros(0), None, {})
+    if type(c) in (StateFeedback, LQRController):
+        K0 = np.atleast_2d(np.asarray(c.K, float))
+        theta0, law = _gain_law(K0, c.force_limit, "state")
+        nt = theta0.size
+        paths: dict[str, tuple[float, np.ndarray]] = {}
+        model_dtheta, note = None, None
+        if type(c) is StateFeedback:
+            for i in range(K0.shape[0]):
+                for j, s in enumerate(states):
+                    key = (f"controller.{c.name}.gain.{s}" if K0.shape[0] == 1 else
+                           f"controller.{c.name}.gain.{pl.input_names[i]}.{s}")
+                    paths[key] = (float(K0[i, j]), _unit(nt, i * K0.shape[1] + j))
+        elif c.discrete or c.N is not None:
+            note = (f"controller {c.name!r}: discrete/cross-weighted LQR, its design is "
+                    "held fixed (no derivatives with respect to Q, R)")
+        else:
+            A = np.asarray(loop.controller_context_A, float)
+            B = np.asarray(loop.controller_context_B, float)
+            Q, R = np.atleast_2d(c.Q), np.atleast_2d(c.R)
+            P = np.asarray(c.P, float)
+
+            def dtheta_of(dA, dB, dQ, dR) -> np.ndarray:
+                dK = _care_dK(A, B, Q, R, K0, P, dA, dB, dQ, dR)
+                return np.concatenate([dK.ravel(), np.zeros(nt - K0.size)])
+
+            zA, zB = np.zeros_like(A), np.zeros_like(B)
+            zQ, zR = np.zeros_like(Q), np.zeros_like(R)
+            for j, s in enumerate(states):
+                dQ = zQ.copy()
+                dQ[j, j] = 1.0
+                paths[f"controller.{c.name}.Q.{s}"] = (float(Q[j, j]),
+                                                       dtheta_of(zA, zB, dQ, zR))
+            for i, n in enumerate(pl.input_names):
+                dR = zR.copy()
+                dR[i, i] = 1.0
+                key = (f"controller.{c.name}.R" if R.shape[0] == 1 else
+                       f"controller.{c.name}.R.{n}")
+                paths[key] = (float(R[i, i]), dtheta_of(zA, zB, zQ, dR))
+            dA3, dB3 = _mechanical_jacobians(pl)
+
+            def model_dtheta(i: int) -> np.ndarray:
+                return dtheta_of(dA3[i], dB3[i], zQ, zR)
+
+        _limit_path(c, paths, nt)
+        return Tunables(theta0, law, paths, model_dtheta, note)
+    if type(c) is Proportional:
+        K0 = np.asarray(c.K, float).reshape(-1, 1)
+        theta0, law = _gain_law(K0, c.force_limit, "output", C=c.C)
+        paths = {}
+        _vector_gain_paths(c, K0.ravel(), pl.input_names, theta0.size, paths)
+        _limit_path(c, paths, theta0.size)
+        return Tunables(theta0, law, paths)
+    if type(c) is Feedforward:
+        K0 = np.asarray(c.K, float).reshape(-1, 1)
+        theta0, law = _gain_law(K0, c.force_limit, "ff", sel=c.selector)
+        paths = {}
+        _vector_gain_paths(c, K0.ravel(), pl.input_names, theta0.size, paths)
+        _limit_path(c, paths, theta0.size)
+        return Tunables(theta0, law, paths)
+    return Tunables(np.zeros(0), None, {},
+                    note=f"controller {c.name!r} ({c.kind}): its design is held fixed and "
+                         "its own numbers are not parameters here")
+
+
+# --- metrics ------------------------------------------------------------------------------------
+
+def _blocks(loop: ClosedLoop, O):
+    """Y (n_y × M) and U (n_u × M) of the run's ``out`` (MX or numpy), M = N·n_sub."""
+    pl, n_sub = loop.plant, loop.n_sub
+    nx, ny, nu = loop.model_plant.n_x, pl.n_y, pl.n_u
+    r = nx * n_sub
+    Yb = O[r:r + ny * n_sub, :]
+    M = O.shape[1] * n_sub
+    reshape = ca.reshape if isinstance(O, ca.MX | ca.SX) else (
+        lambda a, m, n: np.reshape(a, (m, n), order="F"))
+    return reshape(Yb, ny, M), nu
+
+
+def _parse_metric(metric: str, plant) -> tuple[str, str | None]:
+    if metric == "energy.drawn":
+        return "drawn", None
+    out, _, stat = metric.rpartition(".")
+    if stat in ("rms", "peak", "smooth_peak") and out in plant.output_names:
+        return stat, out
+    raise InputError(f"cannot differentiate metric {metric!r}; use one of "
+                     f"{', '.join(SENSITIVITY_METRICS)} with an output of "
+                     f"{', '.join(plant.output_names)}", key="--metric")
+
+
+def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | None = None,
+                      smooth: str = "pnorm", sharpness: float | None = None
+                      ) -> tuple[ca.MX, float | None, list[str]]:
+    """A metric as an MX expression of a run's outputs.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    metric : str
+    A, O : casadi.MX
+        The run's accumulated states and outputs (:meth:`ClosedLoop.parametric_function`).
+    P : casadi.MX
+        The plant parameters (the power's stroke velocity at the final state).
+    nominal : (A0, O0), optional
+        Numeric values of ``A, O`` at the nominal point: the peak's argmax and the
+        log-sum-exp reference need them.
+    smooth, sharpness
+        See :func:`reatool.analysis.smooth.smooth_peak`.
+
+    Returns
+    -------
+    J : casadi.MX
+    reference : float or None
+        The peak used as the log-sum-exp scale.
+    notes : list of str
+        A tie at the peak (the derivative is then undefined).
+    """
+    pl = loop.plant
+    what, out = _parse_metric(metric, pl)
+    Y, _ = _blocks(loop, O)
+    notes: list[str] = []
+    if what == "drawn":
+        names = [d.name for d in pl.model.dampers]
+        if not names:
+            return ca.MX(0), None, notes
+        nx = loop.model_plant.n_x
+        x_final = A[:nx, -1]
+        n_sub, ny, nu = loop.n_sub, pl.n_y, pl.n_u
+        r = (nx + ny) * n_sub + (n_sub - 1) * nu
+        u_last = O[r:r + nu, -1]
+        y_end = pl.h(x_final, u_last, ca.DM.zeros(pl.n_w), P)
+        dt = loop.options.dt
+        J = 0
+        for d in names:
+            iF, iV = pl.output_index(f"{d}.force"), pl.output_index(f"{d}.stroke_velocity")
+            F, V = Y[iF, :], Y[iV, :]
+            Vn = ca.horzcat(V[:, 1:], y_end[iV])
+            J = J + ca.sum2(F * (V + Vn)) * (dt / 2)
+        return J, None, notes
+    y = Y[pl.output_index(out), :]
+    if what == "rms":
+        return ca.sqrt(ca.sum2(y * y) / y.numel()), None, notes
+    if nominal is None:
+        raise ValueError("the peak metrics need the nominal run")
+    Y0, _ = _blocks(loop, np.asarray(nominal[1]))
+    y0 = Y0[pl.output_index(out), :]
+    a = np.abs(y0)
+    i = int(np.argmax(a))
+    peak0 = float(a[i])
+    if what == "smooth_peak":
+        ref = peak0 if peak0 > 0 else 1.0
+        return smooth_peak(y, smooth, sharpness, ref), ref, notes
+    others = np.delete(a, i)
+    if peak0 == 0 or (others.size and others.max() >= peak0 * (1 - 1e-12)):
+        notes.append(f"{metric}: the peak is attained at more than one sample; its "
+                     "derivative is not defined")
+    return float(np.sign(y0[i])) * y[i], None, notes
+
+
+# --- the computation ----------------------------------------------------------------------
+
+def _resolve(study, paths: Sequence[str], loops: dict) -> None:
+    """Check that every path names a parameter (InputError listing the valid ones)."""
+    model = model_parameter_paths(study.plant)
+    valid = dict.fromkeys(model)
+    for _loop, tun in loops.values():
+        valid.update(dict.fromkeys(tun.paths))
+    names = {c.name for c in study.controllers}
+    for p in paths:
+        if p in valid:
+            continue
+        if p in RUN_OPTION_KEYS:
+            raise InputError(f"{p} is a whole number of steps, not differentiable; sweep it "
+                             "instead (reatool sweep)", study.path, "--wrt")
+        head = p.split(".")
+        if head[0] == "controller" and len(head) > 1 and head[1] not in names:
+            raise InputError(f"unknown parameter {p!r}: no controller {head[1]!r} (the study "
+                             f"has {', '.join(sorted(names))})", study.path, "--wrt")
+        raise InputError(f"unknown parameter {p!r}; valid: {', '.join(valid)}",
+                         study.path, "--wrt")
+
+
+def _value(P, TH, v0, expr) -> float:
+    return float(ca.Function("J", [P, TH], [expr])(v0[0], v0[1]))
+
+
+def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
+                  controllers: Sequence[str] | None = None, smooth: str = "pnorm",
+                  sharpness: float | None = None, mode: str = "auto",
+                  compile: bool = False) -> list[SensitivityRun]:
+    """Metrics of a study's runs and their derivatives with respect to parameters.
+
+    Parameters
+    ----------
+    study : Study
+    wrt : sequence of str
+        Parameter paths (see the module docstring).
+    metrics : sequence of str
+        Metric names (:data:`SENSITIVITY_METRICS`).
+    controllers : sequence of str, optional
+        Controllers to differentiate (default: every symbolic one of the study).
+    smooth : {"pnorm", "lse"}
+        The smooth peak's form.
+    sharpness : float, optional
+        Its sharpness (default :data:`reatool.analysis.smooth.DEFAULT_SHARPNESS`).
+    mode : {"auto", "forward", "reverse"}
+        ``auto``: forward up to :data:`FORWARD_MAX` parameters, reverse above.
+    compile : bool
+        JIT-compile the derivative Functions (C compiler).
+
+    Returns
+    -------
+    list of SensitivityRun
+        Controller-major, in the order of the study and of ``metrics``.
+
+    Raises
+    ------
+    InputError
+        An unknown parameter path or metric, no symbolic controller.
+    ComputationError
+        A diverging run.
+    """
+    wrt = list(dict.fromkeys(wrt))
+    if not wrt:
+        raise InputError("give at least one parameter", study.path, "--wrt")
+    if not metrics:
+        raise InputError("give at least one metric", study.path, "--metric")
+    if smooth not in SMOOTH_KINDS:
+        raise InputError(f"unknown smooth peak {smooth!r}; known: {', '.join(SMOOTH_KINDS)}",
+                         study.path, "--smooth")
+    if sharpness is not None and not sharpness > 0:
+        raise InputError(f"must be positive, got {sharpness}", study.path, "--sharpness")
+    if mode not in ("auto", "forward", "reverse"):
+        raise InputError(f"must be auto, forward or reverse, got {mode!r}", study.path,
+                         "--mode")
+    for m in metrics:
+        _parse_metric(m, study.plant)
+    chosen = (study.controllers if controllers is None
+              else [study.controller(n) for n in controllers])
+    chosen = [c for c in chosen if c.symbolic]
+    if not chosen:
+        raise InputError("no symbolic controller to differentiate (MPC runs are solved "
+                         "step by step)", study.path, "controller")
+    loops = {}
+    for c in chosen:
+        loop = _make_loop(study, c)
+        loops[c.name] = (loop, controller_tunables(c, loop))
+    _resolve(study, wrt, loops)
+    model_idx = model_parameter_paths(study.plant)
+    out = []
+    for c in chosen:
+        loop, tun = loops[c.name]
+        out.extend(_controller_sensitivities(study, loop, tun, wrt, metrics, model_idx,
+                                             smooth, sharpness, mode, compile, loops))
+    return out
+
+
+def _make_loop(study, c: Controller) -> ClosedLoop:
+    try:
+        loop = ClosedLoop(study.plant, c, study.excitations, study.options,
+                          nonlinear=study.nonlinear)
+    except InputError as exc:
+        raise exc.located(study.path) from None
+    lin = loop.lin
+    nm = study.plant.n_measured
+    loop.controller_context_A = lin.A[:nm, :nm]
+    loop.controller_context_B = lin.B[:nm, :]
+    return loop
+
+
+def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metrics,
+                              model_idx, smooth, sharpness, mode, compile, loops
+                              ) -> list[SensitivityRun]:
+    pl, c = study.plant, loop.controller
+    n_p, n_t = pl.n_p, tun.theta0.size
+    W = loop.data(study.excitations)
+    F = loop.parametric_function(W, tun.law, n_t)
+    # the nominal run (divergence check, argmax of peaks)
+    A0, O0 = (np.array(m) for m in F(loop.p, tun.theta0))
+    loop._result(O0, A0[:, -1], "symbolic")  # raises ComputationError on divergence
+    # directions: column k = d(p, θ)/dP_k
+    S = np.zeros((n_p + n_t, len(wrt)))
+    values = {}
+    notes = [tun.note] if tun.note else []
+    for k, path in enumerate(wrt):
+        if path in model_idx:
+            i = model_idx[path]
+            S[i, k] = 1.0
+            values[path] = float(loop.p[i])
+            if tun.model_dtheta is not None:
+                S[n_p:, k] = tun.model_dtheta(i)
+        elif path in tun.paths:
+            values[path], S[n_p:, k] = tun.paths[path]
+        else:  # another controller's parameter: this run does not depend on it
+            values[path] = _other_value(path, loops)
+    V = ca.MX.sym("v", n_p + n_t)
+    P, TH = V[:n_p], V[n_p:]
+    A, O = F(P, TH)
+    v0 = np.concatenate([loop.p, tun.theta0])
+    runs = []
+    for metric in metrics:
+        J, _, mnotes = metric_expression(loop, metric, A, O, P, (A0, O0), smooth, sharpness)
+        use = mode
+        if use == "auto":
+            use = "forward" if len(wrt) <= FORWARD_MAX else "reverse"
+        if use == "forward":
+            d = ca.jtimes(J, V, ca.DM(S))
+            fun = ca.Function("dJ", [V], [J, d], _jit(compile))
+            Jv, dv = fun(v0)
+            grad = np.array(dv).ravel()
+        else:
+            g = ca.gradient(J, V)
+            fun = ca.Function("dJ", [V], [J, g], _jit(compile))
+            Jv, gv = fun(v0)
+            grad = S.T @ np.array(gv).ravel()
+        Jv = float(Jv)
+        undefined = bool(mnotes)
+        gradient, elasticity = {}, {}
+        for k, path in enumerate(wrt):
+            gk = None if undefined else float(grad[k])
+            gradient[path] = gk
+            elasticity[path] = (None if gk is None or Jv == 0
+                                else values[path] / Jv * gk)
+        label = metric
+        if metric.endswith(".smooth_peak"):
+            s = DEFAULT_SHARPNESS[smooth] if sharpness is None else sharpness
+            mnotes = mnotes + [f"{metric}: {smooth} with sharpness {s:g}"]
+        runs.append(SensitivityRun(c.name, label, Jv, gradient, elasticity, values, use,
+                                   notes + mnotes))
+    return runs
+
+
+def _other_value(path: str, loops: dict) -> float:
+    """Nominal value of another controller's parameter (this run's derivative is 0)."""
+    return float(loops[path.split(".")[1]][1].paths[path][0])
+
+
+def _jit(compile: bool) -> dict:
+    if not compile:
+        return {}
+    return {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}

@@ -1,0 +1,70 @@
+"""Smooth stand-ins for the peak ``max_i |y_i|`` of a sampled signal (differentiable).
+
+Two families, each with a stated sharpness:
+
+- ``pnorm`` (the q-mean): ``J = (mean_i |y_i|^q)^(1/q)`` with ``q`` = sharpness
+  (default 16); ``N^(-1/q) · peak ≤ J ≤ peak`` and ``J → peak`` as ``q → ∞``;
+- ``lse`` (log-sum-exp): ``J = (1/β) log Σ_i (e^{β y_i} + e^{−β y_i})`` with
+  ``β = sharpness / y_ref`` (``y_ref`` a fixed reference, e.g. the nominal peak; default
+  sharpness 50); ``peak ≤ J ≤ peak + y_ref · log(2N) / sharpness``.
+
+The functions accept numpy arrays or CasADi ``MX``/``SX`` expressions (a row or column).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["SMOOTH_KINDS", "DEFAULT_SHARPNESS", "smooth_peak"]
+
+SMOOTH_KINDS = ("pnorm", "lse")
+DEFAULT_SHARPNESS = {"pnorm": 16.0, "lse": 50.0}
+
+
+def _is_casadi(y) -> bool:
+    return isinstance(y, ca.SX | ca.MX | ca.DM)
+
+
+def smooth_peak(y, kind: str = "pnorm", sharpness: float | None = None,
+                reference: float = 1.0):
+    """Smooth approximation of ``max_i |y_i|``.
+
+    Parameters
+    ----------
+    y : numpy.ndarray or casadi.MX
+        The samples (any shape; all entries count).
+    kind : {"pnorm", "lse"}
+    sharpness : float, optional
+        ``q`` of the q-mean, or ``β · reference`` of log-sum-exp (see the module
+        docstring); default :data:`DEFAULT_SHARPNESS`.
+    reference : float
+        ``y_ref`` (SI, > 0), held fixed when differentiating: the scale of log-sum-exp's
+        β; the q-mean is computed on ``y / y_ref`` (same value, no overflow).
+
+    Returns
+    -------
+    float or casadi expression
+    """
+    if kind not in SMOOTH_KINDS:
+        raise ValueError(f"unknown smooth peak {kind!r}; known: {', '.join(SMOOTH_KINDS)}")
+    s = float(DEFAULT_SHARPNESS[kind] if sharpness is None else sharpness)
+    if not s > 0:
+        raise ValueError(f"the sharpness must be positive, got {s}")
+    if _is_casadi(y):
+        v = ca.vec(y)
+        n = v.numel()
+        if kind == "pnorm":
+            r = v / reference  # scaled: the same value, no under- or overflow
+            return reference * (ca.sum1((r * r) ** (s / 2)) / n) ** (1.0 / s)
+        beta = s / reference
+        # shift by the constant beta*reference: exact, and keeps the exponentials in range
+        c = s
+        return (c + ca.log(ca.sum1(ca.exp(beta * v - c) + ca.exp(-beta * v - c)))) / beta
+    v = np.asarray(y, float).ravel()
+    if kind == "pnorm":
+        r = v / reference
+        return float(reference * np.mean((r * r) ** (s / 2)) ** (1.0 / s))
+    beta = s / reference
+    c = s
+    return float((c + np.log(np.sum(np.exp(beta * v - c) + np.exp(-beta * v - c)))) / beta)

@@ -1,0 +1,127 @@
+"""``reatool sensitivity STUDY --wrt P [P ...] --metric M [M ...] [--json]``.
+
+Derivatives of run metrics with respect to model and controller parameters by automatic
+differentiation through the whole closed-loop run (see
+:mod:`reatool.analysis.sensitivity`).  Without ``--wrt``/``--metric`` the study's
+``[sensitivity]`` table is used: ``wrt = [...]``, ``metric = "..."`` or a list, and
+optionally ``smooth``, ``sharpness``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from reatool.cli import command
+from reatool.errors import InputError
+
+__all__ = ["cmd_sensitivity"]
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("study", help="study file (TOML)")
+    p.add_argument("--wrt", nargs="+", metavar="PARAM",
+                   help="parameter paths: story.<i or name>.<key>, base.<key>, "
+                   "damper.<name>.<key>, damper.<name>.actuator.<key>, "
+                   "controller.<name>.<key> (gain, force_limit, Q.<state>, R)")
+    p.add_argument("--metric", nargs="+", metavar="METRIC",
+                   help="<output>.rms, <output>.peak, <output>.smooth_peak, energy.drawn")
+    p.add_argument("--controller", nargs="+", metavar="NAME",
+                   help="controllers to differentiate (default: every symbolic one)")
+    p.add_argument("--smooth", choices=("pnorm", "lse"), default=None,
+                   help="smooth peak: q-mean (pnorm, default) or log-sum-exp (lse)")
+    p.add_argument("--sharpness", type=float, default=None,
+                   help="q of the q-mean (default 16) or β·peak of log-sum-exp (default 50)")
+    p.add_argument("--mode", choices=("auto", "forward", "reverse"), default="auto",
+                   help="AD mode (auto: forward for one parameter, reverse above)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="directory of the bar plots (default out/<study stem>)")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the bar plots")
+    p.add_argument("--json", action="store_true",
+                   help='print {"runs": [{"controller", "metric", "value", "gradient", '
+                   '"elasticity", ...}]} (SI)')
+
+
+def _clean(value):
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _from_study(study, args) -> tuple[list[str], list[str], str, float | None]:
+    table = study.raw.get("sensitivity")
+    if isinstance(table, list):
+        table = table[0] if len(table) == 1 else None if not table else table[0]
+    table = table if isinstance(table, dict) else {}
+    key = "sensitivity"
+
+    def strings(name: str, given):
+        if given:
+            return list(given)
+        v = table.get(name)
+        v = [v] if isinstance(v, str) else v
+        if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
+            flag = "--wrt" if name == "wrt" else "--metric"
+            raise InputError(f"give {flag} (or {key}.{name} in the study: a list of "
+                             "strings)", study.path, f"{key}.{name}" if table else flag)
+        return v
+
+    wrt = strings("wrt", args.wrt)
+    metric = strings("metric", args.metric)
+    smooth = args.smooth or table.get("smooth", "pnorm")
+    sharp = args.sharpness if args.sharpness is not None else table.get("sharpness")
+    if sharp is not None and (isinstance(sharp, bool) or not isinstance(sharp, int | float)):
+        raise InputError("expected a positive number", study.path, f"{key}.sharpness")
+    if not isinstance(smooth, str):
+        raise InputError("expected \"pnorm\" or \"lse\"", study.path, f"{key}.smooth")
+    return wrt, metric, smooth, None if sharp is None else float(sharp)
+
+
+@command("sensitivity", "derivatives of metrics with respect to parameters (AD)")
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """Derivatives of run metrics with respect to model and controller parameters.
+
+    Automatic differentiation through the whole closed-loop run (forward mode for one
+    parameter, reverse/adjoint mode for more), with elasticities (P/J)·dJ/dP, a table
+    ranked by |elasticity| and bar plots sensitivity_<metric>.png in DIR; with --json
+    {"runs": [{"controller", "metric", "value", "gradient": {P: dJ/dP},
+    "elasticity": {P: (P/J)·dJ/dP}, "parameters": {P: value}, "mode"}]} in SI.
+    """
+    from reatool.analysis.sensitivity import sensitivities
+    from reatool.study import load_study
+
+    study = load_study(args.study)
+    wrt, metrics, smooth, sharpness = _from_study(study, args)
+    if args.controller:
+        known = [c.name for c in study.controllers]
+        for n in args.controller:
+            if n not in known:
+                raise InputError(f"no controller {n!r}; the study has {', '.join(known)}",
+                                 study.path, "--controller")
+    runs = sensitivities(study, wrt, metrics, controllers=args.controller, smooth=smooth,
+                         sharpness=sharpness, mode=args.mode)
+    files = []
+    if not args.no_plots:
+        from reatool.report.sensitivity_plots import plot_all
+
+        out = Path(args.out) if args.out else Path("out") / study.stem
+        out.mkdir(parents=True, exist_ok=True)
+        files = plot_all(runs, out)
+    if args.json:
+        print(json.dumps(_clean({"runs": [r.as_json() for r in runs]})))
+        return 0
+    from reatool.report.sensitivity_plots import sensitivity_table
+
+    print(sensitivity_table(runs), end="")
+    if files:
+        print(f"\nwrote {len(files)} plot(s) into {files[0].parent}/")
+    return 0
+
+
+cmd_sensitivity.configure = _configure
