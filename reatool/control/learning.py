@@ -1,0 +1,280 @@
+"""Pieces shared by the learning controllers (neural network, adaptive fuzzy).
+
+- :func:`output_rows`: measured outputs as rows of ``ctx.linear.C`` (mechanical states);
+- :func:`one_sample_gain`: the model's ∂y/∂u over one zero-order-hold sample (``C·Bd``),
+  the Jacobian that ``gradient = "model"`` uses instead of the seed's sign estimate;
+- :func:`sign_estimate`: the seed's ``sign(∂y/∂u) ≈ sign(Δy)·sign(Δu)`` (eqs. 7.8–7.10,
+  8.32) from the changes between samples;
+- :class:`SymbolicLaw`: evaluate a law written in CasADi on numbers as well;
+- :func:`preview_excitations`, :func:`shifted`: a run's disturbance (the design
+  context's preview) as excitation objects, optionally shifted in time;
+- :func:`run_parameter_step`: a run in which one model parameter changes by a factor at
+  a given time (the seed's Fig. 6.7 loss of stiffness), by running two segments and
+  carrying the plant and controller states across the change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from reatool.control.base import Controller, DesignContext
+from reatool.errors import InputError
+
+__all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw",
+           "preview_excitations", "shifted", "run_parameter_step", "ParameterStep"]
+
+INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
+
+
+def output_rows(ctx: DesignContext, names: Sequence[str], key: str
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``ctx.linear.C`` of named outputs, and their file-unit scales.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+    names : sequence of str
+        Output names (displacements, drifts, velocities, strokes).
+    key : str
+        Key path for messages.
+
+    Returns
+    -------
+    C : numpy.ndarray, shape (len(names), n_measured)
+        ``y = C x`` (SI) on the measured states.
+    scale : numpy.ndarray, shape (len(names),)
+        SI value of one model-file unit of each output.
+    """
+    lin, pl = ctx.linear, ctx.plant
+    rows = []
+    for name in names:
+        if name not in lin.output_names:
+            raise InputError(f"unknown output {name!r}; known: {', '.join(lin.output_names)}",
+                             key=key)
+        iy = lin.output_index(name)
+        if np.any(lin.D[iy]) or np.any(lin.Dw[iy]):
+            raise InputError(f"output {name!r} depends on the input; use a displacement, "
+                             "drift, velocity or stroke", key=key)
+        rows.append(lin.C[iy])
+    scale = np.array([pl.output_scale[pl.output_index(n)] for n in names], float)
+    return np.array(rows, float).reshape(len(names), -1), scale
+
+
+def one_sample_gain(lin, C: np.ndarray, Ts: float) -> np.ndarray:
+    """``∂y_{k+1}/∂u_k = C·Bd`` of the linearisation held over one sample.
+
+    ``Bd = ∫₀^Ts exp(A τ) dτ · B`` (zero-order hold), from the augmented matrix
+    exponential.
+
+    Parameters
+    ----------
+    lin : LinearPlant
+        Continuous-time linearisation (SI) on the states that ``C`` reads.
+    C : numpy.ndarray, shape (n_y, n_x)
+    Ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_y, n_u)
+    """
+    A, B = np.asarray(lin.A, float), np.asarray(lin.B, float)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * Ts, B * Ts
+    Bd = scipy.linalg.expm(M)[:n, n:]
+    return np.asarray(C, float) @ Bd
+
+
+def sign_estimate(y, y_prev, u_prev, u_prev2):
+    """``sign(Δy/Δu) = sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})`` (eq. 7.10/8.32).
+
+    ``u_{k−1}`` is the command held while ``y`` moved from ``y_{k−1}`` to ``y_k``.
+    Zero where either change is zero (no update).  CasADi operations: works on SX/MX/DM.
+    """
+    return ca.sign(y - y_prev) * ca.sign(u_prev - u_prev2)
+
+
+class SymbolicLaw:
+    """A law built with CasADi symbols, evaluated on symbols or numbers.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(x, w, z, t) -> (u, z_next)`` with CasADi operations.
+    n_x, n_w, n_z : int
+        Sizes of the measured state, the disturbance and the controller state.
+    """
+
+    def __init__(self, build: Callable, n_x: int, n_w: int, n_z: int):
+        self.build = build
+        x, w, z, t = (ca.SX.sym("x", n_x), ca.SX.sym("w", n_w), ca.SX.sym("z", n_z),
+                      ca.SX.sym("t"))
+        u, zn = build(x, w, z, t)
+        self.function = ca.Function("learning_law", [x, w, z, t], [u, zn])
+
+    def __call__(self, x, w, z, t):
+        """``(u, z_next)``: CasADi expressions for symbolic arguments, numpy otherwise."""
+        if any(isinstance(v, ca.SX | ca.MX) for v in (x, w, z, t)):
+            return self.build(x, w, z, t)
+        u, zn = self.function(np.asarray(x, float).ravel(), np.asarray(w, float).ravel(),
+                              np.asarray(z, float).ravel(), float(t))
+        return np.array(u).ravel(), np.array(zn).ravel()
+
+
+class _Forces:
+    """Level forces of a disturbance function (an excitation with ``force``)."""
+
+    def __init__(self, wfun: Callable, rows: list[int], shift: float = 0.0):
+        self.wfun, self.rows, self.shift = wfun, rows, shift
+
+    def force(self, t, n):
+        w = self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)  # (N, n_w)
+        return w[:, self.rows].T
+
+
+class _Ground:
+    """Ground acceleration of a disturbance function (an excitation with ``at``)."""
+
+    def __init__(self, wfun: Callable, shift: float = 0.0):
+        self.wfun, self.shift = wfun, shift
+
+    def at(self, t):
+        return self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)[:, -1]
+
+
+def preview_excitations(preview: Callable, plant) -> list:
+    """Excitation objects reproducing a disturbance function ``t -> w (N, n_w)``.
+
+    The design context's ``extra["disturbance"]`` of a closed-loop run; the learning
+    controllers use it to run a training controller under the same excitation.
+    """
+    rows = [i for i, n in enumerate(plant.disturbance_names[:-1]) if n != "base.wind"]
+    return [_Forces(preview, rows), _Ground(preview)]
+
+
+class _Shifted:
+    def __init__(self, ex, shift: float):
+        self.ex, self.shift = ex, shift
+        if hasattr(ex, "force"):
+            self.force = lambda t, n: ex.force(np.asarray(t, float) + shift, n)
+        else:
+            self.at = lambda t: ex.at(np.asarray(t, float) + shift)
+
+
+def shifted(excitations: Sequence, shift: float) -> list:
+    """The excitations seen from ``t = shift`` on (``e'(t) = e(t + shift)``)."""
+    return [_Shifted(ex, shift) for ex in excitations]
+
+
+class _Resumed(Controller):
+    """A designed controller resumed from a given internal state (no re-design)."""
+
+    def __init__(self, inner: Controller, z0: np.ndarray):
+        super().__init__(inner.name, inner.force_limit)
+        self.inner, self.z0 = inner, np.asarray(z0, float)
+        self.kind, self.symbolic = inner.kind, inner.symbolic
+        self.n_state, self.n_input = inner.n_state, inner.n_input
+
+    def design(self, ctx: DesignContext) -> None:
+        """Keep the design made before the change (the intact building's)."""
+
+    def initial_state(self) -> np.ndarray:
+        return self.z0
+
+    def law(self, x, w, z, t):
+        return self.inner.law(x, w, z, t)
+
+
+class ParameterStep:
+    """A step change of one model parameter during a run.
+
+    Parameters
+    ----------
+    parameter : str
+        A plant parameter name (``plant.param_names``, e.g. ``"story.floor1.stiffness"``).
+    factor : float
+        New value = factor × nominal (0.75: a 25 % loss).
+    at : float
+        Time of the change [s], a whole multiple of the sample time.
+    """
+
+    def __init__(self, parameter: str, factor: float, at: float):
+        self.parameter, self.factor, self.at = parameter, float(factor), float(at)
+
+
+def run_parameter_step(plant, controller: Controller, excitations: Sequence, options,
+                       step: ParameterStep, *, nonlinear: bool = True,
+                       path: str = "auto"):
+    """Run a closed loop in which a parameter steps at ``step.at``.
+
+    The run is integrated in two segments: up to ``step.at`` with the nominal
+    parameters, then with the changed one, starting from the first segment's final
+    plant state, controller state (adaptive weights) and energy counters, under the
+    excitation shifted in time.  Controllers are designed once, on the nominal
+    (intact) plant — a fixed design does not know about the change; learning
+    controllers keep adapting.  The actuator delay line is not carried over, so
+    ``options.delay`` must be 0.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+    excitations : sequence
+    options : RunOptions
+    step : ParameterStep
+    nonlinear : bool
+    path : {"auto", "symbolic", "stepping"}
+
+    Returns
+    -------
+    Result
+        The joined run (time from 0 to ``options.duration``); ``info["parameter_step"]``
+        describes the change.
+    """
+    from dataclasses import replace
+
+    from reatool.simulate.closed_loop import ClosedLoop
+    from reatool.simulate.result import Result
+
+    if options.delay:
+        raise InputError("a parameter step needs delay = 0", key="delay")
+    if step.parameter not in plant.param_names:
+        raise InputError(f"unknown parameter {step.parameter!r}; known: "
+                         f"{', '.join(plant.param_names)}", key="parameter_step.parameter")
+    n_first = round(step.at / options.Ts)
+    if not (0 < n_first < options.n_samples) or abs(n_first * options.Ts - step.at) > 1e-9:
+        raise InputError(f"the step time {step.at} s must be a sample instant inside the run",
+                         key="parameter_step.at")
+    p1 = np.array(plant.p0, float)
+    p2 = p1.copy()
+    p2[plant.param_names.index(step.parameter)] *= step.factor
+    opt1 = replace(options, duration=n_first * options.Ts)
+    opt2 = replace(options, duration=options.duration - n_first * options.Ts)
+
+    loop1 = ClosedLoop(plant, controller, excitations, opt1, nonlinear=nonlinear, p=p1)
+    use = path if path != "auto" else ("symbolic" if controller.symbolic else "stepping")
+    W1 = loop1.data(excitations)
+    if use == "symbolic":
+        A, O = loop1.symbolic_function(W1)(p1)
+        O, final = np.array(O), np.array(A)[:, -1]
+    else:
+        O, final = loop1._stepping(W1)
+    r1 = loop1._result(O, final, use)
+    nx, nz = loop1.model_plant.n_x, controller.n_state
+    resumed = _Resumed(controller, final[nx:nx + nz])
+    ex2 = shifted(excitations, n_first * options.Ts)
+    loop2 = ClosedLoop(plant, resumed, ex2, opt2, nonlinear=nonlinear, p=p2, x0=final[:nx])
+    r2 = loop2.run(ex2, path=use)
+    work2 = r2.work + r1.work[-1][None, :]
+    res = Result(controller.name, np.concatenate([r1.t, r2.t + r1.t[-1] + options.dt]),
+                 np.vstack([r1.x, r2.x]), np.vstack([r1.y, r2.y]), np.vstack([r1.u, r2.u]),
+                 np.vstack([r1.work[:-1], work2]), r2.x_final, list(r1.state_names),
+                 list(r1.output_names), list(r1.input_names), options.dt,
+                 dict(r1.info, parameter_step={"parameter": step.parameter,
+                                               "factor": step.factor, "at": step.at}))
+    return res

@@ -1,0 +1,269 @@
+"""Neural-network direct control with on-line learning (seed chapter 7).
+
+The specialized learning architecture (Figs. 7.3–7.6): a two-layer network — a hidden
+layer of ``hidden`` tanh neurons and one tanh output neuron per plant input, no biases —
+maps the scaled output errors to the command; the plant is a fixed extra layer.
+
+Reading of the seed's (OCR-garbled) equations, as implemented:
+
+- network inputs ``x = Ki ∘ (y − d)`` with ``d = 0`` (the displacement, and optionally
+  the velocity, relative to the desired zero, Fig. 7.6).  The sign: reatool's ``u`` is
+  the force on the damper (its reaction ``−u`` acts on the structure, the seed's
+  proportional ``u = +K·y``), so with all weights +1 this network starts as a
+  stabilising, saturating proportional feedback — the seed's untrained network of
+  Ex. 7.1 (the seed's control force is the one on the structure, Fig. 7.10, hence its
+  "error" input).  The seed's extra input "desired displacement (zero)" is identically
+  zero and changes neither the output nor any update, so it is left out;
+- ``h = tanh(W1 x)``, ``a = tanh(W2 h)``, command ``u = Ko ∘ a`` (``Ko = G``, the output
+  gain of Fig. 7.5 placed between network and plant, set by the seed to the peak force of
+  an LQ design), then the ``force_limit`` saturation;
+- output error ``e = d − y₁ = −y₁`` of the first input's output, **in the model file's
+  units** (inches in Ex. 7.1: the seed's learning rate 1.0 refers to them);
+- eq. 7.9: ``δ2 = f'(n2) ∘ e·s`` with ``s ≈ ∂y/∂a``; eq. 7.5: ``δ1 = f'(n1) ∘ W2ᵀ δ2``;
+  eq. 7.7: ``ΔW2 = η δ2 hᵀ``, ``ΔW1 = η δ1 xᵀ`` (``f' = 1 − tanh²``);
+- ``gradient = "sign"`` (the seed, eqs. 7.8–7.10, changes between samples):
+  ``s = −sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})``.  The estimate from the changes
+  follows the closed-loop trajectory (Fig. 7.10), whose slope has the sign of the
+  feedback (+ here, − in the seed's force-on-the-structure convention), opposite to the
+  plant's ∂y/∂u; the minus sign gives the seed's reading of it (∂y/∂u < 0 "most of the
+  time") and reproduces Table 7.1 (peak displacement 1.0079 in against 1.0078).
+  ``gradient = "difference"`` runs the ratio literally, ``+sign(Δy)·sign(Δu)``: the
+  network then unlearns (peak 4.0 in, worse than passive) — kept to show it;
+  ``gradient = "model"`` (beyond the seed): ``s = ∂y₁/∂a`` of the model — the one-sample
+  zero-order-hold gain ``C·Bd`` of the linearisation times ``Ko``, in file units per unit
+  of network output (much smaller than 1: pair it with a larger learning rate);
+- timing: at sample ``k`` the error ``e_k`` is back-propagated through the forward pass
+  that produced ``u_{k−1}`` (inputs ``x_{k−1}`` kept in the controller state), the
+  weights are updated, and ``u_k`` is the new network's response to ``x_k``.
+
+Controller state ``z`` = [W1 (row-major), W2 (row-major), x_{k−1}, y_{k−1} (file units),
+u_{k−1}, u_{k−2} (applied commands, SI)].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.control.learning import (
+    INPUT_DEPENDENT,
+    SymbolicLaw,
+    one_sample_gain,
+    output_rows,
+    sign_estimate,
+)
+from reatool.control.registry import ControllerSpec, register
+from reatool.errors import InputError
+
+__all__ = ["NeuralController", "initial_weights", "GRADIENTS"]
+
+GRADIENTS = ("sign", "difference", "model")
+"""How ∂y/∂u enters the back-propagation (see the module docstring)."""
+
+
+def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1.0,
+                    seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Initial weights ``W1 (n_hidden, n_in)``, ``W2 (n_out, n_hidden)``.
+
+    ``value`` a number: every weight equals it (the seed: 1.0); ``"random"``: uniform
+    in [−1, 1) from ``numpy.random.default_rng(seed)`` (W1 first, row-major, then W2).
+    """
+    if isinstance(value, str):
+        if value != "random":
+            raise InputError(f"expected a number or \"random\", got {value!r}",
+                             key="initial_weights")
+        rng = np.random.default_rng(seed)
+        return (rng.uniform(-1.0, 1.0, (n_hidden, n_in)),
+                rng.uniform(-1.0, 1.0, (n_out, n_hidden)))
+    return np.full((n_hidden, n_in), float(value)), np.full((n_out, n_hidden), float(value))
+
+
+class NeuralController(Controller):
+    """Two-layer tanh network trained on line through the plant (seed chapter 7).
+
+    Parameters
+    ----------
+    name : str
+    inputs : sequence of str
+        Output names fed back as errors (the first one is also the learning error).
+    input_scale : array-like
+        ``Ki`` per input, SI (1 / output unit).
+    output_gain : array-like
+        ``Ko`` per plant input, SI force (or torque).
+    learning_rate : float
+        η.
+    hidden : int
+        Hidden neurons (default 7).
+    weights : (W1, W2), optional
+        Initial weights; default all 1.0.
+    error_scale : float, optional
+        SI value of one file unit of the first input's output (the error is in file
+        units); set by :meth:`design` from the plant when None.
+    gradient : {"sign", "difference", "model"}
+    force_limit : float, optional
+    """
+
+    kind = "neural"
+
+    def __init__(self, name: str, inputs: Sequence[str], input_scale, output_gain,
+                 learning_rate: float, hidden: int = 7, weights=None,
+                 error_scale: float | None = None, gradient: str = "sign",
+                 force_limit: float | None = None):
+        super().__init__(name, force_limit)
+        self.inputs = list(inputs)
+        self.input_scale = np.atleast_1d(np.asarray(input_scale, float))
+        self.output_gain = np.atleast_1d(np.asarray(output_gain, float))
+        self.learning_rate = float(learning_rate)
+        self.hidden = int(hidden)
+        self.weights = weights
+        self.error_scale = error_scale
+        if gradient not in GRADIENTS:
+            raise InputError(f"gradient must be one of {', '.join(GRADIENTS)}, got "
+                             f"{gradient!r}",
+                             key=f"controller.{name}.gradient")
+        self.gradient = gradient
+
+    # --- layout of z -------------------------------------------------------------
+    def _sizes(self):
+        n_in, n_h, n_u = len(self.inputs), self.hidden, self.n_input
+        return n_in, n_h, n_u
+
+    def design(self, ctx: DesignContext) -> None:
+        """Output rows, file-unit scale of the error, model gradient, state layout."""
+        super().design(ctx)
+        key = f"controller.{self.name}.inputs"
+        self.C, scales = output_rows(ctx, self.inputs, key)
+        if self.error_scale is None:
+            self.error_scale = float(scales[0])
+        n_in, n_h, n_u = self._sizes()
+        if self.input_scale.size == 1:
+            self.input_scale = np.repeat(self.input_scale, n_in)
+        if self.output_gain.size == 1:
+            self.output_gain = np.repeat(self.output_gain, n_u)
+        if self.input_scale.size != n_in or self.output_gain.size != n_u:
+            raise InputError(f"expected {n_in} input scale(s) and {n_u} output gain(s)",
+                             key=f"controller.{self.name}")
+        if self.weights is None:
+            self.weights = initial_weights(n_h, n_in, n_u)
+        W1, W2 = (np.asarray(w, float) for w in self.weights)
+        if W1.shape != (n_h, n_in) or W2.shape != (n_u, n_h):
+            raise InputError(f"initial weights must be {n_h}x{n_in} and {n_u}x{n_h}",
+                             key=f"controller.{self.name}.initial_weights")
+        self.W1_0, self.W2_0 = W1, W2
+        # model gradient ∂y1_file/∂a_j = (C Bd)_1j · Ko_j / error_scale
+        g = one_sample_gain(ctx.linear, self.C[:1], ctx.sample_time)[0]
+        self.model_gradient = g * self.output_gain / self.error_scale
+        self.n_state = n_h * n_in + n_u * n_h + n_in + 1 + 2 * n_u
+        self._law = SymbolicLaw(self._build, ctx.linear.A.shape[0], ctx.plant.n_w,
+                                self.n_state)
+
+    def initial_state(self) -> np.ndarray:
+        """Initial weights, zero previous samples."""
+        n_in, n_h, n_u = self._sizes()
+        return np.concatenate([self.W1_0.ravel(), self.W2_0.ravel(),
+                               np.zeros(n_in + 1 + 2 * n_u)])
+
+    def unpack(self, z):
+        """``(W1, W2, x_prev, y_prev, u_prev, u_prev2)`` from the controller state."""
+        n_in, n_h, n_u = self._sizes()
+        i = 0
+        W1 = ca.reshape(z[i:i + n_h * n_in], n_in, n_h).T
+        i += n_h * n_in
+        W2 = ca.reshape(z[i:i + n_u * n_h], n_h, n_u).T
+        i += n_u * n_h
+        xp = z[i:i + n_in]
+        i += n_in
+        yp = z[i]
+        up = z[i + 1:i + 1 + n_u]
+        up2 = z[i + 1 + n_u:i + 1 + 2 * n_u]
+        return W1, W2, xp, yp, up, up2
+
+    def forward(self, W1, W2, xin):
+        """``(h, a)`` of the network for inputs ``xin``."""
+        h = ca.tanh(ca.mtimes(W1, xin))
+        return h, ca.tanh(ca.mtimes(W2, h))
+
+    def _build(self, x, w, z, t):
+        W1, W2, xp, yp, up, up2 = self.unpack(z)
+        y = ca.mtimes(ca.DM(self.C), x)               # SI outputs
+        yf = y[0] / self.error_scale                   # learning output, file units
+        xin = ca.DM(self.input_scale) * (y - 0)        # scaled, relative to d = 0
+        e = 0 - yf                                     # output error d - y
+        if self.gradient == "sign":
+            s = -sign_estimate(yf, yp, up, up2)
+        elif self.gradient == "difference":
+            s = sign_estimate(yf, yp, up, up2)
+        else:
+            s = ca.DM(self.model_gradient)
+        h, a = self.forward(W1, W2, xp)
+        d2 = (1 - a ** 2) * (e * s)
+        d1 = (1 - h ** 2) * ca.mtimes(W2.T, d2)
+        eta = self.learning_rate
+        W2n = W2 + eta * ca.mtimes(d2, h.T)
+        W1n = W1 + eta * ca.mtimes(d1, xp.T)
+        _, an = self.forward(W1n, W2n, xin)
+        u = self.saturate(ca.DM(self.output_gain) * an)
+        zn = ca.vertcat(ca.vec(W1n.T), ca.vec(W2n.T), xin, yf, u, up)
+        return u, zn
+
+    def law(self, x, w, z, t):
+        """One sample: learn from the new error, then command ``u_k`` (SX or numbers)."""
+        return self._law(x, w, z, t)
+
+
+def _names(spec: ControllerSpec, member: str) -> list[str]:
+    pl = spec.plant
+    value = spec.table.raw(member)
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise spec.error(member, "expected an output name or a list of output names")
+    for n in names:
+        if n not in pl.output_names:
+            raise spec.error(member, f"unknown output {n!r}; known: "
+                             f"{', '.join(pl.output_names)}")
+        if pl.output_kinds[pl.output_index(n)] in INPUT_DEPENDENT:
+            raise spec.error(member, f"output {n!r} depends on the input; feed back a "
+                             "displacement, drift, velocity or stroke")
+    return names
+
+
+@register("neural")
+def _neural(spec: ControllerSpec) -> Controller:
+    """Keys: inputs (output names; the first is the learning error), hidden (7),
+    input_scale (Ki, file units: 1 per output unit; one or one per input), output_gain
+    (Ko, force/torque in file units or a quantity string; one or one per plant input),
+    learning_rate (1.0), initial_weights (a number, default 1.0, or "random" with seed),
+    seed (0), gradient ("sign" | "difference" | "model"), force_limit."""
+    pl, t = spec.plant, spec.table
+    names = _names(spec, "inputs")
+    hidden = t.raw("hidden", 7)
+    if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
+        raise spec.error("hidden", f"expected a positive whole number, got {hidden!r}")
+    ki = np.atleast_1d(spec.number_list("input_scale", t.raw("input_scale"), len(names)))
+    ki = np.broadcast_to(ki, (len(names),)) / np.array(
+        [pl.output_scale[pl.output_index(n)] for n in names])
+    raw = t.raw("output_gain")
+    vals = raw if isinstance(raw, list) else [raw] * pl.n_u
+    if len(vals) != pl.n_u:
+        raise spec.error("output_gain", f"expected one gain or {pl.n_u} (one per input)")
+    ko = np.array([spec.input_value(v, "output_gain", i) for i, v in enumerate(vals)])
+    if not np.all(ko > 0):
+        raise spec.error("output_gain", "must be positive")
+    eta = t.number("learning_rate", 1.0, nonnegative=True)
+    init = t.raw("initial_weights", 1.0)
+    seed = t.raw("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise spec.error("seed", f"expected a whole number, got {seed!r}")
+    if isinstance(init, str) and init != "random":
+        raise spec.error("initial_weights", f"expected a number or \"random\", got {init!r}")
+    if isinstance(init, bool) or not isinstance(init, int | float | str):
+        raise spec.error("initial_weights", "expected a number or \"random\"")
+    weights = initial_weights(hidden, len(names), pl.n_u, init, seed)
+    gradient = t.string("gradient", "sign", choices=GRADIENTS)
+    iy = pl.output_index(names[0])
+    return NeuralController(spec.name, names, ki, ko, eta, hidden, weights,
+                            error_scale=float(pl.output_scale[iy]), gradient=gradient,
+                            force_limit=spec.force_limit())
