@@ -168,3 +168,49 @@ def test_ex7_1_peak_displacement_reproduces_table_7_1():
     run = run_controller(st, st.controller("NN"))
     peak = run.metrics.as_json()["metrics"]["floor1.disp"]["peak"] / INCH
     assert peak == pytest.approx(1.0078, rel=0.01)          # seed Table 7.1
+
+
+# --- a parameter step during a run (reatool.control.learning.run_parameter_step) --------
+
+def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
+    from scipy.integrate import solve_ivp
+
+    from reatool.control.base import Controller
+    from reatool.control.learning import ParameterStep, run_parameter_step
+
+    opt = RunOptions(duration=40.0, dt=0.01, sample_time=0.1)
+    res = run_parameter_step(plant, Controller(), [wind()], opt,
+                             ParameterStep("story.floor1.stiffness", 0.75, 20.0))
+
+    def rhs(t, x):                                     # file units (in, kip, s)
+        ks = KS * (0.75 if t >= 20.0 else 1.0)
+        zs, zd, vs, vd = x
+        fs = 9.75 * (3 * np.sin(t) + 7 * np.sin(2 * t) + 5 * np.sin(3 * t) + 4 * np.sin(4 * t))
+        fd = KD * zd + CD * vd
+        a_s = (fs - ks * zs - CS * vs + fd) / MS
+        return [vs, vd, a_s, -fd / MD - a_s]
+
+    sol = solve_ivp(rhs, (0.0, 40.0), [0, 0, 0, 0], t_eval=res.t, rtol=1e-11, atol=1e-12,
+                    method="DOP853", max_step=0.01)
+    zs = res.state("floor1.z") / INCH
+    assert np.max(np.abs(zs - sol.y[0])) < 1e-5 * np.abs(sol.y[0]).max()
+    # and the intact building differs after the step (the change took effect)
+    intact = run_parameter_step(plant, Controller(), [wind()], opt,
+                                ParameterStep("story.floor1.stiffness", 1.0, 20.0))
+    assert np.max(np.abs(intact.state("floor1.z") / INCH - zs)) > 0.1
+
+
+def test_a_unit_step_joins_to_the_uninterrupted_learning_run(plant):
+    from reatool.control.learning import ParameterStep, run_parameter_step
+
+    opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, method="rk4")
+    c = network(plant, "sign", 1.0)
+    joined = run_parameter_step(plant, c, [wind()], opt,
+                                ParameterStep("story.floor1.stiffness", 1.0, 8.0))
+    whole = simulate(plant, c, [wind()], opt)
+    assert joined.y.shape == whole.y.shape
+    assert np.max(np.abs(joined.y - whole.y) / (np.abs(whole.y).max(axis=0) + 1e-30)) < 1e-9
+    assert np.allclose(joined.work, whole.work, rtol=1e-9, atol=1e-9 * np.abs(whole.work).max())
+    with pytest.raises(InputError, match="parameter_step.at"):
+        run_parameter_step(plant, c, [wind()], opt,
+                           ParameterStep("story.floor1.stiffness", 0.75, 8.05))

@@ -215,10 +215,12 @@ def run_parameter_step(plant, controller: Controller, excitations: Sequence, opt
     The run is integrated in two segments: up to ``step.at`` with the nominal
     parameters, then with the changed one, starting from the first segment's final
     plant state, controller state (adaptive weights) and energy counters, under the
-    excitation shifted in time.  Controllers are designed once, on the nominal
-    (intact) plant — a fixed design does not know about the change; learning
-    controllers keep adapting.  The actuator delay line is not carried over, so
-    ``options.delay`` must be 0.
+    excitation shifted in time.  Both segments integrate the plant's own equations
+    with RK4 (``method = "rk4"``, the study's ``substeps``): the engine's exact step of
+    a linear plant is built at the nominal parameters and would not see the change.
+    Controllers are designed once, on the nominal (intact) plant — a fixed design does
+    not know about the change; learning controllers keep adapting.  The actuator delay
+    line is not carried over, so ``options.delay`` must be 0.
 
     Parameters
     ----------
@@ -243,6 +245,14 @@ def run_parameter_step(plant, controller: Controller, excitations: Sequence, opt
 
     if options.delay:
         raise InputError("a parameter step needs delay = 0", key="delay")
+    if plant.hysteretic and not nonlinear:
+        raise InputError("a parameter step needs the plant's own equations: the "
+                         "linearised hysteretic plant is fixed at the nominal parameters",
+                         key="nonlinear")
+    # the engine's exact linear step is fixed at the nominal parameters; RK4 on the
+    # plant's own equations sees p (for a plant without hysteresis they are linear)
+    options = replace(options, method="rk4")
+    nonlinear = True
     if step.parameter not in plant.param_names:
         raise InputError(f"unknown parameter {step.parameter!r}; known: "
                          f"{', '.join(plant.param_names)}", key="parameter_step.parameter")
@@ -278,3 +288,82 @@ def run_parameter_step(plant, controller: Controller, excitations: Sequence, opt
                  dict(r1.info, parameter_step={"parameter": step.parameter,
                                                "factor": step.factor, "at": step.at}))
     return res
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m reatool.control.learning STUDY --parameter P --factor F --at T``.
+
+    Runs every controller of a study with a step change of one model parameter (see
+    :func:`run_parameter_step`) and prints, per controller, the peak and RMS of an
+    output before and after the change, and after it for the intact building
+    (``--output``, default the first floor's displacement), in the model's units;
+    ``--json``: SI.
+    """
+    import argparse
+    import json
+
+    from reatool.errors import ComputationError
+    from reatool.study import load_study
+
+    ap = argparse.ArgumentParser(prog="python -m reatool.control.learning",
+                                 description=main.__doc__.splitlines()[0])
+    ap.add_argument("study")
+    ap.add_argument("--parameter", required=True, help="e.g. story.floor1.stiffness")
+    ap.add_argument("--factor", type=float, required=True, help="new/nominal, e.g. 0.75")
+    ap.add_argument("--at", type=float, required=True, help="time of the change [s]")
+    ap.add_argument("--output", default=None)
+    ap.add_argument("--controllers", default=None, help="comma-separated names")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        st = load_study(args.study)
+        pl = st.plant
+        out = args.output or next(n for n in pl.output_names if n.endswith(".disp"))
+        if out not in pl.output_names:
+            raise InputError(f"unknown output {out!r}", key="--output")
+        names = None if args.controllers is None else args.controllers.split(",")
+        chosen = [c for c in st.controllers if names is None or c.name in names]
+        step = ParameterStep(args.parameter, args.factor, args.at)
+        scale = pl.output_scale[pl.output_index(out)]
+        rows = []
+        for c in chosen:
+            res = run_parameter_step(pl, c, st.excitations, st.options, step,
+                                     nonlinear=st.nonlinear)
+            intact = run_parameter_step(pl, c, st.excitations, st.options,
+                                        ParameterStep(step.parameter, 1.0, step.at),
+                                        nonlinear=st.nonlinear)
+            y, y0 = res.output(out), intact.output(out)
+            after = res.t >= step.at
+            rows.append({"controller": c.name, "output": out,
+                         "peak_before": _peak(y[~after]), "rms_before": _rms(y[~after]),
+                         "peak_after": _peak(y[after]), "rms_after": _rms(y[after]),
+                         "peak_after_intact": _peak(y0[after]),
+                         "rms_after_intact": _rms(y0[after])})
+    except (InputError, ComputationError) as exc:
+        import sys
+
+        print(f"error: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, InputError) else 1
+    if args.json:
+        print(json.dumps({"parameter_step": vars(step), "runs": rows}, indent=1))
+        return 0
+    unit = st.model.units.label(pl.output_kinds[pl.output_index(out)])
+    print(f"{st.name}\n  {step.parameter} x {step.factor} at t = {step.at} s; {out} [{unit}]")
+    keys = ("peak_before", "rms_before", "peak_after", "rms_after", "peak_after_intact",
+            "rms_after_intact")
+    print(f"  {'controller':14s}" + "".join(f"{k:>18s}" for k in keys))
+    for r in rows:
+        print(f"  {r['controller']:14s}" + "".join(f"{r[k] / scale:18.4g}" for k in keys))
+    return 0
+
+
+def _peak(v: np.ndarray) -> float:
+    return float(np.abs(v).max())
+
+
+def _rms(v: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(v ** 2)))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,355 @@
+"""Adaptive fuzzy control with on-line adaptation (seed chapter 8).
+
+A fuzzy system with product inference, singleton fuzzifier, centre-average defuzzifier
+and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs
+``x₁, x₂`` (model-file units, e.g. the structure's displacement and velocity) to the
+command ``u`` (file units of force or torque)::
+
+    μ_ji = exp(−((x_j − x̄_ji) / σ_ji)²),  Z_i = μ_1i μ_2i,  u = Σ ū_i Z_i / Σ Z_i
+
+(the OCR drops the factor inside the exponential; the factor 2 in the seed's derivatives
+8.20/8.24 fits ``exp(−((x − x̄)/σ)²)`` — under the sign approximation the factor
+changes no update, only the meaning of ``width``).  Where every ``Z_i`` underflows to 0
+the output is 0.
+
+Its M rules come from M input–output pairs recorded, evenly spaced in time, in a run of
+another controller of the study (the seed: 50 pairs of a proportional controller): the
+pair gives the rule's input centres and output centre; every spread starts at ``width``.
+
+Adaptation, once per sample, on the system output error ``e = d − y₁ = −y₁`` of the
+first input (file units), by gradient descent of ``½e²`` (eqs. 8.3–8.6) with the
+seed's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
+
+    Δū_i  = η e s
+    Δx̄_ji = η e s · sign((ū_i − u)(x_j − x̄_ji))
+    Δσ_ji = η e s · sign(ū_i − u)
+
+with ``s`` the estimate of ``sign(∂y/∂u)`` (8.32): ``gradient = "sign"``:
+``−sign(Δy)·sign(Δu)``, the reading of :mod:`reatool.control.neural` (the ratio of the
+changes follows the closed-loop trajectory, whose slope is opposite to the plant's
+∂y/∂u); ``"difference"``: the literal ``+sign(Δy)·sign(Δu)``; ``"model"`` (beyond the
+seed): the exact gradient ``η e (∂y/∂u) ∂u/∂θ`` with ``∂u/∂θ`` by automatic
+differentiation and ``∂y/∂u = C·Bd`` the model's one-sample gain (file units; tiny over
+one sample: pair it with a larger learning rate).  The update differentiates the output
+``u_{k−1}`` the system responded to (inputs ``x_{k−1}`` are kept in the controller
+state).
+
+Momentum (8.33), read as the usual filtered increment: ``Δθ(k) = m Δθ(k−1) + (1 − m)
+g(k)``, ``θ(k+1) = θ(k) + Δθ(k)`` (the OCR'd ``θ(k+1) = m θ(k) + (1 − m) θ̂(k+1)``
+taken literally would only scale every step by ``1 − m``).  Spreads are kept at or
+above 1e-3 of their initial value.
+
+Controller state ``z`` = [θ (ū, x̄₁, x̄₂, σ₁, σ₂; M each), Δθ (5M), x_{k−1} (2, file
+units), y_{k−1} (file units), u_{k−1}, u_{k−2} (applied commands, SI)].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.control.learning import (
+    SymbolicLaw,
+    one_sample_gain,
+    output_rows,
+    preview_excitations,
+    sign_estimate,
+)
+from reatool.control.registry import ControllerSpec, make_controller, register
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["FuzzyController", "fuzzy_output", "PARAMETERS", "ADAPTABLE"]
+
+PARAMETERS = ("output_centers", "input_centers", "widths")
+ADAPTABLE = PARAMETERS
+GRADIENTS = ("sign", "difference", "model")
+
+
+def fuzzy_output(x1, x2, ubar, c1, c2, s1, s2):
+    """Eq. 8.7 with Gaussian memberships (8.8–8.9), in CasADi (SX, MX or DM).
+
+    Parameters
+    ----------
+    x1, x2 : scalar
+        The two inputs.
+    ubar, c1, c2, s1, s2 : column vectors (M,)
+        Output centres, input centres and spreads of the M rules.
+
+    Returns
+    -------
+    u : scalar
+    Z : column (M,)
+        The rules' degrees of fulfilment ``μ_1i μ_2i``.
+    """
+    Z = ca.exp(-((x1 - c1) / s1) ** 2) * ca.exp(-((x2 - c2) / s2) ** 2)
+    b = ca.sum1(Z)
+    return ca.sum1(ubar * Z) / ca.fmax(b, 1e-300), Z
+
+
+class FuzzyController(Controller):
+    """Adaptive fuzzy controller (seed chapter 8).
+
+    Parameters
+    ----------
+    name : str
+    inputs : sequence of 2 str
+        Output names ``x₁, x₂`` (the first is also the adaptation error).
+    rules : array-like (M, 3), optional
+        ``[x₁, x₂, u]`` per rule in file units; None: recorded by :meth:`design` from
+        the ``trainer``'s run.
+    width : float or (2,)
+        Initial spreads σ (file units of each input).
+    learning_rate, momentum : float
+    adapt : sequence of str
+        Any of :data:`ADAPTABLE`.
+    gradient : {"sign", "difference", "model"}
+    trainer : Controller, optional
+        The controller whose run gives the rules.
+    pairs : int
+        Number of pairs (rules) taken from the trainer's run.
+    training_duration : float, optional
+        Length of the training run [s].
+    training_nonlinear : bool
+        Run the training on the plant as built (True) or linearised.
+    force_limit : float, optional
+    """
+
+    kind = "fuzzy"
+
+    def __init__(self, name: str, inputs: Sequence[str], rules=None, width=0.1,
+                 learning_rate: float = 0.01, momentum: float = 0.95,
+                 adapt: Sequence[str] = ("output_centers", "input_centers"),
+                 gradient: str = "sign", trainer: Controller | None = None, pairs: int = 50,
+                 training_duration: float | None = None, training_nonlinear: bool = True,
+                 force_limit: float | None = None):
+        super().__init__(name, force_limit)
+        if len(inputs) != 2:
+            raise InputError("expected two output names", key=f"controller.{name}.inputs")
+        bad = [a for a in adapt if a not in ADAPTABLE]
+        if bad:
+            raise InputError(f"unknown parameter {bad[0]!r} (adaptable: "
+                             f"{', '.join(ADAPTABLE)})", key=f"controller.{name}.adapt")
+        if gradient not in GRADIENTS:
+            raise InputError(f"gradient must be one of {', '.join(GRADIENTS)}",
+                             key=f"controller.{name}.gradient")
+        if rules is None and trainer is None:
+            raise InputError("give rules or a training controller",
+                             key=f"controller.{name}.training")
+        self.inputs = list(inputs)
+        self.rules = None if rules is None else np.asarray(rules, float)
+        self.width = np.broadcast_to(np.asarray(width, float), (2,)).copy()
+        self.learning_rate, self.momentum = float(learning_rate), float(momentum)
+        self.adapt = tuple(adapt)
+        self.gradient = gradient
+        self.trainer, self.pairs = trainer, int(pairs)
+        self.training_duration = training_duration
+        self.training_nonlinear = training_nonlinear
+
+    # --- design ------------------------------------------------------------------------
+    def design(self, ctx: DesignContext) -> None:
+        """Output rows, rule base (training run where needed), model gradient."""
+        super().design(ctx)
+        if ctx.plant.n_u != 1:
+            raise InputError("the fuzzy controller drives one input; this model has "
+                             f"{ctx.plant.n_u}", key=f"controller.{self.name}")
+        self.C, self.scale = output_rows(ctx, self.inputs, f"controller.{self.name}.inputs")
+        self.u_scale = float(ctx.plant.input_scale[0])
+        if self.trainer is not None and (self.rules is None or getattr(self, "_trained",
+                                                                         False)):
+            self.rules = self.record_rules(ctx)
+            self._trained = True
+        R = self.rules
+        if R.ndim != 2 or R.shape[1] != 3 or R.shape[0] < 1:
+            raise InputError("rules must be rows [x1, x2, u]", key=f"controller.{self.name}")
+        self.M = M = R.shape[0]
+        self.theta0 = np.concatenate([R[:, 2], R[:, 0], R[:, 1],
+                                      np.full(M, self.width[0]), np.full(M, self.width[1])])
+        g = one_sample_gain(ctx.linear, self.C[:1], ctx.sample_time)[0, 0]
+        self.model_gradient = g * self.u_scale / self.scale[0]     # file units (in/kip)
+        mask = np.zeros(5 * M)
+        if "output_centers" in self.adapt:
+            mask[:M] = 1
+        if "input_centers" in self.adapt:
+            mask[M:3 * M] = 1
+        if "widths" in self.adapt:
+            mask[3 * M:] = 1
+        self.mask = mask
+        self.n_state = 10 * M + 5
+        self._law = SymbolicLaw(self._build, ctx.linear.A.shape[0], ctx.plant.n_w,
+                                self.n_state)
+
+    def record_rules(self, ctx: DesignContext) -> np.ndarray:
+        """``pairs`` rows ``[x₁, x₂, u]`` (file units), evenly spaced in time, from a run of
+        the training controller under the design context's excitation."""
+        from reatool.simulate.closed_loop import simulate
+        from reatool.simulate.options import RunOptions
+
+        preview = ctx.extra.get("disturbance")
+        if preview is None:
+            raise ComputationError(f"fuzzy controller {self.name!r}: the training run needs "
+                                   "the run's excitation (design inside a closed loop)")
+        if self.training_duration is None:
+            raise InputError("training duration unknown; give training.duration",
+                             key=f"controller.{self.name}.training.duration")
+        opt = RunOptions(duration=self.training_duration, dt=ctx.dt,
+                         sample_time=ctx.sample_time, delay=ctx.delay)
+        res = simulate(ctx.plant, self.trainer, preview_excitations(preview, ctx.plant), opt,
+                       nonlinear=self.training_nonlinear)
+        n_sub, N = opt.n_sub, opt.n_samples
+        if self.pairs > N:
+            raise InputError(f"{self.pairs} pairs from {N} samples",
+                             key=f"controller.{self.name}.training.pairs")
+        k = np.round((np.arange(self.pairs) + 1) * N / self.pairs).astype(int) - 1
+        rows = k * n_sub
+        x1 = res.output(self.inputs[0])[rows] / self.scale[0]
+        x2 = res.output(self.inputs[1])[rows] / self.scale[1]
+        u = res.u[rows, 0] / self.u_scale
+        self.training_result = res
+        return np.column_stack([x1, x2, u])
+
+    def initial_state(self) -> np.ndarray:
+        """The rule base, zero increments, zero previous samples."""
+        return np.concatenate([self.theta0, np.zeros(5 * self.M + 5)])
+
+    # --- the law -----------------------------------------------------------------------
+    def split(self, theta):
+        """``(ū, x̄₁, x̄₂, σ₁, σ₂)`` from a parameter vector."""
+        M = self.M
+        return tuple(theta[i * M:(i + 1) * M] for i in range(5))
+
+    def output(self, x1, x2, theta):
+        """Fuzzy output (file units) and degrees of fulfilment for parameters ``theta``."""
+        return fuzzy_output(x1, x2, *self.split(theta))
+
+    def _increment(self, xp, theta, e, s):
+        """The un-filtered step ``g`` of every parameter (before momentum and mask)."""
+        eta = self.learning_rate
+        if self.gradient == "model":
+            th = ca.SX.sym("th", 5 * self.M)
+            xs = ca.SX.sym("xs", 2)
+            u_th, _ = self.output(xs[0], xs[1], th)
+            du = ca.Function("du", [xs, th], [ca.jacobian(u_th, th).T])
+            return eta * e * s * du(xp, theta)
+        u, _ = self.output(xp[0], xp[1], theta)
+        ubar, c1, c2, _, _ = self.split(theta)
+        one = ca.DM.ones(self.M)
+        return eta * e * s * ca.vertcat(one, ca.sign((ubar - u) * (xp[0] - c1)),
+                                        ca.sign((ubar - u) * (xp[1] - c2)),
+                                        ca.sign(ubar - u), ca.sign(ubar - u))
+
+    def _build(self, x, w, z, t):
+        M = self.M
+        theta, dth = z[:5 * M], z[5 * M:10 * M]
+        xp, yp, up, up2 = z[10 * M:10 * M + 2], z[10 * M + 2], z[10 * M + 3], z[10 * M + 4]
+        xf = ca.mtimes(ca.DM(self.C), x) / ca.DM(self.scale)      # inputs, file units
+        e = 0 - xf[0]
+        if self.gradient == "sign":
+            s = -sign_estimate(xf[0], yp, up, up2)
+        elif self.gradient == "difference":
+            s = sign_estimate(xf[0], yp, up, up2)
+        else:
+            s = ca.DM(self.model_gradient)
+        g = self._increment(xp, theta, e, s) * ca.DM(self.mask)
+        m = self.momentum
+        dth_n = m * dth + (1 - m) * g
+        theta_n = theta + dth_n
+        floor = ca.DM(np.concatenate([np.full(3 * M, -np.inf), 1e-3 * self.theta0[3 * M:]]))
+        theta_n = ca.fmax(theta_n, floor)
+        un, _ = self.output(xf[0], xf[1], theta_n)
+        u = self.saturate(un * self.u_scale)
+        zn = ca.vertcat(theta_n, dth_n, xf, xf[0], u, up)
+        return u, zn
+
+    def law(self, x, w, z, t):
+        """One sample: adapt on the new error, then command ``u_k`` (SX or numbers)."""
+        return self._law(x, w, z, t)
+
+
+def _find_table(spec: ControllerSpec, name: str) -> dict:
+    tables = spec.extra.get("controller_tables")
+    if tables is None and spec.file is not None:
+        from pathlib import Path
+
+        from reatool.model.table import read_toml
+
+        if Path(spec.file).is_file():
+            data = read_toml(Path(spec.file)).get("controller", [])
+            tables = data if isinstance(data, list) else []
+    for tab in tables or []:
+        if isinstance(tab, dict) and tab.get("name", tab.get("kind")) == name:
+            return tab
+    raise spec.error("training.controller", f"no controller named {name!r} in the study")
+
+
+@register("fuzzy")
+def _fuzzy(spec: ControllerSpec) -> Controller:
+    """Keys: inputs (two output names; the first is the adaptation error), training =
+    {controller (name of another controller of the study, or an inline table), pairs
+    (50), duration (default the study's), nonlinear (true)}, width (initial spread, file
+    units of the inputs; one or two numbers, default 0.1), learning_rate (0.01),
+    momentum (0.95), adapt (list of "output_centers", "input_centers", "widths";
+    default the centres), gradient ("sign" | "difference" | "model"), force_limit."""
+    pl, t = spec.plant, spec.table
+    names = t.raw("inputs")
+    if (not isinstance(names, list) or len(names) != 2
+            or not all(isinstance(n, str) for n in names)):
+        raise spec.error("inputs", "expected two output names")
+    for n in names:
+        if n not in pl.output_names:
+            raise spec.error("inputs", f"unknown output {n!r}; known: "
+                             f"{', '.join(pl.output_names)}")
+        if pl.output_kinds[pl.output_index(n)] in ("force", "torque", "power", "acceleration"):
+            raise spec.error("inputs", f"output {n!r} depends on the input; use a "
+                             "displacement, drift, velocity or stroke")
+    if pl.n_u != 1:
+        raise spec.error(None, f"the fuzzy controller drives one input; this model has "
+                         f"{pl.n_u}")
+    tr = t.sub("training")
+    ref = tr.raw("controller")
+    if isinstance(ref, str):
+        if ref == spec.name:
+            raise tr.error("controller", "must name another controller of the study")
+        table, key, dname = _find_table(spec, ref), f"controller.{ref}", ref
+    elif isinstance(ref, dict):
+        table, key, dname = ref, tr.key("controller"), "training"
+    else:
+        raise tr.error("controller", "expected the name of another controller of the study "
+                       "(or an inline controller table)")
+    if table.get("kind") == "fuzzy":
+        raise tr.error("controller", "the training controller cannot be a fuzzy one")
+    trainer = make_controller(table, pl, file=spec.file, key=key, options=spec.options,
+                              base_dir=spec.base_dir, units=spec.units, default_name=dname)
+    pairs = tr.raw("pairs", 50)
+    if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
+        raise tr.error("pairs", f"expected a positive whole number, got {pairs!r}")
+    default_T = None if spec.options is None else spec.options.duration
+    duration = tr.quantity("duration", "time", default_T, positive=True)
+    nonlinear = tr.boolean("nonlinear", True)
+    tr.finish()
+    width = spec.number_list("width", t.raw("width", 0.1), 2)
+    if not np.all(width > 0):
+        raise spec.error("width", "must be positive")
+    eta = t.number("learning_rate", 0.01, nonnegative=True)
+    m = t.number("momentum", 0.95, nonnegative=True)
+    if not m < 1:
+        raise spec.error("momentum", f"must be below 1, got {m}")
+    adapt = t.raw("adapt", ["output_centers", "input_centers"])
+    if not isinstance(adapt, list) or not all(isinstance(a, str) for a in adapt):
+        raise spec.error("adapt", "expected a list of parameter names")
+    for a in adapt:
+        if a not in ADAPTABLE:
+            raise spec.error("adapt", f"unknown parameter {a!r} (adaptable: "
+                             f"{', '.join(ADAPTABLE)})")
+    gradient = t.string("gradient", "sign", choices=GRADIENTS)
+    c = FuzzyController(spec.name, names, None, width, eta, m, adapt, gradient, trainer,
+                        pairs, duration, nonlinear, spec.force_limit())
+    if spec.options is not None and duration is not None:
+        try:
+            replace(spec.options, duration=duration)
+        except InputError as exc:
+            raise tr.error("duration", str(exc).split(": ")[-1]) from None
+    return c
