@@ -1,0 +1,114 @@
+"""``reatool sweep STUDY [--workers N] [--out DIR] [--resume] [--json] [--scheduler ADDRESS]
+[--no-plots]``: run a study's ``[[sweep]]`` (see :mod:`reatool.sweep`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from reatool.cli import command
+
+__all__ = ["cmd_sweep"]
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("study", help="study file (TOML) with [[sweep]] tables")
+    p.add_argument("--workers", metavar="N", type=int, default=1,
+                   help="processes for point-by-point runs, threads of a batched run "
+                   "(default 1)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output directory (default out/<study stem>)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished points in DIR and compute only the missing ones")
+    p.add_argument("--json", action="store_true",
+                   help='print {"points": [{"params", "status", "reason", "runs"}]} (SI)')
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the points on a Dask distributed cluster (tcp://host:port; "
+                   "needs the extra reatool[dask])")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
+
+
+def _summary(study, setup, store) -> list[str]:
+    from reatool.analysis.metrics import metric_kind
+    from reatool.study.study import display_scale
+
+    plant, units = study.plant, study.display_units
+    top = plant.model.stories[-1].name
+    shown = [f"{top}.disp.peak", f"{top}.disp.rms"]
+    for d in plant.model.dampers[:1]:
+        shown += [f"{d.name}.stroke.peak", f"{d.name}.force.peak"]
+    shown.append("energy.drawn")
+    heads = []
+    for m in shown:
+        s, lab = display_scale(metric_kind(m, plant), units)
+        heads.append((m, s, lab))
+    cols = [*setup.paths, "controller", *[f"{m} [{lab}]" for m, _, lab in heads]]
+    rows = []
+    for pid in sorted(store.records):
+        rec = store.records[pid]
+        by_ctrl: dict[str, dict] = {}
+        for r in rec["rows"]:
+            by_ctrl.setdefault(r["controller"], {})[r["metric"]] = r
+        for c, ms in by_ctrl.items():
+            vals = [str(rec["params"][p]) for p in setup.paths] + [c]
+            if "" in ms:
+                vals += ["failed: " + ms[""]["reason"]]
+            else:
+                for m, s, _ in heads:
+                    v = ms.get(m, {}).get("value")
+                    vals.append("-" if v is None else f"{v / s:.5g}")
+            rows.append(vals)
+    widths = [max(len(c), *(len(r[i]) for r in rows if i < len(r))) if rows else len(c)
+              for i, c in enumerate(cols)]
+    lines = [f"{study.name}: {len(setup.points)} points, controllers "
+             f"{', '.join(setup.controllers)}",
+             "  " + "  ".join(c.rjust(w) for c, w in zip(cols, widths, strict=True))]
+    for r in rows:
+        lines.append("  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
+    return lines
+
+
+@command("sweep", "run a study's parameter sweep ([[sweep]] tables)")
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run the points of a study's [[sweep]] tables (a grid, or zipped with
+    sweep_mode = "zip") and write DIR/results.csv (one row per point x controller x
+    metric, SI), DIR/points.jsonl, DIR/sweep.json and the figures (metric against
+    parameter, trade-offs). Model-parameter sweeps of controllers with fixed gains run
+    as one batched CasADi call where the run is symbolic in the parameters; other points
+    run one design per point (--workers processes, or a Dask cluster with --scheduler).
+    A failing point is recorded with its reason; the others go on (exit status 0).
+    """
+    from reatool.commands import _clean
+    from reatool.errors import InputError
+    from reatool.study import load_study
+    from reatool.sweep import prepare_sweep, run_sweep
+
+    if args.workers < 1:
+        raise InputError(f"must be a positive whole number, got {args.workers}",
+                         key="--workers")
+    study = load_study(args.study)
+    setup = prepare_sweep(study)
+    out = Path(args.out) if args.out else Path("out") / study.stem
+    store = run_sweep(study, out=out, workers=args.workers, resume=args.resume,
+                      scheduler=args.scheduler, store=True)
+    files = [out / "results.csv", out / "points.jsonl", out / "sweep.json"]
+    if not args.no_plots:
+        from reatool.report.sweep_plots import plot_sweep
+
+        files += plot_sweep(study, setup, store.dataframe(), out)
+    failed = [r for r in store.records.values() if r["status"] == "failed"]
+    if failed:
+        print(f"reatool sweep: {len(failed)} of {len(store.records)} points failed "
+              f"(first: point {failed[0]['point']}: {failed[0]['reason']})", file=sys.stderr)
+    if args.json:
+        print(json.dumps(_clean(store.points_json())))
+        return 0
+    for line in _summary(study, setup, store):
+        print(line)
+    print(f"\nwrote {len(files)} files into {out}/")
+    return 0
+
+
+cmd_sweep.configure = _configure

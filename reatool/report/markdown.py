@@ -1,0 +1,191 @@
+"""Markdown reports of an output directory: a run's (``reatool run``) or a sweep's
+(``reatool sweep``) tables and figures, written as ``report.md`` beside them.
+
+- a run directory holds ``metrics.csv``: the report tabulates every controller's
+  metrics in display units, with the study's reference values and the difference;
+- a sweep directory holds ``sweep.json`` and ``results.csv``: the report states what was
+  swept, tabulates the main metrics per point and controller in the study's display
+  units (SI if the study file is gone), lists the failed points with their reasons;
+- both embed every PNG of the directory.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from reatool.errors import InputError
+
+__all__ = ["markdown_table", "run_report", "sweep_report", "write_report"]
+
+
+def _cell(v) -> str:
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(headers: list[str], rows: list[list]) -> str:
+    """A GitHub-flavoured Markdown table (numbers right-aligned)."""
+    def num(x) -> bool:
+        try:
+            float(x)
+            return True
+        except (TypeError, ValueError):
+            return False
+
+    right = [bool(rows) and all(num(r[i]) or r[i] in ("", "-") for r in rows)
+             for i in range(len(headers))]
+    lines = ["| " + " | ".join(_cell(h) for h in headers) + " |",
+             "|" + "|".join("---:" if r else ":---" for r in right) + "|"]
+    lines += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _fmt(text: str) -> str:
+    try:
+        return f"{float(text):.5g}"
+    except (TypeError, ValueError):
+        return text or "-"
+
+
+def _figures(out: Path) -> list[str]:
+    lines = []
+    for png in sorted(out.glob("*.png")):
+        title = png.stem.replace("_", " ")
+        lines += [f"### {title}", "", f"![{title}]({png.name})", ""]
+    return lines
+
+
+def run_report(out: Path) -> str:
+    """The Markdown report of a ``reatool run`` output directory."""
+    with open(out / "metrics.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    by = {(r["controller"], r["metric"]): r for r in rows}
+    has_ref = any(r.get("reference_display") for r in rows)
+    heads = ["metric", "unit"]
+    for c in controllers:
+        heads.append(c)
+        if has_ref and any(by.get((c, m), {}).get("reference_display") for m in metrics):
+            heads += [f"{c} reference", f"{c} diff [%]"]
+    table = []
+    for m in metrics:
+        unit = next((by[(c, m)]["unit_display"] for c in controllers if (c, m) in by), "")
+        row = [m, unit]
+        for c in controllers:
+            r = by.get((c, m), {})
+            row.append(_fmt(r.get("value_display", "")))
+            if f"{c} reference" in heads:
+                row += [_fmt(r.get("reference_display", "")),
+                        _fmt(r.get("difference_percent", ""))]
+        table.append(row)
+    lines = [f"# Run report: {out.name}", "",
+             f"Controllers: {', '.join(controllers)}. Values in the study's display units "
+             "(`metrics.csv` also holds them in SI).", "", "## Metrics", "",
+             markdown_table(heads, table), ""]
+    figs = _figures(out)
+    if figs:
+        lines += ["## Figures", ""] + figs
+    return "\n".join(lines)
+
+
+def sweep_report(out: Path) -> str:
+    """The Markdown report of a ``reatool sweep`` output directory."""
+    from reatool.sweep.store import read_points
+
+    sig = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
+    records = read_points(out / "points.jsonl")
+    paths = sig["paths"]
+    study = None
+    if sig.get("study") and Path(sig["study"]).is_file():
+        from reatool.study import load_study
+
+        study = load_study(sig["study"])
+    lines = [f"# Sweep report: {study.name if study else out.name}", ""]
+    if study is not None:
+        lines += [f"Study: `{sig['study']}`.", ""]
+    n = len(sig["points"])
+    lines += [f"Swept: {', '.join(f'`{p}`' for p in paths)} — {n} points, "
+              f"{len(records)} computed; controllers: {', '.join(sig.get('controllers', []))}. "
+              "Parameter values as written in the study (model-file units).", ""]
+    shown, units = _shown(study, records)
+    heads = ["point", *paths, "controller", *[f"{m} [{u}]" for m, (_, u) in
+                                             zip(shown, units, strict=True)]]
+    table, failed = [], []
+    for pid in sorted(records):
+        rec = records[pid]
+        by: dict[str, dict] = {}
+        for r in rec.get("rows", []):
+            by.setdefault(r["controller"], {})[r["metric"]] = r
+        for c, ms in by.items():
+            if "" in ms:
+                failed.append([pid, *[rec["params"][p] for p in paths], c, ms[""]["reason"]])
+                continue
+            row = [pid, *[rec["params"][p] for p in paths], c]
+            for m, (s, _) in zip(shown, units, strict=True):
+                v = ms.get(m, {}).get("value")
+                row.append("-" if v is None else f"{v / s:.5g}")
+            table.append(row)
+    lines += ["## Results", "", markdown_table(heads, table), ""]
+    if failed:
+        lines += ["## Failed points", "",
+                  markdown_table(["point", *paths, "controller", "reason"], failed), ""]
+    missing = n - len(records)
+    if missing:
+        lines += [f"{missing} points are not computed yet (`reatool sweep … --resume`).", ""]
+    lines += ["The full tidy table (every metric, SI) is `results.csv`; the runs as in "
+              "`reatool run --json` are in `points.jsonl`.", ""]
+    figs = _figures(out)
+    if figs:
+        lines += ["## Figures", ""] + figs
+    return "\n".join(lines)
+
+
+def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
+    """Metrics of the results table and their (scale, unit label)."""
+    if study is None:
+        names = []
+        for rec in records.values():
+            for r in rec.get("rows", []):
+                m = r["metric"]
+                if m and (m.endswith(".disp.peak") or m.endswith(".stroke.peak")
+                          or m.endswith(".force.peak") or m == "energy.drawn"):
+                    names.append(m)
+        names = list(dict.fromkeys(names))
+        return names, [(1.0, "SI")] * len(names)
+    from reatool.analysis.metrics import metric_kind
+    from reatool.study.study import display_scale
+
+    plant = study.plant
+    top = plant.model.stories[-1].name
+    names = [f"{top}.disp.peak", f"{top}.disp.rms"]
+    if len(plant.model.stories) > 1:
+        names.insert(0, f"{plant.model.stories[0].name}.drift.peak")
+    for d in plant.model.dampers[:1]:
+        names += [f"{d.name}.stroke.peak", f"{d.name}.force.peak"]
+    names += ["energy.drawn", "energy.recovered"]
+    return names, [display_scale(metric_kind(m, plant), study.display_units) for m in names]
+
+
+def write_report(out_dir: str | Path) -> Path:
+    """Write ``report.md`` into a run or sweep output directory.
+
+    Raises
+    ------
+    InputError
+        The directory holds neither a sweep (``sweep.json``) nor a run (``metrics.csv``).
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise InputError("not a directory", str(out))
+    if (out / "sweep.json").is_file():
+        text = sweep_report(out)
+    elif (out / "metrics.csv").is_file():
+        text = run_report(out)
+    else:
+        raise InputError("holds neither a sweep (sweep.json) nor a run (metrics.csv); "
+                         "give the --out directory of reatool run or reatool sweep", str(out))
+    path = out / "report.md"
+    path.write_text(text, encoding="utf-8")
+    return path

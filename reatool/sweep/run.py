@@ -1,0 +1,542 @@
+"""Running a sweep: batched CasADi map, process pool or Dask cluster.
+
+Every point is the study with the point's values applied to its files
+(:mod:`reatool.sweep.paths`), loaded and validated as a study, and run with
+:func:`reatool.study.run_controller`.  Where a swept value only changes the closed loop's
+parameter vector ``p``, the points of a controller are one call instead:
+
+**Batched** (``batch="auto"``) when every swept path is a model parameter and, for each
+controller run,
+
+- its design does not depend on the model: ``passive``, ``open-loop``,
+  ``state-feedback`` (fixed gains), ``feedforward``, ``proportional`` on a displacement,
+  drift, velocity or stroke (outputs whose rows of C are 0/1 combinations of the states,
+  the same for every parameter value), ``generation`` whose safety controller is one of
+  these;
+- the run uses the plant's own equations (``nonlinear = true`` with Bouc–Wen stories,
+  or ``method = "rk4"``): the run is then ``ClosedLoop.symbolic_function(W)``, a
+  Function of the parameter vector, mapped over the points' columns (``F.map(n,
+  "thread", workers)``).  A linear run (``nonlinear = false``, or no hysteresis) uses the
+  exact discretisation, whose matrices are computed numerically at the nominal
+  parameters, so it cannot be mapped over ``p`` and runs point by point.
+
+Controllers designed on the model (``lqr``, ``sliding``, ``mpc``, ``neural``,
+``fuzzy``) are redesigned at every point (an LQR gain depends on masses and
+stiffnesses), as are all controller-option and run-option sweeps: one study per point,
+in a process pool (``workers`` > 1), on a Dask cluster (``scheduler``) or in-process.
+A point that fails (a value that makes the model invalid, a diverging run) is recorded
+as failed with its reason; the others go on.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import copy
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reatool.errors import ComputationError, InputError
+from reatool.sweep.grid import sweep_axes, sweep_points
+from reatool.sweep.paths import ParamPath, apply_values, resolve_path
+from reatool.sweep.store import SweepStore
+
+__all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
+           "batchable", "FIXED_DESIGN_KINDS"]
+
+FIXED_DESIGN_KINDS = ("passive", "open-loop", "state-feedback", "feedforward",
+                      "proportional", "generation")
+"""Controller kinds whose design does not depend on the model (see the module doc)."""
+
+_KINEMATIC = (".disp", ".drift", ".vel", ".stroke", ".stroke_velocity")
+
+
+@dataclass
+class SweepSetup:
+    """What every point needs (picklable: plain dicts and strings).
+
+    Attributes
+    ----------
+    study_raw : dict
+        The parsed study file.
+    study_path : str or None
+    model_raw : dict
+        The parsed model file.
+    model_path : str
+    paths : list of str
+        Swept parameter paths.
+    points : list of dict
+        ``{path: value}`` per point.
+    controllers : list of str
+        Controllers run at every point (all, or for controller-only sweeps the swept ones).
+    state_names, input_names : list of str
+        Measured states and inputs of the nominal plant (weight entries by name).
+    """
+
+    study_raw: dict
+    study_path: str | None
+    model_raw: dict
+    model_path: str
+    paths: list[str]
+    points: list[dict]
+    controllers: list[str]
+    state_names: list[str] = field(default_factory=list)
+    input_names: list[str] = field(default_factory=list)
+
+    def resolved(self) -> list[ParamPath]:
+        """The swept paths, resolved."""
+        return [resolve_path(p, self.study_raw, self.model_raw, self.state_names,
+                             self.input_names, file=self.study_path) for p in self.paths]
+
+    @property
+    def model_only(self) -> bool:
+        """Every swept path is a model parameter."""
+        return all(pp.target == "model" for pp in self.resolved())
+
+    def signature(self) -> dict:
+        """What is swept (stored beside the results; resume checks it)."""
+        study = None if self.study_path is None else str(Path(self.study_path).resolve())
+        return {"study": study, "paths": self.paths, "points": self.points,
+                "controllers": self.controllers}
+
+
+def _load(study):
+    from reatool.study import Study, load_study
+
+    if isinstance(study, Study):
+        return study
+    return load_study(study)
+
+
+def prepare_sweep(study) -> SweepSetup:
+    """Read a study's ``[[sweep]]`` tables and resolve their paths.
+
+    Parameters
+    ----------
+    study : str, Path or Study
+
+    Raises
+    ------
+    InputError
+        No sweep, an empty value list, an unknown path (listing the valid ones), a bad
+        ``sweep_mode``.
+    """
+    from reatool.model.table import read_toml
+
+    st = _load(study)
+    file = None if st.path is None else str(st.path)
+    raw = copy.deepcopy(st.raw)
+    mp = Path(raw["model"]).expanduser()
+    if not mp.is_absolute():
+        mp = st.base_dir / mp
+    model_raw = read_toml(mp)
+    axes = sweep_axes(raw, file)
+    mode = raw.get("sweep_mode", "grid")
+    points = sweep_points(axes, mode, file)
+    states = list(st.plant.measured_state_names)
+    inputs = list(st.plant.input_names)
+    resolved = [resolve_path(a.path, raw, model_raw, states, inputs, file=file,
+                             key=f"{a.key}.path") for a in axes]
+    names = [c.name for c in st.controllers]
+    if all(pp.target == "controller" for pp in resolved):
+        swept = {pp.controller for pp in resolved}
+        for tab, nm in zip(st.controller_tables, names, strict=True):
+            safety = tab.get("safety")
+            if isinstance(safety, dict) and safety.get("controller") in swept:
+                swept.add(nm)
+        chosen = [n for n in names if n in swept]
+    else:
+        chosen = names
+    return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
+                      model_path=str(mp), paths=[a.path for a in axes], points=points,
+                      controllers=chosen, state_names=states, input_names=inputs)
+
+
+def _model_dict(setup: SweepSetup, model_raw: dict) -> dict:
+    data = model_raw
+    if not setup.study_raw.get("hysteresis", True):
+        data = copy.deepcopy(data)
+        for st in data.get("story", []) or []:
+            if isinstance(st, dict):
+                st.pop("hysteresis", None)
+    return data
+
+
+def point_study(setup: SweepSetup, params: dict):
+    """The study of one point: its values applied, loaded and validated.
+
+    Raises
+    ------
+    InputError
+        A value the study or model does not accept (a negative mass, a delay that is not
+        a multiple of dt).
+    """
+    from reatool.control.registry import make_controller
+    from reatool.dynamics import build_plant
+    from reatool.model import model_from_dict
+    from reatool.study import study_from_dict
+
+    pps = setup.resolved()
+    assignment = [(pp, params[pp.path]) for pp in pps]
+    s_raw, m_raw = apply_values(setup.study_raw, setup.model_raw, assignment,
+                                setup.state_names, setup.input_names)
+    study = study_from_dict(s_raw, setup.study_path)
+    if not any(pp.target == "model" for pp in pps):
+        return study
+    model = model_from_dict(_model_dict(setup, m_raw), source=setup.model_path)
+    plant = build_plant(model)
+    controllers = [make_controller(t, plant, file=setup.study_path, key=f"controller[{i + 1}]",
+                                   options=study.options, base_dir=study.base_dir)
+                   for i, t in enumerate(study.controller_tables)]
+    return replace(study, model=model, plant=plant, controllers=controllers)
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, InputError | ComputationError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _rows(name: str, metrics, plant) -> list[dict]:
+    from reatool.analysis.metrics import metric_names
+
+    rows = []
+    for m in metric_names(plant):
+        v = metrics.value(m)
+        rows.append({"controller": name, "metric": m,
+                     "value": None if v is None or not math.isfinite(v) else float(v),
+                     "status": "ok", "reason": ""})
+    return rows
+
+
+def _failed_row(name: str, reason: str) -> dict:
+    return {"controller": name, "metric": "", "value": None, "status": "failed",
+            "reason": reason}
+
+
+def _record(pid: int, params: dict, runs: list[dict], rows: list[dict],
+            failures: list[str]) -> dict:
+    return {"point": pid, "params": params, "status": "failed" if failures else "ok",
+            "reason": "; ".join(failures), "runs": runs, "rows": rows}
+
+
+def run_point(setup: SweepSetup, pid: int, params: dict) -> dict:
+    """Run one point (in-process, in a pool worker or on a Dask worker).
+
+    Returns
+    -------
+    dict
+        ``{"point", "params", "status", "reason", "runs", "rows"}``; failures are
+        recorded, not raised.
+    """
+    from reatool.study import run_controller
+
+    try:
+        study = point_study(setup, params)
+    except Exception as exc:  # noqa: BLE001 - any failure of a point is recorded
+        reason = _reason(exc)
+        return _record(pid, params, [], [_failed_row(c, reason) for c in setup.controllers],
+                       [reason])
+    runs, rows, failures = [], [], []
+    for name in setup.controllers:
+        try:
+            r = run_controller(study, study.controller(name))
+        except Exception as exc:  # noqa: BLE001
+            reason = _reason(exc)
+            failures.append(reason)
+            rows.append(_failed_row(name, reason))
+            continue
+        runs.append(r.as_json())
+        rows += _rows(name, r.metrics, study.plant)
+    return _record(pid, params, runs, rows, failures)
+
+
+# --- batched path ---------------------------------------------------------------------
+
+def _fixed_design(table: dict, tables: list[dict]) -> bool:
+    kind = table.get("kind")
+    if kind not in FIXED_DESIGN_KINDS:
+        return False
+    if kind == "proportional":
+        out = table.get("output", "")
+        return isinstance(out, str) and out.endswith(_KINEMATIC)
+    if kind == "generation":
+        safety = table.get("safety")
+        if not isinstance(safety, dict):
+            return True
+        c = safety.get("controller")
+        if isinstance(c, dict):
+            return _fixed_design(c, tables)
+        other = [t for t in tables if t.get("name", t.get("kind")) == c]
+        return bool(other) and _fixed_design(other[0], tables)
+    return True
+
+
+def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
+    """Whether a controller's points can run as one mapped Function, and why (not).
+
+    Parameters
+    ----------
+    setup : SweepSetup
+    study : Study
+        The nominal study.
+    name : str
+        The controller.
+    """
+    if not setup.model_only:
+        return False, "a controller or run option is swept (one design per point)"
+    tab = study.controller_tables[[c.name for c in study.controllers].index(name)]
+    if not _fixed_design(tab, study.controller_tables):
+        return False, f"a {tab.get('kind')} design depends on the model (redesigned per point)"
+    if not study.controller(name).symbolic:
+        return False, "the controller is not symbolic"
+    linear = (not study.nonlinear) or not study.plant.hysteretic
+    if study.options.method == "rk4" and study.nonlinear:
+        linear = False
+    if linear:
+        return False, ("the linear run's exact discretisation is numeric in the parameters "
+                       "(run point by point)")
+    return True, "model parameters enter the closed-loop Function as p"
+
+
+def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
+           workers: int) -> dict[int, tuple[dict | None, list[dict], str | None]]:
+    """Run one controller at several points as one mapped call.
+
+    Returns ``{pid: (run_json | None, rows, failure reason | None)}``.
+    """
+    from reatool.analysis.metrics import run_metrics
+    from reatool.dynamics import build_plant
+    from reatool.model import model_from_dict
+    from reatool.simulate.closed_loop import ClosedLoop
+    from reatool.study.run import StudyRun
+
+    out: dict[int, tuple[dict | None, list[dict], str | None]] = {}
+    cols, good = [], []
+    pps = setup.resolved()
+    for pid, params in items:
+        try:
+            _, m_raw = apply_values(setup.study_raw, setup.model_raw,
+                                    [(pp, params[pp.path]) for pp in pps],
+                                    setup.state_names, setup.input_names)
+            plant = build_plant(model_from_dict(_model_dict(setup, m_raw),
+                                                source=setup.model_path))
+            if plant.param_names != study.plant.param_names:
+                raise ComputationError("the point's model has other parameters")
+        except Exception as exc:  # noqa: BLE001
+            reason = _reason(exc)
+            out[pid] = (None, [_failed_row(name, reason)], reason)
+            continue
+        cols.append(np.asarray(plant.p0, float))
+        good.append((pid, plant))
+    if not good:
+        return out
+    ctrl = study.controller(name)
+    loop = ClosedLoop(study.plant, ctrl, study.excitations, study.options,
+                      nonlinear=study.nonlinear)
+    F = loop.symbolic_function(loop.data(study.excitations))
+    n = len(good)
+    Fm = F.map(n, "thread", max(1, min(workers, n))) if n > 1 else F
+    A, O = Fm(np.column_stack(cols))
+    A, O = np.array(A), np.array(O)
+    na, no = A.shape[1] // n, O.shape[1] // n
+    for j, (pid, plant) in enumerate(good):
+        try:
+            res = loop._result(O[:, j * no:(j + 1) * no], A[:, (j + 1) * na - 1], "symbolic")
+            res.info["batched"] = True
+            metrics = run_metrics(res, plant, cols[j])
+        except Exception as exc:  # noqa: BLE001
+            reason = _reason(exc)
+            if repr(name) not in reason:
+                reason = f"controller {name!r}: {reason}"
+            out[pid] = (None, [_failed_row(name, reason)], reason)
+            continue
+        run = StudyRun(ctrl, res, metrics)
+        out[pid] = (run.as_json(), _rows(name, metrics, plant), None)
+    return out
+
+
+# --- progress --------------------------------------------------------------------------
+
+class _Progress:
+    """A one-line progress bar with the time left, on stderr when it is a terminal."""
+
+    def __init__(self, total: int, enabled: bool | None = None):
+        self.total, self.done, self.t0 = total, 0, time.monotonic()
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if not self.enabled or self.total <= 0:
+            return
+        frac = self.done / self.total
+        el = time.monotonic() - self.t0
+        left = el * (1 - frac) / frac if frac > 0 else math.nan
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        tl = "?" if not math.isfinite(left) else f"{int(left // 60)}:{int(left % 60):02d}"
+        sys.stderr.write(f"\rsweep [{bar}] {self.done}/{self.total} points, {tl} left ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.total > 0:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+# --- the sweep ---------------------------------------------------------------------------
+
+def _dask_client(scheduler):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs the optional extra: pip install "
+                         "'reatool[dask]'", key="--scheduler") from None
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout="10s"), True
+    except OSError as exc:
+        raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler") from None
+
+
+def _token(setup: SweepSetup) -> str:
+    text = json.dumps(setup.signature(), sort_keys=True, default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
+              resume: bool = False, scheduler: Any = None, batch: str = "auto",
+              progress: bool | None = None,
+              on_point: Callable[[dict], None] | None = None, store: bool = False):
+    """Run a study's sweep and return its tidy table.
+
+    Parameters
+    ----------
+    study : str, Path or Study
+        A study with ``[[sweep]]`` tables.
+    out : str or Path, optional
+        Output directory (``sweep.json``, ``results.csv``, ``points.jsonl``; see
+        :mod:`reatool.sweep.store`); None keeps the results in memory.
+    workers : int
+        Processes for point-by-point runs (1: in this process), threads of a batched map.
+    resume : bool
+        Compute only the points missing from ``out``.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler address (or client): points are submitted to the cluster, rows
+        written here as they complete (keyed by point, so a point that is recomputed
+        after a worker died is stored once).
+    batch : {"auto", "never"}
+        ``auto``: a mapped CasADi call where the module docstring allows it.
+    progress : bool, optional
+        Draw a progress bar on stderr (default: when stderr is a terminal).
+    on_point : callable, optional
+        Called with each finished point's record.
+    store : bool
+        Return the :class:`~reatool.sweep.store.SweepStore` instead of a DataFrame.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per point × controller × metric: ``point``, one column per swept path,
+        ``controller``, ``metric``, ``value`` (SI), ``status``, ``reason``.
+
+    Raises
+    ------
+    InputError
+        A bad sweep definition (see :func:`prepare_sweep`).
+    """
+    st = _load(study)
+    setup = prepare_sweep(st)
+    db = SweepStore(out, setup.signature(), resume=resume)
+    todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
+    bar = _Progress(len(todo), progress)
+
+    def finish(rec: dict) -> None:
+        if db.write(rec):
+            bar.update()
+            if on_point is not None:
+                on_point(rec)
+
+    try:
+        if todo:
+            if scheduler is not None:
+                _run_dask(setup, todo, scheduler, finish)
+            else:
+                _run_local(setup, st, todo, workers, batch, finish)
+    finally:
+        bar.close()
+    return db if store else db.dataframe()
+
+
+def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) -> None:
+    batched = [] if batch == "never" else [n for n in setup.controllers
+                                           if batchable(setup, st, n)[0]]
+    if batched:
+        chunk = max(8, 2 * workers)
+        others = [n for n in setup.controllers if n not in batched]
+        for k in range(0, len(todo), chunk):
+            items = todo[k:k + chunk]
+            res = {n: _batch(setup, st, n, items, workers) for n in batched}
+            rest = {}
+            if others:
+                sub = replace(setup, controllers=others)
+                rest = {pid: run_point(sub, pid, params) for pid, params in items}
+            for pid, params in items:
+                runs, rows, fails = [], [], []
+                for n in setup.controllers:
+                    if n in res:
+                        rj, rr, why = res[n][pid]
+                        if rj is not None:
+                            runs.append(rj)
+                        rows += rr
+                        if why:
+                            fails.append(why)
+                    else:
+                        rec = rest[pid]
+                        c_rows = [r for r in rec["rows"] if r["controller"] == n]
+                        rows += c_rows
+                        runs += [r for r in rec["runs"] if r["controller"] == n]
+                        fails += [r["reason"] for r in c_rows if r["status"] == "failed"]
+                finish(_record(pid, params, runs, rows, list(dict.fromkeys(fails))))
+        return
+    if workers <= 1:
+        for pid, params in todo:
+            finish(run_point(setup, pid, params))
+        return
+    import multiprocessing as mp
+
+    # fork where there is one: no re-import of the caller's __main__ (scripts without a
+    # main guard work) and no start-up import of casadi in every worker
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+        futs = [ex.submit(run_point, setup, pid, params) for pid, params in todo]
+        try:
+            for f in cf.as_completed(futs):
+                finish(f.result())
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise
+
+
+def _run_dask(setup: SweepSetup, todo, scheduler, finish) -> None:
+    from distributed import as_completed
+
+    client, own = _dask_client(scheduler)
+    try:
+        token = _token(setup)
+        futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",
+                              pure=False, retries=3) for pid, params in todo]
+        for f in as_completed(futs):
+            finish(f.result())
+    finally:
+        if own:
+            client.close()
