@@ -258,3 +258,127 @@ def test_bad_model_electrical_tables_exit_2_with_one_line(tmp_path, capsys, repl
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "bad.toml" in lines[0] and where in lines[0]
+
+
+def test_switching_fidelity_replays_a_window_that_matches_the_averaged_model(tmp_path):
+    """Below base speed (here |ω| < 140 rad/s, a tenth of the Ex. 4.1 wind) the PWM-resolved
+    replay of the coupled run's 20 ms of largest link power gives the averaged model's
+    energies within 1 % (measured 0.02 % on the DC energy)."""
+    from reatool.model.table import read_toml
+    from reatool.study import study_from_dict
+
+    p = tmp_path / "study.toml"
+    p.write_text(STUDY.replace('fidelity = "averaged"',
+                               'fidelity = "switching"\nlink = "pulsed"\nwindow = 0.02')
+                 .replace("amplitude = 9.75", "amplitude = 0.975")
+                 .replace("duration = 2.0", "duration = 4.0"))
+    st = study_from_dict(read_toml(p), p)
+    run = run_study(st)[0]
+    w = run.electrical["switching_window"]["tmd"]
+    assert w["duration"] == pytest.approx(0.02)
+    av, sw = w["averaged"], w["switching"]
+    gross = abs(sw["mechanical"]) + sw["copper"] + abs(sw["dc"])
+    for k in ("dc", "copper", "mechanical"):
+        assert abs(av[k] - sw[k]) < 0.01 * gross, k
+
+
+SIZING = f"""\
+model = "{MODEL}"
+hysteresis = false
+nonlinear = false
+duration = 3.0
+dt = 0.01
+sample_time = 0.01
+
+[[controller]]
+name = "LQ"
+kind = "lqr"
+Q = [2000, 1, 1, 1]
+R = 0.1
+
+[electrical]
+fidelity = "averaged"
+[electrical.tmd]
+machine = {{ rated_power = "50 kW", voltage = "500 V", Rs = "0.11 ohm", Ls = "50 uH", \
+Kb = "0.24588 V*s/rad" }}
+
+[sizing]
+soc_window = [0.2, 0.8]
+initial_soc = 0.5
+kinds = ["KIND"]
+battery = {{ voltage_full = "520 V", voltage_empty = "480 V", resistance = "0.05 ohm" }}
+supercapacitor = {{ voltage_max = "520 V", voltage_min = "260 V", esr = "0.01 ohm" }}
+
+[[sizing.case]]
+name = "wind"
+excitation = [{{ kind = "wind", amplitude = 9.75, frequency = "1 rad/s" }}]
+"""
+
+
+@pytest.mark.parametrize("kind", ["battery", "supercapacitor"])
+def test_sized_store_is_the_smallest_that_keeps_the_window(tmp_path, study, kind):
+    from reatool.electrical.sizing import main as sizing_main
+
+    p = tmp_path / "sizing.toml"
+    p.write_text(SIZING.replace("KIND", kind))
+    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 0
+    res = json.loads((tmp_path / "o" / "sizing.json").read_text())
+    (r,) = res["results"]
+    size = r["size"]
+    assert size > 0 and r["kind"] == kind
+    # independent check with the coupled loop: the found size holds the window, 3 % less
+    # does not
+    machine = BLDCMachine(Rs=RS, Ls=LS, Kb=KB, poles=2, rated_power=50e3, voltage=500.0)
+
+    def soc_range(x):
+        if kind == "battery":
+            store = Battery(capacity=x, voltage_full=520.0, voltage_empty=480.0,
+                            resistance=0.05, initial_soc=0.5)
+        else:
+            v0 = math.sqrt(260.0 ** 2 + 0.5 * (520.0 ** 2 - 260.0 ** 2))
+            store = Supercapacitor(capacitance=x, voltage_max=520.0, voltage_min=260.0,
+                                   resistance=0.01, initial_voltage=v0)
+        h = _run(study, AveragedModel(TorqueDrive(machine), store), duration=3.0)
+        soc = h.electrical["tmd"].state_of_charge()
+        return soc.min(), soc.max()
+
+    lo, hi = soc_range(size)
+    assert lo >= 0.2 - 1e-6 and hi <= 0.8 + 1e-6
+    assert soc_range(0.97 * size)[0] < 0.2
+    # usable energy between the window's states of charge, by the closed forms
+    if kind == "battery":
+        e = size * (480 * 0.6 + 0.5 * 40 * (0.8 ** 2 - 0.2 ** 2))
+    else:
+        e = 0.5 * size * 0.6 * (520.0 ** 2 - 260.0 ** 2)
+    assert r["usable_energy"] == pytest.approx(e, rel=1e-9)
+    assert (tmp_path / "o" / "sizing.md").read_text().count("| LQ |") == 1
+
+
+def test_bad_sizing_table_exits_2(tmp_path, capsys):
+    from reatool.electrical.sizing import main as sizing_main
+
+    p = tmp_path / "sizing.toml"
+    p.write_text(SIZING.replace("KIND", "battery").replace('resistance = "0.05 ohm"',
+                                                       'resistance = "0.05 ohm", capacity = 3'))
+    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sizing.battery.capacity" in err[0]
+
+
+def test_ex10_7_sliding_example_writes_its_figures(tmp_path):
+    from reatool.electrical.examples import EX10_7_SLIDING
+    from reatool.electrical.examples import main as examples_main
+
+    text = EX10_7_SLIDING.read_text().replace('"../models/', f'"{ROOT.as_posix()}/models/')
+    text = text.replace("duration = 50.0", "duration = 2.0")
+    p = tmp_path / "ex10_7.toml"
+    p.write_text(text)
+    assert examples_main(["ex10_7_sliding", "--out", str(tmp_path / "o"), "--study",
+                          str(p)]) == 0
+    rows = json.loads((tmp_path / "o" / "ex10_7_sliding_table.json").read_text())
+    assert {r["electrical model"] for r in rows} == {"coupled", "seed's assumptions"}
+    for r in rows:  # the terminal voltage is the source's 500 V minus 0.1 Ω times i_dc
+        assert r["V_t min [V]"] == pytest.approx(500 - 0.1 * r["i_dc max [A]"], rel=1e-9)
+        assert r["V_t max [V]"] == pytest.approx(500 - 0.1 * r["i_dc min [A]"], rel=1e-9)
+    for f in ("fig10_38_line_current_sm.png", "fig10_39_terminal_voltage_sm.png"):
+        assert (tmp_path / "o" / f).stat().st_size > 1000

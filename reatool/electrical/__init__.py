@@ -10,6 +10,10 @@
 - `motion`: prescribed rotor motion and command signals (standalone runs).
 - `build`: an actuator's machine/drive/storage tables to a model of the chosen fidelity.
 - `examples`: the seed's Ex. 10.6 and 10.7 (``python -m reatool.electrical.examples``).
+- `coupling`: a study's ``[electrical]`` table (fidelity ideal/averaged/switching); the
+  coupled closed loop itself is `reatool.simulate.electrical_loop`.
+- `sizing`: smallest battery/supercapacitor per controller
+  (``python -m reatool.electrical.sizing STUDY --out DIR``).
 """
 
 from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics

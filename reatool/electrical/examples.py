@@ -14,8 +14,10 @@ number is not given; 2 is assumed.  A second case turns the rotor at 300 rad/s
 (commutations, motoring and regeneration), and the averaged model runs the same windows.
 
 Ex. 10.7 (Figs. 10.38-10.39): the seed drives the actuator with the Ex. 10.1 sliding-mode
-controller and a source of 0.1 Ω.  Until the lead couples the electrical model to the
-mechanical closed loop, the study prescribes the rotor motion and torque of the Ex. 10.1
+controller and a source of 0.1 Ω.  ``ex10_7_sliding`` runs exactly that, with the averaged
+electrical model in the closed loop (``studies/ex10_7_sliding.toml``, a regular study;
+also ``reatool run``), beside the seed's assumptions.  ``ex10_7`` (the earlier, open-loop
+variant) prescribes the rotor motion and torque of the Ex. 10.1
 *LQR* run (SDOF + TMD + actuator built here by hand; its gain reproduces the checked anchor
 K = [-108.2373, 3.1268, 82.6489, 4.9192] and Table 10.1's LQR peaks), and reports the
 terminal-voltage ripple with the seed's assumption (lossless, torque = command), with the
@@ -45,7 +47,8 @@ from reatool.electrical.switching import SwitchingModel
 from reatool.errors import ComputationError, InputError
 from reatool.units import UnitSystem
 
-__all__ = ["EX10_6", "EX10_7", "run_ex10_6", "run_ex10_7", "ex10_1_lqr_motion", "main"]
+__all__ = ["EX10_6", "EX10_7", "run_ex10_6", "run_ex10_7", "ex10_1_lqr_motion",
+           "run_ex10_7_sliding", "EX10_7_SLIDING", "main"]
 
 _MACHINE = {"rated_power": "50 kW", "voltage": "500 V", "Rs": "0.11 ohm", "Ls": "50 uH",
             "Kb": "0.24588 V*s/rad", "poles": 2}
@@ -414,8 +417,92 @@ def run_ex10_7(out: Path, cfg: dict | None = None, file: str | None = None) -> d
                                                          "torque_peak")}}
 
 
+# -- Ex. 10.7 in the closed loop ----------------------------------------------------------
+EX10_7_SLIDING = Path(__file__).resolve().parents[2] / "studies" / "ex10_7_sliding.toml"
+"""The coupled Ex. 10.7 study (sliding mode in the loop with the averaged model)."""
+
+
+def run_ex10_7_sliding(out: Path, study: str | Path | None = None) -> dict:
+    """Ex. 10.7 with the seed's sliding-mode controller in the loop (a study file).
+
+    Runs every controller of the study (default ``studies/ex10_7_sliding.toml``) with the
+    study's electrical model, and each once more with the seed's assumptions (lossless
+    machine, torque = command, no link-voltage limit; the same 0.1 Ω source); writes the
+    line current and terminal voltage (Figs. 10.38-10.39) and a table.
+    """
+    import dataclasses
+
+    from reatool.simulate.electrical_loop import simulate_electrical
+    from reatool.study import load_study, run_study
+
+    st = load_study(study or EX10_7_SLIDING)
+    if not st.electrical.coupled:
+        raise InputError("the study needs fidelity = \"averaged\" and a machine",
+                         st.path, "electrical.fidelity")
+    out.mkdir(parents=True, exist_ok=True)
+    rows, curves = [], {}
+    runs = run_study(st)
+    for r in runs:
+        for label, hists, res in (("coupled", r.electrical_histories, r.result),):
+            curves[(r.name, label)] = (res, hists)
+        seed_models = {}
+        for name, m in st.electrical.models().items():
+            mc = m.drive.machine
+            lossless = dataclasses.replace(m.drive, machine=dataclasses.replace(mc, Rs=1e-9))
+            seed_models[name] = AveragedModel(lossless, m.store, bandwidth=math.inf,
+                                              voltage_limit=False, ripple_loss=False)
+        st2 = load_study(st.path)
+        seed = simulate_electrical(st2.plant, st2.controller(r.name), st2.excitations,
+                                   st2.options, seed_models, nonlinear=st2.nonlinear)
+        curves[(r.name, "seed's assumptions")] = (seed.result, seed.electrical)
+    inch = 0.0254
+    for (cname, label), (res, hists) in curves.items():
+        for dname, h in hists.items():
+            s = h.summary()
+            rows.append({"controller": cname, "electrical model": label,
+                         "floor1.disp peak [in]": float(np.abs(res.output(
+                             f"{st.model.stories[0].name}.disp")).max() / inch),
+                         "stroke peak [in]": float(np.abs(res.output(
+                             f"{dname}.stroke")).max() / inch),
+                         "Te* peak [N·m]": float(np.abs(h.torque_command).max()),
+                         "Te peak [N·m]": float(np.abs(h.torque_applied).max()),
+                         "i_dc min [A]": s["i_dc_min"], "i_dc max [A]": s["i_dc_max"],
+                         "V_t min [V]": s["v_dc_min"], "V_t max [V]": s["v_dc_max"],
+                         "ripple p-p [%]": 100 * s["ripple_pp"],
+                         "W_mech [kJ]": s["mechanical"] / 1e3,
+                         "E_cu [kJ]": s["copper"] / 1e3,
+                         "out/in of source [kJ]": f"{s['store_out'] / 1e3:.4g} / "
+                                                  f"{s['store_in'] / 1e3:.4g}"})
+    plt = _plt()
+    for fig_name, key, ylabel, title in (
+            ("fig10_38_line_current_sm.png", "i_dc", "line current [A]",
+             "Fig. 10.38: line current, sliding mode in the loop"),
+            ("fig10_39_terminal_voltage_sm.png", "v_dc", "terminal voltage [V]",
+             "Fig. 10.39: terminal voltage, 0.1 Ω source, sliding mode in the loop")):
+        fig, ax = plt.subplots(figsize=(7, 3.8))
+        for (cname, label), (res, hists) in curves.items():
+            if cname != runs[0].name:
+                continue
+            for h in hists.values():
+                ax.plot(res.t, h.outputs[key], lw=0.5, label=f"{cname}, {label}")
+        ax.set(xlabel="time [s]", ylabel=ylabel, title=title)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / fig_name, dpi=120)
+        plt.close(fig)
+    head = (f"# {st.name}\n\nThe seed reports about 15 % peak-to-peak terminal-voltage "
+            "ripple (Fig. 10.39) with its sliding-mode controller.\n\n")
+    (out / "ex10_7_sliding_table.md").write_text(head + _md_table(rows, list(rows[0].keys())),
+                                                 encoding="utf-8")
+    (out / "ex10_7_sliding_table.json").write_text(json.dumps(rows, indent=1),
+                                                   encoding="utf-8")
+    return {"rows": rows}
+
+
 # -- command line -------------------------------------------------------------------------
-_RUNNERS = {"ex10_6": (run_ex10_6, EX10_6), "ex10_7": (run_ex10_7, EX10_7)}
+_RUNNERS = {"ex10_6": (run_ex10_6, EX10_6), "ex10_7": (run_ex10_7, EX10_7),
+            "ex10_7_sliding": (None, None)}
 
 
 def load_study(path: str | Path, defaults: dict) -> dict:
@@ -444,6 +531,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     run, defaults = _RUNNERS[args.name]
     try:
+        if run is None:  # a regular study file (reatool.study), run coupled
+            if args.duration is not None:
+                raise InputError("--duration: set duration in the study file", None,
+                                 "--duration")
+            res = run_ex10_7_sliding(Path(args.out), args.study)
+            for row in res["rows"]:
+                print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v)
+                                  for k, v in row.items()}))
+            return 0
         cfg = load_study(args.study, defaults) if args.study else copy.deepcopy(defaults)
         if args.duration is not None:
             cfg["duration"] = args.duration

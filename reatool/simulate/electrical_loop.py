@@ -163,6 +163,24 @@ class ElectricalLoop:
         self._build_sample()
         self.N, self.n_sub, self.L = loop.N, loop.n_sub, loop.L
 
+    def replace_models(self, electrical: Mapping[str, AveragedModel]) -> None:
+        """Swap in models of the same structure (other parameter values, other initial
+        stores) without rebuilding the sample: their parameters are inputs of the graph.
+
+        Raises
+        ------
+        ValueError
+            A model whose structure (fidelity options, store kind, limits) differs.
+        """
+        new = dict(electrical)
+        if list(new) != self.dampers:
+            raise ValueError(f"expected models for {self.dampers}, got {list(new)}")
+        for name, m in new.items():
+            if m._key != self.models[name]._key:
+                raise ValueError(f"the model of {name!r} has another structure")
+        self.models = new
+        self.pe0 = np.concatenate([m.p0 for m in new.values()])
+
     # --- wiring ----------------------------------------------------------------------
     def _wire(self) -> None:
         pl = self.plant

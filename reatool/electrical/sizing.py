@@ -1,0 +1,351 @@
+"""Storage sizing: for each controller, the smallest battery or supercapacitor that keeps
+its state of charge within a window over every run of a set (e.g. a wind and an
+earthquake run).
+
+``python -m reatool.electrical.sizing STUDY --out DIR [--json]``
+
+The study is an ordinary study file (model, run options, controllers, an
+``[electrical]`` table with ``fidelity = "averaged"`` and the actuator's machine and
+drive) plus a ``[sizing]`` table::
+
+    [sizing]
+    damper = "tmd"                   # optional when one actuator has a machine
+    soc_window = [0.1, 0.9]          # the state of charge must stay inside
+    initial_soc = 0.5                # or "optimal": the start that needs the least store
+    kinds = ["battery", "supercapacitor"]
+    battery = { voltage_full = "520 V", voltage_empty = "480 V", resistance = "0.05 ohm" }
+    supercapacitor = { voltage_max = "520 V", voltage_min = "260 V", esr = "0.01 ohm" }
+
+    [[sizing.case]]                  # one run each; replaces the study's excitations
+    name = "wind"
+    duration = 100.0                 # optional (default the study's)
+    excitation = [{ kind = "wind", amplitude = 9.75, frequency = "1 rad/s" }]
+
+The store templates are `store_from_table` tables without their size (``capacity`` /
+``capacitance``; resistance and voltages are held fixed while the size changes).  The size
+``X`` (charge capacity [C] or capacitance [F]) is found per controller and case by a
+fixed point on the coupled run (`reatool.simulate.electrical_loop`): the state-of-charge
+excursion of a run with size ``X`` scales ``X`` to the size whose excursion just fills the
+window, ``X ← X · max((s0 - min s)/(s0 - lo), (max s - s0)/(hi - s0))``, starting from a
+store a thousand times too large (stiff); the stored content's excursion depends on ``X``
+only through the voltage (currents, series loss), so a few iterations converge.  The
+answer is accepted when the run at that size keeps the state of charge inside the
+window (within 1e-6) and the fixed point would not shrink it by more than ``tolerance``
+(0.5 %); a size whose run leaves the window grows by at least ``tolerance``.  The size
+for a controller is the largest over the cases.  Usable energy: battery
+``Q ∫_lo^hi V_oc ds``, capacitor ``C (v_hi² - v_lo²)/2`` at the window's voltages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from reatool.electrical.storage import Battery, Store, Supercapacitor, store_from_table
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["SizingCase", "size_store", "usable_energy", "run_sizing", "write_report", "main"]
+
+_KINDS = ("battery", "supercapacitor")
+_SIZE_KEY = {"battery": "capacity", "supercapacitor": "capacitance"}
+_SIZING_KEYS = ("damper", "soc_window", "initial_soc", "kinds", "battery", "supercapacitor",
+                "case", "tolerance", "max_iterations")
+
+
+@dataclasses.dataclass
+class SizingCase:
+    """One run of the sizing set: a name and the study loaded with its excitations."""
+
+    name: str
+    study: Any
+
+
+def _err(reason: str, file: Any, key: str) -> InputError:
+    return InputError(reason, None if file is None else str(file), key)
+
+
+def _template(kind: str, table: Any, units: Any, file: Any) -> Store:
+    key = f"sizing.{kind}"
+    if not isinstance(table, dict):
+        raise _err("expected a table (the store without its size)", file, key)
+    size = _SIZE_KEY[kind]
+    if size in table:
+        raise _err(f"leave out {size}: it is what the sizing finds", file, f"{key}.{size}")
+    t = {**table, "kind": kind, size: 1.0}
+    if kind == "battery":
+        t.setdefault("initial_soc", 0.5)
+    return store_from_table(t, units, file, key)
+
+
+def _with(store: Store, size: float, s0: float) -> Store:
+    if isinstance(store, Battery):
+        return dataclasses.replace(store, capacity=float(size), initial_soc=float(s0))
+    assert isinstance(store, Supercapacitor)
+    lo2, hi2 = store.voltage_min ** 2, store.voltage_max ** 2
+    v0 = math.sqrt(lo2 + s0 * (hi2 - lo2))
+    return dataclasses.replace(store, capacitance=float(size), initial_voltage=v0)
+
+
+def usable_energy(store: Store, lo: float, hi: float) -> float:
+    """Energy between states of charge ``lo`` and ``hi`` [J]."""
+    if isinstance(store, Battery):
+        v = lambda s: store.voltage_empty * s + 0.5 * (  # noqa: E731
+            store.voltage_full - store.voltage_empty) * s * s
+        return float(store.capacity * (v(hi) - v(lo)))
+    lo2, hi2 = store.voltage_min ** 2, store.voltage_max ** 2
+    return float(0.5 * store.capacitance * (hi - lo) * (hi2 - lo2))
+
+
+def size_store(loop, damper: str, template: Store, window: tuple[float, float],
+               initial_soc: float | str = 0.5, *, excitations=None, tolerance: float = 0.005,
+               max_iterations: int = 30) -> dict:
+    """The smallest store of ``template``'s kind for one coupled loop (one controller, one
+    case).
+
+    Parameters
+    ----------
+    loop : ElectricalLoop
+        Built once; the stores are swapped in as parameters (`ElectricalLoop.replace_models`).
+    damper : str
+    template : Battery or Supercapacitor
+        Resistance and voltages; its size is replaced.
+    window : (lo, hi)
+        State-of-charge window.
+    initial_soc : float or "optimal"
+    excitations : sequence
+        The loop's excitations.
+
+    Returns
+    -------
+    dict
+        ``size`` (C or F; 0 when the run draws nothing), ``initial_soc``, ``soc_min``,
+        ``soc_max`` and ``curtailed_steps`` of the verifying run, ``iterations``,
+        ``usable_energy`` [J] and the run's electrical summary.
+    """
+    lo, hi = window
+    base = loop.models[damper]
+
+    def run(size: float, s0: float):
+        m = dict(loop.models)
+        m[damper] = type(base)(base.drive, _with(template, size, s0), bandwidth=base.bandwidth,
+                               voltage_limit=base.voltage_limit,
+                               ripple_loss=base.ripple_loss, link=base.link, jit=base.jit)
+        loop.replace_models(m)
+        h = loop.run(excitations).electrical[damper]
+        return h, h.state_of_charge()
+
+    optimal = initial_soc == "optimal"
+    s0 = 0.5 * (lo + hi) if optimal else float(initial_soc)
+    # a stiff start: the content a run draws from a store far too large
+    big = 1e9 if isinstance(template, Battery) else 1e6
+    size = big
+    it = 0
+    for it in range(1, max_iterations + 1):
+        h, soc = run(size, s0)
+        inside = soc.min() >= lo - 1e-6 and soc.max() <= hi + 1e-6
+        down = max(0.0, s0 - soc.min()) * size  # content drawn below the start
+        up = max(0.0, soc.max() - s0) * size    # content taken in above it
+        if down == 0.0 and up == 0.0:
+            return {"size": 0.0, "initial_soc": s0, "soc_min": s0, "soc_max": s0,
+                    "curtailed_steps": 0, "iterations": it, "usable_energy": 0.0,
+                    "summary": h.summary()}
+        if optimal:
+            new = (down + up) / (hi - lo)
+            s0_new = lo + down / new
+        else:
+            if (down > 0 and s0 <= lo) or (up > 0 and s0 >= hi):
+                raise InputError("initial_soc must lie strictly inside soc_window",
+                                 key="sizing.initial_soc")
+            new = max(down / (s0 - lo), up / (hi - s0))
+            s0_new = s0
+        # accept a size whose run stays inside and that the fixed point would not shrink
+        if inside and new >= size * (1.0 - tolerance) and abs(s0_new - s0) <= tolerance:
+            break
+        grow = not inside
+        size, s0 = (max(new, size * (1.0 + tolerance)) if grow else new), s0_new
+    else:
+        raise ComputationError(f"the store size of {damper!r} did not converge in "
+                               f"{max_iterations} runs")
+    s = h.summary()
+    return {"size": float(size), "initial_soc": float(s0), "soc_min": float(soc.min()),
+            "soc_max": float(soc.max()), "curtailed_steps": s["curtailed_steps"],
+            "iterations": it, "usable_energy": usable_energy(_with(template, size, s0), lo,
+                                                             hi),
+            "summary": s}
+
+
+def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
+    from reatool.model.table import read_toml
+    from reatool.study import study_from_dict
+
+    data = read_toml(path)
+    sz = data.get("sizing")
+    if not isinstance(sz, dict):
+        raise _err("missing [sizing] table", path, "sizing")
+    for k in sz:
+        if k not in _SIZING_KEYS:
+            raise _err(f"unknown key (accepted: {', '.join(_SIZING_KEYS)})", path, f"sizing.{k}")
+    cases_raw = sz.get("case")
+    if not isinstance(cases_raw, list) or not cases_raw:
+        raise _err("expected one or more [[sizing.case]] tables", path, "sizing.case")
+    cases = []
+    for i, c in enumerate(cases_raw):
+        key = f"sizing.case[{i + 1}]"
+        if not isinstance(c, dict):
+            raise _err("expected a table", path, key)
+        for k in c:
+            if k not in ("name", "duration", "excitation"):
+                raise _err("unknown key (accepted: name, duration, excitation)", path,
+                           f"{key}.{k}")
+        d = copy.deepcopy(data)
+        if "excitation" not in c:
+            raise _err("missing required key", path, f"{key}.excitation")
+        d["excitation"] = c["excitation"]
+        if "duration" in c:
+            d["duration"] = c["duration"]
+        try:
+            st = study_from_dict(d, path)
+        except InputError as exc:
+            if exc.key and exc.key.startswith("excitation"):
+                exc = InputError(exc.reason, exc.file, f"{key}.{exc.key}")
+            raise exc from None
+        if not st.electrical.coupled:
+            raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
+                       path, "electrical.fidelity")
+        cases.append(SizingCase(str(c.get("name", f"case{i + 1}")), st))
+    return data, sz, cases
+
+
+def run_sizing(path: str | Path) -> dict:
+    """Size the stores for every controller of a sizing study (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``{"window", "initial_soc", "results": [{"controller", "kind", "size", "unit",
+        "usable_energy", "cases": {case: {...}}}]}`` (SI).
+    """
+    from reatool.simulate.electrical_loop import ElectricalLoop
+
+    path = Path(path)
+    data, sz, cases = _read(path)
+    st0 = cases[0].study
+    dampers = list(st0.electrical.tables)
+    damper = sz.get("damper", dampers[0] if len(dampers) == 1 else None)
+    if damper not in dampers:
+        raise _err(f"name the damper to size (electrical actuators: {', '.join(dampers)})",
+                   path, "sizing.damper")
+    win = sz.get("soc_window", [0.1, 0.9])
+    if (not isinstance(win, list) or len(win) != 2
+            or not all(isinstance(v, int | float) for v in win)
+            or not 0.0 <= win[0] < win[1] <= 1.0):
+        raise _err(f"expected [lo, hi] with 0 <= lo < hi <= 1, got {win!r}", path,
+                   "sizing.soc_window")
+    s0 = sz.get("initial_soc", 0.5)
+    if s0 != "optimal" and (isinstance(s0, bool) or not isinstance(s0, int | float)
+                            or not win[0] < s0 < win[1]):
+        raise _err(f"expected \"optimal\" or a number inside soc_window, got {s0!r}", path,
+                   "sizing.initial_soc")
+    kinds = sz.get("kinds", list(_KINDS))
+    if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
+        raise _err(f"expected a list of {', '.join(_KINDS)}", path, "sizing.kinds")
+    templates = {k: _template(k, sz.get(k, {}), st0.model.units, path) for k in kinds}
+    results = []
+    for ci, ctl in enumerate(st0.controllers):
+        for kind in kinds:
+            per = {}
+            for case in cases:
+                st = case.study
+                c = st.controllers[ci]
+                models = st.electrical.models()
+                models[damper] = _stiff_like(models[damper], templates[kind])
+                loop = ElectricalLoop(st.plant, c, st.excitations, st.options, models,
+                                      nonlinear=st.nonlinear)
+                per[case.name] = size_store(
+                    loop, damper, templates[kind], (float(win[0]), float(win[1])), s0,
+                    excitations=st.excitations)
+            worst = max(per.values(), key=lambda r: r["size"])
+            results.append({"controller": ctl.name, "kind": kind, "size": worst["size"],
+                            "unit": "C" if kind == "battery" else "F",
+                            "initial_soc": worst["initial_soc"],
+                            "usable_energy": worst["usable_energy"], "cases": per})
+    return {"study": str(path), "damper": damper, "window": [float(w) for w in win],
+            "initial_soc": s0, "templates": {k: _describe(t) for k, t in templates.items()},
+            "results": results}
+
+
+def _stiff_like(model, template: Store):
+    """A model with the template's store (same structure as the sized ones)."""
+    big = 1e9 if isinstance(template, Battery) else 1e6
+    return type(model)(model.drive, _with(template, big, 0.5), bandwidth=model.bandwidth,
+                       voltage_limit=model.voltage_limit, ripple_loss=model.ripple_loss,
+                       link=model.link, jit=model.jit)
+
+
+def _describe(store: Store) -> dict:
+    d = dataclasses.asdict(store)
+    d.pop(_SIZE_KEY["battery" if isinstance(store, Battery) else "supercapacitor"], None)
+    return {k: v for k, v in d.items() if not (isinstance(v, float) and not math.isfinite(v))}
+
+
+def write_report(res: dict, out: Path) -> list[Path]:
+    """``sizing.json`` and ``sizing.md`` (a table per controller and store) in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "sizing.json", out / "sizing.md"]
+    files[0].write_text(json.dumps(res, indent=1, default=float), encoding="utf-8")
+    lines = [f"# Storage sizing ({res['study']})", "",
+             f"Damper {res['damper']}; state of charge kept in {res['window']}, start "
+             f"{res['initial_soc']}. Templates: {json.dumps(res['templates'])}.", "",
+             "| controller | store | size | usable energy [kJ] | start SOC | case sizes | "
+             "SOC range (sizing case) | energy out/in of the store [kJ] | copper [kJ] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in res["results"]:
+        unit = r["unit"]
+        size = (f"{r['size'] / 3600:.4g} A·h" if unit == "C" else f"{r['size']:.4g} F")
+        worst = max(r["cases"], key=lambda k: r["cases"][k]["size"])
+        w = r["cases"][worst]
+        cs = "; ".join(f"{k}: {v['size'] / (3600 if unit == 'C' else 1):.4g}"
+                       for k, v in r["cases"].items())
+        s = w["summary"]
+        lines.append(f"| {r['controller']} | {r['kind']} | {size} | "
+                     f"{r['usable_energy'] / 1e3:.4g} | {r['initial_soc']:.3g} | {cs} | "
+                     f"{worst}: {w['soc_min']:.3f}–{w['soc_max']:.3f} | "
+                     f"{s['store_out'] / 1e3:.4g} / {s['store_in'] / 1e3:.4g} | "
+                     f"{s['copper'] / 1e3:.4g} |")
+    files[1].write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m reatool.electrical.sizing STUDY --out DIR [--json]``."""
+    ap = argparse.ArgumentParser(prog="python -m reatool.electrical.sizing",
+                                 description="Smallest battery / supercapacitor per "
+                                             "controller over a set of runs.")
+    ap.add_argument("study")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON (SI)")
+    args = ap.parse_args(argv)
+    try:
+        res = run_sizing(args.study)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ComputationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    files = write_report(res, Path(args.out))
+    if args.json:
+        print(json.dumps(res, default=float))
+    else:
+        print(files[1].read_text(encoding="utf-8"))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
