@@ -294,12 +294,12 @@ def bench_batch(n_sets: int = 1000) -> None:
     peak_b = out[4:4 + ny].copy()
     peak_b[pr] = out[4 + 2 * ny]  # the power's peak accumulates separately
     agree = np.abs(peak_b - peak_np).max() / np.abs(peak_np).max()
-    F1, (K1, W1) = batch_state_feedback(plant, Ks[:1], [wind], opt, outputs=outs,
-                                        compile=True, function_only=True)
-    F1(K1, W1)
+    F1, (K1, W1, A1) = batch_state_feedback(plant, Ks[:1], [wind], opt, outputs=outs,
+                                            compile=True, function_only=True)
+    F1(K1, W1, A1)
     t = time.perf_counter()
     for b in range(n_sets):
-        F1(Ks[b:b + 1], W1)
+        F1(Ks[b:b + 1], W1, A1)
     t_seq = time.perf_counter() - t
     say(f"reatool batch build+compile {t_build:.2f} s, run {t_batch:.3f} s")
     say(f"NumPy vectorised recurrence {t_np:.3f} s; "

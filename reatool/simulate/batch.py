@@ -41,6 +41,23 @@ class BatchMetrics:
     output_names: list[str]
 
 
+def _affine(pairs: list[tuple[ca.MX, np.ndarray]], offset: ca.MX | None = None) -> ca.MX:
+    """``Σ X_i @ M_i + 1 offsetᵀ`` for (B, n_i) batches and numeric (n_i, m) matrices.
+
+    Built column by column from scalar multiples of contiguous columns of the ``X_i``
+    plus a scalar: loops the compiler vectorises, where a general sparse product has
+    indirect indexing and a repmat an extra pass.
+    """
+    m = pairs[0][1].shape[1]
+    cols = []
+    for j in range(m):
+        terms = [float(M[k, j]) * X[:, k] for X, M in pairs for k in range(M.shape[0])
+                 if M[k, j] != 0.0]
+        col = sum(terms[1:], terms[0]) if terms else ca.MX.zeros(pairs[0][0].shape[0], 1)
+        cols.append(col if offset is None else col + offset[j])
+    return ca.horzcat(*cols)
+
+
 def _fold(f: ca.Function, N: int) -> ca.Function:
     """``f`` applied ``N`` times, returning only the final accumulator.
 
@@ -116,43 +133,52 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     ny, nd = len(names), len(power_all)
     # the batch runs along the rows: column slices of a (B, ·) matrix are contiguous
     cols = np.cumsum([0, nx, ny, ny, nd, nd, 2])
+    # several samples per accumulator update: mapaccum copies the (B, ·) accumulator
+    # once per call, so grouping samples amortises that copy
+    group = max(g for g in (1, 2, 4, 5, 8, 10) if N % g == 0)
     acc = ca.MX.sym("acc", Bn, int(cols[-1]))
     X, peak, sq, peakP, sqP, e = (acc[:, cols[i]:cols[i + 1]] for i in range(6))
-    Wk = ca.MX.sym("W", W.shape[0])
+    Wg = ca.MX.sym("W", W.shape[0] * group)
     Ks = ca.MX.sym("K", Bn, nx * nu)  # row b = [K_b[0, :], K_b[1, :], …]
-    U = ca.horzcat(*[-ca.sum2(Ks[:, i * nx:(i + 1) * nx] * X) for i in range(nu)])
-    if options.force_limit is not None:
-        U = ca.fmin(ca.fmax(U, -options.force_limit), options.force_limit)
-    Ct, Dt, PhiT, GuT = DM(C.T), DM(D.T), DM(Phi.T), DM(Gu.T)
-    Cf, Df, Cv = DM(Cf.T), DM(Df.T), DM(Cv.T)
-    for j in range(n_sub):
-        w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
-        Y = ca.mtimes(X, Ct) + ca.mtimes(U, Dt) + ca.repmat(ca.mtimes(DM(Dw), w3[:nw]).T, Bn, 1)
-        peak = ca.fmax(peak, ca.fabs(Y))
-        sq = sq + Y * Y
-        if nd:
-            P = (ca.mtimes(X, Cf) + ca.mtimes(U, Df)) * ca.mtimes(X, Cv)
-            peakP = ca.fmax(peakP, ca.fabs(P))
-            sqP = sqP + P * P
-            p_tot = ca.sum2(P)
-            e = e + dt * ca.horzcat(p_tot, ca.fmax(p_tot, 0))
-        X = ca.mtimes(X, PhiT) + ca.mtimes(U, GuT) + ca.repmat(ca.mtimes(DM(Gw), w3).T, Bn, 1)
-    sample = ca.Function("batch_sample", [acc, Wk, Ks],
+    for g in range(group):
+        Wk = Wg[g * W.shape[0]:(g + 1) * W.shape[0]]
+        U = ca.horzcat(*[-sum((Ks[:, i * nx + k] * X[:, k] for k in range(1, nx)),
+                              Ks[:, i * nx] * X[:, 0]) for i in range(nu)])
+        if options.force_limit is not None:
+            U = ca.fmin(ca.fmax(U, -options.force_limit), options.force_limit)
+        for j in range(n_sub):
+            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+            Y = _affine([(X, C.T), (U, D.T)], ca.mtimes(DM(Dw), w3[:nw]))
+            peak = ca.fmax(peak, ca.fabs(Y))
+            sq = sq + Y * Y
+            if nd:
+                P = _affine([(X, Cf.T), (U, Df.T)]) * _affine([(X, Cv.T)])
+                peakP = ca.fmax(peakP, ca.fabs(P))
+                sqP = sqP + P * P
+                p_tot = sum((P[:, k] for k in range(1, nd)), P[:, 0])
+                e = e + dt * ca.horzcat(p_tot, ca.fmax(p_tot, 0))
+            X = _affine([(X, Phi.T), (U, Gu.T)], ca.mtimes(DM(Gw), w3))
+    sample = ca.Function("batch_sample", [acc, Wg, Ks],
                          [ca.horzcat(X, peak, sq, peakP, sqP, e)])
+    W = W.T.reshape(N // group, -1).T  # column: the data of `group` consecutive samples
+    N = N // group
     run = _fold(sample, N)
     Kin = ca.MX.sym("K", Bn, nx * nu)
-    Win = ca.MX.sym("W", *W.shape)  # an input, not a constant: keeps the C code small
-    acc0 = ca.DM.zeros(Bn, int(cols[-1]))
+    # data and zero initial accumulators are inputs, not constants: keeps the C code small
+    Win = ca.MX.sym("W", *W.shape)
+    acc0 = ca.MX.sym("acc0", Bn, int(cols[-1]))
     out = run(acc0, Win, Kin)
-    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O3"]}} if compile \
+    # -O2: gcc -O3 takes minutes on the batch loops (fixed trip counts) for no gain
+    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}} if compile \
         else {}
-    F = ca.Function("batch", [Kin, Win], [out], opts)
+    F = ca.Function("batch", [Kin, Win, acc0], [out], opts)
     Kmat = K.reshape(Bn, nu * nx)
+    args = (Kmat, W, np.zeros((Bn, int(cols[-1]))))
     if function_only:
-        return F, (Kmat, W)
-    A = np.array(F(Kmat, W))
+        return F, args
+    A = np.array(F(*args))
     part = [A[:, cols[i]:cols[i + 1]] for i in range(6)]
-    n_steps = N * n_sub
+    n_steps = options.n_samples * n_sub
     peak, sq = part[1].copy(), part[2].copy()
     peak[:, power_rows], sq[:, power_rows] = part[3][:, power_of], part[4][:, power_of]
     return BatchMetrics(peak, np.sqrt(sq / n_steps), part[5][:, 0], part[5][:, 1],
