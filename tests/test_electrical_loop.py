@@ -198,8 +198,14 @@ def test_study_runs_report_an_electrical_object(tmp_path, capsys):
     st = load_study(EX10_1)
     st.options = _options(1.0)
     r = run_study(st, controllers=["LQ"])[0].as_json()
-    assert r["electrical"]["fidelity"] == "ideal"
-    assert r["electrical"]["copper"] == 0.0
+    e = r["electrical"]
+    assert e["fidelity"] == "ideal"
+    assert e["copper"] == 0.0
+    # the source delivers the actuator's gross drawn energy and takes back the recovered
+    # (reatool.analysis.energy's metrics, from the power outputs)
+    assert e["store_out"] == pytest.approx(r["energy"]["without_regen_peak"], rel=2e-3)
+    assert e["store_in"] == pytest.approx(r["energy"]["recovered"], rel=2e-3)
+    assert e["store_out"] - e["store_in"] == pytest.approx(e["mechanical"], rel=1e-9)
 
 
 @pytest.mark.parametrize("replace,key", [

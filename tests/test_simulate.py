@@ -185,3 +185,30 @@ def test_batch_equals_single_runs():
         assert bm.energy_net[b] == pytest.approx(np.sum(p) * 0.01, rel=1e-9)
         assert bm.energy_without_regen[b] == pytest.approx(np.sum(np.maximum(p, 0)) * 0.01,
                                                            rel=1e-9)
+
+
+def test_run_function_maps_over_parameter_sets():
+    """The compiled run is a Function of the plant parameters: Function.map batches it."""
+    from reatool.simulate.closed_loop import ClosedLoop
+
+    plant = sdof(False)
+    opt = RunOptions(10.0, 0.01, 0.1, method="rk4", energy=False)
+    loop = ClosedLoop(plant, Passive(), [wind()], opt)
+    F = loop.symbolic_function(loop.data([wind()]))
+    ik = plant.param_index("story.floor1.stiffness")
+    P = np.repeat(plant.p0[:, None], 3, axis=1)
+    P[ik] *= [0.8, 1.0, 1.25]
+    acc, _ = F.map(3)(P)
+    finals = np.array(acc)[: plant.n_x].reshape(plant.n_x, -1)
+    # each column equals a separate run with that stiffness (independent reference: the
+    # hand-written equations of motion integrated by solve_ivp)
+    for b, scale in enumerate([0.8, 1.0, 1.25]):
+        def rhs(t, x, scale=scale):
+            zs, zd, vs, vd = x
+            acc_s = (-CS * vs - KS * scale * zs + CD * vd + KD * zd + wind_file_units(t)) / MS
+            return [vs, vd, acc_s, (-CD * vd - KD * zd) / MD - acc_s]
+
+        sol = solve_ivp(rhs, (0, 10), np.zeros(4), rtol=1e-11, atol=1e-13, method="DOP853")
+        final = np.array(acc)[: plant.n_x, (b + 1) * opt.n_samples - 1] / plant.state_scale
+        np.testing.assert_allclose(final, sol.y[:, -1], rtol=1e-6, atol=1e-9)
+    assert finals.shape[1] == 3 * opt.n_samples

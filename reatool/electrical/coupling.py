@@ -195,17 +195,21 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
 def ideal_summary(result) -> dict:
     """The ideal actuator's terminal account: the source delivers the mechanical work.
 
-    ``store_out``/``store_in`` are the drawn and recovered actuator energy (∫ max(±p, 0)),
-    no losses, no state of charge.
+    ``mechanical`` is the plant's integrated actuator work; ``store_out``/``store_in`` sum
+    its positive/negative increments per integration step (the dampers share one source,
+    so a damper that regenerates feeds one that motors in the same step); no losses, no
+    state of charge.
     """
-    names = [n for n in result.output_names if n.endswith(".power")]
-    p = result.y[:, [result.output_names.index(n) for n in names]].sum(axis=1) \
-        if names else np.zeros(len(result.t))
-    mech = float(result.work[-1, 2]) if result.work.shape[1] > 2 else float(p.sum() * result.dt)
+    if result.work.shape[1] > 2:
+        dw = np.diff(result.work[:, 2])
+    else:  # energy flows not integrated: rectangle rule on the power outputs
+        names = [n for n in result.output_names if n.endswith(".power")]
+        p = result.y[:, [result.output_names.index(n) for n in names]].sum(axis=1)
+        dw = p * result.dt
+    mech = float(dw.sum())
     return {"fidelity": "ideal", "mechanical": mech, "copper": 0.0, "converter": 0.0,
             "magnetic_change": 0.0, "dc": mech, "store_loss": 0.0,
-            "store_out": float(np.clip(p, 0, None).sum() * result.dt),
-            "store_in": float(np.clip(-p, 0, None).sum() * result.dt),
+            "store_out": float(dw[dw > 0].sum()), "store_in": float(-dw[dw < 0].sum()),
             "soc_min": None, "soc_max": None, "balance_residual": 0.0}
 
 
