@@ -130,10 +130,11 @@ class _Params:
         return len(self.names) - 1
 
 
-def _prefix(el, d_or_level) -> str:
-    if isinstance(d_or_level, Damper):
-        return f"damper.{d_or_level.name}"
-    return "base" if d_or_level.is_base else f"story.{d_or_level.name}"
+def _prefix(element) -> str:
+    """Parameter-path prefix of a level or damper (``story.floor1``, ``damper.tmd``)."""
+    if isinstance(element, Damper):
+        return f"damper.{element.name}"
+    return "base" if element.is_base else f"story.{element.name}"
 
 
 def build_plant(model: Model) -> Plant:
@@ -160,7 +161,7 @@ def build_plant(model: Model) -> Plant:
     idx: dict[str, dict[str, int]] = {}
     for m in topo.masses:
         el = m.element
-        pre = _prefix(None, el)
+        pre = _prefix(el)
         d = idx[m.name] = {k: par.add(f"{pre}.{k}", getattr(el, k))
                            for k in ("mass", "damping", "stiffness")}
         hy = getattr(el, "hysteresis", None)
