@@ -52,7 +52,7 @@ def _summary(study, setup, store) -> list[str]:
         for r in rec["rows"]:
             by_ctrl.setdefault(r["controller"], {})[r["metric"]] = r
         for c, ms in by_ctrl.items():
-            vals = [str(rec["params"][p]) for p in setup.paths] + [c]
+            vals = [_param(rec["params"][p]) for p in setup.paths] + [c]
             if "" in ms:
                 vals += ["failed: " + ms[""]["reason"]]
             else:
@@ -68,6 +68,10 @@ def _summary(study, setup, store) -> list[str]:
     for r in rows:
         lines.append("  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
     return lines
+
+
+def _param(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 @command("sweep", "run a study's parameter sweep ([[sweep]] tables)")

@@ -317,3 +317,13 @@ def test_log_axes_when_values_span_decades():
 
     assert spans_decades([1, 10, 100]) and not spans_decades([1, 10, 99])
     assert not spans_decades([0, 10, 1000]) and not spans_decades([-1, 100])
+
+
+def test_progress_bar_shows_points_and_time_left(tmp_path, capsys):
+    p = _study(tmp_path, P_CTRL + '[[sweep]]\npath = "controller.P.gain"\n'
+               'values = [5, 15]\n', duration=5)
+    run_sweep(p, progress=True)
+    err = capsys.readouterr().err
+    assert "1/2 points" in err and "2/2 points" in err and "0:00 left" in err
+    run_sweep(p)  # not a terminal: nothing on stderr
+    assert capsys.readouterr().err == ""

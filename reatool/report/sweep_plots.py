@@ -45,8 +45,15 @@ def parameter_label(pp, study) -> str:
             unit = f"{U.label(inp)}/{U.label(kind)}"
         elif key == "gain" and tab.get("kind") == "feedforward":
             unit = f"{U.label(inp)}/{U.label('force')}"
-        elif key in ("Q", "R"):
-            unit = "model-file units"
+        elif key == "R":
+            unit = f"1/{U.label(inp)}^2 (LQ cost weight)"
+        elif key == "Q":
+            rest = pp.location[3]
+            if rest:
+                kind = "length" if rest.endswith(".z") else "velocity"
+                unit = f"1/({U.label(kind)})^2 (LQ cost weight)"
+            else:
+                unit = "LQ cost weight, model-file units"
     elif pp.kind == "dimensionless":
         unit = "-"
     elif pp.kind is not None:

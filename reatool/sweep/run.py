@@ -308,9 +308,11 @@ def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
 
 
 def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
-           workers: int) -> dict[int, tuple[dict | None, list[dict], str | None]]:
+           workers: int, cache: dict | None = None
+           ) -> dict[int, tuple[dict | None, list[dict], str | None]]:
     """Run one controller at several points as one mapped call.
 
+    ``cache`` keeps the controller's closed loop and run Function between calls.
     Returns ``{pid: (run_json | None, rows, failure reason | None)}``.
     """
     from reatool.analysis.metrics import run_metrics
@@ -339,10 +341,13 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
         good.append((pid, plant))
     if not good:
         return out
-    ctrl = study.controller(name)
-    loop = ClosedLoop(study.plant, ctrl, study.excitations, study.options,
-                      nonlinear=study.nonlinear)
-    F = loop.symbolic_function(loop.data(study.excitations))
+    cache = {} if cache is None else cache
+    if name not in cache:
+        ctrl = study.controller(name)
+        loop = ClosedLoop(study.plant, ctrl, study.excitations, study.options,
+                          nonlinear=study.nonlinear)
+        cache[name] = (ctrl, loop, loop.symbolic_function(loop.data(study.excitations)))
+    ctrl, loop, F = cache[name]
     n = len(good)
     Fm = F.map(n, "thread", max(1, min(workers, n))) if n > 1 else F
     A, O = Fm(np.column_stack(cols))
@@ -481,10 +486,11 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
                                            if batchable(setup, st, n)[0]]
     if batched:
         chunk = max(8, 2 * workers)
+        cache: dict = {}
         others = [n for n in setup.controllers if n not in batched]
         for k in range(0, len(todo), chunk):
             items = todo[k:k + chunk]
-            res = {n: _batch(setup, st, n, items, workers) for n in batched}
+            res = {n: _batch(setup, st, n, items, workers, cache) for n in batched}
             rest = {}
             if others:
                 sub = replace(setup, controllers=others)
