@@ -212,3 +212,13 @@ def test_run_function_maps_over_parameter_sets():
         final = np.array(acc)[: plant.n_x, (b + 1) * opt.n_samples - 1] / plant.state_scale
         np.testing.assert_allclose(final, sol.y[:, -1], rtol=1e-6, atol=1e-9)
     assert finals.shape[1] == 3 * opt.n_samples
+
+
+def test_parameters_given_to_a_linear_run_enter_its_exact_discretisation():
+    plant = sdof(False)
+    p = plant.p0.copy()
+    p[plant.param_index("story.floor1.stiffness")] *= 1.3
+    exact = simulate(plant, Passive(), [wind()], RunOptions(20.0, 0.01), p=p)
+    rk4 = simulate(plant, Passive(), [wind()], RunOptions(20.0, 0.01, method="rk4"), p=p)
+    d = rk4.output("floor1.disp")
+    assert np.abs(exact.output("floor1.disp") - d).max() < 1e-7 * np.abs(d).max()

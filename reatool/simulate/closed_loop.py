@@ -87,13 +87,13 @@ class ClosedLoop:
                  options: RunOptions, *, nonlinear: bool = True, p=None, x0=None):
         self.options = opt = options
         self.plant = plant
-        self.lin = linearize(plant)
+        self.p = np.asarray(plant.p0 if p is None else p, float)
+        self.lin = linearize(plant, p=self.p)  # the exact discretisation uses these values
         linear = (not nonlinear) or not plant.hysteretic
         if opt.method == "rk4" and nonlinear:
             linear = False
         self.model_plant = linear_view(plant, self.lin) if linear else plant
         self.controller = controller
-        self.p = np.asarray(plant.p0 if p is None else p, float)
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
         # controllers measure the mechanical states and design on their linearisation;
         # a preview of the run's disturbance is offered to those that look ahead (MPC)
@@ -183,7 +183,10 @@ class ClosedLoop:
     def symbolic_function(self, W: np.ndarray, compile: bool = False) -> ca.Function:
         """The whole run as one Function ``run(p) -> (acc, X, Y, U, Ework)``.
 
-        The disturbance data and initial conditions are constants of the graph.
+        The disturbance data and initial conditions are constants of the graph.  With
+        the exact discretisation (linear runs) the step matrices are numbers computed at
+        this loop's parameters, so ``p`` then acts only on the outputs: map or
+        differentiate over ``p`` with ``RunOptions(method="rk4")``.
         """
         c, pl, nu = self.controller, self.plant, self.plant.n_u
         law = self._law_function()
