@@ -190,6 +190,10 @@ def test_study_runs_report_an_electrical_object(tmp_path, capsys):
     for k in ("copper", "converter", "store_in", "store_out", "soc_min", "soc_max"):
         assert e[k] is not None
     assert 0 < e["soc_min"] <= 0.5 <= e["soc_max"] < 1
+    # terminals to structure: out of the battery = plant work + losses (+ magnetic), to
+    # the battery's explicit charge update (1e-4)
+    assert e["plant_actuator_work"] == pytest.approx(e["mechanical"], rel=1e-6)
+    assert abs(e["terminal_balance_residual"]) < 1e-4
     # the energy left the 500 V, 100 A·h battery: its SOC fell by store_out - store_in
     q = 100 * 3600.0
     assert (e["store_out"] - e["store_in"]) == pytest.approx(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -129,7 +130,10 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     Totals over the electrical actuators: ``mechanical``, ``copper``, ``converter``,
     ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in`` [J],
     ``soc_min``/``soc_max`` (None without a battery or capacitor), ``balance_residual``
-    [J]; ``fidelity``; per damper the full summary under ``dampers``
+    [J], ``plant_actuator_work`` [J] and ``terminal_balance_residual`` (energy out of the
+    stores minus plant actuator work, losses and magnetic change, over the largest term;
+    exact only when every actuator has an electrical model); ``fidelity``; per damper
+    the full summary under ``dampers``
     (:meth:`reatool.simulate.electrical_loop.ElectricalHistory.summary`); with fidelity
     "switching" a PWM-resolved replay under ``switching_window``.  Ideal actuators: the
     source delivers the mechanical work, no losses; None for a study whose dampers take
@@ -148,6 +152,16 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     for k in ("mechanical", "copper", "converter", "magnetic_change", "dc", "store_loss",
               "store_out", "store_in", "balance_residual"):
         out[k] = float(sum(d[k] for d in per.values()))
+    # the balance from the store's terminals to the structure: energy that left the stores
+    # = the plant's integrated actuator work + copper + converter + magnetic + store losses
+    # (relative to the largest term; the dampers without an electrical model are ideal)
+    plant_work = float(result.work[-1, 2]) if result.work.shape[1] > 2 else math.nan
+    drawn = -sum(h.energy.store_change for h in histories.values())
+    terms = [plant_work, out["copper"], out["converter"], out["magnetic_change"],
+             out["store_loss"]]
+    scale = max([abs(drawn)] + [abs(t) for t in terms]) or 1.0
+    out["plant_actuator_work"] = plant_work
+    out["terminal_balance_residual"] = (drawn - sum(terms)) / scale
     socs = [d for d in per.values() if d["soc_min"] is not None]
     out["soc_min"] = min(d["soc_min"] for d in socs) if socs else None
     out["soc_max"] = max(d["soc_max"] for d in socs) if socs else None
