@@ -221,3 +221,38 @@ def test_ex10_5_base_isolated_rea_lq_reduces_the_drift_most():
     d = {n: r[n].value("floor1.drift.peak") for n in ("passive", "P", "LQ", "SM")}
     assert d["LQ"] < min(d["P"], d["SM"], d["passive"])
     assert r["LQ"].value("base.drift.peak") < r["passive"].value("base.drift.peak")
+
+
+# --- sensitivity figures as sweeps -------------------------------------------------------
+
+SWEEPS = sorted(p.name for p in STUDIES.glob("ex*_sweep.toml"))
+
+
+@pytest.mark.parametrize("name", SWEEPS)
+def test_seed_sweep_studies_resolve(name):
+    from reatool.sweep import prepare_sweep
+
+    setup = prepare_sweep(STUDIES / name)   # the paths resolve against the study
+    study = load_study(STUDIES / name)
+    d = study.options.duration
+    assert setup.points
+    for point in setup.points:            # a sample time must divide the duration
+        ts = point.get("sample_time")
+        if ts is not None:
+            assert abs(d / ts - round(d / ts)) < 1e-9, (name, ts)
+
+
+def test_ex5_3_q11_sweep_trades_displacement_for_stroke():
+    # seed Ex. 5.3: a larger Q11 lowers the displacement at the cost of the stroke
+    # (run on a 20 s copy)
+    from reatool.sweep import run_sweep
+
+    d = read_toml(STUDIES / "ex5_3_q11_sweep.toml")
+    d["duration"] = 20.0
+    df = run_sweep(study_from_dict(d, STUDIES / "ex5_3_q11_sweep.toml"))
+    assert set(df["status"]) == {"ok"}
+    col = "controller.LQ.Q.floor1.z"
+    disp = df[df.metric == "floor1.disp.peak"].sort_values(col)["value"].to_numpy()
+    stroke = df[df.metric == "tmd.stroke.peak"].sort_values(col)["value"].to_numpy()
+    assert len(disp) == 9
+    assert np.all(np.diff(disp) < 0) and np.all(np.diff(stroke) > 0)
