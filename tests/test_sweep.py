@@ -317,6 +317,8 @@ def test_log_axes_when_values_span_decades():
 
     assert spans_decades([1, 10, 100]) and not spans_decades([1, 10, 99])
     assert not spans_decades([0, 10, 1000]) and not spans_decades([-1, 100])
+    assert spans_decades([0, 10, 1000], zeros=True)  # a passive damper's zero force
+    assert not spans_decades([-5, 10, 1000], zeros=True)
 
 
 def test_progress_bar_shows_points_and_time_left(tmp_path, capsys):

@@ -22,9 +22,15 @@ from reatool.study.study import display_scale
 __all__ = ["plot_sweep", "parameter_label", "spans_decades"]
 
 
-def spans_decades(values, decades: float = 2.0) -> bool:
-    """True when all values are positive and max/min ≥ 10**decades."""
+def spans_decades(values, decades: float = 2.0, *, zeros: bool = False) -> bool:
+    """True when all values are positive and max/min ≥ 10**decades.
+
+    ``zeros``: zeros are allowed (and ignored), e.g. the force of a passive damper on
+    a metric axis; they are not drawn on the log axis.
+    """
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
+    if zeros:
+        v = v[v != 0]
     return v.size > 1 and bool(np.all(v > 0)) and v.max() / v.min() >= 10 ** decades
 
 
@@ -59,6 +65,13 @@ def parameter_label(pp, study) -> str:
     elif pp.kind is not None:
         unit = U.label(pp.kind)
     return f"{pp.path} [{unit}]" if unit else pp.path
+
+
+def _masked(v: np.ndarray) -> np.ndarray:
+    """Non-positive values as NaN (not drawn on a log axis)."""
+    v = np.array(v, float)
+    v[~(v > 0)] = np.nan
+    return v
 
 
 def _numeric(values) -> list[float] | None:
@@ -148,16 +161,17 @@ def plot_sweep(study, setup, df, out_dir: str | Path) -> list[Path]:
         for k, name in enumerate(names):
             ax = fig.add_subplot(math.ceil(len(names) / 3), 3, k + 1)
             scale, ylab = _label(name, plant, units)
-            ys_all = []
+            lines = []
             for lab, sub in _groups(_metric(ok, name), setup.paths, x):
                 sub = sub.sort_values(x, key=lambda s: s.astype(float))
-                xs = sub[x].astype(float).to_numpy()
-                ys = sub["value"].to_numpy(float) / scale
-                ys_all += list(ys)
-                ax.plot(xs, ys, marker="o", ms=3, label=lab)
+                lines.append((lab, sub[x].astype(float).to_numpy(),
+                              sub["value"].to_numpy(float) / scale))
+            ylog = spans_decades([v for _, _, ys in lines for v in ys], zeros=True)
+            for lab, xs, ys in lines:
+                ax.plot(xs, _masked(ys) if ylog else ys, marker="o", ms=3, label=lab)
             if xlog:
                 ax.set_xscale("log")
-            if spans_decades(ys_all):
+            if ylog:
                 ax.set_yscale("log")
             ax.set_xlabel(parameter_label(pps[x], study))
             ax.set_ylabel(ylab)
@@ -171,23 +185,33 @@ def plot_sweep(study, setup, df, out_dir: str | Path) -> list[Path]:
     return files
 
 
-def _tradeoff(ax, xs_df, ys_df, xscale, yscale, label_of, annotate: bool):
+def _tradeoff(ax, xs_df, ys_df, xscale, yscale, label_of, annotate: bool, connect: bool):
     m = xs_df.merge(ys_df, on=["point", "controller"], suffixes=("_x", "_y"))
-    allx, ally = [], []
+    lines = []
     for c in dict.fromkeys(m["controller"]):
         sub = m[m["controller"] == c].sort_values("point")
-        x = sub["value_x"].to_numpy(float) / xscale
-        y = sub["value_y"].to_numpy(float) / yscale
-        allx += list(x)
-        ally += list(y)
-        ax.plot(x, y, marker="o", ms=4, label=c)
+        lines.append((c, sub["value_x"].to_numpy(float) / xscale,
+                      sub["value_y"].to_numpy(float) / yscale, list(sub["point"])))
+    xlog = spans_decades([v for ln in lines for v in ln[1]], zeros=True)
+    ylog = spans_decades([v for ln in lines for v in ln[2]], zeros=True)
+    for c, x, y, pids in lines:
+        if xlog and not np.any(x > 0):  # e.g. a passive damper's zero force
+            ys = np.unique(np.round(y[np.isfinite(y)], 12))
+            for i, yi in enumerate(ys[:3]):
+                ax.axhline(yi, ls="--", lw=1, color="0.4",
+                           label=f"{c} (x = 0: off the log axis)" if i == 0 else None)
+            continue
+        x = _masked(x) if xlog else x
+        y = _masked(y) if ylog else y
+        ax.plot(x, y, marker="o", ms=4, label=c, ls="-" if connect else "none")
         if annotate:
-            for xi, yi, pid in zip(x, y, sub["point"], strict=True):
-                ax.annotate(label_of(pid), (xi, yi), fontsize=6, xytext=(3, 3),
-                            textcoords="offset points")
-    if spans_decades(allx):
+            for xi, yi, pid in zip(x, y, pids, strict=True):
+                if math.isfinite(xi) and math.isfinite(yi):
+                    ax.annotate(label_of(pid), (xi, yi), fontsize=6, xytext=(3, 3),
+                                textcoords="offset points")
+    if xlog:
         ax.set_xscale("log")
-    if spans_decades(ally):
+    if ylog:
         ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
@@ -209,7 +233,7 @@ def _tradeoffs(study, setup, ok, out: Path) -> list[Path]:
     ds, dlab = _label(f"{plant.model.stories[0].name}.drift.peak", plant, units)
     fig = Figure(figsize=(6.4, 4.6))
     ax = fig.add_subplot(1, 1, 1)
-    _tradeoff(ax, force, drift, fs, ds, label_of, annotate)
+    _tradeoff(ax, force, drift, fs, ds, label_of, annotate, len(setup.paths) == 1)
     ax.set_xlabel(flab)
     ax.set_ylabel(f"{dname} [{dlab.split('[')[-1]}")
     ax.set_title("peak drift against peak actuator force" +
@@ -222,7 +246,7 @@ def _tradeoffs(study, setup, ok, out: Path) -> list[Path]:
     es, elab = _label("energy.drawn", plant, units)
     fig = Figure(figsize=(6.4, 4.6))
     ax = fig.add_subplot(1, 1, 1)
-    _tradeoff(ax, stroke, energy, ss, es, label_of, annotate)
+    _tradeoff(ax, stroke, energy, ss, es, label_of, annotate, len(setup.paths) == 1)
     ax.set_xlabel(slab)
     ax.set_ylabel(elab)
     ax.set_title("actuator energy drawn against peak stroke" +
