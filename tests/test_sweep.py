@@ -297,6 +297,7 @@ def test_cli_json_pool_plots_and_report(tmp_path, capsys):
     assert "![sweep controller P gain](sweep_controller_P_gain.png)" in md
     assert "| point | controller.P.gain | delay | controller |" in md
     assert "floor1.disp.peak [in]" in md
+    assert "| `controller.P.gain` | kip/in | 1, 10, 100 |" in md and "| `delay` | s |" in md
 
 
 def test_report_of_a_run_directory_and_bad_directory(tmp_path, capsys):
@@ -329,3 +330,32 @@ def test_progress_bar_shows_points_and_time_left(tmp_path, capsys):
     assert "1/2 points" in err and "2/2 points" in err and "0:00 left" in err
     run_sweep(p)  # not a terminal: nothing on stderr
     assert capsys.readouterr().err == ""
+
+
+def test_force_limit_sweep_saturates_at_each_limit(tmp_path):
+    """controller.LQ.force_limit (a key the table does not hold yet): the peak force of
+    the saturated LQR equals each limit (kip), which is below the unlimited 37.3 kip."""
+    p = _study(tmp_path, LQ_CTRL + '[[sweep]]\npath = "controller.LQ.force_limit"\n'
+               'values = [10, 20]\n', duration=30)
+    df = run_sweep(p)
+    kip = 4448.2216152605
+    for lim in (10, 20):
+        got = _value(df, "tmd.force.peak", controller__LQ__force_limit=lim)
+        assert got == pytest.approx(lim * kip, rel=1e-9)
+
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as hs
+except ImportError:  # pragma: no cover
+    given = None
+
+if given is not None:
+    @settings(max_examples=30, deadline=None)
+    @given(hs.lists(hs.integers(1, 4), min_size=1, max_size=3))
+    def test_grid_has_every_combination_once(sizes):
+        raw = {"sweep": [{"path": f"p{i}", "values": list(range(n))}
+                         for i, n in enumerate(sizes)]}
+        pts = sweep_points(sweep_axes(raw))
+        assert len(pts) == int(np.prod(sizes))
+        assert len({tuple(sorted(p.items())) for p in pts}) == len(pts)

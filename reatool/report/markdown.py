@@ -109,6 +109,8 @@ def sweep_report(out: Path) -> str:
     lines += [f"Swept: {', '.join(f'`{p}`' for p in paths)} — {n} points, "
               f"{len(records)} computed; controllers: {', '.join(sig.get('controllers', []))}. "
               "Parameter values as written in the study (model-file units).", ""]
+    if study is not None:
+        lines += _axes_table(study, sig)
     shown, units = _shown(study, records)
     heads = ["point", *paths, "controller", *[f"{m} [{u}]" for m, (_, u) in
                                              zip(shown, units, strict=True)]]
@@ -140,6 +142,27 @@ def sweep_report(out: Path) -> str:
     if figs:
         lines += ["## Figures", ""] + figs
     return "\n".join(lines)
+
+
+def _axes_table(study, sig) -> list[str]:
+    """What is swept: path, values (file units) and the unit."""
+    from reatool.report.sweep_plots import parameter_label
+    from reatool.sweep import prepare_sweep
+
+    try:
+        setup = prepare_sweep(study)
+    except InputError:
+        return []
+    rows = []
+    for pp in setup.resolved():
+        label = parameter_label(pp, study)
+        unit = label[len(pp.path):].strip(" []") or "-"
+        vals = list(dict.fromkeys(pt[pp.path] for pt in sig["points"]))
+        shown = ", ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in vals)
+        rows.append([f"`{pp.path}`", unit, shown])
+    mode = study.raw.get("sweep_mode", "grid")
+    return ["## Sweep", "", f"Mode: {mode}.", "",
+            markdown_table(["path", "unit", "values"], rows), ""]
 
 
 def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
