@@ -113,7 +113,7 @@ def test_energy_balance_extended_to_the_terminals(study):
     assert h.energy.mechanical == pytest.approx(w_plant, rel=1e-6)
     assert w_travel == pytest.approx(w_plant, rel=2e-3)
     # terminals: energy out of the store = mechanical work + copper + store loss (+ magnetic)
-    # (to 1e-3 of the largest term; measured 3e-5: the re-summed copper loss uses the
+    # (to 1e-3 of the largest term; measured 7e-6: the re-summed copper loss uses the
     # step-mean torque, the model integrates Te² through the current loop's lag)
     assert total == pytest.approx(w_plant + copper + store_loss + mag, abs=1e-3 * scale)
     # the model's own terms close to round-off
@@ -392,3 +392,24 @@ def test_ex10_7_sliding_example_writes_its_figures(tmp_path):
         assert r["V_t max [V]"] == pytest.approx(500 - 0.1 * r["i_dc min [A]"], rel=1e-9)
     for f in ("fig10_38_line_current_sm.png", "fig10_39_terminal_voltage_sm.png"):
         assert (tmp_path / "o" / f).stat().st_size > 1000
+
+
+@pytest.mark.parametrize("r", [0.0, 0.1])
+def test_voltage_limit_at_full_duty_matches_the_switching_model(r):
+    """A command far above what the link can drive at 350 rad/s (4E < V_t: no commutation
+    dip): at duty 1 the link carries the phase current, so I = (V_oc - 2E)/(2 Rs + R)
+    (closed form); the PWM-resolved model's mean torque is within 7 % below it (measured
+    6.2 % with R = 0, 3.7 % with 0.1 Ω: regular sampling and commutations), the averaged
+    model's equals it."""
+    from reatool.electrical.switching import SwitchingModel
+
+    w, vdc = 350.0, 500.0
+    drive = TorqueDrive(MC, PWMControl(25e3))
+    src = VoltageSource(vdc, r)
+    sw = SwitchingModel(drive, src).simulate(0.02, 1000.0, w)
+    te_sw = sw.torque_mean[sw.t > 0.005].mean()
+    closed = (vdc - 2 * KB * w) / (2 * RS + r) * KT
+    av = AveragedModel(drive, src, link="pulsed").simulate(0.02, 1000.0, w, dt=1e-4)
+    assert av.outputs["torque"][-1] == pytest.approx(closed, rel=1e-6)
+    assert te_sw == pytest.approx(closed, rel=0.07)
+    assert te_sw < closed

@@ -173,9 +173,10 @@ class AveragedModel:
                    ) -> tuple[Any, Any]:
         te_ref, factor = drive.reference(te_cmd, w, store, xs)
         if self.voltage_limit:
-            p_est = te_ref * w + drive.loss_power(te_ref)
-            _, v_est, _ = store.current_for_power(xs, p_est)
-            te_ref = drive.voltage_limited(te_ref, w, v_est)
+            # at the limit (duty ±1) the link current is the phase current: the store's
+            # open-circuit voltage behind its resistance in series with two windings
+            te_ref = drive.voltage_limited(te_ref, w, store.open_circuit_voltage(xs),
+                                           store.resistance)
         return te_ref, factor
 
     def _link(self, store: Store, xs: Any, power: Any, i_phase: Any) -> tuple[Any, Any, Any]:

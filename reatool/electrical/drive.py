@@ -244,18 +244,25 @@ class TorqueDrive:
         s = m.clip(m.if_else(p_est > 0, s_dis, s_ch), 0.0, 1.0)
         return s * te, s
 
-    def voltage_limited(self, te: Any, omega_m: Any, v_dc: Any) -> Any:
+    def voltage_limited(self, te: Any, omega_m: Any, v_dc: Any,
+                        source_resistance: Any = 0.0) -> Any:
         """The torque the link voltage can drive at speed ``omega_m`` (averaged model).
 
-        Two windings in series need ``2 Rs I + 2 Kb omega_e`` from a line-to-line voltage
-        in ``[-V_dc, V_dc]``: ``I`` is clipped to ``[(-V_dc - 2E)/(2Rs), (V_dc - 2E)/(2Rs)]``
-        with ``E = Kb omega_e``.  Above base speed (``2E > V_dc``) the upper bound is
-        negative: the diodes rectify and the machine brakes whatever the command.
+        Two windings in series need ``2 Rs I + 2 Kb omega_e`` (+ the two switches' drops)
+        from a line-to-line voltage in ``[-V_t, V_t]``.  At the limit the leg duty is ±1, so
+        the link carries the phase current itself and the terminal voltage is
+        ``V_t = V_oc ∓ R I`` behind the store's resistance ``R``: ``I`` is clipped to
+        ``[(-V_oc - 2E - 2V_on)/(2Rs + R), (V_oc - 2E - 2V_on)/(2Rs + R)]`` with
+        ``E = Kb omega_e`` and ``v_dc = V_oc`` (``R = 0``: a stiff link at ``v_dc``).  Above
+        base speed (``2E > V_oc``) the upper bound is negative: the diodes rectify and the
+        machine brakes whatever the command.
         """
         mc = self.machine
         e2 = 2.0 * mc.Kb * mc.pole_pairs * omega_m
-        lo = (-v_dc - e2) / (2.0 * mc.Rs) * mc.torque_constant
-        hi = (v_dc - e2) / (2.0 * mc.Rs) * mc.torque_constant
+        drop = 2.0 * self.on_state_drop
+        den = 2.0 * mc.Rs + source_resistance
+        lo = (-v_dc - e2 + drop) / den * mc.torque_constant
+        hi = (v_dc - e2 - drop) / den * mc.torque_constant
         return m.clip(te, lo, hi)
 
     def ripple_loss(self, te: Any, omega_m: Any, v_dc: Any) -> Any:
