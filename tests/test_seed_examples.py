@@ -47,6 +47,13 @@ def test_ex4_7_discrete_time_reproduces_tables_4_1_and_4_6():
         assert m.value("floor1.disp.rms") / INCH == pytest.approx(yr, rel=3e-4)
         assert m.value("tmd.stroke.peak") / INCH == pytest.approx(zp, rel=2e-4)
         assert m.value("tmd.stroke.rms") / INCH == pytest.approx(zr, rel=2e-4)
+    # so does Table 5.1's LQ row (quickstart.toml) on the same 0.1 s grid
+    d = read_toml(STUDIES / "quickstart.toml")
+    d.update(dt=0.1, reference={}, controller=[c for c in d["controller"] if c["name"] == "LQ"])
+    m = runs_of(study_from_dict(d, STUDIES / "quickstart.toml"))["LQ"]
+    for metric, seed_value in (("floor1.disp.peak", 0.9148), ("floor1.disp.rms", 0.4801),
+                               ("tmd.stroke.peak", 20.8562), ("tmd.stroke.rms", 10.0273)):
+        assert m.value(metric) / INCH == pytest.approx(seed_value, rel=2e-4), metric
 
 
 def test_ex6_1_sliding_surfaces_are_the_seeds():
