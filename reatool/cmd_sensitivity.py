@@ -2,9 +2,10 @@
 
 Derivatives of run metrics with respect to model and controller parameters by automatic
 differentiation through the whole closed-loop run (see
-:mod:`reatool.analysis.sensitivity`).  Without ``--wrt``/``--metric`` the study's
-``[sensitivity]`` table is used: ``wrt = [...]``, ``metric = "..."`` or a list, and
-optionally ``smooth``, ``sharpness``.
+:mod:`reatool.analysis.sensitivity`).  Without ``--wrt`` and ``--metric`` the study's
+``[sensitivity]`` table (or each of its ``[[sensitivity]]`` tables) is used:
+``wrt = [...]``, ``metric = "..."`` or a list, and optionally ``smooth``, ``sharpness``;
+options given on the command line override the table's.
 """
 
 from __future__ import annotations
@@ -54,33 +55,48 @@ def _clean(value):
     return value
 
 
-def _from_study(study, args) -> tuple[list[str], list[str], str, float | None]:
-    table = study.raw.get("sensitivity")
-    if isinstance(table, list):
-        table = table[0] if len(table) == 1 else None if not table else table[0]
-    table = table if isinstance(table, dict) else {}
-    key = "sensitivity"
+def _jobs(study, args) -> list[tuple[list[str], list[str], str, float | None]]:
+    """(wrt, metrics, smooth, sharpness) per job: the command line's, or one per table of
+    the study's ``[sensitivity]`` / ``[[sensitivity]]``."""
+    raw = study.raw.get("sensitivity")
+    tables = raw if isinstance(raw, list) else [] if raw is None else [raw]
+    if args.wrt and args.metric:
+        tables = [{}]
+    if not tables:
+        flag = "--wrt" if not args.wrt else "--metric"
+        raise InputError(f"give {flag} (or a [sensitivity] table with wrt and metric in the "
+                         "study)", study.path, flag)
+    jobs = []
+    for k, table in enumerate(tables):
+        key = "sensitivity" if not isinstance(raw, list) else f"sensitivity[{k + 1}]"
+        if not isinstance(table, dict):
+            raise InputError("expected a table with wrt and metric", study.path, key)
 
-    def strings(name: str, given):
-        if given:
-            return list(given)
-        v = table.get(name)
-        v = [v] if isinstance(v, str) else v
-        if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
-            flag = "--wrt" if name == "wrt" else "--metric"
-            raise InputError(f"give {flag} (or {key}.{name} in the study: a list of "
-                             "strings)", study.path, f"{key}.{name}" if table else flag)
-        return v
+        def strings(name: str, given, table=table, key=key):
+            if given:
+                return list(given)
+            v = table.get(name)
+            v = [v] if isinstance(v, str) else v
+            if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
+                raise InputError("expected a string or a list of strings", study.path,
+                                 f"{key}.{name}")
+            return v
 
-    wrt = strings("wrt", args.wrt)
-    metric = strings("metric", args.metric)
-    smooth = args.smooth or table.get("smooth", "pnorm")
-    sharp = args.sharpness if args.sharpness is not None else table.get("sharpness")
-    if sharp is not None and (isinstance(sharp, bool) or not isinstance(sharp, int | float)):
-        raise InputError("expected a positive number", study.path, f"{key}.sharpness")
-    if not isinstance(smooth, str):
-        raise InputError("expected \"pnorm\" or \"lse\"", study.path, f"{key}.smooth")
-    return wrt, metric, smooth, None if sharp is None else float(sharp)
+        wrt = strings("wrt", args.wrt)
+        metric = strings("metric", args.metric)
+        smooth = args.smooth or table.get("smooth", "pnorm")
+        sharp = args.sharpness if args.sharpness is not None else table.get("sharpness")
+        if sharp is not None and (isinstance(sharp, bool)
+                                  or not isinstance(sharp, int | float)):
+            raise InputError("expected a positive number", study.path, f"{key}.sharpness")
+        if not isinstance(smooth, str):
+            raise InputError("expected \"pnorm\" or \"lse\"", study.path, f"{key}.smooth")
+        unknown = set(table) - {"wrt", "metric", "smooth", "sharpness"}
+        if unknown:
+            raise InputError(f"unknown key(s) {', '.join(sorted(unknown))} (known: wrt, "
+                             "metric, smooth, sharpness)", study.path, key)
+        jobs.append((wrt, metric, smooth, None if sharp is None else float(sharp)))
+    return jobs
 
 
 @command("sensitivity", "derivatives of metrics with respect to parameters (AD)")
@@ -97,15 +113,17 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from reatool.study import load_study
 
     study = load_study(args.study)
-    wrt, metrics, smooth, sharpness = _from_study(study, args)
+    jobs = _jobs(study, args)
     if args.controller:
         known = [c.name for c in study.controllers]
         for n in args.controller:
             if n not in known:
                 raise InputError(f"no controller {n!r}; the study has {', '.join(known)}",
                                  study.path, "--controller")
-    runs = sensitivities(study, wrt, metrics, controllers=args.controller, smooth=smooth,
-                         sharpness=sharpness, mode=args.mode)
+    runs = []
+    for wrt, metrics, smooth, sharpness in jobs:
+        runs += sensitivities(study, wrt, metrics, controllers=args.controller,
+                              smooth=smooth, sharpness=sharpness, mode=args.mode)
     files = []
     if not args.no_plots:
         from reatool.report.sensitivity_plots import plot_all

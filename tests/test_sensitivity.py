@@ -281,3 +281,54 @@ def test_cli_bad_path_exit_2(capsys):
     _, err = capsys.readouterr()
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "story.1.stiffness" in err
+
+
+def test_log_sum_exp_smooth_peak_bounds_and_derivative(study):
+    path = "damper.tmd.stiffness"
+    i = model_parameter_paths(study.plant)[path]
+    (r,) = sensitivities(study, [path], ["tmd.stroke.smooth_peak"], controllers=["P"],
+                         smooth="lse", sharpness=40.0)
+    c = study.controller("P")
+    res = _run(study, Proportional("floor1.disp", c.K, "P"))
+    y = res.output("tmd.stroke")
+    peak = np.abs(y).max()
+
+    def lse(y, ref=peak, s=40.0):  # written out: (1/beta) log sum (e^{beta y} + e^{-beta y})
+        b = s / ref
+        return float(np.log(np.sum(np.exp(b * y) + np.exp(-b * y))) / b)
+
+    assert r.value == pytest.approx(lse(y), rel=1e-10)
+    assert peak <= r.value <= peak + peak * np.log(2 * y.size) / 40.0
+    vals = []
+    for s in (1, -1):
+        p = study.plant.p0.copy()
+        p[i] *= 1 + s * 1e-4
+        pl = dataclasses.replace(study.plant, p0=p)
+        vals.append(lse(_run(study, Proportional("floor1.disp", c.K, "P"), pl)
+                        .output("tmd.stroke")))
+    fd = (vals[0] - vals[1]) / (2e-4 * study.plant.p0[i])
+    assert _rel(r.gradient[path], fd) < 1e-5
+
+
+def test_peak_of_a_zero_signal_has_no_derivative(study):
+    (r,) = sensitivities(study, ["story.1.mass"], ["tmd.force.peak"], controllers=["passive"])
+    assert r.value == 0.0
+    assert r.gradient["story.1.mass"] is None and r.elasticity["story.1.mass"] is None
+    assert any("more than one sample" in n for n in r.notes)
+
+
+def test_cli_uses_the_study_table_and_ranks(tmp_path, capsys):
+    study = tmp_path / "s.toml"
+    text = SDOF_STUDY.read_text().replace("duration = 100.0", "duration = 10.0")
+    text = text.replace('../models/sdof_tmd.toml', (ROOT / "models" / "sdof_tmd.toml")
+                        .as_posix())
+    study.write_text(text)
+    code = main(["sensitivity", str(study), "--controller", "LQ", "--no-plots"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    blocks = [b for b in out.split("\n\n") if b.startswith("LQ")]
+    assert len(blocks) == len(read_toml(SDOF_STUDY)["sensitivity"]["metric"])
+    for b in blocks:
+        rows = [ln.split() for ln in b.splitlines()[2:] if ln.strip()[:1].isdigit()]
+        el = [abs(float(r[-1])) for r in rows]
+        assert el == sorted(el, reverse=True) and len(rows) == 9

@@ -47,6 +47,7 @@ with their design held fixed, and the run says so in ``notes``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -56,11 +57,12 @@ import scipy.linalg as sla
 
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
 from reatool.control.base import Controller
-from reatool.errors import InputError
-from reatool.simulate.closed_loop import ClosedLoop
+from reatool.errors import ComputationError, InputError
+from reatool.simulate.closed_loop import BLOWUP, ClosedLoop
 
 __all__ = ["SensitivityRun", "sensitivities", "model_parameter_paths", "controller_tunables",
-           "Tunables", "metric_expression", "FORWARD_MAX", "SENSITIVITY_METRICS"]
+           "Tunables", "metric_expression", "metric_outputs", "FORWARD_MAX",
+           "SENSITIVITY_METRICS"]
 
 FORWARD_MAX = 1
 """Forward mode up to this many parameters, reverse (adjoint) mode above (one metric:
@@ -72,6 +74,11 @@ SENSITIVITY_METRICS = ("<output>.rms", "<output>.peak", "<output>.smooth_peak",
 """The metric forms that can be differentiated."""
 
 RUN_OPTION_KEYS = ("delay", "sample_time", "dt", "duration")
+
+MAPACCUM_BASE = 20
+"""``mapaccum`` nesting base of the differentiated run (CasADi's default is 10; 20 made
+the reverse sweep ~10 % cheaper in benchmarks/bench_sensitivity.py, while a flat map,
+base ≥ N, took seconds to build for a further ~10 %)."""
 
 
 # --- results ------------------------------------------------------------------------------
@@ -326,16 +333,30 @@ def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
 
 # --- metrics ------------------------------------------------------------------------------------
 
-def _blocks(loop: ClosedLoop, O):
-    """Y (n_y × M) and U (n_u × M) of the run's ``out`` (MX or numpy), M = N·n_sub."""
+def _blocks(loop: ClosedLoop, O, outputs: Sequence[int] | None = None):
+    """Y (rows: the plant's outputs, or ``outputs``; M = N·n_sub columns) of a run's ``out``
+    (MX or numpy) and the row of each output index."""
     pl, n_sub = loop.plant, loop.n_sub
-    nx, ny, nu = loop.model_plant.n_x, pl.n_y, pl.n_u
-    r = nx * n_sub
-    Yb = O[r:r + ny * n_sub, :]
+    if outputs is None:
+        nx, ny = loop.model_plant.n_x, pl.n_y
+        r = nx * n_sub
+        Yb, rows = O[r:r + ny * n_sub, :], {i: i for i in range(ny)}
+    else:
+        ny = len(outputs)
+        Yb, rows = O, {i: k for k, i in enumerate(outputs)}
     M = O.shape[1] * n_sub
     reshape = ca.reshape if isinstance(O, ca.MX | ca.SX) else (
         lambda a, m, n: np.reshape(a, (m, n), order="F"))
-    return reshape(Yb, ny, M), nu
+    return reshape(Yb, ny, M), rows
+
+
+def metric_outputs(metric: str, plant) -> list[int]:
+    """The plant outputs (indices) a metric reads."""
+    what, out = _parse_metric(metric, plant)
+    if what == "drawn":
+        return [plant.output_index(f"{d.name}.{k}") for d in plant.model.dampers
+                for k in ("force", "stroke_velocity")]
+    return [plant.output_index(out)]
 
 
 def _parse_metric(metric: str, plant) -> tuple[str, str | None]:
@@ -350,7 +371,8 @@ def _parse_metric(metric: str, plant) -> tuple[str, str | None]:
 
 
 def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | None = None,
-                      smooth: str = "pnorm", sharpness: float | None = None
+                      smooth: str = "pnorm", sharpness: float | None = None,
+                      outputs: Sequence[int] | None = None
                       ) -> tuple[ca.MX, float | None, list[str]]:
     """A metric as an MX expression of a run's outputs.
 
@@ -361,24 +383,27 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
     A, O : casadi.MX
         The run's accumulated states and outputs (:meth:`ClosedLoop.parametric_function`).
     P : casadi.MX
-        The plant parameters (the power's stroke velocity at the final state).
+        The plant parameters (the stroke velocity at the final state).
     nominal : (A0, O0), optional
         Numeric values of ``A, O`` at the nominal point: the peak's argmax and the
         log-sum-exp reference need them.
     smooth, sharpness
         See :func:`reatool.analysis.smooth.smooth_peak`.
+    outputs : sequence of int, optional
+        The outputs ``O`` holds (``parametric_function(..., outputs=...)``); default the
+        full layout of :meth:`ClosedLoop.symbolic_function`.
 
     Returns
     -------
     J : casadi.MX
     reference : float or None
-        The peak used as the log-sum-exp scale.
+        The peak used as the smooth peak's scale.
     notes : list of str
         A tie at the peak (the derivative is then undefined).
     """
     pl = loop.plant
     what, out = _parse_metric(metric, pl)
-    Y, _ = _blocks(loop, O)
+    Y, rows = _blocks(loop, O, outputs)
     notes: list[str] = []
     if what == "drawn":
         names = [d.name for d in pl.model.dampers]
@@ -386,25 +411,23 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
             return ca.MX(0), None, notes
         nx = loop.model_plant.n_x
         x_final = A[:nx, -1]
-        n_sub, ny, nu = loop.n_sub, pl.n_y, pl.n_u
-        r = (nx + ny) * n_sub + (n_sub - 1) * nu
-        u_last = O[r:r + nu, -1]
-        y_end = pl.h(x_final, u_last, ca.DM.zeros(pl.n_w), P)
+        # the stroke velocity is a state (independent of the input and the disturbance)
+        y_end = pl.h(x_final, ca.DM.zeros(pl.n_u), ca.DM.zeros(pl.n_w), P)
         dt = loop.options.dt
         J = 0
         for d in names:
             iF, iV = pl.output_index(f"{d}.force"), pl.output_index(f"{d}.stroke_velocity")
-            F, V = Y[iF, :], Y[iV, :]
+            F, V = Y[rows[iF], :], Y[rows[iV], :]
             Vn = ca.horzcat(V[:, 1:], y_end[iV])
             J = J + ca.sum2(F * (V + Vn)) * (dt / 2)
         return J, None, notes
-    y = Y[pl.output_index(out), :]
+    y = Y[rows[pl.output_index(out)], :]
     if what == "rms":
         return ca.sqrt(ca.sum2(y * y) / y.numel()), None, notes
     if nominal is None:
         raise ValueError("the peak metrics need the nominal run")
-    Y0, _ = _blocks(loop, np.asarray(nominal[1]))
-    y0 = Y0[pl.output_index(out), :]
+    Y0, _ = _blocks(loop, np.asarray(nominal[1]), outputs)
+    y0 = Y0[rows[pl.output_index(out)], :]
     a = np.abs(y0)
     i = int(np.argmax(a))
     peak0 = float(a[i])
@@ -502,8 +525,12 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     if not chosen:
         raise InputError("no symbolic controller to differentiate (MPC runs are solved "
                          "step by step)", study.path, "controller")
+    # loops of the chosen controllers and of the symbolic ones named by a path
+    named = {p.split(".")[1] for p in wrt if p.startswith("controller.") and "." in p[11:]}
+    others = [c for c in study.controllers if c.symbolic and c.name in named
+              and c not in chosen]
     loops = {}
-    for c in chosen:
+    for c in chosen + others:
         loop = _make_loop(study, c)
         loops[c.name] = (loop, controller_tunables(c, loop))
     _resolve(study, wrt, loops)
@@ -517,8 +544,10 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
 
 
 def _make_loop(study, c: Controller) -> ClosedLoop:
+    # the metrics read outputs and states only: no energy flows (the run is the same)
+    options = dataclasses.replace(study.options, energy=False)
     try:
-        loop = ClosedLoop(study.plant, c, study.excitations, study.options,
+        loop = ClosedLoop(study.plant, c, study.excitations, options,
                           nonlinear=study.nonlinear)
     except InputError as exc:
         raise exc.located(study.path) from None
@@ -535,10 +564,11 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
     pl, c = study.plant, loop.controller
     n_p, n_t = pl.n_p, tun.theta0.size
     W = loop.data(study.excitations)
-    F = loop.parametric_function(W, tun.law, n_t)
+    outs = sorted({i for m in metrics for i in metric_outputs(m, pl)})
+    F = loop.parametric_function(W, tun.law, n_t, outputs=outs, base=_base(loop.N))
     # the nominal run (divergence check, argmax of peaks)
     A0, O0 = (np.array(m) for m in F(loop.p, tun.theta0))
-    loop._result(O0, A0[:, -1], "symbolic")  # raises ComputationError on divergence
+    _check_run(loop, A0, O0)
     # directions: column k = d(p, θ)/dP_k
     S = np.zeros((n_p + n_t, len(wrt)))
     values = {}
@@ -560,7 +590,8 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
     v0 = np.concatenate([loop.p, tun.theta0])
     runs = []
     for metric in metrics:
-        J, _, mnotes = metric_expression(loop, metric, A, O, P, (A0, O0), smooth, sharpness)
+        J, _, mnotes = metric_expression(loop, metric, A, O, P, (A0, O0), smooth, sharpness,
+                                         outs)
         use = mode
         if use == "auto":
             use = "forward" if len(wrt) <= FORWARD_MAX else "reverse"
@@ -594,6 +625,23 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
 def _other_value(path: str, loops: dict) -> float:
     """Nominal value of another controller's parameter (this run's derivative is 0)."""
     return float(loops[path.split(".")[1]][1].paths[path][0])
+
+
+def _base(N: int) -> int:
+    """mapaccum's nesting base for a run of N samples."""
+    return min(N, MAPACCUM_BASE)
+
+
+def _check_run(loop: ClosedLoop, A0: np.ndarray, O0: np.ndarray) -> None:
+    """ComputationError when the nominal run diverges (as the ordinary run would say)."""
+    x = A0[:loop.model_plant.n_x]
+    if np.all(np.isfinite(x)) and np.abs(x).max() <= BLOWUP and np.all(np.isfinite(O0)):
+        return
+    bad = ~np.isfinite(x).all(axis=0) | (np.abs(x) > BLOWUP).any(axis=0)
+    k = int(np.flatnonzero(bad)[0]) if bad.any() else O0.shape[1] - 1
+    raise ComputationError(f"the run with controller {loop.controller.name!r} diverged "
+                           f"near t = {(k + 1) * loop.options.Ts:.4g} s; is the feedback "
+                           "unstable?")
 
 
 def _jit(compile: bool) -> dict:

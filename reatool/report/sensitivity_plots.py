@@ -53,7 +53,7 @@ def plot_elasticities(runs: Sequence, path: str | Path, title: str | None = None
     height = 0.8 / m
     y = np.arange(n)
     for k, r in enumerate(runs):
-        vals = [np.nan if r.elasticity[p] is None else r.elasticity[p] for p in params]
+        vals = [np.nan if r.elasticity.get(p) is None else r.elasticity[p] for p in params]
         ax.barh(y - 0.4 + (k + 0.5) * height, vals, height=height, label=r.controller)
     ax.set_yticks(y, params)
     ax.invert_yaxis()  # the largest at the top

@@ -216,7 +216,8 @@ class ClosedLoop:
         return ca.Function("closed_loop", [P], [A, O], ["p"], ["acc", "out"], opts)
 
     def parametric_function(self, W: np.ndarray, law=None, n_theta: int = 0,
-                            compile: bool = False) -> ca.Function:
+                            compile: bool = False, *, outputs: Sequence[int] | None = None,
+                            base: int | None = None) -> ca.Function:
         """The whole run as ``run(p, theta) -> (acc, out)``, differentiable in both.
 
         Unlike :meth:`symbolic_function`, the plant's dynamics follow ``p`` everywhere: a
@@ -237,12 +238,19 @@ class ClosedLoop:
             Length of the controller parameter vector ``theta``.
         compile : bool
             JIT-compile with the system C compiler.
+        outputs : sequence of int, optional
+            Only these plant outputs (indices into ``plant.output_names``): ``out`` then
+            holds, per sample, ``vec(Y[outputs])`` (len(outputs) × n_sub, column j the
+            sub-step j) and nothing else — fewer outputs make reverse mode cheaper.
+        base : int, optional
+            ``mapaccum``'s nesting base (CasADi's default 10; a flat map, ``base`` ≥ N,
+            has a cheaper reverse sweep for a few hundred samples).
 
         Returns
         -------
         casadi.Function
             Inputs ``p`` (n_p), ``theta`` (n_theta); outputs ``acc`` and ``out`` laid out
-            as those of :meth:`symbolic_function`.
+            as those of :meth:`symbolic_function` (or as ``outputs`` says).
         """
         c, pl, nu = self.controller, self.plant, self.plant.n_u
         nx, nz, nb = self.model_plant.n_x, c.n_state, nu * self.L
@@ -282,11 +290,15 @@ class ClosedLoop:
             es.append(Ei)
             xi, flows = step(xi, uj, w3, p, Dk)
             Ei = Ei + flows
-        out = ca.vertcat(ca.vec(ca.horzcat(*xs)), ca.vec(ca.horzcat(*ys)),
-                         ca.vec(ca.horzcat(*us)), ca.vec(ca.horzcat(*es)))
+        if outputs is None:
+            out = ca.vertcat(ca.vec(ca.horzcat(*xs)), ca.vec(ca.horzcat(*ys)),
+                             ca.vec(ca.horzcat(*us)), ca.vec(ca.horzcat(*es)))
+        else:
+            out = ca.vec(ca.horzcat(*ys)[list(outputs), :])
         sample = ca.Function("sample", [acc, Wk, tk, p, Dk, th],
                              [ca.vertcat(xi, z_next, buf, Ei), out])
-        run = sample.mapaccum("run", self.N)
+        run = sample.mapaccum("run", self.N, [0], [0],
+                              {} if base is None else {"base": int(base)})
         P = ca.MX.sym("p", pl.n_p)
         TH = ca.MX.sym("theta", n_theta)
         acc0 = np.concatenate([self.x0, c.initial_state(), np.zeros(nb + ne)])
