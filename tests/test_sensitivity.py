@@ -332,3 +332,23 @@ def test_cli_uses_the_study_table_and_ranks(tmp_path, capsys):
         rows = [ln.split() for ln in b.splitlines()[2:] if ln.strip()[:1].isdigit()]
         el = [abs(float(r[-1])) for r in rows]
         assert el == sorted(el, reverse=True) and len(rows) == 9
+
+
+@pytest.mark.parametrize("nonlinear", [False, True])
+def test_bouc_wen_model_lqr_redesigned_on_the_mechanical_states(nonlinear):
+    """With hysteresis the LQR is designed on the mechanical states (ν = G z substituted);
+    its redesign follows alpha and the stiffness.  Linearised at rest the Bouc–Wen force
+    is alpha·k·r + (1 − alpha)·k·Dy·(A/Dy)·r = k·r whatever alpha: there the derivative
+    with respect to alpha vanishes (compared as an elasticity, absolutely)."""
+    st = _study(duration=4.0, hysteresis=True, nonlinear=nonlinear)
+    wrt = ["story.1.hysteresis.alpha", "story.1.stiffness"]
+    (r,) = sensitivities(st, wrt, ["tmd.stroke.rms"], controllers=["LQ"])
+    for path in wrt:
+        i = model_parameter_paths(st.plant)[path]
+        fd = _fd_model(st, _lq(st), i, "tmd.stroke.rms", h=1e-5)
+        e_fd = r.parameters[path] / r.value * fd
+        if not nonlinear and "alpha" in path:
+            assert abs(r.elasticity[path]) < 1e-9 and abs(e_fd) < 1e-7
+        else:
+            assert abs(e_fd) > 1e-3
+            assert _rel(r.gradient[path], fd) < 1e-5, (path, r.gradient[path], fd)

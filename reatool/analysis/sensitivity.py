@@ -229,13 +229,21 @@ def _care_dK(A, B, Q, R, K, P, dA, dB, dQ, dR) -> np.ndarray:
 
 
 def _mechanical_jacobians(plant) -> tuple[np.ndarray, np.ndarray]:
-    """dA/dp and dB/dp of the mechanical linearisation at rest: (n_p, nm, nm), (n_p, nm, nu)."""
+    """dA/dp and dB/dp of the mechanical linearisation at rest (the one controllers are
+    designed on, :func:`reatool.dynamics.mechanical`: Bouc–Wen variables ``ν = G z``
+    substituted): arrays (n_p, nm, nm) and (n_p, nm, nu)."""
     x, u, w, p = plant.x, plant.u, plant.w, plant.p
-    nm = plant.n_measured
+    nm, nx = plant.n_measured, plant.n_x
+    n = nm // 2
     xdot = plant.f(x, u, w, p)
-    A = ca.jacobian(xdot, x)[:nm, :nm]
+    A = ca.jacobian(xdot, x)
     B = ca.jacobian(xdot, u)[:nm, :]
-    dA = ca.jacobian(ca.vec(A), p)
+    if nx > nm:
+        T = ca.vertcat(ca.SX.eye(nm), ca.horzcat(A[nm:, n:nm], ca.SX.zeros(nx - nm, nm - n)))
+        Am = ca.mtimes(A[:nm, :], T)
+    else:
+        Am = A
+    dA = ca.jacobian(ca.vec(Am), p)
     dB = ca.jacobian(ca.vec(B), p)
     f = ca.Function("dAB", [x, u, w, p], [dA, dB])
     dAv, dBv = (np.array(m) for m in f(np.zeros(plant.n_x), np.zeros(plant.n_u),
@@ -551,10 +559,11 @@ def _make_loop(study, c: Controller) -> ClosedLoop:
                           nonlinear=study.nonlinear)
     except InputError as exc:
         raise exc.located(study.path) from None
-    lin = loop.lin
-    nm = study.plant.n_measured
-    loop.controller_context_A = lin.A[:nm, :nm]
-    loop.controller_context_B = lin.B[:nm, :]
+    from reatool.dynamics import mechanical
+
+    lin = mechanical(loop.lin)  # what the controller was designed on
+    loop.controller_context_A = lin.A
+    loop.controller_context_B = lin.B
     return loop
 
 
