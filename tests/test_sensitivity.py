@@ -352,3 +352,22 @@ def test_bouc_wen_model_lqr_redesigned_on_the_mechanical_states(nonlinear):
         else:
             assert abs(e_fd) > 1e-3
             assert _rel(r.gradient[path], fd) < 1e-5, (path, r.gradient[path], fd)
+
+
+REA_STUDY = ROOT / "studies" / "ex10_1_rea.toml"
+
+
+def test_actuator_parameters_of_an_rea_damper():
+    d = read_toml(REA_STUDY)
+    d.update(duration=2.0)
+    d.pop("reference", None)
+    d["controller"] = [c for c in d["controller"] if c["name"] in ("LQ", "SM")]
+    st = study_from_dict(d, REA_STUDY)
+    wrt = ["damper.tmd.actuator.inertia", "damper.tmd.actuator.screw_pitch"]
+    runs = {r.controller: r for r in sensitivities(st, wrt, ["floor1.disp.rms"])}
+    for path in wrt:
+        i = st.plant.param_names.index(path)
+        fd = _fd_model(st, _lq(st), i, "floor1.disp.rms")
+        assert _rel(runs["LQ"].gradient[path], fd) < 1e-5, path
+    # sliding mode: differentiated with its design held fixed, and said so
+    assert any("held fixed" in n for n in runs["SM"].notes)
