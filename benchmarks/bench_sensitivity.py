@@ -147,6 +147,7 @@ def main() -> int:
                   f"value + gradient, reverse        {1e3 * t_rev:9.2f} ms   "
                   f"({t_rev / t_run:.2f}x run)   target <= 5x: "
                   f"{'met' if t_rev / t_run <= 5 else 'NOT MET'}",
+                  f"  (reverse / value-only of the same reduced graph: {t_rev / t_val:.2f}x)",
                   f"forward, 1 direction             {1e3 * t_fw1:9.2f} ms   "
                   f"({t_fw1 / t_run:.2f}x run)",
                   f"forward, 20 directions           {1e3 * t_fw20:9.2f} ms   "
