@@ -354,6 +354,30 @@ class ClosedLoop:
             O, final = self._stepping(W)
         return self._result(O, final, path)
 
+    def command(self, law, x, w, z, t):
+        """One controller sample evaluated from Python, with the limits applied.
+
+        Parameters
+        ----------
+        law : casadi.Function or None
+            :meth:`_law_function` for a symbolic controller; None to call ``law`` of a
+            numeric one (MPC, Python callables) on the measured states.
+        x, w, z, t
+            Plant state, measured disturbance, controller state, time.
+
+        Returns
+        -------
+        u, z_next : numpy.ndarray
+        """
+        c = self.controller
+        if law is not None:
+            u, zn = law(x, w, z, t)
+            u, zn = np.array(u).ravel(), np.array(zn).ravel()
+        else:
+            u, zn = c.law(x[:self.plant.n_measured], w, z, t)
+            u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
+        return np.array(self.limit(u, x, self.p)).ravel(), zn
+
     def _stepping(self, W: np.ndarray):
         c, pl, nu = self.controller, self.plant, self.plant.n_u
         law = self._law_function() if c.symbolic else None
@@ -365,13 +389,7 @@ class ClosedLoop:
         for k in range(self.N):
             tk = k * self.options.Ts
             wk = W[:pl.n_w, k]
-            if law is not None:
-                u, zn = law(x, wk, z, tk)
-                u, zn = np.array(u).ravel(), np.array(zn).ravel()
-            else:
-                u, zn = c.law(x[:pl.n_measured], wk, z, tk)
-                u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
-            u = np.array(self.limit(u, x, self.p)).ravel()
+            u, zn = self.command(law, x, wk, z, tk)
             buf = np.concatenate([u, buf[:buf.size - nu]])
             x1, E1, X, Y, U, Ew = self.plant_sample(x, buf, W[:, k], self.p, E)
             outs.append(np.concatenate([np.array(m).ravel(order="F") for m in (X, Y, U, Ew)]))

@@ -337,13 +337,7 @@ class ElectricalLoop:
         for k in range(self.N):
             tk = k * self.options.Ts
             wk = W[:pl.n_w, k]
-            if law is not None:
-                u, zn = law(x, wk, z, tk)
-                u, zn = np.array(u).ravel(), np.array(zn).ravel()
-            else:
-                u, zn = c.law(x[:pl.n_measured], wk, z, tk)
-                u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
-            u = np.array(loop.limit(u, x, loop.p)).ravel()
+            u, zn = loop.command(law, x, wk, z, tk)
             buf = np.concatenate([u, buf[:buf.size - nu]])
             x1, xe1, E1, *blocks = self.sample(x, xe, buf, W[:, k], loop.p, self.pe0, E)
             outs.append(np.concatenate([np.array(b).ravel(order="F") for b in blocks]))
