@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 from reatool.cli import command
 from reatool.errors import InputError
+from reatool.report.jsonsafe import json_safe
 
 __all__ = ["cmd_sensitivity"]
 
@@ -43,16 +43,6 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help='print {"runs": [{"controller", "metric", "value", "gradient", '
                    '"elasticity", ...}]} (SI)')
-
-
-def _clean(value):
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _jobs(study, args) -> list[tuple[list[str], list[str], str, float | None]]:
@@ -132,7 +122,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         files = plot_all(runs, out)
     if args.json:
-        print(json.dumps(_clean({"runs": [r.as_json() for r in runs]})))
+        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
         return 0
     from reatool.report.sensitivity_plots import sensitivity_table
 

@@ -84,8 +84,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     run one design per point (--workers processes, or a Dask cluster with --scheduler).
     A failing point is recorded with its reason; the others go on (exit status 0).
     """
-    from reatool.commands import _clean
     from reatool.errors import InputError
+    from reatool.report.jsonsafe import json_safe
     from reatool.study import load_study
     from reatool.sweep import prepare_sweep, run_sweep
 
@@ -107,7 +107,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"reatool sweep: {len(failed)} of {len(store.records)} points failed "
               f"(first: point {failed[0]['point']}: {failed[0]['reason']})", file=sys.stderr)
     if args.json:
-        print(json.dumps(_clean(store.points_json())))
+        print(json.dumps(json_safe(store.points_json())))
         return 0
     for line in _summary(study, setup, store):
         print(line)

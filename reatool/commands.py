@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from reatool.cli import command
+from reatool.report.jsonsafe import json_safe
 
 __all__ = ["cmd_run", "cmd_design", "design_report"]
 
@@ -29,17 +30,6 @@ def _run_configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("npz", "csv"), default="npz",
                    help="time-history file format (default npz)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
-
-
-def _clean(value):
-    """JSON-safe numbers: non-finite floats become null."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
@@ -98,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         files += plot_study(study, runs, out)
         files += _plot_constraint_activity(study, runs, out)
     if args.json:
-        print(json.dumps(_clean({"runs": [r.as_json() for r in runs]})))
+        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
         return 0
     print(metrics_table(study, runs))
     for line in _solver_lines(runs):
@@ -385,7 +375,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                         gain=args.gain, poles=args.poles, method=args.method,
                         sample_time=args.sample_time, horizon=args.horizon)
     if args.json:
-        print(json.dumps(_clean(rep)))
+        print(json.dumps(json_safe(rep)))
         return 0
     print(f"{args.controller} design on {args.model}"
           + (f" (sampled, T = {rep['sample_time']:g} s)" if rep["sample_time"] else ""))

@@ -24,23 +24,13 @@ import io
 import json
 import math
 from pathlib import Path
-from typing import Any
 
 from reatool.errors import InputError
+from reatool.report.jsonsafe import json_safe
 
 __all__ = ["SweepStore", "FIXED_COLUMNS", "rows_of", "read_points"]
 
 FIXED_COLUMNS = ("controller", "metric", "value", "status", "reason")
-
-
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def rows_of(record: dict) -> list[dict]:
@@ -87,7 +77,7 @@ class SweepStore:
     """
 
     def __init__(self, out: str | Path | None, signature: dict, resume: bool = False):
-        self.signature = _json_safe(signature)
+        self.signature = json_safe(signature)
         self.paths: list[str] = list(signature["paths"])
         self.columns = ["point", *self.paths, *FIXED_COLUMNS]
         self.records: dict[int, dict] = {}
@@ -147,7 +137,7 @@ class SweepStore:
         pid = record["point"]
         if pid in self.records:
             return False
-        record = _json_safe(record)
+        record = json_safe(record)
         self.records[pid] = record
         if self.out is not None:
             with open(self.out / "results.csv", "a", newline="", encoding="utf-8") as fh:

@@ -1,0 +1,19 @@
+"""JSON output: non-finite numbers become null (JSON has no NaN or infinity)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["json_safe"]
+
+
+def json_safe(value: Any) -> Any:
+    """A copy of nested dicts/lists with every non-finite float replaced by None."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
