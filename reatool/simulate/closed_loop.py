@@ -115,6 +115,26 @@ class ClosedLoop:
         """Which delay-line entry (0: this sample's command) acts in sub-step j."""
         return -((j - self.D) // self.n_sub)
 
+    def _substeps(self, x, E, buf, Wk, p, step, *extra):
+        """The ``n_sub`` plant steps of one sample with the delayed, held input.
+
+        Returns the state and energy flows after the sample and, per sub-step, the
+        state, outputs, applied input and cumulative flows at its start.
+        """
+        h, nu, nw = self.model_plant.h, self.plant.n_u, self.plant.n_w
+        xs, ys, us, es = [], [], [], []
+        for j in range(self.n_sub):
+            o = self._offset(j)
+            uj = buf[o * nu:(o + 1) * nu]
+            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+            xs.append(x)
+            ys.append(h(x, uj, w3[:nw], p))
+            us.append(uj)
+            es.append(E)
+            x, flows = step(x, uj, w3, p, *extra)
+            E = E + flows
+        return x, E, xs, ys, us, es
+
     def _build_sample(self) -> None:
         pl, nu, nw, n_sub = self.model_plant, self.plant.n_u, self.plant.n_w, self.n_sub
         nx = pl.n_x
@@ -123,18 +143,7 @@ class ClosedLoop:
         Wk = ca.SX.sym("W", nw * (2 * n_sub + 1))
         p = ca.SX.sym("p", pl.n_p)
         E = ca.SX.sym("E", N_FLOWS if self.options.energy else 0)
-        xs, ys, us, es = [], [], [], []
-        xi, Ei = x, E
-        for j in range(n_sub):
-            o = self._offset(j)
-            uj = buf[o * nu:(o + 1) * nu]
-            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
-            xs.append(xi)
-            ys.append(pl.h(xi, uj, w3[:nw], p))
-            us.append(uj)
-            es.append(Ei)
-            xi, flows = self.step(xi, uj, w3, p)
-            Ei = Ei + flows
+        xi, Ei, xs, ys, us, es = self._substeps(x, E, buf, Wk, p, self.step)
         self.plant_sample = ca.Function(
             "plant_sample", [x, buf, Wk, p, E],
             [xi, Ei, ca.horzcat(*xs), ca.horzcat(*ys), ca.horzcat(*us), ca.horzcat(*es)],
@@ -277,19 +286,7 @@ class ClosedLoop:
         u_cmd, z_next = law_f(xk, Wk[:pl.n_w], zk, tk, th)
         u_cmd = self.limit(u_cmd, xk, p)
         buf = ca.vertcat(u_cmd, buf[:nb - nu]) if nb > nu else u_cmd
-        mp, nw, n_sub = self.model_plant, pl.n_w, self.n_sub
-        xs, ys, us, es = [], [], [], []
-        xi, Ei = xk, E
-        for j in range(n_sub):
-            o = self._offset(j)
-            uj = buf[o * nu:(o + 1) * nu]
-            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
-            xs.append(xi)
-            ys.append(mp.h(xi, uj, w3[:nw], p))
-            us.append(uj)
-            es.append(Ei)
-            xi, flows = step(xi, uj, w3, p, Dk)
-            Ei = Ei + flows
+        xi, Ei, xs, ys, us, es = self._substeps(xk, E, buf, Wk, p, step, Dk)
         if outputs is None:
             out = ca.vertcat(ca.vec(ca.horzcat(*xs)), ca.vec(ca.horzcat(*ys)),
                              ca.vec(ca.horzcat(*us)), ca.vec(ca.horzcat(*es)))
