@@ -756,3 +756,14 @@ def test_random_buildings_passive_stable_and_coordinate_free(data):
     gi = li.C[top] @ np.linalg.solve(1j * om * np.eye(n) - li.A, li.H[:, wi])
     gg = lg.C[top] @ np.linalg.solve(1j * om * np.eye(n) - lg.A, lg.H[:, wi])
     assert abs(gi - gg) <= 1e-7 * abs(gi)
+
+
+def test_an_overdamped_story_is_one_mode_with_its_damping_ratio():
+    """m = 1, c = 10, k = 1: ωn = 1 rad/s and ζ = c / (2√(km)) = 5 (closed form)."""
+    from reatool.dynamics import build_plant, linearize, modal_analysis
+    from reatool.model import model_from_dict
+
+    m = model_from_dict({"story": [{"mass": 1.0, "damping": 10.0, "stiffness": 1.0}]})
+    modes = modal_analysis(linearize(build_plant(m)))
+    assert modes.frequencies_hz == pytest.approx([1 / (2 * np.pi)], rel=1e-9)
+    assert modes.damping_ratios == pytest.approx([5.0], rel=1e-9)

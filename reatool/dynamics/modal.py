@@ -58,11 +58,33 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
                                "check the magnitudes of masses and stiffnesses)")
     lam, vec = np.linalg.eig(lin.A)
     scale = max(np.abs(lam).max(), 1.0)
-    keep = (np.abs(lam) > 1e-9 * scale) & (lam.imag >= -1e-12 * scale)
+    keep = np.abs(lam) > 1e-9 * scale
     lam, vec = lam[keep], vec[:, keep]
-    # real pairs (overdamped) would appear twice for one mode: keep complex ones first
-    wn = np.abs(lam)
-    zeta = -lam.real / wn
+    osc = lam.imag > 1e-12 * scale
+    wn = list(np.abs(lam[osc]))
+    zeta = list(-lam[osc].real / np.abs(lam[osc]))
+    eig = list(lam[osc])
+    vecs = [vec[:, i] for i in np.flatnonzero(osc)]
+    # an overdamped mode is a pair of real eigenvalues λ1, λ2 (ζ > 1): ωn = √(λ1 λ2),
+    # ζ = −(λ1 + λ2)/(2 ωn); pairs are formed from the real eigenvalues sorted by size
+    # (exact for one overdamped mode, a convention for several)
+    real = np.flatnonzero(np.abs(lam.imag) <= 1e-12 * scale)
+    real = real[np.argsort(np.abs(lam[real].real))]
+    for a, b in zip(real[0::2], real[1::2], strict=False):
+        l1, l2 = lam[a].real, lam[b].real
+        w = np.sqrt(l1 * l2) if l1 * l2 > 0 else abs(l1)
+        wn.append(w)
+        zeta.append(-(l1 + l2) / (2 * w))
+        eig.append(lam[a])
+        vecs.append(vec[:, a])
+    if len(real) % 2:  # an unpaired real eigenvalue: a first-order mode
+        i = real[-1]
+        wn.append(abs(lam[i].real))
+        zeta.append(1.0)
+        eig.append(lam[i])
+        vecs.append(vec[:, i])
+    wn, zeta, lam = np.array(wn), np.array(zeta), np.array(eig)
+    vec = np.array(vecs).T if vecs else np.zeros((lin.A.shape[0], 0))
     order = np.argsort(wn)
     lam, vec, wn, zeta = lam[order], vec[:, order], wn[order], zeta[order]
     shapes = vec[:n_dof, :]
