@@ -250,3 +250,19 @@ def test_ex4_3_passive_8_story_reproduces_table_4_3():
     assert m.value("tmd.stroke.peak") / CM == pytest.approx(24.49, rel=2e-3)
     # the reference table in the study holds the same seed numbers
     assert s.reference["passive"]["floor3.drift.peak"] / CM == pytest.approx(2.0803)
+
+
+def test_a_study_power_limit_holds_for_every_controller(tmp_path):
+    """``power_limit`` (model units: kip·in/s here) caps |force × stroke velocity| at the
+    samples, checked on the time histories."""
+    d = base(power_limit="2 kW", controller=[
+        {"name": "LQ", "kind": "lqr", "Q": [2000, 1, 1, 1], "R": 0.1}])
+    s = load(d, tmp_path)
+    assert s.options.power_limit == pytest.approx(2000.0)
+    run = run_study(s)[0]
+    k = np.arange(0, len(run.result.t), 10)  # sample instants (Ts = 10 dt)
+    p = run.result.output("tmd.power")[k]
+    assert np.abs(p).max() <= 2000.0 * (1 + 1e-9)
+    assert np.abs(p).max() > 1000.0
+    with pytest.raises(InputError, match=r"power_limit"):
+        load(base(power_limit="2 kg"), tmp_path)

@@ -181,12 +181,15 @@ def _options(top: Table) -> RunOptions:
     ts = top.quantity("sample_time", "time", None, positive=True)
     delay = top.quantity("delay", "time", 0.0, nonnegative=True)
     method = top.string("method", "auto", ("auto", "exact", "rk4"))
+    # a limit on |force × stroke velocity| of every damper, applied by the engine to
+    # every controller's command at each sample
+    power_limit = top.quantity("power_limit", "power", None, positive=True)
     substeps = top.raw("substeps", 1)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise top.error("substeps", f"expected a positive whole number, got {substeps!r}")
     try:
         return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
-                          method=method, substeps=substeps)
+                          method=method, substeps=substeps, power_limit=power_limit)
     except InputError as exc:
         raise _located(exc, top.file) from None
 
