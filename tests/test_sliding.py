@@ -355,3 +355,14 @@ def test_reaching_condition_in_simulation_two_inputs():
     c.design(ctx(A, B))
     sol = _simulate_reaching(A, B, c, rng.normal(size=4), 20.0)
     _check_reaching(A, B, c, sol)
+
+
+def test_repeated_poles_for_one_input():
+    """scipy's place_poles refuses a pole repeated more often than rank(B); with one
+    input the surface exists (Ackermann). Independent check: the characteristic
+    polynomial of the sliding motion (null space of S, no regular form) is (s + 1)^3."""
+    A, B = sdof_tmd()
+    S = surface_pole_placement(A, B, [-1.0, -1.0, -1.0])
+    N = sla.null_space(S)
+    Aeq = (np.eye(A.shape[0]) - B @ np.linalg.solve(S @ B, S)) @ A
+    np.testing.assert_allclose(np.poly(N.T @ Aeq @ N), [1.0, 3.0, 3.0, 1.0], atol=1e-9)

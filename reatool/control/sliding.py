@@ -127,6 +127,18 @@ def _partition(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, ...]:
     return T, Az[:r, :r], Az[:r, r:], Az[r:, :r], Az[r:, r:], (T @ B)[r:, :]
 
 
+def _ackermann(A: np.ndarray, b: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """Single-input pole placement ``k = e_nᵀ C⁻¹ φ(A)`` (Ackermann), which — unlike
+    scipy's ``place_poles`` — accepts repeated poles."""
+    n = A.shape[0]
+    C = np.hstack([np.linalg.matrix_power(A, i) @ b for i in range(n)])
+    if np.linalg.matrix_rank(C) < n:
+        raise ComputationError("sliding surface: the reduced system is not controllable")
+    coeffs = np.real(np.poly(poles))  # φ(s) = s^n + c1 s^(n-1) + … + cn
+    phi = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
+    return np.linalg.solve(C.T, np.eye(n)[:, -1]).reshape(1, -1) @ phi
+
+
 def surface_pole_placement(A: Any, B: Any, poles: Any) -> np.ndarray:
     """Sliding surface whose sliding motion has the given poles (eq. 6.45-6.46).
 
@@ -165,9 +177,14 @@ def surface_pole_placement(A: Any, B: Any, poles: Any) -> np.ndarray:
     try:
         S1 = place_poles(A11, A12, p).gain_matrix
     except (ValueError, np.linalg.LinAlgError) as exc:
-        raise ComputationError(f"sliding surface: cannot place the poles ({exc})") from None
+        if A12.shape[1] != 1:
+            raise ComputationError(f"sliding surface: cannot place the poles ({exc})") from None
+        S1 = _ackermann(A11, A12, p)  # one input: repeated poles are placeable
     placed = np.linalg.eigvals(A11 - A12 @ S1)
-    if not _same_poles(placed, np.asarray(p, dtype=complex)):
+    # a pole of multiplicity k is computed to about eps^(1/k) (defective eigenvalue)
+    k = max(int(np.sum(np.isclose(p, q))) for q in p)
+    if not _same_poles(placed, np.asarray(p, dtype=complex),
+                       rtol=max(1e-6, 100 * np.finfo(float).eps ** (1.0 / k))):
         raise ComputationError("sliding surface: the poles could not be placed (the plant is "
                                "not controllable?)")
     return np.hstack([S1, np.eye(m)]) @ T
