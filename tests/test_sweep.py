@@ -270,6 +270,12 @@ def test_interrupted_sweep_resumes_without_losing_or_duplicating_rows(tmp_path):
                 'values = [1]\n', duration=10, name="other.toml")
     with pytest.raises(InputError, match="different sweep"):
         run_sweep(p3, out=out, resume=True)
+    # the same paths and values on an edited study are refused too (stale results)
+    p4 = _study(tmp_path, P_CTRL + '[[sweep]]\npath = "controller.P.gain"\n'
+                'values = [5, 10, 15, 20]\n', duration=20)
+    assert p4 == p
+    with pytest.raises(InputError, match="different study or model"):
+        run_sweep(p4, out=out, resume=True)
 
 
 def test_cli_json_pool_plots_and_report(tmp_path, capsys):

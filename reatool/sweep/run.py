@@ -104,8 +104,12 @@ class SweepSetup:
     def signature(self) -> dict:
         """What is swept (stored beside the results; resume checks it)."""
         study = None if self.study_path is None else str(Path(self.study_path).resolve())
+        # the contents of the study and model files: a resumed sweep must compute the
+        # same thing, not only sweep the same values
+        text = json.dumps([self.study_raw, self.model_raw], sort_keys=True, default=str)
         return {"study": study, "paths": self.paths, "points": self.points,
-                "controllers": self.controllers}
+                "controllers": self.controllers,
+                "inputs": hashlib.sha256(text.encode()).hexdigest()}
 
 
 def _load(study):

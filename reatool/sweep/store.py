@@ -93,6 +93,10 @@ class SweepStore:
                 raise InputError("holds the results of a different sweep (other paths or "
                                  "values); use another --out or drop --resume",
                                  str(self.out))
+            if old.get("inputs") != self.signature.get("inputs"):
+                raise InputError("holds the results of this sweep for a different study or "
+                                 "model (the files changed since); use another --out or "
+                                 "drop --resume", str(self.out))
             self.records = read_points(self.out / "points.jsonl")
         sig_file.write_text(json.dumps(self.signature, indent=1) + "\n", encoding="utf-8")
         # rebuild both files from the complete records (drops cut-off or orphan rows)
