@@ -235,3 +235,50 @@ def test_sdof_study_state_feedback_row_reproduces_seed_table_4_1():
                                                  "tmd.stroke.peak", "tmd.stroke.rms")]
     np.testing.assert_allclose(got, [0.9765, 0.3342, 26.04, 11.58], rtol=2e-3)
     assert run.metrics.value("tmd.force.peak") < 20.0 * KIP
+
+
+def _mpc_first_move(table: dict, x0_file: np.ndarray) -> tuple[float, object]:
+    from reatool.control.base import DesignContext
+    from reatool.control.registry import make_controller
+    from reatool.dynamics import build_plant, linearize, mechanical
+    from reatool.model import model_from_dict
+
+    d = tomllib.loads((ROOT / "models" / "sdof_tmd.toml").read_text())
+    del d["story"][0]["hysteresis"]
+    plant = build_plant(model_from_dict(d))
+    c = make_controller(table, plant)
+    c.design(DesignContext(plant=plant, linear=mechanical(linearize(plant)),
+                           sample_time=0.1, dt=0.01))
+    x = x0_file * plant.measured_state_scale
+    u, _ = c.law(x, np.zeros(plant.n_w), c.initial_state(), 0.0)
+    return float(np.ravel(u)[0]) / plant.input_scale[0], plant
+
+
+def test_output_weights_and_terminal_cost_from_a_study_table():
+    """``output_weights`` on floor1.disp (= floor1.z here) in file units, on top of
+    Q = [0, 1, 1, 1], is the cost Q = diag(2000, 1, 1, 1): with the Riccati terminal
+    cost and no active constraint the first move equals scipy's discrete LQR, computed
+    here from the hand-written SDOF matrices (kip, in, s)."""
+    import scipy.linalg as sla
+
+    ms, cs, ks, md, cd, kd = 104.0, 2.08, 104.0, 2.08, 0.137, 1.73
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
+                  [-ks / ms, kd / ms, -cs / ms, cd / ms],
+                  [ks / ms, -kd / md - kd / ms, cs / ms, -cd / md - cd / ms]])
+    B = np.array([[0], [0], [-1 / ms], [1 / md + 1 / ms]])
+    M = sla.expm(np.block([[A, B], [np.zeros((1, 5))]]) * 0.1)
+    Ad, Bd = M[:4, :4], M[:4, 4:]
+    Q, R = np.diag([2000.0, 1, 1, 1]), np.array([[0.1]])
+    P = sla.solve_discrete_are(Ad, Bd, Q, R)
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    x0 = np.array([0.5, 2.0, -0.3, 1.0])  # in, in/s
+    u_lqr = float(-(K @ x0)[0])
+    table = {"name": "M", "kind": "mpc", "horizon": 30, "Q": [0, 1, 1, 1], "R": 0.1,
+             "output_weights": {"floor1": {"disp": 2000}}}
+    u, _ = _mpc_first_move(table, x0)
+    assert u == pytest.approx(u_lqr, rel=1e-4)
+    # without the terminal cost a short horizon moves differently
+    u_short, _ = _mpc_first_move({**table, "horizon": 3, "terminal": "none"}, x0)
+    assert abs(u_short - u_lqr) > 1e-3 * abs(u_lqr)
+    with pytest.raises(Exception, match=r"output_weights\.floor9\.disp: unknown output"):
+        _mpc_first_move({**table, "output_weights": {"floor9.disp": 1}}, x0)

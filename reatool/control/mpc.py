@@ -381,8 +381,10 @@ def _register() -> None:
 
     @register("mpc")
     def _mpc(spec: ControllerSpec) -> MPCController:
-        """Keys: horizon, Q, R (model file units), force_limit, stroke_limit, power_limit,
-        generation_only, storage = {capacity, initial}, preview, backend."""
+        """Keys: horizon, Q, R (model file units), output_weights = {OUTPUT = weight}
+        (per squared output unit of the file), terminal = "dare" | "none", force_limit,
+        stroke_limit, power_limit, generation_only, storage = {capacity, initial},
+        preview, backend, fallback = "lqr" | "passive"."""
         from reatool.control.weights import weight_matrix
 
         pl, t = spec.plant, spec.table
@@ -404,8 +406,27 @@ def _register() -> None:
                 raise st.error("initial", "must not exceed the capacity")
             st.finish()
             storage = {"capacity": cap, "initial": ini}
+        ow = t.sub("output_weights", None)
+        output_w = None
+        if ow is not None:
+            output_w = {}
+            flat = {}
+            for k, v in ow.data.items():  # unquoted TOML keys nest: floor1.drift = 1
+                items = v.items() if isinstance(v, dict) else [(None, v)]
+                for sub, val in items:
+                    flat[k if sub is None else f"{k}.{sub}"] = val
+            for name, value in flat.items():
+                if name not in pl.output_names:
+                    raise ow.error(name, f"unknown output; known: {', '.join(pl.output_names)}")
+                if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+                    raise ow.error(name, f"expected a non-negative number, got {value!r}")
+                scale = pl.output_scale[pl.output_index(name)]
+                output_w[name] = float(value) / scale ** 2
+        terminal = t.string("terminal", "dare", choices=("dare", "none"))
         return MPCController(
             spec.name, horizon=horizon, Q=Q, R=R, force_limit=spec.force_limit(),
+            output_weights=output_w, terminal=None if terminal == "none" else "dare",
+            fallback=t.string("fallback", "lqr", choices=("lqr", "passive")),
             stroke_limit=t.quantity("stroke_limit", "length", None, positive=True),
             power_limit=t.quantity("power_limit", "power", None, positive=True),
             generation_only=t.boolean("generation_only", False), storage=storage,
