@@ -114,15 +114,31 @@ def test_run_with_sample_time_dt_never_motors_at_a_step(which, cmd, request):
     assert np.trapezoid(p, res.t) < 0
 
 
-def test_held_command_guarantees_only_the_sample_instants(rea):
-    """Held over 0.1 s (10 steps) the sign decided at the sample can go stale: the power
-    is <= 0 at every sample instant, and does turn positive within some holds."""
+def test_held_command_never_motors_within_a_hold(rea):
+    """Held over 0.1 s (10 steps), the command's sign is set by the 2-quadrant drive at
+    every integration stage: the power is <= 0 at every step, not only at the samples,
+    the integrated actuator work never increases, and the energy balance still closes."""
+    from reatool.analysis import energy_balance
+
     opt = RunOptions(duration=30.0, dt=0.01, sample_time=0.1)
     res = simulate(rea, Generation("GEN", 3.0 * KIPIN), _wind(), opt, nonlinear=False)
     p = res.y[:, res.output_names.index("tmd.power")]
-    tol = 1e-9 * np.abs(p).max()
-    assert np.all(p[::10] <= tol)  # sample instants
-    assert np.any(p > tol)  # within holds: motoring after a stroke-velocity reversal
+    assert np.abs(p).max() > 0
+    assert np.all(p <= 1e-12 * np.abs(p).max())
+    work = res.work[:, 2]  # cumulative actuator work on the structure [J]
+    assert np.all(np.diff(work) <= 1e-12 * np.abs(work).max())
+    assert work[-1] < 0  # it generated
+    eb = energy_balance(res, rea)
+    assert abs(eb.residual) < 1e-3
+
+
+def test_seed_ex10_2_command_only_generates(rea):
+    """The seed's 5.65 kN·m through the 3.3 mm screw locks the damper; held or not, the
+    drive only brakes: the actuator's integrated work never increases."""
+    opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.01)
+    res = simulate(rea, Generation("GEN", 5650.0), _wind(), opt, nonlinear=False)
+    work = res.work[:, 2]
+    assert np.all(np.diff(work) <= 1e-9 * max(1.0, np.abs(work).max()))
 
 
 def _lqr_gain_file(A, B, Q, R):
@@ -153,7 +169,15 @@ def test_safety_monitor_hands_over_to_the_lqr(rea):
     over = np.abs(disp) > limit
     assert 0 < over.sum() < over.size  # both modes occur
     np.testing.assert_allclose(res.u[over, 0], u_lq[over], rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(res.u[~over, 0], -3.0 * KIPIN * np.sign(sv[~over]), rtol=1e-12)
+    # generating: the command's magnitude against the stroke velocity; the drive's sign
+    # is regularised below the velocity the command stops in two steps (v_b = 2 u g dt)
+    g = abs(float(lin.B[lin.state_names.index("tmd.v"), 0]))
+    vb = 2 * 3.0 * KIPIN * g * 0.01
+    expect = -3.0 * KIPIN * np.clip(sv / vb, -1, 1)
+    np.testing.assert_allclose(res.u[~over, 0], expect[~over], rtol=1e-9,
+                               atol=1e-9 * 3.0 * KIPIN)
+    fast = ~over & (np.abs(sv) > vb)
+    assert 0 < fast.sum() < (~over).sum()  # full command while moving, braking near rest
     # the stepping path agrees
     res2 = simulate(rea, gen, _wind(), opt, nonlinear=False, path="stepping")
     np.testing.assert_allclose(res2.u, res.u, rtol=1e-9, atol=1e-9 * np.abs(res.u).max())

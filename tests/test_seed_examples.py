@@ -114,16 +114,20 @@ def test_ex10_3_lq_and_sliding_reduce_the_quake_peak():
 
 @pytest.mark.parametrize("study,command,peak", [
     ("ex10_2_generation_wind.toml", 5.65, None), ("ex10_4_generation_quake.toml", 1000.0, 8.76)])
-def test_ex10_2_and_10_4_generation_torque_is_the_seeds_command(study, command, peak):
+def test_ex10_2_and_10_4_generation_commands_lock_the_damper(study, command, peak):
     # seed Ex. 10.2 / 10.4: torque commands 5.65 and 1000 kN*m (the model's torque unit is
-    # kip*in); the generation torque is the command whenever the stroke moves.  Nothing
-    # else is asserted: with the 3.3 mm screw the command locks the damper and the
-    # sampled sign chatters (studies/README.md).
+    # kip*in). Through the 3.3 mm screw either is thousands of kip on the damper: the
+    # 2-quadrant drive brakes it to a stop (the torque it needs stays below the command),
+    # it never motors, and the damper barely strokes compared with the passive run.
     s = load_study(STUDIES / study)
     if peak is not None:
         assert s.excitations[0].peak / INCH == pytest.approx(peak, rel=1e-9)
-    run = run_study(s, controllers=["GEN"])[0]
-    assert run.metrics.value("tmd.torque.peak") / KNM == pytest.approx(command, rel=1e-9)
+    passive, gen = run_study(s, controllers=["passive", "GEN"])
+    assert gen.metrics.value("tmd.torque.peak") / KNM <= command * (1 + 1e-9)
+    work = gen.result.work[:, 2]  # cumulative actuator work on the structure
+    assert np.all(np.diff(work) <= 1e-9 * max(1.0, np.abs(work).max()))
+    assert (gen.metrics.value("tmd.stroke.peak")
+            < 0.05 * passive.metrics.value("tmd.stroke.peak"))
 
 
 # --- 8-story fixed base, wind ------------------------------------------------------------

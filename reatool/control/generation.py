@@ -9,23 +9,27 @@ magnitude whose polarity opposes the damper's stroke velocity,
 with ``ṡ_i`` the stroke velocity of the damper that input ``i`` drives.  The damper
 force is ``u`` itself without an actuator model and ``n·Te`` with one (``n > 0`` the
 screw ratio), so force and command have the same sign and the actuator power
-``p_i = force_i · ṡ_i = −command_i |ṡ_i|`` (or ``−command_i ṡ_i sat(ṡ_i/band_i)``) is
-never positive **where the command is decided**.
+``p_i = force_i · ṡ_i`` is never positive.
 
-What is guaranteed, and what is not.  The engine holds the command over each sample
-(zero-order hold) and may apply it ``delay`` late.  Without delay the power is
-``≤ 0`` *at every sample instant* (the state the sign was decided from); within a hold
-the stroke velocity may change sign and the power turn briefly positive (the motor then
-drives the damper until the next sample).  With ``sample_time = dt`` every integration
-step starts at a sample, so the recorded power (at the start of each step) is ``≤ 0``
-at every step — between the steps the same caveat applies.  With an actuator delay
-there is no such guarantee.  Saturation and the engine's power limit clip the
-magnitude, never the sign, so they keep the guarantee.
+What is guaranteed.  The sampled law fixes the command's magnitude (held over the
+sample, delayed, limited); the sign is the drive's: :meth:`Generation.actuation` is
+applied by the engine at every integration stage with the state of that stage, so the
+force opposes the stroke velocity *of the moment* and the power is never positive,
+within a hold as at the samples, and the integrated actuator work never increases
+(tested).  ``sgn(ṡ)`` is regularised as ``sat(ṡ / v_b)`` with ``v_b = 2 |u| g dt``
+(``g`` = stroke acceleration per unit input): the velocity the command stops in two
+steps.  Below it the drive brakes like a damper that holds the stroke — the physics of a
+brake that cannot exceed what stops the motion — and the integration stays stable and
+energy-consistent even for commands that lock the damper (the seed's Ex. 10.2/10.4).
+With ``band`` the shape is ``sat(ṡ / band)`` with the full (saturated) command as
+magnitude.  A run with this rule is integrated by RK4 and is not differentiated by
+``reatool sensitivity``.
 
 Safety monitor (seed: "the controller has to monitor the structure's response, making
 sure that it is always within the safety limits").  With ``safety`` the controller
-hands over to another, 4-quadrant controller while ``|output| > limit`` at the sample
-(no hysteresis: back to generation at the first sample within the limit).  The switch
+hands over to another, 4-quadrant controller while ``|output| > limit`` (decided at the
+sample for the command, and by the drive rule at the state of each stage; no
+hysteresis: back to generation as soon as the response is within the limit).  The switch
 is a CasADi ``if_else``, so the whole controller stays symbolic; the other controller
 must be symbolic too.  Its internal state (if any) is carried and updated at every
 sample, so that it is warm when it takes over.
@@ -166,6 +170,9 @@ class Generation(Controller):
         self.Csv = np.vstack([
             _row(lin, f"{damper_of_input(nm)}.stroke_velocity", self._key("command"))
             for nm in lin.input_names])
+        # stroke acceleration per unit of each input, and the step of the drive rule
+        self._g = np.abs(np.einsum("ij,ji->i", self.Csv, np.asarray(lin.B)))
+        self._dt = float(ctx.dt)
         if self.safety is not None:
             self.Cy = _row(lin, self.safety.output, self._key("safety.output"))
             self.safety.controller.design(ctx)
@@ -213,6 +220,40 @@ class Generation(Controller):
         over = abs(y) > self.safety.limit
         u = np.asarray(u_o, float).ravel() if over else u
         return self.saturate(u), z_o
+
+    def actuation(self, u, x):
+        """The 2-quadrant drive, applied by the engine at every integration stage.
+
+        The sampled law fixes the magnitude of the command; the drive gives it the sign
+        opposing the stroke velocity of the moment, so the power
+        ``−|u| ṡ sat(ṡ/v_b)`` (or ``−M ṡ sat(ṡ/band)``) is never positive — within a hold
+        as at the samples.  While the safety monitor hands over (``|y| > limit`` at that
+        state) the held 4-quadrant command acts unchanged.
+
+        Parameters
+        ----------
+        u : casadi.SX
+            The held (delayed, limited) command.
+        x : casadi.SX
+            The measured (mechanical) state at the stage.
+        """
+        v = ca.mtimes(ca.DM(self.Csv), x)
+        if self._band is None:
+            # sgn(ṡ) regularised over the velocity the command would stop in two steps
+            # (v_b = 2 |u| g dt, g = dṡ'/du): below it the drive brakes like a damper
+            # that holds the stroke, so the integration stays stable and the energy
+            # consistent even when the command is large enough to lock the damper
+            vb = ca.fmax(2 * ca.fabs(u) * ca.DM(self._g) * self._dt, 1e-12)
+            gen = -ca.fabs(u) * ca.fmin(ca.fmax(v / vb, -1), 1)
+        else:  # magnitude: the command, saturated; shape: sat(ṡ / band)
+            mag = ca.DM(self._cmd)
+            if self.force_limit is not None:
+                mag = ca.fmin(mag, float(self.force_limit))
+            gen = -mag * ca.fmin(ca.fmax(v / ca.DM(self._band), -1), 1)
+        if self.safety is None:
+            return gen
+        over = ca.fabs(ca.mtimes(ca.DM(self.Cy).T, x)) > self.safety.limit
+        return ca.if_else(over, u, gen)
 
     def handed_over(self, x) -> bool | Any:
         """Whether the safety controller acts at state ``x`` (numpy or CasADi)."""

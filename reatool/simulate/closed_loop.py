@@ -24,7 +24,7 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.dynamics import linearize, mechanical
-from reatool.errors import ComputationError
+from reatool.errors import ComputationError, InputError
 from reatool.simulate.disturbance import disturbance
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
@@ -107,6 +107,10 @@ class ClosedLoop:
         self.L = -((0 - self.D) // self.n_sub) + 1  # delay-line length in samples
         self.step = step_function(self.model_plant, opt.dt, opt.method, opt.substeps,
                                   opt.energy)
+        # a drive rule of the controller that acts continuously (2-quadrant mode)
+        self.actuation = self._actuation_function()
+        self.applied_step = self.step if self.actuation is None else step_function(
+            self.model_plant, opt.dt, "rk4", opt.substeps, opt.energy, self.actuation)
         self._build_sample()
         self._data = None
 
@@ -114,6 +118,17 @@ class ClosedLoop:
     def _offset(self, j: int) -> int:
         """Which delay-line entry (0: this sample's command) acts in sub-step j."""
         return -((j - self.D) // self.n_sub)
+
+    def _actuation_function(self):
+        """The controller's continuous drive rule ``u_applied = rule(u_held, x)`` as a
+        CasADi Function of the full state (None without one)."""
+        rule = getattr(self.controller, "actuation", None)
+        if rule is None:
+            return None
+        pl = self.plant
+        u = ca.SX.sym("u", pl.n_u)
+        x = ca.SX.sym("x", self.model_plant.n_x)
+        return ca.Function("actuation", [u, x], [ca.vec(rule(u, x[:pl.n_measured]))])
 
     def _substeps(self, x, E, buf, Wk, p, step, *extra):
         """The ``n_sub`` plant steps of one sample with the delayed, held input.
@@ -127,9 +142,10 @@ class ClosedLoop:
             o = self._offset(j)
             uj = buf[o * nu:(o + 1) * nu]
             w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
+            ua = uj if self.actuation is None else self.actuation(uj, x)  # at step start
             xs.append(x)
-            ys.append(h(x, uj, w3[:nw], p))
-            us.append(uj)
+            ys.append(h(x, ua, w3[:nw], p))
+            us.append(ua)
             es.append(E)
             x, flows = step(x, uj, w3, p, *extra)
             E = E + flows
@@ -143,7 +159,7 @@ class ClosedLoop:
         Wk = ca.SX.sym("W", nw * (2 * n_sub + 1))
         p = ca.SX.sym("p", pl.n_p)
         E = ca.SX.sym("E", N_FLOWS if self.options.energy else 0)
-        xi, Ei, xs, ys, us, es = self._substeps(x, E, buf, Wk, p, self.step)
+        xi, Ei, xs, ys, us, es = self._substeps(x, E, buf, Wk, p, self.applied_step)
         self.plant_sample = ca.Function(
             "plant_sample", [x, buf, Wk, p, E],
             [xi, Ei, ca.horzcat(*xs), ca.horzcat(*ys), ca.horzcat(*us), ca.horzcat(*es)],
@@ -261,6 +277,10 @@ class ClosedLoop:
             Inputs ``p`` (n_p), ``theta`` (n_theta); outputs ``acc`` and ``out`` laid out
             as those of :meth:`symbolic_function` (or as ``outputs`` says).
         """
+        if self.actuation is not None:
+            raise InputError(f"controller {self.controller.name!r} acts through a "
+                             "continuous drive rule (2-quadrant mode): its run is not "
+                             "differentiated", key=f"controller.{self.controller.name}")
         c, pl, nu = self.controller, self.plant, self.plant.n_u
         nx, nz, nb = self.model_plant.n_x, c.n_state, nu * self.L
         ne = N_FLOWS if self.options.energy else 0

@@ -53,7 +53,7 @@ def _quadratic(w3, n_w, s):
     return (wa * (2 * s - 1) * (s - 1) + wm * 4 * s * (1 - s) + wb * s * (2 * s - 1))
 
 
-def _rk4(plant, dt, substeps, energy):
+def _rk4(plant, dt, substeps, energy, actuation=None):
     nx, nu, nw = plant.n_x, plant.n_u, plant.n_w
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
@@ -63,8 +63,10 @@ def _rk4(plant, dt, substeps, energy):
     def rhs(xe, s):
         w = _quadratic(w3, nw, s)
         xx = xe[:nx]
-        dx = plant.f(xx, u, w, p)
-        return ca.vertcat(dx, _flows(plant, xx, u, w, p)) if energy else dx
+        # an actuation rule acts at every stage on the state of that stage
+        uu = u if actuation is None else actuation(u, xx)
+        dx = plant.f(xx, uu, w, p)
+        return ca.vertcat(dx, _flows(plant, xx, uu, w, p)) if energy else dx
 
     h = 1.0 / substeps
     xe = ca.vertcat(x, ca.SX.zeros(N_FLOWS)) if energy else x
@@ -127,7 +129,7 @@ def _exact(plant, dt, energy):
 
 
 def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
-                  energy: bool = True) -> ca.Function:
+                  energy: bool = True, actuation=None) -> ca.Function:
     """The plant step ``(x_next, flows) = step(x, u, w3, p)`` over one ``dt``.
 
     Parameters
@@ -141,7 +143,13 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
         RK4 sub-steps per ``dt``.
     energy : bool
         Also integrate the energy flows (wind, ground, actuator, viscous, hysteretic).
+    actuation : callable, optional
+        ``actuation(u, x) -> u_applied``: a rule of the drive that acts continuously on
+        the held command (e.g. the 2-quadrant mode's sign opposing the stroke velocity);
+        integrated by RK4 at every stage.
     """
+    if actuation is not None:
+        return _rk4(plant, dt, substeps, energy, actuation)
     linear = getattr(plant, "linear", None) is not None
     if method == "auto":
         method = "exact" if linear else "rk4"
