@@ -396,27 +396,48 @@ class ClosedLoop:
         return np.array(self.limit(u, x, self.p)).ravel(), zn
 
     def _stepping(self, W: np.ndarray):
+        def advance(x, buf, w, E, extra):
+            x1, E1, *blocks = self.plant_sample(x, buf, w, self.p, E)
+            return x1, E1, extra, blocks
+
+        return self.stepping_loop(W, advance, np.zeros(0))
+
+    def stepping_loop(self, W: np.ndarray, advance, extra0: np.ndarray):
+        """The stepping path: controller samples from Python, the plant part by ``advance``.
+
+        Parameters
+        ----------
+        W : numpy.ndarray
+            Disturbance data, one column per sample (:meth:`data`).
+        advance : callable
+            ``advance(x, buf, W[:, k], E, extra) -> (x_next, E_next, extra_next, blocks)``
+            with ``blocks`` the per-sub-step records (X, Y, U, Ework, …); ``extra`` is
+            any further state the caller integrates (an electrical model's).
+        extra0 : numpy.ndarray
+            Its initial value.
+
+        Returns
+        -------
+        O, final : numpy.ndarray
+            Records, one column per sample, and ``[x, z, buf, E, extra]`` at the end.
+        """
         c, pl, nu = self.controller, self.plant, self.plant.n_u
         law = self._law_function() if c.symbolic else None
-        nx = self.model_plant.n_x
         x, z = self.x0.copy(), np.asarray(c.initial_state(), float)
         buf = np.zeros(nu * self.L)
         E = np.zeros(N_FLOWS if self.options.energy else 0)
+        extra = np.asarray(extra0, float)
         outs = []
         for k in range(self.N):
-            tk = k * self.options.Ts
-            wk = W[:pl.n_w, k]
-            u, zn = self.command(law, x, wk, z, tk)
+            u, zn = self.command(law, x, W[:pl.n_w, k], z, k * self.options.Ts)
             buf = np.concatenate([u, buf[:buf.size - nu]])
-            x1, E1, X, Y, U, Ew = self.plant_sample(x, buf, W[:, k], self.p, E)
-            outs.append(np.concatenate([np.array(m).ravel(order="F") for m in (X, Y, U, Ew)]))
+            x1, E1, extra1, blocks = advance(x, buf, W[:, k], E, extra)
+            outs.append(np.concatenate([np.array(b).ravel(order="F") for b in blocks]))
             x, z, E = np.array(x1).ravel(), zn, np.array(E1).ravel()
+            extra = np.array(extra1).ravel()
             if not np.all(np.isfinite(x)) or np.abs(x).max() > BLOWUP:
                 break
-        O = np.array(outs).T
-        final = np.concatenate([x, z, buf, E])
-        assert x.size == nx
-        return O, final
+        return np.array(outs).T, np.concatenate([x, z, buf, E, extra])
 
     def _result(self, O: np.ndarray, final: np.ndarray, path: str) -> Result:
         pl, n_sub = self.plant, self.n_sub

@@ -40,7 +40,7 @@ from reatool.control.base import Controller
 from reatool.electrical.averaged import OUTPUT_NAMES, STATE_NAMES, AveragedModel
 from reatool.electrical.energy import EnergyAccount
 from reatool.errors import ComputationError, InputError
-from reatool.simulate.closed_loop import BLOWUP, ClosedLoop, _check_divergence
+from reatool.simulate.closed_loop import ClosedLoop, _check_divergence
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.simulate.step import N_FLOWS
@@ -327,27 +327,11 @@ class ElectricalLoop:
         return self._result(O, final, path)
 
     def _stepping(self, W: np.ndarray):
-        loop, c, pl, nu = self.loop, self.controller, self.plant, self.plant.n_u
-        law = loop._law_function() if c.symbolic else None
-        x, z = loop.x0.copy(), np.asarray(c.initial_state(), float)
-        xe = self.initial_electrical_state()
-        buf = np.zeros(nu * loop.L)
-        E = np.zeros(N_FLOWS if self.options.energy else 0)
-        outs = []
-        for k in range(self.N):
-            tk = k * self.options.Ts
-            wk = W[:pl.n_w, k]
-            u, zn = loop.command(law, x, wk, z, tk)
-            buf = np.concatenate([u, buf[:buf.size - nu]])
-            x1, xe1, E1, *blocks = self.sample(x, xe, buf, W[:, k], loop.p, self.pe0, E)
-            outs.append(np.concatenate([np.array(b).ravel(order="F") for b in blocks]))
-            x, z, E = np.array(x1).ravel(), zn, np.array(E1).ravel()
-            xe = np.array(xe1).ravel()
-            if not np.all(np.isfinite(x)) or np.abs(x).max() > BLOWUP:
-                break
-        O = np.array(outs).T
-        final = np.concatenate([x, z, buf, E, xe])
-        return O, final
+        def advance(x, buf, w, E, xe):
+            x1, xe1, E1, *blocks = self.sample(x, xe, buf, w, self.loop.p, self.pe0, E)
+            return x1, E1, xe1, blocks
+
+        return self.loop.stepping_loop(W, advance, self.initial_electrical_state())
 
     def _result(self, O: np.ndarray, final: np.ndarray, path: str) -> ElectricalRun:
         loop, pl, n_sub = self.loop, self.plant, self.n_sub
