@@ -320,16 +320,12 @@ def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
 
         _limit_path(c, paths, nt)
         return Tunables(theta0, law, paths, model_dtheta, note)
-    if type(c) is Proportional:
+    if type(c) in (Proportional, Feedforward):
         K0 = np.asarray(c.K, float).reshape(-1, 1)
-        theta0, law = _gain_law(K0, c.force_limit, "output", C=c.C)
-        paths = {}
-        _vector_gain_paths(c, K0.ravel(), pl.input_names, theta0.size, paths)
-        _limit_path(c, paths, theta0.size)
-        return Tunables(theta0, law, paths)
-    if type(c) is Feedforward:
-        K0 = np.asarray(c.K, float).reshape(-1, 1)
-        theta0, law = _gain_law(K0, c.force_limit, "ff", sel=c.selector)
+        if type(c) is Proportional:
+            theta0, law = _gain_law(K0, c.force_limit, "output", C=c.C)
+        else:
+            theta0, law = _gain_law(K0, c.force_limit, "ff", sel=c.selector)
         paths = {}
         _vector_gain_paths(c, K0.ravel(), pl.input_names, theta0.size, paths)
         _limit_path(c, paths, theta0.size)
