@@ -31,10 +31,10 @@ from reatool.control.basic import StateFeedback
 from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
+from reatool.numerics import zoh_quadratic
 from reatool.simulate.batch import batch_state_feedback
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.options import RunOptions
-from reatool.simulate.step import _exact_matrices
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP = 4448.2216152605
@@ -104,7 +104,7 @@ def c_recurrence(lin, K, dt, N, umax, p):
                     str(tmp / "rec.c"), "-lm"], check=True)
     t_compile = time.perf_counter() - t
     lib = ctypes.CDLL(str(tmp / "rec.so"))
-    (_, _, _), (Phi, Gu, Gw3) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    (_, _, _), (Phi, Gu, Gw3) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
     nx = Phi.shape[0]
     # the wind acts on floor1 only (row 0 of w); pick its three columns of Gw
     nw = lin.H.shape[1]
@@ -264,7 +264,7 @@ def bench_batch(n_sets: int = 1000) -> None:
     out = np.array(F(*args)).T  # (n_acc, B)
     # NumPy recurrence vectorised over the gain sets, same discretisation and outputs
     lin = linearize(plant)
-    (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, 0.01)
+    (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, 0.01)
     W = ClosedLoop.data_of([wind], plant, opt)
     sel = [lin.output_names.index(n) for n in outs]
     C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]

@@ -28,7 +28,8 @@ from reatool.control.lqr import LQRController, lqr
 from reatool.control.proportional import Proportional
 from reatool.errors import InputError
 from reatool.model.table import read_toml
-from reatool.simulate.closed_loop import ClosedLoop, _expm_mx, simulate
+from reatool.numerics import expm_mx
+from reatool.simulate.closed_loop import ClosedLoop, simulate
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -224,7 +225,7 @@ def test_symbolic_expm_matches_scipy():
     for scale in (0.01, 1.0, 30.0):
         M = rng.normal(size=(7, 7)) * scale
         X = ca.MX.sym("X", 7, 7)
-        f = ca.Function("e", [X], [_expm_mx(X, float(np.abs(M).sum(axis=0).max()))])
+        f = ca.Function("e", [X], [expm_mx(X, float(np.abs(M).sum(axis=0).max()))])
         np.testing.assert_allclose(np.array(f(M)), sla.expm(M), rtol=1e-11,
                                    atol=1e-13 * np.abs(sla.expm(M)).max())
 

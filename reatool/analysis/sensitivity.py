@@ -10,7 +10,7 @@ the number of parameters (:data:`FORWARD_MAX`).
 
 What is differentiated is the discretised run that is reported: a linear run's exact
 step (matrix exponential) is rebuilt as a function of ``p``
-(:func:`reatool.simulate.closed_loop._expm_mx`, equal to scipy's ``expm`` to
+(:func:`reatool.numerics.expm_mx`, equal to scipy's ``expm`` to
 round-off), so that its value equals ``reatool run``'s.
 
 Metrics (SI):
@@ -58,6 +58,7 @@ import scipy.linalg as sla
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
 from reatool.control.base import Controller
 from reatool.errors import ComputationError, InputError
+from reatool.numerics import jit_options
 from reatool.simulate.closed_loop import BLOWUP, ClosedLoop
 
 __all__ = ["SensitivityRun", "sensitivities", "model_parameter_paths", "controller_tunables",
@@ -602,12 +603,12 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
             use = "forward" if len(wrt) <= FORWARD_MAX else "reverse"
         if use == "forward":
             d = ca.jtimes(J, V, ca.DM(S))
-            fun = ca.Function("dJ", [V], [J, d], _jit(compile))
+            fun = ca.Function("dJ", [V], [J, d], jit_options(compile))
             Jv, dv = fun(v0)
             grad = np.array(dv).ravel()
         else:
             g = ca.gradient(J, V)
-            fun = ca.Function("dJ", [V], [J, g], _jit(compile))
+            fun = ca.Function("dJ", [V], [J, g], jit_options(compile))
             Jv, gv = fun(v0)
             grad = S.T @ np.array(gv).ravel()
         Jv = float(Jv)
@@ -647,9 +648,3 @@ def _check_run(loop: ClosedLoop, A0: np.ndarray, O0: np.ndarray) -> None:
     raise ComputationError(f"the run with controller {loop.controller.name!r} diverged "
                            f"near t = {(k + 1) * loop.options.Ts:.4g} s; is the feedback "
                            "unstable?")
-
-
-def _jit(compile: bool) -> dict:
-    if not compile:
-        return {}
-    return {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}

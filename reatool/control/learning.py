@@ -19,10 +19,10 @@ from collections.abc import Callable, Sequence
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from reatool.control.base import Controller, DesignContext
 from reatool.errors import InputError
+from reatool.numerics import zoh
 
 __all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw",
            "preview_excitations", "shifted", "run_parameter_step", "ParameterStep"]
@@ -82,11 +82,7 @@ def one_sample_gain(lin, C: np.ndarray, Ts: float) -> np.ndarray:
     -------
     numpy.ndarray, shape (n_y, n_u)
     """
-    A, B = np.asarray(lin.A, float), np.asarray(lin.B, float)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A * Ts, B * Ts
-    Bd = scipy.linalg.expm(M)[:n, n:]
+    _, Bd = zoh(lin.A, lin.B, Ts)
     return np.asarray(C, float) @ Bd
 
 

@@ -25,6 +25,8 @@ import scipy.linalg as sla
 
 from reatool.control.base import Controller, DesignContext
 from reatool.errors import ComputationError, InputError
+from reatool.numerics import dare_gain
+from reatool.numerics import zoh as c2d_zoh
 
 __all__ = ["lqr", "dlqr", "c2d_zoh", "linear_feedback", "LQRController"]
 
@@ -111,38 +113,6 @@ def lqr(
     return K, P, eigs
 
 
-def c2d_zoh(A: Any, B: Any, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation of ``x' = A x + B u``.
-
-    ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] T)``, so that
-    ``x_{k+1} = Ad x_k + Bd u_k`` when ``u`` is held over ``[kT, (k+1)T)``.
-
-    Parameters
-    ----------
-    A : array_like, shape (n, n)
-    B : array_like, shape (n, m)
-        Input matrix (several input groups, e.g. ``hstack([B, H])``, may be stacked).
-    sample_time : float
-        Hold period ``T`` > 0.
-
-    Returns
-    -------
-    Ad : ndarray, shape (n, n)
-    Bd : ndarray, shape (n, m)
-    """
-    A, B = _as_matrices(A, B)
-    T = float(sample_time)
-    if not (np.isfinite(T) and T > 0):
-        raise InputError(f"sample time must be positive, got {sample_time!r}",
-                         key="sample_time")
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    E = sla.expm(M * T)
-    return E[:n, :n], E[:n, n:]
-
-
 def dlqr(
     A: Any,
     B: Any,
@@ -204,13 +174,7 @@ def dlqr(
         Bd, Hd = BHd[:, :m], BHd[:, m:]
     else:
         Ad, Bd = c2d_zoh(A, B, sample_time)
-    try:
-        P = sla.solve_discrete_are(Ad, Bd, Q, R, s=N)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "
-                               f"solution ({exc})") from None
-    rhs = Bd.T @ P @ Ad if N is None else Bd.T @ P @ Ad + N.T
-    K = np.linalg.solve(R + Bd.T @ P @ Bd, rhs)
+    K, P, _ = dare_gain(Ad, Bd, Q, R, N)
     eigs = np.linalg.eigvals(Ad - Bd @ K)
     if not np.all(np.isfinite(K)) or np.max(np.abs(eigs)) >= 1:
         raise ComputationError("discrete LQR: the design does not stabilise the plant")

@@ -8,6 +8,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.errors import InputError
+from reatool.numerics import zoh_with_integrals
 
 __all__ = ["DiscreteModel", "discretize", "output_weights", "prediction_matrices",
            "condensed_cost"]
@@ -60,26 +61,10 @@ def discretize(A, B, H=None, sample_time: float = 0.1) -> DiscreteModel:
     H = np.zeros((n, 0)) if H is None else np.asarray(H, dtype=float).reshape(n, -1)
     if not np.isfinite(sample_time) or sample_time <= 0:
         raise InputError(f"sample time must be positive, got {sample_time}", key="sample_time")
-    m, p = B.shape[1], H.shape[1]
-    G = np.hstack([B, H])
-    nz = n + m + p
-    # Y = [[Z, I], [0, 0]] with Z = [[A, G], [0, 0]]: expm(Y T) holds expm(Z T) and its
-    # integral over [0, T] (the interval integral of the state).
-    Y = np.zeros((2 * nz, 2 * nz))
-    Y[:n, :n] = A
-    Y[:n, n:nz] = G
-    Y[:nz, nz:] = np.eye(nz)
-    E = sla.expm(Y * sample_time)
-    Phi, Int = E[:nz, :nz], E[:nz, nz:]
-    return DiscreteModel(
-        Ad=Phi[:n, :n],
-        Bd=Phi[:n, n : n + m],
-        Ed=Phi[:n, n + m :],
-        Aq=Int[:n, :n],
-        Bq=Int[:n, n : n + m],
-        Eq=Int[:n, n + m :],
-        sample_time=float(sample_time),
-    )
+    m = B.shape[1]
+    Ad, Gd, Aq, Gq = zoh_with_integrals(A, np.hstack([B, H]), sample_time)
+    return DiscreteModel(Ad=Ad, Bd=Gd[:, :m], Ed=Gd[:, m:], Aq=Aq, Bq=Gq[:, :m],
+                         Eq=Gq[:, m:], sample_time=float(sample_time))
 
 
 def output_weights(C, D, Qy):

@@ -59,7 +59,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from reatool.control.mpc_model import (
     DiscreteModel,
@@ -70,7 +69,8 @@ from reatool.control.mpc_model import (
     output_weights,
     prediction_matrices,
 )
-from reatool.errors import ComputationError, InputError
+from reatool.errors import InputError
+from reatool.numerics import dare_gain
 
 __all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
 
@@ -225,27 +225,8 @@ class MPCProblem:
         rest), the Riccati difference equation is iterated instead (the cost-to-go of a
         long finite horizon, ``terminal_source = "riccati recursion"``).
         """
-        A, B, Q, R, M = self.Ad, self.Bd, self.Q, self.R, self.M
-        self.terminal_source = "dare"
-        try:
-            P = sla.solve_discrete_are(A, B, Q, R, s=M)
-            if not np.all(np.isfinite(P)):
-                raise ValueError("non-finite solution")
-        except (np.linalg.LinAlgError, ValueError):
-            self.terminal_source = "riccati recursion"
-            P = Q.copy()
-            for _ in range(max(2000, 50 * self.N)):
-                G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + M.T)
-                Pn = Q + A.T @ P @ A - (A.T @ P @ B + M) @ G
-                Pn = 0.5 * (Pn + Pn.T)
-                done = np.max(np.abs(Pn - P)) <= 1e-12 * max(1.0, np.max(np.abs(Pn)))
-                P = Pn
-                if done:
-                    break
-            if not np.all(np.isfinite(P)):
-                raise ComputationError("the discrete Riccati equation has no solution and "
-                                       "its recursion diverges") from None
-        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + M.T)
+        K, P, self.terminal_source = dare_gain(self.Ad, self.Bd, self.Q, self.R, self.M,
+                                               recursion_fallback=True, horizon=self.N)
         return K, P
 
     def _condense(self) -> None:

@@ -14,7 +14,8 @@ time that the seed reports for Ex. 4.1.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
+
+from reatool.numerics import zoh
 
 __all__ = ["root_locus", "sampled_loop", "spectral_radius", "critical_gain",
            "critical_delay", "critical_sample_time"]
@@ -37,12 +38,10 @@ def root_locus(A, B, C, gains) -> np.ndarray:
 
 
 def _integral(A, B, tau):
-    """(e^{A τ}, ∫_0^τ e^{A s} ds B) by one augmented exponential."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = sla.expm(M * tau)
-    return E[:n, :n], E[:n, n:]
+    """(e^{A τ}, ∫_0^τ e^{A s} ds B); the identity and zero at τ = 0."""
+    if tau == 0:
+        return np.eye(A.shape[0]), np.zeros(B.shape)
+    return zoh(A, B, tau)
 
 
 def sampled_loop(A, B, C, K: float, sample_time: float, delay: float = 0.0) -> np.ndarray:

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Hashable
 
 import casadi as ca
 import numpy as np
+
+from reatool.numerics import jit_options
 
 __all__ = ["ChunkedLoop", "cached_loop"]
 
@@ -56,9 +57,7 @@ class ChunkedLoop:
         opts: dict = {}
         use_jit = _jit_available() if jit is None else jit
         if use_jit:
-            opts = {"jit": True, "compiler": "shell",
-                    "jit_options": {"flags": ["-O2"], "verbose": False,
-                                    "directory": tempfile.gettempdir()}}
+            opts = jit_options()
         try:
             self.fun = ca.Function("chunk", [x0, u, p], [xs, ys], opts)
         except Exception:  # no working compiler: fall back to the interpreted graph

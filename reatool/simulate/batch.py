@@ -15,9 +15,9 @@ import casadi as ca
 import numpy as np
 
 from reatool.dynamics import linearize
+from reatool.numerics import jit_options, zoh_quadratic
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.options import RunOptions
-from reatool.simulate.step import _exact_matrices
 
 __all__ = ["BatchMetrics", "batch_state_feedback"]
 
@@ -112,7 +112,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         raise ValueError("batch_state_feedback has no actuator delay; use ClosedLoop")
     lin = linearize(plant)
     dt, n_sub, N = options.dt, options.n_sub, options.n_samples
-    (_, _, _), (Phi, Gu, Gw) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
     all_names = lin.output_names
     power_all = [n for n in all_names if n.endswith(".power")]
     force_rows = [all_names.index(n.replace(".power", ".force")) for n in power_all]
@@ -169,8 +169,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     acc0 = ca.MX.sym("acc0", Bn, int(cols[-1]))
     out = run(acc0, Win, Kin)
     # -O2: gcc -O3 takes minutes on the batch loops (fixed trip counts) for no gain
-    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}} if compile \
-        else {}
+    opts = jit_options(compile)
     F = ca.Function("batch", [Kin, Win, acc0], [out], opts)
     Kmat = K.reshape(Bn, nu * nx)
     args = (Kmat, W, np.zeros((Bn, int(cols[-1]))))

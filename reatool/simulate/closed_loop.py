@@ -25,6 +25,7 @@ import numpy as np
 from reatool.control.base import Controller, DesignContext
 from reatool.dynamics import linearize, mechanical
 from reatool.errors import ComputationError, InputError
+from reatool.numerics import expm_mx, jit_options, quadratic_augmented, quadratic_coefficients
 from reatool.simulate.disturbance import disturbance
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
@@ -235,9 +236,7 @@ class ClosedLoop:
         acc0 = np.concatenate([self.x0, c.initial_state(), np.zeros(nb + ne)])
         tgrid = np.arange(self.N) * self.options.Ts
         A, O = run(ca.DM(acc0), ca.DM(W), ca.DM(tgrid[None, :]), P)
-        opts = {}
-        if compile:
-            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+        opts = jit_options(compile)
         return ca.Function("closed_loop", [P], [A, O], ["p"], ["acc", "out"], opts)
 
     def parametric_function(self, W: np.ndarray, law=None, n_theta: int = 0,
@@ -321,9 +320,7 @@ class ClosedLoop:
         acc0 = np.concatenate([self.x0, c.initial_state(), np.zeros(nb + ne)])
         tgrid = np.arange(self.N) * self.options.Ts
         A, O = run(ca.DM(acc0), ca.DM(W), ca.DM(tgrid[None, :]), P, d_of_p(P), TH)
-        opts = {}
-        if compile:
-            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+        opts = jit_options(compile)
         return ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"],
                            ["acc", "out"], opts)
 
@@ -464,43 +461,20 @@ class ClosedLoop:
         return res
 
 
-def _expm_mx(M, norm0: float):
-    """``expm(M)`` of an MX matrix by scaling and squaring a degree-18 Taylor series; the
-    number of squarings comes from ``norm0``, the 1-norm of ``M`` at the nominal point."""
-    s = max(0, int(np.ceil(np.log2(max(norm0, 1e-300) / 0.25)))) if norm0 > 0.25 else 0
-    X = M / (2.0 ** s)
-    n = M.shape[0]
-    E = ca.MX.eye(n)
-    term = ca.MX.eye(n)
-    for k in range(1, 19):
-        term = ca.mtimes(term, X) / k
-        E = E + term
-    for _ in range(s):
-        E = ca.mtimes(E, E)
-    return E
-
-
 def _exact_parametric(plant, mp, dt: float, energy: bool):
     """The exact step of a linear view with its matrices functions of ``p`` (see
-    :func:`reatool.simulate.step._exact_matrices` for the augmented exponential)."""
+    :func:`reatool.numerics.zoh_quadratic` for the augmented exponential)."""
     nx, nu, nw = mp.n_x, mp.n_u, mp.n_w
     xs, us, ws, ps = plant.x, plant.u, plant.w, plant.p
     xdot = plant.f(xs, us, ws, ps)
     jac = ca.Function("AB", [xs, us, ws, ps], [ca.jacobian(xdot, xs), ca.jacobian(xdot, us),
                                                 ca.jacobian(xdot, ws)])
     o = nx + nu
-    n = o + 3 * nw
-    I = np.eye(nw)
-    L = np.zeros((3 * nw, 3 * nw))
-    L[:nw, :nw] = I
-    L[nw:2 * nw] = np.hstack([-3 * I, 4 * I, -I]) / dt
-    L[2 * nw:] = 2 * np.hstack([2 * I, -4 * I, 2 * I]) / dt ** 2
-    Mc = np.zeros((n, n))
-    Mc[o:o + nw, o + nw:o + 2 * nw] = np.eye(nw)
-    Mc[o + nw:o + 2 * nw, o + 2 * nw:] = np.eye(nw)
-    M0 = Mc.copy()
+    L = quadratic_coefficients(nw, dt)
     A0, B0, H0 = (np.array(m) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(nw), mp.p0))
-    M0[:nx, :nx], M0[:nx, nx:o], M0[:nx, o:o + nw] = A0, B0, H0
+    M0 = quadratic_augmented(A0, B0, H0)
+    Mc = M0.copy()
+    Mc[:nx] = 0.0
     z3 = (ca.DM.zeros(nx), ca.DM.zeros(nu), ca.DM.zeros(nw))
 
     def d_of_p(P):
@@ -510,7 +484,7 @@ def _exact_parametric(plant, mp, dt: float, energy: bool):
         parts = []
         for tau in (dt, 0.5 * dt):
             norm0 = float(np.abs(M0 * tau).sum(axis=0).max())
-            E = _expm_mx(M * tau, norm0)[:nx, :]
+            E = expm_mx(M * tau, norm0)[:nx, :]
             parts += [ca.vec(E[:, :nx]), ca.vec(E[:, nx:o]),
                       ca.vec(ca.mtimes(E[:, o:], ca.DM(L)))]
         return ca.vertcat(*parts)

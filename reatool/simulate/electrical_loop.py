@@ -40,6 +40,7 @@ from reatool.control.base import Controller
 from reatool.electrical.averaged import OUTPUT_NAMES, STATE_NAMES, AveragedModel
 from reatool.electrical.energy import EnergyAccount
 from reatool.errors import ComputationError, InputError
+from reatool.numerics import jit_options
 from reatool.simulate.closed_loop import ClosedLoop, _check_divergence
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
@@ -305,9 +306,7 @@ class ElectricalLoop:
                                self.initial_electrical_state()])
         tgrid = np.arange(self.N) * self.options.Ts
         A, O = run(ca.DM(acc0), ca.DM(W), ca.DM(tgrid[None, :]), P, PE)
-        opts = {}
-        if compile:
-            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+        opts = jit_options(compile)
         return ca.Function("electrical_closed_loop", [P, PE], [A, O], ["p", "pe"],
                            ["acc", "out"], opts)
 

@@ -15,8 +15,8 @@ quadratic through its values at the start, the middle and the end of the step
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
-import scipy.linalg as sla
+
+from reatool.numerics import zoh_quadratic
 
 __all__ = ["N_FLOWS", "step_function", "linear_view"]
 
@@ -82,34 +82,9 @@ def _rk4(plant, dt, substeps, energy, actuation=None):
                        ["x", "u", "w3", "p"], ["x_next", "flows"])
 
 
-def _exact_matrices(A, B, H, dt):
-    """``x(τ) = Φ(τ) x + Γu(τ) u + Γw(τ) w3`` for τ = dt/2 and dt."""
-    nx, nu, nw = A.shape[0], B.shape[1], H.shape[1]
-    # augmented state [x, u, v0, v1, v2]: w(τ) = v0, v0' = v1, v1' = v2, v2' = 0
-    n = nx + nu + 3 * nw
-    M = np.zeros((n, n))
-    M[:nx, :nx] = A
-    M[:nx, nx:nx + nu] = B
-    o = nx + nu
-    M[:nx, o:o + nw] = H
-    M[o:o + nw, o + nw:o + 2 * nw] = np.eye(nw)
-    M[o + nw:o + 2 * nw, o + 2 * nw:] = np.eye(nw)
-    # initial [v0, v1, v2] from w3 = [wa, wm, wb]: w = c0 + c1 τ + c2 τ²
-    I = np.eye(nw)
-    L = np.zeros((3 * nw, 3 * nw))
-    L[:nw, :nw] = I
-    L[nw:2 * nw] = np.hstack([-3 * I, 4 * I, -I]) / dt
-    L[2 * nw:] = 2 * np.hstack([2 * I, -4 * I, 2 * I]) / dt ** 2
-    out = []
-    for tau in (0.5 * dt, dt):
-        E = sla.expm(M * tau)[:nx]
-        out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
-    return out
-
-
 def _exact(plant, dt, energy):
     lin = plant.linear
-    (Pm, Um, Wm), (P1, U1, W1) = _exact_matrices(lin.A, lin.B, lin.H, dt)
+    (Pm, Um, Wm), (P1, U1, W1) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
     nx, nu, nw = plant.n_x, plant.n_u, plant.n_w
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)

@@ -1,0 +1,274 @@
+"""Numerical building blocks shared by the design, simulation and analysis layers.
+
+- :func:`zoh`: exact zero-order-hold discretisation with the input integral,
+  ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] T)``;
+- :func:`zoh_with_integrals`: the same and the integrals of the state over the hold
+  (for energies over a sample);
+- :func:`zoh_quadratic`: the exact step of ``x' = A x + B u + H w`` with ``u`` held and
+  ``w`` the quadratic through its values at the start, middle and end of the step;
+- :func:`dare_gain`: the discrete LQR gain from the discrete algebraic Riccati equation,
+  with the Riccati recursion as an optional fallback;
+- :func:`expm_mx`: the matrix exponential of a CasADi MX matrix (scaling and squaring of
+  a Taylor series), differentiable in its entries;
+- :func:`jit_options`: CasADi's options for compiling a Function with the system C
+  compiler.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "dare_gain", "expm_mx",
+           "jit_options"]
+
+
+def _check_sample_time(sample_time: float) -> float:
+    T = float(sample_time)
+    if not (np.isfinite(T) and T > 0):
+        raise InputError(f"sample time must be positive, got {sample_time!r}",
+                         key="sample_time")
+    return T
+
+
+def zoh(A: Any, B: Any, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``x' = A x + B u``.
+
+    ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] T)``, so that
+    ``x_{k+1} = Ad x_k + Bd u_k`` when ``u`` is held over ``[kT, (k+1)T)``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+        Input matrix (several input groups, e.g. ``hstack([B, H])``, may be stacked).
+    sample_time : float
+        Hold period ``T`` > 0.
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+    Bd : ndarray, shape (n, m)
+        ``∫₀ᵀ exp(A s) ds · B``.
+
+    Examples
+    --------
+    >>> Ad, Bd = zoh([[0.0]], [[1.0]], 0.5)
+    >>> float(Ad[0, 0]), float(Bd[0, 0])
+    (1.0, 0.5)
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float)
+    if B.ndim == 1:
+        B = B.reshape(-1, 1)
+    T = _check_sample_time(sample_time)
+    n, m = B.shape
+    if A.shape != (n, n):
+        raise ValueError(f"A must be {n}x{n}, got shape {A.shape}")
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = sla.expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def zoh_with_integrals(A: Any, G: Any, sample_time: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-order hold of ``x' = A x + G v`` and the integrals over the hold.
+
+    One exponential of ``Y = [[Z, I], [0, 0]]`` with ``Z = [[A, G], [0, 0]]``:
+    ``expm(Y T)`` holds ``expm(Z T)`` and its integral over ``[0, T]``.
+
+    Returns
+    -------
+    Ad, Gd : ndarray
+        ``x_{k+1} = Ad x_k + Gd v_k``.
+    Aq, Gq : ndarray
+        ``∫₀ᵀ x(s) ds = Aq x_k + Gq v_k``.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    G = np.asarray(G, dtype=float).reshape(n, -1)
+    T = _check_sample_time(sample_time)
+    nz = n + G.shape[1]
+    Y = np.zeros((2 * nz, 2 * nz))
+    Y[:n, :n] = A
+    Y[:n, n:nz] = G
+    Y[:nz, nz:] = np.eye(nz)
+    E = sla.expm(Y * T)
+    Phi, Int = E[:nz, :nz], E[:nz, nz:]
+    return Phi[:n, :n], Phi[:n, n:], Int[:n, :n], Int[:n, n:]
+
+
+def quadratic_coefficients(n_w: int, dt: float) -> np.ndarray:
+    """``L`` with ``[c0; c1; 2 c2] = L [w_a; w_m; w_b]`` for ``w(τ) = c0 + c1 τ + c2 τ²``
+    through the values at ``τ = 0, dt/2, dt``."""
+    I = np.eye(n_w)
+    L = np.zeros((3 * n_w, 3 * n_w))
+    L[:n_w, :n_w] = I
+    L[n_w:2 * n_w] = np.hstack([-3 * I, 4 * I, -I]) / dt
+    L[2 * n_w:] = 2 * np.hstack([2 * I, -4 * I, 2 * I]) / dt ** 2
+    return L
+
+
+def quadratic_augmented(A: Any, B: Any, H: Any) -> np.ndarray:
+    """The generator of ``[x, u, v0, v1, v2]`` with ``w = v0``, ``v0' = v1``, ``v1' = v2``,
+    ``v2' = 0`` and ``u`` held (see :func:`zoh_quadratic`)."""
+    A, B, H = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, H))
+    nx, nu, nw = A.shape[0], B.shape[1], H.shape[1]
+    n = nx + nu + 3 * nw
+    M = np.zeros((n, n))
+    M[:nx, :nx] = A
+    M[:nx, nx:nx + nu] = B
+    o = nx + nu
+    M[:nx, o:o + nw] = H
+    M[o:o + nw, o + nw:o + 2 * nw] = np.eye(nw)
+    M[o + nw:o + 2 * nw, o + 2 * nw:] = np.eye(nw)
+    return M
+
+
+def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
+                  ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Exact step of ``x' = A x + B u + H w`` with ``u`` held and ``w`` quadratic.
+
+    ``w`` is the quadratic through ``w3 = [w_a; w_m; w_b]``, its values at the start,
+    middle and end of the step.
+
+    Returns
+    -------
+    list of (Φ, Γu, Γw)
+        ``x(τ) = Φ x + Γu u + Γw w3`` for ``τ = dt/2`` and ``τ = dt``, in that order.
+    """
+    A = np.atleast_2d(np.asarray(A, float))
+    B = np.atleast_2d(np.asarray(B, float))
+    H = np.atleast_2d(np.asarray(H, float))
+    nx, nu, nw = A.shape[0], B.shape[1], H.shape[1]
+    M = quadratic_augmented(A, B, H)
+    L = quadratic_coefficients(nw, dt)
+    o = nx + nu
+    out = []
+    for tau in (0.5 * dt, dt):
+        E = sla.expm(M * tau)[:nx]
+        out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
+    return out
+
+
+def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
+              recursion_fallback: bool = False, horizon: int = 0
+              ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Discrete LQR: ``u_k = −K x_k`` minimising ``Σ x'Qx + u'Ru + 2x'Mu``.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Discrete-time model ``x_{k+1} = A x_k + B u_k``.
+    Q, R, M : array_like
+        Weights (``M`` the cross weight, optional).
+    recursion_fallback : bool
+        Where the DARE has no stabilising solution (a mode on the unit circle that the
+        input cannot reach), iterate the Riccati difference equation instead (the
+        cost-to-go of a long finite horizon).
+    horizon : int
+        With the fallback: at least ``max(2000, 50·horizon)`` iterations are allowed.
+
+    Returns
+    -------
+    K : ndarray, shape (m, n)
+        ``K = (R + B'PB)⁻¹ (B'PA + M')``.
+    P : ndarray, shape (n, n)
+    source : {"dare", "riccati recursion"}
+
+    Raises
+    ------
+    ComputationError
+        No stabilising solution (and no fallback, or a diverging recursion).
+    """
+    A, B, Q, R = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, Q, R))
+    Mc = None if M is None else np.atleast_2d(np.asarray(M, float))
+    source = "dare"
+    try:
+        P = sla.solve_discrete_are(A, B, Q, R, s=Mc)
+        if not np.all(np.isfinite(P)):
+            raise ValueError("non-finite solution")
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        if not recursion_fallback:
+            raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "
+                                   f"solution ({exc})") from None
+        source = "riccati recursion"
+        Mr = np.zeros((A.shape[0], B.shape[1])) if Mc is None else Mc
+        P = Q.copy()
+        for _ in range(max(2000, 50 * horizon)):
+            G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + Mr.T)
+            Pn = Q + A.T @ P @ A - (A.T @ P @ B + Mr) @ G
+            Pn = 0.5 * (Pn + Pn.T)
+            done = np.max(np.abs(Pn - P)) <= 1e-12 * max(1.0, np.max(np.abs(Pn)))
+            P = Pn
+            if done:
+                break
+        if not np.all(np.isfinite(P)):
+            raise ComputationError("the discrete Riccati equation has no solution and "
+                                   "its recursion diverges") from None
+    rhs = B.T @ P @ A if Mc is None else B.T @ P @ A + Mc.T
+    K = np.linalg.solve(R + B.T @ P @ B, rhs)
+    return K, P, source
+
+
+def expm_mx(M: Any, norm0: float) -> Any:
+    """``expm(M)`` of a CasADi MX matrix by scaling and squaring a degree-18 Taylor series.
+
+    Parameters
+    ----------
+    M : casadi.MX
+        Square matrix (any expression of parameters).
+    norm0 : float
+        The 1-norm of ``M`` at the nominal point: it fixes the number of squarings
+        (so that the graph does not branch on the parameters).
+
+    Returns
+    -------
+    casadi.MX
+        Equal to ``scipy.linalg.expm`` to round-off near the nominal point, and
+        differentiable in the entries of ``M``.
+    """
+    import casadi as ca
+
+    s = max(0, int(np.ceil(np.log2(max(norm0, 1e-300) / 0.25)))) if norm0 > 0.25 else 0
+    X = M / (2.0 ** s)
+    n = M.shape[0]
+    E = ca.MX.eye(n)
+    term = ca.MX.eye(n)
+    for k in range(1, 19):
+        term = ca.mtimes(term, X) / k
+        E = E + term
+    for _ in range(s):
+        E = ca.mtimes(E, E)
+    return E
+
+
+def jit_options(compile: bool = True, flags: tuple[str, ...] = ("-O2",)) -> dict:
+    """CasADi Function options that JIT-compile with the system C compiler.
+
+    Parameters
+    ----------
+    compile : bool
+        False gives no options (the Function runs in CasADi's virtual machine).
+    flags : tuple of str
+        Compiler flags (``-O2``: ``-O3`` took minutes on long fixed-trip loops).
+
+    Returns
+    -------
+    dict
+    """
+    if not compile:
+        return {}
+    import tempfile
+
+    # the generated C and object files go to the temporary directory, not the user's
+    # current directory
+    return {"jit": True, "compiler": "shell",
+            "jit_options": {"flags": list(flags), "verbose": False,
+                            "directory": tempfile.gettempdir()}}
