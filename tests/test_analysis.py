@@ -28,7 +28,7 @@ from reatool.control.basic import Passive, StateFeedback
 from reatool.dynamics import build_plant
 from reatool.excitation import Wind, load_record
 from reatool.model import load_model, model_from_dict
-from reatool.simulate.closed_loop import simulate
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 

@@ -1,4 +1,4 @@
-"""The electrical model inside the mechanical closed loop (reatool.simulate.electrical_loop).
+"""The electrical model inside the mechanical closed loop (reatool.simulate.electrical).
 
 Anchors: the ideal-actuator engine run (`reatool.simulate.simulate`) for a lossless,
 very fast drive; the plant's own integrated actuator work; the store's energy from its
@@ -19,8 +19,7 @@ import pytest
 from reatool.cli import main
 from reatool.electrical import AveragedModel, BLDCMachine, PWMControl, TorqueDrive
 from reatool.electrical.storage import Battery, Supercapacitor, VoltageSource
-from reatool.simulate.closed_loop import simulate
-from reatool.simulate.electrical_loop import simulate_electrical
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 from reatool.study import load_study, run_study
 
@@ -42,9 +41,9 @@ def _options(duration=10.0):
 
 
 def _run(study, model, controller="LQ", duration=10.0, path="auto"):
-    return simulate_electrical(study.plant, study.controller(controller), study.excitations,
-                               _options(duration), {"tmd": model},
-                               nonlinear=study.nonlinear, path=path)
+    return simulate(study.plant, study.controller(controller), study.excitations,
+                    _options(duration), electrical={"tmd": model},
+                    nonlinear=study.nonlinear, path=path)
 
 
 def test_fast_lossless_drive_equals_the_ideal_actuator(study):
@@ -54,14 +53,14 @@ def test_fast_lossless_drive_equals_the_ideal_actuator(study):
     scale = np.abs(ideal.x).max(axis=0)
     # infinite bandwidth: the torque is the command, the runs agree to round-off
     inf = _run(study, AveragedModel(lossless, VoltageSource(500.0), bandwidth=math.inf,
-                                    voltage_limit=False, ripple_loss=False)).result
+                                    voltage_limit=False, ripple_loss=False))
     assert np.max(np.abs(inf.x - ideal.x) / scale) < 1e-12
     # 1e7 rad/s (time constant 0.1 us against dt = 10 ms): within 1e-6 of each state's peak
     # (measured 1.2e-8)
     fast = _run(study, AveragedModel(lossless, VoltageSource(500.0), bandwidth=1e7,
                                      voltage_limit=False, ripple_loss=False))
-    assert np.max(np.abs(fast.result.x - ideal.x) / scale) < 1e-6
-    np.testing.assert_allclose(fast.result.u, ideal.u, atol=1e-4 * np.abs(ideal.u).max())
+    assert np.max(np.abs(fast.x - ideal.x) / scale) < 1e-6
+    np.testing.assert_allclose(fast.u, ideal.u, atol=1e-4 * np.abs(ideal.u).max())
     # the plant saw the electromagnetic torque; the commands were the ideal run's
     h = fast.electrical["tmd"]
     np.testing.assert_allclose(h.torque_command, ideal.u[:, 0], rtol=1e-4,
@@ -77,7 +76,7 @@ def test_stepping_path_agrees_with_the_symbolic_one(study):
     model = AveragedModel(TorqueDrive(MC), VoltageSource(500.0, 0.1))
     a = _run(study, model, duration=2.0, path="symbolic")
     b = _run(study, model, duration=2.0, path="stepping")
-    np.testing.assert_allclose(a.result.x, b.result.x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(a.electrical["tmd"].states, b.electrical["tmd"].states,
                                rtol=1e-9, atol=1e-6)
 
@@ -87,7 +86,7 @@ def test_energy_balance_extended_to_the_terminals(study):
     bat = Battery(capacity=q, voltage_full=vf, voltage_empty=ve, resistance=r,
                   initial_soc=0.5)
     run = _run(study, AveragedModel(TorqueDrive(MC), bat, ripple_loss=False))
-    res, h = run.result, run.electrical["tmd"]
+    res, h = run, run.electrical["tmd"]
     dt = res.dt
     soc = h.states[:, 1]
     assert 0.05 < soc.min() and soc.max() < 0.95  # no clamping, no curtailment by SOC
@@ -143,7 +142,7 @@ def test_overdrawn_store_stays_within_its_range(study, store):
         assert np.all(h.states[:, 1] <= store.voltage_max + 1e-9)
         assert np.all(h.states[:, 1] >= store.voltage_min - 1e-9)
     # the controller's command was curtailed, not the mechanics broken
-    assert np.all(np.isfinite(run.result.x))
+    assert np.all(np.isfinite(run.x))
     assert np.abs(h.torque_applied).max() <= np.abs(h.torque_command).max() + 1e-9
 
 

@@ -19,7 +19,8 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate.closed_loop import disturbance_preview, simulate
+from reatool.simulate import simulate
+from reatool.simulate.disturbance import disturbance_preview
 from reatool.simulate.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]

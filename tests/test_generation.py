@@ -20,7 +20,7 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate.closed_loop import simulate
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 from reatool.study import load_study, run_study, study_from_dict
 

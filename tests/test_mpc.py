@@ -580,7 +580,7 @@ def test_engine_run_with_an_actuator_plant():
     from reatool.dynamics import build_plant
     from reatool.excitation import Wind
     from reatool.model import load_model
-    from reatool.simulate.closed_loop import simulate
+    from reatool.simulate import simulate
     from reatool.simulate.options import RunOptions
 
     plant = build_plant(load_model(ROOT / "models" / "sdof_tmd_rea.toml"))

@@ -29,7 +29,7 @@ from reatool.control.proportional import Proportional
 from reatool.errors import InputError
 from reatool.model.table import read_toml
 from reatool.numerics import expm_mx
-from reatool.simulate.closed_loop import ClosedLoop, simulate
+from reatool.simulate import ClosedLoop, design, simulate
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -236,11 +236,12 @@ def test_parametric_run_follows_p_like_a_rebuilt_plant(study):
     p1 = study.plant.p0 * np.array([1.1, 0.9, 1.2, 1.05, 0.8, 1.3])
     pl1 = dataclasses.replace(study.plant, p0=p1)
     ref = _run(study, Proportional("floor1.disp", c.K, "P"), pl1)
-    loop = ClosedLoop(study.plant, Proportional("floor1.disp", c.K, "P"),
-                      study.excitations, study.options, nonlinear=False)
-    F = loop.parametric_function(loop.data(study.excitations))
+    ctrl = design(Proportional("floor1.disp", c.K, "P"), study.plant, study.options,
+                  study.excitations, nonlinear=False)
+    loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=False)
+    F = loop.differentiable_function(loop.data(study.excitations))
     A, O = (np.array(m) for m in F(p1, ca.DM(0, 1)))
-    res = loop._result(O, A[:, -1], "symbolic")
+    res = loop.result(O, A[:, -1], "symbolic")
     np.testing.assert_allclose(res.y, ref.y, rtol=1e-9, atol=1e-12 * np.abs(ref.y).max())
 
 

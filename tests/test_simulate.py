@@ -14,7 +14,7 @@ from reatool.dynamics import build_plant
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate.closed_loop import simulate
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -189,16 +189,16 @@ def test_batch_equals_single_runs():
 
 def test_run_function_maps_over_parameter_sets():
     """The compiled run is a Function of the plant parameters: Function.map batches it."""
-    from reatool.simulate.closed_loop import ClosedLoop
+    from reatool.simulate import ClosedLoop, design
 
     plant = sdof(False)
     opt = RunOptions(10.0, 0.01, 0.1, method="rk4", energy=False)
-    loop = ClosedLoop(plant, Passive(), [wind()], opt)
-    F = loop.symbolic_function(loop.data([wind()]))
+    loop = ClosedLoop(plant, design(Passive(), plant, opt), opt)
+    F = loop.function(loop.data([wind()]))
     ik = plant.param_index("story.floor1.stiffness")
     P = np.repeat(plant.p0[:, None], 3, axis=1)
     P[ik] *= [0.8, 1.0, 1.25]
-    acc, _ = F.map(3)(P)
+    acc, _ = F.map(3)(P, np.zeros((0, 3)))
     finals = np.array(acc)[: plant.n_x].reshape(plant.n_x, -1)
     # each column equals a separate run with that stiffness (independent reference: the
     # hand-written equations of motion integrated by solve_ivp)

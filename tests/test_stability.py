@@ -22,7 +22,7 @@ from reatool.control.stability import (
 from reatool.dynamics import build_plant
 from reatool.errors import ComputationError
 from reatool.model import load_model
-from reatool.simulate.closed_loop import simulate
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 
 MS, CS, KS, MD, CD, KD = 104.0, 2.08, 104.0, 2.08, 0.137, 1.73  # kip, in, s

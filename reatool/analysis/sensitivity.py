@@ -1,8 +1,8 @@
 """Derivatives of run metrics with respect to model and controller parameters (AD).
 
 The whole closed-loop run is one CasADi Function of the plant parameters ``p`` and of a
-vector ``θ`` of controller numbers (:meth:`ClosedLoop.parametric_function
-<reatool.simulate.closed_loop.ClosedLoop.parametric_function>`); a metric ``J`` is an
+vector ``θ`` of controller numbers (:meth:`ClosedLoop.differentiable_function
+<reatool.simulate.ClosedLoop.differentiable_function>`); a metric ``J`` is an
 MX expression of its outputs, and ``dJ/dP`` comes from algorithmic differentiation of
 that graph, in forward mode (one directional derivative per parameter) or reverse
 (adjoint) mode (one sweep back through the ``mapaccum`` for all parameters), chosen by
@@ -56,10 +56,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
-from reatool.control.base import Controller
-from reatool.errors import ComputationError, InputError
+from reatool.control.base import Controller, DesignContext
+from reatool.errors import InputError
 from reatool.numerics import jit_options
-from reatool.simulate.closed_loop import BLOWUP, ClosedLoop
+from reatool.simulate import ClosedLoop, design_context
 
 __all__ = ["SensitivityRun", "sensitivities", "model_parameter_paths", "controller_tunables",
            "Tunables", "metric_expression", "metric_outputs", "FORWARD_MAX",
@@ -255,14 +255,14 @@ def _mechanical_jacobians(plant) -> tuple[np.ndarray, np.ndarray]:
     return dA3, dB3
 
 
-def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
+def controller_tunables(c: Controller, ctx: DesignContext) -> Tunables:
     """The parameters of a designed controller (see the module docstring for the kinds).
 
     Parameters
     ----------
     c : Controller
-        Designed (``loop`` designs it).
-    loop : ClosedLoop
+        Designed on ``ctx``.
+    ctx : DesignContext
 
     Returns
     -------
@@ -272,7 +272,7 @@ def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
     from reatool.control.lqr import LQRController
     from reatool.control.proportional import Feedforward, Proportional
 
-    pl = loop.plant
+    pl = ctx.plant
     states = pl.measured_state_names
     if type(c) in (Passive, OpenLoop):
         return Tunables(np.zeros(0), None, {})
@@ -292,8 +292,8 @@ def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
             note = (f"controller {c.name!r}: discrete/cross-weighted LQR, its design is "
                     "held fixed (no derivatives with respect to Q, R)")
         else:
-            A = np.asarray(loop.controller_context_A, float)
-            B = np.asarray(loop.controller_context_B, float)
+            A = np.asarray(ctx.linear.A, float)
+            B = np.asarray(ctx.linear.B, float)
             Q, R = np.atleast_2d(c.Q), np.atleast_2d(c.R)
             P = np.asarray(c.P, float)
 
@@ -338,23 +338,6 @@ def controller_tunables(c: Controller, loop: ClosedLoop) -> Tunables:
 
 # --- metrics ------------------------------------------------------------------------------------
 
-def _blocks(loop: ClosedLoop, O, outputs: Sequence[int] | None = None):
-    """Y (rows: the plant's outputs, or ``outputs``; M = N·n_sub columns) of a run's ``out``
-    (MX or numpy) and the row of each output index."""
-    pl, n_sub = loop.plant, loop.n_sub
-    if outputs is None:
-        nx, ny = loop.model_plant.n_x, pl.n_y
-        r = nx * n_sub
-        Yb, rows = O[r:r + ny * n_sub, :], {i: i for i in range(ny)}
-    else:
-        ny = len(outputs)
-        Yb, rows = O, {i: k for k, i in enumerate(outputs)}
-    M = O.shape[1] * n_sub
-    reshape = ca.reshape if isinstance(O, ca.MX | ca.SX) else (
-        lambda a, m, n: np.reshape(a, (m, n), order="F"))
-    return reshape(Yb, ny, M), rows
-
-
 def metric_outputs(metric: str, plant) -> list[int]:
     """The plant outputs (indices) a metric reads."""
     what, out = _parse_metric(metric, plant)
@@ -386,7 +369,8 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
     loop : ClosedLoop
     metric : str
     A, O : casadi.MX
-        The run's accumulated states and outputs (:meth:`ClosedLoop.parametric_function`).
+        The run's accumulated states and outputs
+        (:meth:`ClosedLoop.differentiable_function`).
     P : casadi.MX
         The plant parameters (the stroke velocity at the final state).
     nominal : (A0, O0), optional
@@ -395,8 +379,8 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
     smooth, sharpness
         See :func:`reatool.analysis.smooth.smooth_peak`.
     outputs : sequence of int, optional
-        The outputs ``O`` holds (``parametric_function(..., outputs=...)``); default the
-        full layout of :meth:`ClosedLoop.symbolic_function`.
+        The outputs ``O`` holds (``differentiable_function(..., outputs=...)``); default
+        the full layout of :meth:`ClosedLoop.function`.
 
     Returns
     -------
@@ -408,31 +392,30 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
     """
     pl = loop.plant
     what, out = _parse_metric(metric, pl)
-    Y, rows = _blocks(loop, O, outputs)
     notes: list[str] = []
     if what == "drawn":
         names = [d.name for d in pl.model.dampers]
         if not names:
             return ca.MX(0), None, notes
-        nx = loop.model_plant.n_x
-        x_final = A[:nx, -1]
+        x_final = loop.layout.split(A)["x"][:, -1]
         # the stroke velocity is a state (independent of the input and the disturbance)
         y_end = pl.h(x_final, ca.DM.zeros(pl.n_u), ca.DM.zeros(pl.n_w), P)
         dt = loop.options.dt
         J = 0
         for d in names:
             iF, iV = pl.output_index(f"{d}.force"), pl.output_index(f"{d}.stroke_velocity")
-            F, V = Y[rows[iF], :], Y[rows[iV], :]
+            F = loop.output_history(O, iF, outputs)
+            V = loop.output_history(O, iV, outputs)
             Vn = ca.horzcat(V[:, 1:], y_end[iV])
             J = J + ca.sum2(F * (V + Vn)) * (dt / 2)
         return J, None, notes
-    y = Y[rows[pl.output_index(out)], :]
+    y = loop.output_history(O, pl.output_index(out), outputs)
     if what == "rms":
         return ca.sqrt(ca.sum2(y * y) / y.numel()), None, notes
     if nominal is None:
         raise ValueError("the peak metrics need the nominal run")
-    Y0, _ = _blocks(loop, np.asarray(nominal[1]), outputs)
-    y0 = Y0[rows[pl.output_index(out)], :]
+    y0 = np.asarray(loop.output_history(np.asarray(nominal[1]), pl.output_index(out),
+                                        outputs)).ravel()
     a = np.abs(y0)
     i = int(np.argmax(a))
     peak0 = float(a[i])
@@ -467,10 +450,6 @@ def _resolve(study, paths: Sequence[str], loops: dict) -> None:
                              f"has {', '.join(sorted(names))})", study.path, "--wrt")
         raise InputError(f"unknown parameter {p!r}; valid: {', '.join(valid)}",
                          study.path, "--wrt")
-
-
-def _value(P, TH, v0, expr) -> float:
-    return float(ca.Function("J", [P, TH], [expr])(v0[0], v0[1]))
 
 
 def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
@@ -536,8 +515,8 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
               and c not in chosen]
     loops = {}
     for c in chosen + others:
-        loop = _make_loop(study, c)
-        loops[c.name] = (loop, controller_tunables(c, loop))
+        loop, ctx = _make_loop(study, c)
+        loops[c.name] = (loop, controller_tunables(c, ctx))
     _resolve(study, wrt, loops)
     model_idx = model_parameter_paths(study.plant)
     out = []
@@ -548,20 +527,17 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     return out
 
 
-def _make_loop(study, c: Controller) -> ClosedLoop:
+def _make_loop(study, c: Controller) -> tuple[ClosedLoop, DesignContext]:
     # the metrics read outputs and states only: no energy flows (the run is the same)
     options = dataclasses.replace(study.options, energy=False)
     try:
-        loop = ClosedLoop(study.plant, c, study.excitations, options,
-                          nonlinear=study.nonlinear)
+        ctx = design_context(study.plant, options, study.excitations,
+                             nonlinear=study.nonlinear)
+        c.design(ctx)
+        loop = ClosedLoop(study.plant, c, options, nonlinear=study.nonlinear)
     except InputError as exc:
         raise exc.located(study.path) from None
-    from reatool.dynamics import mechanical
-
-    lin = mechanical(loop.lin)  # what the controller was designed on
-    loop.controller_context_A = lin.A
-    loop.controller_context_B = lin.B
-    return loop
+    return loop, ctx
 
 
 def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metrics,
@@ -571,10 +547,10 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
     n_p, n_t = pl.n_p, tun.theta0.size
     W = loop.data(study.excitations)
     outs = sorted({i for m in metrics for i in metric_outputs(m, pl)})
-    F = loop.parametric_function(W, tun.law, n_t, outputs=outs, base=_base(loop.N))
+    F = loop.differentiable_function(W, tun.law, n_t, outputs=outs, base=_base(loop.N))
     # the nominal run (divergence check, argmax of peaks)
     A0, O0 = (np.array(m) for m in F(loop.p, tun.theta0))
-    _check_run(loop, A0, O0)
+    loop.check_states(A0, O0)
     # directions: column k = d(p, θ)/dP_k
     S = np.zeros((n_p + n_t, len(wrt)))
     values = {}
@@ -636,15 +612,3 @@ def _other_value(path: str, loops: dict) -> float:
 def _base(N: int) -> int:
     """mapaccum's nesting base for a run of N samples."""
     return min(N, MAPACCUM_BASE)
-
-
-def _check_run(loop: ClosedLoop, A0: np.ndarray, O0: np.ndarray) -> None:
-    """ComputationError when the nominal run diverges (as the ordinary run would say)."""
-    x = A0[:loop.model_plant.n_x]
-    if np.all(np.isfinite(x)) and np.abs(x).max() <= BLOWUP and np.all(np.isfinite(O0)):
-        return
-    bad = ~np.isfinite(x).all(axis=0) | (np.abs(x) > BLOWUP).any(axis=0)
-    k = int(np.flatnonzero(bad)[0]) if bad.any() else O0.shape[1] - 1
-    raise ComputationError(f"the run with controller {loop.controller.name!r} diverged "
-                           f"near t = {(k + 1) * loop.options.Ts:.4g} s; is the feedback "
-                           "unstable?")

@@ -17,6 +17,7 @@ whole closed-loop run into one Function.  Controllers that solve a problem on li
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +42,13 @@ class DesignContext:
         Integration step [s].
     delay : float
         Actuator delay [s].
+    extra : dict
+        ``"disturbance"``: ``preview(t) -> w`` (N, n_w), the run's disturbance (for
+        controllers that look ahead).
+    trial_run : callable or None
+        ``trial_run(controller, duration, nonlinear=...) -> Result``: another controller
+        run under the same excitations and run options (e.g. to train on); supplied by
+        the simulation layer.
     """
 
     plant: Any
@@ -49,6 +57,7 @@ class DesignContext:
     dt: float
     delay: float = 0.0
     extra: dict = field(default_factory=dict)
+    trial_run: Callable | None = None
 
 
 class Controller:

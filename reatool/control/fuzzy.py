@@ -185,7 +185,7 @@ class FuzzyController(Controller):
     def record_rules(self, ctx: DesignContext) -> np.ndarray:
         """``pairs`` rows ``[x₁, x₂, u]`` (file units), evenly spaced in time, from a run of
         the training controller under the design context's excitation."""
-        from reatool.simulate.closed_loop import simulate
+        from reatool.simulate import simulate
         from reatool.simulate.options import RunOptions
 
         preview = ctx.extra.get("disturbance")

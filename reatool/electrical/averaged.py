@@ -153,6 +153,11 @@ class AveragedModel:
                      math.isfinite(self.bandwidth), self.voltage_limit, self.ripple_loss,
                      self.link)
 
+    def structure_key(self) -> tuple:
+        """What fixes the model's compiled graph (fidelity options, store kind, limits):
+        two models with equal keys differ only in :attr:`p0`."""
+        return self._key
+
     # -- building blocks ---------------------------------------------------------------
     @property
     def state_names(self) -> list[str]:

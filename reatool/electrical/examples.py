@@ -432,7 +432,7 @@ def run_ex10_7_sliding(out: Path, study: str | Path | None = None) -> dict:
     """
     import dataclasses
 
-    from reatool.simulate.electrical_loop import simulate_electrical
+    from reatool.simulate import simulate
     from reatool.study import load_study, run_study
 
     st = load_study(study or EX10_7_SLIDING)
@@ -452,9 +452,9 @@ def run_ex10_7_sliding(out: Path, study: str | Path | None = None) -> dict:
             seed_models[name] = AveragedModel(lossless, m.store, bandwidth=math.inf,
                                               voltage_limit=False, ripple_loss=False)
         st2 = load_study(st.path)
-        seed = simulate_electrical(st2.plant, st2.controller(r.name), st2.excitations,
-                                   st2.options, seed_models, nonlinear=st2.nonlinear)
-        curves[(r.name, "seed's assumptions")] = (seed.result, seed.electrical)
+        seed = simulate(st2.plant, st2.controller(r.name), st2.excitations, st2.options,
+                        electrical=seed_models, nonlinear=st2.nonlinear)
+        curves[(r.name, "seed's assumptions")] = (seed, seed.electrical)
     inch = 0.0254
     for (cname, label), (res, hists) in curves.items():
         for dname, h in hists.items():

@@ -110,8 +110,9 @@ def size_store(loop, damper: str, template: Store, window: tuple[float, float],
 
     Parameters
     ----------
-    loop : ElectricalLoop
-        Built once; the stores are swapped in as parameters (`ElectricalLoop.replace_models`).
+    loop : ClosedLoop
+        Built once with an `ElectricalActuators` model; the stores are swapped in as
+        parameters (`ElectricalActuators.replace_models`).
     damper : str
     template : Battery or Supercapacitor
         Resistance and voltages; its size is replaced.
@@ -129,14 +130,15 @@ def size_store(loop, damper: str, template: Store, window: tuple[float, float],
         ``usable_energy`` [J] and the run's electrical summary.
     """
     lo, hi = window
-    base = loop.models[damper]
+    act = loop.actuator
+    base = act.models[damper]
 
     def run(size: float, s0: float):
-        m = dict(loop.models)
+        m = dict(act.models)
         m[damper] = type(base)(base.drive, _with(template, size, s0), bandwidth=base.bandwidth,
                                voltage_limit=base.voltage_limit,
                                ripple_loss=base.ripple_loss, link=base.link, jit=base.jit)
-        loop.replace_models(m)
+        act.replace_models(m)
         h = loop.run(excitations).electrical[damper]
         return h, h.state_of_charge()
 
@@ -231,7 +233,7 @@ def run_sizing(path: str | Path) -> dict:
         ``{"window", "initial_soc", "results": [{"controller", "kind", "size", "unit",
         "usable_energy", "cases": {case: {...}}}]}`` (SI).
     """
-    from reatool.simulate.electrical_loop import ElectricalLoop
+    from reatool.simulate import ClosedLoop, ElectricalActuators, design
 
     path = Path(path)
     data, sz, cases = _read(path)
@@ -265,8 +267,10 @@ def run_sizing(path: str | Path) -> dict:
                 c = st.controllers[ci]
                 models = st.electrical.models()
                 models[damper] = _stiff_like(models[damper], templates[kind])
-                loop = ElectricalLoop(st.plant, c, st.excitations, st.options, models,
-                                      nonlinear=st.nonlinear)
+                design(c, st.plant, st.options, st.excitations, nonlinear=st.nonlinear)
+                loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear,
+                                  actuator=ElectricalActuators(st.plant, models,
+                                                               st.options.dt))
                 per[case.name] = size_store(
                     loop, damper, templates[kind], (float(win[0]), float(win[1])), s0,
                     excitations=st.excitations)

@@ -16,7 +16,7 @@ import numpy as np
 
 from reatool.dynamics import linearize
 from reatool.numerics import jit_options, zoh_quadratic
-from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.disturbance import sample_data
 from reatool.simulate.options import RunOptions
 
 __all__ = ["BatchMetrics", "batch_state_feedback"]
@@ -109,7 +109,8 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         K = K[:, None, :]
     Bn, nu, nx = K.shape
     if options.delay:
-        raise ValueError("batch_state_feedback has no actuator delay; use ClosedLoop")
+        raise ValueError("batch_state_feedback has no actuator delay; use "
+                         "reatool.simulate.ClosedLoop")
     lin = linearize(plant)
     dt, n_sub, N = options.dt, options.n_sub, options.n_samples
     (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
@@ -127,7 +128,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
     Cf, Df, Cv = lin.C[force_rows], lin.D[force_rows], lin.C[vel_rows]
     # data: per sample, the disturbance at each sub-step's 3 points (shared by the batch)
-    W = ClosedLoop.data_of(excitations, plant, options)
+    W = sample_data(excitations, plant, options)
     nw = plant.n_w
     DM = ca.DM
     ny, nd = len(names), len(power_all)

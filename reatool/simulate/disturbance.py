@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["disturbance"]
+__all__ = ["disturbance", "sample_data", "disturbance_preview"]
 
 
 def disturbance(excitations: Sequence, plant, t: np.ndarray) -> np.ndarray:
@@ -38,3 +38,50 @@ def disturbance(excitations: Sequence, plant, t: np.ndarray) -> np.ndarray:
         else:
             raise TypeError(f"not an excitation: {ex!r}")
     return w
+
+
+def sample_data(excitations: Sequence, plant, options, t0: float = 0.0) -> np.ndarray:
+    """The disturbance of a run on the half-step grid, one column per controller sample.
+
+    Column ``k`` holds ``[w(t_k), w(t_k + dt/2), …, w(t_k + n_sub·dt)]`` (``2 n_sub + 1``
+    values of every entry of ``w``, stacked), ``t_k = t0 + k·Ts``: what a sample's
+    ``n_sub`` integration steps read (each step the quadratic through its start, middle
+    and end values).
+
+    Parameters
+    ----------
+    excitations : sequence
+    plant : Plant
+    options : RunOptions
+    t0 : float
+        Time of the run's first sample [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_w·(2 n_sub + 1), n_samples)
+    """
+    n_sub, N = options.n_sub, options.n_samples
+    t = np.arange(2 * n_sub * N + 1) * (options.dt / 2)
+    if t0:
+        t = t + t0
+    w = disturbance(excitations, plant, t)  # (n_w, 2 n_sub N + 1)
+    idx = (2 * n_sub * np.arange(N))[:, None] + np.arange(2 * n_sub + 1)[None, :]
+    return w[:, idx].transpose(1, 2, 0).reshape(N, -1).T
+
+
+def disturbance_preview(excitations: Sequence, plant):
+    """The run's disturbance as a function of time, for controllers with a preview.
+
+    Returns
+    -------
+    callable
+        ``preview(t) -> w`` with ``t`` an array of times [s] (N,) and ``w`` of shape
+        (N, n_w), one row per time (the transpose of :func:`disturbance`).
+    """
+    excitations = list(excitations)
+
+    def preview(t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        return disturbance(excitations, plant, t).T
+
+    return preview

@@ -15,10 +15,16 @@ quadratic through its values at the start, the middle and the end of the step
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
-from reatool.numerics import zoh_quadratic
+from reatool.numerics import (
+    expm_mx,
+    quadratic_augmented,
+    quadratic_coefficients,
+    zoh_quadratic,
+)
 
-__all__ = ["N_FLOWS", "step_function", "linear_view"]
+__all__ = ["N_FLOWS", "step_function", "linear_view", "parametric_step", "uses_linear_model"]
 
 N_FLOWS = 5
 """Energy flows integrated per step: wind, ground, actuator, viscous, hysteretic."""
@@ -133,3 +139,93 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
             raise ValueError("exact discretisation needs a linear plant (linear_view)")
         return _exact(plant, dt, energy)
     return _rk4(plant, dt, substeps, energy)
+
+
+def uses_linear_model(plant, nonlinear: bool, method: str) -> bool:
+    """Whether a run integrates the linearisation at rest (exactly) rather than the
+    plant's own equations: ``nonlinear = false``, or no hysteresis, unless RK4 is asked
+    for a nonlinear run."""
+    linear = (not nonlinear) or not plant.hysteretic
+    if method == "rk4" and nonlinear:
+        linear = False
+    return linear
+
+
+def parametric_step(plant, model_plant, dt: float, method: str = "auto", substeps: int = 1,
+                    energy: bool = True):
+    """The plant step with its discretisation as a function of the parameters.
+
+    Returns
+    -------
+    step : casadi.Function
+        ``(x_next, flows) = step(x, u, w3, p, D)``: as :func:`step_function`, with the
+        exact step's matrices ``D`` an input (empty for RK4, which reads ``p`` itself).
+    n_D : int
+        Length of ``D``.
+    D_of_p : callable
+        ``D_of_p(P)``: ``D`` as a CasADi MX expression of the parameters — for a linear
+        view the augmented matrix exponential (:func:`reatool.numerics.zoh_quadratic`)
+        rebuilt from the plant's Jacobians at rest as a function of ``p``
+        (:func:`reatool.numerics.expm_mx`, equal to scipy's ``expm`` to round-off).
+    """
+    linear = getattr(model_plant, "linear", None) is not None
+    if method == "auto":
+        method = "exact" if linear else "rk4"
+    if method != "exact":
+        rk = step_function(model_plant, dt, method, substeps, energy)
+        x, u = ca.SX.sym("x", model_plant.n_x), ca.SX.sym("u", model_plant.n_u)
+        w3, p = ca.SX.sym("w3", 3 * model_plant.n_w), ca.SX.sym("p", model_plant.n_p)
+        D = ca.SX.sym("D", 0)
+        x1, e = rk(x, u, w3, p)
+        f = ca.Function("plant_step_p", [x, u, w3, p, D], [x1, e])
+        return f, 0, lambda P: ca.MX(0, 1)
+    return _exact_parametric(plant, model_plant, dt, energy)
+
+
+def _exact_parametric(plant, mp, dt: float, energy: bool):
+    nx, nu, nw = mp.n_x, mp.n_u, mp.n_w
+    xs, us, ws, ps = plant.x, plant.u, plant.w, plant.p
+    xdot = plant.f(xs, us, ws, ps)
+    jac = ca.Function("AB", [xs, us, ws, ps], [ca.jacobian(xdot, xs), ca.jacobian(xdot, us),
+                                                ca.jacobian(xdot, ws)])
+    o = nx + nu
+    L = quadratic_coefficients(nw, dt)
+    A0, B0, H0 = (np.array(m) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(nw), mp.p0))
+    M0 = quadratic_augmented(A0, B0, H0)
+    Mc = M0.copy()
+    Mc[:nx] = 0.0
+    z3 = (ca.DM.zeros(nx), ca.DM.zeros(nu), ca.DM.zeros(nw))
+
+    def d_of_p(P):
+        A, B, H = jac(*z3, P)
+        top = ca.horzcat(A, B, H, ca.MX.zeros(nx, 2 * nw))
+        M = ca.vertcat(top, ca.MX(ca.DM(Mc[nx:])))
+        parts = []
+        for tau in (dt, 0.5 * dt):
+            norm0 = float(np.abs(M0 * tau).sum(axis=0).max())
+            E = expm_mx(M * tau, norm0)[:nx, :]
+            parts += [ca.vec(E[:, :nx]), ca.vec(E[:, nx:o]),
+                      ca.vec(ca.mtimes(E[:, o:], ca.DM(L)))]
+        return ca.vertcat(*parts)
+
+    sizes = [nx * nx, nx * nu, nx * 3 * nw] * 2
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    w3 = ca.SX.sym("w3", 3 * nw)
+    p = ca.SX.sym("p", mp.n_p)
+    D = ca.SX.sym("D", sum(sizes))
+    mats, r = [], 0
+    for s, cols in zip(sizes, [nx, nu, 3 * nw] * 2, strict=True):
+        mats.append(ca.reshape(D[r:r + s], nx, cols))
+        r += s
+    P1, U1, W1, Pm, Um, Wm = mats
+    x1 = ca.mtimes(P1, x) + ca.mtimes(U1, u) + ca.mtimes(W1, w3)
+    if energy:
+        xm = ca.mtimes(Pm, x) + ca.mtimes(Um, u) + ca.mtimes(Wm, w3)
+        wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
+        e = dt / 6 * (_flows(mp, x, u, wa, p) + 4 * _flows(mp, xm, u, wm, p)
+                      + _flows(mp, x1, u, wb, p))
+    else:
+        e = ca.SX.zeros(0)
+    f = ca.Function("plant_step_p", [x, u, w3, p, D], [x1, e])
+    return f, sum(sizes), d_of_p

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from reatool.analysis.metrics import RunMetrics, run_metrics
 from reatool.control.base import Controller
 from reatool.errors import ComputationError, InputError
-from reatool.simulate.closed_loop import simulate
+from reatool.simulate import simulate
 from reatool.simulate.result import Result
 from reatool.study.study import Study
 
@@ -100,18 +100,12 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
         A failed design or a diverging run (the message names the controller).
     """
     settings = getattr(study, "electrical", None)
-    histories = None
+    coupled = settings is not None and settings.coupled
     try:
-        if settings is not None and settings.coupled:
-            from reatool.simulate.electrical_loop import simulate_electrical
-
-            run = simulate_electrical(study.plant, controller, study.excitations,
-                                      study.options, settings.models(),
-                                      nonlinear=study.nonlinear, path=path, compile=compile)
-            result, histories = run.result, run.electrical
-        else:
-            result = simulate(study.plant, controller, study.excitations, study.options,
-                              nonlinear=study.nonlinear, path=path, compile=compile)
+        result = simulate(study.plant, controller, study.excitations, study.options,
+                          nonlinear=study.nonlinear, path=path, compile=compile,
+                          electrical=settings.models() if coupled else None)
+        histories = result.electrical or None
     except InputError as exc:
         raise exc.located(study.path) from None
     except ComputationError as exc:
@@ -134,7 +128,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     stores minus plant actuator work, losses and magnetic change, over the largest term;
     exact only when every actuator has an electrical model); ``fidelity``; per damper
     the full summary under ``dampers``
-    (:meth:`reatool.simulate.electrical_loop.ElectricalHistory.summary`); with fidelity
+    (:meth:`reatool.simulate.ElectricalHistory.summary`); with fidelity
     "switching" a PWM-resolved replay under ``switching_window``.  Ideal actuators: the
     source delivers the mechanical work, no losses; None for a study whose dampers take
     forces (no actuator) and that has no ``[electrical]`` table.

@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import ComputationError, InputError
+from reatool.simulate.step import uses_linear_model
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
@@ -302,10 +303,7 @@ def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
         return False, f"a {tab.get('kind')} design depends on the model (redesigned per point)"
     if not study.controller(name).symbolic:
         return False, "the controller is not symbolic"
-    linear = (not study.nonlinear) or not study.plant.hysteretic
-    if study.options.method == "rk4" and study.nonlinear:
-        linear = False
-    if linear:
+    if uses_linear_model(study.plant, study.nonlinear, study.options.method):
         return False, ("the linear run's exact discretisation is numeric in the parameters "
                        "(run point by point)")
     return True, "model parameters enter the closed-loop Function as p"
@@ -322,7 +320,7 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
     from reatool.analysis.metrics import run_metrics
     from reatool.dynamics import build_plant
     from reatool.model import model_from_dict
-    from reatool.simulate.closed_loop import ClosedLoop
+    from reatool.simulate import ClosedLoop, design
     from reatool.study.run import StudyRun
 
     out: dict[int, tuple[dict | None, list[dict], str | None]] = {}
@@ -347,19 +345,20 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
         return out
     cache = {} if cache is None else cache
     if name not in cache:
-        ctrl = study.controller(name)
-        loop = ClosedLoop(study.plant, ctrl, study.excitations, study.options,
-                          nonlinear=study.nonlinear)
-        cache[name] = (ctrl, loop, loop.symbolic_function(loop.data(study.excitations)))
+        ctrl = design(study.controller(name), study.plant, study.options, study.excitations,
+                      nonlinear=study.nonlinear)
+        loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=study.nonlinear)
+        cache[name] = (ctrl, loop, loop.function(loop.data(study.excitations)))
     ctrl, loop, F = cache[name]
     n = len(good)
     Fm = F.map(n, "thread", max(1, min(workers, n))) if n > 1 else F
-    A, O = Fm(np.column_stack(cols))
+    pa = np.repeat(loop.actuator.params()[:, None], n, axis=1)
+    A, O = Fm(np.column_stack(cols), pa)
     A, O = np.array(A), np.array(O)
     na, no = A.shape[1] // n, O.shape[1] // n
     for j, (pid, plant) in enumerate(good):
         try:
-            res = loop._result(O[:, j * no:(j + 1) * no], A[:, (j + 1) * na - 1], "symbolic")
+            res = loop.result(O[:, j * no:(j + 1) * no], A[:, (j + 1) * na - 1], "symbolic")
             res.info["batched"] = True
             metrics = run_metrics(res, plant, cols[j])
         except Exception as exc:  # noqa: BLE001

@@ -1,0 +1,76 @@
+"""Designing a controller for a run: the design context the simulation layer offers.
+
+A controller is designed once, before its run, from a
+:class:`~reatool.control.base.DesignContext`: the plant, its mechanical linearisation
+at the run's parameters, the sample time, step and delay, a preview of the run's
+disturbance (for controllers that look ahead) and a *trial run*
+(``ctx.trial_run(controller, duration, nonlinear=True) -> Result``: another controller
+run under the same excitations and run options, e.g. the training run of a fuzzy rule
+base).  :func:`design` builds the context and designs; the closed loop
+(:class:`~reatool.simulate.closed_loop.ClosedLoop`) then takes the designed controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from reatool.control.base import Controller, DesignContext
+from reatool.dynamics import linearize, mechanical
+from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.disturbance import disturbance_preview
+from reatool.simulate.options import RunOptions
+from reatool.simulate.result import Result
+
+__all__ = ["design_context", "design"]
+
+
+def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
+                   nonlinear: bool = True, p=None) -> DesignContext:
+    """What a controller may use for its design before a run.
+
+    Parameters
+    ----------
+    plant : Plant
+    options : RunOptions
+        The run's options (sample time, step, delay).
+    excitations : sequence
+        The run's excitations (the preview and the trial runs use them).
+    nonlinear : bool
+        The run's model (trial runs use the same by default).
+    p : array-like, optional
+        Parameter values (default ``plant.p0``): the linearisation is taken there.
+
+    Returns
+    -------
+    DesignContext
+    """
+    excitations = list(excitations)
+    pv = None if p is None else np.asarray(p, float)
+
+    def trial_run(controller: Controller, duration: float,
+                  nonlinear: bool = nonlinear) -> Result:
+        opt = dataclasses.replace(options, duration=duration)
+        ctx = design_context(plant, opt, excitations, nonlinear=nonlinear, p=pv)
+        controller.design(ctx)
+        return ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv).run(excitations)
+
+    return DesignContext(plant=plant, linear=mechanical(linearize(plant, p=pv)),
+                         sample_time=options.Ts, dt=options.dt, delay=options.delay,
+                         extra={"disturbance": disturbance_preview(excitations, plant)},
+                         trial_run=trial_run)
+
+
+def design(controller: Controller, plant, options: RunOptions, excitations: Sequence = (),
+           *, nonlinear: bool = True, p=None) -> Controller:
+    """Design a controller for a run (see :func:`design_context`) and return it.
+
+    Examples
+    --------
+    >>> import reatool as rt                                     # doctest: +SKIP
+    >>> c = rt.simulate.design(rt.lqr(plant, Q=..., R=0.1), plant, options)  # doctest: +SKIP
+    """
+    controller.design(design_context(plant, options, excitations, nonlinear=nonlinear, p=p))
+    return controller

@@ -1,0 +1,255 @@
+"""The averaged electrical model of each actuator as the closed loop's actuator model.
+
+In every integration step ``dt``, for every damper whose actuator has an electrical
+model (:class:`~reatool.electrical.averaged.AveragedModel`):
+
+1. the rotor speed at the step's start ``ω0 = n · stroke_velocity`` (``n`` the ball
+   screw's ratio, from the plant's own parameters ``screw_pitch`` and
+   ``screw_efficiency``) and the delayed, held torque command ``Te*`` give the drive's
+   reference (mode, store protection, link-voltage limit) and the step's mean
+   electromagnetic torque ``Te_mean`` (exact first-order lag of the current loop);
+2. the plant steps with ``Te_mean`` held as its ``"<damper>.torque"`` input, instead of
+   the command;
+3. the electrical state steps with the work the plant received,
+   ``Te_mean · n · Δstroke`` (so the mechanical term of the electrical energy account is
+   the actuator work of the mechanical energy balance, up to the plant integrator's
+   quadrature of ``∫ u θ' dt``), the copper, converter and magnetic terms, the link
+   current and the store.
+
+Dampers without an electrical model keep the ideal actuator (input = command).  The
+drive has its own 2-quadrant mode; a controller's continuous drive rule is not applied
+on top of it.  A run's :attr:`Result.electrical <reatool.simulate.result.Result>` holds,
+per electrical damper, an :class:`ElectricalHistory` with its time histories and
+:class:`~reatool.electrical.energy.EnergyAccount`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from reatool.electrical.averaged import OUTPUT_NAMES, STATE_NAMES, AveragedModel
+from reatool.electrical.energy import EnergyAccount
+from reatool.errors import ComputationError, InputError
+from reatool.simulate.actuator import Actuator
+
+__all__ = ["ElectricalActuators", "ElectricalHistory"]
+
+_NE = len(STATE_NAMES)
+_NYE = len(OUTPUT_NAMES)
+
+
+@dataclass
+class ElectricalHistory:
+    """One actuator's electrical time histories in a coupled run (SI).
+
+    Attributes
+    ----------
+    damper : str
+    t : ndarray (N,)
+        Step start times [s] (the run's ``Result.t``).
+    states : ndarray (N+1, 8)
+        Electrical states (`reatool.electrical.averaged.STATE_NAMES`) at ``t`` and at
+        the run's end.
+    outputs : dict of ndarray (N,)
+        Step outputs (`reatool.electrical.averaged.OUTPUT_NAMES`).
+    torque_command : ndarray (N,)
+        The delayed, limited controller command ``Te*`` acting in each step [N·m].
+    torque_applied : ndarray (N,)
+        The mean electromagnetic torque the plant received in each step [N·m].
+    model : AveragedModel
+    energy : EnergyAccount
+        Over the run.
+    """
+
+    damper: str
+    t: np.ndarray
+    states: np.ndarray
+    outputs: dict
+    torque_command: np.ndarray
+    torque_applied: np.ndarray
+    model: AveragedModel
+    energy: EnergyAccount
+
+    def store_energy(self) -> np.ndarray:
+        """The store's energy at ``t`` and at the end [J] (its `Store.energy`)."""
+        return np.asarray(self.model.store.energy(self.states[:, 1]), float)
+
+    def state_of_charge(self) -> np.ndarray:
+        """State of charge at ``t`` and at the end (NaN for a plain voltage source)."""
+        soc = self.model.store.state_of_charge(self.states[:, 1])
+        return np.broadcast_to(np.asarray(soc, float), self.states[:, 1].shape).copy()
+
+    def summary(self) -> dict:
+        """Energies [J], store state, link current and voltage of the run (SI).
+
+        Keys: ``mechanical`` (∫Te ω dt), ``copper``, ``converter``, ``magnetic_change``,
+        ``dc`` (delivered into the inverter), ``store_loss`` (series resistance),
+        ``store_out``/``store_in`` (energy that left/entered the store's internal source,
+        summed over the steps), ``store_change``, ``soc_min``/``soc_max`` (None for a
+        voltage source), ``v_dc_min``/``v_dc_max`` [V], ``ripple_pp`` (peak-to-peak
+        terminal voltage over the initial open-circuit voltage), ``i_dc_min``/
+        ``i_dc_max`` [A], ``curtailed_steps`` (steps where the store protection scaled
+        the command), ``balance_residual`` (``dc - mechanical - copper - converter -
+        magnetic_change``, J) and ``terminal_residual`` (``-store_change - store_loss -
+        dc``, J; nonzero only where an empty/full store was clamped).
+        """
+        e = self.energy
+        dE = np.diff(self.store_energy())
+        soc = self.state_of_charge()
+        v, i = self.outputs["v_dc"], self.outputs["i_dc"]
+        st = self.model.store
+        v0 = float(st.open_circuit_voltage(st.initial_state()))
+        finite = np.isfinite(soc)
+        return {
+            "mechanical": e.mechanical, "copper": e.copper, "converter": e.converter,
+            "magnetic_change": e.magnetic_change, "dc": e.dc, "store_loss": e.store_loss,
+            "store_out": float(-dE[dE < 0].sum()), "store_in": float(dE[dE > 0].sum()),
+            "store_change": e.store_change,
+            "soc_min": float(soc[finite].min()) if finite.any() else None,
+            "soc_max": float(soc[finite].max()) if finite.any() else None,
+            "v_dc_min": float(v.min()), "v_dc_max": float(v.max()),
+            "ripple_pp": float((v.max() - v.min()) / v0),
+            "i_dc_min": float(i.min()), "i_dc_max": float(i.max()),
+            "curtailed_steps": int(np.count_nonzero(self.outputs["curtailment"] < 1 - 1e-9)),
+            "balance_residual": e.residual(), "terminal_residual": e.store_residual(),
+        }
+
+
+class ElectricalActuators(Actuator):
+    """The averaged electrical models of a plant's actuators, as one actuator model.
+
+    Parameters
+    ----------
+    plant : Plant
+    models : mapping
+        ``{damper name: AveragedModel}``; each damper must have an actuator (torque
+        input).
+    dt : float
+        The run's integration step [s].
+    """
+
+    differentiable = False
+
+    def __init__(self, plant, models: Mapping[str, AveragedModel], dt: float):
+        self.plant, self.dt = plant, float(dt)
+        self.models = dict(models)
+        self.dampers = list(self.models)
+        self.k_in, self.i_sv, self.i_st, self.ratio_params = [], [], [], []
+        for name in self.dampers:
+            if f"{name}.torque" not in plant.input_names:
+                raise InputError(f"damper {name!r} has no actuator (torque input); the "
+                                 "electrical model needs one", key=f"electrical.{name}")
+            self.k_in.append(plant.input_names.index(f"{name}.torque"))
+            self.i_sv.append(plant.output_index(f"{name}.stroke_velocity"))
+            self.i_st.append(plant.output_index(f"{name}.stroke"))
+            self.ratio_params.append((
+                plant.param_names.index(f"damper.{name}.actuator.screw_pitch"),
+                plant.param_names.index(f"damper.{name}.actuator.screw_efficiency")))
+        self.sizes = [m.p0.size for m in self.models.values()]
+        self.steps = [m.coupled_step_function(self.dt) for m in self.models.values()]
+        nd = len(self.dampers)
+        self.n_state = _NE * nd
+        self.records = (("XE", _NE * nd), ("YE", _NYE * nd), ("C", plant.n_u))
+
+    def replace_models(self, models: Mapping[str, AveragedModel]) -> None:
+        """Swap in models of the same structure (other parameter values, other initial
+        stores): their parameters are inputs of the compiled run, so a loop built with
+        this actuator model runs them without a rebuild.
+
+        Raises
+        ------
+        ValueError
+            A model whose structure (fidelity options, store kind, limits) differs.
+        """
+        new = dict(models)
+        if list(new) != self.dampers:
+            raise ValueError(f"expected models for {self.dampers}, got {list(new)}")
+        for name, m in new.items():
+            if m.structure_key() != self.models[name].structure_key():
+                raise ValueError(f"the model of {name!r} has another structure")
+        self.models = new
+
+    def initial_state(self) -> np.ndarray:
+        """Every model's initial state (zero torque, store at its initial state)."""
+        if not self.models:
+            return np.zeros(0)
+        return np.concatenate([m.initial_state() for m in self.models.values()])
+
+    def params(self) -> np.ndarray:
+        """Every model's parameter vector, concatenated."""
+        if not self.models:
+            return np.zeros(0)
+        return np.concatenate([m.p0 for m in self.models.values()])
+
+    def _ratio(self, p, d: int):
+        ip, ie = self.ratio_params[d]
+        return 2.0 * math.pi * p[ie] / p[ip]
+
+    def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
+        """The drives' mean torques for the step, the plant's step with them, then the
+        electrical states with the work the plant received."""
+        h, nw, nu = self.plant.h, self.plant.n_w, self.plant.n_u
+        pes, o = [], 0
+        for s in self.sizes:
+            pes.append(params[o:o + s])
+            o += s
+        y0 = h(x, u_cmd, w3[:nw], p)
+        u_app = [u_cmd[k] for k in range(nu)]
+        w_ref = []
+        for d in range(len(self.dampers)):
+            w0 = self._ratio(p, d) * y0[self.i_sv[d]]
+            w_ref.append(w0)
+            u_app[self.k_in[d]] = self.steps[d](a[d * _NE:(d + 1) * _NE], u_cmd[self.k_in[d]],
+                                                w0, 0.0, pes[d])[2]
+        u_app = ca.vertcat(*u_app)
+        x1, flows = integrate(u_app)
+        y1 = h(x1, u_app, w3[2 * nw:], p)
+        xen, yes = [], []
+        for d in range(len(self.dampers)):
+            ds = y1[self.i_st[d]] - y0[self.i_st[d]]
+            w_work = self._ratio(p, d) * ds / self.dt
+            xn, ye, _ = self.steps[d](a[d * _NE:(d + 1) * _NE], u_cmd[self.k_in[d]],
+                                      w_ref[d], w_work, pes[d])
+            xen.append(xn)
+            yes.append(ye)
+        a1 = ca.vertcat(*xen) if xen else a
+        ye = ca.vertcat(*yes) if yes else ca.SX(0, 1)
+        return u_app, x1, flows, a1, [a, ye, u_cmd]
+
+    def histories(self, records: dict, a_final: np.ndarray, t: np.ndarray
+                  ) -> dict[str, ElectricalHistory]:
+        """``{damper: ElectricalHistory}`` from a run's unpacked records.
+
+        Raises
+        ------
+        ComputationError
+            An electrical model diverged.
+        """
+        XE, YE, C, U = records["XE"], records["YE"], records["C"], records["U"]
+        out = {}
+        for d, (name, model) in enumerate(self.models.items()):
+            states = np.vstack([XE[:, d * _NE:(d + 1) * _NE],
+                                a_final[None, d * _NE:(d + 1) * _NE]])
+            ys = YE[:, d * _NYE:(d + 1) * _NYE]
+            if not np.all(np.isfinite(states)):
+                raise ComputationError(f"the electrical model of damper {name!r} diverged")
+            outputs = {k: ys[:, j] for j, k in enumerate(OUTPUT_NAMES)}
+            out[name] = ElectricalHistory(
+                damper=name, t=t, states=states, outputs=outputs,
+                torque_command=C[:, self.k_in[d]], torque_applied=U[:, self.k_in[d]],
+                model=model, energy=_account(model, states))
+        return out
+
+
+def _account(model: AveragedModel, states: np.ndarray) -> EnergyAccount:
+    w = states[-1] - states[0]
+    kt = float(model.drive.machine.torque_constant)
+    w_mag = float(model.drive.machine.Ls) * (states[-1, 0] ** 2 - states[0, 0] ** 2) / kt ** 2
+    return EnergyAccount(dc=float(w[2]), copper=float(w[4]), converter=float(w[5]),
+                         mechanical=float(w[6]), magnetic_change=float(w_mag),
+                         store_change=-float(w[3]), store_loss=float(w[7]))
