@@ -170,17 +170,17 @@ def test_ex7_1_peak_displacement_reproduces_table_7_1():
     assert peak == pytest.approx(1.0078, rel=0.01)          # seed Table 7.1
 
 
-# --- a parameter step during a run (reatool.control.learning.run_parameter_step) --------
+# --- a parameter step during a run (reatool.simulate.events) -------------------------------
 
 def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
     from scipy.integrate import solve_ivp
 
     from reatool.control.base import Controller
-    from reatool.control.learning import ParameterStep, run_parameter_step
+    from reatool.simulate import Event
 
     opt = RunOptions(duration=40.0, dt=0.01, sample_time=0.1)
-    res = run_parameter_step(plant, Controller(), [wind()], opt,
-                             ParameterStep("story.floor1.stiffness", 0.75, 20.0))
+    res = simulate(plant, Controller(), [wind()], opt,
+                   events=[Event(20.0, "story.floor1.stiffness", factor=0.75)])
 
     def rhs(t, x):                                     # file units (in, kip, s)
         ks = KS * (0.75 if t >= 20.0 else 1.0)
@@ -194,23 +194,25 @@ def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
                     method="DOP853", max_step=0.01)
     zs = res.state("floor1.z") / INCH
     assert np.max(np.abs(zs - sol.y[0])) < 1e-5 * np.abs(sol.y[0]).max()
+    assert res.info["events"] == [{"time": 20.0, "path": "story.floor1.stiffness",
+                                   "factor": 0.75}]
     # and the intact building differs after the step (the change took effect)
-    intact = run_parameter_step(plant, Controller(), [wind()], opt,
-                                ParameterStep("story.floor1.stiffness", 1.0, 20.0))
+    intact = simulate(plant, Controller(), [wind()], opt,
+                      events=[Event(20.0, "story.floor1.stiffness", factor=1.0)])
     assert np.max(np.abs(intact.state("floor1.z") / INCH - zs)) > 0.1
 
 
 def test_a_unit_step_joins_to_the_uninterrupted_learning_run(plant):
-    from reatool.control.learning import ParameterStep, run_parameter_step
+    from reatool.simulate import Event
 
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, method="rk4")
     c = network(plant, "sign", 1.0)
-    joined = run_parameter_step(plant, c, [wind()], opt,
-                                ParameterStep("story.floor1.stiffness", 1.0, 8.0))
+    joined = simulate(plant, c, [wind()], opt,
+                      events=[Event(8.0, "story.floor1.stiffness", factor=1.0)])
     whole = simulate(plant, c, [wind()], opt)
     assert joined.y.shape == whole.y.shape
     assert np.max(np.abs(joined.y - whole.y) / (np.abs(whole.y).max(axis=0) + 1e-30)) < 1e-9
     assert np.allclose(joined.work, whole.work, rtol=1e-9, atol=1e-9 * np.abs(whole.work).max())
-    with pytest.raises(InputError, match="parameter_step.at"):
-        run_parameter_step(plant, c, [wind()], opt,
-                           ParameterStep("story.floor1.stiffness", 0.75, 8.05))
+    with pytest.raises(InputError, match="event.time: the event time 8.05 s must be a sample"):
+        simulate(plant, c, [wind()], opt,
+                 events=[Event(8.05, "story.floor1.stiffness", factor=0.75)])

@@ -21,7 +21,7 @@ import pytest
 import scipy.linalg as sla
 
 from reatool.analysis.energy import result_energy
-from reatool.analysis.sensitivity import _care_dK, model_parameter_paths, sensitivities
+from reatool.analysis.sensitivity import _care_dK, sensitivities
 from reatool.cli import main
 from reatool.control.basic import StateFeedback
 from reatool.control.lqr import LQRController, lqr
@@ -106,7 +106,7 @@ def test_value_equals_the_ordinary_run(study):
 @pytest.mark.parametrize("path", ["story.1.stiffness", "damper.tmd.mass",
                                   "damper.tmd.damping"])
 def test_model_parameters_lqr_redesigned_against_central_differences(study, path):
-    i = model_parameter_paths(study.plant)[path]
+    i = study.plant.parameter_paths()[path]
     runs = sensitivities(study, [path], list(SMOOTH), controllers=["LQ"])
     for r in runs:
         ref = r.value if r.metric.endswith("smooth_peak") else None
@@ -197,7 +197,7 @@ def test_forward_and_reverse_modes_agree(study):
 def test_nonlinear_bouc_wen_run_rk4():
     st = _study(duration=4.0, hysteresis=True, nonlinear=True)
     path = "story.1.hysteresis.alpha"
-    i = model_parameter_paths(st.plant)[path]
+    i = st.plant.parameter_paths()[path]
     (r,) = sensitivities(st, [path], ["floor1.disp.rms"], controllers=["passive"])
     from reatool.control.basic import Passive
     fd = _fd_model(st, lambda: Passive("passive"), i, "floor1.disp.rms", h=1e-5)
@@ -287,7 +287,7 @@ def test_cli_bad_path_exit_2(capsys):
 
 def test_log_sum_exp_smooth_peak_bounds_and_derivative(study):
     path = "damper.tmd.stiffness"
-    i = model_parameter_paths(study.plant)[path]
+    i = study.plant.parameter_paths()[path]
     (r,) = sensitivities(study, [path], ["tmd.stroke.smooth_peak"], controllers=["P"],
                          smooth="lse", sharpness=40.0)
     c = study.controller("P")
@@ -346,7 +346,7 @@ def test_bouc_wen_model_lqr_redesigned_on_the_mechanical_states(nonlinear):
     wrt = ["story.1.hysteresis.alpha", "story.1.stiffness"]
     (r,) = sensitivities(st, wrt, ["tmd.stroke.rms"], controllers=["LQ"])
     for path in wrt:
-        i = model_parameter_paths(st.plant)[path]
+        i = st.plant.parameter_paths()[path]
         fd = _fd_model(st, _lq(st), i, "tmd.stroke.rms", h=1e-5)
         e_fd = r.parameters[path] / r.value * fd
         if not nonlinear and "alpha" in path:

@@ -191,8 +191,9 @@ def result_energy(result, plant, p=None) -> ActuatorEnergy:
 class EnergyBalance:
     """The energy balance at the end of a run [J].
 
-    ``residual = (wind + ground + actuator − kinetic − potential − viscous − hysteretic)
-    / (sum of the absolute values of those seven terms)``; 0 when all vanish.
+    ``residual = (wind + ground + actuator + event − kinetic − potential − viscous −
+    hysteretic) / (sum of the absolute values of those terms)``; 0 when all vanish.
+    ``event`` is the stored energy that model-parameter events added (0 without).
     """
 
     wind: float
@@ -203,6 +204,8 @@ class EnergyBalance:
     kinetic: float
     potential: float
     residual: float
+    event: float = 0.0
+    """Stored energy added by model-parameter events during the run."""
 
 
 def energy_balance(result, plant, p=None) -> EnergyBalance:
@@ -214,7 +217,8 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
         With ``work`` (run with ``RunOptions(energy=True)``, the default).
     plant : Plant
     p : array-like, optional
-        Parameter values of the run (default ``plant.p0``).
+        Parameter values of the run at its end (default: after the run's events, see
+        :func:`reatool.simulate.run_with_events`, else ``plant.p0``).
 
     Returns
     -------
@@ -225,12 +229,15 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     if result.work.shape[1] < 5:
         raise ValueError("the run has no energy flows (RunOptions(energy=False))")
     wind, ground, act, visc, hyst = (float(v) for v in result.work[-1, :5])
-    pv = plant.p0 if p is None else np.asarray(p, float)
+    if p is None:
+        p = result.info.get("final_parameters", plant.p0)
+    pv = np.asarray(p, float)
+    event = float(result.info.get("event_work", 0.0))
     u_last = result.u[-1] if result.u.shape[0] else np.zeros(plant.n_u)
     e = plant.energy(result.x_final, u_last, np.zeros(plant.n_w), pv)
     kin, pot = float(e[0]), float(e[1])
-    terms = np.array([wind, ground, act, -kin, -pot, -visc, -hyst])
+    terms = np.array([wind, ground, act, -kin, -pot, -visc, -hyst] + ([event] if event else []))
     scale = float(np.abs(terms).sum())
     residual = float(terms.sum() / scale) if scale > 0 else 0.0
     return EnergyBalance(wind=wind, ground=ground, actuator=act, viscous=visc, hysteretic=hyst,
-                         kinetic=kin, potential=pot, residual=residual)
+                         kinetic=kin, potential=pot, residual=residual, event=event)

@@ -61,7 +61,7 @@ from reatool.errors import InputError
 from reatool.numerics import jit_options
 from reatool.simulate import ClosedLoop, design_context
 
-__all__ = ["SensitivityRun", "sensitivities", "model_parameter_paths", "controller_tunables",
+__all__ = ["SensitivityRun", "sensitivities", "controller_tunables",
            "Tunables", "metric_expression", "metric_outputs", "FORWARD_MAX",
            "SENSITIVITY_METRICS"]
 
@@ -130,21 +130,6 @@ class SensitivityRun:
 
 
 # --- model parameters ----------------------------------------------------------------------
-
-def model_parameter_paths(plant) -> dict[str, int]:
-    """Every accepted path of a model parameter → its index in ``p``.
-
-    The plant's names (``story.floor1.stiffness``) and, for stories, the same with the
-    story's number from 1 at the bottom (``story.1.stiffness``).
-    """
-    out = {n: i for i, n in enumerate(plant.param_names)}
-    for k, st in enumerate(plant.model.stories, 1):
-        pre = f"story.{st.name}."
-        for i, n in enumerate(plant.param_names):
-            if n.startswith(pre):
-                out.setdefault(f"story.{k}.{n[len(pre):]}", i)
-    return out
-
 
 # --- controller parameters -------------------------------------------------------------------
 
@@ -433,7 +418,7 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
 
 def _resolve(study, paths: Sequence[str], loops: dict) -> None:
     """Check that every path names a parameter (InputError listing the valid ones)."""
-    model = model_parameter_paths(study.plant)
+    model = study.plant.parameter_paths()
     valid = dict.fromkeys(model)
     for _loop, tun in loops.values():
         valid.update(dict.fromkeys(tun.paths))
@@ -518,7 +503,7 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
         loop, ctx = _make_loop(study, c)
         loops[c.name] = (loop, controller_tunables(c, ctx))
     _resolve(study, wrt, loops)
-    model_idx = model_parameter_paths(study.plant)
+    model_idx = study.plant.parameter_paths()
     out = []
     for c in chosen:
         loop, tun = loops[c.name]

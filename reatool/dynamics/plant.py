@@ -109,6 +109,20 @@ class Plant:
         """Position of a named parameter (``story.floor1.stiffness``)."""
         return _lookup(self.param_names, name, "parameter")
 
+    def parameter_paths(self) -> dict[str, int]:
+        """Every accepted path of a model parameter → its index in ``p``.
+
+        The plant's names (``story.floor1.stiffness``) and, for stories, the same with
+        the story's number from 1 at the bottom (``story.1.stiffness``), as in sweeps.
+        """
+        out = {n: i for i, n in enumerate(self.param_names)}
+        for k, st in enumerate(self.model.stories, 1):
+            pre = f"story.{st.name}."
+            for i, n in enumerate(self.param_names):
+                if n.startswith(pre):
+                    out.setdefault(f"story.{k}.{n[len(pre):]}", i)
+        return out
+
 
 def _lookup(names: list[str], name: str, what: str) -> int:
     try:

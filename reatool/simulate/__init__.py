@@ -13,11 +13,13 @@ from reatool.simulate.actuator import Actuator, DriveRule
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design, design_context
 from reatool.simulate.electrical import ElectricalActuators, ElectricalHistory
+from reatool.simulate.events import Event, run_with_events
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import FLOW_NAMES, Result
 from reatool.simulate.run import run_options, simulate
 
 __all__ = ["simulate", "design", "design_context", "ClosedLoop", "Actuator", "DriveRule",
-           "ElectricalActuators", "ElectricalHistory", "RunLayout", "RunState", "BLOWUP",
-           "RunOptions", "Result", "FLOW_NAMES", "run_options"]
+           "ElectricalActuators", "ElectricalHistory", "Event", "run_with_events",
+           "RunLayout", "RunState", "BLOWUP", "RunOptions", "Result", "FLOW_NAMES",
+           "run_options"]

@@ -60,6 +60,14 @@ class Result:
     final: Any = None
     electrical: dict = field(default_factory=dict)
 
+    def rows(self, start: int, stop: int) -> Result:
+        """The part of the run from step ``start`` to step ``stop`` (exclusive)."""
+        final = self.x_final if stop >= len(self.t) else self.x[stop]
+        return Result(self.controller, self.t[start:stop], self.x[start:stop],
+                      self.y[start:stop], self.u[start:stop], self.work[start:stop + 1],
+                      final, self.state_names, self.output_names, self.input_names, self.dt,
+                      dict(self.info))
+
     def output(self, name: str) -> np.ndarray:
         """The time history of a named output."""
         return self.y[:, self.output_names.index(name)]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from reatool.control.base import Controller
@@ -11,6 +11,7 @@ from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
 from reatool.simulate.electrical import ElectricalActuators
+from reatool.simulate.events import Event, run_with_events
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.units import UnitSystem, to_si
@@ -68,7 +69,7 @@ def simulate(plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
              electrical: Mapping | None = None, actuator: Actuator | None = None,
-             **run_keys: Any) -> Result:
+             events: Sequence[Event] = (), **run_keys: Any) -> Result:
     """Design a controller for a run and run it in closed loop.
 
     Parameters
@@ -98,6 +99,9 @@ def simulate(plant, controller: Controller, excitations: Any,
         histories.
     actuator : Actuator, optional
         Another actuator model (default: ideal, or the controller's drive rule).
+    events : sequence of Event
+        Model-parameter changes during the run (:mod:`reatool.simulate.events`); the
+        controller is designed for the building before the first.
 
     Returns
     -------
@@ -120,6 +124,10 @@ def simulate(plant, controller: Controller, excitations: Any,
             raise InputError("give either electrical models or an actuator model")
         actuator = ElectricalActuators(plant, electrical, options.dt)
     design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
+    if events:
+        return run_with_events(plant, controller, excitations, options, events,
+                               nonlinear=nonlinear, path=path, compile=compile, p=p, x0=x0,
+                               actuator=actuator)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p, x0=x0,
                       actuator=actuator)
     return loop.run(excitations, path=path, compile=compile)

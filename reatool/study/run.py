@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from reatool.analysis.metrics import RunMetrics, run_metrics
+from reatool.analysis.metrics import RunMetrics, output_statistics, run_metrics
 from reatool.control.base import Controller
 from reatool.errors import ComputationError, InputError
 from reatool.simulate import simulate
@@ -37,6 +37,17 @@ class StudyRun:
     :func:`electrical_summary`); None for a run made outside a study."""
     electrical_histories: dict | None = None
     """``{damper: ElectricalHistory}`` of a coupled run (fidelity averaged/switching)."""
+
+    def segments(self) -> list[dict]:
+        """Per segment between the study's events: ``{"start", "end", "outputs"}`` with
+        ``outputs`` as :func:`reatool.analysis.metrics.output_statistics` over the segment
+        (SI); empty without events."""
+        out = []
+        for seg in self.result.info.get("segments", []):
+            part = self.result.rows(*seg["rows"])
+            out.append({"start": seg["start"], "end": seg["end"],
+                        "outputs": output_statistics(part)})
+        return out
 
     @property
     def name(self) -> str:
@@ -70,6 +81,10 @@ class StudyRun:
         (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), plus "solver" and
         "violations" for MPC runs."""
         out = self.metrics.as_json()
+        segments = self.segments()
+        if segments:
+            out["events"] = self.result.info["events"]
+            out["segments"] = segments
         if self.electrical is not None:
             out["electrical"] = self.electrical
         solver = self.solver_summary()
@@ -104,7 +119,8 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
     try:
         result = simulate(study.plant, controller, study.excitations, study.options,
                           nonlinear=study.nonlinear, path=path, compile=compile,
-                          electrical=settings.models() if coupled else None)
+                          electrical=settings.models() if coupled else None,
+                          events=getattr(study, "events", ()))
         histories = result.electrical or None
     except InputError as exc:
         raise exc.located(study.path) from None

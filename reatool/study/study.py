@@ -24,6 +24,11 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     [electrical]                     # optional: fidelity = "ideal" | "averaged" |
                                      # "switching" (see reatool.electrical.coupling)
 
+    [[event]]                        # optional: a model parameter changes during the
+    time = 50.0                      # run (see reatool.study.events)
+    path = "story.floor1.stiffness"
+    factor = 0.75
+
     [reference]                      # optional: published values to compare with
     source = "seed Table 4.1"
     [reference.P]                    # a controller's name
@@ -55,6 +60,7 @@ from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
+from reatool.study.events import events_from_tables
 from reatool.units import UnitSystem
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
@@ -109,6 +115,8 @@ class Study:
     electrical: Any = None
     """:class:`reatool.electrical.coupling.ElectricalSettings` from the ``[electrical]``
     table (fidelity ``"ideal"`` when absent)."""
+    events: list = field(default_factory=list)
+    """:class:`reatool.simulate.events.Event` from the ``[[event]]`` tables."""
 
     @property
     def base_dir(self) -> Path:
@@ -309,6 +317,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
         tables.append(dict(ct.data))
     reference, source = _reference(top, plant, [c.name for c in controllers], display)
     electrical = _electrical(top, model)
+    events = events_from_tables(top.subs("event"), plant)
     for k in OTHER_TOOLS_KEYS:
         top.raw(k, None)
     top.finish()
@@ -316,7 +325,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                  nonlinear=nonlinear, excitations=excitations, controllers=controllers,
                  controller_tables=tables, reference=reference, reference_source=source,
                  display_units=display, description=description, raw=data,
-                 electrical=electrical)
+                 electrical=electrical, events=events)
 
 
 def _electrical(top: Table, model: Model) -> Any:

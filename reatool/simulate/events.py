@@ -1,0 +1,166 @@
+"""Runs in which the building changes: model-parameter events at sample instants.
+
+An :class:`Event` changes one model parameter at a time ``t`` (a loss of story
+stiffness, a heavier damper).  The run is integrated in segments between events: each
+segment is a closed loop of the plant at that segment's parameters (its exact
+discretisation, or RK4, as the run asks), started from the previous segment's final
+:class:`~reatool.simulate.layout.RunState` — plant, controller state (learned weights),
+delay line and energy counters carry over.  The controller is designed once, for the
+building before the first event, and is not redesigned: a fixed design faces the changed
+building; learning controllers keep adapting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from reatool.control.base import Controller
+from reatool.errors import InputError
+from reatool.simulate.actuator import Actuator
+from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.options import RunOptions
+from reatool.simulate.result import Result
+
+__all__ = ["Event", "run_with_events"]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A step change of one model parameter during a run.
+
+    Parameters
+    ----------
+    time : float
+        When [s]: a sample instant inside the run.
+    path : str
+        A model-parameter path (:meth:`reatool.dynamics.Plant.parameter_paths`, e.g.
+        ``"story.floor1.stiffness"`` or ``"story.1.stiffness"``).
+    factor : float, optional
+        New value = factor × the value before the event.
+    value : float, optional
+        Or the new value (SI).
+    key : str, optional
+        Where the event was given (messages).
+    """
+
+    time: float
+    path: str
+    factor: float | None = None
+    value: float | None = None
+    key: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.factor is None) == (self.value is None):
+            raise InputError("give either factor or value", key=self.key or "event")
+
+    def apply(self, p: np.ndarray, index: int) -> np.ndarray:
+        """The parameter vector after the event."""
+        q = np.array(p, float)
+        q[index] = q[index] * self.factor if self.factor is not None else self.value
+        return q
+
+    def describe(self) -> dict:
+        """``{"time", "path", "factor" | "value"}`` (SI)."""
+        out: dict = {"time": self.time, "path": self.path}
+        if self.factor is not None:
+            out["factor"] = self.factor
+        else:
+            out["value"] = self.value
+        return out
+
+
+def _segments(events: Sequence[Event], plant, options: RunOptions) -> list[tuple[int, list]]:
+    """``[(first sample, events at it)]`` in time order, validated."""
+    paths = plant.parameter_paths()
+    at: dict[int, list] = {}
+    for ev in events:
+        key = ev.key or "event"
+        if ev.path not in paths:
+            raise InputError(f"unknown model parameter {ev.path!r}; known: "
+                             f"{', '.join(paths)}", key=f"{key}.path")
+        k = round(ev.time / options.Ts)
+        if not (0 < k < options.n_samples) or abs(k * options.Ts - ev.time) > 1e-9 * max(
+                1.0, abs(ev.time)):
+            raise InputError(f"the event time {ev.time:g} s must be a sample instant inside "
+                             f"the run (a multiple of {options.Ts:g} s between 0 and "
+                             f"{options.duration:g} s)", key=f"{key}.time")
+        at.setdefault(k, []).append((ev, paths[ev.path]))
+    return sorted(at.items())
+
+
+def run_with_events(plant, controller: Controller, excitations: Sequence,
+                    options: RunOptions, events: Sequence[Event], *, nonlinear: bool = True,
+                    path: str = "auto", compile: bool = False, p=None, x0=None,
+                    actuator: Actuator | None = None) -> Result:
+    """Run a designed controller through a run whose model parameters change at events.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+        Designed (for the building before the first event).
+    excitations : sequence
+    options : RunOptions
+    events : sequence of Event
+    nonlinear, path, compile, p, x0
+        As :func:`reatool.simulate.simulate`.
+    actuator : Actuator, optional
+        The actuator model (ideal or the controller's drive rule by default; electrical
+        actuator models are not supported across events).
+
+    Returns
+    -------
+    Result
+        The joined run; ``info["events"]`` lists the events (SI), ``info["segments"]``
+        the segments between them (``start``, ``end`` [s] and their ``rows``),
+        ``info["final_parameters"]`` the parameters after the last event and
+        ``info["event_work"]`` the stored energy the changes added [J] (kinetic plus
+        potential at the new parameters minus at the old ones, at each event's state).
+    """
+    if actuator is not None and actuator.n_state:
+        raise InputError("events in a run with electrical actuator models are not "
+                         "supported", key="event")
+    segs = _segments(events, plant, options)
+    pv = np.array(plant.p0 if p is None else p, float)
+    starts = [0] + [k for k, _ in segs]
+    ends = [k for k, _ in segs] + [options.n_samples]
+    parts: list[Result] = []
+    state = None
+    event_work = 0.0
+    for i, (k0, k1) in enumerate(zip(starts, ends, strict=True)):
+        if i > 0:
+            before = _stored(plant, state.x, pv)
+            for ev, idx in segs[i - 1][1]:
+                pv = ev.apply(pv, idx)
+            # the change of the stored energy at the event (a spring that softens
+            # releases its energy): a term of the energy balance
+            event_work += _stored(plant, state.x, pv) - before
+        opt = dataclasses.replace(options, duration=(k1 - k0) * options.Ts)
+        loop = ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv, x0=x0,
+                          actuator=actuator, t0=k0 * options.Ts)
+        r = loop.run(excitations, path=path, compile=compile, initial=state)
+        parts.append(r)
+        state = r.final
+    first, last = parts[0], parts[-1]
+    n_sub = options.n_sub
+    info = dict(first.info, events=[ev.describe() for _, evs in segs for ev, _ in evs],
+                segments=[{"start": k0 * options.Ts, "end": k1 * options.Ts,
+                           "rows": [k0 * n_sub, k1 * n_sub]}
+                          for k0, k1 in zip(starts, ends, strict=True)],
+                final_parameters=pv, event_work=event_work)
+    return Result(first.controller, np.concatenate([r.t for r in parts]),
+                  np.vstack([r.x for r in parts]), np.vstack([r.y for r in parts]),
+                  np.vstack([r.u for r in parts]),
+                  np.vstack([r.work[:-1] for r in parts[:-1]] + [last.work]),
+                  last.x_final, list(first.state_names), list(first.output_names),
+                  list(first.input_names), first.dt, info, final=last.final)
+
+
+def _stored(plant, x: np.ndarray, p: np.ndarray) -> float:
+    """Kinetic plus potential energy of a state [J] (they depend on the state only)."""
+    e = plant.energy(x, np.zeros(plant.n_u), np.zeros(plant.n_w), p)
+    return float(e[0]) + float(e[1])
