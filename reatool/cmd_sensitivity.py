@@ -16,7 +16,7 @@ from pathlib import Path
 
 from reatool.cli import command
 from reatool.errors import InputError
-from reatool.report.jsonsafe import json_safe
+from reatool.jsonsafe import json_safe
 
 __all__ = ["cmd_sensitivity"]
 

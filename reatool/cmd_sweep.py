@@ -85,7 +85,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     A failing point is recorded with its reason; the others go on (exit status 0).
     """
     from reatool.errors import InputError
-    from reatool.report.jsonsafe import json_safe
+    from reatool.jsonsafe import json_safe
     from reatool.study import load_study
     from reatool.sweep import prepare_sweep, run_sweep
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from reatool.cli import command
-from reatool.report.jsonsafe import json_safe
+from reatool.jsonsafe import json_safe
 
 __all__ = ["cmd_run", "cmd_design", "design_report"]
 

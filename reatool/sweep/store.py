@@ -26,7 +26,7 @@ import math
 from pathlib import Path
 
 from reatool.errors import InputError
-from reatool.report.jsonsafe import json_safe
+from reatool.jsonsafe import json_safe
 
 __all__ = ["SweepStore", "FIXED_COLUMNS", "rows_of", "read_points"]
 

@@ -1,4 +1,8 @@
-"""JSON output: non-finite numbers become null (JSON has no NaN or infinity)."""
+"""JSON output: non-finite numbers become null (JSON has no NaN or infinity).
+
+Used by every layer that writes JSON (sweep stores, command output), so it sits at the
+bottom beside `reatool.units` and `reatool.errors` and imports nothing of reatool.
+"""
 
 from __future__ import annotations
 
