@@ -20,14 +20,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from reatool.analysis.energy import power_samples, result_energy
+from reatool.report.figure import new_figure, save_figure
 
 __all__ = ["constraint_limits", "active_fraction", "plot_constraints"]
 
-_DPI = 110
 _BIND = 1e-3
 """A limit counts as active where the value is within this fraction of it (or beyond)."""
 
@@ -127,7 +125,7 @@ def plot_constraints(run, plant, units, path: str | Path) -> Path:
     fkind = "torque" if torque else "force"
     fs, ls = units.scale(fkind), units.scale("length")
     ps, es = units.scale("power"), units.scale("energy")
-    fig = Figure(figsize=(9, 9.5))
+    fig = new_figure((9, 9.5))
     ax_f, ax_s, ax_p, ax_e = (fig.add_subplot(4, 1, i + 1) for i in range(4))
     # 1. input against its limit
     for j, name in enumerate(res.input_names):
@@ -176,8 +174,4 @@ def plot_constraints(run, plant, units, path: str | Path) -> Path:
         handles, _ = ax.get_legend_handles_labels()
         if handles:
             ax.legend(loc="upper right", fontsize="small")
-    FigureCanvasAgg(fig)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=_DPI)
-    return path
+    return save_figure(fig, path)

@@ -13,11 +13,18 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
+from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
+from reatool.report.sweep_plots import parameter_label
+from reatool.study import display_scale, load_study
+from reatool.sweep import prepare_sweep
+from reatool.sweep.store import read_points
 
-__all__ = ["markdown_table", "run_report", "sweep_report", "write_report"]
+__all__ = ["markdown_table", "records_table", "run_report", "sweep_report", "write_report"]
 
 
 def _cell(v) -> str:
@@ -39,6 +46,27 @@ def markdown_table(headers: list[str], rows: list[list]) -> str:
              "|" + "|".join("---:" if r else ":---" for r in right) + "|"]
     lines += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def records_table(records: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None,
+                  float_format: str = ".4g") -> str:
+    """A Markdown table of records (one dict per row), e.g. a list of result rows.
+
+    Parameters
+    ----------
+    records : sequence of mapping
+        One row each; a key missing from a record gives an empty cell.
+    columns : sequence of str, optional
+        The keys shown, in order (default: the first record's keys).
+    float_format : str
+        Format of float values (other values are shown with ``str``).
+    """
+    cols = list(columns if columns is not None else (records[0] if records else []))
+
+    def cell(v: Any) -> str:
+        return format(v, float_format) if isinstance(v, float) else str(v)
+
+    return markdown_table(cols, [[cell(r.get(c, "")) for c in cols] for r in records])
 
 
 def _fmt(text: str) -> str:
@@ -92,15 +120,11 @@ def run_report(out: Path) -> str:
 
 def sweep_report(out: Path) -> str:
     """The Markdown report of a ``reatool sweep`` output directory."""
-    from reatool.sweep.store import read_points
-
     sig = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
     records = read_points(out / "points.jsonl")
     paths = sig["paths"]
     study = None
     if sig.get("study") and Path(sig["study"]).is_file():
-        from reatool.study import load_study
-
         study = load_study(sig["study"])
     lines = [f"# Sweep report: {study.name if study else out.name}", ""]
     if study is not None:
@@ -146,9 +170,6 @@ def sweep_report(out: Path) -> str:
 
 def _axes_table(study, sig) -> list[str]:
     """What is swept: path, values (file units) and the unit."""
-    from reatool.report.sweep_plots import parameter_label
-    from reatool.sweep import prepare_sweep
-
     try:
         setup = prepare_sweep(study)
     except InputError:
@@ -177,9 +198,6 @@ def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
                     names.append(m)
         names = list(dict.fromkeys(names))
         return names, [(1.0, "SI")] * len(names)
-    from reatool.analysis.metrics import metric_kind
-    from reatool.study.study import display_scale
-
     plant = study.plant
     top = plant.model.stories[-1].name
     names = [f"{top}.disp.peak", f"{top}.disp.rms"]

@@ -7,37 +7,21 @@ object-oriented API on an Agg canvas (no pyplot state, no backend switch).
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from reatool.analysis.energy import power_samples, result_energy
+from reatool.report.figure import file_slug, new_figure, save_figure
 
 __all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "plot_study"]
-
-_DPI = 110
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    FigureCanvasAgg(fig)
-    fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
-    return path
-
-
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_+\-]", "_", name)
-
 
 def plot_displacement(runs: Sequence, plant, units, path: str | Path) -> Path:
     """Top-floor displacement relative to the ground of every run against time."""
     top = plant.model.stories[-1].name
     s = units.scale("length")
-    fig = Figure(figsize=(8, 4))
+    fig = new_figure((8, 4))
     ax = fig.add_subplot()
     for run in runs:
         ax.plot(run.result.t, run.result.output(f"{top}.disp") / s, lw=0.9, label=run.name)
@@ -46,14 +30,14 @@ def plot_displacement(runs: Sequence, plant, units, path: str | Path) -> Path:
     ax.set_title(f"Displacement of {top} relative to the ground")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right")
-    return _save(fig, Path(path))
+    return save_figure(fig, path)
 
 
 def plot_stroke(runs: Sequence, plant, units, path: str | Path) -> Path:
     """Stroke of every damper (one panel each) for every run against time."""
     dampers = [d.name for d in plant.model.dampers]
     s = units.scale("length")
-    fig = Figure(figsize=(8, 2.2 + 1.8 * max(1, len(dampers))))
+    fig = new_figure((8, 2.2 + 1.8 * max(1, len(dampers))))
     axes = [fig.add_subplot(len(dampers), 1, i + 1) for i in range(len(dampers))]
     for ax, d in zip(axes, dampers, strict=True):
         for run in runs:
@@ -63,7 +47,7 @@ def plot_stroke(runs: Sequence, plant, units, path: str | Path) -> Path:
     axes[0].set_title("Damper stroke (damper relative to its host)")
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel("time [s]")
-    return _save(fig, Path(path))
+    return save_figure(fig, path)
 
 
 def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
@@ -71,7 +55,7 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
     every story for the first run (right)."""
     stories = [st.name for st in plant.model.stories]
     s = units.scale("length")
-    fig = Figure(figsize=(11, 4.5))
+    fig = new_figure((11, 4.5))
     ax1 = fig.add_subplot(1, 3, 1)
     level = np.arange(1, len(stories) + 1)
     for run in runs:
@@ -91,7 +75,7 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
     ax2.set_title(f"Interstory drifts, {run.name}")
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="upper right", ncol=2, fontsize="small")
-    return _save(fig, Path(path))
+    return save_figure(fig, path)
 
 
 def plot_actuator(run, plant, units, path: str | Path) -> Path:
@@ -102,7 +86,7 @@ def plot_actuator(run, plant, units, path: str | Path) -> Path:
     fs, ps, es = units.scale("force"), units.scale("power"), units.scale("energy")
     t2, p2 = power_samples(res, plant)
     en = result_energy(res, plant)
-    fig = Figure(figsize=(8, 7.5))
+    fig = new_figure((8, 7.5))
     ax_f, ax_p, ax_e = (fig.add_subplot(3, 1, i + 1) for i in range(3))
     for d in dampers:
         ax_f.plot(res.t, res.output(f"{d}.force") / fs, lw=0.9, label=d)
@@ -122,7 +106,7 @@ def plot_actuator(run, plant, units, path: str | Path) -> Path:
         ax_f.legend(loc="upper right")
     ax_e.legend(loc="upper left")
     ax_e.set_xlabel("time [s]")
-    return _save(fig, Path(path))
+    return save_figure(fig, path)
 
 
 def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
@@ -145,5 +129,5 @@ def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
             if run.metrics.energy.without_regen_peak > 0 or run.metrics.value(
                     f"{plant.model.dampers[0].name}.force.peak") > 0:
                 paths.append(plot_actuator(run, plant, units,
-                                           out / f"actuator_{_safe(run.name)}.png"))
+                                           out / f"actuator_{file_slug(run.name)}.png"))
     return paths

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+from reatool.report.figure import file_slug, new_figure, save_figure
 
 __all__ = ["plot_elasticities", "sensitivity_table", "plot_all"]
-
-_DPI = 110
-
-
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.+\-]", "_", name)
 
 
 def _order(runs: Sequence) -> list[str]:
@@ -48,7 +41,7 @@ def plot_elasticities(runs: Sequence, path: str | Path, title: str | None = None
     runs = list(runs)
     params = _order(runs)
     n, m = len(params), len(runs)
-    fig = Figure(figsize=(8, 1.2 + 0.45 * n * max(1, m) ** 0.5))
+    fig = new_figure((8, 1.2 + 0.45 * n * max(1, m) ** 0.5))
     ax = fig.add_subplot(1, 1, 1)
     height = 0.8 / m
     y = np.arange(n)
@@ -63,10 +56,7 @@ def plot_elasticities(runs: Sequence, path: str | Path, title: str | None = None
     ax.grid(True, axis="x", alpha=0.3)
     if m > 1:
         ax.legend(title="controller", loc="best", fontsize="small")
-    FigureCanvasAgg(fig)
-    fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
-    return Path(path)
+    return save_figure(fig, path)
 
 
 def plot_all(runs: Sequence, out: str | Path) -> list[Path]:
@@ -74,7 +64,8 @@ def plot_all(runs: Sequence, out: str | Path) -> list[Path]:
     out = Path(out)
     metrics = list(dict.fromkeys(r.metric for r in runs))
     return [plot_elasticities([r for r in runs if r.metric == mt],
-                              out / f"sensitivity_{_safe(mt)}.png") for mt in metrics]
+                              out / f"sensitivity_{file_slug(mt, keep='.')}.png")
+            for mt in metrics]
 
 
 def _fmt(v: float | None) -> str:

@@ -13,10 +13,9 @@ import math
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from reatool.analysis.metrics import metric_kind
-from reatool.report.plots import _safe, _save
+from reatool.report.figure import file_slug, new_figure, save_figure
 from reatool.study.study import display_scale
 
 __all__ = ["plot_sweep", "parameter_label", "spans_decades"]
@@ -157,7 +156,7 @@ def plot_sweep(study, setup, df, out_dir: str | Path) -> list[Path]:
             continue
         xlog = spans_decades(xs_all)
         names = _panel_metrics(plant)
-        fig = Figure(figsize=(10, 3.2 * math.ceil(len(names) / 3)))
+        fig = new_figure((10, 3.2 * math.ceil(len(names) / 3)))
         for k, name in enumerate(names):
             ax = fig.add_subplot(math.ceil(len(names) / 3), 3, k + 1)
             scale, ylab = _label(name, plant, units)
@@ -179,7 +178,7 @@ def plot_sweep(study, setup, df, out_dir: str | Path) -> list[Path]:
             if k == 0:
                 ax.legend(fontsize=8)
         fig.suptitle(f"{study.name}: sensitivity to {x}", fontsize=10)
-        files.append(_save(fig, out / f"sweep_{_safe(x)}.png"))
+        files.append(save_figure(fig, out / f"sweep_{file_slug(x)}.png"))
     if plant.model.dampers:
         files += _tradeoffs(study, setup, ok, out)
     return files
@@ -231,27 +230,27 @@ def _tradeoffs(study, setup, ok, out: Path) -> list[Path]:
     force = _metric(ok, f"{d}.force.peak")[["point", "controller", "value"]]
     fs, flab = _label(f"{d}.force.peak", plant, units)
     ds, dlab = _label(f"{plant.model.stories[0].name}.drift.peak", plant, units)
-    fig = Figure(figsize=(6.4, 4.6))
+    fig = new_figure((6.4, 4.6))
     ax = fig.add_subplot(1, 1, 1)
     _tradeoff(ax, force, drift, fs, ds, label_of, annotate, len(setup.paths) == 1)
     ax.set_xlabel(flab)
     ax.set_ylabel(f"{dname} [{dlab.split('[')[-1]}")
     ax.set_title("peak drift against peak actuator force" +
                  (f" (labels: {', '.join(setup.paths)})" if annotate else ""), fontsize=9)
-    files.append(_save(fig, out / "tradeoff_drift_force.png"))
+    files.append(save_figure(fig, out / "tradeoff_drift_force.png"))
 
     stroke = _metric(ok, f"{d}.stroke.peak")[["point", "controller", "value"]]
     energy = _metric(ok, "energy.drawn")[["point", "controller", "value"]]
     ss, slab = _label(f"{d}.stroke.peak", plant, units)
     es, elab = _label("energy.drawn", plant, units)
-    fig = Figure(figsize=(6.4, 4.6))
+    fig = new_figure((6.4, 4.6))
     ax = fig.add_subplot(1, 1, 1)
     _tradeoff(ax, stroke, energy, ss, es, label_of, annotate, len(setup.paths) == 1)
     ax.set_xlabel(slab)
     ax.set_ylabel(elab)
     ax.set_title("actuator energy drawn against peak stroke" +
                  (f" (labels: {', '.join(setup.paths)})" if annotate else ""), fontsize=9)
-    files.append(_save(fig, out / "tradeoff_energy_stroke.png"))
+    files.append(save_figure(fig, out / "tradeoff_energy_stroke.png"))
     return files
 
 

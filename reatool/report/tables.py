@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from reatool.analysis.metrics import ENERGY_METRICS, metric_kind
+from reatool.analysis.metrics import ENERGY_METRICS, metric_kind, metric_names
 from reatool.simulate.result import FLOW_NAMES
 from reatool.study.study import display_scale
+from reatool.units import UnitSystem
 
 __all__ = ["summary_metrics", "metrics_table", "write_metrics_csv", "write_time_history",
            "relative_difference"]
@@ -116,9 +117,6 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
     -------
     Path
     """
-    from reatool.analysis.metrics import metric_names
-    from reatool.units import UnitSystem
-
     si = UnitSystem()
     path = Path(path)
     plant, units = study.plant, study.display_units
@@ -143,8 +141,6 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
 
 
 def _si_label(kind: str) -> str:
-    from reatool.units import UnitSystem
-
     return UnitSystem().label(kind)
 
 

@@ -1,0 +1,45 @@
+"""One place for how reatool's figures are made and written (PNG on an Agg canvas).
+
+matplotlib is imported when the first figure is made, not when a report module is
+imported: ``reatool run --no-plots`` and the other commands that do not draw start
+without it (its import costs about 0.3 s).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["DPI", "new_figure", "save_figure", "file_slug"]
+
+DPI = 110
+"""Resolution of the written PNG files [dots per inch]."""
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A matplotlib ``Figure`` of ``figsize`` inches (object-oriented API, no pyplot state,
+    no backend switch)."""
+    from matplotlib.figure import Figure  # lazy: see the module docstring
+
+    return Figure(figsize=figsize)
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Lay out ``fig`` and write it as a PNG at :data:`DPI`; return the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: module docstring
+
+    FigureCanvasAgg(fig)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def file_slug(name: str, keep: str = "") -> str:
+    """``name`` with every character other than letters, digits, ``_``, ``+``, ``-`` and
+    those in ``keep`` replaced by ``_`` (a controller or metric name in a file name)."""
+    return re.sub(rf"[^A-Za-z0-9_{re.escape(keep)}+\-]", "_", name)
