@@ -327,11 +327,9 @@ excitation = [{{ kind = "wind", amplitude = 9.75, frequency = "1 rad/s" }}]
 
 @pytest.mark.parametrize("kind", ["battery", "supercapacitor"])
 def test_sized_store_is_the_smallest_that_keeps_the_window(tmp_path, study, kind):
-    from reatool.electrical.sizing import main as sizing_main
-
     p = tmp_path / "sizing.toml"
     p.write_text(SIZING.replace("KIND", kind))
-    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 0
+    assert main(["size-storage", str(p), "--out", str(tmp_path / "o")]) == 0
     res = json.loads((tmp_path / "o" / "sizing.json").read_text())
     (r,) = res["results"]
     size = r["size"]
@@ -365,12 +363,10 @@ def test_sized_store_is_the_smallest_that_keeps_the_window(tmp_path, study, kind
 
 
 def test_bad_sizing_table_exits_2(tmp_path, capsys):
-    from reatool.electrical.sizing import main as sizing_main
-
     p = tmp_path / "sizing.toml"
     p.write_text(SIZING.replace("KIND", "battery").replace('resistance = "0.05 ohm"',
                                                        'resistance = "0.05 ohm", capacity = 3'))
-    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 2
+    assert main(["size-storage", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "sizing.battery.capacity" in err[0]
 

@@ -9,11 +9,11 @@
 - `energy`: the energy account both models report.
 - `motion`: prescribed rotor motion and command signals (standalone runs).
 - `build`: an actuator's machine/drive/storage tables to a model of the chosen fidelity.
-- `examples`: the seed's Ex. 10.6 and 10.7 (``python -m reatool.electrical.examples``).
 - `coupling`: a study's ``[electrical]`` table (fidelity ideal/averaged/switching); the
   coupled closed loop itself is `reatool.simulate.electrical_loop`.
-- `sizing`: smallest battery/supercapacitor per controller
-  (``python -m reatool.electrical.sizing STUDY --out DIR``).
+
+Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``).  The
+seed's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
 """
 
 from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics
@@ -26,7 +26,7 @@ from reatool.electrical.drive import (
 )
 from reatool.electrical.energy import EnergyAccount
 from reatool.electrical.machine import BLDCMachine, conduction_pattern, emf_shape
-from reatool.electrical.motion import PrescribedMotion, held_signal
+from reatool.electrical.motion import PrescribedMotion, held_signal, square_wave
 from reatool.electrical.storage import (
     Battery,
     Store,
@@ -39,7 +39,8 @@ from reatool.electrical.switching import SwitchingModel, SwitchingResult
 __all__ = [
     "AveragedModel", "AveragedResult", "couple_to_mechanics", "HysteresisControl",
     "PWMControl", "TorqueDrive", "generation_command", "EnergyAccount", "BLDCMachine",
-    "conduction_pattern", "emf_shape", "PrescribedMotion", "held_signal", "Battery", "Store",
+    "conduction_pattern", "emf_shape", "PrescribedMotion", "held_signal", "square_wave",
+    "Battery", "Store",
     "Supercapacitor", "VoltageSource", "store_from_table", "SwitchingModel", "SwitchingResult",
     "actuator_electrical", "electrical_model",
 ]

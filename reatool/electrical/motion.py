@@ -3,8 +3,8 @@
 The mechanical side enters the electrical models only through the rotor angle and speed.
 With the ball screw of ratio ``n`` [rad/m] (``reatool.model.schema.Actuator.ratio``):
 ``theta_m = n · stroke`` and ``omega_m = n · stroke_velocity``
-(`PrescribedMotion.from_stroke`).  Torque commands are functions of time, constants, or
-samples held between sample instants (`held_signal`).
+(`PrescribedMotion.from_stroke`).  Torque commands are functions of time (e.g.
+`square_wave`), constants, or samples held between sample instants (`held_signal`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PrescribedMotion", "held_signal", "as_signal"]
+__all__ = ["PrescribedMotion", "held_signal", "square_wave", "as_signal"]
 
 Signal = Callable[[np.ndarray], np.ndarray]
 
@@ -86,6 +86,20 @@ def held_signal(t: Any, values: Any) -> Signal:
         return v[k]
 
     return f
+
+
+def square_wave(amplitude: float, period: float) -> Signal:
+    """``+amplitude`` over the first half of every period, ``-amplitude`` over the second
+    (a square torque command such as the seed's Ex. 10.6 test signal).
+
+    Examples
+    --------
+    >>> f = square_wave(50.0, 0.01)
+    >>> f([0.0, 0.004, 0.006, 0.011]).tolist()
+    [50.0, 50.0, -50.0, 50.0]
+    """
+    a, T = float(amplitude), float(period)
+    return lambda t: np.where((np.asarray(t) % T) < 0.5 * T, a, -a)
 
 
 def as_signal(x: Any) -> Signal:

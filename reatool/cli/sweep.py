@@ -8,12 +8,18 @@ import json
 import sys
 from pathlib import Path
 
-from reatool.cli import command
+from reatool.analysis.metrics import metric_kind
+from reatool.errors import InputError
+from reatool.jsonsafe import json_safe
+from reatool.report.sweep_plots import plot_sweep
+from reatool.study import display_scale, load_study
+from reatool.sweep import prepare_sweep, run_sweep
 
-__all__ = ["cmd_sweep"]
+__all__ = ["configure", "run"]
 
 
-def _configure(p: argparse.ArgumentParser) -> None:
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool sweep``."""
     p.add_argument("study", help="study file (TOML) with [[sweep]] tables")
     p.add_argument("--workers", metavar="N", type=int, default=1,
                    help="processes for point-by-point runs, threads of a batched run "
@@ -31,9 +37,6 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def _summary(study, setup, store) -> list[str]:
-    from reatool.analysis.metrics import metric_kind
-    from reatool.study.study import display_scale
-
     plant, units = study.plant, study.display_units
     top = plant.model.stories[-1].name
     shown = [f"{top}.disp.peak", f"{top}.disp.rms"]
@@ -74,8 +77,7 @@ def _param(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
-@command("sweep", "run a study's parameter sweep ([[sweep]] tables)")
-def cmd_sweep(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run the points of a study's [[sweep]] tables (a grid, or zipped with
     sweep_mode = "zip") and write DIR/results.csv (one row per point x controller x
     metric, SI), DIR/points.jsonl, DIR/sweep.json and the figures (metric against
@@ -84,11 +86,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     run one design per point (--workers processes, or a Dask cluster with --scheduler).
     A failing point is recorded with its reason; the others go on (exit status 0).
     """
-    from reatool.errors import InputError
-    from reatool.jsonsafe import json_safe
-    from reatool.study import load_study
-    from reatool.sweep import prepare_sweep, run_sweep
-
     if args.workers < 1:
         raise InputError(f"must be a positive whole number, got {args.workers}",
                          key="--workers")
@@ -99,8 +96,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                       scheduler=args.scheduler, store=True)
     files = [out / "results.csv", out / "points.jsonl", out / "sweep.json"]
     if not args.no_plots:
-        from reatool.report.sweep_plots import plot_sweep
-
         files += plot_sweep(study, setup, store.dataframe(), out)
     failed = [r for r in store.records.values() if r["status"] == "failed"]
     if failed:
@@ -113,6 +108,3 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(line)
     print(f"\nwrote {len(files)} files into {out}/")
     return 0
-
-
-cmd_sweep.configure = _configure

@@ -1,111 +1,33 @@
-"""Sub-commands of ``reatool`` beyond ``check`` (registered with :func:`reatool.cli.command`).
-
-``reatool run STUDY.toml [--out DIR] [--json] [--format npz|csv] [--no-plots]``
-``reatool design MODEL.toml --controller KIND [--Q ..] [--R ..] [--output NAME] [--gain K]
+"""``reatool design MODEL --controller KIND [--Q ..] [--R ..] [--output NAME] [--gain K]
 [--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--horizon N]
-[--json]``
-"""
+[--json]``: design a controller on a model's linearisation at rest."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 
-from reatool.cli import command
+from reatool.control.base import DesignContext
+from reatool.control.lqr import c2d_zoh, dlqr
+from reatool.control.registry import make_controller
+from reatool.control.sliding import regular_form, sliding_poles
+from reatool.control.weights import gain_to_file_units, surface_to_file_units
+from reatool.dynamics import build_plant, linearize, mechanical
+from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
+from reatool.model import load_model
+from reatool.units import to_si
 
-__all__ = ["cmd_run", "cmd_design", "design_report"]
-
-
-def _run_configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("study", help="study file (TOML)")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="output directory (default out/<study stem>)")
-    p.add_argument("--json", action="store_true",
-                   help="print the metrics of every run as one JSON object (SI)")
-    p.add_argument("--format", choices=("npz", "csv"), default="npz",
-                   help="time-history file format (default npz)")
-    p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
-
-
-def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
-    """constraints_<controller>.png for every run that reports a solver (MPC)."""
-    from reatool.report.constraints import plot_constraints
-    from reatool.report.plots import _safe
-
-    return [plot_constraints(r, study.plant, study.display_units,
-                             out / f"constraints_{_safe(r.name)}.png")
-            for r in runs if r.solver_summary() is not None]
-
-
-def _solver_lines(runs) -> list[str]:
-    """One line per MPC run: solve times, fallbacks and hard-limit violations."""
-    lines = []
-    for r in runs:
-        s = r.solver_summary()
-        if s is None:
-            continue
-        v = r.violations()
-        counts = ", ".join(f"{k} {n}" for k, n in v.items())
-        lines.append(f"  {r.name:<12} solver: median {s['median_ms']:.3g} ms, max "
-                     f"{s['max_ms']:.3g} ms, fallbacks {s['fallbacks']}; "
-                     f"violations (samples): {counts}")
-    if lines:
-        lines.insert(0, "")
-    return lines
-
-
-@command("run", "run every controller of a study and report its metrics")
-def cmd_run(args: argparse.Namespace) -> int:
-    """Run every controller of a study under its excitations.
-
-    Writes into DIR (default out/<study stem>) one time-history file per controller
-    (<name>.npz or .csv, SI), metrics.csv and the figures (PNG, display units), and prints
-    a metrics table in the model's display units beside the study's reference values, or
-    with --json {"runs": [{"controller", "metrics", "energy",
-    "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
-    "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
-    (to the JSON, and as one line each below the table) and a figure
-    constraints_<name>.png of their constraint activity.
-    """
-    from reatool.report.tables import metrics_table, write_metrics_csv, write_time_history
-    from reatool.study import load_study, run_study
-
-    study = load_study(args.study)
-    runs = run_study(study)
-    out = Path(args.out) if args.out else Path("out") / study.stem
-    out.mkdir(parents=True, exist_ok=True)
-    files = [write_time_history(out / r.name, r.result, study.plant, args.format)
-             for r in runs]
-    files.append(write_metrics_csv(out / "metrics.csv", study, runs))
-    if not args.no_plots:
-        from reatool.report.plots import plot_study
-
-        files += plot_study(study, runs, out)
-        files += _plot_constraint_activity(study, runs, out)
-    if args.json:
-        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
-        return 0
-    print(metrics_table(study, runs))
-    for line in _solver_lines(runs):
-        print(line)
-    print(f"\nwrote {len(files)} files into {out}/")
-    return 0
-
-
-cmd_run.configure = _run_configure
-
-
-# --- design ------------------------------------------------------------------------------
+__all__ = ["DESIGN_KINDS", "configure", "design_report", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
 
 
-def _design_configure(p: argparse.ArgumentParser) -> None:
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool design``."""
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--controller", required=True, choices=DESIGN_KINDS,
                    help="controller family")
@@ -131,8 +53,6 @@ def _design_configure(p: argparse.ArgumentParser) -> None:
 
 
 def _numbers(text: str | None, option: str, *, complex_ok: bool = False) -> list:
-    from reatool.errors import InputError
-
     if text is None:
         raise InputError("missing (a comma-separated list of numbers)", key=option)
     out = []
@@ -151,8 +71,6 @@ def _numbers(text: str | None, option: str, *, complex_ok: bool = False) -> list
 
 def _weight_spec(text: str | None, option: str, n: int) -> list:
     """A comma list as a diagonal (n numbers) or a full matrix (n*n numbers, by rows)."""
-    from reatool.errors import InputError
-
     vals = _numbers(text, option)
     if len(vals) == n:
         return vals
@@ -167,8 +85,6 @@ def _weight_spec(text: str | None, option: str, n: int) -> list:
 
 def _cli_key(exc, kind: str):
     """An InputError from a controller table, re-keyed to the command-line option."""
-    from reatool.errors import InputError
-
     key = exc.key or ""
     prefix = f"controller.{kind}."
     if key.startswith(prefix):
@@ -215,16 +131,6 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     ComputationError
         The design fails (no stabilising Riccati solution, poles that cannot be placed).
     """
-    from reatool.control.base import DesignContext
-    from reatool.control.lqr import c2d_zoh, dlqr
-    from reatool.control.registry import make_controller
-    from reatool.control.sliding import sliding_poles
-    from reatool.control.weights import gain_to_file_units, surface_to_file_units
-    from reatool.dynamics import build_plant, linearize, mechanical
-    from reatool.errors import InputError
-    from reatool.model import load_model
-    from reatool.units import to_si
-
     model = load_model(model_path)
     plant = build_plant(model)
     lin = mechanical(linearize(plant))
@@ -302,8 +208,6 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         S_si = np.asarray(c.S, float)
         # normalise as the regular form of the file-unit plant: S T_f' = [S1, I]
         Bf = B * su[None, :] / sx[:, None]
-        from reatool.control.sliding import regular_form
-
         Tf = regular_form(Bf)
         S_f = surface_to_file_units(S_si, sx)
         S_f = np.linalg.solve((S_f @ Tf.T)[:, n - m:], S_f)  # [S1, I] T_f
@@ -362,8 +266,7 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     return out
 
 
-@command("design", "design a controller on a model and print its gain and closed-loop poles")
-def cmd_design(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Design a controller on the mechanical linearisation at rest of MODEL.
 
     Prints the gain (u = -K x) or the sliding surface (sigma = S x) in the model file's
@@ -400,6 +303,3 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(f"    {re_:12.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"  ({rep['poles_note']})")
     return 0
-
-
-cmd_design.configure = _design_configure

@@ -2,7 +2,7 @@
 its state of charge within a window over every run of a set (e.g. a wind and an
 earthquake run).
 
-``python -m reatool.electrical.sizing STUDY --out DIR [--json]``
+``reatool size-storage STUDY [--out DIR] [--json]`` (:mod:`reatool.cli.size_storage`)
 
 The study is an ordinary study file (model, run options, controllers, an
 ``[electrical]`` table with ``fidelity = "averaged"`` and the actuator's machine and
@@ -38,19 +38,20 @@ for a controller is the largest over the cases.  Usable energy: battery
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 from reatool.electrical.storage import Battery, Store, Supercapacitor, store_from_table
 from reatool.errors import ComputationError, InputError
+from reatool.model.table import read_toml
+from reatool.simulate.electrical_loop import ElectricalLoop
+from reatool.study.study import study_from_dict
 
-__all__ = ["SizingCase", "size_store", "usable_energy", "run_sizing", "write_report", "main"]
+__all__ = ["SizingCase", "size_store", "usable_energy", "run_sizing", "write_report"]
 
 _KINDS = ("battery", "supercapacitor")
 _SIZE_KEY = {"battery": "capacity", "supercapacitor": "capacitance"}
@@ -181,9 +182,6 @@ def size_store(loop, damper: str, template: Store, window: tuple[float, float],
 
 
 def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
-    from reatool.model.table import read_toml
-    from reatool.study import study_from_dict
-
     data = read_toml(path)
     sz = data.get("sizing")
     if not isinstance(sz, dict):
@@ -231,8 +229,6 @@ def run_sizing(path: str | Path) -> dict:
         ``{"window", "initial_soc", "results": [{"controller", "kind", "size", "unit",
         "usable_energy", "cases": {case: {...}}}]}`` (SI).
     """
-    from reatool.simulate.electrical_loop import ElectricalLoop
-
     path = Path(path)
     data, sz, cases = _read(path)
     st0 = cases[0].study
@@ -320,32 +316,3 @@ def write_report(res: dict, out: Path) -> list[Path]:
                      f"{s['copper'] / 1e3:.4g} |")
     files[1].write_text("\n".join(lines) + "\n", encoding="utf-8")
     return files
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m reatool.electrical.sizing STUDY --out DIR [--json]``."""
-    ap = argparse.ArgumentParser(prog="python -m reatool.electrical.sizing",
-                                 description="Smallest battery / supercapacitor per "
-                                             "controller over a set of runs.")
-    ap.add_argument("study")
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--json", action="store_true", help="print the result as JSON (SI)")
-    args = ap.parse_args(argv)
-    try:
-        res = run_sizing(args.study)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except ComputationError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    files = write_report(res, Path(args.out))
-    if args.json:
-        print(json.dumps(res, default=float))
-    else:
-        print(files[1].read_text(encoding="utf-8"))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

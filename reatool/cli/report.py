@@ -5,28 +5,23 @@ from __future__ import annotations
 import argparse
 import json
 
-from reatool.cli import command
+from reatool.report.markdown import write_report
 
-__all__ = ["cmd_report"]
+__all__ = ["configure", "run"]
 
 
-def _configure(p: argparse.ArgumentParser) -> None:
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool report``."""
     p.add_argument("output_dir", help="output directory of reatool run or reatool sweep")
     p.add_argument("--json", action="store_true", help='print {"report": PATH}')
 
 
-@command("report", "write a Markdown report (report.md) of a run or sweep output directory")
-def cmd_report(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Write OUTPUT_DIR/report.md: the tables (display units) and figures of the run
     (metrics.csv) or sweep (sweep.json, results.csv) in OUTPUT_DIR."""
-    from reatool.report.markdown import write_report
-
     path = write_report(args.output_dir)
     if args.json:
         print(json.dumps({"report": str(path)}))
     else:
         print(f"wrote {path}")
     return 0
-
-
-cmd_report.configure = _configure

@@ -14,14 +14,17 @@ import argparse
 import json
 from pathlib import Path
 
-from reatool.cli import command
+from reatool.analysis.sensitivity import sensitivities
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
+from reatool.report.sensitivity_plots import plot_all, sensitivity_table
+from reatool.study import load_study
 
-__all__ = ["cmd_sensitivity"]
+__all__ = ["configure", "run"]
 
 
-def _configure(p: argparse.ArgumentParser) -> None:
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool sensitivity``."""
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--wrt", nargs="+", metavar="PARAM",
                    help="parameter paths: story.<i or name>.<key>, base.<key>, "
@@ -89,8 +92,7 @@ def _jobs(study, args) -> list[tuple[list[str], list[str], str, float | None]]:
     return jobs
 
 
-@command("sensitivity", "derivatives of metrics with respect to parameters (AD)")
-def cmd_sensitivity(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Derivatives of run metrics with respect to model and controller parameters.
 
     Automatic differentiation through the whole closed-loop run (forward mode for one
@@ -99,9 +101,6 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     {"runs": [{"controller", "metric", "value", "gradient": {P: dJ/dP},
     "elasticity": {P: (P/J)·dJ/dP}, "parameters": {P: value}, "mode"}]} in SI.
     """
-    from reatool.analysis.sensitivity import sensitivities
-    from reatool.study import load_study
-
     study = load_study(args.study)
     jobs = _jobs(study, args)
     if args.controller:
@@ -116,20 +115,13 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
                               smooth=smooth, sharpness=sharpness, mode=args.mode)
     files = []
     if not args.no_plots:
-        from reatool.report.sensitivity_plots import plot_all
-
         out = Path(args.out) if args.out else Path("out") / study.stem
         out.mkdir(parents=True, exist_ok=True)
         files = plot_all(runs, out)
     if args.json:
         print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
         return 0
-    from reatool.report.sensitivity_plots import sensitivity_table
-
     print(sensitivity_table(runs), end="")
     if files:
         print(f"\nwrote {len(files)} plot(s) into {files[0].parent}/")
     return 0
-
-
-cmd_sensitivity.configure = _configure

@@ -1,0 +1,95 @@
+"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | size-storage.
+
+Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
+1 on a failure of the computation.
+
+Each command is one module of this package with ``configure(parser)`` (its options) and
+``run(args) -> int`` (what it does; its docstring is the command's ``--help`` text).
+:data:`COMMANDS` lists them; a command's module is imported only when that command runs
+or its ``--help`` is asked, so that ``reatool --help`` starts without the numerical
+stack.  :func:`run_guarded` is the one error handling of the command line (also used by
+the scripts in ``examples/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+
+from reatool.errors import ComputationError, InputError
+
+__all__ = ["COMMANDS", "ArgumentParser", "build_parser", "main", "run_guarded"]
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "check": ("reatool.cli.check", "validate a model file and summarise it"),
+    "design": ("reatool.cli.design",
+               "design a controller on a model and print its gain and closed-loop poles"),
+    "run": ("reatool.cli.run", "run every controller of a study and report its metrics"),
+    "sweep": ("reatool.cli.sweep", "run a study's parameter sweep ([[sweep]] tables)"),
+    "sensitivity": ("reatool.cli.sensitivity",
+                    "derivatives of metrics with respect to parameters (AD)"),
+    "report": ("reatool.cli.report",
+               "write a Markdown report (report.md) of a run or sweep output directory"),
+    "size-storage": ("reatool.cli.size_storage",
+                     "smallest battery / supercapacitor per controller over a set of runs"),
+}
+"""Command name -> (module, one-line help)."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are bad input: one line, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
+    """The ``reatool`` parser.
+
+    Every command is listed with its help line; only the command named first in ``argv``
+    (if any) is imported and given its options, so that the parser is cheap to build.
+    """
+    chosen = argv[0] if argv else None
+    parser = ArgumentParser(prog="reatool", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
+    for name, (module_name, help_) in COMMANDS.items():
+        if name != chosen:
+            sub.add_parser(name, help=help_)
+            continue
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=help_, description=(module.run.__doc__ or help_).strip())
+        module.configure(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
+    """Call ``fn()`` with the command line's error handling and return the exit status.
+
+    ``InputError`` prints ``prog: file: key: reason`` (one line on stderr) and gives 2,
+    ``ComputationError`` its reason and 1, ``KeyboardInterrupt`` 130; otherwise the
+    status ``fn`` returns (``None`` is 0).  Floating-point warnings are silenced (a
+    computation that goes wrong says so with a ``ComputationError``).
+    """
+    import numpy as np  # here, not above: `reatool --help` starts without numpy
+
+    np.seterr(all="ignore")
+    try:
+        return int(fn() or 0)
+    except InputError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    except ComputationError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script ``reatool`` (and of ``python -m reatool``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv).parse_args(argv)
+    return run_guarded(f"reatool {args.command}", lambda: args._run(args))

@@ -1,0 +1,85 @@
+"""``reatool run STUDY [--out DIR] [--json] [--format npz|csv] [--no-plots]``: run every
+controller of a study and report its metrics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from reatool.jsonsafe import json_safe
+from reatool.report.constraints import plot_constraints
+from reatool.report.figure import file_slug
+from reatool.report.plots import plot_study
+from reatool.report.tables import metrics_table, write_metrics_csv, write_time_history
+from reatool.study import load_study, run_study
+
+__all__ = ["configure", "run"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool run``."""
+    p.add_argument("study", help="study file (TOML)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output directory (default out/<study stem>)")
+    p.add_argument("--json", action="store_true",
+                   help="print the metrics of every run as one JSON object (SI)")
+    p.add_argument("--format", choices=("npz", "csv"), default="npz",
+                   help="time-history file format (default npz)")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
+
+
+def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
+    """constraints_<controller>.png for every run that reports a solver (MPC)."""
+    return [plot_constraints(r, study.plant, study.display_units,
+                             out / f"constraints_{file_slug(r.name)}.png")
+            for r in runs if r.solver_summary() is not None]
+
+
+def _solver_lines(runs) -> list[str]:
+    """One line per MPC run: solve times, fallbacks and hard-limit violations."""
+    lines = []
+    for r in runs:
+        s = r.solver_summary()
+        if s is None:
+            continue
+        v = r.violations()
+        counts = ", ".join(f"{k} {n}" for k, n in v.items())
+        lines.append(f"  {r.name:<12} solver: median {s['median_ms']:.3g} ms, max "
+                     f"{s['max_ms']:.3g} ms, fallbacks {s['fallbacks']}; "
+                     f"violations (samples): {counts}")
+    if lines:
+        lines.insert(0, "")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run every controller of a study under its excitations.
+
+    Writes into DIR (default out/<study stem>) one time-history file per controller
+    (<name>.npz or .csv, SI), metrics.csv and the figures (PNG, display units), and prints
+    a metrics table in the model's display units beside the study's reference values, or
+    with --json {"runs": [{"controller", "metrics", "energy",
+    "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
+    "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
+    (to the JSON, and as one line each below the table) and a figure
+    constraints_<name>.png of their constraint activity.
+    """
+    study = load_study(args.study)
+    runs = run_study(study)
+    out = Path(args.out) if args.out else Path("out") / study.stem
+    out.mkdir(parents=True, exist_ok=True)
+    files = [write_time_history(out / r.name, r.result, study.plant, args.format)
+             for r in runs]
+    files.append(write_metrics_csv(out / "metrics.csv", study, runs))
+    if not args.no_plots:
+        files += plot_study(study, runs, out)
+        files += _plot_constraint_activity(study, runs, out)
+    if args.json:
+        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
+        return 0
+    print(metrics_table(study, runs))
+    for line in _solver_lines(runs):
+        print(line)
+    print(f"\nwrote {len(files)} files into {out}/")
+    return 0
