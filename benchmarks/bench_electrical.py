@@ -18,6 +18,7 @@ Run: ``python benchmarks/bench_electrical.py`` (writes benchmarks/results/electr
 
 from __future__ import annotations
 
+import runpy
 import time
 from pathlib import Path
 
@@ -27,13 +28,16 @@ from scipy.integrate import solve_ivp
 from reatool.electrical._compile import _CACHE
 from reatool.electrical.averaged import AveragedModel
 from reatool.electrical.drive import PWMControl, TorqueDrive
-from reatool.electrical.examples import ex10_1_lqr_motion
 from reatool.electrical.machine import BLDCMachine
 from reatool.electrical.motion import PrescribedMotion
 from reatool.electrical.storage import VoltageSource
 from reatool.electrical.switching import SwitchingModel
 
 ROOT = Path(__file__).resolve().parents[1]
+# the Ex. 10.1 LQR run's rotor motion, as the Ex. 10.7 example script computes it
+ex10_1_lqr_motion = runpy.run_path(str(ROOT / "examples" / "ex10_7_terminal_voltage.py"),
+                                   run_name="examples.ex10_7_terminal_voltage")[
+                                       "ex10_1_lqr_motion"]
 LINES: list[str] = []
 RS, LS, KB, VDC, P = 0.11, 50e-6, 0.24588, 500.0, 2
 F_SW = 25e3

@@ -8,6 +8,7 @@ the loader and ``tests/test_cli_check.py`` the same input through ``reatool chec
 from __future__ import annotations
 
 import copy
+import runpy
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,6 +19,13 @@ import pytest
 from reatool.model import Model, load_model
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "examples"
+
+
+def load_example(name: str) -> dict:
+    """The globals of the script ``examples/<name>.py`` (its functions, e.g. ``main``),
+    run as a module (not as ``__main__``)."""
+    return runpy.run_path(str(EXAMPLES_DIR / f"{name}.py"), run_name=f"examples.{name}")
 
 # A base-isolated 2-story building with a Bouc–Wen first story, an REA-driven damper on
 # the top floor and a passive one on the base: every table the loader knows.

@@ -8,11 +8,9 @@ computed from the time histories, and the checked Ex. 10.1 LQR gain of design.md
 
 from __future__ import annotations
 
-import tomllib
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import load_example
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -25,7 +23,6 @@ from reatool.electrical.drive import (
     TorqueDrive,
     generation_command,
 )
-from reatool.electrical.examples import EX10_6, EX10_7, ex10_1_lqr_motion, main
 from reatool.electrical.machine import BLDCMachine, conduction_pattern, emf_shape
 from reatool.electrical.motion import PrescribedMotion
 from reatool.electrical.storage import (
@@ -37,8 +34,6 @@ from reatool.electrical.storage import (
 from reatool.electrical.switching import SwitchingModel
 from reatool.errors import InputError
 from reatool.units import UnitSystem
-
-ROOT = Path(__file__).resolve().parents[1]
 
 # Ex. 10.6 machine (poles not given by the seed: 2 assumed)
 RS, LS, KB, VDC = 0.11, 50e-6, 0.24588, 500.0
@@ -495,25 +490,21 @@ def test_actuator_tables_to_a_model_of_either_fidelity():
 
 # -- studies ------------------------------------------------------------------------------------
 def test_ex10_1_lqr_motion_reproduces_the_checked_gain():
-    mot = ex10_1_lqr_motion(duration=1.0)
+    mot = load_example("ex10_7_terminal_voltage")["ex10_1_lqr_motion"](duration=1.0)
     np.testing.assert_allclose(mot["K"], [-108.2373, 3.1268, 82.6489, 4.9192], rtol=1e-4)
     assert mot["ratio"] == pytest.approx(2 * np.pi / 3.3e-3)
 
 
-def test_study_files_match_the_built_in_settings():
-    for name, builtin in (("ex10_6", EX10_6), ("ex10_7", EX10_7)):
-        data = tomllib.loads((ROOT / "studies" / "electrical" / f"{name}.toml").read_text())
-        assert data == builtin, name
-
-
 def test_examples_run_and_write_figures(tmp_path):
-    assert main(["ex10_6", "--out", str(tmp_path / "a"), "--duration", "0.004"]) == 0
+    ex10_6 = load_example("ex10_6_drive")["main"]
+    ex10_7 = load_example("ex10_7_terminal_voltage")["main"]
+    assert ex10_6(["--out", str(tmp_path / "a"), "--duration", "0.004"]) == 0
     for f in ("fig10_35_torque_command.png", "fig10_36_electromagnetic_torque.png",
               "fig10_37_phase_currents.png", "ex10_6_table.md", "ex10_6_table.json"):
         assert (tmp_path / "a" / f).stat().st_size > 0
-    assert main(["ex10_7", "--out", str(tmp_path / "b"), "--duration", "5"]) == 0
+    assert ex10_7(["--out", str(tmp_path / "b"), "--duration", "5"]) == 0
     for f in ("fig10_38_line_current.png", "fig10_39_terminal_voltage.png", "ex10_7_table.md"):
         assert (tmp_path / "b" / f).stat().st_size > 0
     bad = tmp_path / "bad.toml"
     bad.write_text('machine = { Rs = "1 H" }\n')
-    assert main(["ex10_6", "--out", str(tmp_path / "c"), "--study", str(bad)]) == 2
+    assert ex10_6(["--out", str(tmp_path / "c"), "--study", str(bad)]) == 2

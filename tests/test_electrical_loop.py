@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_example
 
 from reatool.cli import main
 from reatool.electrical import AveragedModel, BLDCMachine, PWMControl, TorqueDrive
@@ -372,15 +373,14 @@ def test_bad_sizing_table_exits_2(tmp_path, capsys):
 
 
 def test_ex10_7_sliding_example_writes_its_figures(tmp_path):
-    from reatool.electrical.examples import EX10_7_SLIDING
-    from reatool.electrical.examples import main as examples_main
+    examples_main = load_example("ex10_7_sliding")["main"]
 
-    text = EX10_7_SLIDING.read_text().replace('"../models/', f'"{ROOT.as_posix()}/models/')
+    text = (ROOT / "studies" / "ex10_7_sliding.toml").read_text().replace(
+        '"../models/', f'"{ROOT.as_posix()}/models/')
     text = text.replace("duration = 50.0", "duration = 2.0")
     p = tmp_path / "ex10_7.toml"
     p.write_text(text)
-    assert examples_main(["ex10_7_sliding", "--out", str(tmp_path / "o"), "--study",
-                          str(p)]) == 0
+    assert examples_main(["--out", str(tmp_path / "o"), "--study", str(p)]) == 0
     rows = json.loads((tmp_path / "o" / "ex10_7_sliding_table.json").read_text())
     assert {r["electrical model"] for r in rows} == {"coupled", "seed's assumptions"}
     for r in rows:  # the terminal voltage is the source's 500 V minus 0.1 Ω times i_dc
