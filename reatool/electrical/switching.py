@@ -35,7 +35,7 @@ from reatool.electrical.energy import EnergyAccount
 from reatool.electrical.machine import emf_shape
 from reatool.electrical.motion import PrescribedMotion, as_signal
 from reatool.electrical.storage import Store, VoltageSource
-from reatool.errors import InputError
+from reatool.errors import ComputationError, InputError
 
 __all__ = ["SwitchingModel", "SwitchingResult"]
 
@@ -221,8 +221,6 @@ class SwitchingModel:
         x_init = self.initial_state() if x0 is None else np.asarray(x0, float)
         xs, ys = loop.run(x_init, u, self.p0)
         if not np.all(np.isfinite(xs[-1])):
-            from reatool.errors import ComputationError
-
             raise ComputationError("switching model diverged (non-finite state)")
         ns = self.substeps
         # whole samples are kept (the last one may run past ``duration``)
