@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_example
 
 from reatool.cli import main
 from reatool.electrical import AveragedModel, BLDCMachine, PWMControl, TorqueDrive
@@ -326,11 +327,9 @@ excitation = [{{ kind = "wind", amplitude = 9.75, frequency = "1 rad/s" }}]
 
 @pytest.mark.parametrize("kind", ["battery", "supercapacitor"])
 def test_sized_store_is_the_smallest_that_keeps_the_window(tmp_path, study, kind):
-    from reatool.electrical.sizing import main as sizing_main
-
     p = tmp_path / "sizing.toml"
     p.write_text(SIZING.replace("KIND", kind))
-    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 0
+    assert main(["size-storage", str(p), "--out", str(tmp_path / "o")]) == 0
     res = json.loads((tmp_path / "o" / "sizing.json").read_text())
     (r,) = res["results"]
     size = r["size"]
@@ -364,26 +363,23 @@ def test_sized_store_is_the_smallest_that_keeps_the_window(tmp_path, study, kind
 
 
 def test_bad_sizing_table_exits_2(tmp_path, capsys):
-    from reatool.electrical.sizing import main as sizing_main
-
     p = tmp_path / "sizing.toml"
     p.write_text(SIZING.replace("KIND", "battery").replace('resistance = "0.05 ohm"',
                                                        'resistance = "0.05 ohm", capacity = 3'))
-    assert sizing_main([str(p), "--out", str(tmp_path / "o")]) == 2
+    assert main(["size-storage", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "sizing.battery.capacity" in err[0]
 
 
 def test_ex10_7_sliding_example_writes_its_figures(tmp_path):
-    from reatool.electrical.examples import EX10_7_SLIDING
-    from reatool.electrical.examples import main as examples_main
+    examples_main = load_example("ex10_7_sliding")["main"]
 
-    text = EX10_7_SLIDING.read_text().replace('"../models/', f'"{ROOT.as_posix()}/models/')
+    text = (ROOT / "studies" / "ex10_7_sliding.toml").read_text().replace(
+        '"../models/', f'"{ROOT.as_posix()}/models/')
     text = text.replace("duration = 50.0", "duration = 2.0")
     p = tmp_path / "ex10_7.toml"
     p.write_text(text)
-    assert examples_main(["ex10_7_sliding", "--out", str(tmp_path / "o"), "--study",
-                          str(p)]) == 0
+    assert examples_main(["--out", str(tmp_path / "o"), "--study", str(p)]) == 0
     rows = json.loads((tmp_path / "o" / "ex10_7_sliding_table.json").read_text())
     assert {r["electrical model"] for r in rows} == {"coupled", "seed's assumptions"}
     for r in rows:  # the terminal voltage is the source's 500 V minus 0.1 Ω times i_dc

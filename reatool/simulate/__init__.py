@@ -7,7 +7,13 @@
 - actuator models: :class:`Actuator` (ideal), :class:`DriveRule`,
   :class:`ElectricalActuators`;
 - :class:`RunOptions`, :class:`Result`, :class:`RunState`.
+
+The package itself is callable: ``reatool.simulate(...)`` is :func:`simulate` (the
+package and the function share the name in ``import reatool as rt; rt.simulate(...)``).
 """
+
+import sys
+import types
 
 from reatool.simulate.actuator import Actuator, DriveRule
 from reatool.simulate.closed_loop import ClosedLoop
@@ -23,3 +29,13 @@ __all__ = ["simulate", "design", "design_context", "ClosedLoop", "Actuator", "Dr
            "ElectricalActuators", "ElectricalHistory", "Event", "run_with_events",
            "RunLayout", "RunState", "BLOWUP", "RunOptions", "Result", "FLOW_NAMES",
            "run_options"]
+
+
+class _CallablePackage(types.ModuleType):
+    """``reatool.simulate(...)`` calls :func:`simulate`."""
+
+    def __call__(self, *args, **kwargs):
+        return simulate(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallablePackage
