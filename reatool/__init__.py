@@ -1,3 +1,83 @@
-"""reatool: structures with mass dampers driven by regenerative electric actuators."""
+"""reatool: structures with mass dampers driven by regenerative electric actuators.
+
+The public API, in the order of the data flow::
+
+    import reatool as rt
+    m = rt.load_model("models/sdof_tmd.toml")          # model file -> Model (SI)
+    plant = rt.build_plant(m, hysteresis=False)        # symbolic equations (CasADi)
+    ctrl = rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1)   # file units
+    res = rt.simulate(plant, ctrl, rt.Wind("9.75 kip", "1 rad/s"),
+                      duration="100 s", dt="0.01 s", sample_time="0.1 s")
+    res.plot("floor1.disp")                            # a matplotlib Figure
+
+Names are imported on first use, so ``import reatool`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
+
+_API: dict[str, str] = {
+    # model files
+    "load_model": "reatool.model",
+    "model_from_dict": "reatool.model",
+    # dynamics
+    "build_plant": "reatool.dynamics",
+    "linearize": "reatool.dynamics",
+    "mechanical": "reatool.dynamics",
+    "modal_analysis": "reatool.dynamics",
+    # excitation
+    "Wind": "reatool.excitation",
+    "GroundRecord": "reatool.excitation",
+    "load_record": "reatool.excitation",
+    "kanai_tajimi": "reatool.excitation",
+    # controllers (study-file keys, model file units)
+    "controller": "reatool.control.factories",
+    "passive": "reatool.control.factories",
+    "open_loop": "reatool.control.factories",
+    "state_feedback": "reatool.control.factories",
+    "lqr": "reatool.control.factories",
+    "proportional": "reatool.control.factories",
+    "feedforward": "reatool.control.factories",
+    "sliding": "reatool.control.factories",
+    "generation": "reatool.control.factories",
+    "mpc": "reatool.control.factories",
+    "neural": "reatool.control.factories",
+    "fuzzy": "reatool.control.factories",
+    # simulation
+    "simulate": "reatool.simulate",
+    "design": "reatool.simulate",
+    "ClosedLoop": "reatool.simulate",
+    "RunOptions": "reatool.simulate",
+    "Result": "reatool.simulate",
+    "Event": "reatool.simulate",
+    # analysis
+    "run_metrics": "reatool.analysis",
+    "energy_balance": "reatool.analysis",
+    "sensitivities": "reatool.analysis.sensitivity",
+    # studies and sweeps
+    "load_study": "reatool.study",
+    "run_study": "reatool.study",
+    "run_sweep": "reatool.sweep",
+    # errors
+    "InputError": "reatool.errors",
+    "ComputationError": "reatool.errors",
+}
+
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'reatool' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -151,18 +151,30 @@ def _prefix(element) -> str:
     return "base" if element.is_base else f"story.{element.name}"
 
 
-def build_plant(model: Model) -> Plant:
+def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     """Build the symbolic plant of a model.
 
     Parameters
     ----------
     model : Model
         A validated model (:func:`reatool.model.load_model`).
+    hysteresis : bool
+        False: linear elastic stories of stiffness ``k`` instead of the model's
+        Bouc–Wen stories (:meth:`Model.without_hysteresis`).
 
     Returns
     -------
     Plant
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> plant.state_names
+    ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v']
     """
+    if not hysteresis:
+        model = model.without_hysteresis()
     topo = topology(model)
     n = topo.n
     T = topo.relative

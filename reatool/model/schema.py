@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from reatool.units import UnitSystem
 
@@ -106,3 +106,14 @@ class Model:
     def stories(self) -> tuple[Level, ...]:
         """The stories, bottom to top."""
         return tuple(lv for lv in self.levels if not lv.is_base)
+
+    @property
+    def hysteretic(self) -> bool:
+        """Whether any level has Bouc–Wen hysteresis."""
+        return any(lv.hysteresis is not None for lv in self.levels)
+
+    def without_hysteresis(self) -> Model:
+        """The same building with linear elastic stories of stiffness ``k`` (every
+        Bouc–Wen table dropped: the seed's "linear model"; a study's
+        ``hysteresis = false``)."""
+        return replace(self, levels=tuple(replace(lv, hysteresis=None) for lv in self.levels))

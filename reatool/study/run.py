@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 from reatool.analysis.metrics import RunMetrics, output_statistics, run_metrics
 from reatool.control.base import Controller
+from reatool.electrical.coupling import ideal_summary, switching_window
 from reatool.errors import ComputationError, InputError
 from reatool.simulate import simulate
 from reatool.simulate.result import Result
@@ -149,8 +150,6 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     source delivers the mechanical work, no losses; None for a study whose dampers take
     forces (no actuator) and that has no ``[electrical]`` table.
     """
-    from reatool.electrical.coupling import ideal_summary, switching_window
-
     settings = study.electrical
     if not histories:
         if not any(d.actuator is not None for d in study.model.dampers) \

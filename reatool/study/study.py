@@ -45,7 +45,6 @@ file and the key.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,6 +53,7 @@ from reatool.analysis.metrics import metric_kind, metric_names
 from reatool.control.base import Controller
 from reatool.control.registry import make_controller
 from reatool.dynamics import Plant, build_plant
+from reatool.electrical.coupling import electrical_settings
 from reatool.errors import InputError
 from reatool.excitation import Wind, excitation_from_table
 from reatool.model import Model, model_from_dict
@@ -61,7 +61,7 @@ from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
-from reatool.units import UnitSystem
+from reatool.units import UnitSystem, to_si
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
@@ -170,13 +170,10 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
         mp = base_dir / mp
     if not mp.is_file():
         raise top.error("model", f"model file {mp} not found")
-    data = read_toml(mp)
+    model = model_from_dict(read_toml(mp), source=str(mp))
     if not top.boolean("hysteresis", True):
-        data = copy.deepcopy(data)
-        for st in data.get("story", []) if isinstance(data.get("story"), list) else []:
-            if isinstance(st, dict):
-                st.pop("hysteresis", None)
-    return model_from_dict(data, source=str(mp)), mp
+        model = model.without_hysteresis()
+    return model, mp
 
 
 def _display_units(top: Table, model: Model) -> UnitSystem:
@@ -246,8 +243,6 @@ def display_scale(kind: str, units: UnitSystem) -> tuple[float, str]:
 
 def _reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
                ) -> tuple[dict[str, dict[str, float]], str | None]:
-    from reatool.units import to_si
-
     t = top.sub("reference", None)
     if t is None:
         return {}, None
@@ -330,6 +325,4 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
 
 def _electrical(top: Table, model: Model) -> Any:
     """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`)."""
-    from reatool.electrical.coupling import electrical_settings
-
     return electrical_settings(top.raw("electrical", None), model, top.file)

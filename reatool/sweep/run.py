@@ -44,8 +44,16 @@ from typing import Any
 
 import numpy as np
 
+from reatool.analysis.metrics import metric_names, run_metrics
+from reatool.control.registry import make_controller
+from reatool.dynamics import build_plant
 from reatool.errors import ComputationError, InputError
+from reatool.model import model_from_dict
+from reatool.model.table import read_toml
+from reatool.simulate import ClosedLoop, design
 from reatool.simulate.step import uses_linear_model
+from reatool.study import Study, load_study, run_controller, study_from_dict
+from reatool.study.run import StudyRun
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
@@ -114,7 +122,6 @@ class SweepSetup:
 
 
 def _load(study):
-    from reatool.study import Study, load_study
 
     if isinstance(study, Study):
         return study
@@ -134,7 +141,6 @@ def prepare_sweep(study) -> SweepSetup:
         No sweep, an empty value list, an unknown path (listing the valid ones), a bad
         ``sweep_mode``.
     """
-    from reatool.model.table import read_toml
 
     st = _load(study)
     file = None if st.path is None else str(st.path)
@@ -165,14 +171,12 @@ def prepare_sweep(study) -> SweepSetup:
                       controllers=chosen, state_names=states, input_names=inputs)
 
 
-def _model_dict(setup: SweepSetup, model_raw: dict) -> dict:
-    data = model_raw
+def _point_model(setup: SweepSetup, model_raw: dict):
+    """The validated model of a point (without Bouc–Wen where the study says so)."""
+    model = model_from_dict(model_raw, source=setup.model_path)
     if not setup.study_raw.get("hysteresis", True):
-        data = copy.deepcopy(data)
-        for st in data.get("story", []) or []:
-            if isinstance(st, dict):
-                st.pop("hysteresis", None)
-    return data
+        model = model.without_hysteresis()
+    return model
 
 
 def point_study(setup: SweepSetup, params: dict):
@@ -184,10 +188,6 @@ def point_study(setup: SweepSetup, params: dict):
         A value the study or model does not accept (a negative mass, a delay that is not
         a multiple of dt).
     """
-    from reatool.control.registry import make_controller
-    from reatool.dynamics import build_plant
-    from reatool.model import model_from_dict
-    from reatool.study import study_from_dict
 
     pps = setup.resolved()
     assignment = [(pp, params[pp.path]) for pp in pps]
@@ -196,7 +196,7 @@ def point_study(setup: SweepSetup, params: dict):
     study = study_from_dict(s_raw, setup.study_path)
     if not any(pp.target == "model" for pp in pps):
         return study
-    model = model_from_dict(_model_dict(setup, m_raw), source=setup.model_path)
+    model = _point_model(setup, m_raw)
     plant = build_plant(model)
     controllers = [make_controller(t, plant, file=setup.study_path, key=f"controller[{i + 1}]",
                                    options=study.options, base_dir=study.base_dir)
@@ -211,7 +211,6 @@ def _reason(exc: BaseException) -> str:
 
 
 def _rows(name: str, metrics, plant) -> list[dict]:
-    from reatool.analysis.metrics import metric_names
 
     rows = []
     for m in metric_names(plant):
@@ -242,7 +241,6 @@ def run_point(setup: SweepSetup, pid: int, params: dict) -> dict:
         ``{"point", "params", "status", "reason", "runs", "rows"}``; failures are
         recorded, not raised.
     """
-    from reatool.study import run_controller
 
     try:
         study = point_study(setup, params)
@@ -317,11 +315,6 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
     ``cache`` keeps the controller's closed loop and run Function between calls.
     Returns ``{pid: (run_json | None, rows, failure reason | None)}``.
     """
-    from reatool.analysis.metrics import run_metrics
-    from reatool.dynamics import build_plant
-    from reatool.model import model_from_dict
-    from reatool.simulate import ClosedLoop, design
-    from reatool.study.run import StudyRun
 
     out: dict[int, tuple[dict | None, list[dict], str | None]] = {}
     cols, good = [], []
@@ -331,8 +324,7 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
             _, m_raw = apply_values(setup.study_raw, setup.model_raw,
                                     [(pp, params[pp.path]) for pp in pps],
                                     setup.state_names, setup.input_names)
-            plant = build_plant(model_from_dict(_model_dict(setup, m_raw),
-                                                source=setup.model_path))
+            plant = build_plant(_point_model(setup, m_raw))
             if plant.param_names != study.plant.param_names:
                 raise ComputationError("the point's model has other parameters")
         except Exception as exc:  # noqa: BLE001
