@@ -11,7 +11,12 @@ from reatool.jsonsafe import json_safe
 from reatool.report.constraints import plot_constraints
 from reatool.report.figure import file_slug
 from reatool.report.plots import plot_study
-from reatool.report.tables import metrics_table, write_metrics_csv, write_time_history
+from reatool.report.tables import (
+    metrics_table,
+    segments_table,
+    write_metrics_csv,
+    write_time_history,
+)
 from reatool.study import load_study, run_study
 
 __all__ = ["configure", "run"]
@@ -63,7 +68,9 @@ def run(args: argparse.Namespace) -> int:
     "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
     "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
     (to the JSON, and as one line each below the table) and a figure
-    constraints_<name>.png of their constraint activity.
+    constraints_<name>.png of their constraint activity.  A study with [[event]] tables
+    adds "events" and "segments" (per segment between events, the peak and RMS of every
+    output) to each run, and a table of them below the metrics.
     """
     study = load_study(args.study)
     runs = run_study(study)
@@ -79,6 +86,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
         return 0
     print(metrics_table(study, runs))
+    segments = segments_table(study, runs)
+    if segments:
+        print(segments)
     for line in _solver_lines(runs):
         print(line)
     print(f"\nwrote {len(files)} files into {out}/")

@@ -19,8 +19,8 @@ from reatool.simulate.result import FLOW_NAMES
 from reatool.study.study import display_scale
 from reatool.units import UnitSystem
 
-__all__ = ["summary_metrics", "metrics_table", "write_metrics_csv", "write_time_history",
-           "relative_difference"]
+__all__ = ["summary_metrics", "metrics_table", "segments_table", "write_metrics_csv",
+           "write_time_history", "relative_difference"]
 
 
 def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
@@ -106,6 +106,46 @@ def metrics_table(study, runs) -> str:
                     d = relative_difference(v, r)
                     row += f" {_fmt(r / scale):>11}  {_fmt(d, '+.2f') + ' %':>9}"
             lines.append(row.rstrip())
+    return "\n".join(lines)
+
+
+def segments_table(study, runs) -> str:
+    """Peak and RMS of the top floor's displacement and of each damper's stroke between
+    the study's events (``[[event]]``), per controller, in display units; empty when the
+    study has no events.
+
+    Parameters
+    ----------
+    study : Study
+    runs : sequence of StudyRun
+
+    Returns
+    -------
+    str
+    """
+    segs = [(r, r.segments()) for r in runs]
+    if not any(s for _, s in segs):
+        return ""
+    plant, units = study.plant, study.display_units
+    outputs = [f"{plant.model.stories[-1].name}.disp"] + [
+        f"{d.name}.stroke" for d in plant.model.dampers]
+    def change(e: dict) -> str:
+        what = f"x {e['factor']:g}" if "factor" in e else f"= {e['value']:.5g} (SI)"
+        return f"{e['path']} {what} at {e['time']:g} s"
+
+    events = "; ".join(change(e) for e in runs[0].result.info.get("events", []))
+    lines = ["", f"  between the events ({events}):"]
+    head = f"  {'controller':<12} {'output':<16} {'unit':<6} {'from':>7} {'to':>7} " \
+           f"{'peak':>11} {'rms':>11}"
+    lines += [head, "  " + "-" * (len(head) - 2)]
+    for run, parts in segs:
+        for name in outputs:
+            scale, label = display_scale(plant.output_kinds[plant.output_index(name)], units)
+            for part in parts:
+                st = part["outputs"][name]
+                lines.append(f"  {run.name:<12} {name:<16} {label:<6} {part['start']:>7g} "
+                             f"{part['end']:>7g} {st['peak'] / scale:>11.5g} "
+                             f"{st['rms'] / scale:>11.5g}")
     return "\n".join(lines)
 
 
