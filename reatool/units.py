@@ -3,21 +3,53 @@
 Everything inside reatool is SI.  This module turns a file value (a bare number in the
 file's declared unit system, or a string such as ``"0.1 kg*m^2"``) into an SI float, and
 back for display.  ``g`` in a record or peak means standard gravity, never the gram.
+
+Quantity strings are read by a small grammar, *number × unit expression*, before pint
+sees anything, so that no file can make pint evaluate arbitrary arithmetic
+(``"10**10**10 kN/m"`` would never return)::
+
+    quantity := number [unit]
+    number   := [+-] digits [. digits] [(e|E) [+-] digits]      (decimal point only)
+    unit     := ["/"] term (("*" | "/" | "·" | " ") term)*
+    term     := atom [("^" | "**") exponent | superscript digits]
+    atom     := name | "1" | "(" unit ")"
+    exponent := whole number, or one in parentheses ("s^-2", "s**(-2)", "m²")
+
+Names are letters, digits and ``_`` (not starting with a digit), ``°`` or ``%``; pint
+resolves them.  Exponents (also the products of nested ones) are at most
+:data:`MAX_EXPONENT` in size, parentheses nest at most :data:`MAX_NESTING` deep, and a
+quantity string is at most :data:`MAX_LENGTH` characters.  Anything else is refused with
+one line.  The pint registry is built once, on first use (importing this module does
+not import pint), and parsed unit expressions and their conversion factors are cached.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
 from functools import lru_cache
-
-import pint
+from typing import TYPE_CHECKING, Any
 
 from reatool.errors import InputError
 
-__all__ = ["UnitSystem", "registry", "to_si", "quantity_dimension", "G0"]
+if TYPE_CHECKING:
+    import pint
+
+__all__ = ["UnitSystem", "registry", "to_si", "quantity_dimension", "G0", "DIMENSIONS",
+           "finite_number", "parse_quantity", "parse_unit", "quantity_to", "is_unit_of",
+           "angular_frequency_to_si", "unit_scale_of", "MAX_EXPONENT", "MAX_NESTING",
+           "MAX_LENGTH"]
 
 G0 = 9.80665
 """Standard gravity [m/s²]."""
+
+MAX_EXPONENT = 12
+"""Largest exponent (in size) of a unit in a quantity string, nested exponents multiplied."""
+MAX_NESTING = 8
+"""Deepest nesting of parentheses in a unit expression."""
+MAX_LENGTH = 200
+"""Longest quantity string (characters)."""
 
 # Physical dimension of each kind of quantity, in terms of (length, force, time, angle).
 # Each entry: exponents of (length, force, time); angles (rad) are dimensionless in pint.
@@ -43,14 +75,342 @@ DIMENSIONS: dict[str, tuple[int, int, int]] = {
 
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry:
-    """The shared pint registry (``g`` stays the gram; use ``g0`` for gravity)."""
-    ureg = pint.UnitRegistry()
-    return ureg
+    """The shared pint registry, built on first use (``g`` stays the gram; ``g0`` is gravity).
+
+    Hand it only unit expressions that :func:`parse_unit` accepted.
+    """
+    import pint  # third-party, ~0.7 s to import and build: only when a unit is needed
+
+    return pint.UnitRegistry()
 
 
 def _si_unit(kind: str) -> str:
     el, ef, et = DIMENSIONS[kind]
     return f"m**{el} * N**{ef} * s**{et}"
+
+
+# --- numbers ------------------------------------------------------------------------------
+def _describe(value: Any) -> str:
+    """A short description of a file value for a message (huge integers by their size)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        return f"an integer of about {digits} digits"
+    if isinstance(value, str | int | float | bool):
+        text = repr(value)
+        return text if len(text) <= 60 else text[:57] + "..."
+    return f"a {type(value).__name__}"
+
+
+def finite_number(value: Any, *, file: str | None = None, key: str | None = None) -> float:
+    """A TOML number as a finite float.
+
+    Parameters
+    ----------
+    value : int or float
+        The value as read (TOML integers may be arbitrarily large).
+    file, key : str, optional
+        Where it came from, for the error message.
+
+    Raises
+    ------
+    InputError
+        Not a number (booleans are not numbers), too large for a float, NaN or infinite.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"expected a number, got {_describe(value)}", file, key)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise InputError(f"{_describe(value)} is too large for a number (at most about "
+                         "1.8e308)", file, key) from None
+    if not math.isfinite(x):
+        raise InputError(f"must be finite, got {value!r}", file, key)
+    return x
+
+
+# --- the quantity grammar -----------------------------------------------------------------
+_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+_TOKEN = re.compile(r"\s*(?:(?P<name>[^\W\d]\w*|°|%)|(?P<pow>\*\*|\^)|(?P<op>[*/·⋅])"
+                    r"|(?P<int>[+-]?\d+)|(?P<sup>⁻?[⁰¹²³⁴⁵⁶⁷⁸⁹]+)|(?P<paren>[()]))")
+_ARITHMETIC = re.compile(r"(\*\*|\^|\*|/\s*[\d.]|[\d.])")
+_SUPERSCRIPT = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻", "0123456789-")
+_ALIASES = {"°": "degree", "%": "percent"}
+
+
+class _Grammar(ValueError):
+    """A unit expression outside the grammar (the reason, without a location)."""
+
+
+class _UnitParser:
+    """Recursive descent over the tokens of a unit expression, depth-bounded."""
+
+    def __init__(self, text: str, gravity_g: bool):
+        self.tokens: list[tuple[str, str, int]] = []
+        pos = 0
+        text = text.rstrip()
+        while pos < len(text):
+            m = _TOKEN.match(text, pos)
+            if m is None or m.end() == pos:
+                bad = text[pos:].lstrip()[:1]
+                raise _Grammar(f"unexpected {bad!r} in the unit")
+            kind = m.lastgroup
+            self.tokens.append((kind, m.group(kind), m.start(kind)))
+            pos = m.end()
+        self.i = 0
+        self.gravity_g = gravity_g
+
+    def peek(self) -> tuple[str, str, int] | None:
+        return self.tokens[self.i] if self.i < len(self.tokens) else None
+
+    def take(self) -> tuple[str, str, int]:
+        tok = self.tokens[self.i]
+        self.i += 1
+        return tok
+
+    def parse(self) -> str:
+        if not self.tokens:
+            return ""
+        text, _ = self.unit(0)
+        if self.peek() is not None:
+            raise _Grammar(f"unexpected {self.peek()[1]!r} in the unit")
+        return text
+
+    def unit(self, depth: int) -> tuple[str, int]:
+        """The unit's text and the largest exponent (in size) of a name inside it."""
+        out, size = "", 1
+        tok = self.peek()
+        if tok is not None and tok[1] == "/":  # "/s" means "1/s"
+            self.take()
+            out = "1/"
+        text, size = self.term(depth)
+        out += text
+        while (tok := self.peek()) is not None:
+            if tok[0] == "op":
+                self.take()
+                out += "/" if tok[1] == "/" else "*"
+            elif tok[0] != "name" and tok[1] != "(":
+                break
+            else:  # juxtaposition multiplies ("N m")
+                out += "*"
+            text, s = self.term(depth)
+            out += text
+            size = max(size, s)
+        return out, size
+
+    def term(self, depth: int) -> tuple[str, int]:
+        atom, size = self.atom(depth)
+        tok = self.peek()
+        if tok is not None and tok[0] == "pow":
+            self.take()
+            exponent = self.exponent()
+        elif tok is not None and tok[0] == "sup":
+            self.take()
+            exponent = int(tok[1].translate(_SUPERSCRIPT))
+        else:
+            return atom, size
+        size *= abs(exponent)
+        if size > MAX_EXPONENT:
+            raise _Grammar(f"exponents of units must be at most {MAX_EXPONENT} in size "
+                           f"(nested exponents multiply; here {size})")
+        return (f"{atom}**{exponent}" if exponent >= 0 else f"{atom}**({exponent})"), size
+
+    def exponent(self) -> int:
+        tok = self.peek()
+        wrapped = tok is not None and tok[1] == "("
+        if wrapped:
+            self.take()
+            tok = self.peek()
+        if tok is None or tok[0] != "int":
+            raise _Grammar("an exponent must be a whole number (\"s^-2\", \"m**3\")")
+        self.take()
+        if wrapped:
+            close = self.peek()
+            if close is None or close[1] != ")":
+                raise _Grammar("unbalanced parentheses in an exponent")
+            self.take()
+        digits = tok[1].lstrip("+-")
+        if len(digits) > 3 or int(digits) > MAX_EXPONENT:
+            raise _Grammar(f"exponents of units must be at most {MAX_EXPONENT} in size")
+        return int(tok[1])
+
+    def atom(self, depth: int) -> tuple[str, int]:
+        """The atom's text and the largest exponent (in size) of a name inside it."""
+        tok = self.peek()
+        if tok is None:
+            raise _Grammar("the unit ends where a unit name is expected")
+        kind, text, _ = tok
+        if kind == "name":
+            self.take()
+            if len(text) > 40:
+                raise _Grammar(f"unit name {text[:20]!r}… is too long")
+            if self.gravity_g and text == "g":
+                return "g0", 1
+            return _ALIASES.get(text, text), 1
+        if kind == "int" and text == "1":
+            self.take()
+            return "1", 1
+        if text == "(":
+            if depth >= MAX_NESTING:
+                raise _Grammar(f"parentheses nest deeper than {MAX_NESTING} levels")
+            self.take()
+            inner, size = self.unit(depth + 1)
+            close = self.peek()
+            if close is None or close[1] != ")":
+                raise _Grammar("unbalanced parentheses in the unit")
+            self.take()
+            return f"({inner})", size
+        raise _Grammar(f"unexpected {text!r} where a unit name is expected")
+
+
+@lru_cache(maxsize=4096)
+def _parse_unit_text(text: str, gravity_g: bool) -> str:
+    return _UnitParser(text, gravity_g).parse()
+
+
+def parse_unit(text: str, *, gravity_g: bool = False) -> str:
+    """Check a unit expression against the grammar and return it in pint's spelling.
+
+    Parameters
+    ----------
+    text : str
+        A unit expression (``"kN*m"``, ``"in/s^2"``), without a number.
+    gravity_g : bool
+        Read the name ``g`` as standard gravity (``g0``) instead of the gram.
+
+    Returns
+    -------
+    str
+        The expression with ``**`` powers and explicit ``*``; ``""`` for an empty one.
+
+    Raises
+    ------
+    InputError
+        Outside the grammar (the reason; no location).
+    """
+    if len(text) > MAX_LENGTH:
+        raise InputError(f"a unit is at most {MAX_LENGTH} characters long")
+    try:
+        return _parse_unit_text(text, gravity_g)
+    except _Grammar as exc:
+        raise InputError(str(exc)) from None
+
+
+def parse_quantity(text: str, *, gravity_g: bool = False) -> tuple[float, str]:
+    """Split a quantity string into its number and unit expression, evaluating nothing.
+
+    Parameters
+    ----------
+    text : str
+        ``"3.3 mm"``, ``"5.34e-4 N*m*s/rad"``, ``"0.5"`` (a number alone is allowed).
+    gravity_g : bool
+        Read the name ``g`` as standard gravity (accelerations).
+
+    Returns
+    -------
+    magnitude : float
+        The number, finite.
+    unit : str
+        The unit expression in pint's spelling (``""`` when the string has none).
+
+    Raises
+    ------
+    InputError
+        The reason (no location): no leading number, a number that is not finite, a unit
+        outside the grammar (see the module docstring).
+    """
+    s = text.strip()
+    if len(s) > MAX_LENGTH:
+        raise InputError(f"a quantity string is at most {MAX_LENGTH} characters long")
+    m = _NUMBER.match(s)
+    if m is None:
+        raise InputError("a quantity string must start with a number (\"1 kN/m\", "
+                         "\"3.3 mm\")")
+    magnitude = float(m.group())
+    if not math.isfinite(magnitude):
+        raise InputError("the number is too large (at most about 1.8e308)")
+    rest = s[m.end():].lstrip()
+    if _ARITHMETIC.match(rest):
+        raise InputError("a quantity is one number and a unit; arithmetic such as "
+                         "\"10**3\" or \"2*3\" is not evaluated (write 1e3)")
+    return magnitude, parse_unit(rest, gravity_g=gravity_g)
+
+
+# --- pint, on checked unit expressions ----------------------------------------------------
+@lru_cache(maxsize=4096)
+def _conversion(unit: str, target: str) -> float:
+    """SI value of one ``unit`` in ``target`` (both checked); raises pint's errors."""
+    return float(registry().Quantity(1.0, unit).to(target).magnitude)
+
+
+@lru_cache(maxsize=4096)
+def _dimensionality(unit: str) -> tuple[Any, bool]:
+    """The pint dimensionality of a checked unit, and whether it is dimensionless."""
+    q = registry().Quantity(1.0, unit)
+    return q.dimensionality, bool(q.dimensionless)
+
+
+def _unit_failure(value: str, exc: Exception) -> str:
+    reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return f"cannot read {value!r} as a quantity ({reason})"
+
+
+def _convert(value: str, magnitude: float, unit: str, target: str, what: str,
+             expected: str, file: str | None, key: str | None) -> float:
+    """``magnitude unit`` in ``target``: InputError for unknown units or wrong dimensions.
+
+    ``what`` names the kind in the wrong-dimension message (``"a mass"``), ``expected``
+    says what a unit-less value should have been (``"a mass in (in)**-1 * …"``).
+    """
+    try:
+        dims, dimensionless = _dimensionality(unit)
+        target_dims, target_dimensionless = _dimensionality(target)
+    except Exception as exc:  # pint raises several types (undefined unit, …)
+        raise InputError(_unit_failure(value, exc), file, key) from None
+    if dimensionless and not target_dimensionless:
+        raise InputError(f"{value!r} has no unit; expected {expected}", file, key)
+    if dims != target_dims:
+        raise InputError(f"{value!r} has the wrong dimension for {what} ({dims} is not "
+                         f"{target_dims})", file, key)
+    try:
+        si = magnitude * _conversion(unit, target)
+    except Exception as exc:
+        raise InputError(_unit_failure(value, exc), file, key) from None
+    if not math.isfinite(si):
+        raise InputError(f"must be finite, got {value!r} (too large in SI)", file, key)
+    return si
+
+
+def quantity_to(value: str, target: str, *, what: str, file: str | None = None,
+                key: str | None = None, gravity_g: bool = False) -> float:
+    """A quantity string converted to the pint unit expression ``target``.
+
+    Parameters
+    ----------
+    value : str
+        The quantity string (``"50 uH"``).
+    target : str
+        A unit expression the result is expressed in (``"H"``, ``"m**2/s**3"``).
+    what : str
+        What is expected, for messages (``"an inductance in H"``).
+    file, key : str, optional
+        Where the value came from.
+    gravity_g : bool
+        Read ``g`` as standard gravity.
+
+    Raises
+    ------
+    InputError
+        Outside the grammar, no unit, an unknown unit, the wrong dimension, not finite.
+    """
+    try:
+        magnitude, unit = parse_quantity(value, gravity_g=gravity_g)
+        target = parse_unit(target)
+    except InputError as exc:
+        raise InputError(f"cannot read {value!r} as a quantity: {exc.reason}", file,
+                         key) from None
+    if not unit:
+        raise InputError(f"{value!r} has no unit; expected {what}", file, key)
+    return _convert(value, magnitude, unit, target, what, what, file, key)
 
 
 @dataclass(frozen=True)
@@ -60,7 +420,8 @@ class UnitSystem:
     Parameters
     ----------
     length, force, time : str
-        pint unit expressions, e.g. ``"in"``, ``"kip"``, ``"s"``.
+        pint unit expressions, e.g. ``"in"``, ``"kip"``, ``"s"`` (checked against the
+        grammar of :func:`parse_unit` before pint evaluates them).
     """
 
     length: str = "m"
@@ -95,6 +456,7 @@ class UnitSystem:
 
 @lru_cache(maxsize=256)
 def _scale(unit: str, si: str) -> float:
+    parse_unit(unit)  # refuse what the grammar does not accept before pint evaluates it
     ureg = registry()
     return float(ureg.Quantity(1.0, unit).to(si).magnitude)
 
@@ -105,11 +467,21 @@ def quantity_dimension(kind: str):
     return ureg.Quantity(1.0, _si_unit(kind)).dimensionality
 
 
-def _normalise_unit_text(text: str) -> str:
-    # "g" alone (or as a unit factor of an acceleration) means standard gravity here.
-    import re
+def is_unit_of(unit: Any, kind: str) -> bool:
+    """Whether ``unit`` is a unit expression (no number) of the dimension of ``kind``.
 
-    return re.sub(r"(?<![A-Za-z_])g(?![A-Za-z_0-9])", "g0", text)
+    ``is_unit_of("in", "length")`` is True; ``"2 in"``, ``"kN"`` (for a length), unknown
+    names and expressions outside the grammar are False.
+    """
+    if not isinstance(unit, str) or not unit.strip() or len(unit) > MAX_LENGTH:
+        return False
+    try:
+        text = parse_unit(unit)
+        dims, _ = _dimensionality(text)
+        target, _ = _dimensionality(_si_unit(kind))
+    except Exception:
+        return False
+    return bool(text) and dims == target
 
 
 def to_si(value: object, kind: str, units: UnitSystem, *, key: str | None = None,
@@ -119,7 +491,8 @@ def to_si(value: object, kind: str, units: UnitSystem, *, key: str | None = None
     Parameters
     ----------
     value : float, int or str
-        A bare number (in ``units``) or a string with its own unit.
+        A bare number (in ``units``) or a string with its own unit (see the grammar in
+        the module docstring).
     kind : str
         The kind of quantity (a key of ``DIMENSIONS``), which fixes the dimension.
     units : UnitSystem
@@ -129,39 +502,58 @@ def to_si(value: object, kind: str, units: UnitSystem, *, key: str | None = None
     gravity_g : bool
         Read a bare ``g`` unit as standard gravity (accelerations).
 
+    Returns
+    -------
+    float
+        Finite.
+
     Raises
     ------
     InputError
-        Wrong type, unparsable string, or a unit of the wrong dimension.
+        Wrong type, a string outside the grammar, a unit of the wrong dimension, a value
+        too large for a float or not finite (also after conversion to SI).
     """
-    ureg = registry()
     if isinstance(value, bool):
         raise InputError(f"expected a number or a quantity string, got {value!r}", file, key)
     if isinstance(value, int | float):
-        return float(value) * units.scale(kind)
+        x = finite_number(value, file=file, key=key) * units.scale(kind)
+        if not math.isfinite(x):
+            raise InputError(f"must be finite, got {_describe(value)} (too large in SI)", file,
+                             key)
+        return x
     if not isinstance(value, str):
         raise InputError(
             f"expected a number or a quantity string, got {type(value).__name__}", file, key
         )
-    text = value.strip()
-    if gravity_g or kind == "acceleration":
-        text = _normalise_unit_text(text)
     try:
-        q = ureg.Quantity(text)
-    except Exception as exc:  # pint raises several types
-        raise InputError(f"cannot read {value!r} as a quantity ({exc})", file, key) from None
-    si = _si_unit(kind)
-    if not isinstance(q, ureg.Quantity) or q.dimensionless and DIMENSIONS[kind] != (0, 0, 0):
+        magnitude, unit = parse_quantity(value, gravity_g=gravity_g or kind == "acceleration")
+    except InputError as exc:
+        raise InputError(f"cannot read {_describe(value)} as a quantity: {exc.reason}", file,
+                         key) from None
+    expected = f"a {kind} in {units.unit(kind)}"
+    if not unit:
         if DIMENSIONS[kind] == (0, 0, 0):
-            return float(q.magnitude if hasattr(q, "magnitude") else q)
-        raise InputError(f"{value!r} has no unit; expected a {kind} in {units.unit(kind)}", file,
-                         key)
-    try:
-        return float(q.to(si).magnitude)
-    except pint.DimensionalityError:
-        raise InputError(
-            f"{value!r} has the wrong dimension for a {kind} ({q.dimensionality} "
-            f"is not {quantity_dimension(kind)})", file, key) from None
+            return magnitude
+        raise InputError(f"{value!r} has no unit; expected {expected}", file, key)
+    return _convert(value, magnitude, unit, _si_unit(kind), f"a {kind}", expected, file, key)
+
+
+def angular_frequency_to_si(value: object, units: UnitSystem, *, key: str | None = None,
+                            file: str | None = None) -> float:
+    """An angular frequency in rad/s; ``"… Hz"`` counts cycles (×2π), since pint's Hz is 1/s.
+
+    Bare numbers are in rad per time unit of ``units``; ``"1 rad/s"`` and ``"0.5 Hz"``
+    (= π rad/s) carry their own.
+    """
+    omega = to_si(value, "frequency", units, key=key, file=file)
+    if isinstance(value, str) and _mentions_hertz(parse_quantity(value)[1]):
+        omega *= 2.0 * math.pi
+    return omega
+
+
+@lru_cache(maxsize=256)
+def _mentions_hertz(unit: str) -> bool:
+    return bool(unit) and "hertz" in str(registry().Unit(unit))
 
 
 def unit_scale_of(unit: str, kind: str, *, file: str | None = None, key: str | None = None,

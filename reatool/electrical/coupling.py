@@ -41,6 +41,7 @@ from reatool.electrical.build import actuator_electrical
 from reatool.electrical.motion import PrescribedMotion, held_signal
 from reatool.electrical.switching import SwitchingModel
 from reatool.errors import InputError
+from reatool.units import finite_number
 
 __all__ = ["FIDELITY_CHOICES", "ElectricalSettings", "electrical_settings", "ideal_summary",
            "switching_window"]
@@ -141,7 +142,7 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
                 raise InputError(f"expected a positive number [rad/s] or \"inf\", got {v!r}",
                                  fname, key)
             else:
-                s.bandwidth = float(v)
+                s.bandwidth = finite_number(v, file=fname, key=key)
         elif k in ("voltage_limit", "ripple_loss"):
             if not isinstance(v, bool):
                 raise InputError(f"expected true or false, got {v!r}", fname, key)
@@ -153,7 +154,7 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
         elif k == "window":
             if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
                 raise InputError(f"expected a positive number [s], got {v!r}", fname, key)
-            s.window = float(v)
+            s.window = finite_number(v, file=fname, key=key)
     for name, d in dampers.items():
         act = d.actuator
         mine = table.get(name)

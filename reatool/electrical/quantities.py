@@ -16,12 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import pint
-
 from reatool.errors import InputError
-from reatool.units import DIMENSIONS, UnitSystem, registry, to_si
+from reatool.units import DIMENSIONS, UnitSystem, finite_number, quantity_to, to_si
 
-__all__ = ["ELECTRICAL_UNITS", "REQUIRED", "quantity_to_si", "Field", "read_fields"]
+__all__ = ["ELECTRICAL_UNITS", "REQUIRED", "MAX_INT", "quantity_to_si", "Field", "read_fields"]
+
+MAX_INT = 2**31 - 1
+"""Largest integer (in size) accepted in an ``"int"`` field (pole counts, quadrants)."""
 
 REQUIRED: Any = object()
 """Default of a `Field` that must be present."""
@@ -66,20 +67,9 @@ def quantity_to_si(value: Any, kind: str, units: UnitSystem, *, file: str | Path
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise InputError(f"expected a number or a quantity string, got {value!r}", fname, key)
     if not isinstance(value, str):
-        return float(value)
-    ureg = registry()
+        return finite_number(value, file=fname, key=key)
     si = ELECTRICAL_UNITS[kind]
-    try:
-        q = ureg.Quantity(value.strip())
-    except Exception as exc:  # pint raises several types
-        raise InputError(f"cannot read {value!r} as a quantity ({exc})", fname, key) from None
-    if not isinstance(q, ureg.Quantity) or q.dimensionless:
-        raise InputError(f"{value!r} has no unit; expected a {kind} in {si}", fname, key)
-    try:
-        return float(q.to(si).magnitude)
-    except pint.DimensionalityError:
-        raise InputError(f"{value!r} has the wrong dimension for a {kind} (expected {si})",
-                         fname, key) from None
+    return quantity_to(value, si, what=f"a {kind} in {si}", file=fname, key=key)
 
 
 @dataclass(frozen=True)
@@ -161,11 +151,13 @@ def read_fields(table: Mapping[str, Any], fields: list[Field], units: UnitSystem
         elif f.kind == "int":
             if isinstance(raw, bool) or not isinstance(raw, int):
                 raise InputError(f"expected an integer, got {raw!r}", fname, fkey)
+            if abs(raw) > MAX_INT:
+                raise InputError(f"must be at most {MAX_INT} in size", fname, fkey)
             val = raw
         elif f.kind == "number":
             if isinstance(raw, bool) or not isinstance(raw, int | float):
                 raise InputError(f"expected a number, got {raw!r}", fname, fkey)
-            val = float(raw)
+            val = finite_number(raw, file=fname, key=fkey)
         else:
             val = quantity_to_si(raw, f.kind, units, file=fname, key=fkey)
         if f.choices is not None and val not in f.choices:

@@ -26,7 +26,6 @@ Study tables: ``[[excitation]]`` with ``kind = "synthetic"`` (see
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -37,7 +36,7 @@ from scipy import signal
 from reatool.errors import InputError
 from reatool.excitation.records import GroundRecord
 from reatool.excitation.wind import _angular_frequency, _check_keys, _is_number, _subkey
-from reatool.units import UnitSystem, registry, to_si
+from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",
            "kanai_tajimi_from_table"]
@@ -168,18 +167,14 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
 
 def _spectral_intensity(value: Any, units: UnitSystem, file: Any, key: str) -> float:
     """S0 in m²/s³ (acceleration² per rad/s); bare numbers in the model's length²/time³."""
+    fname = None if file is None else str(file)
     if _is_number(value):
-        return float(value) * units.scale("acceleration") ** 2 * units.scale("time")
+        return finite_number(value, file=fname, key=key) * units.scale("acceleration") ** 2 \
+            * units.scale("time")
     if not isinstance(value, str):
         raise InputError(f"expected a number or a quantity string, got {value!r}", file, key)
-    text = re.sub(r"(?<![A-Za-z_])g(?![A-Za-z_0-9])", "g0", value.strip())
-    ureg = registry()
-    try:
-        q = ureg.Quantity(text)
-        return float(q.to("m**2/s**3").magnitude)
-    except Exception as exc:
-        raise InputError(f"{value!r} is not a spectral intensity (acceleration² per rad/s, "
-                         f"e.g. \"0.01 m^2/s^3\"): {exc}", file, key) from None
+    return quantity_to(value, "m**2/s**3", what="a spectral intensity (acceleration² per "
+                       "rad/s, e.g. \"0.01 m^2/s^3\")", file=fname, key=key, gravity_g=True)
 
 
 def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
@@ -212,9 +207,10 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
                             _subkey(key, "ground_frequency"))
     if not math.isfinite(wg) or wg <= 0:
         raise InputError("must be positive", file, _subkey(key, "ground_frequency"))
-    zg = table["ground_damping"]
-    if not _is_number(zg) or not math.isfinite(zg) or zg <= 0:
-        raise InputError(f"must be a positive number, got {zg!r}", file,
+    zg = finite_number(table["ground_damping"], file=None if file is None else str(file),
+                       key=_subkey(key, "ground_damping"))
+    if zg <= 0:
+        raise InputError(f"must be a positive number, got {table['ground_damping']!r}", file,
                          _subkey(key, "ground_damping"))
     if ("intensity" in table) == ("peak" in table):
         raise InputError("give exactly one of intensity (S0) and peak", file,

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, registry, to_si
+from reatool.units import UnitSystem, angular_frequency_to_si, finite_number, to_si
 
 __all__ = ["Wind", "DEFAULT_HARMONICS"]
 
@@ -58,17 +58,17 @@ def _finite(value: float, file: Any, key: str) -> float:
     return value
 
 
+def _numbers(values: Sequence, file: Any, key: str) -> tuple[float, ...]:
+    """A list of numbers as finite floats (arbitrarily large TOML integers refused)."""
+    fname = None if file is None else str(file)
+    return tuple(finite_number(float(v) if isinstance(v, np.floating) else v, file=fname,
+                               key=f"{key}[{i + 1}]") for i, v in enumerate(values))
+
+
 def _angular_frequency(value: Any, units: UnitSystem, file: Any, key: str) -> float:
     """A frequency in rad/s; ``"… Hz"`` counts cycles (×2π), since pint's Hz is just 1/s."""
-    omega = to_si(value, "frequency", units, key=key, file=file)
-    if isinstance(value, str):
-        try:
-            q = registry().Quantity(value.strip())
-            if "hertz" in str(q.units):
-                omega *= 2.0 * math.pi
-        except Exception:  # to_si already accepted the text; be lenient here
-            pass
-    return omega
+    return angular_frequency_to_si(value, units, key=key,
+                                   file=None if file is None else str(file))
 
 
 @dataclass
@@ -121,8 +121,7 @@ class Wind:
             raise InputError("expected a non-empty list of numbers", f, _subkey(k, "harmonics"))
         if not all(_is_number(h) or isinstance(h, np.floating) for h in self.harmonics):
             raise InputError("expected a list of numbers", f, _subkey(k, "harmonics"))
-        self.harmonics = tuple(_finite(float(h), f, _subkey(k, "harmonics"))
-                               for h in self.harmonics)
+        self.harmonics = _numbers(self.harmonics, f, _subkey(k, "harmonics"))
         if isinstance(self.profile, str):
             if self.profile not in ("uniform", "linear"):
                 raise InputError(f"expected \"uniform\", \"linear\" or a list of weights, got "
@@ -132,8 +131,7 @@ class Wind:
                     _is_number(w) or isinstance(w, np.floating) for w in self.profile):
                 raise InputError("expected \"uniform\", \"linear\" or a non-empty list of "
                                  "weights", f, _subkey(k, "profile"))
-            self.profile = tuple(_finite(float(w), f, _subkey(k, "profile"))
-                                 for w in self.profile)
+            self.profile = _numbers(self.profile, f, _subkey(k, "profile"))
         for name in ("start", "stop"):
             value = getattr(self, name)
             if value is not None:

@@ -8,7 +8,7 @@ from pathlib import Path
 from reatool.errors import InputError
 from reatool.model.schema import Actuator, Damper, Hysteresis, Level, Model
 from reatool.model.table import Table, read_toml
-from reatool.units import UnitSystem, registry
+from reatool.units import UnitSystem, is_unit_of
 
 __all__ = ["load_model", "model_from_dict", "unit_system"]
 
@@ -44,15 +44,10 @@ def unit_system(t: Table | None, default: UnitSystem) -> UnitSystem:
     """Read a ``{length, force, time}`` table (missing members from ``default``)."""
     if t is None:
         return default
-    ureg = registry()
     names = {}
-    for kind, dim in (("length", "[length]"), ("force", "[force]"), ("time", "[time]")):
+    for kind in ("length", "force", "time"):
         unit = t.string(kind, getattr(default, kind))
-        try:
-            ok = ureg.Quantity(1.0, unit).check(dim)
-        except Exception:
-            ok = False
-        if not ok:
+        if not is_unit_of(unit, kind):
             raise t.error(kind, f"{unit!r} is not a unit of {kind}")
         names[kind] = unit
     t.finish()
