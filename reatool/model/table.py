@@ -1,4 +1,8 @@
-"""Reading TOML tables with located errors: one helper serves models and studies."""
+"""Reading TOML tables with located errors: one helper serves models and studies.
+
+Parsed files are checked to nest at most :data:`MAX_DEPTH` levels (tables and arrays), so
+that no walker over them (copies, flattening, comparisons) can exhaust the stack.
+"""
 
 from __future__ import annotations
 
@@ -9,24 +13,69 @@ from typing import Any
 from reatool.errors import InputError
 from reatool.units import UnitSystem, to_si
 
-__all__ = ["Table", "read_toml"]
+__all__ = ["Table", "read_toml", "check_depth", "MAX_DEPTH"]
 
 _MISSING = object()
 
+MAX_DEPTH = 32
+"""Deepest nesting of tables and arrays accepted in a file (real files use fewer than 8)."""
+
+
+def check_depth(data: Any, file: str | Path | None = None, limit: int = MAX_DEPTH) -> None:
+    """Refuse tables and arrays nested deeper than ``limit`` (an iterative walk).
+
+    Raises
+    ------
+    InputError
+        Naming the key path where the limit is first exceeded.
+    """
+    stack: list[tuple[Any, int, str]] = [(data, 0, "")]
+    while stack:
+        value, depth, path = stack.pop()
+        if isinstance(value, dict):
+            items = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
+        elif isinstance(value, list):
+            items = ((f"{path}[{i + 1}]", v) for i, v in enumerate(value))
+        else:
+            continue
+        if depth >= limit:
+            raise InputError(f"tables and arrays nest deeper than {limit} levels here",
+                             None if file is None else str(file), path or None)
+        stack.extend((v, depth + 1, p) for p, v in items)
+
 
 def read_toml(path: str | Path) -> dict:
-    """Read a TOML file, turning I/O and syntax errors into one-line InputErrors."""
+    """Read a TOML file, turning I/O and syntax errors into one-line InputErrors.
+
+    Also refused with one line: a directory, a file that is not UTF-8, nesting deeper
+    than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
+    """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError("file not found", p) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise InputError("is a directory, not a TOML file", p) from None
+    except PermissionError:
+        raise InputError("cannot be read (permission denied)", p) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
+                         f"{exc.start})", p) from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
         raise InputError(f"cannot read the file ({exc})", p) from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"TOML syntax error: {exc}", p) from None
+    except RecursionError:
+        raise InputError(f"tables or arrays nest too deeply to read (at most {MAX_DEPTH} "
+                         "levels)", p) from None
+    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"cannot read the file ({reason})", p) from None
+    check_depth(data, p)
+    return data
 
 
 class Table:
@@ -51,6 +100,8 @@ class Table:
         if not isinstance(data, dict):
             raise InputError(f"expected a table, got {type(data).__name__}", self.file,
                              path or None)
+        if not path:  # a whole file, perhaps given as a dict rather than read by read_toml
+            check_depth(data, self.file)
         self.data = data
         self._used: set[str] = set()
 
