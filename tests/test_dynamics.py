@@ -698,8 +698,9 @@ def buildings(draw):
         c = 2 * pos(0.01, 0.2) * math.sqrt(k * m)
         t = {"mass": m, "damping": c, "stiffness": k}
         if hyst and draw(st.booleans()):
+            beta = pos(0.0, 0.5)  # gamma > -beta: the bounded Bouc–Wen region
             t["hysteresis"] = {"alpha": pos(0.05, 1.0), "A": pos(0.5, 1.5),
-                               "beta": pos(0.0, 0.5), "gamma": pos(-0.2, 0.5),
+                               "beta": beta, "gamma": pos(max(-0.2, 0.01 - beta), 0.5),
                                "n": pos(1.0, 3.0), "yield_displacement": pos(0.005, 0.05)}
         return t
 

@@ -66,6 +66,18 @@ def _name(t: Table, default: str, seen: dict[str, str]) -> str:
 
 
 def _hysteresis(t: Table | None) -> Hysteresis | None:
+    """A story's Bouc–Wen table, inside the region where the model is meaningful.
+
+    With ``nu' = (A z' - beta |z'| |nu|^(n-1) nu - gamma z' |nu|^n) / Dy``, loading in
+    the direction of ``nu`` (``z' nu > 0``) gives ``d|nu|/d(z/Dy) = A - (beta + gamma)
+    |nu|^n`` and unloading gives ``A + (beta - gamma) |nu|^n``.  ``nu`` therefore stays
+    bounded for every displacement history, below ``nu_u = (A / (beta + gamma))^(1/n)``,
+    exactly when ``A > 0``, ``beta + gamma > 0`` and ``beta >= 0`` (the bounded classes of
+    Ikhouane, Mañosa & Rodellar, 2007): with ``beta + gamma <= 0`` monotonic loading
+    drives ``nu`` without bound (in finite displacement for n > 1); with ``beta < 0``
+    unloading from above ``(A / (gamma - beta))^(1/n)``, which loading reaches, does.
+    Also required: ``n >= 1``, ``alpha`` in [0, 1], ``yield_displacement > 0``.
+    """
     if t is None:
         return None
     h = Hysteresis(
@@ -80,6 +92,16 @@ def _hysteresis(t: Table | None) -> Hysteresis | None:
         raise t.error("alpha", f"must lie in [0, 1], got {h.alpha}")
     if h.n < 1.0:
         raise t.error("n", f"must be at least 1, got {h.n}")
+    if h.beta + h.gamma <= 0.0:
+        raise t.error(None, f"beta + gamma must be positive (got {h.beta} + {h.gamma}): "
+                      "otherwise the Bouc–Wen variable grows without bound under monotonic "
+                      "loading; it stays below (A/(beta + gamma))^(1/n) when beta + gamma > 0 "
+                      "and beta >= 0")
+    if h.beta < 0.0:
+        raise t.error("beta", f"must not be negative, got {h.beta}: with beta < 0 the Bouc–Wen "
+                      "variable grows without bound on unloading from above "
+                      "(A/(gamma - beta))^(1/n); it stays bounded when beta >= 0 and "
+                      "beta + gamma > 0")
     t.finish()
     return h
 

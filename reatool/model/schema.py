@@ -16,6 +16,10 @@ class Hysteresis:
 
     Restoring force ``F = alpha k z + (1 - alpha) k Dy nu`` with
     ``nu' = (A z' - beta |z'| |nu|^(n-1) nu - gamma z' |nu|^n) / Dy``.
+
+    The loader accepts only the region where ``nu`` stays bounded for every displacement
+    history: ``A > 0``, ``beta >= 0``, ``beta + gamma > 0`` (then
+    ``|nu| < (A / (beta + gamma))^(1/n)``), ``n >= 1``, ``0 <= alpha <= 1``, ``Dy > 0``.
     """
 
     alpha: float
