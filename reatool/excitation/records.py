@@ -22,6 +22,7 @@ Study tables (``[[excitation]]`` with ``kind = "ground"``) are read by
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -188,6 +189,9 @@ class GroundRecord:
         if "record_dt" in table:
             record_dt = to_si(table["record_dt"], "time", units, key=_subkey(key, "record_dt"),
                               file=file)
+            if record_dt <= 0.0:
+                raise InputError(f"must be positive, got {table['record_dt']!r}", file,
+                                 _subkey(key, "record_dt"))
         record = load_record(table["record"], unit=unit, record_dt=record_dt, base_dir=base_dir,
                              file=file, key=key)
         if "peak" in table:
@@ -217,6 +221,19 @@ def _fail(reason: str, path: Any, file: Any, key: str | None, member: str = "rec
     return InputError(reason, path)
 
 
+def _check_file(path: Path, file: Any, key: str | None) -> None:
+    """Refuse a record path that is missing, a directory or unreadable, saying which."""
+    try:
+        if path.is_dir():
+            raise _fail("is a directory, not a record file", path, file, key)
+        if not path.exists():
+            raise _fail("file not found", path, file, key)
+        if not os.access(path, os.R_OK):
+            raise _fail("cannot be read (permission denied)", path, file, key)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
+        raise _fail(f"cannot read the file ({exc})", path, file, key) from None
+
+
 def _read(path: Path, file: Any, key: str | None) -> str:
     try:
         return path.read_text(encoding="utf-8", errors="strict")
@@ -224,7 +241,9 @@ def _read(path: Path, file: Any, key: str | None) -> str:
         raise _fail("file not found", path, file, key) from None
     except IsADirectoryError:
         raise _fail("is a directory, not a record file", path, file, key) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except PermissionError:
+        raise _fail("cannot be read (permission denied)", path, file, key) from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise _fail(f"cannot read the file ({exc})", path, file, key) from None
 
 
@@ -433,9 +452,13 @@ def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float |
         text = resources.files("reatool").joinpath("data", fname).read_text(encoding="utf-8")
         dt, acc, _title = _parse_at2(text, name, file, key)
         return GroundRecord(dt=dt, acc=acc, name=name.lower(), source=source)
-    path = Path(name).expanduser()
+    try:
+        path = Path(name).expanduser()
+    except RuntimeError as exc:  # "~nosuchuser/…"
+        raise _fail(f"cannot expand the path ({exc})", name, file, key) from None
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
+    _check_file(path, file, key)
     if is_at2:
         return read_at2(path, file=file, key=key)
     if unit is None:
