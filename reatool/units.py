@@ -558,5 +558,21 @@ def _mentions_hertz(unit: str) -> bool:
 
 def unit_scale_of(unit: str, kind: str, *, file: str | None = None, key: str | None = None,
                   gravity_g: bool = True) -> float:
-    """SI value of one ``unit`` of ``kind`` (``unit_scale_of("g", "acceleration")`` = 9.80665)."""
-    return to_si(f"1 {unit}", kind, UnitSystem(), key=key, file=file, gravity_g=gravity_g)
+    """SI value of one ``unit`` of ``kind`` (``unit_scale_of("g", "acceleration")`` = 9.80665).
+
+    Raises
+    ------
+    InputError
+        ``unit`` outside the grammar, empty, unknown, or of the wrong dimension.
+    """
+    if not isinstance(unit, str):
+        raise InputError(f"expected a unit string, got {_describe(unit)}", file, key)
+    try:
+        text = parse_unit(unit, gravity_g=gravity_g)
+    except InputError as exc:
+        raise InputError(f"cannot read {_describe(unit)} as a unit: {exc.reason}", file,
+                         key) from None
+    expected = f"a {kind} unit"
+    if not text:
+        raise InputError(f"expected {expected}, got an empty string", file, key)
+    return _convert(unit, 1.0, text, _si_unit(kind), f"a {kind}", expected, file, key)

@@ -36,7 +36,7 @@ from reatool.units import UnitSystem
 
 __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kanai_tajimi",
            "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope", "EMBEDDED_RECORDS",
-           "excitation_from_table", "EXCITATION_KINDS"]
+           "excitation_from_table", "EXCITATION_KINDS", "silent_reason"]
 
 EXCITATION_KINDS = ("wind", "ground", "synthetic")
 
@@ -84,3 +84,31 @@ def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
         return kanai_tajimi_from_table(table, units, file, key, duration=duration)
     raise InputError(f"unknown excitation kind {kind!r} (known: "
                      f"{', '.join(EXCITATION_KINDS)})", file, _subkey(key, "kind"))
+
+
+def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str, str] | None:
+    """Why an excitation never acts in a run from 0 to ``duration`` [s], or None.
+
+    Legitimate but almost certainly a mistake (a wind ``start`` after the end of the run,
+    a record shifted past it): the study loader turns this into a warning.
+
+    Returns
+    -------
+    (member, reason) or None
+        The table member at fault (``"start"``, ``"stop"``) and the reason.
+    """
+    if isinstance(excitation, Wind):
+        if excitation.start is not None and excitation.start >= duration:
+            return "start", (f"the wind starts at {excitation.start:g} s, not before the end "
+                             f"of the run ({duration:g} s): it never acts")
+        if excitation.stop is not None and excitation.stop <= 0.0:
+            return "stop", (f"the wind stops at {excitation.stop:g} s, before the run starts: "
+                            "it never acts")
+        return None
+    if excitation.start >= duration:
+        return "start", (f"the record starts at {excitation.start:g} s, not before the end of "
+                         f"the run ({duration:g} s): it never acts")
+    if excitation.end < 0.0:
+        return "start", (f"the record ends at {excitation.end:g} s, before the run starts: "
+                         "it never acts")
+    return None

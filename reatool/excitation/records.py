@@ -224,14 +224,16 @@ def _fail(reason: str, path: Any, file: Any, key: str | None, member: str = "rec
 def _check_file(path: Path, file: Any, key: str | None) -> None:
     """Refuse a record path that is missing, a directory or unreadable, saying which."""
     try:
-        if path.is_dir():
-            raise _fail("is a directory, not a record file", path, file, key)
-        if not path.exists():
-            raise _fail("file not found", path, file, key)
-        if not os.access(path, os.R_OK):
-            raise _fail("cannot be read (permission denied)", path, file, key)
+        is_dir, exists = path.is_dir(), path.exists()
+        readable = exists and os.access(path, os.R_OK)
     except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
         raise _fail(f"cannot read the file ({exc})", path, file, key) from None
+    if is_dir:
+        raise _fail("is a directory, not a record file", path, file, key)
+    if not exists:
+        raise _fail("file not found", path, file, key)
+    if not readable:
+        raise _fail("cannot be read (permission denied)", path, file, key)
 
 
 def _read(path: Path, file: Any, key: str | None) -> str:

@@ -50,12 +50,12 @@ from reatool.control.base import Controller
 from reatool.control.registry import make_controller
 from reatool.dynamics import Plant, build_plant
 from reatool.errors import InputError
-from reatool.excitation import Wind, excitation_from_table
+from reatool.excitation import Wind, excitation_from_table, silent_reason
 from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
-from reatool.units import UnitSystem
+from reatool.units import UnitSystem, finite_number
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
@@ -109,6 +109,11 @@ class Study:
     electrical: Any = None
     """:class:`reatool.electrical.coupling.ElectricalSettings` from the ``[electrical]``
     table (fidelity ``"ideal"`` when absent)."""
+    warnings: list[str] = field(default_factory=list)
+    """Settings that are legitimate but almost certainly mistakes, one line each
+    (``file: key: reason``): an excitation that never acts during the run, a delay at least
+    as long as the run.  Commands that run the study print them (stderr; ``"warnings"``
+    in ``--json``)."""
 
     @property
     def base_dir(self) -> Path:
@@ -157,9 +162,14 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
     value = top.raw("model")
     if not isinstance(value, str) or not value.strip():
         raise top.error("model", "expected the path of a model file")
-    mp = Path(value).expanduser()
+    try:
+        mp = Path(value).expanduser()
+    except RuntimeError as exc:  # "~nosuchuser/…"
+        raise top.error("model", f"cannot expand the path {value!r} ({exc})") from None
     if not mp.is_absolute():
         mp = base_dir / mp
+    if mp.is_dir():
+        raise top.error("model", f"{mp} is a directory, not a model file")
     if not mp.is_file():
         raise top.error("model", f"model file {mp} not found")
     data = read_toml(mp)
@@ -269,7 +279,7 @@ def _reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
             elif isinstance(value, str):
                 raise InputError("expected a number", t.file, key)
             else:
-                si = float(value) * display_scale(kind, units)[0]
+                si = finite_number(value, file=t.file, key=key) * display_scale(kind, units)[0]
             values[metric] = si
         out[cname] = values
     return out, source
@@ -316,7 +326,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                  nonlinear=nonlinear, excitations=excitations, controllers=controllers,
                  controller_tables=tables, reference=reference, reference_source=source,
                  display_units=display, description=description, raw=data,
-                 electrical=electrical)
+                 electrical=electrical, warnings=_warnings(file, options, excitations))
 
 
 def _electrical(top: Table, model: Model) -> Any:
@@ -324,3 +334,19 @@ def _electrical(top: Table, model: Model) -> Any:
     from reatool.electrical.coupling import electrical_settings
 
     return electrical_settings(top.raw("electrical", None), model, top.file)
+
+
+# --- warnings: legitimate settings that are almost certainly mistakes --------------------
+def _warnings(file: str | None, options: RunOptions, excitations: list) -> list[str]:
+    """One line per setting that makes part of the run do nothing (see Study.warnings)."""
+    out = []
+    for i, ex in enumerate(excitations):
+        silent = silent_reason(ex, options.duration)
+        if silent is not None:
+            member, reason = silent
+            out.append(str(InputError(reason, file, f"excitation[{i + 1}].{member}")))
+    if options.delay >= options.duration:
+        out.append(str(InputError(f"the actuator delay ({options.delay:g} s) is at least the "
+                                  f"run's duration ({options.duration:g} s): no controller "
+                                  "ever acts", file, "delay")))
+    return out
