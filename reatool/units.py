@@ -131,7 +131,7 @@ def finite_number(value: Any, *, file: str | None = None, key: str | None = None
 # --- the quantity grammar -----------------------------------------------------------------
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 _TOKEN = re.compile(r"\s*(?:(?P<name>[^\W\d]\w*|°|%)|(?P<pow>\*\*|\^)|(?P<op>[*/·⋅])"
-                    r"|(?P<int>[+-]?\d+)|(?P<sup>⁻?[⁰¹²³⁴⁵⁶⁷⁸⁹]+)|(?P<paren>[()]))")
+                    r"|(?P<int>[+-]?\d+(?:\.\d*)?)|(?P<sup>⁻?[⁰¹²³⁴⁵⁶⁷⁸⁹]+)|(?P<paren>[()]))")
 _ARITHMETIC = re.compile(r"(\*\*|\^|\*|/\s*[\d.]|[\d.])")
 _SUPERSCRIPT = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻", "0123456789-")
 _ALIASES = {"°": "degree", "%": "percent"}
@@ -220,7 +220,7 @@ class _UnitParser:
         if wrapped:
             self.take()
             tok = self.peek()
-        if tok is None or tok[0] != "int":
+        if tok is None or tok[0] != "int" or "." in tok[1]:
             raise _Grammar("an exponent must be a whole number (\"s^-2\", \"m**3\")")
         self.take()
         if wrapped:

@@ -1,7 +1,9 @@
 """Reading TOML tables with located errors: one helper serves models and studies.
 
-Parsed files are checked to nest at most :data:`MAX_DEPTH` levels (tables and arrays), so
-that no walker over them (copies, flattening, comparisons) can exhaust the stack.
+Parsed files are checked once (:func:`check_structure`): tables and arrays nest at most
+:data:`MAX_DEPTH` levels, so that no walker over them (copies, flattening, comparisons)
+can exhaust the stack, and no integer is too large for a float, so that no reader of a
+number (a mass, a gain, a weight) can overflow converting it.
 """
 
 from __future__ import annotations
@@ -11,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, to_si
+from reatool.units import UnitSystem, finite_number, to_si
 
-__all__ = ["Table", "read_toml", "check_depth", "MAX_DEPTH"]
+__all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH"]
 
 _MISSING = object()
 
@@ -21,27 +23,33 @@ MAX_DEPTH = 32
 """Deepest nesting of tables and arrays accepted in a file (real files use fewer than 8)."""
 
 
-def check_depth(data: Any, file: str | Path | None = None, limit: int = MAX_DEPTH) -> None:
-    """Refuse tables and arrays nested deeper than ``limit`` (an iterative walk).
+def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_DEPTH) -> None:
+    """Refuse nesting deeper than ``limit`` and integers too large for a float.
+
+    An iterative walk (it cannot itself run out of stack).
 
     Raises
     ------
     InputError
-        Naming the key path where the limit is first exceeded.
+        Naming the key path of the first offending value.
     """
+    fname = None if file is None else str(file)
     stack: list[tuple[Any, int, str]] = [(data, 0, "")]
     while stack:
         value, depth, path = stack.pop()
-        if isinstance(value, dict):
-            items = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
-        elif isinstance(value, list):
-            items = ((f"{path}[{i + 1}]", v) for i, v in enumerate(value))
-        else:
-            continue
         if depth >= limit:
             raise InputError(f"tables and arrays nest deeper than {limit} levels here",
-                             None if file is None else str(file), path or None)
-        stack.extend((v, depth + 1, p) for p, v in items)
+                             fname, path or None)
+        pairs = value.items() if isinstance(value, dict) else enumerate(value)
+        for k, v in pairs:
+            if isinstance(v, dict | list):
+                sub = (f"{path}.{k}" if path else str(k)) if isinstance(value, dict) \
+                    else f"{path}[{k + 1}]"
+                stack.append((v, depth + 1, sub))
+            elif isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 1023:
+                sub = (f"{path}.{k}" if path else str(k)) if isinstance(value, dict) \
+                    else f"{path}[{k + 1}]"
+                finite_number(v, file=fname, key=sub)  # raises: too large for a float
 
 
 def read_toml(path: str | Path) -> dict:
@@ -74,7 +82,7 @@ def read_toml(path: str | Path) -> dict:
     except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"cannot read the file ({reason})", p) from None
-    check_depth(data, p)
+    check_structure(data, p)
     return data
 
 
@@ -101,7 +109,7 @@ class Table:
             raise InputError(f"expected a table, got {type(data).__name__}", self.file,
                              path or None)
         if not path:  # a whole file, perhaps given as a dict rather than read by read_toml
-            check_depth(data, self.file)
+            check_structure(data, self.file)
         self.data = data
         self._used: set[str] = set()
 
