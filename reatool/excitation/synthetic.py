@@ -39,11 +39,13 @@ from reatool.excitation.wind import _angular_frequency, _check_keys, _is_number,
 from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",
-           "kanai_tajimi_from_table"]
+           "kanai_tajimi_from_table", "MAX_SAMPLES"]
 
 _SYNTHETIC_KEYS = ("kind", "model", "ground_frequency", "ground_damping", "intensity", "peak",
                    "duration", "record_dt", "seed", "envelope", "start")
 _ENVELOPE_KEYS = ("rise", "hold", "decay")
+MAX_SAMPLES = 10**8
+"""Most samples (record plus burn-in) of a synthetic record: 0.8 GB of noise."""
 DEFAULT_RECORD_DT = 0.01
 """Sample step [s] of synthetic records when a study table gives no ``record_dt``."""
 
@@ -94,7 +96,8 @@ class Envelope:
         t = np.asarray(t, dtype=float)
         t1, t2 = self.rise, self.rise + self.hold
         rising = (t / t1) ** 2 if t1 > 0 else np.ones_like(t)
-        return np.where(t < t1, rising, np.where(t < t2, 1.0, np.exp(-self.decay * (t - t2))))
+        decaying = np.exp(-self.decay * np.maximum(t - t2, 0.0))  # no overflow before t2
+        return np.where(t < t1, rising, np.where(t < t2, 1.0, decaying))
 
 
 def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequency: float,
@@ -152,8 +155,13 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
     ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), dt, method="zoh")
     num, den = signal.ss2tf(ad, bd, cd, dd)
 
-    n = int(math.floor(duration / dt + 1e-9)) + 1
-    n_burn = int(math.ceil(10.0 / (zg * wg * dt)))
+    n_float = math.floor(duration / dt + 1e-9) + 1.0
+    burn_float = math.ceil(10.0 / (zg * wg * dt))
+    if not n_float + burn_float <= MAX_SAMPLES:
+        raise InputError(f"the synthetic record would need {n_float + burn_float:.3g} samples "
+                         f"(duration / dt, plus a burn-in of 10 / (zeta_g omega_g dt)); at most "
+                         f"{MAX_SAMPLES:.0e} are generated", None, "duration")
+    n, n_burn = int(n_float), int(burn_float)
     noise = rng.normal(0.0, math.sqrt(2.0 * math.pi * level / dt), size=n_burn + n)
     acc = signal.lfilter(num[0], den, noise)[n_burn:]
     if envelope is not None:
@@ -259,6 +267,9 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
     start = 0.0
     if "start" in table:
         start = to_si(table["start"], "time", units, key=_subkey(key, "start"), file=file)
-    return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
-                        intensity=intensity, peak=peak, seed=seed, envelope=envelope,
-                        start=start)
+    try:
+        return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
+                            intensity=intensity, peak=peak, seed=seed, envelope=envelope,
+                            start=start)
+    except InputError as exc:  # located in the study table
+        raise InputError(exc.reason, file, _subkey(key, exc.key or "duration")) from None
