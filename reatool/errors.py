@@ -37,7 +37,14 @@ class InputError(ValueError):
 
     def __str__(self) -> str:
         parts = [p for p in (self.file, self.key) if p]
-        return ": ".join([*parts, self.reason])
+        return _one_line(": ".join([*parts, self.reason]))
+
+
+def _one_line(text: str) -> str:
+    """Control characters (a newline in a quoted TOML key, a NUL in a path) escaped."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
 
 
 class ComputationError(RuntimeError):

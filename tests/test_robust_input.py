@@ -393,3 +393,23 @@ def test_no_warnings_for_ordinary_settings(tmp_path: Path):
     assert load_study(path).warnings == []
     path.write_text(_study(_ground(record='"elcentro"', start="-5.0")), encoding="utf-8")
     assert load_study(path).warnings == []
+
+
+# --- siblings: the file itself, and keys that would break the one line --------------------
+def test_a_directory_or_a_nul_path_is_one_line(tmp_path: Path, capsys):
+    assert main(["check", str(tmp_path)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(tmp_path) in line and "is a directory" in line
+    with pytest.raises(InputError, match="cannot read the file"):
+        load_model(str(tmp_path / "a\0b.toml"))
+
+
+def test_control_characters_in_keys_stay_on_one_line(tmp_path: Path, capsys):
+    path = tmp_path / "m.toml"
+    path.write_text('"bad\\nkey\\u0000" = 1\n' + GOOD_MODEL, encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        load_model(path)
+    assert info.value.key == "bad\nkey\0"  # the key as written, escaped only when shown
+    assert str(info.value) == f"{path}: bad\\nkey\\x00: unknown key"
+    assert main(["check", str(path)]) == 2
+    assert _one_line(capsys.readouterr().err).endswith("bad\\nkey\\x00: unknown key")
