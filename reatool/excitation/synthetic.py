@@ -26,7 +26,6 @@ Study tables: ``[[excitation]]`` with ``kind = "synthetic"`` (see
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -37,14 +36,16 @@ from scipy import signal
 from reatool.errors import InputError
 from reatool.excitation.records import GroundRecord
 from reatool.excitation.wind import _angular_frequency, _check_keys, _is_number, _subkey
-from reatool.units import UnitSystem, registry, to_si
+from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",
-           "kanai_tajimi_from_table"]
+           "kanai_tajimi_from_table", "MAX_SAMPLES"]
 
 _SYNTHETIC_KEYS = ("kind", "model", "ground_frequency", "ground_damping", "intensity", "peak",
                    "duration", "record_dt", "seed", "envelope", "start")
 _ENVELOPE_KEYS = ("rise", "hold", "decay")
+MAX_SAMPLES = 10**8
+"""Most samples (record plus burn-in) of a synthetic record: 0.8 GB of noise."""
 DEFAULT_RECORD_DT = 0.01
 """Sample step [s] of synthetic records when a study table gives no ``record_dt``."""
 
@@ -95,7 +96,8 @@ class Envelope:
         t = np.asarray(t, dtype=float)
         t1, t2 = self.rise, self.rise + self.hold
         rising = (t / t1) ** 2 if t1 > 0 else np.ones_like(t)
-        return np.where(t < t1, rising, np.where(t < t2, 1.0, np.exp(-self.decay * (t - t2))))
+        decaying = np.exp(-self.decay * np.maximum(t - t2, 0.0))  # no overflow before t2
+        return np.where(t < t1, rising, np.where(t < t2, 1.0, decaying))
 
 
 def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequency: float,
@@ -153,8 +155,13 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
     ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), dt, method="zoh")
     num, den = signal.ss2tf(ad, bd, cd, dd)
 
-    n = int(math.floor(duration / dt + 1e-9)) + 1
-    n_burn = int(math.ceil(10.0 / (zg * wg * dt)))
+    n_float = math.floor(duration / dt + 1e-9) + 1.0
+    burn_float = math.ceil(10.0 / (zg * wg * dt))
+    if not n_float + burn_float <= MAX_SAMPLES:
+        raise InputError(f"the synthetic record would need {n_float + burn_float:.3g} samples "
+                         f"(duration / dt, plus a burn-in of 10 / (zeta_g omega_g dt)); at most "
+                         f"{MAX_SAMPLES:.0e} are generated", None, "duration")
+    n, n_burn = int(n_float), int(burn_float)
     noise = rng.normal(0.0, math.sqrt(2.0 * math.pi * level / dt), size=n_burn + n)
     acc = signal.lfilter(num[0], den, noise)[n_burn:]
     if envelope is not None:
@@ -168,18 +175,14 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
 
 def _spectral_intensity(value: Any, units: UnitSystem, file: Any, key: str) -> float:
     """S0 in m²/s³ (acceleration² per rad/s); bare numbers in the model's length²/time³."""
+    fname = None if file is None else str(file)
     if _is_number(value):
-        return float(value) * units.scale("acceleration") ** 2 * units.scale("time")
+        return finite_number(value, file=fname, key=key) * units.scale("acceleration") ** 2 \
+            * units.scale("time")
     if not isinstance(value, str):
         raise InputError(f"expected a number or a quantity string, got {value!r}", file, key)
-    text = re.sub(r"(?<![A-Za-z_])g(?![A-Za-z_0-9])", "g0", value.strip())
-    ureg = registry()
-    try:
-        q = ureg.Quantity(text)
-        return float(q.to("m**2/s**3").magnitude)
-    except Exception as exc:
-        raise InputError(f"{value!r} is not a spectral intensity (acceleration² per rad/s, "
-                         f"e.g. \"0.01 m^2/s^3\"): {exc}", file, key) from None
+    return quantity_to(value, "m**2/s**3", what="a spectral intensity (acceleration² per "
+                       "rad/s, e.g. \"0.01 m^2/s^3\")", file=fname, key=key, gravity_g=True)
 
 
 def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
@@ -212,9 +215,10 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
                             _subkey(key, "ground_frequency"))
     if not math.isfinite(wg) or wg <= 0:
         raise InputError("must be positive", file, _subkey(key, "ground_frequency"))
-    zg = table["ground_damping"]
-    if not _is_number(zg) or not math.isfinite(zg) or zg <= 0:
-        raise InputError(f"must be a positive number, got {zg!r}", file,
+    zg = finite_number(table["ground_damping"], file=None if file is None else str(file),
+                       key=_subkey(key, "ground_damping"))
+    if zg <= 0:
+        raise InputError(f"must be a positive number, got {table['ground_damping']!r}", file,
                          _subkey(key, "ground_damping"))
     if ("intensity" in table) == ("peak" in table):
         raise InputError("give exactly one of intensity (S0) and peak", file,
@@ -263,6 +267,9 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
     start = 0.0
     if "start" in table:
         start = to_si(table["start"], "time", units, key=_subkey(key, "start"), file=file)
-    return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
-                        intensity=intensity, peak=peak, seed=seed, envelope=envelope,
-                        start=start)
+    try:
+        return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
+                            intensity=intensity, peak=peak, seed=seed, envelope=envelope,
+                            start=start)
+    except InputError as exc:  # located in the study table
+        raise InputError(exc.reason, file, _subkey(key, exc.key or "duration")) from None

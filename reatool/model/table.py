@@ -1,4 +1,10 @@
-"""Reading TOML tables with located errors: one helper serves models and studies."""
+"""Reading TOML tables with located errors: one helper serves models and studies.
+
+Parsed files are checked once (:func:`check_structure`): tables and arrays nest at most
+:data:`MAX_DEPTH` levels, so that no walker over them (copies, flattening, comparisons)
+can exhaust the stack, and no integer is too large for a float, so that no reader of a
+number (a mass, a gain, a weight) can overflow converting it.
+"""
 
 from __future__ import annotations
 
@@ -7,26 +13,77 @@ from pathlib import Path
 from typing import Any
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, to_si
+from reatool.units import UnitSystem, finite_number, to_si
 
-__all__ = ["Table", "read_toml"]
+__all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH"]
 
 _MISSING = object()
 
+MAX_DEPTH = 32
+"""Deepest nesting of tables and arrays accepted in a file (real files use fewer than 8)."""
+
+
+def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_DEPTH) -> None:
+    """Refuse nesting deeper than ``limit`` and integers too large for a float.
+
+    An iterative walk (it cannot itself run out of stack).
+
+    Raises
+    ------
+    InputError
+        Naming the key path of the first offending value.
+    """
+    fname = None if file is None else str(file)
+    stack: list[tuple[Any, int, str]] = [(data, 0, "")]
+    while stack:
+        value, depth, path = stack.pop()
+        if depth >= limit:
+            raise InputError(f"tables and arrays nest deeper than {limit} levels here",
+                             fname, path or None)
+        pairs = value.items() if isinstance(value, dict) else enumerate(value)
+        for k, v in pairs:
+            if isinstance(v, dict | list):
+                sub = (f"{path}.{k}" if path else str(k)) if isinstance(value, dict) \
+                    else f"{path}[{k + 1}]"
+                stack.append((v, depth + 1, sub))
+            elif isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 1023:
+                sub = (f"{path}.{k}" if path else str(k)) if isinstance(value, dict) \
+                    else f"{path}[{k + 1}]"
+                finite_number(v, file=fname, key=sub)  # raises: too large for a float
+
 
 def read_toml(path: str | Path) -> dict:
-    """Read a TOML file, turning I/O and syntax errors into one-line InputErrors."""
+    """Read a TOML file, turning I/O and syntax errors into one-line InputErrors.
+
+    Also refused with one line: a directory, a file that is not UTF-8, nesting deeper
+    than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
+    """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError("file not found", p) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise InputError("is a directory, not a TOML file", p) from None
+    except PermissionError:
+        raise InputError("cannot be read (permission denied)", p) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
+                         f"{exc.start})", p) from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
         raise InputError(f"cannot read the file ({exc})", p) from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"TOML syntax error: {exc}", p) from None
+    except RecursionError:
+        raise InputError(f"tables or arrays nest too deeply to read (at most {MAX_DEPTH} "
+                         "levels)", p) from None
+    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"cannot read the file ({reason})", p) from None
+    check_structure(data, p)
+    return data
 
 
 class Table:
@@ -51,6 +108,8 @@ class Table:
         if not isinstance(data, dict):
             raise InputError(f"expected a table, got {type(data).__name__}", self.file,
                              path or None)
+        if not path:  # a whole file, perhaps given as a dict rather than read by read_toml
+            check_structure(data, self.file)
         self.data = data
         self._used: set[str] = set()
 
