@@ -204,11 +204,6 @@ class TorqueDrive:
             te = m.if_else(te * omega_m > 0, 0.0 * te, te)
         return te
 
-    def loss_power(self, te: Any) -> Any:
-        """Copper and conduction losses at torque ``te`` (two phases at ``I``) [W]."""
-        i = self.current_amplitude(te)
-        return 2.0 * self.machine.Rs * i * i + 2.0 * self.on_state_drop * m.fabs(i)
-
     def reference(self, te_cmd: Any, omega_m: Any, store: Store, x_store: Any
                   ) -> tuple[Any, Any]:
         """Torque reference after mode, limit and store protection, and the curtailment.

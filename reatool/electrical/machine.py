@@ -205,10 +205,6 @@ class BLDCMachine:
         """Stored magnetic energy ``Ls/2 sum i_k^2`` [J] (exact for ``sum i = 0``)."""
         return 0.5 * self.Ls * m.total3(i * i)
 
-    def copper_loss(self, i: Any) -> Any:
-        """Copper loss ``Rs sum i_k^2`` [W]."""
-        return self.Rs * m.total3(i * i)
-
 
 def _col(x: Any, like: Any) -> Any:
     """Broadcast a per-sample scalar against phase vectors (last axis 3)."""

@@ -77,15 +77,16 @@ class Wind:
 
     Parameters
     ----------
-    amplitude : float
-        ``p`` [N].
-    frequency : float
-        Fundamental angular frequency ``ω`` [rad/s], > 0.
+    amplitude : float or str
+        ``p`` [N], or a force with its unit (``"9.75 kip"``).
+    frequency : float or str
+        Fundamental angular frequency ``ω`` [rad/s], > 0, or with its unit
+        (``"1 rad/s"``; ``"0.16 Hz"`` counts cycles).
     harmonics : sequence of float
         Amplitudes ``h_k`` of ``sin(k ω t)``, ``k = 1, 2, …``; default ``(3, 7, 5, 4)``.
     profile : {"uniform", "linear"} or sequence of float
         How the force is spread over the loaded levels (see the module docstring).
-    start, stop : float, optional
+    start, stop : float or str, optional
         The force acts for ``start <= t < stop`` [s] only (the sinusoids keep their phase
         relative to ``t = 0``); ``None`` means no limit.
     levels : tuple, optional
@@ -93,6 +94,12 @@ class Wind:
     file, key : optional
         Where it came from, for messages (a profile list of the wrong length is only
         detected once the number of levels is known).
+
+    Examples
+    --------
+    >>> w = Wind("9.75 kip", "1 rad/s")
+    >>> round(w.amplitude, 1), w.frequency, w.harmonics
+    (43370.2, 1.0, (3.0, 7.0, 5.0, 4.0))
     """
 
     amplitude: float
@@ -111,6 +118,17 @@ class Wind:
             self.harmonics = tuple(self.harmonics.ravel().tolist())
         if isinstance(self.profile, np.ndarray):
             self.profile = tuple(self.profile.ravel().tolist())
+        # quantity strings as in files ("9.75 kip", "1 rad/s", "0.16 Hz"); numbers SI
+        si = UnitSystem()
+        if isinstance(self.amplitude, str):
+            self.amplitude = to_si(self.amplitude, "force", si, key=_subkey(k, "amplitude"),
+                                   file=f)
+        if isinstance(self.frequency, str):
+            self.frequency = _angular_frequency(self.frequency, si, f, _subkey(k, "frequency"))
+        for name in ("start", "stop"):
+            if isinstance(getattr(self, name), str):
+                setattr(self, name, to_si(getattr(self, name), "time", si,
+                                          key=_subkey(k, name), file=f))
         self.amplitude = _finite(float(self.amplitude), f, _subkey(k, "amplitude"))
         self.frequency = _finite(float(self.frequency), f, _subkey(k, "frequency"))
         if self.frequency <= 0.0:
@@ -181,11 +199,6 @@ class Wind:
         w = self.level_weights(n_levels)
         return [(w.copy(), k * self.frequency, self.amplitude * h)
                 for k, h in enumerate(self.harmonics, start=1)]
-
-    @property
-    def windowed(self) -> bool:
-        """Whether ``start`` or ``stop`` limits the force in time."""
-        return self.start is not None or self.stop is not None
 
     def active(self, t: np.ndarray | float) -> np.ndarray:
         """Boolean mask, ``start <= t < stop``."""
