@@ -74,7 +74,9 @@ def __getattr__(name: str) -> Any:
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'reatool' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+    mod = importlib.import_module(module)
+    # ``rt.simulate`` is the package reatool.simulate, which is callable (its function)
+    value = mod if mod.__name__ == f"reatool.{name}" else getattr(mod, name)
     globals()[name] = value
     return value
 
