@@ -13,7 +13,7 @@ sequence of measured states (so its warm starts are as in a closed loop of its o
 its moves are compared with reatool's:
 
 - reatool / cvxpy (DPP, OSQP) and cvxpy (DPP, Clarabel): the same formulation;
-- reatool / CasADi Opti + IPOPT (:class:`reatool.control.mpc_nlp.IpoptMPC`);
+- reatool / CasADi Opti + IPOPT (:class:`reatool.control.mpc.nlp.IpoptMPC`);
 - do-mpc 5 with IPOPT: the same discrete model, cost, bounds and soft stroke constraint
   (one slack per sample and side, linear penalty), written as a do-mpc user would.
 
@@ -37,9 +37,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.control.mpc import MPCProblem, discretize
-from reatool.control.mpc_cvxpy import CvxpyMPC
-from reatool.control.mpc_nlp import IpoptMPC
-from reatool.control.mpc_osqp import OSQPMPC
+from reatool.control.mpc.cvxpy_backend import CvxpyMPC
+from reatool.control.mpc.nlp import IpoptMPC
+from reatool.control.mpc.osqp_backend import OSQPMPC
 
 ROOT = Path(__file__).resolve().parents[1]
 LINES: list[str] = []

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from reatool.control.base import DesignContext
-from reatool.control.fuzzy import FuzzyController
+from reatool.control.learning.fuzzy import FuzzyController
 from reatool.control.proportional import Proportional
 from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical

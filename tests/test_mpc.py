@@ -21,9 +21,9 @@ from scipy.signal import cont2discrete
 
 from reatool.control.base import DesignContext
 from reatool.control.mpc import MPCController, MPCProblem, discretize, make_backend
-from reatool.control.mpc_cvxpy import CvxpyMPC
-from reatool.control.mpc_nlp import IpoptMPC, nmpc_ipopt
-from reatool.control.mpc_osqp import OSQPMPC
+from reatool.control.mpc.cvxpy_backend import CvxpyMPC
+from reatool.control.mpc.nlp import IpoptMPC, nmpc_ipopt
+from reatool.control.mpc.osqp_backend import OSQPMPC
 from reatool.errors import InputError
 
 KIP, INCH = 4448.2216152605, 0.0254

@@ -13,7 +13,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from reatool.control.base import DesignContext
-from reatool.control.neural import NeuralController, initial_weights
+from reatool.control.learning.neural import NeuralController, initial_weights
 from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
@@ -170,13 +170,13 @@ def test_ex7_1_peak_displacement_reproduces_table_7_1():
     assert peak == pytest.approx(1.0078, rel=0.01)          # seed Table 7.1
 
 
-# --- a parameter step during a run (reatool.control.learning.run_parameter_step) --------
+# --- a parameter step during a run (reatool.study.parameter_step.run_parameter_step) --------
 
 def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
     from scipy.integrate import solve_ivp
 
     from reatool.control.base import Controller
-    from reatool.control.learning import ParameterStep, run_parameter_step
+    from reatool.study.parameter_step import ParameterStep, run_parameter_step
 
     opt = RunOptions(duration=40.0, dt=0.01, sample_time=0.1)
     res = run_parameter_step(plant, Controller(), [wind()], opt,
@@ -201,7 +201,7 @@ def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
 
 
 def test_a_unit_step_joins_to_the_uninterrupted_learning_run(plant):
-    from reatool.control.learning import ParameterStep, run_parameter_step
+    from reatool.study.parameter_step import ParameterStep, run_parameter_step
 
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, method="rk4")
     c = network(plant, "sign", 1.0)

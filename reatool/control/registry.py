@@ -45,7 +45,7 @@ Kinds defined here (keys besides ``name``, ``kind``):
   or an inline table, ``force_limit`` (see :mod:`reatool.control.generation`).
 
 Kinds registered by their own modules: ``mpc`` (:mod:`reatool.control.mpc`), ``neural``
-(:mod:`reatool.control.neural`) and ``fuzzy`` (:mod:`reatool.control.fuzzy`).
+(:mod:`reatool.control.learning.neural`) and ``fuzzy`` (:mod:`reatool.control.learning.fuzzy`).
 
 ``force_limit`` saturates every input: a force, or a torque where the damper has an
 actuator (a bare number in the model's force or torque unit).

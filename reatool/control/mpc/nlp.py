@@ -14,8 +14,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from reatool.control.mpc_backend import MPCBackend, MPCSolution
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.backend import MPCBackend, MPCSolution
+from reatool.control.mpc.problem import MPCProblem
 
 __all__ = ["IpoptMPC", "nmpc_ipopt"]
 

@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.control.learning import (
+from reatool.control.learning.common import (
     INPUT_DEPENDENT,
     SymbolicLaw,
     one_sample_gain,

@@ -2,20 +2,20 @@
 
 The prediction model is the plant's linearisation discretised (zero-order hold) at the
 controller sample time; the cost is quadratic in the states (and, through
-:func:`~reatool.control.mpc_problem.output_weights`, named outputs) and the inputs,
+:func:`~reatool.control.mpc.problem.output_weights`, named outputs) and the inputs,
 with the discrete LQR's Riccati solution as terminal weight by default.  Constraints:
 force/torque limit (hard), damper stroke (soft, exact L1 penalty), actuator power and
 generation only (bilinear: successive linearisation around the previous solution's
 predicted stroke velocity), an energy store's state of charge over the horizon.
 
-Back ends sharing one formulation (:class:`~reatool.control.mpc_problem.MPCProblem`):
+Back ends sharing one formulation (:class:`~reatool.control.mpc.problem.MPCProblem`):
 
 - ``"osqp"``: condensed QP driven directly through OSQP (the fast path);
 - ``"cvxpy"``: a DPP cvxpy problem (solver OSQP, or any cvxpy solver name);
 - ``"ipopt"``: the bilinear constraints exactly, CasADi Opti + IPOPT (for comparison).
 
 What the linearised back ends guarantee is stated in
-:mod:`reatool.control.mpc_problem`: for the applied move, the force limit exactly and
+:mod:`reatool.control.mpc.problem`: for the applied move, the force limit exactly and
 the power / generation-only constraints at the sample instant; on the prediction, the
 linearised products; violations of the true products are counted, never hidden.
 """
@@ -27,9 +27,9 @@ from collections.abc import Callable
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.control.mpc_backend import MPCBackend, MPCSolution
-from reatool.control.mpc_model import DiscreteModel, discretize, output_weights
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.backend import MPCBackend, MPCSolution
+from reatool.control.mpc.model import DiscreteModel, discretize, output_weights
+from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import ComputationError, InputError
 
 __all__ = [
@@ -48,8 +48,8 @@ BACKENDS = ("osqp", "cvxpy", "ipopt")
 
 
 def nmpc_ipopt(problem: MPCProblem, x0, w=None, energy: float | None = None, **options):
-    """One exact bilinear MPC solve (CasADi Opti + IPOPT); see :mod:`.mpc_nlp`."""
-    from reatool.control.mpc_nlp import nmpc_ipopt as _nmpc
+    """One exact bilinear MPC solve (CasADi Opti + IPOPT); see :mod:`.nlp`."""
+    from reatool.control.mpc.nlp import nmpc_ipopt as _nmpc
 
     return _nmpc(problem, x0, w, energy, **options)
 
@@ -72,17 +72,17 @@ def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | No
         Successive linearisations per step (linear back ends).
     """
     if backend == "osqp":
-        from reatool.control.mpc_osqp import OSQPMPC
+        from reatool.control.mpc.osqp_backend import OSQPMPC
 
         return OSQPMPC(problem, settings=solver_options, fallback=fallback,
                        sl_iterations=sl_iterations)
     if backend == "cvxpy":
-        from reatool.control.mpc_cvxpy import CvxpyMPC
+        from reatool.control.mpc.cvxpy_backend import CvxpyMPC
 
         return CvxpyMPC(problem, solver=solver or "OSQP", solver_options=solver_options,
                         fallback=fallback, sl_iterations=sl_iterations)
     if backend == "ipopt":
-        from reatool.control.mpc_nlp import IpoptMPC
+        from reatool.control.mpc.nlp import IpoptMPC
 
         return IpoptMPC(problem, ipopt_options=solver_options, fallback=fallback)
     raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}",

@@ -21,8 +21,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from reatool.control.mpc_backend import MPCBackend
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.backend import MPCBackend
+from reatool.control.mpc.problem import MPCProblem
 
 __all__ = ["OSQPMPC", "DEFAULT_OSQP_SETTINGS"]
 
@@ -190,7 +190,7 @@ class OSQPMPC(MPCBackend):
     settings : dict, optional
         OSQP settings overriding :data:`DEFAULT_OSQP_SETTINGS` (e.g. ``max_iter``).
     fallback, sl_iterations
-        See :class:`~reatool.control.mpc_backend.MPCBackend`.
+        See :class:`~reatool.control.mpc.backend.MPCBackend`.
     hard_first : bool
         With a stroke limit: try the hard-stroke QP first and the soft one only when it
         is infeasible (default); False solves the soft QP every step.

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["MPCSolution", "MPCBackend", "evaluate"]

@@ -25,7 +25,7 @@ seed's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
     Δσ_ji = η e s · sign(ū_i − u)
 
 with ``s`` the estimate of ``sign(∂y/∂u)`` (8.32): ``gradient = "sign"``:
-``−sign(Δy)·sign(Δu)``, the reading of :mod:`reatool.control.neural` (the ratio of the
+``−sign(Δy)·sign(Δu)``, the reading of :mod:`reatool.control.learning.neural` (the ratio of the
 changes follows the closed-loop trajectory, whose slope is opposite to the plant's
 ∂y/∂u); ``"difference"``: the literal ``+sign(Δy)·sign(Δu)``; ``"model"`` (beyond the
 seed): the exact gradient ``η e (∂y/∂u) ∂u/∂θ`` with ``∂u/∂θ`` by automatic
@@ -52,7 +52,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.control.learning import (
+from reatool.control.learning.common import (
     SymbolicLaw,
     one_sample_gain,
     output_rows,

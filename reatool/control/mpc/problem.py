@@ -46,7 +46,7 @@ them only a little — the frozen velocity is a poor model where the move revers
 the product ``u[k] v[k+1]`` at the end of the applied hold (it depends on the move and
 on the unknown disturbance), anything *between* samples, and anything where the plant
 departs from the linear prediction model (nonlinearity, delay, unpreviewed wind).  For
-the exact bilinear problem see :class:`reatool.control.mpc_nlp.IpoptMPC`.
+the exact bilinear problem see :class:`reatool.control.mpc.nlp.IpoptMPC`.
 
 Scaling.  The solvers see nondimensional variables: each input divided by its limit
 (or a typical magnitude), each state by the response a full input produces over the
@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from reatool.control.mpc_model import (
+from reatool.control.mpc.model import (
     DiscreteModel,
     _as_limit,
     _as_matrix,

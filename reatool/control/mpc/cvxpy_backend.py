@@ -1,7 +1,7 @@
 """Linear MPC through cvxpy: a parametrized (DPP) problem built once.
 
 The sparse (states kept as variables) form of the same nondimensional problem as
-:class:`reatool.control.mpc_osqp.OSQPMPC`: the same scaling, cost normalisation, stroke
+:class:`reatool.control.mpc.osqp_backend.OSQPMPC`: the same scaling, cost normalisation, stroke
 penalty, frozen-velocity bounds and store rows, so that the two back ends have the same
 optimum.  The current state, the disturbance over the horizon, the input bounds and the
 store's coefficients are cvxpy Parameters; each step sets them and re-solves with any
@@ -13,8 +13,8 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from reatool.control.mpc_backend import MPCBackend
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.backend import MPCBackend
+from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import InputError
 
 __all__ = ["CvxpyMPC"]
@@ -41,10 +41,10 @@ class CvxpyMPC(MPCBackend):
     solver_options : dict, optional
         Passed to ``Problem.solve`` (e.g. ``{"eps_abs": 1e-8}`` for OSQP).
     fallback, sl_iterations
-        See :class:`~reatool.control.mpc_backend.MPCBackend`.
+        See :class:`~reatool.control.mpc.backend.MPCBackend`.
     hard_first : bool
         With a stroke limit, solve the hard-stroke problem first and the soft one only
-        when it is infeasible (as :class:`~reatool.control.mpc_osqp.OSQPMPC`).
+        when it is infeasible (as :class:`~reatool.control.mpc.osqp_backend.OSQPMPC`).
     """
 
     name = "cvxpy"

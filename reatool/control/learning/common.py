@@ -1,0 +1,150 @@
+"""Pieces shared by the learning controllers (neural network, adaptive fuzzy).
+
+- :func:`output_rows`: measured outputs as rows of ``ctx.linear.C`` (mechanical states);
+- :func:`one_sample_gain`: the model's ∂y/∂u over one zero-order-hold sample (``C·Bd``),
+  the Jacobian that ``gradient = "model"`` uses instead of the seed's sign estimate;
+- :func:`sign_estimate`: the seed's ``sign(∂y/∂u) ≈ sign(Δy)·sign(Δu)`` (eqs. 7.8–7.10,
+  8.32) from the changes between samples;
+- :class:`SymbolicLaw`: evaluate a law written in CasADi on numbers as well;
+- :func:`preview_excitations`: a run's disturbance (the design context's preview) as
+  excitation objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+from reatool.control.base import DesignContext
+from reatool.errors import InputError
+from reatool.numerics import zoh
+
+__all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw",
+           "preview_excitations", "INPUT_DEPENDENT"]
+
+INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
+
+
+def output_rows(ctx: DesignContext, names: Sequence[str], key: str
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``ctx.linear.C`` of named outputs, and their file-unit scales.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+    names : sequence of str
+        Output names (displacements, drifts, velocities, strokes).
+    key : str
+        Key path for messages.
+
+    Returns
+    -------
+    C : numpy.ndarray, shape (len(names), n_measured)
+        ``y = C x`` (SI) on the measured states.
+    scale : numpy.ndarray, shape (len(names),)
+        SI value of one model-file unit of each output.
+    """
+    lin, pl = ctx.linear, ctx.plant
+    rows = []
+    for name in names:
+        if name not in lin.output_names:
+            raise InputError(f"unknown output {name!r}; known: {', '.join(lin.output_names)}",
+                             key=key)
+        iy = lin.output_index(name)
+        if np.any(lin.D[iy]) or np.any(lin.Dw[iy]):
+            raise InputError(f"output {name!r} depends on the input; use a displacement, "
+                             "drift, velocity or stroke", key=key)
+        rows.append(lin.C[iy])
+    scale = np.array([pl.output_scale[pl.output_index(n)] for n in names], float)
+    return np.array(rows, float).reshape(len(names), -1), scale
+
+
+def one_sample_gain(lin, C: np.ndarray, Ts: float) -> np.ndarray:
+    """``∂y_{k+1}/∂u_k = C·Bd`` of the linearisation held over one sample.
+
+    ``Bd = ∫₀^Ts exp(A τ) dτ · B`` (zero-order hold), from the augmented matrix
+    exponential.
+
+    Parameters
+    ----------
+    lin : LinearPlant
+        Continuous-time linearisation (SI) on the states that ``C`` reads.
+    C : numpy.ndarray, shape (n_y, n_x)
+    Ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_y, n_u)
+    """
+    _, Bd = zoh(lin.A, lin.B, Ts)
+    return np.asarray(C, float) @ Bd
+
+
+def sign_estimate(y, y_prev, u_prev, u_prev2):
+    """``sign(Δy/Δu) = sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})`` (eq. 7.10/8.32).
+
+    ``u_{k−1}`` is the command held while ``y`` moved from ``y_{k−1}`` to ``y_k``.
+    Zero where either change is zero (no update).  CasADi operations: works on SX/MX/DM.
+    """
+    return ca.sign(y - y_prev) * ca.sign(u_prev - u_prev2)
+
+
+class SymbolicLaw:
+    """A law built with CasADi symbols, evaluated on symbols or numbers.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(x, w, z, t) -> (u, z_next)`` with CasADi operations.
+    n_x, n_w, n_z : int
+        Sizes of the measured state, the disturbance and the controller state.
+    """
+
+    def __init__(self, build: Callable, n_x: int, n_w: int, n_z: int):
+        self.build = build
+        x, w, z, t = (ca.SX.sym("x", n_x), ca.SX.sym("w", n_w), ca.SX.sym("z", n_z),
+                      ca.SX.sym("t"))
+        u, zn = build(x, w, z, t)
+        self.function = ca.Function("learning_law", [x, w, z, t], [u, zn])
+
+    def __call__(self, x, w, z, t):
+        """``(u, z_next)``: CasADi expressions for symbolic arguments, numpy otherwise."""
+        if any(isinstance(v, ca.SX | ca.MX) for v in (x, w, z, t)):
+            return self.build(x, w, z, t)
+        u, zn = self.function(np.asarray(x, float).ravel(), np.asarray(w, float).ravel(),
+                              np.asarray(z, float).ravel(), float(t))
+        return np.array(u).ravel(), np.array(zn).ravel()
+
+
+class _Forces:
+    """Level forces of a disturbance function (an excitation with ``force``)."""
+
+    def __init__(self, wfun: Callable, rows: list[int], shift: float = 0.0):
+        self.wfun, self.rows, self.shift = wfun, rows, shift
+
+    def force(self, t, n):
+        w = self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)  # (N, n_w)
+        return w[:, self.rows].T
+
+
+class _Ground:
+    """Ground acceleration of a disturbance function (an excitation with ``at``)."""
+
+    def __init__(self, wfun: Callable, shift: float = 0.0):
+        self.wfun, self.shift = wfun, shift
+
+    def at(self, t):
+        return self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)[:, -1]
+
+
+def preview_excitations(preview: Callable, plant) -> list:
+    """Excitation objects reproducing a disturbance function ``t -> w (N, n_w)``.
+
+    The design context's ``extra["disturbance"]`` of a closed-loop run; the learning
+    controllers use it to run a training controller under the same excitation.
+    """
+    rows = [i for i, n in enumerate(plant.disturbance_names[:-1]) if n != "base.wind"]
+    return [_Forces(preview, rows), _Ground(preview)]
