@@ -148,7 +148,7 @@ OPT20 = RunOptions(duration=20.0, dt=0.01, sample_time=0.1)
 
 def test_power_samples_are_force_times_stroke_velocity_of_each_step():
     plant = sdof()
-    res = simulate(plant, StateFeedback(si_gain(plant, K_LQ_FILE), "LQ"), [seed_wind()],
+    res = simulate(plant, StateFeedback(si_gain(plant, K_LQ_FILE), name="LQ"), [seed_wind()],
                    OPT20, nonlinear=False)
     t2, p2 = power_samples(res, plant)
     # interstory coordinates: the stroke velocity is the damper's velocity state tmd.v

@@ -38,10 +38,17 @@ def wind():
 
 
 def ctx_of(plant, Ts=0.1, excitations=None):
-    extra = {} if excitations is None else {"disturbance": disturbance_preview(excitations,
-                                                                                 plant)}
+    extra, trial_run = {}, None
+    if excitations is not None:  # what a closed loop offers: the preview and a trial run
+        extra = {"disturbance": disturbance_preview(excitations, plant)}
+
+        def trial_run(c, duration, nonlinear=True):
+            return simulate(plant, c, excitations,
+                            RunOptions(duration=duration, dt=0.01, sample_time=Ts),
+                            nonlinear=nonlinear)
+
     return DesignContext(plant=plant, linear=mechanical(linearize(plant)), sample_time=Ts,
-                         dt=0.01, extra=extra)
+                         dt=0.01, extra=extra, trial_run=trial_run)
 
 
 def eq_8_7(x1, x2, ubar, c1, c2, s1, s2):
@@ -56,7 +63,7 @@ def random_rules(rng, M):
 
 
 def fuzzy(plant, rules, **kw):
-    c = FuzzyController("F", ["floor1.disp", "floor1.vel"], rules, **kw)
+    c = FuzzyController(["floor1.disp", "floor1.vel"], rules, name="F", **kw)
     c.design(ctx_of(plant))
     return c
 
@@ -138,14 +145,14 @@ def test_model_gradient_is_the_exact_gradient_of_eq_8_7(plant):
 
 
 def test_rules_are_pairs_recorded_from_the_training_run(plant):
-    P = Proportional("floor1.disp", 15 * KIP / INCH, "P")
-    c = FuzzyController("F", ["floor1.disp", "floor1.vel"], None, trainer=P, pairs=20,
+    P = Proportional("floor1.disp", 15 * KIP / INCH, name="P")
+    c = FuzzyController(["floor1.disp", "floor1.vel"], None, name="F", trainer=P, pairs=20,
                         training_duration=20.0, training_nonlinear=False)
     c.design(ctx_of(plant, excitations=[wind()]))
     R = c.rules
     assert R.shape == (20, 3)
     assert np.allclose(R[:, 2], 15.0 * R[:, 0], rtol=1e-12)        # u = +15 zs (kip, in)
-    ref = simulate(plant, Proportional("floor1.disp", 15 * KIP / INCH, "P"), [wind()],
+    ref = simulate(plant, Proportional("floor1.disp", 15 * KIP / INCH, name="P"), [wind()],
                    RunOptions(duration=20.0, dt=0.01, sample_time=0.1))
     t = (np.arange(20) + 1) * 1.0 - 0.1                            # every 1 s, last 19.9 s
     rows = np.round(t / 0.01).astype(int)
@@ -166,11 +173,11 @@ def test_symbolic_and_stepping_paths_give_the_same_run(plant):
 
 def test_model_gradient_adaptation_lowers_the_error_of_a_weak_rule_base(plant):
     # rules of a weak proportional feedback (u = +3 zs); 150 s of stationary wind
-    P = Proportional("floor1.disp", 3 * KIP / INCH, "P")
+    P = Proportional("floor1.disp", 3 * KIP / INCH, name="P")
     opt = RunOptions(duration=150.0, dt=0.01, sample_time=0.1)
 
     def run(eta):
-        c = FuzzyController("F", ["floor1.disp", "floor1.vel"], None, width=0.1,
+        c = FuzzyController(["floor1.disp", "floor1.vel"], None, name="F", width=0.1,
                             learning_rate=eta, momentum=0.95, adapt=["output_centers"],
                             gradient="model", trainer=P, pairs=30, training_duration=30.0)
         return simulate(plant, c, [wind()], opt).output("floor1.disp")

@@ -64,7 +64,7 @@ def _power_at(plant, x, u):
 def test_power_is_never_positive_where_the_command_is_decided(which, request):
     plant = request.getfixturevalue(which)
     cmd = 3.0 * (KIPIN if which == "rea" else KIP)
-    c = designed(Generation("GEN", cmd), plant)
+    c = designed(Generation(cmd, name="GEN"), plant)
     rng = np.random.default_rng(1)
     for _ in range(200):
         x = rng.normal(size=plant.n_x) * np.array([0.02, 0.3, 0.03, 0.5])
@@ -83,7 +83,7 @@ def test_power_is_never_positive_where_the_command_is_decided(which, request):
 
 def test_band_smooths_and_keeps_the_sign(rea):
     band = 0.01  # m/s
-    c = designed(Generation("GEN", 2.0, band=band), rea)
+    c = designed(Generation(2.0, band=band, name="GEN"), rea)
     for sv in (-0.03, -0.004, 0.0, 0.002, 0.5):
         x = np.array([0.01, 0.0, 0.02, sv])  # stroke velocity = tmd.v (interstory)
         u = float(np.asarray(c.law(x, None, np.zeros(0), 0.0)[0]).ravel()[0])
@@ -101,7 +101,7 @@ def test_run_with_sample_time_dt_never_motors_at_a_step(which, cmd, request):
     the power is -command·|stroke velocity| <= 0.  (Between steps nothing is claimed.)"""
     plant = request.getfixturevalue(which)
     opt = RunOptions(duration=30.0, dt=0.01, sample_time=0.01)
-    res = simulate(plant, Generation("GEN", cmd), _wind(), opt, nonlinear=False)
+    res = simulate(plant, Generation(cmd, name="GEN"), _wind(), opt, nonlinear=False)
     p = res.y[:, res.output_names.index("tmd.power")]
     sv = res.y[:, res.output_names.index("tmd.stroke_velocity")]
     assert np.abs(p).max() > 0
@@ -121,7 +121,7 @@ def test_held_command_never_motors_within_a_hold(rea):
     from reatool.analysis import energy_balance
 
     opt = RunOptions(duration=30.0, dt=0.01, sample_time=0.1)
-    res = simulate(rea, Generation("GEN", 3.0 * KIPIN), _wind(), opt, nonlinear=False)
+    res = simulate(rea, Generation(3.0 * KIPIN, name="GEN"), _wind(), opt, nonlinear=False)
     p = res.y[:, res.output_names.index("tmd.power")]
     assert np.abs(p).max() > 0
     assert np.all(p <= 1e-12 * np.abs(p).max())
@@ -136,7 +136,7 @@ def test_seed_ex10_2_command_only_generates(rea):
     """The seed's 5.65 kN·m through the 3.3 mm screw locks the damper; held or not, the
     drive only brakes: the actuator's integrated work never increases."""
     opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.01)
-    res = simulate(rea, Generation("GEN", 5650.0), _wind(), opt, nonlinear=False)
+    res = simulate(rea, Generation(5650.0, name="GEN"), _wind(), opt, nonlinear=False)
     work = res.work[:, 2]
     assert np.all(np.diff(work) <= 1e-9 * max(1.0, np.abs(work).max()))
 
@@ -151,9 +151,9 @@ def test_safety_monitor_hands_over_to_the_lqr(rea):
     Q_file = np.diag([2000.0, 1, 1, 1])
     sx = rea.measured_state_scale
     su = rea.input_scale
-    lq = LQRController("LQ", np.diag(1 / sx) @ Q_file @ np.diag(1 / sx),
+    lq = LQRController(np.diag(1 / sx) @ Q_file @ np.diag(1 / sx),
                        np.array([[0.1 / su[0] ** 2]]))
-    gen = Generation("GEN", 3.0 * KIPIN, safety=SafetyMonitor("floor1.disp", limit, lq))
+    gen = Generation(3.0 * KIPIN, name="GEN", safety=SafetyMonitor("floor1.disp", limit, lq))
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.01)
     res = simulate(rea, gen, _wind(), opt, nonlinear=False)
     assert res.info["path"] == "symbolic"
@@ -269,9 +269,14 @@ def test_inline_safety_controller_without_a_file(rea):
         bad = copy.deepcopy(table)
         bad["safety"]["controller"] = "LQ"  # a name, but no study to look it up in
         make_controller(bad, rea)
-    # a study given as a dict has no file to look the name up in (a known limitation)
-    with pytest.raises(InputError, match="no controller named 'LQ'"):
-        study_from_dict(copy.deepcopy(STUDY))
+    # a study given as a dict: the name is looked up among its own controller tables
+    # (before, the study file was read again, and a study without a file could not do it)
+    st = study_from_dict(copy.deepcopy(STUDY))
+    assert st.controller("GEN").safety.controller.kind == "lqr"
+    bad = copy.deepcopy(STUDY)
+    bad["controller"][1]["safety"]["controller"] = "LQR"
+    with pytest.raises(InputError, match="no controller named 'LQR'"):
+        study_from_dict(bad)
 
 
 def test_ex10_1_study_against_table_10_1():

@@ -208,7 +208,7 @@ def _ctx(A, B, H=None, sample_time=0.1, dt=0.01):
 
 def test_controller_numpy_and_casadi_agree_with_the_anchor():
     A, B, H = sdof_tmd()
-    c = LQRController("LQ", Q=np.diag([2000.0, 1, 1, 1]), R=0.1)
+    c = LQRController(name="LQ", Q=np.diag([2000.0, 1, 1, 1]), R=0.1)
     c.design(_ctx(A, B, H))
     assert c.kind == "lqr" and c.symbolic and c.n_input == 1
     x = np.array([0.3, -1.2, 0.05, 2.0])
@@ -224,7 +224,7 @@ def test_controller_numpy_and_casadi_agree_with_the_anchor():
 
 def test_controller_saturates():
     A, B, H = sdof_tmd()
-    c = LQRController("LQ", Q=np.diag([2000.0, 1, 1, 1]), R=0.1, force_limit=15.0)
+    c = LQRController(name="LQ", Q=np.diag([2000.0, 1, 1, 1]), R=0.1, force_limit=15.0)
     c.design(_ctx(A, B, H))
     x = np.array([1.0, 0.0, 0.0, 0.0])  # -K x = +128 > 15
     assert c.law(x, None, None, 0.0)[0][0] == pytest.approx(15.0)
@@ -238,7 +238,7 @@ def test_controller_saturates():
 def test_controller_discrete_design_matches_python_control():
     A, B, H = sdof_tmd()
     Q = np.diag([2000.0, 1, 1, 1])
-    c = LQRController("LQd", Q=Q, R=0.1, discrete=True)
+    c = LQRController(name="LQd", Q=Q, R=0.1, discrete=True)
     c.design(_ctx(A, B, H, sample_time=0.1))
     Ad, Bd, *_ = cont2discrete((A, B, np.eye(4), np.zeros((4, 1))), 0.1, method="zoh")
     K_c, _, _ = control.dlqr(Ad, Bd, Q, 0.1)
@@ -247,11 +247,11 @@ def test_controller_discrete_design_matches_python_control():
 
 def test_controller_errors_name_the_key():
     A, B, H = sdof_tmd()
-    c = LQRController("LQ", Q=np.eye(3), R=0.1)
+    c = LQRController(name="LQ", Q=np.eye(3), R=0.1)
     with pytest.raises(InputError, match=r"controller\.LQ\.Q"):
         c.design(_ctx(A, B, H))
     with pytest.raises(InputError, match=r"controller\.LQ\.R"):
-        LQRController("LQ", Q=np.eye(4)).design(_ctx(A, B, H))
+        LQRController(name="LQ", Q=np.eye(4)).design(_ctx(A, B, H))
 
 
 def test_controller_subclass_hook():
@@ -262,7 +262,7 @@ def test_controller_subclass_hook():
             return np.array([[1.0, 2.0, 3.0, 4.0]])
 
     A, B, H = sdof_tmd()
-    c = Fixed("K")
+    c = Fixed(name="K")
     c.design(_ctx(A, B, H))
     assert c.law(np.ones(4), None, None, 0.0)[0][0] == pytest.approx(-10.0)
 

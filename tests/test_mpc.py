@@ -395,7 +395,7 @@ def test_energy_store_stays_within_capacity():
     Ts, N = 0.1, 20
     Q, R = sdof_weights()
     cap, e0 = 400.0, 50.0
-    ctl = MPCController("MPC", horizon=N, Q=Q, R=R, force_limit=2e4,
+    ctl = MPCController(name="MPC", horizon=N, Q=Q, R=R, force_limit=2e4,
                         storage={"capacity": cap, "initial": e0})
     ctl.design(ctx_for(A, B, H, Cs, Cv, Ts))
     Ad, Bd, Ed = zoh(A, B, H, Ts)
@@ -448,13 +448,13 @@ def test_controller_preview_source_and_times(eight):
         seen.append(np.array(t))
         return wind8(t)
 
-    ctl = MPCController("P", horizon=10, Q=eight.Q, R=eight.R, force_limit=5e5,
+    ctl = MPCController(name="P", horizon=10, Q=eight.Q, R=eight.R, force_limit=5e5,
                         preview=True, preview_source=source)
     ctl.design(ctx_for(eight.A, eight.B, eight.H, eight.Cs, eight.Cv, eight.Ts))
     ctl.law(np.zeros(18), wind8(2.0)[0], ctl.initial_state(), 2.0)
     np.testing.assert_allclose(seen[0], 2.0 + 0.1 * np.arange(10))
     with pytest.raises(InputError, match="preview"):
-        MPCController("P", horizon=10, Q=eight.Q, R=eight.R, preview=True).design(
+        MPCController(name="P", horizon=10, Q=eight.Q, R=eight.R, preview=True).design(
             ctx_for(eight.A, eight.B, eight.H, eight.Cs, eight.Cv, eight.Ts))
 
 
@@ -464,7 +464,7 @@ def test_controller_closed_loop_sdof_hard_limits_and_report():
     Ts = 0.1
     Q, R = sdof_weights()
     umax = 37.0 * KIP
-    ctl = MPCController("MPC", horizon=20, Q=Q, R=R, force_limit=umax, stroke_limit=0.5,
+    ctl = MPCController(name="MPC", horizon=20, Q=Q, R=R, force_limit=umax, stroke_limit=0.5,
                         power_limit=5e4)
     ctl.design(ctx_for(A, B, H, Cs, Cv, Ts))
     assert ctl.kind == "mpc" and ctl.symbolic is False
@@ -522,7 +522,7 @@ def test_forced_solver_failure_falls_back_and_is_counted(eight):
 
 
 def test_controller_reports_fallbacks_without_crashing(eight):
-    ctl = MPCController("M", horizon=10, Q=eight.Q, R=eight.R, force_limit=5e5,
+    ctl = MPCController(name="M", horizon=10, Q=eight.Q, R=eight.R, force_limit=5e5,
                         stroke_limit=0.6, solver_options={"max_iter": 1,
                                                           "check_termination": 1})
     ctl.design(ctx_for(eight.A, eight.B, eight.H, eight.Cs, eight.Cv, eight.Ts))
@@ -543,12 +543,12 @@ def test_bad_input_is_reported_with_its_key(eight):
     with pytest.raises(InputError, match="power_limit"):
         MPCProblem(eight.Ad, eight.Bd, eight.Q, eight.R, 5, power_limit=1e5)
     with pytest.raises(InputError, match="controller.M.backend"):
-        MPCController("M", Q=eight.Q, R=eight.R, backend="gurobi")
+        MPCController(name="M", Q=eight.Q, R=eight.R, backend="gurobi")
     lp = linear_plant(eight.A, eight.B, eight.H, eight.Cs, eight.Cv)
     lp.output_names = [nm.replace("stroke", "travel") for nm in lp.output_names]
     ctx = DesignContext(plant=None, linear=lp, sample_time=0.1, dt=0.1)
     with pytest.raises(InputError, match="tmd.stroke"):
-        MPCController("M", Q=eight.Q, R=eight.R).design(ctx)
+        MPCController(name="M", Q=eight.Q, R=eight.R).design(ctx)
 
 
 # --------------------------------------------------------------------------- with the engine
@@ -590,7 +590,7 @@ def test_engine_run_with_an_actuator_plant():
     q = {"floor1.z": 2000.0, "tmd.z": 1.0, "floor1.v": 1.0, "tmd.v": 1.0}
     Q = np.diag([q.get(nm, 0.0) / INCH**2 for nm in names])
     tmax = 10.0  # N·m (37 kip / n would be 86 N·m)
-    c = MPCController("MPC", horizon=20, Q=Q, R=0.1 * (n / KIP) ** 2, force_limit=tmax,
+    c = MPCController(name="MPC", horizon=20, Q=Q, R=0.1 * (n / KIP) ** 2, force_limit=tmax,
                       stroke_limit=0.5, power_limit=2e3)
     res = simulate(plant, c, [Wind(amplitude=9.75 * KIP, frequency=1.0)],
                    RunOptions(duration=20.0, dt=0.01, sample_time=0.1), nonlinear=False)

@@ -75,7 +75,7 @@ class _Spy(Controller):
 
 def test_engine_offers_the_runs_disturbance_as_preview():
     study = shortened("mpc_sdof_wind.toml", 1.0, ["LQR"])
-    spy = _Spy("spy")
+    spy = _Spy(name="spy")
     run_controller(study, spy)
     preview = spy.ctx.extra["disturbance"]
     t = 3.7 + 0.1 * np.arange(20)
@@ -89,7 +89,7 @@ def test_engine_offers_the_runs_disturbance_as_preview():
 
 def test_engine_preview_on_the_8_story_profile():
     study = shortened("mpc_fixed8_wind.toml", 1.0, ["LQR"])
-    spy = _Spy("spy")
+    spy = _Spy(name="spy")
     run_controller(study, spy)
     t = np.linspace(0.0, 20.0, 41)
     w = spy.ctx.extra["disturbance"](t)

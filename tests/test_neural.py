@@ -46,7 +46,7 @@ def wind():
 
 def network(plant, gradient="sign", eta=0.7, weights=None, inputs=("floor1.disp",),
             ki=(0.05 / INCH,), limit=None):
-    c = NeuralController("NN", list(inputs), ki, 15 * KIP, eta, hidden=7, weights=weights,
+    c = NeuralController(list(inputs), ki, 15 * KIP, eta, name="NN", hidden=7, weights=weights,
                          gradient=gradient, force_limit=limit)
     c.design(ctx_of(plant))
     return c

@@ -92,7 +92,7 @@ SMOOTH = ("floor1.disp.rms", "tmd.stroke.rms", "energy.drawn", "floor1.disp.smoo
 
 def _lq(study):
     c = study.controller("LQ")
-    return lambda: LQRController("LQ", c.Q, c.R)
+    return lambda: LQRController(c.Q, c.R, name="LQ")
 
 
 def test_value_equals_the_ordinary_run(study):
@@ -123,7 +123,7 @@ def test_exact_peak_derivative_at_the_argmax(study):
     i = study.plant.param_names.index(path)
     (r,) = sensitivities(study, [path], ["floor1.disp.peak"], controllers=["P"])
     c = study.controller("P")
-    fd = _fd_model(study, lambda: Proportional("floor1.disp", c.K, "P"), i,
+    fd = _fd_model(study, lambda: Proportional("floor1.disp", c.K, name="P"), i,
                    "floor1.disp.peak", h=1e-6)
     assert _rel(r.gradient[path], fd) < 1e-4
 
@@ -139,7 +139,7 @@ def test_controller_parameters_against_central_differences(study):
     for metric in ("tmd.stroke.rms", "energy.drawn"):
         def lq_with(dQ=None, dR=0.0, metric=metric):
             Q = np.array(lq.Q, float) + (0 if dQ is None else dQ)
-            return _metric(_run(study, LQRController("LQ", Q, np.atleast_2d(lq.R) + dR)),
+            return _metric(_run(study, LQRController(Q, np.atleast_2d(lq.R) + dR, name="LQ")),
                            study.plant, metric)
         R0 = float(np.atleast_2d(lq.R)[0, 0])
         fd = (lq_with(dR=h * R0) - lq_with(dR=-h * R0)) / (2 * h * R0)
@@ -150,7 +150,7 @@ def test_controller_parameters_against_central_differences(study):
             fd = (lq_with(E) - lq_with(-E)) / (2 * E[j, j])
             assert _rel(runs["LQ", metric].gradient[f"controller.LQ.Q.{name}"], fd) < 1e-5
         K = float(P.K[0])
-        vals = [_metric(_run(study, Proportional("floor1.disp", [K * (1 + s * h)], "P")),
+        vals = [_metric(_run(study, Proportional("floor1.disp", [K * (1 + s * h)], name="P")),
                         study.plant, metric) for s in (1, -1)]
         fd = (vals[0] - vals[1]) / (2 * h * K)
         assert _rel(runs["P", metric].gradient["controller.P.gain"], fd) < 1e-5
@@ -168,8 +168,8 @@ def test_force_limit_and_state_feedback_gain():
     (r,) = sensitivities(st, wrt, ["tmd.stroke.rms"], controllers=["SF"])
     h = 1e-5
     lim = c.force_limit
-    vals = [_metric(_run(st, StateFeedback(c.K, "SF", lim * (1 + s * h))), st.plant,
-                    "tmd.stroke.rms") for s in (1, -1)]
+    vals = [_metric(_run(st, StateFeedback(c.K, name="SF", force_limit=lim * (1 + s * h))),
+                    st.plant, "tmd.stroke.rms") for s in (1, -1)]
     fd = (vals[0] - vals[1]) / (2 * h * lim)
     assert abs(fd) > 0  # the limit is active in this run
     assert _rel(r.gradient["controller.SF.force_limit"], fd) < 1e-4
@@ -179,7 +179,7 @@ def test_force_limit_and_state_feedback_gain():
     for s in (1, -1):
         Kq = Kp.copy()
         Kq[0, 2] += s * dk
-        vals.append(_metric(_run(st, StateFeedback(Kq, "SF", lim)), st.plant,
+        vals.append(_metric(_run(st, StateFeedback(Kq, name="SF", force_limit=lim)), st.plant,
                             "tmd.stroke.rms"))
     assert _rel(r.gradient["controller.SF.gain.floor1.v"], (vals[0] - vals[1]) / (2 * dk)) \
         < 1e-4
@@ -200,7 +200,7 @@ def test_nonlinear_bouc_wen_run_rk4():
     i = model_parameter_paths(st.plant)[path]
     (r,) = sensitivities(st, [path], ["floor1.disp.rms"], controllers=["passive"])
     from reatool.control.basic import Passive
-    fd = _fd_model(st, lambda: Passive("passive"), i, "floor1.disp.rms", h=1e-5)
+    fd = _fd_model(st, lambda: Passive(name="passive"), i, "floor1.disp.rms", h=1e-5)
     assert _rel(r.gradient[path], fd) < 1e-5
 
 
@@ -235,8 +235,8 @@ def test_parametric_run_follows_p_like_a_rebuilt_plant(study):
     c = study.controller("P")
     p1 = study.plant.p0 * np.array([1.1, 0.9, 1.2, 1.05, 0.8, 1.3])
     pl1 = dataclasses.replace(study.plant, p0=p1)
-    ref = _run(study, Proportional("floor1.disp", c.K, "P"), pl1)
-    loop = ClosedLoop(study.plant, Proportional("floor1.disp", c.K, "P"),
+    ref = _run(study, Proportional("floor1.disp", c.K, name="P"), pl1)
+    loop = ClosedLoop(study.plant, Proportional("floor1.disp", c.K, name="P"),
                       study.excitations, study.options, nonlinear=False)
     F = loop.parametric_function(loop.data(study.excitations))
     A, O = (np.array(m) for m in F(p1, ca.DM(0, 1)))
@@ -290,7 +290,7 @@ def test_log_sum_exp_smooth_peak_bounds_and_derivative(study):
     (r,) = sensitivities(study, [path], ["tmd.stroke.smooth_peak"], controllers=["P"],
                          smooth="lse", sharpness=40.0)
     c = study.controller("P")
-    res = _run(study, Proportional("floor1.disp", c.K, "P"))
+    res = _run(study, Proportional("floor1.disp", c.K, name="P"))
     y = res.output("tmd.stroke")
     peak = np.abs(y).max()
 
@@ -305,7 +305,7 @@ def test_log_sum_exp_smooth_peak_bounds_and_derivative(study):
         p = study.plant.p0.copy()
         p[i] *= 1 + s * 1e-4
         pl = dataclasses.replace(study.plant, p0=p)
-        vals.append(lse(_run(study, Proportional("floor1.disp", c.K, "P"), pl)
+        vals.append(lse(_run(study, Proportional("floor1.disp", c.K, name="P"), pl)
                         .output("tmd.stroke")))
     fd = (vals[0] - vals[1]) / (2e-4 * study.plant.p0[i])
     assert _rel(r.gradient[path], fd) < 1e-5

@@ -231,7 +231,7 @@ def seed_law(x, psi, sb_inv, S, g):
 
 def test_law_matches_the_seeds_gains():
     A, B = sdof_tmd()
-    c = SlidingController("SM", method="pole-placement", poles=[-1, -2, -3], gain_margin=1.3)
+    c = SlidingController(name="SM", method="pole-placement", poles=[-1, -2, -3], gain_margin=1.3)
     c.design(ctx(A, B))
     assert c.kind == "sliding" and c.symbolic and c.n_input == 1
     rng = np.random.default_rng(0)
@@ -246,7 +246,7 @@ def test_law_casadi_matches_numpy():
     rng = np.random.default_rng(5)
     A, B = random_system(rng, 5, 2)
     for bl in (None, [0.05, 0.2]):
-        c = SlidingController("SM", method="quadratic", Q=np.eye(5), boundary_layer=bl,
+        c = SlidingController(name="SM", method="quadratic", Q=np.eye(5), boundary_layer=bl,
                               force_limit=3.0)
         c.design(ctx(A, B))
         for sym in (ca.SX, ca.MX):
@@ -265,7 +265,7 @@ def test_law_casadi_matches_numpy():
 def test_boundary_layer_and_saturation():
     A, B = sdof_tmd()
     phi = 0.5
-    c = SlidingController("SM", poles=[-1, -2, -3], boundary_layer=phi, force_limit=15.0)
+    c = SlidingController(name="SM", poles=[-1, -2, -3], boundary_layer=phi, force_limit=15.0)
     c.design(ctx(A, B))
     S = c.S.ravel()
     psi = (c.S @ A).ravel()
@@ -283,14 +283,14 @@ def test_boundary_layer_and_saturation():
 
 def test_controller_errors():
     with pytest.raises(InputError, match=r"controller\.SM\.method"):
-        SlidingController("SM", method="lyapunov")
+        SlidingController(name="SM", method="lyapunov")
     with pytest.raises(InputError, match=r"controller\.SM\.gain_margin"):
-        SlidingController("SM", poles=[-1, -2, -3], gain_margin=1.0)
+        SlidingController(name="SM", poles=[-1, -2, -3], gain_margin=1.0)
     A, B = sdof_tmd()
     with pytest.raises(InputError, match=r"controller\.SM\.poles"):
-        SlidingController("SM", poles=[-1, -2]).design(ctx(A, B))
+        SlidingController(name="SM", poles=[-1, -2]).design(ctx(A, B))
     with pytest.raises(InputError, match=r"controller\.SM\.Q"):
-        SlidingController("SM", method="quadratic").design(ctx(A, B))
+        SlidingController(name="SM", method="quadratic").design(ctx(A, B))
 
 
 # ---------------------------------------------------------------- reaching phase
@@ -337,7 +337,7 @@ def test_reaching_condition_in_simulation_sdof(method, x0):
     From x0 = e4 (damper velocity) sigma * psi x > 0, so a margin below 1 would fail.
     """
     A, B = sdof_tmd()
-    c = SlidingController("SM", method=method, poles=[-1, -2, -3], Q=Q_EX)
+    c = SlidingController(name="SM", method=method, poles=[-1, -2, -3], Q=Q_EX)
     c.design(ctx(A, B))
     x0 = np.array(x0)
     sol = _simulate_reaching(A, B, c, x0, 20.0)
@@ -351,7 +351,7 @@ def test_reaching_condition_in_simulation_sdof(method, x0):
 def test_reaching_condition_in_simulation_two_inputs():
     rng = np.random.default_rng(7)
     A, B = random_system(rng, 4, 2)
-    c = SlidingController("SM", poles=[-1, -2], gain_margin=2.0)
+    c = SlidingController(name="SM", poles=[-1, -2], gain_margin=2.0)
     c.design(ctx(A, B))
     sol = _simulate_reaching(A, B, c, rng.normal(size=4), 20.0)
     _check_reaching(A, B, c, sol)

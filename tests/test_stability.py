@@ -175,7 +175,7 @@ def _late_over_early(delay: float, x0_file: np.ndarray) -> float:
     for name, v in zip(["floor1.z", "tmd.z", "floor1.v", "tmd.v"], x0_file, strict=True):
         x0[plant.state_index(name)] = v * IN
     x0[plant.state_index("floor1.bw")] = x0_file[0]  # at rest-consistent: nu = z / Dy (1 in)
-    res = simulate(plant, Proportional("floor1.disp", K, "P"), [], opt, nonlinear=False,
+    res = simulate(plant, Proportional("floor1.disp", K, name="P"), [], opt, nonlinear=False,
                    x0=x0)
     s = np.abs(res.y[:, res.output_names.index("tmd.stroke")])
     n10 = round(10.0 / 0.01)

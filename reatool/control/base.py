@@ -1,7 +1,8 @@
-"""The controller interface that the simulation engine drives.
+"""The controller contract: what every controller kind provides.
 
-A controller is designed once from a :class:`DesignContext` (the symbolic plant, its
-linearisation, the sample time) and then evaluated once per sample:
+A controller is read from its study table (:meth:`Controller.from_table`), designed once
+from a :class:`DesignContext` (the symbolic plant, its linearisation, the sample time) by
+:meth:`Controller.design`, and then evaluated once per sample:
 
 ``u, z_next = controller.law(x, w, z, t)``
 
@@ -13,14 +14,32 @@ that it accepts ``casadi.SX``/``MX`` as well as numbers: the engine then compile
 whole closed-loop run into one Function.  Controllers that solve a problem on line
 (MPC) or a user's Python callable set ``symbolic = False``; the engine then calls
 ``law`` with numpy arrays from its stepping loop.
+
+What sweeps, sensitivities and the command line ask of a controller, without knowing
+its kind:
+
+- :attr:`Controller.depends_on_model`: whether the design reads the model (a sweep
+  point with other model parameters needs a new design);
+- :attr:`Controller.symbolic`;
+- :meth:`Controller.tunables`: its differentiable numbers (:class:`~.tunables.Tunables`);
+- :meth:`Controller.design_summary`: gain or surface and closed-loop poles;
+- :attr:`Controller.kind`, :attr:`Controller.designed`.
+
+A subclass implements :meth:`Controller.compute_design` (not :meth:`~Controller.design`,
+which records that the design was made).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
+
+from reatool.control.tunables import Tunables
+from reatool.errors import ComputationError, InputError
 
 __all__ = ["Controller", "DesignContext"]
 
@@ -34,13 +53,22 @@ class DesignContext:
     plant : reatool.dynamics.Plant
         The symbolic plant (CasADi), with names and unit scales.
     linear : reatool.dynamics.LinearPlant
-        Its linearisation at rest (continuous time, SI).
+        Its mechanical linearisation at rest (continuous time, SI): the one the
+        controller is designed on.
     sample_time : float
         Controller sample time [s] (zero-order hold); ``dt`` where none is given.
     dt : float
         Integration step [s].
     delay : float
         Actuator delay [s].
+    extra : dict
+        ``"disturbance"``: the run's disturbance ``t (N,) -> w (N, n_w)`` (a preview),
+        where the design is made for a run.
+    trial_run : callable or None
+        ``trial_run(controller, duration, nonlinear=True) -> Result``: a run of another
+        controller under the same excitation, ``dt``, sample time and delay (supplied by
+        the simulation layer; None outside a run).  The fuzzy rule base is recorded from
+        one.
     """
 
     plant: Any
@@ -49,29 +77,81 @@ class DesignContext:
     dt: float
     delay: float = 0.0
     extra: dict = field(default_factory=dict)
+    trial_run: Callable[..., Any] | None = None
 
 
 class Controller:
     """Base class: passive by default (zero input, no state).
 
-    Subclasses set ``name``, ``force_limit`` (SI force or torque, or None), override
-    :meth:`design` and :meth:`law`, and, when they carry state, :attr:`n_state` and
-    :meth:`initial_state`.
+    Parameters
+    ----------
+    name : str
+        The controller's name in the study.
+    force_limit : float, optional
+        Saturation of every input, SI force (or torque with an actuator).
+
+    Attributes
+    ----------
+    designed : bool
+        Set by :meth:`design` once the design is made.
+    context : DesignContext or None
+        The context of the last design.
+
+    Notes
+    -----
+    Subclasses set :attr:`kind`, override :meth:`from_table`, :meth:`compute_design` and
+    :meth:`law`, and, when they carry state, :attr:`n_state` and :meth:`initial_state`;
+    where it applies, :attr:`depends_on_model`, :meth:`tunables` and
+    :meth:`design_summary`.
     """
 
     kind: str = "passive"
     symbolic: bool = True
 
-    def __init__(self, name: str = "passive", force_limit: float | None = None):
+    def __init__(self, *, name: str = "passive", force_limit: float | None = None):
         self.name = name
         self.force_limit = force_limit
         self.n_input = 0
         self.n_state = 0
+        self.designed = False
+        self.context: DesignContext | None = None
 
+    # --- the study table ----------------------------------------------------------
+    @classmethod
+    def from_table(cls, spec) -> Controller:
+        """The controller of a ``[[controller]]`` table (:class:`~.spec.ControllerSpec`).
+
+        Reads the kind's keys from ``spec.table`` (the registry reports the keys left
+        unread as unknown).  The base class reads none (passive).
+        """
+        return cls(name=spec.name)
+
+    # --- design -------------------------------------------------------------------
     def design(self, ctx: DesignContext) -> None:
-        """Design from the plant; called once before a run."""
+        """Design from the plant (:meth:`compute_design`); called once before a run."""
+        self.designed = False
+        self.compute_design(ctx)
+        self.context = ctx
+        self.designed = True
+
+    def compute_design(self, ctx: DesignContext) -> None:
+        """The kind's design (override); the base class takes the number of inputs."""
         self.n_input = ctx.plant.n_u
 
+    def require_design(self) -> None:
+        """Raise a ComputationError when the controller has not been designed."""
+        if not self.designed:
+            raise ComputationError(f"controller {self.name!r} used before design()")
+
+    @property
+    def depends_on_model(self) -> bool:
+        """Whether the design reads the model (then another model needs a new design).
+
+        True unless a kind says otherwise (a design that is not known to be fixed).
+        """
+        return True
+
+    # --- the law ------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:
         """The controller state at t = 0."""
         return np.zeros(self.n_state)
@@ -91,9 +171,64 @@ class Controller:
         """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values)."""
         if self.force_limit is None:
             return u
-        import casadi as ca
-
         lim = float(self.force_limit)
         if isinstance(u, ca.SX | ca.MX | ca.DM):
             return ca.fmin(ca.fmax(u, -lim), lim)
         return np.clip(u, -lim, lim)
+
+    # --- what sweeps, sensitivities and reports ask -------------------------------
+    def tunables(self, ctx: DesignContext | None = None) -> Tunables:
+        """The designed controller's law as a function of its own numbers ``θ``.
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+            The context it was designed in (default :attr:`context`).
+
+        Returns
+        -------
+        Tunables
+            The base class has none: its design is held fixed (with a note).
+        """
+        return Tunables(np.zeros(0), None, {},
+                        note=f"controller {self.name!r} ({self.kind}): its design is held "
+                             "fixed and its own numbers are not parameters here")
+
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """The designed gain (or surface) and closed-loop poles, in SI and file units.
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Report the loop sampled with a zero-order hold at this time [s]; None: the
+            continuous loop (a discrete design reports its own sample time's).
+
+        Returns
+        -------
+        dict
+            ``states``, ``units`` (labels, and what the gain means), ``gain`` (``u = −K
+            x``, file units) or ``surface``, ``SA``, ``SB``; ``closed_loop_poles``
+            ([re, im] pairs, 1/s), ``discrete_poles`` (sampled), ``poles_note``, and
+            ``si`` with the SI values.  See :func:`reatool.control.summary.feedback_summary`.
+
+        Raises
+        ------
+        InputError
+            The kind has no gain or surface to report.
+        """
+        raise InputError(f"a {self.kind} controller has no gain or surface to report",
+                         key=f"controller.{self.name}")
+
+    def context_or_last(self, ctx: DesignContext | None = None) -> DesignContext:
+        """``ctx``, or the context of the last design (which must have been made)."""
+        if ctx is None:
+            self.require_design()
+            ctx = self.context
+        return ctx
+
+    def units_or_model(self, units=None):
+        """``units``, or the model file's units of the designed-for plant."""
+        self.require_design()
+        return self.context.plant.model.units if units is None else units

@@ -45,7 +45,9 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.errors import InputError
+from reatool.control.spec import ControllerSpec
+from reatool.errors import ComputationError, InputError
+from reatool.units import to_si
 
 __all__ = ["Generation", "SafetyMonitor", "damper_of_input"]
 
@@ -95,7 +97,6 @@ class Generation(Controller):
 
     Parameters
     ----------
-    name : str
     command : float or sequence of float
         Magnitude of the force (or torque, with an actuator) command, SI; one for all
         inputs or one per input; non-negative.
@@ -104,6 +105,7 @@ class Generation(Controller):
         start against chattering around ``ṡ = 0``; the power stays ``≤ 0``).
     safety : SafetyMonitor, optional
         Hand-over to a 4-quadrant controller while a response exceeds a limit.
+    name : str
     force_limit : float, optional
         Saturation of each input, SI.
 
@@ -118,10 +120,11 @@ class Generation(Controller):
     kind = "generation"
     symbolic = True
 
-    def __init__(self, name: str = "GEN", command: float | Sequence[float] = 0.0, *,
+    def __init__(self, command: float | Sequence[float] = 0.0, *,
                  band: float | Sequence[float] | None = None,
-                 safety: SafetyMonitor | None = None, force_limit: float | None = None):
-        super().__init__(name, force_limit)
+                 safety: SafetyMonitor | None = None, name: str = "GEN",
+                 force_limit: float | None = None):
+        super().__init__(name=name, force_limit=force_limit)
         c = np.atleast_1d(np.asarray(command, float)).ravel()
         if c.size == 0 or not np.all(np.isfinite(c)) or np.any(c < 0):
             raise InputError(f"command must be a non-negative magnitude, got {command!r}",
@@ -151,12 +154,63 @@ class Generation(Controller):
         self.Csv: np.ndarray | None = None
         self.Cy: np.ndarray | None = None
 
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> Generation:
+        """Keys: ``command`` (force/torque magnitude, one or one per input), ``band``
+        (optional stroke velocity), ``safety = {output, limit, controller}`` (controller:
+        the name of another controller of the study, or an inline table),
+        ``force_limit``."""
+        pl, t = spec.plant, spec.table
+        command = spec.input_values("command", "command")
+        if np.any(command < 0):
+            raise spec.error("command", "must be a magnitude (not negative)")
+        band = None
+        if t.has("band"):
+            braw = t.raw("band")
+            bvals = braw if isinstance(braw, list) else [braw]
+            band = np.array([to_si(v, "velocity", spec.units, key=spec.key("band"),
+                                   file=spec.file) for v in bvals])
+            if not np.all(np.isfinite(band) & (band > 0)):
+                raise spec.error("band", "must be positive")
+        safety = None
+        st = t.sub("safety", None)
+        if st is not None:
+            output = st.string("output")
+            if output not in pl.output_names:
+                raise st.error("output", f"unknown output {output!r}; known: "
+                               f"{', '.join(pl.output_names)}")
+            kind = pl.output_kinds[pl.output_index(output)]
+            if kind not in ("length", "velocity"):
+                raise st.error("output", f"output {output!r} is a {kind}; monitor a "
+                               "displacement, drift, stroke or velocity")
+            limit = st.quantity("limit", kind, positive=True)
+            other = spec.other_controller(
+                st, "controller", inline_name="safety", forbid_kind="generation",
+                forbid_reason="must be a 4-quadrant controller, not another generation mode")
+            if not other.symbolic:
+                raise st.error("controller", f"controller {other.name!r} ({other.kind}) is "
+                               "not symbolic; the safety monitor needs a controller written "
+                               "in CasADi (proportional, lqr, sliding, state-feedback …)")
+            st.finish()
+            safety = SafetyMonitor(output, limit, other)
+        try:
+            return cls(command, band=band, safety=safety, name=spec.name,
+                       force_limit=spec.force_limit())
+        except InputError as exc:
+            raise exc.located(spec.file) from None
+
+    @property
+    def depends_on_model(self) -> bool:
+        """That of the safety controller (False without one: the drive rule reads only
+        which states are stroke velocities)."""
+        return self.safety is not None and self.safety.controller.depends_on_model
+
     def _key(self, member: str) -> str:
         return f"controller.{self.name}.{member}"
 
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Find the stroke velocities (and the monitored output) in the measured state."""
-        super().design(ctx)
+        super().compute_design(ctx)
         lin = ctx.linear
         m = len(lin.input_names)
         self.n_input = m
@@ -189,8 +243,6 @@ class Generation(Controller):
     def generating(self, x):
         """The generation command (before saturation and the safety hand-over)."""
         if self.Csv is None:
-            from reatool.errors import ComputationError
-
             raise ComputationError(f"controller {self.name!r} used before design()")
         if _is_casadi(x):
             v = ca.mtimes(ca.DM(self.Csv), x)

@@ -20,15 +20,23 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
 from reatool.control.base import Controller, DesignContext
+from reatool.control.basic import state_feedback_signal
+from reatool.control.spec import ControllerSpec
+from reatool.control.summary import feedback_summary
+from reatool.control.tunables import Tunables, add_limit_path, gain_law
+from reatool.control.weights import weight_matrix
+from reatool.dynamics.linearize import mechanical_parameter_jacobians
 from reatool.errors import ComputationError, InputError
 from reatool.numerics import dare_gain
 from reatool.numerics import zoh as c2d_zoh
 
-__all__ = ["lqr", "dlqr", "c2d_zoh", "linear_feedback", "LQRController"]
+__all__ = ["lqr", "dlqr", "c2d_zoh", "linear_feedback", "lqr_gain_derivative",
+           "LQRController"]
 
 
 def _as_matrices(A: Any, B: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -183,22 +191,41 @@ def dlqr(
     return K, P, eigs, Ad, Bd
 
 
-def _is_casadi(x: Any) -> bool:
-    import casadi as ca
-
-    return isinstance(x, ca.SX | ca.MX | ca.DM)
-
-
 def linear_feedback(K: np.ndarray, x: Any) -> Any:
     """``-K x`` for a numpy gain and a numpy or CasADi (SX/MX/DM) state.
 
     A numpy ``x`` of shape (n,) gives shape (m,); CasADi values give an (m, 1) column.
     """
-    if _is_casadi(x):
-        import casadi as ca
-
+    if isinstance(x, ca.SX | ca.MX | ca.DM):
         return -ca.mtimes(ca.DM(np.asarray(K, dtype=float)), x)
     return -(np.asarray(K, dtype=float) @ np.asarray(x, dtype=float))
+
+
+def lqr_gain_derivative(A, B, Q, R, K, P, dA, dB, dQ, dR) -> np.ndarray:
+    """``dK`` of the continuous LQR ``K = R⁻¹BᵀP`` for a change ``(dA, dB, dQ, dR)``.
+
+    The implicit derivative of the Riccati equation: with ``A_cl = A − B K``,
+    ``A_clᵀ dP + dP A_cl + dAᵀP + P dA − P dB K − Kᵀ dBᵀ P + dQ + Kᵀ dR K = 0`` (a
+    Lyapunov equation for ``dP``) and ``dK = R⁻¹(dBᵀ P + Bᵀ dP − dR K)``.
+
+    Parameters
+    ----------
+    A, B, Q, R : numpy.ndarray
+        The design's plant and weights (no cross weight).
+    K, P : numpy.ndarray
+        Its gain and Riccati solution (:func:`lqr`).
+    dA, dB, dQ, dR : numpy.ndarray
+        The change, shaped as ``A, B, Q, R``.
+
+    Returns
+    -------
+    numpy.ndarray, shape of ``K``
+    """
+    Acl = A - B @ K
+    Cm = dA.T @ P + P @ dA - P @ dB @ K - K.T @ dB.T @ P + dQ + K.T @ dR @ K
+    dP = sla.solve_continuous_lyapunov(Acl.T, -Cm)
+    dP = 0.5 * (dP + dP.T)
+    return np.linalg.solve(R, dB.T @ P + B.T @ dP - dR @ K)
 
 
 class LQRController(Controller):
@@ -206,8 +233,6 @@ class LQRController(Controller):
 
     Parameters
     ----------
-    name : str
-        The controller's name in the study.
     Q : array_like, shape (n_x, n_x)
         State weight, SI (the caller converts the study's weights, see
         :func:`reatool.control.weights.weight_matrix`).
@@ -215,6 +240,8 @@ class LQRController(Controller):
         Input weight, SI.
     N : array_like, shape (n_x, n_u), optional
         Cross weight, SI.
+    name : str
+        The controller's name in the study.
     discrete : bool
         False: continuous design (:func:`lqr`), the seed's choice, applied through the
         engine's sample-and-hold.  True: design for the sampled plant at
@@ -235,6 +262,9 @@ class LQRController(Controller):
     -----
     Subclasses that obtain their gain differently override :meth:`compute_gain`;
     :meth:`design` and :meth:`law` then need no change.
+
+    Study keys: ``Q`` and ``R`` (see :func:`reatool.control.weights.weight_matrix`; file
+    units, by state name), ``discrete`` (default false), ``force_limit``.
     """
 
     kind = "lqr"
@@ -242,15 +272,15 @@ class LQRController(Controller):
 
     def __init__(
         self,
-        name: str = "LQ",
         Q: Any = None,
         R: Any = None,
         *,
         N: Any = None,
+        name: str = "LQ",
         discrete: bool = False,
         force_limit: float | None = None,
     ):
-        super().__init__(name, force_limit)
+        super().__init__(name=name, force_limit=force_limit)
         self.Q = Q
         self.R = R
         self.N = N
@@ -258,6 +288,17 @@ class LQRController(Controller):
         self.K: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.eigs: np.ndarray | None = None
+
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> LQRController:
+        """Keys: ``Q``, ``R`` (file units), ``discrete``, ``force_limit``."""
+        pl, t = spec.plant, spec.table
+        Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                          file=spec.file, key=spec.key("Q"), require="psd")
+        R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
+                          key=spec.key("R"), require="pd")
+        return cls(Q, R, name=spec.name, discrete=t.boolean("discrete", False),
+                   force_limit=spec.force_limit())
 
     def compute_gain(self, A: np.ndarray, B: np.ndarray, ctx: DesignContext) -> np.ndarray:
         """Compute the gain from the linearisation; sets :attr:`P` and :attr:`eigs`."""
@@ -275,7 +316,7 @@ class LQRController(Controller):
         self.P, self.eigs = P, eigs
         return K
 
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Design the gain on ``ctx.linear.A``, ``ctx.linear.B``."""
         A, B = _as_matrices(ctx.linear.A, ctx.linear.B)
         self.n_input = B.shape[1]
@@ -290,3 +331,74 @@ class LQRController(Controller):
         if self.K is None:
             raise ComputationError(f"controller {self.name!r} used before design()")
         return self.saturate(linear_feedback(self.K, x)), z
+
+    def tunables(self, ctx: DesignContext | None = None) -> Tunables:
+        """``θ = [K row by row, (force_limit)]`` with the paths of the weights.
+
+        A continuous LQR without cross weight: ``controller.<name>.Q.<state>`` (a diagonal
+        entry of the SI weight) and ``controller.<name>.R`` (``.R.<input>`` with several
+        inputs), through :func:`lqr_gain_derivative`; a model parameter redesigns the
+        gain (``model_dtheta``, from :func:`~reatool.dynamics.linearize.
+        mechanical_parameter_jacobians`).  A discrete or cross-weighted design, or a gain
+        that is not a Riccati design (:meth:`compute_gain` overridden), is held fixed
+        (a note).  ``controller.<name>.force_limit`` with a limit.
+        """
+        ctx = self.context_or_last(ctx)
+        pl = ctx.plant
+        K0 = np.atleast_2d(np.asarray(self.K, float))
+        theta0, law = gain_law(K0, self.force_limit, state_feedback_signal)
+        nt = theta0.size
+        paths: dict[str, tuple[float, np.ndarray]] = {}
+        model_dtheta, note = None, None
+        if self.discrete or self.N is not None:
+            note = (f"controller {self.name!r}: discrete/cross-weighted LQR, its design is "
+                    "held fixed (no derivatives with respect to Q, R)")
+        elif self.P is None:
+            note = (f"controller {self.name!r}: its gain is not a Riccati design and is "
+                    "held fixed (no derivatives with respect to Q, R)")
+        else:
+            A = np.asarray(ctx.linear.A, float)
+            B = np.asarray(ctx.linear.B, float)
+            Q, R = np.atleast_2d(self.Q), np.atleast_2d(self.R)
+            P = np.asarray(self.P, float)
+
+            def dtheta_of(dA, dB, dQ, dR) -> np.ndarray:
+                dK = lqr_gain_derivative(A, B, Q, R, K0, P, dA, dB, dQ, dR)
+                return np.concatenate([dK.ravel(), np.zeros(nt - K0.size)])
+
+            zA, zB = np.zeros_like(A), np.zeros_like(B)
+            zQ, zR = np.zeros_like(Q), np.zeros_like(R)
+            for j, s in enumerate(pl.measured_state_names):
+                dQ = zQ.copy()
+                dQ[j, j] = 1.0
+                paths[f"controller.{self.name}.Q.{s}"] = (float(Q[j, j]),
+                                                          dtheta_of(zA, zB, dQ, zR))
+            for i, n in enumerate(pl.input_names):
+                dR = zR.copy()
+                dR[i, i] = 1.0
+                key = (f"controller.{self.name}.R" if R.shape[0] == 1 else
+                       f"controller.{self.name}.R.{n}")
+                paths[key] = (float(R[i, i]), dtheta_of(zA, zB, zQ, dR))
+            dA3, dB3 = mechanical_parameter_jacobians(pl)
+
+            def model_dtheta(i: int) -> np.ndarray:
+                return dtheta_of(dA3[i], dB3[i], zQ, zR)
+
+        add_limit_path(paths, self.name, self.force_limit, nt)
+        return Tunables(theta0, law, paths, model_dtheta, note)
+
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """The gain and the closed-loop poles (see :meth:`Controller.design_summary`).
+
+        A discrete design reports the poles of its sampled loop at the design's sample
+        time (``sample_time`` is ignored then).
+        """
+        units = self.units_or_model(units)
+        ctx = self.context
+        z = None
+        if self.discrete:
+            sample_time, z = float(ctx.sample_time), self.eigs
+        return feedback_summary(self.K, np.asarray(ctx.linear.A, float),
+                                np.asarray(ctx.linear.B, float),
+                                ctx.plant.measured_state_names, ctx.plant.input_names, units,
+                                sample_time=sample_time, discrete_poles=z)

@@ -3,6 +3,14 @@
 Seed chapter 4: ``u = K·y`` with ``y`` an output such as the top-floor or the base
 displacement relative to the ground (note the sign: the seed's gain is positive for a
 stabilising feedback), and ``u = K·f`` with ``f`` the measured wind force.
+
+Study keys (besides ``name``, ``kind``):
+
+- ``proportional``: ``output`` (an output name) and ``gain`` (``u = +K·y``, input per
+  output unit, one or one per input), ``force_limit``;
+- ``feedforward``: ``gain`` (``u = K·f`` on the measured wind force, input per force
+  unit), optionally ``disturbance`` (one disturbance name instead of the total wind
+  force), ``force_limit``.
 """
 
 from __future__ import annotations
@@ -11,9 +19,15 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
+from reatool.control.spec import ControllerSpec
+from reatool.control.summary import feedback_summary, input_labels, input_scales
+from reatool.control.tunables import Tunables, add_limit_path, add_vector_gain_paths, gain_law
 from reatool.errors import InputError
 
-__all__ = ["Proportional", "Feedforward"]
+__all__ = ["Proportional", "Feedforward", "KINEMATIC_OUTPUTS"]
+
+KINEMATIC_OUTPUTS = (".disp", ".drift", ".vel", ".stroke", ".stroke_velocity")
+"""Outputs whose row of ``C`` is a fixed 0/1 combination of states (model-independent)."""
 
 
 def _gain_vector(gain, n_u: int, key: str) -> np.ndarray:
@@ -25,7 +39,49 @@ def _gain_vector(gain, n_u: int, key: str) -> np.ndarray:
     return K
 
 
-class Proportional(Controller):
+def _file_gain(spec: ControllerSpec, scale: float) -> np.ndarray:
+    """``gain`` (one or one per input) in SI: input per unit of a signal of SI ``scale``."""
+    pl = spec.plant
+    K = spec.number_list("gain", spec.table.raw("gain"), pl.n_u)
+    return np.broadcast_to(K, (pl.n_u,)) * pl.input_scale / scale
+
+
+class _GainController(Controller):
+    """``u = sat(K·s)`` with ``s`` one measured signal (an output, a disturbance)."""
+
+    def __init__(self, gain, *, name: str, force_limit: float | None):
+        super().__init__(name=name, force_limit=force_limit)
+        self.gain = gain
+
+    def signal(self, x, w):  # pragma: no cover - abstract
+        """The measured signal ``s`` (CasADi or numbers)."""
+        raise NotImplementedError
+
+    def gain_signal(self, K, x, w):
+        """``K·s`` (CasADi), the law of :meth:`tunables`."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def law(self, x, w, z, t):
+        """``u = sat(K s)``."""
+        s = self.signal(x, w)
+        if isinstance(s, ca.SX | ca.MX | ca.DM):
+            return self.saturate(ca.DM(self.K) * s), z
+        return self.saturate(self.K * s), z
+
+    def tunables(self, ctx: DesignContext | None = None) -> Tunables:
+        """``θ = [K, (force_limit)]``: paths ``controller.<name>.gain`` (all inputs, where
+        the gains are equal), ``.gain.<input>`` (several inputs), ``.force_limit``."""
+        ctx = self.context_or_last(ctx)
+        K0 = np.asarray(self.K, float).reshape(-1, 1)
+        theta0, law = gain_law(K0, self.force_limit, self.gain_signal)
+        paths: dict[str, tuple[float, np.ndarray]] = {}
+        add_vector_gain_paths(paths, self.name, K0.ravel(), ctx.plant.input_names,
+                              theta0.size)
+        add_limit_path(paths, self.name, self.force_limit, theta0.size)
+        return Tunables(theta0, law, paths)
+
+
+class Proportional(_GainController):
     """``u = K·y`` of one named output (SI gain: input per output unit).
 
     Parameters
@@ -34,18 +90,35 @@ class Proportional(Controller):
         A plant output name, e.g. ``"floor8.disp"``.
     gain : float or sequence
         One gain, or one per input.
+    name : str
+    force_limit : float, optional
     """
 
     kind = "proportional"
 
-    def __init__(self, output: str, gain, name: str = "P", force_limit: float | None = None):
-        super().__init__(name, force_limit)
+    def __init__(self, output: str, gain, *, name: str = "P",
+                 force_limit: float | None = None):
+        super().__init__(gain, name=name, force_limit=force_limit)
         self.output = output
-        self.gain = gain
 
-    def design(self, ctx: DesignContext) -> None:
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> Proportional:
+        """Keys: ``output``, ``gain`` (file units: input per output unit), ``force_limit``."""
+        pl, t = spec.plant, spec.table
+        output = t.string("output")
+        iy = spec.measured_output("output", output)
+        K = _file_gain(spec, pl.output_scale[iy])
+        return cls(output, K, name=spec.name, force_limit=spec.force_limit())
+
+    @property
+    def depends_on_model(self) -> bool:
+        """False for a displacement, drift, velocity, stroke or stroke velocity (its row of
+        ``C`` is a fixed combination of states); True otherwise."""
+        return not self.output.endswith(KINEMATIC_OUTPUTS)
+
+    def compute_design(self, ctx: DesignContext) -> None:
         """Resolve the output and the gain against the plant."""
-        super().design(ctx)
+        super().compute_design(ctx)
         pl = ctx.plant
         if self.output not in pl.output_names:
             raise InputError(f"unknown output {self.output!r}; known: "
@@ -66,19 +139,31 @@ class Proportional(Controller):
             return ca.mtimes(ca.DM(self.C), x)
         return float(self.C @ np.asarray(x))
 
-    def law(self, x, w, z, t):
-        """``u = sat(K y)``."""
-        y = self.measured(x)
-        if isinstance(y, ca.SX | ca.MX | ca.DM):
-            return self.saturate(ca.DM(self.K) * y), z
-        return self.saturate(self.K * y), z
+    def signal(self, x, w):
+        """The fed-back output ``y = C x``."""
+        return self.measured(x)
+
+    def gain_signal(self, K, x, w):
+        """``K (C x)`` (CasADi)."""
+        return K * ca.mtimes(ca.DM(self.C), x)
 
     def gain_matrix(self) -> np.ndarray:
         """The equivalent state feedback ``u = −K_x x`` (``K_x = −K C``) of the linear plant."""
         return -np.outer(self.K, self.C)
 
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """The equivalent gain ``−K C`` and the closed-loop poles (see
+        :meth:`Controller.design_summary`)."""
+        units = self.units_or_model(units)
+        ctx = self.context
+        return feedback_summary(self.gain_matrix() + 0.0,  # no negative zeros
+                                np.asarray(ctx.linear.A, float),
+                                np.asarray(ctx.linear.B, float),
+                                ctx.plant.measured_state_names, ctx.plant.input_names, units,
+                                sample_time=sample_time)
 
-class Feedforward(Controller):
+
+class Feedforward(_GainController):
     """``u = K·f``: feedforward of the measured wind force (seed Ex. 4.5).
 
     Parameters
@@ -88,19 +173,38 @@ class Feedforward(Controller):
     disturbance : str, optional
         The disturbance to feed forward (e.g. ``"floor8.wind"``); default the total wind
         force on the building (sum over the floors).
+    name : str
+    force_limit : float, optional
     """
 
     kind = "feedforward"
 
-    def __init__(self, gain, disturbance: str | None = None, name: str = "FF",
+    def __init__(self, gain, *, disturbance: str | None = None, name: str = "FF",
                  force_limit: float | None = None):
-        super().__init__(name, force_limit)
-        self.gain = gain
+        super().__init__(gain, name=name, force_limit=force_limit)
         self.disturbance = disturbance
 
-    def design(self, ctx: DesignContext) -> None:
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> Feedforward:
+        """Keys: ``gain`` (file units: input per force unit), ``disturbance``,
+        ``force_limit``."""
+        pl, t = spec.plant, spec.table
+        dist = t.string("disturbance", None)
+        if dist is not None and dist not in pl.disturbance_names:
+            raise spec.error("disturbance", f"unknown disturbance {dist!r}; known: "
+                             f"{', '.join(pl.disturbance_names)}")
+        iw = pl.disturbance_names.index(dist) if dist is not None else 0
+        K = _file_gain(spec, pl.disturbance_scale[iw])
+        return cls(K, disturbance=dist, name=spec.name, force_limit=spec.force_limit())
+
+    @property
+    def depends_on_model(self) -> bool:
+        """False: the gain is given."""
+        return False
+
+    def compute_design(self, ctx: DesignContext) -> None:
         """Pick the measured disturbance."""
-        super().design(ctx)
+        super().compute_design(ctx)
         pl = ctx.plant
         names = pl.disturbance_names
         sel = np.zeros(pl.n_w)
@@ -114,9 +218,34 @@ class Feedforward(Controller):
         self.K = _gain_vector(self.gain, pl.n_u, f"controller.{self.name}.gain")
         self.selector = sel
 
-    def law(self, x, w, z, t):
-        """``u = sat(K f)``."""
+    def signal(self, x, w):
+        """The measured force ``s·w``."""
         if isinstance(w, ca.SX | ca.MX | ca.DM):
-            f = ca.dot(ca.DM(self.selector), w)
-            return self.saturate(ca.DM(self.K) * f), z
-        return self.saturate(self.K * float(self.selector @ np.asarray(w))), z
+            return ca.dot(ca.DM(self.selector), w)
+        return float(self.selector @ np.asarray(w))
+
+    def gain_signal(self, K, x, w):
+        """``K (s·w)`` (CasADi)."""
+        return K * ca.dot(ca.DM(self.selector), w)
+
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """A zero state feedback gain, the open-loop poles and ``feedforward_gain`` (input
+        per force unit of the measured wind force, file units; see
+        :meth:`Controller.design_summary`)."""
+        units = self.units_or_model(units)
+        ctx = self.context
+        pl = ctx.plant
+        n, m = len(pl.measured_state_names), pl.n_u
+        out = feedback_summary(np.zeros((m, n)), np.asarray(ctx.linear.A, float),
+                               np.asarray(ctx.linear.B, float), pl.measured_state_names,
+                               pl.input_names, units, sample_time=sample_time)
+        wind = [nm for nm in pl.disturbance_names if nm.endswith(".wind")]
+        s_w = units.scale("force") if wind else 1.0
+        su = input_scales(pl.input_names, units)
+        out["feedforward_gain"] = [[float(k) * s_w / float(su[i])]
+                                   for i, k in enumerate(self.K)]
+        out["units"]["feedforward_gain"] = (f"{input_labels(pl.input_names, units)[0]} per "
+                                            f"{units.label('force')} of the measured wind "
+                                            "force (u = K f)")
+        out["si"]["feedforward_gain"] = [[float(k)] for k in self.K]
+        return out

@@ -53,11 +53,22 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
+from scipy.optimize import linear_sum_assignment
 from scipy.signal import place_poles
 
 from reatool.control.base import Controller, DesignContext
+from reatool.control.spec import ControllerSpec
+from reatool.control.summary import (
+    input_labels,
+    input_scales,
+    poles_json,
+    state_labels,
+    state_scales,
+)
+from reatool.control.weights import surface_to_file_units, weight_matrix
 from reatool.errors import ComputationError, InputError
 
 __all__ = [
@@ -192,8 +203,6 @@ def surface_pole_placement(A: Any, B: Any, poles: Any) -> np.ndarray:
 
 def _same_poles(a: np.ndarray, b: np.ndarray, rtol: float = 1e-6) -> bool:
     """The two sets of eigenvalues agree (matched one to one, nearest first)."""
-    from scipy.optimize import linear_sum_assignment
-
     a = np.asarray(a, dtype=complex).ravel()
     b = np.asarray(b, dtype=complex).ravel()
     dist = np.abs(a[:, None] - b[None, :])
@@ -298,8 +307,6 @@ _METHODS = ("pole-placement", "quadratic")
 
 
 def _is_casadi(x: Any) -> bool:
-    import casadi as ca
-
     return isinstance(x, ca.SX | ca.MX | ca.DM)
 
 
@@ -308,8 +315,6 @@ class SlidingController(Controller):
 
     Parameters
     ----------
-    name : str
-        The controller's name in the study.
     method : {"pole-placement", "quadratic"}
         Surface design: :func:`surface_pole_placement` with ``poles`` or
         :func:`surface_quadratic` with ``Q`` (SI).
@@ -326,6 +331,8 @@ class SlidingController(Controller):
         Width ``phi`` (per surface, in units of ``sigma`` with ``S`` normalised as in
         the module docstring, SI) of the layer in which ``sgn(sigma)`` is replaced by
         ``sigma / phi``; None (default) switches discontinuously.
+    name : str
+        The controller's name in the study.
     force_limit : float, optional
         Saturation of each input, SI.
 
@@ -337,6 +344,13 @@ class SlidingController(Controller):
         ``S B`` and its inverse (``u = SB_inv u*``).
     Psi : ndarray, shape (m, n)
         ``S A`` (the seed's ``psi``).
+
+    Notes
+    -----
+    Study keys: ``method`` (``"pole-placement"`` with ``poles`` [1/s], numbers or
+    ``[re, im]`` pairs; or ``"quadratic"`` with ``Q``, file units by state name as for
+    ``lqr``), ``gain_margin`` (> 1, default 1.5), ``boundary_layer`` (width of sigma, SI
+    with the surface normalised as above), ``force_limit``.
     """
 
     kind = "sliding"
@@ -344,7 +358,6 @@ class SlidingController(Controller):
 
     def __init__(
         self,
-        name: str = "SM",
         method: str = "pole-placement",
         poles: Any = None,
         Q: Any = None,
@@ -352,9 +365,10 @@ class SlidingController(Controller):
         surface: Any = None,
         gain_margin: float = 1.5,
         boundary_layer: Any = None,
+        name: str = "SM",
         force_limit: float | None = None,
     ):
-        super().__init__(name, force_limit)
+        super().__init__(name=name, force_limit=force_limit)
         if method not in _METHODS:
             raise InputError(f"unknown method {method!r} (expected one of: "
                              f"{', '.join(_METHODS)})", key=self._key("method"))
@@ -386,6 +400,33 @@ class SlidingController(Controller):
         self.B: np.ndarray | None = None
         self.H: np.ndarray | None = None
 
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> SlidingController:
+        """Keys: ``method``, ``poles`` or ``Q``, ``gain_margin``, ``boundary_layer``,
+        ``force_limit`` (see the class notes)."""
+        pl, t = spec.plant, spec.table
+        method = t.string("method", "pole-placement", choices=_METHODS)
+        poles = Q = None
+        if method == "pole-placement":
+            if t.has("Q"):
+                raise spec.error("Q", "Q is for method = \"quadratic\"; pole placement uses "
+                                 "poles")
+            poles = spec.poles("poles")
+        else:
+            if t.has("poles"):
+                raise spec.error("poles", "poles are for method = \"pole-placement\"")
+            Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                              file=spec.file, key=spec.key("Q"), require="psd")
+        gm = t.number("gain_margin", 1.5)
+        bl = t.raw("boundary_layer", None)
+        if bl is not None:
+            bl = spec.number_list("boundary_layer", bl, pl.n_u)
+        try:
+            return cls(method, poles, Q, gain_margin=gm, boundary_layer=bl, name=spec.name,
+                       force_limit=spec.force_limit())
+        except InputError as exc:
+            raise exc.located(spec.file) from None
+
     def _key(self, option: str) -> str:
         return f"controller.{self.name}.{option}"
 
@@ -412,7 +453,7 @@ class SlidingController(Controller):
         except InputError as exc:
             raise self._relocate(exc) from None
 
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Design the surface and the switched gains on ``ctx.linear``."""
         A, B = _as_AB(ctx.linear.A, ctx.linear.B)
         n, m = B.shape
@@ -433,6 +474,53 @@ class SlidingController(Controller):
         self.Psi = S @ A
         self.n_input = m
 
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """The surface in file units and the poles of the sliding motion.
+
+        ``surface`` is ``S = B2' [S1, I] T`` in the regular form ``T B = [0; B2]`` of the
+        file-unit plant (the seed's scale, ``S B = B2' B2``), with ``SA``, ``SB``;
+        ``closed_loop_poles`` the ``n − m`` poles of the sliding motion,
+        ``equivalent_control_poles`` ``eig(A − B (S B)⁻¹ S A)``; ``si``: the designed
+        ``surface`` (SI states).  A continuous design: ``sample_time`` is not used.
+        See :meth:`Controller.design_summary`.
+        """
+        units = self.units_or_model(units)
+        pl = self.context.plant
+        names = list(pl.measured_state_names)
+        sx = state_scales(names, units)
+        su = input_scales(pl.input_names, units)
+        A, B = self.A, self.B
+        n, m = B.shape
+        S_si = np.asarray(self.S, float)
+        # normalise as the regular form of the file-unit plant: S T_f' = [S1, I]
+        Bf = B * su[None, :] / sx[:, None]
+        Tf = regular_form(Bf)
+        S_f = surface_to_file_units(S_si, sx)
+        S_f = np.linalg.solve((S_f @ Tf.T)[:, n - m:], S_f)  # [S1, I] T_f
+        S_f = ((Tf @ Bf)[n - m:, :]).T @ S_f  # B2' [S1, I] T_f: the seed's scale, S B > 0
+        Af = A * sx[None, :] / sx[:, None]
+        sl = state_labels(names, units)
+        out: dict = {"states": names,
+                     "units": {"state": sl, "input": input_labels(pl.input_names, units)}}
+        out["surface"] = S_f.tolist()
+        out["SA"] = (S_f @ Af).tolist()
+        out["SB"] = (S_f @ Bf).tolist()
+        out["units"]["gain"] = ("sigma = S x with x in the file's units (" +
+                                ", ".join(sl) + "); S = B2' [S1, I] T "
+                                "in the regular form T B = [0; B2] of the file-unit plant "
+                                "(the seed's scale; S B = B2' B2)")
+        out["closed_loop_poles"] = poles_json(sliding_poles(A, B, S_si))
+        Aeq = A - B @ np.linalg.solve(S_si @ B, S_si @ A)
+        out["equivalent_control_poles"] = poles_json(np.linalg.eigvals(Aeq))
+        out["poles_note"] = ("closed_loop_poles: the n - m poles of the sliding motion on "
+                             "S x = 0 (continuous, 1/s); equivalent_control_poles: "
+                             "eig(A - B (S B)^-1 S A), the same plus m zeros (sigma is held, "
+                             "not driven, by the equivalent control; the switching law "
+                             "reaches the surface)")
+        out["si"] = {"surface": S_si.tolist(), "SA": (S_si @ A).tolist(),
+                     "SB": (S_si @ B).tolist()}
+        return out
+
     def _check(self) -> None:
         if self.S is None:
             raise ComputationError(f"controller {self.name!r} used before design()")
@@ -441,8 +529,6 @@ class SlidingController(Controller):
         """``sigma = S x`` (numpy or CasADi)."""
         self._check()
         if _is_casadi(x):
-            import casadi as ca
-
             return ca.mtimes(ca.DM(self.S), x)
         return self.S @ np.asarray(x, dtype=float)
 
@@ -453,8 +539,6 @@ class SlidingController(Controller):
         absPsi = np.abs(self.Psi)
         phi = self.boundary_layer
         if _is_casadi(x):
-            import casadi as ca
-
             sig = ca.mtimes(ca.DM(self.S), x)
             mag = ca.mtimes(ca.DM(absPsi), ca.fabs(x))
             if phi is None:
@@ -495,8 +579,6 @@ class SlidingController(Controller):
         self._check()
         u, _ = self.law(x, w, None, 0.0)
         if _is_casadi(x):
-            import casadi as ca
-
             xdot = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
             if w is not None and self.H is not None:
                 xdot = xdot + ca.mtimes(ca.DM(self.H), w)

@@ -1,9 +1,15 @@
 """Symbolic equations of motion, linearisation and modal analysis."""
 
-from reatool.dynamics.linearize import LinearPlant, linearize, mechanical
+from reatool.dynamics.linearize import (
+    LinearPlant,
+    linearize,
+    mechanical,
+    mechanical_parameter_jacobians,
+)
 from reatool.dynamics.modal import Modes, modal_analysis
 from reatool.dynamics.plant import Plant, build_plant
 from reatool.dynamics.topology import Topology, topology
 
-__all__ = ["Plant", "build_plant", "LinearPlant", "linearize", "mechanical", "Modes",
+__all__ = ["Plant", "build_plant", "LinearPlant", "linearize", "mechanical",
+           "mechanical_parameter_jacobians", "Modes",
            "modal_analysis", "Topology", "topology"]

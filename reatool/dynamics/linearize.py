@@ -9,7 +9,7 @@ import numpy as np
 
 from reatool.dynamics.plant import Plant
 
-__all__ = ["LinearPlant", "linearize", "mechanical"]
+__all__ = ["LinearPlant", "linearize", "mechanical", "mechanical_parameter_jacobians"]
 
 
 @dataclass
@@ -90,3 +90,44 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
         (lin.A @ T)[:n_mech], lin.B[:n_mech], lin.H[:n_mech], lin.C @ T, lin.D, lin.Dw,
         lin.state_names[:n_mech], list(lin.input_names), list(lin.disturbance_names),
         list(lin.output_names), lin.x0[:n_mech], lin.u0, lin.w0)
+
+
+def mechanical_parameter_jacobians(plant: Plant, p=None) -> tuple[np.ndarray, np.ndarray]:
+    """``dA/dp`` and ``dB/dp`` of the mechanical linearisation at rest.
+
+    The linearisation controllers are designed on (:func:`mechanical`: Bouc–Wen variables
+    ``ν = G z`` substituted), differentiated with respect to every plant parameter.
+
+    Parameters
+    ----------
+    plant : Plant
+    p : array-like, optional
+        Parameter values; ``plant.p0`` by default.
+
+    Returns
+    -------
+    dA : numpy.ndarray, shape (n_p, n_m, n_m)
+    dB : numpy.ndarray, shape (n_p, n_m, n_u)
+        ``dA[i] = ∂A/∂p_i``, ``dB[i] = ∂B/∂p_i`` (``n_m`` mechanical states).
+    """
+    p = plant.p0 if p is None else np.asarray(p, float)
+    x, u, w, ps = plant.x, plant.u, plant.w, plant.p
+    nm, nx = plant.n_measured, plant.n_x
+    n = nm // 2
+    xdot = plant.f(x, u, w, ps)
+    A = ca.jacobian(xdot, x)
+    B = ca.jacobian(xdot, u)[:nm, :]
+    if nx > nm:
+        T = ca.vertcat(ca.SX.eye(nm), ca.horzcat(A[nm:, n:nm], ca.SX.zeros(nx - nm, nm - n)))
+        Am = ca.mtimes(A[:nm, :], T)
+    else:
+        Am = A
+    dA = ca.jacobian(ca.vec(Am), ps)
+    dB = ca.jacobian(ca.vec(B), ps)
+    f = ca.Function("dAB", [x, u, w, ps], [dA, dB])
+    dAv, dBv = (np.array(m) for m in f(np.zeros(plant.n_x), np.zeros(plant.n_u),
+                                       np.zeros(plant.n_w), p))
+    n_p = plant.n_p
+    dA3 = np.stack([dAv[:, i].reshape(nm, nm, order="F") for i in range(n_p)])
+    dB3 = np.stack([dBv[:, i].reshape(nm, plant.n_u, order="F") for i in range(n_p)])
+    return dA3, dB3

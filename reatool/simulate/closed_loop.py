@@ -98,11 +98,18 @@ class ClosedLoop:
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
         # controllers measure the mechanical states and design on their linearisation;
         # a preview of the run's disturbance is offered to those that look ahead (MPC)
+        # (stop-gap until the lead's closed-loop core: a trial run, for the fuzzy rule
+        # base, with this run's excitation, dt, sample time and delay only)
+        def trial_run(c, duration, nonlinear=True):
+            return simulate(plant, c, excitations, RunOptions(
+                duration=duration, dt=opt.dt, sample_time=opt.Ts, delay=opt.delay),
+                nonlinear=nonlinear)
+
         controller.design(DesignContext(plant=plant, linear=mechanical(self.lin),
                                         sample_time=opt.Ts,
                                         dt=opt.dt, delay=opt.delay,
                                         extra={"disturbance": disturbance_preview(
-                                            excitations, plant)}))
+                                            excitations, plant)}, trial_run=trial_run))
         self.n_sub, self.N = opt.n_sub, opt.n_samples
         self.D = opt.delay_steps
         self.L = -((0 - self.D) // self.n_sub) + 1  # delay-line length in samples

@@ -44,12 +44,12 @@ class _Resumed(Controller):
     """A designed controller resumed from a given internal state (no re-design)."""
 
     def __init__(self, inner: Controller, z0: np.ndarray):
-        super().__init__(inner.name, inner.force_limit)
+        super().__init__(name=inner.name, force_limit=inner.force_limit)
         self.inner, self.z0 = inner, np.asarray(z0, float)
         self.kind, self.symbolic = inner.kind, inner.symbolic
         self.n_state, self.n_input = inner.n_state, inner.n_input
 
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Keep the design made before the change (the intact building's)."""
 
     def initial_state(self) -> np.ndarray:

@@ -298,9 +298,11 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     display = _display_units(top, model)
     excitations = _excitations(top, plant, options.duration, base_dir)
     controllers, tables, seen = [], [], {}
-    for ct in top.subs("controller", required=True):
+    cts = top.subs("controller", required=True)
+    siblings = [ct.data for ct in cts]  # where one controller names another
+    for ct in cts:
         c = make_controller(ct.data, plant, file=file, key=ct.path, options=options,
-                            base_dir=base_dir)
+                            base_dir=base_dir, siblings=siblings)
         if c.name in seen:
             raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
                              file, f"{ct.path}.name")

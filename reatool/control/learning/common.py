@@ -6,8 +6,7 @@
 - :func:`sign_estimate`: the seed's ``sign(∂y/∂u) ≈ sign(Δy)·sign(Δu)`` (eqs. 7.8–7.10,
   8.32) from the changes between samples;
 - :class:`SymbolicLaw`: evaluate a law written in CasADi on numbers as well;
-- :func:`preview_excitations`: a run's disturbance (the design context's preview) as
-  excitation objects.
+- :data:`GRADIENTS`: how ∂y/∂u enters the updates.
 """
 
 from __future__ import annotations
@@ -21,10 +20,11 @@ from reatool.control.base import DesignContext
 from reatool.errors import InputError
 from reatool.numerics import zoh
 
-__all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw",
-           "preview_excitations", "INPUT_DEPENDENT"]
+__all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw", "GRADIENTS"]
 
-INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
+GRADIENTS = ("sign", "difference", "model")
+"""How ∂y/∂u enters the learning updates: the seed's sign estimate from the changes between
+samples, the literal ratio of the changes, or the model's one-sample gain."""
 
 
 def output_rows(ctx: DesignContext, names: Sequence[str], key: str
@@ -117,34 +117,3 @@ class SymbolicLaw:
         u, zn = self.function(np.asarray(x, float).ravel(), np.asarray(w, float).ravel(),
                               np.asarray(z, float).ravel(), float(t))
         return np.array(u).ravel(), np.array(zn).ravel()
-
-
-class _Forces:
-    """Level forces of a disturbance function (an excitation with ``force``)."""
-
-    def __init__(self, wfun: Callable, rows: list[int], shift: float = 0.0):
-        self.wfun, self.rows, self.shift = wfun, rows, shift
-
-    def force(self, t, n):
-        w = self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)  # (N, n_w)
-        return w[:, self.rows].T
-
-
-class _Ground:
-    """Ground acceleration of a disturbance function (an excitation with ``at``)."""
-
-    def __init__(self, wfun: Callable, shift: float = 0.0):
-        self.wfun, self.shift = wfun, shift
-
-    def at(self, t):
-        return self.wfun(np.atleast_1d(np.asarray(t, float)) + self.shift)[:, -1]
-
-
-def preview_excitations(preview: Callable, plant) -> list:
-    """Excitation objects reproducing a disturbance function ``t -> w (N, n_w)``.
-
-    The design context's ``extra["disturbance"]`` of a closed-loop run; the learning
-    controllers use it to run a training controller under the same excitation.
-    """
-    rows = [i for i, n in enumerate(plant.disturbance_names[:-1]) if n != "base.wind"]
-    return [_Forces(preview, rows), _Ground(preview)]

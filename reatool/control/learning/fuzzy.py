@@ -53,20 +53,19 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.control.learning.common import (
+    GRADIENTS,
     SymbolicLaw,
     one_sample_gain,
     output_rows,
-    preview_excitations,
     sign_estimate,
 )
-from reatool.control.registry import ControllerSpec, make_controller, register
+from reatool.control.spec import ControllerSpec
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["FuzzyController", "fuzzy_output", "PARAMETERS", "ADAPTABLE"]
 
 PARAMETERS = ("output_centers", "input_centers", "widths")
 ADAPTABLE = PARAMETERS
-GRADIENTS = ("sign", "difference", "model")
 
 
 def fuzzy_output(x1, x2, ubar, c1, c2, s1, s2):
@@ -95,7 +94,6 @@ class FuzzyController(Controller):
 
     Parameters
     ----------
-    name : str
     inputs : sequence of 2 str
         Output names ``x₁, x₂`` (the first is also the adaptation error).
     rules : array-like (M, 3), optional
@@ -115,18 +113,29 @@ class FuzzyController(Controller):
         Length of the training run [s].
     training_nonlinear : bool
         Run the training on the plant as built (True) or linearised.
+    name : str
     force_limit : float, optional
+
+    Notes
+    -----
+    Study keys: ``inputs`` (two output names; the first is the adaptation error),
+    ``training = {controller (name of another controller of the study, or an inline
+    table), pairs (50), duration (default the study's), nonlinear (true)}``, ``width``
+    (initial spread, file units of the inputs; one or two numbers, default 0.1),
+    ``learning_rate`` (0.01), ``momentum`` (0.95), ``adapt`` (list of "output_centers",
+    "input_centers", "widths"; default the centres), ``gradient`` ("sign" |
+    "difference" | "model"), ``force_limit``.
     """
 
     kind = "fuzzy"
 
-    def __init__(self, name: str, inputs: Sequence[str], rules=None, width=0.1,
+    def __init__(self, inputs: Sequence[str], rules=None, *, width=0.1,
                  learning_rate: float = 0.01, momentum: float = 0.95,
                  adapt: Sequence[str] = ("output_centers", "input_centers"),
                  gradient: str = "sign", trainer: Controller | None = None, pairs: int = 50,
                  training_duration: float | None = None, training_nonlinear: bool = True,
-                 force_limit: float | None = None):
-        super().__init__(name, force_limit)
+                 name: str = "F", force_limit: float | None = None):
+        super().__init__(name=name, force_limit=force_limit)
         if len(inputs) != 2:
             raise InputError("expected two output names", key=f"controller.{name}.inputs")
         bad = [a for a in adapt if a not in ADAPTABLE]
@@ -148,18 +157,67 @@ class FuzzyController(Controller):
         self.trainer, self.pairs = trainer, int(pairs)
         self.training_duration = training_duration
         self.training_nonlinear = training_nonlinear
+        self._trained = False  # the rules come from the trainer's run (re-recorded)
+
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> FuzzyController:
+        """Keys: see the class notes."""
+        pl, t = spec.plant, spec.table
+        names = t.raw("inputs")
+        if (not isinstance(names, list) or len(names) != 2
+                or not all(isinstance(n, str) for n in names)):
+            raise spec.error("inputs", "expected two output names")
+        for n in names:
+            spec.measured_output("inputs", n, advice="use")
+        if pl.n_u != 1:
+            raise spec.error(None, f"the fuzzy controller drives one input; this model has "
+                             f"{pl.n_u}")
+        tr = t.sub("training")
+        trainer = spec.other_controller(tr, "controller", inline_name="training",
+                                        forbid_kind="fuzzy", forbid_reason="the training "
+                                        "controller cannot be a fuzzy one")
+        pairs = tr.raw("pairs", 50)
+        if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
+            raise tr.error("pairs", f"expected a positive whole number, got {pairs!r}")
+        default_T = None if spec.options is None else spec.options.duration
+        duration = tr.quantity("duration", "time", default_T, positive=True)
+        nonlinear = tr.boolean("nonlinear", True)
+        tr.finish()
+        width = spec.number_list("width", t.raw("width", 0.1), 2)
+        if not np.all(width > 0):
+            raise spec.error("width", "must be positive")
+        eta = t.number("learning_rate", 0.01, nonnegative=True)
+        m = t.number("momentum", 0.95, nonnegative=True)
+        if not m < 1:
+            raise spec.error("momentum", f"must be below 1, got {m}")
+        adapt = t.raw("adapt", ["output_centers", "input_centers"])
+        if not isinstance(adapt, list) or not all(isinstance(a, str) for a in adapt):
+            raise spec.error("adapt", "expected a list of parameter names")
+        for a in adapt:
+            if a not in ADAPTABLE:
+                raise spec.error("adapt", f"unknown parameter {a!r} (adaptable: "
+                                 f"{', '.join(ADAPTABLE)})")
+        gradient = t.string("gradient", "sign", choices=GRADIENTS)
+        c = cls(names, None, width=width, learning_rate=eta, momentum=m, adapt=adapt,
+                gradient=gradient, trainer=trainer, pairs=pairs, training_duration=duration,
+                training_nonlinear=nonlinear, name=spec.name, force_limit=spec.force_limit())
+        if spec.options is not None and duration is not None:
+            try:  # a run of that duration (whole samples)
+                replace(spec.options, duration=duration)
+            except InputError as exc:
+                raise tr.error("duration", str(exc).split(": ")[-1]) from None
+        return c
 
     # --- design ------------------------------------------------------------------------
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Output rows, rule base (training run where needed), model gradient."""
-        super().design(ctx)
+        super().compute_design(ctx)
         if ctx.plant.n_u != 1:
             raise InputError("the fuzzy controller drives one input; this model has "
                              f"{ctx.plant.n_u}", key=f"controller.{self.name}")
         self.C, self.scale = output_rows(ctx, self.inputs, f"controller.{self.name}.inputs")
         self.u_scale = float(ctx.plant.input_scale[0])
-        if self.trainer is not None and (self.rules is None or getattr(self, "_trained",
-                                                                         False)):
+        if self.trainer is not None and (self.rules is None or self._trained):
             self.rules = self.record_rules(ctx)
             self._trained = True
         R = self.rules
@@ -184,22 +242,18 @@ class FuzzyController(Controller):
 
     def record_rules(self, ctx: DesignContext) -> np.ndarray:
         """``pairs`` rows ``[x₁, x₂, u]`` (file units), evenly spaced in time, from a run of
-        the training controller under the design context's excitation."""
-        from reatool.simulate.closed_loop import simulate
-        from reatool.simulate.options import RunOptions
-
-        preview = ctx.extra.get("disturbance")
-        if preview is None:
+        the training controller under the design context's excitation
+        (``ctx.trial_run``)."""
+        if ctx.trial_run is None:
             raise ComputationError(f"fuzzy controller {self.name!r}: the training run needs "
                                    "the run's excitation (design inside a closed loop)")
         if self.training_duration is None:
             raise InputError("training duration unknown; give training.duration",
                              key=f"controller.{self.name}.training.duration")
-        opt = RunOptions(duration=self.training_duration, dt=ctx.dt,
-                         sample_time=ctx.sample_time, delay=ctx.delay)
-        res = simulate(ctx.plant, self.trainer, preview_excitations(preview, ctx.plant), opt,
-                       nonlinear=self.training_nonlinear)
-        n_sub, N = opt.n_sub, opt.n_samples
+        res = ctx.trial_run(self.trainer, self.training_duration,
+                            nonlinear=self.training_nonlinear)
+        n_sub = round(ctx.sample_time / ctx.dt)
+        N = round(self.training_duration / ctx.sample_time)
         if self.pairs > N:
             raise InputError(f"{self.pairs} pairs from {N} samples",
                              key=f"controller.{self.name}.training.pairs")
@@ -267,89 +321,3 @@ class FuzzyController(Controller):
     def law(self, x, w, z, t):
         """One sample: adapt on the new error, then command ``u_k`` (SX or numbers)."""
         return self._law(x, w, z, t)
-
-
-def _find_table(spec: ControllerSpec, name: str) -> dict:
-    tables = spec.extra.get("controller_tables")
-    if tables is None and spec.file is not None:
-        from pathlib import Path
-
-        from reatool.model.table import read_toml
-
-        if Path(spec.file).is_file():
-            data = read_toml(Path(spec.file)).get("controller", [])
-            tables = data if isinstance(data, list) else []
-    for tab in tables or []:
-        if isinstance(tab, dict) and tab.get("name", tab.get("kind")) == name:
-            return tab
-    raise spec.error("training.controller", f"no controller named {name!r} in the study")
-
-
-@register("fuzzy")
-def _fuzzy(spec: ControllerSpec) -> Controller:
-    """Keys: inputs (two output names; the first is the adaptation error), training =
-    {controller (name of another controller of the study, or an inline table), pairs
-    (50), duration (default the study's), nonlinear (true)}, width (initial spread, file
-    units of the inputs; one or two numbers, default 0.1), learning_rate (0.01),
-    momentum (0.95), adapt (list of "output_centers", "input_centers", "widths";
-    default the centres), gradient ("sign" | "difference" | "model"), force_limit."""
-    pl, t = spec.plant, spec.table
-    names = t.raw("inputs")
-    if (not isinstance(names, list) or len(names) != 2
-            or not all(isinstance(n, str) for n in names)):
-        raise spec.error("inputs", "expected two output names")
-    for n in names:
-        if n not in pl.output_names:
-            raise spec.error("inputs", f"unknown output {n!r}; known: "
-                             f"{', '.join(pl.output_names)}")
-        if pl.output_kinds[pl.output_index(n)] in ("force", "torque", "power", "acceleration"):
-            raise spec.error("inputs", f"output {n!r} depends on the input; use a "
-                             "displacement, drift, velocity or stroke")
-    if pl.n_u != 1:
-        raise spec.error(None, f"the fuzzy controller drives one input; this model has "
-                         f"{pl.n_u}")
-    tr = t.sub("training")
-    ref = tr.raw("controller")
-    if isinstance(ref, str):
-        if ref == spec.name:
-            raise tr.error("controller", "must name another controller of the study")
-        table, key, dname = _find_table(spec, ref), f"controller.{ref}", ref
-    elif isinstance(ref, dict):
-        table, key, dname = ref, tr.key("controller"), "training"
-    else:
-        raise tr.error("controller", "expected the name of another controller of the study "
-                       "(or an inline controller table)")
-    if table.get("kind") == "fuzzy":
-        raise tr.error("controller", "the training controller cannot be a fuzzy one")
-    trainer = make_controller(table, pl, file=spec.file, key=key, options=spec.options,
-                              base_dir=spec.base_dir, units=spec.units, default_name=dname)
-    pairs = tr.raw("pairs", 50)
-    if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
-        raise tr.error("pairs", f"expected a positive whole number, got {pairs!r}")
-    default_T = None if spec.options is None else spec.options.duration
-    duration = tr.quantity("duration", "time", default_T, positive=True)
-    nonlinear = tr.boolean("nonlinear", True)
-    tr.finish()
-    width = spec.number_list("width", t.raw("width", 0.1), 2)
-    if not np.all(width > 0):
-        raise spec.error("width", "must be positive")
-    eta = t.number("learning_rate", 0.01, nonnegative=True)
-    m = t.number("momentum", 0.95, nonnegative=True)
-    if not m < 1:
-        raise spec.error("momentum", f"must be below 1, got {m}")
-    adapt = t.raw("adapt", ["output_centers", "input_centers"])
-    if not isinstance(adapt, list) or not all(isinstance(a, str) for a in adapt):
-        raise spec.error("adapt", "expected a list of parameter names")
-    for a in adapt:
-        if a not in ADAPTABLE:
-            raise spec.error("adapt", f"unknown parameter {a!r} (adaptable: "
-                             f"{', '.join(ADAPTABLE)})")
-    gradient = t.string("gradient", "sign", choices=GRADIENTS)
-    c = FuzzyController(spec.name, names, None, width, eta, m, adapt, gradient, trainer,
-                        pairs, duration, nonlinear, spec.force_limit())
-    if spec.options is not None and duration is not None:
-        try:
-            replace(spec.options, duration=duration)
-        except InputError as exc:
-            raise tr.error("duration", str(exc).split(": ")[-1]) from None
-    return c

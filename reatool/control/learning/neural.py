@@ -49,19 +49,17 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.control.learning.common import (
-    INPUT_DEPENDENT,
+    GRADIENTS,
     SymbolicLaw,
     one_sample_gain,
     output_rows,
     sign_estimate,
 )
-from reatool.control.registry import ControllerSpec, register
+from reatool.control.spec import ControllerSpec
 from reatool.errors import InputError
 
 __all__ = ["NeuralController", "initial_weights", "GRADIENTS"]
 
-GRADIENTS = ("sign", "difference", "model")
-"""How ∂y/∂u enters the back-propagation (see the module docstring)."""
 
 
 def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1.0,
@@ -86,7 +84,6 @@ class NeuralController(Controller):
 
     Parameters
     ----------
-    name : str
     inputs : sequence of str
         Output names fed back as errors (the first one is also the learning error).
     input_scale : array-like
@@ -103,16 +100,26 @@ class NeuralController(Controller):
         SI value of one file unit of the first input's output (the error is in file
         units); set by :meth:`design` from the plant when None.
     gradient : {"sign", "difference", "model"}
+    name : str
     force_limit : float, optional
+
+    Notes
+    -----
+    Study keys: ``inputs`` (output names; the first is the learning error), ``hidden``
+    (7), ``input_scale`` (Ki, file units: 1 per output unit; one or one per input),
+    ``output_gain`` (Ko, force/torque in file units or a quantity string; one or one per
+    plant input), ``learning_rate`` (1.0), ``initial_weights`` (a number, default 1.0, or
+    "random" with ``seed``), ``seed`` (0), ``gradient`` ("sign" | "difference" |
+    "model"), ``force_limit``.
     """
 
     kind = "neural"
 
-    def __init__(self, name: str, inputs: Sequence[str], input_scale, output_gain,
-                 learning_rate: float, hidden: int = 7, weights=None,
+    def __init__(self, inputs: Sequence[str], input_scale, output_gain,
+                 learning_rate: float = 1.0, *, hidden: int = 7, weights=None,
                  error_scale: float | None = None, gradient: str = "sign",
-                 force_limit: float | None = None):
-        super().__init__(name, force_limit)
+                 name: str = "NN", force_limit: float | None = None):
+        super().__init__(name=name, force_limit=force_limit)
         self.inputs = list(inputs)
         self.input_scale = np.atleast_1d(np.asarray(input_scale, float))
         self.output_gain = np.atleast_1d(np.asarray(output_gain, float))
@@ -131,9 +138,40 @@ class NeuralController(Controller):
         n_in, n_h, n_u = len(self.inputs), self.hidden, self.n_input
         return n_in, n_h, n_u
 
-    def design(self, ctx: DesignContext) -> None:
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> NeuralController:
+        """Keys: see the class notes."""
+        pl, t = spec.plant, spec.table
+        names = _names(spec, "inputs")
+        hidden = t.raw("hidden", 7)
+        if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
+            raise spec.error("hidden", f"expected a positive whole number, got {hidden!r}")
+        ki = np.atleast_1d(spec.number_list("input_scale", t.raw("input_scale"), len(names)))
+        ki = np.broadcast_to(ki, (len(names),)) / np.array(
+            [pl.output_scale[pl.output_index(n)] for n in names])
+        ko = spec.input_values("output_gain", "gain")
+        if not np.all(ko > 0):
+            raise spec.error("output_gain", "must be positive")
+        eta = t.number("learning_rate", 1.0, nonnegative=True)
+        init = t.raw("initial_weights", 1.0)
+        seed = t.raw("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise spec.error("seed", f"expected a whole number, got {seed!r}")
+        if isinstance(init, str) and init != "random":
+            raise spec.error("initial_weights", f"expected a number or \"random\", got "
+                             f"{init!r}")
+        if isinstance(init, bool) or not isinstance(init, int | float | str):
+            raise spec.error("initial_weights", "expected a number or \"random\"")
+        weights = initial_weights(hidden, len(names), pl.n_u, init, seed)
+        gradient = t.string("gradient", "sign", choices=GRADIENTS)
+        iy = pl.output_index(names[0])
+        return cls(names, ki, ko, eta, hidden=hidden, weights=weights,
+                   error_scale=float(pl.output_scale[iy]), gradient=gradient, name=spec.name,
+                   force_limit=spec.force_limit())
+
+    def compute_design(self, ctx: DesignContext) -> None:
         """Output rows, file-unit scale of the error, model gradient, state layout."""
-        super().design(ctx)
+        super().compute_design(ctx)
         key = f"controller.{self.name}.inputs"
         self.C, scales = output_rows(ctx, self.inputs, key)
         if self.error_scale is None:
@@ -215,55 +253,10 @@ class NeuralController(Controller):
 
 
 def _names(spec: ControllerSpec, member: str) -> list[str]:
-    pl = spec.plant
     value = spec.table.raw(member)
     names = [value] if isinstance(value, str) else value
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise spec.error(member, "expected an output name or a list of output names")
     for n in names:
-        if n not in pl.output_names:
-            raise spec.error(member, f"unknown output {n!r}; known: "
-                             f"{', '.join(pl.output_names)}")
-        if pl.output_kinds[pl.output_index(n)] in INPUT_DEPENDENT:
-            raise spec.error(member, f"output {n!r} depends on the input; feed back a "
-                             "displacement, drift, velocity or stroke")
+        spec.measured_output(member, n)
     return names
-
-
-@register("neural")
-def _neural(spec: ControllerSpec) -> Controller:
-    """Keys: inputs (output names; the first is the learning error), hidden (7),
-    input_scale (Ki, file units: 1 per output unit; one or one per input), output_gain
-    (Ko, force/torque in file units or a quantity string; one or one per plant input),
-    learning_rate (1.0), initial_weights (a number, default 1.0, or "random" with seed),
-    seed (0), gradient ("sign" | "difference" | "model"), force_limit."""
-    pl, t = spec.plant, spec.table
-    names = _names(spec, "inputs")
-    hidden = t.raw("hidden", 7)
-    if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
-        raise spec.error("hidden", f"expected a positive whole number, got {hidden!r}")
-    ki = np.atleast_1d(spec.number_list("input_scale", t.raw("input_scale"), len(names)))
-    ki = np.broadcast_to(ki, (len(names),)) / np.array(
-        [pl.output_scale[pl.output_index(n)] for n in names])
-    raw = t.raw("output_gain")
-    vals = raw if isinstance(raw, list) else [raw] * pl.n_u
-    if len(vals) != pl.n_u:
-        raise spec.error("output_gain", f"expected one gain or {pl.n_u} (one per input)")
-    ko = np.array([spec.input_value(v, "output_gain", i) for i, v in enumerate(vals)])
-    if not np.all(ko > 0):
-        raise spec.error("output_gain", "must be positive")
-    eta = t.number("learning_rate", 1.0, nonnegative=True)
-    init = t.raw("initial_weights", 1.0)
-    seed = t.raw("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise spec.error("seed", f"expected a whole number, got {seed!r}")
-    if isinstance(init, str) and init != "random":
-        raise spec.error("initial_weights", f"expected a number or \"random\", got {init!r}")
-    if isinstance(init, bool) or not isinstance(init, int | float | str):
-        raise spec.error("initial_weights", "expected a number or \"random\"")
-    weights = initial_weights(hidden, len(names), pl.n_u, init, seed)
-    gradient = t.string("gradient", "sign", choices=GRADIENTS)
-    iy = pl.output_index(names[0])
-    return NeuralController(spec.name, names, ki, ko, eta, hidden, weights,
-                            error_scale=float(pl.output_scale[iy]), gradient=gradient,
-                            force_limit=spec.force_limit())

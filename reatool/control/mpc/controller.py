@@ -24,34 +24,25 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import casadi as ca
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.control.mpc.backend import MPCBackend, MPCSolution
-from reatool.control.mpc.model import DiscreteModel, discretize, output_weights
+from reatool.control.mpc.cvxpy_backend import CvxpyMPC
+from reatool.control.mpc.model import discretize, output_weights
+from reatool.control.mpc.nlp import IpoptMPC, nmpc_ipopt
+from reatool.control.mpc.osqp_backend import OSQPMPC
 from reatool.control.mpc.problem import MPCProblem
+from reatool.control.spec import ControllerSpec
+from reatool.control.summary import feedback_summary
+from reatool.control.weights import weight_matrix
 from reatool.errors import ComputationError, InputError
 
-__all__ = [
-    "MPCController",
-    "MPCProblem",
-    "MPCSolution",
-    "DiscreteModel",
-    "discretize",
-    "output_weights",
-    "make_backend",
-    "nmpc_ipopt",
-]
+__all__ = ["MPCController", "make_backend", "nmpc_ipopt", "BACKENDS"]
 
 _REL = 1e-6
 BACKENDS = ("osqp", "cvxpy", "ipopt")
-
-
-def nmpc_ipopt(problem: MPCProblem, x0, w=None, energy: float | None = None, **options):
-    """One exact bilinear MPC solve (CasADi Opti + IPOPT); see :mod:`.nlp`."""
-    from reatool.control.mpc.nlp import nmpc_ipopt as _nmpc
-
-    return _nmpc(problem, x0, w, energy, **options)
 
 
 def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | None = None,
@@ -72,18 +63,12 @@ def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | No
         Successive linearisations per step (linear back ends).
     """
     if backend == "osqp":
-        from reatool.control.mpc.osqp_backend import OSQPMPC
-
         return OSQPMPC(problem, settings=solver_options, fallback=fallback,
                        sl_iterations=sl_iterations)
     if backend == "cvxpy":
-        from reatool.control.mpc.cvxpy_backend import CvxpyMPC
-
         return CvxpyMPC(problem, solver=solver or "OSQP", solver_options=solver_options,
                         fallback=fallback, sl_iterations=sl_iterations)
     if backend == "ipopt":
-        from reatool.control.mpc.nlp import IpoptMPC
-
         return IpoptMPC(problem, ipopt_options=solver_options, fallback=fallback)
     raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}",
                      key="backend")
@@ -107,8 +92,6 @@ def _conjugate_velocity(ctx: DesignContext, j: int, sv_row: np.ndarray) -> np.nd
     plant = ctx.plant
     out = f"{_damper_of(name)}.power"
     try:
-        import casadi as ca
-
         i = list(plant.output_names).index(out)
         y = plant.h(plant.x, plant.u, plant.w, plant.p)[i]
         d2 = ca.jacobian(ca.jacobian(y, plant.u)[j], plant.x)
@@ -126,11 +109,11 @@ class MPCController(Controller):
 
     Parameters
     ----------
-    name : str
-    horizon : int
-        Prediction horizon N (moves of one sample time each).
     Q, R : array_like
         State and input weights, SI (the caller converts the study's file units).
+    horizon : int
+        Prediction horizon N (moves of one sample time each).
+    name : str
     force_limit : float, optional
         |u| limit (force, or torque with an actuator), hard.
     stroke_limit : float, optional
@@ -165,12 +148,19 @@ class MPCController(Controller):
         "violations" {"force", "stroke", "power", "generation", "storage"}: samples at
         which the measured state and the applied move break a hard limit by more than
         1e-6 relative (the stroke, soft in the problem, is counted against its limit).
+
+    Notes
+    -----
+    Study keys: ``horizon``, ``Q``, ``R`` (model file units), ``output_weights = {OUTPUT =
+    weight}`` (per squared output unit of the file), ``terminal = "dare" | "none"``,
+    ``force_limit``, ``stroke_limit``, ``power_limit``, ``generation_only``, ``storage =
+    {capacity, initial}``, ``preview``, ``backend``, ``fallback = "lqr" | "passive"``.
     """
 
     kind = "mpc"
     symbolic = False
 
-    def __init__(self, name: str = "MPC", *, horizon: int = 20, Q=None, R=None,
+    def __init__(self, Q=None, R=None, *, horizon: int = 20, name: str = "MPC",
                  force_limit: float | None = None, stroke_limit: float | None = None,
                  power_limit: float | None = None, generation_only: bool = False,
                  storage: dict | None = None, preview: bool | str = False,
@@ -214,8 +204,56 @@ class MPCController(Controller):
         self.stats: dict = {"solve_ms": [], "fallbacks": 0, "reasons": [], "iterations": [],
                             "violations": {}}
 
+    @classmethod
+    def from_table(cls, spec: ControllerSpec) -> MPCController:
+        """Keys: see the class notes."""
+        pl, t = spec.plant, spec.table
+        horizon = t.raw("horizon", 20)
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise spec.error("horizon", f"expected a positive integer, got {horizon!r}")
+        Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
+                          file=spec.file, key=spec.key("Q"), require="psd")
+        R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
+                          key=spec.key("R"), require="pd")
+        storage = None
+        st = t.sub("storage", None)
+        if st is not None:
+            cap = st.quantity("capacity", "energy", positive=True)
+            ini = (st.quantity("initial", "energy", nonnegative=True) if st.has("initial")
+                   else 0.5 * cap)
+            if ini > cap:
+                raise st.error("initial", "must not exceed the capacity")
+            st.finish()
+            storage = {"capacity": cap, "initial": ini}
+        ow = t.sub("output_weights", None)
+        output_w = None
+        if ow is not None:
+            output_w = {}
+            flat = {}
+            for k, v in ow.data.items():  # unquoted TOML keys nest: floor1.drift = 1
+                items = v.items() if isinstance(v, dict) else [(None, v)]
+                for sub, val in items:
+                    flat[k if sub is None else f"{k}.{sub}"] = val
+            for name, value in flat.items():
+                if name not in pl.output_names:
+                    raise ow.error(name, f"unknown output; known: {', '.join(pl.output_names)}")
+                if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+                    raise ow.error(name, f"expected a non-negative number, got {value!r}")
+                scale = pl.output_scale[pl.output_index(name)]
+                output_w[name] = float(value) / scale ** 2
+        terminal = t.string("terminal", "dare", choices=("dare", "none"))
+        return cls(
+            Q, R, horizon=horizon, name=spec.name, force_limit=spec.force_limit(),
+            output_weights=output_w, terminal=None if terminal == "none" else "dare",
+            fallback=t.string("fallback", "lqr", choices=("lqr", "passive")),
+            stroke_limit=t.quantity("stroke_limit", "length", None, positive=True),
+            power_limit=t.quantity("power_limit", "power", None, positive=True),
+            generation_only=t.boolean("generation_only", False), storage=storage,
+            preview=t.boolean("preview", False),
+            backend=t.string("backend", "osqp", choices=BACKENDS))
+
     # ------------------------------------------------------------------ design
-    def design(self, ctx: DesignContext) -> None:
+    def compute_design(self, ctx: DesignContext) -> None:
         """Discretise the linearisation at ``ctx.sample_time`` and build the solver."""
         key = f"controller.{self.name}"
         lin = ctx.linear
@@ -292,6 +330,39 @@ class MPCController(Controller):
         self.n_state = 1 + 2 * m if self.storage is not None else 0
         self.last_solution: MPCSolution | None = None
         self._u_last = np.zeros(m)
+
+    def unconstrained_gain(self) -> np.ndarray:
+        """The gain ``K`` of the first move ``u = −K x`` while no constraint is active.
+
+        With the default terminal weight (the discrete LQR's Riccati solution) the
+        discrete LQR gain, whatever the horizon; otherwise from the condensed problem,
+        ``U = −H⁻¹ F_x x``.
+        """
+        self.require_design()
+        pb = self.problem
+        if isinstance(self.terminal, str) and pb.terminal_source == "dare":
+            return np.array(pb.K_lqr, float)
+        return np.linalg.solve(pb.H, pb.Fx)[:pb.n_u]
+
+    def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
+        """The unconstrained move's gain (:meth:`unconstrained_gain`) and the poles of the
+        loop sampled at the design's sample time (``sample_time`` is not used); ``horizon``.
+        See :meth:`Controller.design_summary`."""
+        units = self.units_or_model(units)
+        ctx = self.context
+        pb = self.problem
+        K = self.unconstrained_gain()
+        out = feedback_summary(
+            K, np.asarray(ctx.linear.A, float), np.asarray(ctx.linear.B, float),
+            ctx.plant.measured_state_names, ctx.plant.input_names, units,
+            sample_time=self.sample_time,
+            discrete_poles=np.linalg.eigvals(pb.Ad - pb.Bd @ K),
+            note="; the unconstrained MPC with its default terminal weight (the DARE "
+                 "solution) applies this discrete LQR gain, whatever the horizon"
+                 if isinstance(self.terminal, str) else
+                 "; the gain of the unconstrained MPC's first move (no constraint active)")
+        out["horizon"] = self.horizon
+        return out
 
     def initial_state(self) -> np.ndarray:
         """[stored energy, previous move (m), previous conjugate displacement (m)] with a
@@ -373,68 +444,3 @@ class MPCController(Controller):
         return {"median_ms": float(np.median(t)) if t.size else 0.0,
                 "max_ms": float(np.max(t)) if t.size else 0.0,
                 "fallbacks": int(self.stats.get("fallbacks", 0))}
-
-
-# --- the study's [[controller]] kind = "mpc" ---------------------------------------------
-def _register() -> None:
-    from reatool.control.registry import ControllerSpec, register
-
-    @register("mpc")
-    def _mpc(spec: ControllerSpec) -> MPCController:
-        """Keys: horizon, Q, R (model file units), output_weights = {OUTPUT = weight}
-        (per squared output unit of the file), terminal = "dare" | "none", force_limit,
-        stroke_limit, power_limit, generation_only, storage = {capacity, initial},
-        preview, backend, fallback = "lqr" | "passive"."""
-        from reatool.control.weights import weight_matrix
-
-        pl, t = spec.plant, spec.table
-        horizon = t.raw("horizon", 20)
-        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-            raise spec.error("horizon", f"expected a positive integer, got {horizon!r}")
-        Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
-                      file=spec.file,
-                          key=spec.key("Q"), require="psd")
-        R = weight_matrix(t.raw("R"), pl.input_names, pl.input_scale, file=spec.file,
-                          key=spec.key("R"), require="pd")
-        storage = None
-        st = t.sub("storage", None)
-        if st is not None:
-            cap = st.quantity("capacity", "energy", positive=True)
-            ini = (st.quantity("initial", "energy", nonnegative=True) if st.has("initial")
-                   else 0.5 * cap)
-            if ini > cap:
-                raise st.error("initial", "must not exceed the capacity")
-            st.finish()
-            storage = {"capacity": cap, "initial": ini}
-        ow = t.sub("output_weights", None)
-        output_w = None
-        if ow is not None:
-            output_w = {}
-            flat = {}
-            for k, v in ow.data.items():  # unquoted TOML keys nest: floor1.drift = 1
-                items = v.items() if isinstance(v, dict) else [(None, v)]
-                for sub, val in items:
-                    flat[k if sub is None else f"{k}.{sub}"] = val
-            for name, value in flat.items():
-                if name not in pl.output_names:
-                    raise ow.error(name, f"unknown output; known: {', '.join(pl.output_names)}")
-                if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
-                    raise ow.error(name, f"expected a non-negative number, got {value!r}")
-                scale = pl.output_scale[pl.output_index(name)]
-                output_w[name] = float(value) / scale ** 2
-        terminal = t.string("terminal", "dare", choices=("dare", "none"))
-        return MPCController(
-            spec.name, horizon=horizon, Q=Q, R=R, force_limit=spec.force_limit(),
-            output_weights=output_w, terminal=None if terminal == "none" else "dare",
-            fallback=t.string("fallback", "lqr", choices=("lqr", "passive")),
-            stroke_limit=t.quantity("stroke_limit", "length", None, positive=True),
-            power_limit=t.quantity("power_limit", "power", None, positive=True),
-            generation_only=t.boolean("generation_only", False), storage=storage,
-            preview=t.boolean("preview", False),
-            backend=t.string("backend", "osqp", choices=BACKENDS))
-
-
-try:  # the registry needs the model layer; the MPC itself works on plain matrices
-    _register()
-except ImportError:  # pragma: no cover
-    pass

@@ -10,7 +10,6 @@ cvxpy solver (OSQP by default, CLARABEL for an independent interior-point cross-
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
 from reatool.control.mpc.backend import MPCBackend
@@ -21,6 +20,14 @@ __all__ = ["CvxpyMPC"]
 
 _BIG = 1e6  # nondimensional stand-in for an infinite input bound
 _OK = ("optimal", "optimal_inaccurate")
+
+
+def cvxpy_module():
+    """cvxpy, imported when a back end is built (importing it takes about a second, which
+    only runs with this back end should pay)."""
+    import cvxpy
+
+    return cvxpy
 
 
 def _psd_factor(W: np.ndarray) -> np.ndarray:
@@ -53,6 +60,7 @@ class CvxpyMPC(MPCBackend):
                  solver_options: dict | None = None, fallback: str = "lqr",
                  sl_iterations: int = 1, hard_first: bool = True):
         super().__init__(problem, fallback=fallback, sl_iterations=sl_iterations)
+        self.cp = cp = cvxpy_module()
         if solver.upper() not in cp.installed_solvers():
             raise InputError(f"cvxpy solver {solver!r} is not installed "
                              f"(installed: {', '.join(cp.installed_solvers())})", key="solver")
@@ -135,7 +143,7 @@ class CvxpyMPC(MPCBackend):
             try:
                 prob.solve(solver=self.solver, warm_start=True, **self.solver_options)
                 status = prob.status
-            except cp.error.SolverError as exc:
+            except self.cp.error.SolverError as exc:
                 status = f"solver error: {exc}"
             st = prob.solver_stats
             its += int(st.num_iters or 0) if st is not None else 0

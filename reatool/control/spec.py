@@ -1,0 +1,271 @@
+"""What a controller kind reads from its study table: :class:`ControllerSpec`.
+
+Every controller class reads its own ``[[controller]]`` table in its classmethod
+``from_table(spec)``; the spec gives it the table (located at ``controller.<name>``),
+the plant, the study's run options and the other controller tables of the study, and the
+conversions that several kinds share: forces and torques **from the model file's units
+to SI** with the plant's scales, the optional ``force_limit``, lists of numbers, poles,
+angular frequencies, fed-back outputs, and another controller of the study named or
+given inline (a safety or training controller).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reatool.errors import InputError
+from reatool.model.table import Table
+from reatool.units import registry as unit_registry
+from reatool.units import to_si
+
+__all__ = ["ControllerSpec", "input_kinds", "has_bool", "INPUT_DEPENDENT"]
+
+INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
+"""Output kinds that depend on the input (not a measured state)."""
+
+
+def input_kinds(plant) -> list[str]:
+    """``"force"`` or ``"torque"`` for each input of the plant."""
+    return ["torque" if n.endswith(".torque") else "force" for n in plant.input_names]
+
+
+def has_bool(value: Any) -> bool:
+    """Whether a (nested list) value holds a boolean (TOML ``true`` is not a number)."""
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, list):
+        return any(has_bool(v) for v in value)
+    return False
+
+
+@dataclass
+class ControllerSpec:
+    """What ``Controller.from_table`` gets: the controller's table and the plant.
+
+    Attributes
+    ----------
+    name, kind : str
+    table : Table
+        The ``[[controller]]`` table, located at ``controller.<name>``; bare numbers in
+        the model's units.
+    plant : Plant
+    options : RunOptions or None
+        The study's run options (sample time, dt, delay), where known.
+    base_dir : Path or None
+        The study file's directory (relative paths).
+    siblings : list of dict
+        The study's ``[[controller]]`` tables (as read), where another controller is
+        referred to by name.
+    make : callable or None
+        ``make(table, plant, **keywords) -> Controller``: how another controller is built
+        (:func:`reatool.control.registry.make_controller`, which sets it).
+    referrers : tuple of str
+        Names of the controllers whose tables led to this one (circular references).
+    """
+
+    name: str
+    kind: str
+    table: Table
+    plant: Any
+    options: Any = None
+    base_dir: Path | None = None
+    siblings: list[dict] = field(default_factory=list)
+    make: Callable[..., Any] | None = None
+    referrers: tuple[str, ...] = ()
+
+    @property
+    def file(self) -> str | None:
+        """The study file."""
+        return self.table.file
+
+    @property
+    def units(self):
+        """The model's unit system."""
+        return self.table.units
+
+    def key(self, member: str) -> str:
+        """Key path of a member (``controller.LQ.Q``)."""
+        return self.table.key(member)
+
+    def error(self, member: str | None, reason: str) -> InputError:
+        """An InputError located at a member of the controller's table."""
+        return self.table.error(member, reason)
+
+    # --- values in the model's units -------------------------------------------------
+    def input_value(self, value: Any, member: str, index: int,
+                    table: Table | None = None) -> float:
+        """A force/torque value of input ``index`` in SI (bare numbers in file units).
+
+        ``member`` is located in ``table`` (default the controller's table).
+        """
+        t = self.table if table is None else table
+        kind = input_kinds(self.plant)[index]
+        if isinstance(value, bool) or not isinstance(value, int | float | str):
+            raise t.error(member, f"expected a {kind} (a number or a quantity string)")
+        if isinstance(value, str):
+            si = to_si(value, kind, self.units, key=t.key(member), file=self.file)
+        else:
+            si = float(value) * float(self.plant.input_scale[index])
+        if not math.isfinite(si):
+            raise t.error(member, f"must be finite, got {value!r}")
+        return si
+
+    def input_values(self, member: str, what: str, table: Table | None = None) -> np.ndarray:
+        """One force/torque for every input, or one per input, in SI.
+
+        Parameters
+        ----------
+        member : str
+        what : str
+            What the values are, for the message (``"command"``: "expected one command
+            or 2 (one per input)").
+        table : Table, optional
+            Where ``member`` is (default the controller's table).
+        """
+        t = self.table if table is None else table
+        n_u = self.plant.n_u
+        raw = t.raw(member)
+        vals = raw if isinstance(raw, list) else [raw] * n_u
+        if len(vals) != n_u:
+            raise t.error(member, f"expected one {what} or {n_u} (one per input)")
+        return np.array([self.input_value(v, member, i, t) for i, v in enumerate(vals)])
+
+    def force_limit(self) -> float | None:
+        """The optional ``force_limit`` (SI force, or torque with an actuator)."""
+        value = self.table.raw("force_limit", None)
+        if value is None:
+            return None
+        kinds = set(input_kinds(self.plant))
+        if len(kinds) > 1:
+            raise self.error("force_limit", "one limit cannot apply to both force and torque "
+                             "inputs of this model")
+        scales = set(np.round(self.plant.input_scale, 12))
+        if len(scales) > 1 and not isinstance(value, str):
+            raise self.error("force_limit", "give the limit with its unit")
+        si = self.input_value(value, "force_limit", 0)
+        if not si > 0:
+            raise self.error("force_limit", f"must be positive, got {value!r}")
+        return si
+
+    def number_list(self, member: str, value: Any, n: int | None = None) -> np.ndarray:
+        """A number or a list of numbers as a float array (length ``n`` if given)."""
+        vals = value if isinstance(value, list) else [value]
+        if not vals or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                               for v in vals):
+            raise self.error(member, "expected a number or a list of numbers")
+        arr = np.asarray(vals, float)
+        if not np.all(np.isfinite(arr)):
+            raise self.error(member, "must be finite")
+        if n is not None and arr.size not in (1, n):
+            raise self.error(member, f"expected 1 or {n} numbers, got {arr.size}")
+        return arr
+
+    def angular_frequency(self, table: Table, member: str) -> float:
+        """A positive angular frequency [rad/s]; a quantity in Hz counts cycles."""
+        value = table.raw(member)
+        omega = to_si(value, "frequency", self.units, key=table.key(member), file=self.file)
+        if isinstance(value, str):
+            try:
+                if "hertz" in str(unit_registry().Quantity(value.strip()).units):
+                    omega *= 2.0 * math.pi
+            except Exception:
+                pass
+        if not (math.isfinite(omega) and omega > 0):
+            raise table.error(member, f"must be positive, got {value!r}")
+        return omega
+
+    def poles(self, member: str = "poles") -> np.ndarray:
+        """Poles [1/s] as numbers (real) or ``[re, im]`` pairs (a complex pole; give its
+        conjugate too)."""
+        value = self.table.raw(member)
+        if not isinstance(value, list) or not value:
+            raise self.error(member, "expected a list of poles [1/s]: numbers, or [re, im] "
+                             "pairs for complex poles")
+        out = []
+        for v in value:
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                out.append(complex(float(v), 0.0))
+            elif (isinstance(v, list) and len(v) == 2 and not has_bool(v)
+                  and all(isinstance(e, int | float) for e in v)):
+                out.append(complex(float(v[0]), float(v[1])))
+            else:
+                raise self.error(member, f"expected a number or an [re, im] pair, got {v!r}")
+        p = np.array(out)
+        if not np.all(np.isfinite(p)):
+            raise self.error(member, "must be finite")
+        return p.real if np.all(p.imag == 0) else p
+
+    def measured_output(self, member: str, name: str, advice: str = "feed back") -> int:
+        """The index of an output that depends on the state only.
+
+        Raises an InputError at ``member`` for an unknown output or one that depends on
+        the input ("… depends on the input; ``advice`` a displacement, drift, velocity or
+        stroke").
+        """
+        pl = self.plant
+        if name not in pl.output_names:
+            raise self.error(member, f"unknown output {name!r}; known: "
+                             f"{', '.join(pl.output_names)}")
+        iy = pl.output_index(name)
+        if pl.output_kinds[iy] in INPUT_DEPENDENT:
+            raise self.error(member, f"output {name!r} depends on the input; {advice} a "
+                             "displacement, drift, velocity or stroke")
+        return iy
+
+    # --- another controller of the study -------------------------------------------
+    def sibling(self, name: str, table: Table, member: str) -> dict:
+        """The study's ``[[controller]]`` table named ``name`` (error at ``member``)."""
+        for tab in self.siblings:
+            if isinstance(tab, dict) and tab.get("name", tab.get("kind")) == name:
+                return tab
+        raise table.error(member, f"no controller named {name!r} in the study")
+
+    def other_controller(self, table: Table, member: str, *, inline_name: str,
+                         forbid_kind: str, forbid_reason: str):
+        """Another controller, named in ``table[member]`` or given there inline.
+
+        Parameters
+        ----------
+        table : Table
+            The sub-table that refers to it (``safety``, ``training``).
+        member : str
+            Its key in ``table`` (``controller``): the name of another controller of the
+            study (one of :attr:`siblings`) or an inline controller table.
+        inline_name : str
+            The name of an inline controller without one.
+        forbid_kind : str
+            A kind that may not be referred to (``"generation"``, ``"fuzzy"``).
+        forbid_reason : str
+            The message when it is.
+
+        Returns
+        -------
+        Controller
+            Built (not designed) with the same plant, options and units.
+        """
+        ref = table.raw(member)
+        if isinstance(ref, str):
+            if ref == self.name:
+                raise table.error(member, "must name another controller of the study")
+            if ref in self.referrers:
+                chain = " -> ".join((*self.referrers, self.name, ref))
+                raise table.error(member, f"circular reference between controllers ({chain})")
+            data, key, name = self.sibling(ref, table, member), f"controller.{ref}", ref
+        elif isinstance(ref, dict):
+            data, key, name = ref, table.key(member), inline_name
+        else:
+            raise table.error(member, "expected the name of another controller of the study "
+                              "(or an inline controller table)")
+        if data.get("kind") == forbid_kind:
+            raise table.error(member, forbid_reason)
+        if self.make is None:
+            raise table.error(member, "no controller factory to build it with")
+        return self.make(data, self.plant, file=self.file, key=key, options=self.options,
+                         base_dir=self.base_dir, units=self.units, default_name=name,
+                         siblings=self.siblings, referrers=(*self.referrers, self.name))

@@ -1,0 +1,111 @@
+"""What ``Controller.design_summary`` reports: gains and poles, in SI and file units.
+
+The summary of a design (``reatool design``) shows the gain of ``u = −K x`` (or a
+sliding surface) in the model file's units, with one label per state and input, and the
+closed-loop poles: of the continuous loop, ``eig(A − B K)``, or of the loop sampled with a
+zero-order hold at ``T``, ``z = eig(Ad − Bd K)`` mapped to ``log(z)/T``.  The SI values
+are under ``"si"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from reatool.control.weights import gain_to_file_units
+from reatool.numerics import zoh
+
+__all__ = ["state_labels", "input_labels", "state_scales", "input_scales", "poles_json",
+           "continuous_poles", "feedback_summary"]
+
+
+def state_labels(names: Sequence[str], units) -> list[str]:
+    """Unit labels of displacement (``.z``) and velocity states."""
+    return [units.label("length") if s.endswith(".z") else units.label("velocity")
+            for s in names]
+
+
+def input_labels(names: Sequence[str], units) -> list[str]:
+    """Unit labels of force and torque (``.torque``) inputs."""
+    return [units.label("torque") if s.endswith(".torque") else units.label("force")
+            for s in names]
+
+
+def state_scales(names: Sequence[str], units) -> np.ndarray:
+    """SI value of one unit of each (displacement or velocity) state."""
+    return np.array([units.scale("length") if s.endswith(".z") else units.scale("velocity")
+                     for s in names], float)
+
+
+def input_scales(names: Sequence[str], units) -> np.ndarray:
+    """SI value of one unit of each (force or torque) input."""
+    return np.array([units.scale("torque") if s.endswith(".torque") else units.scale("force")
+                     for s in names], float)
+
+
+def poles_json(poles) -> list[list[float]]:
+    """Poles as ``[re, im]`` pairs, sorted by real then imaginary part."""
+    poles = np.asarray(poles, complex).ravel()
+    poles = poles[np.lexsort((poles.imag, poles.real))]
+    return [[float(p.real), float(p.imag)] for p in poles]
+
+
+def continuous_poles(z: np.ndarray, T: float) -> np.ndarray:
+    """Discrete eigenvalues mapped to continuous ones, ``log(z)/T`` (principal branch)."""
+    z = np.asarray(z, complex)
+    with np.errstate(divide="ignore"):
+        return np.log(z) / T
+
+
+def feedback_summary(K_si: np.ndarray, A: np.ndarray, B: np.ndarray,
+                     state_names: Sequence[str], input_names: Sequence[str], units, *,
+                     sample_time: float | None = None, discrete_poles=None,
+                     note: str = "") -> dict:
+    """The summary of a linear state feedback ``u = −K x`` on ``x' = A x + B u``.
+
+    Parameters
+    ----------
+    K_si : numpy.ndarray, shape (m, n)
+        The gain, SI.
+    A, B : numpy.ndarray
+        The (mechanical, SI) linearisation it acts on.
+    state_names, input_names : sequence of str
+    units : UnitSystem
+        The model file's units.
+    sample_time : float, optional
+        Report the loop sampled with a zero-order hold at this time [s]; None: the
+        continuous loop.
+    discrete_poles : array-like, optional
+        The sampled loop's eigenvalues where the design computed them (discrete LQR).
+    note : str
+        Appended to the poles note.
+
+    Returns
+    -------
+    dict
+        ``states``, ``units`` (``state``, ``input``, ``gain``), ``gain`` (file units),
+        ``closed_loop_poles`` ([re, im], 1/s), ``discrete_poles`` (sampled only),
+        ``poles_note``, ``si`` (``gain``).
+    """
+    sl, il = state_labels(state_names, units), input_labels(input_names, units)
+    K_si = np.atleast_2d(np.asarray(K_si, float))
+    out: dict = {"states": list(state_names), "units": {"state": sl, "input": il}}
+    out["gain"] = gain_to_file_units(K_si, input_scales(input_names, units),
+                                     state_scales(state_names, units)).tolist()
+    out["units"]["gain"] = ("u = -K x: " + ", ".join(sorted(set(il))) +
+                            " per unit of each state (" + ", ".join(sl) + ")")
+    if sample_time is None:
+        out["closed_loop_poles"] = poles_json(np.linalg.eigvals(A - B @ K_si))
+        out["poles_note"] = "continuous closed loop: eig(A - B K), 1/s" + note
+    else:
+        if discrete_poles is None:
+            Ad, Bd = zoh(A, B, sample_time)
+            discrete_poles = np.linalg.eigvals(Ad - Bd @ K_si)
+        out["discrete_poles"] = poles_json(discrete_poles)
+        out["closed_loop_poles"] = poles_json(continuous_poles(discrete_poles, sample_time))
+        out["poles_note"] = ("sampled design (zero-order hold, T = sample_time): "
+                             "discrete_poles are eig(Ad - Bd K); closed_loop_poles are "
+                             "log(z)/T (principal branch), 1/s" + note)
+    out["si"] = {"gain": K_si.tolist()}
+    return out
