@@ -269,3 +269,30 @@ def test_the_base_class_is_passive(plant):
     c.design(ctx_of(plant))
     u, z = c.law(np.zeros(4), np.zeros(2), c.initial_state(), 0.0)
     assert list(u) == [0.0] and c.designed
+
+
+def test_named_references_follow_the_swept_study(tmp_path):
+    from reatool.sweep import prepare_sweep
+    from reatool.sweep.run import point_study
+
+    text = (Path(__file__).resolve().parent.parent / "studies" /
+            "ex10_2_torque_sweep.toml").read_text()
+    text = text.replace('command = 50.0            # kip*in (swept)',
+                        'command = 50.0\nsafety = { output = "floor1.disp", limit = 0.05, '
+                        'controller = "LQ" }')
+    text = text.replace('"../models/', f'"{MODELS}/')
+    text = text.split("[[sweep]]")[0] + (
+        '[[controller]]\nname = "LQ"\nkind = "lqr"\nQ = [2000, 1, 1, 1]\nR = 0.1\n\n'
+        '[[sweep]]\npath = "controller.LQ.R"\nvalues = [100.0]\n')
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    setup = prepare_sweep(f)
+    st = point_study(setup, {"controller.LQ.R": 100.0})
+    kip_in = KIP * INCH
+    safety = st.controller("GEN").safety.controller
+    assert np.atleast_2d(safety.R)[0, 0] == pytest.approx(100.0 / kip_in ** 2, rel=1e-12)
+    # a model parameter swept: the controllers are rebuilt, the name still found
+    f.write_text(text.replace('path = "controller.LQ.R"\nvalues = [100.0]',
+                              'path = "damper.tmd.mass"\nvalues = [2.2]'))
+    st = point_study(prepare_sweep(f), {"damper.tmd.mass": 2.2})
+    assert st.controller("GEN").safety.controller.kind == "lqr"

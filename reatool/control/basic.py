@@ -28,7 +28,7 @@ from reatool.errors import InputError
 from reatool.model.table import Table
 from reatool.units import to_si
 
-__all__ = ["Passive", "OpenLoop", "StateFeedback", "matvec", "state_feedback_signal"]
+__all__ = ["Passive", "OpenLoop", "StateFeedback", "matvec", "state_gain_law"]
 
 
 def matvec(K: np.ndarray, x):
@@ -38,10 +38,13 @@ def matvec(K: np.ndarray, x):
     return np.asarray(K) @ np.asarray(x)
 
 
-def state_feedback_signal(K, x, w):
-    """``−K x`` (CasADi): the law of :func:`~reatool.control.tunables.gain_law` for state
-    feedback."""
-    return -ca.mtimes(K, x)
+def state_gain_law(K, force_limit: float | None
+                   ) -> tuple[np.ndarray, np.ndarray, Callable]:
+    """``(K0, θ0, law)`` of a state feedback ``u = sat(−K x)`` as a function of ``θ``
+    (:func:`~reatool.control.tunables.gain_law`; ``K0`` the gain as a 2-D array)."""
+    K0 = np.atleast_2d(np.asarray(K, float))
+    theta0, law = gain_law(K0, force_limit, lambda K, x, w: -ca.mtimes(K, x))
+    return K0, theta0, law
 
 
 class Passive(Controller):
@@ -218,8 +221,7 @@ class StateFeedback(Controller):
         (``.gain.<input>.<state>`` with several inputs) and ``.force_limit``."""
         ctx = self.context_or_last(ctx)
         pl = ctx.plant
-        K0 = np.atleast_2d(np.asarray(self.K, float))
-        theta0, law = gain_law(K0, self.force_limit, state_feedback_signal)
+        K0, theta0, law = state_gain_law(self.K, self.force_limit)
         nt = theta0.size
         paths: dict[str, tuple[float, np.ndarray]] = {}
         for i in range(K0.shape[0]):
@@ -232,9 +234,5 @@ class StateFeedback(Controller):
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The gain and the closed-loop poles (see :meth:`Controller.design_summary`)."""
-        units = self.units_or_model(units)
-        ctx = self.context
-        return feedback_summary(self.K, np.asarray(ctx.linear.A, float),
-                                np.asarray(ctx.linear.B, float),
-                                ctx.plant.measured_state_names, ctx.plant.input_names, units,
+        return feedback_summary(self.K, self.context, self.units_or_model(units),
                                 sample_time=sample_time)

@@ -262,14 +262,11 @@ class Generation(Controller):
             return self.saturate(u), z
         other = self.safety.controller
         u_o, z_o = other.law(x, w, z, t)
+        over = self.handed_over(x)
         if _is_casadi(x) or _is_casadi(u_o):
-            y = ca.mtimes(ca.DM(self.Cy).T, x) if _is_casadi(x) else float(self.Cy @ x)
-            over = ca.fabs(y) > self.safety.limit
             u = ca.if_else(over, ca.vec(u_o), ca.vec(u))
             z_next = ca.vec(z_o) if self.n_state else z
             return self.saturate(u), z_next
-        y = float(self.Cy @ np.asarray(x, float).ravel())
-        over = abs(y) > self.safety.limit
         u = np.asarray(u_o, float).ravel() if over else u
         return self.saturate(u), z_o
 
@@ -304,8 +301,7 @@ class Generation(Controller):
             gen = -mag * ca.fmin(ca.fmax(v / ca.DM(self._band), -1), 1)
         if self.safety is None:
             return gen
-        over = ca.fabs(ca.mtimes(ca.DM(self.Cy).T, x)) > self.safety.limit
-        return ca.if_else(over, u, gen)
+        return ca.if_else(self.handed_over(x), u, gen)
 
     def handed_over(self, x) -> bool | Any:
         """Whether the safety controller acts at state ``x`` (numpy or CasADi)."""

@@ -25,10 +25,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.control.base import Controller, DesignContext
-from reatool.control.basic import state_feedback_signal
+from reatool.control.basic import state_gain_law
 from reatool.control.spec import ControllerSpec
 from reatool.control.summary import feedback_summary
-from reatool.control.tunables import Tunables, add_limit_path, gain_law
+from reatool.control.tunables import Tunables, add_limit_path
 from reatool.control.weights import weight_matrix
 from reatool.dynamics.linearize import mechanical_parameter_jacobians
 from reatool.errors import ComputationError, InputError
@@ -345,8 +345,7 @@ class LQRController(Controller):
         """
         ctx = self.context_or_last(ctx)
         pl = ctx.plant
-        K0 = np.atleast_2d(np.asarray(self.K, float))
-        theta0, law = gain_law(K0, self.force_limit, state_feedback_signal)
+        K0, theta0, law = state_gain_law(self.K, self.force_limit)
         nt = theta0.size
         paths: dict[str, tuple[float, np.ndarray]] = {}
         model_dtheta, note = None, None
@@ -394,11 +393,8 @@ class LQRController(Controller):
         time (``sample_time`` is ignored then).
         """
         units = self.units_or_model(units)
-        ctx = self.context
         z = None
         if self.discrete:
-            sample_time, z = float(ctx.sample_time), self.eigs
-        return feedback_summary(self.K, np.asarray(ctx.linear.A, float),
-                                np.asarray(ctx.linear.B, float),
-                                ctx.plant.measured_state_names, ctx.plant.input_names, units,
-                                sample_time=sample_time, discrete_poles=z)
+            sample_time, z = float(self.context.sample_time), self.eigs
+        return feedback_summary(self.K, self.context, units, sample_time=sample_time,
+                                discrete_poles=z)

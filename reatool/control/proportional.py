@@ -154,12 +154,8 @@ class Proportional(_GainController):
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The equivalent gain ``−K C`` and the closed-loop poles (see
         :meth:`Controller.design_summary`)."""
-        units = self.units_or_model(units)
-        ctx = self.context
         return feedback_summary(self.gain_matrix() + 0.0,  # no negative zeros
-                                np.asarray(ctx.linear.A, float),
-                                np.asarray(ctx.linear.B, float),
-                                ctx.plant.measured_state_names, ctx.plant.input_names, units,
+                                self.context, self.units_or_model(units),
                                 sample_time=sample_time)
 
 
@@ -236,9 +232,7 @@ class Feedforward(_GainController):
         ctx = self.context
         pl = ctx.plant
         n, m = len(pl.measured_state_names), pl.n_u
-        out = feedback_summary(np.zeros((m, n)), np.asarray(ctx.linear.A, float),
-                               np.asarray(ctx.linear.B, float), pl.measured_state_names,
-                               pl.input_names, units, sample_time=sample_time)
+        out = feedback_summary(np.zeros((m, n)), ctx, units, sample_time=sample_time)
         wind = [nm for nm in pl.disturbance_names if nm.endswith(".wind")]
         s_w = units.scale("force") if wind else 1.0
         su = input_scales(pl.input_names, units)

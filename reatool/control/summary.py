@@ -58,19 +58,17 @@ def continuous_poles(z: np.ndarray, T: float) -> np.ndarray:
         return np.log(z) / T
 
 
-def feedback_summary(K_si: np.ndarray, A: np.ndarray, B: np.ndarray,
-                     state_names: Sequence[str], input_names: Sequence[str], units, *,
-                     sample_time: float | None = None, discrete_poles=None,
-                     note: str = "") -> dict:
+def feedback_summary(K_si: np.ndarray, ctx, units, *, sample_time: float | None = None,
+                     discrete_poles=None, note: str = "") -> dict:
     """The summary of a linear state feedback ``u = −K x`` on ``x' = A x + B u``.
 
     Parameters
     ----------
     K_si : numpy.ndarray, shape (m, n)
         The gain, SI.
-    A, B : numpy.ndarray
-        The (mechanical, SI) linearisation it acts on.
-    state_names, input_names : sequence of str
+    ctx : DesignContext
+        The design's context: ``A``, ``B`` of its (mechanical, SI) linearisation, the
+        plant's measured state and input names.
     units : UnitSystem
         The model file's units.
     sample_time : float, optional
@@ -88,6 +86,8 @@ def feedback_summary(K_si: np.ndarray, A: np.ndarray, B: np.ndarray,
         ``closed_loop_poles`` ([re, im], 1/s), ``discrete_poles`` (sampled only),
         ``poles_note``, ``si`` (``gain``).
     """
+    A, B = np.asarray(ctx.linear.A, float), np.asarray(ctx.linear.B, float)
+    state_names, input_names = ctx.plant.measured_state_names, ctx.plant.input_names
     sl, il = state_labels(state_names, units), input_labels(input_names, units)
     K_si = np.atleast_2d(np.asarray(K_si, float))
     out: dict = {"states": list(state_names), "units": {"state": sl, "input": il}}

@@ -198,7 +198,8 @@ def point_study(setup: SweepSetup, params: dict):
     model = model_from_dict(_model_dict(setup, m_raw), source=setup.model_path)
     plant = build_plant(model)
     controllers = [make_controller(t, plant, file=setup.study_path, key=f"controller[{i + 1}]",
-                                   options=study.options, base_dir=study.base_dir)
+                                   options=study.options, base_dir=study.base_dir,
+                                   siblings=study.controller_tables)
                    for i, t in enumerate(study.controller_tables)]
     return replace(study, model=model, plant=plant, controllers=controllers)
 

@@ -348,14 +348,10 @@ class MPCController(Controller):
         """The unconstrained move's gain (:meth:`unconstrained_gain`) and the poles of the
         loop sampled at the design's sample time (``sample_time`` is not used); ``horizon``.
         See :meth:`Controller.design_summary`."""
-        units = self.units_or_model(units)
-        ctx = self.context
         pb = self.problem
         K = self.unconstrained_gain()
         out = feedback_summary(
-            K, np.asarray(ctx.linear.A, float), np.asarray(ctx.linear.B, float),
-            ctx.plant.measured_state_names, ctx.plant.input_names, units,
-            sample_time=self.sample_time,
+            K, self.context, self.units_or_model(units), sample_time=self.sample_time,
             discrete_poles=np.linalg.eigvals(pb.Ad - pb.Bd @ K),
             note="; the unconstrained MPC with its default terminal weight (the DARE "
                  "solution) applies this discrete LQR gain, whatever the horizon"
