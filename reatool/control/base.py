@@ -223,10 +223,8 @@ class Controller:
 
     def context_or_last(self, ctx: DesignContext | None = None) -> DesignContext:
         """``ctx``, or the context of the last design (which must have been made)."""
-        if ctx is None:
-            self.require_design()
-            ctx = self.context
-        return ctx
+        self.require_design()
+        return self.context if ctx is None else ctx
 
     def units_or_model(self, units=None):
         """``units``, or the model file's units of the designed-for plant."""
