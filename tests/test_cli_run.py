@@ -57,7 +57,7 @@ def test_quickstart_json_is_si_and_reproduces_table_5_1(tmp_path, capsys):
     code, out, err = run_cli(capsys, QUICKSTART, "--out", tmp_path, "--json")
     assert code == 0, err
     data = json.loads(out)
-    assert list(data) == ["runs"]
+    assert list(data) == ["runs", "warnings"] and data["warnings"] == []
     runs = {r["controller"]: r for r in data["runs"]}
     assert list(runs) == ["passive", "LQ"]
     for r in runs.values():

@@ -13,7 +13,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from reatool.control.base import DesignContext
-from reatool.control.neural import NeuralController, initial_weights
+from reatool.control.learning.neural import NeuralController, initial_weights
 from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
@@ -46,7 +46,7 @@ def wind():
 
 def network(plant, gradient="sign", eta=0.7, weights=None, inputs=("floor1.disp",),
             ki=(0.05 / INCH,), limit=None):
-    c = NeuralController("NN", list(inputs), ki, 15 * KIP, eta, hidden=7, weights=weights,
+    c = NeuralController(list(inputs), ki, 15 * KIP, eta, name="NN", hidden=7, weights=weights,
                          gradient=gradient, force_limit=limit)
     c.design(ctx_of(plant))
     return c

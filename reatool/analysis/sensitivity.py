@@ -48,22 +48,21 @@ with their design held fixed, and the run says so in ``notes``.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
 from reatool.control.base import Controller, DesignContext
+from reatool.control.tunables import Tunables
 from reatool.errors import InputError
 from reatool.numerics import jit_options
 from reatool.simulate import ClosedLoop, design_context
 
-__all__ = ["SensitivityRun", "sensitivities", "controller_tunables",
-           "Tunables", "metric_expression", "metric_outputs", "FORWARD_MAX",
-           "SENSITIVITY_METRICS"]
+__all__ = ["SensitivityRun", "sensitivities", "metric_expression", "metric_outputs",
+           "FORWARD_MAX", "SENSITIVITY_METRICS"]
 
 FORWARD_MAX = 1
 """Forward mode up to this many parameters, reverse (adjoint) mode above (one metric:
@@ -132,194 +131,6 @@ class SensitivityRun:
 # --- model parameters ----------------------------------------------------------------------
 
 # --- controller parameters -------------------------------------------------------------------
-
-@dataclass
-class Tunables:
-    """A controller's law as a function of a parameter vector ``θ``.
-
-    Attributes
-    ----------
-    theta0 : numpy.ndarray
-        Nominal ``θ`` (SI).
-    law : callable or None
-        ``law(x, w, z, t, θ) -> (u, z_next)``; None: the controller's own law (no ``θ``).
-    paths : dict
-        ``{path: (P, dθ/dP)}`` for every parameter path of this controller.
-    model_dtheta : callable or None
-        ``model_dtheta(i) -> dθ/dp_i``: how the design follows model parameter ``i``
-        (None: it does not).
-    note : str or None
-        Set when the design depends on the model but is held fixed.
-    """
-
-    theta0: np.ndarray
-    law: Callable | None
-    paths: dict[str, tuple[float, np.ndarray]]
-    model_dtheta: Callable | None = None
-    note: str | None = None
-
-
-def _sat(u, lim):
-    return ca.fmin(ca.fmax(u, -lim), lim)
-
-
-def _gain_law(K0: np.ndarray, limit: float | None, kind: str, C=None, sel=None):
-    """θ = [vec(K) row by row, (limit)]; law u = sat(-K x) | sat(K C x) | sat(K sel·w)."""
-    nu = K0.shape[0]
-    nk = K0.size
-    theta0 = np.concatenate([K0.ravel(), [] if limit is None else [float(limit)]])
-
-    def law(x, w, z, t, th):
-        K = ca.reshape(th[:nk], K0.shape[1], nu).T  # row-major θ
-        if kind == "state":
-            u = -ca.mtimes(K, x)
-        elif kind == "output":
-            u = K * ca.mtimes(ca.DM(C), x)
-        else:
-            u = K * ca.dot(ca.DM(sel), w)
-        if limit is not None:
-            u = _sat(u, th[nk])
-        return u, z
-
-    return theta0, law
-
-
-def _unit(n: int, i: int | Sequence[int]) -> np.ndarray:
-    e = np.zeros(n)
-    e[i] = 1.0
-    return e
-
-
-def _limit_path(c: Controller, paths: dict, n_theta: int) -> None:
-    if c.force_limit is not None:
-        paths[f"controller.{c.name}.force_limit"] = (float(c.force_limit),
-                                                     _unit(n_theta, n_theta - 1))
-
-
-def _vector_gain_paths(c: Controller, K: np.ndarray, input_names, n_theta, paths) -> None:
-    pre = f"controller.{c.name}.gain"
-    if np.allclose(K, K[0]):
-        paths[pre] = (float(K[0]), _unit(n_theta, list(range(K.size))))
-    if K.size > 1:
-        for i, n in enumerate(input_names):
-            paths[f"{pre}.{n}"] = (float(K[i]), _unit(n_theta, i))
-
-
-def _care_dK(A, B, Q, R, K, P, dA, dB, dQ, dR) -> np.ndarray:
-    """dK of the continuous LQR ``K = R⁻¹BᵀP`` for a change (dA, dB, dQ, dR)."""
-    Acl = A - B @ K
-    Cm = dA.T @ P + P @ dA - P @ dB @ K - K.T @ dB.T @ P + dQ + K.T @ dR @ K
-    dP = sla.solve_continuous_lyapunov(Acl.T, -Cm)
-    dP = 0.5 * (dP + dP.T)
-    return np.linalg.solve(R, dB.T @ P + B.T @ dP - dR @ K)
-
-
-def _mechanical_jacobians(plant) -> tuple[np.ndarray, np.ndarray]:
-    """dA/dp and dB/dp of the mechanical linearisation at rest (the one controllers are
-    designed on, :func:`reatool.dynamics.mechanical`: Bouc–Wen variables ``ν = G z``
-    substituted): arrays (n_p, nm, nm) and (n_p, nm, nu)."""
-    x, u, w, p = plant.x, plant.u, plant.w, plant.p
-    nm, nx = plant.n_measured, plant.n_x
-    n = nm // 2
-    xdot = plant.f(x, u, w, p)
-    A = ca.jacobian(xdot, x)
-    B = ca.jacobian(xdot, u)[:nm, :]
-    if nx > nm:
-        T = ca.vertcat(ca.SX.eye(nm), ca.horzcat(A[nm:, n:nm], ca.SX.zeros(nx - nm, nm - n)))
-        Am = ca.mtimes(A[:nm, :], T)
-    else:
-        Am = A
-    dA = ca.jacobian(ca.vec(Am), p)
-    dB = ca.jacobian(ca.vec(B), p)
-    f = ca.Function("dAB", [x, u, w, p], [dA, dB])
-    dAv, dBv = (np.array(m) for m in f(np.zeros(plant.n_x), np.zeros(plant.n_u),
-                                       np.zeros(plant.n_w), plant.p0))
-    n_p = plant.n_p
-    dA3 = np.stack([dAv[:, i].reshape(nm, nm, order="F") for i in range(n_p)])
-    dB3 = np.stack([dBv[:, i].reshape(nm, plant.n_u, order="F") for i in range(n_p)])
-    return dA3, dB3
-
-
-def controller_tunables(c: Controller, ctx: DesignContext) -> Tunables:
-    """The parameters of a designed controller (see the module docstring for the kinds).
-
-    Parameters
-    ----------
-    c : Controller
-        Designed on ``ctx``.
-    ctx : DesignContext
-
-    Returns
-    -------
-    Tunables
-    """
-    from reatool.control.basic import OpenLoop, Passive, StateFeedback
-    from reatool.control.lqr import LQRController
-    from reatool.control.proportional import Feedforward, Proportional
-
-    pl = ctx.plant
-    states = pl.measured_state_names
-    if type(c) in (Passive, OpenLoop):
-        return Tunables(np.zeros(0), None, {})
-    if type(c) in (StateFeedback, LQRController):
-        K0 = np.atleast_2d(np.asarray(c.K, float))
-        theta0, law = _gain_law(K0, c.force_limit, "state")
-        nt = theta0.size
-        paths: dict[str, tuple[float, np.ndarray]] = {}
-        model_dtheta, note = None, None
-        if type(c) is StateFeedback:
-            for i in range(K0.shape[0]):
-                for j, s in enumerate(states):
-                    key = (f"controller.{c.name}.gain.{s}" if K0.shape[0] == 1 else
-                           f"controller.{c.name}.gain.{pl.input_names[i]}.{s}")
-                    paths[key] = (float(K0[i, j]), _unit(nt, i * K0.shape[1] + j))
-        elif c.discrete or c.N is not None:
-            note = (f"controller {c.name!r}: discrete/cross-weighted LQR, its design is "
-                    "held fixed (no derivatives with respect to Q, R)")
-        else:
-            A = np.asarray(ctx.linear.A, float)
-            B = np.asarray(ctx.linear.B, float)
-            Q, R = np.atleast_2d(c.Q), np.atleast_2d(c.R)
-            P = np.asarray(c.P, float)
-
-            def dtheta_of(dA, dB, dQ, dR) -> np.ndarray:
-                dK = _care_dK(A, B, Q, R, K0, P, dA, dB, dQ, dR)
-                return np.concatenate([dK.ravel(), np.zeros(nt - K0.size)])
-
-            zA, zB = np.zeros_like(A), np.zeros_like(B)
-            zQ, zR = np.zeros_like(Q), np.zeros_like(R)
-            for j, s in enumerate(states):
-                dQ = zQ.copy()
-                dQ[j, j] = 1.0
-                paths[f"controller.{c.name}.Q.{s}"] = (float(Q[j, j]),
-                                                       dtheta_of(zA, zB, dQ, zR))
-            for i, n in enumerate(pl.input_names):
-                dR = zR.copy()
-                dR[i, i] = 1.0
-                key = (f"controller.{c.name}.R" if R.shape[0] == 1 else
-                       f"controller.{c.name}.R.{n}")
-                paths[key] = (float(R[i, i]), dtheta_of(zA, zB, zQ, dR))
-            dA3, dB3 = _mechanical_jacobians(pl)
-
-            def model_dtheta(i: int) -> np.ndarray:
-                return dtheta_of(dA3[i], dB3[i], zQ, zR)
-
-        _limit_path(c, paths, nt)
-        return Tunables(theta0, law, paths, model_dtheta, note)
-    if type(c) in (Proportional, Feedforward):
-        K0 = np.asarray(c.K, float).reshape(-1, 1)
-        if type(c) is Proportional:
-            theta0, law = _gain_law(K0, c.force_limit, "output", C=c.C)
-        else:
-            theta0, law = _gain_law(K0, c.force_limit, "ff", sel=c.selector)
-        paths = {}
-        _vector_gain_paths(c, K0.ravel(), pl.input_names, theta0.size, paths)
-        _limit_path(c, paths, theta0.size)
-        return Tunables(theta0, law, paths)
-    return Tunables(np.zeros(0), None, {},
-                    note=f"controller {c.name!r} ({c.kind}): its design is held fixed and "
-                         "its own numbers are not parameters here")
-
 
 # --- metrics ------------------------------------------------------------------------------------
 
@@ -501,7 +312,7 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     loops = {}
     for c in chosen + others:
         loop, ctx = _make_loop(study, c)
-        loops[c.name] = (loop, controller_tunables(c, ctx))
+        loops[c.name] = (loop, c.tunables(ctx))
     _resolve(study, wrt, loops)
     model_idx = study.plant.parameter_paths()
     out = []

@@ -11,10 +11,7 @@ import math
 import numpy as np
 
 from reatool.control.base import DesignContext
-from reatool.control.lqr import c2d_zoh, dlqr
 from reatool.control.registry import make_controller
-from reatool.control.sliding import regular_form, sliding_poles
-from reatool.control.weights import gain_to_file_units, surface_to_file_units
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
@@ -113,16 +110,19 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
                   sample_time: str | None = None, horizon: int | None = None) -> dict:
     """Design a controller on the mechanical linearisation at rest of a model.
 
+    The options become the keys of a ``[[controller]]`` table of that kind (``--Q`` →
+    ``Q`` …; an option the kind does not take is refused), the controller designs on the
+    model and reports itself (:meth:`Controller.design_summary
+    <reatool.control.base.Controller.design_summary>`).
+
     Parameters are the command-line options as strings (comma-separated lists).
 
     Returns
     -------
     dict
-        The ``reatool design --json`` object: ``controller``, ``states`` (the measured
-        state names), ``units`` (``state``, ``input`` labels and a ``gain`` description),
-        ``gain`` (``u = −K x``, file units) or, for sliding mode, ``surface``, ``SA``,
-        ``SB`` (file units), ``closed_loop_poles`` ([re, im] pairs, 1/s), ``sample_time``
-        (s or None) and ``poles_note``.
+        The ``reatool design --json`` object: ``controller``, ``sample_time`` (s or
+        None) and the controller's design summary (``states``, ``units``, ``gain`` or
+        ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …).
 
     Raises
     ------
@@ -134,136 +134,51 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     model = load_model(model_path)
     plant = build_plant(model)
     lin = mechanical(linearize(plant))
-    U = model.units
-    names = list(plant.measured_state_names)
-    sx = np.asarray(plant.measured_state_scale, float)
-    su = np.asarray(plant.input_scale, float)
-    n, m = len(names), plant.n_u
-    A, B = np.asarray(lin.A, float), np.asarray(lin.B, float)
-    state_labels = [U.label("length") if s.endswith(".z") else U.label("velocity")
-                    for s in names]
-    input_labels = [U.label("torque") if s.endswith(".torque") else U.label("force")
-                    for s in plant.input_names]
+    n, m = plant.n_measured, plant.n_u
     T = None
     if sample_time is not None:
-        T = to_si(_numbers(sample_time, "--sample-time")[0], "time", U, key="--sample-time")
+        T = to_si(_numbers(sample_time, "--sample-time")[0], "time", model.units,
+                  key="--sample-time")
         if not T > 0:
             raise InputError(f"must be positive, got {sample_time!r}", key="--sample-time")
-        if kind in ("sliding", "feedforward"):
-            raise InputError(f"a {kind} design is continuous; --sample-time applies to "
-                             "proportional, lqr and mpc", key="--sample-time")
-    if kind == "mpc" and T is None:
-        raise InputError("MPC is designed for a sample time; give --sample-time",
-                         key="--sample-time")
-
-    def unused(*opts):
-        given = {"--Q": Q, "--R": R, "--output": output, "--gain": gain, "--poles": poles,
-                 "--method": method, "--horizon": horizon}
-        for o in opts:
-            if given[o] is not None:
-                raise InputError(f"does not apply to --controller {kind}", key=o)
-
+    options = {"--Q": Q, "--R": R, "--output": output, "--gain": gain, "--poles": poles,
+               "--method": method, "--horizon": horizon}
     table: dict = {"kind": kind, "name": kind}
-    if kind == "proportional":
-        unused("--Q", "--R", "--poles", "--method", "--horizon")
-        if output is None:
-            raise InputError("missing (the fed-back output)", key="--output")
-        table.update(output=output, gain=_numbers(gain, "--gain"))
-    elif kind == "feedforward":
-        unused("--Q", "--R", "--output", "--poles", "--method", "--horizon")
-        table.update(gain=_numbers(gain, "--gain"))
-    elif kind in ("lqr", "mpc"):
-        unused("--output", "--gain", "--poles", "--method")
-        if kind == "lqr":
-            unused("--horizon")
-        table.update(Q=_weight_spec(Q, "--Q", n), R=_weight_spec(R, "--R", m))
-        table["discrete"] = T is not None  # always for mpc (checked above)
-        if kind == "mpc":
-            table["kind"] = "lqr"  # the gain of the unconstrained MPC (see below)
-            if horizon is not None and horizon < 1:
-                raise InputError(f"must be a positive integer, got {horizon}", key="--horizon")
-    elif kind == "sliding":
-        unused("--R", "--output", "--gain", "--horizon")
-        meth = method or "pole-placement"
-        table["method"] = meth
-        if meth == "pole-placement":
-            unused("--Q")
-            pv = _numbers(poles, "--poles", complex_ok=True)
-            table["poles"] = [p.real if p.imag == 0 else [p.real, p.imag] for p in pv]
-        else:
-            unused("--poles")
-            table["Q"] = _weight_spec(Q, "--Q", n)
+    if Q is not None:
+        table["Q"] = _weight_spec(Q, "--Q", n)
+    if R is not None:
+        table["R"] = _weight_spec(R, "--R", m)
+    if output is not None:
+        table["output"] = output
+    if gain is not None:
+        table["gain"] = _numbers(gain, "--gain")
+    if poles is not None:
+        table["poles"] = [p.real if p.imag == 0 else [p.real, p.imag]
+                          for p in _numbers(poles, "--poles", complex_ok=True)]
+    if method is not None:
+        table["method"] = method
+    if horizon is not None:
+        table["horizon"] = horizon
+    if T is not None and kind == "lqr":
+        table["discrete"] = True  # --sample-time: the LQR of the sampled plant
     ctx = DesignContext(plant=plant, linear=lin, sample_time=T if T is not None else 0.0,
                         dt=T if T is not None else 0.0)
     try:
         c = make_controller(table, plant, file=None, key=f"controller.{kind}")
+        if T is not None and c.sampling == "never":
+            raise InputError(f"a {kind} design is continuous; --sample-time applies to "
+                             "sampled designs (proportional, lqr, mpc)", key="--sample-time")
+        if T is None and c.sampling == "required":
+            raise InputError(f"{kind} is designed for a sample time; give --sample-time",
+                             key="--sample-time")
         c.design(ctx)
+        summary = c.design_summary(sample_time=T)
     except InputError as exc:
-        raise _cli_key(exc, kind) from None
-
-    out: dict = {"controller": kind, "states": names,
-                 "units": {"state": state_labels, "input": input_labels},
-                 "sample_time": T}
-    if kind == "sliding":
-        S_si = np.asarray(c.S, float)
-        # normalise as the regular form of the file-unit plant: S T_f' = [S1, I]
-        Bf = B * su[None, :] / sx[:, None]
-        Tf = regular_form(Bf)
-        S_f = surface_to_file_units(S_si, sx)
-        S_f = np.linalg.solve((S_f @ Tf.T)[:, n - m:], S_f)  # [S1, I] T_f
-        S_f = ((Tf @ Bf)[n - m:, :]).T @ S_f  # B2' [S1, I] T_f: the seed's scale, S B > 0
-        Af = A * sx[None, :] / sx[:, None]
-        out["surface"] = S_f.tolist()
-        out["SA"] = (S_f @ Af).tolist()
-        out["SB"] = (S_f @ Bf).tolist()
-        out["units"]["gain"] = ("sigma = S x with x in the file's units (" +
-                                ", ".join(state_labels) + "); S = B2' [S1, I] T "
-                                "in the regular form T B = [0; B2] of the file-unit plant "
-                                "(the seed's scale; S B = B2' B2)")
-        out["closed_loop_poles"] = _poles_json(sliding_poles(A, B, S_si))
-        Aeq = A - B @ np.linalg.solve(S_si @ B, S_si @ A)
-        out["equivalent_control_poles"] = _poles_json(np.linalg.eigvals(Aeq))
-        out["poles_note"] = ("closed_loop_poles: the n - m poles of the sliding motion on "
-                             "S x = 0 (continuous, 1/s); equivalent_control_poles: "
-                             "eig(A - B (S B)^-1 S A), the same plus m zeros (sigma is held, "
-                             "not driven, by the equivalent control; the switching law "
-                             "reaches the surface)")
-        return out
-    if kind == "proportional":
-        K_si = c.gain_matrix() + 0.0  # no negative zeros
-    elif kind == "feedforward":
-        K_si = np.zeros((m, n))
-        iw = [i for i, nm in enumerate(plant.disturbance_names) if nm.endswith(".wind")]
-        s_w = float(plant.disturbance_scale[iw[0]]) if iw else 1.0
-        out["feedforward_gain"] = [[float(k) * s_w / float(su[i])]
-                                   for i, k in enumerate(c.K)]
-        out["units"]["feedforward_gain"] = (f"{input_labels[0]} per {U.label('force')} of "
-                                            "the measured wind force (u = K f)")
-    else:
-        K_si = np.asarray(c.K, float)
-    out["gain"] = gain_to_file_units(K_si, su, sx).tolist()
-    out["units"]["gain"] = ("u = -K x: " + ", ".join(sorted(set(input_labels))) +
-                            " per unit of each state (" + ", ".join(state_labels) + ")")
-    if kind == "mpc":
-        out["horizon"] = horizon or 20
-    if T is None:
-        out["closed_loop_poles"] = _poles_json(np.linalg.eigvals(A - B @ K_si))
-        out["poles_note"] = "continuous closed loop: eig(A - B K), 1/s"
-    else:
-        if kind in ("lqr", "mpc"):
-            _, _, z, _, _ = dlqr(A, B, c.Q, c.R, T)
-        else:
-            Ad, Bd = c2d_zoh(A, B, T)
-            z = np.linalg.eigvals(Ad - Bd @ K_si)
-        out["discrete_poles"] = _poles_json(z)
-        out["closed_loop_poles"] = _poles_json(_continuous(z, T))
-        out["poles_note"] = ("sampled design (zero-order hold, T = sample_time): "
-                             "discrete_poles are eig(Ad - Bd K); closed_loop_poles are "
-                             "log(z)/T (principal branch), 1/s" +
-                             ("; the unconstrained MPC with its default terminal weight "
-                              "(the DARE solution) applies this discrete LQR gain, whatever "
-                              "the horizon" if kind == "mpc" else ""))
-    return out
+        err = _cli_key(exc, kind)
+        if err.reason == "unknown key" and err.key in options:
+            raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
+        raise err from None
+    return {"controller": kind, "sample_time": T, **summary}
 
 
 def run(args: argparse.Namespace) -> int:

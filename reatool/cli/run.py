@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from reatool.jsonsafe import json_safe
@@ -70,9 +71,13 @@ def run(args: argparse.Namespace) -> int:
     (to the JSON, and as one line each below the table) and a figure
     constraints_<name>.png of their constraint activity.  A study with [[event]] tables
     adds "events" and "segments" (per segment between events, the peak and RMS of every
-    output) to each run, and a table of them below the metrics.
+    output) to each run, and a table of them below the metrics.  Warnings about the
+    study (an excitation that never acts, a delay as long as the run) go to stderr and
+    under "warnings" in the JSON.
     """
     study = load_study(args.study)
+    for w in study.warnings:
+        print(f"reatool run: warning: {w}", file=sys.stderr)
     runs = run_study(study)
     out = Path(args.out) if args.out else Path("out") / study.stem
     out.mkdir(parents=True, exist_ok=True)
@@ -83,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         files += plot_study(study, runs, out)
         files += _plot_constraint_activity(study, runs, out)
     if args.json:
-        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
+        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs],
+                                    "warnings": list(study.warnings)})))
         return 0
     print(metrics_table(study, runs))
     segments = segments_table(study, runs)

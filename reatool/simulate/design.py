@@ -5,14 +5,13 @@ A controller is designed once, before its run, from a
 at the run's parameters, the sample time, step and delay, a preview of the run's
 disturbance (for controllers that look ahead) and a *trial run*
 (``ctx.trial_run(controller, duration, nonlinear=True) -> Result``: another controller
-run under the same excitations and run options, e.g. the training run of a fuzzy rule
-base).  :func:`design` builds the context and designs; the closed loop
+run under the same excitations, step, sample time and delay, e.g. the training run of a
+fuzzy rule base).  :func:`design` builds the context and designs; the closed loop
 (:class:`~reatool.simulate.closed_loop.ClosedLoop`) then takes the designed controller.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -52,7 +51,10 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
 
     def trial_run(controller: Controller, duration: float,
                   nonlinear: bool = nonlinear) -> Result:
-        opt = dataclasses.replace(options, duration=duration)
+        # the same excitations, step, sample time and delay (no limits, the default
+        # integration method): the conditions a controller is trained on
+        opt = RunOptions(duration=duration, dt=options.dt, sample_time=options.Ts,
+                         delay=options.delay)
         ctx = design_context(plant, opt, excitations, nonlinear=nonlinear, p=pv)
         controller.design(ctx)
         return ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv).run(excitations)

@@ -8,13 +8,12 @@ parameter vector ``p``, the points of a controller are one call instead:
 **Batched** (``batch="auto"``) when every swept path is a model parameter and, for each
 controller run,
 
-- its design does not depend on the model: ``passive``, ``open-loop``,
+- its design does not depend on the model (:attr:`Controller.depends_on_model
+  <reatool.control.base.Controller.depends_on_model>`: ``passive``, ``open-loop``,
   ``state-feedback`` (fixed gains), ``feedforward``, ``proportional`` on a displacement,
-  drift, velocity or stroke (outputs whose rows of C are 0/1 combinations of the states,
-  the same for every parameter value), ``generation`` whose safety controller is one of
-  these;
+  drift, velocity or stroke, ``generation`` whose safety controller is one of these);
 - the run uses the plant's own equations (``nonlinear = true`` with Bouc–Wen stories,
-  or ``method = "rk4"``): the run is then ``ClosedLoop.symbolic_function(W)``, a
+  or ``method = "rk4"``): the run is then ``ClosedLoop.function(W)``, a
   Function of the parameter vector, mapped over the points' columns (``F.map(n,
   "thread", workers)``).  A linear run (``nonlinear = false``, or no hysteresis) uses the
   exact discretisation, whose matrices are computed numerically at the nominal
@@ -59,13 +58,7 @@ from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
-           "batchable", "FIXED_DESIGN_KINDS"]
-
-FIXED_DESIGN_KINDS = ("passive", "open-loop", "state-feedback", "feedforward",
-                      "proportional", "generation")
-"""Controller kinds whose design does not depend on the model (see the module doc)."""
-
-_KINEMATIC = (".disp", ".drift", ".vel", ".stroke", ".stroke_velocity")
+           "batchable"]
 
 
 @dataclass
@@ -159,10 +152,11 @@ def prepare_sweep(study) -> SweepSetup:
     names = [c.name for c in st.controllers]
     if all(pp.target == "controller" for pp in resolved):
         swept = {pp.controller for pp in resolved}
-        for tab, nm in zip(st.controller_tables, names, strict=True):
-            safety = tab.get("safety")
-            if isinstance(safety, dict) and safety.get("controller") in swept:
-                swept.add(nm)
+        grown = True
+        while grown:  # and every controller built with a swept one (transitively)
+            before = len(swept)
+            swept |= {c.name for c in st.controllers if swept & set(c.references)}
+            grown = len(swept) > before
         chosen = [n for n in names if n in swept]
     else:
         chosen = names
@@ -199,7 +193,8 @@ def point_study(setup: SweepSetup, params: dict):
     model = _point_model(setup, m_raw)
     plant = build_plant(model)
     controllers = [make_controller(t, plant, file=setup.study_path, key=f"controller[{i + 1}]",
-                                   options=study.options, base_dir=study.base_dir)
+                                   options=study.options, base_dir=study.base_dir,
+                                   siblings=study.controller_tables)
                    for i, t in enumerate(study.controller_tables)]
     return replace(study, model=model, plant=plant, controllers=controllers)
 
@@ -264,25 +259,6 @@ def run_point(setup: SweepSetup, pid: int, params: dict) -> dict:
 
 # --- batched path ---------------------------------------------------------------------
 
-def _fixed_design(table: dict, tables: list[dict]) -> bool:
-    kind = table.get("kind")
-    if kind not in FIXED_DESIGN_KINDS:
-        return False
-    if kind == "proportional":
-        out = table.get("output", "")
-        return isinstance(out, str) and out.endswith(_KINEMATIC)
-    if kind == "generation":
-        safety = table.get("safety")
-        if not isinstance(safety, dict):
-            return True
-        c = safety.get("controller")
-        if isinstance(c, dict):
-            return _fixed_design(c, tables)
-        other = [t for t in tables if t.get("name", t.get("kind")) == c]
-        return bool(other) and _fixed_design(other[0], tables)
-    return True
-
-
 def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
     """Whether a controller's points can run as one mapped Function, and why (not).
 
@@ -296,10 +272,10 @@ def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
     """
     if not setup.model_only:
         return False, "a controller or run option is swept (one design per point)"
-    tab = study.controller_tables[[c.name for c in study.controllers].index(name)]
-    if not _fixed_design(tab, study.controller_tables):
-        return False, f"a {tab.get('kind')} design depends on the model (redesigned per point)"
-    if not study.controller(name).symbolic:
+    c = study.controller(name)
+    if c.depends_on_model:
+        return False, f"a {c.kind} design depends on the model (redesigned per point)"
+    if not c.symbolic:
         return False, "the controller is not symbolic"
     if uses_linear_model(study.plant, study.nonlinear, study.options.method):
         return False, ("the linear run's exact discretisation is numeric in the parameters "

@@ -1,7 +1,7 @@
 """Linear MPC through cvxpy: a parametrized (DPP) problem built once.
 
 The sparse (states kept as variables) form of the same nondimensional problem as
-:class:`reatool.control.mpc_osqp.OSQPMPC`: the same scaling, cost normalisation, stroke
+:class:`reatool.control.mpc.osqp_backend.OSQPMPC`: the same scaling, cost normalisation, stroke
 penalty, frozen-velocity bounds and store rows, so that the two back ends have the same
 optimum.  The current state, the disturbance over the horizon, the input bounds and the
 store's coefficients are cvxpy Parameters; each step sets them and re-solves with any
@@ -10,17 +10,24 @@ cvxpy solver (OSQP by default, CLARABEL for an independent interior-point cross-
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
-from reatool.control.mpc_backend import MPCBackend
-from reatool.control.mpc_problem import MPCProblem
+from reatool.control.mpc.backend import MPCBackend
+from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import InputError
 
 __all__ = ["CvxpyMPC"]
 
 _BIG = 1e6  # nondimensional stand-in for an infinite input bound
 _OK = ("optimal", "optimal_inaccurate")
+
+
+def cvxpy_module():
+    """cvxpy, imported when a back end is built (importing it takes about a second, which
+    only runs with this back end should pay)."""
+    import cvxpy
+
+    return cvxpy
 
 
 def _psd_factor(W: np.ndarray) -> np.ndarray:
@@ -41,10 +48,10 @@ class CvxpyMPC(MPCBackend):
     solver_options : dict, optional
         Passed to ``Problem.solve`` (e.g. ``{"eps_abs": 1e-8}`` for OSQP).
     fallback, sl_iterations
-        See :class:`~reatool.control.mpc_backend.MPCBackend`.
+        See :class:`~reatool.control.mpc.backend.MPCBackend`.
     hard_first : bool
         With a stroke limit, solve the hard-stroke problem first and the soft one only
-        when it is infeasible (as :class:`~reatool.control.mpc_osqp.OSQPMPC`).
+        when it is infeasible (as :class:`~reatool.control.mpc.osqp_backend.OSQPMPC`).
     """
 
     name = "cvxpy"
@@ -53,6 +60,7 @@ class CvxpyMPC(MPCBackend):
                  solver_options: dict | None = None, fallback: str = "lqr",
                  sl_iterations: int = 1, hard_first: bool = True):
         super().__init__(problem, fallback=fallback, sl_iterations=sl_iterations)
+        self.cp = cp = cvxpy_module()
         if solver.upper() not in cp.installed_solvers():
             raise InputError(f"cvxpy solver {solver!r} is not installed "
                              f"(installed: {', '.join(cp.installed_solvers())})", key="solver")
@@ -135,7 +143,7 @@ class CvxpyMPC(MPCBackend):
             try:
                 prob.solve(solver=self.solver, warm_start=True, **self.solver_options)
                 status = prob.status
-            except cp.error.SolverError as exc:
+            except self.cp.error.SolverError as exc:
                 status = f"solver error: {exc}"
             st = prob.solver_stats
             its += int(st.num_iters or 0) if st is not None else 0
