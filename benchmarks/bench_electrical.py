@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from reatool.electrical._compile import _CACHE
 from reatool.electrical.averaged import AveragedModel
+from reatool.electrical.compiled import clear_cache
 from reatool.electrical.drive import PWMControl, TorqueDrive
 from reatool.electrical.machine import BLDCMachine
 from reatool.electrical.motion import PrescribedMotion
@@ -125,7 +125,7 @@ def main() -> None:
         return np.where((np.asarray(t) % 0.01) < 0.005, 50.0, -50.0)
 
     motion = PrescribedMotion.constant_speed(omega, theta0)
-    _CACHE.clear()
+    clear_cache()
     t = time.perf_counter()
     r = SwitchingModel(drive).simulate(dur, command, motion)
     first = time.perf_counter() - t
@@ -148,7 +148,7 @@ def main() -> None:
     store = VoltageSource(VDC, 0.1)
     am = AveragedModel(drive, store, voltage_limit=False)
     motion2 = PrescribedMotion.from_samples(tt, w)
-    _CACHE.clear()
+    clear_cache()
     t = time.perf_counter()
     ra = am.simulate(100.0, (tt, te), motion2, dt=dt)
     first = time.perf_counter() - t

@@ -61,7 +61,7 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_, description=(module.run.__doc__ or help_).strip())
         module.configure(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(command_run=module.run)
     return parser
 
 
@@ -92,4 +92,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script ``reatool`` (and of ``python -m reatool``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(argv).parse_args(argv)
-    return run_guarded(f"reatool {args.command}", lambda: args._run(args))
+    return run_guarded(f"reatool {args.command}", lambda: args.command_run(args))

@@ -31,7 +31,8 @@ from reatool.excitation.synthetic import (
     kanai_tajimi_psd,
     kanai_tajimi_variance,
 )
-from reatool.excitation.wind import Wind, _subkey
+from reatool.excitation.tables import subkey
+from reatool.excitation.wind import Wind
 from reatool.units import UnitSystem
 
 __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kanai_tajimi",
@@ -74,7 +75,7 @@ def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
         raise InputError(f"expected a table, got {type(table).__name__}", file, key)
     if "kind" not in table:
         raise InputError(f"missing required key (one of {', '.join(EXCITATION_KINDS)})", file,
-                         _subkey(key, "kind"))
+                         subkey(key, "kind"))
     kind = table["kind"]
     if kind == "wind":
         return Wind.from_table(table, units, file, key)
@@ -83,7 +84,7 @@ def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
     if kind == "synthetic":
         return kanai_tajimi_from_table(table, units, file, key, duration=duration)
     raise InputError(f"unknown excitation kind {kind!r} (known: "
-                     f"{', '.join(EXCITATION_KINDS)})", file, _subkey(key, "kind"))
+                     f"{', '.join(EXCITATION_KINDS)})", file, subkey(key, "kind"))
 
 
 def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str, str] | None:

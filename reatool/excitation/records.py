@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.excitation.wind import _check_keys, _subkey
+from reatool.excitation.tables import check_keys, subkey
 from reatool.units import G0, UnitSystem, to_si, unit_scale_of
 
 __all__ = ["GroundRecord", "read_at2", "read_text", "load_record", "EMBEDDED_RECORDS"]
@@ -174,40 +174,40 @@ class GroundRecord:
             One line naming ``file`` and the key: unknown keys, a missing or bad record,
             a unit of the wrong dimension, ``record_dt`` missing for a one-column record.
         """
-        _check_keys(table, _GROUND_KEYS, file, key)
+        check_keys(table, _GROUND_KEYS, file, key)
         kind = table.get("kind", "ground")
         if kind != "ground":
             raise InputError(f"expected kind = \"ground\", got {kind!r}", file,
-                             _subkey(key, "kind"))
+                             subkey(key, "kind"))
         if "record" not in table:
-            raise InputError("missing required key", file, _subkey(key, "record"))
+            raise InputError("missing required key", file, subkey(key, "record"))
         unit = table.get("unit")
         if unit is not None and not isinstance(unit, str):
             raise InputError(f"expected a unit string such as \"g\", got {unit!r}", file,
-                             _subkey(key, "unit"))
+                             subkey(key, "unit"))
         record_dt = None
         if "record_dt" in table:
-            record_dt = to_si(table["record_dt"], "time", units, key=_subkey(key, "record_dt"),
+            record_dt = to_si(table["record_dt"], "time", units, key=subkey(key, "record_dt"),
                               file=file)
             if record_dt <= 0.0:
                 raise InputError(f"must be positive, got {table['record_dt']!r}", file,
-                                 _subkey(key, "record_dt"))
+                                 subkey(key, "record_dt"))
         record = load_record(table["record"], unit=unit, record_dt=record_dt, base_dir=base_dir,
                              file=file, key=key)
         if "peak" in table:
-            peak = to_si(table["peak"], "acceleration", units, key=_subkey(key, "peak"),
+            peak = to_si(table["peak"], "acceleration", units, key=subkey(key, "peak"),
                          file=file, gravity_g=True)
             if not math.isfinite(peak) or peak <= 0.0:
                 raise InputError(f"must be positive, got {table['peak']!r}", file,
-                                 _subkey(key, "peak"))
+                                 subkey(key, "peak"))
             if record.peak == 0.0:
                 raise InputError("cannot scale an all-zero record to a peak", file,
-                                 _subkey(key, "peak"))
+                                 subkey(key, "peak"))
             record = record.scaled(peak)
         if "start" in table:
-            shift = to_si(table["start"], "time", units, key=_subkey(key, "start"), file=file)
+            shift = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)
             if not math.isfinite(shift):
-                raise InputError("must be finite", file, _subkey(key, "start"))
+                raise InputError("must be finite", file, subkey(key, "start"))
             record = record.shifted(shift)
         return record
 
@@ -217,7 +217,7 @@ def _fail(reason: str, path: Any, file: Any, key: str | None, member: str = "rec
           ) -> InputError:
     """An InputError about a record: located in the study if known, else in the record."""
     if file is not None or key is not None:
-        return InputError(f"record {path}: {reason}", file, _subkey(key, member))
+        return InputError(f"record {path}: {reason}", file, subkey(key, member))
     return InputError(reason, path)
 
 
@@ -438,7 +438,7 @@ def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float |
     """
     if not isinstance(spec, str | Path) or not str(spec).strip():
         raise InputError("expected an embedded record name or a path", file,
-                         _subkey(key, "record"))
+                         subkey(key, "record"))
     name = str(spec).strip()
     embedded = EMBEDDED_RECORDS.get(name.lower())
     is_at2 = embedded is not None or name.lower().endswith(".at2")

@@ -35,7 +35,7 @@ from scipy import signal
 
 from reatool.errors import InputError
 from reatool.excitation.records import GroundRecord
-from reatool.excitation.wind import _angular_frequency, _check_keys, _is_number, _subkey
+from reatool.excitation.tables import angular_frequency, check_keys, is_number, subkey
 from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",
@@ -88,7 +88,7 @@ class Envelope:
     def __post_init__(self) -> None:
         for name in ("rise", "hold", "decay"):
             value = getattr(self, name)
-            if not _is_number(value) or not math.isfinite(value) or value < 0:
+            if not is_number(value) or not math.isfinite(value) or value < 0:
                 raise InputError(f"must be a non-negative number, got {value!r}", None,
                                  f"envelope.{name}")
 
@@ -137,7 +137,7 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
     for label, value in (("duration", duration), ("dt", dt),
                          ("ground_frequency", ground_frequency),
                          ("ground_damping", ground_damping)):
-        if not _is_number(value) or not math.isfinite(value) or value <= 0:
+        if not is_number(value) or not math.isfinite(value) or value <= 0:
             raise InputError(f"must be a positive number, got {value!r}", None, label)
     if (intensity is None) == (peak is None):
         raise InputError("give exactly one of intensity (S0) and peak", None, "intensity")
@@ -176,7 +176,7 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
 def _spectral_intensity(value: Any, units: UnitSystem, file: Any, key: str) -> float:
     """S0 in m²/s³ (acceleration² per rad/s); bare numbers in the model's length²/time³."""
     fname = None if file is None else str(file)
-    if _is_number(value):
+    if is_number(value):
         return finite_number(value, file=fname, key=key) * units.scale("acceleration") ** 2 \
             * units.scale("time")
     if not isinstance(value, str):
@@ -199,77 +199,77 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
     (integer >= 0, default 0), ``envelope`` (``{rise, hold, decay}``: times and a rate
     [1/time]; none by default), ``start`` (time shift).
     """
-    _check_keys(table, _SYNTHETIC_KEYS, file, key)
+    check_keys(table, _SYNTHETIC_KEYS, file, key)
     kind = table.get("kind", "synthetic")
     if kind != "synthetic":
         raise InputError(f"expected kind = \"synthetic\", got {kind!r}", file,
-                         _subkey(key, "kind"))
+                         subkey(key, "kind"))
     model = table.get("model", "kanai-tajimi")
     if not isinstance(model, str) or model.lower() not in ("kanai-tajimi", "kanai_tajimi"):
         raise InputError(f"unknown synthetic model {model!r} (known: \"kanai-tajimi\")", file,
-                         _subkey(key, "model"))
+                         subkey(key, "model"))
     for required in ("ground_frequency", "ground_damping"):
         if required not in table:
-            raise InputError("missing required key", file, _subkey(key, required))
-    wg = _angular_frequency(table["ground_frequency"], units, file,
-                            _subkey(key, "ground_frequency"))
+            raise InputError("missing required key", file, subkey(key, required))
+    wg = angular_frequency(table["ground_frequency"], units, file,
+                            subkey(key, "ground_frequency"))
     if not math.isfinite(wg) or wg <= 0:
-        raise InputError("must be positive", file, _subkey(key, "ground_frequency"))
+        raise InputError("must be positive", file, subkey(key, "ground_frequency"))
     zg = finite_number(table["ground_damping"], file=None if file is None else str(file),
-                       key=_subkey(key, "ground_damping"))
+                       key=subkey(key, "ground_damping"))
     if zg <= 0:
         raise InputError(f"must be a positive number, got {table['ground_damping']!r}", file,
-                         _subkey(key, "ground_damping"))
+                         subkey(key, "ground_damping"))
     if ("intensity" in table) == ("peak" in table):
         raise InputError("give exactly one of intensity (S0) and peak", file,
-                         _subkey(key, "intensity"))
+                         subkey(key, "intensity"))
     intensity = peak = None
     if "intensity" in table:
         intensity = _spectral_intensity(table["intensity"], units, file,
-                                        _subkey(key, "intensity"))
+                                        subkey(key, "intensity"))
         if not math.isfinite(intensity) or intensity <= 0:
-            raise InputError("must be positive", file, _subkey(key, "intensity"))
+            raise InputError("must be positive", file, subkey(key, "intensity"))
     else:
-        peak = to_si(table["peak"], "acceleration", units, key=_subkey(key, "peak"), file=file,
+        peak = to_si(table["peak"], "acceleration", units, key=subkey(key, "peak"), file=file,
                      gravity_g=True)
         if not math.isfinite(peak) or peak <= 0:
-            raise InputError("must be positive", file, _subkey(key, "peak"))
+            raise InputError("must be positive", file, subkey(key, "peak"))
     if "duration" in table:
-        duration = to_si(table["duration"], "time", units, key=_subkey(key, "duration"),
+        duration = to_si(table["duration"], "time", units, key=subkey(key, "duration"),
                          file=file)
     if duration is None:
         raise InputError("missing required key (no study duration to default to)", file,
-                         _subkey(key, "duration"))
+                         subkey(key, "duration"))
     if not math.isfinite(duration) or duration <= 0:
-        raise InputError("must be positive", file, _subkey(key, "duration"))
+        raise InputError("must be positive", file, subkey(key, "duration"))
     dt = DEFAULT_RECORD_DT
     if "record_dt" in table:
-        dt = to_si(table["record_dt"], "time", units, key=_subkey(key, "record_dt"), file=file)
+        dt = to_si(table["record_dt"], "time", units, key=subkey(key, "record_dt"), file=file)
         if not math.isfinite(dt) or dt <= 0 or dt > duration:
             raise InputError("must be positive and at most the duration", file,
-                             _subkey(key, "record_dt"))
+                             subkey(key, "record_dt"))
     seed = table.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise InputError(f"expected an integer >= 0, got {seed!r}", file, _subkey(key, "seed"))
+        raise InputError(f"expected an integer >= 0, got {seed!r}", file, subkey(key, "seed"))
     envelope = None
     if "envelope" in table and table["envelope"] not in ("none", None):
-        env_key = _subkey(key, "envelope")
+        env_key = subkey(key, "envelope")
         env = table["envelope"]
-        _check_keys(env, _ENVELOPE_KEYS, file, env_key)
+        check_keys(env, _ENVELOPE_KEYS, file, env_key)
         values = {}
         for name, kind_ in (("rise", "time"), ("hold", "time"), ("decay", "frequency")):
             if name not in env:
-                raise InputError("missing required key", file, _subkey(env_key, name))
-            values[name] = to_si(env[name], kind_, units, key=_subkey(env_key, name), file=file)
+                raise InputError("missing required key", file, subkey(env_key, name))
+            values[name] = to_si(env[name], kind_, units, key=subkey(env_key, name), file=file)
             if not math.isfinite(values[name]) or values[name] < 0:
-                raise InputError("must be non-negative", file, _subkey(env_key, name))
+                raise InputError("must be non-negative", file, subkey(env_key, name))
         envelope = Envelope(**values)
     start = 0.0
     if "start" in table:
-        start = to_si(table["start"], "time", units, key=_subkey(key, "start"), file=file)
+        start = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)
     try:
         return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
                             intensity=intensity, peak=peak, seed=seed, envelope=envelope,
                             start=start)
     except InputError as exc:  # located in the study table
-        raise InputError(exc.reason, file, _subkey(key, exc.key or "duration")) from None
+        raise InputError(exc.reason, file, subkey(key, exc.key or "duration")) from None

@@ -13,7 +13,6 @@ which is kept as given in :attr:`Wind.levels` for that caller.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,7 +21,15 @@ import casadi as ca
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, angular_frequency_to_si, finite_number, to_si
+from reatool.excitation.tables import (
+    angular_frequency,
+    check_keys,
+    finite,
+    is_number,
+    numbers,
+    subkey,
+)
+from reatool.units import UnitSystem, to_si
 
 __all__ = ["Wind", "DEFAULT_HARMONICS"]
 
@@ -31,44 +38,6 @@ DEFAULT_HARMONICS: tuple[float, ...] = (3.0, 7.0, 5.0, 4.0)
 
 _WIND_KEYS = ("kind", "amplitude", "frequency", "harmonics", "profile", "start", "stop",
               "levels")
-
-
-def _subkey(key: str | None, name: str) -> str:
-    """Key path of a member of a table located at ``key``."""
-    return f"{key}.{name}" if key else name
-
-
-def _check_keys(table: dict, allowed: Sequence[str], file: Any, key: str | None) -> None:
-    """Raise InputError naming the first key of ``table`` that is not in ``allowed``."""
-    if not isinstance(table, dict):
-        raise InputError(f"expected a table, got {type(table).__name__}", file, key)
-    for name in table:
-        if name not in allowed:
-            raise InputError(f"unknown key (allowed: {', '.join(allowed)})", file,
-                             _subkey(key, name))
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _finite(value: float, file: Any, key: str) -> float:
-    if not math.isfinite(value):
-        raise InputError(f"must be finite, got {value}", file, key)
-    return value
-
-
-def _numbers(values: Sequence, file: Any, key: str) -> tuple[float, ...]:
-    """A list of numbers as finite floats (arbitrarily large TOML integers refused)."""
-    fname = None if file is None else str(file)
-    return tuple(finite_number(float(v) if isinstance(v, np.floating) else v, file=fname,
-                               key=f"{key}[{i + 1}]") for i, v in enumerate(values))
-
-
-def _angular_frequency(value: Any, units: UnitSystem, file: Any, key: str) -> float:
-    """A frequency in rad/s; ``"… Hz"`` counts cycles (×2π), since pint's Hz is just 1/s."""
-    return angular_frequency_to_si(value, units, key=key,
-                                   file=None if file is None else str(file))
 
 
 @dataclass
@@ -121,47 +90,47 @@ class Wind:
         # quantity strings as in files ("9.75 kip", "1 rad/s", "0.16 Hz"); numbers SI
         si = UnitSystem()
         if isinstance(self.amplitude, str):
-            self.amplitude = to_si(self.amplitude, "force", si, key=_subkey(k, "amplitude"),
+            self.amplitude = to_si(self.amplitude, "force", si, key=subkey(k, "amplitude"),
                                    file=f)
         if isinstance(self.frequency, str):
-            self.frequency = _angular_frequency(self.frequency, si, f, _subkey(k, "frequency"))
+            self.frequency = angular_frequency(self.frequency, si, f, subkey(k, "frequency"))
         for name in ("start", "stop"):
             if isinstance(getattr(self, name), str):
                 setattr(self, name, to_si(getattr(self, name), "time", si,
-                                          key=_subkey(k, name), file=f))
-        self.amplitude = _finite(float(self.amplitude), f, _subkey(k, "amplitude"))
-        self.frequency = _finite(float(self.frequency), f, _subkey(k, "frequency"))
+                                          key=subkey(k, name), file=f))
+        self.amplitude = finite(float(self.amplitude), f, subkey(k, "amplitude"))
+        self.frequency = finite(float(self.frequency), f, subkey(k, "frequency"))
         if self.frequency <= 0.0:
             raise InputError(f"must be positive, got {self.frequency}", f,
-                             _subkey(k, "frequency"))
+                             subkey(k, "frequency"))
         if isinstance(self.harmonics, str | bytes) or not isinstance(self.harmonics, Sequence) \
                 or len(self.harmonics) == 0:
-            raise InputError("expected a non-empty list of numbers", f, _subkey(k, "harmonics"))
-        if not all(_is_number(h) or isinstance(h, np.floating) for h in self.harmonics):
-            raise InputError("expected a list of numbers", f, _subkey(k, "harmonics"))
-        self.harmonics = _numbers(self.harmonics, f, _subkey(k, "harmonics"))
+            raise InputError("expected a non-empty list of numbers", f, subkey(k, "harmonics"))
+        if not all(is_number(h) or isinstance(h, np.floating) for h in self.harmonics):
+            raise InputError("expected a list of numbers", f, subkey(k, "harmonics"))
+        self.harmonics = numbers(self.harmonics, f, subkey(k, "harmonics"))
         if isinstance(self.profile, str):
             if self.profile not in ("uniform", "linear"):
                 raise InputError(f"expected \"uniform\", \"linear\" or a list of weights, got "
-                                 f"{self.profile!r}", f, _subkey(k, "profile"))
+                                 f"{self.profile!r}", f, subkey(k, "profile"))
         else:
             if not isinstance(self.profile, Sequence) or len(self.profile) == 0 or not all(
-                    _is_number(w) or isinstance(w, np.floating) for w in self.profile):
+                    is_number(w) or isinstance(w, np.floating) for w in self.profile):
                 raise InputError("expected \"uniform\", \"linear\" or a non-empty list of "
-                                 "weights", f, _subkey(k, "profile"))
-            self.profile = _numbers(self.profile, f, _subkey(k, "profile"))
+                                 "weights", f, subkey(k, "profile"))
+            self.profile = numbers(self.profile, f, subkey(k, "profile"))
         for name in ("start", "stop"):
             value = getattr(self, name)
             if value is not None:
-                setattr(self, name, _finite(float(value), f, _subkey(k, name)))
+                setattr(self, name, finite(float(value), f, subkey(k, name)))
         if self.start is not None and self.stop is not None and self.stop <= self.start:
             raise InputError(f"stop ({self.stop} s) must be after start ({self.start} s)", f,
-                             _subkey(k, "stop"))
+                             subkey(k, "stop"))
         if self.levels is not None:
             self.levels = tuple(self.levels)
             if not isinstance(self.profile, str) and len(self.profile) != len(self.levels):
                 raise InputError(f"profile has {len(self.profile)} weights but levels names "
-                                 f"{len(self.levels)} levels", f, _subkey(k, "profile"))
+                                 f"{len(self.levels)} levels", f, subkey(k, "profile"))
 
     # -- weights and terms ---------------------------------------------------------------
     def level_weights(self, n_levels: int) -> np.ndarray:
@@ -182,7 +151,7 @@ class Wind:
         weights = np.asarray(self.profile, dtype=float)
         if weights.size != n:
             raise InputError(f"profile has {weights.size} weights but the wind acts on {n} "
-                             f"levels", self.file, _subkey(self.key, "profile"))
+                             f"levels", self.file, subkey(self.key, "profile"))
         return weights
 
     def harmonic_terms(self, n_levels: int) -> list[tuple[np.ndarray, float, float]]:
@@ -258,30 +227,30 @@ class Wind:
         InputError
             Unknown or missing keys, wrong types or dimensions, ``stop <= start``.
         """
-        _check_keys(table, _WIND_KEYS, file, key)
+        check_keys(table, _WIND_KEYS, file, key)
         kind = table.get("kind", "wind")
         if kind != "wind":
-            raise InputError(f"expected kind = \"wind\", got {kind!r}", file, _subkey(key, "kind"))
+            raise InputError(f"expected kind = \"wind\", got {kind!r}", file, subkey(key, "kind"))
         for required in ("amplitude", "frequency"):
             if required not in table:
-                raise InputError("missing required key", file, _subkey(key, required))
-        amplitude = to_si(table["amplitude"], "force", units, key=_subkey(key, "amplitude"),
+                raise InputError("missing required key", file, subkey(key, required))
+        amplitude = to_si(table["amplitude"], "force", units, key=subkey(key, "amplitude"),
                           file=file)
-        omega = _angular_frequency(table["frequency"], units, file, _subkey(key, "frequency"))
+        omega = angular_frequency(table["frequency"], units, file, subkey(key, "frequency"))
         harmonics = table.get("harmonics", DEFAULT_HARMONICS)
         if not isinstance(harmonics, list | tuple):
-            raise InputError("expected a list of numbers", file, _subkey(key, "harmonics"))
+            raise InputError("expected a list of numbers", file, subkey(key, "harmonics"))
         profile = table.get("profile", "uniform")
         if isinstance(profile, list):
             profile = tuple(profile)
         times = {}
         for name in ("start", "stop"):
             if name in table:
-                times[name] = to_si(table[name], "time", units, key=_subkey(key, name), file=file)
+                times[name] = to_si(table[name], "time", units, key=subkey(key, name), file=file)
         levels = table.get("levels")
         if levels is not None and (not isinstance(levels, list) or not levels):
             raise InputError("expected a non-empty list of level names", file,
-                             _subkey(key, "levels"))
+                             subkey(key, "levels"))
         return cls(amplitude=amplitude, frequency=omega, harmonics=tuple(harmonics),
                    profile=profile, start=times.get("start"), stop=times.get("stop"),
                    levels=None if levels is None else tuple(levels),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
 from reatool.model.schema import Actuator, Damper, Hysteresis, Level, Model
 from reatool.model.table import Table, read_toml
@@ -157,8 +158,6 @@ def _electrical_tables(t: Table, tables: dict) -> None:
                 raise t.error(name, "needs a [machine] table beside it (the drive and "
                               "storage of an electrical actuator model)")
         return
-    from reatool.electrical.build import actuator_electrical
-
     try:
         actuator_electrical(tables["machine"], tables["drive"], tables["storage"],
                             units=t.units, file=t.file, key=t.path)

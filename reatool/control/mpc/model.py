@@ -90,7 +90,7 @@ def output_weights(C, D, Qy):
     return C.T @ Qy @ C, D.T @ Qy @ D, C.T @ Qy @ D
 
 
-def _as_matrix(value, n: int, key: str) -> np.ndarray:
+def as_matrix(value, n: int, key: str) -> np.ndarray:
     """A weight given as a scalar, a diagonal or a full matrix, as an n×n array."""
     a = np.asarray(value, dtype=float)
     if a.ndim == 0:
@@ -106,7 +106,7 @@ def _as_matrix(value, n: int, key: str) -> np.ndarray:
     return 0.5 * (a + a.T)
 
 
-def _as_limit(value, size: int, key: str) -> np.ndarray | None:
+def as_limit(value, size: int, key: str) -> np.ndarray | None:
     """A positive limit (scalar or one per entry) as an array, or None."""
     if value is None:
         return None

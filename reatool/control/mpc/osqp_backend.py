@@ -69,7 +69,7 @@ class _CondensedQP:
         r = nu
         self._stroke_lo = self._stroke_hi = None
         if ns:
-            S = sp.csc_matrix(pb.Su * su[None, :] / pb._s_lim[:, None])
+            S = sp.csc_matrix(pb.Su * su[None, :] / pb.stroke_scale[:, None])
             ks = N * ns
             if soft:  # eps >= 0;  S u + eps >= -1 - d;  S u - eps <= 1 - d
                 Ie = sp.eye(ne)
@@ -87,8 +87,8 @@ class _CondensedQP:
                 self._row_blocks.append((r, ks, ns))
                 self._stroke_lo = self._stroke_hi = slice(r, r + ks)
                 r += ks
-            self._sx = pb.Sx / pb._s_lim[:, None]
-            self._sw = pb.Sw / pb._s_lim[:, None]
+            self._sx = pb.Sx / pb.stroke_scale[:, None]
+            self._sw = pb.Sw / pb.stroke_scale[:, None]
         self._store_rows = None
         if pb.capacity is not None:
             # lower-triangular pattern: row k holds u_i, i <= k (placeholders, set per step)

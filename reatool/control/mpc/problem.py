@@ -62,8 +62,8 @@ import numpy as np
 
 from reatool.control.mpc.model import (
     DiscreteModel,
-    _as_limit,
-    _as_matrix,
+    as_limit,
+    as_matrix,
     condensed_cost,
     discretize,
     output_weights,
@@ -155,8 +155,8 @@ class MPCProblem:
         if int(horizon) != horizon or horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {horizon}", key="horizon")
         self.N = int(horizon)
-        self.Q = _as_matrix(Q, n, "Q")
-        self.R = _as_matrix(R, m, "R")
+        self.Q = as_matrix(Q, n, "Q")
+        self.R = as_matrix(R, m, "R")
         self.M = np.zeros((n, m)) if M is None else np.asarray(M, dtype=float).reshape(n, m)
         if np.min(np.linalg.eigvalsh(self.R)) <= 0:
             raise InputError("R must be positive definite", key="R")
@@ -173,13 +173,13 @@ class MPCProblem:
         elif terminal is None:
             self.P = np.zeros((n, n))
         else:
-            self.P = _as_matrix(terminal, n, "terminal")
-        self.u_max = _as_limit(force_limit, m, "force_limit")
+            self.P = as_matrix(terminal, n, "terminal")
+        self.u_max = as_limit(force_limit, m, "force_limit")
         self.Cs = np.zeros((0, n)) if Cs is None else np.atleast_2d(np.asarray(Cs, float))
         if self.Cs.shape[1] != n:
             raise InputError(f"Cs must have {n} columns, got {self.Cs.shape[1]}", key="Cs")
         self.n_s = self.Cs.shape[0] if stroke_limit is not None else 0
-        self.s_max = _as_limit(stroke_limit, self.Cs.shape[0], "stroke_limit")
+        self.s_max = as_limit(stroke_limit, self.Cs.shape[0], "stroke_limit")
         if self.s_max is not None and self.Cs.shape[0] == 0:
             raise InputError("a stroke limit needs stroke rows Cs", key="stroke_limit")
         self.rho = float(stroke_penalty)
@@ -187,7 +187,7 @@ class MPCProblem:
         if self.rho < 0 or self.rho2 < 0:
             raise InputError("stroke penalties must be >= 0", key="stroke_penalty")
         self.Cv = None if Cv is None else np.asarray(Cv, float).reshape(m, n)
-        self.p_max = _as_limit(power_limit, m, "power_limit")
+        self.p_max = as_limit(power_limit, m, "power_limit")
         self.generation_only = bool(generation_only)
         self.capacity = None if storage_capacity is None else float(storage_capacity)
         if self.capacity is not None and not self.capacity > 0:
@@ -206,7 +206,7 @@ class MPCProblem:
             if self.capacity is not None and sample_time is None:
                 raise InputError("a storage constraint needs the interval integrals or the "
                                  "sample time", key="storage")
-        self._input_scale = None if input_scale is None else _as_limit(input_scale, m,
+        self._input_scale = None if input_scale is None else as_limit(input_scale, m,
                                                                           "input_scale")
         self._condense()
         self._scale()
@@ -244,7 +244,7 @@ class MPCProblem:
             self.Sx = Cs_bar @ Phi[rows]
             self.Su = Cs_bar @ Gam[rows]
             self.Sw = Cs_bar @ Psi[rows]
-            self._s_lim = np.tile(self.s_max, N)
+            self.stroke_scale = np.tile(self.s_max, N)  # the stroke limit per predicted row
             assert self.Sx.shape[0] == N * ns
         # conjugate velocities at k = 0..N, and interval integrals for k = 0..N-1
         if self.Cv is not None:

@@ -17,7 +17,7 @@ import numpy as np
 
 from reatool.numerics import jit_options
 
-__all__ = ["ChunkedLoop", "cached_loop"]
+__all__ = ["ChunkedLoop", "cached_loop", "clear_cache"]
 
 _CACHE: dict[Hashable, ChunkedLoop] = {}
 
@@ -91,3 +91,8 @@ def cached_loop(key: Hashable, build: Callable[[], ca.Function], chunk: int,
     if k not in _CACHE:
         _CACHE[k] = ChunkedLoop(build(), chunk, jit)
     return _CACHE[k]
+
+
+def clear_cache() -> None:
+    """Forget every compiled loop (the next run builds and compiles again)."""
+    _CACHE.clear()

@@ -1,0 +1,54 @@
+"""Reading excitation tables: key paths, unknown keys, numbers and frequencies."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from reatool.errors import InputError
+from reatool.units import UnitSystem, angular_frequency_to_si, finite_number
+
+__all__ = ["subkey", "check_keys", "is_number", "finite", "numbers", "angular_frequency"]
+
+
+def subkey(key: str | None, name: str) -> str:
+    """Key path of a member of a table located at ``key``."""
+    return f"{key}.{name}" if key else name
+
+
+def check_keys(table: dict, allowed: Sequence[str], file: Any, key: str | None) -> None:
+    """Raise InputError naming the first key of ``table`` that is not in ``allowed``."""
+    if not isinstance(table, dict):
+        raise InputError(f"expected a table, got {type(table).__name__}", file, key)
+    for name in table:
+        if name not in allowed:
+            raise InputError(f"unknown key (allowed: {', '.join(allowed)})", file,
+                             subkey(key, name))
+
+
+def is_number(value: Any) -> bool:
+    """A number that is not a boolean."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def finite(value: float, file: Any, key: str) -> float:
+    """``value``, refused (InputError) where it is not finite."""
+    if not math.isfinite(value):
+        raise InputError(f"must be finite, got {value}", file, key)
+    return value
+
+
+def numbers(values: Sequence, file: Any, key: str) -> tuple[float, ...]:
+    """A list of numbers as finite floats (arbitrarily large TOML integers refused)."""
+    fname = None if file is None else str(file)
+    return tuple(finite_number(float(v) if isinstance(v, np.floating) else v, file=fname,
+                               key=f"{key}[{i + 1}]") for i, v in enumerate(values))
+
+
+def angular_frequency(value: Any, units: UnitSystem, file: Any, key: str) -> float:
+    """A frequency in rad/s; ``"… Hz"`` counts cycles (×2π), since pint's Hz is just 1/s."""
+    return angular_frequency_to_si(value, units, key=key,
+                                   file=None if file is None else str(file))
