@@ -57,14 +57,8 @@ def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
     u0 = np.zeros(plant.n_u) if u0 is None else np.asarray(u0, float)
     w0 = np.zeros(plant.n_w) if w0 is None else np.asarray(w0, float)
     p = plant.p0 if p is None else np.asarray(p, float)
-    x, u, w = plant.x, plant.u, plant.w
-    xdot = plant.f(x, u, w, plant.p)
-    y = plant.h(x, u, w, plant.p)
-    jac = ca.Function("linearization", [x, u, w, plant.p],
-                      [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
-                       ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
     A, B, H, C, D, Dw = (np.array(m, dtype=float).reshape(m.shape) for m in
-                         jac(x0, u0, w0, p))
+                         plant.jacobians(x0, u0, w0, p))
     return LinearPlant(A, B, H, C, D, Dw, list(plant.state_names), list(plant.input_names),
                        list(plant.disturbance_names), list(plant.output_names), x0, u0, w0)
 

@@ -16,6 +16,7 @@ Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -108,6 +109,18 @@ class Plant:
     def param_index(self, name: str) -> int:
         """Position of a named parameter (``story.floor1.stiffness``)."""
         return _lookup(self.param_names, name, "parameter")
+
+    @cached_property
+    def jacobians(self) -> ca.Function:
+        """``(A, B, H, C, D, Dw) = jacobians(x, u, w, p)``: the Jacobians of ``f`` and
+        ``h`` by AD (built once per plant; :func:`reatool.dynamics.linearize` evaluates
+        them)."""
+        x, u, w, p = self.x, self.u, self.w, self.p
+        xdot = self.f(x, u, w, p)
+        y = self.h(x, u, w, p)
+        return ca.Function("linearization", [x, u, w, p],
+                           [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
+                            ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
 
     def parameter_paths(self) -> dict[str, int]:
         """Every accepted path of a model parameter → its index in ``p``.

@@ -214,7 +214,9 @@ class ClosedLoop:
     # --- symbolic path -------------------------------------------------------------
     def _sample(self, law_f: ca.Function, step, n_d: int, n_theta: int,
                 outputs: Sequence[int] | None) -> ca.Function:
-        """One sample ``(acc, W, t, p, pa, D, theta) -> (acc_next, records)``."""
+        """One sample ``(acc, W, t, p[, pa][, D][, theta]) -> (acc_next, records)``; the
+        inputs in brackets only where they are not empty (empty inputs make CasADi's
+        ``mapaccum`` slower to build and its generated code warn)."""
         lay, pl, nu = self.layout, self.plant, self.plant.n_u
         acc = ca.SX.sym("acc", lay.size)
         Wk = ca.SX.sym("W", pl.n_w * (2 * self.n_sub + 1))
@@ -236,8 +238,8 @@ class ClosedLoop:
                 out = lay.record_column(rec)
             else:
                 out = ca.vec(ca.horzcat(*rec["Y"])[list(outputs), :])
-        return ca.Function("sample", [acc, Wk, tk, p, pa, Dk, th],
-                           [lay.pack(x1, z_next, buf, E1, a1), out])
+        inputs = [acc, Wk, tk, p] + [v for v in (pa, Dk, th) if v.numel()]
+        return ca.Function("sample", inputs, [lay.pack(x1, z_next, buf, E1, a1), out])
 
     def function(self, W: np.ndarray, compile: bool = False,
                  initial: RunState | None = None) -> ca.Function:
@@ -265,8 +267,9 @@ class ClosedLoop:
         run = sample.mapaccum("run", self.N)
         P = ca.MX.sym("p", self.plant.n_p)
         PA = ca.MX.sym("pa", self.actuator.params().size)
-        A, O = run(ca.DM(self.initial_state(initial)), ca.DM(W),
-                   ca.DM(self._times()[None, :]), P, PA, ca.MX(0, 1), ca.MX(0, 1))
+        args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self._times()[None, :]),
+                P] + ([PA] if PA.numel() else [])
+        A, O = run(*args)
         return ca.Function("closed_loop", [P, PA], [A, O], ["p", "pa"], ["acc", "out"],
                            jit_options(compile))
 
@@ -318,8 +321,10 @@ class ClosedLoop:
                               {} if base is None else {"base": int(base)})
         P = ca.MX.sym("p", self.plant.n_p)
         TH = ca.MX.sym("theta", n_theta)
-        A, O = run(ca.DM(self.initial_state()), ca.DM(W), ca.DM(self._times()[None, :]), P,
-                   ca.MX(0, 1), d_of_p(P), TH)
+        args = [ca.DM(self.initial_state()), ca.DM(W), ca.DM(self._times()[None, :]), P]
+        args += [d_of_p(P)] if n_d else []
+        args += [TH] if n_theta else []
+        A, O = run(*args)
         return ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"], ["acc", "out"],
                            jit_options(compile))
 
