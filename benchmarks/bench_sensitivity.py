@@ -7,7 +7,7 @@ TMD's mass, damping and stiffness, and the LQR's R (the LQR redesigned with the 
 
 Timed, all in this one process, median of repeated calls:
 
-- one run: the run Function ``ClosedLoop.symbolic_function`` as ``reatool run`` builds
+- one run: the run Function ``ClosedLoop.function`` as ``reatool run`` builds
   and calls it (every output, energy flows);
 - the value and the 20-entry gradient in reverse (adjoint) mode — one evaluation of the
   CasADi Function [J, ∇J] through the mapaccum, as ``sensitivities`` builds it (only the
@@ -40,14 +40,13 @@ import numpy as np
 from reatool.analysis.sensitivity import (
     _base,
     _make_loop,
-    controller_tunables,
     metric_expression,
     metric_outputs,
-    model_parameter_paths,
     sensitivities,
 )
 from reatool.model.table import read_toml
-from reatool.simulate.closed_loop import ClosedLoop
+from reatool.numerics import jit_options
+from reatool.simulate import ClosedLoop
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,14 +85,14 @@ def main() -> int:
     wrt = _wrt(study)
     assert len(wrt) == 20
     c = study.controller("LQ")
-    loop = _make_loop(study, c)
-    tun = controller_tunables(c, loop)
+    loop, ctx = _make_loop(study, c)
+    tun = c.tunables(ctx)
     W = loop.data(study.excitations)
     pl = study.plant
     # the run as `reatool run` builds it (energy flows and every output)
-    ordinary = ClosedLoop(pl, c, study.excitations, study.options, nonlinear=study.nonlinear)
+    ordinary = ClosedLoop(pl, c, study.options, nonlinear=study.nonlinear)
     n_p, n_t = pl.n_p, tun.theta0.size
-    idx = model_parameter_paths(pl)
+    idx = pl.parameter_paths()
     S = np.zeros((n_p + n_t, len(wrt)))
     for k, path in enumerate(wrt):
         if path in idx:
@@ -109,23 +108,22 @@ def main() -> int:
     for compiled in ((False, True) if "--jit" in sys.argv else (False,)):
         label = "JIT (gcc -O2)" if compiled else "MX (uncompiled)"
         t0 = time.perf_counter()
-        run = ordinary.symbolic_function(W, compile=compiled)
+        run = ordinary.function(W, compile=compiled)
         outs = metric_outputs(METRIC, pl)
-        Fp = loop.parametric_function(W, tun.law, n_t, outputs=outs, base=_base(loop.N))
+        Fp = loop.differentiable_function(W, tun.law, n_t, outputs=outs, base=_base(loop.N))
         V = ca.MX.sym("v", n_p + n_t)
         A, O = Fp(V[:n_p], V[n_p:])
         A0, O0 = (np.array(m) for m in Fp(loop.p, tun.theta0))
         J, _, _ = metric_expression(loop, METRIC, A, O, V[:n_p], (A0, O0), outputs=outs)
-        opts = ({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
-                if compiled else {})
+        opts = jit_options(compiled)
         rev = ca.Function("rev", [V], [J, ca.gradient(J, V)], opts)
         fw1 = ca.Function("fw1", [V], [J, ca.jtimes(J, V, ca.DM(S[:, :1]))], opts)
         fw20 = ca.Function("fw20", [V], [J, ca.jtimes(J, V, ca.DM(S))], opts)
         val = ca.Function("val", [V], [J], opts)
         build = time.perf_counter() - t0
-        rev(v0), fw1(v0), fw20(v0), val(v0), run(loop.p)  # warm up (JIT compiles here)
+        rev(v0), fw1(v0), fw20(v0), val(v0), run(loop.p, [])  # warm up (JIT compiles here)
         rep = 5 if not compiled else 20
-        t_run = _median_time(lambda run=run: run(loop.p), rep)
+        t_run = _median_time(lambda run=run: run(loop.p, []), rep)
         t_val = _median_time(lambda val=val: val(v0), rep)
 
         def reverse(rev=rev):
@@ -141,7 +139,7 @@ def main() -> int:
         agree = float(np.max(np.abs(g_rev - g_fw) / np.maximum(np.abs(g_rev), 1e-300)))
         results[compiled] = (t_run, t_rev)
         lines += ["", f"## {label}  (graphs built in {build:.2f} s incl. compilation)",
-                  f"one run (symbolic_function)      {1e3 * t_run:9.2f} ms",
+                  f"one run (ClosedLoop.function)    {1e3 * t_run:9.2f} ms",
                   f"value only (parametric + metric) {1e3 * t_val:9.2f} ms   "
                   f"({t_val / t_run:.2f}x run)",
                   f"value + gradient, reverse        {1e3 * t_rev:9.2f} ms   "

@@ -32,8 +32,9 @@ from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
 from reatool.numerics import zoh_quadratic
+from reatool.simulate import ClosedLoop, design
 from reatool.simulate.batch import batch_state_feedback
-from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.disturbance import sample_data
 from reatool.simulate.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -168,17 +169,17 @@ def bench_sdof() -> None:
     wind = wind_si()
     opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
-    loop = ClosedLoop(plant, StateFeedback(K), [wind], opt)
+    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, [wind]), opt)
     W = loop.data([wind])
-    F_mx = loop.symbolic_function(W)
+    F_mx = loop.function(W)
     t_build = time.perf_counter() - t
     t = time.perf_counter()
-    F = loop.symbolic_function(W, compile=True)
+    F = loop.function(W, compile=True)
     t_compile = time.perf_counter() - t
-    F(plant.p0)
-    t_ours = best(lambda: F(plant.p0), 20)
-    t_mx = best(lambda: F_mx(plant.p0), 3)
-    A, O = F(plant.p0)
+    F(plant.p0, [])
+    t_ours = best(lambda: F(plant.p0, []), 20)
+    t_mx = best(lambda: F_mx(plant.p0, []), 3)
+    A, O = F(plant.p0, [])
     lin = linearize(plant)
     c_call, c_compile = c_recurrence(lin, K, 0.01, 10000, umax, 9.75 * KIP)
     c_call()
@@ -216,15 +217,15 @@ def bench_8story_bouc_wen() -> None:
     umax = 500e3
     opt = RunOptions(20.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
-    loop = ClosedLoop(plant, StateFeedback(K), [wind], opt)
+    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, [wind]), opt)
     W = loop.data([wind])
     t_build = time.perf_counter() - t
     t = time.perf_counter()
-    F = loop.symbolic_function(W, compile=True)
+    F = loop.function(W, compile=True)
     t_compile = time.perf_counter() - t
-    F(plant.p0)
-    t_ours = best(lambda: F(plant.p0), 5)
-    A, O = F(plant.p0)
+    F(plant.p0, [])
+    t_ours = best(lambda: F(plant.p0, []), 5)
+    A, O = F(plant.p0, [])
 
     def w_of(t):
         return np.concatenate([wind.force(np.array([t]), 8)[:, 0], [0.0]])
@@ -265,7 +266,7 @@ def bench_batch(n_sets: int = 1000) -> None:
     # NumPy recurrence vectorised over the gain sets, same discretisation and outputs
     lin = linearize(plant)
     (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, 0.01)
-    W = ClosedLoop.data_of([wind], plant, opt)
+    W = sample_data([wind], plant, opt)
     sel = [lin.output_names.index(n) for n in outs]
     C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
     names = lin.output_names
