@@ -8,8 +8,6 @@ import argparse
 import json
 import math
 
-import numpy as np
-
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
@@ -89,19 +87,6 @@ def _cli_key(exc, kind: str):
     elif key in ("Q", "R", "poles"):
         key = "--" + key
     return InputError(exc.reason, None, key or None)
-
-
-def _poles_json(poles) -> list:
-    poles = np.asarray(poles, complex).ravel()
-    poles = poles[np.lexsort((poles.imag, poles.real))]
-    return [[float(p.real), float(p.imag)] for p in poles]
-
-
-def _continuous(z: np.ndarray, T: float) -> np.ndarray:
-    """Discrete eigenvalues mapped to continuous ones, ``log(z)/T`` (principal branch)."""
-    z = np.asarray(z, complex)
-    with np.errstate(divide="ignore"):
-        return np.log(z) / T
 
 
 def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | None = None,

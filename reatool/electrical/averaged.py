@@ -34,7 +34,7 @@ from reatool.electrical.drive import TorqueDrive
 from reatool.electrical.energy import EnergyAccount
 from reatool.electrical.motion import PrescribedMotion, as_signal
 from reatool.electrical.params import structure_key, symbolic_twin
-from reatool.electrical.storage import Store, VoltageSource
+from reatool.electrical.storage import Store, store_or_source
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["AveragedModel", "AveragedResult", "couple_to_mechanics", "OUTPUT_NAMES",
@@ -116,11 +116,7 @@ class AveragedModel:
                  bandwidth: float | None = None, voltage_limit: bool = True,
                  ripple_loss: bool = True, link: str = "filtered", jit: bool | None = None):
         self.drive = drive
-        if store is None:
-            if not math.isfinite(drive.machine.voltage):
-                raise InputError("no store given and the machine has no rated voltage")
-            store = VoltageSource(drive.machine.voltage)
-        self.store = store
+        self.store = store = store_or_source(store, drive.machine)
         if bandwidth is None:
             v0 = float(store.open_circuit_voltage(store.initial_state()))
             bandwidth = float(drive.bandwidth(v0))

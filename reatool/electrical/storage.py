@@ -33,6 +33,7 @@ from reatool.errors import InputError
 from reatool.units import UnitSystem
 
 __all__ = ["Store", "VoltageSource", "Battery", "Supercapacitor", "store_from_table",
+           "store_or_source",
            "BIG_POWER"]
 
 BIG_POWER = 1e15
@@ -326,6 +327,21 @@ _FIELDS: dict[str, list[Field]] = {
                        Field("initial_voltage", "voltage", math.nan, positive=True),
                        Field("band", "number", 0.02, positive=True)],
 }
+
+
+def store_or_source(store: Store | None, machine: Any) -> Store:
+    """``store``, or a stiff voltage source at the machine's rated voltage.
+
+    Raises
+    ------
+    InputError
+        No store and the machine has no rated voltage.
+    """
+    if store is not None:
+        return store
+    if not math.isfinite(machine.voltage):
+        raise InputError("no store given and the machine has no rated voltage")
+    return VoltageSource(machine.voltage)
 
 
 def store_from_table(table: Mapping[str, Any], units: UnitSystem | None = None,

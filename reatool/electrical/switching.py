@@ -34,7 +34,7 @@ from reatool.electrical.energy import EnergyAccount
 from reatool.electrical.machine import emf_shape
 from reatool.electrical.motion import PrescribedMotion, as_signal
 from reatool.electrical.params import structure_key, symbolic_twin
-from reatool.electrical.storage import Store, VoltageSource
+from reatool.electrical.storage import Store, store_or_source
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["SwitchingModel", "SwitchingResult"]
@@ -130,11 +130,7 @@ class SwitchingModel:
                  dt: float | None = None, substeps: int | None = None,
                  jit: bool | None = None):
         self.drive = drive
-        if store is None:
-            if not math.isfinite(drive.machine.voltage):
-                raise InputError("no store given and the machine has no rated voltage")
-            store = VoltageSource(drive.machine.voltage)
-        self.store = store
+        self.store = store = store_or_source(store, drive.machine)
         pwm = isinstance(drive.control, PWMControl)
         self.substeps = int(substeps if substeps is not None else (20 if pwm else 10))
         if self.substeps < 1:
