@@ -121,3 +121,18 @@ def test_import_reatool_is_lazy():
     code = "import reatool, sys; print('casadi' in sys.modules, 'scipy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_report_plot_functions_return_their_figures(tmp_path):
+    from reatool.report.plots import plot_actuator, plot_displacement
+
+    study = rt.load_study(ROOT / "studies" / "quickstart.toml")
+    study.options = rt.RunOptions(duration=5.0, dt=0.01, sample_time=0.1)
+    runs = rt.run_study(study)
+    fig = plot_displacement(runs, study.plant, study.display_units)
+    assert isinstance(fig, matplotlib.figure.Figure)
+    lq = fig.axes[0].lines[1]
+    np.testing.assert_allclose(lq.get_ydata(), runs[1].result.output("floor1.disp") / INCH)
+    path = tmp_path / "a.png"
+    fig2 = plot_actuator(runs[1], study.plant, study.display_units, path)
+    assert isinstance(fig2, matplotlib.figure.Figure) and path.stat().st_size > 0

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from reatool.jsonsafe import json_safe
 from reatool.report.constraints import plot_constraints
-from reatool.report.figure import file_slug
+from reatool.report.figure import file_slug, save_figure
 from reatool.report.plots import plot_study
 from reatool.report.tables import (
     metrics_table,
@@ -37,8 +37,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
     """constraints_<controller>.png for every run that reports a solver (MPC)."""
-    return [plot_constraints(r, study.plant, study.display_units,
-                             out / f"constraints_{file_slug(r.name)}.png")
+    return [save_figure(plot_constraints(r, study.plant, study.display_units),
+                        out / f"constraints_{file_slug(r.name)}.png")
             for r in runs if r.solver_summary() is not None]
 
 

@@ -18,11 +18,15 @@ shaded, so that one sees when and how long each constraint is active.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from reatool.analysis.energy import power_samples, result_energy
-from reatool.report.figure import new_figure, save_figure
+from reatool.report.figure import new_figure, saved
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["constraint_limits", "active_fraction", "plot_constraints"]
 
@@ -102,7 +106,7 @@ def _limit_label(limit: float | None, scale: float, values: np.ndarray,
             f"% of the {per})")
 
 
-def plot_constraints(run, plant, units, path: str | Path) -> Path:
+def plot_constraints(run, plant, units, path: str | Path | None = None) -> Figure:
     """Draw the constraint activity of one run.
 
     Parameters
@@ -112,12 +116,12 @@ def plot_constraints(run, plant, units, path: str | Path) -> Path:
     plant : Plant
     units : UnitSystem
         Display units of the axes.
-    path : str or Path
+    path : str or Path, optional
         PNG file to write.
 
     Returns
     -------
-    Path
+    matplotlib.figure.Figure
     """
     res, lim = run.result, constraint_limits(run.controller)
     dampers = [d.name for d in plant.model.dampers]
@@ -174,4 +178,4 @@ def plot_constraints(run, plant, units, path: str | Path) -> Path:
         handles, _ = ax.get_legend_handles_labels()
         if handles:
             ax.legend(loc="upper right", fontsize="small")
-    return save_figure(fig, path)
+    return saved(fig, path)

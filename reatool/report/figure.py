@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["DPI", "new_figure", "save_figure", "file_slug"]
+__all__ = ["DPI", "new_figure", "save_figure", "saved", "file_slug"]
 
 DPI = 110
 """Resolution of the written PNG files [dots per inch]."""
@@ -37,6 +37,14 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     fig.savefig(path, dpi=DPI)
     return path
+
+
+def saved(fig: Figure, path: str | Path | None) -> Figure:
+    """``fig``, written to ``path`` first when one is given (the plot functions return
+    their Figure and write it on request)."""
+    if path is not None:
+        save_figure(fig, path)
+    return fig
 
 
 def file_slug(name: str, keep: str = "") -> str:

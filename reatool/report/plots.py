@@ -1,5 +1,8 @@
-"""Figures of a study's runs (PNG), like the seed's: displacement, interstory drifts,
-damper stroke, and actuator force, power and energy (with and without regeneration).
+"""Figures of a study's runs, like the seed's: displacement, interstory drifts, damper
+stroke, and actuator force, power and energy (with and without regeneration).
+
+Each ``plot_*`` function returns its matplotlib ``Figure`` (and writes it as a PNG when
+given a ``path``); :func:`plot_study` writes all of a study's figures.
 
 Axes are in the study's display units.  Figures are drawn with matplotlib's
 object-oriented API on an Agg canvas (no pyplot state, no backend switch).
@@ -9,15 +12,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from reatool.analysis.energy import power_samples, result_energy
-from reatool.report.figure import file_slug, new_figure, save_figure
+from reatool.report.figure import file_slug, new_figure, save_figure, saved
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "plot_study"]
 
-def plot_displacement(runs: Sequence, plant, units, path: str | Path) -> Path:
+
+def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
     """Top-floor displacement relative to the ground of every run against time."""
     top = plant.model.stories[-1].name
     s = units.scale("length")
@@ -30,10 +38,10 @@ def plot_displacement(runs: Sequence, plant, units, path: str | Path) -> Path:
     ax.set_title(f"Displacement of {top} relative to the ground")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right")
-    return save_figure(fig, path)
+    return saved(fig, path)
 
 
-def plot_stroke(runs: Sequence, plant, units, path: str | Path) -> Path:
+def plot_stroke(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
     """Stroke of every damper (one panel each) for every run against time."""
     dampers = [d.name for d in plant.model.dampers]
     s = units.scale("length")
@@ -47,10 +55,10 @@ def plot_stroke(runs: Sequence, plant, units, path: str | Path) -> Path:
     axes[0].set_title("Damper stroke (damper relative to its host)")
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel("time [s]")
-    return save_figure(fig, path)
+    return saved(fig, path)
 
 
-def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
+def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
     """Interstory drifts: peak per story for every run (left) and the time histories of
     every story for the first run (right)."""
     stories = [st.name for st in plant.model.stories]
@@ -75,10 +83,10 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path) -> Path:
     ax2.set_title(f"Interstory drifts, {run.name}")
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="upper right", ncol=2, fontsize="small")
-    return save_figure(fig, path)
+    return saved(fig, path)
 
 
-def plot_actuator(run, plant, units, path: str | Path) -> Path:
+def plot_actuator(run, plant, units, path: str | Path | None = None) -> Figure:
     """Actuator force, power and energy of one run (seed Fig. 4.6): the energy drawn
     with regeneration ``∫p dt`` and without it ``∫max(p, 0) dt``."""
     dampers = [d.name for d in plant.model.dampers]
@@ -106,7 +114,7 @@ def plot_actuator(run, plant, units, path: str | Path) -> Path:
         ax_f.legend(loc="upper right")
     ax_e.legend(loc="upper left")
     ax_e.set_xlabel("time [s]")
-    return save_figure(fig, path)
+    return saved(fig, path)
 
 
 def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
@@ -120,14 +128,14 @@ def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
     """
     out = Path(out_dir)
     plant, units = study.plant, study.display_units
-    paths = [plot_displacement(runs, plant, units, out / "displacement.png")]
+    figures = [(plot_displacement(runs, plant, units), "displacement.png")]
     if len(plant.model.stories) > 1:
-        paths.append(plot_drifts(runs, plant, units, out / "drift.png"))
+        figures.append((plot_drifts(runs, plant, units), "drift.png"))
     if plant.model.dampers:
-        paths.append(plot_stroke(runs, plant, units, out / "stroke.png"))
+        figures.append((plot_stroke(runs, plant, units), "stroke.png"))
         for run in runs:
             if run.metrics.energy.without_regen_peak > 0 or run.metrics.value(
                     f"{plant.model.dampers[0].name}.force.peak") > 0:
-                paths.append(plot_actuator(run, plant, units,
-                                           out / f"actuator_{file_slug(run.name)}.png"))
-    return paths
+                figures.append((plot_actuator(run, plant, units),
+                                f"actuator_{file_slug(run.name)}.png"))
+    return [save_figure(fig, out / name) for fig, name in figures]

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from reatool.report.figure import file_slug, new_figure, save_figure
+from reatool.report.figure import file_slug, new_figure, save_figure, saved
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_elasticities", "sensitivity_table", "plot_all"]
 
@@ -23,20 +27,21 @@ def _order(runs: Sequence) -> list[str]:
     return sorted(params, key=key)
 
 
-def plot_elasticities(runs: Sequence, path: str | Path, title: str | None = None) -> Path:
+def plot_elasticities(runs: Sequence, path: str | Path | None = None,
+                      title: str | None = None) -> Figure:
     """Horizontal bars of the elasticities of one metric, one colour per controller.
 
     Parameters
     ----------
     runs : sequence of SensitivityRun
         Runs of the same metric (one per controller).
-    path : str or Path
+    path : str or Path, optional
         The PNG to write.
     title : str, optional
 
     Returns
     -------
-    Path
+    matplotlib.figure.Figure
     """
     runs = list(runs)
     params = _order(runs)
@@ -56,15 +61,15 @@ def plot_elasticities(runs: Sequence, path: str | Path, title: str | None = None
     ax.grid(True, axis="x", alpha=0.3)
     if m > 1:
         ax.legend(title="controller", loc="best", fontsize="small")
-    return save_figure(fig, path)
+    return saved(fig, path)
 
 
 def plot_all(runs: Sequence, out: str | Path) -> list[Path]:
     """``sensitivity_<metric>.png`` in ``out`` for every metric of ``runs``."""
     out = Path(out)
     metrics = list(dict.fromkeys(r.metric for r in runs))
-    return [plot_elasticities([r for r in runs if r.metric == mt],
-                              out / f"sensitivity_{file_slug(mt, keep='.')}.png")
+    return [save_figure(plot_elasticities([r for r in runs if r.metric == mt]),
+                        out / f"sensitivity_{file_slug(mt, keep='.')}.png")
             for mt in metrics]
 
 
