@@ -180,18 +180,18 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
     return path
 
 
-def _si_label(kind: str) -> str:
-    return UnitSystem().label(kind)
-
-
 def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Path:
-    """Write a run's time histories (SI).
+    """Write a run's time histories (SI), with the unit of every signal.
 
     ``npz``: arrays ``t``, ``x``, ``y``, ``u``, ``work`` (cumulative flows at
-    ``t_0 … t_N``), ``x_final`` and the name lists ``state_names``, ``output_names``,
-    ``input_names``, ``flow_names``.  ``csv``: one row per step, columns ``t``, the
-    outputs, the inputs and the cumulative flows at the start of the step, each header
-    with its SI unit.
+    ``t_0 … t_N``), ``x_final``, the name lists ``state_names``, ``output_names``,
+    ``input_names``, ``flow_names`` and beside them their SI units (``state_units``,
+    ``output_units``, ``input_units``, ``flow_units``, ``t_unit``).  ``csv``: one row per
+    step, columns ``t`` and :meth:`Result.signal_names
+    <reatool.simulate.result.Result.signal_names>` (outputs by name, applied inputs as
+    ``<input>.applied``, states as ``state:<name>``, the cumulative flows at the start of
+    the step as ``work.<flow>``), each header ``name [unit]``: no two columns share a
+    name.
 
     Returns
     -------
@@ -199,6 +199,7 @@ def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Pat
         The file written (``path`` with the format's suffix).
     """
     path = Path(path)
+    units = result.units(plant)
     if fmt == "npz":
         path = path.with_suffix(".npz")
         np.savez_compressed(
@@ -206,18 +207,18 @@ def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Pat
             x_final=result.x_final, state_names=np.array(result.state_names),
             output_names=np.array(result.output_names),
             input_names=np.array(result.input_names), flow_names=np.array(FLOW_NAMES),
-            controller=np.array(result.controller))
+            state_units=np.array([units[f"state:{n}"] for n in result.state_names]),
+            output_units=np.array([units[n] for n in result.output_names]),
+            input_units=np.array([units[f"{n}.applied"] for n in result.input_names]),
+            flow_units=np.array([UnitSystem().label("energy")] * len(FLOW_NAMES)),
+            t_unit=np.array("s"), controller=np.array(result.controller))
         return path
     if fmt != "csv":
         raise ValueError(f"unknown format {fmt!r} (npz or csv)")
     path = path.with_suffix(".csv")
-    kinds = dict(zip(plant.output_names, plant.output_kinds, strict=True))
-    header = ["t [s]"]
-    header += [f"{n} [{_si_label(kinds[n])}]" for n in result.output_names]
-    header += [f"{n} [{_si_label('torque' if n.endswith('.torque') else 'force')}]"
-               for n in result.input_names]
-    header += [f"work.{n} [J]" for n in FLOW_NAMES[:result.work.shape[1]]]
-    data = np.column_stack([result.t, result.y, result.u, result.work[:-1]])
+    names = result.signal_names()
+    header = ["t [s]"] + [f"{n} [{units[n]}]" for n in names]
+    data = np.column_stack([result.t, result.to_pandas().to_numpy()])
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)

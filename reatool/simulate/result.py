@@ -7,9 +7,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Result", "FLOW_NAMES"]
+from reatool.units import UnitSystem
+
+__all__ = ["Result", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
 
 FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic")
+
+OUTPUT_KINDS_BY_SUFFIX = {".drift": "length", ".disp": "length", ".stroke": "length",
+                          ".vel": "velocity", ".stroke_velocity": "velocity",
+                          ".acc": "acceleration", ".force": "force", ".torque": "torque",
+                          ".power": "power"}
+"""Kind of quantity of an output by its name's last part (what :meth:`Result.units`
+assumes when it is not given the plant's own ``output_kinds``)."""
 
 
 @dataclass
@@ -76,12 +85,54 @@ class Result:
         """The time history of a named state."""
         return self.x[:, self.state_names.index(name)]
 
-    def to_pandas(self):
-        """The time histories as a :class:`pandas.DataFrame` indexed by time [s].
+    def signal_names(self) -> list[str]:
+        """The labelled signals of :meth:`to_pandas` and :meth:`to_xarray`, in order.
 
-        Columns: every output by name, then every applied input as ``<input>.applied``
-        (so that ``tmd.force`` the output and the input the actuator applied never share
-        a name), then every state as ``state:<name>`` — all SI.
+        Every output by name (``tmd.force``: the force the actuator applies), then every
+        applied input as ``<input>.applied`` (``tmd.force.applied``: the input after the
+        delay, the limits and the actuator model — never the same name as the output),
+        then every state as ``state:<name>`` (``state:floor1.z``), then the cumulative
+        energy flows at the start of each step as ``work.<flow>`` [J].
+        """
+        return ([*self.output_names] + [f"{n}.applied" for n in self.input_names]
+                + [f"state:{n}" for n in self.state_names]
+                + [f"work.{n}" for n in FLOW_NAMES[:self.work.shape[1]]])
+
+    def units(self, plant=None) -> dict[str, str]:
+        """The SI unit of every signal of :meth:`signal_names` (``"m"``, ``"N*m"``, ``"-"``).
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            The run's plant: its ``output_kinds`` give the outputs' units; without it they
+            follow from the name's last part (:data:`OUTPUT_KINDS_BY_SUFFIX`; an unknown
+            one gives ``""``).
+        """
+        si = UnitSystem()
+        kinds = {} if plant is None else dict(zip(plant.output_names, plant.output_kinds,
+                                                  strict=True))
+        out: dict[str, str] = {}
+        for n in self.output_names:
+            kind = kinds.get(n) or OUTPUT_KINDS_BY_SUFFIX.get("." + n.rpartition(".")[2])
+            out[n] = si.label(kind) if kind else ""
+        for n in self.input_names:
+            out[f"{n}.applied"] = si.label("torque" if n.endswith(".torque") else "force")
+        for n in self.state_names:
+            out[f"state:{n}"] = (si.label("length") if n.endswith(".z") else
+                                 si.label("velocity") if n.endswith(".v") else "-")
+        for n in FLOW_NAMES[:self.work.shape[1]]:
+            out[f"work.{n}"] = si.label("energy")
+        return out
+
+    def _columns(self) -> np.ndarray:
+        return np.column_stack([self.y, self.u, self.x, self.work[:len(self.t)]])
+
+    def to_pandas(self, plant=None):
+        """The time histories as a :class:`pandas.DataFrame` indexed by time ``t`` [s].
+
+        Columns: :meth:`signal_names` (outputs by name, inputs as ``<input>.applied``,
+        states as ``state:<name>``, energy flows as ``work.<flow>``), all SI; their units
+        in ``df.attrs["units"]`` (:meth:`units`).
 
         Examples
         --------
@@ -90,10 +141,42 @@ class Result:
         """
         import pandas as pd
 
-        data = {n: self.y[:, i] for i, n in enumerate(self.output_names)}
-        data.update({f"{n}.applied": self.u[:, i] for i, n in enumerate(self.input_names)})
-        data.update({f"state:{n}": self.x[:, i] for i, n in enumerate(self.state_names)})
-        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
+        names = self.signal_names()
+        df = pd.DataFrame(self._columns(), columns=names, index=pd.Index(self.t, name="t"))
+        df.attrs["units"] = self.units(plant)
+        df.attrs["controller"] = self.controller
+        return df
+
+    def to_xarray(self, plant=None):
+        """The time histories as an :class:`xarray.DataArray` with dims ``time × signal``.
+
+        Coordinates ``time`` [s] and ``signal`` (:meth:`signal_names`), along ``signal``
+        also ``unit`` (SI, :meth:`units`) and ``role`` (``output``, ``input``, ``state``,
+        ``work``); attributes ``controller``, ``dt`` [s] and ``units`` (one string,
+        ``"signal=unit; …"``, for file formats whose attributes are strings).  Needs
+        ``xarray`` (an optional dependency: ``pip install xarray``).
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            See :meth:`units`.
+        """
+        try:
+            import xarray as xr
+        except ImportError as exc:  # an optional dependency
+            raise ImportError("Result.to_xarray needs xarray (pip install xarray)") from exc
+        names = self.signal_names()
+        units = self.units(plant)
+        roles = (["output"] * len(self.output_names) + ["input"] * len(self.input_names)
+                 + ["state"] * len(self.state_names) + ["work"] * self.work.shape[1])
+        return xr.DataArray(
+            self._columns(), dims=("time", "signal"),
+            coords={"time": ("time", self.t, {"units": "s"}), "signal": names,
+                    "unit": ("signal", [units[n] for n in names]),
+                    "role": ("signal", roles)},
+            name="history",
+            attrs={"controller": self.controller, "dt": self.dt,
+                   "units": "; ".join(f"{n}={units[n]}" for n in names)})
 
     def plot(self, *names: str, ax=None, scale: float | dict | None = None,
              unit: str | None = None):

@@ -1,0 +1,335 @@
+"""A designed controller's sample law as standalone C (CasADi code generation).
+
+:func:`write_c` writes ``DIR/NAME.c`` and ``DIR/NAME.h`` for one controller whose law
+is written in CasADi (proportional, feedforward, state feedback, LQR, sliding mode with
+its boundary layer and saturation, generation mode, neural and fuzzy with their
+learning state).  The code needs nothing but the C standard library and libm
+(``gcc -O2 -c NAME.c``, link with ``-lm``).  Its entry points::
+
+    int NAME_init(double *z);
+    int NAME_step(const double *x, const double *d, double *z, double *u);
+
+- ``x``: the measured states in the model's state order (displacements, then
+  velocities), SI (m, m/s) — ``NAME_NX`` of them, named in ``NAME_x_names``;
+- ``d``: the measured disturbance (floor forces [N], then the ground acceleration
+  [m/s²]) — ``NAME_ND``; may be NULL when the law reads none (``NAME_USES_D`` is 0);
+- ``z``: the controller's internal state (learning weights, previous samples) —
+  ``NAME_NZ`` entries, updated in place; may be NULL when ``NAME_NZ`` is 0;
+  ``NAME_init(z)`` sets it to the controller's initial state;
+- ``u``: the actuator commands in SI — a force [N] or, with an actuator, a motor torque
+  [N·m] per damper (``NAME_NU``, named in ``NAME_u_names``), after the controller's
+  saturation and the run's force and power limits.
+
+Both return 0 on success and a negative number when a required pointer is NULL.  One
+call is one controller sample (``NAME_SAMPLE_TIME`` seconds apart).  A generation-mode
+controller also gets ``int NAME_drive(const double *u, const double *x, double
+*u_applied)``: the two-quadrant drive rule that gives the held command its sign from the
+stroke velocity of the moment (call it at the drive's own rate).
+
+The law is :meth:`ClosedLoop.law_function <reatool.simulate.ClosedLoop.law_function>`
+with the run's limits (:attr:`ClosedLoop.limit`) — the same expression graph the
+Python closed loop evaluates, so the C commands agree with it to round-off.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from reatool.errors import ComputationError, InputError
+from reatool.export.names import disturbance_units, input_units, state_units
+from reatool.simulate import ClosedLoop, RunOptions
+
+__all__ = ["CExport", "c_identifier", "write_c", "law_functions", "compile_shared",
+           "c_literal", "header_lines"]
+
+
+@dataclass
+class CExport:
+    """What :func:`write_c` wrote.
+
+    Attributes
+    ----------
+    name : str
+        The C prefix (``NAME_step``).
+    c_path, h_path : Path
+    sizes : dict
+        ``{"NX", "ND", "NZ", "NU"}``.
+    uses_d : bool
+    extra_sources : list of Path
+        Further C files to compile with it (MPC: the OSQP solver and its workspaces).
+    include_dirs : list of Path
+        Include directories those need.
+    """
+
+    name: str
+    c_path: Path
+    h_path: Path
+    sizes: dict
+    uses_d: bool
+    extra_sources: list[Path] = field(default_factory=list)
+    include_dirs: list[Path] = field(default_factory=list)
+
+    def sources(self) -> list[Path]:
+        """Every C file to compile."""
+        return [self.c_path, *self.extra_sources]
+
+    def as_json(self) -> dict:
+        """The ``reatool export --json`` summary."""
+        return {"format": "c", "name": self.name,
+                "files": [str(p) for p in [self.c_path, self.h_path, *self.extra_sources]],
+                "sizes": self.sizes, "uses_d": self.uses_d,
+                "include_dirs": [str(p) for p in self.include_dirs]}
+
+
+def c_identifier(name: str) -> str:
+    """A controller name as a C prefix: characters other than letters, digits and ``_``
+    become ``_``; a leading digit gets ``c_`` before it (``NN-model`` → ``NN_model``)."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return f"c_{out}" if not out or out[0].isdigit() else out
+
+
+def c_literal(v: float) -> str:
+    """A double as a C literal that reads back exactly (``repr``; inf/nan as macros)."""
+    v = float(v)
+    if np.isnan(v):
+        return "NAN"
+    if np.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    return repr(v)
+
+
+def default_options(controller) -> RunOptions:
+    """Run options of one sample at the controller's design sample time (no limits)."""
+    ctx = controller.context
+    ts = float(ctx.sample_time or ctx.dt or 1.0)
+    return RunOptions(duration=ts, dt=float(ctx.dt or ts), sample_time=ts)
+
+
+def law_functions(controller, plant, options: RunOptions | None = None, *, p=None,
+                  nonlinear: bool = True) -> tuple[ca.Function, bool, ca.Function | None]:
+    """The sample law on the measured states with the run's limits, as CasADi Functions.
+
+    Returns
+    -------
+    law : casadi.Function
+        ``(x[NX], d[ND], z[NZ]) -> (u[NU], z_next[NZ])``, dense.
+    uses_d : bool
+        Whether ``u`` or ``z_next`` depend on ``d``.
+    drive : casadi.Function or None
+        ``(u[NU], x[NX]) -> (u_applied[NU])``: a generation mode's drive rule.
+
+    Raises
+    ------
+    InputError
+        The controller is not written in CasADi (MPC: see :mod:`reatool.export.mpc_c`),
+        or its law depends on time (an open-loop signal).
+    """
+    c = controller
+    key = f"controller.{c.name}"
+    if not c.symbolic:
+        raise InputError(f"controller {c.name!r} ({c.kind}) solves a problem on line; only "
+                         "laws written in CasADi (and MPC) can be exported as C", key=key)
+    c.require_design()
+    loop = ClosedLoop(plant, c, options or default_options(c), nonlinear=nonlinear, p=p)
+    law_full = loop.law_function()
+    n, nx, nw, nz = plant.n_measured, plant.n_x, plant.n_w, c.n_state
+    x = ca.SX.sym("x", n)
+    d = ca.SX.sym("d", nw)
+    z = ca.SX.sym("z", nz)
+    t = ca.SX.sym("t")
+    x_full = ca.vertcat(x, ca.SX.zeros(nx - n))
+    u, zn = law_full(x_full, d, z, t, ca.SX.zeros(0))
+    nlx = loop.limit.size1_in(1)
+    u = loop.limit(u, ca.vertcat(x, ca.SX.zeros(nlx - n)), ca.DM(loop.p))
+    u, zn = ca.densify(ca.vec(u)), ca.densify(ca.vec(zn))
+    out = ca.vertcat(u, zn)
+    if ca.depends_on(out, t):
+        raise InputError(f"controller {c.name!r} ({c.kind}) depends on time (an open-loop "
+                         "signal); NAME_step takes no time", key=key)
+    uses_d = bool(nw) and bool(ca.depends_on(out, d))
+    law = ca.Function("law", [x, d, z], [u, zn], ["x", "d", "z"], ["u", "z_next"])
+    drive = None
+    if callable(getattr(c, "actuation", None)):
+        ua = ca.SX.sym("u", plant.n_u)
+        drive = ca.Function("drive", [ua, x], [ca.densify(ca.vec(c.actuation(ua, x)))],
+                            ["u", "x"], ["u_applied"])
+    return law, uses_d, drive
+
+
+def _macro(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", name).upper()
+
+
+def header_lines(name: str, controller, plant, sizes: dict, uses_d: bool,
+                 sample_time: float, note: str = "") -> list[str]:
+    """The common part of ``NAME.h``: sizes, index macros and name arrays."""
+    P = name.upper()
+    xs, ds, us = plant.measured_state_names, plant.disturbance_names, plant.input_names
+    lines = [f"/* {name}.h: controller {controller.name!r} ({controller.kind}) of the model",
+             f"   {plant.model.name!r}, generated by reatool; all values SI.", note,
+             "   x: measured states (m, m/s), d: measured disturbance (N per floor, then",
+             "   the ground acceleration in m/s^2), z: the controller's state, u: actuator",
+             "   commands (N, or N*m with an actuator). */",
+             f"#ifndef {P}_H", f"#define {P}_H", "", "#ifdef __cplusplus", 'extern "C" {',
+             "#endif", ""]
+    for k in ("NX", "ND", "NZ", "NU"):
+        lines.append(f"#define {name}_{k} {sizes[k]}")
+    lines += [f"#define {name}_USES_D {int(uses_d)}",
+              f"#define {name}_SAMPLE_TIME {c_literal(sample_time)}  /* s */", ""]
+    for pre, names, units in (("X", xs, state_units(xs)), ("D", ds, disturbance_units(ds)),
+                              ("U", us, input_units(us))):
+        for i, (nm, un) in enumerate(zip(names, units, strict=True)):
+            lines.append(f"#define {name}_{pre}_{_macro(nm)} {i}  /* {nm} [{un}] */")
+    lines.append("")
+    for arr, names in (("x", xs), ("d", ds), ("u", us)):
+        if names:
+            lines.append(f"extern const char *const {name}_{arr}_names[{len(names)}];")
+    lines += ["", f"int {name}_init(double *z);",
+              f"int {name}_step(const double *x, const double *d, double *z, double *u);"]
+    return lines
+
+
+def _names_c(name: str, plant) -> list[str]:
+    out = []
+    for arr, names in (("x", plant.measured_state_names), ("d", plant.disturbance_names),
+                       ("u", plant.input_names)):
+        if names:
+            out.append(f"const char *const {name}_{arr}_names[{len(names)}] = {{"
+                       + ", ".join(f'"{n}"' for n in names) + "};")
+    return out
+
+
+def _array(ctype: str, var: str, values) -> str:
+    values = list(values)
+    if not values:
+        return f"static {ctype} {var}[1] = {{0}};"
+    return f"static {ctype} {var}[{len(values)}] = {{" + ", ".join(
+        c_literal(v) for v in values) + "};"
+
+
+def _casadi_code(functions: list[ca.Function], file_name: str) -> str:
+    cg = ca.CodeGenerator(file_name, {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    return cg.dump()
+
+
+def _work_decl(f: ca.Function, tag: str) -> list[str]:
+    return [f"  const casadi_real *arg_{tag}[{max(1, f.sz_arg())}];",
+            f"  casadi_real *res_{tag}[{max(1, f.sz_res())}];",
+            f"  casadi_int iw_{tag}[{max(1, f.sz_iw())}];",
+            f"  casadi_real w_{tag}[{max(1, f.sz_w())}];"]
+
+
+def write_c(controller, plant, out_dir: str | Path, *, options: RunOptions | None = None,
+            name: str | None = None, p=None, nonlinear: bool = True) -> CExport:
+    """Write a designed controller's sample law as ``out_dir/NAME.c`` and ``NAME.h``.
+
+    Parameters
+    ----------
+    controller : Controller
+        Designed (:func:`reatool.simulate.design`), written in CasADi.
+    plant : Plant
+    out_dir : str or Path
+        An existing directory.
+    options : RunOptions, optional
+        The run whose limits (force, power) apply (default: none but the
+        controller's own).
+    name : str, optional
+        The C prefix (default :func:`c_identifier` of the controller's name).
+    p : array-like, optional
+        Parameter values the power limit is evaluated at (default ``plant.p0``).
+
+    Returns
+    -------
+    CExport
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` does not exist, or the law cannot be exported (see
+        :func:`law_functions`).
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise InputError("the output directory does not exist", str(out), "--out")
+    name = c_identifier(name or controller.name)
+    law, uses_d, drive = law_functions(controller, plant, options, p=p, nonlinear=nonlinear)
+    law = ca.Function(f"{name}_law", law.sx_in(), law.call(law.sx_in()),
+                      ["x", "d", "z"], ["u", "z_next"])
+    fns = [law]
+    if drive is not None:
+        drive = ca.Function(f"{name}_drive_law", drive.sx_in(), drive.call(drive.sx_in()),
+                            ["u", "x"], ["u_applied"])
+        fns.append(drive)
+    sizes = {"NX": plant.n_measured, "ND": plant.n_w, "NZ": controller.n_state,
+             "NU": plant.n_u}
+    ts = float(controller.context.sample_time or controller.context.dt)
+    h = header_lines(name, controller, plant, sizes, uses_d, ts)
+    if drive is not None:
+        h.append(f"int {name}_drive(const double *u, const double *x, double *u_applied);")
+    h += ["", "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {name.upper()}_H */", ""]
+    z0 = np.asarray(controller.initial_state(), float).ravel()
+    nz = sizes["NZ"]
+    body = [_casadi_code(fns, f"{name}.c"), "", f'#include "{name}.h"', "",
+            *_names_c(name, plant), "", _array("const double", f"{name}_z0", z0), "",
+            f"int {name}_init(double *z) {{",
+            f"  int i;\n  if ({nz} > 0 && !z) return -1;",
+            f"  for (i = 0; i < {nz}; ++i) z[i] = {name}_z0[i];", "  return 0;", "}", "",
+            f"int {name}_step(const double *x, const double *d, double *z, double *u) {{",
+            *_work_decl(law, "l"),
+            f"  double z_next[{max(1, nz)}];", "  int i, flag;",
+            f"  if (!x || !u || ({nz} > 0 && !z) || ({int(uses_d)} && !d)) return -1;",
+            "  arg_l[0] = x; arg_l[1] = d; arg_l[2] = z;",
+            "  res_l[0] = u; res_l[1] = z_next;",
+            f"  flag = {name}_law(arg_l, res_l, iw_l, w_l, 0);",
+            "  if (flag) return flag;",
+            f"  for (i = 0; i < {nz}; ++i) z[i] = z_next[i];",
+            "  return 0;", "}", ""]
+    if drive is not None:
+        body += [f"int {name}_drive(const double *u, const double *x, double *u_applied) {{",
+                 *_work_decl(drive, "d"),
+                 "  if (!u || !x || !u_applied) return -1;",
+                 "  arg_d[0] = u; arg_d[1] = x; res_d[0] = u_applied;",
+                 f"  return {name}_drive_law(arg_d, res_d, iw_d, w_d, 0);", "}", ""]
+    c_path, h_path = out / f"{name}.c", out / f"{name}.h"
+    h_path.write_text("\n".join(h), encoding="utf-8")
+    c_path.write_text("\n".join(body), encoding="utf-8")
+    return CExport(name, c_path, h_path, sizes, uses_d)
+
+
+def compile_shared(exports, lib_path: str | Path, *, flags=("-O2",),
+                   compiler: str = "gcc") -> Path:
+    """Compile exported controllers into one shared library (for ctypes, tests).
+
+    Parameters
+    ----------
+    exports : CExport or sequence of CExport
+    lib_path : str or Path
+        The ``.so`` to write.
+    flags : sequence of str
+        Compiler flags (default ``-O2``).
+
+    Raises
+    ------
+    ComputationError
+        The compiler failed (its messages in the reason).
+    """
+    exports = [exports] if isinstance(exports, CExport) else list(exports)
+    srcs: list[str] = []
+    incs: list[str] = []
+    for e in exports:
+        srcs += [str(s) for s in e.sources()]
+        incs += [f"-I{d}" for d in [e.c_path.parent, *e.include_dirs]]
+    cmd = [compiler, *flags, "-fPIC", "-shared", *dict.fromkeys(incs), *dict.fromkeys(srcs),
+           "-o", str(lib_path), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise ComputationError(f"{compiler} failed: {res.stderr.strip()[:2000]}")
+    return Path(lib_path)

@@ -1,0 +1,186 @@
+"""The linearised model (and a designed controller's gain) as plain SI matrices.
+
+:func:`linear_model` gives the plant's mechanical linearisation at rest — the model
+every controller is designed on (:func:`reatool.dynamics.mechanical`: for Bouc–Wen
+stories the hysteretic variables are substituted, ``ν = (A/Dy) r``, which removes their
+redundant integrators) —
+
+``x' = A x + B u + E w``,  ``y = C x + D u + F w``
+
+with the names of ``x`` (the model's state order: displacements, then velocities), ``u``
+(actuator inputs: force per damper, or motor torque with an actuator), ``w`` (floor
+forces, then the ground acceleration) and ``y`` (every named output), and the SI unit
+of each.  With a designed controller it also carries the controller's design in SI
+(:meth:`Controller.design_summary <reatool.control.base.Controller.design_summary>`'s
+``si`` entry: the gain ``K`` of ``u = −K x``, or the sliding surface ``S``, ``S A``,
+``S B``, a feedforward gain).
+
+:meth:`LinearModel.save` writes it as ``npz`` (numpy), ``mat`` (MATLAB, scipy.io) or
+``json``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.io import savemat
+
+from reatool.dynamics import linearize, mechanical
+from reatool.errors import InputError
+from reatool.export.names import disturbance_units, input_units, output_units, state_units
+from reatool.jsonsafe import json_safe
+
+__all__ = ["LinearModel", "linear_model", "controller_design", "MATRIX_NAMES", "FORMATS"]
+
+MATRIX_NAMES = ("A", "B", "E", "C", "D", "F")
+FORMATS = ("npz", "mat", "json")
+
+
+@dataclass
+class LinearModel:
+    """``x' = A x + B u + E w``, ``y = C x + D u + F w`` (SI) with names and units.
+
+    Attributes
+    ----------
+    A, B, E, C, D, F : numpy.ndarray
+    states, inputs, disturbances, outputs : list of str
+        Names, in the model's order (the rows and columns of the matrices).
+    units : dict
+        ``{"states", "inputs", "disturbances", "outputs"}``: SI unit labels, one per name.
+    name : str
+        The model's name.
+    controller : dict or None
+        The designed controller in SI: ``name``, ``kind``, ``sample_time`` [s] and the
+        ``si`` entries of its design summary (``gain`` …), or None.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    F: np.ndarray
+    states: list[str]
+    inputs: list[str]
+    disturbances: list[str]
+    outputs: list[str]
+    units: dict
+    name: str = "model"
+    controller: dict | None = field(default=None)
+
+    def matrices(self) -> dict[str, np.ndarray]:
+        """``{"A": A, …, "F": F}``."""
+        return {k: getattr(self, k) for k in MATRIX_NAMES}
+
+    def as_dict(self) -> dict:
+        """Everything as JSON-able lists (the ``json`` format)."""
+        out: dict = {"name": self.name,
+                     "equations": "x' = A x + B u + E w, y = C x + D u + F w (SI)",
+                     "states": self.states, "inputs": self.inputs,
+                     "disturbances": self.disturbances, "outputs": self.outputs,
+                     "units": self.units}
+        out.update({k: v.tolist() for k, v in self.matrices().items()})
+        if self.controller is not None:
+            out["controller"] = self.controller
+        return json_safe(out)
+
+    def save(self, path: str | Path, fmt: str | None = None) -> Path:
+        """Write the model as ``npz``, ``mat`` or ``json`` (default: from the suffix).
+
+        ``npz`` and ``mat`` hold the six matrices, the name lists (``states``, …), the
+        unit lists (``state_units``, ``input_units``, ``disturbance_units``,
+        ``output_units``) and, with a controller, ``controller_<key>`` entries (``npz``)
+        or a ``controller`` struct (``mat``).
+
+        Raises
+        ------
+        InputError
+            An unknown format.
+        """
+        path = Path(path)
+        fmt = fmt or path.suffix.lstrip(".")
+        if fmt not in FORMATS:
+            raise InputError(f"unknown format {fmt!r} for a linear model (one of "
+                             f"{', '.join(FORMATS)})", key="--format")
+        if fmt == "json":
+            path.write_text(json.dumps(self.as_dict(), indent=1) + "\n", encoding="utf-8")
+            return path
+        data: dict = dict(self.matrices())
+        for key in ("states", "inputs", "disturbances", "outputs"):
+            data[key] = getattr(self, key)
+            data[key[:-1] + "_units"] = self.units[key]
+        data["name"] = self.name
+        if fmt == "npz":
+            data = {k: np.asarray(v) for k, v in data.items()}
+            for k, v in (self.controller or {}).items():
+                data[f"controller_{k}"] = np.asarray(v if v is not None else np.nan)
+            with path.open("wb") as fh:
+                np.savez(fh, **data)
+            return path
+        mat = {k: (np.array(v, dtype=object) if isinstance(v, list) else v)
+               for k, v in data.items()}
+        if self.controller is not None:
+            mat["controller"] = {k: (np.nan if v is None else
+                                     np.array(v, dtype=object) if isinstance(v, list)
+                                     and v and isinstance(v[0], str) else v)
+                                 for k, v in self.controller.items()}
+        savemat(path, mat, long_field_names=True)
+        return path
+
+
+def controller_design(controller) -> dict:
+    """A designed controller's gain or surface in SI (its design summary's ``si`` entry)
+    with ``name``, ``kind`` and ``sample_time``.
+
+    Raises
+    ------
+    InputError
+        The kind has no gain or surface (neural, fuzzy, generation mode, open loop).
+    """
+    summary = controller.design_summary()
+    out = {"name": controller.name, "kind": controller.kind,
+           "states": list(summary["states"])}
+    out.update(summary["si"])
+    ts = getattr(controller, "sample_time", None)
+    if ts is None and getattr(controller, "discrete", False):
+        ts = controller.context.sample_time
+    out["sample_time"] = None if ts is None else float(ts)
+    if "horizon" in summary:
+        out["horizon"] = summary["horizon"]
+    return json_safe(out)
+
+
+def linear_model(plant, *, p=None, controller=None) -> LinearModel:
+    """The mechanical linearisation at rest of a plant as a :class:`LinearModel` (SI).
+
+    Parameters
+    ----------
+    plant : Plant
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    controller : Controller, optional
+        A designed controller whose gain or surface to include (:func:`controller_design`).
+
+    Examples
+    --------
+    >>> lm = linear_model(rt.build_plant(rt.load_model("models/sdof_tmd.toml")))  # doctest: +SKIP
+    >>> lm.states                                                        # doctest: +SKIP
+    ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v']
+    """
+    lin = mechanical(linearize(plant, p=p))
+    n, m, nw = lin.A.shape[0], len(lin.input_names), len(lin.disturbance_names)
+    ny = len(lin.output_names)
+    mats = [np.asarray(M, float).reshape(shape) for M, shape in
+            ((lin.A, (n, n)), (lin.B, (n, m)), (lin.H, (n, nw)), (lin.C, (ny, n)),
+             (lin.D, (ny, m)), (lin.Dw, (ny, nw)))]
+    mats = [M + 0.0 for M in mats]  # no negative zeros in the files
+    units = {"states": state_units(lin.state_names), "inputs": input_units(lin.input_names),
+             "disturbances": disturbance_units(lin.disturbance_names),
+             "outputs": output_units(plant, lin.output_names)}
+    return LinearModel(*mats, list(lin.state_names), list(lin.input_names),
+                       list(lin.disturbance_names), list(lin.output_names), units,
+                       name=plant.model.name,
+                       controller=None if controller is None else controller_design(controller))

@@ -1,0 +1,91 @@
+"""Signal names and units of the exported models.
+
+reatool's signal names hold dots (``tmd.force``, ``floor1.z``); python-control refuses
+a ``.`` in a signal or system name.  The exported python-control systems therefore
+carry the names with every ``.`` written as ``__`` (``tmd__force``, ``floor1__z``);
+:func:`from_control_name` gives the reatool name back.  The renaming is checked to be
+reversible for every name it is applied to: a name that already holds ``__`` or a ``_``
+beside a ``.`` (legal in a model file, ``floor_1_.z``) is refused with a clear message
+rather than renamed into something that reads back as another name.
+
+Units are SI labels of :class:`reatool.units.UnitSystem` (``m``, ``m/s``, ``N``,
+``N*m``, ``m/s^2``, ``-`` for the dimensionless Bouc–Wen variables).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from reatool.errors import InputError
+from reatool.units import UnitSystem
+
+__all__ = ["to_control_name", "from_control_name", "control_names", "state_units",
+           "input_units", "disturbance_units", "output_units", "signal_units"]
+
+SEPARATOR = "__"
+"""What a ``.`` of a reatool name becomes in a python-control name."""
+
+
+def to_control_name(name: str) -> str:
+    """A reatool signal name as a valid python-control name (``tmd.force`` →
+    ``tmd__force``).
+
+    Raises
+    ------
+    InputError
+        The name would not read back as itself (it holds ``__`` or a ``_`` beside a
+        ``.``).
+    """
+    out = name.replace(".", SEPARATOR)
+    if from_control_name(out) != name:
+        raise InputError(f"signal name {name!r} cannot be renamed reversibly for "
+                         f"python-control ('.' -> '{SEPARATOR}'): rename it in the model "
+                         "file (no '__', no '_' beside a '.')", key="name")
+    return out
+
+
+def from_control_name(name: str) -> str:
+    """The reatool name of a python-control name made by :func:`to_control_name`
+    (``tmd__force`` → ``tmd.force``)."""
+    return name.replace(SEPARATOR, ".")
+
+
+def control_names(names: Sequence[str]) -> list[str]:
+    """:func:`to_control_name` of every name."""
+    return [to_control_name(n) for n in names]
+
+
+_SI = UnitSystem()
+
+
+def state_units(names: Sequence[str]) -> list[str]:
+    """SI units of states: ``.z`` m, ``.v`` m/s, ``.bw`` (Bouc–Wen, dimensionless) ``-``."""
+    return [_SI.label("length") if n.endswith(".z") else
+            _SI.label("velocity") if n.endswith(".v") else "-" for n in names]
+
+
+def input_units(names: Sequence[str]) -> list[str]:
+    """SI units of inputs: ``.force`` N, ``.torque`` N*m."""
+    return [_SI.label("torque" if n.endswith(".torque") else "force") for n in names]
+
+
+def disturbance_units(names: Sequence[str]) -> list[str]:
+    """SI units of disturbances: floor forces ``.wind`` N, ``ground.acc`` m/s^2."""
+    return [_SI.label("acceleration" if n == "ground.acc" else "force") for n in names]
+
+
+def output_units(plant, names: Sequence[str] | None = None) -> list[str]:
+    """SI units of the plant's outputs (from its ``output_kinds``)."""
+    kinds = dict(zip(plant.output_names, plant.output_kinds, strict=True))
+    return [_SI.label(kinds[n]) for n in (plant.output_names if names is None else names)]
+
+
+def signal_units(plant) -> dict[str, str]:
+    """``{name: SI unit}`` of every state, input, disturbance and output of a plant."""
+    out: dict[str, str] = {}
+    out.update(zip(plant.state_names, state_units(plant.state_names), strict=True))
+    out.update(zip(plant.input_names, input_units(plant.input_names), strict=True))
+    out.update(zip(plant.disturbance_names, disturbance_units(plant.disturbance_names),
+                   strict=True))
+    out.update(zip(plant.output_names, output_units(plant), strict=True))
+    return out
