@@ -126,6 +126,28 @@ class _CondensedQP:
     def reset(self) -> None:
         self._z_prev = self._y_prev = None
 
+    def layout(self) -> dict:
+        """The QP's per-step data, for code generation (:mod:`reatool.export.mpc_c`).
+
+        Returns
+        -------
+        dict
+            ``solver`` (the OSQP object, set up, with P and A), ``soft``, ``nu`` (moves
+            N·m), ``ne`` (slacks), ``q``, ``l``, ``u`` (the vectors at setup; a step
+            overwrites ``q[:nu]``, ``l[:nu]``, ``u[:nu]`` and the stroke rows), ``qx``,
+            ``qw`` (``q[:nu] = qx x0 + qw vec(W)``), ``sx``, ``sw`` (predicted strokes
+            over their limit, ``d = sx x0 + sw vec(W)``; None without stroke rows),
+            ``stroke_lo``, ``stroke_hi`` (the row slices bounded by ``-1 - d`` and
+            ``1 - d``; None without), ``row_blocks`` ((first row, rows, rows per sample)
+            of each block, for shifting the dual warm start by one sample).
+        """
+        has_s = self._stroke_lo is not None
+        return {"solver": self.solver, "soft": self.soft, "nu": self.nu, "ne": self.ne,
+                "q": self._q.copy(), "l": self._l.copy(), "u": self._u.copy(),
+                "qx": self._qx, "qw": self._qw, "sx": self._sx if has_s else None,
+                "sw": self._sw if has_s else None, "stroke_lo": self._stroke_lo,
+                "stroke_hi": self._stroke_hi, "row_blocks": list(self._row_blocks)}
+
     def _shift_rows(self, y: np.ndarray) -> np.ndarray:
         ys = y.copy()
         for start, size, step in self._row_blocks:
