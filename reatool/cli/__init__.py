@@ -1,4 +1,4 @@
-"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | size-storage.
+"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | export | …
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
 1 on a failure of the computation.
@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                "write a Markdown report (report.md) of a run or sweep output directory"),
     "size-storage": ("reatool.cli.size_storage",
                      "smallest battery / supercapacitor per controller over a set of runs"),
+    "export": ("reatool.cli.export",
+               "write a model, a controller (C, python-control) or results for other tools"),
 }
 """Command name -> (module, one-line help)."""
 

@@ -12,10 +12,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from reatool.analysis.metrics import ENERGY_METRICS, metric_kind, metric_names
-from reatool.simulate.result import FLOW_NAMES
+from reatool.export.histories import write_history
 from reatool.study.study import display_scale
 from reatool.units import UnitSystem
 
@@ -181,47 +179,15 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
 
 
 def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Path:
-    """Write a run's time histories (SI), with the unit of every signal.
-
-    ``npz``: arrays ``t``, ``x``, ``y``, ``u``, ``work`` (cumulative flows at
-    ``t_0 … t_N``), ``x_final``, the name lists ``state_names``, ``output_names``,
-    ``input_names``, ``flow_names`` and beside them their SI units (``state_units``,
-    ``output_units``, ``input_units``, ``flow_units``, ``t_unit``).  ``csv``: one row per
-    step, columns ``t`` and :meth:`Result.signal_names
-    <reatool.simulate.result.Result.signal_names>` (outputs by name, applied inputs as
-    ``<input>.applied``, states as ``state:<name>``, the cumulative flows at the start of
-    the step as ``work.<flow>``), each header ``name [unit]``: no two columns share a
-    name.
+    """Write a run's time histories (SI) with the unit of every signal, as ``npz`` or
+    ``csv`` (:func:`reatool.export.histories.write_history`: inputs as
+    ``<input>.applied``, states as ``state:<name>``, no two columns of one name).
 
     Returns
     -------
     Path
         The file written (``path`` with the format's suffix).
     """
-    path = Path(path)
-    units = result.units(plant)
-    if fmt == "npz":
-        path = path.with_suffix(".npz")
-        np.savez_compressed(
-            path, t=result.t, x=result.x, y=result.y, u=result.u, work=result.work,
-            x_final=result.x_final, state_names=np.array(result.state_names),
-            output_names=np.array(result.output_names),
-            input_names=np.array(result.input_names), flow_names=np.array(FLOW_NAMES),
-            state_units=np.array([units[f"state:{n}"] for n in result.state_names]),
-            output_units=np.array([units[n] for n in result.output_names]),
-            input_units=np.array([units[f"{n}.applied"] for n in result.input_names]),
-            flow_units=np.array([UnitSystem().label("energy")] * len(FLOW_NAMES)),
-            t_unit=np.array("s"), controller=np.array(result.controller))
-        return path
-    if fmt != "csv":
+    if fmt not in ("npz", "csv"):
         raise ValueError(f"unknown format {fmt!r} (npz or csv)")
-    path = path.with_suffix(".csv")
-    names = result.signal_names()
-    header = ["t [s]"] + [f"{n} [{units[n]}]" for n in names]
-    data = np.column_stack([result.t, result.to_pandas().to_numpy()])
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for row in data:
-            w.writerow([f"{v:.10g}" for v in row])
-    return path
+    return write_history(Path(path).with_suffix("." + fmt), result, plant, fmt)
