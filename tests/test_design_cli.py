@@ -82,9 +82,9 @@ def test_lqr_gain_and_poles(capsys, model, actuator, anchor):
     rep = design_json(capsys, model, "--controller", "lqr", "--Q", "2000,1,1,1", "--R", "0.1")
     assert rep["controller"] == "lqr"
     assert rep["states"] == ["floor1.z", "tmd.z", "floor1.v", "tmd.v"]
-    assert rep["units"]["state"] == ["in", "in", "in/s", "in/s"]
-    assert rep["units"]["input"] == ["kip*in" if actuator else "kip"]
-    K = np.array(rep["gain"])
+    assert rep["file_units"]["units"]["state"] == ["in", "in", "in/s", "in/s"]
+    assert rep["file_units"]["units"]["input"] == ["kip*in" if actuator else "kip"]
+    K = np.array(rep["file_units"]["gain"])
     np.testing.assert_allclose(K, [anchor], rtol=1e-4)  # seed Ex. 5.1 / 10.1
     A, B = sdof(actuator)
     P = sla.solve_continuous_are(A, B, np.diag([2000.0, 1, 1, 1]), np.array([[0.1]]))
@@ -102,14 +102,14 @@ def test_sampled_lqr_is_the_dare_design(capsys):
     Q, R = np.diag([2000.0, 1, 1, 1]), np.array([[0.1]])
     P = sla.solve_discrete_are(Ad, Bd, Q, R)
     K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    np.testing.assert_allclose(rep["gain"], K, rtol=1e-7)
+    np.testing.assert_allclose(rep["file_units"]["gain"], K, rtol=1e-7)
     z = np.linalg.eigvals(Ad - Bd @ K)
     assert same([complex(*p) for p in rep["discrete_poles"]], z)
     assert same(poles(rep), np.log(z) / T)
     # the MPC's unconstrained gain (terminal weight = DARE) is the same
     rep2 = design_json(capsys, TMD, "--controller", "mpc", "--Q", "2000,1,1,1", "--R",
                        "0.1", "--sample-time", str(T), "--horizon", "10")
-    np.testing.assert_allclose(rep2["gain"], K, rtol=1e-7)
+    np.testing.assert_allclose(rep2["file_units"]["gain"], K, rtol=1e-7)
 
 
 def test_full_matrix_weight(capsys):
@@ -119,13 +119,13 @@ def test_full_matrix_weight(capsys):
                       ",".join(str(v) for v in Q.ravel()), "--R", "0.1")
     A, B = sdof()
     P = sla.solve_continuous_are(A, B, Q, np.array([[0.1]]))
-    np.testing.assert_allclose(rep["gain"], B.T @ P / 0.1, rtol=1e-7)
+    np.testing.assert_allclose(rep["file_units"]["gain"], B.T @ P / 0.1, rtol=1e-7)
 
 
 def test_proportional(capsys):
     rep = design_json(capsys, TMD, "--controller", "proportional", "--output",
                       "floor1.disp", "--gain", "15")
-    np.testing.assert_allclose(rep["gain"], [[-15.0, 0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(rep["file_units"]["gain"], [[-15.0, 0, 0, 0]], atol=1e-12)
     A, B = sdof()
     C = np.array([[1.0, 0, 0, 0]])
     assert same(poles(rep), np.linalg.eigvals(A + 15.0 * B @ C))
@@ -138,8 +138,8 @@ def test_proportional(capsys):
 
 def test_feedforward_leaves_the_poles(capsys):
     rep = design_json(capsys, TMD, "--controller", "feedforward", "--gain", "0.12")
-    np.testing.assert_allclose(rep["gain"], np.zeros((1, 4)))
-    assert rep["feedforward_gain"] == [[pytest.approx(0.12)]]
+    np.testing.assert_allclose(rep["file_units"]["gain"], np.zeros((1, 4)))
+    assert rep["file_units"]["feedforward_gain"] == [[pytest.approx(0.12)]]
     A, _ = sdof()
     assert same(poles(rep), np.linalg.eigvals(A))
 
@@ -160,15 +160,16 @@ def _sliding_motion(A, B, S):
 
 def test_sliding_pole_placement(capsys):
     rep = design_json(capsys, TMD, "--controller", "sliding", "--poles=-1,-2,-3")
-    S = np.array(rep["surface"])
+    S = np.array(rep["file_units"]["surface"])
     np.testing.assert_allclose(_unit(S), _unit(S_PP), atol=2e-5)
     # at the seed's own scale, so are S A and (S B)^-1
     np.testing.assert_allclose(S.ravel(), S_PP, rtol=2e-4)
-    np.testing.assert_allclose(np.array(rep["SA"]).ravel(), PSI_PP, rtol=3e-4, atol=1e-4)
-    assert 1 / rep["SB"][0][0] == pytest.approx(4.1568, rel=1e-4)
+    np.testing.assert_allclose(np.array(rep["file_units"]["SA"]).ravel(), PSI_PP, rtol=3e-4,
+                               atol=1e-4)
+    assert 1 / rep["file_units"]["SB"][0][0] == pytest.approx(4.1568, rel=1e-4)
     A, B = sdof()
-    np.testing.assert_allclose(rep["SA"], S @ A, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(rep["SB"], S @ B, rtol=1e-9)
+    np.testing.assert_allclose(rep["file_units"]["SA"], S @ A, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(rep["file_units"]["SB"], S @ B, rtol=1e-9)
     assert same(poles(rep), [-1, -2, -3])
     assert same(poles(rep), _sliding_motion(A, B, S))
 
@@ -177,10 +178,10 @@ def test_sliding_pole_placement(capsys):
 def test_sliding_quadratic(capsys, model, actuator):
     rep = design_json(capsys, model, "--controller", "sliding", "--method", "quadratic",
                       "--Q", "2000,1,1,1")
-    S = np.array(rep["surface"])
+    S = np.array(rep["file_units"]["surface"])
     A, B = sdof(actuator)
     if actuator:  # the seed prints S A of Ex. 10.1 (at another scale)
-        np.testing.assert_allclose(_unit(rep["SA"]), _unit(PSI_REA), atol=3e-4)
+        np.testing.assert_allclose(_unit(rep["file_units"]["SA"]), _unit(PSI_REA), atol=3e-4)
     else:
         np.testing.assert_allclose(_unit(S), _unit(S_QM), atol=2e-5)
     assert same(poles(rep), _sliding_motion(A, B, S))
@@ -243,3 +244,35 @@ def test_study_kind_sliding():
         with pytest.raises(InputError) as exc:
             make_controller({"name": "SM", "kind": "sliding", **bad}, plant, file="s.toml")
         assert exc.value.key == key
+
+
+def test_json_is_si_with_file_units_beside(capsys):
+    """Like every --json, design's is SI; the file-unit values sit under file_units."""
+    rep = design_json(capsys, TMD, "--controller", "lqr", "--Q", "2000,1,1,1", "--R", "0.1")
+    kip, inch = 4448.2216152605, 0.0254
+    np.testing.assert_allclose(rep["gain"], [np.array(K_EX51) * kip / inch], rtol=1e-4)
+    A, B = sdof()
+    P = sla.solve_continuous_are(A, B, np.diag([2000.0, 1, 1, 1]), np.array([[0.1]]))
+    np.testing.assert_allclose(rep["gain"], B.T @ P / 0.1 * kip / inch, rtol=1e-7)
+    assert rep["units"]["state"] == ["m", "m", "m/s", "m/s"]
+    assert rep["units"]["input"] == ["N"]
+    assert rep["file_units"]["units"]["state"] == ["in", "in", "in/s", "in/s"]
+    assert "si" not in rep
+    rep = design_json(capsys, TMD, "--controller", "sliding", "--poles=-1,-2,-3")
+    S = np.array(rep["surface"])          # the designed surface, SI states
+    np.testing.assert_allclose(_unit(S * inch), _unit(S_PP),
+                               atol=2e-5)
+    rep = design_json(capsys, TMD, "--controller", "feedforward", "--gain", "0.12")
+    assert rep["feedforward_gain"] == [[pytest.approx(0.12)]]   # N per N = kip per kip
+
+
+def test_weights_by_name(capsys):
+    by_list = design_json(capsys, TMD, "--controller", "lqr", "--Q", "2000,1,1,1",
+                          "--R", "0.1")
+    by_name = design_json(capsys, TMD, "--controller", "lqr", "--Q",
+                          "floor1.z=2000,default=1", "--R", "tmd.force=0.1")
+    np.testing.assert_allclose(by_name["gain"], by_list["gain"], rtol=1e-12)
+    for bad in ("floor9.z=1,default=1", "floor1.z=x", "floor1.z=1,floor1.z=2", "=3"):
+        rc = main(["design", TMD, "--controller", "lqr", "--Q", bad, "--R", "0.1"])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and len(err.splitlines()) == 1 and "--Q" in err, (bad, err)

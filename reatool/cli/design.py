@@ -10,15 +10,18 @@ import math
 
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
+from reatool.control.summary import input_labels, state_labels
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
 from reatool.model import load_model
-from reatool.units import to_si
+from reatool.units import UnitSystem, to_si
 
-__all__ = ["DESIGN_KINDS", "configure", "design_report", "run"]
+__all__ = ["DESIGN_KINDS", "FILE_UNIT_KEYS", "configure", "design_report", "si_report", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
+FILE_UNIT_KEYS = ("gain", "surface", "SA", "SB", "feedforward_gain")
+"""The entries of a design summary whose values depend on the units (in ``file_units``)."""
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -27,10 +30,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", required=True, choices=DESIGN_KINDS,
                    help="controller family")
     p.add_argument("--Q", metavar="LIST", help="state weight: q (q I), n diagonal entries or n*n "
-                   "entries of the full matrix, comma-separated, in the model file's units "
-                   "(lqr, sliding --method quadratic, mpc)")
-    p.add_argument("--R", metavar="LIST", help="input weight: m diagonal entries or m*m "
-                   "(lqr, mpc)")
+                   "entries of the full matrix, comma-separated, or by state name "
+                   "(floor1.z=2000,default=1), in the model file's units (lqr, sliding "
+                   "--method quadratic, mpc)")
+    p.add_argument("--R", metavar="LIST", help="input weight: m diagonal entries or m*m, or "
+                   "by input name (tmd.force=0.1) (lqr, mpc)")
     p.add_argument("--output", metavar="NAME", help="fed-back output (proportional)")
     p.add_argument("--gain", metavar="K", help="gain, one or one per input, in the file's "
                    "units (proportional: u = +K y; feedforward: u = K f)")
@@ -64,8 +68,26 @@ def _numbers(text: str | None, option: str, *, complex_ok: bool = False) -> list
     return out
 
 
-def _weight_spec(text: str | None, option: str, n: int) -> list:
-    """A comma list as a diagonal (n numbers) or a full matrix (n*n numbers, by rows)."""
+def _named_weights(text: str, option: str) -> dict:
+    """``name=value,…`` (``--Q floor1.z=2000,default=1``) as a table by name."""
+    out: dict = {}
+    for part in str(text).split(","):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"expected name=value pairs (floor1.z=2000,default=1) or "
+                             f"numbers, got {text!r}", key=option)
+        if name in out:
+            raise InputError(f"{name!r} given twice", key=option)
+        out[name] = _numbers(value, option)[0]
+    return out
+
+
+def _weight_spec(text: str | None, option: str, n: int) -> list | dict | float:
+    """A comma list as a diagonal (n numbers) or a full matrix (n*n numbers, by rows), or
+    ``name=value`` pairs by state (input) name with an optional ``default``."""
+    if text is not None and "=" in str(text):
+        return _named_weights(text, option)
     vals = _numbers(text, option)
     if len(vals) == n:
         return vals
@@ -163,16 +185,50 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if err.reason == "unknown key" and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
-    return {"controller": kind, "sample_time": T, **summary}
+    return si_report({"controller": kind, "sample_time": T, **summary}, plant)
+
+
+def si_report(summary: dict, plant) -> dict:
+    """A design summary with its gain, surface and feedforward gain in SI at the top level
+    (as every ``--json``) and the file-unit values beside them under ``file_units``
+    (``{"units": {state, input, gain labels}, "gain" | "surface", "SA", "SB",
+    "feedforward_gain"}``); the summary's ``si`` entry is folded into the top level."""
+    out = dict(summary)
+    si = out.pop("si", {})
+    file_units = {"units": out.pop("units")}
+    for k in FILE_UNIT_KEYS:
+        if k in out:
+            file_units[k] = out.pop(k)
+    out.update({k: si[k] for k in FILE_UNIT_KEYS if k in si})
+    units = UnitSystem()
+    sl = state_labels(out["states"], units)
+    il = input_labels(plant.input_names, units)
+    labels = {"state": sl, "input": il}
+    if "surface" in out:
+        labels["gain"] = ("sigma = S x with x in SI (" + ", ".join(sl) + "): the designed "
+                          "surface; file_units holds it at the seed's scale in the file's "
+                          "units")
+    else:
+        labels["gain"] = ("u = -K x: " + ", ".join(sorted(set(il))) + " per unit of each "
+                          "state (" + ", ".join(sl) + ")")
+    if "feedforward_gain" in out:
+        labels["feedforward_gain"] = (f"{il[0]} per N of the measured wind force "
+                                      "(u = K f)")
+    out["units"] = labels
+    out["file_units"] = file_units
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
     """Design a controller on the mechanical linearisation at rest of MODEL.
 
     Prints the gain (u = -K x) or the sliding surface (sigma = S x) in the model file's
-    units and the closed-loop poles [1/s]; with --json one object {"controller", "states",
-    "units", "gain" | "surface", "SA", "SB", "closed_loop_poles", ...}. A sampled design
-    (--sample-time) also gives its discrete poles, mapped to continuous ones by log(z)/T.
+    units and the closed-loop poles [1/s]; with --json one object in SI like every --json:
+    {"controller", "states", "units", "gain" | "surface", "SA", "SB", "closed_loop_poles",
+    ..., "file_units": {"units", "gain" | "surface", "SA", "SB", ...}} with the values in
+    the model file's units under "file_units". A sampled design (--sample-time) also gives
+    its discrete poles, mapped to continuous ones by log(z)/T.  --Q and --R also take
+    weights by name: --Q floor1.z=2000,default=1.
     """
     rep = design_report(args.model, args.controller, Q=args.Q, R=args.R, output=args.output,
                         gain=args.gain, poles=args.poles, method=args.method,
@@ -182,22 +238,23 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.controller} design on {args.model}"
           + (f" (sampled, T = {rep['sample_time']:g} s)" if rep["sample_time"] else ""))
+    fu = rep["file_units"]
     print("  states: " + ", ".join(f"{s} [{u}]" for s, u in
-                                   zip(rep["states"], rep["units"]["state"], strict=True)))
-    mat = rep.get("surface", rep.get("gain"))
-    label = "surface S (sigma = S x)" if "surface" in rep else "gain K (u = -K x)"
+                                   zip(rep["states"], fu["units"]["state"], strict=True)))
+    mat = fu.get("surface", fu.get("gain"))
+    label = "surface S (sigma = S x)" if "surface" in fu else "gain K (u = -K x)"
     print(f"  {label}:")
     for row in mat:
         print("    [" + "  ".join(f"{v:12.6g}" for v in row) + "]")
-    if "surface" in rep:
+    if "surface" in fu:
         print("  S A: " + "; ".join("[" + "  ".join(f"{v:.6g}" for v in r) + "]"
-                                    for r in rep["SA"]))
+                                    for r in fu["SA"]))
         print("  S B: " + "; ".join("[" + "  ".join(f"{v:.6g}" for v in r) + "]"
-                                    for r in rep["SB"]))
-    if "feedforward_gain" in rep:
-        print(f"  feedforward gain: {rep['feedforward_gain']} "
-              f"({rep['units']['feedforward_gain']})")
-    print(f"  units: {rep['units']['gain']}")
+                                    for r in fu["SB"]))
+    if "feedforward_gain" in fu:
+        print(f"  feedforward gain: {fu['feedforward_gain']} "
+              f"({fu['units']['feedforward_gain']})")
+    print(f"  units: {fu['units']['gain']}")
     print("  closed-loop poles [1/s]:")
     for re_, im in rep["closed_loop_poles"]:
         print(f"    {re_:12.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
