@@ -62,6 +62,14 @@ _API: dict[str, str] = {
     "load_study": "reatool.study",
     "run_study": "reatool.study",
     "run_sweep": "reatool.sweep",
+    # hand-off to other tools (reatool.export)
+    "linear_model": "reatool.export",
+    "to_control": "reatool.export",
+    "to_scipy": "reatool.export",
+    "controller_system": "reatool.export",
+    "from_control_name": "reatool.export",
+    "write_c": "reatool.export",
+    "write_opensees": "reatool.export",
     # errors
     "InputError": "reatool.errors",
     "ComputationError": "reatool.errors",

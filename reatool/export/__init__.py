@@ -16,8 +16,10 @@
 from reatool.export.ccode import CExport, c_identifier, compile_shared, write_c
 from reatool.export.linear import LinearModel, controller_design, linear_model
 from reatool.export.names import from_control_name, signal_units, to_control_name
+from reatool.export.opensees import write_opensees
 from reatool.export.systems import controller_gains, controller_system, to_control, to_scipy
 
 __all__ = ["LinearModel", "linear_model", "controller_design", "to_control", "to_scipy",
            "controller_system", "controller_gains", "to_control_name", "from_control_name",
-           "signal_units", "CExport", "c_identifier", "write_c", "compile_shared"]
+           "signal_units", "CExport", "c_identifier", "write_c", "compile_shared",
+           "write_opensees"]
