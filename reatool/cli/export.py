@@ -111,7 +111,14 @@ def _script(kind: str, lm, controller) -> str:
 
 
 def export(args: argparse.Namespace) -> dict:
-    """Do the export; the ``--json`` summary."""
+    """Do the export; the ``--json`` summary (an InputError names the input file)."""
+    try:
+        return _export(args)
+    except InputError as exc:
+        raise exc.located(args.input) from None
+
+
+def _export(args: argparse.Namespace) -> dict:
     src = Path(args.input)
     out = Path(args.out)
     fmt = args.format
