@@ -134,7 +134,8 @@ def measure(st, target_s: float, work: Path, passes: int) -> list[bool]:
             f"{q999 * s:7.3f}, worst {np.max(t) * s:8.3f} {unit} ({t.size} calls); Python: "
             f"median {np.median(py) * s:7.1f} {unit} (x{np.median(py) / np.median(t):.0f});"
             f" target < {target_s * s:g} {unit}: worst {'met' if ok else 'NOT met'}, "
-            f"99.9 % {'met' if q999 < target_s else 'NOT met'}")
+            f"99.9 % {'met' if q999 < target_s else 'NOT met'}; calls over the target: "
+            f"{np.sum(t >= target_s)}")
     return met
 
 
