@@ -422,14 +422,22 @@ class UnitSystem:
     length, force, time : str
         pint unit expressions, e.g. ``"in"``, ``"kip"``, ``"s"`` (checked against the
         grammar of :func:`parse_unit` before pint evaluates them).
+    acceleration : str, optional
+        A unit for accelerations other than length/time² (a study's ``display_units =
+        { acceleration = "g" }``; ``g`` is standard gravity, 9.80665 m/s²).
     """
 
     length: str = "m"
     force: str = "N"
     time: str = "s"
+    acceleration: str | None = None
+    """Optional unit of accelerations (display units: ``"g"`` is standard gravity here,
+    never the gram); None: length/time²."""
 
     def unit(self, kind: str) -> str:
         """The unit expression of a kind of quantity in this system (``"kip/in"``)."""
+        if kind == "acceleration" and self.acceleration is not None:
+            return parse_unit(self.acceleration, gravity_g=True)
         el, ef, et = DIMENSIONS[kind]
         parts = []
         for name, e in ((self.length, el), (self.force, ef), (self.time, et)):
@@ -443,6 +451,8 @@ class UnitSystem:
 
     def label(self, kind: str) -> str:
         """A short human label for the unit of ``kind`` (``kip/in``)."""
+        if kind == "acceleration" and self.acceleration is not None:
+            return self.acceleration
         el, ef, et = DIMENSIONS[kind]
         num, den = [], []
         for name, e in ((self.force, ef), (self.length, el), (self.time, et)):

@@ -11,6 +11,23 @@ with the rotors' reflected inertia (seed eq. 10.9–10.15).  A damper without an
 actuator takes its force ``u_d`` directly.  The state holds ``z = P q`` and ``z'``
 with ``P = T`` ("interstory", the default) or ``P = I`` ("ground"), then the
 Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
+
+Outputs (``Plant.output_names``): per level ``<level>.drift``, ``.disp``, ``.vel``
+(relative to the ground), ``.acc`` (absolute); per damper ``.stroke``,
+``.stroke_velocity``, ``.force`` (``n·Te`` with an actuator), ``.torque``, ``.power``;
+then per level ``<level>.drift_ratio`` (drift / story height, stories with a
+``height``) and ``<level>.shear``, the force the story carries, ``c r' + k r`` (the
+Bouc–Wen restoring force where the story has one): positive with a positive drift,
+``Σ (f − m a)`` over every mass above the story (wind forces ``f``, absolute
+accelerations ``a``); and ``base.shear``, the same for the link to the ground (the
+first story, or the isolation layer, whose ``base.shear`` it is) — the force the
+building exerts on the ground.  Under ground motion alone ``base.shear = −Σᵢ mᵢ aᵢ``
+over every mass above the ground, dampers included, and ``|base.shear|`` is the
+benchmark's base shear.  The rotors' reflected inertia ``J n²`` is no part of that sum:
+a rotor turns (θ = n s) but does not translate relative to the floor that carries it
+(its translating mass is part of the host's), so ``J n² s''`` is a pair of internal
+forces between damper and host (``t_d`` sums to zero over the tree) and leaves the
+ground reaction unchanged.
 """
 
 from __future__ import annotations
@@ -315,6 +332,14 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         if d.actuator is not None:
             out(f"{d.name}.torque", torque[k], "torque")
         out(f"{d.name}.power", force[k] * stroke_v[k], "power")
+    # story shears, drift ratios and the ground reaction (module docstring)
+    for j in levels:
+        lv = topo.masses[j].element
+        if lv.height is not None:
+            out(f"{lv.name}.drift_ratio", r[j] / lv.height, "dimensionless")
+        out(f"{lv.name}.shear", F_link[j], "force")
+    if "base.shear" not in out_names:  # a base-isolated building's is its base level's
+        out("base.shear", F_link[levels[0]], "force")
     y = ca.vertcat(*out_exprs)
 
     E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor

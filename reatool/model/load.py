@@ -115,6 +115,8 @@ def _level(t: Table, name: str, is_base: bool) -> Level:
         stiffness=t.quantity("stiffness", "stiffness", positive=True),
         hysteresis=None if is_base else _hysteresis(t.sub("hysteresis", None)),
         is_base=is_base,
+        # story height: drift ratios (the isolation layer of [base] has none)
+        height=None if is_base else t.quantity("height", "length", None, positive=True),
     )
     t.finish()
     return lv

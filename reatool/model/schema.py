@@ -32,7 +32,11 @@ class Hysteresis:
 
 @dataclass(frozen=True)
 class Level:
-    """A mass of the structure linked to the level below: the base or a story."""
+    """A mass of the structure linked to the level below: the base or a story.
+
+    ``height`` [m] (stories only, optional): the story's height, for its drift ratio
+    ``<floor>.drift_ratio`` = drift / height.
+    """
 
     name: str
     mass: float
@@ -40,6 +44,7 @@ class Level:
     stiffness: float
     hysteresis: Hysteresis | None = None
     is_base: bool = False
+    height: float | None = None
 
 
 @dataclass(frozen=True)

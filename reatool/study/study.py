@@ -16,7 +16,8 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     method = "auto"                  # optional: "auto" | "exact" | "rk4"
     substeps = 1                     # optional: RK4 sub-steps per dt
     display_units = { length = "cm" }   # optional: units of printed tables and plots
-                                        # (default the model's)
+                                        # (default the model's); also
+                                        # acceleration = "g" (standard gravity)
 
     [[excitation]]  …                # one or more, see reatool.excitation
     [[controller]]  …                # one or more, see reatool.control.registry
@@ -45,7 +46,7 @@ file and the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +62,7 @@ from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
-from reatool.units import UnitSystem, finite_number, to_si
+from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
@@ -187,7 +188,12 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
 
 
 def _display_units(top: Table, model: Model) -> UnitSystem:
-    return unit_system(top.sub("display_units", None), model.units)
+    t = top.sub("display_units", None)
+    acc = None if t is None else t.string("acceleration", None)  # "g": standard gravity
+    if acc is not None and acc.strip() != "g" and not is_unit_of(acc, "acceleration"):
+        raise t.error("acceleration", f"{acc!r} is not a unit of acceleration")
+    units = unit_system(t, model.units)
+    return units if acc is None else replace(units, acceleration=acc.strip())
 
 
 def _options(top: Table) -> RunOptions:
