@@ -8,11 +8,17 @@ Study files list ``[[excitation]]`` tables; :func:`excitation_from_table` reads 
 - ``"synthetic"`` → :class:`GroundRecord`, a Kanai–Tajimi realisation
   (:func:`kanai_tajimi`, keys in :func:`kanai_tajimi_from_table`).
 
+Record suites (:mod:`reatool.excitation.suite`: suite files, AT2 directories, the FEMA
+P695 sets of :mod:`reatool.excitation.fema`), their scaling
+(:mod:`reatool.excitation.scaling`) and response spectra
+(:mod:`reatool.excitation.spectra`) serve the evaluation of controllers over records.
+
 All values are SI: forces [N], accelerations [m/s²], times [s], frequencies [rad/s].
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +30,17 @@ from reatool.excitation.records import (
     read_at2,
     read_text,
 )
+from reatool.excitation.scaling import ScaleTarget, scale_factors, scale_target_from_table
+from reatool.excitation.spectra import (
+    Spectrum,
+    SuiteSpectra,
+    asce7_design_spectrum,
+    response_spectrum,
+    sdof_response,
+    spectral_acceleration,
+    suite_spectra,
+)
+from reatool.excitation.suite import RecordSuite, load_suite, suite_from_dict
 from reatool.excitation.synthetic import (
     Envelope,
     kanai_tajimi,
@@ -37,7 +54,11 @@ from reatool.units import UnitSystem
 
 __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kanai_tajimi",
            "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope", "EMBEDDED_RECORDS",
-           "excitation_from_table", "EXCITATION_KINDS", "silent_reason"]
+           "excitation_from_table", "EXCITATION_KINDS", "silent_reason", "RecordSuite",
+           "load_suite", "suite_from_dict", "ScaleTarget", "scale_factors",
+           "scale_target_from_table", "Spectrum", "SuiteSpectra", "response_spectrum",
+           "sdof_response", "spectral_acceleration", "suite_spectra", "asce7_design_spectrum",
+           "scaled_excitation"]
 
 EXCITATION_KINDS = ("wind", "ground", "synthetic")
 
@@ -113,3 +134,10 @@ def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str
         return "start", (f"the record ends at {excitation.end:g} s, before the run starts: "
                          "it never acts")
     return None
+
+
+def scaled_excitation(excitation: Wind | GroundRecord, factor: float) -> Wind | GroundRecord:
+    """An excitation times ``factor``: a record's accelerations, a wind's amplitude."""
+    if isinstance(excitation, Wind):
+        return replace(excitation, amplitude=excitation.amplitude * float(factor))
+    return excitation.times(factor)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -66,6 +66,9 @@ class GroundRecord:
         Where it came from (citation or path).
     start : float
         Time of the first sample [s]; the record is zero before it and after its end.
+    meta : dict
+        What else is known of the record (a FEMA P695 set's event, station, PGV and
+        normalisation factor; see :mod:`reatool.excitation.fema`).
     """
 
     dt: float
@@ -73,6 +76,7 @@ class GroundRecord:
     name: str = ""
     source: str = ""
     start: float = 0.0
+    meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.dt = float(self.dt)
@@ -135,6 +139,18 @@ class GroundRecord:
         if self.peak == 0.0:
             raise InputError("cannot scale an all-zero record to a peak", self.source or None)
         return replace(self, acc=self.acc * (peak_si / self.peak))
+
+    def times(self, factor: float) -> GroundRecord:
+        """The record with every acceleration multiplied by ``factor`` (≥ 0)."""
+        factor = float(factor)
+        if not math.isfinite(factor) or factor < 0.0:
+            raise InputError(f"a scale factor must be non-negative and finite, got {factor}")
+        return replace(self, acc=self.acc * factor)
+
+    def truncated(self, duration: float) -> GroundRecord:
+        """The record's first ``duration`` seconds (at least two samples)."""
+        m = max(2, int(math.floor(float(duration) / self.dt * (1.0 + 1e-12) + 1e-9)) + 1)
+        return replace(self, acc=self.acc[:m].copy())
 
     def shifted(self, offset: float) -> GroundRecord:
         """The record delayed by ``offset`` [s] (it starts at ``start + offset``)."""
