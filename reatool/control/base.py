@@ -20,6 +20,8 @@ its kind:
 
 - :attr:`Controller.depends_on_model`: whether the design reads the model (a sweep
   point with other model parameters needs a new design);
+- :attr:`Controller.depends_on_excitation`: whether it reads the run's excitation (an
+  evaluation over records designs it once per record);
 - :attr:`Controller.symbolic`;
 - :meth:`Controller.tunables`: its differentiable numbers (:class:`~.tunables.Tunables`);
 - :meth:`Controller.design_summary`: gain or surface and closed-loop poles;
@@ -158,6 +160,14 @@ class Controller:
         True unless a kind says otherwise (a design that is not known to be fixed).
         """
         return True
+
+    @property
+    def depends_on_excitation(self) -> bool:
+        """Whether the design reads the run's excitation (a training run through
+        ``ctx.trial_run``, a disturbance preview from ``ctx.extra``): then a run under
+        another excitation (another record of a suite) needs a new design.  False unless a
+        kind says otherwise."""
+        return False
 
     # --- the law ------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:

@@ -205,6 +205,11 @@ class Generation(Controller):
         which states are stroke velocities)."""
         return self.safety is not None and self.safety.controller.depends_on_model
 
+    @property
+    def depends_on_excitation(self) -> bool:
+        """That of the safety controller (False without one)."""
+        return self.safety is not None and self.safety.controller.depends_on_excitation
+
     def _key(self, member: str) -> str:
         return f"controller.{self.name}.{member}"
 

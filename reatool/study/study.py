@@ -37,7 +37,7 @@ TOML; paths relative to the study file; bare numbers in the model's units::
                                      # with its own unit)
 
 Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
-``[sizing]``) are
+``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``) are
 accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
 non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
 excitation or controller raises :class:`~reatool.errors.InputError` naming the study
@@ -66,8 +66,11 @@ from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
-OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing"}
-"""Top-level keys read by other tools (sweeps, sensitivities); kept, not validated here."""
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
+                              "suite", "criteria"}
+"""Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
+suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
+:mod:`reatool.evaluation.setup`); kept, not validated here."""
 
 
 @dataclass

@@ -7,8 +7,10 @@
 from reatool.sweep.grid import SweepAxis, sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path, valid_paths
 from reatool.sweep.run import (
+    Progress,
     SweepSetup,
     batchable,
+    dask_client,
     point_study,
     prepare_sweep,
     run_point,
@@ -18,4 +20,5 @@ from reatool.sweep.store import SweepStore, read_points
 
 __all__ = ["SweepAxis", "sweep_axes", "sweep_points", "ParamPath", "apply_values",
            "resolve_path", "valid_paths", "SweepSetup", "batchable", "point_study",
-           "prepare_sweep", "run_point", "run_sweep", "SweepStore", "read_points"]
+           "prepare_sweep", "run_point", "run_sweep", "SweepStore", "read_points",
+           "dask_client", "Progress"]

@@ -58,7 +58,7 @@ from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
-           "batchable"]
+           "batchable", "dask_client", "Progress"]
 
 
 @dataclass
@@ -342,12 +342,23 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
 
 # --- progress --------------------------------------------------------------------------
 
-class _Progress:
-    """A one-line progress bar with the time left, on stderr when it is a terminal."""
+class Progress:
+    """A one-line progress bar with the time left, on stderr when it is a terminal.
 
-    def __init__(self, total: int, enabled: bool | None = None):
+    Parameters
+    ----------
+    total : int
+        Number of points.
+    enabled : bool, optional
+        Draw it (default: when stderr is a terminal).
+    label : str
+        The bar's first word (``sweep``, ``evaluate``).
+    """
+
+    def __init__(self, total: int, enabled: bool | None = None, label: str = "sweep"):
         self.total, self.done, self.t0 = total, 0, time.monotonic()
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.label = label
 
     def update(self, n: int = 1) -> None:
         self.done += n
@@ -358,7 +369,7 @@ class _Progress:
         left = el * (1 - frac) / frac if frac > 0 else math.nan
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
         tl = "?" if not math.isfinite(left) else f"{int(left // 60)}:{int(left % 60):02d}"
-        sys.stderr.write(f"\rsweep [{bar}] {self.done}/{self.total} points, {tl} left ")
+        sys.stderr.write(f"\r{self.label} [{bar}] {self.done}/{self.total} points, {tl} left ")
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -369,7 +380,15 @@ class _Progress:
 
 # --- the sweep ---------------------------------------------------------------------------
 
-def _dask_client(scheduler):
+def dask_client(scheduler):
+    """A Dask ``distributed.Client`` for a scheduler address (or the client given), and
+    whether this call made it (then the caller closes it).
+
+    Raises
+    ------
+    InputError
+        The optional extra is missing, or the scheduler cannot be reached (``--scheduler``).
+    """
     try:
         from distributed import Client
     except ImportError:
@@ -433,7 +452,7 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     setup = prepare_sweep(st)
     db = SweepStore(out, setup.signature(), resume=resume)
     todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
-    bar = _Progress(len(todo), progress)
+    bar = Progress(len(todo), progress)
 
     def finish(rec: dict) -> None:
         if db.write(rec):
@@ -507,7 +526,7 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
 def _run_dask(setup: SweepSetup, todo, scheduler, finish) -> None:
     from distributed import as_completed
 
-    client, own = _dask_client(scheduler)
+    client, own = dask_client(scheduler)
     try:
         token = _token(setup)
         futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",

@@ -61,6 +61,10 @@ def read_points(path: Path) -> dict[int, dict]:
 class SweepStore:
     """The files of one sweep (see the module docstring), or memory only.
 
+    The same mechanism stores other sets of points run per controller (the evaluation
+    of controllers over record suites, :mod:`reatool.evaluation`): ``files``, the name
+    of the quantity column and the ``point`` column are parameters.
+
     Parameters
     ----------
     out : str or Path or None
@@ -69,6 +73,15 @@ class SweepStore:
         ``{"study", "paths", "points"}``: what is swept.
     resume : bool
         Keep the complete points of a previous run of the same sweep (else start anew).
+    files : (str, str, str)
+        Names of the signature, table and record files (default ``sweep.json``,
+        ``results.csv``, ``points.jsonl``).
+    quantity : str
+        Name of the table's quantity column and of the rows' key for it (``metric``).
+    point_column : bool
+        Whether the table starts with the point's id.
+    what : str
+        What the points are, in messages (``sweep``).
 
     Raises
     ------
@@ -76,34 +89,39 @@ class SweepStore:
         ``resume`` on a directory that holds a different sweep.
     """
 
-    def __init__(self, out: str | Path | None, signature: dict, resume: bool = False):
+    def __init__(self, out: str | Path | None, signature: dict, resume: bool = False, *,
+                 files: tuple[str, str, str] = ("sweep.json", "results.csv", "points.jsonl"),
+                 quantity: str = "metric", point_column: bool = True, what: str = "sweep"):
         self.signature = json_safe(signature)
         self.paths: list[str] = list(signature["paths"])
-        self.columns = ["point", *self.paths, *FIXED_COLUMNS]
+        self.files, self.quantity, self.point_column = tuple(files), quantity, point_column
+        self.columns = ((["point"] if point_column else []) + [*self.paths, "controller",
+                        quantity, *FIXED_COLUMNS[2:]])
         self.records: dict[int, dict] = {}
         self.out = None if out is None else Path(out)
         if self.out is None:
             return
         self.out.mkdir(parents=True, exist_ok=True)
-        sig_file = self.out / "sweep.json"
+        sig_name, table_name, records_name = self.files
+        sig_file = self.out / sig_name
         if resume and sig_file.is_file():
             old = json.loads(sig_file.read_text(encoding="utf-8"))
             if (old.get("paths") != self.signature["paths"]
                     or old.get("points") != self.signature["points"]):
-                raise InputError("holds the results of a different sweep (other paths or "
+                raise InputError(f"holds the results of a different {what} (other paths or "
                                  "values); use another --out or drop --resume",
                                  str(self.out))
             if old.get("inputs") != self.signature.get("inputs"):
-                raise InputError("holds the results of this sweep for a different study or "
+                raise InputError(f"holds the results of this {what} for a different study or "
                                  "model (the files changed since); use another --out or "
                                  "drop --resume", str(self.out))
-            self.records = read_points(self.out / "points.jsonl")
+            self.records = read_points(self.out / records_name)
         sig_file.write_text(json.dumps(self.signature, indent=1) + "\n", encoding="utf-8")
         # rebuild both files from the complete records (drops cut-off or orphan rows)
-        with open(self.out / "results.csv", "w", newline="", encoding="utf-8") as fh:
+        with open(self.out / table_name, "w", newline="", encoding="utf-8") as fh:
             fh.write(self._csv_text([self._header()] + [
                 r for pid in sorted(self.records) for r in self._csv_rows(self.records[pid])]))
-        with open(self.out / "points.jsonl", "w", encoding="utf-8") as fh:
+        with open(self.out / records_name, "w", encoding="utf-8") as fh:
             for pid in sorted(self.records):
                 fh.write(json.dumps(self.records[pid]) + "\n")
 
@@ -114,9 +132,10 @@ class SweepStore:
         out = []
         for r in rows_of(record):
             v = r.get("value")
-            out.append([record["point"], *[record["params"][p] for p in self.paths],
-                        r["controller"], r.get("metric", ""),
-                        "" if v is None else repr(float(v)), r["status"], r.get("reason", "")])
+            out.append(([record["point"]] if self.point_column else [])
+                       + [*[record["params"][p] for p in self.paths],
+                          r["controller"], r.get(self.quantity, ""),
+                          "" if v is None else repr(float(v)), r["status"], r.get("reason", "")])
         return out
 
     @staticmethod
@@ -144,10 +163,10 @@ class SweepStore:
         record = json_safe(record)
         self.records[pid] = record
         if self.out is not None:
-            with open(self.out / "results.csv", "a", newline="", encoding="utf-8") as fh:
+            with open(self.out / self.files[1], "a", newline="", encoding="utf-8") as fh:
                 fh.write(self._csv_text(self._csv_rows(record)))
                 fh.flush()
-            with open(self.out / "points.jsonl", "a", encoding="utf-8") as fh:
+            with open(self.out / self.files[2], "a", encoding="utf-8") as fh:
                 fh.write(json.dumps(record) + "\n")
                 fh.flush()
         return True
@@ -161,7 +180,8 @@ class SweepStore:
             rec = self.records[pid]
             for r in rows_of(rec):
                 rows.append({"point": pid, **{p: rec["params"][p] for p in self.paths},
-                             "controller": r["controller"], "metric": r.get("metric", ""),
+                             "controller": r["controller"],
+                             self.quantity: r.get(self.quantity, ""),
                              "value": math.nan if r.get("value") is None else float(r["value"]),
                              "status": r["status"], "reason": r.get("reason", "")})
         return pd.DataFrame(rows, columns=self.columns)

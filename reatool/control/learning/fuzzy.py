@@ -209,6 +209,11 @@ class FuzzyController(Controller):
         return c
 
     # --- design ------------------------------------------------------------------------
+    @property
+    def depends_on_excitation(self) -> bool:
+        """True when the rules are recorded from the trainer's run under the excitation."""
+        return self.trainer is not None
+
     def compute_design(self, ctx: DesignContext) -> None:
         """Output rows, rule base (training run where needed), model gradient."""
         super().compute_design(ctx)

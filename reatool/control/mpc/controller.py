@@ -254,6 +254,12 @@ class MPCController(Controller):
             backend=t.string("backend", "osqp", choices=BACKENDS))
 
     # ------------------------------------------------------------------ design
+    @property
+    def depends_on_excitation(self) -> bool:
+        """True with ``preview = true`` and no preview source of its own (the preview is
+        the run's disturbance, from the design context)."""
+        return self.preview is True and self.preview_source is None
+
     def compute_design(self, ctx: DesignContext) -> None:
         """Discretise the linearisation at ``ctx.sample_time`` and build the solver."""
         key = f"controller.{self.name}"

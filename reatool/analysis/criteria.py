@@ -1,0 +1,352 @@
+"""Evaluation criteria of structural control: the benchmark set J1–J17, regeneration
+and the wind set, from a run's time histories and its baseline's.
+
+Two steps: :func:`run_responses` reduces one run to the numbers the criteria need
+(peaks, RMS, energies, counts — JSON-safe, SI, so that a stored evaluation can be
+re-normalised), and :func:`criteria` divides a run's by its baseline's (the
+uncontrolled or passive run on the same record and intensity).
+
+Notation (Ohtori et al. 2004, "Benchmark control problems for seismically excited
+nonlinear buildings", J. Eng. Mech. 130(4), numbered as reatool's issue 13): peaks over
+the run's samples t and over the stories i (drifts d_i, heights h_i), the floors i
+(every level: absolute accelerations a_i, displacements x_i and velocities v_i relative
+to the ground) and the dampers l (forces f_l, strokes s_l, powers p_l = f_l s_l');
+‖y‖ = sqrt(mean of y² over the samples); W = g × the total mass of the structure,
+dampers included (not the rotors' reflected inertia); a "b" superscript is the baseline.
+
+- J1 = max|d_i/h_i| / (J1)ᵇ; J4 = max_i ‖d_i/h_i‖ / ᵇ — a model without heights on every
+  story uses the drifts d_i (``responses["uses_heights"]`` is False and the
+  descriptions say so);
+- J2 = max|a_i| / ᵇ (floors only); J5 = max_i ‖a_i‖ / ᵇ;
+- J3 = max|V_b| / ᵇ; J6 = ‖V_b‖ / ᵇ (V_b: the output ``base.shear``);
+- J7 = max_i max|d_i| / Dy_i / ᵇ (peak ductility of the Bouc–Wen stories, Dy their yield
+  displacement); J10 = max_i ‖d_i‖ / Dy_i / ᵇ (normed ductility);
+- J8 = Σ_i ∫ F_h,i d_i' dt / E_inᵇ: the hysteretic work of the stories over the run (the
+  Bouc–Wen part of the restoring force, F_h = (1 − α) k Dy ν) over the baseline's input
+  energy E_in = ∫ (wind and ground power) dt;
+- J11 = max|f_l| / W; J12 = max|s_l| / max|x_i|ᵇ; J13 = max_t Σ_l max(p_l, 0) / (max|v_i|ᵇ
+  W); J14 = (1/t_f) ∫ Σ_l max(p_l, 0) dt / (max|v_i|ᵇ W);
+- J15 = number of dampers whose actuator acts (force not zero during the run); J16 =
+  number of measured quantities the control law reads (state entries and disturbances
+  it depends on, structurally; the full measured state for controllers that solve a
+  problem on line); J17 = the controller's internal states (``n_state``).
+
+**Omitted**: J9 (Ohtori et al.'s ratio of plastic connections): the shear-building
+model has story springs, not connections, and its Bouc–Wen yielding is smooth — there
+is nothing to count.  J7, J8, J10 are None for models without Bouc–Wen stories.
+
+Regenerative actuators (beyond the benchmark): R1 = energy recovered / energy drawn
+without regeneration (Σ_l ∫ max(−p_l, 0) dt / Σ_l ∫ max(p_l, 0) dt); R2 = net energy
+drawn over the run, Σ_l ∫ p_l dt [J]; R3 = the energy capacity an ideal (lossless)
+store needs, max_t E(t) − min_t E(t) of the cumulative net energy E [J] (the electrical
+sizing of a battery or supercapacitor is ``reatool size-storage``).
+
+The wind set (Yang et al. 2004, "Benchmark problem for response control of wind-excited
+tall buildings", J. Eng. Mech. 130(4), J1–J12 there; W1–W12 here), ratios to the
+baseline floor by floor: W1 = max_i ‖a_i‖/‖a_i‖ᵇ, W2 = mean_i ‖a_i‖/‖a_i‖ᵇ, W3 = max_i
+‖x_i‖/‖x_i‖ᵇ, W4 = mean_i ‖x_i‖/‖x_i‖ᵇ, W5 = max_l ‖s_l‖ / ‖x_top‖ᵇ, W6 = max_l ‖p_l‖
+[W]; W7–W12 the same with peaks (W12 = max_l max|p_l| [W]).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from reatool.analysis.energy import result_energy
+from reatool.errors import InputError
+from reatool.units import G0
+
+__all__ = ["CRITERIA", "REGENERATION", "WIND", "OMITTED", "ALL_CRITERIA", "run_responses",
+           "criteria", "criterion_names", "check_criteria", "measured_count",
+           "describe_criteria"]
+
+CRITERIA: dict[str, str] = {
+    "J1": "peak drift ratio max|d_i/h_i| / baseline",
+    "J2": "peak absolute floor acceleration max|a_i| / baseline",
+    "J3": "peak base shear max|V_b| / baseline",
+    "J4": "normed drift ratio max_i ||d_i/h_i|| / baseline",
+    "J5": "normed floor acceleration max_i ||a_i|| / baseline",
+    "J6": "normed base shear ||V_b|| / baseline",
+    "J7": "peak ductility max|d_i|/Dy_i of the Bouc-Wen stories / baseline",
+    "J8": "hysteretic work of the stories / the baseline's input energy",
+    "J10": "normed ductility max_i ||d_i||/Dy_i / baseline",
+    "J11": "peak actuator force max|f_l| / W",
+    "J12": "peak stroke max|s_l| / the baseline's peak floor displacement",
+    "J13": "peak actuator power max_t sum_l max(p_l, 0) / (baseline peak floor velocity * W)",
+    "J14": "mean actuator power (1/t_f) int sum_l max(p_l, 0) dt / (baseline peak floor "
+           "velocity * W)",
+    "J15": "number of actuated dampers",
+    "J16": "number of measured quantities the control law reads",
+    "J17": "number of controller states",
+}
+"""The benchmark criteria (Ohtori et al. 2004, as numbered in reatool) → description."""
+
+REGENERATION: dict[str, str] = {
+    "R1": "energy recovered / energy drawn without regeneration",
+    "R2": "net energy drawn over the run [J]",
+    "R3": "energy capacity of an ideal store, max E - min E of the net energy [J]",
+}
+"""Criteria of regenerative actuators."""
+
+WIND: dict[str, str] = {
+    "W1": "max over floors of RMS acceleration / baseline",
+    "W2": "mean over floors of RMS acceleration / baseline",
+    "W3": "max over floors of RMS displacement / baseline",
+    "W4": "mean over floors of RMS displacement / baseline",
+    "W5": "max RMS stroke / baseline RMS top-floor displacement",
+    "W6": "max RMS actuator power [W]",
+    "W7": "max over floors of peak acceleration / baseline",
+    "W8": "mean over floors of peak acceleration / baseline",
+    "W9": "max over floors of peak displacement / baseline",
+    "W10": "mean over floors of peak displacement / baseline",
+    "W11": "max peak stroke / baseline peak top-floor displacement",
+    "W12": "max peak actuator power [W]",
+}
+"""The wind set (Yang et al. 2004), for wind excitations."""
+
+OMITTED: dict[str, str] = {
+    "J9": "Ohtori et al.'s ratio of plastic connections: the shear-building model has "
+          "story springs, not connections, and smooth Bouc-Wen yielding (nothing to count)",
+}
+"""Benchmark criteria not computed, and why."""
+
+ALL_CRITERIA: dict[str, str] = {**CRITERIA, **REGENERATION, **WIND}
+
+
+def criterion_names(*, wind: bool = False) -> list[str]:
+    """The criteria computed for a run (the wind set only for wind excitations)."""
+    return list(CRITERIA) + list(REGENERATION) + (list(WIND) if wind else [])
+
+
+def check_criteria(names: Sequence[str], file=None, key: str = "criteria") -> list[str]:
+    """Validate a list of criterion names (``["J1", "J3"]``).
+
+    Raises
+    ------
+    InputError
+        An unknown or omitted criterion, naming ``file`` and ``key``.
+    """
+    out = []
+    for i, n in enumerate(names):
+        if n in OMITTED:
+            raise InputError(f"criterion {n!r} is not computed: {OMITTED[n]}", file,
+                             f"{key}[{i + 1}]")
+        if n not in ALL_CRITERIA:
+            raise InputError(f"unknown criterion {n!r} (known: {', '.join(ALL_CRITERIA)})",
+                             file, f"{key}[{i + 1}]")
+        out.append(n)
+    return out
+
+
+def describe_criteria(names: Sequence[str], uses_heights: bool = True) -> dict[str, str]:
+    """``{J: description}``; without story heights J1 and J4 say they use drifts."""
+    out = {n: ALL_CRITERIA[n] for n in names}
+    if not uses_heights:
+        for n, what in (("J1", "peak drift max|d_i| / baseline (no story heights: drifts, "
+                               "not drift ratios)"),
+                        ("J4", "normed drift max_i ||d_i|| / baseline (no story heights: "
+                               "drifts, not drift ratios)")):
+            if n in out:
+                out[n] = what
+    return out
+
+
+def _rms(y: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(y), axis=0))
+
+
+def _peak(y: np.ndarray) -> np.ndarray:
+    return np.max(np.abs(y), axis=0) if y.size else np.zeros(y.shape[1:])
+
+
+def measured_count(controller, plant) -> int:
+    """How many measured quantities a control law reads (criterion J16).
+
+    For a symbolic law, the entries of the measured state and of the disturbance
+    vector on which the command or the controller's next state depends structurally
+    (CasADi's Jacobian sparsity); for a law that solves a problem on line, the full
+    measured state (plus the disturbance for a preview); 0 for a passive controller.
+    """
+    if getattr(controller, "kind", "passive") == "passive":
+        return 0
+    nx, nw = plant.n_measured, plant.n_w
+    if not getattr(controller, "symbolic", True):
+        return nx + (nw if getattr(controller, "preview", False) else 0)
+    x, w = ca.SX.sym("x", nx), ca.SX.sym("w", nw)
+    z, t = ca.SX.sym("z", controller.n_state), ca.SX.sym("t")
+    u, zn = controller.law(x, w, z, t)
+    out = ca.vertcat(ca.vec(ca.SX(u)), ca.vec(ca.SX(zn)))
+    if out.numel() == 0:
+        return 0
+    J = ca.jacobian(out, ca.vertcat(x, w)).sparsity()
+    return int(len(set(J.get_col())))
+
+
+def run_responses(result, plant, controller=None, p=None) -> dict:
+    """The numbers of one run that the criteria need (SI, JSON-safe).
+
+    Parameters
+    ----------
+    result : Result
+    plant : Plant
+        The plant of the run (names, masses, heights, yield displacements).
+    controller : Controller, optional
+        The run's designed controller (J15–J17); None counts as passive.
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``).
+    """
+    model = plant.model
+    stories = list(model.stories)
+    levels = list(model.levels)
+    heights = [s.height for s in stories]
+    uses_heights = all(h is not None for h in heights)
+    d = np.column_stack([result.output(f"{s.name}.drift") for s in stories])
+    ratio = d / np.array(heights, float)[None, :] if uses_heights else d
+    acc = np.column_stack([result.output(f"{lv.name}.acc") for lv in levels])
+    disp = np.column_stack([result.output(f"{lv.name}.disp") for lv in levels])
+    vel = np.column_stack([result.output(f"{lv.name}.vel") for lv in levels])
+    vb = result.output("base.shear")
+    hyst = [(k, s) for k, s in enumerate(stories) if s.hysteresis is not None]
+    if hyst:
+        duct = np.column_stack([d[:, k] / s.hysteresis.yield_displacement for k, s in hyst])
+        flows = dict(zip(("wind", "ground", "actuator", "viscous", "hysteretic"),
+                         result.work[-1], strict=False))
+        hyst_work = float(flows.get("hysteretic", math.nan))
+    else:
+        duct, hyst_work = None, None
+    work = result.work[-1] if result.work.shape[1] else np.full(5, math.nan)
+    input_energy = float(work[0] + work[1])
+    dampers = list(model.dampers)
+    n_steps = result.t.size
+    f = (np.column_stack([result.output(f"{dm.name}.force") for dm in dampers])
+         if dampers else np.zeros((n_steps, 0)))
+    s = (np.column_stack([result.output(f"{dm.name}.stroke") for dm in dampers])
+         if dampers else np.zeros((n_steps, 0)))
+    pw = (np.column_stack([result.output(f"{dm.name}.power") for dm in dampers])
+          if dampers else np.zeros((n_steps, 0)))
+    energy = result_energy(result, plant, p)
+    t_f = float(result.t[-1] + result.dt)
+    mass = sum(lv.mass for lv in levels) + sum(dm.mass for dm in dampers)
+    kind = getattr(controller, "kind", "passive") if controller is not None else "passive"
+    return {
+        "uses_heights": uses_heights,
+        "drift_ratio_peak": float(_peak(ratio).max()),
+        "drift_ratio_rms": float(_rms(ratio).max()),
+        "acc_peak": float(_peak(acc).max()),
+        "acc_rms": float(_rms(acc).max()),
+        "base_shear_peak": float(np.abs(vb).max()),
+        "base_shear_rms": float(_rms(vb)),
+        "ductility_peak": None if duct is None else float(_peak(duct).max()),
+        "ductility_rms": None if duct is None else float(_rms(duct).max()),
+        "hysteretic_work": hyst_work,
+        "input_energy": input_energy,
+        "force_peak": float(_peak(f).max()) if dampers else 0.0,
+        "stroke_peak": float(_peak(s).max()) if dampers else 0.0,
+        "power_peak": float(np.maximum(pw, 0.0).sum(axis=1).max()) if dampers else 0.0,
+        "power_mean": float(energy.without_regen_peak / t_f),
+        "disp_peak": float(_peak(disp).max()),
+        "vel_peak": float(_peak(vel).max()),
+        "weight": float(G0 * mass),
+        "duration": t_f,
+        "n_actuated": int(np.count_nonzero(_peak(f) > 0.0)) if dampers else 0,
+        "n_measured": 0 if controller is None else measured_count(controller, plant),
+        "n_controller_states": 0 if controller is None or kind == "passive"
+        else int(controller.n_state),
+        "recovered": float(energy.recovered),
+        "without_regen": float(energy.without_regen_peak),
+        "net": float(energy.drawn),
+        "store_range": float(energy.net.max() - energy.net.min()) if energy.net.size else 0.0,
+        "floors": [lv.name for lv in levels],
+        "stories": [st.name for st in stories],
+        "drift_ratio_profile": _peak(ratio).tolist(),
+        "acc_profile": _peak(acc).tolist(),
+        "acc_rms_floors": _rms(acc).tolist(),
+        "disp_rms_floors": _rms(disp).tolist(),
+        "disp_peak_floors": _peak(disp).tolist(),
+        "stroke_rms": float(_rms(s).max()) if dampers else 0.0,
+        "power_rms": float(_rms(pw).max()) if dampers else 0.0,
+        "power_abs_peak": float(_peak(pw).max()) if dampers else 0.0,
+    }
+
+
+def _ratio(a, b) -> float | None:
+    if a is None or b is None:
+        return None
+    a, b = float(a), float(b)
+    if not (math.isfinite(a) and math.isfinite(b)) or b == 0.0:
+        return None
+    return a / b
+
+
+def _floorwise(a: list, b: list) -> np.ndarray:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(b > 0, a / np.where(b > 0, b, 1.0), np.nan)
+    return r
+
+
+def _agg(r: np.ndarray, how) -> float | None:
+    r = r[np.isfinite(r)]
+    return float(how(r)) if r.size else None
+
+
+def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
+             ) -> dict[str, float | None]:
+    """The criteria of a run (its :func:`run_responses`) against its baseline's.
+
+    Parameters
+    ----------
+    run, baseline : dict
+        :func:`run_responses` of the run and of the baseline run on the same record and
+        intensity.
+    names : sequence of str, optional
+        The criteria wanted (default :func:`criterion_names` with the wind set).
+
+    Returns
+    -------
+    dict
+        ``{J: value}``; None where a criterion does not apply (no Bouc–Wen stories, a
+        zero baseline value).
+    """
+    r, b = run, baseline
+    W = r["weight"]
+    vb = b["vel_peak"] * W
+    rms_a = _floorwise(r["acc_rms_floors"], b["acc_rms_floors"])
+    rms_x = _floorwise(r["disp_rms_floors"], b["disp_rms_floors"])
+    pk_a = _floorwise(r["acc_profile"], b["acc_profile"])
+    pk_x = _floorwise(r["disp_peak_floors"], b["disp_peak_floors"])
+    values = {
+        "J1": _ratio(r["drift_ratio_peak"], b["drift_ratio_peak"]),
+        "J2": _ratio(r["acc_peak"], b["acc_peak"]),
+        "J3": _ratio(r["base_shear_peak"], b["base_shear_peak"]),
+        "J4": _ratio(r["drift_ratio_rms"], b["drift_ratio_rms"]),
+        "J5": _ratio(r["acc_rms"], b["acc_rms"]),
+        "J6": _ratio(r["base_shear_rms"], b["base_shear_rms"]),
+        "J7": _ratio(r["ductility_peak"], b["ductility_peak"]),
+        "J8": _ratio(r["hysteretic_work"], b["input_energy"]),
+        "J10": _ratio(r["ductility_rms"], b["ductility_rms"]),
+        "J11": _ratio(r["force_peak"], W),
+        "J12": _ratio(r["stroke_peak"], b["disp_peak"]),
+        "J13": _ratio(r["power_peak"], vb),
+        "J14": _ratio(r["power_mean"], vb),
+        "J15": float(r["n_actuated"]),
+        "J16": float(r["n_measured"]),
+        "J17": float(r["n_controller_states"]),
+        "R1": _ratio(r["recovered"], r["without_regen"]),
+        "R2": float(r["net"]),
+        "R3": float(r["store_range"]),
+        "W1": _agg(rms_a, np.max), "W2": _agg(rms_a, np.mean),
+        "W3": _agg(rms_x, np.max), "W4": _agg(rms_x, np.mean),
+        "W5": _ratio(r["stroke_rms"], b["disp_rms_floors"][-1]),
+        "W6": float(r["power_rms"]),
+        "W7": _agg(pk_a, np.max), "W8": _agg(pk_a, np.mean),
+        "W9": _agg(pk_x, np.max), "W10": _agg(pk_x, np.mean),
+        "W11": _ratio(r["stroke_peak"], b["disp_peak_floors"][-1]),
+        "W12": float(r["power_abs_peak"]),
+    }
+    wanted = criterion_names(wind=True) if names is None else list(names)
+    return {n: values[n] for n in wanted}

@@ -1,0 +1,244 @@
+"""Running an evaluation: points (record × scale) in batches, locally, in a process pool
+or on a Dask cluster, stored point by point and resumable.
+
+A batch of points runs controller by controller: a controller designed once (its design
+does not read the excitation) runs the batch's records through one closed loop
+(:func:`reatool.evaluation.batch.run_batch`, the records as columns); one whose design
+reads the excitation (a fuzzy rule base trained on the run, MPC with a preview) is
+designed and run per point.  Each point's criteria divide its runs' responses by the
+baseline's on the same point (:mod:`reatool.analysis.criteria`).  A run that fails
+(diverges) is recorded with its reason; the others go on.
+
+Storage (:class:`reatool.sweep.store.SweepStore`, the sweep's mechanism): an output
+directory holds ``evaluation.json`` (what is evaluated; resume checks it),
+``evaluation.csv`` (the tidy table: ``record``, ``scale``, ``controller``,
+``criterion``, ``value``, ``status``, ``reason``) and ``runs.jsonl`` (one line per
+finished point: every run's criteria and responses).  A killed evaluation resumed with
+``resume=True`` computes only the points without a line, so nothing is lost or stored
+twice.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from reatool.analysis.criteria import criteria as criteria_of
+from reatool.analysis.criteria import run_responses
+from reatool.errors import ComputationError, InputError
+from reatool.evaluation.batch import run_batch
+from reatool.evaluation.setup import EvaluationSetup, context, prepare_evaluation
+from reatool.simulate import ClosedLoop
+from reatool.sweep import Progress, SweepStore, dask_client
+
+__all__ = ["FILES", "run_points", "run_evaluation", "evaluation_store"]
+
+FILES = ("evaluation.json", "evaluation.csv", "runs.jsonl")
+"""Signature, tidy table and point records of an evaluation directory."""
+_CHUNK = 8
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, InputError | ComputationError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
+    """One controller at one point → ``{"status", "reason", "responses"}``."""
+    ex = ctx.excitations(params["record"], params["scale"])
+    st = ctx.study
+    try:
+        if ctx.per_record(name):
+            c = ctx.designed(name, ex)
+            res = ClosedLoop(st.plant, c, ctx.options(ctx.duration(ex)),
+                             nonlinear=st.nonlinear).run(ex)
+        else:
+            c, loop = _loop(ctx, name, loops)
+            res = run_batch(loop, [ex], durations=[ctx.duration(ex)])[0]
+        return {"status": "ok", "reason": "", "responses": run_responses(res, st.plant, c)}
+    except Exception as exc:  # noqa: BLE001 - a failed run is recorded, not raised
+        reason = _reason(exc)
+        if repr(name) not in reason:
+            reason = f"controller {name!r}: {reason}"
+        return {"status": "failed", "reason": reason, "responses": None}
+
+
+def _loop(ctx, name: str, loops: dict):
+    if name not in loops:
+        c = ctx.designed(name)
+        st = ctx.study
+        loops[name] = (c, ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear))
+    return loops[name]
+
+
+def _batch(ctx, name: str, items: list[tuple[int, dict]], loops: dict) -> dict[int, dict]:
+    """One controller designed once at every point of a batch (records as columns)."""
+    try:
+        c, loop = _loop(ctx, name, loops)
+    except Exception as exc:  # noqa: BLE001 - the design failed: every point fails
+        reason = f"controller {name!r}: {_reason(exc)}"
+        return {pid: {"status": "failed", "reason": reason, "responses": None}
+                for pid, _ in items}
+    sets = [ctx.excitations(p["record"], p["scale"]) for _, p in items]
+    durations = [ctx.duration(ex) for ex in sets]
+    st = ctx.study
+    try:
+        results = run_batch(loop, sets, durations=durations)
+    except Exception:  # noqa: BLE001 - find which runs fail, one by one
+        return {pid: _run_one(ctx, name, params, loops) for pid, params in items}
+    return {pid: {"status": "ok", "reason": "", "responses": run_responses(res, st.plant, c)}
+            for (pid, _), res in zip(items, results, strict=True)}
+
+
+def run_points(setup: EvaluationSetup, items: list[tuple[int, dict]]) -> list[dict]:
+    """Run a batch of points (in-process, in a pool worker or on a Dask worker).
+
+    Returns
+    -------
+    list of dict
+        One point record each: ``{"point", "params", "status", "reason", "runs",
+        "rows"}``; failures are recorded, not raised.
+    """
+    ctx = context(setup)
+    loops: dict = {}
+    by: dict[str, dict[int, dict]] = {}
+    for name in setup.controllers:
+        if ctx.per_record(name):
+            by[name] = {pid: _run_one(ctx, name, params, loops) for pid, params in items}
+        else:
+            by[name] = _batch(ctx, name, items, loops)
+    return [_record(setup, pid, params, {n: by[n][pid] for n in setup.controllers})
+            for pid, params in items]
+
+
+def _record(setup: EvaluationSetup, pid: int, params: dict, runs: dict[str, dict]) -> dict:
+    base = runs[setup.baseline]
+    out_runs, rows, fails = [], [], []
+    for name in setup.controllers:
+        r = runs[name]
+        entry = {"controller": name, "record": params["record"], "scale": params["scale"],
+                 "status": r["status"], "reason": r["reason"], "criteria": None,
+                 "responses": r["responses"]}
+        if r["status"] == "ok" and base["status"] != "ok":
+            entry["status"] = "failed"
+            entry["reason"] = f"the baseline run failed ({base['reason']})"
+        if entry["status"] == "ok":
+            entry["criteria"] = criteria_of(r["responses"], base["responses"], setup.criteria)
+            for j, v in entry["criteria"].items():
+                rows.append({"controller": name, "criterion": j,
+                             "value": None if v is None or not math.isfinite(v) else v,
+                             "status": "ok", "reason": ""})
+        else:
+            fails.append(entry["reason"])
+            rows.append({"controller": name, "criterion": "", "value": None,
+                         "status": "failed", "reason": entry["reason"]})
+        out_runs.append(entry)
+    return {"point": pid, "params": dict(params), "status": "failed" if fails else "ok",
+            "reason": "; ".join(dict.fromkeys(fails)), "runs": out_runs, "rows": rows}
+
+
+def evaluation_store(setup: EvaluationSetup, out: str | Path | None, resume: bool = False
+                     ) -> SweepStore:
+    """The evaluation's files (the sweep's store with the evaluation's names)."""
+    return SweepStore(out, setup.signature(), resume=resume, files=FILES,
+                      quantity="criterion", point_column=False, what="evaluation")
+
+
+def run_evaluation(study, suite=None, *, scales=None, criteria=None,
+                   out: str | Path | None = None, workers: int = 1, resume: bool = False,
+                   scheduler: Any = None, progress: bool | None = None,
+                   on_point: Callable[[dict], None] | None = None
+                   ) -> tuple[EvaluationSetup, SweepStore]:
+    """Evaluate a study's controllers over a suite (see :mod:`reatool.evaluation`).
+
+    Parameters
+    ----------
+    study : str, Path or Study
+    suite : str or Path, optional
+        A suite file, AT2 directory, ``fema-p695:far-field``… (default: the study's
+        ``suite`` key, else its own excitations).
+    scales : sequence of float, optional
+        Intensity factors (default the suite's).
+    criteria : sequence of str, optional
+        Criteria to report (default all that apply).
+    out : str or Path, optional
+        Output directory (``evaluation.json``, ``evaluation.csv``, ``runs.jsonl``); None
+        keeps the results in memory.
+    workers : int
+        Processes (1: this process).
+    resume : bool
+        Compute only the points missing from ``out``.
+    scheduler : str or distributed.Client, optional
+        Run the batches on a Dask cluster.
+    progress : bool, optional
+        A progress bar on stderr (default: when it is a terminal).
+    on_point : callable, optional
+        Called with each finished point's record.
+
+    Returns
+    -------
+    (EvaluationSetup, SweepStore)
+    """
+    setup = prepare_evaluation(study, suite, scales=scales, criteria=criteria)
+    db = evaluation_store(setup, out, resume)
+    todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
+    chunks = [todo[k:k + _CHUNK] for k in range(0, len(todo), _CHUNK)]
+    bar = Progress(len(todo), progress, label="evaluate")
+
+    def finish(records: list[dict]) -> None:
+        for rec in records:
+            if db.write(rec):
+                bar.update()
+                if on_point is not None:
+                    on_point(rec)
+
+    try:
+        if not chunks:
+            return setup, db
+        if scheduler is not None:
+            _run_dask(setup, chunks, scheduler, finish)
+        elif workers <= 1:
+            context(setup)  # load once here (errors of the inputs surface now)
+            for chunk in chunks:
+                finish(run_points(setup, chunk))
+        else:
+            _run_pool(setup, chunks, workers, finish)
+    finally:
+        bar.close()
+    return setup, db
+
+
+def _run_pool(setup: EvaluationSetup, chunks, workers: int, finish) -> None:
+    import multiprocessing as mp
+
+    context(setup)  # loaded before the fork: the workers inherit it
+    small = [[item] for chunk in chunks for item in chunk]  # spread over the workers
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+        futs = [ex.submit(run_points, setup, c) for c in small]
+        try:
+            for f in cf.as_completed(futs):
+                finish(f.result())
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise
+
+
+def _run_dask(setup: EvaluationSetup, chunks, scheduler, finish) -> None:
+    from distributed import as_completed
+
+    client, own = dask_client(scheduler)
+    try:
+        futs = [client.submit(run_points, setup, chunk,
+                              key=f"reatool-evaluate-{setup.token}-{chunk[0][0]}",
+                              pure=False, retries=3) for chunk in chunks]
+        for f in as_completed(futs):
+            finish(f.result())
+    finally:
+        if own:
+            client.close()
