@@ -34,6 +34,9 @@ _API: dict[str, str] = {
     "GroundRecord": "reatool.excitation",
     "load_record": "reatool.excitation",
     "kanai_tajimi": "reatool.excitation",
+    "load_suite": "reatool.excitation",
+    "response_spectrum": "reatool.excitation",
+    "asce7_design_spectrum": "reatool.excitation",
     # controllers (study-file keys, model file units)
     "controller": "reatool.control.factories",
     "passive": "reatool.control.factories",
@@ -57,11 +60,15 @@ _API: dict[str, str] = {
     # analysis
     "run_metrics": "reatool.analysis",
     "energy_balance": "reatool.analysis",
+    "run_responses": "reatool.analysis.criteria",
+    "criteria": "reatool.analysis.criteria",
     "sensitivities": "reatool.analysis.sensitivity",
     # studies and sweeps
     "load_study": "reatool.study",
     "run_study": "reatool.study",
     "run_sweep": "reatool.sweep",
+    "run_evaluation": "reatool.evaluation",
+    "evaluation_json": "reatool.evaluation",
     # errors
     "InputError": "reatool.errors",
     "ComputationError": "reatool.errors",

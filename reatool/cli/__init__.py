@@ -1,4 +1,6 @@
-"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | size-storage.
+"""The ``reatool`` command: check, design, run, sweep, sensitivity, evaluate, spectrum, report.
+
+Also size-storage (see :data:`COMMANDS`).
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
 1 on a failure of the computation.
@@ -30,6 +32,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("reatool.cli.sweep", "run a study's parameter sweep ([[sweep]] tables)"),
     "sensitivity": ("reatool.cli.sensitivity",
                     "derivatives of metrics with respect to parameters (AD)"),
+    "evaluate": ("reatool.cli.evaluate",
+                 "evaluate a study's controllers over a record suite (benchmark criteria)"),
+    "spectrum": ("reatool.cli.spectrum",
+                 "response spectra of a record or suite (median, 16/84 %, ASCE 7 target)"),
     "report": ("reatool.cli.report",
                "write a Markdown report (report.md) of a run or sweep output directory"),
     "size-storage": ("reatool.cli.size_storage",

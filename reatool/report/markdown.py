@@ -1,12 +1,16 @@
-"""Markdown reports of an output directory: a run's (``reatool run``) or a sweep's
-(``reatool sweep``) tables and figures, written as ``report.md`` beside them.
+"""Markdown reports of an output directory: a run's (``reatool run``), a sweep's
+(``reatool sweep``) or an evaluation's (``reatool evaluate``) tables and figures, written
+as ``report.md`` beside them.
 
 - a run directory holds ``metrics.csv``: the report tabulates every controller's
   metrics in display units, with the study's reference values and the difference;
 - a sweep directory holds ``sweep.json`` and ``results.csv``: the report states what was
   swept, tabulates the main metrics per point and controller in the study's display
   units (SI if the study file is gone), lists the failed points with their reasons;
-- both embed every PNG of the directory.
+- an evaluation directory holds ``evaluation.json`` and ``runs.jsonl``: the report states
+  the study, suite, intensities and baseline and tabulates every criterion per controller
+  (maximum over the records, median, 84th percentile), the failed runs;
+- all embed every PNG of the directory.
 """
 
 from __future__ import annotations
@@ -19,12 +23,14 @@ from typing import Any
 
 from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
+from reatool.evaluation import evaluation_json
 from reatool.report.sweep_plots import parameter_label
 from reatool.study import display_scale, load_study
 from reatool.sweep import prepare_sweep
 from reatool.sweep.store import read_points
 
-__all__ = ["markdown_table", "records_table", "run_report", "sweep_report", "write_report"]
+__all__ = ["markdown_table", "records_table", "run_report", "sweep_report",
+           "evaluation_report", "write_report"]
 
 
 def _cell(v) -> str:
@@ -209,6 +215,51 @@ def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
     return names, [display_scale(metric_kind(m, plant), study.display_units) for m in names]
 
 
+def evaluation_report(out: Path) -> str:
+    """The Markdown report of a ``reatool evaluate`` output directory: what was run,
+    the criteria per controller over the suite (maximum, median, 84th percentile), the
+    failed runs, the figures."""
+    sig = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))
+    records = read_points(out / "runs.jsonl")
+    res = evaluation_json(sig, records)
+    scales = list(dict.fromkeys(p["scale"] for p in sig["points"]))
+    n_rec = len(dict.fromkeys(p["record"] for p in sig["points"]))
+    lines = [f"# Evaluation report: {Path(sig['study']).stem}", "",
+             f"Study: `{sig['study']}`; suite: `{sig.get('suite') or 'the study'}` "
+             f"({n_rec} records, intensity factors {', '.join(f'{s:g}' for s in scales)}); "
+             f"baseline: {sig['baseline']}; tail {sig.get('tail', 0):g} s. "
+             f"{len(records)} of {len(sig['points'])} points computed.", ""]
+    lines += [f"- {n}" for n in res["notes"]] + [""]
+    ctrls = list(res["summary"])
+    rows = []
+    for j, what in res["criteria"].items():
+        row = [j, what]
+        for c in ctrls:
+            st = res["summary"][c][j]
+            row.append("-" if st["max"] is None else
+                       f"{st['max']:.4g} / {st['median']:.4g} / {st['p84']:.4g}")
+        rows.append(row)
+    lines += ["## Criteria over the suite", "",
+              "Maximum over the records (the benchmark problems' figure) / median / 84th "
+              "percentile; normalised criteria divide by the baseline's run on the same "
+              "record and intensity.", "",
+              markdown_table(["criterion", "definition", *ctrls], rows), ""]
+    if res["omitted"]:
+        lines += ["Omitted: " + "; ".join(f"{j} ({why})" for j, why in res["omitted"].items())
+                  + ".", ""]
+    if res["failed"]:
+        lines += ["## Failed runs", "", markdown_table(
+            ["controller", "record", "scale", "reason"],
+            [[f["controller"], f["record"], f"{f['scale']:g}", f["reason"]]
+             for f in res["failed"]]), ""]
+    lines += ["The tidy table (every criterion of every run) is `evaluation.csv`; every "
+              "run's criteria and responses (SI) are in `runs.jsonl`.", ""]
+    figs = _figures(out)
+    if figs:
+        lines += ["## Figures", ""] + figs
+    return "\n".join(lines)
+
+
 def write_report(out_dir: str | Path) -> Path:
     """Write ``report.md`` into a run or sweep output directory.
 
@@ -220,13 +271,16 @@ def write_report(out_dir: str | Path) -> Path:
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("not a directory", str(out))
-    if (out / "sweep.json").is_file():
+    if (out / "evaluation.json").is_file():
+        text = evaluation_report(out)
+    elif (out / "sweep.json").is_file():
         text = sweep_report(out)
     elif (out / "metrics.csv").is_file():
         text = run_report(out)
     else:
-        raise InputError("holds neither a sweep (sweep.json) nor a run (metrics.csv); "
-                         "give the --out directory of reatool run or reatool sweep", str(out))
+        raise InputError("holds neither an evaluation (evaluation.json), a sweep "
+                         "(sweep.json) nor a run (metrics.csv); give the --out directory of "
+                         "reatool run, sweep or evaluate", str(out))
     path = out / "report.md"
     path.write_text(text, encoding="utf-8")
     return path
