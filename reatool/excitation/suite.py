@@ -188,7 +188,15 @@ def _directory(path: Path, file: Any, key: str | None) -> list[GroundRecord]:
     files = sorted(p for p in path.iterdir() if p.suffix.lower() == ".at2" and p.is_file())
     if not files:
         raise InputError(f"{path}: the directory holds no AT2 files", file, key)
-    return [read_at2(p) for p in files]
+    out = []
+    for p in files:
+        try:
+            out.append(read_at2(p))
+        except InputError as exc:  # located in the suite file where there is one
+            if file is None and key is None:
+                raise
+            raise InputError(f"record {exc.file}: {exc.reason}", file, key) from None
+    return out
 
 
 def _string(table: dict, name: str, file: Any, key: str) -> str:
@@ -223,10 +231,7 @@ def suite_from_dict(data: dict, path: str | Path | None = None) -> RecordSuite:
         d = d if d.is_absolute() else base / d
         if not d.is_dir():
             raise InputError(f"{d}: not a directory", file, "directory")
-        try:
-            records += _directory(d, file, "directory")
-        except InputError as exc:
-            raise exc.located(file, "directory") from None
+        records += _directory(d, file, "directory")
     tables = data.get("record", [])
     if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
         raise InputError("expected an array of tables ([[record]])", file, "record")

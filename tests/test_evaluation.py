@@ -1,0 +1,314 @@
+"""Evaluations over record suites: batched runs equal per-record runs, per-record designs
+of controllers that read the excitation, the JSON shape, resuming a killed evaluation,
+bad input in one line (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import MODELS_DIR
+
+import reatool as rt
+from reatool.analysis.criteria import criteria, run_responses
+from reatool.cli import main
+from reatool.control.base import Controller
+from reatool.evaluation import run_batch, run_evaluation
+from reatool.excitation import load_record
+from reatool.simulate import ClosedLoop, design
+from reatool.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+ELCENTRO = ROOT / "reatool" / "data" / "elcentro_1940_ns.AT2"
+
+
+def _records(d: Path, n: int = 3, seconds: float = 4.0) -> list[Path]:
+    """``n`` AT2 files: windows of El Centro, each ``seconds`` long."""
+    d.mkdir(exist_ok=True)
+    text = ELCENTRO.read_text().splitlines()
+    vals = " ".join(text[4:]).split()
+    m = int(seconds / 0.01) + 1
+    out = []
+    for k in range(n):
+        p = d / f"R{k}.AT2"
+        chunk = vals[150 * k:150 * k + m]
+        p.write_text("\n".join(text[:3] + [f"NPTS= {m}, DT= .0100 SEC"] + chunk) + "\n")
+        out.append(p)
+    return out
+
+
+STUDY = """
+model = "{model}"
+hysteresis = {hyst}
+nonlinear = {nonlin}
+duration = 10.0
+dt = {dt}
+sample_time = {ts}
+tail = 1.0
+{extra}
+[[excitation]]
+kind = "ground"
+record = "elcentro"
+
+[[controller]]
+name = "P"
+kind = "proportional"
+output = "floor1.disp"
+gain = 15
+
+[[controller]]
+name = "LQ"
+kind = "lqr"
+Q = [2000, 1, 1, 1]
+R = 0.1
+{more}
+"""
+
+
+def _study(tmp_path: Path, extra: str = "", more: str = "", *, hyst="false", nonlin="false",
+           dt="0.01", ts="0.1", name="s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(STUDY.format(model=(MODELS_DIR / "sdof_tmd.toml").as_posix(), hyst=hyst,
+                              nonlin=nonlin, dt=dt, ts=ts, extra=extra, more=more))
+    return p
+
+
+def _suite(tmp_path: Path, body: str = "", n: int = 3, seconds: float = 4.0) -> Path:
+    _records(tmp_path / "rec", n, seconds)
+    p = tmp_path / "suite.toml"
+    p.write_text('directory = "rec"\n' + body)
+    return p
+
+
+def _per_record(study_path, record, scale, name, tail=1.0):
+    """One controller on one record, designed and run on its own (no evaluation code)."""
+    st = load_study(study_path)
+    rec = record.times(scale)
+    Ts = st.options.Ts
+    duration = np.ceil((rec.end + tail) / Ts - 1e-9) * Ts
+    c = Controller(name="passive") if name == "passive" else st.controller(name)
+    res = rt.simulate(st.plant, c, [rec], duration=duration, dt=st.options.dt,
+                      sample_time=Ts, nonlinear=st.nonlinear)
+    return run_responses(res, st.plant, c)
+
+
+def test_batched_suite_equals_per_record_runs(tmp_path):
+    study = _study(tmp_path, hyst="true", nonlin="true", dt="0.005", ts="0.01")
+    suite = _suite(tmp_path, "scale_to = { pga = \"0.3 g\" }\n")
+    setup, store = run_evaluation(study, suite, scales=[0.5, 1.0])
+    assert setup.baseline == "passive" and setup.controllers == ["passive", "P", "LQ"]
+    assert len(store.records) == 6 and all(r["status"] == "ok" for r in store.records.values())
+    recs = {r.name: r for r in rt.load_suite(suite).scaled()}
+    for rec_ in store.records.values():
+        params = rec_["params"]
+        base = _per_record(study, recs[params["record"]], params["scale"], "passive")
+        for run in rec_["runs"]:
+            mine = _per_record(study, recs[params["record"]], params["scale"],
+                               run["controller"])
+            expect = criteria(mine, base, list(run["criteria"]))
+            for j, v in expect.items():
+                if v is None:
+                    assert run["criteria"][j] is None
+                else:
+                    assert run["criteria"][j] == pytest.approx(v, rel=1e-10, abs=1e-300), j
+    # run_batch against separate closed loops, output by output
+    st = load_study(study)
+    c = design(st.controller("LQ"), st.plant, st.options, (), nonlinear=st.nonlinear)
+    loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear)
+    sets = [[r] for r in recs.values()]
+    durations = [np.ceil((r.end + 1.0) / 0.01 - 1e-9) * 0.01 for r in recs.values()]
+    batch = run_batch(loop, sets, durations=durations)
+    for ex, d, res in zip(sets, durations, batch, strict=True):
+        opt = rt.RunOptions(duration=d, dt=0.005, sample_time=0.01)
+        one = ClosedLoop(st.plant, c, opt, nonlinear=st.nonlinear).run(ex)
+        np.testing.assert_allclose(res.y, one.y, rtol=1e-10, atol=1e-10 * np.abs(one.y).max())
+
+
+def test_controllers_that_read_the_excitation_are_designed_per_record(tmp_path):
+    fuzzy = """
+[[controller]]
+name = "fuzzy"
+kind = "fuzzy"
+inputs = ["floor1.disp", "floor1.vel"]
+training = { controller = "P", pairs = 20 }
+width = 0.10
+learning_rate = 0.01
+"""
+    study = _study(tmp_path, more=fuzzy)
+    suite = _suite(tmp_path, n=2)
+    st = load_study(study)
+    assert st.controller("fuzzy").depends_on_excitation
+    assert not st.controller("LQ").depends_on_excitation
+    _, store = run_evaluation(study, suite)
+    recs = {r.name: r for r in rt.load_suite(suite).records}
+    values = []
+    for rec_ in store.records.values():
+        name = rec_["params"]["record"]
+        base = _per_record(study, recs[name], 1.0, "passive")
+        mine = _per_record(study, recs[name], 1.0, "fuzzy")
+        run = next(r for r in rec_["runs"] if r["controller"] == "fuzzy")
+        assert run["criteria"]["J1"] == pytest.approx(criteria(mine, base)["J1"], rel=1e-10)
+        values.append(run["criteria"]["J1"])
+    assert values[0] != values[1]
+
+
+def test_json_shape_and_cli(tmp_path, capsys):
+    study = _study(tmp_path, extra='criteria = ["J1", "J3", "J11", "R1"]')
+    suite = _suite(tmp_path, n=2)
+    out = tmp_path / "out"
+    rc = main(["evaluate", str(study), "--suite", str(suite), "--scales", "0.5,1",
+               "--out", str(out), "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    assert {"criteria", "baseline", "runs", "summary"} <= set(res)
+    assert list(res["criteria"]) == ["J1", "J3", "J11", "R1"]
+    assert "drifts, not drift ratios" in res["criteria"]["J1"]  # the SDOF has no height
+    assert res["baseline"] == "passive" and "J9" in res["omitted"]
+    assert len(res["runs"]) == 2 * 2 * 3
+    assert set(res["runs"][0]) == {"controller", "record", "scale", "criteria"}
+    lq = [r["criteria"]["J1"] for r in res["runs"] if r["controller"] == "LQ"]
+    s = res["summary"]["LQ"]["J1"]
+    assert s["max"] == pytest.approx(max(lq)) and s["median"] == pytest.approx(np.median(lq))
+    assert s["p84"] == pytest.approx(np.percentile(lq, 84))
+    assert set(res["summary_by_scale"]) == {"0.5", "1.0"}
+    lines = (out / "evaluation.csv").read_text().splitlines()
+    assert lines[0] == "record,scale,controller,criterion,value,status,reason"
+    assert len(lines) == 1 + 2 * 2 * 3 * 4
+    assert {p.name for p in out.glob("*.png")} == {"criteria.png", "profiles.png",
+                                                   "intensity.png"}
+    assert main(["report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "## Criteria over the suite" in text and "criteria.png" in text
+
+
+def test_a_killed_evaluation_resumes_with_nothing_lost_or_duplicated(tmp_path):
+    study = _study(tmp_path, hyst="true", nonlin="true", dt="0.005", ts="0.01")
+    suite = _suite(tmp_path, "scales = [0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8]\n", n=4,
+                   seconds=6.0)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "reatool", "evaluate", str(study),
+                             "--suite", str(suite), "--out", str(out), "--no-plots"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    jsonl = out / "runs.jsonl"
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:
+        if jsonl.is_file() and jsonl.read_text().count("\n") >= 8:
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    killed = proc.poll() is None
+    if killed:
+        proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = jsonl.read_text().count("\n")
+    assert done_before >= 8
+    if killed:
+        assert done_before < 32
+    # a point cut off in the middle of its line, and an orphan table row
+    with open(jsonl, "a") as fh:
+        fh.write('{"point": 31, "params": {"record": "R3", "sca')
+    with open(out / "evaluation.csv", "a") as fh:
+        fh.write("R3,1.8,LQ,J1,0.5,ok,\n")
+    setup, store = run_evaluation(study, suite, out=out, resume=True)
+    lines = [json.loads(x) for x in jsonl.read_text().splitlines()]
+    assert sorted(r["point"] for r in lines) == list(range(32))
+    rows = (out / "evaluation.csv").read_text().splitlines()[1:]
+    keys = [tuple(r.split(",")[:4]) for r in rows]
+    assert len(keys) == len(set(keys)) == 32 * 3 * len(setup.criteria)
+    # the same numbers as an evaluation that was never interrupted
+    _, clean = run_evaluation(study, suite)
+    for pid, rec_ in clean.records.items():
+        assert store.records[pid]["runs"] == json.loads(json.dumps(rec_["runs"]))
+
+
+BAD_MODEL_HEIGHT = '''
+name = "bad"
+units = { length = "m", force = "kN", time = "s" }
+[[story]]
+mass = 100.0
+stiffness = 1e4
+height = 0.0
+[[damper]]
+mass = 1.0
+stiffness = 10.0
+'''
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    study = _study(tmp_path)
+    suite = _suite(tmp_path, n=1)
+    cases = []
+    p = tmp_path / "missing.toml"
+    p.write_text('[[record]]\nfile = "rec/nope.AT2"\n')
+    cases.append((["--suite", str(p)], [str(p), "record[1].file", "file not found"]))
+    (tmp_path / "badrec").mkdir()
+    (tmp_path / "badrec" / "bad.AT2").write_text("a\nb\nc\nNPTS= 9, DT= 0.01\n0.1 0.2 x\n")
+    p = tmp_path / "malformed.toml"
+    p.write_text('[[record]]\nfile = "badrec/bad.AT2"\n')
+    cases.append((["--suite", str(p)], [str(p), "record[1].file", "cannot read 'x'"]))
+    p = tmp_path / "malformed_dir.toml"
+    p.write_text('directory = "badrec"\n')
+    cases.append((["--suite", str(p)], [f"{p}: directory: record", "bad.AT2", "line 5"]))
+    cases.append((["--suite", str(suite), "--criteria", "J1,J42"],
+                  ["--criteria[2]", "unknown criterion 'J42'"]))
+    cases.append((["--suite", str(suite), "--scales", "1,-2"], ["--scales[2]", "positive"]))
+    for args, parts in cases:
+        assert main(["evaluate", str(study), *args, "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and all(x in err for x in parts), err
+    s2 = _study(tmp_path, extra='criteria = ["J1", "JX"]', name="s2.toml")
+    assert main(["evaluate", str(s2), "--suite", str(suite)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{s2}: criteria[2]: unknown criterion 'JX'" in err and "\n" not in err
+    s3 = _study(tmp_path, extra='baseline = "nobody"', name="s3.toml")
+    assert main(["evaluate", str(s3), "--suite", str(suite)]) == 2
+    assert f"{s3}: baseline: no controller named 'nobody'" in capsys.readouterr().err
+    model = tmp_path / "m.toml"
+    model.write_text(BAD_MODEL_HEIGHT)
+    s4 = tmp_path / "s4.toml"
+    s4.write_text(f'model = "{model}"\nduration = 1.0\ndt = 0.01\n'
+                  '[[excitation]]\nkind = "ground"\nrecord = "elcentro"\n'
+                  '[[controller]]\nname = "p"\nkind = "passive"\n')
+    assert main(["evaluate", str(s4), "--suite", str(suite)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{model}: story[1].height: must be positive" in err and "\n" not in err
+
+
+def test_spectrum_cli(tmp_path, capsys):
+    out = tmp_path / "sp"
+    assert main(["spectrum", "elcentro", "--sds", "1.0", "--sd1", "0.6", "--json",
+                 "--out", str(out), "--periods", "0.1,4,20"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert len(res["period"]) == 20 and res["target"]["psa"][0] > 0
+    ref = rt.response_spectrum(load_record("elcentro"), res["period"]).psa
+    np.testing.assert_allclose(res["median"]["psa"], ref, rtol=1e-12)
+    assert (out / "spectrum.png").is_file()
+    assert main(["spectrum", "nothing-here.AT2"]) == 2
+    assert "no such suite" in capsys.readouterr().err
+    assert main(["spectrum", "elcentro", "--sds", "1.0"]) == 2
+    assert "--sds" in capsys.readouterr().err
+
+
+def test_wind_study_evaluates_its_own_excitation_with_the_wind_set(tmp_path, capsys):
+    study = ROOT / "studies" / "ex4_1_wind.toml"
+    text = study.read_text().replace('model = "../models/', f'model = "{MODELS_DIR}/')
+    p = tmp_path / "w.toml"
+    p.write_text(text.replace("duration = 100.0", "duration = 20.0"))
+    rc = main(["evaluate", str(p), "--json", "--no-plots", "--out", str(tmp_path / "o"),
+               "--scales", "1,2"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    assert "W1" in res["criteria"] and res["suite"] is None
+    p_runs = [r for r in res["runs"] if r["controller"] == "P"]
+    assert [r["record"] for r in p_runs] == ["study", "study"]
+    # a linear model: doubling the wind changes no ratio
+    assert p_runs[0]["criteria"]["W1"] == pytest.approx(p_runs[1]["criteria"]["W1"], rel=1e-9)
