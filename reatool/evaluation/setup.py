@@ -36,7 +36,7 @@ from typing import Any
 from reatool.analysis.criteria import check_criteria, criterion_names
 from reatool.control.base import Controller
 from reatool.control.registry import make_controller
-from reatool.dynamics import linearize, mechanical, modal_analysis
+from reatool.dynamics import build_plant, linearize, mechanical, modal_analysis
 from reatool.errors import InputError
 from reatool.excitation import GroundRecord, Wind, scaled_excitation
 from reatool.excitation.scaling import scale_list
@@ -315,8 +315,11 @@ class EvaluationContext:
 
 
 def first_mode_period(study: Study) -> float:
-    """Period [s] of the first (lowest) mode of the study's passive plant."""
-    modes = modal_analysis(mechanical(linearize(study.plant)))
+    """Period [s] of the building's first mode: the lowest mode of the structure without
+    its dampers (a mass damper adds modes of its own — the seed's soft 8-story damper's
+    is the lowest of all), linearised at rest."""
+    plant = build_plant(replace(study.model, dampers=()))
+    modes = modal_analysis(mechanical(linearize(plant)))
     f = modes.frequencies_hz
     if not len(f):
         raise InputError("the model has no oscillatory mode (scale_to.period = "
