@@ -278,9 +278,9 @@ def write_report(out_dir: str | Path) -> Path:
     elif (out / "metrics.csv").is_file():
         text = run_report(out)
     else:
-        raise InputError("holds neither an evaluation (evaluation.json), a sweep "
-                         "(sweep.json) nor a run (metrics.csv); give the --out directory of "
-                         "reatool run, sweep or evaluate", str(out))
+        raise InputError("holds neither a sweep (sweep.json), an evaluation "
+                         "(evaluation.json) nor a run (metrics.csv); give the --out directory "
+                         "of reatool run, sweep or evaluate", str(out))
     path = out / "report.md"
     path.write_text(text, encoding="utf-8")
     return path
