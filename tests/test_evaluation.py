@@ -312,3 +312,18 @@ def test_wind_study_evaluates_its_own_excitation_with_the_wind_set(tmp_path, cap
     assert [r["record"] for r in p_runs] == ["study", "study"]
     # a linear model: doubling the wind changes no ratio
     assert p_runs[0]["criteria"]["W1"] == pytest.approx(p_runs[1]["criteria"]["W1"], rel=1e-9)
+
+
+def test_on_a_dask_cluster_equals_in_process(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    study = _study(tmp_path)
+    suite = _suite(tmp_path, "scales = [0.5, 1.0]\n", n=2)
+    _, local = run_evaluation(study, suite)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        _, remote = run_evaluation(study, suite, out=tmp_path / "dask",
+                                   scheduler=cluster.scheduler_address)
+    assert sorted(remote.records) == sorted(local.records) == [0, 1, 2, 3]
+    for pid, rec_ in local.records.items():
+        assert remote.records[pid]["runs"] == json.loads(json.dumps(rec_["runs"]))
