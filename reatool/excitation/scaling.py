@@ -11,7 +11,9 @@ standard gravity):
   its set's normalisation factor ``NM_i`` (peak ground velocity normalisation, shared by
   both components of a record); with ``sa``, ``period`` (and ``damping``) the normalised
   set is then scaled by one common factor so that its median PSA at the period equals
-  ``sa`` ("scaling of record sets" to the MCE demand S_MT).
+  ``sa`` ("scaling of record sets" to the MCE demand S_MT; the median in FEMA P695's
+  sense, the lognormal one ``exp(mean ln PSA)``, whose values for the normalised
+  far-field set are its Table A-3 S_NRT).
 
 Intensity lists (``scales = [0.5, 1.0, 1.5]``) multiply the scaled records (incremental
 analysis).
@@ -198,10 +200,10 @@ def scale_factors(records: Sequence[GroundRecord], target: ScaleTarget,
                              "P695 sets carry theirs; elsewhere give normalization = … in "
                              "its [[record]] table)", r.source or r.name)
         out.append(float(nm))
-    if t.value is not None:
+    if t.value is not None:  # the set's median as FEMA P695 takes it: lognormal
         sas = [f * spectral_acceleration(r, t.period, t.damping)
                for f, r in zip(out, records, strict=True)]
-        common = t.value / float(np.median(sas))
+        common = t.value / float(np.exp(np.mean(np.log(sas))))
         out = [f * common for f in out]
     return out
 
