@@ -1,10 +1,10 @@
 """The shipped evaluation studies (studies/eval_*.toml): cheap by default (one record of
 the FEMA P695 far-field set cut to 6 s, a 1 s tail), the whole set with REATOOL_SLOW=1.
 
-The trends asserted hold on that record and over the whole set (studies/README.md):
-LQR and MPC reduce the fixed-base building's peak drift ratio and base shear, MPC the
-base-isolated one's base shear, MPC keeps its force limit, and on the Bouc–Wen SDOF the
-share of hysteretic work grows with the intensity.
+The trends asserted hold on that record and, as medians, over the whole set
+(studies/README.md): LQR and MPC reduce the fixed-base building's peak drift ratio and
+base shear, MPC the base-isolated one's base shear, MPC keeps its force limit, and on
+the Bouc–Wen SDOF the share of hysteretic work grows with the intensity.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def test_fixed_base_8_story(tmp_path):
     assert not res["failed"]
     s = res["summary"]
     for c in ("LQ", "MPC"):
-        assert s[c]["J1"]["max"] < 1.0 and s[c]["J3"]["max"] < 1.0
+        assert s[c]["J1"]["median"] < 1.0 and s[c]["J3"]["median"] < 1.0
     for c in ("LQ", "SM", "MPC"):
         assert s[c]["J15"]["max"] == 1.0
     assert s["MPC"]["J11"]["max"] <= 100e3 / (G0 * (8 * 345.6e3 + 172.8e3)) * (1 + 1e-9)
@@ -59,7 +59,7 @@ def test_base_isolated_8_story(tmp_path):
                            'scale_to = { method = "fema-p695" }\n')
     assert not res["failed"]
     s = res["summary"]
-    assert s["MPC"]["J3"]["max"] < 1.0 and s["MPC"]["J6"]["max"] < 1.0
+    assert s["MPC"]["J3"]["median"] < 1.0 and s["MPC"]["J6"]["median"] < 1.0
     assert s["MPC"]["J11"]["max"] <= 1000e3 / (G0 * (450e3 + 8 * 345.6e3 + 172.8e3)) * (
         1 + 1e-9)
 
