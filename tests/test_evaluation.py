@@ -327,3 +327,11 @@ def test_on_a_dask_cluster_equals_in_process(tmp_path):
     assert sorted(remote.records) == sorted(local.records) == [0, 1, 2, 3]
     for pid, rec_ in local.records.items():
         assert remote.records[pid]["runs"] == json.loads(json.dumps(rec_["runs"]))
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["evaluate", "--help"], ["spectrum", "--help"]])
+def test_help_texts(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0
+    assert "usage: reatool" in capsys.readouterr().out

@@ -35,7 +35,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("reatool.cli.evaluate",
                  "evaluate a study's controllers over a record suite (benchmark criteria)"),
     "spectrum": ("reatool.cli.spectrum",
-                 "response spectra of a record or suite (median, 16/84 %, ASCE 7 target)"),
+                 "response spectra of a record or suite (median, 16th/84th percentiles, ASCE 7)"),
     "report": ("reatool.cli.report",
                "write a Markdown report (report.md) of a run or sweep output directory"),
     "size-storage": ("reatool.cli.size_storage",
