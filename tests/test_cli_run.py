@@ -85,7 +85,9 @@ def test_quickstart_json_is_si_and_reproduces_table_5_1(tmp_path, capsys):
     npz = np.load(tmp_path / "LQ.npz")
     y = npz["y"][:, list(npz["output_names"]).index("floor1.disp")]
     assert np.abs(y).max() == pytest.approx(lq["floor1.disp"]["peak"], rel=1e-12)
-    assert npz["work"].shape == (npz["t"].size + 1, 5)
+    # wind, ground, actuator, viscous, hysteretic, screw (no screw here: force input)
+    assert npz["work"].shape == (npz["t"].size + 1, 6)
+    assert list(npz["flow_names"])[-1] == "screw" and not npz["work"][:, 5].any()
     with (tmp_path / "metrics.csv").open() as fh:
         rows = {(r["controller"], r["metric"]): r for r in csv.DictReader(fh)}
     row = rows[("LQ", "floor1.disp.peak")]

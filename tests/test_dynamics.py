@@ -151,12 +151,17 @@ def _actuator_si(data: dict):
     return 0.1, 5.34e-4, 3.3e-3
 
 
-@pytest.mark.parametrize("efficiency", [1.0, 0.9])
-def test_actuator_reflected_mass_and_damping(efficiency):
+@pytest.mark.parametrize("efficiency, screw_model", [(1.0, "loss"), (0.9, "seed-ratio"),
+                                                    (0.9, "loss")])
+def test_actuator_reflected_mass_and_damping(efficiency, screw_model):
+    """The seed's reading puts the efficiency into the ratio (n = 2π η/pitch); as a loss
+    it leaves the kinematics n = 2π/pitch, and at rest (zero power) the screw transmits
+    n·Te: the linearisation is the lossless screw's."""
     data = _linear(parsed_model("sdof_tmd_rea"))
     data["damper"][0]["actuator"]["screw_efficiency"] = efficiency
+    data["damper"][0]["actuator"]["screw_model"] = screw_model
     J, Brot, pitch = _actuator_si(data)
-    n = 2 * math.pi * efficiency / pitch
+    n = 2 * math.pi * (efficiency if screw_model == "seed-ratio" else 1.0) / pitch
     plant = _plant(data)
     assert plant.input_names == ["tmd.torque"]
     lin = linearize(plant)
@@ -569,6 +574,7 @@ def test_outputs_by_hand(load_text):
     plant = _bw3(load_text)
     rng = np.random.default_rng(2)
     x = rng.normal(size=plant.n_x) * 0.01
+    x[plant.state_index("top.v")] = -0.02  # 20 widths: the screw is back-driven
     u = np.array([3.0, 500.0])
     w = rng.normal(size=plant.n_w) * 100
     y = np.array(plant.h(x, u, w, plant.p0)).ravel()
@@ -581,11 +587,13 @@ def test_outputs_by_hand(load_text):
         assert Y[f"{name}.disp"] == pytest.approx(z[chain[name]].sum())
         assert Y[f"{name}.vel"] == pytest.approx(v[chain[name]].sum())
         assert Y[f"{name}.acc"] == pytest.approx(a[chain[name]].sum() + w[-1])
-    n = 2 * math.pi * 0.9 / 0.02
+    n = 2 * math.pi / 0.02  # θ = 2π s/pitch; efficiency 0.9 is a loss
     assert Y["top.stroke"] == pytest.approx(z[4]) and Y["low.stroke"] == pytest.approx(z[5])
     assert Y["top.stroke_velocity"] == pytest.approx(v[4])
     assert Y["top.torque"] == pytest.approx(3.0)
-    assert Y["top.force"] == pytest.approx(3.0 * n)
+    # Te θ' < 0: the stroke back-drives the machine, F = n Te / η (back-driving efficiency
+    # defaults to η)
+    assert Y["top.force"] == pytest.approx(3.0 * n / 0.9)
     assert Y["low.force"] == pytest.approx(500.0)
     assert Y["top.power"] == pytest.approx(3.0 * n * v[4])
     assert Y["low.power"] == pytest.approx(500.0 * v[5])
@@ -630,7 +638,8 @@ screw_pitch = "40 mm"
     assert Y["low.force"] == pytest.approx(7.0)
     assert Y["top.torque"] == pytest.approx(3.0)
     assert Y["mid.torque"] == pytest.approx(5.0)
-    assert Y["top.force"] == pytest.approx(3.0 * 2 * math.pi * 0.9 / 0.02)
+    # at rest (zero power) the lossy screw transmits n·Te with n = 2π/pitch
+    assert Y["top.force"] == pytest.approx(3.0 * 2 * math.pi / 0.02)
     assert Y["mid.force"] == pytest.approx(5.0 * 2 * math.pi / 0.04)
 
 
@@ -663,7 +672,8 @@ def test_energy_rotor_kinetic_energy():
 
 @pytest.mark.parametrize("which", ["sdof_tmd_rea", "bw3", "bw3-ground"])
 def test_power_balance(which, load_text):
-    """d(E_kin + E_pot)/dt along f = P_wind + P_ground + P_actuator − P_viscous − P_hyst."""
+    """d(E_kin + E_pot)/dt along f = P_wind + P_ground + P_actuator − P_viscous − P_hyst
+    − P_screw (bw3 has a screw of efficiency 0.9)."""
     plant = _plant(parsed_model(which)) if which.startswith("sdof") else _bw3(
         load_text, "ground" if which.endswith("ground") else "interstory")
     rng = np.random.default_rng(8)
@@ -678,8 +688,9 @@ def test_power_balance(which, load_text):
     xdot = np.array(plant.f(x, u, w, plant.p0)).ravel()
     h = 1e-6
     dEdt = (E(x + h * xdot) - E(x - h * xdot)) / (2 * h)
-    _, _, Pw, Pg, Pa, Pv, Ph = (float(e) for e in plant.energy(x, u, w, plant.p0))
-    rhs = Pw + Pg + Pa - Pv - Ph
+    _, _, Pw, Pg, Pa, Pv, Ph, Ps = (float(e) for e in plant.energy(x, u, w, plant.p0))
+    rhs = Pw + Pg + Pa - Pv - Ph - Ps
+    assert Ps >= 0 and (Ps > 1e-3 * abs(Pa)) == which.startswith("bw3")
     assert dEdt == pytest.approx(rhs, rel=1e-6, abs=1e-9 * max(abs(Pw), abs(Pv), abs(Pa)))
 
 

@@ -75,10 +75,22 @@ def test_screw_pitch_per_revolution(load_text, pitch):
     assert act.ratio == pytest.approx(ref.ratio, rel=1e-12)
 
 
-def test_efficiency_enters_the_ratio(load_text):
+def test_efficiency_enters_the_ratio_in_the_seed_reading(load_text):
+    act = load_text(GOOD_MODEL.replace("screw_efficiency = 1.0", "screw_efficiency = 0.9\n"
+                                       'screw_model = "seed-ratio"')).dampers[0].actuator
+    assert act.ratio == pytest.approx(2 * math.pi * 0.9 / 3.3e-3, rel=1e-12)
+    assert not act.lossy
+
+
+def test_efficiency_is_a_loss_by_default(load_text):
     act = load_text(GOOD_MODEL.replace("screw_efficiency = 1.0", "screw_efficiency = 0.9")
                     ).dampers[0].actuator
-    assert act.ratio == pytest.approx(2 * math.pi * 0.9 / 3.3e-3, rel=1e-12)
+    assert act.ratio == pytest.approx(2 * math.pi / 3.3e-3, rel=1e-12)
+    assert act.screw_model == "loss" and act.backdrive == 0.9 and act.lossy
+    act = load_text(GOOD_MODEL.replace("screw_efficiency = 1.0", "screw_efficiency = 0.9\n"
+                                       "backdrive_efficiency = 0.8\n"
+                                       'loss_smoothing = "2 mm/s"')).dampers[0].actuator
+    assert (act.backdrive, act.loss_smoothing) == (0.8, pytest.approx(2e-3))
 
 
 def test_shipped_models_load():
@@ -124,6 +136,14 @@ def test_bad_input_error(bad_case: BadCase, bad_file):
          ".yield_displacement", "positive"),
         ("screw_efficiency = 1.0", "screw_efficiency = 1.2", "damper[1].actuator"
          ".screw_efficiency", "exceed 1"),
+        ("screw_efficiency = 1.0", "backdrive_efficiency = 1.1", "damper[1].actuator"
+         ".backdrive_efficiency", "exceed 1"),
+        ("screw_efficiency = 1.0", 'screw_model = "lossy"', "damper[1].actuator"
+         ".screw_model", "must be one of"),
+        ("screw_efficiency = 1.0", 'screw_model = "seed-ratio"\nbackdrive_efficiency = 0.9',
+         "damper[1].actuator.backdrive_efficiency", "applies to"),
+        ("screw_efficiency = 1.0", 'loss_smoothing = "1 mm"', "damper[1].actuator"
+         ".loss_smoothing", "dimension"),
         ('screw_pitch = "3.3 mm"', 'screw_pitch = "3.3"', "damper[1].actuator.screw_pitch",
          "no unit"),
         ("mass = 104.0", "mass = nan", "story[1].mass", "finite"),

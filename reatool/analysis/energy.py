@@ -1,8 +1,9 @@
 """Actuator energy with and without regeneration, and the energy balance of a run.
 
-Actuator power ``p_d = F_d · s_d'`` (force × stroke velocity, the output
-``<damper>.power``) is positive while the actuator motors and negative while it
-generates.  From it (seed chapters 4 and 10):
+Actuator power ``p_d`` (the output ``<damper>.power``: force × stroke velocity of a
+force input, the machine's ``Te θ'`` of an actuator — what the source supplies, before
+electrical losses and including the ball screw's) is positive while the actuator motors
+and negative while it generates.  From it (seed chapters 4 and 10):
 
 - energy drawn **with regeneration** ``E(t) = Σ_d ∫₀ᵗ p_d dt`` (the recovered energy is
   stored and used again; one source feeds all dampers), its running maximum over the
@@ -17,12 +18,13 @@ generates.  From it (seed chapters 4 and 10):
 Integrals are trapezoidal on the samples given.  For a :class:`~reatool.simulate.Result`
 :func:`power_samples` supplies both one-sided limits at every step boundary (the input
 is held within a step and jumps at its end), so that the trapezoid of each step uses the
-force of that step only.
+input of that step only.
 
 The energy balance (all in J, at the end of the run) is
-``W_wind + W_ground + W_actuator = E_kin + E_pot + W_viscous + W_hysteretic`` with the
-cumulative flows integrated by the engine (``Result.work``) and the stored energies of
-the final state (``plant.energy``).
+``W_wind + W_ground + W_actuator = E_kin + E_pot + W_viscous + W_hysteretic + W_screw``
+with the cumulative flows integrated by the engine (``Result.work``) and the stored
+energies of the final state (``plant.energy``).  ``W_actuator`` is the drives' work (the
+machines' ``∫ Te θ' dt``), ``W_screw`` what the ball screws lose of it.
 """
 
 from __future__ import annotations
@@ -146,18 +148,19 @@ def _damper_names(plant) -> list[str]:
 def power_samples(result, plant, p=None) -> tuple[np.ndarray, np.ndarray]:
     """Actuator power of a run with both one-sided limits at each step boundary.
 
-    Within step ``i`` (``t_i ≤ t < t_{i+1}``) the force ``F_i`` is held; the power runs
-    from ``F_i s'(t_i)`` to ``F_i s'(t_{i+1})``.  The samples returned are
+    Within step ``i`` (``t_i ≤ t < t_{i+1}``) the input ``u_i`` is held; the power runs
+    from ``p(x_i, u_i)`` to ``p(x_{i+1}, u_i)`` (the output ``<damper>.power``: force ×
+    stroke velocity of a force input, ``Te θ'`` of a machine).  The samples returned are
     ``t = [t_0, t_1, t_1, t_2, t_2, …, t_N]`` with those two values per step, so that a
-    trapezoid over them integrates each step with its own force.
+    trapezoid over them integrates each step with its own input.
 
     Parameters
     ----------
     result : Result
     plant : Plant
     p : array-like, optional
-        Parameter values of the run (default ``plant.p0``); used for the stroke velocity
-        of the final state.
+        Parameter values of the run (default ``plant.p0``); used for the power at the
+        end of each step.
 
     Returns
     -------
@@ -169,16 +172,13 @@ def power_samples(result, plant, p=None) -> tuple[np.ndarray, np.ndarray]:
     t2 = np.column_stack([result.t, result.t + result.dt]).ravel()
     if not names:
         return t2, np.zeros((2 * N, 0))
-    iF = [result.output_names.index(f"{d}.force") for d in names]
-    iV = [result.output_names.index(f"{d}.stroke_velocity") for d in names]
-    F = result.y[:, iF]
-    V = result.y[:, iV]
+    iP = [result.output_names.index(f"{d}.power") for d in names]
+    P0 = result.y[:, iP]
     pv = plant.p0 if p is None else np.asarray(p, float)
-    u_last = result.u[-1] if result.u.shape[0] else np.zeros(plant.n_u)
-    y_end = np.array(plant.h(result.x_final, u_last, np.zeros(plant.n_w), pv)).ravel()
-    v_end = y_end[[plant.output_index(f"{d}.stroke_velocity") for d in names]]
-    V_next = np.vstack([V[1:], v_end[None, :]])
-    p2 = np.stack([F * V, F * V_next], axis=1).reshape(2 * N, len(names))
+    x_next = np.vstack([result.x[1:], result.x_final[None, :]])
+    y_end = np.array(plant.h.map(N)(x_next.T, result.u.T, np.zeros((plant.n_w, N)), pv)).T
+    P1 = y_end[:, [plant.output_index(f"{d}.power") for d in names]]
+    p2 = np.stack([P0, P1], axis=1).reshape(2 * N, len(names))
     return t2, p2
 
 
@@ -192,7 +192,7 @@ class EnergyBalance:
     """The energy balance at the end of a run [J].
 
     ``residual = (wind + ground + actuator + event − kinetic − potential − viscous −
-    hysteretic) / (sum of the absolute values of those terms)``; 0 when all vanish.
+    hysteretic − screw) / (sum of the absolute values of those terms)``; 0 when all vanish.
     ``event`` is the stored energy that model-parameter events added (0 without).
     """
 
@@ -206,6 +206,8 @@ class EnergyBalance:
     residual: float
     event: float = 0.0
     """Stored energy added by model-parameter events during the run."""
+    screw: float = 0.0
+    """Energy lost in the actuators' ball screws (efficiency below 1)."""
 
 
 def energy_balance(result, plant, p=None) -> EnergyBalance:
@@ -229,6 +231,7 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     if result.work.shape[1] < 5:
         raise ValueError("the run has no energy flows (RunOptions(energy=False))")
     wind, ground, act, visc, hyst = (float(v) for v in result.work[-1, :5])
+    screw = float(result.work[-1, 5]) if result.work.shape[1] > 5 else 0.0
     if p is None:
         p = result.info.get("final_parameters", plant.p0)
     pv = np.asarray(p, float)
@@ -236,8 +239,10 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     u_last = result.u[-1] if result.u.shape[0] else np.zeros(plant.n_u)
     e = plant.energy(result.x_final, u_last, np.zeros(plant.n_w), pv)
     kin, pot = float(e[0]), float(e[1])
-    terms = np.array([wind, ground, act, -kin, -pot, -visc, -hyst] + ([event] if event else []))
+    terms = np.array([wind, ground, act, -kin, -pot, -visc, -hyst] + ([event] if event else [])
+                     + ([-screw] if screw else []))
     scale = float(np.abs(terms).sum())
     residual = float(terms.sum() / scale) if scale > 0 else 0.0
     return EnergyBalance(wind=wind, ground=ground, actuator=act, viscous=visc, hysteretic=hyst,
-                         kinetic=kin, potential=pot, residual=residual, event=event)
+                         kinetic=kin, potential=pot, residual=residual, event=event,
+                         screw=screw)

@@ -20,8 +20,9 @@ Metrics (SI):
   sample (defined where the argmax is unique; ``None`` on a tie);
 - ``<output>.smooth_peak``: :func:`reatool.analysis.smooth.smooth_peak` (q-mean or
   log-sum-exp, the sharpness stated, the log-sum-exp scale the nominal peak);
-- ``energy.drawn``: ``Σ_d Σ_i F_d,i (s'_d,i + s'_d,i+1) dt / 2`` (the force held over
-  each step, trapezoidal in the stroke velocity: the convention of
+- ``energy.drawn``: ``Σ_d Σ_i F_d,i (s'_d,i + s'_d,i+1) dt / 2`` (the drive's force
+  held over each step — the input of a force damper, ``n·Te`` of an actuator —,
+  trapezoidal in the stroke velocity: the convention of
   :func:`reatool.analysis.energy.power_samples`).
 
 Parameters (design.md paths, SI values):
@@ -139,7 +140,8 @@ def metric_outputs(metric: str, plant) -> list[int]:
     what, out = _parse_metric(metric, plant)
     if what == "drawn":
         return [plant.output_index(f"{d.name}.{k}") for d in plant.model.dampers
-                for k in ("force", "stroke_velocity")]
+                for k in (("torque" if d.actuator is not None else "force"),
+                          "stroke_velocity")]
     return [plant.output_index(out)]
 
 
@@ -198,9 +200,14 @@ def metric_expression(loop: ClosedLoop, metric: str, A, O, P, nominal: tuple | N
         y_end = pl.h(x_final, ca.DM.zeros(pl.n_u), ca.DM.zeros(pl.n_w), P)
         dt = loop.options.dt
         J = 0
-        for d in names:
-            iF, iV = pl.output_index(f"{d}.force"), pl.output_index(f"{d}.stroke_velocity")
-            F = loop.output_history(O, iF, outputs)
+        for dam in pl.model.dampers:
+            d = dam.name
+            iV = pl.output_index(f"{d}.stroke_velocity")
+            if dam.actuator is None:
+                F = loop.output_history(O, pl.output_index(f"{d}.force"), outputs)
+            else:  # the drive's force n·Te (the screw's loss is drawn too)
+                F = loop.output_history(O, pl.output_index(f"{d}.torque"), outputs) \
+                    * pl.screw_ratio(d, P)
             V = loop.output_history(O, iV, outputs)
             Vn = ca.horzcat(V[:, 1:], y_end[iV])
             J = J + ca.sum2(F * (V + Vn)) * (dt / 2)

@@ -7,8 +7,11 @@ ground-relative coordinates ``q`` the equations are
 
 with ``r = T q`` the link displacements, ``t_d`` the row of ``T`` of damper ``d``
 (stroke ``s_d = t_dᵀ q``), and ``M_eff = M + Σ_d J_d n_d² t_d t_dᵀ`` the mass matrix
-with the rotors' reflected inertia (seed eq. 10.9–10.15).  A damper without an
-actuator takes its force ``u_d`` directly.  The state holds ``z = P q`` and ``z'``
+with the rotors' reflected inertia (seed eq. 10.9–10.15).  ``n_d = 2π/pitch`` and a
+lossy ball screw transmits ``n_d T_d`` with ``T_d`` the torque of
+:func:`reatool.dynamics.screw.screw_torque` instead of ``n_d Te_d`` (``screw_model =
+"seed-ratio"``: ``n_d = 2π η/pitch``, lossless).  A damper without an actuator takes its
+force ``u_d`` directly.  The state holds ``z = P q`` and ``z'``
 with ``P = T`` ("interstory", the default) or ``P = I`` ("ground"), then the
 Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
 """
@@ -21,6 +24,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
 from reatool.model.schema import Damper, Model
 
@@ -44,8 +48,11 @@ class Plant:
     h : casadi.Function
         ``y = h(x, u, w, p)``, every named output.
     energy : casadi.Function
-        ``(E_kin, E_pot, P_wind, P_ground, P_actuator, P_viscous, P_hysteretic)
-        = energy(x, u, w, p)``: stored energies [J] and power flows [W].
+        ``(E_kin, E_pot, P_wind, P_ground, P_actuator, P_viscous, P_hysteretic, P_screw)
+        = energy(x, u, w, p)``: stored energies [J] and power flows [W].  ``P_actuator``
+        is the power of the actuators' drives (force × stroke velocity of a force input,
+        ``Te θ'`` of a machine: what the source supplies), ``P_screw ≥ 0`` the ball
+        screws' loss; the structure receives ``P_actuator − P_screw``.
     state_names, input_names, disturbance_names, output_names, param_names : list of str
     state_scale, input_scale, disturbance_scale, output_scale : numpy.ndarray
         SI value of one model-file unit of each entry.
@@ -72,6 +79,12 @@ class Plant:
     output_scale: np.ndarray
     output_kinds: list[str] = field(default_factory=list)
     hysteretic: bool = False
+    """Whether ``f`` has terms that its linearisation at rest drops
+    (:attr:`nonlinear_terms`): runs with ``nonlinear = true`` then integrate ``f`` itself
+    (RK4) instead of the exact step of the linearisation."""
+    nonlinear_terms: tuple[str, ...] = ()
+    """What makes ``f`` nonlinear: ``"hysteresis of <story>"`` (Bouc–Wen) and
+    ``"screw loss of <damper>"`` (a ball screw with efficiency below 1)."""
 
     n_x = property(lambda self: self.x.numel())
     n_u = property(lambda self: self.u.numel())
@@ -121,6 +134,18 @@ class Plant:
         return ca.Function("linearization", [x, u, w, p],
                            [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
                             ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
+
+    def screw_ratio(self, damper: str, p):
+        """The ball screw's ratio ``n`` [rad/m] of an actuated damper as an expression of
+        the parameters ``p`` (numbers or CasADi): ``θ = n · stroke``."""
+        act = next(d.actuator for d in self.model.dampers if d.name == damper)
+        if act is None:
+            raise KeyError(f"damper {damper!r} has no actuator")
+        pitch = p[self.param_index(f"damper.{damper}.actuator.screw_pitch")]
+        if act.screw_model == "seed-ratio":
+            return 2 * np.pi * p[self.param_index(
+                f"damper.{damper}.actuator.screw_efficiency")] / pitch
+        return 2 * np.pi / pitch
 
     def parameter_paths(self) -> dict[str, int]:
         """Every accepted path of a model parameter → its index in ``p``.
@@ -211,6 +236,9 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         if act is not None:
             for k in ("inertia", "damping", "screw_pitch", "screw_efficiency"):
                 d[f"actuator.{k}"] = par.add(f"{pre}.actuator.{k}", getattr(act, k))
+            if act.screw_model == "loss":
+                d["actuator.backdrive_efficiency"] = par.add(
+                    f"{pre}.actuator.backdrive_efficiency", act.backdrive)
     p = ca.SX.sym("p", len(par.names))
 
     def P_(name: str, key: str) -> ca.SX:
@@ -261,26 +289,40 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     # --- dampers: control force, actuators (reflected inertia and damping) --------
     Q = -ca.mtimes(ca.DM(T.T), F_link)
     reflected: list[tuple[np.ndarray, ca.SX]] = []
-    force, torque, stroke, stroke_v = [], [], [], []
-    E_rotor = 0
+    force, torque, stroke, stroke_v, drive_power = [], [], [], [], []
+    E_rotor, P_screw = 0, ca.SX(0)
+    lossy = []
     for k, j in enumerate(dampers):
         d = topo.masses[j].element
         t_d = T[j, :]
         s, sd = r[j], rd[j]
-        if d.actuator is not None:
-            nrat = 2 * ca.pi * P_(d.name, "actuator.screw_efficiency") / P_(
-                d.name, "actuator.screw_pitch")
+        act = d.actuator
+        if act is not None:
+            pitch, eta = (P_(d.name, f"actuator.{key}") for key in
+                          ("screw_pitch", "screw_efficiency"))
             J, B = P_(d.name, "actuator.inertia"), P_(d.name, "actuator.damping")
-            Fd = nrat * u[k]
+            if act.screw_model == "seed-ratio":  # the seed's ratio 2π η/pitch, no loss
+                nrat = 2 * ca.pi * eta / pitch
+                Fd = nrat * u[k]
+            else:  # kinematics 2π/pitch; the efficiency is a loss of the transmitted force
+                nrat = 2 * ca.pi / pitch
+                Fd = nrat * screw_torque(u[k], sd, eta, P_(d.name,
+                                         "actuator.backdrive_efficiency"),
+                                         act.loss_smoothing)
+                P_screw += (nrat * u[k] - Fd) * sd
+                if act.lossy:
+                    lossy.append(d.name)
             reflected.append((t_d, J * nrat ** 2))
             Q += ca.DM(t_d) * (Fd - B * nrat ** 2 * sd)
             P_visc += B * nrat ** 2 * sd ** 2
             E_rotor += 0.5 * J * nrat ** 2 * sd ** 2
             torque.append(u[k])
+            drive_power.append(nrat * u[k] * sd)  # Te θ': the machine's power
         else:
             Fd = u[k]
             Q += ca.DM(t_d) * Fd
             torque.append(None)  # keeps torque[k] aligned with damper k
+            drive_power.append(Fd * sd)
         force.append(Fd)
         stroke.append(s)
         stroke_v.append(sd)
@@ -314,18 +356,18 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         out(f"{d.name}.force", force[k], "force")
         if d.actuator is not None:
             out(f"{d.name}.torque", torque[k], "torque")
-        out(f"{d.name}.power", force[k] * stroke_v[k], "power")
+        out(f"{d.name}.power", drive_power[k], "power")
     y = ca.vertcat(*out_exprs)
 
     E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor
     P_wind = ca.dot(f_lv, qd)
     P_ground = -ag * ca.dot(mass, qd)
-    P_act = sum((force[k] * stroke_v[k] for k in range(len(dampers))), ca.SX(0))
+    P_act = sum(drive_power, ca.SX(0))
     energy = ca.Function("energy", [x, u, w, p],
-                         [E_kin, E_pot, P_wind, P_ground, P_act, P_visc, P_hyst],
+                         [E_kin, E_pot, P_wind, P_ground, P_act, P_visc, P_hyst, P_screw],
                          ["x", "u", "w", "p"],
                          ["E_kin", "E_pot", "P_wind", "P_ground", "P_actuator", "P_viscous",
-                          "P_hysteretic"])
+                          "P_hysteretic", "P_screw"])
 
     # --- names and unit scales ----------------------------------------------------
     U = model.units
@@ -355,7 +397,9 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         state_scale=state_scale, input_scale=np.array(input_scale),
         disturbance_scale=dist_scale,
         output_scale=np.array([U.scale(k) for k in out_kinds]), output_kinds=out_kinds,
-        hysteretic=nh > 0,
+        hysteretic=nh > 0 or bool(lossy),
+        nonlinear_terms=tuple([f"hysteresis of {topo.masses[j].name}" for j in hyst]
+                              + [f"screw loss of {name}" for name in lossy]),
     )
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
-from reatool.model.schema import Actuator, Damper, Hysteresis, Level, Model
+from reatool.model.schema import SCREW_MODELS, Actuator, Damper, Hysteresis, Level, Model
 from reatool.model.table import Table, read_toml
 from reatool.units import UnitSystem, is_unit_of
 
@@ -136,15 +136,26 @@ def _actuator(t: Table | None) -> Actuator | None:
     for name in ("machine", "drive", "storage"):
         sub = t.sub(name, None)
         tables[name] = None if sub is None else dict(sub.data)
+    screw_model = t.string("screw_model", "loss", SCREW_MODELS)
     a = Actuator(
         inertia=t.quantity("inertia", "inertia", positive=True),
         damping=t.quantity("damping", "rotary_damping", 0.0, nonnegative=True),
         screw_pitch=_pitch(t),
         screw_efficiency=t.number("screw_efficiency", 1.0, positive=True),
+        screw_model=screw_model,
+        backdrive_efficiency=t.number("backdrive_efficiency", None, positive=True),
+        loss_smoothing=t.quantity("loss_smoothing", "velocity", "1 mm/s", positive=True),
         **tables,
     )
-    if a.screw_efficiency > 1.0:
-        raise t.error("screw_efficiency", f"must not exceed 1, got {a.screw_efficiency}")
+    for key in ("screw_efficiency", "backdrive_efficiency"):
+        value = getattr(a, key)
+        if value is not None and value > 1.0:
+            raise t.error(key, f"must not exceed 1, got {value}")
+    if screw_model == "seed-ratio":
+        for key in ("backdrive_efficiency", "loss_smoothing"):
+            if t.has(key):
+                raise t.error(key, 'applies to screw_model = "loss" (the seed-ratio '
+                              "reading has no loss)")
     _electrical_tables(t, tables)
     t.finish()
     return a

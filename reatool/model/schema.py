@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, replace
 
 from reatool.units import UnitSystem
 
-__all__ = ["Hysteresis", "Level", "Actuator", "Damper", "Model"]
+__all__ = ["Hysteresis", "Level", "Actuator", "Damper", "Model", "SCREW_MODELS"]
 
 
 @dataclass(frozen=True)
@@ -42,12 +42,24 @@ class Level:
     is_base: bool = False
 
 
+SCREW_MODELS = ("loss", "seed-ratio")
+"""How a ball screw's efficiency enters (:class:`Actuator`)."""
+
+
 @dataclass(frozen=True)
 class Actuator:
     """Regenerative electric actuator: ball screw + PM brushless DC machine.
 
-    The screw turns a stroke ``s`` into a rotor angle ``theta = ratio * s`` with
-    ``ratio = 2 pi efficiency / pitch`` [rad/m].
+    The screw turns a stroke ``s`` into a rotor angle ``theta = ratio * s``.
+
+    ``screw_model = "loss"`` (the default): the kinematics are ``ratio = 2 pi / pitch``
+    whatever the efficiency; the efficiency is a loss of the force the screw transmits,
+    ``F = eta ratio Te`` while the machine drives the screw (``Te theta' > 0``) and
+    ``F = ratio Te / eta_b`` while the screw back-drives the machine, with a smooth
+    transition over ``|s'| ≲ loss_smoothing`` (:func:`reatool.dynamics.plant.screw_torque`).
+    ``screw_model = "seed-ratio"``: the seed's reading (Ex. 10.1), ``ratio = 2 pi eta /
+    pitch`` and no loss — a lossless screw with a shorter lead.  The two agree at
+    ``eta = 1``.
     """
 
     inertia: float
@@ -60,11 +72,32 @@ class Actuator:
     """``machine``, ``drive`` and ``storage``: the raw electrical tables
     (``[damper.actuator.machine]`` …), validated when loaded and read by
     :func:`reatool.electrical.actuator_electrical`; None when absent."""
+    screw_model: str = "loss"
+    backdrive_efficiency: float | None = None
+    """``eta_b``, the efficiency while the screw back-drives the machine (default the
+    ``screw_efficiency``)."""
+    loss_smoothing: float = 1e-3
+    """Stroke velocity [m/s] over which the force factor passes from back-driving to
+    motoring (the factor is within 1 % of its limit beyond 3 widths)."""
 
     @property
     def ratio(self) -> float:
-        """Transformation ratio n = 2π·efficiency/pitch [rad/m]."""
-        return 2.0 * math.pi * self.screw_efficiency / self.screw_pitch
+        """Transformation ratio n [rad/m]: ``2π/pitch``, or ``2π·efficiency/pitch`` with
+        ``screw_model = "seed-ratio"``."""
+        eta = self.screw_efficiency if self.screw_model == "seed-ratio" else 1.0
+        return 2.0 * math.pi * eta / self.screw_pitch
+
+    @property
+    def backdrive(self) -> float:
+        """The back-driving efficiency ``eta_b`` (the efficiency where none is given)."""
+        return (self.screw_efficiency if self.backdrive_efficiency is None
+                else self.backdrive_efficiency)
+
+    @property
+    def lossy(self) -> bool:
+        """Whether the screw loses energy (``screw_model = "loss"`` with an efficiency
+        below 1): its force then depends on the sign of the power, a nonlinearity."""
+        return self.screw_model == "loss" and min(self.screw_efficiency, self.backdrive) < 1.0
 
 
 @dataclass(frozen=True)

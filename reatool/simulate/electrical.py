@@ -25,7 +25,6 @@ per electrical damper, an :class:`ElectricalHistory` with its time histories and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -187,8 +186,7 @@ class ElectricalActuators(Actuator):
         return np.concatenate([m.p0 for m in self.models.values()])
 
     def _ratio(self, p, d: int):
-        ip, ie = self.ratio_params[d]
-        return 2.0 * math.pi * p[ie] / p[ip]
+        return self.plant.screw_ratio(self.dampers[d], p)
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
         """The drives' mean torques for the step, the plant's step with them, then the

@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["Result", "FLOW_NAMES"]
 
-FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic")
+FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic", "screw")
 
 
 @dataclass
@@ -27,9 +27,9 @@ class Result:
         Named outputs with the input applied during the step.
     u : numpy.ndarray, shape (N, n_u)
         Input applied during each step (after delay, limits and the actuator model).
-    work : numpy.ndarray, shape (N + 1, 5)
-        Cumulative energy flows [J] at ``t_0 … t_N`` (wind, ground, actuator, viscous,
-        hysteretic), integrated with the states.
+    work : numpy.ndarray, shape (N + 1, 6)
+        Cumulative energy flows [J] at ``t_0 … t_N`` (:data:`FLOW_NAMES`), integrated
+        with the states.
     x_final : numpy.ndarray
         The state at ``t_N`` = duration.
     state_names, output_names, input_names : list of str

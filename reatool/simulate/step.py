@@ -26,13 +26,13 @@ from reatool.numerics import (
 
 __all__ = ["N_FLOWS", "step_function", "linear_view", "parametric_step", "uses_linear_model"]
 
-N_FLOWS = 5
-"""Energy flows integrated per step: wind, ground, actuator, viscous, hysteretic."""
+N_FLOWS = 6
+"""Energy flows integrated per step: wind, ground, actuator, viscous, hysteretic, screw."""
 
 
 def _flows(plant, x, u, w, p):
     e = plant.energy(x, u, w, p)
-    return ca.vertcat(e[2], e[3], e[4], e[5], e[6])
+    return ca.vertcat(e[2], e[3], e[4], e[5], e[6], e[7])
 
 
 def linear_view(plant, lin):

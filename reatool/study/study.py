@@ -308,6 +308,12 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     plant = build_plant(model)
     options = _options(top)
     nonlinear = top.boolean("nonlinear", True)
+    lossy = [d.name for d in model.dampers if d.actuator is not None and d.actuator.lossy]
+    if lossy and not nonlinear:
+        raise top.error("nonlinear", f"the ball screw of {', '.join(lossy)} loses energy "
+                        "(efficiency below 1), a nonlinearity the plant linearised at rest "
+                        "drops; run nonlinear = true (the loss is integrated) or give the "
+                        'actuator screw_model = "seed-ratio" (the seed\'s lossless reading)')
     display = _display_units(top, model)
     excitations = _excitations(top, plant, options.duration, base_dir)
     controllers, tables, seen = [], [], {}
