@@ -43,6 +43,9 @@ from reatool.errors import ComputationError, InputError
 
 __all__ = ["Controller", "DesignContext"]
 
+_BIG = 1e300
+"""Stand-in for an absent limit of one input in a CasADi graph (no inf·0)."""
+
 
 @dataclass
 class DesignContext:
@@ -87,8 +90,9 @@ class Controller:
     ----------
     name : str
         The controller's name in the study.
-    force_limit : float, optional
-        Saturation of every input, SI force (or torque with an actuator).
+    force_limit : float or numpy.ndarray, optional
+        Saturation of every input, or of each input (``inf``: none), SI force (or torque
+        with an actuator); 0 holds that input at zero.
 
     Attributes
     ----------
@@ -176,13 +180,23 @@ class Controller:
         return np.zeros(self.n_input), z
 
     def saturate(self, u):
-        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values)."""
+        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values).
+
+        The limit is one number for every input or one per input (``inf``: none); a
+        limit of 0 holds that input at zero (the actuator is off).
+        """
         if self.force_limit is None:
             return u
-        lim = float(self.force_limit)
+        lim = np.asarray(self.force_limit, float)
         if isinstance(u, ca.SX | ca.MX | ca.DM):
-            return ca.fmin(ca.fmax(u, -lim), lim)
-        return np.clip(u, -lim, lim)
+            if lim.ndim == 0:
+                return ca.fmin(ca.fmax(u, -float(lim)), float(lim))
+            L = ca.DM(np.minimum(lim, _BIG).reshape(-1, 1))
+            return ca.fmin(ca.fmax(u, -L), L)
+        if lim.ndim == 0:
+            return np.clip(u, -float(lim), float(lim))
+        shape = np.shape(u)
+        return np.clip(np.ravel(u), -lim, lim).reshape(shape)
 
     # --- what sweeps, sensitivities and reports ask -------------------------------
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:

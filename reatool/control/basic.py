@@ -229,7 +229,7 @@ class StateFeedback(Controller):
                 key = (f"controller.{self.name}.gain.{s}" if K0.shape[0] == 1 else
                        f"controller.{self.name}.gain.{pl.input_names[i]}.{s}")
                 paths[key] = (float(K0[i, j]), unit_vector(nt, i * K0.shape[1] + j))
-        add_limit_path(paths, self.name, self.force_limit, nt)
+        add_limit_path(paths, self.name, self.force_limit, nt, pl.input_names)
         return Tunables(theta0, law, paths)
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:

@@ -46,6 +46,7 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.control.spec import ControllerSpec
+from reatool.control.tunables import limit_entries
 from reatool.errors import ComputationError, InputError
 from reatool.units import to_si
 
@@ -297,7 +298,7 @@ class Generation(Controller):
         else:  # magnitude: the command, saturated; shape: sat(ṡ / band)
             mag = ca.DM(self._cmd)
             if self.force_limit is not None:
-                mag = ca.fmin(mag, float(self.force_limit))
+                mag = ca.fmin(mag, ca.DM(limit_entries(self.force_limit)))
             gen = -mag * ca.fmin(ca.fmax(v / ca.DM(self._band), -1), 1)
         if self.safety is None:
             return gen

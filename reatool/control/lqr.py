@@ -383,7 +383,7 @@ class LQRController(Controller):
             def model_dtheta(i: int) -> np.ndarray:
                 return dtheta_of(dA3[i], dB3[i], zQ, zR)
 
-        add_limit_path(paths, self.name, self.force_limit, nt)
+        add_limit_path(paths, self.name, self.force_limit, nt, pl.input_names)
         return Tunables(theta0, law, paths, model_dtheta, note)
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:

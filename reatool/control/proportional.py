@@ -77,7 +77,7 @@ class _GainController(Controller):
         paths: dict[str, tuple[float, np.ndarray]] = {}
         add_vector_gain_paths(paths, self.name, K0.ravel(), ctx.plant.input_names,
                               theta0.size)
-        add_limit_path(paths, self.name, self.force_limit, theta0.size)
+        add_limit_path(paths, self.name, self.force_limit, theta0.size, ctx.plant.input_names)
         return Tunables(theta0, law, paths)
 
 

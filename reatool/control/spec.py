@@ -21,8 +21,8 @@ import numpy as np
 
 from reatool.errors import InputError
 from reatool.model.table import Table
+from reatool.units import is_unit_of, parse_quantity, to_si
 from reatool.units import registry as unit_registry
-from reatool.units import to_si
 
 __all__ = ["ControllerSpec", "input_kinds", "has_bool", "INPUT_DEPENDENT"]
 
@@ -33,6 +33,15 @@ INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
 def input_kinds(plant) -> list[str]:
     """``"force"`` or ``"torque"`` for each input of the plant."""
     return ["torque" if n.endswith(".torque") else "force" for n in plant.input_names]
+
+
+def _is_force(value: str) -> bool:
+    """Whether a quantity string is a force (``"300 kN"``)."""
+    try:
+        _, unit = parse_quantity(value)
+    except InputError:
+        return False
+    return is_unit_of(unit, "force")
 
 
 def has_bool(value: Any) -> bool:
@@ -139,22 +148,78 @@ class ControllerSpec:
             raise t.error(member, f"expected one {what} or {n_u} (one per input)")
         return np.array([self.input_value(v, member, i, t) for i, v in enumerate(vals)])
 
-    def force_limit(self) -> float | None:
-        """The optional ``force_limit`` (SI force, or torque with an actuator)."""
+    def force_limit(self) -> float | np.ndarray | None:
+        """The optional ``force_limit``: the saturation of each input, SI (a force, or a
+        torque with an actuator).
+
+        Forms (bare numbers in the model file's units of the input):
+
+        - one limit for every input: a number (inputs all forces or all torques), or a
+          quantity string; a *force* on a torque input (``"300 kN"``) is converted
+          through the ball screw to the machine torque ``Te_max = η_b F / n`` (``n`` the
+          screw's ratio, ``η_b`` its back-driving efficiency, 1 for the seed-ratio
+          reading), so that the force the screw transmits stays within ``F`` whichever
+          way the power flows (:func:`reatool.dynamics.screw.screw_torque`);
+        - a table by damper name, ``{ tmd = "300 kN", base = "2 kN*m" }`` (models that
+          mix force and torque inputs); a damper left out is not limited.
+
+        A limit of 0 switches that actuator off (its input is held at zero).
+
+        Returns
+        -------
+        float, numpy.ndarray or None
+            A float where every input has the same limit (one number, or the same
+            quantity on inputs of the same kind); else one limit per input (``inf``:
+            none).
+        """
         value = self.table.raw("force_limit", None)
         if value is None:
             return None
-        kinds = set(input_kinds(self.plant))
-        if len(kinds) > 1:
-            raise self.error("force_limit", "one limit cannot apply to both force and torque "
-                             "inputs of this model")
-        scales = set(np.round(self.plant.input_scale, 12))
-        if len(scales) > 1 and not isinstance(value, str):
-            raise self.error("force_limit", "give the limit with its unit")
-        si = self.input_value(value, "force_limit", 0)
-        if not si > 0:
-            raise self.error("force_limit", f"must be positive, got {value!r}")
+        pl = self.plant
+        dampers = [n.rsplit(".", 1)[0] for n in pl.input_names]
+        if isinstance(value, dict):
+            sub = Table(value, self.file, self.key("force_limit"), self.units)
+            unknown = [k for k in value if k not in dampers]
+            if unknown:
+                raise sub.error(unknown[0], f"no damper named {unknown[0]!r} (dampers: "
+                                f"{', '.join(dampers)})")
+            lim = np.array([self._limit_value(value[d], i, sub, d) if d in value else np.inf
+                            for i, d in enumerate(dampers)])
+            return lim
+        kinds = set(input_kinds(pl))
+        if not isinstance(value, str):
+            if len(kinds) > 1:
+                raise self.error("force_limit", "one number cannot limit both force and "
+                                 "torque inputs of this model; give a quantity string or a "
+                                 "table by damper ({ tmd = \"300 kN\", … })")
+            scales = set(np.round(pl.input_scale, 12))
+            if len(scales) > 1:
+                raise self.error("force_limit", "give the limit with its unit")
+        lim = np.array([self._limit_value(value, i, self.table, "force_limit")
+                        for i in range(pl.n_u)])
+        if lim.size and np.all(lim == lim[0]):
+            return float(lim[0])
+        return lim
+
+    def _limit_value(self, value: Any, index: int, table: Table, member: str) -> float:
+        """One input's limit in SI: its own kind, or a force through the ball screw."""
+        kind = input_kinds(self.plant)[index]
+        if kind == "torque" and isinstance(value, str) and _is_force(value):
+            force = to_si(value, "force", self.units, key=table.key(member), file=self.file)
+            si = force * self._screw_torque_per_force(index)
+        else:
+            si = self.input_value(value, member, index, table)
+        if not si >= 0:
+            raise table.error(member, f"must not be negative, got {value!r} (0 switches the "
+                              "actuator off)")
         return si
+
+    def _screw_torque_per_force(self, index: int) -> float:
+        """``η_b / n``: the machine torque at which the screw transmits a unit force."""
+        name = self.plant.input_names[index].rsplit(".", 1)[0]
+        act = next(d.actuator for d in self.plant.model.dampers if d.name == name)
+        eta_b = act.backdrive if act.screw_model == "loss" else 1.0
+        return eta_b / act.ratio
 
     def number_list(self, member: str, value: Any, n: int | None = None) -> np.ndarray:
         """A number or a list of numbers as a float array (length ``n`` if given)."""

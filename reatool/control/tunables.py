@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["Tunables", "gain_law", "unit_vector", "add_limit_path", "add_vector_gain_paths"]
+__all__ = ["Tunables", "gain_law", "unit_vector", "add_limit_path", "add_vector_gain_paths",
+           "limit_entries"]
 
 
 @dataclass
@@ -44,7 +45,7 @@ class Tunables:
     note: str | None = None
 
 
-def gain_law(K0: np.ndarray, force_limit: float | None,
+def gain_law(K0: np.ndarray, force_limit: float | np.ndarray | None,
              signal: Callable) -> tuple[np.ndarray, Callable]:
     """``θ = [vec(K) row by row, (force_limit)]`` and the law ``u = sat(signal(K, x, w))``.
 
@@ -52,8 +53,9 @@ def gain_law(K0: np.ndarray, force_limit: float | None,
     ----------
     K0 : numpy.ndarray, shape (n_u, k)
         The nominal gain.
-    force_limit : float or None
-        The saturation (the last entry of ``θ`` when given).
+    force_limit : float, numpy.ndarray or None
+        The saturation (the last entry of ``θ`` when one number, the last ``n_u``
+        entries when one per input; an absent limit, ``inf``, stays a constant).
     signal : callable
         ``signal(K, x, w) -> u`` in CasADi: ``-K x`` for state feedback, ``K (C x)`` for
         an output, ``K (s·w)`` for a measured disturbance.
@@ -66,16 +68,29 @@ def gain_law(K0: np.ndarray, force_limit: float | None,
     """
     nu = K0.shape[0]
     nk = K0.size
-    theta0 = np.concatenate([K0.ravel(), [] if force_limit is None else [float(force_limit)]])
+    lim = limit_entries(force_limit)
+    theta0 = np.concatenate([K0.ravel(), lim])
 
     def law(x, w, z, t, th):
         K = ca.reshape(th[:nk], K0.shape[1], nu).T  # row-major θ
         u = signal(K, x, w)
         if force_limit is not None:
-            u = ca.fmin(ca.fmax(u, -th[nk]), th[nk])
+            L = th[nk] if lim.size == 1 else th[nk:nk + lim.size]
+            u = ca.fmin(ca.fmax(u, -L), L)
         return u, z
 
     return theta0, law
+
+
+def limit_entries(force_limit: float | np.ndarray | None) -> np.ndarray:
+    """The entries of ``θ`` that hold a force limit: none, one, or one per input (an
+    absent limit, ``inf``, as a large finite number)."""
+    if force_limit is None:
+        return np.zeros(0)
+    return np.minimum(np.atleast_1d(np.asarray(force_limit, float)), _BIG)
+
+
+_BIG = 1e300
 
 
 def unit_vector(n: int, i: int | Sequence[int]) -> np.ndarray:
@@ -85,11 +100,22 @@ def unit_vector(n: int, i: int | Sequence[int]) -> np.ndarray:
     return e
 
 
-def add_limit_path(paths: dict, name: str, force_limit: float | None, n_theta: int) -> None:
-    """``controller.<name>.force_limit`` → the last entry of ``θ`` (where there is a limit)."""
-    if force_limit is not None:
-        paths[f"controller.{name}.force_limit"] = (float(force_limit),
-                                                   unit_vector(n_theta, n_theta - 1))
+def add_limit_path(paths: dict, name: str, force_limit: float | np.ndarray | None,
+                   n_theta: int, input_names: Sequence[str] = ()) -> None:
+    """``controller.<name>.force_limit`` → the last entry (or entries) of ``θ`` (where
+    there is a limit); with one limit per input also ``.force_limit.<damper>``."""
+    lim = limit_entries(force_limit)
+    if lim.size == 0:
+        return
+    first = n_theta - lim.size
+    if lim.size == 1 or np.all(lim == lim[0]):
+        paths[f"controller.{name}.force_limit"] = (
+            float(lim[0]), unit_vector(n_theta, list(range(first, n_theta))))
+    if lim.size > 1:
+        for i, n in enumerate(input_names):
+            if lim[i] < _BIG:
+                paths[f"controller.{name}.force_limit.{n.rsplit('.', 1)[0]}"] = (
+                    float(lim[i]), unit_vector(n_theta, first + i))
 
 
 def add_vector_gain_paths(paths: dict, name: str, K: np.ndarray, input_names: Sequence[str],

@@ -50,12 +50,20 @@ def constraint_limits(controller) -> dict:
         "generation_only": bool, "capacity": float | None, "initial": float | None}``.
     """
     storage = getattr(controller, "storage", None) or {}
-    return {"force": getattr(controller, "force_limit", None),
+    return {"force": _drawn_limit(getattr(controller, "force_limit", None)),
             "stroke": getattr(controller, "stroke_limit", None),
             "power": getattr(controller, "power_limit", None),
             "generation_only": bool(getattr(controller, "generation_only", False)),
             "capacity": storage.get("capacity"),
             "initial": storage.get("initial")}
+
+
+def _drawn_limit(limit) -> float | None:
+    """One force limit to draw: the limit, or the largest finite one of per-input limits."""
+    if limit is None or np.ndim(limit) == 0:
+        return limit
+    finite = np.asarray(limit, float)[np.isfinite(limit)]
+    return float(finite.max()) if finite.size else None
 
 
 def active_fraction(values: np.ndarray, limit: float | None) -> float:

@@ -106,8 +106,11 @@ def as_matrix(value, n: int, key: str) -> np.ndarray:
     return 0.5 * (a + a.T)
 
 
-def as_limit(value, size: int, key: str) -> np.ndarray | None:
-    """A positive limit (scalar or one per entry) as an array, or None."""
+def as_limit(value, size: int, key: str, *, zero: bool = False) -> np.ndarray | None:
+    """A positive limit (scalar or one per entry) as an array, or None.
+
+    ``zero``: entries may also be 0 (an input held at zero) or ``inf`` (no limit).
+    """
     if value is None:
         return None
     a = np.asarray(value, dtype=float).ravel()
@@ -115,8 +118,10 @@ def as_limit(value, size: int, key: str) -> np.ndarray | None:
         a = np.full(size, float(a[0]))
     if a.size != size:
         raise InputError(f"expected 1 or {size} values, got {a.size}", key=key)
-    if not np.all(a > 0):
-        raise InputError(f"limits must be positive, got {a.tolist()}", key=key)
+    ok = (a >= 0) if zero else (a > 0) & np.isfinite(a)
+    if not np.all(ok & ~np.isnan(a)):
+        raise InputError(f"limits must be {'non-negative' if zero else 'positive'}, got "
+                         f"{a.tolist()}", key=key)
     return a
 
 

@@ -174,7 +174,7 @@ class MPCProblem:
             self.P = np.zeros((n, n))
         else:
             self.P = as_matrix(terminal, n, "terminal")
-        self.u_max = as_limit(force_limit, m, "force_limit")
+        self.u_max = as_limit(force_limit, m, "force_limit", zero=True)
         self.Cs = np.zeros((0, n)) if Cs is None else np.atleast_2d(np.asarray(Cs, float))
         if self.Cs.shape[1] != n:
             raise InputError(f"Cs must have {n} columns, got {self.Cs.shape[1]}", key="Cs")
@@ -269,13 +269,17 @@ class MPCProblem:
     def _scale(self) -> None:
         """Nondimensionalisation shared by the back ends."""
         N, m, n = self.N, self.n_u, self.n_x
+        d = np.diag(self.H).reshape(N, m).mean(axis=0)
+        weight_scale = 1.0 / np.sqrt(np.maximum(d, 1e-300))
         if self._input_scale is not None:
             su = self._input_scale
         elif self.u_max is not None:
-            su = self.u_max.copy()
+            # the limit where it is a positive number; the weight's scale where the
+            # input is unlimited (inf) or held at zero (0)
+            usable = np.isfinite(self.u_max) & (self.u_max > 0)
+            su = np.where(usable, self.u_max, weight_scale)
         else:
-            d = np.diag(self.H).reshape(N, m).mean(axis=0)
-            su = 1.0 / np.sqrt(np.maximum(d, 1e-300))
+            su = weight_scale
         self.su = su
         self.su_full = np.tile(su, N)
         Hs = self.H * np.outer(self.su_full, self.su_full)
