@@ -13,7 +13,19 @@ conducting ``I = Te/(P Kb)``:
     store      i_dc from P_dc = (V_oc - R i_dc) i_dc; dx/dt = store.derivative(x, i_dc)
 
 State ``x = [Te, store state, W_dc, W_store, W_copper, W_converter, W_mechanical,
-W_store_loss]`` (the last six are energy accumulators [J]); inputs ``Te*`` and ``ω_m``.
+W_store_loss, W_unmet]`` (the last seven are energy accumulators [J]); inputs ``Te*``
+and ``ω_m``.
+
+Energy at the store's limits (the discrete step, `AveragedModel.step_function`): the
+step's constant link current takes exactly ``V_oc i dt − k (i dt)²/2`` out of the store's
+internal source (``k`` its :meth:`~reatool.electrical.storage.Store.voltage_per_charge`),
+of which ``R i² dt`` heats its resistance and the rest is served to the link; the current
+is limited to what empties (or fills) the store within the step.  The drive curtails its
+torque ahead of the limits (`TorqueDrive.reference`); what the link still needs beyond
+what the store can serve (empty, or beyond its maximum power), or returns beyond what it
+can take (full: dissipated in a brake resistor), is ``W_unmet``.  So the store side
+closes in every step, ``W_store = W_dc + W_store_loss``, and the link side
+``W_dc + W_unmet = W_mechanical + W_copper + W_converter + magnetic change``.
 `AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a symbolic closed loop,
 `AveragedModel.step_function` the exact-lag discrete step for a held input, and
 `couple_to_mechanics` the form the mechanical plant needs (input: stroke velocity).
@@ -41,7 +53,7 @@ __all__ = ["AveragedModel", "AveragedResult", "couple_to_mechanics", "OUTPUT_NAM
            "STATE_NAMES"]
 
 STATE_NAMES = ["torque", "store", "W_dc", "W_store", "W_copper", "W_converter",
-               "W_mechanical", "W_store_loss"]
+               "W_mechanical", "W_store_loss", "W_unmet"]
 OUTPUT_NAMES = ["torque", "torque_reference", "curtailment", "phase_current", "i_dc", "v_dc",
                 "state_of_charge", "p_mechanical", "p_copper", "p_converter", "p_dc"]
 _NX = len(STATE_NAMES)
@@ -180,15 +192,39 @@ class AveragedModel:
                                            store.resistance)
         return te_ref, factor
 
-    def _link(self, store: Store, xs: Any, power: Any, i_phase: Any) -> tuple[Any, Any, Any]:
-        """Mean link current, mean terminal voltage and served power for a link power."""
+    def _link(self, store: Store, xs: Any, power: Any, i_phase: Any, dt: Any = 0.0
+              ) -> tuple[Any, Any, Any]:
+        """Mean link current, mean terminal voltage and served power for a link power.
+
+        With a step ``dt`` the current is the one whose constant value over the step
+        serves ``power`` exactly from the store's internal source (its open-circuit
+        voltage falls by ``k i dt`` over the step, :meth:`Store.voltage_per_charge`):
+        ``V_oc i − (R + k dt/2) i² = power`` (filtered).
+        """
+        half_k_dt = 0.5 * store.voltage_per_charge() * dt
         if self.link == "filtered":
-            return store.current_for_power(xs, power)
+            return store.current_for_power(xs, power, half_k_dt)
         voc = store.open_circuit_voltage(xs)
         r_i = store.resistance * m.fabs(i_phase)
         den = m.fmax(voc - r_i * m.sign(power), 0.1 * voc)
-        i_dc = power / den
+        # den i − (k dt/2) i² = power, the root that tends to power/den as k dt → 0
+        disc = m.fmax(den * den - 4.0 * half_k_dt * power, 0.0)
+        i_dc = 2.0 * power / (den + m.sqrt(disc))
         return i_dc, voc - store.resistance * i_dc, power
+
+    def _served(self, store: Store, xs: Any, i_dc: Any, i_phase: Any, dt: float
+                ) -> tuple[Any, Any]:
+        """Energy a step of constant link current ``i_dc`` serves to the link, and the
+        store's resistive loss, from its internal source's energy ``V_oc i dt − k (i
+        dt)²/2`` (exact for every store)."""
+        voc = store.open_circuit_voltage(xs)
+        q = i_dc * dt
+        internal = voc * q - 0.5 * store.voltage_per_charge() * q * q
+        if self.link == "filtered":
+            loss = store.resistance * i_dc * q
+        else:
+            loss = store.resistance * m.fabs(i_phase) * m.fabs(q)
+        return internal - loss, loss
 
     def _losses(self, drive: TorqueDrive, store: Store, xs: Any, te: Any, w: Any
                 ) -> tuple[Any, Any]:
@@ -230,7 +266,7 @@ class AveragedModel:
         i_dc, v_t, p_served = self._link(store, xs, p_dc, i)
         voc = store.open_circuit_voltage(xs)
         xdot = ca.vertcat(te_dot, store.derivative(xs, i_dc), p_served, voc * i_dc, p_cu,
-                          p_conv, p_mech, voc * i_dc - p_served)
+                          p_conv, p_mech, voc * i_dc - p_served, p_dc - p_served)
         y = ca.vertcat(te, te_ref, factor, i, i_dc, v_t, store.state_of_charge(xs), p_mech,
                        p_cu, p_conv, p_served)
         return ca.Function("rea_electrical_ode", [x, te_cmd, w, p], [xdot, y],
@@ -241,7 +277,8 @@ class AveragedModel:
 
         The torque lag is integrated exactly, and so are the mechanical work and the copper
         loss (integrals of ``Te`` and ``Te²``); the store is updated with the step's mean
-        DC current and clamped to its range.  With an infinite bandwidth the torque jumps
+        DC current, limited to what keeps it within its range (the rest of the link's
+        demand is ``W_unmet``, see the module notes).  With an infinite bandwidth the torque jumps
         to the reference at the step's start (the jump's magnetic energy is drawn in that
         step).
         """
@@ -295,14 +332,22 @@ class AveragedModel:
         w_conv = 2.0 * drive.on_state_drop * m.fabs(int_te) / kt
         w_mag = mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt)
         e_dc = w_mech + w_cu + w_conv + w_mag
-        i_dc, v_t, p_served = self._link(store, xs, e_dc / dt, te_mean / kt)
-        xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
+        i_phase = te_mean / kt
+        i_dc, _, _ = self._link(store, xs, e_dc / dt, i_phase, dt)
+        # no more current than takes the store to empty (or full) within the step: what
+        # the link demands beyond that is unmet (the drive's protection curtails ahead of
+        # the limits, but a step can still overrun them)
+        i_lo, i_hi = store.current_range(xs, dt)
+        i_c = m.clip(i_dc, i_lo, i_hi)
+        w_served, w_loss = self._served(store, xs, i_c, i_phase, dt)
+        v_t = store.terminal_voltage(xs, i_c)
+        xs1 = store.clamp(xs + store.derivative(xs, i_c) * dt)  # clamp: round-off only
         w_store = store.energy(xs) - store.energy(xs1)
-        voc = store.open_circuit_voltage(xs)
-        xn = ca.vertcat(te1, xs1, x[2] + p_served * dt, x[3] + w_store, x[4] + w_cu,
-                        x[5] + w_conv, x[6] + w_mech, x[7] + (voc * i_dc - p_served) * dt)
-        y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_dc, v_t, store.state_of_charge(xs1),
-                       w_mech / dt, w_cu / dt, w_conv / dt, p_served)
+        xn = ca.vertcat(te1, xs1, x[2] + w_served, x[3] + w_store, x[4] + w_cu,
+                        x[5] + w_conv, x[6] + w_mech, x[7] + w_loss,
+                        x[8] + (e_dc - w_served))
+        y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_c, v_t, store.state_of_charge(xs1),
+                       w_mech / dt, w_cu / dt, w_conv / dt, w_served / dt)
         return xn, y, te_mean
 
     def _loop_step(self, dt: float) -> ca.Function:
@@ -347,7 +392,8 @@ class AveragedModel:
         w_mag = self.drive.machine.Ls * (xs[-1, 0] ** 2 - x_init[0] ** 2) / kt ** 2
         acc = EnergyAccount(dc=float(w[2]), copper=float(w[4]), converter=float(w[5]),
                             mechanical=float(w[6]), magnetic_change=float(w_mag),
-                            store_change=-float(w[3]), store_loss=float(w[7]))
+                            store_change=-float(w[3]), store_loss=float(w[7]),
+                            unmet=float(w[8]))
         return AveragedResult(t=np.concatenate([[0.0], t0 + dt]), states=states,
                               outputs=outputs, torque_command=u[0], omega_m=u[1], energy=acc,
                               dt=dt)

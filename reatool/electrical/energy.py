@@ -1,10 +1,13 @@
 """Energy accounting of an electrical run (both fidelities report the same terms).
 
 Balance on the DC link (the inverter's input):
-``dc = copper + converter + mechanical + magnetic_change``, and on the store side
+``dc + unmet = copper + converter + mechanical + magnetic_change``, and on the store side
 ``-store_change = dc + store_loss`` (energy leaving the store's internal source feeds the
-link and heats its series resistance).  ``mechanical`` is ``∫ Te ω_m dt``: positive while
-motoring, negative while the machine generates (the seed's sign of actuator power).
+link and heats its series resistance), which holds at the store's limits too: ``unmet``
+is what the link needed beyond what an empty store (or one at its power limit) could
+serve, or returned beyond what a full one could take.  ``mechanical`` is
+``∫ Te ω_m dt``: positive while motoring, negative while the machine generates (the
+seed's sign of actuator power).
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ class EnergyAccount:
         Change of the store's energy (negative when it was discharged).
     store_loss : float
         Loss in the store's series resistance.
+    unmet : float
+        Link energy the store could not serve (empty, or beyond its maximum power;
+        positive) or take back (full; negative, dissipated in a brake resistor): the
+        demand beyond what the drive's protection curtailed.
     """
 
     dc: float
@@ -43,13 +50,16 @@ class EnergyAccount:
     magnetic_change: float
     store_change: float
     store_loss: float
+    unmet: float = 0.0
 
     def residual(self) -> float:
-        """``dc - copper - converter - mechanical - magnetic_change`` [J]."""
-        return self.dc - self.copper - self.converter - self.mechanical - self.magnetic_change
+        """``dc + unmet - copper - converter - mechanical - magnetic_change`` [J]."""
+        return (self.dc + self.unmet - self.copper - self.converter - self.mechanical
+                - self.magnetic_change)
 
     def store_residual(self) -> float:
-        """``-store_change - store_loss - dc`` [J] (nonzero only if a store limit clipped)."""
+        """``-store_change - store_loss - dc`` [J] (round-off: the store's current is
+        limited to its range, see :mod:`reatool.electrical.averaged`)."""
         return -self.store_change - self.store_loss - self.dc
 
     def scale(self) -> float:

@@ -33,11 +33,13 @@ from reatool.errors import InputError
 from reatool.units import UnitSystem
 
 __all__ = ["Store", "VoltageSource", "Battery", "Supercapacitor", "store_from_table",
-           "store_or_source",
-           "BIG_POWER"]
+           "store_or_source", "BIG_POWER", "BIG_CURRENT"]
 
 BIG_POWER = 1e15
 """Stand-in for an unlimited power [W] (keeps CasADi graphs free of inf·0)."""
+
+BIG_CURRENT = 1e15
+"""Stand-in for an unlimited current [A]."""
 
 _R_MIN = 1e-12
 
@@ -78,25 +80,42 @@ class Store:
         """The state limited to its physical range."""
         return x
 
+    def voltage_per_charge(self) -> Any:
+        """``k = -dV_oc/dq`` [V/C]: how much the open-circuit voltage falls per coulomb
+        delivered (0 for a voltage source).  Every store's ``V_oc`` is linear in the
+        charge, so a step of constant current ``i`` over ``dt`` takes exactly
+        ``V_oc i dt − k (i dt)²/2`` out of the internal source."""
+        return 0.0
+
+    def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
+        """The DC currents that keep the state within its range over a step ``dt``:
+        ``(most negative, most positive)`` (charging, discharging) [A]."""
+        return -BIG_CURRENT + 0.0 * x, BIG_CURRENT + 0.0 * x
+
     # shared ------------------------------------------------------------------------------
     def terminal_voltage(self, x: Any, i: Any) -> Any:
         """``V_oc(x) - R i`` [V]."""
         return self.open_circuit_voltage(x) - self.resistance * i
 
-    def current_for_power(self, x: Any, power: Any) -> tuple[Any, Any, Any]:
+    def current_for_power(self, x: Any, power: Any, extra_resistance: Any = 0.0
+                          ) -> tuple[Any, Any, Any]:
         """DC current, terminal voltage and served power for a drawn power ``P``.
 
         Solves ``P = (V_oc - R i) i`` for the root that tends to ``P/V_oc`` as ``R → 0``:
         ``i = 2P / (V_oc + sqrt(V_oc² - 4 R P))``.  A demand above the source's maximum
         ``V_oc²/(4R)`` is served at that maximum (the third value tells what was served).
+        ``extra_resistance`` is added to ``R`` in that equation (not in the terminal
+        voltage): ``k dt/2`` makes the served energy ``P dt`` exactly what the step's
+        constant current takes from the internal source less ``R i² dt``
+        (:meth:`voltage_per_charge`).
         """
         voc = self.open_circuit_voltage(x)
-        r = self.resistance
+        r = self.resistance + extra_resistance
         pmax = voc * voc / (4.0 * m.fmax(r, _R_MIN))
         p = m.fmin(power, pmax)
         disc = m.fmax(voc * voc - 4.0 * r * p, 0.0)
         i = 2.0 * p / (voc + m.sqrt(disc))
-        return i, voc - r * i, p
+        return i, voc - self.resistance * i, p
 
     def charge_power_limit(self, x: Any) -> Any:
         """Largest charging power with the terminal voltage at most ``voltage_max`` [W]."""
@@ -227,6 +246,12 @@ class Battery(Store):
     def clamp(self, x: Any) -> Any:
         return m.clip(x, 0.0, 1.0)
 
+    def voltage_per_charge(self) -> Any:
+        return (self.voltage_full - self.voltage_empty) / self.capacity
+
+    def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
+        return -(1.0 - x) * self.capacity / dt, x * self.capacity / dt
+
 
 @dataclass(frozen=True)
 class Supercapacitor(Store):
@@ -294,6 +319,13 @@ class Supercapacitor(Store):
 
     def clamp(self, x: Any) -> Any:
         return m.clip(x, self.voltage_min, self.voltage_max)
+
+    def voltage_per_charge(self) -> Any:
+        return 1.0 / self.capacitance
+
+    def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
+        c = self.capacitance / dt
+        return -(self.voltage_max - x) * c, (x - self.voltage_min) * c
 
 
 def _check(obj: Any, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:

@@ -115,6 +115,7 @@ class ElectricalHistory:
             "ripple_pp": float((v.max() - v.min()) / v0),
             "i_dc_min": float(i.min()), "i_dc_max": float(i.max()),
             "curtailed_steps": int(np.count_nonzero(self.outputs["curtailment"] < 1 - 1e-9)),
+            "unmet": e.unmet,
             "balance_residual": e.residual(), "terminal_residual": e.store_residual(),
         }
 
@@ -250,4 +251,4 @@ def _account(model: AveragedModel, states: np.ndarray) -> EnergyAccount:
     w_mag = float(model.drive.machine.Ls) * (states[-1, 0] ** 2 - states[0, 0] ** 2) / kt ** 2
     return EnergyAccount(dc=float(w[2]), copper=float(w[4]), converter=float(w[5]),
                          mechanical=float(w[6]), magnetic_change=float(w_mag),
-                         store_change=-float(w[3]), store_loss=float(w[7]))
+                         store_change=-float(w[3]), store_loss=float(w[7]), unmet=float(w[8]))

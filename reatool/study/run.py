@@ -139,7 +139,9 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     """The "electrical" object of a run (SI): energies at the terminals and store state.
 
     Totals over the electrical actuators: ``mechanical``, ``copper``, ``converter``,
-    ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in`` [J],
+    ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in``, ``unmet``
+    (what the link needed beyond what the stores could serve at their limits, or
+    returned beyond what they could take, :class:`reatool.electrical.EnergyAccount`) [J],
     ``soc_min``/``soc_max`` (None without a battery or capacitor), ``balance_residual``
     [J], ``plant_actuator_work`` [J] and ``terminal_balance_residual`` (energy out of the
     stores minus plant actuator work, losses and magnetic change, over the largest term;
@@ -159,7 +161,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     per = {name: h.summary() for name, h in histories.items()}
     out: dict = {"fidelity": settings.fidelity}
     for k in ("mechanical", "copper", "converter", "magnetic_change", "dc", "store_loss",
-              "store_out", "store_in", "balance_residual"):
+              "store_out", "store_in", "unmet", "balance_residual"):
         out[k] = float(sum(d[k] for d in per.values()))
     # the balance from the store's terminals to the structure: energy that left the stores
     # = the plant's integrated actuator work + copper + converter + magnetic + store losses
@@ -167,7 +169,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     plant_work = float(result.work[-1, 2]) if result.work.shape[1] > 2 else math.nan
     drawn = -sum(h.energy.store_change for h in histories.values())
     terms = [plant_work, out["copper"], out["converter"], out["magnetic_change"],
-             out["store_loss"]]
+             out["store_loss"], -out["unmet"]]
     scale = max([abs(drawn)] + [abs(t) for t in terms]) or 1.0
     out["plant_actuator_work"] = plant_work
     out["terminal_balance_residual"] = (drawn - sum(terms)) / scale
