@@ -1,6 +1,8 @@
 """``reatool design MODEL --controller KIND [--Q ..] [--R ..] [--output NAME] [--gain K]
 [--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--horizon N]
-[--json]``: design a controller on a model's linearisation at rest."""
+[--json]``: design a controller on a model's linearisation at rest; or
+``reatool design MODEL --tmd NAME [--rule den-hartog|warburton] [--mass-ratio MU]
+[--mode K] [--json]``: tune a mass damper (:mod:`reatool.control.tmd`)."""
 
 from __future__ import annotations
 
@@ -10,13 +12,14 @@ import math
 
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
+from reatool.control.tmd import TMD_RULES, tune_tmd
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
 from reatool.model import load_model
 from reatool.units import to_si
 
-__all__ = ["DESIGN_KINDS", "configure", "design_report", "run"]
+__all__ = ["DESIGN_KINDS", "configure", "design_report", "tmd_report", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
 
@@ -24,8 +27,19 @@ DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
 def configure(p: argparse.ArgumentParser) -> None:
     """The options of ``reatool design``."""
     p.add_argument("model", help="model file (TOML)")
-    p.add_argument("--controller", required=True, choices=DESIGN_KINDS,
-                   help="controller family")
+    p.add_argument("--controller", choices=DESIGN_KINDS,
+                   help="controller family (or --tmd to tune a damper)")
+    p.add_argument("--tmd", metavar="NAME", help="tune the mass damper NAME on its host "
+                   "floor: stiffness and damping by --rule, the actuator's reflected "
+                   "inertia J*n^2 in its effective mass")
+    p.add_argument("--rule", choices=TMD_RULES, default="den-hartog",
+                   help="tuning rule (--tmd): den-hartog (harmonic force) or warburton "
+                   "(white-noise ground acceleration); default den-hartog")
+    p.add_argument("--mass-ratio", metavar="MU", dest="mass_ratio", type=float,
+                   help="(--tmd) design the damper's mass too: m_d + J*n^2 = MU * modal "
+                   "mass (default: the model's mass)")
+    p.add_argument("--mode", metavar="K", type=int, default=1,
+                   help="(--tmd) the structure's mode to tune to (default 1)")
     p.add_argument("--Q", metavar="LIST", help="state weight: q (q I), n diagonal entries or n*n "
                    "entries of the full matrix, comma-separated, in the model file's units "
                    "(lqr, sliding --method quadratic, mpc)")
@@ -166,6 +180,45 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     return {"controller": kind, "sample_time": T, **summary}
 
 
+def tmd_report(model_path: str, damper: str, rule: str = "den-hartog",
+               mass_ratio: float | None = None, mode: int = 1) -> dict:
+    """The ``reatool design --tmd --json`` object: the tuning (SI, see
+    :class:`reatool.control.tmd.TMDTuning`) and under ``"file_units"`` the mass,
+    stiffness and damping in the model file's units."""
+    model = load_model(model_path)
+    t = tune_tmd(model, damper, rule, mass_ratio=mass_ratio, mode=mode)
+    U = model.units
+    out = {**t.as_dict(), "host_frequency_hz": t.host_frequency / (2 * math.pi),
+           "frequency_hz": t.frequency / (2 * math.pi)}
+    ms, cs = U.scale("mass"), U.scale("damping")
+    out["file_units"] = {
+        "mass": t.mass / ms, "modal_mass": t.modal_mass / ms,
+        "reflected_inertia": t.reflected_inertia / ms, "effective_mass": t.effective_mass / ms,
+        "stiffness": t.stiffness / U.scale("stiffness"), "damping": t.damping / cs,
+        "rotor_damping": t.rotor_damping / cs,
+        "units": {"mass": U.label("mass"), "stiffness": U.label("stiffness"),
+                  "damping": U.label("damping")}}
+    return out
+
+
+def _print_tmd(rep: dict, model_path: str) -> None:
+    f = rep["file_units"]
+    u = f["units"]
+    print(f"{rep['rule']} tuning of damper {rep['damper']!r} on {rep['host']} ({model_path})")
+    print(f"  mode {rep['mode']}: {rep['host_frequency_hz']:.6g} Hz, modal mass "
+          f"{f['modal_mass']:.6g} {u['mass']} (shape 1 at {rep['host']}, the structure "
+          "without dampers)")
+    print(f"  effective mass m_d + J n^2 = {f['mass']:.6g} + {f['reflected_inertia']:.6g} = "
+          f"{f['effective_mass']:.6g} {u['mass']};  mass ratio {rep['mass_ratio']:.6g}")
+    print(f"  frequency ratio {rep['frequency_ratio']:.6g} ({rep['frequency_hz']:.6g} Hz), "
+          f"damping ratio {rep['damping_ratio']:.6g}")
+    print(f"  mass      = {f['mass']:.6g} {u['mass']}")
+    print(f"  stiffness = {f['stiffness']:.6g} {u['stiffness']}")
+    print(f"  damping   = {f['damping']:.6g} {u['damping']}"
+          + (f"  (the rotor adds B n^2 = {f['rotor_damping']:.6g} {u['damping']})"
+             if rep["rotor_damping"] else ""))
+
+
 def run(args: argparse.Namespace) -> int:
     """Design a controller on the mechanical linearisation at rest of MODEL.
 
@@ -174,6 +227,18 @@ def run(args: argparse.Namespace) -> int:
     "units", "gain" | "surface", "SA", "SB", "closed_loop_poles", ...}. A sampled design
     (--sample-time) also gives its discrete poles, mapped to continuous ones by log(z)/T.
     """
+    if args.tmd is not None:
+        if args.controller is not None:
+            raise InputError("give either --controller or --tmd", key="--tmd")
+        rep = tmd_report(args.model, args.tmd, args.rule, args.mass_ratio, args.mode)
+        if args.json:
+            print(json.dumps(json_safe(rep)))
+        else:
+            _print_tmd(rep, args.model)
+        return 0
+    if args.controller is None:
+        raise InputError("give --controller KIND (or --tmd NAME to tune a damper)",
+                         key="--controller")
     rep = design_report(args.model, args.controller, Q=args.Q, R=args.R, output=args.output,
                         gain=args.gain, poles=args.poles, method=args.method,
                         sample_time=args.sample_time, horizon=args.horizon)

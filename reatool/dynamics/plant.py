@@ -239,6 +239,9 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             if act.screw_model == "loss":
                 d["actuator.backdrive_efficiency"] = par.add(
                     f"{pre}.actuator.backdrive_efficiency", act.backdrive)
+    if model.rayleigh is not None:  # the stories' classical damping C = α M + β K
+        idx["rayleigh"] = {k: par.add(f"rayleigh.{k}", v)
+                           for k, v in zip(("alpha", "beta"), model.rayleigh, strict=True)}
     p = ca.SX.sym("p", len(par.names))
 
     def P_(name: str, key: str) -> ca.SX:
@@ -266,8 +269,11 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     # --- link forces (viscous + restoring, Bouc–Wen where given) ------------------
     F_visc, F_rest, nudot = [], [], []
     E_pot, P_hyst = 0, 0
+    rayleigh = model.rayleigh is not None
     for j, m in enumerate(topo.masses):
         c, k = P_(m.name, "damping"), P_(m.name, "stiffness")
+        if rayleigh and j in levels and not m.element.is_base:
+            c = c + P_("rayleigh", "beta") * k  # β K: a dashpot β k on each story
         F_visc.append(c * rd[j])
         if j in hyst:
             h = hyst.index(j)
@@ -288,6 +294,17 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
 
     # --- dampers: control force, actuators (reflected inertia and damping) --------
     Q = -ca.mtimes(ca.DM(T.T), F_link)
+    if rayleigh:  # α M: each story against its velocity relative to the base (or ground)
+        base = [j for j in levels if topo.masses[j].element.is_base]
+        for j in levels:
+            if topo.masses[j].element.is_base:
+                continue
+            v_rel = qd[j] - (qd[base[0]] if base else 0)
+            F_a = P_("rayleigh", "alpha") * P_(topo.masses[j].name, "mass") * v_rel
+            Q[j] -= F_a
+            if base:
+                Q[base[0]] += F_a
+            P_visc += F_a * v_rel
     reflected: list[tuple[np.ndarray, ca.SX]] = []
     force, torque, stroke, stroke_v, drive_power = [], [], [], [], []
     E_rotor, P_screw = 0, ca.SX(0)

@@ -1,9 +1,29 @@
-"""Load a building model file (TOML, with units) into a validated SI :class:`Model`."""
+"""Load a building model file (TOML, with units) into a validated SI :class:`Model`.
+
+Besides the tables of design.md, a model may give its stories' damping the way engineers
+do, at the top level (then the stories carry no ``damping`` of their own; the base keeps
+its own):
+
+- ``damping = { ratio = 0.02, modes = [1, 2] }``: modal damping ratios (one, or one per
+  mode) at the stories' fixed-base modes (numbered from 1; default the first two, or
+  the first for one story), as the Rayleigh coefficients through those modes (one mode:
+  stiffness-proportional);
+- ``rayleigh = { alpha = "0.3 /s", beta = "0.002 s" }``: the coefficients themselves.
+
+Either becomes the classical damping matrix ``C = alpha M + beta K`` of the stories
+(relative to the base or the ground; :func:`reatool.dynamics.build_plant`): ``beta K`` is
+a dashpot ``beta k`` on each story, ``alpha M`` a dashpot ``alpha m`` from each floor to
+the base.  An actuator's ball screw takes ``screw_model = "loss"`` (default) or
+``"seed-ratio"``, ``backdrive_efficiency`` and ``loss_smoothing`` (see
+:class:`reatool.model.schema.Actuator`).
+"""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
+
+import numpy as np
 
 from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
@@ -11,7 +31,7 @@ from reatool.model.schema import SCREW_MODELS, Actuator, Damper, Hysteresis, Lev
 from reatool.model.table import Table, read_toml
 from reatool.units import UnitSystem, is_unit_of
 
-__all__ = ["load_model", "model_from_dict", "unit_system"]
+__all__ = ["load_model", "model_from_dict", "unit_system", "story_modes"]
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
@@ -176,6 +196,80 @@ def _electrical_tables(t: Table, tables: dict) -> None:
         raise exc.located(t.file, t.path) from None
 
 
+def story_modes(levels: list[Level]) -> np.ndarray:
+    """Natural circular frequencies [rad/s] of the stories on a fixed base (the base level,
+    if any, held; no dampers), ascending: ``K φ = ω² M φ`` of the shear building."""
+    stories = [lv for lv in levels if not lv.is_base]
+    m = np.array([lv.mass for lv in stories])
+    k = np.array([lv.stiffness for lv in stories])
+    n = m.size
+    K = np.zeros((n, n))
+    for i in range(n):
+        K[i, i] += k[i]
+        if i > 0:
+            K[i, i - 1] -= k[i]
+            K[i - 1, i] -= k[i]
+            K[i - 1, i - 1] += k[i]
+    s = 1.0 / np.sqrt(m)
+    w2 = np.linalg.eigvalsh(K * s[:, None] * s[None, :])
+    return np.sqrt(np.maximum(w2, 0.0))
+
+
+def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict | None]:
+    """The model-level ``rayleigh = {alpha, beta}`` or ``damping = {ratio, modes}`` table.
+
+    ``damping``: Rayleigh coefficients whose damping ratio ``ζ(ω) = α/(2ω) + β ω/2`` is
+    ``ratio`` (one number, or one per mode) at the fixed-base story modes ``modes`` (two
+    of them, numbered from 1; one mode: stiffness-proportional, ``α = 0``).
+    """
+    ray, req = top.sub("rayleigh", None), top.sub("damping", None)
+    if ray is None and req is None:
+        return None, None
+    if ray is not None and req is not None:
+        raise top.error("damping", "give either damping = {ratio, modes} or rayleigh = "
+                        "{alpha, beta}, not both")
+    stories = [lv for lv in levels if not lv.is_base]
+    given = [f"story[{i + 1}].damping" for i, lv in enumerate(stories) if lv.damping != 0.0]
+    table_name = "rayleigh" if ray is not None else "damping"
+    if given:
+        raise top.error(table_name, f"the stories' damping is given by the model-level "
+                        f"{table_name} table; remove {given[0]} (the base keeps its own)")
+    if ray is not None:
+        alpha = ray.quantity("alpha", "frequency", 0.0, nonnegative=True)
+        beta = ray.quantity("beta", "time", 0.0, nonnegative=True)
+        ray.finish()
+        return (alpha, beta), None
+    n = sum(not lv.is_base for lv in levels)
+    modes = req.raw("modes", [1, 2] if n > 1 else [1])
+    if (not isinstance(modes, list) or not 1 <= len(modes) <= 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in modes)):
+        raise req.error("modes", "expected one or two mode numbers (from 1), e.g. [1, 2]")
+    if len(set(modes)) != len(modes) or not all(1 <= v <= n for v in modes):
+        raise req.error("modes", f"expected distinct modes between 1 and {n} (the stories' "
+                        f"modes), got {modes}")
+    raw_ratio = req.raw("ratio")
+    ratios = raw_ratio if isinstance(raw_ratio, list) else [raw_ratio] * len(modes)
+    if len(ratios) != len(modes):
+        raise req.error("ratio", f"expected one ratio or {len(modes)} (one per mode)")
+    zeta = []
+    for z in ratios:
+        if isinstance(z, bool) or not isinstance(z, int | float) or not 0 <= z < 1:
+            raise req.error("ratio", f"expected damping ratios in [0, 1), got {raw_ratio!r}")
+        zeta.append(float(z))
+    req.finish()
+    w = story_modes(levels)[[v - 1 for v in modes]]
+    if len(modes) == 1:
+        alpha, beta = 0.0, 2.0 * zeta[0] / w[0]
+    else:
+        A = np.array([[1 / (2 * w[0]), w[0] / 2], [1 / (2 * w[1]), w[1] / 2]])
+        alpha, beta = (float(v) for v in np.linalg.solve(A, zeta))
+        if alpha < 0 or beta < 0:
+            raise req.error("ratio", f"the ratios {zeta} at modes {modes} need a negative "
+                            f"Rayleigh coefficient (alpha = {alpha:.3g} 1/s, beta = "
+                            f"{beta:.3g} s): the damping matrix would not dissipate")
+    return (alpha, beta), {"ratio": zeta, "modes": list(modes)}
+
+
 def model_from_dict(data: dict, source: str | None = None) -> Model:
     """Validate a model given as a parsed TOML dict (see :func:`load_model`)."""
     top = Table(data, source, "", UnitSystem())
@@ -208,8 +302,10 @@ def model_from_dict(data: dict, source: str | None = None) -> Model:
             actuator=_actuator(dt.sub("actuator", None)),
         ))
         dt.finish()
+    rayleigh, request = _model_damping(top, levels)
     top.finish()
     if not levels:
         raise InputError("the model has no stories", source, "story")
     return Model(name=name, units=top.units, coordinates=coordinates, levels=tuple(levels),
-                 dampers=tuple(dampers), source=source, raw=data)
+                 dampers=tuple(dampers), source=source, raw=data, rayleigh=rayleigh,
+                 damping_request=request)

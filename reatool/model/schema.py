@@ -133,6 +133,13 @@ class Model:
     dampers: tuple[Damper, ...] = ()
     source: str | None = None
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    rayleigh: tuple[float, float] | None = None
+    """``(alpha, beta)`` [1/s, s] of the stories' classical damping matrix
+    ``C = alpha M + beta K`` (stories only, relative to the base or the ground), from the
+    model-level ``rayleigh`` or ``damping`` table; None: the stories' own dashpots."""
+    damping_request: dict | None = None
+    """What the model-level ``damping = {ratio, modes}`` table asked (``ratio`` per mode,
+    ``modes`` from 1), for reports; None otherwise."""
 
     @property
     def base(self) -> Level | None:

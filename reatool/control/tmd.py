@@ -1,0 +1,237 @@
+"""Tuning a mass damper: the classical optimum rules, with the actuator's reflected inertia.
+
+A mass damper of mass ``m_d`` on a structure whose target mode has circular frequency
+``ω_s`` and modal mass ``M*`` (mode shape 1 at the damper's host floor, the structure
+without its dampers, undamped) is tuned by a frequency ratio ``f = ω_d/ω_s`` and a
+damping ratio ``ζ_d`` that depend on the mass ratio ``μ = m_eff/M*``:
+
+- ``den-hartog`` (harmonic force on an undamped primary, its displacement's peak
+  response; Den Hartog 1956): ``f = 1/(1 + μ)``, ``ζ_d = sqrt(3μ / (8 (1 + μ)³))``;
+- ``warburton`` (white-noise ground acceleration, the primary's RMS displacement;
+  Warburton 1982): ``f = sqrt(1 − μ/2)/(1 + μ)``,
+  ``ζ_d = sqrt(μ (1 − μ/4) / (4 (1 + μ)(1 − μ/2)))``.
+
+With a regenerative actuator the damper's stroke also turns the rotor: the damper sees the
+reflected inertia ``J n²`` and damping ``B n²`` (seed eq. 10.9–10.15), so its effective
+mass is ``m_eff = m_d + J n²``; the tuned stiffness is ``k_d = m_eff (f ω_s)²`` and the
+total damping ``2 ζ_d m_eff f ω_s``, of which the rotor provides ``B n²`` (the damper's
+dashpot is the rest).  An actuator with ``J n²`` of more than a few per cent of ``m_d``
+detunes a damper tuned without it (:func:`detuning_warnings`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from reatool.errors import InputError
+from reatool.model.schema import Model
+
+__all__ = ["TMD_RULES", "optimal_tuning", "host_mode", "TMDTuning", "tune_tmd",
+           "detuning_warnings", "DETUNING_LIMIT"]
+
+TMD_RULES = ("den-hartog", "warburton")
+
+DETUNING_LIMIT = 0.05
+"""Relative change of a damper's frequency by its actuator's reflected inertia beyond
+which :func:`detuning_warnings` warns."""
+
+
+def optimal_tuning(mass_ratio: float, rule: str = "den-hartog") -> tuple[float, float]:
+    """``(f, ζ_d)``: the optimum frequency ratio and damping ratio of a rule.
+
+    Parameters
+    ----------
+    mass_ratio : float
+        ``μ = m_eff/M*`` (positive; Warburton's rule needs ``μ < 2``).
+    rule : {"den-hartog", "warburton"}
+    """
+    mu = float(mass_ratio)
+    if not (math.isfinite(mu) and mu > 0):
+        raise InputError(f"the mass ratio must be positive, got {mass_ratio!r}",
+                         key="--mass-ratio")
+    if rule == "den-hartog":
+        return 1.0 / (1.0 + mu), math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) ** 3))
+    if rule == "warburton":
+        if mu >= 2.0:
+            raise InputError(f"Warburton's rule needs a mass ratio below 2, got {mu:g}",
+                             key="--mass-ratio")
+        return (math.sqrt(1.0 - mu / 2.0) / (1.0 + mu),
+                math.sqrt(mu * (1.0 - mu / 4.0) / (4.0 * (1.0 + mu) * (1.0 - mu / 2.0))))
+    raise InputError(f"unknown rule {rule!r}; known: {', '.join(TMD_RULES)}", key="--rule")
+
+
+def host_mode(model: Model, host: str, mode: int = 1) -> tuple[float, float, np.ndarray]:
+    """The structure's (no dampers, undamped) mode ``mode`` seen from a host level.
+
+    Returns
+    -------
+    omega : float
+        Circular frequency [rad/s].
+    modal_mass : float
+        ``M* = φᵀ M φ`` with ``φ`` normalised to 1 at the host [kg].
+    shape : numpy.ndarray
+        ``φ`` over the levels (base, stories bottom to top), displacements relative to
+        the ground.
+    """
+    levels = list(model.levels)
+    names = [lv.name for lv in levels]
+    if host not in names:
+        raise InputError(f"unknown host {host!r} (levels: {', '.join(names)})")
+    n = len(levels)
+    m = np.array([lv.mass for lv in levels])
+    K = np.zeros((n, n))
+    for i, lv in enumerate(levels):  # level i hangs from level i − 1 (the ground for 0)
+        K[i, i] += lv.stiffness
+        if i > 0:
+            K[i - 1, i - 1] += lv.stiffness
+            K[i, i - 1] -= lv.stiffness
+            K[i - 1, i] -= lv.stiffness
+    s = 1.0 / np.sqrt(m)
+    w2, V = np.linalg.eigh(K * s[:, None] * s[None, :])
+    if not 1 <= mode <= n:
+        raise InputError(f"the structure has modes 1 to {n}, got {mode}", key="--mode")
+    phi = V[:, mode - 1] * s
+    h = names.index(host)
+    if abs(phi[h]) < 1e-12 * np.abs(phi).max():
+        raise InputError(f"mode {mode} has a node at {host!r}: a damper there cannot act "
+                         "on it", key="--tmd")
+    phi = phi / phi[h]
+    return float(math.sqrt(max(w2[mode - 1], 0.0))), float(phi @ (m * phi)), phi
+
+
+@dataclass(frozen=True)
+class TMDTuning:
+    """A damper's tuning (SI).
+
+    Attributes
+    ----------
+    damper, host, rule : str
+    mode : int
+        The structure's mode it is tuned to.
+    host_frequency : float
+        ``ω_s`` [rad/s].
+    modal_mass : float
+        ``M*`` [kg].
+    mass_ratio : float
+        ``μ = m_eff/M*``.
+    mass : float
+        The damper's own mass ``m_d`` [kg] (the model's, or the one that gives the
+        requested mass ratio).
+    reflected_inertia : float
+        ``J n²`` [kg] (0 without an actuator).
+    effective_mass : float
+        ``m_d + J n²`` [kg].
+    frequency_ratio, damping_ratio : float
+        ``f`` and ``ζ_d`` of the rule.
+    frequency : float
+        The tuned damper's ``f ω_s`` [rad/s].
+    stiffness : float
+        ``k_d = m_eff (f ω_s)²`` [N/m].
+    total_damping : float
+        ``2 ζ_d m_eff f ω_s`` [N·s/m].
+    rotor_damping : float
+        ``B n²`` [N·s/m], part of the total.
+    damping : float
+        The damper's dashpot, ``total − B n²`` (0 if the rotor alone damps more) [N·s/m].
+    """
+
+    damper: str
+    host: str
+    rule: str
+    mode: int
+    host_frequency: float
+    modal_mass: float
+    mass_ratio: float
+    mass: float
+    reflected_inertia: float
+    effective_mass: float
+    frequency_ratio: float
+    damping_ratio: float
+    frequency: float
+    stiffness: float
+    total_damping: float
+    rotor_damping: float
+    damping: float
+
+    def as_dict(self) -> dict:
+        """All fields (SI)."""
+        return asdict(self)
+
+
+def _damper(model: Model, name: str):
+    for d in model.dampers:
+        if d.name == name:
+            return d
+    known = ", ".join(d.name for d in model.dampers) or "none"
+    raise InputError(f"no damper named {name!r} (dampers: {known})", key="--tmd")
+
+
+def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
+             mass_ratio: float | None = None, mode: int = 1) -> TMDTuning:
+    """Stiffness and damping of a damper by a classical rule (module docstring).
+
+    Parameters
+    ----------
+    model : Model
+    damper : str
+        The damper's name; its host floor is the model's.
+    rule : {"den-hartog", "warburton"}
+    mass_ratio : float, optional
+        ``μ``; the damper's mass is then ``μ M* − J n²``.  Default: the model's mass,
+        ``μ = (m_d + J n²)/M*``.
+    mode : int
+        The structure's mode to tune to (default the first).
+
+    Raises
+    ------
+    InputError
+        An unknown damper or rule, a mass ratio that the reflected inertia alone exceeds.
+    """
+    d = _damper(model, damper)
+    omega, Ms, _ = host_mode(model, d.host, mode)
+    act = d.actuator
+    jn2 = 0.0 if act is None else act.inertia * act.ratio ** 2
+    bn2 = 0.0 if act is None else act.damping * act.ratio ** 2
+    if mass_ratio is None:
+        m_eff = d.mass + jn2
+        mu = m_eff / Ms
+        m_d = d.mass
+    else:
+        mu = float(mass_ratio)
+        m_eff = mu * Ms
+        m_d = m_eff - jn2
+        if not m_d > 0:
+            raise InputError(f"the actuator's reflected inertia J·n² = {jn2:.4g} kg alone "
+                             f"exceeds μ M* = {m_eff:.4g} kg; give a larger mass ratio",
+                             key="--mass-ratio")
+    f, zeta = optimal_tuning(mu, rule)
+    wd = f * omega
+    c_total = 2.0 * zeta * m_eff * wd
+    return TMDTuning(damper=d.name, host=d.host, rule=rule, mode=mode, host_frequency=omega,
+                     modal_mass=Ms, mass_ratio=mu, mass=m_d, reflected_inertia=jn2,
+                     effective_mass=m_eff, frequency_ratio=f, damping_ratio=zeta,
+                     frequency=wd, stiffness=m_eff * wd ** 2, total_damping=c_total,
+                     rotor_damping=bn2, damping=max(c_total - bn2, 0.0))
+
+
+def detuning_warnings(model: Model, limit: float = DETUNING_LIMIT) -> list[str]:
+    """One line per damper whose actuator's reflected inertia moves its frequency
+    ``sqrt(k_d/m_d)`` by more than ``limit`` (relative)."""
+    out = []
+    for d in model.dampers:
+        act = d.actuator
+        if act is None:
+            continue
+        jn2 = act.inertia * act.ratio ** 2
+        f0 = math.sqrt(d.stiffness / d.mass) / (2 * math.pi)
+        f1 = math.sqrt(d.stiffness / (d.mass + jn2)) / (2 * math.pi)
+        if abs(f1 / f0 - 1.0) > limit:
+            out.append(f"damper {d.name!r}: the actuator's reflected inertia J·n² = "
+                       f"{jn2:.4g} kg ({100 * jn2 / d.mass:.3g} % of its mass) moves its "
+                       f"frequency from {f0:.4g} Hz (passive tuning) to {f1:.4g} Hz "
+                       f"({100 * (f1 / f0 - 1):+.3g} %); retune it with reatool design "
+                       f"MODEL --tmd {d.name}")
+    return out
