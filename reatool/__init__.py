@@ -47,6 +47,7 @@ _API: dict[str, str] = {
     "mpc": "reatool.control.factories",
     "neural": "reatool.control.factories",
     "fuzzy": "reatool.control.factories",
+    "tune_tmd": "reatool.control.tmd",
     # simulation
     "simulate": "reatool.simulate",
     "design": "reatool.simulate",
@@ -54,6 +55,8 @@ _API: dict[str, str] = {
     "RunOptions": "reatool.simulate",
     "Result": "reatool.simulate",
     "Event": "reatool.simulate",
+    "ActuatorFault": "reatool.simulate.faults",
+    "SensorFault": "reatool.simulate.faults",
     # analysis
     "run_metrics": "reatool.analysis",
     "energy_balance": "reatool.analysis",

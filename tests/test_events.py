@@ -1,8 +1,10 @@
-"""Study-file events: a model parameter changes at a sample instant during the run.
+"""Study-file events: a model parameter changes, an actuator stops or a sensor sticks at a
+sample instant during the run.
 
 Anchors: the exact zero-order-hold recurrence of the SDOF + TMD written here from the
 hand-assembled matrices (design.md: B, wind and ground inputs), switched to the damaged
-story stiffness at the event; per-segment statistics recomputed from the time histories.
+story stiffness, to a zero input or to a held measurement at the event; per-segment
+statistics recomputed from the time histories.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import pytest
 import scipy.linalg as sla
 
 from reatool.errors import InputError
+from reatool.report.plots import event_times, plot_displacement
+from reatool.report.tables import segments_table
 from reatool.study import load_study, run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,3 +154,114 @@ def test_adaptation_study_applies_its_stiffness_loss():
     st = load_study(ROOT / "studies" / "adaptation_stiffness_loss.toml")
     assert [e.describe() for e in st.events] == [
         {"time": 50.0, "path": "story.floor1.stiffness", "factor": 0.75}]
+
+
+# --- faults: an actuator that stops, a sensor that sticks ------------------------------
+K_LQ = np.array([-128.0780, 1.8746, 37.5252, 5.8866])  # design.md Ex. 5.1 (kip, in, s)
+
+
+def _controlled_run(duration, dt, Ts, K, t_event, fault):
+    """The exact ZOH recurrence with u = −K x_measured held over each sample (the force
+    on the damper, its reaction on the structure: B = M⁻¹ [−1, 1]); from ``t_event`` on
+    ``fault = "actuator"`` holds u = 0, ``fault = "sensor"`` holds the measured zs at its
+    value at ``t_event``."""
+    def wind(t):
+        return 9.75 * (3 * np.sin(t) + 7 * np.sin(2 * t) + 5 * np.sin(3 * t)
+                       + 4 * np.sin(4 * t))
+
+    A, H = _matrices(KS)
+    Mi = np.linalg.inv(np.array([[MS, 0.0], [MD, MD]]))
+    B = np.concatenate([np.zeros(2), Mi @ np.array([-1.0, 1.0])])
+    # augmented [x, u, c0, c1, c2]: u held, w(τ) = c0 + c1 τ + c2 τ²
+    M = np.zeros((8, 8))
+    M[:4, :4], M[:4, 4], M[:4, 5] = A, B, H[:, 0]
+    M[5, 6], M[6, 7] = 1.0, 2.0
+    E = sla.expm(M * dt)
+    Phi, Gu, Gw = E[:4, :4], E[:4, 4], E[:4, 5:]
+    n, n_sub, ke = round(duration / dt), round(Ts / dt), round(t_event / dt)
+    x = np.zeros(4)
+    xs = np.empty((n, 4))
+    held = None
+    u = 0.0
+    for k in range(n):
+        if k % n_sub == 0:
+            xm = x.copy()
+            if k >= ke and fault == "sensor":
+                held = x[0] if held is None else held
+                xm[0] = held
+            u = 0.0 if (k >= ke and fault == "actuator") else -K @ xm
+        xs[k] = x
+        t = k * dt
+        wa, wm, wb = wind(t), wind(t + dt / 2), wind(t + dt)
+        c = np.array([wa, (-3 * wa + 4 * wm - wb) / dt, (2 * wa - 4 * wm + 2 * wb) / dt ** 2])
+        x = Phi @ x + Gu * u + Gw @ c
+    return xs
+
+
+@pytest.mark.parametrize("fault, table", [
+    ("actuator", {"time": 8.0, "actuator_fault": "tmd"}),
+    ("sensor", {"time": 8.0, "sensor_fault": "floor1.z"}),
+])
+def test_a_fault_run_equals_the_exact_recurrence(tmp_path, fault, table):
+    """Before the fault the loop is the nominal one; after it the damper is passive (or
+    the controller reads a stuck sensor): the run equals the recurrence switched at the
+    fault, to 1e-10 (linear, exact ZOH)."""
+    sf = {"name": "SF", "kind": "state-feedback", "gain": K_LQ.tolist()}
+    st = study_from_dict(study_dict(controller=[sf], event=[table]), tmp_path / "s.toml")
+    (r,) = run_study(st)
+    ref = _controlled_run(20.0, 0.01, 0.1, K_LQ, 8.0, fault)
+    for j, name in enumerate(["floor1.z", "tmd.z", "floor1.v", "tmd.v"]):
+        got = r.result.state(name) / INCH
+        np.testing.assert_allclose(got, ref[:, j], rtol=0, atol=1e-10 * np.abs(ref[:, j]).max())
+    # the fault changed the run (the recurrence without it differs after 8 s)
+    intact = _controlled_run(20.0, 0.01, 0.1, K_LQ, 1e9, fault)
+    assert np.abs(ref[800:, 0] - intact[800:, 0]).max() > 1e-2 * np.abs(intact[:, 0]).max()
+    u = r.result.u[:, 0]
+    if fault == "actuator":
+        assert not u[800:].any() and np.abs(u[:800]).max() > 0
+    assert r.result.info["events"] == [dict(table)]
+    assert abs(r.metrics.balance.residual) < 1e-8
+
+
+def test_faults_and_a_model_change_together(tmp_path):
+    """A stiffness loss at 8 s and the actuator's failure at 12 s: the passive run of the
+    damaged building from 12 s (the recurrence with the damaged stiffness from 8 s and
+    u = 0 from 12 s is the passive recurrence there: compare with the passive study)."""
+    sf = {"name": "SF", "kind": "state-feedback", "gain": K_LQ.tolist()}
+    ev = [{"time": 8.0, "path": "story.floor1.stiffness", "factor": 0.75},
+          {"time": 12.0, "actuator_fault": "tmd"}]
+    (r,) = run_study(study_from_dict(study_dict(controller=[sf], event=ev), tmp_path / "a"))
+    assert [e.get("path", e.get("actuator_fault")) for e in r.result.info["events"]] == [
+        "story.floor1.stiffness", "tmd"]
+    assert [(s["start"], s["end"]) for s in r.result.info["segments"]] == [
+        (0, 8), (8, 12), (12, 20)]
+    assert not r.result.u[1200:].any()
+    assert abs(r.metrics.balance.residual) < 1e-8
+
+
+@pytest.mark.parametrize("event, key, words", [
+    ({"time": 8.0, "actuator_fault": "nope"}, "event[1].actuator_fault", "no damper"),
+    ({"time": 8.0, "sensor_fault": "floor1.bw"}, "event[1].sensor_fault", "measured state"),
+    ({"time": 8.0, "actuator_fault": "tmd", "path": "story.1.stiffness", "factor": 0.5},
+     "event[1]", "give one of"),
+    ({"time": 8.05, "sensor_fault": "floor1.z"}, "event[1].time", "sample instant"),
+])
+def test_bad_fault_events_are_located(tmp_path, event, key, words):
+    with pytest.raises(InputError) as exc:
+        run_study(study_from_dict(study_dict(event=[event]), tmp_path / "s.toml"))
+    msg = str(exc.value)
+    assert msg.startswith(f"{tmp_path / 's.toml'}: {key}") and words in msg, msg
+
+
+def test_the_run_output_marks_the_events(tmp_path):
+    sf = {"name": "SF", "kind": "state-feedback", "gain": K_LQ.tolist()}
+    st = study_from_dict(study_dict(controller=[sf], event=[
+        {"time": 8.0, "sensor_fault": "floor1.z"}, {"time": 12.0, "actuator_fault": "tmd"}]),
+        tmp_path / "s.toml")
+    runs = run_study(st)
+    assert event_times(runs) == [8.0, 12.0]
+    fig = plot_displacement(runs, st.plant, st.display_units)
+    lines = [ln for ln in fig.axes[0].lines if ln.get_linestyle() == ":"]
+    assert sorted(ln.get_xdata()[0] for ln in lines) == [8.0, 12.0]
+    text = segments_table(st, runs)
+    assert "sensor floor1.z held at 8 s" in text and "actuator of tmd off at 12 s" in text

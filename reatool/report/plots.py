@@ -5,7 +5,9 @@ Each ``plot_*`` function returns its matplotlib ``Figure`` (and writes it as a P
 given a ``path``); :func:`plot_study` writes all of a study's figures.
 
 Axes are in the study's display units.  Figures are drawn with matplotlib's
-object-oriented API on an Agg canvas (no pyplot state, no backend switch).
+object-oriented API on an Agg canvas (no pyplot state, no backend switch).  The times of
+a run's events (``[[event]]``: model changes, actuator and sensor faults) are marked on
+the time axes by dotted vertical lines.
 """
 
 from __future__ import annotations
@@ -22,7 +24,19 @@ from reatool.report.figure import file_slug, new_figure, save_figure, saved
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "plot_study"]
+__all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "plot_study",
+           "event_times"]
+
+
+def event_times(runs: Sequence) -> list[float]:
+    """The times of the runs' events [s], ascending (none without events)."""
+    return sorted({float(e["time"]) for run in runs
+                   for e in run.result.info.get("events", [])})
+
+
+def _mark_events(ax, times: Sequence[float]) -> None:
+    for i, t in enumerate(times):
+        ax.axvline(t, color="0.35", ls=":", lw=1.0, label="event" if i == 0 else None)
 
 
 def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
@@ -33,6 +47,7 @@ def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = No
     ax = fig.add_subplot()
     for run in runs:
         ax.plot(run.result.t, run.result.output(f"{top}.disp") / s, lw=0.9, label=run.name)
+    _mark_events(ax, event_times(runs))
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"{top} displacement [{units.label('length')}]")
     ax.set_title(f"Displacement of {top} relative to the ground")
@@ -50,6 +65,7 @@ def plot_stroke(runs: Sequence, plant, units, path: str | Path | None = None) ->
     for ax, d in zip(axes, dampers, strict=True):
         for run in runs:
             ax.plot(run.result.t, run.result.output(f"{d}.stroke") / s, lw=0.9, label=run.name)
+        _mark_events(ax, event_times(runs))
         ax.set_ylabel(f"{d} stroke [{units.label('length')}]")
         ax.grid(True, alpha=0.3)
     axes[0].set_title("Damper stroke (damper relative to its host)")
@@ -78,6 +94,7 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) ->
     run = runs[0]
     for st in stories:
         ax2.plot(run.result.t, run.result.output(f"{st}.drift") / s, lw=0.8, label=st)
+    _mark_events(ax2, event_times([run]))
     ax2.set_xlabel("time [s]")
     ax2.set_ylabel(f"drift [{units.label('length')}]")
     ax2.set_title(f"Interstory drifts, {run.name}")
@@ -109,6 +126,7 @@ def plot_actuator(run, plant, units, path: str | Path | None = None) -> Figure:
     ax_f.set_title(f"Actuator force, power and energy, {run.name}")
     ax_p.axhline(0.0, color="k", lw=0.5)
     for ax in (ax_f, ax_p, ax_e):
+        _mark_events(ax, event_times([run]))
         ax.grid(True, alpha=0.3)
     if len(dampers) > 1:
         ax_f.legend(loc="upper right")

@@ -130,6 +130,10 @@ def segments_table(study, runs) -> str:
     outputs = [f"{plant.model.stories[-1].name}.disp"] + [
         f"{d.name}.stroke" for d in plant.model.dampers]
     def change(e: dict) -> str:
+        if "actuator_fault" in e:
+            return f"actuator of {e['actuator_fault']} off at {e['time']:g} s"
+        if "sensor_fault" in e:
+            return f"sensor {e['sensor_fault']} held at {e['time']:g} s"
         what = f"x {e['factor']:g}" if "factor" in e else f"= {e['value']:.5g} (SI)"
         return f"{e['path']} {what} at {e['time']:g} s"
 

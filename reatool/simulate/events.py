@@ -1,13 +1,16 @@
-"""Runs in which the building changes: model-parameter events at sample instants.
+"""Runs in which the building changes: model-parameter events and faults at sample instants.
 
 An :class:`Event` changes one model parameter at a time ``t`` (a loss of story
-stiffness, a heavier damper).  The run is integrated in segments between events: each
-segment is a closed loop of the plant at that segment's parameters (its exact
-discretisation, or RK4, as the run asks), started from the previous segment's final
-:class:`~reatool.simulate.layout.RunState` — plant, controller state (learned weights),
-delay line and energy counters carry over.  The controller is designed once, for the
-building before the first event, and is not redesigned: a fixed design faces the changed
-building; learning controllers keep adapting.
+stiffness, a heavier damper); an :class:`~reatool.simulate.faults.ActuatorFault` stops
+a damper's actuator, a :class:`~reatool.simulate.faults.SensorFault` holds a measured
+state at its value (:mod:`reatool.simulate.faults`).  The run is integrated in segments
+between events: each segment is a closed loop of the plant at that segment's parameters
+(its exact discretisation, or RK4, as the run asks), with the faults so far, started from
+the previous segment's final :class:`~reatool.simulate.layout.RunState` — plant,
+controller state (learned weights), delay line and energy counters carry over.  The
+controller is designed once, for the building before the first event, and is not
+redesigned: a fixed design faces the changed building; learning controllers keep
+adapting.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ import numpy as np
 
 from reatool.control.base import Controller
 from reatool.errors import InputError
-from reatool.simulate.actuator import Actuator
+from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.faults import ActuatorFault, HeldMeasurements, PassiveInputs, SensorFault
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 
@@ -73,27 +77,46 @@ class Event:
         return out
 
 
-def _segments(events: Sequence[Event], plant, options: RunOptions) -> list[tuple[int, list]]:
-    """``[(first sample, events at it)]`` in time order, validated."""
+def _target(ev, plant, paths: dict) -> int:
+    """The index an event acts on: a parameter, an input, a measured state."""
+    key = ev.key or "event"
+    if isinstance(ev, ActuatorFault):
+        names = [n.rsplit(".", 1)[0] for n in plant.input_names]
+        if ev.damper not in names:
+            raise InputError(f"no damper named {ev.damper!r} with an input (dampers: "
+                             f"{', '.join(names)})", key=f"{key}.actuator_fault")
+        return names.index(ev.damper)
+    if isinstance(ev, SensorFault):
+        names = plant.measured_state_names
+        if ev.state not in names:
+            raise InputError(f"unknown measured state {ev.state!r}; known: "
+                             f"{', '.join(names)}", key=f"{key}.sensor_fault")
+        return names.index(ev.state)
+    if ev.path not in paths:
+        raise InputError(f"unknown model parameter {ev.path!r}; known: "
+                         f"{', '.join(paths)}", key=f"{key}.path")
+    return paths[ev.path]
+
+
+def _segments(events: Sequence, plant, options: RunOptions) -> list[tuple[int, list]]:
+    """``[(first sample, [(event, index)])]`` in time order, validated."""
     paths = plant.parameter_paths()
     at: dict[int, list] = {}
     for ev in events:
         key = ev.key or "event"
-        if ev.path not in paths:
-            raise InputError(f"unknown model parameter {ev.path!r}; known: "
-                             f"{', '.join(paths)}", key=f"{key}.path")
+        index = _target(ev, plant, paths)
         k = round(ev.time / options.Ts)
         if not (0 < k < options.n_samples) or abs(k * options.Ts - ev.time) > 1e-9 * max(
                 1.0, abs(ev.time)):
             raise InputError(f"the event time {ev.time:g} s must be a sample instant inside "
                              f"the run (a multiple of {options.Ts:g} s between 0 and "
                              f"{options.duration:g} s)", key=f"{key}.time")
-        at.setdefault(k, []).append((ev, paths[ev.path]))
+        at.setdefault(k, []).append((ev, index))
     return sorted(at.items())
 
 
 def run_with_events(plant, controller: Controller, excitations: Sequence,
-                    options: RunOptions, events: Sequence[Event], *, nonlinear: bool = True,
+                    options: RunOptions, events: Sequence, *, nonlinear: bool = True,
                     path: str = "auto", compile: bool = False, p=None, x0=None,
                     actuator: Actuator | None = None) -> Result:
     """Run a designed controller through a run whose model parameters change at events.
@@ -105,7 +128,7 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
         Designed (for the building before the first event).
     excitations : sequence
     options : RunOptions
-    events : sequence of Event
+    events : sequence of Event, ActuatorFault, SensorFault
     nonlinear, path, compile, p, x0
         As :func:`reatool.simulate.simulate`.
     actuator : Actuator, optional
@@ -115,7 +138,8 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
     Returns
     -------
     Result
-        The joined run; ``info["events"]`` lists the events (SI), ``info["segments"]``
+        The joined run; ``info["events"]`` lists the events (SI, in time order),
+        ``info["segments"]``
         the segments between them (``start``, ``end`` [s] and their ``rows``),
         ``info["final_parameters"]`` the parameters after the last event and
         ``info["event_work"]`` the stored energy the changes added [J] (kinetic plus
@@ -131,17 +155,29 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
     parts: list[Result] = []
     state = None
     event_work = 0.0
+    off: set[int] = set()  # inputs of failed actuators
+    held: dict[int, float] = {}  # measured states of failed sensors: their values
     for i, (k0, k1) in enumerate(zip(starts, ends, strict=True)):
         if i > 0:
             before = _stored(plant, state.x, pv)
             for ev, idx in segs[i - 1][1]:
-                pv = ev.apply(pv, idx)
+                if isinstance(ev, ActuatorFault):
+                    off.add(idx)
+                elif isinstance(ev, SensorFault):
+                    held.setdefault(idx, float(state.x[idx]))
+                else:
+                    pv = ev.apply(pv, idx)
             # the change of the stored energy at the event (a spring that softens
             # releases its energy): a term of the energy balance
             event_work += _stored(plant, state.x, pv) - before
         opt = dataclasses.replace(options, duration=(k1 - k0) * options.Ts)
-        loop = ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv, x0=x0,
-                          actuator=actuator, t0=k0 * options.Ts)
+        ctrl = HeldMeasurements(controller, held) if held else controller
+        act = actuator
+        if off:
+            act = PassiveInputs(actuator_for(controller, plant, plant.n_x) if act is None
+                                else act, plant.n_u, off)
+        loop = ClosedLoop(plant, ctrl, opt, nonlinear=nonlinear, p=pv, x0=x0,
+                          actuator=act, t0=k0 * options.Ts)
         r = loop.run(excitations, path=path, compile=compile, initial=state)
         parts.append(r)
         state = r.final

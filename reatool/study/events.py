@@ -9,8 +9,17 @@
     factor = 0.75                     # new = factor × old   (or)
     # value = 78.0                    # the new value (model units, or a quantity string)
 
+    [[event]]
+    time = 60.0
+    actuator_fault = "tmd"            # the damper's actuator stops: passive from then on
+
+    [[event]]
+    time = 70.0
+    sensor_fault = "floor1.z"         # a measured state reads its value at 70 s from then on
+
 The run switches at the sample boundary; controllers keep the design made for the
-building before the first event (see :mod:`reatool.simulate.events`).
+building before the first event (see :mod:`reatool.simulate.events` and
+:mod:`reatool.simulate.faults`).
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ from __future__ import annotations
 from reatool.errors import InputError
 from reatool.model.table import Table
 from reatool.simulate.events import Event
+from reatool.simulate.faults import ActuatorFault, SensorFault
 
 __all__ = ["events_from_tables", "parameter_kind"]
 
@@ -35,19 +45,45 @@ def parameter_kind(path: str) -> str:
     return _KINDS.get(last, "dimensionless")
 
 
-def events_from_tables(tables: list[Table], plant) -> list[Event]:
+def events_from_tables(tables: list[Table], plant) -> list:
     """The study's events, validated against the plant's parameters (SI values).
+
+    Returns
+    -------
+    list of Event, ActuatorFault, SensorFault
 
     Raises
     ------
     InputError
-        An unknown path, neither or both of ``factor`` and ``value``, a value the model
-        would not accept (a non-positive mass or stiffness), an unknown key.
+        An unknown path, damper or state; neither or both of ``factor`` and ``value``;
+        more than one of ``path``, ``actuator_fault`` and ``sensor_fault``; a value the
+        model would not accept (a non-positive mass or stiffness); an unknown key.
     """
     paths = plant.parameter_paths()
     out = []
     for t in tables:
         time = t.quantity("time", "time", nonnegative=True)
+        kinds = [k for k in ("path", "actuator_fault", "sensor_fault") if t.has(k)]
+        if len(kinds) != 1:
+            raise t.error(None, "give one of path (with factor or value), actuator_fault "
+                          "or sensor_fault")
+        if kinds[0] == "actuator_fault":
+            damper = t.string("actuator_fault")
+            names = [n.rsplit(".", 1)[0] for n in plant.input_names]
+            if damper not in names:
+                raise t.error("actuator_fault", f"no damper named {damper!r} with an "
+                              f"actuator or force input (dampers: {', '.join(names)})")
+            t.finish()
+            out.append(ActuatorFault(time, damper, key=t.path))
+            continue
+        if kinds[0] == "sensor_fault":
+            state = t.string("sensor_fault")
+            if state not in plant.measured_state_names:
+                raise t.error("sensor_fault", f"unknown measured state {state!r}; known: "
+                              f"{', '.join(plant.measured_state_names)}")
+            t.finish()
+            out.append(SensorFault(time, state, key=t.path))
+            continue
         path = t.string("path")
         if path not in paths:
             raise t.error("path", f"unknown model parameter {path!r}; known: "
