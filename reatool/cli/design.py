@@ -1,6 +1,6 @@
 """``reatool design MODEL --controller KIND [--Q ..] [--R ..] [--output NAME] [--gain K]
-[--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--horizon N]
-[--json]``: design a controller on a model's linearisation at rest; or
+[--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--hold T]
+[--horizon N] [--json]``: design a controller on a model's linearisation at rest; or
 ``reatool design MODEL --tmd NAME [--rule den-hartog|warburton] [--mass-ratio MU]
 [--mode K] [--json]``: tune a mass damper (:mod:`reatool.control.tmd`)."""
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
@@ -55,6 +56,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sample-time", metavar="T", dest="sample_time",
                    help="design for the plant sampled with a zero-order hold (lqr: discrete "
                    "LQR; proportional: the sampled loop; mpc: required); bare numbers in the "
+                   "model's time unit")
+    p.add_argument("--hold", metavar="T", help="the sample time (zero-order hold) a "
+                   "continuous design (sliding) will run at: warns when its sliding poles "
+                   "are faster than pi/T or the sampled loop diverges; bare numbers in the "
                    "model's time unit")
     p.add_argument("--horizon", metavar="N", type=int, default=None,
                    help="MPC prediction horizon (default 20)")
@@ -103,10 +108,18 @@ def _cli_key(exc, kind: str):
     return InputError(exc.reason, None, key or None)
 
 
+def _time(text: str, option: str, model) -> float:
+    T = to_si(_numbers(text, option)[0], "time", model.units, key=option)
+    if not T > 0:
+        raise InputError(f"must be positive, got {text!r}", key=option)
+    return T
+
+
 def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | None = None,
                   output: str | None = None, gain: str | None = None,
                   poles: str | None = None, method: str | None = None,
-                  sample_time: str | None = None, horizon: int | None = None) -> dict:
+                  sample_time: str | None = None, horizon: int | None = None,
+                  hold: str | None = None) -> dict:
     """Design a controller on the mechanical linearisation at rest of a model.
 
     The options become the keys of a ``[[controller]]`` table of that kind (``--Q`` →
@@ -120,7 +133,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     -------
     dict
         The ``reatool design --json`` object: ``controller``, ``sample_time`` (s or
-        None) and the controller's design summary (``states``, ``units``, ``gain`` or
+        None), ``warnings`` (the design's, e.g. a sliding surface too fast for ``hold``)
+        and the controller's design summary (``states``, ``units``, ``gain`` or
         ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …).
 
     Raises
@@ -134,12 +148,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     plant = build_plant(model)
     lin = mechanical(linearize(plant))
     n, m = plant.n_measured, plant.n_u
-    T = None
-    if sample_time is not None:
-        T = to_si(_numbers(sample_time, "--sample-time")[0], "time", model.units,
-                  key="--sample-time")
-        if not T > 0:
-            raise InputError(f"must be positive, got {sample_time!r}", key="--sample-time")
+    T = None if sample_time is None else _time(sample_time, "--sample-time", model)
+    T_hold = None if hold is None else _time(hold, "--hold", model)
     options = {"--Q": Q, "--R": R, "--output": output, "--gain": gain, "--poles": poles,
                "--method": method, "--horizon": horizon}
     table: dict = {"kind": kind, "name": kind}
@@ -160,8 +170,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         table["horizon"] = horizon
     if T is not None and kind == "lqr":
         table["discrete"] = True  # --sample-time: the LQR of the sampled plant
-    ctx = DesignContext(plant=plant, linear=lin, sample_time=T if T is not None else 0.0,
-                        dt=T if T is not None else 0.0)
+    Tc = T if T is not None else (T_hold or 0.0)
+    ctx = DesignContext(plant=plant, linear=lin, sample_time=Tc, dt=Tc)
     try:
         c = make_controller(table, plant, file=None, key=f"controller.{kind}")
         if T is not None and c.sampling == "never":
@@ -170,6 +180,9 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if T is None and c.sampling == "required":
             raise InputError(f"{kind} is designed for a sample time; give --sample-time",
                              key="--sample-time")
+        if T_hold is not None and c.sampling != "never":
+            raise InputError(f"a {kind} design takes its sample time as --sample-time; "
+                             "--hold is for continuous designs (sliding)", key="--hold")
         c.design(ctx)
         summary = c.design_summary(sample_time=T)
     except InputError as exc:
@@ -177,7 +190,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if err.reason == "unknown key" and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
-    return {"controller": kind, "sample_time": T, **summary}
+    return {"controller": kind, "sample_time": T, "hold": T_hold, "warnings": list(c.warnings),
+            **summary}
 
 
 def tmd_report(model_path: str, damper: str, rule: str = "den-hartog",
@@ -241,7 +255,9 @@ def run(args: argparse.Namespace) -> int:
                          key="--controller")
     rep = design_report(args.model, args.controller, Q=args.Q, R=args.R, output=args.output,
                         gain=args.gain, poles=args.poles, method=args.method,
-                        sample_time=args.sample_time, horizon=args.horizon)
+                        sample_time=args.sample_time, horizon=args.horizon, hold=args.hold)
+    for w in rep["warnings"]:
+        print(f"reatool design: warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(json_safe(rep)))
         return 0

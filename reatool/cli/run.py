@@ -72,13 +72,17 @@ def run(args: argparse.Namespace) -> int:
     constraints_<name>.png of their constraint activity.  A study with [[event]] tables
     adds "events" and "segments" (per segment between events, the peak and RMS of every
     output) to each run, and a table of them below the metrics.  Warnings about the
-    study (an excitation that never acts, a delay as long as the run) go to stderr and
-    under "warnings" in the JSON.
+    study (an excitation that never acts, a delay as long as the run) and the
+    controllers' design-time warnings (a sliding surface too fast for the sample time) go
+    to stderr and under "warnings" in the JSON.
     """
     study = load_study(args.study)
     for w in study.warnings:
         print(f"reatool run: warning: {w}", file=sys.stderr)
     runs = run_study(study)
+    designed = [f"controller {r.name!r}: {w}" for r in runs for w in r.controller.warnings]
+    for w in designed:  # design-time warnings (a sliding surface too fast for Ts, …)
+        print(f"reatool run: warning: {w}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("out") / study.stem
     out.mkdir(parents=True, exist_ok=True)
     files = [write_time_history(out / r.name, r.result, study.plant, args.format)
@@ -89,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         files += _plot_constraint_activity(study, runs, out)
     if args.json:
         print(json.dumps(json_safe({"runs": [r.as_json() for r in runs],
-                                    "warnings": list(study.warnings)})))
+                                    "warnings": list(study.warnings) + designed})))
         return 0
     print(metrics_table(study, runs))
     segments = segments_table(study, runs)

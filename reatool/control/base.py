@@ -100,6 +100,9 @@ class Controller:
         Set by :meth:`design` once the design is made.
     context : DesignContext or None
         The context of the last design.
+    warnings : list of str
+        Warnings of the last design (a design that will run badly at its sample time),
+        one line each; ``reatool design`` and ``reatool run`` print them.
 
     Notes
     -----
@@ -127,6 +130,7 @@ class Controller:
         self.n_state = 0
         self.designed = False
         self.context: DesignContext | None = None
+        self.warnings: list[str] = []
 
     # --- the study table ----------------------------------------------------------
     @classmethod
@@ -142,6 +146,7 @@ class Controller:
     def design(self, ctx: DesignContext) -> None:
         """Design from the plant (:meth:`compute_design`); called once before a run."""
         self.designed = False
+        self.warnings = []
         self.compute_design(ctx)
         self.context = ctx
         self.designed = True
@@ -154,6 +159,13 @@ class Controller:
         """Raise a ComputationError when the controller has not been designed."""
         if not self.designed:
             raise ComputationError(f"controller {self.name!r} used before design()")
+
+    @property
+    def continuous_law(self) -> bool:
+        """Whether the law is continuous in the state (a switching law is not: its runs,
+        and their metrics, jump as a parameter moves, so they have no derivative).
+        True unless a kind says otherwise."""
+        return True
 
     @property
     def depends_on_model(self) -> bool:

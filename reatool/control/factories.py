@@ -123,12 +123,13 @@ def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None =
 
 def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
             gain_margin: float | None = None, boundary_layer: Any = None,
-            force_limit: Any = None) -> Controller:
+            gains: str | None = None, force_limit: Any = None) -> Controller:
     """Sliding mode (seed ch. 6): a pole-placement surface (``poles`` [1/s]) or a
-    quadratic-minimisation surface (``Q``, file units)."""
+    quadratic-minimisation surface (``Q``, file units); ``boundary_layer`` a velocity
+    (file units or a quantity string), ``gains`` ``"scaled"`` or ``"offset"``."""
     method = "quadratic" if Q is not None else "pole-placement"
     return controller(plant, "sliding", name=name, method=method, poles=poles, Q=Q,
-                      gain_margin=gain_margin, boundary_layer=boundary_layer,
+                      gain_margin=gain_margin, boundary_layer=boundary_layer, gains=gains,
                       force_limit=force_limit)
 
 

@@ -43,14 +43,37 @@ motion into ``m`` first-order ones, ``sigma_i' = psi_i x + u*_i`` with
 
 which gives ``sigma_i sigma_i' <= -(g - 1) |sigma_i| sum_j |psi_ij| |x_j| < 0`` off the
 surface for the nominal linear plant; the margin ``g - 1`` is what is left to
-overcome disturbances, model errors and sampling.  With a boundary layer of width
+overcome disturbances, model errors and sampling.  That is one reading of eq. 6.70-6.73
+(``gains = "scaled"``, the default); another satisfies them as well
+(``gains = "offset"``): ``k_ij = psi_ij + (g - 1) |psi_ij| sgn(sigma_i x_j)``, i.e. the
+equivalent control plus a switching term::
+
+    u*_i = -(psi x)_i - (g - 1) sgn(sigma_i) sum_j |psi_ij| |x_j|
+
+which gives the same bound on ``sigma_i sigma_i'``.  With a boundary layer of width
 ``phi`` the switch ``sgn(sigma_i)`` is replaced by ``sat(sigma_i / phi)`` against
 chattering (the reaching condition then holds outside the layer).  The result is
 clipped to ``force_limit``.
+
+Units of sigma.  With ``S`` normalised by ``S2 = I`` in the regular form of the SI plant,
+``sigma_i = (S1 z1)_i + z2_i`` where ``z2 = Qf[:, :m]' x`` is the state along the input
+directions; an input (a force or a torque) acts on accelerations only, so ``z2`` is a
+combination of velocities with dimensionless coefficients: **sigma is a velocity
+[m/s]**, and so is the boundary layer (a study gives it in the model's velocity unit or
+as a quantity, ``boundary_layer = "0.5 in/s"``).
+
+Sampling.  The law is applied at the samples and held (zero-order hold): a sliding
+motion faster than the sample rate cannot be followed, and the switched law can make the
+sampled loop unstable even where every pole is slow.  The design warns
+(:attr:`SlidingController.warnings`, printed by ``reatool design`` and ``reatool run``)
+when a sliding pole is faster than ``π/Ts`` and when the sampled nominal loop (the
+linear plant held over ``Ts``, no disturbance, no force limit) diverges from a state of
+one model-file unit (:meth:`SlidingController.sampled_growth`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -70,6 +93,7 @@ from reatool.control.summary import (
 )
 from reatool.control.weights import surface_to_file_units, weight_matrix
 from reatool.errors import ComputationError, InputError
+from reatool.units import to_si
 
 __all__ = [
     "regular_form",
@@ -304,6 +328,12 @@ def equivalent_control(A: Any, B: Any, S: Any, x: Any, Hw: Any = None) -> np.nda
 
 
 _METHODS = ("pole-placement", "quadratic")
+_GAINS = ("scaled", "offset")
+
+
+def _pole_text(p: complex) -> str:
+    p = complex(p)
+    return f"{p.real:.4g}" if p.imag == 0 else f"{p.real:.4g}{p.imag:+.4g}j"
 
 
 def _is_casadi(x: Any) -> bool:
@@ -328,9 +358,11 @@ class SlidingController(Controller):
         ``g > 1`` in ``k_ij = g |psi_ij| sgn(sigma_i x_j)`` (module docstring); default
         1.5.
     boundary_layer : float or sequence of float, optional
-        Width ``phi`` (per surface, in units of ``sigma`` with ``S`` normalised as in
-        the module docstring, SI) of the layer in which ``sgn(sigma)`` is replaced by
-        ``sigma / phi``; None (default) switches discontinuously.
+        Width ``phi`` (per surface) of the layer in which ``sgn(sigma)`` is replaced by
+        ``sigma / phi``: a velocity [m/s] (``sigma`` with ``S`` normalised as in the
+        module docstring); None (default) switches discontinuously.
+    gains : {"scaled", "offset"}
+        The reading of eq. 6.70-6.73 (module docstring); default ``"scaled"``.
     name : str
         The controller's name in the study.
     force_limit : float, optional
@@ -344,13 +376,17 @@ class SlidingController(Controller):
         ``S B`` and its inverse (``u = SB_inv u*``).
     Psi : ndarray, shape (m, n)
         ``S A`` (the seed's ``psi``).
+    warnings : list of str
+        Design-time warnings about the sample time (module docstring), after
+        :meth:`design` with a sample time.
 
     Notes
     -----
     Study keys: ``method`` (``"pole-placement"`` with ``poles`` [1/s], numbers or
     ``[re, im]`` pairs; or ``"quadratic"`` with ``Q``, file units by state name as for
-    ``lqr``), ``gain_margin`` (> 1, default 1.5), ``boundary_layer`` (width of sigma, SI
-    with the surface normalised as above), ``force_limit``.
+    ``lqr``), ``gain_margin`` (> 1, default 1.5), ``gains`` (``"scaled"`` or
+    ``"offset"``), ``boundary_layer`` (a velocity: bare numbers in the model's velocity
+    unit, or quantity strings; one, or one per input), ``force_limit``.
     """
 
     kind = "sliding"
@@ -366,6 +402,7 @@ class SlidingController(Controller):
         surface: Any = None,
         gain_margin: float = 1.5,
         boundary_layer: Any = None,
+        gains: str = "scaled",
         name: str = "SM",
         force_limit: float | None = None,
     ):
@@ -388,6 +425,10 @@ class SlidingController(Controller):
             self.boundary_layer: np.ndarray | None = phi
         else:
             self.boundary_layer = None
+        if gains not in _GAINS:
+            raise InputError(f"unknown gains {gains!r} (expected one of: "
+                             f"{', '.join(_GAINS)})", key=self._key("gains"))
+        self.gains = gains
         self.method = method
         self.poles = poles
         self.Q = Q
@@ -419,14 +460,25 @@ class SlidingController(Controller):
             Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
                               file=spec.file, key=spec.key("Q"), require="psd")
         gm = t.number("gain_margin", 1.5)
+        gains = t.string("gains", "scaled", _GAINS)
         bl = t.raw("boundary_layer", None)
         if bl is not None:
-            bl = spec.number_list("boundary_layer", bl, pl.n_u)
+            vals = bl if isinstance(bl, list) else [bl]
+            if not vals or len(vals) not in (1, pl.n_u):
+                raise spec.error("boundary_layer", f"expected one velocity or {pl.n_u} (one "
+                                 "per input)")
+            bl = [to_si(v, "velocity", spec.units, key=spec.key("boundary_layer"),
+                        file=spec.file) for v in vals]
         try:
-            return cls(method, poles, Q, gain_margin=gm, boundary_layer=bl, name=spec.name,
-                       force_limit=spec.force_limit())
+            return cls(method, poles, Q, gain_margin=gm, boundary_layer=bl, gains=gains,
+                       name=spec.name, force_limit=spec.force_limit())
         except InputError as exc:
             raise exc.located(spec.file) from None
+
+    @property
+    def continuous_law(self) -> bool:
+        """Continuous with a boundary layer; ``sgn(sigma)`` switches discontinuously."""
+        return self.boundary_layer is not None
 
     def _key(self, option: str) -> str:
         return f"controller.{self.name}.{option}"
@@ -474,6 +526,69 @@ class SlidingController(Controller):
         self.SB_inv = np.linalg.inv(SB)
         self.Psi = S @ A
         self.n_input = m
+        Ts = float(ctx.sample_time or 0.0)
+        scale = getattr(ctx.plant, "measured_state_scale", None)
+        self.warnings = self.sampling_warnings(Ts, scale) if Ts > 0 else []
+
+    def sampled_growth(self, sample_time: float, x_scale: Any = None,
+                       horizon: float = 5.0) -> float:
+        """The largest growth ``max_k |x_k| / |x_0|`` of the sampled nominal loop.
+
+        The linear plant held over ``sample_time`` (exact zero-order hold), the law
+        without force limit and without disturbance, from each state ``x_0 = x_scale_i
+        e_i`` (default 1 in SI), over ``max(200, horizon/Ts)`` samples (at most 20000);
+        stops once beyond 1e6 (or decayed below 1e-9).  A loop that diverges gives a
+        large number (1e6 or more); a stable one, the transient's overshoot (the state
+        mixes displacements and velocities).
+        """
+        self._check()
+        A, B = self.A, self.B
+        n, m = B.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:] = A, B
+        E = sla.expm(M * sample_time)
+        Phi, Gam = E[:n, :n], E[:n, n:]
+        scale = np.ones(n) if x_scale is None else np.asarray(x_scale, float)
+        N = int(min(20000, max(200, math.ceil(horizon / sample_time))))
+        X = np.diag(scale)  # one initial state per column
+        x0 = np.linalg.norm(X, axis=0)
+        absPsi, phi = np.abs(self.Psi), self.boundary_layer
+        k_sw = self.gain_margin if self.gains == "scaled" else self.gain_margin - 1.0
+        worst = 1.0
+        for _ in range(N):
+            sig = self.S @ X
+            sw = np.sign(sig) if phi is None else np.clip(sig / np.reshape(phi, (-1, 1)),
+                                                         -1.0, 1.0)
+            us = -k_sw * sw * (absPsi @ np.abs(X))
+            if self.gains == "offset":
+                us = us - self.Psi @ X
+            X = Phi @ X + Gam @ (self.SB_inv @ us)
+            g = np.linalg.norm(X, axis=0) / x0
+            if not np.all(np.isfinite(g)) or g.max() >= 1e6:
+                return float("inf") if not np.all(np.isfinite(g)) else float(g.max())
+            worst = max(worst, float(g.max()))
+            if g.max() < 1e-9:  # decayed
+                break
+        return worst
+
+    def sampling_warnings(self, sample_time: float, x_scale: Any = None) -> list[str]:
+        """Warnings about running this design at a sample time (module docstring)."""
+        self._check()
+        out = []
+        poles = sliding_poles(self.A, self.B, self.S)
+        fastest = poles[np.argmax(np.abs(poles))]
+        nyquist = math.pi / sample_time
+        if abs(fastest) > nyquist:
+            out.append(f"a sliding pole ({_pole_text(fastest)} /s) is faster than pi/Ts = "
+                       f"{nyquist:.4g} /s: the sample time {sample_time:g} s cannot follow "
+                       "the sliding motion")
+        growth = self.sampled_growth(sample_time, x_scale)
+        if not growth < 1e6:
+            out.append(f"the sampled loop (the nominal linear plant held over Ts = "
+                       f"{sample_time:g} s, this law without force limit) diverges: expect "
+                       "the run to diverge or chatter; use a shorter sample time, slower "
+                       "sliding poles, a boundary layer or a smaller gain margin")
+        return out
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The surface in file units and the poles of the sliding motion.
@@ -539,6 +654,8 @@ class SlidingController(Controller):
         g = self.gain_margin
         absPsi = np.abs(self.Psi)
         phi = self.boundary_layer
+        # "scaled": u* = -g sw |psi| |x|; "offset": u* = -psi x - (g - 1) sw |psi| |x|
+        k_sw = g if self.gains == "scaled" else g - 1.0
         if _is_casadi(x):
             sig = ca.mtimes(ca.DM(self.S), x)
             mag = ca.mtimes(ca.DM(absPsi), ca.fabs(x))
@@ -546,14 +663,20 @@ class SlidingController(Controller):
                 sw = ca.sign(sig)
             else:
                 sw = ca.fmin(ca.fmax(sig / ca.DM(np.broadcast_to(phi, (sig.shape[0],))), -1), 1)
-            return ca.mtimes(ca.DM(self.SB_inv), -g * sw * mag)
+            us = -k_sw * sw * mag
+            if self.gains == "offset":
+                us = us - ca.mtimes(ca.DM(self.Psi), x)
+            return ca.mtimes(ca.DM(self.SB_inv), us)
         x = np.asarray(x, dtype=float)
         col = x.ndim == 2
         xv = x.reshape(-1)
         sig = self.S @ xv
         mag = absPsi @ np.abs(xv)
         sw = np.sign(sig) if phi is None else np.clip(sig / phi, -1.0, 1.0)
-        u = self.SB_inv @ (-g * sw * mag)
+        us = -k_sw * sw * mag
+        if self.gains == "offset":
+            us = us - self.Psi @ xv
+        u = self.SB_inv @ us
         return u.reshape(-1, 1) if col else u
 
     def law(self, x: Any, w: Any, z: Any, t: Any) -> tuple[Any, Any]:
