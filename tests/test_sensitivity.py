@@ -364,6 +364,9 @@ def test_actuator_parameters_of_an_rea_damper():
     d.update(duration=2.0)
     d.pop("reference", None)
     d["controller"] = [c for c in d["controller"] if c["name"] in ("LQ", "SM")]
+    # a boundary layer makes the sliding law continuous (without one it has no derivative)
+    d["controller"] += [dict(c, name="SM_BL", boundary_layer="0.5 m/s")
+                        for c in d["controller"] if c["name"] == "SM"]
     st = study_from_dict(d, REA_STUDY)
     wrt = ["damper.tmd.actuator.inertia", "damper.tmd.actuator.screw_pitch"]
     runs = {r.controller: r for r in sensitivities(st, wrt, ["floor1.disp.rms"])}
@@ -372,4 +375,5 @@ def test_actuator_parameters_of_an_rea_damper():
         fd = _fd_model(st, _lq(st), i, "floor1.disp.rms")
         assert _rel(runs["LQ"].gradient[path], fd) < 1e-5, path
     # sliding mode: differentiated with its design held fixed, and said so
-    assert any("held fixed" in n for n in runs["SM"].notes)
+    assert any("held fixed" in n for n in runs["SM_BL"].notes)
+    assert runs["SM"].validity == "unavailable" and runs["SM"].value is None

@@ -42,8 +42,17 @@ A model parameter moves the plant *and* the designs that follow it: a continuous
 is redesigned (its ``dK/dp`` from the same Riccati derivative with ``dA, dB``), so the
 derivative is the slope of a sweep of that parameter.  Gains given in the study (state
 feedback, proportional, feedforward) do not depend on the model.  Other symbolic
-controllers (sliding mode, neural, fuzzy, generation, discrete LQR) are differentiated
-with their design held fixed, and the run says so in ``notes``.
+controllers (sliding mode with a boundary layer, neural, fuzzy, discrete LQR) are
+differentiated with their design held fixed, and the run says so in ``notes``.
+
+Where a derivative does not exist or cannot be formed the controller is not skipped: its
+entries have ``validity = "unavailable"``, no value and no gradient, and the reason in
+``notes`` — a controller solved on line (MPC: sweep the parameter instead), one that acts
+through an actuator model that is not differentiated (a continuous drive rule: the
+generation mode), and a law that switches discontinuously (sliding mode without a
+boundary layer: its run jumps as a parameter moves, e.g. the drift RMS by 0.8 % between
+``k`` and ``k (1 + 1e-6)``, so AD would give the derivative of the run with its switching
+sequence held fixed, which is not the slope of the metric).
 """
 
 from __future__ import annotations
@@ -91,8 +100,8 @@ class SensitivityRun:
     Attributes
     ----------
     controller, metric : str
-    value : float
-        ``J`` at the nominal parameters.
+    value : float or None
+        ``J`` at the nominal parameters (None where unavailable).
     gradient : dict
         ``{path: dJ/dP}`` (None where undefined: a peak whose argmax is not unique).
     elasticity : dict
@@ -100,8 +109,10 @@ class SensitivityRun:
     parameters : dict
         ``{path: P}``, the nominal values.
     mode : str
-        ``"forward"`` or ``"reverse"``.
+        ``"forward"`` or ``"reverse"`` (``"none"`` where unavailable).
     notes : list of str
+    validity : str
+        ``"derivative"``, or ``"unavailable"`` (no derivative: the reason in ``notes``).
     """
 
     controller: str
@@ -112,14 +123,18 @@ class SensitivityRun:
     parameters: dict[str, float]
     mode: str
     notes: list[str] = field(default_factory=list)
+    validity: str = "derivative"
 
     def as_json(self) -> dict:
-        """The run's entry of ``reatool sensitivity --json``."""
+        """The run's entry of ``reatool sensitivity --json`` (``validity`` where not a
+        derivative)."""
         out = {"controller": self.controller, "metric": self.metric, "value": self.value,
                "gradient": dict(self.gradient), "elasticity": dict(self.elasticity),
                "parameters": dict(self.parameters), "mode": self.mode}
         if self.notes:
             out["notes"] = list(self.notes)
+        if self.validity != "derivative":
+            out["validity"] = self.validity
         return out
 
     def ranked(self) -> list[tuple[str, float, float | None, float | None]]:
@@ -269,7 +284,8 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     metrics : sequence of str
         Metric names (:data:`SENSITIVITY_METRICS`).
     controllers : sequence of str, optional
-        Controllers to differentiate (default: every symbolic one of the study).
+        Controllers to differentiate (default: every one of the study; those that cannot
+        be differentiated get entries with ``validity = "unavailable"``).
     smooth : {"pnorm", "lse"}
         The smooth peak's form.
     sharpness : float, optional
@@ -287,7 +303,7 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     Raises
     ------
     InputError
-        An unknown parameter path or metric, no symbolic controller.
+        An unknown parameter path or metric, no controller that can be differentiated.
     ComputationError
         A diverging run.
     """
@@ -308,26 +324,68 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
         _parse_metric(m, study.plant)
     chosen = (study.controllers if controllers is None
               else [study.controller(n) for n in controllers])
-    chosen = [c for c in chosen if c.symbolic]
-    if not chosen:
-        raise InputError("no symbolic controller to differentiate (MPC runs are solved "
-                         "step by step)", study.path, "controller")
     # loops of the chosen controllers and of the symbolic ones named by a path
     named = {p.split(".")[1] for p in wrt if p.startswith("controller.") and "." in p[11:]}
-    others = [c for c in study.controllers if c.symbolic and c.name in named
-              and c not in chosen]
-    loops = {}
-    for c in chosen + others:
-        loop, ctx = _make_loop(study, c)
-        loops[c.name] = (loop, c.tunables(ctx))
+    loops, refused = {}, {}
+    for c in chosen + [c for c in study.controllers if c.name in named and c not in chosen]:
+        reason = _refusal(c)
+        if reason is None:
+            loop, ctx = _make_loop(study, c)
+            if not loop.actuator.differentiable:
+                reason = ("it acts through an actuator model that is not differentiated (a "
+                          "continuous drive rule, as the generation mode's)")
+            else:
+                loops[c.name] = (loop, c.tunables(ctx))
+        if reason is not None and c in chosen:
+            refused[c.name] = reason
+    if not loops or not any(c.name in loops for c in chosen):
+        why = "; ".join(f"{n}: {r}" for n, r in refused.items())
+        raise InputError(f"no controller to differentiate ({why})", study.path, "controller")
+    for path in wrt:
+        head = path.split(".")
+        if head[0] == "controller" and len(head) > 1 and head[1] in refused:
+            raise InputError(f"{path}: controller {head[1]!r} has no derivative: "
+                             f"{refused[head[1]]}", study.path, "--wrt")
     _resolve(study, wrt, loops)
     model_idx = study.plant.parameter_paths()
     out = []
     for c in chosen:
+        if c.name in refused:
+            out.extend(_unavailable(study, c.name, refused[c.name], wrt, metrics, model_idx,
+                                    loops))
+            continue
         loop, tun = loops[c.name]
         out.extend(_controller_sensitivities(study, loop, tun, wrt, metrics, model_idx,
                                              smooth, sharpness, mode, compile, loops))
     return out
+
+
+def _refusal(c: Controller) -> str | None:
+    """Why a controller's runs have no derivative (None: they have)."""
+    if not c.symbolic:
+        return (f"a {c.kind} controller solves a problem at every sample outside the "
+                "differentiable run (MPC); sweep the parameter instead (reatool sweep)")
+    if not c.continuous_law:
+        return (f"the {c.kind} law switches discontinuously (no boundary layer): its run "
+                "jumps as a parameter moves, so the metric has no derivative (AD would hold "
+                "the switching sequence fixed); give the controller a boundary_layer, or "
+                "sweep the parameter")
+    return None
+
+
+def _unavailable(study, name: str, reason: str, wrt, metrics, model_idx, loops
+                 ) -> list[SensitivityRun]:
+    """The entries of a controller whose runs have no derivative (no value, no gradient)."""
+    values = {}
+    for path in wrt:
+        if path in model_idx:
+            values[path] = float(study.plant.p0[model_idx[path]])
+        else:
+            values[path] = _other_value(path, loops)
+    none = dict.fromkeys(wrt)
+    return [SensitivityRun(name, metric, None, dict(none), dict(none), dict(values), "none",
+                           [f"controller {name!r}: no derivative: {reason}"], "unavailable")
+            for metric in metrics]
 
 
 def _make_loop(study, c: Controller) -> tuple[ClosedLoop, DesignContext]:

@@ -67,6 +67,7 @@ def plot_elasticities(runs: Sequence, path: str | Path | None = None,
 def plot_all(runs: Sequence, out: str | Path) -> list[Path]:
     """``sensitivity_<metric>.png`` in ``out`` for every metric of ``runs``."""
     out = Path(out)
+    runs = [r for r in runs if getattr(r, "validity", "derivative") != "unavailable"]
     metrics = list(dict.fromkeys(r.metric for r in runs))
     return [save_figure(plot_elasticities([r for r in runs if r.metric == mt]),
                         out / f"sensitivity_{file_slug(mt, keep='.')}.png")
@@ -78,9 +79,14 @@ def _fmt(v: float | None) -> str:
 
 
 def sensitivity_table(runs: Sequence) -> str:
-    """A text table per controller × metric, parameters ranked by |elasticity| (SI)."""
+    """A text table per controller × metric, parameters ranked by |elasticity| (SI); a
+    controller without a derivative gets its reason."""
     lines = []
     for r in runs:
+        if r.value is None:
+            lines.append(f"{r.controller}  {r.metric}: not available")
+            lines += [f"  note: {note}" for note in r.notes] + [""]
+            continue
         lines.append(f"{r.controller}  {r.metric} = {r.value:.6g} (SI)   [{r.mode} mode]")
         width = max(len(p) for p in r.gradient)
         lines.append(f"  {'#':>2}  {'parameter':<{width}}  {'value (SI)':>12}  "
