@@ -265,3 +265,9 @@ def test_the_run_output_marks_the_events(tmp_path):
     assert sorted(ln.get_xdata()[0] for ln in lines) == [8.0, 12.0]
     text = segments_table(st, runs)
     assert "sensor floor1.z held at 8 s" in text and "actuator of tmd off at 12 s" in text
+
+
+def test_faults_study_reads_its_events():
+    st = load_study(ROOT / "studies" / "faults_sdof.toml")
+    assert [e.describe() for e in st.events] == [
+        {"time": 40.0, "sensor_fault": "floor1.z"}, {"time": 70.0, "actuator_fault": "tmd"}]

@@ -22,7 +22,7 @@ from reatool.dynamics import build_plant
 from reatool.errors import ComputationError
 from reatool.model import load_model
 from reatool.simulate import design_context
-from reatool.study import run_study, study_from_dict
+from reatool.study import load_study, run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = str(ROOT / "models" / "sdof_tmd.toml")
@@ -124,3 +124,21 @@ def test_sliding_kind_reads_gains():
     c = make_controller({"name": "SM", "kind": "sliding", "poles": [-1, -2, -3],
                          "gains": "offset"}, plant)
     assert c.gains == "offset"
+
+
+def test_the_offset_reading_reproduces_table_6_1_and_fig_6_8():
+    """Seed Table 6.1 (15 kip limit) and Fig. 6.8 (208 / 64 kip without a limit)."""
+    st = load_study(ROOT / "studies" / "ex6_1_sliding_offset.toml")
+    runs = {r.name: r for r in run_study(st)}
+    table = {"SM_PP": (0.9052, 0.3037, 34.1406, 11.9539),
+             "SM_QM": (0.9246, 0.4291, 33.3344, 13.6624)}
+    for name, ref in table.items():
+        m = runs[name].metrics
+        got = [m.value(k) / INCH for k in ("floor1.disp.peak", "floor1.disp.rms",
+                                            "tmd.stroke.peak", "tmd.stroke.rms")]
+        np.testing.assert_allclose(got, ref, rtol=3e-3)
+    kip = 4448.2216152605
+    force = {n: runs[n].metrics.value("tmd.force.peak") / kip for n in ("SM_PP_free",
+                                                                        "SM_QM_free")}
+    assert force == {"SM_PP_free": pytest.approx(208, rel=5e-3),
+                     "SM_QM_free": pytest.approx(64, rel=5e-3)}
