@@ -23,7 +23,7 @@ from reatool.dynamics import build_plant, linearize, modal_analysis
 from reatool.errors import InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
-from reatool.study import study_from_dict
+from reatool.study import run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP, INCH = 4448.2216152605, 0.0254
@@ -153,3 +153,33 @@ def test_linear_run_of_a_lossy_screw_is_refused(tmp_path):
     with pytest.raises(InputError) as exc:
         study_from_dict(d, tmp_path / "s.toml")
     assert exc.value.key == "nonlinear" and "seed-ratio" in str(exc.value)
+
+
+def test_the_electrical_account_includes_the_screw_loss(tmp_path):
+    """Averaged drive in the loop, η = 0.9: the drive's mechanical work is the machine's
+    (the plant's actuator flow, Te θ'), the structure gets that less the screw's loss, and
+    the store's energy closes on it (terminal balance)."""
+    mp = tmp_path / "m.toml"
+    mp.write_text((ROOT / "models" / "sdof_tmd_rea.toml").read_text().replace(
+        "screw_efficiency = 1.0", "screw_efficiency = 0.9"))
+    d = {"model": str(mp), "hysteresis": False, "duration": 5.0, "dt": 0.01,
+         "sample_time": 0.01,
+         "excitation": [{"kind": "wind", "amplitude": 9.75, "frequency": "1 rad/s"}],
+         "controller": [{"name": "LQ", "kind": "lqr", "Q": [2000, 1, 1, 1], "R": 0.1}],
+         "electrical": {"fidelity": "averaged", "tmd": {
+             "machine": {"rated_power": "50 kW", "voltage": "500 V", "Rs": "0.11 ohm",
+                         "Ls": "50 uH", "Kb": "0.24588 V*s/rad", "poles": 2},
+             "drive": {"control": "pwm", "switching_frequency": "25 kHz"},
+             "storage": {"kind": "source", "voltage": "500 V", "resistance": "0.1 ohm"}}}}
+    (r,) = run_study(study_from_dict(d, tmp_path / "s.toml"))
+    e = r.electrical
+    b = r.metrics.balance
+    assert e["mechanical"] == pytest.approx(b.actuator, rel=1e-6)
+    assert e["screw_loss"] == pytest.approx(b.screw, rel=1e-12) and b.screw > 0
+    assert abs(e["terminal_balance_residual"]) < 1e-6
+    assert abs(b.residual) < 1e-6
+    # the structure's share, from the force and stroke-velocity histories (held force,
+    # trapezoid in the velocity; close to the integrated flow)
+    F, V = r.result.output("tmd.force"), r.result.output("tmd.stroke_velocity")
+    structure = np.sum(F[:-1] * (V[:-1] + V[1:]) / 2) * r.result.dt
+    assert structure == pytest.approx(b.actuator - b.screw, rel=2e-2)

@@ -143,7 +143,8 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     (what the link needed beyond what the stores could serve at their limits, or
     returned beyond what they could take, :class:`reatool.electrical.EnergyAccount`) [J],
     ``soc_min``/``soc_max`` (None without a battery or capacitor), ``balance_residual``
-    [J], ``plant_actuator_work`` [J] and ``terminal_balance_residual`` (energy out of the
+    [J], ``plant_actuator_work`` (the machines' work on their screws) and ``screw_loss``
+    (what the ball screws lost of it) [J] and ``terminal_balance_residual`` (energy out of the
     stores minus plant actuator work, losses and magnetic change, over the largest term;
     exact only when every actuator has an electrical model); ``fidelity``; per damper
     the full summary under ``dampers``
@@ -172,6 +173,8 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
              out["store_loss"], -out["unmet"]]
     scale = max([abs(drawn)] + [abs(t) for t in terms]) or 1.0
     out["plant_actuator_work"] = plant_work
+    # of the machines' work, what the ball screws lost (the structure received the rest)
+    out["screw_loss"] = float(result.work[-1, 5]) if result.work.shape[1] > 5 else 0.0
     out["terminal_balance_residual"] = (drawn - sum(terms)) / scale
     socs = [d for d in per.values() if d["soc_min"] is not None]
     out["soc_min"] = min(d["soc_min"] for d in socs) if socs else None
