@@ -45,6 +45,9 @@ from reatool.errors import ComputationError, InputError
 
 __all__ = ["Controller", "DesignContext"]
 
+_BIG = 1e300
+"""Stand-in for an absent limit of one input in a CasADi graph (no inf·0)."""
+
 
 @dataclass
 class DesignContext:
@@ -89,8 +92,9 @@ class Controller:
     ----------
     name : str
         The controller's name in the study.
-    force_limit : float, optional
-        Saturation of every input, SI force (or torque with an actuator).
+    force_limit : float or numpy.ndarray, optional
+        Saturation of every input, or of each input (``inf``: none), SI force (or torque
+        with an actuator); 0 holds that input at zero.
 
     Attributes
     ----------
@@ -98,6 +102,9 @@ class Controller:
         Set by :meth:`design` once the design is made.
     context : DesignContext or None
         The context of the last design.
+    warnings : list of str
+        Warnings of the last design (a design that will run badly at its sample time),
+        one line each; ``reatool design`` and ``reatool run`` print them.
 
     Notes
     -----
@@ -125,6 +132,7 @@ class Controller:
         self.n_state = 0
         self.designed = False
         self.context: DesignContext | None = None
+        self.warnings: list[str] = []
 
     # --- the study table ----------------------------------------------------------
     @classmethod
@@ -140,6 +148,7 @@ class Controller:
     def design(self, ctx: DesignContext) -> None:
         """Design from the plant (:meth:`compute_design`); called once before a run."""
         self.designed = False
+        self.warnings = []
         self.compute_design(ctx)
         self.context = ctx
         self.designed = True
@@ -152,6 +161,13 @@ class Controller:
         """Raise a ComputationError when the controller has not been designed."""
         if not self.designed:
             raise ComputationError(f"controller {self.name!r} used before design()")
+
+    @property
+    def continuous_law(self) -> bool:
+        """Whether the law is continuous in the state (a switching law is not: its runs,
+        and their metrics, jump as a parameter moves, so they have no derivative).
+        True unless a kind says otherwise."""
+        return True
 
     @property
     def depends_on_model(self) -> bool:
@@ -186,13 +202,23 @@ class Controller:
         return np.zeros(self.n_input), z
 
     def saturate(self, u):
-        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values)."""
+        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values).
+
+        The limit is one number for every input or one per input (``inf``: none); a
+        limit of 0 holds that input at zero (the actuator is off).
+        """
         if self.force_limit is None:
             return u
-        lim = float(self.force_limit)
+        lim = np.asarray(self.force_limit, float)
         if isinstance(u, ca.SX | ca.MX | ca.DM):
-            return ca.fmin(ca.fmax(u, -lim), lim)
-        return np.clip(u, -lim, lim)
+            if lim.ndim == 0:
+                return ca.fmin(ca.fmax(u, -float(lim)), float(lim))
+            L = ca.DM(np.minimum(lim, _BIG).reshape(-1, 1))
+            return ca.fmin(ca.fmax(u, -L), L)
+        if lim.ndim == 0:
+            return np.clip(u, -float(lim), float(lim))
+        shape = np.shape(u)
+        return np.clip(np.ravel(u), -lim, lim).reshape(shape)
 
     # --- what sweeps, sensitivities and reports ask -------------------------------
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:

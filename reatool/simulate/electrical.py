@@ -25,7 +25,6 @@ per electrical damper, an :class:`ElectricalHistory` with its time histories and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -116,6 +115,7 @@ class ElectricalHistory:
             "ripple_pp": float((v.max() - v.min()) / v0),
             "i_dc_min": float(i.min()), "i_dc_max": float(i.max()),
             "curtailed_steps": int(np.count_nonzero(self.outputs["curtailment"] < 1 - 1e-9)),
+            "unmet": e.unmet,
             "balance_residual": e.residual(), "terminal_residual": e.store_residual(),
         }
 
@@ -187,8 +187,7 @@ class ElectricalActuators(Actuator):
         return np.concatenate([m.p0 for m in self.models.values()])
 
     def _ratio(self, p, d: int):
-        ip, ie = self.ratio_params[d]
-        return 2.0 * math.pi * p[ie] / p[ip]
+        return self.plant.screw_ratio(self.dampers[d], p)
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
         """The drives' mean torques for the step, the plant's step with them, then the
@@ -252,4 +251,4 @@ def _account(model: AveragedModel, states: np.ndarray) -> EnergyAccount:
     w_mag = float(model.drive.machine.Ls) * (states[-1, 0] ** 2 - states[0, 0] ** 2) / kt ** 2
     return EnergyAccount(dc=float(w[2]), copper=float(w[4]), converter=float(w[5]),
                          mechanical=float(w[6]), magnetic_change=float(w_mag),
-                         store_change=-float(w[3]), store_loss=float(w[7]))
+                         store_change=-float(w[3]), store_loss=float(w[7]), unmet=float(w[8]))

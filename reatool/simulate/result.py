@@ -11,7 +11,7 @@ from reatool.units import UnitSystem
 
 __all__ = ["Result", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
 
-FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic")
+FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic", "screw")
 
 OUTPUT_KINDS_BY_SUFFIX = {".drift": "length", ".disp": "length", ".stroke": "length",
                           ".vel": "velocity", ".stroke_velocity": "velocity",
@@ -36,9 +36,9 @@ class Result:
         Named outputs with the input applied during the step.
     u : numpy.ndarray, shape (N, n_u)
         Input applied during each step (after delay, limits and the actuator model).
-    work : numpy.ndarray, shape (N + 1, 5)
-        Cumulative energy flows [J] at ``t_0 … t_N`` (wind, ground, actuator, viscous,
-        hysteretic), integrated with the states.
+    work : numpy.ndarray, shape (N + 1, 6)
+        Cumulative energy flows [J] at ``t_0 … t_N`` (:data:`FLOW_NAMES`), integrated
+        with the states.
     x_final : numpy.ndarray
         The state at ``t_N`` = duration.
     state_names, output_names, input_names : list of str
