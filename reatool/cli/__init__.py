@@ -1,4 +1,4 @@
-"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | size-storage.
+"""The ``reatool`` command: model files, studies, sweeps, reports and the shipped examples.
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
 1 on a failure of the computation.
@@ -18,6 +18,7 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from reatool import __version__
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["COMMANDS", "ArgumentParser", "build_parser", "main", "run_guarded"]
@@ -34,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                "write a Markdown report (report.md) of a run or sweep output directory"),
     "size-storage": ("reatool.cli.size_storage",
                      "smallest battery / supercapacitor per controller over a set of runs"),
+    "examples": ("reatool.cli.examples",
+                 "list the shipped example studies, or copy one with its model files"),
 }
 """Command name -> (module, one-line help)."""
 
@@ -53,6 +56,7 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
     """
     chosen = argv[0] if argv else None
     parser = ArgumentParser(prog="reatool", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     for name, (module_name, help_) in COMMANDS.items():
         if name != chosen:
