@@ -66,6 +66,11 @@ add_module_names = False
 
 # --- gallery ---------------------------------------------------------------------
 RUN_GALLERY = os.environ.get("REATOOL_DOCS_GALLERY", "1") not in ("", "0")
+if not RUN_GALLERY:
+    # a build without the gallery writes its pages without output; the checksums of an
+    # earlier executed build must not make the next full build take them as current
+    for _md5 in (Path(__file__).parent / "auto_examples").glob("*.md5"):
+        _md5.unlink()
 sphinx_gallery_conf = {
     "examples_dirs": [str(ROOT / "examples" / "gallery")],
     "gallery_dirs": ["auto_examples"],

@@ -31,6 +31,6 @@ print(sensitivity_table(runs))
 # %%
 # The largest elasticities first.
 for r in runs[:1]:
-    for p, value, grad, elasticity in r.ranked()[:4]:
+    for p, _value, _grad, elasticity in r.ranked()[:4]:
         print(f"{r.controller} {r.metric}: {p:<28} elasticity {elasticity:+.3f}")
 fig = plot_elasticities(runs)

@@ -1,0 +1,104 @@
+"""The documentation (docs/): its code blocks run, and it builds without a warning.
+
+- Every ``>>>`` block of the pages runs as a doctest from the repository root (the pages
+  use the shipped models and studies by their repository paths).
+- The Sphinx build with warnings as errors: pages and the API reference without
+  executing the gallery (quick), the gallery too with ``REATOOL_SLOW=1``.  ``.ci/run``
+  builds the whole site, gallery included, with ``-W``.
+- The docstring pre-processing of docs/conf.py (bars as absolute values, relative
+  references) against hand-written cases.
+"""
+
+from __future__ import annotations
+
+import doctest
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import reatool
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+SLOW = os.environ.get("REATOOL_SLOW", "0") not in ("", "0")
+PAGES = sorted(p for p in DOCS.rglob("*.rst")
+               if "_build" not in p.parts and ">>>" in p.read_text(encoding="utf-8"))
+
+
+def test_pages_with_examples_are_found():
+    names = {p.relative_to(DOCS).as_posix() for p in PAGES}
+    assert {"getting_started.rst", "theory/mechanics.rst", "theory/energy.rst",
+            "howto/events.rst"} <= names
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(DOCS).as_posix() for p in PAGES])
+def test_page_doctests(page, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    result = doctest.testfile(str(page), module_relative=False, verbose=False,
+                              optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0
+    assert result.failed == 0, f"{result.failed} failing example(s) in {page.name}"
+
+
+def _conf():
+    spec = importlib.util.spec_from_file_location("reatool_docs_conf", DOCS / "conf.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_docstring_bars_are_escaped_outside_literals():
+    conf = _conf()
+    lines = ["Peak ``max |y|`` is max |y(t)|, :math:`|x|` stays.",
+             "Example::",
+             "",
+             "    |u| <= limit",
+             "",
+             ">>> abs(-1) | 0",
+             "1",
+             "",
+             "Back to |text|."]
+    conf.escape_docstring_bars(None, "function", "f", None, {}, lines)
+    assert lines == ["Peak ``max |y|`` is max \\|y(t)\\|, :math:`|x|` stays.",
+                     "Example::", "", "    |u| <= limit", "",
+                     ">>> abs(-1) | 0", "1", "", "Back to \\|text\\|."]
+
+
+def test_relative_references_resolve_against_the_documented_module():
+    conf = _conf()
+    lines = ["its formulation (:mod:`.problem`, :mod:`.model`), :func:`~.nowhere`"]
+    conf.absolute_references(None, "module", "reatool.control.mpc", None, {}, lines)
+    assert lines == ["its formulation (:mod:`~reatool.control.mpc.problem`, "
+                     ":mod:`~reatool.control.mpc.model`), :func:`~.nowhere`"]
+
+
+def test_public_api_page_lists_every_name():
+    _conf().write_public_api(DOCS / "api" / "public.rst")
+    text = (DOCS / "api" / "public.rst").read_text()
+    for name in reatool._API:
+        assert f"``rt.{name}``" in text
+    assert ":obj:`~reatool.simulate.run.simulate`" in text
+
+
+def test_docs_build_without_warnings(tmp_path):
+    pytest.importorskip("sphinx")
+    pytest.importorskip("sphinx_gallery")
+    pytest.importorskip("numpydoc")
+    env = {**os.environ, "REATOOL_DOCS_GALLERY": "1" if SLOW else "0",
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q",
+                          "-b", "html", str(DOCS), str(tmp_path / "html")],
+                         cwd=ROOT, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-4000:]
+    html = tmp_path / "html"
+    assert (html / "theory" / "mechanics.html").is_file()
+    assert (html / "api" / "generated" / "reatool.simulate.closed_loop.html").is_file()
+    assert "reatool.model.load.load_model" in (html / "api" / "public.html").read_text()
+    if SLOW:  # the executed gallery: printed tables and figures on the page
+        page = (html / "auto_examples" / "plot_seed_tables.html").read_text()
+        assert "sphx-glr-script-out" in page and "reference" in page
+        assert list((html / "_images").glob("sphx_glr_plot_sweep_gain_*.png"))
