@@ -109,8 +109,9 @@ mathjax3_config = {"tex": {"macros": {"d": r"\mathrm{d}"}}}
 # --- the public namespace page, generated from reatool._API ------------------------
 def write_public_api(path: Path) -> None:
     """``api/public.rst``: every name of ``reatool._API`` (what ``import reatool as rt``
-    offers) in an autosummary table under its canonical path, grouped by the module
-    that provides it; so that the page cannot drift from the table."""
+    offers) in an autosummary table (the summary line of each) under its canonical
+    path, grouped by the module that provides it; so that the page cannot drift from
+    the table."""
     groups: dict[str, list[tuple[str, str]]] = {}
     for name, module in reatool._API.items():
         obj = getattr(reatool, name)
@@ -126,10 +127,10 @@ def write_public_api(path: Path) -> None:
              ":func:`~reatool.simulate.run.simulate`.  Each name links to its documentation",
              "in the module that defines it.", ""]
     for module, items in groups.items():
-        lines += [f"``{module}``", "-" * (len(module) + 4), "", ".. list-table::",
-                  "   :widths: 25 75", ""]
-        for name, canonical in items:
-            lines += [f"   * - ``rt.{name}``", f"     - :obj:`~{canonical}`"]
+        names = ", ".join(f"``rt.{name}``" for name, _ in items)
+        lines += [f"``{module}``", "-" * (len(module) + 4), "", names, "",
+                  ".. autosummary::", "   :nosignatures:", ""]
+        lines += [f"   ~{canonical}" for _, canonical in items]
         lines.append("")
     text = "\n".join(lines)
     if not path.is_file() or path.read_text() != text:

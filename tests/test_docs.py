@@ -81,7 +81,8 @@ def test_public_api_page_lists_every_name():
     text = (DOCS / "api" / "public.rst").read_text()
     for name in reatool._API:
         assert f"``rt.{name}``" in text
-    assert ":obj:`~reatool.simulate.run.simulate`" in text
+    assert "   ~reatool.simulate.run.simulate" in text
+    assert "   ~reatool.model.load.load_model" in text
 
 
 def test_docs_build_without_warnings(tmp_path):
