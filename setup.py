@@ -24,11 +24,12 @@ class build_py_with_examples(build_py):
         super().run()
         if self.editable_mode:  # a source checkout uses the repository's own folders
             return
+        shipped = Path(self.build_lib, "reatool", "examples")
+        shutil.rmtree(shipped, ignore_errors=True)  # no stale copy from an earlier build
         for folder, patterns in SHIPPED.items():
             for pattern in patterns:
                 for src in sorted((ROOT / folder).glob(pattern)):
-                    dst = Path(self.build_lib, "reatool", "examples", folder,
-                               src.relative_to(ROOT / folder))
+                    dst = shipped / folder / src.relative_to(ROOT / folder)
                     dst.parent.mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(src, dst)
 

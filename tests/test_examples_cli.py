@@ -159,10 +159,12 @@ def wheel(tmp_path_factory) -> Path:
 
 def test_wheel_ships_models_studies_and_markers(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    for folder, pattern in (("models", "*.toml"), ("studies", "*.toml"),
-                            ("studies", "electrical/*.toml")):
-        for p in (ROOT / folder).glob(pattern):
-            assert f"reatool/examples/{folder}/{p.relative_to(ROOT / folder)}" in names
+    tree = {f"reatool/examples/{folder}/{p.relative_to(ROOT / folder).as_posix()}"
+            for folder, pattern in (("models", "*.toml"), ("studies", "*.toml"),
+                                    ("studies", "electrical/*.toml"),
+                                    ("studies", "README.md"))
+            for p in (ROOT / folder).glob(pattern)}
+    assert {n for n in names if n.startswith("reatool/examples/")} == tree
     assert "reatool/py.typed" in names
     assert any(n.endswith("licenses/LICENSE") for n in names)
     meta = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith("/METADATA")))
