@@ -80,11 +80,11 @@ sphinx_gallery_conf = {
     "only_warn_on_example_error": False,
     "download_all_examples": False,
     "remove_config_comments": True,
-    "within_subsection_order": "FileNameSortKey",
+    "within_subsection_order": "reatool_gallery.gallery_order",
     "capture_repr": (),
     "matplotlib_animations": False,
     # pyplot's figures, and the Figures reatool's plot functions return
-    "image_scrapers": ("gallery_figures.figure_variables", "matplotlib"),
+    "image_scrapers": ("reatool_gallery.figure_variables", "matplotlib"),
     "reset_modules": ("matplotlib",),
     "show_memory": False,
     "min_reported_time": 3600,

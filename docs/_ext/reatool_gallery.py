@@ -1,4 +1,5 @@
-"""A sphinx-gallery image scraper for the figures a gallery script holds.
+"""sphinx-gallery helpers: an image scraper for the figures a gallery script holds, and
+the order of the gallery's examples.
 
 reatool's plot functions return a matplotlib ``Figure`` made without pyplot (no global
 state, see ``reatool.report.figure``), so sphinx-gallery's matplotlib scraper, which
@@ -9,9 +10,21 @@ in the order the variables were made.
 
 from __future__ import annotations
 
-__all__ = ["figure_variables"]
+from pathlib import Path
+
+__all__ = ["ORDER", "figure_variables", "gallery_order"]
 
 _SHOWN = "_reatool_gallery_shown"
+
+ORDER = ("plot_quickstart.py", "plot_seed_tables.py", "plot_sweep_gain.py",
+         "plot_sensitivity.py", "plot_mpc_generation.py")
+"""Examples in reading order; others follow by file name."""
+
+
+def gallery_order(filename: str) -> tuple[int, str]:
+    """Sort key of ``within_subsection_order``: :data:`ORDER`, then by file name."""
+    name = Path(filename).name
+    return (ORDER.index(name) if name in ORDER else len(ORDER), name)
 
 
 def figure_variables(block, block_vars, gallery_conf, **kwargs):
