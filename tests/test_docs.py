@@ -103,3 +103,13 @@ def test_docs_build_without_warnings(tmp_path):
         page = (html / "auto_examples" / "plot_seed_tables.html").read_text()
         assert "sphx-glr-script-out" in page and "reference" in page
         assert list((html / "_images").glob("sphx_glr_plot_sweep_gain_*.png"))
+
+
+def test_cli_page_shows_every_command(tmp_path):
+    from reatool.cli import COMMANDS
+
+    _conf().write_cli_reference(tmp_path / "cli.rst")
+    text = (tmp_path / "cli.rst").read_text()
+    for name in COMMANDS:
+        assert f"usage: reatool {name} [-h]" in text
+    assert "usage: reatool examples copy [-h] [--force] [--json] name [dir]" in text
