@@ -45,9 +45,20 @@ def test_page_doctests(page, monkeypatch):
 
 
 def _conf():
+    """docs/conf.py as a module; the stand-ins it puts in sys.modules for the command
+    line's ``__main__`` modules are taken out again (they are for Sphinx only)."""
+    stubs = ("reatool.__main__", "reatool.cli.__main__")
+    before = {name: sys.modules.get(name) for name in stubs}
     spec = importlib.util.spec_from_file_location("reatool_docs_conf", DOCS / "conf.py")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        for name, mod in before.items():
+            if mod is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = mod
     return module
 
 
