@@ -190,21 +190,21 @@ def write_cli_reference(path: Path) -> None:
 write_cli_reference(Path(__file__).parent / "cli.rst")
 
 
-# --- docstrings: a bar is an absolute value, not a substitution ---------------------
-_LITERAL_SPANS = re.compile(r"(``.+?``|:math:`[^`]*`)")
+# --- docstrings: plain-text conventions made into reST ------------------------------
+_LITERAL_SPANS = re.compile(r"(``.+?``|:[\w:]+:`[^`]*`)")
 
 
-def _escape_bars(text: str) -> str:
+def _outside_literals(text: str, fn) -> str:
+    """``fn`` applied to the parts of ``text`` outside inline literals and roles."""
     parts = _LITERAL_SPANS.split(text)
-    for i in range(0, len(parts), 2):  # outside inline literals and :math:
-        parts[i] = re.sub(r"(?<!\\)\|", r"\\|", parts[i])
+    for i in range(0, len(parts), 2):
+        parts[i] = fn(parts[i])
     return "".join(parts)
 
 
-def escape_docstring_bars(app, what, name, obj, options, lines) -> None:
-    """reatool's docstrings write ``|x|`` for an absolute value in plain text; reST reads
-    ``|x|`` as a substitution.  Escape the bars outside literal blocks, doctests, inline
-    literals and math."""
+def _prose(lines: list[str], fn) -> None:
+    """Apply ``fn`` to the prose of a docstring, in place: not to literal blocks (after
+    ``::``), doctests, inline literals or roles."""
     literal_indent = None
     in_doctest = False
     for i, line in enumerate(lines):
@@ -223,12 +223,29 @@ def escape_docstring_bars(app, what, name, obj, options, lines) -> None:
             continue
         if stripped.endswith("::"):
             literal_indent = indent
-            if stripped.startswith(".."):  # a directive: its arguments are not literal
-                lines[i] = line
-            else:
-                lines[i] = _escape_bars(line[:-2]) + "::"
+            if not stripped.startswith(".."):  # a directive's arguments are left alone
+                lines[i] = _outside_literals(line[:-2], fn) + "::"
             continue
-        lines[i] = _escape_bars(line)
+        lines[i] = _outside_literals(line, fn)
+
+
+def escape_docstring_bars(app, what, name, obj, options, lines) -> None:
+    """reatool's docstrings write ``|x|`` for an absolute value in plain text; reST reads
+    ``|x|`` as a substitution.  Escape the bars outside literal blocks, doctests, inline
+    literals and roles (``:math:``)."""
+    _prose(lines, lambda t: re.sub(r"(?<!\\)\|", r"\\|", t))
+
+
+_DISSERTATION = re.compile(
+    r"\b(the REA dissertation|[Tt]he seed"
+    r"|seed(?= (?:eqs?|Ex|Exs|Table|Tables|Fig|Figs|ch|chapters?|sections?)\b))\b")
+
+
+def link_dissertation(app, what, name, obj, options, lines) -> None:
+    """"the REA dissertation" in a docstring (and the older "the seed", "seed eq. …")
+    links to the page that describes it (reference/dissertation)."""
+    _prose(lines, lambda t: _DISSERTATION.sub(
+        lambda m: f":ref:`{m.group(1)} <dissertation>`", t))
 
 
 _RELATIVE_REF = re.compile(r":(mod|func|class|meth|attr|obj|data|exc):`(~?)\.([\w.]+)`")
@@ -274,3 +291,4 @@ def absolute_references(app, what, name, obj, options, lines) -> None:
 def setup(app):
     app.connect("autodoc-process-docstring", absolute_references)
     app.connect("autodoc-process-docstring", escape_docstring_bars)
+    app.connect("autodoc-process-docstring", link_dissertation)

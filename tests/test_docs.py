@@ -79,6 +79,19 @@ def test_docstring_bars_are_escaped_outside_literals():
                      ">>> abs(-1) | 0", "1", "", "Back to \\|text\\|."]
 
 
+def test_dissertation_mentions_link_to_its_page():
+    conf = _conf()
+    lines = ["Bouc–Wen (seed eq. 3.11), as the seed's Ex. 4.1; the REA dissertation.",
+             "``the seed`` and :func:`the seed` stay; a random seed stays; seeds stay.",
+             ">>> the_seed = 1"]
+    conf.link_dissertation(None, "function", "f", None, {}, lines)
+    assert lines == [
+        "Bouc–Wen (:ref:`seed <dissertation>` eq. 3.11), as :ref:`the seed <dissertation>`'s"
+        " Ex. 4.1; :ref:`the REA dissertation <dissertation>`.",
+        "``the seed`` and :func:`the seed` stay; a random seed stays; seeds stay.",
+        ">>> the_seed = 1"]
+
+
 def test_relative_references_resolve_against_the_documented_module():
     conf = _conf()
     lines = ["its formulation (:mod:`.problem`, :mod:`.model`), :func:`~.nowhere`"]
