@@ -137,3 +137,13 @@ def test_cli_page_shows_every_command(tmp_path):
     for name in COMMANDS:
         assert f"usage: reatool {name} [-h]" in text
     assert "usage: reatool examples copy [-h] [--force] [--json] name [dir]" in text
+
+
+def test_module_pages_cover_every_child_of_reatool():
+    import pkgutil
+
+    children = {f"reatool.{m.name}" for m in pkgutil.iter_modules(reatool.__path__)
+                if m.name != "__main__"}
+    modules = _conf().layer_modules()
+    assert sorted(modules) == sorted(children)
+    assert modules[0] == "reatool.errors" and modules[-1] == "reatool.cli"
