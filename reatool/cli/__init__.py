@@ -1,7 +1,7 @@
 """The ``reatool`` command: check, design, run, sweep, sensitivity, evaluate, spectrum,
 export, report.
 
-Also size-storage (see :data:`COMMANDS`).
+Also size-storage and examples (see :data:`COMMANDS`).
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
 1 on a failure of the computation.
@@ -21,6 +21,7 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from reatool import __version__
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["COMMANDS", "ArgumentParser", "build_parser", "main", "run_guarded"]
@@ -43,6 +44,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                      "smallest battery / supercapacitor per controller over a set of runs"),
     "export": ("reatool.cli.export",
                "write a model, a controller (C, python-control) or results for other tools"),
+    "examples": ("reatool.cli.examples",
+                 "list the shipped example studies, or copy one with its model files"),
 }
 """Command name -> (module, one-line help)."""
 
@@ -62,6 +65,7 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
     """
     chosen = argv[0] if argv else None
     parser = ArgumentParser(prog="reatool", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     for name, (module_name, help_) in COMMANDS.items():
         if name != chosen:
