@@ -12,6 +12,7 @@ from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
 from reatool.simulate.electrical import ElectricalActuators
 from reatool.simulate.events import Event, run_with_events
+from reatool.simulate.memory import require_run_memory
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.units import UnitSystem, to_si
@@ -107,6 +108,12 @@ def simulate(plant, controller: Controller, excitations: Any,
     -------
     Result
 
+    Raises
+    ------
+    InputError
+        A run that needs more memory than the machine has available
+        (:func:`reatool.simulate.memory.require_run_memory`), and bad options.
+
     Examples
     --------
     >>> import reatool as rt                                          # doctest: +SKIP
@@ -123,6 +130,8 @@ def simulate(plant, controller: Controller, excitations: Any,
         if actuator is not None:
             raise InputError("give either electrical models or an actuator model")
         actuator = ElectricalActuators(plant, electrical, options.dt)
+    require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
+                       symbolic=controller.symbolic and path != "stepping")
     design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
     if events:
         return run_with_events(plant, controller, excitations, options, events,

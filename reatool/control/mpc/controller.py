@@ -315,7 +315,8 @@ class MPCController(Controller):
                 storage_capacity=None if self.storage is None else self.storage["capacity"],
                 interval=(dm.Aq, dm.Bq, dm.Eq), sample_time=Ts)
         except InputError as exc:
-            raise exc.located(key=f"{key}.{exc.key}" if exc.key else key) from None
+            raise InputError(exc.reason, exc.file,  # the problem's key, under the controller's
+                             f"{key}.{exc.key}" if exc.key else key) from None
         self._source = None
         if self.preview is True:
             self._source = self.preview_source or ctx.extra.get("disturbance")

@@ -11,7 +11,7 @@ from reatool.errors import InputError
 from reatool.numerics import zoh_with_integrals
 
 __all__ = ["DiscreteModel", "discretize", "output_weights", "prediction_matrices",
-           "condensed_cost"]
+           "condensed_cost", "condensed_bytes"]
 
 
 @dataclass(frozen=True)
@@ -143,6 +143,20 @@ def prediction_matrices(Ad, Bd, Ed, N: int):
             if p:
                 Psi[k * n : (k + 1) * n, j * p : (j + 1) * p] = AE[k - 1 - j]
     return Phi, Gam, Psi
+
+
+def condensed_bytes(n: int, m: int, p: int, N: int) -> float:
+    """Memory [bytes] of the condensed problem over a horizon of ``N`` samples.
+
+    The dense matrices of :func:`prediction_matrices`, :func:`condensed_cost` and the
+    stroke, velocity and store rows of :class:`~reatool.control.mpc.problem.MPCProblem`
+    (one per input each), with ``r = (N+1)n``: the block-diagonal weight (``r²``),
+    ``Gamma``, ``Mbar``, ``Qbar Gamma``, ``F`` and the row selectors (``7 r·Nm``),
+    ``Psi`` (``r·Np``), ``H`` with its terms and the back end's copy (``10 (Nm)²``) and
+    the disturbance rows (``3 Nm·Np``), 8 bytes each.
+    """
+    r, um, wp = (N + 1) * n, N * m, N * p
+    return 8.0 * (r * r + 7.0 * r * um + r * wp + 10.0 * um * um + 3.0 * um * wp)
 
 
 def condensed_cost(Phi, Gam, Psi, Q, R, M, P, N: int):

@@ -64,6 +64,7 @@ from reatool.control.mpc.model import (
     DiscreteModel,
     as_limit,
     as_matrix,
+    condensed_bytes,
     condensed_cost,
     discretize,
     output_weights,
@@ -71,6 +72,7 @@ from reatool.control.mpc.model import (
 )
 from reatool.errors import InputError
 from reatool.numerics import dare_gain
+from reatool.resources import require_memory
 
 __all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
 
@@ -155,6 +157,8 @@ class MPCProblem:
         if int(horizon) != horizon or horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {horizon}", key="horizon")
         self.N = int(horizon)
+        require_memory(condensed_bytes(n, m, self.n_w, self.N), f"the condensed MPC problem "
+                       f"(horizon {self.N})", key="horizon", hint="choose a shorter horizon")
         self.Q = as_matrix(Q, n, "Q")
         self.R = as_matrix(R, m, "R")
         self.M = np.zeros((n, m)) if M is None else np.asarray(M, dtype=float).reshape(n, m)

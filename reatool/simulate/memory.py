@@ -1,0 +1,130 @@
+"""The memory a closed-loop run needs, estimated before anything is built.
+
+A run keeps, for every integration step (``n_samples · n_sub`` of them), one column of
+records — the state, outputs, applied inputs, energy flows and the actuator model's
+records, 8 bytes each — and holds them three times at its peak (the engine's output
+matrix, its NumPy copy, the unpacked histories); besides, the run state after every
+sample (twice), the disturbance on the half-step grid with the arrays that gather it,
+the symbolic graph of one sample (``n_sub`` steps, each ``substeps`` RK4 steps of
+four evaluations of the plant's equations, unrolled; about 150 bytes per node, twice:
+the plant's sample and the closed loop's) and, on the symbolic path, CasADi's
+``mapaccum`` over the samples, which holds about :data:`MAPACCUM_BYTES` per value of a
+sample's inputs and outputs for every sample (measured with CasADi 3.8: some 20
+times the records themselves, and the largest part of a long symbolic run).
+:func:`require_run_memory` refuses, with the figure, a run that needs more than the
+machine has (:mod:`reatool.resources`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from reatool.resources import MATRIX_BYTES, require_memory
+from reatool.simulate.options import RunOptions
+from reatool.simulate.step import N_FLOWS, uses_linear_model
+
+__all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "MAPACCUM_BYTES"]
+
+NODE_BYTES = 150
+"""Bytes per node of a CasADi SX graph (measured ~100 with the Function around it)."""
+
+MAPACCUM_BYTES = 130
+"""Bytes per value of a sample's inputs and outputs, per sample, that CasADi's
+``mapaccum`` holds while the symbolic run is built (measured 115–150)."""
+
+
+@dataclass(frozen=True)
+class RunMemory:
+    """The parts of a run's memory estimate [bytes]."""
+
+    steps: int
+    """Integration steps of the run (``n_samples · n_sub``)."""
+    values: int
+    """Values recorded per step."""
+    history: float
+    """Time histories (records with their copies, the run states) and the symbolic
+    run's ``mapaccum``."""
+    disturbance: float
+    """The disturbance on the half-step grid and the arrays that gather it."""
+    graph: float
+    """The symbolic sample (unrolled steps)."""
+
+    @property
+    def total(self) -> float:
+        """The estimate [bytes]."""
+        return self.history + self.disturbance + self.graph
+
+
+def _nodes(f) -> int:
+    try:
+        return int(f.n_nodes())
+    except (AttributeError, RuntimeError):  # an MX Function without node count
+        return 1000
+
+
+def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=None,
+               symbolic: bool = True, columns: int = 1) -> RunMemory:
+    """Estimate the memory of a run (see the module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+    options : RunOptions
+    nonlinear : bool
+        The run integrates the plant's own equations (RK4) rather than its linearisation.
+    actuator : Actuator, optional
+        The actuator model (its records and state count).
+    symbolic : bool
+        The run takes the symbolic path (``mapaccum``), not the stepping loop.
+    columns : int
+        Runs computed at once (a batched sweep's points).
+    """
+    N, n_sub = int(options.n_samples), int(options.n_sub)
+    steps = N * n_sub
+    n_rec = sum(int(s) for _, s in getattr(actuator, "records", ()))
+    n_e = N_FLOWS if options.energy else 0
+    values = plant.n_x + plant.n_y + plant.n_u + n_e + n_rec
+    n_buf = plant.n_u * (options.delay_steps // max(n_sub, 1) + 2)
+    state = plant.n_x + n_buf + n_e + int(getattr(actuator, "n_state", 0)) + 16
+    history = columns * MATRIX_BYTES * (3.0 * steps * values + 2.0 * N * state)
+    if symbolic:  # per sample: the run state in and out, its disturbance and records
+        history += MAPACCUM_BYTES * N * (2.0 * state + plant.n_w * (2 * n_sub + 1)
+                                         + n_sub * values + 1)
+    disturbance = MATRIX_BYTES * 2.0 * steps * (2 + 3 * plant.n_w)
+    rk4 = (getattr(actuator, "stage_rule", None) is not None
+           or not uses_linear_model(plant, nonlinear, options.method))
+    f, e, h = _nodes(plant.f), _nodes(plant.energy), _nodes(plant.h)
+    if rk4:
+        per_step = 4 * int(options.substeps) * (f + (e if n_e else 0))
+    else:
+        per_step = 2 * plant.n_x * (plant.n_x + plant.n_u + 3 * plant.n_w) + 3 * e
+    graph = 2.0 * NODE_BYTES * n_sub * (per_step + h)
+    return RunMemory(steps, values, history, disturbance, graph)
+
+
+def require_run_memory(plant, options: RunOptions, *, nonlinear: bool = True,
+                       actuator=None, symbolic: bool = True, columns: int = 1,
+                       what: str = "the run") -> RunMemory:
+    """:func:`run_memory`, refused with the figure where it exceeds the memory available.
+
+    Raises
+    ------
+    InputError
+        Keyed ``duration`` (the time histories dominate) or ``substeps`` /
+        ``sample_time`` (the unrolled graph of one sample does).
+    """
+    m = run_memory(plant, options, nonlinear=nonlinear, actuator=actuator, symbolic=symbolic,
+                   columns=columns)
+    if m.graph > m.history + m.disturbance:
+        key = "substeps" if options.substeps > 1 else "sample_time"
+        detail = (f"'s symbolic sample ({options.n_sub:,} steps × {options.substeps:,} RK4 "
+                  "sub-steps, unrolled)")
+        hint = "use fewer RK4 substeps or a shorter sample_time (fewer steps per sample)"
+    else:
+        key = "duration"
+        detail = (f"'s time histories ({m.steps:,} steps × {m.values} values × 8 bytes"
+                  + (f" × {columns} points" if columns > 1 else "")
+                  + ", with their copies, the disturbance data and the symbolic run)")
+        hint = "shorten duration or enlarge dt"
+    require_memory(m.total, what + detail, key=key, hint=hint)
+    return m
