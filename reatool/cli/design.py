@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
@@ -16,7 +17,7 @@ from reatool.jsonsafe import json_safe
 from reatool.model import load_model
 from reatool.units import to_si
 
-__all__ = ["DESIGN_KINDS", "configure", "design_report", "run"]
+__all__ = ["DESIGN_KINDS", "configure", "design_report", "stability", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
 
@@ -107,7 +108,9 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     dict
         The ``reatool design --json`` object: ``controller``, ``sample_time`` (s or
         None) and the controller's design summary (``states``, ``units``, ``gain`` or
-        ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …).
+        ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …),
+        ``spectral_radius`` (sampled gain designs) and ``warnings`` (an unstable closed
+        loop; see :func:`stability`).
 
     Raises
     ------
@@ -163,7 +166,33 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if err.reason == "unknown key" and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
-    return {"controller": kind, "sample_time": T, **summary}
+    rep = {"controller": kind, "sample_time": T, **summary}
+    rep.update(stability(summary, T))
+    return rep
+
+
+def stability(summary: dict, sample_time: float | None) -> dict:
+    """``{"spectral_radius" (sampled designs), "warnings"}`` of a gain design's summary.
+
+    A sampled loop is unstable when its spectral radius, the largest ``|z|`` of its
+    discrete poles, exceeds one; a continuous one when a closed-loop pole has a positive
+    real part.  Sliding surfaces (no gain) are not judged here.
+    """
+    if "gain" not in summary or "surface" in summary:
+        return {"warnings": []}
+    out: dict = {"warnings": []}
+    if "discrete_poles" in summary:
+        rho = max((abs(complex(re, im)) for re, im in summary["discrete_poles"]), default=0.0)
+        out["spectral_radius"] = rho
+        if rho > 1.0 + 1e-9:
+            out["warnings"].append(f"the sampled closed loop is unstable (spectral radius "
+                                   f"{rho:.6g} > 1 at T = {sample_time:g} s)")
+    else:
+        growth = max((re for re, _ in summary["closed_loop_poles"]), default=-1.0)
+        if growth > 1e-9:
+            out["warnings"].append(f"the continuous closed loop is unstable (a pole with "
+                                   f"real part {growth:.6g} 1/s)")
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -177,6 +206,8 @@ def run(args: argparse.Namespace) -> int:
     rep = design_report(args.model, args.controller, Q=args.Q, R=args.R, output=args.output,
                         gain=args.gain, poles=args.poles, method=args.method,
                         sample_time=args.sample_time, horizon=args.horizon)
+    for w in rep["warnings"]:
+        print(f"reatool design: warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(json_safe(rep)))
         return 0
@@ -202,4 +233,8 @@ def run(args: argparse.Namespace) -> int:
     for re_, im in rep["closed_loop_poles"]:
         print(f"    {re_:12.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"  ({rep['poles_note']})")
+    if "spectral_radius" in rep:
+        print(f"  spectral radius of the sampled loop: {rep['spectral_radius']:.6g}")
+    for w in rep["warnings"]:
+        print(f"  warning: {w}")
     return 0

@@ -20,7 +20,11 @@ from reatool.study.study import display_scale
 from reatool.units import UnitSystem
 
 __all__ = ["summary_metrics", "metrics_table", "segments_table", "write_metrics_csv",
-           "write_time_history", "relative_difference"]
+           "write_time_history", "relative_difference", "SPECTRAL_RADIUS"]
+
+SPECTRAL_RADIUS = "loop.spectral_radius"
+"""The row of the sampled linear loop's spectral radius (linear designs; above one the
+loop is unstable), in the metrics table and metrics.csv."""
 
 
 def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
@@ -60,7 +64,8 @@ def _fmt(v: float | None, spec: str = ".5g") -> str:
 
 def metrics_table(study, runs) -> str:
     """The metrics of a study's runs as text, in display units, with the study's
-    reference values (``[reference]``) and the relative difference beside ours.
+    reference values (``[reference]``) and the relative difference beside ours; for
+    linear designs the sampled loop's spectral radius (:data:`SPECTRAL_RADIUS`).
 
     Parameters
     ----------
@@ -106,6 +111,10 @@ def metrics_table(study, runs) -> str:
                     d = relative_difference(v, r)
                     row += f" {_fmt(r / scale):>11}  {_fmt(d, '+.2f') + ' %':>9}"
             lines.append(row.rstrip())
+        rho = run.checks.get("spectral_radius")
+        if rho is not None:
+            flag = "  (> 1: unstable)" if rho > 1.0 + 1e-9 else ""
+            lines.append(f"  {run.name:<12} {SPECTRAL_RADIUS:<28} {'-':<12} {rho:>11.5g}{flag}")
     return "\n".join(lines)
 
 
@@ -151,7 +160,8 @@ def segments_table(study, runs) -> str:
 
 def write_metrics_csv(path: str | Path, study, runs) -> Path:
     """Write every metric of every run: ``controller, metric, value_si, unit_si,
-    value_display, unit_display, reference_display, difference_percent``.
+    value_display, unit_display, reference_display, difference_percent``; for linear
+    designs also the row :data:`SPECTRAL_RADIUS`.
 
     Returns
     -------
@@ -177,6 +187,10 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
                             "" if v is None else f"{v / scale:.10g}", label,
                             "" if r is None else f"{r / scale:.10g}",
                             "" if d is None else f"{d:.6g}"])
+            rho = run.checks.get("spectral_radius")
+            if rho is not None:
+                w.writerow([run.name, SPECTRAL_RADIUS, repr(float(rho)), "-",
+                            f"{rho:.10g}", "-", "", ""])
     return path
 
 

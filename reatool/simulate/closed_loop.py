@@ -33,6 +33,7 @@ from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
 from reatool.numerics import jit_options
 from reatool.simulate.actuator import Actuator, actuator_for
+from reatool.simulate.diagnosis import divergence_hint
 from reatool.simulate.disturbance import sample_data
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulate.options import RunOptions
@@ -474,7 +475,8 @@ class ClosedLoop:
     def check(self, res: Result) -> None:
         """Raise :class:`ComputationError` if a run diverged (a state beyond
         :data:`~reatool.simulate.layout.BLOWUP` or a non-finite output), naming what
-        diverged and when."""
+        diverged and when, with what fits the case
+        (:func:`~reatool.simulate.diagnosis.divergence_hint`)."""
         hit = first_divergence(res.x, res.y)
         if hit is None and (res.final is None or first_divergence(res.final.x[None, :])
                             is None):
@@ -490,7 +492,7 @@ class ClosedLoop:
             when = res.t[i]
         raise ComputationError(
             f"the run with controller {res.controller!r} diverged at t = {when:.4g} s: "
-            f"{name} = {value:.3g} (SI); is the feedback unstable?")
+            f"{name} = {value:.3g} (SI); {divergence_hint(self)}")
 
     def check_states(self, acc: np.ndarray, out: np.ndarray) -> None:
         """:meth:`check` for a run given as its run states (one column per sample) and
@@ -500,6 +502,7 @@ class ClosedLoop:
         if hit is None and np.all(np.isfinite(out)):
             return
         k = hit[0] if hit is not None else out.shape[1] - 1
+        what = "" if hit is None else f": {self.plant.state_names[hit[1]]} = {x[hit[1], k]:.3g}"
         raise ComputationError(f"the run with controller {self.controller.name!r} diverged "
-                               f"near t = {self.t0 + (k + 1) * self.options.Ts:.4g} s; is the "
-                               "feedback unstable?")
+                               f"near t = {self.t0 + (k + 1) * self.options.Ts:.4g} s{what} "
+                               f"(SI); {divergence_hint(self)}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from reatool.analysis.metrics import RunMetrics, output_statistics, run_metrics
 from reatool.control.base import Controller
@@ -12,9 +12,10 @@ from reatool.electrical.coupling import ideal_summary, switching_window
 from reatool.errors import ComputationError, InputError
 from reatool.simulate import simulate
 from reatool.simulate.result import Result
+from reatool.study.checks import run_checks
 from reatool.study.study import Study
 
-__all__ = ["StudyRun", "run_controller", "run_study", "electrical_summary"]
+__all__ = ["StudyRun", "StudyFailure", "run_controller", "run_study", "electrical_summary"]
 
 
 @dataclass
@@ -38,6 +39,12 @@ class StudyRun:
     :func:`electrical_summary`); None for a run made outside a study."""
     electrical_histories: dict | None = None
     """``{damper: ElectricalHistory}`` of a coupled run (fidelity averaged/switching)."""
+    checks: dict = field(default_factory=dict)
+    """The run's checks (:func:`reatool.study.checks.run_checks`): ``spectral_radius``,
+    ``drift_ratio``, ``stroke``."""
+    warnings: list[str] = field(default_factory=list)
+    """One line each: what the checks found implausible (an unstable linear loop, a
+    drift ratio over 10 %, a stroke beyond its limit)."""
 
     def segments(self) -> list[dict]:
         """Per segment between the study's events: ``{"start", "end", "outputs"}`` with
@@ -79,9 +86,12 @@ class StudyRun:
 
     def as_json(self) -> dict:
         """The run's entry of ``reatool run --json`` (SI): the metrics'
-        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), plus "solver" and
-        "violations" for MPC runs."""
+        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "warnings" where the
+        checks found something (:attr:`warnings`), plus "solver" and "violations" for MPC
+        runs."""
         out = self.metrics.as_json()
+        if self.warnings:
+            out["warnings"] = list(self.warnings)
         segments = self.segments()
         if segments:
             out["events"] = self.result.info["events"]
@@ -131,7 +141,9 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
             msg = f"controller {controller.name!r}: {msg}"
         raise ComputationError(msg) from None
     summary = None if settings is None else electrical_summary(study, result, histories)
-    return StudyRun(controller, result, run_metrics(result, study.plant), summary, histories)
+    metrics = run_metrics(result, study.plant)
+    checks, warnings = run_checks(study, controller, metrics)
+    return StudyRun(controller, result, metrics, summary, histories, checks, warnings)
 
 
 def electrical_summary(study: Study, result: Result, histories: dict | None
@@ -183,8 +195,22 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     return out
 
 
+@dataclass(frozen=True)
+class StudyFailure:
+    """A controller of a study whose design or run failed (a divergence, a solver)."""
+
+    controller: str
+    reason: str
+    """The one-line reason (the :class:`~reatool.errors.ComputationError`'s message)."""
+
+    def as_json(self) -> dict:
+        """``{"controller", "reason"}``."""
+        return {"controller": self.controller, "reason": self.reason}
+
+
 def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",
-              compile: bool = False) -> list[StudyRun]:
+              compile: bool = False, keep_going: bool = False
+              ) -> list[StudyRun] | tuple[list[StudyRun], list[StudyFailure]]:
     """Run the study's controllers (all, or those named) in file order.
 
     Parameters
@@ -194,11 +220,33 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
         Names of the controllers to run (default: all).
     path, compile
         See :func:`run_controller`.
+    keep_going : bool
+        Go on after a controller whose design or run fails (a
+        :class:`~reatool.errors.ComputationError`) and return the failures beside the
+        finished runs.  Default False: the first failure is raised.
 
     Returns
     -------
     list of StudyRun
+        Or, with ``keep_going``, ``(runs, failures)`` with ``failures`` a list of
+        :class:`StudyFailure` in file order.
+
+    Raises
+    ------
+    InputError
+        A design that does not fit the plant, a run too large for the memory (whatever
+        ``keep_going``).
+    ComputationError
+        A failed design or run (unless ``keep_going``).
     """
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]
-    return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    if not keep_going:
+        return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    runs, failures = [], []
+    for c in chosen:
+        try:
+            runs.append(run_controller(study, c, path=path, compile=compile))
+        except ComputationError as exc:
+            failures.append(StudyFailure(c.name, str(exc)))
+    return runs, failures
