@@ -69,9 +69,11 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
     """Call ``fn()`` with the command line's error handling and return the exit status.
 
     ``InputError`` prints ``prog: file: key: reason`` (one line on stderr) and gives 2,
-    ``ComputationError`` its reason and 1, ``KeyboardInterrupt`` 130; otherwise the
-    status ``fn`` returns (``None`` is 0).  Floating-point warnings are silenced (a
-    computation that goes wrong says so with a ``ComputationError``).
+    ``ComputationError`` its reason and 1, ``KeyboardInterrupt`` 130; a ``MemoryError``
+    or an ``OSError`` that no one caught (a file or connection that failed unexpectedly)
+    one line and 1; otherwise the status ``fn`` returns (``None`` is 0).
+    Floating-point warnings are silenced (a computation that goes wrong says so with a
+    ``ComputationError``).
     """
     import numpy as np  # here, not above: `reatool --help` starts without numpy
 
@@ -86,6 +88,14 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except MemoryError:
+        print(f"{prog}: out of memory (the computation needs more than the machine has "
+              "available)", file=sys.stderr)
+        return 1
+    except OSError as exc:  # a file or connection failed where no one expected it
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"{prog}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

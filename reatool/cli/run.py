@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.constraints import plot_constraints
 from reatool.report.figure import file_slug, save_figure
@@ -59,6 +60,26 @@ def _solver_lines(runs) -> list[str]:
     return lines
 
 
+def _failure_line(failures, runs, out: Path) -> str:
+    """One line: the failed controllers with their reasons, and where the others are."""
+    n = len(failures) + len(runs)
+    if len(failures) == 1:
+        line = failures[0].reason
+    else:
+        line = (f"{len(failures)} of {n} controllers failed: "
+                + "; ".join(f.reason for f in failures))
+    if runs:
+        line += f" (the results of {', '.join(r.name for r in runs)} are in {out}/)"
+    return line
+
+
+def _notes(runs) -> list[str]:
+    """What the checks could not judge (said once)."""
+    skipped = {r.checks.get("drift_ratio") for r in runs
+               if isinstance(r.checks.get("drift_ratio"), str)}
+    return [f"  note: drift-ratio check {s}" for s in sorted(skipped)]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run every controller of a study under its excitations.
 
@@ -66,36 +87,62 @@ def run(args: argparse.Namespace) -> int:
     (<name>.npz or .csv, SI), metrics.csv and the figures (PNG, display units), and prints
     a metrics table in the model's display units beside the study's reference values, or
     with --json {"runs": [{"controller", "metrics", "energy",
-    "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
-    "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
-    (to the JSON, and as one line each below the table) and a figure
+    "energy_balance_residual"}], "warnings"} in SI.  MPC runs add "solver" {"median_ms",
+    "max_ms", "fallbacks"} and "violations" {"force", "stroke", "power", "storage",
+    "generation"} (to the JSON, and as one line each below the table) and a figure
     constraints_<name>.png of their constraint activity.  A study with [[event]] tables
     adds "events" and "segments" (per segment between events, the peak and RMS of every
-    output) to each run, and a table of them below the metrics.  Warnings about the
-    study (an excitation that never acts, a delay as long as the run) go to stderr and
-    under "warnings" in the JSON.
+    output) to each run, and a table of them below the metrics.
+
+    Warnings go to stderr, below the table and under "warnings" in the JSON (and a run's
+    own under its "warnings"): about the study (an excitation that never acts, a delay
+    as long as the run) and about runs that finished but are not plausible — an
+    unstable sampled linear loop (its spectral radius, shown in the table for every
+    linear design, above one), a peak drift ratio over 10 % (where the model gives story
+    heights), a stroke beyond the controller's stroke_limit.  A controller whose run
+    fails (a divergence) does not stop the others: their results are written, the
+    failure is named on one line (and under "failures" in the JSON) and the exit status
+    is 1.  The files are written together or not at all (a full disk leaves DIR as it
+    was).
     """
     study = load_study(args.study)
-    for w in study.warnings:
+    out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
+    runs, failures = run_study(study, keep_going=True)
+    warnings = list(study.warnings) + [w for r in runs for w in r.warnings]
+    for w in warnings:
         print(f"reatool run: warning: {w}", file=sys.stderr)
-    runs = run_study(study)
-    out = Path(args.out) if args.out else Path("out") / study.stem
-    out.mkdir(parents=True, exist_ok=True)
-    files = [write_time_history(out / r.name, r.result, study.plant, args.format)
-             for r in runs]
-    files.append(write_metrics_csv(out / "metrics.csv", study, runs))
-    if not args.no_plots:
-        files += plot_study(study, runs, out)
-        files += _plot_constraint_activity(study, runs, out)
+    files: list[Path] = []
+    if runs:
+        with staged(out) as stage:
+            written = [write_time_history(stage / r.name, r.result, study.plant, args.format)
+                       for r in runs]
+            written.append(write_metrics_csv(stage / "metrics.csv", study, runs))
+            if not args.no_plots:
+                written += plot_study(study, runs, stage)
+                written += _plot_constraint_activity(study, runs, stage)
+        files = [out / f.name for f in written]
+    if failures:
+        print(f"reatool run: {_failure_line(failures, runs, out)}", file=sys.stderr)
+    status = 1 if failures else 0
     if args.json:
-        print(json.dumps(json_safe({"runs": [r.as_json() for r in runs],
-                                    "warnings": list(study.warnings)})))
-        return 0
+        doc = {"runs": [r.as_json() for r in runs], "warnings": warnings}
+        if failures:
+            doc["failures"] = [f.as_json() for f in failures]
+        print(json.dumps(json_safe(doc)))
+        return status
+    if not runs:
+        return status
     print(metrics_table(study, runs))
     segments = segments_table(study, runs)
     if segments:
         print(segments)
     for line in _solver_lines(runs):
         print(line)
+    if warnings:
+        print("")
+        for w in warnings:
+            print(f"  warning: {w}")
+    for line in _notes(runs):
+        print(line)
     print(f"\nwrote {len(files)} files into {out}/")
-    return 0
+    return status

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from reatool.analysis.sensitivity import sensitivities
 from reatool.errors import InputError
+from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.sensitivity_plots import plot_all, sensitivity_table
 from reatool.study import load_study
@@ -103,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
     """
     study = load_study(args.study)
     jobs = _jobs(study, args)
+    out = None if args.no_plots else check_output_dir(
+        Path(args.out) if args.out else Path("out") / study.stem)
     if args.controller:
         known = [c.name for c in study.controllers]
         for n in args.controller:
@@ -114,10 +117,9 @@ def run(args: argparse.Namespace) -> int:
         runs += sensitivities(study, wrt, metrics, controllers=args.controller,
                               smooth=smooth, sharpness=sharpness, mode=args.mode)
     files = []
-    if not args.no_plots:
-        out = Path(args.out) if args.out else Path("out") / study.stem
-        out.mkdir(parents=True, exist_ok=True)
-        files = plot_all(runs, out)
+    if out is not None:
+        with staged(out) as stage:
+            files = [out / f.name for f in plot_all(runs, stage)]
     if args.json:
         print(json.dumps(json_safe({"runs": [r.as_json() for r in runs]})))
         return 0

@@ -8,6 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
+from reatool.files import check_output_dir, staged
 from reatool.study.sizing import run_sizing, write_report
 
 __all__ = ["configure", "run"]
@@ -32,9 +33,10 @@ def run(args: argparse.Namespace) -> int:
     or with --json {"study", "damper", "window", "initial_soc", "templates", "results":
     [{"controller", "kind", "size", "unit", "initial_soc", "usable_energy", "cases"}]}.
     """
+    out = check_output_dir(Path(args.out) if args.out else Path("out") / Path(args.study).stem)
     res = run_sizing(args.study)
-    out = Path(args.out) if args.out else Path("out") / Path(args.study).stem
-    files = write_report(res, out)
+    with staged(out) as stage:
+        files = [out / f.name for f in write_report(res, stage)]
     if args.json:
         print(json.dumps(res, default=float))
     else:

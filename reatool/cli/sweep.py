@@ -1,5 +1,5 @@
-"""``reatool sweep STUDY [--workers N] [--out DIR] [--resume] [--json] [--scheduler ADDRESS]
-[--no-plots]``: run a study's ``[[sweep]]`` (see :mod:`reatool.sweep`)."""
+"""``reatool sweep STUDY [--workers N] [--out DIR] [--resume | --overwrite] [--json]
+[--scheduler ADDRESS] [--no-plots]``: run a study's ``[[sweep]]`` (see :mod:`reatool.sweep`)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from pathlib import Path
 
 from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
+from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.sweep_plots import plot_sweep
 from reatool.study import display_scale, load_study
@@ -28,6 +29,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="output directory (default out/<study stem>)")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished points in DIR and compute only the missing ones")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of a different sweep in DIR (refused otherwise)")
     p.add_argument("--json", action="store_true",
                    help='print {"points": [{"params", "status", "reason", "runs"}]} (SI)')
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -63,7 +66,7 @@ def _summary(study, setup, store) -> list[str]:
                     v = ms.get(m, {}).get("value")
                     vals.append("-" if v is None else f"{v / s:.5g}")
             rows.append(vals)
-    widths = [max(len(c), *(len(r[i]) for r in rows if i < len(r))) if rows else len(c)
+    widths = [max([len(c)] + [len(r[i]) for r in rows if i < len(r)])
               for i, c in enumerate(cols)]
     lines = [f"{study.name}: {len(setup.points)} points, controllers "
              f"{', '.join(setup.controllers)}",
@@ -84,26 +87,38 @@ def run(args: argparse.Namespace) -> int:
     parameter, trade-offs). Model-parameter sweeps of controllers with fixed gains run
     as one batched CasADi call where the run is symbolic in the parameters; other points
     run one design per point (--workers processes, or a Dask cluster with --scheduler).
-    A failing point is recorded with its reason; the others go on (exit status 0).
+    A failing point is recorded with its reason; the others go on (exit status 0; 1 when
+    every point failed, with a one-line summary — the records stay in DIR). One sweep
+    writes into DIR at a time (DIR/.reatool.lock); DIR holding a different sweep is
+    refused unless --overwrite.
     """
     if args.workers < 1:
         raise InputError(f"must be a positive whole number, got {args.workers}",
                          key="--workers")
     study = load_study(args.study)
     setup = prepare_sweep(study)
-    out = Path(args.out) if args.out else Path("out") / study.stem
+    out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
     store = run_sweep(study, out=out, workers=args.workers, resume=args.resume,
-                      scheduler=args.scheduler, store=True)
+                      overwrite=args.overwrite, scheduler=args.scheduler, store=True)
     files = [out / "results.csv", out / "points.jsonl", out / "sweep.json"]
-    if not args.no_plots:
-        files += plot_sweep(study, setup, store.dataframe(), out)
     failed = [r for r in store.records.values() if r["status"] == "failed"]
+    if not args.no_plots and len(failed) < len(store.records):
+        with staged(out) as stage:
+            files += [out / f.name for f in plot_sweep(study, setup, store.dataframe(),
+                                                         stage)]
     if failed:
-        print(f"reatool sweep: {len(failed)} of {len(store.records)} points failed "
-              f"(first: point {failed[0]['point']}: {failed[0]['reason']})", file=sys.stderr)
+        first = min(failed, key=lambda r: r["point"])
+        n = len(store.records)
+        count = f"all {n}" if len(failed) == n else f"{len(failed)} of {n}"
+        print(f"reatool sweep: {count} points failed "
+              f"(first: point {first['point']}: {first['reason']}); the records are in "
+              f"{out}/", file=sys.stderr)
+    status = 1 if store.records and len(failed) == len(store.records) else 0
     if args.json:
         print(json.dumps(json_safe(store.points_json())))
-        return 0
+        return status
+    if status:
+        return status
     for line in _summary(study, setup, store):
         print(line)
     print(f"\nwrote {len(files)} files into {out}/")

@@ -12,19 +12,20 @@
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
+from reatool.files import atomic_write_text
 from reatool.report.sweep_plots import parameter_label
 from reatool.study import display_scale, load_study
 from reatool.sweep import prepare_sweep
-from reatool.sweep.store import read_points
+from reatool.sweep.store import read_points, read_signature
 
-__all__ = ["markdown_table", "records_table", "run_report", "sweep_report", "write_report"]
+__all__ = ["markdown_table", "records_table", "read_metrics_csv", "run_report", "sweep_report",
+           "write_report"]
 
 
 def _cell(v) -> str:
@@ -84,10 +85,48 @@ def _figures(out: Path) -> list[str]:
     return lines
 
 
+RUN_COLUMNS = ("controller", "metric", "value_display", "unit_display")
+"""The columns of a run's ``metrics.csv`` that the report needs."""
+
+
+def read_metrics_csv(path: Path) -> list[dict]:
+    """The rows of a ``reatool run`` ``metrics.csv``.
+
+    Raises
+    ------
+    InputError
+        Not such a file (unreadable, not UTF-8 CSV, missing columns).
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+            header = reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"is not the metrics.csv of reatool run (cannot read it: {exc})",
+                         str(path)) from None
+    missing = [c for c in RUN_COLUMNS if c not in header]
+    if missing:
+        raise InputError(f"is not the metrics.csv of reatool run (no column "
+                         f"{', '.join(missing)}; expected {', '.join(RUN_COLUMNS)}, ...)",
+                         str(path))
+    bad = next((i for i, r in enumerate(rows) if None in r or any(
+        r.get(c) is None for c in RUN_COLUMNS)), None)
+    if bad is not None:
+        raise InputError(f"is not the metrics.csv of reatool run (row {bad + 2} does not "
+                         "match the header)", str(path))
+    return rows
+
+
 def run_report(out: Path) -> str:
-    """The Markdown report of a ``reatool run`` output directory."""
-    with open(out / "metrics.csv", newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
+    """The Markdown report of a ``reatool run`` output directory.
+
+    Raises
+    ------
+    InputError
+        ``metrics.csv`` is not a run's (see :func:`read_metrics_csv`).
+    """
+    rows = read_metrics_csv(out / "metrics.csv")
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
     by = {(r["controller"], r["metric"]): r for r in rows}
@@ -118,20 +157,51 @@ def run_report(out: Path) -> str:
     return "\n".join(lines)
 
 
+def _points(out: Path, paths: list) -> dict[int, dict]:
+    """The complete point records whose shape the report can read (others skipped)."""
+    good = {}
+    for pid, rec in read_points(out / "points.jsonl").items():
+        params, rows = rec.get("params"), rec.get("rows", [])
+        if (isinstance(params, dict) and all(p in params for p in paths)
+                and isinstance(rows, list) and all(
+                    isinstance(r, dict) and isinstance(r.get("controller"), str)
+                    and isinstance(r.get("metric", ""), str)
+                    and (r.get("value") is None or (isinstance(r.get("value"), int | float)
+                                                    and not isinstance(r["value"], bool)))
+                    for r in rows)):
+            good[pid] = rec
+    return good
+
+
 def sweep_report(out: Path) -> str:
-    """The Markdown report of a ``reatool sweep`` output directory."""
-    sig = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
-    records = read_points(out / "points.jsonl")
-    paths = sig["paths"]
-    study = None
-    if sig.get("study") and Path(sig["study"]).is_file():
-        study = load_study(sig["study"])
+    """The Markdown report of a ``reatool sweep`` output directory.
+
+    Raises
+    ------
+    InputError
+        ``sweep.json`` is not a sweep's record.
+    """
+    sig = read_signature(out / "sweep.json")
+    paths = [str(p) for p in sig["paths"]]
+    records = _points(out, paths)
+    study, note = None, ""
+    source = sig.get("study")
+    if isinstance(source, str) and Path(source).is_file():
+        try:
+            study = load_study(source)
+        except InputError as exc:  # the study changed since: report in SI
+            note = f"The study file no longer loads ({exc}); values in SI."
     lines = [f"# Sweep report: {study.name if study else out.name}", ""]
     if study is not None:
         lines += [f"Study: `{sig['study']}`.", ""]
+    if note:
+        lines += [note, ""]
     n = len(sig["points"])
+    if not n:
+        raise InputError("is not the record of a sweep (no points)", str(out / "sweep.json"))
     lines += [f"Swept: {', '.join(f'`{p}`' for p in paths)} — {n} points, "
-              f"{len(records)} computed; controllers: {', '.join(sig.get('controllers', []))}. "
+              f"{len(records)} computed; controllers: "
+              f"{', '.join(map(str, sig.get('controllers') or []))}. "
               "Parameter values as written in the study (model-file units).", ""]
     if study is not None:
         lines += _axes_table(study, sig)
@@ -143,10 +213,11 @@ def sweep_report(out: Path) -> str:
         rec = records[pid]
         by: dict[str, dict] = {}
         for r in rec.get("rows", []):
-            by.setdefault(r["controller"], {})[r["metric"]] = r
+            by.setdefault(r["controller"], {})[r.get("metric", "")] = r
         for c, ms in by.items():
             if "" in ms:
-                failed.append([pid, *[rec["params"][p] for p in paths], c, ms[""]["reason"]])
+                failed.append([pid, *[rec["params"][p] for p in paths], c,
+                               ms[""].get("reason", "")])
                 continue
             row = [pid, *[rec["params"][p] for p in paths], c]
             for m, (s, _) in zip(shown, units, strict=True):
@@ -178,7 +249,8 @@ def _axes_table(study, sig) -> list[str]:
     for pp in setup.resolved():
         label = parameter_label(pp, study)
         unit = label[len(pp.path):].strip(" []") or "-"
-        vals = list(dict.fromkeys(pt[pp.path] for pt in sig["points"]))
+        vals = list(dict.fromkeys(pt.get(pp.path) for pt in sig["points"]
+                                  if isinstance(pt, dict)))
         shown = ", ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in vals)
         rows.append([f"`{pp.path}`", unit, shown])
     mode = study.raw.get("sweep_mode", "grid")
@@ -192,7 +264,7 @@ def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
         names = []
         for rec in records.values():
             for r in rec.get("rows", []):
-                m = r["metric"]
+                m = r.get("metric", "")
                 if m and (m.endswith(".disp.peak") or m.endswith(".stroke.peak")
                           or m.endswith(".force.peak") or m == "energy.drawn"):
                     names.append(m)
@@ -215,7 +287,10 @@ def write_report(out_dir: str | Path) -> Path:
     Raises
     ------
     InputError
-        The directory holds neither a sweep (``sweep.json``) nor a run (``metrics.csv``).
+        The directory holds neither a sweep (``sweep.json``) nor a run (``metrics.csv``),
+        or one of them is not what reatool writes.
+    ComputationError
+        ``report.md`` cannot be written (the directory keeps what it held).
     """
     out = Path(out_dir)
     if not out.is_dir():
@@ -227,6 +302,4 @@ def write_report(out_dir: str | Path) -> Path:
     else:
         raise InputError("holds neither a sweep (sweep.json) nor a run (metrics.csv); "
                          "give the --out directory of reatool run or reatool sweep", str(out))
-    path = out / "report.md"
-    path.write_text(text, encoding="utf-8")
-    return path
+    return atomic_write_text(out / "report.md", text)

@@ -31,10 +31,15 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import copy
+import ctypes
 import hashlib
 import json
 import math
+import os
+import signal
+import socket
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -45,20 +50,23 @@ import numpy as np
 
 from reatool.analysis.metrics import metric_names, run_metrics
 from reatool.control.registry import make_controller
-from reatool.dynamics import build_plant
+from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
+from reatool.resources import available_memory, format_bytes, require_memory
 from reatool.simulate import ClosedLoop, design
+from reatool.simulate.memory import require_run_memory, run_memory
 from reatool.simulate.step import uses_linear_model
 from reatool.study import Study, load_study, run_controller, study_from_dict
+from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
-           "batchable"]
+           "batchable", "scheduler_address", "die_with_parent"]
 
 
 @dataclass
@@ -312,6 +320,14 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
     if not good:
         return out
     cache = {} if cache is None else cache
+    try:  # all the points' time histories at once
+        require_run_memory(study.plant, study.options, nonlinear=study.nonlinear,
+                           columns=len(good), what="the batched run")
+    except InputError as exc:
+        reason = _reason(exc.located(setup.study_path))
+        for pid, _ in good:
+            out[pid] = (None, [_failed_row(name, reason)], reason)
+        return out
     if name not in cache:
         ctrl = design(study.controller(name), study.plant, study.options, study.excitations,
                       nonlinear=study.nonlinear)
@@ -335,7 +351,9 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
                 reason = f"controller {name!r}: {reason}"
             out[pid] = (None, [_failed_row(name, reason)], reason)
             continue
-        run = StudyRun(ctrl, res, metrics)
+        checks, warnings = run_checks(study, ctrl, metrics, plant=plant,
+                                      linear=mechanical(linearize(plant)))
+        run = StudyRun(ctrl, res, metrics, checks=checks, warnings=warnings)
         out[pid] = (run.as_json(), _rows(name, metrics, plant), None)
     return out
 
@@ -369,7 +387,81 @@ class _Progress:
 
 # --- the sweep ---------------------------------------------------------------------------
 
-def _dask_client(scheduler):
+SCHEDULER_TIMEOUT = 10.0
+"""Seconds to wait for a Dask scheduler to connect and greet."""
+
+
+def scheduler_address(text: str) -> tuple[str, str, int]:
+    """``(scheme, host, port)`` of a scheduler address ``[scheme://]host:port``.
+
+    Raises
+    ------
+    InputError
+        Not of that form (keyed ``--scheduler``).
+    """
+    example = "give scheme://host:port, e.g. tcp://127.0.0.1:8786"
+    raw = str(text).strip()
+    scheme, sep, rest = raw.partition("://")
+    if not sep:
+        scheme, rest = "tcp", raw
+    if not scheme.isidentifier():
+        raise InputError(f"{text!r} is not a scheduler address; {example}", key="--scheduler")
+    host, colon, port = rest.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]  # an IPv6 literal
+    if not colon or not host or any(c.isspace() for c in host) or "/" in host:
+        reason = "has no port" if not colon and rest and " " not in rest else "is not a " \
+            "scheduler address"
+        raise InputError(f"{text!r} {reason}; {example}", key="--scheduler")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"{text!r}: the port must be a number from 1 to 65535; {example}",
+                         key="--scheduler")
+    return scheme, host, int(port)
+
+
+def _greets_like_dask(host: str, port: int, timeout: float) -> str | None:
+    """None if the server at host:port sends a Dask handshake; else what went wrong.
+
+    A Dask server writes its handshake as soon as a connection is accepted: a message
+    whose first 8 bytes are its length (little-endian).  A web server writes nothing
+    until it gets a request.
+    """
+    head, connected = b"", False
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            connected = True
+            sock.settimeout(timeout)
+            while len(head) < 8:
+                chunk = sock.recv(8 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+    except TimeoutError:
+        if not connected:
+            return f"no answer within {timeout:g} s"
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    if not head:
+        return (f"something answers there but sent no Dask handshake within {timeout:g} s "
+                "(is it a Dask scheduler?)")
+    if len(head) < 8:
+        return "something answers there but not as a Dask scheduler"
+    n = int.from_bytes(head, "little")
+    if not 8 <= n < 2 ** 24:
+        return "something answers there but not as a Dask scheduler"
+    return None
+
+
+def _dask_client(scheduler, timeout: float = SCHEDULER_TIMEOUT):
+    """``(client, owned)``: the given client, or a new one connected to an address.
+
+    Raises
+    ------
+    InputError
+        No ``distributed``; a malformed address; nothing reachable there, or something
+        that is not a Dask scheduler (probed with a timeout before connecting: a web
+        server would keep the client waiting forever).
+    """
     try:
         from distributed import Client
     except ImportError:
@@ -377,10 +469,22 @@ def _dask_client(scheduler):
                          "'reatool[dask]'", key="--scheduler") from None
     if isinstance(scheduler, Client):
         return scheduler, False
+    scheme, host, port = scheduler_address(scheduler)
+    if scheme == "tcp":
+        why = _greets_like_dask(host, port, timeout)
+        if why is not None:
+            raise InputError(f"cannot use the Dask scheduler at {scheduler}: {why}",
+                             key="--scheduler")
     try:
-        return Client(scheduler, timeout="10s"), True
-    except OSError as exc:
+        return Client(f"{scheme}://{host}:{port}" if "://" not in str(scheduler)
+                      else str(scheduler), timeout=f"{timeout:g}s"), True
+    except (OSError, ValueError, TypeError) as exc:
         raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler") from None
+
+
+def _close_client(client) -> None:
+    if client is not None and client[1]:
+        client[0].close()
 
 
 def _token(setup: SweepSetup) -> str:
@@ -389,7 +493,8 @@ def _token(setup: SweepSetup) -> str:
 
 
 def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
-              resume: bool = False, scheduler: Any = None, batch: str = "auto",
+              resume: bool = False, overwrite: bool = False, scheduler: Any = None,
+              batch: str = "auto",
               progress: bool | None = None,
               on_point: Callable[[dict], None] | None = None, store: bool = False):
     """Run a study's sweep and return its tidy table.
@@ -405,6 +510,8 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         Processes for point-by-point runs (1: in this process), threads of a batched map.
     resume : bool
         Compute only the points missing from ``out``.
+    overwrite : bool
+        Replace the results of a different sweep held in ``out`` (refused otherwise).
     scheduler : str or distributed.Client, optional
         A Dask scheduler address (or client): points are submitted to the cluster, rows
         written here as they complete (keyed by point, so a point that is recomputed
@@ -427,11 +534,18 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     Raises
     ------
     InputError
-        A bad sweep definition (see :func:`prepare_sweep`).
+        A bad sweep definition (see :func:`prepare_sweep`); an ``out`` that another
+        sweep is writing, or that holds a different sweep (see
+        :class:`~reatool.sweep.store.SweepStore`); a bad scheduler address.
     """
     st = _load(study)
     setup = prepare_sweep(st)
-    db = SweepStore(out, setup.signature(), resume=resume)
+    client = None if scheduler is None else _dask_client(scheduler)  # before any file
+    try:
+        db = SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite)
+    except BaseException:
+        _close_client(client)
+        raise
     todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
     bar = _Progress(len(todo), progress)
 
@@ -443,12 +557,14 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
 
     try:
         if todo:
-            if scheduler is not None:
-                _run_dask(setup, todo, scheduler, finish)
+            if client is not None:
+                _run_dask(setup, todo, client[0], finish)
             else:
                 _run_local(setup, st, todo, workers, batch, finish)
     finally:
         bar.close()
+        db.close()
+        _close_client(client)
     return db if store else db.dataframe()
 
 
@@ -456,7 +572,7 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
     batched = [] if batch == "never" else [n for n in setup.controllers
                                            if batchable(setup, st, n)[0]]
     if batched:
-        chunk = max(8, 2 * workers)
+        chunk = _batch_size(st, max(8, 2 * workers))
         cache: dict = {}
         others = [n for n in setup.controllers if n not in batched]
         for k in range(0, len(todo), chunk):
@@ -490,10 +606,12 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
         return
     import multiprocessing as mp
 
+    workers = _pool_size(st, workers, len(todo))
     # fork where there is one: no re-import of the caller's __main__ (scripts without a
     # main guard work) and no start-up import of casadi in every worker
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
         futs = [ex.submit(run_point, setup, pid, params) for pid, params in todo]
         try:
             for f in cf.as_completed(futs):
@@ -504,16 +622,81 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
             raise
 
 
-def _run_dask(setup: SweepSetup, todo, scheduler, finish) -> None:
+def die_with_parent(parent: int) -> None:
+    """Initializer of a pool worker: end the worker when its parent (the sweep) dies.
+
+    On Linux the kernel sends the worker SIGKILL when the parent exits
+    (``prctl(PR_SET_PDEATHSIG)`` through ctypes); elsewhere, or where that fails, a
+    daemon thread checks ``os.getppid()`` every second.  Without either, workers whose
+    parent was killed would run their points to the end and wait for more.
+
+    Parameters
+    ----------
+    parent : int
+        The parent's pid (as seen before the fork: a parent that died before this call
+        is caught too).
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
+                if os.getppid() != parent:
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):  # pragma: no cover - no usable libc
+            pass
+    threading.Thread(target=_watch_parent, args=(parent,), name="reatool-parent-watch",
+                     daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(1.0)
+
+
+WORKER_BYTES = 150 * 2 ** 20
+"""Memory of one pool worker besides its run (the interpreter with NumPy and CasADi)."""
+
+
+def _point_bytes(st) -> float:
+    """The estimated memory of one point's run (the nominal study's)."""
+    return run_memory(st.plant, st.options, nonlinear=st.nonlinear).total
+
+
+def _batch_size(st, chunk: int) -> int:
+    """At most ``chunk`` points per mapped call, fewer where their runs would not fit."""
+    avail = available_memory()
+    if avail is None:
+        return chunk
+    return int(max(1, min(chunk, avail // max(_point_bytes(st), 1.0))))
+
+
+def _pool_size(st, workers: int, n_points: int) -> int:
+    """Processes of the pool: no more than points; refused where they would not fit.
+
+    Raises
+    ------
+    InputError
+        ``workers`` processes, each with a point's run, need more memory than is
+        available (keyed ``--workers``).
+    """
+    workers = max(1, min(workers, n_points))
+    each = _point_bytes(st) + WORKER_BYTES
+    avail = available_memory()
+    fit = None if avail is None else int(avail // each)
+    require_memory(workers * each, f"running {workers} worker processes (each a point's run, "
+                   f"about {format_bytes(each)})", key="--workers",
+                   hint=f"use --workers {max(fit or 1, 1)} or fewer", available=avail)
+    return workers
+
+
+def _run_dask(setup: SweepSetup, todo, client, finish) -> None:
     from distributed import as_completed
 
-    client, own = _dask_client(scheduler)
-    try:
-        token = _token(setup)
-        futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",
-                              pure=False, retries=3) for pid, params in todo]
-        for f in as_completed(futs):
-            finish(f.result())
-    finally:
-        if own:
-            client.close()
+    token = _token(setup)
+    futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",
+                          pure=False, retries=3) for pid, params in todo]
+    for f in as_completed(futs):
+        finish(f.result())

@@ -12,7 +12,9 @@ An output directory holds
   "reason", "runs"}`` (the runs as in ``reatool run --json``).
 
 Rows of a point are appended (and flushed) when it finishes, its ``points.jsonl`` line
-after them: a point is complete when that line is.  On resume the table is rebuilt from
+after them: a point is complete when that line is.  One sweep writes into a directory
+at a time (a lock file, :class:`reatool.files.DirectoryLock`); a different sweep's
+results are replaced only when asked (``overwrite``).  On resume the table is rebuilt from
 the complete lines, so an interrupted sweep loses only the points that were running and
 never holds a point twice.
 """
@@ -26,9 +28,10 @@ import math
 from pathlib import Path
 
 from reatool.errors import InputError
+from reatool.files import DirectoryLock, atomic_write_text, check_output_dir, write_error
 from reatool.jsonsafe import json_safe
 
-__all__ = ["SweepStore", "FIXED_COLUMNS", "rows_of", "read_points"]
+__all__ = ["SweepStore", "FIXED_COLUMNS", "rows_of", "read_points", "read_signature"]
 
 FIXED_COLUMNS = ("controller", "metric", "value", "status", "reason")
 
@@ -58,8 +61,34 @@ def read_points(path: Path) -> dict[int, dict]:
     return out
 
 
+def read_signature(path: str | Path) -> dict | None:
+    """The ``sweep.json`` of a directory (None if there is none).
+
+    Raises
+    ------
+    InputError
+        The file is not the record of a sweep (not JSON, not an object with its lists).
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InputError(f"is not the record of a sweep (cannot read it: {exc})",
+                         str(path)) from None
+    if not (isinstance(old, dict) and isinstance(old.get("paths"), list)
+            and isinstance(old.get("points"), list)):
+        raise InputError("is not the record of a sweep (expected an object with \"paths\" "
+                         "and \"points\" lists)", str(path))
+    return old
+
+
 class SweepStore:
     """The files of one sweep (see the module docstring), or memory only.
+
+    A store on disk holds the directory's lock (:class:`reatool.files.DirectoryLock`)
+    until :meth:`close`: a second sweep into the same directory is refused.
 
     Parameters
     ----------
@@ -69,43 +98,87 @@ class SweepStore:
         ``{"study", "paths", "points"}``: what is swept.
     resume : bool
         Keep the complete points of a previous run of the same sweep (else start anew).
+    overwrite : bool
+        Replace the results of a different sweep held in ``out`` (else refused).
 
     Raises
     ------
     InputError
-        ``resume`` on a directory that holds a different sweep.
+        Another sweep is writing into ``out``; ``resume`` on a directory that holds a
+        different sweep, or whose ``sweep.json`` cannot be read; without ``overwrite``, a
+        directory that holds a different sweep (or an unreadable ``sweep.json``).
     """
 
-    def __init__(self, out: str | Path | None, signature: dict, resume: bool = False):
+    def __init__(self, out: str | Path | None, signature: dict, resume: bool = False,
+                 overwrite: bool = False):
         self.signature = json_safe(signature)
         self.paths: list[str] = list(signature["paths"])
         self.columns = ["point", *self.paths, *FIXED_COLUMNS]
         self.records: dict[int, dict] = {}
         self.out = None if out is None else Path(out)
+        self.lock: DirectoryLock | None = None
         if self.out is None:
             return
-        self.out.mkdir(parents=True, exist_ok=True)
+        if resume and overwrite:
+            raise InputError("give either --resume (continue the sweep in the directory) or "
+                             "--overwrite (replace it), not both", str(self.out))
+        check_output_dir(self.out, key=None)
+        self.lock = DirectoryLock(self.out, "reatool sweep")
+        self.lock.acquire()
+        try:
+            self._open(resume, overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, resume: bool, overwrite: bool) -> None:
         sig_file = self.out / "sweep.json"
-        if resume and sig_file.is_file():
-            old = json.loads(sig_file.read_text(encoding="utf-8"))
-            if (old.get("paths") != self.signature["paths"]
-                    or old.get("points") != self.signature["points"]):
+        try:
+            old = read_signature(sig_file)
+        except InputError as exc:
+            if not overwrite:
+                hint = ("; give --overwrite to start the sweep anew there, or another "
+                        "--out")
+                raise InputError(exc.reason + hint, exc.file) from None
+            old = None
+        if old is not None:
+            same = (old.get("paths") == self.signature["paths"]
+                    and old.get("points") == self.signature["points"])
+            same_inputs = old.get("inputs") == self.signature.get("inputs")
+            if resume and not same:
                 raise InputError("holds the results of a different sweep (other paths or "
                                  "values); use another --out or drop --resume",
                                  str(self.out))
-            if old.get("inputs") != self.signature.get("inputs"):
+            if resume and not same_inputs:
                 raise InputError("holds the results of this sweep for a different study or "
                                  "model (the files changed since); use another --out or "
                                  "drop --resume", str(self.out))
-            self.records = read_points(self.out / "points.jsonl")
-        sig_file.write_text(json.dumps(self.signature, indent=1) + "\n", encoding="utf-8")
-        # rebuild both files from the complete records (drops cut-off or orphan rows)
-        with open(self.out / "results.csv", "w", newline="", encoding="utf-8") as fh:
-            fh.write(self._csv_text([self._header()] + [
-                r for pid in sorted(self.records) for r in self._csv_rows(self.records[pid])]))
-        with open(self.out / "points.jsonl", "w", encoding="utf-8") as fh:
-            for pid in sorted(self.records):
-                fh.write(json.dumps(self.records[pid]) + "\n")
+            if not resume and not overwrite and not (same and same_inputs):
+                raise InputError("holds the results of a different sweep "
+                                 f"({', '.join(map(str, old.get('paths', [])))}, "
+                                 f"{len(old.get('points', []))} points); give --overwrite to "
+                                 "replace them, or another --out", str(self.out))
+            if resume:
+                self.records = read_points(self.out / "points.jsonl")
+        # rebuild both files from the complete records (drops cut-off or orphan rows);
+        # each written whole or not at all
+        atomic_write_text(self.out / "results.csv", self._csv_text([self._header()] + [
+            r for pid in sorted(self.records) for r in self._csv_rows(self.records[pid])]))
+        atomic_write_text(self.out / "points.jsonl", "".join(
+            json.dumps(self.records[pid]) + "\n" for pid in sorted(self.records)))
+        atomic_write_text(sig_file, json.dumps(self.signature, indent=1) + "\n")
+
+    def close(self) -> None:
+        """Release the output directory's lock (the records stay in memory)."""
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
+
+    def __enter__(self) -> SweepStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _header(self) -> list[str]:
         return list(self.columns)
@@ -144,12 +217,16 @@ class SweepStore:
         record = json_safe(record)
         self.records[pid] = record
         if self.out is not None:
-            with open(self.out / "results.csv", "a", newline="", encoding="utf-8") as fh:
-                fh.write(self._csv_text(self._csv_rows(record)))
-                fh.flush()
-            with open(self.out / "points.jsonl", "a", encoding="utf-8") as fh:
-                fh.write(json.dumps(record) + "\n")
-                fh.flush()
+            try:
+                with open(self.out / "results.csv", "a", newline="", encoding="utf-8") as fh:
+                    fh.write(self._csv_text(self._csv_rows(record)))
+                    fh.flush()
+                with open(self.out / "points.jsonl", "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(record) + "\n")
+                    fh.flush()
+            except OSError as exc:
+                raise write_error(exc, self.out, "the points finished before are kept; "
+                                  "continue with --resume") from None
         return True
 
     def dataframe(self):
