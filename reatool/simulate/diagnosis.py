@@ -143,6 +143,7 @@ def divergence_hint(loop) -> str:
         return (f"the sampled linear loop of this {c.kind} design is stable{shown}; what it "
                 f"leaves out (saturation, hysteresis, the actuator model) or the step: {step}")
     if K is None:
-        return (f"no linear feedback to judge (a {c.kind} controller; an adaptive or "
-                f"switching law may itself be unstable); the step: {step}")
+        law = ("; an adaptive or switching law may itself be unstable"
+               if c.n_state or c.depends_on_model else "")
+        return f"no linear feedback to judge (a {c.kind} controller{law}); the step: {step}"
     return f"no feedback acts (a {c.kind} controller); the step: {step}"

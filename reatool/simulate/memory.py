@@ -91,7 +91,7 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
         history += MAPACCUM_BYTES * N * (2.0 * state + plant.n_w * (2 * n_sub + 1)
                                          + n_sub * values + 1)
     disturbance = MATRIX_BYTES * 2.0 * steps * (2 + 3 * plant.n_w)
-    rk4 = (getattr(actuator, "stage_rule", None) is not None
+    rk4 = (getattr(actuator, "stage_rule", None) is not None or options.method == "rk4"
            or not uses_linear_model(plant, nonlinear, options.method))
     f, e, h = _nodes(plant.f), _nodes(plant.energy), _nodes(plant.h)
     if rk4:
