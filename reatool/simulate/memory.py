@@ -8,9 +8,11 @@ sample (twice), the disturbance on the half-step grid with the arrays that gathe
 the symbolic graph of one sample (``n_sub`` steps, each ``substeps`` RK4 steps of
 four evaluations of the plant's equations, unrolled; about 150 bytes per node, twice:
 the plant's sample and the closed loop's) and, on the symbolic path, CasADi's
-``mapaccum`` over the samples, which holds about :data:`MAPACCUM_BYTES` per value of a
-sample's inputs and outputs for every sample (measured with CasADi 3.8: some 20
-times the records themselves, and the largest part of a long symbolic run).
+``mapaccum`` over the samples, which while it is built holds about
+:data:`MAPACCUM_BYTES` per value of a sample's inputs and outputs for each of
+``10**floor(log10(n_samples))`` samples (measured with CasADi 3.8 and its default base
+10: 86 MB for 1000 to 9999 samples of the SDOF run, 0.84 GB for 10 000 to 99 999, 8 GB
+for 100 000 — the largest part of a long symbolic run).
 :func:`require_run_memory` refuses, with the figure, a run that needs more than the
 machine has (:mod:`reatool.resources`).
 """
@@ -28,9 +30,9 @@ __all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "MAPAC
 NODE_BYTES = 150
 """Bytes per node of a CasADi SX graph (measured ~100 with the Function around it)."""
 
-MAPACCUM_BYTES = 130
-"""Bytes per value of a sample's inputs and outputs, per sample, that CasADi's
-``mapaccum`` holds while the symbolic run is built (measured 115–150)."""
+MAPACCUM_BYTES = 300
+"""Bytes per value of a sample's inputs and outputs, per power-of-ten block of samples,
+that CasADi's ``mapaccum`` holds while the symbolic run is built (measured 240–310)."""
 
 
 @dataclass(frozen=True)
@@ -88,8 +90,9 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
     state = plant.n_x + n_buf + n_e + int(getattr(actuator, "n_state", 0)) + 16
     history = columns * MATRIX_BYTES * (3.0 * steps * values + 2.0 * N * state)
     if symbolic:  # per sample: the run state in and out, its disturbance and records
-        history += MAPACCUM_BYTES * N * (2.0 * state + plant.n_w * (2 * n_sub + 1)
-                                         + n_sub * values + 1)
+        block = 10 ** (len(str(N)) - 1) if N > 0 else 0  # 10**floor(log10(N))
+        history += MAPACCUM_BYTES * float(block) * (2.0 * state + plant.n_w * (2 * n_sub + 1)
+                                                    + n_sub * values + 1)
     disturbance = MATRIX_BYTES * 2.0 * steps * (2 + 3 * plant.n_w)
     rk4 = (getattr(actuator, "stage_rule", None) is not None or options.method == "rk4"
            or not uses_linear_model(plant, nonlinear, options.method))
