@@ -229,13 +229,17 @@ class DirectoryLock:
                     break
             else:  # pragma: no cover - the file kept being replaced under us
                 raise self._refuse(self._owner())
-            stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-            line = f"{self.what} (pid {os.getpid()} on {socket.gethostname()}, since {stamp})"
-            os.ftruncate(fd, 0)
-            os.write(fd, (line + "\n").encode())
         except OSError as exc:
             raise write_error(exc, self.path) from None
         self._fd = fd
+        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+        line = f"{self.what} (pid {os.getpid()} on {socket.gethostname()}, since {stamp})"
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, (line + "\n").encode())
+        except OSError as exc:  # e.g. a full disk: leave no lock file behind
+            self.release()
+            raise write_error(exc, self.path) from None
 
     def _try_once(self) -> int | None:
         """One attempt: the locked descriptor, None to try again; raises when held."""

@@ -6,6 +6,7 @@ neither lose nor duplicate rows: the result equals the in-process sweep, row for
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 from pathlib import Path
@@ -83,3 +84,26 @@ def test_killed_worker_neither_loses_nor_duplicates_rows(tmp_path, cluster):
 
     on_disk = pd.read_csv(tmp_path / "out" / "results.csv")
     assert len(on_disk) == len(local) and not on_disk.duplicated(key).any()
+
+
+def test_scheduler_address_passes_the_handshake_probe(tmp_path, cluster, capsys):
+    """An address string (not a Client): the probe that refuses web servers must let a
+    real scheduler through, and the sweep equals the in-process one."""
+    from reatool.cli import main
+
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY.replace("values = [1, 2, 3, 4, 5, 7, 10, 12, 15, 20, 25, 30]",
+                                   "values = [5, 15]"), encoding="utf-8")
+    assert cluster.scheduler_address.startswith("tcp://")
+    code = main(["sweep", str(study), "--scheduler", cluster.scheduler_address, "--json",
+                 "--no-plots", "--out", str(tmp_path / "out")])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    points = json.loads(cap.out)["points"]
+    local = run_sweep(study)
+    got = {(p["point"], r["controller"]): r["metrics"]["floor1.disp"]["peak"]
+           for p in points for r in p["runs"]}
+    want = local[local["metric"] == "floor1.disp.peak"]
+    assert len(got) == len(want) == 2
+    for _, row in want.iterrows():
+        assert got[(row["point"], row["controller"])] == row["value"]

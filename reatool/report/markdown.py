@@ -107,7 +107,7 @@ def read_metrics_csv(path: Path) -> list[dict]:
                          str(path)) from None
     missing = [c for c in RUN_COLUMNS if c not in header]
     if missing:
-        raise InputError(f"is not the metrics.csv of reatool run (no column "
+        raise InputError(f"is not the metrics.csv of reatool run (missing column(s) "
                          f"{', '.join(missing)}; expected {', '.join(RUN_COLUMNS)}, ...)",
                          str(path))
     bad = next((i for i, r in enumerate(rows) if None in r or any(

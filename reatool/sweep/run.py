@@ -452,7 +452,7 @@ def _greets_like_dask(host: str, port: int, timeout: float) -> str | None:
     return None
 
 
-def _dask_client(scheduler, timeout: float = SCHEDULER_TIMEOUT):
+def _dask_client(scheduler, timeout: float | None = None):
     """``(client, owned)``: the given client, or a new one connected to an address.
 
     Raises
@@ -469,6 +469,7 @@ def _dask_client(scheduler, timeout: float = SCHEDULER_TIMEOUT):
                          "'reatool[dask]'", key="--scheduler") from None
     if isinstance(scheduler, Client):
         return scheduler, False
+    timeout = SCHEDULER_TIMEOUT if timeout is None else timeout
     scheme, host, port = scheduler_address(scheduler)
     if scheme == "tcp":
         why = _greets_like_dask(host, port, timeout)
