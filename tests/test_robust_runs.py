@@ -516,3 +516,36 @@ def test_sampled_loop_of_the_test_agrees_with_scipy_without_delay():
     E = sla.expm(np.block([[A, B], [np.zeros((1, 5))]]) * 0.1)
     assert np.allclose(E[:4, :4], Ad) and np.allclose(E[:4, 4:], Bd)
     assert delayed_radius(A, B, K, 0.1, 0.01, 0.0) == pytest.approx(direct, rel=1e-9)
+
+
+# --- siblings the command-line fuzzing found ------------------------------------------------
+def test_sensitivity_of_a_run_too_large_is_refused(tmp_path, capsys):
+    study = write_study(tmp_path, duration="1e9", extra=(
+        '[sensitivity]\nwrt = ["story.floor1.stiffness"]\nmetric = "floor1.disp.rms"'),
+        controllers=P)
+    code, out, err = run_cli(capsys, "sensitivity", study, "--no-plots")
+    line = one_line(err)
+    assert code == 2 and f"{study}: duration: the differentiated run (" in line
+    assert "needs about" in line and "TiB" in line
+
+
+def test_controllers_on_a_model_without_inputs_are_refused(tmp_path, capsys):
+    model = tmp_path / "m.toml"
+    model.write_text('name = "no damper"\n[[story]]\nmass = 1.0\nstiffness = 1.0\n')
+    study = write_study(tmp_path, model=model.as_posix(), controllers=P)
+    code, out, err = run_cli(capsys, "run", study, "--no-plots", "--out", tmp_path / "o")
+    assert code == 2 and one_line(err) == (
+        f"reatool run: {study}: controller.P.kind: the model has no damper that takes an "
+        "input: a proportional controller has nothing to drive (add a [[damper]], or use "
+        "passive)")
+    study.write_text(study.read_text().replace(P, ""))
+    assert main(["run", str(study), "--no-plots", "--out", str(tmp_path / "o")]) == 0
+    code, out, err = run_cli(capsys, "design", model, "--controller", "lqr", "--Q", "1",
+                             "--R", "1")
+    assert code == 2 and "--controller: the model has no damper" in one_line(err)
+
+
+def test_a_step_count_beyond_a_float_is_one_line(tmp_path, capsys):
+    study = write_study(tmp_path, dt="5e-324", sample_time="5e-324", duration="1.0")
+    code, out, err = run_cli(capsys, "run", study, "--no-plots", "--out", tmp_path / "o")
+    assert code == 2 and "too many steps" in one_line(err)

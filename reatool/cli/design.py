@@ -83,7 +83,9 @@ def _cli_key(exc, kind: str):
     """An InputError from a controller table, re-keyed to the command-line option."""
     key = exc.key or ""
     prefix = f"controller.{kind}."
-    if key.startswith(prefix):
+    if key == f"{prefix}kind":  # the kind itself: the option that names it
+        key = "--controller"
+    elif key.startswith(prefix):
         key = "--" + key[len(prefix):].split(".")[0].replace("_", "-")
     elif key in ("Q", "R", "poles"):
         key = "--" + key

@@ -19,6 +19,7 @@ from reatool.errors import InputError
 from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.sensitivity_plots import plot_all, sensitivity_table
+from reatool.simulate.memory import require_run_memory
 from reatool.study import load_study
 
 __all__ = ["configure", "run"]
@@ -104,6 +105,11 @@ def run(args: argparse.Namespace) -> int:
     """
     study = load_study(args.study)
     jobs = _jobs(study, args)
+    try:  # the differentiated run holds at least what the run does
+        require_run_memory(study.plant, study.options, nonlinear=study.nonlinear,
+                           what="the differentiated run")
+    except InputError as exc:
+        raise exc.located(study.path) from None
     out = None if args.no_plots else check_output_dir(
         Path(args.out) if args.out else Path("out") / study.stem)
     if args.controller:

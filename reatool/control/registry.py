@@ -125,6 +125,9 @@ def make_controller(table: dict, plant, *, file: str | Path | None = None,
     except InputError as exc:
         raise t.error("kind", exc.reason) from exc
     t.path = f"controller.{name}"
+    if plant.n_u == 0 and cls.kind != Controller.kind:  # anything but the passive default
+        raise t.error("kind", f"the model has no damper that takes an input: a {kind} "
+                      "controller has nothing to drive (add a [[damper]], or use passive)")
     spec = ControllerSpec(name=name, kind=kind, table=t, plant=plant, options=options,
                           base_dir=None if base_dir is None else Path(base_dir),
                           siblings=list(siblings), make=make_controller,

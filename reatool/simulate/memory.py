@@ -120,14 +120,15 @@ def require_run_memory(plant, options: RunOptions, *, nonlinear: bool = True,
                    columns=columns)
     if m.graph > m.history + m.disturbance:
         key = "substeps" if options.substeps > 1 else "sample_time"
-        detail = (f"'s symbolic sample ({options.n_sub:,} steps × {options.substeps:,} RK4 "
-                  "sub-steps, unrolled)")
+        detail = (f" (its symbolic sample unrolls {options.n_sub:,} steps × "
+                  f"{options.substeps:,} RK4 sub-steps)")
         hint = "use fewer RK4 substeps or a shorter sample_time (fewer steps per sample)"
     else:
         key = "duration"
-        detail = (f"'s time histories ({m.steps:,} steps × {m.values} values × 8 bytes"
+        detail = (f" ({m.steps:,} steps × {m.values} values × 8 bytes"
                   + (f" × {columns} points" if columns > 1 else "")
-                  + ", with their copies, the disturbance data and the symbolic run)")
+                  + ": the time histories with their copies, the disturbance data and the "
+                  "symbolic run)")
         hint = "shorten duration or enlarge dt"
     require_memory(m.total, what + detail, key=key, hint=hint)
     return m

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from reatool.errors import InputError
@@ -85,5 +86,7 @@ class RunOptions:
 
 def _multiple(name: str, value: float, dt: float) -> None:
     ratio = value / dt
+    if not math.isfinite(ratio):
+        raise InputError(f"{value} s is too many steps of {dt} s for a number", key=name)
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise InputError(f"{value} s is not a whole multiple of {dt} s", key=name)
