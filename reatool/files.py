@@ -93,7 +93,7 @@ def staged(out: str | Path) -> Iterator[Path]:
     Yields the staging directory (inside ``out``, so that the moves are renames on one
     file system).  On success every file written there (not subdirectories) replaces
     its namesake in ``out``; on any failure the staging directory is removed and ``out``
-    keeps what it held.
+    keeps what it held (or, if it was created here, is removed again when empty).
 
     Raises
     ------
@@ -101,11 +101,13 @@ def staged(out: str | Path) -> Iterator[Path]:
         ``out`` cannot be created, or a file cannot be written (e.g. the disk is full).
     """
     out = Path(out)
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
         stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=out))
     except OSError as exc:
         raise write_error(exc, out) from None
+    done = False
     try:
         try:
             yield stage
@@ -117,8 +119,12 @@ def staged(out: str | Path) -> Iterator[Path]:
                     os.replace(f, out / f.name)
         except OSError as exc:
             raise write_error(exc, out) from None
+        done = True
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if created and not done:  # a directory made for nothing is not left behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

@@ -572,3 +572,24 @@ def test_scheduler_answering_garbage(tmp_path, capsys, monkeypatch):
         srv.close()
     assert code == 2 and one_line(err).endswith("something answers there but not as a Dask "
                                                 "scheduler")
+
+
+def test_resume_drops_records_that_are_not_this_sweeps(tmp_path, capsys):
+    study = write_study(tmp_path)
+    out = tmp_path / "sw"
+    assert main(["sweep", str(study), "--no-plots", "--out", str(out)]) == 0
+    lines = (out / "points.jsonl").read_text().splitlines()
+    bad = json.loads(lines[1])
+    bad["params"] = {"controller.P.gain": 999}
+    (out / "points.jsonl").write_text("\n".join(
+        [lines[0], json.dumps(bad), '{"point": 55, "params": {}, "status": "ok", "rows": []}',
+         '{"point": 2, "params": {"controller.P.gain": 15}, "status": "ok", "rows": [1]}',
+         ""]))
+    capsys.readouterr()
+    code, text, err = run_cli(capsys, "sweep", study, "--no-plots", "--out", out, "--resume",
+                              "--json")
+    assert code == 0, err
+    pts = json.loads(text)["points"]
+    assert [p["point"] for p in pts] == [0, 1, 2]
+    assert [p["params"]["controller.P.gain"] for p in pts] == [5, 10, 15]
+    assert all(p["status"] == "ok" and p["runs"] for p in pts)

@@ -158,8 +158,15 @@ class SweepStore:
                                  f"({', '.join(map(str, old.get('paths', [])))}, "
                                  f"{len(old.get('points', []))} points); give --overwrite to "
                                  "replace them, or another --out", str(self.out))
-            if resume:
-                self.records = read_points(self.out / "points.jsonl")
+            if resume:  # the complete records of this sweep's points (others dropped)
+                points = self.signature["points"]
+                self.records = {
+                    pid: rec for pid, rec in read_points(self.out / "points.jsonl").items()
+                    if 0 <= pid < len(points) and rec.get("params") == points[pid]
+                    and rec.get("status") in ("ok", "failed")
+                    and isinstance(rec.get("rows"), list)
+                    and all(isinstance(r, dict) and "controller" in r and "status" in r
+                            for r in rec["rows"])}
         # rebuild both files from the complete records (drops cut-off or orphan rows);
         # each written whole or not at all
         atomic_write_text(self.out / "results.csv", self._csv_text([self._header()] + [
