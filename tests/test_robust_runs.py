@@ -182,7 +182,10 @@ print(json.dumps([est, r1 - r0]))
     assert proc.returncode == 0, proc.stderr[-2000:]
     est, grown = json.loads(proc.stdout)
     assert grown > 100e6  # the run is large enough to be measured
-    assert 0.8 * grown <= est <= 2.0 * grown, (format_bytes(est), format_bytes(grown))
+    # never much below the peak; above it by at most 4x (alone the peak is 0.94x the
+    # estimate; with other processes busy it was seen at 0.37x: not every page CasADi
+    # allocates for mapaccum is touched)
+    assert 0.8 * grown <= est <= 4.0 * grown, (format_bytes(est), format_bytes(grown))
 
 
 def test_available_memory_is_the_kernels_figure():
