@@ -31,7 +31,7 @@ from pathlib import Path
 
 import pytest
 
-import reatool.sweep.run as sweep_run
+import reatool.sweep.cluster as cluster
 from reatool.cli import main
 from reatool.errors import ComputationError, InputError
 from reatool.files import LOCK_NAME, DirectoryLock, atomic_write_text, check_output_dir, staged
@@ -473,7 +473,7 @@ def test_watchdog_ends_a_worker_whose_parent_died(tmp_path):
     marker = tmp_path / "grandchild.pid"
     code = f"""
 import os, time
-import reatool.sweep.run as r
+import reatool.sweep.pool as r
 r.sys.platform = "other"          # no prctl: the watchdog thread
 if os.fork() == 0:                # the child, parent of the 'worker'
     if os.fork() == 0:            # the 'worker'
@@ -532,7 +532,7 @@ def test_scheduler_answered_by_a_web_server(tmp_path, capsys, monkeypatch):
                                              http.server.SimpleHTTPRequestHandler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
-    monkeypatch.setattr(sweep_run, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(cluster, "SCHEDULER_TIMEOUT", 1.0)
     try:
         port = server.server_address[1]
         start = time.perf_counter()
@@ -563,7 +563,7 @@ def test_scheduler_answering_garbage(tmp_path, capsys, monkeypatch):
             conn.close()
 
     threading.Thread(target=answer, daemon=True).start()
-    monkeypatch.setattr(sweep_run, "SCHEDULER_TIMEOUT", 2.0)
+    monkeypatch.setattr(cluster, "SCHEDULER_TIMEOUT", 2.0)
     try:
         code, out, err = run_cli(capsys, "sweep", write_study(tmp_path), "--scheduler",
                                  f"tcp://127.0.0.1:{srv.getsockname()[1]}", "--out",

@@ -215,10 +215,10 @@ P = '[[controller]]\nname = "P"\nkind = "proportional"\noutput = "floor1.disp"\n
 
 
 def test_pool_larger_than_the_memory_is_refused(tmp_path, capsys, monkeypatch):
-    import reatool.sweep.run as sweep_run
+    import reatool.sweep.pool as pool
 
     study = write_study(tmp_path, controllers=P, extra=SWEEP)
-    monkeypatch.setattr(sweep_run, "available_memory", lambda: 400 * 2**20)
+    monkeypatch.setattr(pool, "available_memory", lambda: 400 * 2**20)
     code, out, err = run_cli(capsys, "sweep", study, "--workers", "4", "--no-plots",
                              "--out", tmp_path / "out")
     assert code == 2
@@ -249,30 +249,30 @@ values = [1.8, 2.0, 2.08, 2.2, 2.4]
 def test_batched_chunks_shrink_to_the_memory(tmp_path, monkeypatch):
     """A model sweep of fixed gains on the Bouc–Wen plant runs batched; with room for two
     points per call the results are those of the unconstrained batch."""
-    import reatool.sweep.run as sweep_run
+    import reatool.sweep.pool as pool
     from reatool.simulate.memory import run_memory
+    from reatool.sweep import batchable, prepare_sweep, run_sweep
 
     study = tmp_path / "s.toml"
     study.write_text(BATCHED, encoding="utf-8")
     s = load_study(study)
-    setup = sweep_run.prepare_sweep(s)
-    assert all(sweep_run.batchable(setup, s, n)[0] for n in ("passive", "P"))
-    full = sweep_run.run_sweep(s)
+    setup = prepare_sweep(s)
+    assert all(batchable(setup, s, n)[0] for n in ("passive", "P"))
+    full = run_sweep(s)
     one = run_memory(s.plant, s.options, nonlinear=s.nonlinear).total
-    calls = []
-    real = sweep_run._batch
-
-    def counting(setup, st, name, items, workers, cache=None):
-        calls.append(len(items))
-        return real(setup, st, name, items, workers, cache)
-
-    monkeypatch.setattr(sweep_run, "_batch", counting)
-    monkeypatch.setattr(sweep_run, "available_memory", lambda: int(2.5 * one))
-    small = sweep_run.run_sweep(s)
-    assert sorted(calls) == [1, 1, 2, 2, 2, 2]  # passive and P: 2 + 2 + 1 points each
+    assert pool.batch_size(s, 8) == 8
+    monkeypatch.setattr(pool, "available_memory", lambda: int(2.5 * one))
+    assert pool.batch_size(s, 8) == 2
+    small = run_sweep(s)
     assert (full["status"] == "ok").all()
     assert np.allclose(full["value"].to_numpy(float), small["value"].to_numpy(float),
                        rtol=1e-12, equal_nan=True)
+    monkeypatch.setattr(pool, "available_memory", lambda: int(0.5 * one))
+    assert pool.batch_size(s, 8) == 1  # and the batched run itself is refused: recorded
+    monkeypatch.setattr("reatool.resources.available_memory", lambda: int(0.5 * one))
+    failed = run_sweep(s)
+    assert (failed["status"] == "failed").all()
+    assert failed["reason"].str.contains("the batched run").all()
 
 
 # --- 2. unstable loops below the divergence threshold ------------------------------------

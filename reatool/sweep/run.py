@@ -31,15 +31,11 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import copy
-import ctypes
 import hashlib
 import json
 import math
 import os
-import signal
-import socket
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -54,19 +50,20 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
-from reatool.resources import available_memory, format_bytes, require_memory
 from reatool.simulate import ClosedLoop, design
-from reatool.simulate.memory import require_run_memory, run_memory
+from reatool.simulate.memory import require_run_memory
 from reatool.simulate.step import uses_linear_model
 from reatool.study import Study, load_study, run_controller, study_from_dict
 from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun
+from reatool.sweep.cluster import close_client, dask_client
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
+from reatool.sweep.pool import batch_size, die_with_parent, pool_size
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
-           "batchable", "scheduler_address", "die_with_parent"]
+           "batchable"]
 
 
 @dataclass
@@ -387,107 +384,6 @@ class _Progress:
 
 # --- the sweep ---------------------------------------------------------------------------
 
-SCHEDULER_TIMEOUT = 10.0
-"""Seconds to wait for a Dask scheduler to connect and greet."""
-
-
-def scheduler_address(text: str) -> tuple[str, str, int]:
-    """``(scheme, host, port)`` of a scheduler address ``[scheme://]host:port``.
-
-    Raises
-    ------
-    InputError
-        Not of that form (keyed ``--scheduler``).
-    """
-    example = "give scheme://host:port, e.g. tcp://127.0.0.1:8786"
-    raw = str(text).strip()
-    scheme, sep, rest = raw.partition("://")
-    if not sep:
-        scheme, rest = "tcp", raw
-    if not scheme.isidentifier():
-        raise InputError(f"{text!r} is not a scheduler address; {example}", key="--scheduler")
-    host, colon, port = rest.rpartition(":")
-    if host.startswith("[") and host.endswith("]"):
-        host = host[1:-1]  # an IPv6 literal
-    if not colon or not host or any(c.isspace() for c in host) or "/" in host:
-        reason = "has no port" if not colon and rest and " " not in rest else "is not a " \
-            "scheduler address"
-        raise InputError(f"{text!r} {reason}; {example}", key="--scheduler")
-    if not port.isdigit() or not 0 < int(port) < 65536:
-        raise InputError(f"{text!r}: the port must be a number from 1 to 65535; {example}",
-                         key="--scheduler")
-    return scheme, host, int(port)
-
-
-def _greets_like_dask(host: str, port: int, timeout: float) -> str | None:
-    """None if the server at host:port sends a Dask handshake; else what went wrong.
-
-    A Dask server writes its handshake as soon as a connection is accepted: a message
-    whose first 8 bytes are its length (little-endian).  A web server writes nothing
-    until it gets a request.
-    """
-    head, connected = b"", False
-    try:
-        with socket.create_connection((host, port), timeout=timeout) as sock:
-            connected = True
-            sock.settimeout(timeout)
-            while len(head) < 8:
-                chunk = sock.recv(8 - len(head))
-                if not chunk:
-                    break
-                head += chunk
-    except TimeoutError:
-        if not connected:
-            return f"no answer within {timeout:g} s"
-    except OSError as exc:
-        return exc.strerror or str(exc)
-    if not head:
-        return (f"something answers there but sent no Dask handshake within {timeout:g} s "
-                "(is it a Dask scheduler?)")
-    if len(head) < 8:
-        return "something answers there but not as a Dask scheduler"
-    n = int.from_bytes(head, "little")
-    if not 8 <= n < 2 ** 24:
-        return "something answers there but not as a Dask scheduler"
-    return None
-
-
-def _dask_client(scheduler, timeout: float | None = None):
-    """``(client, owned)``: the given client, or a new one connected to an address.
-
-    Raises
-    ------
-    InputError
-        No ``distributed``; a malformed address; nothing reachable there, or something
-        that is not a Dask scheduler (probed with a timeout before connecting: a web
-        server would keep the client waiting forever).
-    """
-    try:
-        from distributed import Client
-    except ImportError:
-        raise InputError("--scheduler needs the optional extra: pip install "
-                         "'reatool[dask]'", key="--scheduler") from None
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    timeout = SCHEDULER_TIMEOUT if timeout is None else timeout
-    scheme, host, port = scheduler_address(scheduler)
-    if scheme == "tcp":
-        why = _greets_like_dask(host, port, timeout)
-        if why is not None:
-            raise InputError(f"cannot use the Dask scheduler at {scheduler}: {why}",
-                             key="--scheduler")
-    try:
-        return Client(f"{scheme}://{host}:{port}" if "://" not in str(scheduler)
-                      else str(scheduler), timeout=f"{timeout:g}s"), True
-    except (OSError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler") from None
-
-
-def _close_client(client) -> None:
-    if client is not None and client[1]:
-        client[0].close()
-
-
 def _token(setup: SweepSetup) -> str:
     text = json.dumps(setup.signature(), sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:12]
@@ -541,11 +437,11 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     """
     st = _load(study)
     setup = prepare_sweep(st)
-    client = None if scheduler is None else _dask_client(scheduler)  # before any file
+    client = None if scheduler is None else dask_client(scheduler)  # before any file
     try:
         db = SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite)
     except BaseException:
-        _close_client(client)
+        close_client(client)
         raise
     todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
     bar = _Progress(len(todo), progress)
@@ -565,7 +461,7 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     finally:
         bar.close()
         db.close()
-        _close_client(client)
+        close_client(client)
     return db if store else db.dataframe()
 
 
@@ -573,7 +469,7 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
     batched = [] if batch == "never" else [n for n in setup.controllers
                                            if batchable(setup, st, n)[0]]
     if batched:
-        chunk = _batch_size(st, max(8, 2 * workers))
+        chunk = batch_size(st, max(8, 2 * workers))
         cache: dict = {}
         others = [n for n in setup.controllers if n not in batched]
         for k in range(0, len(todo), chunk):
@@ -607,7 +503,7 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
         return
     import multiprocessing as mp
 
-    workers = _pool_size(st, workers, len(todo))
+    workers = pool_size(st, workers, len(todo))
     # fork where there is one: no re-import of the caller's __main__ (scripts without a
     # main guard work) and no start-up import of casadi in every worker
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
@@ -621,76 +517,6 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
             for f in futs:
                 f.cancel()
             raise
-
-
-def die_with_parent(parent: int) -> None:
-    """Initializer of a pool worker: end the worker when its parent (the sweep) dies.
-
-    On Linux the kernel sends the worker SIGKILL when the parent exits
-    (``prctl(PR_SET_PDEATHSIG)`` through ctypes); elsewhere, or where that fails, a
-    daemon thread checks ``os.getppid()`` every second.  Without either, workers whose
-    parent was killed would run their points to the end and wait for more.
-
-    Parameters
-    ----------
-    parent : int
-        The parent's pid (as seen before the fork: a parent that died before this call
-        is caught too).
-    """
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
-                if os.getppid() != parent:
-                    os._exit(1)
-                return
-        except (OSError, AttributeError):  # pragma: no cover - no usable libc
-            pass
-    threading.Thread(target=_watch_parent, args=(parent,), name="reatool-parent-watch",
-                     daemon=True).start()
-
-
-def _watch_parent(parent: int) -> None:
-    while True:
-        if os.getppid() != parent:
-            os._exit(1)
-        time.sleep(1.0)
-
-
-WORKER_BYTES = 150 * 2 ** 20
-"""Memory of one pool worker besides its run (the interpreter with NumPy and CasADi)."""
-
-
-def _point_bytes(st) -> float:
-    """The estimated memory of one point's run (the nominal study's)."""
-    return run_memory(st.plant, st.options, nonlinear=st.nonlinear).total
-
-
-def _batch_size(st, chunk: int) -> int:
-    """At most ``chunk`` points per mapped call, fewer where their runs would not fit."""
-    avail = available_memory()
-    if avail is None:
-        return chunk
-    return int(max(1, min(chunk, avail // max(_point_bytes(st), 1.0))))
-
-
-def _pool_size(st, workers: int, n_points: int) -> int:
-    """Processes of the pool: no more than points; refused where they would not fit.
-
-    Raises
-    ------
-    InputError
-        ``workers`` processes, each with a point's run, need more memory than is
-        available (keyed ``--workers``).
-    """
-    workers = max(1, min(workers, n_points))
-    each = _point_bytes(st) + WORKER_BYTES
-    avail = available_memory()
-    fit = None if avail is None else int(avail // each)
-    require_memory(workers * each, f"running {workers} worker processes (each a point's run, "
-                   f"about {format_bytes(each)})", key="--workers",
-                   hint=f"use --workers {max(fit or 1, 1)} or fewer", available=avail)
-    return workers
 
 
 def _run_dask(setup: SweepSetup, todo, client, finish) -> None:

@@ -1,0 +1,92 @@
+"""Worker processes of a sweep: their number, their memory, their lifetime.
+
+A pool of ``--workers`` processes runs one point each at a time; each needs a point's run
+(:func:`reatool.simulate.memory.run_memory`) and the interpreter (:data:`WORKER_BYTES`):
+:func:`pool_size` refuses a pool that would not fit in the memory available, and
+:func:`batch_size` shrinks a batched call's points to what fits.  Workers end with their
+parent (:func:`die_with_parent`, the pool's initializer).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
+
+from reatool.resources import available_memory, format_bytes, require_memory
+from reatool.simulate.memory import run_memory
+
+__all__ = ["die_with_parent", "WORKER_BYTES", "point_bytes", "batch_size", "pool_size"]
+
+
+def die_with_parent(parent: int) -> None:
+    """Initializer of a pool worker: end the worker when its parent (the sweep) dies.
+
+    On Linux the kernel sends the worker SIGKILL when the parent exits
+    (``prctl(PR_SET_PDEATHSIG)`` through ctypes); elsewhere, or where that fails, a
+    daemon thread checks ``os.getppid()`` every second.  Without either, workers whose
+    parent was killed would run their points to the end and wait for more.
+
+    Parameters
+    ----------
+    parent : int
+        The parent's pid (as seen before the fork: a parent that died before this call
+        is caught too).
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
+                if os.getppid() != parent:
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):  # pragma: no cover - no usable libc
+            pass
+    threading.Thread(target=_watch_parent, args=(parent,), name="reatool-parent-watch",
+                     daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(1.0)
+
+
+WORKER_BYTES = 150 * 2 ** 20
+"""Memory of one pool worker besides its run (the interpreter with NumPy and CasADi)."""
+
+
+def point_bytes(st) -> float:
+    """The estimated memory of one point's run (the nominal study's)."""
+    return run_memory(st.plant, st.options, nonlinear=st.nonlinear).total
+
+
+def batch_size(st, chunk: int) -> int:
+    """At most ``chunk`` points per mapped call, fewer where their runs would not fit."""
+    avail = available_memory()
+    if avail is None:
+        return chunk
+    return int(max(1, min(chunk, avail // max(point_bytes(st), 1.0))))
+
+
+def pool_size(st, workers: int, n_points: int) -> int:
+    """Processes of the pool: no more than points; refused where they would not fit.
+
+    Raises
+    ------
+    InputError
+        ``workers`` processes, each with a point's run, need more memory than is
+        available (keyed ``--workers``).
+    """
+    workers = max(1, min(workers, n_points))
+    each = point_bytes(st) + WORKER_BYTES
+    avail = available_memory()
+    fit = None if avail is None else int(avail // each)
+    require_memory(workers * each, f"running {workers} worker processes (each a point's run, "
+                   f"about {format_bytes(each)})", key="--workers",
+                   hint=f"use --workers {max(fit or 1, 1)} or fewer", available=avail)
+    return workers
