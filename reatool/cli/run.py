@@ -107,10 +107,12 @@ def run(args: argparse.Namespace) -> int:
     """
     study = load_study(args.study)
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
-    runs, failures = run_study(study, keep_going=True)
-    warnings = list(study.warnings) + [w for r in runs for w in r.warnings]
-    for w in warnings:
+    for w in study.warnings:  # before the runs: they may take a while
         print(f"reatool run: warning: {w}", file=sys.stderr)
+    runs, failures = run_study(study, keep_going=True)
+    for w in (w for r in runs for w in r.warnings):
+        print(f"reatool run: warning: {w}", file=sys.stderr)
+    warnings = list(study.warnings) + [w for r in runs for w in r.warnings]
     files: list[Path] = []
     if runs:
         with staged(out) as stage:
