@@ -292,7 +292,7 @@ def test_unstable_proportional_loop_is_reported_with_its_spectral_radius(tmp_pat
     (warning,) = runs[1].warnings
     assert warning.startswith(f"{study}: controller.P: the sampled linear loop of this "
                               "proportional design is unstable")
-    assert f"spectral radius {expected:.4g} > 1" in warning
+    assert f"spectral radius {expected:.6g} > 1" in warning
 
     code, out, err = run_cli(capsys, "run", study, "--no-plots", "--out", tmp_path / "o")
     assert code == 0

@@ -137,9 +137,9 @@ def divergence_hint(loop) -> str:
         rho = loop_spectral_radius(c, opt.Ts, opt.delay)
         if rho is not None and rho > 1.0 + 1e-9:
             return (f"the sampled linear loop of this {c.kind} design is unstable "
-                    f"(spectral radius {rho:.4g} > 1 at sample time {opt.Ts:g} s, delay "
+                    f"(spectral radius {rho:.6g} > 1 at sample time {opt.Ts:g} s, delay "
                     f"{opt.delay:g} s): lower the gain, the sample time or the delay")
-        shown = "" if rho is None else f" (spectral radius {rho:.4g})"
+        shown = "" if rho is None else f" (spectral radius {rho:.6g})"
         return (f"the sampled linear loop of this {c.kind} design is stable{shown}; what it "
                 f"leaves out (saturation, hysteresis, the actuator model) or the step: {step}")
     if K is None:

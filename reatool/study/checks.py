@@ -104,7 +104,7 @@ def run_checks(study, controller, metrics, *, plant=None, linear=None
     rho = loop_spectral_radius(controller, opt.Ts, opt.delay, linear=linear)
     if rho is not None and rho > 1.0 + 1e-9:
         warnings.append(f"the sampled linear loop of this {controller.kind} design is "
-                        f"unstable (spectral radius {rho:.4g} > 1 at sample time {opt.Ts:g} "
+                        f"unstable (spectral radius {rho:.6g} > 1 at sample time {opt.Ts:g} "
                         f"s, delay {opt.delay:g} s): its response grows until a limit, the "
                         "nonlinearity or the end of the run stops it")
     drift, w = _drift_ratio(plant, metrics)
