@@ -335,3 +335,22 @@ def test_help_texts(argv, capsys):
         main(argv)
     assert exc.value.code == 0
     assert "usage: reatool" in capsys.readouterr().out
+
+
+def test_a_different_evaluation_into_a_used_directory_needs_overwrite(tmp_path, capsys):
+    """As for sweeps: a directory holding another evaluation (other scales) is refused
+    with one line (exit 2) and kept; --overwrite replaces it; the lock is released."""
+    study = _study(tmp_path)
+    suite = _suite(tmp_path, n=2, seconds=2.0)
+    out = tmp_path / "out"
+    base = ["evaluate", str(study), "--suite", str(suite), "--out", str(out), "--no-plots"]
+    assert main(base + ["--scales", "1"]) == 0
+    before = (out / "evaluation.csv").read_text()
+    capsys.readouterr()
+    assert main(base + ["--scales", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--overwrite" in err[0] and "evaluation" in err[0]
+    assert (out / "evaluation.csv").read_text() == before
+    assert not (out / ".reatool.lock").exists()
+    assert main(base + ["--scales", "0.5", "--overwrite"]) == 0
+    assert ",0.5," in (out / "evaluation.csv").read_text()

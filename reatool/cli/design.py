@@ -22,7 +22,7 @@ from reatool.model import load_model
 from reatool.units import UnitSystem, to_si
 
 __all__ = ["DESIGN_KINDS", "FILE_UNIT_KEYS", "configure", "design_report", "si_report",
-           "tmd_report", "run"]
+           "stability", "tmd_report", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
 FILE_UNIT_KEYS = ("gain", "surface", "SA", "SB", "feedforward_gain")
@@ -124,7 +124,9 @@ def _cli_key(exc, kind: str):
     """An InputError from a controller table, re-keyed to the command-line option."""
     key = exc.key or ""
     prefix = f"controller.{kind}."
-    if key.startswith(prefix):
+    if key == f"{prefix}kind":  # the kind itself: the option that names it
+        key = "--controller"
+    elif key.startswith(prefix):
         key = "--" + key[len(prefix):].split(".")[0].replace("_", "-")
     elif key in ("Q", "R", "poles"):
         key = "--" + key
@@ -156,9 +158,11 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     -------
     dict
         The ``reatool design --json`` object: ``controller``, ``sample_time`` (s or
-        None), ``warnings`` (the design's, e.g. a sliding surface too fast for ``hold``)
-        and the controller's design summary (``states``, ``units``, ``gain`` or
-        ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …).
+        None), ``warnings`` (the design's, e.g. a sliding surface too fast for ``hold``,
+        and an unstable closed loop; see :func:`stability`), ``spectral_radius`` (sampled
+        gain designs) and the controller's design summary (``states``, ``units``,
+        ``gain`` or ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``,
+        ``si`` …).
 
     Raises
     ------
@@ -213,8 +217,12 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if err.reason == "unknown key" and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
-    return si_report({"controller": kind, "sample_time": T, "hold": T_hold,
-                      "warnings": list(c.warnings), **summary}, plant)
+    rep = {"controller": kind, "sample_time": T, "hold": T_hold,
+           "warnings": list(c.warnings), **summary}
+    judged = stability(summary, T)
+    rep["warnings"] += judged.pop("warnings")
+    rep.update(judged)
+    return si_report(rep, plant)
 
 
 def si_report(summary: dict, plant) -> dict:
@@ -287,6 +295,30 @@ def _print_tmd(rep: dict, model_path: str) -> None:
              if rep["rotor_damping"] else ""))
 
 
+def stability(summary: dict, sample_time: float | None) -> dict:
+    """``{"spectral_radius" (sampled designs), "warnings"}`` of a gain design's summary.
+
+    A sampled loop is unstable when its spectral radius, the largest ``|z|`` of its
+    discrete poles, exceeds one; a continuous one when a closed-loop pole has a positive
+    real part.  Sliding surfaces (no gain) are not judged here.
+    """
+    if "gain" not in summary or "surface" in summary:
+        return {"warnings": []}
+    out: dict = {"warnings": []}
+    if "discrete_poles" in summary:
+        rho = max((abs(complex(re, im)) for re, im in summary["discrete_poles"]), default=0.0)
+        out["spectral_radius"] = rho
+        if rho > 1.0 + 1e-9:
+            out["warnings"].append(f"the sampled closed loop is unstable (spectral radius "
+                                   f"{rho:.6g} > 1 at T = {sample_time:g} s)")
+    else:
+        growth = max((re for re, _ in summary["closed_loop_poles"]), default=-1.0)
+        if growth > 1e-9:
+            out["warnings"].append(f"the continuous closed loop is unstable (a pole with "
+                                   f"real part {growth:.6g} 1/s)")
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Design a controller on the mechanical linearisation at rest of MODEL.
 
@@ -341,4 +373,8 @@ def run(args: argparse.Namespace) -> int:
     for re_, im in rep["closed_loop_poles"]:
         print(f"    {re_:12.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"  ({rep['poles_note']})")
+    if "spectral_radius" in rep:
+        print(f"  spectral radius of the sampled loop: {rep['spectral_radius']:.6g}")
+    for w in rep["warnings"]:
+        print(f"  warning: {w}")
     return 0

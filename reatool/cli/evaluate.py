@@ -1,5 +1,6 @@
 """``reatool evaluate STUDY [--suite SUITE] [--scales 0.5,1,1.5] [--criteria J1,J3]
-[--out DIR] [--json] [--workers N] [--scheduler ADDRESS] [--resume] [--no-plots]``:
+[--out DIR] [--json] [--workers N] [--scheduler ADDRESS] [--resume | --overwrite]
+[--no-plots]``:
 every controller of a study and its baseline on every record of a suite (see
 :mod:`reatool.evaluation`)."""
 
@@ -12,6 +13,7 @@ from pathlib import Path
 
 from reatool.errors import InputError
 from reatool.evaluation import FILES, evaluation_json, run_evaluation
+from reatool.files import check_output_dir
 from reatool.jsonsafe import json_safe
 from reatool.report.evaluation_plots import plot_evaluation
 
@@ -46,6 +48,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="run on a Dask distributed cluster (needs reatool[dask])")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished points in DIR and compute only the missing ones")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of a different evaluation in DIR (refused "
+                        "otherwise)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
 
 
@@ -80,7 +85,9 @@ def run(args: argparse.Namespace) -> int:
     replaced by the records. Writes DIR/evaluation.csv (record, scale, controller,
     criterion, value, status, reason), DIR/runs.jsonl, DIR/evaluation.json and the
     figures; prints the criteria per controller (maximum over records, median, 84th
-    percentile). A failing run is recorded with its reason (exit status 0).
+    percentile). A failing run is recorded with its reason (exit status 0). One
+    evaluation writes into DIR at a time (DIR/.reatool.lock); DIR holding a different
+    evaluation is refused unless --overwrite.
     """
     if args.workers < 1:
         raise InputError(f"must be a positive whole number, got {args.workers}",
@@ -88,10 +95,11 @@ def run(args: argparse.Namespace) -> int:
     scales = None if args.scales is None else _numbers(args.scales, "--scales")
     criteria = None if args.criteria is None else [
         c.strip() for c in args.criteria.split(",") if c.strip()]
-    out = Path(args.out) if args.out else Path("out") / f"{Path(args.study).stem}_evaluation"
+    out = check_output_dir(Path(args.out) if args.out
+                           else Path("out") / f"{Path(args.study).stem}_evaluation")
     setup, store = run_evaluation(args.study, args.suite, scales=scales, criteria=criteria,
                                   out=out, workers=args.workers, resume=args.resume,
-                                  scheduler=args.scheduler)
+                                  overwrite=args.overwrite, scheduler=args.scheduler)
     result = evaluation_json(store.signature, store.records)
     files = [out / f for f in FILES]
     if not args.no_plots:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,9 @@ from reatool.errors import ComputationError, InputError
 from reatool.evaluation.batch import run_batch
 from reatool.evaluation.setup import EvaluationSetup, context, prepare_evaluation
 from reatool.simulate import ClosedLoop
-from reatool.sweep import Progress, SweepStore, dask_client
+from reatool.sweep import Progress, SweepStore
+from reatool.sweep.cluster import close_client, dask_client
+from reatool.sweep.pool import die_with_parent
 
 __all__ = ["FILES", "run_points", "run_evaluation", "evaluation_store"]
 
@@ -141,16 +144,17 @@ def _record(setup: EvaluationSetup, pid: int, params: dict, runs: dict[str, dict
             "reason": "; ".join(dict.fromkeys(fails)), "runs": out_runs, "rows": rows}
 
 
-def evaluation_store(setup: EvaluationSetup, out: str | Path | None, resume: bool = False
-                     ) -> SweepStore:
-    """The evaluation's files (the sweep's store with the evaluation's names)."""
-    return SweepStore(out, setup.signature(), resume=resume, files=FILES,
+def evaluation_store(setup: EvaluationSetup, out: str | Path | None, resume: bool = False,
+                     overwrite: bool = False) -> SweepStore:
+    """The evaluation's files (the sweep's store with the evaluation's names; it holds
+    the directory's lock until closed)."""
+    return SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite, files=FILES,
                       quantity="criterion", point_column=False, what="evaluation")
 
 
 def run_evaluation(study, suite=None, *, scales=None, criteria=None,
                    out: str | Path | None = None, workers: int = 1, resume: bool = False,
-                   scheduler: Any = None, progress: bool | None = None,
+                   overwrite: bool = False, scheduler: Any = None, progress: bool | None = None,
                    on_point: Callable[[dict], None] | None = None
                    ) -> tuple[EvaluationSetup, SweepStore]:
     """Evaluate a study's controllers over a suite (see :mod:`reatool.evaluation`).
@@ -172,6 +176,8 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
         Processes (1: this process).
     resume : bool
         Compute only the points missing from ``out``.
+    overwrite : bool
+        Replace the results of a different evaluation held in ``out`` (refused otherwise).
     scheduler : str or distributed.Client, optional
         Run the batches on a Dask cluster.
     progress : bool, optional
@@ -184,7 +190,12 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
     (EvaluationSetup, SweepStore)
     """
     setup = prepare_evaluation(study, suite, scales=scales, criteria=criteria)
-    db = evaluation_store(setup, out, resume)
+    client = None if scheduler is None else dask_client(scheduler)  # before any file
+    try:
+        db = evaluation_store(setup, out, resume, overwrite)
+    except BaseException:
+        close_client(client)
+        raise
     todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
     chunks = [todo[k:k + _CHUNK] for k in range(0, len(todo), _CHUNK)]
     bar = Progress(len(todo), progress, label="evaluate")
@@ -199,8 +210,8 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
     try:
         if not chunks:
             return setup, db
-        if scheduler is not None:
-            _run_dask(setup, chunks, scheduler, finish)
+        if client is not None:
+            _run_dask(setup, chunks, client[0], finish)
         elif workers <= 1:
             context(setup)  # load once here (errors of the inputs surface now)
             for chunk in chunks:
@@ -209,6 +220,8 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
             _run_pool(setup, chunks, workers, finish)
     finally:
         bar.close()
+        db.close()
+        close_client(client)
     return setup, db
 
 
@@ -218,7 +231,8 @@ def _run_pool(setup: EvaluationSetup, chunks, workers: int, finish) -> None:
     context(setup)  # loaded before the fork: the workers inherit it
     small = [[item] for chunk in chunks for item in chunk]  # spread over the workers
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
         futs = [ex.submit(run_points, setup, c) for c in small]
         try:
             for f in cf.as_completed(futs):
@@ -229,16 +243,11 @@ def _run_pool(setup: EvaluationSetup, chunks, workers: int, finish) -> None:
             raise
 
 
-def _run_dask(setup: EvaluationSetup, chunks, scheduler, finish) -> None:
+def _run_dask(setup: EvaluationSetup, chunks, client, finish) -> None:
     from distributed import as_completed
 
-    client, own = dask_client(scheduler)
-    try:
-        futs = [client.submit(run_points, setup, chunk,
-                              key=f"reatool-evaluate-{setup.token}-{chunk[0][0]}",
-                              pure=False, retries=3) for chunk in chunks]
-        for f in as_completed(futs):
-            finish(f.result())
-    finally:
-        if own:
-            client.close()
+    futs = [client.submit(run_points, setup, chunk,
+                          key=f"reatool-evaluate-{setup.token}-{chunk[0][0]}",
+                          pure=False, retries=3) for chunk in chunks]
+    for f in as_completed(futs):
+        finish(f.result())

@@ -4,13 +4,13 @@
 >>> df = run_sweep("studies/sweep_ex4_1_gain.toml", out="out/gain")   # doctest: +SKIP
 """
 
+from reatool.sweep.cluster import dask_client
 from reatool.sweep.grid import SweepAxis, sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path, valid_paths
 from reatool.sweep.run import (
     Progress,
     SweepSetup,
     batchable,
-    dask_client,
     point_study,
     prepare_sweep,
     run_point,
