@@ -593,3 +593,22 @@ def test_resume_drops_records_that_are_not_this_sweeps(tmp_path, capsys):
     assert [p["point"] for p in pts] == [0, 1, 2]
     assert [p["params"]["controller.P.gain"] for p in pts] == [5, 10, 15]
     assert all(p["status"] == "ok" and p["runs"] for p in pts)
+
+
+def test_json_piped_into_a_reader_that_stops_early_is_not_an_error():
+    """`reatool … --json | head -c 20`: the reader closes the pipe after 20 bytes of a
+    large output; the command ends with status 0 and nothing on stderr (no
+    BrokenPipeError traceback, no 'Exception ignored' at the interpreter's exit)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from reatool.cli import run_guarded; "
+            "sys.exit(run_guarded('reatool x', lambda: print('[' + '1, ' * 2_000_000 + '1]')))")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    head = proc.stdout.read(20)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0
+    assert head.startswith(b"[1, 1")
+    assert err == ""

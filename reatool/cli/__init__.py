@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -101,6 +102,9 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `reatool … --json | head`: the reader left, not an error
+        _quiet_stdout()
+        return 0
     except MemoryError:
         print(f"{prog}: out of memory (the computation needs more than the machine has "
               "available)", file=sys.stderr)
@@ -109,6 +113,16 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"{prog}: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush does not raise
+    again into a pipe whose reader has gone (Python's documented SIGPIPE recipe)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:
