@@ -211,3 +211,30 @@ def test_mpc_c_power_limit_and_eight_story(tmp_path):
                         "profile": "linear"}], "controller": [mpc8]},
         path=ROOT / "studies" / "export_test.toml")
     _mpc_check(st, tmp_path, "MPC8")
+
+
+def test_mpc_runs_repeat_from_a_reset_in_python_and_c(tmp_path):
+    """Adaptive rho changes the solver's step size during a run; a reset (Python) and
+    NAME_init (C) restore the setup's, so a second run of the same designed controller
+    solves the same QPs in the same iterations: the same commands, bit for bit (before,
+    the second run started from the first run's last rho and its commands differed)."""
+    mpc = {"name": "MPC", "kind": "mpc", "horizon": 20, "Q": Q, "R": 0.1,
+           "force_limit": 20.0, "stroke_limit": 20.0, "generation_only": True}
+    study = _study([mpc], duration=30.0)
+    run = run_study(study)[0]
+    c = run.controller
+    first = list(c.stats["iterations"])
+    loop = ClosedLoop(study.plant, c, study.options, nonlinear=study.nonlinear)
+    again = loop.run(study.excitations)
+    assert list(c.stats["iterations"]) == first
+    np.testing.assert_array_equal(again.u, run.result.u)
+    # the C: two passes from NAME_init over the same states give the same commands
+    fresh = study.controller("MPC")
+    e = write_mpc_c(fresh, study.plant, tmp_path, options=study.options)
+    lib = ctypes.CDLL(str(compile_shared(e, tmp_path / "MPC.so")))
+    claw = CLaw(lib, e)
+    passes = []
+    for _ in range(2):
+        assert getattr(lib, "MPC_init")(claw.z.ctypes.data_as(D)) == 0
+        passes.append(np.array([r[1] for r in _replay(study, run, claw)]))
+    np.testing.assert_array_equal(passes[0], passes[1])

@@ -186,6 +186,16 @@ class Controller:
         return False
 
     # --- the law ------------------------------------------------------------------
+    def start_run(self) -> None:
+        """Forget what a previous run left behind, before a run that starts afresh.
+
+        The closed loop calls it before every run that does not continue from a run
+        state (the first segment of an event study is such a run, the later ones are
+        not), so that a designed controller gives the same run whatever ran before it:
+        e.g. the MPC's solver warm starts, step size and statistics.  The default does
+        nothing (a symbolic law's memory is its state ``z``).
+        """
+
     def initial_state(self) -> np.ndarray:
         """The controller state at t = 0."""
         return np.zeros(self.n_state)

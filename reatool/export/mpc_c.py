@@ -19,7 +19,8 @@ its iteration limit; each warm-starts from its own previous solution shifted by 
 sample; the solution is clipped to the exact first-move bounds.  When no QP is solved
 the fallback is as in Python: the discrete LQR move clipped to the first-move bounds
 (``fallback = "lqr"``) or zero (``"passive"``); ``NAME_step`` then returns 1 (0 when the
-move is the QP's).  ``NAME_init`` forgets the previous solution (warm starts).
+move is the QP's).  ``NAME_init`` forgets the previous solution (warm starts) and
+restores the solvers' initial step size rho (adaptive rho changes it during a run).
 
 The embedded OSQP does not polish its solution, so the commands agree with the Python
 controller's to the solver's tolerance (``eps_abs``, ``eps_rel``), not to round-off.
@@ -196,6 +197,16 @@ static int @_solve(@_qp *qp, const double *x0, const double *W, const double *lo
 """
 
 _STEP_CODE = r"""
+/* as after setup (the Python reset): the setup's step size rho, the iterate at zero */
+static void @_restart(@_qp *qp) {
+  int i;
+  qp->warm = 0;
+  osqp_update_rho(qp->s, @_RHO0);
+  for (i = 0; i < qp->nv; ++i) qp->zp[i] = 0.0;
+  for (i = 0; i < qp->nc; ++i) qp->yp[i] = 0.0;
+  osqp_warm_start(qp->s, qp->zp, qp->yp);
+}
+
 static double @_Uprev[@_NUQ];
 static int @_have_prev = 0;
 static int @_last = 0;
@@ -204,8 +215,8 @@ int @_init(double *z) {
   (void)z;
   @_have_prev = 0;
   @_last = 0;
-  @_hard.warm = 0;
-  if (@_HAS_SOFT) @_SOFT.warm = 0;
+  @_restart(&@_hard);
+  if (@_HAS_SOFT) @_restart(&@_SOFT);
   return 0;
 }
 
@@ -392,6 +403,7 @@ def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
         f"#define {name}_HAS_PMAX {int(pb.p_max is not None)}",
         f"#define {name}_GEN_ONLY {int(pb.generation_only)}",
         f"#define {name}_SL_ITER {int(c.sl_iterations)}",
+        f"#define {name}_RHO0 {c_literal(fresh.hard.rho0 if fresh.hard else fresh.soft.rho0)}",
         f"#define {name}_FALLBACK_LQR {int(c.fallback == 'lqr')}",
         _arr("double", f"{name}_su", pb.su_full), _arr("double", f"{name}_umax", u_max),
         _arr("double", f"{name}_ulim", ulim),

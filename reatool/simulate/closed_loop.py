@@ -442,6 +442,8 @@ class ClosedLoop:
         W = self.data(excitations)
         use = self.path(path)
         pa = self.actuator.params() if actuator_params is None else actuator_params
+        if initial is None:  # a run from rest: nothing left over from an earlier run
+            self.controller.start_run()
         if use == "symbolic":
             A, O = self.function(W, compile=compile, initial=initial)(self.p, pa)
             O, final = np.array(O), np.array(A)[:, -1]

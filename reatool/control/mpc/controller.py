@@ -332,12 +332,20 @@ class MPCController(Controller):
         self.backend = make_backend(self.problem, self.backend_name, solver=self.solver,
                                     solver_options=self.solver_options, fallback=self.fallback,
                                     sl_iterations=self.sl_iterations)
+        self.n_state = 1 + 2 * m if self.storage is not None else 0
+        self.start_run()
+
+    def start_run(self) -> None:
+        """A fresh solver for a new run: no warm start, the setup's step size, empty
+        statistics (see :meth:`reatool.control.base.Controller.start_run`)."""
+        if self.backend is None:
+            return
+        self.backend.reset()
         self.stats = self.backend.stats
         self.stats["violations"] = {k: 0 for k in ("force", "stroke", "power", "generation",
                                                    "storage")}
-        self.n_state = 1 + 2 * m if self.storage is not None else 0
         self.last_solution: MPCSolution | None = None
-        self._u_last = np.zeros(m)
+        self._u_last = np.zeros(self.problem.n_u)
 
     def unconstrained_gain(self) -> np.ndarray:
         """The gain ``K`` of the first move ``u = −K x`` while no constraint is active.

@@ -121,10 +121,18 @@ class _CondensedQP:
         # q = 0 at setup: OSQP's cost scaling then follows P, not the slack penalty
         self.solver.setup(P, np.zeros_like(self._q), A, self._l.copy(), self._u.copy(),
                           **settings)
+        self.rho0 = float(self.solver.settings.rho)
+        """The step size at setup; :meth:`reset` restores it (adaptive rho changes it)."""
         self._z_prev = self._y_prev = None
 
     def reset(self) -> None:
+        """Forget the previous solution and restore the setup's rho, so that every run
+        from a reset solves the same QPs in the same iterations (whatever ran before;
+        the exported C's ``NAME_init`` does the same)."""
         self._z_prev = self._y_prev = None
+        self.solver.update_settings(rho=self.rho0)
+        # OSQP starts from its last iterate unless told: from zero, as after setup
+        self.solver.warm_start(x=np.zeros(self._q.size), y=np.zeros(self._l.size))
 
     def layout(self) -> dict:
         """The QP's per-step data, for code generation (:mod:`reatool.export.mpc_c`).
