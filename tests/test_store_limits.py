@@ -122,3 +122,35 @@ def test_store_balances_close_at_empty_full_and_voltage_limits(case, dt):
         assert x[-1] == pytest.approx(hi, abs=1e-9) and e.unmet < 0
     elif case == "source at its power limit":  # the drive curtails to what it can serve
         assert abs(e.unmet) < 1e-9 * e.dc
+
+
+@pytest.mark.parametrize("case", ["empty", "full"])
+def test_switching_model_store_closes_at_empty_and_full(case):
+    """The PWM-resolved model too: a battery of 0.2 A·s emptied by motoring (or filled
+    by generating) within 6 ms, faster than the drive's protection can curtail; its state
+    stays in [0, 1], the store side closes to 1e-9 (store_out − store_in = served +
+    R·i², with the battery's energy in closed form), the link's demand beyond what the
+    store served (or took back) is ``unmet``, and the link side still closes."""
+    from reatool.electrical import PWMControl, SwitchingModel
+
+    soc, torque = (0.05, 40.0) if case == "empty" else (0.95, -40.0)
+    Q = 0.2
+    store = Battery(capacity=Q, voltage_full=520.0, voltage_empty=480.0, resistance=0.05,
+                    initial_soc=soc)
+    sm = SwitchingModel(TorqueDrive(MC, PWMControl(25e3)), store)
+    r = sm.simulate(0.006, torque, PrescribedMotion.constant_speed(300.0, 0.0))
+    e = r.energy
+    x = np.concatenate([[soc], r.store_state])
+    assert x.min() >= -1e-12 and x.max() <= 1 + 1e-12
+    E = Q * (480.0 * x + 0.5 * 40.0 * x ** 2)  # the battery's energy, closed form
+    dE = np.diff(E)
+    out, back = -dE[dE < 0].sum(), dE[dE > 0].sum()
+    scale = max(out, back, abs(e.mechanical))
+    # store side: what left the store = what the link was served + the resistive loss
+    assert out - back == pytest.approx(e.dc + e.store_loss, abs=1e-9 * scale)
+    assert e.store_residual() == pytest.approx(0.0, abs=1e-9 * scale)
+    if case == "empty":
+        assert x[-1] == pytest.approx(0.0, abs=1e-12) and e.unmet > 0.01 * scale
+    else:
+        assert x.max() > 0.9999 and e.unmet < -0.01 * scale
+    assert e.residual() == pytest.approx(0.0, abs=1e-9 * scale)

@@ -240,9 +240,11 @@ def switching_window(hist, result, ratio: float, window: float) -> dict:
     r = sm.simulate(dur, cmd, motion)
     a0, a1 = hist.states[k0], hist.states[k1]
     avg = {"dc": float(a1[2] - a0[2]), "copper": float(a1[4] - a0[4]),
-           "converter": float(a1[5] - a0[5]), "mechanical": float(a1[6] - a0[6])}
+           "converter": float(a1[5] - a0[5]), "mechanical": float(a1[6] - a0[6]),
+           "unmet": float(a1[8] - a0[8])}
     sw = {"dc": r.energy.dc, "copper": r.energy.copper, "converter": r.energy.converter,
-          "mechanical": r.energy.mechanical, "magnetic_change": r.energy.magnetic_change}
+          "mechanical": r.energy.mechanical, "magnetic_change": r.energy.magnetic_change,
+          "unmet": r.energy.unmet}
     scale = max(abs(avg["dc"]), abs(sw["dc"]), 1e-12)
     return {"start": float(t[k0]), "duration": float(dur), "averaged": avg, "switching": sw,
             "dc_relative_difference": float((sw["dc"] - avg["dc"]) / scale),

@@ -11,7 +11,11 @@ that constant voltage (``i(t) = i_ss + (i_0 - i_ss) e^{-t Rs/Ls}``), with the em
 averaged over the sub-step's end points (exact where no corner of the trapezoid falls
 inside it).  The losses and works over a sub-step are the exact integrals of that
 solution, so the link energy equals copper + converter loss + mechanical work + change of
-magnetic energy to rounding.  Hysteresis comparators act at the start of each sub-step
+magnetic energy to rounding.  The store's state moves by the charge whose internal
+energy (``V_oc q - k q²/2``, every store's ``V_oc`` being linear in the charge) is what
+the link and the store's resistance took, so the store side closes to rounding too; at
+empty or full the state is held at its limit and the rest of the link's demand is
+``unmet`` in the energy account (positive: not served; negative: dumped).  Hysteresis comparators act at the start of each sub-step
 (choose ``dt`` small: a current moves up to ``V_dc dt/Ls`` past the band in one sub-step).
 
 The rotor motion is prescribed (`reatool.electrical.motion.PrescribedMotion`), so the model
@@ -42,7 +46,7 @@ __all__ = ["SwitchingModel", "SwitchingResult"]
 _NX = 17  # i(3), xi(3), hold(3), v_meas, x_store, te_ref, W_dc, W_store, W_cu, W_conv, W_mech
 _Y = ["i_a", "i_b", "i_c", "torque", "torque_mean", "torque_ref", "v_dc", "i_dc",
       "s_a", "s_b", "s_c", "store_loss", "w_dc", "w_store", "w_cu", "w_conv", "w_mech",
-      "store_state"]
+      "store_state", "unmet"]
 
 
 @dataclass
@@ -234,9 +238,11 @@ class SwitchingModel:
         w_mag = 0.5 * mc.Ls * (np.sum(i_end ** 2) - np.sum(x_init[0:3] ** 2))
         w = xs[-1, 12:17] - x_init[12:17]
         store_change = float(self.store.energy(xs[-1, 10]) - self.store.energy(x_init[10]))
-        acc = EnergyAccount(dc=float(w[0]), copper=float(w[2]), converter=float(w[3]),
+        unmet = float(ys[:, 18].sum())
+        acc = EnergyAccount(dc=float(w[0]) - unmet, copper=float(w[2]), converter=float(w[3]),
                             mechanical=float(w[4]), magnetic_change=float(w_mag),
-                            store_change=store_change, store_loss=float(ys[:, 11].sum()))
+                            store_change=store_change, store_loss=float(ys[:, 11].sum()),
+                            unmet=unmet)
         hist = {name: ys[:, 12 + j].cumsum()
                 for j, name in enumerate(("dc", "store", "copper", "converter", "mechanical"))}
         t = (np.arange(n) + 1) * self.dt
@@ -324,15 +330,26 @@ def _sample_step(drive: TorqueDrive, store: Store, dt: float, ns: int, x: Any, u
         q_dc = m.total3(frac * int_i)
         w_dc = v_dc * q_dc
         i_dc = q_dc / dt
-        xs1 = store.clamp(xs + store.derivative(xs, i_dc) * dt)
-        w_store = store.energy(xs) - store.energy(xs1)
         store_loss = r_s * i_dc0 * q_dc
+        # the store's state moves by the charge whose internal energy is what the link
+        # and the resistance took (V_oc is linear in the charge: V_oc q - k q²/2), so
+        # that the store side closes exactly; q_int -> q_dc as k dt -> 0 (a source: =)
+        w_int = w_dc + store_loss
+        k_q = store.voltage_per_charge()
+        q_int = 2.0 * w_int / (voc + m.sqrt(m.fmax(voc * voc - 2.0 * k_q * w_int, 0.0)))
+        xs_free = xs + store.derivative(xs, q_int / dt) * dt
+        xs1 = store.clamp(xs_free)
+        w_store = store.energy(xs) - store.energy(xs1)
+        # at a limit (empty, full) the store serves less than the link draws, or takes
+        # back less than it returns: that part of the demand is unmet (positive: not
+        # served; negative: dumped in a brake resistor), so that the store side closes
+        unmet = m.as_float(m.fabs(xs1 - xs_free) > 0) * (w_dc + store_loss - w_store)
         te_end = mc.pole_pairs * mc.Kb * m.total3(f_b[j + 1] * i1)
         te_mean = mc.pole_pairs * mc.Kb * m.total3(fm * int_i) / dt
         for k, w_k in enumerate((w_dc, w_store, w_cu, w_conv, w_mech)):
             acc[k] = acc[k] + w_k
         ys.append(ca.vertcat(i1, te_end, te_mean, te_ref, v_dc, i_dc, frac, store_loss,
-                             w_dc, w_store, w_cu, w_conv, w_mech, xs1))
+                             w_dc, w_store, w_cu, w_conv, w_mech, xs1, unmet))
         i, xs = i1, xs1
     xn = ca.vertcat(i, xi, hold, v_dc, xs, te_ref, *acc)
     return xn, ca.horzcat(*ys)
