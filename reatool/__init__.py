@@ -80,6 +80,8 @@ _API: dict[str, str] = {
     "write_opensees": "reatool.export",
     "run_evaluation": "reatool.evaluation",
     "evaluation_json": "reatool.evaluation",
+    # design by optimisation
+    "optimize": "reatool.optimize",
     # errors
     "InputError": "reatool.errors",
     "ComputationError": "reatool.errors",

@@ -72,7 +72,7 @@ from reatool.numerics import jit_options
 from reatool.simulate import ClosedLoop, design_context
 
 __all__ = ["SensitivityRun", "sensitivities", "metric_expression", "metric_outputs",
-           "FORWARD_MAX", "SENSITIVITY_METRICS"]
+           "FORWARD_MAX", "SENSITIVITY_METRICS", "refusal"]
 
 FORWARD_MAX = 1
 """Forward mode up to this many parameters, reverse (adjoint) mode above (one metric:
@@ -328,7 +328,7 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     named = {p.split(".")[1] for p in wrt if p.startswith("controller.") and "." in p[11:]}
     loops, refused = {}, {}
     for c in chosen + [c for c in study.controllers if c.name in named and c not in chosen]:
-        reason = _refusal(c)
+        reason = refusal(c)
         if reason is None:
             loop, ctx = _make_loop(study, c)
             if not loop.actuator.differentiable:
@@ -360,8 +360,9 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
     return out
 
 
-def _refusal(c: Controller) -> str | None:
-    """Why a controller's runs have no derivative (None: they have)."""
+def refusal(c: Controller) -> str | None:
+    """Why a controller's runs have no derivative (None: they have): a controller solved
+    on line (MPC) or a law that switches discontinuously."""
     if not c.symbolic:
         return (f"a {c.kind} controller solves a problem at every sample outside the "
                 "differentiable run (MPC); sweep the parameter instead (reatool sweep)")

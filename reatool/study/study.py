@@ -67,7 +67,7 @@ from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
 OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
-                              "suite", "criteria"}
+                              "suite", "criteria", "optimize"}
 """Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
 suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
 :mod:`reatool.evaluation.setup`); kept, not validated here."""

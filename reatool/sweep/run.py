@@ -57,7 +57,7 @@ from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
 
-__all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
+__all__ = ["SweepSetup", "prepare_sweep", "sweep_setup", "point_study", "run_point", "run_sweep",
            "batchable", "dask_client", "Progress"]
 
 
@@ -138,17 +138,13 @@ def prepare_sweep(study) -> SweepSetup:
     st = _load(study)
     file = None if st.path is None else str(st.path)
     raw = copy.deepcopy(st.raw)
-    mp = Path(raw["model"]).expanduser()
-    if not mp.is_absolute():
-        mp = st.base_dir / mp
-    model_raw = read_toml(mp)
     axes = sweep_axes(raw, file)
     mode = raw.get("sweep_mode", "grid")
     points = sweep_points(axes, mode, file)
-    states = list(st.plant.measured_state_names)
-    inputs = list(st.plant.input_names)
-    resolved = [resolve_path(a.path, raw, model_raw, states, inputs, file=file,
-                             key=f"{a.key}.path") for a in axes]
+    base = sweep_setup(st, [a.path for a in axes], [f"{a.key}.path" for a in axes])
+    model_raw, states, inputs = base.model_raw, base.state_names, base.input_names
+    mp = Path(base.model_path)
+    resolved = base.resolved()
     names = [c.name for c in st.controllers]
     if all(pp.target == "controller" for pp in resolved):
         swept = {pp.controller for pp in resolved}
@@ -163,6 +159,41 @@ def prepare_sweep(study) -> SweepSetup:
     return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
                       model_path=str(mp), paths=[a.path for a in axes], points=points,
                       controllers=chosen, state_names=states, input_names=inputs)
+
+
+def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> SweepSetup:
+    """A :class:`SweepSetup` for given parameter paths, without ``[[sweep]]`` tables
+    (no points; every controller): what :func:`point_study` needs to apply values.
+
+    Parameters
+    ----------
+    study : str, Path or Study
+    paths : list of str
+        Parameter paths (see :mod:`reatool.sweep.paths`).
+    keys : list of str, optional
+        The study key of each path, for error messages (default ``"path"``).
+
+    Raises
+    ------
+    InputError
+        An unknown path (listing the valid ones), located at its key.
+    """
+    st = _load(study)
+    file = None if st.path is None else str(st.path)
+    raw = copy.deepcopy(st.raw)
+    mp = Path(raw["model"]).expanduser()
+    if not mp.is_absolute():
+        mp = st.base_dir / mp
+    model_raw = read_toml(mp)
+    states = list(st.plant.measured_state_names)
+    inputs = list(st.plant.input_names)
+    keys = keys or ["path"] * len(paths)
+    for path, key in zip(paths, keys, strict=True):
+        resolve_path(path, raw, model_raw, states, inputs, file=file, key=key)
+    return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
+                      model_path=str(mp), paths=list(paths), points=[],
+                      controllers=[c.name for c in st.controllers], state_names=states,
+                      input_names=inputs)
 
 
 def _point_model(setup: SweepSetup, model_raw: dict):

@@ -1,0 +1,41 @@
+"""Design by optimisation: model, actuator and controller numbers chosen together by IPOPT
+with exact gradients through the closed-loop runs.
+
+>>> import reatool as rt
+>>> res = rt.optimize("studies/optimize_warburton.toml")   # doctest: +SKIP
+>>> res.optimum, res.as_json()["constraints"]                # doctest: +SKIP
+
+- :mod:`reatool.optimize.problem`: the study's ``[optimize]`` table;
+- :mod:`reatool.optimize.quantities`: what can be optimised or constrained;
+- :mod:`reatool.optimize.evaluate`: values and exact AD gradients at a design point;
+- :mod:`reatool.optimize.solve`: the NLP, IPOPT, multipliers and the local check.
+"""
+
+import sys
+import types
+
+from reatool.optimize.evaluate import Case, DesignEvaluator, PointValues
+from reatool.optimize.problem import (
+    Constraint,
+    Objective,
+    OptimizeProblem,
+    Variable,
+    problem_from_study,
+)
+from reatool.optimize.quantities import CRITERION_QUANTITIES, GROUPS, check_quantity
+from reatool.optimize.solve import OptimizeResult, aggregate, local_check, optimize
+
+__all__ = ["Case", "DesignEvaluator", "PointValues", "Constraint", "Objective",
+           "OptimizeProblem", "Variable", "problem_from_study", "CRITERION_QUANTITIES",
+           "GROUPS", "check_quantity", "OptimizeResult", "aggregate", "local_check",
+           "optimize"]
+
+
+class _CallablePackage(types.ModuleType):
+    """``reatool.optimize(study)`` calls :func:`optimize` (as ``reatool.simulate``)."""
+
+    def __call__(self, *args, **kwargs):
+        return optimize(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallablePackage

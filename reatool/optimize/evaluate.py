@@ -1,0 +1,289 @@
+"""Values and exact gradients of an optimisation's quantities at a design point.
+
+A design point ``x`` (the variables in file units) is applied to the study's files as a
+sweep applies its values (:func:`reatool.sweep.point_study`: loaded and validated), the
+controller is designed at the point and its differentiable numbers read
+(:meth:`Controller.tunables <reatool.control.base.Controller.tunables>`).  Each case's
+whole closed-loop run is one CasADi Function of ``v = [p, θ]``
+(:meth:`ClosedLoop.differentiable_function
+<reatool.simulate.ClosedLoop.differentiable_function>`, built once from the starting
+design: the plant's structure does not change with the values), and the quantities'
+Jacobian with respect to ``v`` comes from one reverse (adjoint) sweep.  The chain rule to
+``x`` is ``dv/dx``: a model variable moves its entry of ``p`` and, for a continuous LQR,
+the redesigned gain through the Riccati derivative (``Tunables.model_dtheta``, as in
+:mod:`reatool.analysis.sensitivity`); a controller variable moves ``θ``
+(``Tunables.paths``); both scaled by the file-unit → SI factor of the path.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from reatool.analysis.sensitivity import refusal
+from reatool.control.tunables import Tunables
+from reatool.errors import ComputationError, InputError
+from reatool.evaluation import EvaluationContext, prepare_evaluation
+from reatool.optimize.problem import OptimizeProblem
+from reatool.optimize.quantities import quantity_expressions, quantity_outputs
+from reatool.simulate import ClosedLoop, design_context
+from reatool.study import study_from_dict
+from reatool.sweep import point_study, sweep_setup
+
+__all__ = ["Case", "PointValues", "DesignEvaluator", "MAPACCUM_BASE"]
+
+MAPACCUM_BASE = 20
+"""``mapaccum`` nesting base of the differentiated runs (as the sensitivities')."""
+
+
+@dataclass
+class Case:
+    """One run the quantities are computed over: a label, its excitations, options."""
+
+    label: str
+    excitations: list
+    options: object
+
+
+@dataclass
+class PointValues:
+    """The quantities at one design point (SI), per quantity then per case.
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        The point (file units).
+    exact, smooth : numpy.ndarray, shape (n_quantities, n_cases)
+    gradient : numpy.ndarray, shape (n_quantities, n_cases, n_x) or None
+        ``d smooth / dx`` (file units of x); None for a values-only evaluation.
+    """
+
+    x: np.ndarray
+    exact: np.ndarray
+    smooth: np.ndarray
+    gradient: np.ndarray | None
+
+
+class DesignEvaluator:
+    """The quantities of an ``[optimize]`` problem as functions of its variables.
+
+    Parameters
+    ----------
+    study : Study
+    problem : OptimizeProblem
+
+    Attributes
+    ----------
+    quantities : list of str
+        The objective's quantity, then each constraint's.
+    cases : list of Case
+    start : numpy.ndarray
+        The starting point (file units): given, or the study's own values.
+    factors : numpy.ndarray
+        SI value per file-unit value of each variable.
+    evaluations : int
+        Value-and-gradient evaluations so far (each runs every case once forward and once
+        backward).
+
+    Raises
+    ------
+    InputError
+        An unknown or non-differentiable path, a controller without derivatives, a case
+        that cannot be built.
+    """
+
+    def __init__(self, study, problem: OptimizeProblem):
+        self.study, self.problem = study, problem
+        self.file = problem.file
+        vs = problem.variables
+        self.paths = [v.path for v in vs]
+        self.quantities = [problem.objective.quantity] + [c.quantity
+                                                          for c in problem.constraints]
+        self.windows = [problem.objective.start_time] + [c.start_time
+                                                         for c in problem.constraints]
+        self.setup = sweep_setup(study, self.paths, [f"{v.key}.path" for v in vs])
+        c0 = study.controller(problem.controller)
+        why = refusal(c0)
+        if why is not None:
+            raise InputError(f"controller {c0.name!r} cannot be optimised by gradient: {why}",
+                             self.file, "optimize.controller")
+        self.cases = self._cases()
+        self.evaluations = 0
+        # the file-unit -> SI factor of each path, at a point where every value is nonzero
+        ref = np.array([v.start if v.start not in (None, 0.0) else
+                        (v.lower if v.lower != 0 else v.upper) for v in vs])
+        si_ref = self._si_values(*self._design(ref)[1:])
+        self.factors = si_ref / ref
+        _, plant0, c_nom, tun_nom = self._design(None)
+        si_nom = self._si_values(plant0, c_nom, tun_nom)
+        start = []
+        for v, s_nom, f in zip(vs, si_nom, self.factors, strict=True):
+            s = v.start if v.start is not None else s_nom / f
+            if v.start is None and not v.lower - 1e-12 * abs(v.lower) <= s \
+                    <= v.upper + 1e-12 * abs(v.upper):
+                raise InputError(f"the study's value {s:g} of {v.path} is outside [{v.lower:g}, "
+                                 f"{v.upper:g}]; give start", self.file, f"{v.key}.start")
+            start.append(min(max(s, v.lower), v.upper))
+        self.start = np.array(start)
+        self._build()
+
+    # --- cases ---------------------------------------------------------------------------
+    def _cases(self) -> list[Case]:
+        st, cs = self.study, self.problem.cases
+        if cs.kind == "study":
+            return [Case("study", list(st.excitations), st.options)]
+        if cs.kind == "excitation":
+            out = []
+            for i, val in enumerate(cs.values):
+                raw = copy.deepcopy(st.raw)
+                raw["excitation"][0][cs.key] = val
+                raw.pop("optimize", None)
+                try:
+                    s = study_from_dict(raw, st.path)
+                except InputError as exc:
+                    raise InputError(f"case {i + 1} ({cs.key} = {val!r}): {exc.reason}",
+                                     self.file, f"optimize.cases.values[{i + 1}]") from None
+                out.append(Case(f"{cs.key}={val}", list(s.excitations), s.options))
+            return out
+        setup = prepare_evaluation(st)
+        ctx = EvaluationContext(setup)
+        names = setup.records
+        chosen = names if cs.records is None else cs.records
+        for r in chosen:
+            if r not in names:
+                raise InputError(f"no record {r!r} in the suite (it has {', '.join(names)})",
+                                 self.file, "optimize.records")
+        out = []
+        for r in chosen:
+            ex = ctx.excitations(r, cs.scale)
+            out.append(Case(r, ex, ctx.options(ctx.duration(ex))))
+        return out
+
+    # --- one design point ------------------------------------------------------------------
+    def _design(self, x: np.ndarray | None):
+        """(study, plant, designed controller, tunables) at a point (None: the study)."""
+        st = self.study if x is None else point_study(
+            self.setup, {p: float(v) for p, v in zip(self.paths, x, strict=True)})
+        c = st.controller(self.problem.controller)
+        case = self.cases[0]
+        opts = dataclasses.replace(case.options, energy=False)
+        try:
+            ctx = design_context(st.plant, opts, case.excitations, nonlinear=st.nonlinear)
+            c.design(ctx)
+        except InputError as exc:
+            raise exc.located(st.path) from None
+        return st, st.plant, c, c.tunables(ctx)
+
+    def _si_values(self, plant, c, tun: Tunables) -> np.ndarray:
+        model = plant.parameter_paths()
+        out = []
+        for v in self.problem.variables:
+            if v.path in model:
+                out.append(float(plant.p0[model[v.path]]))
+            elif v.path in tun.paths:
+                out.append(float(tun.paths[v.path][0]))
+            else:
+                known = sorted(tun.paths)
+                raise InputError(
+                    f"{v.path} is not a differentiable parameter of the runs of controller "
+                    f"{c.name!r} (model parameters, or its own: "
+                    f"{', '.join(known) if known else 'none'})", self.file, f"{v.key}.path")
+        return np.array(out)
+
+    def _directions(self, plant, tun: Tunables) -> np.ndarray:
+        """``dv/dx`` (n_p + n_θ) × n_x, file units of x."""
+        model = plant.parameter_paths()
+        n_p, n_t = plant.n_p, tun.theta0.size
+        S = np.zeros((n_p + n_t, len(self.paths)))
+        for k, path in enumerate(self.paths):
+            f = self.factors[k]
+            if path in model:
+                i = model[path]
+                S[i, k] = f
+                if tun.model_dtheta is not None:
+                    S[n_p:, k] = f * tun.model_dtheta(i)
+            else:
+                S[n_p:, k] = f * tun.paths[path][1]
+        return S
+
+    # --- the differentiated runs -------------------------------------------------------------
+    def _build(self) -> None:
+        """One value function (exact, smooth) and one Jacobian function per case."""
+        st, plant, c, tun = self._design(self.start)
+        self._plant_paths = list(plant.parameter_paths())
+        self._n_theta = tun.theta0.size
+        pr = self.problem
+        outs = sorted({i for q in self.quantities for i in quantity_outputs(q, plant)})
+        n_v = plant.n_p + tun.theta0.size
+        V = ca.MX.sym("v", n_v)
+        P, TH = V[:plant.n_p], V[plant.n_p:]
+        v0 = np.concatenate([plant.p0, tun.theta0])
+        self._values, self._jacobians = [], []
+        for case in self.cases:
+            opts = dataclasses.replace(case.options, energy=False)
+            try:
+                loop = ClosedLoop(plant, c, opts, nonlinear=st.nonlinear)
+                W = loop.data(case.excitations)
+                F = loop.differentiable_function(W, tun.law, tun.theta0.size, outputs=outs,
+                                                 base=min(loop.N, MAPACCUM_BASE))
+            except InputError as exc:
+                raise exc.located(st.path) from None
+            A, O = F(P, TH)
+            firsts = [min(int(math.ceil(t0 / opts.dt - 1e-9)), loop.N * loop.n_sub - 1)
+                      for t0 in self.windows]
+            exact = [quantity_expressions(loop, q, A, O, P, outs, first=f)[0]
+                     for q, f in zip(self.quantities, firsts, strict=True)]
+            e0 = np.array(ca.Function("e", [V], [ca.vertcat(*exact)])(v0)).ravel()
+            if not np.all(np.isfinite(e0)):
+                raise ComputationError(f"case {case.label}: the starting design's run is not "
+                                       "finite (diverging?)")
+            smooth = [quantity_expressions(loop, q, A, O, P, outs, first=f,
+                                           smooth=pr.smooth, sharpness=pr.sharpness,
+                                           reference=abs(r) or 1.0)[1]
+                      for q, f, r in zip(self.quantities, firsts, e0, strict=True)]
+            E, S = ca.vertcat(*exact), ca.vertcat(*smooth)
+            self._values.append(ca.Function("values", [V], [E, S]))
+            self._jacobians.append(ca.Function("values_jacobian", [V], [E, S, ca.jacobian(S, V)]))
+
+    def evaluate(self, x, gradient: bool = True) -> PointValues:
+        """The quantities (and their smooth gradients) at ``x`` (file units).
+
+        Raises
+        ------
+        InputError
+            A value the model or study does not accept.
+        ComputationError
+            A diverging run, a point whose plant has another structure.
+        """
+        x = np.asarray(x, float)
+        st, plant, c, tun = self._design(x)
+        if list(plant.parameter_paths()) != self._plant_paths \
+                or tun.theta0.size != self._n_theta:
+            raise ComputationError("the plant or controller structure changed between design "
+                                   "points")
+        v = np.concatenate([plant.p0, tun.theta0])
+        nq, nc = len(self.quantities), len(self.cases)
+        ex, sm = np.zeros((nq, nc)), np.zeros((nq, nc))
+        G = np.zeros((nq, nc, x.size)) if gradient else None
+        S = self._directions(plant, tun) if gradient else None
+        for j in range(nc):
+            if gradient:
+                e, s, J = self._jacobians[j](v)
+                G[:, j, :] = np.array(J) @ S
+            else:
+                e, s = self._values[j](v)
+            ex[:, j] = np.array(e).ravel()
+            sm[:, j] = np.array(s).ravel()
+        self.evaluations += 1
+        if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(sm))):
+            raise ComputationError(f"a run diverged at the design {self.describe(x)}")
+        return PointValues(x, ex, sm, G)
+
+    def describe(self, x) -> str:
+        """``path = value, …`` (file units)."""
+        return ", ".join(f"{p} = {float(v):.6g}" for p, v in zip(self.paths, x, strict=True))

@@ -1,0 +1,485 @@
+"""Solving an ``[optimize]`` problem with IPOPT (CasADi ``nlpsol``), exact gradients.
+
+The NLP is posed in normalised variables ``z ∈ [0, 1]`` (``x = lower + z (upper −
+lower)``, or geometrically for a log-scaled variable), the objective divided by its value
+at the start and each constraint by its limit.  The objective and constraints are one
+CasADi callback whose Jacobian is the evaluator's exact AD gradient
+(:class:`~reatool.optimize.evaluate.DesignEvaluator`: one batched value-and-gradient
+evaluation of every case per point, cached, so that IPOPT's ``f``, ``g`` and their
+Jacobians at one point cost one evaluation).  The Hessian is IPOPT's limited-memory
+quasi-Newton approximation.
+
+Aggregates over cases: ``max`` of the objective in epigraph form (an extra variable ``t``
+and one constraint ``J_c ≤ t`` per case: the minimax is solved exactly, no surrogate
+across cases); ``max`` of a constraint as one constraint per case; ``mean`` and
+``percentile`` (linear interpolation between order statistics, as numpy's) as one.
+
+The price of a constraint's limit ``L`` is ``dJ*/dL = −Σ λ · (objective scale /
+constraint scale)`` over its rows (IPOPT's multipliers λ, positive at an active upper
+limit), in the objective's SI unit per the constraint's.  The prices and the optimum are
+those of the smoothed problem; the report gives the exact (unsmoothed) values too.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from reatool.errors import ComputationError
+from reatool.optimize.evaluate import DesignEvaluator, PointValues
+from reatool.optimize.problem import Objective, OptimizeProblem, problem_from_study
+from reatool.optimize.quantities import resolve_quantity, si_unit
+from reatool.study import Study, load_study
+
+__all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL"]
+
+ACTIVE_TOL = 1e-5
+"""A constraint is reported active within this relative distance of its limit."""
+
+
+def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
+              ) -> tuple[float, np.ndarray | None]:
+    """A quantity over the cases (max, mean or percentile) and its gradient."""
+    v = np.asarray(values, float)
+    n = v.size
+    w = np.zeros(n)
+    if q.aggregate == "max":
+        w[int(np.argmax(v))] = 1.0
+    elif q.aggregate == "mean":
+        w[:] = 1.0 / n
+    else:
+        order = np.argsort(v, kind="stable")
+        pos = q.percentile / 100.0 * (n - 1)
+        lo = int(math.floor(pos))
+        hi = min(lo + 1, n - 1)
+        frac = pos - lo
+        w[order[lo]] += 1.0 - frac
+        w[order[hi]] += frac
+    val = float(w @ v)
+    return val, (None if grads is None else w @ grads)
+
+
+@dataclass
+class OptimizeResult:
+    """An optimisation's outcome (SI quantities, file-unit variables).
+
+    Attributes
+    ----------
+    problem : OptimizeProblem
+    paths : list of str
+    start, optimum : numpy.ndarray
+        Variables (file units).
+    start_values, optimum_values : PointValues
+    status : str
+        IPOPT's return status; ``success`` whether it converged.
+    iterations : int
+    evaluations : int
+        Value-and-gradient evaluations of the closed-loop runs.
+    history : dict
+        Per iteration: ``objective`` (smoothed, SI), ``violation`` (IPOPT's primal
+        infeasibility of the scaled problem), ``step`` (``‖Δz‖∞``), ``dual``.
+    constraints : list of dict
+        Per constraint: quantity, limits, exact and smooth values at the optimum,
+        ``active``, ``price`` (dJ*/dlimit in objective units per constraint unit).
+    check : list of dict
+        The local sweep around the optimum.
+    time : float
+        Wall time of the solve [s] (set-up excluded: ``setup_time``).
+    """
+
+    problem: OptimizeProblem
+    paths: list[str]
+    cases: list[str]
+    start: np.ndarray
+    optimum: np.ndarray
+    start_values: PointValues
+    optimum_values: PointValues
+    status: str
+    success: bool
+    iterations: int
+    evaluations: int
+    history: dict
+    constraints: list[dict]
+    check: list[dict]
+    time: float
+    setup_time: float
+    units: dict = field(default_factory=dict)
+
+    def objective(self, which: str = "optimum", kind: str = "exact") -> float:
+        """The aggregated objective at the start or optimum (exact or smooth)."""
+        pv = self.optimum_values if which == "optimum" else self.start_values
+        arr = pv.exact if kind == "exact" else pv.smooth
+        return aggregate(arr[0], self.problem.objective)[0]
+
+    def as_json(self) -> dict:
+        """The ``reatool optimize --json`` object (SI quantities, file-unit variables)."""
+        pr = self.problem
+        names = ["objective"] + [f"constraint[{i + 1}]" for i in range(len(pr.constraints))]
+        quants = [pr.objective] + list(pr.constraints)
+
+        def point(x, pv: PointValues) -> dict:
+            out = {"variables": dict(zip(self.paths, map(float, x), strict=True)),
+                   "quantities": {}}
+            for i, (n, q) in enumerate(zip(names, quants, strict=True)):
+                out["quantities"][n] = {
+                    "quantity": q.quantity, "aggregate": q.aggregate,
+                    "exact": aggregate(pv.exact[i], q)[0],
+                    "smooth": aggregate(pv.smooth[i], q)[0],
+                    "cases": dict(zip(self.cases, map(float, pv.exact[i]), strict=True))}
+            return out
+
+        return {"status": self.status, "success": self.success,
+                "controller": pr.controller, "smooth": pr.smooth,
+                "sharpness": pr.sharpness_used, "cases": self.cases,
+                "objective": {"quantity": pr.objective.quantity,
+                              "aggregate": pr.objective.aggregate,
+                              "unit": self.units.get("objective", "")},
+                "start": point(self.start, self.start_values),
+                "optimum": point(self.optimum, self.optimum_values),
+                "bounds": {v.path: [v.lower, v.upper, "log" if v.log else "linear"]
+                           for v in pr.variables},
+                "constraints": self.constraints, "iterations": self.iterations,
+                "evaluations": self.evaluations, "history": self.history,
+                "check": self.check, "time": self.time, "setup_time": self.setup_time}
+
+
+class _Scaling:
+    """z ↔ x (file units) and their derivative."""
+
+    def __init__(self, problem: OptimizeProblem):
+        vs = problem.variables
+        self.lo = np.array([math.log(v.lower) if v.log else v.lower for v in vs])
+        self.hi = np.array([math.log(v.upper) if v.log else v.upper for v in vs])
+        self.log = np.array([v.log for v in vs])
+
+    def x(self, z):
+        u = self.lo + np.asarray(z, float) * (self.hi - self.lo)
+        return np.where(self.log, np.exp(u), u)
+
+    def dxdz(self, z):
+        x = self.x(z)
+        return np.where(self.log, x, 1.0) * (self.hi - self.lo)
+
+    def z(self, x):
+        x = np.asarray(x, float)
+        u = np.where(self.log, np.log(np.where(self.log, x, 1.0)), x)
+        return (u - self.lo) / (self.hi - self.lo)
+
+
+class _Problem:
+    """The scaled NLP: f(y), g(y) and their Jacobian from one cached evaluation."""
+
+    def __init__(self, ev: DesignEvaluator, sc: _Scaling, start: PointValues):
+        self.ev, self.sc = ev, sc
+        pr = ev.problem
+        self.n = len(pr.variables)
+        self.nc = len(ev.cases)
+        self.epigraph = pr.objective.aggregate == "max" and self.nc > 1
+        f0 = aggregate(start.smooth[0], pr.objective)[0]
+        self.fs = abs(f0) if f0 != 0 else 1.0
+        self.rows: list[tuple[int, int | None]] = []   # (quantity, case or None)
+        self.gs: list[float] = []
+        lbg, ubg = [], []
+        if self.epigraph:
+            for j in range(self.nc):
+                self.rows.append((0, j))
+                self.gs.append(self.fs)
+                lbg.append(-np.inf)
+                ubg.append(0.0)
+        for i, con in enumerate(pr.constraints, start=1):
+            lim = [v for v in (con.upper, con.lower) if v is not None]
+            val0 = aggregate(start.smooth[i], con)[0]
+            s = max(abs(lim[0]), 1e-300) if lim[0] != 0 else (abs(val0) or 1.0)
+            cases = range(self.nc) if con.aggregate == "max" else [None]
+            for j in cases:
+                self.rows.append((i, j))
+                self.gs.append(s)
+                lbg.append(-np.inf if con.lower is None else con.lower / s)
+                ubg.append(np.inf if con.upper is None else con.upper / s)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.ny = self.n + (1 if self.epigraph else 0)
+        self.ng = len(self.rows)
+        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self.points: list[PointValues] = []
+
+    def fg(self, y: np.ndarray, jacobian: bool = True
+           ) -> tuple[np.ndarray, np.ndarray | None]:
+        """``[f; g]`` and (with ``jacobian``) its Jacobian at ``y`` (cached: IPOPT asks
+        for the values at a trial point, and for the Jacobian where it accepts one)."""
+        y = np.asarray(y, float).ravel()
+        key = y.tobytes()
+        if self._cache is not None and self._cache[0] == key and (
+                self._cache[2] is not None or not jacobian):
+            return self._cache[1], self._cache[2]
+        z = np.clip(y[:self.n], 0.0, 1.0)
+        pv = self.ev.evaluate(self.sc.x(z), gradient=jacobian)
+        if jacobian:
+            self.points.append(pv)
+        if not jacobian:
+            out = self._values(y, pv)
+            self._cache = (key, out, None)
+            return out, None
+        D = self.sc.dxdz(z)
+        pr = self.ev.problem
+        out = np.zeros(1 + self.ng)
+        jac = np.zeros((1 + self.ng, self.ny))
+        if self.epigraph:
+            out[0] = y[self.n]
+            jac[0, self.n] = 1.0
+        else:
+            f, g = aggregate(pv.smooth[0], pr.objective, pv.gradient[0])
+            out[0] = f / self.fs
+            jac[0, :self.n] = g * D / self.fs
+        quants = [pr.objective] + list(pr.constraints)
+        for r, ((i, j), s) in enumerate(zip(self.rows, self.gs, strict=True), start=1):
+            if j is None:
+                v, g = aggregate(pv.smooth[i], quants[i], pv.gradient[i])
+            else:
+                v, g = pv.smooth[i, j], pv.gradient[i, j]
+            out[r] = v / s
+            jac[r, :self.n] = g * D / s
+            if self.epigraph and i == 0:
+                out[r] -= y[self.n]
+                jac[r, self.n] = -1.0
+        self._cache = (key, out, jac)
+        return out, jac
+
+    def _values(self, y, pv: PointValues) -> np.ndarray:
+        pr = self.ev.problem
+        quants = [pr.objective] + list(pr.constraints)
+        out = np.zeros(1 + self.ng)
+        out[0] = y[self.n] if self.epigraph else \
+            aggregate(pv.smooth[0], pr.objective)[0] / self.fs
+        for r, ((i, j), s) in enumerate(zip(self.rows, self.gs, strict=True), start=1):
+            v = aggregate(pv.smooth[i], quants[i])[0] if j is None else pv.smooth[i, j]
+            out[r] = v / s - (y[self.n] if self.epigraph and i == 0 else 0.0)
+        return out
+
+
+class _FG(ca.Callback):
+    def __init__(self, nlp: _Problem):
+        ca.Callback.__init__(self)
+        self.nlp = nlp
+        self.refs = []
+        self.construct("fg", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nlp.ny, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1 + self.nlp.ng, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.nlp.fg(np.array(arg[0]), jacobian=False)[0])]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        cb = _Jac(self.nlp, name, opts)
+        self.refs.append(cb)
+        return cb
+
+
+class _Jac(ca.Callback):
+    def __init__(self, nlp: _Problem, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.nlp = nlp
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nlp.ny if i == 0 else 1 + self.nlp.ng, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1 + self.nlp.ng, self.nlp.ny)
+
+    def eval(self, arg):
+        return [ca.DM(self.nlp.fg(np.array(arg[0]))[1])]
+
+
+def optimize(study, *, max_iterations: int | None = None, check: bool = True,
+             print_level: int = 0) -> OptimizeResult:
+    """Solve a study's ``[optimize]`` problem (see :mod:`reatool.optimize`).
+
+    Parameters
+    ----------
+    study : Study, str or Path
+    max_iterations : int, optional
+        Overrides the table's ``max_iterations``.
+    check : bool
+        Run the local sweep around the optimum (``check`` of the table).
+    print_level : int
+        IPOPT's print level (0: silent).
+
+    Returns
+    -------
+    OptimizeResult
+
+    Raises
+    ------
+    InputError
+        A bad ``[optimize]`` table (one line naming the key).
+    ComputationError
+        An infeasible problem (the constraints cannot be met within the bounds), a
+        diverging run, a failure of IPOPT.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(study, Study):
+        study = load_study(study)
+    problem = problem_from_study(study)
+    if max_iterations is not None:
+        problem.max_iterations = int(max_iterations)
+    ev = DesignEvaluator(study, problem)
+    sc = _Scaling(problem)
+    start_pv = ev.evaluate(ev.start)
+    nlp = _Problem(ev, sc, start_pv)
+    setup_time = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    cb = _FG(nlp)
+    Y = ca.MX.sym("y", nlp.ny)
+    FG = cb(Y)
+    opts = {"ipopt.hessian_approximation": "limited-memory",
+            "ipopt.tol": problem.tolerance, "ipopt.max_iter": problem.max_iterations,
+            "ipopt.print_level": print_level, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.acceptable_iter": 0}
+    solver = ca.nlpsol("optimize", "ipopt", {"x": Y, "f": FG[0], "g": FG[1:]}, opts)
+    z0 = sc.z(ev.start)
+    y0 = list(z0)
+    lby, uby = [0.0] * nlp.n, [1.0] * nlp.n
+    if nlp.epigraph:
+        fg0, _ = nlp.fg(np.concatenate([z0, [0.0]]), jacobian=False)
+        y0.append(float(np.max(fg0[1:1 + nlp.nc])))
+        lby.append(-np.inf)
+        uby.append(np.inf)
+    try:
+        sol = solver(x0=y0, lbx=lby, ubx=uby, lbg=nlp.lbg, ubg=nlp.ubg)
+    except RuntimeError as exc:
+        raise ComputationError(f"IPOPT failed: {str(exc).splitlines()[-1]}") from None
+    stats = solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    elapsed = time.perf_counter() - t1
+    y = np.array(sol["x"]).ravel()
+    z = np.clip(y[:nlp.n], 0.0, 1.0)
+    x_opt = sc.x(z)
+    fg, _ = nlp.fg(y, jacobian=False)
+    g = fg[1:]
+    viol = _violation(g, nlp.lbg, nlp.ubg)
+    if status in ("Infeasible_Problem_Detected", "Restoration_Failed") or (
+            not stats.get("success") and viol > max(1e-6, 100 * problem.tolerance)):
+        worst = _worst(nlp, g)
+        raise ComputationError(f"the problem is infeasible: {worst} cannot be met within the "
+                               f"variables' bounds (IPOPT: {status}, largest violation "
+                               f"{viol:.3g} of the scaled limits)")
+    opt_pv = ev.evaluate(x_opt)
+    lam = np.array(sol["lam_g"]).ravel()
+    cons = _constraints(nlp, opt_pv, g, lam)
+    it = stats.get("iterations", {})
+    history = {"objective": [float(v) * nlp.fs for v in it.get("obj", [])],
+               "violation": [float(v) for v in it.get("inf_pr", [])],
+               "dual": [float(v) for v in it.get("inf_du", [])],
+               "step": [float(v) for v in it.get("d_norm", [])]}
+    units = {"objective": si_unit(problem.objective.quantity, study.plant)}
+    result = OptimizeResult(
+        problem=problem, paths=ev.paths, cases=[c.label for c in ev.cases], start=ev.start,
+        optimum=x_opt, start_values=start_pv, optimum_values=opt_pv, status=status,
+        success=bool(stats.get("success")), iterations=int(stats.get("iter_count", 0)),
+        evaluations=ev.evaluations, history=history, constraints=cons, check=[],
+        time=elapsed, setup_time=setup_time, units=units)
+    if check and problem.check_points > 0:
+        result.check = local_check(ev, sc, nlp, z, opt_pv)
+    return result
+
+
+def _violation(g, lbg, ubg) -> float:
+    if g.size == 0:
+        return 0.0
+    return float(np.max(np.maximum(0.0, np.maximum(g - ubg, lbg - g))))
+
+
+def _worst(nlp: _Problem, g) -> str:
+    pr = nlp.ev.problem
+    quants = [pr.objective] + list(pr.constraints)
+    over = np.maximum(g - nlp.ubg, nlp.lbg - g)
+    r = int(np.argmax(over))
+    i, j = nlp.rows[r]
+    con = quants[i]
+    side = []
+    if getattr(con, "upper", None) is not None:
+        side.append(f"<= {con.upper:g}")
+    if getattr(con, "lower", None) is not None:
+        side.append(f">= {con.lower:g}")
+    where = "" if j is None else f" (case {nlp.ev.cases[j].label})"
+    return f"{con.key}: {con.quantity} {' and '.join(side)}{where}"
+
+
+def _constraints(nlp: _Problem, pv: PointValues, g, lam) -> list[dict]:
+    pr = nlp.ev.problem
+    plant = nlp.ev.study.plant
+    out = []
+    for i, con in enumerate(pr.constraints, start=1):
+        rows = [r for r, (qi, _) in enumerate(nlp.rows) if qi == i]
+        price = float(-sum(lam[r] * nlp.fs / nlp.gs[r] for r in rows))
+        active = False
+        for r in rows:
+            for b in (nlp.ubg[r], nlp.lbg[r]):
+                if np.isfinite(b) and abs(g[r] - b) <= ACTIVE_TOL * max(1.0, abs(b)):
+                    active = True
+        out.append({"key": con.key, "quantity": con.quantity,
+                    "criterion": resolve_quantity(con.quantity, plant)
+                    if resolve_quantity(con.quantity, plant) != con.quantity else None,
+                    "aggregate": con.aggregate, "upper": con.upper, "lower": con.lower,
+                    "exact": aggregate(pv.exact[i], con)[0],
+                    "smooth": aggregate(pv.smooth[i], con)[0], "active": active,
+                    "price": price if active else 0.0,
+                    "unit": si_unit(con.quantity, plant)})
+    return out
+
+
+def local_check(ev: DesignEvaluator, sc: _Scaling, nlp: _Problem, z_opt, opt_pv: PointValues
+                ) -> list[dict]:
+    """The objective and feasibility at ±span·k/points (normalised variables) around the
+    optimum, one variable at a time: no feasible neighbour should be better."""
+    pr = ev.problem
+    span, n = pr.check_span, pr.check_points
+    f_opt = aggregate(opt_pv.smooth[0], pr.objective)[0]
+    rows = []
+    for k, path in enumerate(ev.paths):
+        for step in [-span * (i + 1) / n for i in reversed(range(n))] + \
+                    [span * (i + 1) / n for i in range(n)]:
+            z = np.array(z_opt, float)
+            z[k] = z[k] + step
+            if not 0.0 <= z[k] <= 1.0:
+                continue
+            x = sc.x(z)
+            pv = ev.evaluate(x, gradient=False)
+            f = aggregate(pv.smooth[0], pr.objective)[0]
+            feasible = True
+            for i, con in enumerate(pr.constraints, start=1):
+                vals = pv.smooth[i] if con.aggregate == "max" else \
+                    [aggregate(pv.smooth[i], con)[0]]
+                for v in vals:
+                    if con.upper is not None and v > con.upper * (1 + 1e-9) + 1e-300:
+                        feasible = False
+                    if con.lower is not None and v < con.lower * (1 - 1e-9) - 1e-300:
+                        feasible = False
+            rows.append({"variable": path, "value": float(x[k]), "dz": float(step),
+                         "objective": f, "exact": aggregate(pv.exact[0], pr.objective)[0],
+                         "feasible": feasible,
+                         "better": bool(feasible and f < f_opt * (1 - 1e-7))})
+    return rows
