@@ -1,5 +1,5 @@
-"""The ``reatool`` command: check, design, run, sweep, sensitivity, evaluate, spectrum,
-export, report.
+"""The ``reatool`` command: check, design, run, sweep, sensitivity, optimize, evaluate,
+spectrum, export, report.
 
 Also size-storage and examples (see :data:`COMMANDS`).
 
@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("reatool.cli.sweep", "run a study's parameter sweep ([[sweep]] tables)"),
     "sensitivity": ("reatool.cli.sensitivity",
                     "derivatives of metrics with respect to parameters (AD)"),
+    "optimize": ("reatool.cli.optimize",
+                 "choose model, actuator and controller numbers by optimisation (IPOPT)"),
     "evaluate": ("reatool.cli.evaluate",
                  "evaluate a study's controllers over a record suite (benchmark criteria)"),
     "spectrum": ("reatool.cli.spectrum",

@@ -158,15 +158,16 @@ class _Scaling:
 
     def x(self, z):
         u = self.lo + np.asarray(z, float) * (self.hi - self.lo)
-        return np.where(self.log, np.exp(u), u)
+        u[self.log] = np.exp(u[self.log])
+        return u
 
     def dxdz(self, z):
         x = self.x(z)
         return np.where(self.log, x, 1.0) * (self.hi - self.lo)
 
     def z(self, x):
-        x = np.asarray(x, float)
-        u = np.where(self.log, np.log(np.where(self.log, x, 1.0)), x)
+        u = np.array(x, float)
+        u[self.log] = np.log(u[self.log])
         return (u - self.lo) / (self.hi - self.lo)
 
 

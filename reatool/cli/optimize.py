@@ -1,0 +1,58 @@
+"""``reatool optimize STUDY [--out DIR] [--json]``.
+
+Solve the study's ``[optimize]`` problem (see :mod:`reatool.optimize`): IPOPT with exact
+gradients through the closed-loop runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from reatool.jsonsafe import json_safe
+from reatool.optimize import optimize
+from reatool.report.optimize_plots import history_csv, optimize_table, plot_convergence
+from reatool.study import load_study
+
+__all__ = ["configure", "run"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool optimize``."""
+    p.add_argument("study", help="study file (TOML) with an [optimize] table")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write optimize.json, history.csv and convergence.png into DIR")
+    p.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                   help="IPOPT's iteration limit (overrides the table's max_iterations)")
+    p.add_argument("--no-check", action="store_true",
+                   help="skip the local sweep around the optimum")
+    p.add_argument("--json", action="store_true",
+                   help='print {"status", "start", "optimum", "constraints", "history", '
+                   '"check", ...} (SI quantities, file-unit variables)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Design by optimisation: the study's [optimize] variables chosen by IPOPT.
+
+    Exact gradients by AD through the whole closed-loop runs; peaks through smooth
+    surrogates while optimising, their exact values reported.  Prints the optimum beside
+    the start, the constraints with their prices (dJ*/dlimit), the iteration count and a
+    local check; exit 1 (one line) when the constraints cannot be met.
+    """
+    study = load_study(args.study)
+    res = optimize(study, max_iterations=args.max_iterations, check=not args.no_check)
+    data = json_safe(res.as_json())
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "optimize.json").write_text(json.dumps(data, indent=1) + "\n")
+        (out / "history.csv").write_text(history_csv(data))
+        plot_convergence(data, out / "convergence.png")
+    if args.json:
+        print(json.dumps(data))
+        return 0
+    print(optimize_table(data), end="")
+    if args.out:
+        print(f"\nwrote optimize.json, history.csv, convergence.png into {args.out}/")
+    return 0

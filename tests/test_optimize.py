@@ -1,0 +1,233 @@
+"""Design by optimisation (issue 18): closed-form TMD optima, gradients, multipliers and the
+command's errors.
+
+Warburton (1982): under white-noise ground acceleration the primary's displacement
+variance is least at frequency ratio sqrt(1 - mu/2)/(1 + mu) and damping ratio
+sqrt(mu (1 - mu/4) / (4 (1 + mu)(1 - mu/2))); Den Hartog (1956): under a harmonic force
+the peak amplitude is least at 1/(1 + mu), damping sqrt(3 mu / (8 (1 + mu)^3)).
+Cheap by default; ``REATOOL_SLOW=1`` runs the three mass ratios and the full Den Hartog
+frequency sweep.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reatool.cli import main
+from reatool.optimize import DesignEvaluator, optimize, problem_from_study
+from reatool.study import load_study
+
+ROOT = Path(__file__).resolve().parent.parent
+IMPULSE = ROOT / "studies" / "records" / "impulse.txt"
+LONG = os.environ.get("REATOOL_SLOW", "0") not in ("", "0")
+M, K = 10000.0, 394784.176     # primary: 1 Hz
+
+
+def _model(tmp_path: Path, mu: float, c: float | None = None) -> Path:
+    p = tmp_path / f"m{mu}.toml"
+    m = mu * M
+    c = 0.5 * 2 * m * 2 * math.pi * 0.06 if c is None else c
+    p.write_text("\n".join([
+        'units = { length = "m", force = "N", time = "s" }', 'coordinates = "interstory"',
+        "[[story]]", 'name = "floor1"', f"mass = {M}", "damping = 0.0", f"stiffness = {K}",
+        "[[damper]]", 'name = "tmd"', 'host = "floor1"', f"mass = {m}",
+        f"damping = {c}",
+        f"stiffness = {m * (2 * math.pi * 0.93) ** 2}"]) + "\n")
+    return p
+
+
+def _study(tmp_path: Path, mu: float, body: list[str], excitation: list[str] | None = None,
+           duration: float = 60.0, dt: float = 0.01, damping: float | None = None
+           ) -> Path:
+    model = _model(tmp_path, mu, damping)
+    exc = excitation or ["[[excitation]]", 'kind = "ground"', f'record = "{IMPULSE}"',
+                         'unit = "m/s^2"', "record_dt = 0.01"]
+    ctrl = ["[[controller]]", 'name = "passive"', 'kind = "passive"']
+    p = tmp_path / f"s{mu}_{len(list(tmp_path.iterdir()))}.toml"
+    p.write_text("\n".join([f'model = "{model}"', "nonlinear = false",
+                            f"duration = {duration}", f"dt = {dt}", f"sample_time = {dt}"]
+                           + exc + ctrl + body) + "\n")
+    return p
+
+
+def _tmd_variables(m: float, k_lo=0.5, k_hi=1.2, c_lo=0.2, c_hi=4.0) -> list[str]:
+    """Stiffness and damping of the damper, bounds around the classical optima."""
+    k0 = m * (2 * math.pi) ** 2
+    c0 = 2 * m * 2 * math.pi * 0.1
+    return ["[[optimize.variable]]", 'path = "damper.tmd.stiffness"',
+            f"lower = {k_lo * k0}", f"upper = {k_hi * k0}", "log = true",
+            "[[optimize.variable]]", 'path = "damper.tmd.damping"',
+            f"lower = {c_lo * c0}", f"upper = {c_hi * c0}", "log = true"]
+
+
+def _ratios(x, mu):
+    m = mu * M
+    wd = math.sqrt(x[0] / m)
+    return wd / math.sqrt(K / M), x[1] / (2 * m * wd)
+
+
+@pytest.mark.parametrize("mu", [0.01, 0.02, 0.05] if LONG else [0.02])
+def test_warburton_optimum_under_white_noise(tmp_path, mu):
+    body = ["[optimize]", 'objective = "floor1.drift.rms"'] + _tmd_variables(mu * M)
+    res = optimize(load_study(_study(tmp_path, mu, body, duration=60.0 if mu < 0.02 else 40)))
+    assert res.success
+    f, z = _ratios(res.optimum, mu)
+    f_w = math.sqrt(1 - mu / 2) / (1 + mu)
+    z_w = math.sqrt(mu * (1 - mu / 4) / (4 * (1 + mu) * (1 - mu / 2)))
+    # the accuracy the studies state: 1e-5 on the tuning, 1e-4 on the damping
+    assert f == pytest.approx(f_w, rel=1e-5)
+    assert z == pytest.approx(z_w, rel=1e-4)
+    assert not any(r["better"] for r in res.check)
+
+
+def _den_hartog_frfs(mu, f, z, r):
+    """|X/X_st| of the undamped primary under a harmonic force (closed form)."""
+    num = (f * f - r * r) ** 2 + (2 * z * f * r) ** 2
+    den = ((f * f - r * r) * (1 - r * r) - mu * f * f * r * r) ** 2 \
+        + (2 * z * f * r) ** 2 * (1 - r * r * (1 + mu)) ** 2
+    return np.sqrt(num / den)
+
+
+def test_den_hartog_tuning_equalises_the_fixed_points(tmp_path):
+    """The fixed points' amplitudes do not depend on damping and are equal when f =
+    1/(1 + mu): the minimax over those two frequencies is Den Hartog's tuning."""
+    mu = 0.02
+    f_dh = 1 / (1 + mu)
+    # the fixed points of f_dh: r^4 - 2 r^2 (1 + (1+mu) f^2)/(2+mu) + 2 f^2/(2+mu) = 0
+    b = 2 * (1 + (1 + mu) * f_dh ** 2) / (2 + mu)
+    c = 2 * f_dh ** 2 / (2 + mu)
+    rs = [math.sqrt((b - s * math.sqrt(b * b - 4 * c)) / 2) for s in (1, -1)]
+    w = 2 * math.pi
+    m = mu * M
+    z_dh = math.sqrt(3 * mu / (8 * (1 + mu) ** 3))
+    c_dh = 2 * m * f_dh * w * z_dh
+    # damping held at Den Hartog's (the tuning is what two frequencies decide)
+    exc = ["[[excitation]]", 'kind = "wind"', 'amplitude = "1 kN"',
+           'frequency = "6.2832 rad/s"', "harmonics = [1.0]"]
+    values = ", ".join(f'"{r * w:.6f} rad/s"' for r in rs)
+    body = ["[optimize]",
+            'objective = { quantity = "floor1.disp.peak", from = "40 s" }',
+            f"cases = {{ key = \"frequency\", values = [{values}] }}",
+            "[[optimize.variable]]", 'path = "damper.tmd.stiffness"',
+            f"lower = {0.8 * m * w * w}", f"upper = {1.1 * m * w * w}"]
+    p = _study(tmp_path, mu, body, excitation=exc, duration=50.0, dt=0.01, damping=c_dh)
+    res = optimize(load_study(p), check=False)
+    f, _ = _ratios([res.optimum[0], c_dh], mu)
+    assert f == pytest.approx(f_dh, rel=1e-3)
+
+
+@pytest.mark.skipif(not LONG, reason="REATOOL_SLOW=1")
+def test_den_hartog_optimum_of_the_shipped_sweep():
+    res = optimize(load_study(ROOT / "studies" / "optimize_den_hartog.toml"), check=False)
+    mu = 0.02
+    f, z = _ratios(res.optimum, mu)
+    f_dh, z_dh = 1 / (1 + mu), math.sqrt(3 * mu / (8 * (1 + mu) ** 3))
+    assert f == pytest.approx(f_dh, rel=1e-3)
+    assert z == pytest.approx(z_dh, rel=0.06)
+    # and its frequency response peak is no worse than Den Hartog's (closed form)
+    r = np.linspace(0.8, 1.2, 40001)
+    assert _den_hartog_frfs(mu, f, z, r).max() <= \
+        _den_hartog_frfs(mu, f_dh, z_dh, r).max() * (1 + 2e-3)
+
+
+def test_gradients_equal_central_differences(tmp_path):
+    """Model and controller variables with an LQR redesigned at every point, a peak
+    through its surrogate, the stroke and energy drawn: AD against central differences."""
+    model = ROOT / "models" / "sdof_tmd.toml"
+    p = tmp_path / "g.toml"
+    p.write_text("\n".join([
+        f'model = "{model}"', "hysteresis = false", "nonlinear = false",
+        "duration = 8.0", "dt = 0.02", "sample_time = 0.1",
+        "[[excitation]]", 'kind = "wind"', "amplitude = 9.75", 'frequency = "1 rad/s"',
+        "[[controller]]", 'name = "LQ"', 'kind = "lqr"', "Q = [2000, 1, 1, 1]", "R = 0.1",
+        "[optimize]", 'objective = "floor1.disp.peak"',
+        "[[optimize.variable]]", 'path = "damper.tmd.stiffness"', "lower = 1.0",
+        "upper = 3.0", "log = true",
+        "[[optimize.variable]]", 'path = "controller.LQ.R"', "lower = 0.01", "upper = 1.0",
+        "log = true",
+        "[[optimize.constraint]]", 'quantity = "tmd.stroke.rms"', "upper = 100.0",
+        "[[optimize.constraint]]", 'quantity = "energy.drawn"', "upper = 1e9"]) + "\n")
+    st = load_study(p)
+    ev = DesignEvaluator(st, problem_from_study(st))
+    x = np.array([1.9, 0.13])
+    pv = ev.evaluate(x)
+    for k in range(2):
+        h = 1e-5 * x[k]
+        xp, xm = x.copy(), x.copy()
+        xp[k] += h
+        xm[k] -= h
+        fd = (ev.evaluate(xp, gradient=False).smooth - ev.evaluate(xm, gradient=False).smooth
+              ) / (2 * h)
+        np.testing.assert_allclose(pv.gradient[:, 0, k], fd[:, 0], rtol=2e-5,
+                                   atol=1e-9 * np.abs(pv.smooth).max())
+
+
+def _stroke_problem(tmp_path, limit: float) -> Path:
+    body = ["[optimize]", 'objective = "floor1.drift.rms"', "tolerance = 1e-9",
+            "check = { points = 0 }"] + _tmd_variables(0.02 * M) + [
+        "[[optimize.constraint]]", 'quantity = "tmd.stroke.rms"', f"upper = {limit}"]
+    return _study(tmp_path, 0.02, body, duration=30.0, dt=0.02)
+
+
+def test_active_constraint_and_its_price(tmp_path):
+    free = optimize(load_study(_stroke_problem(tmp_path, 1.0)), check=False)
+    s_free = free.optimum_values.exact[1, 0]
+    L = 0.7 * s_free                   # below the unconstrained optimum's stroke: active
+    res = optimize(load_study(_stroke_problem(tmp_path, L)))
+    con = res.constraints[0]
+    assert res.success and con["active"]
+    assert con["smooth"] == pytest.approx(L, rel=1e-7)
+    d = 0.01 * L
+    J = [optimize(load_study(_stroke_problem(tmp_path, L + s * d)),
+                  check=False).objective(kind="smooth") for s in (1, -1)]
+    assert con["price"] == pytest.approx((J[0] - J[1]) / (2 * d), rel=2e-3)
+    assert con["price"] < 0            # a looser stroke limit lowers the drift
+
+
+def _cli(args: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "reatool", "optimize", *args],
+                          capture_output=True, text=True, cwd=ROOT)
+
+
+def test_infeasible_problem_exits_1_with_one_line(tmp_path):
+    body = ["[optimize]", 'objective = "floor1.drift.rms"', "max_iterations = 60"] \
+        + _tmd_variables(0.02 * M) + ["[[optimize.constraint]]",
+                                      'quantity = "floor1.drift.rms"', "upper = 1e-9"]
+    out = _cli([str(_study(tmp_path, 0.02, body, duration=10.0, dt=0.02))])
+    assert out.returncode == 1, out.stdout + out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "infeasible" in lines[0] and "floor1.drift.rms" in lines[0]
+
+
+@pytest.mark.parametrize("change, key", [
+    (('path = "damper.tmd.stiffness"', 'path = "damper.tmd.stifness"'), "path"),
+    (("upper = 4", "upper = -4"), "upper"),
+    (('objective = "floor1.drift.rms"', 'objective = "J15"'), "objective"),
+    (('objective = "floor1.drift.rms"', 'objective = "floor1.drift.median"'), "objective"),
+])
+def test_bad_tables_exit_2_with_one_line(tmp_path, change, key):
+    body = ["[optimize]", 'objective = "floor1.drift.rms"',
+            "[[optimize.variable]]", 'path = "damper.tmd.stiffness"', "lower = 3000",
+            "upper = 4000", "[[optimize.variable]]", 'path = "damper.tmd.damping"',
+            "lower = 1", "upper = 4000"]
+    p = _study(tmp_path, 0.02, body, duration=2.0, dt=0.02)
+    p.write_text(p.read_text().replace(*change))
+    out = _cli([str(p)])
+    assert out.returncode == 2, out.stdout + out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "optimize" in lines[0] and key in lines[0]
+
+
+def test_cli_writes_the_outputs(tmp_path):
+    body = ["[optimize]", 'objective = "floor1.drift.rms"'] + _tmd_variables(0.02 * M)
+    p = _study(tmp_path, 0.02, body, duration=20.0, dt=0.02)
+    assert main(["optimize", str(p), "--out", str(tmp_path / "o")]) == 0
+    assert {f.name for f in (tmp_path / "o").iterdir()} == {
+        "optimize.json", "history.csv", "convergence.png"}
