@@ -21,6 +21,7 @@ import copy
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -150,7 +151,11 @@ class DesignEvaluator:
                                      self.file, f"optimize.cases.values[{i + 1}]") from None
                 out.append(Case(f"{cs.key}={val}", list(s.excitations), s.options))
             return out
-        setup = prepare_evaluation(st)
+        if st.path is None:
+            raise InputError("cases = \"suite\" needs a study file", None, "optimize.cases")
+        # the study by its absolute path: evaluation resolves a relative suite against the
+        # study's directory twice when the study path is relative
+        setup = prepare_evaluation(Path(st.path).resolve())
         ctx = EvaluationContext(setup)
         names = setup.records
         chosen = names if cs.records is None else cs.records
