@@ -206,6 +206,7 @@ class _Problem:
         self.ng = len(self.rows)
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
         self.points: list[PointValues] = []
+        self.failures: list[str] = []
 
     def fg(self, y: np.ndarray, jacobian: bool = True
            ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -217,7 +218,15 @@ class _Problem:
                 self._cache[2] is not None or not jacobian):
             return self._cache[1], self._cache[2]
         z = np.clip(y[:self.n], 0.0, 1.0)
-        pv = self.ev.evaluate(self.sc.x(z), gradient=jacobian)
+        try:
+            pv = self.ev.evaluate(self.sc.x(z), gradient=jacobian)
+        except ComputationError as exc:
+            if self._cache is None:
+                raise
+            # a diverging trial point: not finite, so that IPOPT cuts its step back
+            self.failures.append(str(exc))
+            bad = np.full(1 + self.ng, np.nan)
+            return bad, (np.full((1 + self.ng, self.ny), np.nan) if jacobian else None)
         if jacobian:
             self.points.append(pv)
         if not jacobian:
