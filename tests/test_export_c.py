@@ -235,6 +235,6 @@ def test_mpc_runs_repeat_from_a_reset_in_python_and_c(tmp_path):
     claw = CLaw(lib, e)
     passes = []
     for _ in range(2):
-        assert getattr(lib, "MPC_init")(claw.z.ctypes.data_as(D)) == 0
+        assert lib.MPC_init(claw.z.ctypes.data_as(D)) == 0
         passes.append(np.array([r[1] for r in _replay(study, run, claw)]))
     np.testing.assert_array_equal(passes[0], passes[1])
