@@ -16,7 +16,8 @@ energy (``V_oc q - k q²/2``, every store's ``V_oc`` being linear in the charge)
 the link and the store's resistance took, so the store side closes to rounding too; at
 empty or full the state is held at its limit and the rest of the link's demand is
 ``unmet`` in the energy account (positive: not served; negative: dumped).  Hysteresis
-comparators act at the start of each sub-step (choose ``dt`` small: a current moves up to ``V_dc dt/Ls`` past the band in one sub-step).
+comparators act at the start of each sub-step (choose ``dt`` small: a current moves up
+to ``V_dc dt/Ls`` past the band in one sub-step).
 
 The rotor motion is prescribed (`reatool.electrical.motion.PrescribedMotion`), so the model
 runs without the mechanical plant.
