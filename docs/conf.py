@@ -226,6 +226,12 @@ def write_cli_reference(path: Path) -> None:
 write_cli_reference(Path(__file__).parent / "cli.rst")
 
 
+# --- the model-file and study-file references, from the declared keys ------------------
+from reatool_file_reference import write_references  # noqa: E402  (docs/_ext)
+
+write_references(Path(__file__).parent / "reference")
+
+
 # --- docstrings: plain-text conventions made into reST ------------------------------
 _LITERAL_SPANS = re.compile(r"(``.+?``|:[\w:]+:`[^`]*`)")
 

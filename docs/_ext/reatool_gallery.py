@@ -16,8 +16,9 @@ __all__ = ["ORDER", "figure_variables", "gallery_order"]
 
 _SHOWN = "_reatool_gallery_shown"
 
-ORDER = ("plot_quickstart.py", "plot_seed_tables.py", "plot_sweep_gain.py",
-         "plot_sensitivity.py", "plot_mpc_generation.py")
+ORDER = ("plot_quickstart.py", "plot_seed_tables.py", "plot_tall_building.py",
+         "plot_sweep_gain.py", "plot_sensitivity.py", "plot_mpc_generation.py",
+         "plot_evaluation_table.py", "plot_c_controller.py")
 """Examples in reading order; others follow by file name."""
 
 

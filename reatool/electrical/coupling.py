@@ -43,12 +43,13 @@ from reatool.electrical.switching import SwitchingModel
 from reatool.errors import InputError
 from reatool.units import finite_number
 
-__all__ = ["FIDELITY_CHOICES", "ElectricalSettings", "electrical_settings", "ideal_summary",
-           "switching_window"]
+__all__ = ["FIDELITY_CHOICES", "ELECTRICAL_KEYS", "ElectricalSettings", "electrical_settings",
+           "ideal_summary", "switching_window"]
 
 FIDELITY_CHOICES = ("ideal", "averaged", "switching")
 
-_KEYS = ("fidelity", "bandwidth", "voltage_limit", "ripple_loss", "link", "window")
+ELECTRICAL_KEYS = ("fidelity", "bandwidth", "voltage_limit", "ripple_loss", "link", "window")
+"""The keys of a study's ``[electrical]`` table besides the dampers' names."""
 
 
 @dataclass
@@ -127,9 +128,9 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
         key = f"electrical.{k}"
         if k in dampers:
             continue
-        if k not in _KEYS:
-            raise InputError(f"unknown key (accepted: {', '.join(_KEYS)}, or a damper name: "
-                             f"{', '.join(dampers) or 'none'})", fname, key)
+        if k not in ELECTRICAL_KEYS:
+            raise InputError(f"unknown key (accepted: {', '.join(ELECTRICAL_KEYS)}, or a damper "
+                             f"name: {', '.join(dampers) or 'none'})", fname, key)
         if k == "fidelity":
             if v not in FIDELITY_CHOICES:
                 raise InputError(f"must be one of {', '.join(FIDELITY_CHOICES)}, got {v!r}",

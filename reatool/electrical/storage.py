@@ -33,7 +33,7 @@ from reatool.errors import InputError
 from reatool.units import UnitSystem
 
 __all__ = ["Store", "VoltageSource", "Battery", "Supercapacitor", "store_from_table",
-           "store_or_source", "BIG_POWER", "BIG_CURRENT"]
+           "store_or_source", "BIG_POWER", "BIG_CURRENT", "STORAGE_FIELDS"]
 
 BIG_POWER = 1e15
 """Stand-in for an unlimited power [W] (keeps CasADi graphs free of inf·0)."""
@@ -342,7 +342,7 @@ def _check(obj: Any, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...
 _COMMON = [Field("voltage_max", "voltage", math.inf, positive=True),
            Field("voltage_min", "voltage", 0.0, nonnegative=True)]
 
-_FIELDS: dict[str, list[Field]] = {
+STORAGE_FIELDS: dict[str, list[Field]] = {
     "source": [Field("voltage", "voltage", positive=True),
                Field("resistance", "resistance", 0.0, nonnegative=True), *_COMMON],
     "battery": [Field("capacity", "charge", positive=True),
@@ -359,6 +359,7 @@ _FIELDS: dict[str, list[Field]] = {
                        Field("initial_voltage", "voltage", math.nan, positive=True),
                        Field("band", "number", 0.02, positive=True)],
 }
+"""The keys of a storage table by its ``kind`` (``"source"`` when absent)."""
 
 
 def store_or_source(store: Store | None, machine: Any) -> Store:
@@ -391,10 +392,11 @@ def store_from_table(table: Mapping[str, Any], units: UnitSystem | None = None,
     if not isinstance(table, Mapping):
         raise InputError(f"expected a table, got {type(table).__name__}", fname, key)
     kind = table.get("kind", "source")
-    if kind not in _FIELDS:
-        raise InputError(f"must be one of {', '.join(_FIELDS)}, got {kind!r}", fname,
+    if kind not in STORAGE_FIELDS:
+        raise InputError(f"must be one of {', '.join(STORAGE_FIELDS)}, got {kind!r}", fname,
                          f"{key}.kind")
-    vals = read_fields(table, _FIELDS[kind], units or UnitSystem(), file, key, ignore=("kind",))
+    vals = read_fields(table, STORAGE_FIELDS[kind], units or UnitSystem(), file, key,
+                       ignore=("kind",))
     try:
         if kind == "source":
             return VoltageSource(**vals)

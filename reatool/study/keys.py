@@ -1,0 +1,332 @@
+"""The keys of a study file, declared once: name, kind, default and meaning of each.
+
+The documentation's study-file reference (``docs/reference/study_file.rst``) is generated
+from :data:`STUDY_FILE` at build time, and ``tests/test_file_reference.py`` checks it
+against the loader (:func:`reatool.study.load_study`, the excitation, controller, event
+and electrical readers it calls): every key they accept is declared here with the kind
+and default they use, and every key declared here is accepted.  Kinds and defaults as in
+:mod:`reatool.model.keys`; bare numbers are in the model file's units.
+
+``[[controller]]`` tables are listed by kind (path ``"controller:<kind>"``); the keys
+every kind takes (``name``, ``kind``, ``force_limit``) are in path ``"controller"``.
+
+Examples
+--------
+>>> from reatool.study.keys import STUDY_FILE, controller_kinds
+>>> from reatool.model.keys import key_table
+>>> key_table(STUDY_FILE, "controller:lqr").key("R").required
+True
+>>> key_table(STUDY_FILE, "").key("delay").default
+0.0
+>>> "mpc" in controller_kinds()
+True
+"""
+
+from __future__ import annotations
+
+from reatool.control.learning.common import GRADIENTS
+from reatool.control.mpc.controller import BACKENDS
+from reatool.control.registry import CONTROLLER_KINDS
+from reatool.electrical.coupling import FIDELITY_CHOICES
+from reatool.model.keys import REQUIRED, Computed, Key, KeyTable
+
+__all__ = ["STUDY_FILE", "controller_kinds", "OTHER_TOOLS"]
+
+OTHER_TOOLS = {
+    "sweep": ("array of tables", "Parameter sweeps of ``reatool sweep`` "
+              "(:doc:`../howto/sweeps`)."),
+    "sweep_mode": ("string", "``\"grid\"`` (default) or ``\"zip\"`` "
+                   "(:doc:`../howto/sweeps`)."),
+    "sensitivity": ("array of tables", "Sensitivities of ``reatool sensitivity`` "
+                    "(:doc:`../howto/sensitivities`)."),
+    "sizing": ("table", "Storage sizing of ``reatool size-storage``."),
+    "baseline": ("string", "The controller ``reatool evaluate`` normalises its criteria by "
+                 "(:doc:`../howto/evaluation`)."),
+    "tail": ("time", "Free vibration after each record of an evaluation (default 5 s)."),
+    "suite": ("string", "The default record suite of ``reatool evaluate``."),
+    "criteria": ("list", "The criteria ``reatool evaluate`` reports (J1–J17 …)."),
+}
+"""Top-level keys read by other commands (kept by the study loader, not validated)."""
+
+
+def controller_kinds() -> list[str]:
+    """Every controller kind, in the order of :data:`STUDY_FILE`."""
+    return list(CONTROLLER_KINDS)
+
+
+def _k(name: str, kind: str, default, meaning: str, choices=None) -> Key:
+    return Key(name, kind, default, meaning, None if choices is None else tuple(choices))
+
+
+_TOP = (
+    _k("name", "string", Computed("the file's stem"), "Name of the study."),
+    _k("description", "string", None, "Free text."),
+    _k("model", "string", REQUIRED, "Path of the model file (relative to the study file)."),
+    _k("hysteresis", "boolean", True, "false: drop the model's Bouc–Wen tables (linear "
+       "elastic stories)."),
+    _k("duration", "time", REQUIRED, "Length of each run."),
+    _k("dt", "time", REQUIRED, "Integration step."),
+    _k("sample_time", "time", None, "Controller zero-order hold, a whole multiple of dt "
+       "(default dt)."),
+    _k("delay", "time", 0.0, "Actuator delay."),
+    _k("method", "string", "auto", "Integration: exact discretisation where the plant is "
+       "linear, else RK4.", ("auto", "exact", "rk4")),
+    _k("substeps", "integer", 1, "RK4 sub-steps per dt."),
+    _k("power_limit", "power", None, "Limit on each damper's force × stroke velocity, "
+       "applied to every controller's command."),
+    _k("nonlinear", "boolean", True, "false: run the plant linearised at rest."),
+    _k("display_units", "table", None, "Units of printed tables and plots, see "
+       "``display_units``."),
+    _k("excitation", "array of tables", REQUIRED, "The loads, acting together, see "
+       "``[[excitation]]``."),
+    _k("controller", "array of tables", REQUIRED, "The controllers, each run and "
+       "reported, see ``[[controller]]``."),
+    _k("reference", "table", None, "Published values to compare with, see "
+       "``[reference]``."),
+    _k("electrical", "table", None, "The actuators' electrical models, see "
+       "``[electrical]``."),
+    _k("event", "array of tables", None, "Changes of the building during the run, see "
+       "``[[event]]``."),
+    *(_k(name, kind, None, meaning) for name, (kind, meaning) in OTHER_TOOLS.items()),
+)
+
+_EXCITATION_COMMON = (
+    _k("kind", "string", REQUIRED, "The kind of load.", ("wind", "ground", "synthetic")),
+    _k("start", "time", 0.0, "The load starts at this time."),
+)
+
+_FORCE_LIMIT = _k("force_limit", "value", None, "Every kind but passive: saturation of "
+                  "every input, a force (or torque where the damper has an actuator), or a "
+                  "table by damper name; 0 switches an actuator off.")
+_QW = _k("Q", "value", REQUIRED, "State weights: a list (diagonal), a matrix, or a table "
+         "by state name (``{ \"floor1.z\" = 2000, default = 1 }``), model units.")
+_RW = _k("R", "value", REQUIRED, "Input weights (a number, a list or a matrix), model "
+         "units.")
+_GRADIENT = _k("gradient", "string", "sign", "How ∂y/∂u enters the learning updates.",
+               GRADIENTS)
+
+_CONTROLLERS: dict[str, tuple[str, tuple[Key, ...]]] = {
+    "passive": ("The dampers with no actuation.", ()),
+    "open-loop": ("A prescribed force/torque signal u(t).", (
+        _k("signal", "value", REQUIRED, "A sine table (see ``signal``) or a list of "
+           "``[t, u1, …]`` points (linear in between)."),
+    )),
+    "state-feedback": ("u = −K x with a given gain.", (
+        _k("gain", "list", REQUIRED, "K: one row per input, one column per measured "
+           "state, model units."),
+    )),
+    "lqr": ("Linear-quadratic regulator (ch. 5 of the REA dissertation).", (
+        _QW, _RW,
+        _k("discrete", "boolean", False, "Design for the sampled plant (DARE) instead of "
+           "the continuous one."),
+    )),
+    "proportional": ("u = +K y on one measured output (the dissertation's sign).", (
+        _k("output", "string", REQUIRED, "The fed-back output (``floor1.vel`` …)."),
+        _k("gain", "value", REQUIRED, "K, one per input, model units."),
+    )),
+    "feedforward": ("u = K f on the measured wind force.", (
+        _k("disturbance", "string", Computed("the first wind force"), "The measured "
+           "disturbance."),
+        _k("gain", "value", REQUIRED, "K, one per input."),
+    )),
+    "sliding": ("Sliding-mode control (ch. 6).", (
+        _k("method", "string", "pole-placement", "How the sliding surface is designed.",
+           ("pole-placement", "quadratic")),
+        _k("poles", "list", Computed("required with pole-placement"), "Poles of the "
+           "sliding motion (pole-placement)."),
+        _k("Q", "value", Computed("required with quadratic"), "State weights of the "
+           "quadratic design."),
+        _k("gain_margin", "number", 1.5, "Switching gain over the bound of the "
+           "uncertainty."),
+        _k("gains", "string", "scaled", "The reading of eq. 6.70–6.73.",
+           ("scaled", "offset")),
+        _k("boundary_layer", "value", None, "Boundary layer of the switch, a velocity "
+           "(one, or one per input); none: a pure switch."),
+    )),
+    "generation": ("The 2-quadrant generation mode: a constant command against the "
+                   "stroke velocity (ch. 10).", (
+        _k("command", "value", REQUIRED, "Force/torque magnitude, one or one per input."),
+        _k("band", "value", None, "Stroke velocity below which the command fades."),
+        _k("safety", "table", None, "A 4-quadrant controller taking over past a limit, "
+           "see ``safety``."),
+    )),
+    "mpc": ("Model predictive control with constraints and regeneration "
+            "(:doc:`../howto/mpc`).", (
+        _k("horizon", "integer", 20, "Prediction horizon in samples."),
+        _QW, _RW,
+        _k("output_weights", "table", None, "Extra weights on outputs, by output name."),
+        _k("terminal", "string", "dare", "Terminal cost: the DARE solution or none.",
+           ("dare", "none")),
+        _k("fallback", "string", "lqr", "What acts when the solver fails.",
+           ("lqr", "passive")),
+        _k("stroke_limit", "length", None, "Hard limit on every stroke."),
+        _k("power_limit", "power", None, "Hard limit on every actuator's power."),
+        _k("generation_only", "boolean", False, "Allow regenerating power only."),
+        _k("storage", "table", None, "An energy store the actuators draw from, see "
+           "``storage``."),
+        _k("preview", "boolean", False, "Predict with the known future disturbance."),
+        _k("backend", "string", "osqp", "The QP solver.", BACKENDS),
+    )),
+    "neural": ("A neural controller learning on line (ch. 8).", (
+        _k("inputs", "value", REQUIRED, "The measured output(s) fed to the network."),
+        _k("hidden", "integer", 7, "Hidden neurons."),
+        _k("input_scale", "value", REQUIRED, "Scale of each input, model units."),
+        _k("output_gain", "value", REQUIRED, "Force/torque of a unit network output."),
+        _k("learning_rate", "number", 1.0, "Learning rate."),
+        _k("initial_weights", "value", 1.0, "A number, or \"random\" (with seed)."),
+        _k("seed", "integer", 0, "Seed of random initial weights."),
+        _GRADIENT,
+    )),
+    "fuzzy": ("A fuzzy controller trained on another controller's input-output pairs "
+              "(ch. 9).", (
+        _k("inputs", "list", REQUIRED, "Two measured outputs."),
+        _k("training", "table", REQUIRED, "The trainer, see ``training``."),
+        _k("width", "value", 0.1, "Width of the membership functions (one, or one per "
+           "input)."),
+        _k("learning_rate", "number", 0.01, "Learning rate."),
+        _k("momentum", "number", 0.95, "Momentum, below 1."),
+        _k("adapt", "list", ["output_centers", "input_centers"], "What adapts "
+           "(``output_centers``, ``input_centers``, ``widths``)."),
+        _GRADIENT,
+    )),
+}
+
+
+def _controller_tables() -> list[KeyTable]:
+    missing = set(CONTROLLER_KINDS) - set(_CONTROLLERS)
+    if missing:
+        raise KeyError(f"controller kinds without declared keys: {sorted(missing)}")
+    out = [KeyTable("controller", "[[controller]]", "A controller, repeated; the keys of "
+                    "every kind (then those of its kind).", (
+                        _k("kind", "string", REQUIRED, "The controller kind.",
+                           tuple(CONTROLLER_KINDS)),
+                        _k("name", "string", Computed("the kind"), "Name (letters, "
+                           "digits, _, + and -)."),
+                        _FORCE_LIMIT,
+                    ), free_keys=None)]
+    for kind in CONTROLLER_KINDS:
+        meaning, keys = _CONTROLLERS[kind]
+        out.append(KeyTable(f"controller:{kind}", f'[[controller]] kind = "{kind}"',
+                            meaning, keys))
+    return out
+
+
+_OTHER_CONTROLLER = _k("controller", "value", REQUIRED, "Another controller of the study "
+                       "by name, or an inline ``[[controller]]`` table.")
+
+STUDY_FILE: tuple[KeyTable, ...] = (
+    KeyTable("", "Top level", "Paths are relative to the study file; bare numbers in the "
+             "model's units.", _TOP),
+    KeyTable("display_units", "display_units = { … }", "Units of human output (tables, "
+             "plots); the model's where not given.", (
+                 _k("length", "string", Computed("the model's"), "Unit of length."),
+                 _k("force", "string", Computed("the model's"), "Unit of force."),
+                 _k("time", "string", Computed("the model's"), "Unit of time."),
+                 _k("acceleration", "string", None, "Unit of acceleration (``\"g\"``: "
+                    "standard gravity)."),
+             )),
+    KeyTable("excitation:wind", '[[excitation]] kind = "wind"', "Wind as a sum of "
+             "sinusoids f(t) = p Σ h_k sin(k ω t) (eq. 3.166).", (
+                 *_EXCITATION_COMMON,
+                 _k("amplitude", "force", REQUIRED, "p."),
+                 _k("frequency", "frequency", REQUIRED, "ω (``\"… Hz\"`` counts cycles)."),
+                 _k("harmonics", "list", [3, 7, 5, 4], "h_k."),
+                 _k("profile", "value", "uniform", "Spread over the levels: "
+                    "``\"uniform\"``, ``\"linear\"`` or a list of weights."),
+                 _k("stop", "time", None, "The load stops at this time."),
+                 _k("levels", "list", None, "Levels loaded (not supported by reatool run "
+                    "yet)."),
+             )),
+    KeyTable("excitation:ground", '[[excitation]] kind = "ground"', "A ground-motion "
+             "record.", (
+                 *_EXCITATION_COMMON,
+                 _k("record", "string", REQUIRED, "An embedded record's name "
+                    "(``\"elcentro\"``) or a path (.AT2, or text/CSV)."),
+                 _k("unit", "string", None, "Text records: the unit of the values."),
+                 _k("record_dt", "time", None, "Text records with one column: the sample "
+                    "step."),
+                 _k("peak", "acceleration", None, "Scale the record to this peak."),
+             )),
+    KeyTable("excitation:synthetic", '[[excitation]] kind = "synthetic"', "A "
+             "Kanai–Tajimi synthetic ground motion.", (
+                 *_EXCITATION_COMMON,
+                 _k("model", "string", "kanai-tajimi", "The spectrum."),
+                 _k("ground_frequency", "frequency", REQUIRED, "ω_g of the ground filter."),
+                 _k("ground_damping", "number", REQUIRED, "ζ_g of the ground filter."),
+                 _k("intensity", "value", Computed("one of intensity and peak"), "S0, "
+                    "two-sided (acceleration² per rad/s)."),
+                 _k("peak", "acceleration", Computed("one of intensity and peak"), "The "
+                    "expected peak instead of S0."),
+                 _k("duration", "time", Computed("the study's"), "Length of the record."),
+                 _k("record_dt", "time", 0.01, "Sample step."),
+                 _k("seed", "integer", 0, "Random seed."),
+                 _k("envelope", "table", None, "Amplitude envelope, see ``envelope``."),
+             )),
+    KeyTable("excitation.envelope", "envelope = { rise, hold, decay }", "A synthetic "
+             "record's envelope: a rise, a hold and an exponential decay.", (
+                 _k("rise", "time", REQUIRED, "Duration of the rise."),
+                 _k("hold", "time", REQUIRED, "Duration at full amplitude."),
+                 _k("decay", "frequency", REQUIRED, "Decay rate."),
+             )),
+    *_controller_tables(),
+    KeyTable("controller.force_limit", "force_limit = { … }", "Limits by damper name "
+             "(dampers not named are not limited).", (), free_keys="a damper's name"),
+    KeyTable("controller.signal", "signal = { … }", "An open-loop sine signal.", (
+        _k("kind", "string", REQUIRED, "The signal's form.", ("sine",)),
+        _k("amplitude", "value", REQUIRED, "Force/torque amplitude, one or one per input."),
+        _k("frequency", "frequency", REQUIRED, "Its frequency."),
+        _k("phase", "number", 0.0, "Phase at t = 0 [rad]."),
+    )),
+    KeyTable("controller.safety", "safety = { … }", "The generation mode's safety "
+             "monitor: past ``limit`` on ``output`` the other controller acts.", (
+                 _k("output", "string", REQUIRED, "A displacement, drift, stroke or "
+                    "velocity output."),
+                 _k("limit", "value", REQUIRED, "Its limit (the output's kind)."),
+                 _OTHER_CONTROLLER,
+             )),
+    KeyTable("controller.training", "training = { … }", "The fuzzy controller's trainer.", (
+        _OTHER_CONTROLLER,
+        _k("pairs", "integer", 50, "Training pairs."),
+        _k("duration", "time", Computed("the study's"), "Length of the training run."),
+        _k("nonlinear", "boolean", True, "Train on the nonlinear plant."),
+    )),
+    KeyTable("controller.storage", "storage = { capacity, initial }", "MPC: the store "
+             "the actuators draw from and charge.", (
+                 _k("capacity", "energy", REQUIRED, "Capacity."),
+                 _k("initial", "energy", Computed("half the capacity"), "Energy at the "
+                    "start."),
+             )),
+    KeyTable("controller.output_weights", "output_weights = { … }", "MPC: weights by "
+             "output name.", (), free_keys="an output's name"),
+    KeyTable("reference", "[reference]", "Published values: ``[reference.NAME]`` tables "
+             "of metric = value (display units, or a string with its unit).", (
+                 _k("source", "string", None, "Where they come from."),
+             ), free_keys="a controller's name"),
+    KeyTable("electrical", "[electrical]", "The electrical side of the runs "
+             "(:doc:`../theory/electrical`).", (
+                 _k("fidelity", "string", "ideal", "Ideal torque, averaged drive, or "
+                    "averaged plus a PWM-resolved replay.", FIDELITY_CHOICES),
+                 _k("bandwidth", "value", Computed("the drive's"), "Torque-loop bandwidth "
+                    "[rad/s], or \"inf\"."),
+                 _k("voltage_limit", "boolean", True, "Clip the torque to what the link "
+                    "voltage can drive."),
+                 _k("ripple_loss", "boolean", True, "Add the ripple copper loss."),
+                 _k("link", "string", "filtered", "The DC link.", ("filtered", "pulsed")),
+                 _k("window", "number", 0.02, "Switching: the length of the replay in "
+                    "seconds."),
+             ), free_keys="a damper's name: a table of machine, drive and storage "
+             "replacing the model's"),
+    KeyTable("event", "[[event]]", "A change of the building during the run, at a sample "
+             "instant (:doc:`../howto/events`); one of path, actuator_fault and "
+             "sensor_fault.", (
+                 _k("time", "time", REQUIRED, "When."),
+                 _k("path", "string", None, "A model parameter (as in sweeps)."),
+                 _k("factor", "number", Computed("with path: factor or value"), "New "
+                    "value = factor × old."),
+                 _k("value", "value", Computed("with path: factor or value"), "The new "
+                    "value (the parameter's kind)."),
+                 _k("actuator_fault", "string", None, "A damper whose actuator stops."),
+                 _k("sensor_fault", "string", None, "A measured state that freezes."),
+             )),
+)
+"""Every table of a study file, in the order of a file."""
