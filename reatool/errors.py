@@ -23,6 +23,15 @@ class InputError(ValueError):
         The file the input came from.
     key : str, optional
         The dotted key path inside that file (``story[2].mass``).
+
+    Examples
+    --------
+    >>> from reatool.errors import InputError
+    >>> err = InputError("must be positive", "model.toml", "story[1].mass")
+    >>> str(err)
+    'model.toml: story[1].mass: must be positive'
+    >>> err.key, err.reason
+    ('story[1].mass', 'must be positive')
     """
 
     def __init__(self, reason: str, file: str | Path | None = None, key: str | None = None):
@@ -48,4 +57,14 @@ def _one_line(text: str) -> str:
 
 
 class ComputationError(RuntimeError):
-    """A computation that failed (divergence, solver failure); CLI exit status 1."""
+    """A computation that failed (divergence, solver failure); CLI exit status 1.
+
+    Examples
+    --------
+    >>> from reatool.errors import ComputationError
+    >>> try:
+    ...     raise ComputationError("the run diverged at t = 3 s")
+    ... except ComputationError as exc:
+    ...     print(exc)
+    the run diverged at t = 3 s
+    """

@@ -198,6 +198,16 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
         The run's designed controller (J15–J17); None counts as passive.
     p : array-like, optional
         Parameter values of the run (default ``plant.p0``).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> quake = rt.load_record("elcentro").truncated(10.0)
+    >>> res = rt.simulate(plant, rt.passive(plant), quake, duration="10 s", dt="0.01 s")
+    >>> r = rt.run_responses(res, plant)
+    >>> sorted(r)[:4]
+    ['acc_peak', 'acc_profile', 'acc_rms', 'acc_rms_floors']
     """
     model = plant.model
     stories = list(model.stories)
@@ -311,6 +321,19 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
     dict
         ``{J: value}``; None where a criterion does not apply (no Bouc–Wen stories, a
         zero baseline value).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> quake = rt.load_record("elcentro").truncated(10.0)
+    >>> run = {"duration": "10 s", "dt": "0.01 s", "sample_time": "0.1 s"}
+    >>> lq = rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1)
+    >>> base = rt.run_responses(rt.simulate(plant, rt.passive(plant), quake, **run), plant)
+    >>> mine = rt.run_responses(rt.simulate(plant, lq, quake, **run), plant, lq)
+    >>> j = rt.criteria(mine, base, ["J1", "J2"])
+    >>> sorted(j), all(v > 0 for v in j.values())
+    (['J1', 'J2'], True)
     """
     r, b = run, baseline
     W = r["weight"]

@@ -227,6 +227,17 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     EnergyBalance
         The stored energies come from ``plant.energy(x_final, u_last, 0, p)`` (kinetic
         and potential energy depend on the state only).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> res = rt.simulate(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1),
+    ...                   rt.Wind("9.75 kip", "1 rad/s"), duration="10 s", dt="0.01 s",
+    ...                   sample_time="0.1 s")
+    >>> b = rt.energy_balance(res, plant)
+    >>> abs(b.residual) < 1e-9           # the terms close (relative to their sum)
+    True
     """
     if result.work.shape[1] < 5:
         raise ValueError("the run has no energy flows (RunOptions(energy=False))")

@@ -125,6 +125,16 @@ def run_metrics(result, plant, p=None) -> RunMetrics:
     plant : Plant
     p : array-like, optional
         Parameter values of the run (default ``plant.p0``).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
+    ...                   duration="10 s", dt="0.01 s")
+    >>> m = rt.run_metrics(res, plant)
+    >>> round(m.value("floor1.disp.peak") / 0.0254, 3)     # in
+    1.457
     """
     return RunMetrics(controller=result.controller, outputs=output_statistics(result),
                       energy=result_energy(result, plant, p),

@@ -306,6 +306,14 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
         An unknown parameter path or metric, no controller that can be differentiated.
     ComputationError
         A diverging run.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> study = rt.load_study("studies/sensitivity_sdof.toml")
+    >>> runs = rt.sensitivities(study, ["damper.tmd.stiffness"], ["floor1.disp.rms"])
+    >>> runs[0].metric, sorted(runs[0].gradient)
+    ('floor1.disp.rms', ['damper.tmd.stiffness'])
     """
     wrt = list(dict.fromkeys(wrt))
     if not wrt:

@@ -61,6 +61,14 @@ def controller(plant, kind: str, *, name: str | None = None, **keys: Any) -> Con
     ------
     InputError
         An unknown kind or key, a value the kind does not accept.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.controller(plant, "lqr", name="LQ", Q=[2000, 1, 1, 1], R=0.1)
+    >>> c.kind, c.name
+    ('lqr', 'LQ')
     """
     table = {"kind": kind, **{k: _plain(v) for k, v in keys.items() if v is not None}}
     if name is not None:
@@ -69,20 +77,47 @@ def controller(plant, kind: str, *, name: str | None = None, **keys: Any) -> Con
 
 
 def passive(plant, *, name: str = "passive") -> Controller:
-    """No command: the dampers (and actuators' reflected inertia and damping) only."""
+    """No command: the dampers (and actuators' reflected inertia and damping) only.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.passive(plant)
+    >>> c.kind, c.name
+    ('passive', 'passive')
+    """
     return controller(plant, "passive", name=name)
 
 
 def open_loop(plant, signal: Any, *, name: str = "open-loop",
               force_limit: Any = None) -> Controller:
     """A prescribed signal: ``{"kind": "sine", "amplitude", "frequency", "phase"}`` or
-    ``[[t, u], …]`` points (file units)."""
+    ``[[t, u], …]`` points (file units).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.open_loop(plant, {"kind": "sine", "amplitude": 1.0, "frequency": "1 rad/s"})
+    >>> c.kind, c.name
+    ('open-loop', 'open-loop')
+    """
     return controller(plant, "open-loop", name=name, signal=signal, force_limit=force_limit)
 
 
 def state_feedback(plant, gain: Any, *, name: str = "state-feedback",
                    force_limit: Any = None) -> Controller:
-    """``u = −K x`` on the measured states, ``K`` in the model file's units."""
+    """``u = −K x`` on the measured states, ``K`` in the model file's units.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.state_feedback(plant, [-15.0, 0.0, 0.0, 0.0])
+    >>> c.kind, c.name
+    ('state-feedback', 'state-feedback')
+    """
     return controller(plant, "state-feedback", name=name, gain=gain, force_limit=force_limit)
 
 
@@ -102,6 +137,14 @@ def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
         Design for the plant sampled at the run's sample time.
     force_limit : number or str, optional
         Saturation (file units, or a quantity string).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1)
+    >>> c.kind, c.name
+    ('lqr', 'LQ')
     """
     return controller(plant, "lqr", name=name, Q=Q, R=R, discrete=discrete,
                       force_limit=force_limit)
@@ -109,14 +152,32 @@ def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
 
 def proportional(plant, output: str, gain: Any, *, name: str = "P",
                  force_limit: Any = None) -> Controller:
-    """``u = +K·y`` of a named output (the seed's sign), ``K`` in file units."""
+    """``u = +K·y`` of a named output (the seed's sign), ``K`` in file units.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.proportional(plant, "floor1.disp", 15)
+    >>> c.kind, c.name
+    ('proportional', 'P')
+    """
     return controller(plant, "proportional", name=name, output=output, gain=gain,
                       force_limit=force_limit)
 
 
 def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None = None,
                 force_limit: Any = None) -> Controller:
-    """``u = K·f`` on the measured wind force (or one named disturbance)."""
+    """``u = K·f`` on the measured wind force (or one named disturbance).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.feedforward(plant, 0.12)
+    >>> c.kind, c.name
+    ('feedforward', 'FF')
+    """
     return controller(plant, "feedforward", name=name, gain=gain, disturbance=disturbance,
                       force_limit=force_limit)
 
@@ -126,7 +187,16 @@ def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
             gains: str | None = None, force_limit: Any = None) -> Controller:
     """Sliding mode (seed ch. 6): a pole-placement surface (``poles`` [1/s]) or a
     quadratic-minimisation surface (``Q``, file units); ``boundary_layer`` a velocity
-    (file units or a quantity string), ``gains`` ``"scaled"`` or ``"offset"``."""
+    (file units or a quantity string), ``gains`` ``"scaled"`` or ``"offset"``.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.sliding(plant, poles=[-1, -2, -3], force_limit=20)
+    >>> c.kind, c.name
+    ('sliding', 'SM')
+    """
     method = "quadratic" if Q is not None else "pole-placement"
     return controller(plant, "sliding", name=name, method=method, poles=poles, Q=Q,
                       gain_margin=gain_margin, boundary_layer=boundary_layer, gains=gains,
@@ -136,24 +206,61 @@ def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
 def generation(plant, command: Any, *, name: str = "GEN", band: Any = None,
                safety: Mapping | None = None, force_limit: Any = None) -> Controller:
     """The 2-quadrant generation mode (seed ch. 10), optionally with a safety monitor
-    ``{"output", "limit", "controller": {inline table}}``."""
+    ``{"output", "limit", "controller": {inline table}}``.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.generation(plant, 20.0)
+    >>> c.kind, c.name
+    ('generation', 'GEN')
+    """
     return controller(plant, "generation", name=name, command=command, band=band,
                       safety=safety, force_limit=force_limit)
 
 
 def mpc(plant, *, name: str = "MPC", **keys: Any) -> Controller:
     """Model predictive control (keys as in a study: ``horizon``, ``Q``, ``R``,
-    ``force_limit``, ``stroke_limit``, ``power_limit``, …)."""
+    ``force_limit``, ``stroke_limit``, ``power_limit``, …).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.mpc(plant, Q=[2000, 1, 1, 1], R=0.1, horizon=20, force_limit=20)
+    >>> c.kind, c.name
+    ('mpc', 'MPC')
+    """
     return controller(plant, "mpc", name=name, **keys)
 
 
 def neural(plant, inputs: Any, *, name: str = "NN", **keys: Any) -> Controller:
-    """The on-line learning neural-network controller (seed ch. 7)."""
+    """The on-line learning neural-network controller (seed ch. 7).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> c = rt.neural(plant, ["floor1.disp"], input_scale=0.05, output_gain=15.0)
+    >>> c.kind, c.name
+    ('neural', 'NN')
+    """
     return controller(plant, "neural", name=name, inputs=inputs, **keys)
 
 
 def fuzzy(plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
           **keys: Any) -> Controller:
     """The adaptive fuzzy controller (seed ch. 8), its rule base from a training run
-    (``training = {"controller": {inline table}, "pairs": 50, "duration": …}``)."""
+    (``training = {"controller": {inline table}, "pairs": 50, "duration": …}``).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> trainer = {"kind": "proportional", "output": "floor1.disp", "gain": 15}
+    >>> c = rt.fuzzy(plant, ["floor1.disp", "floor1.vel"], {"controller": trainer, "pairs": 30})
+    >>> c.kind, c.name
+    ('fuzzy', 'fuzzy')
+    """
     return controller(plant, "fuzzy", name=name, inputs=inputs, training=training, **keys)

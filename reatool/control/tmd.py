@@ -189,6 +189,13 @@ def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
     ------
     InputError
         An unknown damper or rule, a mass ratio that the reflected inertia alone exceeds.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> t = rt.tune_tmd(rt.load_model("models/sdof_tmd.toml"), "tmd")
+    >>> round(t.mass_ratio, 4), round(t.frequency_ratio, 4), round(t.damping_ratio, 4)
+    (0.02, 0.9804, 0.0841)
     """
     d = _damper(model, damper)
     omega, Ms, _ = host_mode(model, d.host, mode)

@@ -52,6 +52,14 @@ def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
     Returns
     -------
     LinearPlant
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
+    >>> lin = rt.linearize(plant)
+    >>> lin.A.shape, lin.B.shape                  # with the Bouc-Wen variable
+    ((5, 5), (5, 1))
     """
     x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
     u0 = np.zeros(plant.n_u) if u0 is None else np.asarray(u0, float)
@@ -71,6 +79,14 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     integrator (an uncontrollable eigenvalue at zero that no Riccati equation can
     stabilise) and leaves the linear building the seed designs its controllers on.
     A plant without hysteresis is returned unchanged.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
+    >>> mech = rt.mechanical(rt.linearize(plant))
+    >>> mech.A.shape, mech.state_names
+    ((4, 4), ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v'])
     """
     n_mech = sum(1 for s in lin.state_names if s.endswith((".z", ".v")))
     if n_mech == len(lin.state_names):

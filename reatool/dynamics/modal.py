@@ -50,6 +50,14 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
 
     Eigenvalues at (numerically) zero — the Bouc–Wen variables linearised at rest are
     integrators of the drift rate — are not modes and are left out.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> modes = rt.modal_analysis(rt.linearize(plant))
+    >>> (1 / modes.frequencies_hz).round(2), modes.damping_ratios.round(3)
+    (array([7.13, 6.07]), array([0.028, 0.018]))
     """
     if n_dof is None:
         n_dof = sum(name.endswith(".z") for name in lin.state_names)

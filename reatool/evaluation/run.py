@@ -188,6 +188,15 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
     Returns
     -------
     (EvaluationSetup, SweepStore)
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> setup, store = rt.run_evaluation("studies/ex5_2_quake.toml", "elcentro",
+    ...                                  criteria=["J1", "J2"])
+    >>> result = rt.evaluation_json(store.signature, store.records)
+    >>> sorted(result["summary"]["LQ"])
+    ['J1', 'J2']
     """
     setup = prepare_evaluation(study, suite, scales=scales, criteria=criteria)
     client = None if scheduler is None else dask_client(scheduler)  # before any file

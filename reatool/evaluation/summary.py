@@ -56,7 +56,17 @@ def uses_heights(runs: list[dict]) -> bool:
 
 
 def evaluation_json(signature: dict, records: dict[int, dict]) -> dict:
-    """The ``--json`` object of an evaluation (see the module docstring)."""
+    """The ``--json`` object of an evaluation (see the module docstring).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> setup, store = rt.run_evaluation("studies/ex5_2_quake.toml", "elcentro",
+    ...                                  criteria=["J1"])
+    >>> result = rt.evaluation_json(store.signature, store.records)
+    >>> result["baseline"], [r["controller"] for r in result["runs"]]
+    ('passive', ['passive', 'LQ'])
+    """
     runs = runs_of(records)
     crit = list(signature["criteria"])
     ctrls = list(signature["controllers"])

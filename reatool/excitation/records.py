@@ -69,6 +69,15 @@ class GroundRecord:
     meta : dict
         What else is known of the record (a FEMA P695 set's event, station, PGV and
         normalisation factor; see :mod:`reatool.excitation.fema`).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rec = rt.load_record("elcentro")
+    >>> rec.dt, round(rec.duration, 2), round(rec.peak / 9.80665, 3)     # s, s, g
+    (0.01, 53.71, 0.281)
+    >>> round(rec.scaled(1.0).peak, 6)        # scaled to a peak of 1 m/s^2
+    1.0
     """
 
     dt: float
@@ -451,6 +460,12 @@ def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float |
     file, key : optional
         Study file and excitation key path, for messages (``record``, ``unit`` and
         ``record_dt`` are named below ``key``).
+
+    Examples
+    --------
+    >>> from reatool.excitation import load_record
+    >>> load_record("elcentro").name
+    'elcentro'
     """
     if not isinstance(spec, str | Path) or not str(spec).strip():
         raise InputError("expected an embedded record name or a path", file,

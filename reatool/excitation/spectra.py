@@ -173,6 +173,13 @@ def response_spectrum(record, periods: Sequence[float] | None = None,
         Periods [s] (default :func:`default_periods`).
     damping : float
         Damping ratio (default 5 %).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> s = rt.response_spectrum(rt.load_record("elcentro"), periods=[0.5, 1.0, 2.0])
+    >>> (s.psa / 9.80665).round(2)                 # g, 5 % damping
+    array([0.74, 0.47, 0.2 ])
     """
     acc, dt, name = _acc_dt(record)
     T = default_periods() if periods is None else np.asarray(periods, float).ravel()
@@ -242,6 +249,12 @@ def asce7_design_spectrum(periods, sds: float, sd1: float, tl: float = 8.0) -> n
     -------
     ndarray
         ``Sa`` in m/s² (g × 9.80665).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rt.asce7_design_spectrum([0.0, 0.5, 2.0], sds=1.0, sd1=0.6).round(3)   # m/s^2
+    array([3.923, 9.807, 2.942])
     """
     for name, v in (("SDS", sds), ("SD1", sd1), ("TL", tl)):
         if not (math.isfinite(v) and v > 0):

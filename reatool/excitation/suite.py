@@ -144,6 +144,13 @@ def load_suite(spec: str | Path, *, base_dir: str | Path | None = None, file: An
     ------
     InputError
         One line naming the file and key.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> suite = rt.load_suite("elcentro")          # one record: a suite of one
+    >>> [r.name for r in suite.records], suite.scales
+    (['elcentro'], (1.0,))
     """
     text = str(spec).strip()
     if not text:

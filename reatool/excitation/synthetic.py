@@ -133,6 +133,13 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
     Returns
     -------
     GroundRecord
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rec = rt.kanai_tajimi(10.0, ground_frequency=15.6, ground_damping=0.6, peak=3.0)
+    >>> rec.n, rec.dt
+    (1001, 0.01)
     """
     for label, value in (("duration", duration), ("dt", dt),
                          ("ground_frequency", ground_frequency),

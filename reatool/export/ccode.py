@@ -255,6 +255,17 @@ def write_c(controller, plant, out_dir: str | Path, *, options: RunOptions | Non
     InputError
         ``out_dir`` does not exist, or the law cannot be exported (see
         :func:`law_functions`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> opts = rt.RunOptions(duration=10.0, dt=0.01, sample_time=0.1)
+    >>> lq = rt.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), plant, opts, nonlinear=False)
+    >>> out = rt.write_c(lq, plant, tempfile.mkdtemp(), options=opts, nonlinear=False)
+    >>> out.c_path.name, out.h_path.name, out.sizes
+    ('LQ.c', 'LQ.h', {'NX': 4, 'ND': 2, 'NZ': 0, 'NU': 1})
     """
     out = Path(out_dir)
     if not out.is_dir():

@@ -46,7 +46,14 @@ def to_control_name(name: str) -> str:
 
 def from_control_name(name: str) -> str:
     """The reatool name of a python-control name made by :func:`to_control_name`
-    (``tmd__force`` → ``tmd.force``)."""
+    (``tmd__force`` → ``tmd.force``).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rt.from_control_name("floor1__disp")
+    'floor1.disp'
+    """
     return name.replace(SEPARATOR, ".")
 
 

@@ -79,6 +79,15 @@ def write_opensees(model, path: str | Path) -> Path:
     ------
     InputError
         The directory does not exist.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import reatool as rt
+    >>> path = Path(tempfile.mkdtemp()) / "sdof_os.py"
+    >>> rt.write_opensees(rt.load_model("models/sdof_tmd.toml"), path).name
+    'sdof_os.py'
     """
     path = Path(path)
     if not path.parent.is_dir():

@@ -82,7 +82,16 @@ def to_control(plant, *, p=None, disturbances: bool = True):
 def to_scipy(plant, *, p=None, disturbances: bool = True) -> scipy.signal.StateSpace:
     """The plant's mechanical linearisation at rest as a :class:`scipy.signal.StateSpace`
     (SI; inputs ``[u, w]`` — ``u`` only with ``disturbances=False`` — outputs and states
-    in the order of :func:`~reatool.export.linear.linear_model`)."""
+    in the order of :func:`~reatool.export.linear.linear_model`).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> sys = rt.to_scipy(plant)
+    >>> sys.A.shape, sys.B.shape               # inputs: the force, then the disturbances
+    ((4, 4), (4, 3))
+    """
     lm = _model(plant, p)
     if disturbances:
         return scipy.signal.StateSpace(lm.A, np.hstack([lm.B, lm.E]), lm.C,

@@ -53,6 +53,15 @@ def load_model(path: str | Path) -> Model:
     ------
     InputError
         One line naming the file, the key path and the reason.
+
+    Examples
+    --------
+    >>> from reatool.model import load_model
+    >>> m = load_model("models/sdof_tmd.toml")
+    >>> [lv.name for lv in m.levels], [d.name for d in m.dampers], m.units.length
+    (['floor1'], ['tmd'], 'in')
+    >>> round(m.levels[0].stiffness)          # SI: 104 kip/in in N/m
+    18213191
     """
     return model_from_dict(read_toml(path), source=str(path))
 
@@ -273,7 +282,16 @@ def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict 
 
 
 def model_from_dict(data: dict, source: str | None = None) -> Model:
-    """Validate a model given as a parsed TOML dict (see :func:`load_model`)."""
+    """Validate a model given as a parsed TOML dict (see :func:`load_model`).
+
+    Examples
+    --------
+    >>> from reatool.model import model_from_dict
+    >>> m = model_from_dict({"units": {"force": "kN"},
+    ...                      "story": [{"mass": "20 t", "stiffness": 4000.0}] * 2})
+    >>> [lv.name for lv in m.levels], m.levels[1].stiffness
+    (['floor1', 'floor2'], 4000000.0)
+    """
     top = Table(data, source, "", UnitSystem())
     top.units = _units(top)
     name = top.string("name", Path(source).stem if source else "model")

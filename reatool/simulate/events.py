@@ -49,6 +49,12 @@ class Event:
         Or the new value (SI).
     key : str, optional
         Where the event was given (messages).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rt.Event(time=50.0, path="story.floor1.stiffness", factor=0.75).factor
+    0.75
     """
 
     time: float

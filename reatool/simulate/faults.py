@@ -38,6 +38,12 @@ class ActuatorFault:
     damper : str
     key : str, optional
         Where the event was given (messages).
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rt.ActuatorFault(time=60.0, damper="tmd").damper
+    'tmd'
     """
 
     time: float
@@ -60,6 +66,12 @@ class SensorFault:
     state : str
         A measured state (``"floor1.z"``, ``"tmd.v"``).
     key : str, optional
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> rt.SensorFault(time=70.0, state="floor1.z").state
+    'floor1.z'
     """
 
     time: float

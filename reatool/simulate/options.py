@@ -36,6 +36,13 @@ class RunOptions:
         RK4 sub-steps per ``dt`` (for stiff hysteresis).
     energy : bool
         Integrate the energy flows (for the energy balance).
+
+    Examples
+    --------
+    >>> from reatool.simulate import RunOptions
+    >>> opts = RunOptions(duration=10.0, dt=0.01, sample_time=0.1)
+    >>> opts.n_sub, opts.n_samples
+    (10, 100)
     """
 
     duration: float

@@ -52,6 +52,17 @@ class Result:
     electrical : dict
         ``{damper: ElectricalHistory}`` of the actuators with an electrical model in the
         loop (:mod:`reatool.simulate.electrical`); empty otherwise.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
+    ...                   duration="2 s", dt="0.01 s")
+    >>> float(res.t[-1]), res.output("floor1.disp").shape
+    (1.99, (200,))
+    >>> list(res.to_pandas().columns[:3])
+    ['floor1.drift', 'floor1.disp', 'floor1.vel']
     """
 
     controller: str

@@ -243,6 +243,15 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
         ``keep_going``).
     ComputationError
         A failed design or run (unless ``keep_going``).
+
+    Examples
+    --------
+    >>> from reatool.study import load_study, run_study
+    >>> runs = run_study(load_study("studies/quickstart.toml"))
+    >>> [r.name for r in runs]
+    ['passive', 'LQ']
+    >>> round(runs[1].metrics.value("floor1.disp.peak") / 0.0254, 4)   # Table 5.1: 0.9148 in
+    0.9149
     """
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]

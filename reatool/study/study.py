@@ -161,6 +161,13 @@ def load_study(path: str | Path) -> Study:
     ------
     InputError
         One line naming the file, the key path and the reason.
+
+    Examples
+    --------
+    >>> from reatool.study import load_study
+    >>> study = load_study("studies/quickstart.toml")
+    >>> [c.name for c in study.controllers], study.options.duration, study.options.n_sub
+    (['passive', 'LQ'], 100.0, 10)
     """
     p = Path(path)
     return study_from_dict(read_toml(p), p)

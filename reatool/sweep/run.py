@@ -445,6 +445,21 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         A bad sweep definition (see :func:`prepare_sweep`); an ``out`` that another
         sweep is writing, or that holds a different sweep (see
         :class:`~reatool.sweep.store.SweepStore`); a bad scheduler address.
+
+    Examples
+    --------
+    >>> import reatool as rt
+    >>> from reatool.study import study_from_dict
+    >>> study = study_from_dict({
+    ...     "model": "models/sdof_tmd.toml", "hysteresis": False, "nonlinear": False,
+    ...     "duration": 10.0, "dt": 0.01,
+    ...     "excitation": [{"kind": "wind", "amplitude": 9.75, "frequency": "1 rad/s"}],
+    ...     "controller": [{"name": "P", "kind": "proportional", "output": "floor1.disp",
+    ...                     "gain": 15}],
+    ...     "sweep": [{"path": "controller.P.gain", "values": [5, 15]}]})
+    >>> df = rt.run_sweep(study)
+    >>> sorted(int(g) for g in df["controller.P.gain"].unique())
+    [5, 15]
     """
     st = _load(study)
     setup = prepare_sweep(st)
