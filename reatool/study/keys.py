@@ -45,6 +45,8 @@ OTHER_TOOLS = {
     "tail": ("time", "Free vibration after each record of an evaluation (default 5 s)."),
     "suite": ("string", "The default record suite of ``reatool evaluate``."),
     "criteria": ("list", "The criteria ``reatool evaluate`` reports (J1–J17 …)."),
+    "optimize": ("table", "The design problem of ``reatool optimize``: variables, "
+                 "objective, constraints, start (:doc:`../howto/optimize`)."),
 }
 """Top-level keys read by other commands (kept by the study loader, not validated)."""
 
