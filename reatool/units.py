@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 __all__ = ["UnitSystem", "registry", "to_si", "quantity_dimension", "G0", "DIMENSIONS",
            "finite_number", "parse_quantity", "parse_unit", "quantity_to", "is_unit_of",
            "angular_frequency_to_si", "unit_scale_of", "MAX_EXPONENT", "MAX_NESTING",
-           "MAX_LENGTH"]
+           "MAX_LENGTH", "direction_vector"]
 
 G0 = 9.80665
 """Standard gravity [m/s²]."""
@@ -586,3 +586,37 @@ def unit_scale_of(unit: str, kind: str, *, file: str | None = None, key: str | N
     if not text:
         raise InputError(f"expected {expected}, got an empty string", file, key)
     return _convert(unit, 1.0, text, _si_unit(kind), f"a {kind}", expected, file, key)
+
+
+def direction_vector(value: object, *, key: str | None = None,
+                     file: str | None = None) -> tuple[float, float]:
+    """A horizontal direction in plan as a unit vector ``(c, s)`` (plan models).
+
+    ``"x"`` → (1, 0) and ``"y"`` → (0, 1) exactly; an angle from x (``"30 deg"``,
+    ``"0.5 rad"``; a bare number is in radians) → ``(cos, sin)``; a pair of numbers
+    ``[dx, dy]`` → that vector normalised.
+
+    Raises
+    ------
+    InputError
+        Anything else, or a vector of zero length.
+    """
+    if value == "x":
+        return (1.0, 0.0)
+    if value == "y":
+        return (0.0, 1.0)
+    if isinstance(value, list | tuple):
+        if len(value) != 2 or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                      for v in value):
+            raise InputError(f"expected \"x\", \"y\", an angle (\"30 deg\") or [dx, dy], "
+                             f"got {value!r}", file, key)
+        dx, dy = (finite_number(v, file=file, key=key) for v in value)
+        length = math.hypot(dx, dy)
+        if not length > 0.0:
+            raise InputError(f"the direction {list(value)!r} has zero length", file, key)
+        return (dx / length, dy / length)
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise InputError(f"expected \"x\", \"y\", an angle (\"30 deg\") or [dx, dy], "
+                         f"got {value!r}", file, key)
+    angle = to_si(value, "dimensionless", UnitSystem(), key=key, file=file)
+    return (math.cos(angle), math.sin(angle))

@@ -232,25 +232,43 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         model = model.without_hysteresis()
     topo = topology(model)
     n = topo.n
-    T = topo.relative
-    P = T if model.coordinates == "interstory" else np.eye(n)
+    T = topo.link_matrix
+    P = topo.relative if model.coordinates == "interstory" else np.eye(n)
     Pinv = np.linalg.inv(P)
-    levels, dampers = topo.levels, topo.dampers
+    levels, dampers, links = topo.levels, topo.dampers, topo.links
+    plan = model.plan
 
     # --- parameters ---------------------------------------------------------------
     par = _Params()
     idx: dict[str, dict[str, int]] = {}
-    for m in topo.masses:
-        el = m.element
-        pre = _prefix(el)
-        d = idx[m.name] = {k: par.add(f"{pre}.{k}", getattr(el, k))
-                           for k in ("mass", "damping", "stiffness")}
+
+    def add_link_params(lk, keys) -> None:
+        el = lk.element
+        d = idx.setdefault(lk.name, {})
+        for k in keys:
+            d[k] = par.add(f"{lk.prefix}.{k}", getattr(el, k))
         hy = getattr(el, "hysteresis", None)
         if hy is not None:
             for k in ("alpha", "A", "beta", "gamma", "n", "yield_displacement"):
-                d[f"hysteresis.{k}"] = par.add(f"{pre}.hysteresis.{k}", getattr(hy, k))
+                d[f"hysteresis.{k}"] = par.add(f"{lk.prefix}.hysteresis.{k}", getattr(hy, k))
+
+    for j, m in enumerate(topo.masses):
+        el = m.element
+        own = [lk for lk in links if lk.mass == j]
+        if m.is_plan:  # mass, inertia and centre of mass, then each element's line
+            pre = _prefix(el)
+            idx[m.name] = {"mass": par.add(f"{pre}.mass", el.mass),
+                           "rotational_inertia": par.add(f"{pre}.rotational_inertia",
+                                                         el.rotational_inertia),
+                           "com_x": par.add(f"{pre}.center_of_mass.x", el.center_of_mass[0]),
+                           "com_y": par.add(f"{pre}.center_of_mass.y", el.center_of_mass[1])}
+            for lk in own:
+                add_link_params(lk, ("damping", "stiffness"))
+        else:  # one link, named as its mass: mass, damping, stiffness in one table
+            add_link_params(own[0], ("mass", "damping", "stiffness"))
         act = getattr(el, "actuator", None)
         if act is not None:
+            pre, d = _prefix(el), idx[m.name]
             for k in ("inertia", "damping", "screw_pitch", "screw_efficiency"):
                 d[f"actuator.{k}"] = par.add(f"{pre}.actuator.{k}", getattr(act, k))
             if act.screw_model == "loss":
@@ -264,8 +282,9 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     def P_(name: str, key: str) -> ca.SX:
         return p[idx[name][key]]
 
-    hyst = [i for i in levels if getattr(topo.masses[i].element, "hysteresis", None)]
+    hyst = [i for i, lk in enumerate(links) if getattr(lk.element, "hysteresis", None)]
     nh = len(hyst)
+    mass_of = {j: _MassBlock(P_, m) for j, m in enumerate(topo.masses)}
 
     # --- symbols ------------------------------------------------------------------
     z = ca.SX.sym("z", n)
@@ -273,28 +292,36 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     nu = ca.SX.sym("nu", nh)
     x = ca.vertcat(z, zd, nu)
     u = ca.SX.sym("u", len(dampers))
-    w = ca.SX.sym("w", len(levels) + 1)
-    ag = w[len(levels)]
+    n_lv_w = 3 if plan else 1  # wind channels per level (fx, fy, moment about the origin)
+    n_g = 2 if plan else 1  # ground channels (x, y)
+    w = ca.SX.sym("w", n_lv_w * len(levels) + n_g)
+    ags = [w[n_lv_w * len(levels) + i] for i in range(n_g)]
+    iotas = ([topo.ground_influence((1.0, 0.0)), topo.ground_influence((0.0, 1.0))] if plan
+             else [topo.ground_influence()])
 
     q = ca.mtimes(ca.DM(Pinv), z)
     qd = ca.mtimes(ca.DM(Pinv), zd)
     r = ca.mtimes(ca.DM(T), q)
     rd = ca.mtimes(ca.DM(T), qd)
 
-    mass = ca.vertcat(*[P_(m.name, "mass") for m in topo.masses])
+    def M_times(v) -> ca.SX:
+        """The mass matrix times a column of coordinates."""
+        return ca.vertcat(*[mass_of[j].times(v[list(mm.dofs)])
+                            for j, mm in enumerate(topo.masses)])
 
     # --- link forces (viscous + restoring, Bouc–Wen where given) ------------------
     F_visc, F_rest, nudot = [], [], []
     E_pot, P_hyst = 0, 0
     rayleigh = model.rayleigh is not None
-    for j, m in enumerate(topo.masses):
-        c, k = P_(m.name, "damping"), P_(m.name, "stiffness")
-        if rayleigh and j in levels and not m.element.is_base:
-            c = c + P_("rayleigh", "beta") * k  # β K: a dashpot β k on each story
+    for j, lk in enumerate(links):
+        c, k = P_(lk.name, "damping"), P_(lk.name, "stiffness")
+        host = topo.masses[lk.mass]
+        if rayleigh and not host.is_damper and not host.element.is_base:
+            c = c + P_("rayleigh", "beta") * k  # β K: a dashpot β k on each story link
         F_visc.append(c * rd[j])
         if j in hyst:
             h = hyst.index(j)
-            al, A, be, ga, ne, Dy = (P_(m.name, f"hysteresis.{s}") for s in
+            al, A, be, ga, ne, Dy = (P_(lk.name, f"hysteresis.{s}") for s in
                                      ("alpha", "A", "beta", "gamma", "n", "yield_displacement"))
             a = ca.fabs(nu[h]) + _EPS
             nudot.append((A * rd[j] - be * ca.fabs(rd[j]) * a ** (ne - 1) * nu[h]
@@ -314,22 +341,25 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     if rayleigh:  # α M: each story against its velocity relative to the base (or ground)
         base = [j for j in levels if topo.masses[j].element.is_base]
         for j in levels:
-            if topo.masses[j].element.is_base:
+            mj = topo.masses[j]
+            if mj.element.is_base:
                 continue
-            v_rel = qd[j] - (qd[base[0]] if base else 0)
-            F_a = P_("rayleigh", "alpha") * P_(topo.masses[j].name, "mass") * v_rel
-            Q[j] -= F_a
+            dj = list(mj.dofs)
+            v_rel = qd[dj] - (qd[list(topo.masses[base[0]].dofs)] if base else 0)
+            F_a = mass_of[j].times(v_rel, factor=P_("rayleigh", "alpha"))
+            Q[dj] -= F_a
             if base:
-                Q[base[0]] += F_a
-            P_visc += F_a * v_rel
+                Q[list(topo.masses[base[0]].dofs)] += F_a
+            P_visc += ca.dot(F_a, v_rel) if mj.is_plan else F_a * v_rel
     reflected: list[tuple[np.ndarray, ca.SX]] = []
     force, torque, stroke, stroke_v, drive_power = [], [], [], [], []
     E_rotor, P_screw = 0, ca.SX(0)
     lossy = []
     for k, j in enumerate(dampers):
         d = topo.masses[j].element
-        t_d = T[j, :]
-        s, sd = r[j], rd[j]
+        ld = topo.link_of(j)
+        t_d = T[ld, :]
+        s, sd = r[ld], rd[ld]
         act = d.actuator
         if act is not None:
             pitch, eta = (P_(d.name, f"actuator.{key}") for key in
@@ -362,10 +392,21 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         stroke_v.append(sd)
     f_lv = ca.SX.zeros(n)
     for i, j in enumerate(levels):
-        f_lv[j] = w[i]
-    Q += f_lv - mass * ag
+        for c_, dof in enumerate(topo.masses[j].dofs):
+            f_lv[dof] = w[n_lv_w * i + c_]
+    if plan:
+        M_iota = [M_times(ca.DM(io)) for io in iotas]
+        Q += f_lv - sum((Mi * ag for Mi, ag in zip(M_iota, ags, strict=True)), ca.SX.zeros(n))
+    else:
+        mass = ca.vertcat(*[P_(m.name, "mass") for m in topo.masses])
+        Q += f_lv - mass * ags[0]
 
-    qdd = _solve_rank_one_updates(mass, reflected, Q)
+    if plan:
+        qdd = _solve_rank_one_updates(lambda b: ca.vertcat(*[
+            mass_of[j].solve(b[list(mm.dofs)]) for j, mm in enumerate(topo.masses)]),
+            reflected, Q)
+    else:
+        qdd = _solve_rank_one_updates(lambda b: b / mass, reflected, Q)
     zdd = ca.mtimes(ca.DM(P), qdd)
     xdot = ca.vertcat(zd, zdd, *nudot)
 
@@ -377,12 +418,35 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         out_exprs.append(expr)
         out_kinds.append(kind)
 
+    rel = topo.relative
     for j in levels:
-        nm = topo.masses[j].name
-        out(f"{nm}.drift", r[j], "length")
-        out(f"{nm}.disp", q[j], "length")
-        out(f"{nm}.vel", qd[j], "velocity")
-        out(f"{nm}.acc", qdd[j] + ag, "acceleration")
+        mj = topo.masses[j]
+        nm = mj.name
+        if not mj.is_plan:
+            out(f"{nm}.drift", r[j], "length")
+            out(f"{nm}.disp", q[j], "length")
+            out(f"{nm}.vel", qd[j], "velocity")
+            out(f"{nm}.acc", qdd[j] + ags[0], "acceleration")
+            continue
+        ix, iy, it = mj.dofs
+        for key, dof, kind in (("disp_x", ix, "length"), ("disp_y", iy, "length"),
+                               ("rot", it, "dimensionless")):
+            out(f"{nm}.{key}", q[dof], kind)
+        for key, dof, kind in (("vel_x", ix, "velocity"), ("vel_y", iy, "velocity"),
+                               ("rot_vel", it, "frequency")):
+            out(f"{nm}.{key}", qd[dof], kind)
+        out(f"{nm}.acc_x", qdd[ix] + ags[0], "acceleration")
+        out(f"{nm}.acc_y", qdd[iy] + ags[1], "acceleration")
+        for li, lk in enumerate(links):
+            if lk.mass == j:
+                out(f"{lk.name}.drift", r[li], "length")
+        # the level's motion relative to the one below, at the plate's corners
+        dq = ca.mtimes(ca.DM(rel[list(mj.dofs)]), q)
+        x0, x1, y0, y1 = model.plate
+        for corner, (cx, cy) in (("sw", (x0, y0)), ("se", (x1, y0)), ("ne", (x1, y1)),
+                                 ("nw", (x0, y1))):
+            out(f"{nm}.corner_{corner}.drift_x", dq[0] - cy * dq[2], "length")
+            out(f"{nm}.corner_{corner}.drift_y", dq[1] + cx * dq[2], "length")
     for k, j in enumerate(dampers):
         d = topo.masses[j].element
         out(f"{d.name}.stroke", stroke[k], "length")
@@ -393,17 +457,41 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         out(f"{d.name}.power", drive_power[k], "power")
     # story shears, drift ratios and the ground reaction (module docstring)
     for j in levels:
-        lv = topo.masses[j].element
+        mj = topo.masses[j]
+        lv = mj.element
+        if not mj.is_plan:
+            if lv.height is not None:
+                out(f"{lv.name}.drift_ratio", r[j] / lv.height, "dimensionless")
+            out(f"{lv.name}.shear", F_link[j], "force")
+            continue
+        own = [li for li, lk in enumerate(links) if lk.mass == j]
         if lv.height is not None:
-            out(f"{lv.name}.drift_ratio", r[j] / lv.height, "dimensionless")
-        out(f"{lv.name}.shear", F_link[j], "force")
-    if "base.shear" not in out_names:  # a base-isolated building's is its base level's
+            for li in own:
+                out(f"{links[li].name}.drift_ratio", r[li] / lv.height, "dimensionless")
+        for li in own:
+            out(f"{links[li].name}.force", F_link[li], "force")
+        rows = np.array([links[li].element.row for li in own])
+        F_own = ca.vertcat(*[F_link[li] for li in own])
+        for key, col, kind in (("shear_x", 0, "force"), ("shear_y", 1, "force"),
+                               ("torsion", 2, "torque")):
+            out(f"{lv.name}.{key}", ca.dot(ca.DM(rows[:, col]), F_own), kind)
+    if plan:
+        lv0 = topo.masses[levels[0]].name
+        for key, kind in (("shear_x", "force"), ("shear_y", "force"), ("torsion", "torque")):
+            if f"base.{key}" not in out_names:
+                out(f"base.{key}", out_exprs[out_names.index(f"{lv0}.{key}")], kind)
+    elif "base.shear" not in out_names:  # a base-isolated building's is its base level's
         out("base.shear", F_link[levels[0]], "force")
     y = ca.vertcat(*out_exprs)
 
-    E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor
+    if plan:
+        E_kin = 0.5 * ca.dot(qd, M_times(qd)) + E_rotor
+        P_ground = -sum((ag * ca.dot(Mi, qd) for Mi, ag in zip(M_iota, ags, strict=True)),
+                        ca.SX(0))
+    else:
+        E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor
+        P_ground = -ags[0] * ca.dot(mass, qd)
     P_wind = ca.dot(f_lv, qd)
-    P_ground = -ag * ca.dot(mass, qd)
     P_act = sum(drive_power, ca.SX(0))
     energy = ca.Function("energy", [x, u, w, p],
                          [E_kin, E_pot, P_wind, P_ground, P_act, P_visc, P_hyst, P_screw],
@@ -413,10 +501,20 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
 
     # --- names and unit scales ----------------------------------------------------
     U = model.units
-    names = [m.name for m in topo.masses]
-    state_names = ([f"{s}.z" for s in names] + [f"{s}.v" for s in names]
-                   + [f"{topo.masses[j].name}.bw" for j in hyst])
-    state_scale = np.array([U.scale("length")] * n + [U.scale("velocity")] * n + [1.0] * nh)
+    pos_names, vel_names, pos_scale, vel_scale = [], [], [], []
+    for m in topo.masses:
+        if m.is_plan:
+            pos_names += [f"{m.name}.ux", f"{m.name}.uy", f"{m.name}.th"]
+            vel_names += [f"{m.name}.vx", f"{m.name}.vy", f"{m.name}.vth"]
+            pos_scale += [U.scale("length"), U.scale("length"), 1.0]
+            vel_scale += [U.scale("velocity"), U.scale("velocity"), U.scale("frequency")]
+        else:
+            pos_names.append(f"{m.name}.z")
+            vel_names.append(f"{m.name}.v")
+            pos_scale.append(U.scale("length"))
+            vel_scale.append(U.scale("velocity"))
+    state_names = pos_names + vel_names + [f"{links[j].name}.bw" for j in hyst]
+    state_scale = np.array(pos_scale + vel_scale + [1.0] * nh)
     input_names, input_scale = [], []
     for j in dampers:
         d = topo.masses[j].element
@@ -426,8 +524,18 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         else:
             input_names.append(f"{d.name}.force")
             input_scale.append(U.scale("force"))
-    dist_names = [f"{topo.masses[j].name}.wind" for j in levels] + ["ground.acc"]
-    dist_scale = np.array([U.scale("force")] * len(levels) + [U.scale("acceleration")])
+    if plan:
+        dist_names, dist_kinds = [], []
+        for j in levels:
+            nm = topo.masses[j].name
+            dist_names += [f"{nm}.wind_x", f"{nm}.wind_y", f"{nm}.wind_moment"]
+            dist_kinds += ["force", "force", "torque"]
+        dist_names += ["ground.acc_x", "ground.acc_y"]
+        dist_scale = np.array([U.scale(k) for k in dist_kinds]
+                              + [U.scale("acceleration")] * 2)
+    else:
+        dist_names = [f"{topo.masses[j].name}.wind" for j in levels] + ["ground.acc"]
+        dist_scale = np.array([U.scale("force")] * len(levels) + [U.scale("acceleration")])
 
     return Plant(
         model=model, topology=topo, x=x, u=u, w=w, p=p, p0=np.array(par.values),
@@ -440,21 +548,53 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
         disturbance_scale=dist_scale,
         output_scale=np.array([U.scale(k) for k in out_kinds]), output_kinds=out_kinds,
         hysteretic=nh > 0 or bool(lossy),
-        nonlinear_terms=tuple([f"hysteresis of {topo.masses[j].name}" for j in hyst]
+        nonlinear_terms=tuple([f"hysteresis of {links[j].name}" for j in hyst]
                               + [f"screw loss of {name}" for name in lossy]),
     )
 
 
-def _solve_rank_one_updates(diag: ca.SX, updates: list[tuple[np.ndarray, ca.SX]],
+class _MassBlock:
+    """The mass matrix of one mass: ``m`` (a damper, a planar level) or, for a plan level,
+    ``Eᵀ diag(m, m, J) E`` with ``E = [[1, 0, −e_y], [0, 1, eₓ], [0, 0, 1]]`` (the
+    centre of mass moves by ``E q``), which is the matrix of the model docs."""
+
+    def __init__(self, P_, m) -> None:
+        self.m = P_(m.name, "mass")
+        self.plan = m.is_plan
+        if self.plan:
+            self.J = P_(m.name, "rotational_inertia")
+            self.ex, self.ey = P_(m.name, "com_x"), P_(m.name, "com_y")
+
+    def times(self, v, factor=None):
+        """``factor · M v``."""
+        if not self.plan:
+            return (factor * self.m * v) if factor is not None else self.m * v
+        ux, uy, th = v[0], v[1], v[2]
+        cx, cy = ux - self.ey * th, uy + self.ex * th  # centre-of-mass motion
+        fx, fy, mt = self.m * cx, self.m * cy, self.J * th
+        out = ca.vertcat(fx, fy, mt - self.ey * fx + self.ex * fy)
+        return out if factor is None else factor * out
+
+    def solve(self, b):
+        """``M⁻¹ b`` (``E⁻¹ D⁻¹ E⁻ᵀ b``)."""
+        if not self.plan:
+            return b / self.m
+        b3 = b[2] + self.ey * b[0] - self.ex * b[1]
+        y1, y2, y3 = b[0] / self.m, b[1] / self.m, b3 / self.J
+        return ca.vertcat(y1 + self.ey * y3, y2 - self.ex * y3, y3)
+
+
+def _solve_rank_one_updates(base, updates: list[tuple[np.ndarray, ca.SX]],
                             b: ca.SX) -> ca.SX:
-    """Solve ``(diag(d) + Σ a_k t_k t_kᵀ) y = b`` by repeated Sherman–Morrison.
+    """Solve ``(M + Σ a_k t_k t_kᵀ) y = b`` by repeated Sherman–Morrison, ``base(v) =
+    M⁻¹ v`` (a diagonal or block-diagonal mass matrix).
 
     Exact, and keeps the symbolic expression small (no general symbolic factorisation).
     """
 
     def solve(k: int, rhs: ca.SX) -> ca.SX:
         if k == 0:
-            return rhs / diag
+            return base(rhs)
         t, a = updates[k - 1]
         tt = ca.DM(t)
         y = solve(k - 1, rhs)

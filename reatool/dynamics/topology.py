@@ -1,35 +1,69 @@
 """The one topology of every building: masses on a tree rooted at the ground.
 
 Each mass (the base, a story, a damper) hangs from a parent (the ground, the level
-below, the damper's host) through a spring and a dashpot.  The matrix ``T`` maps
-displacements relative to the ground ``q`` to displacements relative to the parent
-``r = T q`` (interstory drift, damper stroke).  SDOF, fixed-base and base-isolated
-buildings are all this tree; nothing else in reatool branches on the topology.
+below, the damper's host) and has a block of degrees of freedom in ``q`` (relative to
+the ground): one for a level of a planar model and for a damper, three ``(uₓ, u_y, θ)``
+at the plan origin for a level of a plan model (``plan = true``).  Links — springs and
+dashpots — join a mass to its parent, each along a direction row: the link
+displacement is ``r = T q`` (row ``t``).  A planar level has one link (its story,
+``t = e_j − e_parent``); a plan level one per element, ``δ = aᵀ(q_level − q_below)``
+with ``a = [c, s, s·pₓ − c·p_y]``; a damper one, its stroke ``s = q_d − a_dᵀ q_host``
+(``a_d = [1]`` on a planar host).  The parent-relative coordinates ``z = P q``
+(``coordinates = "interstory"``) use the square matrix :attr:`Topology.relative`, which
+equals ``T`` in a planar model.  SDOF, fixed-base, base-isolated and plan buildings are
+all this tree; nothing else in reatool branches on the topology.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from reatool.model.schema import Damper, Level, Model
+from reatool.model.schema import Damper, Element, Level, Model
 
-__all__ = ["Mass", "Topology", "topology"]
+__all__ = ["Mass", "Link", "Topology", "topology", "PLAN_DOFS"]
+
+PLAN_DOFS = ("x", "y", "th")
+"""The coordinates of a plan level, at the plan origin: ``uₓ``, ``u_y``, ``θ``."""
 
 
 @dataclass(frozen=True)
 class Mass:
-    """A mass of the tree and the link to its parent (index -1: the ground)."""
+    """A mass of the tree, its coordinates in ``q`` and its parent (-1: the ground)."""
 
     name: str
     parent: int
     element: Level | Damper
+    dofs: tuple[int, ...] = ()
 
     @property
     def is_damper(self) -> bool:
         """Whether this mass is a mass damper."""
         return isinstance(self.element, Damper)
+
+    @property
+    def is_plan(self) -> bool:
+        """Whether this is a plan level (three coordinates)."""
+        return len(self.dofs) == 3
+
+
+@dataclass(frozen=True)
+class Link:
+    """A spring and dashpot from a mass to its parent, along the row ``t``: ``r = tᵀ q``.
+
+    ``element`` is what carries the parameters: the planar :class:`Level`, the plan
+    :class:`Element`, or the :class:`Damper`.
+    """
+
+    name: str
+    mass: int
+    element: Level | Element | Damper
+    row: np.ndarray
+    prefix: str = ""
+    """Parameter-path prefix (``story.floor1``, ``story.floor1.element.frame_A``,
+    ``base.element.iso1``, ``damper.tmd``)."""
 
 
 @dataclass(frozen=True)
@@ -37,11 +71,13 @@ class Topology:
     """Masses in state order (base, stories bottom to top, dampers) and their links."""
 
     masses: tuple[Mass, ...]
+    links: tuple[Link, ...] = ()
+    plan: bool = False
 
     @property
     def n(self) -> int:
-        """Number of masses (degrees of freedom)."""
-        return len(self.masses)
+        """Number of coordinates (degrees of freedom)."""
+        return sum(len(m.dofs) for m in self.masses)
 
     def index(self, name: str) -> int:
         """Position of a mass by name."""
@@ -50,14 +86,31 @@ class Topology:
                 return i
         raise KeyError(name)
 
-    @property
+    def _parent_rows(self, j: int) -> np.ndarray:
+        """Rows of ``P`` for mass j: its coordinates minus its parent's, seen along them."""
+        m = self.masses[j]
+        rows = np.zeros((len(m.dofs), self.n))
+        for k, d in enumerate(m.dofs):
+            rows[k, d] = 1.0
+        if m.parent >= 0:
+            par = self.masses[m.parent]
+            if len(par.dofs) == len(m.dofs):
+                for k, d in enumerate(par.dofs):
+                    rows[k, d] = -1.0
+            else:  # a damper on a plan level: its line's row at the host
+                rows[0, list(par.dofs)] -= np.asarray(m.element.row, float)
+        return rows
+
+    @cached_property
     def relative(self) -> np.ndarray:
-        """``T`` with ``r = T q``: row j is e_j − e_parent(j)."""
-        T = np.eye(self.n)
-        for j, m in enumerate(self.masses):
-            if m.parent >= 0:
-                T[j, m.parent] = -1.0
-        return T
+        """``P`` with ``z = P q`` the coordinates relative to the parent (interstory)."""
+        return np.vstack([self._parent_rows(j) for j in range(len(self.masses))])
+
+    @cached_property
+    def link_matrix(self) -> np.ndarray:
+        """``T`` with ``r = T q``, one row per link (equal to :attr:`relative` in a
+        planar model)."""
+        return np.vstack([lk.row for lk in self.links])
 
     @property
     def levels(self) -> list[int]:
@@ -69,13 +122,56 @@ class Topology:
         """Indices of the dampers, in file order."""
         return [i for i, m in enumerate(self.masses) if m.is_damper]
 
+    def link_of(self, j: int) -> int:
+        """The link of a damper (or the first link of a level) by mass index."""
+        return next(k for k, lk in enumerate(self.links) if lk.mass == j)
+
+    def ground_influence(self, direction: tuple[float, float] | None = None) -> np.ndarray:
+        """``ι`` with the ground's displacement ``u_g`` moving every mass by ``ι u_g``.
+
+        Planar: ones.  Plan, ground moving along the unit vector ``(c, s)``: a level's
+        ``(c, s, 0)``, a damper's ``c·c_d + s·s_d`` (the ground motion along its line).
+        """
+        if not self.plan:
+            return np.ones(self.n)
+        c, s = direction
+        iota = np.zeros(self.n)
+        for m in self.masses:
+            if m.is_plan:
+                iota[list(m.dofs)] = (c, s, 0.0)
+            else:
+                cd, sd = m.element.direction
+                iota[m.dofs[0]] = c * cd + s * sd
+        return iota
+
 
 def topology(model: Model) -> Topology:
-    """Build the mass tree of a model."""
+    """Build the mass tree of a model and its links."""
     masses: list[Mass] = []
+    dof = 0
     for i, lv in enumerate(model.levels):
-        masses.append(Mass(lv.name, i - 1, lv))
+        size = 3 if model.plan else 1
+        masses.append(Mass(lv.name, i - 1, lv, tuple(range(dof, dof + size))))
+        dof += size
     names = [m.name for m in masses]
     for d in model.dampers:
-        masses.append(Mass(d.name, names.index(d.host), d))
-    return Topology(tuple(masses))
+        masses.append(Mass(d.name, names.index(d.host), d, (dof,)))
+        dof += 1
+    topo = Topology(tuple(masses), plan=model.plan)
+    P = topo.relative
+    links = []
+    for j, m in enumerate(masses):
+        rows = P[list(m.dofs)]
+        el = m.element
+        if isinstance(el, Damper):
+            links.append(Link(m.name, j, el, rows[0], f"damper.{el.name}"))
+        elif not m.is_plan:
+            links.append(Link(m.name, j, el, rows[0],
+                               "base" if el.is_base else f"story.{el.name}"))
+        else:
+            pre = "base" if el.is_base else f"story.{el.name}"
+            for e in el.elements:
+                links.append(Link(f"{m.name}.{e.name}", j, e,
+                                   np.asarray(e.row, float) @ rows,
+                                   f"{pre}.element.{e.name}"))
+    return Topology(tuple(masses), tuple(links), model.plan)

@@ -27,11 +27,19 @@ import numpy as np
 
 from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
-from reatool.model.schema import SCREW_MODELS, Actuator, Damper, Hysteresis, Level, Model
+from reatool.model.schema import (
+    SCREW_MODELS,
+    Actuator,
+    Damper,
+    Element,
+    Hysteresis,
+    Level,
+    Model,
+)
 from reatool.model.table import Table, read_toml
-from reatool.units import UnitSystem, is_unit_of
+from reatool.units import UnitSystem, direction_vector, is_unit_of
 
-__all__ = ["load_model", "model_from_dict", "unit_system", "story_modes"]
+__all__ = ["load_model", "model_from_dict", "unit_system", "story_modes", "plate"]
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
@@ -142,6 +150,78 @@ def _level(t: Table, name: str, is_base: bool) -> Level:
     return lv
 
 
+_PLANAR_ONLY = ("stiffness", "damping", "hysteresis")
+
+
+def _point(t: Table, name: str, default=None) -> tuple[float, float] | None:
+    """A plan point ``["1.5 m", "0 m"]`` (bare numbers in the file's length unit)."""
+    value = t.raw(name, default)
+    if value is None:
+        return None
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise t.error(name, f"expected a point [x, y], got {value!r}")
+    return tuple(Table({"x": v}, t.file, t.key(name), t.units).quantity("x", "length")
+                 for v in value)
+
+
+def _direction(t: Table, name: str = "direction") -> tuple[float, float]:
+    return direction_vector(t.raw(name), key=t.key(name), file=t.file)
+
+
+def _element(t: Table, default: str, seen: dict[str, str]) -> Element:
+    name = t.string("name", default)
+    if not _NAME.match(name):
+        raise t.error("name", f"{name!r} is not a valid name (letters, digits, _ and -)")
+    if name in seen:
+        raise t.error("name", f"duplicate element name {name!r} (also {seen[name]})")
+    seen[name] = t.path
+    e = Element(
+        name=name,
+        direction=_direction(t),
+        position=_point(t, "position"),
+        stiffness=t.quantity("stiffness", "stiffness", positive=True),
+        damping=t.quantity("damping", "damping", 0.0, nonnegative=True),
+        hysteresis=_hysteresis(t.sub("hysteresis", None)),
+    )
+    t.finish()
+    return e
+
+
+def _plan_level(t: Table, name: str, is_base: bool) -> Level:
+    """A level of a plan model: mass, rotational inertia, centre of mass, elements."""
+    for key in _PLANAR_ONLY:
+        if t.has(key):
+            raise t.error(key, "is a planar-story key; in a plan model (plan = true) it "
+                          "belongs to the level's [[" + ("base" if is_base else "story")
+                          + ".element]] tables")
+    mass = t.quantity("mass", "mass", positive=True)
+    if t.has("rotational_inertia") and t.has("radius_of_gyration"):
+        raise t.error("radius_of_gyration", "give rotational_inertia or radius_of_gyration, "
+                      "not both")
+    if t.has("radius_of_gyration"):
+        inertia = mass * t.quantity("radius_of_gyration", "length", positive=True) ** 2
+    else:
+        inertia = t.quantity("rotational_inertia", "inertia", positive=True)
+    seen: dict[str, str] = {}
+    elements = tuple(_element(e, f"element{i + 1}", seen)
+                     for i, e in enumerate(t.subs("element", required=True)))
+    lv = Level(name=name, mass=mass, damping=0.0, stiffness=0.0, is_base=is_base,
+               height=None if is_base else t.quantity("height", "length", None, positive=True),
+               rotational_inertia=inertia, center_of_mass=_point(t, "center_of_mass",
+                                                                 [0.0, 0.0]),
+               elements=elements)
+    t.finish()
+    return lv
+
+
+def plate(levels) -> tuple[float, float, float, float]:
+    """The plan's bounding box ``(x_min, x_max, y_min, y_max)`` [m]: of the points of
+    every element of a plan model (the corners where corner drifts are reported)."""
+    pts = np.array([e.position for lv in levels for e in lv.elements], float).reshape(-1, 2)
+    return (float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()),
+            float(pts[:, 1].max()))
+
+
 def _pitch(t: Table) -> float:
     # "3.3 mm/rev" means 3.3 mm per revolution; pint would divide by 2π for "rev".
     value = t.raw("screw_pitch")
@@ -202,6 +282,8 @@ def story_modes(levels: list[Level]) -> np.ndarray:
     """Natural circular frequencies [rad/s] of the stories on a fixed base (the base level,
     if any, held; no dampers), ascending: ``K φ = ω² M φ`` of the shear building."""
     stories = [lv for lv in levels if not lv.is_base]
+    if stories and stories[0].plan:
+        return _plan_story_modes(stories)
     m = np.array([lv.mass for lv in stories])
     k = np.array([lv.stiffness for lv in stories])
     n = m.size
@@ -214,6 +296,28 @@ def story_modes(levels: list[Level]) -> np.ndarray:
             K[i - 1, i - 1] += k[i]
     s = 1.0 / np.sqrt(m)
     w2 = np.linalg.eigvalsh(K * s[:, None] * s[None, :])
+    return np.sqrt(np.maximum(w2, 0.0))
+
+
+def _plan_story_modes(stories: list[Level]) -> np.ndarray:
+    """``K φ = ω² M φ`` of plan stories on a fixed base (3 DOF per story)."""
+    n = 3 * len(stories)
+    K, M = np.zeros((n, n)), np.zeros((n, n))
+    for i, lv in enumerate(stories):
+        b = slice(3 * i, 3 * i + 3)
+        M[b, b] = lv.mass_matrix()
+        for e in lv.elements:
+            a = np.array(e.row)
+            kaa = e.stiffness * np.outer(a, a)
+            K[b, b] += kaa
+            if i > 0:
+                c = slice(3 * i - 3, 3 * i)
+                K[c, c] += kaa
+                K[b, c] -= kaa
+                K[c, b] -= kaa
+    L = np.linalg.cholesky(M)
+    Li = np.linalg.inv(L)
+    w2 = np.linalg.eigvalsh(Li @ K @ Li.T)
     return np.sqrt(np.maximum(w2, 0.0))
 
 
@@ -241,7 +345,7 @@ def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict 
         beta = ray.quantity("beta", "time", 0.0, nonnegative=True)
         ray.finish()
         return (alpha, beta), None
-    n = sum(not lv.is_base for lv in levels)
+    n = len(story_modes(levels))
     modes = req.raw("modes", [1, 2] if n > 1 else [1])
     if (not isinstance(modes, list) or not 1 <= len(modes) <= 2
             or not all(isinstance(v, int) and not isinstance(v, bool) for v in modes)):
@@ -279,22 +383,35 @@ def model_from_dict(data: dict, source: str | None = None) -> Model:
     name = top.string("name", Path(source).stem if source else "model")
     coordinates = top.string("coordinates", "interstory", ("interstory", "ground"))
     top.raw("description", None)
+    plan = top.boolean("plan", False)
+    read_level = _plan_level if plan else _level
     seen: dict[str, str] = {}
     levels = []
     base = top.sub("base", None)
     if base is not None:
         seen["base"] = "base"
-        levels.append(_level(base, "base", True))
+        levels.append(read_level(base, "base", True))
     stories = top.subs("story", required=True)
     for i, st in enumerate(stories):
-        levels.append(_level(st, _name(st, f"floor{i + 1}", seen), False))
+        levels.append(read_level(st, _name(st, f"floor{i + 1}", seen), False))
     hosts = [lv.name for lv in levels]
-    dampers = []
+    box = plate(levels) if plan else None
+    dampers, warnings = [], []
     for i, dt in enumerate(top.subs("damper")):
         dname = _name(dt, f"damper{i + 1}", seen)
         host = dt.string("host", levels[-1].name)
         if host not in hosts:
             raise dt.error("host", f"unknown host {host!r} (levels: {', '.join(hosts)})")
+        where = {}
+        if plan:
+            where = {"position": _point(dt, "position"), "direction": _direction(dt)}
+            x, y = where["position"]
+            tol = 1e-9 * max(1.0, *(abs(v) for v in box))
+            if not (box[0] - tol <= x <= box[1] + tol and box[2] - tol <= y <= box[3] + tol):
+                warnings.append(f"{source or 'model'}: {dt.key('position')}: the damper at "
+                                f"({x:g}, {y:g}) m lies outside the plate's bounding box "
+                                f"x in [{box[0]:g}, {box[1]:g}] m, y in [{box[2]:g}, "
+                                f"{box[3]:g}] m (the box of the elements' points)")
         dampers.append(Damper(
             name=dname,
             host=host,
@@ -302,6 +419,7 @@ def model_from_dict(data: dict, source: str | None = None) -> Model:
             damping=dt.quantity("damping", "damping", 0.0, nonnegative=True),
             stiffness=dt.quantity("stiffness", "stiffness", positive=True),
             actuator=_actuator(dt.sub("actuator", None)),
+            **where,
         ))
         dt.finish()
     rayleigh, request = _model_damping(top, levels)
@@ -310,4 +428,4 @@ def model_from_dict(data: dict, source: str | None = None) -> Model:
         raise InputError("the model has no stories", source, "story")
     return Model(name=name, units=top.units, coordinates=coordinates, levels=tuple(levels),
                  dampers=tuple(dampers), source=source, raw=data, rayleigh=rayleigh,
-                 damping_request=request)
+                 damping_request=request, plan=plan, plate=box, warnings=tuple(warnings))

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field, replace
 
 from reatool.units import UnitSystem
 
-__all__ = ["Hysteresis", "Level", "Actuator", "Damper", "Model", "SCREW_MODELS"]
+__all__ = ["Hysteresis", "Element", "Level", "direction_row", "Actuator", "Damper", "Model",
+           "SCREW_MODELS"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,37 @@ class Hysteresis:
     yield_displacement: float
 
 
+def direction_row(direction: tuple[float, float], position: tuple[float, float]
+                  ) -> tuple[float, float, float]:
+    """The row ``a = [c, s, s·pₓ − c·p_y]`` of a line with unit direction ``(c, s)``
+    through ``(pₓ, p_y)``: the displacement along the line of the point of a rigid plate
+    that moves by ``q = (uₓ, u_y, θ)`` at the plan origin is ``aᵀ q`` (small rotations)."""
+    c, s = direction
+    px, py = position
+    return (c, s, s * px - c * py)
+
+
+@dataclass(frozen=True)
+class Element:
+    """A lateral-resisting line of a plan level (frame, wall, isolator) between the level
+    and the one below (or the ground): it deforms by ``δ = aᵀ(q_level − q_below)`` with
+    ``a`` = :func:`direction_row` of its ``direction`` (a unit vector) and ``position``
+    (a point on the line, from the plan origin) and carries ``c δ' + k δ`` (Bouc–Wen
+    where it has a ``hysteresis`` table)."""
+
+    name: str
+    direction: tuple[float, float]
+    position: tuple[float, float]
+    stiffness: float
+    damping: float = 0.0
+    hysteresis: Hysteresis | None = None
+
+    @property
+    def row(self) -> tuple[float, float, float]:
+        """``a = [c, s, s·pₓ − c·p_y]``."""
+        return direction_row(self.direction, self.position)
+
+
 @dataclass(frozen=True)
 class Level:
     """A mass of the structure linked to the level below: the base or a story.
@@ -45,6 +77,25 @@ class Level:
     hysteresis: Hysteresis | None = None
     is_base: bool = False
     height: float | None = None
+    rotational_inertia: float | None = None
+    """Plan levels: the mass moment of inertia [kg·m²] about the level's centre of mass."""
+    center_of_mass: tuple[float, float] = (0.0, 0.0)
+    """Plan levels: the centre of mass ``(eₓ, e_y)`` [m] from the plan origin."""
+    elements: tuple[Element, ...] = ()
+    """Plan levels: the lateral-resisting lines to the level below (a plan level has no
+    ``stiffness``, ``damping`` or ``hysteresis`` of its own; they are 0 / None)."""
+
+    @property
+    def plan(self) -> bool:
+        """Whether this is a plan level (three degrees of freedom ``uₓ, u_y, θ``)."""
+        return bool(self.elements)
+
+    def mass_matrix(self) -> list[list[float]]:
+        """A plan level's mass matrix about the plan origin, ``[[m, 0, −m e_y], [0, m,
+        m eₓ], [−m e_y, m eₓ, J + m(eₓ² + e_y²)]]`` (``J`` about the centre of mass)."""
+        m, J = self.mass, self.rotational_inertia or 0.0
+        ex, ey = self.center_of_mass
+        return [[m, 0.0, -m * ey], [0.0, m, m * ex], [-m * ey, m * ex, J + m * (ex * ex + ey * ey)]]
 
 
 SCREW_MODELS = ("loss", "seed-ratio")
@@ -115,6 +166,19 @@ class Damper:
     damping: float
     stiffness: float
     actuator: Actuator | None = None
+    position: tuple[float, float] | None = None
+    """Plan models: the point of the host's plate the damper sits at [m]."""
+    direction: tuple[float, float] | None = None
+    """Plan models: the unit vector of the line the damper moves along; the stroke is the
+    damper's displacement along it relative to the host point (whose motion along the line
+    is ``aᵀ q_host``, :func:`direction_row`)."""
+
+    @property
+    def row(self) -> tuple[float, ...]:
+        """``a`` of the damper's line (plan models); ``(1,)`` in a planar model."""
+        if self.direction is None:
+            return (1.0,)
+        return direction_row(self.direction, self.position or (0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -142,6 +206,14 @@ class Model:
     """``(alpha, beta)`` [1/s, s] of the stories' classical damping matrix
     ``C = alpha M + beta K`` (stories only, relative to the base or the ground), from the
     model-level ``rayleigh`` or ``damping`` table; None: the stories' own dashpots."""
+    plate: tuple[float, float, float, float] | None = None
+    """Plan models: the bounding box ``(x_min, x_max, y_min, y_max)`` [m] of the elements'
+    points, whose corners carry the corner drifts."""
+    warnings: tuple[str, ...] = ()
+    """Legitimate inputs that are almost certainly mistakes (a damper outside the plate)."""
+    plan: bool = False
+    """``plan = true``: every level has ``uₓ, u_y, θ`` at the plan origin, lateral
+    resistance by :class:`Element` lines, dampers at a point along a line."""
     damping_request: dict | None = None
     """What the model-level ``damping = {ratio, modes}`` table asked (``ratio`` per mode,
     ``modes`` from 1), for reports; None otherwise."""
@@ -158,11 +230,16 @@ class Model:
 
     @property
     def hysteretic(self) -> bool:
-        """Whether any level has Bouc–Wen hysteresis."""
-        return any(lv.hysteresis is not None for lv in self.levels)
+        """Whether any level (or plan element) has Bouc–Wen hysteresis."""
+        return any(lv.hysteresis is not None or any(e.hysteresis is not None
+                                                    for e in lv.elements)
+                   for lv in self.levels)
 
     def without_hysteresis(self) -> Model:
         """The same building with linear elastic stories of stiffness ``k`` (every
         Bouc–Wen table dropped: the seed's "linear model"; a study's
         ``hysteresis = false``)."""
-        return replace(self, levels=tuple(replace(lv, hysteresis=None) for lv in self.levels))
+        return replace(self, levels=tuple(
+            replace(lv, hysteresis=None,
+                    elements=tuple(replace(e, hysteresis=None) for e in lv.elements))
+            for lv in self.levels))
