@@ -200,6 +200,10 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
         Parameter values of the run (default ``plant.p0``).
     """
     model = plant.model
+    if model.plan:
+        raise InputError("the benchmark criteria (J1–J17) are defined for planar models; "
+                         "plan models (plan = true) report per-direction outputs",
+                         model.source)
     stories = list(model.stories)
     levels = list(model.levels)
     heights = [s.height for s in stories]

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     plant = build_plant(model)
     modes = modal_analysis(linearize(plant))
     undamped = undamped_frequencies_hz(plant)
-    warnings = detuning_warnings(model)
+    warnings = list(model.warnings) + detuning_warnings(model)
     for w in warnings:
         print(f"reatool check: warning: {w}", file=sys.stderr)
     if args.json:

@@ -76,6 +76,9 @@ def host_mode(model: Model, host: str, mode: int = 1) -> tuple[float, float, np.
         ``φ`` over the levels (base, stories bottom to top), displacements relative to
         the ground.
     """
+    if model.plan:
+        raise InputError("TMD tuning is for planar models; a plan model (plan = true) has "
+                         "no single story stiffness per level (tune on its modal analysis)")
     levels = list(model.levels)
     names = [lv.name for lv in levels]
     if host not in names:

@@ -72,7 +72,7 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     stabilise) and leaves the linear building the seed designs its controllers on.
     A plant without hysteresis is returned unchanged.
     """
-    n_mech = sum(1 for s in lin.state_names if s.endswith((".z", ".v")))
+    n_mech = sum(1 for s in lin.state_names if not s.endswith(".bw"))
     if n_mech == len(lin.state_names):
         return lin
     n = n_mech // 2

@@ -42,7 +42,8 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
     ----------
     lin : LinearPlant
     n_dof : int, optional
-        Number of displacement states (default: the states named ``*.z``).
+        Number of displacement states (default: half the states that are not Bouc–Wen
+        variables ``*.bw``).
 
     Notes
     -----
@@ -52,7 +53,7 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
     integrators of the drift rate — are not modes and are left out.
     """
     if n_dof is None:
-        n_dof = sum(name.endswith(".z") for name in lin.state_names)
+        n_dof = sum(not name.endswith(".bw") for name in lin.state_names) // 2
     if not np.all(np.isfinite(lin.A)):
         raise ComputationError("the linearised plant has non-finite entries (overflow: "
                                "check the magnitudes of masses and stiffnesses)")

@@ -43,7 +43,7 @@ import numpy as np
 
 from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
-from reatool.model.schema import Damper, Model
+from reatool.model.schema import Damper, Model, direction_row
 
 __all__ = ["Plant", "build_plant"]
 
@@ -163,6 +163,52 @@ class Plant:
             return 2 * np.pi * p[self.param_index(
                 f"damper.{damper}.actuator.screw_efficiency")] / pitch
         return 2 * np.pi / pitch
+
+    @property
+    def plan(self) -> bool:
+        """Whether the model moves in plan (``plan = true``: ``uₓ, u_y, θ`` per level)."""
+        return self.model.plan
+
+    @property
+    def loaded_levels(self) -> list[str]:
+        """The levels a wind loads (the stories, bottom to top; never the base)."""
+        return [st.name for st in self.model.stories]
+
+    def wind_loading(self, direction=None, position=None) -> np.ndarray:
+        """``L`` with ``w = L f``: forces ``f`` [N] on :attr:`loaded_levels` → ``w``.
+
+        Planar models: each force on its level's ``.wind``.  Plan models: each force
+        along the unit vector ``direction`` (default x) at ``position`` (default the
+        floor's centre of mass), i.e. ``(c, s)`` on ``.wind_x, .wind_y`` and its moment
+        about the plan origin ``s·pₓ − c·p_y`` on ``.wind_moment``.
+        """
+        names = self.loaded_levels
+        L = np.zeros((self.n_w, len(names)))
+        for i, nm in enumerate(names):
+            if not self.plan:
+                if direction is not None:
+                    raise ValueError("a direction applies to plan models (plan = true)")
+                L[self.disturbance_names.index(f"{nm}.wind"), i] = 1.0
+                continue
+            lv = next(st for st in self.model.stories if st.name == nm)
+            row = direction_row(direction or (1.0, 0.0), position or lv.center_of_mass)
+            for key, v in zip(("wind_x", "wind_y", "wind_moment"), row, strict=True):
+                L[self.disturbance_names.index(f"{nm}.{key}"), i] = v
+        return L
+
+    def ground_loading(self, direction=None) -> np.ndarray:
+        """``g`` with ``w = g a_g``: a ground acceleration [m/s²] along the unit vector
+        ``direction`` (plan models; default x) → ``w``."""
+        g = np.zeros(self.n_w)
+        if not self.plan:
+            if direction is not None:
+                raise ValueError("a direction applies to plan models (plan = true)")
+            g[self.disturbance_names.index("ground.acc")] = 1.0
+            return g
+        c, s = direction or (1.0, 0.0)
+        g[self.disturbance_names.index("ground.acc_x")] = c
+        g[self.disturbance_names.index("ground.acc_y")] = s
+        return g
 
     def parameter_paths(self) -> dict[str, int]:
         """Every accepted path of a model parameter → its index in ``p``.

@@ -50,7 +50,7 @@ from reatool.excitation.synthetic import (
 )
 from reatool.excitation.tables import subkey
 from reatool.excitation.wind import Wind
-from reatool.units import UnitSystem
+from reatool.units import UnitSystem, direction_vector, to_si
 
 __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kanai_tajimi",
            "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope", "EMBEDDED_RECORDS",
@@ -98,14 +98,36 @@ def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
         raise InputError(f"missing required key (one of {', '.join(EXCITATION_KINDS)})", file,
                          subkey(key, "kind"))
     kind = table["kind"]
+    where, table = _plan_keys(table, kind, units, file, key)
     if kind == "wind":
-        return Wind.from_table(table, units, file, key)
+        return replace(Wind.from_table(table, units, file, key), **where)
     if kind == "ground":
-        return GroundRecord.from_table(table, units, file, key, base_dir)
+        return replace(GroundRecord.from_table(table, units, file, key, base_dir), **where)
     if kind == "synthetic":
-        return kanai_tajimi_from_table(table, units, file, key, duration=duration)
+        return replace(kanai_tajimi_from_table(table, units, file, key, duration=duration),
+                       **where)
     raise InputError(f"unknown excitation kind {kind!r} (known: "
                      f"{', '.join(EXCITATION_KINDS)})", file, subkey(key, "kind"))
+
+
+def _plan_keys(table: dict, kind: Any, units: UnitSystem, file: Any, key: str | None
+               ) -> tuple[dict, dict]:
+    """The plan keys of an excitation table (``direction``; wind also ``position``), read
+    into ``{"direction": (c, s), "position": (x, y)}``, and the table without them."""
+    keys = ("direction", "position") if kind == "wind" else ("direction",)
+    where = {}
+    fname = None if file is None else str(file)
+    if "direction" in table:
+        where["direction"] = direction_vector(table["direction"], key=subkey(key, "direction"),
+                                              file=fname)
+    if "position" in table and "position" in keys:
+        value = table["position"]
+        if not isinstance(value, list) or len(value) != 2:
+            raise InputError(f"expected a point [x, y], got {value!r}", file,
+                             subkey(key, "position"))
+        where["position"] = tuple(to_si(v, "length", units, key=subkey(key, "position"),
+                                        file=fname) for v in value)
+    return where, {k: v for k, v in table.items() if k not in keys}
 
 
 def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str, str] | None:

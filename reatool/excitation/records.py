@@ -69,6 +69,8 @@ class GroundRecord:
     meta : dict
         What else is known of the record (a FEMA P695 set's event, station, PGV and
         normalisation factor; see :mod:`reatool.excitation.fema`).
+    direction : tuple, optional
+        Plan models: the direction of the ground motion (unit vector).
     """
 
     dt: float
@@ -77,6 +79,10 @@ class GroundRecord:
     source: str = ""
     start: float = 0.0
     meta: dict = field(default_factory=dict)
+    direction: tuple[float, float] | None = None
+    """Plan models: the unit vector the ground moves along (a study table's
+    ``direction``: ``"x"``, ``"y"``, an angle); None: the planar ground (plan models:
+    x)."""
 
     def __post_init__(self) -> None:
         self.dt = float(self.dt)

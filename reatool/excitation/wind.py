@@ -60,6 +60,10 @@ class Wind:
         relative to ``t = 0``); ``None`` means no limit.
     levels : tuple, optional
         The study's ``levels`` entry, kept for the caller (not interpreted here).
+    direction, position : tuple, optional
+        Plan models: the unit vector the force acts along (default x) and the point of
+        each floor it acts at [m] (default each floor's centre of mass); applied by the
+        plant (:meth:`reatool.dynamics.Plant.wind_loading`).
     file, key : optional
         Where it came from, for messages (a profile list of the wrong length is only
         detected once the number of levels is known).
@@ -78,6 +82,8 @@ class Wind:
     start: float | None = None
     stop: float | None = None
     levels: tuple | None = None
+    direction: tuple[float, float] | None = None
+    position: tuple[float, float] | None = None
     file: str | None = field(default=None, repr=False, compare=False)
     key: str | None = field(default=None, repr=False, compare=False)
 

@@ -46,6 +46,9 @@ def opensees_model(model) -> dict:
     bottom to top: ``name``, ``mass``, ``damping``, ``stiffness``, ``hysteresis``) and
     ``dampers`` (``name``, ``host``, ``mass``, ``damping``, ``stiffness``, ``inertance``
     = J n², ``rotor_damping`` = B n²)."""
+    if model.plan:
+        raise InputError("the OpenSees export is for planar models (plan = true is not "
+                         "supported)", model.source)
     levels = []
     for lv in model.levels:
         hy = lv.hysteresis

@@ -12,6 +12,10 @@ __all__ = ["disturbance", "sample_data", "disturbance_preview"]
 def disturbance(excitations: Sequence, plant, t: np.ndarray) -> np.ndarray:
     """Evaluate ``w`` (one force per level, then the ground acceleration) at times ``t``.
 
+    Each excitation enters through the plant's maps (:meth:`Plant.wind_loading`,
+    :meth:`Plant.ground_loading`), which place it along its ``direction`` in a plan
+    model.
+
     Parameters
     ----------
     excitations : sequence
@@ -27,14 +31,20 @@ def disturbance(excitations: Sequence, plant, t: np.ndarray) -> np.ndarray:
     """
     t = np.asarray(t, float)
     w = np.zeros((plant.n_w, t.size))
-    stories = [i for i, name in enumerate(plant.disturbance_names[:-1])
-               if name != "base.wind"]
+    n = len(plant.loaded_levels)
     for ex in excitations:
+        direction = getattr(ex, "direction", None)
         if hasattr(ex, "force"):
-            w[stories, :] += np.asarray(ex.force(t, len(stories)), float).reshape(
-                len(stories), t.size)
+            f = np.asarray(ex.force(t, n), float).reshape(n, t.size)
+            L = plant.wind_loading(direction, getattr(ex, "position", None))
+            for i in range(n):  # w[rows] += weight · f_i (exact for the planar 0/1 map)
+                for row in np.flatnonzero(L[:, i]):
+                    w[row, :] += f[i] if L[row, i] == 1.0 else L[row, i] * f[i]
         elif hasattr(ex, "at"):
-            w[-1, :] += np.asarray(ex.at(t), float)
+            g = plant.ground_loading(direction)
+            a = np.asarray(ex.at(t), float)
+            for row in np.flatnonzero(g):
+                w[row, :] += a if g[row] == 1.0 else g[row] * a
         else:
             raise TypeError(f"not an excitation: {ex!r}")
     return w

@@ -220,10 +220,15 @@ def _options(top: Table) -> RunOptions:
 
 def _excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
     out = []
-    n_levels = len([n for n in plant.disturbance_names[:-1] if n != "base.wind"])
+    n_levels = len(plant.loaded_levels)
     for t in top.subs("excitation", required=True):
         ex = excitation_from_table(t.data, plant.model.units, t.file, t.path, base_dir,
                                    duration=duration)
+        if not plant.plan:
+            for key in ("direction", "position"):
+                if getattr(ex, key, None) is not None:
+                    raise t.error(key, "applies to plan models (plan = true in the model "
+                                  "file)")
         if isinstance(ex, Wind):
             if ex.levels is not None:
                 raise t.error("levels", "wind on a subset of levels is not supported by "
@@ -348,7 +353,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                  controller_tables=tables, reference=reference, reference_source=source,
                  display_units=display, description=description, raw=data,
                  electrical=electrical, events=events,
-                 warnings=_warnings(file, options, excitations))
+                 warnings=list(model.warnings) + _warnings(file, options, excitations))
 
 
 def _electrical(top: Table, model: Model) -> Any:
