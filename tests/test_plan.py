@@ -1,0 +1,244 @@
+"""Buildings that move in plan (issue 17): the plan kinematics against independent
+assemblies — planar models for a symmetric plan, a scipy generalized eigenproblem built
+here from the documented formulas for an eccentric one, a rotated building for a damper
+along 30° — the energy balance of plan runs, and the bad inputs."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from reatool.analysis import energy_balance
+from reatool.cli import main
+from reatool.control.basic import Passive, StateFeedback
+from reatool.dynamics import build_plant, linearize, modal_analysis
+from reatool.errors import InputError
+from reatool.excitation import Wind, load_record
+from reatool.model import model_from_dict
+from reatool.simulate import simulate
+from reatool.simulate.options import RunOptions
+
+M = [3.0e5, 2.8e5, 2.5e5]          # floor masses [kg]
+KX = [4.0e8, 3.5e8, 3.0e8]         # total x stiffness per story [N/m]
+KY = [3.0e8, 2.6e8, 2.2e8]
+CX = [4.0e5, 3.5e5, 3.0e5]         # total x damping per story [N s/m]
+CY = [3.0e5, 2.6e5, 2.2e5]
+A, B = 12.0, 8.0                   # y-frames at x = ±A, x-frames at y = ±B [m]
+RG = 7.0                           # radius of gyration [m]
+OPT = RunOptions(duration=8.0, dt=0.01, sample_time=0.01)
+
+
+def rot(v, angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+
+
+def plan_dict(com=(0.0, 0.0), damping=True, dampers=(), angle=0.0, extra=None):
+    """A 3-story plan model (SI), every point and direction rotated by ``angle``."""
+    stories = []
+    for i in range(3):
+        f = 1.0 if damping else 0.0
+        els = [
+            {"name": "xs", "direction": rot([1, 0], angle), "position": rot([0.0, -B], angle),
+             "stiffness": KX[i] / 2, "damping": f * CX[i] / 2},
+            {"name": "xn", "direction": rot([1, 0], angle), "position": rot([3.0, B], angle),
+             "stiffness": KX[i] / 2, "damping": f * CX[i] / 2},
+            {"name": "yw", "direction": rot([0, 1], angle), "position": rot([-A, 1.0], angle),
+             "stiffness": KY[i] / 2, "damping": f * CY[i] / 2},
+            {"name": "ye", "direction": rot([0, 1], angle), "position": rot([A, -2.0], angle),
+             "stiffness": KY[i] / 2, "damping": f * CY[i] / 2},
+        ]
+        stories.append({"name": f"floor{i + 1}", "mass": M[i],
+                        "rotational_inertia": M[i] * RG ** 2,
+                        "center_of_mass": rot(list(com), angle), "element": els})
+    d = {"plan": True, "story": stories, "damper": copy.deepcopy(list(dampers))}
+    for dm in d["damper"]:
+        dm["position"] = rot(dm["position"], angle)
+        if isinstance(dm["direction"], list):
+            dm["direction"] = rot(dm["direction"], angle)
+    d.update(extra or {})
+    return d
+
+
+def planar_dict(mass, k, c, damper=None):
+    d = {"story": [{"name": f"floor{i + 1}", "mass": mass[i], "stiffness": k[i],
+                    "damping": c[i]} for i in range(3)]}
+    if damper is not None:
+        d["damper"] = [damper]
+    return d
+
+
+def freqs(plant):
+    return np.sort(modal_analysis(linearize(plant)).frequencies_hz)
+
+
+TMD = {"name": "tmd", "host": "floor3", "mass": 1.5e4, "stiffness": 1.2e6, "damping": 2.0e4}
+
+
+# --- symmetric plan: x, y and torsion decouple into the planar models -------------------
+
+def test_a_symmetric_plan_decouples_into_the_planar_models():
+    # x-frames at y = ±B and y-frames at x = ±A (the element points along their own
+    # lines are anywhere: xn at x = 3, yw at y = 1); centre of mass at the origin, a
+    # damper at the origin along x
+    plan = build_plant(model_from_dict(plan_dict(dampers=[
+        {**TMD, "position": [0.0, 0.0], "direction": [1.0, 0.0]}])))
+    px = build_plant(model_from_dict(planar_dict(M, KX, CX, TMD)))
+    py = build_plant(model_from_dict(planar_dict(M, KY, CY)))
+    J = [m * RG ** 2 for m in M]
+    kt = [KX[i] * B ** 2 + KY[i] * A ** 2 for i in range(3)]  # Σ k a₃², a₃ = s pₓ − c p_y
+    ct = [CX[i] * B ** 2 + CY[i] * A ** 2 for i in range(3)]
+    pt = build_plant(model_from_dict(planar_dict(J, kt, ct)))
+    expect = np.sort(np.concatenate([freqs(px), freqs(py), freqs(pt)]))
+    assert np.allclose(freqs(plan), expect, rtol=1e-10, atol=0)
+
+    rec = load_record("elcentro").truncated(8.0)
+    for direction, planar, key in (("x", px, "disp_x"), ("y", py, "disp_y")):
+        along = (1.0, 0.0) if direction == "x" else (0.0, 1.0)
+        res = simulate(plan, Passive(), [replace(rec, direction=along)], OPT,
+                       nonlinear=False)
+        ref = simulate(planar, Passive(), [rec], OPT, nonlinear=False)
+        for i in range(3):
+            y, yr = res.output(f"floor{i + 1}.{key}"), ref.output(f"floor{i + 1}.disp")
+            assert np.max(np.abs(y - yr)) <= 1e-10 * np.max(np.abs(yr))
+            assert np.max(np.abs(res.output(f"floor{i + 1}.rot"))) <= 1e-10 * np.max(
+                np.abs(yr)) / A
+            other = "disp_y" if key == "disp_x" else "disp_x"
+            assert np.max(np.abs(res.output(f"floor{i + 1}.{other}"))) <= 1e-10 * np.max(
+                np.abs(yr))
+        if direction == "x":
+            s, sr = res.output("tmd.stroke"), ref.output("tmd.stroke")
+            assert np.max(np.abs(s - sr)) <= 1e-10 * np.max(np.abs(sr))
+
+
+# --- eccentric plan: frequencies from an independent assembly ---------------------------
+
+def assemble(d):
+    """K and M of a fixed-base plan model dict from the documented formulas."""
+    n = 3 * len(d["story"])
+    K, Mm = np.zeros((n, n)), np.zeros((n, n))
+    for i, st in enumerate(d["story"]):
+        m, J = st["mass"], st["rotational_inertia"]
+        ex, ey = st["center_of_mass"]
+        Mm[3 * i:3 * i + 3, 3 * i:3 * i + 3] = [[m, 0, -m * ey], [0, m, m * ex],
+                                                [-m * ey, m * ex, J + m * (ex ** 2 + ey ** 2)]]
+        for e in st["element"]:
+            c, s = np.array(e["direction"]) / np.hypot(*e["direction"])
+            px, py = e["position"]
+            a = np.zeros(n)
+            a[3 * i:3 * i + 3] = [c, s, s * px - c * py]
+            if i > 0:
+                a[3 * i - 3:3 * i] = [-c, -s, -(s * px - c * py)]
+            K += e["stiffness"] * np.outer(a, a)
+    return K, Mm
+
+
+def test_eccentric_frequencies_equal_an_independent_generalized_eigenproblem():
+    d = plan_dict(com=(2.5, -1.2), damping=False)
+    d["story"][1]["element"][2]["direction"] = [math.cos(0.4), math.sin(0.4)]  # 0.4 rad
+    d["story"][2]["center_of_mass"] = [-1.0, 3.0]
+    K, Mm = assemble(d)
+    w2 = scipy.linalg.eigh(K, Mm, eigvals_only=True)
+    expect = np.sqrt(w2) / (2 * np.pi)
+    got = freqs(build_plant(model_from_dict(d)))
+    assert np.allclose(got, expect, rtol=1e-8, atol=0)
+    # an eccentric plan couples: every mode moves in y and twists
+    assert not np.allclose(got, freqs(build_plant(model_from_dict(plan_dict(damping=False)))))
+
+
+# --- a damper along 30° is the x-damper of the rotated building -------------------------
+
+def test_a_damper_along_30_degrees_equals_the_x_damper_of_a_rotated_building():
+    th = math.radians(30)
+    damper = {**TMD, "position": [6.0, 4.0], "direction": [1.0, 0.0]}
+    # building B: the damper along x; building A: B rotated by +30° about the origin,
+    # its damper along 30° (read from an angle string)
+    dB = plan_dict(com=(1.5, -0.8), dampers=[damper])
+    dA = plan_dict(com=(1.5, -0.8), dampers=[damper], angle=th)
+    dA["damper"][0]["direction"] = "30 deg"
+    pA, pB = (build_plant(model_from_dict(d)) for d in (dA, dB))
+    assert np.allclose(freqs(pA), freqs(pB), rtol=1e-10, atol=0)
+    rec = load_record("elcentro").truncated(8.0)
+    ra = simulate(pA, Passive(), [replace(rec, direction=(math.cos(th), math.sin(th)))],
+                  OPT, nonlinear=False)
+    rb = simulate(pB, Passive(), [rec], OPT, nonlinear=False)  # x by default
+    sb = rb.output("tmd.stroke")
+    assert np.max(np.abs(ra.output("tmd.stroke") - sb)) <= 1e-9 * np.max(np.abs(sb))
+    for i in (1, 3):
+        xb, yb = rb.output(f"floor{i}.disp_x"), rb.output(f"floor{i}.disp_y")
+        xa, ya = rot([xb, yb], th)
+        scale = np.max(np.abs(xb))
+        assert np.max(np.abs(ra.output(f"floor{i}.disp_x") - xa)) <= 1e-9 * scale
+        assert np.max(np.abs(ra.output(f"floor{i}.disp_y") - ya)) <= 1e-9 * scale
+        assert np.max(np.abs(ra.output(f"floor{i}.rot") - rb.output(f"floor{i}.rot"))) \
+            <= 1e-9 * np.max(np.abs(rb.output(f"floor{i}.rot")))
+
+
+# --- energy balance ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("base", [False, True])
+def test_energy_balance_of_plan_runs_closes(base):
+    d = plan_dict(com=(2.0, 1.0), dampers=[
+        {**TMD, "name": "tx", "position": [A, B], "direction": "x"},
+        {**TMD, "name": "ty", "position": [A, B], "direction": "y",
+         "actuator": {"inertia": 0.1, "damping": 5e-4, "screw_pitch": 0.01}}],
+        extra={"rayleigh": {"alpha": 0.05, "beta": 1e-4}})
+    for st in d["story"]:
+        for e in st["element"]:
+            e["damping"] = 0.0
+    if base:
+        d["base"] = {"mass": 4e5, "rotational_inertia": 4e5 * 50.0, "center_of_mass": [0, 0],
+                     "element": [{"name": "iso_x", "direction": "x", "position": [0, 0],
+                                  "stiffness": 2e7, "damping": 1e5},
+                                 {"name": "iso_y1", "direction": "y", "position": [-A, 0],
+                                  "stiffness": 1e7, "damping": 5e4},
+                                 {"name": "iso_y2", "direction": "y", "position": [A, 0],
+                                  "stiffness": 1e7, "damping": 5e4}]}
+    plant = build_plant(model_from_dict(d))
+    rec = load_record("elcentro")
+    ex = [rec, replace(rec, direction=(0.0, 1.0)).times(0.6),
+          Wind(amplitude=2e5, frequency=1.3, direction=(0.6, 0.8), position=(3.0, 2.0))]
+    K = np.zeros((plant.n_u, plant.n_measured))
+    K[0, plant.state_index("tx.v")] = -3e4
+    K[1, plant.state_index("ty.v")] = -20.0
+    res = simulate(plant, StateFeedback(K), ex, OPT, nonlinear=False)
+    b = energy_balance(res, plant)
+    assert abs(b.residual) < 1e-6
+    assert b.ground != 0 and b.wind != 0 and b.viscous > 0 and b.actuator != 0
+    # leaving out the viscous loss breaks it
+    assert abs(b.ground + b.wind + b.actuator - b.kinetic - b.potential) > 1e-2 * b.viscous
+
+
+# --- bad inputs ---------------------------------------------------------------------------
+
+def test_a_zero_length_direction_is_refused():
+    d = plan_dict()
+    d["story"][1]["element"][0]["direction"] = [0.0, 0.0]
+    with pytest.raises(InputError, match=r"story\[2\]\.element\[1\]\.direction.*zero length"):
+        model_from_dict(d)
+
+
+def test_a_damper_outside_the_plate_is_warned_about():
+    inside = model_from_dict(plan_dict(dampers=[{**TMD, "position": [A, B],
+                                                 "direction": "x"}]))
+    assert inside.warnings == ()
+    m = model_from_dict(plan_dict(dampers=[{**TMD, "position": [A + 5, 0.0],
+                                            "direction": "x"}]), source="m.toml")
+    assert len(m.warnings) == 1
+    assert "damper[1].position" in m.warnings[0] and "bounding box" in m.warnings[0]
+
+
+def test_a_planar_key_in_a_plan_model_is_one_line_exit_2(tmp_path, capsys):
+    text = ("plan = true\n[[story]]\nmass = 1000.0\nrotational_inertia = 5000.0\n"
+            "stiffness = 1e6\n[[story.element]]\ndirection = \"x\"\n"
+            "position = [0.0, 0.0]\nstiffness = 1e6\n")
+    f = tmp_path / "m.toml"
+    f.write_text(text)
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "story[1].stiffness" in err[0] and "planar" in err[0]
