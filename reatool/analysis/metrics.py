@@ -9,7 +9,10 @@ Metric names (also used by sweeps, reference tables and reports):
 - ``disp_force_ratio``: peak top-floor displacement relative to the ground divided by the
   peak actuator force, ``max_t |y_top| / max_{t,d} |F_d|`` [m/N] (the seed's
   "displacement–force ratio", Table 9.1, in cm/kN there); None without any force;
-- ``energy_balance.residual``: relative residual of the energy balance (dimensionless).
+- ``energy_balance.residual``: relative residual of the energy balance (dimensionless);
+- plan models: ``<level>.edge_drift.peak`` / ``.rms``, the largest drift along an edge of
+  the plate (:func:`edge_drift_statistics`); ``disp_force_ratio`` uses the larger of the
+  top floor's ``disp_x`` and ``disp_y`` peaks.
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ from reatool.analysis.energy import (
     result_energy,
 )
 
-__all__ = ["peak", "rms", "output_statistics", "displacement_force_ratio", "RunMetrics",
+__all__ = ["peak", "rms", "output_statistics", "edge_drift_statistics",
+           "displacement_force_ratio", "RunMetrics",
            "run_metrics", "metric_names", "metric_kind", "ENERGY_METRICS"]
 
 ENERGY_METRICS = ("net_peak", "without_regen_peak", "recovered", "drawn", "reduction")
@@ -65,7 +69,31 @@ def displacement_force_ratio(result, plant) -> float | None:
     f_peak = float(peak(result.y[:, forces]).max())
     if not f_peak > 0:
         return None
-    return float(peak(result.output(f"{_top_floor(plant)}.disp")) / f_peak)
+    top = _top_floor(plant)
+    if plant.plan:  # the larger of the two directions at the plan origin
+        return float(max(peak(result.output(f"{top}.disp_{a}")) for a in "xy") / f_peak)
+    return float(peak(result.output(f"{top}.disp")) / f_peak)
+
+
+_CORNERS = ("sw", "se", "ne", "nw")
+
+
+def edge_drift_statistics(stats: dict, plant) -> dict[str, dict[str, float]]:
+    """Plan models: ``<story>.edge_drift`` = the largest drift along an edge of the plate
+    (``peak``: the largest of the corner drifts' peaks, ``rms``: of their RMS values).
+
+    Along an edge parallel to x the x-drift is the same at every point and the y-drift
+    varies linearly, so its extremes are at the corners: the largest edge drift is the
+    largest corner drift component (``<story>.corner_<c>.drift_x`` / ``_y``).
+    """
+    if not plant.plan:
+        return {}
+    out = {}
+    for lv in plant.model.levels:
+        names = [f"{lv.name}.corner_{c}.drift_{a}" for c in _CORNERS for a in "xy"]
+        out[f"{lv.name}.edge_drift"] = {k: max(stats[n][k] for n in names)
+                                        for k in ("peak", "rms")}
+    return out
 
 
 @dataclass(frozen=True)
@@ -126,7 +154,9 @@ def run_metrics(result, plant, p=None) -> RunMetrics:
     p : array-like, optional
         Parameter values of the run (default ``plant.p0``).
     """
-    return RunMetrics(controller=result.controller, outputs=output_statistics(result),
+    stats = output_statistics(result)
+    stats.update(edge_drift_statistics(stats, plant))
+    return RunMetrics(controller=result.controller, outputs=stats,
                       energy=result_energy(result, plant, p),
                       balance=energy_balance(result, plant, p),
                       disp_force_ratio=displacement_force_ratio(result, plant))
@@ -134,7 +164,9 @@ def run_metrics(result, plant, p=None) -> RunMetrics:
 
 def metric_names(plant) -> list[str]:
     """Every metric name of a plant's runs."""
-    names = [f"{o}.{s}" for o in plant.output_names for s in ("peak", "rms")]
+    outs = list(plant.output_names) + ([f"{lv.name}.edge_drift" for lv in plant.model.levels]
+                                       if plant.plan else [])
+    names = [f"{o}.{s}" for o in outs for s in ("peak", "rms")]
     return names + [f"energy.{e}" for e in ENERGY_METRICS] + ["disp_force_ratio",
                                                               "energy_balance.residual"]
 
@@ -159,4 +191,6 @@ def metric_kind(name: str, plant) -> str:
     out, _, stat = name.rpartition(".")
     if stat in ("peak", "rms") and out in plant.output_names:
         return plant.output_kinds[plant.output_index(out)]
+    if stat in ("peak", "rms") and plant.plan and out.endswith(".edge_drift"):
+        return "length"
     raise KeyError(f"unknown metric {name!r}")

@@ -45,8 +45,11 @@ def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = No
     s = units.scale("length")
     fig = new_figure((8, 4))
     ax = fig.add_subplot()
+    keys = ("disp_x", "disp_y") if plant.plan else ("disp",)
     for run in runs:
-        ax.plot(run.result.t, run.result.output(f"{top}.disp") / s, lw=0.9, label=run.name)
+        for key in keys:
+            ax.plot(run.result.t, run.result.output(f"{top}.{key}") / s, lw=0.9,
+                    label=run.name if len(keys) == 1 else f"{run.name} {key[-1]}")
     _mark_events(ax, event_times(runs))
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"{top} displacement [{units.label('length')}]")
@@ -82,22 +85,25 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) ->
     fig = new_figure((11, 4.5))
     ax1 = fig.add_subplot(1, 3, 1)
     level = np.arange(1, len(stories) + 1)
+    drift = "edge_drift" if plant.plan else "drift"  # plan: the largest edge drift
     for run in runs:
-        peaks = [run.metrics.value(f"{st}.drift.peak") / s for st in stories]
+        peaks = [run.metrics.value(f"{st}.{drift}.peak") / s for st in stories]
         ax1.plot(peaks, level, "o-", label=run.name)
     ax1.set_yticks(level, stories)
     ax1.set_xlabel(f"peak drift [{units.label('length')}]")
-    ax1.set_title("Peak interstory drift")
+    ax1.set_title("Peak interstory drift" + (" (largest edge)" if plant.plan else ""))
     ax1.grid(True, alpha=0.3)
     ax1.legend(loc="best")
     ax2 = fig.add_subplot(1, 3, (2, 3))
     run = runs[0]
-    for st in stories:
-        ax2.plot(run.result.t, run.result.output(f"{st}.drift") / s, lw=0.8, label=st)
+    for st in stories:  # plan: the floors' twist
+        y = (run.result.output(f"{st}.rot") if plant.plan
+             else run.result.output(f"{st}.drift") / s)
+        ax2.plot(run.result.t, y, lw=0.8, label=st)
     _mark_events(ax2, event_times([run]))
     ax2.set_xlabel("time [s]")
-    ax2.set_ylabel(f"drift [{units.label('length')}]")
-    ax2.set_title(f"Interstory drifts, {run.name}")
+    ax2.set_ylabel("rotation [rad]" if plant.plan else f"drift [{units.label('length')}]")
+    ax2.set_title(f"{'Floor rotations' if plant.plan else 'Interstory drifts'}, {run.name}")
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="upper right", ncol=2, fontsize="small")
     return saved(fig, path)

@@ -27,11 +27,18 @@ def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
     displacement–force ratio and the energy-balance residual; then ``extra``."""
     stories = [s.name for s in plant.model.stories]
     names: list[str] = []
-    if len(stories) > 1:
+    top = stories[-1]
+    if plant.plan:  # the largest edge drift per story, both directions and the twist
+        for s in stories:
+            names += [f"{s}.edge_drift.peak", f"{s}.edge_drift.rms"]
+        for key in ("disp_x", "disp_y", "rot"):
+            names += [f"{top}.{key}.peak", f"{top}.{key}.rms"]
+        names += [f"{top}.acc_x.peak", f"{top}.acc_y.peak"]
+    elif len(stories) > 1:
         for s in stories:
             names += [f"{s}.drift.peak", f"{s}.drift.rms"]
-    top = stories[-1]
-    names += [f"{top}.disp.peak", f"{top}.disp.rms", f"{top}.acc.peak"]
+    if not plant.plan:
+        names += [f"{top}.disp.peak", f"{top}.disp.rms", f"{top}.acc.peak"]
     for d in plant.model.dampers:
         names += [f"{d.name}.stroke.peak", f"{d.name}.stroke.rms", f"{d.name}.force.peak",
                   f"{d.name}.power.peak"]
@@ -125,7 +132,8 @@ def segments_table(study, runs) -> str:
     if not any(s for _, s in segs):
         return ""
     plant, units = study.plant, study.display_units
-    outputs = [f"{plant.model.stories[-1].name}.disp"] + [
+    top = plant.model.stories[-1].name
+    outputs = ([f"{top}.disp_x", f"{top}.disp_y"] if plant.plan else [f"{top}.disp"]) + [
         f"{d.name}.stroke" for d in plant.model.dampers]
     def change(e: dict) -> str:
         if "actuator_fault" in e:
