@@ -242,3 +242,64 @@ def test_a_planar_key_in_a_plan_model_is_one_line_exit_2(tmp_path, capsys):
     assert main(["check", str(f)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "story[1].stiffness" in err[0] and "planar" in err[0]
+
+
+# --- downstream: sweeps over element parameters, sensitivities, linear export -------------
+
+def _toml(value) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def write_plan_model(path, d) -> None:
+    lines = ["plan = true"]
+    for st in d["story"]:
+        lines.append("[[story]]")
+        lines += [f"{k} = {_toml(v)}" for k, v in st.items() if k != "element"]
+        for e in st["element"]:
+            lines.append("[[story.element]]")
+            lines += [f"{k} = {_toml(v)}" for k, v in e.items()]
+    for dm in d.get("damper", []):
+        lines.append("[[damper]]")
+        lines += [f"{k} = {_toml(v)}" for k, v in dm.items()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_sweep_over_an_element_stiffness_equals_the_edited_models(tmp_path, capsys):
+    import json
+
+    d = plan_dict(com=(2.0, 0.0), dampers=[{**TMD, "position": [A, B], "direction": "y"}])
+    write_plan_model(tmp_path / "m.toml", d)
+    (tmp_path / "s.toml").write_text(
+        'model = "m.toml"\nduration = 4.0\ndt = 0.01\nsample_time = 0.01\n'
+        '[[excitation]]\nkind = "ground"\nrecord = "elcentro"\ndirection = "30 deg"\n'
+        '[[controller]]\nname = "passive"\nkind = "passive"\n'
+        '[[sweep]]\npath = "story.floor1.element.ye.stiffness"\nvalues = [1.0e8, 3.0e8]\n')
+    assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
+                 "--json"]) == 0
+    pts = json.loads(capsys.readouterr().out)["points"]
+    rec = replace(load_record("elcentro"), direction=(math.cos(math.pi / 6), 0.5))
+    for pt, k in zip(pts, (1.0e8, 3.0e8), strict=True):
+        edited = copy.deepcopy(d)
+        edited["story"][0]["element"][3]["stiffness"] = k
+        res = simulate(build_plant(model_from_dict(edited)), Passive(), [rec],
+                       RunOptions(duration=4.0, dt=0.01, sample_time=0.01), nonlinear=False)
+        got = pt["runs"][0]["metrics"]
+        for name in ("floor3.rot", "floor1.ye.drift", "tmd.stroke"):
+            assert got[name]["peak"] == pytest.approx(np.max(np.abs(res.output(name))),
+                                                      rel=1e-9)
+        assert got["floor2.edge_drift"]["peak"] == pytest.approx(max(
+            np.max(np.abs(res.output(f"floor2.corner_{c}.drift_{a}")))
+            for c in ("sw", "se", "ne", "nw") for a in "xy"), rel=1e-9)
+
+
+def test_element_parameters_are_plant_parameters_by_name_and_number():
+    plant = build_plant(model_from_dict(plan_dict(com=(1.0, 2.0))))
+    paths = plant.parameter_paths()
+    i = paths["story.floor2.element.xn.stiffness"]
+    assert paths["story.2.element.xn.stiffness"] == i and plant.p0[i] == KX[1] / 2
+    assert plant.p0[paths["story.floor3.center_of_mass.y"]] == 2.0
+    assert plant.p0[paths["story.floor1.rotational_inertia"]] == M[0] * RG ** 2

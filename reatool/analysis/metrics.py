@@ -28,7 +28,8 @@ from reatool.analysis.energy import (
     result_energy,
 )
 
-__all__ = ["peak", "rms", "output_statistics", "edge_drift_statistics",
+__all__ = ["peak", "rms", "output_statistics", "edge_drift_statistics", "top_displacements",
+           "drift_name",
            "displacement_force_ratio", "RunMetrics",
            "run_metrics", "metric_names", "metric_kind", "ENERGY_METRICS"]
 
@@ -76,6 +77,19 @@ def displacement_force_ratio(result, plant) -> float | None:
 
 
 _CORNERS = ("sw", "se", "ne", "nw")
+
+
+def top_displacements(plant) -> list[str]:
+    """The outputs of the top floor's displacement relative to the ground: ``<top>.disp``,
+    or in a plan model ``<top>.disp_x`` and ``<top>.disp_y`` (at the plan origin)."""
+    top = _top_floor(plant)
+    return [f"{top}.disp_x", f"{top}.disp_y"] if plant.plan else [f"{top}.disp"]
+
+
+def drift_name(plant, level: str) -> str:
+    """The drift whose ``.peak``/``.rms`` a summary shows for a level: ``<level>.drift``,
+    or in a plan model ``<level>.edge_drift`` (:func:`edge_drift_statistics`)."""
+    return f"{level}.edge_drift" if plant.plan else f"{level}.drift"
 
 
 def edge_drift_statistics(stats: dict, plant) -> dict[str, dict[str, float]]:

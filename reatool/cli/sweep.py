@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from reatool.analysis.metrics import metric_kind
+from reatool.analysis.metrics import metric_kind, top_displacements
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
 from reatool.report.sweep_plots import plot_sweep
@@ -38,8 +38,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _summary(study, setup, store) -> list[str]:
     plant, units = study.plant, study.display_units
-    top = plant.model.stories[-1].name
-    shown = [f"{top}.disp.peak", f"{top}.disp.rms"]
+    shown = [f"{o}.{s}" for o in top_displacements(plant) for s in ("peak", "rms")]
     for d in plant.model.dampers[:1]:
         shown += [f"{d.name}.stroke.peak", f"{d.name}.force.peak"]
     shown.append("energy.drawn")

@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from reatool.analysis.metrics import metric_kind
+from reatool.analysis.metrics import drift_name, metric_kind, top_displacements
 from reatool.errors import InputError
 from reatool.evaluation import evaluation_json
 from reatool.report.sweep_plots import parameter_label
@@ -205,10 +205,9 @@ def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
         names = list(dict.fromkeys(names))
         return names, [(1.0, "SI")] * len(names)
     plant = study.plant
-    top = plant.model.stories[-1].name
-    names = [f"{top}.disp.peak", f"{top}.disp.rms"]
+    names = [f"{o}.{s}" for o in top_displacements(plant) for s in ("peak", "rms")]
     if len(plant.model.stories) > 1:
-        names.insert(0, f"{plant.model.stories[0].name}.drift.peak")
+        names.insert(0, f"{drift_name(plant, plant.model.stories[0].name)}.peak")
     for d in plant.model.dampers[:1]:
         names += [f"{d.name}.stroke.peak", f"{d.name}.force.peak"]
     names += ["energy.drawn", "energy.recovered"]

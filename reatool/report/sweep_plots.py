@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reatool.analysis.metrics import metric_kind
+from reatool.analysis.metrics import drift_name, metric_kind, top_displacements
 from reatool.report.figure import file_slug, new_figure, save_figure
 from reatool.study.study import display_scale
 
@@ -85,8 +85,7 @@ def _metric(df, name):
 
 
 def _panel_metrics(plant) -> list[str]:
-    top = plant.model.stories[-1].name
-    names = [f"{top}.disp.peak", f"{top}.disp.rms"]
+    names = [f"{o}.{s}" for o in top_displacements(plant) for s in ("peak", "rms")]
     for d in plant.model.dampers[:1]:
         names += [f"{d.name}.stroke.peak", f"{d.name}.force.peak"]
     names += ["energy.drawn", "energy.recovered"]
@@ -117,7 +116,7 @@ def _groups(df, paths: list[str], x: str):
 
 def _max_drift(df, plant) -> tuple[object, str]:
     """Per (point, controller): the largest story drift peak."""
-    names = [f"{s.name}.drift.peak" for s in plant.model.stories]
+    names = [f"{drift_name(plant, s.name)}.peak" for s in plant.model.stories]
     d = df[df["metric"].isin(names)]
     g = d.groupby(["point", "controller"], sort=False)["value"].max().reset_index()
     return g, "max story drift peak" if len(names) > 1 else names[0]
@@ -229,7 +228,7 @@ def _tradeoffs(study, setup, ok, out: Path) -> list[Path]:
     drift, dname = _max_drift(ok, plant)
     force = _metric(ok, f"{d}.force.peak")[["point", "controller", "value"]]
     fs, flab = _label(f"{d}.force.peak", plant, units)
-    ds, dlab = _label(f"{plant.model.stories[0].name}.drift.peak", plant, units)
+    ds, dlab = _label(f"{drift_name(plant, plant.model.stories[0].name)}.peak", plant, units)
     fig = new_figure((6.4, 4.6))
     ax = fig.add_subplot(1, 1, 1)
     _tradeoff(ax, force, drift, fs, ds, label_of, annotate, len(setup.paths) == 1)

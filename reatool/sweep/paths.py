@@ -10,7 +10,9 @@ A path names one number of a study or of its model file:
 - run options by their study key: ``delay``, ``sample_time``, ``dt``, ``duration``;
 - model parameters: ``base.<key>``, ``story.<i or name>.<key>`` (i from 1, bottom),
   ``story.<i or name>.hysteresis.<key>``, ``damper.<name>.<key>``,
-  ``damper.<name>.actuator.<key>``.
+  ``damper.<name>.actuator.<key>``; plan models (``plan = true``) also
+  ``story.<i or name>.element.<element>.<key>`` (``story.floor1.element.frame_A.stiffness``),
+  ``….element.<element>.hysteresis.<key>`` and ``base.element.<element>.<key>``.
 
 Values are what the files hold: bare numbers in the model file's units (weights and
 gains too), or strings with their own unit.  A value is applied to deep copies of the
@@ -40,7 +42,7 @@ _MODEL_KINDS = {"mass": "mass", "damping": "damping", "stiffness": "stiffness",
                 "screw_pitch": "length"}
 _ACTUATOR_KINDS = {"damping": "rotary_damping", "inertia": "inertia",
                    "screw_pitch": "length", "screw_efficiency": "dimensionless"}
-_NOT_PARAMETERS = {"name", "host"}
+_NOT_PARAMETERS = {"name", "host", "direction"}
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,8 @@ class ParamPath:
         ``("controller", index, key, rest)`` with ``rest`` a state/input name or a dotted
         sub-path (or ""); ``("run", key)``; ``("model", section, index, sub, key)`` with
         ``section`` in base/story/damper, ``index`` into its list (None for base) and
-        ``sub`` "", "hysteresis" or "actuator".
+        ``sub`` "", "hysteresis" or "actuator" (plan elements: the steps
+        ``("element", i)`` or ``("element", i, "hysteresis")``).
     controller : str or None
         The controller's name (controller paths).
     kind : str or None
@@ -86,7 +89,41 @@ def _damper_names(model_raw: dict) -> list[str]:
 
 
 def _numeric_keys(table: dict) -> list[str]:
-    return [k for k, v in table.items() if k not in _NOT_PARAMETERS and not isinstance(v, dict)]
+    return [k for k, v in table.items() if k not in _NOT_PARAMETERS and not isinstance(v, dict)
+            and not (isinstance(v, list) and v and isinstance(v[0], dict))]
+
+
+def _element_names(level: dict) -> list[str]:
+    els = level.get("element", []) if isinstance(level, dict) else []
+    return [str(e.get("name", f"element{i + 1}")) for i, e in enumerate(els or [])
+            if isinstance(e, dict)]
+
+
+def _element_paths(label: str, level: dict) -> list[str]:
+    out = []
+    for nm, e in zip(_element_names(level), level.get("element", []) or [], strict=True):
+        out += [f"{label}.element.{nm}.{k}" for k in _numeric_keys(e)]
+        if isinstance(e.get("hysteresis"), dict):
+            out += [f"{label}.element.{nm}.hysteresis.{k}"
+                    for k in _numeric_keys(e["hysteresis"])]
+    return out
+
+
+def _element_location(level: dict, rest: list[str]) -> tuple[tuple, str] | None:
+    """``(sub, key)`` of ``element.<name>.<key>`` / ``element.<name>.hysteresis.<key>``
+    in a plan level's table (``sub`` the steps from the level to the key's table)."""
+    if len(rest) not in (3, 4) or rest[0] != "element":
+        return None
+    names = _element_names(level)
+    if rest[1] not in names:
+        return None
+    sub: tuple = ("element", names.index(rest[1]))
+    tab = level["element"][sub[1]]
+    if len(rest) == 4:
+        if rest[2] != "hysteresis" or not isinstance(tab.get("hysteresis"), dict):
+            return None
+        sub, tab = sub + ("hysteresis",), tab["hysteresis"]
+    return (sub, rest[-1]) if rest[-1] in _numeric_keys(tab) else None
 
 
 def valid_paths(study_raw: dict, model_raw: dict, state_names: list[str],
@@ -118,11 +155,11 @@ def valid_paths(study_raw: dict, model_raw: dict, state_names: list[str],
     out += list(RUN_OPTIONS)
     base = model_raw.get("base")
     if isinstance(base, dict):
-        out += [f"base.{k}" for k in _numeric_keys(base)]
+        out += [f"base.{k}" for k in _numeric_keys(base)] + _element_paths("base", base)
     for i, (nm, st) in enumerate(zip(_story_names(model_raw), model_raw.get("story", []) or [],
                                      strict=True)):
         label = f"story.{i + 1}" if nm == f"floor{i + 1}" and "name" not in st else f"story.{nm}"
-        out += [f"{label}.{k}" for k in _numeric_keys(st)]
+        out += [f"{label}.{k}" for k in _numeric_keys(st)] + _element_paths(label, st)
         if isinstance(st.get("hysteresis"), dict):
             out += [f"{label}.hysteresis.{k}" for k in _numeric_keys(st["hysteresis"])]
     for nm, d in zip(_damper_names(model_raw), model_raw.get("damper", []) or [], strict=True):
@@ -188,6 +225,26 @@ def resolve_path(path: str, study_raw: dict, model_raw: dict, state_names: list[
             raise unknown()
         kind = "force" if k == "force_limit" else None
         return ParamPath(path, "controller", ("controller", idx, k, rest), cname, kind)
+    if head in ("story", "base") and "element" in parts[1:3]:  # plan: an element's key
+        if head == "base":
+            level, idx, rest = model_raw.get("base"), None, parts[1:]
+        else:
+            names, tabs = _story_names(model_raw), model_raw.get("story", []) or []
+            ident = parts[1]
+            if ident in names:
+                idx = names.index(ident)
+            elif ident.isdigit() and 1 <= int(ident) <= len(tabs):
+                idx = int(ident) - 1
+            else:
+                raise unknown(f": no story {ident!r}")
+            level, rest = tabs[idx], parts[2:]
+        found = _element_location(level, rest) if isinstance(level, dict) else None
+        if found is None:
+            raise unknown()
+        sub, k = found
+        kind = ({"yield_displacement": "length"} if "hysteresis" in sub
+                else _MODEL_KINDS).get(k, "dimensionless" if "hysteresis" in sub else None)
+        return ParamPath(path, "model", ("model", head, idx, sub, k), kind=kind)
     if head == "base" and len(parts) == 2:
         base = model_raw.get("base")
         if not isinstance(base, dict) or parts[1] not in _numeric_keys(base):
@@ -279,7 +336,7 @@ def apply_values(study_raw: dict, model_raw: dict, assignment: list[tuple[ParamP
         else:
             _, section, idx, sub, k = loc
             tab = m[section] if idx is None else m[section][idx]
-            if sub:
-                tab = tab[sub]
+            for step in (sub if isinstance(sub, tuple) else (sub,) if sub else ()):
+                tab = tab[step]
             tab[k] = value
     return s, m
