@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from reatool.control.weights import gain_to_file_units
+from reatool.dynamics.plant import state_kind
 from reatool.numerics import zoh
 
 __all__ = ["state_labels", "input_labels", "state_scales", "input_scales", "poles_json",
@@ -21,8 +22,9 @@ __all__ = ["state_labels", "input_labels", "state_scales", "input_scales", "pole
 
 
 def state_labels(names: Sequence[str], units) -> list[str]:
-    """Unit labels of displacement (``.z``) and velocity states."""
-    return [units.label("length") if s.endswith(".z") else units.label("velocity")
+    """Unit labels of displacement (``.z``) and velocity states (plan models: also
+    rotations ``.th`` and rotation rates ``.vth``, :func:`reatool.dynamics.state_kind`)."""
+    return [units.label(state_kind(s)) if state_kind(s) != "dimensionless" else "rad"
             for s in names]
 
 
@@ -34,8 +36,7 @@ def input_labels(names: Sequence[str], units) -> list[str]:
 
 def state_scales(names: Sequence[str], units) -> np.ndarray:
     """SI value of one unit of each (displacement or velocity) state."""
-    return np.array([units.scale("length") if s.endswith(".z") else units.scale("velocity")
-                     for s in names], float)
+    return np.array([units.scale(state_kind(s)) for s in names], float)
 
 
 def input_scales(names: Sequence[str], units) -> np.ndarray:

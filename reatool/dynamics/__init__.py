@@ -7,9 +7,9 @@ from reatool.dynamics.linearize import (
     mechanical_parameter_jacobians,
 )
 from reatool.dynamics.modal import Modes, modal_analysis
-from reatool.dynamics.plant import Plant, build_plant
+from reatool.dynamics.plant import Plant, build_plant, state_kind
 from reatool.dynamics.topology import Topology, topology
 
 __all__ = ["Plant", "build_plant", "LinearPlant", "linearize", "mechanical",
            "mechanical_parameter_jacobians", "Modes",
-           "modal_analysis", "Topology", "topology"]
+           "modal_analysis", "Topology", "topology", "state_kind"]

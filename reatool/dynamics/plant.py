@@ -45,7 +45,18 @@ from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
 from reatool.model.schema import Damper, Model, direction_row
 
-__all__ = ["Plant", "build_plant"]
+__all__ = ["Plant", "build_plant", "state_kind"]
+
+_STATE_KINDS = {"z": "length", "ux": "length", "uy": "length", "th": "dimensionless",
+                "v": "velocity", "vx": "velocity", "vy": "velocity", "vth": "frequency",
+                "bw": "dimensionless"}
+
+
+def state_kind(name: str) -> str:
+    """The kind of quantity of a state by its name: ``.z``, ``.ux``, ``.uy`` a length,
+    ``.v``, ``.vx``, ``.vy`` a velocity, ``.th`` an angle (rad, dimensionless), ``.vth``
+    an angular velocity (1/s), ``.bw`` (Bouc–Wen) dimensionless."""
+    return _STATE_KINDS.get(name.rpartition(".")[2], "dimensionless")
 
 _EPS = 1e-300  # keeps pow(|ν|, n) differentiable in n at ν = 0
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from reatool.dynamics.plant import state_kind
 from reatool.errors import InputError
 from reatool.units import UnitSystem
 
@@ -59,9 +60,11 @@ _SI = UnitSystem()
 
 
 def state_units(names: Sequence[str]) -> list[str]:
-    """SI units of states: ``.z`` m, ``.v`` m/s, ``.bw`` (Bouc–Wen, dimensionless) ``-``."""
-    return [_SI.label("length") if n.endswith(".z") else
-            _SI.label("velocity") if n.endswith(".v") else "-" for n in names]
+    """SI units of states: ``.z`` m, ``.v`` m/s, ``.bw`` (Bouc–Wen, dimensionless) ``-``;
+    plan models ``.ux``/``.uy`` m, ``.th`` rad, ``.vx``/``.vy`` m/s, ``.vth`` 1/s."""
+    kinds = [state_kind(n) for n in names]
+    return [_SI.label(k) if k != "dimensionless" else "rad" if n.endswith(".th") else "-"
+            for n, k in zip(names, kinds, strict=True)]
 
 
 def input_units(names: Sequence[str]) -> list[str]:
