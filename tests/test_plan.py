@@ -303,3 +303,28 @@ def test_element_parameters_are_plant_parameters_by_name_and_number():
     assert paths["story.2.element.xn.stiffness"] == i and plant.p0[i] == KX[1] / 2
     assert plant.p0[paths["story.floor3.center_of_mass.y"]] == 2.0
     assert plant.p0[paths["story.floor1.rotational_inertia"]] == M[0] * RG ** 2
+
+
+def test_sensitivity_to_an_element_stiffness_matches_finite_differences(tmp_path):
+    from reatool.analysis.sensitivity import sensitivities
+    from reatool.study import load_study
+
+    d = plan_dict(com=(2.0, 0.0), dampers=[{**TMD, "position": [A, B], "direction": "y"}])
+    write_plan_model(tmp_path / "m.toml", d)
+    study_text = ('model = "m.toml"\nduration = 4.0\ndt = 0.01\nsample_time = 0.01\n'
+                  '[[excitation]]\nkind = "ground"\nrecord = "elcentro"\ndirection = "y"\n'
+                  '[[controller]]\nname = "passive"\nkind = "passive"\n')
+    (tmp_path / "s.toml").write_text(study_text)
+    path = "story.floor1.element.ye.stiffness"
+    (run,) = sensitivities(load_study(tmp_path / "s.toml"), [path], ["floor3.rot.rms"])
+    assert run.validity == "derivative"
+    k0, h = KY[0] / 2, 1e-4 * KY[0] / 2
+    rec = replace(load_record("elcentro"), direction=(0.0, 1.0))
+    rms = []
+    for k in (k0 - h, k0 + h):
+        e = copy.deepcopy(d)
+        e["story"][0]["element"][3]["stiffness"] = k
+        res = simulate(build_plant(model_from_dict(e)), Passive(), [rec],
+                       RunOptions(duration=4.0, dt=0.01, sample_time=0.01), nonlinear=False)
+        rms.append(np.sqrt(np.mean(res.output("floor3.rot") ** 2)))
+    assert run.gradient[path] == pytest.approx((rms[1] - rms[0]) / (2 * h), rel=1e-4)
