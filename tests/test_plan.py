@@ -328,3 +328,34 @@ def test_sensitivity_to_an_element_stiffness_matches_finite_differences(tmp_path
                        RunOptions(duration=4.0, dt=0.01, sample_time=0.01), nonlinear=False)
         rms.append(np.sqrt(np.mean(res.output("floor3.rot") ** 2)))
     assert run.gradient[path] == pytest.approx((rms[1] - rms[0]) / (2 * h), rel=1e-4)
+
+
+def test_bouc_wen_elements_dissipate_and_the_balance_closes():
+    d = plan_dict(com=(2.0, 1.0))
+    for st in d["story"][:2]:
+        st["element"][0]["hysteresis"] = {"alpha": 0.1, "A": 1.0, "beta": 0.5, "gamma": 0.5,
+                                          "n": 2.0, "yield_displacement": 0.002}
+    plant = build_plant(model_from_dict(d))
+    assert plant.state_names[-2:] == ["floor1.xs.bw", "floor2.xs.bw"]
+    assert plant.nonlinear_terms == ("hysteresis of floor1.xs", "hysteresis of floor2.xs")
+    rec = load_record("elcentro").times(2.0)
+    res = simulate(plant, Passive(), [rec, replace(rec, direction=(0.0, 1.0))],
+                   RunOptions(duration=6.0, dt=0.005, sample_time=0.005), nonlinear=True)
+    b = energy_balance(res, plant)
+    assert b.hysteretic > 0 and abs(b.residual) < 1e-3
+    lin = build_plant(model_from_dict(d), hysteresis=False)
+    assert lin.n_x == plant.n_x - 2  # the linear building drops the Bouc–Wen states
+
+
+def test_modal_damping_of_a_plan_model_hits_the_requested_ratios():
+    d = plan_dict(com=(2.5, -1.0), damping=False,
+                  extra={"damping": {"ratio": [0.02, 0.05], "modes": [1, 4]}})
+    modes = modal_analysis(linearize(build_plant(model_from_dict(d))))
+    K, Mm = assemble(d)
+    w = np.sqrt(scipy.linalg.eigh(K, Mm, eigvals_only=True))
+    order = np.argsort(modes.frequencies_hz)
+    # Rayleigh damping keeps the undamped mode shapes: mode i has ζ = α/(2ω) + βω/2
+    zeta = modes.damping_ratios[order]
+    assert zeta[0] == pytest.approx(0.02, rel=1e-6) and zeta[3] == pytest.approx(0.05, rel=1e-6)
+    wd = 2 * np.pi * modes.frequencies_hz[order]
+    assert np.allclose(wd, w, rtol=1e-9)  # |λ| of a classically damped mode is ω
