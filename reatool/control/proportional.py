@@ -205,6 +205,10 @@ class Feedforward(_GainController):
         pl = ctx.plant
         names = pl.disturbance_names
         sel = np.zeros(pl.n_w)
+        if self.disturbance is None and pl.plan:
+            raise InputError("a plan model has wind in x and y (and moments): name the "
+                             "measured one with disturbance = \"<floor>.wind_x\" (or "
+                             "\"ground.acc_x\" …)", key=f"controller.{self.name}.disturbance")
         if self.disturbance is None:
             sel[[i for i, n in enumerate(names) if n.endswith(".wind")]] = 1.0
         elif self.disturbance in names:
