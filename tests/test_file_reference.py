@@ -152,6 +152,54 @@ def _install(monkeypatch, rec: Recorder):
 
 
 # --- probe files: the tables and branches no shipped file reaches ----------------------
+_PROBE_PLAN = """
+name = "plan_probe"
+plan = true
+[base]
+mass = 10.0
+radius_of_gyration = 2.0
+[[base.element]]
+direction = "x"
+position = [0.0, -1.0]
+stiffness = 100.0
+[base.element.hysteresis]
+alpha = 0.1
+beta = 0.5
+gamma = 0.5
+n = 1
+yield_displacement = 0.01
+[[base.element]]
+direction = "y"
+position = [1.0, 0.0]
+stiffness = 100.0
+[[base.element]]
+direction = "30 deg"
+position = [-1.0, 1.0]
+stiffness = 100.0
+[[story]]
+mass = 1.0
+rotational_inertia = 4.0
+center_of_mass = [0.1, 0.0]
+[[story.element]]
+direction = "x"
+position = [0.0, -1.0]
+stiffness = 100.0
+[story.element.hysteresis]
+alpha = 0.1
+beta = 0.5
+gamma = 0.5
+n = 1
+yield_displacement = 0.01
+[[story.element]]
+direction = "y"
+position = [1.0, 0.0]
+stiffness = 100.0
+[[story.element]]
+direction = "x"
+position = [0.0, 1.0]
+stiffness = 100.0
+"""
+
 _PROBE_MODEL = """
 name = "probe"
 units = { length = "m", force = "kN", time = "s" }
@@ -305,7 +353,8 @@ def recorded(tmp_path_factory):
         (tmp / "rayleigh.toml").write_text(_PROBE_DAMPING.format(
             table='rayleigh = { alpha = "0.1 /s", beta = "0.001 s" }'))
         (tmp / "study.toml").write_text(_PROBE_STUDY.format(model=tmp / "probe.toml"))
-        for f in ("probe", "modal", "rayleigh"):
+        (tmp / "plan_probe.toml").write_text(_PROBE_PLAN)
+        for f in ("probe", "modal", "rayleigh", "plan_probe"):
             load_model(tmp / f"{f}.toml")
         load_study(tmp / "study.toml")
         for f in sorted((ROOT / "models").glob("*.toml")):

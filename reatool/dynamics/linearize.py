@@ -88,7 +88,7 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     >>> mech.A.shape, mech.state_names
     ((4, 4), ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v'])
     """
-    n_mech = sum(1 for s in lin.state_names if s.endswith((".z", ".v")))
+    n_mech = sum(1 for s in lin.state_names if not s.endswith(".bw"))
     if n_mech == len(lin.state_names):
         return lin
     n = n_mech // 2

@@ -223,6 +223,57 @@ def _storage_tables() -> list[KeyTable]:
             for kind, fields in STORAGE_FIELDS.items()]
 
 
+_HYSTERESIS_KEYS = (
+    Key("alpha", "number", REQUIRED, "Post- to pre-yield stiffness ratio, in [0, 1]."),
+    Key("A", "number", 1.0, "Bouc–Wen A (positive)."),
+    Key("beta", "number", REQUIRED, "Bouc–Wen beta (not negative; beta + gamma > 0)."),
+    Key("gamma", "number", REQUIRED, "Bouc–Wen gamma."),
+    Key("n", "number", REQUIRED, "Sharpness of the yield, at least 1."),
+    Key("yield_displacement", "length", REQUIRED, "Yield displacement Dy (scales the "
+        "hysteretic variable)."),
+)
+
+_PLAN = "Plan models only"
+
+
+def _plan_level_keys(level: str) -> tuple[Key, ...]:
+    return (
+        Key("rotational_inertia", "inertia", Computed("required in a plan model, or "
+            "radius_of_gyration"), f"{_PLAN}: the mass moment of inertia about the "
+            "level's centre of mass."),
+        Key("radius_of_gyration", "length", None, f"{_PLAN}: instead of "
+            "rotational_inertia, J = m r²."),
+        Key("center_of_mass", "value", Computed("[0, 0]: the plan origin"), f"{_PLAN}: "
+            "the centre of mass [x, y] from the plan origin (lengths)."),
+        Key("element", "array of tables", Computed("required in a plan model"),
+            f"{_PLAN}: the lateral-resisting lines below the level, see "
+            f"``[[{level}.element]]``."),
+    )
+
+
+def _element_table(level: str) -> tuple[KeyTable, KeyTable]:
+    return (
+        KeyTable(f"{level}.element", f"[[{level}.element]]", "A lateral-resisting line "
+                 "(frame, wall, isolator) between the level and the one below, plan models "
+                 "(:doc:`plan_models`).", (
+                     Key("name", "string", Computed("element<i>"), "Name, unique in the "
+                         "level."),
+                     Key("direction", "value", REQUIRED, "\"x\", \"y\" or an angle from "
+                         "x (\"30 deg\"); or a vector [c, s]."),
+                     Key("position", "value", REQUIRED, "A point [x, y] of the line "
+                         "(lengths)."),
+                     Key("stiffness", "stiffness", REQUIRED, "Stiffness along the line (the "
+                         "initial stiffness of a Bouc–Wen element)."),
+                     Key("damping", "damping", 0.0, "Viscous damping along the line."),
+                     Key("hysteresis", "table", None, "Bouc–Wen hysteresis of the element, "
+                         "as ``[story.hysteresis]``."),
+                 )),
+        KeyTable(f"{level}.element.hysteresis", f"[{level}.element.hysteresis]",
+                 "The element's Bouc–Wen hysteresis (keys as ``[story.hysteresis]``).",
+                 _HYSTERESIS_KEYS),
+    )
+
+
 _UNITS = ("Units of bare numbers in the file; any number may instead be a string with "
           "its own unit (``\"0.1 kg*m^2\"``).")
 
@@ -245,6 +296,9 @@ MODEL_FILE: tuple[KeyTable, ...] = (
                      "``[damping]`` (instead of each story's damping)."),
                  Key("rayleigh", "table", None, "Rayleigh damping of the stories, see "
                      "``[rayleigh]`` (instead of each story's damping)."),
+                 Key("plan", "boolean", False, "Every level moves in plan: ux, uy and the "
+                     "rotation θ at the plan origin, its stiffness in "
+                     "``[[story.element]]`` lines (:doc:`plan_models`)."),
              )),
     KeyTable("units", "[units]", _UNITS, (
         Key("length", "string", "m", "Unit of length (``\"in\"``, ``\"cm\"`` …)."),
@@ -254,8 +308,11 @@ MODEL_FILE: tuple[KeyTable, ...] = (
     KeyTable("base", "[base]", "The base-isolation layer: a mass on the isolators, "
              "relative to the ground.", (
                  Key("mass", "mass", REQUIRED, "Mass of the base slab."),
-                 Key("damping", "damping", 0.0, "Viscous damping of the isolators."),
-                 Key("stiffness", "stiffness", REQUIRED, "Stiffness of the isolators."),
+                 Key("damping", "damping", 0.0, "Viscous damping of the isolators "
+                     "(planar models)."),
+                 Key("stiffness", "stiffness", REQUIRED, "Stiffness of the isolators "
+                     "(planar models; in a plan model: its isolator elements)."),
+                 *_plan_level_keys("base"),
              )),
     KeyTable("story", "[[story]]", "One story (its floor mass and the columns below it), "
              "repeated bottom to top.", (
@@ -268,21 +325,14 @@ MODEL_FILE: tuple[KeyTable, ...] = (
                  Key("height", "length", None, "Story height (drift ratios in "
                      "evaluations)."),
                  Key("hysteresis", "table", None, "Bouc–Wen hysteresis, see "
-                     "``[story.hysteresis]``."),
+                     "``[story.hysteresis]`` (planar models; in a plan model, per element)."),
+                 *_plan_level_keys("story"),
              )),
     KeyTable("story.hysteresis", "[story.hysteresis]", "The story's Bouc–Wen "
              "hysteresis (eq. 3.11–3.12 of the REA dissertation; "
-             ":doc:`../theory/hysteresis`).", (
-                 Key("alpha", "number", REQUIRED, "Post- to pre-yield stiffness ratio, in "
-                     "[0, 1]."),
-                 Key("A", "number", 1.0, "Bouc–Wen A (positive)."),
-                 Key("beta", "number", REQUIRED, "Bouc–Wen beta (not negative; beta + "
-                     "gamma > 0)."),
-                 Key("gamma", "number", REQUIRED, "Bouc–Wen gamma."),
-                 Key("n", "number", REQUIRED, "Sharpness of the yield, at least 1."),
-                 Key("yield_displacement", "length", REQUIRED, "Yield displacement Dy "
-                     "(scales the hysteretic variable)."),
-             )),
+             ":doc:`../theory/hysteresis`).", _HYSTERESIS_KEYS),
+    *_element_table("story"),
+    *_element_table("base"),
     KeyTable("damping", "damping = { ratio, modes }", "Classical damping of the stories "
              "by modal ratios: the Rayleigh coefficients through the given fixed-base "
              "modes (one mode: stiffness-proportional).", (
@@ -306,6 +356,10 @@ MODEL_FILE: tuple[KeyTable, ...] = (
                  Key("stiffness", "stiffness", REQUIRED, "Spring stiffness to the host."),
                  Key("actuator", "table", None, "The regenerative electric actuator, see "
                      "``[damper.actuator]``."),
+                 Key("position", "value", Computed("required in a plan model"), f"{_PLAN}: "
+                     "the point [x, y] of the host's plate where the damper stands."),
+                 Key("direction", "value", Computed("required in a plan model"), f"{_PLAN}: "
+                     "the line it moves along (\"x\", \"y\", an angle)."),
              )),
     KeyTable("damper.actuator", "[damper.actuator]", "A ball screw turned by a PM "
              "brushless DC machine (:doc:`../theory/mechanics`): the damper then takes a "

@@ -39,7 +39,9 @@ def _drift_ratio(plant, metrics) -> tuple[dict | str, str | None]:
             v = metrics.value(f"{s.name}.drift_ratio.peak")
         else:
             h = getattr(s, "height", None)
-            d = metrics.value(f"{s.name}.drift.peak")
+            # a plan story: its largest edge drift (the corners' drifts along x and y)
+            d = metrics.value(f"{s.name}.edge_drift.peak" if getattr(plant, "plan", False)
+                              else f"{s.name}.drift.peak")
             if h is None or d is None or not h > 0:
                 return ("skipped: the model gives no story heights (drift ratios need a "
                         "height per story)"), None
