@@ -14,7 +14,7 @@ on a time-shared Linux a call that another process preempts takes whole schedule
 bounded by its QP iterations per call (the Python back end's counts on the same QPs).
 
 Controllers: LQR, sliding mode (boundary layer, saturation) and the neural network
-(learning its weights each call) on the seed's SDOF + TMD (Ex. 4.1 wind, Ts = 0.1 s);
+(learning its weights each call) on the dissertation's SDOF + TMD (Ex. 4.1 wind, Ts = 0.1 s);
 MPC on the 8-story fixed-base building with a top TMD (Ex. 4.3 wind), horizon 50,
 weights of studies/mpc_fixed8_wind.toml, force limit 100 kN.  Targets: LQR/SM/NN below
 1 µs per call, MPC below 0.3 ms.

@@ -1,6 +1,6 @@
 """Speed and agreement of the MPC back ends (issue 6, item 6), measured in one run.
 
-Problem: the seed's 8-story fixed-base building with a top TMD (Table 4.2; 18 states),
+Problem: the dissertation's 8-story fixed-base building with a top TMD (Table 4.2; 18 states),
 its wind (Ex. 4.3: f_i = (i/8)·43.37 kN·(3 sin t + 7 sin 2t + 5 sin 3t + 4 sin 4t)),
 sample time 0.1 s, horizon 50, weights Q on the eight interstory drifts (per cm²),
 R = 1e-12 /N², force limit 500 kN (hard), stroke limit 0.6 m (soft, exact L1 penalty).
@@ -44,7 +44,7 @@ from reatool.control.mpc.osqp_backend import OSQPMPC
 ROOT = Path(__file__).resolve().parents[1]
 LINES: list[str] = []
 TS, N, UMAX, SMAX = 0.1, 50, 5e5, 0.6
-STEPS = 200  # 20 s, the seed's duration for this example
+STEPS = 200  # 20 s, the dissertation's duration for this example
 
 
 def say(text: str = "") -> None:

@@ -1,6 +1,6 @@
 """Cost of AD sensitivities against one run and against central differences.
 
-Case: the seed's 8-story fixed-base building with a top TMD under wind (Ex. 4.3 study,
+Case: the dissertation's 8-story fixed-base building with a top TMD under wind (Ex. 4.3 study,
 20 s, dt = 0.01 s, Ts = 0.1 s: 200 samples × 10 steps) under the Ex. 5.1-type LQR;
 metric ``floor8.disp.rms``; 20 parameters: the 8 stories' stiffness and damping, the
 TMD's mass, damping and stiffness, and the LQR's R (the LQR redesigned with the model).

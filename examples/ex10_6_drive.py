@@ -1,4 +1,4 @@
-"""Seed Ex. 10.6 (Figs. 10.35-10.37): torque drive of the PM brushless DC machine.
+"""Dissertation Ex. 10.6 (Figs. 10.35-10.37): torque drive of the PM brushless DC machine.
 
     python examples/ex10_6_drive.py [--out DIR] [--study FILE] [--duration T]
 
@@ -7,10 +7,10 @@ figures (PNG) and a table (``ex10_6_table.md``, ``ex10_6_table.json``) into DIR 
 ``out/ex10_6``) and prints the table's rows as JSON lines.
 
 The 50 kW, 500 V machine (Rs = 0.11 Ω, Ls = 50 µH, Kb = 0.24588 V·s/rad), 25 kHz PWM, a
-torque command over 20 ms.  The seed's command waveform and rotor position cannot be read
+torque command over 20 ms.  The dissertation's command waveform and rotor position cannot be read
 from the OCR'd figure; the study uses a ±50 N·m square wave (period 10 ms) and a rotor held
 at electrical angle 0, where phase a's emf ramps through zero and its current command is
-zero for either sign of the torque (the seed: "the phase current in phase a remains zero
+zero for either sign of the torque (the dissertation: "the phase current in phase a remains zero
 due to the rotor position").  The pole number is not given; 2 is assumed.  A second case
 turns the rotor at 300 rad/s (commutations, motoring and regeneration), the averaged model
 runs the same windows, and a hysteresis current control runs the first case.

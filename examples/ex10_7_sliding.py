@@ -1,11 +1,11 @@
-"""Seed Ex. 10.7 (Figs. 10.38-10.39) in the closed loop: sliding mode with the averaged
-electrical model, beside the seed's assumptions.
+"""Dissertation Ex. 10.7 (Figs. 10.38-10.39) in the closed loop: sliding mode with the averaged
+electrical model, beside the dissertation's assumptions.
 
     python examples/ex10_7_sliding.py [--out DIR] [--study FILE] [--duration T]
 
 Runs every controller of the study (default ``studies/ex10_7_sliding.toml``, a regular
 study file: ``reatool run`` runs it too) with the study's electrical model, and each once
-more with the seed's assumptions (lossless machine, torque = command, no link-voltage
+more with the dissertation's assumptions (lossless machine, torque = command, no link-voltage
 limit; the same 0.1 Ω source); writes the line current and terminal voltage
 (Figs. 10.38-10.39) and a table (``ex10_7_sliding_table.md``, ``.json``) into DIR (default
 ``out/ex10_7_sliding``) and prints the table's rows as JSON lines.
@@ -46,7 +46,7 @@ def load(path: str | Path, duration: float | None = None) -> Study:
 
 
 def run(path: str | Path, out: Path, duration: float | None = None) -> list[dict[str, Any]]:
-    """Run the study coupled and with the seed's assumptions; write figures and tables
+    """Run the study coupled and with the dissertation's assumptions; write figures and tables
     into ``out``; return the rows."""
     st = load(path, duration)
     if not st.electrical.coupled:
@@ -66,7 +66,7 @@ def run(path: str | Path, out: Path, duration: float | None = None) -> list[dict
         st2 = load(path, duration)
         seed = simulate(st2.plant, st2.controller(r.name), st2.excitations, st2.options,
                         electrical=seed_models, nonlinear=st2.nonlinear)
-        curves[(r.name, "seed's assumptions")] = (seed, seed.electrical)
+        curves[(r.name, "the dissertation's assumptions")] = (seed, seed.electrical)
     rows = []
     for (cname, label), (res, hists) in curves.items():
         for dname, h in hists.items():
@@ -96,7 +96,8 @@ def run(path: str | Path, out: Path, duration: float | None = None) -> list[dict
 
 
 def plot(curves: dict, first: str, out: Path) -> None:
-    """Figs. 10.38-10.39 for the first controller, coupled and with the seed's assumptions."""
+    """Figs. 10.38-10.39 for the first controller, coupled and with the dissertation's
+    assumptions."""
     for fig_name, key, ylabel, title in (
             ("fig10_38_line_current_sm.png", "i_dc", "line current [A]",
              "Fig. 10.38: line current, sliding mode in the loop"),

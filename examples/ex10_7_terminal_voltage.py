@@ -1,4 +1,4 @@
-"""Seed Ex. 10.7 (Figs. 10.38-10.39): terminal voltage of a source with 0.1 Ω, open loop.
+"""Dissertation Ex. 10.7 (Figs. 10.38-10.39): terminal voltage of a source with 0.1 Ω, open loop.
 
     python examples/ex10_7_terminal_voltage.py [--out DIR] [--study FILE] [--duration T]
 
@@ -7,11 +7,11 @@ figures (PNG) and a table (``ex10_7_table.md``, ``ex10_7_table.json``) into DIR 
 ``out/ex10_7``) and prints the table's rows as JSON lines.
 
 The averaged electrical model is driven by the rotor motion and torque command of the
-seed's Ex. 10.1 *LQR* run (:func:`ex10_1_lqr_motion`: the SDOF + TMD + actuator of
+the dissertation's Ex. 10.1 *LQR* run (:func:`ex10_1_lqr_motion`: the SDOF + TMD + actuator of
 ``models/sdof_tmd_rea.toml``, its gain reproduces the checked anchor
 K = [-108.2373, 3.1268, 82.6489, 4.9192] and Table 10.1's LQR peaks), and reports the
-terminal-voltage ripple with the seed's assumption (lossless, torque = command), with the
-copper loss, with the link-voltage limit and with an over-voltage protection.  The seed
+terminal-voltage ripple with the dissertation's assumption (lossless, torque = command), with the
+copper loss, with the link-voltage limit and with an over-voltage protection.  The dissertation
 drives the actuator with its sliding-mode controller in the closed loop: that is
 ``examples/ex10_7_sliding.py``.
 """
@@ -51,7 +51,7 @@ MODEL = ROOT / "models" / "sdof_tmd_rea.toml"
 
 def ex10_1_lqr_motion(duration: float = 100.0, dt: float = 1e-3, sample_time: float = 0.01,
                       model: str | Path = MODEL) -> dict[str, Any]:
-    """Rotor speed and torque command of the seed's Ex. 10.1 LQR run.
+    """Rotor speed and torque command of the dissertation's Ex. 10.1 LQR run.
 
     The SDOF structure + TMD (Ex. 4.1) with the actuator of Ex. 10.1 (the model file),
     linearised at rest on its mechanical states ``[zs, zd, zs', zd']`` in the file's units
@@ -138,7 +138,7 @@ def run(cfg: dict[str, Any], out: Path) -> list[dict[str, Any]]:
                                        rated_power=mc.rated_power, voltage=mc.voltage),
                            drive.control)
     variants = [
-        ("seed's assumption: lossless, Te = Te*", lossless, store, False, math.inf),
+        ("the dissertation's assumption: lossless, Te = Te*", lossless, store, False, math.inf),
         ("copper loss, no voltage limit", drive, store, False, None),
         ("copper loss, link-voltage limit", drive, store, True, None),
         (f"copper loss, over-voltage protection at {vmax.voltage_max:g} V", drive, vmax,
@@ -168,8 +168,8 @@ def run(cfg: dict[str, Any], out: Path) -> list[dict[str, Any]]:
     head = (f"# {cfg['name']}\n\nProxy motion: Ex. 10.1 LQR run, gain K = "
             f"{np.array2string(mot['K'], precision=4)}, zs peak {mot['zs_peak']:.4f} in, "
             f"stroke peak {mot['stroke_peak']:.3f} in, torque peak {mot['torque_peak']:.4f} "
-            f"kip·in (seed Table 10.1: 0.9114, 21.444, 3.3567); peak speed "
-            f"{np.abs(mot['omega']).max():.0f} rad/s.  The seed reports about 15 % "
+            f"kip·in (dissertation Table 10.1: 0.9114, 21.444, 3.3567); peak speed "
+            f"{np.abs(mot['omega']).max():.0f} rad/s.  The dissertation reports about 15 % "
             f"peak-to-peak ripple with its sliding-mode controller.\n\n")
     (out / "ex10_7_table.md").write_text(head + records_table(rows) + "\n", encoding="utf-8")
     (out / "ex10_7_table.json").write_text(json.dumps(rows, indent=1), encoding="utf-8")
@@ -177,7 +177,7 @@ def run(cfg: dict[str, Any], out: Path) -> list[dict[str, Any]]:
 
 
 def plot(results: dict, mot: dict, out: Path) -> None:
-    """Figs. 10.38-10.39 (seed's assumption and copper loss) and the variants."""
+    """Figs. 10.38-10.39 (the dissertation's assumption and copper loss) and the variants."""
     for fig_name, key, ylabel, title in (
             ("fig10_38_line_current.png", "i_dc", "line current [A]",
              "Fig. 10.38: line current (Ex. 10.1 LQR motion)"),

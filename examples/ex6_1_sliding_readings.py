@@ -1,11 +1,11 @@
-"""Seed Ex. 6.1 (Table 6.1): does any reading of the switched gains (eq. 6.70-6.73)
+"""Dissertation Ex. 6.1 (Table 6.1): does any reading of the switched gains (eq. 6.70-6.73)
 reproduce the table?
 
     python examples/ex6_1_sliding_readings.py [--out DIR] [--study FILE] [--quick]
 
-The surfaces are the seed's (pole placement {-1, -2, -3} and quadratic minimisation with
+The surfaces are the dissertation's (pole placement {-1, -2, -3} and quadratic minimisation with
 Q = diag(2000, 1, 1, 1); asserted in tests/test_design_cli.py), so the sliding motion is
-the seed's; what is open is the switched law that reaches and holds the surface.  This
+the dissertation's; what is open is the switched law that reaches and holds the surface.  This
 runs the Ex. 6.1 study (default ``studies/ex6_1_sliding_wind.toml``: linear model,
 measurement time 0.1 s, 100 s of the Ex. 4.1 wind) over
 
@@ -14,10 +14,10 @@ measurement time 0.1 s, 100 s of the Ex. 4.1 wind) over
   plus a switching term),
 - gain margins g from 1.001 to 100,
 - no boundary layer and layers of 1e-4 to 10 in/s (sigma is a velocity),
-- no force limit and the 15 kip of the seed's Figs. 6.2-6.3,
+- no force limit and the 15 kip of the dissertation's Figs. 6.2-6.3,
 
 and compares each run's peak and RMS displacement and stroke with Table 6.1 (and the peak
-force with the 208 kip (P-P) and 64 kip (Q-M) of the seed's Fig. 6.8, without limit).
+force with the 208 kip (P-P) and 64 kip (Q-M) of the dissertation's Fig. 6.8, without limit).
 Writes every run (``ex6_1_readings.csv``) and the best match of each surface, reading and
 limit (``ex6_1_readings_best.md``, ``.json``) into DIR (default ``out/ex6_1_readings``)
 and prints the best matches as JSON lines.  A run that diverges is recorded as such.
@@ -44,7 +44,7 @@ from reatool.study import load_study
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "ex6_1_sliding_wind.toml"
 INCH, KIP = 0.0254, 4448.2216152605
-TABLE = {  # seed Table 6.1: peak and RMS displacement, peak and RMS stroke [in]
+TABLE = {  # dissertation Table 6.1: peak and RMS displacement, peak and RMS stroke [in]
     "pole-placement": (0.9052, 0.3037, 34.1406, 11.9539),
     "quadratic": (0.9246, 0.4291, 33.3344, 13.6624),
 }
@@ -125,9 +125,9 @@ def explore(path: str | Path, out: Path, quick: bool = False) -> list[dict[str, 
             b = min(ok, key=lambda r: r["worst dev [%]"])
             best.append({**b, "runs": len(ok) + n_div, "diverged": n_div,
                          "seed force [kip]": FORCE[method] if lim is None else lim})
-    head = ("# Seed Ex. 6.1, Table 6.1: best match of each reading of eq. 6.70-6.73\n\n"
-            "Deviations from the seed's Table 6.1 (peak and RMS of the displacement and of "
-            "the stroke); the seed's Fig. 6.8 gives the unlimited peak force.\n\n")
+    head = ("# Dissertation Ex. 6.1, Table 6.1: best match of each reading of eq. 6.70-6.73\n\n"
+            "Deviations from the dissertation's Table 6.1 (peak and RMS of the displacement and of "
+            "the stroke); the dissertation's Fig. 6.8 gives the unlimited peak force.\n\n")
     (out / "ex6_1_readings_best.md").write_text(head + records_table(best) + "\n",
                                                 encoding="utf-8")
     (out / "ex6_1_readings_best.json").write_text(json.dumps(best, indent=1),

@@ -381,7 +381,7 @@ def test_ex10_7_sliding_example_writes_its_figures(tmp_path):
     p.write_text(text)
     assert examples_main(["--out", str(tmp_path / "o"), "--study", str(p)]) == 0
     rows = json.loads((tmp_path / "o" / "ex10_7_sliding_table.json").read_text())
-    assert {r["electrical model"] for r in rows} == {"coupled", "seed's assumptions"}
+    assert {r["electrical model"] for r in rows} == {"coupled", "the dissertation's assumptions"}
     for r in rows:  # the terminal voltage is the source's 500 V minus 0.1 Ω times i_dc
         assert r["V_t min [V]"] == pytest.approx(500 - 0.1 * r["i_dc max [A]"], rel=1e-9)
         assert r["V_t max [V]"] == pytest.approx(500 - 0.1 * r["i_dc min [A]"], rel=1e-9)

@@ -3,11 +3,11 @@
 Actuator power ``p_d`` (the output ``<damper>.power``: force × stroke velocity of a
 force input, the machine's ``Te θ'`` of an actuator — what the source supplies, before
 electrical losses and including the ball screw's) is positive while the actuator motors
-and negative while it generates.  From it (seed chapters 4 and 10):
+and negative while it generates.  From it (dissertation chapters 4 and 10):
 
 - energy drawn **with regeneration** ``E(t) = Σ_d ∫₀ᵗ p_d dt`` (the recovered energy is
   stored and used again; one source feeds all dampers), its running maximum over the
-  run ``net_peak`` (the seed's "max. energy with regeneration": the capacity the source
+  run ``net_peak`` (the dissertation's "max. energy with regeneration": the capacity the source
   must supply) and its final value ``drawn = E(T)``;
 - energy drawn **without regeneration** ``Σ_d ∫ max(p_d, 0) dt`` (negative power is
   dissipated as heat; each actuator separately), which never decreases, so its peak is

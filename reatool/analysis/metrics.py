@@ -7,7 +7,7 @@ Metric names (also used by sweeps, reference tables and reports):
 - ``energy.net_peak``, ``energy.without_regen_peak``, ``energy.recovered``,
   ``energy.drawn`` [J] and ``energy.reduction`` [%] (see :mod:`reatool.analysis.energy`);
 - ``disp_force_ratio``: peak top-floor displacement relative to the ground divided by the
-  peak actuator force, ``max_t |y_top| / max_{t,d} |F_d|`` [m/N] (the seed's
+  peak actuator force, ``max_t |y_top| / max_{t,d} |F_d|`` [m/N] (the dissertation's
   "displacement–force ratio", Table 9.1, in cm/kN there); None without any force;
 - ``energy_balance.residual``: relative residual of the energy balance (dimensionless);
 - plan models: ``<level>.edge_drift.peak`` / ``.rms``, the largest drift along an edge of

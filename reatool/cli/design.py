@@ -243,7 +243,7 @@ def si_report(summary: dict, plant) -> dict:
     labels = {"state": sl, "input": il}
     if "surface" in out:
         labels["gain"] = ("sigma = S x with x in SI (" + ", ".join(sl) + "): the designed "
-                          "surface; file_units holds it at the seed's scale in the file's "
+                          "surface; file_units holds it at the dissertation's scale in the file's "
                           "units")
     else:
         labels["gain"] = ("u = -K x: " + ", ".join(sorted(set(il))) + " per unit of each "

@@ -123,7 +123,7 @@ def state_feedback(plant, gain: Any, *, name: str = "state-feedback",
 
 def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
         force_limit: Any = None) -> Controller:
-    """Linear quadratic regulator (seed ch. 5) with weights in the model file's units.
+    """Linear quadratic regulator (dissertation ch. 5) with weights in the model file's units.
 
     Parameters
     ----------
@@ -152,7 +152,7 @@ def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
 
 def proportional(plant, output: str, gain: Any, *, name: str = "P",
                  force_limit: Any = None) -> Controller:
-    """``u = +K·y`` of a named output (the seed's sign), ``K`` in file units.
+    """``u = +K·y`` of a named output (the dissertation's sign), ``K`` in file units.
 
     Examples
     --------
@@ -185,7 +185,7 @@ def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None =
 def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
             gain_margin: float | None = None, boundary_layer: Any = None,
             gains: str | None = None, force_limit: Any = None) -> Controller:
-    """Sliding mode (seed ch. 6): a pole-placement surface (``poles`` [1/s]) or a
+    """Sliding mode (dissertation ch. 6): a pole-placement surface (``poles`` [1/s]) or a
     quadratic-minimisation surface (``Q``, file units); ``boundary_layer`` a velocity
     (file units or a quantity string), ``gains`` ``"scaled"`` or ``"offset"``.
 
@@ -205,7 +205,7 @@ def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
 
 def generation(plant, command: Any, *, name: str = "GEN", band: Any = None,
                safety: Mapping | None = None, force_limit: Any = None) -> Controller:
-    """The 2-quadrant generation mode (seed ch. 10), optionally with a safety monitor
+    """The 2-quadrant generation mode (dissertation ch. 10), optionally with a safety monitor
     ``{"output", "limit", "controller": {inline table}}``.
 
     Examples
@@ -236,7 +236,7 @@ def mpc(plant, *, name: str = "MPC", **keys: Any) -> Controller:
 
 
 def neural(plant, inputs: Any, *, name: str = "NN", **keys: Any) -> Controller:
-    """The on-line learning neural-network controller (seed ch. 7).
+    """The on-line learning neural-network controller (dissertation ch. 7).
 
     Examples
     --------
@@ -251,7 +251,7 @@ def neural(plant, inputs: Any, *, name: str = "NN", **keys: Any) -> Controller:
 
 def fuzzy(plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
           **keys: Any) -> Controller:
-    """The adaptive fuzzy controller (seed ch. 8), its rule base from a training run
+    """The adaptive fuzzy controller (dissertation ch. 8), its rule base from a training run
     (``training = {"controller": {inline table}, "pairs": 50, "duration": …}``).
 
     Examples

@@ -1,7 +1,7 @@
-"""2-quadrant generation mode of the regenerative actuator (seed ch. 10.2–10.3).
+"""2-quadrant generation mode of the regenerative actuator (dissertation ch. 10.2–10.3).
 
 In the generation mode the actuator works strictly as a generator (quadrants II and IV
-of the seed's Fig. 10.2): the controller commands a force or torque of a given
+of the dissertation's Fig. 10.2): the controller commands a force or torque of a given
 magnitude whose polarity opposes the damper's stroke velocity,
 
 ``u_i = −command_i · sgn(ṡ_i)``         (or ``−command_i · sat(ṡ_i / band_i)``),
@@ -20,7 +20,7 @@ within a hold as at the samples, and the integrated actuator work never increase
 (``g`` = stroke acceleration per unit input): the velocity the command stops in two
 steps.  Below it the drive brakes like a damper that holds the stroke — the physics of a
 brake that cannot exceed what stops the motion — and the integration stays stable and
-energy-consistent even for commands that lock the damper (the seed's Ex. 10.2/10.4).
+energy-consistent even for commands that lock the damper (the dissertation's Ex. 10.2/10.4).
 With ``band`` the shape is ``sat(ṡ / band)`` with the full (saturated) command as
 magnitude.  A run with this rule is integrated by RK4 and is not differentiated by
 ``reatool sensitivity``.

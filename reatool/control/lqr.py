@@ -1,4 +1,4 @@
-"""Linear quadratic regulator (seed chapter 5), continuous and sampled.
+"""Linear quadratic regulator (dissertation chapter 5), continuous and sampled.
 
 The design minimises ``J = integral(x' Q x + u' R u + 2 x' N u) dt`` for
 ``x' = A x + B u``; the optimal input is ``u = -K x`` with
@@ -243,7 +243,7 @@ class LQRController(Controller):
     name : str
         The controller's name in the study.
     discrete : bool
-        False: continuous design (:func:`lqr`), the seed's choice, applied through the
+        False: continuous design (:func:`lqr`), the dissertation's choice, applied through the
         engine's sample-and-hold.  True: design for the sampled plant at
         ``ctx.sample_time`` (:func:`dlqr`).
     force_limit : float, optional

@@ -1,7 +1,7 @@
 """Proportional feedback of a named output and feedforward of the measured wind.
 
-Seed chapter 4: ``u = K·y`` with ``y`` an output such as the top-floor or the base
-displacement relative to the ground (note the sign: the seed's gain is positive for a
+Dissertation chapter 4: ``u = K·y`` with ``y`` an output such as the top-floor or the base
+displacement relative to the ground (note the sign: the dissertation's gain is positive for a
 stabilising feedback), and ``u = K·f`` with ``f`` the measured wind force.
 
 Study keys (besides ``name``, ``kind``):
@@ -160,7 +160,7 @@ class Proportional(_GainController):
 
 
 class Feedforward(_GainController):
-    """``u = K·f``: feedforward of the measured wind force (seed Ex. 4.5).
+    """``u = K·f``: feedforward of the measured wind force (dissertation Ex. 4.5).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Sliding-mode control (seed chapter 6): surface design and the diagonalisation law.
+"""Sliding-mode control (dissertation chapter 6): surface design and the diagonalisation law.
 
 For the nominal plant ``x' = A x + B u`` (``n`` states, ``m`` inputs, ``rank B = m``)
 the sliding surface is ``sigma = S x = 0`` with ``S`` an ``m x n`` matrix.
@@ -30,7 +30,7 @@ Both return ``S`` in the original coordinates, normalised by ``S2 = I`` in the r
 form.  A surface is defined up to a nonsingular left factor; the control law below is
 invariant under a scaling of ``S`` (only the boundary-layer width is not).
 
-Control law: the diagonalisation method (eq. 6.61-6.74, "method 1" with the seed's
+Control law: the diagonalisation method (eq. 6.61-6.74, "method 1" with the dissertation's
 weighting ``Q(x, t) = I``).  The new input ``u* = (S B) u`` decouples the reaching
 motion into ``m`` first-order ones, ``sigma_i' = psi_i x + u*_i`` with
 ``psi = S A`` (disturbances neglected).  With switched linear gains
@@ -375,7 +375,7 @@ class SlidingController(Controller):
     SB, SB_inv : ndarray, shape (m, m)
         ``S B`` and its inverse (``u = SB_inv u*``).
     Psi : ndarray, shape (m, n)
-        ``S A`` (the seed's ``psi``).
+        ``S A`` (the dissertation's ``psi``).
     warnings : list of str
         Design-time warnings about the sample time (module docstring), after
         :meth:`design` with a sample time.
@@ -594,7 +594,7 @@ class SlidingController(Controller):
         """The surface in file units and the poles of the sliding motion.
 
         ``surface`` is ``S = B2' [S1, I] T`` in the regular form ``T B = [0; B2]`` of the
-        file-unit plant (the seed's scale, ``S B = B2' B2``), with ``SA``, ``SB``;
+        file-unit plant (the dissertation's scale, ``S B = B2' B2``), with ``SA``, ``SB``;
         ``closed_loop_poles`` the ``n − m`` poles of the sliding motion,
         ``equivalent_control_poles`` ``eig(A − B (S B)⁻¹ S A)``; ``si``: the designed
         ``surface`` (SI states).  A continuous design: ``sample_time`` is not used.
@@ -613,7 +613,7 @@ class SlidingController(Controller):
         Tf = regular_form(Bf)
         S_f = surface_to_file_units(S_si, sx)
         S_f = np.linalg.solve((S_f @ Tf.T)[:, n - m:], S_f)  # [S1, I] T_f
-        S_f = ((Tf @ Bf)[n - m:, :]).T @ S_f  # B2' [S1, I] T_f: the seed's scale, S B > 0
+        S_f = ((Tf @ Bf)[n - m:, :]).T @ S_f  # B2' [S1, I] T_f: the dissertation's scale, S B > 0
         Af = A * sx[None, :] / sx[:, None]
         sl = state_labels(names, units)
         out: dict = {"states": names,
@@ -624,7 +624,7 @@ class SlidingController(Controller):
         out["units"]["gain"] = ("sigma = S x with x in the file's units (" +
                                 ", ".join(sl) + "); S = B2' [S1, I] T "
                                 "in the regular form T B = [0; B2] of the file-unit plant "
-                                "(the seed's scale; S B = B2' B2)")
+                                "(the dissertation's scale; S B = B2' B2)")
         out["closed_loop_poles"] = poles_json(sliding_poles(A, B, S_si))
         Aeq = A - B @ np.linalg.solve(S_si @ B, S_si @ A)
         out["equivalent_control_poles"] = poles_json(np.linalg.eigvals(Aeq))

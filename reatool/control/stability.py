@@ -8,7 +8,7 @@ The sampled loop holds ``u`` over each sample ``Ts`` (zero-order hold) and appli
 
 With the past inputs as extra states the loop is a linear map whose spectral radius
 decides stability.  Used for the root locus and for the critical gain, delay and sample
-time that the seed reports for Ex. 4.1.
+time that the dissertation reports for Ex. 4.1.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ damping ratio ``ζ_d`` that depend on the mass ratio ``μ = m_eff/M*``:
   ``ζ_d = sqrt(μ (1 − μ/4) / (4 (1 + μ)(1 − μ/2)))``.
 
 With a regenerative actuator the damper's stroke also turns the rotor: the damper sees the
-reflected inertia ``J n²`` and damping ``B n²`` (seed eq. 10.9–10.15), so its effective
+reflected inertia ``J n²`` and damping ``B n²`` (dissertation eq. 10.9–10.15), so its effective
 mass is ``m_eff = m_d + J n²``; the tuned stiffness is ``k_d = m_eff (f ω_s)²`` and the
 total damping ``2 ζ_d m_eff f ω_s``, of which the rotor provides ``B n²`` (the damper's
 dashpot is the rest).  An actuator with ``J n²`` of more than a few per cent of ``m_d``

@@ -1,12 +1,12 @@
 """Weighting matrices for quadratic designs (LQR, quadratic sliding surfaces, MPC).
 
 Study files give weights in the model file's units (design.md: "an LQR design is not
-invariant under a change of units; the seed's Q = diag(2000,1,1,1) means kips and
+invariant under a change of units; the dissertation's Q = diag(2000,1,1,1) means kips and
 inches").  :func:`weight_matrix` reads the forms a study may use and, given the SI value
 of one file unit of each entry, returns the SI matrix; :func:`gain_to_file_units` and
 :func:`gain_to_si` convert gains ``u = -K x`` between the two unit systems.
 
-The seed's structural choices of weights (section 5.4) are :func:`energy_weights`
+The dissertation's structural choices of weights (section 5.4) are :func:`energy_weights`
 (eq. 5.26-5.28), :func:`potential_energy_weights` (eq. 5.29) and
 :func:`velocity_weights` (eq. 5.30).
 
@@ -281,7 +281,7 @@ def energy_weights(
     alpha: float = 1.0,
     beta: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Energy-based weights of the seed's eq. (5.26)-(5.28).
+    """Energy-based weights of the dissertation's eq. (5.26)-(5.28).
 
     For ``M z'' + C z' + K z = G u + f`` with state ``x = [z; z']``::
 
@@ -297,7 +297,7 @@ def energy_weights(
     ----------
     K, M : ndarray, shape (n_dof, n_dof)
         Stiffness and mass matrices in the coordinates of the state's displacements
-        (the seed uses displacements relative to the ground; K must be nonsingular).
+        (the dissertation uses displacements relative to the ground; K must be nonsingular).
     G : ndarray, shape (n_dof, m)
         Actuator influence matrix.
     alpha, beta : float
@@ -325,7 +325,7 @@ def energy_weights(
 
 
 def potential_energy_weights(K: np.ndarray) -> np.ndarray:
-    """State weight of the seed's eq. (5.29): ``Q = [[K, 0], [0, 0]]``.
+    """State weight of the dissertation's eq. (5.29): ``Q = [[K, 0], [0, 0]]``.
 
     ``x' Q x / 2 = z' K z / 2`` is the potential (strain) energy of the structure alone;
     velocities are not weighted.
@@ -347,10 +347,10 @@ def potential_energy_weights(K: np.ndarray) -> np.ndarray:
 
 
 def velocity_weights(n_dof: int) -> np.ndarray:
-    """State weight of the seed's eq. (5.30): ``Q = [[0, 0], [0, I]]``.
+    """State weight of the dissertation's eq. (5.30): ``Q = [[0, 0], [0, I]]``.
 
     Only the velocities are weighted, each with one: ``x' Q x`` is the sum of the
-    squared velocities (the kinetic energy with unit masses).  The seed's equation is
+    squared velocities (the kinetic energy with unit masses).  The dissertation's equation is
     OCR-garbled; this is its reading by the layout of eq. (5.29) printed just above it
     (first block row zeros, second block row ``0, I``).
 

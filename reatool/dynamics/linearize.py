@@ -77,7 +77,7 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     Linearised at rest, each Bouc–Wen variable obeys ``ν' = (A/Dy) r'`` and so equals
     ``(A/Dy) r`` along every motion from rest: substituting it removes the redundant
     integrator (an uncontrollable eigenvalue at zero that no Riccati equation can
-    stabilise) and leaves the linear building the seed designs its controllers on.
+    stabilise) and leaves the linear building the dissertation designs its controllers on.
     A plant without hysteresis is returned unchanged.
 
     Examples

@@ -7,7 +7,7 @@ ground-relative coordinates ``q`` the equations are
 
 with ``r = T q`` the link displacements, ``t_d`` the row of ``T`` of damper ``d``
 (stroke ``s_d = t_dᵀ q``), and ``M_eff = M + Σ_d J_d n_d² t_d t_dᵀ`` the mass matrix
-with the rotors' reflected inertia (seed eq. 10.9–10.15).  ``n_d = 2π/pitch`` and a
+with the rotors' reflected inertia (dissertation eq. 10.9–10.15).  ``n_d = 2π/pitch`` and a
 lossy ball screw transmits ``n_d T_d`` with ``T_d`` the torque of
 :func:`reatool.dynamics.screw.screw_torque` instead of ``n_d Te_d`` (``screw_model =
 "seed-ratio"``: ``n_d = 2π η/pitch``, lossless).  A damper without an actuator takes its
@@ -422,7 +422,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             pitch, eta = (P_(d.name, f"actuator.{key}") for key in
                           ("screw_pitch", "screw_efficiency"))
             J, B = P_(d.name, "actuator.inertia"), P_(d.name, "actuator.damping")
-            if act.screw_model == "seed-ratio":  # the seed's ratio 2π η/pitch, no loss
+            if act.screw_model == "seed-ratio":  # the dissertation's ratio 2π η/pitch, no loss
                 nrat = 2 * ca.pi * eta / pitch
                 Fd = nrat * u[k]
             else:  # kinematics 2π/pitch; the efficiency is a loss of the transmitted force

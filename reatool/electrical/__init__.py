@@ -1,4 +1,4 @@
-"""Electrical side of the regenerative actuator (seed sections 10.5-10.8).
+"""Electrical side of the regenerative actuator (dissertation sections 10.5-10.8).
 
 - `machine`: PM brushless DC machine in the a-b-c frame (trapezoidal emf, 3-wire star).
 - `drive`: torque drive - current commands, PWM or hysteresis current control, 2-quadrant
@@ -13,7 +13,7 @@
   coupled closed loop itself is `reatool.simulate.electrical`.
 
 Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``).  The
-seed's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
+the dissertation's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
 """
 
 from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics

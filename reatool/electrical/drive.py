@@ -1,4 +1,4 @@
-"""Torque drive of the PM brushless DC machine (seed section 10.7, Fig. 10.34).
+"""Torque drive of the PM brushless DC machine (dissertation section 10.7, Fig. 10.34).
 
 The torque command ``Te*`` becomes a current magnitude ``I* = Te*/(P Kb)`` and, with the
 rotor position, the phase-current commands ``i_k* = I* g_k(theta_e)``
@@ -6,15 +6,15 @@ rotor position, the phase-current commands ``i_k* = I* g_k(theta_e)``
 sector).  A current controller switches the inverter's three legs:
 
 - `PWMControl`: regularly sampled PI current control with emf feed-forward and a
-  triangular carrier of frequency ``frequency`` (the seed: 25 kHz); the currents are
+  triangular carrier of frequency ``frequency`` (the dissertation: 25 kHz); the currents are
   sampled at the carrier's peaks and valleys, the leg duty ratios held in between.
 - `HysteresisControl`: one comparator per phase with a band ``±band`` around the command.
 
 Regeneration needs no separate logic: a negative torque command reverses the current
 commands (phase currents 180 degrees out of phase with the emfs), and the same switches
-return power to the DC link.  ``quadrants = 2`` is the seed's 2-quadrant generation mode:
+return power to the DC link.  ``quadrants = 2`` is the dissertation's 2-quadrant generation mode:
 motoring commands (``Te*·omega > 0``) are replaced by zero; `generation_command` forms
-the seed's generation-mode command (a magnitude against the direction of motion).
+the dissertation's generation-mode command (a magnitude against the direction of motion).
 
 Protection (`TorqueDrive.reference`): the command is scaled down when the store nears
 full (regenerating) or empty (motoring) and when the charging/discharging power would

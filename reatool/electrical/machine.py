@@ -1,4 +1,4 @@
-"""Permanent-magnet brushless DC machine in the stator a-b-c frame (seed eqs. 10.45-10.62).
+"""Permanent-magnet brushless DC machine in the stator a-b-c frame (dissertation eqs. 10.45-10.62).
 
 Phase equations with the 3-wire (star, neutral not connected) connection, ``L - M`` as the
 effective inductance ``Ls`` (eq. 10.51):
@@ -9,10 +9,10 @@ effective inductance ``Ls`` (eq. 10.51):
 
 with ``f_k`` the trapezoidal emf shape of peak 1 (flat for 120 electrical degrees, linear
 ramps of 60 degrees centred on 0 and 180 degrees for phase a; phases b and c lag by 120 and
-240 degrees).  ``Kb`` is the seed's induced-emf constant: peak phase emf per electrical
+240 degrees).  ``Kb`` is the dissertation's induced-emf constant: peak phase emf per electrical
 rad/s (eq. 10.46), V·s/rad.  With two phases conducting a current ``I`` (120-degree
 operation) the torque is ``Te = P Kb I`` - the torque constant ``P Kb`` (``2 Kb`` for a
-two-pole machine, the seed's ``I* = Te*/(2 Kb)``).  The torque form is the power balance
+two-pole machine, the dissertation's ``I* = Te*/(2 Kb)``).  The torque form is the power balance
 ``Te omega_m = sum e_k i_k`` without the division by speed, so it holds at standstill.
 
 The phase voltages are not the inverter's leg voltages: with the neutral floating,

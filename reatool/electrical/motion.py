@@ -90,7 +90,7 @@ def held_signal(t: Any, values: Any) -> Signal:
 
 def square_wave(amplitude: float, period: float) -> Signal:
     """``+amplitude`` over the first half of every period, ``-amplitude`` over the second
-    (a square torque command such as the seed's Ex. 10.6 test signal).
+    (a square torque command such as the dissertation's Ex. 10.6 test signal).
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""Electrical source and storage on the drive's DC link (seed section 10.8).
+"""Electrical source and storage on the drive's DC link (dissertation section 10.8).
 
 Every store is an open-circuit voltage ``V_oc(x)`` behind a series resistance ``R`` with
 one state ``x``; the DC current ``i`` (positive while discharging, i.e. while the drive
@@ -6,7 +6,7 @@ draws power) makes the terminal voltage ``V_t = V_oc - R i`` and ``dx/dt = deriv
 i)``.  The energy that leaves the store's internal source is ``∫ V_oc i dt = -Δenergy(x)``.
 
 - `VoltageSource`: an ideal source behind a series resistance (a stiff supply, or the
-  seed's battery bank of Ex. 10.7 with 0.1 Ω); its state is the charge delivered [C].
+  the dissertation's battery bank of Ex. 10.7 with 0.1 Ω); its state is the charge delivered [C].
 - `Battery`: charge capacity, open-circuit voltage linear in the state of charge,
   internal resistance; state = state of charge in [0, 1].
 - `Supercapacitor`: capacitance with an ESR and a voltage window; state = capacitor

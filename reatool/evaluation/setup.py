@@ -316,7 +316,7 @@ class EvaluationContext:
 
 def first_mode_period(study: Study) -> float:
     """Period [s] of the building's first mode: the lowest mode of the structure without
-    its dampers (a mass damper adds modes of its own — the seed's soft 8-story damper's
+    its dampers (a mass damper adds modes of its own — the dissertation's soft 8-story damper's
     is the lowest of all), linearised at rest."""
     plant = build_plant(replace(study.model, dampers=()))
     modes = modal_analysis(mechanical(linearize(plant)))

@@ -1,9 +1,9 @@
-"""Wind as a sum of sinusoids (the seed's eq. 3.166), spread over the levels of a building.
+"""Wind as a sum of sinusoids (the dissertation's eq. 3.166), spread over the levels of a building.
 
 ``f(t) = p · Σ_k h_k sin(k ω t)``, ``k = 1 … len(harmonics)``, harmonics ``(3, 7, 5, 4)`` by
 default, amplitude ``p`` [N], fundamental frequency ``ω`` [rad/s].  Level ``i`` of ``n``
 (``i`` from 1, bottom up) receives ``w_i · f(t)`` with the weights of the profile:
-``"uniform"`` (``w_i = 1``), ``"linear"`` (``w_i = i/n``, the seed's 8-story case) or an
+``"uniform"`` (``w_i = 1``), ``"linear"`` (``w_i = i/n``, the dissertation's 8-story case) or an
 explicit list.  Outside ``[start, stop)`` the force is zero.
 
 Which levels the wind acts on (the base or not, a subset of floors) is decided by the
@@ -34,7 +34,7 @@ from reatool.units import UnitSystem, to_si
 __all__ = ["Wind", "DEFAULT_HARMONICS"]
 
 DEFAULT_HARMONICS: tuple[float, ...] = (3.0, 7.0, 5.0, 4.0)
-"""The seed's harmonic amplitudes ``h_k`` of eq. 3.166."""
+"""The dissertation's harmonic amplitudes ``h_k`` of eq. 3.166."""
 
 _WIND_KEYS = ("kind", "amplitude", "frequency", "harmonics", "profile", "start", "stop",
               "levels")

@@ -5,7 +5,7 @@ reatool: ``pip install openseespy`` or ``reatool[opensees]``) that builds the sh
 building in OpenSees — one degree of freedom per mass in the ground frame, nodes for the
 ground (fixed), the base and stories bottom to top and each mass damper; ``zeroLength``
 elements between each level and the one below with an ``Elastic`` material (a linear
-story) or a ``BoucWen`` material (a hysteretic one: OpenSees' ``z`` is the seed's
+story) or a ``BoucWen`` material (a hysteretic one: OpenSees' ``z`` is the dissertation's
 ``Dy ν``, so ``γ_OS = γ / Dyⁿ``, ``β_OS = β / Dyⁿ``, ``A``, ``α``, ``n`` unchanged, no
 degradation) and a ``Viscous`` one (the story's dashpot); each damper on its host with
 its spring and dashpot, plus, with an actuator, the rotor's reflected damping ``B n²``

@@ -13,7 +13,7 @@ __all__ = ["Hysteresis", "Element", "Level", "direction_row", "Actuator", "Dampe
 
 @dataclass(frozen=True)
 class Hysteresis:
-    """Bouc–Wen hysteresis of a story (seed eq. 3.11–3.12).
+    """Bouc–Wen hysteresis of a story (dissertation eq. 3.11–3.12).
 
     Restoring force ``F = alpha k z + (1 - alpha) k Dy nu`` with
     ``nu' = (A z' - beta |z'| |nu|^(n-1) nu - gamma z' |nu|^n) / Dy``.
@@ -113,7 +113,7 @@ class Actuator:
     ``F = eta ratio Te`` while the machine drives the screw (``Te theta' > 0``) and
     ``F = ratio Te / eta_b`` while the screw back-drives the machine, with a smooth
     transition over ``|s'| ≲ loss_smoothing`` (:func:`reatool.dynamics.plant.screw_torque`).
-    ``screw_model = "seed-ratio"``: the seed's reading (Ex. 10.1), ``ratio = 2 pi eta /
+    ``screw_model = "seed-ratio"``: the dissertation's reading (Ex. 10.1), ``ratio = 2 pi eta /
     pitch`` and no loss — a lossless screw with a shorter lead.  The two agree at
     ``eta = 1``.
     """
@@ -237,7 +237,7 @@ class Model:
 
     def without_hysteresis(self) -> Model:
         """The same building with linear elastic stories of stiffness ``k`` (every
-        Bouc–Wen table dropped: the seed's "linear model"; a study's
+        Bouc–Wen table dropped: the dissertation's "linear model"; a study's
         ``hysteresis = false``)."""
         return replace(self, levels=tuple(
             replace(lv, hysteresis=None,

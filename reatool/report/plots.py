@@ -1,4 +1,4 @@
-"""Figures of a study's runs, like the seed's: displacement, interstory drifts, damper
+"""Figures of a study's runs, like the dissertation's: displacement, interstory drifts, damper
 stroke, and actuator force, power and energy (with and without regeneration).
 
 Each ``plot_*`` function returns its matplotlib ``Figure`` (and writes it as a PNG when
@@ -110,7 +110,7 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) ->
 
 
 def plot_actuator(run, plant, units, path: str | Path | None = None) -> Figure:
-    """Actuator force, power and energy of one run (seed Fig. 4.6): the energy drawn
+    """Actuator force, power and energy of one run (dissertation Fig. 4.6): the energy drawn
     with regeneration ``∫p dt`` and without it ``∫max(p, 0) dt``."""
     dampers = [d.name for d in plant.model.dampers]
     res = run.result

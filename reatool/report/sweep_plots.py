@@ -1,5 +1,5 @@
 """Figures of a sweep (PNG): metrics against the swept parameter, one line per controller
-(the seed's sensitivity figures, e.g. Figs. 4.9-4.11), and trade-offs (peak drift
+(the dissertation's sensitivity figures, e.g. Figs. 4.9-4.11), and trade-offs (peak drift
 against peak force, actuator energy against stroke).
 
 Metrics are shown in the study's display units, the parameter in the model file's units

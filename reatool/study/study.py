@@ -6,7 +6,7 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     description = "…"                # optional
     model = "../models/sdof_tmd.toml"
     hysteresis = true                # false: drop the model's Bouc–Wen tables (linear
-                                     # elastic stories of stiffness k, the seed's
+                                     # elastic stories of stiffness k, the dissertation's
                                      # "linear model")
     duration = 100.0
     dt = 0.01                        # integration step
@@ -31,7 +31,7 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     factor = 0.75
 
     [reference]                      # optional: published values to compare with
-    source = "seed Table 4.1"
+    source = "dissertation Table 4.1"
     [reference.P]                    # a controller's name
     "floor1.disp.peak" = 0.9765      # metric name = value (display units, or a string
                                      # with its own unit)
@@ -334,7 +334,8 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
         raise top.error("nonlinear", f"the ball screw of {', '.join(lossy)} loses energy "
                         "(efficiency below 1), a nonlinearity the plant linearised at rest "
                         "drops; run nonlinear = true (the loss is integrated) or give the "
-                        'actuator screw_model = "seed-ratio" (the seed\'s lossless reading)')
+                        'actuator screw_model = "seed-ratio" (the dissertation\'s lossless '
+                        'reading)')
     display = _display_units(top, model)
     excitations = _excitations(top, plant, options.duration, base_dir)
     controllers, tables, seen = [], [], {}

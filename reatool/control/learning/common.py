@@ -2,8 +2,8 @@
 
 - :func:`output_rows`: measured outputs as rows of ``ctx.linear.C`` (mechanical states);
 - :func:`one_sample_gain`: the model's ∂y/∂u over one zero-order-hold sample (``C·Bd``),
-  the Jacobian that ``gradient = "model"`` uses instead of the seed's sign estimate;
-- :func:`sign_estimate`: the seed's ``sign(∂y/∂u) ≈ sign(Δy)·sign(Δu)`` (eqs. 7.8–7.10,
+  the Jacobian that ``gradient = "model"`` uses instead of the dissertation's sign estimate;
+- :func:`sign_estimate`: the dissertation's ``sign(∂y/∂u) ≈ sign(Δy)·sign(Δu)`` (eqs. 7.8–7.10,
   8.32) from the changes between samples;
 - :class:`SymbolicLaw`: evaluate a law written in CasADi on numbers as well;
 - :data:`GRADIENTS`: how ∂y/∂u enters the updates.
@@ -23,7 +23,7 @@ from reatool.numerics import zoh
 __all__ = ["output_rows", "one_sample_gain", "sign_estimate", "SymbolicLaw", "GRADIENTS"]
 
 GRADIENTS = ("sign", "difference", "model")
-"""How ∂y/∂u enters the learning updates: the seed's sign estimate from the changes between
+"""How ∂y/∂u enters the learning updates: the dissertation's sign estimate from the changes between
 samples, the literal ratio of the changes, or the model's one-sample gain."""
 
 

@@ -1,4 +1,4 @@
-"""Adaptive fuzzy control with on-line adaptation (seed chapter 8).
+"""Adaptive fuzzy control with on-line adaptation (dissertation chapter 8).
 
 A fuzzy system with product inference, singleton fuzzifier, centre-average defuzzifier
 and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs
@@ -7,18 +7,18 @@ command ``u`` (file units of force or torque)::
 
     μ_ji = exp(−((x_j − x̄_ji) / σ_ji)²),  Z_i = μ_1i μ_2i,  u = Σ ū_i Z_i / Σ Z_i
 
-(the OCR drops the factor inside the exponential; the factor 2 in the seed's derivatives
+(the OCR drops the factor inside the exponential; the factor 2 in the dissertation's derivatives
 8.20/8.24 fits ``exp(−((x − x̄)/σ)²)`` — under the sign approximation the factor
 changes no update, only the meaning of ``width``).  Where every ``Z_i`` underflows to 0
 the output is 0.
 
 Its M rules come from M input–output pairs recorded, evenly spaced in time, in a run of
-another controller of the study (the seed: 50 pairs of a proportional controller): the
+another controller of the study (the dissertation: 50 pairs of a proportional controller): the
 pair gives the rule's input centres and output centre; every spread starts at ``width``.
 
 Adaptation, once per sample, on the system output error ``e = d − y₁ = −y₁`` of the
 first input (file units), by gradient descent of ``½e²`` (eqs. 8.3–8.6) with the
-seed's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
+the dissertation's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
 
     Δū_i  = η e s
     Δx̄_ji = η e s · sign((ū_i − u)(x_j − x̄_ji))
@@ -90,7 +90,7 @@ def fuzzy_output(x1, x2, ubar, c1, c2, s1, s2):
 
 
 class FuzzyController(Controller):
-    """Adaptive fuzzy controller (seed chapter 8).
+    """Adaptive fuzzy controller (dissertation chapter 8).
 
     Parameters
     ----------

@@ -1,35 +1,35 @@
-"""Neural-network direct control with on-line learning (seed chapter 7).
+"""Neural-network direct control with on-line learning (dissertation chapter 7).
 
 The specialized learning architecture (Figs. 7.3–7.6): a two-layer network — a hidden
 layer of ``hidden`` tanh neurons and one tanh output neuron per plant input, no biases —
 maps the scaled output errors to the command; the plant is a fixed extra layer.
 
-Reading of the seed's (OCR-garbled) equations, as implemented:
+Reading of the dissertation's (OCR-garbled) equations, as implemented:
 
 - network inputs ``x = Ki ∘ (y − d)`` with ``d = 0`` (the displacement, and optionally
   the velocity, relative to the desired zero, Fig. 7.6).  The sign: reatool's ``u`` is
-  the force on the damper (its reaction ``−u`` acts on the structure, the seed's
+  the force on the damper (its reaction ``−u`` acts on the structure, the dissertation's
   proportional ``u = +K·y``), so with all weights +1 this network starts as a
-  stabilising, saturating proportional feedback — the seed's untrained network of
-  Ex. 7.1 (the seed's control force is the one on the structure, Fig. 7.10, hence its
-  "error" input).  The seed's extra input "desired displacement (zero)" is identically
+  stabilising, saturating proportional feedback — the dissertation's untrained network of
+  Ex. 7.1 (the dissertation's control force is the one on the structure, Fig. 7.10, hence its
+  "error" input).  The dissertation's extra input "desired displacement (zero)" is identically
   zero and changes neither the output nor any update, so it is left out;
 - ``h = tanh(W1 x)``, ``a = tanh(W2 h)``, command ``u = Ko ∘ a`` (``Ko = G``, the output
-  gain of Fig. 7.5 placed between network and plant, set by the seed to the peak force of
+  gain of Fig. 7.5 placed between network and plant, set by the dissertation to the peak force of
   an LQ design), then the ``force_limit`` saturation;
 - output error ``e = d − y₁ = −y₁`` of the first input's output, **in the model file's
-  units** (inches in Ex. 7.1: the seed's learning rate 1.0 refers to them);
+  units** (inches in Ex. 7.1: the dissertation's learning rate 1.0 refers to them);
 - eq. 7.9: ``δ2 = f'(n2) ∘ e·s`` with ``s ≈ ∂y/∂a``; eq. 7.5: ``δ1 = f'(n1) ∘ W2ᵀ δ2``;
   eq. 7.7: ``ΔW2 = η δ2 hᵀ``, ``ΔW1 = η δ1 xᵀ`` (``f' = 1 − tanh²``);
-- ``gradient = "sign"`` (the seed, eqs. 7.8–7.10, changes between samples):
+- ``gradient = "sign"`` (the dissertation, eqs. 7.8–7.10, changes between samples):
   ``s = −sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})``.  The estimate from the changes
   follows the closed-loop trajectory (Fig. 7.10), whose slope has the sign of the
-  feedback (+ here, − in the seed's force-on-the-structure convention), opposite to the
-  plant's ∂y/∂u; the minus sign gives the seed's reading of it (∂y/∂u < 0 "most of the
+  feedback (+ here, − in the dissertation's force-on-the-structure convention), opposite to the
+  plant's ∂y/∂u; the minus sign gives the dissertation's reading of it (∂y/∂u < 0 "most of the
   time") and reproduces Table 7.1 (peak displacement 1.0079 in against 1.0078).
   ``gradient = "difference"`` runs the ratio literally, ``+sign(Δy)·sign(Δu)``: the
   network then unlearns (peak 4.0 in, worse than passive) — kept to show it;
-  ``gradient = "model"`` (beyond the seed): ``s = ∂y₁/∂a`` of the model — the one-sample
+  ``gradient = "model"`` (beyond the dissertation): ``s = ∂y₁/∂a`` of the model — the one-sample
   zero-order-hold gain ``C·Bd`` of the linearisation times ``Ko``, in file units per unit
   of network output (much smaller than 1: pair it with a larger learning rate);
 - timing: at sample ``k`` the error ``e_k`` is back-propagated through the forward pass
@@ -66,7 +66,7 @@ def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1
                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Initial weights ``W1 (n_hidden, n_in)``, ``W2 (n_out, n_hidden)``.
 
-    ``value`` a number: every weight equals it (the seed: 1.0); ``"random"``: uniform
+    ``value`` a number: every weight equals it (the dissertation: 1.0); ``"random"``: uniform
     in [−1, 1) from ``numpy.random.default_rng(seed)`` (W1 first, row-major, then W2).
     """
     if isinstance(value, str):
@@ -80,7 +80,7 @@ def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1
 
 
 class NeuralController(Controller):
-    """Two-layer tanh network trained on line through the plant (seed chapter 7).
+    """Two-layer tanh network trained on line through the plant (dissertation chapter 7).
 
     Parameters
     ----------
