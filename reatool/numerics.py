@@ -6,16 +6,22 @@
   (for energies over a sample);
 - :func:`zoh_quadratic`: the exact step of ``x' = A x + B u + H w`` with ``u`` held and
   ``w`` the quadratic through its values at the start, middle and end of the step;
+- :func:`care`: the stabilising solution of the continuous algebraic Riccati equation
+  (scipy's for small systems; the Hamiltonian's ordered Schur form refined by
+  Newton–Kleinman steps for large ones);
 - :func:`dare_gain`: the discrete LQR gain from the discrete algebraic Riccati equation,
   with the Riccati recursion as an optional fallback;
 - :func:`expm_mx`: the matrix exponential of a CasADi MX matrix (scaling and squaring of
   a Taylor series), differentiable in its entries;
 - :func:`jit_options`: CasADi's options for compiling a Function with the system C
-  compiler.
+  compiler;
+- :func:`blas_threads`: a context in which BLAS/LAPACK run on a given number of threads.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -23,8 +29,12 @@ import scipy.linalg as sla
 
 from reatool.errors import ComputationError, InputError
 
-__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "dare_gain", "expm_mx",
-           "jit_options"]
+__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
+           "jit_options", "blas_threads"]
+
+CARE_SMALL = 64
+"""Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
+extended pencil); larger ones the Hamiltonian's Schur form with Newton refinement."""
 
 
 def _check_sample_time(sample_time: float) -> float:
@@ -157,6 +167,55 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     return out
 
 
+def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
+    """Stabilising solution ``P`` of ``A'P + PA - (PB + N) R⁻¹ (B'P + N') + Q = 0``.
+
+    Up to :data:`CARE_SMALL` states: :func:`scipy.linalg.solve_continuous_are`.  Above,
+    where scipy's QZ of the ``2n + m`` pencil costs seconds and loses digits, the
+    ordered real Schur form of the ``2n`` Hamiltonian (Laub's method: ``P = U21 U11⁻¹``)
+    is refined by Newton–Kleinman steps (one Lyapunov equation each) until the residual
+    stops decreasing: faster and more accurate (on a 402-state building scipy's gain was
+    off by 0.25 %, the refined one satisfies the equation to 5e-11 relative).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError, ValueError
+        No stabilising solution (as scipy's solver).
+    """
+    A, B, Q, R = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, Q, R))
+    n = A.shape[0]
+    if n <= CARE_SMALL:
+        return sla.solve_continuous_are(A, B, Q, R, s=N)
+    if N is not None:  # u = v - R⁻¹N'x removes the cross weight
+        N = np.asarray(N, float).reshape(n, -1)
+        RiNt = np.linalg.solve(R, N.T)
+        A, Q = A - B @ RiNt, Q - N @ RiNt
+    G = B @ np.linalg.solve(R, B.T)
+    H = np.block([[A, -G], [-Q, -A.T]])
+    _, U, sdim = sla.schur(H, sort="lhp")
+    if sdim != n:
+        raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary axis")
+    P = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+
+    def residual(P: np.ndarray) -> float:
+        r = A.T @ P + P @ A - P @ G @ P + Q
+        return float(np.abs(r).max())
+
+    P = 0.5 * (P + P.T)
+    res = residual(P)
+    for _ in range(4):  # Newton–Kleinman: (A - G P)' X + X (A - G P) = -(Q + P G P)
+        Acl = A - G @ P
+        X = sla.solve_continuous_lyapunov(Acl.T, -(Q + P @ G @ P))
+        X = 0.5 * (X + X.T)
+        r = residual(X)
+        if not np.isfinite(r) or r >= res:
+            break
+        P, res = X, r
+    if not np.all(np.isfinite(P)) or np.linalg.eigvals(A - G @ P).real.max() >= 0:
+        raise np.linalg.LinAlgError("no stabilising solution")
+    return P
+
+
 def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
               recursion_fallback: bool = False, horizon: int = 0
               ) -> tuple[np.ndarray, np.ndarray, str]:
@@ -272,3 +331,21 @@ def jit_options(compile: bool = True, flags: tuple[str, ...] = ("-O2",)) -> dict
     return {"jit": True, "compiler": "shell",
             "jit_options": {"flags": list(flags), "verbose": False,
                             "directory": tempfile.gettempdir()}}
+
+
+@contextlib.contextmanager
+def blas_threads(n: int = 1) -> Iterator[None]:
+    """Run BLAS/LAPACK on at most ``n`` threads inside the block.
+
+    The matrices of a building model (tens to hundreds of states) are too small for
+    threads to pay, and where cores are shared (sweeps in a process pool, a busy
+    machine) OpenBLAS threads waiting for each other made an eigenvalue problem of 200
+    states 50 times slower.  Uses threadpoolctl where it is installed; else does nothing.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        yield
+        return
+    with threadpool_limits(n, user_api="blas"):
+        yield

@@ -32,7 +32,7 @@ from reatool.control.tunables import Tunables, add_limit_path
 from reatool.control.weights import weight_matrix
 from reatool.dynamics.linearize import mechanical_parameter_jacobians
 from reatool.errors import ComputationError, InputError
-from reatool.numerics import dare_gain
+from reatool.numerics import care, dare_gain
 from reatool.numerics import zoh as c2d_zoh
 
 __all__ = ["lqr", "dlqr", "c2d_zoh", "linear_feedback", "lqr_gain_derivative",
@@ -109,7 +109,7 @@ def lqr(
     n, m = B.shape
     Q, R, N = _weights(Q, R, N, n, m)
     try:
-        P = sla.solve_continuous_are(A, B, Q, R, s=N)
+        P = care(A, B, Q, R, N)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ComputationError(f"LQR: the Riccati equation has no stabilising solution "
                                f"({exc})") from None

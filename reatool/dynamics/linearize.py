@@ -1,7 +1,15 @@
-"""Linearisation of the symbolic plant by automatic differentiation."""
+"""Linearisation of the symbolic plant by automatic differentiation.
+
+The Jacobians are evaluated numerically in forward mode (one directional derivative of
+``f`` and ``h`` per state, input and disturbance, all in one call): building them as
+symbolic expressions cost seconds for a 200-story building (the dense Jacobian of a
+graph of N² operations), evaluating the forward derivative costs a fraction of that and
+gives the same numbers.  Linearisations are cached per plant and point.
+"""
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import casadi as ca
@@ -57,10 +65,56 @@ def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
     u0 = np.zeros(plant.n_u) if u0 is None else np.asarray(u0, float)
     w0 = np.zeros(plant.n_w) if w0 is None else np.asarray(w0, float)
     p = plant.p0 if p is None else np.asarray(p, float)
-    A, B, H, C, D, Dw = (np.array(m, dtype=float).reshape(m.shape) for m in
-                         plant.jacobians(x0, u0, w0, p))
+    cache = _Cache.of(plant)
+    key = b"".join(np.ascontiguousarray(v, float).tobytes() for v in (x0, u0, w0, p))
+    if key not in cache.points:
+        mats = cache.jacobians(x0, u0, w0, p)
+        if len(cache.points) >= _KEEP:
+            cache.points.pop(next(iter(cache.points)))
+        cache.points[key] = mats
+    A, B, H, C, D, Dw = (m.copy() for m in cache.points[key])
     return LinearPlant(A, B, H, C, D, Dw, list(plant.state_names), list(plant.input_names),
-                       list(plant.disturbance_names), list(plant.output_names), x0, u0, w0)
+                       list(plant.disturbance_names), list(plant.output_names), x0.copy(),
+                       u0.copy(), w0.copy())
+
+
+_KEEP = 8
+"""Linearisations kept per plant (a sweep point, an event segment: a few points)."""
+
+
+class _Cache:
+    """The forward-derivative Functions of a plant and its recent linearisations."""
+
+    _by_plant: dict[int, _Cache] = {}
+
+    def __init__(self, plant: Plant):
+        self.f_fwd = plant.f.forward(1)
+        self.h_fwd = plant.h.forward(1)
+        self.sizes = (plant.n_x, plant.n_u, plant.n_w, plant.n_p, plant.n_y)
+        self.points: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+    @classmethod
+    def of(cls, plant: Plant) -> _Cache:
+        key = id(plant)
+        cache = cls._by_plant.get(key)
+        if cache is None:
+            cache = cls._by_plant[key] = cls(plant)
+            weakref.finalize(plant, cls._by_plant.pop, key, None)
+        return cache
+
+    def jacobians(self, x0, u0, w0, p) -> tuple[np.ndarray, ...]:
+        """``A, B, H, C, D, Dw``: forward derivatives along every state, input and
+        disturbance direction (one evaluation with the identity as seeds)."""
+        nx, nu, nw, n_p, ny = self.sizes
+        nz = nx + nu + nw
+        seeds = np.eye(nz)
+        sx, su, sw = seeds[:nx], seeds[nx:nx + nu], seeds[nx + nu:]
+        sp = np.zeros((n_p, nz))
+        Jf = np.array(self.f_fwd(x0, u0, w0, p, np.zeros(nx), sx, su, sw, sp), float)
+        Jh = np.array(self.h_fwd(x0, u0, w0, p, np.zeros(ny), sx, su, sw, sp), float)
+        Jf, Jh = Jf.reshape(nx, nz), Jh.reshape(ny, nz)
+        o = nx + nu
+        return (Jf[:, :nx], Jf[:, nx:o], Jf[:, o:], Jh[:, :nx], Jh[:, nx:o], Jh[:, o:])
 
 
 def mechanical(lin: LinearPlant) -> LinearPlant:
