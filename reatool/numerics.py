@@ -13,15 +13,25 @@
   with the Riccati recursion as an optional fallback;
 - :func:`expm_mx`: the matrix exponential of a CasADi MX matrix (scaling and squaring of
   a Taylor series), differentiable in its entries;
-- :func:`jit_options`: CasADi's options for compiling a Function with the system C
-  compiler;
+- :func:`compile_function`, :func:`compile_shared`: a CasADi Function or C source
+  compiled with the system C compiler, in a temporary directory that is always removed,
+  the shared library cached by a hash of the graph (:func:`cache_directory`);
+- :func:`jit_options`: CasADi's own options for compiling a Function (its generated
+  files in the temporary directory; no cache);
 - :func:`blas_threads`: a context in which BLAS/LAPACK run on a given number of threads.
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,7 +40,8 @@ import scipy.linalg as sla
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
-           "jit_options", "blas_threads"]
+           "jit_options", "blas_threads", "compile_function", "compile_shared",
+           "cache_directory", "compiler_available"]
 
 CARE_SMALL = 64
 """Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
@@ -349,3 +360,135 @@ def blas_threads(n: int = 1) -> Iterator[None]:
         return
     with threadpool_limits(n, user_api="blas"):
         yield
+
+
+# --- compiling with a cache -------------------------------------------------------------
+
+def cache_directory() -> Path:
+    """Where compiled code is kept: ``$REATOOL_CACHE``, else ``$XDG_CACHE_HOME/reatool``
+    (``~/.cache/reatool``); a directory that cannot be written falls back to one under the
+    temporary directory."""
+    base = os.environ.get("REATOOL_CACHE")
+    if not base:
+        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
+                                                                ".cache")
+        base = os.path.join(xdg, "reatool")
+    path = Path(base) / "jit"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if os.access(path, os.W_OK):
+            return path
+    except OSError:
+        pass
+    path = Path(tempfile.gettempdir()) / f"reatool-jit-{os.getuid()}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _compiler() -> str | None:
+    cc = os.environ.get("CC") or "gcc"
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def compiler_available() -> bool:
+    """Whether a C compiler is there (and ``REATOOL_NO_JIT`` is not set)."""
+    return not os.environ.get("REATOOL_NO_JIT") and _compiler() is not None
+
+
+@functools.lru_cache(maxsize=1)
+def _compiler_id() -> str:
+    cc = _compiler() or "none"
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        return cc + out.stdout.splitlines()[0] if out.stdout else cc
+    except (OSError, subprocess.SubprocessError):
+        return cc
+
+
+def _key(parts: Sequence[bytes]) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(len(part).to_bytes(8, "little"))
+        h.update(part)
+    return h.hexdigest()[:40]
+
+
+def compiled_path(source: str | bytes, flags: Sequence[str] = ("-O2",)) -> Path:
+    """Where :func:`compile_shared` keeps the library of ``source`` (C source, or any
+    bytes that identify it; the file may not exist yet)."""
+    data = source.encode() if isinstance(source, str) else source
+    key = _key([data, " ".join(flags).encode(), _compiler_id().encode()])
+    return cache_directory() / f"{key}.so"
+
+
+def compile_shared(source: str, flags: Sequence[str] = ("-O2",), *,
+                   name: str = "code", key: bytes | None = None) -> Path:
+    """Compile C ``source`` into a shared library (cached) and return its path.
+
+    The source is written and compiled in a temporary directory that is removed
+    afterwards, also when the compile fails or is interrupted; the library moves into
+    the cache (:func:`cache_directory`) under a hash of the source, the flags and the
+    compiler, so that the same code is compiled once.
+
+    Raises
+    ------
+    ComputationError
+        No compiler, or the compile failed.
+    """
+    target = compiled_path(source, flags)
+    if target.exists():
+        return target
+    cc = _compiler()
+    if cc is None or os.environ.get("REATOOL_NO_JIT"):
+        raise ComputationError("no C compiler to compile with (install gcc, or run "
+                               "uncompiled)")
+    with tempfile.TemporaryDirectory(prefix="reatool-jit-") as tmp:
+        src = Path(tmp) / f"{name}.c"
+        src.write_text(source)
+        lib = Path(tmp) / f"{name}.so"
+        cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(lib), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp)
+        if res.returncode != 0:
+            raise ComputationError(f"the C compiler failed: {res.stderr.strip()[:500]}")
+        # into the cache atomically (a temporary name in the cache, then rename)
+        fd, part = tempfile.mkstemp(dir=target.parent, prefix=".part-", suffix=".so")
+        os.close(fd)
+        try:
+            shutil.copyfile(lib, part)
+            os.replace(part, target)
+        finally:
+            if os.path.exists(part):
+                os.remove(part)
+    return target
+
+
+def compile_function(F: Any, flags: Sequence[str] = ("-O2",)) -> Any:
+    """A CasADi Function compiled with the system C compiler (cached by its graph).
+
+    The key is a hash of the Function's serialisation, so that a repeated run or sweep
+    loads the library compiled before instead of compiling again.
+
+    Returns
+    -------
+    casadi.Function
+        The compiled Function (``casadi.external``), same inputs and outputs.
+    """
+    import casadi as ca
+
+    name = F.name()
+    key = F.serialize().encode() + ca.__version__.encode()
+    path = compiled_path(key, flags)
+    if not path.exists():
+        path = compile_shared(_generated_source(F), flags, name=name, key=key)
+    return ca.external(name, str(path))
+
+
+def _generated_source(F: Any) -> str:
+    """The C code CasADi generates for ``F`` (in a temporary directory)."""
+    import casadi as ca
+
+    with tempfile.TemporaryDirectory(prefix="reatool-cg-") as tmp:
+        cg = ca.CodeGenerator(f"{F.name()}.c", {"with_header": False})
+        cg.add(F)
+        cg.generate(tmp + os.sep)
+        return (Path(tmp) / f"{F.name()}.c").read_text()

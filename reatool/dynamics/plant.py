@@ -24,7 +24,7 @@ import numpy as np
 from reatool.dynamics.topology import Topology, topology
 from reatool.model.schema import Damper, Model
 
-__all__ = ["Plant", "build_plant"]
+__all__ = ["Plant", "build_plant", "bouc_wen_rate"]
 
 _EPS = 1e-300  # keeps pow(|ν|, n) differentiable in n at ν = 0
 
@@ -137,6 +137,45 @@ class Plant:
         return out
 
 
+    def hysteresis_rates(self) -> tuple[np.ndarray, ca.Function]:
+        """The Bouc–Wen rows of ``f`` in matrix form: ``ν' = rate(R x, ν, p)``.
+
+        ``R`` (n_h × n_x) maps the state to the drift velocities of the hysteretic stories
+        and ``rate`` is :func:`bouc_wen_rate` story by story (O(n_h) operations), so that
+        an integrator can step the linear rest of ``f`` with matrices.
+
+        Returns
+        -------
+        R : numpy.ndarray, shape (n_h, n_x)
+        rate : casadi.Function
+            ``(rd, nu, p) -> nu_dot``.
+        """
+        topo, n = self.topology, self.topology.n
+        names = [s[:-len(".bw")] for s in self.state_names[self.n_measured:]]
+        T = topo.relative
+        P = T if self.model.coordinates == "interstory" else np.eye(n)
+        drift_of_zd = T @ np.linalg.inv(P)
+        R = np.zeros((len(names), self.n_x))
+        rd = ca.SX.sym("rd", len(names))
+        nu = ca.SX.sym("nu", len(names))
+        rates = []
+        for h, name in enumerate(names):
+            j = topo.index(name)
+            R[h, n:2 * n] = drift_of_zd[j]
+            pre = _prefix(topo.masses[j].element)
+            A, be, ga, ne, Dy = (self.p[self.param_index(f"{pre}.hysteresis.{k}")] for k in
+                                 ("A", "beta", "gamma", "n", "yield_displacement"))
+            rates.append(bouc_wen_rate(rd[h], nu[h], A, be, ga, ne, Dy))
+        return R, ca.Function("bouc_wen_rates", [rd, nu, self.p], [ca.vertcat(*rates)],
+                              ["rd", "nu", "p"], ["nu_dot"])
+
+
+def bouc_wen_rate(rd, nu, A, beta, gamma, n, Dy):
+    """``ν'`` of a Bouc–Wen story (seed eq. 3.12) from its drift velocity ``rd``."""
+    a = ca.fabs(nu) + _EPS
+    return (A * rd - beta * ca.fabs(rd) * a ** (n - 1) * nu - gamma * rd * a ** n) / Dy
+
+
 def _lookup(names: list[str], name: str, what: str) -> int:
     try:
         return names.index(name)
@@ -245,9 +284,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             h = hyst.index(j)
             al, A, be, ga, ne, Dy = (P_(m.name, f"hysteresis.{s}") for s in
                                      ("alpha", "A", "beta", "gamma", "n", "yield_displacement"))
-            a = ca.fabs(nu[h]) + _EPS
-            nudot.append((A * rd[j] - be * ca.fabs(rd[j]) * a ** (ne - 1) * nu[h]
-                          - ga * rd[j] * a ** ne) / Dy)
+            nudot.append(bouc_wen_rate(rd[j], nu[h], A, be, ga, ne, Dy))
             F_h = (1 - al) * k * Dy * nu[h]
             F_rest.append(al * k * r[j] + F_h)
             E_pot += 0.5 * al * k * r[j] ** 2

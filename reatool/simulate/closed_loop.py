@@ -15,15 +15,25 @@ The run state between samples and the per-step records are laid out by one
 *symbolic*: the controller is written in CasADi, the sample is one Function and the run
 its ``mapaccum`` over the samples — one Function, batchable with ``map`` and
 differentiable with respect to the parameters (:meth:`ClosedLoop.function`,
-:meth:`ClosedLoop.differentiable_function`).  *stepping*: the plant part of the sample as
-a Function, called from a Python loop that evaluates the controller (MPC, Python
-callables; :meth:`ClosedLoop.stepping`).  Both use the same arithmetic and agree to
-round-off.  :meth:`ClosedLoop.run` chooses the path.
+:meth:`ClosedLoop.differentiable_function`).  A linear plant enters that graph as
+constant matrices (one matrix–vector product per step, :mod:`~reatool.simulate.matrices`),
+expanded into scalar operations only for small models.  *stepping*: a Python loop over
+the samples that evaluates the controller (MPC, Python callables; :meth:`ClosedLoop.
+stepping`); where the plant part has a matrix form it is stepped with numpy (BLAS) for
+many columns at once (:mod:`~reatool.simulate.engine`), else its sample Function is
+called.  *compiled*: that matrix-form loop as C, with the controller's generated code
+(:mod:`~reatool.simulate.cloop`).  All paths use the same arithmetic and agree to
+round-off.  :meth:`ClosedLoop.run` chooses the path and engine by the size of the
+problem (:meth:`ClosedLoop.engine`), :meth:`ClosedLoop.run_batch` runs many columns
+(records, parameter sets) in one call.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -31,23 +41,40 @@ import numpy as np
 from reatool.control.base import Controller
 from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
-from reatool.numerics import jit_options
+from reatool.numerics import blas_threads, compiler_available, jit_options
 from reatool.simulate.actuator import Actuator, actuator_for
+from reatool.simulate.cloop import CLoop
 from reatool.simulate.disturbance import sample_data
+from reatool.simulate.engine import MatrixLoop, step_disturbance
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
+from reatool.simulate.matrices import LoopMatrices, loop_matrices
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.simulate.step import (
     N_FLOWS,
+    flow_terms,
     linear_view,
     parametric_step,
     step_function,
     uses_linear_model,
 )
 
-__all__ = ["ClosedLoop", "PATHS"]
+__all__ = ["ClosedLoop", "PATHS", "ENGINES"]
 
-PATHS = ("auto", "symbolic", "stepping")
+PATHS = ("auto", "symbolic", "stepping", "compiled")
+ENGINES = ("vm", "jit", "blas", "compiled")
+"""How a run was computed (``Result.info["engine"]``): ``vm`` — CasADi's virtual
+machine (the symbolic run Function, or the stepping loop's plant Function); ``jit`` —
+the symbolic run Function compiled by the system C compiler; ``blas`` — the stepping loop
+with the plant part in matrix form (numpy/BLAS products); ``compiled`` — that loop
+compiled as C together with the controller's generated code."""
+
+_CALLS_TO_COMPILE = 8
+"""A loop called this many times (a sweep's points) is compiled where it can be."""
+
+EXPAND_STATES = 24
+"""Up to this many states the symbolic sample is expanded into scalar operations
+(fastest for small models); above, it keeps its matrix–vector products."""
 
 
 class ClosedLoop:
@@ -84,6 +111,7 @@ class ClosedLoop:
         self.t0 = float(t0)
         self.p = np.asarray(plant.p0 if p is None else p, float)
         self.lin = linearize(plant, p=self.p)  # the exact discretisation uses these values
+        self.nonlinear = bool(nonlinear)
         self.linear = uses_linear_model(plant, nonlinear, opt.method)
         self.model_plant = linear_view(plant, self.lin) if self.linear else plant
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
@@ -92,8 +120,6 @@ class ClosedLoop:
         self.L = -((0 - self.D) // self.n_sub) + 1  # delay-line length in samples
         self.actuator = (actuator_for(controller, plant, self.model_plant.n_x)
                          if actuator is None else actuator)
-        self.step = step_function(self.model_plant, opt.dt, opt.method, opt.substeps,
-                                  opt.energy, self.actuator.stage_rule)
         nu = plant.n_u
         ne = N_FLOWS if opt.energy else 0
         self.layout = RunLayout(
@@ -101,20 +127,40 @@ class ClosedLoop:
             self.actuator.n_state,
             (("X", self.model_plant.n_x), ("Y", plant.n_y), ("U", nu), ("Ework", ne))
             + tuple(self.actuator.records), self.n_sub)
-        self._build()
 
     # --- the pieces of one sample -----------------------------------------------
+    @cached_property
+    def step(self) -> ca.Function:
+        """The plant step ``(x_next, flows) = step(x, u, w3, p)`` (symbolic; exact for a
+        linear run, RK4 otherwise: :func:`reatool.simulate.step.step_function`)."""
+        opt = self.options
+        return step_function(self.model_plant, opt.dt, opt.method, opt.substeps,
+                             opt.energy, self.actuator.stage_rule)
+
+    @cached_property
+    def matrices(self) -> LoopMatrices | None:
+        """The plant part in matrix form (:func:`reatool.simulate.matrices.loop_matrices`),
+        or None: an actuator model other than the ideal one, a continuous drive rule, or a
+        plant without one."""
+        if type(self.actuator) is not Actuator:
+            return None
+        opt = self.options
+        return loop_matrices(self.plant, self.model_plant, self.lin, opt.dt, opt.method,
+                             opt.substeps, opt.energy, self.p)
+
     def offset(self, j: int) -> int:
         """Which delay-line entry (0: this sample's command) acts in sub-step ``j``."""
         return -((j - self.D) // self.n_sub)
 
-    def _steps(self, x, E, a, buf, Wk, p, pa, step, *extra):
+    def _steps(self, x, E, a, buf, Wk, p, pa, step, *extra, outputs=None):
         """The ``n_sub`` integration steps of one sample with the delayed, held input.
 
+        ``outputs(x, u, w, p)``: the outputs of a step (default the plant's ``h``).
         Returns the state, flows and actuator state after the sample and the per-step
         records ``{name: [column per step]}``.
         """
-        h, nu, nw = self.model_plant.h, self.plant.n_u, self.plant.n_w
+        h = self.model_plant.h if outputs is None else outputs
+        nu, nw = self.plant.n_u, self.plant.n_w
         rec = {name: [] for name, _ in self.layout.records}
         act = self.actuator
         for j in range(self.n_sub):
@@ -136,23 +182,79 @@ class ClosedLoop:
             E = E + flows
         return x, E, a, rec
 
-    def _build(self) -> None:
-        pl, nu, nw, n_sub = self.model_plant, self.plant.n_u, self.plant.n_w, self.n_sub
+    @cached_property
+    def plant_sample(self) -> ca.Function:
+        """The plant part of one sample ``(x, buf, W, p, E, a, pa) -> (x_next, E_next,
+        a_next, records)``: the integration steps with the delayed, held input.
+
+        With a matrix form of an exact step, built from its constant matrices (MX;
+        expanded into scalar operations up to :data:`EXPAND_STATES` states).
+        """
+        pl, nw, n_sub = self.model_plant, self.plant.n_w, self.n_sub
         lay = self.layout
-        x = ca.SX.sym("x", pl.n_x)
-        buf = ca.SX.sym("buf", lay.n_buf)
-        Wk = ca.SX.sym("W", nw * (2 * n_sub + 1))
-        p = ca.SX.sym("p", pl.n_p)
-        E = ca.SX.sym("E", lay.n_e)
-        a = ca.SX.sym("a", lay.n_a)
-        pa = ca.SX.sym("pa", self.actuator.params().size)
-        x1, E1, a1, rec = self._steps(x, E, a, buf, Wk, p, pa, self.step)
-        self.plant_sample = ca.Function(
-            "plant_sample", [x, buf, Wk, p, E, a, pa], [x1, E1, a1, lay.record_column(rec)],
-            ["x", "buf", "W", "p", "E", "a", "pa"], ["x_next", "E_next", "a_next", "records"])
-        # limits on the command, from the sampled state
-        u = ca.SX.sym("u", nu)
-        self.limit = ca.Function("limit", [u, x, p], [self._limits(u, x, p)])
+        mats = self.matrices
+        matrix = mats is not None and mats.kind == "exact"
+        S = ca.MX if matrix else ca.SX
+        x = S.sym("x", pl.n_x)
+        buf = S.sym("buf", lay.n_buf)
+        Wk = S.sym("W", nw * (2 * n_sub + 1))
+        p = S.sym("p", pl.n_p)
+        E = S.sym("E", lay.n_e)
+        a = S.sym("a", lay.n_a)
+        pa = S.sym("pa", self.actuator.params().size)
+        if matrix:
+            x1, E1, a1, rec = self._steps(x, E, a, buf, Wk, p, pa, self._matrix_step(mats),
+                                          outputs=self._matrix_outputs(mats))
+        else:
+            x1, E1, a1, rec = self._steps(x, E, a, buf, Wk, p, pa, self.step)
+        f = ca.Function("plant_sample", [x, buf, Wk, p, E, a, pa],
+                        [x1, E1, a1, lay.record_column(rec)],
+                        ["x", "buf", "W", "p", "E", "a", "pa"],
+                        ["x_next", "E_next", "a_next", "records"])
+        return f.expand() if matrix and pl.n_x <= EXPAND_STATES else f
+
+    def _matrix_step(self, mats: LoopMatrices) -> Callable:
+        """The exact step with its constant matrices: ``(x, u, w3, p) -> (x_next, flows)``
+        (MX), the flows by Simpson's rule as :func:`~reatool.simulate.step.step_function`."""
+        DM, nw, dt = ca.DM, self.plant.n_w, self.options.dt
+        P1, U1, W1, Pm, Um, Wm = (DM(m) for m in (mats.P1, mats.U1, mats.W1, mats.Pm,
+                                                   mats.Um, mats.Wm))
+        energy = self.layout.n_e > 0
+        pl = self.model_plant
+
+        def step(x, u, w3, p):
+            x1 = ca.mtimes(P1, x) + ca.mtimes(U1, u) + ca.mtimes(W1, w3)
+            if not energy:
+                return x1, ca.MX(0, 1)
+            xm = ca.mtimes(Pm, x) + ca.mtimes(Um, u) + ca.mtimes(Wm, w3)
+            wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
+            e = dt / 6 * (flow_terms(pl, x, u, wa, p) + 4 * flow_terms(pl, xm, u, wm, p)
+                          + flow_terms(pl, x1, u, wb, p))
+            return x1, e
+
+        return step
+
+    def _matrix_outputs(self, mats: LoopMatrices) -> Callable:
+        """``(x, u, w, p) -> y`` with the constant output matrices (MX); the rows that are
+        not linear from the plant's own expressions."""
+        om = mats.outputs
+        C, D, Dw = ca.DM(om.C), ca.DM(om.D), ca.DM(om.Dw)
+
+        def outputs(x, u, w, p):
+            y = ca.mtimes(C, x) + ca.mtimes(D, u) + ca.mtimes(Dw, w)
+            if om.rows:
+                y[om.rows] = om.h_rows(x, u, w, p)
+            return y
+
+        return outputs
+
+    @cached_property
+    def limit(self) -> ca.Function:
+        """The limits on the command from the sampled state: ``limit(u, x, p)``."""
+        u = ca.SX.sym("u", self.plant.n_u)
+        x = ca.SX.sym("x", self.model_plant.n_x)
+        p = ca.SX.sym("p", self.plant.n_p)
+        return ca.Function("limit", [u, x, p], [self._limits(u, x, p)])
 
     def _limits(self, u, x, p):
         opt = self.options
@@ -218,13 +320,15 @@ class ClosedLoop:
         inputs in brackets only where they are not empty (empty inputs make CasADi's
         ``mapaccum`` slower to build and its generated code warn)."""
         lay, pl, nu = self.layout, self.plant, self.plant.n_u
-        acc = ca.SX.sym("acc", lay.size)
-        Wk = ca.SX.sym("W", pl.n_w * (2 * self.n_sub + 1))
-        tk = ca.SX.sym("t")
-        p = ca.SX.sym("p", pl.n_p)
-        pa = ca.SX.sym("pa", self.actuator.params().size)
-        Dk = ca.SX.sym("D", n_d)
-        th = ca.SX.sym("theta", n_theta)
+        # the plant's sample may keep its matrix products (MX): then so does this one
+        S = ca.MX if step is None and not self.plant_sample.is_a("SXFunction") else ca.SX
+        acc = S.sym("acc", lay.size)
+        Wk = S.sym("W", pl.n_w * (2 * self.n_sub + 1))
+        tk = S.sym("t")
+        p = S.sym("p", pl.n_p)
+        pa = S.sym("pa", self.actuator.params().size)
+        Dk = S.sym("D", n_d)
+        th = S.sym("theta", n_theta)
         b = lay.split(acc)
         u_cmd, z_next = law_f(b["x"], Wk[:pl.n_w], b["z"], tk, th)
         u_cmd = self.limit(u_cmd, b["x"], p)
@@ -239,7 +343,8 @@ class ClosedLoop:
             else:
                 out = ca.vec(ca.horzcat(*rec["Y"])[list(outputs), :])
         inputs = [acc, Wk, tk, p] + [v for v in (pa, Dk, th) if v.numel()]
-        return ca.Function("sample", inputs, [lay.pack(x1, z_next, buf, E1, a1), out])
+        f = ca.Function("sample", inputs, [lay.pack(x1, z_next, buf, E1, a1), out])
+        return f.expand() if S is ca.MX and lay.n_x <= EXPAND_STATES else f
 
     def function(self, W: np.ndarray, compile: bool = False,
                  initial: RunState | None = None) -> ca.Function:
@@ -376,8 +481,11 @@ class ClosedLoop:
         return np.array(self.limit(u, x, self.p)).ravel(), zn
 
     def stepping(self, W: np.ndarray, initial: RunState | None = None,
-                 actuator_params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The stepping path: controller samples from Python, the plant part compiled.
+                 actuator_params: np.ndarray | None = None, n_samples: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The stepping path with the plant's sample Function: controller samples from
+        Python, the plant part in CasADi (for runs without a matrix form; :meth:`run`
+        steps those with one through :meth:`run_columns`).
 
         Returns
         -------
@@ -392,7 +500,7 @@ class ClosedLoop:
         pa = self.actuator.params() if actuator_params is None else actuator_params
         times = self._times()
         outs = []
-        for k in range(self.N):
+        for k in range(self.N if n_samples is None else n_samples):
             u, zn = self.command(law, x, W[:self.plant.n_w, k], z, times[k])
             buf = np.concatenate([u, buf[:buf.size - nu]])
             x1, E1, a1, rec = self.plant_sample(x, buf, W[:, k], self.p, E, a, pa)
@@ -402,18 +510,94 @@ class ClosedLoop:
                 break
         return np.array(outs).T, lay.pack(x, z, buf, E, a)
 
+    @cached_property
+    def control(self) -> ca.Function:
+        """The limited command of one sample: ``(x, w, z, t, p) -> (u, z_next)`` (a
+        symbolic controller's law and the limits; the matrix-form engines call it)."""
+        pl, c = self.plant, self.controller
+        x = ca.SX.sym("x", self.model_plant.n_x)
+        w = ca.SX.sym("w", pl.n_w)
+        z = ca.SX.sym("z", c.n_state)
+        t = ca.SX.sym("t")
+        p = ca.SX.sym("p", pl.n_p)
+        u, zn = self.law_function()(x, w, z, t, ca.SX(0, 1))
+        return ca.Function("control", [x, w, z, t, p], [self.limit(u, x, p), zn],
+                           ["x", "w", "z", "t", "p"], ["u", "z_next"])
+
+    @cached_property
+    def c_loop(self) -> CLoop:
+        """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulate.cloop.
+        CLoop`; compiled when first used, cached by its source)."""
+        return CLoop(self.matrix_loop, self.control)
+
+    @cached_property
+    def matrix_loop(self) -> MatrixLoop:
+        """The matrix-form engine of this loop (:class:`~reatool.simulate.engine.
+        MatrixLoop`) with the controller evaluated on every column."""
+        offsets = [self.offset(j) for j in range(self.n_sub)]
+        if self.controller.symbolic:
+            F, p = self.control, self.p
+
+            def control(X, w0, Z, t):
+                u, zn = F(X.T, w0.T, Z.T, t, p)
+                return np.array(u, float).T, np.array(zn, float).T
+        else:
+            def control(X, w0, Z, t):
+                if X.shape[0] != 1:
+                    raise ValueError(f"controller {self.controller.name!r} is evaluated "
+                                     "from Python: one column at a time")
+                u, zn = self.command(None, X[0], w0[0], Z[0], t)
+                return u[None, :], zn[None, :]
+        return MatrixLoop(self.matrices, self.layout, offsets, control)
+
     # --- running ------------------------------------------------------------------------
     def path(self, path: str = "auto") -> str:
         """The engine path a run takes: ``symbolic`` for symbolic controllers, else
         ``stepping`` (``path`` forces one; a non-symbolic controller cannot run
-        symbolically)."""
+        symbolically; ``compiled`` needs a symbolic controller and a matrix form)."""
         if path not in PATHS:
             raise ValueError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
         if path == "auto":
             return "symbolic" if self.controller.symbolic else "stepping"
-        if path == "symbolic" and not self.controller.symbolic:
+        if path in ("symbolic", "compiled") and not self.controller.symbolic:
             raise ValueError(f"controller {self.controller.name!r} is not symbolic")
+        if path == "compiled" and self.matrices is None:
+            raise ValueError("the compiled loop needs a plant part in matrix form (an ideal "
+                             "actuator, a linear or Bouc–Wen plant)")
         return path
+
+    def engine(self, path: str = "auto", compile: bool = False, calls: int = 1) -> str:
+        """The engine (:data:`ENGINES`) that :meth:`run` uses.
+
+        ``auto``: a symbolic controller whose loop has a matrix form runs ``compiled``
+        where its compiled code exists already (cached) or ``compile`` asks for it or it
+        will be called many times (``calls``, e.g. a sweep's points), else ``blas``
+        where that is cheaper than building the symbolic graph (large models, long
+        runs) and ``vm`` otherwise; without a matrix form ``vm`` (or ``jit`` with
+        ``compile``).  Non-symbolic controllers step: ``blas`` or ``vm``.
+        """
+        use = self.path(path)
+        if use == "compiled":
+            return "compiled"
+        mats = self.matrices if path in ("auto", "stepping") else None
+        if use == "stepping":
+            return "blas" if mats is not None else "vm"
+        if path == "symbolic" or mats is None:
+            return "jit" if compile else "vm"
+        if compiler_available() and (compile or calls >= _CALLS_TO_COMPILE
+                                     or self.c_loop.cached()):
+            return "compiled"
+        return "blas" if self._blas_cheaper() else "vm"
+
+    def _blas_cheaper(self) -> bool:
+        """Whether the stepping loop (a Python call per sample, BLAS per step) costs less
+        than building and running the symbolic run Function (measured on this machine's
+        class: ~20 µs per sample of Python, ~5 µs per mapaccum sample to build, VM
+        products ~6x slower per entry than BLAS)."""
+        n, S, N = self.layout.n_x, self.N * self.n_sub, self.N
+        blas = N * 20e-6 + S * (3e-6 + 0.6e-9 * n * n)
+        vm = 0.05 + N * 5e-6 + S * (1e-6 + 4e-9 * n * n)
+        return blas < vm
 
     def run(self, excitations: Sequence, path: str = "auto", compile: bool = False, *,
             initial: RunState | None = None,
@@ -424,10 +608,11 @@ class ClosedLoop:
         ----------
         excitations : sequence
             Wind and ground-motion objects acting together.
-        path : {"auto", "symbolic", "stepping"}
-            See :meth:`path`.
+        path : {"auto", "symbolic", "stepping", "compiled"}
+            See :meth:`path`; the engine it runs on: :meth:`engine`.
         compile : bool
-            JIT-compile the symbolic run with the system C compiler.
+            Compile: the symbolic run with the system C compiler (``jit``), or the
+            matrix-form loop (``compiled``).
         initial : RunState, optional
             Continue from this state (e.g. another run's ``Result.final``).
         actuator_params : numpy.ndarray, optional
@@ -438,34 +623,189 @@ class ClosedLoop:
         ComputationError
             The run diverged.
         """
-        W = self.data(excitations)
         use = self.path(path)
+        engine = self.engine(path, compile)
+        if engine in ("blas", "compiled"):
+            W = self.data(excitations)
+            out = self._columns([W], self.initial_state(initial)[None, :], [self.N], engine)
+            col = out[0]
+            return self.result_from_records(col.records, col.final, use, engine)
+        W = self.data(excitations)
         pa = self.actuator.params() if actuator_params is None else actuator_params
-        if use == "symbolic":
-            A, O = self.function(W, compile=compile, initial=initial)(self.p, pa)
-            O, final = np.array(O), np.array(A)[:, -1]
-        else:
-            O, final = self.stepping(W, initial, pa)
-        return self.result(O, final, use)
+        with blas_threads(1):
+            if use == "symbolic":
+                A, O = self.function(W, compile=compile, initial=initial)(self.p, pa)
+                O, final = np.array(O), np.array(A)[:, -1]
+            else:
+                O, final = self.stepping(W, initial, pa)
+        return self.result(O, final, use, engine)
 
-    def result(self, O: np.ndarray, final: np.ndarray, path: str) -> Result:
-        """The :class:`Result` of a run's records and final run state.
+    def _columns(self, Ws: Sequence[np.ndarray], init: np.ndarray, n_samples: Sequence[int],
+                 engine: str):
+        """Run columns on a matrix-form engine (``blas`` or ``compiled``)."""
+        ml = self.matrix_loop
+        W3 = np.stack([step_disturbance(W, self.plant.n_w, self.n_sub) for W in Ws], axis=1)
+        core = self.c_loop.core if engine == "compiled" else None
+        with blas_threads(1):
+            return ml.run(W3, init, self._times(), n_samples, core)
+
+    def run_batch(self, excitation_sets: Sequence[Sequence], *,
+                  durations: Sequence[float] | None = None, parameters=None,
+                  path: str = "auto") -> list[Result]:
+        """Many runs of this loop in one call: one column per excitation set.
+
+        Records, scaled records and parameter sets are columns of one state matrix
+        stepped together where the loop has a matrix form (a step is one matrix–matrix
+        product); otherwise the symbolic run Function is mapped over the columns on
+        threads.  Each result equals a separate :meth:`run` (to round-off).
+
+        Parameters
+        ----------
+        excitation_sets : sequence of sequences
+            Per column, the excitations acting together (as :meth:`run` takes them).
+        durations : sequence of float, optional
+            Per column a duration [s] up to the loop's (a whole number of samples): that
+            column's result is truncated to it (by causality, the start of a longer run
+            is the shorter run).
+        parameters : array-like, shape (n_p, k), optional
+            Per column the plant's parameter values (default: this loop's); columns
+            with other values run on their own matrices (the designed controller is
+            the same: for model sweeps of designs that do not depend on the model).
+        path : {"auto", "symbolic", "stepping", "compiled"}
+            As :meth:`run`.
+
+        Returns
+        -------
+        list of Result
+            In column order; ``info["engine"]`` says how they were computed.
+
+        Raises
+        ------
+        ComputationError
+            A column diverged (the message names the column).
+        """
+        out = self.run_columns(excitation_sets, durations=durations, parameters=parameters,
+                               path=path)
+        for k, r in enumerate(out):
+            if isinstance(r, ComputationError):
+                raise ComputationError(f"column {k}: {r}") from None
+        return out
+
+    def run_columns(self, excitation_sets: Sequence[Sequence], *,
+                    durations: Sequence[float] | None = None, parameters=None,
+                    path: str = "auto", workers: int | None = None
+                    ) -> list[Result | ComputationError]:
+        """:meth:`run_batch` with a diverged column's error in its place instead of
+        raised (sweeps record failed points and go on).
+
+        ``workers``: threads for groups of columns with their own parameters (default:
+        the machine's cores).
+        """
+        k = len(excitation_sets)
+        if k == 0:
+            return []
+        n_samples = [self.N] * k
+        if durations is not None:
+            if len(durations) != k:
+                raise ValueError(f"{len(durations)} durations for {k} columns")
+            n_samples = []
+            for d in durations:
+                n = round(float(d) / self.options.Ts)
+                if not (0 < n <= self.N) or abs(n * self.options.Ts - d) > 1e-9 * max(1, d):
+                    raise InputError(f"a column's duration {d:g} s must be a whole number "
+                                     f"of samples ({self.options.Ts:g} s) up to the run's "
+                                     f"{self.options.duration:g} s", key="duration")
+                n_samples.append(n)
+        P = np.repeat(self.p[:, None], k, axis=1) if parameters is None else np.asarray(
+            parameters, float).reshape(self.plant.n_p, k)
+        groups: dict[bytes, list[int]] = {}
+        for j in range(k):
+            groups.setdefault(P[:, j].tobytes(), []).append(j)
+
+        def run_group(cols: list[int]) -> list:
+            loop = self if np.array_equal(P[:, cols[0]], self.p) else ClosedLoop(
+                self.plant, self.controller, self.options, nonlinear=self.nonlinear,
+                p=P[:, cols[0]], x0=self.x0, actuator=self.actuator, t0=self.t0)
+            return loop.group_results([excitation_sets[j] for j in cols],
+                                      [n_samples[j] for j in cols], path,
+                                      calls=len(groups))
+
+        items = list(groups.values())
+        n_threads = min(len(items), workers or os.cpu_count() or 1)
+        if n_threads > 1:
+            with ThreadPoolExecutor(n_threads) as ex:
+                parts = list(ex.map(run_group, items))
+        else:
+            parts = [run_group(cols) for cols in items]
+        out: list = [None] * k
+        for cols, res in zip(items, parts, strict=True):
+            for j, r in zip(cols, res, strict=True):
+                out[j] = r
+        return out
+
+    def group_results(self, excitation_sets: Sequence[Sequence], n_samples: Sequence[int],
+                      path: str = "auto", calls: int = 1) -> list[Result | ComputationError]:
+        """Columns at this loop's parameters (see :meth:`run_columns`)."""
+        use = self.path(path)
+        engine = self.engine(path, calls=calls)
+        Ws = [self.data(ex) for ex in excitation_sets]
+        init = self.initial_state()
+        out: list[Result | ComputationError] = []
+        if engine in ("blas", "compiled"):
+            cols = self._columns(Ws, np.repeat(init[None, :], len(Ws), axis=0), n_samples,
+                                 engine)
+            for col in cols:
+                out.append(self._checked(lambda col=col: self.result_from_records(
+                    col.records, col.final, use, engine)))
+            return out
+        pa = self.actuator.params()
+        with blas_threads(1):
+            for W, n in zip(Ws, n_samples, strict=True):
+                if use == "symbolic":
+                    A, O = self.function(W)(self.p, pa)
+                    O, A = np.array(O)[:, :n], np.array(A)[:, :n]
+                    out.append(self._checked(lambda O=O, A=A: self.result(
+                        O, A[:, -1], use, engine)))
+                else:
+                    O, final = self.stepping(W, n_samples=n)
+                    out.append(self._checked(lambda O=O, final=final: self.result(
+                        O, final, use, engine)))
+        return out
+
+    @staticmethod
+    def _checked(make: Callable) -> Result | ComputationError:
+        try:
+            return make()
+        except ComputationError as exc:
+            return exc
+
+    def result(self, O: np.ndarray, final: np.ndarray, path: str,
+               engine: str | None = None) -> Result:
+        """The :class:`Result` of a run's records (one column per sample) and final run
+        state.
 
         Raises
         ------
         ComputationError
             The run diverged (which state or output, and when).
         """
+        return self.result_from_records(self.layout.unpack(O), final, path, engine)
+
+    def result_from_records(self, rec: dict[str, np.ndarray], final: np.ndarray, path: str,
+                            engine: str | None = None) -> Result:
+        """The :class:`Result` of per-step records ``{name: (n_steps, size)}`` and the
+        final run state (see :meth:`result`)."""
         pl, lay = self.plant, self.layout
-        rec = lay.unpack(O)
         X, Y, U, Ew = rec["X"], rec["Y"], rec["U"], rec["Ework"]
         t = self.t0 + np.arange(X.shape[0]) * self.options.dt if self.t0 else (
             np.arange(X.shape[0]) * self.options.dt)
         state = lay.state(final)
         work = np.vstack([Ew, state.E[None, :]]) if lay.n_e else np.zeros((X.shape[0] + 1, 0))
+        if engine is None:
+            engine = "vm" if path != "compiled" else "compiled"
         res = Result(self.controller.name, t, X, Y, U, work, state.x, list(pl.state_names),
                      list(pl.output_names), list(pl.input_names), self.options.dt,
-                     {"path": path, "sample_time": self.options.Ts,
+                     {"path": path, "engine": engine, "sample_time": self.options.Ts,
                       "delay": self.options.delay}, final=state)
         self.check(res)
         res.electrical = self.actuator.histories(rec, state.a, t)

@@ -24,13 +24,15 @@ from reatool.numerics import (
     zoh_quadratic,
 )
 
-__all__ = ["N_FLOWS", "step_function", "linear_view", "parametric_step", "uses_linear_model"]
+__all__ = ["N_FLOWS", "flow_terms", "step_function", "linear_view", "parametric_step",
+           "uses_linear_model"]
 
 N_FLOWS = 5
 """Energy flows integrated per step: wind, ground, actuator, viscous, hysteretic."""
 
 
-def _flows(plant, x, u, w, p):
+def flow_terms(plant, x, u, w, p):
+    """The energy flows (wind, ground, actuator, viscous, hysteretic) at a point."""
     e = plant.energy(x, u, w, p)
     return ca.vertcat(e[2], e[3], e[4], e[5], e[6])
 
@@ -72,7 +74,7 @@ def _rk4(plant, dt, substeps, energy, actuation=None):
         # an actuation rule acts at every stage on the state of that stage
         uu = u if actuation is None else actuation(u, xx)
         dx = plant.f(xx, uu, w, p)
-        return ca.vertcat(dx, _flows(plant, xx, uu, w, p)) if energy else dx
+        return ca.vertcat(dx, flow_terms(plant, xx, uu, w, p)) if energy else dx
 
     h = 1.0 / substeps
     xe = ca.vertcat(x, ca.SX.zeros(N_FLOWS)) if energy else x
@@ -101,8 +103,8 @@ def _exact(plant, dt, energy):
     if energy:
         xm = ca.mtimes(DM(Pm), x) + ca.mtimes(DM(Um), u) + ca.mtimes(DM(Wm), w3)
         wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
-        e = dt / 6 * (_flows(plant, x, u, wa, p) + 4 * _flows(plant, xm, u, wm, p)
-                      + _flows(plant, x1, u, wb, p))
+        e = dt / 6 * (flow_terms(plant, x, u, wa, p) + 4 * flow_terms(plant, xm, u, wm, p)
+                      + flow_terms(plant, x1, u, wb, p))
     else:
         e = ca.SX.zeros(0)
     return ca.Function("plant_step", [x, u, w3, p], [x1, e],
@@ -223,8 +225,8 @@ def _exact_parametric(plant, mp, dt: float, energy: bool):
     if energy:
         xm = ca.mtimes(Pm, x) + ca.mtimes(Um, u) + ca.mtimes(Wm, w3)
         wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
-        e = dt / 6 * (_flows(mp, x, u, wa, p) + 4 * _flows(mp, xm, u, wm, p)
-                      + _flows(mp, x1, u, wb, p))
+        e = dt / 6 * (flow_terms(mp, x, u, wa, p) + 4 * flow_terms(mp, xm, u, wm, p)
+                      + flow_terms(mp, x1, u, wb, p))
     else:
         e = ca.SX.zeros(0)
     f = ca.Function("plant_step_p", [x, u, w3, p, D], [x1, e])

@@ -1,0 +1,368 @@
+"""The matrix form of a closed loop's plant: constant matrices and elementwise terms.
+
+For a run whose plant part is linear (the exact discretisation of the linearised plant)
+or linear up to the hysteresis (RK4 on Bouc–Wen stories), one integration step is
+
+- ``exact``: ``x⁺ = Φ x + Γu u + Γw w3`` (:func:`reatool.numerics.zoh_quadratic`);
+- ``rk4``: classic RK4 of ``f(x, u, w) = A₀ x + B u + H w``, the Bouc–Wen rows replaced
+  by ``ν' = rate(R x, ν)`` story by story (:meth:`Plant.hysteresis_rates
+  <reatool.dynamics.plant.Plant.hysteresis_rates>`; ``A₀`` is sparse),
+
+so that a step costs matrix products (O(n²), or O(nnz) for the sparse ``A₀``) instead of
+a symbolic graph that grows with the building.  The outputs are ``y = C x + D u + Dw w``
+except the rows that are not linear (the powers, force × stroke velocity), which the
+plant's own output function computes; the energy flows are quadratic forms
+``½ zᵀ Hᵢ z`` of ``z = [x; u; w]`` (their Hessians, extracted once).  Every piece is
+checked against the plant's own functions at random points when it is built; a plant
+whose structure does not fit (a nonlinear element that is not Bouc–Wen) has no matrix
+form (:func:`loop_matrices` returns None) and runs on the symbolic graph.
+
+:class:`LoopMatrices` evaluates these pieces on many rows at once (one row per step and
+column): the engines (:mod:`reatool.simulate.engine`) step the state and compute outputs
+and energies after the loop as matrix–matrix products.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from reatool.numerics import zoh_quadratic
+
+__all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "loop_matrices", "output_map",
+           "quadratic_forms"]
+
+_CHECK_RTOL = 1e-9
+
+
+def _points(plant, k: int, seed: int = 0) -> list[tuple[np.ndarray, ...]]:
+    """Random points (x, u, w) of typical size for structure checks."""
+    rng = np.random.default_rng(seed)
+    nm = plant.n_measured
+    out = []
+    for _ in range(k):
+        x = rng.uniform(-1, 1, plant.n_x)
+        x[:nm] *= 1e-2 * plant.state_scale[:nm]
+        x[nm:] *= 0.5
+        u = rng.uniform(-1, 1, plant.n_u) * plant.input_scale * 10.0
+        w = rng.uniform(-1, 1, plant.n_w) * plant.disturbance_scale * 10.0
+        out.append((x, u, w))
+    return out
+
+
+def _close(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    return np.abs(a - b) <= _CHECK_RTOL * scale + 1e-300
+
+
+# --- outputs -------------------------------------------------------------------------
+
+@dataclass
+class OutputMap:
+    """``y = C x + D u + Dw w``, the rows in :attr:`rows` from ``h_rows`` instead.
+
+    Attributes
+    ----------
+    C, D, Dw : numpy.ndarray
+        The output Jacobians at rest.
+    rows : list of int
+        Outputs that are not linear (products such as the powers).
+    h_rows : casadi.Function or None
+        ``(x, u, w, p) -> y[rows]``, the plant's own expressions of those rows.
+    """
+
+    C: np.ndarray
+    D: np.ndarray
+    Dw: np.ndarray
+    rows: list[int]
+    h_rows: ca.Function | None
+
+    def __call__(self, X: np.ndarray, U: np.ndarray, Wa: np.ndarray, p: np.ndarray
+                 ) -> np.ndarray:
+        """Outputs of many steps: rows of ``X, U, Wa`` (one per step) → rows of ``Y``."""
+        Y = X @ self.C.T + U @ self.D.T + Wa @ self.Dw.T
+        if self.rows:
+            Y[:, self.rows] = np.array(self.h_rows(X.T, U.T, Wa.T, p), float).reshape(
+                len(self.rows), -1).T
+        return Y
+
+
+def output_map(plant, lin, p: np.ndarray) -> OutputMap:
+    """The :class:`OutputMap` of ``plant.h`` at ``p``, its linear rows found by testing
+    ``h`` against ``C x + D u + Dw w`` at random points (outputs vanish at rest)."""
+    C, D, Dw = lin.C, lin.D, lin.Dw
+    bad = np.zeros(plant.n_y, bool)
+    for x, u, w in _points(plant, 3, seed=1):
+        y = np.array(plant.h(x, u, w, p), float).ravel()
+        y_lin = C @ x + D @ u + Dw @ w
+        scale = (np.abs(C) @ np.abs(x) + np.abs(D) @ np.abs(u) + np.abs(Dw) @ np.abs(w)
+                 + np.abs(y))
+        bad |= ~_close(y, y_lin, scale)
+    rows = [int(i) for i in np.flatnonzero(bad)]
+    h_rows = None
+    if rows:
+        xs, us, ws, ps = plant.x, plant.u, plant.w, plant.p
+        h_rows = ca.Function("h_rows", [xs, us, ws, ps], [plant.h(xs, us, ws, ps)[rows]])
+    return OutputMap(C, D, Dw, rows, h_rows)
+
+
+# --- energy flows as quadratic forms ----------------------------------------------------
+
+@dataclass
+class QuadraticForms:
+    """``q_i(z) = ½ zᵀ H_i z`` for several symmetric ``H_i``.
+
+    Attributes
+    ----------
+    blocks : list of (numpy.ndarray, numpy.ndarray)
+        Per form, the indices ``J`` of the entries of ``z`` it involves and the dense
+        block ``H_i[J, J]`` (matrix–matrix products for many rows at once).
+    upper : list of scipy.sparse.csr_matrix
+        Per form, ``H_i`` with the strict upper triangle doubled and the diagonal kept,
+        lower triangle dropped (``q_i = ½ zᵀ U_i z``; for the compiled loop).
+    """
+
+    blocks: list[tuple[np.ndarray, np.ndarray]]
+    upper: list[sp.csr_matrix]
+
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
+        """Every form on every row of ``Z`` → shape (rows, forms)."""
+        out = np.empty((Z.shape[0], len(self.blocks)))
+        for i, (J, Hb) in enumerate(self.blocks):
+            if J.size == 0:
+                out[:, i] = 0.0
+                continue
+            ZJ = Z[:, J]
+            out[:, i] = 0.5 * np.einsum("ij,ij->i", ZJ @ Hb, ZJ)
+        return out
+
+
+def quadratic_forms(fun: ca.Function, n_z: int, points: list[np.ndarray]
+                    ) -> QuadraticForms | None:
+    """The Hessians of a Function ``z -> q`` (a column of forms quadratic in ``z``).
+
+    The gradient is linear in ``z``: ``∇q_i(z) = H_i z``; evaluated at the columns of a
+    seed matrix from a column colouring of the Hessians' sparsity, it gives every
+    entry.  Returns None where ``q`` is not a homogeneous quadratic form (checked at
+    ``points``).
+    """
+    z = ca.SX.sym("z", n_z)
+    q = fun(z)
+    m = q.numel()
+    G = ca.jacobian(q, z)  # m x n_z, rows H_i z
+    g = ca.Function("grad", [z], [ca.vec(G.T)])
+    pattern = ca.jacobian_sparsity(ca.vec(G.T), z)  # (n_z m) x n_z
+    colors = pattern.uni_coloring()  # n_z x n_colors
+    seeds = np.array(ca.DM(colors, 1), float)
+    R = np.array(g(seeds), float).reshape(n_z * m, -1)
+    rows, cols = (np.array(v, dtype=int) for v in pattern.get_triplet())
+    color_of = np.array(ca.DM(colors, 1)).argmax(axis=1)
+    vals = R[rows, color_of[cols]]
+    blocks, upper = [], []
+    for i in range(m):
+        sel = (rows >= i * n_z) & (rows < (i + 1) * n_z)
+        r, c, v = rows[sel] - i * n_z, cols[sel], vals[sel]
+        H = sp.csr_matrix((v, (r, c)), shape=(n_z, n_z))
+        H = 0.5 * (H + H.T)
+        J = np.unique(np.concatenate([H.tocoo().row, H.tocoo().col]))
+        blocks.append((J, H[J][:, J].toarray()))
+        U = sp.triu(H, 1) * 2.0 + sp.diags(H.diagonal())
+        upper.append(sp.csr_matrix(U))
+    forms = QuadraticForms(blocks, upper)
+    for zp in points:  # a homogeneous quadratic form, and nothing else?
+        ref = np.array(fun(zp), float).ravel()
+        got = forms(zp[None, :])[0]
+        scale = np.array([0.5 * np.abs(zp[J]) @ np.abs(Hb) @ np.abs(zp[J]) if J.size else 0.0
+                          for J, Hb in blocks]) + np.abs(ref)
+        if not np.all(_close(got, ref, scale)):
+            return None
+    return forms
+
+
+def _flow_function(plant, p: np.ndarray) -> ca.Function:
+    """``z = [x; u; w] -> `` the five energy flows (wind, ground, actuator, viscous,
+    hysteretic) at ``p``."""
+    nx, nu = plant.n_x, plant.n_u
+    z = ca.SX.sym("z", nx + nu + plant.n_w)
+    e = plant.energy(z[:nx], z[nx:nx + nu], z[nx + nu:], ca.DM(p))
+    return ca.Function("flows", [z], [ca.vertcat(*e[2:7])])
+
+
+# --- the loop's plant in matrix form ------------------------------------------------------
+
+@dataclass
+class LoopMatrices:
+    """One integration step, the outputs and the energy flows as matrices (SI).
+
+    Attributes
+    ----------
+    kind : {"exact", "rk4"}
+    dt : float
+    substeps : int
+        RK4 sub-steps per ``dt``.
+    n_x, n_u, n_w : int
+    P1, U1, W1 : numpy.ndarray or None
+        Exact step: ``x⁺ = P1 x + U1 u + W1 w3``.
+    Pm, Um, Wm : numpy.ndarray or None
+        Exact step: the state at mid-step (the energy's Simpson rule).
+    A0 : scipy.sparse.csr_matrix or None
+        RK4: the state matrix with the Bouc–Wen rows zero.
+    B, H : numpy.ndarray or None
+        RK4: input and disturbance matrices.
+    R : numpy.ndarray or None
+        RK4: drift velocities of the hysteretic stories, ``rd = R x``.
+    rate : casadi.Function or None
+        RK4: ``(rd, nu, p) -> nu_dot`` (:meth:`Plant.hysteresis_rates`); None without
+        hysteresis.
+    nu0 : int
+        RK4: the first Bouc–Wen row of the state.
+    outputs : OutputMap
+    flows : QuadraticForms or None
+        The energy flows (None: a run without energy).
+    p : numpy.ndarray
+        The parameters the matrices were computed at.
+    """
+
+    kind: str
+    dt: float
+    substeps: int
+    n_x: int
+    n_u: int
+    n_w: int
+    outputs: OutputMap
+    flows: QuadraticForms | None
+    p: np.ndarray
+    P1: np.ndarray | None = None
+    U1: np.ndarray | None = None
+    W1: np.ndarray | None = None
+    Pm: np.ndarray | None = None
+    Um: np.ndarray | None = None
+    Wm: np.ndarray | None = None
+    A0: sp.csr_matrix | None = None
+    B: np.ndarray | None = None
+    H: np.ndarray | None = None
+    R: np.ndarray | None = None
+    rate: ca.Function | None = None
+    nu0: int = 0
+
+    @property
+    def n_h(self) -> int:
+        """Number of Bouc–Wen variables stepped elementwise (0 for a linear plant)."""
+        return 0 if self.rate is None else self.n_x - self.nu0
+
+    # --- many rows at once ------------------------------------------------------------
+    def forcing(self, W3: np.ndarray) -> np.ndarray:
+        """The disturbance's part of each step, one row per step (and column).
+
+        ``exact``: ``W1 w3`` (rows of length n_x); ``rk4``: ``H w`` at the step's start,
+        middle and end (rows of length 3 n_x).
+        """
+        if self.kind == "exact":
+            return W3 @ self.W1.T
+        nw = self.n_w
+        return np.hstack([W3[:, k * nw:(k + 1) * nw] @ self.H.T for k in range(3)])
+
+    def energy_exact(self, X: np.ndarray, U: np.ndarray, W3: np.ndarray,
+                     X1: np.ndarray) -> np.ndarray:
+        """Exact steps: the flows integrated over each step (Simpson's rule on the
+        exact states at start, middle and end); rows: steps."""
+        nw = self.n_w
+        Xm = X @ self.Pm.T + U @ self.Um.T + W3 @ self.Wm.T
+        fa = self.flows(np.hstack([X, U, W3[:, :nw]]))
+        fm = self.flows(np.hstack([Xm, U, W3[:, nw:2 * nw]]))
+        fb = self.flows(np.hstack([X1, U, W3[:, 2 * nw:]]))
+        return self.dt / 6 * (fa + 4 * fm + fb)
+
+    def rk4_step(self, x: np.ndarray, u: np.ndarray, Fw: np.ndarray, w3: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """One RK4 step of rows ``x`` (one per column) with ``u`` held.
+
+        ``Fw``: :meth:`forcing` rows, ``w3``: the disturbance at start, middle, end.
+        Returns the next states and the flows integrated over the step (rows × 5, zeros
+        without energy).
+        """
+        nx, nw, dt, n = self.n_x, self.n_w, self.dt, self.substeps
+        Hw = (Fw[:, :nx], Fw[:, nx:2 * nx], Fw[:, 2 * nx:])
+        wa, wm, wb = w3[:, :nw], w3[:, nw:2 * nw], w3[:, 2 * nw:]
+        Bu = u @ self.B.T
+
+        def rhs(xx, s):
+            ca_, cm, cb = (2 * s - 1) * (s - 1), 4 * s * (1 - s), s * (2 * s - 1)
+            dx = (self.A0 @ xx.T).T + Bu + (Hw[0] * ca_ + Hw[1] * cm + Hw[2] * cb)
+            if self.rate is not None:
+                dx[:, self.nu0:] = np.array(self.rate((xx @ self.R.T).T, xx[:, self.nu0:].T,
+                                                      self.p), float).reshape(
+                    self.n_h, -1).T
+            if self.flows is None:
+                return dx, 0.0
+            w = wa * ca_ + wm * cm + wb * cb
+            return dx, self.flows(np.hstack([xx, u, w]))
+
+        h = 1.0 / n
+        e = np.zeros((x.shape[0], 5))
+        for i in range(n):
+            s0 = i * h
+            k1, e1 = rhs(x, s0)
+            k2, e2 = rhs(x + 0.5 * dt * h * k1, s0 + 0.5 * h)
+            k3, e3 = rhs(x + 0.5 * dt * h * k2, s0 + 0.5 * h)
+            k4, e4 = rhs(x + dt * h * k3, s0 + h)
+            x = x + dt * h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            e = e + dt * h / 6 * (e1 + 2 * e2 + 2 * e3 + e4)
+        return x, e
+
+
+def loop_matrices(plant, model_plant, lin, dt: float, method: str, substeps: int,
+                  energy: bool, p: np.ndarray) -> LoopMatrices | None:
+    """The matrix form of a loop's plant part, or None where it has none.
+
+    Parameters
+    ----------
+    plant : Plant
+        The symbolic plant.
+    model_plant : Plant
+        What the loop integrates: ``plant`` or its linear view
+        (:func:`reatool.simulate.step.linear_view`).
+    lin : LinearPlant
+        The linearisation at rest at ``p``.
+    dt, method, substeps, energy
+        As the run's options (``method`` "auto", "exact" or "rk4").
+    p : numpy.ndarray
+        Parameter values.
+    """
+    linear_view = getattr(model_plant, "linear", None) is not None
+    kind = ("exact" if linear_view else "rk4") if method == "auto" else method
+    if kind == "exact" and not linear_view:
+        return None
+    outputs = output_map(plant, lin, p)
+    flows = None
+    if energy:
+        pts = [np.concatenate(z) for z in _points(plant, 2, seed=2)]
+        flows = quadratic_forms(_flow_function(plant, p), plant.n_x + plant.n_u + plant.n_w,
+                                pts)
+        if flows is None:
+            return None
+    common = dict(dt=float(dt), substeps=int(substeps), n_x=plant.n_x, n_u=plant.n_u,
+                  n_w=plant.n_w, outputs=outputs, flows=flows, p=np.array(p, float))
+    if kind == "exact":
+        (Pm, Um, Wm), (P1, U1, W1) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
+        return LoopMatrices("exact", P1=P1, U1=U1, W1=W1, Pm=Pm, Um=Um, Wm=Wm, **common)
+    A0 = np.array(lin.A, float)
+    rate, R, nu0 = None, None, plant.n_x
+    if not linear_view and plant.hysteretic:
+        R, rate = plant.hysteresis_rates()
+        nu0 = plant.n_measured
+        A0[nu0:] = 0.0
+    mats = LoopMatrices("rk4", A0=sp.csr_matrix(A0), B=np.array(lin.B, float),
+                        H=np.array(lin.H, float), R=R, rate=rate, nu0=nu0, **common)
+    # the plant's own f, at random points: the matrix form must reproduce it
+    for x, u, w in _points(model_plant, 3, seed=3):
+        ref = np.array(model_plant.f(x, u, w, p), float).ravel()
+        got = A0 @ x + lin.B @ u + lin.H @ w
+        if rate is not None:
+            got[nu0:] = np.array(rate(R @ x, x[nu0:], p), float).ravel()
+        scale = np.abs(A0) @ np.abs(x) + np.abs(lin.B) @ np.abs(u) + np.abs(lin.H) @ np.abs(w)
+        if not np.all(_close(got, ref, scale + np.abs(ref))):
+            return None
+    return mats
