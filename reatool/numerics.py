@@ -162,7 +162,8 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     Returns
     -------
     list of (Φ, Γu, Γw)
-        ``x(τ) = Φ x + Γu u + Γw w3`` for ``τ = dt/2`` and ``τ = dt``, in that order.
+        ``x(τ) = Φ x + Γu u + Γw w3`` for ``τ = dt/2`` and ``τ = dt``, in that order
+        (one matrix exponential, of the half step, squared for the whole one).
     """
     A = np.atleast_2d(np.asarray(A, float))
     B = np.atleast_2d(np.asarray(B, float))
@@ -171,9 +172,9 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     M = quadratic_augmented(A, B, H)
     L = quadratic_coefficients(nw, dt)
     o = nx + nu
+    half = sla.expm(M * (0.5 * dt))
     out = []
-    for tau in (0.5 * dt, dt):
-        E = sla.expm(M * tau)[:nx]
+    for E in (half[:nx], (half[:nx] @ half)):  # expm(M dt) = expm(M dt / 2)²
         out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
     return out
 
@@ -353,13 +354,23 @@ def blas_threads(n: int = 1) -> Iterator[None]:
     machine) OpenBLAS threads waiting for each other made an eigenvalue problem of 200
     states 50 times slower.  Uses threadpoolctl where it is installed; else does nothing.
     """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - optional
+    controller = _threadpools()
+    if controller is None:
         yield
         return
-    with threadpool_limits(n, user_api="blas"):
+    with controller.limit(limits=n, user_api="blas"):
         yield
+
+
+@functools.lru_cache(maxsize=1)
+def _threadpools() -> Any:
+    """threadpoolctl's controller of the loaded BLAS libraries (found once: scanning the
+    process's libraries costs a millisecond)."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - optional
+        return None
+    return ThreadpoolController()
 
 
 # --- compiling with a cache -------------------------------------------------------------

@@ -66,7 +66,9 @@ def run(args: argparse.Namespace) -> int:
     (<name>.npz or .csv, SI), metrics.csv and the figures (PNG, display units), and prints
     a metrics table in the model's display units beside the study's reference values, or
     with --json {"runs": [{"controller", "metrics", "energy",
-    "energy_balance_residual"}]} in SI.  MPC runs add "solver" {"median_ms", "max_ms",
+    "energy_balance_residual", "engine"}]} in SI; the engine each run was computed on
+    (vm, jit, blas, compiled: see reatool.simulate.closed_loop.ENGINES) also below the
+    table.  MPC runs add "solver" {"median_ms", "max_ms",
     "fallbacks"} and "violations" {"force", "stroke", "power", "storage", "generation"}
     (to the JSON, and as one line each below the table) and a figure
     constraints_<name>.png of their constraint activity.  A study with [[event]] tables
@@ -97,5 +99,7 @@ def run(args: argparse.Namespace) -> int:
         print(segments)
     for line in _solver_lines(runs):
         print(line)
-    print(f"\nwrote {len(files)} files into {out}/")
+    engines = ", ".join(f"{r.name} {r.result.info.get('engine', '?')}" for r in runs)
+    print(f"\nengine: {engines}")
+    print(f"wrote {len(files)} files into {out}/")
     return 0

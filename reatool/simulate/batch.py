@@ -1,9 +1,10 @@
-"""Many linear state-feedback runs as one batch: the batch dimension inside the graph.
+"""Many linear state-feedback runs as one batch: gain sets as the rows of a state matrix.
 
-For a linear plant the sample step is a matrix map, so ``B`` gain sets run together as
-``X_{k+1} = Φ X_k + Γu U_k + Γw w_k`` with ``X`` of shape (n_x, B) — one CasADi
-Function whose matrix products span the batch — while peaks, sums of squares and the
-actuator energies accumulate inside the graph (no time histories are kept).
+For a linear plant the exact step is a matrix map, so ``B`` gain sets run together as
+``X⁺ = X Φᵀ + U Γuᵀ + F`` with ``X`` of shape (B, n_x) — one matrix–matrix product per
+step (BLAS), the disturbance's part ``F`` shared by the batch and computed for the whole
+run at once — while peaks, sums of squares and the actuator energies accumulate for
+chunks of steps (matrix–matrix products again; no time histories are kept).
 """
 
 from __future__ import annotations
@@ -11,15 +12,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from reatool.dynamics import linearize
-from reatool.numerics import jit_options, zoh_quadratic
+from reatool.numerics import blas_threads, zoh_quadratic
 from reatool.simulate.disturbance import sample_data
+from reatool.simulate.engine import step_disturbance
 from reatool.simulate.options import RunOptions
 
 __all__ = ["BatchMetrics", "batch_state_feedback"]
+
+_CHUNK_VALUES = 1 << 21
+"""States kept at a time (a chunk of steps × gain sets × states)."""
 
 
 @dataclass
@@ -41,43 +45,6 @@ class BatchMetrics:
     output_names: list[str]
 
 
-def _affine(pairs: list[tuple[ca.MX, np.ndarray]], offset: ca.MX | None = None) -> ca.MX:
-    """``Σ X_i @ M_i + 1 offsetᵀ`` for (B, n_i) batches and numeric (n_i, m) matrices.
-
-    Built column by column from scalar multiples of contiguous columns of the ``X_i``
-    plus a scalar: loops the compiler vectorises, where a general sparse product has
-    indirect indexing and a repmat an extra pass.
-    """
-    m = pairs[0][1].shape[1]
-    cols = []
-    for j in range(m):
-        terms = [float(M[k, j]) * X[:, k] for X, M in pairs for k in range(M.shape[0])
-                 if M[k, j] != 0.0]
-        col = sum(terms[1:], terms[0]) if terms else ca.MX.zeros(pairs[0][0].shape[0], 1)
-        cols.append(col if offset is None else col + offset[j])
-    return ca.horzcat(*cols)
-
-
-def _fold(f: ca.Function, N: int) -> ca.Function:
-    """``f`` applied ``N`` times, returning only the final accumulator.
-
-    ``mapaccum`` keeps every intermediate accumulator, which for a large batch is
-    gigabytes; two nested levels of about √N keep only √N of them.
-    """
-    inner = max((d for d in range(1, int(np.sqrt(N)) + 1) if N % d == 0), default=1)
-    outer = N // inner
-    a = ca.MX.sym("a", f.size_in(0))
-    w = ca.MX.sym("w", f.size1_in(1), inner)
-    k = ca.MX.sym("k", f.size_in(2))
-    last = f.mapaccum("fold_inner", inner)(a, w, k)[:, -f.size2_in(0):]
-    g = ca.Function("fold_step", [a, w, k], [last])
-    b = ca.MX.sym("b", f.size_in(0))
-    W = ca.MX.sym("W", f.size1_in(1), N)
-    kk = ca.MX.sym("kk", f.size_in(2))
-    out = g.mapaccum("fold_outer", outer)(b, W, kk)[:, -f.size2_in(0):]
-    return ca.Function("fold", [b, W, kk], [out])
-
-
 def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
                          options: RunOptions, *, outputs: Sequence[str] | None = None,
                          compile: bool = False, function_only: bool = False):
@@ -95,10 +62,10 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         The outputs whose peak and RMS are wanted (default: all); the actuator energies
         are always accumulated.
     compile : bool
-        JIT-compile the batch Function.
+        Unused (the batch is BLAS products; kept for callers that ask).
     function_only : bool
-        Return the Function ``run(K, W)`` (final accumulators) and its arguments instead
-        of running it (for benchmarks); K of shape (B, n_u·n_x), W the disturbance data.
+        Return ``(run, ())`` instead of running: ``run()`` runs the batch and returns
+        its :class:`BatchMetrics` (for benchmarks: everything before it is set up).
 
     Returns
     -------
@@ -127,59 +94,54 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     power_of = [power_all.index(names[i]) for i in power_rows]
     C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
     Cf, Df, Cv = lin.C[force_rows], lin.D[force_rows], lin.C[vel_rows]
-    # data: per sample, the disturbance at each sub-step's 3 points (shared by the batch)
-    W = sample_data(excitations, plant, options)
     nw = plant.n_w
-    DM = ca.DM
-    ny, nd = len(names), len(power_all)
-    # the batch runs along the rows: column slices of a (B, ·) matrix are contiguous
-    cols = np.cumsum([0, nx, ny, ny, nd, nd, 2])
-    # several samples per accumulator update: mapaccum copies the (B, ·) accumulator
-    # once per call, so grouping samples amortises that copy
-    group = max(g for g in (1, 2, 4, 5, 8, 10) if N % g == 0)
-    acc = ca.MX.sym("acc", Bn, int(cols[-1]))
-    X, peak, sq, peakP, sqP, e = (acc[:, cols[i]:cols[i + 1]] for i in range(6))
-    Wg = ca.MX.sym("W", W.shape[0] * group)
-    Ks = ca.MX.sym("K", Bn, nx * nu)  # row b = [K_b[0, :], K_b[1, :], …]
-    for g in range(group):
-        Wk = Wg[g * W.shape[0]:(g + 1) * W.shape[0]]
-        U = ca.horzcat(*[-sum((Ks[:, i * nx + k] * X[:, k] for k in range(1, nx)),
-                              Ks[:, i * nx] * X[:, 0]) for i in range(nu)])
-        if options.force_limit is not None:
-            U = ca.fmin(ca.fmax(U, -options.force_limit), options.force_limit)
-        for j in range(n_sub):
-            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
-            Y = _affine([(X, C.T), (U, D.T)], ca.mtimes(DM(Dw), w3[:nw]))
-            peak = ca.fmax(peak, ca.fabs(Y))
-            sq = sq + Y * Y
-            if nd:
-                P = _affine([(X, Cf.T), (U, Df.T)]) * _affine([(X, Cv.T)])
-                peakP = ca.fmax(peakP, ca.fabs(P))
-                sqP = sqP + P * P
-                p_tot = sum((P[:, k] for k in range(1, nd)), P[:, 0])
-                e = e + dt * ca.horzcat(p_tot, ca.fmax(p_tot, 0))
-            X = _affine([(X, Phi.T), (U, Gu.T)], ca.mtimes(DM(Gw), w3))
-    sample = ca.Function("batch_sample", [acc, Wg, Ks],
-                         [ca.horzcat(X, peak, sq, peakP, sqP, e)])
-    W = W.T.reshape(N // group, -1).T  # column: the data of `group` consecutive samples
-    N = N // group
-    run = _fold(sample, N)
-    Kin = ca.MX.sym("K", Bn, nx * nu)
-    # data and zero initial accumulators are inputs, not constants: keeps the C code small
-    Win = ca.MX.sym("W", *W.shape)
-    acc0 = ca.MX.sym("acc0", Bn, int(cols[-1]))
-    out = run(acc0, Win, Kin)
-    # -O2: gcc -O3 takes minutes on the batch loops (fixed trip counts) for no gain
-    opts = jit_options(compile)
-    F = ca.Function("batch", [Kin, Win, acc0], [out], opts)
-    Kmat = K.reshape(Bn, nu * nx)
-    args = (Kmat, W, np.zeros((Bn, int(cols[-1]))))
+    W3 = step_disturbance(sample_data(excitations, plant, options), nw, n_sub)
+    F = W3 @ Gw.T  # the disturbance's part of every step, shared by the batch
+    Yw = W3[:, :nw] @ Dw.T
+    PhiT, GuT, CT, DT = Phi.T.copy(), Gu.T.copy(), C.T.copy(), D.T.copy()
+    CfT, DfT, CvT = Cf.T.copy(), Df.T.copy(), Cv.T.copy()
+    lim = options.force_limit
+    S = N * n_sub
+    chunk = max(1, min(S, _CHUNK_VALUES // max(1, Bn * nx)))
+
+    def run() -> BatchMetrics:
+        X = np.zeros((Bn, nx))
+        peak = np.zeros((Bn, len(names)))
+        sq = np.zeros_like(peak)
+        e = np.zeros((Bn, 2))
+        Xs = np.empty((chunk, Bn, nx))
+        Us = np.empty((chunk, Bn, nu))
+
+        def accumulate(m: int, s0: int) -> None:
+            Xc, Uc = Xs[:m], Us[:m]
+            Y = Xc @ CT + Uc @ DT + Yw[s0:s0 + m, None, :]
+            if power_all:
+                P = (Xc @ CfT + Uc @ DfT) * (Xc @ CvT)
+                Y[..., power_rows] = P[..., power_of]
+                p_tot = P.sum(axis=-1)
+                e[:, 0] += dt * p_tot.sum(axis=0)
+                e[:, 1] += dt * np.maximum(p_tot, 0).sum(axis=0)
+            np.maximum(peak, np.abs(Y).max(axis=0), out=peak)
+            sq[...] += np.einsum("mbi,mbi->bi", Y, Y)
+
+        with blas_threads(1):
+            s0 = 0
+            for k in range(N):
+                U = -np.einsum("bij,bj->bi", K, X)
+                if lim is not None:
+                    np.clip(U, -lim, lim, out=U)
+                for _ in range(n_sub):
+                    s = k * n_sub + _
+                    i = s - s0
+                    Xs[i], Us[i] = X, U
+                    X = X @ PhiT + U @ GuT + F[s]
+                    if i == chunk - 1 or s == S - 1:
+                        accumulate(i + 1, s0)
+                        s0 = s + 1
+        return BatchMetrics(peak, np.sqrt(sq / S), e[:, 0].copy(), e[:, 1].copy(),
+                            list(names))
+
     if function_only:
-        return F, args
-    A = np.array(F(*args))
-    part = [A[:, cols[i]:cols[i + 1]] for i in range(6)]
-    n_steps = options.n_samples * n_sub
-    peak, sq = part[1].copy(), part[2].copy()
-    peak[:, power_rows], sq[:, power_rows] = part[3][:, power_of], part[4][:, power_of]
-    return BatchMetrics(peak, np.sqrt(sq / n_steps), part[5][:, 0], part[5][:, 1],
-                        list(names))
+        return run, ()
+    return run()
+

@@ -50,6 +50,7 @@ from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergenc
 from reatool.simulate.matrices import LoopMatrices, loop_matrices
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
+from reatool.simulate.rows import RowCall
 from reatool.simulate.step import (
     N_FLOWS,
     flow_terms,
@@ -235,13 +236,16 @@ class ClosedLoop:
         return step
 
     def _matrix_outputs(self, mats: LoopMatrices) -> Callable:
-        """``(x, u, w, p) -> y`` with the constant output matrices (MX); the rows that are
-        not linear from the plant's own expressions."""
+        """``(x, u, w, p) -> y`` with the constant output matrices (MX); the products of
+        two linear rows as products, other rows that are not linear from the plant's own
+        expressions."""
         om = mats.outputs
         C, D, Dw = ca.DM(om.C), ca.DM(om.D), ca.DM(om.Dw)
 
         def outputs(x, u, w, p):
             y = ca.mtimes(C, x) + ca.mtimes(D, u) + ca.mtimes(Dw, w)
+            for r, a, b in om.products:
+                y[r] = y[a] * y[b]
             if om.rows:
                 y[om.rows] = om.h_rows(x, u, w, p)
             return y
@@ -536,11 +540,13 @@ class ClosedLoop:
         MatrixLoop`) with the controller evaluated on every column."""
         offsets = [self.offset(j) for j in range(self.n_sub)]
         if self.controller.symbolic:
-            F, p = self.control, self.p
+            F, p, calls = self.control, self.p, {}
 
             def control(X, w0, Z, t):
-                u, zn = F(X.T, w0.T, Z.T, t, p)
-                return np.array(u, float).T, np.array(zn, float).T
+                c = X.shape[0]
+                if c not in calls:  # mapped over the columns, t and p shared
+                    calls[c] = RowCall(F, c, shared=(3, 4))
+                return calls[c](X, w0, Z, t, p)
         else:
             def control(X, w0, Z, t):
                 if X.shape[0] != 1:

@@ -24,13 +24,15 @@ and energies after the loop as matrix–matrix products.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
 from reatool.numerics import zoh_quadratic
+from reatool.simulate.rows import RowCall
 
 __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "loop_matrices", "output_map",
            "quadratic_forms"]
@@ -61,14 +63,17 @@ def _close(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> np.ndarray:
 
 @dataclass
 class OutputMap:
-    """``y = C x + D u + Dw w``, the rows in :attr:`rows` from ``h_rows`` instead.
+    """``y = C x + D u + Dw w``; the rows that are not linear as products of two linear
+    rows (:attr:`products`, e.g. power = force × stroke velocity) or from ``h_rows``.
 
     Attributes
     ----------
     C, D, Dw : numpy.ndarray
         The output Jacobians at rest.
+    products : list of (int, int, int)
+        ``(r, a, b)``: ``y[r] = y[a] y[b]``.
     rows : list of int
-        Outputs that are not linear (products such as the powers).
+        Other outputs that are not linear.
     h_rows : casadi.Function or None
         ``(x, u, w, p) -> y[rows]``, the plant's own expressions of those rows.
     """
@@ -76,6 +81,7 @@ class OutputMap:
     C: np.ndarray
     D: np.ndarray
     Dw: np.ndarray
+    products: list[tuple[int, int, int]]
     rows: list[int]
     h_rows: ca.Function | None
 
@@ -83,6 +89,8 @@ class OutputMap:
                  ) -> np.ndarray:
         """Outputs of many steps: rows of ``X, U, Wa`` (one per step) → rows of ``Y``."""
         Y = X @ self.C.T + U @ self.D.T + Wa @ self.Dw.T
+        for r, a, b in self.products:
+            Y[:, r] = Y[:, a] * Y[:, b]
         if self.rows:
             Y[:, self.rows] = np.array(self.h_rows(X.T, U.T, Wa.T, p), float).reshape(
                 len(self.rows), -1).T
@@ -90,22 +98,38 @@ class OutputMap:
 
 
 def output_map(plant, lin, p: np.ndarray) -> OutputMap:
-    """The :class:`OutputMap` of ``plant.h`` at ``p``, its linear rows found by testing
-    ``h`` against ``C x + D u + Dw w`` at random points (outputs vanish at rest)."""
+    """The :class:`OutputMap` of ``plant.h`` at ``p``: its linear rows found by testing
+    ``h`` against ``C x + D u + Dw w`` at random points (outputs vanish at rest), the
+    others matched to products of two linear rows there, or else kept as ``h_rows``."""
     C, D, Dw = lin.C, lin.D, lin.Dw
+    pts = _points(plant, 3, seed=1)
     bad = np.zeros(plant.n_y, bool)
-    for x, u, w in _points(plant, 3, seed=1):
+    ys, ylins = [], []
+    for x, u, w in pts:
         y = np.array(plant.h(x, u, w, p), float).ravel()
         y_lin = C @ x + D @ u + Dw @ w
         scale = (np.abs(C) @ np.abs(x) + np.abs(D) @ np.abs(u) + np.abs(Dw) @ np.abs(w)
                  + np.abs(y))
         bad |= ~_close(y, y_lin, scale)
-    rows = [int(i) for i in np.flatnonzero(bad)]
+        ys.append(y)
+        ylins.append(y_lin)
+    Y, L = np.array(ys), np.array(ylins)  # (points, n_y)
+    good = np.flatnonzero(~bad)
+    products, rows = [], []
+    for r in np.flatnonzero(bad):
+        prod = L[:, good, None] * L[:, None, good]  # (points, good, good)
+        ok = np.all(_close(prod, Y[:, r, None, None], np.abs(prod) + np.abs(Y[:, r, None, None])),
+                    axis=0)
+        hit = np.argwhere(ok)
+        if hit.size:
+            products.append((int(r), int(good[hit[0, 0]]), int(good[hit[0, 1]])))
+        else:
+            rows.append(int(r))
     h_rows = None
     if rows:
         xs, us, ws, ps = plant.x, plant.u, plant.w, plant.p
         h_rows = ca.Function("h_rows", [xs, us, ws, ps], [plant.h(xs, us, ws, ps)[rows]])
-    return OutputMap(C, D, Dw, rows, h_rows)
+    return OutputMap(C, D, Dw, products, rows, h_rows)
 
 
 # --- energy flows as quadratic forms ----------------------------------------------------
@@ -246,6 +270,8 @@ class LoopMatrices:
     R: np.ndarray | None = None
     rate: ca.Function | None = None
     nu0: int = 0
+    calls: dict = field(default_factory=dict, repr=False, compare=False)
+    """Mapped, buffered calls of :attr:`rate` by number of rows."""
 
     @property
     def n_h(self) -> int:
@@ -287,14 +313,18 @@ class LoopMatrices:
         Hw = (Fw[:, :nx], Fw[:, nx:2 * nx], Fw[:, 2 * nx:])
         wa, wm, wb = w3[:, :nw], w3[:, nw:2 * nw], w3[:, 2 * nw:]
         Bu = u @ self.B.T
+        rate = None
+        if self.rate is not None:
+            c = x.shape[0]
+            if c not in self.calls:
+                self.calls[c] = RowCall(self.rate, c, shared=(2,))
+            rate = self.calls[c]
 
         def rhs(xx, s):
             ca_, cm, cb = (2 * s - 1) * (s - 1), 4 * s * (1 - s), s * (2 * s - 1)
             dx = (self.A0 @ xx.T).T + Bu + (Hw[0] * ca_ + Hw[1] * cm + Hw[2] * cb)
             if self.rate is not None:
-                dx[:, self.nu0:] = np.array(self.rate((xx @ self.R.T).T, xx[:, self.nu0:].T,
-                                                      self.p), float).reshape(
-                    self.n_h, -1).T
+                dx[:, self.nu0:] = rate(xx @ self.R.T, xx[:, self.nu0:], self.p)[0]
             if self.flows is None:
                 return dx, 0.0
             w = wa * ca_ + wm * cm + wb * cb
@@ -335,6 +365,24 @@ def loop_matrices(plant, model_plant, lin, dt: float, method: str, substeps: int
     kind = ("exact" if linear_view else "rk4") if method == "auto" else method
     if kind == "exact" and not linear_view:
         return None
+    key = (linear_view, kind, float(dt), int(substeps), bool(energy),
+           np.asarray(p, float).tobytes())
+    cache = _CACHE.setdefault(id(plant), {})
+    if not cache:
+        weakref.finalize(plant, _CACHE.pop, id(plant), None)
+    if key not in cache:
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[key] = _loop_matrices(plant, model_plant, lin, dt, kind, substeps, energy, p)
+    return cache[key]
+
+
+_CACHE: dict[int, dict] = {}
+"""Matrix forms per plant (the loops of a study's controllers share them)."""
+
+
+def _loop_matrices(plant, model_plant, lin, dt, kind, substeps, energy, p):
+    linear_view = getattr(model_plant, "linear", None) is not None
     outputs = output_map(plant, lin, p)
     flows = None
     if energy:

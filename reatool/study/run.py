@@ -79,9 +79,13 @@ class StudyRun:
 
     def as_json(self) -> dict:
         """The run's entry of ``reatool run --json`` (SI): the metrics'
-        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), plus "solver" and
+        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "engine" (how the run was
+        computed: :data:`reatool.simulate.closed_loop.ENGINES`), plus "solver" and
         "violations" for MPC runs."""
         out = self.metrics.as_json()
+        engine = self.result.info.get("engine")
+        if engine is not None:
+            out["engine"] = engine
         segments = self.segments()
         if segments:
             out["events"] = self.result.info["events"]

@@ -1,4 +1,4 @@
-"""Running a sweep: batched CasADi map, process pool or Dask cluster.
+"""Running a sweep: a batch of columns, process pool or Dask cluster.
 
 Every point is the study with the point's values applied to its files
 (:mod:`reatool.sweep.paths`), loaded and validated as a study, and run with
@@ -6,18 +6,15 @@ Every point is the study with the point's values applied to its files
 parameter vector ``p``, the points of a controller are one call instead:
 
 **Batched** (``batch="auto"``) when every swept path is a model parameter and, for each
-controller run,
-
-- its design does not depend on the model (:attr:`Controller.depends_on_model
-  <reatool.control.base.Controller.depends_on_model>`: ``passive``, ``open-loop``,
-  ``state-feedback`` (fixed gains), ``feedforward``, ``proportional`` on a displacement,
-  drift, velocity or stroke, ``generation`` whose safety controller is one of these);
-- the run uses the plant's own equations (``nonlinear = true`` with Bouc–Wen stories,
-  or ``method = "rk4"``): the run is then ``ClosedLoop.function(W)``, a
-  Function of the parameter vector, mapped over the points' columns (``F.map(n,
-  "thread", workers)``).  A linear run (``nonlinear = false``, or no hysteresis) uses the
-  exact discretisation, whose matrices are computed numerically at the nominal
-  parameters, so it cannot be mapped over ``p`` and runs point by point.
+controller run, its design does not depend on the model (:attr:`Controller.depends_on_model
+<reatool.control.base.Controller.depends_on_model>`: ``passive``, ``open-loop``,
+``state-feedback`` (fixed gains), ``feedforward``, ``proportional`` on a displacement,
+drift, velocity or stroke, ``generation`` whose safety controller is one of these) and the
+actuators have no electrical model in the loop: the points are the columns of one batch,
+:meth:`ClosedLoop.run_columns <reatool.simulate.ClosedLoop.run_columns>` — the
+controller designed once, each point's plant at its own parameters (a linear run's exact
+discretisation at them), the columns on threads (``workers``), the loop compiled once for
+all of them where a compiler is there.
 
 Controllers designed on the model (``lqr``, ``sliding``, ``mpc``, ``neural``,
 ``fuzzy``) are redesigned at every point (an LQR gain depends on masses and
@@ -50,9 +47,8 @@ from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, design
-from reatool.simulate.step import uses_linear_model
 from reatool.study import Study, load_study, run_controller, study_from_dict
-from reatool.study.run import StudyRun
+from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.store import SweepStore
@@ -260,7 +256,7 @@ def run_point(setup: SweepSetup, pid: int, params: dict) -> dict:
 # --- batched path ---------------------------------------------------------------------
 
 def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
-    """Whether a controller's points can run as one mapped Function, and why (not).
+    """Whether a controller's points can run as one batch of columns, and why (not).
 
     Parameters
     ----------
@@ -277,18 +273,22 @@ def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
         return False, f"a {c.kind} design depends on the model (redesigned per point)"
     if not c.symbolic:
         return False, "the controller is not symbolic"
-    if uses_linear_model(study.plant, study.nonlinear, study.options.method):
-        return False, ("the linear run's exact discretisation is numeric in the parameters "
-                       "(run point by point)")
-    return True, "model parameters enter the closed-loop Function as p"
+    settings = getattr(study, "electrical", None)
+    if settings is not None and settings.coupled:
+        return False, "the actuators' electrical models are in the loop (run point by point)"
+    if getattr(study, "events", ()):
+        return False, "the study has events (run point by point)"
+    return True, ("model parameters are the columns of one batch (ClosedLoop.run_columns: "
+                  "each point's plant at its parameters, one designed controller)")
 
 
 def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
            workers: int, cache: dict | None = None
            ) -> dict[int, tuple[dict | None, list[dict], str | None]]:
-    """Run one controller at several points as one mapped call.
+    """Run one controller at several points as one batch
+    (:meth:`reatool.simulate.ClosedLoop.run_columns`).
 
-    ``cache`` keeps the controller's closed loop and run Function between calls.
+    ``cache`` keeps the controller's design and closed loop between calls.
     Returns ``{pid: (run_json | None, rows, failure reason | None)}``.
     """
 
@@ -316,17 +316,16 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
         ctrl = design(study.controller(name), study.plant, study.options, study.excitations,
                       nonlinear=study.nonlinear)
         loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=study.nonlinear)
-        cache[name] = (ctrl, loop, loop.function(loop.data(study.excitations)))
-    ctrl, loop, F = cache[name]
+        cache[name] = (ctrl, loop)
+    ctrl, loop = cache[name]
     n = len(good)
-    Fm = F.map(n, "thread", max(1, min(workers, n))) if n > 1 else F
-    pa = np.repeat(loop.actuator.params()[:, None], n, axis=1)
-    A, O = Fm(np.column_stack(cols), pa)
-    A, O = np.array(A), np.array(O)
-    na, no = A.shape[1] // n, O.shape[1] // n
+    results = loop.run_columns([study.excitations] * n, parameters=np.column_stack(cols),
+                               workers=max(1, workers))
     for j, (pid, plant) in enumerate(good):
         try:
-            res = loop.result(O[:, j * no:(j + 1) * no], A[:, (j + 1) * na - 1], "symbolic")
+            res = results[j]
+            if isinstance(res, Exception):
+                raise res
             res.info["batched"] = True
             metrics = run_metrics(res, plant, cols[j])
         except Exception as exc:  # noqa: BLE001
@@ -335,7 +334,9 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
                 reason = f"controller {name!r}: {reason}"
             out[pid] = (None, [_failed_row(name, reason)], reason)
             continue
-        run = StudyRun(ctrl, res, metrics)
+        settings = getattr(study, "electrical", None)
+        summary = None if settings is None else electrical_summary(study, res, None)
+        run = StudyRun(ctrl, res, metrics, summary)
         out[pid] = (run.as_json(), _rows(name, metrics, plant), None)
     return out
 
@@ -402,7 +403,7 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         Output directory (``sweep.json``, ``results.csv``, ``points.jsonl``; see
         :mod:`reatool.sweep.store`); None keeps the results in memory.
     workers : int
-        Processes for point-by-point runs (1: in this process), threads of a batched map.
+        Processes for point-by-point runs (1: in this process), threads of a batch.
     resume : bool
         Compute only the points missing from ``out``.
     scheduler : str or distributed.Client, optional
@@ -410,7 +411,7 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         written here as they complete (keyed by point, so a point that is recomputed
         after a worker died is stored once).
     batch : {"auto", "never"}
-        ``auto``: a mapped CasADi call where the module docstring allows it.
+        ``auto``: one batch of columns where the module docstring allows it.
     progress : bool, optional
         Draw a progress bar on stderr (default: when stderr is a terminal).
     on_point : callable, optional
