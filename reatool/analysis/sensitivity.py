@@ -58,7 +58,7 @@ from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
 from reatool.control.base import Controller, DesignContext
 from reatool.control.tunables import Tunables
 from reatool.errors import InputError
-from reatool.numerics import jit_options
+from reatool.numerics import compile_function
 from reatool.simulate import ClosedLoop, design_context
 
 __all__ = ["SensitivityRun", "sensitivities", "metric_expression", "metric_outputs",
@@ -375,12 +375,14 @@ def _controller_sensitivities(study, loop: ClosedLoop, tun: Tunables, wrt, metri
             use = "forward" if len(wrt) <= FORWARD_MAX else "reverse"
         if use == "forward":
             d = ca.jtimes(J, V, ca.DM(S))
-            fun = ca.Function("dJ", [V], [J, d], jit_options(compile))
+            fun = ca.Function("dJ", [V], [J, d])
+            fun = compile_function(fun) if compile else fun
             Jv, dv = fun(v0)
             grad = np.array(dv).ravel()
         else:
             g = ca.gradient(J, V)
-            fun = ca.Function("dJ", [V], [J, g], jit_options(compile))
+            fun = ca.Function("dJ", [V], [J, g])
+            fun = compile_function(fun) if compile else fun
             Jv, gv = fun(v0)
             grad = S.T @ np.array(gv).ravel()
         Jv = float(Jv)

@@ -15,7 +15,7 @@ from collections.abc import Callable, Hashable
 import casadi as ca
 import numpy as np
 
-from reatool.numerics import jit_options
+from reatool.numerics import compile_function
 
 __all__ = ["ChunkedLoop", "cached_loop", "clear_cache"]
 
@@ -54,14 +54,13 @@ class ChunkedLoop:
         u = ca.MX.sym("u", self.nu, self.chunk)
         p = ca.MX.sym("p", self.np)
         xs, ys = acc(x0, u, ca.repmat(p, 1, self.chunk))
-        opts: dict = {}
         use_jit = _jit_available() if jit is None else jit
+        self.fun = ca.Function("chunk", [x0, u, p], [xs, ys])
         if use_jit:
-            opts = jit_options()
-        try:
-            self.fun = ca.Function("chunk", [x0, u, p], [xs, ys], opts)
-        except Exception:  # no working compiler: fall back to the interpreted graph
-            self.fun = ca.Function("chunk", [x0, u, p], [xs, ys])
+            try:  # compiled once per graph (cached), in a temporary directory
+                self.fun = compile_function(self.fun)
+            except Exception:  # no working compiler: keep the interpreted graph
+                pass
         self.jit = use_jit
 
     def run(self, x0: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,6 +18,7 @@ of samples, the disturbance's forcing of each chunk computed beforehand with num
 from __future__ import annotations
 
 import ctypes
+import functools
 from functools import cached_property
 
 import casadi as ca
@@ -48,6 +49,8 @@ _TEMPLATE = r"""
 
 typedef void (*dgemm_t)(char*, char*, int*, int*, int*, double*, double*, int*, double*,
                         int*, double*, double*, int*);
+typedef void (*dgemv_t)(char*, int*, int*, double*, double*, int*, double*, int*, double*,
+                        double*, int*);
 
 /* y (c rows of NCOL) += x (c rows of M) * AT (M x NCOL), all row-major */
 static void own_gemm(int c, int M, int NCOL, const double* restrict x,
@@ -64,10 +67,14 @@ static void own_gemm(int c, int M, int NCOL, const double* restrict x,
 }
 
 /* y (c x NCOL) += x (c x M) AT: BLAS where given (column-major view of the same data) */
-static void gemm(void* fp, int c, int M, int NCOL, const double* x, const double* AT,
-                 double* y) {
+static void gemm(void* fp, void* fv, int c, int M, int NCOL, const double* x,
+                 const double* AT, double* y) {
   if (fp == NULL || M == 0) { own_gemm(c, M, NCOL, x, AT, y); return; }
-  char nn = 'N'; double one = 1.0; int m = NCOL, n = c, k = M;
+  char nn = 'N'; double one = 1.0; int m = NCOL, n = c, k = M, inc = 1;
+  if (c == 1 && fv != NULL) {
+    ((dgemv_t)fv)(&nn, &m, &k, &one, (double*)AT, &m, (double*)x, &inc, &one, y, &inc);
+    return;
+  }
   ((dgemm_t)fp)(&nn, &nn, &m, &n, &k, &one, (double*)AT, &m, (double*)x, &k, &one, y, &m);
 }
 
@@ -99,7 +106,7 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
         const int* qp, const int* qi, const double* qv,
         double* x, double* z, double* buf, int* alive, int* done,
         double* X, double* U, double* FL, double* ZS, double* BS, double* finals,
-        void* gemm_fp) {
+        void* gemm_fp, void* gemv_fp) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   reatool_control_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   const double** arg = work_alloc(sz_arg, sizeof(double*));
@@ -151,8 +158,8 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
       memcpy(U + sc * c * NU, ujs, sizeof(double) * c * NU);
 #if EXACT
       memcpy(y, F + sc * c * NX, sizeof(double) * c * NX);
-      gemm(NX > OWNK ? gemm_fp : NULL, c, NX, NX, x, M1, y);
-      gemm(NX > OWNK ? gemm_fp : NULL, c, NU, NX, ujs, M2, y);
+      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, x, M1, y);
+      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NU, NX, ujs, M2, y);
       memcpy(x, y, sizeof(double) * c * NX);
 #else
       for (int b = 0; b < c; ++b) {
@@ -231,13 +238,14 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
 """
 
 
-def _blas_gemm() -> int | None:
-    """The address of scipy's BLAS ``dgemm`` (Fortran interface), or None."""
+@functools.cache
+def _blas(name: str) -> int | None:
+    """The address of scipy's BLAS routine ``name`` (Fortran interface), or None."""
     try:
         import scipy.linalg.cython_blas as cb
     except ImportError:  # pragma: no cover
         return None
-    cap = cb.__pyx_capi__.get("dgemm")
+    cap = cb.__pyx_capi__.get(name)
     if cap is None:  # pragma: no cover
         return None
     name = ctypes.pythonapi.PyCapsule_GetName
@@ -306,7 +314,7 @@ class CLoop:
         lib = ctypes.CDLL(str(compile_shared(self.source, FLAGS, name="reatool_loop")))
         lib.run.restype = ctypes.c_int
         lib.run.argtypes = ([ctypes.c_int] * 3 + [_DP] * 6 + [_IP, _IP, _DP] * 3
-                            + [_DP] * 3 + [_IP, _IP] + [_DP] * 6 + [ctypes.c_void_p])
+                            + [_DP] * 3 + [_IP, _IP] + [_DP] * 6 + [ctypes.c_void_p] * 2)
         return lib
 
     def core(self, W3, state, times, N, X, U, flows, Zs, Bs):
@@ -337,7 +345,7 @@ class CLoop:
         times = np.ascontiguousarray(times, float)
         per_step = c * mats.n_x * (1 if exact else 3)
         chunk = max(1, _CHUNK_VALUES // max(1, per_step * n_sub))
-        fp = _blas_gemm()
+        fp, fv = _blas("dgemm"), _blas("dgemv")
         dummy = np.zeros(1)
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
@@ -352,7 +360,7 @@ class CLoop:
                 k0, k1, c, _p(F), _p(Wc), _p(times), _p(p), _p(M1), _p(M2),
                 *(_p(v) for v in a3), *(_p(v) for v in r3), *(_p(v) for v in q3),
                 _p(x), _p(z), _p(buf), _p(alive), _p(done),
-                _p(Xc), _p(Uc), _p(Fl), _p(Zc), _p(Bc), _p(finals), fp)
+                _p(Xc), _p(Uc), _p(Fl), _p(Zc), _p(Bc), _p(finals), fp, fv)
             if n_alive == 0:
                 break
         out = []

@@ -41,7 +41,7 @@ import numpy as np
 from reatool.control.base import Controller
 from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
-from reatool.numerics import blas_threads, compiler_available, jit_options
+from reatool.numerics import blas_threads, compile_function, compiler_available
 from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.cloop import CLoop
 from reatool.simulate.disturbance import sample_data
@@ -366,7 +366,8 @@ class ClosedLoop:
         W : numpy.ndarray
             Disturbance data (:meth:`data`).
         compile : bool
-            JIT-compile with the system C compiler.
+            Compile with the system C compiler (cached by the graph:
+            :func:`reatool.numerics.compile_function`).
         initial : RunState, optional
             Start from this state instead of rest.
         """
@@ -379,8 +380,8 @@ class ClosedLoop:
         args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self._times()[None, :]),
                 P] + ([PA] if PA.numel() else [])
         A, O = run(*args)
-        return ca.Function("closed_loop", [P, PA], [A, O], ["p", "pa"], ["acc", "out"],
-                           jit_options(compile))
+        F = ca.Function("closed_loop", [P, PA], [A, O], ["p", "pa"], ["acc", "out"])
+        return compile_function(F) if compile else F
 
     def differentiable_function(self, W: np.ndarray, law: Callable | None = None,
                                 n_theta: int = 0, compile: bool = False, *,
@@ -434,8 +435,8 @@ class ClosedLoop:
         args += [d_of_p(P)] if n_d else []
         args += [TH] if n_theta else []
         A, O = run(*args)
-        return ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"], ["acc", "out"],
-                           jit_options(compile))
+        F = ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"], ["acc", "out"])
+        return compile_function(F) if compile else F
 
     def output_history(self, O, output: int, outputs: Sequence[int] | None = None):
         """One output's time history (1 × n_samples·n_sub) from a run's ``out``.
