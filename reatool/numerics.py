@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from reatool.cachedir import cache_directory as _cache_directory
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
@@ -376,24 +377,9 @@ def _threadpools() -> Any:
 # --- compiling with a cache -------------------------------------------------------------
 
 def cache_directory() -> Path:
-    """Where compiled code is kept: ``$REATOOL_CACHE``, else ``$XDG_CACHE_HOME/reatool``
-    (``~/.cache/reatool``); a directory that cannot be written falls back to one under the
-    temporary directory."""
-    base = os.environ.get("REATOOL_CACHE")
-    if not base:
-        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
-                                                                ".cache")
-        base = os.path.join(xdg, "reatool")
-    path = Path(base) / "jit"
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        if os.access(path, os.W_OK):
-            return path
-    except OSError:
-        pass
-    path = Path(tempfile.gettempdir()) / f"reatool-jit-{os.getuid()}"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    """Where compiled code is kept (:func:`reatool.cachedir.cache_directory` ``"jit"``:
+    ``$REATOOL_CACHE/jit``, else ``~/.cache/reatool/jit``)."""
+    return _cache_directory("jit")
 
 
 def _compiler() -> str | None:

@@ -20,17 +20,27 @@ resolves them.  Exponents (also the products of nested ones) are at most
 :data:`MAX_EXPONENT` in size, parentheses nest at most :data:`MAX_NESTING` deep, and a
 quantity string is at most :data:`MAX_LENGTH` characters.  Anything else is refused with
 one line.  The pint registry is built once, on first use (importing this module does
-not import pint), and parsed unit expressions and their conversion factors are cached.
+not import pint), and parsed unit expressions and their conversion factors are cached —
+in memory, and pint's answers (factors, dimensions) also in a file of the cache directory
+(:func:`reatool.cachedir.cache_directory`), so that a run whose units were seen before
+does not import pint at all (importing it and building its registry cost half a second,
+more than a small run); the numbers are pint's own, floats round-trip exactly.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import json
 import math
+import os
 import re
+import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
+from reatool.cachedir import cache_directory
 from reatool.errors import InputError
 
 if TYPE_CHECKING:
@@ -335,18 +345,107 @@ def parse_quantity(text: str, *, gravity_g: bool = False) -> tuple[float, str]:
     return magnitude, parse_unit(rest, gravity_g=gravity_g)
 
 
+# --- pint's answers, kept on disk -----------------------------------------------------------
+class _Answers:
+    """pint's answers (conversion factors, dimensions) in a JSON file of the cache
+    directory, one file per installed pint (its location and modification time)."""
+
+    def __init__(self) -> None:
+        self.data: dict | None = None
+        self.path = None
+
+    def _load(self) -> dict:
+        if self.data is None:
+            self.data = {}
+            try:
+                spec = importlib.util.find_spec("pint")
+                origin = spec.origin if spec is not None else None
+                stamp = f"{origin}:{os.stat(origin).st_mtime_ns}" if origin else "none"
+                name = f"pint-{hashlib.sha1(stamp.encode()).hexdigest()[:12]}.json"
+                self.path = cache_directory("units") / name
+                text = self.path.read_text() if self.path.exists() else ""
+                loaded = json.loads(text) if text else {}
+                if isinstance(loaded, dict) and loaded.get("pint") == stamp:
+                    self.data = loaded
+                else:
+                    self.data = {"pint": stamp}
+            except (OSError, ValueError, TypeError):
+                self.path = None
+        return self.data
+
+    def get(self, kind: str, key: str) -> Any:
+        return self._load().get(kind, {}).get(key)
+
+    def put(self, kind: str, key: str, value: Any) -> None:
+        data = self._load()
+        data.setdefault(kind, {})[key] = value
+        if self.path is None:
+            return
+        try:  # merge with what other processes wrote, then replace atomically
+            try:
+                other = json.loads(self.path.read_text())
+            except (OSError, ValueError):
+                other = {}
+            if isinstance(other, dict) and other.get("pint") == data.get("pint"):
+                for k, v in other.items():
+                    if isinstance(v, dict):
+                        data[k] = {**v, **data.get(k, {})}
+            fd, part = tempfile.mkstemp(dir=self.path.parent, prefix=".units-", suffix=".json")
+            with os.fdopen(fd, "w") as fh:
+                json.dump(data, fh)
+            os.replace(part, self.path)
+        except OSError:
+            pass
+
+
+_ANSWERS = _Answers()
+
+
 # --- pint, on checked unit expressions ----------------------------------------------------
 @lru_cache(maxsize=4096)
 def _conversion(unit: str, target: str) -> float:
     """SI value of one ``unit`` in ``target`` (both checked); raises pint's errors."""
-    return float(registry().Quantity(1.0, unit).to(target).magnitude)
+    key = f"{unit}|{target}"
+    value = _ANSWERS.get("conversion", key)
+    if value is None:
+        value = float(registry().Quantity(1.0, unit).to(target).magnitude)
+        _ANSWERS.put("conversion", key, value)
+    return float(value)
 
 
 @lru_cache(maxsize=4096)
 def _dimensionality(unit: str) -> tuple[Any, bool]:
-    """The pint dimensionality of a checked unit, and whether it is dimensionless."""
-    q = registry().Quantity(1.0, unit)
-    return q.dimensionality, bool(q.dimensionless)
+    """A checked unit's dimension (pint's dimensionality, written out: equal for equal
+    dimensions, pint's spelling in messages) and whether it is dimensionless."""
+    value = _ANSWERS.get("dimension", unit)
+    if value is None:
+        q = registry().Quantity(1.0, unit)
+        dims = q.dimensionality
+        value = [_Dimension.of(dims).key, str(dims), bool(q.dimensionless)]
+        _ANSWERS.put("dimension", unit, value)
+    return _Dimension(value[0], value[1]), bool(value[2])
+
+
+@dataclass(frozen=True, eq=False)
+class _Dimension:
+    """pint's dimensionality of a unit, as its sorted exponents (``key``) and pint's text."""
+
+    key: str
+    text: str
+
+    @classmethod
+    def of(cls, dims: Any) -> _Dimension:
+        items = sorted((str(k), float(v)) for k, v in dict(dims).items() if v)
+        return cls(json.dumps(items), str(dims))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Dimension) and self.key == other.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __str__(self) -> str:
+        return self.text
 
 
 def _unit_failure(value: str, exc: Exception) -> str:
@@ -457,8 +556,12 @@ class UnitSystem:
 @lru_cache(maxsize=256)
 def _scale(unit: str, si: str) -> float:
     parse_unit(unit)  # refuse what the grammar does not accept before pint evaluates it
-    ureg = registry()
-    return float(ureg.Quantity(1.0, unit).to(si).magnitude)
+    key = f"{unit}|{si}"
+    value = _ANSWERS.get("scale", key)
+    if value is None:
+        value = float(registry().Quantity(1.0, unit).to(si).magnitude)
+        _ANSWERS.put("scale", key, value)
+    return float(value)
 
 
 def quantity_dimension(kind: str):
@@ -553,7 +656,13 @@ def angular_frequency_to_si(value: object, units: UnitSystem, *, key: str | None
 
 @lru_cache(maxsize=256)
 def _mentions_hertz(unit: str) -> bool:
-    return bool(unit) and "hertz" in str(registry().Unit(unit))
+    if not unit:
+        return False
+    value = _ANSWERS.get("hertz", unit)
+    if value is None:
+        value = "hertz" in str(registry().Unit(unit))
+        _ANSWERS.put("hertz", unit, value)
+    return bool(value)
 
 
 def unit_scale_of(unit: str, kind: str, *, file: str | None = None, key: str | None = None,

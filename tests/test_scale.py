@@ -325,9 +325,12 @@ def test_engine_choice_by_size_and_calls():
     loop = ClosedLoop(small, design(Passive(), small, opt), opt)
     assert loop.engine("auto") in ("vm", "blas")
     assert loop.engine("auto", compile=True) == "compiled"
-    assert loop.engine("auto", calls=100) == "compiled"
     assert loop.engine("symbolic") == "vm" and loop.engine("symbolic", compile=True) == "jit"
     assert loop.engine("stepping") == "blas"
     big = building(100)
+    opt = RunOptions(20.0, 0.01, 0.01)
     loop = ClosedLoop(big, design(Passive(), big, opt), opt)
     assert loop.engine("auto") == "blas"  # no graph of a 100-story building to build
+    assert loop.engine("auto", calls=50) == "compiled"  # a sweep: the compile pays
+    est = loop.estimates()
+    assert set(est) == {"vm", "blas", "compiled"} and est["vm"] > est["blas"]

@@ -5,6 +5,7 @@ never evaluates arithmetic."""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -164,13 +165,34 @@ def test_unit_of_a_unit_system():
         assert not is_unit_of(bad, "length"), bad
 
 
-def test_importing_the_units_does_not_build_pint():
+def test_importing_the_units_does_not_build_pint(tmp_path):
+    # a cold cache of pint's answers (a warm one spares pint altogether: next test)
+    env = dict(os.environ, REATOOL_CACHE=str(tmp_path))
     code = ("import sys, reatool.units, reatool.model; "
             "print('pint' in sys.modules); reatool.units.to_si('1 mm', 'length', "
             "reatool.units.UnitSystem()); print('pint' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60)
+                         timeout=60, env=env)
     assert out.stdout.split() == ["False", "True"], out.stderr
+
+
+def test_units_seen_before_need_no_pint_and_give_pints_numbers(tmp_path):
+    """pint's answers are kept in the cache directory: a second process converts the
+    same units without importing pint, to the same bits."""
+    import pint
+
+    env = dict(os.environ, REATOOL_CACHE=str(tmp_path))
+    code = ("import sys, reatool.units as u; s = u.UnitSystem('in', 'kip', 's'); "
+            "print(repr(s.scale('mass')), repr(u.to_si('5.34e-4 N*m*s/rad', "
+            "'rotary_damping', s)), repr(u.angular_frequency_to_si('0.5 Hz', s)), "
+            "u.is_unit_of('kN', 'force'), 'pint' in sys.modules)")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=60, env=env).stdout.split() for _ in range(2)]
+    assert runs[0][-1] == "True" and runs[1][-1] == "False", runs
+    assert runs[0][:-1] == runs[1][:-1]
+    ureg = pint.UnitRegistry()
+    assert float(runs[1][0]) == ureg.Quantity(1.0, "kip*s**2/in").to("kg").magnitude
+    assert runs[1][3] == "True"
 
 
 def test_parse_quantity_splits_without_evaluating():

@@ -16,25 +16,50 @@ Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``). 
 seed's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
 """
 
-from reatool.electrical.averaged import AveragedModel, AveragedResult, couple_to_mechanics
-from reatool.electrical.build import actuator_electrical, electrical_model
-from reatool.electrical.drive import (
-    HysteresisControl,
-    PWMControl,
-    TorqueDrive,
-    generation_command,
-)
-from reatool.electrical.energy import EnergyAccount
-from reatool.electrical.machine import BLDCMachine, conduction_pattern, emf_shape
-from reatool.electrical.motion import PrescribedMotion, held_signal, square_wave
-from reatool.electrical.storage import (
-    Battery,
-    Store,
-    Supercapacitor,
-    VoltageSource,
-    store_from_table,
-)
-from reatool.electrical.switching import SwitchingModel, SwitchingResult
+import importlib
+from typing import Any
+
+# name -> module: imported on first use (PEP 562), so that reading a model file (which
+# needs only the table readers of ``build``) does not import every electrical model
+_API = {
+    "AveragedModel": "averaged",
+    "AveragedResult": "averaged",
+    "couple_to_mechanics": "averaged",
+    "actuator_electrical": "build",
+    "electrical_model": "build",
+    "HysteresisControl": "drive",
+    "PWMControl": "drive",
+    "TorqueDrive": "drive",
+    "generation_command": "drive",
+    "EnergyAccount": "energy",
+    "BLDCMachine": "machine",
+    "conduction_pattern": "machine",
+    "emf_shape": "machine",
+    "PrescribedMotion": "motion",
+    "held_signal": "motion",
+    "square_wave": "motion",
+    "Battery": "storage",
+    "Store": "storage",
+    "Supercapacitor": "storage",
+    "VoltageSource": "storage",
+    "store_from_table": "storage",
+    "SwitchingModel": "switching",
+    "SwitchingResult": "switching",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
+
 
 __all__ = [
     "AveragedModel", "AveragedResult", "couple_to_mechanics", "HysteresisControl",

@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from reatool.errors import InputError
 from reatool.excitation.records import GroundRecord
@@ -147,6 +146,8 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
     if peak is not None and (not math.isfinite(float(peak)) or float(peak) <= 0):
         raise InputError(f"must be positive, got {peak!r}", None, "peak")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+    from scipy import signal  # imported here: scipy.signal takes ~0.5 s to import
 
     wg, zg = float(ground_frequency), float(ground_damping)
     a = np.array([[0.0, 1.0], [-wg * wg, -2.0 * zg * wg]])

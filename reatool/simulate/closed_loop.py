@@ -70,9 +70,6 @@ the symbolic run Function compiled by the system C compiler; ``blas`` — the st
 with the plant part in matrix form (numpy/BLAS products); ``compiled`` — that loop
 compiled as C together with the controller's generated code."""
 
-_CALLS_TO_COMPILE = 8
-"""A loop called this many times (a sweep's points) is compiled where it can be."""
-
 EXPAND_STATES = 24
 """Up to this many states the symbolic sample is expanded into scalar operations
 (fastest for small models); above, it keeps its matrix–vector products."""
@@ -576,12 +573,11 @@ class ClosedLoop:
     def engine(self, path: str = "auto", compile: bool = False, calls: int = 1) -> str:
         """The engine (:data:`ENGINES`) that :meth:`run` uses.
 
-        ``auto``: a symbolic controller whose loop has a matrix form runs ``compiled``
-        where its compiled code exists already (cached) or ``compile`` asks for it or it
-        will be called many times (``calls``, e.g. a sweep's points), else ``blas``
-        where that is cheaper than building the symbolic graph (large models, long
-        runs) and ``vm`` otherwise; without a matrix form ``vm`` (or ``jit`` with
-        ``compile``).  Non-symbolic controllers step: ``blas`` or ``vm``.
+        ``auto``: a symbolic controller whose loop has a matrix form runs on the engine
+        with the least estimated time (:meth:`estimates`) — ``compiled`` where its code is
+        cached already, or ``compile`` asks for it, or its compile pays over ``calls``
+        runs (a sweep's points); else ``blas`` or ``vm``.  Without a matrix form ``vm``
+        (``jit`` with ``compile``).  Non-symbolic controllers step: ``blas`` or ``vm``.
         """
         use = self.path(path)
         if use == "compiled":
@@ -591,20 +587,39 @@ class ClosedLoop:
             return "blas" if mats is not None else "vm"
         if path == "symbolic" or mats is None:
             return "jit" if compile else "vm"
-        if compiler_available() and (compile or calls >= _CALLS_TO_COMPILE
-                                     or self.c_loop.cached()):
+        if compile and compiler_available():
             return "compiled"
-        return "blas" if self._blas_cheaper() else "vm"
+        est = self.estimates(calls)
+        return min(est, key=est.get)
 
-    def _blas_cheaper(self) -> bool:
-        """Whether the stepping loop (a Python call per sample, BLAS per step) costs less
-        than building and running the symbolic run Function (measured on this machine's
-        class: ~20 µs per sample of Python, ~5 µs per mapaccum sample to build, VM
-        products ~6x slower per entry than BLAS)."""
-        n, S, N = self.layout.n_x, self.N * self.n_sub, self.N
-        blas = N * 20e-6 + S * (3e-6 + 0.6e-9 * n * n)
-        vm = 0.05 + N * 5e-6 + S * (1e-6 + 4e-9 * n * n)
-        return blas < vm
+    def estimates(self, calls: int = 1) -> dict[str, float]:
+        """Estimated seconds per run of each engine a matrix-form loop can take (``vm``,
+        ``blas`` and, with a C compiler, ``compiled`` with its compile spread over
+        ``calls`` runs, none where it is cached).
+
+        The constants were measured on a 2-core Xeon (benchmarks/results/scale.txt): the
+        symbolic graph costs ~30 µs per step to build, the stepping loop ~10 µs of
+        Python per sample (and per step, unless a sample's steps are lifted into one
+        product), an RK4 step in Python ~150 µs; products run at ~1 ns per entry (BLAS),
+        ~2 ns in CasADi's virtual machine, ~0.5 ns compiled.
+        """
+        mats, lay = self.matrices, self.layout
+        n, N, S = lay.n_x, self.N, self.N * self.n_sub
+        if mats.kind == "exact":
+            lifted = self.n_sub > 1 and self.n_sub * n <= 240
+            blas = N * 10e-6 + S * ((0.5e-6 if lifted else 5e-6) + 1e-9 * n * n)
+            vm = 0.03 + S * (30e-6 + 2e-9 * n * n)
+            run_c = N * 0.3e-6 + S * (0.1e-6 + 0.5e-9 * n * n)
+        else:
+            nnz = mats.A0.nnz + n
+            blas = N * 10e-6 + S * mats.substeps * (150e-6 + 4e-9 * nnz)
+            vm = 0.03 + S * (30e-6 + mats.substeps * 4 * 8e-9 * n * n)
+            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
+        out = {"vm": vm, "blas": blas}
+        if compiler_available():
+            compile_s = 0.0 if self.c_loop.cached() else 0.4
+            out["compiled"] = run_c + compile_s / max(1, calls)
+        return out
 
     def run(self, excitations: Sequence, path: str = "auto", compile: bool = False, *,
             initial: RunState | None = None,

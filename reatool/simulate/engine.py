@@ -34,6 +34,10 @@ __all__ = ["ColumnRun", "MatrixLoop", "step_disturbance"]
 _CHUNK_VALUES = 1 << 22
 """Forcing values computed at a time (a chunk of steps × columns × states)."""
 
+_LIFT_STATES = 240
+"""Samples of ``n_sub`` exact steps are stepped as one lifted map where ``n_sub · n_x``
+is at most this (the Python loop's cost per step dominates small models)."""
+
 
 def step_disturbance(W: np.ndarray, n_w: int, n_sub: int) -> np.ndarray:
     """Per integration step, the disturbance at its start, middle and end.
@@ -142,15 +146,42 @@ class MatrixLoop:
         chunk = max(1, _CHUNK_VALUES // max(1, c * (mats.n_x * (1 if exact else 3))))
         chunk = max(1, chunk // n_sub) * n_sub
         F = None
+        lift = self._lifted() if exact and n_sub > 1 and n_sub * mats.n_x <= _LIFT_STATES \
+            else None
+        nx = mats.n_x
         for k in range(N):
             s0 = k * n_sub
             if s0 % chunk == 0:
                 Wc = W3[s0:s0 + chunk]
                 F = mats.forcing(Wc.reshape(-1, 3 * nw)).reshape(Wc.shape[0], c, -1)
+                if lift is not None:  # the forcing of each sample's steps, lifted
+                    m = Wc.shape[0] // n_sub
+                    Fk = F.reshape(m, n_sub, c, nx).transpose(1, 3, 0, 2).reshape(
+                        n_sub * nx, m * c)
+                    FL = (lift[2] @ Fk).reshape((n_sub + 1) * nx, m, c).transpose(1, 2, 0)
             if Zs is not None:
                 Zs[k], Bs[k] = z, buf
             u_cmd, z_next = self.control(x, W3[s0, :, :nw], z, times[k])
             buf = np.hstack([u_cmd, buf[:, :nb - nu]]) if nb > nu else u_cmd
+            if lift is not None:
+                # all n_sub steps of the sample at once: [x_0 … x_n] = P x + Σ M_o u_o + F
+                Xb = x @ lift[0] + FL[(s0 % chunk) // n_sub]
+                for o, MoT in lift[1]:
+                    Xb += buf[:, o * nu:(o + 1) * nu] @ MoT
+                X[s0:s0 + n_sub] = Xb[:, :n_sub * nx].reshape(c, n_sub, nx).transpose(1, 0, 2)
+                for j in range(n_sub):
+                    o = self.offsets[j]
+                    U[s0 + j] = buf[:, o * nu:(o + 1) * nu]
+                x = Xb[:, n_sub * nx:]
+                z = z_next
+                bad = ~(np.isfinite(x).all(axis=1) & (np.abs(x).max(axis=1) <= BLOWUP))
+                for b in np.flatnonzero(bad & alive):
+                    done[b] = k + 1
+                    finals[b] = (x[b].copy(), z[b].copy(), buf[b].copy())
+                alive &= ~bad
+                if not alive.any():
+                    break
+                continue
             for j in range(n_sub):
                 s = s0 + j
                 o = self.offsets[j]
@@ -174,6 +205,37 @@ class MatrixLoop:
         for b in np.flatnonzero(alive):
             finals[b] = (x[b], z[b], buf[b])
         return done, finals
+
+    def _lifted(self):
+        """The ``n_sub`` exact steps of a sample as one map (small models: the Python loop
+        then costs one product per sample instead of one per step).
+
+        Returns ``(PT, [(o, M_oT)], G)``: ``[x_0 … x_n] = x PT + Σ_o u_o M_oT`` plus
+        ``G`` applied to the steps' forcing ``[F_0 … F_{n-1}]``, with ``x_j = Φʲ x +
+        Σ_{i<j} Φ^{j-1-i} (Γu u_{o_i} + F_i)``.
+        """
+        if getattr(self, "_lift", None) is not None:
+            return self._lift
+        mats, n = self.mats, self.layout.n_sub
+        P1, U1, nx = mats.P1, mats.U1, mats.n_x
+        pows = [np.eye(nx)]
+        for _ in range(n):
+            pows.append(P1 @ pows[-1])
+        PT = np.hstack([Pj.T for Pj in pows])  # x (row) @ PT = [x_0 … x_n] (rows)
+        G = np.zeros(((n + 1) * nx, n * nx))
+        for j in range(1, n + 1):
+            for i in range(j):
+                G[j * nx:(j + 1) * nx, i * nx:(i + 1) * nx] = pows[j - 1 - i]
+        Ms = []
+        for o in sorted(set(self.offsets)):
+            M = np.zeros(((n + 1) * nx, mats.n_u))
+            for j in range(1, n + 1):
+                for i in range(j):
+                    if self.offsets[i] == o:
+                        M[j * nx:(j + 1) * nx] += pows[j - 1 - i] @ U1
+            Ms.append((o, np.ascontiguousarray(M.T)))
+        self._lift = (np.ascontiguousarray(PT), Ms, G)
+        return self._lift
 
     # --- records after the loop -----------------------------------------------------------
     def _finish(self, W3, init, X, U, flows, done, finals, n_samples, Zs, Bs
