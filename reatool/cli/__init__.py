@@ -15,10 +15,20 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 
 from reatool.errors import ComputationError, InputError
+
+# BLAS/LAPACK on one thread unless the user says otherwise: a building's matrices are too
+# small for threads to pay, and where cores are shared (a busy machine, a sweep's process
+# pool) OpenBLAS threads waiting for each other made a 400-state design 10 times slower.
+# Set before numpy is imported (the commands import it lazily).
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+if not any(v in os.environ for v in _BLAS_THREADS):
+    for _v in _BLAS_THREADS:
+        os.environ[_v] = "1"
 
 __all__ = ["COMMANDS", "ArgumentParser", "build_parser", "main", "run_guarded"]
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext
 from reatool.dynamics import linearize, mechanical
+from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.disturbance import disturbance_preview
 from reatool.simulate.options import RunOptions
@@ -74,5 +75,7 @@ def design(controller: Controller, plant, options: RunOptions, excitations: Sequ
     >>> import reatool as rt                                     # doctest: +SKIP
     >>> c = rt.simulate.design(rt.lqr(plant, Q=..., R=0.1), plant, options)  # doctest: +SKIP
     """
-    controller.design(design_context(plant, options, excitations, nonlinear=nonlinear, p=p))
+    ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p)
+    with blas_threads(1):  # Riccati and eigenvalue problems of a building: one thread
+        controller.design(ctx)
     return controller

@@ -182,16 +182,63 @@ class QuadraticForms:
     blocks: list[tuple[np.ndarray, np.ndarray]]
     upper: list[sp.csr_matrix]
 
+    def __post_init__(self) -> None:
+        # how to evaluate each form on many rows: a diagonal one elementwise, one that only
+        # couples two disjoint sets of entries (the wind's power: forces × velocities) as
+        # a bilinear form, the others on their dense block
+        self._plan = []
+        for J, Hb in self.blocks:
+            if J.size == 0:
+                self._plan.append(("zero",))
+            elif not np.any(Hb - np.diag(np.diag(Hb))):
+                self._plan.append(("diag", J, 0.5 * np.diag(Hb).copy()))
+            else:
+                split = _bipartite(Hb)
+                if split is None:
+                    self._plan.append(("dense", J, Hb))
+                else:
+                    r, c = split
+                    self._plan.append(("bilinear", J[r], J[c],
+                                       np.ascontiguousarray(Hb[np.ix_(r, c)])))
+
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """Every form on every row of ``Z`` → shape (rows, forms)."""
         out = np.empty((Z.shape[0], len(self.blocks)))
-        for i, (J, Hb) in enumerate(self.blocks):
-            if J.size == 0:
+        for i, plan in enumerate(self._plan):
+            if plan[0] == "zero":
                 out[:, i] = 0.0
-                continue
-            ZJ = Z[:, J]
-            out[:, i] = 0.5 * np.einsum("ij,ij->i", ZJ @ Hb, ZJ)
+            elif plan[0] == "diag":
+                ZJ = Z[:, plan[1]]
+                out[:, i] = (ZJ * ZJ) @ plan[2]
+            elif plan[0] == "bilinear":
+                out[:, i] = np.einsum("ij,ij->i", Z[:, plan[1]] @ plan[3], Z[:, plan[2]])
+            else:
+                ZJ = Z[:, plan[1]]
+                out[:, i] = 0.5 * np.einsum("ij,ij->i", ZJ @ plan[2], ZJ)
         return out
+
+
+def _bipartite(H: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Index sets ``(r, c)`` with ``H`` zero within each (and on the diagonal), or None."""
+    n = H.shape[0]
+    if np.any(np.diag(H)):
+        return None
+    side = np.full(n, -1)
+    A = H != 0
+    for start in range(n):
+        if side[start] >= 0:
+            continue
+        side[start] = 0
+        stack = [start]
+        while stack:
+            k = stack.pop()
+            for j in np.flatnonzero(A[k]):
+                if side[j] < 0:
+                    side[j] = 1 - side[k]
+                    stack.append(j)
+                elif side[j] == side[k]:
+                    return None
+    return np.flatnonzero(side == 0), np.flatnonzero(side == 1)
 
 
 def quadratic_forms(fun: ca.Function, n_z: int, points: list[np.ndarray]
