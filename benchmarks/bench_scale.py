@@ -52,7 +52,7 @@ from reatool.dynamics import build_plant, linearize  # noqa: E402
 from reatool.excitation import Wind  # noqa: E402
 from reatool.excitation.synthetic import kanai_tajimi  # noqa: E402
 from reatool.model import model_from_dict  # noqa: E402
-from reatool.numerics import zoh  # noqa: E402
+from reatool.numerics import blas_threads, zoh  # noqa: E402
 from reatool.simulate import ClosedLoop, design  # noqa: E402
 from reatool.simulate.batch import batch_state_feedback  # noqa: E402
 from reatool.simulate.disturbance import sample_data  # noqa: E402
@@ -121,14 +121,14 @@ void run(int N, int nx, const double *Phi, const double *Gu, const double *K,
     for (int k = 0; k < N; ++k) {
         double u = 0.0;
         for (int i = 0; i < nx; ++i) u -= K[i] * x[i];
+        memcpy(X + (size_t)k * nx, x, sizeof(double) * nx);  /* the state at the step's start */
         for (int i = 0; i < nx; ++i) {
-            double a = F[k * nx + i] + Gu[i] * u;
-            const double *r = Phi + i * nx;
+            double a = F[(size_t)k * nx + i] + Gu[i] * u;
+            const double *r = Phi + (size_t)i * nx;
             for (int j = 0; j < nx; ++j) a += r[j] * x[j];
             xn[i] = a;
         }
         memcpy(x, xn, sizeof(double) * nx);
-        memcpy(X + k * nx, x, sizeof(double) * nx);
     }
 }
 
@@ -246,6 +246,23 @@ def fit(ns, ts) -> float:
 
 # --- 1. linear buildings ------------------------------------------------------------------
 
+def engine_time(loop, ex, core, repeat: int) -> float:
+    """The engine's call on prepared data: the disturbance of every step and the initial
+    state given (as the NumPy and C loops get theirs), records X, Y, U (and energies
+    where the run has them) returned."""
+    W3 = step_disturbance(loop.data(ex), loop.plant.n_w, loop.n_sub)[None, :, :]
+    init = loop.initial_state()[None, :]
+    times = np.arange(loop.N) * loop.options.Ts
+    ml = loop.matrix_loop
+
+    def call():
+        with blas_threads(1):
+            return ml.run(W3, init, times, [loop.N], core)
+
+    call()
+    return best(call, repeat)
+
+
 def linear_row(n: int, lib, recs, opt) -> list:
     """One row of the linear table (see the module docstring)."""
     r = reps(n)
@@ -263,7 +280,8 @@ def linear_row(n: int, lib, recs, opt) -> list:
     _ = loop.c_loop.library
     t_compile = time.perf_counter() - t
     ex = [wind()]
-    t_run = best(lambda: loop.run(ex, path="compiled"), r)
+    t_run = engine_time(loop, ex, loop.c_loop.core, r)
+    t_api = best(lambda: loop.run(ex, path="compiled"), r)
     t_blas = best(lambda: loop.run(ex, path="stepping"), r)
     sets = [[rec] for rec in recs]
     loop.run_batch(sets[:2], path="compiled")
@@ -300,9 +318,9 @@ def linear_row(n: int, lib, recs, opt) -> list:
     res = loop.run(ex, path="compiled")
     x_ours = res.x[n_ivp] if n_ivp < res.x.shape[0] else res.x_final
     agree_ivp = float(np.abs(x_ours - x_ivp).max() / np.abs(x_ivp).max())
-    return [n, plant.n_x, t_build, t_compile, t_run * 1e3, t_blas * 1e3, t_44 * 1e3,
-            t_sep * 1e3, t_k * 1e3, t_np * 1e3, t_np44 * 1e3, t_c * 1e3, t_ivp * 1e3,
-            max(agree, agree_ivp)]
+    return [n, plant.n_x, t_build, t_compile, t_run * 1e3, t_api * 1e3, t_blas * 1e3,
+            t_44 * 1e3, t_sep * 1e3, t_k * 1e3, t_np * 1e3, t_np44 * 1e3, t_c * 1e3,
+            t_ivp * 1e3, max(agree, agree_ivp)]
 
 
 def bench_linear(ns) -> dict:
@@ -311,8 +329,8 @@ def bench_linear(ns) -> dict:
     lib, _ = c_library()
     recs = records()
     opt = RunOptions(DURATION, DT, DT, energy=False)
-    cols = ["N", "states", "build s", "compile s", "run", "run blas", "44 rec", "44 sep",
-            "1000 K", "np loop", "np 44", "C loop", "ivp", "agree"]
+    cols = ["N", "states", "build s", "compile s", "run", "run API", "run blas", "44 rec",
+            "44 sep", "1000 K", "np loop", "np 44", "C loop", "ivp", "agree"]
     say("| " + " | ".join(cols) + " |")
     say("|" + "---|" * len(cols))
     out: dict = {c: [] for c in cols}
@@ -324,8 +342,10 @@ def bench_linear(ns) -> dict:
     say()
     say("fitted growth exponents (time ~ N^a, N >= 10): " + ", ".join(
         f"{k} {fit(out['N'], out[k]):.2f}" for k in cols[2:-1]))
-    say("columns: run = reatool compiled loop (records X, Y, U, Result), run blas = the "
-        "stepping path (numpy), 44 rec = run_batch of 44 records (one call, compiled), 44 sep "
+    say("columns: run = reatool's compiled loop on prepared data (the disturbance of every "
+        "step: what the NumPy and C loops get; records X, Y, U), run API = ClosedLoop.run "
+        "(data, loop, Result), run blas = the stepping path (numpy, ClosedLoop.run), 44 rec "
+        "= run_batch of 44 records (one call, compiled), 44 sep "
         "= 44 separate compiled runs, 1000 K = batch_state_feedback of 1,000 gain sets, np "
         "loop / np 44 = the user's NumPy exact-ZOH loop (one record / 44 as one matrix "
         "recurrence; states only), C loop = gcc -O3 dense matrix-vector with precomputed "
@@ -365,7 +385,8 @@ def bouc_wen_case(n: int, lib) -> dict:
     _ = loop.c_loop.library
     t_bc = time.perf_counter() - t
     r = 5 if n <= 8 else 2
-    t_run = best(lambda: loop.run(ex, path="compiled"), r)
+    t_run = engine_time(loop, ex, loop.c_loop.core, r)
+    t_api = best(lambda: loop.run(ex, path="compiled"), r)
     res = loop.run(ex, path="compiled")
     t_jit = None
     if n <= 8:  # the symbolic graph compiled by CasADi (the engine before issue 12)
@@ -426,9 +447,9 @@ def bouc_wen_case(n: int, lib) -> dict:
         x = solve_ivp(rhs, (k * DT, (k + 1) * DT), x, args=(u,), rtol=1e-8,
                       atol=1e-12).y[:, -1]
     t_ivp = (time.perf_counter() - t) * 2000 / n_ivp
-    say(f"{n}-story ({nx} states): reatool compiled run {t_run * 1e3:.2f} ms (build + "
-        f"compile {t_bc:.2f} s)" + (f", CasADi-compiled symbolic run {t_jit * 1e3:.2f} ms"
-                                     if t_jit else ""))
+    say(f"{n}-story ({nx} states): reatool compiled run {t_run * 1e3:.2f} ms on prepared "
+        f"data ({t_api * 1e3:.2f} ms through ClosedLoop.run; build + compile {t_bc:.2f} s)"
+        + (f", CasADi-compiled symbolic run {t_jit * 1e3:.2f} ms" if t_jit else ""))
     say(f"   C RK4 loop (dense linear part) {t_c * 1e3:.2f} ms, NumPy RK4 loop "
         f"{t_np * 1e3:.0f} ms, solve_ivp loop {t_ivp:.1f} s"
         + (" (first 0.5 s x 40)" if n_ivp < 2000 else ""))

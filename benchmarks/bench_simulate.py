@@ -2,14 +2,16 @@
 
 Measured in one run, reported as ratios (issue 3, item 7):
 
-1. SDOF+TMD under saturated state feedback, 100 s at 100 Hz: reatool's compiled run
-   against a per-sample ``solve_ivp`` loop and against a C recurrence (exact
-   discretisation, wind computed in the loop) compiled with ``gcc -O3``.
+1. SDOF+TMD under saturated state feedback, 100 s at 100 Hz: reatool's compiled runs
+   (the compiled matrix-form loop, and the symbolic run Function compiled by CasADi)
+   against a per-sample ``solve_ivp`` loop and against two C recurrences compiled with
+   ``gcc -O3`` (exact discretisation): one that computes the wind inside, one that reads
+   a precomputed forcing array.
 2. 8-story building with Bouc–Wen stories and a TMD (RK4, 20 s at 100 Hz) against a
    per-sample ``solve_ivp`` loop.
-3. 1,000 gain sets as one batch (matrix products across the batch inside the graph)
-   against a NumPy recurrence vectorised over the gain sets and against 1,000
-   sequential compiled runs.
+3. 1,000 gain sets as one batch (the gain sets as rows of one state matrix, BLAS
+   products) against a NumPy recurrence vectorised over the gain sets written here and
+   against 1,000 sequential compiled runs (one compiled run timed, times 1,000).
 
 Run: ``python benchmarks/bench_simulate.py`` (writes benchmarks/results/simulate.txt).
 """
@@ -31,10 +33,11 @@ from reatool.control.basic import StateFeedback
 from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.numerics import zoh_quadratic
+from reatool.numerics import blas_threads, zoh_quadratic
 from reatool.simulate import ClosedLoop, design
 from reatool.simulate.batch import batch_state_feedback
 from reatool.simulate.disturbance import sample_data
+from reatool.simulate.engine import step_disturbance
 from reatool.simulate.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,6 +97,53 @@ void run(int N, double dt, int nx, const double *Phi, const double *Gu, const do
     }
 }
 """
+
+
+C_PRECOMPUTED = r"""
+#include <math.h>
+void run(int N, int nx, const double *Phi, const double *Gu, const double *F,
+         const double *K, double umax, double *peak) {
+    double x[32] = {0}, xn[32];
+    for (int i = 0; i < nx; ++i) peak[i] = 0.0;
+    for (int k = 0; k < N; ++k) {
+        double u = 0.0;
+        for (int i = 0; i < nx; ++i) u -= K[i] * x[i];
+        if (u > umax) u = umax; else if (u < -umax) u = -umax;
+        for (int i = 0; i < nx; ++i) {
+            double a = Gu[i] * u + F[k * nx + i];
+            for (int j = 0; j < nx; ++j) a += Phi[i * nx + j] * x[j];
+            xn[i] = a;
+        }
+        for (int i = 0; i < nx; ++i) {
+            x[i] = xn[i];
+            if (fabs(x[i]) > peak[i]) peak[i] = fabs(x[i]);
+        }
+    }
+}
+"""
+
+
+def c_precomputed(lin, K, dt, W3, umax):
+    """The C recurrence reading the forcing ``Γw w3`` of every step from an array
+    (computed here with NumPy, not timed); returns a callable."""
+    tmp = Path(tempfile.mkdtemp())
+    (tmp / "pre.c").write_text(C_PRECOMPUTED)
+    subprocess.run(["gcc", "-O3", "-march=native", "-fPIC", "-shared", "-o", str(tmp / "pre.so"),
+                    str(tmp / "pre.c"), "-lm"], check=True)
+    lib = ctypes.CDLL(str(tmp / "pre.so"))
+    (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
+    F = np.ascontiguousarray(W3 @ Gw.T)
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.run.argtypes = [ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, ctypes.c_double, dp]
+    arrs = [np.ascontiguousarray(a, dtype=float) for a in (Phi, Gu.ravel(), F, K.ravel())]
+    peak = np.zeros(Phi.shape[0])
+
+    def call():
+        lib.run(F.shape[0], Phi.shape[0], *[a.ctypes.data_as(dp) for a in arrs], umax,
+                peak.ctypes.data_as(dp))
+        return peak
+
+    return call
 
 
 def c_recurrence(lin, K, dt, N, umax, p):
@@ -171,35 +221,68 @@ def bench_sdof() -> None:
     t = time.perf_counter()
     loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, [wind]), opt)
     W = loop.data([wind])
-    F_mx = loop.function(W)
+    _ = loop.c_loop.source
     t_build = time.perf_counter() - t
     t = time.perf_counter()
-    F = loop.function(W, compile=True)
+    _ = loop.c_loop.library
     t_compile = time.perf_counter() - t
+    # the compiled loop on prepared data (the disturbance of every step, the initial
+    # state): what the issue's "compiled run" measured
+    W3 = step_disturbance(W, plant.n_w, 1)
+    init = loop.initial_state()[None, :]
+    times = np.arange(loop.N) * opt.Ts
+    ml, core = loop.matrix_loop, loop.c_loop.core
+
+    def engine():
+        with blas_threads(1):
+            return ml.run(W3[None, :, :], init, times, [loop.N], core)
+
+    engine()
+    t_ours = best(engine, 20)
+    t_full = best(lambda: loop.run([wind], path="compiled"), 10)
+    t = time.perf_counter()
+    F_mx = loop.function(W)
+    t_build_sym = time.perf_counter() - t
+    t = time.perf_counter()
+    F = loop.function(W, compile=True)
+    t_compile_sym = time.perf_counter() - t
     F(plant.p0, [])
-    t_ours = best(lambda: F(plant.p0, []), 20)
+    t_jit = best(lambda: F(plant.p0, []), 20)
     t_mx = best(lambda: F_mx(plant.p0, []), 3)
     A, O = F(plant.p0, [])
     lin = linearize(plant)
     c_call, c_compile = c_recurrence(lin, K, 0.01, 10000, umax, 9.75 * KIP)
     c_call()
     t_c = best(c_call, 50)
-    # the C loop and reatool compute the same answer
-    peak_c = c_call().copy()
+    c_pre = c_precomputed(lin, K, 0.01, W3, umax)
+    c_pre()
+    t_cpre = best(c_pre, 50)
+    # the C loops and reatool compute the same answer
+    peak_c, peak_pre = c_call().copy(), c_pre().copy()
     X = np.array(O)[: plant.n_x, :]  # states at the step starts (one sub-step per sample)
     peak_ours = np.maximum(np.abs(X).max(axis=1), np.abs(np.array(A)[: plant.n_x, -1]))
-    agree = np.abs(peak_c - peak_ours).max() / np.abs(peak_c).max()
+    res = engine()[0]
+    peak_loop = np.maximum(np.abs(res.records["X"]).max(axis=0), np.abs(res.final[:4]))
+    agree = max(np.abs(peak_c - peak_ours).max(), np.abs(peak_pre - peak_ours).max(),
+                np.abs(peak_loop - peak_ours).max()) / np.abs(peak_c).max()
     wind_w = lambda t: np.array([wind.force(np.array([t]), 1)[0, 0], 0.0])  # noqa: E731
     t = time.perf_counter()
     peak_ivp = solve_ivp_loop(plant, numpy_rhs(plant), K, 0.01, 100.0, wind_w, umax)
     t_ivp = time.perf_counter() - t
     agree_ivp = np.abs(peak_ivp - peak_ours).max() / np.abs(peak_ivp).max()
-    say(f"reatool build (graph) {t_build:.3f} s, compile (gcc) {t_compile:.3f} s")
-    say(f"reatool compiled run      {t_ours * 1e3:8.3f} ms   (uncompiled MX: {t_mx * 1e3:.2f} ms)")
-    say(f"C recurrence gcc -O3      {t_c * 1e3:8.3f} ms   (compile {c_compile:.2f} s)")
-    say(f"solve_ivp loop            {t_ivp * 1e3:8.1f} ms")
+    say(f"reatool compiled loop: build {t_build:.3f} s, compile (gcc) {t_compile:.3f} s")
+    say(f"reatool compiled loop run    {t_ours * 1e3:8.3f} ms   (with data and Result: "
+        f"{t_full * 1e3:.2f} ms)")
+    say(f"reatool symbolic run: build {t_build_sym:.3f} s, compile {t_compile_sym:.3f} s, "
+        f"run {t_jit * 1e3:.3f} ms compiled, {t_mx * 1e3:.2f} ms uncompiled (VM)")
+    say(f"C recurrence, wind inside    {t_c * 1e3:8.3f} ms   (compile {c_compile:.2f} s)")
+    say(f"C recurrence, forcing array  {t_cpre * 1e3:8.3f} ms")
+    say(f"solve_ivp loop               {t_ivp * 1e3:8.1f} ms")
     say(f"speed-up vs solve_ivp loop: {t_ivp / t_ours:8.0f}x   (target >= 300x)")
-    say(f"ratio to the C recurrence:  {t_ours / t_c:8.2f}x   (target <= 5x)")
+    say(f"ratio to the C recurrence with the wind inside:  {t_ours / t_c:6.2f}x (symbolic "
+        f"compiled {t_jit / t_c:.2f}x)   (target <= 5x)")
+    say(f"ratio to the C recurrence with a forcing array:  {t_ours / t_cpre:6.2f}x (symbolic "
+        f"compiled {t_jit / t_cpre:.2f}x)")
     say(f"peak-state agreement: C {agree:.1e}, solve_ivp {agree_ivp:.1e} (relative)")
     say()
 
@@ -257,12 +340,11 @@ def bench_batch(n_sets: int = 1000) -> None:
     opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
     outs = ["floor1.drift", "floor1.disp", "tmd.stroke", "tmd.force", "tmd.power"]
-    F, args = batch_state_feedback(plant, Ks, [wind], opt, outputs=outs, compile=True,
-                                   function_only=True)
+    run, _ = batch_state_feedback(plant, Ks, [wind], opt, outputs=outs, function_only=True)
     t_build = time.perf_counter() - t
-    F(*args)
-    t_batch = best(lambda: F(*args), 3)
-    out = np.array(F(*args)).T  # (n_acc, B)
+    run()
+    t_batch = best(run, 3)
+    bm = run()
     # NumPy recurrence vectorised over the gain sets, same discretisation and outputs
     lin = linearize(plant)
     (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, 0.01)
@@ -291,20 +373,19 @@ def bench_batch(n_sets: int = 1000) -> None:
 
     t_np = best(numpy_run, 1)
     peak_np, _ = numpy_run()
-    ny = C.shape[0]
-    peak_b = out[4:4 + ny].copy()
-    peak_b[pr] = out[4 + 2 * ny]  # the power's peak accumulates separately
-    agree = np.abs(peak_b - peak_np).max() / np.abs(peak_np).max()
-    F1, (K1, W1, A1) = batch_state_feedback(plant, Ks[:1], [wind], opt, outputs=outs,
-                                            compile=True, function_only=True)
-    F1(K1, W1, A1)
-    t = time.perf_counter()
-    for b in range(n_sets):
-        F1(Ks[b:b + 1], W1, A1)
-    t_seq = time.perf_counter() - t
-    say(f"reatool batch build+compile {t_build:.2f} s, run {t_batch:.3f} s")
-    say(f"NumPy vectorised recurrence {t_np:.3f} s; "
-        f"{n_sets} sequential compiled runs {t_seq:.3f} s")
+    agree = np.abs(bm.peak.T - peak_np).max() / np.abs(peak_np).max()
+    # one compiled run of the loop with one gain set (the others cost the same), x 1000
+    loop = ClosedLoop(plant, design(StateFeedback(Ks[:1]), plant, opt, [wind]), opt)
+    _ = loop.c_loop.library
+    W3 = step_disturbance(loop.data([wind]), plant.n_w, 1)[None, :, :]
+    init = loop.initial_state()[None, :]
+    times = np.arange(loop.N) * opt.Ts
+    ml, core = loop.matrix_loop, loop.c_loop.core
+    t_one = best(lambda: ml.run(W3, init, times, [loop.N], core), 10)
+    t_seq = t_one * n_sets
+    say(f"reatool batch setup {t_build:.2f} s, run {t_batch:.3f} s")
+    say(f"NumPy vectorised recurrence {t_np:.3f} s; {n_sets} sequential compiled runs "
+        f"{t_seq:.3f} s (one timed: {t_one * 1e3:.3f} ms)")
     say(f"batch / NumPy: {t_batch / t_np:.2f}x  (target <= 2x)")
     say(f"sequential / batch: {t_seq / t_batch:.1f}x  (target >= 10x)")
     say(f"peak agreement with NumPy: {agree:.1e}")

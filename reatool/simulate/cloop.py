@@ -99,7 +99,8 @@ static void forms(const int* qp, const int* qi, const double* qv, const double* 
 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
-int run(int k0, int k1, int c, const double* F, const double* W3, const double* times,
+int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
+        const double* times,
         const double* p, const double* M1, const double* M2,
         const int* ap, const int* ai, const double* av,
         const int* rp, const int* ri, const double* rv,
@@ -131,12 +132,14 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
     const int kc = k - k0;
     const double t = times[k];
     if (ZS) {
-      memcpy(ZS + (size_t)kc * c * NZC, z, sizeof(double) * c * NZC);
-      memcpy(BS + (size_t)kc * c * NB, buf, sizeof(double) * c * NB);
+      for (int b = 0; b < c; ++b) {
+        memcpy(ZS + ((size_t)b * NT + k) * NZC, z + (size_t)b * NZC, sizeof(double) * NZC);
+        memcpy(BS + ((size_t)b * NT + k) * NB, buf + (size_t)b * NB, sizeof(double) * NB);
+      }
     }
     for (int b = 0; b < c; ++b) {  /* the command of every column */
       arg[0] = x + (size_t)b * NX;
-      arg[1] = W3 + ((size_t)kc * NSUB * c + b) * 3 * NW;
+      arg[1] = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NW;
       arg[2] = z + (size_t)b * NZC;
       arg[3] = &t;
       arg[4] = p;
@@ -151,13 +154,17 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
     }
     for (int j = 0; j < NSUB; ++j) {
       const size_t sc = (size_t)kc * NSUB + j;  /* step within the chunk */
+      const size_t sg = (size_t)k * NSUB + j;   /* step of the run */
+      const size_t SC = (size_t)(k1 - k0) * NSUB;  /* steps of the chunk */
       const int o = OFFSETS[j];
-      for (int b = 0; b < c; ++b)
+      for (int b = 0; b < c; ++b) {
         memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
-      memcpy(X + sc * c * NX, x, sizeof(double) * c * NX);
-      memcpy(U + sc * c * NU, ujs, sizeof(double) * c * NU);
+        memcpy(X + ((size_t)b * S + sg) * NX, x + (size_t)b * NX, sizeof(double) * NX);
+        memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
+      }
 #if EXACT
-      memcpy(y, F + sc * c * NX, sizeof(double) * c * NX);
+      for (int b = 0; b < c; ++b)
+        memcpy(y + (size_t)b * NX, F + ((size_t)b * SC + sc) * NX, sizeof(double) * NX);
       gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, x, M1, y);
       gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NU, NX, ujs, M2, y);
       memcpy(x, y, sizeof(double) * c * NX);
@@ -165,8 +172,8 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
       for (int b = 0; b < c; ++b) {
         double* xb = x + (size_t)b * NX;
         const double* ub = ujs + (size_t)b * NU;
-        const double* Fb = F + (sc * c + b) * 3 * NX;
-        const double* wb = W3 + (sc * c + b) * 3 * NW;
+        const double* Fb = F + ((size_t)b * SC + sc) * 3 * NX;
+        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NW;
         double xs[NX], kk[4][NX], e[NFORM_ > 0 ? NFORM_ : 1];
         double ek[4][NFORM_ > 0 ? NFORM_ : 1];
         double zz[NZ];
@@ -212,7 +219,7 @@ int run(int k0, int k1, int c, const double* F, const double* W3, const double* 
           for (int f = 0; f < NFORM; ++f)
             e[f] = e[f] + DT * h / 6 * (ek[0][f] + 2 * ek[1][f] + 2 * ek[2][f] + ek[3][f]);
         }
-        if (NFORM > 0) memcpy(FL + (sc * c + b) * NFORM, e, sizeof(double) * NFORM);
+        if (NFORM > 0) memcpy(FL + ((size_t)b * S + sg) * NFORM, e, sizeof(double) * NFORM);
       }
 #endif
     }
@@ -313,7 +320,7 @@ class CLoop:
         """The compiled library (compiled now where it is not cached)."""
         lib = ctypes.CDLL(str(compile_shared(self.source, FLAGS, name="reatool_loop")))
         lib.run.restype = ctypes.c_int
-        lib.run.argtypes = ([ctypes.c_int] * 3 + [_DP] * 6 + [_IP, _IP, _DP] * 3
+        lib.run.argtypes = ([ctypes.c_int] * 5 + [_DP] * 6 + [_IP, _IP, _DP] * 3
                             + [_DP] * 3 + [_IP, _IP] + [_DP] * 6 + [ctypes.c_void_p] * 2)
         return lib
 
@@ -321,7 +328,7 @@ class CLoop:
         """:meth:`MatrixLoop.core_blas`, compiled (same arguments and results)."""
         mats, lay = self.ml.mats, self.ml.layout
         lib = self.library
-        n_sub, nw = lay.n_sub, mats.n_w
+        n_sub = lay.n_sub
         x, z, buf = (np.ascontiguousarray(v, float).copy() for v in state)
         c = x.shape[0]
         alive = np.ones(c, np.int32)
@@ -343,24 +350,20 @@ class CLoop:
             q3 = _csr(None, 1)
         p = np.ascontiguousarray(mats.p, float)
         times = np.ascontiguousarray(times, float)
-        per_step = c * mats.n_x * (1 if exact else 3)
-        chunk = max(1, _CHUNK_VALUES // max(1, per_step * n_sub))
+        chunk = self.ml.chunk(c) // n_sub
         fp, fv = _blas("dgemm"), _blas("dgemv")
         dummy = np.zeros(1)
+        S = X.shape[1]
+        W3 = np.ascontiguousarray(W3)
+        Fl = flows if flows is not None else dummy
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
-            s0, s1 = k0 * n_sub, k1 * n_sub
-            Wc = np.ascontiguousarray(W3[s0:s1])
-            F = np.ascontiguousarray(mats.forcing(Wc.reshape(-1, 3 * nw)))
-            Xc, Uc = X[s0:s1], U[s0:s1]
-            Fl = flows[s0:s1] if flows is not None else dummy
-            Zc = Zs[k0:k1] if Zs is not None else None
-            Bc = Bs[k0:k1] if Bs is not None else None
+            F = np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub))
             n_alive = lib.run(
-                k0, k1, c, _p(F), _p(Wc), _p(times), _p(p), _p(M1), _p(M2),
+                k0, k1, c, S, N, _p(F), _p(W3), _p(times), _p(p), _p(M1), _p(M2),
                 *(_p(v) for v in a3), *(_p(v) for v in r3), *(_p(v) for v in q3),
                 _p(x), _p(z), _p(buf), _p(alive), _p(done),
-                _p(Xc), _p(Uc), _p(Fl), _p(Zc), _p(Bc), _p(finals), fp, fv)
+                _p(X), _p(U), _p(Fl), _p(Zs), _p(Bs), _p(finals), fp, fv)
             if n_alive == 0:
                 break
         out = []

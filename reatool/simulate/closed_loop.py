@@ -666,7 +666,7 @@ class ClosedLoop:
                  engine: str):
         """Run columns on a matrix-form engine (``blas`` or ``compiled``)."""
         ml = self.matrix_loop
-        W3 = np.stack([step_disturbance(W, self.plant.n_w, self.n_sub) for W in Ws], axis=1)
+        W3 = np.stack([step_disturbance(W, self.plant.n_w, self.n_sub) for W in Ws])
         core = self.c_loop.core if engine == "compiled" else None
         with blas_threads(1):
             return ml.run(W3, init, self._times(), n_samples, core)

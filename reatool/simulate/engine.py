@@ -93,8 +93,8 @@ class MatrixLoop:
 
         Parameters
         ----------
-        W3 : numpy.ndarray, shape (n_steps, n_columns, 3 n_w)
-            Per step and column the disturbance at start, middle and end
+        W3 : numpy.ndarray, shape (n_columns, n_steps, 3 n_w)
+            Per column and step the disturbance at start, middle and end
             (:func:`step_disturbance`).
         init : numpy.ndarray, shape (n_columns, layout.size)
             Initial run states.
@@ -104,25 +104,42 @@ class MatrixLoop:
             Samples per column (each at most ``len(times)``).
         core : callable, optional
             A compiled core with the signature of :meth:`core_blas` (default: that).
+
+        Notes
+        -----
+        Records are kept column by column (``X[column, step]``): each column's history
+        is contiguous for its outputs and energies after the loop.
         """
         lay, mats = self.layout, self.mats
         n_sub = lay.n_sub
         c = init.shape[0]
         N = int(max(n_samples))
         S = N * n_sub
-        W3 = W3[:S]
-        X = np.empty((S, c, mats.n_x))
-        U = np.empty((S, c, mats.n_u))
-        flows = np.zeros((S, c, lay.n_e)) if mats.kind == "rk4" and lay.n_e else None
+        W3 = np.ascontiguousarray(W3[:, :S])
+        X = np.empty((c, S, mats.n_x))
+        U = np.empty((c, S, mats.n_u))
+        flows = np.zeros((c, S, lay.n_e)) if mats.kind == "rk4" and lay.n_e else None
         # columns shorter than the batch end at a sample start: keep z and the delay line
         short = any(int(n) < N for n in n_samples)
-        Zs = np.empty((N, c, lay.n_z)) if short else None
-        Bs = np.empty((N, c, lay.n_buf)) if short else None
-        state = [np.ascontiguousarray(lay.split(init.T)[k].T, float)
-                 for k in ("x", "z", "buf")]
+        Zs = np.empty((c, N, lay.n_z)) if short else None
+        Bs = np.empty((c, N, lay.n_buf)) if short else None
+        blocks = lay.split(init.T)
+        state = [np.ascontiguousarray(blocks[k].T, float) for k in ("x", "z", "buf")]
         run_core = self.core_blas if core is None else core
         done, finals = run_core(W3, state, times[:N], N, X, U, flows, Zs, Bs)
         return self._finish(W3, init, X, U, flows, done, finals, n_samples, Zs, Bs)
+
+    def chunk(self, c: int) -> int:
+        """Steps whose forcing is computed at once (a multiple of the sample's steps)."""
+        mats, n_sub = self.mats, self.layout.n_sub
+        per = c * mats.n_x * (1 if mats.kind == "exact" else 3)
+        return max(1, _CHUNK_VALUES // max(1, per * n_sub)) * n_sub
+
+    def forcing(self, W3: np.ndarray, s0: int, s1: int) -> np.ndarray:
+        """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·)."""
+        c = W3.shape[0]
+        Wc = W3[:, s0:s1]
+        return self.mats.forcing(Wc.reshape(-1, Wc.shape[2])).reshape(c, s1 - s0, -1)
 
     # --- the loop in numpy ----------------------------------------------------------
     def core_blas(self, W3, state, times, N, X, U, flows, Zs, Bs):
@@ -134,7 +151,7 @@ class MatrixLoop:
         sample).
         """
         mats, lay = self.mats, self.layout
-        n_sub, nu, nb, nw = lay.n_sub, mats.n_u, lay.n_buf, mats.n_w
+        n_sub, nu, nb, nw, nx = lay.n_sub, mats.n_u, lay.n_buf, mats.n_w, mats.n_x
         x, z, buf = state
         c = x.shape[0]
         exact = mats.kind == "exact"
@@ -143,57 +160,46 @@ class MatrixLoop:
         alive = np.ones(c, bool)
         done = np.full(c, N)
         finals: list = [None] * c
-        chunk = max(1, _CHUNK_VALUES // max(1, c * (mats.n_x * (1 if exact else 3))))
-        chunk = max(1, chunk // n_sub) * n_sub
-        F = None
-        lift = self._lifted() if exact and n_sub > 1 and n_sub * mats.n_x <= _LIFT_STATES \
+        chunk = self.chunk(c)
+        F = FL = None
+        lift = self._lifted() if exact and n_sub > 1 and n_sub * nx <= _LIFT_STATES \
             else None
-        nx = mats.n_x
         for k in range(N):
             s0 = k * n_sub
             if s0 % chunk == 0:
-                Wc = W3[s0:s0 + chunk]
-                F = mats.forcing(Wc.reshape(-1, 3 * nw)).reshape(Wc.shape[0], c, -1)
+                base = s0
+                F = self.forcing(W3, s0, min(s0 + chunk, N * n_sub))
                 if lift is not None:  # the forcing of each sample's steps, lifted
-                    m = Wc.shape[0] // n_sub
-                    Fk = F.reshape(m, n_sub, c, nx).transpose(1, 3, 0, 2).reshape(
-                        n_sub * nx, m * c)
-                    FL = (lift[2] @ Fk).reshape((n_sub + 1) * nx, m, c).transpose(1, 2, 0)
+                    m = F.shape[1] // n_sub
+                    Fk = F.reshape(c, m, n_sub * nx)
+                    FL = Fk @ lift[2].T  # (c, m, (n_sub + 1) nx)
             if Zs is not None:
-                Zs[k], Bs[k] = z, buf
-            u_cmd, z_next = self.control(x, W3[s0, :, :nw], z, times[k])
+                Zs[:, k], Bs[:, k] = z, buf
+            u_cmd, z_next = self.control(x, W3[:, s0, :nw], z, times[k])
             buf = np.hstack([u_cmd, buf[:, :nb - nu]]) if nb > nu else u_cmd
             if lift is not None:
                 # all n_sub steps of the sample at once: [x_0 … x_n] = P x + Σ M_o u_o + F
-                Xb = x @ lift[0] + FL[(s0 % chunk) // n_sub]
+                Xb = x @ lift[0] + FL[:, (s0 - base) // n_sub]
                 for o, MoT in lift[1]:
                     Xb += buf[:, o * nu:(o + 1) * nu] @ MoT
-                X[s0:s0 + n_sub] = Xb[:, :n_sub * nx].reshape(c, n_sub, nx).transpose(1, 0, 2)
+                X[:, s0:s0 + n_sub] = Xb[:, :n_sub * nx].reshape(c, n_sub, nx)
                 for j in range(n_sub):
                     o = self.offsets[j]
-                    U[s0 + j] = buf[:, o * nu:(o + 1) * nu]
+                    U[:, s0 + j] = buf[:, o * nu:(o + 1) * nu]
                 x = Xb[:, n_sub * nx:]
-                z = z_next
-                bad = ~(np.isfinite(x).all(axis=1) & (np.abs(x).max(axis=1) <= BLOWUP))
-                for b in np.flatnonzero(bad & alive):
-                    done[b] = k + 1
-                    finals[b] = (x[b].copy(), z[b].copy(), buf[b].copy())
-                alive &= ~bad
-                if not alive.any():
-                    break
-                continue
-            for j in range(n_sub):
-                s = s0 + j
-                o = self.offsets[j]
-                uj = buf[:, o * nu:(o + 1) * nu]
-                X[s] = x
-                U[s] = uj
-                if exact:
-                    x = x @ P1T + uj @ U1T + F[s % chunk]
-                else:
-                    x, e = mats.rk4_step(x, uj, F[s % chunk], W3[s])
-                    if flows is not None:
-                        flows[s] = e
+            else:
+                for j in range(n_sub):
+                    s = s0 + j
+                    o = self.offsets[j]
+                    uj = buf[:, o * nu:(o + 1) * nu]
+                    X[:, s] = x
+                    U[:, s] = uj
+                    if exact:
+                        x = x @ P1T + uj @ U1T + F[:, s - base]
+                    else:
+                        x, e = mats.rk4_step(x, uj, F[:, s - base], W3[:, s])
+                        if flows is not None:
+                            flows[:, s] = e
             z = z_next
             bad = ~(np.isfinite(x).all(axis=1) & (np.abs(x).max(axis=1) <= BLOWUP))
             for b in np.flatnonzero(bad & alive):
@@ -243,15 +249,15 @@ class MatrixLoop:
         mats, lay = self.mats, self.layout
         n_sub, nw, p = lay.n_sub, mats.n_w, mats.p
         c = init.shape[0]
-        E0 = lay.split(init.T)["E"].T
-        a0 = lay.split(init.T)["a"].T
+        blocks = lay.split(init.T)
+        E0, a0 = blocks["E"].T, blocks["a"].T
         out = []
         for b in range(c):
             k = int(min(done[b], n_samples[b]))
             m = k * n_sub
-            Xb, Ub, Wb = X[:m, b], U[:m, b], W3[:m, b]
+            Xb, Ub, Wb = X[b, :m], U[b, :m], W3[b, :m]
             if k < done[b]:  # a shorter column: its state after its own last sample
-                xf, zf, buff = X[m, b], Zs[k, b], Bs[k, b]
+                xf, zf, buff = X[b, m], Zs[b, k], Bs[b, k]
             else:
                 xf, zf, buff = finals[b]
             Y = mats.outputs(Xb, Ub, Wb[:, :nw], p)
@@ -260,11 +266,11 @@ class MatrixLoop:
                     X1 = np.vstack([Xb[1:], xf[None, :]])
                     fl = mats.energy_exact(Xb, Ub, Wb, X1)
                 else:
-                    fl = flows[:m, b]
+                    fl = flows[b, :m]
                 E = np.cumsum(np.vstack([E0[b][None, :], fl]), axis=0)
             else:
                 E = np.zeros((m + 1, 0))
-            rec = {"X": Xb.copy(), "Y": Y, "U": Ub.copy(), "Ework": E[:-1]}
+            rec = {"X": Xb, "Y": Y, "U": Ub, "Ework": E[:-1]}
             final = lay.pack(xf, zf, buff, E[-1], a0[b])
             out.append(ColumnRun(rec, final, k))
         return out

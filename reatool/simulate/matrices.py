@@ -38,8 +38,6 @@ __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "loop_matrices", "outp
            "quadratic_forms"]
 
 _CHECK_RTOL = 1e-9
-_SPARSE_ROW = 8
-"""Output rows with at most this many entries are multiplied as a sparse matrix."""
 
 
 def _points(plant, k: int, seed: int = 0) -> list[tuple[np.ndarray, ...]]:
@@ -88,38 +86,24 @@ class OutputMap:
     h_rows: ca.Function | None
 
     def __post_init__(self) -> None:
-        # how to multiply: rows with few entries as a sparse matrix, the others in dense
-        # blocks over the columns they use (prefix sums such as the floors'
-        # displacements fill a triangle of the displacement or velocity columns only)
-        C = np.asarray(self.C, float)
-        nnz = np.count_nonzero(C, axis=1)
-        few = np.flatnonzero(nnz <= _SPARSE_ROW)
-        self._sparse_rows = few
-        self._sparse = sp.csr_matrix(C[few]) if few.size else None
-        groups: dict[int, list[int]] = {}
-        for r in np.flatnonzero(nnz > _SPARSE_ROW):
-            groups.setdefault(int(np.flatnonzero(C[r])[0]), []).append(int(r))
-        if len(groups) > 8:
-            groups = {0: sorted(r for rs in groups.values() for r in rs)}
-        self._blocks = []
-        for lo, rows in groups.items():
-            hi = max(int(np.flatnonzero(C[r])[-1]) for r in rows) + 1
-            self._blocks.append((np.array(rows), lo, hi, np.ascontiguousarray(C[rows, lo:hi].T)))
-        self._D = sp.csr_matrix(self.D)
-        self._Dw = sp.csr_matrix(self.Dw)
+        # one dense product for the states (BLAS beat sparse and block products of the
+        # structured rows here), the disturbance's few entries as a sparse matrix
+        self._CT = np.ascontiguousarray(np.asarray(self.C, float).T)
+        self._DT = np.ascontiguousarray(np.asarray(self.D, float).T)
+        Dw = np.asarray(self.Dw, float)
+        sparse = np.count_nonzero(Dw) < 0.1 * Dw.size
+        self._Dw = sp.csr_matrix(Dw) if sparse else np.ascontiguousarray(Dw.T)
 
     def __call__(self, X: np.ndarray, U: np.ndarray, Wa: np.ndarray, p: np.ndarray
                  ) -> np.ndarray:
         """Outputs of many steps: rows of ``X, U, Wa`` (one per step) → rows of ``Y``."""
-        Y = np.zeros((X.shape[0], self.C.shape[0]))
-        if self._sparse is not None:
-            Y[:, self._sparse_rows] = (self._sparse @ X.T).T
-        for rows, lo, hi, CbT in self._blocks:
-            Y[:, rows] = X[:, lo:hi] @ CbT
-        if self._D.nnz:
-            Y += (self._D @ U.T).T
-        if self._Dw.nnz:
-            Y += (self._Dw @ Wa.T).T
+        Y = X @ self._CT
+        Y += U @ self._DT
+        if sp.issparse(self._Dw):
+            if self._Dw.nnz:
+                Y += (self._Dw @ np.ascontiguousarray(Wa.T)).T
+        else:
+            Y += Wa @ self._Dw
         for r, a, b in self.products:
             Y[:, r] = Y[:, a] * Y[:, b]
         if self.rows:
