@@ -34,6 +34,9 @@ _API: dict[str, str] = {
     "GroundRecord": "reatool.excitation",
     "load_record": "reatool.excitation",
     "kanai_tajimi": "reatool.excitation",
+    "load_suite": "reatool.excitation",
+    "response_spectrum": "reatool.excitation",
+    "asce7_design_spectrum": "reatool.excitation",
     # controllers (study-file keys, model file units)
     "controller": "reatool.control.factories",
     "passive": "reatool.control.factories",
@@ -47,6 +50,7 @@ _API: dict[str, str] = {
     "mpc": "reatool.control.factories",
     "neural": "reatool.control.factories",
     "fuzzy": "reatool.control.factories",
+    "tune_tmd": "reatool.control.tmd",
     # simulation
     "simulate": "reatool.simulate",
     "design": "reatool.simulate",
@@ -54,14 +58,28 @@ _API: dict[str, str] = {
     "RunOptions": "reatool.simulate",
     "Result": "reatool.simulate",
     "Event": "reatool.simulate",
+    "ActuatorFault": "reatool.simulate.faults",
+    "SensorFault": "reatool.simulate.faults",
     # analysis
     "run_metrics": "reatool.analysis",
     "energy_balance": "reatool.analysis",
+    "run_responses": "reatool.analysis.criteria",
+    "criteria": "reatool.analysis.criteria",
     "sensitivities": "reatool.analysis.sensitivity",
     # studies and sweeps
     "load_study": "reatool.study",
     "run_study": "reatool.study",
     "run_sweep": "reatool.sweep",
+    # hand-off to other tools (reatool.export)
+    "linear_model": "reatool.export",
+    "to_control": "reatool.export",
+    "to_scipy": "reatool.export",
+    "controller_system": "reatool.export",
+    "from_control_name": "reatool.export",
+    "write_c": "reatool.export",
+    "write_opensees": "reatool.export",
+    "run_evaluation": "reatool.evaluation",
+    "evaluation_json": "reatool.evaluation",
     # errors
     "InputError": "reatool.errors",
     "ComputationError": "reatool.errors",

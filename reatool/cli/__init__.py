@@ -1,4 +1,7 @@
-"""The ``reatool`` command: check | design | run | sweep | sensitivity | report | size-storage.
+"""The ``reatool`` command: check, design, run, sweep, sensitivity, evaluate, spectrum,
+export, report.
+
+Also size-storage and examples (see :data:`COMMANDS`).
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the file and key),
 1 on a failure of the computation.
@@ -19,6 +22,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from reatool import __version__
 from reatool.errors import ComputationError, InputError
 
 # BLAS/LAPACK on one thread unless the user says otherwise: a building's matrices are too
@@ -40,10 +44,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("reatool.cli.sweep", "run a study's parameter sweep ([[sweep]] tables)"),
     "sensitivity": ("reatool.cli.sensitivity",
                     "derivatives of metrics with respect to parameters (AD)"),
+    "evaluate": ("reatool.cli.evaluate",
+                 "evaluate a study's controllers over a record suite (benchmark criteria)"),
+    "spectrum": ("reatool.cli.spectrum",
+                 "response spectra of a record or suite (median, 16th/84th percentiles, ASCE 7)"),
     "report": ("reatool.cli.report",
                "write a Markdown report (report.md) of a run or sweep output directory"),
     "size-storage": ("reatool.cli.size_storage",
                      "smallest battery / supercapacitor per controller over a set of runs"),
+    "export": ("reatool.cli.export",
+               "write a model, a controller (C, python-control) or results for other tools"),
+    "examples": ("reatool.cli.examples",
+                 "list the shipped example studies, or copy one with its model files"),
 }
 """Command name -> (module, one-line help)."""
 
@@ -63,6 +75,7 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
     """
     chosen = argv[0] if argv else None
     parser = ArgumentParser(prog="reatool", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     for name, (module_name, help_) in COMMANDS.items():
         if name != chosen:
@@ -79,9 +92,11 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
     """Call ``fn()`` with the command line's error handling and return the exit status.
 
     ``InputError`` prints ``prog: file: key: reason`` (one line on stderr) and gives 2,
-    ``ComputationError`` its reason and 1, ``KeyboardInterrupt`` 130; otherwise the
-    status ``fn`` returns (``None`` is 0).  Floating-point warnings are silenced (a
-    computation that goes wrong says so with a ``ComputationError``).
+    ``ComputationError`` its reason and 1, ``KeyboardInterrupt`` 130; a ``MemoryError``
+    or an ``OSError`` that no one caught (a file or connection that failed unexpectedly)
+    one line and 1; otherwise the status ``fn`` returns (``None`` is 0).
+    Floating-point warnings are silenced (a computation that goes wrong says so with a
+    ``ComputationError``).
     """
     import numpy as np  # here, not above: `reatool --help` starts without numpy
 
@@ -96,6 +111,27 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `reatool … --json | head`: the reader left, not an error
+        _quiet_stdout()
+        return 0
+    except MemoryError:
+        print(f"{prog}: out of memory (the computation needs more than the machine has "
+              "available)", file=sys.stderr)
+        return 1
+    except OSError as exc:  # a file or connection failed where no one expected it
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"{prog}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush does not raise
+    again into a pipe whose reader has gone (Python's documented SIGPIPE recipe)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,36 +1,56 @@
 """``reatool design MODEL --controller KIND [--Q ..] [--R ..] [--output NAME] [--gain K]
-[--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--horizon N]
-[--json]``: design a controller on a model's linearisation at rest."""
+[--poles=-1,-2,-3] [--method pole-placement|quadratic] [--sample-time T] [--hold T]
+[--horizon N] [--json]``: design a controller on a model's linearisation at rest; or
+``reatool design MODEL --tmd NAME [--rule den-hartog|warburton] [--mass-ratio MU]
+[--mode K] [--json]``: tune a mass damper (:mod:`reatool.control.tmd`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import sys
 
 from reatool.control.base import DesignContext
 from reatool.control.registry import make_controller
+from reatool.control.summary import input_labels, state_labels
+from reatool.control.tmd import TMD_RULES, tune_tmd
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
 from reatool.model import load_model
-from reatool.units import to_si
+from reatool.units import UnitSystem, to_si
 
-__all__ = ["DESIGN_KINDS", "configure", "design_report", "run"]
+__all__ = ["DESIGN_KINDS", "FILE_UNIT_KEYS", "configure", "design_report", "si_report",
+           "stability", "tmd_report", "run"]
 
 DESIGN_KINDS = ("proportional", "feedforward", "lqr", "sliding", "mpc")
+FILE_UNIT_KEYS = ("gain", "surface", "SA", "SB", "feedforward_gain")
+"""The entries of a design summary whose values depend on the units (in ``file_units``)."""
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The options of ``reatool design``."""
     p.add_argument("model", help="model file (TOML)")
-    p.add_argument("--controller", required=True, choices=DESIGN_KINDS,
-                   help="controller family")
+    p.add_argument("--controller", choices=DESIGN_KINDS,
+                   help="controller family (or --tmd to tune a damper)")
+    p.add_argument("--tmd", metavar="NAME", help="tune the mass damper NAME on its host "
+                   "floor: stiffness and damping by --rule, the actuator's reflected "
+                   "inertia J*n^2 in its effective mass")
+    p.add_argument("--rule", choices=TMD_RULES, default="den-hartog",
+                   help="tuning rule (--tmd): den-hartog (harmonic force) or warburton "
+                   "(white-noise ground acceleration); default den-hartog")
+    p.add_argument("--mass-ratio", metavar="MU", dest="mass_ratio", type=float,
+                   help="(--tmd) design the damper's mass too: m_d + J*n^2 = MU * modal "
+                   "mass (default: the model's mass)")
+    p.add_argument("--mode", metavar="K", type=int, default=1,
+                   help="(--tmd) the structure's mode to tune to (default 1)")
     p.add_argument("--Q", metavar="LIST", help="state weight: q (q I), n diagonal entries or n*n "
-                   "entries of the full matrix, comma-separated, in the model file's units "
-                   "(lqr, sliding --method quadratic, mpc)")
-    p.add_argument("--R", metavar="LIST", help="input weight: m diagonal entries or m*m "
-                   "(lqr, mpc)")
+                   "entries of the full matrix, comma-separated, or by state name "
+                   "(floor1.z=2000,default=1), in the model file's units (lqr, sliding "
+                   "--method quadratic, mpc)")
+    p.add_argument("--R", metavar="LIST", help="input weight: m diagonal entries or m*m, or "
+                   "by input name (tmd.force=0.1) (lqr, mpc)")
     p.add_argument("--output", metavar="NAME", help="fed-back output (proportional)")
     p.add_argument("--gain", metavar="K", help="gain, one or one per input, in the file's "
                    "units (proportional: u = +K y; feedforward: u = K f)")
@@ -41,6 +61,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sample-time", metavar="T", dest="sample_time",
                    help="design for the plant sampled with a zero-order hold (lqr: discrete "
                    "LQR; proportional: the sampled loop; mpc: required); bare numbers in the "
+                   "model's time unit")
+    p.add_argument("--hold", metavar="T", help="the sample time (zero-order hold) a "
+                   "continuous design (sliding) will run at: warns when its sliding poles "
+                   "are faster than pi/T or the sampled loop diverges; bare numbers in the "
                    "model's time unit")
     p.add_argument("--horizon", metavar="N", type=int, default=None,
                    help="MPC prediction horizon (default 20)")
@@ -64,8 +88,26 @@ def _numbers(text: str | None, option: str, *, complex_ok: bool = False) -> list
     return out
 
 
-def _weight_spec(text: str | None, option: str, n: int) -> list:
-    """A comma list as a diagonal (n numbers) or a full matrix (n*n numbers, by rows)."""
+def _named_weights(text: str, option: str) -> dict:
+    """``name=value,…`` (``--Q floor1.z=2000,default=1``) as a table by name."""
+    out: dict = {}
+    for part in str(text).split(","):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"expected name=value pairs (floor1.z=2000,default=1) or "
+                             f"numbers, got {text!r}", key=option)
+        if name in out:
+            raise InputError(f"{name!r} given twice", key=option)
+        out[name] = _numbers(value, option)[0]
+    return out
+
+
+def _weight_spec(text: str | None, option: str, n: int) -> list | dict | float:
+    """A comma list as a diagonal (n numbers) or a full matrix (n*n numbers, by rows), or
+    ``name=value`` pairs by state (input) name with an optional ``default``."""
+    if text is not None and "=" in str(text):
+        return _named_weights(text, option)
     vals = _numbers(text, option)
     if len(vals) == n:
         return vals
@@ -82,17 +124,27 @@ def _cli_key(exc, kind: str):
     """An InputError from a controller table, re-keyed to the command-line option."""
     key = exc.key or ""
     prefix = f"controller.{kind}."
-    if key.startswith(prefix):
+    if key == f"{prefix}kind":  # the kind itself: the option that names it
+        key = "--controller"
+    elif key.startswith(prefix):
         key = "--" + key[len(prefix):].split(".")[0].replace("_", "-")
     elif key in ("Q", "R", "poles"):
         key = "--" + key
     return InputError(exc.reason, None, key or None)
 
 
+def _time(text: str, option: str, model) -> float:
+    T = to_si(_numbers(text, option)[0], "time", model.units, key=option)
+    if not T > 0:
+        raise InputError(f"must be positive, got {text!r}", key=option)
+    return T
+
+
 def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | None = None,
                   output: str | None = None, gain: str | None = None,
                   poles: str | None = None, method: str | None = None,
-                  sample_time: str | None = None, horizon: int | None = None) -> dict:
+                  sample_time: str | None = None, horizon: int | None = None,
+                  hold: str | None = None) -> dict:
     """Design a controller on the mechanical linearisation at rest of a model.
 
     The options become the keys of a ``[[controller]]`` table of that kind (``--Q`` →
@@ -106,8 +158,11 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     -------
     dict
         The ``reatool design --json`` object: ``controller``, ``sample_time`` (s or
-        None) and the controller's design summary (``states``, ``units``, ``gain`` or
-        ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``, ``si`` …).
+        None), ``warnings`` (the design's, e.g. a sliding surface too fast for ``hold``,
+        and an unstable closed loop; see :func:`stability`), ``spectral_radius`` (sampled
+        gain designs) and the controller's design summary (``states``, ``units``,
+        ``gain`` or ``surface``/``SA``/``SB``, ``closed_loop_poles``, ``poles_note``,
+        ``si`` …).
 
     Raises
     ------
@@ -120,12 +175,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     plant = build_plant(model)
     lin = mechanical(linearize(plant))
     n, m = plant.n_measured, plant.n_u
-    T = None
-    if sample_time is not None:
-        T = to_si(_numbers(sample_time, "--sample-time")[0], "time", model.units,
-                  key="--sample-time")
-        if not T > 0:
-            raise InputError(f"must be positive, got {sample_time!r}", key="--sample-time")
+    T = None if sample_time is None else _time(sample_time, "--sample-time", model)
+    T_hold = None if hold is None else _time(hold, "--hold", model)
     options = {"--Q": Q, "--R": R, "--output": output, "--gain": gain, "--poles": poles,
                "--method": method, "--horizon": horizon}
     table: dict = {"kind": kind, "name": kind}
@@ -146,8 +197,8 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         table["horizon"] = horizon
     if T is not None and kind == "lqr":
         table["discrete"] = True  # --sample-time: the LQR of the sampled plant
-    ctx = DesignContext(plant=plant, linear=lin, sample_time=T if T is not None else 0.0,
-                        dt=T if T is not None else 0.0)
+    Tc = T if T is not None else (T_hold or 0.0)
+    ctx = DesignContext(plant=plant, linear=lin, sample_time=Tc, dt=Tc)
     try:
         c = make_controller(table, plant, file=None, key=f"controller.{kind}")
         if T is not None and c.sampling == "never":
@@ -156,6 +207,9 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if T is None and c.sampling == "required":
             raise InputError(f"{kind} is designed for a sample time; give --sample-time",
                              key="--sample-time")
+        if T_hold is not None and c.sampling != "never":
+            raise InputError(f"a {kind} design takes its sample time as --sample-time; "
+                             "--hold is for continuous designs (sliding)", key="--hold")
         c.design(ctx)
         summary = c.design_summary(sample_time=T)
     except InputError as exc:
@@ -163,43 +217,164 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         if err.reason == "unknown key" and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
-    return {"controller": kind, "sample_time": T, **summary}
+    rep = {"controller": kind, "sample_time": T, "hold": T_hold,
+           "warnings": list(c.warnings), **summary}
+    judged = stability(summary, T)
+    rep["warnings"] += judged.pop("warnings")
+    rep.update(judged)
+    return si_report(rep, plant)
+
+
+def si_report(summary: dict, plant) -> dict:
+    """A design summary with its gain, surface and feedforward gain in SI at the top level
+    (as every ``--json``) and the file-unit values beside them under ``file_units``
+    (``{"units": {state, input, gain labels}, "gain" | "surface", "SA", "SB",
+    "feedforward_gain"}``); the summary's ``si`` entry is folded into the top level."""
+    out = dict(summary)
+    si = out.pop("si", {})
+    file_units = {"units": out.pop("units")}
+    for k in FILE_UNIT_KEYS:
+        if k in out:
+            file_units[k] = out.pop(k)
+    out.update({k: si[k] for k in FILE_UNIT_KEYS if k in si})
+    units = UnitSystem()
+    sl = state_labels(out["states"], units)
+    il = input_labels(plant.input_names, units)
+    labels = {"state": sl, "input": il}
+    if "surface" in out:
+        labels["gain"] = ("sigma = S x with x in SI (" + ", ".join(sl) + "): the designed "
+                          "surface; file_units holds it at the seed's scale in the file's "
+                          "units")
+    else:
+        labels["gain"] = ("u = -K x: " + ", ".join(sorted(set(il))) + " per unit of each "
+                          "state (" + ", ".join(sl) + ")")
+    if "feedforward_gain" in out:
+        labels["feedforward_gain"] = (f"{il[0]} per N of the measured wind force "
+                                      "(u = K f)")
+    out["units"] = labels
+    out["file_units"] = file_units
+    return out
+
+
+def tmd_report(model_path: str, damper: str, rule: str = "den-hartog",
+               mass_ratio: float | None = None, mode: int = 1) -> dict:
+    """The ``reatool design --tmd --json`` object: the tuning (SI, see
+    :class:`reatool.control.tmd.TMDTuning`) and under ``"file_units"`` the mass,
+    stiffness and damping in the model file's units."""
+    model = load_model(model_path)
+    t = tune_tmd(model, damper, rule, mass_ratio=mass_ratio, mode=mode)
+    U = model.units
+    out = {**t.as_dict(), "host_frequency_hz": t.host_frequency / (2 * math.pi),
+           "frequency_hz": t.frequency / (2 * math.pi)}
+    ms, cs = U.scale("mass"), U.scale("damping")
+    out["file_units"] = {
+        "mass": t.mass / ms, "modal_mass": t.modal_mass / ms,
+        "reflected_inertia": t.reflected_inertia / ms, "effective_mass": t.effective_mass / ms,
+        "stiffness": t.stiffness / U.scale("stiffness"), "damping": t.damping / cs,
+        "rotor_damping": t.rotor_damping / cs,
+        "units": {"mass": U.label("mass"), "stiffness": U.label("stiffness"),
+                  "damping": U.label("damping")}}
+    return out
+
+
+def _print_tmd(rep: dict, model_path: str) -> None:
+    f = rep["file_units"]
+    u = f["units"]
+    print(f"{rep['rule']} tuning of damper {rep['damper']!r} on {rep['host']} ({model_path})")
+    print(f"  mode {rep['mode']}: {rep['host_frequency_hz']:.6g} Hz, modal mass "
+          f"{f['modal_mass']:.6g} {u['mass']} (shape 1 at {rep['host']}, the structure "
+          "without dampers)")
+    print(f"  effective mass m_d + J n^2 = {f['mass']:.6g} + {f['reflected_inertia']:.6g} = "
+          f"{f['effective_mass']:.6g} {u['mass']};  mass ratio {rep['mass_ratio']:.6g}")
+    print(f"  frequency ratio {rep['frequency_ratio']:.6g} ({rep['frequency_hz']:.6g} Hz), "
+          f"damping ratio {rep['damping_ratio']:.6g}")
+    print(f"  mass      = {f['mass']:.6g} {u['mass']}")
+    print(f"  stiffness = {f['stiffness']:.6g} {u['stiffness']}")
+    print(f"  damping   = {f['damping']:.6g} {u['damping']}"
+          + (f"  (the rotor adds B n^2 = {f['rotor_damping']:.6g} {u['damping']})"
+             if rep["rotor_damping"] else ""))
+
+
+def stability(summary: dict, sample_time: float | None) -> dict:
+    """``{"spectral_radius" (sampled designs), "warnings"}`` of a gain design's summary.
+
+    A sampled loop is unstable when its spectral radius, the largest ``|z|`` of its
+    discrete poles, exceeds one; a continuous one when a closed-loop pole has a positive
+    real part.  Sliding surfaces (no gain) are not judged here.
+    """
+    if "gain" not in summary or "surface" in summary:
+        return {"warnings": []}
+    out: dict = {"warnings": []}
+    if "discrete_poles" in summary:
+        rho = max((abs(complex(re, im)) for re, im in summary["discrete_poles"]), default=0.0)
+        out["spectral_radius"] = rho
+        if rho > 1.0 + 1e-9:
+            out["warnings"].append(f"the sampled closed loop is unstable (spectral radius "
+                                   f"{rho:.6g} > 1 at T = {sample_time:g} s)")
+    else:
+        growth = max((re for re, _ in summary["closed_loop_poles"]), default=-1.0)
+        if growth > 1e-9:
+            out["warnings"].append(f"the continuous closed loop is unstable (a pole with "
+                                   f"real part {growth:.6g} 1/s)")
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
     """Design a controller on the mechanical linearisation at rest of MODEL.
 
     Prints the gain (u = -K x) or the sliding surface (sigma = S x) in the model file's
-    units and the closed-loop poles [1/s]; with --json one object {"controller", "states",
-    "units", "gain" | "surface", "SA", "SB", "closed_loop_poles", ...}. A sampled design
-    (--sample-time) also gives its discrete poles, mapped to continuous ones by log(z)/T.
+    units and the closed-loop poles [1/s]; with --json one object in SI like every --json:
+    {"controller", "states", "units", "gain" | "surface", "SA", "SB", "closed_loop_poles",
+    ..., "file_units": {"units", "gain" | "surface", "SA", "SB", ...}} with the values in
+    the model file's units under "file_units". A sampled design (--sample-time) also gives
+    its discrete poles, mapped to continuous ones by log(z)/T.  --Q and --R also take
+    weights by name: --Q floor1.z=2000,default=1.
     """
+    if args.tmd is not None:
+        if args.controller is not None:
+            raise InputError("give either --controller or --tmd", key="--tmd")
+        rep = tmd_report(args.model, args.tmd, args.rule, args.mass_ratio, args.mode)
+        if args.json:
+            print(json.dumps(json_safe(rep)))
+        else:
+            _print_tmd(rep, args.model)
+        return 0
+    if args.controller is None:
+        raise InputError("give --controller KIND (or --tmd NAME to tune a damper)",
+                         key="--controller")
     rep = design_report(args.model, args.controller, Q=args.Q, R=args.R, output=args.output,
                         gain=args.gain, poles=args.poles, method=args.method,
-                        sample_time=args.sample_time, horizon=args.horizon)
+                        sample_time=args.sample_time, horizon=args.horizon, hold=args.hold)
+    for w in rep["warnings"]:
+        print(f"reatool design: warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(json_safe(rep)))
         return 0
     print(f"{args.controller} design on {args.model}"
           + (f" (sampled, T = {rep['sample_time']:g} s)" if rep["sample_time"] else ""))
+    fu = rep["file_units"]
     print("  states: " + ", ".join(f"{s} [{u}]" for s, u in
-                                   zip(rep["states"], rep["units"]["state"], strict=True)))
-    mat = rep.get("surface", rep.get("gain"))
-    label = "surface S (sigma = S x)" if "surface" in rep else "gain K (u = -K x)"
+                                   zip(rep["states"], fu["units"]["state"], strict=True)))
+    mat = fu.get("surface", fu.get("gain"))
+    label = "surface S (sigma = S x)" if "surface" in fu else "gain K (u = -K x)"
     print(f"  {label}:")
     for row in mat:
         print("    [" + "  ".join(f"{v:12.6g}" for v in row) + "]")
-    if "surface" in rep:
+    if "surface" in fu:
         print("  S A: " + "; ".join("[" + "  ".join(f"{v:.6g}" for v in r) + "]"
-                                    for r in rep["SA"]))
+                                    for r in fu["SA"]))
         print("  S B: " + "; ".join("[" + "  ".join(f"{v:.6g}" for v in r) + "]"
-                                    for r in rep["SB"]))
-    if "feedforward_gain" in rep:
-        print(f"  feedforward gain: {rep['feedforward_gain']} "
-              f"({rep['units']['feedforward_gain']})")
-    print(f"  units: {rep['units']['gain']}")
+                                    for r in fu["SB"]))
+    if "feedforward_gain" in fu:
+        print(f"  feedforward gain: {fu['feedforward_gain']} "
+              f"({fu['units']['feedforward_gain']})")
+    print(f"  units: {fu['units']['gain']}")
     print("  closed-loop poles [1/s]:")
     for re_, im in rep["closed_loop_poles"]:
         print(f"    {re_:12.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"  ({rep['poles_note']})")
+    if "spectral_radius" in rep:
+        print(f"  spectral radius of the sampled loop: {rep['spectral_radius']:.6g}")
+    for w in rep["warnings"]:
+        print(f"  warning: {w}")
     return 0

@@ -20,6 +20,8 @@ its kind:
 
 - :attr:`Controller.depends_on_model`: whether the design reads the model (a sweep
   point with other model parameters needs a new design);
+- :attr:`Controller.depends_on_excitation`: whether it reads the run's excitation (an
+  evaluation over records designs it once per record);
 - :attr:`Controller.symbolic`;
 - :meth:`Controller.tunables`: its differentiable numbers (:class:`~.tunables.Tunables`);
 - :meth:`Controller.design_summary`: gain or surface and closed-loop poles;
@@ -42,6 +44,9 @@ from reatool.control.tunables import Tunables
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["Controller", "DesignContext"]
+
+_BIG = 1e300
+"""Stand-in for an absent limit of one input in a CasADi graph (no inf·0)."""
 
 
 @dataclass
@@ -87,8 +92,9 @@ class Controller:
     ----------
     name : str
         The controller's name in the study.
-    force_limit : float, optional
-        Saturation of every input, SI force (or torque with an actuator).
+    force_limit : float or numpy.ndarray, optional
+        Saturation of every input, or of each input (``inf``: none), SI force (or torque
+        with an actuator); 0 holds that input at zero.
 
     Attributes
     ----------
@@ -96,6 +102,9 @@ class Controller:
         Set by :meth:`design` once the design is made.
     context : DesignContext or None
         The context of the last design.
+    warnings : list of str
+        Warnings of the last design (a design that will run badly at its sample time),
+        one line each; ``reatool design`` and ``reatool run`` print them.
 
     Notes
     -----
@@ -123,6 +132,7 @@ class Controller:
         self.n_state = 0
         self.designed = False
         self.context: DesignContext | None = None
+        self.warnings: list[str] = []
 
     # --- the study table ----------------------------------------------------------
     @classmethod
@@ -138,6 +148,7 @@ class Controller:
     def design(self, ctx: DesignContext) -> None:
         """Design from the plant (:meth:`compute_design`); called once before a run."""
         self.designed = False
+        self.warnings = []
         self.compute_design(ctx)
         self.context = ctx
         self.designed = True
@@ -152,12 +163,27 @@ class Controller:
             raise ComputationError(f"controller {self.name!r} used before design()")
 
     @property
+    def continuous_law(self) -> bool:
+        """Whether the law is continuous in the state (a switching law is not: its runs,
+        and their metrics, jump as a parameter moves, so they have no derivative).
+        True unless a kind says otherwise."""
+        return True
+
+    @property
     def depends_on_model(self) -> bool:
         """Whether the design reads the model (then another model needs a new design).
 
         True unless a kind says otherwise (a design that is not known to be fixed).
         """
         return True
+
+    @property
+    def depends_on_excitation(self) -> bool:
+        """Whether the design reads the run's excitation (a training run through
+        ``ctx.trial_run``, a disturbance preview from ``ctx.extra``): then a run under
+        another excitation (another record of a suite) needs a new design.  False unless a
+        kind says otherwise."""
+        return False
 
     # --- the law ------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -176,13 +202,23 @@ class Controller:
         return np.zeros(self.n_input), z
 
     def saturate(self, u):
-        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values)."""
+        """Clip ``u`` to ``force_limit`` (works on CasADi and numpy values).
+
+        The limit is one number for every input or one per input (``inf``: none); a
+        limit of 0 holds that input at zero (the actuator is off).
+        """
         if self.force_limit is None:
             return u
-        lim = float(self.force_limit)
+        lim = np.asarray(self.force_limit, float)
         if isinstance(u, ca.SX | ca.MX | ca.DM):
-            return ca.fmin(ca.fmax(u, -lim), lim)
-        return np.clip(u, -lim, lim)
+            if lim.ndim == 0:
+                return ca.fmin(ca.fmax(u, -float(lim)), float(lim))
+            L = ca.DM(np.minimum(lim, _BIG).reshape(-1, 1))
+            return ca.fmin(ca.fmax(u, -L), L)
+        if lim.ndim == 0:
+            return np.clip(u, -float(lim), float(lim))
+        shape = np.shape(u)
+        return np.clip(np.ravel(u), -lim, lim).reshape(shape)
 
     # --- what sweeps, sensitivities and reports ask -------------------------------
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:

@@ -12,15 +12,17 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from reatool.analysis.metrics import ENERGY_METRICS, metric_kind, metric_names
-from reatool.simulate.result import FLOW_NAMES
+from reatool.export.histories import write_history
 from reatool.study.study import display_scale
 from reatool.units import UnitSystem
 
 __all__ = ["summary_metrics", "metrics_table", "segments_table", "write_metrics_csv",
-           "write_time_history", "relative_difference"]
+           "write_time_history", "relative_difference", "SPECTRAL_RADIUS"]
+
+SPECTRAL_RADIUS = "loop.spectral_radius"
+"""The row of the sampled linear loop's spectral radius (linear designs; above one the
+loop is unstable), in the metrics table and metrics.csv."""
 
 
 def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
@@ -60,7 +62,8 @@ def _fmt(v: float | None, spec: str = ".5g") -> str:
 
 def metrics_table(study, runs) -> str:
     """The metrics of a study's runs as text, in display units, with the study's
-    reference values (``[reference]``) and the relative difference beside ours.
+    reference values (``[reference]``) and the relative difference beside ours; for
+    linear designs the sampled loop's spectral radius (:data:`SPECTRAL_RADIUS`).
 
     Parameters
     ----------
@@ -106,6 +109,10 @@ def metrics_table(study, runs) -> str:
                     d = relative_difference(v, r)
                     row += f" {_fmt(r / scale):>11}  {_fmt(d, '+.2f') + ' %':>9}"
             lines.append(row.rstrip())
+        rho = run.checks.get("spectral_radius")
+        if rho is not None:
+            flag = "  (> 1: unstable)" if rho > 1.0 + 1e-9 else ""
+            lines.append(f"  {run.name:<12} {SPECTRAL_RADIUS:<28} {'-':<12} {rho:>11.5g}{flag}")
     return "\n".join(lines)
 
 
@@ -130,6 +137,10 @@ def segments_table(study, runs) -> str:
     outputs = [f"{plant.model.stories[-1].name}.disp"] + [
         f"{d.name}.stroke" for d in plant.model.dampers]
     def change(e: dict) -> str:
+        if "actuator_fault" in e:
+            return f"actuator of {e['actuator_fault']} off at {e['time']:g} s"
+        if "sensor_fault" in e:
+            return f"sensor {e['sensor_fault']} held at {e['time']:g} s"
         what = f"x {e['factor']:g}" if "factor" in e else f"= {e['value']:.5g} (SI)"
         return f"{e['path']} {what} at {e['time']:g} s"
 
@@ -151,7 +162,8 @@ def segments_table(study, runs) -> str:
 
 def write_metrics_csv(path: str | Path, study, runs) -> Path:
     """Write every metric of every run: ``controller, metric, value_si, unit_si,
-    value_display, unit_display, reference_display, difference_percent``.
+    value_display, unit_display, reference_display, difference_percent``; for linear
+    designs also the row :data:`SPECTRAL_RADIUS`.
 
     Returns
     -------
@@ -177,50 +189,23 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
                             "" if v is None else f"{v / scale:.10g}", label,
                             "" if r is None else f"{r / scale:.10g}",
                             "" if d is None else f"{d:.6g}"])
+            rho = run.checks.get("spectral_radius")
+            if rho is not None:
+                w.writerow([run.name, SPECTRAL_RADIUS, repr(float(rho)), "-",
+                            f"{rho:.10g}", "-", "", ""])
     return path
 
 
-def _si_label(kind: str) -> str:
-    return UnitSystem().label(kind)
-
-
 def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Path:
-    """Write a run's time histories (SI).
-
-    ``npz``: arrays ``t``, ``x``, ``y``, ``u``, ``work`` (cumulative flows at
-    ``t_0 … t_N``), ``x_final`` and the name lists ``state_names``, ``output_names``,
-    ``input_names``, ``flow_names``.  ``csv``: one row per step, columns ``t``, the
-    outputs, the inputs and the cumulative flows at the start of the step, each header
-    with its SI unit.
+    """Write a run's time histories (SI) with the unit of every signal, as ``npz`` or
+    ``csv`` (:func:`reatool.export.histories.write_history`: inputs as
+    ``<input>.applied``, states as ``state:<name>``, no two columns of one name).
 
     Returns
     -------
     Path
         The file written (``path`` with the format's suffix).
     """
-    path = Path(path)
-    if fmt == "npz":
-        path = path.with_suffix(".npz")
-        np.savez_compressed(
-            path, t=result.t, x=result.x, y=result.y, u=result.u, work=result.work,
-            x_final=result.x_final, state_names=np.array(result.state_names),
-            output_names=np.array(result.output_names),
-            input_names=np.array(result.input_names), flow_names=np.array(FLOW_NAMES),
-            controller=np.array(result.controller))
-        return path
-    if fmt != "csv":
+    if fmt not in ("npz", "csv"):
         raise ValueError(f"unknown format {fmt!r} (npz or csv)")
-    path = path.with_suffix(".csv")
-    kinds = dict(zip(plant.output_names, plant.output_kinds, strict=True))
-    header = ["t [s]"]
-    header += [f"{n} [{_si_label(kinds[n])}]" for n in result.output_names]
-    header += [f"{n} [{_si_label('torque' if n.endswith('.torque') else 'force')}]"
-               for n in result.input_names]
-    header += [f"work.{n} [J]" for n in FLOW_NAMES[:result.work.shape[1]]]
-    data = np.column_stack([result.t, result.y, result.u, result.work[:-1]])
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for row in data:
-            w.writerow([f"{v:.10g}" for v in row])
-    return path
+    return write_history(Path(path).with_suffix("." + fmt), result, plant, fmt)

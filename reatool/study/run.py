@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from reatool.analysis.metrics import RunMetrics, output_statistics, run_metrics
 from reatool.control.base import Controller
@@ -12,9 +12,10 @@ from reatool.electrical.coupling import ideal_summary, switching_window
 from reatool.errors import ComputationError, InputError
 from reatool.simulate import simulate
 from reatool.simulate.result import Result
+from reatool.study.checks import run_checks
 from reatool.study.study import Study
 
-__all__ = ["StudyRun", "run_controller", "run_study", "electrical_summary"]
+__all__ = ["StudyRun", "StudyFailure", "run_controller", "run_study", "electrical_summary"]
 
 
 @dataclass
@@ -38,6 +39,12 @@ class StudyRun:
     :func:`electrical_summary`); None for a run made outside a study."""
     electrical_histories: dict | None = None
     """``{damper: ElectricalHistory}`` of a coupled run (fidelity averaged/switching)."""
+    checks: dict = field(default_factory=dict)
+    """The run's checks (:func:`reatool.study.checks.run_checks`): ``spectral_radius``,
+    ``drift_ratio``, ``stroke``."""
+    warnings: list[str] = field(default_factory=list)
+    """One line each: what the checks found implausible (an unstable linear loop, a
+    drift ratio over 10 %, a stroke beyond its limit)."""
 
     def segments(self) -> list[dict]:
         """Per segment between the study's events: ``{"start", "end", "outputs"}`` with
@@ -80,12 +87,15 @@ class StudyRun:
     def as_json(self) -> dict:
         """The run's entry of ``reatool run --json`` (SI): the metrics'
         (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "engine" (how the run was
-        computed: :data:`reatool.simulate.closed_loop.ENGINES`), plus "solver" and
-        "violations" for MPC runs."""
+        computed: :data:`reatool.simulate.closed_loop.ENGINES`), "warnings" where the
+        checks found something (:attr:`warnings`), plus "solver" and "violations" for MPC
+        runs."""
         out = self.metrics.as_json()
         engine = self.result.info.get("engine")
         if engine is not None:
             out["engine"] = engine
+        if self.warnings:
+            out["warnings"] = list(self.warnings)
         segments = self.segments()
         if segments:
             out["events"] = self.result.info["events"]
@@ -135,7 +145,9 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
             msg = f"controller {controller.name!r}: {msg}"
         raise ComputationError(msg) from None
     summary = None if settings is None else electrical_summary(study, result, histories)
-    return StudyRun(controller, result, run_metrics(result, study.plant), summary, histories)
+    metrics = run_metrics(result, study.plant)
+    checks, warnings = run_checks(study, controller, metrics)
+    return StudyRun(controller, result, metrics, summary, histories, checks, warnings)
 
 
 def electrical_summary(study: Study, result: Result, histories: dict | None
@@ -143,9 +155,12 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     """The "electrical" object of a run (SI): energies at the terminals and store state.
 
     Totals over the electrical actuators: ``mechanical``, ``copper``, ``converter``,
-    ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in`` [J],
+    ``magnetic_change``, ``dc``, ``store_loss``, ``store_out``/``store_in``, ``unmet``
+    (what the link needed beyond what the stores could serve at their limits, or
+    returned beyond what they could take, :class:`reatool.electrical.EnergyAccount`) [J],
     ``soc_min``/``soc_max`` (None without a battery or capacitor), ``balance_residual``
-    [J], ``plant_actuator_work`` [J] and ``terminal_balance_residual`` (energy out of the
+    [J], ``plant_actuator_work`` (the machines' work on their screws) and ``screw_loss``
+    (what the ball screws lost of it) [J] and ``terminal_balance_residual`` (energy out of the
     stores minus plant actuator work, losses and magnetic change, over the largest term;
     exact only when every actuator has an electrical model); ``fidelity``; per damper
     the full summary under ``dampers``
@@ -163,7 +178,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     per = {name: h.summary() for name, h in histories.items()}
     out: dict = {"fidelity": settings.fidelity}
     for k in ("mechanical", "copper", "converter", "magnetic_change", "dc", "store_loss",
-              "store_out", "store_in", "balance_residual"):
+              "store_out", "store_in", "unmet", "balance_residual"):
         out[k] = float(sum(d[k] for d in per.values()))
     # the balance from the store's terminals to the structure: energy that left the stores
     # = the plant's integrated actuator work + copper + converter + magnetic + store losses
@@ -171,9 +186,11 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     plant_work = float(result.work[-1, 2]) if result.work.shape[1] > 2 else math.nan
     drawn = -sum(h.energy.store_change for h in histories.values())
     terms = [plant_work, out["copper"], out["converter"], out["magnetic_change"],
-             out["store_loss"]]
+             out["store_loss"], -out["unmet"]]
     scale = max([abs(drawn)] + [abs(t) for t in terms]) or 1.0
     out["plant_actuator_work"] = plant_work
+    # of the machines' work, what the ball screws lost (the structure received the rest)
+    out["screw_loss"] = float(result.work[-1, 5]) if result.work.shape[1] > 5 else 0.0
     out["terminal_balance_residual"] = (drawn - sum(terms)) / scale
     socs = [d for d in per.values() if d["soc_min"] is not None]
     out["soc_min"] = min(d["soc_min"] for d in socs) if socs else None
@@ -187,8 +204,22 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     return out
 
 
+@dataclass(frozen=True)
+class StudyFailure:
+    """A controller of a study whose design or run failed (a divergence, a solver)."""
+
+    controller: str
+    reason: str
+    """The one-line reason (the :class:`~reatool.errors.ComputationError`'s message)."""
+
+    def as_json(self) -> dict:
+        """``{"controller", "reason"}``."""
+        return {"controller": self.controller, "reason": self.reason}
+
+
 def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",
-              compile: bool = False) -> list[StudyRun]:
+              compile: bool = False, keep_going: bool = False
+              ) -> list[StudyRun] | tuple[list[StudyRun], list[StudyFailure]]:
     """Run the study's controllers (all, or those named) in file order.
 
     Parameters
@@ -198,11 +229,33 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
         Names of the controllers to run (default: all).
     path, compile
         See :func:`run_controller`.
+    keep_going : bool
+        Go on after a controller whose design or run fails (a
+        :class:`~reatool.errors.ComputationError`) and return the failures beside the
+        finished runs.  Default False: the first failure is raised.
 
     Returns
     -------
     list of StudyRun
+        Or, with ``keep_going``, ``(runs, failures)`` with ``failures`` a list of
+        :class:`StudyFailure` in file order.
+
+    Raises
+    ------
+    InputError
+        A design that does not fit the plant, a run too large for the memory (whatever
+        ``keep_going``).
+    ComputationError
+        A failed design or run (unless ``keep_going``).
     """
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]
-    return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    if not keep_going:
+        return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    runs, failures = [], []
+    for c in chosen:
+        try:
+            runs.append(run_controller(study, c, path=path, compile=compile))
+        except ComputationError as exc:
+            failures.append(StudyFailure(c.name, str(exc)))
+    return runs, failures

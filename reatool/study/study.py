@@ -16,7 +16,8 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     method = "auto"                  # optional: "auto" | "exact" | "rk4"
     substeps = 1                     # optional: RK4 sub-steps per dt
     display_units = { length = "cm" }   # optional: units of printed tables and plots
-                                        # (default the model's)
+                                        # (default the model's); also
+                                        # acceleration = "g" (standard gravity)
 
     [[excitation]]  …                # one or more, see reatool.excitation
     [[controller]]  …                # one or more, see reatool.control.registry
@@ -36,7 +37,7 @@ TOML; paths relative to the study file; bare numbers in the model's units::
                                      # with its own unit)
 
 Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
-``[sizing]``) are
+``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``) are
 accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
 non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
 excitation or controller raises :class:`~reatool.errors.InputError` naming the study
@@ -45,7 +46,7 @@ file and the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,12 +62,15 @@ from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
-from reatool.units import UnitSystem, finite_number, to_si
+from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
-OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing"}
-"""Top-level keys read by other tools (sweeps, sensitivities); kept, not validated here."""
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
+                              "suite", "criteria"}
+"""Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
+suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
+:mod:`reatool.evaluation.setup`); kept, not validated here."""
 
 
 @dataclass
@@ -187,7 +191,12 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
 
 
 def _display_units(top: Table, model: Model) -> UnitSystem:
-    return unit_system(top.sub("display_units", None), model.units)
+    t = top.sub("display_units", None)
+    acc = None if t is None else t.string("acceleration", None)  # "g": standard gravity
+    if acc is not None and acc.strip() != "g" and not is_unit_of(acc, "acceleration"):
+        raise t.error("acceleration", f"{acc!r} is not a unit of acceleration")
+    units = unit_system(t, model.units)
+    return units if acc is None else replace(units, acceleration=acc.strip())
 
 
 def _options(top: Table) -> RunOptions:
@@ -308,6 +317,12 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     plant = build_plant(model)
     options = _options(top)
     nonlinear = top.boolean("nonlinear", True)
+    lossy = [d.name for d in model.dampers if d.actuator is not None and d.actuator.lossy]
+    if lossy and not nonlinear:
+        raise top.error("nonlinear", f"the ball screw of {', '.join(lossy)} loses energy "
+                        "(efficiency below 1), a nonlinearity the plant linearised at rest "
+                        "drops; run nonlinear = true (the loss is integrated) or give the "
+                        'actuator screw_model = "seed-ratio" (the seed\'s lossless reading)')
     display = _display_units(top, model)
     excitations = _excitations(top, plant, options.duration, base_dir)
     controllers, tables, seen = [], [], {}

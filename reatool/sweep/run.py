@@ -31,6 +31,7 @@ import copy
 import hashlib
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -42,19 +43,23 @@ import numpy as np
 
 from reatool.analysis.metrics import metric_names, run_metrics
 from reatool.control.registry import make_controller
-from reatool.dynamics import build_plant
+from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, design
+from reatool.simulate.memory import require_run_memory
 from reatool.study import Study, load_study, run_controller, study_from_dict
+from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun, electrical_summary
+from reatool.sweep.cluster import close_client, dask_client
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
+from reatool.sweep.pool import batch_size, die_with_parent, pool_size
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "point_study", "run_point", "run_sweep",
-           "batchable"]
+           "batchable", "dask_client", "Progress"]
 
 
 @dataclass
@@ -312,6 +317,14 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
     if not good:
         return out
     cache = {} if cache is None else cache
+    try:  # all the points' time histories at once
+        require_run_memory(study.plant, study.options, nonlinear=study.nonlinear,
+                           columns=len(good), what="the batched run")
+    except InputError as exc:
+        reason = _reason(exc.located(setup.study_path))
+        for pid, _ in good:
+            out[pid] = (None, [_failed_row(name, reason)], reason)
+        return out
     if name not in cache:
         ctrl = design(study.controller(name), study.plant, study.options, study.excitations,
                       nonlinear=study.nonlinear)
@@ -336,19 +349,32 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
             continue
         settings = getattr(study, "electrical", None)
         summary = None if settings is None else electrical_summary(study, res, None)
-        run = StudyRun(ctrl, res, metrics, summary)
+        checks, warnings = run_checks(study, ctrl, metrics, plant=plant,
+                                      linear=mechanical(linearize(plant)))
+        run = StudyRun(ctrl, res, metrics, summary, checks=checks, warnings=warnings)
         out[pid] = (run.as_json(), _rows(name, metrics, plant), None)
     return out
 
 
 # --- progress --------------------------------------------------------------------------
 
-class _Progress:
-    """A one-line progress bar with the time left, on stderr when it is a terminal."""
+class Progress:
+    """A one-line progress bar with the time left, on stderr when it is a terminal.
 
-    def __init__(self, total: int, enabled: bool | None = None):
+    Parameters
+    ----------
+    total : int
+        Number of points.
+    enabled : bool, optional
+        Draw it (default: when stderr is a terminal).
+    label : str
+        The bar's first word (``sweep``, ``evaluate``).
+    """
+
+    def __init__(self, total: int, enabled: bool | None = None, label: str = "sweep"):
         self.total, self.done, self.t0 = total, 0, time.monotonic()
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.label = label
 
     def update(self, n: int = 1) -> None:
         self.done += n
@@ -359,7 +385,7 @@ class _Progress:
         left = el * (1 - frac) / frac if frac > 0 else math.nan
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
         tl = "?" if not math.isfinite(left) else f"{int(left // 60)}:{int(left % 60):02d}"
-        sys.stderr.write(f"\rsweep [{bar}] {self.done}/{self.total} points, {tl} left ")
+        sys.stderr.write(f"\r{self.label} [{bar}] {self.done}/{self.total} points, {tl} left ")
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -370,27 +396,14 @@ class _Progress:
 
 # --- the sweep ---------------------------------------------------------------------------
 
-def _dask_client(scheduler):
-    try:
-        from distributed import Client
-    except ImportError:
-        raise InputError("--scheduler needs the optional extra: pip install "
-                         "'reatool[dask]'", key="--scheduler") from None
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    try:
-        return Client(scheduler, timeout="10s"), True
-    except OSError as exc:
-        raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler") from None
-
-
 def _token(setup: SweepSetup) -> str:
     text = json.dumps(setup.signature(), sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
-              resume: bool = False, scheduler: Any = None, batch: str = "auto",
+              resume: bool = False, overwrite: bool = False, scheduler: Any = None,
+              batch: str = "auto",
               progress: bool | None = None,
               on_point: Callable[[dict], None] | None = None, store: bool = False):
     """Run a study's sweep and return its tidy table.
@@ -406,6 +419,8 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         Processes for point-by-point runs (1: in this process), threads of a batch.
     resume : bool
         Compute only the points missing from ``out``.
+    overwrite : bool
+        Replace the results of a different sweep held in ``out`` (refused otherwise).
     scheduler : str or distributed.Client, optional
         A Dask scheduler address (or client): points are submitted to the cluster, rows
         written here as they complete (keyed by point, so a point that is recomputed
@@ -428,13 +443,20 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     Raises
     ------
     InputError
-        A bad sweep definition (see :func:`prepare_sweep`).
+        A bad sweep definition (see :func:`prepare_sweep`); an ``out`` that another
+        sweep is writing, or that holds a different sweep (see
+        :class:`~reatool.sweep.store.SweepStore`); a bad scheduler address.
     """
     st = _load(study)
     setup = prepare_sweep(st)
-    db = SweepStore(out, setup.signature(), resume=resume)
+    client = None if scheduler is None else dask_client(scheduler)  # before any file
+    try:
+        db = SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite)
+    except BaseException:
+        close_client(client)
+        raise
     todo = [(i, p) for i, p in enumerate(setup.points) if i not in db.done]
-    bar = _Progress(len(todo), progress)
+    bar = Progress(len(todo), progress)
 
     def finish(rec: dict) -> None:
         if db.write(rec):
@@ -444,12 +466,14 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
 
     try:
         if todo:
-            if scheduler is not None:
-                _run_dask(setup, todo, scheduler, finish)
+            if client is not None:
+                _run_dask(setup, todo, client[0], finish)
             else:
                 _run_local(setup, st, todo, workers, batch, finish)
     finally:
         bar.close()
+        db.close()
+        close_client(client)
     return db if store else db.dataframe()
 
 
@@ -457,7 +481,7 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
     batched = [] if batch == "never" else [n for n in setup.controllers
                                            if batchable(setup, st, n)[0]]
     if batched:
-        chunk = max(8, 2 * workers)
+        chunk = batch_size(st, max(8, 2 * workers))
         cache: dict = {}
         others = [n for n in setup.controllers if n not in batched]
         for k in range(0, len(todo), chunk):
@@ -491,10 +515,12 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
         return
     import multiprocessing as mp
 
+    workers = pool_size(st, workers, len(todo))
     # fork where there is one: no re-import of the caller's __main__ (scripts without a
     # main guard work) and no start-up import of casadi in every worker
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
         futs = [ex.submit(run_point, setup, pid, params) for pid, params in todo]
         try:
             for f in cf.as_completed(futs):
@@ -505,16 +531,11 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
             raise
 
 
-def _run_dask(setup: SweepSetup, todo, scheduler, finish) -> None:
+def _run_dask(setup: SweepSetup, todo, client, finish) -> None:
     from distributed import as_completed
 
-    client, own = _dask_client(scheduler)
-    try:
-        token = _token(setup)
-        futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",
-                              pure=False, retries=3) for pid, params in todo]
-        for f in as_completed(futs):
-            finish(f.result())
-    finally:
-        if own:
-            client.close()
+    token = _token(setup)
+    futs = [client.submit(run_point, setup, pid, params, key=f"reatool-point-{token}-{pid}",
+                          pure=False, retries=3) for pid, params in todo]
+    for f in as_completed(futs):
+        finish(f.result())

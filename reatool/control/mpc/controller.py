@@ -254,6 +254,12 @@ class MPCController(Controller):
             backend=t.string("backend", "osqp", choices=BACKENDS))
 
     # ------------------------------------------------------------------ design
+    @property
+    def depends_on_excitation(self) -> bool:
+        """True with ``preview = true`` and no preview source of its own (the preview is
+        the run's disturbance, from the design context)."""
+        return self.preview is True and self.preview_source is None
+
     def compute_design(self, ctx: DesignContext) -> None:
         """Discretise the linearisation at ``ctx.sample_time`` and build the solver."""
         key = f"controller.{self.name}"
@@ -315,7 +321,8 @@ class MPCController(Controller):
                 storage_capacity=None if self.storage is None else self.storage["capacity"],
                 interval=(dm.Aq, dm.Bq, dm.Eq), sample_time=Ts)
         except InputError as exc:
-            raise exc.located(key=f"{key}.{exc.key}" if exc.key else key) from None
+            raise InputError(exc.reason, exc.file,  # the problem's key, under the controller's
+                             f"{key}.{exc.key}" if exc.key else key) from None
         self._source = None
         if self.preview is True:
             self._source = self.preview_source or ctx.extra.get("disturbance")

@@ -64,6 +64,7 @@ from reatool.control.mpc.model import (
     DiscreteModel,
     as_limit,
     as_matrix,
+    condensed_bytes,
     condensed_cost,
     discretize,
     output_weights,
@@ -71,6 +72,7 @@ from reatool.control.mpc.model import (
 )
 from reatool.errors import InputError
 from reatool.numerics import dare_gain
+from reatool.resources import require_memory
 
 __all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
 
@@ -155,6 +157,8 @@ class MPCProblem:
         if int(horizon) != horizon or horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {horizon}", key="horizon")
         self.N = int(horizon)
+        require_memory(condensed_bytes(n, m, self.n_w, self.N), f"the condensed MPC problem "
+                       f"(horizon {self.N})", key="horizon", hint="choose a shorter horizon")
         self.Q = as_matrix(Q, n, "Q")
         self.R = as_matrix(R, m, "R")
         self.M = np.zeros((n, m)) if M is None else np.asarray(M, dtype=float).reshape(n, m)
@@ -174,7 +178,7 @@ class MPCProblem:
             self.P = np.zeros((n, n))
         else:
             self.P = as_matrix(terminal, n, "terminal")
-        self.u_max = as_limit(force_limit, m, "force_limit")
+        self.u_max = as_limit(force_limit, m, "force_limit", zero=True)
         self.Cs = np.zeros((0, n)) if Cs is None else np.atleast_2d(np.asarray(Cs, float))
         if self.Cs.shape[1] != n:
             raise InputError(f"Cs must have {n} columns, got {self.Cs.shape[1]}", key="Cs")
@@ -269,13 +273,17 @@ class MPCProblem:
     def _scale(self) -> None:
         """Nondimensionalisation shared by the back ends."""
         N, m, n = self.N, self.n_u, self.n_x
+        d = np.diag(self.H).reshape(N, m).mean(axis=0)
+        weight_scale = 1.0 / np.sqrt(np.maximum(d, 1e-300))
         if self._input_scale is not None:
             su = self._input_scale
         elif self.u_max is not None:
-            su = self.u_max.copy()
+            # the limit where it is a positive number; the weight's scale where the
+            # input is unlimited (inf) or held at zero (0)
+            usable = np.isfinite(self.u_max) & (self.u_max > 0)
+            su = np.where(usable, self.u_max, weight_scale)
         else:
-            d = np.diag(self.H).reshape(N, m).mean(axis=0)
-            su = 1.0 / np.sqrt(np.maximum(d, 1e-300))
+            su = weight_scale
         self.su = su
         self.su_full = np.tile(su, N)
         Hs = self.H * np.outer(self.su_full, self.su_full)
