@@ -163,8 +163,7 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     Returns
     -------
     list of (Φ, Γu, Γw)
-        ``x(τ) = Φ x + Γu u + Γw w3`` for ``τ = dt/2`` and ``τ = dt``, in that order
-        (one matrix exponential, of the half step, squared for the whole one).
+        ``x(τ) = Φ x + Γu u + Γw w3`` for ``τ = dt/2`` and ``τ = dt``, in that order.
     """
     A = np.atleast_2d(np.asarray(A, float))
     B = np.atleast_2d(np.asarray(B, float))
@@ -173,9 +172,9 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     M = quadratic_augmented(A, B, H)
     L = quadratic_coefficients(nw, dt)
     o = nx + nu
-    half = sla.expm(M * (0.5 * dt))
     out = []
-    for E in (half[:nx], (half[:nx] @ half)):  # expm(M dt) = expm(M dt / 2)²
+    for tau in (0.5 * dt, dt):  # two exponentials: the square of the half step's differs
+        E = sla.expm(M * tau)[:nx]  # in the last bits, which adaptive controllers amplify
         out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
     return out
 

@@ -173,7 +173,7 @@ from reatool.simulate.memory import run_memory
 s = load_study({str(study)!r})
 est = run_memory(s.plant, s.options, nonlinear=s.nonlinear).total
 r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-run_study(s, controllers=["passive"])
+run_study(s, controllers=["passive"], path="symbolic")
 r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print(json.dumps([est, r1 - r0]))
 """

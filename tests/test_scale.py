@@ -294,8 +294,8 @@ def test_compiling_leaves_no_files_behind_and_a_second_compile_is_a_cache_hit(
     monkeypatch.setattr(numerics.subprocess, "run", counting)
     F2 = ClosedLoop(plant, design(Passive(), plant, opt), opt).function(W, compile=True)
     loop2 = ClosedLoop(plant, design(Passive(), plant, opt), opt)
-    assert loop2.engine() == "compiled"  # its loop is in the cache: auto runs it compiled
-    r2 = loop2.run(ex)
+    assert loop2.engine(compile=True) == "compiled"
+    r2 = loop2.run(ex, compile=True)  # its loop is in the cache: not compiled again
     assert [c for c in calls if "-shared" in c] == []  # nothing compiled again
     np.testing.assert_array_equal(np.array(F1(plant.p0, [])[0]), np.array(F2(plant.p0, [])[0]))
     same(r2, r, 0.0)

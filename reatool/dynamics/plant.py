@@ -152,6 +152,22 @@ class Plant:
                            [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
                             ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
 
+    def screw_losses(self, p=None) -> list[str]:
+        """The dampers whose ball screw loses energy at the parameters ``p`` (default
+        ``p0``): ``screw_model = "loss"`` with an efficiency (motoring or back-driven)
+        below 1 there — the terms of ``f`` that its linearisation at rest drops."""
+        p = self.p0 if p is None else np.asarray(p, float)
+        out = []
+        for d in self.model.dampers:
+            act = d.actuator
+            if act is None or act.screw_model != "loss":
+                continue
+            keys = ("screw_efficiency", "backdrive_efficiency")
+            etas = [float(p[self.param_index(f"damper.{d.name}.actuator.{k}")]) for k in keys]
+            if min(etas) < 1.0:
+                out.append(d.name)
+        return out
+
     def screw_ratio(self, damper: str, p):
         """The ball screw's ratio ``n`` [rad/m] of an actuated damper as an expression of
         the parameters ``p`` (numbers or CasADi): ``θ = n · stroke``."""

@@ -46,7 +46,7 @@ from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.cloop import CLoop
 from reatool.simulate.diagnosis import divergence_hint
 from reatool.simulate.disturbance import sample_data
-from reatool.simulate.engine import MatrixLoop, step_disturbance
+from reatool.simulate.engine import EXPAND_STATES, MatrixLoop, step_disturbance
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulate.matrices import LoopMatrices, loop_matrices
 from reatool.simulate.options import RunOptions
@@ -71,9 +71,6 @@ the symbolic run Function compiled by the system C compiler; ``blas`` — the st
 with the plant part in matrix form (numpy/BLAS products); ``compiled`` — that loop
 compiled as C together with the controller's generated code."""
 
-EXPAND_STATES = 24
-"""Up to this many states the symbolic sample is expanded into scalar operations
-(fastest for small models); above, it keeps its matrix–vector products."""
 
 
 class ClosedLoop:
@@ -112,6 +109,13 @@ class ClosedLoop:
         self.lin = linearize(plant, p=self.p)  # the exact discretisation uses these values
         self.nonlinear = bool(nonlinear)
         self.linear = uses_linear_model(plant, nonlinear, opt.method)
+        lossy = plant.screw_losses(self.p)
+        if lossy and not self.nonlinear:
+            raise InputError(f"the ball screw of {', '.join(lossy)} loses energy (efficiency "
+                             "below 1), which the plant linearised at rest drops: run with "
+                             "nonlinear = true", key="nonlinear")
+        if lossy:  # lossy only at these parameters: integrate the plant's own f
+            self.linear = False
         self.model_plant = linear_view(plant, self.lin) if self.linear else plant
         self.x0 = np.zeros(plant.n_x) if x0 is None else np.asarray(x0, float)
         self.n_sub, self.N = opt.n_sub, opt.n_samples
@@ -575,9 +579,10 @@ class ClosedLoop:
         """The engine (:data:`ENGINES`) that :meth:`run` uses.
 
         ``auto``: a symbolic controller whose loop has a matrix form runs on the engine
-        with the least estimated time (:meth:`estimates`) — ``compiled`` where its code is
-        cached already, or ``compile`` asks for it, or its compile pays over ``calls``
-        runs (a sweep's points); else ``blas`` or ``vm``.  Without a matrix form ``vm``
+        with the least estimated time (:meth:`estimates`) — ``compiled`` where ``compile``
+        asks for it or its compile pays over ``calls`` runs (a sweep's points), whether or
+        not its code is cached (the choice never depends on the cache); else ``blas`` or
+        ``vm``.  Without a matrix form ``vm``
         (``jit`` with ``compile``).  Non-symbolic controllers step: ``blas`` or ``vm``.
         """
         use = self.path(path)
@@ -596,19 +601,17 @@ class ClosedLoop:
     def estimates(self, calls: int = 1) -> dict[str, float]:
         """Estimated seconds per run of each engine a matrix-form loop can take (``vm``,
         ``blas`` and, with a C compiler, ``compiled`` with its compile spread over
-        ``calls`` runs, none where it is cached).
+        ``calls`` runs).
 
         The constants were measured on a 2-core Xeon (benchmarks/results/scale.txt): the
         symbolic graph costs ~30 µs per step to build, the stepping loop ~10 µs of
-        Python per sample (and per step, unless a sample's steps are lifted into one
-        product), an RK4 step in Python ~150 µs; products run at ~1 ns per entry (BLAS),
-        ~2 ns in CasADi's virtual machine, ~0.5 ns compiled.
+        Python per sample and ~5 µs per step, an RK4 step in Python ~150 µs; products run
+        at ~1 ns per entry (BLAS), ~2 ns in CasADi's virtual machine, ~0.5 ns compiled.
         """
         mats, lay = self.matrices, self.layout
         n, N, S = lay.n_x, self.N, self.N * self.n_sub
         if mats.kind == "exact":
-            lifted = self.n_sub > 1 and self.n_sub * n <= 240
-            blas = N * 10e-6 + S * ((0.5e-6 if lifted else 5e-6) + 1e-9 * n * n)
+            blas = N * 10e-6 + S * (5e-6 + 1e-9 * n * n)
             vm = 0.03 + S * (30e-6 + 2e-9 * n * n)
             run_c = N * 0.3e-6 + S * (0.1e-6 + 0.5e-9 * n * n)
         else:
@@ -617,9 +620,9 @@ class ClosedLoop:
             vm = 0.03 + S * (30e-6 + mats.substeps * 4 * 8e-9 * n * n)
             run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
         out = {"vm": vm, "blas": blas}
-        if compiler_available():
-            compile_s = 0.0 if self.c_loop.cached() else 0.4
-            out["compiled"] = run_c + compile_s / max(1, calls)
+        if compiler_available():  # the compile counted whether or not it is cached: the
+            # engine, and so the last bits of the numbers, never depend on the cache's state
+            out["compiled"] = run_c + 0.4 / max(1, calls)
         return out
 
     def run(self, excitations: Sequence, path: str = "auto", compile: bool = False, *,

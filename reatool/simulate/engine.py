@@ -29,14 +29,26 @@ import numpy as np
 from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.matrices import LoopMatrices
 
-__all__ = ["ColumnRun", "MatrixLoop", "step_disturbance"]
+__all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "step_disturbance"]
 
 _CHUNK_VALUES = 1 << 22
 """Forcing values computed at a time (a chunk of steps × columns × states)."""
 
-_LIFT_STATES = 240
-"""Samples of ``n_sub`` exact steps are stepped as one lifted map where ``n_sub · n_x``
-is at most this (the Python loop's cost per step dominates small models)."""
+EXPAND_STATES = 24
+"""Up to this many states the symbolic sample is expanded into scalar operations, and the
+``blas`` engine steps the exact step in the same order of operations (each product a
+sum over the columns of the matrix in turn), so that both give the same bits."""
+
+
+def _ordered_product(x: np.ndarray, MT: np.ndarray) -> np.ndarray:
+    """``x @ MT`` for rows ``x``, summed over the columns in turn as CasADi's expanded
+    ``mtimes`` sums them (no fused or pairwise sums)."""
+    if MT.shape[0] == 0:  # no inputs
+        return np.zeros(x.shape[:-1] + MT.shape[1:])
+    y = x[..., 0:1] * MT[0]
+    for j in range(1, MT.shape[0]):
+        y = y + x[..., j:j + 1] * MT[j]
+    return y
 
 
 def step_disturbance(W: np.ndarray, n_w: int, n_sub: int) -> np.ndarray:
@@ -135,10 +147,19 @@ class MatrixLoop:
         per = c * mats.n_x * (1 if mats.kind == "exact" else 3)
         return max(1, _CHUNK_VALUES // max(1, per * n_sub)) * n_sub
 
-    def forcing(self, W3: np.ndarray, s0: int, s1: int) -> np.ndarray:
-        """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·)."""
+    @property
+    def ordered(self) -> bool:
+        """Whether :meth:`core_blas` steps an exact step in the symbolic graph's order of
+        operations (:data:`EXPAND_STATES`)."""
+        return self.mats.kind == "exact" and self.mats.n_x <= EXPAND_STATES
+
+    def forcing(self, W3: np.ndarray, s0: int, s1: int, ordered: bool = False) -> np.ndarray:
+        """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·)
+        (``ordered``: summed as :func:`_ordered_product`)."""
         c = W3.shape[0]
         Wc = W3[:, s0:s1]
+        if ordered:
+            return _ordered_product(Wc, self.mats.W1.T)
         return self.mats.forcing(Wc.reshape(-1, Wc.shape[2])).reshape(c, s1 - s0, -1)
 
     # --- the loop in numpy ----------------------------------------------------------
@@ -151,7 +172,7 @@ class MatrixLoop:
         sample).
         """
         mats, lay = self.mats, self.layout
-        n_sub, nu, nb, nw, nx = lay.n_sub, mats.n_u, lay.n_buf, mats.n_w, mats.n_x
+        n_sub, nu, nb, nw = lay.n_sub, mats.n_u, lay.n_buf, mats.n_w
         x, z, buf = state
         c = x.shape[0]
         exact = mats.kind == "exact"
@@ -161,45 +182,31 @@ class MatrixLoop:
         done = np.full(c, N)
         finals: list = [None] * c
         chunk = self.chunk(c)
-        F = FL = None
-        lift = self._lifted() if exact and n_sub > 1 and n_sub * nx <= _LIFT_STATES \
-            else None
+        ordered = self.ordered
+        F = None
         for k in range(N):
             s0 = k * n_sub
             if s0 % chunk == 0:
                 base = s0
-                F = self.forcing(W3, s0, min(s0 + chunk, N * n_sub))
-                if lift is not None:  # the forcing of each sample's steps, lifted
-                    m = F.shape[1] // n_sub
-                    Fk = F.reshape(c, m, n_sub * nx)
-                    FL = Fk @ lift[2].T  # (c, m, (n_sub + 1) nx)
+                F = self.forcing(W3, s0, min(s0 + chunk, N * n_sub), ordered)
             if Zs is not None:
                 Zs[:, k], Bs[:, k] = z, buf
             u_cmd, z_next = self.control(x, W3[:, s0, :nw], z, times[k])
             buf = np.hstack([u_cmd, buf[:, :nb - nu]]) if nb > nu else u_cmd
-            if lift is not None:
-                # all n_sub steps of the sample at once: [x_0 … x_n] = P x + Σ M_o u_o + F
-                Xb = x @ lift[0] + FL[:, (s0 - base) // n_sub]
-                for o, MoT in lift[1]:
-                    Xb += buf[:, o * nu:(o + 1) * nu] @ MoT
-                X[:, s0:s0 + n_sub] = Xb[:, :n_sub * nx].reshape(c, n_sub, nx)
-                for j in range(n_sub):
-                    o = self.offsets[j]
-                    U[:, s0 + j] = buf[:, o * nu:(o + 1) * nu]
-                x = Xb[:, n_sub * nx:]
-            else:
-                for j in range(n_sub):
-                    s = s0 + j
-                    o = self.offsets[j]
-                    uj = buf[:, o * nu:(o + 1) * nu]
-                    X[:, s] = x
-                    U[:, s] = uj
-                    if exact:
-                        x = x @ P1T + uj @ U1T + F[:, s - base]
-                    else:
-                        x, e = mats.rk4_step(x, uj, F[:, s - base], W3[:, s])
-                        if flows is not None:
-                            flows[:, s] = e
+            for j in range(n_sub):
+                s = s0 + j
+                o = self.offsets[j]
+                uj = buf[:, o * nu:(o + 1) * nu]
+                X[:, s] = x
+                U[:, s] = uj
+                if ordered:  # (P1 x + U1 u) + W1 w3, as the expanded graph
+                    x = (_ordered_product(x, P1T) + _ordered_product(uj, U1T)) + F[:, s - base]
+                elif exact:
+                    x = x @ P1T + uj @ U1T + F[:, s - base]
+                else:
+                    x, e = mats.rk4_step(x, uj, F[:, s - base], W3[:, s])
+                    if flows is not None:
+                        flows[:, s] = e
             z = z_next
             bad = ~(np.isfinite(x).all(axis=1) & (np.abs(x).max(axis=1) <= BLOWUP))
             for b in np.flatnonzero(bad & alive):
@@ -211,37 +218,6 @@ class MatrixLoop:
         for b in np.flatnonzero(alive):
             finals[b] = (x[b], z[b], buf[b])
         return done, finals
-
-    def _lifted(self):
-        """The ``n_sub`` exact steps of a sample as one map (small models: the Python loop
-        then costs one product per sample instead of one per step).
-
-        Returns ``(PT, [(o, M_oT)], G)``: ``[x_0 … x_n] = x PT + Σ_o u_o M_oT`` plus
-        ``G`` applied to the steps' forcing ``[F_0 … F_{n-1}]``, with ``x_j = Φʲ x +
-        Σ_{i<j} Φ^{j-1-i} (Γu u_{o_i} + F_i)``.
-        """
-        if getattr(self, "_lift", None) is not None:
-            return self._lift
-        mats, n = self.mats, self.layout.n_sub
-        P1, U1, nx = mats.P1, mats.U1, mats.n_x
-        pows = [np.eye(nx)]
-        for _ in range(n):
-            pows.append(P1 @ pows[-1])
-        PT = np.hstack([Pj.T for Pj in pows])  # x (row) @ PT = [x_0 … x_n] (rows)
-        G = np.zeros(((n + 1) * nx, n * nx))
-        for j in range(1, n + 1):
-            for i in range(j):
-                G[j * nx:(j + 1) * nx, i * nx:(i + 1) * nx] = pows[j - 1 - i]
-        Ms = []
-        for o in sorted(set(self.offsets)):
-            M = np.zeros(((n + 1) * nx, mats.n_u))
-            for j in range(1, n + 1):
-                for i in range(j):
-                    if self.offsets[i] == o:
-                        M[j * nx:(j + 1) * nx] += pows[j - 1 - i] @ U1
-            Ms.append((o, np.ascontiguousarray(M.T)))
-        self._lift = (np.ascontiguousarray(PT), Ms, G)
-        return self._lift
 
     # --- records after the loop -----------------------------------------------------------
     def _finish(self, W3, init, X, U, flows, done, finals, n_samples, Zs, Bs

@@ -5,7 +5,7 @@ state* ``[x, z, buf, E, a]``:
 
 - ``x`` the plant state, ``z`` the controller's internal state,
 - ``buf`` the actuator delay line (the commands of the last ``L`` samples, newest first),
-- ``E`` the cumulative energy flows (wind, ground, actuator, viscous, hysteretic),
+- ``E`` the cumulative energy flows (wind, ground, actuator, viscous, hysteretic, screw),
 - ``a`` the actuator models' state (empty for ideal actuators; the electrical states of
   an averaged drive model).
 

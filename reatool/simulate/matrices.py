@@ -33,6 +33,7 @@ import scipy.sparse as sp
 
 from reatool.numerics import zoh_quadratic
 from reatool.simulate.rows import RowCall
+from reatool.simulate.step import N_FLOWS, flow_terms
 
 __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "loop_matrices", "output_map",
            "quadratic_forms"]
@@ -268,12 +269,12 @@ def quadratic_forms(fun: ca.Function, n_z: int, points: list[np.ndarray]
 
 
 def _flow_function(plant, p: np.ndarray) -> ca.Function:
-    """``z = [x; u; w] -> `` the five energy flows (wind, ground, actuator, viscous,
-    hysteretic) at ``p``."""
+    """``z = [x; u; w] -> `` the :data:`~reatool.simulate.step.N_FLOWS` energy flows
+    (:func:`~reatool.simulate.step.flow_terms`) at ``p``."""
     nx, nu = plant.n_x, plant.n_u
     z = ca.SX.sym("z", nx + nu + plant.n_w)
-    e = plant.energy(z[:nx], z[nx:nx + nu], z[nx + nu:], ca.DM(p))
-    return ca.Function("flows", [z], [ca.vertcat(*e[2:7])])
+    e = flow_terms(plant, z[:nx], z[nx:nx + nu], z[nx + nu:], ca.DM(p))
+    return ca.Function("flows", [z], [e])
 
 
 # --- the loop's plant in matrix form ------------------------------------------------------
@@ -368,8 +369,8 @@ class LoopMatrices:
         """One RK4 step of rows ``x`` (one per column) with ``u`` held.
 
         ``Fw``: :meth:`forcing` rows, ``w3``: the disturbance at start, middle, end.
-        Returns the next states and the flows integrated over the step (rows × 5, zeros
-        without energy).
+        Returns the next states and the flows integrated over the step (rows ×
+        :data:`~reatool.simulate.step.N_FLOWS`, zeros without energy).
         """
         nx, nw, dt, n = self.n_x, self.n_w, self.dt, self.substeps
         Hw = (Fw[:, :nx], Fw[:, nx:2 * nx], Fw[:, 2 * nx:])
@@ -393,7 +394,7 @@ class LoopMatrices:
             return dx, self.flows(np.hstack([xx, u, w]))
 
         h = 1.0 / n
-        e = np.zeros((x.shape[0], 5))
+        e = np.zeros((x.shape[0], N_FLOWS))
         for i in range(n):
             s0 = i * h
             k1, e1 = rhs(x, s0)
@@ -426,6 +427,8 @@ def loop_matrices(plant, model_plant, lin, dt: float, method: str, substeps: int
     linear_view = getattr(model_plant, "linear", None) is not None
     kind = ("exact" if linear_view else "rk4") if method == "auto" else method
     if kind == "exact" and not linear_view:
+        return None
+    if plant.screw_losses(p):  # the loss makes force × velocity nonlinear: no matrix form
         return None
     key = (linear_view, kind, float(dt), int(substeps), bool(energy),
            np.asarray(p, float).tobytes())
@@ -460,7 +463,7 @@ def _loop_matrices(plant, model_plant, lin, dt, kind, substeps, energy, p):
         return LoopMatrices("exact", P1=P1, U1=U1, W1=W1, Pm=Pm, Um=Um, Wm=Wm, **common)
     A0 = np.array(lin.A, float)
     rate, R, nu0 = None, None, plant.n_x
-    if not linear_view and plant.hysteretic:
+    if not linear_view and plant.n_x > plant.n_measured:  # Bouc–Wen rows
         R, rate = plant.hysteresis_rates()
         nu0 = plant.n_measured
         A0[nu0:] = 0.0

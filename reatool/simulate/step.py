@@ -32,7 +32,7 @@ N_FLOWS = 6
 
 
 def flow_terms(plant, x, u, w, p):
-    """The energy flows (wind, ground, actuator, viscous, hysteretic) at a point."""
+    """The energy flows (wind, ground, actuator, viscous, hysteretic, screw) at a point."""
     e = plant.energy(x, u, w, p)
     return ca.vertcat(e[2], e[3], e[4], e[5], e[6], e[7])
 
@@ -125,7 +125,7 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
     substeps : int
         RK4 sub-steps per ``dt``.
     energy : bool
-        Also integrate the energy flows (wind, ground, actuator, viscous, hysteretic).
+        Also integrate the energy flows (wind, ground, actuator, viscous, hysteretic, screw).
     actuation : callable, optional
         ``actuation(u, x) -> u_applied``: a rule of the drive that acts continuously on
         the held command (e.g. the 2-quadrant mode's sign opposing the stroke velocity);
