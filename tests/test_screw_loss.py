@@ -23,6 +23,7 @@ from reatool.dynamics import build_plant, linearize, modal_analysis
 from reatool.errors import InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
+from reatool.simulate import ClosedLoop
 from reatool.study import run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -183,3 +184,15 @@ def test_the_electrical_account_includes_the_screw_loss(tmp_path):
     F, V = r.result.output("tmd.force"), r.result.output("tmd.stroke_velocity")
     structure = np.sum(F[:-1] * (V[:-1] + V[1:]) / 2) * r.result.dt
     assert structure == pytest.approx(b.actuator - b.screw, rel=2e-2)
+
+
+def test_a_closed_loop_refuses_the_linear_model_of_a_lossy_screw():
+    """The API refuses what the study file refuses: nonlinear=False would drop the loss."""
+    pl = _plant(0.9)
+    opt = rt.simulate.run_options(duration=1, dt=0.01)
+    ctl = rt.simulate.design(rt.state_feedback(pl, gain=[0, 0, 0, -1e-3]), pl, opt)
+    with pytest.raises(InputError) as exc:
+        ClosedLoop(pl, ctl, opt, nonlinear=False)
+    assert exc.value.key == "nonlinear" and "tmd" in str(exc.value)
+    assert "\n" not in str(exc.value)
+    ClosedLoop(pl, ctl, opt)  # nonlinear: the loss is integrated

@@ -842,10 +842,14 @@ class ClosedLoop:
         :data:`~reatool.simulate.layout.BLOWUP` or a non-finite output), naming what
         diverged and when, with what fits the case
         (:func:`~reatool.simulate.diagnosis.divergence_hint`)."""
-        hit = first_divergence(res.x, res.y)
+        # outputs not yet computed are linear in finite, bounded states, inputs and data:
+        # finite; they are computed only to name what diverged
+        hit = first_divergence(res.x, res.y if res.outputs_computed else None)
         if hit is None and (res.final is None or first_divergence(res.final.x[None, :])
                             is None):
             return
+        if not res.outputs_computed:
+            hit = first_divergence(res.x, res.y)
         if hit is None:
             i, name, value = len(res.t) - 1, None, None
             j = first_divergence(res.final.x[None, :])[1]

@@ -28,6 +28,7 @@ import numpy as np
 
 from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.matrices import LoopMatrices
+from reatool.simulate.result import DeferredOutputs
 
 __all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "step_disturbance"]
 
@@ -68,9 +69,18 @@ def step_disturbance(W: np.ndarray, n_w: int, n_sub: int) -> np.ndarray:
     return W[idx, :].transpose(2, 0, 1).reshape(N * n_sub, 3 * n_w)
 
 
+def _outputs(om, X, U, Wa, p) -> DeferredOutputs | np.ndarray:
+    """The outputs of a column's steps, computed when read (or now, where some rows need
+    the plant's own expressions)."""
+    if om.rows:
+        return om(X, U, Wa, p)
+    return DeferredOutputs(lambda: om(X, U, Wa, p), lambda r: om.row(r, X, U, Wa, p))
+
+
 @dataclass
 class ColumnRun:
-    """The records of one column: per step ``X, Y, U, Ework`` (rows: steps), the run
+    """The records of one column: per step ``X, Y, U, Ework`` (rows: steps; ``Y`` may be
+    :class:`~reatool.simulate.result.DeferredOutputs`), the run
     state after its last sample and how many samples it ran (fewer than asked where the
     column diverged)."""
 
@@ -236,7 +246,7 @@ class MatrixLoop:
                 xf, zf, buff = X[b, m], Zs[b, k], Bs[b, k]
             else:
                 xf, zf, buff = finals[b]
-            Y = mats.outputs(Xb, Ub, Wb[:, :nw], p)
+            Y = _outputs(mats.outputs, Xb, Ub, Wb[:, :nw], p)
             if lay.n_e:
                 if mats.kind == "exact":
                     X1 = np.vstack([Xb[1:], xf[None, :]])

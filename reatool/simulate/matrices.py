@@ -95,6 +95,24 @@ class OutputMap:
         sparse = np.count_nonzero(Dw) < 0.1 * Dw.size
         self._Dw = sp.csr_matrix(Dw) if sparse else np.ascontiguousarray(Dw.T)
 
+    def row(self, r: int, X: np.ndarray, U: np.ndarray, Wa: np.ndarray, p: np.ndarray
+            ) -> np.ndarray:
+        """Output ``r`` alone of many steps (as column ``r`` of :meth:`__call__`)."""
+        if r in self.rows:
+            return self(X, U, Wa, p)[:, r]
+        prod = next(((a, b) for q, a, b in self.products if q == r), None)
+        if prod is not None:
+            return self.row(prod[0], X, U, Wa, p) * self.row(prod[1], X, U, Wa, p)
+        y = X @ self._CT[:, r]
+        y += U @ self._DT[:, r]
+        if sp.issparse(self._Dw):
+            d = self._Dw.getrow(r)
+            if d.nnz:
+                y += Wa @ d.toarray().ravel()
+        else:
+            y += Wa @ self._Dw[:, r]
+        return y
+
     def __call__(self, X: np.ndarray, U: np.ndarray, Wa: np.ndarray, p: np.ndarray
                  ) -> np.ndarray:
         """Outputs of many steps: rows of ``X, U, Wa`` (one per step) → rows of ``Y``."""

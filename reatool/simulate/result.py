@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from reatool.units import UnitSystem
 
-__all__ = ["Result", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
+__all__ = ["Result", "DeferredOutputs", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
 
 FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic", "screw")
 
@@ -19,6 +20,22 @@ OUTPUT_KINDS_BY_SUFFIX = {".drift": "length", ".disp": "length", ".stroke": "len
                           ".power": "power"}
 """Kind of quantity of an output by its name's last part (what :meth:`Result.units`
 assumes when it is not given the plant's own ``output_kinds``)."""
+
+
+class DeferredOutputs:
+    """A run's outputs computed when first read (the matrix-form engines record states and
+    inputs; the outputs are products of those, and a run often reads few of them).
+
+    Parameters
+    ----------
+    every : callable
+        ``every() -> numpy.ndarray`` (n_steps × n_y): every output.
+    row : callable
+        ``row(i) -> numpy.ndarray`` (n_steps,): output ``i`` alone.
+    """
+
+    def __init__(self, every: Callable[[], np.ndarray], row: Callable[[int], np.ndarray]):
+        self.every, self.row = every, row
 
 
 @dataclass
@@ -33,7 +50,9 @@ class Result:
     x : numpy.ndarray, shape (N, n_x)
         States at the start of each step.
     y : numpy.ndarray, shape (N, n_y)
-        Named outputs with the input applied during the step.
+        Named outputs with the input applied during the step (computed when first read
+        where the engine gave them as :class:`DeferredOutputs`; :meth:`output` then
+        computes only the one asked for).
     u : numpy.ndarray, shape (N, n_u)
         Input applied during each step (after delay, limits and the actuator model).
     work : numpy.ndarray, shape (N + 1, 6)
@@ -79,7 +98,19 @@ class Result:
 
     def output(self, name: str) -> np.ndarray:
         """The time history of a named output."""
-        return self.y[:, self.output_names.index(name)]
+        i = self.output_names.index(name)
+        y = self.__dict__["_y"]
+        return y.row(i) if isinstance(y, DeferredOutputs) else y[:, i]
+
+    @property
+    def outputs_computed(self) -> bool:
+        """Whether :attr:`y` holds numbers already (not :class:`DeferredOutputs`)."""
+        return not isinstance(self.__dict__["_y"], DeferredOutputs)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_y"] = self.y  # the numbers travel, not the functions that make them
+        return state
 
     def state(self, name: str) -> np.ndarray:
         """The time history of a named state."""
@@ -217,3 +248,18 @@ class Result:
         ax.legend(loc="best", fontsize="small")
         fig.tight_layout()
         return fig
+
+
+def _outputs(self: Result) -> np.ndarray:
+    y = self.__dict__["_y"]
+    if isinstance(y, DeferredOutputs):
+        y = self.__dict__["_y"] = y.every()
+    return y
+
+
+def _set_outputs(self: Result, value) -> None:
+    self.__dict__["_y"] = value
+
+
+Result.y = property(_outputs, _set_outputs, doc=(  # type: ignore[assignment]
+    "numpy.ndarray, shape (N, n_y): the named outputs (see the class notes)."))
