@@ -6,25 +6,47 @@
   (for energies over a sample);
 - :func:`zoh_quadratic`: the exact step of ``x' = A x + B u + H w`` with ``u`` held and
   ``w`` the quadratic through its values at the start, middle and end of the step;
+- :func:`care`: the stabilising solution of the continuous algebraic Riccati equation
+  (scipy's for small systems; the Hamiltonian's ordered Schur form refined by
+  Newton–Kleinman steps for large ones);
 - :func:`dare_gain`: the discrete LQR gain from the discrete algebraic Riccati equation,
   with the Riccati recursion as an optional fallback;
 - :func:`expm_mx`: the matrix exponential of a CasADi MX matrix (scaling and squaring of
   a Taylor series), differentiable in its entries;
-- :func:`jit_options`: CasADi's options for compiling a Function with the system C
-  compiler.
+- :func:`compile_function`, :func:`compile_shared`: a CasADi Function or C source
+  compiled with the system C compiler, in a temporary directory that is always removed,
+  the shared library cached by a hash of the graph (:func:`cache_directory`);
+- :func:`jit_options`: CasADi's own options for compiling a Function (its generated
+  files in the temporary directory; no cache);
+- :func:`blas_threads`: a context in which BLAS/LAPACK run on a given number of threads.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 
+from reatool.cachedir import cache_directory as _cache_directory
 from reatool.errors import ComputationError, InputError
 
-__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "dare_gain", "expm_mx",
-           "jit_options"]
+__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
+           "jit_options", "blas_threads", "compile_function", "compile_shared",
+           "cache_directory", "compiler_available"]
+
+CARE_SMALL = 64
+"""Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
+extended pencil); larger ones the Hamiltonian's Schur form with Newton refinement."""
 
 
 def _check_sample_time(sample_time: float) -> float:
@@ -151,10 +173,59 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     L = quadratic_coefficients(nw, dt)
     o = nx + nu
     out = []
-    for tau in (0.5 * dt, dt):
-        E = sla.expm(M * tau)[:nx]
+    for tau in (0.5 * dt, dt):  # two exponentials: the square of the half step's differs
+        E = sla.expm(M * tau)[:nx]  # in the last bits, which adaptive controllers amplify
         out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
     return out
+
+
+def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
+    """Stabilising solution ``P`` of ``A'P + PA - (PB + N) R⁻¹ (B'P + N') + Q = 0``.
+
+    Up to :data:`CARE_SMALL` states: :func:`scipy.linalg.solve_continuous_are`.  Above,
+    where scipy's QZ of the ``2n + m`` pencil costs seconds and loses digits, the
+    ordered real Schur form of the ``2n`` Hamiltonian (Laub's method: ``P = U21 U11⁻¹``)
+    is refined by Newton–Kleinman steps (one Lyapunov equation each) until the residual
+    stops decreasing: faster and more accurate (on a 402-state building scipy's gain was
+    off by 0.25 %, the refined one satisfies the equation to 5e-11 relative).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError, ValueError
+        No stabilising solution (as scipy's solver).
+    """
+    A, B, Q, R = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, Q, R))
+    n = A.shape[0]
+    if n <= CARE_SMALL:
+        return sla.solve_continuous_are(A, B, Q, R, s=N)
+    if N is not None:  # u = v - R⁻¹N'x removes the cross weight
+        N = np.asarray(N, float).reshape(n, -1)
+        RiNt = np.linalg.solve(R, N.T)
+        A, Q = A - B @ RiNt, Q - N @ RiNt
+    G = B @ np.linalg.solve(R, B.T)
+    H = np.block([[A, -G], [-Q, -A.T]])
+    _, U, sdim = sla.schur(H, sort="lhp")
+    if sdim != n:
+        raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary axis")
+    P = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+
+    def residual(P: np.ndarray) -> float:
+        r = A.T @ P + P @ A - P @ G @ P + Q
+        return float(np.abs(r).max())
+
+    P = 0.5 * (P + P.T)
+    res = residual(P)
+    for _ in range(4):  # Newton–Kleinman: (A - G P)' X + X (A - G P) = -(Q + P G P)
+        Acl = A - G @ P
+        X = sla.solve_continuous_lyapunov(Acl.T, -(Q + P @ G @ P))
+        X = 0.5 * (X + X.T)
+        r = residual(X)
+        if not np.isfinite(r) or r >= res:
+            break
+        P, res = X, r
+    if not np.all(np.isfinite(P)) or np.linalg.eigvals(A - G @ P).real.max() >= 0:
+        raise np.linalg.LinAlgError("no stabilising solution")
+    return P
 
 
 def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
@@ -272,3 +343,148 @@ def jit_options(compile: bool = True, flags: tuple[str, ...] = ("-O2",)) -> dict
     return {"jit": True, "compiler": "shell",
             "jit_options": {"flags": list(flags), "verbose": False,
                             "directory": tempfile.gettempdir()}}
+
+
+@contextlib.contextmanager
+def blas_threads(n: int = 1) -> Iterator[None]:
+    """Run BLAS/LAPACK on at most ``n`` threads inside the block.
+
+    The matrices of a building model (tens to hundreds of states) are too small for
+    threads to pay, and where cores are shared (sweeps in a process pool, a busy
+    machine) OpenBLAS threads waiting for each other made an eigenvalue problem of 200
+    states 50 times slower.  Uses threadpoolctl where it is installed; else does nothing.
+    """
+    controller = _threadpools()
+    if controller is None:
+        yield
+        return
+    with controller.limit(limits=n, user_api="blas"):
+        yield
+
+
+@functools.lru_cache(maxsize=1)
+def _threadpools() -> Any:
+    """threadpoolctl's controller of the loaded BLAS libraries (found once: scanning the
+    process's libraries costs a millisecond)."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - optional
+        return None
+    return ThreadpoolController()
+
+
+# --- compiling with a cache -------------------------------------------------------------
+
+def cache_directory() -> Path:
+    """Where compiled code is kept (:func:`reatool.cachedir.cache_directory` ``"jit"``:
+    ``$REATOOL_CACHE/jit``, else ``~/.cache/reatool/jit``)."""
+    return _cache_directory("jit")
+
+
+def _compiler() -> str | None:
+    cc = os.environ.get("CC") or "gcc"
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def compiler_available() -> bool:
+    """Whether a C compiler is there (and ``REATOOL_NO_JIT`` is not set)."""
+    return not os.environ.get("REATOOL_NO_JIT") and _compiler() is not None
+
+
+@functools.lru_cache(maxsize=1)
+def _compiler_id() -> str:
+    cc = _compiler() or "none"
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        return cc + out.stdout.splitlines()[0] if out.stdout else cc
+    except (OSError, subprocess.SubprocessError):
+        return cc
+
+
+def _key(parts: Sequence[bytes]) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(len(part).to_bytes(8, "little"))
+        h.update(part)
+    return h.hexdigest()[:40]
+
+
+def compiled_path(source: str | bytes, flags: Sequence[str] = ("-O2",)) -> Path:
+    """Where :func:`compile_shared` keeps the library of ``source`` (C source, or any
+    bytes that identify it; the file may not exist yet)."""
+    data = source.encode() if isinstance(source, str) else source
+    key = _key([data, " ".join(flags).encode(), _compiler_id().encode()])
+    return cache_directory() / f"{key}.so"
+
+
+def compile_shared(source: str, flags: Sequence[str] = ("-O2",), *,
+                   name: str = "code", key: bytes | None = None) -> Path:
+    """Compile C ``source`` into a shared library (cached) and return its path.
+
+    The source is written and compiled in a temporary directory that is removed
+    afterwards, also when the compile fails or is interrupted; the library moves into
+    the cache (:func:`cache_directory`) under a hash of the source, the flags and the
+    compiler, so that the same code is compiled once.
+
+    Raises
+    ------
+    ComputationError
+        No compiler, or the compile failed.
+    """
+    target = compiled_path(source, flags)
+    if target.exists():
+        return target
+    cc = _compiler()
+    if cc is None or os.environ.get("REATOOL_NO_JIT"):
+        raise ComputationError("no C compiler to compile with (install gcc, or run "
+                               "uncompiled)")
+    with tempfile.TemporaryDirectory(prefix="reatool-jit-") as tmp:
+        src = Path(tmp) / f"{name}.c"
+        src.write_text(source)
+        lib = Path(tmp) / f"{name}.so"
+        cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(lib), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp)
+        if res.returncode != 0:
+            raise ComputationError(f"the C compiler failed: {res.stderr.strip()[:500]}")
+        # into the cache atomically (a temporary name in the cache, then rename)
+        fd, part = tempfile.mkstemp(dir=target.parent, prefix=".part-", suffix=".so")
+        os.close(fd)
+        try:
+            shutil.copyfile(lib, part)
+            os.replace(part, target)
+        finally:
+            if os.path.exists(part):
+                os.remove(part)
+    return target
+
+
+def compile_function(F: Any, flags: Sequence[str] = ("-O2",)) -> Any:
+    """A CasADi Function compiled with the system C compiler (cached by its graph).
+
+    The key is a hash of the Function's serialisation, so that a repeated run or sweep
+    loads the library compiled before instead of compiling again.
+
+    Returns
+    -------
+    casadi.Function
+        The compiled Function (``casadi.external``), same inputs and outputs.
+    """
+    import casadi as ca
+
+    name = F.name()
+    key = F.serialize().encode() + ca.__version__.encode()
+    path = compiled_path(key, flags)
+    if not path.exists():
+        path = compile_shared(_generated_source(F), flags, name=name, key=key)
+    return ca.external(name, str(path))
+
+
+def _generated_source(F: Any) -> str:
+    """The C code CasADi generates for ``F`` (in a temporary directory)."""
+    import casadi as ca
+
+    with tempfile.TemporaryDirectory(prefix="reatool-cg-") as tmp:
+        cg = ca.CodeGenerator(f"{F.name()}.c", {"with_header": False})
+        cg.add(F)
+        cg.generate(tmp + os.sep)
+        return (Path(tmp) / f"{F.name()}.c").read_text()

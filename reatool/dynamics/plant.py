@@ -45,7 +45,7 @@ from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
 from reatool.model.schema import Damper, Model, direction_row
 
-__all__ = ["Plant", "build_plant", "state_kind"]
+__all__ = ["Plant", "build_plant", "state_kind", "bouc_wen_rate"]
 
 _STATE_KINDS = {"z": "length", "ux": "length", "uy": "length", "th": "dimensionless",
                 "v": "velocity", "vx": "velocity", "vy": "velocity", "vth": "frequency",
@@ -163,6 +163,22 @@ class Plant:
                            [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w),
                             ca.jacobian(y, x), ca.jacobian(y, u), ca.jacobian(y, w)])
 
+    def screw_losses(self, p=None) -> list[str]:
+        """The dampers whose ball screw loses energy at the parameters ``p`` (default
+        ``p0``): ``screw_model = "loss"`` with an efficiency (motoring or back-driven)
+        below 1 there — the terms of ``f`` that its linearisation at rest drops."""
+        p = self.p0 if p is None else np.asarray(p, float)
+        out = []
+        for d in self.model.dampers:
+            act = d.actuator
+            if act is None or act.screw_model != "loss":
+                continue
+            keys = ("screw_efficiency", "backdrive_efficiency")
+            etas = [float(p[self.param_index(f"damper.{d.name}.actuator.{k}")]) for k in keys]
+            if min(etas) < 1.0:
+                out.append(d.name)
+        return out
+
     def screw_ratio(self, damper: str, p):
         """The ball screw's ratio ``n`` [rad/m] of an actuated damper as an expression of
         the parameters ``p`` (numbers or CasADi): ``θ = n · stroke``."""
@@ -234,6 +250,46 @@ class Plant:
                 if n.startswith(pre):
                     out.setdefault(f"story.{k}.{n[len(pre):]}", i)
         return out
+
+
+    def hysteresis_rates(self) -> tuple[np.ndarray, ca.Function]:
+        """The Bouc–Wen rows of ``f`` in matrix form: ``ν' = rate(R x, ν, p)``.
+
+        ``R`` (n_h × n_x) maps the state to the drift velocities of the hysteretic links
+        (planar stories, or plan elements) and ``rate`` is :func:`bouc_wen_rate` link by
+        link (O(n_h) operations), so that
+        an integrator can step the linear rest of ``f`` with matrices.
+
+        Returns
+        -------
+        R : numpy.ndarray, shape (n_h, n_x)
+        rate : casadi.Function
+            ``(rd, nu, p) -> nu_dot``.
+        """
+        topo, n = self.topology, self.topology.n
+        T = topo.link_matrix  # one row per link (= relative in a planar model)
+        P = topo.relative if self.model.coordinates == "interstory" else np.eye(n)
+        drift_of_zd = T @ np.linalg.inv(P)
+        hyst = [i for i, lk in enumerate(topo.links)
+                if getattr(lk.element, "hysteresis", None)]  # as build_plant orders ν
+        R = np.zeros((len(hyst), self.n_x))
+        rd = ca.SX.sym("rd", len(hyst))
+        nu = ca.SX.sym("nu", len(hyst))
+        rates = []
+        for h, j in enumerate(hyst):
+            R[h, n:2 * n] = drift_of_zd[j]
+            pre = topo.links[j].prefix
+            A, be, ga, ne, Dy = (self.p[self.param_index(f"{pre}.hysteresis.{k}")] for k in
+                                 ("A", "beta", "gamma", "n", "yield_displacement"))
+            rates.append(bouc_wen_rate(rd[h], nu[h], A, be, ga, ne, Dy))
+        return R, ca.Function("bouc_wen_rates", [rd, nu, self.p], [ca.vertcat(*rates)],
+                              ["rd", "nu", "p"], ["nu_dot"])
+
+
+def bouc_wen_rate(rd, nu, A, beta, gamma, n, Dy):
+    """``ν'`` of a Bouc–Wen story (seed eq. 3.12) from its drift velocity ``rd``."""
+    a = ca.fabs(nu) + _EPS
+    return (A * rd - beta * ca.fabs(rd) * a ** (n - 1) * nu - gamma * rd * a ** n) / Dy
 
 
 def _lookup(names: list[str], name: str, what: str) -> int:
@@ -380,9 +436,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             h = hyst.index(j)
             al, A, be, ga, ne, Dy = (P_(lk.name, f"hysteresis.{s}") for s in
                                      ("alpha", "A", "beta", "gamma", "n", "yield_displacement"))
-            a = ca.fabs(nu[h]) + _EPS
-            nudot.append((A * rd[j] - be * ca.fabs(rd[j]) * a ** (ne - 1) * nu[h]
-                          - ga * rd[j] * a ** ne) / Dy)
+            nudot.append(bouc_wen_rate(rd[j], nu[h], A, be, ga, ne, Dy))
             F_h = (1 - al) * k * Dy * nu[h]
             F_rest.append(al * k * r[j] + F_h)
             E_pot += 0.5 * al * k * r[j] ** 2

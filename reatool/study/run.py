@@ -86,10 +86,14 @@ class StudyRun:
 
     def as_json(self) -> dict:
         """The run's entry of ``reatool run --json`` (SI): the metrics'
-        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "warnings" where the
+        (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "engine" (how the run was
+        computed: :data:`reatool.simulate.closed_loop.ENGINES`), "warnings" where the
         checks found something (:attr:`warnings`), plus "solver" and "violations" for MPC
         runs."""
         out = self.metrics.as_json()
+        engine = self.result.info.get("engine")
+        if engine is not None:
+            out["engine"] = engine
         if self.warnings:
             out["warnings"] = list(self.warnings)
         segments = self.segments()
