@@ -1,12 +1,10 @@
 """Many excitation sets (records) through one designed closed loop.
 
-:func:`run_batch` is the one entry point of the evaluation's runs.  The engine's
-``ClosedLoop.run_batch(excitation_sets, *, durations=None, parameters=None,
-path="auto") -> list[Result]`` (issue 12: the records as columns of one state matrix,
-equal to separate runs to 1e-10) is used where the engine has it.  Until then the
-FALLBACK below runs the sets one by one with :meth:`ClosedLoop.run` — the same
-signature and results, so that the switch is this one function (delete the fallback
-branch once the engine's method has landed).
+:func:`run_batch` is the one entry point of the evaluation's runs: the records as
+columns of one state matrix (:meth:`ClosedLoop.run_batch
+<reatool.simulate.ClosedLoop.run_batch>`, equal to separate runs to round-off), on a
+loop as long as the longest run (each column is cut to its own duration: by causality
+the start of a longer run is the shorter run).
 """
 
 from __future__ import annotations
@@ -49,21 +47,13 @@ def run_batch(loop: ClosedLoop, excitation_sets: Sequence[Sequence], *,
     ComputationError
         A run that diverged.
     """
-    engine = getattr(loop, "run_batch", None)
-    if engine is not None:  # the engine's batched runs (issue 12)
-        return engine(excitation_sets, durations=durations, parameters=parameters, path=path)
-    # FALLBACK (until ClosedLoop.run_batch lands): one ClosedLoop.run per set
-    n = len(excitation_sets)
-    out = []
-    for k in range(n):
-        opt = loop.options if durations is None else replace(loop.options,
-                                                              duration=float(durations[k]))
-        p = loop.p if parameters is None else np.asarray(parameters[k], float)
-        if opt == loop.options and np.array_equal(p, loop.p):
-            one = loop
-        else:
-            # nonlinear = not loop.linear gives the loop's model again (uses_linear_model)
-            one = ClosedLoop(loop.plant, loop.controller, opt, nonlinear=not loop.linear,
-                             p=p, x0=loop.x0, actuator=loop.actuator, t0=loop.t0)
-        out.append(one.run(list(excitation_sets[k]), path=path))
-    return out
+    if durations is not None:
+        longest = max(float(d) for d in durations)
+        if longest > loop.options.duration * (1 + 1e-12):
+            loop = ClosedLoop(loop.plant, loop.controller,
+                              replace(loop.options, duration=longest),
+                              nonlinear=not loop.linear, p=loop.p, x0=loop.x0,
+                              actuator=loop.actuator, t0=loop.t0)
+    P = None if parameters is None else np.column_stack(
+        [np.asarray(v, float).ravel() for v in parameters])
+    return loop.run_batch(excitation_sets, durations=durations, parameters=P, path=path)
