@@ -1,8 +1,8 @@
 """What a user writes instead of ``reatool run studies/quickstart.toml --no-plots``.
 
-The seed's SDOF structure with a tuned mass damper (Ex. 4.1, models/sdof_tmd.toml without
-its Bouc–Wen table) under the seed's wind, passive and LQR (Q = diag(2000, 1, 1, 1),
-R = 0.1 in kip and inches: seed Ex. 5.1), 100 s at dt = 0.01 s with the controller
+The dissertation's SDOF structure with a tuned mass damper (Ex. 4.1, models/sdof_tmd.toml without
+its Bouc–Wen table) under the dissertation's wind, passive and LQR (Q = diag(2000, 1, 1, 1),
+R = 0.1 in kip and inches: dissertation Ex. 5.1), 100 s at dt = 0.01 s with the controller
 sampled every 0.1 s (zero-order hold): the equations written by hand, scipy's CARE, the
 exact zero-order-hold step (``expm`` of the augmented matrix, input and wind held over
 each step), and the peak and RMS of the floor's displacement and the damper's stroke.

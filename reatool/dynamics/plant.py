@@ -287,7 +287,7 @@ class Plant:
 
 
 def bouc_wen_rate(rd, nu, A, beta, gamma, n, Dy):
-    """``ν'`` of a Bouc–Wen story (seed eq. 3.12) from its drift velocity ``rd``."""
+    """``ν'`` of a Bouc–Wen story (dissertation eq. 3.12) from its drift velocity ``rd``."""
     a = ca.fabs(nu) + _EPS
     return (A * rd - beta * ca.fabs(rd) * a ** (n - 1) * nu - gamma * rd * a ** n) / Dy
 

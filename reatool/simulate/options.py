@@ -21,7 +21,7 @@ class RunOptions:
     dt : float
         Integration step [s].
     sample_time : float, optional
-        Controller sample time (zero-order hold; the seed's measurement time Tm);
+        Controller sample time (zero-order hold; the dissertation's measurement time Tm);
         a whole multiple of ``dt``. Default ``dt``.
     delay : float
         Actuator delay Td [s], a whole multiple of ``dt``.
