@@ -25,7 +25,7 @@ Metrics (SI):
   trapezoidal in the stroke velocity: the convention of
   :func:`reatool.analysis.energy.power_samples`).
 
-Parameters (design.md paths, SI values):
+Parameters (the sweeps' parameter paths, SI values):
 
 - model: ``story.<i or name>.<key>``, ``story.<i>.hysteresis.<key>``, ``base.<key>``,
   ``damper.<name>.<key>``, ``damper.<name>.actuator.<key>``;

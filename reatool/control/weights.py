@@ -1,8 +1,8 @@
 """Weighting matrices for quadratic designs (LQR, quadratic sliding surfaces, MPC).
 
-Study files give weights in the model file's units (design.md: "an LQR design is not
-invariant under a change of units; the dissertation's Q = diag(2000,1,1,1) means kips and
-inches").  :func:`weight_matrix` reads the forms a study may use and, given the SI value
+Study files give weights in the model file's units: an LQR design is not invariant
+under a change of units, and the dissertation's Q = diag(2000,1,1,1) means kips and
+inches.  :func:`weight_matrix` reads the forms a study may use and, given the SI value
 of one file unit of each entry, returns the SI matrix; :func:`gain_to_file_units` and
 :func:`gain_to_si` convert gains ``u = -K x`` between the two unit systems.
 

@@ -1,7 +1,8 @@
 """Load a building model file (TOML, with units) into a validated SI :class:`Model`.
 
-Besides the tables of design.md, a model may give its stories' damping the way engineers
-do, at the top level (then the stories carry no ``damping`` of their own; the base keeps
+Besides the tables of the model-file reference (docs/reference/model_file.rst), a model
+may give its stories' damping the way engineers do, at the top level (then the stories
+carry no ``damping`` of their own; the base keeps
 its own):
 
 - ``damping = { ratio = 0.02, modes = [1, 2] }``: modal damping ratios (one, or one per

@@ -1,4 +1,4 @@
-"""Study files: a model, run options, excitations and controllers (design.md contract).
+"""Study files: a model, run options, excitations and controllers (docs/reference/study_file.rst).
 
 TOML; paths relative to the study file; bare numbers in the model's units::
 

@@ -1,4 +1,4 @@
-"""The points of a sweep: ``[[sweep]]`` tables and ``sweep_mode`` (design.md contract).
+"""The points of a sweep: ``[[sweep]]`` tables and ``sweep_mode`` (the study-file contract).
 
 ::
 

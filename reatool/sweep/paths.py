@@ -1,4 +1,5 @@
-"""Parameter paths of a sweep and how a value is applied (design.md contract).
+"""Parameter paths of a sweep and how a value is applied (the study-file contract,
+docs/reference/study_file.rst).
 
 A path names one number of a study or of its model file:
 
