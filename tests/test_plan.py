@@ -223,6 +223,22 @@ def test_a_zero_length_direction_is_refused():
         model_from_dict(d)
 
 
+@pytest.mark.parametrize("where", ["element", "damper"])
+def test_a_missing_position_is_refused(where):
+    """An element's line and a plan damper need a point: one line naming the key (it
+    was a TypeError in the row a = [c, s, s px - c py])."""
+    if where == "element":
+        d = plan_dict()
+        del d["story"][0]["element"][1]["position"]
+        key = r"story\[1\]\.element\[2\]\.position"
+    else:
+        d = plan_dict(dampers=[{**TMD, "position": [0.0, 0.0], "direction": "x"}])
+        del d["damper"][0]["position"]
+        key = r"damper\[1\]\.position"
+    with pytest.raises(InputError, match=key):
+        model_from_dict(d)
+
+
 def test_a_damper_outside_the_plate_is_warned_about():
     inside = model_from_dict(plan_dict(dampers=[{**TMD, "position": [A, B],
                                                  "direction": "x"}]))
