@@ -566,12 +566,7 @@ class UnitSystem:
 @lru_cache(maxsize=256)
 def _scale(unit: str, si: str) -> float:
     parse_unit(unit)  # refuse what the grammar does not accept before pint evaluates it
-    key = f"{unit}|{si}"
-    value = _ANSWERS.get("scale", key)
-    if value is None:
-        value = float(registry().Quantity(1.0, unit).to(si).magnitude)
-        _ANSWERS.put("scale", key, value)
-    return float(value)
+    return _conversion(unit, si)
 
 
 def quantity_dimension(kind: str):
