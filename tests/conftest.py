@@ -222,3 +222,20 @@ def parsed_model(name: str) -> dict:
 def model_dict() -> Callable[[str], dict]:
     """``model_dict("sdof_tmd")``: a fresh parsed copy of a shipped model file."""
     return parsed_model
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """``reatool ARGV`` in this process: (exit status, stdout, stderr), never a traceback."""
+    from reatool.cli import main
+
+    code = main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.err
+    return code, cap.out, cap.err
+
+
+def one_line(err: str) -> str:
+    """The one line of an error on stderr (warnings aside)."""
+    lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
+    assert len(lines) == 1, err
+    return lines[0]

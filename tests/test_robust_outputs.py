@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import one_line, run_cli
 
 import reatool.sweep.cluster as cluster
 from reatool.cli import main
@@ -68,19 +69,6 @@ def write_study(tmp_path: Path, name="s.toml", *, duration="10.0", extra=SWEEP) 
     path = tmp_path / name
     path.write_text(STUDY.format(duration=duration, extra=extra), encoding="utf-8")
     return path
-
-
-def run_cli(capsys, *argv) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    cap = capsys.readouterr()
-    assert "Traceback" not in cap.err
-    return code, cap.out, cap.err
-
-
-def one_line(err: str) -> str:
-    lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def snapshot(d: Path) -> dict[str, str]:

@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from conftest import one_line, run_cli
 from scipy.signal import cont2discrete
 
 from reatool.cli import main
@@ -64,19 +65,6 @@ def write_study(tmp_path: Path, name: str = "s.toml", *, duration="20.0", dt="0.
                                  sample_time=sample_time, extra=extra,
                                  controllers=controllers), encoding="utf-8")
     return path
-
-
-def run_cli(capsys, *argv) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    cap = capsys.readouterr()
-    assert "Traceback" not in cap.err
-    return code, cap.out, cap.err
-
-
-def one_line(err: str) -> str:
-    lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 # --- the SDOF + TMD of the model file, written here --------------------------------------
