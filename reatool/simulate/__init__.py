@@ -10,6 +10,15 @@
 
 The package itself is callable: ``reatool.simulate(...)`` is :func:`simulate` (the
 package and the function share the name in ``import reatool as rt; rt.simulate(...)``).
+
+Examples
+--------
+>>> import reatool as rt
+>>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
+>>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
+...                   duration="20 s", dt="0.01 s")
+>>> len(res.t), res.info["engine"] in ("vm", "jit", "blas", "compiled")   # steps of 10 ms
+(2000, True)
 """
 
 import sys

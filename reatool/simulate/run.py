@@ -116,9 +116,15 @@ def simulate(plant, controller: Controller, excitations: Any,
 
     Examples
     --------
-    >>> import reatool as rt                                          # doctest: +SKIP
-    >>> res = rt.simulate(plant, rt.lqr(plant, Q=..., R=0.1), wind,
-    ...                   duration="100 s", dt="0.01 s", sample_time="0.1 s")  # doctest: +SKIP
+    The dissertation's Ex. 5.1 (Table 5.1: LQ peak displacement 0.9148 in):
+
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> lq = rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1)
+    >>> res = rt.simulate(plant, lq, rt.Wind("9.75 kip", "1 rad/s"),
+    ...                   duration="100 s", dt="0.01 s", sample_time="0.1 s")
+    >>> round(float(abs(res.output("floor1.disp")).max()) / 0.0254, 4)   # in
+    0.9149
     """
     if options is None:
         options = run_options(plant, **run_keys)
