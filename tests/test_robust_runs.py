@@ -152,17 +152,30 @@ def test_condensed_bytes_bounds_what_the_problem_allocates():
 
 def test_run_estimate_follows_the_measured_peak(tmp_path):
     """A 100 000-step symbolic run: the estimate against the growth of the peak resident
-    size (ru_maxrss, measured by the kernel) during the run, in a fresh interpreter."""
+    size (the kernel's VmHWM) during the run, in a fresh interpreter.
+
+    Not ru_maxrss: Linux keeps it across fork and exec, so a child of a large pytest
+    process starts with the parent's peak and a run smaller than that shows no growth
+    (seen in the full suite: 0 bytes)."""
     study = write_study(tmp_path, duration="1000.0")
     code = f"""
-import resource, json
+import json, resource
+def peak():
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 from reatool.study import load_study, run_study
 from reatool.simulate.memory import run_memory
 s = load_study({str(study)!r})
 est = run_memory(s.plant, s.options, nonlinear=s.nonlinear).total
-r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+r0 = peak()
 run_study(s, controllers=["passive"], path="symbolic")
-r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+r1 = peak()
 print(json.dumps([est, r1 - r0]))
 """
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
