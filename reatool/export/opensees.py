@@ -11,7 +11,20 @@ degradation) and a ``Viscous`` one (the story's dashpot); each damper on its hos
 its spring and dashpot, plus, with an actuator, the rotor's reflected damping ``B n²``
 (added to the dashpot) and reflected inertia ``J n²`` (an ``inerter`` element between
 damper and host) — the passive building with the actuator idle (zero torque).  Masses
-and everything else in SI.
+and everything else in SI.  A model-level ``rayleigh`` or ``damping`` table is refused
+(the script has the stories' own dashpots only).
+
+A plan model (``plan = true``) is a rigid plate per level in a 2-D OpenSees domain (x, y
+and the rotation about z): a node at the level's centre of mass with the masses m, m and
+the rotational inertia J about it; each element a pair of coincident nodes at its
+``position``, the upper one ``rigidLink``-ed to the level's node and the lower one to the
+level below's (fixed on the ground), joined by ``zeroLength`` springs and dashpots
+oriented along the element's direction (so they deform by ``δ = aᵀ(q_level − q_below)``
+as in reatool); each damper a node on its host point (rigidly linked) and its own node,
+free along the damper's axis only (x or y: a node's mass is diagonal in the global axes,
+so an oblique damper is refused), with the planar damper's elements between them.
+``--record`` acts along x and ``--record-y`` (``--peak-y``, ``--unit-y``) along y; the CSV
+holds every level's ``disp_x``, ``disp_y`` [m] and ``rot`` [rad] at the plan origin.
 
 Run as::
 
@@ -41,30 +54,67 @@ RECORD_UNITS = {"g": 9.80665, "m/s^2": 1.0, "cm/s^2": 0.01, "mm/s^2": 1e-3,
 _RUNNER = Path(__file__).with_name("opensees_script.py")
 
 
+def _hysteresis(hy) -> dict | None:
+    return None if hy is None else {
+        k: float(getattr(hy, k)) for k in
+        ("alpha", "A", "beta", "gamma", "n", "yield_displacement")}
+
+
+def _axis(model, damper) -> int:
+    """The OpenSees degree of freedom (1 = x, 2 = y) a plan model's damper moves along;
+    a damper along another angle is refused (a node's mass is diagonal in the global
+    axes, so a mass that moves along an oblique line only has no OpenSees node)."""
+    c, s = damper.direction
+    for dof, axis in ((1, (1.0, 0.0)), (2, (0.0, 1.0))):
+        if abs(c - axis[0]) <= 1e-12 and abs(s - axis[1]) <= 1e-12:
+            return dof
+    raise InputError("the OpenSees export of a plan model takes dampers along x or y "
+                     f"only (direction {c:g}, {s:g})", model.source,
+                     f"damper.{damper.name}.direction")
+
+
 def opensees_model(model) -> dict:
-    """The building as the script's ``MODEL`` table (SI): ``levels`` (base and stories,
-    bottom to top: ``name``, ``mass``, ``damping``, ``stiffness``, ``hysteresis``) and
-    ``dampers`` (``name``, ``host``, ``mass``, ``damping``, ``stiffness``, ``inertance``
-    = J n², ``rotor_damping`` = B n²)."""
-    if model.plan:
-        raise InputError("the OpenSees export is for planar models (plan = true is not "
-                         "supported)", model.source)
+    """The building as the script's ``MODEL`` table (SI).
+
+    A planar model: ``levels`` (base and stories, bottom to top: ``name``, ``mass``,
+    ``damping``, ``stiffness``, ``hysteresis``) and ``dampers`` (``name``, ``host``,
+    ``mass``, ``damping``, ``stiffness``, ``inertance`` = J n², ``rotor_damping`` = B n²).
+    A plan model (``"plan": True``): each level also has ``rotational_inertia`` (about its
+    centre of mass), ``center_of_mass`` and ``elements`` (``name``, ``direction``,
+    ``position``, ``stiffness``, ``damping``, ``hysteresis``), each damper its
+    ``position`` and ``dof`` (1 along x, 2 along y)."""
+    if model.rayleigh is not None:
+        raise InputError("the OpenSees export takes the stories' (elements') own dashpots; "
+                         "a model-level rayleigh or damping table is not exported",
+                         model.source, "rayleigh" if model.damping_request is None
+                         else "damping")
     levels = []
     for lv in model.levels:
-        hy = lv.hysteresis
-        levels.append({"name": lv.name, "mass": lv.mass, "damping": lv.damping,
-                       "stiffness": lv.stiffness,
-                       "hysteresis": None if hy is None else {
-                           k: float(getattr(hy, k)) for k in
-                           ("alpha", "A", "beta", "gamma", "n", "yield_displacement")}})
+        row = {"name": lv.name, "mass": lv.mass, "damping": lv.damping,
+               "stiffness": lv.stiffness, "hysteresis": _hysteresis(lv.hysteresis)}
+        if model.plan:
+            row.update({
+                "rotational_inertia": float(lv.rotational_inertia or 0.0),
+                "center_of_mass": [float(v) for v in lv.center_of_mass],
+                "elements": [{"name": e.name, "direction": [float(v) for v in e.direction],
+                              "position": [float(v) for v in e.position],
+                              "stiffness": e.stiffness, "damping": e.damping,
+                              "hysteresis": _hysteresis(e.hysteresis)}
+                             for e in lv.elements]})
+        levels.append(row)
     dampers = []
     for d in model.dampers:
         a = d.actuator
-        dampers.append({"name": d.name, "host": d.host, "mass": d.mass,
-                        "damping": d.damping, "stiffness": d.stiffness,
-                        "inertance": 0.0 if a is None else a.inertia * a.ratio ** 2,
-                        "rotor_damping": 0.0 if a is None else a.damping * a.ratio ** 2})
-    return {"name": model.name, "levels": levels, "dampers": dampers}
+        row = {"name": d.name, "host": d.host, "mass": d.mass,
+               "damping": d.damping, "stiffness": d.stiffness,
+               "inertance": 0.0 if a is None else a.inertia * a.ratio ** 2,
+               "rotor_damping": 0.0 if a is None else a.damping * a.ratio ** 2}
+        if model.plan:
+            row.update({"position": [float(v) for v in (d.position or (0.0, 0.0))],
+                        "dof": _axis(model, d)})
+        dampers.append(row)
+    return {"name": model.name, "plan": bool(model.plan), "levels": levels,
+            "dampers": dampers}
 
 
 def write_opensees(model, path: str | Path) -> Path:

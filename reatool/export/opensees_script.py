@@ -9,7 +9,7 @@ import csv
 import re
 import sys
 
-MODEL: dict = {"name": "", "levels": [], "dampers": []}  # the script's own table
+MODEL: dict = {"name": "", "plan": False, "levels": [], "dampers": []}  # the script's own table
 UNITS: dict = {}
 # --- runner ---
 
@@ -81,6 +81,17 @@ def read_record(path, record_dt=None):
     return (t[-1] - t[0]) / (len(t) - 1), [r[1] for r in rows]
 
 
+def story_material(ops, mat, item):
+    """The uniaxial material of a story or plan element: Elastic, or BoucWen."""
+    hy = item["hysteresis"]
+    if hy is None:
+        ops.uniaxialMaterial("Elastic", mat, item["stiffness"])
+    else:  # OpenSees: z = Dy nu, gamma_OS = gamma / Dy^n, beta_OS = beta / Dy^n
+        dyn = hy["yield_displacement"] ** hy["n"]
+        ops.uniaxialMaterial("BoucWen", mat, hy["alpha"], item["stiffness"], hy["n"],
+                             hy["gamma"] / dyn, hy["beta"] / dyn, hy["A"], 0.0, 0.0, 0.0)
+
+
 def build(ops):
     """The building: nodes (1 the ground), masses, shear springs and dashpots, dampers."""
     ops.wipe()
@@ -96,14 +107,8 @@ def build(ops):
     below = "ground"
     for lv in MODEL["levels"]:
         i, j = tag[below], tag[lv["name"]]
-        hy = lv["hysteresis"]
         mat += 1
-        if hy is None:
-            ops.uniaxialMaterial("Elastic", mat, lv["stiffness"])
-        else:  # OpenSees: z = Dy nu, gamma_OS = gamma / Dy^n, beta_OS = beta / Dy^n
-            dyn = hy["yield_displacement"] ** hy["n"]
-            ops.uniaxialMaterial("BoucWen", mat, hy["alpha"], lv["stiffness"], hy["n"],
-                                 hy["gamma"] / dyn, hy["beta"] / dyn, hy["A"], 0.0, 0.0, 0.0)
+        story_material(ops, mat, lv)
         ele += 1
         ops.element("zeroLength", ele, i, j, "-mat", mat, "-dir", 1)
         if lv["damping"] > 0:
@@ -130,19 +135,107 @@ def build(ops):
     return tag
 
 
-def analyse(ops, tag, dt_rec, acc, dt, duration):
-    """Uniform-excitation transient analysis; rows [t, floor displacements...]."""
-    ops.timeSeries("Path", 1, "-dt", dt_rec, "-values", *acc)
-    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
-    ops.constraints("Plain")
+def build_plan(ops):
+    """A plan building: per level a node at its centre of mass with ux, uy, rz and the
+    mass m, m, J (J about the centre of mass); per element a pair of nodes at its
+    position, the upper one rigidly linked to the level's node, the lower one to the
+    level below's (fixed on the ground), joined by zeroLength springs and dashpots along
+    the element's direction; per damper a node on its host point (rigidly linked) and
+    the damper's node, free along its axis only, joined as in the planar building."""
+    ops.wipe()
+    ops.model("basic", "-ndm", 2, "-ndf", 3)
+    nodes = [0]
+
+    def node(x, y):
+        nodes[0] += 1
+        ops.node(nodes[0], float(x), float(y))
+        return nodes[0]
+
+    tag = {}
+    mat = ele = 0
+    below = None
+    for lv in MODEL["levels"]:
+        master = tag[lv["name"]] = node(*lv["center_of_mass"])
+        ops.mass(master, lv["mass"], lv["mass"], lv["rotational_inertia"])
+        for el in lv["elements"]:
+            top, bottom = node(*el["position"]), node(*el["position"])
+            ops.rigidLink("beam", master, top)
+            if below is None:
+                ops.fix(bottom, 1, 1, 1)
+            else:
+                ops.rigidLink("beam", below, bottom)
+            c, s = el["direction"]
+            orient = ("-orient", c, s, 0.0, -s, c, 0.0)
+            mat += 1
+            story_material(ops, mat, el)
+            ele += 1
+            ops.element("zeroLength", ele, bottom, top, "-mat", mat, "-dir", 1, *orient)
+            if el["damping"] > 0:
+                mat += 1
+                ops.uniaxialMaterial("Viscous", mat, el["damping"], 1.0)
+                ele += 1
+                ops.element("zeroLength", ele, bottom, top, "-mat", mat, "-dir", 1,
+                            *orient)
+        below = master
+    for d in MODEL["dampers"]:
+        host, own = node(*d["position"]), node(*d["position"])
+        ops.rigidLink("beam", tag[d["host"]], host)
+        k = d["dof"]
+        ops.mass(own, *[d["mass"] if i == k else 0.0 for i in (1, 2, 3)])
+        ops.fix(own, *[0 if i == k else 1 for i in (1, 2, 3)])
+        tag[d["name"]] = own
+        mat += 1
+        ops.uniaxialMaterial("Elastic", mat, d["stiffness"])
+        ele += 1
+        ops.element("zeroLength", ele, host, own, "-mat", mat, "-dir", k)
+        c = d["damping"] + d["rotor_damping"]
+        if c > 0:
+            mat += 1
+            ops.uniaxialMaterial("Viscous", mat, c, 1.0)
+            ele += 1
+            ops.element("zeroLength", ele, host, own, "-mat", mat, "-dir", k)
+        if d["inertance"] > 0:
+            ele += 1
+            ops.element("inerter", ele, host, own, "-dir", k, "-inertance", d["inertance"])
+    return tag
+
+
+def columns():
+    """The CSV's column names after the time: planar, every level's displacement; plan,
+    every level's x, y displacement and rotation at the plan origin."""
+    if not MODEL["plan"]:
+        return [f"{lv['name']}.disp [m]" for lv in MODEL["levels"]]
+    return [f"{lv['name']}.{q}" for lv in MODEL["levels"]
+            for q in ("disp_x [m]", "disp_y [m]", "rot [rad]")]
+
+
+def response(ops, tag):
+    """The row of :func:`columns` at the current step (plan: the centre-of-mass node's
+    motion carried to the origin, u_o = u + th e_y, v_o = v - th e_x)."""
+    if not MODEL["plan"]:
+        return [ops.nodeDisp(tag[lv["name"]], 1) for lv in MODEL["levels"]]
+    row = []
+    for lv in MODEL["levels"]:
+        u, v, th = (ops.nodeDisp(tag[lv["name"]], i) for i in (1, 2, 3))
+        ex, ey = lv["center_of_mass"]
+        row += [u + th * ey, v - th * ex, th]
+    return row
+
+
+def analyse(ops, tag, records, dt, duration):
+    """Uniform-excitation transient analysis, one pattern per record ``(direction,
+    dt_rec, acc)``; rows [t, :func:`columns`...]."""
+    for i, (direction, dt_rec, acc) in enumerate(records, start=1):
+        ops.timeSeries("Path", i, "-dt", dt_rec, "-values", *acc)
+        ops.pattern("UniformExcitation", i, direction, "-accel", i)
+    ops.constraints("Transformation" if MODEL["plan"] else "Plain")
     ops.numberer("Plain")
     ops.system("FullGeneral")
     ops.test("NormDispIncr", 1e-12, 50)
     ops.algorithm("Newton")
     ops.integrator("Newmark", 0.5, 0.25)
     ops.analysis("Transient")
-    floors = [tag[lv["name"]] for lv in MODEL["levels"]]
-    rows = [[0.0] + [0.0] * len(floors)]
+    rows = [[0.0] + [0.0] * len(columns())]
     n = int(round(duration / dt))
     for k in range(1, n + 1):
         if ops.analyze(1, dt) != 0:
@@ -151,40 +244,55 @@ def analyse(ops, tag, dt_rec, acc, dt, duration):
             ops.algorithm("Newton")
             if ok != 0:
                 sys.exit(f"model.py: the analysis failed at t = {k * dt:g} s")
-        rows.append([k * dt] + [ops.nodeDisp(f, 1) for f in floors])
+        rows.append([k * dt] + response(ops, tag))
     return rows
+
+
+def scaled_record(path, unit, peak, record_dt):
+    """(dt, accelerations [m/s^2]) of a record file in ``unit``, scaled to ``peak``."""
+    unit = unit or ("g" if path.lower().endswith(".at2") else None)
+    if unit not in UNITS:
+        sys.exit(f"model.py: --unit must be one of {', '.join(UNITS)} (got {unit!r})")
+    dt_rec, vals = read_record(path, record_dt)
+    scale = UNITS[unit]
+    if peak is not None:
+        top = max(abs(v) for v in vals)
+        if top == 0:
+            sys.exit("model.py: cannot scale an all-zero record")
+        scale *= peak / top
+    return dt_rec, [v * scale for v in vals]
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--record", required=True, help="ground-acceleration record (AT2 or text)")
+    p.add_argument("--record", required=True,
+                   help="ground-acceleration record (AT2 or text); along x in a plan model")
     p.add_argument("--unit", help="unit of the record's values (g, m/s^2, cm/s^2, mm/s^2, "
                    "in/s^2, ft/s^2; AT2 files: g)")
     p.add_argument("--peak", type=float, help="scale the record to this peak (its unit)")
+    p.add_argument("--record-y", help="plan models: a second record, along y")
+    p.add_argument("--unit-y", help="unit of --record-y's values (default: as --unit)")
+    p.add_argument("--peak-y", type=float, help="scale --record-y to this peak (its unit)")
     p.add_argument("--dt", type=float, help="analysis time step [s] (default the record's)")
     p.add_argument("--record-dt", type=float, help="step of a one-column text record [s]")
     p.add_argument("--duration", type=float, help="analysed time [s] (default the record's)")
     p.add_argument("--out", required=True, help="CSV file to write")
     args = p.parse_args(argv)
-    unit = args.unit or ("g" if args.record.lower().endswith(".at2") else None)
-    if unit not in UNITS:
-        sys.exit(f"model.py: --unit must be one of {', '.join(UNITS)} (got {unit!r})")
-    dt_rec, vals = read_record(args.record, args.record_dt)
-    scale = UNITS[unit]
-    if args.peak is not None:
-        top = max(abs(v) for v in vals)
-        if top == 0:
-            sys.exit("model.py: cannot scale an all-zero record")
-        scale *= args.peak / top
-    acc = [v * scale for v in vals]
+    if args.record_y is not None and not MODEL["plan"]:
+        sys.exit("model.py: --record-y is for plan models (this building is planar)")
+    dt_rec, acc = scaled_record(args.record, args.unit, args.peak, args.record_dt)
+    records = [(1, dt_rec, acc)]
+    if args.record_y is not None:
+        records.append((2, *scaled_record(args.record_y, args.unit_y or args.unit,
+                                          args.peak_y, args.record_dt)))
     dt = args.dt or dt_rec
     duration = args.duration or dt_rec * (len(acc) - 1)
     ops = import_opensees()
-    tag = build(ops)
-    rows = analyse(ops, tag, dt_rec, acc, dt, duration)
+    tag = build_plan(ops) if MODEL["plan"] else build(ops)
+    rows = analyse(ops, tag, records, dt, duration)
     with open(args.out, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["t [s]"] + [f"{lv['name']}.disp [m]" for lv in MODEL["levels"]])
+        w.writerow(["t [s]"] + columns())
         for r in rows:
             w.writerow([f"{v:.12g}" for v in r])
     ops.wipe()
