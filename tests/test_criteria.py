@@ -161,3 +161,95 @@ def test_criterion_names_are_checked():
     with pytest.raises(InputError, match="J9.*not computed"):
         check_criteria(["J9"])
     assert "J9" in OMITTED
+
+
+# --- plan models: drifts over the elements and corners, both directions -----------------
+
+def _plan_model():
+    """A 3-story plan, mass eccentric, the x-frames of story 1 Bouc–Wen, two dampers at
+    a corner (x and y), story heights 3.5 m (SI)."""
+    stories = []
+    for i, (m, k) in enumerate(((3.0e5, 6.0e7), (2.8e5, 5.0e7), (2.5e5, 4.0e7))):
+        els = []
+        for name, d, pos, kk in (("xs", "x", [0.0, -8.0], k / 2), ("xn", "x", [3.0, 8.0], k / 2),
+                                 ("yw", "y", [-12.0, 1.0], 0.4 * k),
+                                 ("ye", "30 deg", [12.0, -2.0], 0.4 * k)):
+            e = {"name": name, "direction": d, "position": pos, "stiffness": kk,
+                 "damping": 2e-3 * kk}
+            if i == 0 and name.startswith("x"):
+                e["hysteresis"] = {"alpha": 0.1, "A": 1.0, "beta": 0.5, "gamma": 0.5,
+                                   "n": 1.5, "yield_displacement": 0.01}
+            els.append(e)
+        stories.append({"name": f"floor{i + 1}", "mass": m, "rotational_inertia": 49.0 * m,
+                        "center_of_mass": [2.0, -1.0], "height": 3.5, "element": els})
+    dampers = [{"name": n, "host": "floor3", "position": [12.0, 8.0], "direction": d,
+                "mass": 1.5e4, "stiffness": 1.0e6, "damping": 2.0e4} for n, d in
+               (("tx", "x"), ("ty", "y"))]
+    return rt.model_from_dict({"plan": True, "story": stories, "damper": dampers})
+
+
+def test_plan_criteria_from_the_time_histories():
+    from dataclasses import replace
+
+    model = _plan_model()
+    plant = rt.build_plant(model)
+    rec = load_record("elcentro").times(1.2)
+    ex = [rec, replace(rec, direction=(0.0, 1.0)).times(0.7)]
+    K = np.zeros((plant.n_u, plant.n_measured))
+    K[0, plant.state_index("tx.v")] = -2e4
+    K[1, plant.state_index("ty.v")] = -2e4
+    runs = []
+    for c in (Controller(name="passive"), rt.state_feedback(plant, gain=K)):
+        res = rt.simulate(plant, c, ex, duration=10.0, dt=0.005, sample_time=0.005,
+                          nonlinear=True)
+        runs.append((c, res, run_responses(res, plant, c)))
+    (_, rb, b), (c, rr, r) = runs
+    J = criteria(r, b)
+
+    def drifts(res, i):  # every element and every corner drift of story i, both ways
+        st = f"floor{i}"
+        names = [n for n in res.output_names if n.startswith(st + ".") and
+                 (n.endswith(".drift") or ".corner_" in n and ".drift_" in n)]
+        assert len(names) == 4 + 8
+        return np.column_stack([_col(res, n) for n in names]) / 3.5
+
+    def floors(res, q):
+        return np.column_stack([_col(res, f"floor{i}.{q}_{d}") for i in (1, 2, 3)
+                                for d in "xy"])
+
+    for res, resp in ((rr, r), (rb, b)):
+        d = [drifts(res, i) for i in (1, 2, 3)]
+        assert resp["drift_ratio_peak"] == pytest.approx(max(np.abs(x).max() for x in d),
+                                                         rel=1e-12)
+        assert resp["drift_ratio_rms"] == pytest.approx(
+            max(np.sqrt(np.mean(x ** 2, axis=0)).max() for x in d), rel=1e-12)
+    acc = [floors(res, "acc") for res in (rr, rb)]
+    assert J["J2"] == pytest.approx(np.abs(acc[0]).max() / np.abs(acc[1]).max(), rel=1e-12)
+    assert J["J5"] == pytest.approx(np.sqrt(np.mean(acc[0] ** 2, axis=0)).max()
+                                    / np.sqrt(np.mean(acc[1] ** 2, axis=0)).max(), rel=1e-12)
+    # the base shear in x and y from the first story's elements: Σ (force along the
+    # element) × its direction, the forces the model reports per element
+    def shear(res):
+        c30 = np.cos(np.radians(30))
+        vx = _col(res, "floor1.xs.force") + _col(res, "floor1.xn.force") \
+            + c30 * _col(res, "floor1.ye.force")
+        vy = _col(res, "floor1.yw.force") + 0.5 * _col(res, "floor1.ye.force")
+        return vx, vy
+    vr, vbl = shear(rr), shear(rb)
+    assert J["J3"] == pytest.approx(max(np.abs(v).max() for v in vr)
+                                    / max(np.abs(v).max() for v in vbl), rel=1e-9)
+    assert J["J6"] == pytest.approx(max(_rms(v) for v in vr) / max(_rms(v) for v in vbl),
+                                    rel=1e-9)
+    # ductility: the Bouc-Wen x-frames of story 1, drift over Dy = 1 cm
+    du = [np.column_stack([_col(res, f"floor1.{e}.drift") for e in ("xs", "xn")]) / 0.01
+          for res in (rr, rb)]
+    assert J["J7"] == pytest.approx(np.abs(du[0]).max() / np.abs(du[1]).max(), rel=1e-12)
+    assert b["ductility_peak"] > 1.0  # they yield
+    disp_b = np.abs(floors(rb, "disp")).max()
+    strokes = np.abs(np.column_stack([_col(rr, f"{n}.stroke") for n in ("tx", "ty")])).max()
+    assert J["J12"] == pytest.approx(strokes / disp_b, rel=1e-12)
+    W = G0 * (3.0e5 + 2.8e5 + 2.5e5 + 2 * 1.5e4)
+    forces = np.abs(np.column_stack([_col(rr, f"{n}.force") for n in ("tx", "ty")])).max()
+    assert J["J11"] == pytest.approx(forces / W, rel=1e-12)
+    assert J["J8"] is not None and J["J8"] > 0 and J["J15"] == 2.0
+    assert all(0 < J[k] < 1.5 for k in ("J1", "J2", "J3", "J4", "J5", "J6"))

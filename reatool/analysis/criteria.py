@@ -35,6 +35,16 @@ dampers included (not the rotors' reflected inertia); a "b" superscript is the b
 model has story springs, not connections, and its Bouc–Wen yielding is smooth — there
 is nothing to count.  J7, J8, J10 are None for models without Bouc–Wen stories.
 
+Plan models (``plan = true``), as the 3-D benchmark buildings are assessed: a story's
+drifts d_i are every element's drift along its line and the x and y drifts at the
+plate's four corners, so max|d_i| is the largest edge drift of the story (J1, J4, and the
+ductilities J7, J10 over the Bouc–Wen elements, drift / Dy); the accelerations a_i,
+displacements x_i and velocities v_i are the x and y components at the plan origin,
+both directions counted (J2, J5, J12–J14; the wind set's floor-by-floor ratios take the
+larger direction of each floor); the base shear is ``base.shear_x`` and
+``base.shear_y``, the larger of the two (J3, J6).  :func:`plan_histories` gives the
+columns.
+
 Regenerative actuators (beyond the benchmark): R1 = energy recovered / energy drawn
 without regeneration (Σ_l ∫ max(−p_l, 0) dt / Σ_l ∫ max(p_l, 0) dt); R2 = net energy
 drawn over the run, Σ_l ∫ p_l dt [J]; R3 = the energy capacity an ideal (lossless)
@@ -62,7 +72,7 @@ from reatool.units import G0
 
 __all__ = ["CRITERIA", "REGENERATION", "WIND", "OMITTED", "ALL_CRITERIA", "run_responses",
            "criteria", "criterion_names", "check_criteria", "measured_count",
-           "describe_criteria"]
+           "describe_criteria", "plan_histories"]
 
 CRITERIA: dict[str, str] = {
     "J1": "peak drift ratio max|d_i/h_i| / baseline",
@@ -186,6 +196,45 @@ def measured_count(controller, plant) -> int:
     return int(len(set(J.get_col())))
 
 
+def _per_level(columns: list, reduce) -> list[float]:
+    """A level's value: the largest of its columns' (one planar, x and y in plan)."""
+    return [float(max(reduce(c) for c in cols)) for cols in columns]
+
+
+def plan_histories(result, model) -> dict:
+    """The time histories the criteria reduce, as columns per story or level.
+
+    ``drifts[i]``: story i's drifts — the story drift of a planar model; of a plan
+    model every element's drift along its line and the x and y drifts at the plate's
+    four corners (so the peak over them is the largest edge drift of the story).
+    ``acc``, ``disp``, ``vel`` per level: planar ``<level>.acc`` …; plan the x and y
+    components at the plan origin (``acc_x``, ``acc_y`` …).  ``base_shear``: ``base.shear``,
+    or ``base.shear_x`` and ``base.shear_y``.  ``ductility``: drift / Dy of every Bouc–Wen
+    story (planar) or element (plan).
+    """
+    stories, levels = list(model.stories), list(model.levels)
+    out = result.output
+    if not model.plan:
+        return {"drifts": [[out(f"{s.name}.drift")] for s in stories],
+                "acc": [[out(f"{lv.name}.acc")] for lv in levels],
+                "disp": [[out(f"{lv.name}.disp")] for lv in levels],
+                "vel": [[out(f"{lv.name}.vel")] for lv in levels],
+                "base_shear": [out("base.shear")],
+                "ductility": [out(f"{s.name}.drift") / s.hysteresis.yield_displacement
+                              for s in stories if s.hysteresis is not None]}
+    corners = ("sw", "se", "ne", "nw")
+    return {
+        "drifts": [[out(f"{s.name}.{e.name}.drift") for e in s.elements]
+                   + [out(f"{s.name}.corner_{c}.drift_{d}") for c in corners
+                      for d in ("x", "y")] for s in stories],
+        "acc": [[out(f"{lv.name}.acc_x"), out(f"{lv.name}.acc_y")] for lv in levels],
+        "disp": [[out(f"{lv.name}.disp_x"), out(f"{lv.name}.disp_y")] for lv in levels],
+        "vel": [[out(f"{lv.name}.vel_x"), out(f"{lv.name}.vel_y")] for lv in levels],
+        "base_shear": [out("base.shear_x"), out("base.shear_y")],
+        "ductility": [out(f"{s.name}.{e.name}.drift") / e.hysteresis.yield_displacement
+                      for s in stories for e in s.elements if e.hysteresis is not None]}
+
+
 def run_responses(result, plant, controller=None, p=None) -> dict:
     """The numbers of one run that the criteria need (SI, JSON-safe).
 
@@ -210,23 +259,18 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
     ['acc_peak', 'acc_profile', 'acc_rms', 'acc_rms_floors']
     """
     model = plant.model
-    if model.plan:
-        raise InputError("the benchmark criteria (J1–J17) are defined for planar models; "
-                         "plan models (plan = true) report per-direction outputs",
-                         model.source)
     stories = list(model.stories)
     levels = list(model.levels)
     heights = [s.height for s in stories]
     uses_heights = all(h is not None for h in heights)
-    d = np.column_stack([result.output(f"{s.name}.drift") for s in stories])
-    ratio = d / np.array(heights, float)[None, :] if uses_heights else d
-    acc = np.column_stack([result.output(f"{lv.name}.acc") for lv in levels])
-    disp = np.column_stack([result.output(f"{lv.name}.disp") for lv in levels])
-    vel = np.column_stack([result.output(f"{lv.name}.vel") for lv in levels])
-    vb = result.output("base.shear")
-    hyst = [(k, s) for k, s in enumerate(stories) if s.hysteresis is not None]
-    if hyst:
-        duct = np.column_stack([d[:, k] / s.hysteresis.yield_displacement for k, s in hyst])
+    h = plan_histories(result, model)
+    ratio = [np.column_stack(cols) / (heights[i] if uses_heights else 1.0)
+             for i, cols in enumerate(h["drifts"])]
+    acc, disp, vel = (np.column_stack([c for cols in h[k] for c in cols])
+                      for k in ("acc", "disp", "vel"))
+    vb = np.column_stack(h["base_shear"])
+    if h["ductility"]:
+        duct = np.column_stack(h["ductility"])
         flows = dict(zip(("wind", "ground", "actuator", "viscous", "hysteretic"),
                          result.work[-1], strict=False))
         hyst_work = float(flows.get("hysteretic", math.nan))
@@ -248,12 +292,12 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
     kind = getattr(controller, "kind", "passive") if controller is not None else "passive"
     return {
         "uses_heights": uses_heights,
-        "drift_ratio_peak": float(_peak(ratio).max()),
-        "drift_ratio_rms": float(_rms(ratio).max()),
+        "drift_ratio_peak": float(max(_peak(r).max() for r in ratio)),
+        "drift_ratio_rms": float(max(_rms(r).max() for r in ratio)),
         "acc_peak": float(_peak(acc).max()),
         "acc_rms": float(_rms(acc).max()),
         "base_shear_peak": float(np.abs(vb).max()),
-        "base_shear_rms": float(_rms(vb)),
+        "base_shear_rms": float(_rms(vb).max()),
         "ductility_peak": None if duct is None else float(_peak(duct).max()),
         "ductility_rms": None if duct is None else float(_rms(duct).max()),
         "hysteretic_work": hyst_work,
@@ -276,11 +320,11 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
         "store_range": float(energy.net.max() - energy.net.min()) if energy.net.size else 0.0,
         "floors": [lv.name for lv in levels],
         "stories": [st.name for st in stories],
-        "drift_ratio_profile": _peak(ratio).tolist(),
-        "acc_profile": _peak(acc).tolist(),
-        "acc_rms_floors": _rms(acc).tolist(),
-        "disp_rms_floors": _rms(disp).tolist(),
-        "disp_peak_floors": _peak(disp).tolist(),
+        "drift_ratio_profile": [float(_peak(r).max()) for r in ratio],
+        "acc_profile": _per_level(h["acc"], _peak),
+        "acc_rms_floors": _per_level(h["acc"], _rms),
+        "disp_rms_floors": _per_level(h["disp"], _rms),
+        "disp_peak_floors": _per_level(h["disp"], _peak),
         "stroke_rms": float(_rms(s).max()) if dampers else 0.0,
         "power_rms": float(_rms(pw).max()) if dampers else 0.0,
         "power_abs_peak": float(_peak(pw).max()) if dampers else 0.0,
