@@ -38,8 +38,23 @@ is nothing to count.  J7, J8, J10 are None for models without Bouc–Wen stories
 Regenerative actuators (beyond the benchmark): R1 = energy recovered / energy drawn
 without regeneration (Σ_l ∫ max(−p_l, 0) dt / Σ_l ∫ max(p_l, 0) dt); R2 = net energy
 drawn over the run, Σ_l ∫ p_l dt [J]; R3 = the energy capacity an ideal (lossless)
-store needs, max_t E(t) − min_t E(t) of the cumulative net energy E [J] (the electrical
-sizing of a battery or supercapacitor is ``reatool size-storage``).
+store needs, max_t E(t) − min_t E(t) of the cumulative net energy E [J].
+
+The store a run needs, for a study with a ``[sizing]`` table (and fidelity "averaged";
+:func:`reatool.study.sizing.size_store`, the sizing of ``reatool size-storage`` run on
+the record): R4 = the smallest battery's charge capacity [C] and R5 its usable energy
+[J]; R6 = the smallest supercapacitor's capacitance [F] and R7 its usable energy [J] —
+the smallest store of the table's template (voltages and resistance held) whose state of
+charge stays inside ``soc_window`` over the run from ``initial_soc``; usable energy
+between the window's ends.  Only the kinds of the table's ``kinds`` are computed.
+
+The electrical account, for a study whose ``[electrical]`` table couples the averaged
+model into the loop (:func:`reatool.study.run.electrical_summary`, totals over the
+electrical actuators, as ``reatool run`` reports them): E1 = energy drawn from the
+stores (``store_out``) [J]; E2 = energy returned to them (``store_in``) [J]; E3 = the
+electrical losses, copper + converter + store series losses [J]; E4 = the energy the
+link needed beyond what the stores could serve, or returned beyond what they could take
+(``unmet``) [J].
 
 The wind set (Yang et al. 2004, "Benchmark problem for response control of wind-excited
 tall buildings", J. Eng. Mech. 130(4), J1–J12 there; W1–W12 here), ratios to the
@@ -60,7 +75,8 @@ from reatool.analysis.energy import result_energy
 from reatool.errors import InputError
 from reatool.units import G0
 
-__all__ = ["CRITERIA", "REGENERATION", "WIND", "OMITTED", "ALL_CRITERIA", "run_responses",
+__all__ = ["CRITERIA", "REGENERATION", "STORAGE", "STORAGE_KINDS", "ELECTRICAL", "WIND",
+           "OMITTED", "ALL_CRITERIA", "run_responses",
            "criteria", "criterion_names", "check_criteria", "measured_count",
            "describe_criteria"]
 
@@ -92,6 +108,25 @@ REGENERATION: dict[str, str] = {
 }
 """Criteria of regenerative actuators."""
 
+STORAGE: dict[str, str] = {
+    "R4": "charge capacity of the smallest battery that keeps the SoC in the window [C]",
+    "R5": "usable energy of that battery within the SoC window [J]",
+    "R6": "capacitance of the smallest supercapacitor that keeps the SoC in the window [F]",
+    "R7": "usable energy of that supercapacitor within the SoC window [J]",
+}
+"""Store sizes of a study with a ``[sizing]`` table, per store kind."""
+STORAGE_KINDS: dict[str, tuple[str, str]] = {"battery": ("R4", "R5"),
+                                             "supercapacitor": ("R6", "R7")}
+"""Store kind → (size criterion, usable-energy criterion)."""
+
+ELECTRICAL: dict[str, str] = {
+    "E1": "energy drawn from the stores [J]",
+    "E2": "energy returned to the stores [J]",
+    "E3": "electrical losses: copper + converter + store series resistance [J]",
+    "E4": "energy the link needed or returned beyond the stores' limits (unmet) [J]",
+}
+"""The electrical account of a coupled run (fidelity averaged)."""
+
 WIND: dict[str, str] = {
     "W1": "max over floors of RMS acceleration / baseline",
     "W2": "mean over floors of RMS acceleration / baseline",
@@ -114,12 +149,17 @@ OMITTED: dict[str, str] = {
 }
 """Benchmark criteria not computed, and why."""
 
-ALL_CRITERIA: dict[str, str] = {**CRITERIA, **REGENERATION, **WIND}
+ALL_CRITERIA: dict[str, str] = {**CRITERIA, **REGENERATION, **STORAGE, **ELECTRICAL, **WIND}
 
 
-def criterion_names(*, wind: bool = False) -> list[str]:
-    """The criteria computed for a run (the wind set only for wind excitations)."""
-    return list(CRITERIA) + list(REGENERATION) + (list(WIND) if wind else [])
+def criterion_names(*, wind: bool = False, electrical: bool = False,
+                    storage: Sequence[str] = ()) -> list[str]:
+    """The criteria computed for a run: the wind set only for wind excitations, the
+    electrical account (E1–E4) only for coupled runs, the store sizes (R4–R7) only for
+    the store kinds given (a ``[sizing]`` table's ``kinds``)."""
+    sizes = [j for k in STORAGE_KINDS if k in storage for j in STORAGE_KINDS[k]]
+    return (list(CRITERIA) + list(REGENERATION) + sizes
+            + (list(ELECTRICAL) if electrical else []) + (list(WIND) if wind else []))
 
 
 def check_criteria(names: Sequence[str], file=None, key: str = "criteria") -> list[str]:
@@ -308,6 +348,25 @@ def _agg(r: np.ndarray, how) -> float | None:
     return float(how(r)) if r.size else None
 
 
+def _storage(sizes: dict | None) -> dict[str, float | None]:
+    """R4–R7 from ``responses["storage"]`` (``{kind: {"size", "usable_energy"}}``)."""
+    out: dict[str, float | None] = {}
+    for kind, (js, je) in STORAGE_KINDS.items():
+        got = (sizes or {}).get(kind)
+        out[js] = None if got is None else float(got["size"])
+        out[je] = None if got is None else float(got["usable_energy"])
+    return out
+
+
+def _electrical(acc: dict | None) -> dict[str, float | None]:
+    """E1–E4 from ``responses["electrical"]`` (a coupled run's electrical summary)."""
+    if not acc or "store_out" not in acc:
+        return dict.fromkeys(ELECTRICAL)
+    return {"E1": float(acc["store_out"]), "E2": float(acc["store_in"]),
+            "E3": float(acc["copper"] + acc["converter"] + acc["store_loss"]),
+            "E4": float(acc["unmet"])}
+
+
 def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
              ) -> dict[str, float | None]:
     """The criteria of a run (its :func:`run_responses`) against its baseline's.
@@ -318,7 +377,8 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
         :func:`run_responses` of the run and of the baseline run on the same record and
         intensity.
     names : sequence of str, optional
-        The criteria wanted (default :func:`criterion_names` with the wind set).
+        The criteria wanted (default :func:`criterion_names` with the wind set, the
+        electrical account and the store sizes).
 
     Returns
     -------
@@ -366,6 +426,8 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
         "R1": _ratio(r["recovered"], r["without_regen"]),
         "R2": float(r["net"]),
         "R3": float(r["store_range"]),
+        **_storage(r.get("storage")),
+        **_electrical(r.get("electrical")),
         "W1": _agg(rms_a, np.max), "W2": _agg(rms_a, np.mean),
         "W3": _agg(rms_x, np.max), "W4": _agg(rms_x, np.mean),
         "W5": _ratio(r["stroke_rms"], b["disp_rms_floors"][-1]),
@@ -375,5 +437,6 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
         "W11": _ratio(r["stroke_peak"], b["disp_peak_floors"][-1]),
         "W12": float(r["power_abs_peak"]),
     }
-    wanted = criterion_names(wind=True) if names is None else list(names)
+    wanted = (criterion_names(wind=True, electrical=True, storage=tuple(STORAGE_KINDS))
+              if names is None else list(names))
     return {n: values[n] for n in wanted}

@@ -5,9 +5,13 @@ A batch of points runs controller by controller: a controller designed once (its
 does not read the excitation) runs the batch's records through one closed loop
 (:func:`reatool.evaluation.batch.run_batch`, the records as columns); one whose design
 reads the excitation (a fuzzy rule base trained on the run, MPC with a preview) is
-designed and run per point.  Each point's criteria divide its runs' responses by the
-baseline's on the same point (:mod:`reatool.analysis.criteria`).  A run that fails
-(diverges) is recorded with its reason; the others go on.
+designed and run per point.  A study with an ``[electrical]`` coupling, ``[[event]]``
+tables or a ``[sizing]`` table runs every point on its own as ``reatool run`` would
+(:func:`reatool.study.run.run_controller` on the study with the record as its
+excitation), then sizes the stores (:func:`reatool.study.sizing.size_run`).  Each
+point's criteria divide its runs' responses by the baseline's on the same point
+(:mod:`reatool.analysis.criteria`).  A run that fails (diverges) is recorded with its
+reason; the others go on.
 
 Storage (:class:`reatool.sweep.store.SweepStore`, the sweep's mechanism): an output
 directory holds ``evaluation.json`` (what is evaluated; resume checks it),
@@ -33,6 +37,8 @@ from reatool.errors import ComputationError, InputError
 from reatool.evaluation.batch import run_batch
 from reatool.evaluation.setup import EvaluationSetup, context, prepare_evaluation
 from reatool.simulate import ClosedLoop
+from reatool.study.run import run_controller
+from reatool.study.sizing import size_run
 from reatool.sweep import Progress, SweepStore
 from reatool.sweep.cluster import close_client, dask_client
 from reatool.sweep.pool import die_with_parent
@@ -50,11 +56,33 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+def _as_study_run(ctx, name: str, ex: list) -> dict:
+    """A point's run as ``reatool run`` makes it (the study's electrical coupling and
+    events; the record as the excitation): the responses, with the coupled run's
+    electrical account under ``"electrical"`` and the store sizes under ``"storage"``."""
+    st = ctx.study_for(ex)
+    sr = run_controller(st, ctx.fresh(name))
+    out = run_responses(sr.result, st.plant, sr.controller)
+    if ctx.setup.coupled and sr.electrical is not None:
+        out["electrical"] = {k: v for k, v in sr.electrical.items()
+                             if k != "switching_window"}
+    if ctx.sizing is not None:
+        sizes = {}
+        for kind in ctx.sizing.kinds:
+            got = size_run(st, ctx.fresh(name), ctx.sizing, kind)
+            sizes[kind] = {k: got[k] for k in ("size", "usable_energy", "initial_soc",
+                                               "soc_min", "soc_max", "iterations")}
+        out["storage"] = sizes
+    return out
+
+
 def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
     """One controller at one point → ``{"status", "reason", "responses"}``."""
     ex = ctx.excitations(params["record"], params["scale"])
     st = ctx.study
     try:
+        if ctx.setup.one_by_one:
+            return {"status": "ok", "reason": "", "responses": _as_study_run(ctx, name, ex)}
         if ctx.per_record(name):
             c = ctx.designed(name, ex)
             res = ClosedLoop(st.plant, c, ctx.options(ctx.duration(ex)),
@@ -110,7 +138,7 @@ def run_points(setup: EvaluationSetup, items: list[tuple[int, dict]]) -> list[di
     loops: dict = {}
     by: dict[str, dict[int, dict]] = {}
     for name in setup.controllers:
-        if ctx.per_record(name):
+        if setup.one_by_one or ctx.per_record(name):
             by[name] = {pid: _run_one(ctx, name, params, loops) for pid, params in items}
         else:
             by[name] = _batch(ctx, name, items, loops)

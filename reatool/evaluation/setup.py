@@ -12,8 +12,14 @@ suite at every intensity factor ("points": record × scale).  The study file may
   ``fema-p695:far-field``…; relative to the study file);
 - ``criteria = ["J1", "J3", …]``: the criteria reported (default all that apply).
 
-The study's own excitations are replaced by each record (its ``[[event]]`` tables and
-its ``[electrical]`` coupling are not applied: the actuators are ideal).  Each run lasts
+The study's own excitations are replaced by each record.  Its ``[electrical]`` coupling
+(fidelity "averaged" or "switching") and its ``[[event]]`` tables apply to every run as
+``reatool run`` applies them (:func:`reatool.study.run.run_controller`); such runs go
+one by one (not batched as columns), and a coupled run reports its electrical account
+(E1–E4) beside R1–R3.  An event at or after a run's end does not happen in that run.  A
+``[sizing]`` table (:mod:`reatool.study.sizing`; its cases are replaced by the records
+too) adds, per record and controller, the smallest store of each of its kinds that
+keeps the state of charge inside its window (R4–R7).  Each run lasts
 the record's length plus the tail, rounded up to a whole sample time.  A study whose
 excitations include wind and that is evaluated without a suite is a suite of one
 "record" (its own excitations, scaled by the intensity factors) and gets the wind set of
@@ -43,6 +49,7 @@ from reatool.excitation.scaling import scale_list
 from reatool.excitation.suite import RecordSuite, load_suite
 from reatool.simulate import RunOptions, design
 from reatool.study import Study, load_study
+from reatool.study.sizing import SizingSpec, sizing_spec
 from reatool.units import to_si
 
 __all__ = ["EvaluationSetup", "EvaluationContext", "prepare_evaluation", "context",
@@ -82,6 +89,14 @@ class EvaluationSetup:
         Whether the excitations include wind (the wind set of criteria).
     inputs : str
         Digest of the study, model and suite contents (resume checks it).
+    notes : list of str
+        What the output says about how the runs were made.
+    coupled : bool
+        Whether the runs couple the study's electrical models into the loop.
+    events : bool
+        Whether the study has ``[[event]]`` tables.
+    storage : list of str
+        The store kinds sized per run (a ``[sizing]`` table's ``kinds``; empty without).
     """
 
     study_path: str
@@ -96,6 +111,14 @@ class EvaluationSetup:
     wind: bool = False
     inputs: str = ""
     notes: list[str] = field(default_factory=list)
+    coupled: bool = False
+    events: bool = False
+    storage: list[str] = field(default_factory=list)
+
+    @property
+    def one_by_one(self) -> bool:
+        """Whether every run goes on its own (electrical coupling, events, sizing)."""
+        return self.coupled or self.events or bool(self.storage)
 
     @property
     def points(self) -> list[dict]:
@@ -224,6 +247,9 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
         records = rs.names
         suite_scales = rs.scales
     sc = scale_list(list(scales), key="--scales") if scales is not None else suite_scales
+    coupled = st.electrical is not None and st.electrical.coupled
+    sizing = sizing_of(st)
+    storage = [] if sizing is None else list(sizing.kinds)
     if criteria is not None:
         crit = check_criteria(list(criteria), key="--criteria")
     elif "criteria" in st.raw:
@@ -233,18 +259,33 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
                              file, "criteria")
         crit = check_criteria(value, file, "criteria")
     else:
-        crit = criterion_names(wind=wind)
+        crit = criterion_names(wind=wind, electrical=coupled, storage=storage)
     notes = ["the study's excitations are replaced by each record of the suite"
              if rs is not None else "the study's own excitations, scaled by each intensity"]
     if st.events:
-        notes.append("the study's [[event]] tables are not applied")
-    if st.electrical is not None and st.electrical.coupled:
-        notes.append("the study's [electrical] coupling is not applied (ideal actuators)")
+        notes.append("the study's [[event]] tables are applied (an event at or after a "
+                     "run's end does not happen in it)")
+    if coupled:
+        notes.append(f"the study's [electrical] coupling is applied (fidelity "
+                     f"{st.electrical.fidelity}); E1-E4 are its account")
+    if sizing is not None:
+        notes.append(f"the [sizing] table sizes the store of {sizing.damper} per run "
+                     f"({', '.join(sizing.kinds)}; state of charge in "
+                     f"[{sizing.window[0]:g}, {sizing.window[1]:g}]); its cases are replaced "
+                     "by the records")
     order = [base] + [n for n in names if n != base]
     return EvaluationSetup(study_path=file, suite=spec, scales=sc, criteria=crit,
                            baseline=base, passive_baseline=passive, controllers=order,
                            records=records, tail=_tail(st), wind=wind,
-                           inputs=_inputs(st, rs), notes=notes)
+                           inputs=_inputs(st, rs), notes=notes, coupled=coupled,
+                           events=bool(st.events), storage=storage)
+
+
+def sizing_of(study: Study) -> SizingSpec | None:
+    """The study's ``[sizing]`` table read (None without one)."""
+    if "sizing" not in study.raw:
+        return None
+    return sizing_spec(study.raw["sizing"], study)
 
 
 class EvaluationContext:
@@ -263,6 +304,7 @@ class EvaluationContext:
         else:
             self.base_records = {}
         self._designed: dict[str, Controller] = {}
+        self.sizing = sizing_of(st) if setup.storage else None
 
     # --- records and run options ---------------------------------------------------
     def excitations(self, record: str, scale: float) -> list:
@@ -283,6 +325,15 @@ class EvaluationContext:
     def options(self, duration: float) -> RunOptions:
         """The study's run options with another duration."""
         return replace(self.study.options, duration=duration)
+
+    def study_for(self, excitations: list) -> Study:
+        """The study with a point's excitations and run length: what ``reatool run``
+        would run (its electrical coupling; its events before the run's end)."""
+        st = self.study
+        duration = self.duration(excitations)
+        events = [e for e in st.events if e.time < duration * (1 - 1e-12)]
+        return replace(st, excitations=list(excitations), options=self.options(duration),
+                       events=events)
 
     # --- controllers -----------------------------------------------------------------
     def fresh(self, name: str) -> Controller:

@@ -51,7 +51,8 @@ from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, ElectricalActuators, design
 from reatool.study.study import study_from_dict
 
-__all__ = ["SizingCase", "size_store", "usable_energy", "run_sizing", "write_report"]
+__all__ = ["SizingCase", "SizingSpec", "sizing_spec", "size_run", "size_store", "usable_energy",
+           "run_sizing", "write_report"]
 
 _KINDS = ("battery", "supercapacitor")
 _SIZE_KEY = {"battery": "capacity", "supercapacitor": "capacitance"}
@@ -222,19 +223,61 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
     return data, sz, cases
 
 
-def run_sizing(path: str | Path) -> dict:
-    """Size the stores for every controller of a sizing study (see the module docstring).
+@dataclasses.dataclass(frozen=True)
+class SizingSpec:
+    """A study's ``[sizing]`` table without its cases (see the module docstring).
 
-    Returns
-    -------
-    dict
-        ``{"window", "initial_soc", "results": [{"controller", "kind", "size", "unit",
-        "usable_energy", "cases": {case: {...}}}]}`` (SI).
+    Attributes
+    ----------
+    damper : str
+        The damper whose store is sized.
+    window : (float, float)
+        State-of-charge window.
+    initial_soc : float or "optimal"
+    kinds : tuple of str
+        ``"battery"``, ``"supercapacitor"``.
+    templates : dict
+        ``{kind: Store}`` (the size is replaced).
+    tolerance : float
+    max_iterations : int
     """
-    path = Path(path)
-    data, sz, cases = _read(path)
-    st0 = cases[0].study
-    dampers = list(st0.electrical.tables)
+
+    damper: str
+    window: tuple[float, float]
+    initial_soc: float | str
+    kinds: tuple[str, ...]
+    templates: dict
+    tolerance: float = 0.005
+    max_iterations: int = 30
+
+
+def sizing_spec(sz: Any, study: Any, file: Any = None) -> SizingSpec:
+    """Read a ``[sizing]`` table (its cases are not read) against a coupled study.
+
+    Parameters
+    ----------
+    sz : dict
+        The ``[sizing]`` table.
+    study : Study
+        A study with an ``[electrical]`` table (fidelity ``"averaged"``, a machine).
+    file : str or Path, optional
+        Where the table came from (messages; default the study's file).
+
+    Raises
+    ------
+    InputError
+        A bad key or value, naming ``sizing.…``.
+    """
+    path = study.path if file is None else file
+    if not isinstance(sz, dict):
+        raise _err("expected a table", path, "sizing")
+    for k in sz:
+        if k not in _SIZING_KEYS:
+            raise _err(f"unknown key (accepted: {', '.join(_SIZING_KEYS)})", path, f"sizing.{k}")
+    if study.electrical is None or not study.electrical.coupled:
+        raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
+                   path, "electrical.fidelity")
+    dampers = list(study.electrical.tables)
     damper = sz.get("damper", dampers[0] if len(dampers) == 1 else None)
     if damper not in dampers:
         raise _err(f"name the damper to size (electrical actuators: {', '.join(dampers)})",
@@ -253,30 +296,77 @@ def run_sizing(path: str | Path) -> dict:
     kinds = sz.get("kinds", list(_KINDS))
     if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
         raise _err(f"expected a list of {', '.join(_KINDS)}", path, "sizing.kinds")
-    templates = {k: _template(k, sz.get(k, {}), st0.model.units, path) for k in kinds}
+    tol = sz.get("tolerance", 0.005)
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 < tol < 1.0:
+        raise _err(f"expected a number between 0 and 1, got {tol!r}", path, "sizing.tolerance")
+    its = sz.get("max_iterations", 30)
+    if isinstance(its, bool) or not isinstance(its, int) or its < 1:
+        raise _err(f"expected a positive whole number, got {its!r}", path,
+                   "sizing.max_iterations")
+    templates = {k: _template(k, sz.get(k, {}), study.model.units, path) for k in kinds}
+    return SizingSpec(str(damper), (float(win[0]), float(win[1])), s0, tuple(kinds),
+                      templates, float(tol), int(its))
+
+
+def size_run(study: Any, controller: Any, spec: SizingSpec, kind: str) -> dict:
+    """The smallest store of one kind for one controller under a study's excitations.
+
+    Designs ``controller`` for the study's run, couples the study's electrical models
+    (the sized damper's store replaced by a stiff one of ``kind``) and calls
+    :func:`size_store`.
+
+    Parameters
+    ----------
+    study : Study
+        Coupled (fidelity ``"averaged"``); its excitations and run options are the run's.
+    controller : Controller
+        Undesigned (designed here).
+    spec : SizingSpec
+    kind : {"battery", "supercapacitor"}
+
+    Returns
+    -------
+    dict
+        As :func:`size_store`.
+    """
+    models = study.electrical.models()
+    models[spec.damper] = _stiff_like(models[spec.damper], spec.templates[kind])
+    design(controller, study.plant, study.options, study.excitations,
+           nonlinear=study.nonlinear)
+    loop = ClosedLoop(study.plant, controller, study.options, nonlinear=study.nonlinear,
+                      actuator=ElectricalActuators(study.plant, models, study.options.dt))
+    return size_store(loop, spec.damper, spec.templates[kind], spec.window, spec.initial_soc,
+                      excitations=study.excitations, tolerance=spec.tolerance,
+                      max_iterations=spec.max_iterations)
+
+
+def run_sizing(path: str | Path) -> dict:
+    """Size the stores for every controller of a sizing study (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``{"window", "initial_soc", "results": [{"controller", "kind", "size", "unit",
+        "usable_energy", "cases": {case: {...}}}]}`` (SI).
+    """
+    path = Path(path)
+    data, sz, cases = _read(path)
+    st0 = cases[0].study
+    spec = sizing_spec(sz, st0, path)
     results = []
     for ci, ctl in enumerate(st0.controllers):
-        for kind in kinds:
+        for kind in spec.kinds:
             per = {}
             for case in cases:
-                st = case.study
-                c = st.controllers[ci]
-                models = st.electrical.models()
-                models[damper] = _stiff_like(models[damper], templates[kind])
-                design(c, st.plant, st.options, st.excitations, nonlinear=st.nonlinear)
-                loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear,
-                                  actuator=ElectricalActuators(st.plant, models,
-                                                               st.options.dt))
-                per[case.name] = size_store(
-                    loop, damper, templates[kind], (float(win[0]), float(win[1])), s0,
-                    excitations=st.excitations)
+                per[case.name] = size_run(case.study, case.study.controllers[ci], spec, kind)
             worst = max(per.values(), key=lambda r: r["size"])
             results.append({"controller": ctl.name, "kind": kind, "size": worst["size"],
                             "unit": "C" if kind == "battery" else "F",
                             "initial_soc": worst["initial_soc"],
                             "usable_energy": worst["usable_energy"], "cases": per})
-    return {"study": str(path), "damper": damper, "window": [float(w) for w in win],
-            "initial_soc": s0, "templates": {k: _describe(t) for k, t in templates.items()},
+    return {"study": str(path), "damper": spec.damper, "window": list(spec.window),
+            "initial_soc": spec.initial_soc,
+            "templates": {k: _describe(t) for k, t in spec.templates.items()},
             "results": results}
 
 
