@@ -75,3 +75,16 @@ def test_bouc_wen_incremental_analysis(tmp_path):
     # the passive run yields more at higher intensity: its drift ratio to the baseline is
     # 1, so look at the proportional controller's hysteretic work share, which grows
     assert by["4.0"]["P"]["J8"]["median"] > by["0.25"]["P"]["J8"]["median"]
+
+
+def test_rea_electrical_account_and_store_size(tmp_path):
+    setup, res = _evaluate(tmp_path, "eval_rea_sizing", 'scale_to = { pga = "17.53 in/s^2" }\n')
+    assert not res["failed"] and setup.coupled and setup.storage == ["battery",
+                                                                       "supercapacitor"]
+    s = res["summary"]
+    for c in ("LQ", "SM"):
+        assert s[c]["R4"]["max"] > 0 and s[c]["R6"]["max"] > 0
+        # what is not returned to the source is lost: E1 - E2 = E3 + the work left in the
+        # structure and damper (small), and the losses dominate
+        assert s[c]["E1"]["max"] > s[c]["E3"]["max"] > s[c]["E2"]["max"] > 0
+    assert s["passive"]["E2"]["max"] == 0.0

@@ -168,8 +168,8 @@ def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str
         return None, None
     if ":" not in spec and not Path(spec).expanduser().is_absolute():
         candidate = study.base_dir / spec
-        if candidate.exists():
-            spec = str(candidate)
+        if candidate.exists():  # absolute: the context reloads it without the study's dir
+            spec = str(candidate.absolute())
     return spec, "suite"
 
 
