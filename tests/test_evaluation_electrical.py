@@ -244,3 +244,18 @@ def test_store_size_per_record_equals_size_store(tmp_path):
     assert soc.min() >= lo - 1e-6 and soc.max() <= hi + 1e-6
     assert min(soc.min() - lo, hi - soc.max()) < 0.01 * (hi - lo)
     assert np.isfinite(soc).all()
+
+
+def test_a_relative_study_path_finds_its_suite_key(tmp_path, monkeypatch):
+    """A study given by a relative path with ``suite = "…"`` relative to it (as
+    ``reatool evaluate studies/eval_sdof_ida.toml`` from the repository root)."""
+    d = tmp_path / "studies"
+    d.mkdir()
+    _records(d / "rec", 1, 1.0)
+    (d / "suite.toml").write_text('directory = "rec"\n')
+    (d / "s.toml").write_text(_study_text("sdof_tmd.toml", 10.0, 'suite = "suite.toml"\n'
+                                          '[[excitation]]\nkind = "ground"\n'
+                                          'record = "elcentro"\n', "", LQ))
+    monkeypatch.chdir(tmp_path)
+    setup, store = run_evaluation("studies/s.toml", criteria=["J1"])
+    assert setup.records == ["R0"] and len(store.records) == 1
