@@ -5,6 +5,8 @@ store size per record equals size_store run directly on that record."""
 
 from __future__ import annotations
 
+import csv
+import json
 import math
 from pathlib import Path
 
@@ -13,6 +15,7 @@ import pytest
 from conftest import MODELS_DIR
 
 from reatool.analysis.criteria import criteria, run_responses
+from reatool.cli import main
 from reatool.electrical.storage import Battery
 from reatool.evaluation import run_evaluation
 from reatool.excitation import load_record
@@ -200,14 +203,23 @@ def test_event_study_evaluation_applies_the_events_per_record(tmp_path):
             by_record0[rec.stem]["runs"][0]["responses"]["disp_peak"], rel=1e-6)
 
 
-def test_store_size_per_record_equals_size_store(tmp_path):
+def test_store_size_per_record_equals_size_store(tmp_path, capsys):
     study, recs = _setup(tmp_path, "sdof_tmd_rea.toml", ELECTRICAL + SIZING, n=1,
                          seconds=2.0, controllers=LQ)
-    setup, store = run_evaluation(study, tmp_path / "rec")
-    assert setup.storage == ["battery"]
-    assert {"R4", "R5"} <= set(setup.criteria) and "R6" not in setup.criteria
-    (point,) = store.records.values()
-    got = {r["controller"]: r["criteria"] for r in point["runs"]}
+    out = tmp_path / "out"
+    assert main(["evaluate", str(study), "--suite", str(tmp_path / "rec"), "--json",
+                 "--no-plots", "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert {"R4", "R5"} <= set(res["criteria"]) and "R6" not in res["criteria"]
+    got = {r["controller"]: r["criteria"] for r in res["runs"]}
+    # the summary over the suite (one record: max = median = p84), the tidy table, the
+    # report
+    assert res["summary"]["LQ"]["R4"]["max"] == got["LQ"]["R4"]
+    with (out / "evaluation.csv").open() as f:
+        rows = [r for r in csv.DictReader(f) if r["criterion"] == "R4"]
+    assert [float(r["value"]) for r in rows if r["controller"] == "LQ"] == [got["LQ"]["R4"]]
+    assert main(["report", str(out)]) == 0
+    assert "| R4 |" in (out / "report.md").read_text()
     # directly: the record's study, the controller designed for it, a loop with a stiff
     # battery of the template, size_store
     st = load_study(_per_record_study(tmp_path, "sdof_tmd_rea.toml", ELECTRICAL + SIZING,
