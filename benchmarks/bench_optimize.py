@@ -36,6 +36,7 @@ import casadi
 import numpy as np
 from scipy.optimize import minimize
 
+from reatool.errors import ComputationError
 from reatool.optimize import DesignEvaluator, aggregate, optimize, problem_from_study
 from reatool.study import load_study
 
@@ -87,8 +88,11 @@ def _grid(ev, problem, budget: int):
     t0 = time.perf_counter()
     for z in itertools.product(axis, repeat=n):
         x = x_of(np.array(z))
-        pv = ev.evaluate(x, gradient=False)
         runs += 1
+        try:
+            pv = ev.evaluate(x, gradient=False)
+        except ComputationError:   # a diverging corner of the grid counts as infeasible
+            continue
         f = aggregate(pv.smooth[0], problem.objective)[0]
         if _feasible(problem, pv) and f < best:
             best, best_x = f, x

@@ -58,13 +58,14 @@ def smooth_peak(y, kind: str = "pnorm", sharpness: float | None = None,
             r = v / reference  # scaled: the same value, no under- or overflow
             return reference * (ca.sum1((r * r) ** (s / 2)) / n) ** (1.0 / s)
         beta = s / reference
-        # shift by the constant beta*reference: exact, and keeps the exponentials in range
-        c = s
+        # shift by beta*max(reference, peak): exact (the shift's derivative cancels), and
+        # keeps the exponentials in range however far the samples exceed the reference
+        c = ca.fmax(s, beta * ca.mmax(ca.fabs(v)))
         return (c + ca.log(ca.sum1(ca.exp(beta * v - c) + ca.exp(-beta * v - c)))) / beta
     v = np.asarray(y, float).ravel()
     if kind == "pnorm":
         r = v / reference
         return float(reference * np.mean((r * r) ** (s / 2)) ** (1.0 / s))
     beta = s / reference
-    c = s
+    c = max(s, beta * float(np.max(np.abs(v)))) if v.size else s
     return float((c + np.log(np.sum(np.exp(beta * v - c) + np.exp(-beta * v - c)))) / beta)

@@ -12,7 +12,11 @@ Jacobian with respect to ``v`` comes from one reverse (adjoint) sweep.  The chai
 ``x`` is ``dv/dx``: a model variable moves its entry of ``p`` and, for a continuous LQR,
 the redesigned gain through the Riccati derivative (``Tunables.model_dtheta``, as in
 :mod:`reatool.analysis.sensitivity`); a controller variable moves ``θ``
-(``Tunables.paths``); both scaled by the file-unit → SI factor of the path.
+(``Tunables.paths``); both scaled by the file-unit → SI factor of the path.  The
+electrical quantities (``energy.drawn_electrical``, ``line_voltage.peak``) read a third
+part of ``v``, the machines' ``Rs``, ``Kb`` and drives' ``on_state_drop`` (from the
+study's machine tables), which the variables ``electrical.<damper>.machine.Kb`` … move;
+they do not change the run (its actuator is the ideal torque source).
 """
 
 from __future__ import annotations
@@ -31,15 +35,24 @@ from reatool.control.tunables import Tunables
 from reatool.errors import ComputationError, InputError
 from reatool.evaluation import EvaluationContext, prepare_evaluation
 from reatool.optimize.problem import OptimizeProblem
-from reatool.optimize.quantities import quantity_expressions, quantity_outputs
+from reatool.optimize.quantities import (
+    ElectricalParameters,
+    electrical_dampers,
+    quantity_expressions,
+    quantity_outputs,
+)
 from reatool.simulate import ClosedLoop, design_context
 from reatool.study import study_from_dict
 from reatool.sweep import point_study, sweep_setup
 
-__all__ = ["Case", "PointValues", "DesignEvaluator", "MAPACCUM_BASE"]
+__all__ = ["Case", "PointValues", "DesignEvaluator", "MAPACCUM_BASE", "ELECTRICAL_FIELDS"]
 
 MAPACCUM_BASE = 20
 """``mapaccum`` nesting base of the differentiated runs (as the sensitivities')."""
+
+ELECTRICAL_FIELDS = ("machine.Rs", "machine.Kb", "drive.on_state_drop")
+"""The machine and drive numbers a variable ``electrical.<damper>.<field>`` may set (SI,
+as the electrical tables' bare numbers): they enter only the electrical quantities."""
 
 
 @dataclass
@@ -107,7 +120,10 @@ class DesignEvaluator:
                                                           for c in problem.constraints]
         self.windows = [problem.objective.start_time] + [c.start_time
                                                          for c in problem.constraints]
-        self.setup = sweep_setup(study, self.paths, [f"{v.key}.path" for v in vs])
+        self._electrical_setup(study, vs)
+        run_vars = [v for v in vs if v.path not in self._e_paths]
+        self.setup = sweep_setup(study, [v.path for v in run_vars],
+                                 [f"{v.key}.path" for v in run_vars])
         c0 = study.controller(problem.controller)
         why = refusal(c0)
         if why is not None:
@@ -118,7 +134,7 @@ class DesignEvaluator:
         # the file-unit -> SI factor of each path, at a point where every value is nonzero
         ref = np.array([v.start if v.start not in (None, 0.0) else
                         (v.lower if v.lower != 0 else v.upper) for v in vs])
-        si_ref = self._si_values(*self._design(ref)[1:])
+        si_ref = self._si_values(*self._design(ref)[1:], x=ref)
         self.factors = si_ref / ref
         _, plant0, c_nom, tun_nom = self._design(None)
         si_nom = self._si_values(plant0, c_nom, tun_nom)
@@ -132,6 +148,72 @@ class DesignEvaluator:
             start.append(min(max(s, v.lower), v.upper))
         self.start = np.array(start)
         self._build()
+
+    # --- the machines' numbers -------------------------------------------------------------
+    def _electrical_setup(self, study, vs) -> None:
+        """The electrical part of ``v``: names ``(damper, field)``, values, variables."""
+        plant = study.plant
+        needed = []
+        for q in self.quantities:
+            for d in electrical_dampers(q, plant):
+                if d not in needed:
+                    needed.append(d)
+        self._e_paths: dict[str, int] = {}
+        tables = getattr(study.electrical, "tables", {}) or {}
+        for v in vs:
+            if not v.path.startswith("electrical."):
+                continue
+            parts = v.path.split(".", 2)
+            if len(parts) < 3 or parts[2] not in ELECTRICAL_FIELDS:
+                raise InputError(f"{v.path}: expected electrical.<damper>.<field> with field "
+                                 f"one of {', '.join(ELECTRICAL_FIELDS)}", self.file,
+                                 f"{v.key}.path")
+            if parts[1] not in tables:
+                raise InputError(f"{v.path}: damper {parts[1]!r} has no machine table "
+                                 "([damper.actuator.machine] or [electrical.<damper>])",
+                                 self.file, f"{v.key}.path")
+            if not any(electrical_dampers(q, plant) for q in self.quantities):
+                raise InputError(f"{v.path} moves only the electrical quantities "
+                                 "(energy.drawn_electrical, line_voltage.peak), which the "
+                                 "objective and constraints do not use", self.file,
+                                 f"{v.key}.path")
+            if parts[1] not in needed:
+                needed.append(parts[1])
+        missing = [d for d in needed if d not in tables]
+        if missing:
+            raise InputError(f"the electrical quantities need a machine table for "
+                             f"{', '.join(missing)} ([damper.actuator.machine] in the model "
+                             "or [electrical.<damper>] machine = {…} in the study)", self.file,
+                             "optimize")
+        models = study.electrical.models() if needed else {}
+        self._e_names = [(d, f) for d in needed for f in ELECTRICAL_FIELDS]
+        vals, self._poles = [], {}
+        for d in needed:
+            dr = models[d].drive
+            vals += [dr.machine.Rs, dr.machine.Kb, dr.on_state_drop]
+            self._poles[d] = int(dr.machine.poles)
+        self._e0 = np.array(vals, float)
+        for v in vs:
+            if v.path.startswith("electrical."):
+                _, d, f = v.path.split(".", 2)
+                self._e_paths[v.path] = self._e_names.index((d, f))
+
+    def _e_values(self, x: np.ndarray | None) -> np.ndarray:
+        """The electrical part of ``v`` at a point (None: the study's)."""
+        e = self._e0.copy()
+        if x is not None:
+            for path, val in zip(self.paths, x, strict=True):
+                if path in self._e_paths:
+                    e[self._e_paths[path]] = float(val)
+        return e
+
+    def electrical_parameters(self, e) -> dict[str, ElectricalParameters]:
+        """``{damper: ElectricalParameters}`` from the electrical part ``e`` of ``v``."""
+        out = {}
+        for j, d in enumerate(dict.fromkeys(d for d, _ in self._e_names)):
+            out[d] = ElectricalParameters(Rs=e[3 * j], Kb=e[3 * j + 1], poles=self._poles[d],
+                                          on_state_drop=e[3 * j + 2])
+        return out
 
     # --- cases ---------------------------------------------------------------------------
     def _cases(self) -> list[Case]:
@@ -173,7 +255,8 @@ class DesignEvaluator:
     def _design(self, x: np.ndarray | None):
         """(study, plant, designed controller, tunables) at a point (None: the study)."""
         st = self.study if x is None else point_study(
-            self.setup, {p: float(v) for p, v in zip(self.paths, x, strict=True)})
+            self.setup, {p: float(v) for p, v in zip(self.paths, x, strict=True)
+                         if p not in self._e_paths})
         c = st.controller(self.problem.controller)
         case = self.cases[0]
         opts = dataclasses.replace(case.options, energy=False)
@@ -184,11 +267,14 @@ class DesignEvaluator:
             raise exc.located(st.path) from None
         return st, st.plant, c, c.tunables(ctx)
 
-    def _si_values(self, plant, c, tun: Tunables) -> np.ndarray:
+    def _si_values(self, plant, c, tun: Tunables, x: np.ndarray | None = None) -> np.ndarray:
         model = plant.parameter_paths()
+        e = self._e_values(x)
         out = []
         for v in self.problem.variables:
-            if v.path in model:
+            if v.path in self._e_paths:
+                out.append(float(e[self._e_paths[v.path]]))
+            elif v.path in model:
                 out.append(float(plant.p0[model[v.path]]))
             elif v.path in tun.paths:
                 out.append(float(tun.paths[v.path][0]))
@@ -201,19 +287,21 @@ class DesignEvaluator:
         return np.array(out)
 
     def _directions(self, plant, tun: Tunables) -> np.ndarray:
-        """``dv/dx`` (n_p + n_θ) × n_x, file units of x."""
+        """``dv/dx`` (n_p + n_θ + n_e) × n_x, file units of x."""
         model = plant.parameter_paths()
         n_p, n_t = plant.n_p, tun.theta0.size
-        S = np.zeros((n_p + n_t, len(self.paths)))
+        S = np.zeros((n_p + n_t + self._e0.size, len(self.paths)))
         for k, path in enumerate(self.paths):
             f = self.factors[k]
-            if path in model:
+            if path in self._e_paths:
+                S[n_p + n_t + self._e_paths[path], k] = f
+            elif path in model:
                 i = model[path]
                 S[i, k] = f
                 if tun.model_dtheta is not None:
-                    S[n_p:, k] = f * tun.model_dtheta(i)
+                    S[n_p:n_p + n_t, k] = f * tun.model_dtheta(i)
             else:
-                S[n_p:, k] = f * tun.paths[path][1]
+                S[n_p:n_p + n_t, k] = f * tun.paths[path][1]
         return S
 
     # --- the differentiated runs -------------------------------------------------------------
@@ -224,10 +312,12 @@ class DesignEvaluator:
         self._n_theta = tun.theta0.size
         pr = self.problem
         outs = sorted({i for q in self.quantities for i in quantity_outputs(q, plant)})
-        n_v = plant.n_p + tun.theta0.size
+        n_t = tun.theta0.size
+        n_v = plant.n_p + n_t + self._e0.size
         V = ca.MX.sym("v", n_v)
-        P, TH = V[:plant.n_p], V[plant.n_p:]
-        v0 = np.concatenate([plant.p0, tun.theta0])
+        P, TH = V[:plant.n_p], V[plant.n_p:plant.n_p + n_t]
+        elec = self.electrical_parameters(V[plant.n_p + n_t:])
+        v0 = np.concatenate([plant.p0, tun.theta0, self._e_values(self.start)])
         self._values, self._jacobians = [], []
         for case in self.cases:
             opts = dataclasses.replace(case.options, energy=False)
@@ -241,7 +331,7 @@ class DesignEvaluator:
             A, O = F(P, TH)
             firsts = [min(int(math.ceil(t0 / opts.dt - 1e-9)), loop.N * loop.n_sub - 1)
                       for t0 in self.windows]
-            exact = [quantity_expressions(loop, q, A, O, P, outs, first=f)[0]
+            exact = [quantity_expressions(loop, q, A, O, P, outs, first=f, electrical=elec)[0]
                      for q, f in zip(self.quantities, firsts, strict=True)]
             e0 = np.array(ca.Function("e", [V], [ca.vertcat(*exact)])(v0)).ravel()
             if not np.all(np.isfinite(e0)):
@@ -249,7 +339,7 @@ class DesignEvaluator:
                                        "finite (diverging?)")
             smooth = [quantity_expressions(loop, q, A, O, P, outs, first=f,
                                            smooth=pr.smooth, sharpness=pr.sharpness,
-                                           reference=abs(r) or 1.0)[1]
+                                           reference=abs(r) or 1.0, electrical=elec)[1]
                       for q, f, r in zip(self.quantities, firsts, e0, strict=True)]
             E, S = ca.vertcat(*exact), ca.vertcat(*smooth)
             self._values.append(ca.Function("values", [V], [E, S]))
@@ -271,7 +361,7 @@ class DesignEvaluator:
                 or tun.theta0.size != self._n_theta:
             raise ComputationError("the plant or controller structure changed between design "
                                    "points")
-        v = np.concatenate([plant.p0, tun.theta0])
+        v = np.concatenate([plant.p0, tun.theta0, self._e_values(x)])
         nq, nc = len(self.quantities), len(self.cases)
         ex, sm = np.zeros((nq, nc)), np.zeros((nq, nc))
         G = np.zeros((nq, nc, x.size)) if gradient else None

@@ -16,6 +16,17 @@ Names:
   ``force``, ``torque``, ``power``, ``shear``;
 - ``energy.drawn``: the work the drives put in, ``Σ ∫ F s' dt`` (the convention of
   :mod:`reatool.analysis.sensitivity`);
+- ``energy.drawn_electrical``: the energy the drives draw from the store — the work
+  ``Σ ∫ n Te s' dt`` plus the machine's copper loss ``2 Rs I²`` and the converter's
+  ``2 V_on |I|`` with ``I = Te/(P Kb)`` (the averaged model's formulas,
+  :mod:`reatool.electrical.averaged`, with the torque following its command: infinite
+  current-loop bandwidth, no ripple estimate, a lossless stiff store), from the run's
+  torque history, per damper with a machine table (``[damper.actuator.machine]`` or the
+  study's ``[electrical.<damper>]``);
+- ``<damper>.line_voltage.peak`` (and the group ``line_voltage.peak``): the line-to-line
+  voltage the drive must apply to the two conducting windings, ``2 Kb (P/2) ω_m + 2 Rs I``
+  with ``ω_m = n s'`` (what ``TorqueDrive.voltage_limited`` compares with the link): kept
+  below the link voltage, the averaged model's voltage limit never clips the torque;
 - the evaluation criteria that are functions of one run (:mod:`reatool.analysis.criteria`)
   by their numerators — ``J1`` (``drift_ratio.peak``, or ``drift.peak`` without story
   heights), ``J2`` (``acc.peak``), ``J3`` (``base.shear.peak``), ``J4``
@@ -24,6 +35,10 @@ Names:
   run of the same structure, which moves with model variables, so the optimiser uses the
   un-normalised quantity (the same optimum whenever the baseline is fixed).
 
+The electrical quantities depend on the machine's ``Rs``, ``Kb`` and the drive's
+``on_state_drop``: :class:`ElectricalParameters` holds them (numbers or CasADi
+expressions, so that ``electrical.<damper>.machine.Kb`` can be a design variable).
+
 Criteria that count (J15–J17), the ductilities and hysteretic work of Bouc–Wen stories and
 the ``max(p, 0)`` power sums are not offered: they are not differentiable or need the
 nonlinear run's energy records.
@@ -31,7 +46,9 @@ nonlinear run's energy records.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -39,8 +56,9 @@ from reatool.analysis.sensitivity import metric_expression
 from reatool.analysis.smooth import smooth_peak
 from reatool.errors import InputError
 
-__all__ = ["GROUPS", "CRITERION_QUANTITIES", "resolve_quantity", "check_quantity",
-           "quantity_outputs", "quantity_expressions", "si_unit"]
+__all__ = ["GROUPS", "CRITERION_QUANTITIES", "ELECTRICAL_QUANTITIES", "ElectricalParameters",
+           "resolve_quantity", "check_quantity", "electrical_dampers", "quantity_outputs",
+           "quantity_expressions", "si_unit"]
 
 GROUPS = ("drift", "drift_ratio", "disp", "vel", "acc", "stroke", "stroke_velocity", "force",
           "torque", "power", "shear")
@@ -50,7 +68,36 @@ CRITERION_QUANTITIES = {"J1": "drift_ratio.peak", "J2": "acc.peak", "J3": "base.
                         "J12": "stroke.peak", "R2": "energy.drawn"}
 """Criterion → the quantity the optimiser uses (its numerator)."""
 
-_SI = {"length": "m", "velocity": "m/s", "acceleration": "m/s^2", "force": "N",
+ELECTRICAL_QUANTITIES = ("energy.drawn_electrical", "line_voltage.peak")
+"""Quantities that need the machines' parameters (besides ``<damper>.line_voltage.peak``)."""
+
+
+@dataclass
+class ElectricalParameters:
+    """The numbers of one damper's machine and drive the electrical quantities use (SI).
+
+    Attributes
+    ----------
+    Rs : float or casadi.MX
+        Phase resistance [Ω].
+    Kb : float or casadi.MX
+        Emf constant [V·s/rad] (torque constant ``P Kb``).
+    poles : int
+    on_state_drop : float or casadi.MX
+        A switch's forward drop [V].
+    """
+
+    Rs: Any
+    Kb: Any
+    poles: int
+    on_state_drop: Any
+
+    @property
+    def torque_constant(self) -> Any:
+        """``P Kb`` [N·m/A] (two phases conducting)."""
+        return self.poles * self.Kb
+
+_SI = {"length": "m", "velocity": "m/s", "acceleration": "m/s^2", "force": "N", "voltage": "V",
        "power": "W", "torque": "N*m", "dimensionless": "", "energy": "J"}
 
 
@@ -71,6 +118,13 @@ def _parse(name: str, plant) -> tuple[str, list[str]]:
     q = resolve_quantity(name, plant)
     if q == "energy.drawn":
         return "drawn", []
+    actuated = [d.name for d in plant.model.dampers if d.actuator is not None]
+    if q == "energy.drawn_electrical" and actuated:
+        return "drawn_electrical", actuated
+    if q == "line_voltage.peak" and actuated:
+        return "voltage", actuated
+    if q.endswith(".line_voltage.peak") and q[:-len(".line_voltage.peak")] in actuated:
+        return "voltage", [q[:-len(".line_voltage.peak")]]
     out, _, stat = q.rpartition(".")
     if stat in ("rms", "peak"):
         if out in plant.output_names:
@@ -87,22 +141,34 @@ def check_quantity(name: str, plant, file=None, key: str = "quantity") -> None:
     except ValueError:
         raise InputError(
             f"{name!r} is not a differentiable quantity; use <output>.rms, <output>.peak, "
-            f"<group>.rms/.peak ({', '.join(GROUPS)}), energy.drawn or one of the criteria "
+            f"<group>.rms/.peak ({', '.join(GROUPS)}), energy.drawn, "
+            f"energy.drawn_electrical, [<damper>.]line_voltage.peak or one of the criteria "
             f"{', '.join(CRITERION_QUANTITIES)}", file, key) from None
 
 
 def si_unit(name: str, plant) -> str:
     """The SI unit of a quantity (``""`` for ratios)."""
     stat, outs = _parse(name, plant)
-    if stat == "drawn":
+    if stat in ("drawn", "drawn_electrical"):
         return "J"
+    if stat == "voltage":
+        return "V"
     return _SI.get(plant.output_kinds[plant.output_index(outs[0])], "")
+
+
+def electrical_dampers(name: str, plant) -> list[str]:
+    """The dampers whose machine parameters a quantity needs (none: ``[]``)."""
+    stat, outs = _parse(name, plant)
+    return outs if stat in ("drawn_electrical", "voltage") else []
 
 
 def quantity_outputs(name: str, plant) -> list[int]:
     """The plant outputs (indices) a quantity reads."""
     stat, outs = _parse(name, plant)
-    if stat == "drawn":
+    if stat == "voltage":
+        return [plant.output_index(f"{d}.{k}") for d in outs
+                for k in ("torque", "stroke_velocity")]
+    if stat in ("drawn", "drawn_electrical"):
         return [plant.output_index(f"{d.name}.{k}") for d in plant.model.dampers
                 for k in (("torque" if d.actuator is not None else "force"),
                           "stroke_velocity")]
@@ -111,7 +177,8 @@ def quantity_outputs(name: str, plant) -> list[int]:
 
 def quantity_expressions(loop, name: str, A, O, P, outputs: Sequence[int], *,
                          first: int = 0, smooth: str = "pnorm",
-                         sharpness: float | None = None, reference: float | None = None
+                         sharpness: float | None = None, reference: float | None = None,
+                         electrical: Mapping[str, ElectricalParameters] | None = None
                          ) -> tuple[ca.MX, ca.MX]:
     """The exact and the smooth expression of a quantity.
 
@@ -129,6 +196,8 @@ def quantity_expressions(loop, name: str, A, O, P, outputs: Sequence[int], *,
         The peak's surrogate (:func:`reatool.analysis.smooth.smooth_peak`).
     reference : float, optional
         The surrogate's fixed scale (the starting design's exact value); None: 1.
+    electrical : mapping of str to ElectricalParameters, optional
+        Per damper, its machine's numbers (the electrical quantities).
 
     Returns
     -------
@@ -140,6 +209,12 @@ def quantity_expressions(loop, name: str, A, O, P, outputs: Sequence[int], *,
         J, _, _ = metric_expression(loop, "energy.drawn", A, O, P, outputs=outputs)
         J = ca.MX(J) if not isinstance(J, ca.MX) else J
         return J, J
+    if stat in ("drawn_electrical", "voltage"):
+        missing = [d for d in outs if electrical is None or d not in electrical]
+        if missing:
+            raise ValueError(f"{name}: no machine parameters for {', '.join(missing)}")
+        return _electrical(loop, stat, outs, A, O, P, outputs, electrical, first, smooth,
+                           sharpness, reference)
     ys = [loop.output_history(O, pl.output_index(o), outputs)[:, first:] for o in outs]
     ref = 1.0 if not reference else float(reference)
     if stat == "rms":
@@ -149,4 +224,36 @@ def quantity_expressions(loop, name: str, A, O, P, outputs: Sequence[int], *,
         R = ca.vertcat(*r)
         return ca.mmax(R), smooth_peak(R, smooth, sharpness, ref)
     Y = ca.vertcat(*ys)
+    return ca.mmax(ca.fabs(Y)), smooth_peak(Y, smooth, sharpness, ref)
+
+
+def _electrical(loop, stat: str, dampers: list[str], A, O, P, outputs, electrical,
+                first: int, smooth: str, sharpness: float | None, reference: float | None):
+    """``energy.drawn_electrical`` or the line-voltage peak of ``dampers``.
+
+    The energy counts the whole run (as ``energy.drawn``): the drives' work, then each
+    machine's copper and converter losses with the torque held over each integration
+    step (its value at the step's start, as the averaged model's step holds it).
+    """
+    pl = loop.plant
+    dt = loop.options.dt
+    J = None
+    if stat == "drawn_electrical":
+        J, _, _ = metric_expression(loop, "energy.drawn", A, O, P, outputs=outputs)
+    vs = []
+    for d in dampers:
+        e = electrical[d]
+        te = loop.output_history(O, pl.output_index(f"{d}.torque"), outputs)
+        i = te / e.torque_constant
+        if stat == "drawn_electrical":
+            J = J + ca.sum2(2.0 * e.Rs * i * i + 2.0 * e.on_state_drop * ca.fabs(i)) * dt
+        else:
+            sv = loop.output_history(O, pl.output_index(f"{d}.stroke_velocity"), outputs)
+            omega = pl.screw_ratio(d, P) * sv
+            vs.append((2.0 * e.Kb * (e.poles / 2) * omega + 2.0 * e.Rs * i)[:, first:])
+    if J is not None:
+        J = ca.MX(J) if not isinstance(J, ca.MX) else J
+        return J, J
+    Y = ca.vertcat(*vs)
+    ref = 1.0 if not reference else float(reference)
     return ca.mmax(ca.fabs(Y)), smooth_peak(Y, smooth, sharpness, ref)
