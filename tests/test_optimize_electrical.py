@@ -55,10 +55,16 @@ voltage_limit = false
 ripple_loss = false
 
 [electrical.tmd]
-machine = {{ rated_power = "50 kW", voltage = "500 V", Rs = "0.11 ohm", Ls = "50 uH",
-            Kb = {kb}, poles = 2 }}
 drive = {{ control = "pwm", switching_frequency = "25 kHz", on_state_drop = "1.5 V" }}
 storage = {{ kind = "source", voltage = "5000 V" }}
+
+[electrical.tmd.machine]
+rated_power = "50 kW"
+voltage = "500 V"
+Rs = "0.11 ohm"
+Ls = "50 uH"
+Kb = {kb}
+poles = 2
 '''
     if variables:
         body += '''
