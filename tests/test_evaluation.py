@@ -20,7 +20,7 @@ import reatool as rt
 from reatool.analysis.criteria import criteria, run_responses
 from reatool.cli import main
 from reatool.control.base import Controller
-from reatool.evaluation import run_batch, run_evaluation
+from reatool.evaluation import prepare_evaluation, run_batch, run_evaluation
 from reatool.excitation import load_record
 from reatool.simulate import ClosedLoop, design
 from reatool.study import load_study
@@ -354,3 +354,17 @@ def test_a_different_evaluation_into_a_used_directory_needs_overwrite(tmp_path, 
     assert not (out / ".reatool.lock").exists()
     assert main(base + ["--scales", "0.5", "--overwrite"]) == 0
     assert ",0.5," in (out / "evaluation.csv").read_text()
+
+
+def test_relative_suite_of_a_study_loaded_by_a_relative_path(tmp_path, monkeypatch):
+    # studies/x.toml with suite = "suites/s.toml": resolved against the study's directory
+    # once (it was resolved twice when the study's own path was relative)
+    sub = tmp_path / "studies"
+    (sub / "suites").mkdir(parents=True)
+    _records(sub / "suites" / "rec", 2)
+    (sub / "suites" / "s.toml").write_text('directory = "rec"\n')
+    study = _study(sub, extra='suite = "suites/s.toml"')
+    monkeypatch.chdir(tmp_path)
+    setup = prepare_evaluation(Path("studies") / study.name)
+    assert setup.records == ["R0", "R1"]
+    assert setup.records == [r.name for r in rt.load_suite(sub / "suites" / "s.toml").records]

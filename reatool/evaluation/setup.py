@@ -146,7 +146,8 @@ def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str
     if ":" not in spec and not Path(spec).expanduser().is_absolute():
         candidate = study.base_dir / spec
         if candidate.exists():
-            spec = str(candidate)
+            # absolute: load_suite resolves a relative spec against base_dir once more
+            spec = str(candidate.resolve())
     return spec, "suite"
 
 

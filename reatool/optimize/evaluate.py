@@ -235,9 +235,7 @@ class DesignEvaluator:
             return out
         if st.path is None:
             raise InputError("cases = \"suite\" needs a study file", None, "optimize.cases")
-        # the study by its absolute path: evaluation resolves a relative suite against the
-        # study's directory twice when the study path is relative
-        setup = prepare_evaluation(Path(st.path).resolve())
+        setup = prepare_evaluation(Path(st.path))
         ctx = EvaluationContext(setup)
         names = setup.records
         chosen = names if cs.records is None else cs.records
