@@ -109,6 +109,27 @@ class DesignEvaluator:
     InputError
         An unknown or non-differentiable path, a controller without derivatives, a case
         that cannot be built.
+
+    Examples
+    --------
+    The REA study's energy drawn from the store and its gradient in the screw pitch [in]
+    and the machine's emf constant [V*s/rad], against a central difference:
+
+    >>> import numpy as np
+    >>> from reatool.study import load_study
+    >>> from reatool.optimize import problem_from_study
+    >>> st = load_study("studies/optimize_rea_energy.toml")
+    >>> ev = DesignEvaluator(st, problem_from_study(st))
+    >>> ev.quantities
+    ['energy.drawn_electrical', 'floor1.drift.peak', 'tmd.line_voltage.peak']
+    >>> pv = ev.evaluate(ev.start)
+    >>> pv.exact.shape, pv.gradient.shape    # (quantities, cases[, variables])
+    ((3, 1), (3, 1, 2))
+    >>> h = 1e-4 * ev.start[1]
+    >>> up, down = ev.start + [0, h], ev.start - [0, h]
+    >>> fd = (ev.evaluate(up, False).smooth - ev.evaluate(down, False).smooth) / (2 * h)
+    >>> bool(np.allclose(pv.gradient[:, 0, 1], fd[:, 0], rtol=1e-6, atol=1e-9))
+    True
     """
 
     def __init__(self, study, problem: OptimizeProblem):

@@ -290,6 +290,15 @@ def problem_from_study(study) -> OptimizeProblem:
         No table, an unknown key, reversed bounds, a start outside its bounds, an unknown
         or non-differentiable quantity, a bad aggregate, limit or case list, an unknown
         controller.  (Unknown parameter paths are found when the problem is set up.)
+
+    Examples
+    --------
+    >>> from reatool.study import load_study
+    >>> pr = problem_from_study(load_study("studies/optimize_rea_energy.toml"))
+    >>> pr.objective.quantity, [v.path for v in pr.variables]
+    ('energy.drawn_electrical', ['damper.tmd.actuator.screw_pitch', 'electrical.tmd.machine.Kb'])
+    >>> [(c.quantity, round(c.upper, 3)) for c in pr.constraints]   # limits in SI
+    [('floor1.drift.peak', 0.023), ('tmd.line_voltage.peak', 700.0)]
     """
     file = None if study.path is None else str(study.path)
     raw = study.raw.get("optimize")

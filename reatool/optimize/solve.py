@@ -43,7 +43,18 @@ ACTIVE_TOL = 1e-5
 
 def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
               ) -> tuple[float, np.ndarray | None]:
-    """A quantity over the cases (max, mean or percentile) and its gradient."""
+    """A quantity over the cases (max, mean or percentile) and its gradient.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from reatool.optimize import Objective
+    >>> aggregate(np.array([1.0, 3.0, 2.0]), Objective("J1", aggregate="max"))
+    (3.0, None)
+    >>> aggregate(np.array([1.0, 3.0, 2.0]), Objective("J1", aggregate="percentile",
+    ...                                                 percentile=75.0))
+    (2.5, None)
+    """
     v = np.asarray(values, float)
     n = v.size
     w = np.zeros(n)
@@ -348,6 +359,19 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
     ComputationError
         An infeasible problem (the constraints cannot be met within the bounds), a
         diverging run, a failure of IPOPT.
+
+    Examples
+    --------
+    Warburton's TMD tuning (``studies/optimize_warburton.toml``: mu = 0.02 on a 1 Hz
+    primary of 10 t) against its closed form ``k = m (2 pi f sqrt(1 - mu/2)/(1 + mu))^2``:
+
+    >>> import math
+    >>> res = optimize("studies/optimize_warburton.toml", check=False)
+    >>> res.status, res.paths
+    ('Solve_Succeeded', ['damper.tmd.stiffness', 'damper.tmd.damping'])
+    >>> k = 200.0 * (2 * math.pi * math.sqrt(1 - 0.01) / 1.02) ** 2
+    >>> abs(res.optimum[0] / k - 1) < 1e-5
+    True
     """
     t0 = time.perf_counter()
     if not isinstance(study, Study):
