@@ -168,8 +168,9 @@ def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str
         return None, None
     if ":" not in spec and not Path(spec).expanduser().is_absolute():
         candidate = study.base_dir / spec
-        if candidate.exists():  # absolute: the context reloads it without the study's dir
-            spec = str(candidate.absolute())
+        if candidate.exists():
+            # absolute: load_suite resolves a relative spec against base_dir once more
+            spec = str(candidate.resolve())
     return spec, "suite"
 
 
