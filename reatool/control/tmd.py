@@ -3,7 +3,11 @@
 A mass damper of mass ``m_d`` on a structure whose target mode has circular frequency
 ``ω_s`` and modal mass ``M*`` (mode shape 1 at the damper's host floor, the structure
 without its dampers, undamped) is tuned by a frequency ratio ``f = ω_d/ω_s`` and a
-damping ratio ``ζ_d`` that depend on the mass ratio ``μ = m_eff/M*``:
+damping ratio ``ζ_d`` that depend on the mass ratio ``μ = m_eff/M*``.  In a plan model
+(``plan = true``) the damper acts along a line at a point of its host's plate: the
+target is the lowest mode that moves that point more along the line than across it
+(:func:`host_mode`), and ``M*`` is that mode's mass with its shape normalised to 1 at the
+point along the line (``aᵀ φ_host = 1``, ``a`` the line's row):
 
 - ``den-hartog`` (harmonic force on an undamped primary, its displacement's peak
   response; Den Hartog 1956): ``f = 1/(1 + μ)``, ``ζ_d = sqrt(3μ / (8 (1 + μ)³))``;
@@ -22,15 +26,17 @@ detunes a damper tuned without it (:func:`detuning_warnings`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+from scipy.linalg import eigh
 
+from reatool.dynamics.topology import topology
 from reatool.errors import InputError
-from reatool.model.schema import Model
+from reatool.model.schema import Damper, Model, direction_row
 
-__all__ = ["TMD_RULES", "optimal_tuning", "host_mode", "TMDTuning", "tune_tmd",
-           "detuning_warnings", "DETUNING_LIMIT"]
+__all__ = ["TMD_RULES", "optimal_tuning", "structure_matrices", "host_mode", "TMDTuning",
+           "tune_tmd", "detuning_warnings", "DETUNING_LIMIT"]
 
 TMD_RULES = ("den-hartog", "warburton")
 
@@ -63,46 +69,93 @@ def optimal_tuning(mass_ratio: float, rule: str = "den-hartog") -> tuple[float, 
     raise InputError(f"unknown rule {rule!r}; known: {', '.join(TMD_RULES)}", key="--rule")
 
 
-def host_mode(model: Model, host: str, mode: int = 1) -> tuple[float, float, np.ndarray]:
-    """The structure's (no dampers, undamped) mode ``mode`` seen from a host level.
+def structure_matrices(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """``K, M`` of the structure without its dampers, in ``q`` (relative to the ground).
+
+    One assembly for every topology (:mod:`reatool.dynamics.topology`): ``K = Tᵀ diag(k) T``
+    over the links (planar stories, plan elements, with their elastic stiffness ``k``) and
+    ``M`` the levels' masses (plan levels: :meth:`Level.mass_matrix`, about the origin).
+    """
+    topo = topology(replace(model, dampers=()))
+    T = topo.link_matrix
+    k = np.array([lk.element.stiffness for lk in topo.links])
+    K = T.T @ (k[:, None] * T)
+    M = np.zeros((topo.n, topo.n))
+    for m in topo.masses:
+        b = list(m.dofs)
+        M[np.ix_(b, b)] = m.element.mass_matrix() if m.is_plan else m.element.mass
+    return K, M
+
+
+def _line_modes(w2: np.ndarray, V: np.ndarray, hd: list[int], row: np.ndarray,
+                perp: np.ndarray | None) -> list[int]:
+    """Mode indices (ascending frequency) whose host-point motion is more along the line
+    ``row`` than across it (``perp``, plan hosts), or every mode (planar hosts)."""
+    if perp is None:
+        return list(range(w2.size))
+    along = np.abs(row @ V[hd])
+    across = np.abs(perp @ V[hd])
+    scale = np.hypot(along, across)
+    return [j for j in range(w2.size) if along[j] > across[j] + 1e-9 * scale[j]]
+
+
+def host_mode(model: Model, host: str, mode: int = 1, *,
+              line: Damper | None = None) -> tuple[float, float, np.ndarray]:
+    """The structure's (no dampers, undamped) mode ``mode`` seen from a host point.
+
+    Parameters
+    ----------
+    model : Model
+    host : str
+        The host level.
+    mode : int
+        From 1.  Planar: the structure's mode ``mode``.  Plan models: the ``mode``-th
+        lowest of the modes that move the host point more along the damper's line than
+        across it (a symmetric building's x modes for a damper along x, whatever its
+        position).
+    line : Damper, optional
+        The damper whose line and position it is seen along (required for plan models).
 
     Returns
     -------
     omega : float
         Circular frequency [rad/s].
     modal_mass : float
-        ``M* = φᵀ M φ`` with ``φ`` normalised to 1 at the host [kg].
+        ``M* = φᵀ M φ`` with ``φ`` normalised to 1 at the host, along the damper's line
+        ``aᵀ φ_host = 1`` on a plan host [kg].
     shape : numpy.ndarray
-        ``φ`` over the levels (base, stories bottom to top), displacements relative to
-        the ground.
+        ``φ`` over the coordinates of the levels (base, stories bottom to top; ``uₓ, u_y,
+        θ`` each on a plan model), displacements relative to the ground.
     """
-    if model.plan:
-        raise InputError("TMD tuning is for planar models; a plan model (plan = true) has "
-                         "no single story stiffness per level (tune on its modal analysis)")
     levels = list(model.levels)
     names = [lv.name for lv in levels]
     if host not in names:
         raise InputError(f"unknown host {host!r} (levels: {', '.join(names)})")
-    n = len(levels)
-    m = np.array([lv.mass for lv in levels])
-    K = np.zeros((n, n))
-    for i, lv in enumerate(levels):  # level i hangs from level i − 1 (the ground for 0)
-        K[i, i] += lv.stiffness
-        if i > 0:
-            K[i - 1, i - 1] += lv.stiffness
-            K[i, i - 1] -= lv.stiffness
-            K[i - 1, i] -= lv.stiffness
-    s = 1.0 / np.sqrt(m)
-    w2, V = np.linalg.eigh(K * s[:, None] * s[None, :])
-    if not 1 <= mode <= n:
-        raise InputError(f"the structure has modes 1 to {n}, got {mode}", key="--mode")
-    phi = V[:, mode - 1] * s
+    K, M = structure_matrices(model)
+    w2, V = eigh(K, M)
     h = names.index(host)
-    if abs(phi[h]) < 1e-12 * np.abs(phi).max():
+    if model.plan:
+        if line is None:
+            raise InputError("a plan model's mode is seen along a damper's line",
+                             key="--tmd")
+        hd = [3 * h, 3 * h + 1, 3 * h + 2]
+        row = np.asarray(line.row, float)
+        c, s = line.direction
+        perp = np.asarray(direction_row((-s, c), line.position or (0.0, 0.0)), float)
+    else:
+        hd, row, perp = [h], np.ones(1), None
+    modes = _line_modes(w2, V, hd, row, perp)
+    if not 1 <= mode <= len(modes):
+        raise InputError(f"the structure has modes 1 to {len(modes)} along the damper's "
+                         f"line, got {mode}", key="--mode")
+    j = modes[mode - 1]
+    phi = V[:, j]
+    at = float(row @ phi[hd])
+    if abs(at) < 1e-12 * np.abs(phi).max():
         raise InputError(f"mode {mode} has a node at {host!r}: a damper there cannot act "
                          "on it", key="--tmd")
-    phi = phi / phi[h]
-    return float(math.sqrt(max(w2[mode - 1], 0.0))), float(phi @ (m * phi)), phi
+    phi = phi / at
+    return float(math.sqrt(max(w2[j], 0.0))), float(phi @ M @ phi), phi
 
 
 @dataclass(frozen=True)
@@ -201,7 +254,7 @@ def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
     (0.02, 0.9804, 0.0841)
     """
     d = _damper(model, damper)
-    omega, Ms, _ = host_mode(model, d.host, mode)
+    omega, Ms, _ = host_mode(model, d.host, mode, line=d)
     act = d.actuator
     jn2 = 0.0 if act is None else act.inertia * act.ratio ** 2
     bn2 = 0.0 if act is None else act.damping * act.ratio ** 2
