@@ -97,6 +97,9 @@ class EvaluationSetup:
         Whether the study has ``[[event]]`` tables.
     storage : list of str
         The store kinds sized per run (a ``[sizing]`` table's ``kinds``; empty without).
+    pairs : dict
+        Plan models: point name → the two records of a pair of components run together
+        (the first along x, the second along y); empty for planar models.
     """
 
     study_path: str
@@ -114,6 +117,7 @@ class EvaluationSetup:
     coupled: bool = False
     events: bool = False
     storage: list[str] = field(default_factory=list)
+    pairs: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def one_by_one(self) -> bool:
@@ -131,7 +135,7 @@ class EvaluationSetup:
                 "paths": ["record", "scale"], "points": self.points,
                 "controllers": self.controllers, "baseline": self.baseline,
                 "criteria": self.criteria, "tail": self.tail, "inputs": self.inputs,
-                "notes": self.notes}
+                "notes": self.notes, **({"pairs": self.pairs} if self.pairs else {})}
 
     @property
     def token(self) -> str:
@@ -239,13 +243,15 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
                                  "'baseline' and neither is passive; name the baseline",
                                  file, "baseline")
     wind = any(isinstance(e, Wind) for e in st.excitations) and rs is None
+    pairs: dict[str, list[str]] = {}
     if rs is None:
         if not st.excitations:
             raise InputError("no suite given (--suite or suite = …)", file, "suite")
         records = [STUDY_EXCITATION]
         suite_scales = (1.0,)
     else:
-        records = rs.names
+        pairs = _pairs(st, rs, file, key)
+        records = _point_names(rs.names, pairs)
         suite_scales = rs.scales
     sc = scale_list(list(scales), key="--scales") if scales is not None else suite_scales
     coupled = st.electrical is not None and st.electrical.coupled
@@ -263,6 +269,10 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
         crit = criterion_names(wind=wind, electrical=coupled, storage=storage)
     notes = ["the study's excitations are replaced by each record of the suite"
              if rs is not None else "the study's own excitations, scaled by each intensity"]
+    if pairs:
+        notes.append(f"plan model: each of the suite's {len(pairs)} pairs of components runs "
+                     "as one bidirectional excitation (the first component along x, the "
+                     "second along y), named after the pair")
     if st.events:
         notes.append("the study's [[event]] tables are applied (an event at or after a "
                      "run's end does not happen in it)")
@@ -279,7 +289,27 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
                            baseline=base, passive_baseline=passive, controllers=order,
                            records=records, tail=_tail(st), wind=wind,
                            inputs=_inputs(st, rs), notes=notes, coupled=coupled,
-                           events=bool(st.events), storage=storage)
+                           events=bool(st.events), storage=storage, pairs=pairs)
+
+
+def _pairs(study: Study, suite: RecordSuite, file: str, key: str | None
+           ) -> dict[str, list[str]]:
+    """A plan model's pairs of components (point name → the two records); planar: none."""
+    if not study.model.plan:
+        return {}
+    pairs = {p: list(names) for p, names in suite.pairs.items()}
+    paired = {n for names in pairs.values() for n in names}
+    for p in pairs:
+        if p in suite.names and p not in paired:
+            raise InputError(f"pair {p!r} has the name of a record of the suite; a plan "
+                             "model's point is named after its pair", file, key)
+    return pairs
+
+
+def _point_names(names: list[str], pairs: dict[str, list[str]]) -> list[str]:
+    """The suite's points in suite order: a pair at its first component, else a record."""
+    of = {n: p for p, two in pairs.items() for n in two}
+    return list(dict.fromkeys(of.get(n, n) for n in names))
 
 
 def sizing_of(study: Study) -> SizingSpec | None:
@@ -309,9 +339,13 @@ class EvaluationContext:
 
     # --- records and run options ---------------------------------------------------
     def excitations(self, record: str, scale: float) -> list:
-        """The excitations of a point: the record at the intensity factor."""
+        """The excitations of a point: the record at the intensity factor (a plan
+        model's pair: its first component along x, its second along y)."""
         if record == STUDY_EXCITATION and not self.base_records:
             return [scaled_excitation(e, scale) for e in self.study.excitations]
+        if record in self.setup.pairs:
+            a, b = (self.base_records[n].times(scale) for n in self.setup.pairs[record])
+            return [replace(a, direction=(1.0, 0.0)), replace(b, direction=(0.0, 1.0))]
         return [self.base_records[record].times(scale)]
 
     def duration(self, excitations: list) -> float:

@@ -11,7 +11,9 @@ dependency, ``pip install 'reatool[records]'``.
 Each component is a record of its own, named after its PEER file,
 ``RSN<sequence number>_<component with "/" as "_">`` (``RSN953_NORTHR_MUL009``).  Its
 ``meta`` holds ``set``, ``id`` (the set's record number), ``component`` (``a``/``b``),
-``rsn``, ``event``, ``year``, ``magnitude``, ``station``, ``pgv_peer`` [m/s] and
+``rsn``, ``event``, ``year``, ``magnitude``, ``station``, ``pgv_peer`` [m/s],
+``pair`` (``RSN<sequence number>``: the two components of a record are a pair, which an
+evaluation of a plan model runs as one bidirectional excitation) and
 ``normalization_factor`` — the set's factor ``NM_i = median(PGV_PEER) / PGV_PEER,i``
 (FEMA P695 eq. A-1: both components of a record share it), which FEMA P695
 normalisation applies (:mod:`reatool.excitation.scaling`).
@@ -88,6 +90,7 @@ def _load(set_name: str) -> tuple[GroundRecord, ...]:
                                   station=station, comp=cname)
         out.append(GroundRecord(dt=dt, acc=acc, name=name, source=source, meta={
             "set": set_name, "id": int(rid), "component": str(comp), "rsn": rsn,
+            "pair": f"RSN{rsn}",
             "event": event, "year": year, "magnitude": float(info["EarthquakeMagnitude"]),
             "station": station, "pgv_peer": float(info["PGVPEER"]) / 100.0,
             "normalization_factor": float(row["NormalizationFactor"])}))

@@ -31,9 +31,17 @@ with their own unit, ``g`` = standard gravity)::
     record_dt = 0.01                  # one-column text files: the step [s]
     scale = 1.2                       # optional factor of this record
     normalization = 0.65              # optional FEMA P695 normalisation factor
+    pair = "EQ1"                      # optional: this record and one other [[record]]
+                                      # with the same pair are the two horizontal
+                                      # components of one ground motion (first along
+                                      # x, second along y)
 
 Every record of a suite has its own name (both components of a FEMA P695 pair are two
-records); a name used twice is refused.  Any other key, a missing or malformed record
+records); a name used twice is refused.  The two components of a FEMA P695 record are a
+pair of their own (``meta["pair"]``, ``RSN953``); :attr:`RecordSuite.pairs` lists the
+pairs, which an evaluation of a plan model runs as one bidirectional excitation (planar
+models run every component on its own).  A ``pair`` name given to one record only, or to
+more than two, is refused.  Any other key, a missing or malformed record
 file, a bad ``scale_to`` raise :class:`~reatool.errors.InputError` naming the file and
 the key.
 """
@@ -65,7 +73,7 @@ FEMA_PREFIX = "fema-p695:"
 _SI = UnitSystem()
 _TOP = ("name", "description", "fema_p695", "directory", "select", "max_duration",
         "scale_to", "scales", "record")
-_RECORD = ("file", "name", "unit", "record_dt", "scale", "normalization")
+_RECORD = ("file", "name", "unit", "record_dt", "scale", "normalization", "pair")
 
 
 @dataclass
@@ -98,6 +106,17 @@ class RecordSuite:
     def names(self) -> list[str]:
         """The records' names, in suite order."""
         return [r.name for r in self.records]
+
+    @property
+    def pairs(self) -> dict[str, tuple[str, str]]:
+        """The pairs of components (``meta["pair"]``) whose two records are both in the
+        suite: pair name → (first, second) record names, in suite order."""
+        groups: dict[str, list[str]] = {}
+        for r in self.records:
+            p = r.meta.get("pair")
+            if p is not None:
+                groups.setdefault(str(p), []).append(r.name)
+        return {p: (g[0], g[1]) for p, g in groups.items() if len(g) == 2}
 
     @property
     def needs_first_mode(self) -> bool:
@@ -242,13 +261,29 @@ def suite_from_dict(data: dict, path: str | Path | None = None) -> RecordSuite:
     tables = data.get("record", [])
     if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
         raise InputError("expected an array of tables ([[record]])", file, "record")
+    declared: dict[str, list[int]] = {}
     for i, t in enumerate(tables):
         records.append(_record(t, file, f"record[{i + 1}]", base))
+        if "pair" in t:
+            declared.setdefault(records[-1].meta["pair"], []).append(i + 1)
+    for pair, where in declared.items():
+        if len(where) != 2:
+            raise InputError(f"pair {pair!r} names {len(where)} record(s) "
+                             f"({', '.join(f'record[{k}]' for k in where)}); a pair is two "
+                             "components", file, f"record[{where[0]}].pair")
     if "select" in data:
         records = _select(records, data["select"], file)
     if not records:
         raise InputError("the suite has no records (give fema_p695, directory or [[record]] "
                          "tables)", file, None)
+    counts: dict[str, int] = {}
+    for r in records:
+        if r.meta.get("pair") is not None:
+            counts[str(r.meta["pair"])] = counts.get(str(r.meta["pair"]), 0) + 1
+    for pair, k in counts.items():
+        if k > 2:
+            raise InputError(f"{k} records of the suite belong to pair {pair!r}; a pair is "
+                             "two components", file, "record")
     seen: dict[str, int] = {}
     for i, r in enumerate(records):
         if r.name in seen:
@@ -305,6 +340,8 @@ def _record(t: dict, file: Any, key: str, base: Path) -> GroundRecord:
     if "normalization" in t:
         meta["normalization_factor"] = _positive(t["normalization"], file,
                                                  f"{key}.normalization")
+    if "pair" in t:
+        meta["pair"] = _string(t, "pair", file, f"{key}.pair")
     return replace(rec, meta=meta)
 
 
