@@ -15,7 +15,7 @@ suite at every intensity factor ("points": record × scale).  The study file may
 The study's own excitations are replaced by each record; a plan model's point is a
 pair of components instead where the suite has pairs (:attr:`RecordSuite.pairs
 <reatool.excitation.suite.RecordSuite.pairs>`): the first along x, the second along y,
-named after the pair.  Its ``[electrical]`` coupling
+named after the pair.  The study's ``[electrical]`` coupling
 (fidelity "averaged" or "switching") and its ``[[event]]`` tables apply to every run as
 ``reatool run`` applies them (:func:`reatool.study.run.run_controller`); such runs go
 one by one (not batched as columns), and a coupled run reports its electrical account
