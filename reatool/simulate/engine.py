@@ -108,6 +108,7 @@ class MatrixLoop:
         self.mats, self.layout = mats, layout
         self.offsets = [int(o) for o in offsets]
         self.control = control
+        self._active = None  # (W3, the entries of w not zero in every column and step)
 
     def run(self, W3: np.ndarray, init: np.ndarray, times: np.ndarray,
             n_samples: Sequence[int], core: Callable | None = None) -> list[ColumnRun]:
@@ -166,11 +167,14 @@ class MatrixLoop:
     def forcing(self, W3: np.ndarray, s0: int, s1: int, ordered: bool = False) -> np.ndarray:
         """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·)
         (``ordered``: summed as :func:`_ordered_product`)."""
-        c = W3.shape[0]
         Wc = W3[:, s0:s1]
         if ordered:
             return _ordered_product(Wc, self.mats.W1.T)
-        return self.mats.forcing(Wc.reshape(-1, Wc.shape[2])).reshape(c, s1 - s0, -1)
+        if self._active is None or self._active[0] is not W3:
+            nw = self.mats.n_w
+            nz = np.any(W3.reshape(-1, 3, nw) != 0, axis=(0, 1))
+            self._active = (W3, np.flatnonzero(nz))
+        return self.mats.forcing(Wc, self._active[1])
 
     # --- the loop in numpy ----------------------------------------------------------
     def core_blas(self, W3, state, times, N, X, U, flows, Zs, Bs):

@@ -360,16 +360,21 @@ class LoopMatrices:
         return 0 if self.rate is None else self.n_x - self.nu0
 
     # --- many rows at once ------------------------------------------------------------
-    def forcing(self, W3: np.ndarray) -> np.ndarray:
+    def forcing(self, W3: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         """The disturbance's part of each step, one row per step (and column).
 
         ``exact``: ``W1 w3`` (rows of length n_x); ``rk4``: ``H w`` at the step's start,
-        middle and end (rows of length 3 n_x).
+        middle and end (rows of length 3 n_x).  ``W3``: rows of ``w3`` (leading axes
+        kept); ``active``: the entries of ``w`` that are not zero in every row (the others
+        are skipped: a ground motion leaves every wind force zero).
         """
-        if self.kind == "exact":
-            return W3 @ self.W1.T
         nw = self.n_w
-        return np.hstack([W3[:, k * nw:(k + 1) * nw] @ self.H.T for k in range(3)])
+        idx = np.arange(nw) if active is None else np.asarray(active, int)
+        if self.kind == "exact":
+            cols = np.concatenate([idx + k * nw for k in range(3)])
+            return W3[..., cols] @ self.W1[:, cols].T
+        HT = self.H[:, idx].T
+        return np.concatenate([W3[..., idx + k * nw] @ HT for k in range(3)], axis=-1)
 
     def energy_exact(self, X: np.ndarray, U: np.ndarray, W3: np.ndarray,
                      X1: np.ndarray) -> np.ndarray:
