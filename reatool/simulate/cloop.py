@@ -12,7 +12,8 @@ below; the RK4 step multiplies the sparse ``A₀`` row by row.
 
 The library is compiled by :func:`reatool.numerics.compile_shared` (a temporary
 directory, cached by a hash of the source) and called through ``ctypes`` for chunks
-of samples, the disturbance's forcing of each chunk computed beforehand with numpy.
+of samples; the disturbance's forcing is computed in the loop from the entries of ``w``
+that act (a ground motion: one of them).
 """
 
 from __future__ import annotations
@@ -99,8 +100,8 @@ static void forms(const int* qp, const int* qi, const double* qv, const double* 
 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
-int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
-        const double* times,
+int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const double* FM,
+        const double* W3, const double* times,
         const double* p, const double* M1, const double* M2,
         const int* ap, const int* ai, const double* av,
         const int* rp, const int* ri, const double* rv,
@@ -126,10 +127,10 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
   double* zn = malloc(sizeof(double) * (c * NZC + 1));
   double* y = malloc(sizeof(double) * (c * NX + 1));
   double* ujs = malloc(sizeof(double) * (c * NU + 1));
+  double* wfull = calloc(NW + 1, sizeof(double));  /* one column's w (the others zero) */
   int n_alive = 0;
   for (int b = 0; b < c; ++b) n_alive += alive[b];
   for (int k = k0; k < k1 && n_alive > 0; ++k) {
-    const int kc = k - k0;
     const double t = times[k];
     if (ZS) {
       for (int b = 0; b < c; ++b) {
@@ -138,8 +139,10 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
       }
     }
     for (int b = 0; b < c; ++b) {  /* the command of every column */
+      const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
+      for (int a = 0; a < NA; ++a) wfull[AIDX[a]] = wk[a];
       arg[0] = x + (size_t)b * NX;
-      arg[1] = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NW;
+      arg[1] = wfull;
       arg[2] = z + (size_t)b * NZC;
       arg[3] = &t;
       arg[4] = p;
@@ -153,9 +156,7 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
       memcpy(bb, ucmd + (size_t)b * NU, sizeof(double) * NU);
     }
     for (int j = 0; j < NSUB; ++j) {
-      const size_t sc = (size_t)kc * NSUB + j;  /* step within the chunk */
       const size_t sg = (size_t)k * NSUB + j;   /* step of the run */
-      const size_t SC = (size_t)(k1 - k0) * NSUB;  /* steps of the chunk */
       const int o = OFFSETS[j];
       for (int b = 0; b < c; ++b) {
         memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
@@ -163,8 +164,16 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
         memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
       }
 #if EXACT
-      for (int b = 0; b < c; ++b)
-        memcpy(y + (size_t)b * NX, F + ((size_t)b * SC + sc) * NX, sizeof(double) * NX);
+      for (int b = 0; b < c; ++b) {  /* the forcing FM w3 of the entries that act */
+        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
+        double* yb = y + (size_t)b * NX;
+        for (int i = 0; i < NX; ++i) {
+          double a = 0.0;
+          const double* r = FM + (size_t)i * 3 * NA;
+          for (int q = 0; q < 3 * NA; ++q) a += r[q] * wb[q];
+          yb[i] = a;
+        }
+      }
       gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, x, M1, y);
       gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NU, NX, ujs, M2, y);
       memcpy(x, y, sizeof(double) * c * NX);
@@ -172,8 +181,14 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
       for (int b = 0; b < c; ++b) {
         double* xb = x + (size_t)b * NX;
         const double* ub = ujs + (size_t)b * NU;
-        const double* Fb = F + ((size_t)b * SC + sc) * 3 * NX;
-        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NW;
+        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
+        double Fb[3 * NX];  /* H w at start, middle and end */
+        for (int m = 0; m < 3; ++m)
+          for (int i = 0; i < NX; ++i) {
+            double a = 0.0;
+            for (int q = 0; q < NA; ++q) a += FM[(size_t)i * NA + q] * wb[m * NA + q];
+            Fb[m * NX + i] = a;
+          }
         double xs[NX], kk[4][NX], e[NFORM_ > 0 ? NFORM_ : 1];
         double ek[4][NFORM_ > 0 ? NFORM_ : 1];
         double zz[NZ];
@@ -209,8 +224,9 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
             if (NFORM > 0) {
               for (int i = 0; i < NX; ++i) zz[i] = xs[i];
               for (int q = 0; q < NU; ++q) zz[NX + q] = ub[q];
-              for (int q = 0; q < NW; ++q)
-                zz[NX + NU + q] = wb[q] * cA + wb[NW + q] * cM + wb[2 * NW + q] * cB;
+              for (int q = 0; q < NW; ++q) zz[NX + NU + q] = 0.0;
+              for (int q = 0; q < NA; ++q)
+                zz[NX + NU + AIDX[q]] = wb[q] * cA + wb[NA + q] * cM + wb[2 * NA + q] * cB;
               forms(qp, qi, qv, zz, ek[st]);
             }
           }
@@ -237,6 +253,7 @@ int run(int k0, int k1, int c, int S, int NT, const double* F, const double* W3,
     }
   }
   free(arg); free(res); free(iw); free(w); free(ucmd); free(zn); free(y); free(ujs);
+  free(wfull);
 #if NH > 0
   free(rarg); free(rres); free(riw); free(rw);
 #endif
@@ -320,15 +337,15 @@ class CLoop:
         """The compiled library (compiled now where it is not cached)."""
         lib = ctypes.CDLL(str(compile_shared(self.source, FLAGS, name="reatool_loop")))
         lib.run.restype = ctypes.c_int
-        lib.run.argtypes = ([ctypes.c_int] * 5 + [_DP] * 6 + [_IP, _IP, _DP] * 3
+        lib.run.argtypes = ([ctypes.c_int] * 6 + [_IP] + [_DP] * 6 + [_IP, _IP, _DP] * 3
                             + [_DP] * 3 + [_IP, _IP] + [_DP] * 6 + [ctypes.c_void_p] * 2)
         return lib
 
-    def core(self, W3, state, times, N, X, U, flows, Zs, Bs):
-        """:meth:`MatrixLoop.core_blas`, compiled (same arguments and results)."""
+    def core(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
+        """:meth:`MatrixLoop.core_blas`, compiled (same arguments and results; the
+        forcing of the entries ``active`` computed in the loop)."""
         mats, lay = self.ml.mats, self.ml.layout
         lib = self.library
-        n_sub = lay.n_sub
         x, z, buf = (np.ascontiguousarray(v, float).copy() for v in state)
         c = x.shape[0]
         alive = np.ones(c, np.int32)
@@ -350,17 +367,19 @@ class CLoop:
             q3 = _csr(None, 1)
         p = np.ascontiguousarray(mats.p, float)
         times = np.ascontiguousarray(times, float)
-        chunk = self.ml.chunk(c) // n_sub
+        chunk = N  # samples per call (the forcing is computed in the loop)
         fp, fv = _blas("dgemm"), _blas("dgemv")
         dummy = np.zeros(1)
         S = X.shape[1]
-        W3 = np.ascontiguousarray(W3)
+        W3 = np.ascontiguousarray(W3, float)
+        aidx = np.ascontiguousarray(np.append(np.asarray(active, np.int32), 0), np.int32)
+        FM = np.ascontiguousarray(np.append(mats.forcing_matrix(active).ravel(), 0.0))
         Fl = flows if flows is not None else dummy
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
-            F = np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub))
             n_alive = lib.run(
-                k0, k1, c, S, N, _p(F), _p(W3), _p(times), _p(p), _p(M1), _p(M2),
+                k0, k1, c, S, N, len(active), _p(aidx), _p(FM), _p(W3), _p(times), _p(p),
+                _p(M1), _p(M2),
                 *(_p(v) for v in a3), *(_p(v) for v in r3), *(_p(v) for v in q3),
                 _p(x), _p(z), _p(buf), _p(alive), _p(done),
                 _p(X), _p(U), _p(Fl), _p(Zs), _p(Bs), _p(finals), fp, fv)

@@ -45,8 +45,8 @@ from reatool.numerics import blas_threads, compile_function, compiler_available
 from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.cloop import CLoop
 from reatool.simulate.diagnosis import divergence_hint
-from reatool.simulate.disturbance import sample_data
-from reatool.simulate.engine import EXPAND_STATES, MatrixLoop, step_disturbance
+from reatool.simulate.disturbance import sample_data, step_data
+from reatool.simulate.engine import EXPAND_STATES, MatrixLoop
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulate.matrices import LoopMatrices, loop_matrices
 from reatool.simulate.options import RunOptions
@@ -665,8 +665,8 @@ class ClosedLoop:
         if initial is None:  # a run from rest: nothing left over from an earlier run
             self.controller.start_run()
         if engine in ("blas", "compiled"):
-            W = self.data(excitations)
-            out = self._columns([W], self.initial_state(initial)[None, :], [self.N], engine)
+            out = self._columns([excitations], self.initial_state(initial)[None, :],
+                                [self.N], engine)
             col = out[0]
             return self.result_from_records(col.records, col.final, use, engine)
         W = self.data(excitations)
@@ -679,14 +679,16 @@ class ClosedLoop:
                 O, final = self.stepping(W, initial, pa)
         return self.result(O, final, use, engine)
 
-    def _columns(self, Ws: Sequence[np.ndarray], init: np.ndarray, n_samples: Sequence[int],
-                 engine: str):
-        """Run columns on a matrix-form engine (``blas`` or ``compiled``)."""
+    def _columns(self, excitation_sets: Sequence[Sequence], init: np.ndarray,
+                 n_samples: Sequence[int], engine: str):
+        """Run columns (one per excitation set) on a matrix-form engine (``blas`` or
+        ``compiled``), with the disturbance entries the sets load
+        (:func:`~reatool.simulate.disturbance.step_data`)."""
         ml = self.matrix_loop
-        W3 = np.stack([step_disturbance(W, self.plant.n_w, self.n_sub) for W in Ws])
+        W3, active = step_data(excitation_sets, self.plant, self.options, self.t0)
         core = self.c_loop.core if engine == "compiled" else None
         with blas_threads(1):
-            return ml.run(W3, init, self._times(), n_samples, core)
+            return ml.run(W3, init, self._times(), n_samples, core, active)
 
     def run_batch(self, excitation_sets: Sequence[Sequence], *,
                   durations: Sequence[float] | None = None, parameters=None,
@@ -787,17 +789,19 @@ class ClosedLoop:
         """Columns at this loop's parameters (see :meth:`run_columns`)."""
         use = self.path(path)
         engine = self.engine(path, calls=calls)
-        Ws = [self.data(ex) for ex in excitation_sets]
         init = self.initial_state()
         out: list[Result | ComputationError] = []
         if engine in ("blas", "compiled"):
-            cols = self._columns(Ws, np.repeat(init[None, :], len(Ws), axis=0), n_samples,
+            cols = self._columns(excitation_sets,
+                                 np.repeat(init[None, :], len(excitation_sets), axis=0),
+                                 n_samples,
                                  engine)
             for col in cols:
                 out.append(self._checked(lambda col=col: self.result_from_records(
                     col.records, col.final, use, engine)))
             return out
         pa = self.actuator.params()
+        Ws = [self.data(ex) for ex in excitation_sets]
         with blas_threads(1):
             for W, n in zip(Ws, n_samples, strict=True):
                 if use == "symbolic":

@@ -30,7 +30,8 @@ from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.matrices import LoopMatrices
 from reatool.simulate.result import DeferredOutputs
 
-__all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "step_disturbance"]
+__all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "active_entries", "compact_w3",
+           "expand_w3", "step_disturbance"]
 
 _CHUNK_VALUES = 1 << 22
 """Forcing values computed at a time (a chunk of steps × columns × states)."""
@@ -69,12 +70,40 @@ def step_disturbance(W: np.ndarray, n_w: int, n_sub: int) -> np.ndarray:
     return W[idx, :].transpose(2, 0, 1).reshape(N * n_sub, 3 * n_w)
 
 
-def _outputs(om, X, U, Wa, p) -> DeferredOutputs | np.ndarray:
-    """The outputs of a column's steps, computed when read (or now, where some rows need
-    the plant's own expressions)."""
+def active_entries(W3: np.ndarray, n_w: int) -> np.ndarray:
+    """The entries of ``w`` not zero at some step of some column of ``W3`` (rows of
+    ``3 n_w`` values: :func:`step_disturbance`)."""
+    return np.flatnonzero(np.any(W3.reshape(-1, 3, n_w) != 0, axis=(0, 1)))
+
+
+def compact_w3(W3: np.ndarray, active: np.ndarray, n_w: int) -> np.ndarray:
+    """Rows of ``3 n_w`` disturbance values (start, middle, end) cut to the entries
+    ``active``: rows of ``3 n_a`` values in the same order."""
+    active = np.asarray(active, int)
+    return W3[..., np.concatenate([active + k * n_w for k in range(3)])]
+
+
+def expand_w3(W3: np.ndarray, active: np.ndarray, n_w: int) -> np.ndarray:
+    """The inverse of :func:`compact_w3` (the other entries zero)."""
+    active = np.asarray(active, int)
+    out = np.zeros(W3.shape[:-1] + (3 * n_w,))
+    out[..., np.concatenate([active + k * n_w for k in range(3)])] = W3
+    return out
+
+
+def _outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
+    """The outputs of a column's steps (``W3`` compact: the entries ``active``), computed
+    when read (or now, where some rows need the plant's own expressions)."""
+    nw = om.Dw.shape[1]
+
+    def w():
+        out = np.zeros((W3.shape[0], nw))
+        out[:, active] = W3[:, :len(active)]
+        return out
+
     if om.rows:
-        return om(X, U, Wa, p)
-    return DeferredOutputs(lambda: om(X, U, Wa, p), lambda r: om.row(r, X, U, Wa, p))
+        return om(X, U, w(), p)
+    return DeferredOutputs(lambda: om(X, U, w(), p), lambda r: om.row(r, X, U, w(), p))
 
 
 @dataclass
@@ -108,17 +137,18 @@ class MatrixLoop:
         self.mats, self.layout = mats, layout
         self.offsets = [int(o) for o in offsets]
         self.control = control
-        self._active = None  # (W3, the entries of w not zero in every column and step)
 
     def run(self, W3: np.ndarray, init: np.ndarray, times: np.ndarray,
-            n_samples: Sequence[int], core: Callable | None = None) -> list[ColumnRun]:
+            n_samples: Sequence[int], core: Callable | None = None,
+            active: np.ndarray | None = None) -> list[ColumnRun]:
         """Run every column.
 
         Parameters
         ----------
-        W3 : numpy.ndarray, shape (n_columns, n_steps, 3 n_w)
+        W3 : numpy.ndarray, shape (n_columns, n_steps, 3 n_w) or (…, 3 n_a)
             Per column and step the disturbance at start, middle and end
-            (:func:`step_disturbance`).
+            (:func:`step_disturbance`), all entries of ``w`` or only ``active`` ones
+            (:func:`compact_w3`).
         init : numpy.ndarray, shape (n_columns, layout.size)
             Initial run states.
         times : numpy.ndarray, shape (n_samples,)
@@ -127,6 +157,9 @@ class MatrixLoop:
             Samples per column (each at most ``len(times)``).
         core : callable, optional
             A compiled core with the signature of :meth:`core_blas` (default: that).
+        active : numpy.ndarray of int, optional
+            The entries of ``w`` that ``W3`` holds (default: all; the loop then steps
+            only those not zero somewhere, :func:`active_entries`).
 
         Notes
         -----
@@ -138,6 +171,11 @@ class MatrixLoop:
         c = init.shape[0]
         N = int(max(n_samples))
         S = N * n_sub
+        nw = mats.n_w
+        if active is None:
+            active = active_entries(W3[:, :S], nw)
+            W3 = compact_w3(W3[:, :S], active, nw)
+        active = np.asarray(active, int)
         W3 = np.ascontiguousarray(W3[:, :S])
         X = np.empty((c, S, mats.n_x))
         U = np.empty((c, S, mats.n_u))
@@ -149,8 +187,8 @@ class MatrixLoop:
         blocks = lay.split(init.T)
         state = [np.ascontiguousarray(blocks[k].T, float) for k in ("x", "z", "buf")]
         run_core = self.core_blas if core is None else core
-        done, finals = run_core(W3, state, times[:N], N, X, U, flows, Zs, Bs)
-        return self._finish(W3, init, X, U, flows, done, finals, n_samples, Zs, Bs)
+        done, finals = run_core(W3, state, times[:N], N, X, U, flows, Zs, Bs, active)
+        return self._finish(W3, active, init, X, U, flows, done, finals, n_samples, Zs, Bs)
 
     def chunk(self, c: int) -> int:
         """Steps whose forcing is computed at once (a multiple of the sample's steps)."""
@@ -164,21 +202,23 @@ class MatrixLoop:
         operations (:data:`EXPAND_STATES`)."""
         return self.mats.kind == "exact" and self.mats.n_x <= EXPAND_STATES
 
-    def forcing(self, W3: np.ndarray, s0: int, s1: int, ordered: bool = False) -> np.ndarray:
-        """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·)
-        (``ordered``: summed as :func:`_ordered_product`)."""
+    def forcing(self, W3: np.ndarray, s0: int, s1: int, active: np.ndarray,
+                ordered: bool = False) -> np.ndarray:
+        """The forcing of steps ``s0:s1`` of every column, shape (columns, steps, ·), from
+        compact ``W3`` (the entries ``active``; ``ordered``: summed as
+        :func:`_ordered_product`, the zero entries skipped change no sum)."""
         Wc = W3[:, s0:s1]
         if ordered:
-            return _ordered_product(Wc, self.mats.W1.T)
-        if self._active is None or self._active[0] is not W3:
-            nw = self.mats.n_w
-            nz = np.any(W3.reshape(-1, 3, nw) != 0, axis=(0, 1))
-            self._active = (W3, np.flatnonzero(nz))
-        return self.mats.forcing(Wc, self._active[1])
+            M = self.mats.forcing_matrix(active)
+            if M.shape[1] == 0:
+                return np.zeros(Wc.shape[:-1] + (self.mats.n_x,))
+            return _ordered_product(Wc, M.T)
+        return self.mats.forcing(Wc, active)
 
     # --- the loop in numpy ----------------------------------------------------------
-    def core_blas(self, W3, state, times, N, X, U, flows, Zs, Bs):
-        """Steps 1–3 of every sample, in Python with numpy products.
+    def core_blas(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
+        """Steps 1–3 of every sample, in Python with numpy products (``W3`` compact:
+        the entries ``active`` of ``w``).
 
         Fills ``X``, ``U`` (and the RK4 ``flows``; ``Zs``, ``Bs``: the controller state
         and delay line at each sample's start, where given).  Returns ``done`` (samples
@@ -187,6 +227,7 @@ class MatrixLoop:
         """
         mats, lay = self.mats, self.layout
         n_sub, nu, nb, nw = lay.n_sub, mats.n_u, lay.n_buf, mats.n_w
+        na = len(active)
         x, z, buf = state
         c = x.shape[0]
         exact = mats.kind == "exact"
@@ -202,10 +243,12 @@ class MatrixLoop:
             s0 = k * n_sub
             if s0 % chunk == 0:
                 base = s0
-                F = self.forcing(W3, s0, min(s0 + chunk, N * n_sub), ordered)
+                F = self.forcing(W3, s0, min(s0 + chunk, N * n_sub), active, ordered)
             if Zs is not None:
                 Zs[:, k], Bs[:, k] = z, buf
-            u_cmd, z_next = self.control(x, W3[:, s0, :nw], z, times[k])
+            w0 = np.zeros((c, nw))
+            w0[:, active] = W3[:, s0, :na]
+            u_cmd, z_next = self.control(x, w0, z, times[k])
             buf = np.hstack([u_cmd, buf[:, :nb - nu]]) if nb > nu else u_cmd
             for j in range(n_sub):
                 s = s0 + j
@@ -218,7 +261,8 @@ class MatrixLoop:
                 elif exact:
                     x = x @ P1T + uj @ U1T + F[:, s - base]
                 else:
-                    x, e = mats.rk4_step(x, uj, F[:, s - base], W3[:, s])
+                    x, e = mats.rk4_step(x, uj, F[:, s - base],
+                                         expand_w3(W3[:, s], active, nw))
                     if flows is not None:
                         flows[:, s] = e
             z = z_next
@@ -234,7 +278,7 @@ class MatrixLoop:
         return done, finals
 
     # --- records after the loop -----------------------------------------------------------
-    def _finish(self, W3, init, X, U, flows, done, finals, n_samples, Zs, Bs
+    def _finish(self, W3, active, init, X, U, flows, done, finals, n_samples, Zs, Bs
                 ) -> list[ColumnRun]:
         mats, lay = self.mats, self.layout
         n_sub, nw, p = lay.n_sub, mats.n_w, mats.p
@@ -250,11 +294,11 @@ class MatrixLoop:
                 xf, zf, buff = X[b, m], Zs[b, k], Bs[b, k]
             else:
                 xf, zf, buff = finals[b]
-            Y = _outputs(mats.outputs, Xb, Ub, Wb[:, :nw], p)
+            Y = _outputs(mats.outputs, Xb, Ub, Wb, active, p)
             if lay.n_e:
                 if mats.kind == "exact":
                     X1 = np.vstack([Xb[1:], xf[None, :]])
-                    fl = mats.energy_exact(Xb, Ub, Wb, X1)
+                    fl = mats.energy_exact(Xb, Ub, expand_w3(Wb, active, nw), X1)
                 else:
                     fl = flows[b, :m]
                 E = np.cumsum(np.vstack([E0[b][None, :], fl]), axis=0)

@@ -360,21 +360,30 @@ class LoopMatrices:
         return 0 if self.rate is None else self.n_x - self.nu0
 
     # --- many rows at once ------------------------------------------------------------
+    def forcing_matrix(self, active: np.ndarray | None = None) -> np.ndarray:
+        """The matrix of :meth:`forcing` for the entries ``active`` of ``w``: ``exact``
+        the columns of ``W1`` of their start, middle and end values (n_x × 3 n_a);
+        ``rk4`` the columns of ``H`` (n_x × n_a)."""
+        idx = np.arange(self.n_w) if active is None else np.asarray(active, int)
+        if self.kind == "exact":
+            return self.W1[:, np.concatenate([idx + k * self.n_w for k in range(3)])]
+        return self.H[:, idx]
+
     def forcing(self, W3: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         """The disturbance's part of each step, one row per step (and column).
 
         ``exact``: ``W1 w3`` (rows of length n_x); ``rk4``: ``H w`` at the step's start,
         middle and end (rows of length 3 n_x).  ``W3``: rows of ``w3`` (leading axes
-        kept); ``active``: the entries of ``w`` that are not zero in every row (the others
-        are skipped: a ground motion leaves every wind force zero).
+        kept), all entries of ``w`` or, given ``active``, only those (compact rows of
+        length 3 n_a, :func:`reatool.simulate.engine.compact_w3`; the others are zero
+        and skipped — a ground motion leaves every wind force zero).
         """
-        nw = self.n_w
-        idx = np.arange(nw) if active is None else np.asarray(active, int)
+        M = self.forcing_matrix(active)
         if self.kind == "exact":
-            cols = np.concatenate([idx + k * nw for k in range(3)])
-            return W3[..., cols] @ self.W1[:, cols].T
-        HT = self.H[:, idx].T
-        return np.concatenate([W3[..., idx + k * nw] @ HT for k in range(3)], axis=-1)
+            return W3 @ M.T
+        na = M.shape[1]
+        return np.concatenate([W3[..., k * na:(k + 1) * na] @ M.T for k in range(3)],
+                              axis=-1)
 
     def energy_exact(self, X: np.ndarray, U: np.ndarray, W3: np.ndarray,
                      X1: np.ndarray) -> np.ndarray:
