@@ -477,7 +477,11 @@ def reatool_cmd(*args) -> list[str]:
 
 
 def timed(cmd, repeat: int, cwd=None) -> float:
+    """Median wall time of new processes, after one that writes the bytecode caches (as an
+    installed package has them: PYTHONDONTWRITEBYTECODE is dropped)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=cwd)
     ts = []
     for _ in range(repeat):
         t = time.perf_counter()

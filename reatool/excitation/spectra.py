@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from reatool.errors import InputError
 from reatool.units import G0
@@ -103,6 +102,8 @@ def sdof_response(acc: np.ndarray, dt: float, period: float, damping: float = 0.
     (b11, b12), (b21, b22) = B
     num = [b12, b11 - a22 * b12 + a12 * b22, -a22 * b11 + a12 * b21]
     den = [1.0, -(a11 + a22), a11 * a22 - a12 * a21]
+    from scipy.signal import lfilter  # here: scipy.signal takes ~0.5 s to import
+
     u = lfilter(num, den, acc)
     if acc.size and acc[0] != 0.0:
         # the filter starts from the state B[:, 1] a_0 (no past input); the oscillator

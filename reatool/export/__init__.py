@@ -11,15 +11,40 @@
 - :mod:`.opensees`: an OpenSeesPy script of the building;
 - :mod:`.histories`: time histories as NetCDF / CSV / NPZ with units, tables as Parquet
   with a units sidecar.
+
+The names below load their submodule when first used (PEP 562): writing a time history
+(:mod:`.histories`, which ``reatool run`` does) imports neither scipy.signal nor the code
+generators.
 """
 
-from reatool.export.ccode import CExport, c_identifier, compile_shared, write_c
-from reatool.export.linear import LinearModel, controller_design, linear_model
-from reatool.export.names import from_control_name, signal_units, to_control_name
-from reatool.export.opensees import write_opensees
-from reatool.export.systems import controller_gains, controller_system, to_control, to_scipy
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_API: dict[str, str] = {
+    "CExport": "ccode", "c_identifier": "ccode", "compile_shared": "ccode", "write_c": "ccode",
+    "LinearModel": "linear", "controller_design": "linear", "linear_model": "linear",
+    "from_control_name": "names", "signal_units": "names", "to_control_name": "names",
+    "write_opensees": "opensees",
+    "controller_gains": "systems", "controller_system": "systems", "to_control": "systems",
+    "to_scipy": "systems",
+}
 
 __all__ = ["LinearModel", "linear_model", "controller_design", "to_control", "to_scipy",
            "controller_system", "controller_gains", "to_control_name", "from_control_name",
            "signal_units", "CExport", "c_identifier", "write_c", "compile_shared",
            "write_opensees"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'reatool.export' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"reatool.export.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(__all__) | set(globals()))

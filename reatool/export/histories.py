@@ -88,7 +88,8 @@ def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Pa
     units = result.units(plant)
     if fmt == "npz":
         with path.open("wb") as fh:
-            np.savez_compressed(
+            np.savez(  # uncompressed: float histories shrink little, compressing took
+                # longer than the run of a small study
                 fh, t=result.t, x=result.x, y=result.y, u=result.u, work=result.work,
                 x_final=result.x_final, state_names=np.array(result.state_names),
                 output_names=np.array(result.output_names),

@@ -53,6 +53,15 @@ def _ordered_product(x: np.ndarray, MT: np.ndarray) -> np.ndarray:
     return y
 
 
+def _ordered_rows(x: np.ndarray, MT: np.ndarray) -> np.ndarray:
+    """:func:`_ordered_product` of rows ``x`` (2-D) in two operations: the products, then
+    their sum over the middle axis (numpy sums a non-contiguous axis term after term, in
+    order — the same bits)."""
+    if MT.shape[0] == 0:
+        return np.zeros((x.shape[0], MT.shape[1]))
+    return np.multiply(x[:, :, None], MT[None, :, :]).sum(axis=1)
+
+
 def step_disturbance(W: np.ndarray, n_w: int, n_sub: int) -> np.ndarray:
     """Per integration step, the disturbance at its start, middle and end.
 
@@ -250,6 +259,7 @@ class MatrixLoop:
             w0[:, active] = W3[:, s0, :na]
             u_cmd, z_next = self.control(x, w0, z, times[k])
             buf = np.hstack([u_cmd, buf[:, :nb - nu]]) if nb > nu else u_cmd
+            u_terms: dict[int, np.ndarray] = {}  # U1 u per delay-line entry (held)
             for j in range(n_sub):
                 s = s0 + j
                 o = self.offsets[j]
@@ -257,7 +267,9 @@ class MatrixLoop:
                 X[:, s] = x
                 U[:, s] = uj
                 if ordered:  # (P1 x + U1 u) + W1 w3, as the expanded graph
-                    x = (_ordered_product(x, P1T) + _ordered_product(uj, U1T)) + F[:, s - base]
+                    if o not in u_terms:
+                        u_terms[o] = _ordered_rows(uj, U1T)
+                    x = (_ordered_rows(x, P1T) + u_terms[o]) + F[:, s - base]
                 elif exact:
                     x = x @ P1T + uj @ U1T + F[:, s - base]
                 else:
