@@ -153,6 +153,12 @@ def quadratic_augmented(A: Any, B: Any, H: Any) -> np.ndarray:
     return M
 
 
+SQUARE_STATES = CARE_SMALL
+"""Above this many states :func:`zoh_quadratic` squares the half step's exponential for
+the full step (one exponential of the augmented generator instead of two: ~0.4 s at 402
+states)."""
+
+
 def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
                   ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Exact step of ``x' = A x + B u + H w`` with ``u`` held and ``w`` quadratic.
@@ -172,11 +178,13 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     M = quadratic_augmented(A, B, H)
     L = quadratic_coefficients(nw, dt)
     o = nx + nu
-    out = []
-    for tau in (0.5 * dt, dt):  # two exponentials: the square of the half step's differs
-        E = sla.expm(M * tau)[:nx]  # in the last bits, which adaptive controllers amplify
-        out.append((E[:, :nx], E[:, nx:o], E[:, o:] @ L))
-    return out
+    if nx > SQUARE_STATES:  # the full step as the square of the half step's exponential
+        Eh = sla.expm(M * (0.5 * dt))
+        Es = (Eh[:nx], (Eh @ Eh)[:nx])
+    else:  # two exponentials: the square of the half step's differs in the last bits,
+        Es = tuple(sla.expm(M * tau)[:nx] for tau in (0.5 * dt, dt))  # which adaptive
+        # controllers amplify (the models of the dissertation's examples)
+    return [(E[:, :nx], E[:, nx:o], E[:, o:] @ L) for E in Es]
 
 
 def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
@@ -222,7 +230,10 @@ def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
         r = residual(X)
         if not np.isfinite(r) or r >= res:
             break
+        converging = r < 0.01 * res  # still quadratic: another step gains digits
         P, res = X, r
+        if not converging:  # at the rounding floor (each step a Lyapunov solve, ~n³)
+            break
     if not np.all(np.isfinite(P)) or np.linalg.eigvals(A - G @ P).real.max() >= 0:
         raise np.linalg.LinAlgError("no stabilising solution")
     return P

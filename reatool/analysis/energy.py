@@ -172,12 +172,12 @@ def power_samples(result, plant, p=None) -> tuple[np.ndarray, np.ndarray]:
     t2 = np.column_stack([result.t, result.t + result.dt]).ravel()
     if not names:
         return t2, np.zeros((2 * N, 0))
-    iP = [result.output_names.index(f"{d}.power") for d in names]
-    P0 = result.y[:, iP]
+    power = [f"{d}.power" for d in names]
+    P0 = result.y[:, [result.output_names.index(n) for n in power]]
     pv = plant.p0 if p is None else np.asarray(p, float)
     x_next = np.vstack([result.x[1:], result.x_final[None, :]])
-    y_end = np.array(plant.h.map(N)(x_next.T, result.u.T, np.zeros((plant.n_w, N)), pv)).T
-    P1 = y_end[:, [plant.output_index(f"{d}.power") for d in names]]
+    P1 = np.array(plant.output_function(power).map(N)(
+        x_next.T, result.u.T, np.zeros((plant.n_w, N)), pv)).T
     p2 = np.stack([P0, P1], axis=1).reshape(2 * N, len(names))
     return t2, p2
 

@@ -35,6 +35,7 @@ ground reaction unchanged.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -150,6 +151,23 @@ class Plant:
     def param_index(self, name: str) -> int:
         """Position of a named parameter (``story.floor1.stiffness``)."""
         return _lookup(self.param_names, name, "parameter")
+
+    def output_function(self, names: Sequence[str]) -> ca.Function:
+        """``y = g(x, u, w, p)``: the named outputs only (the expressions of :attr:`h`,
+        the same operations: the same numbers), built once per set of names."""
+        key = tuple(names)
+        cache = self._output_functions
+        if key not in cache:
+            rows = [self.output_index(n) for n in key]
+            y = self.h(self.x, self.u, self.w, self.p)
+            cache[key] = ca.Function("outputs", [self.x, self.u, self.w, self.p],
+                                     [y[rows] if rows else ca.SX(0, 1)],
+                                     ["x", "u", "w", "p"], ["y"])
+        return cache[key]
+
+    @cached_property
+    def _output_functions(self) -> dict:
+        return {}
 
     @cached_property
     def jacobians(self) -> ca.Function:
