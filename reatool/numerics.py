@@ -366,7 +366,10 @@ def blas_threads(n: int = 1) -> Iterator[None]:
     states 50 times slower.  Uses threadpoolctl where it is installed; else does nothing.
     """
     controller = _threadpools()
-    if controller is None:
+    if controller is None or all(  # already at most n (e.g. OPENBLAS_NUM_THREADS=1): a
+            # limit costs ~0.1 ms, as much as a small run
+            (lc.num_threads or 1) <= n for lc in controller.lib_controllers
+            if lc.user_api == "blas"):
         yield
         return
     with controller.limit(limits=n, user_api="blas"):

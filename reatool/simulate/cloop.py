@@ -40,8 +40,6 @@ FLAGS = ("-O3", "-march=native")
 
 _CHUNK_VALUES = 1 << 22
 
-_DP = ctypes.POINTER(ctypes.c_double)
-_IP = ctypes.POINTER(ctypes.c_int)
 
 _TEMPLATE = r"""
 #include <math.h>
@@ -337,8 +335,9 @@ class CLoop:
         """The compiled library (compiled now where it is not cached)."""
         lib = ctypes.CDLL(str(compile_shared(self.source, FLAGS, name="reatool_loop")))
         lib.run.restype = ctypes.c_int
-        lib.run.argtypes = ([ctypes.c_int] * 6 + [_IP] + [_DP] * 6 + [_IP, _IP, _DP] * 3
-                            + [_DP] * 3 + [_IP, _IP] + [_DP] * 6 + [ctypes.c_void_p] * 2)
+        # the arrays as addresses (c_void_p): converting 27 typed pointers per call cost
+        # as much as a small run's loop; :meth:`core` makes each of the right dtype
+        lib.run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 29
         return lib
 
     def core(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
@@ -397,12 +396,8 @@ class CLoop:
 
 
 def _p(a):
-    """A ctypes pointer to an array's data (NULL for None)."""
-    if a is None:
-        return None
-    if a.dtype == np.int32:
-        return a.ctypes.data_as(_IP)
-    return a.ctypes.data_as(_DP)
+    """The address of an array's data (NULL for None)."""
+    return None if a is None else a.ctypes.data
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
