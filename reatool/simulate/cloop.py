@@ -13,7 +13,7 @@ below; the RK4 step multiplies the sparse ``A₀`` row by row.
 The library is compiled by :func:`reatool.numerics.compile_shared` (a temporary
 directory, cached by a hash of the source) and called through ``ctypes`` for chunks
 of samples; the disturbance's forcing is computed in the loop from the entries of ``w``
-that act (a ground motion: one of them).
+that act where they are few (a ground motion: one), else beforehand with numpy.
 """
 
 from __future__ import annotations
@@ -30,13 +30,19 @@ from reatool.numerics import compile_shared, compiled_path, compiler_available
 from reatool.simulate.engine import MatrixLoop
 from reatool.simulate.layout import BLOWUP
 
-__all__ = ["CLoop", "OWN_KERNEL_STATES", "FLAGS"]
+__all__ = ["CLoop", "FORCING_IN_LOOP", "OWN_KERNEL_STATES", "FLAGS"]
 
 OWN_KERNEL_STATES = 32
 """Up to this many states the exact step's products use the loop's own kernel (a BLAS
 call costs more than the product)."""
 
 FLAGS = ("-O3", "-march=native")
+
+FORCING_IN_LOOP = 12
+"""Up to this many disturbance values per step (3 per entry of ``w`` that acts) the
+compiled loop computes the forcing itself (a ground motion: 3); above, it is computed
+beforehand for chunks of samples (wind on every story: a dense product that BLAS does
+faster than the loop)."""
 
 _CHUNK_VALUES = 1 << 22
 
@@ -99,7 +105,7 @@ static void forms(const int* qp, const int* qi, const double* qv, const double* 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
 int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const double* FM,
-        const double* W3, const double* times,
+        const double* F, const double* W3, const double* times,
         const double* p, const double* M1, const double* M2,
         const int* ap, const int* ai, const double* av,
         const int* rp, const int* ri, const double* rv,
@@ -155,6 +161,8 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
     }
     for (int j = 0; j < NSUB; ++j) {
       const size_t sg = (size_t)k * NSUB + j;   /* step of the run */
+      const size_t sc = (size_t)(k - k0) * NSUB + j;  /* step within the chunk (F) */
+      const size_t SC = (size_t)(k1 - k0) * NSUB;  /* steps of the chunk */
       const int o = OFFSETS[j];
       for (int b = 0; b < c; ++b) {
         memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
@@ -162,9 +170,10 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
         memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
       }
 #if EXACT
-      for (int b = 0; b < c; ++b) {  /* the forcing FM w3 of the entries that act */
+      for (int b = 0; b < c; ++b) {  /* the forcing: given (F) or FM w3 of the entries */
         const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
         double* yb = y + (size_t)b * NX;
+        if (F) { memcpy(yb, F + ((size_t)b * SC + sc) * NX, sizeof(double) * NX); continue; }
         for (int i = 0; i < NX; ++i) {
           double a = 0.0;
           const double* r = FM + (size_t)i * 3 * NA;
@@ -181,7 +190,8 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
         const double* ub = ujs + (size_t)b * NU;
         const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
         double Fb[3 * NX];  /* H w at start, middle and end */
-        for (int m = 0; m < 3; ++m)
+        if (F) memcpy(Fb, F + ((size_t)b * SC + sc) * 3 * NX, sizeof(double) * 3 * NX);
+        else for (int m = 0; m < 3; ++m)
           for (int i = 0; i < NX; ++i) {
             double a = 0.0;
             for (int q = 0; q < NA; ++q) a += FM[(size_t)i * NA + q] * wb[m * NA + q];
@@ -337,7 +347,7 @@ class CLoop:
         lib.run.restype = ctypes.c_int
         # the arrays as addresses (c_void_p): converting 27 typed pointers per call cost
         # as much as a small run's loop; :meth:`core` makes each of the right dtype
-        lib.run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 29
+        lib.run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 30
         return lib
 
     def core(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
@@ -345,6 +355,7 @@ class CLoop:
         forcing of the entries ``active`` computed in the loop)."""
         mats, lay = self.ml.mats, self.ml.layout
         lib = self.library
+        n_sub = lay.n_sub
         x, z, buf = (np.ascontiguousarray(v, float).copy() for v in state)
         c = x.shape[0]
         alive = np.ones(c, np.int32)
@@ -366,7 +377,10 @@ class CLoop:
             q3 = _csr(None, 1)
         p = np.ascontiguousarray(mats.p, float)
         times = np.ascontiguousarray(times, float)
-        chunk = N  # samples per call (the forcing is computed in the loop)
+        # the forcing of few entries (a ground motion) in the loop; of many (wind on every
+        # story) computed beforehand for a chunk of samples by BLAS, as the loop's products
+        given = 3 * len(active) > FORCING_IN_LOOP
+        chunk = self.ml.chunk(c) // n_sub if given else N
         fp, fv = _blas("dgemm"), _blas("dgemv")
         dummy = np.zeros(1)
         S = X.shape[1]
@@ -376,8 +390,11 @@ class CLoop:
         Fl = flows if flows is not None else dummy
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
+            F = (np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub, active))
+                 if given else None)
             n_alive = lib.run(
-                k0, k1, c, S, N, len(active), _p(aidx), _p(FM), _p(W3), _p(times), _p(p),
+                k0, k1, c, S, N, len(active), _p(aidx), _p(FM), _p(F), _p(W3), _p(times),
+                _p(p),
                 _p(M1), _p(M2),
                 *(_p(v) for v in a3), *(_p(v) for v in r3), *(_p(v) for v in q3),
                 _p(x), _p(z), _p(buf), _p(alive), _p(done),
