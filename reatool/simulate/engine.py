@@ -10,6 +10,9 @@ product.  Per controller sample:
 3. ``n_sub`` integration steps (:class:`~reatool.simulate.matrices.LoopMatrices`): the
    exact step ``x⁺ = Φ x + Γu u + F`` with the disturbance's part ``F`` computed for a
    whole chunk of steps beforehand (one matrix–matrix product), or RK4 in matrix form.
+   The disturbance is held only for the entries of ``w`` that act (compact rows,
+   :func:`compact_w3`; :func:`reatool.simulate.disturbance.step_data` samples the
+   excitations straight into them): a ground motion is one entry of hundreds.
 
 Only the states and inputs are recorded inside the loop; outputs and energy flows follow
 after it for every step and column at once (matrix–matrix products).  Two cores run
