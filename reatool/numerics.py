@@ -184,7 +184,12 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     else:  # two exponentials: the square of the half step's differs in the last bits,
         Es = tuple(sla.expm(M * tau)[:nx] for tau in (0.5 * dt, dt))  # which adaptive
         # controllers amplify (the models of the dissertation's examples)
-    return [(E[:, :nx], E[:, nx:o], E[:, o:] @ L) for E in Es]
+    out = [(E[:, :nx], E[:, nx:o], E[:, o:] @ L) for E in Es]
+    if nx > SQUARE_STATES:  # subnormal entries (far floors' coupling over one step,
+        # < 2.2e-308) made every product with the step's matrices ~20 % slower
+        out = [tuple(np.where(np.abs(m) < np.finfo(float).tiny, 0.0, m) for m in t)
+               for t in out]
+    return out
 
 
 def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
