@@ -24,9 +24,7 @@ twice.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -41,7 +39,7 @@ from reatool.study.run import run_controller
 from reatool.study.sizing import size_run
 from reatool.sweep import Progress, SweepStore
 from reatool.sweep.cluster import close_client, dask_client
-from reatool.sweep.pool import die_with_parent
+from reatool.sweep.pool import run_in_pool
 
 __all__ = ["FILES", "run_points", "run_evaluation", "evaluation_store"]
 
@@ -263,21 +261,9 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
 
 
 def _run_pool(setup: EvaluationSetup, chunks, workers: int, finish) -> None:
-    import multiprocessing as mp
-
     context(setup)  # loaded before the fork: the workers inherit it
     small = [[item] for chunk in chunks for item in chunk]  # spread over the workers
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
-                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
-        futs = [ex.submit(run_points, setup, c) for c in small]
-        try:
-            for f in cf.as_completed(futs):
-                finish(f.result())
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+    run_in_pool(run_points, [(setup, c) for c in small], workers, finish)
 
 
 def _run_dask(setup: EvaluationSetup, chunks, client, finish) -> None:

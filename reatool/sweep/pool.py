@@ -4,12 +4,15 @@ A pool of ``--workers`` processes runs one point each at a time; each needs a po
 (:func:`reatool.simulate.memory.run_memory`) and the interpreter (:data:`WORKER_BYTES`):
 :func:`pool_size` refuses a pool that would not fit in the memory available, and
 :func:`batch_size` shrinks a batched call's points to what fits.  Workers end with their
-parent (:func:`die_with_parent`, the pool's initializer).
+parent (:func:`die_with_parent`, the pool's initializer); :func:`run_in_pool` is the one
+pool that sweeps and evaluations run their points in.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import ctypes
+import multiprocessing as mp
 import os
 import signal
 import sys
@@ -19,7 +22,8 @@ import time
 from reatool.resources import available_memory, format_bytes, require_memory
 from reatool.simulate.memory import run_memory
 
-__all__ = ["die_with_parent", "WORKER_BYTES", "point_bytes", "batch_size", "pool_size"]
+__all__ = ["die_with_parent", "run_in_pool", "WORKER_BYTES", "point_bytes", "batch_size",
+           "pool_size"]
 
 
 def die_with_parent(parent: int) -> None:
@@ -90,3 +94,25 @@ def pool_size(st, workers: int, n_points: int) -> int:
                    f"about {format_bytes(each)})", key="--workers",
                    hint=f"use --workers {max(fit or 1, 1)} or fewer", available=avail)
     return workers
+
+
+def run_in_pool(fn, calls, workers: int, finish) -> None:
+    """Run ``fn(*args)`` for each ``args`` of ``calls`` in ``workers`` processes and hand
+    each result to ``finish`` as it completes.
+
+    Processes are forked where the platform can (no re-import of the caller's
+    ``__main__``: scripts without a main guard work; no start-up import of casadi in
+    every worker), else spawned; each ends with its parent (:func:`die_with_parent`).
+    An error (or an interrupt) cancels the calls not yet started and is raised.
+    """
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
+        futs = [ex.submit(fn, *args) for args in calls]
+        try:
+            for f in cf.as_completed(futs):
+                finish(f.result())
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise

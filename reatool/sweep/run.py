@@ -26,12 +26,10 @@ as failed with its reason; the others go on.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import copy
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -55,7 +53,7 @@ from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.cluster import close_client, dask_client
 from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
-from reatool.sweep.pool import batch_size, die_with_parent, pool_size
+from reatool.sweep.pool import batch_size, pool_size, run_in_pool
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "sweep_setup", "point_study", "run_point", "run_sweep",
@@ -559,22 +557,8 @@ def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) ->
         for pid, params in todo:
             finish(run_point(setup, pid, params))
         return
-    import multiprocessing as mp
-
     workers = pool_size(st, workers, len(todo))
-    # fork where there is one: no re-import of the caller's __main__ (scripts without a
-    # main guard work) and no start-up import of casadi in every worker
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
-                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
-        futs = [ex.submit(run_point, setup, pid, params) for pid, params in todo]
-        try:
-            for f in cf.as_completed(futs):
-                finish(f.result())
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+    run_in_pool(run_point, [(setup, pid, params) for pid, params in todo], workers, finish)
 
 
 def _run_dask(setup: SweepSetup, todo, client, finish) -> None:
