@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from reatool.cli import main
 from reatool.model import Model, load_model
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -226,8 +227,6 @@ def model_dict() -> Callable[[str], dict]:
 
 def run_cli(capsys, *argv) -> tuple[int, str, str]:
     """``reatool ARGV`` in this process: (exit status, stdout, stderr), never a traceback."""
-    from reatool.cli import main
-
     code = main([str(a) for a in argv])
     cap = capsys.readouterr()
     assert "Traceback" not in cap.err
@@ -239,3 +238,24 @@ def one_line(err: str) -> str:
     lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
     assert len(lines) == 1, err
     return lines[0]
+
+
+ELCENTRO_AT2 = Path(__file__).resolve().parents[1] / "reatool" / "data" / "elcentro_1940_ns.AT2"
+
+
+def elcentro_windows(d: Path, n: int, seconds: float, *, start: int = 0, stride: int = 150,
+                     prefix: str = "R") -> list[Path]:
+    """``n`` AT2 files ``<prefix><k>.AT2`` in ``d``: windows of El Centro N-S, each
+    ``seconds`` long, the k-th from sample ``start + stride·k`` (short records for
+    suites)."""
+    d.mkdir(exist_ok=True)
+    text = ELCENTRO_AT2.read_text().splitlines()
+    vals = " ".join(text[4:]).split()
+    m = int(seconds / 0.01) + 1
+    out = []
+    for k in range(n):
+        p = d / f"{prefix}{k}.AT2"
+        chunk = vals[start + stride * k:start + stride * k + m]
+        p.write_text("\n".join(text[:3] + [f"NPTS= {m}, DT= .0100 SEC"] + chunk) + "\n")
+        out.append(p)
+    return out

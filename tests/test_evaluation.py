@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MODELS_DIR
+from conftest import MODELS_DIR, elcentro_windows
 
 import reatool as rt
 from reatool.analysis.criteria import criteria, run_responses
@@ -26,22 +26,8 @@ from reatool.simulate import ClosedLoop, design
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
-ELCENTRO = ROOT / "reatool" / "data" / "elcentro_1940_ns.AT2"
 
 
-def _records(d: Path, n: int = 3, seconds: float = 4.0) -> list[Path]:
-    """``n`` AT2 files: windows of El Centro, each ``seconds`` long."""
-    d.mkdir(exist_ok=True)
-    text = ELCENTRO.read_text().splitlines()
-    vals = " ".join(text[4:]).split()
-    m = int(seconds / 0.01) + 1
-    out = []
-    for k in range(n):
-        p = d / f"R{k}.AT2"
-        chunk = vals[150 * k:150 * k + m]
-        p.write_text("\n".join(text[:3] + [f"NPTS= {m}, DT= .0100 SEC"] + chunk) + "\n")
-        out.append(p)
-    return out
 
 
 STUDY = """
@@ -81,7 +67,7 @@ def _study(tmp_path: Path, extra: str = "", more: str = "", *, hyst="false", non
 
 
 def _suite(tmp_path: Path, body: str = "", n: int = 3, seconds: float = 4.0) -> Path:
-    _records(tmp_path / "rec", n, seconds)
+    elcentro_windows(tmp_path / "rec", n, seconds)
     p = tmp_path / "suite.toml"
     p.write_text('directory = "rec"\n' + body)
     return p
@@ -361,7 +347,7 @@ def test_relative_suite_of_a_study_loaded_by_a_relative_path(tmp_path, monkeypat
     # once (it was resolved twice when the study's own path was relative)
     sub = tmp_path / "studies"
     (sub / "suites").mkdir(parents=True)
-    _records(sub / "suites" / "rec", 2)
+    elcentro_windows(sub / "suites" / "rec", 2, 4.0)
     (sub / "suites" / "s.toml").write_text('directory = "rec"\n')
     study = _study(sub, extra='suite = "suites/s.toml"')
     monkeypatch.chdir(tmp_path)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MODELS_DIR
+from conftest import MODELS_DIR, elcentro_windows
 
 from reatool.analysis.criteria import criteria, run_responses
 from reatool.cli import main
@@ -24,23 +24,9 @@ from reatool.study import load_study, run_study
 from reatool.study.sizing import size_store
 
 ROOT = Path(__file__).resolve().parents[1]
-ELCENTRO = ROOT / "reatool" / "data" / "elcentro_1940_ns.AT2"
 TAIL = 0.5
 
 
-def _records(d: Path, n: int, seconds: float, start: int = 150) -> list[Path]:
-    """``n`` AT2 files: windows of El Centro's strong part, each ``seconds`` long."""
-    d.mkdir(exist_ok=True)
-    text = ELCENTRO.read_text().splitlines()
-    vals = " ".join(text[4:]).split()
-    m = int(seconds / 0.01) + 1
-    out = []
-    for k in range(n):
-        p = d / f"R{k}.AT2"
-        chunk = vals[start + 100 * k:start + 100 * k + m]
-        p.write_text("\n".join(text[:3] + [f"NPTS= {m}, DT= .0100 SEC"] + chunk) + "\n")
-        out.append(p)
-    return out
 
 
 ELECTRICAL = """
@@ -112,7 +98,7 @@ kind = "passive"
 
 def _setup(tmp_path: Path, model: str, extra: str, n: int = 2, seconds: float = 2.0,
            controllers: str = PASSIVE + LQ):
-    recs = _records(tmp_path / "rec", n, seconds)
+    recs = elcentro_windows(tmp_path / "rec", n, seconds, start=150, stride=100)
     study = tmp_path / "s.toml"
     study.write_text(_study_text(model, 10.0, '[[excitation]]\nkind = "ground"\n'
                                  'record = "elcentro"\n', extra, controllers))
@@ -263,7 +249,7 @@ def test_a_relative_study_path_finds_its_suite_key(tmp_path, monkeypatch):
     ``reatool evaluate studies/eval_sdof_ida.toml`` from the repository root)."""
     d = tmp_path / "studies"
     d.mkdir()
-    _records(d / "rec", 1, 1.0)
+    elcentro_windows(d / "rec", 1, 1.0, start=150, stride=100)
     (d / "suite.toml").write_text('directory = "rec"\n')
     (d / "s.toml").write_text(_study_text("sdof_tmd.toml", 10.0, 'suite = "suite.toml"\n'
                                           '[[excitation]]\nkind = "ground"\n'

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MODELS_DIR
+from conftest import MODELS_DIR, elcentro_windows
 
 import reatool as rt
 from reatool.analysis.criteria import run_responses
@@ -20,7 +20,6 @@ from reatool.evaluation import prepare_evaluation, run_evaluation
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
-ELCENTRO = ROOT / "reatool" / "data" / "elcentro_1940_ns.AT2"
 TAIL = 1.0
 
 # a 3-story eccentric plan (x-frames at y = ±8 m, y-frames at x = ±12 m, centre of mass
@@ -86,23 +85,10 @@ def _model(path: Path) -> Path:
     return path
 
 
-def _windows(d: Path, n: int = 4, seconds: float = 3.0) -> list[Path]:
-    """``n`` AT2 files: windows of El Centro, each ``seconds`` long."""
-    d.mkdir(exist_ok=True)
-    text = ELCENTRO.read_text().splitlines()
-    vals = " ".join(text[4:]).split()
-    m = int(seconds / 0.01) + 1
-    out = []
-    for k in range(n):
-        p = d / f"W{k}.AT2"
-        chunk = vals[170 * k:170 * k + m]
-        p.write_text("\n".join(text[:3] + [f"NPTS= {m}, DT= .0100 SEC"] + chunk) + "\n")
-        out.append(p)
-    return out
 
 
 def _suite(tmp_path: Path, pairs=("EQ1", "EQ1", "EQ2", "EQ2")) -> Path:
-    files = _windows(tmp_path / "rec", len(pairs))
+    files = elcentro_windows(tmp_path / "rec", len(pairs), 3.0, stride=170, prefix="W")
     body = 'scales = [1.0, 1.5]\n'
     for f, p in zip(files, pairs, strict=True):
         body += f'\n[[record]]\nfile = "rec/{f.name}"\npair = "{p}"\n'
