@@ -175,7 +175,8 @@ def evaluation_store(setup: EvaluationSetup, out: str | Path | None, resume: boo
     """The evaluation's files (the sweep's store with the evaluation's names; it holds
     the directory's lock until closed)."""
     return SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite, files=FILES,
-                      quantity="criterion", point_column=False, what="evaluation")
+                      quantity="criterion", point_column=False, what="evaluation",
+                      owner="reatool evaluate")
 
 
 def run_evaluation(study, suite=None, *, scales=None, criteria=None,

@@ -113,6 +113,8 @@ class SweepStore:
         Whether the table starts with the point's id.
     what : str
         What the points are, in messages (``sweep``).
+    owner : str
+        The command that writes them, in the lock file (``reatool sweep``).
 
     Raises
     ------
@@ -125,7 +127,8 @@ class SweepStore:
     def __init__(self, out: str | Path | None, signature: dict, resume: bool = False,
                  overwrite: bool = False, *,
                  files: tuple[str, str, str] = ("sweep.json", "results.csv", "points.jsonl"),
-                 quantity: str = "metric", point_column: bool = True, what: str = "sweep"):
+                 quantity: str = "metric", point_column: bool = True, what: str = "sweep",
+                 owner: str = "reatool sweep"):
         self.signature = json_safe(signature)
         self.paths: list[str] = list(signature["paths"])
         self.files, self.quantity, self.point_column = tuple(files), quantity, point_column
@@ -141,8 +144,7 @@ class SweepStore:
             raise InputError(f"give either --resume (continue the {what} in the directory) or "
                              "--overwrite (replace it), not both", str(self.out))
         check_output_dir(self.out, key=None)
-        command = "evaluate" if what == "evaluation" else what
-        self.lock = DirectoryLock(self.out, f"reatool {command}")
+        self.lock = DirectoryLock(self.out, owner)
         self.lock.acquire()
         try:
             self._open(resume, overwrite)
