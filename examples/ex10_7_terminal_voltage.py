@@ -7,7 +7,7 @@ figures (PNG) and a table (``ex10_7_table.md``, ``ex10_7_table.json``) into DIR 
 ``out/ex10_7``) and prints the table's rows as JSON lines.
 
 The averaged electrical model is driven by the rotor motion and torque command of the
-the dissertation's Ex. 10.1 *LQR* run (:func:`ex10_1_lqr_motion`: the SDOF + TMD + actuator of
+dissertation's Ex. 10.1 *LQR* run (:func:`ex10_1_lqr_motion`: the SDOF + TMD + actuator of
 ``models/sdof_tmd_rea.toml``, its gain reproduces the checked anchor
 K = [-108.2373, 3.1268, 82.6489, 4.9192] and Table 10.1's LQR peaks), and reports the
 terminal-voltage ripple with the dissertation's assumption (lossless, torque = command), with the

@@ -13,7 +13,7 @@
   coupled closed loop itself is `reatool.simulate.electrical`.
 
 Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``).  The
-the dissertation's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
+dissertation's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
 """
 
 import importlib

@@ -7,7 +7,7 @@ link and heats its series resistance), which holds at the store's limits too: ``
 is what the link needed beyond what an empty store (or one at its power limit) could
 serve, or returned beyond what a full one could take.  ``mechanical`` is
 ``∫ Te ω_m dt``: positive while motoring, negative while the machine generates (the
-the dissertation's sign of actuator power).
+dissertation's sign of actuator power).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ draws power) makes the terminal voltage ``V_t = V_oc - R i`` and ``dx/dt = deriv
 i)``.  The energy that leaves the store's internal source is ``∫ V_oc i dt = -Δenergy(x)``.
 
 - `VoltageSource`: an ideal source behind a series resistance (a stiff supply, or the
-  the dissertation's battery bank of Ex. 10.7 with 0.1 Ω); its state is the charge delivered [C].
+  dissertation's battery bank of Ex. 10.7 with 0.1 Ω); its state is the charge delivered [C].
 - `Battery`: charge capacity, open-circuit voltage linear in the state of charge,
   internal resistance; state = state of charge in [0, 1].
 - `Supercapacitor`: capacitance with an ESR and a voltage window; state = capacitor

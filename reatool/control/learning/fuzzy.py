@@ -18,7 +18,7 @@ pair gives the rule's input centres and output centre; every spread starts at ``
 
 Adaptation, once per sample, on the system output error ``e = d − y₁ = −y₁`` of the
 first input (file units), by gradient descent of ``½e²`` (eqs. 8.3–8.6) with the
-the dissertation's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
+dissertation's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
 
     Δū_i  = η e s
     Δx̄_ji = η e s · sign((ū_i − u)(x_j − x̄_ji))
