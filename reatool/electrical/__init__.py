@@ -16,8 +16,7 @@ Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``). 
 dissertation's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.
 """
 
-import importlib
-from typing import Any
+from reatool.lazy import lazy_names
 
 # name -> module: imported on first use (PEP 562), so that reading a model file (which
 # needs only the table readers of ``build``) does not import every electrical model
@@ -48,17 +47,7 @@ _API = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_API))
+__getattr__, __dir__ = lazy_names(__name__, _API, globals())
 
 
 __all__ = [

@@ -19,8 +19,7 @@ generators.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from reatool.lazy import lazy_names
 
 _API: dict[str, str] = {
     "CExport": "ccode", "c_identifier": "ccode", "compile_shared": "ccode", "write_c": "ccode",
@@ -37,14 +36,4 @@ __all__ = ["LinearModel", "linear_model", "controller_design", "to_control", "to
            "write_opensees"]
 
 
-def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'reatool.export' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"reatool.export.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(__all__) | set(globals()))
+__getattr__, __dir__ = lazy_names(__name__, _API, globals())
