@@ -97,10 +97,15 @@ def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
 
 
 def _loop(ctx, name: str, loops: dict):
+    """A controller's designed loop, as long as the suite's longest run (each batch cuts
+    its columns to their own durations), built once per process."""
     if name not in loops:
         c = ctx.designed(name)
         st = ctx.study
-        loops[name] = (c, ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear))
+        longest = max([st.options.duration] + [ctx.duration([r])
+                                                for r in ctx.base_records.values()])
+        loops[name] = (c, ClosedLoop(st.plant, c, ctx.options(longest),
+                                     nonlinear=st.nonlinear))
     return loops[name]
 
 
