@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import elcentro_windows
 
+import reatool as rt
 from reatool.cli import main
 from reatool.optimize import DesignEvaluator, optimize, problem_from_study
 from reatool.study import load_study
@@ -166,6 +168,58 @@ def test_gradients_equal_central_differences(tmp_path):
         fd = (ev.evaluate(xp, gradient=False).smooth - ev.evaluate(xm, gradient=False).smooth
               ) / (2 * h)
         np.testing.assert_allclose(pv.gradient[:, 0, k], fd[:, 0], rtol=2e-5,
+                                   atol=1e-9 * np.abs(pv.smooth).max())
+
+
+def test_records_of_different_lengths_in_one_call(tmp_path):
+    """A suite whose records differ in length is one mapped call over its cases: each
+    case's exact values equal a separate simulation of its record at its own length
+    (``reatool.simulate``, no optimisation code), and each case's gradient equals
+    central differences of its own smooth values."""
+    rec = tmp_path / "rec"
+    files = (elcentro_windows(rec, 1, 4.0, start=100, prefix="A")
+             + elcentro_windows(rec, 1, 7.0, start=400, prefix="B"))
+    (tmp_path / "suite.toml").write_text(
+        "".join(f'[[record]]\nfile = "rec/{f.name}"\n\n' for f in files))
+    model = ROOT / "models" / "sdof_tmd.toml"
+    p = tmp_path / "s.toml"
+    tail = 2.0
+    p.write_text("\n".join([
+        f'model = "{model}"', "hysteresis = false", "nonlinear = false",
+        "duration = 5.0", "dt = 0.02", "sample_time = 0.02", 'suite = "suite.toml"',
+        f"tail = {tail}",
+        "[[excitation]]", 'kind = "ground"', 'record = "elcentro"',
+        "[[controller]]", 'name = "LQ"', 'kind = "lqr"', "Q = [2000, 1, 1, 1]", "R = 0.1",
+        "[optimize]", 'controller = "LQ"', 'cases = "suite"',
+        'objective = { quantity = "floor1.drift.peak", aggregate = "max" }',
+        "[[optimize.variable]]", 'path = "damper.tmd.stiffness"', "lower = 1.0",
+        "upper = 3.0", "log = true",
+        "[[optimize.variable]]", 'path = "controller.LQ.R"', "lower = 0.01", "upper = 1.0",
+        "log = true",
+        "[[optimize.constraint]]", 'quantity = "tmd.stroke.rms"', "upper = 100.0"]) + "\n")
+    st = load_study(p)
+    ev = DesignEvaluator(st, problem_from_study(st))
+    assert [c.label for c in ev.cases] == ["A0", "B0"]
+    lengths = [c.options.n_samples for c in ev.cases]
+    assert lengths[0] < lengths[1]            # one loop at the longer run, two columns
+    pv = ev.evaluate(ev.start)
+    for j, f in enumerate(files):
+        ex = rt.load_record(f).times(1.0)
+        duration = math.ceil((ex.end + tail) / 0.02 - 1e-9) * 0.02
+        res = rt.simulate(st.plant, st.controller("LQ"), [ex], duration=duration, dt=0.02,
+                          sample_time=0.02, nonlinear=False)
+        drift, stroke = res.output("floor1.drift"), res.output("tmd.stroke")
+        np.testing.assert_allclose(pv.exact[:, j], [np.abs(drift).max(),
+                                                    np.sqrt(np.mean(stroke ** 2))],
+                                   rtol=1e-9)
+    for k in range(2):
+        h = 1e-5 * ev.start[k]
+        xp, xm = ev.start.copy(), ev.start.copy()
+        xp[k] += h
+        xm[k] -= h
+        fd = (ev.evaluate(xp, gradient=False).smooth - ev.evaluate(xm, gradient=False).smooth
+              ) / (2 * h)
+        np.testing.assert_allclose(pv.gradient[:, :, k], fd, rtol=2e-5,
                                    atol=1e-9 * np.abs(pv.smooth).max())
 
 

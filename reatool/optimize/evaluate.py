@@ -3,12 +3,15 @@
 A design point ``x`` (the variables in file units) is applied to the study's files as a
 sweep applies its values (:func:`reatool.sweep.point_study`: loaded and validated), the
 controller is designed at the point and its differentiable numbers read
-(:meth:`Controller.tunables <reatool.control.base.Controller.tunables>`).  Each case's
-whole closed-loop run is one CasADi Function of ``v = [p, θ]``
+(:meth:`Controller.tunables <reatool.control.base.Controller.tunables>`).  The whole
+closed-loop run is one CasADi Function of ``v = [p, θ]`` and the disturbance data
 (:meth:`ClosedLoop.differentiable_function
 <reatool.simulate.ClosedLoop.differentiable_function>`, built once from the starting
-design: the plant's structure does not change with the values), and the quantities'
-Jacobian with respect to ``v`` comes from one reverse (adjoint) sweep.  The chain rule to
+design: the plant's structure does not change with the values), mapped over the cases
+(records, frequencies: ``F.map``), so that a point's values of every case are one call
+and its values with their gradients another: a reverse (adjoint) sweep per quantity
+seeded at that quantity of every case, or a forward sweep per variable where the
+variables are fewer than the quantities.  The chain rule to
 ``x`` is ``dv/dx``: a model variable moves its entry of ``p`` and, for a continuous LQR,
 the redesigned gain through the Riccati derivative (``Tunables.model_dtheta``, as in
 :mod:`reatool.analysis.sensitivity`); a controller variable moves ``θ``
@@ -90,6 +93,10 @@ class DesignEvaluator:
     ----------
     study : Study
     problem : OptimizeProblem
+    mode : {"auto", "reverse", "forward"}, optional
+        How the gradients are taken: one reverse sweep per quantity, one forward sweep
+        per variable, or (auto) reverse unless the variables are fewer than the
+        quantities.
 
     Attributes
     ----------
@@ -101,8 +108,10 @@ class DesignEvaluator:
     factors : numpy.ndarray
         SI value per file-unit value of each variable.
     evaluations : int
-        Value-and-gradient evaluations so far (each runs every case once forward and once
-        backward).
+        Evaluations so far (each one call over every case: values, or values with their
+        gradients).
+    mode : str
+        The derivative mode chosen ("reverse" or "forward").
 
     Raises
     ------
@@ -132,8 +141,11 @@ class DesignEvaluator:
     True
     """
 
-    def __init__(self, study, problem: OptimizeProblem):
+    def __init__(self, study, problem: OptimizeProblem, *, mode: str = "auto"):
+        if mode not in ("auto", "forward", "reverse"):
+            raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', not {mode!r}")
         self.study, self.problem = study, problem
+        self.mode = mode
         self.file = problem.file
         vs = problem.variables
         self.paths = [v.path for v in vs]
@@ -324,48 +336,99 @@ class DesignEvaluator:
         return S
 
     # --- the differentiated runs -------------------------------------------------------------
+    def _groups(self) -> list[list[int]]:
+        """Cases that share one loop: the same run options but for the duration."""
+        groups: dict[tuple, list[int]] = {}
+        for j, case in enumerate(self.cases):
+            key = dataclasses.astuple(dataclasses.replace(case.options, duration=1.0))
+            groups.setdefault(key, []).append(j)
+        return list(groups.values())
+
     def _build(self) -> None:
-        """One value function (exact, smooth) and one Jacobian function per case."""
+        """One value function (exact, smooth) and one value-and-derivative function over
+        every case.
+
+        The cases of a group (the same options but for the duration) run as one mapped
+        call (``F.map`` over the cases): one closed loop as long as the group's
+        longest case, with the disturbance data an input, each case's data in its own
+        block of columns (a shorter case's data padded with what its excitations give
+        after their end).  A run is causal, so a case's first ``N_j`` samples are its own
+        run; its quantities read only those.  Each case reads its own column of ``v``
+        (all equal when evaluated), so that one reverse sweep seeded at a quantity of
+        every case gives every case's gradient of it.
+        """
         st, plant, c, tun = self._design(self.start)
         self._plant_paths = list(plant.parameter_paths())
         self._n_theta = tun.theta0.size
         pr = self.problem
         outs = sorted({i for q in self.quantities for i in quantity_outputs(q, plant)})
-        n_t = tun.theta0.size
-        n_v = plant.n_p + n_t + self._e0.size
-        V = ca.MX.sym("v", n_v)
-        P, TH = V[:plant.n_p], V[plant.n_p:plant.n_p + n_t]
-        elec = self.electrical_parameters(V[plant.n_p + n_t:])
+        n_p, n_t, nc = plant.n_p, tun.theta0.size, len(self.cases)
+        n_v = n_p + n_t + self._e0.size
+        VR = ca.MX.sym("v", n_v, nc)              # column j: case j's v
+        self._n_v = n_v
         v0 = np.concatenate([plant.p0, tun.theta0, self._e_values(self.start)])
-        self._values, self._jacobians = [], []
-        for case in self.cases:
-            opts = dataclasses.replace(case.options, energy=False)
+        exact: list = [None] * nc
+        runs: list = [None] * nc
+        for group in self._groups():
+            lengths = [self.cases[j].options.n_samples for j in group]
+            longest = group[int(np.argmax(lengths))]
+            opts = dataclasses.replace(self.cases[longest].options, energy=False)
             try:
                 loop = ClosedLoop(plant, c, opts, nonlinear=st.nonlinear)
-                W = loop.data(case.excitations)
-                F = loop.differentiable_function(W, tun.law, tun.theta0.size, outputs=outs,
+                W = np.hstack([loop.data(self.cases[j].excitations) for j in group])
+                F = loop.differentiable_function(None, tun.law, n_t, outputs=outs,
                                                  base=min(loop.N, MAPACCUM_BASE))
             except InputError as exc:
                 raise exc.located(st.path) from None
-            A, O = F(P, TH)
-            firsts = [min(int(math.ceil(t0 / opts.dt - 1e-9)), loop.N * loop.n_sub - 1)
-                      for t0 in self.windows]
-            exact = [quantity_expressions(loop, q, A, O, P, outs, first=f, electrical=elec)[0]
-                     for q, f in zip(self.quantities, firsts, strict=True)]
-            e0 = np.array(ca.Function("e", [V], [ca.vertcat(*exact)])(v0)).ravel()
-            if not np.all(np.isfinite(e0)):
+            n = len(group)
+            if n > 1:
+                # serial: CasADi's "thread" map measured slower here (fixed8 FEMA
+                # value+grad 3.1 s against 2.3 s, Den Hartog's 37 cases 1.3 s against 1.1 s)
+                F = F.map(n, "serial")
+            cols = ca.horzcat(*[VR[:, j] for j in group])
+            A, O = F(cols[:n_p, :], cols[n_p:n_p + n_t, :], ca.DM(W))
+            for k, (j, N_j) in enumerate(zip(group, lengths, strict=True)):
+                span = slice(k * loop.N, k * loop.N + N_j)
+                P_j = VR[:n_p, j]
+                elec = self.electrical_parameters(VR[n_p + n_t:, j])
+                firsts = [min(int(math.ceil(t0 / opts.dt - 1e-9)), N_j * loop.n_sub - 1)
+                          for t0 in self.windows]
+                runs[j] = (loop, A[:, span], O[:, span], P_j, elec, firsts)
+                exact[j] = [quantity_expressions(loop, q, A[:, span], O[:, span], P_j, outs,
+                                                 first=f, electrical=elec)[0]
+                            for q, f in zip(self.quantities, firsts, strict=True)]
+        E = ca.horzcat(*[ca.vertcat(*e) for e in exact])  # quantities × cases
+        e0 = np.array(ca.Function("e", [VR], [E])(np.tile(v0[:, None], (1, nc))))
+        for j, case in enumerate(self.cases):
+            if not np.all(np.isfinite(e0[:, j])):
                 raise ComputationError(f"case {case.label}: the starting design's run is not "
                                        "finite (diverging?)")
-            smooth = [quantity_expressions(loop, q, A, O, P, outs, first=f,
-                                           smooth=pr.smooth, sharpness=pr.sharpness,
-                                           reference=abs(r) or 1.0, electrical=elec)[1]
-                      for q, f, r in zip(self.quantities, firsts, e0, strict=True)]
-            E, S = ca.vertcat(*exact), ca.vertcat(*smooth)
-            self._values.append(ca.Function("values", [V], [E, S]))
-            self._jacobians.append(ca.Function("values_jacobian", [V], [E, S, ca.jacobian(S, V)]))
+        S = ca.horzcat(*[ca.vertcat(*[
+            quantity_expressions(loop, q, A_j, O_j, P_j, outs, first=f, smooth=pr.smooth,
+                                 sharpness=pr.sharpness, reference=abs(r) or 1.0,
+                                 electrical=elec)[1]
+            for q, f, r in zip(self.quantities, firsts, e0[:, j], strict=True)])
+            for j, (loop, A_j, O_j, P_j, elec, firsts) in enumerate(runs)])
+        self._values = ca.Function("values", [VR], [E, S])
+        # the derivative of each case's quantities in its own v: reverse mode, one
+        # adjoint sweep per quantity seeded at that quantity of every case, where the
+        # quantities are fewer than the variables; else forward mode along the
+        # variables' directions dv/dx (an input: the LQR redesign moves it)
+        nq, n_x = len(self.quantities), len(self.paths)
+        if self.mode == "auto":
+            self.mode = "reverse" if nq <= n_x else "forward"
+        if self.mode == "reverse":
+            seeds = np.kron(np.ones((nc, 1)), np.eye(nq))      # rows of vec(S)
+            dS = ca.jtimes(ca.vec(S), VR, ca.DM(seeds), True)   # n_v × (nq·nc)
+            self._gradient = ca.Function("values_gradient", [VR], [E, S, dS])
+        else:
+            D = ca.MX.sym("dv_dx", n_v, n_x * nc)   # direction k: columns k·nc …
+            dS = ca.jtimes(ca.vec(S), VR, D)         # (nq·nc) × n_x
+            self._gradient = ca.Function("values_gradient", [VR, D], [E, S, dS])
 
     def evaluate(self, x, gradient: bool = True) -> PointValues:
-        """The quantities (and their smooth gradients) at ``x`` (file units).
+        """The quantities (and their smooth gradients) at ``x`` (file units): one call
+        of the batched value (and value-and-Jacobian) function over every case.
 
         Raises
         ------
@@ -382,17 +445,22 @@ class DesignEvaluator:
                                    "points")
         v = np.concatenate([plant.p0, tun.theta0, self._e_values(x)])
         nq, nc = len(self.quantities), len(self.cases)
-        ex, sm = np.zeros((nq, nc)), np.zeros((nq, nc))
-        G = np.zeros((nq, nc, x.size)) if gradient else None
-        S = self._directions(plant, tun) if gradient else None
-        for j in range(nc):
-            if gradient:
-                e, s, J = self._jacobians[j](v)
-                G[:, j, :] = np.array(J) @ S
+        VR = np.tile(v[:, None], (1, nc))
+        G = None
+        if gradient:
+            D = self._directions(plant, tun)
+            if self.mode == "reverse":
+                e, s, adj = self._gradient(VR)
+                # column q·nc + j of adj: d S[q, j] / d v
+                adj = np.array(adj).reshape(self._n_v, nc, nq, order="F")
+                G = np.einsum("vjq,vx->qjx", adj, D)
             else:
-                e, s = self._values[j](v)
-            ex[:, j] = np.array(e).ravel()
-            sm[:, j] = np.array(s).ravel()
+                e, s, dS = self._gradient(VR, np.repeat(D, nc, axis=1))
+                # rows of dS: vec(S), quantities fastest, then cases
+                G = np.array(dS).reshape(nc, nq, x.size).transpose(1, 0, 2)
+        else:
+            e, s = self._values(VR)
+        ex, sm = np.array(e).reshape(nq, nc), np.array(s).reshape(nq, nc)
         self.evaluations += 1
         if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(sm))):
             raise ComputationError(f"a run diverged at the design {self.describe(x)}")

@@ -317,6 +317,10 @@ class ClosedLoop:
         (:func:`reatool.simulate.disturbance.sample_data`)."""
         return sample_data(excitations, self.plant, self.options, self.t0)
 
+    def data_shape(self) -> tuple[int, int]:
+        """The shape of :meth:`data`: ``(n_w·(2 n_sub + 1), n_samples)``."""
+        return self.plant.n_w * (2 * self.n_sub + 1), self.N
+
     def initial_state(self, initial: RunState | None = None) -> np.ndarray:
         """The run-state vector at the first sample: at rest (``x0``), the controller's
         and actuator's initial states — or a given :class:`RunState`."""
@@ -396,7 +400,7 @@ class ClosedLoop:
         F = ca.Function("closed_loop", [P, PA], [A, O], ["p", "pa"], ["acc", "out"])
         return compile_function(F) if compile else F
 
-    def differentiable_function(self, W: np.ndarray, law: Callable | None = None,
+    def differentiable_function(self, W: np.ndarray | None, law: Callable | None = None,
                                 n_theta: int = 0, compile: bool = False, *,
                                 outputs: Sequence[int] | None = None,
                                 base: int | None = None) -> ca.Function:
@@ -410,8 +414,11 @@ class ClosedLoop:
 
         Parameters
         ----------
-        W : numpy.ndarray
-            Disturbance data (:meth:`data`).
+        W : numpy.ndarray or None
+            Disturbance data (:meth:`data`), fixed in the graph; None: the data become
+            the function's third input ``w`` (the shape :meth:`data` returns), so that
+            one graph serves many excitations (``F.map`` over cases, each case's data
+            a block of columns).
         law : callable, optional
             ``law(x, w, z, t, theta) -> (u, z_next)`` on the measured states, written with
             CasADi operations; default the controller's own ``law`` (``theta`` unused).
@@ -430,7 +437,8 @@ class ClosedLoop:
         Returns
         -------
         casadi.Function
-            Inputs ``p`` (n_p), ``theta`` (n_theta); outputs ``acc`` and ``out``.
+            Inputs ``p`` (n_p), ``theta`` (n_theta) and, with ``W = None``, ``w``;
+            outputs ``acc`` and ``out``.
         """
         if not self.actuator.differentiable:
             raise InputError(f"controller {self.controller.name!r} acts through an actuator "
@@ -444,11 +452,14 @@ class ClosedLoop:
                               {} if base is None else {"base": int(base)})
         P = ca.MX.sym("p", self.plant.n_p)
         TH = ca.MX.sym("theta", n_theta)
-        args = [ca.DM(self.initial_state()), ca.DM(W), ca.DM(self._times()[None, :]), P]
+        WS = ca.MX.sym("w", *self.data_shape()) if W is None else ca.DM(W)
+        args = [ca.DM(self.initial_state()), WS, ca.DM(self._times()[None, :]), P]
         args += [d_of_p(P)] if n_d else []
         args += [TH] if n_theta else []
         A, O = run(*args)
-        F = ca.Function("closed_loop_p", [P, TH], [A, O], ["p", "theta"], ["acc", "out"])
+        ins, names = ([P, TH], ["p", "theta"]) if W is not None else \
+            ([P, TH, WS], ["p", "theta", "w"])
+        F = ca.Function("closed_loop_p", ins, [A, O], names, ["acc", "out"])
         return compile_function(F) if compile else F
 
     def output_history(self, O, output: int, outputs: Sequence[int] | None = None):
