@@ -285,8 +285,8 @@ _DISSERTATION = re.compile(
 
 
 def link_dissertation(app, what, name, obj, options, lines) -> None:
-    """"the REA dissertation" in a docstring (and the older "the dissertation", "dissertation eq. …")
-    links to the page that describes it (reference/dissertation)."""
+    """"the REA dissertation" in a docstring (and the older "the dissertation",
+    "dissertation eq. …") links to the page that describes it (reference/dissertation)."""
     _prose(lines, lambda t: _DISSERTATION.sub(
         lambda m: f":ref:`{m.group(1)} <dissertation>`", t))
 
