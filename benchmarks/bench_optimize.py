@@ -1,22 +1,31 @@
 """Design by optimisation: IPOPT with exact AD gradients against scipy's SLSQP with
-finite-difference gradients and against a grid sweep of the same budget of runs.
+finite-difference gradients and against a grid sweep of the same budget of runs; and the
+cost of one evaluation over every case in one call against one evaluator per case.
 
-Case: Warburton's TMD problem (studies/optimize_warburton.toml: undamped 1 Hz primary,
-mu = 0.02, the impulse form of white-noise ground acceleration, 60 s at dt = 0.01 s;
-variables the damper's stiffness and damping, log-scaled), whose optimum is known in
-closed form.  Every method works on the same normalised variables and the same
-closed-loop runs (:class:`reatool.optimize.DesignEvaluator`: a value is one run, a
-value-and-gradient one forward and one reverse sweep):
+Cases:
 
-- ``reatool optimize`` (IPOPT, limited-memory Hessian, exact gradients);
-- scipy SLSQP with its own finite-difference gradients (``jac=None``: n + 1 runs per
-  gradient), the same tolerance on the objective;
-- a grid in the normalised variables with as many points as the runs IPOPT needed
-  (a gradient evaluation counted as one run, favouring the grid), its best point.
+- Warburton's TMD problem (studies/optimize_warburton.toml: undamped 1 Hz primary,
+  mu = 0.02, the impulse form of white-noise ground acceleration, 60 s at dt = 0.01 s;
+  variables the damper's stiffness and damping, log-scaled), whose optimum is known in
+  closed form;
+- with ``--fixed8``, the 8-story FEMA P695 case (studies/optimize_fixed8_fema.toml,
+  4 records of different lengths, 4 variables, 2 constraints per record) and Den Hartog's
+  sweep (studies/optimize_den_hartog.toml, 37 forcing frequencies).
 
-With ``--fixed8`` the 8-story FEMA P695 case (studies/optimize_fixed8_fema.toml, 4 records,
-4 variables, 2 constraints) is added: IPOPT against the grid of the same budget (SLSQP's
-finite differences would need 5 runs of the 4 records per gradient).
+Every method works on the same normalised variables and the same closed-loop runs
+(:class:`reatool.optimize.DesignEvaluator`):
+
+- ``reatool optimize`` (IPOPT, limited-memory Hessian, exact gradients; each iteration's
+  values and gradients over every case one batched call);
+- scipy SLSQP with its own finite-difference gradients (``jac=None``: n + 1 value
+  evaluations per gradient), the max over cases in the same epigraph form, the same
+  tolerance on the objective;
+- a grid in the normalised variables with as many points as the evaluations IPOPT
+  needed (a gradient evaluation counted as one run, favouring the grid), its best
+  feasible point;
+- per evaluation: the batched evaluator (one mapped call over the cases) against one
+  evaluator per case called in turn (what a user looping over records writes; the
+  earlier reatool did the same per case inside one evaluator), build and call times.
 
 Run: ``python benchmarks/bench_optimize.py [--fixed8]`` (writes
 benchmarks/results/optimize.txt).
@@ -25,8 +34,10 @@ benchmarks/results/optimize.txt).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import math
+import os
 import platform
 import time
 from datetime import date
@@ -70,6 +81,20 @@ def _scaling(problem):
     return x_of, z_of
 
 
+def _violation(problem, pv) -> float:
+    """The largest constraint violation (smooth values) relative to its limit; 0 where
+    every limit is met."""
+    worst = 0.0
+    for i, con in enumerate(problem.constraints, start=1):
+        vals = pv.smooth[i] if con.aggregate == "max" else [aggregate(pv.smooth[i], con)[0]]
+        for v in vals:
+            if con.upper is not None:
+                worst = max(worst, (v - con.upper) / (abs(con.upper) or 1.0))
+            if con.lower is not None:
+                worst = max(worst, (con.lower - v) / (abs(con.lower) or 1.0))
+    return worst
+
+
 def _feasible(problem, pv) -> bool:
     for i, con in enumerate(problem.constraints, start=1):
         vals = pv.smooth[i] if con.aggregate == "max" else [aggregate(pv.smooth[i], con)[0]]
@@ -99,6 +124,115 @@ def _grid(ev, problem, budget: int):
     return best, best_x, runs, per, time.perf_counter() - t0
 
 
+class _Values:
+    """Values-only evaluations by normalised point (cached: SLSQP asks for the objective
+    and the constraints at the same points)."""
+
+    def __init__(self, ev, x_of):
+        self.ev, self.x_of, self.cache = ev, x_of, {}
+
+    def __call__(self, z):
+        z = np.clip(np.asarray(z, float), 0.0, 1.0)
+        key = z.tobytes()
+        if key not in self.cache:
+            self.cache[key] = self.ev.evaluate(self.x_of(z), gradient=False)
+        return self.cache[key]
+
+
+def _slsqp(ev, problem):
+    """SLSQP with finite differences on the normalised variables: the objective (in
+    epigraph form for a max over several cases) and every constraint row scaled as
+    ``reatool optimize`` scales them.  Returns (result, final x, runs, seconds)."""
+    x_of, z_of = _scaling(problem)
+    values = _Values(ev, x_of)
+    n, nc = len(problem.variables), len(ev.cases)
+    pv0 = values(z_of(ev.start))
+    f0 = abs(aggregate(pv0.smooth[0], problem.objective)[0]) or 1.0
+    epi = problem.objective.aggregate == "max" and nc > 1
+    rows = []                                   # (quantity, case or None, scale, sign, limit)
+    for i, con in enumerate(problem.constraints, start=1):
+        for lim, sign in ((con.upper, 1.0), (con.lower, -1.0)):
+            if lim is None:
+                continue
+            s = abs(lim) or 1.0
+            for j in (range(nc) if con.aggregate == "max" else [None]):
+                rows.append((i, j, s, sign, lim))
+
+    def fun(y):
+        pv = values(y[:n])
+        return y[n] if epi else aggregate(pv.smooth[0], problem.objective)[0] / f0
+
+    def cons(y):
+        pv = values(y[:n])
+        out = [y[n] - pv.smooth[0, j] / f0 for j in range(nc)] if epi else []
+        for i, j, s, sign, lim in rows:
+            v = aggregate(pv.smooth[i], [problem.objective, *problem.constraints][i])[0] \
+                if j is None else pv.smooth[i, j]
+            out.append(sign * (lim - v) / s)
+        return np.array(out)
+
+    y0 = z_of(ev.start)
+    bounds = [(0.0, 1.0)] * n
+    if epi:
+        y0 = np.append(y0, pv0.smooth[0].max() / f0)
+        bounds.append((None, None))
+    ev.evaluations = 0
+    t0 = time.perf_counter()
+    sol = minimize(fun, y0, method="SLSQP", bounds=bounds,
+                   constraints=[{"type": "ineq", "fun": cons}] if epi or rows else [],
+                   options={"ftol": 1e-10, "maxiter": problem.max_iterations})
+    return sol, x_of(np.clip(sol.x[:n], 0, 1)), ev.evaluations, time.perf_counter() - t0
+
+
+def _best_of(f, repeat=3):
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _single_case(problem, ev, j):
+    """The problem restricted to the evaluator's j-th case."""
+    cs = problem.cases
+    if cs.kind == "suite":
+        cs = dataclasses.replace(cs, records=[ev.cases[j].label])
+    else:
+        cs = dataclasses.replace(cs, values=[cs.values[j]])
+    return dataclasses.replace(problem, cases=cs)
+
+
+def per_evaluation(lines: list[str], name: str) -> None:
+    """One evaluator over every case (one mapped call) against one per case in turn."""
+    st = load_study(ROOT / "studies" / name)
+    problem = problem_from_study(st)
+    t0 = time.perf_counter()
+    ev = DesignEvaluator(st, problem)
+    build = time.perf_counter() - t0
+    x = ev.start
+    t_vg = _best_of(lambda: ev.evaluate(x))
+    t_v = _best_of(lambda: ev.evaluate(x, gradient=False))
+    singles, s_build = [], 0.0
+    for j in range(len(ev.cases)):
+        t0 = time.perf_counter()
+        singles.append(DesignEvaluator(st, _single_case(problem, ev, j)))
+        s_build += time.perf_counter() - t0
+    s_vg = _best_of(lambda: [e.evaluate(x) for e in singles])
+    s_v = _best_of(lambda: [e.evaluate(x, gradient=False) for e in singles])
+    nc = len(ev.cases)
+    lines += [f"per evaluation ({name}: {nc} cases, {len(ev.quantities)} quantities, "
+              f"{x.size} variables, gradients by {ev.mode} mode)",
+              f"  one call over the cases    build {build:6.1f} s   value+gradient "
+              f"{t_vg:6.3f} s   values {t_v:6.3f} s",
+              f"  one evaluator per case     build {s_build:6.1f} s   value+gradient "
+              f"{s_vg:6.3f} s   values {s_v:6.3f} s",
+              f"  ratio (per case / one call)  build {s_build / build:4.1f}x   "
+              f"value+gradient {s_vg / t_vg:4.1f}x   values {s_v / t_v:4.1f}x",
+              f"  an AD gradient costs {t_vg / t_v:.1f} value calls, a forward-difference one "
+              f"n + 1 = {x.size + 1}: AD pays from about {math.ceil(t_vg / t_v)} variables on"]
+
+
 def warburton(lines: list[str]) -> None:
     path = ROOT / "studies" / "optimize_warburton.toml"
     res = optimize(load_study(path), check=False)
@@ -110,21 +244,10 @@ def warburton(lines: list[str]) -> None:
     st = load_study(path)
     problem = problem_from_study(st)
     ev = DesignEvaluator(st, problem)
-    x_of, z_of = _scaling(problem)
-    f0 = aggregate(ev.evaluate(ev.start, gradient=False).smooth[0], problem.objective)[0]
-    ev.evaluations = 0
-    t0 = time.perf_counter()
-
-    def fun(z):
-        pv = ev.evaluate(x_of(np.clip(z, 0, 1)), gradient=False)
-        return aggregate(pv.smooth[0], problem.objective)[0] / f0
-
-    sol = minimize(fun, z_of(ev.start), method="SLSQP", bounds=[(0, 1)] * 2,
-                   options={"ftol": 1e-12, "maxiter": 200})
-    t_sl = time.perf_counter() - t0
-    x_sl = x_of(np.clip(sol.x, 0, 1))
-    lines.append(f"SLSQP + FD gradients   {sol.nit:4d} iterations  {ev.evaluations:4d} runs"
-                 f"         {t_sl:7.2f} s   J* = {sol.fun * f0:.9g}   tuning/damping errors "
+    sol, x_sl, runs_sl, t_sl = _slsqp(ev, problem)
+    f_sl = aggregate(ev.evaluate(x_sl, gradient=False).smooth[0], problem.objective)[0]
+    lines.append(f"SLSQP + FD gradients   {sol.nit:4d} iterations  {runs_sl:4d} runs"
+                 f"         {t_sl:7.2f} s   J* = {f_sl:.9g}   tuning/damping errors "
                  + "{:.1e} / {:.1e}".format(*map(abs, _warburton(x_sl))))
     best, bx, runs, per, t_g = _grid(ev, problem, res.evaluations)
     lines.append(f"grid {per}x{per} (same budget)  {runs:4d} runs         {t_g:7.2f} s   "
@@ -137,14 +260,27 @@ def fixed8(lines: list[str]) -> None:
     path = ROOT / "studies" / "optimize_fixed8_fema.toml"
     res = optimize(load_study(path), check=False)
     f_ip = res.objective(kind="exact")
+    solve = res.time - res.setup_time
     lines += ["## 8-story + REA TMD over 4 FEMA P695 records "
               "(studies/optimize_fixed8_fema.toml: 4 variables, 2 constraints x 4 records)",
               f"IPOPT + AD gradients   {res.iterations:4d} iterations  {res.evaluations:4d} "
-              f"evaluations  {res.time:7.1f} s (set-up {res.setup_time:.1f} s)   "
+              f"evaluations  {res.time:7.1f} s (set-up {res.setup_time:.1f} s, "
+              f"{solve / max(res.iterations, 1):.2f} s per iteration)   "
               f"J1* = {f_ip:.6g} (start {res.objective('start'):.6g}), {res.status}"]
     st = load_study(path)
     problem = problem_from_study(st)
     ev = DesignEvaluator(st, problem)
+    try:
+        sol, x_sl, runs_sl, t_sl = _slsqp(ev, problem)
+        pv = ev.evaluate(x_sl, gradient=False)
+        viol = _violation(problem, pv)
+        feas = "feasible" if viol <= 0 else f"a limit exceeded by {viol:.1e} of it"
+        lines.append(f"SLSQP + FD gradients   {sol.nit:4d} iterations  {runs_sl:4d} runs"
+                     f"         {t_sl:7.1f} s ({t_sl / max(sol.nit, 1):.2f} s per "
+                     f"iteration)   J1 = {aggregate(pv.exact[0], problem.objective)[0]:.6g} "
+                     f"({feas}), {sol.message}")
+    except ComputationError as exc:
+        lines.append(f"SLSQP + FD gradients   stopped: {exc}")
     best, bx, runs, per, t_g = _grid(ev, problem, res.evaluations)
     if bx is None:
         lines.append(f"grid {per}^4 (same budget)  {runs:4d} runs  {t_g:7.1f} s   no feasible "
@@ -153,6 +289,10 @@ def fixed8(lines: list[str]) -> None:
         pv = ev.evaluate(bx, gradient=False)
         lines.append(f"grid {per}^4 (same budget)  {runs:4d} runs  {t_g:7.1f} s   best "
                      f"feasible J1 = {aggregate(pv.exact[0], problem.objective)[0]:.6g}")
+    per_evaluation(lines, "optimize_fixed8_fema.toml")
+    lines.append("")
+    lines.append("## Den Hartog's sweep (studies/optimize_den_hartog.toml)")
+    per_evaluation(lines, "optimize_den_hartog.toml")
     lines.append("")
 
 
@@ -161,8 +301,8 @@ def main() -> None:
     ap.add_argument("--fixed8", action="store_true", help="add the 8-story FEMA case")
     args = ap.parse_args()
     lines = [f"# reatool optimize benchmark ({date.today()}, python "
-             f"{platform.python_version()}, casadi {casadi.__version__}; 2 cores shared "
-             "with other jobs)", ""]
+             f"{platform.python_version()}, casadi {casadi.__version__}, "
+             f"{os.cpu_count()} cores, {platform.machine()})", ""]
     warburton(lines)
     if args.fixed8:
         fixed8(lines)
