@@ -199,8 +199,10 @@ def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
     where scipy's QZ of the ``2n + m`` pencil costs seconds and loses digits, the
     ordered real Schur form of the ``2n`` Hamiltonian (Laub's method: ``P = U21 U11⁻¹``)
     is refined by Newton–Kleinman steps (one Lyapunov equation each) until the residual
-    stops decreasing: faster and more accurate (on a 402-state building scipy's gain was
-    off by 0.25 %, the refined one satisfies the equation to 5e-11 relative).
+    stops decreasing (each step solved for the correction, so that the Lyapunov solver's
+    error scales with it): faster and more accurate (on a 402-state building scipy's
+    gain was off by 0.25 %; the refined solution satisfies the equation to 2e-13 of its
+    largest term).
 
     Raises
     ------
@@ -222,21 +224,26 @@ def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
         raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary axis")
     P = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
 
-    def residual(P: np.ndarray) -> float:
-        r = A.T @ P + P @ A - P @ G @ P + Q
-        return float(np.abs(r).max())
+    def residual(P: np.ndarray) -> np.ndarray:
+        return A.T @ P + P @ A - P @ G @ P + Q
 
     P = 0.5 * (P + P.T)
-    res = residual(P)
-    for _ in range(4):  # Newton–Kleinman: (A - G P)' X + X (A - G P) = -(Q + P G P)
+    Rp = residual(P)
+    res = float(np.abs(Rp).max())
+    for _ in range(4):
+        # Newton–Kleinman in correction form: (A - G P)' D + D (A - G P) = -F(P),
+        # P + D (the same step as solving for P + D directly, but the Lyapunov
+        # solver's error scales with the small correction D, not with P: the
+        # residual reaches a lower rounding floor)
         Acl = A - G @ P
-        X = sla.solve_continuous_lyapunov(Acl.T, -(Q + P @ G @ P))
-        X = 0.5 * (X + X.T)
-        r = residual(X)
+        D = sla.solve_continuous_lyapunov(Acl.T, -Rp)
+        X = P + 0.5 * (D + D.T)
+        Rx = residual(X)
+        r = float(np.abs(Rx).max())
         if not np.isfinite(r) or r >= res:
             break
         converging = r < 0.01 * res  # still quadratic: another step gains digits
-        P, res = X, r
+        P, Rp, res = X, Rx, r
         if not converging:  # at the rounding floor (each step a Lyapunov solve, ~n³)
             break
     if not np.all(np.isfinite(P)) or np.linalg.eigvals(A - G @ P).real.max() >= 0:
