@@ -132,6 +132,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   double* y = malloc(sizeof(double) * (c * NX + 1));
   double* ujs = malloc(sizeof(double) * (c * NU + 1));
   double* wfull = calloc(NW + 1, sizeof(double));  /* one column's w (the others zero) */
+  double* xc = x;  /* the current state: x or the scratch y (swapped each step) */
   int n_alive = 0;
   for (int b = 0; b < c; ++b) n_alive += alive[b];
   for (int k = k0; k < k1 && n_alive > 0; ++k) {
@@ -145,7 +146,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
     for (int b = 0; b < c; ++b) {  /* the command of every column */
       const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
       for (int a = 0; a < NA; ++a) wfull[AIDX[a]] = wk[a];
-      arg[0] = x + (size_t)b * NX;
+      arg[0] = xc + (size_t)b * NX;
       arg[1] = wfull;
       arg[2] = z + (size_t)b * NZC;
       arg[3] = &t;
@@ -166,7 +167,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
       const int o = OFFSETS[j];
       for (int b = 0; b < c; ++b) {
         memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
-        memcpy(X + ((size_t)b * S + sg) * NX, x + (size_t)b * NX, sizeof(double) * NX);
+        memcpy(X + ((size_t)b * S + sg) * NX, xc + (size_t)b * NX, sizeof(double) * NX);
         memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
       }
 #if EXACT
@@ -181,12 +182,12 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
           yb[i] = a;
         }
       }
-      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, x, M1, y);
+      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, xc, M1, y);
       gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NU, NX, ujs, M2, y);
-      memcpy(x, y, sizeof(double) * c * NX);
+      { double* t_ = xc; xc = y; y = t_; }  /* the step's result is the state */
 #else
       for (int b = 0; b < c; ++b) {
-        double* xb = x + (size_t)b * NX;
+        double* xb = xc + (size_t)b * NX;
         const double* ub = ujs + (size_t)b * NU;
         const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
         double Fb[3 * NX];  /* H w at start, middle and end */
@@ -247,19 +248,20 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
       }
 #endif
     }
-    memcpy(z, zn, sizeof(double) * c * NZC);
+    if (NZC > 0) memcpy(z, zn, sizeof(double) * c * NZC);
     for (int b = 0; b < c; ++b) {
-      if (alive[b] && diverged(x + (size_t)b * NX)) {
+      if (alive[b] && diverged(xc + (size_t)b * NX)) {
         alive[b] = 0;
         done[b] = k + 1;
         --n_alive;
         double* fb = finals + (size_t)b * (NX + NZC + NB);
-        memcpy(fb, x + (size_t)b * NX, sizeof(double) * NX);
+        memcpy(fb, xc + (size_t)b * NX, sizeof(double) * NX);
         memcpy(fb + NX, z + (size_t)b * NZC, sizeof(double) * NZC);
         memcpy(fb + NX + NZC, buf + (size_t)b * NB, sizeof(double) * NB);
       }
     }
   }
+  if (xc != x) { memcpy(x, xc, sizeof(double) * c * NX); y = xc; }
   free(arg); free(res); free(iw); free(w); free(ucmd); free(zn); free(y); free(ujs);
   free(wfull);
 #if NH > 0
@@ -309,6 +311,8 @@ class CLoop:
     def __init__(self, matrix_loop: MatrixLoop, control: ca.Function):
         self.ml = matrix_loop
         self.control = control
+        self._constants: dict[bytes, tuple] = {}
+        self._dummy = np.zeros(1)
 
     @cached_property
     def source(self) -> str:
@@ -350,17 +354,19 @@ class CLoop:
         lib.run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 30
         return lib
 
-    def core(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
-        """:meth:`MatrixLoop.core_blas`, compiled (same arguments and results; the
-        forcing of the entries ``active`` computed in the loop)."""
-        mats, lay = self.ml.mats, self.ml.layout
-        lib = self.library
-        n_sub = lay.n_sub
-        x, z, buf = (np.ascontiguousarray(v, float).copy() for v in state)
-        c = x.shape[0]
-        alive = np.ones(c, np.int32)
-        done = np.full(c, N, np.int32)
-        finals = np.zeros((c, lay.n_x + lay.n_z + lay.n_buf))
+    def constants(self, active: np.ndarray) -> tuple[bool, tuple, list]:
+        """The arguments of the C loop that do not change from call to call for the
+        disturbance entries ``active``: whether the forcing is given (computed
+        beforehand), the arrays (kept alive) and their addresses in the loop's argument
+        order (``M1, M2``, the sparse ``A₀``, ``R`` and flow forms, ``p``; ``AIDX``,
+        ``FM``).  Computed once per set of entries (a run's fixed cost: about as long as
+        a small building's whole loop)."""
+        act = np.asarray(active, np.int32)
+        key = act.tobytes()
+        hit = self._constants.get(key)
+        if hit is not None:
+            return hit
+        mats = self.ml.mats
         exact = mats.kind == "exact"
         if exact:
             M1, M2 = np.ascontiguousarray(mats.P1.T), np.ascontiguousarray(mats.U1.T)
@@ -376,33 +382,55 @@ class CLoop:
         else:
             q3 = _csr(None, 1)
         p = np.ascontiguousarray(mats.p, float)
-        times = np.ascontiguousarray(times, float)
+        aidx = np.ascontiguousarray(np.append(act, 0), np.int32)
+        FM = np.ascontiguousarray(np.append(mats.forcing_matrix(act).ravel(), 0.0))
         # the forcing of few entries (a ground motion) in the loop; of many (wind on every
         # story) computed beforehand for a chunk of samples by BLAS, as the loop's products
-        given = 3 * len(active) > FORCING_IN_LOOP
+        given = 3 * len(act) > FORCING_IN_LOOP
+        keep = (M1, M2, *a3, *r3, *q3, p, aidx, FM)
+        hit = (given, keep, [_p(v) for v in keep])
+        self._constants[key] = hit
+        return hit
+
+    def core(self, W3, state, times, N, X, U, flows, Zs, Bs, active):
+        """:meth:`MatrixLoop.core_blas`, compiled (same arguments and results; the
+        forcing of the entries ``active`` computed in the loop)."""
+        lay = self.ml.layout
+        lib = self.library
+        n_sub = lay.n_sub
+        c = state[0].shape[0]
+        nx, nz, nb = lay.n_x, lay.n_z, lay.n_buf
+        # the loop's state and its finals in one buffer, the flags in another (each
+        # array's address costs a microsecond to look up: a small run's fixed cost)
+        fbuf = np.zeros(c * 2 * (nx + nz + nb))
+        x, z, buf = (fbuf[c * a:c * (a + n)].reshape(c, n) for a, n in
+                     ((0, nx), (nx, nz), (nx + nz, nb)))
+        x[...], z[...], buf[...] = state
+        finals = fbuf[c * (nx + nz + nb):].reshape(c, nx + nz + nb)
+        ibuf = np.empty(2 * c, np.int32)
+        alive, done = ibuf[:c], ibuf[c:]
+        alive[:], done[:] = 1, N
+        f0, i0 = _p(fbuf), _p(ibuf)
+        d, i = fbuf.itemsize, ibuf.itemsize
+        given, _, addr = self.constants(active)
+        m1, m2, ap, ai, av, rp, ri, rv, qp, qi, qv, pp, aidx, fm = addr
+        times = np.ascontiguousarray(times, float)
         chunk = self.ml.chunk(c) // n_sub if given else N
-        fp, fv = _blas("dgemm"), _blas("dgemv")
-        dummy = np.zeros(1)
         S = X.shape[1]
         W3 = np.ascontiguousarray(W3, float)
-        aidx = np.ascontiguousarray(np.append(np.asarray(active, np.int32), 0), np.int32)
-        FM = np.ascontiguousarray(np.append(mats.forcing_matrix(active).ravel(), 0.0))
-        Fl = flows if flows is not None else dummy
+        Fl = flows if flows is not None else self._dummy
+        fixed = (_p(W3), _p(times), pp, m1, m2, ap, ai, av, rp, ri, rv, qp, qi, qv,
+                 f0, f0 + d * c * nx, f0 + d * c * (nx + nz), i0, i0 + i * c, _p(X), _p(U),
+                 _p(Fl), _p(Zs), _p(Bs), f0 + d * c * (nx + nz + nb), _blas("dgemm"),
+                 _blas("dgemv"))
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
             F = (np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub, active))
                  if given else None)
-            n_alive = lib.run(
-                k0, k1, c, S, N, len(active), _p(aidx), _p(FM), _p(F), _p(W3), _p(times),
-                _p(p),
-                _p(M1), _p(M2),
-                *(_p(v) for v in a3), *(_p(v) for v in r3), *(_p(v) for v in q3),
-                _p(x), _p(z), _p(buf), _p(alive), _p(done),
-                _p(X), _p(U), _p(Fl), _p(Zs), _p(Bs), _p(finals), fp, fv)
+            n_alive = lib.run(k0, k1, c, S, N, len(active), aidx, fm, _p(F), *fixed)
             if n_alive == 0:
                 break
         out = []
-        nx, nz = lay.n_x, lay.n_z
         for b in range(c):
             if alive[b]:
                 out.append((x[b], z[b], buf[b]))
