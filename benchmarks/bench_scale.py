@@ -56,7 +56,11 @@ from reatool.numerics import blas_threads, zoh  # noqa: E402
 from reatool.simulate import ClosedLoop, design  # noqa: E402
 from reatool.simulate.batch import batch_state_feedback  # noqa: E402
 from reatool.simulate.disturbance import sample_data  # noqa: E402
-from reatool.simulate.engine import step_disturbance  # noqa: E402
+from reatool.simulate.engine import (  # noqa: E402
+    active_entries,
+    compact_w3,
+    step_disturbance,
+)
 from reatool.simulate.options import RunOptions  # noqa: E402
 
 LINES: list[str] = []
@@ -247,17 +251,21 @@ def fit(ns, ts) -> float:
 # --- 1. linear buildings ------------------------------------------------------------------
 
 def engine_time(loop, ex, core, repeat: int) -> float:
-    """The engine's call on prepared data: the disturbance of every step and the initial
-    state given (as the NumPy and C loops get theirs), records X, Y, U (and energies
-    where the run has them) returned."""
-    W3 = step_disturbance(loop.data(ex), loop.plant.n_w, loop.n_sub)[None, :, :]
+    """The engine's call on prepared data: the disturbance of every step (the entries
+    that act, as ``ClosedLoop.run`` samples them) and the initial state given (as the
+    NumPy and C loops get theirs, the C loop its forcing precomputed), records X, Y, U
+    (and energies where the run has them) returned."""
+    n_w = loop.plant.n_w
+    W3 = step_disturbance(loop.data(ex), n_w, loop.n_sub)[None, :, :]
+    active = active_entries(W3, n_w)
+    W3 = np.ascontiguousarray(compact_w3(W3, active, n_w))
     init = loop.initial_state()[None, :]
     times = np.arange(loop.N) * loop.options.Ts
     ml = loop.matrix_loop
 
     def call():
         with blas_threads(1):
-            return ml.run(W3, init, times, [loop.N], core)
+            return ml.run(W3, init, times, [loop.N], core, active)
 
     call()
     return best(call, repeat)
