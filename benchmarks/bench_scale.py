@@ -350,8 +350,9 @@ def bench_linear(ns) -> dict:
     say()
     say("fitted growth exponents (time ~ N^a, N >= 10): " + ", ".join(
         f"{k} {fit(out['N'], out[k]):.2f}" for k in cols[2:-1]))
-    say("columns: run = reatool's compiled loop on prepared data (the disturbance of every "
-        "step: what the NumPy and C loops get; records X, Y, U), run API = ClosedLoop.run "
+    say("columns: run = reatool's compiled loop on prepared data (the acting disturbance "
+        "entries of every step: what the NumPy and C loops get, the C loop its forcing "
+        "precomputed; records X, Y, U), run API = ClosedLoop.run "
         "(data, loop, Result), run blas = the stepping path (numpy, ClosedLoop.run), 44 rec "
         "= run_batch of 44 records (one call, compiled), 44 sep "
         "= 44 separate compiled runs, 1000 K = batch_state_feedback of 1,000 gain sets, np "
