@@ -425,6 +425,41 @@ def test_energy_store_stays_within_capacity():
     assert abs(z[0] - Es[-2]) <= 1e-9 * cap
 
 
+@pytest.mark.parametrize("E0", [0.0, 400.0])
+def test_store_safe_move_at_an_empty_or_full_store(E0):
+    """At a bound of the store, the cut move keeps the first hold's energy E0 - ∫u dv
+    (computed here with the exact ZOH step) in [0, capacity]; a move that leaves from
+    the start is cut to zero, one that goes back inside is kept.  (A move draining an
+    empty store from the start was once kept whole: the quadratic's root at t = 0 was
+    not counted, and a shipped study's store went to -2.2 kJ.)"""
+    A, B, H, Cs, Cv = sdof()
+    Ts, cap = 0.1, 400.0
+    Q, R = sdof_weights()
+    ctl = MPCController(name="MPC", horizon=5, Q=Q, R=R, force_limit=2e4,
+                        storage={"capacity": cap, "initial": 50.0})
+    ctl.design(ctx_for(A, B, H, Cs, Cv, Ts))
+    pb = ctl.problem
+    Ad, Bd, _ = zoh(A, B, H, Ts)
+
+    def energy_after(x0, u):
+        x1 = Ad @ x0 + Bd @ u
+        return E0 - u[0] * (Cs[0] @ x1 - Cs[0] @ x0)
+
+    out_at_once = kept = 0
+    for x0 in (np.array([0.0, 0.0, 0.3, -0.4]), np.array([0.0, 0.0, -0.3, 0.4])):
+        for f in (-2e4, -5e3, 5e3, 2e4):
+            u = np.array([f])
+            safe = pb.store_safe(x0, u, E0)
+            assert -1e-9 * cap <= energy_after(x0, safe) <= cap * (1 + 1e-9), (x0, f)
+            if not 0.0 <= energy_after(x0, 1e-3 * u) <= cap:   # leaves from the start
+                out_at_once += 1
+                np.testing.assert_array_equal(safe, np.zeros(1))
+            elif 0.0 <= energy_after(x0, u) <= cap:
+                kept += 1
+                np.testing.assert_array_equal(safe, u)
+    assert out_at_once and kept                # both kinds of move are checked
+
+
 # --------------------------------------------------------------------------- disturbances
 def test_preview_first_move_matches_independent_solve(eight):
     umax, N = 5e5, 30

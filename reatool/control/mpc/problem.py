@@ -398,15 +398,26 @@ class MPCProblem:
         z = np.zeros(self.n_u)
         a = float(u0 @ self.hold_integral(x0, z, w0))  # linear in t
         b = float(u0 @ (self.hold_integral(x0, u0, w0) - self.hold_integral(x0, z, w0)))
-        # E(t) = E0 - a t - b t^2; find the first t > 0 where it leaves [emin, emax]
-        t_star = 1.0
+
+        def inside(t: float) -> bool:  # E(t) = E0 - a t - b t^2 within the bounds
+            e = E0 - a * t - b * t * t
+            return emin <= e <= emax
+
+        # the breakpoints where E(t) meets a bound, then the intervals between them in
+        # turn from t = 0: t* ends the first interval that leaves the bounds (where E0
+        # sits on a bound, an empty store, and the move drains it: t* = 0)
+        cuts = []
         for bound in (emin, emax):
             roots = np.roots([b, a, bound - E0]) if abs(b) > 0 else (
                 np.array([(E0 - bound) / a]) if a else np.array([]))
             roots = roots[np.isreal(roots)].real if roots.size else roots
-            pos = roots[roots > 0]
-            if pos.size:
-                t_star = min(t_star, float(pos.min()))
+            cuts += [float(r) for r in roots if 0.0 < r < 1.0]
+        t_star, lo = 1.0, 0.0
+        for hi in sorted(cuts) + [1.0]:
+            if hi > lo and not inside(0.5 * (lo + hi)):
+                t_star = lo
+                break
+            lo = hi
         return u0 * t_star * (1.0 - 1e-12) if t_star < 1.0 else u0
 
     def safe_action(self, x0, lo, hi, mode: str = "lqr", E0=None, w0=None) -> np.ndarray:
