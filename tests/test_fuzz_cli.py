@@ -39,18 +39,18 @@ GAIN = st.one_of(st.floats(-200.0, 200.0, allow_nan=False), st.sampled_from([0.0
 
 @st.composite
 def models(draw) -> dict:
-    n_st = draw(st.integers(1, 3), label="stories")
+    n_st = draw(st.integers(1, 3))
     doc: dict = {"name": "fuzzed building",
                  "units": draw(st.sampled_from([{"length": "in", "force": "kip", "time": "s"},
                                                 {"length": "m", "force": "kN", "time": "s"}]))}
-    if draw(st.booleans(), label="base"):
+    if draw(st.booleans()):
         doc["base"] = {"mass": draw(POSITIVE), "damping": draw(POSITIVE) / 10,
                        "stiffness": draw(POSITIVE)}
     stories = []
     for i in range(n_st):
         s = {"name": f"floor{i + 1}", "mass": draw(POSITIVE), "damping": draw(POSITIVE) / 10,
              "stiffness": draw(POSITIVE)}
-        if draw(st.booleans(), label="hysteresis"):
+        if draw(st.booleans()):
             beta = draw(st.floats(0.0, 1.0))
             s["hysteresis"] = {"alpha": draw(st.floats(0.0, 1.0)), "A": 1.0, "beta": beta,
                                "gamma": draw(st.floats(0.05 - beta, 1.0)),
@@ -59,12 +59,12 @@ def models(draw) -> dict:
         stories.append(s)
     doc["story"] = stories
     dampers = []
-    for j in range(draw(st.sampled_from([0, 1, 1, 2]), label="dampers")):
+    for j in range(draw(st.sampled_from([0, 1, 1, 2]))):
         d = {"name": f"tmd{j + 1}", "host": draw(st.sampled_from(
             [s["name"] for s in stories] + (["base"] if "base" in doc else []))),
              "mass": draw(POSITIVE) / 20, "damping": draw(POSITIVE) / 100,
              "stiffness": draw(POSITIVE) / 20}
-        if draw(st.booleans(), label="actuator"):
+        if draw(st.booleans()):
             d["actuator"] = {"inertia": "0.1 kg*m^2", "damping": "5.34e-4 N*m*s/rad",
                              "screw_pitch": "3.3 mm", "screw_efficiency": 1.0}
         dampers.append(d)
@@ -99,11 +99,11 @@ def controllers(draw, model: dict) -> list[dict]:
                        "learning_rate": draw(st.floats(0.0, 1e3))},
     }
     names = draw(st.lists(st.sampled_from(sorted(pool)), min_size=1, max_size=3,
-                          unique=True), label="controllers")
+                          unique=True))
     out = []
     for name in names:
         table = {"name": name, **pool[name]()}
-        if name not in ("passive", "MPC") and draw(st.booleans(), label="limit"):
+        if name not in ("passive", "MPC") and draw(st.booleans()):
             table["force_limit"] = draw(POSITIVE)
         out.append(table)
     return out
@@ -111,18 +111,18 @@ def controllers(draw, model: dict) -> list[dict]:
 
 @st.composite
 def studies(draw, model: dict) -> dict:
-    dt = draw(st.sampled_from([0.005, 0.01, 0.02]), label="dt")
-    k = draw(st.sampled_from([1, 2, 5, 10]), label="samples per step")
-    duration = dt * k * draw(st.integers(5, 100), label="samples")
+    dt = draw(st.sampled_from([0.005, 0.01, 0.02]))
+    k = draw(st.sampled_from([1, 2, 5, 10]))
+    duration = dt * k * draw(st.integers(5, 100))
     doc: dict = {"model": "model.toml", "duration": duration, "dt": dt,
                  "sample_time": dt * k,
                  "hysteresis": draw(st.booleans()), "nonlinear": draw(st.booleans())}
-    if draw(st.booleans(), label="delay"):
+    if draw(st.booleans()):
         doc["delay"] = dt * draw(st.integers(0, 3 * k))
     exc = []
-    if draw(st.booleans(), label="wind"):
+    if draw(st.booleans()):
         exc.append({"kind": "wind", "amplitude": draw(POSITIVE) / 10, "frequency": "1 rad/s"})
-    if draw(st.booleans(), label="ground") or not exc:
+    if draw(st.booleans()) or not exc:
         exc.append({"kind": "ground", "record": "elcentro",
                     "peak": draw(st.sampled_from(["0.1 g", "0.3 g", "3 g"]))})
     doc["excitation"] = exc
@@ -130,12 +130,12 @@ def studies(draw, model: dict) -> dict:
     doc["controller"] = ctrl
     first = model["story"][0]["name"]
     top = model["story"][-1]["name"]
-    if draw(st.booleans(), label="sweep"):
+    if draw(st.booleans()):
         path = draw(st.sampled_from([f"story.{first}.stiffness", "delay",
                                      f"controller.{ctrl[0]['name']}.force_limit"]))
         doc["sweep"] = [{"path": path, "values": [1.0 * dt * k, 2.0 * dt * k]
                          if path == "delay" else [draw(POSITIVE), draw(POSITIVE)]}]
-    if draw(st.booleans(), label="sensitivity"):
+    if draw(st.booleans()):
         doc["sensitivity"] = {"wrt": [f"story.{first}.stiffness"],
                               "metric": f"{top}.disp.rms"}
     return doc
