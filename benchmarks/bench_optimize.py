@@ -96,12 +96,7 @@ def _violation(problem, pv) -> float:
 
 
 def _feasible(problem, pv) -> bool:
-    for i, con in enumerate(problem.constraints, start=1):
-        vals = pv.smooth[i] if con.aggregate == "max" else [aggregate(pv.smooth[i], con)[0]]
-        for v in vals:
-            if con.upper is not None and v > con.upper or con.lower is not None and v < con.lower:
-                return False
-    return True
+    return _violation(problem, pv) <= 0.0
 
 
 def _grid(ev, problem, budget: int):
@@ -141,8 +136,9 @@ class _Values:
 
 def _slsqp(ev, problem):
     """SLSQP with finite differences on the normalised variables: the objective (in
-    epigraph form for a max over several cases) and every constraint row scaled as
-    ``reatool optimize`` scales them.  Returns (result, final x, runs, seconds)."""
+    epigraph form for a max over several cases, scaled by its starting value) and
+    every constraint row scaled by its limit.  Returns (result, final x, runs,
+    seconds)."""
     x_of, z_of = _scaling(problem)
     values = _Values(ev, x_of)
     n, nc = len(problem.variables), len(ev.cases)
@@ -166,8 +162,8 @@ def _slsqp(ev, problem):
         pv = values(y[:n])
         out = [y[n] - pv.smooth[0, j] / f0 for j in range(nc)] if epi else []
         for i, j, s, sign, lim in rows:
-            v = aggregate(pv.smooth[i], [problem.objective, *problem.constraints][i])[0] \
-                if j is None else pv.smooth[i, j]
+            v = aggregate(pv.smooth[i], problem.constraints[i - 1])[0] if j is None \
+                else pv.smooth[i, j]
             out.append(sign * (lim - v) / s)
         return np.array(out)
 

@@ -365,7 +365,6 @@ class DesignEvaluator:
         n_p, n_t, nc = plant.n_p, tun.theta0.size, len(self.cases)
         n_v = n_p + n_t + self._e0.size
         VR = ca.MX.sym("v", n_v, nc)              # column j: case j's v
-        self._n_v = n_v
         v0 = np.concatenate([plant.p0, tun.theta0, self._e_values(self.start)])
         exact: list = [None] * nc
         runs: list = [None] * nc
@@ -452,7 +451,7 @@ class DesignEvaluator:
             if self.mode == "reverse":
                 e, s, adj = self._gradient(VR)
                 # column q·nc + j of adj: d S[q, j] / d v
-                adj = np.array(adj).reshape(self._n_v, nc, nq, order="F")
+                adj = np.array(adj).reshape(D.shape[0], nc, nq, order="F")
                 G = np.einsum("vjq,vx->qjx", adj, D)
             else:
                 e, s, dS = self._gradient(VR, np.repeat(D, nc, axis=1))
