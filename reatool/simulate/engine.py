@@ -33,8 +33,8 @@ from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.matrices import LoopMatrices
 from reatool.simulate.result import DeferredOutputs
 
-__all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "active_entries", "compact_w3",
-           "expand_w3", "step_disturbance"]
+__all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "active_entries", "column_energy",
+           "column_outputs", "compact_w3", "expand_w3", "step_disturbance"]
 
 _CHUNK_VALUES = 1 << 22
 """Forcing values computed at a time (a chunk of steps × columns × states)."""
@@ -103,7 +103,7 @@ def expand_w3(W3: np.ndarray, active: np.ndarray, n_w: int) -> np.ndarray:
     return out
 
 
-def _outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
+def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
     """The outputs of a column's steps (``W3`` compact: the entries ``active``), computed
     when read (or now, where some rows need the plant's own expressions)."""
     nw = om.Dw.shape[1]
@@ -116,6 +116,18 @@ def _outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
     if om.rows:
         return om(X, U, w(), p)
     return DeferredOutputs(lambda: om(X, U, w(), p), lambda r: om.row(r, X, U, w(), p))
+
+
+def column_energy(mats: LoopMatrices, X: np.ndarray, U: np.ndarray, W3: np.ndarray,
+                  x_final: np.ndarray, active: np.ndarray, E0: np.ndarray,
+                  flows: np.ndarray | None = None) -> np.ndarray:
+    """A column's cumulative energy flows at the start of each step and at its end
+    (rows: steps + 1), from its records: exact steps by :meth:`LoopMatrices.energy_exact`
+    (``W3`` compact: the entries ``active``), RK4 from the ``flows`` the loop integrated."""
+    if mats.kind == "exact":
+        X1 = np.vstack([X[1:], x_final[None, :]])
+        flows = mats.energy_exact(X, U, expand_w3(W3, active, mats.n_w), X1)
+    return np.cumsum(np.vstack([E0[None, :], flows]), axis=0)
 
 
 @dataclass
@@ -296,7 +308,7 @@ class MatrixLoop:
     def _finish(self, W3, active, init, X, U, flows, done, finals, n_samples, Zs, Bs
                 ) -> list[ColumnRun]:
         mats, lay = self.mats, self.layout
-        n_sub, nw, p = lay.n_sub, mats.n_w, mats.p
+        n_sub, p = lay.n_sub, mats.p
         c = init.shape[0]
         blocks = lay.split(init.T)
         E0, a0 = blocks["E"].T, blocks["a"].T
@@ -309,14 +321,10 @@ class MatrixLoop:
                 xf, zf, buff = X[b, m], Zs[b, k], Bs[b, k]
             else:
                 xf, zf, buff = finals[b]
-            Y = _outputs(mats.outputs, Xb, Ub, Wb, active, p)
+            Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, p)
             if lay.n_e:
-                if mats.kind == "exact":
-                    X1 = np.vstack([Xb[1:], xf[None, :]])
-                    fl = mats.energy_exact(Xb, Ub, expand_w3(Wb, active, nw), X1)
-                else:
-                    fl = flows[b, :m]
-                E = np.cumsum(np.vstack([E0[b][None, :], fl]), axis=0)
+                E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b],
+                                  None if flows is None else flows[b, :m])
             else:
                 E = np.zeros((m + 1, 0))
             rec = {"X": Xb, "Y": Y, "U": Ub, "Ework": E[:-1]}

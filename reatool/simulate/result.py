@@ -23,19 +23,24 @@ assumes when it is not given the plant's own ``output_kinds``)."""
 
 
 class DeferredOutputs:
-    """A run's outputs computed when first read (the matrix-form engines record states and
-    inputs; the outputs are products of those, and a run often reads few of them).
+    """A run's outputs (or states) computed when first read (the matrix-form engines
+    record states and inputs, the modal engine modal coordinates; the outputs are products
+    of those, and a run often reads few of them).
 
     Parameters
     ----------
     every : callable
-        ``every() -> numpy.ndarray`` (n_steps × n_y): every output.
+        ``every() -> numpy.ndarray`` (n_steps × n): every output (state).
     row : callable
-        ``row(i) -> numpy.ndarray`` (n_steps,): output ``i`` alone.
+        ``row(i) -> numpy.ndarray`` (n_steps,): output (state) ``i`` alone.
+    bound : float, optional
+        An upper bound on every value's magnitude, known without computing them
+        (``inf``: none known); a non-finite value makes it ``nan``.
     """
 
-    def __init__(self, every: Callable[[], np.ndarray], row: Callable[[int], np.ndarray]):
-        self.every, self.row = every, row
+    def __init__(self, every: Callable[[], np.ndarray], row: Callable[[int], np.ndarray],
+                 bound: float = np.inf):
+        self.every, self.row, self.bound = every, row, float(bound)
 
 
 @dataclass
@@ -48,7 +53,9 @@ class Result:
         The controller's name.
     t : numpy.ndarray, shape (N,)
     x : numpy.ndarray, shape (N, n_x)
-        States at the start of each step.
+        States at the start of each step (computed when first read where the engine gave
+        them as :class:`DeferredOutputs`: the modal engine; :meth:`state` then computes
+        only the one asked for).
     y : numpy.ndarray, shape (N, n_y)
         Named outputs with the input applied during the step (computed when first read
         where the engine gave them as :class:`DeferredOutputs`; :meth:`output` then
@@ -118,14 +125,34 @@ class Result:
         """Whether :attr:`y` holds numbers already (not :class:`DeferredOutputs`)."""
         return not isinstance(self.__dict__["_y"], DeferredOutputs)
 
+    @property
+    def states_computed(self) -> bool:
+        """Whether :attr:`x` holds numbers already (not :class:`DeferredOutputs`)."""
+        return not isinstance(self.__dict__["_x"], DeferredOutputs)
+
+    def state_bound(self) -> float:
+        """An upper bound on the magnitude of every state of the run (the largest one
+        where :attr:`x` is computed; else the deferred states' bound, ``inf`` when none
+        is known, ``nan`` when a value is not finite)."""
+        x = self.__dict__["_x"]
+        if isinstance(x, DeferredOutputs):
+            return x.bound
+        if x.size == 0:
+            return 0.0
+        m = float(np.abs(x).max())
+        return m if np.all(np.isfinite(x)) else float("nan")
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_y"] = self.y  # the numbers travel, not the functions that make them
+        state["_x"] = self.x
         return state
 
     def state(self, name: str) -> np.ndarray:
         """The time history of a named state."""
-        return self.x[:, self.state_names.index(name)]
+        i = self.state_names.index(name)
+        x = self.__dict__["_x"]
+        return x.row(i) if isinstance(x, DeferredOutputs) else x[:, i]
 
     def signal_names(self) -> list[str]:
         """The labelled signals of :meth:`to_pandas` and :meth:`to_xarray`, in order.
@@ -261,16 +288,23 @@ class Result:
         return fig
 
 
-def _outputs(self: Result) -> np.ndarray:
-    y = self.__dict__["_y"]
-    if isinstance(y, DeferredOutputs):
-        y = self.__dict__["_y"] = y.every()
-    return y
+def _deferred(key: str) -> property:
+    """A field of :class:`Result` that may be given as :class:`DeferredOutputs` and is
+    computed when first read."""
+
+    def get(self: Result) -> np.ndarray:
+        v = self.__dict__[key]
+        if isinstance(v, DeferredOutputs):
+            v = self.__dict__[key] = v.every()
+        return v
+
+    def put(self: Result, value) -> None:
+        self.__dict__[key] = value
+
+    return property(get, put)
 
 
-def _set_outputs(self: Result, value) -> None:
-    self.__dict__["_y"] = value
-
-
-Result.y = property(_outputs, _set_outputs, doc=(  # type: ignore[assignment]
-    "numpy.ndarray, shape (N, n_y): the named outputs (see the class notes)."))
+Result.y = _deferred("_y")  # type: ignore[assignment]
+Result.y.__doc__ = "numpy.ndarray, shape (N, n_y): the named outputs (see the class notes)."
+Result.x = _deferred("_x")  # type: ignore[assignment]
+Result.x.__doc__ = "numpy.ndarray, shape (N, n_x): the states (see the class notes)."
