@@ -328,9 +328,18 @@ def test_engine_choice_by_size_and_calls():
     assert loop.engine("symbolic") == "vm" and loop.engine("symbolic", compile=True) == "jit"
     assert loop.engine("stepping") == "blas"
     big = building(100)
-    opt = RunOptions(20.0, 0.01, 0.01)
+    opt = RunOptions(20.0, 0.01, 0.01, delay=0.01)  # a delay: no modal engine
     loop = ClosedLoop(big, design(Passive(), big, opt), opt)
     assert loop.engine("auto") == "blas"  # no graph of a 100-story building to build
     assert loop.engine("auto", calls=50) == "compiled"  # a sweep: the compile pays
     est = loop.estimates()
     assert set(est) == {"vm", "blas", "compiled"} and est["vm"] > est["blas"]
+    # without the delay: the modal engine where its set-up (eigenvectors) pays
+    opt = RunOptions(20.0, 0.01, 0.01)
+    loop = ClosedLoop(big, design(Passive(), big, opt), opt)
+    assert set(loop.estimates()) == {"vm", "blas", "compiled", "modal"}
+    assert loop.engine("auto", columns=44) == "modal"  # a record suite in one call
+    assert loop.engine("auto", calls=50) == "modal"
+    opt = RunOptions(2.0, 0.01, 0.01)
+    loop = ClosedLoop(big, design(Passive(), big, opt), opt)
+    assert loop.engine("auto") == "blas"  # one short run: the eigenvectors cost more

@@ -49,6 +49,7 @@ from reatool.simulate.disturbance import sample_data, step_data
 from reatool.simulate.engine import EXPAND_STATES, MatrixLoop
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulate.matrices import LoopMatrices, loop_matrices
+from reatool.simulate.modal import ModalLoop
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.simulate.rows import RowCall
@@ -63,13 +64,18 @@ from reatool.simulate.step import (
 
 __all__ = ["ClosedLoop", "PATHS", "ENGINES"]
 
-PATHS = ("auto", "symbolic", "stepping", "compiled")
-ENGINES = ("vm", "jit", "blas", "compiled")
+PATHS = ("auto", "symbolic", "stepping", "compiled", "modal")
+ENGINES = ("vm", "jit", "blas", "compiled", "modal")
 """How a run was computed (``Result.info["engine"]``): ``vm`` — CasADi's virtual
 machine (the symbolic run Function, or the stepping loop's plant Function); ``jit`` —
 the symbolic run Function compiled by the system C compiler; ``blas`` — the stepping loop
 with the plant part in matrix form (numpy/BLAS products); ``compiled`` — that loop
-compiled as C together with the controller's generated code."""
+compiled as C together with the controller's generated code; ``modal`` — a linear loop
+under an affine command stepped mode by mode (:mod:`~reatool.simulate.modal`)."""
+
+MODAL_STATES = EXPAND_STATES
+"""Above this many states ``auto`` may choose the ``modal`` engine (below, the stepping
+engines give the symbolic graph's bits: :data:`~reatool.simulate.engine.EXPAND_STATES`)."""
 
 
 
@@ -553,6 +559,23 @@ class ClosedLoop:
         return ca.Function("control", [x, w, z, t, p], [self.limit(u, x, p), zn],
                            ["x", "w", "z", "t", "p"], ["u", "z_next"])
 
+    @property
+    def modal_possible(self) -> bool:
+        """Whether the loop's structure admits the ``modal`` engine (a symbolic
+        controller without a state, an exact step per sample, no delay; whether the command
+        is affine and the modes well conditioned is :attr:`modal_loop`'s to find)."""
+        mats = self.matrices
+        return (self.controller.symbolic and mats is not None and mats.kind == "exact"
+                and self.n_sub == 1 and self.D == 0 and self.controller.n_state == 0)
+
+    @cached_property
+    def modal_loop(self) -> ModalLoop | None:
+        """The loop in modal coordinates (:class:`~reatool.simulate.modal.ModalLoop`), or
+        None where it has none."""
+        if not self.modal_possible:
+            return None
+        return ModalLoop.build(self.matrices, self.layout, self.control)
+
     @cached_property
     def c_loop(self) -> CLoop:
         """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulate.cloop.
@@ -585,7 +608,8 @@ class ClosedLoop:
     def path(self, path: str = "auto") -> str:
         """The engine path a run takes: ``symbolic`` for symbolic controllers, else
         ``stepping`` (``path`` forces one; a non-symbolic controller cannot run
-        symbolically; ``compiled`` needs a symbolic controller and a matrix form)."""
+        symbolically; ``compiled`` needs a symbolic controller and a matrix form,
+        ``modal`` a :attr:`modal_loop`)."""
         if path not in PATHS:
             raise ValueError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
         if path == "auto":
@@ -595,21 +619,27 @@ class ClosedLoop:
         if path == "compiled" and self.matrices is None:
             raise ValueError("the compiled loop needs a plant part in matrix form (an ideal "
                              "actuator, a linear or Bouc–Wen plant)")
+        if path == "modal" and self.modal_loop is None:
+            raise ValueError("the modal engine needs a linear plant stepped exactly, an ideal "
+                             "actuator, one step per sample, no delay and a command affine "
+                             "in the state and disturbance, with well-conditioned modes")
         return path
 
-    def engine(self, path: str = "auto", compile: bool = False, calls: int = 1) -> str:
+    def engine(self, path: str = "auto", compile: bool = False, calls: int = 1,
+               columns: int = 1) -> str:
         """The engine (:data:`ENGINES`) that :meth:`run` uses.
 
         ``auto``: a symbolic controller whose loop has a matrix form runs on the engine
-        with the least estimated time (:meth:`estimates`) — ``compiled`` where ``compile``
-        asks for it or its compile pays over ``calls`` runs (a sweep's points), whether or
-        not its code is cached (the choice never depends on the cache); else ``blas`` or
-        ``vm``.  Without a matrix form ``vm``
-        (``jit`` with ``compile``).  Non-symbolic controllers step: ``blas`` or ``vm``.
+        with the least estimated time (:meth:`estimates`) for ``columns`` columns in one
+        call — ``compiled`` where ``compile`` asks for it or its compile pays over
+        ``calls`` calls (a sweep's points), whether or not its code is cached (the choice
+        never depends on the cache), ``modal`` where its set-up pays, else ``blas`` or
+        ``vm``.  Without a matrix form ``vm`` (``jit`` with ``compile``).  Non-symbolic
+        controllers step: ``blas`` or ``vm``.
         """
         use = self.path(path)
-        if use == "compiled":
-            return "compiled"
+        if use in ("compiled", "modal"):
+            return use
         mats = self.matrices if path in ("auto", "stepping") else None
         if use == "stepping":
             return "blas" if mats is not None else "vm"
@@ -617,18 +647,26 @@ class ClosedLoop:
             return "jit" if compile else "vm"
         if compile and compiler_available():
             return "compiled"
-        est = self.estimates(calls)
-        return min(est, key=est.get)
+        est = self.estimates(calls, columns)
+        best = min(est, key=est.get)
+        if best == "modal" and self.modal_loop is None:  # not affine, or ill-conditioned
+            del est["modal"]
+            best = min(est, key=est.get)
+        return best
 
-    def estimates(self, calls: int = 1) -> dict[str, float]:
-        """Estimated seconds per run of each engine a matrix-form loop can take (``vm``,
-        ``blas`` and, with a C compiler, ``compiled`` with its compile spread over
-        ``calls`` runs).
+    def estimates(self, calls: int = 1, columns: int = 1) -> dict[str, float]:
+        """Estimated seconds per run (column) of each engine a matrix-form loop can take
+        (``vm``, ``blas``; with a C compiler ``compiled``, its compile spread over
+        ``calls`` calls; ``modal`` above :data:`MODAL_STATES` states where
+        :attr:`modal_possible`, its set-up spread over the calls and its per-step cost
+        over ``columns`` columns in one call).
 
         The constants were measured on a 2-core Xeon (benchmarks/results/scale.txt): the
         symbolic graph costs ~30 µs per step to build, the stepping loop ~10 µs of
         Python per sample and ~5 µs per step, an RK4 step in Python ~150 µs; products run
-        at ~1 ns per entry (BLAS), ~2 ns in CasADi's virtual machine, ~0.5 ns compiled.
+        at ~1 ns per entry (BLAS), ~2 ns in CasADi's virtual machine, ~0.5 ns compiled;
+        the modal engine's eigenvectors ~5 ns n³, its steps ~3 µs each for all columns
+        and ~4 ns per mode and column.
         """
         mats, lay = self.matrices, self.layout
         n, N, S = lay.n_x, self.N, self.N * self.n_sub
@@ -642,6 +680,10 @@ class ClosedLoop:
             vm = 0.03 + S * (30e-6 + mats.substeps * 4 * 8e-9 * n * n)
             run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
         out = {"vm": vm, "blas": blas}
+        if n > MODAL_STATES and self.modal_possible:
+            calls, columns = max(1, calls), max(1, columns)
+            out["modal"] = ((0.01 + 5e-9 * n ** 3) / (calls * columns)
+                            + (1e-3 + S * 3e-6) / columns + 1e-4 + S * 4e-9 * n)
         if compiler_available():  # the compile counted whether or not it is cached: the
             # engine, and so the last bits of the numbers, never depend on the cache's state
             out["compiled"] = run_c + 0.4 / max(1, calls)
@@ -675,7 +717,7 @@ class ClosedLoop:
         engine = self.engine(path, compile)
         if initial is None:  # a run from rest: nothing left over from an earlier run
             self.controller.start_run()
-        if engine in ("blas", "compiled"):
+        if engine in ("blas", "compiled", "modal"):
             out = self._columns([excitations], self.initial_state(initial)[None, :],
                                 [self.N], engine)
             col = out[0]
@@ -692,11 +734,14 @@ class ClosedLoop:
 
     def _columns(self, excitation_sets: Sequence[Sequence], init: np.ndarray,
                  n_samples: Sequence[int], engine: str):
-        """Run columns (one per excitation set) on a matrix-form engine (``blas`` or
-        ``compiled``), with the disturbance entries the sets load
+        """Run columns (one per excitation set) on a matrix-form engine (``blas``,
+        ``compiled`` or ``modal``), with the disturbance entries the sets load
         (:func:`~reatool.simulate.disturbance.step_data`)."""
         ml = self.matrix_loop
         W3, active = step_data(excitation_sets, self.plant, self.options, self.t0)
+        if engine == "modal":
+            with blas_threads(1):
+                return self.modal_loop.run(W3, init, n_samples, active)
         core = self.c_loop.core if engine == "compiled" else None
         with blas_threads(1):
             return ml.run(W3, init, self._times(), n_samples, core, active)
@@ -799,10 +844,10 @@ class ClosedLoop:
                       path: str = "auto", calls: int = 1) -> list[Result | ComputationError]:
         """Columns at this loop's parameters (see :meth:`run_columns`)."""
         use = self.path(path)
-        engine = self.engine(path, calls=calls)
+        engine = self.engine(path, calls=calls, columns=len(excitation_sets))
         init = self.initial_state()
         out: list[Result | ComputationError] = []
-        if engine in ("blas", "compiled"):
+        if engine in ("blas", "compiled", "modal"):
             cols = self._columns(excitation_sets,
                                  np.repeat(init[None, :], len(excitation_sets), axis=0),
                                  n_samples,
@@ -851,10 +896,11 @@ class ClosedLoop:
         final run state (see :meth:`result`)."""
         pl, lay = self.plant, self.layout
         X, Y, U, Ew = rec["X"], rec["Y"], rec["U"], rec["Ework"]
-        t = self.t0 + np.arange(X.shape[0]) * self.options.dt if self.t0 else (
-            np.arange(X.shape[0]) * self.options.dt)
+        n = U.shape[0]  # X may be deferred (the modal engine)
+        t = self.t0 + np.arange(n) * self.options.dt if self.t0 else (
+            np.arange(n) * self.options.dt)
         state = lay.state(final)
-        work = np.vstack([Ew, state.E[None, :]]) if lay.n_e else np.zeros((X.shape[0] + 1, 0))
+        work = np.vstack([Ew, state.E[None, :]]) if lay.n_e else np.zeros((n + 1, 0))
         if engine is None:
             engine = "vm" if path != "compiled" else "compiled"
         res = Result(self.controller.name, t, X, Y, U, work, state.x, list(pl.state_names),
@@ -871,8 +917,12 @@ class ClosedLoop:
         diverged and when, with what fits the case
         (:func:`~reatool.simulate.diagnosis.divergence_hint`)."""
         # outputs not yet computed are linear in finite, bounded states, inputs and data:
-        # finite; they are computed only to name what diverged
-        hit = first_divergence(res.x, res.y if res.outputs_computed else None)
+        # finite; they are computed only to name what diverged.  States not yet computed
+        # are bounded by their deferred bound (the modal engine's)
+        if not res.states_computed and res.state_bound() <= BLOWUP:
+            hit = None
+        else:
+            hit = first_divergence(res.x, res.y if res.outputs_computed else None)
         if hit is None and (res.final is None or first_divergence(res.final.x[None, :])
                             is None):
             return
