@@ -283,6 +283,7 @@ def linear_row(n: int, lib, recs, opt) -> list:
     c = design(LQRController(Q, np.array([[1e-10]])), plant, opt, [wind()])
     loop = ClosedLoop(plant, c, opt)
     _ = loop.c_loop.source  # everything but the compile
+    _ = loop.modal_loop  # the modal engine's eigenvectors
     t_build = time.perf_counter() - t
     t = time.perf_counter()
     _ = loop.c_loop.library
@@ -293,13 +294,21 @@ def linear_row(n: int, lib, recs, opt) -> list:
     t_blas = best(lambda: loop.run(ex, path="stepping"), r)
     sets = [[rec] for rec in recs]
     loop.run_batch(sets[:2], path="compiled")
-    t_44 = best(lambda: loop.run_batch(sets, path="compiled"), max(1, r - 1))
+    eng44 = loop.run_batch(sets)[0].info["engine"]
+    t_44 = best(lambda: loop.run_batch(sets), max(1, r - 1))
     t_sep = best(lambda: [loop.run(s, path="compiled") for s in sets], 1)
+    # what a record-suite evaluation reads: the peaks of four outputs of every record
+    outs = [f"floor{n}.disp", "tmd.stroke", "tmd.force", "tmd.power"]
+
+    def peaks(results):
+        return [[np.abs(res.output(o)).max() for o in outs] for res in results]
+
+    t_44p = best(lambda: peaks(loop.run_batch(sets)), max(1, r - 1))
+    t_sepp = best(lambda: peaks([loop.run(s, path="compiled") for s in sets]), 1)
     # 1,000 gain sets: the design's gain scaled by 0.7 ... 1.3
     K = c.K
     scale = np.linspace(0.7, 1.3, N_GAINS)
     gains = K[None, :, :] * scale[:, None, None]
-    outs = [f"floor{n}.disp", "tmd.stroke", "tmd.force", "tmd.power"]
     run_k, _ = batch_state_feedback(plant, gains, ex, opt, outputs=outs,
                                     function_only=True)
     t_k = best(run_k, 1 if n >= 50 else 2)
@@ -327,8 +336,8 @@ def linear_row(n: int, lib, recs, opt) -> list:
     x_ours = res.x[n_ivp] if n_ivp < res.x.shape[0] else res.x_final
     agree_ivp = float(np.abs(x_ours - x_ivp).max() / np.abs(x_ivp).max())
     return [n, plant.n_x, t_build, t_compile, t_run * 1e3, t_api * 1e3, t_blas * 1e3,
-            t_44 * 1e3, t_sep * 1e3, t_k * 1e3, t_np * 1e3, t_np44 * 1e3, t_c * 1e3,
-            t_ivp * 1e3, max(agree, agree_ivp)]
+            t_44 * 1e3, t_sep * 1e3, t_44p * 1e3, t_sepp * 1e3, t_k * 1e3, t_np * 1e3,
+            t_np44 * 1e3, t_c * 1e3, t_ivp * 1e3, max(agree, agree_ivp), eng44]
 
 
 def bench_linear(ns) -> dict:
@@ -338,7 +347,8 @@ def bench_linear(ns) -> dict:
     recs = records()
     opt = RunOptions(DURATION, DT, DT, energy=False)
     cols = ["N", "states", "build s", "compile s", "run", "run API", "run blas", "44 rec",
-            "44 sep", "1000 K", "np loop", "np 44", "C loop", "ivp", "agree"]
+            "44 sep", "44 rec+pk", "44 sep+pk", "1000 K", "np loop", "np 44", "C loop", "ivp",
+            "agree", "44 engine"]
     say("| " + " | ".join(cols) + " |")
     say("|" + "---|" * len(cols))
     out: dict = {c: [] for c in cols}
@@ -349,13 +359,17 @@ def bench_linear(ns) -> dict:
         say("| " + " | ".join(_fmt(v) for v in row) + " |")
     say()
     say("fitted growth exponents (time ~ N^a, N >= 10): " + ", ".join(
-        f"{k} {fit(out['N'], out[k]):.2f}" for k in cols[2:-1]))
+        f"{k} {fit(out['N'], out[k]):.2f}" for k in cols[2:-2]))
     say("columns: run = reatool's compiled loop on prepared data (the acting disturbance "
         "entries of every step: what the NumPy and C loops get, the C loop its forcing "
         "precomputed; records X, Y, U), run API = ClosedLoop.run "
         "(data, loop, Result), run blas = the stepping path (numpy, ClosedLoop.run), 44 rec "
-        "= run_batch of 44 records (one call, compiled), 44 sep "
-        "= 44 separate compiled runs, 1000 K = batch_state_feedback of 1,000 gain sets, np "
+        "= run_batch of 44 records (one call, the engine ClosedLoop.engine chooses: 44 "
+        "engine; modal keeps the states in modal coordinates and forms them when read), 44 "
+        "sep = 44 separate compiled runs (each Result's states formed), +pk = and the peaks "
+        "of four outputs of every record read (top-floor displacement, stroke, force, "
+        "power: what a record-suite evaluation reads), 1000 K = batch_state_feedback of "
+        "1,000 gain sets, np "
         "loop / np 44 = the user's NumPy exact-ZOH loop (one record / 44 as one matrix "
         "recurrence; states only), C loop = gcc -O3 dense matrix-vector with precomputed "
         "forcing (states only), ivp = per-sample solve_ivp (N > 20: first second x 20), "
@@ -365,6 +379,8 @@ def bench_linear(ns) -> dict:
 
 
 def _fmt(v) -> str:
+    if isinstance(v, str):
+        return v
     if isinstance(v, int | np.integer):
         return str(v)
     if v < 1e-3:
@@ -587,8 +603,10 @@ def targets(lin: dict, bw: dict, e2e: dict | None) -> None:
     if 50 in ns:
         i = ns.index(50)
         ratio = lin["44 sep"][i] / lin["44 rec"][i]
+        pk = lin["44 sep+pk"][i] / lin["44 rec+pk"][i]
         row("44 records x 50 stories in one call >= 5x faster than 44 separate compiled runs",
-            f"{ratio:.1f}x ({lin['44 rec'][i]:.0f} ms vs {lin['44 sep'][i]:.0f} ms)",
+            f"{ratio:.1f}x ({lin['44 rec'][i]:.0f} ms vs {lin['44 sep'][i]:.0f} ms, "
+            f"{lin['44 engine'][i]}; with four outputs' peaks read: {pk:.1f}x)",
             ratio >= 5.0)
     if 8 in bw:
         b = bw[8]

@@ -17,7 +17,7 @@ Examples
 >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
 >>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
 ...                   duration="20 s", dt="0.01 s")
->>> len(res.t), res.info["engine"] in ("vm", "jit", "blas", "compiled")   # steps of 10 ms
+>>> len(res.t), res.info["engine"] in rt.simulate.closed_loop.ENGINES   # steps of 10 ms
 (2000, True)
 """
 
