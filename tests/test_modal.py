@@ -130,6 +130,18 @@ def test_modal_run_against_a_recurrence_written_here(loop15):
     assert rel(res.x, np.array(X)) < 1e-9 and rel(res.x_final, x) < 1e-9
 
 
+def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
+        loop15, monkeypatch):
+    from reatool.simulate import modal
+
+    ex = [[quake(2, 8.0)], [wind8()]]
+    compiled = loop15.run_batch(ex, path="modal")
+    monkeypatch.setattr(modal, "_kernel", lambda: None)
+    plain = loop15.run_batch(ex, path="modal")
+    for a, b in zip(plain, compiled, strict=True):
+        same(a, b, 1e-12)
+
+
 def test_deferred_states_travel_as_numbers_and_energy_is_the_stepping_engines(loop15):
     ex = [quake(1, 8.0)]
     res = loop15.run(ex, path="modal")

@@ -218,14 +218,16 @@ class ModalLoop:
             xf = form.Vq @ Q[b, n]
             q_max = float(np.abs(Qb).max()) if n else 0.0
             bound = form.bound(q_max) if np.isfinite(q_max) else float("nan")
-            Xb = self._states(Qb, bound)
-            if isinstance(Xb, np.ndarray):  # formed: a possible divergence
-                Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, mats.p)
-            else:
+            # the states formed where a divergence is possible, the energy flows or an
+            # output needs them; else deferred, and the outputs products with q
+            if bound <= BLOWUP and not lay.n_e and self.outputs_q is not None:
+                Xb = DeferredOutputs(lambda Qb=Qb: Qb @ form.Vq.T,
+                                     lambda i, Qb=Qb: Qb @ form.Vq[i], bound)
                 Y = column_outputs(self.outputs_q, Qb, Ub, Wb, active, mats.p)
+            else:
+                Xb = Qb @ form.Vq.T
+                Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, mats.p)
             if lay.n_e:
-                if not isinstance(Xb, np.ndarray):
-                    Xb = Xb.every()
                 E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b])
             else:
                 E = np.zeros((n + 1, 0))
@@ -278,14 +280,6 @@ class ModalLoop:
         lib.modal_run(c, S, m, 3 * na, law.u0.size, int(given),
                       *(a.ctypes.data for a in args), Q.ctypes.data, U.ctypes.data)
         return Q, U
-
-    def _states(self, Qb: np.ndarray, bound: float) -> DeferredOutputs | np.ndarray:
-        """A column's states from its modal coordinates: deferred where they are known
-        to stay within the divergence limit, else formed (for the divergence check)."""
-        Vq = self.form.Vq
-        if bound <= BLOWUP:
-            return DeferredOutputs(lambda: Qb @ Vq.T, lambda i: Qb @ Vq[i], bound)
-        return Qb @ Vq.T
 
 
 _KERNEL = r"""
