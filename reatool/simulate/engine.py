@@ -107,11 +107,14 @@ def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
     """The outputs of a column's steps (``W3`` compact: the entries ``active``), computed
     when read (or now, where some rows need the plant's own expressions)."""
     nw = om.Dw.shape[1]
+    memo: list[np.ndarray] = []
 
-    def w():
-        out = np.zeros((W3.shape[0], nw))
-        out[:, active] = W3[:, :len(active)]
-        return out
+    def w():  # the disturbance at each step's start, built once for every read
+        if not memo:
+            out = np.zeros((W3.shape[0], nw))
+            out[:, active] = W3[:, :len(active)]
+            memo.append(out)
+        return memo[0]
 
     if om.rows:
         return om(X, U, w(), p)
