@@ -118,7 +118,8 @@ def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
 
     if om.rows:
         return om(X, U, w(), p)
-    return DeferredOutputs(lambda: om(X, U, w(), p), lambda r: om.row(r, X, U, w(), p))
+    return DeferredOutputs(lambda: om(X, U, w(), p), lambda r: om.row(
+        r, X, U, w() if om.uses_disturbance(r) else None, p))
 
 
 def column_energy(mats: LoopMatrices, X: np.ndarray, U: np.ndarray, W3: np.ndarray,

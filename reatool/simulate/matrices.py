@@ -94,10 +94,24 @@ class OutputMap:
         Dw = np.asarray(self.Dw, float)
         sparse = np.count_nonzero(Dw) < 0.1 * Dw.size
         self._Dw = sp.csr_matrix(Dw) if sparse else np.ascontiguousarray(Dw.T)
+        self._dw_rows: dict[int, np.ndarray | bool] = {}
 
-    def row(self, r: int, X: np.ndarray, U: np.ndarray, Wa: np.ndarray, p: np.ndarray
-            ) -> np.ndarray:
-        """Output ``r`` alone of many steps (as column ``r`` of :meth:`__call__`)."""
+    def uses_disturbance(self, r: int) -> bool:
+        """Whether output ``r`` reads the disturbance (:meth:`row` needs ``Wa``)."""
+        if r in self.rows:
+            return True
+        prod = next(((a, b) for q, a, b in self.products if q == r), None)
+        if prod is not None:
+            return self.uses_disturbance(prod[0]) or self.uses_disturbance(prod[1])
+        if sp.issparse(self._Dw):
+            return self._Dw.indptr[r + 1] > self._Dw.indptr[r]
+        return bool(np.any(self._Dw[:, r]))
+
+    def row(self, r: int, X: np.ndarray, U: np.ndarray, Wa: np.ndarray | None,
+            p: np.ndarray) -> np.ndarray:
+        """Output ``r`` alone of many steps (as column ``r`` of :meth:`__call__`; ``Wa``
+        may be None where it does not read the disturbance,
+        :meth:`uses_disturbance`)."""
         if r in self.rows:
             return self(X, U, Wa, p)[:, r]
         prod = next(((a, b) for q, a, b in self.products if q == r), None)
@@ -106,9 +120,12 @@ class OutputMap:
         y = X @ self._CT[:, r]
         y += U @ self._DT[:, r]
         if sp.issparse(self._Dw):
-            d = self._Dw.getrow(r)
-            if d.nnz:
-                y += Wa @ d.toarray().ravel()
+            d = self._dw_rows.get(r)
+            if d is None:  # the row as a dense vector (None: no entry), kept for reads
+                row = self._Dw.getrow(r)
+                d = self._dw_rows[r] = row.toarray().ravel() if row.nnz else False
+            if d is not False:
+                y += Wa @ d
         else:
             y += Wa @ self._Dw[:, r]
         return y
