@@ -294,17 +294,20 @@ def linear_row(n: int, lib, recs, opt) -> list:
     t_blas = best(lambda: loop.run(ex, path="stepping"), r)
     sets = [[rec] for rec in recs]
     loop.run_batch(sets[:2], path="compiled")
-    eng44 = loop.run_batch(sets)[0].info["engine"]
-    t_44 = best(lambda: loop.run_batch(sets), max(1, r - 1))
-    t_sep = best(lambda: [loop.run(s, path="compiled") for s in sets], 1)
+    # the one call on the modal engine where the loop has one, else compiled (as the
+    # separate runs: its code compiled already)
+    p44 = "modal" if loop.modal_loop is not None else "compiled"
+    eng44 = loop.run_batch(sets, path=p44)[0].info["engine"]
+    t_44 = best(lambda: loop.run_batch(sets, path=p44), max(1, r - 1))
+    t_sep = best(lambda: [loop.run(s, path="compiled") for s in sets], max(1, r - 1))
     # what a record-suite evaluation reads: the peaks of four outputs of every record
     outs = [f"floor{n}.disp", "tmd.stroke", "tmd.force", "tmd.power"]
 
     def peaks(results):
         return [[np.abs(res.output(o)).max() for o in outs] for res in results]
 
-    t_44p = best(lambda: peaks(loop.run_batch(sets)), max(1, r - 1))
-    t_sepp = best(lambda: peaks([loop.run(s, path="compiled") for s in sets]), 1)
+    t_44p = best(lambda: peaks(loop.run_batch(sets, path=p44)), max(1, r - 1))
+    t_sepp = best(lambda: peaks([loop.run(s, path="compiled") for s in sets]), max(1, r - 1))
     # 1,000 gain sets: the design's gain scaled by 0.7 ... 1.3
     K = c.K
     scale = np.linspace(0.7, 1.3, N_GAINS)
@@ -364,8 +367,9 @@ def bench_linear(ns) -> dict:
         "entries of every step: what the NumPy and C loops get, the C loop its forcing "
         "precomputed; records X, Y, U), run API = ClosedLoop.run "
         "(data, loop, Result), run blas = the stepping path (numpy, ClosedLoop.run), 44 rec "
-        "= run_batch of 44 records (one call, the engine ClosedLoop.engine chooses: 44 "
-        "engine; modal keeps the states in modal coordinates and forms them when read), 44 "
+        "= run_batch of 44 records (one call; 44 engine: modal where the loop has it — "
+        "what ClosedLoop.engine chooses for 44 columns there — else compiled; modal keeps "
+        "the states in modal coordinates and forms them when read), 44 "
         "sep = 44 separate compiled runs (each Result's states formed), +pk = and the peaks "
         "of four outputs of every record read (top-floor displacement, stroke, force, "
         "power: what a record-suite evaluation reads), 1000 K = batch_state_feedback of "
