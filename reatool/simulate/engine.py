@@ -105,8 +105,10 @@ def expand_w3(W3: np.ndarray, active: np.ndarray, n_w: int) -> np.ndarray:
 
 def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
     """The outputs of a column's steps (``W3`` compact: the entries ``active``), computed
-    when read (or now, where some rows need the plant's own expressions)."""
+    when read (or now, where some rows need the plant's own expressions).  ``X``: the
+    states, or a function that returns them (called when an output is read)."""
     nw = om.Dw.shape[1]
+    states = X if callable(X) else (lambda: X)
     memo: list[np.ndarray] = []
 
     def w():  # the disturbance at each step's start, built once for every read
@@ -117,9 +119,9 @@ def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
         return memo[0]
 
     if om.rows:
-        return om(X, U, w(), p)
-    return DeferredOutputs(lambda: om(X, U, w(), p), lambda r: om.row(
-        r, X, U, w() if om.uses_disturbance(r) else None, p))
+        return om(states(), U, w(), p)
+    return DeferredOutputs(lambda: om(states(), U, w(), p), lambda r: om.row(
+        r, states(), U, w() if om.uses_disturbance(r) else None, p))
 
 
 def column_energy(mats: LoopMatrices, X: np.ndarray, U: np.ndarray, W3: np.ndarray,

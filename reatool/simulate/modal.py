@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -202,7 +203,13 @@ class ModalLoop:
     def run(self, W3: np.ndarray, init: np.ndarray, n_samples, active: np.ndarray
             ) -> list[ColumnRun]:
         """Run every column (arguments as :meth:`~reatool.simulate.engine.MatrixLoop.run`:
-        ``W3`` compact, holding the entries ``active``; one step per sample)."""
+        ``W3`` compact, holding the entries ``active``; one step per sample).
+
+        The call steps every column for its inputs, its final state and the bound on its
+        states; a column's modal coordinates are kept where the forcing was computed
+        beforehand (wind on every story), else stepped again, with the same arithmetic,
+        when its states or outputs are first read (a ground motion: the stepping costs
+        less than keeping them)."""
         mats, lay, form = self.mats, self.layout, self.form
         active = np.asarray(active, int)
         c = init.shape[0]
@@ -210,22 +217,37 @@ class ModalLoop:
         W3 = np.ascontiguousarray(W3[:, :S], float)
         blocks = lay.split(init.T)
         x0, E0, a0 = blocks["x"].T, blocks["E"].T, blocks["a"].T
-        Q, U = self.core(W3, x0, active)
+        steps = [int(n) for n in n_samples]
+        Q, U, q_last, q_max = self.core(W3, x0, active, steps, store=False)
+        shared: list[np.ndarray] = []
+
+        def buffer() -> np.ndarray:  # one allocation for the columns stepped again (its
+            if not shared:  # pages are touched column by column, as they are read)
+                shared.append(np.empty((c, S + 1, 2 * form.lam.size)))
+            return shared[0]
+
         out = []
         for b in range(c):
-            n = int(n_samples[b])
-            Qb, Ub, Wb = Q[b, :n], U[b, :n], W3[b, :n]
-            xf = form.Vq @ Q[b, n]
-            q_max = float(np.abs(Qb).max()) if n else 0.0
-            bound = form.bound(q_max) if np.isfinite(q_max) else float("nan")
+            n = steps[b]
+            Ub, Wb = U[b, :n], W3[b, :n]
+            xf = form.Vq @ q_last[b]
+            bound = form.bound(q_max[b]) if np.isfinite(q_max[b]) else float("nan")
+            if Q is not None:
+                qs = Q[b, :n]
+
+                def coords(qs=qs):
+                    return qs
+            else:
+                coords = self._restepped(W3[b:b + 1], x0[b:b + 1], active, n,
+                                         lambda b=b: buffer()[b:b + 1])
             # the states formed where a divergence is possible, the energy flows or an
             # output needs them; else deferred, and the outputs products with q
             if bound <= BLOWUP and not lay.n_e and self.outputs_q is not None:
-                Xb = DeferredOutputs(lambda Qb=Qb: Qb @ form.Vq.T,
-                                     lambda i, Qb=Qb: Qb @ form.Vq[i], bound)
-                Y = column_outputs(self.outputs_q, Qb, Ub, Wb, active, mats.p)
+                Xb = DeferredOutputs(lambda q=coords: q() @ form.Vq.T,
+                                     lambda i, q=coords: q() @ form.Vq[i], bound)
+                Y = column_outputs(self.outputs_q, coords, Ub, Wb, active, mats.p)
             else:
-                Xb = Qb @ form.Vq.T
+                Xb = coords() @ form.Vq.T
                 Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, mats.p)
             if lay.n_e:
                 E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b])
@@ -236,12 +258,40 @@ class ModalLoop:
             out.append(ColumnRun(rec, final, n))
         return out
 
-    def core(self, W3: np.ndarray, x0: np.ndarray, active: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
-        """The modal coordinates ``Q`` (columns × steps + 1 × 2m) and the inputs ``U``
-        (columns × steps × n_u) of every column from its compact disturbance ``W3`` and
-        initial state ``x0`` (rows: columns): compiled C where a compiler is there, else
-        numpy."""
+    def _restepped(self, W3b: np.ndarray, x0b: np.ndarray, active: np.ndarray, n: int,
+                   slot: Callable[[], np.ndarray]):
+        """``coords() -> q`` (n × 2m) of one column, stepped again into ``slot()`` (1 ×
+        steps + 1 × 2m) when first called."""
+        memo: list[np.ndarray] = []
+
+        def coords() -> np.ndarray:
+            if not memo:
+                Q = self.core(W3b, x0b, active, [n], store=True, out=slot())[0]
+                memo.append(Q[0, :n])
+            return memo[0]
+
+        return coords
+
+    def core(self, W3: np.ndarray, x0: np.ndarray, active: np.ndarray,
+             n_steps: Sequence[int], store: bool = True, out: np.ndarray | None = None
+             ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
+        """Step every column from its compact disturbance ``W3`` and initial state ``x0``
+        (rows: columns) for its ``n_steps``: compiled C where a compiler is there, else
+        numpy.  ``out``: where to keep ``Q`` (columns × steps + 1 × 2m, C-contiguous).
+
+        Returns
+        -------
+        Q : numpy.ndarray (columns × steps + 1 × 2m) or None
+            The modal coordinates at every step (None unless ``store`` or the forcing
+            was computed beforehand).
+        U : numpy.ndarray (columns × steps × n_u)
+            The inputs (rows past a column's steps undefined).
+        q_last : numpy.ndarray (columns × 2m)
+            The coordinates after each column's last step.
+        q_max : numpy.ndarray (columns,)
+            The largest magnitude of a coordinate over each column's steps (before the
+            last; not finite where one is not).
+        """
         form, law = self.form, self.law
         c, S = W3.shape[:2]
         na = len(active)
@@ -250,12 +300,14 @@ class ModalLoop:
         g0 = form.Winv @ (self.mats.U1 @ law.u0)
         Kw = np.zeros((law.u0.size, 3 * na))
         Kw[:, :na] = law.Kw[:, active]  # the command reads w at the step's start
-        q0 = x0 @ form.Winv.T
+        xi0 = x0 @ form.Winv.T
+        q0 = np.hstack([xi0.real, xi0.imag])
         U = np.empty((c, S, law.u0.size))
+        steps = np.ascontiguousarray(n_steps, np.int32)
         lib = _kernel()
         if lib is None:
             Xi = np.empty((c, S + 1, m), complex)
-            Xi[:, 0] = q0
+            Xi[:, 0] = xi0
             Xi[:, 1:] = W3 @ Gc.T + g0
             tmp = np.empty((c, m), complex)
             for k in range(S):  # ξ_{k+1} = λ ξ_k + f_k
@@ -263,57 +315,92 @@ class ModalLoop:
                 Xi[:, k + 1] += tmp
             Q = np.concatenate([Xi.real, Xi.imag], axis=2)
             U[...] = Q[:, :S] @ self._KV + W3 @ Kw.T + law.u0
-            return Q, U
-        Q = np.empty((c, S + 1, 2 * m))
-        Q[:, 0, :m], Q[:, 0, m:] = q0.real, q0.imag
+            q_last = np.array([Q[b, n] for b, n in enumerate(steps)])
+            q_max = np.array([np.abs(Q[b, :n]).max() if n else 0.0
+                              for b, n in enumerate(steps)])
+            q_max[~np.isfinite(q_last).all(axis=1)] = np.nan
+            return Q, U, q_last, q_max
         GT = np.vstack([Gc.real, Gc.imag]).T  # (3 na, 2m): per value of w, its row
         g0r = np.concatenate([g0.real, g0.imag])
         # the forcing of few entries (a ground motion) in the loop, of many (wind on every
-        # story) beforehand as one product (BLAS)
+        # story) beforehand as one product (BLAS), kept in Q
         given = 3 * na > FORCING_IN_LOOP
+        Q = None
+        if store or given:
+            Q = np.empty((c, S + 1, 2 * m)) if out is None else out
         if given:
             np.matmul(W3, GT, out=Q[:, 1:])
             Q[:, 1:] += g0r
+        q_last, q_max = np.empty((c, 2 * m)), np.empty(c)
         args = [np.ascontiguousarray(a, float) for a in
                 (W3, GT, g0r, np.concatenate([form.lam.real, form.lam.imag]), self._KV.T,
-                 Kw, law.u0)]
-        lib.modal_run(c, S, m, 3 * na, law.u0.size, int(given),
-                      *(a.ctypes.data for a in args), Q.ctypes.data, U.ctypes.data)
-        return Q, U
+                 Kw, law.u0, q0)]
+        lib.modal_run(c, S, m, 3 * na, law.u0.size, int(given), steps.ctypes.data,
+                      *(a.ctypes.data for a in args), None if Q is None else Q.ctypes.data,
+                      q_last.ctypes.data, q_max.ctypes.data, U.ctypes.data)
+        return Q, U, q_last, q_max
 
 
 _KERNEL = r"""
+#include <math.h>
 #include <stddef.h>
-/* Per column b and step k: q_{k+1} = lam q_k + G w_k + g0 (q: the real parts of the
-   modes, then their imaginary parts; G w_k + g0 in q_{k+1} already where given) and
-   u_k = KV q_k + Kw w_k + u0.  Every inner loop
-   runs over contiguous modes (vectorised); the dot products keep 8 partial sums. */
-void modal_run(int c, int S, int m, int nf, int nu, int given, const double* W3,
-               const double* GT,
-               const double* g0, const double* lam, const double* KV, const double* Kw,
-               const double* u0, double* Q, double* U) {
+#include <stdlib.h>
+#include <string.h>
+/* Per column b and step k < nsteps[b]: q_{k+1} = lam q_k + G w_k + g0 (q: the real parts
+   of the modes, then their imaginary parts; G w_k + g0 in Q's row k + 1 already where
+   given) and u_k = KV q_k + Kw w_k + u0, from q_0 = q0[b].  Q: every step's q (NULL: not
+   kept, two rows in turn); qlast: q after the last step; qmax: the largest |q_k|, k <
+   nsteps[b] (NAN where q is not finite at the end: a linear recurrence stays so).  Every
+   inner loop runs over contiguous modes (vectorised); the dot products keep 8 partial
+   sums. */
+/* One step of the modes: mx = max(mx, |q|), qn = (G w + g0 unless given) + lam q; its own
+   function so that its pointers are known apart (the loops vectorise). */
+static void step(int m, int nf, int given, const double* restrict q, double* restrict qn,
+                 double* restrict mx, const double* restrict GT, const double* restrict g0,
+                 const double* restrict lr, const double* restrict li,
+                 const double* restrict w) {
+  const int m2 = 2 * m;
+  for (int j = 0; j < m2; ++j) {
+    const double a = fabs(q[j]);
+    mx[j] = a > mx[j] ? a : mx[j];
+  }
+  if (!given && nf == 3) {  /* one entry of w (a ground motion) */
+    const double w0 = w[0], w1 = w[1], w2 = w[2];
+    for (int j = 0; j < m2; ++j)
+      qn[j] = (g0[j] + GT[j] * w0) + (GT[m2 + j] * w1 + GT[2 * m2 + j] * w2);
+  } else if (!given) {
+    for (int j = 0; j < m2; ++j) qn[j] = g0[j];
+    for (int a = 0; a < nf; ++a)
+      for (int j = 0; j < m2; ++j) qn[j] += GT[(size_t)a * m2 + j] * w[a];
+  }
+  for (int j = 0; j < m; ++j) {
+    const double r = q[j], s = q[m + j];
+    qn[j] += lr[j] * r - li[j] * s;
+    qn[m + j] += lr[j] * s + li[j] * r;
+  }
+}
+
+void modal_run(int c, int S, int m, int nf, int nu, int given, const int* nsteps,
+               const double* W3, const double* GT, const double* g0, const double* lam,
+               const double* KV, const double* Kw, const double* u0, const double* q0,
+               double* Q, double* qlast, double* qmax, double* U) {
   const int m2 = 2 * m;
   const double* restrict lr = lam;
   const double* restrict li = lam + m;
+  double* ring = malloc(sizeof(double) * (2 * m2 + 1));
+  double* restrict mx = malloc(sizeof(double) * (m2 + 1));  /* apart: no alias with q */
   for (int b = 0; b < c; ++b) {
     const double* wb = W3 + (size_t)b * S * nf;
     double* ub = U + (size_t)b * S * nu;
-    const double* q = Q + (size_t)b * (S + 1) * m2;
-    for (int k = 0; k < S; ++k, q += m2) {
+    double* qb = Q ? Q + (size_t)b * (S + 1) * m2 : ring;
+    memcpy(qb, q0 + (size_t)b * m2, sizeof(double) * m2);
+    for (int j = 0; j < m2; ++j) mx[j] = 0.0;
+    const int n = nsteps[b];
+    for (int k = 0; k < n; ++k) {
       const double* w = wb + (size_t)k * nf;
-      double* restrict qn = (double*)q + m2;
-      const double* restrict re = q;
-      const double* restrict im = q + m;
-      if (!given) for (int j = 0; j < m2; ++j) qn[j] = g0[j];
-      if (!given) for (int a = 0; a < nf; ++a) {
-        const double wa = w[a];
-        const double* restrict g = GT + (size_t)a * m2;
-        for (int j = 0; j < m2; ++j) qn[j] += g[j] * wa;
-      }
-      for (int j = 0; j < m; ++j) {
-        qn[j] += lr[j] * re[j] - li[j] * im[j];
-        qn[m + j] += lr[j] * im[j] + li[j] * re[j];
-      }
+      const double* restrict q = Q ? qb + (size_t)k * m2 : ring + (k & 1) * m2;
+      double* restrict qn = Q ? qb + (size_t)(k + 1) * m2 : ring + ((k + 1) & 1) * m2;
+      step(m, nf, given, q, qn, mx, GT, g0, lr, li, w);
       for (int i = 0; i < nu; ++i) {
         const double* restrict kv = KV + (size_t)i * m2;
         double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
@@ -327,7 +414,18 @@ void modal_run(int c, int S, int m, int nf, int nu, int given, const double* W3,
         ub[(size_t)k * nu + i] = a;
       }
     }
+    const double* last = Q ? qb + (size_t)n * m2 : ring + (n & 1) * m2;
+    double top = 0.0;
+    int finite = 1;
+    for (int j = 0; j < m2; ++j) {
+      qlast[(size_t)b * m2 + j] = last[j];
+      finite &= isfinite(last[j]) != 0;
+      top = mx[j] > top ? mx[j] : top;
+    }
+    qmax[b] = finite ? top : NAN;
   }
+  free(ring);
+  free(mx);
 }
 """
 
@@ -343,5 +441,5 @@ def _kernel() -> ctypes.CDLL | None:
     except (ComputationError, OSError):  # pragma: no cover - a compiler that fails
         return None
     lib.modal_run.restype = None
-    lib.modal_run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 9
+    lib.modal_run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 13
     return lib
