@@ -132,8 +132,12 @@ def test_modal_run_against_a_recurrence_written_here(loop15):
 
 def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
         loop15, monkeypatch):
+    from reatool import numerics
     from reatool.simulate import modal
 
+    if not numerics.compiler_available():
+        pytest.skip("no C compiler")
+    assert modal._kernel() is not None  # the C kernel compiles
     ex = [[quake(2, 8.0)], [wind8()]]
     compiled = loop15.run_batch(ex, path="modal")
     monkeypatch.setattr(modal, "_kernel", lambda: None)

@@ -4,18 +4,25 @@ For a linear plant the exact step is a matrix map, so ``B`` gain sets run togeth
 ``X⁺ = X Φᵀ + U Γuᵀ + F`` with ``X`` of shape (B, n_x) — one matrix–matrix product per
 step (BLAS), the disturbance's part ``F`` shared by the batch and computed for the whole
 run at once — while peaks, sums of squares and the actuator energies accumulate for
-chunks of steps (matrix–matrix products again; no time histories are kept).
+chunks of steps (matrix–matrix products again; no time histories are kept).  Up to
+:data:`~reatool.simulate.cloop.OWN_KERNEL_STATES` states (where BLAS products of so few
+columns cost mostly their calls) the same loop runs as C compiled for the sizes, in blocks
+of gain sets (the inner, vectorised loop of every product) that each run the whole run.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from reatool.dynamics import linearize
-from reatool.numerics import blas_threads, zoh_quadratic
+from reatool.errors import ComputationError
+from reatool.numerics import blas_threads, compile_shared, compiler_available, zoh_quadratic
+from reatool.simulate.cloop import FLAGS, OWN_KERNEL_STATES
 from reatool.simulate.disturbance import sample_data
 from reatool.simulate.engine import step_disturbance
 from reatool.simulate.options import RunOptions
@@ -104,7 +111,31 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     S = N * n_sub
     chunk = max(1, min(S, _CHUNK_VALUES // max(1, Bn * nx)))
 
+    lib = _kernel(nx, nu, len(names), len(power_all)) if nx <= OWN_KERNEL_STATES else None
+
+    def run_c() -> BatchMetrics:
+        # gain sets last (the inner loop), padded to whole blocks with zero gains:
+        # K as (n_u, n_x, B), results as (·, B)
+        Bp = -(-Bn // _LANES) * _LANES
+        Kt = np.zeros((nu, nx, Bp))
+        Kt[:, :, :Bn] = K.transpose(1, 2, 0)
+        prow = np.full(len(names), -1, np.int32)
+        prow[power_rows] = power_of
+        peak = np.zeros((len(names), Bp))
+        sq = np.zeros_like(peak)
+        e = np.zeros((2, Bp))
+        arrs = [np.ascontiguousarray(a, float) for a in
+                (Phi, Gu, F, Kt, C, D, Yw, Cf, Df, Cv)]
+        lib.batch_run(Bp, nx, nu, len(names), len(power_all), S, n_sub,
+                      -1.0 if lim is None else float(lim), float(dt),
+                      *(a.ctypes.data for a in arrs), prow.ctypes.data, peak.ctypes.data,
+                      sq.ctypes.data, e.ctypes.data)
+        return BatchMetrics(peak[:, :Bn].T.copy(), np.sqrt(sq[:, :Bn].T / S),
+                            e[0, :Bn].copy(), e[1, :Bn].copy(), list(names))
+
     def run() -> BatchMetrics:
+        if lib is not None:
+            return run_c()
         X = np.zeros((Bn, nx))
         peak = np.zeros((Bn, len(names)))
         sq = np.zeros_like(peak)
@@ -145,3 +176,130 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         return run, ()
     return run()
 
+
+_LANES = 32
+"""Gain sets stepped together by the C loop (its vectors; a batch is padded to a multiple
+with zero gains, whose results are dropped)."""
+
+_KERNEL = r"""
+#include <math.h>
+#include <stddef.h>
+#define L 32  /* gain sets per block: the inner, vectorised loop of every product */
+/* B gain sets (a multiple of L), n states, n_u inputs, S steps of dt (n_sub per sample,
+   the command held over a sample): u = clip(-K x), x+ = Phi x + Gu u + F_s; per output
+   its peak and sum of squares (power rows r: prow[r] >= 0, the product of a force and a
+   stroke velocity), e = the summed power integrated, all of it and its positive part.
+   K and the results have the gain sets as their last axis; each block of L gain sets
+   runs the whole run with its states in the first-level cache; the sizes n, n_u, n_y and
+   the number of power rows are constants of the code (NX, NU, NY, NPW). */
+void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, double lim,
+               double dt, const double* Phi, const double* Gu, const double* F,
+               const double* K, const double* C, const double* D, const double* Yw,
+               const double* Cf, const double* Df, const double* Cv, const int* prow,
+               double* peak, double* sq, double* e) {
+  enum { n = NX, nu = NU, ny = NY, npw = NPW, nq = NPW > 0 ? NPW : 1 };  /* the sizes */
+  (void)n_; (void)nu_; (void)ny_; (void)npw_;
+  for (int b0 = 0; b0 < B; b0 += L) {
+    double xs[2][n][L], u[nu][L], k[nu][n][L], p[nq][L], pk[ny][L], sr[ny][L];
+    double (*x)[L] = xs[0];
+    double en[L], ep[L];
+    for (int i = 0; i < nu; ++i)
+      for (int j = 0; j < n; ++j)
+        for (int b = 0; b < L; ++b) k[i][j][b] = K[((size_t)i * n + j) * B + b0 + b];
+    for (int b = 0; b < L; ++b) {
+      en[b] = ep[b] = 0.0;
+      for (int j = 0; j < n; ++j) x[j][b] = 0.0;
+      for (int r = 0; r < ny; ++r) pk[r][b] = sr[r][b] = 0.0;
+    }
+    for (int s = 0; s < S; ++s) {
+      double (*restrict xn)[L] = xs[(s + 1) & 1];
+      x = xs[s & 1];
+      if (s % n_sub == 0)  /* the command of the sample */
+        for (int i = 0; i < nu; ++i) {
+          double a[L] = {0};
+          for (int j = 0; j < n; ++j)
+            for (int b = 0; b < L; ++b) a[b] -= k[i][j][b] * x[j][b];
+          for (int b = 0; b < L; ++b)
+            u[i][b] = lim < 0 ? a[b] : (a[b] > lim ? lim : (a[b] < -lim ? -lim : a[b]));
+        }
+      double pt[L] = {0};
+      for (int q = 0; q < npw; ++q) {  /* power = (Cf x + Df u)(Cv x) */
+        double f[L] = {0}, v[L] = {0};
+        for (int j = 0; j < n; ++j) {
+          const double cf = Cf[(size_t)q * n + j], cv = Cv[(size_t)q * n + j];
+          for (int b = 0; b < L; ++b) { f[b] += cf * x[j][b]; v[b] += cv * x[j][b]; }
+        }
+        for (int i = 0; i < nu; ++i) {
+          const double df = Df[(size_t)q * nu + i];
+          for (int b = 0; b < L; ++b) f[b] += df * u[i][b];
+        }
+        for (int b = 0; b < L; ++b) { p[q][b] = f[b] * v[b]; pt[b] += p[q][b]; }
+      }
+      for (int r = 0; r < ny; ++r) {  /* y = C x + D u + Yw_s */
+        double y[L];
+        if (prow[r] >= 0) {
+          for (int b = 0; b < L; ++b) y[b] = p[prow[r]][b];
+        } else {
+          const double yw = Yw[(size_t)s * ny + r];
+          for (int b = 0; b < L; ++b) y[b] = yw;
+          for (int j = 0; j < n; ++j) {
+            const double c = C[(size_t)r * n + j];
+            for (int b = 0; b < L; ++b) y[b] += c * x[j][b];
+          }
+          for (int i = 0; i < nu; ++i) {
+            const double d = D[(size_t)r * nu + i];
+            for (int b = 0; b < L; ++b) y[b] += d * u[i][b];
+          }
+        }
+        for (int b = 0; b < L; ++b) {
+          const double a = fabs(y[b]);
+          pk[r][b] = a > pk[r][b] ? a : pk[r][b];
+          sr[r][b] += y[b] * y[b];
+        }
+      }
+      for (int b = 0; b < L; ++b) {
+        en[b] += dt * pt[b];
+        ep[b] += dt * (pt[b] > 0 ? pt[b] : 0.0);
+      }
+      for (int i = 0; i < n; ++i) {  /* the step */
+        const double f = F[(size_t)s * n + i];
+        for (int b = 0; b < L; ++b) xn[i][b] = f;
+        for (int j = 0; j < n; ++j) {
+          const double a = Phi[(size_t)i * n + j];
+          for (int b = 0; b < L; ++b) xn[i][b] += a * x[j][b];
+        }
+        for (int m = 0; m < nu; ++m) {
+          const double g = Gu[(size_t)i * nu + m];
+          for (int b = 0; b < L; ++b) xn[i][b] += g * u[m][b];
+        }
+      }
+    }
+    x = xs[S & 1];
+    for (int b = 0; b < L; ++b) {
+      for (int r = 0; r < ny; ++r) {
+        peak[(size_t)r * B + b0 + b] = pk[r][b];
+        sq[(size_t)r * B + b0 + b] = sr[r][b];
+      }
+      e[b0 + b] = npw > 0 ? en[b] : 0.0;
+      e[B + b0 + b] = npw > 0 ? ep[b] : 0.0;
+    }
+  }
+}
+"""
+
+
+@functools.cache
+def _kernel(nx: int, nu: int, ny: int, npw: int) -> ctypes.CDLL | None:
+    """The compiled loop of :func:`batch_state_feedback` for these sizes (constants of
+    the code: its small loops unrolled; None without a compiler)."""
+    if not compiler_available():
+        return None
+    head = f"#define NX {nx}\n#define NU {nu}\n#define NY {ny}\n#define NPW {npw}\n"
+    try:
+        lib = ctypes.CDLL(str(compile_shared(head + _KERNEL, FLAGS, name="reatool_batch")))
+    except (ComputationError, OSError):  # pragma: no cover - a compiler that fails
+        return None
+    lib.batch_run.restype = None
+    lib.batch_run.argtypes = ([ctypes.c_int] * 7 + [ctypes.c_double] * 2
+                              + [ctypes.c_void_p] * 14)
+    return lib
