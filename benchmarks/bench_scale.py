@@ -18,9 +18,10 @@
 4. The issue's targets, met or not, with the numbers.
 
 The 44 records are synthetic Kanai–Tajimi ground motions (seeds 0–43, peak 3 m/s²).
-Times are the best of several repetitions (single-threaded BLAS); pin to one core on a
-shared machine: ``taskset -c 0 python benchmarks/bench_scale.py`` (``--quick``: N up to
-50).  Writes benchmarks/results/scale.txt.
+Times are the best of several repetitions (0.25 s of them at least; single-threaded
+BLAS); pin to one core on a shared machine: ``taskset -c 0 python
+benchmarks/bench_scale.py`` (``--quick``: N up to 50).  Writes
+benchmarks/results/scale.txt.
 """
 
 from __future__ import annotations
@@ -75,9 +76,13 @@ def say(text: str = "") -> None:
     LINES.append(text)
 
 
-def best(fn, repeat: int = 5) -> float:
-    ts = []
-    for _ in range(repeat):
+def best(fn, repeat: int = 5, budget: float = 0.25) -> float:
+    """The best time of at least ``repeat`` calls, called again until ``budget`` seconds
+    are spent (at most 1000 calls): a sub-millisecond call gets enough tries for a noisy
+    machine's best, and every contestant the same rule."""
+    ts: list[float] = []
+    start = time.perf_counter()
+    while len(ts) < repeat or (time.perf_counter() - start < budget and len(ts) < 1000):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
