@@ -373,8 +373,8 @@ def bench_linear(ns) -> dict:
         "precomputed; records X, Y, U), run API = ClosedLoop.run "
         "(data, loop, Result), run blas = the stepping path (numpy, ClosedLoop.run), 44 rec "
         "= run_batch of 44 records (one call; 44 engine: modal where the loop has it — "
-        "what ClosedLoop.engine chooses for 44 columns there — else compiled; modal keeps "
-        "the states in modal coordinates and forms them when read), 44 "
+        "what ClosedLoop.engine chooses for 44 columns above 24 states — else compiled; "
+        "modal keeps the states in modal coordinates and forms them when read), 44 "
         "sep = 44 separate compiled runs (each Result's states formed), +pk = and the peaks "
         "of four outputs of every record read (top-floor displacement, stroke, force, "
         "power: what a record-suite evaluation reads), 1000 K = batch_state_feedback of "
@@ -615,7 +615,8 @@ def targets(lin: dict, bw: dict, e2e: dict | None) -> None:
         pk = lin["44 sep+pk"][i] / lin["44 rec+pk"][i]
         row("44 records x 50 stories in one call >= 5x faster than 44 separate compiled runs",
             f"{ratio:.1f}x ({lin['44 rec'][i]:.0f} ms vs {lin['44 sep'][i]:.0f} ms, "
-            f"{lin['44 engine'][i]}; with four outputs' peaks read: {pk:.1f}x)",
+            f"{lin['44 engine'][i]}, states formed when read; with four outputs' peaks "
+            f"read: {pk:.1f}x)",
             ratio >= 5.0)
     if 8 in bw:
         b = bw[8]

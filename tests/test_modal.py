@@ -5,6 +5,7 @@ and a recurrence written here."""
 from __future__ import annotations
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -70,6 +71,21 @@ def test_modal_form_reconstructs_the_matrix_and_its_powers():
     # a Jordan block has no basis of eigenvectors: refused
     J = np.array([[0.9, 1.0], [0.0, 0.9]])
     assert modal_form(J) is None
+
+
+def test_a_switching_law_with_a_zero_jacobian_is_not_affine():
+    """sign() and a branch between constants have a zero Jacobian everywhere: the points
+    test refuses them (taken as affine, they would run as u = u(0))."""
+    import casadi as ca
+
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 4), ("w", 2), ("z", 0), ("t", 1),
+                                                    ("p", 1)))
+    laws = [affine_law(ca.Function("c", [x, w, z, t, p], [u, z]), np.zeros(1))
+            for u in (-2000 * ca.sign(x[1]), ca.if_else(x[1] > 0, -2000, 2000),
+                      3 * x[0] - 2 * w[1] + 1.5)]
+    assert laws[0] is None and laws[1] is None
+    assert np.allclose(laws[2].Kx, [[3, 0, 0, 0]]) and np.allclose(laws[2].Kw, [[0, -2]])
+    assert np.allclose(laws[2].u0, [1.5])
 
 
 def test_the_affine_law_of_state_feedback_passive_and_a_limited_lqr(loop15):
@@ -138,19 +154,23 @@ def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
     if not numerics.compiler_available():
         pytest.skip("no C compiler")
     assert modal._kernel() is not None  # the C kernel compiles
-    ex = [[quake(2, 8.0)], [wind8()]]
-    compiled = loop15.run_batch(ex, path="modal")
+    small = lqr(building(3), loop15.options)  # wind on 3 stories: 9 values per step
+    cases = [(loop15, [[quake(2, 8.0)], [quake(3, 8.0)]], [8.0, 5.0]),  # kept in no Q
+             (loop15, [[quake(2, 8.0)], [wind8()]], None),  # the forcing beforehand
+             (small, [[wind8()], [quake(4, 8.0)]], [8.0, 6.0])]
+    runs = [[c.run_batch(ex, durations=d, path="modal") for c, ex, d in cases]]
     monkeypatch.setattr(modal, "_kernel", lambda: None)
-    plain = loop15.run_batch(ex, path="modal")
-    for a, b in zip(plain, compiled, strict=True):
-        same(a, b, 1e-12)
+    runs.append([c.run_batch(ex, durations=d, path="modal") for c, ex, d in cases])
+    for compiled, plain in zip(*runs, strict=True):
+        for a, b in zip(plain, compiled, strict=True):
+            same(a, b, 1e-12)
 
 
 def test_deferred_states_travel_as_numbers_and_energy_is_the_stepping_engines(loop15):
     ex = [quake(1, 8.0)]
     res = loop15.run(ex, path="modal")
-    back = pickle.loads(pickle.dumps(res))
-    assert back.states_computed and rel(back.x, res.x) == 0
+    back = pickle.loads(pickle.dumps(res))  # the states formed on the way
+    assert back.states_computed and rel(back.x, loop15.run(ex, path="stepping").x) < 1e-9
     plant = loop15.plant
     opt = RunOptions(8.0, 0.01, 0.01, energy=True)
     loop = ClosedLoop(plant, loop15.controller, opt)
@@ -168,7 +188,9 @@ def test_a_diverging_modal_run_is_reported_as_the_stepping_engines():
     assert loop.modal_loop is not None
     msgs = []
     for path in ("modal", "stepping"):
-        with pytest.raises(ComputationError, match="diverged") as err:
-            loop.run([wind8()], path=path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no overflow past the divergence
+            with pytest.raises(ComputationError, match="diverged") as err:
+                loop.run([wind8()], path=path)
         msgs.append(str(err.value).split(":")[0])
     assert msgs[0] == msgs[1]

@@ -339,7 +339,8 @@ def test_engine_choice_by_size_and_calls():
     loop = ClosedLoop(big, design(Passive(), big, opt), opt)
     assert set(loop.estimates()) == {"vm", "blas", "compiled", "modal"}
     assert loop.engine("auto", columns=44) == "modal"  # a record suite in one call
-    assert loop.engine("auto", calls=50) == "modal"
+    # a sweep's points: the compiled code is shared, each point's eigenvectors are not
+    assert loop.engine("auto", calls=50) == "compiled"
     opt = RunOptions(2.0, 0.01, 0.01)
     loop = ClosedLoop(big, design(Passive(), big, opt), opt)
     assert loop.engine("auto") == "blas"  # one short run: the eigenvectors cost more

@@ -189,25 +189,35 @@ def test_batch_equals_single_runs():
 
 def test_batch_compiled_loop_equals_the_numpy_loop(monkeypatch):
     """The C loop of the gain sets against the numpy loop: a held sample (Ts = 5 dt), a
-    force limit that acts, every output (power among them)."""
+    force limit that acts, a batch not a whole number of blocks; without the limit a
+    diverging gain set, whose peaks are NaN in both."""
     from reatool import numerics
     from reatool.simulate import batch
 
-    plant = sdof(False)
-    K0 = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])[0]
-    gains = K0[None, :] * np.linspace(0.5, 1.5, 7)[:, None]
-    opt = RunOptions(20.0, 0.01, 0.05, force_limit=5 * KIP, energy=False)
     if not numerics.compiler_available():
         pytest.skip("no C compiler")
-    assert batch._kernel(4, 1, 3, 1) is not None  # the C loop compiles
-    compiled = batch.batch_state_feedback(plant, gains, [wind()], opt)
-    monkeypatch.setattr(batch, "_kernel", lambda *sizes: None)
-    plain = batch.batch_state_feedback(plant, gains, [wind()], opt)
-    for f in ("peak", "rms", "energy_net", "energy_without_regen"):
-        np.testing.assert_allclose(getattr(compiled, f), getattr(plain, f), rtol=1e-12,
-                                   atol=1e-300)
-    u = np.abs(plain.peak[:, plain.output_names.index("tmd.force")])
+    plant = sdof(False)
+    K0 = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])[0]
+    outs = ["floor1.drift", "tmd.stroke", "tmd.force", "tmd.power"]
+    assert batch._kernel(plant.n_x, 1, len(outs), 1) is not None  # the sizes run here
+    cases = [(K0[None, :] * np.linspace(0.5, 1.5, 7)[:, None],
+              RunOptions(20.0, 0.01, 0.05, force_limit=5 * KIP, energy=False)),
+             (np.array([K0, 300 * K0]), RunOptions(20.0, 0.01, 0.05, energy=False))]
+    results = []
+    for gains, opt in cases:
+        with np.errstate(all="ignore"):
+            compiled = batch.batch_state_feedback(plant, gains, [wind()], opt, outputs=outs)
+            with monkeypatch.context() as m:
+                m.setattr(batch, "_kernel", lambda *sizes: None)
+                plain = batch.batch_state_feedback(plant, gains, [wind()], opt,
+                                                   outputs=outs)
+        for f in ("peak", "rms", "energy_net", "energy_without_regen"):
+            np.testing.assert_allclose(getattr(compiled, f), getattr(plain, f),
+                                       rtol=1e-12, atol=1e-300)
+        results.append(plain)
+    u = np.abs(results[0].peak[:, outs.index("tmd.force")])
     assert np.all(u <= 5 * KIP * (1 + 1e-12)) and np.any(u >= 5 * KIP * (1 - 1e-12))
+    assert np.all(np.isfinite(results[1].peak[0])) and np.all(np.isnan(results[1].peak[1]))
 
 
 def test_run_function_maps_over_parameter_sets():

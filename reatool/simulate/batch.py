@@ -70,7 +70,8 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         The outputs whose peak and RMS are wanted (default: all); the actuator energies
         are always accumulated.
     compile : bool
-        Unused (the batch is BLAS products; kept for callers that ask).
+        Unused (the batch is C up to 32 states, BLAS products above; kept for callers
+        that ask).
     function_only : bool
         Return ``(run, ())`` instead of running: ``run()`` runs the batch and returns
         its :class:`BatchMetrics` (for benchmarks: everything before it is set up).
@@ -252,11 +253,11 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
             for (int i = 0; i < nu; ++i) y += D[(size_t)r * nu + i] * u[i][g];
           }
           const v4 a = vsel(y < zero, -y, y);
-          pk[r][g] = vsel(a > pk[r][g], a, pk[r][g]);
+          pk[r][g] = vsel((a > pk[r][g]) | (a != a), a, pk[r][g]);  /* NaN stays */
           sr[r][g] += y * y;
         }
         en[g] += dt * pt;
-        ep[g] += dt * vsel(pt > zero, pt, zero);
+        ep[g] += dt * vsel((pt > zero) | (pt != pt), pt, zero);  /* NaN stays */
         for (int i = 0; i < n; ++i) {  /* the step */
           v4 a = zero + F[(size_t)s * n + i];
           for (int j = 0; j < n; ++j) a += Phi[(size_t)i * n + j] * x[j][g];

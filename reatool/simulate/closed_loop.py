@@ -658,8 +658,8 @@ class ClosedLoop:
         """Estimated seconds per run (column) of each engine a matrix-form loop can take
         (``vm``, ``blas``; with a C compiler ``compiled``, its compile spread over
         ``calls`` calls; ``modal`` above :data:`MODAL_STATES` states where
-        :attr:`modal_possible`, its set-up spread over the calls and its per-step cost
-        over ``columns`` columns in one call).
+        :attr:`modal_possible`, its set-up and per-step cost spread over ``columns``
+        columns in one call).
 
         The constants were measured on a 2-core Xeon (benchmarks/results/scale.txt): the
         symbolic graph costs ~30 µs per step to build, the stepping loop ~10 µs of
@@ -681,8 +681,10 @@ class ClosedLoop:
             run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
         out = {"vm": vm, "blas": blas}
         if n > MODAL_STATES and self.modal_possible:
-            calls, columns = max(1, calls), max(1, columns)
-            out["modal"] = ((0.01 + 5e-9 * n ** 3) / (calls * columns)
+            columns = max(1, columns)
+            # the set-up (eigenvectors) is this loop's: parameter groups and sweep points
+            # each pay their own, only the columns of one call share it
+            out["modal"] = ((0.01 + 5e-9 * n ** 3) / columns
                             + (1e-3 + S * 3e-6) / columns + 1e-4 + S * 4e-9 * n)
         if compiler_available():  # the compile counted whether or not it is cached: the
             # engine, and so the last bits of the numbers, never depend on the cache's state
@@ -698,7 +700,7 @@ class ClosedLoop:
         ----------
         excitations : sequence
             Wind and ground-motion objects acting together.
-        path : {"auto", "symbolic", "stepping", "compiled"}
+        path : {"auto", "symbolic", "stepping", "compiled", "modal"}
             See :meth:`path`; the engine it runs on: :meth:`engine`.
         compile : bool
             Compile: the symbolic run with the system C compiler (``jit``), or the
@@ -768,7 +770,7 @@ class ClosedLoop:
             Per column the plant's parameter values (default: this loop's); columns
             with other values run on their own matrices (the designed controller is
             the same: for model sweeps of designs that do not depend on the model).
-        path : {"auto", "symbolic", "stepping", "compiled"}
+        path : {"auto", "symbolic", "stepping", "compiled", "modal"}
             As :meth:`run`.
 
         Returns

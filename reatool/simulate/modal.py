@@ -72,8 +72,10 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     Returns
     -------
     AffineLaw or None
-        None where the controller has a state, the command depends on time, or its
-        Jacobian with respect to ``(x, w)`` is not constant (a limit, a switching law).
+        None where the controller has a state, the command depends on time, its
+        Jacobian with respect to ``(x, w)`` is not constant (a limit), or the command
+        is not ``J·(x, w) + u(0)`` at random points (a switching law: ``sign`` and
+        branches with constant values have a zero Jacobian).
     """
     if control.size1_in(2) != 0:
         return None
@@ -92,6 +94,15 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     Jv, u0 = (np.array(v, float) for v in f(np.zeros(xw.numel())))
     if not (np.all(np.isfinite(Jv)) and np.all(np.isfinite(u0))):
         return None
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1.0, 1e3):  # the law at points of several magnitudes
+        pt = rng.normal(size=xw.numel()) * scale
+        got = np.array(f(pt)[1], float).ravel()
+        lin = Jv @ pt + u0.ravel()
+        if not np.all(np.abs(got - lin) <= 1e-9 * (np.abs(Jv) @ np.abs(pt)
+                                                   + np.abs(u0.ravel()) + np.abs(got))
+                      + 1e-300):
+            return None
     n = x.numel()
     return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
 
@@ -247,7 +258,12 @@ class ModalLoop:
                                      lambda i, q=coords: q() @ form.Vq[i], bound)
                 Y = column_outputs(self.outputs_q, coords, Ub, Wb, active, mats.p)
             else:
-                Xb = coords() @ form.Vq.T
+                with np.errstate(over="ignore", invalid="ignore"):
+                    Xb = coords() @ form.Vq.T
+                bad = np.flatnonzero(~(np.abs(Xb) <= BLOWUP).all(axis=1))
+                if bad.size and bad[0] > 0:  # diverged: the column ends where the other
+                    n = int(bad[0])  # engines end it (the bad state its final state)
+                    xf, Xb, Ub, Wb = Xb[n], Xb[:n], Ub[:n], Wb[:n]
                 Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, mats.p)
             if lay.n_e:
                 E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b])
@@ -282,8 +298,8 @@ class ModalLoop:
         Returns
         -------
         Q : numpy.ndarray (columns × steps + 1 × 2m) or None
-            The modal coordinates at every step (None unless ``store`` or the forcing
-            was computed beforehand).
+            The modal coordinates at every step (compiled: None unless ``store`` or the
+            forcing was computed beforehand; numpy: always).
         U : numpy.ndarray (columns × steps × n_u)
             The inputs (rows past a column's steps undefined).
         q_last : numpy.ndarray (columns × 2m)
