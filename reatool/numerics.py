@@ -24,6 +24,7 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import hashlib
 import os
@@ -42,7 +43,7 @@ from reatool.errors import ComputationError, InputError
 
 __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
            "jit_options", "blas_threads", "compile_function", "compile_shared",
-           "cache_directory", "compiler_available"]
+           "load_compiled", "cache_directory", "compiler_available"]
 
 CARE_SMALL = 64
 """Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
@@ -433,6 +434,23 @@ def _key(parts: Sequence[bytes]) -> str:
         h.update(len(part).to_bytes(8, "little"))
         h.update(part)
     return h.hexdigest()[:40]
+
+
+def load_compiled(source: str, flags: Sequence[str], name: str, function: str,
+                  argtypes: Sequence) -> ctypes.CDLL | None:
+    """C ``source`` compiled (:func:`compile_shared`) and loaded, its ``function`` given
+    ``argtypes`` and no result; None without a compiler or where the compile fails (the
+    caller then runs its numpy path)."""
+    if not compiler_available():
+        return None
+    try:
+        lib = ctypes.CDLL(str(compile_shared(source, flags, name=name)))
+    except (ComputationError, OSError):  # pragma: no cover - a compiler that fails
+        return None
+    fn = getattr(lib, function)
+    fn.restype = None
+    fn.argtypes = list(argtypes)
+    return lib
 
 
 def compiled_path(source: str | bytes, flags: Sequence[str] = ("-O2",)) -> Path:

@@ -7,15 +7,18 @@ from __future__ import annotations
 import pickle
 import warnings
 
+import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
 from test_scale import FIELDS, building, quake, rel, wind8
 
+from reatool import numerics
 from reatool.control.basic import Passive, StateFeedback
 from reatool.control.lqr import LQRController
 from reatool.errors import ComputationError
-from reatool.simulate import ClosedLoop, design
+from reatool.simulate import ClosedLoop, design, modal
+from reatool.simulate.disturbance import step_data
 from reatool.simulate.modal import affine_law, modal_form
 from reatool.simulate.options import RunOptions
 
@@ -76,8 +79,6 @@ def test_modal_form_reconstructs_the_matrix_and_its_powers():
 def test_a_switching_law_with_a_zero_jacobian_is_not_affine():
     """sign() and a branch between constants have a zero Jacobian everywhere: the points
     test refuses them (taken as affine, they would run as u = u(0))."""
-    import casadi as ca
-
     x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 4), ("w", 2), ("z", 0), ("t", 1),
                                                     ("p", 1)))
     laws = [affine_law(ca.Function("c", [x, w, z, t, p], [u, z]), np.zeros(1))
@@ -134,8 +135,6 @@ def test_modal_run_against_a_recurrence_written_here(loop15):
     mats, K = loop15.matrices, loop15.controller.K
     W3 = loop15.run_batch([ex], path="modal")  # same call twice: deterministic
     same(res, W3[0], 0.0)
-    from reatool.simulate.disturbance import step_data
-
     W, active = step_data([ex], loop15.plant, loop15.options, 0.0)
     F = mats.forcing(W[0], active)
     x = np.zeros(mats.n_x)
@@ -148,9 +147,6 @@ def test_modal_run_against_a_recurrence_written_here(loop15):
 
 def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
         loop15, monkeypatch):
-    from reatool import numerics
-    from reatool.simulate import modal
-
     if not numerics.compiler_available():
         pytest.skip("no C compiler")
     assert modal._kernel() is not None  # the C kernel compiles

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from reatool import numerics
 from reatool.control.basic import Passive, StateFeedback
 from reatool.dynamics import build_plant
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
+from reatool.simulate import batch, simulate
 from reatool.simulate.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -191,9 +192,6 @@ def test_batch_compiled_loop_equals_the_numpy_loop(monkeypatch):
     """The C loop of the gain sets against the numpy loop: a held sample (Ts = 5 dt), a
     force limit that acts, a batch not a whole number of blocks; without the limit a
     diverging gain set, whose peaks are NaN in both."""
-    from reatool import numerics
-    from reatool.simulate import batch
-
     if not numerics.compiler_available():
         pytest.skip("no C compiler")
     plant = sdof(False)

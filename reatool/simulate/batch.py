@@ -21,8 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reatool.dynamics import linearize
-from reatool.errors import ComputationError
-from reatool.numerics import blas_threads, compile_shared, compiler_available, zoh_quadratic
+from reatool.numerics import blas_threads, load_compiled, zoh_quadratic
 from reatool.simulate.cloop import FLAGS, OWN_KERNEL_STATES
 from reatool.simulate.disturbance import sample_data
 from reatool.simulate.engine import step_disturbance
@@ -115,19 +114,19 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
 
     lib = _kernel(nx, nu, len(names), len(power_all)) if nx <= OWN_KERNEL_STATES else None
 
+    # the C loop's arguments, once: gain sets last (the inner loop), padded to whole
+    # blocks with zero gains: K as (n_u, n_x, B), results as (·, B)
+    Bp = -(-Bn // _LANES) * _LANES
+    Kt = np.zeros((nu, nx, Bp))
+    Kt[:, :, :Bn] = K.transpose(1, 2, 0)
+    prow = np.full(len(names), -1, np.int32)
+    prow[power_rows] = power_of
+    arrs = [np.ascontiguousarray(a, float) for a in (Phi, Gu, F, Kt, C, D, Yw, Cf, Df, Cv)]
+
     def run_c() -> BatchMetrics:
-        # gain sets last (the inner loop), padded to whole blocks with zero gains:
-        # K as (n_u, n_x, B), results as (·, B)
-        Bp = -(-Bn // _LANES) * _LANES
-        Kt = np.zeros((nu, nx, Bp))
-        Kt[:, :, :Bn] = K.transpose(1, 2, 0)
-        prow = np.full(len(names), -1, np.int32)
-        prow[power_rows] = power_of
         peak = np.zeros((len(names), Bp))
         sq = np.zeros_like(peak)
         e = np.zeros((2, Bp))
-        arrs = [np.ascontiguousarray(a, float) for a in
-                (Phi, Gu, F, Kt, C, D, Yw, Cf, Df, Cv)]
         lib.batch_run(Bp, nx, nu, len(names), len(power_all), S, n_sub,
                       -1.0 if lim is None else float(lim), float(dt),
                       *(a.ctypes.data for a in arrs), prow.ctypes.data, peak.ctypes.data,
@@ -287,14 +286,6 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
 def _kernel(nx: int, nu: int, ny: int, npw: int) -> ctypes.CDLL | None:
     """The compiled loop of :func:`batch_state_feedback` for these sizes (constants of
     the code: its small loops unrolled; None without a compiler)."""
-    if not compiler_available():
-        return None
     head = f"#define NX {nx}\n#define NU {nu}\n#define NY {ny}\n#define NPW {npw}\n"
-    try:
-        lib = ctypes.CDLL(str(compile_shared(head + _KERNEL, FLAGS, name="reatool_batch")))
-    except (ComputationError, OSError):  # pragma: no cover - a compiler that fails
-        return None
-    lib.batch_run.restype = None
-    lib.batch_run.argtypes = ([ctypes.c_int] * 7 + [ctypes.c_double] * 2
-                              + [ctypes.c_void_p] * 14)
-    return lib
+    return load_compiled(head + _KERNEL, FLAGS, "reatool_batch", "batch_run",
+                         [ctypes.c_int] * 7 + [ctypes.c_double] * 2 + [ctypes.c_void_p] * 14)

@@ -561,12 +561,11 @@ class ClosedLoop:
 
     @property
     def modal_possible(self) -> bool:
-        """Whether the loop's structure admits the ``modal`` engine (a symbolic
-        controller without a state, an exact step per sample, no delay; whether the command
-        is affine and the modes well conditioned is :attr:`modal_loop`'s to find)."""
-        mats = self.matrices
-        return (self.controller.symbolic and mats is not None and mats.kind == "exact"
-                and self.n_sub == 1 and self.D == 0 and self.controller.n_state == 0)
+        """Whether the loop's structure admits the ``modal`` engine: a symbolic
+        controller and :meth:`ModalLoop.admits <reatool.simulate.modal.ModalLoop.admits>`
+        (whether the command is affine and the modes well conditioned is
+        :attr:`modal_loop`'s to find)."""
+        return self.controller.symbolic and ModalLoop.admits(self.matrices, self.layout)
 
     @cached_property
     def modal_loop(self) -> ModalLoop | None:
@@ -741,11 +740,10 @@ class ClosedLoop:
         (:func:`~reatool.simulate.disturbance.step_data`)."""
         ml = self.matrix_loop
         W3, active = step_data(excitation_sets, self.plant, self.options, self.t0)
-        if engine == "modal":
-            with blas_threads(1):
-                return self.modal_loop.run(W3, init, n_samples, active)
-        core = self.c_loop.core if engine == "compiled" else None
         with blas_threads(1):
+            if engine == "modal":
+                return self.modal_loop.run(W3, init, n_samples, active)
+            core = self.c_loop.core if engine == "compiled" else None
             return ml.run(W3, init, self._times(), n_samples, core, active)
 
     def run_batch(self, excitation_sets: Sequence[Sequence], *,

@@ -24,6 +24,7 @@ step 1–3: ``blas`` (a Python loop over samples, numpy/BLAS for the products) a
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -109,14 +110,12 @@ def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
     states, or a function that returns them (called when an output is read)."""
     nw = om.Dw.shape[1]
     states = X if callable(X) else (lambda: X)
-    memo: list[np.ndarray] = []
 
+    @functools.cache
     def w():  # the disturbance at each step's start, built once for every read
-        if not memo:
-            out = np.zeros((W3.shape[0], nw))
-            out[:, active] = W3[:, :len(active)]
-            memo.append(out)
-        return memo[0]
+        out = np.zeros((W3.shape[0], nw))
+        out[:, active] = W3[:, :len(active)]
+        return out
 
     if om.rows:
         return om(states(), U, w(), p)

@@ -35,8 +35,8 @@ from reatool.numerics import zoh_quadratic
 from reatool.simulate.rows import RowCall
 from reatool.simulate.step import N_FLOWS, flow_terms
 
-__all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "loop_matrices", "output_map",
-           "quadratic_forms"]
+__all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "agrees", "loop_matrices",
+           "output_map", "quadratic_forms"]
 
 _CHECK_RTOL = 1e-9
 
@@ -56,7 +56,9 @@ def _points(plant, k: int, seed: int = 0) -> list[tuple[np.ndarray, ...]]:
     return out
 
 
-def _close(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> np.ndarray:
+def agrees(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Elementwise: ``a`` equals ``b`` to 1e-9 of ``scale`` (the structure checks' test of
+    an expression against its matrix form at random points)."""
     return np.abs(a - b) <= _CHECK_RTOL * scale + 1e-300
 
 
@@ -161,7 +163,7 @@ def output_map(plant, lin, p: np.ndarray) -> OutputMap:
         y_lin = C @ x + D @ u + Dw @ w
         scale = (np.abs(C) @ np.abs(x) + np.abs(D) @ np.abs(u) + np.abs(Dw) @ np.abs(w)
                  + np.abs(y))
-        bad |= ~_close(y, y_lin, scale)
+        bad |= ~agrees(y, y_lin, scale)
         ys.append(y)
         ylins.append(y_lin)
     Y, L = np.array(ys), np.array(ylins)  # (points, n_y)
@@ -169,7 +171,7 @@ def output_map(plant, lin, p: np.ndarray) -> OutputMap:
     products, rows = [], []
     for r in np.flatnonzero(bad):
         prod = L[:, good, None] * L[:, None, good]  # (points, good, good)
-        ok = np.all(_close(prod, Y[:, r, None, None], np.abs(prod) + np.abs(Y[:, r, None, None])),
+        ok = np.all(agrees(prod, Y[:, r, None, None], np.abs(prod) + np.abs(Y[:, r, None, None])),
                     axis=0)
         hit = np.argwhere(ok)
         if hit.size:
@@ -298,7 +300,7 @@ def quadratic_forms(fun: ca.Function, n_z: int, points: list[np.ndarray]
         got = forms(zp[None, :])[0]
         scale = np.array([0.5 * np.abs(zp[J]) @ np.abs(Hb) @ np.abs(zp[J]) if J.size else 0.0
                           for J, Hb in blocks]) + np.abs(ref)
-        if not np.all(_close(got, ref, scale)):
+        if not np.all(agrees(got, ref, scale)):
             return None
     return forms
 
@@ -525,6 +527,6 @@ def _loop_matrices(plant, model_plant, lin, dt, kind, substeps, energy, p):
         if rate is not None:
             got[nu0:] = np.array(rate(R @ x, x[nu0:], p), float).ravel()
         scale = np.abs(A0) @ np.abs(x) + np.abs(lin.B) @ np.abs(u) + np.abs(lin.H) @ np.abs(w)
-        if not np.all(_close(got, ref, scale + np.abs(ref))):
+        if not np.all(agrees(got, ref, scale + np.abs(ref))):
             return None
     return mats

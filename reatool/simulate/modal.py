@@ -34,12 +34,11 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sl
 
-from reatool.errors import ComputationError
-from reatool.numerics import compile_shared, compiler_available
-from reatool.simulate.cloop import FORCING_IN_LOOP
+from reatool.numerics import load_compiled
+from reatool.simulate.cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulate.engine import ColumnRun, column_energy, column_outputs
 from reatool.simulate.layout import BLOWUP, RunLayout
-from reatool.simulate.matrices import LoopMatrices, OutputMap
+from reatool.simulate.matrices import LoopMatrices, OutputMap, agrees
 from reatool.simulate.result import DeferredOutputs
 
 __all__ = ["AffineLaw", "MAX_CONDITION", "ModalForm", "ModalLoop", "affine_law",
@@ -99,9 +98,8 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
         pt = rng.normal(size=xw.numel()) * scale
         got = np.array(f(pt)[1], float).ravel()
         lin = Jv @ pt + u0.ravel()
-        if not np.all(np.abs(got - lin) <= 1e-9 * (np.abs(Jv) @ np.abs(pt)
-                                                   + np.abs(u0.ravel()) + np.abs(got))
-                      + 1e-300):
+        if not np.all(agrees(got, lin, np.abs(Jv) @ np.abs(pt) + np.abs(u0.ravel())
+                             + np.abs(got))):
             return None
     n = x.numel()
     return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
@@ -187,14 +185,20 @@ class ModalLoop:
             om.C @ form.Vq, om.D, om.Dw, om.products, [], None)
         self._KV = np.ascontiguousarray((law.Kx @ form.Vq).T)
 
+    @staticmethod
+    def admits(mats: LoopMatrices | None, layout: RunLayout) -> bool:
+        """Whether a loop's structure admits the modal engine: an exact step, one step
+        per sample, no controller state, a delay line of one command (whether the
+        command is affine and the modes well conditioned is :meth:`build`'s to find)."""
+        return (mats is not None and mats.kind == "exact" and layout.n_sub == 1
+                and layout.n_z == 0 and layout.n_buf == mats.n_u)
+
     @classmethod
     def build(cls, mats: LoopMatrices | None, layout: RunLayout, control: ca.Function
               ) -> ModalLoop | None:
         """The modal loop of a closed loop's pieces, or None where it has none (see the
         module notes)."""
-        if mats is None or mats.kind != "exact" or layout.n_sub != 1 or layout.n_z:
-            return None
-        if layout.n_buf != mats.n_u:
+        if not cls.admits(mats, layout):
             return None
         law = affine_law(control, mats.p)
         if law is None:
@@ -230,12 +234,11 @@ class ModalLoop:
         x0, E0, a0 = blocks["x"].T, blocks["E"].T, blocks["a"].T
         steps = [int(n) for n in n_samples]
         Q, U, q_last, q_max = self.core(W3, x0, active, steps, store=False)
-        shared: list[np.ndarray] = []
 
+        @functools.cache
         def buffer() -> np.ndarray:  # one allocation for the columns stepped again (its
-            if not shared:  # pages are touched column by column, as they are read)
-                shared.append(np.empty((c, S + 1, 2 * form.lam.size)))
-            return shared[0]
+            # pages are touched column by column, as they are read)
+            return np.empty((c, S + 1, 2 * form.lam.size))
 
         out = []
         for b in range(c):
@@ -278,13 +281,10 @@ class ModalLoop:
                    slot: Callable[[], np.ndarray]):
         """``coords() -> q`` (n × 2m) of one column, stepped again into ``slot()`` (1 ×
         steps + 1 × 2m) when first called."""
-        memo: list[np.ndarray] = []
 
+        @functools.cache
         def coords() -> np.ndarray:
-            if not memo:
-                Q = self.core(W3b, x0b, active, [n], store=True, out=slot())[0]
-                memo.append(Q[0, :n])
-            return memo[0]
+            return self.core(W3b, x0b, active, [n], store=True, out=slot())[0][0, :n]
 
         return coords
 
@@ -449,13 +449,5 @@ void modal_run(int c, int S, int m, int nf, int nu, int given, const int* nsteps
 @functools.cache
 def _kernel() -> ctypes.CDLL | None:
     """The compiled step kernel of :meth:`ModalLoop.core` (None without a compiler)."""
-    if not compiler_available():
-        return None
-    try:
-        lib = ctypes.CDLL(str(compile_shared(_KERNEL, ("-O3", "-march=native"),
-                                             name="reatool_modal")))
-    except (ComputationError, OSError):  # pragma: no cover - a compiler that fails
-        return None
-    lib.modal_run.restype = None
-    lib.modal_run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 13
-    return lib
+    return load_compiled(_KERNEL, FLAGS, "reatool_modal", "modal_run",
+                         [ctypes.c_int] * 6 + [ctypes.c_void_p] * 13)

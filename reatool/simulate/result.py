@@ -288,7 +288,7 @@ class Result:
         return fig
 
 
-def _deferred(key: str) -> property:
+def _deferred(key: str, doc: str) -> property:
     """A field of :class:`Result` that may be given as :class:`DeferredOutputs` and is
     computed when first read."""
 
@@ -301,10 +301,10 @@ def _deferred(key: str) -> property:
     def put(self: Result, value) -> None:
         self.__dict__[key] = value
 
-    return property(get, put)
+    return property(get, put, doc=doc)
 
 
-Result.y = _deferred("_y")  # type: ignore[assignment]
-Result.y.__doc__ = "numpy.ndarray, shape (N, n_y): the named outputs (see the class notes)."
-Result.x = _deferred("_x")  # type: ignore[assignment]
-Result.x.__doc__ = "numpy.ndarray, shape (N, n_x): the states (see the class notes)."
+Result.y = _deferred(  # type: ignore[assignment]
+    "_y", "numpy.ndarray, shape (N, n_y): the named outputs (see the class notes).")
+Result.x = _deferred(  # type: ignore[assignment]
+    "_x", "numpy.ndarray, shape (N, n_x): the states (see the class notes).")
