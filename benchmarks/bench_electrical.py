@@ -1,5 +1,5 @@
 """Speed of the electrical models against a scipy ``solve_ivp`` implementation of the same
-equations (issue 8, item 7), as ratios measured in one run.
+equations, as ratios measured in one run.
 
 1. Switching model, a 20 ms window of the Ex. 10.6 drive (25 kHz regularly sampled PWM,
    PI + emf feed-forward, rotor at 300 rad/s, ±50 N·m square command): reatool's compiled

@@ -1,4 +1,4 @@
-"""Time per call of exported controllers (issue 14): the C of ``reatool export --format c``
+"""Time per call of exported controllers: the C of ``reatool export --format c``
 compiled with gcc -O2, called from a C driver on the sampled states of a Python
 closed-loop run, each call timed with clock_gettime (CLOCK_MONOTONIC); median and
 worst case per call, beside the same law evaluated from Python (the CasADi Function,

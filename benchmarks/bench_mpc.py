@@ -1,4 +1,4 @@
-"""Speed and agreement of the MPC back ends (issue 6, item 6), measured in one run.
+"""Speed and agreement of the MPC back ends, measured in one run.
 
 Problem: the dissertation's 8-story fixed-base building with a top TMD (Table 4.2; 18 states),
 its wind (Ex. 4.3: f_i = (i/8)·43.37 kN·(3 sin t + 7 sin 2t + 5 sin 3t + 4 sin 4t)),
@@ -150,7 +150,7 @@ def do_mpc_controller(pb: MPCProblem):
 
 
 def main() -> None:
-    say("MPC benchmark (issue 6): 8-story + TMD, 18 states, Ts = 0.1 s, horizon 50")
+    say("MPC benchmark: 8-story + TMD, 18 states, Ts = 0.1 s, horizon 50")
     say(f"python {platform.python_version()}, {platform.machine()}, "
         f"osqp {version('osqp')}, cvxpy {version('cvxpy')}, clarabel {version('clarabel')}, "
         f"casadi {version('casadi')}, do-mpc {version('do-mpc')}")

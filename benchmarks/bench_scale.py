@@ -1,4 +1,4 @@
-"""Speed at the size of real buildings (issue 12), against what a user writes instead.
+"""Speed at the size of real buildings, against what a user writes instead.
 
 1. N-story shear buildings (N = 1, 2, 5, 10, 20, 50, 100, 200) with a tuned mass damper
    on the top floor (2N + 2 states), linear, LQR state feedback designed by reatool,
@@ -423,7 +423,7 @@ def bouc_wen_case(n: int, lib) -> dict:
     t_api = best(lambda: loop.run(ex, path="compiled"), r)
     res = loop.run(ex, path="compiled")
     t_jit = None
-    if n <= 8:  # the symbolic graph compiled by CasADi (the engine before issue 12)
+    if n <= 8:  # the symbolic graph compiled by CasADi (the engine before the matrix-form loops)
         F = loop.function(loop.data(ex), compile=True)
         F(plant.p0, [])
         t_jit = best(lambda: F(plant.p0, []), 5)
@@ -578,7 +578,7 @@ R = 0.0001
 # --- 4. targets ---------------------------------------------------------------------------
 
 def targets(lin: dict, bw: dict, e2e: dict | None) -> None:
-    say("## 4. Targets (issue 12)")
+    say("## 4. Targets")
     say("| target | measured | met |")
     say("|---|---|---|")
 

@@ -1,6 +1,6 @@
 """Speed of the closed-loop engine against what a user would otherwise write.
 
-Measured in one run, reported as ratios (issue 3, item 7):
+Measured in one run, reported as ratios:
 
 1. SDOF+TMD under saturated state feedback, 100 s at 100 Hz: reatool's compiled runs
    (the compiled matrix-form loop, and the symbolic run Function compiled by CasADi)

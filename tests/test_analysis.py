@@ -34,7 +34,7 @@ from reatool.simulate.result import Result
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 KIP, INCH = 4448.2216152605, 0.0254
-K_LQ_FILE = np.array([-128.0780, 1.8746, 37.5252, 5.8866])  # design.md, Ex. 5.1
+K_LQ_FILE = np.array([-128.0780, 1.8746, 37.5252, 5.8866])  # Ex. 5.1, checked by scipy's CARE
 
 
 def sdof(hysteresis: bool = False):

@@ -1,6 +1,6 @@
 """The public Python API, as the README shows it (the README's Python blocks are run).
 
-Anchors: the seed's Table 5.1 LQ row (design.md: peak/RMS displacement 0.9148/0.4801 in,
+Anchors: the seed's Table 5.1 LQ row (peak/RMS displacement 0.9148/0.4801 in,
 stroke 20.86/10.03 in) and Ex. 5.1's gain, computed here with scipy's CARE on the
 hand-written SDOF + TMD matrices.
 """
@@ -72,7 +72,7 @@ def test_lqr_by_name_in_file_units_is_the_seed_gain():
     plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
     ctrl = rt.design(rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1), plant,
                      rt.RunOptions(duration=1.0, dt=0.01))
-    # the same design by hand, kip and inches (design.md B matrix), scipy's CARE
+    # the same design by hand, kip and inches (the SDOF+TMD B matrix), scipy's CARE
     ms, cs, ks, md, cd, kd = 104.0, 2.08, 104.0, 2.08, 0.137, 1.73
     M = np.array([[ms, 0.0], [md, md]])
     C = np.array([[cs, -cd], [0.0, cd]])

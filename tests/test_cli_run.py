@@ -61,7 +61,7 @@ def test_quickstart_json_is_si_and_reproduces_table_5_1(tmp_path, capsys):
     runs = {r["controller"]: r for r in data["runs"]}
     assert list(runs) == ["passive", "LQ"]
     for r in runs.values():
-        # "engine": how the run was computed (issue 12: said in the run output)
+        # "engine": how the run was computed
         assert set(r) == {"controller", "metrics", "energy", "energy_balance_residual",
                           "engine"}
         assert r["engine"] in ("vm", "jit", "blas", "compiled")

@@ -1,5 +1,5 @@
 """Damping by modal ratios or Rayleigh coefficients, undamped frequencies in ``check``,
-TMD tuning rules and the detuning warning (issue 15, item 4).
+TMD tuning rules and the detuning warning.
 
 Anchors: the hand-assembled shear building (scipy's eigenvalues), Rayleigh's
 ``ζ(ω) = α/(2ω) + βω/2``, Den Hartog's fixed points (the two frequencies where the

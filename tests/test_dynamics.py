@@ -1,6 +1,6 @@
 """Symbolic plant, linearisation and modes against hand-derived equations and the seed.
 
-Every reference here is built inside the test: the SDOF+TMD matrices of design.md
+Every reference here is built inside the test: the SDOF+TMD matrices written out by hand
 (eq. 3.31–3.32), mass and stiffness matrices assembled by hand, the actuator equations
 of eq. 10.9–10.15 written out, scipy's CARE, central finite differences.
 """
@@ -79,7 +79,7 @@ def test_sdof_tmd_matrices_eq_3_31():
     assert plant.disturbance_names == ["floor1.wind", "ground.acc"]
     lin = linearize(plant)
     A_ref, B_ref, H_ref = _sdof_hand(MS, CS, KS, MD, CD, KD)
-    # design.md's columns, literally
+    # the hand-derived columns, literally
     np.testing.assert_allclose(B_ref[:, 0], [0, 0, -1 / MS, 1 / MD + 1 / MS])
     np.testing.assert_allclose(H_ref[:, 0], [0, 0, 1 / MS, -1 / MS])
     np.testing.assert_allclose(H_ref[:, 1], [0, 0, -1, 0])

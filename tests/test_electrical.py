@@ -3,7 +3,7 @@
 Anchors: the seed's machine equations (10.46-10.57) written out again here with numpy and
 integrated with scipy, closed forms (R-L step responses, PWM ripple, the hysteresis bound
 of a floating neutral, the curtailed torque at the over-voltage limit), energy balances
-computed from the time histories, and the checked Ex. 10.1 LQR gain of design.md.
+computed from the time histories, and the checked Ex. 10.1 LQR gain (kip, in).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pairs of components in evaluations (issue 17): a plan model runs the two components of
+"""Pairs of components in evaluations: a plan model runs the two components of
 a suite's pair as one bidirectional excitation (first along x, second along y) — equal to
 a simulation of the plan model under both components made here — and a planar model runs
 every component on its own; bad pair declarations in one line."""

@@ -2,7 +2,7 @@
 sample instant during the run.
 
 Anchors: the exact zero-order-hold recurrence of the SDOF + TMD written here from the
-hand-assembled matrices (design.md: B, wind and ground inputs), switched to the damaged
+hand-assembled matrices (B, wind and ground inputs), switched to the damaged
 story stiffness, to a zero input or to a held measurement at the event; per-segment
 statistics recomputed from the time histories.
 """
@@ -157,7 +157,7 @@ def test_adaptation_study_applies_its_stiffness_loss():
 
 
 # --- faults: an actuator that stops, a sensor that sticks ------------------------------
-K_LQ = np.array([-128.0780, 1.8746, 37.5252, 5.8866])  # design.md Ex. 5.1 (kip, in, s)
+K_LQ = np.array([-128.0780, 1.8746, 37.5252, 5.8866])  # Ex. 5.1 (kip, in, s)
 
 
 def _controlled_run(duration, dt, Ts, K, t_event, fault):

@@ -1,4 +1,4 @@
-"""reatool.export and ``reatool export``: the linearised model against design.md's
+"""reatool.export and ``reatool export``: the linearised model against the hand-derived
 closed forms and scipy's Riccati solution, python-control systems, the controllers'
 standalone C compiled with gcc and replayed through ctypes along Python closed-loop runs,
 labelled time histories, Parquet tables; bad input exits 2 with one line.

@@ -5,7 +5,7 @@ in its own process.  OpenSees integrates with Newmark's average acceleration at 
 (its period error at the 8-story building's higher modes is ~0.5 % at dt = 0.01 s);
 reatool with its exact discretisation (linear) or RK4 at dt (Bouc–Wen).
 
-Plan models (issue 17) go through the same script: a rigid plate per level (a node at
+Plan models go through the same script: a rigid plate per level (a node at
 its centre of mass with m, m, J, each element a zeroLength spring and dashpot along its
 line at its position, rigidly linked to the level and the one below), under El Centro
 along x and the same record scaled along y, the x, y displacements and rotations at the

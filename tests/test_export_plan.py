@@ -1,4 +1,4 @@
-"""``reatool export`` of plan models (issue 17: "everything downstream works unchanged"):
+"""``reatool export`` of plan models:
 the linear model written as npz, mat and json, and the python-control and scipy scripts,
 against an independent assembly of the plan kinematics (the frequency responses from the
 damper forces and both ground components to the roof's x, y displacement and rotation

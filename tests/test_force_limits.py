@@ -1,5 +1,4 @@
-"""Force limits in force units through the ball screw, per damper, and 0 = off (issue 15,
-item 2).
+"""Force limits in force units through the ball screw, per damper, and 0 = off.
 
 Anchors: the screw's ratio n = 2π/pitch and the back-driving efficiency written here (the
 machine torque at which the screw transmits F is η_b F / n); a passive run; a sweep whose

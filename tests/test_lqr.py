@@ -81,7 +81,7 @@ def test_example_5_1_gain():
 
 
 def test_example_5_1_in_si_units_with_converted_weights():
-    """Designing in SI from converted weights gives the file-unit gain back (design.md)."""
+    """Designing in SI from converted weights gives the file-unit gain back."""
     mass = KIP / INCH  # 1 kip s^2/in in kg
     A, B, _ = sdof_tmd(MS * mass, CS * KIP / INCH, KS * KIP / INCH,
                        MD * mass, CD * KIP / INCH, KD * KIP / INCH)

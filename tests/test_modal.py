@@ -1,4 +1,4 @@
-"""The modal engine (issue 12): a linear loop under an affine command stepped mode by mode,
+"""The modal engine: a linear loop under an affine command stepped mode by mode,
 its states formed when read — against the direct-product engines, scipy's eigenvectors
 and a recurrence written here."""
 

@@ -1,6 +1,6 @@
-"""MPC (issue 6) against independent computations.
+"""MPC against independent computations.
 
-The structures are built by hand here (design.md's SDOF+TMD, and the seed's 8-story
+The structures are built by hand here (the dissertation's SDOF+TMD, and the seed's 8-story
 fixed-base building with a top TMD, Table 4.2), discretised with scipy's
 ``cont2discrete``; the discrete LQR comes from ``scipy.linalg.solve_discrete_are``; the
 constrained reference solutions are cvxpy problems written here (states as variables,
@@ -92,7 +92,7 @@ def dlqr(Ad, Bd, Q, R):
 
 
 def sdof_weights():
-    """design.md's Q = diag(2000, 1, 1, 1), R = 0.1 in kip/in, in SI."""
+    """The Ex. 5.1 Q = diag(2000, 1, 1, 1), R = 0.1 in kip/in, in SI."""
     sx = np.full(4, INCH)
     return np.diag(np.array([2000.0, 1, 1, 1]) / sx**2), np.array([[0.1 / KIP**2]])
 
@@ -505,7 +505,7 @@ def test_controller_closed_loop_sdof_hard_limits_and_report():
     assert ctl.kind == "mpc" and ctl.symbolic is False
     Ad, Bd, Ed = zoh(A, B, H, Ts)
 
-    def wind(t):  # design.md's SDOF wind, p = 9.75 kip, ω = 1 rad/s
+    def wind(t):  # the Ex. 4.1 SDOF wind, p = 9.75 kip, ω = 1 rad/s
         f = 9.75 * KIP * (3 * np.sin(t) + 7 * np.sin(2 * t) + 5 * np.sin(3 * t)
                           + 4 * np.sin(4 * t))
         return np.array([[f, 0.0]])

@@ -1,4 +1,4 @@
-"""MPC studies through the engine and ``reatool run`` (issue 6, parts 3-5).
+"""MPC studies through the engine and ``reatool run``.
 
 Checked against quantities computed here from the time histories and closed forms:
 
@@ -227,7 +227,7 @@ def test_active_fraction_closed_form():
 
 
 def test_sdof_study_state_feedback_row_reproduces_seed_table_4_1():
-    """SF is u = +15 zs, below the 20 kip limit: the seed's P row (design.md anchors)."""
+    """SF is u = +15 zs, below the 20 kip limit: the seed's P row (Table 4.1)."""
     study = shortened("mpc_sdof_wind.toml", 100.0, ["SF"])
     (run,) = run_study(study)
     inch = 0.0254

@@ -1,4 +1,4 @@
-"""Design by optimisation (issue 18): closed-form TMD optima, gradients, multipliers and the
+"""Design by optimisation: closed-form TMD optima, gradients, multipliers and the
 command's errors.
 
 Warburton (1982): under white-noise ground acceleration the primary's displacement

@@ -1,4 +1,4 @@
-"""Buildings that move in plan (issue 17): the plan kinematics against independent
+"""Buildings that move in plan: the plan kinematics against independent
 assemblies — planar models for a symmetric plan, a scipy generalized eigenproblem built
 here from the documented formulas for an eccentric one, a rotated building for a damper
 along 30° — the energy balance of plan runs, and the bad inputs."""

@@ -1,4 +1,4 @@
-"""Plan models under the electrical loop and TMD tuning on plan models (issue 17).
+"""Plan models under the electrical loop and TMD tuning on plan models.
 
 Anchors, as for the planar tests (tests/test_electrical_loop.py, tests/test_store_limits.py):
 the plant's own integrated actuator work, each damper's torque times its rotor's travel

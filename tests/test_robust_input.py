@@ -1,4 +1,4 @@
-"""Hostile input to the model, study and record readers (issue 16): one line, exit 2.
+"""Hostile input to the model, study and record readers: one line, exit 2.
 
 Every case is checked through the loader (an InputError naming the file, the key path and
 the reason, on one line) and through the command line (``reatool check MODEL`` or

@@ -1,4 +1,4 @@
-"""Output directories, concurrent sweeps, schedulers and workers (issue 16, part B).
+"""Output directories, concurrent sweeps, schedulers and workers.
 
 - ``--out`` naming a file, a read-only or unwritable directory: one line, exit 2, before
   any work; a full disk while writing: one line, exit 1, and what was in the directory

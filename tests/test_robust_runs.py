@@ -1,4 +1,4 @@
-"""Runs that must not crash, hang or lie (issue 16, part B): size checks before
+"""Runs that must not crash, hang or lie: size checks before
 allocation, unstable loops that stay under the divergence threshold, divergence messages
 that fit the case, and studies in which one controller fails.
 

@@ -1,4 +1,4 @@
-"""The engine at the size of real buildings (issue 12): many columns at once, the engine
+"""The engine at the size of real buildings: many columns at once, the engine
 paths against each other and against independent recurrences, compiled code in a cache,
 the Riccati solver for large systems."""
 

@@ -1,4 +1,4 @@
-"""The ball screw's efficiency as a loss (issue 15, item 1).
+"""The ball screw's efficiency as a loss.
 
 Anchors: the natural frequencies of the hand-assembled SDOF + TMD with the rotor's
 reflected inertia J n², n = 2π/pitch (scipy's eigenvalues); the closed form of the loss of
@@ -134,7 +134,7 @@ def test_energy_balance_closes_with_the_screw_loss():
 
 
 def test_seed_ratio_keeps_the_seed_anchor():
-    """Ex. 10.1 with η = 1 in both readings: the LQR gain of design.md."""
+    """Ex. 10.1 with η = 1 in both readings: the checked LQR gain (kip, in)."""
     for model in ("loss", "seed-ratio"):
         pl = _plant(1.0, screw_model=model)
         lq = rt.lqr(pl, Q=[2000, 1, 1, 1], R=0.1)

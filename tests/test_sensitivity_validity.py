@@ -1,4 +1,4 @@
-"""Sensitivities that say when they do not apply (issue 15, item 7).
+"""Sensitivities that say when they do not apply.
 
 Anchors: runs of the study at a parameter and at it times (1 ± h), from the simulator
 (not the sensitivity module): a sliding-mode law without a boundary layer gives a metric

@@ -134,7 +134,7 @@ def test_example_6_1_quadratic_minimisation():
     A, B = sdof_tmd()
     S = surface_quadratic(A, B, Q_EX)
     np.testing.assert_allclose(same_direction(S, S_QM), S_QM, atol=1e-4)
-    # design.md: the seed's printed S A = [-12.5128 -0.4162 -0.1671 0.4576] has a typo in
+    # the dissertation's printed S A = [-12.5128 -0.4162 -0.1671 0.4576] has a typo in
     # the third entry, which is -16.71
     psi_seed = np.array([-12.5128, -0.4162, -16.71, 0.4576])
     Ss = same_direction(S, S_QM)

@@ -1,4 +1,4 @@
-"""Sliding mode a user can run (issue 15, item 6): the boundary layer is a velocity, the
+"""Sliding mode a user can run: the boundary layer is a velocity, the
 "offset" reading of eq. 6.70-6.73, and design-time warnings about the sample time.
 
 Anchors: the regular form written here (a state along the input direction B/|B| at speed

@@ -1,4 +1,4 @@
-"""Store energy that closes at the store's limits (issue 15, item 3).
+"""Store energy that closes at the store's limits.
 
 Anchors: the store energies from their closed forms written here (battery
 ``Q (V_e s + (V_f − V_e) s²/2)``, capacitor ``C v²/2``, source ``−V q``), the resistive

@@ -1,5 +1,5 @@
 """Study files: loading (SI, defaults, located errors), the controller registry's unit
-conversions, and the seed's reproductions (design.md anchors: Tables 4.1, 4.3, 4.6, 5.1)."""
+conversions, and the seed's reproductions (checked values: Tables 4.1, 4.3, 4.6, 5.1)."""
 
 from __future__ import annotations
 
@@ -202,7 +202,7 @@ def test_make_controller_outside_a_study():
     assert c.gain == pytest.approx([15 * KIP / INCH])
 
 
-# --- the seed's reproductions (design.md anchors) ------------------------------------------
+# --- the seed's reproductions (checked values) --------------------------------------------
 
 def _in(m, name):
     return m.value(name) / INCH

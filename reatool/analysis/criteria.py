@@ -7,7 +7,7 @@ re-normalised), and :func:`criteria` divides a run's by its baseline's (the
 uncontrolled or passive run on the same record and intensity).
 
 Notation (Ohtori et al. 2004, "Benchmark control problems for seismically excited
-nonlinear buildings", J. Eng. Mech. 130(4), numbered as reatool's issue 13): peaks over
+nonlinear buildings", J. Eng. Mech. 130(4), numbered J1–J17 as in reatool): peaks over
 the run's samples t and over the stories i (drifts d_i, heights h_i), the floors i
 (every level: absolute accelerations a_i, displacements x_i and velocities v_i relative
 to the ground) and the dampers l (forces f_l, strokes s_l, powers p_l = f_l s_l');

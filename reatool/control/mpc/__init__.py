@@ -1,4 +1,4 @@
-"""Model predictive control (issue 6): the controller (:mod:`.controller`), its linear
+"""Model predictive control: the controller (:mod:`.controller`), its linear
 formulation (:mod:`.problem`, :mod:`.model`) and the back ends sharing it
 (:mod:`.backend`; :mod:`.osqp_backend`, :mod:`.cvxpy_backend`, :mod:`.nlp`)."""
 

@@ -1,4 +1,4 @@
-"""Model predictive control of structures with regenerative actuators (issue 6).
+"""Model predictive control of structures with regenerative actuators.
 
 The prediction model is the plant's linearisation discretised (zero-order hold) at the
 controller sample time; the cost is quadratic in the states (and, through
