@@ -151,7 +151,7 @@ def _actuator_si(data: dict):
     return 0.1, 5.34e-4, 3.3e-3
 
 
-@pytest.mark.parametrize("efficiency, screw_model", [(1.0, "loss"), (0.9, "seed-ratio"),
+@pytest.mark.parametrize("efficiency, screw_model", [(1.0, "loss"), (0.9, "ratio"),
                                                     (0.9, "loss")])
 def test_actuator_reflected_mass_and_damping(efficiency, screw_model):
     """The seed's reading puts the efficiency into the ratio (n = 2π η/pitch); as a loss
@@ -161,7 +161,7 @@ def test_actuator_reflected_mass_and_damping(efficiency, screw_model):
     data["damper"][0]["actuator"]["screw_efficiency"] = efficiency
     data["damper"][0]["actuator"]["screw_model"] = screw_model
     J, Brot, pitch = _actuator_si(data)
-    n = 2 * math.pi * (efficiency if screw_model == "seed-ratio" else 1.0) / pitch
+    n = 2 * math.pi * (efficiency if screw_model == "ratio" else 1.0) / pitch
     plant = _plant(data)
     assert plant.input_names == ["tmd.torque"]
     lin = linearize(plant)

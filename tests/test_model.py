@@ -77,7 +77,7 @@ def test_screw_pitch_per_revolution(load_text, pitch):
 
 def test_efficiency_enters_the_ratio_in_the_seed_reading(load_text):
     act = load_text(GOOD_MODEL.replace("screw_efficiency = 1.0", "screw_efficiency = 0.9\n"
-                                       'screw_model = "seed-ratio"')).dampers[0].actuator
+                                       'screw_model = "ratio"')).dampers[0].actuator
     assert act.ratio == pytest.approx(2 * math.pi * 0.9 / 3.3e-3, rel=1e-12)
     assert not act.lossy
 
@@ -140,7 +140,7 @@ def test_bad_input_error(bad_case: BadCase, bad_file):
          ".backdrive_efficiency", "exceed 1"),
         ("screw_efficiency = 1.0", 'screw_model = "lossy"', "damper[1].actuator"
          ".screw_model", "must be one of"),
-        ("screw_efficiency = 1.0", 'screw_model = "seed-ratio"\nbackdrive_efficiency = 0.9',
+        ("screw_efficiency = 1.0", 'screw_model = "ratio"\nbackdrive_efficiency = 0.9',
          "damper[1].actuator.backdrive_efficiency", "applies to"),
         ("screw_efficiency = 1.0", 'loss_smoothing = "1 mm"', "damper[1].actuator"
          ".loss_smoothing", "dimension"),

@@ -60,7 +60,7 @@ def test_efficiency_leaves_every_natural_frequency_unchanged():
     ref = np.sort(np.abs(lam[lam.imag > 0])) / (2 * np.pi)
     np.testing.assert_allclose(f9, ref, rtol=1e-10)
     # the seed's reading shortens the lead instead: other modes
-    fs = modal_analysis(linearize(_plant(0.9, screw_model="seed-ratio"))).frequencies_hz
+    fs = modal_analysis(linearize(_plant(0.9, screw_model="ratio"))).frequencies_hz
     assert np.abs(fs / f1 - 1).max() > 5e-3
 
 
@@ -135,7 +135,7 @@ def test_energy_balance_closes_with_the_screw_loss():
 
 def test_seed_ratio_keeps_the_seed_anchor():
     """Ex. 10.1 with η = 1 in both readings: the checked LQR gain (kip, in)."""
-    for model in ("loss", "seed-ratio"):
+    for model in ("loss", "ratio"):
         pl = _plant(1.0, screw_model=model)
         lq = rt.lqr(pl, Q=[2000, 1, 1, 1], R=0.1)
         rt.simulate.design(lq, pl, rt.simulate.run_options(duration=1, dt=0.01))
@@ -153,7 +153,7 @@ def test_linear_run_of_a_lossy_screw_is_refused(tmp_path):
          "controller": [{"kind": "passive"}]}
     with pytest.raises(InputError) as exc:
         study_from_dict(d, tmp_path / "s.toml")
-    assert exc.value.key == "nonlinear" and "seed-ratio" in str(exc.value)
+    assert exc.value.key == "nonlinear" and "ratio" in str(exc.value)
 
 
 def test_the_electrical_account_includes_the_screw_loss(tmp_path):
@@ -196,3 +196,11 @@ def test_a_closed_loop_refuses_the_linear_model_of_a_lossy_screw():
     assert exc.value.key == "nonlinear" and "tmd" in str(exc.value)
     assert "\n" not in str(exc.value)
     ClosedLoop(pl, ctl, opt)  # nonlinear: the loss is integrated
+
+
+def test_old_screw_model_name_reads_with_a_deprecation_message():
+    """``screw_model = "seed-ratio"`` (the old name) is the ``"ratio"`` reading, and says so."""
+    with pytest.warns(FutureWarning, match="deprecated, write 'ratio'"):
+        old = modal_analysis(linearize(_plant(0.9, screw_model="seed-ratio"))).frequencies_hz
+    new = modal_analysis(linearize(_plant(0.9, screw_model="ratio"))).frequencies_hz
+    assert np.array_equal(old, new)

@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         if act is not None:
             screw = (f"screw efficiency {act.screw_efficiency:g}"
                      + (f"/{act.backdrive:g} back-driven, a loss" if act.lossy else "")
-                     + (" in the ratio (seed-ratio)" if act.screw_model == "seed-ratio"
+                     + (" in the ratio (screw_model = 'ratio')" if act.screw_model == "ratio"
                         else ""))
             extra.append(f"actuator: J·n² = {act.inertia * act.ratio ** 2 / ms:.4g}, "
                          f"B·n² = {act.damping * act.ratio ** 2 / U.scale('damping'):.4g} "

@@ -157,7 +157,7 @@ class ControllerSpec:
         - one limit for every input: a number (inputs all forces or all torques), or a
           quantity string; a *force* on a torque input (``"300 kN"``) is converted
           through the ball screw to the machine torque ``Te_max = η_b F / n`` (``n`` the
-          screw's ratio, ``η_b`` its back-driving efficiency, 1 for the seed-ratio
+          screw's ratio, ``η_b`` its back-driving efficiency, 1 for the ratio
           reading), so that the force the screw transmits stays within ``F`` whichever
           way the power flows (:func:`reatool.dynamics.screw.screw_torque`);
         - a table by damper name, ``{ tmd = "300 kN", base = "2 kN*m" }`` (models that

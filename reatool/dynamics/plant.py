@@ -10,7 +10,7 @@ with ``r = T q`` the link displacements, ``t_d`` the row of ``T`` of damper ``d`
 with the rotors' reflected inertia (dissertation eq. 10.9–10.15).  ``n_d = 2π/pitch`` and a
 lossy ball screw transmits ``n_d T_d`` with ``T_d`` the torque of
 :func:`reatool.dynamics.screw.screw_torque` instead of ``n_d Te_d`` (``screw_model =
-"seed-ratio"``: ``n_d = 2π η/pitch``, lossless).  A damper without an actuator takes its
+"ratio"``: ``n_d = 2π η/pitch``, lossless).  A damper without an actuator takes its
 force ``u_d`` directly.  The state holds ``z = P q`` and ``z'``
 with ``P = T`` ("interstory", the default) or ``P = I`` ("ground"), then the
 Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
@@ -204,7 +204,7 @@ class Plant:
         if act is None:
             raise KeyError(f"damper {damper!r} has no actuator")
         pitch = p[self.param_index(f"damper.{damper}.actuator.screw_pitch")]
-        if act.screw_model == "seed-ratio":
+        if act.screw_model == "ratio":
             return 2 * np.pi * p[self.param_index(
                 f"damper.{damper}.actuator.screw_efficiency")] / pitch
         return 2 * np.pi / pitch
@@ -494,7 +494,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             pitch, eta = (P_(d.name, f"actuator.{key}") for key in
                           ("screw_pitch", "screw_efficiency"))
             J, B = P_(d.name, "actuator.inertia"), P_(d.name, "actuator.damping")
-            if act.screw_model == "seed-ratio":  # the dissertation's ratio 2π η/pitch, no loss
+            if act.screw_model == "ratio":  # the dissertation's ratio 2π η/pitch, no loss
                 nrat = 2 * ca.pi * eta / pitch
                 Fd = nrat * u[k]
             else:  # kinematics 2π/pitch; the efficiency is a loss of the transmitted force

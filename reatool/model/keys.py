@@ -373,7 +373,7 @@ MODEL_FILE: tuple[KeyTable, ...] = (
                  Key("screw_efficiency", "number", 1.0, "Efficiency η of the screw, in "
                      "(0, 1]."),
                  Key("screw_model", "string", "loss", "How η acts: a loss in the screw, "
-                     "or the dissertation's reading as a ratio.", ("loss", "seed-ratio")),
+                     "or the dissertation's reading as a ratio.", ("loss", "ratio")),
                  Key("backdrive_efficiency", "number", None, "Efficiency when the load "
                      "drives the screw (default η)."),
                  Key("loss_smoothing", "velocity", "1 mm/s", "Stroke velocity over "

@@ -15,13 +15,14 @@ Either becomes the classical damping matrix ``C = alpha M + beta K`` of the stor
 (relative to the base or the ground; :func:`reatool.dynamics.build_plant`): ``beta K`` is
 a dashpot ``beta k`` on each story, ``alpha M`` a dashpot ``alpha m`` from each floor to
 the base.  An actuator's ball screw takes ``screw_model = "loss"`` (default) or
-``"seed-ratio"``, ``backdrive_efficiency`` and ``loss_smoothing`` (see
-:class:`reatool.model.schema.Actuator`).
+``"ratio"`` (the old name ``"seed-ratio"`` is read with a deprecation message),
+``backdrive_efficiency`` and ``loss_smoothing`` (see :class:`reatool.model.schema.Actuator`).
 """
 
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ import numpy as np
 from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
 from reatool.model.schema import (
+    DEPRECATED_SCREW_MODELS,
     SCREW_MODELS,
     Actuator,
     Damper,
@@ -252,7 +254,15 @@ def _actuator(t: Table | None) -> Actuator | None:
     for name in ("machine", "drive", "storage"):
         sub = t.sub(name, None)
         tables[name] = None if sub is None else dict(sub.data)
-    screw_model = t.string("screw_model", "loss", SCREW_MODELS)
+    screw_model = t.string("screw_model", "loss")
+    if screw_model in DEPRECATED_SCREW_MODELS:
+        new = DEPRECATED_SCREW_MODELS[screw_model]
+        warnings.warn(str(t.error("screw_model", f"{screw_model!r} is deprecated, write {new!r} "
+                                                 "(same meaning)")), FutureWarning, stacklevel=2)
+        screw_model = new
+    if screw_model not in SCREW_MODELS:
+        raise t.error("screw_model", f"must be one of {', '.join(SCREW_MODELS)}, "
+                                     f"got {screw_model!r}")
     a = Actuator(
         inertia=t.quantity("inertia", "inertia", positive=True),
         damping=t.quantity("damping", "rotary_damping", 0.0, nonnegative=True),
@@ -267,10 +277,10 @@ def _actuator(t: Table | None) -> Actuator | None:
         value = getattr(a, key)
         if value is not None and value > 1.0:
             raise t.error(key, f"must not exceed 1, got {value}")
-    if screw_model == "seed-ratio":
+    if screw_model == "ratio":
         for key in ("backdrive_efficiency", "loss_smoothing"):
             if t.has(key):
-                raise t.error(key, 'applies to screw_model = "loss" (the seed-ratio '
+                raise t.error(key, 'applies to screw_model = "loss" (the ratio '
                               "reading has no loss)")
     _electrical_tables(t, tables)
     t.finish()

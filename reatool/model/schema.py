@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 from reatool.units import UnitSystem
 
 __all__ = ["Hysteresis", "Element", "Level", "direction_row", "Actuator", "Damper", "Model",
-           "SCREW_MODELS"]
+           "SCREW_MODELS", "DEPRECATED_SCREW_MODELS"]
 
 
 @dataclass(frozen=True)
@@ -98,8 +98,10 @@ class Level:
         return [[m, 0.0, -m * ey], [0.0, m, m * ex], [-m * ey, m * ex, J + m * (ex * ex + ey * ey)]]
 
 
-SCREW_MODELS = ("loss", "seed-ratio")
+SCREW_MODELS = ("loss", "ratio")
 """How a ball screw's efficiency enters (:class:`Actuator`)."""
+DEPRECATED_SCREW_MODELS = {"seed-ratio": "ratio"}
+"""Old ``screw_model`` values still read, with a deprecation message, as their new name."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,7 @@ class Actuator:
     ``F = eta ratio Te`` while the machine drives the screw (``Te theta' > 0``) and
     ``F = ratio Te / eta_b`` while the screw back-drives the machine, with a smooth
     transition over ``|s'| ≲ loss_smoothing`` (:func:`reatool.dynamics.plant.screw_torque`).
-    ``screw_model = "seed-ratio"``: the dissertation's reading (Ex. 10.1), ``ratio = 2 pi eta /
+    ``screw_model = "ratio"``: the dissertation's reading (Ex. 10.1), ``ratio = 2 pi eta /
     pitch`` and no loss — a lossless screw with a shorter lead.  The two agree at
     ``eta = 1``.
     """
@@ -139,8 +141,8 @@ class Actuator:
     @property
     def ratio(self) -> float:
         """Transformation ratio n [rad/m]: ``2π/pitch``, or ``2π·efficiency/pitch`` with
-        ``screw_model = "seed-ratio"``."""
-        eta = self.screw_efficiency if self.screw_model == "seed-ratio" else 1.0
+        ``screw_model = "ratio"``."""
+        eta = self.screw_efficiency if self.screw_model == "ratio" else 1.0
         return 2.0 * math.pi * eta / self.screw_pitch
 
     @property

@@ -334,7 +334,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
         raise top.error("nonlinear", f"the ball screw of {', '.join(lossy)} loses energy "
                         "(efficiency below 1), a nonlinearity the plant linearised at rest "
                         "drops; run nonlinear = true (the loss is integrated) or give the "
-                        'actuator screw_model = "seed-ratio" (the dissertation\'s lossless '
+                        'actuator screw_model = "ratio" (the dissertation\'s lossless '
                         'reading)')
     display = _display_units(top, model)
     excitations = _excitations(top, plant, options.duration, base_dir)
