@@ -131,9 +131,9 @@ def measure(st, target_s: float, work: Path, passes: int) -> list[bool]:
             c_stats = dict(c.stats)
             # re-designed: its solver as set up, before any solve
             design(c, st.plant, st.options, st.excitations, nonlinear=False)
-            e = write_mpc_c(c, st.plant, work, options=st.options)
+            e = write_mpc_c(st.plant, c, work, options=st.options)
         else:
-            e = write_c(c, st.plant, work, options=st.options, nonlinear=False)
+            e = write_c(st.plant, c, work, options=st.options, nonlinear=False)
             py = python_times(loop, X, W)
         raw = c_times(e, X, W, passes, work)
         t = raw.reshape(passes, -1).min(axis=0)  # each sample's call, undisturbed

@@ -10,12 +10,18 @@ The public API, in the order of the data flow::
                       duration="100 s", dt="0.01 s", sample_time="0.1 s")
     res.plot("floor1.disp")                            # a matplotlib Figure
 
-Names are imported on first use, so ``import reatool`` stays cheap.
+Names are imported on first use, so ``import reatool`` stays cheap.  Every name is the
+function or class itself: ``rt.simulate`` and ``rt.optimize`` are the functions
+:func:`reatool.simulate.run.simulate` and :func:`reatool.optimize.solve.optimize` (their
+subpackages, :mod:`reatool.simulate` and :mod:`reatool.optimize`, are imported by name:
+``from reatool.simulate import ClosedLoop``).
 """
 
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import Any
 
 __version__ = "0.1.0"
@@ -54,6 +60,7 @@ _API: dict[str, str] = {
     # simulation
     "simulate": "reatool.simulate",
     "design": "reatool.simulate",
+    "run_options": "reatool.simulate",
     "ClosedLoop": "reatool.simulate",
     "RunOptions": "reatool.simulate",
     "Result": "reatool.simulate",
@@ -65,10 +72,11 @@ _API: dict[str, str] = {
     "energy_balance": "reatool.analysis",
     "run_responses": "reatool.analysis.criteria",
     "criteria": "reatool.analysis.criteria",
-    "sensitivities": "reatool.analysis.sensitivity",
+    "sensitivities": "reatool.study",
     # studies and sweeps
     "load_study": "reatool.study",
     "run_study": "reatool.study",
+    "run_study_failures": "reatool.study",
     "run_sweep": "reatool.sweep",
     # hand-off to other tools (reatool.export)
     "linear_model": "reatool.export",
@@ -94,11 +102,40 @@ def __getattr__(name: str) -> Any:
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'reatool' has no attribute {name!r}")
-    mod = importlib.import_module(module)
-    # ``rt.simulate`` is the package reatool.simulate, which is callable (its function)
-    value = mod if mod.__name__ == f"reatool.{name}" else getattr(mod, name)
+    value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value
+
+
+_SHADOWED = ("simulate", "optimize")
+"""Public functions named as the subpackage that defines them."""
+
+
+class _Namespace(types.ModuleType):
+    """``reatool``'s module type: ``rt.simulate`` and ``rt.optimize`` stay the functions.
+
+    Importing a subpackage sets it as an attribute of its parent package; for the two
+    subpackages named as their public function that would hide the function behind
+    the package, so their attributes are properties: the import machinery's assignment
+    keeps the subpackage aside (in ``sys.modules`` as always) and reading the name
+    gives the function.
+    """
+
+
+def _shadowed(name: str) -> property:
+    def get(module: types.ModuleType) -> Any:
+        return __getattr__(name) if name not in module.__dict__ else module.__dict__[name]
+
+    def put(module: types.ModuleType, value: Any) -> None:
+        if not isinstance(value, types.ModuleType):  # the function, from __getattr__
+            module.__dict__[name] = value
+
+    return property(get, put)
+
+
+for _name in _SHADOWED:
+    setattr(_Namespace, _name, _shadowed(_name))
+sys.modules[__name__].__class__ = _Namespace
 
 
 def __dir__() -> list[str]:

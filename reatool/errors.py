@@ -7,9 +7,11 @@ is a failure of the computation itself (a divergence, a solver that gives up): e
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["InputError", "ComputationError"]
+__all__ = ["InputError", "ComputationError", "unknown_name"]
 
 
 class InputError(ValueError):
@@ -68,3 +70,43 @@ class ComputationError(RuntimeError):
     ...     print(exc)
     the run diverged at t = 3 s
     """
+
+
+def unknown_name(name: object, known: Sequence[str], what: str, *,
+                 where: str | None = None, key: str | None = None,
+                 file: str | Path | None = None) -> InputError:
+    """The error for a name that is not one of ``known``, with the nearest ones.
+
+    Parameters
+    ----------
+    name : object
+        The name given.
+    known : sequence of str
+        The valid names.
+    what : str
+        What a name names (``"output"``, ``"key"``).
+    where : str, optional
+        Where the valid names are listed in full (``"Result.output_names"``), said when
+        there are too many to print.
+    key, file : str, optional
+        Location of the input, as in :class:`InputError`.
+
+    Returns
+    -------
+    InputError
+        To raise.
+
+    Examples
+    --------
+    >>> print(unknown_name("tmd.strok", ["floor1.disp", "tmd.stroke"], "output"))
+    unknown output 'tmd.strok' (did you mean tmd.stroke?); valid: floor1.disp, tmd.stroke
+    """
+    known = list(known)
+    near = difflib.get_close_matches(str(name), known, n=3, cutoff=0.8)
+    hint = f" (did you mean {' or '.join(near)}?)" if near else ""
+    if len(known) <= 24:
+        listed = f"; valid: {', '.join(known)}" if known else "; there are none"
+    else:
+        listed = (f"; {len(known)} valid, e.g. {', '.join(known[:6])}"
+                  + (f" (all in {where})" if where else ""))
+    return InputError(f"unknown {what} {name!r}{hint}{listed}", file, key)

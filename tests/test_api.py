@@ -70,7 +70,7 @@ def test_readme_example_returns_a_figure_and_a_dataframe(readme_namespace):
 
 def test_lqr_by_name_in_file_units_is_the_seed_gain():
     plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
-    ctrl = rt.design(rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1), plant,
+    ctrl = rt.design(plant, rt.lqr(plant, Q={"floor1.z": 2000, "default": 1}, R=0.1),
                      rt.RunOptions(duration=1.0, dt=0.01))
     # the same design by hand, kip and inches (the SDOF+TMD B matrix), scipy's CARE
     ms, cs, ks, md, cd, kd = 104.0, 2.08, 104.0, 2.08, 0.137, 1.73
@@ -90,8 +90,8 @@ def test_lqr_by_name_in_file_units_is_the_seed_gain():
 def test_quantity_strings_and_options():
     plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"))
     assert plant.hysteretic and not rt.build_plant(plant.model, hysteresis=False).hysteretic
-    opt = rt.simulate.run_options(plant, duration="2 s", dt="10 ms", sample_time="0.1 s",
-                                  force_limit="37 kip")
+    opt = rt.run_options(plant, duration="2 s", dt="10 ms", sample_time="0.1 s",
+                         force_limit="37 kip")
     assert (opt.duration, opt.dt, opt.Ts) == (2.0, 0.01, 0.1)
     assert opt.force_limit == pytest.approx(37 * KIP)
     w = rt.Wind("9.75 kip", "0.5 Hz")

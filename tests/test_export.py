@@ -77,7 +77,7 @@ def test_linear_model_files(plant, tmp_path, fmt):
 
 
 def test_controller_gain_in_si(plant):
-    c = rt.simulate.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), plant,
+    c = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1),
                            rt.RunOptions(duration=1.0, dt=0.01))
     lm = linear_model(plant, controller=c)
     A, B = lm.A, lm.B
@@ -111,7 +111,7 @@ def test_to_control_and_scipy(plant):
     np.testing.assert_array_equal(ss.A, lm.A)
     np.testing.assert_array_equal(ss.D, np.hstack([lm.D, lm.F]))
     # the LQR's closed loop through python-control's own interconnection, by name
-    c = rt.simulate.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), plant,
+    c = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1),
                            rt.RunOptions(duration=1.0, dt=0.01))
     K = rt.controller_system(c)
     assert K.input_labels == sys.state_labels and K.output_labels == ["tmd__force"]
@@ -130,13 +130,13 @@ def test_to_control_and_scipy(plant):
 
 def test_linear_laws_only(plant):
     opt = rt.RunOptions(duration=1.0, dt=0.01, sample_time=0.1)
-    ff = rt.simulate.design(rt.feedforward(plant, gain=0.12), plant, opt)
+    ff = rt.design(plant, rt.feedforward(plant, gain=0.12), opt)
     Kx, Kw, dt = controller_gains(ff)
     np.testing.assert_allclose(Kw, [[0.12, 0.0]]) and np.testing.assert_array_equal(Kx, 0)
-    sm = rt.simulate.design(rt.sliding(plant, poles=[-1, -2, -3]), plant, opt)
+    sm = rt.design(plant, rt.sliding(plant, poles=[-1, -2, -3]), opt)
     with pytest.raises(InputError, match="not linear"):
         controller_gains(sm)
-    lim = rt.simulate.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1, force_limit=20), plant,
+    lim = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1, force_limit=20),
                              opt)
     with pytest.raises(InputError, match="limits"):
         controller_gains(lim)

@@ -102,7 +102,7 @@ def symbolic(tmp_path_factory):
     out = tmp_path_factory.mktemp("c")
     study = _study(CONTROLLERS)
     runs = run_study(study)
-    exports = [write_c(r.controller, study.plant, out, options=study.options,
+    exports = [write_c(study.plant, r.controller, out, options=study.options,
                        nonlinear=study.nonlinear) for r in runs]
     lib = ctypes.CDLL(str(compile_shared(exports, out / "controllers.so")))
     return study, {r.name: (r, CLaw(lib, e)) for r, e in zip(runs, exports, strict=True)}
@@ -173,7 +173,7 @@ def _mpc_check(study, out, name, rel=1e-4):
     runs = run_study(study, controllers=[name])
     # a fresh design for the export (its QP solver as set up, before any solve)
     c = study.controller(name)
-    e = write_mpc_c(c, study.plant, out, options=study.options)
+    e = write_mpc_c(study.plant, c, out, options=study.options)
     lib = ctypes.CDLL(str(compile_shared(e, out / f"{name}.so")))
     claw = CLaw(lib, e)
     rows = _replay(study, runs[0], claw)
@@ -230,7 +230,7 @@ def test_mpc_runs_repeat_from_a_reset_in_python_and_c(tmp_path):
     np.testing.assert_array_equal(again.u, run.result.u)
     # the C: two passes from NAME_init over the same states give the same commands
     fresh = study.controller("MPC")
-    e = write_mpc_c(fresh, study.plant, tmp_path, options=study.options)
+    e = write_mpc_c(study.plant, fresh, tmp_path, options=study.options)
     lib = ctypes.CDLL(str(compile_shared(e, tmp_path / "MPC.so")))
     claw = CLaw(lib, e)
     passes = []

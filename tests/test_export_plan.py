@@ -181,8 +181,8 @@ def test_plan_lqr_as_c_gives_the_python_commands(tmp_path):
                         "force_limit": {"tx": 2e-3, "ty": 1e-3}}]},  # [N]: binding at x ~ 1e-2
         path=tmp_path / "study.toml")
     c = study.controller("LQ")
-    design(c, study.plant, study.options, study.excitations, nonlinear=False)
-    export = write_c(c, study.plant, tmp_path, options=study.options, nonlinear=False)
+    design(study.plant, c, study.options, study.excitations, nonlinear=False)
+    export = write_c(study.plant, c, tmp_path, options=study.options, nonlinear=False)
     lib = ctypes.CDLL(str(compile_shared([export], tmp_path / "lq.so")))
     step = getattr(lib, f"{export.name}_step")
     D = ctypes.POINTER(ctypes.c_double)

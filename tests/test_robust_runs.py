@@ -31,7 +31,7 @@ from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import ComputationError, InputError
 from reatool.resources import available_memory, format_bytes, require_memory
 from reatool.simulate.diagnosis import RK4_LIMIT
-from reatool.study import load_study, run_study
+from reatool.study import load_study, run_study, run_study_failures
 from reatool.study.checks import DRIFT_RATIO_LIMIT, run_checks
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -478,7 +478,7 @@ def test_one_diverging_controller_keeps_the_others(tmp_path, capsys):
     s = load_study(study)
     with pytest.raises(ComputationError, match="'P'"):
         run_study(s)  # the default is unchanged
-    runs, failures = run_study(s, keep_going=True)
+    runs, failures = run_study_failures(s)
     assert [r.name for r in runs] == ["passive", "FF"]
     assert [f.controller for f in failures] == ["P"] and "diverged" in failures[0].reason
     out = tmp_path / "out"

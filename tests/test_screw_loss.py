@@ -138,7 +138,7 @@ def test_seed_ratio_keeps_the_seed_anchor():
     for model in ("loss", "ratio"):
         pl = _plant(1.0, screw_model=model)
         lq = rt.lqr(pl, Q=[2000, 1, 1, 1], R=0.1)
-        rt.simulate.design(lq, pl, rt.simulate.run_options(duration=1, dt=0.01))
+        rt.design(pl, lq, rt.run_options(duration=1, dt=0.01))
         K = lq.design_summary()["gain"][0]
         np.testing.assert_allclose(K, [-108.2373, 3.1268, 82.6489, 4.9192], atol=6e-4)
 
@@ -189,8 +189,8 @@ def test_the_electrical_account_includes_the_screw_loss(tmp_path):
 def test_a_closed_loop_refuses_the_linear_model_of_a_lossy_screw():
     """The API refuses what the study file refuses: nonlinear=False would drop the loss."""
     pl = _plant(0.9)
-    opt = rt.simulate.run_options(duration=1, dt=0.01)
-    ctl = rt.simulate.design(rt.state_feedback(pl, gain=[0, 0, 0, -1e-3]), pl, opt)
+    opt = rt.run_options(duration=1, dt=0.01)
+    ctl = rt.design(pl, rt.state_feedback(pl, gain=[0, 0, 0, -1e-3]), opt)
     with pytest.raises(InputError) as exc:
         ClosedLoop(pl, ctl, opt, nonlinear=False)
     assert exc.value.key == "nonlinear" and "tmd" in str(exc.value)

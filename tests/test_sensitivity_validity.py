@@ -41,7 +41,7 @@ def _rms(study, k_factor: float, phi=None) -> float:
     plant = study.plant
     c = SlidingController("quadratic", Q=study.controllers[0].Q, boundary_layer=phi,
                           name="SM")
-    design(c, plant, study.options, study.excitations, nonlinear=False)
+    design(plant, c, study.options, study.excitations, nonlinear=False)
     p = plant.p0.copy()
     p[plant.param_index("story.floor1.stiffness")] *= k_factor
     loop = ClosedLoop(plant, c, study.options, nonlinear=False, p=p)
@@ -54,7 +54,7 @@ def _rms_scan(study, factors: np.ndarray) -> np.ndarray:
     mapped call of the run Function (RK4: p enters the dynamics)."""
     plant = study.plant
     c = SlidingController("quadratic", Q=study.controllers[0].Q, name="SM")
-    design(c, plant, study.options, study.excitations, nonlinear=False)
+    design(plant, c, study.options, study.excitations, nonlinear=False)
     loop = ClosedLoop(plant, c, study.options)
     F = loop.function(loop.data(study.excitations))
     P = np.repeat(plant.p0[:, None], factors.size, axis=1)

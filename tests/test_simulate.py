@@ -224,7 +224,7 @@ def test_run_function_maps_over_parameter_sets():
 
     plant = sdof(False)
     opt = RunOptions(10.0, 0.01, 0.1, method="rk4", energy=False)
-    loop = ClosedLoop(plant, design(Passive(), plant, opt), opt)
+    loop = ClosedLoop(plant, design(plant, Passive(), opt), opt)
     F = loop.function(loop.data([wind()]))
     ik = plant.param_index("story.floor1.stiffness")
     P = np.repeat(plant.p0[:, None], 3, axis=1)

@@ -35,7 +35,7 @@ study = study_from_dict(data, path)
 (run,) = run_study(study)
 
 out = Path(tempfile.mkdtemp())
-export = write_c(run.controller, study.plant, out, options=study.options,
+export = write_c(study.plant, run.controller, out, options=study.options,
                  nonlinear=study.nonlinear)
 print(export.as_json()["sizes"])
 header = export.h_path.read_text().splitlines()

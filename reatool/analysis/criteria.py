@@ -443,6 +443,11 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
     >>> sorted(j), all(v > 0 for v in j.values())
     (['J1', 'J2'], True)
     """
+    for what, d in (("run", run), ("baseline", baseline)):
+        if not isinstance(d, dict) or "weight" not in d:
+            raise InputError("criteria: expected the responses of a run "
+                             f"(reatool.run_responses(result, plant)), got "
+                             f"{type(d).__name__}", key=what)
     r, b = run, baseline
     W = r["weight"]
     vb = b["vel_peak"] * W

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reatool.errors import InputError
+
 __all__ = ["cumulative_trapezoid", "running_max", "ActuatorEnergy", "actuator_energy",
            "power_samples", "result_energy", "EnergyBalance", "energy_balance"]
 
@@ -228,6 +230,11 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
         The stored energies come from ``plant.energy(x_final, u_last, 0, p)`` (kinetic
         and potential energy depend on the state only).
 
+    Raises
+    ------
+    InputError
+        ``result`` is not a run of ``plant`` (other states), or has no energy flows.
+
     Examples
     --------
     >>> import reatool as rt
@@ -239,8 +246,15 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     >>> abs(b.residual) < 1e-9           # the terms close (relative to their sum)
     True
     """
+    if not hasattr(result, "work") or not hasattr(plant, "state_names"):
+        raise InputError(f"energy_balance: expected a run's Result and its Plant, got "
+                         f"{type(result).__name__} and {type(plant).__name__}")
+    if list(result.state_names) != list(plant.state_names):
+        raise InputError("energy_balance: the result is not a run of this plant (its states "
+                         f"are {len(result.state_names)}, the plant's "
+                         f"{len(plant.state_names)}, or named otherwise)", key="plant")
     if result.work.shape[1] < 5:
-        raise ValueError("the run has no energy flows (RunOptions(energy=False))")
+        raise InputError("the run has no energy flows (RunOptions(energy=False))")
     wind, ground, act, visc, hyst = (float(v) for v in result.work[-1, :5])
     screw = float(result.work[-1, 5]) if result.work.shape[1] > 5 else 0.0
     if p is None:

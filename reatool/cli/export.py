@@ -63,7 +63,7 @@ def _source(path: Path, controller: str | None):
         except KeyError as exc:
             raise InputError(str(exc.args[0]), str(path), "--controller") from None
         try:
-            design(c, study.plant, study.options, study.excitations,
+            design(study.plant, c, study.options, study.excitations,
                    nonlinear=study.nonlinear)
         except InputError as exc:
             raise exc.located(str(path)) from None
@@ -154,9 +154,9 @@ def _export(args: argparse.Namespace) -> dict:
             _out_file(out)
             out.mkdir()
         if c.kind == "mpc":
-            e = write_mpc_c(c, plant, out, options=study.options)
+            e = write_mpc_c(plant, c, out, options=study.options)
         else:
-            e = write_c(c, plant, out, options=study.options, nonlinear=study.nonlinear)
+            e = write_c(plant, c, out, options=study.options, nonlinear=study.nonlinear)
         return e.as_json()
     if fmt == "opensees":
         return {"format": fmt, "files": [str(write_opensees(plant.model, _out_file(out)))]}

@@ -19,7 +19,7 @@ from reatool.report.tables import (
     write_metrics_csv,
     write_time_history,
 )
-from reatool.study import load_study, run_study
+from reatool.study import load_study, run_study_failures
 
 __all__ = ["configure", "run"]
 
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
     for w in study.warnings:  # before the runs: they may take a while
         print(f"reatool run: warning: {w}", file=sys.stderr)
-    runs, failures = run_study(study, keep_going=True)
+    runs, failures = run_study_failures(study)
     designed = [f"controller {r.name!r}: {w}" for r in runs for w in r.controller.warnings]
     checked = [w for r in runs for w in r.warnings]
     for w in designed + checked:  # design-time (a sliding surface too fast for Ts, …), checks

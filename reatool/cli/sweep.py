@@ -14,7 +14,7 @@ from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.sweep_plots import plot_sweep
 from reatool.study import display_scale, load_study
-from reatool.sweep import prepare_sweep, run_sweep
+from reatool.sweep import prepare_sweep, run_sweep_store
 
 __all__ = ["configure", "run"]
 
@@ -97,8 +97,8 @@ def run(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     setup = prepare_sweep(study)
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
-    store = run_sweep(study, out=out, workers=args.workers, resume=args.resume,
-                      overwrite=args.overwrite, scheduler=args.scheduler, store=True)
+    store = run_sweep_store(study, out=out, workers=args.workers, resume=args.resume,
+                            overwrite=args.overwrite, scheduler=args.scheduler)
     files = [out / "results.csv", out / "points.jsonl", out / "sweep.json"]
     failed = [r for r in store.records.values() if r["status"] == "failed"]
     if not args.no_plots and len(failed) < len(store.records):

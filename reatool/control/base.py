@@ -33,6 +33,7 @@ which records that the design was made).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -43,7 +44,7 @@ import numpy as np
 from reatool.control.tunables import Tunables
 from reatool.errors import ComputationError, InputError
 
-__all__ = ["Controller", "DesignContext"]
+__all__ = ["Controller", "DesignContext", "plant_and_controller"]
 
 _BIG = 1e300
 """Stand-in for an absent limit of one input in a CasADi graph (no inf·0)."""
@@ -160,7 +161,9 @@ class Controller:
     def require_design(self) -> None:
         """Raise a ComputationError when the controller has not been designed."""
         if not self.designed:
-            raise ComputationError(f"controller {self.name!r} used before design()")
+            raise ComputationError(f"controller {self.name!r} is not designed yet: "
+                                   "reatool.design(plant, controller, sample_time=...) "
+                                   "designs it without a run")
 
     @property
     def continuous_law(self) -> bool:
@@ -284,3 +287,41 @@ class Controller:
         """``units``, or the model file's units of the designed-for plant."""
         self.require_design()
         return self.context.plant.model.units if units is None else units
+
+
+def plant_and_controller(plant: Any, controller: Any, caller: str) -> tuple[Any, Controller]:
+    """The ``(plant, controller)`` arguments of a public function, checked.
+
+    Every function that takes both takes them in this order; the old order
+    ``(controller, plant)`` is still understood, with a deprecation message.
+
+    Parameters
+    ----------
+    plant : Plant
+        What the caller gave first.
+    controller : Controller
+        What the caller gave second.
+    caller : str
+        The function's name, for the messages.
+
+    Returns
+    -------
+    tuple
+        ``(plant, controller)``.
+
+    Raises
+    ------
+    InputError
+        ``controller`` is not a controller, or ``plant`` is missing.
+    """
+    if isinstance(plant, Controller) and not isinstance(controller, Controller):
+        warnings.warn(f"{caller}(controller, plant, ...) is deprecated: write "
+                      f"{caller}(plant, controller, ...)", FutureWarning, stacklevel=3)
+        plant, controller = controller, plant
+    if not isinstance(controller, Controller):
+        raise InputError(f"{caller}: expected a controller (e.g. reatool.lqr(plant, ...)), "
+                         f"got {type(controller).__name__}", key="controller")
+    if plant is None or not hasattr(plant, "state_names"):
+        raise InputError(f"{caller}: expected a plant (reatool.build_plant(model)), got "
+                         f"{type(plant).__name__}", key="plant")
+    return plant, controller

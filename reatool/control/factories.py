@@ -182,12 +182,37 @@ def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None =
                       force_limit=force_limit)
 
 
-def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
-            gain_margin: float | None = None, boundary_layer: Any = None,
+def sliding(plant, *, method: str | None = None, poles: Any = None, Q: Any = None,
+            name: str = "SM", gain_margin: float | None = None, boundary_layer: Any = None,
             gains: str | None = None, force_limit: Any = None) -> Controller:
-    """Sliding mode (dissertation ch. 6): a pole-placement surface (``poles`` [1/s]) or a
-    quadratic-minimisation surface (``Q``, file units); ``boundary_layer`` a velocity
-    (file units or a quantity string), ``gains`` ``"scaled"`` or ``"offset"``.
+    """Sliding mode (dissertation ch. 6): a pole-placement or a quadratic-minimisation surface.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    method : {"pole-placement", "quadratic"}, optional
+        How the sliding surface is designed (default: ``"quadratic"`` where ``Q`` is
+        given, else ``"pole-placement"``), as the study file's ``method``.
+    poles : list of float, optional
+        Poles of the sliding motion [1/s] (pole placement).
+    Q : number, list, matrix or dict, optional
+        State weights of the quadratic design (model file units).
+    name : str
+        The controller's name.
+    gain_margin : float, optional
+        Switching gain over the bound of the uncertainty (default 1.5).
+    boundary_layer : number or str, optional
+        Boundary layer of the switch, a velocity (file units or a quantity string).
+    gains : {"scaled", "offset"}, optional
+        The reading of the switched gains (eq. 6.70–6.73).
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed.
 
     Examples
     --------
@@ -196,8 +221,11 @@ def sliding(plant, *, poles: Any = None, Q: Any = None, name: str = "SM",
     >>> c = rt.sliding(plant, poles=[-1, -2, -3], force_limit=20)
     >>> c.kind, c.name
     ('sliding', 'SM')
+    >>> rt.sliding(plant, method="quadratic", Q=[2000, 1, 1, 1]).kind
+    'sliding'
     """
-    method = "quadratic" if Q is not None else "pole-placement"
+    if method is None:
+        method = "quadratic" if Q is not None else "pole-placement"
     return controller(plant, "sliding", name=name, method=method, poles=poles, Q=Q,
                       gain_margin=gain_margin, boundary_layer=boundary_layer, gains=gains,
                       force_limit=force_limit)
@@ -220,9 +248,48 @@ def generation(plant, command: Any, *, name: str = "GEN", band: Any = None,
                       safety=safety, force_limit=force_limit)
 
 
-def mpc(plant, *, name: str = "MPC", **keys: Any) -> Controller:
-    """Model predictive control (keys as in a study: ``horizon``, ``Q``, ``R``,
-    ``force_limit``, ``stroke_limit``, ``power_limit``, …).
+def mpc(plant, *, Q: Any, R: Any, horizon: int | None = None, name: str = "MPC",
+        force_limit: Any = None, stroke_limit: Any = None, power_limit: Any = None,
+        generation_only: bool | None = None, storage: Mapping | None = None,
+        output_weights: Mapping | None = None, terminal: str | None = None,
+        fallback: str | None = None, preview: bool | None = None,
+        backend: str | None = None) -> Controller:
+    """Model predictive control with force, stroke, power and storage constraints.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    Q : number, list, matrix or dict
+        State weights (model file units, as :func:`lqr`).
+    R : number, list or matrix
+        Input weights.
+    horizon : int, optional
+        Prediction horizon in samples (default 20).
+    name : str
+        The controller's name.
+    force_limit, stroke_limit, power_limit : number or str, optional
+        Hard limits on every input, stroke and actuator power (file units or quantity
+        strings).
+    generation_only : bool, optional
+        Allow regenerating power only.
+    storage : mapping, optional
+        An energy store the actuators draw from (the study file's ``storage`` table).
+    output_weights : mapping, optional
+        Extra weights on outputs, by output name.
+    terminal : {"dare", "none"}, optional
+        Terminal cost (default the DARE solution).
+    fallback : {"lqr", "passive"}, optional
+        What acts when the solver fails (default ``"lqr"``).
+    preview : bool, optional
+        Predict with the known future disturbance.
+    backend : str, optional
+        The QP solver (default ``"osqp"``).
+
+    Returns
+    -------
+    Controller
+        Not yet designed.
 
     Examples
     --------
@@ -232,11 +299,48 @@ def mpc(plant, *, name: str = "MPC", **keys: Any) -> Controller:
     >>> c.kind, c.name
     ('mpc', 'MPC')
     """
-    return controller(plant, "mpc", name=name, **keys)
+    return controller(plant, "mpc", name=name, Q=Q, R=R, horizon=horizon,
+                      force_limit=force_limit, stroke_limit=stroke_limit,
+                      power_limit=power_limit, generation_only=generation_only,
+                      storage=storage, output_weights=output_weights, terminal=terminal,
+                      fallback=fallback, preview=preview, backend=backend)
 
 
-def neural(plant, inputs: Any, *, name: str = "NN", **keys: Any) -> Controller:
+def neural(plant, inputs: Any, *, input_scale: Any, output_gain: Any, name: str = "NN",
+           hidden: int | None = None, learning_rate: float | None = None,
+           initial_weights: Any = None, seed: int | None = None,
+           gradient: str | None = None, force_limit: Any = None) -> Controller:
     """The on-line learning neural-network controller (dissertation ch. 7).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    inputs : str or list of str
+        The measured output(s) fed to the network.
+    input_scale : number or list
+        Scale of each input (model file units).
+    output_gain : number or str
+        Force (or torque) of a unit network output.
+    name : str
+        The controller's name.
+    hidden : int, optional
+        Hidden neurons (default 7).
+    learning_rate : float, optional
+        Learning rate (default 1).
+    initial_weights : number or "random", optional
+        Initial weights (default 1; ``"random"`` with ``seed``).
+    seed : int, optional
+        Seed of random initial weights.
+    gradient : str, optional
+        How ∂y/∂u enters the learning updates (default ``"sign"``).
+    force_limit : number or str, optional
+        Saturation.
+
+    Returns
+    -------
+    Controller
+        Not yet designed.
 
     Examples
     --------
@@ -246,13 +350,45 @@ def neural(plant, inputs: Any, *, name: str = "NN", **keys: Any) -> Controller:
     >>> c.kind, c.name
     ('neural', 'NN')
     """
-    return controller(plant, "neural", name=name, inputs=inputs, **keys)
+    return controller(plant, "neural", name=name, inputs=inputs, input_scale=input_scale,
+                      output_gain=output_gain, hidden=hidden, learning_rate=learning_rate,
+                      initial_weights=initial_weights, seed=seed, gradient=gradient,
+                      force_limit=force_limit)
 
 
 def fuzzy(plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
-          **keys: Any) -> Controller:
-    """The adaptive fuzzy controller (dissertation ch. 8), its rule base from a training run
-    (``training = {"controller": {inline table}, "pairs": 50, "duration": …}``).
+          width: Any = None, learning_rate: float | None = None,
+          momentum: float | None = None, adapt: Any = None, gradient: str | None = None,
+          force_limit: Any = None) -> Controller:
+    """The adaptive fuzzy controller (dissertation ch. 8), its rule base from a training run.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    inputs : list of str
+        Two measured outputs.
+    training : mapping
+        The trainer: ``{"controller": {inline table}, "pairs": 50, "duration": …}``.
+    name : str
+        The controller's name.
+    width : number or list, optional
+        Width of the membership functions (default 0.1).
+    learning_rate : float, optional
+        Learning rate (default 0.01).
+    momentum : float, optional
+        Momentum, below 1 (default 0.95).
+    adapt : list of str, optional
+        What adapts (``output_centers``, ``input_centers``, ``widths``).
+    gradient : str, optional
+        How ∂y/∂u enters the learning updates (default ``"sign"``).
+    force_limit : number or str, optional
+        Saturation.
+
+    Returns
+    -------
+    Controller
+        Not yet designed.
 
     Examples
     --------
@@ -263,4 +399,6 @@ def fuzzy(plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
     >>> c.kind, c.name
     ('fuzzy', 'fuzzy')
     """
-    return controller(plant, "fuzzy", name=name, inputs=inputs, training=training, **keys)
+    return controller(plant, "fuzzy", name=name, inputs=inputs, training=training,
+                      width=width, learning_rate=learning_rate, momentum=momentum,
+                      adapt=adapt, gradient=gradient, force_limit=force_limit)

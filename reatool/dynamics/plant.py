@@ -38,12 +38,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
+from reatool.errors import InputError
+from reatool.model.load import load_model
 from reatool.model.schema import Damper, Model, direction_row
 
 __all__ = ["Plant", "build_plant", "state_kind", "bouc_wen_rate"]
@@ -337,13 +340,13 @@ def _prefix(element) -> str:
     return "base" if element.is_base else f"story.{element.name}"
 
 
-def build_plant(model: Model, hysteresis: bool = True) -> Plant:
+def build_plant(model: Model | str | Path, hysteresis: bool = True) -> Plant:
     """Build the symbolic plant of a model.
 
     Parameters
     ----------
-    model : Model
-        A validated model (:func:`reatool.model.load_model`).
+    model : Model, str or Path
+        A validated model (:func:`reatool.model.load_model`), or a model file's path.
     hysteresis : bool
         False: linear elastic stories of stiffness ``k`` instead of the model's
         Bouc–Wen stories (:meth:`Model.without_hysteresis`).
@@ -359,6 +362,11 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     >>> plant.state_names
     ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v']
     """
+    if isinstance(model, str | Path):
+        model = load_model(model)
+    if not isinstance(model, Model):
+        raise InputError(f"build_plant: expected a model (reatool.load_model(path)) or a "
+                         f"model file's path, got {type(model).__name__}", key="model")
     if not hysteresis:
         model = model.without_hysteresis()
     topo = topology(model)

@@ -395,10 +395,10 @@ class EvaluationContext:
         st = self.study
         if excitations is not None:
             c = self.fresh(name)
-            return design(c, st.plant, self.options(self.duration(excitations)), excitations,
+            return design(st.plant, c, self.options(self.duration(excitations)), excitations,
                           nonlinear=st.nonlinear)
         if name not in self._designed:
-            self._designed[name] = design(self.fresh(name), st.plant, st.options, (),
+            self._designed[name] = design(st.plant, self.fresh(name), st.options, (),
                                           nonlinear=st.nonlinear)
         return self._designed[name]
 

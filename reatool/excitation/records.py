@@ -35,6 +35,8 @@ from reatool.errors import InputError
 from reatool.excitation.tables import check_keys, subkey
 from reatool.units import G0, UnitSystem, to_si, unit_scale_of
 
+_SI = UnitSystem()
+
 __all__ = ["GroundRecord", "read_at2", "read_text", "load_record", "EMBEDDED_RECORDS"]
 
 EMBEDDED_RECORDS: dict[str, tuple[str, str]] = {
@@ -146,9 +148,20 @@ class GroundRecord:
         return float(self.start + self.dt * int(np.argmax(np.abs(self.acc))))
 
     # -- transformations -------------------------------------------------------------------
-    def scaled(self, peak_si: float) -> GroundRecord:
-        """The record scaled so that its peak absolute acceleration is ``peak_si`` [m/s²]."""
-        peak_si = float(peak_si)
+    def scaled(self, peak: float | str) -> GroundRecord:
+        """The record scaled to a peak absolute acceleration.
+
+        Parameters
+        ----------
+        peak : float or str
+            The target peak: SI [m/s²] or a quantity string as in a study file
+            (``"0.35 g"``, ``"17.53 in/s^2"``).
+
+        Returns
+        -------
+        GroundRecord
+        """
+        peak_si = to_si(peak, "acceleration", _SI, key="peak", gravity_g=True)
         if not math.isfinite(peak_si) or peak_si < 0.0:
             raise InputError(f"target peak must be non-negative and finite, got {peak_si}")
         if self.peak == 0.0:
@@ -445,7 +458,8 @@ def read_text(path: str | Path, unit: str, record_dt: float | None = None, *,
     return GroundRecord(dt=dt, acc=values, name=p.stem, source=str(p), start=start)
 
 
-def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float | None = None,
+def load_record(spec: str | Path, *, unit: str | None = None,
+                record_dt: float | str | None = None, peak: float | str | None = None,
                 base_dir: str | Path | None = None, file: Any = None,
                 key: str | None = None) -> GroundRecord:
     """Load a record by embedded name or path.
@@ -459,20 +473,35 @@ def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float |
     unit : str, optional
         Unit of text-record values (required for them); AT2 and embedded records are in g
         and accept only ``unit = "g"``.
-    record_dt : float, optional
-        Step [s] of one-column text records; not accepted for AT2/embedded records.
+    record_dt : float or str, optional
+        Step of one-column text records ([s] or ``"0.005 s"``); not accepted for
+        AT2/embedded records.
+    peak : float or str, optional
+        Scale the record to this peak absolute acceleration ([m/s²] or ``"0.35 g"``, as
+        the study file's ``peak``).
     base_dir : str or Path, optional
         Directory for relative paths (the study file's directory).
     file, key : optional
         Study file and excitation key path, for messages (``record``, ``unit`` and
         ``record_dt`` are named below ``key``).
 
+    Returns
+    -------
+    GroundRecord
+
     Examples
     --------
     >>> from reatool.excitation import load_record
     >>> load_record("elcentro").name
     'elcentro'
+    >>> round(load_record("elcentro", peak="0.35 g").peak / 9.80665, 6)
+    0.35
     """
+    if peak is not None:
+        return load_record(spec, unit=unit, record_dt=record_dt, base_dir=base_dir,
+                           file=file, key=key).scaled(peak)
+    if isinstance(record_dt, str):
+        record_dt = to_si(record_dt, "time", _SI, key=subkey(key, "record_dt"), file=file)
     if not isinstance(spec, str | Path) or not str(spec).strip():
         raise InputError("expected an embedded record name or a path", file,
                          subkey(key, "record"))

@@ -41,6 +41,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from reatool.control.base import plant_and_controller
 from reatool.errors import ComputationError, InputError
 from reatool.export.names import disturbance_units, input_units, state_units
 from reatool.simulate import ClosedLoop, RunOptions
@@ -227,15 +228,16 @@ def _work_decl(f: ca.Function, tag: str) -> list[str]:
             f"  casadi_real w_{tag}[{max(1, f.sz_w())}];"]
 
 
-def write_c(controller, plant, out_dir: str | Path, *, options: RunOptions | None = None,
+def write_c(plant, controller, out_dir: str | Path, *, options: RunOptions | None = None,
             name: str | None = None, p=None, nonlinear: bool = True) -> CExport:
     """Write a designed controller's sample law as ``out_dir/NAME.c`` and ``NAME.h``.
 
     Parameters
     ----------
-    controller : Controller
-        Designed (:func:`reatool.simulate.design`), written in CasADi.
     plant : Plant
+        The plant the controller was designed on.
+    controller : Controller
+        Designed (:func:`reatool.simulate.design.design`), written in CasADi.
     out_dir : str or Path
         An existing directory.
     options : RunOptions, optional
@@ -262,11 +264,12 @@ def write_c(controller, plant, out_dir: str | Path, *, options: RunOptions | Non
     >>> import reatool as rt
     >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
     >>> opts = rt.RunOptions(duration=10.0, dt=0.01, sample_time=0.1)
-    >>> lq = rt.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), plant, opts, nonlinear=False)
-    >>> out = rt.write_c(lq, plant, tempfile.mkdtemp(), options=opts, nonlinear=False)
+    >>> lq = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), opts, nonlinear=False)
+    >>> out = rt.write_c(plant, lq, tempfile.mkdtemp(), options=opts, nonlinear=False)
     >>> out.c_path.name, out.h_path.name, out.sizes
     ('LQ.c', 'LQ.h', {'NX': 4, 'ND': 2, 'NZ': 0, 'NU': 1})
     """
+    plant, controller = plant_and_controller(plant, controller, "write_c")
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("the output directory does not exist", str(out), "--out")

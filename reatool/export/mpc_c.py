@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reatool.control.base import plant_and_controller
 from reatool.control.mpc.osqp_backend import OSQPMPC
 from reatool.errors import InputError
 from reatool.export.ccode import CExport, c_identifier, c_literal, header_lines
@@ -342,16 +343,17 @@ int @_step(const double *x, const double *d, double *z, double *u) {
 """
 
 
-def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
+def write_mpc_c(plant, controller, out_dir: str | Path, *, options=None,
                 name: str | None = None) -> CExport:
     """Write a designed MPC controller as standalone C (see the module docstring).
 
     Parameters
     ----------
+    plant : Plant
+        The plant the controller was designed on.
     controller : MPCController
         Designed (its :class:`~reatool.control.mpc.MPCProblem` is exported; the solver
         is OSQP whatever the controller's back end, with its ``solver_options``).
-    plant : Plant
     out_dir : str or Path
         An existing directory.
     options : RunOptions, optional
@@ -365,6 +367,7 @@ def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
         With the OSQP sources and workspaces as ``extra_sources`` and their include
         directories.
     """
+    plant, controller = plant_and_controller(plant, controller, "write_mpc_c")
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("the output directory does not exist", str(out), "--out")

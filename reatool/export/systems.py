@@ -39,6 +39,9 @@ def _control():
 def _model(plant_or_model, p=None) -> LinearModel:
     if isinstance(plant_or_model, LinearModel):
         return plant_or_model
+    if not hasattr(plant_or_model, "state_names"):
+        raise InputError(f"expected a plant (reatool.build_plant(model)) or a LinearModel, "
+                         f"got {type(plant_or_model).__name__}", key="plant")
     return linear_model(plant_or_model, p=p)
 
 

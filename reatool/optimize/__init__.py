@@ -11,9 +11,6 @@ with exact gradients through the closed-loop runs.
 - :mod:`reatool.optimize.solve`: the NLP, IPOPT, multipliers and the local check.
 """
 
-import sys
-import types
-
 from reatool.optimize.evaluate import Case, DesignEvaluator, PointValues
 from reatool.optimize.problem import (
     Constraint,
@@ -30,12 +27,3 @@ __all__ = ["Case", "DesignEvaluator", "PointValues", "Constraint", "Objective",
            "GROUPS", "check_quantity", "OptimizeResult", "aggregate", "local_check",
            "optimize"]
 
-
-class _CallablePackage(types.ModuleType):
-    """``reatool.optimize(study)`` calls :func:`optimize` (as ``reatool.simulate``)."""
-
-    def __call__(self, *args, **kwargs):
-        return optimize(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallablePackage

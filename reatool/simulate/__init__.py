@@ -8,8 +8,7 @@
   :class:`ElectricalActuators`;
 - :class:`RunOptions`, :class:`Result`, :class:`RunState`.
 
-The package itself is callable: ``reatool.simulate(...)`` is :func:`simulate` (the
-package and the function share the name in ``import reatool as rt; rt.simulate(...)``).
+``import reatool as rt; rt.simulate(...)`` is the function :func:`simulate`.
 
 Examples
 --------
@@ -17,12 +16,9 @@ Examples
 >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
 >>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
 ...                   duration="20 s", dt="0.01 s")
->>> len(res.t), res.info["engine"] in rt.simulate.closed_loop.ENGINES   # steps of 10 ms
-(2000, True)
+>>> len(res.t)   # steps of 10 ms
+2000
 """
-
-import sys
-import types
 
 from reatool.simulate.actuator import Actuator, DriveRule
 from reatool.simulate.closed_loop import ClosedLoop
@@ -39,12 +35,3 @@ __all__ = ["simulate", "design", "design_context", "ClosedLoop", "Actuator", "Dr
            "RunLayout", "RunState", "BLOWUP", "RunOptions", "Result", "FLOW_NAMES",
            "run_options"]
 
-
-class _CallablePackage(types.ModuleType):
-    """``reatool.simulate(...)`` calls :func:`simulate`."""
-
-    def __call__(self, *args, **kwargs):
-        return simulate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallablePackage

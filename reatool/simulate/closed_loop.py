@@ -105,7 +105,7 @@ class ClosedLoop:
     >>> import reatool as rt
     >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
     >>> opts = rt.RunOptions(duration=2.0, dt=0.01, sample_time=0.1)
-    >>> lq = rt.design(rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), plant, opts, nonlinear=False)
+    >>> lq = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), opts, nonlinear=False)
     >>> loop = rt.ClosedLoop(plant, lq, opts, nonlinear=False)
     >>> res = loop.run([rt.Wind("9.75 kip", "1 rad/s")])
     >>> res.x.shape                 # 200 steps of 0.01 s, 4 states

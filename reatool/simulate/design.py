@@ -13,15 +13,17 @@ fuzzy rule base).  :func:`design` builds the context and designs; the closed loo
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from reatool.control.base import Controller, DesignContext
+from reatool.control.base import Controller, DesignContext, plant_and_controller
 from reatool.dynamics import linearize, mechanical
+from reatool.errors import InputError
 from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.disturbance import disturbance_preview
-from reatool.simulate.options import RunOptions
+from reatool.simulate.options import RunOptions, design_options
 from reatool.simulate.result import Result
 
 __all__ = ["design_context", "design"]
@@ -66,15 +68,54 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
                          trial_run=trial_run)
 
 
-def design(controller: Controller, plant, options: RunOptions, excitations: Sequence = (),
-           *, nonlinear: bool = True, p=None) -> Controller:
+def design(plant, controller: Controller, options: RunOptions | None = None,
+           excitations: Sequence = (), *, nonlinear: bool = True, p=None,
+           **run_keys: Any) -> Controller:
     """Design a controller for a run (see :func:`design_context`) and return it.
+
+    The designed controller has its gains (``controller.K`` for state feedback, the
+    design summary of ``reatool design``) and can be exported
+    (:func:`reatool.export.controller_system`, :func:`reatool.export.write_c`) without a
+    run.
+
+    Parameters
+    ----------
+    plant : Plant
+        The symbolic plant (:func:`reatool.dynamics.build_plant`).
+    controller : Controller
+        The controller to design (a factory's result, e.g. :func:`reatool.lqr`).
+    options : RunOptions, optional
+        The run the design is for; or give its options as keywords (quantity strings
+        or SI numbers): ``sample_time`` (default ``dt``), ``dt`` (default
+        ``sample_time``), ``delay``, ``duration`` (default: the delay plus one sample),
+        ``force_limit``, ``power_limit``, ``method``.
+    excitations : sequence, optional
+        The run's excitations (a preview for controllers that look ahead, the trial
+        runs of learning controllers).
+    nonlinear : bool
+        The run's model (trial runs use it).
+    p : array-like, optional
+        Parameter values (default ``plant.p0``): the linearisation is taken there.
+
+    Returns
+    -------
+    Controller
+        ``controller`` itself, designed.
 
     Examples
     --------
-    >>> import reatool as rt                                     # doctest: +SKIP
-    >>> c = rt.simulate.design(rt.lqr(plant, Q=..., R=0.1), plant, options)  # doctest: +SKIP
+    >>> import reatool as rt
+    >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"), hysteresis=False)
+    >>> lq = rt.design(plant, rt.lqr(plant, Q=[2000, 1, 1, 1], R=0.1), sample_time="0.1 s")
+    >>> lq.K.shape
+    (1, 4)
     """
+    plant, controller = plant_and_controller(plant, controller, "design")
+    if options is None:
+        options = design_options(plant, **run_keys)
+    elif run_keys:
+        raise InputError(f"give the run options either as options= or as keywords, not "
+                         f"both ({', '.join(run_keys)})")
     ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p)
     with blas_threads(1):  # Riccati and eigenvalue problems of a building: one thread
         controller.design(ctx)

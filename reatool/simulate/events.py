@@ -64,8 +64,22 @@ class Event:
     key: str | None = None
 
     def __post_init__(self) -> None:
+        key = self.key or "event"
         if (self.factor is None) == (self.value is None):
-            raise InputError("give either factor or value", key=self.key or "event")
+            raise InputError("give either factor or value", key=key)
+        for name in ("time", "factor", "value"):
+            v = getattr(self, name)
+            if v is None and name != "time":
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputError(f"{name}: expected a number, got {type(v).__name__}", key=key)
+            if not np.isfinite(v):
+                raise InputError(f"{name}: must be finite, got {v}", key=key)
+        if self.time < 0:
+            raise InputError(f"time: must not be negative, got {self.time}", key=key)
+        if not isinstance(self.path, str):
+            raise InputError(f"path: expected a string, got {type(self.path).__name__}",
+                             key=key)
 
     def apply(self, p: np.ndarray, index: int) -> np.ndarray:
         """The parameter vector after the event."""

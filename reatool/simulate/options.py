@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from reatool.errors import InputError
+from reatool.units import UnitSystem, to_si
 
-__all__ = ["RunOptions"]
+__all__ = ["RunOptions", "run_options", "design_options"]
 
 
 @dataclass(frozen=True)
@@ -97,3 +99,75 @@ def _multiple(name: str, value: float, dt: float) -> None:
         raise InputError(f"{value} s is too many steps of {dt} s for a number", key=name)
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise InputError(f"{value} s is not a whole multiple of {dt} s", key=name)
+
+
+_SI = UnitSystem()
+_KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
+          "power_limit": "power"}
+
+
+def run_options(plant=None, **keys: Any) -> RunOptions:
+    """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
+
+    Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
+    inputs are torques (``"2 kN*m"``).
+
+    Examples
+    --------
+    >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
+    10
+    """
+    out: dict[str, Any] = {}
+    for k, v in keys.items():
+        if v is None:
+            continue
+        if k in _KINDS:
+            out[k] = to_si(v, _KINDS[k], _SI, key=k)
+        elif k == "force_limit":
+            kind = "force"
+            if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
+                kind = "torque"
+            out[k] = to_si(v, kind, _SI, key=k)
+        elif k in ("method", "substeps", "energy"):
+            out[k] = v
+        else:
+            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
+                             "force_limit, power_limit, method, substeps, energy)", key=k)
+    for k in ("duration", "dt"):
+        if k not in out:
+            raise InputError("missing run option (give options= or duration and dt)", key=k)
+    return RunOptions(**out)
+
+
+def design_options(plant=None, **keys: Any) -> RunOptions:
+    """:class:`RunOptions` for a design without a run (:func:`reatool.design`).
+
+    As :func:`run_options`, with ``sample_time`` and ``dt`` each defaulting to the other
+    and ``duration`` to the delay plus one sample: a design needs the sampling, not the
+    length of a run.
+
+    Parameters
+    ----------
+    plant : Plant, optional
+        Tells a torque limit from a force limit (as in :func:`run_options`).
+    **keys
+        The run options of :func:`run_options`.
+
+    Returns
+    -------
+    RunOptions
+
+    Examples
+    --------
+    >>> design_options(sample_time="0.1 s").dt
+    0.1
+    """
+    given = {k: v for k, v in keys.items() if v is not None}
+    if "sample_time" not in given and "dt" not in given:
+        raise InputError("a design needs the sample time (sample_time=, or dt= for a "
+                         "controller sampled every step)", key="sample_time")
+    given.setdefault("dt", given.get("sample_time"))
+    if "duration" not in given:
+        probe = run_options(plant, **{**given, "duration": 1.0})
+        given["duration"] = probe.delay + probe.Ts
+    return run_options(plant, **given)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from reatool.errors import unknown_name
 from reatool.units import UnitSystem
 
 __all__ = ["Result", "DeferredOutputs", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
@@ -115,7 +116,25 @@ class Result:
                       dict(self.info))
 
     def output(self, name: str) -> np.ndarray:
-        """The time history of a named output."""
+        """The time history of a named output.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`output_names` (``"floor1.disp"``).
+
+        Returns
+        -------
+        numpy.ndarray
+            Its value at every step (SI).
+
+        Raises
+        ------
+        InputError
+            An unknown name (the message lists the nearest valid ones).
+        """
+        if name not in self.output_names:
+            raise unknown_name(name, self.output_names, "output", where="Result.output_names")
         i = self.output_names.index(name)
         y = self.__dict__["_y"]
         return y.row(i) if isinstance(y, DeferredOutputs) else y[:, i]
@@ -149,7 +168,25 @@ class Result:
         return state
 
     def state(self, name: str) -> np.ndarray:
-        """The time history of a named state."""
+        """The time history of a named state.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`state_names` (``"tmd.z"``).
+
+        Returns
+        -------
+        numpy.ndarray
+            Its value at every step (SI).
+
+        Raises
+        ------
+        InputError
+            An unknown name (the message lists the nearest valid ones).
+        """
+        if name not in self.state_names:
+            raise unknown_name(name, self.state_names, "state", where="Result.state_names")
         i = self.state_names.index(name)
         x = self.__dict__["_x"]
         return x.row(i) if isinstance(x, DeferredOutputs) else x[:, i]
@@ -276,6 +313,9 @@ class Result:
         else:
             fig = ax.figure
         for n in names:
+            if n not in self.output_names and n not in self.state_names:
+                raise unknown_name(n, [*self.output_names, *self.state_names],
+                                   "output or state", where="Result.output_names")
             y = self.output(n) if n in self.output_names else self.state(n)
             s = scale.get(n, 1.0) if isinstance(scale, dict) else (scale or 1.0)
             ax.plot(self.t, y / s, label=n, lw=1.0)

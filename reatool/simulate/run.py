@@ -5,7 +5,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from reatool.control.base import Controller
+import numpy as np
+
+from reatool.control.base import Controller, plant_and_controller
 from reatool.errors import InputError
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -13,15 +15,48 @@ from reatool.simulate.design import design
 from reatool.simulate.electrical import ElectricalActuators
 from reatool.simulate.events import Event, run_with_events
 from reatool.simulate.memory import require_run_memory
-from reatool.simulate.options import RunOptions
+from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
-from reatool.units import UnitSystem, to_si
 
-__all__ = ["simulate", "run_options", "excitation_list"]
+__all__ = ["simulate", "run_options", "excitation_list", "vector"]
 
-_SI = UnitSystem()
-_KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
-          "power_limit": "power"}
+
+def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
+    """A run's vector argument (``p``, ``x0``) as n finite floats, or None when not given.
+
+    Parameters
+    ----------
+    value : array-like or None
+        What the caller gave.
+    n : int
+        The length it must have.
+    key : str
+        The argument's name, for the message.
+    what : str
+        What its entries are, for the message.
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Not numbers, the wrong length, or not finite.
+    """
+    if value is None:
+        return None
+    try:
+        v = np.asarray(value, float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"expected {n} numbers ({what}), got {type(value).__name__}",
+                         key=key) from None
+    if v.size != n:
+        raise InputError(f"expected {n} numbers ({what}), got {v.size}", key=key)
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"entry {int(np.flatnonzero(~np.isfinite(v))[0])} is not finite",
+                         key=key)
+    return v
 
 
 def excitation_list(excitations: Any) -> list:
@@ -31,39 +66,6 @@ def excitation_list(excitations: Any) -> list:
     if hasattr(excitations, "force") or hasattr(excitations, "at"):
         return [excitations]
     return list(excitations)
-
-
-def run_options(plant=None, **keys: Any) -> RunOptions:
-    """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
-
-    Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
-    inputs are torques (``"2 kN*m"``).
-
-    Examples
-    --------
-    >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
-    10
-    """
-    out: dict[str, Any] = {}
-    for k, v in keys.items():
-        if v is None:
-            continue
-        if k in _KINDS:
-            out[k] = to_si(v, _KINDS[k], _SI, key=k)
-        elif k == "force_limit":
-            kind = "force"
-            if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
-                kind = "torque"
-            out[k] = to_si(v, kind, _SI, key=k)
-        elif k in ("method", "substeps", "energy"):
-            out[k] = v
-        else:
-            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
-                             "force_limit, power_limit, method, substeps, energy)", key=k)
-    for k in ("duration", "dt"):
-        if k not in out:
-            raise InputError("missing run option (give options= or duration and dt)", key=k)
-    return RunOptions(**out)
 
 
 def simulate(plant, controller: Controller, excitations: Any,
@@ -126,11 +128,19 @@ def simulate(plant, controller: Controller, excitations: Any,
     >>> round(float(abs(res.output("floor1.disp")).max()) / 0.0254, 4)   # in
     0.9149
     """
+    plant, controller = plant_and_controller(plant, controller, "simulate")
+    if excitations is None:
+        raise InputError("no excitation given: pass a Wind, a ground record or a list of "
+                         "them ([] for a free vibration from x0)", key="excitations")
     if options is None:
         options = run_options(plant, **run_keys)
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    p = vector(p, len(plant.p0), "p", "the plant's parameters (plant.param_names)")
+    x0 = vector(x0, plant.n_x, "x0", "the plant's states (plant.state_names)")
+    if isinstance(events, Event):
+        events = [events]
     excitations = excitation_list(excitations)
     if electrical is not None:
         if actuator is not None:
@@ -138,7 +148,7 @@ def simulate(plant, controller: Controller, excitations: Any,
         actuator = ElectricalActuators(plant, electrical, options.dt)
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
                        symbolic=controller.symbolic and path != "stepping")
-    design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
+    design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
     if events:
         return run_with_events(plant, controller, excitations, options, events,
                                nonlinear=nonlinear, path=path, compile=compile, p=p, x0=x0,

@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 from reatool.analysis.metrics import RunMetrics, output_statistics, run_metrics
+from reatool.analysis.sensitivity import SensitivityRun, sensitivities
 from reatool.control.base import Controller
 from reatool.electrical.coupling import ideal_summary, switching_window
 from reatool.errors import ComputationError, InputError
 from reatool.simulate import simulate
 from reatool.simulate.result import Result
 from reatool.study.checks import run_checks
-from reatool.study.study import Study
+from reatool.study.study import Study, as_study
 
-__all__ = ["StudyRun", "StudyFailure", "run_controller", "run_study", "electrical_summary"]
+__all__ = ["StudyRun", "StudyFailure", "run_controller", "run_study", "run_study_failures",
+           "electrical_summary", "study_sensitivities"]
 
 
 @dataclass
@@ -217,50 +222,85 @@ class StudyFailure:
         return {"controller": self.controller, "reason": self.reason}
 
 
-def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",
-              compile: bool = False, keep_going: bool = False
-              ) -> list[StudyRun] | tuple[list[StudyRun], list[StudyFailure]]:
+def run_study(study: Study | str | Path, *, controllers: Sequence[str] | None = None,
+              path: str = "auto", compile: bool = False,
+              keep_going: bool | None = None) -> list[StudyRun]:
     """Run the study's controllers (all, or those named) in file order.
 
     Parameters
     ----------
-    study : Study
+    study : Study, str or Path
+        A loaded study or the path of a study file.
     controllers : sequence of str, optional
         Names of the controllers to run (default: all).
     path, compile
         See :func:`run_controller`.
-    keep_going : bool
-        Go on after a controller whose design or run fails (a
-        :class:`~reatool.errors.ComputationError`) and return the failures beside the
-        finished runs.  Default False: the first failure is raised.
+    keep_going : bool, optional
+        Deprecated: :func:`run_study_failures` returns the runs and the failures.
 
     Returns
     -------
     list of StudyRun
-        Or, with ``keep_going``, ``(runs, failures)`` with ``failures`` a list of
-        :class:`StudyFailure` in file order.
+        One per controller, in file order.
 
     Raises
     ------
     InputError
-        A design that does not fit the plant, a run too large for the memory (whatever
-        ``keep_going``).
+        Not a study; a design that does not fit the plant, a run too large for the memory.
     ComputationError
-        A failed design or run (unless ``keep_going``).
+        A failed design or run (:func:`run_study_failures` goes on past them).
 
     Examples
     --------
-    >>> from reatool.study import load_study, run_study
-    >>> runs = run_study(load_study("studies/quickstart.toml"))
+    >>> from reatool.study import run_study
+    >>> runs = run_study("studies/quickstart.toml")
     >>> [r.name for r in runs]
     ['passive', 'LQ']
     >>> round(runs[1].metrics.value("floor1.disp.peak") / 0.0254, 4)   # Table 5.1: 0.9148 in
     0.9149
     """
+    if keep_going:
+        warnings.warn("run_study(..., keep_going=True) is deprecated: "
+                      "run_study_failures(...) returns (runs, failures)", FutureWarning,
+                      stacklevel=2)
+        return run_study_failures(study, controllers=controllers, path=path,
+                                  compile=compile)  # type: ignore[return-value]
+    study = as_study(study)
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]
-    if not keep_going:
-        return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+
+
+def run_study_failures(study: Study | str | Path, *, controllers: Sequence[str] | None = None,
+                       path: str = "auto", compile: bool = False
+                       ) -> tuple[list[StudyRun], list[StudyFailure]]:
+    """Run the study's controllers, going on past those whose design or run fails.
+
+    Parameters
+    ----------
+    study : Study, str or Path
+        A loaded study or the path of a study file.
+    controllers : sequence of str, optional
+        Names of the controllers to run (default: all).
+    path, compile
+        See :func:`run_controller`.
+
+    Returns
+    -------
+    runs : list of StudyRun
+        The finished runs, in file order.
+    failures : list of StudyFailure
+        The controllers whose design or run failed (a
+        :class:`~reatool.errors.ComputationError`), in file order.
+
+    Raises
+    ------
+    InputError
+        Not a study; a design that does not fit the plant, a run too large for the memory.
+    """
+    study = as_study(study)
+    chosen = study.controllers if controllers is None else [study.controller(n)
+                                                            for n in controllers]
     runs, failures = [], []
     for c in chosen:
         try:
@@ -268,3 +308,30 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
         except ComputationError as exc:
             failures.append(StudyFailure(c.name, str(exc)))
     return runs, failures
+
+
+def study_sensitivities(study: Study | str | Path, wrt: Sequence[str], metrics: Sequence[str],
+                        **keys: Any) -> list[SensitivityRun]:
+    """Metrics of a study's runs and their derivatives, for a study or a study file.
+
+    :func:`reatool.analysis.sensitivity.sensitivities` on :func:`as_study` of ``study``
+    (``rt.sensitivities``).
+
+    Parameters
+    ----------
+    study : Study, str or Path
+        A loaded study or the path of a study file.
+    wrt : sequence of str
+        Parameter paths.
+    metrics : sequence of str
+        Metric names.
+    **keys
+        ``controllers``, ``smooth``, ``sharpness``, ``mode``, ``compile`` of
+        :func:`~reatool.analysis.sensitivity.sensitivities`.
+
+    Returns
+    -------
+    list of SensitivityRun
+        Controller-major, in the order of the study and of ``metrics``.
+    """
+    return sensitivities(as_study(study), wrt, metrics, **keys)

@@ -331,7 +331,7 @@ def size_run(study: Any, controller: Any, spec: SizingSpec, kind: str) -> dict:
     """
     models = study.electrical.models()
     models[spec.damper] = _stiff_like(models[spec.damper], spec.templates[kind])
-    design(controller, study.plant, study.options, study.excitations,
+    design(study.plant, controller, study.options, study.excitations,
            nonlinear=study.nonlinear)
     loop = ClosedLoop(study.plant, controller, study.options, nonlinear=study.nonlinear,
                       actuator=ElectricalActuators(study.plant, models, study.options.dt))

@@ -64,7 +64,8 @@ from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
 from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
-__all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
+__all__ = ["Study", "load_study", "as_study", "study_from_dict", "OTHER_TOOLS_KEYS",
+           "display_scale"]
 
 OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
                               "suite", "criteria", "optimize"}
@@ -169,8 +170,31 @@ def load_study(path: str | Path) -> Study:
     >>> [c.name for c in study.controllers], study.options.duration, study.options.n_sub
     (['passive', 'LQ'], 100.0, 10)
     """
+    if not isinstance(path, str | Path):
+        raise InputError(f"expected a study file's path, got {type(path).__name__}")
     p = Path(path)
     return study_from_dict(read_toml(p), p)
+
+
+def as_study(study: Study | str | Path) -> Study:
+    """A study, read from its file where a path is given.
+
+    Parameters
+    ----------
+    study : Study, str or Path
+        A loaded study or the path of a study file.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    InputError
+        Not a study or a path, or a file that is not a valid study (see
+        :func:`load_study`).
+    """
+    return study if isinstance(study, Study) else load_study(study)
 
 
 def _located(exc: InputError, file: Any) -> InputError:

@@ -15,11 +15,13 @@ from reatool.sweep.run import (
     prepare_sweep,
     run_point,
     run_sweep,
+    run_sweep_store,
     sweep_setup,
 )
 from reatool.sweep.store import SweepStore, read_points
 
 __all__ = ["SweepAxis", "sweep_axes", "sweep_points", "ParamPath", "apply_values",
            "resolve_path", "valid_paths", "SweepSetup", "batchable", "point_study",
-           "prepare_sweep", "sweep_setup", "run_point", "run_sweep", "SweepStore", "read_points",
+           "prepare_sweep", "sweep_setup", "run_point", "run_sweep", "run_sweep_store",
+           "SweepStore", "read_points",
            "dask_client", "Progress"]

@@ -32,6 +32,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -47,7 +48,7 @@ from reatool.model import model_from_dict
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, design
 from reatool.simulate.memory import require_run_memory
-from reatool.study import Study, load_study, run_controller, study_from_dict
+from reatool.study import as_study, run_controller, study_from_dict
 from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.cluster import close_client, dask_client
@@ -57,6 +58,7 @@ from reatool.sweep.pool import batch_size, pool_size, run_in_pool
 from reatool.sweep.store import SweepStore
 
 __all__ = ["SweepSetup", "prepare_sweep", "sweep_setup", "point_study", "run_point", "run_sweep",
+           "run_sweep_store",
            "batchable", "dask_client", "Progress"]
 
 
@@ -114,10 +116,7 @@ class SweepSetup:
 
 
 def _load(study):
-
-    if isinstance(study, Study):
-        return study
-    return load_study(study)
+    return as_study(study)
 
 
 def prepare_sweep(study) -> SweepSetup:
@@ -355,7 +354,7 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
             out[pid] = (None, [_failed_row(name, reason)], reason)
         return out
     if name not in cache:
-        ctrl = design(study.controller(name), study.plant, study.options, study.excitations,
+        ctrl = design(study.plant, study.controller(name), study.options, study.excitations,
                       nonlinear=study.nonlinear)
         loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=study.nonlinear)
         cache[name] = (ctrl, loop)
@@ -432,10 +431,11 @@ def _token(setup: SweepSetup) -> str:
 
 def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
               resume: bool = False, overwrite: bool = False, scheduler: Any = None,
-              batch: str = "auto",
-              progress: bool | None = None,
-              on_point: Callable[[dict], None] | None = None, store: bool = False):
+              batch: str = "auto", progress: bool | None = None,
+              on_point: Callable[[dict], None] | None = None, store: bool | None = None):
     """Run a study's sweep and return its tidy table.
+
+    :func:`run_sweep_store` runs the same and returns the store (the files of ``out``).
 
     Parameters
     ----------
@@ -460,8 +460,8 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         Draw a progress bar on stderr (default: when stderr is a terminal).
     on_point : callable, optional
         Called with each finished point's record.
-    store : bool
-        Return the :class:`~reatool.sweep.store.SweepStore` instead of a DataFrame.
+    store : bool, optional
+        Deprecated: :func:`run_sweep_store` returns the store.
 
     Returns
     -------
@@ -491,6 +491,39 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
     >>> sorted(int(g) for g in df["controller.P.gain"].unique())
     [5, 15]
     """
+    keys = dict(out=out, workers=workers, resume=resume, overwrite=overwrite,
+                scheduler=scheduler, batch=batch, progress=progress, on_point=on_point)
+    if store:
+        warnings.warn("run_sweep(..., store=True) is deprecated: run_sweep_store(...) "
+                      "returns the store", FutureWarning, stacklevel=2)
+        return run_sweep_store(study, **keys)
+    return run_sweep_store(study, **keys).dataframe()
+
+
+def run_sweep_store(study, *, out: str | Path | None = None, workers: int = 1,
+                    resume: bool = False, overwrite: bool = False, scheduler: Any = None,
+                    batch: str = "auto", progress: bool | None = None,
+                    on_point: Callable[[dict], None] | None = None) -> SweepStore:
+    """Run a study's sweep and return its store.
+
+    Parameters
+    ----------
+    study : str, Path or Study
+        A study with ``[[sweep]]`` tables.
+    out, workers, resume, overwrite, scheduler, batch, progress, on_point
+        As in :func:`run_sweep`.
+
+    Returns
+    -------
+    SweepStore
+        The points' records (and, with ``out``, their files); ``.dataframe()`` is
+        :func:`run_sweep`'s table.
+
+    Raises
+    ------
+    InputError
+        As :func:`run_sweep`.
+    """
     st = _load(study)
     setup = prepare_sweep(st)
     client = None if scheduler is None else dask_client(scheduler)  # before any file
@@ -518,7 +551,7 @@ def run_sweep(study, *, out: str | Path | None = None, workers: int = 1,
         bar.close()
         db.close()
         close_client(client)
-    return db if store else db.dataframe()
+    return db
 
 
 def _run_local(setup: SweepSetup, st, todo, workers: int, batch: str, finish) -> None:
