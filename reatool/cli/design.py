@@ -239,7 +239,7 @@ def si_report(summary: dict, plant) -> dict:
     out.update({k: si[k] for k in FILE_UNIT_KEYS if k in si})
     units = UnitSystem()
     sl = state_labels(out["states"], units)
-    il = input_labels(plant.input_names, units)
+    il = input_labels(plant.input_kinds, units)
     labels = {"state": sl, "input": il}
     if "surface" in out:
         labels["gain"] = ("sigma = S x with x in SI (" + ", ".join(sl) + "): the designed "

@@ -25,6 +25,7 @@ import numpy as np
 
 from reatool.control.base import Controller
 from reatool.control.registry import make_controller
+from reatool.dynamics.plant import Plant
 
 __all__ = ["controller", "passive", "open_loop", "state_feedback", "lqr", "proportional",
            "feedforward", "sliding", "generation", "mpc", "neural", "fuzzy"]
@@ -43,7 +44,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def controller(plant, kind: str, *, name: str | None = None, **keys: Any) -> Controller:
+def controller(plant: Plant, kind: str, *, name: str | None = None, **keys: Any) -> Controller:
     """A controller of any study-file kind, from its table's keys.
 
     Parameters
@@ -76,7 +77,7 @@ def controller(plant, kind: str, *, name: str | None = None, **keys: Any) -> Con
     return make_controller(table, plant, key=f"controller.{name or kind}")
 
 
-def passive(plant, *, name: str = "passive") -> Controller:
+def passive(plant: Plant, *, name: str = "passive") -> Controller:
     """No command: the dampers (and actuators' reflected inertia and damping) only.
 
     Examples
@@ -90,7 +91,7 @@ def passive(plant, *, name: str = "passive") -> Controller:
     return controller(plant, "passive", name=name)
 
 
-def open_loop(plant, signal: Any, *, name: str = "open-loop",
+def open_loop(plant: Plant, signal: Any, *, name: str = "open-loop",
               force_limit: Any = None) -> Controller:
     """A prescribed signal: ``{"kind": "sine", "amplitude", "frequency", "phase"}`` or
     ``[[t, u], …]`` points (file units).
@@ -106,7 +107,7 @@ def open_loop(plant, signal: Any, *, name: str = "open-loop",
     return controller(plant, "open-loop", name=name, signal=signal, force_limit=force_limit)
 
 
-def state_feedback(plant, gain: Any, *, name: str = "state-feedback",
+def state_feedback(plant: Plant, gain: Any, *, name: str = "state-feedback",
                    force_limit: Any = None) -> Controller:
     """``u = −K x`` on the measured states, ``K`` in the model file's units.
 
@@ -121,7 +122,7 @@ def state_feedback(plant, gain: Any, *, name: str = "state-feedback",
     return controller(plant, "state-feedback", name=name, gain=gain, force_limit=force_limit)
 
 
-def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
+def lqr(plant: Plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
         force_limit: Any = None) -> Controller:
     """Linear quadratic regulator (dissertation ch. 5) with weights in the model file's units.
 
@@ -150,7 +151,7 @@ def lqr(plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = False,
                       force_limit=force_limit)
 
 
-def proportional(plant, output: str, gain: Any, *, name: str = "P",
+def proportional(plant: Plant, output: str, gain: Any, *, name: str = "P",
                  force_limit: Any = None) -> Controller:
     """``u = +K·y`` of a named output (the dissertation's sign), ``K`` in file units.
 
@@ -166,7 +167,7 @@ def proportional(plant, output: str, gain: Any, *, name: str = "P",
                       force_limit=force_limit)
 
 
-def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None = None,
+def feedforward(plant: Plant, gain: Any, *, name: str = "FF", disturbance: str | None = None,
                 force_limit: Any = None) -> Controller:
     """``u = K·f`` on the measured wind force (or one named disturbance).
 
@@ -182,7 +183,7 @@ def feedforward(plant, gain: Any, *, name: str = "FF", disturbance: str | None =
                       force_limit=force_limit)
 
 
-def sliding(plant, *, method: str | None = None, poles: Any = None, Q: Any = None,
+def sliding(plant: Plant, *, method: str | None = None, poles: Any = None, Q: Any = None,
             name: str = "SM", gain_margin: float | None = None, boundary_layer: Any = None,
             gains: str | None = None, force_limit: Any = None) -> Controller:
     """Sliding mode (dissertation ch. 6): a pole-placement or a quadratic-minimisation surface.
@@ -231,7 +232,7 @@ def sliding(plant, *, method: str | None = None, poles: Any = None, Q: Any = Non
                       force_limit=force_limit)
 
 
-def generation(plant, command: Any, *, name: str = "GEN", band: Any = None,
+def generation(plant: Plant, command: Any, *, name: str = "GEN", band: Any = None,
                safety: Mapping | None = None, force_limit: Any = None) -> Controller:
     """The 2-quadrant generation mode (dissertation ch. 10), optionally with a safety monitor
     ``{"output", "limit", "controller": {inline table}}``.
@@ -248,7 +249,7 @@ def generation(plant, command: Any, *, name: str = "GEN", band: Any = None,
                       safety=safety, force_limit=force_limit)
 
 
-def mpc(plant, *, Q: Any, R: Any, horizon: int | None = None, name: str = "MPC",
+def mpc(plant: Plant, *, Q: Any, R: Any, horizon: int | None = None, name: str = "MPC",
         force_limit: Any = None, stroke_limit: Any = None, power_limit: Any = None,
         generation_only: bool | None = None, storage: Mapping | None = None,
         output_weights: Mapping | None = None, terminal: str | None = None,
@@ -306,7 +307,7 @@ def mpc(plant, *, Q: Any, R: Any, horizon: int | None = None, name: str = "MPC",
                       fallback=fallback, preview=preview, backend=backend)
 
 
-def neural(plant, inputs: Any, *, input_scale: Any, output_gain: Any, name: str = "NN",
+def neural(plant: Plant, inputs: Any, *, input_scale: Any, output_gain: Any, name: str = "NN",
            hidden: int | None = None, learning_rate: float | None = None,
            initial_weights: Any = None, seed: int | None = None,
            gradient: str | None = None, force_limit: Any = None) -> Controller:
@@ -356,7 +357,7 @@ def neural(plant, inputs: Any, *, input_scale: Any, output_gain: Any, name: str 
                       force_limit=force_limit)
 
 
-def fuzzy(plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
+def fuzzy(plant: Plant, inputs: Any, training: Mapping, *, name: str = "fuzzy",
           width: Any = None, learning_rate: float | None = None,
           momentum: float | None = None, adapt: Any = None, gradient: str | None = None,
           force_limit: Any = None) -> Controller:

@@ -50,12 +50,7 @@ from reatool.control.tunables import limit_entries
 from reatool.errors import ComputationError, InputError
 from reatool.units import to_si
 
-__all__ = ["Generation", "SafetyMonitor", "damper_of_input"]
-
-
-def damper_of_input(input_name: str) -> str:
-    """The damper that an input drives (``"tmd.torque"`` → ``"tmd"``)."""
-    return input_name.rsplit(".", 1)[0]
+__all__ = ["Generation", "SafetyMonitor"]
 
 
 def _is_casadi(x: Any) -> bool:
@@ -228,8 +223,8 @@ class Generation(Controller):
         self._cmd = np.broadcast_to(self.command, (m,)).copy()
         self._band = None if self.band is None else np.broadcast_to(self.band, (m,)).copy()
         self.Csv = np.vstack([
-            _row(lin, f"{damper_of_input(nm)}.stroke_velocity", self._key("command"))
-            for nm in lin.input_names])
+            _row(lin, ctx.plant.output_of(d, "stroke_velocity").name, self._key("command"))
+            for d in ctx.plant.damper_names])
         # stroke acceleration per unit of each input, and the step of the drive rule
         self._g = np.abs(np.einsum("ij,ji->i", self.Csv, np.asarray(lin.B)))
         self._dt = float(ctx.dt)

@@ -210,7 +210,7 @@ class Feedforward(_GainController):
                              "measured one with disturbance = \"<floor>.wind_x\" (or "
                              "\"ground.acc_x\" …)", key=f"controller.{self.name}.disturbance")
         if self.disturbance is None:
-            sel[[i for i, n in enumerate(names) if n.endswith(".wind")]] = 1.0
+            sel[pl.disturbances_of("wind")] = 1.0
         elif self.disturbance in names:
             sel[names.index(self.disturbance)] = 1.0
         else:
@@ -238,12 +238,12 @@ class Feedforward(_GainController):
         pl = ctx.plant
         n, m = len(pl.measured_state_names), pl.n_u
         out = feedback_summary(np.zeros((m, n)), ctx, units, sample_time=sample_time)
-        wind = [nm for nm in pl.disturbance_names if nm.endswith(".wind")]
+        wind = pl.disturbances_of("wind")
         s_w = units.scale("force") if wind else 1.0
-        su = input_scales(pl.input_names, units)
+        su = input_scales(pl.input_kinds, units)
         out["feedforward_gain"] = [[float(k) * s_w / float(su[i])]
                                    for i, k in enumerate(self.K)]
-        out["units"]["feedforward_gain"] = (f"{input_labels(pl.input_names, units)[0]} per "
+        out["units"]["feedforward_gain"] = (f"{input_labels(pl.input_kinds, units)[0]} per "
                                             f"{units.label('force')} of the measured wind "
                                             "force (u = K f)")
         out["si"]["feedforward_gain"] = [[float(k)] for k in self.K]

@@ -1,74 +1,16 @@
 """Sliding-mode control (dissertation chapter 6): surface design and the diagonalisation law.
 
-For the nominal plant ``x' = A x + B u`` (``n`` states, ``m`` inputs, ``rank B = m``)
-the sliding surface is ``sigma = S x = 0`` with ``S`` an ``m x n`` matrix.
+- :func:`regular_form`, :func:`surface_pole_placement`, :func:`surface_quadratic`: the
+  sliding surface ``sigma = S x = 0`` of the nominal plant ``x' = A x + B u``, by pole
+  placement of the sliding motion (eq. 6.45-6.46) or by quadratic minimisation over it
+  (eq. 6.47-6.60), normalised by ``S2 = I`` in the regular form;
+- :class:`SlidingController`: the diagonalisation law (eq. 6.61-6.74) with switched
+  linear gains (``gains = "scaled"`` or ``"offset"``, the gain margin ``g``), an optional
+  boundary layer (a velocity: sigma is one), the force limit, and the warnings of a
+  sampled design.
 
-Regular form (eq. 6.31-6.38).  An orthogonal ``T`` (``T^-1 = T'``) with
-``T B = [0; B2]``, ``B2`` nonsingular ``m x m``, comes from the QR decomposition
-``B = Qf [R; 0]``: ``T`` is ``Qf'`` with its rows rearranged, the last ``n - m``
-columns of ``Qf`` (a basis of the complement of ``range B``) first, then the first
-``m`` columns; ``B2 = R``.  In ``z = T x = [z1; z2]``::
-
-    z1' = A11 z1 + A12 z2
-    z2' = A21 z1 + A22 z2 + B2 u
-
-Writing ``S T' = [S1, S2]`` with ``S2 = I`` (eq. 6.43), on the surface
-``z2 = -S1 z1`` and the sliding motion is the ``(n - m)``-th order system
-``z1' = (A11 - A12 S1) z1`` (eq. 6.45): a state feedback problem with input matrix
-``A12`` and gain ``S1``.
-
-- Pole placement (eq. 6.45-6.46): ``S1`` places the eigenvalues of
-  ``A11 - A12 S1`` at the requested ``n - m`` poles; ``S = [S1, I] T``.
-- Quadratic minimisation (eq. 6.47-6.60): minimise ``integral x' Q x dt`` over the
-  sliding motion.  With ``T Q T' = [[Q11, Q12], [Q21, Q22]]``,
-  ``v = z2 + Q22^-1 Q21 z1``, ``Q* = Q11 - Q12 Q22^-1 Q21`` and
-  ``A* = A11 - A12 Q22^-1 Q21``, this is the LQR problem of ``z1' = A* z1 + A12 v``
-  with weights ``Q*`` and ``Q22``; with ``P`` its Riccati solution (eq. 6.56),
-  ``S1 = Q22^-1 (A12' P + Q21)`` (eq. 6.59) and ``S = [S1, I] T`` (eq. 6.60).
-
-Both return ``S`` in the original coordinates, normalised by ``S2 = I`` in the regular
-form.  A surface is defined up to a nonsingular left factor; the control law below is
-invariant under a scaling of ``S`` (only the boundary-layer width is not).
-
-Control law: the diagonalisation method (eq. 6.61-6.74, "method 1" with the dissertation's
-weighting ``Q(x, t) = I``).  The new input ``u* = (S B) u`` decouples the reaching
-motion into ``m`` first-order ones, ``sigma_i' = psi_i x + u*_i`` with
-``psi = S A`` (disturbances neglected).  With switched linear gains
-``u*_i = -sum_j k_ij x_j``, the reaching condition ``sigma_i sigma_i' < 0`` holds when
-``k_ij > psi_ij`` where ``sigma_i x_j > 0`` and ``k_ij < psi_ij`` where
-``sigma_i x_j < 0`` (eq. 6.70-6.73).  This module takes
-``k_ij = g |psi_ij| sgn(sigma_i x_j)`` with a gain margin ``g > 1``, i.e.::
-
-    u*_i = -g sgn(sigma_i) sum_j |psi_ij| |x_j|,        u = (S B)^-1 u*
-
-which gives ``sigma_i sigma_i' <= -(g - 1) |sigma_i| sum_j |psi_ij| |x_j| < 0`` off the
-surface for the nominal linear plant; the margin ``g - 1`` is what is left to
-overcome disturbances, model errors and sampling.  That is one reading of eq. 6.70-6.73
-(``gains = "scaled"``, the default); another satisfies them as well
-(``gains = "offset"``): ``k_ij = psi_ij + (g - 1) |psi_ij| sgn(sigma_i x_j)``, i.e. the
-equivalent control plus a switching term::
-
-    u*_i = -(psi x)_i - (g - 1) sgn(sigma_i) sum_j |psi_ij| |x_j|
-
-which gives the same bound on ``sigma_i sigma_i'``.  With a boundary layer of width
-``phi`` the switch ``sgn(sigma_i)`` is replaced by ``sat(sigma_i / phi)`` against
-chattering (the reaching condition then holds outside the layer).  The result is
-clipped to ``force_limit``.
-
-Units of sigma.  With ``S`` normalised by ``S2 = I`` in the regular form of the SI plant,
-``sigma_i = (S1 z1)_i + z2_i`` where ``z2 = Qf[:, :m]' x`` is the state along the input
-directions; an input (a force or a torque) acts on accelerations only, so ``z2`` is a
-combination of velocities with dimensionless coefficients: **sigma is a velocity
-[m/s]**, and so is the boundary layer (a study gives it in the model's velocity unit or
-as a quantity, ``boundary_layer = "0.5 in/s"``).
-
-Sampling.  The law is applied at the samples and held (zero-order hold): a sliding
-motion faster than the sample rate cannot be followed, and the switched law can make the
-sampled loop unstable even where every pole is slow.  The design warns
-(:attr:`SlidingController.warnings`, printed by ``reatool design`` and ``reatool run``)
-when a sliding pole is faster than ``π/Ts`` and when the sampled nominal loop (the
-linear plant held over ``Ts``, no disturbance, no force limit) diverges from a state of
-one model-file unit (:meth:`SlidingController.sampled_growth`).
+The equations, the two readings of the switched gains, the units of sigma and what the
+sampling does are in the documentation's theory chapter (Controllers, Sliding mode).
 """
 
 from __future__ import annotations
@@ -604,7 +546,7 @@ class SlidingController(Controller):
         pl = self.context.plant
         names = list(pl.measured_state_names)
         sx = state_scales(names, units)
-        su = input_scales(pl.input_names, units)
+        su = input_scales(pl.input_kinds, units)
         A, B = self.A, self.B
         n, m = B.shape
         S_si = np.asarray(self.S, float)
@@ -617,7 +559,7 @@ class SlidingController(Controller):
         Af = A * sx[None, :] / sx[:, None]
         sl = state_labels(names, units)
         out: dict = {"states": names,
-                     "units": {"state": sl, "input": input_labels(pl.input_names, units)}}
+                     "units": {"state": sl, "input": input_labels(pl.input_kinds, units)}}
         out["surface"] = S_f.tolist()
         out["SA"] = (S_f @ Af).tolist()
         out["SB"] = (S_f @ Bf).tolist()

@@ -31,8 +31,8 @@ INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
 
 
 def input_kinds(plant) -> list[str]:
-    """``"force"`` or ``"torque"`` for each input of the plant."""
-    return ["torque" if n.endswith(".torque") else "force" for n in plant.input_names]
+    """``"force"`` or ``"torque"`` for each input of the plant (``Plant.input_kinds``)."""
+    return plant.input_kinds
 
 
 def _is_force(value: str) -> bool:
@@ -176,7 +176,7 @@ class ControllerSpec:
         if value is None:
             return None
         pl = self.plant
-        dampers = [n.rsplit(".", 1)[0] for n in pl.input_names]
+        dampers = pl.damper_names
         if isinstance(value, dict):
             sub = Table(value, self.file, self.key("force_limit"), self.units)
             unknown = [k for k in value if k not in dampers]
@@ -216,7 +216,7 @@ class ControllerSpec:
 
     def _screw_torque_per_force(self, index: int) -> float:
         """``η_b / n``: the machine torque at which the screw transmits a unit force."""
-        name = self.plant.input_names[index].rsplit(".", 1)[0]
+        name = self.plant.damper_names[index]
         act = next(d.actuator for d in self.plant.model.dampers if d.name == name)
         eta_b = act.backdrive if act.screw_model == "loss" else 1.0
         return eta_b / act.ratio

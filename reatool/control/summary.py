@@ -28,10 +28,10 @@ def state_labels(names: Sequence[str], units) -> list[str]:
             for s in names]
 
 
-def input_labels(names: Sequence[str], units) -> list[str]:
-    """Unit labels of force and torque (``.torque``) inputs."""
-    return [units.label("torque") if s.endswith(".torque") else units.label("force")
-            for s in names]
+def input_labels(kinds: Sequence[str], units) -> list[str]:
+    """Unit labels of the inputs, given their kinds (``Plant.input_kinds``: force or
+    torque)."""
+    return [units.label(k) for k in kinds]
 
 
 def state_scales(names: Sequence[str], units) -> np.ndarray:
@@ -39,10 +39,9 @@ def state_scales(names: Sequence[str], units) -> np.ndarray:
     return np.array([units.scale(state_kind(s)) for s in names], float)
 
 
-def input_scales(names: Sequence[str], units) -> np.ndarray:
-    """SI value of one unit of each (force or torque) input."""
-    return np.array([units.scale("torque") if s.endswith(".torque") else units.scale("force")
-                     for s in names], float)
+def input_scales(kinds: Sequence[str], units) -> np.ndarray:
+    """SI value of one unit of each input, given their kinds (``Plant.input_kinds``)."""
+    return np.array([units.scale(k) for k in kinds], float)
 
 
 def poles_json(poles) -> list[list[float]]:
@@ -88,11 +87,11 @@ def feedback_summary(K_si: np.ndarray, ctx, units, *, sample_time: float | None 
         ``poles_note``, ``si`` (``gain``).
     """
     A, B = np.asarray(ctx.linear.A, float), np.asarray(ctx.linear.B, float)
-    state_names, input_names = ctx.plant.measured_state_names, ctx.plant.input_names
-    sl, il = state_labels(state_names, units), input_labels(input_names, units)
+    state_names, input_kinds = ctx.plant.measured_state_names, ctx.plant.input_kinds
+    sl, il = state_labels(state_names, units), input_labels(input_kinds, units)
     K_si = np.atleast_2d(np.asarray(K_si, float))
     out: dict = {"states": list(state_names), "units": {"state": sl, "input": il}}
-    out["gain"] = gain_to_file_units(K_si, input_scales(input_names, units),
+    out["gain"] = gain_to_file_units(K_si, input_scales(input_kinds, units),
                                      state_scales(state_names, units)).tolist()
     out["units"]["gain"] = ("u = -K x: " + ", ".join(sorted(set(il))) +
                             " per unit of each state (" + ", ".join(sl) + ")")

@@ -48,8 +48,9 @@ from reatool.dynamics.topology import Topology, topology
 from reatool.errors import InputError
 from reatool.model.load import load_model
 from reatool.model.schema import Damper, Model, direction_row
+from reatool.units import UnitSystem
 
-__all__ = ["Plant", "build_plant", "state_kind", "bouc_wen_rate"]
+__all__ = ["Plant", "Signal", "Output", "build_plant", "state_kind", "bouc_wen_rate"]
 
 _STATE_KINDS = {"z": "length", "ux": "length", "uy": "length", "th": "dimensionless",
                 "v": "velocity", "vx": "velocity", "vy": "velocity", "vth": "frequency",
@@ -63,6 +64,48 @@ def state_kind(name: str) -> str:
     return _STATE_KINDS.get(name.rpartition(".")[2], "dimensionless")
 
 _EPS = 1e-300  # keeps pow(|ν|, n) differentiable in n at ν = 0
+_SI = UnitSystem()
+
+
+@dataclass(frozen=True)
+class Signal:
+    """What a named output, input or disturbance is: of which element, which quantity,
+    of what dimension.
+
+    Parameters
+    ----------
+    name : str
+        ``<element>.<quantity>`` (``tmd.power``, ``floor3.drift_ratio``, ``tmd.torque``,
+        ``floor8.wind``, ``ground.acc``).
+    element : str
+        The level, story element, plate corner or damper it belongs to (``ground`` for
+        the ground acceleration).
+    quantity : str
+        What it is.  Outputs: ``drift``, ``disp``, ``vel``, ``acc`` (and their
+        ``_x``/``_y`` forms in plan), ``rot``, ``rot_vel``, ``drift_x``/``drift_y``
+        (plate corners), ``stroke``, ``stroke_velocity``, ``force``, ``torque``,
+        ``power``, ``drift_ratio``, ``shear`` (``shear_x``/``shear_y``), ``torsion``.
+        Inputs: ``force`` or ``torque``.  Disturbances: ``wind`` (``wind_x``,
+        ``wind_y``, ``wind_moment`` in plan) and ``acc`` (``acc_x``, ``acc_y``).
+    kind : str
+        Its physical dimension, a kind of :mod:`reatool.units` (``length``,
+        ``velocity``, ``acceleration``, ``force``, ``torque``, ``power``,
+        ``frequency``, ``dimensionless``).
+    """
+
+    name: str
+    element: str
+    quantity: str
+    kind: str
+
+    @property
+    def unit(self) -> str:
+        """The SI unit of the signal's values (``"W"``, ``"m/s^2"``)."""
+        return _SI.label(self.kind)
+
+
+Output = Signal
+"""An output's descriptor (:class:`Signal`)."""
 
 
 @dataclass
@@ -110,6 +153,12 @@ class Plant:
     disturbance_scale: np.ndarray
     output_scale: np.ndarray
     output_kinds: list[str] = field(default_factory=list)
+    outputs: tuple[Signal, ...] = ()
+    """Every output's descriptor, in the order of :attr:`output_names`."""
+    inputs: tuple[Signal, ...] = ()
+    """Every input's descriptor (a damper's ``force``, or its machine's ``torque``)."""
+    disturbances: tuple[Signal, ...] = ()
+    """Every disturbance channel's descriptor (wind on a level, the ground)."""
     hysteretic: bool = False
     """Whether ``f`` has terms that its linearisation at rest drops
     (:attr:`nonlinear_terms`): runs with ``nonlinear = true`` then integrate ``f`` itself
@@ -146,6 +195,66 @@ class Plant:
     def output_index(self, name: str) -> int:
         """Position of a named output (``floor1.drift``)."""
         return _lookup(self.output_names, name, "output")
+
+    def outputs_of(self, quantity: str) -> list[Signal]:
+        """The outputs measuring ``quantity`` (``"power"``: every damper's), in order.
+
+        Parameters
+        ----------
+        quantity : str
+            An :attr:`Output.quantity`.
+
+        Returns
+        -------
+        list of Signal
+        """
+        return [o for o in self.outputs if o.quantity == quantity]
+
+    def output_of(self, element: str, quantity: str) -> Signal | None:
+        """The output of one element and quantity (``("tmd", "force")``), or None.
+
+        Parameters
+        ----------
+        element : str
+            A level, story element, plate corner or damper name.
+        quantity : str
+            An :attr:`Output.quantity`.
+
+        Returns
+        -------
+        Signal or None
+        """
+        return next((o for o in self.outputs
+                     if o.element == element and o.quantity == quantity), None)
+
+    @property
+    def input_kinds(self) -> list[str]:
+        """``"force"`` or ``"torque"`` per input (a damper without or with an actuator)."""
+        return [s.kind for s in self.inputs]
+
+    @property
+    def damper_names(self) -> list[str]:
+        """The damper each input drives, in the order of the inputs."""
+        return [s.element for s in self.inputs]
+
+    @property
+    def torque_inputs(self) -> bool:
+        """Whether every input is a machine torque (every damper has an actuator)."""
+        return bool(self.inputs) and all(s.kind == "torque" for s in self.inputs)
+
+    def disturbances_of(self, quantity: str) -> list[int]:
+        """Positions of the disturbance channels of one quantity (``"wind"``).
+
+        Parameters
+        ----------
+        quantity : str
+            A disturbance :attr:`Signal.quantity`.
+
+        Returns
+        -------
+        list of int
+        """
+        return [i for i, s in enumerate(self.disturbances) if s.quantity == quantity]
 
     def state_index(self, name: str) -> int:
         """Position of a named state (``tmd.z``)."""
@@ -343,6 +452,11 @@ def _prefix(element) -> str:
 def build_plant(model: Model | str | Path, hysteresis: bool = True) -> Plant:
     """Build the symbolic plant of a model.
 
+    The steps, each a method of the builder: the parameters as symbols, the state and
+    input symbols, the link forces, the dampers' forces and the actuators' reflected
+    inertia, the accelerations, the outputs, the energy flows, and the names and unit
+    scales of every vector.
+
     Parameters
     ----------
     model : Model, str or Path
@@ -369,325 +483,412 @@ def build_plant(model: Model | str | Path, hysteresis: bool = True) -> Plant:
                          f"model file's path, got {type(model).__name__}", key="model")
     if not hysteresis:
         model = model.without_hysteresis()
-    topo = topology(model)
-    n = topo.n
-    T = topo.link_matrix
-    P = topo.relative if model.coordinates == "interstory" else np.eye(n)
-    Pinv = np.linalg.inv(P)
-    levels, dampers, links = topo.levels, topo.dampers, topo.links
-    plan = model.plan
+    return _Builder(model).plant()
 
-    # --- parameters ---------------------------------------------------------------
-    par = _Params()
-    idx: dict[str, dict[str, int]] = {}
 
-    def add_link_params(lk, keys) -> None:
-        el = lk.element
-        d = idx.setdefault(lk.name, {})
-        for k in keys:
-            d[k] = par.add(f"{lk.prefix}.{k}", getattr(el, k))
-        hy = getattr(el, "hysteresis", None)
-        if hy is not None:
-            for k in ("alpha", "A", "beta", "gamma", "n", "yield_displacement"):
-                d[f"hysteresis.{k}"] = par.add(f"{lk.prefix}.hysteresis.{k}", getattr(hy, k))
+class _Builder:
+    """The steps of :func:`build_plant`, in order; each reads what the earlier ones set."""
 
-    for j, m in enumerate(topo.masses):
-        el = m.element
-        own = [lk for lk in links if lk.mass == j]
-        if m.is_plan:  # mass, inertia and centre of mass, then each element's line
-            pre = _prefix(el)
-            idx[m.name] = {"mass": par.add(f"{pre}.mass", el.mass),
-                           "rotational_inertia": par.add(f"{pre}.rotational_inertia",
-                                                         el.rotational_inertia),
-                           "com_x": par.add(f"{pre}.center_of_mass.x", el.center_of_mass[0]),
-                           "com_y": par.add(f"{pre}.center_of_mass.y", el.center_of_mass[1])}
-            for lk in own:
-                add_link_params(lk, ("damping", "stiffness"))
-        else:  # one link, named as its mass: mass, damping, stiffness in one table
-            add_link_params(own[0], ("mass", "damping", "stiffness"))
-        act = getattr(el, "actuator", None)
-        if act is not None:
-            pre, d = _prefix(el), idx[m.name]
-            for k in ("inertia", "damping", "screw_pitch", "screw_efficiency"):
-                d[f"actuator.{k}"] = par.add(f"{pre}.actuator.{k}", getattr(act, k))
-            if act.screw_model == "loss":
-                d["actuator.backdrive_efficiency"] = par.add(
-                    f"{pre}.actuator.backdrive_efficiency", act.backdrive)
-    if model.rayleigh is not None:  # the stories' classical damping C = α M + β K
-        idx["rayleigh"] = {k: par.add(f"rayleigh.{k}", v)
-                           for k, v in zip(("alpha", "beta"), model.rayleigh, strict=True)}
-    p = ca.SX.sym("p", len(par.names))
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.topo = topo = topology(model)
+        self.T = topo.link_matrix
+        self.P = topo.relative if model.coordinates == "interstory" else np.eye(topo.n)
+        self.plan = model.plan
+        self.levels, self.dampers, self.links = topo.levels, topo.dampers, topo.links
 
-    def P_(name: str, key: str) -> ca.SX:
-        return p[idx[name][key]]
+    def plant(self) -> Plant:
+        self.parameters()
+        self.symbols()
+        self.link_forces()
+        self.damper_forces()
+        self.accelerations()
+        self.outputs()
+        return self.assemble()
 
-    hyst = [i for i, lk in enumerate(links) if getattr(lk.element, "hysteresis", None)]
-    nh = len(hyst)
-    mass_of = {j: _MassBlock(P_, m) for j, m in enumerate(topo.masses)}
+    # -- parameters ----------------------------------------------------------------------
+    def parameters(self) -> None:
+        """Every physical parameter a symbol of ``p`` with its nominal value."""
+        topo, model = self.topo, self.model
+        par = self.par = _Params()
+        idx: dict[str, dict[str, int]] = {}
+        self.idx = idx
 
-    # --- symbols ------------------------------------------------------------------
-    z = ca.SX.sym("z", n)
-    zd = ca.SX.sym("zd", n)
-    nu = ca.SX.sym("nu", nh)
-    x = ca.vertcat(z, zd, nu)
-    u = ca.SX.sym("u", len(dampers))
-    n_lv_w = 3 if plan else 1  # wind channels per level (fx, fy, moment about the origin)
-    n_g = 2 if plan else 1  # ground channels (x, y)
-    w = ca.SX.sym("w", n_lv_w * len(levels) + n_g)
-    ags = [w[n_lv_w * len(levels) + i] for i in range(n_g)]
-    iotas = ([topo.ground_influence((1.0, 0.0)), topo.ground_influence((0.0, 1.0))] if plan
-             else [topo.ground_influence()])
+        def add_link_params(lk, keys) -> None:
+            el = lk.element
+            d = idx.setdefault(lk.name, {})
+            for k in keys:
+                d[k] = par.add(f"{lk.prefix}.{k}", getattr(el, k))
+            hy = getattr(el, "hysteresis", None)
+            if hy is not None:
+                for k in ("alpha", "A", "beta", "gamma", "n", "yield_displacement"):
+                    d[f"hysteresis.{k}"] = par.add(f"{lk.prefix}.hysteresis.{k}",
+                                                   getattr(hy, k))
 
-    q = ca.mtimes(ca.DM(Pinv), z)
-    qd = ca.mtimes(ca.DM(Pinv), zd)
-    r = ca.mtimes(ca.DM(T), q)
-    rd = ca.mtimes(ca.DM(T), qd)
+        for j, m in enumerate(topo.masses):
+            el = m.element
+            own = [lk for lk in self.links if lk.mass == j]
+            if m.is_plan:  # mass, inertia and centre of mass, then each element's line
+                pre = _prefix(el)
+                idx[m.name] = {"mass": par.add(f"{pre}.mass", el.mass),
+                               "rotational_inertia": par.add(f"{pre}.rotational_inertia",
+                                                             el.rotational_inertia),
+                               "com_x": par.add(f"{pre}.center_of_mass.x",
+                                                el.center_of_mass[0]),
+                               "com_y": par.add(f"{pre}.center_of_mass.y",
+                                                el.center_of_mass[1])}
+                for lk in own:
+                    add_link_params(lk, ("damping", "stiffness"))
+            else:  # one link, named as its mass: mass, damping, stiffness in one table
+                add_link_params(own[0], ("mass", "damping", "stiffness"))
+            act = getattr(el, "actuator", None)
+            if act is not None:
+                pre, d = _prefix(el), idx[m.name]
+                for k in ("inertia", "damping", "screw_pitch", "screw_efficiency"):
+                    d[f"actuator.{k}"] = par.add(f"{pre}.actuator.{k}", getattr(act, k))
+                if act.screw_model == "loss":
+                    d["actuator.backdrive_efficiency"] = par.add(
+                        f"{pre}.actuator.backdrive_efficiency", act.backdrive)
+        if model.rayleigh is not None:  # the stories' classical damping C = α M + β K
+            idx["rayleigh"] = {k: par.add(f"rayleigh.{k}", v) for k, v in
+                               zip(("alpha", "beta"), model.rayleigh, strict=True)}
+        self.p = ca.SX.sym("p", len(par.names))
+        self.hyst = [i for i, lk in enumerate(self.links)
+                     if getattr(lk.element, "hysteresis", None)]
+        self.mass_of = {j: _MassBlock(self.param, m) for j, m in enumerate(topo.masses)}
 
-    def M_times(v) -> ca.SX:
+    def param(self, name: str, key: str) -> ca.SX:
+        """The symbol of one parameter (``("floor1", "stiffness")``)."""
+        return self.p[self.idx[name][key]]
+
+    # -- symbols -------------------------------------------------------------------------
+    def symbols(self) -> None:
+        """State, input and disturbance symbols; coordinates and link motions."""
+        topo, n = self.topo, self.topo.n
+        self.z = ca.SX.sym("z", n)
+        self.zd = ca.SX.sym("zd", n)
+        self.nu = ca.SX.sym("nu", len(self.hyst))
+        self.x = ca.vertcat(self.z, self.zd, self.nu)
+        self.u = ca.SX.sym("u", len(self.dampers))
+        self.n_lv_w = 3 if self.plan else 1  # wind channels per level (fx, fy, moment)
+        n_g = 2 if self.plan else 1  # ground channels (x, y)
+        self.w = ca.SX.sym("w", self.n_lv_w * len(self.levels) + n_g)
+        self.ags = [self.w[self.n_lv_w * len(self.levels) + i] for i in range(n_g)]
+        self.iotas = ([topo.ground_influence((1.0, 0.0)), topo.ground_influence((0.0, 1.0))]
+                      if self.plan else [topo.ground_influence()])
+        Pinv = ca.DM(np.linalg.inv(self.P))
+        self.q = ca.mtimes(Pinv, self.z)
+        self.qd = ca.mtimes(Pinv, self.zd)
+        self.r = ca.mtimes(ca.DM(self.T), self.q)
+        self.rd = ca.mtimes(ca.DM(self.T), self.qd)
+
+    def mass_times(self, v) -> ca.SX:
         """The mass matrix times a column of coordinates."""
-        return ca.vertcat(*[mass_of[j].times(v[list(mm.dofs)])
-                            for j, mm in enumerate(topo.masses)])
+        return ca.vertcat(*[self.mass_of[j].times(v[list(mm.dofs)])
+                            for j, mm in enumerate(self.topo.masses)])
 
-    # --- link forces (viscous + restoring, Bouc–Wen where given) ------------------
-    F_visc, F_rest, nudot = [], [], []
-    E_pot, P_hyst = 0, 0
-    rayleigh = model.rayleigh is not None
-    for j, lk in enumerate(links):
-        c, k = P_(lk.name, "damping"), P_(lk.name, "stiffness")
-        host = topo.masses[lk.mass]
-        if rayleigh and not host.is_damper and not host.element.is_base:
-            c = c + P_("rayleigh", "beta") * k  # β K: a dashpot β k on each story link
-        F_visc.append(c * rd[j])
-        if j in hyst:
-            h = hyst.index(j)
-            al, A, be, ga, ne, Dy = (P_(lk.name, f"hysteresis.{s}") for s in
-                                     ("alpha", "A", "beta", "gamma", "n", "yield_displacement"))
-            nudot.append(bouc_wen_rate(rd[j], nu[h], A, be, ga, ne, Dy))
-            F_h = (1 - al) * k * Dy * nu[h]
-            F_rest.append(al * k * r[j] + F_h)
-            E_pot += 0.5 * al * k * r[j] ** 2
-            P_hyst += F_h * rd[j]
-        else:
-            F_rest.append(k * r[j])
-            E_pot += 0.5 * k * r[j] ** 2
-    F_link = ca.vertcat(*F_visc) + ca.vertcat(*F_rest)
-    P_visc = ca.dot(ca.vertcat(*F_visc), rd)
+    # -- link forces ---------------------------------------------------------------------
+    def link_forces(self) -> None:
+        """Viscous and restoring force of every link (Bouc–Wen where given)."""
+        topo, r, rd = self.topo, self.r, self.rd
+        F_visc, F_rest, self.nudot = [], [], []
+        self.E_pot, self.P_hyst = 0, 0
+        rayleigh = self.model.rayleigh is not None
+        for j, lk in enumerate(self.links):
+            c, k = self.param(lk.name, "damping"), self.param(lk.name, "stiffness")
+            host = topo.masses[lk.mass]
+            if rayleigh and not host.is_damper and not host.element.is_base:
+                c = c + self.param("rayleigh", "beta") * k  # β K: a dashpot β k per story
+            F_visc.append(c * rd[j])
+            if j in self.hyst:
+                h = self.hyst.index(j)
+                al, A, be, ga, ne, Dy = (self.param(lk.name, f"hysteresis.{s}") for s in
+                                         ("alpha", "A", "beta", "gamma", "n",
+                                          "yield_displacement"))
+                self.nudot.append(bouc_wen_rate(rd[j], self.nu[h], A, be, ga, ne, Dy))
+                F_h = (1 - al) * k * Dy * self.nu[h]
+                F_rest.append(al * k * r[j] + F_h)
+                self.E_pot += 0.5 * al * k * r[j] ** 2
+                self.P_hyst += F_h * rd[j]
+            else:
+                F_rest.append(k * r[j])
+                self.E_pot += 0.5 * k * r[j] ** 2
+        self.F_link = ca.vertcat(*F_visc) + ca.vertcat(*F_rest)
+        self.P_visc = ca.dot(ca.vertcat(*F_visc), rd)
 
-    # --- dampers: control force, actuators (reflected inertia and damping) --------
-    Q = -ca.mtimes(ca.DM(T.T), F_link)
-    if rayleigh:  # α M: each story against its velocity relative to the base (or ground)
-        base = [j for j in levels if topo.masses[j].element.is_base]
-        for j in levels:
+    # -- dampers -------------------------------------------------------------------------
+    def damper_forces(self) -> None:
+        """Generalised forces: links, Rayleigh's α M, the dampers' control forces and the
+        actuators' reflected damping; the reflected inertias as rank-one mass updates."""
+        topo, T = self.topo, self.T
+        self.Q = -ca.mtimes(ca.DM(T.T), self.F_link)
+        if self.model.rayleigh is not None:
+            self.rayleigh_mass_damping()
+        self.reflected: list[tuple[np.ndarray, ca.SX]] = []
+        self.force, self.torque, self.stroke, self.stroke_v, self.drive_power = \
+            [], [], [], [], []
+        self.E_rotor, self.P_screw = 0, ca.SX(0)
+        self.lossy: list[str] = []
+        for k, j in enumerate(self.dampers):
+            d = topo.masses[j].element
+            ld = topo.link_of(j)
+            t_d = T[ld, :]
+            s, sd = self.r[ld], self.rd[ld]
+            if d.actuator is not None:
+                Fd = self.actuated(d, t_d, self.u[k], sd)
+            else:
+                Fd = self.u[k]
+                self.Q += ca.DM(t_d) * Fd
+                self.torque.append(None)  # keeps torque[k] aligned with damper k
+                self.drive_power.append(Fd * sd)
+            self.force.append(Fd)
+            self.stroke.append(s)
+            self.stroke_v.append(sd)
+
+    def rayleigh_mass_damping(self) -> None:
+        """α M: each story against its velocity relative to the base (or the ground)."""
+        topo, qd = self.topo, self.qd
+        base = [j for j in self.levels if topo.masses[j].element.is_base]
+        for j in self.levels:
             mj = topo.masses[j]
             if mj.element.is_base:
                 continue
             dj = list(mj.dofs)
             v_rel = qd[dj] - (qd[list(topo.masses[base[0]].dofs)] if base else 0)
-            F_a = mass_of[j].times(v_rel, factor=P_("rayleigh", "alpha"))
-            Q[dj] -= F_a
+            F_a = self.mass_of[j].times(v_rel, factor=self.param("rayleigh", "alpha"))
+            self.Q[dj] -= F_a
             if base:
-                Q[list(topo.masses[base[0]].dofs)] += F_a
-            P_visc += ca.dot(F_a, v_rel) if mj.is_plan else F_a * v_rel
-    reflected: list[tuple[np.ndarray, ca.SX]] = []
-    force, torque, stroke, stroke_v, drive_power = [], [], [], [], []
-    E_rotor, P_screw = 0, ca.SX(0)
-    lossy = []
-    for k, j in enumerate(dampers):
-        d = topo.masses[j].element
-        ld = topo.link_of(j)
-        t_d = T[ld, :]
-        s, sd = r[ld], rd[ld]
+                self.Q[list(topo.masses[base[0]].dofs)] += F_a
+            self.P_visc += ca.dot(F_a, v_rel) if mj.is_plan else F_a * v_rel
+
+    def actuated(self, d: Damper, t_d: np.ndarray, Te: ca.SX, sd: ca.SX) -> ca.SX:
+        """A ball screw and machine on damper ``d``: the force it transmits for the
+        torque ``Te``, its reflected inertia, damping, rotor energy and screw loss."""
         act = d.actuator
-        if act is not None:
-            pitch, eta = (P_(d.name, f"actuator.{key}") for key in
-                          ("screw_pitch", "screw_efficiency"))
-            J, B = P_(d.name, "actuator.inertia"), P_(d.name, "actuator.damping")
-            if act.screw_model == "ratio":  # the dissertation's ratio 2π η/pitch, no loss
-                nrat = 2 * ca.pi * eta / pitch
-                Fd = nrat * u[k]
-            else:  # kinematics 2π/pitch; the efficiency is a loss of the transmitted force
-                nrat = 2 * ca.pi / pitch
-                Fd = nrat * screw_torque(u[k], sd, eta, P_(d.name,
-                                         "actuator.backdrive_efficiency"),
-                                         act.loss_smoothing)
-                P_screw += (nrat * u[k] - Fd) * sd
-                if act.lossy:
-                    lossy.append(d.name)
-            reflected.append((t_d, J * nrat ** 2))
-            Q += ca.DM(t_d) * (Fd - B * nrat ** 2 * sd)
-            P_visc += B * nrat ** 2 * sd ** 2
-            E_rotor += 0.5 * J * nrat ** 2 * sd ** 2
-            torque.append(u[k])
-            drive_power.append(nrat * u[k] * sd)  # Te θ': the machine's power
+        pitch, eta = (self.param(d.name, f"actuator.{key}") for key in
+                      ("screw_pitch", "screw_efficiency"))
+        J, B = self.param(d.name, "actuator.inertia"), self.param(d.name, "actuator.damping")
+        if act.screw_model == "ratio":  # the dissertation's ratio 2π η/pitch, no loss
+            nrat = 2 * ca.pi * eta / pitch
+            Fd = nrat * Te
+        else:  # kinematics 2π/pitch; the efficiency is a loss of the transmitted force
+            nrat = 2 * ca.pi / pitch
+            Fd = nrat * screw_torque(Te, sd, eta, self.param(d.name,
+                                     "actuator.backdrive_efficiency"), act.loss_smoothing)
+            self.P_screw += (nrat * Te - Fd) * sd
+            if act.lossy:
+                self.lossy.append(d.name)
+        self.reflected.append((t_d, J * nrat ** 2))
+        self.Q += ca.DM(t_d) * (Fd - B * nrat ** 2 * sd)
+        self.P_visc += B * nrat ** 2 * sd ** 2
+        self.E_rotor += 0.5 * J * nrat ** 2 * sd ** 2
+        self.torque.append(Te)
+        self.drive_power.append(nrat * Te * sd)  # Te θ': the machine's power
+        return Fd
+
+    # -- accelerations -------------------------------------------------------------------
+    def accelerations(self) -> None:
+        """Wind and ground loads, then ``q''`` with the reflected inertias (Sherman–Morrison)."""
+        topo, n, w = self.topo, self.topo.n, self.w
+        f_lv = ca.SX.zeros(n)
+        for i, j in enumerate(self.levels):
+            for c_, dof in enumerate(topo.masses[j].dofs):
+                f_lv[dof] = w[self.n_lv_w * i + c_]
+        self.f_lv = f_lv
+        if self.plan:
+            self.M_iota = [self.mass_times(ca.DM(io)) for io in self.iotas]
+            self.Q += f_lv - sum((Mi * ag for Mi, ag in zip(self.M_iota, self.ags, strict=True)),
+                                 ca.SX.zeros(n))
+            self.qdd = _solve_rank_one_updates(lambda b: ca.vertcat(*[
+                self.mass_of[j].solve(b[list(mm.dofs)]) for j, mm in enumerate(topo.masses)]),
+                self.reflected, self.Q)
         else:
-            Fd = u[k]
-            Q += ca.DM(t_d) * Fd
-            torque.append(None)  # keeps torque[k] aligned with damper k
-            drive_power.append(Fd * sd)
-        force.append(Fd)
-        stroke.append(s)
-        stroke_v.append(sd)
-    f_lv = ca.SX.zeros(n)
-    for i, j in enumerate(levels):
-        for c_, dof in enumerate(topo.masses[j].dofs):
-            f_lv[dof] = w[n_lv_w * i + c_]
-    if plan:
-        M_iota = [M_times(ca.DM(io)) for io in iotas]
-        Q += f_lv - sum((Mi * ag for Mi, ag in zip(M_iota, ags, strict=True)), ca.SX.zeros(n))
-    else:
-        mass = ca.vertcat(*[P_(m.name, "mass") for m in topo.masses])
-        Q += f_lv - mass * ags[0]
+            self.mass = ca.vertcat(*[self.param(m.name, "mass") for m in topo.masses])
+            self.Q += f_lv - self.mass * self.ags[0]
+            self.qdd = _solve_rank_one_updates(lambda b: b / self.mass, self.reflected, self.Q)
+        zdd = ca.mtimes(ca.DM(self.P), self.qdd)
+        self.xdot = ca.vertcat(self.zd, zdd, *self.nudot)
 
-    if plan:
-        qdd = _solve_rank_one_updates(lambda b: ca.vertcat(*[
-            mass_of[j].solve(b[list(mm.dofs)]) for j, mm in enumerate(topo.masses)]),
-            reflected, Q)
-    else:
-        qdd = _solve_rank_one_updates(lambda b: b / mass, reflected, Q)
-    zdd = ca.mtimes(ca.DM(P), qdd)
-    xdot = ca.vertcat(zd, zdd, *nudot)
+    # -- outputs -------------------------------------------------------------------------
+    def out(self, element: str, quantity: str, expr, kind: str) -> None:
+        self.outs.append(Signal(f"{element}.{quantity}", element, quantity, kind))
+        self.out_names.append(f"{element}.{quantity}")
+        self.out_exprs.append(expr)
+        self.out_kinds.append(kind)
 
-    # --- outputs ------------------------------------------------------------------
-    out_names, out_exprs, out_kinds = [], [], []
+    def outputs(self) -> None:
+        """Every named output (the module docstring lists them), in their order."""
+        self.out_names, self.out_exprs, self.out_kinds = [], [], []
+        self.outs: list[Signal] = []
+        for j in self.levels:
+            if self.topo.masses[j].is_plan:
+                self.plan_level_motion(j)
+            else:
+                self.level_motion(j)
+        for k, j in enumerate(self.dampers):
+            d = self.topo.masses[j].element
+            self.out(d.name, "stroke", self.stroke[k], "length")
+            self.out(d.name, "stroke_velocity", self.stroke_v[k], "velocity")
+            self.out(d.name, "force", self.force[k], "force")
+            if d.actuator is not None:
+                self.out(d.name, "torque", self.torque[k], "torque")
+            self.out(d.name, "power", self.drive_power[k], "power")
+        # story shears, drift ratios and the ground reaction (module docstring)
+        for j in self.levels:
+            if self.topo.masses[j].is_plan:
+                self.plan_story_forces(j)
+            else:
+                self.story_forces(j)
+        if self.plan:
+            lv0 = self.topo.masses[self.levels[0]].name
+            for key, kind in (("shear_x", "force"), ("shear_y", "force"),
+                              ("torsion", "torque")):
+                if f"base.{key}" not in self.out_names:
+                    self.out("base", key,
+                             self.out_exprs[self.out_names.index(f"{lv0}.{key}")], kind)
+        elif "base.shear" not in self.out_names:  # base-isolated: its base level's
+            self.out("base", "shear", self.F_link[self.levels[0]], "force")
 
-    def out(name: str, expr, kind: str) -> None:
-        out_names.append(name)
-        out_exprs.append(expr)
-        out_kinds.append(kind)
+    def level_motion(self, j: int) -> None:
+        """A planar level: drift, displacement, velocity, absolute acceleration."""
+        nm = self.topo.masses[j].name
+        self.out(nm, "drift", self.r[j], "length")
+        self.out(nm, "disp", self.q[j], "length")
+        self.out(nm, "vel", self.qd[j], "velocity")
+        self.out(nm, "acc", self.qdd[j] + self.ags[0], "acceleration")
 
-    rel = topo.relative
-    for j in levels:
-        mj = topo.masses[j]
-        nm = mj.name
-        if not mj.is_plan:
-            out(f"{nm}.drift", r[j], "length")
-            out(f"{nm}.disp", q[j], "length")
-            out(f"{nm}.vel", qd[j], "velocity")
-            out(f"{nm}.acc", qdd[j] + ags[0], "acceleration")
-            continue
+    def plan_level_motion(self, j: int) -> None:
+        """A level in plan: its plate's motion, each element's drift and the corners'."""
+        mj = self.topo.masses[j]
+        nm, q, qd, qdd = mj.name, self.q, self.qd, self.qdd
         ix, iy, it = mj.dofs
         for key, dof, kind in (("disp_x", ix, "length"), ("disp_y", iy, "length"),
                                ("rot", it, "dimensionless")):
-            out(f"{nm}.{key}", q[dof], kind)
+            self.out(nm, key, q[dof], kind)
         for key, dof, kind in (("vel_x", ix, "velocity"), ("vel_y", iy, "velocity"),
                                ("rot_vel", it, "frequency")):
-            out(f"{nm}.{key}", qd[dof], kind)
-        out(f"{nm}.acc_x", qdd[ix] + ags[0], "acceleration")
-        out(f"{nm}.acc_y", qdd[iy] + ags[1], "acceleration")
-        for li, lk in enumerate(links):
+            self.out(nm, key, qd[dof], kind)
+        self.out(nm, "acc_x", qdd[ix] + self.ags[0], "acceleration")
+        self.out(nm, "acc_y", qdd[iy] + self.ags[1], "acceleration")
+        for li, lk in enumerate(self.links):
             if lk.mass == j:
-                out(f"{lk.name}.drift", r[li], "length")
+                self.out(lk.name, "drift", self.r[li], "length")
         # the level's motion relative to the one below, at the plate's corners
-        dq = ca.mtimes(ca.DM(rel[list(mj.dofs)]), q)
-        x0, x1, y0, y1 = model.plate
+        dq = ca.mtimes(ca.DM(self.topo.relative[list(mj.dofs)]), q)
+        x0, x1, y0, y1 = self.model.plate
         for corner, (cx, cy) in (("sw", (x0, y0)), ("se", (x1, y0)), ("ne", (x1, y1)),
                                  ("nw", (x0, y1))):
-            out(f"{nm}.corner_{corner}.drift_x", dq[0] - cy * dq[2], "length")
-            out(f"{nm}.corner_{corner}.drift_y", dq[1] + cx * dq[2], "length")
-    for k, j in enumerate(dampers):
-        d = topo.masses[j].element
-        out(f"{d.name}.stroke", stroke[k], "length")
-        out(f"{d.name}.stroke_velocity", stroke_v[k], "velocity")
-        out(f"{d.name}.force", force[k], "force")
-        if d.actuator is not None:
-            out(f"{d.name}.torque", torque[k], "torque")
-        out(f"{d.name}.power", drive_power[k], "power")
-    # story shears, drift ratios and the ground reaction (module docstring)
-    for j in levels:
-        mj = topo.masses[j]
-        lv = mj.element
-        if not mj.is_plan:
-            if lv.height is not None:
-                out(f"{lv.name}.drift_ratio", r[j] / lv.height, "dimensionless")
-            out(f"{lv.name}.shear", F_link[j], "force")
-            continue
+            self.out(f"{nm}.corner_{corner}", "drift_x", dq[0] - cy * dq[2], "length")
+            self.out(f"{nm}.corner_{corner}", "drift_y", dq[1] + cx * dq[2], "length")
+
+    def story_forces(self, j: int) -> None:
+        """A planar story: drift ratio (with a height) and shear."""
+        lv = self.topo.masses[j].element
+        if lv.height is not None:
+            self.out(lv.name, "drift_ratio", self.r[j] / lv.height, "dimensionless")
+        self.out(lv.name, "shear", self.F_link[j], "force")
+
+    def plan_story_forces(self, j: int) -> None:
+        """A story in plan: each element's drift ratio and force, the shears and torsion."""
+        lv, links, F_link = self.topo.masses[j].element, self.links, self.F_link
         own = [li for li, lk in enumerate(links) if lk.mass == j]
         if lv.height is not None:
             for li in own:
-                out(f"{links[li].name}.drift_ratio", r[li] / lv.height, "dimensionless")
+                self.out(links[li].name, "drift_ratio", self.r[li] / lv.height,
+                         "dimensionless")
         for li in own:
-            out(f"{links[li].name}.force", F_link[li], "force")
+            self.out(links[li].name, "force", F_link[li], "force")
         rows = np.array([links[li].element.row for li in own])
         F_own = ca.vertcat(*[F_link[li] for li in own])
         for key, col, kind in (("shear_x", 0, "force"), ("shear_y", 1, "force"),
                                ("torsion", 2, "torque")):
-            out(f"{lv.name}.{key}", ca.dot(ca.DM(rows[:, col]), F_own), kind)
-    if plan:
-        lv0 = topo.masses[levels[0]].name
-        for key, kind in (("shear_x", "force"), ("shear_y", "force"), ("torsion", "torque")):
-            if f"base.{key}" not in out_names:
-                out(f"base.{key}", out_exprs[out_names.index(f"{lv0}.{key}")], kind)
-    elif "base.shear" not in out_names:  # a base-isolated building's is its base level's
-        out("base.shear", F_link[levels[0]], "force")
-    y = ca.vertcat(*out_exprs)
+            self.out(lv.name, key, ca.dot(ca.DM(rows[:, col]), F_own), kind)
 
-    if plan:
-        E_kin = 0.5 * ca.dot(qd, M_times(qd)) + E_rotor
-        P_ground = -sum((ag * ca.dot(Mi, qd) for Mi, ag in zip(M_iota, ags, strict=True)),
-                        ca.SX(0))
-    else:
-        E_kin = 0.5 * ca.dot(mass, qd ** 2) + E_rotor
-        P_ground = -ags[0] * ca.dot(mass, qd)
-    P_wind = ca.dot(f_lv, qd)
-    P_act = sum(drive_power, ca.SX(0))
-    energy = ca.Function("energy", [x, u, w, p],
-                         [E_kin, E_pot, P_wind, P_ground, P_act, P_visc, P_hyst, P_screw],
-                         ["x", "u", "w", "p"],
-                         ["E_kin", "E_pot", "P_wind", "P_ground", "P_actuator", "P_viscous",
-                          "P_hysteretic", "P_screw"])
-
-    # --- names and unit scales ----------------------------------------------------
-    U = model.units
-    pos_names, vel_names, pos_scale, vel_scale = [], [], [], []
-    for m in topo.masses:
-        if m.is_plan:
-            pos_names += [f"{m.name}.ux", f"{m.name}.uy", f"{m.name}.th"]
-            vel_names += [f"{m.name}.vx", f"{m.name}.vy", f"{m.name}.vth"]
-            pos_scale += [U.scale("length"), U.scale("length"), 1.0]
-            vel_scale += [U.scale("velocity"), U.scale("velocity"), U.scale("frequency")]
+    # -- energy --------------------------------------------------------------------------
+    def energy(self) -> ca.Function:
+        """Stored energies and power flows (:attr:`Plant.energy`)."""
+        qd = self.qd
+        if self.plan:
+            E_kin = 0.5 * ca.dot(qd, self.mass_times(qd)) + self.E_rotor
+            P_ground = -sum((ag * ca.dot(Mi, qd) for Mi, ag in
+                             zip(self.M_iota, self.ags, strict=True)), ca.SX(0))
         else:
-            pos_names.append(f"{m.name}.z")
-            vel_names.append(f"{m.name}.v")
-            pos_scale.append(U.scale("length"))
-            vel_scale.append(U.scale("velocity"))
-    state_names = pos_names + vel_names + [f"{links[j].name}.bw" for j in hyst]
-    state_scale = np.array(pos_scale + vel_scale + [1.0] * nh)
-    input_names, input_scale = [], []
-    for j in dampers:
-        d = topo.masses[j].element
-        if d.actuator is not None:
-            input_names.append(f"{d.name}.torque")
-            input_scale.append(U.scale("torque"))
-        else:
-            input_names.append(f"{d.name}.force")
-            input_scale.append(U.scale("force"))
-    if plan:
-        dist_names, dist_kinds = [], []
-        for j in levels:
-            nm = topo.masses[j].name
-            dist_names += [f"{nm}.wind_x", f"{nm}.wind_y", f"{nm}.wind_moment"]
-            dist_kinds += ["force", "force", "torque"]
-        dist_names += ["ground.acc_x", "ground.acc_y"]
-        dist_scale = np.array([U.scale(k) for k in dist_kinds]
-                              + [U.scale("acceleration")] * 2)
-    else:
-        dist_names = [f"{topo.masses[j].name}.wind" for j in levels] + ["ground.acc"]
-        dist_scale = np.array([U.scale("force")] * len(levels) + [U.scale("acceleration")])
+            E_kin = 0.5 * ca.dot(self.mass, qd ** 2) + self.E_rotor
+            P_ground = -self.ags[0] * ca.dot(self.mass, qd)
+        P_wind = ca.dot(self.f_lv, qd)
+        P_act = sum(self.drive_power, ca.SX(0))
+        return ca.Function("energy", [self.x, self.u, self.w, self.p],
+                           [E_kin, self.E_pot, P_wind, P_ground, P_act, self.P_visc,
+                            self.P_hyst, self.P_screw],
+                           ["x", "u", "w", "p"],
+                           ["E_kin", "E_pot", "P_wind", "P_ground", "P_actuator",
+                            "P_viscous", "P_hysteretic", "P_screw"])
 
-    return Plant(
-        model=model, topology=topo, x=x, u=u, w=w, p=p, p0=np.array(par.values),
-        f=ca.Function("f", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"]),
-        h=ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"]),
-        energy=energy,
-        state_names=state_names, input_names=input_names, disturbance_names=dist_names,
-        output_names=out_names, param_names=par.names,
-        state_scale=state_scale, input_scale=np.array(input_scale),
-        disturbance_scale=dist_scale,
-        output_scale=np.array([U.scale(k) for k in out_kinds]), output_kinds=out_kinds,
-        hysteretic=nh > 0 or bool(lossy),
-        nonlinear_terms=tuple([f"hysteresis of {links[j].name}" for j in hyst]
-                              + [f"screw loss of {name}" for name in lossy]),
-    )
+    # -- names and unit scales -----------------------------------------------------------
+    def state_names(self) -> tuple[list[str], np.ndarray]:
+        """Positions, velocities, Bouc–Wen variables; one model-file unit of each in SI."""
+        U = self.model.units
+        pos_names, vel_names, pos_scale, vel_scale = [], [], [], []
+        for m in self.topo.masses:
+            if m.is_plan:
+                pos_names += [f"{m.name}.ux", f"{m.name}.uy", f"{m.name}.th"]
+                vel_names += [f"{m.name}.vx", f"{m.name}.vy", f"{m.name}.vth"]
+                pos_scale += [U.scale("length"), U.scale("length"), 1.0]
+                vel_scale += [U.scale("velocity"), U.scale("velocity"), U.scale("frequency")]
+            else:
+                pos_names.append(f"{m.name}.z")
+                vel_names.append(f"{m.name}.v")
+                pos_scale.append(U.scale("length"))
+                vel_scale.append(U.scale("velocity"))
+        names = pos_names + vel_names + [f"{self.links[j].name}.bw" for j in self.hyst]
+        return names, np.array(pos_scale + vel_scale + [1.0] * len(self.hyst))
+
+    def inputs(self) -> list[Signal]:
+        """A torque per actuated damper, a force per other damper."""
+        out = []
+        for j in self.dampers:
+            d = self.topo.masses[j].element
+            kind = "torque" if d.actuator is not None else "force"
+            out.append(Signal(f"{d.name}.{kind}", d.name, kind, kind))
+        return out
+
+    def disturbances(self) -> list[Signal]:
+        """Wind on every level (three channels in plan), then the ground acceleration."""
+        names = [self.topo.masses[j].name for j in self.levels]
+        if self.plan:
+            return ([Signal(f"{nm}.{q}", nm, q, kind) for nm in names
+                     for q, kind in (("wind_x", "force"), ("wind_y", "force"),
+                                     ("wind_moment", "torque"))]
+                    + [Signal(f"ground.{q}", "ground", q, "acceleration")
+                       for q in ("acc_x", "acc_y")])
+        return ([Signal(f"{nm}.wind", nm, "wind", "force") for nm in names]
+                + [Signal("ground.acc", "ground", "acc", "acceleration")])
+
+    # -- the plant -----------------------------------------------------------------------
+    def assemble(self) -> Plant:
+        x, u, w, p = self.x, self.u, self.w, self.p
+        U = self.model.units
+        state_names, state_scale = self.state_names()
+        inputs, disturbances = self.inputs(), self.disturbances()
+        y = ca.vertcat(*self.out_exprs)
+        return Plant(
+            model=self.model, topology=self.topo, x=x, u=u, w=w, p=p,
+            p0=np.array(self.par.values),
+            f=ca.Function("f", [x, u, w, p], [self.xdot], ["x", "u", "w", "p"], ["xdot"]),
+            h=ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"]),
+            energy=self.energy(),
+            state_names=state_names, input_names=[s.name for s in inputs],
+            disturbance_names=[s.name for s in disturbances],
+            output_names=self.out_names, param_names=self.par.names,
+            state_scale=state_scale, input_scale=np.array([U.scale(s.kind) for s in inputs]),
+            disturbance_scale=np.array([U.scale(s.kind) for s in disturbances]),
+            output_scale=np.array([U.scale(k) for k in self.out_kinds]),
+            output_kinds=self.out_kinds, outputs=tuple(self.outs), inputs=tuple(inputs),
+            disturbances=tuple(disturbances),
+            hysteretic=len(self.hyst) > 0 or bool(self.lossy),
+            nonlinear_terms=tuple([f"hysteresis of {self.links[j].name}" for j in self.hyst]
+                                  + [f"screw loss of {name}" for name in self.lossy]),
+        )
 
 
 class _MassBlock:

@@ -133,7 +133,7 @@ def plot_constraints(run, plant, units, path: str | Path | None = None) -> Figur
     """
     res, lim = run.result, constraint_limits(run.controller)
     dampers = [d.name for d in plant.model.dampers]
-    torque = any(n.endswith(".torque") for n in res.input_names)
+    torque = "torque" in plant.input_kinds
     fkind = "torque" if torque else "force"
     fs, ls = units.scale(fkind), units.scale("length")
     ps, es = units.scale("power"), units.scale("energy")

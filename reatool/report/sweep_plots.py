@@ -40,8 +40,7 @@ def parameter_label(pp, study) -> str:
     if pp.target == "controller":
         tab = study.controller_tables[[c.name for c in study.controllers].index(pp.controller)]
         key = pp.location[2]
-        inp = "torque" if any(n.endswith(".torque") for n in study.plant.input_names) \
-            else "force"
+        inp = "torque" if "torque" in study.plant.input_kinds else "force"
         if key == "force_limit":
             unit = U.label(inp)
         elif key == "gain" and tab.get("kind") == "proportional":

@@ -19,6 +19,7 @@ import numpy as np
 
 from reatool.control.base import Controller, DesignContext, plant_and_controller
 from reatool.dynamics import linearize, mechanical
+from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
@@ -29,7 +30,7 @@ from reatool.simulate.result import Result
 __all__ = ["design_context", "design"]
 
 
-def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
+def design_context(plant: Plant, options: RunOptions, excitations: Sequence = (), *,
                    nonlinear: bool = True, p=None) -> DesignContext:
     """What a controller may use for its design before a run.
 
@@ -68,7 +69,7 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
                          trial_run=trial_run)
 
 
-def design(plant, controller: Controller, options: RunOptions | None = None,
+def design(plant: Plant, controller: Controller, options: RunOptions | None = None,
            excitations: Sequence = (), *, nonlinear: bool = True, p=None,
            **run_keys: Any) -> Controller:
     """Design a controller for a run (see :func:`design_context`) and return it.

@@ -101,7 +101,7 @@ def _target(ev, plant, paths: dict) -> int:
     """The index an event acts on: a parameter, an input, a measured state."""
     key = ev.key or "event"
     if isinstance(ev, ActuatorFault):
-        names = [n.rsplit(".", 1)[0] for n in plant.input_names]
+        names = plant.damper_names
         if ev.damper not in names:
             raise InputError(f"no damper named {ev.damper!r} with an input (dampers: "
                              f"{', '.join(names)})", key=f"{key}.actuator_fault")

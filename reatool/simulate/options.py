@@ -125,7 +125,7 @@ def run_options(plant=None, **keys: Any) -> RunOptions:
             out[k] = to_si(v, _KINDS[k], _SI, key=k)
         elif k == "force_limit":
             kind = "force"
-            if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
+            if plant is not None and plant.torque_inputs:
                 kind = "torque"
             out[k] = to_si(v, kind, _SI, key=k)
         elif k in ("method", "substeps", "energy"):

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from reatool.control.base import Controller, plant_and_controller
+from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -68,7 +69,7 @@ def excitation_list(excitations: Any) -> list:
     return list(excitations)
 
 
-def simulate(plant, controller: Controller, excitations: Any,
+def simulate(plant: Plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
              electrical: Mapping | None = None, actuator: Actuator | None = None,

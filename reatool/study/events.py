@@ -69,7 +69,7 @@ def events_from_tables(tables: list[Table], plant) -> list:
                           "or sensor_fault")
         if kinds[0] == "actuator_fault":
             damper = t.string("actuator_fault")
-            names = [n.rsplit(".", 1)[0] for n in plant.input_names]
+            names = plant.damper_names
             if damper not in names:
                 raise t.error("actuator_fault", f"no damper named {damper!r} with an "
                               f"actuator or force input (dampers: {', '.join(names)})")

@@ -74,25 +74,17 @@ def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | No
                      key="backend")
 
 
-def _damper_of(input_name: str) -> str:
-    base, _, kind = input_name.rpartition(".")
-    if kind not in ("force", "torque") or not base:
-        raise InputError(f"input {input_name!r} is not '<damper>.force' or '<damper>.torque'",
-                         key="inputs")
-    return base
-
-
 def _conjugate_velocity(ctx: DesignContext, j: int, sv_row: np.ndarray) -> np.ndarray:
     """Row c with power_j = u_j · (c x): the stroke velocity for a force input; for a
     torque input, the second derivative of the plant's '<damper>.power' output."""
-    lin = ctx.linear
+    lin, plant = ctx.linear, ctx.plant
     name = lin.input_names[j]
-    if name.endswith(".force"):
+    kind = plant.inputs[j].kind if plant is not None else name.rpartition(".")[2]
+    if kind == "force":
         return sv_row
-    plant = ctx.plant
-    out = f"{_damper_of(name)}.power"
+    out = f"{plant.damper_names[j]}.power"
     try:
-        i = list(plant.output_names).index(out)
+        i = plant.output_index(plant.output_of(plant.damper_names[j], "power").name)
         y = plant.h(plant.x, plant.u, plant.w, plant.p)[i]
         d2 = ca.jacobian(ca.jacobian(y, plant.u)[j], plant.x)
         f = ca.Function("dpower", [plant.x, plant.u, plant.w, plant.p], [d2])
@@ -271,7 +263,10 @@ class MPCController(Controller):
         D = np.asarray(lin.D, float).reshape(C.shape[0], m)
         outs = list(lin.output_names)
         self.n_input = m
-        dampers = [_damper_of(nm) for nm in lin.input_names]
+        # the dampers the inputs drive (a hand-made linear model without a plant names its
+        # inputs "<damper>.force" or "<damper>.torque")
+        dampers = (ctx.plant.damper_names if ctx.plant is not None
+                   else [nm.rpartition(".")[0] for nm in lin.input_names])
 
         def row(name: str) -> np.ndarray:
             if name not in outs:
