@@ -58,6 +58,11 @@ def controller(plant: Plant, kind: str, *, name: str | None = None, **keys: Any)
         The kind's keys, as in a study file (model file units; ``None`` leaves a key
         out).
 
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+
     Raises
     ------
     InputError
@@ -80,6 +85,18 @@ def controller(plant: Plant, kind: str, *, name: str | None = None, **keys: Any)
 def passive(plant: Plant, *, name: str = "passive") -> Controller:
     """No command: the dampers (and actuators' reflected inertia and damping) only.
 
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+
     Examples
     --------
     >>> import reatool as rt
@@ -96,6 +113,23 @@ def open_loop(plant: Plant, signal: Any, *, name: str = "open-loop",
     """A prescribed signal: ``{"kind": "sine", "amplitude", "frequency", "phase"}`` or
     ``[[t, u], …]`` points (file units).
 
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    signal : mapping or list
+        A sine table (``kind``, ``amplitude``, ``frequency``, ``phase``) or ``[[t, u1, …], …]``
+        points, linear in between (file units).
+    name : str
+        The controller's name.
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+
     Examples
     --------
     >>> import reatool as rt
@@ -110,6 +144,22 @@ def open_loop(plant: Plant, signal: Any, *, name: str = "open-loop",
 def state_feedback(plant: Plant, gain: Any, *, name: str = "state-feedback",
                    force_limit: Any = None) -> Controller:
     """``u = −K x`` on the measured states, ``K`` in the model file's units.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    gain : list or matrix
+        K: one row per input, one column per measured state (model file units).
+    name : str
+        The controller's name.
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
 
     Examples
     --------
@@ -139,6 +189,11 @@ def lqr(plant: Plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = Fals
     force_limit : number or str, optional
         Saturation (file units, or a quantity string).
 
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+
     Examples
     --------
     >>> import reatool as rt
@@ -155,6 +210,24 @@ def proportional(plant: Plant, output: str, gain: Any, *, name: str = "P",
                  force_limit: Any = None) -> Controller:
     """``u = +K·y`` of a named output (the dissertation's sign), ``K`` in file units.
 
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    output : str
+        The fed-back output (``floor1.vel`` …).
+    gain : number or list
+        K, one per input (model file units).
+    name : str
+        The controller's name.
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+
     Examples
     --------
     >>> import reatool as rt
@@ -170,6 +243,24 @@ def proportional(plant: Plant, output: str, gain: Any, *, name: str = "P",
 def feedforward(plant: Plant, gain: Any, *, name: str = "FF", disturbance: str | None = None,
                 force_limit: Any = None) -> Controller:
     """``u = K·f`` on the measured wind force (or one named disturbance).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    gain : number or list
+        K, one per input (input per unit of the measured force, file units).
+    name : str
+        The controller's name.
+    disturbance : str, optional
+        The measured disturbance (default: the wind force).
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
 
     Examples
     --------
@@ -236,6 +327,26 @@ def generation(plant: Plant, command: Any, *, name: str = "GEN", band: Any = Non
                safety: Mapping | None = None, force_limit: Any = None) -> Controller:
     """The 2-quadrant generation mode (dissertation ch. 10), optionally with a safety monitor
     ``{"output", "limit", "controller": {inline table}}``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the controller is for.
+    command : number or list
+        Force or torque magnitude, one or one per input (file units).
+    name : str
+        The controller's name.
+    band : number or str, optional
+        Stroke velocity below which the command fades.
+    safety : mapping, optional
+        A 4-quadrant controller taking over past a limit.
+    force_limit : number or str, optional
+        Saturation (file units, or a quantity string).
+
+    Returns
+    -------
+    Controller
+        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
 
     Examples
     --------
