@@ -288,6 +288,11 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
     p : array-like, optional
         Parameter values of the run (default ``plant.p0``).
 
+    Returns
+    -------
+    dict
+        Peaks, RMS values, energies and counts (SI), the input of :func:`criteria`.
+
     Examples
     --------
     >>> import reatool as rt

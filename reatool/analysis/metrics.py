@@ -168,6 +168,11 @@ def run_metrics(result, plant, p=None) -> RunMetrics:
     p : array-like, optional
         Parameter values of the run (default ``plant.p0``).
 
+    Returns
+    -------
+    RunMetrics
+        Peaks and RMS of every output, the actuator energies and the energy balance.
+
     Examples
     --------
     >>> import reatool as rt

@@ -241,6 +241,11 @@ def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
     mode : int
         The structure's mode to tune to (default the first).
 
+    Returns
+    -------
+    TMDTuning
+        The tuning (SI): mass, frequency and damping ratios and the damper's values.
+
     Raises
     ------
     InputError

@@ -134,6 +134,16 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     stabilise) and leaves the linear building the dissertation designs its controllers on.
     A plant without hysteresis is returned unchanged.
 
+    Parameters
+    ----------
+    lin : LinearPlant
+        A linearisation (:func:`linearize`).
+
+    Returns
+    -------
+    LinearPlant
+        The same on the displacement and velocity states.
+
     Examples
     --------
     >>> import reatool as rt

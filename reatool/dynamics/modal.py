@@ -45,6 +45,11 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
         Number of displacement states (default: half the states that are not Bouc–Wen
         variables ``*.bw``).
 
+    Returns
+    -------
+    Modes
+        Frequencies [Hz], damping ratios and mode shapes, slowest first.
+
     Notes
     -----
     Raises `ComputationError` when ``A`` is not finite.

@@ -58,6 +58,18 @@ def uses_heights(runs: list[dict]) -> bool:
 def evaluation_json(signature: dict, records: dict[int, dict]) -> dict:
     """The ``--json`` object of an evaluation (see the module docstring).
 
+    Parameters
+    ----------
+    signature : dict
+        The evaluation's signature (``EvaluationStore.signature``).
+    records : mapping
+        Its stored records.
+
+    Returns
+    -------
+    dict
+        JSON-safe, SI.
+
     Examples
     --------
     >>> import reatool as rt

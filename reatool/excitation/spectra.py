@@ -175,6 +175,12 @@ def response_spectrum(record, periods: Sequence[float] | None = None,
     damping : float
         Damping ratio (default 5 %).
 
+    Returns
+    -------
+    Spectrum
+        The spectral displacement at each period (pseudo-velocity and -acceleration
+        follow from it).
+
     Examples
     --------
     >>> import reatool as rt

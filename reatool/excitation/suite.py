@@ -159,6 +159,11 @@ def load_suite(spec: str | Path, *, base_dir: str | Path | None = None, file: An
         Where ``spec`` was given (a study file and key, or a command-line option), for
         messages.
 
+    Returns
+    -------
+    RecordSuite
+        The records with their scale factors.
+
     Raises
     ------
     InputError

@@ -164,6 +164,10 @@ def linear_model(plant, *, p=None, controller=None) -> LinearModel:
     controller : Controller, optional
         A designed controller whose gain or surface to include (:func:`controller_design`).
 
+    Returns
+    -------
+    LinearModel
+
     Examples
     --------
     >>> lm = linear_model(rt.build_plant(rt.load_model("models/sdof_tmd.toml")))  # doctest: +SKIP

@@ -49,6 +49,15 @@ def from_control_name(name: str) -> str:
     """The reatool name of a python-control name made by :func:`to_control_name`
     (``tmd__force`` → ``tmd.force``).
 
+    Parameters
+    ----------
+    name : str
+        A python-control signal name.
+
+    Returns
+    -------
+    str
+
     Examples
     --------
     >>> import reatool as rt

@@ -128,6 +128,11 @@ def write_opensees(model, path: str | Path) -> Path:
     path : str or Path
         The script to write (its directory must exist).
 
+    Returns
+    -------
+    Path
+        The script written.
+
     Raises
     ------
     InputError

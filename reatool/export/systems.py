@@ -87,6 +87,19 @@ def to_scipy(plant, *, p=None, disturbances: bool = True) -> scipy.signal.StateS
     (SI; inputs ``[u, w]`` — ``u`` only with ``disturbances=False`` — outputs and states
     in the order of :func:`~reatool.export.linear.linear_model`).
 
+    Parameters
+    ----------
+    plant : Plant or LinearModel
+        The plant (linearised here) or its linear model.
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    disturbances : bool
+        Include the disturbances as inputs.
+
+    Returns
+    -------
+    scipy.signal.StateSpace
+
     Examples
     --------
     >>> import reatool as rt

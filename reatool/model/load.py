@@ -403,6 +403,23 @@ def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict 
 def model_from_dict(data: dict, source: str | None = None) -> Model:
     """Validate a model given as a parsed TOML dict (see :func:`load_model`).
 
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML tables.
+    source : str or Path, optional
+        The file the dict came from, for messages and relative paths.
+
+    Returns
+    -------
+    Model
+        Validated, SI.
+
+    Raises
+    ------
+    InputError
+        One line naming the file, the key path and the reason.
+
     Examples
     --------
     >>> from reatool.model import model_from_dict

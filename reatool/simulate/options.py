@@ -112,6 +112,23 @@ def run_options(plant=None, **keys: Any) -> RunOptions:
     Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
     inputs are torques (``"2 kN*m"``).
 
+    Parameters
+    ----------
+    plant : Plant, optional
+        Tells a torque limit from a force limit.
+    **keys
+        ``duration``, ``dt``, ``sample_time``, ``delay``, ``force_limit``, ``power_limit``
+        (quantity strings or SI numbers), ``method``, ``substeps``, ``energy``.
+
+    Returns
+    -------
+    RunOptions
+
+    Raises
+    ------
+    InputError
+        An unknown option, a missing duration or step, a value of the wrong dimension.
+
     Examples
     --------
     >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
