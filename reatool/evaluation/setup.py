@@ -51,6 +51,7 @@ from reatool.excitation import GroundRecord, Wind, scaled_excitation
 from reatool.excitation.scaling import scale_list
 from reatool.excitation.suite import RecordSuite, load_suite
 from reatool.simulate import RunOptions, design
+from reatool.simulate.memory import require_run_memory
 from reatool.study import Study, load_study
 from reatool.study.sizing import SizingSpec, sizing_spec
 from reatool.units import to_si
@@ -164,6 +165,24 @@ def _tail(study: Study) -> float:
     if not (math.isfinite(v) and v >= 0.0):
         raise InputError(f"must not be negative, got {study.raw['tail']!r}", study.path, "tail")
     return v
+
+
+def _require_length(study: Study, suite: RecordSuite | None, tail: float) -> None:
+    """Refuse, before any run, an evaluation whose longest run (the longest record plus
+    the tail) would not fit in memory."""
+    if suite is None:
+        return
+    opt = study.options
+    end = max(r.end for r in suite.records) + tail
+    samples = math.ceil(end / opt.Ts - 1e-9)
+    try:
+        longest = replace(opt, duration=max(1, samples) * opt.Ts)
+        require_run_memory(study.plant, longest, nonlinear=study.nonlinear, symbolic=False,
+                           what=f"the longest run of the evaluation ({end:g} s: the longest "
+                           f"record and the tail of {tail:g} s)")
+    except InputError as exc:
+        reason = exc.reason.replace("shorten duration", "shorten the tail")
+        raise InputError(reason, study.path, "tail") from None
 
 
 def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str | None]:
@@ -288,9 +307,15 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
                      f"[{sizing.window[0]:g}, {sizing.window[1]:g}]); its cases are replaced "
                      "by the records")
     order = [base] + [n for n in names if n != base]
+    tail = _tail(st)
+    try:
+        st.options.check_plant(st.plant, st.nonlinear)
+    except InputError as exc:
+        raise exc.located(file) from None
+    _require_length(st, rs, tail)
     return EvaluationSetup(study_path=file, suite=spec, scales=sc, criteria=crit,
                            baseline=base, passive_baseline=passive, controllers=order,
-                           records=records, tail=_tail(st), wind=wind,
+                           records=records, tail=tail, wind=wind,
                            inputs=_inputs(st, rs), notes=notes, coupled=coupled,
                            events=bool(st.events), storage=storage, pairs=pairs)
 

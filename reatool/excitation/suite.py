@@ -295,6 +295,11 @@ def suite_from_dict(data: dict, path: str | Path | None = None) -> RecordSuite:
         if not cut > 0:
             raise InputError(f"must be positive, got {data['max_duration']!r}", file,
                              "max_duration")
+        short = [r for r in records if cut < r.dt]
+        if short:
+            raise InputError(f"{cut:g} s is shorter than one step of record {short[0].name!r} "
+                             f"({short[0].dt:g} s): a record needs at least 2 samples", file,
+                             "max_duration")
         records = [r.truncated(cut) if r.duration > cut else r for r in records]
     scale_to = (scale_target_from_table(data["scale_to"], file, "scale_to")
                 if "scale_to" in data else None)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from reatool.errors import InputError
 
 __all__ = ["RunOptions"]
@@ -33,9 +35,21 @@ class RunOptions:
         ``"auto"`` (exact discretisation where the plant is linear, RK4 otherwise),
         ``"exact"`` or ``"rk4"``.
     substeps : int
-        RK4 sub-steps per ``dt`` (for stiff hysteresis).
+        RK4 sub-steps per ``dt`` (for stiff hysteresis); only for runs integrated by
+        RK4 (``method = "exact"`` with ``substeps > 1`` is refused; a run that
+        ``"auto"`` steps exactly does not read it).
     energy : bool
         Integrate the energy flows (for the energy balance).
+
+    Raises
+    ------
+    InputError
+        A step, duration or sample time that is not positive, a sample time or delay that
+        is not a whole multiple of ``dt``, a duration that is not a whole number of
+        samples, a delay at least as long as the run (no controller would ever act),
+        an unknown method, ``substeps`` that is not a positive whole number or is given
+        with ``method = "exact"``.  :meth:`check_plant` refuses ``method = "exact"`` for
+        a run that integrates hysteresis.
 
     Examples
     --------
@@ -66,9 +80,44 @@ class RunOptions:
             raise InputError(f"must not be negative, got {self.delay}", key="delay")
         if self.method not in ("auto", "exact", "rk4"):
             raise InputError(f"must be auto, exact or rk4, got {self.method!r}", key="method")
+        if (isinstance(self.substeps, bool) or not isinstance(self.substeps, int | np.integer)
+                or self.substeps < 1):
+            raise InputError(f"expected a positive whole number, got {self.substeps!r}",
+                             key="substeps")
+        if self.method == "exact" and self.substeps > 1:
+            raise InputError(f"{self.substeps} RK4 sub-steps do not apply: method = \"exact\" "
+                             "steps each dt exactly (drop substeps, or use method = \"rk4\")",
+                             key="substeps")
         for name, value in (("sample_time", self.Ts), ("delay", self.delay)):
             _multiple(name, value, self.dt)
         _multiple("duration", self.duration, self.Ts)
+        if self.delay >= self.duration:
+            raise InputError(f"the actuator delay ({self.delay:g} s) is not shorter than the "
+                             f"run's duration ({self.duration:g} s): no controller would ever "
+                             "act (run a passive controller instead)", key="delay")
+
+    def check_plant(self, plant, nonlinear: bool = True) -> None:
+        """Refuse options that the plant cannot be run with.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant run (its ``hysteretic`` flag).
+        nonlinear : bool
+            Whether the run integrates the plant's own equations (False: its
+            linearisation).
+
+        Raises
+        ------
+        InputError
+            ``method = "exact"`` for a run that integrates Bouc–Wen hysteresis (the exact
+            step needs a linear plant).
+        """
+        if self.method == "exact" and nonlinear and getattr(plant, "hysteretic", False):
+            raise InputError("\"exact\" needs a linear plant, and this run "
+                             "integrates Bouc-Wen hysteresis (use method = \"auto\" or "
+                             "\"rk4\", or nonlinear = false for its linearisation)",
+                             key="method")
 
     @property
     def Ts(self) -> float:

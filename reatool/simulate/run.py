@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from reatool.control.base import Controller
 from reatool.errors import InputError
 from reatool.simulate.actuator import Actuator
@@ -17,7 +19,7 @@ from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.units import UnitSystem, to_si
 
-__all__ = ["simulate", "run_options", "excitation_list"]
+__all__ = ["simulate", "run_options", "excitation_list", "initial_state"]
 
 _SI = UnitSystem()
 _KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
@@ -66,6 +68,40 @@ def run_options(plant=None, **keys: Any) -> RunOptions:
     return RunOptions(**out)
 
 
+def initial_state(plant, x0) -> np.ndarray | None:
+    """``x0`` checked: one finite value per state of the plant (None: at rest).
+
+    Parameters
+    ----------
+    plant : Plant
+    x0 : array-like or None
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Keyed ``x0``: not numbers, the wrong length, NaN or infinite entries.
+    """
+    if x0 is None:
+        return None
+    try:
+        x = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"expected {plant.n_x} numbers (the state), got {x0!r}",
+                         key="x0") from None
+    if x.size != plant.n_x:
+        raise InputError(f"expected {plant.n_x} values (one per state: "
+                         f"{', '.join(plant.state_names)}), got {x.size}", key="x0")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InputError(f"{bad.size} NaN or infinite value(s) (first: "
+                         f"{plant.state_names[bad[0]]} = {x[bad[0]]})", key="x0")
+    return x
+
+
 def simulate(plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
@@ -112,7 +148,9 @@ def simulate(plant, controller: Controller, excitations: Any,
     ------
     InputError
         A run that needs more memory than the machine has available
-        (:func:`reatool.simulate.memory.require_run_memory`), and bad options.
+        (:func:`reatool.simulate.memory.require_run_memory`), bad options (also
+        :meth:`RunOptions.check_plant`: ``method = "exact"`` with hysteresis), an
+        ``x0`` of the wrong length or with NaN or infinite entries.
 
     Examples
     --------
@@ -131,6 +169,8 @@ def simulate(plant, controller: Controller, excitations: Any,
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    options.check_plant(plant, nonlinear)
+    x0 = initial_state(plant, x0)
     excitations = excitation_list(excitations)
     if electrical is not None:
         if actuator is not None:
