@@ -253,3 +253,27 @@ def test_plan_criteria_from_the_time_histories():
     assert J["J11"] == pytest.approx(forces / W, rel=1e-12)
     assert J["J8"] is not None and J["J8"] > 0 and J["J15"] == 2.0
     assert all(0 < J[k] < 1.5 for k in ("J1", "J2", "J3", "J4", "J5", "J6"))
+
+
+def test_structure_weight_leaves_the_dampers_out(fixed8):
+    """weight = "structure": W = g × the levels' masses (the model file's, t), without the
+    damper's; the criteria that do not read W are unchanged."""
+    plant, rec, [(cb, base), (c, run)] = fixed8
+    r, b = run_responses(run, plant, c), run_responses(base, plant, cb)
+    total, structure = criteria(r, b), criteria(r, b, weight="structure")
+    W = G0 * 8 * 345.6e3
+    force, power = _col(run, "tmd.force"), _col(run, "tmd.power")
+    v_peak = max(np.abs(_col(base, f"{f}.vel")).max() for f in
+                 [lv.name for lv in plant.model.levels])
+    assert structure["J11"] == pytest.approx(np.abs(force).max() / W, rel=1e-12)
+    assert structure["J13"] == pytest.approx(np.maximum(power, 0).max() / (v_peak * W),
+                                             rel=1e-12)
+    ratio = (8 * 345.6e3 + 172.8e3) / (8 * 345.6e3)
+    for k in ("J11", "J13", "J14"):
+        assert structure[k] == pytest.approx(total[k] * ratio, rel=1e-12)
+    for k in ("J1", "J2", "J3", "J12", "R1", "W1"):
+        assert structure[k] == total[k]
+    with pytest.raises(InputError, match="structure"):
+        criteria(r, b, weight="building")
+    old = {k: v for k, v in r.items() if k != "structure_weight"}  # stored before it existed
+    assert criteria(old, b, ["J11"], weight="structure") == {"J11": None}

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import MODELS_DIR, elcentro_windows
+from scipy.signal import lsim
 
 import reatool as rt
 from reatool.analysis.criteria import criteria, run_responses
@@ -354,3 +355,62 @@ def test_relative_suite_of_a_study_loaded_by_a_relative_path(tmp_path, monkeypat
     setup = prepare_evaluation(Path("studies") / study.name)
     assert setup.records == ["R0", "R1"]
     assert setup.records == [r.name for r in rt.load_suite(sub / "suites" / "s.toml").records]
+
+
+def test_uncontrolled_baseline_and_structure_weight_by_hand(tmp_path):
+    """baseline = "uncontrolled" divides by the building without its damper (Ohtori et al.
+    2004's normalisation) and weight = "structure" takes W without the damper's mass: J1,
+    J2, J11, J12, J13 of LQ against the bare SDOF's response computed here (scipy lsim of
+    m x'' + c x' + k x = -m a_g, the record's samples joined by straight lines)."""
+    study = _study(tmp_path, extra='baseline = "uncontrolled"\nweight = "structure"\n'
+                   'criteria = ["J1", "J2", "J11", "J12", "J13"]')
+    suite = tmp_path / "one.toml"
+    suite.write_text('max_duration = "4 s"\n[[record]]\nname = "elcentro"\n')
+    setup, store = run_evaluation(study, suite)
+    assert setup.baseline == "uncontrolled" and setup.uncontrolled_baseline
+    assert setup.controllers == ["uncontrolled", "P", "LQ"] and setup.weight == "structure"
+    got = {r["controller"]: r for r in store.records[0]["runs"]}
+    assert all(r["status"] == "ok" for r in got.values())
+    assert got["uncontrolled"]["criteria"]["J1"] == 1.0
+    # by hand: the bare story (SI) under the record, 5 s (4 s record + 1 s tail)
+    st = load_study(study)
+    story = st.model.stories[0]
+    m, c, k = story.mass, story.damping, story.stiffness
+    rec = load_record("elcentro").truncated(4.0)
+    t = np.arange(500) * 0.01
+    ag = np.interp(t, rec.time, rec.acc, right=0.0)
+    A = np.array([[0.0, 1.0], [-k / m, -c / m]])
+    C = np.array([[1.0, 0.0], [0.0, 1.0], [-k / m, -c / m]])
+    _, y, _ = lsim((A, np.array([[0.0], [-1.0]]), C, np.zeros((3, 1))), ag, t)
+    x_b, v_b, a_b = (np.abs(y[:, i]).max() for i in range(3))
+    # the LQ run on the study's plant
+    lq = st.controller("LQ")
+    res = rt.simulate(st.plant, lq, [rec], duration=5.0, dt=0.01, sample_time=0.1,
+                      nonlinear=False)
+    out = {n: res.y[:, res.output_names.index(n)] for n in res.output_names}
+    W = 9.80665 * m
+    J = got["LQ"]["criteria"]
+    assert J["J1"] == pytest.approx(np.abs(out["floor1.drift"]).max() / x_b, rel=1e-6)
+    assert J["J2"] == pytest.approx(np.abs(out["floor1.acc"]).max() / a_b, rel=1e-6)
+    assert J["J11"] == pytest.approx(np.abs(out["tmd.force"]).max() / W, rel=1e-9)
+    assert J["J12"] == pytest.approx(np.abs(out["tmd.stroke"]).max() / x_b, rel=1e-6)
+    assert J["J13"] == pytest.approx(np.maximum(out["tmd.power"], 0).max() / (v_b * W),
+                                     rel=1e-6)
+    # the passive-baseline default divides by the damper left in place instead
+    default, store2 = run_evaluation(_study(tmp_path, extra='criteria = ["J1"]',
+                                            name="d.toml"), suite)
+    assert default.baseline == "passive" and default.weight == "total"
+    j_default = {r["controller"]: r["criteria"] for r in store2.records[0]["runs"]}
+    assert j_default["LQ"]["J1"] != pytest.approx(J["J1"], rel=1e-3)
+
+
+def test_uncontrolled_baseline_refusals(tmp_path, capsys):
+    suite = _suite(tmp_path, n=1)
+    clash = _study(tmp_path, extra='baseline = "uncontrolled"', name="clash.toml",
+                   more='[[controller]]\nname = "uncontrolled"\nkind = "passive"\n')
+    with pytest.raises(rt.InputError, match="named 'uncontrolled'"):
+        prepare_evaluation(clash, suite)
+    bad = _study(tmp_path, extra='weight = "building"', name="w.toml")
+    assert main(["evaluate", str(bad), "--suite", str(suite)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{bad}: weight: expected" in err and "\n" not in err

@@ -305,9 +305,10 @@ def test_resampled_equals_numpy_interp():
 
 
 def test_at_interpolates_and_is_zero_outside():
+    """Straight lines between the samples and to a zero sample one step beyond each end."""
     rec = GroundRecord(dt=0.5, acc=np.array([1.0, 3.0, -1.0]), start=2.0)
-    np.testing.assert_allclose(rec.at([0.0, 1.99, 2.0, 2.25, 2.75, 3.0, 3.01, 10.0]),
-                               [0.0, 0.0, 1.0, 2.0, 1.0, -1.0, 0.0, 0.0])
+    np.testing.assert_allclose(rec.at([0.0, 1.5, 1.99, 2.0, 2.25, 2.75, 3.0, 3.01, 3.5, 10.0]),
+                               [0.0, 0.0, 0.98, 1.0, 2.0, 1.0, -1.0, -0.98, 0.0, 0.0])
     shifted = GroundRecord.from_table({"kind": "ground", "record": "elcentro", "start": 1.5},
                                       SI, "s.toml", KEY)
     base = load_record("elcentro")

@@ -7,12 +7,21 @@ re-normalised), and :func:`criteria` divides a run's by its baseline's (the
 uncontrolled or passive run on the same record and intensity).
 
 Notation (Ohtori et al. 2004, "Benchmark control problems for seismically excited
-nonlinear buildings", J. Eng. Mech. 130(4), numbered as reatool's issue 13): peaks over
-the run's samples t and over the stories i (drifts d_i, heights h_i), the floors i
-(every level: absolute accelerations a_i, displacements x_i and velocities v_i relative
-to the ground) and the dampers l (forces f_l, strokes s_l, powers p_l = f_l s_l');
-‖y‖ = sqrt(mean of y² over the samples); W = g × the total mass of the structure,
-dampers included (not the rotors' reflected inertia); a "b" superscript is the baseline.
+nonlinear buildings", J. Eng. Mech. 130(4), numbered as in reatool): peaks over the
+run's samples t and over the stories i (drifts d_i, heights h_i), the floors i (every
+level: absolute accelerations a_i, displacements x_i and velocities v_i relative to the
+ground) and the dampers l (forces f_l: the input of a damper without an actuator, with
+one the force F the ball screw transmits — η n Te motoring, n Te/η_b back-driven, n Te
+at η = 1; strokes s_l; powers p_l: the drive's power, f_l s_l' without an actuator, the
+machine's Te θ' with one, which with a lossy screw, η < 1, exceeds f_l s_l' by the
+screw's loss); ‖y‖ = sqrt(mean of y² over the samples); W the seismic weight, by
+default (``weight = "total"``) g × the total mass of the structure, dampers included
+(not the rotors' reflected inertia), with ``weight = "structure"`` g × the masses of
+the levels only, without the dampers (Ohtori et al.'s W, the building's weight); a "b"
+superscript is the baseline: by default the study's passive run (the dampers in place,
+not actuated), with an evaluation's ``baseline = "uncontrolled"`` the building with
+its dampers removed (Ohtori et al.'s uncontrolled structure), so that the criteria
+compare with the papers' tables.
 
 - J1 = max|d_i/h_i| / (J1)ᵇ; J4 = max_i ‖d_i/h_i‖ / ᵇ — a model without heights on every
   story uses the drifts d_i (``responses["uses_heights"]`` is False and the
@@ -328,7 +337,8 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
           if dampers else np.zeros((n_steps, 0)))
     energy = result_energy(result, plant, p)
     t_f = float(result.t[-1] + result.dt)
-    mass = sum(lv.mass for lv in levels) + sum(dm.mass for dm in dampers)
+    structure = sum(lv.mass for lv in levels)
+    mass = structure + sum(dm.mass for dm in dampers)
     kind = getattr(controller, "kind", "passive") if controller is not None else "passive"
     return {
         "uses_heights": uses_heights,
@@ -349,6 +359,7 @@ def run_responses(result, plant, controller=None, p=None) -> dict:
         "disp_peak": float(_peak(disp).max()),
         "vel_peak": float(_peak(vel).max()),
         "weight": float(G0 * mass),
+        "structure_weight": float(G0 * structure),
         "duration": t_f,
         "n_actuated": int(np.count_nonzero(_peak(f) > 0.0)) if dampers else 0,
         "n_measured": 0 if controller is None else measured_count(controller, plant),
@@ -411,18 +422,23 @@ def _electrical(acc: dict | None) -> dict[str, float | None]:
             "E4": float(acc["unmet"])}
 
 
-def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
-             ) -> dict[str, float | None]:
+def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None, *,
+             weight: str = "total") -> dict[str, float | None]:
     """The criteria of a run (its :func:`run_responses`) against its baseline's.
 
     Parameters
     ----------
     run, baseline : dict
         :func:`run_responses` of the run and of the baseline run on the same record and
-        intensity.
+        intensity (the baseline: the passive run, or the building without its dampers
+        for Ohtori et al.'s normalisation — its responses are those of its own plant).
     names : sequence of str, optional
         The criteria wanted (default :func:`criterion_names` with the wind set, the
         electrical account and the store sizes).
+    weight : {"total", "structure"}
+        The seismic weight W of J11, J13 and J14: g × every mass, dampers included
+        (the default), or g × the levels' masses without the dampers (the benchmark
+        papers' building weight).
 
     Returns
     -------
@@ -443,8 +459,13 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
     >>> sorted(j), all(v > 0 for v in j.values())
     (['J1', 'J2'], True)
     """
+    if weight not in ("total", "structure"):
+        raise InputError(f"expected \"total\" or \"structure\", got {weight!r}",
+                         key="weight")
     r, b = run, baseline
-    W = r["weight"]
+    W = r["weight"] if weight == "total" else r.get("structure_weight")
+    if W is None:  # responses stored before the structure's weight was recorded
+        W = math.nan
     vb = b["vel_peak"] * W
     rms_a = _floorwise(r["acc_rms_floors"], b["acc_rms_floors"])
     rms_x = _floorwise(r["disp_rms_floors"], b["disp_rms_floors"])

@@ -79,8 +79,14 @@ def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
     ex = ctx.excitations(params["record"], params["scale"])
     st = ctx.study
     try:
-        if ctx.setup.one_by_one:
+        if ctx.setup.one_by_one and not ctx.uncontrolled(name):
             return {"status": "ok", "reason": "", "responses": _as_study_run(ctx, name, ex)}
+        if ctx.uncontrolled(name):  # the building without its dampers, on its own
+            c = ctx.designed(name)
+            res = ClosedLoop(ctx.plant_of(name), c, ctx.options(ctx.duration(ex)),
+                             nonlinear=st.nonlinear).run(ex)
+            return {"status": "ok", "reason": "",
+                    "responses": run_responses(res, ctx.plant_of(name), c)}
         if ctx.per_record(name):
             c = ctx.designed(name, ex)
             res = ClosedLoop(st.plant, c, ctx.options(ctx.duration(ex)),
@@ -88,7 +94,8 @@ def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
         else:
             c, loop = _loop(ctx, name, loops)
             res = run_batch(loop, [ex], durations=[ctx.duration(ex)])[0]
-        return {"status": "ok", "reason": "", "responses": run_responses(res, st.plant, c)}
+        return {"status": "ok", "reason": "",
+                "responses": run_responses(res, ctx.plant_of(name), c)}
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, not raised
         reason = _reason(exc)
         if repr(name) not in reason:
@@ -104,7 +111,7 @@ def _loop(ctx, name: str, loops: dict):
         st = ctx.study
         longest = max([st.options.duration] + [ctx.duration([r])
                                                 for r in ctx.base_records.values()])
-        loops[name] = (c, ClosedLoop(st.plant, c, ctx.options(longest),
+        loops[name] = (c, ClosedLoop(ctx.plant_of(name), c, ctx.options(longest),
                                      nonlinear=st.nonlinear))
     return loops[name]
 
@@ -119,12 +126,12 @@ def _batch(ctx, name: str, items: list[tuple[int, dict]], loops: dict) -> dict[i
                 for pid, _ in items}
     sets = [ctx.excitations(p["record"], p["scale"]) for _, p in items]
     durations = [ctx.duration(ex) for ex in sets]
-    st = ctx.study
+    plant = ctx.plant_of(name)
     try:
         results = run_batch(loop, sets, durations=durations)
     except Exception:  # noqa: BLE001 - find which runs fail, one by one
         return {pid: _run_one(ctx, name, params, loops) for pid, params in items}
-    return {pid: {"status": "ok", "reason": "", "responses": run_responses(res, st.plant, c)}
+    return {pid: {"status": "ok", "reason": "", "responses": run_responses(res, plant, c)}
             for (pid, _), res in zip(items, results, strict=True)}
 
 
@@ -141,7 +148,7 @@ def run_points(setup: EvaluationSetup, items: list[tuple[int, dict]]) -> list[di
     loops: dict = {}
     by: dict[str, dict[int, dict]] = {}
     for name in setup.controllers:
-        if setup.one_by_one or ctx.per_record(name):
+        if (setup.one_by_one and not ctx.uncontrolled(name)) or ctx.per_record(name):
             by[name] = {pid: _run_one(ctx, name, params, loops) for pid, params in items}
         else:
             by[name] = _batch(ctx, name, items, loops)
@@ -161,7 +168,8 @@ def _record(setup: EvaluationSetup, pid: int, params: dict, runs: dict[str, dict
             entry["status"] = "failed"
             entry["reason"] = f"the baseline run failed ({base['reason']})"
         if entry["status"] == "ok":
-            entry["criteria"] = criteria_of(r["responses"], base["responses"], setup.criteria)
+            entry["criteria"] = criteria_of(r["responses"], base["responses"], setup.criteria,
+                                            weight=setup.weight)
             for j, v in entry["criteria"].items():
                 rows.append({"controller": name, "criterion": j,
                              "value": None if v is None or not math.isfinite(v) else v,

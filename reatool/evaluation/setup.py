@@ -6,7 +6,13 @@ suite at every intensity factor ("points": record × scale).  The study file may
 - ``baseline = "NAME"``: the controller the criteria are normalised by (default: the
   study's first ``passive`` controller, else an added passive run of the same model, the
   dampers with no actuation, named ``passive`` — ``baseline`` if the study already has
-  a controller of that name);
+  a controller of that name); ``baseline = "uncontrolled"``: an added run of the
+  building with its dampers removed (Ohtori et al. 2004's uncontrolled structure, the
+  normalisation of the benchmark papers; not with ``[[event]]`` tables, and refused
+  where a controller of the study is named ``uncontrolled``);
+- ``weight = "total" | "structure"``: the seismic weight W of J11, J13, J14 — g × every
+  mass, dampers included (``"total"``, the default), or g × the levels' masses without
+  the dampers (``"structure"``, the papers' building weight);
 - ``tail = 5.0``: free vibration after each record's end (model time unit; default 5 s);
 - ``suite = "…"``: the default suite (a suite file, an AT2 directory,
   ``fema-p695:far-field``…; relative to the study file);
@@ -51,18 +57,23 @@ from reatool.excitation import GroundRecord, Wind, scaled_excitation
 from reatool.excitation.scaling import scale_list
 from reatool.excitation.suite import RecordSuite, load_suite
 from reatool.simulate import RunOptions, design
+from reatool.simulate.disturbance import record_step_notes
 from reatool.simulate.memory import require_run_memory
 from reatool.study import Study, load_study
 from reatool.study.sizing import SizingSpec, sizing_spec
 from reatool.units import to_si
 
 __all__ = ["EvaluationSetup", "EvaluationContext", "prepare_evaluation", "context",
-           "DEFAULT_TAIL", "STUDY_EXCITATION"]
+           "DEFAULT_TAIL", "STUDY_EXCITATION", "UNCONTROLLED", "WEIGHTS"]
 
 DEFAULT_TAIL = 5.0
 """Free vibration after each record [s]."""
 STUDY_EXCITATION = "study"
 """The record name of a study's own excitations evaluated as a suite of one."""
+UNCONTROLLED = "uncontrolled"
+"""The ``baseline`` of the building with its dampers removed."""
+WEIGHTS = ("total", "structure")
+"""The seismic weights of the criteria (``weight``): every mass, or the levels' only."""
 
 
 @dataclass
@@ -104,6 +115,11 @@ class EvaluationSetup:
     pairs : dict
         Plan models: point name → the two records of a pair of components run together
         (the first along x, the second along y); empty for planar models.
+    uncontrolled_baseline : bool
+        Whether the baseline is the building with its dampers removed
+        (``baseline = "uncontrolled"``).
+    weight : str
+        The seismic weight of J11, J13, J14: ``"total"`` or ``"structure"``.
     """
 
     study_path: str
@@ -122,6 +138,8 @@ class EvaluationSetup:
     events: bool = False
     storage: list[str] = field(default_factory=list)
     pairs: dict[str, list[str]] = field(default_factory=dict)
+    uncontrolled_baseline: bool = False
+    weight: str = "total"
 
     @property
     def one_by_one(self) -> bool:
@@ -139,7 +157,8 @@ class EvaluationSetup:
                 "paths": ["record", "scale"], "points": self.points,
                 "controllers": self.controllers, "baseline": self.baseline,
                 "criteria": self.criteria, "tail": self.tail, "inputs": self.inputs,
-                "notes": self.notes, **({"pairs": self.pairs} if self.pairs else {})}
+                "notes": self.notes, **({"pairs": self.pairs} if self.pairs else {}),
+                **({"weight": self.weight} if self.weight != "total" else {})}
 
     @property
     def token(self) -> str:
@@ -164,6 +183,35 @@ def _tail(study: Study) -> float:
               file=None if study.path is None else str(study.path))
     if not (math.isfinite(v) and v >= 0.0):
         raise InputError(f"must not be negative, got {study.raw['tail']!r}", study.path, "tail")
+    return v
+
+
+def _record_step_notes(study: Study, suite: RecordSuite | None, tail: float) -> list[str]:
+    """A note where records of the suite have samples inside the runs' integration steps
+    (:func:`reatool.simulate.disturbance.record_step_notes`)."""
+    if suite is None:
+        return []
+    opt = study.options
+    off = []
+    for r in suite.records:
+        n = max(1, math.ceil((r.end + tail) / opt.Ts - 1e-9))
+        if record_step_notes([r], replace(opt, duration=n * opt.Ts)):
+            off.append(r)
+    if not off:
+        return []
+    steps = ", ".join(f"{d:g}" for d in sorted({r.dt for r in off}))
+    return [f"{len(off)} of the suite's {len(suite.records)} records (steps {steps} s; "
+            f"first {off[0].name}) have samples inside the runs' {opt.dt:g} s steps: such a "
+            "step reads the record as the quadratic with its mean over the step, not "
+            "exactly (a dt that divides every record's step and start steps them exactly)"]
+
+
+def _weight(study: Study) -> str:
+    v = study.raw.get("weight", "total")
+    if v not in WEIGHTS:
+        raise InputError(f"expected \"total\" (every mass, dampers included) or "
+                         f"\"structure\" (without the dampers), got {v!r}", study.path,
+                         "weight")
     return v
 
 
@@ -249,7 +297,18 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
     rs = _load_suite(st, spec, key)
     names = [c.name for c in st.controllers]
     base = _string(st, "baseline")
-    if base is not None and base not in names:
+    uncontrolled = base == UNCONTROLLED
+    if uncontrolled and UNCONTROLLED in names:
+        raise InputError(f"a controller of the study is named {UNCONTROLLED!r}, the name of "
+                         "the building without its dampers; rename it", file, "baseline")
+    if uncontrolled and st.events:
+        raise InputError("the uncontrolled baseline (the building without its dampers) does "
+                         "not run the study's [[event]] tables; name a controller as the "
+                         "baseline", file, "baseline")
+    if uncontrolled and not st.model.dampers:
+        raise InputError("the model has no dampers to remove (the uncontrolled baseline is "
+                         "the building without them)", file, "baseline")
+    if base is not None and not uncontrolled and base not in names:
         raise InputError(f"no controller named {base!r} in the study (controllers: "
                          f"{', '.join(names)})", file, "baseline")
     passive = False
@@ -291,6 +350,14 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
         crit = criterion_names(wind=wind, electrical=coupled, storage=storage)
     notes = ["the study's excitations are replaced by each record of the suite"
              if rs is not None else "the study's own excitations, scaled by each intensity"]
+    tail = _tail(st)
+    _require_length(st, rs, tail)
+    notes.extend(_record_step_notes(st, rs, tail))
+    if uncontrolled:
+        notes.append("the baseline is the building with its dampers removed (uncontrolled)")
+    weight = _weight(st)
+    if weight == "structure":
+        notes.append("W (J11, J13, J14) is the weight of the structure without the dampers")
     if pairs:
         notes.append(f"plan model: each of the suite's {len(pairs)} pairs of components runs "
                      "as one bidirectional excitation (the first component along x, the "
@@ -307,17 +374,16 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
                      f"[{sizing.window[0]:g}, {sizing.window[1]:g}]); its cases are replaced "
                      "by the records")
     order = [base] + [n for n in names if n != base]
-    tail = _tail(st)
     try:
         st.options.check_plant(st.plant, st.nonlinear)
     except InputError as exc:
         raise exc.located(file) from None
-    _require_length(st, rs, tail)
     return EvaluationSetup(study_path=file, suite=spec, scales=sc, criteria=crit,
                            baseline=base, passive_baseline=passive, controllers=order,
                            records=records, tail=tail, wind=wind,
                            inputs=_inputs(st, rs), notes=notes, coupled=coupled,
-                           events=bool(st.events), storage=storage, pairs=pairs)
+                           events=bool(st.events), storage=storage, pairs=pairs,
+                           uncontrolled_baseline=uncontrolled, weight=weight)
 
 
 def _pairs(study: Study, suite: RecordSuite, file: str, key: str | None
@@ -364,6 +430,17 @@ class EvaluationContext:
             self.base_records = {}
         self._designed: dict[str, Controller] = {}
         self.sizing = sizing_of(st) if setup.storage else None
+        self.bare_plant = (build_plant(replace(st.model, dampers=()))
+                           if setup.uncontrolled_baseline else None)
+
+    def uncontrolled(self, name: str) -> bool:
+        """Whether ``name`` is the baseline of the building without its dampers."""
+        return self.setup.uncontrolled_baseline and name == self.setup.baseline
+
+    def plant_of(self, name: str):
+        """The plant a controller runs on: the study's, or the building without its
+        dampers for the uncontrolled baseline."""
+        return self.bare_plant if self.uncontrolled(name) else self.study.plant
 
     # --- records and run options ---------------------------------------------------
     def excitations(self, record: str, scale: float) -> list:
@@ -402,7 +479,8 @@ class EvaluationContext:
     def fresh(self, name: str) -> Controller:
         """A new, undesigned controller (the passive baseline or the study's table)."""
         st = self.study
-        if name == self.setup.baseline and self.setup.passive_baseline:
+        if name == self.setup.baseline and (self.setup.passive_baseline
+                                            or self.setup.uncontrolled_baseline):
             return Controller(name=name)
         i = [c.name for c in st.controllers].index(name)
         return make_controller(st.controller_tables[i], st.plant, file=st.path,
@@ -411,7 +489,8 @@ class EvaluationContext:
 
     def per_record(self, name: str) -> bool:
         """Whether the controller's design reads the excitation (designed per point)."""
-        if name == self.setup.baseline and self.setup.passive_baseline:
+        if name == self.setup.baseline and (self.setup.passive_baseline
+                                            or self.setup.uncontrolled_baseline):
             return False
         return bool(self.study.controller(name).depends_on_excitation)
 
@@ -420,11 +499,11 @@ class EvaluationContext:
         st = self.study
         if excitations is not None:
             c = self.fresh(name)
-            return design(c, st.plant, self.options(self.duration(excitations)), excitations,
-                          nonlinear=st.nonlinear)
+            return design(c, self.plant_of(name), self.options(self.duration(excitations)),
+                          excitations, nonlinear=st.nonlinear)
         if name not in self._designed:
-            self._designed[name] = design(self.fresh(name), st.plant, st.options, (),
-                                          nonlinear=st.nonlinear)
+            self._designed[name] = design(self.fresh(name), self.plant_of(name), st.options,
+                                          (), nonlinear=st.nonlinear)
         return self._designed[name]
 
 

@@ -1,7 +1,13 @@
 """Ground-acceleration records: the embedded El Centro record, PEER AT2 files, text/CSV files.
 
 A :class:`GroundRecord` is a uniformly sampled ground acceleration [m/s²] starting at time
-``start`` [s].  Readers:
+``start`` [s].  As a function of time (:meth:`GroundRecord.at`) it is its samples joined
+by straight lines (a first-order hold), with a zero sample one record step before the
+first and one after the last: zero before and after the record, rising from zero over
+the record step before its first sample and returning to zero over the record step
+after its last (a record that does not end at zero does not jump).  Runs integrate this
+signal exactly where the record's samples fall on the run's steps
+(:mod:`reatool.simulate.disturbance`).  Readers:
 
 - :func:`read_at2` — PEER NGA AT2: four header lines, the fourth holding ``NPTS`` and ``DT``
   (``NPTS= 5372, DT= .0100 SEC``, or the older ``5372 0.01 NPTS, DT``), then values in g
@@ -65,7 +71,9 @@ class GroundRecord:
     source : str
         Where it came from (citation or path).
     start : float
-        Time of the first sample [s]; the record is zero before it and after its end.
+        Time of the first sample [s].  The record is zero one record step before it and
+        one record step after its last sample, straight lines between (see the module
+        notes).
     meta : dict
         What else is known of the record (a FEMA P695 set's event, station, PGV and
         normalisation factor; see :mod:`reatool.excitation.fema`).
@@ -183,9 +191,42 @@ class GroundRecord:
         t_new = self.start + dt * np.arange(m)
         return replace(self, dt=dt, acc=np.interp(t_new, self.time, self.acc))
 
+    @property
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The times [s] and accelerations [m/s²] that :meth:`at` joins by straight lines:
+        the samples with a zero sample one step before the first and one after the last."""
+        t = self.start + self.dt * np.arange(-1, self.n + 1)
+        return t, np.concatenate([[0.0], self.acc, [0.0]])
+
     def at(self, t: np.ndarray | float) -> np.ndarray:
-        """Acceleration at times ``t`` [m/s²], linear interpolation, zero outside the record."""
-        return np.interp(np.asarray(t, dtype=float), self.time, self.acc, left=0.0, right=0.0)
+        """Acceleration at times ``t`` [m/s²]: the samples joined by straight lines, zero
+        from one record step beyond either end (:attr:`knots`).
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> rec.at([0.005, 0.01, 0.015, 0.02, 0.05]).tolist()
+        [1.5, 2.0, 1.0, 0.0, 0.0]
+        """
+        tk, ak = self.knots
+        return np.interp(np.asarray(t, dtype=float), tk, ak, left=0.0, right=0.0)
+
+    def integral(self, t: np.ndarray | float) -> np.ndarray:
+        """The integral of :meth:`at` from the record's beginning to ``t`` [m/s].
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> [round(float(v), 12) for v in rec.integral([0.0, 0.01, 1.0])]
+        [0.005, 0.02, 0.03]
+        """
+        tk, ak = self.knots
+        t = np.asarray(t, dtype=float)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * self.dt * (ak[1:] + ak[:-1]))])
+        j = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+        tau = np.clip(t - tk[j], 0.0, self.dt)
+        slope = (ak[j + 1] - ak[j]) / self.dt
+        return cum[j] + ak[j] * tau + 0.5 * slope * tau * tau
 
     # -- study files -----------------------------------------------------------------------
     @classmethod

@@ -40,8 +40,11 @@ OTHER_TOOLS = {
     "sensitivity": ("array of tables", "Sensitivities of ``reatool sensitivity`` "
                     "(:doc:`../howto/sensitivities`)."),
     "sizing": ("table", "Storage sizing of ``reatool size-storage``."),
-    "baseline": ("string", "The controller ``reatool evaluate`` normalises its criteria by "
+    "baseline": ("string", "The controller ``reatool evaluate`` normalises its criteria by, "
+                 "or ``\"uncontrolled\"``: the building without its dampers "
                  "(:doc:`../howto/evaluation`)."),
+    "weight": ("string", "The seismic weight of ``reatool evaluate``'s J11, J13, J14: "
+               "``\"total\"`` (default, dampers included) or ``\"structure\"``."),
     "tail": ("time", "Free vibration after each record of an evaluation (default 5 s)."),
     "suite": ("string", "The default record suite of ``reatool evaluate``."),
     "criteria": ("list", "The criteria ``reatool evaluate`` reports (J1–J17 …)."),

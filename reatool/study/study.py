@@ -60,6 +60,7 @@ from reatool.excitation import Wind, excitation_from_table, silent_reason
 from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
+from reatool.simulate.disturbance import record_step_notes
 from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
 from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
@@ -67,7 +68,7 @@ from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
 OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
-                              "suite", "criteria", "optimize"}
+                              "suite", "criteria", "optimize", "weight"}
 """Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
 suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
 :mod:`reatool.evaluation.setup`); kept, not validated here."""
@@ -378,6 +379,8 @@ def _warnings(file: str | None, options: RunOptions, excitations: list) -> list[
         if silent is not None:
             member, reason = silent
             out.append(str(InputError(reason, file, f"excitation[{i + 1}].{member}")))
+        for note in record_step_notes([ex], options):
+            out.append(str(InputError(note, file, f"excitation[{i + 1}]")))
     if options.delay >= options.duration:
         out.append(str(InputError(f"the actuator delay ({options.delay:g} s) is at least the "
                                   f"run's duration ({options.duration:g} s): no controller "
