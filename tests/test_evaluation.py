@@ -414,3 +414,23 @@ def test_uncontrolled_baseline_refusals(tmp_path, capsys):
     assert main(["evaluate", str(bad), "--suite", str(suite)]) == 2
     err = capsys.readouterr().err.strip()
     assert f"{bad}: weight: expected" in err and "\n" not in err
+
+
+def test_shipped_evaluation_against_the_uncontrolled_building():
+    """studies/eval_fixed8_uncontrolled.toml: the bare 8-story building is the baseline
+    (every criterion 1 for it), the passive damper alone lowers the peak drift ratio, and
+    J11 = max|f| / (g × the 8 stories' 345.6 t, the model file's masses) for LQ."""
+    study = ROOT / "studies" / "eval_fixed8_uncontrolled.toml"
+    setup, store = run_evaluation(study)
+    assert setup.uncontrolled_baseline and setup.weight == "structure"
+    (point,) = store.records.values()
+    runs = {r["controller"]: r for r in point["runs"]}
+    assert all(r["status"] == "ok" for r in runs.values())
+    assert runs["uncontrolled"]["criteria"]["J1"] == 1.0
+    assert runs["uncontrolled"]["responses"]["force_peak"] == 0.0
+    assert runs["passive"]["criteria"]["J1"] < 1.0
+    lq = runs["LQ"]
+    W = 9.80665 * 8 * 345.6e3
+    assert lq["criteria"]["J11"] == pytest.approx(lq["responses"]["force_peak"] / W,
+                                                  rel=1e-12)
+    assert lq["criteria"]["J1"] < runs["passive"]["criteria"]["J1"]

@@ -15,10 +15,11 @@ import pytest
 from scipy.linalg import expm
 
 import reatool as rt
+from reatool.control.base import Controller
 from reatool.errors import InputError
 from reatool.evaluation import prepare_evaluation
 from reatool.excitation.suite import load_suite
-from reatool.simulate import RunOptions
+from reatool.simulate import ClosedLoop, RunOptions, design
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "sdof_tmd.toml"
@@ -166,3 +167,13 @@ def test_suite_cut_shorter_than_a_record_step_is_refused(tmp_path):
     suite.write_text('max_duration = "0.05 s"\n[[record]]\nname = "elcentro"\n')
     (rec,) = load_suite(str(suite)).records
     assert rec.n == 6  # 0.05 s of a 0.01 s record: samples at 0, 0.01, …, 0.05
+
+
+def test_exact_with_bouc_wen_is_input_error_on_every_engine_entry():
+    """A loop built directly (sweeps, evaluations) refuses it as bad input too."""
+    plant = rt.build_plant(rt.load_model(MODEL))
+    opt = RunOptions(duration=1.0, dt=0.01, method="exact")
+    c = design(Controller(name="p"), plant, opt, (), nonlinear=True)
+    with pytest.raises(InputError) as err:
+        ClosedLoop(plant, c, opt, nonlinear=True).run([rt.load_record("elcentro")])
+    assert err.value.key == "method"

@@ -17,7 +17,8 @@ Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
 
 Outputs (``Plant.output_names``): per level ``<level>.drift``, ``.disp``, ``.vel``
 (relative to the ground), ``.acc`` (absolute); per damper ``.stroke``,
-``.stroke_velocity``, ``.force`` (``n·Te`` with an actuator), ``.torque``, ``.power``;
+``.stroke_velocity``, ``.force`` (the screw's transmitted force with an actuator, ``n·Te``
+at η = 1), ``.torque``, ``.power`` (the machine's ``Te θ'`` with an actuator);
 then per level ``<level>.drift_ratio`` (drift / story height, stories with a
 ``height``) and ``<level>.shear``, the force the story carries, ``c r' + k r`` (the
 Bouc–Wen restoring force where the story has one): positive with a positive drift,

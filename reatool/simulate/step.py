@@ -17,6 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from reatool.errors import InputError
 from reatool.numerics import (
     expm_mx,
     quadratic_augmented,
@@ -138,7 +139,9 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
         method = "exact" if linear else "rk4"
     if method == "exact":
         if not linear:
-            raise ValueError("exact discretisation needs a linear plant (linear_view)")
+            raise InputError("\"exact\" needs a linear plant, and this run integrates "
+                             "Bouc-Wen hysteresis (use method = \"auto\" or \"rk4\")",
+                             key="method")
         return _exact(plant, dt, energy)
     return _rk4(plant, dt, substeps, energy)
 
