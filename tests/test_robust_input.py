@@ -376,8 +376,6 @@ def test_bouc_wen_region_is_where_nu_stays_bounded(tmp_path: Path):
      "the record starts at 12 s"),
     (_ground(record='"elcentro"', start="-100.0"), "", "excitation[1].start",
      "before the run starts"),
-    (WIND, "delay = 10.0", "delay", "no controller ever acts"),
-    (WIND, "delay = 12.0", "delay", "at least the run's duration (10 s)"),
 ])
 def test_warnings(excitation, extra, key, reason, tmp_path: Path):
     path = tmp_path / "s.toml"
@@ -385,6 +383,15 @@ def test_warnings(excitation, extra, key, reason, tmp_path: Path):
     (warning,) = load_study(path).warnings
     assert warning.startswith(f"{path}: {key}: ") and reason in warning, warning
     assert "\n" not in warning
+
+
+@pytest.mark.parametrize("delay", ["10.0", "12.0"])
+def test_a_delay_that_outlasts_the_run_is_refused(delay, tmp_path: Path):
+    path = tmp_path / "s.toml"
+    path.write_text(_study(WIND, f"delay = {delay}"), encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        load_study(path)
+    assert str(info.value).startswith(f"{path}: delay: ") and "ever act" in info.value.reason
 
 
 def test_no_warnings_for_ordinary_settings(tmp_path: Path):
