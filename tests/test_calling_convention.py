@@ -133,9 +133,9 @@ def test_simulate_refuses_no_excitation_and_bad_vectors(plant):
         rt.simulate(plant, rt.passive(plant), None, **run)
     with pytest.raises(rt.InputError, match="controller"):
         rt.simulate(plant, None, [], **run)
-    with pytest.raises(rt.InputError, match=r"x0: expected 4 numbers"):
+    with pytest.raises(rt.InputError, match=r"x0: expected 4 values"):
         rt.simulate(plant, rt.passive(plant), [], x0=[0.1, 0.0], **run)
-    with pytest.raises(rt.InputError, match=r"x0: entry 1 is not finite"):
+    with pytest.raises(rt.InputError, match=r"x0: 1 NaN or infinite value\(s\) \(first: tmd.z"):
         rt.simulate(plant, rt.passive(plant), [], x0=[0.1, math.nan, 0, 0], **run)
     with pytest.raises(rt.InputError, match=r"p: expected \d+ numbers"):
         rt.simulate(plant, rt.passive(plant), [], p=[1.0], **run)

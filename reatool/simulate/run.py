@@ -19,7 +19,7 @@ from reatool.simulate.memory import require_run_memory
 from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
 
-__all__ = ["simulate", "run_options", "excitation_list", "vector"]
+__all__ = ["simulate", "run_options", "excitation_list", "vector", "initial_state"]
 
 
 def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
@@ -69,6 +69,40 @@ def excitation_list(excitations: Any) -> list:
     return list(excitations)
 
 
+def initial_state(plant, x0) -> np.ndarray | None:
+    """``x0`` checked: one finite value per state of the plant (None: at rest).
+
+    Parameters
+    ----------
+    plant : Plant
+    x0 : array-like or None
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Keyed ``x0``: not numbers, the wrong length, NaN or infinite entries.
+    """
+    if x0 is None:
+        return None
+    try:
+        x = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"expected {plant.n_x} numbers (the state), got {x0!r}",
+                         key="x0") from None
+    if x.size != plant.n_x:
+        raise InputError(f"expected {plant.n_x} values (one per state: "
+                         f"{', '.join(plant.state_names)}), got {x.size}", key="x0")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InputError(f"{bad.size} NaN or infinite value(s) (first: "
+                         f"{plant.state_names[bad[0]]} = {x[bad[0]]})", key="x0")
+    return x
+
+
 def simulate(plant: Plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
@@ -115,7 +149,9 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
     ------
     InputError
         A run that needs more memory than the machine has available
-        (:func:`reatool.simulate.memory.require_run_memory`), and bad options.
+        (:func:`reatool.simulate.memory.require_run_memory`), bad options (also
+        :meth:`RunOptions.check_plant`: ``method = "exact"`` with hysteresis), an
+        ``x0`` of the wrong length or with NaN or infinite entries.
 
     Examples
     --------
@@ -138,8 +174,9 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    options.check_plant(plant, nonlinear)
     p = vector(p, len(plant.p0), "p", "the plant's parameters (plant.param_names)")
-    x0 = vector(x0, plant.n_x, "x0", "the plant's states (plant.state_names)")
+    x0 = initial_state(plant, x0)
     if isinstance(events, Event):
         events = [events]
     excitations = excitation_list(excitations)
