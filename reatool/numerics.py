@@ -6,11 +6,13 @@
   (for energies over a sample);
 - :func:`zoh_quadratic`: the exact step of ``x' = A x + B u + H w`` with ``u`` held and
   ``w`` the quadratic through its values at the start, middle and end of the step;
-- :func:`care`: the stabilising solution of the continuous algebraic Riccati equation
-  (scipy's for small systems; the Hamiltonian's ordered Schur form refined by
-  Newton–Kleinman steps for large ones);
-- :func:`dare_gain`: the discrete LQR gain from the discrete algebraic Riccati equation,
-  with the Riccati recursion as an optional fallback;
+- :func:`solve_care`, :func:`care`: the stabilising solution of the continuous algebraic
+  Riccati equation (balanced; scipy's for small systems, the Hamiltonian's ordered Schur
+  form for large ones, refined by Newton–Kleinman steps to convergence and accepted only
+  with a small residual and a stabilising gain), with the path it took;
+- :func:`solve_dare`, :func:`dare_gain`: the same for the discrete algebraic Riccati
+  equation, and the discrete LQR gain (with the Riccati recursion as an optional
+  fallback);
 - :func:`expm_mx`: the matrix exponential of a CasADi MX matrix (scaling and squaring of
   a Taylor series), differentiable in its entries;
 - :func:`compile_function`, :func:`compile_shared`: a CasADi Function or C source
@@ -41,13 +43,15 @@ import scipy.linalg as sla
 from reatool.cachedir import cache_directory as _cache_directory
 from reatool.errors import ComputationError, InputError
 
-__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
+__all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "solve_care", "solve_dare",
+           "dare_gain", "expm_mx",
            "jit_options", "blas_threads", "compile_function", "compile_shared",
            "load_compiled", "cache_directory", "compiler_available"]
 
 CARE_SMALL = 64
-"""Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
-extended pencil); larger ones the Hamiltonian's Schur form with Newton refinement."""
+"""Systems up to this many states start from scipy's ``solve_continuous_are`` (QZ of the
+extended pencil); larger ones from the balanced Hamiltonian's Schur form (see
+:func:`solve_care`)."""
 
 
 def _check_sample_time(sample_time: float) -> float:
@@ -193,63 +197,334 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
     return out
 
 
-def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
-    """Stabilising solution ``P`` of ``A'P + PA - (PB + N) R⁻¹ (B'P + N') + Q = 0``.
+EPS = float(np.finfo(float).eps)
 
-    Up to :data:`CARE_SMALL` states: :func:`scipy.linalg.solve_continuous_are`.  Above,
-    where scipy's QZ of the ``2n + m`` pencil costs seconds and loses digits, the
-    ordered real Schur form of the ``2n`` Hamiltonian (Laub's method: ``P = U21 U11⁻¹``)
-    is refined by Newton–Kleinman steps (one Lyapunov equation each) until the residual
-    stops decreasing (each step solved for the correction, so that the Lyapunov solver's
-    error scales with it): faster and more accurate (on a 402-state building scipy's
-    gain was off by 0.25 %; the refined solution satisfies the equation to 2e-13 of its
-    largest term).
+RICCATI_ACCEPT = 1e-8
+"""The largest residual a Riccati solution is accepted with (:func:`solve_care`,
+:func:`solve_dare`): the equation's residual relative to the sum of its terms'
+magnitudes, entry by entry — a backward error, invariant under a scaling of the states
+or of the weights (the solution is exact for weights changed by this fraction of the
+terms)."""
+
+NEWTON_STEPS = 60
+"""At most this many Newton steps refine a Riccati solution (far from the solution each
+step about halves the error; near it each doubles the correct digits)."""
+
+
+def _relative(F: np.ndarray, scale: np.ndarray) -> float:
+    """``max |F_ij| / scale_ij`` (0/0 read as 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(F == 0, 0.0, np.abs(F) / scale)
+    return float(r.max()) if r.size else 0.0
+
+
+def _hamiltonian_scaling(A: np.ndarray, G: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Powers of two ``d`` that balance the Hamiltonian ``[[A, −G], [−Q, −A']]`` by the
+    symplectic similarity ``diag(d, 1/d)`` (Benner's balancing, as scipy's solvers do):
+    the states ``x = diag(1/d) x̃`` give ``Ã = D A D⁻¹``, ``G̃ = D G D``, ``Q̃ = D⁻¹ Q D⁻¹``,
+    ``P = D P̃ D`` with ``D = diag(d)`` — the state and weight scales equalised, which
+    the Schur form and the Lyapunov solves need when the weights span many decades."""
+    n = A.shape[0]
+    M = np.abs(np.block([[A, G], [Q, A.T]]))
+    np.fill_diagonal(M, 0.0)
+    if not np.any(M):
+        return np.ones(n)
+    _, (s, _) = sla.matrix_balance(M, separate=True, permute=False)
+    ls = np.log2(s)
+    return 2.0 ** np.round(0.5 * (ls[n:] - ls[:n]))
+
+
+def _care_function(A: np.ndarray, G: np.ndarray, Q: np.ndarray, P: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``F(P) = A'P + PA − PGP + Q`` and the sum of its terms' magnitudes, entry by entry."""
+    AtP, PG = A.T @ P, P @ G
+    F = AtP + AtP.T - PG @ P + Q
+    M = np.abs(A).T @ np.abs(P)
+    return 0.5 * (F + F.T), M + M.T + np.abs(PG) @ np.abs(P) + np.abs(Q)
+
+
+def _care_newton(A: np.ndarray, G: np.ndarray, Q: np.ndarray, P: np.ndarray
+                 ) -> tuple[np.ndarray, float, int]:
+    """Newton–Kleinman steps from ``P`` until the residual stops decreasing.
+
+    Each step solves ``(A − GP)' D + D (A − GP) = −F(P)`` for the correction ``D`` (the
+    Lyapunov solver's error then scales with ``D``, not with ``P``).  The first step may
+    raise the residual (the start is not a Newton iterate); a later step that no longer
+    gains a factor 2 ends the iteration (the rounding floor).
+
+    Returns
+    -------
+    P : ndarray
+        The iterate with the smallest residual.
+    residual : float
+        Its residual (:data:`RICCATI_ACCEPT`'s measure).
+    steps : int
+        The Newton steps taken.
+    """
+    F, scale = _care_function(A, G, Q, P)
+    r = _relative(F, scale)
+    best, r_best, prev, steps = P, r, r, 0
+    while steps < NEWTON_STEPS and r > 4 * EPS:
+        try:
+            D = sla.solve_continuous_lyapunov((A - G @ P).T, -F)
+        except (np.linalg.LinAlgError, ValueError):
+            break
+        X = P + 0.5 * (D + D.T)
+        Fx, sx = _care_function(A, G, Q, X)
+        rx = _relative(Fx, sx)
+        if not np.isfinite(rx):
+            break
+        steps += 1
+        P, F, r = X, Fx, rx
+        if r < r_best:
+            best, r_best = P, r
+        if steps > 1 and r > 0.5 * prev:
+            break
+        prev = r
+    return best, r_best, steps
+
+
+def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
+               ) -> tuple[np.ndarray, dict]:
+    """Certified stabilising solution of ``A'P + PA − (PB + N) R⁻¹ (B'P + N') + Q = 0``.
+
+    The problem is balanced first (:func:`_hamiltonian_scaling`: weights such as
+    ``Q = 1e8`` on displacements and ``R = 1e-6`` on a force, SI, span 14 decades).
+    Above :data:`CARE_SMALL` states the start is the balanced Hamiltonian's ordered
+    real Schur form (Laub's method, ``P = U21 U11⁻¹``; scipy's QZ of the ``2n + m``
+    pencil costs seconds there and loses digits); up to it, and wherever that start
+    fails, :func:`scipy.linalg.solve_continuous_are`.  A start is refined by
+    Newton–Kleinman steps to convergence (scipy's only when its residual is above
+    :data:`RICCATI_ACCEPT`) and accepted only with a residual below
+    :data:`RICCATI_ACCEPT` and a stabilising gain (``A − B K`` Hurwitz).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    Q : array_like, shape (n, n)
+    R : array_like, shape (m, m)
+    N : array_like, shape (n, m), optional
+        Cross weight.
+
+    Returns
+    -------
+    P : ndarray, shape (n, n)
+    info : dict
+        ``method`` (``"schur+newton"``, ``"scipy"`` or ``"scipy+newton"``: the start and
+        whether Newton steps refined it), ``residual`` (of the returned ``P``, the
+        measure of :data:`RICCATI_ACCEPT`), ``newton_steps``.
 
     Raises
     ------
-    numpy.linalg.LinAlgError, ValueError
-        No stabilising solution (as scipy's solver).
+    numpy.linalg.LinAlgError
+        No stabilising solution that the residual certifies.
     """
     A, B, Q, R = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, Q, R))
     n = A.shape[0]
-    if n <= CARE_SMALL:
-        return sla.solve_continuous_are(A, B, Q, R, s=N)
+    A0, B0, Q0, R0, N0 = A, B, Q, R, N
     if N is not None:  # u = v - R⁻¹N'x removes the cross weight
         N = np.asarray(N, float).reshape(n, -1)
         RiNt = np.linalg.solve(R, N.T)
         A, Q = A - B @ RiNt, Q - N @ RiNt
+    Q = 0.5 * (Q + Q.T)
     G = B @ np.linalg.solve(R, B.T)
-    H = np.block([[A, -G], [-Q, -A.T]])
-    _, U, sdim = sla.schur(H, sort="lhp")
-    if sdim != n:
-        raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary axis")
-    P = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+    G = 0.5 * (G + G.T)
+    d = _hamiltonian_scaling(A, G, Q)
+    As, Gs, Qs = d[:, None] * A / d[None, :], G * np.outer(d, d), Q / np.outer(d, d)
 
-    def residual(P: np.ndarray) -> np.ndarray:
-        return A.T @ P + P @ A - P @ G @ P + Q
+    def scipy_start() -> np.ndarray:
+        return sla.solve_continuous_are(A0, B0, Q0, R0, s=N0)
 
-    P = 0.5 * (P + P.T)
-    Rp = residual(P)
-    res = float(np.abs(Rp).max())
-    for _ in range(4):
-        # Newton–Kleinman in correction form: (A - G P)' D + D (A - G P) = -F(P),
-        # P + D (the same step as solving for P + D directly, but the Lyapunov
-        # solver's error scales with the small correction D, not with P: the
-        # residual reaches a lower rounding floor)
-        Acl = A - G @ P
-        D = sla.solve_continuous_lyapunov(Acl.T, -Rp)
+    def schur_start() -> np.ndarray:
+        H = np.block([[As, -Gs], [-Qs, -As.T]])
+        _, U, sdim = sla.schur(H, sort="lhp")
+        if sdim != n:
+            raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary "
+                                        "axis")
+        Ps = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+        return np.outer(d, d) * Ps
+
+    starts = ([("scipy", scipy_start), ("schur", schur_start)] if n <= CARE_SMALL else
+              [("schur", schur_start), ("scipy", scipy_start)])
+    found: list[str] = []
+    for name, start in starts:
+        try:
+            P = start()
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            found.append(f"{name}: {exc}")
+            continue
+        if not np.all(np.isfinite(P)):
+            found.append(f"{name}: not finite")
+            continue
+        P = 0.5 * (P + P.T)
+        steps = 0
+        r = _relative(*_care_function(A, G, Q, P))
+        if name == "schur" or not r <= RICCATI_ACCEPT:
+            Ps, r, steps = _care_newton(As, Gs, Qs, P / np.outer(d, d))
+            P = np.outer(d, d) * Ps
+            P = 0.5 * (P + P.T)
+            r = _relative(*_care_function(A, G, Q, P))
+        if not (r <= RICCATI_ACCEPT and np.all(np.isfinite(P))):
+            found.append(f"{name}: residual {r:.2g}")
+            continue
+        if np.linalg.eigvals(A - G @ P).real.max() >= 0:
+            found.append(f"{name}: not stabilising")
+            continue
+        method = "schur+newton" if name == "schur" else (
+            "scipy+newton" if steps else "scipy")
+        return P, {"method": method, "residual": r, "newton_steps": steps}
+    raise np.linalg.LinAlgError("no stabilising solution certified ("
+                                + "; ".join(found) + f"; accepted up to {RICCATI_ACCEPT:g})")
+
+
+def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
+    """Stabilising solution ``P`` of ``A'P + PA - (PB + N) R⁻¹ (B'P + N') + Q = 0``.
+
+    :func:`solve_care`'s solution (without its report).
+
+    Parameters
+    ----------
+    A, B, Q, R, N : array_like
+        As for :func:`solve_care`.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        No certified stabilising solution.
+    """
+    return solve_care(A, B, Q, R, N)[0]
+
+
+def _dare_function(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                   M: np.ndarray, P: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F(P) = A'PA − P − (A'PB + M)(R + B'PB)⁻¹(B'PA + M') + Q``, the sum of its terms'
+    magnitudes entry by entry, and the gain ``K = (R + B'PB)⁻¹(B'PA + M')``."""
+    PA, PB = P @ A, P @ B
+    L = A.T @ PB + M
+    K = np.linalg.solve(R + B.T @ PB, L.T)
+    F = A.T @ PA - P - L @ K + Q
+    scale = (np.abs(A).T @ (np.abs(P) @ np.abs(A)) + np.abs(P) + np.abs(L) @ np.abs(K)
+             + np.abs(Q))
+    return 0.5 * (F + F.T), scale, K
+
+
+def _dare_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                 M: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, float, int]:
+    """Newton (Hewer) steps for the DARE from ``P``, as :func:`_care_newton`: each solves
+    ``Acl' D Acl − D + F(P) = 0`` with ``Acl = A − B K(P)`` for the correction ``D``."""
+    F, scale, K = _dare_function(A, B, Q, R, M, P)
+    r = _relative(F, scale)
+    best, r_best, prev, steps = P, r, r, 0
+    while steps < NEWTON_STEPS and r > 4 * EPS:
+        try:
+            D = sla.solve_discrete_lyapunov((A - B @ K).T, F)
+        except (np.linalg.LinAlgError, ValueError):
+            break
         X = P + 0.5 * (D + D.T)
-        Rx = residual(X)
-        r = float(np.abs(Rx).max())
-        if not np.isfinite(r) or r >= res:
+        try:
+            Fx, sx, Kx = _dare_function(A, B, Q, R, M, X)
+        except np.linalg.LinAlgError:
             break
-        converging = r < 0.01 * res  # still quadratic: another step gains digits
-        P, Rp, res = X, Rx, r
-        if not converging:  # at the rounding floor (each step a Lyapunov solve, ~n³)
+        rx = _relative(Fx, sx)
+        if not np.isfinite(rx):
             break
-    if not np.all(np.isfinite(P)) or np.linalg.eigvals(A - G @ P).real.max() >= 0:
-        raise np.linalg.LinAlgError("no stabilising solution")
-    return P
+        steps += 1
+        P, F, K, r = X, Fx, Kx, rx
+        if r < r_best:
+            best, r_best = P, r
+        if steps > 1 and r > 0.5 * prev:
+            break
+        prev = r
+    return best, r_best, steps
+
+
+def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
+               ) -> tuple[np.ndarray, dict]:
+    """Certified stabilising solution of the discrete algebraic Riccati equation
+    ``A'PA − P − (A'PB + M)(R + B'PB)⁻¹(B'PA + M') + Q = 0``.
+
+    :func:`scipy.linalg.solve_discrete_are`'s solution, of the problem as given and,
+    where that fails, of the problem balanced (:func:`_hamiltonian_scaling`); refined
+    by Newton (Hewer) steps where its residual is above :data:`RICCATI_ACCEPT`, and
+    accepted only with a residual below it and a stabilising gain (``A − B K`` inside
+    the unit circle).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    Q : array_like, shape (n, n)
+    R : array_like, shape (m, m)
+    M : array_like, shape (n, m), optional
+        Cross weight.
+
+    Returns
+    -------
+    P : ndarray, shape (n, n)
+    info : dict
+        ``method`` (``"scipy"``, ``"scipy+newton"``, ``"scipy balanced"`` or
+        ``"scipy balanced+newton"``), ``residual``, ``newton_steps`` (as
+        :func:`solve_care`'s).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        No stabilising solution that the residual certifies.
+    """
+    A, B, Q, R = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, Q, R))
+    n, m = B.shape
+    Mz = np.zeros((n, m)) if M is None else np.asarray(M, float).reshape(n, m)
+    Q = 0.5 * (Q + Q.T)
+    G = B @ np.linalg.solve(R, B.T)
+    d = _hamiltonian_scaling(A, 0.5 * (G + G.T), Q)
+    dd = np.outer(d, d)
+    As, Bs, Qs, Ms = d[:, None] * A / d[None, :], d[:, None] * B, Q / dd, Mz / d[:, None]
+
+    def plain() -> np.ndarray:
+        return sla.solve_discrete_are(A, B, Q, R, s=M if M is None else Mz)
+
+    def balanced() -> np.ndarray:
+        return dd * sla.solve_discrete_are(As, Bs, Qs, R, s=Ms)
+
+    found: list[str] = []
+    for name, start in (("scipy", plain), ("scipy balanced", balanced)):
+        try:
+            P = start()
+            if not np.all(np.isfinite(P)):
+                raise ValueError("not finite")
+            P = 0.5 * (P + P.T)
+            F, scale, _ = _dare_function(A, B, Q, R, Mz, P)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            found.append(f"{name}: {exc}")
+            continue
+        r, steps = _relative(F, scale), 0
+        if not r <= RICCATI_ACCEPT:
+            Ps, r, steps = _dare_newton(As, Bs, Qs, R, Ms, P / dd)
+            P = dd * Ps
+            P = 0.5 * (P + P.T)
+            try:
+                F, scale, _ = _dare_function(A, B, Q, R, Mz, P)
+            except np.linalg.LinAlgError as exc:
+                found.append(f"{name}: {exc}")
+                continue
+            r = _relative(F, scale)
+        if not (r <= RICCATI_ACCEPT and np.all(np.isfinite(P))):
+            found.append(f"{name}: residual {r:.2g}")
+            continue
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + Mz.T)
+        if np.abs(np.linalg.eigvals(A - B @ K)).max() >= 1:
+            found.append(f"{name}: not stabilising")
+            continue
+        return P, {"method": name + ("+newton" if steps else ""), "residual": r,
+                   "newton_steps": steps}
+    raise np.linalg.LinAlgError("no stabilising solution certified ("
+                                + "; ".join(found) + f"; accepted up to {RICCATI_ACCEPT:g})")
 
 
 def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
@@ -286,9 +561,7 @@ def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
     Mc = None if M is None else np.atleast_2d(np.asarray(M, float))
     source = "dare"
     try:
-        P = sla.solve_discrete_are(A, B, Q, R, s=Mc)
-        if not np.all(np.isfinite(P)):
-            raise ValueError("non-finite solution")
+        P, _ = solve_dare(A, B, Q, R, Mc)
     except (np.linalg.LinAlgError, ValueError) as exc:
         if not recursion_fallback:
             raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "

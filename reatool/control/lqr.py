@@ -29,10 +29,10 @@ from reatool.control.basic import state_gain_law
 from reatool.control.spec import ControllerSpec
 from reatool.control.summary import feedback_summary
 from reatool.control.tunables import Tunables, add_limit_path
-from reatool.control.weights import weight_matrix
+from reatool.control.weights import definiteness_problem, weight_matrix
 from reatool.dynamics.linearize import mechanical_parameter_jacobians
 from reatool.errors import ComputationError, InputError
-from reatool.numerics import care, dare_gain
+from reatool.numerics import solve_care, solve_dare
 from reatool.numerics import zoh as c2d_zoh
 
 __all__ = ["lqr", "dlqr", "c2d_zoh", "linear_feedback", "lqr_gain_derivative",
@@ -65,15 +65,16 @@ def _weights(
         raise InputError("weights must be finite", key="Q" if not np.all(np.isfinite(Q)) else "R")
     Q = 0.5 * (Q + Q.T)
     R = 0.5 * (R + R.T)
-    if np.linalg.eigvalsh(R).min() <= 0:
-        raise InputError("the input weight must be positive definite", key="R")
+    problem = definiteness_problem(R, "pd")
+    if problem:
+        raise InputError(f"the input weight: {problem}", key="R")
     if N is not None:
         N = np.asarray(N, dtype=float).reshape(n, m)
     return Q, R, N
 
 
 def lqr(
-    A: Any, B: Any, Q: Any, R: Any, N: Any = None
+    A: Any, B: Any, Q: Any, R: Any, N: Any = None, *, report: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Continuous-time LQR gain of ``u = -K x``.
 
@@ -87,6 +88,10 @@ def lqr(
         Input weight (symmetric, positive definite).
     N : array_like, shape (n, m), optional
         Cross weight of ``2 x' N u``.
+    report : dict, optional
+        Receives the Riccati solver's report: ``method`` (the path that solved it),
+        ``residual`` (relative to the equation's terms), ``newton_steps`` (see
+        :func:`reatool.numerics.solve_care`).
 
     Returns
     -------
@@ -109,7 +114,7 @@ def lqr(
     n, m = B.shape
     Q, R, N = _weights(Q, R, N, n, m)
     try:
-        P = care(A, B, Q, R, N)
+        P, info = solve_care(A, B, Q, R, N)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ComputationError(f"LQR: the Riccati equation has no stabilising solution "
                                f"({exc})") from None
@@ -118,6 +123,8 @@ def lqr(
     eigs = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or np.max(eigs.real) >= 0:
         raise ComputationError("LQR: the design does not stabilise the plant")
+    if report is not None:
+        report.update(info)
     return K, P, eigs
 
 
@@ -130,6 +137,7 @@ def dlqr(
     H: Any = None,
     *,
     N: Any = None,
+    report: dict | None = None,
 ) -> tuple[np.ndarray, ...]:
     """LQR of the plant sampled with a zero-order hold.
 
@@ -150,6 +158,8 @@ def dlqr(
         hold and returned as a sixth element ``Hd`` (the design does not depend on it).
     N : array_like, shape (n, m), optional
         Cross weight of ``2 x_k' N u_k``.
+    report : dict, optional
+        Receives the Riccati solver's report (see :func:`reatool.numerics.solve_dare`).
 
     Returns
     -------
@@ -182,13 +192,29 @@ def dlqr(
         Bd, Hd = BHd[:, :m], BHd[:, m:]
     else:
         Ad, Bd = c2d_zoh(A, B, sample_time)
-    K, P, _ = dare_gain(Ad, Bd, Q, R, N)
-    eigs = np.linalg.eigvals(Ad - Bd @ K)
-    if not np.all(np.isfinite(K)) or np.max(np.abs(eigs)) >= 1:
-        raise ComputationError("discrete LQR: the design does not stabilise the plant")
+    K, P, eigs = _dlqr_gain(Ad, Bd, Q, R, N, report)
     if H is not None:
         return K, P, eigs, Ad, Bd, Hd
     return K, P, eigs, Ad, Bd
+
+
+def _dlqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray,
+               N: np.ndarray | None, report: dict | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gain of the sampled plant's DARE; ``report`` receives the solver's report."""
+    try:
+        P, info = solve_dare(Ad, Bd, Q, R, N)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "
+                               f"solution ({exc})") from None
+    rhs = Bd.T @ P @ Ad if N is None else Bd.T @ P @ Ad + N.T
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, rhs)
+    eigs = np.linalg.eigvals(Ad - Bd @ K)
+    if not np.all(np.isfinite(K)) or np.max(np.abs(eigs)) >= 1:
+        raise ComputationError("discrete LQR: the design does not stabilise the plant")
+    if report is not None:
+        report.update(info)
+    return K, P, eigs
 
 
 def linear_feedback(K: np.ndarray, x: Any) -> Any:
@@ -257,6 +283,9 @@ class LQRController(Controller):
         The Riccati solution.
     eigs : ndarray
         Closed-loop eigenvalues (continuous, or of the sampled loop when discrete).
+    riccati : dict
+        The Riccati solver's report after :meth:`design`: ``method``, ``residual``,
+        ``newton_steps`` (:func:`reatool.numerics.solve_care`, ``solve_dare``).
 
     Notes
     -----
@@ -288,6 +317,7 @@ class LQRController(Controller):
         self.K: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.eigs: np.ndarray | None = None
+        self.riccati: dict | None = None
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> LQRController:
@@ -305,15 +335,17 @@ class LQRController(Controller):
         if self.Q is None or self.R is None:
             key = "Q" if self.Q is None else "R"
             raise InputError("LQR needs both Q and R", key=f"controller.{self.name}.{key}")
+        report: dict = {}
         try:
             if self.discrete:
-                K, P, eigs, _, _ = dlqr(A, B, self.Q, self.R, ctx.sample_time, N=self.N)
+                K, P, eigs, _, _ = dlqr(A, B, self.Q, self.R, ctx.sample_time, N=self.N,
+                                        report=report)
             else:
-                K, P, eigs = lqr(A, B, self.Q, self.R, N=self.N)
+                K, P, eigs = lqr(A, B, self.Q, self.R, N=self.N, report=report)
         except InputError as exc:
             raise InputError(exc.reason, exc.file,
                              f"controller.{self.name}.{exc.key}" if exc.key else None) from None
-        self.P, self.eigs = P, eigs
+        self.P, self.eigs, self.riccati = P, eigs, report
         return K
 
     def compute_design(self, ctx: DesignContext) -> None:
@@ -390,11 +422,15 @@ class LQRController(Controller):
         """The gain and the closed-loop poles (see :meth:`Controller.design_summary`).
 
         A discrete design reports the poles of its sampled loop at the design's sample
-        time (``sample_time`` is ignored then).
+        time (``sample_time`` is ignored then).  ``riccati``: how the Riccati equation
+        was solved (``method``, ``residual``, ``newton_steps``; see :attr:`riccati`).
         """
         units = self.units_or_model(units)
         z = None
         if self.discrete:
             sample_time, z = float(self.context.sample_time), self.eigs
-        return feedback_summary(self.K, self.context, units, sample_time=sample_time,
-                                discrete_poles=z)
+        out = feedback_summary(self.K, self.context, units, sample_time=sample_time,
+                               discrete_poles=z)
+        if self.riccati:
+            out["riccati"] = dict(self.riccati)
+        return out

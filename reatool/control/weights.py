@@ -30,6 +30,7 @@ from reatool.errors import InputError
 
 __all__ = [
     "weight_matrix",
+    "definiteness_problem",
     "to_si_weights",
     "from_si_weights",
     "gain_to_file_units",
@@ -146,16 +147,69 @@ def weight_matrix(
     if not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(W).max())):
         raise _fail("weighting matrix must be symmetric", file, key)
     W = 0.5 * (W + W.T)
-    if require is not None and n > 0:
-        lam = np.linalg.eigvalsh(W)
-        tol = 1e-12 * max(1.0, np.abs(lam).max())
-        if require == "psd" and lam.min() < -tol:
-            raise _fail("weighting matrix must be positive semidefinite", file, key)
-        if require == "pd" and lam.min() <= tol:
-            raise _fail("weighting matrix must be positive definite", file, key)
+    problem = definiteness_problem(W, require)
+    if problem:
+        raise _fail(problem, file, key)
     if scale is not None:
         W = to_si_weights(W, scale)
+        problem = definiteness_problem(W, require)
+        if problem:
+            raise _fail(problem + " in SI units", file, key)
     return W
+
+
+DEFINITE_RTOL = 1e-12
+"""Eigenvalues within this fraction of a weighting matrix's largest one count as zero
+(:func:`definiteness_problem`): definiteness is judged against the matrix's own scale,
+so that ``R = 1e-17`` (SI, a natural input weight) is as definite as ``R = 1``."""
+
+SMALLEST_INVERTIBLE = 1e-150
+"""A positive definite weight with an eigenvalue below this is numerically singular:
+its inverse times the model's matrices leaves the range of double precision."""
+
+
+def definiteness_problem(W: np.ndarray, require: str | None) -> str | None:
+    """Why a symmetric weighting matrix fails its definiteness requirement, or None.
+
+    Judged relative to the matrix's own scale: an eigenvalue below ``−DEFINITE_RTOL``
+    times the largest eigenvalue's magnitude is negative, one within that band is zero
+    (:data:`DEFINITE_RTOL`).  ``"pd"`` also refuses a matrix whose smallest eigenvalue
+    is below :data:`SMALLEST_INVERTIBLE` (numerically singular, not indefinite).
+
+    Parameters
+    ----------
+    W : numpy.ndarray, shape (n, n)
+        A symmetric matrix.
+    require : {"psd", "pd", None}
+        Positive semidefinite, positive definite, or no requirement.
+
+    Returns
+    -------
+    str or None
+        The reason (one line), or None when the requirement holds.
+    """
+    if require is None or W.size == 0:
+        return None
+    lam = np.linalg.eigvalsh(W)
+    top = float(np.abs(lam).max())
+    low = float(lam.min())
+    tol = DEFINITE_RTOL * top
+    if low < -tol:
+        need = "semidefinite" if require == "psd" else "definite"
+        return (f"weighting matrix must be positive {need}: it has the negative "
+                f"eigenvalue {low:.3g}")
+    if require == "psd":
+        return None
+    if top == 0.0:
+        return "weighting matrix must be positive definite: it is zero"
+    if low <= tol:
+        return (f"weighting matrix is numerically singular: smallest eigenvalue "
+                f"{low:.3g} against the largest {top:.3g} (positive definite needed)")
+    if low < SMALLEST_INVERTIBLE:
+        return (f"weighting matrix is numerically singular: smallest eigenvalue {low:.3g} "
+                f"is below {SMALLEST_INVERTIBLE:g} (too small to invert in double "
+                "precision; scale all weights by one factor, the gain does not change)")
+    return None
 
 
 def _flatten(table: Mapping, prefix: str = "") -> dict:
