@@ -449,11 +449,15 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
     """Certified stabilising solution of the discrete algebraic Riccati equation
     ``A'PA − P − (A'PB + M)(R + B'PB)⁻¹(B'PA + M') + Q = 0``.
 
-    :func:`scipy.linalg.solve_discrete_are`'s solution, of the problem as given and,
-    where that fails, of the problem balanced (:func:`_hamiltonian_scaling`); refined
-    by Newton (Hewer) steps where its residual is above :data:`RICCATI_ACCEPT`, and
-    accepted only with a residual below it and a stabilising gain (``A − B K`` inside
-    the unit circle).
+    Up to :data:`CARE_SMALL` states :func:`scipy.linalg.solve_discrete_are`'s solution,
+    of the problem as given and, where that fails, of the problem balanced
+    (:func:`_hamiltonian_scaling`), refined by Newton (Hewer) steps where its residual is
+    above :data:`RICCATI_ACCEPT`; above :data:`CARE_SMALL` states, and where those fail,
+    the ordered Schur form of the balanced problem's symplectic matrix
+    ``[[A + G A'⁻¹ Q, −G A'⁻¹], [−A'⁻¹ Q, A'⁻¹]]`` (``G = B R⁻¹ B'``, ``A`` invertible as
+    a sampled plant's is) refined by Newton steps to convergence.  A solution is accepted
+    only with a residual below :data:`RICCATI_ACCEPT` and a stabilising gain
+    (``A − B K`` inside the unit circle).
 
     Parameters
     ----------
@@ -468,8 +472,8 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
     -------
     P : ndarray, shape (n, n)
     info : dict
-        ``method`` (``"scipy"``, ``"scipy+newton"``, ``"scipy balanced"`` or
-        ``"scipy balanced+newton"``), ``residual``, ``newton_steps`` (as
+        ``method`` (``"scipy"``, ``"scipy balanced"`` or ``"schur"``, with ``"+newton"``
+        where Newton steps refined it), ``residual``, ``newton_steps`` (as
         :func:`solve_care`'s).
 
     Raises
@@ -492,8 +496,26 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
     def balanced() -> np.ndarray:
         return dd * sla.solve_discrete_are(As, Bs, Qs, R, s=Ms)
 
+    def schur() -> np.ndarray:
+        # the symplectic matrix of the balanced problem without its cross weight
+        RiMt = np.linalg.solve(R, Ms.T)
+        Ab, Qb = As - Bs @ RiMt, Qs - Ms @ RiMt
+        Gb = Bs @ np.linalg.solve(R, Bs.T)
+        Ai = np.linalg.inv(Ab.T)
+        Z = np.block([[Ab + Gb @ Ai @ Qb, -Gb @ Ai], [-Ai @ Qb, Ai]])
+        if not np.all(np.isfinite(Z)):
+            raise np.linalg.LinAlgError("the state matrix is singular")
+        _, U, sdim = sla.schur(Z, sort="iuc")
+        if sdim != n:
+            raise np.linalg.LinAlgError("the symplectic matrix has eigenvalues on the "
+                                        "unit circle")
+        return dd * np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+
     found: list[str] = []
-    for name, start in (("scipy", plain), ("scipy balanced", balanced)):
+    starts = [("scipy", plain), ("scipy balanced", balanced), ("schur", schur)]
+    if n > CARE_SMALL:  # the 2n symplectic matrix's Schur form before the 2n + m pencil
+        starts = [starts[2], starts[0]]
+    for name, start in starts:
         try:
             P = start()
             if not np.all(np.isfinite(P)):
@@ -504,7 +526,7 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
             found.append(f"{name}: {exc}")
             continue
         r, steps = _relative(F, scale), 0
-        if not r <= RICCATI_ACCEPT:
+        if name == "schur" or not r <= RICCATI_ACCEPT:
             Ps, r, steps = _dare_newton(As, Bs, Qs, R, Ms, P / dd)
             P = dd * Ps
             P = 0.5 * (P + P.T)
