@@ -366,7 +366,7 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
             P = 0.5 * (P + P.T)
             r = _relative(*_care_function(A, G, Q, P))
         if not (r <= RICCATI_ACCEPT and np.all(np.isfinite(P))):
-            found.append(f"{name}: residual {r:.2g}")
+            found.append(f"{name}: residual {r:.2g} above the accepted {RICCATI_ACCEPT:g}")
             continue
         if np.linalg.eigvals(A - G @ P).real.max() >= 0:
             found.append(f"{name}: not stabilising")
@@ -374,8 +374,8 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
         method = "schur+newton" if name == "schur" else (
             "scipy+newton" if steps else "scipy")
         return P, {"method": method, "residual": r, "newton_steps": steps}
-    raise np.linalg.LinAlgError("no stabilising solution certified ("
-                                + "; ".join(found) + f"; accepted up to {RICCATI_ACCEPT:g})")
+    raise np.linalg.LinAlgError("no certified stabilising solution (" + "; ".join(found)
+                                + ")")
 
 
 def care(A: Any, B: Any, Q: Any, R: Any, N: Any = None) -> np.ndarray:
@@ -537,7 +537,7 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
                 continue
             r = _relative(F, scale)
         if not (r <= RICCATI_ACCEPT and np.all(np.isfinite(P))):
-            found.append(f"{name}: residual {r:.2g}")
+            found.append(f"{name}: residual {r:.2g} above the accepted {RICCATI_ACCEPT:g}")
             continue
         K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + Mz.T)
         if np.abs(np.linalg.eigvals(A - B @ K)).max() >= 1:
@@ -545,8 +545,8 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
             continue
         return P, {"method": name + ("+newton" if steps else ""), "residual": r,
                    "newton_steps": steps}
-    raise np.linalg.LinAlgError("no stabilising solution certified ("
-                                + "; ".join(found) + f"; accepted up to {RICCATI_ACCEPT:g})")
+    raise np.linalg.LinAlgError("no certified stabilising solution (" + "; ".join(found)
+                                + ")")
 
 
 def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
@@ -586,8 +586,7 @@ def dare_gain(A: Any, B: Any, Q: Any, R: Any, M: Any = None, *,
         P, _ = solve_dare(A, B, Q, R, Mc)
     except (np.linalg.LinAlgError, ValueError) as exc:
         if not recursion_fallback:
-            raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "
-                                   f"solution ({exc})") from None
+            raise ComputationError(f"discrete LQR: the Riccati equation: {exc}") from None
         source = "riccati recursion"
         Mr = np.zeros((A.shape[0], B.shape[1])) if Mc is None else Mc
         P = Q.copy()

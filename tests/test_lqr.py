@@ -3,14 +3,17 @@ and closed forms."""
 
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from conftest import MODELS_DIR
 from scipy.signal import cont2discrete
 
+from reatool.cli import main
 from reatool.control.base import DesignContext
 from reatool.control.lqr import LQRController, c2d_zoh, dlqr, linear_feedback, lqr
 from reatool.control.weights import (
@@ -324,6 +327,70 @@ def test_weight_matrix_errors_name_the_key(spec, match):
 def test_weight_matrix_definite_input_weight():
     with pytest.raises(InputError, match="positive definite"):
         weight_matrix(0.0, ["u"], key="R", require="pd")
+
+
+@pytest.mark.parametrize("r", [1e-12, 1e-17, 3e-100])
+def test_small_input_weights_are_definite(r):
+    """Definiteness is judged against the matrix's own scale: a small input weight
+    (``R = 1e-17`` with forces in N) is as definite as ``R = 1``; converted to SI with
+    the file unit's scale (kip) as any other."""
+    np.testing.assert_array_equal(weight_matrix(r, ["u"], require="pd"), [[r]])
+    W = weight_matrix([r, 2 * r], ["u1", "u2"], [KIP, 2 * KIP], require="pd")
+    np.testing.assert_allclose(np.diag(W), [r / KIP**2, 2 * r / (4 * KIP**2)], rtol=1e-15)
+
+
+def test_lqr_with_a_small_si_input_weight_matches_python_control():
+    """The Ex. 4.1 structure in SI with ``Q`` on the two displacements [1/m²] and
+    ``R = 1e-17`` [1/N²]: scipy's solution alone misses the accepted residual; refined,
+    the gain is python-control's to its accuracy."""
+    A, B, _ = sdof_tmd()
+    B = B * INCH / KIP  # kip -> N, in -> m (A is the same in any length unit)
+    Q = np.diag([1.0, 1.0, 0.0, 0.0])
+    R = weight_matrix(1e-17, ["u"], require="pd")
+    report: dict = {}
+    K, _, eigs = lqr(A, B, Q, R, report=report)
+    Kc, _, _ = control.lqr(A, B, Q, R)
+    assert eigs.real.max() < 0
+    assert report["residual"] < 1e-12
+    np.testing.assert_allclose(K, Kc, rtol=0, atol=1e-5 * np.abs(Kc).max())
+
+
+@pytest.mark.parametrize("spec, match", [
+    (1e-300, "numerically singular"),
+    ([1.0, 1e-14], "numerically singular"),
+    (-1e-17, "positive definite: it has the negative eigenvalue -1e-17"),
+    ([[1.0, 2.0], [2.0, 1.0]], "positive definite: it has the negative eigenvalue -1"),
+    (0.0, "positive definite: it is zero"),
+])
+def test_input_weight_refusals_say_why(spec, match):
+    names = ["u"] if np.ndim(spec) == 0 else ["u1", "u2"]
+    with pytest.raises(InputError, match=match) as err:
+        weight_matrix(spec, names, file="study.toml", key="controller.LQ.R", require="pd")
+    assert str(err.value).startswith("study.toml: controller.LQ.R")
+    assert "\n" not in str(err.value)
+
+
+def test_a_small_indefinite_state_weight_is_refused():
+    """Negative relative to the matrix's own scale: refused however small (an absolute
+    tolerance of 1e-12 let this through)."""
+    W = 1e-20 * np.array([[1.0, 2.0], [2.0, 1.0]])
+    with pytest.raises(InputError, match="semidefinite"):
+        weight_matrix(W, ["a", "b"], require="psd")
+    np.testing.assert_array_equal(weight_matrix(1e-300, ["a"], require="psd"), [[1e-300]])
+
+
+def test_lqr_refuses_a_numerically_singular_input_weight():
+    A, B, _ = sdof_tmd()
+    with pytest.raises(InputError, match="numerically singular"):
+        lqr(A, B, np.eye(4), 1e-300)
+
+
+def test_design_json_reports_the_riccati_path(capsys):
+    assert main(["design", str(MODELS_DIR / "sdof_tmd.toml"), "--controller", "lqr", "--Q",
+                 "2000,1,1,1", "--R", "1", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["riccati"]["method"] == "scipy"
+    assert rep["riccati"]["newton_steps"] == 0 and rep["riccati"]["residual"] < 1e-8
 
 
 def test_gain_conversion_closed_form():

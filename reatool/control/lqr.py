@@ -116,8 +116,7 @@ def lqr(
     try:
         P, info = solve_care(A, B, Q, R, N)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ComputationError(f"LQR: the Riccati equation has no stabilising solution "
-                               f"({exc})") from None
+        raise ComputationError(f"LQR: the Riccati equation: {exc}") from None
     BtP = B.T @ P if N is None else B.T @ P + N.T
     K = np.linalg.solve(R, BtP)
     eigs = np.linalg.eigvals(A - B @ K)
@@ -205,8 +204,7 @@ def _dlqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray,
     try:
         P, info = solve_dare(Ad, Bd, Q, R, N)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ComputationError(f"discrete LQR: the Riccati equation has no stabilising "
-                               f"solution ({exc})") from None
+        raise ComputationError(f"discrete LQR: the Riccati equation: {exc}") from None
     rhs = Bd.T @ P @ Ad if N is None else Bd.T @ P @ Ad + N.T
     K = np.linalg.solve(R + Bd.T @ P @ Bd, rhs)
     eigs = np.linalg.eigvals(Ad - Bd @ K)
