@@ -234,18 +234,20 @@ def _hamiltonian_scaling(A: np.ndarray, G: np.ndarray, Q: np.ndarray) -> np.ndar
     return 2.0 ** np.round(0.5 * (ls[n:] - ls[:n]))
 
 
-def _care_function(A: np.ndarray, G: np.ndarray, Q: np.ndarray, P: np.ndarray
+def _care_function(A: np.ndarray, C: np.ndarray, Q: np.ndarray, P: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """``F(P) = A'P + PA − PGP + Q`` and the sum of its terms' magnitudes, entry by entry."""
-    AtP, PG = A.T @ P, P @ G
-    F = AtP + AtP.T - PG @ P + Q
+    """``F(P) = A'P + PA − PGP + Q`` with ``G = CC'`` and the sum of its terms'
+    magnitudes, entry by entry."""
+    AtP, PC = A.T @ P, P @ C
+    F = AtP + AtP.T - PC @ PC.T + Q
     M = np.abs(A).T @ np.abs(P)
-    return 0.5 * (F + F.T), M + M.T + np.abs(PG) @ np.abs(P) + np.abs(Q)
+    aPC = np.abs(PC)
+    return 0.5 * (F + F.T), M + M.T + aPC @ aPC.T + np.abs(Q)
 
 
-def _care_newton(A: np.ndarray, G: np.ndarray, Q: np.ndarray, P: np.ndarray
+def _care_newton(A: np.ndarray, C: np.ndarray, Q: np.ndarray, P: np.ndarray
                  ) -> tuple[np.ndarray, float, int]:
-    """Newton–Kleinman steps from ``P`` until the residual stops decreasing.
+    """Newton–Kleinman steps from ``P`` (``G = CC'``) until the residual stops decreasing.
 
     Each step solves ``(A − GP)' D + D (A − GP) = −F(P)`` for the correction ``D`` (the
     Lyapunov solver's error then scales with ``D``, not with ``P``).  The first step may
@@ -261,16 +263,16 @@ def _care_newton(A: np.ndarray, G: np.ndarray, Q: np.ndarray, P: np.ndarray
     steps : int
         The Newton steps taken.
     """
-    F, scale = _care_function(A, G, Q, P)
+    F, scale = _care_function(A, C, Q, P)
     r = _relative(F, scale)
     best, r_best, prev, steps = P, r, r, 0
     while steps < NEWTON_STEPS and r > 4 * EPS:
         try:
-            D = sla.solve_continuous_lyapunov((A - G @ P).T, -F)
+            D = sla.solve_continuous_lyapunov((A - C @ (P @ C).T).T, -F)
         except (np.linalg.LinAlgError, ValueError):
             break
         X = P + 0.5 * (D + D.T)
-        Fx, sx = _care_function(A, G, Q, X)
+        Fx, sx = _care_function(A, C, Q, X)
         rx = _relative(Fx, sx)
         if not np.isfinite(rx):
             break
@@ -328,10 +330,12 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
         RiNt = np.linalg.solve(R, N.T)
         A, Q = A - B @ RiNt, Q - N @ RiNt
     Q = 0.5 * (Q + Q.T)
-    G = B @ np.linalg.solve(R, B.T)
-    G = 0.5 * (G + G.T)
+    # G = B R⁻¹ B' = C C' with C = B L⁻ᵀ, R = L L' (PGP in n² m operations)
+    C = sla.solve_triangular(np.linalg.cholesky(0.5 * (R + R.T)), B.T, lower=True).T
+    G = C @ C.T
     d = _hamiltonian_scaling(A, G, Q)
-    As, Gs, Qs = d[:, None] * A / d[None, :], G * np.outer(d, d), Q / np.outer(d, d)
+    dd = np.outer(d, d)
+    As, Cs, Gs, Qs = d[:, None] * A / d[None, :], d[:, None] * C, G * dd, Q / dd
 
     def scipy_start() -> np.ndarray:
         return sla.solve_continuous_are(A0, B0, Q0, R0, s=N0)
@@ -343,7 +347,7 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
             raise np.linalg.LinAlgError("the Hamiltonian has eigenvalues on the imaginary "
                                         "axis")
         Ps = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
-        return np.outer(d, d) * Ps
+        return dd * Ps
 
     starts = ([("scipy", scipy_start), ("schur", schur_start)] if n <= CARE_SMALL else
               [("schur", schur_start), ("scipy", scipy_start)])
@@ -359,16 +363,16 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
             continue
         P = 0.5 * (P + P.T)
         steps = 0
-        r = _relative(*_care_function(A, G, Q, P))
+        r = _relative(*_care_function(A, C, Q, P))
         if name == "schur" or not r <= RICCATI_ACCEPT:
-            Ps, r, steps = _care_newton(As, Gs, Qs, P / np.outer(d, d))
-            P = np.outer(d, d) * Ps
-            P = 0.5 * (P + P.T)
-            r = _relative(*_care_function(A, G, Q, P))
+            # the residual is the same in the balanced coordinates (entry by entry,
+            # relative to the terms: a diagonal scaling cancels)
+            Ps, r, steps = _care_newton(As, Cs, Qs, P / dd)
+            P = dd * Ps
         if not (r <= RICCATI_ACCEPT and np.all(np.isfinite(P))):
             found.append(f"{name}: residual {r:.2g} above the accepted {RICCATI_ACCEPT:g}")
             continue
-        if np.linalg.eigvals(A - G @ P).real.max() >= 0:
+        if np.linalg.eigvals(A - C @ (P @ C).T).real.max() >= 0:
             found.append(f"{name}: not stabilising")
             continue
         method = "schur+newton" if name == "schur" else (
