@@ -18,13 +18,12 @@ import pytest
 import scipy.linalg as sla
 
 from reatool import numerics
+from reatool.control.base import DesignContext
 from reatool.control.lqr import LQRController, dlqr, lqr
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError
 from reatool.model import model_from_dict
 from reatool.numerics import solve_care, solve_dare, zoh
-from reatool.simulate import design
-from reatool.simulate.options import RunOptions
 
 LONG = os.environ.get("REATOOL_SLOW", "0") not in ("", "0")
 R_SI = np.array([[1e-6]])
@@ -172,14 +171,13 @@ def test_lqr_design_reports_the_riccati_path():
     """The design summary (``reatool design --json``) says which path solved the
     equation and with what residual."""
     plant = building_plant(50)
-    nm = plant.n_measured
-    Q = np.diag([1e8 if s.endswith(".z") else 1.0 for s in plant.measured_state_names])
-    assert Q.shape == (nm, nm)
-    c = design(LQRController(Q, R_SI), plant, RunOptions(1.0, DT, DT), [])
+    A, B, Qp = problem(50)
+    c = LQRController(Qp, R_SI)
+    c.design(DesignContext(plant=plant, linear=mechanical(linearize(plant)), sample_time=DT,
+                           dt=DT))
     s = c.design_summary()
     assert s["riccati"]["method"] == "schur+newton"
     assert s["riccati"]["residual"] < 1e-12
-    A, B, Qp = problem(50)
     K_scipy = np.linalg.solve(R_SI, B.T @ sla.solve_continuous_are(A, B, Qp, R_SI))
     K_ref, _ = polished(lambda K: continuous_cost(A, B, Qp, R_SI, K), K_scipy)
     assert rel(np.asarray(s["si"]["gain"]), K_ref) < 1e-6
