@@ -231,7 +231,7 @@ def _hamiltonian_scaling(A: np.ndarray, G: np.ndarray, Q: np.ndarray) -> np.ndar
         return np.ones(n)
     _, (s, _) = sla.matrix_balance(M, separate=True, permute=False)
     ls = np.log2(s)
-    return 2.0 ** np.round(0.5 * (ls[n:] - ls[:n]))
+    return 2.0 ** np.clip(np.round(0.5 * (ls[n:] - ls[:n])), -120, 120)
 
 
 def _care_function(A: np.ndarray, C: np.ndarray, Q: np.ndarray, P: np.ndarray
@@ -489,7 +489,10 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
     n, m = B.shape
     Mz = np.zeros((n, m)) if M is None else np.asarray(M, float).reshape(n, m)
     Q = 0.5 * (Q + Q.T)
-    G = B @ np.linalg.solve(R, B.T)
+    try:
+        G = B @ np.linalg.solve(R, B.T)
+    except np.linalg.LinAlgError:  # a singular R (R + B'PB may not be): scale by B B'
+        G = B @ B.T
     d = _hamiltonian_scaling(A, 0.5 * (G + G.T), Q)
     dd = np.outer(d, d)
     As, Bs, Qs, Ms = d[:, None] * A / d[None, :], d[:, None] * B, Q / dd, Mz / d[:, None]
