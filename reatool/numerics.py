@@ -290,8 +290,10 @@ def solve_care(A: Any, B: Any, Q: Any, R: Any, N: Any = None
                ) -> tuple[np.ndarray, dict]:
     """Certified stabilising solution of ``A'P + PA − (PB + N) R⁻¹ (B'P + N') + Q = 0``.
 
-    The problem is balanced first (:func:`_hamiltonian_scaling`: weights such as
-    ``Q = 1e8`` on displacements and ``R = 1e-6`` on a force, SI, span 14 decades).
+    The problem is balanced first, by a symplectic diagonal scaling of its Hamiltonian
+    with powers of two (weights such as ``Q = 1e8`` on displacements and ``R = 1e-6`` on
+    a force, SI, span 14 decades; the Schur form and the Lyapunov solves lose those
+    digits unscaled).
     Above :data:`CARE_SMALL` states the start is the balanced Hamiltonian's ordered
     real Schur form (Laub's method, ``P = U21 U11⁻¹``; scipy's QZ of the ``2n + m``
     pencil costs seconds there and loses digits); up to it, and wherever that start
@@ -455,7 +457,7 @@ def solve_dare(A: Any, B: Any, Q: Any, R: Any, M: Any = None
 
     Up to :data:`CARE_SMALL` states :func:`scipy.linalg.solve_discrete_are`'s solution,
     of the problem as given and, where that fails, of the problem balanced
-    (:func:`_hamiltonian_scaling`), refined by Newton (Hewer) steps where its residual is
+    (as for :func:`solve_care`), refined by Newton (Hewer) steps where its residual is
     above :data:`RICCATI_ACCEPT`; above :data:`CARE_SMALL` states, and where those fail,
     the ordered Schur form of the balanced problem's symplectic matrix
     ``[[A + G A'⁻¹ Q, −G A'⁻¹], [−A'⁻¹ Q, A'⁻¹]]`` (``G = B R⁻¹ B'``, ``A`` invertible as
