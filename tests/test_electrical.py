@@ -8,9 +8,13 @@ computed from the time histories, and the checked Ex. 10.1 LQR gain of design.md
 
 from __future__ import annotations
 
+import time
+import tracemalloc
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import load_example
+from conftest import load_example, one_line, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -31,7 +35,7 @@ from reatool.electrical.storage import (
     VoltageSource,
     store_from_table,
 )
-from reatool.electrical.switching import SwitchingModel
+from reatool.electrical.switching import MAX_BYTES, SwitchingModel
 from reatool.errors import InputError
 from reatool.units import UnitSystem
 
@@ -508,3 +512,82 @@ def test_examples_run_and_write_figures(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('machine = { Rs = "1 H" }\n')
     assert ex10_6(["--out", str(tmp_path / "c"), "--study", str(bad)]) == 2
+
+
+# -- refusals: nonsense store voltages, a switching window beyond any memory -------------
+
+def test_battery_voltage_full_below_empty_is_refused_naming_both_keys():
+    """A battery whose open-circuit voltage would fall as it charges (and terminal
+    limits the wrong way round) is refused in one line naming the keys, from a file, the
+    Python API and a sizing template alike; a flat curve (full = empty) stays allowed."""
+    table = {"kind": "battery", "capacity": 3600.0, "voltage_full": 480.0,
+             "voltage_empty": 520.0}
+    with pytest.raises(InputError) as exc:
+        store_from_table(table, file="m.toml", key="damper.actuator.storage")
+    assert str(exc.value) == ("m.toml: damper.actuator.storage: voltage_full (480 V) must be "
+                              "at least voltage_empty (520 V)")
+    with pytest.raises(InputError, match="voltage_full .* voltage_empty"):
+        Battery(capacity=1.0, voltage_full=400.0, voltage_empty=500.0)
+    with pytest.raises(InputError, match="voltage_max .* must exceed voltage_min"):
+        Battery(capacity=1.0, voltage_full=500.0, voltage_empty=500.0, voltage_min=510.0,
+                voltage_max=490.0)
+    with pytest.raises(InputError, match="voltage_max .* must exceed voltage_min"):
+        Supercapacitor(capacitance=1.0, voltage_max=300.0, voltage_min=400.0)
+    with pytest.raises(InputError, match="voltage_max .* must exceed voltage_min"):
+        VoltageSource(500.0, voltage_min=450.0, voltage_max=450.0)
+    assert Battery(capacity=1.0, voltage_full=500.0, voltage_empty=500.0).voltage_full == 500.0
+
+
+def test_sizing_template_with_voltage_full_below_empty_is_refused(tmp_path, capsys):
+    """``size-storage`` refuses such a battery template when it reads the study (exit 2,
+    one line), instead of sizing it."""
+    text = Path("studies/storage_sizing.toml").read_text(encoding="utf-8").replace(
+        '"../models/', f'"{Path("models").resolve()}/').replace(
+        'voltage_full = "520 V", voltage_empty = "480 V"',
+        'voltage_full = "480 V", voltage_empty = "520 V"')
+    study = tmp_path / "s.toml"
+    study.write_text(text, encoding="utf-8")
+    code, _, err = run_cli(capsys, "size-storage", study, "--json")
+    assert code == 2
+    assert one_line(err).endswith("sizing.battery: voltage_full (480 V) must be at least "
+                                  "voltage_empty (520 V)")
+
+
+def test_switching_memory_is_estimated_before_anything_is_allocated():
+    """The estimate bounds what a window allocates (numpy's peak under tracemalloc);
+    50 s at 1 µs sub-steps (about 22 GiB) is refused at once, naming the key and the
+    size."""
+    sm = SwitchingModel(TorqueDrive(MC, PWMControl(25e3)))
+    motion = PrescribedMotion.constant_speed(300.0, 0.0)
+    sm.simulate(0.001, 10.0, motion)  # compiled once
+    tracemalloc.start()
+    try:
+        sm.simulate(0.05, 10.0, motion)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= sm.memory(0.05) <= 3 * peak
+    assert sm.memory(50.0) == pytest.approx(2.33e10, rel=0.05)
+    assert sm.memory(50.0) > MAX_BYTES
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as exc:
+        sm.simulate(50.0, 10.0, motion)
+    assert time.perf_counter() - t0 < 1.0
+    assert exc.value.key == "duration"
+    assert "50 s" in str(exc.value) and "GiB" in str(exc.value)
+
+
+def test_study_switching_window_beyond_memory_is_refused(tmp_path, capsys):
+    """``window = 1e6`` replays the whole 12 s run at 1 µs (about 5 GiB): exit 2, one
+    line naming the study, ``electrical.window`` and the size."""
+    text = Path("studies/ex10_7_sliding.toml").read_text(encoding="utf-8")
+    text = text.replace('"../models/', f'"{Path("models").resolve()}/')
+    text = text.replace("duration = 50.0", "duration = 12.0")
+    text = text.replace('fidelity = "averaged"', 'fidelity = "switching"\nwindow = 1e6')
+    study = tmp_path / "w.toml"
+    study.write_text(text, encoding="utf-8")
+    code, _, err = run_cli(capsys, "run", study, "--json")
+    assert code == 2
+    line = one_line(err)
+    assert f"{study}: electrical.window: a switching window of 11.99 s" in line
+    assert "GiB" in line

@@ -19,13 +19,19 @@ and ``ω_m``.
 Energy at the store's limits (the discrete step, `AveragedModel.step_function`): the
 step's constant link current takes exactly ``V_oc i dt − k (i dt)²/2`` out of the store's
 internal source (``k`` its :meth:`~reatool.electrical.storage.Store.voltage_per_charge`),
-of which ``R i² dt`` heats its resistance and the rest is served to the link; the current
-is limited to what empties (or fills) the store within the step.  The drive curtails its
-torque ahead of the limits (`TorqueDrive.reference`); what the link still needs beyond
-what the store can serve (empty, or beyond its maximum power), or returns beyond what it
-can take (full: dissipated in a brake resistor), is ``W_unmet``.  So the store side
-closes in every step, ``W_store = W_dc + W_store_loss``, and the link side
+of which ``R i² dt`` heats its resistance and the rest is served to the link; the store
+can serve link energies in ``[L, H]``, those of the currents that keep it within its
+range over the step (and below its maximum power transfer).  The drive curtails its
+torque ahead of the limits (`TorqueDrive.reference`); where a step would still overrun
+them it cuts its whole current over the step by ``σ ∈ [0, 1]`` (the magnetic energy of
+the start current above the cut freewheels into the windings), ``σ`` the largest with
+the step's link demand ``e(σ) = σ a1 + σ² a2`` in ``[L, H]`` (`AveragedModel.cut_function`;
+in the closed loop the plant steps with the cut torque).  So ``W_unmet`` (what the link
+needed beyond what the store served) is round-off, the store side closes in every step,
+``W_store = W_dc + W_store_loss``, and the link side
 ``W_dc + W_unmet = W_mechanical + W_copper + W_converter + magnetic change``.
+The continuous `AveragedModel.ode` has no cut (its ``W_unmet`` rate is the demand beyond
+the store's maximum power).
 `AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a symbolic closed loop,
 `AveragedModel.step_function` the exact-lag discrete step for a held input, and
 `couple_to_mechanics` the form the mechanical plant needs (input: stroke velocity).
@@ -52,6 +58,8 @@ from reatool.errors import ComputationError, InputError
 __all__ = ["AveragedModel", "AveragedResult", "couple_to_mechanics", "OUTPUT_NAMES",
            "STATE_NAMES"]
 
+_R_MIN = 1e-12  # [Ω]: as the stores' floor in their maximum power transfer
+
 STATE_NAMES = ["torque", "store", "W_dc", "W_store", "W_copper", "W_converter",
                "W_mechanical", "W_store_loss", "W_unmet"]
 OUTPUT_NAMES = ["torque", "torque_reference", "curtailment", "phase_current", "i_dc", "v_dc",
@@ -67,7 +75,7 @@ class AveragedResult:
     ----------
     t : ndarray (N+1,)
         Times [s] (start of the run, then the step ends).
-    states : ndarray (N+1, 8)
+    states : ndarray (N+1, 9)
         States (`STATE_NAMES`).
     outputs : dict of ndarray (N,)
         Step outputs (`OUTPUT_NAMES`): torque values at the step ends, powers, currents and
@@ -276,37 +284,63 @@ class AveragedModel:
         """``F(x, Te*, ω_m, p) -> (x_next, y)`` over ``dt`` with held inputs.
 
         The torque lag is integrated exactly, and so are the mechanical work and the copper
-        loss (integrals of ``Te`` and ``Te²``); the store is updated with the step's mean
-        DC current, limited to what keeps it within its range (the rest of the link's
-        demand is ``W_unmet``, see the module notes).  With an infinite bandwidth the torque jumps
-        to the reference at the step's start (the jump's magnetic energy is drawn in that
-        step).
+        loss (integrals of ``Te`` and ``Te²``); where the store cannot serve the step's
+        link demand (empty, full, at its maximum power) the drive cuts its current within
+        the step to what it can (`cut_function`), so that ``W_unmet`` stays at round-off
+        (see the module notes).  With an infinite bandwidth the torque jumps to the
+        reference at the step's start (the jump's magnetic energy is drawn in that step).
         """
         x, te_cmd, w, p = self._symbols()
-        xn, y, _ = self._step(dt, x, te_cmd, w, w)
+        nom = self._nominal(dt, x, te_cmd, w)
+        cut = self._cut(dt, x, nom, w, w)
+        xn, y, _ = self._step(dt, x, te_cmd, w, w, cut, nom)
         return ca.Function("rea_electrical_step", [x, te_cmd, w, p], [xn, y],
                            ["x", "torque_command", "omega_m", "p"], ["x_next", "y"])
+
+    def cut_function(self, dt: float) -> ca.Function:
+        """The drive's cut for a step coupled to the mechanical plant.
+
+        ``C(x, Te*, ω_ref, ω_work0, ω_work1, p) -> (cut, Te_mean)``: ``Te_mean`` is the
+        step's mean torque without the cut; ``ω_work0`` and ``ω_work1`` are ``n Δstroke/dt``
+        of the plant's step with the drive's torque 0 and ``Te_mean``; ``cut`` in [0, 1]
+        scales the drive's current over the step so that its link demand is what the store
+        can serve (1 where it can serve the uncut step).  Exact where the plant's step is
+        affine in its input (a linear plant, exact or RK4 steps); for a hysteretic plant
+        the stroke between those two steps is interpolated.
+        """
+        x, te_cmd, w, p = self._symbols()
+        w0 = ca.SX.sym("omega_work0")
+        w1 = ca.SX.sym("omega_work1")
+        nom = self._nominal(dt, x, te_cmd, w)
+        cut = self._cut(dt, x, nom, w0, w1)
+        return ca.Function("rea_electrical_cut", [x, te_cmd, w, w0, w1, p],
+                           [cut, nom["te_mean"]],
+                           ["x", "torque_command", "omega_ref", "omega_work0",
+                            "omega_work1", "p"], ["cut", "torque_mean"])
 
     def coupled_step_function(self, dt: float) -> ca.Function:
         """The step for a closed loop with the mechanical plant in it.
 
-        ``F(x, Te*, ω_ref, ω_work, p) -> (x_next, y, Te_mean)``: the drive's reference,
-        limits and losses use the speed ``ω_ref`` at the step's start (known before the
-        plant step); ``Te_mean`` (the step's mean electromagnetic torque, independent of
-        ``ω_work``) is the torque the plant sees, held over the step; the mechanical work
-        of the step is ``ω_work · ∫Te dt``, so with ``ω_work = n Δstroke/dt`` from the
-        plant's own step it is the work the plant received, ``Te_mean · n · Δstroke``.
+        ``F(x, Te*, ω_ref, ω_work, p, cut) -> (x_next, y, Te_mean)``: the drive's
+        reference, limits and losses use the speed ``ω_ref`` at the step's start (known
+        before the plant step); ``cut`` is the drive's cut of its current over the step
+        (`cut_function`; 1 for none); ``Te_mean`` (the step's mean electromagnetic torque
+        with the cut, independent of ``ω_work``) is the torque the plant sees, held over
+        the step; the mechanical work of the step is ``ω_work · ∫Te dt``, so with
+        ``ω_work = n Δstroke/dt`` from the plant's own step it is the work the plant
+        received, ``Te_mean · n · Δstroke``.
         """
         x, te_cmd, w, p = self._symbols()
         w_work = ca.SX.sym("omega_work")
-        xn, y, te_mean = self._step(dt, x, te_cmd, w, w_work)
-        return ca.Function("rea_electrical_coupled_step", [x, te_cmd, w, w_work, p],
+        cut = ca.SX.sym("cut")
+        xn, y, te_mean = self._step(dt, x, te_cmd, w, w_work, cut)
+        return ca.Function("rea_electrical_coupled_step", [x, te_cmd, w, w_work, p, cut],
                            [xn, y, te_mean],
-                           ["x", "torque_command", "omega_ref", "omega_work", "p"],
+                           ["x", "torque_command", "omega_ref", "omega_work", "p", "cut"],
                            ["x_next", "y", "torque_mean"])
 
-    def _step(self, dt: float, x: Any, te_cmd: Any, w: Any, w_work: Any
-              ) -> tuple[Any, Any, Any]:
+    def _nominal(self, dt: float, x: Any, te_cmd: Any, w: Any) -> dict[str, Any]:
+        """The step's torque and its integrals without the cut (``σ = 1``)."""
         drive, store = self._twin
         te0, xs = x[0], x[1]
         te_ref, factor = self._reference(drive, store, xs, te_cmd, w)
@@ -325,18 +359,82 @@ class AveragedModel:
         mc = drive.machine
         kt = mc.torque_constant
         te_mean = int_te / dt
-        w_mech = w_work * int_te
         w_cu = 2.0 * mc.Rs * int_te2 / (kt * kt)
         if self.ripple_loss:
             w_cu = w_cu + drive.ripple_loss(te_mean, w, store.open_circuit_voltage(xs)) * dt
-        w_conv = 2.0 * drive.on_state_drop * m.fabs(int_te) / kt
-        w_mag = mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt)
-        e_dc = w_mech + w_cu + w_conv + w_mag
+        return {"te_ref": te_ref, "factor": factor, "te1": te1, "int_te": int_te,
+                "te_mean": te_mean, "w_cu": w_cu,
+                "w_conv": 2.0 * drive.on_state_drop * m.fabs(int_te) / kt,
+                # what the link supplies of the magnetic change with the cut σ: σ² times
+                # this (the part of the start current above the cut freewheels)
+                "w_mag_link": mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt),
+                "w_mag0": mc.Ls * te0 * te0 / (kt * kt)}
+
+    def _cut(self, dt: float, x: Any, nom: dict[str, Any], w_work0: Any, w_work1: Any
+             ) -> Any:
+        """The largest cut ``σ`` in [0, 1] whose link demand the store can serve.
+
+        With the whole current scaled by ``σ`` the step's link demand is
+        ``e(σ) = σ a1 + σ² a2``: the mechanical work ``ω_work(σ) σ ∫Te dt`` with
+        ``ω_work(σ) = ω0 + σ (ω1 − ω0)`` (the plant's stroke is affine in its input:
+        ``ω0``, ``ω1`` are its mean speeds with the drive's torque 0 and uncut), the
+        converter loss ``σ``, copper (mean and ripple current alike) and the link's share
+        of the magnetic change ``σ²``.  The store serves any demand in an interval
+        ``[L, H]`` (``L ≤ 0 ≤ H``): the energy of the current range that keeps its state
+        within its limits over the step (`Store.current_range`) and, with the filtered
+        link, of its maximum power transfer.  ``σ = 1`` when the uncut demand is in it.
+        """
+        _, store = self._twin
+        xs = x[1]
+        kt = self._twin[0].machine.torque_constant
+        a1 = w_work0 * nom["int_te"] + nom["w_conv"]
+        a2 = (w_work1 - w_work0) * nom["int_te"] + nom["w_cu"] + nom["w_mag_link"]
+        voc = store.open_circuit_voltage(xs)
+        k = store.voltage_per_charge()
+        i_lo, i_hi = store.current_range(xs, dt)
+        q_lo, q_hi = i_lo * dt, i_hi * dt
+        r = store.resistance
+        if self.link == "filtered":
+            c = r + 0.5 * k * dt  # served(q) = V_oc q − c q²/dt
+            q_top = m.fmin(q_hi, voc * dt / (2.0 * m.fmax(c, _R_MIN)))
+            h = voc * q_top - c * q_top * q_top / dt
+            lo = voc * q_lo - c * q_lo * q_lo / dt
+            c_hi = c_lo = 0.0
+        else:  # the resistance sees |I| |q|: served(q) = V_oc q − k q²/2 − R σ |I| |q|
+            h = voc * q_hi - 0.5 * k * q_hi * q_hi
+            lo = voc * q_lo - 0.5 * k * q_lo * q_lo
+            i_abs = m.fabs(nom["te_mean"] / kt)
+            c_hi, c_lo = r * i_abs * q_hi, -r * i_abs * q_lo
+        ok = (a1 + c_hi + a2 <= h) * (a1 - c_lo + a2 >= lo)
+        s_hi = m.first_crossing(a1 + c_hi, a2, m.fmax(h, 0.0))
+        s_lo = m.first_crossing(-(a1 - c_lo), -a2, m.fmax(-lo, 0.0))
+        return m.if_else(ok, 1.0, m.clip(m.fmin(s_hi, s_lo), 0.0, 1.0))
+
+    def _step(self, dt: float, x: Any, te_cmd: Any, w: Any, w_work: Any, cut: Any = 1.0,
+              nom: dict[str, Any] | None = None) -> tuple[Any, Any, Any]:
+        drive, store = self._twin
+        xs = x[1]
+        if nom is None:
+            nom = self._nominal(dt, x, te_cmd, w)
+        mc = drive.machine
+        kt = mc.torque_constant
+        # the drive cuts its whole current by ``cut`` from the step's start: the torque
+        # is ``cut`` times the uncut lag; the magnetic energy of the start current above
+        # the cut freewheels into the windings (copper), the rest of the change is the
+        # link's (``cut = 1``: the uncut step)
+        cut2 = cut * cut
+        te1 = cut * nom["te1"]
+        int_te = cut * nom["int_te"]
+        te_mean = int_te / dt
+        w_mech = w_work * int_te
+        w_cu = cut2 * nom["w_cu"] + (1.0 - cut2) * nom["w_mag0"]
+        w_conv = cut * nom["w_conv"]
+        w_mag = cut2 * nom["w_mag_link"]
+        e_dc = w_mech + cut2 * nom["w_cu"] + w_conv + w_mag
         i_phase = te_mean / kt
         i_dc, _, _ = self._link(store, xs, e_dc / dt, i_phase, dt)
-        # no more current than takes the store to empty (or full) within the step: what
-        # the link demands beyond that is unmet (the drive's protection curtails ahead of
-        # the limits, but a step can still overrun them)
+        # no more current than takes the store to empty (or full) within the step: with
+        # the cut, what is left beyond that is round-off
         i_lo, i_hi = store.current_range(xs, dt)
         i_c = m.clip(i_dc, i_lo, i_hi)
         w_served, w_loss = self._served(store, xs, i_c, i_phase, dt)
@@ -346,8 +444,9 @@ class AveragedModel:
         xn = ca.vertcat(te1, xs1, x[2] + w_served, x[3] + w_store, x[4] + w_cu,
                         x[5] + w_conv, x[6] + w_mech, x[7] + w_loss,
                         x[8] + (e_dc - w_served))
-        y = ca.vertcat(te1, te_ref, factor, te1 / kt, i_c, v_t, store.state_of_charge(xs1),
-                       w_mech / dt, w_cu / dt, w_conv / dt, w_served / dt)
+        y = ca.vertcat(te1, cut * nom["te_ref"], cut * nom["factor"], te1 / kt, i_c, v_t,
+                       store.state_of_charge(xs1), w_mech / dt, w_cu / dt, w_conv / dt,
+                       w_served / dt)
         return xn, y, te_mean
 
     def _loop_step(self, dt: float) -> ca.Function:

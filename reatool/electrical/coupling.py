@@ -215,13 +215,21 @@ def ideal_summary(result) -> dict:
             "soc_min": None, "soc_max": None, "balance_residual": 0.0}
 
 
-def switching_window(hist, result, ratio: float, window: float) -> dict:
+def switching_window(hist, result, ratio: float, window: float,
+                     file: str | Path | None = None) -> dict:
     """Replay ``window`` seconds of a coupled run with the PWM-resolved model.
 
     The window is centred on the run's largest |link power|; the rotor follows the run's
     stroke (``θ = n·stroke``) and the drive the run's torque command; the switching model
     starts from zero currents.  Returns both models' energies over the window [J], the
     window's start [s] and the relative difference of the DC energies.
+
+    Raises
+    ------
+    InputError
+        The replay (the window, at most the run) would need more memory than
+        `reatool.electrical.switching.MAX_BYTES` or what is available (``file``: the study,
+        for the message).
     """
     dt = result.dt
     t = result.t
@@ -238,6 +246,10 @@ def switching_window(hist, result, ratio: float, window: float) -> dict:
     model = hist.model
     sm = SwitchingModel(model.drive, model.store)
     dur = tt[-1]
+    try:
+        sm.require_memory(dur, key="electrical.window")
+    except InputError as exc:
+        raise exc.located(file) from None
     r = sm.simulate(dur, cmd, motion)
     a0, a1 = hist.states[k0], hist.states[k1]
     avg = {"dc": float(a1[2] - a0[2]), "copper": float(a1[4] - a0[4]),

@@ -5,7 +5,8 @@ Balance on the DC link (the inverter's input):
 ``-store_change = dc + store_loss`` (energy leaving the store's internal source feeds the
 link and heats its series resistance), which holds at the store's limits too: ``unmet``
 is what the link needed beyond what an empty store (or one at its power limit) could
-serve, or returned beyond what a full one could take.  ``mechanical`` is
+serve, or returned beyond what a full one could take — round-off in both models, whose
+drives cut their current where the store cannot serve a step.  ``mechanical`` is
 ``∫ Te ω_m dt``: positive while motoring, negative while the machine generates (the
 dissertation's sign of actuator power).
 """
@@ -39,8 +40,8 @@ class EnergyAccount:
         Loss in the store's series resistance.
     unmet : float
         Link energy the store could not serve (empty, or beyond its maximum power;
-        positive) or take back (full; negative, dissipated in a brake resistor): the
-        demand beyond what the drive's protection curtailed.
+        positive) or take back (full; negative): round-off, since the drives cut their
+        current to what the store can serve.
     """
 
     dc: float

@@ -88,3 +88,22 @@ def total3(x: Any) -> Any:
     """Sum over the three phases."""
     a, b, c = split3(x)
     return a + b + c
+
+
+NO_LIMIT = 1e300
+"""What `first_crossing` returns where there is no crossing."""
+
+
+def first_crossing(a: Any, b: Any, h: Any) -> Any:
+    """The smallest ``σ ≥ 0`` where ``a σ + b σ²`` rises through ``h ≥ 0``.
+
+    :data:`NO_LIMIT` where it never does.  The roots are taken in the form without
+    cancellation: ``2h/(a + √(a² + 4bh))`` for ``a > 0``, ``(√(a² + 4bh) − a)/(2b)``
+    where the quadratic first dips (``a ≤ 0 < b``).
+    """
+    disc = a * a + 4.0 * b * h
+    s = sqrt(fmax(disc, 0.0))
+    up = 2.0 * h / if_else(a > 0, a + s, 1.0 + 0.0 * a)
+    back = (s - a) / if_else(b > 0, 2.0 * b, 1.0 + 0.0 * b)
+    return if_else(a > 0, if_else(disc >= 0, up, NO_LIMIT + 0.0 * a),
+                   if_else(b > 0, back, NO_LIMIT + 0.0 * a))

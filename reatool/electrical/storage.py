@@ -166,6 +166,7 @@ class VoltageSource(Store):
 
     def __post_init__(self) -> None:
         _check(self, positive=("voltage",), nonnegative=("resistance", "voltage_min"))
+        _ordered(self, "voltage_min", "voltage_max")
 
     def initial_state(self) -> float:
         return 0.0
@@ -219,6 +220,8 @@ class Battery(Store):
                nonnegative=("resistance", "voltage_min"))
         if isinstance(self.initial_soc, float) and not 0.0 <= self.initial_soc <= 1.0:
             raise InputError(f"initial_soc must be in [0, 1], got {self.initial_soc}")
+        _ordered(self, "voltage_empty", "voltage_full", strict=False)
+        _ordered(self, "voltage_min", "voltage_max")
 
     def initial_state(self) -> float:
         return float(self.initial_soc)
@@ -284,9 +287,8 @@ class Supercapacitor(Store):
     def __post_init__(self) -> None:
         _check(self, positive=("capacitance", "voltage_max", "band"),
                nonnegative=("resistance", "voltage_min"))
+        _ordered(self, "voltage_min", "voltage_max")
         if isinstance(self.voltage_max, float) and isinstance(self.voltage_min, float):
-            if not self.voltage_max > self.voltage_min:
-                raise InputError("voltage_max must exceed voltage_min")
             v0 = self.initial_voltage
             if isinstance(v0, float) and not math.isnan(v0) and not (
                     self.voltage_min <= v0 <= self.voltage_max):
@@ -326,6 +328,16 @@ class Supercapacitor(Store):
     def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
         c = self.capacitance / dt
         return -(self.voltage_max - x) * c, (x - self.voltage_min) * c
+
+
+def _ordered(obj: Any, low: str, high: str, strict: bool = True) -> None:
+    """Refuse ``obj.high`` below ``obj.low`` (or equal to it, ``strict``), naming both."""
+    lo, hi = getattr(obj, low), getattr(obj, high)
+    if not (isinstance(lo, int | float) and isinstance(hi, int | float)):
+        return  # symbolic parameters (a model's twin): checked on the numbers
+    if hi < lo or (strict and hi == lo):
+        word = "exceed" if strict else "be at least"
+        raise InputError(f"{high} ({hi:g} V) must {word} {low} ({lo:g} V)")
 
 
 def _check(obj: Any, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:

@@ -13,9 +13,12 @@ inside it).  The losses and works over a sub-step are the exact integrals of tha
 solution, so the link energy equals copper + converter loss + mechanical work + change of
 magnetic energy to rounding.  The store's state moves by the charge whose internal
 energy (``V_oc q - k q²/2``, every store's ``V_oc`` being linear in the charge) is what
-the link and the store's resistance took, so the store side closes to rounding too; at
-empty or full the state is held at its limit and the rest of the link's demand is
-``unmet`` in the energy account (positive: not served; negative: dumped).  Hysteresis
+the link and the store's resistance took, so the store side closes to rounding too.
+Where a sub-step would take the store past empty or full, the inverter shortens every
+leg's on-time by the largest factor ``σ`` that keeps it within its range (the zero vector
+for the rest: the phases freewheel, the link carries nothing; ``_cut``), so the
+``unmet`` term of the energy account is round-off; a store held full while the machine
+generates ends in the active short circuit (the windings brake the machine).  Hysteresis
 comparators act at the start of each sub-step (choose ``dt`` small: a current moves up
 to ``V_dc dt/Ls`` past the band in one sub-step).
 
@@ -41,8 +44,12 @@ from reatool.electrical.motion import PrescribedMotion, as_signal
 from reatool.electrical.params import structure_key, symbolic_twin
 from reatool.electrical.storage import Store, store_or_source
 from reatool.errors import ComputationError, InputError
+from reatool.resources import MATRIX_BYTES, available_memory, format_bytes
 
-__all__ = ["SwitchingModel", "SwitchingResult"]
+__all__ = ["SwitchingModel", "SwitchingResult", "MAX_BYTES"]
+
+MAX_BYTES = 4 * 2 ** 30
+"""The most memory a switching window may take [bytes] (4 GiB: about 10 s at 1 µs)."""
 
 _NX = 17  # i(3), xi(3), hold(3), v_meas, x_store, te_ref, W_dc, W_store, W_cu, W_conv, W_mech
 _Y = ["i_a", "i_b", "i_c", "torque", "torque_mean", "torque_ref", "v_dc", "i_dc",
@@ -197,6 +204,37 @@ class SwitchingModel:
         u[3 + ns:] = motion.speed(0.5 * (tb[:, 1:] + tb[:, :-1])).T
         return n, u
 
+    def memory(self, duration: float, chunk: int = 250) -> float:
+        """Estimate of the memory a `simulate` of ``duration`` allocates [bytes].
+
+        Per sample: the inputs, the angle and speed temporaries, the compiled loop's
+        outputs and their reshaped copy, the result's histories (``len(_Y)`` values per
+        sub-step, twice, and about ten more per sub-step); rounded up to whole chunks.
+        """
+        ns = self.substeps
+        n = math.ceil(float(duration) / self.dt - 1e-9) if duration > 0 else 0
+        n_smp = -(-n // ns)
+        n_smp = -(-n_smp // chunk) * chunk
+        per = 2 * self.n_inputs + 4 * (ns + 1) + 2 * _NX + (2 * len(_Y) + 10) * ns
+        return float(MATRIX_BYTES) * n_smp * per
+
+    def require_memory(self, duration: float, key: str | None = "duration",
+                       chunk: int = 250) -> None:
+        """Refuse a window whose `memory` exceeds :data:`MAX_BYTES` or what is available.
+
+        Raises
+        ------
+        InputError
+            One line naming ``key`` and the estimate.
+        """
+        need = self.memory(duration, chunk)
+        avail = available_memory()
+        cap = MAX_BYTES if avail is None else min(MAX_BYTES, avail)
+        if need > cap:
+            raise InputError(f"a switching window of {duration:g} s in sub-steps of "
+                             f"{self.dt:.3g} s needs about {format_bytes(need)} of memory "
+                             f"(at most {format_bytes(cap)}): shorten it", key=key)
+
     def simulate(self, duration: float, torque_command: Any,
                  motion: PrescribedMotion | float = 0.0, *, chunk: int = 250,
                  x0: np.ndarray | None = None) -> SwitchingResult:
@@ -217,6 +255,7 @@ class SwitchingModel:
         """
         if not isinstance(motion, PrescribedMotion):
             motion = PrescribedMotion.constant_speed(float(motion))
+        self.require_memory(duration, chunk=chunk)
         n, u = self.inputs(duration, torque_command, motion)
         loop = cached_loop(self._key, self.step_function, chunk, self.jit)
         x_init = self.initial_state() if x0 is None else np.asarray(x0, float)
@@ -315,9 +354,11 @@ def _sample_step(drive: TorqueDrive, store: Store, dt: float, ns: int, x: Any, u
         voc = voc_fn(xs)
         i_dc0 = m.total3(frac * i)
         v_dc = voc - r_s * i_dc0
-        v_leg = frac * v_dc - drive.on_state_drop * ca.sign(i)
         fm = 0.5 * (f_b[j] + f_b[j + 1])
         e = fm * (mc.Kb * mc.pole_pairs * om[j])
+        cut = _cut(store, xs, voc, frac, v_dc, e, i, drive.on_state_drop, mc.Rs, dt, tau, b)
+        frac = cut * frac
+        v_leg = frac * v_dc - drive.on_state_drop * ca.sign(i)
         u_ph = (v_leg - m.total3(v_leg) / 3.0) - (e - m.total3(e) / 3.0)
         i_ss = u_ph / mc.Rs
         d0 = i - i_ss
@@ -354,3 +395,37 @@ def _sample_step(drive: TorqueDrive, store: Store, dt: float, ns: int, x: Any, u
         i, xs = i1, xs1
     xn = ca.vertcat(i, xi, hold, v_dc, xs, te_ref, *acc)
     return xn, ca.horzcat(*ys)
+
+
+def _cut(store: Store, xs: Any, voc: Any, frac: Any, v_dc: Any, e: Any, i: Any,
+         v_on: Any, rs: Any, dt: float, tau: Any, b: Any) -> Any:
+    """The largest ``σ`` in [0, 1] by which the inverter can scale its legs' on-times in
+    a sub-step (the rest of each on-time the zero vector: the phases freewheel, the link
+    carries nothing) so that the store can serve the link's charge.
+
+    With the legs at ``σ frac`` the phase currents' integrals are affine in ``σ``
+    (``∫i = G0 + σ G1``), so the link's charge ``q(σ) = σ Σ frac (G0 + σ G1)`` is a
+    quadratic; the store's internal energy ``V_oc q`` must stay within what the current
+    range keeps inside its limits (`Store.current_range`): ``q_hi − k q_hi²/(2 V_oc)``
+    out, ``q_lo − k q_lo²/(2 V_oc)`` in.  The sub-step's terminal voltage estimate keeps
+    the uncut link current.  1 where the uncut sub-step is within them.
+    """
+    w = dt - tau * b  # ∫i = i_ss w + i τ b with i_ss = u/Rs
+    u1 = frac * v_dc
+    u1 = u1 - m.total3(u1) / 3.0
+    sg = v_on * ca.sign(i)
+    u0 = -(sg - m.total3(sg) / 3.0) - (e - m.total3(e) / 3.0)
+    g0 = u0 / rs * w + i * tau * b
+    g1 = u1 / rs * w
+    a1 = m.total3(frac * g0)
+    a2 = m.total3(frac * g1)
+    k = store.voltage_per_charge()
+    i_lo, i_hi = store.current_range(xs, dt)
+    q_lo, q_hi = i_lo * dt, i_hi * dt
+    v = m.fmax(voc, 1e-12)
+    hi = q_hi - 0.5 * k * q_hi * q_hi / v
+    lo = q_lo - 0.5 * k * q_lo * q_lo / v
+    ok = (a1 + a2 <= hi) * (a1 + a2 >= lo)
+    s_hi = m.first_crossing(a1, a2, m.fmax(hi, 0.0))
+    s_lo = m.first_crossing(-a1, -a2, m.fmax(-lo, 0.0))
+    return m.if_else(ok, 1.0, m.clip(m.fmin(s_hi, s_lo), 0.0, 1.0))

@@ -8,9 +8,14 @@ model (:class:`~reatool.electrical.averaged.AveragedModel`):
    ``screw_efficiency``) and the delayed, held torque command ``Te*`` give the drive's
    reference (mode, store protection, link-voltage limit) and the step's mean
    electromagnetic torque ``Te_mean`` (exact first-order lag of the current loop);
-2. the plant steps with ``Te_mean`` held as its ``"<damper>.torque"`` input, instead of
-   the command;
-3. the electrical state steps with the work the plant received,
+2. where the store cannot serve that step's link demand (empty, full, at its maximum
+   power), the drive cuts its current over the step
+   (:meth:`~reatool.electrical.averaged.AveragedModel.cut_function`): the plant's stroke
+   is affine in its input, so its step with ``Te_mean`` and with the drive's torque 0
+   give the demand of every cut, and the cut is the largest the store can serve;
+3. the plant steps with the (cut) ``Te_mean`` held as its ``"<damper>.torque"`` input,
+   instead of the command;
+4. the electrical state steps with the work the plant received,
    ``Te_mean · n · Δstroke`` (so the mechanical term of the electrical energy account is
    the actuator work of the mechanical energy balance, up to the plant integrator's
    quadrature of ``∫ u θ' dt``), the copper, converter and magnetic terms, the link
@@ -51,7 +56,7 @@ class ElectricalHistory:
     damper : str
     t : ndarray (N,)
         Step start times [s] (the run's ``Result.t``).
-    states : ndarray (N+1, 8)
+    states : ndarray (N+1, 9)
         Electrical states (`reatool.electrical.averaged.STATE_NAMES`) at ``t`` and at
         the run's end.
     outputs : dict of ndarray (N,)
@@ -94,8 +99,9 @@ class ElectricalHistory:
         terminal voltage over the initial open-circuit voltage), ``i_dc_min``/
         ``i_dc_max`` [A], ``curtailed_steps`` (steps where the store protection scaled
         the command), ``balance_residual`` (``dc - mechanical - copper - converter -
-        magnetic_change``, J) and ``terminal_residual`` (``-store_change - store_loss -
-        dc``, J; nonzero only where an empty/full store was clamped).
+        magnetic_change``, J), ``terminal_residual`` (``-store_change - store_loss -
+        dc``, J) and ``unmet`` (what the link needed beyond what the store served, J;
+        round-off, the drive cutting its current where the store cannot serve a step).
         """
         e = self.energy
         dE = np.diff(self.store_energy())
@@ -152,6 +158,7 @@ class ElectricalActuators(Actuator):
                 plant.param_names.index(f"damper.{name}.actuator.screw_efficiency")))
         self.sizes = [m.p0.size for m in self.models.values()]
         self.steps = [m.coupled_step_function(self.dt) for m in self.models.values()]
+        self.cuts = [m.cut_function(self.dt) for m in self.models.values()]
         nd = len(self.dampers)
         self.n_state = _NE * nd
         self.records = (("XE", _NE * nd), ("YE", _NYE * nd), ("C", plant.n_u))
@@ -190,30 +197,48 @@ class ElectricalActuators(Actuator):
         return self.plant.screw_ratio(self.dampers[d], p)
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
-        """The drives' mean torques for the step, the plant's step with them, then the
-        electrical states with the work the plant received."""
+        """The drives' mean torques for the step, cut where a store cannot serve the
+        step's link demand, the plant's step with them, then the electrical states with
+        the work the plant received."""
         h, nw, nu = self.plant.h, self.plant.n_w, self.plant.n_u
         pes, o = [], 0
         for s in self.sizes:
             pes.append(params[o:o + s])
             o += s
         y0 = h(x, u_cmd, w3[:nw], p)
-        u_app = [u_cmd[k] for k in range(nu)]
-        w_ref = []
-        for d in range(len(self.dampers)):
-            w0 = self._ratio(p, d) * y0[self.i_sv[d]]
-            w_ref.append(w0)
-            u_app[self.k_in[d]] = self.steps[d](a[d * _NE:(d + 1) * _NE], u_cmd[self.k_in[d]],
-                                                w0, 0.0, pes[d])[2]
+        nd = len(self.dampers)
+        w_ref, ratio, a_d = [], [], []
+        for d in range(nd):
+            ratio.append(self._ratio(p, d))
+            w_ref.append(ratio[d] * y0[self.i_sv[d]])
+            a_d.append(a[d * _NE:(d + 1) * _NE])
+        # the uncut mean torques; the plant's stroke with them and with each drive's
+        # torque 0 (its step is affine in the input) give each drive's cut
+        te_nom = [self.cuts[d](a_d[d], u_cmd[self.k_in[d]], w_ref[d], 0.0, 0.0,
+                               pes[d])[1] for d in range(nd)]
+        u_nom = [u_cmd[k] for k in range(nu)]
+        for d in range(nd):
+            u_nom[self.k_in[d]] = te_nom[d]
+        y_nom = h(integrate(ca.vertcat(*u_nom))[0], ca.vertcat(*u_nom), w3[2 * nw:], p)
+        u_app = list(u_nom)
+        for d in range(nd):
+            u_zero = list(u_nom)
+            u_zero[self.k_in[d]] = 0.0
+            y_zero = h(integrate(ca.vertcat(*u_zero))[0], ca.vertcat(*u_zero), w3[2 * nw:], p)
+            w0 = ratio[d] * (y_zero[self.i_st[d]] - y0[self.i_st[d]]) / self.dt
+            w1 = ratio[d] * (y_nom[self.i_st[d]] - y0[self.i_st[d]]) / self.dt
+            cut = self.cuts[d](a_d[d], u_cmd[self.k_in[d]], w_ref[d], w0, w1, pes[d])[0]
+            u_app[self.k_in[d]] = cut * te_nom[d]
+            a_d[d] = (a_d[d], cut)
         u_app = ca.vertcat(*u_app)
         x1, flows = integrate(u_app)
         y1 = h(x1, u_app, w3[2 * nw:], p)
         xen, yes = [], []
-        for d in range(len(self.dampers)):
+        for d in range(nd):
             ds = y1[self.i_st[d]] - y0[self.i_st[d]]
-            w_work = self._ratio(p, d) * ds / self.dt
-            xn, ye, _ = self.steps[d](a[d * _NE:(d + 1) * _NE], u_cmd[self.k_in[d]],
-                                      w_ref[d], w_work, pes[d])
+            w_work = ratio[d] * ds / self.dt
+            ad, cut = a_d[d]
+            xn, ye, _ = self.steps[d](ad, u_cmd[self.k_in[d]], w_ref[d], w_work, pes[d], cut)
             xen.append(xn)
             yes.append(ye)
         a1 = ca.vertcat(*xen) if xen else a

@@ -199,7 +199,8 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     if settings.fidelity == "switching":
         dampers = {d.name: d for d in study.model.dampers}
         out["switching_window"] = {
-            name: switching_window(h, result, dampers[name].actuator.ratio, settings.window)
+            name: switching_window(h, result, dampers[name].actuator.ratio, settings.window,
+                                   settings.file)
             for name, h in histories.items()}
     return out
 
