@@ -24,9 +24,10 @@ can serve link energies in ``[L, H]``, those of the currents that keep it within
 range over the step (and below its maximum power transfer).  The drive curtails its
 torque ahead of the limits (`TorqueDrive.reference`); where a step would still overrun
 them it cuts its whole current over the step by ``σ ∈ [0, 1]`` (the magnetic energy of
-the start current above the cut freewheels into the windings), ``σ`` the largest with
-the step's link demand ``e(σ) = σ a1 + σ² a2`` in ``[L, H]`` (`AveragedModel.cut_function`;
-in the closed loop the plant steps with the cut torque).  So ``W_unmet`` (what the link
+the start current above the cut goes back to the link, or freewheels into the windings
+where the store could not take it), ``σ`` the first where the step's link demand, a
+quadratic ``e(σ)``, leaves ``[L, H]`` (`AveragedModel.cut_function`; in the closed loop
+the plant steps with the cut torque).  So ``W_unmet`` (what the link
 needed beyond what the store served) is round-off, the store side closes in every step,
 ``W_store = W_dc + W_store_loss``, and the link side
 ``W_dc + W_unmet = W_mechanical + W_copper + W_converter + magnetic change``.
@@ -365,30 +366,22 @@ class AveragedModel:
         return {"te_ref": te_ref, "factor": factor, "te1": te1, "int_te": int_te,
                 "te_mean": te_mean, "w_cu": w_cu,
                 "w_conv": 2.0 * drive.on_state_drop * m.fabs(int_te) / kt,
-                # what the link supplies of the magnetic change with the cut σ: σ² times
-                # this (the part of the start current above the cut freewheels)
                 "w_mag_link": mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt),
                 "w_mag0": mc.Ls * te0 * te0 / (kt * kt)}
 
-    def _cut(self, dt: float, x: Any, nom: dict[str, Any], w_work0: Any, w_work1: Any
-             ) -> Any:
-        """The largest cut ``σ`` in [0, 1] whose link demand the store can serve.
+    def _limits(self, dt: float, x: Any, nom: dict[str, Any]) -> tuple[Any, ...]:
+        """What the store can serve over the step: ``(H, L, c_hi, c_lo, returned)``.
 
-        With the whole current scaled by ``σ`` the step's link demand is
-        ``e(σ) = σ a1 + σ² a2``: the mechanical work ``ω_work(σ) σ ∫Te dt`` with
-        ``ω_work(σ) = ω0 + σ (ω1 − ω0)`` (the plant's stroke is affine in its input:
-        ``ω0``, ``ω1`` are its mean speeds with the drive's torque 0 and uncut), the
-        converter loss ``σ``, copper (mean and ripple current alike) and the link's share
-        of the magnetic change ``σ²``.  The store serves any demand in an interval
-        ``[L, H]`` (``L ≤ 0 ≤ H``): the energy of the current range that keeps its state
-        within its limits over the step (`Store.current_range`) and, with the filtered
-        link, of its maximum power transfer.  ``σ = 1`` when the uncut demand is in it.
+        A demand ``e`` is served where ``e + σ c_hi ≤ H`` and ``e − σ c_lo ≥ L``
+        (``c_hi = c_lo = 0`` for the filtered link; ``σ`` the cut); ``H ≥ 0 ≥ L`` are
+        the energies of the charge that keeps the store within its range over the step
+        (`Store.current_range`) and, filtered, of its maximum power transfer.
+        ``returned`` (1 or 0): whether the store can take back the start current's whole
+        magnetic energy ``Ls I0²`` — then a cut returns the part above it to the link,
+        else it freewheels into the windings.
         """
         _, store = self._twin
         xs = x[1]
-        kt = self._twin[0].machine.torque_constant
-        a1 = w_work0 * nom["int_te"] + nom["w_conv"]
-        a2 = (w_work1 - w_work0) * nom["int_te"] + nom["w_cu"] + nom["w_mag_link"]
         voc = store.open_circuit_voltage(xs)
         k = store.voltage_per_charge()
         i_lo, i_hi = store.current_range(xs, dt)
@@ -403,11 +396,33 @@ class AveragedModel:
         else:  # the resistance sees |I| |q|: served(q) = V_oc q − k q²/2 − R σ |I| |q|
             h = voc * q_hi - 0.5 * k * q_hi * q_hi
             lo = voc * q_lo - 0.5 * k * q_lo * q_lo
-            i_abs = m.fabs(nom["te_mean"] / kt)
+            i_abs = m.fabs(nom["te_mean"] / self._twin[0].machine.torque_constant)
             c_hi, c_lo = r * i_abs * q_hi, -r * i_abs * q_lo
+        returned = m.if_else(-nom["w_mag0"] >= lo, 1.0, 0.0)
+        return h, lo, c_hi, c_lo, returned
+
+    def _cut(self, dt: float, x: Any, nom: dict[str, Any], w_work0: Any, w_work1: Any
+             ) -> Any:
+        """The largest cut ``σ`` in [0, 1] whose link demand the store can serve.
+
+        With the whole current scaled by ``σ`` from the step's start the link demand is
+        ``e(σ) = c0 + σ a1 + σ² a2``: the mechanical work ``ω_work(σ) σ ∫Te dt`` with
+        ``ω_work(σ) = ω0 + σ (ω1 − ω0)`` (the plant's stroke is affine in its input:
+        ``ω0``, ``ω1`` are its mean speeds with the drive's torque 0 and uncut), the
+        converter loss ``σ``, copper (mean and ripple current alike) ``σ²``, and the
+        magnetic change ``σ² Ls (I1² − I0²)`` less the start current's energy above the
+        cut, ``(1 − σ²) Ls I0²``, where the store takes it back (`_limits`).  ``σ = 1``
+        when the uncut demand is served; else the first ``σ`` where ``e`` leaves what the
+        store serves (``e(0)`` is served).
+        """
+        h, lo, c_hi, c_lo, ret = self._limits(dt, x, nom)
+        m0 = ret * nom["w_mag0"]
+        a1 = w_work0 * nom["int_te"] + nom["w_conv"]
+        a2 = (w_work1 - w_work0) * nom["int_te"] + nom["w_cu"] + nom["w_mag_link"]
         ok = (a1 + c_hi + a2 <= h) * (a1 - c_lo + a2 >= lo)
-        s_hi = m.first_crossing(a1 + c_hi, a2, m.fmax(h, 0.0))
-        s_lo = m.first_crossing(-(a1 - c_lo), -a2, m.fmax(-lo, 0.0))
+        b = a2 + m0  # e(σ) = −m0 + σ a1 + σ² b
+        s_hi = m.first_crossing(a1 + c_hi, b, m.fmax(h + m0, 0.0))
+        s_lo = m.first_crossing(-(a1 - c_lo), -b, m.fmax(-lo - m0, 0.0))
         return m.if_else(ok, 1.0, m.clip(m.fmin(s_hi, s_lo), 0.0, 1.0))
 
     def _step(self, dt: float, x: Any, te_cmd: Any, w: Any, w_work: Any, cut: Any = 1.0,
@@ -420,16 +435,18 @@ class AveragedModel:
         kt = mc.torque_constant
         # the drive cuts its whole current by ``cut`` from the step's start: the torque
         # is ``cut`` times the uncut lag; the magnetic energy of the start current above
-        # the cut freewheels into the windings (copper), the rest of the change is the
-        # link's (``cut = 1``: the uncut step)
+        # the cut goes back to the link where the store can take it, else it freewheels
+        # into the windings (copper) (``cut = 1``: the uncut step)
+        ret = self._limits(dt, x, nom)[4]
         cut2 = cut * cut
+        freed = (1.0 - cut2) * nom["w_mag0"]
         te1 = cut * nom["te1"]
         int_te = cut * nom["int_te"]
         te_mean = int_te / dt
         w_mech = w_work * int_te
-        w_cu = cut2 * nom["w_cu"] + (1.0 - cut2) * nom["w_mag0"]
+        w_cu = cut2 * nom["w_cu"] + (1.0 - ret) * freed
         w_conv = cut * nom["w_conv"]
-        w_mag = cut2 * nom["w_mag_link"]
+        w_mag = cut2 * nom["w_mag_link"] - ret * freed  # the link's part of the change
         e_dc = w_mech + cut2 * nom["w_cu"] + w_conv + w_mag
         i_phase = te_mean / kt
         i_dc, _, _ = self._link(store, xs, e_dc / dt, i_phase, dt)
