@@ -366,7 +366,7 @@ class AveragedModel:
         return {"te_ref": te_ref, "factor": factor, "te1": te1, "int_te": int_te,
                 "te_mean": te_mean, "w_cu": w_cu,
                 "w_conv": 2.0 * drive.on_state_drop * m.fabs(int_te) / kt,
-                "w_mag_link": mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt),
+                "w_mag_uncut": mc.Ls * (te1 * te1 - te0 * te0) / (kt * kt),
                 "w_mag0": mc.Ls * te0 * te0 / (kt * kt)}
 
     def _limits(self, dt: float, x: Any, nom: dict[str, Any]) -> tuple[Any, ...]:
@@ -418,7 +418,7 @@ class AveragedModel:
         h, lo, c_hi, c_lo, ret = self._limits(dt, x, nom)
         m0 = ret * nom["w_mag0"]
         a1 = w_work0 * nom["int_te"] + nom["w_conv"]
-        a2 = (w_work1 - w_work0) * nom["int_te"] + nom["w_cu"] + nom["w_mag_link"]
+        a2 = (w_work1 - w_work0) * nom["int_te"] + nom["w_cu"] + nom["w_mag_uncut"]
         ok = (a1 + c_hi + a2 <= h) * (a1 - c_lo + a2 >= lo)
         b = a2 + m0  # e(σ) = −m0 + σ a1 + σ² b
         s_hi = m.first_crossing(a1 + c_hi, b, m.fmax(h + m0, 0.0))
@@ -446,7 +446,7 @@ class AveragedModel:
         w_mech = w_work * int_te
         w_cu = cut2 * nom["w_cu"] + (1.0 - ret) * freed
         w_conv = cut * nom["w_conv"]
-        w_mag = cut2 * nom["w_mag_link"] - ret * freed  # the link's part of the change
+        w_mag = cut2 * nom["w_mag_uncut"] - ret * freed  # the link's part of the change
         e_dc = w_mech + cut2 * nom["w_cu"] + w_conv + w_mag
         i_phase = te_mean / kt
         i_dc, _, _ = self._link(store, xs, e_dc / dt, i_phase, dt)

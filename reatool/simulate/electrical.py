@@ -220,16 +220,16 @@ class ElectricalActuators(Actuator):
         for d in range(nd):
             u_nom[self.k_in[d]] = te_nom[d]
         y_nom = h(integrate(ca.vertcat(*u_nom))[0], ca.vertcat(*u_nom), w3[2 * nw:], p)
-        u_app = list(u_nom)
+        u_app, cuts = list(u_nom), []
         for d in range(nd):
             u_zero = list(u_nom)
             u_zero[self.k_in[d]] = 0.0
             y_zero = h(integrate(ca.vertcat(*u_zero))[0], ca.vertcat(*u_zero), w3[2 * nw:], p)
             w0 = ratio[d] * (y_zero[self.i_st[d]] - y0[self.i_st[d]]) / self.dt
             w1 = ratio[d] * (y_nom[self.i_st[d]] - y0[self.i_st[d]]) / self.dt
-            cut = self.cuts[d](a_d[d], u_cmd[self.k_in[d]], w_ref[d], w0, w1, pes[d])[0]
-            u_app[self.k_in[d]] = cut * te_nom[d]
-            a_d[d] = (a_d[d], cut)
+            cuts.append(self.cuts[d](a_d[d], u_cmd[self.k_in[d]], w_ref[d], w0, w1,
+                                     pes[d])[0])
+            u_app[self.k_in[d]] = cuts[d] * te_nom[d]
         u_app = ca.vertcat(*u_app)
         x1, flows = integrate(u_app)
         y1 = h(x1, u_app, w3[2 * nw:], p)
@@ -237,8 +237,8 @@ class ElectricalActuators(Actuator):
         for d in range(nd):
             ds = y1[self.i_st[d]] - y0[self.i_st[d]]
             w_work = ratio[d] * ds / self.dt
-            ad, cut = a_d[d]
-            xn, ye, _ = self.steps[d](ad, u_cmd[self.k_in[d]], w_ref[d], w_work, pes[d], cut)
+            xn, ye, _ = self.steps[d](a_d[d], u_cmd[self.k_in[d]], w_ref[d], w_work, pes[d],
+                                      cuts[d])
             xen.append(xn)
             yes.append(ye)
         a1 = ca.vertcat(*xen) if xen else a
