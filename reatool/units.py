@@ -33,6 +33,7 @@ import hashlib
 import importlib.util
 import json
 import math
+import numbers
 import os
 import re
 import tempfile
@@ -49,7 +50,7 @@ if TYPE_CHECKING:
 __all__ = ["UnitSystem", "registry", "to_si", "quantity_dimension", "G0", "DIMENSIONS",
            "finite_number", "parse_quantity", "parse_unit", "quantity_to", "is_unit_of",
            "angular_frequency_to_si", "unit_scale_of", "MAX_EXPONENT", "MAX_NESTING",
-           "MAX_LENGTH", "direction_vector"]
+           "MAX_LENGTH", "direction_vector", "plain_number"]
 
 G0 = 9.80665
 """Standard gravity [m/s²]."""
@@ -100,6 +101,34 @@ def _si_unit(kind: str) -> str:
 
 
 # --- numbers ------------------------------------------------------------------------------
+def plain_number(value: Any) -> Any:
+    """A numpy (or other) real scalar as the Python ``int`` or ``float`` it holds; any
+    other value (a string, a list, a boolean, a Python number) unchanged.
+
+    Parameters
+    ----------
+    value : object
+        A value as given (read from a file, or passed to the Python API).
+
+    Returns
+    -------
+    object
+        ``np.int64(3)`` → ``3``, ``np.float32(0.5)`` → ``0.5``; booleans (also numpy's)
+        stay booleans, so that they are still refused where a number is expected.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> plain_number(np.int64(3)), plain_number("3 m")
+    (3, '3 m')
+    """
+    if isinstance(value, bool | int | float) or not isinstance(value, numbers.Real):
+        return value
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    return float(value)
+
+
 def _describe(value: Any) -> str:
     """A short description of a file value for a message (huge integers by their size)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
@@ -126,6 +155,7 @@ def finite_number(value: Any, *, file: str | None = None, key: str | None = None
     InputError
         Not a number (booleans are not numbers), too large for a float, NaN or infinite.
     """
+    value = plain_number(value)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(f"expected a number, got {_describe(value)}", file, key)
     try:
@@ -621,6 +651,7 @@ def to_si(value: object, kind: str, units: UnitSystem, *, key: str | None = None
         Wrong type, a string outside the grammar, a unit of the wrong dimension, a value
         too large for a float or not finite (also after conversion to SI).
     """
+    value = plain_number(value)
     if isinstance(value, bool):
         raise InputError(f"expected a number or a quantity string, got {value!r}", file, key)
     if isinstance(value, int | float):
@@ -703,8 +734,12 @@ def direction_vector(value: object, *, key: str | None = None,
     Raises
     ------
     InputError
-        Anything else, or a vector of zero length.
+        Anything else, a vector of zero length, or an angle beyond a full turn either
+        way (|angle| > 360°: ``"1e300 deg"`` is a typing error, not a direction).
     """
+    value = plain_number(value)
+    if isinstance(value, list | tuple):
+        value = [plain_number(v) for v in value]
     if value == "x":
         return (1.0, 0.0)
     if value == "y":
@@ -723,4 +758,8 @@ def direction_vector(value: object, *, key: str | None = None,
         raise InputError(f"expected \"x\", \"y\", an angle (\"30 deg\") or [dx, dy], "
                          f"got {value!r}", file, key)
     angle = to_si(value, "dimensionless", UnitSystem(), key=key, file=file)
+    if abs(angle) > 2.0 * math.pi * (1.0 + 1e-12):
+        raise InputError(f"the angle {_describe(value)} is more than a full turn (at most "
+                         "360 deg either way); give the direction as an angle within a turn",
+                         file, key)
     return (math.cos(angle), math.sin(angle))

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, angular_frequency_to_si, finite_number
+from reatool.units import UnitSystem, angular_frequency_to_si, finite_number, plain_number
 
 __all__ = ["subkey", "check_keys", "is_number", "finite", "numbers", "angular_frequency"]
 
@@ -31,6 +31,7 @@ def check_keys(table: dict, allowed: Sequence[str], file: Any, key: str | None) 
 
 def is_number(value: Any) -> bool:
     """A number that is not a boolean."""
+    value = plain_number(value)
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 

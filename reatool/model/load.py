@@ -21,14 +21,19 @@ the base.  An actuator's ball screw takes ``screw_model = "loss"`` (default) or
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg
 
 from reatool.electrical.build import actuator_electrical
 from reatool.errors import InputError
 from reatool.model.schema import (
+    FREQUENCY_RANGE_HZ,
+    MAX_MASS_RATIO,
+    PHYSICAL_RANGE,
     SCREW_MODELS,
     Actuator,
     Damper,
@@ -93,6 +98,28 @@ def unit_system(t: Table | None, default: UnitSystem) -> UnitSystem:
     return UnitSystem(**names)
 
 
+def _bounded(t: Table, name: str, kind: str, si: float | None) -> float | None:
+    """``si`` refused with one line naming the key where it lies outside the physical
+    range of its kind (:data:`reatool.model.schema.PHYSICAL_RANGE`)."""
+    if si is None or kind not in PHYSICAL_RANGE:
+        return si
+    lo, hi = PHYSICAL_RANGE[kind]
+    if not lo <= abs(si) <= hi and not (si == 0.0 and lo == 0.0):
+        unit = {"mass": "kg", "stiffness": "N/m", "damping": "N*s/m", "inertia": "kg*m^2",
+                "rotary_damping": "N*m*s/rad", "length": "m"}[kind]
+        value = t.raw(name, None)
+        given = ("" if isinstance(value, str) or value is None
+                 else f" ({float(value):.6g} in file units)")
+        raise t.error(name, f"{si:.3g} {unit}{given} is outside the physical range of a "
+                      f"{kind.replace('_', ' ')} ({lo:g} to {hi:g} {unit}): a typing error?")
+    return si
+
+
+def _q(t: Table, name: str, kind: str, *args, **kwargs) -> float | None:
+    """:meth:`Table.quantity` inside the physical range of its kind (:func:`_bounded`)."""
+    return _bounded(t, name, kind, t.quantity(name, kind, *args, **kwargs))
+
+
 def _name(t: Table, default: str, seen: dict[str, str]) -> str:
     name = t.string("name", default)
     if not _NAME.match(name) or name in ("base", "ground"):
@@ -148,9 +175,9 @@ def _hysteresis(t: Table | None) -> Hysteresis | None:
 def _level(t: Table, name: str, is_base: bool) -> Level:
     lv = Level(
         name=name,
-        mass=t.quantity("mass", "mass", positive=True),
-        damping=t.quantity("damping", "damping", 0.0, nonnegative=True),
-        stiffness=t.quantity("stiffness", "stiffness", positive=True),
+        mass=_q(t, "mass", "mass", positive=True),
+        damping=_q(t, "damping", "damping", 0.0, nonnegative=True),
+        stiffness=_q(t, "stiffness", "stiffness", positive=True),
         hysteresis=None if is_base else _hysteresis(t.sub("hysteresis", None)),
         is_base=is_base,
         # story height: drift ratios (the isolation layer of [base] has none)
@@ -174,7 +201,7 @@ def _point(t: Table, name: str, default=None, *, required: bool = False
         return None
     if not isinstance(value, list | tuple) or len(value) != 2:
         raise t.error(name, f"expected a point [x, y], got {value!r}")
-    return tuple(Table({name: v}, t.file, t.path, t.units).quantity(name, "length")
+    return tuple(_q(Table({name: v}, t.file, t.path, t.units), name, "length")
                  for v in value)
 
 
@@ -193,8 +220,8 @@ def _element(t: Table, default: str, seen: dict[str, str]) -> Element:
         name=name,
         direction=_direction(t),
         position=_point(t, "position", required=True),
-        stiffness=t.quantity("stiffness", "stiffness", positive=True),
-        damping=t.quantity("damping", "damping", 0.0, nonnegative=True),
+        stiffness=_q(t, "stiffness", "stiffness", positive=True),
+        damping=_q(t, "damping", "damping", 0.0, nonnegative=True),
         hysteresis=_hysteresis(t.sub("hysteresis", None)),
     )
     t.finish()
@@ -208,14 +235,15 @@ def _plan_level(t: Table, name: str, is_base: bool) -> Level:
             raise t.error(key, "is a planar-story key; in a plan model (plan = true) it "
                           "belongs to the level's [[" + ("base" if is_base else "story")
                           + ".element]] tables")
-    mass = t.quantity("mass", "mass", positive=True)
+    mass = _q(t, "mass", "mass", positive=True)
     if t.has("rotational_inertia") and t.has("radius_of_gyration"):
         raise t.error("radius_of_gyration", "give rotational_inertia or radius_of_gyration, "
                       "not both")
     if t.has("radius_of_gyration"):
-        inertia = mass * t.quantity("radius_of_gyration", "length", positive=True) ** 2
+        inertia = _bounded(t, "radius_of_gyration", "inertia", mass * t.quantity(
+            "radius_of_gyration", "length", positive=True) ** 2)
     else:
-        inertia = t.quantity("rotational_inertia", "inertia", positive=True)
+        inertia = _q(t, "rotational_inertia", "inertia", positive=True)
     seen: dict[str, str] = {}
     elements = tuple(_element(e, f"element{i + 1}", seen)
                      for i, e in enumerate(t.subs("element", required=True)))
@@ -254,8 +282,8 @@ def _actuator(t: Table | None) -> Actuator | None:
         tables[name] = None if sub is None else dict(sub.data)
     screw_model = t.string("screw_model", "loss", SCREW_MODELS)
     a = Actuator(
-        inertia=t.quantity("inertia", "inertia", positive=True),
-        damping=t.quantity("damping", "rotary_damping", 0.0, nonnegative=True),
+        inertia=_q(t, "inertia", "inertia", positive=True),
+        damping=_q(t, "damping", "rotary_damping", 0.0, nonnegative=True),
         screw_pitch=_pitch(t),
         screw_efficiency=t.number("screw_efficiency", 1.0, positive=True),
         screw_model=screw_model,
@@ -333,6 +361,119 @@ def _plan_story_modes(stories: list[Level]) -> np.ndarray:
     Li = np.linalg.inv(L)
     w2 = np.linalg.eigvalsh(Li @ K @ Li.T)
     return np.sqrt(np.maximum(w2, 0.0))
+
+
+def _hz(w2: float) -> float:
+    return math.sqrt(max(w2, 0.0)) / (2.0 * math.pi)
+
+
+def _frequency_error(where: str, f: float, source: str | None, key: str) -> InputError:
+    lo, hi = FREQUENCY_RANGE_HZ
+    return InputError(f"{where} has a natural frequency of {f:.3g} Hz, outside {lo:g} to "
+                      f"{hi:g} Hz: the masses and stiffnesses are not those of a structure "
+                      "(a typing error?)", source, key)
+
+
+def _plan_stiffness(lv: Level) -> np.ndarray:
+    """``Σ k a aᵀ`` over a plan level's elements (3×3, about the plan origin)."""
+    K = np.zeros((3, 3))
+    for e in lv.elements:
+        a = np.array(e.row)
+        K += e.stiffness * np.outer(a, a)
+    return K
+
+
+def _mechanism(lv: Level, length: float) -> str | None:
+    """How a plan level's elements leave it free to move (a singular stiffness), or None.
+
+    The level's own stiffness ``Σ k a aᵀ`` (rotations scaled by the plate's size) is
+    singular to round-off when every element lies along one direction, or every line
+    passes through one point (no torsional stiffness)."""
+    S = np.diag([1.0, 1.0, length])
+    w, V = np.linalg.eigh(S @ _plan_stiffness(lv) @ S)
+    if w[0] > 1e-10 * w[-1]:
+        return None
+    q = S @ V[:, 0]  # the free motion (uₓ, u_y, θ) at the plan origin
+    if abs(V[2, 0]) > 1e-6:
+        x, y = -q[1] / q[2], q[0] / q[2]
+        return (f"free to rotate about ({x:.4g}, {y:.4g}) m (no torsional stiffness: every "
+                "element's line passes through that point)")
+    ang = math.degrees(math.atan2(q[1], q[0])) % 180.0
+    return (f"free to translate along {ang:.4g} deg from x (no element resists that "
+            "direction)")
+
+
+def _check_dynamics(levels: list[Level], dampers: list[Damper], source: str | None,
+                    box: tuple[float, float, float, float] | None,
+                    key_of: dict[str, str], warnings: list[str]) -> None:
+    """Refuse a model that is no structure: masses more than :data:`MAX_MASS_RATIO`
+    apart, natural frequencies outside :data:`FREQUENCY_RANGE_HZ`, a plan level that is a
+    mechanism; warn of a centre of mass outside the plate.
+
+    Frequencies checked: the planar stories' fixed-base modes (the lowest and highest, of
+    the tridiagonal ``M^-1/2 K M^-1/2``: linear in the number of stories), each plan level
+    on its own elements, each damper on a fixed host, the base on its supports carrying
+    every mass.
+    """
+    masses = [(lv.mass, key_of[lv.name]) for lv in levels]
+    masses += [(d.mass, key_of[d.name]) for d in dampers]
+    lo, hi = min(masses), max(masses)
+    if hi[0] > MAX_MASS_RATIO * lo[0]:
+        raise InputError(f"the mass {lo[0]:.3g} kg is {hi[0] / lo[0]:.3g} times smaller than "
+                         f"{hi[1]}.mass ({hi[0]:.3g} kg): more than {MAX_MASS_RATIO:g} apart "
+                         "is not a structure (a typing error?)", source, f"{lo[1]}.mass")
+    f_lo, f_hi = FREQUENCY_RANGE_HZ
+    stories = [lv for lv in levels if not lv.is_base]
+    base = levels[0] if levels[0].is_base else None
+    total = sum(m for m, _ in masses)
+    if stories[0].plan:
+        length = 1.0 if box is None else max(box[1] - box[0], box[3] - box[2], 1e-3)
+        for lv in levels:
+            why = _mechanism(lv, length)
+            if why is not None:
+                raise InputError(f"its elements leave the level {why}: a mechanism, whose "
+                                 "stiffness matrix is singular", source, key_of[lv.name])
+            if box is not None:
+                x, y = lv.center_of_mass
+                tol = 1e-9 * max(1.0, *(abs(v) for v in box))
+                if not (box[0] - tol <= x <= box[1] + tol and box[2] - tol <= y <= box[3] + tol):
+                    warnings.append(str(InputError(
+                        f"the centre of mass ({x:g}, {y:g}) m lies outside the plate's "
+                        f"bounding box x in [{box[0]:g}, {box[1]:g}] m, y in [{box[2]:g}, "
+                        f"{box[3]:g}] m (the box of the elements' points)", source,
+                        f"{key_of[lv.name]}.center_of_mass")))
+            M = np.array(lv.mass_matrix())
+            if lv.is_base:  # the base carries every level (about the origin)
+                M = sum(np.array(v.mass_matrix()) for v in levels)
+            w2 = scipy.linalg.eigvalsh(_plan_stiffness(lv), M)
+            for f in (_hz(w2[0]), _hz(w2[-1])):
+                if not f_lo <= f <= f_hi:
+                    raise _frequency_error("the level on its own elements", f, source,
+                                           key_of[lv.name])
+    else:
+        m = np.array([lv.mass for lv in stories])
+        k = np.array([lv.stiffness for lv in stories])
+        k_up = np.append(k[1:], 0.0)
+        diag = (k + k_up) / m
+        off = -k[1:] / np.sqrt(m[:-1] * m[1:])
+        n = m.size
+        for i in (0, n - 1):
+            w2 = scipy.linalg.eigvalsh_tridiagonal(diag, off, select="i",
+                                                   select_range=(i, i))[0]
+            f = _hz(w2)
+            if not f_lo <= f <= f_hi:
+                which = int(np.argmin(k / m) if i == 0 else np.argmax(k / m))
+                raise _frequency_error(f"the building (fixed-base mode {i + 1})", f, source,
+                                       key_of[stories[which].name])
+        if base is not None:
+            f = _hz(base.stiffness / total)
+            if not f_lo <= f <= f_hi:
+                raise _frequency_error("the base on its isolators, carrying the building,", f,
+                                       source, key_of[base.name])
+    for d in dampers:
+        f = _hz(d.stiffness / d.mass)
+        if not f_lo <= f <= f_hi:
+            raise _frequency_error("the damper on a fixed host", f, source, key_of[d.name])
 
 
 def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict | None]:
@@ -439,13 +580,17 @@ def model_from_dict(data: dict, source: str | None = None) -> Model:
         dampers.append(Damper(
             name=dname,
             host=host,
-            mass=dt.quantity("mass", "mass", positive=True),
-            damping=dt.quantity("damping", "damping", 0.0, nonnegative=True),
-            stiffness=dt.quantity("stiffness", "stiffness", positive=True),
+            mass=_q(dt, "mass", "mass", positive=True),
+            damping=_q(dt, "damping", "damping", 0.0, nonnegative=True),
+            stiffness=_q(dt, "stiffness", "stiffness", positive=True),
             actuator=_actuator(dt.sub("actuator", None)),
             **where,
         ))
         dt.finish()
+    key_of = {lv.name: "base" if lv.is_base else f"story[{i + (levels[0].is_base is False)}]"
+              for i, lv in enumerate(levels)}
+    key_of.update({d.name: f"damper[{i + 1}]" for i, d in enumerate(dampers)})
+    _check_dynamics(levels, dampers, source, box, key_of, warnings)
     rayleigh, request = _model_damping(top, levels)
     top.finish()
     if not levels:

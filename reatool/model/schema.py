@@ -8,7 +8,29 @@ from dataclasses import dataclass, field, replace
 from reatool.units import UnitSystem
 
 __all__ = ["Hysteresis", "Element", "Level", "direction_row", "Actuator", "Damper", "Model",
-           "SCREW_MODELS"]
+           "SCREW_MODELS", "PHYSICAL_RANGE", "FREQUENCY_RANGE_HZ", "MAX_MASS_RATIO"]
+
+PHYSICAL_RANGE: dict[str, tuple[float, float]] = {
+    "mass": (1e-6, 1e12),
+    "stiffness": (1e-6, 1e15),
+    "damping": (0.0, 1e15),
+    "inertia": (1e-12, 1e21),
+    "rotary_damping": (0.0, 1e12),
+    "length": (0.0, 1e5),
+}
+"""The SI range ``(lowest, highest)`` a model value of each kind may take (kg, N/m, N·s/m,
+kg·m², N·m·s/rad): generous bounds around every structure and laboratory model (a
+milligram to a billion tonnes; zero damping allowed).  A value outside is a typing error
+(``1e300``, a 60-digit integer, ``1e-300``) and is refused naming its key."""
+
+FREQUENCY_RANGE_HZ = (1e-6, 1e6)
+"""The range [Hz] of the natural frequencies a model may have: the stories' fixed-base
+modes (planar models; each plan level on its own elements), each damper on its host, the
+base on its isolators carrying the whole building.  A period of 11.6 days or a
+microsecond is not a building: the model is refused, naming the level or damper."""
+
+MAX_MASS_RATIO = 1e12
+"""The largest ratio between two masses of one model (levels and dampers)."""
 
 
 @dataclass(frozen=True)

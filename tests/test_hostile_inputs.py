@@ -1,0 +1,130 @@
+"""Hostile inputs that used to be accepted as nonsense, exhaust resources or mislead.
+
+Each case is one clear line (an InputError; exit status 2 on the command line), a
+correct run with a warning where the input makes nothing act, or a documented refusal.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import MODELS_DIR
+
+from reatool.cli import main
+from reatool.errors import InputError
+from reatool.model import load_model, model_from_dict
+from reatool.units import UnitSystem, direction_vector, to_si
+
+SI = {"length": "m", "force": "N", "time": "s"}
+
+
+def _planar(mass=1e5, stiffness=1e7, damper=None) -> dict:
+    d = {"units": SI, "story": [{"mass": mass, "stiffness": stiffness}]}
+    if damper is not None:
+        d["damper"] = [damper]
+    return d
+
+
+def _element(direction, position, k=1e7) -> dict:
+    return {"direction": direction, "position": list(position), "stiffness": k}
+
+
+def _plan(elements, **level) -> dict:
+    lv = {"mass": 1e5, "element": elements, **level}
+    if "rotational_inertia" not in lv:
+        lv["radius_of_gyration"] = 5.0
+    return {"units": SI, "plan": True, "story": [lv]}
+
+
+FOUR = [_element("x", (0, -10)), _element("x", (0, 10)), _element("y", (-10, 0)),
+        _element("y", (10, 0))]
+
+
+# --- numbers outside any physical range ---------------------------------------------------
+@pytest.mark.parametrize("member, value", [
+    ("mass", 1e300), ("mass", 1e-300), ("mass", 10 ** 60),
+    ("stiffness", 1e300), ("stiffness", 1e-300), ("stiffness", 10 ** 60),
+])
+def test_absurd_masses_and_stiffnesses_are_refused_naming_the_key(member, value):
+    d = _planar(**{member: value})
+    with pytest.raises(InputError) as exc:
+        model_from_dict(d)
+    assert exc.value.key == f"story[1].{member}"
+    assert "outside the physical range" in exc.value.reason
+
+
+def test_a_heavy_story_on_a_soft_spring_is_refused_by_its_frequency():
+    # both values plausible on their own; f = sqrt(k/m)/2pi = 1.6e-8 Hz: no structure
+    k, m = 1e-3, 1e11
+    assert math.sqrt(k / m) / (2 * math.pi) < 1e-6
+    with pytest.raises(InputError, match="natural frequency of 1.59e-08 Hz") as exc:
+        model_from_dict(_planar(mass=m, stiffness=k))
+    assert exc.value.key == "story[1]"
+
+
+def test_masses_twelve_orders_apart_are_refused():
+    d = _planar(mass=1e11, stiffness=1e12, damper={"mass": 1e-2, "stiffness": 1.0})
+    with pytest.raises(InputError, match="times smaller") as exc:
+        model_from_dict(d)
+    assert exc.value.key == "damper[1].mass"
+
+
+def test_a_tiny_rotational_inertia_is_refused():
+    with pytest.raises(InputError) as exc:
+        model_from_dict(_plan(FOUR, rotational_inertia=1e-30))
+    assert exc.value.key == "story[1].rotational_inertia"
+
+
+def test_a_small_inertia_within_the_range_is_refused_by_the_torsional_frequency():
+    # J = 1e-9 kg m^2 against k_theta = 4 * 1e7 * 100 N m: a 5e7 Hz torsional mode
+    kth = 4 * 1e7 * 10.0 ** 2
+    assert math.sqrt(kth / 1e-9) / (2 * math.pi) > 1e6
+    with pytest.raises(InputError, match="natural frequency") as exc:
+        model_from_dict(_plan(FOUR, rotational_inertia=1e-9))
+    assert exc.value.key == "story[1]"
+
+
+@pytest.mark.parametrize("elements, free", [
+    ([_element("x", (0, -10)), _element("x", (0, 10))], "translate along 90 deg"),
+    ([_element("x", (0, 0)), _element("y", (0, 0)), _element("30 deg", (0, 0))],
+     "free to rotate"),
+    ([_element("x", (0, 5)), _element("y", (3, 5)), _element([1, 1], (5, 7))],
+     "free to rotate"),   # every line through (3, 5)
+])
+def test_a_plan_level_that_is_a_mechanism_is_refused_naming_it(elements, free):
+    with pytest.raises(InputError, match="mechanism") as exc:
+        model_from_dict(_plan(elements))
+    assert exc.value.key == "story[1]"
+    assert free in exc.value.reason
+
+
+def test_a_centre_of_mass_far_off_the_plate_is_warned_about():
+    m = model_from_dict(_plan(FOUR, center_of_mass=[490.0, 0.0]))
+    assert any("centre of mass (490, 0) m lies outside" in w for w in m.warnings)
+    assert not model_from_dict(_plan(FOUR, center_of_mass=[1.0, 0.0])).warnings
+
+
+def test_a_direction_of_1e300_degrees_is_refused():
+    with pytest.raises(InputError, match="more than a full turn"):
+        direction_vector("1e300 deg", key="direction")
+    with pytest.raises(InputError, match="more than a full turn"):
+        model_from_dict(_plan([*FOUR, _element("1e300 deg", (0, 0))]))
+    c, s = direction_vector("-90 deg")
+    assert (c, s) == pytest.approx((0.0, -1.0))
+
+
+def test_every_shipped_model_passes_the_checks():
+    for path in sorted(MODELS_DIR.glob("*.toml")):
+        load_model(path)
+
+
+# --- numpy numbers in the Python API ------------------------------------------------------
+def test_numpy_scalars_are_numbers():
+    assert to_si(np.int64(3), "length", UnitSystem()) == 3.0
+    assert to_si(np.float32(0.5), "length", UnitSystem()) == 0.5
+    m = model_from_dict({"story": [{"mass": np.int64(20), "stiffness": np.int32(4000)}]})
+    assert (m.levels[0].mass, m.levels[0].stiffness) == (20.0, 4000.0)
+    with pytest.raises(InputError, match="expected a number"):
+        to_si(np.bool_(True), "length", UnitSystem())
