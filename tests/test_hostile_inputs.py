@@ -14,6 +14,7 @@ from conftest import MODELS_DIR
 
 from reatool.cli import main
 from reatool.errors import InputError
+from reatool.excitation import read_at2
 from reatool.model import load_model, model_from_dict
 from reatool.units import UnitSystem, direction_vector, to_si
 
@@ -128,3 +129,37 @@ def test_numpy_scalars_are_numbers():
     assert (m.levels[0].mass, m.levels[0].stiffness) == (20.0, 4000.0)
     with pytest.raises(InputError, match="expected a number"):
         to_si(np.bool_(True), "length", UnitSystem())
+
+
+# --- AT2 headers ----------------------------------------------------------------------------
+def _at2(tmp_path, header4: str, values=(0.01, 0.02, -0.01, 0.0, 0.015), lines3=None):
+    head = lines3 if lines3 is not None else ["PEER NGA", "test record", "ACCELERATION IN G"]
+    p = tmp_path / "rec.AT2"
+    p.write_text("\n".join([*head, header4, " ".join(f"{v:.6e}" for v in values)]) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("header, reason", [
+    ("NPTS=     5, DT= 1e300 SEC", "outside 1e-05 to 1 s"),
+    ("NPTS=     5, DT= 1e-15 SEC", "outside 1e-05 to 1 s"),
+    ("NPTS= 5.7, DT= .0100 SEC", "must be a whole number of samples"),
+    ("NPTS= 500.7, DT= .0100 SEC", "must be a whole number of samples"),
+    ("5.5   0.0100   NPTS, DT", "must be a whole number of samples"),
+])
+def test_absurd_at2_headers_are_refused(tmp_path, header, reason):
+    with pytest.raises(InputError, match=reason):
+        read_at2(_at2(tmp_path, header))
+
+
+def test_a_truncated_at2_header_says_so(tmp_path):
+    # the header lost its lines: line 4 holds data, which used to read as "DT = -0.04"
+    p = _at2(tmp_path, "  -.4000000E-01   .3000000E-01   .2000000E-01",
+             lines3=["PEER NGA", "   .1000000E-01   .2000000E-01", "   .3000000E-01"])
+    with pytest.raises(InputError, match="the header is truncated or unreadable"):
+        read_at2(p)
+
+
+def test_good_at2_headers_still_read(tmp_path):
+    assert read_at2(_at2(tmp_path, "NPTS=     5, DT=   .0050 SEC,")).dt == 0.005
+    assert read_at2(_at2(tmp_path, "5   0.0200   NPTS, DT")).dt == 0.02
+    assert read_at2(_at2(tmp_path, "NPTS= 5., DT= 1.0D-02 SEC")).n == 5

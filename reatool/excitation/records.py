@@ -287,19 +287,7 @@ def _parse_at2(text: str, path: Any, file: Any, key: str | None) -> tuple[float,
         raise _fail("not an AT2 record (fewer than 5 lines: 4 header lines, then data)", path,
                     file, key)
     header = lines[3]
-    m_n = re.search(r"NPTS\s*=\s*(\d+)", header, re.I)
-    m_dt = re.search(r"DT\s*=\s*([-+0-9.EeDd]+)", header, re.I)
-    try:
-        if m_n and m_dt:
-            npts, dt = int(m_n.group(1)), float(m_dt.group(1).replace("D", "E"))
-        else:  # older NGA format: "5372   0.0100   NPTS, DT"
-            numbers = re.findall(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][-+]?\d+)?", header)
-            npts, dt = int(float(numbers[0])), float(numbers[1].replace("D", "E"))
-    except (ValueError, IndexError):
-        raise _fail(f"AT2 header line 4 does not give NPTS and DT: {header.strip()!r}", path,
-                    file, key) from None
-    if not math.isfinite(dt) or dt <= 0.0:
-        raise _fail(f"AT2 header gives DT = {dt}; it must be positive", path, file, key)
+    npts, dt = _at2_header(header, path, file, key)
     values = []
     for lineno, line in enumerate(lines[4:], start=5):
         for token in line.split():
@@ -316,6 +304,49 @@ def _parse_at2(text: str, path: Any, file: Any, key: str | None) -> tuple[float,
     acc = np.asarray(values) * G0
     _check_values(acc, path, file, key)
     return dt, acc, lines[1].strip()
+
+
+AT2_DT_RANGE = (1e-5, 1.0)
+"""The sample steps [s] accepted in an AT2 header: recorded and synthetic accelerograms
+are sampled at 1 ms to 0.05 s; outside 10 µs to 1 s the header is a typing error."""
+
+_AT2_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][-+]?\d+)?"
+
+
+def _at2_header(header: str, path: Any, file: Any, key: str | None) -> tuple[int, float]:
+    """``(NPTS, DT)`` of an AT2 header's fourth line: ``NPTS= 5372, DT= .0100 SEC`` or
+    the older ``5372   0.0100   NPTS, DT``; refused with one line where the line is not
+    such a line (a truncated or shifted header), NPTS is not a whole number of samples
+    or DT lies outside :data:`AT2_DT_RANGE`."""
+    shown = header.strip()[:80]
+    m_n = re.search(rf"NPTS\s*=\s*({_AT2_NUMBER})", header, re.I)
+    m_dt = re.search(rf"DT\s*=\s*({_AT2_NUMBER})", header, re.I)
+    if m_n and m_dt:
+        n_text, dt_text = m_n.group(1), m_dt.group(1)
+    else:  # older NGA format: "5372   0.0100   NPTS, DT"
+        numbers = re.findall(_AT2_NUMBER, header)
+        if not re.search(r"NPTS", header, re.I) or not re.search(r"\bDT\b", header, re.I) \
+                or len(numbers) < 2:
+            raise _fail(f"AT2 header line 4 does not give NPTS and DT (the header is truncated "
+                        f"or unreadable): {shown!r}", path, file, key)
+        n_text, dt_text = numbers[0], numbers[1]
+    try:
+        n_value = float(n_text.replace("D", "E").replace("d", "e"))
+        dt = float(dt_text.replace("D", "E").replace("d", "e"))
+    except ValueError:
+        raise _fail(f"AT2 header line 4 does not give NPTS and DT (the header is truncated "
+                    f"or unreadable): {shown!r}", path, file, key) from None
+    if not math.isfinite(n_value) or n_value != int(n_value) or n_value < 1 \
+            or not re.fullmatch(r"[+]?\d+\.?0*", n_text):
+        raise _fail(f"AT2 header gives NPTS = {n_text}; it must be a whole number of samples",
+                    path, file, key)
+    lo, hi = AT2_DT_RANGE
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise _fail(f"AT2 header gives DT = {dt_text}; it must be positive", path, file, key)
+    if not lo <= dt <= hi:
+        raise _fail(f"AT2 header gives DT = {dt_text} s, outside {lo:g} to {hi:g} s (the steps "
+                    "of recorded accelerograms): a damaged header?", path, file, key)
+    return int(n_value), dt
 
 
 def _check_values(acc: np.ndarray, path: Any, file: Any, key: str | None) -> None:
