@@ -16,6 +16,7 @@ from reatool.cli import main
 from reatool.errors import InputError
 from reatool.excitation import read_at2
 from reatool.model import load_model, model_from_dict
+from reatool.study import run_study, study_from_dict
 from reatool.units import UnitSystem, direction_vector, to_si
 
 SI = {"length": "m", "force": "N", "time": "s"}
@@ -163,3 +164,73 @@ def test_good_at2_headers_still_read(tmp_path):
     assert read_at2(_at2(tmp_path, "NPTS=     5, DT=   .0050 SEC,")).dt == 0.005
     assert read_at2(_at2(tmp_path, "5   0.0200   NPTS, DT")).dt == 0.02
     assert read_at2(_at2(tmp_path, "NPTS= 5., DT= 1.0D-02 SEC")).n == 5
+
+
+# --- excitations and controllers that never act: a warning -----------------------------------
+def _study(excitation: dict, controllers: list[dict] | None = None, **top) -> dict:
+    return {"name": "t", "model": str(MODELS_DIR / "sdof_tmd.toml"), "hysteresis": False,
+            "nonlinear": False, "duration": 2.0, "dt": 0.01, "sample_time": 0.1,
+            "excitation": [excitation],
+            "controller": controllers or [{"name": "passive", "kind": "passive"}], **top}
+
+
+WIND = {"kind": "wind", "amplitude": 9.75, "frequency": "1 rad/s"}
+
+
+@pytest.mark.parametrize("change, member", [
+    ({"profile": [0]}, "profile"), ({"harmonics": [0, 0]}, "harmonics"),
+    ({"amplitude": 0}, "amplitude"),
+])
+def test_a_wind_that_exerts_no_force_is_warned_about(change, member):
+    st = study_from_dict(_study({**WIND, **change}))
+    (w,) = st.warnings
+    assert f"excitation[1].{member}" in w and "never acts" in w or "loads no level" in w
+    assert not study_from_dict(_study(WIND)).warnings
+
+
+def _text_record(tmp_path, values) -> str:
+    p = tmp_path / "rec.txt"
+    p.write_text("\n".join(f"{v}" for v in values) + "\n")
+    return str(p)
+
+
+@pytest.mark.parametrize("values, reason", [
+    ([0.0] * 500, "all zero"), ([0.1, 0.2], "only 2 samples"),
+])
+def test_records_that_never_act_are_warned_about(tmp_path, values, reason):
+    ex = {"kind": "ground", "record": _text_record(tmp_path, values), "unit": "g",
+          "record_dt": 0.01}
+    st = study_from_dict(_study(ex))
+    (w,) = st.warnings
+    assert "excitation[1].record" in w and reason in w
+    ex["record"] = _text_record(tmp_path, np.sin(np.arange(500) * 0.1))
+    assert not study_from_dict(_study(ex)).warnings
+
+
+NN = {"name": "NN", "kind": "neural", "inputs": ["floor1.disp"], "input_scale": 1.0,
+      "output_gain": 10}
+
+
+def test_a_neural_network_too_large_for_memory_is_refused_before_allocating():
+    with pytest.raises(InputError, match="needs about .* more than") as exc:
+        study_from_dict(_study(WIND, [{**NN, "hidden": 100_000_000}]))
+    assert exc.value.key == "controller.NN.hidden"
+
+
+def test_a_neural_network_with_zero_input_scale_warns_that_it_never_acts():
+    st = study_from_dict(_study(WIND, [{**NN, "input_scale": 0}]))
+    (run,) = run_study(st)
+    assert any("input_scale is zero" in w for w in run.controller.warnings)
+    assert float(np.abs(run.result.u).max()) == 0.0  # indeed: no command at all
+    (run,) = run_study(study_from_dict(_study(WIND, [NN])))
+    assert not run.controller.warnings and float(np.abs(run.result.u).max()) > 0.0
+
+
+def test_feedforward_of_the_wind_in_a_ground_motion_study_warns():
+    quake = {"kind": "ground", "record": "elcentro"}
+    ff = {"name": "FF", "kind": "feedforward", "gain": 0.12}
+    (run,) = run_study(study_from_dict(_study(quake, [ff])))
+    assert any("no excitation of the run loads" in w for w in run.controller.warnings)
+    assert float(np.abs(run.result.u).max()) == 0.0
+    (run,) = run_study(study_from_dict(_study(quake, [{**ff, "disturbance": "ground.acc"}])))
+    assert not run.controller.warnings

@@ -68,7 +68,8 @@ class DesignContext:
         Actuator delay [s].
     extra : dict
         ``"disturbance"``: the run's disturbance ``t (N,) -> w (N, n_w)`` (a preview),
-        where the design is made for a run.
+        where the design is made for a run; ``"loaded"``: the entries of ``w`` the run's
+        excitations load (None without excitations).
     trial_run : callable or None
         ``trial_run(controller, duration, nonlinear=True) -> Result``: a run of another
         controller under the same excitation, ``dt``, sample time and delay (supplied by

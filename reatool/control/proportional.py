@@ -218,6 +218,11 @@ class Feedforward(_GainController):
                              f"{', '.join(names)}", key=f"controller.{self.name}.disturbance")
         self.K = _gain_vector(self.gain, pl.n_u, f"controller.{self.name}.gain")
         self.selector = sel
+        loaded = ctx.extra.get("loaded")
+        if loaded is not None and not np.any(sel[np.asarray(loaded, int)]):
+            which = self.disturbance or "the wind force"
+            self.warnings.append(f"it feeds forward {which}, which no excitation of the run "
+                                 "loads: the controller never acts")
 
     def signal(self, x, w):
         """The measured force ``s·w``."""

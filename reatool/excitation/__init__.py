@@ -22,6 +22,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from reatool.errors import InputError
 from reatool.excitation.records import (
     EMBEDDED_RECORDS,
@@ -61,6 +63,9 @@ __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kana
            "scaled_excitation"]
 
 EXCITATION_KINDS = ("wind", "ground", "synthetic")
+
+SHORT_RECORD = 10
+"""A record of fewer samples acts for an instant: :func:`silent_reason` warns of it."""
 
 
 def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
@@ -134,14 +139,19 @@ def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str
     """Why an excitation never acts in a run from 0 to ``duration`` [s], or None.
 
     Legitimate but almost certainly a mistake (a wind ``start`` after the end of the run,
-    a record shifted past it): the study loader turns this into a warning.
+    a record shifted past it, a wind of zero amplitude, harmonics or profile, a record of
+    zeros or of fewer than :data:`SHORT_RECORD` samples): the study loader turns this
+    into a warning.
 
     Returns
     -------
     (member, reason) or None
-        The table member at fault (``"start"``, ``"stop"``) and the reason.
+        The table member at fault (``"start"``, ``"stop"``, ``"amplitude"``,
+        ``"harmonics"``, ``"profile"``, ``"record"``) and the reason.
     """
     if isinstance(excitation, Wind):
+        if excitation.silent() is not None:
+            return excitation.silent()
         if excitation.start is not None and excitation.start >= duration:
             return "start", (f"the wind starts at {excitation.start:g} s, not before the end "
                              f"of the run ({duration:g} s): it never acts")
@@ -149,6 +159,12 @@ def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str
             return "stop", (f"the wind stops at {excitation.stop:g} s, before the run starts: "
                             "it never acts")
         return None
+    if not np.any(excitation.acc):
+        return "record", "the record's accelerations are all zero: it never acts"
+    if excitation.n < SHORT_RECORD:
+        return "record", (f"the record holds only {excitation.n} samples ("
+                          f"{excitation.duration:g} s): it acts for an instant (a truncated "
+                          "file?)")
     if excitation.start >= duration:
         return "start", (f"the record starts at {excitation.start:g} s, not before the end of "
                          f"the run ({duration:g} s): it never acts")

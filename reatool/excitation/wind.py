@@ -138,6 +138,28 @@ class Wind:
                 raise InputError(f"profile has {len(self.profile)} weights but levels names "
                                  f"{len(self.levels)} levels", f, subkey(k, "profile"))
 
+    def silent(self) -> tuple[str, str] | None:
+        """Why this wind exerts no force at any time, or None: a zero ``amplitude``,
+        ``harmonics`` that are all zero, or an explicit ``profile`` of zero weights.
+
+        Returns
+        -------
+        (member, reason) or None
+            The table member at fault and the reason (a study warns with it).
+
+        Examples
+        --------
+        >>> Wind(1000.0, 1.0, harmonics=(0, 0)).silent()[0]
+        'harmonics'
+        """
+        if self.amplitude == 0.0:
+            return "amplitude", "the wind's amplitude is zero: it never acts"
+        if not any(self.harmonics):
+            return "harmonics", "every harmonic amplitude is zero: the wind never acts"
+        if not isinstance(self.profile, str) and not any(self.profile):
+            return "profile", "every profile weight is zero: the wind loads no level"
+        return None
+
     # -- weights and terms ---------------------------------------------------------------
     def level_weights(self, n_levels: int) -> np.ndarray:
         """Weight ``w_i`` of each of ``n_levels`` loaded levels (bottom up), shape ``(n,)``.

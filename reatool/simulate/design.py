@@ -20,7 +20,7 @@ from reatool.control.base import Controller, DesignContext
 from reatool.dynamics import linearize, mechanical
 from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.disturbance import disturbance_preview
+from reatool.simulate.disturbance import disturbance_preview, loaded_entries
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 
@@ -62,7 +62,9 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
 
     return DesignContext(plant=plant, linear=mechanical(linearize(plant, p=pv)),
                          sample_time=options.Ts, dt=options.dt, delay=options.delay,
-                         extra={"disturbance": disturbance_preview(excitations, plant)},
+                         extra={"disturbance": disturbance_preview(excitations, plant),
+                                "loaded": (loaded_entries(excitations, plant) if excitations
+                                           else None)},
                          trial_run=trial_run)
 
 

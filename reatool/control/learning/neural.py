@@ -57,8 +57,27 @@ from reatool.control.learning.common import (
 )
 from reatool.control.spec import ControllerSpec
 from reatool.errors import InputError
+from reatool.resources import require_memory
 
-__all__ = ["NeuralController", "initial_weights", "GRADIENTS"]
+__all__ = ["NeuralController", "initial_weights", "GRADIENTS", "network_bytes"]
+
+_BYTES_PER_WEIGHT = 2500
+"""Memory [bytes] per weight of the network: its symbolic sample (forward pass, both
+back-propagations and the updates) and the compiled law; measured 1.2 kB per weight on
+CasADi 3.6 (``hidden`` = 20,000, one input, one plant input: 48 MB)."""
+
+
+def network_bytes(n_hidden: int, n_in: int, n_out: int) -> float:
+    """An upper estimate of the memory [bytes] a network of these sizes needs to design
+    and run: :data:`_BYTES_PER_WEIGHT` per weight (``n_hidden (n_in + n_out)``)."""
+    return float(_BYTES_PER_WEIGHT) * n_hidden * (n_in + n_out)
+
+
+def _require_network_memory(n_hidden: int, n_in: int, n_out: int, key: str) -> None:
+    """Refuse (one line naming ``key``) a network that would not fit in memory."""
+    require_memory(network_bytes(n_hidden, n_in, n_out),
+                   f"a network of {n_hidden} hidden neurons", key=key,
+                   hint="use fewer hidden neurons (the dissertation's network has 7)")
 
 
 
@@ -125,6 +144,11 @@ class NeuralController(Controller):
         self.output_gain = np.atleast_1d(np.asarray(output_gain, float))
         self.learning_rate = float(learning_rate)
         self.hidden = int(hidden)
+        if self.hidden < 1:
+            raise InputError(f"expected a positive whole number, got {hidden!r}",
+                             key=f"controller.{name}.hidden")
+        _require_network_memory(self.hidden, len(self.inputs), self.output_gain.size,
+                                f"controller.{name}.hidden")
         self.weights = weights
         self.error_scale = error_scale
         if gradient not in GRADIENTS:
@@ -146,6 +170,10 @@ class NeuralController(Controller):
         hidden = t.raw("hidden", 7)
         if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
             raise spec.error("hidden", f"expected a positive whole number, got {hidden!r}")
+        try:
+            _require_network_memory(hidden, len(names), pl.n_u, spec.key("hidden"))
+        except InputError as exc:
+            raise spec.error("hidden", exc.reason) from None
         ki = np.atleast_1d(spec.number_list("input_scale", t.raw("input_scale"), len(names)))
         ki = np.broadcast_to(ki, (len(names),)) / np.array(
             [pl.output_scale[pl.output_index(n)] for n in names])
@@ -191,6 +219,13 @@ class NeuralController(Controller):
             raise InputError(f"initial weights must be {n_h}x{n_in} and {n_u}x{n_h}",
                              key=f"controller.{self.name}.initial_weights")
         self.W1_0, self.W2_0 = W1, W2
+        if not np.any(self.input_scale):
+            self.warnings.append("input_scale is zero: the network's inputs, and so its "
+                                 "command, are zero at every sample (the controller never "
+                                 "acts)")
+        elif not np.any(W1) and not np.any(W2):
+            self.warnings.append("the initial weights are zero: the network's command is "
+                                 "zero and its updates vanish (the controller never acts)")
         # model gradient ∂y1_file/∂a_j = (C Bd)_1j · Ko_j / error_scale
         g = one_sample_gain(ctx.linear, self.C[:1], ctx.sample_time)[0]
         self.model_gradient = g * self.output_gain / self.error_scale
