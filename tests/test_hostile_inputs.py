@@ -6,16 +6,25 @@ correct run with a warning where the input makes nothing act, or a documented re
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import MODELS_DIR
 
+import reatool.evaluation.run as evaluation_run
 from reatool.cli import main
+from reatool.control.base import Controller
+from reatool.dynamics import build_plant
 from reatool.errors import InputError
-from reatool.excitation import read_at2
+from reatool.evaluation import run_evaluation
+from reatool.evaluation.run import pool_size
+from reatool.excitation import load_record, read_at2
+from reatool.excitation.scaling import scale_list
 from reatool.model import load_model, model_from_dict
+from reatool.simulate import simulate
 from reatool.study import run_study, study_from_dict
 from reatool.units import UnitSystem, direction_vector, to_si
 
@@ -234,3 +243,109 @@ def test_feedforward_of_the_wind_in_a_ground_motion_study_warns():
     assert float(np.abs(run.result.u).max()) == 0.0
     (run,) = run_study(study_from_dict(_study(quake, [{**ff, "disturbance": "ground.acc"}])))
     assert not run.controller.warnings
+
+
+# --- the Python API: shortcuts and types -----------------------------------------------------
+def test_a_record_name_is_an_excitation_in_simulate():
+    plant = build_plant(load_model(MODELS_DIR / "sdof_tmd.toml"), hysteresis=False)
+    res = simulate(plant, Controller(name="passive"), "elcentro", duration=2.0, dt=0.01)
+    ref = simulate(plant, Controller(name="passive"), load_record("elcentro"), duration=2.0,
+                   dt=0.01)
+    assert np.array_equal(res.x, ref.x) and np.abs(res.x).max() > 0
+    with pytest.raises(InputError, match="expected an excitation .* got int 3"):
+        simulate(plant, Controller(name="passive"), [3], duration=2.0, dt=0.01)
+
+
+def test_build_plant_refuses_a_string_for_hysteresis():
+    model = load_model(MODELS_DIR / "sdof_tmd.toml")
+    with pytest.raises(InputError, match="expected True or False, got 'no'"):
+        build_plant(model, hysteresis="no")
+    assert "floor1.bw" not in build_plant(model, hysteresis=False).state_names
+
+
+# --- the command line -------------------------------------------------------------------------
+SDOF = str(MODELS_DIR / "sdof_tmd.toml")
+
+
+@pytest.mark.parametrize("mu", ["1e6", "-0.02", "0", "nan"])
+def test_design_refuses_a_mass_ratio_outside_0_1(mu, capsys):
+    assert main(["design", SDOF, "--tmd", "tmd", "--mass-ratio", mu]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "the mass ratio must be in (0, 1]" in err
+
+
+def test_design_tunes_a_sensible_mass_ratio(capsys):
+    assert main(["design", SDOF, "--tmd", "tmd", "--mass-ratio", "0.05", "--json"]) == 0
+
+
+def test_scales_far_beyond_an_intensity_are_refused():
+    with pytest.raises(InputError, match="not an intensity factor") as exc:
+        scale_list([0.5, 1e300])
+    assert exc.value.key == "scales[2]"
+    assert scale_list([0.25, 4.0]) == (0.25, 4.0)
+
+
+QUAKE = str(Path(__file__).parent.parent / "studies" / "ex5_2_quake.toml")
+
+
+def test_evaluate_refuses_an_empty_criteria_list(tmp_path, capsys):
+    assert main(["evaluate", QUAKE, "--suite", "elcentro", "--criteria", "",
+                 "--out", str(tmp_path / "e"), "--no-plots"]) == 2
+    assert "give at least one criterion" in capsys.readouterr().err
+    with pytest.raises(InputError, match="at least one criterion"):
+        run_evaluation(QUAKE, "elcentro", criteria=[])
+
+
+def test_evaluate_refuses_to_resume_for_criteria_it_did_not_compute(tmp_path, capsys):
+    out = str(tmp_path / "e")
+    base = ["evaluate", QUAKE, "--suite", "elcentro", "--out", out, "--no-plots"]
+    assert main([*base, "--criteria", "J1"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--criteria", "J2", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "the finished points have no J2" in err and err.count("\n") == 1
+    assert main([*base, "--criteria", "J1", "--resume", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["summary"]["LQ"]["J1"]["max"] is not None
+
+
+def test_the_pool_is_no_larger_than_the_work_and_the_cpus(tmp_path, monkeypatch):
+    assert pool_size(100_000, 1, cpus=2) == 1
+    assert pool_size(100_000, 3, cpus=2) == 2
+    assert pool_size(3, 10, cpus=8) == 3
+    seen = []
+    monkeypatch.setattr(evaluation_run, "run_in_pool",
+                        lambda fn, calls, workers, finish: seen.append(workers) or
+                        [finish(fn(*c)) for c in calls])
+    monkeypatch.setattr(evaluation_run.os, "sched_getaffinity", lambda pid: {0, 1},
+                        raising=False)
+    run_evaluation(QUAKE, "elcentro", scales=[1.0], criteria=["J1"], workers=100_000,
+                   out=tmp_path / "one")
+    assert seen == []  # one point: no pool at all
+    run_evaluation(QUAKE, "elcentro", scales=[0.5, 1.0, 2.0], criteria=["J1"],
+                   workers=100_000, out=tmp_path / "three")
+    assert seen == [2]
+
+
+def test_an_evaluation_whose_every_run_fails_exits_1(tmp_path, capsys):
+    study = tmp_path / "s.toml"
+    study.write_text(f"""name = "unstable"
+model = "{SDOF}"
+hysteresis = false
+nonlinear = false
+duration = 5.0
+dt = 0.01
+sample_time = 0.01
+baseline = "P"
+[[excitation]]
+kind = "ground"
+record = "elcentro"
+[[controller]]
+name = "P"
+kind = "proportional"
+output = "floor1.disp"
+gain = -1e9
+""")
+    assert main(["evaluate", str(study), "--suite", "elcentro", "--out",
+                 str(tmp_path / "e")]) == 1
+    assert "runs failed" in capsys.readouterr().err

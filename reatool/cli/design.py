@@ -42,7 +42,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                    "(white-noise ground acceleration); default den-hartog")
     p.add_argument("--mass-ratio", metavar="MU", dest="mass_ratio", type=float,
                    help="(--tmd) design the damper's mass too: m_d + J*n^2 = MU * modal "
-                   "mass (default: the model's mass)")
+                   "mass, 0 < MU <= 1 (default: the model's mass)")
     p.add_argument("--mode", metavar="K", type=int, default=1,
                    help="(--tmd) the structure's mode to tune to (default 1)")
     p.add_argument("--Q", metavar="LIST", help="state weight: q (q I), n diagonal entries or n*n "
@@ -256,6 +256,11 @@ def si_report(summary: dict, plant) -> dict:
     return out
 
 
+MAX_MASS_RATIO = 1.0
+"""The largest ``--mass-ratio``: a damper as heavy as the mode it tunes to (tuned-damper
+rules hold for a few per cent; Warburton's rule fails from 2 on)."""
+
+
 def tmd_report(model_path: str, damper: str, rule: str = "den-hartog",
                mass_ratio: float | None = None, mode: int = 1) -> dict:
     """The ``reatool design --tmd --json`` object: the tuning (SI, see
@@ -333,7 +338,12 @@ def run(args: argparse.Namespace) -> int:
     if args.tmd is not None:
         if args.controller is not None:
             raise InputError("give either --controller or --tmd", key="--tmd")
-        rep = tmd_report(args.model, args.tmd, args.rule, args.mass_ratio, args.mode)
+        mu = args.mass_ratio
+        if mu is not None and not 0.0 < mu <= MAX_MASS_RATIO:
+            raise InputError(f"the mass ratio must be in (0, {MAX_MASS_RATIO:g}] (the damper's "
+                             f"effective mass over the mode's modal mass; a few per cent is "
+                             f"usual), got {mu:g}", key="--mass-ratio")
+        rep = tmd_report(args.model, args.tmd, args.rule, mu, args.mode)
         if args.json:
             print(json.dumps(json_safe(rep)))
         else:

@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     replaced by the records. Writes DIR/evaluation.csv (record, scale, controller,
     criterion, value, status, reason), DIR/runs.jsonl, DIR/evaluation.json and the
     figures; prints the criteria per controller (maximum over records, median, 84th
-    percentile). A failing run is recorded with its reason (exit status 0). One
+    percentile). A failing run is recorded with its reason (exit status 0; 1 when every
+    run failed, as a sweep whose every point failed). One
     evaluation writes into DIR at a time (DIR/.reatool.lock); DIR holding a different
     evaluation is refused unless --overwrite.
     """
@@ -95,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
     scales = None if args.scales is None else _numbers(args.scales, "--scales")
     criteria = None if args.criteria is None else [
         c.strip() for c in args.criteria.split(",") if c.strip()]
+    if criteria == []:
+        raise InputError(f"give at least one criterion (J1,J3,R1,…; or leave --criteria out "
+                         f"for all that apply), got {args.criteria!r}", key="--criteria")
     out = check_output_dir(Path(args.out) if args.out
                            else Path("out") / f"{Path(args.study).stem}_evaluation")
     setup, store = run_evaluation(args.study, args.suite, scales=scales, criteria=criteria,
@@ -102,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
                                   overwrite=args.overwrite, scheduler=args.scheduler)
     result = evaluation_json(store.signature, store.records)
     files = [out / f for f in FILES]
-    if not args.no_plots:
+    status = 1 if result["failed"] and not result["runs"] else 0  # every run failed
+    if not args.no_plots and not status:  # nothing to draw when every run failed
         files += plot_evaluation(store.signature, store.records, out, setup.study_path)
     if result["failed"]:
         first = result["failed"][0]
@@ -111,8 +116,8 @@ def run(args: argparse.Namespace) -> int:
               f"{first['reason']})", file=sys.stderr)
     if args.json:
         print(json.dumps(json_safe(result)))
-        return 0
+        return status
     for line in _table(result):
         print(line)
     print(f"\nwrote {len(files)} files into {out}/")
-    return 0
+    return status

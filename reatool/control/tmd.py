@@ -264,6 +264,9 @@ def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
         m_d = d.mass
     else:
         mu = float(mass_ratio)
+        if not mu > 0.0 or not math.isfinite(mu):
+            raise InputError(f"the mass ratio must be positive, got {mass_ratio!r}",
+                             key="--mass-ratio")
         m_eff = mu * Ms
         m_d = m_eff - jn2
         if not m_d > 0:

@@ -44,6 +44,7 @@ import numpy as np
 
 from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
+from reatool.errors import InputError
 from reatool.model.schema import Damper, Model, direction_row
 
 __all__ = ["Plant", "build_plant", "state_kind", "bouc_wen_rate"]
@@ -359,6 +360,8 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     >>> plant.state_names
     ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v']
     """
+    if not isinstance(hysteresis, bool):
+        raise InputError(f"expected True or False, got {hysteresis!r}", key="hysteresis")
     if not hysteresis:
         model = model.without_hysteresis()
     topo = topology(model)

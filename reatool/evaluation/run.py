@@ -25,6 +25,7 @@ twice.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -40,8 +41,9 @@ from reatool.study.sizing import size_run
 from reatool.sweep import Progress, SweepStore
 from reatool.sweep.cluster import close_client, dask_client
 from reatool.sweep.pool import run_in_pool
+from reatool.sweep.store import read_signature
 
-__all__ = ["FILES", "run_points", "run_evaluation", "evaluation_store"]
+__all__ = ["FILES", "run_points", "run_evaluation", "evaluation_store", "pool_size"]
 
 FILES = ("evaluation.json", "evaluation.csv", "runs.jsonl")
 """Signature, tidy table and point records of an evaluation directory."""
@@ -205,9 +207,11 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
         Output directory (``evaluation.json``, ``evaluation.csv``, ``runs.jsonl``); None
         keeps the results in memory.
     workers : int
-        Processes (1: this process).
+        Processes (1: this process); at most one per point and per CPU are started
+        (:func:`pool_size`).
     resume : bool
-        Compute only the points missing from ``out``.
+        Compute only the points missing from ``out`` (refused where ``out`` was
+        evaluated for other criteria than those asked for now).
     overwrite : bool
         Replace the results of a different evaluation held in ``out`` (refused otherwise).
     scheduler : str or distributed.Client, optional
@@ -230,7 +234,12 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
     >>> sorted(result["summary"]["LQ"])
     ['J1', 'J2']
     """
+    if criteria is not None and not isinstance(criteria, str) and not list(criteria):
+        raise InputError("give at least one criterion (J1, J3, R1, …; or leave it out for "
+                         "all that apply)", key="--criteria")
     setup = prepare_evaluation(study, suite, scales=scales, criteria=criteria)
+    if resume and not overwrite and out is not None:
+        _require_same_criteria(setup, Path(out))
     client = None if scheduler is None else dask_client(scheduler)  # before any file
     try:
         db = evaluation_store(setup, out, resume, overwrite)
@@ -266,10 +275,62 @@ def run_evaluation(study, suite=None, *, scales=None, criteria=None,
     return setup, db
 
 
+def _require_same_criteria(setup: EvaluationSetup, out: Path) -> None:
+    """Refuse to resume an evaluation stored for other criteria: its finished points hold
+    only those (a criterion asked for now would show as missing)."""
+    try:
+        old = read_signature(out / FILES[0])
+    except InputError:
+        return  # not an evaluation's record: the store says so
+    if old is None or not isinstance(old.get("criteria"), list):
+        return
+    new = [j for j in setup.criteria if j not in old["criteria"]]
+    if new:
+        raise InputError(f"holds this evaluation for the criteria "
+                         f"{', '.join(map(str, old['criteria'])) or 'none'}; the finished points "
+                         f"have no {', '.join(new)}: resume with those criteria (or fewer), or "
+                         "give --overwrite to compute everything anew", str(out))
+
+
+def pool_size(workers: int, tasks: int, cpus: int | None = None) -> int:
+    """The processes worth starting: ``workers``, at most one per task and per CPU.
+
+    Parameters
+    ----------
+    workers : int
+        Asked for (``--workers``).
+    tasks : int
+        Batches to run.
+    cpus : int, optional
+        The CPUs this process may use (default: its affinity, else ``os.cpu_count()``).
+
+    Returns
+    -------
+    int
+        At least 1.
+
+    Examples
+    --------
+    >>> pool_size(100000, 1, cpus=8), pool_size(4, 10, cpus=8), pool_size(16, 10, cpus=8)
+    (1, 4, 8)
+    """
+    if cpus is None:
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            cpus = os.cpu_count() or 1
+    return max(1, min(int(workers), int(tasks), int(cpus)))
+
+
 def _run_pool(setup: EvaluationSetup, chunks, workers: int, finish) -> None:
     context(setup)  # loaded before the fork: the workers inherit it
     small = [[item] for chunk in chunks for item in chunk]  # spread over the workers
-    run_in_pool(run_points, [(setup, c) for c in small], workers, finish)
+    n = pool_size(workers, len(small))
+    if n <= 1:
+        for c in small:
+            finish(run_points(setup, c))
+        return
+    run_in_pool(run_points, [(setup, c) for c in small], n, finish)
 
 
 def _run_dask(setup: EvaluationSetup, chunks, client, finish) -> None:

@@ -208,8 +208,14 @@ def scale_factors(records: Sequence[GroundRecord], target: ScaleTarget,
     return out
 
 
+MAX_SCALE = 1e4
+"""The largest intensity factor of a ``scales`` list (incremental analyses multiply the
+scaled records by a few tenths to a few tens)."""
+
+
 def scale_list(values: Any, file: Any = None, key: str = "scales") -> tuple[float, ...]:
-    """A list of intensity factors: positive finite numbers, at least one, no repeats."""
+    """A list of intensity factors: positive finite numbers up to :data:`MAX_SCALE`, at
+    least one, no repeats."""
     if not isinstance(values, list | tuple) or not values:
         raise InputError("expected a list of positive numbers such as [0.5, 1.0, 1.5]", file,
                          key)
@@ -220,6 +226,10 @@ def scale_list(values: Any, file: Any = None, key: str = "scales") -> tuple[floa
         x = finite_number(v, file=None if file is None else str(file), key=f"{key}[{i + 1}]")
         if not x > 0 or not math.isfinite(x):
             raise InputError(f"must be positive, got {v!r}", file, f"{key}[{i + 1}]")
+        if x > MAX_SCALE:
+            raise InputError(f"{v!r} is not an intensity factor (at most {MAX_SCALE:g}: "
+                             "scale the records with scale_to instead)", file,
+                             f"{key}[{i + 1}]")
         if x in out:
             raise InputError(f"{v!r} is listed twice", file, f"{key}[{i + 1}]")
         out.append(x)

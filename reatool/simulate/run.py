@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import PurePath
 from typing import Any
 
 from reatool.control.base import Controller
 from reatool.errors import InputError
+from reatool.excitation import load_record
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
@@ -25,12 +27,36 @@ _KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "tim
 
 
 def excitation_list(excitations: Any) -> list:
-    """One excitation object (wind, ground record) or a sequence of them, as a list."""
+    """One excitation object (wind, ground record) or a sequence of them, as a list.
+
+    A string or path is a shortcut for the ground record it names
+    (:func:`reatool.excitation.load_record`: ``"elcentro"``, or an AT2 file).
+
+    Raises
+    ------
+    InputError
+        Anything that is not an excitation (named with what was expected).
+    """
     if excitations is None:
         return []
+    if isinstance(excitations, str | PurePath):
+        return [load_record(excitations)]
     if hasattr(excitations, "force") or hasattr(excitations, "at"):
         return [excitations]
-    return list(excitations)
+    try:
+        items = list(excitations)
+    except TypeError:
+        items = [excitations]
+    out = []
+    for ex in items:
+        if isinstance(ex, str | PurePath):
+            ex = load_record(ex)
+        if not (hasattr(ex, "force") or hasattr(ex, "at")):
+            raise InputError(f"expected an excitation (a Wind, a GroundRecord, a record's "
+                             f"name or path) or a list of them, got {type(ex).__name__} "
+                             f"{ex!r:.60}", key="excitations")
+        out.append(ex)
+    return out
 
 
 def run_options(plant=None, **keys: Any) -> RunOptions:
@@ -81,7 +107,8 @@ def simulate(plant, controller: Controller, excitations: Any,
         Designed here for this run (its design context: the plant at ``p``, the run's
         sample time, step, delay and excitations).
     excitations : excitation or sequence
-        Wind and ground-motion objects acting together.
+        Wind and ground-motion objects acting together (a string or path: the ground
+        record it names, :func:`reatool.excitation.load_record`).
     options : RunOptions, optional
         The run options; or give them as keywords (``duration="100 s"``, ``dt``,
         ``sample_time``, ``delay``, ``force_limit``, ``power_limit``, ``method``,
