@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 from conftest import MODELS_DIR
 
 import reatool.evaluation.run as evaluation_run
@@ -349,3 +351,95 @@ gain = -1e9
     assert main(["evaluate", str(study), "--suite", "elcentro", "--out",
                  str(tmp_path / "e")]) == 1
     assert "runs failed" in capsys.readouterr().err
+
+
+# --- check of a tall building: fast, and the same lowest modes -----------------------------
+def _tall(n: int, hysteresis: bool = False) -> str:
+    lines = ['units = { length = "m", force = "N", time = "s" }']
+    for i in range(n):
+        lines += ["[[story]]", "mass = 3.0e5", f"stiffness = {4.0e8 - 1.0e5 * i}",
+                  "damping = 2.0e5"]
+        if hysteresis and i == 0:
+            lines += ["[story.hysteresis]", "alpha = 0.1", "A = 0.5", "beta = 0.5",
+                      "gamma = 0.5", "n = 1", "yield_displacement = 0.02"]
+    lines += ["[[damper]]", "mass = 1.0e6", "stiffness = 5.0e5", "damping = 4.0e4"]
+    return "\n".join(lines) + "\n"
+
+
+def _tall_reference(n: int, tangent: float = 1.0, damped: bool = True):
+    """|λ|/2π, ζ of the chain with its top damper, assembled here (ground coordinates)."""
+    m = np.array([3.0e5] * n + [1.0e6])
+    k = np.array([4.0e8 - 1.0e5 * i for i in range(n)] + [5.0e5])
+    k[0] *= tangent  # a Bouc-Wen story at rest: (alpha + (1 - alpha) A) k
+    c = np.array([2.0e5] * n + [4.0e4]) * damped
+    K, C = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
+    for j in range(n + 1):
+        par = j - 1 if j < n else n - 1
+        for mat, v in ((K, k[j]), (C, c[j])):
+            mat[j, j] += v
+            if par >= 0:
+                mat[par, par] += v
+                mat[j, par] -= v
+                mat[par, j] -= v
+    A = np.block([[np.zeros((n + 1, n + 1)), np.eye(n + 1)],
+                  [-K / m[:, None], -C / m[:, None]]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    lam = lam[np.argsort(np.abs(lam))]
+    return np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam)
+
+
+@pytest.mark.parametrize("hysteresis", [False, True])
+def test_check_of_a_tall_building_reports_its_lowest_modes(tmp_path, capsys, hysteresis):
+    n = 250  # beyond the dense limit
+    path = tmp_path / "tall.toml"
+    path.write_text(_tall(n, hysteresis))
+    assert main(["check", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert "lowest 20 modes of 251" in doc["modes_note"]
+    f_ref, z_ref = _tall_reference(n, 0.1 + 0.9 * 0.5 if hysteresis else 1.0)
+    np.testing.assert_allclose(doc["frequencies_hz"], f_ref[:20], rtol=1e-9)
+    np.testing.assert_allclose(doc["damping_ratios"], z_ref[:20], rtol=1e-7)
+    f_und, _ = _tall_reference(n, 0.1 + 0.9 * 0.5 if hysteresis else 1.0, damped=False)
+    np.testing.assert_allclose(doc["undamped_frequencies_hz"], f_und[:20], rtol=1e-9)
+
+
+def test_check_of_a_2000_story_building_takes_seconds(tmp_path):
+    path = tmp_path / "tall.toml"
+    path.write_text(_tall(2000))
+    t0 = time.process_time()
+    assert main(["check", str(path), "--json"]) == 0
+    assert time.process_time() - t0 < 20.0  # was > 120 s (600 stories: 89 s)
+
+
+def test_check_of_a_tall_plan_building_reports_its_lowest_modes(tmp_path, capsys):
+    n, m, J, k, e = 70, 3.0e5, 3.0e5 * 40.0, 2.0e8, (1.0, -0.5)
+    els = [("x", (0.0, -10.0)), ("x", (0.0, 10.0)), ("y", (-10.0, 0.0)), ("y", (10.0, 0.0))]
+    lines = ['units = { length = "m", force = "N", time = "s" }', "plan = true"]
+    for _ in range(n):
+        lines += ["[[story]]", f"mass = {m}", f"rotational_inertia = {J}",
+                  f"center_of_mass = [{e[0]}, {e[1]}]"]
+        for d, (px, py) in els:
+            lines += ["[[story.element]]", f'direction = "{d}"', f"position = [{px}, {py}]",
+                      f"stiffness = {k}", "damping = 1.0e5"]
+    path = tmp_path / "plan.toml"
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["check", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert "of 210 degrees of freedom" in doc["modes_note"]
+    # K phi = w^2 M phi, assembled here: rows a = [c, s, s px - c py], mass about the origin
+    Kl = sum(k * np.outer(a, a) for a in ([1, 0, 10.0], [1, 0, -10.0], [0, 1, -10.0],
+                                          [0, 1, 10.0]))
+    Ml = np.array([[m, 0, -m * e[1]], [0, m, m * e[0]],
+                   [-m * e[1], m * e[0], J + m * (e[0] ** 2 + e[1] ** 2)]])
+    K, M = np.zeros((3 * n, 3 * n)), np.kron(np.eye(n), Ml)
+    for i in range(n):
+        b = slice(3 * i, 3 * i + 3)
+        K[b, b] += Kl
+        if i > 0:
+            c = slice(3 * i - 3, 3 * i)
+            K[c, c] += Kl
+            K[b, c] -= Kl
+            K[c, b] -= Kl
+    f_ref = np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)) / (2 * np.pi)
+    np.testing.assert_allclose(doc["undamped_frequencies_hz"], f_ref[:20], rtol=1e-9)

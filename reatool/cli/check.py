@@ -5,14 +5,27 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 
+import casadi as ca
 import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
 
 from reatool.control.tmd import detuning_warnings
 from reatool.dynamics import build_plant, linearize, modal_analysis
+from reatool.errors import ComputationError
 from reatool.model import load_model
 
-__all__ = ["configure", "run", "undamped_frequencies_hz"]
+__all__ = ["configure", "run", "undamped_frequencies_hz", "sparse_modes", "DENSE_LIMIT",
+           "MODES_SHOWN"]
+
+DENSE_LIMIT = 200
+"""Degrees of freedom up to which every mode is computed (dense eigenvalues of the state
+matrix); a larger model gets its :data:`MODES_SHOWN` lowest (:func:`sparse_modes`)."""
+
+MODES_SHOWN = 20
+"""The modes reported for a model of more than :data:`DENSE_LIMIT` degrees of freedom."""
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -24,11 +37,58 @@ def configure(p: argparse.ArgumentParser) -> None:
 def undamped_frequencies_hz(plant) -> np.ndarray:
     """Natural frequencies [Hz] of the plant linearised at rest with every dashpot (story,
     base, damper, rotor and Rayleigh damping) removed, ascending."""
+    return modal_analysis(linearize(plant, p=_undamped_p(plant))).frequencies_hz
+
+
+def _undamped_p(plant) -> np.ndarray:
     p = np.array(plant.p0, float)
     for i, name in enumerate(plant.param_names):
         if name.endswith(".damping") or name.startswith("rayleigh."):
             p[i] = 0.0
-    return modal_analysis(linearize(plant, p=p)).frequencies_hz
+    return p
+
+
+def sparse_modes(plant, p=None, count: int = MODES_SHOWN) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` lowest modes of the plant linearised at rest, by sparse eigenvalues.
+
+    The state matrix is the sparse Jacobian of the plant (build it in ground coordinates,
+    where it is banded), its Bouc–Wen variables substituted as in
+    :func:`reatool.dynamics.mechanical`; the eigenvalues nearest zero come from ARPACK in
+    shift-invert mode: ``n`` operations per iteration instead of the ``n³`` of every mode.
+
+    Parameters
+    ----------
+    plant : Plant
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    count : int
+        The modes wanted.
+
+    Returns
+    -------
+    frequencies_hz, damping_ratios : numpy.ndarray
+        ``|λ|/2π`` and ``−Re λ/|λ|`` of the oscillatory modes, ascending in frequency.
+    """
+    p = plant.p0 if p is None else np.asarray(p, float)
+    x = plant.x
+    rate = plant.f(x, np.zeros(plant.n_u), np.zeros(plant.n_w), p)
+    J = ca.Function("A", [x], [ca.jacobian(rate, x)])
+    A = scipy.sparse.csc_matrix(J(np.zeros(plant.n_x)).sparse())
+    nm = sum(not s.endswith(".bw") for s in plant.state_names)
+    n = nm // 2
+    if nm < plant.n_x:  # ν = G z along every motion from rest (see mechanical)
+        G = A[nm:, n:nm]
+        A = (A[:nm, :nm] + scipy.sparse.hstack(
+            [A[:nm, nm:] @ G, scipy.sparse.csc_matrix((nm, nm - n))])).tocsc()
+    k = min(2 * count + 2, nm - 2)
+    try:
+        lam = scipy.sparse.linalg.eigs(A, k=k, sigma=0.0, return_eigenvectors=False)
+    except (RuntimeError, scipy.sparse.linalg.ArpackError) as exc:
+        raise ComputationError(f"the sparse eigenvalue solver failed ({exc})") from None
+    scale = max(float(np.abs(lam).max()), 1.0)
+    lam = lam[lam.imag > 1e-9 * scale]
+    lam = lam[np.argsort(np.abs(lam))][:count]
+    return np.abs(lam) / (2.0 * np.pi), -lam.real / np.abs(lam)
 
 
 def _damping_line(model) -> str | None:
@@ -52,12 +112,23 @@ def run(args: argparse.Namespace) -> int:
     with ``damping_ratios`` −Re λ/|λ|) and of the same system with every dashpot removed
     (``undamped_frequencies_hz``).  A damper whose actuator's reflected inertia J·n²
     moves its frequency more than 5 % from its passive tuning is warned about (stderr,
-    and ``warnings`` in the JSON).
+    and ``warnings`` in the JSON).  A model of more than :data:`DENSE_LIMIT` degrees of
+    freedom reports its :data:`MODES_SHOWN` lowest modes (``modes_note`` in the JSON).
     """
     model = load_model(args.model)
-    plant = build_plant(model)
-    modes = modal_analysis(linearize(plant))
-    undamped = undamped_frequencies_hz(plant)
+    n_dof = len(model.levels) * (3 if model.plan else 1) + len(model.dampers)
+    if n_dof <= DENSE_LIMIT:
+        plant = build_plant(model)
+        modes = modal_analysis(linearize(plant))
+        freqs, zetas = modes.frequencies_hz, modes.damping_ratios
+        undamped = undamped_frequencies_hz(plant)
+        note = None
+    else:  # the same plant in ground coordinates: banded, the same modes
+        plant = build_plant(replace(model, coordinates="ground"))
+        freqs, zetas = sparse_modes(plant)
+        undamped = sparse_modes(plant, _undamped_p(plant))[0]
+        note = (f"the lowest {len(freqs)} modes of {n_dof} degrees of freedom (more than "
+                f"{DENSE_LIMIT}: sparse eigenvalues nearest zero)")
     warnings = list(model.warnings) + detuning_warnings(model)
     for w in warnings:
         print(f"reatool check: warning: {w}", file=sys.stderr)
@@ -68,14 +139,16 @@ def run(args: argparse.Namespace) -> int:
             "inputs": plant.input_names,
             "disturbances": plant.disturbance_names,
             "outputs": plant.output_names,
-            "frequencies_hz": [float(v) for v in modes.frequencies_hz],
-            "damping_ratios": [float(v) for v in modes.damping_ratios],
+            "frequencies_hz": [float(v) for v in freqs],
+            "damping_ratios": [float(v) for v in zetas],
             "undamped_frequencies_hz": [float(v) for v in undamped],
             "frequencies_note": "frequencies_hz: |lambda|/2pi of the damped system "
                                 "linearised at rest; undamped_frequencies_hz: the same "
                                 "system with every dashpot removed",
             "warnings": warnings,
         }
+        if note is not None:
+            out["modes_note"] = note
         if model.rayleigh is not None:
             out["rayleigh"] = {"alpha": model.rayleigh[0], "beta": model.rayleigh[1]}
             if model.damping_request is not None:
@@ -113,8 +186,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"  outputs ({plant.n_y}): {', '.join(plant.output_names)}")
     print("  modes (linearised at rest; f = |λ|/2π of the damped system, zeta = −Re λ/|λ|; "
           "undamped: every dashpot removed):")
+    if note is not None:
+        print(f"  ({note})")
     print("     #   f [Hz]    zeta   undamped f [Hz]")
-    for i, (fr, ze) in enumerate(zip(modes.frequencies_hz, modes.damping_ratios, strict=True)):
+    for i, (fr, ze) in enumerate(zip(freqs, zetas, strict=True)):
         fu = f"{undamped[i]:10.4f}" if i < len(undamped) else " " * 6 + "–"
         print(f"    {i + 1:2d}  {fr:8.4f}  {ze:7.4f}  {fu}")
     return 0

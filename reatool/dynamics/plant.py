@@ -41,6 +41,7 @@ from functools import cached_property
 
 import casadi as ca
 import numpy as np
+import scipy.sparse
 
 from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
@@ -368,7 +369,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     n = topo.n
     T = topo.link_matrix
     P = topo.relative if model.coordinates == "interstory" else np.eye(n)
-    Pinv = np.linalg.inv(P)
+    Pinv = np.eye(n) if model.coordinates != "interstory" else np.linalg.inv(P)
     levels, dampers, links = topo.levels, topo.dampers, topo.links
     plan = model.plan
 
@@ -386,9 +387,12 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             for k in ("alpha", "A", "beta", "gamma", "n", "yield_displacement"):
                 d[f"hysteresis.{k}"] = par.add(f"{lk.prefix}.hysteresis.{k}", getattr(hy, k))
 
+    links_of: dict[int, list] = {}
+    for lk in links:
+        links_of.setdefault(lk.mass, []).append(lk)
     for j, m in enumerate(topo.masses):
         el = m.element
-        own = [lk for lk in links if lk.mass == j]
+        own = links_of.get(j, [])
         if m.is_plan:  # mass, inertia and centre of mass, then each element's line
             pre = _prefix(el)
             idx[m.name] = {"mass": par.add(f"{pre}.mass", el.mass),
@@ -433,10 +437,10 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     iotas = ([topo.ground_influence((1.0, 0.0)), topo.ground_influence((0.0, 1.0))] if plan
              else [topo.ground_influence()])
 
-    q = ca.mtimes(ca.DM(Pinv), z)
-    qd = ca.mtimes(ca.DM(Pinv), zd)
-    r = ca.mtimes(ca.DM(T), q)
-    rd = ca.mtimes(ca.DM(T), qd)
+    q = ca.mtimes(_dm(Pinv), z)
+    qd = ca.mtimes(_dm(Pinv), zd)
+    r = ca.mtimes(_dm(T), q)
+    rd = ca.mtimes(_dm(T), qd)
 
     def M_times(v) -> ca.SX:
         """The mass matrix times a column of coordinates."""
@@ -469,7 +473,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
     P_visc = ca.dot(ca.vertcat(*F_visc), rd)
 
     # --- dampers: control force, actuators (reflected inertia and damping) --------
-    Q = -ca.mtimes(ca.DM(T.T), F_link)
+    Q = -ca.mtimes(_dm(T.T), F_link)
     if rayleigh:  # α M: each story against its velocity relative to the base (or ground)
         base = [j for j in levels if topo.masses[j].element.is_base]
         for j in levels:
@@ -539,7 +543,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             reflected, Q)
     else:
         qdd = _solve_rank_one_updates(lambda b: b / mass, reflected, Q)
-    zdd = ca.mtimes(ca.DM(P), qdd)
+    zdd = ca.mtimes(_dm(P), qdd)
     xdot = ca.vertcat(zd, zdd, *nudot)
 
     # --- outputs ------------------------------------------------------------------
@@ -573,7 +577,7 @@ def build_plant(model: Model, hysteresis: bool = True) -> Plant:
             if lk.mass == j:
                 out(f"{lk.name}.drift", r[li], "length")
         # the level's motion relative to the one below, at the plate's corners
-        dq = ca.mtimes(ca.DM(rel[list(mj.dofs)]), q)
+        dq = ca.mtimes(_dm(rel[list(mj.dofs)]), q)
         x0, x1, y0, y1 = model.plate
         for corner, (cx, cy) in (("sw", (x0, y0)), ("se", (x1, y0)), ("ne", (x1, y1)),
                                  ("nw", (x0, y1))):
@@ -714,6 +718,12 @@ class _MassBlock:
         b3 = b[2] + self.ey * b[0] - self.ex * b[1]
         y1, y2, y3 = b[0] / self.m, b[1] / self.m, b3 / self.J
         return ca.vertcat(y1 + self.ey * y3, y2 - self.ex * y3, y3)
+
+
+def _dm(a: np.ndarray) -> ca.DM:
+    """A constant matrix as a sparse DM: its zeros are not stored, so that a product with
+    it costs its nonzeros (a building's link and coordinate maps are banded), not n²."""
+    return ca.DM(scipy.sparse.csc_matrix(np.asarray(a, float)))
 
 
 def _solve_rank_one_updates(base, updates: list[tuple[np.ndarray, ca.SX]],

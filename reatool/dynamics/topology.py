@@ -74,7 +74,7 @@ class Topology:
     links: tuple[Link, ...] = ()
     plan: bool = False
 
-    @property
+    @cached_property
     def n(self) -> int:
         """Number of coordinates (degrees of freedom)."""
         return sum(len(m.dofs) for m in self.masses)
