@@ -147,9 +147,11 @@ def test_help(capsys):
     assert "--json" in capsys.readouterr().out
 
 
-def test_overflow_is_a_computation_error(write_toml, capsys):
-    """Finite but absurd numbers overflow in the linearisation: exit 1, one line."""
+def test_absurd_numbers_are_refused_as_input(write_toml, capsys):
+    """Finite but absurd numbers (they overflowed in the linearisation): exit 2, one line
+    naming the key."""
     path = write_toml("[[story]]\nmass = 1e-300\nstiffness = 1e300\n", name="huge.toml")
-    assert main(["check", str(path)]) == 1
+    assert main(["check", str(path)]) == 2
     cap = capsys.readouterr()
-    assert cap.out == "" and len(cap.err.splitlines()) == 1 and "non-finite" in cap.err
+    assert cap.out == "" and len(cap.err.splitlines()) == 1
+    assert "story[1].mass" in cap.err and "outside the physical range" in cap.err

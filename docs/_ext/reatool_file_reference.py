@@ -20,7 +20,13 @@ base-isolation layer, and any number of mass dampers with optional regenerative 
 actuators.  Bare numbers are in the file's ``units``; any number may instead be a string
 with its own unit (``"0.1 kg*m^2"``; electrical quantities' bare numbers are SI).  An
 unknown key, a missing required key, a unit of the wrong dimension or a host that does
-not exist is refused with one line naming the file, the key path and the reason.
+not exist is refused with one line naming the file, the key path and the reason.  So is
+a value outside the physical range of its kind (:data:`reatool.model.schema.PHYSICAL_RANGE`:
+masses 1e-6 to 1e15 kg, stiffnesses 1e-6 to 1e18 N/m, dampings up to 1e18 N·s/m, inertias
+1e-12 to 1e24 kg·m², plan points within 100 km of the origin), a model whose natural
+frequencies leave 1e-6 to 1e6 Hz (:data:`~reatool.model.schema.FREQUENCY_RANGE_HZ`: the
+stories' fixed-base modes, each damper on its host, the base carrying the building) and
+masses more than 1e12 apart (:data:`~reatool.model.schema.MAX_MASS_RATIO`).
 
 *Kind* is the kind of quantity of a number (read in the file's units), or the TOML form
 of the value.  The tables below are generated from :data:`reatool.model.keys.MODEL_FILE`,

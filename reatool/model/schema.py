@@ -11,17 +11,19 @@ __all__ = ["Hysteresis", "Element", "Level", "direction_row", "Actuator", "Dampe
            "SCREW_MODELS", "PHYSICAL_RANGE", "FREQUENCY_RANGE_HZ", "MAX_MASS_RATIO"]
 
 PHYSICAL_RANGE: dict[str, tuple[float, float]] = {
-    "mass": (1e-6, 1e12),
-    "stiffness": (1e-6, 1e15),
-    "damping": (0.0, 1e15),
-    "inertia": (1e-12, 1e21),
+    "mass": (1e-6, 1e15),
+    "stiffness": (1e-6, 1e18),
+    "damping": (0.0, 1e18),
+    "inertia": (1e-12, 1e24),
     "rotary_damping": (0.0, 1e12),
     "length": (0.0, 1e5),
 }
-"""The SI range ``(lowest, highest)`` a model value of each kind may take (kg, N/m, N·s/m,
-kg·m², N·m·s/rad): generous bounds around every structure and laboratory model (a
-milligram to a billion tonnes; zero damping allowed).  A value outside is a typing error
-(``1e300``, a 60-digit integer, ``1e-300``) and is refused naming its key."""
+"""The SI range ``(lowest, highest)`` of the magnitude of a model value of each kind (kg,
+N/m, N·s/m, kg·m², N·m·s/rad; ``length``: a plan point's coordinates, m from the origin):
+generous bounds around every structure and laboratory model, from a milligram to a
+million times the heaviest building (which also admits a structure "clamped" by a huge
+mass and stiffness); zero damping allowed.  A value outside is a typing error (``1e300``,
+a 60-digit integer, ``1e-300``) and is refused naming its key."""
 
 FREQUENCY_RANGE_HZ = (1e-6, 1e6)
 """The range [Hz] of the natural frequencies a model may have: the stories' fixed-base
