@@ -141,6 +141,12 @@ def test_numpy_scalars_are_numbers():
     assert (m.levels[0].mass, m.levels[0].stiffness) == (20.0, 4000.0)
     with pytest.raises(InputError, match="expected a number"):
         to_si(np.bool_(True), "length", UnitSystem())
+    three = [{"mass": 1e5, "stiffness": 1e8}] * 3
+    a = model_from_dict({"damping": {"ratio": np.float32(0.02),
+                                     "modes": [np.int64(1), np.int64(2)]}, "story": three})
+    b = model_from_dict({"damping": {"ratio": float(np.float32(0.02)), "modes": [1, 2]},
+                         "story": three})
+    assert a.rayleigh == b.rayleigh
 
 
 # --- AT2 headers ----------------------------------------------------------------------------

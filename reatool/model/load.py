@@ -43,7 +43,7 @@ from reatool.model.schema import (
     Model,
 )
 from reatool.model.table import Table, read_toml
-from reatool.units import UnitSystem, direction_vector, is_unit_of
+from reatool.units import UnitSystem, direction_vector, is_unit_of, plain_number
 
 __all__ = ["load_model", "model_from_dict", "unit_system", "story_modes", "plate"]
 
@@ -502,6 +502,8 @@ def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict 
         return (alpha, beta), None
     n = len(story_modes(levels))
     modes = req.raw("modes", [1, 2] if n > 1 else [1])
+    if isinstance(modes, list):
+        modes = [plain_number(v) for v in modes]
     if (not isinstance(modes, list) or not 1 <= len(modes) <= 2
             or not all(isinstance(v, int) and not isinstance(v, bool) for v in modes)):
         raise req.error("modes", "expected one or two mode numbers (from 1), e.g. [1, 2]")
@@ -514,6 +516,7 @@ def _model_damping(top: Table, levels: list[Level]) -> tuple[tuple | None, dict 
         raise req.error("ratio", f"expected one ratio or {len(modes)} (one per mode)")
     zeta = []
     for z in ratios:
+        z = plain_number(z)
         if isinstance(z, bool) or not isinstance(z, int | float) or not 0 <= z < 1:
             raise req.error("ratio", f"expected damping ratios in [0, 1), got {raw_ratio!r}")
         zeta.append(float(z))
