@@ -1,4 +1,4 @@
-"""Time per call of exported controllers (issue 14): the C of ``reatool export --format c``
+"""Time per call of exported controllers: the C of ``reatool export --format c``
 compiled with gcc -O2, called from a C driver on the sampled states of a Python
 closed-loop run, each call timed with clock_gettime (CLOCK_MONOTONIC); median and
 worst case per call, beside the same law evaluated from Python (the CasADi Function,
@@ -131,9 +131,9 @@ def measure(st, target_s: float, work: Path, passes: int) -> list[bool]:
             c_stats = dict(c.stats)
             # re-designed: its solver as set up, before any solve
             design(c, st.plant, st.options, st.excitations, nonlinear=False)
-            e = write_mpc_c(c, st.plant, work, options=st.options)
+            e = write_mpc_c(st.plant, c, work, options=st.options)
         else:
-            e = write_c(c, st.plant, work, options=st.options, nonlinear=False)
+            e = write_c(st.plant, c, work, options=st.options, nonlinear=False)
             py = python_times(loop, X, W)
         raw = c_times(e, X, W, passes, work)
         t = raw.reshape(passes, -1).min(axis=0)  # each sample's call, undisturbed

@@ -7,7 +7,7 @@ re-normalised), and :func:`criteria` divides a run's by its baseline's (the
 uncontrolled or passive run on the same record and intensity).
 
 Notation (Ohtori et al. 2004, "Benchmark control problems for seismically excited
-nonlinear buildings", J. Eng. Mech. 130(4), numbered as reatool's issue 13): peaks over
+nonlinear buildings", J. Eng. Mech. 130(4), numbered J1–J17 as in reatool): peaks over
 the run's samples t and over the stories i (drifts d_i, heights h_i), the floors i
 (every level: absolute accelerations a_i, displacements x_i and velocities v_i relative
 to the ground) and the dampers l (forces f_l, strokes s_l, powers p_l = f_l s_l');
@@ -443,6 +443,11 @@ def criteria(run: dict, baseline: dict, names: Sequence[str] | None = None
     >>> sorted(j), all(v > 0 for v in j.values())
     (['J1', 'J2'], True)
     """
+    for what, d in (("run", run), ("baseline", baseline)):
+        if not isinstance(d, dict) or "weight" not in d:
+            raise InputError("criteria: expected the responses of a run "
+                             f"(reatool.run_responses(result, plant)), got "
+                             f"{type(d).__name__}", key=what)
     r, b = run, baseline
     W = r["weight"]
     vb = b["vel_peak"] * W
