@@ -408,6 +408,10 @@ def test_check_of_a_tall_building_reports_its_lowest_modes(tmp_path, capsys, hys
     np.testing.assert_allclose(doc["damping_ratios"], z_ref[:20], rtol=1e-7)
     f_und, _ = _tall_reference(n, 0.1 + 0.9 * 0.5 if hysteresis else 1.0, damped=False)
     np.testing.assert_allclose(doc["undamped_frequencies_hz"], f_und[:20], rtol=1e-9)
+    assert main(["check", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "(the lowest 20 modes of 251 degrees of freedom" in text
+    assert f"{f_ref[19]:8.4f}" in text.splitlines()[-1]
 
 
 def test_check_of_a_2000_story_building_takes_seconds(tmp_path):

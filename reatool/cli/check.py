@@ -122,13 +122,13 @@ def run(args: argparse.Namespace) -> int:
         modes = modal_analysis(linearize(plant))
         freqs, zetas = modes.frequencies_hz, modes.damping_ratios
         undamped = undamped_frequencies_hz(plant)
-        note = None
+        modes_note = None
     else:  # the same plant in ground coordinates: banded, the same modes
         plant = build_plant(replace(model, coordinates="ground"))
         freqs, zetas = sparse_modes(plant)
         undamped = sparse_modes(plant, _undamped_p(plant))[0]
-        note = (f"the lowest {len(freqs)} modes of {n_dof} degrees of freedom (more than "
-                f"{DENSE_LIMIT}: sparse eigenvalues nearest zero)")
+        modes_note = (f"the lowest {len(freqs)} modes of {n_dof} degrees of freedom (more "
+                      f"than {DENSE_LIMIT}: sparse eigenvalues nearest zero)")
     warnings = list(model.warnings) + detuning_warnings(model)
     for w in warnings:
         print(f"reatool check: warning: {w}", file=sys.stderr)
@@ -147,8 +147,8 @@ def run(args: argparse.Namespace) -> int:
                                 "system with every dashpot removed",
             "warnings": warnings,
         }
-        if note is not None:
-            out["modes_note"] = note
+        if modes_note is not None:
+            out["modes_note"] = modes_note
         if model.rayleigh is not None:
             out["rayleigh"] = {"alpha": model.rayleigh[0], "beta": model.rayleigh[1]}
             if model.damping_request is not None:
@@ -186,8 +186,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  outputs ({plant.n_y}): {', '.join(plant.output_names)}")
     print("  modes (linearised at rest; f = |λ|/2π of the damped system, zeta = −Re λ/|λ|; "
           "undamped: every dashpot removed):")
-    if note is not None:
-        print(f"  ({note})")
+    if modes_note is not None:
+        print(f"  ({modes_note})")
     print("     #   f [Hz]    zeta   undamped f [Hz]")
     for i, (fr, ze) in enumerate(zip(freqs, zetas, strict=True)):
         fu = f"{undamped[i]:10.4f}" if i < len(undamped) else " " * 6 + "–"
