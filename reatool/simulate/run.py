@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import PurePath
 from typing import Any
 
 import numpy as np
@@ -10,6 +11,7 @@ import numpy as np
 from reatool.control.base import Controller, plant_and_controller
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
+from reatool.excitation import load_record
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
@@ -61,12 +63,36 @@ def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
 
 
 def excitation_list(excitations: Any) -> list:
-    """One excitation object (wind, ground record) or a sequence of them, as a list."""
+    """One excitation object (wind, ground record) or a sequence of them, as a list.
+
+    A string or path is a shortcut for the ground record it names
+    (:func:`reatool.excitation.load_record`: ``"elcentro"``, or an AT2 file).
+
+    Raises
+    ------
+    InputError
+        Anything that is not an excitation (named with what was expected).
+    """
     if excitations is None:
         return []
+    if isinstance(excitations, str | PurePath):
+        return [load_record(excitations)]
     if hasattr(excitations, "force") or hasattr(excitations, "at"):
         return [excitations]
-    return list(excitations)
+    try:
+        items = list(excitations)
+    except TypeError:
+        items = [excitations]
+    out = []
+    for ex in items:
+        if isinstance(ex, str | PurePath):
+            ex = load_record(ex)
+        if not (hasattr(ex, "force") or hasattr(ex, "at")):
+            raise InputError(f"expected an excitation (a Wind, a GroundRecord, a record's "
+                             f"name or path) or a list of them, got {type(ex).__name__} "
+                             f"{ex!r:.60}", key="excitations")
+        out.append(ex)
+    return out
 
 
 def initial_state(plant, x0) -> np.ndarray | None:
@@ -118,7 +144,8 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
         Designed here for this run (its design context: the plant at ``p``, the run's
         sample time, step, delay and excitations).
     excitations : excitation or sequence
-        Wind and ground-motion objects acting together.
+        Wind and ground-motion objects acting together (a string or path: the ground
+        record it names, :func:`reatool.excitation.load_record`).
     options : RunOptions, optional
         The run options; or give them as keywords (``duration="100 s"``, ``dt``,
         ``sample_time``, ``delay``, ``force_limit``, ``power_limit``, ``method``,
