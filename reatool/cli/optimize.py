@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
+from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
 from reatool.optimize import optimize
 from reatool.report.optimize_plots import history_csv, optimize_table, plot_convergence
@@ -36,13 +38,25 @@ def run(args: argparse.Namespace) -> int:
     """Design by optimisation: the study's [optimize] variables chosen by IPOPT.
 
     Exact gradients by AD through the whole closed-loop runs; peaks through smooth
-    surrogates while optimising, their exact values reported.  Prints the optimum beside
-    the start, the constraints with their prices (dJ*/dlimit), the iteration count and a
-    local check; exit 1 (one line) when the constraints cannot be met.
+    surrogates while optimising, limits on peaks on every sample, the exact values
+    reported.  Prints the optimum beside the start, the constraints with their prices
+    (dJ*/dlimit), the iteration count and a local check; exit 1 (one line) when the
+    constraints cannot be met, or when the optimum's exact values do not meet them (after
+    the outputs: the violation named).
     """
+    if args.max_iterations is not None and args.max_iterations < 1:
+        raise InputError(f"expected a positive whole number, got {args.max_iterations}",
+                         None, "--max-iterations")
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise InputError("exists and is not a directory", args.out, "--out")
     study = load_study(args.study)
     res = optimize(study, max_iterations=args.max_iterations, check=not args.no_check)
     data = json_safe(res.as_json())
+    status = 0
+    if res.violations:
+        more = f" (and {len(res.violations) - 1} more)" if len(res.violations) > 1 else ""
+        print(f"reatool optimize: not feasible: {res.violations[0]}{more}", file=sys.stderr)
+        status = 1
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -51,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
         plot_convergence(data, out / "convergence.png")
     if args.json:
         print(json.dumps(data))
-        return 0
+        return status
     print(optimize_table(data), end="")
     if args.out:
         print(f"\nwrote optimize.json, history.csv, convergence.png into {args.out}/")
-    return 0
+    return status

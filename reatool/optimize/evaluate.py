@@ -41,8 +41,10 @@ from reatool.optimize.problem import OptimizeProblem
 from reatool.optimize.quantities import (
     ElectricalParameters,
     electrical_dampers,
+    is_maximum,
     quantity_expressions,
     quantity_outputs,
+    quantity_samples,
 )
 from reatool.simulate import ClosedLoop, design_context
 from reatool.study import study_from_dict
@@ -78,12 +80,20 @@ class PointValues:
     exact, smooth : numpy.ndarray, shape (n_quantities, n_cases)
     gradient : numpy.ndarray, shape (n_quantities, n_cases, n_x) or None
         ``d smooth / dx`` (file units of x); None for a values-only evaluation.
+    samples : numpy.ndarray or None
+        The sampled quantities' terms (:attr:`DesignEvaluator.sampled`), one flat
+        vector: ``samples[DesignEvaluator.sample_slices[(i, j)]]`` are quantity ``i``'s
+        in case ``j`` (their largest magnitude is ``exact[i, j]``).
+    sample_gradient : numpy.ndarray, shape (n_samples, n_x) or None
+        ``d samples / dx``; None for a values-only evaluation.
     """
 
     x: np.ndarray
     exact: np.ndarray
     smooth: np.ndarray
     gradient: np.ndarray | None
+    samples: np.ndarray | None = None
+    sample_gradient: np.ndarray | None = None
 
 
 class DesignEvaluator:
@@ -112,6 +122,13 @@ class DesignEvaluator:
         gradients).
     mode : str
         The derivative mode chosen ("reverse" or "forward").
+    sampled : list of int
+        The quantities (indices into ``quantities``) whose upper limits are posed on
+        every sample (:func:`~reatool.optimize.quantities.quantity_samples`): the
+        constraints on a maximum (a peak, a group's largest RMS) with an upper limit,
+        aggregated by ``max`` (or over one case), unless ``peak_limits = "smooth"``.
+    sample_slices : dict
+        ``(quantity, case)`` → its slice of :attr:`PointValues.samples`.
 
     Raises
     ------
@@ -163,6 +180,11 @@ class DesignEvaluator:
             raise InputError(f"controller {c0.name!r} cannot be optimised by gradient: {why}",
                              self.file, "optimize.controller")
         self.cases = self._cases()
+        self.sampled = [] if problem.peak_limits == "smooth" else [
+            i for i, con in enumerate(problem.constraints, start=1)
+            if con.upper is not None and is_maximum(con.quantity, study.plant)
+            and (con.aggregate == "max" or len(self.cases) == 1)]
+        self.sample_slices: dict[tuple[int, int], slice] = {}
         self.evaluations = 0
         # the file-unit -> SI factor of each path, at a point where every value is nonzero
         ref = np.array([v.start if v.start not in (None, 0.0) else
@@ -368,6 +390,7 @@ class DesignEvaluator:
         v0 = np.concatenate([plant.p0, tun.theta0, self._e_values(self.start)])
         exact: list = [None] * nc
         runs: list = [None] * nc
+        samples: dict = {}
         for group in self._groups():
             lengths = [self.cases[j].options.n_samples for j in group]
             longest = group[int(np.argmax(lengths))]
@@ -396,6 +419,10 @@ class DesignEvaluator:
                 exact[j] = [quantity_expressions(loop, q, A[:, span], O[:, span], P_j, outs,
                                                  first=f, electrical=elec)[0]
                             for q, f in zip(self.quantities, firsts, strict=True)]
+                for i in self.sampled:
+                    samples[(i, j)] = quantity_samples(
+                        loop, self.quantities[i], A[:, span], O[:, span], P_j, outs,
+                        first=firsts[i], electrical=elec)
         E = ca.horzcat(*[ca.vertcat(*e) for e in exact])  # quantities × cases
         e0 = np.array(ca.Function("e", [VR], [E])(np.tile(v0[:, None], (1, nc))))
         for j, case in enumerate(self.cases):
@@ -408,22 +435,32 @@ class DesignEvaluator:
                                  electrical=elec)[1]
             for q, f, r in zip(self.quantities, firsts, e0[:, j], strict=True)])
             for j, (loop, A_j, O_j, P_j, elec, firsts) in enumerate(runs)])
-        self._values = ca.Function("values", [VR], [E, S])
+        blocks, at = [], 0
+        for i in self.sampled:
+            for j in range(nc):
+                n = samples[(i, j)].numel()
+                self.sample_slices[(i, j)] = slice(at, at + n)
+                blocks.append(samples[(i, j)])
+                at += n
+        Y = ca.vertcat(*blocks) if blocks else ca.MX(0, 1)
+        self._values = ca.Function("values", [VR], [E, S, Y])
         # the derivative of each case's quantities in its own v: reverse mode, one
         # adjoint sweep per quantity seeded at that quantity of every case, where the
         # quantities are fewer than the variables; else forward mode along the
         # variables' directions dv/dx (an input: the LQR redesign moves it)
+        # variables' directions dv/dx (an input: the LQR redesign moves it); the
+        # samples (many) always in forward mode
         nq, n_x = len(self.quantities), len(self.paths)
         if self.mode == "auto":
-            self.mode = "reverse" if nq <= n_x else "forward"
+            self.mode = "reverse" if nq <= n_x and not blocks else "forward"
+        D = ca.MX.sym("dv_dx", n_v, n_x * nc)   # direction k: columns k·nc …
+        dY = ca.jtimes(Y, VR, D)                 # n_samples × n_x
         if self.mode == "reverse":
             seeds = np.kron(np.ones((nc, 1)), np.eye(nq))      # rows of vec(S)
             dS = ca.jtimes(ca.vec(S), VR, ca.DM(seeds), True)   # n_v × (nq·nc)
-            self._gradient = ca.Function("values_gradient", [VR], [E, S, dS])
         else:
-            D = ca.MX.sym("dv_dx", n_v, n_x * nc)   # direction k: columns k·nc …
             dS = ca.jtimes(ca.vec(S), VR, D)         # (nq·nc) × n_x
-            self._gradient = ca.Function("values_gradient", [VR, D], [E, S, dS])
+        self._gradient = ca.Function("values_gradient", [VR, D], [E, S, dS, Y, dY])
 
     def evaluate(self, x, gradient: bool = True) -> PointValues:
         """The quantities (and their smooth gradients) at ``x`` (file units): one call
@@ -445,25 +482,27 @@ class DesignEvaluator:
         v = np.concatenate([plant.p0, tun.theta0, self._e_values(x)])
         nq, nc = len(self.quantities), len(self.cases)
         VR = np.tile(v[:, None], (1, nc))
-        G = None
+        G = dY = None
         if gradient:
             D = self._directions(plant, tun)
+            e, s, dS, y, dY = self._gradient(VR, np.repeat(D, nc, axis=1))
+            dY = np.array(dY).reshape(-1, x.size)
             if self.mode == "reverse":
-                e, s, adj = self._gradient(VR)
-                # column q·nc + j of adj: d S[q, j] / d v
-                adj = np.array(adj).reshape(D.shape[0], nc, nq, order="F")
+                # column q·nc + j of dS: d S[q, j] / d v
+                adj = np.array(dS).reshape(D.shape[0], nc, nq, order="F")
                 G = np.einsum("vjq,vx->qjx", adj, D)
             else:
-                e, s, dS = self._gradient(VR, np.repeat(D, nc, axis=1))
                 # rows of dS: vec(S), quantities fastest, then cases
                 G = np.array(dS).reshape(nc, nq, x.size).transpose(1, 0, 2)
         else:
-            e, s = self._values(VR)
+            e, s, y = self._values(VR)
         ex, sm = np.array(e).reshape(nq, nc), np.array(s).reshape(nq, nc)
+        y = np.array(y).ravel()
         self.evaluations += 1
-        if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(sm))):
+        if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(sm))
+                and np.all(np.isfinite(y))):
             raise ComputationError(f"a run diverged at the design {self.describe(x)}")
-        return PointValues(x, ex, sm, G)
+        return PointValues(x, ex, sm, G, y, dY)
 
     def describe(self, x) -> str:
         """``path = value, …`` (file units)."""

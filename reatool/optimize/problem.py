@@ -7,6 +7,7 @@
     objective = "floor1.drift.rms"     # or { quantity = "J1", aggregate = "max" }
     smooth = "pnorm"                   # surrogate of peaks while optimising ("lse")
     sharpness = 16
+    peak_limits = "samples"            # a limit on a peak: on every sample ("smooth")
     cases = { key = "frequency", values = ["5 rad/s", "6 rad/s"] }   # or "suite"
     max_iterations = 100
     tolerance = 1e-6                   # IPOPT's tol (scaled problem)
@@ -35,6 +36,15 @@ exactly in epigraph form, one constraint per case), ``mean`` or ``percentile`` (
 
 Values of variables are what the files hold (bare numbers in the model file's units);
 every bad entry is an :class:`~reatool.errors.InputError` naming the file and key.
+
+**Limits on peaks** (a peak, or a group's largest RMS, with an ``upper`` limit and
+aggregated by ``max``) are posed exactly by default, ``peak_limits = "samples"``: one
+smooth limit ``-L <= y_k <= L`` per sample (per case), so that the optimum is the exact
+problem's.  ``peak_limits = "smooth"`` puts the limit on the surrogate instead (one row
+per case; cheaper for very long runs).  Every limit the samples cannot express (a lower
+limit on a peak, a mean or percentile of peaks over cases, or ``"smooth"``) is put on
+the surrogate and its bound corrected by the measured gap between the exact and the
+smooth value until the exact value meets it (:func:`reatool.optimize.optimize`).
 """
 
 from __future__ import annotations
@@ -50,12 +60,14 @@ from reatool.sweep.paths import RUN_OPTIONS
 from reatool.units import quantity_to
 
 __all__ = ["Variable", "Objective", "Constraint", "Cases", "OptimizeProblem",
-           "problem_from_study", "AGGREGATES"]
+           "problem_from_study", "AGGREGATES", "PEAK_LIMITS"]
 
 AGGREGATES = ("max", "mean", "percentile")
+PEAK_LIMITS = ("samples", "smooth")
 
 _TOP_KEYS = ("controller", "objective", "variable", "constraint", "smooth", "sharpness",
-             "cases", "records", "scale", "max_iterations", "tolerance", "check")
+             "cases", "records", "scale", "max_iterations", "tolerance", "check",
+             "peak_limits")
 _VAR_KEYS = ("path", "lower", "upper", "log", "start")
 _QUANTITY_KEYS = ("quantity", "aggregate", "percentile", "from")
 _CONSTRAINT_KEYS = _QUANTITY_KEYS + ("upper", "lower")
@@ -154,6 +166,7 @@ class OptimizeProblem:
     check_span: float = 0.02
     check_points: int = 2
     file: str | None = None
+    peak_limits: str = "samples"
 
     @property
     def sharpness_used(self) -> float:
@@ -374,7 +387,12 @@ def problem_from_study(study) -> OptimizeProblem:
     if not 0 < span < 1:
         raise _err(f"expected a relative span in (0, 1), got {span:g}", file,
                    "optimize.check.span")
+    peak_limits = raw.get("peak_limits", "samples")
+    if peak_limits not in PEAK_LIMITS:
+        raise _err(f"expected one of {', '.join(map(repr, PEAK_LIMITS))}, got "
+                   f"{peak_limits!r}", file, "optimize.peak_limits")
     return OptimizeProblem(controller=name, variables=variables, objective=objective,
                            constraints=constraints, cases=_cases(raw, study, file),
                            smooth=smooth, sharpness=sharp, max_iterations=iters,
-                           tolerance=tol, check_span=span, check_points=pts, file=file)
+                           tolerance=tol, check_span=span, check_points=pts, file=file,
+                           peak_limits=peak_limits)

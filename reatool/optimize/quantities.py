@@ -58,7 +58,7 @@ from reatool.errors import InputError
 
 __all__ = ["GROUPS", "CRITERION_QUANTITIES", "ELECTRICAL_QUANTITIES", "ElectricalParameters",
            "resolve_quantity", "check_quantity", "electrical_dampers", "quantity_outputs",
-           "quantity_expressions", "si_unit"]
+           "quantity_expressions", "quantity_samples", "is_maximum", "si_unit"]
 
 GROUPS = ("drift", "drift_ratio", "disp", "vel", "acc", "stroke", "stroke_velocity", "force",
           "torque", "power", "shear")
@@ -156,6 +156,14 @@ def si_unit(name: str, plant) -> str:
     return _SI.get(plant.output_kinds[plant.output_index(outs[0])], "")
 
 
+def is_maximum(name: str, plant) -> bool:
+    """Whether a quantity is a maximum (a peak, or the largest RMS over a group): its
+    exact value ``max_k |y_k|`` is not differentiable, its smooth one a surrogate, and a
+    limit on it is posed exactly as one limit per sample (:func:`quantity_samples`)."""
+    stat, outs = _parse(name, plant)
+    return stat in ("peak", "voltage") or (stat == "rms" and len(outs) > 1)
+
+
 def electrical_dampers(name: str, plant) -> list[str]:
     """The dampers whose machine parameters a quantity needs (none: ``[]``)."""
     stat, outs = _parse(name, plant)
@@ -227,6 +235,54 @@ def quantity_expressions(loop, name: str, A, O, P, outputs: Sequence[int], *,
     return ca.mmax(ca.fabs(Y)), smooth_peak(Y, smooth, sharpness, ref)
 
 
+def quantity_samples(loop, name: str, A, O, P, outputs: Sequence[int], *, first: int = 0,
+                     electrical: Mapping[str, ElectricalParameters] | None = None
+                     ) -> ca.MX | None:
+    """The terms whose largest magnitude is a maximum quantity's exact value.
+
+    A peak's samples ``y_k`` (every output of its group, from ``first`` on), a group
+    RMS's members' RMS values: ``max_k |y_k|`` is the exact value, so that a limit
+    ``max_k |y_k| <= L`` is exactly the smooth limits ``-L <= y_k <= L``, one per term.
+
+    Parameters
+    ----------
+    loop, name, A, O, P, outputs, first, electrical
+        As :func:`quantity_expressions`.
+
+    Returns
+    -------
+    casadi.MX or None
+        A column; None for a quantity that is not a maximum (:func:`is_maximum`).
+    """
+    pl = loop.plant
+    if not is_maximum(name, pl):
+        return None
+    stat, outs = _parse(name, pl)
+    if stat == "voltage":
+        missing = [d for d in outs if electrical is None or d not in electrical]
+        if missing:
+            raise ValueError(f"{name}: no machine parameters for {', '.join(missing)}")
+        return ca.vec(_line_voltages(loop, outs, O, P, outputs, electrical, first))
+    ys = [loop.output_history(O, pl.output_index(o), outputs)[:, first:] for o in outs]
+    if stat == "rms":
+        return ca.vertcat(*[ca.sqrt(ca.sum2(y * y) / y.numel()) for y in ys])
+    return ca.vec(ca.vertcat(*ys))
+
+
+def _line_voltages(loop, dampers: list[str], O, P, outputs, electrical, first: int):
+    """The line voltages of ``dampers`` (one row each, from ``first``)."""
+    pl = loop.plant
+    vs = []
+    for d in dampers:
+        e = electrical[d]
+        te = loop.output_history(O, pl.output_index(f"{d}.torque"), outputs)
+        i = te / e.torque_constant
+        sv = loop.output_history(O, pl.output_index(f"{d}.stroke_velocity"), outputs)
+        omega = pl.screw_ratio(d, P) * sv
+        vs.append((2.0 * e.Kb * (e.poles / 2) * omega + 2.0 * e.Rs * i)[:, first:])
+    return ca.vertcat(*vs)
+
+
 def _electrical(loop, stat: str, dampers: list[str], A, O, P, outputs, electrical,
                 first: int, smooth: str, sharpness: float | None, reference: float | None):
     """``energy.drawn_electrical`` or the line-voltage peak of ``dampers``.
@@ -237,23 +293,15 @@ def _electrical(loop, stat: str, dampers: list[str], A, O, P, outputs, electrica
     """
     pl = loop.plant
     dt = loop.options.dt
-    J = None
     if stat == "drawn_electrical":
         J, _, _ = metric_expression(loop, "energy.drawn", A, O, P, outputs=outputs)
-    vs = []
-    for d in dampers:
-        e = electrical[d]
-        te = loop.output_history(O, pl.output_index(f"{d}.torque"), outputs)
-        i = te / e.torque_constant
-        if stat == "drawn_electrical":
+        for d in dampers:
+            e = electrical[d]
+            te = loop.output_history(O, pl.output_index(f"{d}.torque"), outputs)
+            i = te / e.torque_constant
             J = J + ca.sum2(2.0 * e.Rs * i * i + 2.0 * e.on_state_drop * ca.fabs(i)) * dt
-        else:
-            sv = loop.output_history(O, pl.output_index(f"{d}.stroke_velocity"), outputs)
-            omega = pl.screw_ratio(d, P) * sv
-            vs.append((2.0 * e.Kb * (e.poles / 2) * omega + 2.0 * e.Rs * i)[:, first:])
-    if J is not None:
         J = ca.MX(J) if not isinstance(J, ca.MX) else J
         return J, J
-    Y = ca.vertcat(*vs)
+    Y = _line_voltages(loop, dampers, O, P, outputs, electrical, first)
     ref = 1.0 if not reference else float(reference)
     return ca.mmax(ca.fabs(Y)), smooth_peak(Y, smooth, sharpness, ref)

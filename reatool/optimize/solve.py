@@ -29,16 +29,19 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from reatool.errors import ComputationError
+from reatool.errors import ComputationError, InputError
 from reatool.optimize.evaluate import DesignEvaluator, PointValues
 from reatool.optimize.problem import Objective, OptimizeProblem, problem_from_study
-from reatool.optimize.quantities import resolve_quantity, si_unit
+from reatool.optimize.quantities import is_maximum, resolve_quantity, si_unit
 from reatool.study import Study, load_study
 
-__all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL"]
+__all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL", "MAX_CORRECTIONS"]
 
 ACTIVE_TOL = 1e-5
 """A constraint is reported active within this relative distance of its limit."""
+
+MAX_CORRECTIONS = 12
+"""Re-solves at most, the surrogate rows' bounds corrected by their measured gaps."""
 
 
 def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
@@ -119,6 +122,8 @@ class OptimizeResult:
     time: float
     setup_time: float
     units: dict = field(default_factory=dict)
+    violations: list[str] = field(default_factory=list)
+    rounds: int = 1
 
     def objective(self, which: str = "optimum", kind: str = "exact") -> float:
         """The aggregated objective at the start or optimum (exact or smooth)."""
@@ -153,6 +158,8 @@ class OptimizeResult:
                 "optimum": point(self.optimum, self.optimum_values),
                 "bounds": {v.path: [v.lower, v.upper, "log" if v.log else "linear"]
                            for v in pr.variables},
+                "peak_limits": pr.peak_limits, "violations": self.violations,
+                "rounds": self.rounds,
                 "constraints": self.constraints, "iterations": self.iterations,
                 "evaluations": self.evaluations, "history": self.history,
                 "check": self.check, "time": self.time, "setup_time": self.setup_time}
@@ -182,6 +189,18 @@ class _Scaling:
         return (u - self.lo) / (self.hi - self.lo)
 
 
+@dataclass
+class _Block:
+    """Rows of the NLP's ``g``: one quantity in one case (None: aggregated over the
+    cases), its value (one row) or its samples (one row each)."""
+
+    quantity: int
+    case: int | None
+    rows: slice
+    scale: float
+    sampled: bool = False
+
+
 class _Problem:
     """The scaled NLP: f(y), g(y) and their Jacobian from one cached evaluation."""
 
@@ -193,31 +212,53 @@ class _Problem:
         self.epigraph = pr.objective.aggregate == "max" and self.nc > 1
         f0 = aggregate(start.smooth[0], pr.objective)[0]
         self.fs = abs(f0) if f0 != 0 else 1.0
-        self.rows: list[tuple[int, int | None]] = []   # (quantity, case or None)
-        self.gs: list[float] = []
-        lbg, ubg = [], []
+        self.blocks: list[_Block] = []
+        lbg: list[float] = []
+        ubg: list[float] = []
+
+        def add(i: int, j: int | None, s: float, lo: float | None, hi: float | None,
+                n: int = 1, sampled: bool = False) -> None:
+            r = len(lbg)
+            self.blocks.append(_Block(i, j, slice(r, r + n), s, sampled))
+            lbg.extend([-np.inf if lo is None else lo / s] * n)
+            ubg.extend([np.inf if hi is None else hi / s] * n)
+
         if self.epigraph:
             for j in range(self.nc):
-                self.rows.append((0, j))
-                self.gs.append(self.fs)
-                lbg.append(-np.inf)
-                ubg.append(0.0)
+                add(0, j, self.fs, None, 0.0)
         for i, con in enumerate(pr.constraints, start=1):
             lim = [v for v in (con.upper, con.lower) if v is not None]
             val0 = aggregate(start.smooth[i], con)[0]
             s = max(abs(lim[0]), 1e-300) if lim[0] != 0 else (abs(val0) or 1.0)
             cases = range(self.nc) if con.aggregate == "max" else [None]
+            if i in ev.sampled:
+                # max_k |y_k| <= L exactly: -L <= y_k <= L on every sample
+                for j in range(self.nc):
+                    n = ev.sample_slices[(i, j)].stop - ev.sample_slices[(i, j)].start
+                    add(i, j, s, -con.upper, con.upper, n, sampled=True)
+                if con.lower is not None:
+                    for j in cases:
+                        add(i, j, s, con.lower, None)
+                continue
             for j in cases:
-                self.rows.append((i, j))
-                self.gs.append(s)
-                lbg.append(-np.inf if con.lower is None else con.lower / s)
-                ubg.append(np.inf if con.upper is None else con.upper / s)
-        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+                add(i, j, s, con.lower, con.upper)
+        self.lbg0, self.ubg0 = np.array(lbg), np.array(ubg)
+        self.factor = np.ones(len(lbg))   # the surrogate rows' corrections of their bounds
         self.ny = self.n + (1 if self.epigraph else 0)
-        self.ng = len(self.rows)
-        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self.ng = len(lbg)
+        self._cache: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
         self.points: list[PointValues] = []
         self.failures: list[str] = []
+
+    @property
+    def lbg(self) -> np.ndarray:
+        """The rows' lower bounds (scaled; a surrogate row's corrected)."""
+        return self.lbg0 * self.factor
+
+    @property
+    def ubg(self) -> np.ndarray:
+        """The rows' upper bounds (scaled; a surrogate row's corrected)."""
+        return self.ubg0 * self.factor
 
     def fg(self, y: np.ndarray, jacobian: bool = True
            ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -240,45 +281,49 @@ class _Problem:
             return bad, (np.full((1 + self.ng, self.ny), np.nan) if jacobian else None)
         if jacobian:
             self.points.append(pv)
-        if not jacobian:
-            out = self._values(y, pv)
-            self._cache = (key, out, None)
-            return out, None
-        D = self.sc.dxdz(z)
-        pr = self.ev.problem
-        out = np.zeros(1 + self.ng)
-        jac = np.zeros((1 + self.ng, self.ny))
-        if self.epigraph:
-            out[0] = y[self.n]
-            jac[0, self.n] = 1.0
-        else:
-            f, g = aggregate(pv.smooth[0], pr.objective, pv.gradient[0])
-            out[0] = f / self.fs
-            jac[0, :self.n] = g * D / self.fs
-        quants = [pr.objective] + list(pr.constraints)
-        for r, ((i, j), s) in enumerate(zip(self.rows, self.gs, strict=True), start=1):
-            if j is None:
-                v, g = aggregate(pv.smooth[i], quants[i], pv.gradient[i])
-            else:
-                v, g = pv.smooth[i, j], pv.gradient[i, j]
-            out[r] = v / s
-            jac[r, :self.n] = g * D / s
-            if self.epigraph and i == 0:
-                out[r] -= y[self.n]
-                jac[r, self.n] = -1.0
+        out, jac = self._assemble(y, z, pv, jacobian)
         self._cache = (key, out, jac)
         return out, jac
 
-    def _values(self, y, pv: PointValues) -> np.ndarray:
+    def _assemble(self, y, z, pv: PointValues, jacobian: bool
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
         pr = self.ev.problem
         quants = [pr.objective] + list(pr.constraints)
+        grads = pv.gradient if jacobian else None
+        D = self.sc.dxdz(z) if jacobian else None
         out = np.zeros(1 + self.ng)
-        out[0] = y[self.n] if self.epigraph else \
-            aggregate(pv.smooth[0], pr.objective)[0] / self.fs
-        for r, ((i, j), s) in enumerate(zip(self.rows, self.gs, strict=True), start=1):
-            v = aggregate(pv.smooth[i], quants[i])[0] if j is None else pv.smooth[i, j]
-            out[r] = v / s - (y[self.n] if self.epigraph and i == 0 else 0.0)
-        return out
+        jac = np.zeros((1 + self.ng, self.ny)) if jacobian else None
+        if self.epigraph:
+            out[0] = y[self.n]
+            if jac is not None:
+                jac[0, self.n] = 1.0
+        else:
+            f, g = aggregate(pv.smooth[0], pr.objective,
+                             None if grads is None else grads[0])
+            out[0] = f / self.fs
+            if jac is not None:
+                jac[0, :self.n] = g * D / self.fs
+        for b in self.blocks:
+            rows = slice(b.rows.start + 1, b.rows.stop + 1)
+            if b.sampled:
+                sl = self.ev.sample_slices[(b.quantity, b.case)]
+                out[rows] = pv.samples[sl] / b.scale
+                if jac is not None:
+                    jac[rows, :self.n] = pv.sample_gradient[sl] * D / b.scale
+                continue
+            i, j = b.quantity, b.case
+            if j is None:
+                v, g = aggregate(pv.smooth[i], quants[i], None if grads is None else grads[i])
+            else:
+                v, g = pv.smooth[i, j], (None if grads is None else grads[i, j])
+            out[rows] = v / b.scale
+            if jac is not None:
+                jac[rows, :self.n] = g * D / b.scale
+            if self.epigraph and i == 0:
+                out[rows] -= y[self.n]
+                if jac is not None:
+                    jac[rows, self.n] = -1.0
+        return out, jac
 
 
 class _FG(ca.Callback):
@@ -374,6 +419,10 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
     True
     """
     t0 = time.perf_counter()
+    if max_iterations is not None and (isinstance(max_iterations, bool) or not isinstance(
+            max_iterations, int | np.integer) or max_iterations < 1):
+        raise InputError(f"expected a positive whole number, got {max_iterations!r}", None,
+                         "max_iterations")
     if not isinstance(study, Study):
         study = load_study(study)
     problem = problem_from_study(study)
@@ -390,6 +439,7 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
     FG = cb(Y)
     opts = {"ipopt.hessian_approximation": "limited-memory",
             "ipopt.tol": problem.tolerance, "ipopt.max_iter": problem.max_iterations,
+            "ipopt.constr_viol_tol": problem.tolerance, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": print_level, "ipopt.sb": "yes", "print_time": False,
             "ipopt.acceptable_iter": 0}
     solver = ca.nlpsol("optimize", "ipopt", {"x": Y, "f": FG[0], "g": FG[1:]}, opts)
@@ -401,40 +451,51 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
         y0.append(float(np.max(fg0[1:1 + nlp.nc])))
         lby.append(-np.inf)
         uby.append(np.inf)
-    try:
-        sol = solver(x0=y0, lbx=lby, ubx=uby, lbg=nlp.lbg, ubg=nlp.ubg)
-    except RuntimeError as exc:
-        raise ComputationError(f"IPOPT failed: {str(exc).splitlines()[-1]}") from None
-    stats = solver.stats()
-    status = str(stats.get("return_status", "unknown"))
-    elapsed = time.perf_counter() - t1
-    y = np.array(sol["x"]).ravel()
-    z = np.clip(y[:nlp.n], 0.0, 1.0)
-    x_opt = sc.x(z)
-    fg, _ = nlp.fg(y, jacobian=False)
-    g = fg[1:]
-    viol = _violation(g, nlp.lbg, nlp.ubg)
-    if status in ("Infeasible_Problem_Detected", "Restoration_Failed") or (
-            not stats.get("success") and viol > max(1e-6, 100 * problem.tolerance)):
-        worst = _worst(nlp, g)
-        raise ComputationError(f"the problem is infeasible: {worst} cannot be met within the "
-                               f"variables' bounds (IPOPT: {status}, largest violation "
-                               f"{viol:.3g} of the scaled limits)")
-    opt_pv = ev.evaluate(x_opt)
+    history: dict[str, list[float]] = {"objective": [], "violation": [], "dual": [],
+                                       "step": []}
+    iterations, rounds = 0, 0
+    while True:
+        rounds += 1
+        try:
+            sol = solver(x0=y0, lbx=lby, ubx=uby, lbg=nlp.lbg, ubg=nlp.ubg)
+        except RuntimeError as exc:
+            raise ComputationError(f"IPOPT failed: {str(exc).splitlines()[-1]}") from None
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        it = stats.get("iterations", {})
+        history["objective"] += [float(v) * nlp.fs for v in it.get("obj", [])]
+        history["violation"] += [float(v) for v in it.get("inf_pr", [])]
+        history["dual"] += [float(v) for v in it.get("inf_du", [])]
+        history["step"] += [float(v) for v in it.get("d_norm", [])]
+        iterations += int(stats.get("iter_count", 0))
+        y = np.array(sol["x"]).ravel()
+        z = np.clip(y[:nlp.n], 0.0, 1.0)
+        x_opt = sc.x(z)
+        fg, _ = nlp.fg(y, jacobian=False)
+        g = fg[1:]
+        viol = _violation(g, nlp.lbg, nlp.ubg)
+        if status in ("Infeasible_Problem_Detected", "Restoration_Failed") or (
+                not stats.get("success") and viol > max(1e-6, 100 * problem.tolerance)):
+            worst = _worst(nlp, g)
+            raise ComputationError(f"the problem is infeasible: {worst} cannot be met within "
+                                   f"the variables' bounds (IPOPT: {status}, largest "
+                                   f"violation {viol:.3g} of the scaled limits)")
+        opt_pv = ev.evaluate(x_opt)
+        if not stats.get("success") or rounds > MAX_CORRECTIONS or \
+                not _correct(nlp, opt_pv, g, problem.tolerance):
+            break
+        y0 = list(y)       # the surrogate's bounds corrected: again from here
     lam = np.array(sol["lam_g"]).ravel()
-    cons = _constraints(nlp, opt_pv, g, lam)
-    it = stats.get("iterations", {})
-    history = {"objective": [float(v) * nlp.fs for v in it.get("obj", [])],
-               "violation": [float(v) for v in it.get("inf_pr", [])],
-               "dual": [float(v) for v in it.get("inf_du", [])],
-               "step": [float(v) for v in it.get("d_norm", [])]}
+    cons = _constraints(nlp, opt_pv, g, lam, problem.tolerance)
+    violations = [c["violation"] for c in cons if c["violation"]]
     units = {"objective": si_unit(problem.objective.quantity, study.plant)}
     result = OptimizeResult(
         problem=problem, paths=ev.paths, cases=[c.label for c in ev.cases], start=ev.start,
         optimum=x_opt, start_values=start_pv, optimum_values=opt_pv, status=status,
-        success=bool(stats.get("success")), iterations=int(stats.get("iter_count", 0)),
+        success=bool(stats.get("success")) and not violations, iterations=iterations,
         evaluations=ev.evaluations, history=history, constraints=cons, check=[],
-        time=elapsed, setup_time=setup_time, units=units)
+        time=time.perf_counter() - t1, setup_time=setup_time, units=units,
+        violations=violations, rounds=rounds)
     if check and problem.check_points > 0:
         result.check = local_check(ev, sc, nlp, z, opt_pv)
     return result
@@ -451,7 +512,8 @@ def _worst(nlp: _Problem, g) -> str:
     quants = [pr.objective] + list(pr.constraints)
     over = np.maximum(g - nlp.ubg, nlp.lbg - g)
     r = int(np.argmax(over))
-    i, j = nlp.rows[r]
+    b = next(b for b in nlp.blocks if b.rows.start <= r < b.rows.stop)
+    i, j = b.quantity, b.case
     con = quants[i]
     side = []
     if getattr(con, "upper", None) is not None:
@@ -462,33 +524,98 @@ def _worst(nlp: _Problem, g) -> str:
     return f"{con.key}: {con.quantity} {' and '.join(side)}{where}"
 
 
-def _constraints(nlp: _Problem, pv: PointValues, g, lam) -> list[dict]:
+def _exact(pv: PointValues, i: int, con, j: int | None) -> float:
+    """Quantity ``i``'s exact value in case ``j`` (None: aggregated over the cases)."""
+    return float(pv.exact[i, j]) if j is not None else aggregate(pv.exact[i], con)[0]
+
+
+def _correct(nlp: _Problem, pv: PointValues, g, tol: float) -> bool:
+    """Correct the surrogate rows' bounds by the measured gap; True if any changed.
+
+    A limit ``L`` on a maximum that is posed on its surrogate ``S`` (a lower limit on a
+    peak, a mean of peaks, ``peak_limits = "smooth"``) binds at ``S = L'``; where the
+    exact value ``E`` is on the wrong side of ``L`` (or the row is active and ``E`` is
+    off ``L`` by more than ``tol``), the bound becomes ``L' · L / E``: the surrogate's
+    gap measured at this optimum, so that the next optimum's exact value meets ``L``.
+    """
+    pr = nlp.ev.problem
+    plant = nlp.ev.study.plant
+    changed = False
+    for b in nlp.blocks:
+        if b.sampled or b.quantity == 0:
+            continue
+        con = pr.constraints[b.quantity - 1]
+        if not is_maximum(con.quantity, plant):
+            continue              # its smooth value is its exact value
+        e = _exact(pv, b.quantity, con, b.case)
+        r = b.rows.start
+        if not e > 0:
+            continue
+        for lim, bound, sign in ((con.upper, nlp.ubg[r], 1.0), (con.lower, nlp.lbg[r], -1.0)):
+            if lim is None or not lim > 0:
+                continue
+            active = abs(g[r] - bound) <= ACTIVE_TOL * max(1.0, abs(bound))
+            off = sign * (e - lim) / lim          # > 0: violated
+            if off > tol or (active and off < -tol):
+                nlp.factor[r] *= lim / e
+                changed = True
+    return changed
+
+
+def _constraints(nlp: _Problem, pv: PointValues, g, lam, tol: float) -> list[dict]:
     pr = nlp.ev.problem
     plant = nlp.ev.study.plant
     out = []
     for i, con in enumerate(pr.constraints, start=1):
-        rows = [r for r, (qi, _) in enumerate(nlp.rows) if qi == i]
-        price = float(-sum(lam[r] * nlp.fs / nlp.gs[r] for r in rows))
-        active = False
-        for r in rows:
-            for b in (nlp.ubg[r], nlp.lbg[r]):
-                if np.isfinite(b) and abs(g[r] - b) <= ACTIVE_TOL * max(1.0, abs(b)):
+        blocks = [b for b in nlp.blocks if b.quantity == i]
+        price, active = 0.0, False
+        for b in blocks:
+            r = b.rows
+            # a sample's two sides are L and -L: either side's multiplier prices L
+            mult = np.abs(lam[r]) if b.sampled else lam[r] * nlp.factor[r]
+            price -= float(np.sum(mult)) * nlp.fs / b.scale
+            for bnd in (nlp.ubg[r], nlp.lbg[r]):
+                ok = np.isfinite(bnd)
+                if np.any(np.abs(g[r] - bnd)[ok] <= ACTIVE_TOL * np.maximum(1.0, np.abs(bnd[ok]))):
                     active = True
+        exact = aggregate(pv.exact[i], con)[0]
+        unit = si_unit(con.quantity, plant)
+        worst = []
+        cases = range(nlp.nc) if con.aggregate == "max" else [None]
+        for j in cases:
+            e = _exact(pv, i, con, j)
+            where = "" if j is None or nlp.nc == 1 else f" in case {nlp.ev.cases[j].label}"
+            if con.upper is not None and e > con.upper + tol * abs(con.upper):
+                worst.append((e - con.upper, f"above its upper limit {con.upper:.6g}{where}",
+                              e))
+            if con.lower is not None and e < con.lower - tol * abs(con.lower):
+                worst.append((con.lower - e, f"below its lower limit {con.lower:.6g}{where}",
+                              e))
+        violation = None
+        if worst:
+            d, text, e = max(worst)
+            violation = (f"{con.key}: the exact {con.quantity} = {e:.6g} {unit}".rstrip()
+                         + f" is {text} at the optimum")
+        resolved = resolve_quantity(con.quantity, plant)
         out.append({"key": con.key, "quantity": con.quantity,
-                    "criterion": resolve_quantity(con.quantity, plant)
-                    if resolve_quantity(con.quantity, plant) != con.quantity else None,
+                    "criterion": resolved if resolved != con.quantity else None,
                     "aggregate": con.aggregate, "upper": con.upper, "lower": con.lower,
-                    "exact": aggregate(pv.exact[i], con)[0],
-                    "smooth": aggregate(pv.smooth[i], con)[0], "active": active,
-                    "price": price if active else 0.0,
-                    "unit": si_unit(con.quantity, plant)})
+                    "exact": exact, "smooth": aggregate(pv.smooth[i], con)[0],
+                    "form": "samples" if i in nlp.ev.sampled else (
+                        "smooth" if is_maximum(con.quantity, plant) else "exact"),
+                    "active": active, "price": price if active else 0.0,
+                    "feasible": violation is None, "violation": violation, "unit": unit})
     return out
 
 
 def local_check(ev: DesignEvaluator, sc: _Scaling, nlp: _Problem, z_opt, opt_pv: PointValues
                 ) -> list[dict]:
     """The objective and feasibility at ±span·k/points (normalised variables) around the
-    optimum, one variable at a time: no feasible neighbour should be better."""
+    optimum, one variable at a time: no feasible neighbour should be better.
+
+    Feasibility is judged on the constraints' exact values (a peak's ``max |y|``, not its
+    surrogate); the objective compared is the one optimised (smooth).
+    """
     pr = ev.problem
     span, n = pr.check_span, pr.check_points
     f_opt = aggregate(opt_pv.smooth[0], pr.objective)[0]
@@ -505,12 +632,12 @@ def local_check(ev: DesignEvaluator, sc: _Scaling, nlp: _Problem, z_opt, opt_pv:
             f = aggregate(pv.smooth[0], pr.objective)[0]
             feasible = True
             for i, con in enumerate(pr.constraints, start=1):
-                vals = pv.smooth[i] if con.aggregate == "max" else \
-                    [aggregate(pv.smooth[i], con)[0]]
+                vals = pv.exact[i] if con.aggregate == "max" else \
+                    [aggregate(pv.exact[i], con)[0]]
                 for v in vals:
-                    if con.upper is not None and v > con.upper * (1 + 1e-9) + 1e-300:
+                    if con.upper is not None and v > con.upper + 1e-9 * abs(con.upper):
                         feasible = False
-                    if con.lower is not None and v < con.lower * (1 - 1e-9) - 1e-300:
+                    if con.lower is not None and v < con.lower - 1e-9 * abs(con.lower):
                         feasible = False
             rows.append({"variable": path, "value": float(x[k]), "dz": float(step),
                          "objective": f, "exact": aggregate(pv.exact[0], pr.objective)[0],
