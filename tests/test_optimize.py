@@ -11,6 +11,8 @@ frequency sweep.
 
 from __future__ import annotations
 
+import importlib
+import json
 import math
 import os
 import subprocess
@@ -19,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
+import scipy.optimize
 from conftest import elcentro_windows
 
 import reatool as rt
@@ -285,3 +289,155 @@ def test_cli_writes_the_outputs(tmp_path):
     assert main(["optimize", str(p), "--out", str(tmp_path / "o")]) == 0
     assert {f.name for f in (tmp_path / "o").iterdir()} == {
         "optimize.json", "history.csv", "convergence.png"}
+
+
+# --- limits on peaks: the exact problem -------------------------------------------------
+# Warburton's primary at 1.25 Hz (32 t, undamped) with a TMD of mu = 0.037 under the unit
+# ground-acceleration pulse (studies/records/impulse.txt: 1 m/s^2 falling linearly to 0
+# over the first 0.01 s step), 60 s: the drift RMS is least subject to the stroke peak
+# <= 1.163 mm.  Its exact optimum, computed here by an independent simulation (the 2-DOF
+# equations discretised exactly, matrix exponential of the pulse-augmented system) and
+# SLSQP with one constraint per sample: drift RMS 8.1076e-5 m at k = 69.258 kN/m,
+# c = 3.974 kN s/m.  The surrogates alone missed it: the q-mean (never above the peak)
+# ended at an exact stroke of 1.676 mm, reported as success; log-sum-exp (never below)
+# at 1.037 mm with a drift RMS 6 % above the optimum.
+W_MP, W_MU, W_FP, W_LIMIT, W_DT, W_N = 32000.0, 0.037, 1.25, 1.163e-3, 0.01, 6000
+
+
+def _w_response(k: float, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """(drift, stroke) at the samples t = dt … N dt (independent of reatool)."""
+    m, md = W_MP, W_MU * W_MP
+    kp = m * (2 * math.pi * W_FP) ** 2
+    Mi = np.diag([1 / m, 1 / md])
+    K = np.array([[kp + k, -k], [-k, k]])
+    C = np.array([[c, -c], [-c, c]])
+    A = np.zeros((6, 6))            # [u1, u2, v1, v2, a, b]: ground acc a + b t, b' = 0
+    A[:2, 2:4] = np.eye(2)
+    A[2:4, :2] = -Mi @ K
+    A[2:4, 2:4] = -Mi @ C
+    A[2:4, 4] = -1.0                # relative coordinates: u'' = ... - a_g
+    A[4, 5] = 1.0
+    E = scipy.linalg.expm(A * W_DT)
+    x1 = E[:4, 4] - E[:4, 5] / W_DT   # from rest, a_g = 1 - t/dt over the first step
+    lam, V = np.linalg.eig(E[:4, :4])
+    X = (V @ (lam[:, None] ** np.arange(W_N)[None, :] * np.linalg.solve(V, x1)[:, None])
+         ).real
+    return X[0], X[1] - X[0]
+
+
+@pytest.fixture(scope="module")
+def warburton_stroke_optimum():
+    """The exact problem's optimum by SLSQP on the independent simulation."""
+    def rms(v):
+        return float(np.sqrt(np.mean(_w_response(*v)[0] ** 2))) * 1e4
+
+    def room(v):
+        return 1.0 - np.abs(_w_response(*v)[1]) / W_LIMIT
+
+    # start: Warburton's free optimum, whose stroke is above the limit
+    md = W_MU * W_MP
+    f = math.sqrt(1 - W_MU / 2) / (1 + W_MU)
+    wd = f * 2 * math.pi * W_FP
+    z = math.sqrt(W_MU * (1 - W_MU / 4) / (4 * (1 + W_MU) * (1 - W_MU / 2)))
+    x0 = np.array([md * wd ** 2, 2 * z * md * wd])
+    scale = x0.copy()
+    r = scipy.optimize.minimize(lambda u: rms(u * scale), np.ones(2), method="SLSQP",
+                                constraints=[{"type": "ineq", "fun": lambda u: room(u * scale)}],
+                                options={"ftol": 1e-14, "maxiter": 200})
+    assert r.success
+    x = r.x * scale
+    assert np.abs(_w_response(*x)[1]).max() <= W_LIMIT * (1 + 1e-9)
+    return x, rms(x) * 1e-4
+
+
+def _w_study(tmp_path: Path, extra: list[str] = ()) -> Path:
+    model = tmp_path / "w.toml"
+    model.write_text("\n".join([
+        'units = { length = "m", force = "N", time = "s" }', 'coordinates = "interstory"',
+        "[[story]]", 'name = "floor1"', f"mass = {W_MP}", "damping = 0.0",
+        f"stiffness = {W_MP * (2 * math.pi * W_FP) ** 2}",
+        "[[damper]]", 'name = "tmd"', 'host = "floor1"', f"mass = {W_MU * W_MP}",
+        "damping = 1000.0", "stiffness = 60000.0"]) + "\n")
+    p = tmp_path / "ws.toml"
+    p.write_text("\n".join([
+        f'model = "{model}"', "nonlinear = false", f"duration = {W_N * W_DT}",
+        f"dt = {W_DT}", f"sample_time = {W_DT}",
+        "[[excitation]]", 'kind = "ground"', f'record = "{IMPULSE}"', 'unit = "m/s^2"',
+        "record_dt = 0.01", "[[controller]]", 'name = "passive"', 'kind = "passive"',
+        "[optimize]", 'objective = "floor1.drift.rms"', *extra,
+        "[[optimize.variable]]", 'path = "damper.tmd.stiffness"', "lower = 30000.0",
+        "upper = 120000.0", "log = true",
+        "[[optimize.variable]]", 'path = "damper.tmd.damping"', "lower = 300.0",
+        "upper = 20000.0", "log = true",
+        "[[optimize.constraint]]", 'quantity = "tmd.stroke.peak"',
+        f'upper = "{W_LIMIT * 1e3} mm"']) + "\n")
+    return p
+
+
+def test_peak_limit_reaches_the_exact_optimum(tmp_path, warburton_stroke_optimum):
+    x_ref, f_ref = warburton_stroke_optimum
+    res = optimize(load_study(_w_study(tmp_path)))
+    con = res.constraints[0]
+    np.testing.assert_allclose(res.optimum, x_ref, rtol=1e-3)
+    assert res.objective() == pytest.approx(f_ref, rel=1e-3)
+    assert res.success and con["active"] and con["feasible"] and con["form"] == "samples"
+    # the exact peak at the limit, not above it; the same by the independent simulation
+    drift, stroke = _w_response(*res.optimum)
+    assert con["exact"] <= W_LIMIT
+    assert np.abs(stroke).max() <= W_LIMIT * (1 + 1e-9)
+    assert con["exact"] == pytest.approx(np.abs(stroke).max(), rel=1e-9)
+    assert con["price"] < 0            # a looser stroke limit lowers the drift
+    # the local check judges feasibility on the exact stroke (the q-mean at the optimum
+    # is 0.81 mm, far below the limit: judged on it, softer neighbours looked better)
+    assert res.check and not any(r["better"] for r in res.check)
+    for r in res.check:
+        x = res.optimum.copy()
+        x[res.paths.index(r["variable"])] = r["value"]
+        assert r["feasible"] == bool(np.abs(_w_response(*x)[1]).max() <= W_LIMIT * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("smooth", ["pnorm", "lse"] if LONG else ["pnorm"])
+def test_surrogate_limit_corrected_until_the_exact_peak_meets_it(
+        tmp_path, warburton_stroke_optimum, smooth):
+    """peak_limits = "smooth": the surrogate's bound corrected by its measured gap until
+    the exact peak meets the limit (the optimum is the surrogate's, near the exact one)."""
+    _, f_ref = warburton_stroke_optimum
+    res = optimize(load_study(_w_study(tmp_path, ['peak_limits = "smooth"',
+                                                  f'smooth = "{smooth}"'])), check=False)
+    con = res.constraints[0]
+    assert res.success and con["form"] == "smooth" and res.rounds > 1
+    assert con["exact"] == pytest.approx(W_LIMIT, rel=2e-6)
+    assert np.abs(_w_response(*res.optimum)[1]).max() <= W_LIMIT * (1 + 2e-6)
+    assert f_ref * (1 - 1e-6) <= res.objective() <= f_ref * (1 + 1e-3)
+
+
+def test_exact_violation_is_a_failure_with_exit_1(tmp_path, monkeypatch, capsys):
+    """Where the exact value does not meet a limit (here: the q-mean's bound left
+    uncorrected), the result is no success and the command exits 1 naming it."""
+    monkeypatch.setattr(importlib.import_module("reatool.optimize.solve"), "MAX_CORRECTIONS", 0)
+    p = _w_study(tmp_path, ['peak_limits = "smooth"'])
+    assert main(["optimize", str(p), "--json", "--no-check"]) == 1
+    out = capsys.readouterr()
+    data = json.loads(out.out)
+    assert data["success"] is False and not data["constraints"][0]["feasible"]
+    drift, stroke = _w_response(*data["optimum"]["variables"].values())
+    assert np.abs(stroke).max() > 1.2 * W_LIMIT   # the q-mean's bound: far above
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1 and "optimize.constraint[1]" in lines[0] \
+        and "tmd.stroke.peak" in lines[0] and "exact" in lines[0]
+
+
+def test_bad_options_refused_before_the_work(tmp_path, monkeypatch, capsys):
+    def no_work(*args, **kwargs):
+        raise AssertionError("optimised before checking the options")
+
+    monkeypatch.setattr(importlib.import_module("reatool.cli.optimize"), "optimize", no_work)
+    p = _w_study(tmp_path)
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    for args in (["--max-iterations=-1"], ["--max-iterations=0"], ["--out", str(f)]):
+        assert main(["optimize", str(p), *args]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and args[-1].split("=")[0] in lines[0], lines
+    with pytest.raises(rt.InputError, match="max_iterations"):
+        optimize(p, max_iterations=-1)
