@@ -1,4 +1,4 @@
-"""Design by optimisation (issue 18): closed-form TMD optima, gradients, multipliers and the
+"""Design by optimisation: closed-form TMD optima, gradients, multipliers and the
 command's errors.
 
 Warburton (1982): under white-noise ground acceleration the primary's displacement
@@ -15,6 +15,7 @@ import importlib
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -441,3 +442,28 @@ def test_bad_options_refused_before_the_work(tmp_path, monkeypatch, capsys):
         assert len(lines) == 1 and args[-1].split("=")[0] in lines[0], lines
     with pytest.raises(rt.InputError, match="max_iterations"):
         optimize(p, max_iterations=-1)
+
+
+def test_warburton_study_states_the_closed_form():
+    """The closed-form values the shipped study quotes (mu = 0.02) are the optimum of the
+    stationary drift variance under white-noise ground acceleration, computed here from
+    the Lyapunov equation of the 2-DOF system (scipy), not from the formula."""
+    text = (ROOT / "studies" / "optimize_warburton.toml").read_text()
+    f_doc, z_doc = map(float, re.search(
+        r"\(1 \+ mu\) = ([0-9]+\.[0-9]+), damping ratio\s*#\s*sqrt\(mu \(1 - mu/4\) / "
+        r"\(4 \(1 \+ mu\) \(1 - mu/2\)\)\) = ([0-9]+\.[0-9]+)", text).groups())
+    mu = 0.02
+
+    def variance(v):
+        f, z = v
+        K = np.array([[1 + mu * f * f, -mu * f * f], [-mu * f * f, mu * f * f]])
+        C = 2 * z * mu * f * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        Mi = np.diag([1.0, 1 / mu])
+        A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Mi @ K, -Mi @ C]])
+        H = np.array([[0.0], [0.0], [-1.0], [-1.0]])
+        return scipy.linalg.solve_continuous_lyapunov(A, -H @ H.T)[0, 0]
+
+    r = scipy.optimize.minimize(variance, [0.97, 0.07], method="Nelder-Mead",
+                                options={"xatol": 1e-10, "fatol": 1e-16, "maxiter": 4000})
+    assert f_doc == pytest.approx(r.x[0], abs=2e-6)
+    assert z_doc == pytest.approx(r.x[1], abs=2e-6)

@@ -1,4 +1,4 @@
-"""The electrical quantities of ``reatool optimize`` (issue 18 (c)): the energy drawn from
+"""The electrical quantities of ``reatool optimize``: the energy drawn from
 the store with the machine's copper and converter losses, and the drive's line voltage,
 as functions of the screw pitch and the machine's torque constant.
 

@@ -14,10 +14,20 @@ and one constraint ``J_c ≤ t`` per case: the minimax is solved exactly, no sur
 across cases); ``max`` of a constraint as one constraint per case; ``mean`` and
 ``percentile`` (linear interpolation between order statistics, as numpy's) as one.
 
+Limits on peaks are exact: an upper limit on a maximum (aggregated by ``max``) is one
+row ``−L ≤ y_k ≤ L`` per sample and case (``peak_limits = "samples"``); a limit on a
+surrogate (a lower limit on a peak, a mean of peaks, ``peak_limits = "smooth"``) has its
+bound corrected by the measured gap between the exact and the smooth value, and the
+problem solved again from the optimum, until the exact value meets it (at most
+:data:`MAX_CORRECTIONS` rounds).  The optimum is then judged on its exact values: a
+limit that they miss by more than ``tolerance`` (relative to the limit) makes the result
+no success, the violation named (:attr:`OptimizeResult.violations`).
+
 The price of a constraint's limit ``L`` is ``dJ*/dL = −Σ λ · (objective scale /
 constraint scale)`` over its rows (IPOPT's multipliers λ, positive at an active upper
-limit), in the objective's SI unit per the constraint's.  The prices and the optimum are
-those of the smoothed problem; the report gives the exact (unsmoothed) values too.
+limit; a sample row's ``|λ|``, its two sides being ``±L``), in the objective's SI unit
+per the constraint's.  A peak objective is its surrogate's optimum; the report gives the
+exact values too.
 """
 
 from __future__ import annotations
@@ -89,8 +99,11 @@ class OptimizeResult:
         Variables (file units).
     start_values, optimum_values : PointValues
     status : str
-        IPOPT's return status; ``success`` whether it converged.
+        IPOPT's return status (of the last round).
+    success : bool
+        IPOPT converged and the optimum's exact values meet every limit.
     iterations : int
+        Over every round.
     evaluations : int
         Value-and-gradient evaluations of the closed-loop runs.
     history : dict
@@ -98,11 +111,18 @@ class OptimizeResult:
         infeasibility of the scaled problem), ``step`` (``‖Δz‖∞``), ``dual``.
     constraints : list of dict
         Per constraint: quantity, limits, exact and smooth values at the optimum,
-        ``active``, ``price`` (dJ*/dlimit in objective units per constraint unit).
+        ``form`` (``samples``: on every sample, ``smooth``: on the corrected surrogate,
+        ``exact``: a smooth quantity), ``active``, ``price`` (dJ*/dlimit in objective
+        units per constraint unit), ``feasible`` and ``violation`` (None, or the line
+        naming how the exact value misses the limit).
     check : list of dict
-        The local sweep around the optimum.
+        The local sweep around the optimum (feasibility on exact values).
     time : float
         Wall time of the solve [s] (set-up excluded: ``setup_time``).
+    violations : list of str
+        The constraints' violations by exact values (empty: feasible).
+    rounds : int
+        IPOPT solves (more than one where surrogate bounds were corrected).
     """
 
     problem: OptimizeProblem
