@@ -5,6 +5,8 @@ Each quantity has two expressions of the run's outputs (SI): the **exact** value
 the optimiser differentiates (a peak through :func:`reatool.analysis.smooth.smooth_peak`,
 q-mean or log-sum-exp with the stated sharpness and the starting design's exact peak as
 its fixed reference; everything else is already smooth and equal to its exact value).
+A maximum's terms (:func:`quantity_samples`: a peak's samples, a group's RMS values) let
+a limit on it be posed exactly, one smooth limit per term.
 
 Names:
 

@@ -82,14 +82,14 @@ def optimize_table(res: dict) -> str:
         out.append(f"{label:<44} {qs['exact']:>14.6g} {q['exact']:>16.6g} "
                    f"{q['smooth']:>16.6g}")
     if res["constraints"]:
-        out += ["", "constraint                          limit         value    active  "
+        out += ["", "constraint                          limit   exact value  active  "
                 "price dJ*/dlimit"]
         unit = res["objective"].get("unit") or "1"
         for c in res["constraints"]:
             lim = " ".join(x for x in (f"<= {c['upper']:g}" if c["upper"] is not None else "",
                                        f">= {c['lower']:g}" if c["lower"] is not None
                                        else "") if x)
-            out.append(f"{c['quantity']:<30} {lim:>12} {c['smooth']:>12.6g}   "
+            out.append(f"{c['quantity']:<30} {lim:>12} {c['exact']:>12.6g}   "
                        f"{'yes' if c['active'] else 'no ':<5} {c['price']:>12.4g} "
                        f"{unit}/{c['unit'] or '1'}")
     if res["check"]:
