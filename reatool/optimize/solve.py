@@ -15,7 +15,8 @@ across cases); ``max`` of a constraint as one constraint per case; ``mean`` and
 ``percentile`` (linear interpolation between order statistics, as numpy's) as one.
 
 Limits on peaks are exact: an upper limit on a maximum (aggregated by ``max``) is one
-row ``−L ≤ y_k ≤ L`` per sample and case (``peak_limits = "samples"``); a limit on a
+row ``−L ≤ y_k ≤ L`` per sample and case (``peak_limits = "samples"``; solved first
+with the limit on the surrogate, then on the samples from that optimum); a limit on a
 surrogate (a lower limit on a peak, a mean of peaks, ``peak_limits = "smooth"``) has its
 bound corrected by the measured gap between the exact and the smooth value, and the
 problem solved again from the optimum, until the exact value meets it (at most
@@ -45,13 +46,17 @@ from reatool.optimize.problem import Objective, OptimizeProblem, problem_from_st
 from reatool.optimize.quantities import is_maximum, resolve_quantity, si_unit
 from reatool.study import Study, load_study
 
-__all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL", "MAX_CORRECTIONS"]
+__all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL", "MAX_CORRECTIONS",
+           "WARM_MU"]
 
 ACTIVE_TOL = 1e-5
 """A constraint is reported active within this relative distance of its limit."""
 
 MAX_CORRECTIONS = 12
 """Re-solves at most, the surrogate rows' bounds corrected by their measured gaps."""
+
+WARM_MU = 1e-4
+"""IPOPT's initial barrier parameter when a solve starts from a previous optimum."""
 
 
 def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
@@ -224,8 +229,10 @@ class _Block:
 class _Problem:
     """The scaled NLP: f(y), g(y) and their Jacobian from one cached evaluation."""
 
-    def __init__(self, ev: DesignEvaluator, sc: _Scaling, start: PointValues):
+    def __init__(self, ev: DesignEvaluator, sc: _Scaling, start: PointValues,
+                 samples: bool = True):
         self.ev, self.sc = ev, sc
+        self.sampled = list(ev.sampled) if samples else []
         pr = ev.problem
         self.n = len(pr.variables)
         self.nc = len(ev.cases)
@@ -251,7 +258,7 @@ class _Problem:
             val0 = aggregate(start.smooth[i], con)[0]
             s = max(abs(lim[0]), 1e-300) if lim[0] != 0 else (abs(val0) or 1.0)
             cases = range(self.nc) if con.aggregate == "max" else [None]
-            if i in ev.sampled:
+            if i in self.sampled:
                 # max_k |y_k| <= L exactly: -L <= y_k <= L on every sample
                 for j in range(self.nc):
                     n = ev.sample_slices[(i, j)].stop - ev.sample_slices[(i, j)].start
@@ -454,15 +461,11 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
     nlp = _Problem(ev, sc, start_pv)
     setup_time = time.perf_counter() - t0
     t1 = time.perf_counter()
-    cb = _FG(nlp)
-    Y = ca.MX.sym("y", nlp.ny)
-    FG = cb(Y)
     opts = {"ipopt.hessian_approximation": "limited-memory",
             "ipopt.tol": problem.tolerance, "ipopt.max_iter": problem.max_iterations,
             "ipopt.constr_viol_tol": problem.tolerance, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": print_level, "ipopt.sb": "yes", "print_time": False,
             "ipopt.acceptable_iter": 0}
-    solver = ca.nlpsol("optimize", "ipopt", {"x": Y, "f": FG[0], "g": FG[1:]}, opts)
     z0 = sc.z(ev.start)
     y0 = list(z0)
     lby, uby = [0.0] * nlp.n, [1.0] * nlp.n
@@ -474,21 +477,39 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
     history: dict[str, list[float]] = {"objective": [], "violation": [], "dual": [],
                                        "step": []}
     iterations, rounds = 0, 0
-    while True:
+
+    def solve(p: _Problem, y_start, options: dict):
+        nonlocal iterations, rounds
+        cb = _FG(p)
+        Y = ca.MX.sym("y", p.ny)
+        FG = cb(Y)
+        solver = ca.nlpsol("optimize", "ipopt", {"x": Y, "f": FG[0], "g": FG[1:]}, options)
         rounds += 1
         try:
-            sol = solver(x0=y0, lbx=lby, ubx=uby, lbg=nlp.lbg, ubg=nlp.ubg)
+            sol = solver(x0=y_start, lbx=lby, ubx=uby, lbg=p.lbg, ubg=p.ubg)
         except RuntimeError as exc:
             raise ComputationError(f"IPOPT failed: {str(exc).splitlines()[-1]}") from None
         stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
         it = stats.get("iterations", {})
-        history["objective"] += [float(v) * nlp.fs for v in it.get("obj", [])]
+        history["objective"] += [float(v) * p.fs for v in it.get("obj", [])]
         history["violation"] += [float(v) for v in it.get("inf_pr", [])]
         history["dual"] += [float(v) for v in it.get("inf_du", [])]
         history["step"] += [float(v) for v in it.get("d_norm", [])]
         iterations += int(stats.get("iter_count", 0))
-        y = np.array(sol["x"]).ravel()
+        return sol, stats, np.array(sol["x"]).ravel()
+
+    warm = {}
+    if ev.sampled:
+        # first the limits on the surrogates (one row per case: a far-off start is
+        # pulled in as the smooth problem pulls it), then on every sample from there
+        pre = _Problem(ev, sc, start_pv, samples=False)
+        _, stats, y = solve(pre, y0, opts)
+        if stats.get("success"):
+            y0 = list(y)
+            warm = {"ipopt.mu_init": WARM_MU}
+    while True:
+        sol, stats, y = solve(nlp, y0, {**opts, **warm})
+        status = str(stats.get("return_status", "unknown"))
         z = np.clip(y[:nlp.n], 0.0, 1.0)
         x_opt = sc.x(z)
         fg, _ = nlp.fg(y, jacobian=False)
@@ -505,6 +526,7 @@ def optimize(study, *, max_iterations: int | None = None, check: bool = True,
                 not _correct(nlp, opt_pv, g, problem.tolerance):
             break
         y0 = list(y)       # the surrogate's bounds corrected: again from here
+        warm = {"ipopt.mu_init": WARM_MU}
     lam = np.array(sol["lam_g"]).ravel()
     cons = _constraints(nlp, opt_pv, g, lam, problem.tolerance)
     violations = [c["violation"] for c in cons if c["violation"]]
