@@ -30,6 +30,7 @@ import reatool as rt
 from reatool.cli import main
 from reatool.optimize import DesignEvaluator, optimize, problem_from_study
 from reatool.study import load_study
+from reatool.sweep import point_study, sweep_setup
 
 ROOT = Path(__file__).resolve().parent.parent
 IMPULSE = ROOT / "studies" / "records" / "impulse.txt"
@@ -351,14 +352,14 @@ def warburton_stroke_optimum():
     return x, rms(x) * 1e-4
 
 
-def _w_study(tmp_path: Path, extra: list[str] = ()) -> Path:
+def _w_study(tmp_path: Path, extra: list[str] = (), damping: float = 1000.0) -> Path:
     model = tmp_path / "w.toml"
     model.write_text("\n".join([
         'units = { length = "m", force = "N", time = "s" }', 'coordinates = "interstory"',
         "[[story]]", 'name = "floor1"', f"mass = {W_MP}", "damping = 0.0",
         f"stiffness = {W_MP * (2 * math.pi * W_FP) ** 2}",
         "[[damper]]", 'name = "tmd"', 'host = "floor1"', f"mass = {W_MU * W_MP}",
-        "damping = 1000.0", "stiffness = 60000.0"]) + "\n")
+        f"damping = {damping}", "stiffness = 60000.0"]) + "\n")
     p = tmp_path / "ws.toml"
     p.write_text("\n".join([
         f'model = "{model}"', "nonlinear = false", f"duration = {W_N * W_DT}",
@@ -413,16 +414,17 @@ def test_surrogate_limit_corrected_until_the_exact_peak_meets_it(
 
 
 def test_exact_violation_is_a_failure_with_exit_1(tmp_path, monkeypatch, capsys):
-    """Where the exact value does not meet a limit (here: the q-mean's bound left
-    uncorrected), the result is no success and the command exits 1 naming it."""
+    """Where the exact value does not meet a limit (here: the q-mean's bound corrected
+    only by the gap at a lightly damped start, 0.4 % short of the gap at the optimum),
+    the result is no success and the command exits 1 naming it."""
     monkeypatch.setattr(importlib.import_module("reatool.optimize.solve"), "MAX_CORRECTIONS", 0)
-    p = _w_study(tmp_path, ['peak_limits = "smooth"'])
+    p = _w_study(tmp_path, ['peak_limits = "smooth"'], damping=300.0)
     assert main(["optimize", str(p), "--json", "--no-check"]) == 1
     out = capsys.readouterr()
     data = json.loads(out.out)
     assert data["success"] is False and not data["constraints"][0]["feasible"]
     drift, stroke = _w_response(*data["optimum"]["variables"].values())
-    assert np.abs(stroke).max() > 1.2 * W_LIMIT   # the q-mean's bound: far above
+    assert np.abs(stroke).max() > W_LIMIT * (1 + 1e-3)
     lines = out.err.strip().splitlines()
     assert len(lines) == 1 and "optimize.constraint[1]" in lines[0] \
         and "tmd.stroke.peak" in lines[0] and "exact" in lines[0]
@@ -467,3 +469,27 @@ def test_warburton_study_states_the_closed_form():
                                 options={"xatol": 1e-10, "fatol": 1e-16, "maxiter": 4000})
     assert f_doc == pytest.approx(r.x[0], abs=2e-6)
     assert z_doc == pytest.approx(r.x[1], abs=2e-6)
+
+
+def test_lower_limit_on_a_peak_is_met_exactly(tmp_path):
+    """A lower limit on a peak cannot be posed per sample; on the q-mean (never above
+    the peak) it would hold the exact peak above the limit: the correction brings the
+    exact peak onto it.  The exact peak is checked by a separate simulation."""
+    body = ["[optimize]", 'objective = "floor1.drift.rms"', "check = { points = 0 }"] \
+        + _tmd_variables(0.02 * M)
+    free = optimize(load_study(_study(tmp_path, 0.02, body + [
+        "[[optimize.constraint]]", 'quantity = "tmd.stroke.peak"', "upper = 1.0"],
+        duration=20.0, dt=0.02)))
+    L = 1.3 * free.constraints[0]["exact"]    # more stroke than the free optimum's
+    p = _study(tmp_path, 0.02, body + ["[[optimize.constraint]]",
+                                       'quantity = "tmd.stroke.peak"', f"lower = {L}"],
+               duration=20.0, dt=0.02)
+    res = optimize(load_study(p))
+    con = res.constraints[0]
+    assert res.success and con["form"] == "smooth" and res.rounds > 1
+    st = point_study(sweep_setup(load_study(p), res.paths),
+                     dict(zip(res.paths, res.optimum, strict=True)))
+    run = rt.simulate(st.plant, st.controller("passive"), st.excitations, duration=20.0,
+                      dt=0.02, sample_time=0.02, nonlinear=False)
+    assert np.abs(run.output("tmd.stroke")).max() == pytest.approx(L, rel=2e-6)
+    assert res.objective() > free.objective()

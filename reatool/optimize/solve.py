@@ -270,7 +270,20 @@ class _Problem:
             for j in cases:
                 add(i, j, s, con.lower, con.upper)
         self.lbg0, self.ubg0 = np.array(lbg), np.array(ubg)
-        self.factor = np.ones(len(lbg))   # the surrogate rows' corrections of their bounds
+        # the surrogate rows' corrections of their bounds (each side its own), first the
+        # gap measured at the start: a limit L on a maximum is L · smooth/exact there
+        self.factor_lo, self.factor_hi = np.ones(len(lbg)), np.ones(len(lbg))
+        plant = ev.study.plant
+        for b in self.blocks:
+            if b.sampled or b.quantity == 0 or not is_maximum(
+                    pr.constraints[b.quantity - 1].quantity, plant):
+                continue
+            con = pr.constraints[b.quantity - 1]
+            e = _exact(start, b.quantity, con, b.case)
+            sm = float(start.smooth[b.quantity, b.case]) if b.case is not None else \
+                aggregate(start.smooth[b.quantity], con)[0]
+            if e > 0 and sm > 0:
+                self.factor_lo[b.rows] = self.factor_hi[b.rows] = sm / e
         self.ny = self.n + (1 if self.epigraph else 0)
         self.ng = len(lbg)
         self._cache: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
@@ -280,12 +293,12 @@ class _Problem:
     @property
     def lbg(self) -> np.ndarray:
         """The rows' lower bounds (scaled; a surrogate row's corrected)."""
-        return self.lbg0 * self.factor
+        return self.lbg0 * self.factor_lo
 
     @property
     def ubg(self) -> np.ndarray:
         """The rows' upper bounds (scaled; a surrogate row's corrected)."""
-        return self.ubg0 * self.factor
+        return self.ubg0 * self.factor_hi
 
     def fg(self, y: np.ndarray, jacobian: bool = True
            ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -593,13 +606,15 @@ def _correct(nlp: _Problem, pv: PointValues, g, tol: float) -> bool:
         r = b.rows.start
         if not e > 0:
             continue
-        for lim, bound, sign in ((con.upper, nlp.ubg[r], 1.0), (con.lower, nlp.lbg[r], -1.0)):
+        for lim, factor, sign in ((con.upper, nlp.factor_hi, 1.0),
+                                  (con.lower, nlp.factor_lo, -1.0)):
             if lim is None or not lim > 0:
                 continue
+            bound = (nlp.ubg if sign > 0 else nlp.lbg)[r]
             active = abs(g[r] - bound) <= ACTIVE_TOL * max(1.0, abs(bound))
             off = sign * (e - lim) / lim          # > 0: violated
             if off > tol or (active and off < -tol):
-                nlp.factor[r] *= lim / e
+                factor[r] *= lim / e
                 changed = True
     return changed
 
@@ -614,7 +629,8 @@ def _constraints(nlp: _Problem, pv: PointValues, g, lam, tol: float) -> list[dic
         for b in blocks:
             r = b.rows
             # a sample's two sides are L and -L: either side's multiplier prices L
-            mult = np.abs(lam[r]) if b.sampled else lam[r] * nlp.factor[r]
+            mult = np.abs(lam[r]) if b.sampled else lam[r] * np.where(
+                lam[r] > 0, nlp.factor_hi[r], nlp.factor_lo[r])
             price -= float(np.sum(mult)) * nlp.fs / b.scale
             for bnd in (nlp.ubg[r], nlp.lbg[r]):
                 ok = np.isfinite(bnd)
