@@ -274,7 +274,7 @@ class _Problem:
         # gap measured at the start: a limit L on a maximum is L · smooth/exact there
         self.factor_lo, self.factor_hi = np.ones(len(lbg)), np.ones(len(lbg))
         plant = ev.study.plant
-        for b in self.blocks:
+        for b in self.blocks if samples else []:   # (the first solve: the plain surrogate)
             if b.sampled or b.quantity == 0 or not is_maximum(
                     pr.constraints[b.quantity - 1].quantity, plant):
                 continue
