@@ -8,7 +8,16 @@ nothing, and held by one writer at a time.
   inside the output directory and moved into place (``os.replace``, atomic) only when
   all of them are written — a full disk or any other failure leaves what was there
   untouched and raises one :class:`~reatool.errors.ComputationError`;
-  :func:`atomic_write_text` does the same for one file;
+  :func:`atomic_write` (bytes through a callback) and :func:`atomic_write_text` do the
+  same for one file: every file reatool writes outside a staging directory goes through
+  them, so that a full disk never leaves a part of a file (a 0-byte NPZ, a truncated C
+  source) where the whole was expected;
+- written files get the permissions an ordinary ``open`` gives them (``0666`` less the
+  umask), not the ``0600`` of a temporary file;
+- :func:`regular_file` and :func:`read_input_text`: every reader of an input file (a
+  model, a study, a record, a suite) refuses, before opening it, what is not a regular
+  file — a FIFO would block the reader forever, ``/dev/zero`` would be read without
+  end — and reads UTF-8 text with or without a byte-order mark;
 - :class:`DirectoryLock`: a lock file ``.reatool.lock`` holding the owner's pid, host
   and start time; a second writer is refused with one line naming the owner.  Where
   ``fcntl`` exists the lock is an ``flock`` on that file, which the kernel releases when
@@ -23,10 +32,12 @@ import errno
 import os
 import shutil
 import socket
+import stat
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 from reatool.errors import ComputationError, InputError
 
@@ -35,8 +46,8 @@ try:
 except ImportError:  # pragma: no cover - not POSIX
     fcntl = None
 
-__all__ = ["check_output_dir", "staged", "atomic_write_text", "write_error",
-           "DirectoryLock", "LOCK_NAME"]
+__all__ = ["check_output_dir", "staged", "atomic_write", "atomic_write_text", "write_error",
+           "DirectoryLock", "LOCK_NAME", "regular_file", "read_input_text", "file_mode"]
 
 LOCK_NAME = ".reatool.lock"
 _STAGING = ".reatool-staging-"
@@ -127,9 +138,44 @@ def staged(out: str | Path) -> Iterator[Path]:
                 out.rmdir()
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename: the
-    file is either the old one or the new one, never a part.
+def file_mode() -> int:
+    """The permissions ``open`` gives a new file: ``0o666`` less the process's umask."""
+    mask = None
+    try:  # Linux: read it without changing it (os.umask would, for every thread)
+        with open("/proc/self/status", encoding="ascii") as fh:
+            mask = next((int(line.split()[1], 8) for line in fh
+                         if line.startswith("Umask:")), None)
+    except (OSError, ValueError, IndexError):
+        pass
+    if mask is None:
+        mask = os.umask(0o022)  # set and restore: the portable way to read it
+        os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], object], *,
+                 by_path: Callable[[Path], object] | None = None) -> Path:
+    """Write a file through a temporary file in its directory and a rename.
+
+    ``write(fh)`` writes the content into the binary file object ``fh``; only when it
+    returns and the file is flushed and closed does the file replace ``path`` (atomic,
+    ``os.replace``), with the permissions of :func:`file_mode`.  The file at ``path`` is
+    therefore either the old one or the whole new one — never a part (a full disk).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its directory must exist.
+    write : callable
+        Called once with the open temporary file (None with ``by_path``).
+    by_path : callable, optional
+        For writers that take a file name only (netCDF): called once with the
+        temporary file's path instead of ``write``.
+
+    Returns
+    -------
+    Path
+        ``path``.
 
     Raises
     ------
@@ -139,10 +185,14 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     path = Path(path)
     tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            if by_path is None:
+                write(fh)
+                fh.flush()
+        if by_path is not None:
+            by_path(Path(tmp))
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:
@@ -152,6 +202,100 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
     return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename: the
+    file is either the old one or the new one, never a part (see :func:`atomic_write`).
+
+    Raises
+    ------
+    ComputationError
+        The file cannot be written (``path`` is left as it was).
+    """
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda fh: fh.write(data))
+
+
+def regular_file(path: str | Path, file: str | Path | None = None, key: str | None = None,
+                 what: str = "file") -> Path:
+    """Check, without opening it, that ``path`` is an existing, readable regular file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The input file.
+    file, key : optional
+        Where the path was given (a study file and its key); the error is then located
+        there and names the path in its reason, else it is located at the path itself.
+    what : str
+        What the file should be, for the messages (``"record file"``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        Not found, a directory, not a regular file (a FIFO, a device such as
+        ``/dev/zero``, a socket) or not readable — each said as such.
+    """
+    p = Path(path)
+
+    def fail(reason: str) -> InputError:
+        if file is not None or key is not None:
+            return InputError(f"{p}: {reason}", file, key)
+        return InputError(reason, p)
+
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise fail("file not found") from None
+    except PermissionError:
+        raise fail("cannot be read (permission denied)") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
+        raise fail(f"cannot read the file ({exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise fail(f"is a directory, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a named pipe" if stat.S_ISFIFO(st.st_mode) else
+                "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
+                "a socket" if stat.S_ISSOCK(st.st_mode) else "not a plain file")
+        raise fail(f"is not a regular file ({kind}); give a {what}")
+    if not os.access(p, os.R_OK):
+        raise fail("cannot be read (permission denied)")
+    return p
+
+
+def read_input_text(path: str | Path, file: str | Path | None = None,
+                    key: str | None = None, what: str = "file") -> str:
+    """The UTF-8 text of an input file, checked by :func:`regular_file` first; a
+    byte-order mark at its start is dropped (editors on Windows write one).
+
+    Raises
+    ------
+    InputError
+        See :func:`regular_file`; also a file that is not UTF-8 text or cannot be read.
+    """
+    p = regular_file(path, file, key, what)
+
+    def fail(reason: str) -> InputError:
+        if file is not None or key is not None:
+            return InputError(f"{p}: {reason}", file, key)
+        return InputError(reason, p)
+
+    try:
+        return p.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:  # removed since the check
+        raise fail("file not found") from None
+    except PermissionError:
+        raise fail("cannot be read (permission denied)") from None
+    except UnicodeDecodeError as exc:
+        raise fail(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
+                   f"{exc.start})") from None
+    except (OSError, ValueError) as exc:
+        raise fail(f"cannot read the file ({exc})") from None
 
 
 def _pid_alive(pid: int) -> bool:

@@ -11,16 +11,19 @@ from pathlib import Path
 from reatool.dynamics import build_plant
 from reatool.errors import InputError
 from reatool.export import controller_gains, linear_model, write_c
+from reatool.export.ccode import c_identifier, check_identifiers
 from reatool.export.histories import write_history, write_netcdf, write_sweep_table
 from reatool.export.mpc_c import write_mpc_c
-from reatool.export.names import control_names
+from reatool.export.names import control_names, docstring_text
 from reatool.export.opensees import write_opensees
+from reatool.files import atomic_write_text, check_output_dir, regular_file
 from reatool.jsonsafe import json_safe
 from reatool.model import load_model
 from reatool.model.table import read_toml
 from reatool.simulate import design
 from reatool.study import load_study, run_study
 from reatool.sweep import SweepStore, read_points
+from reatool.sweep.store import read_signature
 
 __all__ = ["FORMATS", "configure", "run"]
 
@@ -45,10 +48,9 @@ def _is_study(path: Path) -> bool:
     return "model" in read_toml(path)
 
 
-def _source(path: Path, controller: str | None):
+def _source(path: Path, controller: str | None, fmt: str):
     """(study or None, model, plant, designed controller or None)."""
-    if not path.exists():
-        raise InputError("file not found", str(path))
+    regular_file(path, what="model or study file (TOML)")  # no FIFO, no /dev/zero
     if not _is_study(path):
         if controller is not None:
             raise InputError("a model file has no controllers; give a study file",
@@ -62,6 +64,10 @@ def _source(path: Path, controller: str | None):
             c = study.controller(controller)
         except KeyError as exc:
             raise InputError(str(exc.args[0]), str(path), "--controller") from None
+        if fmt == "c":  # LQ-1 and LQ_1 would overwrite each other's LQ_1.c
+            same = c_identifier(c.name).casefold()
+            check_identifiers([x.name for x in study.controllers
+                               if c_identifier(x.name).casefold() == same], key="--controller")
         try:
             design(c, study.plant, study.options, study.excitations,
                    nonlinear=study.nonlinear)
@@ -71,14 +77,31 @@ def _source(path: Path, controller: str | None):
 
 
 def _out_file(out: Path) -> Path:
+    """Check, before any work, that ``--out`` can be a file: not a directory, its
+    directory existing."""
+    if out.is_dir():
+        raise InputError("is a directory; give the file to write", str(out), "--out")
+    if out.exists() and not out.is_file():
+        raise InputError("exists and is not a regular file", str(out), "--out")
     if not out.parent.is_dir():
         raise InputError("the output directory does not exist", str(out), "--out")
     return out
 
 
+def _sweep_plant(src: Path, sig: dict):
+    """The plant of the study a sweep's ``sweep.json`` names (None: it names none)."""
+    study = sig.get("study")
+    if study in (None, ""):
+        return None
+    if not isinstance(study, str):
+        raise InputError(f"\"study\" is not a path (got {type(study).__name__})",
+                         str(src / "sweep.json"))
+    return load_study(study).plant
+
+
 def _script(kind: str, lm, controller) -> str:
     mats = {k: v.tolist() for k, v in lm.matrices().items()}
-    lines = [f'"""{kind} model of {lm.name!r}, written by reatool (SI): '
+    lines = [f'"""{kind} model of {docstring_text(lm.name)}, written by reatool (SI): '
              "x' = A x + B u + E w, y = C x + D u + F w.", "",
              "The system's inputs are [u, w]; signal names with '.' written as '__' "
              "(reatool.export.names).", '"""', "", "import numpy as np"]
@@ -126,40 +149,54 @@ def _export(args: argparse.Namespace) -> dict:
         if not (src.is_dir() and (src / "sweep.json").is_file()):
             raise InputError("--format parquet takes a sweep output directory (with "
                              "sweep.json)", str(src))
-        sig = json.loads((src / "sweep.json").read_text(encoding="utf-8"))
+        _out_file(out)
+        sig = read_signature(src / "sweep.json")  # garbage, a list, empty: one line
         store = SweepStore(None, sig)
         for rec in read_points(src / "points.jsonl").values():
+            if not (isinstance(rec.get("params"), dict) and isinstance(rec.get("rows", []),
+                                                                       list)):
+                raise InputError(f"point {rec.get('point')} is not a point record (no "
+                                 "\"params\" object)", str(src / "points.jsonl"))
             store.write(rec)
-        plant = load_study(sig["study"]).plant if sig.get("study") else None
-        files = write_sweep_table(store, plant, _out_file(out))
+        try:  # every record holds a value of every swept path
+            store.dataframe()
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the points do not match sweep.json's paths (missing {exc})",
+                             str(src / "points.jsonl")) from None
+        files = write_sweep_table(store, _sweep_plant(src, sig), out)
         return {"format": fmt, "files": [str(f) for f in files]}
     if src.is_dir():
         raise InputError("expected a model or study file (a directory is a sweep output: "
                          "--format parquet)", str(src))
-    study, model, plant, c = _source(src, args.controller)
+    if fmt == "c":
+        check_output_dir(out)  # a file given as --out: said now, not after the design
+    else:
+        _out_file(out)
+    study, model, plant, c = _source(src, args.controller, fmt)
     if fmt in ("npz", "mat", "json"):
         lm = linear_model(plant, controller=c)
-        return {"format": fmt, "files": [str(lm.save(_out_file(out), fmt))],
+        return {"format": fmt, "files": [str(lm.save(out, fmt))],
                 "states": lm.states, "inputs": lm.inputs,
                 "controller": None if c is None else c.name}
     if fmt in ("python-control", "scipy"):
         lm = linear_model(plant)
-        _out_file(out).write_text(_script(fmt, lm, c), encoding="utf-8")
+        atomic_write_text(out, _script(fmt, lm, c))
         return {"format": fmt, "files": [str(out)]}
     if fmt == "c":
         if c is None:
             raise InputError("--format c needs --controller NAME (a study's controller)",
                              str(src), "--controller")
-        if not out.exists():
-            _out_file(out)
-            out.mkdir()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot be created ({exc.strerror})", str(out), "--out") from None
         if c.kind == "mpc":
             e = write_mpc_c(c, plant, out, options=study.options)
         else:
             e = write_c(c, plant, out, options=study.options, nonlinear=study.nonlinear)
         return e.as_json()
     if fmt == "opensees":
-        return {"format": fmt, "files": [str(write_opensees(plant.model, _out_file(out)))]}
+        return {"format": fmt, "files": [str(write_opensees(plant.model, out))]}
     # time histories of the study's runs
     if study is None:
         raise InputError(f"--format {fmt} writes the time histories of a study's runs; "
@@ -170,7 +207,6 @@ def _export(args: argparse.Namespace) -> dict:
             raise InputError("--format csv writes one run; give --controller NAME (the "
                              "study has " + ", ".join(x.name for x in study.controllers)
                              + ")", str(src), "--controller")
-    _out_file(out)
     runs = run_study(study, controllers=names)
     if fmt == "csv":
         return {"format": fmt, "files": [str(write_history(out, runs[0].result, plant,

@@ -33,6 +33,7 @@ import numpy as np
 
 from reatool.errors import InputError
 from reatool.excitation.tables import check_keys, subkey
+from reatool.files import regular_file
 from reatool.units import G0, UnitSystem, to_si, unit_scale_of
 
 __all__ = ["GroundRecord", "read_at2", "read_text", "load_record", "EMBEDDED_RECORDS"]
@@ -268,8 +269,12 @@ def _check_file(path: Path, file: Any, key: str | None) -> None:
 
 
 def _read(path: Path, file: Any, key: str | None) -> str:
+    try:  # a FIFO or a device (/dev/zero) is refused before it is opened
+        regular_file(path, what="record file")
+    except InputError as exc:
+        raise _fail(exc.reason, path, file, key) from None
     try:
-        return path.read_text(encoding="utf-8", errors="strict")
+        return path.read_text(encoding="utf-8-sig", errors="strict")
     except FileNotFoundError:
         raise _fail("file not found", path, file, key) from None
     except IsADirectoryError:

@@ -7,7 +7,14 @@
 - ``fema-p695:far-field``, ``fema-p695:near-field`` (also ``near-field-pulse``,
   ``near-field-no-pulse``): a FEMA P695 set (:mod:`reatool.excitation.fema`, the
   optional extra ``reatool[records]``);
-- one record (an embedded name such as ``elcentro``, or an AT2 file): a suite of one.
+- one record (an embedded name such as ``elcentro``, an AT2 or a text file): a suite
+  of one.
+
+A file is a suite file when its name ends in ``.toml``, or when (any other name but
+``*.AT2``) its text is TOML holding at least one of the keys ``record``, ``fema_p695``
+or ``directory`` — so a suite saved as ``suite.txt`` is read as a suite, not as a text
+record; any other file is read as a record.  What is not a regular file (a FIFO, a
+device) is refused before it is opened.
 
 A suite file (relative paths from its directory; bare numbers SI — m/s², s; strings
 with their own unit, ``g`` = standard gravity)::
@@ -65,6 +72,7 @@ from reatool.excitation.scaling import (
     scale_target_from_table,
 )
 from reatool.excitation.tables import check_keys, is_number
+from reatool.files import read_input_text, regular_file
 from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["RecordSuite", "load_suite", "suite_from_dict", "FEMA_PREFIX"]
@@ -73,6 +81,8 @@ FEMA_PREFIX = "fema-p695:"
 _SI = UnitSystem()
 _TOP = ("name", "description", "fema_p695", "directory", "select", "max_duration",
         "scale_to", "scales", "record")
+_SUITE_KEYS = frozenset({"record", "fema_p695", "directory"})
+"""The keys that make a TOML file a suite file (at least one of them is needed)."""
 _RECORD = ("file", "name", "unit", "record_dt", "scale", "normalization", "pair")
 
 
@@ -194,20 +204,36 @@ def load_suite(spec: str | Path, *, base_dir: str | Path | None = None, file: An
         raise InputError(f"{path}: no such suite file, directory or record (a suite is a "
                          f"TOML file, a directory of AT2 files, {FEMA_PREFIX}far-field or "
                          f"{FEMA_PREFIX}near-field)", file, key)
+    regular_file(path, file, key, "suite file or record file")  # no FIFO, no /dev/zero
     if path.suffix.lower() == ".toml":
-        from_file = _read_toml(path)
-        return suite_from_dict(from_file, path)
+        return suite_from_dict(_read_toml(path), path)
+    if path.suffix.lower() != ".at2":
+        table = _suite_table(path)
+        if table is not None:
+            return suite_from_dict(table, path)
     rec = load_record(path, file=file, key=key)
     return RecordSuite(rec.name, [rec], source=str(path))
 
 
 def _read_toml(path: Path) -> dict:
+    text = read_input_text(path, what="suite file")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"TOML syntax error: {exc}", path) from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"cannot read the file ({exc})", path) from None
+    except (RecursionError, ValueError, MemoryError) as exc:
+        raise InputError(f"cannot read the file ({type(exc).__name__})", path) from None
+
+
+def _suite_table(path: Path) -> dict | None:
+    """The table of a suite file not named ``*.toml``: a file whose text is TOML holding
+    one of the keys ``record``, ``fema_p695`` or ``directory``; None for anything else
+    (a text record, which then reads as one)."""
+    try:
+        table = tomllib.loads(read_input_text(path, what="suite file or record file"))
+    except (tomllib.TOMLDecodeError, RecursionError, ValueError, MemoryError):
+        return None
+    return table if _SUITE_KEYS & table.keys() else None
 
 
 def _directory(path: Path, file: Any, key: str | None) -> list[GroundRecord]:

@@ -7,6 +7,8 @@
   unit of each signal in the coordinate ``unit``, the time in s;
 - :func:`write_history`: one run as CSV (the header ``name [unit]``) or NPZ (arrays and
   their units);
+- every file is written whole or not at all (:func:`reatool.files.atomic_write`: a full
+  disk leaves no part of a file);
 - :func:`write_table`: a table as Parquet with a units sidecar ``<stem>.units.json``
   (``{"columns": {column: unit}, …}``); :func:`write_sweep_table` the tidy table of a
   sweep output directory (``results.parquet``, the value column's SI unit per metric).
@@ -15,6 +17,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -23,6 +26,7 @@ import numpy as np
 
 from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
+from reatool.files import atomic_write, atomic_write_text
 from reatool.simulate.result import FLOW_NAMES
 from reatool.units import UnitSystem
 
@@ -58,8 +62,8 @@ def write_netcdf(results: Sequence, plant, path: str | Path) -> Path:
     _need("h5netcdf", "NetCDF output")
     path = Path(path)
     _check_parent(path)
-    history_dataset(results, plant).to_netcdf(path, engine="h5netcdf")
-    return path
+    ds = history_dataset(results, plant)
+    return atomic_write(path, None, by_path=lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
 
 
 def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Path:
@@ -87,9 +91,9 @@ def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Pa
     fmt = fmt or path.suffix.lstrip(".")
     units = result.units(plant)
     if fmt == "npz":
-        with path.open("wb") as fh:
-            np.savez(  # uncompressed: float histories shrink little, compressing took
-                # longer than the run of a small study
+        # uncompressed: float histories shrink little, compressing took longer than the
+        # run of a small study
+        return atomic_write(path, lambda fh: np.savez(
                 fh, t=result.t, x=result.x, y=result.y, u=result.u, work=result.work,
                 x_final=result.x_final, state_names=np.array(result.state_names),
                 output_names=np.array(result.output_names),
@@ -98,19 +102,23 @@ def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Pa
                 output_units=np.array([units[n] for n in result.output_names]),
                 input_units=np.array([units[f"{n}.applied"] for n in result.input_names]),
                 flow_units=np.array([UnitSystem().label("energy")] * len(FLOW_NAMES)),
-                t_unit=np.array("s"), controller=np.array(result.controller))
-        return path
+                t_unit=np.array("s"), controller=np.array(result.controller)))
     if fmt != "csv":
         raise InputError(f"unknown time-history format {fmt!r} (npz or csv)", key="--format")
     names = result.signal_names()
     header = ["t [s]"] + [f"{n} [{units[n]}]" for n in names]
     data = np.column_stack([result.t, result.to_pandas().to_numpy()])
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
+
+    def rows(fh) -> None:
+        text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+        w = csv.writer(text)
         w.writerow(header)
         for row in data:
             w.writerow([f"{v:.10g}" for v in row])
-    return path
+        text.flush()
+        text.detach()
+
+    return atomic_write(path, rows)
 
 
 def write_table(df, path: str | Path, units: Mapping[str, str], *,
@@ -135,13 +143,13 @@ def write_table(df, path: str | Path, units: Mapping[str, str], *,
     _need("pyarrow", "Parquet output")
     path = Path(path)
     _check_parent(path)
-    df.to_parquet(path, engine="pyarrow", index=False)
+    atomic_write(path, lambda fh: df.to_parquet(fh, engine="pyarrow", index=False))
     side = path.with_name(path.stem + ".units.json")
     body: dict = {"columns": {c: units.get(c, "") for c in df.columns}}
     body.update({k: v for k, v in units.items() if k not in df.columns})
     if note:
         body["note"] = note
-    side.write_text(json.dumps(body, indent=1) + "\n", encoding="utf-8")
+    atomic_write_text(side, json.dumps(body, indent=1) + "\n")
     return path, side
 
 
@@ -153,6 +161,8 @@ def metric_units(metrics: Sequence[str], plant) -> dict[str, str]:
         if not name:
             continue
         try:
+            if plant is None:  # a sweep whose study is not known: no units
+                raise KeyError(name)
             kind = metric_kind(name, plant)
         except KeyError:
             out[name] = ""

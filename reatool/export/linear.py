@@ -31,6 +31,7 @@ from scipy.io import savemat
 from reatool.dynamics import linearize, mechanical
 from reatool.errors import InputError
 from reatool.export.names import disturbance_units, input_units, output_units, state_units
+from reatool.files import atomic_write, atomic_write_text
 from reatool.jsonsafe import json_safe
 
 __all__ = ["LinearModel", "linear_model", "controller_design", "MATRIX_NAMES", "FORMATS"]
@@ -95,10 +96,14 @@ class LinearModel:
         ``output_units``) and, with a controller, ``controller_<key>`` entries (``npz``)
         or a ``controller`` struct (``mat``).
 
+        The file is written whole or not at all (:func:`reatool.files.atomic_write`).
+
         Raises
         ------
         InputError
             An unknown format.
+        ComputationError
+            The file cannot be written (a full disk); a file at ``path`` is kept.
         """
         path = Path(path)
         fmt = fmt or path.suffix.lstrip(".")
@@ -106,8 +111,7 @@ class LinearModel:
             raise InputError(f"unknown format {fmt!r} for a linear model (one of "
                              f"{', '.join(FORMATS)})", key="--format")
         if fmt == "json":
-            path.write_text(json.dumps(self.as_dict(), indent=1) + "\n", encoding="utf-8")
-            return path
+            return atomic_write_text(path, json.dumps(self.as_dict(), indent=1) + "\n")
         data: dict = dict(self.matrices())
         for key in ("states", "inputs", "disturbances", "outputs"):
             data[key] = getattr(self, key)
@@ -117,9 +121,7 @@ class LinearModel:
             data = {k: np.asarray(v) for k, v in data.items()}
             for k, v in (self.controller or {}).items():
                 data[f"controller_{k}"] = np.asarray(v if v is not None else np.nan)
-            with path.open("wb") as fh:
-                np.savez(fh, **data)
-            return path
+            return atomic_write(path, lambda fh: np.savez(fh, **data))
         mat = {k: (np.array(v, dtype=object) if isinstance(v, list) else v)
                for k, v in data.items()}
         if self.controller is not None:
@@ -127,8 +129,7 @@ class LinearModel:
                                      np.array(v, dtype=object) if isinstance(v, list)
                                      and v and isinstance(v[0], str) else v)
                                  for k, v in self.controller.items()}
-        savemat(path, mat, long_field_names=True)
-        return path
+        return atomic_write(path, lambda fh: savemat(fh, mat, long_field_names=True))
 
 
 def controller_design(controller) -> dict:

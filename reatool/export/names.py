@@ -20,7 +20,7 @@ from reatool.dynamics.plant import state_kind
 from reatool.errors import InputError
 from reatool.units import UnitSystem
 
-__all__ = ["to_control_name", "from_control_name", "control_names", "state_units",
+__all__ = ["docstring_text", "to_control_name", "from_control_name", "control_names", "state_units",
            "input_units", "disturbance_units", "output_units", "signal_units"]
 
 SEPARATOR = "__"
@@ -64,6 +64,21 @@ def control_names(names: Sequence[str]) -> list[str]:
 
 
 _SI = UnitSystem()
+
+
+def docstring_text(text: str) -> str:
+    r"""``repr(text)`` written so that it reads back as such inside a triple-quoted
+    string of a generated Python file: every backslash doubled and every double quote
+    escaped, so that no name (a model's free-text ``name``) can end the string and
+    become code.
+
+    Examples
+    --------
+    >>> from reatool.export.names import docstring_text
+    >>> print(docstring_text('say "hi"'))
+    'say \"hi\"'
+    """
+    return repr(str(text)).replace("\\", "\\\\").replace('"', '\\"')
 
 
 def state_units(names: Sequence[str]) -> list[str]:

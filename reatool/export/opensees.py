@@ -44,6 +44,8 @@ from pathlib import Path
 
 from reatool import __version__
 from reatool.errors import InputError
+from reatool.export.names import docstring_text
+from reatool.files import atomic_write_text
 
 __all__ = ["opensees_model", "write_opensees", "RECORD_UNITS"]
 
@@ -132,6 +134,15 @@ def write_opensees(model, path: str | Path) -> Path:
     ------
     InputError
         The directory does not exist.
+    ComputationError
+        The script cannot be written (a full disk); a script already at ``path`` is
+        left as it was.
+
+    Notes
+    -----
+    Names reach the script only as Python literals (``repr``), the model's free-text
+    ``name`` in its docstring escaped (:func:`~reatool.export.names.docstring_text`):
+    no name can become code.
 
     Examples
     --------
@@ -146,12 +157,12 @@ def write_opensees(model, path: str | Path) -> Path:
     if not path.parent.is_dir():
         raise InputError("the output directory does not exist", str(path), "--out")
     table = pprint.pformat(opensees_model(model), width=96, sort_dicts=False)
-    head = (f'"""OpenSeesPy model of {model.name!r}, written by reatool {__version__}.\n\n'
+    head = (f'"""OpenSeesPy model of {docstring_text(model.name)}, written by reatool '
+            f'{__version__}.\n\n'
             "Run: python model.py --record FILE [--unit g] [--peak VALUE] [--dt DT] "
             "--out OUT.csv\n(uniform-excitation transient analysis; the CSV holds t [s] and "
             "every level's\ndisplacement relative to the ground [m], bottom to top).  SI "
             'throughout.\n"""\n\nimport argparse\nimport csv\nimport re\nimport sys\n\n'
             f"MODEL = {table}\n\nUNITS = {RECORD_UNITS!r}\n\n")
     runner = _RUNNER.read_text(encoding="utf-8").split("# --- runner ---\n", 1)[1]
-    path.write_text(head + runner, encoding="utf-8")
-    return path
+    return atomic_write_text(path, head + runner)  # the whole script or the old one

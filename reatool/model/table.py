@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from reatool.errors import InputError
+from reatool.files import read_input_text
 from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH"]
@@ -55,23 +56,12 @@ def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_
 def read_toml(path: str | Path) -> dict:
     """Read a TOML file, turning I/O and syntax errors into one-line InputErrors.
 
-    Also refused with one line: a directory, a file that is not UTF-8, nesting deeper
+    Also refused with one line: a directory, a FIFO or device (not a regular file), a
+    file that is not UTF-8 (a UTF-8 byte-order mark is accepted), nesting deeper
     than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", p) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a TOML file", p) from None
-    except PermissionError:
-        raise InputError("cannot be read (permission denied)", p) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
-                         f"{exc.start})", p) from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
-        raise InputError(f"cannot read the file ({exc})", p) from None
+    text = read_input_text(p, what="TOML file")  # a regular file; a byte-order mark dropped
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -57,6 +57,7 @@ from reatool.dynamics import Plant, build_plant
 from reatool.electrical.coupling import electrical_settings
 from reatool.errors import InputError
 from reatool.excitation import Wind, excitation_from_table, silent_reason
+from reatool.files import regular_file
 from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
@@ -189,8 +190,9 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
         mp = base_dir / mp
     if mp.is_dir():
         raise top.error("model", f"{mp} is a directory, not a model file")
-    if not mp.is_file():
+    if not mp.exists():
         raise top.error("model", f"model file {mp} not found")
+    regular_file(mp, top.file, top.key("model"), "model file")  # no FIFO, no /dev/zero
     model = model_from_dict(read_toml(mp), source=str(mp))
     if not top.boolean("hysteresis", True):
         model = model.without_hysteresis()
