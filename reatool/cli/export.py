@@ -151,6 +151,7 @@ def _export(args: argparse.Namespace) -> dict:
                              "sweep.json)", str(src))
         _out_file(out)
         sig = read_signature(src / "sweep.json")  # garbage, a list, empty: one line
+        plant = _sweep_plant(src, sig)
         store = SweepStore(None, sig)
         for rec in read_points(src / "points.jsonl").values():
             if not (isinstance(rec.get("params"), dict) and isinstance(rec.get("rows", []),
@@ -163,7 +164,7 @@ def _export(args: argparse.Namespace) -> dict:
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the points do not match sweep.json's paths (missing {exc})",
                              str(src / "points.jsonl")) from None
-        files = write_sweep_table(store, _sweep_plant(src, sig), out)
+        files = write_sweep_table(store, plant, out)
         return {"format": fmt, "files": [str(f) for f in files]}
     if src.is_dir():
         raise InputError("expected a model or study file (a directory is a sweep output: "

@@ -4,6 +4,7 @@ controller of a study and report its metrics."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -21,7 +22,10 @@ from reatool.report.tables import (
 )
 from reatool.study import load_study, run_study
 
-__all__ = ["configure", "run"]
+__all__ = ["configure", "run", "MANIFEST"]
+
+MANIFEST = "reatool-run.json"
+"""The file in a run's output directory that lists the files the run wrote."""
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -80,6 +84,30 @@ def _notes(runs) -> list[str]:
     return [f"  note: drift-ratio check {s}" for s in sorted(skipped)]
 
 
+def _previous_files(out: Path) -> list[str]:
+    """The files an earlier ``reatool run`` wrote into ``out`` (its manifest), [] if none."""
+    try:
+        old = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return []
+    files = old.get("files") if isinstance(old, dict) else None
+    if not isinstance(files, list):
+        return []
+    return [f for f in files if isinstance(f, str) and f and Path(f).name == f
+            and not f.startswith(".")]
+
+
+def _remove_stale(out: Path, previous: list[str], written: list[Path]) -> None:
+    """Remove the files of an earlier run that this one did not write again (a
+    controller of another study, a figure not drawn now): the directory then holds this
+    run's results only."""
+    keep = {f.name for f in written}
+    for name in previous:
+        if name not in keep:
+            with contextlib.suppress(OSError):
+                (out / name).unlink()
+
+
 def run(args: argparse.Namespace) -> int:
     """Run every controller of a study under its excitations.
 
@@ -106,7 +134,9 @@ def run(args: argparse.Namespace) -> int:
     fails (a divergence) does not stop the others: their results are written, the
     failure is named on one line (and under "failures" in the JSON) and the exit status
     is 1.  The files are written together or not at all (a full disk leaves DIR as it
-    was).
+    was).  DIR/reatool-run.json lists them; the files an earlier run listed there and
+    this one does not write again (another study's controllers, figures not drawn now)
+    are removed, so that DIR holds this run's results only (other files are left alone).
     """
     study = load_study(args.study)
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
@@ -120,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     warnings = list(study.warnings) + designed + checked
     files: list[Path] = []
     if runs:
+        previous = _previous_files(out)
         with staged(out) as stage:
             written = [write_time_history(stage / r.name, r.result, study.plant, args.format)
                        for r in runs]
@@ -127,6 +158,10 @@ def run(args: argparse.Namespace) -> int:
             if not args.no_plots:
                 written += plot_study(study, runs, stage)
                 written += _plot_constraint_activity(study, runs, stage)
+            (stage / MANIFEST).write_text(json.dumps(
+                {"study": str(study.path), "files": sorted(f.name for f in written)},
+                indent=1) + "\n", encoding="utf-8")
+        _remove_stale(out, previous, written)
         files = [out / f.name for f in written]
     if failures:
         print(f"reatool run: {_failure_line(failures, runs, out)}", file=sys.stderr)

@@ -13,8 +13,10 @@ import numpy as np
 from reatool.errors import InputError
 from reatool.excitation.spectra import asce7_design_spectrum, default_periods, suite_spectra
 from reatool.excitation.suite import load_suite
+from reatool.files import check_output_dir
 from reatool.jsonsafe import json_safe
 from reatool.report.spectrum_plots import plot_spectra
+from reatool.resources import MATRIX_BYTES, require_memory
 from reatool.units import G0
 
 __all__ = ["configure", "run"]
@@ -43,6 +45,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-plots", action="store_true", help="do not draw the figure")
 
 
+MAX_PERIODS = 100_000
+"""The most periods a spectrum is computed at (each is one filter pass over every record;
+a figure or a table shows a few hundred)."""
+
+
 def _periods(text: str | None) -> np.ndarray:
     if text is None:
         return default_periods()
@@ -52,9 +59,22 @@ def _periods(text: str | None) -> np.ndarray:
     except ValueError:
         raise InputError(f"expected FIRST,LAST,N (e.g. 0.02,10,120), got {text!r}",
                          key="--periods") from None
-    if not (0 < first < last) or n < 2:
+    if not (0 < first < last < float("inf")) or n < 2:
         raise InputError("expected 0 < FIRST < LAST and N >= 2", key="--periods")
+    if n > MAX_PERIODS:  # refused before anything is allocated
+        raise InputError(f"N = {n} periods: at most {MAX_PERIODS:,} (each is a pass over "
+                         "every record); give fewer", key="--periods")
     return default_periods(n, first, last)
+
+
+def _require_memory(n_periods: int, records) -> None:
+    """Refuse spectra whose arrays and JSON would not fit in memory (an upper bound:
+    per record and period Sd, PSV, PSA and their text; one record's response)."""
+    n_rec = max(1, len(records))
+    longest = max((r.acc.size for r in records), default=0)
+    nbytes = MATRIX_BYTES * (n_periods * (4 * n_rec + 12) + 4 * longest) \
+        + 3 * 26 * n_periods * (n_rec + 3)
+    require_memory(nbytes, "the spectra", key="--periods", hint="give fewer periods")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,9 +88,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"must lie in [0, 1), got {args.damping}", key="--damping")
     if (args.sds is None) != (args.sd1 is None):
         raise InputError("give both --sds and --sd1 (or neither)", key="--sds")
+    if args.out is not None and not args.no_plots:
+        check_output_dir(args.out)  # a file given as --out: said now, not after the work
     T = _periods(args.periods)
     suite = load_suite(args.source, key="RECORD|SUITE")
     records = suite.scaled() if args.scaled else suite.records
+    _require_memory(T.size, records)
+    d = None
+    if not args.no_plots:
+        d = check_output_dir(Path(args.out) if args.out else
+                             Path("out") / f"spectrum_{Path(suite.name).stem}")
     ss = suite_spectra(records, T, args.damping)
     target = None
     if args.sds is not None:
@@ -80,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         out["target"] = {"kind": "ASCE 7-16 design spectrum", "SDS": args.sds,
                          "SD1": args.sd1, "TL": args.tl, "psa": target.tolist()}
     files = []
-    if not args.no_plots:
-        d = Path(args.out) if args.out else Path("out") / f"spectrum_{Path(suite.name).stem}"
+    if d is not None:
         d.mkdir(parents=True, exist_ok=True)
         files.append(d / "spectrum.png")
         plot_spectra(ss, target, title=suite.name, path=files[0])

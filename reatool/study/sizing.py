@@ -17,7 +17,7 @@ drive) plus a ``[sizing]`` table::
     supercapacitor = { voltage_max = "520 V", voltage_min = "260 V", esr = "0.01 ohm" }
 
     [[sizing.case]]                  # one run each; replaces the study's excitations
-    name = "wind"
+    name = "wind"                    # optional (default case<i>); one name per case
     duration = 100.0                 # optional (default the study's)
     excitation = [{ kind = "wind", amplitude = 9.75, frequency = "1 rad/s" }]
 
@@ -47,6 +47,7 @@ from typing import Any
 
 from reatool.electrical.storage import Battery, Store, Supercapacitor, store_from_table
 from reatool.errors import ComputationError, InputError
+from reatool.files import atomic_write_text
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, ElectricalActuators, design
 from reatool.study.study import study_from_dict
@@ -196,6 +197,7 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
     if not isinstance(cases_raw, list) or not cases_raw:
         raise _err("expected one or more [[sizing.case]] tables", path, "sizing.case")
     cases = []
+    seen: dict[str, str] = {}
     for i, c in enumerate(cases_raw):
         key = f"sizing.case[{i + 1}]"
         if not isinstance(c, dict):
@@ -204,6 +206,11 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
             if k not in ("name", "duration", "excitation"):
                 raise _err("unknown key (accepted: name, duration, excitation)", path,
                            f"{key}.{k}")
+        cname = str(c.get("name", f"case{i + 1}"))
+        if cname in seen:  # one would replace the other's sizes: the store too small
+            raise _err(f"duplicate case name {cname!r} (also {seen[cname]}); every case "
+                       "needs its own name", path, f"{key}.name")
+        seen[cname] = key
         d = copy.deepcopy(data)
         if "excitation" not in c:
             raise _err("missing required key", path, f"{key}.excitation")
@@ -219,7 +226,7 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
         if not st.electrical.coupled:
             raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
                        path, "electrical.fidelity")
-        cases.append(SizingCase(str(c.get("name", f"case{i + 1}")), st))
+        cases.append(SizingCase(cname, st))
     return data, sz, cases
 
 
@@ -388,7 +395,7 @@ def write_report(res: dict, out: Path) -> list[Path]:
     """``sizing.json`` and ``sizing.md`` (a table per controller and store) in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "sizing.json", out / "sizing.md"]
-    files[0].write_text(json.dumps(res, indent=1, default=float), encoding="utf-8")
+    atomic_write_text(files[0], json.dumps(res, indent=1, default=float))
     lines = [f"# Storage sizing ({res['study']})", "",
              f"Damper {res['damper']}; state of charge kept in {res['window']}, start "
              f"{res['initial_soc']}. Templates: {json.dumps(res['templates'])}.", "",
@@ -408,5 +415,5 @@ def write_report(res: dict, out: Path) -> list[Path]:
                      f"{worst}: {w['soc_min']:.3f}–{w['soc_max']:.3f} | "
                      f"{s['store_out'] / 1e3:.4g} / {s['store_in'] / 1e3:.4g} | "
                      f"{s['copper'] / 1e3:.4g} |")
-    files[1].write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write_text(files[1], "\n".join(lines) + "\n")
     return files
