@@ -57,10 +57,19 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+class _WriteFailed(ComputationError):
+    """A failed write of :func:`atomic_write`, with the OSError that caused it (so that
+    :func:`staged` reports the failure as its own)."""
+
+    def __init__(self, message: str, cause: OSError):
+        super().__init__(message)
+        self.cause = cause
+
+
 def write_error(exc: OSError, path: str | Path, note: str = "") -> ComputationError:
     """The one-line error of a failed write (a full disk, a vanished directory)."""
-    return ComputationError(f"cannot write {path}: {_reason(exc)}" + (f" ({note})" if note
-                                                                       else ""))
+    return _WriteFailed(f"cannot write {path}: {_reason(exc)}" + (f" ({note})" if note
+                                                                   else ""), exc)
 
 
 def check_output_dir(path: str | Path, *, key: str | None = "--out") -> Path:
@@ -124,6 +133,8 @@ def staged(out: str | Path) -> Iterator[Path]:
             yield stage
         except OSError as exc:
             raise write_error(exc, out, f"nothing in {out} was changed") from None
+        except _WriteFailed as exc:  # a file written atomically inside the stage
+            raise write_error(exc.cause, out, f"nothing in {out} was changed") from None
         try:
             for f in sorted(stage.iterdir()):
                 if f.is_file():

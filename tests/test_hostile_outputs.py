@@ -23,7 +23,6 @@ import os
 import shutil
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -410,50 +409,50 @@ def fifo(tmp_path):
         pytest.skip("no FIFOs here")
     p = tmp_path / "pipe.toml"
     os.mkfifo(p)
-    yield p
-    # a reader that opened it despite the check would block: unblock it
-    with contextlib.suppress(OSError):
-        fd = os.open(p, os.O_WRONLY | os.O_NONBLOCK)
-        os.close(fd)
+    return p
 
 
-def _in_time(fn, seconds: float = 30.0):
-    """``fn()`` in a thread; fail (rather than hang) when it does not return in time."""
-    box: dict = {}
-
-    def target():
-        try:
-            box["value"] = fn()
-        except BaseException as exc:  # noqa: BLE001 - handed to the test
-            box["error"] = exc
-
-    t = threading.Thread(target=target, daemon=True)
-    t.start()
-    t.join(seconds)
-    assert not t.is_alive(), "the reader blocked"
-    if "error" in box:
-        raise box["error"]
-    return box["value"]
+LOADERS = {"model": "rt.load_model(p)", "study": "rt.load_study(p)",
+           "suite": "rt.load_suite(str(p))", "record": "rt.load_record(p, unit='g')"}
 
 
-def test_a_fifo_or_device_as_input_is_refused(tmp_path, fifo):
+def _load_in_child(what: str, path: Path) -> str:
+    """The error line of loading ``path`` in a child process, which is killed (the test
+    failing) if it blocks or reads without end."""
+    code = ("import sys, reatool as rt\nfrom pathlib import Path\n"
+            f"p = Path({str(path)!r})\n"
+            f"try:\n    {LOADERS[what]}\nexcept rt.InputError as exc:\n    print(exc)\n")
+    def limit() -> None:  # a reader of /dev/zero fails at 4 GiB, not at the machine's end
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60, env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                                  [str(ROOT), os.environ.get("PYTHONPATH", "")])},
+                              preexec_fn=limit if os.name == "posix" else None)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"loading {path} as a {what} blocked")
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
+@pytest.mark.parametrize("what", list(LOADERS))
+def test_a_fifo_or_device_as_input_is_refused(tmp_path, fifo, what):
     for path in (fifo, Path("/dev/zero")):
-        if not path.exists():
-            continue
-        with pytest.raises(InputError, match="is not a regular file"):
-            _in_time(lambda p=path: rt.load_model(p))
-        with pytest.raises(InputError, match="is not a regular file"):
-            _in_time(lambda p=path: rt.load_study(p))
-        with pytest.raises(InputError, match="is not a regular file"):
-            _in_time(lambda p=path: rt.load_suite(str(p)))
-        with pytest.raises(InputError, match="is not a regular file"):
-            _in_time(lambda p=path: rt.load_record(p, unit="g"))
+        if path.exists():
+            line = _load_in_child(what, path)
+            assert "is not a regular file" in line, line
+
+
+def test_a_device_as_the_studys_model(tmp_path):
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
     study = write_study(tmp_path, write_model(tmp_path))
-    text = study.read_text().replace(write_model(tmp_path).as_posix(), "/dev/zero")
-    study.write_text(text)
-    if Path("/dev/zero").exists():
-        with pytest.raises(InputError, match="model: /dev/zero: is not a regular file"):
-            _in_time(lambda: rt.load_study(study))
+    study.write_text(study.read_text().replace((tmp_path / "m.toml").as_posix(), "/dev/zero"))
+    assert _load_in_child("study", study) == (
+        f"{study}: model: /dev/zero: is not a regular file (a device); give a model file")
 
 
 def test_a_byte_order_mark_is_accepted(tmp_path):

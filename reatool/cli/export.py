@@ -170,6 +170,9 @@ def _export(args: argparse.Namespace) -> dict:
         raise InputError("expected a model or study file (a directory is a sweep output: "
                          "--format parquet)", str(src))
     if fmt == "c":
+        if not out.exists() and not out.parent.is_dir():
+            raise InputError("the directory it would be made in does not exist", str(out),
+                             "--out")
         check_output_dir(out)  # a file given as --out: said now, not after the design
     else:
         _out_file(out)
@@ -188,7 +191,7 @@ def _export(args: argparse.Namespace) -> dict:
             raise InputError("--format c needs --controller NAME (a study's controller)",
                              str(src), "--controller")
         try:
-            out.mkdir(parents=True, exist_ok=True)
+            out.mkdir(exist_ok=True)
         except OSError as exc:
             raise InputError(f"cannot be created ({exc.strerror})", str(out), "--out") from None
         if c.kind == "mpc":
