@@ -1,6 +1,6 @@
 """Symbolic plant, linearisation and modes against hand-derived equations and the seed.
 
-Every reference here is built inside the test: the SDOF+TMD matrices of design.md
+Every reference here is built inside the test: the SDOF+TMD matrices written out by hand
 (eq. 3.31–3.32), mass and stiffness matrices assembled by hand, the actuator equations
 of eq. 10.9–10.15 written out, scipy's CARE, central finite differences.
 """
@@ -79,7 +79,7 @@ def test_sdof_tmd_matrices_eq_3_31():
     assert plant.disturbance_names == ["floor1.wind", "ground.acc"]
     lin = linearize(plant)
     A_ref, B_ref, H_ref = _sdof_hand(MS, CS, KS, MD, CD, KD)
-    # design.md's columns, literally
+    # the hand-derived columns, literally
     np.testing.assert_allclose(B_ref[:, 0], [0, 0, -1 / MS, 1 / MD + 1 / MS])
     np.testing.assert_allclose(H_ref[:, 0], [0, 0, 1 / MS, -1 / MS])
     np.testing.assert_allclose(H_ref[:, 1], [0, 0, -1, 0])
@@ -151,7 +151,7 @@ def _actuator_si(data: dict):
     return 0.1, 5.34e-4, 3.3e-3
 
 
-@pytest.mark.parametrize("efficiency, screw_model", [(1.0, "loss"), (0.9, "seed-ratio"),
+@pytest.mark.parametrize("efficiency, screw_model", [(1.0, "loss"), (0.9, "ratio"),
                                                     (0.9, "loss")])
 def test_actuator_reflected_mass_and_damping(efficiency, screw_model):
     """The seed's reading puts the efficiency into the ratio (n = 2π η/pitch); as a loss
@@ -161,7 +161,7 @@ def test_actuator_reflected_mass_and_damping(efficiency, screw_model):
     data["damper"][0]["actuator"]["screw_efficiency"] = efficiency
     data["damper"][0]["actuator"]["screw_model"] = screw_model
     J, Brot, pitch = _actuator_si(data)
-    n = 2 * math.pi * (efficiency if screw_model == "seed-ratio" else 1.0) / pitch
+    n = 2 * math.pi * (efficiency if screw_model == "ratio" else 1.0) / pitch
     plant = _plant(data)
     assert plant.input_names == ["tmd.torque"]
     lin = linearize(plant)

@@ -69,7 +69,7 @@ def _source(path: Path, controller: str | None, fmt: str):
             check_identifiers([x.name for x in study.controllers
                                if c_identifier(x.name).casefold() == same], key="--controller")
         try:
-            design(c, study.plant, study.options, study.excitations,
+            design(study.plant, c, study.options, study.excitations,
                    nonlinear=study.nonlinear)
         except InputError as exc:
             raise exc.located(str(path)) from None
@@ -195,9 +195,9 @@ def _export(args: argparse.Namespace) -> dict:
         except OSError as exc:
             raise InputError(f"cannot be created ({exc.strerror})", str(out), "--out") from None
         if c.kind == "mpc":
-            e = write_mpc_c(c, plant, out, options=study.options)
+            e = write_mpc_c(plant, c, out, options=study.options)
         else:
-            e = write_c(c, plant, out, options=study.options, nonlinear=study.nonlinear)
+            e = write_c(plant, c, out, options=study.options, nonlinear=study.nonlinear)
         return e.as_json()
     if fmt == "opensees":
         return {"format": fmt, "files": [str(write_opensees(plant.model, out))]}

@@ -1,7 +1,13 @@
 """Ground-acceleration records: the embedded El Centro record, PEER AT2 files, text/CSV files.
 
 A :class:`GroundRecord` is a uniformly sampled ground acceleration [m/s²] starting at time
-``start`` [s].  Readers:
+``start`` [s].  As a function of time (:meth:`GroundRecord.at`) it is its samples joined
+by straight lines (a first-order hold), with a zero sample one record step before the
+first and one after the last: zero before and after the record, rising from zero over
+the record step before its first sample and returning to zero over the record step
+after its last (a record that does not end at zero does not jump).  Runs integrate this
+signal exactly where the record's samples fall on the run's steps
+(:mod:`reatool.simulate.disturbance`).  Readers:
 
 - :func:`read_at2` — PEER NGA AT2: four header lines, the fourth holding ``NPTS`` and ``DT``
   (``NPTS= 5372, DT= .0100 SEC``, or the older ``5372 0.01 NPTS, DT``), then values in g
@@ -36,6 +42,8 @@ from reatool.excitation.tables import check_keys, subkey
 from reatool.files import regular_file
 from reatool.units import G0, UnitSystem, to_si, unit_scale_of
 
+_SI = UnitSystem()
+
 __all__ = ["GroundRecord", "read_at2", "read_text", "load_record", "EMBEDDED_RECORDS"]
 
 EMBEDDED_RECORDS: dict[str, tuple[str, str]] = {
@@ -66,7 +74,9 @@ class GroundRecord:
     source : str
         Where it came from (citation or path).
     start : float
-        Time of the first sample [s]; the record is zero before it and after its end.
+        Time of the first sample [s].  The record is zero one record step before it and
+        one record step after its last sample, straight lines between (see the module
+        notes).
     meta : dict
         What else is known of the record (a FEMA P695 set's event, station, PGV and
         normalisation factor; see :mod:`reatool.excitation.fema`).
@@ -147,9 +157,20 @@ class GroundRecord:
         return float(self.start + self.dt * int(np.argmax(np.abs(self.acc))))
 
     # -- transformations -------------------------------------------------------------------
-    def scaled(self, peak_si: float) -> GroundRecord:
-        """The record scaled so that its peak absolute acceleration is ``peak_si`` [m/s²]."""
-        peak_si = float(peak_si)
+    def scaled(self, peak: float | str) -> GroundRecord:
+        """The record scaled to a peak absolute acceleration.
+
+        Parameters
+        ----------
+        peak : float or str
+            The target peak: SI [m/s²] or a quantity string as in a study file
+            (``"0.35 g"``, ``"17.53 in/s^2"``).
+
+        Returns
+        -------
+        GroundRecord
+        """
+        peak_si = to_si(peak, "acceleration", _SI, key="peak", gravity_g=True)
         if not math.isfinite(peak_si) or peak_si < 0.0:
             raise InputError(f"target peak must be non-negative and finite, got {peak_si}")
         if self.peak == 0.0:
@@ -184,9 +205,42 @@ class GroundRecord:
         t_new = self.start + dt * np.arange(m)
         return replace(self, dt=dt, acc=np.interp(t_new, self.time, self.acc))
 
+    @property
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The times [s] and accelerations [m/s²] that :meth:`at` joins by straight lines:
+        the samples with a zero sample one step before the first and one after the last."""
+        t = self.start + self.dt * np.arange(-1, self.n + 1)
+        return t, np.concatenate([[0.0], self.acc, [0.0]])
+
     def at(self, t: np.ndarray | float) -> np.ndarray:
-        """Acceleration at times ``t`` [m/s²], linear interpolation, zero outside the record."""
-        return np.interp(np.asarray(t, dtype=float), self.time, self.acc, left=0.0, right=0.0)
+        """Acceleration at times ``t`` [m/s²]: the samples joined by straight lines, zero
+        from one record step beyond either end (:attr:`knots`).
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> rec.at([0.005, 0.01, 0.015, 0.02, 0.05]).tolist()
+        [1.5, 2.0, 1.0, 0.0, 0.0]
+        """
+        tk, ak = self.knots
+        return np.interp(np.asarray(t, dtype=float), tk, ak, left=0.0, right=0.0)
+
+    def integral(self, t: np.ndarray | float) -> np.ndarray:
+        """The integral of :meth:`at` from the record's beginning to ``t`` [m/s].
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> [round(float(v), 12) for v in rec.integral([0.0, 0.01, 1.0])]
+        [0.005, 0.02, 0.03]
+        """
+        tk, ak = self.knots
+        t = np.asarray(t, dtype=float)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * self.dt * (ak[1:] + ak[:-1]))])
+        j = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+        tau = np.clip(t - tk[j], 0.0, self.dt)
+        slope = (ak[j + 1] - ak[j]) / self.dt
+        return cum[j] + ak[j] * tau + 0.5 * slope * tau * tau
 
     # -- study files -----------------------------------------------------------------------
     @classmethod
@@ -450,7 +504,8 @@ def read_text(path: str | Path, unit: str, record_dt: float | None = None, *,
     return GroundRecord(dt=dt, acc=values, name=p.stem, source=str(p), start=start)
 
 
-def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float | None = None,
+def load_record(spec: str | Path, *, unit: str | None = None,
+                record_dt: float | str | None = None, peak: float | str | None = None,
                 base_dir: str | Path | None = None, file: Any = None,
                 key: str | None = None) -> GroundRecord:
     """Load a record by embedded name or path.
@@ -464,20 +519,35 @@ def load_record(spec: str | Path, *, unit: str | None = None, record_dt: float |
     unit : str, optional
         Unit of text-record values (required for them); AT2 and embedded records are in g
         and accept only ``unit = "g"``.
-    record_dt : float, optional
-        Step [s] of one-column text records; not accepted for AT2/embedded records.
+    record_dt : float or str, optional
+        Step of one-column text records ([s] or ``"0.005 s"``); not accepted for
+        AT2/embedded records.
+    peak : float or str, optional
+        Scale the record to this peak absolute acceleration ([m/s²] or ``"0.35 g"``, as
+        the study file's ``peak``).
     base_dir : str or Path, optional
         Directory for relative paths (the study file's directory).
     file, key : optional
         Study file and excitation key path, for messages (``record``, ``unit`` and
         ``record_dt`` are named below ``key``).
 
+    Returns
+    -------
+    GroundRecord
+
     Examples
     --------
     >>> from reatool.excitation import load_record
     >>> load_record("elcentro").name
     'elcentro'
+    >>> round(load_record("elcentro", peak="0.35 g").peak / 9.80665, 6)
+    0.35
     """
+    if peak is not None:
+        return load_record(spec, unit=unit, record_dt=record_dt, base_dir=base_dir,
+                           file=file, key=key).scaled(peak)
+    if isinstance(record_dt, str):
+        record_dt = to_si(record_dt, "time", _SI, key=subkey(key, "record_dt"), file=file)
     if not isinstance(spec, str | Path) or not str(spec).strip():
         raise InputError("expected an embedded record name or a path", file,
                          subkey(key, "record"))

@@ -39,6 +39,9 @@ def _control():
 def _model(plant_or_model, p=None) -> LinearModel:
     if isinstance(plant_or_model, LinearModel):
         return plant_or_model
+    if not hasattr(plant_or_model, "state_names"):
+        raise InputError(f"expected a plant (reatool.build_plant(model)) or a LinearModel, "
+                         f"got {type(plant_or_model).__name__}", key="plant")
     return linear_model(plant_or_model, p=p)
 
 
@@ -83,6 +86,19 @@ def to_scipy(plant, *, p=None, disturbances: bool = True) -> scipy.signal.StateS
     """The plant's mechanical linearisation at rest as a :class:`scipy.signal.StateSpace`
     (SI; inputs ``[u, w]`` — ``u`` only with ``disturbances=False`` — outputs and states
     in the order of :func:`~reatool.export.linear.linear_model`).
+
+    Parameters
+    ----------
+    plant : Plant or LinearModel
+        The plant (linearised here) or its linear model.
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    disturbances : bool
+        Include the disturbances as inputs.
+
+    Returns
+    -------
+    scipy.signal.StateSpace
 
     Examples
     --------

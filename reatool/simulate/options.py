@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from reatool.errors import InputError
+from reatool.units import UnitSystem, to_si
 
-__all__ = ["RunOptions"]
+__all__ = ["RunOptions", "run_options", "design_options"]
 
 
 @dataclass(frozen=True)
@@ -33,9 +37,21 @@ class RunOptions:
         ``"auto"`` (exact discretisation where the plant is linear, RK4 otherwise),
         ``"exact"`` or ``"rk4"``.
     substeps : int
-        RK4 sub-steps per ``dt`` (for stiff hysteresis).
+        RK4 sub-steps per ``dt`` (for stiff hysteresis); only for runs integrated by
+        RK4 (``method = "exact"`` with ``substeps > 1`` is refused; a run that
+        ``"auto"`` steps exactly does not read it).
     energy : bool
         Integrate the energy flows (for the energy balance).
+
+    Raises
+    ------
+    InputError
+        A step, duration or sample time that is not positive, a sample time or delay that
+        is not a whole multiple of ``dt``, a duration that is not a whole number of
+        samples, a delay at least as long as the run (no controller would ever act),
+        an unknown method, ``substeps`` that is not a positive whole number or is given
+        with ``method = "exact"``.  :meth:`check_plant` refuses ``method = "exact"`` for
+        a run that integrates hysteresis.
 
     Examples
     --------
@@ -66,9 +82,44 @@ class RunOptions:
             raise InputError(f"must not be negative, got {self.delay}", key="delay")
         if self.method not in ("auto", "exact", "rk4"):
             raise InputError(f"must be auto, exact or rk4, got {self.method!r}", key="method")
+        if (isinstance(self.substeps, bool) or not isinstance(self.substeps, int | np.integer)
+                or self.substeps < 1):
+            raise InputError(f"expected a positive whole number, got {self.substeps!r}",
+                             key="substeps")
+        if self.method == "exact" and self.substeps > 1:
+            raise InputError(f"{self.substeps} RK4 sub-steps do not apply: method = \"exact\" "
+                             "steps each dt exactly (drop substeps, or use method = \"rk4\")",
+                             key="substeps")
         for name, value in (("sample_time", self.Ts), ("delay", self.delay)):
             _multiple(name, value, self.dt)
         _multiple("duration", self.duration, self.Ts)
+        if self.delay >= self.duration:
+            raise InputError(f"the actuator delay ({self.delay:g} s) is not shorter than the "
+                             f"run's duration ({self.duration:g} s): no controller would ever "
+                             "act (run a passive controller instead)", key="delay")
+
+    def check_plant(self, plant, nonlinear: bool = True) -> None:
+        """Refuse options that the plant cannot be run with.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant run (its ``hysteretic`` flag).
+        nonlinear : bool
+            Whether the run integrates the plant's own equations (False: its
+            linearisation).
+
+        Raises
+        ------
+        InputError
+            ``method = "exact"`` for a run that integrates Bouc–Wen hysteresis (the exact
+            step needs a linear plant).
+        """
+        if self.method == "exact" and nonlinear and getattr(plant, "hysteretic", False):
+            raise InputError("\"exact\" needs a linear plant, and this run "
+                             "integrates Bouc-Wen hysteresis (use method = \"auto\" or "
+                             "\"rk4\", or nonlinear = false for its linearisation)",
+                             key="method")
 
     @property
     def Ts(self) -> float:
@@ -97,3 +148,92 @@ def _multiple(name: str, value: float, dt: float) -> None:
         raise InputError(f"{value} s is too many steps of {dt} s for a number", key=name)
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise InputError(f"{value} s is not a whole multiple of {dt} s", key=name)
+
+
+_SI = UnitSystem()
+_KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
+          "power_limit": "power"}
+
+
+def run_options(plant=None, **keys: Any) -> RunOptions:
+    """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
+
+    Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
+    inputs are torques (``"2 kN*m"``).
+
+    Parameters
+    ----------
+    plant : Plant, optional
+        Tells a torque limit from a force limit.
+    **keys
+        ``duration``, ``dt``, ``sample_time``, ``delay``, ``force_limit``, ``power_limit``
+        (quantity strings or SI numbers), ``method``, ``substeps``, ``energy``.
+
+    Returns
+    -------
+    RunOptions
+
+    Raises
+    ------
+    InputError
+        An unknown option, a missing duration or step, a value of the wrong dimension.
+
+    Examples
+    --------
+    >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
+    10
+    """
+    out: dict[str, Any] = {}
+    for k, v in keys.items():
+        if v is None:
+            continue
+        if k in _KINDS:
+            out[k] = to_si(v, _KINDS[k], _SI, key=k)
+        elif k == "force_limit":
+            kind = "force"
+            if plant is not None and plant.torque_inputs:
+                kind = "torque"
+            out[k] = to_si(v, kind, _SI, key=k)
+        elif k in ("method", "substeps", "energy"):
+            out[k] = v
+        else:
+            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
+                             "force_limit, power_limit, method, substeps, energy)", key=k)
+    for k in ("duration", "dt"):
+        if k not in out:
+            raise InputError("missing run option (give options= or duration and dt)", key=k)
+    return RunOptions(**out)
+
+
+def design_options(plant=None, **keys: Any) -> RunOptions:
+    """:class:`RunOptions` for a design without a run (:func:`reatool.design`).
+
+    As :func:`run_options`, with ``sample_time`` and ``dt`` each defaulting to the other
+    and ``duration`` to the delay plus one sample: a design needs the sampling, not the
+    length of a run.
+
+    Parameters
+    ----------
+    plant : Plant, optional
+        Tells a torque limit from a force limit (as in :func:`run_options`).
+    **keys
+        The run options of :func:`run_options`.
+
+    Returns
+    -------
+    RunOptions
+
+    Examples
+    --------
+    >>> design_options(sample_time="0.1 s").dt
+    0.1
+    """
+    given = {k: v for k, v in keys.items() if v is not None}
+    if "sample_time" not in given and "dt" not in given:
+        raise InputError("a design needs the sample time (sample_time=, or dt= for a "
+                         "controller sampled every step)", key="sample_time")
+    given.setdefault("dt", given.get("sample_time"))
+    if "duration" not in given:
+        probe = run_options(plant, **{**given, "duration": 1.0})
+        given["duration"] = probe.delay + probe.Ts
+    return run_options(plant, **given)

@@ -5,7 +5,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from reatool.control.base import Controller
+import numpy as np
+
+from reatool.control.base import Controller, plant_and_controller
+from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -13,15 +16,48 @@ from reatool.simulate.design import design
 from reatool.simulate.electrical import ElectricalActuators
 from reatool.simulate.events import Event, run_with_events
 from reatool.simulate.memory import require_run_memory
-from reatool.simulate.options import RunOptions
+from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
-from reatool.units import UnitSystem, to_si
 
-__all__ = ["simulate", "run_options", "excitation_list"]
+__all__ = ["simulate", "run_options", "excitation_list", "vector", "initial_state"]
 
-_SI = UnitSystem()
-_KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
-          "power_limit": "power"}
+
+def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
+    """A run's vector argument (``p``, ``x0``) as n finite floats, or None when not given.
+
+    Parameters
+    ----------
+    value : array-like or None
+        What the caller gave.
+    n : int
+        The length it must have.
+    key : str
+        The argument's name, for the message.
+    what : str
+        What its entries are, for the message.
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Not numbers, the wrong length, or not finite.
+    """
+    if value is None:
+        return None
+    try:
+        v = np.asarray(value, float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"expected {n} numbers ({what}), got {type(value).__name__}",
+                         key=key) from None
+    if v.size != n:
+        raise InputError(f"expected {n} numbers ({what}), got {v.size}", key=key)
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"entry {int(np.flatnonzero(~np.isfinite(v))[0])} is not finite",
+                         key=key)
+    return v
 
 
 def excitation_list(excitations: Any) -> list:
@@ -33,40 +69,41 @@ def excitation_list(excitations: Any) -> list:
     return list(excitations)
 
 
-def run_options(plant=None, **keys: Any) -> RunOptions:
-    """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
+def initial_state(plant, x0) -> np.ndarray | None:
+    """``x0`` checked: one finite value per state of the plant (None: at rest).
 
-    Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
-    inputs are torques (``"2 kN*m"``).
+    Parameters
+    ----------
+    plant : Plant
+    x0 : array-like or None
 
-    Examples
-    --------
-    >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
-    10
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Keyed ``x0``: not numbers, the wrong length, NaN or infinite entries.
     """
-    out: dict[str, Any] = {}
-    for k, v in keys.items():
-        if v is None:
-            continue
-        if k in _KINDS:
-            out[k] = to_si(v, _KINDS[k], _SI, key=k)
-        elif k == "force_limit":
-            kind = "force"
-            if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
-                kind = "torque"
-            out[k] = to_si(v, kind, _SI, key=k)
-        elif k in ("method", "substeps", "energy"):
-            out[k] = v
-        else:
-            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
-                             "force_limit, power_limit, method, substeps, energy)", key=k)
-    for k in ("duration", "dt"):
-        if k not in out:
-            raise InputError("missing run option (give options= or duration and dt)", key=k)
-    return RunOptions(**out)
+    if x0 is None:
+        return None
+    try:
+        x = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"expected {plant.n_x} numbers (the state), got {x0!r}",
+                         key="x0") from None
+    if x.size != plant.n_x:
+        raise InputError(f"expected {plant.n_x} values (one per state: "
+                         f"{', '.join(plant.state_names)}), got {x.size}", key="x0")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InputError(f"{bad.size} NaN or infinite value(s) (first: "
+                         f"{plant.state_names[bad[0]]} = {x[bad[0]]})", key="x0")
+    return x
 
 
-def simulate(plant, controller: Controller, excitations: Any,
+def simulate(plant: Plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
              electrical: Mapping | None = None, actuator: Actuator | None = None,
@@ -112,7 +149,9 @@ def simulate(plant, controller: Controller, excitations: Any,
     ------
     InputError
         A run that needs more memory than the machine has available
-        (:func:`reatool.simulate.memory.require_run_memory`), and bad options.
+        (:func:`reatool.simulate.memory.require_run_memory`), bad options (also
+        :meth:`RunOptions.check_plant`: ``method = "exact"`` with hysteresis), an
+        ``x0`` of the wrong length or with NaN or infinite entries.
 
     Examples
     --------
@@ -126,11 +165,20 @@ def simulate(plant, controller: Controller, excitations: Any,
     >>> round(float(abs(res.output("floor1.disp")).max()) / 0.0254, 4)   # in
     0.9149
     """
+    plant, controller = plant_and_controller(plant, controller, "simulate")
+    if excitations is None:
+        raise InputError("no excitation given: pass a Wind, a ground record or a list of "
+                         "them ([] for a free vibration from x0)", key="excitations")
     if options is None:
         options = run_options(plant, **run_keys)
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    options.check_plant(plant, nonlinear)
+    p = vector(p, len(plant.p0), "p", "the plant's parameters (plant.param_names)")
+    x0 = initial_state(plant, x0)
+    if isinstance(events, Event):
+        events = [events]
     excitations = excitation_list(excitations)
     if electrical is not None:
         if actuator is not None:
@@ -138,7 +186,7 @@ def simulate(plant, controller: Controller, excitations: Any,
         actuator = ElectricalActuators(plant, electrical, options.dt)
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
                        symbolic=controller.symbolic and path != "stepping")
-    design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
+    design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
     if events:
         return run_with_events(plant, controller, excitations, options, events,
                                nonlinear=nonlinear, path=path, compile=compile, p=p, x0=x0,
