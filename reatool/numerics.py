@@ -18,6 +18,9 @@
   the shared library cached by a hash of the graph (:func:`cache_directory`);
 - :func:`jit_options`: CasADi's own options for compiling a Function (its generated
   files in the temporary directory; no cache);
+- :func:`c_compiler`: the one probe for the system C compiler (``$CC``, else ``gcc``,
+  else ``cc``) that every compile uses; :func:`c_source`: the package's C sources
+  (``reatool/data/c``);
 - :func:`blas_threads`: a context in which BLAS/LAPACK run on a given number of threads.
 """
 
@@ -32,6 +35,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Iterator, Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +47,8 @@ from reatool.errors import ComputationError, InputError
 
 __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "dare_gain", "expm_mx",
            "jit_options", "blas_threads", "compile_function", "compile_shared",
-           "load_compiled", "cache_directory", "compiler_available"]
+           "load_compiled", "cache_directory", "compiler_available", "c_compiler",
+           "c_source"]
 
 CARE_SMALL = 64
 """Systems up to this many states use scipy's ``solve_continuous_are`` (QZ of the
@@ -364,9 +369,12 @@ def jit_options(compile: bool = True, flags: tuple[str, ...] = ("-O2",)) -> dict
 
     # the generated C and object files go to the temporary directory, not the user's
     # current directory
-    return {"jit": True, "compiler": "shell",
-            "jit_options": {"flags": list(flags), "verbose": False,
-                            "directory": tempfile.gettempdir()}}
+    opts: dict[str, Any] = {"flags": list(flags), "verbose": False,
+                            "directory": tempfile.gettempdir()}
+    cc = c_compiler()
+    if cc is not None:  # the compiler every other compile uses ($CC)
+        opts["compiler"] = cc
+    return {"jit": True, "compiler": "shell", "jit_options": opts}
 
 
 @contextlib.contextmanager
@@ -408,19 +416,49 @@ def cache_directory() -> Path:
     return _cache_directory("jit")
 
 
-def _compiler() -> str | None:
-    cc = os.environ.get("CC") or "gcc"
+def c_compiler() -> str | None:
+    """The system C compiler every compile of reatool uses, or None where there is none.
+
+    Returns
+    -------
+    str or None
+        The path of ``$CC`` where it is set (a name on ``PATH`` or a path), else of
+        ``gcc``; else of ``cc``.
+    """
+    cc = os.environ.get("CC", "").strip() or "gcc"
     return shutil.which(cc) or shutil.which("cc")
 
 
 def compiler_available() -> bool:
-    """Whether a C compiler is there (and ``REATOOL_NO_JIT`` is not set)."""
-    return not os.environ.get("REATOOL_NO_JIT") and _compiler() is not None
+    """Whether a C compiler is there (:func:`c_compiler`) and ``REATOOL_NO_JIT`` is not
+    set.
+
+    Returns
+    -------
+    bool
+    """
+    return not os.environ.get("REATOOL_NO_JIT") and c_compiler() is not None
 
 
-@functools.lru_cache(maxsize=1)
-def _compiler_id() -> str:
-    cc = _compiler() or "none"
+@functools.cache
+def c_source(name: str) -> str:
+    """The text of one of the package's C sources.
+
+    Parameters
+    ----------
+    name : str
+        The file name in ``reatool/data/c`` (e.g. ``"modal.c"``).
+
+    Returns
+    -------
+    str
+    """
+    return resources.files("reatool").joinpath("data", "c", name).read_text(encoding="utf-8")
+
+
+@functools.cache
+def _compiler_id(cc: str | None) -> str:
+    cc = cc or "none"
     try:
         out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
         return cc + out.stdout.splitlines()[0] if out.stdout else cc
@@ -457,7 +495,7 @@ def compiled_path(source: str | bytes, flags: Sequence[str] = ("-O2",)) -> Path:
     """Where :func:`compile_shared` keeps the library of ``source`` (C source, or any
     bytes that identify it; the file may not exist yet)."""
     data = source.encode() if isinstance(source, str) else source
-    key = _key([data, " ".join(flags).encode(), _compiler_id().encode()])
+    key = _key([data, " ".join(flags).encode(), _compiler_id(c_compiler()).encode()])
     return cache_directory() / f"{key}.so"
 
 
@@ -478,7 +516,7 @@ def compile_shared(source: str, flags: Sequence[str] = ("-O2",), *,
     target = compiled_path(source, flags)
     if target.exists():
         return target
-    cc = _compiler()
+    cc = c_compiler()
     if cc is None or os.environ.get("REATOOL_NO_JIT"):
         raise ComputationError("no C compiler to compile with (install gcc, or run "
                                "uncompiled)")

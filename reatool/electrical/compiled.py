@@ -8,14 +8,12 @@ chunk repeatedly from Python, so the compiled size does not grow with the run.
 
 from __future__ import annotations
 
-import os
-import shutil
 from collections.abc import Callable, Hashable
 
 import casadi as ca
 import numpy as np
 
-from reatool.numerics import compile_function
+from reatool.numerics import compile_function, compiler_available
 
 __all__ = ["ChunkedLoop", "cached_loop", "clear_cache"]
 
@@ -23,9 +21,7 @@ _CACHE: dict[Hashable, ChunkedLoop] = {}
 
 
 def _jit_available() -> bool:
-    if os.environ.get("REATOOL_NO_JIT"):
-        return False
-    return shutil.which("gcc") is not None or shutil.which("cc") is not None
+    return compiler_available()
 
 
 class ChunkedLoop:
@@ -38,7 +34,7 @@ class ChunkedLoop:
     chunk : int
         Steps per compiled call.
     jit : bool, optional
-        Compile with gcc (default: when a compiler is found).
+        Compile with the C compiler (default: when one is found).
     """
 
     def __init__(self, step: ca.Function, chunk: int, jit: bool | None = None):

@@ -43,6 +43,7 @@ import numpy as np
 
 from reatool.errors import ComputationError, InputError
 from reatool.export.names import disturbance_units, input_units, state_units
+from reatool.numerics import c_compiler
 from reatool.simulate import ClosedLoop, RunOptions
 
 __all__ = ["CExport", "c_identifier", "write_c", "law_functions", "compile_shared",
@@ -316,7 +317,7 @@ def write_c(controller, plant, out_dir: str | Path, *, options: RunOptions | Non
 
 
 def compile_shared(exports, lib_path: str | Path, *, flags=("-O2",),
-                   compiler: str = "gcc") -> Path:
+                   compiler: str | None = None) -> Path:
     """Compile exported controllers into one shared library (for ctypes, tests).
 
     Parameters
@@ -326,12 +327,23 @@ def compile_shared(exports, lib_path: str | Path, *, flags=("-O2",),
         The ``.so`` to write.
     flags : sequence of str
         Compiler flags (default ``-O2``).
+    compiler : str, optional
+        The C compiler (default :func:`reatool.numerics.c_compiler`: ``$CC``, else gcc).
+
+    Returns
+    -------
+    Path
+        ``lib_path``.
 
     Raises
     ------
     ComputationError
-        The compiler failed (its messages in the reason).
+        No compiler, or the compiler failed (its messages in the reason).
     """
+    if compiler is None:
+        compiler = c_compiler()
+        if compiler is None:
+            raise ComputationError("no C compiler to compile with (install gcc or set CC)")
     exports = [exports] if isinstance(exports, CExport) else list(exports)
     srcs: list[str] = []
     incs: list[str] = []

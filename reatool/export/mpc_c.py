@@ -41,6 +41,7 @@ import numpy as np
 from reatool.control.mpc.osqp_backend import OSQPMPC
 from reatool.errors import InputError
 from reatool.export.ccode import CExport, c_identifier, c_literal, header_lines
+from reatool.numerics import c_source
 
 __all__ = ["write_mpc_c", "osqp_version", "OSQP_MIN"]
 
@@ -114,232 +115,6 @@ def _qp_c(name: str, tag: str, lay: dict, m: int, ns: int) -> list[str]:
            f"{pre}_q0, {pre}_l0, {pre}_u0, {pre}_q, {pre}_l, {pre}_u, {pre}_zp, {pre}_yp, "
            f"{pre}_blocks, {len(lay['row_blocks'])}, 0, 0}};"]
     return out
-
-
-_QP_CODE = r"""
-typedef struct {
-  OSQPSolver *s;
-  int nv, nc, ne, s_lo, s_hi;
-  const double *q0, *l0, *u0;
-  double *q, *l, *u, *zp, *yp;
-  const int *blocks;
-  int nblocks, warm, ready;
-} @_qp;
-
-static void @_mv(const double *M, int r, int c, const double *v, double *out, int add) {
-  int i, j;
-  for (i = 0; i < r; ++i) {
-    double s = add ? out[i] : 0.0;
-    const double *row = M + (long)i * c;
-    for (j = 0; j < c; ++j) s += row[j] * v[j];
-    out[i] = s;
-  }
-}
-
-static double @_clip(double v, double lo, double hi) {
-  return v < lo ? lo : (v > hi ? hi : v);
-}
-
-static double @_inf(double v) {  /* what the Python interface does: clip to OSQP_INFTY */
-  return v > OSQP_INFTY ? OSQP_INFTY : (v < -OSQP_INFTY ? -OSQP_INFTY : v);
-}
-
-/* One QP solve (the Python _CondensedQP.solve): 1 solved, 0 not; U in SI. */
-static int @_solve(@_qp *qp, const double *x0, const double *W, const double *lo,
-                    const double *hi, double *U, OSQPInt *status) {
-  int i, k;
-  OSQPInt st;
-  const OSQPFloat *z, *y;
-  if (!qp->ready) {
-    for (i = 0; i < qp->nv; ++i) qp->q[i] = qp->q0[i];
-    for (i = 0; i < qp->nc; ++i) { qp->l[i] = qp->l0[i]; qp->u[i] = qp->u0[i]; }
-    qp->ready = 1;
-  }
-  @_mv(@_qx, @_NUQ, @_NX, x0, qp->q, 0);
-  if (@_NWQ) @_mv(@_qw, @_NUQ, @_NWQ, W, qp->q, 1);
-  for (i = 0; i < @_NUQ; ++i) {
-    qp->l[i] = @_inf(lo[i] / @_su[i]);
-    qp->u[i] = @_inf(hi[i] / @_su[i]);
-  }
-  if (qp->s_lo >= 0) {
-    double d[@_NSQ + 1];
-    @_mv(@_sx, @_NSQ, @_NX, x0, d, 0);
-    if (@_NWQ) @_mv(@_sw, @_NSQ, @_NWQ, W, d, 1);
-    for (i = 0; i < @_NSQ; ++i) {
-      qp->l[qp->s_lo + i] = -1.0 - d[i];
-      qp->u[qp->s_hi + i] = 1.0 - d[i];
-    }
-  }
-  osqp_update_data_vec(qp->s, qp->q, qp->l, qp->u);
-  if (qp->warm) osqp_warm_start(qp->s, qp->zp, qp->yp);
-  osqp_solve(qp->s);
-  st = qp->s->info->status_val;
-  *status = st;
-  if (st != OSQP_SOLVED && st != OSQP_SOLVED_INACCURATE) {
-    qp->warm = 0;
-    return 0;
-  }
-  z = qp->s->solution->x;
-  y = qp->s->solution->y;
-  for (i = 0; i < @_NUQ; ++i) U[i] = z[i] * @_su[i];
-  /* warm start for the next sample: the solution shifted by one sample */
-  for (i = 0; i < qp->nv; ++i) qp->zp[i] = z[i];
-  for (i = 0; i < @_NUQ - @_NU; ++i) qp->zp[i] = z[i + @_NU];
-  for (i = 0; i < qp->ne - @_NS; ++i) qp->zp[@_NUQ + i] = z[@_NUQ + @_NS + i];
-  for (i = 0; i < qp->nc; ++i) qp->yp[i] = y[i];
-  for (k = 0; k < qp->nblocks; ++k) {
-    int start = qp->blocks[3 * k], size = qp->blocks[3 * k + 1], step = qp->blocks[3 * k + 2];
-    for (i = 0; i < size - step; ++i) qp->yp[start + i] = y[start + step + i];
-  }
-  qp->warm = 1;
-  return 1;
-}
-"""
-
-_STEP_CODE = r"""
-/* as after setup (the Python reset): the setup's step size rho, the iterate at zero */
-static void @_restart(@_qp *qp) {
-  int i;
-  qp->warm = 0;
-  osqp_update_rho(qp->s, @_RHO0);
-  for (i = 0; i < qp->nv; ++i) qp->zp[i] = 0.0;
-  for (i = 0; i < qp->nc; ++i) qp->yp[i] = 0.0;
-  osqp_warm_start(qp->s, qp->zp, qp->yp);
-}
-
-static double @_Uprev[@_NUQ];
-static int @_have_prev = 0;
-static int @_last = 0;
-
-int @_init(double *z) {
-  (void)z;
-  @_have_prev = 0;
-  @_last = 0;
-  @_restart(&@_hard);
-  if (@_HAS_SOFT) @_restart(&@_SOFT);
-  return 0;
-}
-
-int @_last_status(void) { return @_last; }
-
-/* the QPs in the Python order: hard first, the soft one when the hard one is
-   infeasible or stops at its iteration limit */
-static int @_solve_qp(const double *x0, const double *W, const double *lo, const double *hi,
-                      double *U) {
-  OSQPInt st = 0;
-  if (@_solve(&@_hard, x0, W, lo, hi, U, &st)) { @_last = 0; return 1; }
-  if (!@_HAS_SOFT || !(st == OSQP_PRIMAL_INFEASIBLE || st == OSQP_PRIMAL_INFEASIBLE_INACCURATE
-                       || st == OSQP_MAX_ITER_REACHED)) return 0;
-  if (@_solve(&@_SOFT, x0, W, lo, hi, U, &st)) { @_last = 1; return 1; }
-  return 0;
-}
-
-static void @_input_bounds(const double *V, double *lo, double *hi) {
-  int k, j, e;
-  for (k = 0; k < @_N; ++k)
-    for (j = 0; j < @_NU; ++j) {
-      lo[k * @_NU + j] = -@_umax[j];
-      hi[k * @_NU + j] = @_umax[j];
-    }
-  if (!V) return;
-  for (e = 0; e < 2; ++e)
-    for (k = 0; k < @_N; ++k)
-      for (j = 0; j < @_NU; ++j) {
-        double v = V[(k + e) * @_NU + j];
-        int i = k * @_NU + j;
-        if (@_HAS_PMAX) {
-          double cap = fabs(v) > 0 ? @_pmax[j] / fabs(v) : INFINITY;
-          if (-cap > lo[i]) lo[i] = -cap;
-          if (cap < hi[i]) hi[i] = cap;
-        }
-        if (@_GEN_ONLY) {
-          if (v > 0 && hi[i] > 0) hi[i] = 0;
-          if (v < 0 && lo[i] < 0) lo[i] = 0;
-        }
-      }
-}
-
-int @_step(const double *x, const double *d, double *z, double *u) {
-  double W[@_NWQ + 1], lo0[@_NU], hi0[@_NU], v0[@_NU];
-  double lo[@_NUQ], hi[@_NUQ], U[@_NUQ], Uref[@_NUQ], Unew[@_NUQ], V[(@_N + 1) * @_NU];
-  int i, j, k, it, ok = 0, finite = 1;
-  (void)z;
-  if (!x || !u || (@_USES_D && !d)) return -1;
-  for (i = 0; i < @_NWQ; ++i) W[i] = @_USES_D ? d[i % @_NW] : 0.0;
-  for (i = 0; i < @_NX; ++i) if (!isfinite(x[i])) finite = 0;
-  for (j = 0; j < @_NU; ++j) { lo0[j] = -@_umax[j]; hi0[j] = @_umax[j]; }
-  if (!finite) {
-    for (j = 0; j < @_NU; ++j) lo0[j] = hi0[j] = 0.0;
-  } else if (@_HAS_PMAX || @_GEN_ONLY) {
-    @_mv(@_Cv, @_NU, @_NX, x, v0, 0);
-    for (j = 0; j < @_NU; ++j) {
-      if (@_HAS_PMAX) {
-        double cap = fabs(v0[j]) > 0 ? @_pmax[j] / fabs(v0[j]) : INFINITY;
-        if (-cap > lo0[j]) lo0[j] = -cap;
-        if (cap < hi0[j]) hi0[j] = cap;
-      }
-      if (@_GEN_ONLY) {
-        if (v0[j] > 0 && hi0[j] > 0) hi0[j] = 0;
-        if (v0[j] < 0 && lo0[j] < 0) lo0[j] = 0;
-      }
-    }
-  }
-  if (finite) {
-    if (@_BILINEAR) {
-      if (@_have_prev) {
-        for (i = 0; i < @_NUQ - @_NU; ++i) Uref[i] = @_Uprev[i + @_NU];
-        for (j = 0; j < @_NU; ++j) Uref[@_NUQ - @_NU + j] = @_Uprev[@_NUQ - @_NU + j];
-      } else {  /* the discrete LQR's closed-loop moves from x */
-        double xs[@_NX], xn[@_NX];
-        for (i = 0; i < @_NX; ++i) xs[i] = x[i];
-        for (k = 0; k < @_N; ++k) {
-          @_mv(@_K, @_NU, @_NX, xs, Uref + k * @_NU, 0);
-          for (j = 0; j < @_NU; ++j) Uref[k * @_NU + j] = -Uref[k * @_NU + j];
-          @_mv(@_Acl, @_NX, @_NX, xs, xn, 0);
-          for (i = 0; i < @_NX; ++i) xs[i] = xn[i];
-        }
-      }
-    }
-    for (it = 0; it < (@_BILINEAR ? @_SL_ITER : 1); ++it) {
-      if (@_BILINEAR) {
-        @_mv(@_Vx, (@_N + 1) * @_NU, @_NX, x, V, 0);
-        @_mv(@_Vu, (@_N + 1) * @_NU, @_NUQ, Uref, V, 1);
-        if (@_NWQ) @_mv(@_Vw, (@_N + 1) * @_NU, @_NWQ, W, V, 1);
-        @_mv(@_Cv, @_NU, @_NX, x, V, 0);  /* measured: exact */
-        @_input_bounds(V, lo, hi);
-      } else {
-        @_input_bounds(0, lo, hi);
-      }
-      ok = @_solve_qp(x, W, lo, hi, Unew);
-      if (!ok) break;
-      for (i = 0; i < @_NUQ; ++i) { U[i] = Unew[i]; Uref[i] = Unew[i]; }
-    }
-  }
-  if (ok) {
-    for (i = 0; i < @_NUQ; ++i) U[i] = @_clip(U[i], lo[i], hi[i]);
-    for (j = 0; j < @_NU; ++j) U[j] = @_clip(U[j], lo0[j], hi0[j]);
-    for (i = 0; i < @_NUQ; ++i) @_Uprev[i] = U[i];
-    @_have_prev = 1;
-    for (j = 0; j < @_NU; ++j) u[j] = @_clip(U[j], -@_ulim[j], @_ulim[j]);
-    return 0;
-  }
-  @_have_prev = 0;
-  @_last = -1;
-  if (@_FALLBACK_LQR) {
-    int bad = 0;
-    @_mv(@_K, @_NU, @_NX, x, u, 0);
-    for (j = 0; j < @_NU; ++j) {
-      u[j] = @_clip(-u[j], lo0[j], hi0[j]);
-      if (!isfinite(u[j])) bad = 1;
-    }
-    if (bad) for (j = 0; j < @_NU; ++j) u[j] = 0.0;
-  } else {
-    for (j = 0; j < @_NU; ++j) u[j] = 0.0;
-  }
-  for (j = 0; j < @_NU; ++j) u[j] = @_clip(u[j], -@_ulim[j], @_ulim[j]);
-  return 1;
-}
-"""
 
 
 def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
@@ -432,7 +207,7 @@ def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
     body = [f"/* {name}.c: MPC controller {c.name!r} generated by reatool (SI). */",
             "#include <math.h>", '#include "osqp.h"',
             *[f'#include "{name}_{tag}_workspace.h"' for tag, _ in qps],
-            f'#include "{name}.h"', "", *consts, "", sub(_QP_CODE),
+            f'#include "{name}.h"', "", *consts, "", sub(c_source("mpc_qp.c")),
             *_qp_c(name, "hard", hard, m, ns)]
     if soft is not None:
         body += _qp_c(name, "soft", soft, m, ns)
@@ -442,7 +217,8 @@ def write_mpc_c(controller, plant, out_dir: str | Path, *, options=None,
         body += [f"const char *const {name}_d_names[{plant.n_w}] = {{"
                  + ", ".join(f'"{s}"' for s in plant.disturbance_names) + "};"]
     body += [f"const char *const {name}_u_names[{m}] = {{"
-             + ", ".join(f'"{s}"' for s in plant.input_names) + "};", sub(_STEP_CODE)]
+             + ", ".join(f'"{s}"' for s in plant.input_names) + "};",
+             sub(c_source("mpc_step.c"))]
     c_path, h_path = out / f"{name}.c", out / f"{name}.h"
     c_path.write_text("\n".join(body), encoding="utf-8")
     h_path.write_text("\n".join(h), encoding="utf-8")

@@ -1,0 +1,221 @@
+#include <math.h>
+#include <string.h>
+#include <stdlib.h>
+
+typedef void (*dgemm_t)(char*, char*, int*, int*, int*, double*, double*, int*, double*,
+                        int*, double*, double*, int*);
+typedef void (*dgemv_t)(char*, int*, int*, double*, double*, int*, double*, int*, double*,
+                        double*, int*);
+
+/* y (c rows of NCOL) += x (c rows of M) * AT (M x NCOL), all row-major */
+static void own_gemm(int c, int M, int NCOL, const double* restrict x,
+                     const double* restrict AT, double* restrict y) {
+  for (int b = 0; b < c; ++b) {
+    double* restrict yb = y + (size_t)b * NCOL;
+    const double* restrict xb = x + (size_t)b * M;
+    for (int k = 0; k < M; ++k) {
+      const double s = xb[k];
+      const double* restrict a = AT + (size_t)k * NCOL;
+      for (int i = 0; i < NCOL; ++i) yb[i] += a[i] * s;
+    }
+  }
+}
+
+/* y (c x NCOL) += x (c x M) AT: BLAS where given (column-major view of the same data) */
+static void gemm(void* fp, void* fv, int c, int M, int NCOL, const double* x,
+                 const double* AT, double* y) {
+  if (fp == NULL || M == 0) { own_gemm(c, M, NCOL, x, AT, y); return; }
+  char nn = 'N'; double one = 1.0; int m = NCOL, n = c, k = M, inc = 1;
+  if (c == 1 && fv != NULL) {
+    ((dgemv_t)fv)(&nn, &m, &k, &one, (double*)AT, &m, (double*)x, &inc, &one, y, &inc);
+    return;
+  }
+  ((dgemm_t)fp)(&nn, &nn, &m, &n, &k, &one, (double*)AT, &m, (double*)x, &k, &one, y, &m);
+}
+
+static int diverged(const double* x) {
+  for (int i = 0; i < NX; ++i) if (!(fabs(x[i]) <= BLOWUP_)) return 1;
+  return 0;
+}
+
+/* ½ zᵀ U z for the forms in CSR (row pointers qp over NFORM*NZ rows) */
+static void forms(const int* qp, const int* qi, const double* qv, const double* z,
+                  double* out) {
+  for (int f = 0; f < NFORM; ++f) {
+    double s = 0.0;
+    for (int r = 0; r < NZ; ++r) {
+      double a = 0.0;
+      for (int k = qp[f * NZ + r]; k < qp[f * NZ + r + 1]; ++k) a += qv[k] * z[qi[k]];
+      s += z[r] * a;
+    }
+    out[f] = 0.5 * s;
+  }
+}
+
+static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
+
+int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const double* FM,
+        const double* F, const double* W3, const double* times,
+        const double* p, const double* M1, const double* M2,
+        const int* ap, const int* ai, const double* av,
+        const int* rp, const int* ri, const double* rv,
+        const int* qp, const int* qi, const double* qv,
+        double* x, double* z, double* buf, int* alive, int* done,
+        double* X, double* U, double* FL, double* ZS, double* BS, double* finals,
+        void* gemm_fp, void* gemv_fp) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  reatool_control_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const double** arg = work_alloc(sz_arg, sizeof(double*));
+  double** res = work_alloc(sz_res, sizeof(double*));
+  casadi_int* iw = work_alloc(sz_iw, sizeof(casadi_int));
+  double* w = work_alloc(sz_w, sizeof(double));
+#if NH > 0
+  casadi_int sr_arg, sr_res, sr_iw, sr_w;
+  reatool_rate_work(&sr_arg, &sr_res, &sr_iw, &sr_w);
+  const double** rarg = work_alloc(sr_arg, sizeof(double*));
+  double** rres = work_alloc(sr_res, sizeof(double*));
+  casadi_int* riw = work_alloc(sr_iw, sizeof(casadi_int));
+  double* rw = work_alloc(sr_w, sizeof(double));
+#endif
+  double* ucmd = malloc(sizeof(double) * (c * NU + 1));
+  double* zn = malloc(sizeof(double) * (c * NZC + 1));
+  double* y = malloc(sizeof(double) * (c * NX + 1));
+  double* ujs = malloc(sizeof(double) * (c * NU + 1));
+  double* wfull = calloc(NW + 1, sizeof(double));  /* one column's w (the others zero) */
+  double* xc = x;  /* the current state: x or the scratch y (swapped each step) */
+  int n_alive = 0;
+  for (int b = 0; b < c; ++b) n_alive += alive[b];
+  for (int k = k0; k < k1 && n_alive > 0; ++k) {
+    const double t = times[k];
+    if (ZS) {
+      for (int b = 0; b < c; ++b) {
+        memcpy(ZS + ((size_t)b * NT + k) * NZC, z + (size_t)b * NZC, sizeof(double) * NZC);
+        memcpy(BS + ((size_t)b * NT + k) * NB, buf + (size_t)b * NB, sizeof(double) * NB);
+      }
+    }
+    for (int b = 0; b < c; ++b) {  /* the command of every column */
+      const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
+      for (int a = 0; a < NA; ++a) wfull[AIDX[a]] = wk[a];
+      arg[0] = xc + (size_t)b * NX;
+      arg[1] = wfull;
+      arg[2] = z + (size_t)b * NZC;
+      arg[3] = &t;
+      arg[4] = p;
+      res[0] = ucmd + (size_t)b * NU;
+      res[1] = zn + (size_t)b * NZC;
+      reatool_control(arg, res, iw, w, 0);
+    }
+    for (int b = 0; b < c; ++b) {  /* the delay line */
+      double* bb = buf + (size_t)b * NB;
+      if (NB > NU) memmove(bb + NU, bb, sizeof(double) * (NB - NU));
+      memcpy(bb, ucmd + (size_t)b * NU, sizeof(double) * NU);
+    }
+    for (int j = 0; j < NSUB; ++j) {
+      const size_t sg = (size_t)k * NSUB + j;   /* step of the run */
+      const size_t sc = (size_t)(k - k0) * NSUB + j;  /* step within the chunk (F) */
+      const size_t SC = (size_t)(k1 - k0) * NSUB;  /* steps of the chunk */
+      const int o = OFFSETS[j];
+      for (int b = 0; b < c; ++b) {
+        memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
+        memcpy(X + ((size_t)b * S + sg) * NX, xc + (size_t)b * NX, sizeof(double) * NX);
+        memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
+      }
+#if EXACT
+      for (int b = 0; b < c; ++b) {  /* the forcing: given (F) or FM w3 of the entries */
+        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
+        double* yb = y + (size_t)b * NX;
+        if (F) { memcpy(yb, F + ((size_t)b * SC + sc) * NX, sizeof(double) * NX); continue; }
+        for (int i = 0; i < NX; ++i) {
+          double a = 0.0;
+          const double* r = FM + (size_t)i * 3 * NA;
+          for (int q = 0; q < 3 * NA; ++q) a += r[q] * wb[q];
+          yb[i] = a;
+        }
+      }
+      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NX, NX, xc, M1, y);
+      gemm(NX > OWNK ? gemm_fp : NULL, gemv_fp, c, NU, NX, ujs, M2, y);
+      { double* t_ = xc; xc = y; y = t_; }  /* the step's result is the state */
+#else
+      for (int b = 0; b < c; ++b) {
+        double* xb = xc + (size_t)b * NX;
+        const double* ub = ujs + (size_t)b * NU;
+        const double* wb = W3 + ((size_t)b * S + sg) * 3 * NA;
+        double Fb[3 * NX];  /* H w at start, middle and end */
+        if (F) memcpy(Fb, F + ((size_t)b * SC + sc) * 3 * NX, sizeof(double) * 3 * NX);
+        else for (int m = 0; m < 3; ++m)
+          for (int i = 0; i < NX; ++i) {
+            double a = 0.0;
+            for (int q = 0; q < NA; ++q) a += FM[(size_t)i * NA + q] * wb[m * NA + q];
+            Fb[m * NX + i] = a;
+          }
+        double xs[NX], kk[4][NX], e[NFORM_ > 0 ? NFORM_ : 1];
+        double ek[4][NFORM_ > 0 ? NFORM_ : 1];
+        double zz[NZ];
+        double Bu[NX];
+        for (int i = 0; i < NX; ++i) Bu[i] = 0.0;
+        for (int q = 0; q < NU; ++q) for (int i = 0; i < NX; ++i) Bu[i] += M1[q * NX + i] * ub[q];
+        for (int f = 0; f < NFORM; ++f) e[f] = 0.0;
+        const double h = 1.0 / NSTEPS;
+        for (int ss = 0; ss < NSTEPS; ++ss) {
+          const double s0 = ss * h;
+          for (int st = 0; st < 4; ++st) {
+            const double s = st == 0 ? s0 : (st == 3 ? s0 + h : s0 + 0.5 * h);
+            const double cA = (2 * s - 1) * (s - 1), cM = 4 * s * (1 - s), cB = s * (2 * s - 1);
+            const double fac = st == 0 ? 0.0 : (st == 3 ? DT * h : 0.5 * DT * h);
+            for (int i = 0; i < NX; ++i) xs[i] = st == 0 ? xb[i] : xb[i] + fac * kk[st - 1][i];
+            double* d = kk[st];
+            for (int i = 0; i < NX; ++i) {
+              double a = 0.0;
+              for (int q = ap[i]; q < ap[i + 1]; ++q) a += av[q] * xs[ai[q]];
+              d[i] = a + Bu[i] + (Fb[i] * cA + Fb[NX + i] * cM + Fb[2 * NX + i] * cB);
+            }
+#if NH > 0
+            double rd[NH];
+            for (int r = 0; r < NH; ++r) {
+              double a = 0.0;
+              for (int q = rp[r]; q < rp[r + 1]; ++q) a += rv[q] * xs[ri[q]];
+              rd[r] = a;
+            }
+            rarg[0] = rd; rarg[1] = xs + NU0; rarg[2] = p;
+            rres[0] = d + NU0;
+            reatool_rate(rarg, rres, riw, rw, 0);
+#endif
+            if (NFORM > 0) {
+              for (int i = 0; i < NX; ++i) zz[i] = xs[i];
+              for (int q = 0; q < NU; ++q) zz[NX + q] = ub[q];
+              for (int q = 0; q < NW; ++q) zz[NX + NU + q] = 0.0;
+              for (int q = 0; q < NA; ++q)
+                zz[NX + NU + AIDX[q]] = wb[q] * cA + wb[NA + q] * cM + wb[2 * NA + q] * cB;
+              forms(qp, qi, qv, zz, ek[st]);
+            }
+          }
+          for (int i = 0; i < NX; ++i)
+            xb[i] = xb[i] + DT * h / 6 * (kk[0][i] + 2 * kk[1][i] + 2 * kk[2][i] + kk[3][i]);
+          for (int f = 0; f < NFORM; ++f)
+            e[f] = e[f] + DT * h / 6 * (ek[0][f] + 2 * ek[1][f] + 2 * ek[2][f] + ek[3][f]);
+        }
+        if (NFORM > 0) memcpy(FL + ((size_t)b * S + sg) * NFORM, e, sizeof(double) * NFORM);
+      }
+#endif
+    }
+    if (NZC > 0) memcpy(z, zn, sizeof(double) * c * NZC);
+    for (int b = 0; b < c; ++b) {
+      if (alive[b] && diverged(xc + (size_t)b * NX)) {
+        alive[b] = 0;
+        done[b] = k + 1;
+        --n_alive;
+        double* fb = finals + (size_t)b * (NX + NZC + NB);
+        memcpy(fb, xc + (size_t)b * NX, sizeof(double) * NX);
+        memcpy(fb + NX, z + (size_t)b * NZC, sizeof(double) * NZC);
+        memcpy(fb + NX + NZC, buf + (size_t)b * NB, sizeof(double) * NB);
+      }
+    }
+  }
+  if (xc != x) { memcpy(x, xc, sizeof(double) * c * NX); y = xc; }
+  free(arg); free(res); free(iw); free(w); free(ucmd); free(zn); free(y); free(ujs);
+  free(wfull);
+#if NH > 0
+  free(rarg); free(rres); free(riw); free(rw);
+#endif
+  return n_alive;
+}
