@@ -10,8 +10,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from reatool import numerics
+from reatool.analysis.energy import result_energy
 from reatool.control.basic import Passive, StateFeedback
-from reatool.dynamics import build_plant
+from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
@@ -182,9 +183,21 @@ def test_batch_equals_single_runs():
         np.testing.assert_allclose(bm.peak[b], np.abs(r.y).max(axis=0), rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(bm.rms[b], np.sqrt((r.y ** 2).mean(axis=0)), rtol=1e-8,
                                    atol=1e-12)
-        p = r.output("tmd.power")  # power held per step: rectangle rule on the step values
-        assert bm.energy_net[b] == pytest.approx(np.sum(p) * 0.01, rel=1e-9)
-        assert bm.energy_without_regen[b] == pytest.approx(np.sum(np.maximum(p, 0)) * 0.01,
+        # the run's energies by the trapezoid of each step's power at its start and end
+        # under its held command: f(x, u) v(x), the end from the next step's state
+        p0 = r.output("tmd.power")
+        u = r.output("tmd.force")  # the force input held over the step (ideal actuator)
+        lin = linearize(plant)
+        v_row = lin.C[lin.output_names.index("tmd.stroke_velocity")]
+        v_end = np.append(r.output("tmd.stroke_velocity")[1:], v_row @ r.final.x)
+        p1 = u * v_end
+        net = np.sum(0.5 * 0.01 * (p0 + p1))
+        pos = np.sum(0.5 * 0.01 * (np.maximum(p0, 0) + np.maximum(p1, 0)))
+        assert bm.energy_net[b] == pytest.approx(net, rel=1e-9)
+        assert bm.energy_without_regen[b] == pytest.approx(pos, rel=1e-9)
+        m = result_energy(r, plant)  # the run metrics' quadrature: the same numbers
+        assert bm.energy_net[b] == pytest.approx(m.drawn, rel=1e-9)
+        assert bm.energy_without_regen[b] == pytest.approx(m.without_regen_peak,
                                                            rel=1e-9)
 
 

@@ -41,7 +41,10 @@ class BatchMetrics:
     ----------
     peak, rms : numpy.ndarray, shape (B, n_y)
     energy_net, energy_without_regen : numpy.ndarray, shape (B,)
-        ∫ p dt and ∫ max(p, 0) dt summed over the dampers, at the end of the run.
+        ``Σ_d ∫ p_d dt`` and ``Σ_d ∫ max(p_d, 0) dt`` over the dampers at the end of the
+        run, by the quadrature of :func:`reatool.analysis.energy.result_energy` (per
+        step the trapezoid of the power at its start and end under its held command):
+        the run metrics' ``energy.drawn`` and ``energy.without_regen_peak``.
     output_names : list of str
     """
 
@@ -141,18 +144,21 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
         peak = np.zeros((Bn, len(names)))
         sq = np.zeros_like(peak)
         e = np.zeros((Bn, 2))
-        Xs = np.empty((chunk, Bn, nx))
+        Xs = np.empty((chunk + 1, Bn, nx))  # the state after the chunk's last step too
         Us = np.empty((chunk, Bn, nu))
 
         def accumulate(m: int, s0: int) -> None:
             Xc, Uc = Xs[:m], Us[:m]
             Y = Xc @ CT + Uc @ DT + Yw[s0:s0 + m, None, :]
             if power_all:
-                P = (Xc @ CfT + Uc @ DfT) * (Xc @ CvT)
+                F0 = Xc @ CfT + Uc @ DfT
+                P = F0 * (Xc @ CvT)
                 Y[..., power_rows] = P[..., power_of]
-                p_tot = P.sum(axis=-1)
-                e[:, 0] += dt * p_tot.sum(axis=0)
-                e[:, 1] += dt * np.maximum(p_tot, 0).sum(axis=0)
+                Xe = Xs[1:m + 1]  # each step's end, its command held
+                Pe = (Xe @ CfT + Uc @ DfT) * (Xe @ CvT)
+                e[:, 0] += 0.5 * dt * (P.sum(axis=-1) + Pe.sum(axis=-1)).sum(axis=0)
+                e[:, 1] += 0.5 * dt * (np.maximum(P, 0).sum(axis=-1)
+                                       + np.maximum(Pe, 0).sum(axis=-1)).sum(axis=0)
             np.maximum(peak, np.abs(Y).max(axis=0), out=peak)
             sq[...] += np.einsum("mbi,mbi->bi", Y, Y)
 
@@ -167,6 +173,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
                     i = s - s0
                     Xs[i], Us[i] = X, U
                     X = X @ PhiT + U @ GuT + F[s]
+                    Xs[i + 1] = X
                     if i == chunk - 1 or s == S - 1:
                         accumulate(i + 1, s0)
                         s0 = s + 1

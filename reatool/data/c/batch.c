@@ -4,7 +4,9 @@
 /* B gain sets (a multiple of 4 G), n states, n_u inputs, S steps of dt (n_sub per sample,
    the command held over a sample): u = clip(-K x), x+ = Phi x + Gu u + F_s; per output
    its peak and sum of squares (power rows r: prow[r] >= 0, the product of a force and a
-   stroke velocity), e = the summed power integrated, all of it and its positive part.
+   stroke velocity), e = the power integrated, summed over the dampers, all of it and its
+   positive parts: per step the trapezoid of each damper's power at the step's start and
+   end under the step's held command (the quadrature of the run metrics).
    K and the results have the gain sets as their last axis.  Each block of G vectors of
    four gain sets (v4: one AVX register) runs the whole run, the G vectors' independent
    chains interleaved; the sizes n, n_u, n_y and the number of power rows are constants
@@ -25,6 +27,7 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
   const v4 hi = zero + lim;
   for (int b0 = 0; b0 < B; b0 += 4 * G) {
     v4 x[n][G], xn[n][G], u[nu][G], k[nu][n][G], p[nq][G], pk[ny][G], sr[ny][G];
+    v4 p0[G], p0p[G];  /* the summed power at the step's start, and of its positive parts */
     v4 en[G], ep[G];
     for (int g = 0; g < G; ++g) {
       for (int i = 0; i < nu; ++i)
@@ -46,7 +49,7 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
             }
             u[i][g] = a;
           }
-        v4 pt = zero;
+        v4 pt = zero, pp = zero;
         for (int q = 0; q < npw; ++q) {  /* power = (Cf x + Df u)(Cv x) */
           v4 f = zero, v = zero;
           for (int j = 0; j < n; ++j) {
@@ -56,7 +59,10 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
           for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
           p[q][g] = f * v;
           pt += p[q][g];
+          pp += vsel((p[q][g] > zero) | (p[q][g] != p[q][g]), p[q][g], zero);  /* NaN stays */
         }
+        p0[g] = pt;
+        p0p[g] = pp;
         for (int r = 0; r < ny; ++r) {  /* y = C x + D u + Yw_s */
           v4 y;
           if (prow[r] >= 0) {
@@ -70,14 +76,26 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
           pk[r][g] = vsel((a > pk[r][g]) | (a != a), a, pk[r][g]);  /* NaN stays */
           sr[r][g] += y * y;
         }
-        en[g] += dt * pt;
-        ep[g] += dt * vsel((pt > zero) | (pt != pt), pt, zero);  /* NaN stays */
         for (int i = 0; i < n; ++i) {  /* the step */
           v4 a = zero + F[(size_t)s * n + i];
           for (int j = 0; j < n; ++j) a += Phi[(size_t)i * n + j] * x[j][g];
           for (int m = 0; m < nu; ++m) a += Gu[(size_t)i * nu + m] * u[m][g];
           xn[i][g] = a;
         }
+        v4 pe = zero, pep = zero;  /* the power at the step's end, the command held */
+        for (int q = 0; q < npw; ++q) {
+          v4 f = zero, v = zero;
+          for (int j = 0; j < n; ++j) {
+            f += Cf[(size_t)q * n + j] * xn[j][g];
+            v += Cv[(size_t)q * n + j] * xn[j][g];
+          }
+          for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
+          const v4 pq = f * v;
+          pe += pq;
+          pep += vsel((pq > zero) | (pq != pq), pq, zero);  /* NaN stays */
+        }
+        en[g] += (0.5 * dt) * (p0[g] + pe);
+        ep[g] += (0.5 * dt) * (p0p[g] + pep);
       }
       for (int i = 0; i < n; ++i)
         for (int g = 0; g < G; ++g) x[i][g] = xn[i][g];
