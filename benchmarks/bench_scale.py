@@ -295,16 +295,16 @@ def linear_row(n: int, lib, recs, opt) -> list:
     t_compile = time.perf_counter() - t
     ex = [wind()]
     t_run = engine_time(loop, ex, loop.c_loop.core, r)
-    t_api = best(lambda: loop.run(ex, path="compiled"), r)
-    t_blas = best(lambda: loop.run(ex, path="stepping"), r)
+    t_api = best(lambda: loop.run(ex, engine="compiled"), r)
+    t_blas = best(lambda: loop.run(ex, engine="blas"), r)
     sets = [[rec] for rec in recs]
-    loop.run_batch(sets[:2], path="compiled")
+    loop.run_batch(sets[:2], engine="compiled")
     # the one call on the modal engine where the loop has one, else compiled (as the
     # separate runs: its code compiled already)
     p44 = "modal" if loop.modal_loop is not None else "compiled"
     eng44 = loop.run_batch(sets, path=p44)[0].info["engine"]
     t_44 = best(lambda: loop.run_batch(sets, path=p44), max(1, r - 1))
-    t_sep = best(lambda: [loop.run(s, path="compiled") for s in sets], max(1, r - 1))
+    t_sep = best(lambda: [loop.run(s, engine="compiled") for s in sets], max(1, r - 1))
     # what a record-suite evaluation reads: the peaks of four outputs of every record
     outs = [f"floor{n}.disp", "tmd.stroke", "tmd.force", "tmd.power"]
 
@@ -312,7 +312,7 @@ def linear_row(n: int, lib, recs, opt) -> list:
         return [[np.abs(res.output(o)).max() for o in outs] for res in results]
 
     t_44p = best(lambda: peaks(loop.run_batch(sets, path=p44)), max(1, r - 1))
-    t_sepp = best(lambda: peaks([loop.run(s, path="compiled") for s in sets]), max(1, r - 1))
+    t_sepp = best(lambda: peaks([loop.run(s, engine="compiled") for s in sets]), max(1, r - 1))
     # 1,000 gain sets: the design's gain scaled by 0.7 ... 1.3
     K = c.K
     scale = np.linspace(0.7, 1.3, N_GAINS)
@@ -340,7 +340,7 @@ def linear_row(n: int, lib, recs, opt) -> list:
     t = time.perf_counter()
     x_ivp = ivp_loop(plant, K, wind_w(plant, n), n_ivp, DT)
     t_ivp = (time.perf_counter() - t) * 2000 / n_ivp
-    res = loop.run(ex, path="compiled")
+    res = loop.run(ex, engine="compiled")
     x_ours = res.x[n_ivp] if n_ivp < res.x.shape[0] else res.x_final
     agree_ivp = float(np.abs(x_ours - x_ivp).max() / np.abs(x_ivp).max())
     return [n, plant.n_x, t_build, t_compile, t_run * 1e3, t_api * 1e3, t_blas * 1e3,
@@ -420,8 +420,8 @@ def bouc_wen_case(n: int, lib) -> dict:
     t_bc = time.perf_counter() - t
     r = 5 if n <= 8 else 2
     t_run = engine_time(loop, ex, loop.c_loop.core, r)
-    t_api = best(lambda: loop.run(ex, path="compiled"), r)
-    res = loop.run(ex, path="compiled")
+    t_api = best(lambda: loop.run(ex, engine="compiled"), r)
+    res = loop.run(ex, engine="compiled")
     t_jit = None
     if n <= 8:  # the symbolic graph compiled by CasADi (the engine before issue 12)
         F = loop.function(loop.data(ex), compile=True)

@@ -239,7 +239,7 @@ def bench_sdof() -> None:
 
     engine()
     t_ours = best(engine, 20)
-    t_full = best(lambda: loop.run([wind], path="compiled"), 10)
+    t_full = best(lambda: loop.run([wind], engine="compiled"), 10)
     t = time.perf_counter()
     F_mx = loop.function(W)
     t_build_sym = time.perf_counter() - t

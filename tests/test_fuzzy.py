@@ -166,8 +166,8 @@ def test_symbolic_and_stepping_paths_give_the_same_run(plant):
     c = fuzzy(plant, random_rules(rng, 12), width=0.3, learning_rate=0.02,
               adapt=["output_centers", "input_centers", "widths"], force_limit=12 * KIP)
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1)
-    a = simulate(plant, c, [wind()], opt, path="symbolic")
-    b = simulate(plant, c, [wind()], opt, path="stepping")
+    a = simulate(plant, c, [wind()], opt, engine="vm")
+    b = simulate(plant, c, [wind()], opt, engine="blas")
     assert np.max(np.abs(a.y - b.y) / (np.abs(a.y).max(axis=0) + 1e-30)) < 1e-9
     assert np.abs(a.u).max() <= 12 * KIP * (1 + 1e-12)
 

@@ -156,7 +156,7 @@ def test_safety_monitor_hands_over_to_the_lqr(rea):
     gen = Generation(3.0 * KIPIN, name="GEN", safety=SafetyMonitor("floor1.disp", limit, lq))
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.01)
     res = simulate(rea, gen, _wind(), opt, nonlinear=False)
-    assert res.info["path"] == "symbolic"
+    assert gen.symbolic and res.info["engine"] in ("vm", "blas", "compiled")  # CasADi law
     lin = mechanical(linearize(rea))
     Af = lin.A * sx[None, :] / sx[:, None]
     Bf = lin.B * su[None, :] / sx[:, None]
@@ -178,8 +178,10 @@ def test_safety_monitor_hands_over_to_the_lqr(rea):
                                atol=1e-9 * 3.0 * KIPIN)
     fast = ~over & (np.abs(sv) > vb)
     assert 0 < fast.sum() < (~over).sum()  # full command while moving, braking near rest
-    # the stepping path agrees
-    res2 = simulate(rea, gen, _wind(), opt, nonlinear=False, path="stepping")
+    # the Python loop over the samples agrees (a drive rule: no matrix form; reached by
+    # the former path value only)
+    with pytest.warns(DeprecationWarning):
+        res2 = simulate(rea, gen, _wind(), opt, nonlinear=False, path="stepping")
     np.testing.assert_allclose(res2.u, res.u, rtol=1e-9, atol=1e-9 * np.abs(res.u).max())
 
 

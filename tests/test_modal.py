@@ -103,7 +103,7 @@ def test_the_affine_law_of_state_feedback_passive_and_a_limited_lqr(loop15):
     assert affine_law(limited.control, limited.p) is None
     assert limited.modal_loop is None
     with pytest.raises(ValueError, match="modal engine needs"):
-        limited.run([wind8()], path="modal")
+        limited.run([wind8()], engine="modal")
     delayed = ClosedLoop(plant, loop15.controller,
                          RunOptions(8.0, 0.01, 0.01, delay=0.02, energy=False))
     assert not delayed.modal_possible and delayed.engine(columns=44) != "modal"
@@ -115,8 +115,8 @@ def test_modal_runs_equal_the_direct_product_engines(loop15):
     q = [quake(s, 8.0) for s in range(3)]
     sets = [[q[0]], [q[1].scaled(3.0)], [wind8()], [wind8(), q[2]]]
     durations = [8.0, 5.0, 8.0, 6.5]
-    modal = loop15.run_batch(sets, durations=durations, path="modal")
-    ref = loop15.run_batch(sets, durations=durations, path="stepping")
+    modal = loop15.run_batch(sets, durations=durations, engine="modal")
+    ref = loop15.run_batch(sets, durations=durations, engine="blas")
     for a, b in zip(modal, ref, strict=True):
         assert a.info["engine"] == "modal" and b.info["engine"] == "blas"
         assert not a.states_computed and not a.outputs_computed
@@ -131,9 +131,9 @@ def test_modal_run_against_a_recurrence_written_here(loop15):
     """x⁺ = (Φ + Γ K) x + W1 w3 with Φ, Γ, W1 the loop's step matrices and K = -c.K, a
     product per step here."""
     ex = [quake(5, 8.0)]
-    res = loop15.run(ex, path="modal")
+    res = loop15.run(ex, engine="modal")
     mats, K = loop15.matrices, loop15.controller.K
-    W3 = loop15.run_batch([ex], path="modal")  # same call twice: deterministic
+    W3 = loop15.run_batch([ex], engine="modal")  # same call twice: deterministic
     same(res, W3[0], 0.0)
     W, active = step_data([ex], loop15.plant, loop15.options, 0.0)
     F = mats.forcing(W[0], active)
@@ -154,9 +154,9 @@ def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
     cases = [(loop15, [[quake(2, 8.0)], [quake(3, 8.0)]], [8.0, 5.0]),  # kept in no Q
              (loop15, [[quake(2, 8.0)], [wind8()]], None),  # the forcing beforehand
              (small, [[wind8()], [quake(4, 8.0)]], [8.0, 6.0])]
-    runs = [[c.run_batch(ex, durations=d, path="modal") for c, ex, d in cases]]
+    runs = [[c.run_batch(ex, durations=d, engine="modal") for c, ex, d in cases]]
     monkeypatch.setattr(modal, "_kernel", lambda: None)
-    runs.append([c.run_batch(ex, durations=d, path="modal") for c, ex, d in cases])
+    runs.append([c.run_batch(ex, durations=d, engine="modal") for c, ex, d in cases])
     for compiled, plain in zip(*runs, strict=True):
         for a, b in zip(plain, compiled, strict=True):
             same(a, b, 1e-12)
@@ -164,13 +164,13 @@ def test_the_numpy_core_without_a_compiler_gives_the_compiled_kernels_numbers(
 
 def test_deferred_states_travel_as_numbers_and_energy_is_the_stepping_engines(loop15):
     ex = [quake(1, 8.0)]
-    res = loop15.run(ex, path="modal")
+    res = loop15.run(ex, engine="modal")
     back = pickle.loads(pickle.dumps(res))  # the states formed on the way
-    assert back.states_computed and rel(back.x, loop15.run(ex, path="stepping").x) < 1e-9
+    assert back.states_computed and rel(back.x, loop15.run(ex, engine="blas").x) < 1e-9
     plant = loop15.plant
     opt = RunOptions(8.0, 0.01, 0.01, energy=True)
     loop = ClosedLoop(plant, loop15.controller, opt)
-    a, b = loop.run(ex, path="modal"), loop.run(ex, path="stepping")
+    a, b = loop.run(ex, engine="modal"), loop.run(ex, engine="blas")
     same(a, b, 1e-9)
     assert np.abs(a.work[-1]).max() > 0
 
@@ -183,10 +183,10 @@ def test_a_diverging_modal_run_is_reported_as_the_stepping_engines():
     loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt), opt)
     assert loop.modal_loop is not None
     msgs = []
-    for path in ("modal", "stepping"):
+    for engine in ("modal", "blas"):
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # no overflow past the divergence
             with pytest.raises(ComputationError, match="diverged") as err:
-                loop.run([wind8()], path=path)
+                loop.run([wind8()], engine=engine)
         msgs.append(str(err.value).split(":")[0])
     assert msgs[0] == msgs[1]

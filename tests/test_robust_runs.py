@@ -174,7 +174,7 @@ from reatool.simulate.memory import run_memory
 s = load_study({str(study)!r})
 est = run_memory(s.plant, s.options, nonlinear=s.nonlinear).total
 r0 = peak()
-run_study(s, controllers=["passive"], path="symbolic")
+run_study(s, controllers=["passive"], engine="vm")
 r1 = peak()
 print(json.dumps([est, r1 - r0]))
 """

@@ -161,10 +161,10 @@ def test_every_engine_gives_the_symbolic_run(case):
     K = K / plant.measured_state_scale[None, :] * plant.input_scale[:, None]
     loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt), opt)
     ex = [Wind(amplitude=9.75 * KIP, frequency=1.0)]
-    ref = loop.run(ex, path="symbolic")
+    ref = loop.run(ex, engine="vm")
     assert ref.info["engine"] == "vm"
-    for path, engine in (("stepping", "blas"), ("compiled", "compiled")):
-        r = loop.run(ex, path=path)
+    for engine in ("blas", "compiled"):
+        r = loop.run(ex, engine=engine)
         assert r.info["engine"] == engine
         same(r, ref, 1e-11)
     assert np.abs(ref.work[-1]).max() > 0
@@ -179,7 +179,7 @@ def test_the_symbolic_graph_of_a_linear_run_is_matrix_products():
     assert not loop.plant_sample.is_a("SXFunction")
     assert loop.plant_sample.n_instructions() < 200
     ex = [wind8()]
-    same(loop.run(ex, path="symbolic"), loop.run(ex, path="stepping"), 1e-10)
+    same(loop.run(ex, engine="vm"), loop.run(ex, engine="blas"), 1e-10)
 
 
 def test_exact_step_against_a_numpy_recurrence_written_here():
@@ -189,7 +189,7 @@ def test_exact_step_against_a_numpy_recurrence_written_here():
     plant = building(20)
     opt = RunOptions(4.0, 0.01, 0.01, energy=False)
     loop = lqr_loop(plant, opt)
-    res = loop.run([wind8()], path="compiled")
+    res = loop.run([wind8()], engine="compiled")
     lin = linearize(plant)
     nx, nw = plant.n_x, plant.n_w
     dt = 0.01
@@ -225,11 +225,11 @@ def test_run_batch_equals_separate_runs():
     q = [quake(s) for s in range(3)]
     sets = [[q[0]], [q[1]], [q[2].scaled(4.0)], [wind8()], [wind8(), q[0]]]
     durations = [12.0, 6.0, 12.0, 10.0, 12.0]
-    for path in ("stepping", "compiled", "symbolic"):
-        batch = loop.run_batch(sets, durations=durations, path=path)
+    for engine in ("blas", "compiled", "vm"):
+        batch = loop.run_batch(sets, durations=durations, engine=engine)
         for ex, d, r in zip(sets, durations, batch, strict=True):
             o = RunOptions(d, 0.01, 0.02, delay=0.02)
-            sep = ClosedLoop(plant, loop.controller, o).run(ex, path=path)
+            sep = ClosedLoop(plant, loop.controller, o).run(ex, engine=engine)
             same(r, sep, 1e-10)
             assert r.info["engine"] in ENGINES
 
@@ -256,10 +256,10 @@ def test_a_diverging_column_is_named_and_the_others_are_kept():
     loop = ClosedLoop(plant, c, opt)
     ok = design(Passive(), plant, opt)
     good = ClosedLoop(plant, ok, opt).run([Wind(amplitude=9.75 * KIP, frequency=1.0)])
-    out = loop.run_columns([[Wind(amplitude=9.75 * KIP, frequency=1.0)]], path="stepping")
+    out = loop.run_columns([[Wind(amplitude=9.75 * KIP, frequency=1.0)]], engine="blas")
     assert isinstance(out[0], ComputationError) and "diverged" in str(out[0])
     with pytest.raises(ComputationError, match="column 0"):
-        loop.run_batch([[Wind(amplitude=9.75 * KIP, frequency=1.0)]], path="compiled")
+        loop.run_batch([[Wind(amplitude=9.75 * KIP, frequency=1.0)]], engine="compiled")
     assert good.info["engine"] in ENGINES
 
 
@@ -278,7 +278,7 @@ def test_compiling_leaves_no_files_behind_and_a_second_compile_is_a_cache_hit(
     ex = [Wind(amplitude=9.75 * KIP, frequency=1.0)]
     W = loop.data(ex)
     F1 = loop.function(W, compile=True)
-    r = loop.run(ex, path="compiled")
+    r = loop.run(ex, engine="compiled")
     assert r.info["engine"] == "compiled"
     # nothing in the working directory (CasADi's jit_tmp*.c, tmp_casadi_compiler_shell*.o)
     # nor in the temporary directory: the build directories are removed
@@ -319,28 +319,53 @@ def test_an_interrupted_compile_removes_its_build_directory(tmp_path, monkeypatc
 
 # --- the engine a run takes --------------------------------------------------------------------
 
-def test_engine_choice_by_size_and_calls():
+def _cheapest_available(loop, **kw):
+    """The engine ``auto`` must take: the least estimate among the candidates that can
+    run the loop (the modal engine needs an affine law and well-conditioned modes)."""
+    est = loop.estimates(**kw)
+    for name in sorted(est, key=est.get):
+        if name != "modal" or loop.modal_loop is not None:
+            return name
+    raise AssertionError("no engine")
+
+
+def test_auto_takes_the_cheapest_admissible_engine_and_it_is_correct():
     small = sdof(False)
     opt = RunOptions(5.0, 0.01, 0.1)
     loop = ClosedLoop(small, design(Passive(), small, opt), opt)
-    assert loop.engine("auto") in ("vm", "blas")
+    ex = [Wind(amplitude=9.75 * KIP, frequency=1.0)]
+    ref = loop.run(ex, engine="vm")  # the whole run as one CasADi Function
+    for kw in ({}, {"calls": 50}, {"columns": 44}):
+        chosen = loop.engine("auto", **kw)
+        assert chosen == _cheapest_available(loop, **kw)
+        same(loop.run(ex, engine=chosen), ref, 1e-10)
+    # with compile: a compiled engine; every named engine is the engine asked for
+    assert set(loop.estimates(compile=True)) == {"compiled"}
     assert loop.engine("auto", compile=True) == "compiled"
-    assert loop.engine("symbolic") == "vm" and loop.engine("symbolic", compile=True) == "jit"
-    assert loop.engine("stepping") == "blas"
+    for name in ("vm", "jit", "blas", "compiled"):
+        assert loop.engine(name) == name
+    with pytest.raises(ValueError, match="engine must be one of"):
+        loop.engine("fast")
+    # the former path values still read, with a warning
+    with pytest.warns(DeprecationWarning, match="former path"):
+        assert loop.engine("symbolic") == "vm"
+    with pytest.warns(DeprecationWarning, match="path= is deprecated"):
+        assert loop.run(ex, path="stepping").info["engine"] == "blas"
     big = building(100)
     opt = RunOptions(20.0, 0.01, 0.01, delay=0.01)  # a delay: no modal engine
     loop = ClosedLoop(big, design(Passive(), big, opt), opt)
-    assert loop.engine("auto") == "blas"  # no graph of a 100-story building to build
-    assert loop.engine("auto", calls=50) == "compiled"  # a sweep: the compile pays
-    est = loop.estimates()
-    assert set(est) == {"vm", "blas", "compiled"} and est["vm"] > est["blas"]
-    # without the delay: the modal engine where its set-up (eigenvectors) pays
-    opt = RunOptions(20.0, 0.01, 0.01)
-    loop = ClosedLoop(big, design(Passive(), big, opt), opt)
-    assert set(loop.estimates()) == {"vm", "blas", "compiled", "modal"}
-    assert loop.engine("auto", columns=44) == "modal"  # a record suite in one call
-    # a sweep's points: the compiled code is shared, each point's eigenvectors are not
-    assert loop.engine("auto", calls=50) == "compiled"
-    opt = RunOptions(2.0, 0.01, 0.01)
-    loop = ClosedLoop(big, design(Passive(), big, opt), opt)
-    assert loop.engine("auto") == "blas"  # one short run: the eigenvectors cost more
+    assert set(loop.estimates()) == {"vm", "blas", "compiled"}  # a delayed loop's
+    for kw in ({}, {"calls": 50}):
+        assert loop.engine("auto", **kw) == _cheapest_available(loop, **kw)
+    # without the delay the modal engine is a candidate too
+    for duration in (20.0, 2.0):
+        opt = RunOptions(duration, 0.01, 0.01)
+        loop = ClosedLoop(big, design(Passive(), big, opt), opt)
+        assert set(loop.estimates()) == {"vm", "blas", "compiled", "modal"}
+        for kw in ({}, {"calls": 50}, {"columns": 44}):
+            assert loop.engine("auto", **kw) == _cheapest_available(loop, **kw)
+    short = RunOptions(1.0, 0.01, 0.01)
+    loop = ClosedLoop(big, design(Passive(), big, short), short)
+    ex = [quake(3, 1.0)]
+    chosen = loop.engine("auto", columns=44)
+    same(loop.run_batch([ex], engine=chosen)[0], loop.run(ex, engine="blas"), 1e-9)

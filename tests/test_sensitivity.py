@@ -69,7 +69,7 @@ def _metric(result, plant, metric, ref=None):
 def _run(study, controller, plant=None):
     plant = plant or study.plant
     return simulate(plant, controller, study.excitations, study.options,
-                    nonlinear=study.nonlinear, path="symbolic")
+                    nonlinear=study.nonlinear, engine="vm")
 
 
 def _fd_model(study, controller_factory, index, metric, h=1e-4, ref=None):

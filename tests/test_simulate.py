@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 
 from reatool import numerics
 from reatool.analysis.energy import result_energy
+from reatool.analysis.metrics import metric_names, run_metrics
 from reatool.control.basic import Passive, StateFeedback
 from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
@@ -112,8 +113,8 @@ def test_symbolic_and_stepping_paths_agree():
     K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
     opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.05, delay=0.03, force_limit=25 * KIP)
     c = StateFeedback(si_gain(plant, K_file))
-    a = simulate(plant, c, [wind()], opt, path="symbolic")
-    b = simulate(plant, c, [wind()], opt, path="stepping")
+    a = simulate(plant, c, [wind()], opt, engine="vm")
+    b = simulate(plant, c, [wind()], opt, engine="blas")
     for name in ("y", "x", "u", "work"):
         A, B = getattr(a, name), getattr(b, name)
         assert np.abs(A - B).max() <= 1e-9 * np.abs(A).max()
@@ -266,3 +267,35 @@ def test_parameters_given_to_a_linear_run_enter_its_exact_discretisation():
     rk4 = simulate(plant, Passive(), [wind()], RunOptions(20.0, 0.01, method="rk4"), p=p)
     d = rk4.output("floor1.disp")
     assert np.abs(exact.output("floor1.disp") - d).max() < 1e-7 * np.abs(d).max()
+
+
+def test_every_engine_gives_the_same_metrics_and_the_batch_its_energies():
+    """The same run on every engine (and the gain-set batch): every run metric to 1e-9."""
+    plant = sdof(False)
+    K = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])
+    opt = RunOptions(20.0, 0.01, 0.01)  # one step per sample, no delay: modal admits it
+    engines = ["vm", "blas", "modal"] + (["jit", "compiled"] if numerics.compiler_available()
+                                         else [])
+    runs = {e: simulate(plant, StateFeedback(K), [wind()], opt, engine=e) for e in engines}
+    assert {e: r.info["engine"] for e, r in runs.items()} == {e: e for e in engines}
+    metrics = {e: run_metrics(r, plant) for e, r in runs.items()}
+    names = metric_names(plant)
+    ref = metrics["vm"]
+    scale = {n: abs(ref.value(n) or 0.0) for n in names}
+    for e, m in metrics.items():
+        for n in names:
+            a, b = m.value(n), ref.value(n)
+            if b is None:
+                assert a is None, (e, n)
+                continue
+            tol = 1e-9 * max(scale[n], 1e-300)
+            if n == "energy_balance.residual":  # a ratio of sums near round-off itself
+                tol = 1e-9
+            assert abs(a - b) <= tol, (e, n, a, b)
+    assert ref.energy.drawn != 0 and ref.value("tmd.power.peak") > 0
+    bm = batch.batch_state_feedback(plant, K, [wind()], opt)
+    for i, n in enumerate(bm.output_names):
+        assert bm.peak[0, i] == pytest.approx(ref.value(f"{n}.peak"), rel=1e-9, abs=1e-300)
+        assert bm.rms[0, i] == pytest.approx(ref.value(f"{n}.rms"), rel=1e-9, abs=1e-300)
+    assert bm.energy_net[0] == pytest.approx(ref.energy.drawn, rel=1e-9)
+    assert bm.energy_without_regen[0] == pytest.approx(ref.energy.without_regen_peak, rel=1e-9)

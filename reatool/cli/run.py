@@ -19,6 +19,7 @@ from reatool.report.tables import (
     write_metrics_csv,
     write_time_history,
 )
+from reatool.simulate.closed_loop import ENGINES
 from reatool.study import load_study, run_study
 
 __all__ = ["configure", "run"]
@@ -34,6 +35,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("npz", "csv"), default="npz",
                    help="time-history file format (default npz)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
+    p.add_argument("--engine", choices=("auto", *ENGINES), default="auto",
+                   help="the engine every run takes (default auto: the fastest the loop "
+                        "admits by its estimate)")
 
 
 def _plot_constraint_activity(study, runs, out: Path) -> list[Path]:
@@ -112,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)
     for w in study.warnings:  # before the runs: they may take a while
         print(f"reatool run: warning: {w}", file=sys.stderr)
-    runs, failures = run_study(study, keep_going=True)
+    runs, failures = run_study(study, keep_going=True, engine=args.engine)
     designed = [f"controller {r.name!r}: {w}" for r in runs for w in r.controller.warnings]
     checked = [w for r in runs for w in r.warnings]
     for w in designed + checked:  # design-time (a sliding surface too fast for Ts, …), checks

@@ -21,7 +21,8 @@ __all__ = ["run_batch"]
 
 def run_batch(loop: ClosedLoop, excitation_sets: Sequence[Sequence], *,
               durations: Sequence[float] | None = None,
-              parameters: Sequence | None = None, path: str = "auto") -> list[Result]:
+              parameters: Sequence | None = None, engine: str = "auto",
+              path: str | None = None) -> list[Result]:
     """Run a designed closed loop under several excitation sets.
 
     Parameters
@@ -34,8 +35,10 @@ def run_batch(loop: ClosedLoop, excitation_sets: Sequence[Sequence], *,
         Each run's duration [s] (whole multiples of the sample time; default the loop's).
     parameters : sequence of array-like, optional
         Each run's parameter vector ``p`` (default the loop's).
-    path : {"auto", "symbolic", "stepping"}
-        Engine path.
+    engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
+        The engine (:meth:`ClosedLoop.run`).
+    path : str, optional
+        Deprecated: the former name of ``engine``.
 
     Returns
     -------
@@ -56,4 +59,5 @@ def run_batch(loop: ClosedLoop, excitation_sets: Sequence[Sequence], *,
                               actuator=loop.actuator, t0=loop.t0)
     P = None if parameters is None else np.column_stack(
         [np.asarray(v, float).ravel() for v in parameters])
-    return loop.run_batch(excitation_sets, durations=durations, parameters=P, path=path)
+    return loop.run_batch(excitation_sets, durations=durations, parameters=P, engine=engine,
+                          path=path)

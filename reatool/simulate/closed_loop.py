@@ -41,11 +41,12 @@ import numpy as np
 from reatool.control.base import Controller
 from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
-from reatool.numerics import blas_threads, compile_function, compiler_available
+from reatool.numerics import blas_threads, compile_function
+from reatool.simulate._engines import ENGINES, candidates, choose, engine_name
 from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.cloop import CLoop
 from reatool.simulate.diagnosis import divergence_hint
-from reatool.simulate.disturbance import sample_data, step_data
+from reatool.simulate.disturbance import sample_data
 from reatool.simulate.engine import EXPAND_STATES, MatrixLoop
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulate.matrices import LoopMatrices, loop_matrices
@@ -62,21 +63,7 @@ from reatool.simulate.step import (
     uses_linear_model,
 )
 
-__all__ = ["ClosedLoop", "PATHS", "ENGINES"]
-
-PATHS = ("auto", "symbolic", "stepping", "compiled", "modal")
-ENGINES = ("vm", "jit", "blas", "compiled", "modal")
-"""How a run was computed (``Result.info["engine"]``): ``vm`` — CasADi's virtual
-machine (the symbolic run Function, or the stepping loop's plant Function); ``jit`` —
-the symbolic run Function compiled by the system C compiler; ``blas`` — the stepping loop
-with the plant part in matrix form (numpy/BLAS products); ``compiled`` — that loop
-compiled as C together with the controller's generated code; ``modal`` — a linear loop
-under an affine command stepped mode by mode (:mod:`~reatool.simulate.modal`)."""
-
-MODAL_STATES = EXPAND_STATES
-"""Above this many states ``auto`` may choose the ``modal`` engine (below, the stepping
-engines give the symbolic graph's bits: :data:`~reatool.simulate.engine.EXPAND_STATES`)."""
-
+__all__ = ["ClosedLoop", "ENGINES"]
 
 
 class ClosedLoop:
@@ -327,16 +314,19 @@ class ClosedLoop:
         """The shape of :meth:`data`: ``(n_w·(2 n_sub + 1), n_samples)``."""
         return self.plant.n_w * (2 * self.n_sub + 1), self.N
 
-    def initial_state(self, initial: RunState | None = None) -> np.ndarray:
+    def initial_state(self, initial: RunState | np.ndarray | None = None) -> np.ndarray:
         """The run-state vector at the first sample: at rest (``x0``), the controller's
-        and actuator's initial states — or a given :class:`RunState`."""
+        and actuator's initial states — or a given :class:`RunState` (or its vector)."""
+        if isinstance(initial, np.ndarray):
+            return initial
         if initial is not None:
             return initial.vector()
         lay = self.layout
         return lay.pack(self.x0, self.controller.initial_state(), np.zeros(lay.n_buf),
                         np.zeros(lay.n_e), self.actuator.initial_state())
 
-    def _times(self) -> np.ndarray:
+    def times(self) -> np.ndarray:
+        """The sample instants [s]."""
         t = np.arange(self.N) * self.options.Ts
         return t + self.t0 if self.t0 else t
 
@@ -374,7 +364,7 @@ class ClosedLoop:
         return f.expand() if S is ca.MX and lay.n_x <= EXPAND_STATES else f
 
     def function(self, W: np.ndarray, compile: bool = False,
-                 initial: RunState | None = None) -> ca.Function:
+                 initial: RunState | np.ndarray | None = None) -> ca.Function:
         """The whole run as one Function ``run(p, pa) -> (acc, out)``.
 
         ``acc`` (run state after each sample, one column per sample) and ``out`` (the
@@ -400,7 +390,7 @@ class ClosedLoop:
         run = sample.mapaccum("run", self.N)
         P = ca.MX.sym("p", self.plant.n_p)
         PA = ca.MX.sym("pa", self.actuator.params().size)
-        args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self._times()[None, :]),
+        args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self.times()[None, :]),
                 P] + ([PA] if PA.numel() else [])
         A, O = run(*args)
         F = ca.Function("closed_loop", [P, PA], [A, O], ["p", "pa"], ["acc", "out"])
@@ -459,7 +449,7 @@ class ClosedLoop:
         P = ca.MX.sym("p", self.plant.n_p)
         TH = ca.MX.sym("theta", n_theta)
         WS = ca.MX.sym("w", *self.data_shape()) if W is None else ca.DM(W)
-        args = [ca.DM(self.initial_state()), WS, ca.DM(self._times()[None, :]), P]
+        args = [ca.DM(self.initial_state()), WS, ca.DM(self.times()[None, :]), P]
         args += [d_of_p(P)] if n_d else []
         args += [TH] if n_theta else []
         A, O = run(*args)
@@ -514,36 +504,6 @@ class ClosedLoop:
             u, zn = c.law(x[:self.plant.n_measured], w, z, t)
             u, zn = np.asarray(u, float).ravel(), np.asarray(zn, float).ravel()
         return np.array(self.limit(u, x, self.p)).ravel(), zn
-
-    def stepping(self, W: np.ndarray, initial: RunState | None = None,
-                 actuator_params: np.ndarray | None = None, n_samples: int | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """The stepping path with the plant's sample Function: controller samples from
-        Python, the plant part in CasADi (for runs without a matrix form; :meth:`run`
-        steps those with one through :meth:`run_columns`).
-
-        Returns
-        -------
-        O, final : numpy.ndarray
-            Records, one column per sample (:attr:`layout`), and the run state at the
-            end; the loop stops after a sample whose state diverged.
-        """
-        c, nu, lay = self.controller, self.plant.n_u, self.layout
-        law = self.law_function() if c.symbolic else None
-        b = lay.split(self.initial_state(initial))
-        x, z, buf, E, a = (np.array(b[k], float) for k in ("x", "z", "buf", "E", "a"))
-        pa = self.actuator.params() if actuator_params is None else actuator_params
-        times = self._times()
-        outs = []
-        for k in range(self.N if n_samples is None else n_samples):
-            u, zn = self.command(law, x, W[:self.plant.n_w, k], z, times[k])
-            buf = np.concatenate([u, buf[:buf.size - nu]])
-            x1, E1, a1, rec = self.plant_sample(x, buf, W[:, k], self.p, E, a, pa)
-            outs.append(np.array(rec).ravel())
-            x, z, E, a = (np.array(v).ravel() for v in (x1, zn, E1, a1))
-            if not np.all(np.isfinite(x)) or np.abs(x).max() > BLOWUP:
-                break
-        return np.array(outs).T, lay.pack(x, z, buf, E, a)
 
     @cached_property
     def control(self) -> ca.Function:
@@ -604,151 +564,60 @@ class ClosedLoop:
         return MatrixLoop(self.matrices, self.layout, offsets, control)
 
     # --- running ------------------------------------------------------------------------
-    def path(self, path: str = "auto") -> str:
-        """The engine path a run takes: ``symbolic`` for symbolic controllers, else
-        ``stepping`` (``path`` forces one; a non-symbolic controller cannot run
-        symbolically; ``compiled`` needs a symbolic controller and a matrix form,
-        ``modal`` a :attr:`modal_loop`)."""
-        if path not in PATHS:
-            raise ValueError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
-        if path == "auto":
-            return "symbolic" if self.controller.symbolic else "stepping"
-        if path in ("symbolic", "compiled") and not self.controller.symbolic:
-            raise ValueError(f"controller {self.controller.name!r} is not symbolic")
-        if path == "compiled" and self.matrices is None:
-            raise ValueError("the compiled loop needs a plant part in matrix form (an ideal "
-                             "actuator, a linear or Bouc–Wen plant)")
-        if path == "modal" and self.modal_loop is None:
-            raise ValueError("the modal engine needs a linear plant stepped exactly, an ideal "
-                             "actuator, one step per sample, no delay and a command affine "
-                             "in the state and disturbance, with well-conditioned modes")
-        return path
-
-    def engine(self, path: str = "auto", compile: bool = False, calls: int = 1,
+    def engine(self, engine: str = "auto", compile: bool = False, calls: int = 1,
                columns: int = 1) -> str:
-        """The engine (:data:`ENGINES`) that :meth:`run` uses.
+        """The engine (:data:`ENGINES`) a run takes: ``engine`` itself, or for ``auto``
+        the least estimated time among those the loop admits (:meth:`estimates`) for
+        ``columns`` columns in one call and a compile shared by ``calls`` calls
+        (:func:`reatool.simulate._engines.choose`)."""
+        return choose(self, engine_name(engine, None), compile, calls, columns).name
 
-        ``auto``: a symbolic controller whose loop has a matrix form runs on the engine
-        with the least estimated time (:meth:`estimates`) for ``columns`` columns in one
-        call — ``compiled`` where ``compile`` asks for it or its compile pays over
-        ``calls`` calls (a sweep's points), whether or not its code is cached (the choice
-        never depends on the cache), ``modal`` where its set-up pays, else ``blas`` or
-        ``vm``.  Without a matrix form ``vm`` (``jit`` with ``compile``).  Non-symbolic
-        controllers step: ``blas`` or ``vm``.
-        """
-        use = self.path(path)
-        if use in ("compiled", "modal"):
-            return use
-        mats = self.matrices if path in ("auto", "stepping") else None
-        if use == "stepping":
-            return "blas" if mats is not None else "vm"
-        if path == "symbolic" or mats is None:
-            return "jit" if compile else "vm"
-        if compile and compiler_available():
-            return "compiled"
-        est = self.estimates(calls, columns)
-        best = min(est, key=est.get)
-        if best == "modal" and self.modal_loop is None:  # not affine, or ill-conditioned
-            del est["modal"]
-            best = min(est, key=est.get)
-        return best
+    def estimates(self, calls: int = 1, columns: int = 1, compile: bool = False
+                  ) -> dict[str, float]:
+        """Estimated seconds per run (column) of each engine ``auto`` chooses among
+        (:func:`reatool.simulate._engines.candidates`; ``compiled`` with its compile
+        spread over ``calls`` calls, ``modal`` with its set-up spread over ``columns``
+        columns in one call)."""
+        return {e.name: e.cost(calls, columns) for e in candidates(self, compile)}
 
-    def estimates(self, calls: int = 1, columns: int = 1) -> dict[str, float]:
-        """Estimated seconds per run (column) of each engine a matrix-form loop can take
-        (``vm``, ``blas``; with a C compiler ``compiled``, its compile spread over
-        ``calls`` calls; ``modal`` above :data:`MODAL_STATES` states where
-        :attr:`modal_possible`, its set-up and per-step cost spread over ``columns``
-        columns in one call).
-
-        The constants were measured on a 2-core Xeon (benchmarks/results/scale.txt): the
-        symbolic graph costs ~30 µs per step to build, the stepping loop ~10 µs of
-        Python per sample and ~5 µs per step, an RK4 step in Python ~150 µs; products run
-        at ~1 ns per entry (BLAS), ~2 ns in CasADi's virtual machine, ~0.5 ns compiled;
-        the modal engine's eigenvectors ~5 ns n³, its steps ~3 µs each for all columns
-        and ~4 ns per mode and column.
-        """
-        mats, lay = self.matrices, self.layout
-        n, N, S = lay.n_x, self.N, self.N * self.n_sub
-        if mats.kind == "exact":
-            blas = N * 10e-6 + S * (5e-6 + 1e-9 * n * n)
-            vm = 0.03 + S * (30e-6 + 2e-9 * n * n)
-            run_c = N * 0.3e-6 + S * (0.1e-6 + 0.5e-9 * n * n)
-        else:
-            nnz = mats.A0.nnz + n
-            blas = N * 10e-6 + S * mats.substeps * (150e-6 + 4e-9 * nnz)
-            vm = 0.03 + S * (30e-6 + mats.substeps * 4 * 8e-9 * n * n)
-            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
-        out = {"vm": vm, "blas": blas}
-        if n > MODAL_STATES and self.modal_possible:
-            columns = max(1, columns)
-            # the set-up (eigenvectors) is this loop's: parameter groups and sweep points
-            # each pay their own, only the columns of one call share it
-            out["modal"] = ((0.01 + 5e-9 * n ** 3) / columns
-                            + (1e-3 + S * 3e-6) / columns + 1e-4 + S * 4e-9 * n)
-        if compiler_available():  # the compile counted whether or not it is cached: the
-            # engine, and so the last bits of the numbers, never depend on the cache's state
-            out["compiled"] = run_c + 0.4 / max(1, calls)
-        return out
-
-    def run(self, excitations: Sequence, path: str = "auto", compile: bool = False, *,
-            initial: RunState | None = None,
-            actuator_params: np.ndarray | None = None) -> Result:
+    def run(self, excitations: Sequence, engine: str = "auto", compile: bool = False, *,
+            initial: RunState | None = None, actuator_params: np.ndarray | None = None,
+            path: str | None = None) -> Result:
         """Run the closed loop under excitations.
 
         Parameters
         ----------
         excitations : sequence
             Wind and ground-motion objects acting together.
-        path : {"auto", "symbolic", "stepping", "compiled", "modal"}
-            See :meth:`path`; the engine it runs on: :meth:`engine`.
+        engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
+            The engine (:data:`ENGINES`; ``auto``: :meth:`engine`).
         compile : bool
-            Compile: the symbolic run with the system C compiler (``jit``), or the
-            matrix-form loop (``compiled``).
+            ``auto``: a compiled engine (``compiled``; ``jit`` for a loop without a
+            matrix form).
         initial : RunState, optional
             Continue from this state (e.g. another run's ``Result.final``).
         actuator_params : numpy.ndarray, optional
             The actuator model's parameters (default its own :meth:`Actuator.params`).
+        path : str, optional
+            Deprecated: the former name of ``engine`` (``"symbolic"``, ``"stepping"``
+            and the engine names still read).
 
         Raises
         ------
         ComputationError
             The run diverged.
         """
-        use = self.path(path)
-        engine = self.engine(path, compile)
+        eng = choose(self, engine_name(engine, path), compile)
         if initial is None:  # a run from rest: nothing left over from an earlier run
             self.controller.start_run()
-        if engine in ("blas", "compiled", "modal"):
-            out = self._columns([excitations], self.initial_state(initial)[None, :],
-                                [self.N], engine)
-            col = out[0]
-            return self.result_from_records(col.records, col.final, use, engine)
-        W = self.data(excitations)
-        pa = self.actuator.params() if actuator_params is None else actuator_params
+        init = self.initial_state(initial)
         with blas_threads(1):
-            if use == "symbolic":
-                A, O = self.function(W, compile=compile, initial=initial)(self.p, pa)
-                O, final = np.array(O), np.array(A)[:, -1]
-            else:
-                O, final = self.stepping(W, initial, pa)
-        return self.result(O, final, use, engine)
-
-    def _columns(self, excitation_sets: Sequence[Sequence], init: np.ndarray,
-                 n_samples: Sequence[int], engine: str):
-        """Run columns (one per excitation set) on a matrix-form engine (``blas``,
-        ``compiled`` or ``modal``), with the disturbance entries the sets load
-        (:func:`~reatool.simulate.disturbance.step_data`)."""
-        ml = self.matrix_loop
-        W3, active = step_data(excitation_sets, self.plant, self.options, self.t0)
-        with blas_threads(1):
-            if engine == "modal":
-                return self.modal_loop.run(W3, init, n_samples, active)
-            core = self.c_loop.core if engine == "compiled" else None
-            return ml.run(W3, init, self._times(), n_samples, core, active)
+            col = eng.run_columns([excitations], init[None, :], [self.N], actuator_params)[0]
+        return self.result_from_records(col.records, col.final, eng.name)
 
     def run_batch(self, excitation_sets: Sequence[Sequence], *,
                   durations: Sequence[float] | None = None, parameters=None,
-                  path: str = "auto") -> list[Result]:
+                  engine: str = "auto", path: str | None = None) -> list[Result]:
         """Many runs of this loop in one call: one column per excitation set.
 
         Records, scaled records and parameter sets are columns of one state matrix
@@ -768,8 +637,10 @@ class ClosedLoop:
             Per column the plant's parameter values (default: this loop's); columns
             with other values run on their own matrices (the designed controller is
             the same: for model sweeps of designs that do not depend on the model).
-        path : {"auto", "symbolic", "stepping", "compiled", "modal"}
+        engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
             As :meth:`run`.
+        path : str, optional
+            Deprecated: the former name of ``engine``.
 
         Returns
         -------
@@ -782,7 +653,7 @@ class ClosedLoop:
             A column diverged (the message names the column).
         """
         out = self.run_columns(excitation_sets, durations=durations, parameters=parameters,
-                               path=path)
+                               engine=engine_name(engine, path))
         for k, r in enumerate(out):
             if isinstance(r, ComputationError):
                 raise ComputationError(f"column {k}: {r}") from None
@@ -790,14 +661,15 @@ class ClosedLoop:
 
     def run_columns(self, excitation_sets: Sequence[Sequence], *,
                     durations: Sequence[float] | None = None, parameters=None,
-                    path: str = "auto", workers: int | None = None
-                    ) -> list[Result | ComputationError]:
+                    engine: str = "auto", workers: int | None = None,
+                    path: str | None = None) -> list[Result | ComputationError]:
         """:meth:`run_batch` with a diverged column's error in its place instead of
         raised (sweeps record failed points and go on).
 
         ``workers``: threads for groups of columns with their own parameters (default:
         the machine's cores).
         """
+        engine = engine_name(engine, path)
         k = len(excitation_sets)
         if k == 0:
             return []
@@ -824,7 +696,7 @@ class ClosedLoop:
                 self.plant, self.controller, self.options, nonlinear=self.nonlinear,
                 p=P[:, cols[0]], x0=self.x0, actuator=self.actuator, t0=self.t0)
             return loop.group_results([excitation_sets[j] for j in cols],
-                                      [n_samples[j] for j in cols], path,
+                                      [n_samples[j] for j in cols], engine,
                                       calls=len(groups))
 
         items = list(groups.values())
@@ -841,35 +713,15 @@ class ClosedLoop:
         return out
 
     def group_results(self, excitation_sets: Sequence[Sequence], n_samples: Sequence[int],
-                      path: str = "auto", calls: int = 1) -> list[Result | ComputationError]:
+                      engine: str = "auto", calls: int = 1
+                      ) -> list[Result | ComputationError]:
         """Columns at this loop's parameters (see :meth:`run_columns`)."""
-        use = self.path(path)
-        engine = self.engine(path, calls=calls, columns=len(excitation_sets))
-        init = self.initial_state()
-        out: list[Result | ComputationError] = []
-        if engine in ("blas", "compiled", "modal"):
-            cols = self._columns(excitation_sets,
-                                 np.repeat(init[None, :], len(excitation_sets), axis=0),
-                                 n_samples,
-                                 engine)
-            for col in cols:
-                out.append(self._checked(lambda col=col: self.result_from_records(
-                    col.records, col.final, use, engine)))
-            return out
-        pa = self.actuator.params()
-        Ws = [self.data(ex) for ex in excitation_sets]
+        eng = choose(self, engine, calls=calls, columns=len(excitation_sets))
+        init = np.repeat(self.initial_state()[None, :], len(excitation_sets), axis=0)
         with blas_threads(1):
-            for W, n in zip(Ws, n_samples, strict=True):
-                if use == "symbolic":
-                    A, O = self.function(W)(self.p, pa)
-                    O, A = np.array(O)[:, :n], np.array(A)[:, :n]
-                    out.append(self._checked(lambda O=O, A=A: self.result(
-                        O, A[:, -1], use, engine)))
-                else:
-                    O, final = self.stepping(W, n_samples=n)
-                    out.append(self._checked(lambda O=O, final=final: self.result(
-                        O, final, use, engine)))
-        return out
+            cols = eng.run_columns(excitation_sets, init, n_samples)
+        return [self._checked(lambda col=col: self.result_from_records(
+            col.records, col.final, eng.name)) for col in cols]
 
     @staticmethod
     def _checked(make: Callable) -> Result | ComputationError:
@@ -878,8 +730,7 @@ class ClosedLoop:
         except ComputationError as exc:
             return exc
 
-    def result(self, O: np.ndarray, final: np.ndarray, path: str,
-               engine: str | None = None) -> Result:
+    def result(self, O: np.ndarray, final: np.ndarray, engine: str = "vm") -> Result:
         """The :class:`Result` of a run's records (one column per sample) and final run
         state.
 
@@ -888,12 +739,13 @@ class ClosedLoop:
         ComputationError
             The run diverged (which state or output, and when).
         """
-        return self.result_from_records(self.layout.unpack(O), final, path, engine)
+        return self.result_from_records(self.layout.unpack(O), final, engine)
 
-    def result_from_records(self, rec: dict[str, np.ndarray], final: np.ndarray, path: str,
-                            engine: str | None = None) -> Result:
+    def result_from_records(self, rec: dict[str, np.ndarray], final: np.ndarray,
+                            engine: str) -> Result:
         """The :class:`Result` of per-step records ``{name: (n_steps, size)}`` and the
-        final run state (see :meth:`result`)."""
+        final run state (see :meth:`result`): the one place where every engine's columns
+        become results (times, energies, electrical histories, the divergence check)."""
         pl, lay = self.plant, self.layout
         X, Y, U, Ew = rec["X"], rec["Y"], rec["U"], rec["Ework"]
         n = U.shape[0]  # X may be deferred (the modal engine)
@@ -901,11 +753,9 @@ class ClosedLoop:
             np.arange(n) * self.options.dt)
         state = lay.state(final)
         work = np.vstack([Ew, state.E[None, :]]) if lay.n_e else np.zeros((n + 1, 0))
-        if engine is None:
-            engine = "vm" if path != "compiled" else "compiled"
         res = Result(self.controller.name, t, X, Y, U, work, state.x, list(pl.state_names),
                      list(pl.output_names), list(pl.input_names), self.options.dt,
-                     {"path": path, "engine": engine, "sample_time": self.options.Ts,
+                     {"engine": engine, "sample_time": self.options.Ts,
                       "delay": self.options.delay}, final=state)
         self.check(res)
         res.electrical = self.actuator.histories(rec, state.a, t)

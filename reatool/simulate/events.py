@@ -123,8 +123,8 @@ def _segments(events: Sequence, plant, options: RunOptions) -> list[tuple[int, l
 
 def run_with_events(plant, controller: Controller, excitations: Sequence,
                     options: RunOptions, events: Sequence, *, nonlinear: bool = True,
-                    path: str = "auto", compile: bool = False, p=None, x0=None,
-                    actuator: Actuator | None = None) -> Result:
+                    engine: str = "auto", compile: bool = False, p=None, x0=None,
+                    actuator: Actuator | None = None, path: str | None = None) -> Result:
     """Run a designed controller through a run whose model parameters change at events.
 
     Parameters
@@ -135,7 +135,7 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
     excitations : sequence
     options : RunOptions
     events : sequence of Event, ActuatorFault, SensorFault
-    nonlinear, path, compile, p, x0
+    nonlinear, engine, compile, p, x0, path
         As :func:`reatool.simulate.simulate`.
     actuator : Actuator, optional
         The actuator model (ideal or the controller's drive rule by default; electrical
@@ -184,7 +184,7 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
                                 else act, plant.n_u, off)
         loop = ClosedLoop(plant, ctrl, opt, nonlinear=nonlinear, p=pv, x0=x0,
                           actuator=act, t0=k0 * options.Ts)
-        r = loop.run(excitations, path=path, compile=compile, initial=state)
+        r = loop.run(excitations, engine, compile, initial=state, path=path)
         parts.append(r)
         state = r.final
     first, last = parts[0], parts[-1]

@@ -68,9 +68,10 @@ def run_options(plant=None, **keys: Any) -> RunOptions:
 
 def simulate(plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
-             path: str = "auto", compile: bool = False, p=None, x0=None,
+             engine: str = "auto", compile: bool = False, p=None, x0=None,
              electrical: Mapping | None = None, actuator: Actuator | None = None,
-             events: Sequence[Event] = (), **run_keys: Any) -> Result:
+             events: Sequence[Event] = (), path: str | None = None,
+             **run_keys: Any) -> Result:
     """Design a controller for a run and run it in closed loop.
 
     Parameters
@@ -88,10 +89,11 @@ def simulate(plant, controller: Controller, excitations: Any,
         ``substeps``, ``energy``; quantity strings or SI numbers).
     nonlinear : bool
         False: run the linearised plant.
-    path : {"auto", "symbolic", "stepping"}
-        Engine path (see :meth:`ClosedLoop.path`).
+    engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
+        The engine the run takes (:meth:`ClosedLoop.run`; ``auto``: the fastest the
+        loop admits by its estimate).
     compile : bool
-        JIT-compile the symbolic run.
+        ``auto``: take a compiled engine.
     p, x0 : array-like, optional
         Parameter values and initial state.
     electrical : mapping, optional
@@ -103,6 +105,8 @@ def simulate(plant, controller: Controller, excitations: Any,
     events : sequence of Event
         Model-parameter changes during the run (:mod:`reatool.simulate.events`); the
         controller is designed for the building before the first.
+    path : str, optional
+        Deprecated: the former name of ``engine``.
 
     Returns
     -------
@@ -137,12 +141,13 @@ def simulate(plant, controller: Controller, excitations: Any,
             raise InputError("give either electrical models or an actuator model")
         actuator = ElectricalActuators(plant, electrical, options.dt)
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
-                       symbolic=controller.symbolic and path != "stepping")
+                       symbolic=controller.symbolic
+                       and (path or engine) not in ("stepping", "blas"))
     design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
     if events:
         return run_with_events(plant, controller, excitations, options, events,
-                               nonlinear=nonlinear, path=path, compile=compile, p=p, x0=x0,
-                               actuator=actuator)
+                               nonlinear=nonlinear, engine=engine, compile=compile, p=p,
+                               x0=x0, actuator=actuator, path=path)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p, x0=x0,
                       actuator=actuator)
-    return loop.run(excitations, path=path, compile=compile)
+    return loop.run(excitations, engine, compile, path=path)

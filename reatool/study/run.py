@@ -109,18 +109,20 @@ class StudyRun:
         return out
 
 
-def run_controller(study: Study, controller: Controller, *, path: str = "auto",
-                   compile: bool = False) -> StudyRun:
+def run_controller(study: Study, controller: Controller, *, engine: str = "auto",
+                   compile: bool = False, path: str | None = None) -> StudyRun:
     """Design and run one controller under the study's excitations.
 
     Parameters
     ----------
     study : Study
     controller : Controller
-    path : {"auto", "symbolic", "stepping"}
-        Engine path (see :func:`reatool.simulate.closed_loop.simulate`).
+    engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
+        The engine (see :func:`reatool.simulate.simulate`).
     compile : bool
-        JIT-compile the symbolic run.
+        ``auto``: take a compiled engine.
+    path : str, optional
+        Deprecated: the former name of ``engine``.
 
     Raises
     ------
@@ -133,7 +135,8 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
     coupled = settings is not None and settings.coupled
     try:
         result = simulate(study.plant, controller, study.excitations, study.options,
-                          nonlinear=study.nonlinear, path=path, compile=compile,
+                          nonlinear=study.nonlinear, engine=engine, compile=compile,
+                          path=path,
                           electrical=settings.models() if coupled else None,
                           events=getattr(study, "events", ()))
         histories = result.electrical or None
@@ -217,8 +220,9 @@ class StudyFailure:
         return {"controller": self.controller, "reason": self.reason}
 
 
-def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: str = "auto",
-              compile: bool = False, keep_going: bool = False
+def run_study(study: Study, *, controllers: Sequence[str] | None = None,
+              engine: str = "auto", compile: bool = False, keep_going: bool = False,
+              path: str | None = None
               ) -> list[StudyRun] | tuple[list[StudyRun], list[StudyFailure]]:
     """Run the study's controllers (all, or those named) in file order.
 
@@ -227,7 +231,7 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
     study : Study
     controllers : sequence of str, optional
         Names of the controllers to run (default: all).
-    path, compile
+    engine, compile, path
         See :func:`run_controller`.
     keep_going : bool
         Go on after a controller whose design or run fails (a
@@ -260,11 +264,13 @@ def run_study(study: Study, *, controllers: Sequence[str] | None = None, path: s
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]
     if not keep_going:
-        return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+        return [run_controller(study, c, engine=engine, compile=compile, path=path)
+                for c in chosen]
     runs, failures = [], []
     for c in chosen:
         try:
-            runs.append(run_controller(study, c, path=path, compile=compile))
+            runs.append(run_controller(study, c, engine=engine, compile=compile,
+                                       path=path))
         except ComputationError as exc:
             failures.append(StudyFailure(c.name, str(exc)))
     return runs, failures
