@@ -54,14 +54,17 @@ from reatool.excitation import Wind  # noqa: E402
 from reatool.excitation.synthetic import kanai_tajimi  # noqa: E402
 from reatool.model import model_from_dict  # noqa: E402
 from reatool.numerics import blas_threads, zoh  # noqa: E402
-from reatool.simulate import ClosedLoop, design  # noqa: E402
-from reatool.simulate.batch import batch_state_feedback  # noqa: E402
-from reatool.simulate.disturbance import sample_data  # noqa: E402
-from reatool.simulate.engine import (  # noqa: E402
+from reatool.simulate import (  # noqa: E402
+    ClosedLoop,
+    batch_state_feedback,  # noqa: E402
+    design,
+)
+from reatool.simulate._matrix_loop import (  # noqa: E402
     active_entries,
     compact_w3,
     step_disturbance,
 )
+from reatool.simulate.disturbance import sample_data  # noqa: E402
 from reatool.simulate.options import RunOptions  # noqa: E402
 
 LINES: list[str] = []

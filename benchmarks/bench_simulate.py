@@ -34,10 +34,9 @@ from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
 from reatool.numerics import blas_threads, zoh_quadratic
-from reatool.simulate import ClosedLoop, design
-from reatool.simulate.batch import batch_state_feedback
+from reatool.simulate import ClosedLoop, batch_state_feedback, design
+from reatool.simulate._matrix_loop import step_disturbance
 from reatool.simulate.disturbance import sample_data
-from reatool.simulate.engine import step_disturbance
 from reatool.simulate.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,9 +17,10 @@ from reatool import numerics
 from reatool.control.basic import Passive, StateFeedback
 from reatool.control.lqr import LQRController
 from reatool.errors import ComputationError
-from reatool.simulate import ClosedLoop, design, modal
+from reatool.simulate import ClosedLoop, design
+from reatool.simulate import _modal as modal
+from reatool.simulate._modal import affine_law, modal_form
 from reatool.simulate.disturbance import step_data
-from reatool.simulate.modal import affine_law, modal_form
 from reatool.simulate.options import RunOptions
 
 

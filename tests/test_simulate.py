@@ -17,7 +17,8 @@ from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import batch, simulate
+from reatool.simulate import _batch as batch
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -172,13 +173,11 @@ def test_bad_run_options(kw, key):
 
 
 def test_batch_equals_single_runs():
-    from reatool.simulate.batch import batch_state_feedback
-
     plant = sdof(False)
     K0 = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])[0]
     gains = np.array([K0, 0.7 * K0, 1.3 * K0])
     opt = RunOptions(20.0, 0.01, 0.01, force_limit=15 * KIP, energy=False)
-    bm = batch_state_feedback(plant, gains, [wind()], opt)
+    bm = batch.batch_state_feedback(plant, gains, [wind()], opt)
     for b in range(3):
         r = simulate(plant, StateFeedback(gains[b:b + 1]), [wind()], opt)
         np.testing.assert_allclose(bm.peak[b], np.abs(r.y).max(axis=0), rtol=1e-9, atol=1e-12)

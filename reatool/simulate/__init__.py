@@ -2,8 +2,10 @@
 
 - :func:`simulate`: design a controller for a run and run it (one call);
 - :func:`design`, :func:`design_context`: the design before a run;
-- :class:`ClosedLoop`: the run engine (one sample laid out by :class:`RunLayout`, the
-  symbolic and stepping paths, the differentiable run);
+- :class:`ClosedLoop`: the closed loop (one sample laid out by :class:`RunLayout`, run
+  on one of the :data:`ENGINES`, the differentiable run);
+- :func:`batch_state_feedback`: many linear state-feedback gain sets in one batch (peaks,
+  RMS and actuator energies, :class:`BatchMetrics`);
 - actuator models: :class:`Actuator` (ideal), :class:`DriveRule`,
   :class:`ElectricalActuators`;
 - :class:`RunOptions`, :class:`Result`, :class:`RunState`.
@@ -17,15 +19,16 @@ Examples
 >>> plant = rt.build_plant(rt.load_model("models/sdof_tmd.toml"))
 >>> res = rt.simulate(plant, rt.passive(plant), rt.Wind("9.75 kip", "1 rad/s"),
 ...                   duration="20 s", dt="0.01 s")
->>> len(res.t), res.info["engine"] in rt.simulate.closed_loop.ENGINES   # steps of 10 ms
+>>> len(res.t), res.info["engine"] in rt.simulate.ENGINES   # steps of 10 ms
 (2000, True)
 """
 
 import sys
 import types
 
+from reatool.simulate._batch import BatchMetrics, batch_state_feedback
 from reatool.simulate.actuator import Actuator, DriveRule
-from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.closed_loop import ENGINES, ClosedLoop
 from reatool.simulate.design import design, design_context
 from reatool.simulate.electrical import ElectricalActuators, ElectricalHistory
 from reatool.simulate.events import Event, run_with_events
@@ -37,7 +40,7 @@ from reatool.simulate.run import run_options, simulate
 __all__ = ["simulate", "design", "design_context", "ClosedLoop", "Actuator", "DriveRule",
            "ElectricalActuators", "ElectricalHistory", "Event", "run_with_events",
            "RunLayout", "RunState", "BLOWUP", "RunOptions", "Result", "FLOW_NAMES",
-           "run_options"]
+           "run_options", "ENGINES", "batch_state_feedback", "BatchMetrics"]
 
 
 class _CallablePackage(types.ModuleType):

@@ -2,7 +2,7 @@
 
 Every engine takes columns — per column the excitations acting together, the run state
 it starts from and the samples it runs — and returns per column its records
-(:class:`~reatool.simulate.engine.ColumnRun`): the states, outputs, inputs and energy
+(:class:`~reatool.simulate._matrix_loop.ColumnRun`): the states, outputs, inputs and energy
 flows of every step and the run state after its last sample.  The loop
 (:class:`~reatool.simulate.closed_loop.ClosedLoop`) turns those into results in one
 place (:meth:`~reatool.simulate.closed_loop.ClosedLoop.result_from_records`: times,
@@ -19,13 +19,13 @@ Engines (``Result.info["engine"]``, :data:`ENGINES`):
     The whole-run Function compiled by the system C compiler.
 ``blas``
     The loop with the plant part in matrix form, many columns at once, the products by
-    numpy/BLAS (:class:`~reatool.simulate.engine.MatrixLoop`).
+    numpy/BLAS (:class:`~reatool.simulate._matrix_loop.MatrixLoop`).
 ``compiled``
     That loop as C with the controller's generated code
-    (:class:`~reatool.simulate.cloop.CLoop`).
+    (:class:`~reatool.simulate._cloop.CLoop`).
 ``modal``
     A linear loop under an affine command stepped mode by mode
-    (:class:`~reatool.simulate.modal.ModalLoop`).
+    (:class:`~reatool.simulate._modal.ModalLoop`).
 
 ``engine="auto"`` takes, among the engines the loop admits (:func:`candidates`), the one
 with the least estimated time (:meth:`Engine.cost`).
@@ -39,8 +39,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from reatool.numerics import compiler_available
+from reatool.simulate._matrix_loop import EXPAND_STATES, ColumnRun
 from reatool.simulate.disturbance import step_data
-from reatool.simulate.engine import EXPAND_STATES, ColumnRun
 from reatool.simulate.layout import BLOWUP
 
 __all__ = ["ENGINES", "MODAL_STATES", "Engine", "candidates", "choose"]
@@ -50,7 +50,7 @@ ENGINES = ("vm", "jit", "blas", "compiled", "modal")
 
 MODAL_STATES = EXPAND_STATES
 """Above this many states ``auto`` may choose the ``modal`` engine (below, the stepping
-engines give the symbolic graph's bits: :data:`~reatool.simulate.engine.EXPAND_STATES`)."""
+engines give the symbolic graph's bits: :data:`~reatool.simulate._matrix_loop.EXPAND_STATES`)."""
 
 _OLD_PATHS = ("symbolic", "stepping")
 """The former ``path`` values that are not engine names (``auto``, ``compiled`` and

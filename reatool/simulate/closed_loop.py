@@ -16,13 +16,13 @@ The run state between samples and the per-step records are laid out by one
 its ``mapaccum`` over the samples — one Function, batchable with ``map`` and
 differentiable with respect to the parameters (:meth:`ClosedLoop.function`,
 :meth:`ClosedLoop.differentiable_function`).  A linear plant enters that graph as
-constant matrices (one matrix–vector product per step, :mod:`~reatool.simulate.matrices`),
+constant matrices (one matrix–vector product per step, :mod:`~reatool.simulate._matrices`),
 expanded into scalar operations only for small models.  *stepping*: a Python loop over
 the samples that evaluates the controller (MPC, Python callables; :meth:`ClosedLoop.
 stepping`); where the plant part has a matrix form it is stepped with numpy (BLAS) for
-many columns at once (:mod:`~reatool.simulate.engine`), else its sample Function is
+many columns at once (:mod:`~reatool.simulate._matrix_loop`), else its sample Function is
 called.  *compiled*: that matrix-form loop as C, with the controller's generated code
-(:mod:`~reatool.simulate.cloop`).  All paths use the same arithmetic and agree to
+(:mod:`~reatool.simulate._cloop`).  All paths use the same arithmetic and agree to
 round-off.  :meth:`ClosedLoop.run` chooses the path and engine by the size of the
 problem (:meth:`ClosedLoop.engine`), :meth:`ClosedLoop.run_batch` runs many columns
 (records, parameter sets) in one call.
@@ -42,15 +42,15 @@ from reatool.control.base import Controller
 from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
 from reatool.numerics import blas_threads, compile_function
+from reatool.simulate._cloop import CLoop
 from reatool.simulate._engines import ENGINES, candidates, choose, engine_name
+from reatool.simulate._matrices import LoopMatrices, loop_matrices
+from reatool.simulate._matrix_loop import EXPAND_STATES, MatrixLoop
+from reatool.simulate._modal import ModalLoop
 from reatool.simulate.actuator import Actuator, actuator_for
-from reatool.simulate.cloop import CLoop
 from reatool.simulate.diagnosis import divergence_hint
 from reatool.simulate.disturbance import sample_data
-from reatool.simulate.engine import EXPAND_STATES, MatrixLoop
 from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
-from reatool.simulate.matrices import LoopMatrices, loop_matrices
-from reatool.simulate.modal import ModalLoop
 from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.simulate.rows import RowCall
@@ -146,7 +146,7 @@ class ClosedLoop:
 
     @cached_property
     def matrices(self) -> LoopMatrices | None:
-        """The plant part in matrix form (:func:`reatool.simulate.matrices.loop_matrices`),
+        """The plant part in matrix form (:func:`reatool.simulate._matrices.loop_matrices`),
         or None: an actuator model other than the ideal one, a continuous drive rule, or a
         plant without one."""
         if type(self.actuator) is not Actuator:
@@ -522,14 +522,14 @@ class ClosedLoop:
     @property
     def modal_possible(self) -> bool:
         """Whether the loop's structure admits the ``modal`` engine: a symbolic
-        controller and :meth:`ModalLoop.admits <reatool.simulate.modal.ModalLoop.admits>`
+        controller and :meth:`ModalLoop.admits <reatool.simulate._modal.ModalLoop.admits>`
         (whether the command is affine and the modes well conditioned is
         :attr:`modal_loop`'s to find)."""
         return self.controller.symbolic and ModalLoop.admits(self.matrices, self.layout)
 
     @cached_property
     def modal_loop(self) -> ModalLoop | None:
-        """The loop in modal coordinates (:class:`~reatool.simulate.modal.ModalLoop`), or
+        """The loop in modal coordinates (:class:`~reatool.simulate._modal.ModalLoop`), or
         None where it has none."""
         if not self.modal_possible:
             return None
@@ -537,13 +537,13 @@ class ClosedLoop:
 
     @cached_property
     def c_loop(self) -> CLoop:
-        """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulate.cloop.
+        """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulate._cloop.
         CLoop`; compiled when first used, cached by its source)."""
         return CLoop(self.matrix_loop, self.control)
 
     @cached_property
     def matrix_loop(self) -> MatrixLoop:
-        """The matrix-form engine of this loop (:class:`~reatool.simulate.engine.
+        """The matrix-form engine of this loop (:class:`~reatool.simulate._matrix_loop.
         MatrixLoop`) with the controller evaluated on every column."""
         offsets = [self.offset(j) for j in range(self.n_sub)]
         if self.controller.symbolic:

@@ -18,7 +18,7 @@ whose structure does not fit (a nonlinear element that is not Bouc–Wen) has no
 form (:func:`loop_matrices` returns None) and runs on the symbolic graph.
 
 :class:`LoopMatrices` evaluates these pieces on many rows at once (one row per step and
-column): the engines (:mod:`reatool.simulate.engine`) step the state and compute outputs
+column): the engines (:mod:`reatool.simulate._matrix_loop`) step the state and compute outputs
 and energies after the loop as matrix–matrix products.
 """
 
@@ -394,7 +394,7 @@ class LoopMatrices:
         ``exact``: ``W1 w3`` (rows of length n_x); ``rk4``: ``H w`` at the step's start,
         middle and end (rows of length 3 n_x).  ``W3``: rows of ``w3`` (leading axes
         kept), all entries of ``w`` or, given ``active``, only those (compact rows of
-        length 3 n_a, :func:`reatool.simulate.engine.compact_w3`; the others are zero
+        length 3 n_a, :func:`reatool.simulate._matrix_loop.compact_w3`; the others are zero
         and skipped — a ground motion leaves every wind force zero).
         """
         M = self.forcing_matrix(active)

@@ -1,7 +1,7 @@
 """Linear closed loops in modal coordinates: the ``modal`` engine.
 
 A loop whose plant steps exactly (``x⁺ = P1 x + U1 u + W1 w3``,
-:class:`~reatool.simulate.matrices.LoopMatrices`) under a command that is affine in the
+:class:`~reatool.simulate._matrices.LoopMatrices`) under a command that is affine in the
 state and the disturbance (``u = Kx x + Kw w + u0``: state feedback, LQR, proportional
 feedback and feedforward without limits), with no controller state, no delay and one
 integration step per sample, is the linear recurrence
@@ -35,10 +35,10 @@ import numpy as np
 import scipy.linalg as sl
 
 from reatool.numerics import c_source, load_compiled
-from reatool.simulate.cloop import FLAGS, FORCING_IN_LOOP
-from reatool.simulate.engine import ColumnRun, column_energy, column_outputs
+from reatool.simulate._cloop import FLAGS, FORCING_IN_LOOP
+from reatool.simulate._matrices import LoopMatrices, OutputMap, agrees
+from reatool.simulate._matrix_loop import ColumnRun, column_energy, column_outputs
 from reatool.simulate.layout import BLOWUP, RunLayout
-from reatool.simulate.matrices import LoopMatrices, OutputMap, agrees
 from reatool.simulate.result import DeferredOutputs
 
 __all__ = ["AffineLaw", "MAX_CONDITION", "ModalForm", "ModalLoop", "affine_law",
@@ -217,7 +217,7 @@ class ModalLoop:
 
     def run(self, W3: np.ndarray, init: np.ndarray, n_samples, active: np.ndarray
             ) -> list[ColumnRun]:
-        """Run every column (arguments as :meth:`~reatool.simulate.engine.MatrixLoop.run`:
+        """Run every column (arguments as :meth:`~reatool.simulate._matrix_loop.MatrixLoop.run`:
         ``W3`` compact, holding the entries ``active``; one step per sample).
 
         The call steps every column for its inputs, its final state and the bound on its
