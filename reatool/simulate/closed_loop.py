@@ -10,22 +10,16 @@ One controller sample (``Ts = n_sub·dt``) is the unit of every run:
    model (:mod:`reatool.simulate.actuator`), which applies it and integrates the plant.
 
 The run state between samples and the per-step records are laid out by one
-:class:`~reatool.simulate.layout.RunLayout`.  Two engine paths share that one sample:
-
-*symbolic*: the controller is written in CasADi, the sample is one Function and the run
-its ``mapaccum`` over the samples — one Function, batchable with ``map`` and
-differentiable with respect to the parameters (:meth:`ClosedLoop.function`,
-:meth:`ClosedLoop.differentiable_function`).  A linear plant enters that graph as
-constant matrices (one matrix–vector product per step, :mod:`~reatool.simulate._matrices`),
-expanded into scalar operations only for small models.  *stepping*: a Python loop over
-the samples that evaluates the controller (MPC, Python callables; :meth:`ClosedLoop.
-stepping`); where the plant part has a matrix form it is stepped with numpy (BLAS) for
-many columns at once (:mod:`~reatool.simulate._matrix_loop`), else its sample Function is
-called.  *compiled*: that matrix-form loop as C, with the controller's generated code
-(:mod:`~reatool.simulate._cloop`).  All paths use the same arithmetic and agree to
-round-off.  :meth:`ClosedLoop.run` chooses the path and engine by the size of the
-problem (:meth:`ClosedLoop.engine`), :meth:`ClosedLoop.run_batch` runs many columns
-(records, parameter sets) in one call.
+:class:`~reatool.simulate.layout.RunLayout`; the symbolic pieces of the sample are built
+by :mod:`reatool.simulate._sample`.  The loop runs on one of the engines of
+:mod:`reatool.simulate._engines` (:data:`ENGINES`: the whole run as one CasADi Function,
+``vm``/``jit``, batchable with ``map`` and differentiable with respect to the parameters,
+:meth:`ClosedLoop.function`, :meth:`ClosedLoop.differentiable_function`; the matrix-form
+loop on numpy, ``blas``, or as C, ``compiled``; the modal loop, ``modal``), chosen by
+``engine=`` (``auto``: the least estimated time among those the loop admits).  Every
+engine returns its columns' records to :meth:`ClosedLoop.result_from_records`, the one
+place that builds results; all engines agree to round-off.  :meth:`ClosedLoop.run` runs
+one column, :meth:`ClosedLoop.run_batch` many (records, parameter sets) in one call.
 """
 
 from __future__ import annotations
@@ -45,8 +39,9 @@ from reatool.numerics import blas_threads, compile_function
 from reatool.simulate._cloop import CLoop
 from reatool.simulate._engines import ENGINES, candidates, choose, engine_name
 from reatool.simulate._matrices import LoopMatrices, loop_matrices
-from reatool.simulate._matrix_loop import EXPAND_STATES, MatrixLoop
+from reatool.simulate._matrix_loop import MatrixLoop
 from reatool.simulate._modal import ModalLoop
+from reatool.simulate._sample import limits, plant_sample, sample_function
 from reatool.simulate.actuator import Actuator, actuator_for
 from reatool.simulate.diagnosis import divergence_hint
 from reatool.simulate.disturbance import sample_data
@@ -56,7 +51,6 @@ from reatool.simulate.result import Result
 from reatool.simulate.rows import RowCall
 from reatool.simulate.step import (
     N_FLOWS,
-    flow_terms,
     linear_view,
     parametric_step,
     step_function,
@@ -159,104 +153,11 @@ class ClosedLoop:
         """Which delay-line entry (0: this sample's command) acts in sub-step ``j``."""
         return -((j - self.D) // self.n_sub)
 
-    def _steps(self, x, E, a, buf, Wk, p, pa, step, *extra, outputs=None):
-        """The ``n_sub`` integration steps of one sample with the delayed, held input.
-
-        ``outputs(x, u, w, p)``: the outputs of a step (default the plant's ``h``).
-        Returns the state, flows and actuator state after the sample and the per-step
-        records ``{name: [column per step]}``.
-        """
-        h = self.model_plant.h if outputs is None else outputs
-        nu, nw = self.plant.n_u, self.plant.n_w
-        rec = {name: [] for name, _ in self.layout.records}
-        act = self.actuator
-        for j in range(self.n_sub):
-            o = self.offset(j)
-            uj = buf[o * nu:(o + 1) * nu]
-            w3 = Wk[2 * j * nw:(2 * j + 3) * nw]
-            rec["X"].append(x)
-            rec["Ework"].append(E)
-
-            def integrate(u, x=x, w3=w3):
-                return step(x, u, w3, p, *extra)
-
-            ua, x, flows, a, extra_rec = act.apply(uj, x, a, params=pa, p=p, w3=w3,
-                                                   integrate=integrate)
-            rec["Y"].append(h(rec["X"][-1], ua, w3[:nw], p))
-            rec["U"].append(ua)
-            for (name, _), col in zip(act.records, extra_rec, strict=True):
-                rec[name].append(col)
-            E = E + flows
-        return x, E, a, rec
-
     @cached_property
     def plant_sample(self) -> ca.Function:
         """The plant part of one sample ``(x, buf, W, p, E, a, pa) -> (x_next, E_next,
-        a_next, records)``: the integration steps with the delayed, held input.
-
-        With a matrix form of an exact step, built from its constant matrices (MX;
-        expanded into scalar operations up to :data:`EXPAND_STATES` states).
-        """
-        pl, nw, n_sub = self.model_plant, self.plant.n_w, self.n_sub
-        lay = self.layout
-        mats = self.matrices
-        matrix = mats is not None and mats.kind == "exact"
-        S = ca.MX if matrix else ca.SX
-        x = S.sym("x", pl.n_x)
-        buf = S.sym("buf", lay.n_buf)
-        Wk = S.sym("W", nw * (2 * n_sub + 1))
-        p = S.sym("p", pl.n_p)
-        E = S.sym("E", lay.n_e)
-        a = S.sym("a", lay.n_a)
-        pa = S.sym("pa", self.actuator.params().size)
-        if matrix:
-            x1, E1, a1, rec = self._steps(x, E, a, buf, Wk, p, pa, self._matrix_step(mats),
-                                          outputs=self._matrix_outputs(mats))
-        else:
-            x1, E1, a1, rec = self._steps(x, E, a, buf, Wk, p, pa, self.step)
-        f = ca.Function("plant_sample", [x, buf, Wk, p, E, a, pa],
-                        [x1, E1, a1, lay.record_column(rec)],
-                        ["x", "buf", "W", "p", "E", "a", "pa"],
-                        ["x_next", "E_next", "a_next", "records"])
-        return f.expand() if matrix and pl.n_x <= EXPAND_STATES else f
-
-    def _matrix_step(self, mats: LoopMatrices) -> Callable:
-        """The exact step with its constant matrices: ``(x, u, w3, p) -> (x_next, flows)``
-        (MX), the flows by Simpson's rule as :func:`~reatool.simulate.step.step_function`."""
-        DM, nw, dt = ca.DM, self.plant.n_w, self.options.dt
-        P1, U1, W1, Pm, Um, Wm = (DM(m) for m in (mats.P1, mats.U1, mats.W1, mats.Pm,
-                                                   mats.Um, mats.Wm))
-        energy = self.layout.n_e > 0
-        pl = self.model_plant
-
-        def step(x, u, w3, p):
-            x1 = ca.mtimes(P1, x) + ca.mtimes(U1, u) + ca.mtimes(W1, w3)
-            if not energy:
-                return x1, ca.MX(0, 1)
-            xm = ca.mtimes(Pm, x) + ca.mtimes(Um, u) + ca.mtimes(Wm, w3)
-            wa, wm, wb = w3[:nw], w3[nw:2 * nw], w3[2 * nw:]
-            e = dt / 6 * (flow_terms(pl, x, u, wa, p) + 4 * flow_terms(pl, xm, u, wm, p)
-                          + flow_terms(pl, x1, u, wb, p))
-            return x1, e
-
-        return step
-
-    def _matrix_outputs(self, mats: LoopMatrices) -> Callable:
-        """``(x, u, w, p) -> y`` with the constant output matrices (MX); the products of
-        two linear rows as products, other rows that are not linear from the plant's own
-        expressions."""
-        om = mats.outputs
-        C, D, Dw = ca.DM(om.C), ca.DM(om.D), ca.DM(om.Dw)
-
-        def outputs(x, u, w, p):
-            y = ca.mtimes(C, x) + ca.mtimes(D, u) + ca.mtimes(Dw, w)
-            for r, a, b in om.products:
-                y[r] = y[a] * y[b]
-            if om.rows:
-                y[om.rows] = om.h_rows(x, u, w, p)
-            return y
-
-        return outputs
+        a_next, records)`` (:func:`reatool.simulate._sample.plant_sample`)."""
+        return plant_sample(self)
 
     @cached_property
     def limit(self) -> ca.Function:
@@ -264,20 +165,7 @@ class ClosedLoop:
         u = ca.SX.sym("u", self.plant.n_u)
         x = ca.SX.sym("x", self.model_plant.n_x)
         p = ca.SX.sym("p", self.plant.n_p)
-        return ca.Function("limit", [u, x, p], [self._limits(u, x, p)])
-
-    def _limits(self, u, x, p):
-        opt = self.options
-        if opt.force_limit is not None:
-            u = ca.fmin(ca.fmax(u, -opt.force_limit), opt.force_limit)
-        if opt.power_limit is not None:
-            pl = self.plant
-            power = ca.vertcat(*[pl.h(x, u, ca.DM.zeros(pl.n_w), p)[pl.output_index(
-                f"{name.split('.')[0]}.power")] for name in pl.input_names])
-            g = ca.diag(ca.jacobian(power, u))  # power = u·g(x): stroke velocity (× n)
-            lim = opt.power_limit / ca.fmax(ca.fabs(g), 1e-12)
-            u = ca.fmin(ca.fmax(u, -lim), lim)
-        return u
+        return ca.Function("limit", [u, x, p], [limits(self, u, x, p)])
 
     def law_function(self, law: Callable | None = None, n_theta: int = 0) -> ca.Function:
         """The controller's sample law as a Function ``(x, w, z, t, theta) -> (u, z_next)``
@@ -330,39 +218,7 @@ class ClosedLoop:
         t = np.arange(self.N) * self.options.Ts
         return t + self.t0 if self.t0 else t
 
-    # --- symbolic path -------------------------------------------------------------
-    def _sample(self, law_f: ca.Function, step, n_d: int, n_theta: int,
-                outputs: Sequence[int] | None) -> ca.Function:
-        """One sample ``(acc, W, t, p[, pa][, D][, theta]) -> (acc_next, records)``; the
-        inputs in brackets only where they are not empty (empty inputs make CasADi's
-        ``mapaccum`` slower to build and its generated code warn)."""
-        lay, pl, nu = self.layout, self.plant, self.plant.n_u
-        # the plant's sample may keep its matrix products (MX): then so does this one
-        S = ca.MX if step is None and not self.plant_sample.is_a("SXFunction") else ca.SX
-        acc = S.sym("acc", lay.size)
-        Wk = S.sym("W", pl.n_w * (2 * self.n_sub + 1))
-        tk = S.sym("t")
-        p = S.sym("p", pl.n_p)
-        pa = S.sym("pa", self.actuator.params().size)
-        Dk = S.sym("D", n_d)
-        th = S.sym("theta", n_theta)
-        b = lay.split(acc)
-        u_cmd, z_next = law_f(b["x"], Wk[:pl.n_w], b["z"], tk, th)
-        u_cmd = self.limit(u_cmd, b["x"], p)
-        nb = lay.n_buf
-        buf = ca.vertcat(u_cmd, b["buf"][:nb - nu]) if nb > nu else u_cmd
-        if step is None:
-            x1, E1, a1, out = self.plant_sample(b["x"], buf, Wk, p, b["E"], b["a"], pa)
-        else:
-            x1, E1, a1, rec = self._steps(b["x"], b["E"], b["a"], buf, Wk, p, pa, step, Dk)
-            if outputs is None:
-                out = lay.record_column(rec)
-            else:
-                out = ca.vec(ca.horzcat(*rec["Y"])[list(outputs), :])
-        inputs = [acc, Wk, tk, p] + [v for v in (pa, Dk, th) if v.numel()]
-        f = ca.Function("sample", inputs, [lay.pack(x1, z_next, buf, E1, a1), out])
-        return f.expand() if S is ca.MX and lay.n_x <= EXPAND_STATES else f
-
+    # --- the whole run as one Function (the vm and jit engines) ------------------------
     def function(self, W: np.ndarray, compile: bool = False,
                  initial: RunState | np.ndarray | None = None) -> ca.Function:
         """The whole run as one Function ``run(p, pa) -> (acc, out)``.
@@ -386,7 +242,7 @@ class ClosedLoop:
         """
         if not self.controller.symbolic:
             raise ValueError(f"controller {self.controller.name!r} is not symbolic")
-        sample = self._sample(self.law_function(), None, 0, 0, None)
+        sample = sample_function(self, self.law_function(), None, 0, 0, None)
         run = sample.mapaccum("run", self.N)
         P = ca.MX.sym("p", self.plant.n_p)
         PA = ca.MX.sym("pa", self.actuator.params().size)
@@ -443,7 +299,7 @@ class ClosedLoop:
         opt = self.options
         step, n_d, d_of_p = parametric_step(self.plant, self.model_plant, opt.dt, opt.method,
                                             opt.substeps, opt.energy)
-        sample = self._sample(self.law_function(law, n_theta), step, n_d, n_theta, outputs)
+        sample = sample_function(self, self.law_function(law, n_theta), step, n_d, n_theta, outputs)
         run = sample.mapaccum("run", self.N, [0], [0],
                               {} if base is None else {"base": int(base)})
         P = ca.MX.sym("p", self.plant.n_p)
@@ -480,7 +336,7 @@ class ClosedLoop:
             Y = np.reshape(O, (len(rows), M), order="F")
         return Y[rows.index(output), :]
 
-    # --- stepping path ----------------------------------------------------------------
+    # --- the command, and the loops the other engines step ------------------------------
     def command(self, law: ca.Function | None, x, w, z, t):
         """One controller sample evaluated from Python, with the limits applied.
 
