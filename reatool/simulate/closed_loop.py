@@ -80,6 +80,9 @@ class ClosedLoop:
         The actuator model (default: ideal, or the controller's continuous drive rule).
     t0 : float
         Time of the first sample [s] (a run continued from another one).
+    linearization : LinearPlant, optional
+        :func:`reatool.dynamics.linearize` of the plant at ``p``, where the caller has it
+        (default: taken here).
 
     Examples
     --------
@@ -95,7 +98,7 @@ class ClosedLoop:
 
     def __init__(self, plant, controller: Controller, options: RunOptions, *,
                  nonlinear: bool = True, p=None, x0=None, actuator: Actuator | None = None,
-                 t0: float = 0.0):
+                 t0: float = 0.0, linearization=None):
         if not getattr(controller, "designed", True):
             raise ValueError(f"controller {controller.name!r} is not designed; design it "
                              "first (reatool.simulate.design) or use reatool.simulate")
@@ -104,7 +107,8 @@ class ClosedLoop:
         self.controller = controller
         self.t0 = float(t0)
         self.p = np.asarray(plant.p0 if p is None else p, float)
-        self.lin = linearize(plant, p=self.p)  # the exact discretisation uses these values
+        # the exact discretisation uses these values (the run's design may hand them over)
+        self.lin = linearize(plant, p=self.p) if linearization is None else linearization
         self.nonlinear = bool(nonlinear)
         self.linear = uses_linear_model(plant, nonlinear, opt.method)
         lossy = plant.screw_losses(self.p)

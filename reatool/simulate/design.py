@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext
-from reatool.dynamics import linearize, mechanical
+from reatool.dynamics import LinearPlant, linearize, mechanical
 from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.disturbance import disturbance_preview
@@ -28,7 +28,8 @@ __all__ = ["design_context", "design"]
 
 
 def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
-                   nonlinear: bool = True, p=None) -> DesignContext:
+                   nonlinear: bool = True, p=None,
+                   linearization: LinearPlant | None = None) -> DesignContext:
     """What a controller may use for its design before a run.
 
     Parameters
@@ -42,6 +43,9 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
         The run's model (trial runs use the same by default).
     p : array-like, optional
         Parameter values (default ``plant.p0``): the linearisation is taken there.
+    linearization : LinearPlant, optional
+        :func:`reatool.dynamics.linearize` of the plant at ``p`` where the caller has it
+        (the run's loop takes the same).
 
     Returns
     -------
@@ -60,14 +64,16 @@ def design_context(plant, options: RunOptions, excitations: Sequence = (), *,
         controller.design(ctx)
         return ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv).run(excitations)
 
-    return DesignContext(plant=plant, linear=mechanical(linearize(plant, p=pv)),
+    lin = linearize(plant, p=pv) if linearization is None else linearization
+    return DesignContext(plant=plant, linear=mechanical(lin),
                          sample_time=options.Ts, dt=options.dt, delay=options.delay,
                          extra={"disturbance": disturbance_preview(excitations, plant)},
                          trial_run=trial_run)
 
 
 def design(controller: Controller, plant, options: RunOptions, excitations: Sequence = (),
-           *, nonlinear: bool = True, p=None) -> Controller:
+           *, nonlinear: bool = True, p=None,
+           linearization: LinearPlant | None = None) -> Controller:
     """Design a controller for a run (see :func:`design_context`) and return it.
 
     Examples
@@ -75,7 +81,8 @@ def design(controller: Controller, plant, options: RunOptions, excitations: Sequ
     >>> import reatool as rt                                     # doctest: +SKIP
     >>> c = rt.simulate.design(rt.lqr(plant, Q=..., R=0.1), plant, options)  # doctest: +SKIP
     """
-    ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p)
+    ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p,
+                         linearization=linearization)
     with blas_threads(1):  # Riccati and eigenvalue problems of a building: one thread
         controller.design(ctx)
     return controller

@@ -6,6 +6,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from reatool.control.base import Controller
+from reatool.dynamics import linearize
 from reatool.errors import InputError
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -143,11 +144,13 @@ def simulate(plant, controller: Controller, excitations: Any,
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
                        symbolic=controller.symbolic
                        and (path or engine) not in ("stepping", "blas"))
-    design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
+    lin = linearize(plant, p=p)  # once: the design and the loop take it
+    design(controller, plant, options, excitations, nonlinear=nonlinear, p=p,
+           linearization=lin)
     if events:
         return run_with_events(plant, controller, excitations, options, events,
                                nonlinear=nonlinear, engine=engine, compile=compile, p=p,
                                x0=x0, actuator=actuator, path=path)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p, x0=x0,
-                      actuator=actuator)
+                      actuator=actuator, linearization=lin)
     return loop.run(excitations, engine, compile, path=path)
