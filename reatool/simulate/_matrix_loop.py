@@ -35,7 +35,7 @@ from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.result import DeferredOutputs
 
 __all__ = ["ColumnRun", "EXPAND_STATES", "MatrixLoop", "active_entries", "column_energy",
-           "column_outputs", "compact_w3", "expand_w3", "step_disturbance"]
+           "column_outputs", "column_run", "compact_w3", "expand_w3", "step_disturbance"]
 
 _CHUNK_VALUES = 1 << 22
 """Forcing values computed at a time (a chunk of steps × columns × states)."""
@@ -133,6 +133,44 @@ def column_energy(mats: LoopMatrices, X: np.ndarray, U: np.ndarray, W3: np.ndarr
         X1 = np.vstack([X[1:], x_final[None, :]])
         flows = mats.energy_exact(X, U, expand_w3(W3, active, mats.n_w), X1)
     return np.cumsum(np.vstack([E0[None, :], flows]), axis=0)
+
+
+def column_run(mats: LoopMatrices, layout: RunLayout, X, Y, U: np.ndarray, W3: np.ndarray,
+               active: np.ndarray, final: tuple, E0: np.ndarray, a0: np.ndarray, n: int,
+               flows: np.ndarray | None = None) -> ColumnRun:
+    """One column's :class:`ColumnRun` from a matrix-form engine's records: its energy
+    flows (:func:`column_energy`) and its run state after the last sample — the one
+    place the ``blas``, ``compiled`` and ``modal`` engines assemble a column.
+
+    Parameters
+    ----------
+    mats : LoopMatrices
+    layout : RunLayout
+    X, Y : numpy.ndarray or DeferredOutputs
+        The states and outputs of the column's steps.
+    U, W3 : numpy.ndarray
+        Its inputs and compact disturbance (the entries ``active``).
+    active : numpy.ndarray of int
+    final : tuple
+        ``(x, z, buf)`` after its last sample.
+    E0, a0 : numpy.ndarray
+        The energy counters and actuator state it started from.
+    n : int
+        The samples it ran.
+    flows : numpy.ndarray, optional
+        The RK4 steps' integrated flows.
+
+    Returns
+    -------
+    ColumnRun
+    """
+    xf, zf, buff = final
+    if layout.n_e:
+        E = column_energy(mats, X, U, W3, xf, active, E0, flows)
+    else:
+        E = np.zeros((U.shape[0] + 1, 0))
+    rec = {"X": X, "Y": Y, "U": U, "Ework": E[:-1]}
+    return ColumnRun(rec, layout.pack(xf, zf, buff, E[-1], a0), n)
 
 
 @dataclass
@@ -327,12 +365,6 @@ class MatrixLoop:
             else:
                 xf, zf, buff = finals[b]
             Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, p)
-            if lay.n_e:
-                E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b],
-                                  None if flows is None else flows[b, :m])
-            else:
-                E = np.zeros((m + 1, 0))
-            rec = {"X": Xb, "Y": Y, "U": Ub, "Ework": E[:-1]}
-            final = lay.pack(xf, zf, buff, E[-1], a0[b])
-            out.append(ColumnRun(rec, final, k))
+            out.append(column_run(mats, lay, Xb, Y, Ub, Wb, active, (xf, zf, buff), E0[b],
+                                  a0[b], k, None if flows is None else flows[b, :m]))
         return out

@@ -37,7 +37,7 @@ import scipy.linalg as sl
 from reatool.numerics import c_source, load_compiled
 from reatool.simulate._cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulate._matrices import LoopMatrices, OutputMap, agrees
-from reatool.simulate._matrix_loop import ColumnRun, column_energy, column_outputs
+from reatool.simulate._matrix_loop import ColumnRun, column_outputs, column_run
 from reatool.simulate.layout import BLOWUP, RunLayout
 from reatool.simulate.result import DeferredOutputs
 
@@ -268,13 +268,8 @@ class ModalLoop:
                     n = int(bad[0])  # engines end it (the bad state its final state)
                     xf, Xb, Ub, Wb = Xb[n], Xb[:n], Ub[:n], Wb[:n]
                 Y = column_outputs(mats.outputs, Xb, Ub, Wb, active, mats.p)
-            if lay.n_e:
-                E = column_energy(mats, Xb, Ub, Wb, xf, active, E0[b])
-            else:
-                E = np.zeros((n + 1, 0))
-            rec = {"X": Xb, "Y": Y, "U": Ub, "Ework": E[:-1]}
-            final = lay.pack(xf, np.zeros(0), Ub[-1], E[-1], a0[b])
-            out.append(ColumnRun(rec, final, n))
+            out.append(column_run(mats, lay, Xb, Y, Ub, Wb, active,
+                                  (xf, np.zeros(0), Ub[-1]), E0[b], a0[b], n))
         return out
 
     def _restepped(self, W3b: np.ndarray, x0b: np.ndarray, active: np.ndarray, n: int,
