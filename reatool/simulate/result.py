@@ -71,7 +71,7 @@ class Result:
     dt : float
         Integration step [s].
     info : dict
-        How the run was made (engine path, sample time, delay, …).
+        How the run was made (``engine``, sample time, delay, …).
     final : RunState or None
         The run state at the end (plant, controller, delay line, energies, actuator
         models): a run started from it continues this one.
