@@ -201,3 +201,20 @@ def test_console_script_prints_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert f"{study}: dt: must be positive" in proc.stderr
+
+
+def test_engine_option_runs_every_controller_on_that_engine(tmp_path, capsys):
+    runs = {}
+    for engine in ("auto", "vm", "blas"):
+        code, out, err = run_cli(capsys, QUICKSTART, "--out", tmp_path / engine, "--json",
+                                 "--no-plots", "--engine", engine)
+        assert code == 0, err
+        runs[engine] = {r["controller"]: r for r in json.loads(out)["runs"]}
+    assert {r["engine"] for r in runs["vm"].values()} == {"vm"}
+    assert {r["engine"] for r in runs["blas"].values()} == {"blas"}
+    for engine in ("vm", "blas"):  # the same numbers whatever the engine
+        a = runs[engine]["LQ"]["metrics"]["floor1.disp"]["peak"]
+        assert a == pytest.approx(runs["auto"]["LQ"]["metrics"]["floor1.disp"]["peak"],
+                                  rel=1e-9)
+    with pytest.raises(SystemExit):
+        main(["run", str(QUICKSTART), "--engine", "fast"])

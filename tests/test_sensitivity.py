@@ -241,7 +241,7 @@ def test_parametric_run_follows_p_like_a_rebuilt_plant(study):
     loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=False)
     F = loop.differentiable_function(loop.data(study.excitations))
     A, O = (np.array(m) for m in F(p1, ca.DM(0, 1)))
-    res = loop.result(O, A[:, -1], "symbolic")
+    res = loop.result(O, A[:, -1])
     np.testing.assert_allclose(res.y, ref.y, rtol=1e-9, atol=1e-12 * np.abs(ref.y).max())
 
 

@@ -298,3 +298,18 @@ def test_every_engine_gives_the_same_metrics_and_the_batch_its_energies():
         assert bm.rms[0, i] == pytest.approx(ref.value(f"{n}.rms"), rel=1e-9, abs=1e-300)
     assert bm.energy_net[0] == pytest.approx(ref.energy.drawn, rel=1e-9)
     assert bm.energy_without_regen[0] == pytest.approx(ref.energy.without_regen_peak, rel=1e-9)
+
+
+def test_former_path_values_still_run_with_a_deprecation_warning():
+    plant = sdof(False)
+    K = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])
+    opt = RunOptions(5.0, 0.01, 0.1, energy=False)
+    new = {e: simulate(plant, StateFeedback(K), [wind()], opt, engine=e) for e in ("vm", "blas")}
+    for path, engine in (("symbolic", "vm"), ("stepping", "blas"), ("auto", None)):
+        with pytest.warns(DeprecationWarning, match="path= is deprecated"):
+            old = simulate(plant, StateFeedback(K), [wind()], opt, path=path)
+        if engine is not None:
+            assert old.info["engine"] == engine
+            np.testing.assert_array_equal(old.y, new[engine].y)
+    with pytest.raises(ValueError, match="not both"):
+        simulate(plant, StateFeedback(K), [wind()], opt, engine="vm", path="stepping")
