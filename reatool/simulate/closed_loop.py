@@ -512,8 +512,8 @@ class ClosedLoop:
         ComputationError
             A column diverged (the message names the column).
         """
-        out = self.run_columns(excitation_sets, durations=durations, parameters=parameters,
-                               engine=engine_name(engine, path))
+        out = self._columns(excitation_sets, durations, parameters,
+                            engine_name(engine, path), None)
         for k, r in enumerate(out):
             if isinstance(r, ComputationError):
                 raise ComputationError(f"column {k}: {r}") from None
@@ -529,7 +529,11 @@ class ClosedLoop:
         ``workers``: threads for groups of columns with their own parameters (default:
         the machine's cores).
         """
-        engine = engine_name(engine, path)
+        return self._columns(excitation_sets, durations, parameters,
+                             engine_name(engine, path), workers)
+
+    def _columns(self, excitation_sets: Sequence[Sequence], durations, parameters,
+                 engine: str, workers: int | None) -> list[Result | ComputationError]:
         k = len(excitation_sets)
         if k == 0:
             return []
