@@ -151,11 +151,15 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
             Xc, Uc = Xs[:m], Us[:m]
             Y = Xc @ CT + Uc @ DT + Yw[s0:s0 + m, None, :]
             if power_all:
-                F0 = Xc @ CfT + Uc @ DfT
-                P = F0 * (Xc @ CvT)
+                FX, DU, VX = Xc @ CfT, Uc @ DfT, Xc @ CvT
+                P = (FX + DU) * VX
                 Y[..., power_rows] = P[..., power_of]
-                Xe = Xs[1:m + 1]  # each step's end, its command held
-                Pe = (Xe @ CfT + Uc @ DfT) * (Xe @ CvT)
+                # each step's end, its command held: the next step's state (the chunk's
+                # last one after it)
+                Xn = Xs[m:m + 1]
+                FXe = np.concatenate([FX[1:], Xn @ CfT])
+                VXe = np.concatenate([VX[1:], Xn @ CvT])
+                Pe = (FXe + DU) * VXe
                 e[:, 0] += 0.5 * dt * (P.sum(axis=-1) + Pe.sum(axis=-1)).sum(axis=0)
                 e[:, 1] += 0.5 * dt * (np.maximum(P, 0).sum(axis=-1)
                                        + np.maximum(Pe, 0).sum(axis=-1)).sum(axis=0)
