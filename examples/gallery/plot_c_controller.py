@@ -14,7 +14,6 @@ round-off.  Without a C compiler the example shows the code and skips the check.
 
 # %%
 import ctypes
-import shutil
 import tempfile
 import tomllib
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 
 from reatool.cli.examples import example_path
 from reatool.export import compile_shared, write_c
+from reatool.numerics import c_compiler
 from reatool.study import run_study, study_from_dict
 
 path = example_path("studies/quickstart.toml")
@@ -42,10 +42,11 @@ header = export.h_path.read_text().splitlines()
 print("\n".join(line for line in header if line.startswith(("#define LQ_", "int LQ_"))))
 
 # %%
-# Compile (``cc -O2 -fPIC -shared``) and call ``LQ_step`` at each sample with the
-# measured states of the Python run.  The ideal actuator without delay applies the
-# command as it is, so the run's recorded input is the Python controller's command.
-compiler = shutil.which("cc") or shutil.which("gcc")
+# Compile (``$CC -O2 -fPIC -shared``, gcc where ``CC`` is not set) and call ``LQ_step``
+# at each sample with the measured states of the Python run.  The ideal actuator without
+# delay applies the command as it is, so the run's recorded input is the Python
+# controller's command.
+compiler = c_compiler()
 if compiler is None:
     print("no C compiler found: the comparison is skipped")
 else:
