@@ -305,8 +305,8 @@ def linear_row(n: int, lib, recs, opt) -> list:
     # the one call on the modal engine where the loop has one, else compiled (as the
     # separate runs: its code compiled already)
     p44 = "modal" if loop.modal_loop is not None else "compiled"
-    eng44 = loop.run_batch(sets, path=p44)[0].info["engine"]
-    t_44 = best(lambda: loop.run_batch(sets, path=p44), max(1, r - 1))
+    eng44 = loop.run_batch(sets, engine=p44)[0].info["engine"]
+    t_44 = best(lambda: loop.run_batch(sets, engine=p44), max(1, r - 1))
     t_sep = best(lambda: [loop.run(s, engine="compiled") for s in sets], max(1, r - 1))
     # what a record-suite evaluation reads: the peaks of four outputs of every record
     outs = [f"floor{n}.disp", "tmd.stroke", "tmd.force", "tmd.power"]
@@ -314,7 +314,7 @@ def linear_row(n: int, lib, recs, opt) -> list:
     def peaks(results):
         return [[np.abs(res.output(o)).max() for o in outs] for res in results]
 
-    t_44p = best(lambda: peaks(loop.run_batch(sets, path=p44)), max(1, r - 1))
+    t_44p = best(lambda: peaks(loop.run_batch(sets, engine=p44)), max(1, r - 1))
     t_sepp = best(lambda: peaks([loop.run(s, engine="compiled") for s in sets]), max(1, r - 1))
     # 1,000 gain sets: the design's gain scaled by 0.7 ... 1.3
     K = c.K

@@ -29,37 +29,18 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
   const v4 hi = zero + lim;
   for (int b0 = 0; b0 < B; b0 += 4 * G) {
     v4 x[n][G], xn[n][G], u[nu][G], k[nu][n][G], p[nq][G], pk[ny][G], sr[ny][G];
-    v4 en[G], ep[G], ps[G], psp[G];  /* ps, psp: the summed power at the last step's
-                                         start, and of its positive parts */
+    v4 p0[G], p0p[G];  /* the summed power at the step's start, and of its positive parts */
+    v4 en[G], ep[G];
     for (int g = 0; g < G; ++g) {
       for (int i = 0; i < nu; ++i)
         for (int j = 0; j < n; ++j)
           memcpy(&k[i][j][g], K + ((size_t)i * n + j) * B + b0 + 4 * g, sizeof(v4));
       for (int j = 0; j < n; ++j) x[j][g] = zero;
-      for (int i = 0; i < nu; ++i) u[i][g] = zero;
       for (int r = 0; r < ny; ++r) pk[r][g] = sr[r][g] = zero;
-      en[g] = ep[g] = ps[g] = psp[g] = zero;
+      en[g] = ep[g] = zero;
     }
     for (int s = 0, held = 0; s < S; ++s, held = held + 1 == n_sub ? 0 : held + 1) {
       for (int g = 0; g < G; ++g) {
-        v4 cf[nq], cv[nq];  /* Cf x and Cv x of this state */
-        v4 pe = zero, pep = zero;  /* the power at the last step's end, its command held
-                                      (zero before the first step: x = u = 0) */
-        for (int q = 0; q < npw; ++q) {
-          v4 f = zero, v = zero;
-          for (int j = 0; j < n; ++j) {
-            f += Cf[(size_t)q * n + j] * x[j][g];
-            v += Cv[(size_t)q * n + j] * x[j][g];
-          }
-          cf[q] = f;
-          cv[q] = v;
-          for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
-          const v4 pq = f * v;
-          pe += pq;
-          pep += vpos(pq);
-        }
-        en[g] += (0.5 * dt) * (ps[g] + pe);
-        ep[g] += (0.5 * dt) * (psp[g] + pep);
         if (held == 0)  /* the command of the sample */
           for (int i = 0; i < nu; ++i) {
             v4 a = zero;
@@ -72,14 +53,18 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
           }
         v4 pt = zero, pp = zero;
         for (int q = 0; q < npw; ++q) {  /* power = (Cf x + Df u)(Cv x) */
-          v4 f = cf[q];
+          v4 f = zero, v = zero;
+          for (int j = 0; j < n; ++j) {
+            f += Cf[(size_t)q * n + j] * x[j][g];
+            v += Cv[(size_t)q * n + j] * x[j][g];
+          }
           for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
-          p[q][g] = f * cv[q];
+          p[q][g] = f * v;
           pt += p[q][g];
           pp += vpos(p[q][g]);
         }
-        ps[g] = pt;
-        psp[g] = pp;
+        p0[g] = pt;
+        p0p[g] = pp;
         for (int r = 0; r < ny; ++r) {  /* y = C x + D u + Yw_s */
           v4 y;
           if (prow[r] >= 0) {
@@ -99,25 +84,23 @@ void batch_run(int B, int n_, int nu_, int ny_, int npw_, int S, int n_sub, doub
           for (int m = 0; m < nu; ++m) a += Gu[(size_t)i * nu + m] * u[m][g];
           xn[i][g] = a;
         }
+        v4 pe = zero, pep = zero;  /* the power at the step's end, the command held */
+        for (int q = 0; q < npw; ++q) {
+          v4 f = zero, v = zero;
+          for (int j = 0; j < n; ++j) {
+            f += Cf[(size_t)q * n + j] * xn[j][g];
+            v += Cv[(size_t)q * n + j] * xn[j][g];
+          }
+          for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
+          const v4 pq = f * v;
+          pe += pq;
+          pep += vpos(pq);
+        }
+        en[g] += (0.5 * dt) * (p0[g] + pe);
+        ep[g] += (0.5 * dt) * (p0p[g] + pep);
       }
       for (int i = 0; i < n; ++i)
         for (int g = 0; g < G; ++g) x[i][g] = xn[i][g];
-    }
-    for (int g = 0; g < G; ++g) {  /* the last step's end */
-      v4 pe = zero, pep = zero;
-      for (int q = 0; q < npw; ++q) {
-        v4 f = zero, v = zero;
-        for (int j = 0; j < n; ++j) {
-          f += Cf[(size_t)q * n + j] * x[j][g];
-          v += Cv[(size_t)q * n + j] * x[j][g];
-        }
-        for (int i = 0; i < nu; ++i) f += Df[(size_t)q * nu + i] * u[i][g];
-        const v4 pq = f * v;
-        pe += pq;
-        pep += vpos(pq);
-      }
-      en[g] += (0.5 * dt) * (ps[g] + pe);
-      ep[g] += (0.5 * dt) * (psp[g] + pep);
     }
     for (int g = 0; g < G; ++g) {
       const size_t o = (size_t)b0 + 4 * g;
