@@ -34,10 +34,9 @@ from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
 from reatool.numerics import blas_threads, zoh_quadratic
-from reatool.simulate import ClosedLoop, design
-from reatool.simulate.batch import batch_state_feedback
+from reatool.simulate import ClosedLoop, batch_state_feedback, design
+from reatool.simulate._matrix_loop import step_disturbance
 from reatool.simulate.disturbance import sample_data
-from reatool.simulate.engine import step_disturbance
 from reatool.simulate.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -239,7 +238,7 @@ def bench_sdof() -> None:
 
     engine()
     t_ours = best(engine, 20)
-    t_full = best(lambda: loop.run([wind], path="compiled"), 10)
+    t_full = best(lambda: loop.run([wind], engine="compiled"), 10)
     t = time.perf_counter()
     F_mx = loop.function(W)
     t_build_sym = time.perf_counter() - t

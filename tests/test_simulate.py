@@ -10,12 +10,15 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from reatool import numerics
+from reatool.analysis.energy import result_energy
+from reatool.analysis.metrics import metric_names, run_metrics
 from reatool.control.basic import Passive, StateFeedback
-from reatool.dynamics import build_plant
+from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import batch, simulate
+from reatool.simulate import _batch as batch
+from reatool.simulate import simulate
 from reatool.simulate.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -111,8 +114,8 @@ def test_symbolic_and_stepping_paths_agree():
     K_file = np.array([-128.0780, 1.8746, 37.5252, 5.8866])
     opt = RunOptions(duration=10.0, dt=0.01, sample_time=0.05, delay=0.03, force_limit=25 * KIP)
     c = StateFeedback(si_gain(plant, K_file))
-    a = simulate(plant, c, [wind()], opt, path="symbolic")
-    b = simulate(plant, c, [wind()], opt, path="stepping")
+    a = simulate(plant, c, [wind()], opt, engine="vm")
+    b = simulate(plant, c, [wind()], opt, engine="blas")
     for name in ("y", "x", "u", "work"):
         A, B = getattr(a, name), getattr(b, name)
         assert np.abs(A - B).max() <= 1e-9 * np.abs(A).max()
@@ -170,21 +173,31 @@ def test_bad_run_options(kw, key):
 
 
 def test_batch_equals_single_runs():
-    from reatool.simulate.batch import batch_state_feedback
-
     plant = sdof(False)
     K0 = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])[0]
     gains = np.array([K0, 0.7 * K0, 1.3 * K0])
     opt = RunOptions(20.0, 0.01, 0.01, force_limit=15 * KIP, energy=False)
-    bm = batch_state_feedback(plant, gains, [wind()], opt)
+    bm = batch.batch_state_feedback(plant, gains, [wind()], opt)
     for b in range(3):
         r = simulate(plant, StateFeedback(gains[b:b + 1]), [wind()], opt)
         np.testing.assert_allclose(bm.peak[b], np.abs(r.y).max(axis=0), rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(bm.rms[b], np.sqrt((r.y ** 2).mean(axis=0)), rtol=1e-8,
                                    atol=1e-12)
-        p = r.output("tmd.power")  # power held per step: rectangle rule on the step values
-        assert bm.energy_net[b] == pytest.approx(np.sum(p) * 0.01, rel=1e-9)
-        assert bm.energy_without_regen[b] == pytest.approx(np.sum(np.maximum(p, 0)) * 0.01,
+        # the run's energies by the trapezoid of each step's power at its start and end
+        # under its held command: f(x, u) v(x), the end from the next step's state
+        p0 = r.output("tmd.power")
+        u = r.output("tmd.force")  # the force input held over the step (ideal actuator)
+        lin = linearize(plant)
+        v_row = lin.C[lin.output_names.index("tmd.stroke_velocity")]
+        v_end = np.append(r.output("tmd.stroke_velocity")[1:], v_row @ r.final.x)
+        p1 = u * v_end
+        net = np.sum(0.5 * 0.01 * (p0 + p1))
+        pos = np.sum(0.5 * 0.01 * (np.maximum(p0, 0) + np.maximum(p1, 0)))
+        assert bm.energy_net[b] == pytest.approx(net, rel=1e-9)
+        assert bm.energy_without_regen[b] == pytest.approx(pos, rel=1e-9)
+        m = result_energy(r, plant)  # the run metrics' quadrature: the same numbers
+        assert bm.energy_net[b] == pytest.approx(m.drawn, rel=1e-9)
+        assert bm.energy_without_regen[b] == pytest.approx(m.without_regen_peak,
                                                            rel=1e-9)
 
 
@@ -253,3 +266,50 @@ def test_parameters_given_to_a_linear_run_enter_its_exact_discretisation():
     rk4 = simulate(plant, Passive(), [wind()], RunOptions(20.0, 0.01, method="rk4"), p=p)
     d = rk4.output("floor1.disp")
     assert np.abs(exact.output("floor1.disp") - d).max() < 1e-7 * np.abs(d).max()
+
+
+def test_every_engine_gives_the_same_metrics_and_the_batch_its_energies():
+    """The same run on every engine (and the gain-set batch): every run metric to 1e-9."""
+    plant = sdof(False)
+    K = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])
+    opt = RunOptions(20.0, 0.01, 0.01)  # one step per sample, no delay: modal admits it
+    engines = ["vm", "blas", "modal"] + (["jit", "compiled"] if numerics.compiler_available()
+                                         else [])
+    runs = {e: simulate(plant, StateFeedback(K), [wind()], opt, engine=e) for e in engines}
+    assert {e: r.info["engine"] for e, r in runs.items()} == {e: e for e in engines}
+    metrics = {e: run_metrics(r, plant) for e, r in runs.items()}
+    names = metric_names(plant)
+    ref = metrics["vm"]
+    scale = {n: abs(ref.value(n) or 0.0) for n in names}
+    for e, m in metrics.items():
+        for n in names:
+            a, b = m.value(n), ref.value(n)
+            if b is None:
+                assert a is None, (e, n)
+                continue
+            tol = 1e-9 * max(scale[n], 1e-300)
+            if n == "energy_balance.residual":  # a ratio of sums near round-off itself
+                tol = 1e-9
+            assert abs(a - b) <= tol, (e, n, a, b)
+    assert ref.energy.drawn != 0 and ref.value("tmd.power.peak") > 0
+    bm = batch.batch_state_feedback(plant, K, [wind()], opt)
+    for i, n in enumerate(bm.output_names):
+        assert bm.peak[0, i] == pytest.approx(ref.value(f"{n}.peak"), rel=1e-9, abs=1e-300)
+        assert bm.rms[0, i] == pytest.approx(ref.value(f"{n}.rms"), rel=1e-9, abs=1e-300)
+    assert bm.energy_net[0] == pytest.approx(ref.energy.drawn, rel=1e-9)
+    assert bm.energy_without_regen[0] == pytest.approx(ref.energy.without_regen_peak, rel=1e-9)
+
+
+def test_former_path_values_still_run_with_a_deprecation_warning():
+    plant = sdof(False)
+    K = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])
+    opt = RunOptions(5.0, 0.01, 0.1, energy=False)
+    new = {e: simulate(plant, StateFeedback(K), [wind()], opt, engine=e) for e in ("vm", "blas")}
+    for path, engine in (("symbolic", "vm"), ("stepping", "blas"), ("auto", None)):
+        with pytest.warns(DeprecationWarning, match="path= is deprecated"):
+            old = simulate(plant, StateFeedback(K), [wind()], opt, path=path)
+        if engine is not None:
+            assert old.info["engine"] == engine
+            np.testing.assert_array_equal(old.y, new[engine].y)
+    with pytest.raises(ValueError, match="not both"):
+        simulate(plant, StateFeedback(K), [wind()], opt, engine="vm", path="stepping")

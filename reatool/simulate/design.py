@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from reatool.control.base import Controller, DesignContext, plant_and_controller
-from reatool.dynamics import linearize, mechanical
+from reatool.dynamics import LinearPlant, linearize, mechanical
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.numerics import blas_threads
@@ -31,7 +31,8 @@ __all__ = ["design_context", "design"]
 
 
 def design_context(plant: Plant, options: RunOptions, excitations: Sequence = (), *,
-                   nonlinear: bool = True, p=None) -> DesignContext:
+                   nonlinear: bool = True, p=None,
+                   linearization: LinearPlant | None = None) -> DesignContext:
     """What a controller may use for its design before a run.
 
     Parameters
@@ -45,6 +46,9 @@ def design_context(plant: Plant, options: RunOptions, excitations: Sequence = ()
         The run's model (trial runs use the same by default).
     p : array-like, optional
         Parameter values (default ``plant.p0``): the linearisation is taken there.
+    linearization : LinearPlant, optional
+        :func:`reatool.dynamics.linearize` of the plant at ``p`` where the caller has it
+        (the run's loop takes the same).
 
     Returns
     -------
@@ -63,7 +67,8 @@ def design_context(plant: Plant, options: RunOptions, excitations: Sequence = ()
         controller.design(ctx)
         return ClosedLoop(plant, controller, opt, nonlinear=nonlinear, p=pv).run(excitations)
 
-    return DesignContext(plant=plant, linear=mechanical(linearize(plant, p=pv)),
+    lin = linearize(plant, p=pv) if linearization is None else linearization
+    return DesignContext(plant=plant, linear=mechanical(lin),
                          sample_time=options.Ts, dt=options.dt, delay=options.delay,
                          extra={"disturbance": disturbance_preview(excitations, plant),
                                 "loaded": (loaded_entries(excitations, plant) if excitations
@@ -73,7 +78,7 @@ def design_context(plant: Plant, options: RunOptions, excitations: Sequence = ()
 
 def design(plant: Plant, controller: Controller, options: RunOptions | None = None,
            excitations: Sequence = (), *, nonlinear: bool = True, p=None,
-           **run_keys: Any) -> Controller:
+           linearization: LinearPlant | None = None, **run_keys: Any) -> Controller:
     """Design a controller for a run (see :func:`design_context`) and return it.
 
     The designed controller has its gains (``controller.K`` for state feedback, the
@@ -119,7 +124,8 @@ def design(plant: Plant, controller: Controller, options: RunOptions | None = No
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
-    ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p)
+    ctx = design_context(plant, options, excitations, nonlinear=nonlinear, p=p,
+                         linearization=linearization)
     with blas_threads(1):  # Riccati and eigenvalue problems of a building: one thread
         controller.design(ctx)
     return controller

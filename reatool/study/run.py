@@ -114,18 +114,20 @@ class StudyRun:
         return out
 
 
-def run_controller(study: Study, controller: Controller, *, path: str = "auto",
-                   compile: bool = False) -> StudyRun:
+def run_controller(study: Study, controller: Controller, *, engine: str = "auto",
+                   compile: bool = False, path: str | None = None) -> StudyRun:
     """Design and run one controller under the study's excitations.
 
     Parameters
     ----------
     study : Study
     controller : Controller
-    path : {"auto", "symbolic", "stepping"}
-        Engine path (see :func:`reatool.simulate.closed_loop.simulate`).
+    engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
+        The engine (see :func:`reatool.simulate.simulate`).
     compile : bool
-        JIT-compile the symbolic run.
+        ``auto``: take a compiled engine.
+    path : str, optional
+        Deprecated: the former name of ``engine``.
 
     Raises
     ------
@@ -138,7 +140,8 @@ def run_controller(study: Study, controller: Controller, *, path: str = "auto",
     coupled = settings is not None and settings.coupled
     try:
         result = simulate(study.plant, controller, study.excitations, study.options,
-                          nonlinear=study.nonlinear, path=path, compile=compile,
+                          nonlinear=study.nonlinear, engine=engine, compile=compile,
+                          path=path,
                           electrical=settings.models() if coupled else None,
                           events=getattr(study, "events", ()))
         histories = result.electrical or None
@@ -224,8 +227,8 @@ class StudyFailure:
 
 
 def run_study(study: Study | str | Path, *, controllers: Sequence[str] | None = None,
-              path: str = "auto", compile: bool = False,
-              keep_going: bool | None = None) -> list[StudyRun]:
+              engine: str = "auto", compile: bool = False, keep_going: bool | None = None,
+              path: str | None = None) -> list[StudyRun]:
     """Run the study's controllers (all, or those named) in file order.
 
     Parameters
@@ -234,7 +237,7 @@ def run_study(study: Study | str | Path, *, controllers: Sequence[str] | None = 
         A loaded study or the path of a study file.
     controllers : sequence of str, optional
         Names of the controllers to run (default: all).
-    path, compile
+    engine, compile, path
         See :func:`run_controller`.
     keep_going : bool, optional
         Deprecated: :func:`run_study_failures` returns the runs and the failures.
@@ -264,16 +267,17 @@ def run_study(study: Study | str | Path, *, controllers: Sequence[str] | None = 
         warnings.warn("run_study(..., keep_going=True) is deprecated: "
                       "run_study_failures(...) returns (runs, failures)", FutureWarning,
                       stacklevel=2)
-        return run_study_failures(study, controllers=controllers, path=path,
-                                  compile=compile)  # type: ignore[return-value]
+        return run_study_failures(study, controllers=controllers, engine=engine,
+                                  compile=compile, path=path)  # type: ignore[return-value]
     study = as_study(study)
     chosen = study.controllers if controllers is None else [study.controller(n)
                                                             for n in controllers]
-    return [run_controller(study, c, path=path, compile=compile) for c in chosen]
+    return [run_controller(study, c, engine=engine, compile=compile, path=path)
+            for c in chosen]
 
 
 def run_study_failures(study: Study | str | Path, *, controllers: Sequence[str] | None = None,
-                       path: str = "auto", compile: bool = False
+                       engine: str = "auto", compile: bool = False, path: str | None = None
                        ) -> tuple[list[StudyRun], list[StudyFailure]]:
     """Run the study's controllers, going on past those whose design or run fails.
 
@@ -283,7 +287,7 @@ def run_study_failures(study: Study | str | Path, *, controllers: Sequence[str] 
         A loaded study or the path of a study file.
     controllers : sequence of str, optional
         Names of the controllers to run (default: all).
-    path, compile
+    engine, compile, path
         See :func:`run_controller`.
 
     Returns
@@ -305,7 +309,8 @@ def run_study_failures(study: Study | str | Path, *, controllers: Sequence[str] 
     runs, failures = [], []
     for c in chosen:
         try:
-            runs.append(run_controller(study, c, path=path, compile=compile))
+            runs.append(run_controller(study, c, engine=engine, compile=compile,
+                                       path=path))
         except ComputationError as exc:
             failures.append(StudyFailure(c.name, str(exc)))
     return runs, failures
