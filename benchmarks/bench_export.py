@@ -130,7 +130,7 @@ def measure(st, target_s: float, work: Path, passes: int) -> list[bool]:
             py = np.asarray(c.stats["solve_ms"], float) * 1e-3
             c_stats = dict(c.stats)
             # re-designed: its solver as set up, before any solve
-            design(c, st.plant, st.options, st.excitations, nonlinear=False)
+            design(st.plant, c, st.options, st.excitations, nonlinear=False)
             e = write_mpc_c(st.plant, c, work, options=st.options)
         else:
             e = write_c(st.plant, c, work, options=st.options, nonlinear=False)

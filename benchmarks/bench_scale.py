@@ -288,7 +288,7 @@ def linear_row(n: int, lib, recs, opt) -> list:
     Q = np.zeros((nm, nm))
     for i in range(n):
         Q[i, i] = 1e5
-    c = design(LQRController(Q, np.array([[1e-10]])), plant, opt, [wind()])
+    c = design(plant, LQRController(Q, np.array([[1e-10]])), opt, [wind()])
     loop = ClosedLoop(plant, c, opt)
     _ = loop.c_loop.source  # everything but the compile
     _ = loop.modal_loop  # the modal engine's eigenvectors
@@ -417,7 +417,7 @@ def bouc_wen_case(n: int, lib) -> dict:
     opt = RunOptions(DURATION, DT, DT, force_limit=umax, energy=False)
     ex = [Wind(amplitude=43.37e3, frequency=1.0, profile="linear")]
     t = time.perf_counter()
-    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, ex), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt, ex), opt)
     _ = loop.c_loop.source
     _ = loop.c_loop.library
     t_bc = time.perf_counter() - t

@@ -218,7 +218,7 @@ def bench_sdof() -> None:
     wind = wind_si()
     opt = RunOptions(100.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
-    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, [wind]), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt, [wind]), opt)
     W = loop.data([wind])
     _ = loop.c_loop.source
     t_build = time.perf_counter() - t
@@ -299,7 +299,7 @@ def bench_8story_bouc_wen() -> None:
     umax = 500e3
     opt = RunOptions(20.0, 0.01, 0.01, force_limit=umax, energy=False)
     t = time.perf_counter()
-    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt, [wind]), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt, [wind]), opt)
     W = loop.data([wind])
     t_build = time.perf_counter() - t
     t = time.perf_counter()
@@ -374,7 +374,7 @@ def bench_batch(n_sets: int = 1000) -> None:
     peak_np, _ = numpy_run()
     agree = np.abs(bm.peak.T - peak_np).max() / np.abs(peak_np).max()
     # one compiled run of the loop with one gain set (the others cost the same), x 1000
-    loop = ClosedLoop(plant, design(StateFeedback(Ks[:1]), plant, opt, [wind]), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(Ks[:1]), opt, [wind]), opt)
     _ = loop.c_loop.library
     W3 = step_disturbance(loop.data([wind]), plant.n_w, 1)[None, :, :]
     init = loop.initial_state()[None, :]

@@ -47,7 +47,7 @@ def test_every_compile_uses_cc(tmp_path, monkeypatch):
     # an exported controller's library (this one ignored $CC)
     plant = build_plant(load_model(ROOT / "models" / "sdof_tmd.toml"), hysteresis=False)
     opt = RunOptions(1.0, 0.01, 0.1)
-    ctrl = design(Passive(), plant, opt, nonlinear=False)
+    ctrl = design(plant, Passive(), opt, nonlinear=False)
     e = write_c(ctrl, plant, tmp_path, options=opt, nonlinear=False)
     compile_shared(e, tmp_path / "passive.so")
     assert log.read_text().count("-shared") == 2 and (tmp_path / "passive.so").exists()

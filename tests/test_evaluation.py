@@ -107,7 +107,7 @@ def test_batched_suite_equals_per_record_runs(tmp_path):
                     assert run["criteria"][j] == pytest.approx(v, rel=1e-10, abs=1e-300), j
     # run_batch against separate closed loops, output by output
     st = load_study(study)
-    c = design(st.controller("LQ"), st.plant, st.options, (), nonlinear=st.nonlinear)
+    c = design(st.plant, st.controller("LQ"), st.options, (), nonlinear=st.nonlinear)
     loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear)
     sets = [[r] for r in recs.values()]
     durations = [np.ceil((r.end + 1.0) / 0.01 - 1e-9) * 0.01 for r in recs.values()]

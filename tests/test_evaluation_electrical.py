@@ -214,7 +214,7 @@ def test_store_size_per_record_equals_size_store(tmp_path, capsys):
                        resistance=0.05, initial_soc=0.5)
     stiff = Battery(capacity=1e9, voltage_full=520.0, voltage_empty=480.0, resistance=0.05,
                     initial_soc=0.5)
-    c = design(st.controller("LQ"), st.plant, st.options, st.excitations,
+    c = design(st.plant, st.controller("LQ"), st.options, st.excitations,
                nonlinear=st.nonlinear)
     models = st.electrical.models(storage={"tmd": stiff})
     loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear,
@@ -232,7 +232,7 @@ def test_store_size_per_record_equals_size_store(tmp_path, capsys):
                     initial_soc=0.5)
     st2 = load_study(_per_record_study(tmp_path, "sdof_tmd_rea.toml", ELECTRICAL, recs[0],
                                        controllers=LQ))
-    c2 = design(st2.controller("LQ"), st2.plant, st2.options, st2.excitations,
+    c2 = design(st2.plant, st2.controller("LQ"), st2.options, st2.excitations,
                 nonlinear=False)
     loop2 = ClosedLoop(st2.plant, c2, st2.options, nonlinear=False,
                        actuator=ElectricalActuators(

@@ -42,7 +42,7 @@ def lqr(plant, opt, force_limit=None):
     nm = plant.n_measured
     Q = np.zeros((nm, nm))
     Q[np.arange(plant.n_x // 2 - 1), np.arange(plant.n_x // 2 - 1)] = 1e5
-    c = design(LQRController(Q, np.array([[1e-10]]), force_limit=force_limit), plant, opt,
+    c = design(plant, LQRController(Q, np.array([[1e-10]]), force_limit=force_limit), opt,
                [wind8()])
     return ClosedLoop(plant, c, opt)
 
@@ -98,7 +98,7 @@ def test_the_affine_law_of_state_feedback_passive_and_a_limited_lqr(loop15):
     u = np.array(loop15.control(np.ones(plant.n_x), np.zeros(plant.n_w),
                                 np.zeros(0), 0.0, loop15.p)[0]).ravel()
     assert rel(u_lin, u) < 1e-12 and np.abs(law.Kw).max() == 0 and law.u0 == 0
-    passive = ClosedLoop(plant, design(Passive(), plant, opt), opt)
+    passive = ClosedLoop(plant, design(plant, Passive(), opt), opt)
     assert np.abs(affine_law(passive.control, passive.p).Kx).max() == 0
     limited = lqr(plant, opt, force_limit=1e4)
     assert affine_law(limited.control, limited.p) is None
@@ -181,7 +181,7 @@ def test_a_diverging_modal_run_is_reported_as_the_stepping_engines():
     opt = RunOptions(20.0, 0.01, 0.01, energy=False)
     K = np.zeros((1, plant.n_measured))
     K[0, 0] = 1e9  # too stiff for the step: a mode with |λ| = 1.03, unstable
-    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt), opt)
     assert loop.modal_loop is not None
     msgs = []
     for engine in ("modal", "blas"):

@@ -85,7 +85,7 @@ def test_batched_columns_read_the_same_record_ends():
     plant = _plant()
     recs = [load_record("elcentro").truncated(d) for d in (2.03, 3.57)]
     opt = RunOptions(5.0, 0.01, 0.1)
-    c = design(Controller(name="passive"), plant, opt, (), nonlinear=False)
+    c = design(plant, Controller(name="passive"), opt, (), nonlinear=False)
     loop = ClosedLoop(plant, c, opt, nonlinear=False)
     out = run_batch(loop, [[r] for r in recs], durations=[5.0, 5.0])
     A, g = _ground_column(plant)
@@ -147,7 +147,7 @@ def test_engines_agree_on_a_fine_record():
     a = rt.simulate(plant, c, [rec], path="symbolic", **kw)
     b = rt.simulate(plant, c, [rec], path="stepping", **kw)
     opt = RunOptions(8.0, 0.01, 0.05)
-    loop = ClosedLoop(plant, design(Controller(name="passive"), plant, opt, (),
+    loop = ClosedLoop(plant, design(plant, Controller(name="passive"), opt, (),
                                     nonlinear=False), opt, nonlinear=False)
     (col,) = run_batch(loop, [[rec]], durations=[8.0])
     scale = np.abs(a.x).max()

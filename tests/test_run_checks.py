@@ -173,7 +173,7 @@ def test_exact_with_bouc_wen_is_input_error_on_every_engine_entry():
     """A loop built directly (sweeps, evaluations) refuses it as bad input too."""
     plant = rt.build_plant(rt.load_model(MODEL))
     opt = RunOptions(duration=1.0, dt=0.01, method="exact")
-    c = design(Controller(name="p"), plant, opt, (), nonlinear=True)
+    c = design(plant, Controller(name="p"), opt, (), nonlinear=True)
     with pytest.raises(InputError) as err:
         ClosedLoop(plant, c, opt, nonlinear=True).run([rt.load_record("elcentro")])
     assert err.value.key == "method"

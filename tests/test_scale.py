@@ -62,7 +62,7 @@ def lqr_loop(plant, opt, force_limit=None):
     nm = plant.n_measured
     Q = np.zeros((nm, nm))
     Q[0, 0] = 1e5
-    c = design(LQRController(Q, np.array([[1e-10]]), force_limit=force_limit), plant, opt,
+    c = design(plant, LQRController(Q, np.array([[1e-10]]), force_limit=force_limit), opt,
                [wind8()])
     return ClosedLoop(plant, c, opt)
 
@@ -159,7 +159,7 @@ def test_every_engine_gives_the_symbolic_run(case):
         opt = RunOptions(10.0, 0.01, 0.05, method="rk4", force_limit=8 * KIP)
     K = np.array([[-128.0780, 1.8746, 37.5252, 5.8866]])
     K = K / plant.measured_state_scale[None, :] * plant.input_scale[:, None]
-    loop = ClosedLoop(plant, design(StateFeedback(K), plant, opt), opt)
+    loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt), opt)
     ex = [Wind(amplitude=9.75 * KIP, frequency=1.0)]
     ref = loop.run(ex, engine="vm")
     assert ref.info["engine"] == "vm"
@@ -252,9 +252,9 @@ def test_run_batch_with_parameter_columns_equals_runs_at_those_parameters():
 def test_a_diverging_column_is_named_and_the_others_are_kept():
     plant = sdof(False)
     opt = RunOptions(60.0, 0.01, 0.1)
-    c = design(StateFeedback(np.array([[500 * KIP / 0.0254, 0, 0, 0]])), plant, opt)  # unstable
+    c = design(plant, StateFeedback(np.array([[500 * KIP / 0.0254, 0, 0, 0]])), opt)  # unstable
     loop = ClosedLoop(plant, c, opt)
-    ok = design(Passive(), plant, opt)
+    ok = design(plant, Passive(), opt)
     good = ClosedLoop(plant, ok, opt).run([Wind(amplitude=9.75 * KIP, frequency=1.0)])
     out = loop.run_columns([[Wind(amplitude=9.75 * KIP, frequency=1.0)]], engine="blas")
     assert isinstance(out[0], ComputationError) and "diverged" in str(out[0])
@@ -274,7 +274,7 @@ def test_compiling_leaves_no_files_behind_and_a_second_compile_is_a_cache_hit(
     monkeypatch.setattr(numerics.tempfile, "tempdir", str(tmp))  # this test's own
     plant = sdof(False)
     opt = RunOptions(5.0, 0.01, 0.1)
-    loop = ClosedLoop(plant, design(Passive(), plant, opt), opt)
+    loop = ClosedLoop(plant, design(plant, Passive(), opt), opt)
     ex = [Wind(amplitude=9.75 * KIP, frequency=1.0)]
     W = loop.data(ex)
     F1 = loop.function(W, compile=True)
@@ -292,8 +292,8 @@ def test_compiling_leaves_no_files_behind_and_a_second_compile_is_a_cache_hit(
         return real_run(cmd, *a, **k)
 
     monkeypatch.setattr(numerics.subprocess, "run", counting)
-    F2 = ClosedLoop(plant, design(Passive(), plant, opt), opt).function(W, compile=True)
-    loop2 = ClosedLoop(plant, design(Passive(), plant, opt), opt)
+    F2 = ClosedLoop(plant, design(plant, Passive(), opt), opt).function(W, compile=True)
+    loop2 = ClosedLoop(plant, design(plant, Passive(), opt), opt)
     assert loop2.engine(compile=True) == "compiled"
     r2 = loop2.run(ex, compile=True)  # its loop is in the cache: not compiled again
     assert [c for c in calls if "-shared" in c] == []  # nothing compiled again

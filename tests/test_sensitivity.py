@@ -236,7 +236,7 @@ def test_parametric_run_follows_p_like_a_rebuilt_plant(study):
     p1 = study.plant.p0 * np.array([1.1, 0.9, 1.2, 1.05, 0.8, 1.3])
     pl1 = dataclasses.replace(study.plant, p0=p1)
     ref = _run(study, Proportional("floor1.disp", c.K, name="P"), pl1)
-    ctrl = design(Proportional("floor1.disp", c.K, name="P"), study.plant, study.options,
+    ctrl = design(study.plant, Proportional("floor1.disp", c.K, name="P"), study.options,
                   study.excitations, nonlinear=False)
     loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=False)
     F = loop.differentiable_function(loop.data(study.excitations))
