@@ -1,85 +1,14 @@
 """Evaluation criteria of structural control: the benchmark set J1–J17, regeneration
-and the wind set, from a run's time histories and its baseline's.
+(R1–R7), the electrical account (E1–E4) and the wind set (W1–W12), from a run's time
+histories and its baseline's.
 
 Two steps: :func:`run_responses` reduces one run to the numbers the criteria need
 (peaks, RMS, energies, counts — JSON-safe, SI, so that a stored evaluation can be
 re-normalised), and :func:`criteria` divides a run's by its baseline's (the
-uncontrolled or passive run on the same record and intensity).
-
-Notation (Ohtori et al. 2004, "Benchmark control problems for seismically excited
-nonlinear buildings", J. Eng. Mech. 130(4), numbered J1–J17 as in reatool): peaks over the
-run's samples t and over the stories i (drifts d_i, heights h_i), the floors i (every
-level: absolute accelerations a_i, displacements x_i and velocities v_i relative to the
-ground) and the dampers l (forces f_l: the input of a damper without an actuator, with
-one the force F the ball screw transmits — η n Te motoring, n Te/η_b back-driven, n Te
-at η = 1; strokes s_l; powers p_l: the drive's power, f_l s_l' without an actuator, the
-machine's Te θ' with one, which with a lossy screw, η < 1, exceeds f_l s_l' by the
-screw's loss); ‖y‖ = sqrt(mean of y² over the samples); W the seismic weight, by
-default (``weight = "total"``) g × the total mass of the structure, dampers included
-(not the rotors' reflected inertia), with ``weight = "structure"`` g × the masses of
-the levels only, without the dampers (Ohtori et al.'s W, the building's weight); a "b"
-superscript is the baseline: by default the study's passive run (the dampers in place,
-not actuated), with an evaluation's ``baseline = "uncontrolled"`` the building with
-its dampers removed (Ohtori et al.'s uncontrolled structure), so that the criteria
-compare with the papers' tables.
-
-- J1 = max|d_i/h_i| / (J1)ᵇ; J4 = max_i ‖d_i/h_i‖ / ᵇ — a model without heights on every
-  story uses the drifts d_i (``responses["uses_heights"]`` is False and the
-  descriptions say so);
-- J2 = max|a_i| / ᵇ (floors only); J5 = max_i ‖a_i‖ / ᵇ;
-- J3 = max|V_b| / ᵇ; J6 = ‖V_b‖ / ᵇ (V_b: the output ``base.shear``);
-- J7 = max_i max|d_i| / Dy_i / ᵇ (peak ductility of the Bouc–Wen stories, Dy their yield
-  displacement); J10 = max_i ‖d_i‖ / Dy_i / ᵇ (normed ductility);
-- J8 = Σ_i ∫ F_h,i d_i' dt / E_inᵇ: the hysteretic work of the stories over the run (the
-  Bouc–Wen part of the restoring force, F_h = (1 − α) k Dy ν) over the baseline's input
-  energy E_in = ∫ (wind and ground power) dt;
-- J11 = max|f_l| / W; J12 = max|s_l| / max|x_i|ᵇ; J13 = max_t Σ_l max(p_l, 0) / (max|v_i|ᵇ
-  W); J14 = (1/t_f) ∫ Σ_l max(p_l, 0) dt / (max|v_i|ᵇ W);
-- J15 = number of dampers whose actuator acts (force not zero during the run); J16 =
-  number of measured quantities the control law reads (state entries and disturbances
-  it depends on, structurally; the full measured state for controllers that solve a
-  problem on line); J17 = the controller's internal states (``n_state``).
-
-**Omitted**: J9 (Ohtori et al.'s ratio of plastic connections): the shear-building
-model has story springs, not connections, and its Bouc–Wen yielding is smooth — there
-is nothing to count.  J7, J8, J10 are None for models without Bouc–Wen stories.
-
-Plan models (``plan = true``), as the 3-D benchmark buildings are assessed: a story's
-drifts d_i are every element's drift along its line and the x and y drifts at the
-plate's four corners, so max|d_i| is the largest edge drift of the story (J1, J4, and the
-ductilities J7, J10 over the Bouc–Wen elements, drift / Dy); the accelerations a_i,
-displacements x_i and velocities v_i are the x and y components at the plan origin,
-both directions counted (J2, J5, J12–J14; the wind set's floor-by-floor ratios take the
-larger direction of each floor); the base shear is ``base.shear_x`` and
-``base.shear_y``, the larger of the two (J3, J6).  :func:`plan_histories` gives the
-columns.
-
-Regenerative actuators (beyond the benchmark): R1 = energy recovered / energy drawn
-without regeneration (Σ_l ∫ max(−p_l, 0) dt / Σ_l ∫ max(p_l, 0) dt); R2 = net energy
-drawn over the run, Σ_l ∫ p_l dt [J]; R3 = the energy capacity an ideal (lossless)
-store needs, max_t E(t) − min_t E(t) of the cumulative net energy E [J].
-
-The store a run needs, for a study with a ``[sizing]`` table (and fidelity "averaged";
-:func:`reatool.study.sizing.size_store`, the sizing of ``reatool size-storage`` run on
-the record): R4 = the smallest battery's charge capacity [C] and R5 its usable energy
-[J]; R6 = the smallest supercapacitor's capacitance [F] and R7 its usable energy [J] —
-the smallest store of the table's template (voltages and resistance held) whose state of
-charge stays inside ``soc_window`` over the run from ``initial_soc``; usable energy
-between the window's ends.  Only the kinds of the table's ``kinds`` are computed.
-
-The electrical account, for a study whose ``[electrical]`` table couples the averaged
-model into the loop (:func:`reatool.study.run.electrical_summary`, totals over the
-electrical actuators, as ``reatool run`` reports them): E1 = energy drawn from the
-stores (``store_out``) [J]; E2 = energy returned to them (``store_in``) [J]; E3 = the
-electrical losses, copper + converter + store series losses [J]; E4 = the energy the
-link needed beyond what the stores could serve, or returned beyond what they could take
-(``unmet``) [J].
-
-The wind set (Yang et al. 2004, "Benchmark problem for response control of wind-excited
-tall buildings", J. Eng. Mech. 130(4), J1–J12 there; W1–W12 here), ratios to the
-baseline floor by floor: W1 = max_i ‖a_i‖/‖a_i‖ᵇ, W2 = mean_i ‖a_i‖/‖a_i‖ᵇ, W3 = max_i
-‖x_i‖/‖x_i‖ᵇ, W4 = mean_i ‖x_i‖/‖x_i‖ᵇ, W5 = max_l ‖s_l‖ / ‖x_top‖ᵇ, W6 = max_l ‖p_l‖
-[W]; W7–W12 the same with peaks (W12 = max_l max|p_l| [W]).
+uncontrolled or passive run on the same record and intensity).  :data:`ALL_CRITERIA`
+describes each criterion in a line; the definitions, their normalisations and the
+baselines are in the documentation's theory chapter, "Evaluation criteria"
+(``docs/theory/criteria.rst``).
 """
 
 from __future__ import annotations
