@@ -15,6 +15,16 @@ def cache_directory(kind: str) -> Path:
     ``$REATOOL_CACHE/<kind>``, else ``$XDG_CACHE_HOME/reatool/<kind>``
     (``~/.cache/reatool/<kind>``); where that cannot be written, one under the temporary
     directory.
+
+    Parameters
+    ----------
+    kind : str
+        The kind of cached data, a subdirectory name (``"jit"``, ``"units"``).
+
+    Returns
+    -------
+    Path
+        The directory, existing and writable.
     """
     base = os.environ.get("REATOOL_CACHE")
     if not base:

@@ -13,7 +13,19 @@ __all__ = ["json_safe"]
 
 
 def json_safe(value: Any) -> Any:
-    """A copy of nested dicts/lists with every non-finite float replaced by None."""
+    """A copy of nested dicts/lists with every non-finite float replaced by None.
+
+    Parameters
+    ----------
+    value : object
+        A value, possibly nested dicts, lists and tuples.
+
+    Returns
+    -------
+    object
+        The same structure (tuples as lists), non-finite floats as None; other values
+        unchanged.
+    """
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):

@@ -33,6 +33,13 @@ def lazy_names(package: str, names: Mapping[str, str], namespace: dict[str, Any]
         Public name → submodule (relative to the package) that defines it.
     namespace : dict
         The package's ``globals()``.
+
+    Returns
+    -------
+    __getattr__ : callable
+        Loads a name of ``names`` from its submodule (AttributeError for other names).
+    __dir__ : callable
+        The package's names, loaded or not, sorted.
     """
 
     def __getattr__(name: str) -> Any:

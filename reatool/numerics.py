@@ -110,6 +110,15 @@ def zoh_with_integrals(A: Any, G: Any, sample_time: float
     One exponential of ``Y = [[Z, I], [0, 0]]`` with ``Z = [[A, G], [0, 0]]``:
     ``expm(Y T)`` holds ``expm(Z T)`` and its integral over ``[0, T]``.
 
+    Parameters
+    ----------
+    A : array-like, (n, n)
+        The state matrix.
+    G : array-like, (n, m)
+        The input matrix of the held inputs ``v``.
+    sample_time : float
+        The hold interval ``T`` [s], positive and finite.
+
     Returns
     -------
     Ad, Gd : ndarray
@@ -170,6 +179,17 @@ def zoh_quadratic(A: Any, B: Any, H: Any, dt: float
 
     ``w`` is the quadratic through ``w3 = [w_a; w_m; w_b]``, its values at the start,
     middle and end of the step.
+
+    Parameters
+    ----------
+    A : array-like, (nx, nx)
+        The state matrix.
+    B : array-like, (nx, nu)
+        The input matrix of the held input ``u``.
+    H : array-like, (nx, nw)
+        The input matrix of the disturbance ``w``.
+    dt : float
+        The step [s].
 
     Returns
     -------
@@ -680,6 +700,15 @@ def blas_threads(n: int = 1) -> Iterator[None]:
     threads to pay, and where cores are shared (sweeps in a process pool, a busy
     machine) OpenBLAS threads waiting for each other made an eigenvalue problem of 200
     states 50 times slower.  Uses threadpoolctl where it is installed; else does nothing.
+
+    Parameters
+    ----------
+    n : int
+        The most threads BLAS may use in the block.
+
+    Yields
+    ------
+    None
     """
     controller = _threadpools()
     if controller is None or all(  # already at most n (e.g. OPENBLAS_NUM_THREADS=1): a
@@ -707,7 +736,13 @@ def _threadpools() -> Any:
 
 def cache_directory() -> Path:
     """Where compiled code is kept (:func:`reatool.cachedir.cache_directory` ``"jit"``:
-    ``$REATOOL_CACHE/jit``, else ``~/.cache/reatool/jit``)."""
+    ``$REATOOL_CACHE/jit``, else ``~/.cache/reatool/jit``).
+
+    Returns
+    -------
+    Path
+        The directory, created.
+    """
     return _cache_directory("jit")
 
 
@@ -717,7 +752,12 @@ def _compiler() -> str | None:
 
 
 def compiler_available() -> bool:
-    """Whether a C compiler is there (and ``REATOOL_NO_JIT`` is not set)."""
+    """Whether a C compiler is there (and ``REATOOL_NO_JIT`` is not set).
+
+    Returns
+    -------
+    bool
+    """
     return not os.environ.get("REATOOL_NO_JIT") and _compiler() is not None
 
 
@@ -743,7 +783,26 @@ def load_compiled(source: str, flags: Sequence[str], name: str, function: str,
                   argtypes: Sequence) -> ctypes.CDLL | None:
     """C ``source`` compiled (:func:`compile_shared`) and loaded, its ``function`` given
     ``argtypes`` and no result; None without a compiler or where the compile fails (the
-    caller then runs its numpy path)."""
+    caller then runs its numpy path).
+
+    Parameters
+    ----------
+    source : str
+        The C source.
+    flags : sequence of str
+        The compiler's flags (``("-O2",)``).
+    name : str
+        The library's base name.
+    function : str
+        The C function to set up.
+    argtypes : sequence
+        Its ``ctypes`` argument types.
+
+    Returns
+    -------
+    ctypes.CDLL or None
+        The loaded library; None without a compiler or when the compile fails.
+    """
     if not compiler_available():
         return None
     try:
@@ -772,6 +831,23 @@ def compile_shared(source: str, flags: Sequence[str] = ("-O2",), *,
     afterwards, also when the compile fails or is interrupted; the library moves into
     the cache (:func:`cache_directory`) under a hash of the source, the flags and the
     compiler, so that the same code is compiled once.
+
+    Parameters
+    ----------
+    source : str
+        The C source.
+    flags : sequence of str
+        The compiler's flags.
+    name : str
+        The base name of the source and library files while compiling.
+    key : bytes, optional
+        Accepted but not used: the library is cached under the hash of ``source``,
+        ``flags`` and the compiler (:func:`compiled_path`).
+
+    Returns
+    -------
+    Path
+        The shared library in the cache.
 
     Raises
     ------
@@ -810,6 +886,13 @@ def compile_function(F: Any, flags: Sequence[str] = ("-O2",)) -> Any:
 
     The key is a hash of the Function's serialisation, so that a repeated run or sweep
     loads the library compiled before instead of compiling again.
+
+    Parameters
+    ----------
+    F : casadi.Function
+        The Function to compile.
+    flags : sequence of str
+        The compiler's flags.
 
     Returns
     -------

@@ -25,6 +25,11 @@ def available_memory() -> int | None:
 
     ``psutil.virtual_memory().available`` where psutil is installed, else
     ``MemAvailable`` from ``/proc/meminfo`` (Linux).
+
+    Returns
+    -------
+    int or None
+        The available memory [bytes]; None where neither source is available.
     """
     try:
         import psutil  # optional
@@ -46,7 +51,18 @@ def available_memory() -> int | None:
 
 
 def format_bytes(n: float) -> str:
-    """``n`` bytes for a reader: ``"1.46 TiB"``, ``"640 KiB"``, ``"3.2e+12 PiB"``."""
+    """``n`` bytes for a reader: ``"1.46 TiB"``, ``"640 KiB"``, ``"3.2e+12 PiB"``.
+
+    Parameters
+    ----------
+    n : float
+        A number of bytes (infinity reads "an unbounded amount").
+
+    Returns
+    -------
+    str
+        The number with a binary prefix, three significant digits (whole bytes below 1 KiB).
+    """
     if not math.isfinite(n):
         return "an unbounded amount"
     units = ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB")

@@ -121,6 +121,10 @@ def finite_number(value: Any, *, file: str | None = None, key: str | None = None
     file, key : str, optional
         Where it came from, for the error message.
 
+    Returns
+    -------
+    float
+
     Raises
     ------
     InputError
@@ -496,6 +500,11 @@ def quantity_to(value: str, target: str, *, what: str, file: str | None = None,
     gravity_g : bool
         Read ``g`` as standard gravity.
 
+    Returns
+    -------
+    float
+        The magnitude in ``target``.
+
     Raises
     ------
     InputError
@@ -534,7 +543,18 @@ class UnitSystem:
     never the gram); None: length/time²."""
 
     def unit(self, kind: str) -> str:
-        """The unit expression of a kind of quantity in this system (``"kip/in"``)."""
+        """The unit expression of a kind of quantity in this system (``"kip/in"``).
+
+        Parameters
+        ----------
+        kind : str
+            A kind of quantity (a key of ``DIMENSIONS``: ``"stiffness"``, ``"acceleration"``).
+
+        Returns
+        -------
+        str
+            A pint unit expression (``"dimensionless"`` for a kind without dimension).
+        """
         if kind == "acceleration" and self.acceleration is not None:
             return parse_unit(self.acceleration, gravity_g=True)
         el, ef, et = DIMENSIONS[kind]
@@ -545,11 +565,33 @@ class UnitSystem:
         return " * ".join(parts) if parts else "dimensionless"
 
     def scale(self, kind: str) -> float:
-        """SI value of one unit of ``kind`` in this system (1 in → 0.0254)."""
+        """SI value of one unit of ``kind`` in this system (1 in → 0.0254).
+
+        Parameters
+        ----------
+        kind : str
+            A kind of quantity (a key of ``DIMENSIONS``).
+
+        Returns
+        -------
+        float
+            The SI value of one unit.
+        """
         return _scale(self.unit(kind), _si_unit(kind))
 
     def label(self, kind: str) -> str:
-        """A short human label for the unit of ``kind`` (``kip/in``)."""
+        """A short human label for the unit of ``kind`` (``kip/in``).
+
+        Parameters
+        ----------
+        kind : str
+            A kind of quantity (a key of ``DIMENSIONS``).
+
+        Returns
+        -------
+        str
+            The label (``"-"`` for a dimensionless kind).
+        """
         if kind == "acceleration" and self.acceleration is not None:
             return self.acceleration
         el, ef, et = DIMENSIONS[kind]
@@ -570,7 +612,18 @@ def _scale(unit: str, si: str) -> float:
 
 
 def quantity_dimension(kind: str):
-    """The pint dimensionality of a kind of quantity."""
+    """The pint dimensionality of a kind of quantity.
+
+    Parameters
+    ----------
+    kind : str
+        A kind of quantity (a key of ``DIMENSIONS``).
+
+    Returns
+    -------
+    pint.util.UnitsContainer
+        The dimensionality of its SI unit.
+    """
     ureg = registry()
     return ureg.Quantity(1.0, _si_unit(kind)).dimensionality
 
@@ -580,6 +633,17 @@ def is_unit_of(unit: Any, kind: str) -> bool:
 
     ``is_unit_of("in", "length")`` is True; ``"2 in"``, ``"kN"`` (for a length), unknown
     names and expressions outside the grammar are False.
+
+    Parameters
+    ----------
+    unit : object
+        The candidate unit expression.
+    kind : str
+        A kind of quantity (a key of ``DIMENSIONS``).
+
+    Returns
+    -------
+    bool
     """
     if not isinstance(unit, str) or not unit.strip() or len(unit) > MAX_LENGTH:
         return False
@@ -652,6 +716,20 @@ def angular_frequency_to_si(value: object, units: UnitSystem, *, key: str | None
 
     Bare numbers are in rad per time unit of ``units``; ``"1 rad/s"`` and ``"0.5 Hz"``
     (= π rad/s) carry their own.
+
+    Parameters
+    ----------
+    value : float or str
+        A number (rad per time unit of ``units``) or a quantity string.
+    units : UnitSystem
+        The file's units, for bare numbers.
+    key, file : str, optional
+        Where the value came from, for the error message.
+
+    Returns
+    -------
+    float
+        The angular frequency [rad/s].
     """
     omega = to_si(value, "frequency", units, key=key, file=file)
     if isinstance(value, str) and _mentions_hertz(parse_quantity(value)[1]):
@@ -673,6 +751,22 @@ def _mentions_hertz(unit: str) -> bool:
 def unit_scale_of(unit: str, kind: str, *, file: str | None = None, key: str | None = None,
                   gravity_g: bool = True) -> float:
     """SI value of one ``unit`` of ``kind`` (``unit_scale_of("g", "acceleration")`` = 9.80665).
+
+    Parameters
+    ----------
+    unit : str
+        A unit expression (``"in"``, ``"g"``).
+    kind : str
+        The kind of quantity it must be a unit of (a key of ``DIMENSIONS``).
+    file, key : str, optional
+        Where the unit came from, for the error message.
+    gravity_g : bool
+        Read ``g`` as standard gravity.
+
+    Returns
+    -------
+    float
+        The SI value of one ``unit``.
 
     Raises
     ------
@@ -699,6 +793,18 @@ def direction_vector(value: object, *, key: str | None = None,
     ``"x"`` → (1, 0) and ``"y"`` → (0, 1) exactly; an angle from x (``"30 deg"``,
     ``"0.5 rad"``; a bare number is in radians) → ``(cos, sin)``; a pair of numbers
     ``[dx, dy]`` → that vector normalised.
+
+    Parameters
+    ----------
+    value : str, float or pair of float
+        ``"x"``, ``"y"``, an angle or a vector ``[dx, dy]``.
+    key, file : str, optional
+        Where the value came from, for the error message.
+
+    Returns
+    -------
+    tuple of float
+        The unit vector ``(c, s)``.
 
     Raises
     ------
