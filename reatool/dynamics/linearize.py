@@ -42,7 +42,18 @@ class LinearPlant:
     w0: np.ndarray
 
     def output_index(self, name: str) -> int:
-        """Row of a named output in C, D and Dw."""
+        """Row of a named output in C, D and Dw.
+
+        Parameters
+        ----------
+        name : str
+            An output's name (``floor1.drift``).
+
+        Returns
+        -------
+        int
+            Its row (ValueError for an unknown name).
+        """
         return self.output_names.index(name)
 
 

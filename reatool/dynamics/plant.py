@@ -61,7 +61,18 @@ _STATE_KINDS = {"z": "length", "ux": "length", "uy": "length", "th": "dimensionl
 def state_kind(name: str) -> str:
     """The kind of quantity of a state by its name: ``.z``, ``.ux``, ``.uy`` a length,
     ``.v``, ``.vx``, ``.vy`` a velocity, ``.th`` an angle (rad, dimensionless), ``.vth``
-    an angular velocity (1/s), ``.bw`` (Bouc–Wen) dimensionless."""
+    an angular velocity (1/s), ``.bw`` (Bouc–Wen) dimensionless.
+
+    Parameters
+    ----------
+    name : str
+        A state's name (``floor1.z``).
+
+    Returns
+    -------
+    str
+        A kind of quantity (a key of :data:`reatool.units.DIMENSIONS`).
+    """
     return _STATE_KINDS.get(name.rpartition(".")[2], "dimensionless")
 
 _EPS = 1e-300  # keeps pow(|ν|, n) differentiable in n at ν = 0
@@ -194,7 +205,23 @@ class Plant:
         return self.state_scale[:self.n_measured]
 
     def output_index(self, name: str) -> int:
-        """Position of a named output (``floor1.drift``)."""
+        """Position of a named output (``floor1.drift``).
+
+        Parameters
+        ----------
+        name : str
+            An output's name.
+
+        Returns
+        -------
+        int
+            Its position in :attr:`output_names`.
+
+        Raises
+        ------
+        KeyError
+            An unknown name, listing the known ones.
+        """
         return _lookup(self.output_names, name, "output")
 
     def outputs_of(self, quantity: str) -> list[Signal]:
@@ -258,16 +285,59 @@ class Plant:
         return [i for i, s in enumerate(self.disturbances) if s.quantity == quantity]
 
     def state_index(self, name: str) -> int:
-        """Position of a named state (``tmd.z``)."""
+        """Position of a named state (``tmd.z``).
+
+        Parameters
+        ----------
+        name : str
+            A state's name.
+
+        Returns
+        -------
+        int
+            Its position in :attr:`state_names`.
+
+        Raises
+        ------
+        KeyError
+            An unknown name, listing the known ones.
+        """
         return _lookup(self.state_names, name, "state")
 
     def param_index(self, name: str) -> int:
-        """Position of a named parameter (``story.floor1.stiffness``)."""
+        """Position of a named parameter (``story.floor1.stiffness``).
+
+        Parameters
+        ----------
+        name : str
+            A parameter's name.
+
+        Returns
+        -------
+        int
+            Its position in :attr:`param_names` (and ``p``).
+
+        Raises
+        ------
+        KeyError
+            An unknown name, listing the known ones.
+        """
         return _lookup(self.param_names, name, "parameter")
 
     def output_function(self, names: Sequence[str]) -> ca.Function:
         """``y = g(x, u, w, p)``: the named outputs only (the expressions of :attr:`h`,
-        the same operations: the same numbers), built once per set of names."""
+        the same operations: the same numbers), built once per set of names.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The outputs' names, in the order of ``y``.
+
+        Returns
+        -------
+        casadi.Function
+            ``outputs(x, u, w, p) -> y`` (an empty column for no names).
+        """
         key = tuple(names)
         cache = self._output_functions
         if key not in cache:
@@ -297,7 +367,18 @@ class Plant:
     def screw_losses(self, p=None) -> list[str]:
         """The dampers whose ball screw loses energy at the parameters ``p`` (default
         ``p0``): ``screw_model = "loss"`` with an efficiency (motoring or back-driven)
-        below 1 there — the terms of ``f`` that its linearisation at rest drops."""
+        below 1 there — the terms of ``f`` that its linearisation at rest drops.
+
+        Parameters
+        ----------
+        p : array-like, optional
+            Parameter values (default :attr:`p0`).
+
+        Returns
+        -------
+        list of str
+            The dampers' names, in the model's order.
+        """
         p = self.p0 if p is None else np.asarray(p, float)
         out = []
         for d in self.model.dampers:
@@ -312,7 +393,26 @@ class Plant:
 
     def screw_ratio(self, damper: str, p):
         """The ball screw's ratio ``n`` [rad/m] of an actuated damper as an expression of
-        the parameters ``p`` (numbers or CasADi): ``θ = n · stroke``."""
+        the parameters ``p`` (numbers or CasADi): ``θ = n · stroke``.
+
+        Parameters
+        ----------
+        damper : str
+            An actuated damper's name.
+        p : array-like or casadi.SX
+            Parameter values, indexed as :attr:`param_names`.
+
+        Returns
+        -------
+        float or casadi expression
+            ``n = 2π/pitch``; with ``screw_model = "ratio"`` the efficiency folded in,
+            ``2π η/pitch``.
+
+        Raises
+        ------
+        KeyError
+            The damper has no actuator.
+        """
         act = next(d.actuator for d in self.model.dampers if d.name == damper)
         if act is None:
             raise KeyError(f"damper {damper!r} has no actuator")
@@ -339,6 +439,23 @@ class Plant:
         along the unit vector ``direction`` (default x) at ``position`` (default the
         floor's centre of mass), i.e. ``(c, s)`` on ``.wind_x, .wind_y`` and its moment
         about the plan origin ``s·pₓ − c·p_y`` on ``.wind_moment``.
+
+        Parameters
+        ----------
+        direction : tuple of float, optional
+            The forces' unit vector ``(c, s)`` in plan (plan models only; default x).
+        position : tuple of float, optional
+            The point the forces act at [m] (plan models; default each floor's centre of mass).
+
+        Returns
+        -------
+        ndarray, (n_w, len(loaded_levels))
+            ``L``.
+
+        Raises
+        ------
+        ValueError
+            A direction for a planar model.
         """
         names = self.loaded_levels
         L = np.zeros((self.n_w, len(names)))
@@ -356,7 +473,23 @@ class Plant:
 
     def ground_loading(self, direction=None) -> np.ndarray:
         """``g`` with ``w = g a_g``: a ground acceleration [m/s²] along the unit vector
-        ``direction`` (plan models; default x) → ``w``."""
+        ``direction`` (plan models; default x) → ``w``.
+
+        Parameters
+        ----------
+        direction : tuple of float, optional
+            The ground motion's unit vector ``(c, s)`` (plan models only; default x).
+
+        Returns
+        -------
+        ndarray, (n_w,)
+            ``g``.
+
+        Raises
+        ------
+        ValueError
+            A direction for a planar model.
+        """
         g = np.zeros(self.n_w)
         if not self.plan:
             if direction is not None:
@@ -373,6 +506,11 @@ class Plant:
 
         The plant's names (``story.floor1.stiffness``) and, for stories, the same with
         the story's number from 1 at the bottom (``story.1.stiffness``), as in sweeps.
+
+        Returns
+        -------
+        dict of str to int
+            Path → index in ``p``.
         """
         out = {n: i for i, n in enumerate(self.param_names)}
         for k, st in enumerate(self.model.stories, 1):
@@ -418,7 +556,24 @@ class Plant:
 
 
 def bouc_wen_rate(rd, nu, A, beta, gamma, n, Dy):
-    """``ν'`` of a Bouc–Wen story (dissertation eq. 3.12) from its drift velocity ``rd``."""
+    """``ν'`` of a Bouc–Wen story (dissertation eq. 3.12) from its drift velocity ``rd``.
+
+    Parameters
+    ----------
+    rd : casadi expression
+        The story's drift velocity [m/s].
+    nu : casadi expression
+        The Bouc–Wen variable ``ν`` (dimensionless).
+    A, beta, gamma, n : float or casadi expression
+        The Bouc–Wen shape parameters (dimensionless).
+    Dy : float or casadi expression
+        The yield displacement [m].
+
+    Returns
+    -------
+    casadi expression
+        ``ν'`` [1/s].
+    """
     a = ca.fabs(nu) + _EPS
     return (A * rd - beta * ca.fabs(rd) * a ** (n - 1) * nu - gamma * rd * a ** n) / Dy
 

@@ -35,7 +35,18 @@ __all__ = ["screw_torque", "screw_factor"]
 
 
 def screw_factor(xi: Any) -> Any:
-    """``h(ξ) = tanh(max(ξ, 0))²``: 0 for ``ξ <= 0``, rising smoothly to 1."""
+    """``h(ξ) = tanh(max(ξ, 0))²``: 0 for ``ξ <= 0``, rising smoothly to 1.
+
+    Parameters
+    ----------
+    xi : float or casadi expression
+        The argument ``ξ``.
+
+    Returns
+    -------
+    float or casadi expression
+        ``h(ξ)``, in [0, 1).
+    """
     return ca.tanh(ca.fmax(xi, 0)) ** 2
 
 

@@ -80,7 +80,23 @@ class Topology:
         return sum(len(m.dofs) for m in self.masses)
 
     def index(self, name: str) -> int:
-        """Position of a mass by name."""
+        """Position of a mass by name.
+
+        Parameters
+        ----------
+        name : str
+            A level's or damper's name.
+
+        Returns
+        -------
+        int
+            Its position in :attr:`masses`.
+
+        Raises
+        ------
+        KeyError
+            An unknown name.
+        """
         for i, m in enumerate(self.masses):
             if m.name == name:
                 return i
@@ -123,7 +139,18 @@ class Topology:
         return [i for i, m in enumerate(self.masses) if m.is_damper]
 
     def link_of(self, j: int) -> int:
-        """The link of a damper (or the first link of a level) by mass index."""
+        """The link of a damper (or the first link of a level) by mass index.
+
+        Parameters
+        ----------
+        j : int
+            A mass's index.
+
+        Returns
+        -------
+        int
+            The index of its (first) link in :attr:`links`.
+        """
         return next(k for k, lk in enumerate(self.links) if lk.mass == j)
 
     def ground_influence(self, direction: tuple[float, float] | None = None) -> np.ndarray:
@@ -131,6 +158,17 @@ class Topology:
 
         Planar: ones.  Plan, ground moving along the unit vector ``(c, s)``: a level's
         ``(c, s, 0)``, a damper's ``c·c_d + s·s_d`` (the ground motion along its line).
+
+        Parameters
+        ----------
+        direction : tuple of float, optional
+            The ground motion's unit vector ``(c, s)``; required for plan models, ignored for
+            planar ones.
+
+        Returns
+        -------
+        ndarray, (n,)
+            ``ι``, one entry per degree of freedom.
         """
         if not self.plan:
             return np.ones(self.n)
@@ -146,7 +184,17 @@ class Topology:
 
 
 def topology(model: Model) -> Topology:
-    """Build the mass tree of a model and its links."""
+    """Build the mass tree of a model and its links.
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    Topology
+        The masses (levels, then dampers) with their degrees of freedom, and their links.
+    """
     masses: list[Mass] = []
     dof = 0
     for i, lv in enumerate(model.levels):
