@@ -65,7 +65,18 @@ def cumulative_trapezoid(t: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 def running_max(a: np.ndarray) -> np.ndarray:
-    """Running maximum along axis 0 (``numpy.maximum.accumulate``)."""
+    """Running maximum along axis 0 (``numpy.maximum.accumulate``).
+
+    Parameters
+    ----------
+    a : array-like
+        Samples along axis 0.
+
+    Returns
+    -------
+    ndarray
+        The same shape: entry ``k`` the largest of ``a[:k+1]``.
+    """
     return np.maximum.accumulate(np.asarray(a, float), axis=0)
 
 
@@ -107,7 +118,13 @@ class ActuatorEnergy:
     reduction: float | None
 
     def as_dict(self) -> dict[str, float | None]:
-        """``{"net_peak", "without_regen_peak", "recovered", "reduction"}`` (J, %)."""
+        """``{"net_peak", "without_regen_peak", "recovered", "reduction"}`` (J, %).
+
+        Returns
+        -------
+        dict of str to float or None
+            The four fields (energies [J], the reduction [%]).
+        """
         return {"net_peak": self.net_peak, "without_regen_peak": self.without_regen_peak,
                 "recovered": self.recovered, "reduction": self.reduction}
 
@@ -185,7 +202,21 @@ def power_samples(result, plant, p=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def result_energy(result, plant, p=None) -> ActuatorEnergy:
-    """:func:`actuator_energy` of a run (see :func:`power_samples`)."""
+    """:func:`actuator_energy` of a run (see :func:`power_samples`).
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    plant : Plant
+        Its plant.
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``).
+
+    Returns
+    -------
+    ActuatorEnergy
+    """
     return actuator_energy(*power_samples(result, plant, p))
 
 

@@ -38,17 +38,52 @@ ENERGY_METRICS = ("net_peak", "without_regen_peak", "recovered", "drawn", "reduc
 
 
 def peak(values: np.ndarray, axis: int = 0) -> np.ndarray | float:
-    """Largest absolute value along ``axis``."""
+    """Largest absolute value along ``axis``.
+
+    Parameters
+    ----------
+    values : array-like
+        Samples.
+    axis : int
+        The axis taken over (0: time, for a run's ``y``).
+
+    Returns
+    -------
+    ndarray or float
+    """
     return np.max(np.abs(np.asarray(values, float)), axis=axis)
 
 
 def rms(values: np.ndarray, axis: int = 0) -> np.ndarray | float:
-    """Root mean square along ``axis``."""
+    """Root mean square along ``axis``.
+
+    Parameters
+    ----------
+    values : array-like
+        Samples.
+    axis : int
+        The axis taken over (0: time, for a run's ``y``).
+
+    Returns
+    -------
+    ndarray or float
+    """
     return np.sqrt(np.mean(np.square(np.asarray(values, float)), axis=axis))
 
 
 def output_statistics(result) -> dict[str, dict[str, float]]:
-    """``{output: {"peak": max|y|, "rms": sqrt(mean y²)}}`` of every output of a run (SI)."""
+    """``{output: {"peak": max|y|, "rms": sqrt(mean y²)}}`` of every output of a run (SI).
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+
+    Returns
+    -------
+    dict
+        Output name → ``{"peak": float, "rms": float}``.
+    """
     pk, rm = peak(result.y), rms(result.y)
     return {name: {"peak": float(pk[i]), "rms": float(rm[i])}
             for i, name in enumerate(result.output_names)}
@@ -63,6 +98,17 @@ def displacement_force_ratio(result, plant) -> float | None:
 
     ``y_top`` is the top floor's displacement relative to the ground
     (``<top>.disp``), ``F_d`` the force of damper ``d`` (``<damper>.force``).
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    plant : Plant
+        Its plant (plan models: the larger of the x and y displacements).
+
+    Returns
+    -------
+    float or None
     """
     forces = [result.output_names.index(f"{d.name}.force") for d in plant.model.dampers]
     if not forces:
@@ -81,14 +127,26 @@ _CORNERS = ("sw", "se", "ne", "nw")
 
 def top_displacements(plant) -> list[str]:
     """The outputs of the top floor's displacement relative to the ground: ``<top>.disp``,
-    or in a plan model ``<top>.disp_x`` and ``<top>.disp_y`` (at the plan origin)."""
+    or in a plan model ``<top>.disp_x`` and ``<top>.disp_y`` (at the plan origin).
+
+    Parameters
+    ----------
+    plant : Plant
+    """
     top = _top_floor(plant)
     return [f"{top}.disp_x", f"{top}.disp_y"] if plant.plan else [f"{top}.disp"]
 
 
 def drift_name(plant, level: str) -> str:
     """The drift whose ``.peak``/``.rms`` a summary shows for a level: ``<level>.drift``,
-    or in a plan model ``<level>.edge_drift`` (:func:`edge_drift_statistics`)."""
+    or in a plan model ``<level>.edge_drift`` (:func:`edge_drift_statistics`).
+
+    Parameters
+    ----------
+    plant : Plant
+    level : str
+        A level's name.
+    """
     return f"{level}.edge_drift" if plant.plan else f"{level}.drift"
 
 
@@ -99,6 +157,19 @@ def edge_drift_statistics(stats: dict, plant) -> dict[str, dict[str, float]]:
     Along an edge parallel to x the x-drift is the same at every point and the y-drift
     varies linearly, so its extremes are at the corners: the largest edge drift is the
     largest corner drift component (``<story>.corner_<c>.drift_x`` / ``_y``).
+
+    Parameters
+    ----------
+    stats : dict
+        Output name → ``{"peak", "rms"}`` (:func:`output_statistics`), corner drifts
+        included.
+    plant : Plant
+
+    Returns
+    -------
+    dict
+        ``<level>.edge_drift`` → ``{"peak": float, "rms": float}``; empty for a planar
+        model.
     """
     if not plant.plan:
         return {}
@@ -132,6 +203,16 @@ class RunMetrics:
 
     def value(self, name: str) -> float | None:
         """A metric by name (see the module docstring).
+
+        Parameters
+        ----------
+        name : str
+            A metric's name (:func:`metric_names`).
+
+        Returns
+        -------
+        float or None
+            Its value (SI); None where it does not apply.
 
         Raises
         ------
@@ -192,7 +273,18 @@ def run_metrics(result, plant, p=None) -> RunMetrics:
 
 
 def metric_names(plant) -> list[str]:
-    """Every metric name of a plant's runs."""
+    """Every metric name of a plant's runs.
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    list of str
+        ``<output>.peak``/``.rms`` for every output (and the edge drifts of a plan model),
+        the ``energy.*`` metrics, ``disp_force_ratio`` and ``energy_balance.residual``.
+    """
     outs = list(plant.output_names) + ([f"{lv.name}.edge_drift" for lv in plant.model.levels]
                                        if plant.plan else [])
     names = [f"{o}.{s}" for o in outs for s in ("peak", "rms")]
@@ -203,6 +295,12 @@ def metric_names(plant) -> list[str]:
 def metric_kind(name: str, plant) -> str:
     """The kind of quantity of a metric (``"length"``, ``"energy"``, ``"percent"``,
     ``"length/force"``, ``"dimensionless"``), for unit conversion and display.
+
+    Parameters
+    ----------
+    name : str
+        A metric's name (:func:`metric_names`).
+    plant : Plant
 
     Raises
     ------
