@@ -142,12 +142,28 @@ class Controller:
 
         Reads the kind's keys from ``spec.table`` (the registry reports the keys left
         unread as unknown).  The base class reads none (passive).
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        Controller
+            Not yet designed.
         """
         return cls(name=spec.name)
 
     # --- design -------------------------------------------------------------------
     def design(self, ctx: DesignContext) -> None:
-        """Design from the plant (:meth:`compute_design`); called once before a run."""
+        """Design from the plant (:meth:`compute_design`); called once before a run.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         self.designed = False
         self.warnings = []
         self.compute_design(ctx)
@@ -155,7 +171,13 @@ class Controller:
         self.designed = True
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """The kind's design (override); the base class takes the number of inputs."""
+        """The kind's design (override); the base class takes the number of inputs.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         self.n_input = ctx.plant.n_u
 
     def require_design(self) -> None:
@@ -206,6 +228,17 @@ class Controller:
     def law(self, x, w, z, t):
         """Control input and next controller state from one sample.
 
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
         Returns
         -------
         u : array-like, shape (n_u,)
@@ -219,6 +252,16 @@ class Controller:
 
         The limit is one number for every input or one per input (``inf``: none); a
         limit of 0 holds that input at zero (the actuator is off).
+
+        Parameters
+        ----------
+        u : array-like or casadi.SX
+            The input (SI).
+
+        Returns
+        -------
+        array-like or casadi.SX
+            ``u`` clipped (the same object without a limit).
         """
         if self.force_limit is None:
             return u
@@ -279,12 +322,30 @@ class Controller:
                          key=f"controller.{self.name}")
 
     def context_or_last(self, ctx: DesignContext | None = None) -> DesignContext:
-        """``ctx``, or the context of the last design (which must have been made)."""
+        """``ctx``, or the context of the last design (which must have been made).
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+
+        Returns
+        -------
+        DesignContext
+        """
         self.require_design()
         return self.context if ctx is None else ctx
 
     def units_or_model(self, units=None):
-        """``units``, or the model file's units of the designed-for plant."""
+        """``units``, or the model file's units of the designed-for plant.
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+
+        Returns
+        -------
+        UnitSystem
+        """
         self.require_design()
         return self.context.plant.model.units if units is None else units
 

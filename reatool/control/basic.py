@@ -32,7 +32,20 @@ __all__ = ["Passive", "OpenLoop", "StateFeedback", "matvec", "state_gain_law"]
 
 
 def matvec(K: np.ndarray, x):
-    """``K @ x`` for a numeric matrix and a CasADi or numpy vector."""
+    """``K @ x`` for a numeric matrix and a CasADi or numpy vector.
+
+    Parameters
+    ----------
+    K : ndarray, (m, n)
+        A numeric matrix.
+    x : array-like or casadi.SX, (n,)
+        A vector.
+
+    Returns
+    -------
+    ndarray or casadi expression
+        ``K x`` (CasADi for a CasADi ``x``).
+    """
     if isinstance(x, ca.SX | ca.MX | ca.DM):
         return ca.mtimes(ca.DM(K), x)
     return np.asarray(K) @ np.asarray(x)
@@ -41,7 +54,24 @@ def matvec(K: np.ndarray, x):
 def state_gain_law(K, force_limit: float | None
                    ) -> tuple[np.ndarray, np.ndarray, Callable]:
     """``(K0, θ0, law)`` of a state feedback ``u = sat(−K x)`` as a function of ``θ``
-    (:func:`~reatool.control.tunables.gain_law`; ``K0`` the gain as a 2-D array)."""
+    (:func:`~reatool.control.tunables.gain_law`; ``K0`` the gain as a 2-D array).
+
+    Parameters
+    ----------
+    K : array-like, (n_u, n_x)
+        The gain (SI; a 1-D gain is one input's row).
+    force_limit : float, ndarray or None
+        The saturation, one limit or one per input (None: none).
+
+    Returns
+    -------
+    K0 : ndarray, (n_u, n_x)
+        The gain as a 2-D array.
+    theta0 : ndarray
+        The gain's entries row by row, then the limit(s) (see :func:`gain_law`).
+    law : callable
+        ``law(x, w, z, t, θ) -> (u, z)``.
+    """
     K0 = np.atleast_2d(np.asarray(K, float))
     theta0, law = gain_law(K0, force_limit, lambda K, x, w: -ca.mtimes(K, x))
     return K0, theta0, law
@@ -58,7 +88,17 @@ class Passive(Controller):
         return False
 
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
-        """No parameters."""
+        """No parameters.
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+            The context it was designed in (default :attr:`context`).
+
+        Returns
+        -------
+        Tunables
+        """
         return Tunables(np.zeros(0), None, {})
 
 
@@ -83,7 +123,18 @@ class OpenLoop(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> OpenLoop:
-        """Keys: ``signal`` (a sine table or a list of points), ``force_limit``."""
+        """Keys: ``signal`` (a sine table or a list of points), ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        OpenLoop
+            Not yet designed.
+        """
         value = spec.table.raw("signal")
         if isinstance(value, dict):
             signal = _sine_signal(spec, spec.table.sub("signal"))
@@ -100,11 +151,40 @@ class OpenLoop(Controller):
         return False
 
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
-        """No parameters."""
+        """No parameters.
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+            The context it was designed in (default :attr:`context`).
+
+        Returns
+        -------
+        Tunables
+        """
         return Tunables(np.zeros(0), None, {})
 
     def law(self, x, w, z, t):
-        """``u = signal(t)``."""
+        """``u = signal(t)``.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self.saturate(self.signal(t)), z
 
 
@@ -175,7 +255,18 @@ class StateFeedback(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> StateFeedback:
-        """Keys: ``gain`` (file units of input per state unit), ``force_limit``."""
+        """Keys: ``gain`` (file units of input per state unit), ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        StateFeedback
+            Not yet designed.
+        """
         pl = spec.plant
         value = spec.table.raw("gain")
         try:
@@ -203,7 +294,18 @@ class StateFeedback(Controller):
         return False
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Check the gain's shape against the plant."""
+        """Check the gain's shape against the plant.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        InputError
+            A gain whose shape does not fit the plant.
+        """
         super().compute_design(ctx)
         n_x = ctx.linear.A.shape[0]
         if self.K.shape != (ctx.plant.n_u, n_x):
@@ -213,12 +315,41 @@ class StateFeedback(Controller):
                              key=f"controller.{self.name}.gain")
 
     def law(self, x, w, z, t):
-        """``u = sat(−K x)``."""
+        """``u = sat(−K x)``.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self.saturate(-matvec(self.K, x)), z
 
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
         """``θ = [K row by row, (force_limit)]``: paths ``controller.<name>.gain.<state>``
-        (``.gain.<input>.<state>`` with several inputs) and ``.force_limit``."""
+        (``.gain.<input>.<state>`` with several inputs) and ``.force_limit``.
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+            The context it was designed in (default :attr:`context`).
+
+        Returns
+        -------
+        Tunables
+        """
         ctx = self.context_or_last(ctx)
         pl = ctx.plant
         K0, theta0, law = state_gain_law(self.K, self.force_limit)
@@ -233,6 +364,15 @@ class StateFeedback(Controller):
         return Tunables(theta0, law, paths)
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
-        """The gain and the closed-loop poles (see :meth:`Controller.design_summary`)."""
+        """The gain and the closed-loop poles (see :meth:`Controller.design_summary`).
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Report the loop sampled with a zero-order hold at this time [s]; None: the
+            continuous loop.
+        """
         return feedback_summary(self.K, self.context, self.units_or_model(units),
                                 sample_time=sample_time)

@@ -155,7 +155,18 @@ class Generation(Controller):
         """Keys: ``command`` (force/torque magnitude, one or one per input), ``band``
         (optional stroke velocity), ``safety = {output, limit, controller}`` (controller:
         the name of another controller of the study, or an inline table),
-        ``force_limit``."""
+        ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        Generation
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         command = spec.input_values("command", "command")
         if np.any(command < 0):
@@ -210,7 +221,18 @@ class Generation(Controller):
         return f"controller.{self.name}.{member}"
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Find the stroke velocities (and the monitored output) in the measured state."""
+        """Find the stroke velocities (and the monitored output) in the measured state.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        InputError
+            A command or band with neither 1 nor one value per input.
+        """
         super().compute_design(ctx)
         lin = ctx.linear
         m = len(lin.input_names)
@@ -242,7 +264,19 @@ class Generation(Controller):
         return np.asarray(self.safety.controller.initial_state(), float)
 
     def generating(self, x):
-        """The generation command (before saturation and the safety hand-over)."""
+        """The generation command (before saturation and the safety hand-over).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+
+        Returns
+        -------
+        ndarray or casadi expression, (n_u,)
+            ``−command · sgn(ṡ)`` (with a ``band``: the stroke velocity over the band, clipped
+            to [−1, 1], in place of the sign).
+        """
         if self.Csv is None:
             raise ComputationError(f"controller {self.name!r} used before design()")
         if _is_casadi(x):
@@ -257,7 +291,26 @@ class Generation(Controller):
         return -self._cmd * s
 
     def law(self, x, w, z, t):
-        """``u = sat(−command · sgn(ṡ))``, or the safety controller's while ``|y| > limit``."""
+        """``u = sat(−command · sgn(ṡ))``, or the safety controller's while ``|y| > limit``.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         u = self.generating(x)
         if self.safety is None:
             return self.saturate(u), z
@@ -305,7 +358,18 @@ class Generation(Controller):
         return ca.if_else(self.handed_over(x), u, gen)
 
     def handed_over(self, x) -> bool | Any:
-        """Whether the safety controller acts at state ``x`` (numpy or CasADi)."""
+        """Whether the safety controller acts at state ``x`` (numpy or CasADi).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+
+        Returns
+        -------
+        bool or casadi expression
+            False without a safety monitor.
+        """
         if self.safety is None:
             return False
         if _is_casadi(x):

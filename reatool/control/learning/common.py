@@ -88,6 +88,18 @@ def sign_estimate(y, y_prev, u_prev, u_prev2):
 
     ``u_{k−1}`` is the command held while ``y`` moved from ``y_{k−1}`` to ``y_k``.
     Zero where either change is zero (no update).  CasADi operations: works on SX/MX/DM.
+
+    Parameters
+    ----------
+    y, y_prev : casadi expression
+        The output now and one sample before (``y_k``, ``y_{k−1}``).
+    u_prev, u_prev2 : casadi expression
+        The commands one and two samples before (``u_{k−1}``, ``u_{k−2}``).
+
+    Returns
+    -------
+    casadi expression
+        −1, 0 or 1 (elementwise).
     """
     return ca.sign(y - y_prev) * ca.sign(u_prev - u_prev2)
 

@@ -161,7 +161,18 @@ class FuzzyController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> FuzzyController:
-        """Keys: see the class notes."""
+        """Keys: see the class notes.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        FuzzyController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         names = t.raw("inputs")
         if (not isinstance(names, list) or len(names) != 2
@@ -215,7 +226,13 @@ class FuzzyController(Controller):
         return self.trainer is not None
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Output rows, rule base (training run where needed), model gradient."""
+        """Output rows, rule base (training run where needed), model gradient.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         super().compute_design(ctx)
         if ctx.plant.n_u != 1:
             raise InputError("the fuzzy controller drives one input; this model has "
@@ -248,7 +265,25 @@ class FuzzyController(Controller):
     def record_rules(self, ctx: DesignContext) -> np.ndarray:
         """``pairs`` rows ``[x₁, x₂, u]`` (file units), evenly spaced in time, from a run of
         the training controller under the design context's excitation
-        (``ctx.trial_run``)."""
+        (``ctx.trial_run``).
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            A context with a trial run (a design inside a closed loop).
+
+        Returns
+        -------
+        ndarray, (pairs, 3)
+            The rules' input centres and output centre, one row per rule.
+
+        Raises
+        ------
+        ComputationError
+            A context without a trial run.
+        InputError
+            No training duration, or more pairs than the training run has samples.
+        """
         if ctx.trial_run is None:
             raise ComputationError(f"fuzzy controller {self.name!r}: the training run needs "
                                    "the run's excitation (design inside a closed loop)")
@@ -276,12 +311,37 @@ class FuzzyController(Controller):
 
     # --- the law -----------------------------------------------------------------------
     def split(self, theta):
-        """``(ū, x̄₁, x̄₂, σ₁, σ₂)`` from a parameter vector."""
+        """``(ū, x̄₁, x̄₂, σ₁, σ₂)`` from a parameter vector.
+
+        Parameters
+        ----------
+        theta : array-like or casadi.SX, (5M,)
+            The rule parameters, in that order.
+
+        Returns
+        -------
+        tuple of 5 arrays or casadi expressions, (M,) each
+        """
         M = self.M
         return tuple(theta[i * M:(i + 1) * M] for i in range(5))
 
     def output(self, x1, x2, theta):
-        """Fuzzy output (file units) and degrees of fulfilment for parameters ``theta``."""
+        """Fuzzy output (file units) and degrees of fulfilment for parameters ``theta``.
+
+        Parameters
+        ----------
+        x1, x2 : scalar
+            The two inputs (file units).
+        theta : array-like or casadi.SX, (5M,)
+            The rule parameters (:meth:`split`).
+
+        Returns
+        -------
+        u : scalar
+            The output (file units).
+        Z : column (M,)
+            The rules' degrees of fulfilment.
+        """
         return fuzzy_output(x1, x2, *self.split(theta))
 
     def _increment(self, xp, theta, e, s):
@@ -324,5 +384,24 @@ class FuzzyController(Controller):
         return u, zn
 
     def law(self, x, w, z, t):
-        """One sample: adapt on the new error, then command ``u_k`` (SX or numbers)."""
+        """One sample: adapt on the new error, then command ``u_k`` (SX or numbers).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self._law(x, w, z, t)

@@ -68,6 +68,25 @@ def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1
 
     ``value`` a number: every weight equals it (the dissertation: 1.0); ``"random"``: uniform
     in [−1, 1) from ``numpy.random.default_rng(seed)`` (W1 first, row-major, then W2).
+
+    Parameters
+    ----------
+    n_hidden, n_in, n_out : int
+        The numbers of hidden neurons, inputs and outputs.
+    value : float or "random"
+        The value of every weight, or ``"random"``.
+    seed : int
+        The random generator's seed (for ``"random"``).
+
+    Returns
+    -------
+    W1 : ndarray, (n_hidden, n_in)
+    W2 : ndarray, (n_out, n_hidden)
+
+    Raises
+    ------
+    InputError
+        A string other than ``random``.
     """
     if isinstance(value, str):
         if value != "random":
@@ -140,7 +159,18 @@ class NeuralController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> NeuralController:
-        """Keys: see the class notes."""
+        """Keys: see the class notes.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        NeuralController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         names = _names(spec, "inputs")
         hidden = t.raw("hidden", 7)
@@ -170,7 +200,13 @@ class NeuralController(Controller):
                    force_limit=spec.force_limit())
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Output rows, file-unit scale of the error, model gradient, state layout."""
+        """Output rows, file-unit scale of the error, model gradient, state layout.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         super().compute_design(ctx)
         key = f"controller.{self.name}.inputs"
         self.C, scales = output_rows(ctx, self.inputs, key)
@@ -199,13 +235,32 @@ class NeuralController(Controller):
                                 self.n_state)
 
     def initial_state(self) -> np.ndarray:
-        """Initial weights, zero previous samples."""
+        """Initial weights, zero previous samples.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            ``W1`` and ``W2`` (row-major), then zeros for the previous inputs, output and
+            commands.
+        """
         n_in, n_h, n_u = self._sizes()
         return np.concatenate([self.W1_0.ravel(), self.W2_0.ravel(),
                                np.zeros(n_in + 1 + 2 * n_u)])
 
     def unpack(self, z):
-        """``(W1, W2, x_prev, y_prev, u_prev, u_prev2)`` from the controller state."""
+        """``(W1, W2, x_prev, y_prev, u_prev, u_prev2)`` from the controller state.
+
+        Parameters
+        ----------
+        z : casadi.SX, (n_state,)
+            The controller's state.
+
+        Returns
+        -------
+        tuple of casadi expressions
+            The weights ``W1 (n_hidden, n_in)``, ``W2 (n_u, n_hidden)``, the previous inputs,
+            output and the commands one and two samples before.
+        """
         n_in, n_h, n_u = self._sizes()
         i = 0
         W1 = ca.reshape(z[i:i + n_h * n_in], n_in, n_h).T
@@ -220,7 +275,22 @@ class NeuralController(Controller):
         return W1, W2, xp, yp, up, up2
 
     def forward(self, W1, W2, xin):
-        """``(h, a)`` of the network for inputs ``xin``."""
+        """``(h, a)`` of the network for inputs ``xin``.
+
+        Parameters
+        ----------
+        W1, W2 : casadi expression
+            The weights.
+        xin : casadi expression, (n_in,)
+            The scaled inputs.
+
+        Returns
+        -------
+        h : casadi expression, (n_hidden,)
+            The hidden layer's outputs, ``tanh(W1 xin)``.
+        a : casadi expression, (n_u,)
+            The output layer's, ``tanh(W2 h)`` (before the output gain).
+        """
         h = ca.tanh(ca.mtimes(W1, xin))
         return h, ca.tanh(ca.mtimes(W2, h))
 
@@ -248,7 +318,26 @@ class NeuralController(Controller):
         return u, zn
 
     def law(self, x, w, z, t):
-        """One sample: learn from the new error, then command ``u_k`` (SX or numbers)."""
+        """One sample: learn from the new error, then command ``u_k`` (SX or numbers).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self._law(x, w, z, t)
 
 
