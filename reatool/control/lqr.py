@@ -219,6 +219,18 @@ def linear_feedback(K: np.ndarray, x: Any) -> Any:
     """``-K x`` for a numpy gain and a numpy or CasADi (SX/MX/DM) state.
 
     A numpy ``x`` of shape (n,) gives shape (m,); CasADi values give an (m, 1) column.
+
+    Parameters
+    ----------
+    K : ndarray, (m, n)
+        The gain (SI).
+    x : array-like or casadi value, (n,)
+        The state.
+
+    Returns
+    -------
+    ndarray or casadi expression
+        ``-K x``.
     """
     if isinstance(x, ca.SX | ca.MX | ca.DM):
         return -ca.mtimes(ca.DM(np.asarray(K, dtype=float)), x)
@@ -319,7 +331,18 @@ class LQRController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> LQRController:
-        """Keys: ``Q``, ``R`` (file units), ``discrete``, ``force_limit``."""
+        """Keys: ``Q``, ``R`` (file units), ``discrete``, ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        LQRController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         Q = weight_matrix(t.raw("Q"), pl.measured_state_names, pl.measured_state_scale,
                           file=spec.file, key=spec.key("Q"), require="psd")
@@ -329,7 +352,27 @@ class LQRController(Controller):
                    force_limit=spec.force_limit())
 
     def compute_gain(self, A: np.ndarray, B: np.ndarray, ctx: DesignContext) -> np.ndarray:
-        """Compute the gain from the linearisation; sets :attr:`P` and :attr:`eigs`."""
+        """Compute the gain from the linearisation; sets :attr:`P` and :attr:`eigs`.
+
+        Parameters
+        ----------
+        A : ndarray, (n, n)
+            The linearisation's state matrix (continuous time, SI).
+        B : ndarray, (n, m)
+            Its input matrix.
+        ctx : DesignContext
+            The design context (its sample time for a discrete design).
+
+        Returns
+        -------
+        ndarray, (m, n)
+            The gain ``K`` of ``u = -K x``.
+
+        Raises
+        ------
+        InputError
+            Q or R missing, or weights the Riccati equation cannot be solved with.
+        """
         if self.Q is None or self.R is None:
             key = "Q" if self.Q is None else "R"
             raise InputError("LQR needs both Q and R", key=f"controller.{self.name}.{key}")
@@ -347,7 +390,18 @@ class LQRController(Controller):
         return K
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Design the gain on ``ctx.linear.A``, ``ctx.linear.B``."""
+        """Design the gain on ``ctx.linear.A``, ``ctx.linear.B``.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        InputError
+            A gain of the wrong shape.
+        """
         A, B = _as_matrices(ctx.linear.A, ctx.linear.B)
         self.n_input = B.shape[1]
         K = np.atleast_2d(np.asarray(self.compute_gain(A, B, ctx), dtype=float))
@@ -357,7 +411,26 @@ class LQRController(Controller):
         self.K = K
 
     def law(self, x: Any, w: Any, z: Any, t: Any) -> tuple[Any, Any]:
-        """``u = sat(-K x)``; no controller state.  Accepts numpy or CasADi values."""
+        """``u = sat(-K x)``; no controller state.  Accepts numpy or CasADi values.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         if self.K is None:
             raise ComputationError(f"controller {self.name!r} used before design()")
         return self.saturate(linear_feedback(self.K, x)), z
@@ -372,6 +445,15 @@ class LQRController(Controller):
         mechanical_parameter_jacobians`).  A discrete or cross-weighted design, or a gain
         that is not a Riccati design (:meth:`compute_gain` overridden), is held fixed
         (a note).  ``controller.<name>.force_limit`` with a limit.
+
+        Parameters
+        ----------
+        ctx : DesignContext, optional
+            The context it was designed in (default :attr:`context`).
+
+        Returns
+        -------
+        Tunables
         """
         ctx = self.context_or_last(ctx)
         pl = ctx.plant
@@ -422,6 +504,14 @@ class LQRController(Controller):
         A discrete design reports the poles of its sampled loop at the design's sample
         time (``sample_time`` is ignored then).  ``riccati``: how the Riccati equation
         was solved (``method``, ``residual``, ``newton_steps``; see :attr:`riccati`).
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Report the loop sampled with a zero-order hold at this time [s]; None: the
+            continuous loop.
         """
         units = self.units_or_model(units)
         z = None

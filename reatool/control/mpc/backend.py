@@ -201,7 +201,13 @@ class MPCBackend:
         return None
 
     def report(self) -> dict:
-        """{"median_ms", "max_ms", "fallbacks"} over the steps so far."""
+        """{"median_ms", "max_ms", "fallbacks"} over the steps so far.
+
+        Returns
+        -------
+        dict
+            The median and largest solve time [ms] and the number of fallback moves.
+        """
         t = np.asarray(self.stats["solve_ms"])
         return {
             "median_ms": float(np.median(t)) if t.size else 0.0,
@@ -212,6 +218,23 @@ class MPCBackend:
 
 def evaluate(pb: MPCProblem, x0, U, W, E0=None, V_ref=None, c_ref=None):
     """Predicted trajectory and its violations with the true bilinear products.
+
+    Parameters
+    ----------
+    pb : MPCProblem
+        The problem.
+    x0 : array-like, (n,)
+        The measured state.
+    U : array-like, (N, n_u) or (N n_u,)
+        The moves over the horizon.
+    W : array-like, (N, n_w)
+        The disturbance over the horizon (its preview).
+    E0 : float, optional
+        The stored energy now [J] (store rows counted only with it).
+    V_ref : ndarray, (N+1, n_u), optional
+        The frozen reference velocities (counts of the linearised power and generation rows).
+    c_ref : ndarray, (N, n_u), optional
+        The reference's work per unit move and hold (count of the linearised store rows).
 
     Returns
     -------

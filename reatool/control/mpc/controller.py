@@ -199,7 +199,18 @@ class MPCController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> MPCController:
-        """Keys: see the class notes."""
+        """Keys: see the class notes.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        MPCController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         horizon = t.raw("horizon", 20)
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
@@ -253,7 +264,13 @@ class MPCController(Controller):
         return self.preview is True and self.preview_source is None
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Discretise the linearisation at ``ctx.sample_time`` and build the solver."""
+        """Discretise the linearisation at ``ctx.sample_time`` and build the solver.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         key = f"controller.{self.name}"
         lin = ctx.linear
         A, B = np.asarray(lin.A, float), np.asarray(lin.B, float)
@@ -358,7 +375,20 @@ class MPCController(Controller):
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The unconstrained move's gain (:meth:`unconstrained_gain`) and the poles of the
         loop sampled at the design's sample time (``sample_time`` is not used); ``horizon``.
-        See :meth:`Controller.design_summary`."""
+        See :meth:`Controller.design_summary`.
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Not used (the design's sample time is reported).
+
+        Returns
+        -------
+        dict
+            See :meth:`Controller.design_summary`.
+        """
         pb = self.problem
         K = self.unconstrained_gain()
         out = feedback_summary(
@@ -373,7 +403,13 @@ class MPCController(Controller):
 
     def initial_state(self) -> np.ndarray:
         """[stored energy, previous move (m), previous conjugate displacement (m)] with a
-        store; empty otherwise."""
+        store; empty otherwise.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            With a store the initial energy [J] and zeros; empty without one.
+        """
         if self.storage is None:
             return np.zeros(0)
         z = np.zeros(self.n_state)
@@ -392,6 +428,17 @@ class MPCController(Controller):
 
     def law(self, x, w, z, t):
         """The MPC move from the sampled state (numpy); never raises on solver failure.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
 
         Returns
         -------
@@ -446,7 +493,14 @@ class MPCController(Controller):
                 v["storage"] += 1
 
     def solver_report(self) -> dict:
-        """{"median_ms", "max_ms", "fallbacks"} for the engine's run report."""
+        """{"median_ms", "max_ms", "fallbacks"} for the engine's run report.
+
+        Returns
+        -------
+        dict
+            The median and largest solve time [ms] and the number of fallback moves (0 before a
+            run).
+        """
         t = np.asarray(self.stats.get("solve_ms", []), float)
         return {"median_ms": float(np.median(t)) if t.size else 0.0,
                 "max_ms": float(np.max(t)) if t.size else 0.0,

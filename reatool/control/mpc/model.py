@@ -128,6 +128,17 @@ def as_limit(value, size: int, key: str, *, zero: bool = False) -> np.ndarray | 
 def prediction_matrices(Ad, Bd, Ed, N: int):
     """Stacked prediction ``X = Phi x0 + Gamma U + Psi W`` over k = 0..N.
 
+    Parameters
+    ----------
+    Ad : ndarray, (n, n)
+        The discrete state matrix.
+    Bd : ndarray, (n, m)
+        The discrete input matrix.
+    Ed : ndarray, (n, p)
+        The discrete disturbance matrix (p may be 0).
+    N : int
+        The horizon [samples].
+
     Returns
     -------
     Phi : ((N+1)n × n), Gamma : ((N+1)n × Nm), Psi : ((N+1)n × Np)
@@ -159,6 +170,18 @@ def condensed_bytes(n: int, m: int, p: int, N: int) -> float:
     ``Gamma``, ``Mbar``, ``Qbar Gamma``, ``F`` and the row selectors (``7 r·Nm``),
     ``Psi`` (``r·Np``), ``H`` with its terms and the back end's copy (``10 (Nm)²``) and
     the disturbance rows (``3 Nm·Np``), 8 bytes each.
+
+    Parameters
+    ----------
+    n, m, p : int
+        The numbers of states, inputs and disturbances.
+    N : int
+        The horizon [samples].
+
+    Returns
+    -------
+    float
+        The memory [bytes].
     """
     r, um, wp = (N + 1) * n, N * m, N * p
     return 8.0 * (r * r + 7.0 * r * um + r * wp + 10.0 * um * um + 3.0 * um * wp)
@@ -167,6 +190,17 @@ def condensed_bytes(n: int, m: int, p: int, N: int) -> float:
 def condensed_cost(Phi, Gam, Psi, Q, R, M, P, N: int):
     """The cost ``sum x'Qx + 2x'Mu + u'Ru + x_N'P x_N`` as ``U'HU + 2 f'U + const`` with
     ``f = Fx x0 + Fw W``.
+
+    Parameters
+    ----------
+    Phi, Gam, Psi : ndarray
+        The prediction matrices (:func:`prediction_matrices`).
+    Q, R, M : ndarray
+        The stage weights of the state, the input and their cross term.
+    P : ndarray
+        The terminal weight.
+    N : int
+        The horizon [samples].
 
     Returns
     -------

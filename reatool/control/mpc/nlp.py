@@ -111,6 +111,7 @@ class IpoptMPC(MPCBackend):
         self._warm = None
 
     def reset(self) -> None:
+        """Forget the previous solution (the warm start too)."""
         super().reset()
         self._warm = None
 

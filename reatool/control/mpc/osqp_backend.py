@@ -240,6 +240,8 @@ class OSQPMPC(MPCBackend):
         self.stats["soft_solves"] = 0
 
     def reset(self) -> None:
+        """Forget the previous solution (the QP solvers' warm starts and the count of soft
+        solves too)."""
         super().reset()
         self.stats["soft_solves"] = 0
         for qp in (self.hard, self.soft):
