@@ -103,7 +103,18 @@ class Proportional(_GainController):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> Proportional:
-        """Keys: ``output``, ``gain`` (file units: input per output unit), ``force_limit``."""
+        """Keys: ``output``, ``gain`` (file units: input per output unit), ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        Proportional
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         output = t.string("output")
         iy = spec.measured_output("output", output)
@@ -117,7 +128,18 @@ class Proportional(_GainController):
         return not self.output.endswith(KINEMATIC_OUTPUTS)
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Resolve the output and the gain against the plant."""
+        """Resolve the output and the gain against the plant.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        InputError
+            An unknown output, one that depends on the input, or a gain of the wrong length.
+        """
         super().compute_design(ctx)
         pl = ctx.plant
         if self.output not in pl.output_names:
@@ -134,17 +156,55 @@ class Proportional(_GainController):
         self.C = lin.C[iy].reshape(1, -1)
 
     def measured(self, x):
-        """The fed-back output from the (sampled) state."""
+        """The fed-back output from the (sampled) state.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+
+        Returns
+        -------
+        float or casadi expression
+            The output (SI).
+        """
         if isinstance(x, ca.SX | ca.MX | ca.DM):
             return ca.mtimes(ca.DM(self.C), x)
         return float(self.C @ np.asarray(x))
 
     def signal(self, x, w):
-        """The fed-back output ``y = C x``."""
+        """The fed-back output ``y = C x``.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX
+            The disturbance (unused).
+
+        Returns
+        -------
+        float or casadi expression
+        """
         return self.measured(x)
 
     def gain_signal(self, K, x, w):
-        """``K (C x)`` (CasADi)."""
+        """``K (C x)`` (CasADi).
+
+        Parameters
+        ----------
+        K : casadi.SX
+            The gain, one entry per input.
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : casadi.SX
+            The disturbance (unused).
+
+        Returns
+        -------
+        casadi expression, (n_u,)
+            The input before saturation.
+        """
         return K * ca.mtimes(ca.DM(self.C), x)
 
     def gain_matrix(self) -> np.ndarray:
@@ -153,7 +213,21 @@ class Proportional(_GainController):
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The equivalent gain ``−K C`` and the closed-loop poles (see
-        :meth:`Controller.design_summary`)."""
+        :meth:`Controller.design_summary`).
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Report the loop sampled with a zero-order hold at this time [s]; None: the
+            continuous loop.
+
+        Returns
+        -------
+        dict
+            See :meth:`Controller.design_summary`.
+        """
         return feedback_summary(self.gain_matrix() + 0.0,  # no negative zeros
                                 self.context, self.units_or_model(units),
                                 sample_time=sample_time)
@@ -184,7 +258,18 @@ class Feedforward(_GainController):
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> Feedforward:
         """Keys: ``gain`` (file units: input per force unit), ``disturbance``,
-        ``force_limit``."""
+        ``force_limit``.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        Feedforward
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         dist = t.string("disturbance", None)
         if dist is not None and dist not in pl.disturbance_names:
@@ -200,7 +285,19 @@ class Feedforward(_GainController):
         return False
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Pick the measured disturbance."""
+        """Pick the measured disturbance.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        InputError
+            An unknown disturbance, none named in a plan model, or a gain of the wrong
+            length.
+        """
         super().compute_design(ctx)
         pl = ctx.plant
         names = pl.disturbance_names
@@ -220,19 +317,61 @@ class Feedforward(_GainController):
         self.selector = sel
 
     def signal(self, x, w):
-        """The measured force ``s·w``."""
+        """The measured force ``s·w``.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX
+            The measured state (unused).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+
+        Returns
+        -------
+        float or casadi expression
+            The measured force [N].
+        """
         if isinstance(w, ca.SX | ca.MX | ca.DM):
             return ca.dot(ca.DM(self.selector), w)
         return float(self.selector @ np.asarray(w))
 
     def gain_signal(self, K, x, w):
-        """``K (s·w)`` (CasADi)."""
+        """``K (s·w)`` (CasADi).
+
+        Parameters
+        ----------
+        K : casadi.SX
+            The gain, one entry per input.
+        x : casadi.SX
+            The measured state (unused).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+
+        Returns
+        -------
+        casadi expression, (n_u,)
+            The input before saturation.
+        """
         return K * ca.dot(ca.DM(self.selector), w)
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """A zero state feedback gain, the open-loop poles and ``feedforward_gain`` (input
         per force unit of the measured wind force, file units; see
-        :meth:`Controller.design_summary`)."""
+        :meth:`Controller.design_summary`).
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Report the loop sampled with a zero-order hold at this time [s]; None: the
+            continuous loop.
+
+        Returns
+        -------
+        dict
+            :meth:`Controller.design_summary`'s keys and ``feedforward_gain``.
+        """
         units = self.units_or_model(units)
         ctx = self.context
         pl = ctx.plant

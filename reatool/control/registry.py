@@ -46,12 +46,27 @@ _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_+\-]*$")
 
 
 def known_kinds() -> list[str]:
-    """Every controller kind, sorted."""
+    """Every controller kind, sorted.
+
+    Returns
+    -------
+    list of str
+    """
     return sorted(CONTROLLER_KINDS)
 
 
 def controller_class(kind: str) -> type[Controller]:
     """The class implementing ``kind`` (its module imported on first use).
+
+    Parameters
+    ----------
+    kind : str
+        A controller kind (``"lqr"``).
+
+    Returns
+    -------
+    type
+        The :class:`~reatool.control.base.Controller` subclass.
 
     Raises
     ------

@@ -300,6 +300,16 @@ class MPCProblem:
 
         ``None`` gives zeros (no preview), a vector is held over the horizon, an (N, p)
         array is a preview (a longer one is cut).
+
+        Parameters
+        ----------
+        w : None, array-like (p,) or (N or more, p)
+            The disturbance: none, its present value, or a preview.
+
+        Raises
+        ------
+        InputError
+            A preview shorter than the horizon or with the wrong width.
         """
         N, p = self.N, self.n_w
         if w is None or p == 0:
@@ -313,14 +323,46 @@ class MPCProblem:
         return a[:N]
 
     def predict(self, x0, U, W) -> np.ndarray:
-        """Predicted states X (N+1, n) for inputs U (N, m) and disturbances W (N, p)."""
+        """Predicted states X (N+1, n) for inputs U (N, m) and disturbances W (N, p).
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+        U : array-like, (N, m)
+            The moves.
+        W : array-like, (N, p)
+            The disturbance over the horizon.
+
+        Returns
+        -------
+        ndarray, (N+1, n)
+            The states x[0..N].
+        """
         X = self.Phi @ x0 + self.Gam @ np.ravel(U)
         if self.n_w and np.any(W):
             X = X + self.Psi @ np.ravel(W)
         return X.reshape(self.N + 1, self.n_x)
 
     def reference(self, x0, U_ref, W):
-        """Reference velocities (N+1, m) and interval velocity integrals (N, m) or None."""
+        """Reference velocities (N+1, m) and interval velocity integrals (N, m) or None.
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+        U_ref : array-like, (N, m)
+            The reference moves (the previous solution, shifted).
+        W : array-like, (N, p)
+            The disturbance over the horizon.
+
+        Returns
+        -------
+        V : ndarray, (N+1, m)
+            The conjugate velocities at the sample instants (``V[0] = Cv x0``, measured).
+        c : ndarray, (N, m) or None
+            Their integrals over each hold (with a store; None without).
+        """
         Ur, Wr = np.ravel(U_ref), np.ravel(W)
         V = self.Vx @ x0 + self.Vu @ Ur
         if self.n_w:
@@ -337,7 +379,17 @@ class MPCProblem:
 
     def input_bounds(self, V=None):
         """Bounds (N, m) on the moves from the force limit and the frozen-velocity
-        power and generation-only constraints at both ends of each hold interval."""
+        power and generation-only constraints at both ends of each hold interval.
+
+        Parameters
+        ----------
+        V : ndarray, (N+1, m), optional
+            The frozen reference velocities (None: the force limit only).
+
+        Returns
+        -------
+        lo, hi : ndarray, (N, m)
+        """
         N, m = self.N, self.n_u
         lim = np.full(m, np.inf) if self.u_max is None else self.u_max
         lo = np.tile(-lim, (N, 1))
@@ -356,7 +408,17 @@ class MPCProblem:
         return lo, hi
 
     def first_move_bounds(self, x0):
-        """Bounds on u[0] that hold exactly: force limit, power and generation at v = Cv x0."""
+        """Bounds on u[0] that hold exactly: force limit, power and generation at v = Cv x0.
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+
+        Returns
+        -------
+        lo, hi : ndarray, (m,)
+        """
         m = self.n_u
         lim = np.full(m, np.inf) if self.u_max is None else self.u_max
         lo, hi = -lim.copy(), lim.copy()
@@ -372,12 +434,38 @@ class MPCProblem:
         return lo, hi
 
     def energy_bounds(self, E0: float):
-        """Allowed stored energy: [0, capacity], widened to include E0 (stays feasible)."""
+        """Allowed stored energy: [0, capacity], widened to include E0 (stays feasible).
+
+        Parameters
+        ----------
+        E0 : float
+            The stored energy now [J].
+
+        Returns
+        -------
+        emin, emax : float
+            The bounds [J].
+        """
         return min(0.0, E0), max(self.capacity, E0)
 
     def hold_integral(self, x0, u0, w0=None) -> np.ndarray:
         """Conjugate velocity integrated over the first hold, per input (exact for the
-        linear model with u0 and w0 held)."""
+        linear model with u0 and w0 held).
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+        u0 : array-like, (m,)
+            The held move.
+        w0 : array-like, (p,), optional
+            The held disturbance (None: zero).
+
+        Returns
+        -------
+        ndarray, (m,)
+            The integrals [m] (rad for a torque input).
+        """
         xi = (self.Aq @ x0 + self.Bq @ u0 if self.Aq is not None else None)
         if xi is None:  # trapezoid
             x1 = self.Ad @ x0 + self.Bd @ u0
@@ -390,7 +478,24 @@ class MPCProblem:
 
     def store_safe(self, x0, u0, E0: float, w0=None) -> np.ndarray:
         """``t·u0`` with the largest t in [0, 1] keeping the energy after the first hold
-        within :meth:`energy_bounds` (exact: the work is quadratic in t)."""
+        within :meth:`energy_bounds` (exact: the work is quadratic in t).
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+        u0 : array-like, (m,)
+            The move.
+        E0 : float or None
+            The stored energy now [J] (None: no store, ``u0`` unchanged).
+        w0 : array-like, (p,), optional
+            The held disturbance.
+
+        Returns
+        -------
+        ndarray, (m,)
+            The scaled move (``u0`` itself where it already stays within bounds).
+        """
         u0 = np.asarray(u0, float)
         if self.capacity is None or E0 is None or not np.any(u0):
             return u0
@@ -425,6 +530,24 @@ class MPCProblem:
 
         With a store, the move is shrunk toward zero until the energy after the first
         hold stays in bounds (zero always does).
+
+        Parameters
+        ----------
+        x0 : array-like, (n,)
+            The measured state (SI).
+        lo, hi : array-like, (m,)
+            The bounds on the move (:meth:`first_move_bounds`).
+        mode : {"lqr", "passive"}
+            The fallback.
+        E0 : float, optional
+            The stored energy now [J] (with a store).
+        w0 : array-like, (p,), optional
+            The held disturbance.
+
+        Returns
+        -------
+        ndarray, (m,)
+            The move (zero where the LQR move is not finite).
         """
         m = self.n_u
         if mode == "passive":
