@@ -234,6 +234,15 @@ def sliding_poles(A: Any, B: Any, S: Any) -> np.ndarray:
     """The ``n - m`` eigenvalues of the sliding motion on ``S x = 0``.
 
     In the regular form, with ``S T' = [S1, S2]``: ``eig(A11 - A12 S2^-1 S1)``.
+
+    Parameters
+    ----------
+    A : ndarray, (n, n)
+        The linearisation's state matrix (continuous time, SI).
+    B : ndarray, (n, m)
+        Its input matrix.
+    S : array-like, (m, n)
+        The surface.
     """
     A, B = _as_AB(A, B)
     S = np.atleast_2d(np.asarray(S, dtype=float))
@@ -387,7 +396,18 @@ class SlidingController(Controller):
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> SlidingController:
         """Keys: ``method``, ``poles`` or ``Q``, ``gain_margin``, ``boundary_layer``,
-        ``force_limit`` (see the class notes)."""
+        ``force_limit`` (see the class notes).
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        SlidingController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         method = t.string("method", "pole-placement", choices=_METHODS)
         poles = Q = None
@@ -429,7 +449,25 @@ class SlidingController(Controller):
         return InputError(exc.reason, exc.file, self._key(exc.key) if exc.key else None)
 
     def compute_surface(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        """The surface ``S`` from the options (override for other designs)."""
+        """The surface ``S`` from the options (override for other designs).
+
+        Parameters
+        ----------
+        A : ndarray, (n, n)
+            The linearisation's state matrix (continuous time, SI).
+        B : ndarray, (n, m)
+            Its input matrix.
+
+        Returns
+        -------
+        ndarray, (m, n)
+            ``S``.
+
+        Raises
+        ------
+        InputError
+            A given surface of the wrong shape, or the method's poles or Q missing.
+        """
         n, m = B.shape
         try:
             if self.surface is not None:
@@ -449,7 +487,20 @@ class SlidingController(Controller):
             raise self._relocate(exc) from None
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Design the surface and the switched gains on ``ctx.linear``."""
+        """Design the surface and the switched gains on ``ctx.linear``.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+
+        Raises
+        ------
+        ComputationError
+            ``S B`` singular: the surface cannot be reached.
+        InputError
+            Neither 1 nor one boundary layer width per input.
+        """
         A, B = _as_AB(ctx.linear.A, ctx.linear.B)
         n, m = B.shape
         S = self.compute_surface(A, B)
@@ -482,6 +533,20 @@ class SlidingController(Controller):
         stops once beyond 1e6 (or decayed below 1e-9).  A loop that diverges gives a
         large number (1e6 or more); a stable one, the transient's overshoot (the state
         mixes displacements and velocities).
+
+        Parameters
+        ----------
+        sample_time : float
+            The sample time ``Ts`` [s].
+        x_scale : array-like, (n,), optional
+            The size of each initial state (default 1, SI).
+        horizon : float
+            The simulated time [s] (at least 200 samples).
+
+        Returns
+        -------
+        float
+            The growth (``inf`` where it is not finite).
         """
         self._check()
         A, B = self.A, self.B
@@ -514,7 +579,20 @@ class SlidingController(Controller):
         return worst
 
     def sampling_warnings(self, sample_time: float, x_scale: Any = None) -> list[str]:
-        """Warnings about running this design at a sample time (module docstring)."""
+        """Warnings about running this design at a sample time (module docstring).
+
+        Parameters
+        ----------
+        sample_time : float
+            The sample time [s].
+        x_scale : array-like, (n,), optional
+            The size of each initial state (:meth:`sampled_growth`).
+
+        Returns
+        -------
+        list of str
+            A sliding pole faster than π/Ts, a diverging sampled loop; empty if neither.
+        """
         self._check()
         out = []
         poles = sliding_poles(self.A, self.B, self.S)
@@ -541,6 +619,13 @@ class SlidingController(Controller):
         ``equivalent_control_poles`` ``eig(A − B (S B)⁻¹ S A)``; ``si``: the designed
         ``surface`` (SI states).  A continuous design: ``sample_time`` is not used.
         See :meth:`Controller.design_summary`.
+
+        Parameters
+        ----------
+        units : UnitSystem, optional
+            Units of the file-unit values and labels (default the model's).
+        sample_time : float, optional
+            Not used.
         """
         units = self.units_or_model(units)
         pl = self.context.plant
@@ -584,14 +669,35 @@ class SlidingController(Controller):
             raise ComputationError(f"controller {self.name!r} used before design()")
 
     def sigma(self, x: Any) -> Any:
-        """``sigma = S x`` (numpy or CasADi)."""
+        """``sigma = S x`` (numpy or CasADi).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n,)
+            The measured state (SI).
+
+        Returns
+        -------
+        ndarray or casadi expression, (m,)
+        """
         self._check()
         if _is_casadi(x):
             return ca.mtimes(ca.DM(self.S), x)
         return self.S @ np.asarray(x, dtype=float)
 
     def unsaturated(self, x: Any) -> Any:
-        """The law before saturation: ``u = (S B)^-1 u*`` (numpy or CasADi)."""
+        """The law before saturation: ``u = (S B)^-1 u*`` (numpy or CasADi).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n,) or (n, 1)
+            The measured state (SI).
+
+        Returns
+        -------
+        ndarray or casadi expression, (m,)
+            ``u`` [N] (a column for a column ``x``).
+        """
         self._check()
         g = self.gain_margin
         absPsi = np.abs(self.Psi)
@@ -622,7 +728,26 @@ class SlidingController(Controller):
         return u.reshape(-1, 1) if col else u
 
     def law(self, x: Any, w: Any, z: Any, t: Any) -> tuple[Any, Any]:
-        """``u = sat((S B)^-1 u*)``; no controller state.  Numpy or CasADi values."""
+        """``u = sat((S B)^-1 u*)``; no controller state.  Numpy or CasADi values.
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self.saturate(self.unsaturated(x)), z
 
     def reaching_condition(self, x: Any, w: Any = None) -> Any:

@@ -31,7 +31,16 @@ INPUT_DEPENDENT = ("force", "torque", "power", "acceleration")
 
 
 def input_kinds(plant) -> list[str]:
-    """``"force"`` or ``"torque"`` for each input of the plant (``Plant.input_kinds``)."""
+    """``"force"`` or ``"torque"`` for each input of the plant (``Plant.input_kinds``).
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    list of str
+    """
     return plant.input_kinds
 
 
@@ -45,7 +54,17 @@ def _is_force(value: str) -> bool:
 
 
 def has_bool(value: Any) -> bool:
-    """Whether a (nested list) value holds a boolean (TOML ``true`` is not a number)."""
+    """Whether a (nested list) value holds a boolean (TOML ``true`` is not a number).
+
+    Parameters
+    ----------
+    value : object
+        A value as read from TOML.
+
+    Returns
+    -------
+    bool
+    """
     if isinstance(value, bool):
         return True
     if isinstance(value, list):
@@ -102,11 +121,34 @@ class ControllerSpec:
         return self.table.units
 
     def key(self, member: str) -> str:
-        """Key path of a member (``controller.LQ.Q``)."""
+        """Key path of a member (``controller.LQ.Q``).
+
+        Parameters
+        ----------
+        member : str
+            A key of the table.
+
+        Returns
+        -------
+        str
+        """
         return self.table.key(member)
 
     def error(self, member: str | None, reason: str) -> InputError:
-        """An InputError located at a member of the controller's table."""
+        """An InputError located at a member of the controller's table.
+
+        Parameters
+        ----------
+        member : str or None
+            A key of the table (None: the table itself).
+        reason : str
+            What is wrong.
+
+        Returns
+        -------
+        InputError
+            To raise.
+        """
         return self.table.error(member, reason)
 
     # --- values in the model's units -------------------------------------------------
@@ -115,6 +157,27 @@ class ControllerSpec:
         """A force/torque value of input ``index`` in SI (bare numbers in file units).
 
         ``member`` is located in ``table`` (default the controller's table).
+
+        Parameters
+        ----------
+        value : float or str
+            A number (file units) or a quantity string.
+        member : str
+            The key it was read from, for the error message.
+        index : int
+            The input's index (its kind and scale).
+        table : Table, optional
+            Where ``member`` is (default the controller's table).
+
+        Returns
+        -------
+        float
+            The value [N or N·m].
+
+        Raises
+        ------
+        InputError
+            Not a number or quantity, or not finite.
         """
         t = self.table if table is None else table
         kind = input_kinds(self.plant)[index]
@@ -139,6 +202,11 @@ class ControllerSpec:
             or 2 (one per input)").
         table : Table, optional
             Where ``member`` is (default the controller's table).
+
+        Returns
+        -------
+        ndarray, (n_u,)
+            The values [N or N·m].
         """
         t = self.table if table is None else table
         n_u = self.plant.n_u
@@ -222,7 +290,26 @@ class ControllerSpec:
         return eta_b / act.ratio
 
     def number_list(self, member: str, value: Any, n: int | None = None) -> np.ndarray:
-        """A number or a list of numbers as a float array (length ``n`` if given)."""
+        """A number or a list of numbers as a float array (length ``n`` if given).
+
+        Parameters
+        ----------
+        member : str
+            The key it was read from, for the error message.
+        value : float or list of float
+            The value as read.
+        n : int, optional
+            The length a list must have (1 is always accepted).
+
+        Returns
+        -------
+        ndarray
+
+        Raises
+        ------
+        InputError
+            Not numbers, not finite, or of the wrong length.
+        """
         vals = value if isinstance(value, list) else [value]
         if not vals or not all(isinstance(v, int | float) and not isinstance(v, bool)
                                for v in vals):
@@ -235,7 +322,24 @@ class ControllerSpec:
         return arr
 
     def angular_frequency(self, table: Table, member: str) -> float:
-        """A positive angular frequency [rad/s]; a quantity in Hz counts cycles."""
+        """A positive angular frequency [rad/s]; a quantity in Hz counts cycles.
+
+        Parameters
+        ----------
+        table : Table
+            The table holding the value.
+        member : str
+            Its key.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        InputError
+            Not a frequency, or not positive.
+        """
         value = table.raw(member)
         omega = to_si(value, "frequency", self.units, key=table.key(member), file=self.file)
         if isinstance(value, str):
@@ -250,7 +354,23 @@ class ControllerSpec:
 
     def poles(self, member: str = "poles") -> np.ndarray:
         """Poles [1/s] as numbers (real) or ``[re, im]`` pairs (a complex pole; give its
-        conjugate too)."""
+        conjugate too).
+
+        Parameters
+        ----------
+        member : str
+            The key of the list.
+
+        Returns
+        -------
+        ndarray
+            Real where every pole is, else complex.
+
+        Raises
+        ------
+        InputError
+            Not a list of poles, or not finite.
+        """
         value = self.table.raw(member)
         if not isinstance(value, list) or not value:
             raise self.error(member, "expected a list of poles [1/s]: numbers, or [re, im] "
@@ -275,6 +395,20 @@ class ControllerSpec:
         Raises an InputError at ``member`` for an unknown output or one that depends on
         the input ("… depends on the input; ``advice`` a displacement, drift, velocity or
         stroke").
+
+        Parameters
+        ----------
+        member : str
+            The key that names the output.
+        name : str
+            The output's name.
+        advice : str
+            The verb of the error message.
+
+        Returns
+        -------
+        int
+            Its index in the plant's outputs.
         """
         pl = self.plant
         if name not in pl.output_names:
@@ -288,7 +422,27 @@ class ControllerSpec:
 
     # --- another controller of the study -------------------------------------------
     def sibling(self, name: str, table: Table, member: str) -> dict:
-        """The study's ``[[controller]]`` table named ``name`` (error at ``member``)."""
+        """The study's ``[[controller]]`` table named ``name`` (error at ``member``).
+
+        Parameters
+        ----------
+        name : str
+            The other controller's name (or kind, for a table without a name).
+        table : Table
+            The table that names it.
+        member : str
+            The key that names it.
+
+        Returns
+        -------
+        dict
+            Its raw table.
+
+        Raises
+        ------
+        InputError
+            No controller of that name.
+        """
         for tab in self.siblings:
             if isinstance(tab, dict) and tab.get("name", tab.get("kind")) == name:
                 return tab
