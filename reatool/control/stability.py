@@ -24,6 +24,13 @@ __all__ = ["root_locus", "sampled_loop", "spectral_radius", "critical_gain",
 def root_locus(A, B, C, gains) -> np.ndarray:
     """Continuous closed-loop eigenvalues of ``A + B K C`` for each scalar gain.
 
+    Parameters
+    ----------
+    A, B, C : array-like
+        Continuous plant and the fed-back output row (``y = C x``).
+    gains : array-like
+        The scalar gains ``K``.
+
     Returns
     -------
     numpy.ndarray, shape (len(gains), n)
@@ -94,7 +101,17 @@ def sampled_loop(A, B, C, K: float, sample_time: float, delay: float = 0.0) -> n
 
 
 def spectral_radius(F: np.ndarray) -> float:
-    """Largest eigenvalue magnitude."""
+    """Largest eigenvalue magnitude.
+
+    Parameters
+    ----------
+    F : ndarray, (n, n)
+        A square matrix.
+
+    Returns
+    -------
+    float
+    """
     return float(np.abs(np.linalg.eigvals(F)).max())
 
 
@@ -118,6 +135,26 @@ def critical_gain(A, B, C, *, sample_time: float | None = None, delay: float = 0
     Continuous (``sample_time=None``, no delay): the first crossing of max Re λ(A + BKC)
     through zero.  Sampled: the first crossing of the spectral radius through one.
     Returns None when the loop stays stable up to ``k_max``.
+
+    Parameters
+    ----------
+    A, B, C : array-like
+        Continuous plant and the fed-back output row (``y = C x``).
+    sample_time : float, optional
+        The sample time [s] (zero-order hold); None: continuous.
+    delay : float
+        The actuator delay [s] (a delayed continuous loop is sampled at ``delay/1000``).
+    sign : {1, -1}
+        The sign of the gains searched.
+    k_max : float
+        The largest magnitude searched.
+    tol : float
+        The bisection's tolerance on the gain.
+
+    Returns
+    -------
+    float or None
+        The critical gain, signed (0 where the loop is unstable at zero gain).
     """
     if sample_time is None and delay == 0.0:
         def margin(k):
@@ -142,7 +179,29 @@ def critical_gain(A, B, C, *, sample_time: float | None = None, delay: float = 0
 
 def critical_delay(A, B, C, K: float, sample_time: float, *, max_delay: float = 10.0,
                    step: float | None = None, tol: float = 1e-6) -> float | None:
-    """The smallest actuator delay that destabilises the sampled loop ``u = K y``."""
+    """The smallest actuator delay that destabilises the sampled loop ``u = K y``.
+
+    Parameters
+    ----------
+    A, B, C : array-like
+        Continuous plant and the fed-back output row (``y = C x``).
+    K : float
+        The gain.
+    sample_time : float
+        The sample time [s].
+    max_delay : float
+        The largest delay searched [s].
+    step : float, optional
+        The search's step [s] (default a tenth of the sample time).
+    tol : float
+        The bisection's tolerance [s].
+
+    Returns
+    -------
+    float or None
+        The delay [s] (0 where the undelayed loop is unstable); None when the loop stays
+        stable up to ``max_delay``.
+    """
     step = step or sample_time / 10
 
     def margin(d):
@@ -160,7 +219,29 @@ def critical_delay(A, B, C, K: float, sample_time: float, *, max_delay: float = 
 
 def critical_sample_time(A, B, C, K: float, *, delay: float = 0.0, max_time: float = 5.0,
                          step: float = 1e-3, tol: float = 1e-7) -> float | None:
-    """The smallest sample time (zero-order hold) that destabilises ``u = K y``."""
+    """The smallest sample time (zero-order hold) that destabilises ``u = K y``.
+
+    Parameters
+    ----------
+    A, B, C : array-like
+        Continuous plant and the fed-back output row (``y = C x``).
+    K : float
+        The gain.
+    delay : float
+        The actuator delay [s].
+    max_time : float
+        The largest sample time searched [s].
+    step : float
+        The search's step [s] (also the smallest sample time tried).
+    tol : float
+        The bisection's tolerance [s].
+
+    Returns
+    -------
+    float or None
+        The sample time [s] (``step`` where the loop is unstable already there); None when
+        the loop stays stable up to ``max_time``.
+    """
 
     def margin(T):
         return spectral_radius(sampled_loop(A, B, C, K, T, delay)) - 1.0

@@ -23,36 +23,104 @@ __all__ = ["state_labels", "input_labels", "state_scales", "input_scales", "pole
 
 def state_labels(names: Sequence[str], units) -> list[str]:
     """Unit labels of displacement (``.z``) and velocity states (plan models: also
-    rotations ``.th`` and rotation rates ``.vth``, :func:`reatool.dynamics.state_kind`)."""
+    rotations ``.th`` and rotation rates ``.vth``, :func:`reatool.dynamics.state_kind`).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The states' names.
+    units : UnitSystem
+
+    Returns
+    -------
+    list of str
+        ``"rad"`` for a dimensionless state.
+    """
     return [units.label(state_kind(s)) if state_kind(s) != "dimensionless" else "rad"
             for s in names]
 
 
 def input_labels(kinds: Sequence[str], units) -> list[str]:
     """Unit labels of the inputs, given their kinds (``Plant.input_kinds``: force or
-    torque)."""
+    torque).
+
+    Parameters
+    ----------
+    kinds : sequence of str
+        The inputs' kinds, ``"force"`` or ``"torque"``.
+    units : UnitSystem
+
+    Returns
+    -------
+    list of str
+    """
     return [units.label(k) for k in kinds]
 
 
 def state_scales(names: Sequence[str], units) -> np.ndarray:
-    """SI value of one unit of each (displacement or velocity) state."""
+    """SI value of one unit of each (displacement or velocity) state.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The states' names.
+    units : UnitSystem
+
+    Returns
+    -------
+    ndarray
+    """
     return np.array([units.scale(state_kind(s)) for s in names], float)
 
 
 def input_scales(kinds: Sequence[str], units) -> np.ndarray:
-    """SI value of one unit of each input, given their kinds (``Plant.input_kinds``)."""
+    """SI value of one unit of each input, given their kinds (``Plant.input_kinds``).
+
+    Parameters
+    ----------
+    kinds : sequence of str
+        The inputs' kinds, ``"force"`` or ``"torque"``.
+    units : UnitSystem
+
+    Returns
+    -------
+    ndarray
+    """
     return np.array([units.scale(k) for k in kinds], float)
 
 
 def poles_json(poles) -> list[list[float]]:
-    """Poles as ``[re, im]`` pairs, sorted by real then imaginary part."""
+    """Poles as ``[re, im]`` pairs, sorted by real then imaginary part.
+
+    Parameters
+    ----------
+    poles : array-like
+        Complex poles.
+
+    Returns
+    -------
+    list of [float, float]
+    """
     poles = np.asarray(poles, complex).ravel()
     poles = poles[np.lexsort((poles.imag, poles.real))]
     return [[float(p.real), float(p.imag)] for p in poles]
 
 
 def continuous_poles(z: np.ndarray, T: float) -> np.ndarray:
-    """Discrete eigenvalues mapped to continuous ones, ``log(z)/T`` (principal branch)."""
+    """Discrete eigenvalues mapped to continuous ones, ``log(z)/T`` (principal branch).
+
+    Parameters
+    ----------
+    z : array-like
+        Discrete eigenvalues.
+    T : float
+        The sample time [s].
+
+    Returns
+    -------
+    ndarray
+        Complex [1/s] (``-inf`` for ``z = 0``).
+    """
     z = np.asarray(z, complex)
     with np.errstate(divide="ignore"):
         return np.log(z) / T

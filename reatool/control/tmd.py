@@ -53,6 +53,19 @@ def optimal_tuning(mass_ratio: float, rule: str = "den-hartog") -> tuple[float, 
     mass_ratio : float
         ``μ = m_eff/M*`` (positive; Warburton's rule needs ``μ < 2``).
     rule : {"den-hartog", "warburton"}
+
+    Returns
+    -------
+    f : float
+        The damper's frequency over the structure's mode's.
+    zeta_d : float
+        The damper's damping ratio.
+
+    Raises
+    ------
+    InputError
+        A mass ratio that is not positive (or not below 2 for Warburton), an unknown
+        rule.
     """
     mu = float(mass_ratio)
     if not (math.isfinite(mu) and mu > 0):
@@ -75,6 +88,17 @@ def structure_matrices(model: Model) -> tuple[np.ndarray, np.ndarray]:
     One assembly for every topology (:mod:`reatool.dynamics.topology`): ``K = Tᵀ diag(k) T``
     over the links (planar stories, plan elements, with their elastic stiffness ``k``) and
     ``M`` the levels' masses (plan levels: :meth:`Level.mass_matrix`, about the origin).
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    K : ndarray, (n, n)
+        Stiffness [N/m] (plan models: N/rad and N·m/rad entries too).
+    M : ndarray, (n, n)
+        Mass [kg] (plan levels: with their rotational inertia).
     """
     topo = topology(replace(model, dampers=()))
     T = topo.link_matrix
@@ -213,7 +237,12 @@ class TMDTuning:
     damping: float
 
     def as_dict(self) -> dict:
-        """All fields (SI)."""
+        """All fields (SI).
+
+        Returns
+        -------
+        dict
+        """
         return asdict(self)
 
 
@@ -287,7 +316,18 @@ def tune_tmd(model: Model, damper: str, rule: str = "den-hartog", *,
 
 def detuning_warnings(model: Model, limit: float = DETUNING_LIMIT) -> list[str]:
     """One line per damper whose actuator's reflected inertia moves its frequency
-    ``sqrt(k_d/m_d)`` by more than ``limit`` (relative)."""
+    ``sqrt(k_d/m_d)`` by more than ``limit`` (relative).
+
+    Parameters
+    ----------
+    model : Model
+    limit : float
+        The relative change of frequency warned about.
+
+    Returns
+    -------
+    list of str
+    """
     out = []
     for d in model.dampers:
         act = d.actuator

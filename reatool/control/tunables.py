@@ -84,7 +84,13 @@ def gain_law(K0: np.ndarray, force_limit: float | np.ndarray | None,
 
 def limit_entries(force_limit: float | np.ndarray | None) -> np.ndarray:
     """The entries of ``θ`` that hold a force limit: none, one, or one per input (an
-    absent limit, ``inf``, as a large finite number)."""
+    absent limit, ``inf``, as a large finite number).
+
+    Parameters
+    ----------
+    force_limit : float, ndarray or None
+        The controller's force limit: none, one, or one per input.
+    """
     if force_limit is None:
         return np.zeros(0)
     return np.minimum(np.atleast_1d(np.asarray(force_limit, float)), _BIG)
@@ -94,7 +100,19 @@ _BIG = 1e300
 
 
 def unit_vector(n: int, i: int | Sequence[int]) -> np.ndarray:
-    """``e_i`` of length ``n`` (ones at every index of ``i``)."""
+    """``e_i`` of length ``n`` (ones at every index of ``i``).
+
+    Parameters
+    ----------
+    n : int
+        The length.
+    i : int or sequence of int
+        The index (or indices) set to 1.
+
+    Returns
+    -------
+    ndarray, (n,)
+    """
     e = np.zeros(n)
     e[i] = 1.0
     return e
@@ -103,7 +121,21 @@ def unit_vector(n: int, i: int | Sequence[int]) -> np.ndarray:
 def add_limit_path(paths: dict, name: str, force_limit: float | np.ndarray | None,
                    n_theta: int, input_names: Sequence[str] = ()) -> None:
     """``controller.<name>.force_limit`` → the last entry (or entries) of ``θ`` (where
-    there is a limit); with one limit per input also ``.force_limit.<damper>``."""
+    there is a limit); with one limit per input also ``.force_limit.<damper>``.
+
+    Parameters
+    ----------
+    paths : dict
+        Path → (value, dθ), added to in place.
+    name : str
+        The controller's name.
+    force_limit : float, ndarray or None
+        The controller's force limit: none, one, or one per input.
+    n_theta : int
+        The length of ``θ``.
+    input_names : sequence of str
+        The inputs' names (``<damper>.force``), for the per-input paths.
+    """
     lim = limit_entries(force_limit)
     if lim.size == 0:
         return
@@ -121,7 +153,21 @@ def add_limit_path(paths: dict, name: str, force_limit: float | np.ndarray | Non
 def add_vector_gain_paths(paths: dict, name: str, K: np.ndarray, input_names: Sequence[str],
                           n_theta: int) -> None:
     """``controller.<name>.gain`` (all entries at once, where they are equal) and
-    ``controller.<name>.gain.<input>`` (with several inputs) of a gain vector ``θ[:n_u]``."""
+    ``controller.<name>.gain.<input>`` (with several inputs) of a gain vector ``θ[:n_u]``.
+
+    Parameters
+    ----------
+    paths : dict
+        Path → (value, dθ), added to in place.
+    name : str
+        The controller's name.
+    K : ndarray, (n_u,)
+        The gain vector.
+    input_names : sequence of str
+        The inputs' names.
+    n_theta : int
+        The length of ``θ``.
+    """
     pre = f"controller.{name}.gain"
     if np.allclose(K, K[0]):
         paths[pre] = (float(K[0]), unit_vector(n_theta, list(range(K.size))))

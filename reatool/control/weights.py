@@ -266,7 +266,20 @@ def to_si_weights(W_file: np.ndarray, scale: Sequence[float] | np.ndarray) -> np
 
 
 def from_si_weights(W_si: np.ndarray, scale: Sequence[float] | np.ndarray) -> np.ndarray:
-    """Inverse of :func:`to_si_weights`: ``diag(s) W_SI diag(s)``."""
+    """Inverse of :func:`to_si_weights`: ``diag(s) W_SI diag(s)``.
+
+    Parameters
+    ----------
+    W_si : array-like, (n, n)
+        The weight in SI.
+    scale : sequence of float, length n
+        SI value of one file unit of each entry.
+
+    Returns
+    -------
+    ndarray, (n, n)
+        The weight in file units.
+    """
     W = np.asarray(W_si, dtype=float)
     s = _scale_vector(scale, W.shape[0], "from_si_weights")
     return W * np.outer(s, s)
@@ -302,7 +315,21 @@ def gain_to_si(
     s_u: Sequence[float] | np.ndarray,
     s_x: Sequence[float] | np.ndarray,
 ) -> np.ndarray:
-    """Gain of ``u = -K x`` from file units to SI: ``diag(s_u) K_file diag(1/s_x)``."""
+    """Gain of ``u = -K x`` from file units to SI: ``diag(s_u) K_file diag(1/s_x)``.
+
+    Parameters
+    ----------
+    K_file : array-like, (m, n)
+        The gain in file units.
+    s_u : sequence of float, length m
+        SI value of one file unit of each input.
+    s_x : sequence of float, length n
+        SI value of one file unit of each state.
+
+    Returns
+    -------
+    ndarray, (m, n)
+    """
     K = np.atleast_2d(np.asarray(K_file, dtype=float))
     su = _scale_vector(s_u, K.shape[0], "gain_to_si (inputs)")
     sx = _scale_vector(s_x, K.shape[1], "gain_to_si (states)")
@@ -315,6 +342,17 @@ def surface_to_file_units(S_si: np.ndarray, s_x: Sequence[float] | np.ndarray) -
     ``S_file = S_SI diag(s_x)`` describes the same surface (``sigma`` keeps its value);
     a surface is defined up to a nonsingular left factor, so callers usually normalise
     the result for display.
+
+    Parameters
+    ----------
+    S_si : array-like, (m, n)
+        The surface on SI states.
+    s_x : sequence of float, length n
+        SI value of one file unit of each state.
+
+    Returns
+    -------
+    ndarray, (m, n)
     """
     S = np.atleast_2d(np.asarray(S_si, dtype=float))
     sx = _scale_vector(s_x, S.shape[1], "surface_to_file_units")
