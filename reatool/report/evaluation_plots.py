@@ -39,7 +39,21 @@ def _units(study_path: str | None) -> UnitSystem:
 
 
 def plot_criteria(signature: dict, records: dict, path: str | Path | None = None):
-    """Box and strip plot of each criterion per controller over the records."""
+    """Box and strip plot of each criterion per controller over the records.
+
+    Parameters
+    ----------
+    signature : dict
+        The evaluation's record (``evaluation.json``: controllers, criteria, points).
+    records : dict
+        Its runs (``runs.jsonl``, by point).
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     runs = [r for r in runs_of(records) if r.get("criteria")]
     ctrls = [c for c in signature["controllers"]]
     shown = [j for j in signature["criteria"] if j in _SHOWN
@@ -72,7 +86,23 @@ def _resp(runs, c, key, scale=None):
 
 def plot_intensity(signature: dict, records: dict, units: UnitSystem | None = None,
                    path: str | Path | None = None):
-    """Peak responses against the intensity factor (median and 16–84 % band)."""
+    """Peak responses against the intensity factor (median and 16–84 % band).
+
+    Parameters
+    ----------
+    signature : dict
+        The evaluation's record (``evaluation.json``: controllers, criteria, points).
+    records : dict
+        Its runs (``runs.jsonl``, by point).
+    units : UnitSystem, optional
+        The display units (default SI).
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     units = units or UnitSystem()
     runs = runs_of(records)
     scales = sorted(dict.fromkeys(p["scale"] for p in signature["points"]))
@@ -107,7 +137,24 @@ def plot_intensity(signature: dict, records: dict, units: UnitSystem | None = No
 
 def plot_profiles(signature: dict, records: dict, units: UnitSystem | None = None,
                   path: str | Path | None = None):
-    """Peak drift ratio per story and peak acceleration per floor over the height."""
+    """Peak drift ratio per story and peak acceleration per floor over the height.
+
+    Parameters
+    ----------
+    signature : dict
+        The evaluation's record (``evaluation.json``: controllers, criteria, points).
+    records : dict
+        Its runs (``runs.jsonl``, by point).
+    units : UnitSystem, optional
+        The display units (default SI).
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        At the first intensity factor.
+    """
     units = units or UnitSystem()
     runs = runs_of(records)
     first = signature["points"][0]["scale"] if signature["points"] else 1.0
@@ -142,7 +189,25 @@ def plot_profiles(signature: dict, records: dict, units: UnitSystem | None = Non
 
 def plot_evaluation(signature: dict, records: dict, out_dir: str | Path,
                     study_path: str | None = None) -> list[Path]:
-    """Write every figure of an evaluation into ``out_dir``; return the paths."""
+    """Write every figure of an evaluation into ``out_dir``; return the paths.
+
+    Parameters
+    ----------
+    signature : dict
+        The evaluation's record (``evaluation.json``: controllers, criteria, points).
+    records : dict
+        Its runs (``runs.jsonl``, by point).
+    out_dir : str or Path
+        The directory written into.
+    study_path : str, optional
+        The study file, for its display units (default SI).
+
+    Returns
+    -------
+    list of Path
+        ``criteria.png``, ``profiles.png`` and, with several intensities,
+        ``intensity.png``; empty without records.
+    """
     out = Path(out_dir)
     if not records:
         return []

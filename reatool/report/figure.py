@@ -22,14 +22,35 @@ DPI = 110
 
 def new_figure(figsize: tuple[float, float]) -> Figure:
     """A matplotlib ``Figure`` of ``figsize`` inches (object-oriented API, no pyplot state,
-    no backend switch)."""
+    no backend switch).
+
+    Parameters
+    ----------
+    figsize : tuple of float
+        Width and height [in].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.figure import Figure  # lazy: see the module docstring
 
     return Figure(figsize=figsize)
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Lay out ``fig`` and write it as a PNG at :data:`DPI`; return the path."""
+    """Lay out ``fig`` and write it as a PNG at :data:`DPI`; return the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: module docstring
 
     FigureCanvasAgg(fig)
@@ -41,7 +62,19 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
 
 def saved(fig: Figure, path: str | Path | None) -> Figure:
     """``fig``, written to ``path`` first when one is given (the plot functions return
-    their Figure and write it on request)."""
+    their Figure and write it on request).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path or None
+        The PNG to write (None: not written).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``fig``.
+    """
     if path is not None:
         save_figure(fig, path)
     return fig
@@ -49,5 +82,17 @@ def saved(fig: Figure, path: str | Path | None) -> Figure:
 
 def file_slug(name: str, keep: str = "") -> str:
     """``name`` with every character other than letters, digits, ``_``, ``+``, ``-`` and
-    those in ``keep`` replaced by ``_`` (a controller or metric name in a file name)."""
+    those in ``keep`` replaced by ``_`` (a controller or metric name in a file name).
+
+    Parameters
+    ----------
+    name : str
+        The name.
+    keep : str
+        Further characters kept.
+
+    Returns
+    -------
+    str
+    """
     return re.sub(rf"[^A-Za-z0-9_{re.escape(keep)}+\-]", "_", name)

@@ -38,7 +38,21 @@ def _cell(v) -> str:
 
 
 def markdown_table(headers: list[str], rows: list[list]) -> str:
-    """A GitHub-flavoured Markdown table (numbers right-aligned)."""
+    """A GitHub-flavoured Markdown table (numbers right-aligned).
+
+    Parameters
+    ----------
+    headers : list of str
+        The column headings.
+    rows : list of list
+        The cells, one list per row (shown with ``str``).
+
+    Returns
+    -------
+    str
+        The table, one line per row (a column of numbers, empty cells or ``-`` is
+        right-aligned).
+    """
     def num(x) -> bool:
         try:
             float(x)
@@ -66,6 +80,11 @@ def records_table(records: Sequence[Mapping[str, Any]], columns: Sequence[str] |
         The keys shown, in order (default: the first record's keys).
     float_format : str
         Format of float values (other values are shown with ``str``).
+
+    Returns
+    -------
+    str
+        The Markdown table (:func:`markdown_table`).
     """
     cols = list(columns if columns is not None else (records[0] if records else []))
 
@@ -97,6 +116,16 @@ RUN_COLUMNS = ("controller", "metric", "value_display", "unit_display")
 def read_metrics_csv(path: Path) -> list[dict]:
     """The rows of a ``reatool run`` ``metrics.csv``.
 
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    list of dict
+        One dict (column → text) per row.
+
     Raises
     ------
     InputError
@@ -125,6 +154,15 @@ def read_metrics_csv(path: Path) -> list[dict]:
 
 def run_report(out: Path) -> str:
     """The Markdown report of a ``reatool run`` output directory.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory.
+
+    Returns
+    -------
+    str
 
     Raises
     ------
@@ -180,6 +218,15 @@ def _points(out: Path, paths: list) -> dict[int, dict]:
 
 def sweep_report(out: Path) -> str:
     """The Markdown report of a ``reatool sweep`` output directory.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory.
+
+    Returns
+    -------
+    str
 
     Raises
     ------
@@ -290,6 +337,15 @@ def evaluation_report(out: Path) -> str:
     the criteria per controller over the suite (maximum, median, 84th percentile), the
     failed runs, the figures.
 
+    Parameters
+    ----------
+    out : Path
+        The output directory.
+
+    Returns
+    -------
+    str
+
     Raises
     ------
     InputError
@@ -346,6 +402,16 @@ def _evaluation_text(out: Path, sig: dict, records: dict) -> str:
 
 def write_report(out_dir: str | Path) -> Path:
     """Write ``report.md`` into a run or sweep output directory.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The output directory of ``reatool run``, ``sweep`` or ``evaluate``.
+
+    Returns
+    -------
+    Path
+        The ``report.md`` written.
 
     Raises
     ------

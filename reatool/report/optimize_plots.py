@@ -28,6 +28,10 @@ def plot_convergence(res: dict, path: str | Path | None = None) -> Figure:
         The ``--json`` object.
     path : str or Path, optional
         The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     h = res["history"]
     it = np.arange(len(h["objective"]))
@@ -49,7 +53,18 @@ def plot_convergence(res: dict, path: str | Path | None = None) -> Figure:
 
 
 def history_csv(res: dict) -> str:
-    """The iteration history as CSV text."""
+    """The iteration history as CSV text.
+
+    Parameters
+    ----------
+    res : dict
+        The ``--json`` object of ``reatool optimize``.
+
+    Returns
+    -------
+    str
+        A header and one line per iteration.
+    """
     h = res["history"]
     lines = ["iteration,objective,violation,dual,step"]
     for i in range(len(h["objective"])):
@@ -63,7 +78,18 @@ def _g(v) -> str:
 
 
 def optimize_table(res: dict) -> str:
-    """The optimum beside the start, the constraints with their prices, the check."""
+    """The optimum beside the start, the constraints with their prices, the check.
+
+    Parameters
+    ----------
+    res : dict
+        The ``--json`` object of ``reatool optimize``.
+
+    Returns
+    -------
+    str
+        Plain text, fixed-width columns.
+    """
     out = [f"status: {res['status']} after {res['iterations']} iterations "
            f"({res['evaluations']} run evaluations, {res['time']:.3g} s; set-up "
            f"{res['setup_time']:.3g} s)", "", "variable                              start"

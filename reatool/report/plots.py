@@ -29,7 +29,16 @@ __all__ = ["plot_displacement", "plot_stroke", "plot_drifts", "plot_actuator", "
 
 
 def event_times(runs: Sequence) -> list[float]:
-    """The times of the runs' events [s], ascending (none without events)."""
+    """The times of the runs' events [s], ascending (none without events).
+
+    Parameters
+    ----------
+    runs : sequence of StudyRun
+
+    Returns
+    -------
+    list of float
+    """
     return sorted({float(e["time"]) for run in runs
                    for e in run.result.info.get("events", [])})
 
@@ -40,7 +49,22 @@ def _mark_events(ax, times: Sequence[float]) -> None:
 
 
 def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
-    """Top-floor displacement relative to the ground of every run against time."""
+    """Top-floor displacement relative to the ground of every run against time.
+
+    Parameters
+    ----------
+    runs : sequence of StudyRun
+        The study's runs.
+    plant : Plant
+    units : UnitSystem
+        The display units.
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     top = plant.model.stories[-1].name
     s = units.scale("length")
     fig = new_figure((8, 4))
@@ -60,7 +84,22 @@ def plot_displacement(runs: Sequence, plant, units, path: str | Path | None = No
 
 
 def plot_stroke(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
-    """Stroke of every damper (one panel each) for every run against time."""
+    """Stroke of every damper (one panel each) for every run against time.
+
+    Parameters
+    ----------
+    runs : sequence of StudyRun
+        The study's runs.
+    plant : Plant
+    units : UnitSystem
+        The display units.
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     dampers = [d.name for d in plant.model.dampers]
     s = units.scale("length")
     fig = new_figure((8, 2.2 + 1.8 * max(1, len(dampers))))
@@ -79,7 +118,22 @@ def plot_stroke(runs: Sequence, plant, units, path: str | Path | None = None) ->
 
 def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) -> Figure:
     """Interstory drifts: peak per story for every run (left) and the time histories of
-    every story for the first run (right)."""
+    every story for the first run (right).
+
+    Parameters
+    ----------
+    runs : sequence of StudyRun
+        The study's runs.
+    plant : Plant
+    units : UnitSystem
+        The display units.
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     stories = [st.name for st in plant.model.stories]
     s = units.scale("length")
     fig = new_figure((11, 4.5))
@@ -111,7 +165,22 @@ def plot_drifts(runs: Sequence, plant, units, path: str | Path | None = None) ->
 
 def plot_actuator(run, plant, units, path: str | Path | None = None) -> Figure:
     """Actuator force, power and energy of one run (dissertation Fig. 4.6): the energy drawn
-    with regeneration ``∫p dt`` and without it ``∫max(p, 0) dt``."""
+    with regeneration ``∫p dt`` and without it ``∫max(p, 0) dt``.
+
+    Parameters
+    ----------
+    run : StudyRun
+        The run.
+    plant : Plant
+    units : UnitSystem
+        The display units.
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     dampers = [d.name for d in plant.model.dampers]
     res = run.result
     fs, ps, es = units.scale("force"), units.scale("power"), units.scale("energy")
@@ -143,6 +212,15 @@ def plot_actuator(run, plant, units, path: str | Path | None = None) -> Figure:
 
 def plot_study(study, runs: Sequence, out_dir: str | Path) -> list[Path]:
     """Every figure of a study's runs, written into ``out_dir``.
+
+    Parameters
+    ----------
+    study : Study
+        The study (its plant and display units).
+    runs : sequence of StudyRun
+        Its runs.
+    out_dir : str or Path
+        The directory written into.
 
     Returns
     -------

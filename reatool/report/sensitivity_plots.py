@@ -65,7 +65,20 @@ def plot_elasticities(runs: Sequence, path: str | Path | None = None,
 
 
 def plot_all(runs: Sequence, out: str | Path) -> list[Path]:
-    """``sensitivity_<metric>.png`` in ``out`` for every metric of ``runs``."""
+    """``sensitivity_<metric>.png`` in ``out`` for every metric of ``runs``.
+
+    Parameters
+    ----------
+    runs : sequence of SensitivityRun
+        Runs of one or more metrics (those without a derivative are left out).
+    out : str or Path
+        The directory written into.
+
+    Returns
+    -------
+    list of Path
+        One PNG per metric.
+    """
     out = Path(out)
     runs = [r for r in runs if getattr(r, "validity", "derivative") != "unavailable"]
     metrics = list(dict.fromkeys(r.metric for r in runs))
@@ -80,7 +93,17 @@ def _fmt(v: float | None) -> str:
 
 def sensitivity_table(runs: Sequence) -> str:
     """A text table per controller × metric, parameters ranked by |elasticity| (SI); a
-    controller without a derivative gets its reason."""
+    controller without a derivative gets its reason.
+
+    Parameters
+    ----------
+    runs : sequence of SensitivityRun
+
+    Returns
+    -------
+    str
+        Plain text, one block per run.
+    """
     lines = []
     for r in runs:
         if r.value is None:

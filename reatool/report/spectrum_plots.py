@@ -15,7 +15,23 @@ __all__ = ["plot_spectra"]
 
 def plot_spectra(suite_spectra, target: np.ndarray | None = None, *, title: str = "",
                  path: str | Path | None = None):
-    """PSA [g] against the period [s] (log-log), records, percentiles and target."""
+    """PSA [g] against the period [s] (log-log), records, percentiles and target.
+
+    Parameters
+    ----------
+    suite_spectra : SuiteSpectra
+        The records' spectra (:func:`reatool.excitation.suite_spectra`).
+    target : array-like, optional
+        A target spectrum [m/s²] at the same periods (drawn as the ASCE 7 design spectrum).
+    title : str
+        The axes' title.
+    path : str or Path, optional
+        The PNG to write.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     ss = suite_spectra
     fig = new_figure((7.5, 4.6))
     ax = fig.add_subplot(1, 1, 1)

@@ -26,6 +26,20 @@ def spans_decades(values, decades: float = 2.0, *, zeros: bool = False) -> bool:
 
     ``zeros``: zeros are allowed (and ignored), e.g. the force of a passive damper on
     a metric axis; they are not drawn on the log axis.
+
+    Parameters
+    ----------
+    values : iterable of float or None
+        The values (None and non-finite ones are ignored).
+    decades : float
+        The span asked for.
+    zeros : bool
+        Ignore zeros instead of answering False.
+
+    Returns
+    -------
+    bool
+        False for fewer than two values.
     """
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
     if zeros:
@@ -34,7 +48,20 @@ def spans_decades(values, decades: float = 2.0, *, zeros: bool = False) -> bool:
 
 
 def parameter_label(pp, study) -> str:
-    """``path [unit]`` of a swept parameter, in the model file's units."""
+    """``path [unit]`` of a swept parameter, in the model file's units.
+
+    Parameters
+    ----------
+    pp : ParamPath
+        The swept parameter.
+    study : Study
+        The study it belongs to.
+
+    Returns
+    -------
+    str
+        The path alone where no unit is known.
+    """
     U = study.model.units
     unit = None
     if pp.target == "controller":

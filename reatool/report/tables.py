@@ -28,7 +28,18 @@ loop is unstable), in the metrics table and metrics.csv."""
 def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
     """The metrics a summary shows: drifts (several stories), top-floor displacement and
     acceleration, each damper's stroke, force and power, actuator energy, the
-    displacement–force ratio and the energy-balance residual; then ``extra``."""
+    displacement–force ratio and the energy-balance residual; then ``extra``.
+
+    Parameters
+    ----------
+    plant : Plant
+    extra : sequence of str
+        Further metric names, appended unless already shown.
+
+    Returns
+    -------
+    list of str
+    """
     stories = [s.name for s in plant.model.stories]
     names: list[str] = []
     top = stories[-1]
@@ -55,7 +66,18 @@ def summary_metrics(plant, extra: Sequence[str] = ()) -> list[str]:
 
 
 def relative_difference(value: float | None, reference: float | None) -> float | None:
-    """``100 (value − reference) / reference`` [%], None where undefined."""
+    """``100 (value − reference) / reference`` [%], None where undefined.
+
+    Parameters
+    ----------
+    value : float or None
+    reference : float or None
+
+    Returns
+    -------
+    float or None
+        None where either is None, the reference is 0 or the value is not finite.
+    """
     if value is None or reference is None or reference == 0 or not math.isfinite(value):
         return None
     return 100.0 * (value - reference) / reference
@@ -173,6 +195,15 @@ def write_metrics_csv(path: str | Path, study, runs) -> Path:
     value_display, unit_display, reference_display, difference_percent``; for linear
     designs also the row :data:`SPECTRAL_RADIUS`.
 
+    Parameters
+    ----------
+    path : str or Path
+        The CSV to write.
+    study : Study
+        The study (plant, display units, reference values).
+    runs : sequence of StudyRun
+        Its runs.
+
     Returns
     -------
     Path
@@ -209,10 +240,26 @@ def write_time_history(path: str | Path, result, plant, fmt: str = "npz") -> Pat
     ``csv`` (:func:`reatool.export.histories.write_history`: inputs as
     ``<input>.applied``, states as ``state:<name>``, no two columns of one name).
 
+    Parameters
+    ----------
+    path : str or Path
+        The file (its suffix is replaced by the format's).
+    result : Result
+        The run.
+    plant : Plant
+        Its plant (the signals' units).
+    fmt : {"npz", "csv"}
+        The format.
+
     Returns
     -------
     Path
         The file written (``path`` with the format's suffix).
+
+    Raises
+    ------
+    ValueError
+        An unknown format.
     """
     if fmt not in ("npz", "csv"):
         raise ValueError(f"unknown format {fmt!r} (npz or csv)")
