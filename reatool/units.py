@@ -88,6 +88,11 @@ def registry() -> pint.UnitRegistry:
     """The shared pint registry, built on first use (``g`` stays the gram; ``g0`` is gravity).
 
     Hand it only unit expressions that :func:`parse_unit` accepted.
+
+    Returns
+    -------
+    pint.UnitRegistry
+        The same object at every call.
     """
     import pint  # third-party, ~0.7 s to import and build: only when a unit is needed
 

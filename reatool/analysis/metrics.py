@@ -132,6 +132,10 @@ def top_displacements(plant) -> list[str]:
     Parameters
     ----------
     plant : Plant
+
+    Returns
+    -------
+    list of str
     """
     top = _top_floor(plant)
     return [f"{top}.disp_x", f"{top}.disp_y"] if plant.plan else [f"{top}.disp"]
@@ -146,6 +150,10 @@ def drift_name(plant, level: str) -> str:
     plant : Plant
     level : str
         A level's name.
+
+    Returns
+    -------
+    str
     """
     return f"{level}.edge_drift" if plant.plan else f"{level}.drift"
 
@@ -233,7 +241,14 @@ class RunMetrics:
         raise KeyError(f"unknown metric {name!r}")
 
     def as_json(self) -> dict:
-        """The run's entry of ``reatool run --json`` (SI)."""
+        """The run's entry of ``reatool run --json`` (SI).
+
+        Returns
+        -------
+        dict
+            ``controller``, ``metrics`` (output → peak and RMS), ``energy``
+            (:meth:`ActuatorEnergy.as_dict`) and ``energy_balance_residual``.
+        """
         return {"controller": self.controller, "metrics": self.outputs,
                 "energy": self.energy.as_dict(),
                 "energy_balance_residual": self.balance.residual}
@@ -301,6 +316,10 @@ def metric_kind(name: str, plant) -> str:
     name : str
         A metric's name (:func:`metric_names`).
     plant : Plant
+
+    Returns
+    -------
+    str
 
     Raises
     ------

@@ -222,7 +222,13 @@ class Controller:
         """
 
     def initial_state(self) -> np.ndarray:
-        """The controller state at t = 0."""
+        """The controller state at t = 0.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            Zeros in the base class.
+        """
         return np.zeros(self.n_state)
 
     def law(self, x, w, z, t):

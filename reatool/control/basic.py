@@ -373,6 +373,11 @@ class StateFeedback(Controller):
         sample_time : float, optional
             Report the loop sampled with a zero-order hold at this time [s]; None: the
             continuous loop.
+
+        Returns
+        -------
+        dict
+            See :meth:`Controller.design_summary`.
         """
         return feedback_summary(self.K, self.context, self.units_or_model(units),
                                 sample_time=sample_time)

@@ -258,7 +258,12 @@ class Generation(Controller):
             self.n_state = 0
 
     def initial_state(self) -> np.ndarray:
-        """The safety controller's initial state (empty without one)."""
+        """The safety controller's initial state (empty without one).
+
+        Returns
+        -------
+        ndarray, (n_state,)
+        """
         if self.safety is None:
             return np.zeros(0)
         return np.asarray(self.safety.controller.initial_state(), float)
@@ -339,6 +344,11 @@ class Generation(Controller):
             The held (delayed, limited) command.
         x : casadi.SX
             The measured (mechanical) state at the stage.
+
+        Returns
+        -------
+        casadi expression, (n_u,)
+            The input the drive applies.
         """
         v = ca.mtimes(ca.DM(self.Csv), x)
         if self._band is None:

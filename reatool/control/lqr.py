@@ -512,6 +512,11 @@ class LQRController(Controller):
         sample_time : float, optional
             Report the loop sampled with a zero-order hold at this time [s]; None: the
             continuous loop.
+
+        Returns
+        -------
+        dict
+            See :meth:`Controller.design_summary`; with ``riccati``.
         """
         units = self.units_or_model(units)
         z = None

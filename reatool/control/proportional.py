@@ -208,7 +208,13 @@ class Proportional(_GainController):
         return K * ca.mtimes(ca.DM(self.C), x)
 
     def gain_matrix(self) -> np.ndarray:
-        """The equivalent state feedback ``u = −K_x x`` (``K_x = −K C``) of the linear plant."""
+        """The equivalent state feedback ``u = −K_x x`` (``K_x = −K C``) of the linear plant.
+
+        Returns
+        -------
+        ndarray, (n_u, n)
+            ``K_x`` (SI).
+        """
         return -np.outer(self.K, self.C)
 
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:

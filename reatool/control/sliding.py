@@ -243,6 +243,11 @@ def sliding_poles(A: Any, B: Any, S: Any) -> np.ndarray:
         Its input matrix.
     S : array-like, (m, n)
         The surface.
+
+    Returns
+    -------
+    ndarray, (n - m,)
+        Complex in general.
     """
     A, B = _as_AB(A, B)
     S = np.atleast_2d(np.asarray(S, dtype=float))
@@ -626,6 +631,11 @@ class SlidingController(Controller):
             Units of the file-unit values and labels (default the model's).
         sample_time : float, optional
             Not used.
+
+        Returns
+        -------
+        dict
+            As above, with ``states`` and ``units``.
         """
         units = self.units_or_model(units)
         pl = self.context.plant

@@ -90,6 +90,11 @@ def limit_entries(force_limit: float | np.ndarray | None) -> np.ndarray:
     ----------
     force_limit : float, ndarray or None
         The controller's force limit: none, one, or one per input.
+
+    Returns
+    -------
+    ndarray
+        Zero, one or ``n_u`` entries.
     """
     if force_limit is None:
         return np.zeros(0)

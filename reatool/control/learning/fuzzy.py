@@ -306,7 +306,13 @@ class FuzzyController(Controller):
         return np.column_stack([x1, x2, u])
 
     def initial_state(self) -> np.ndarray:
-        """The rule base, zero increments, zero previous samples."""
+        """The rule base, zero increments, zero previous samples.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            ``θ`` of the rule base, then zeros.
+        """
         return np.concatenate([self.theta0, np.zeros(5 * self.M + 5)])
 
     # --- the law -----------------------------------------------------------------------

@@ -61,6 +61,16 @@ def make_backend(problem: MPCProblem, backend: str = "osqp", *, solver: str | No
     fallback : {"lqr", "passive"}
     sl_iterations : int
         Successive linearisations per step (linear back ends).
+
+    Returns
+    -------
+    MPCBackend
+        Its ``solve`` gives a move per sample.
+
+    Raises
+    ------
+    InputError
+        An unknown back end.
     """
     if backend == "osqp":
         return OSQPMPC(problem, settings=solver_options, fallback=fallback,
@@ -365,6 +375,11 @@ class MPCController(Controller):
         With the default terminal weight (the discrete LQR's Riccati solution) the
         discrete LQR gain, whatever the horizon; otherwise from the condensed problem,
         ``U = −H⁻¹ F_x x``.
+
+        Returns
+        -------
+        ndarray, (n_u, n)
+            ``K`` (SI).
         """
         self.require_design()
         pb = self.problem

@@ -306,6 +306,10 @@ class MPCProblem:
         w : None, array-like (p,) or (N or more, p)
             The disturbance: none, its present value, or a preview.
 
+        Returns
+        -------
+        ndarray, (N, p)
+
         Raises
         ------
         InputError
