@@ -1,46 +1,21 @@
 """Adaptive fuzzy control with on-line adaptation (dissertation chapter 8).
 
 A fuzzy system with product inference, singleton fuzzifier, centre-average defuzzifier
-and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs
-``x₁, x₂`` (model-file units, e.g. the structure's displacement and velocity) to the
-command ``u`` (file units of force or torque)::
+and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs ``x₁, x₂``
+(model-file units) to the command ``u`` (file units of force or torque)::
 
     μ_ji = exp(−((x_j − x̄_ji) / σ_ji)²),  Z_i = μ_1i μ_2i,  u = Σ ū_i Z_i / Σ Z_i
 
-(the OCR drops the factor inside the exponential; the factor 2 in the dissertation's derivatives
-8.20/8.24 fits ``exp(−((x − x̄)/σ)²)`` — under the sign approximation the factor
-changes no update, only the meaning of ``width``).  Where every ``Z_i`` underflows to 0
-the output is 0.
-
-Its M rules come from M input–output pairs recorded, evenly spaced in time, in a run of
-another controller of the study (the dissertation: 50 pairs of a proportional controller): the
-pair gives the rule's input centres and output centre; every spread starts at ``width``.
-
-Adaptation, once per sample, on the system output error ``e = d − y₁ = −y₁`` of the
-first input (file units), by gradient descent of ``½e²`` (eqs. 8.3–8.6) with the
-dissertation's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
-
-    Δū_i  = η e s
-    Δx̄_ji = η e s · sign((ū_i − u)(x_j − x̄_ji))
-    Δσ_ji = η e s · sign(ū_i − u)
-
-with ``s`` the estimate of ``sign(∂y/∂u)`` (8.32): ``gradient = "sign"``:
-``−sign(Δy)·sign(Δu)``, the reading of :mod:`reatool.control.learning.neural` (the ratio of the
-changes follows the closed-loop trajectory, whose slope is opposite to the plant's
-∂y/∂u); ``"difference"``: the literal ``+sign(Δy)·sign(Δu)``; ``"model"`` (beyond the
-seed): the exact gradient ``η e (∂y/∂u) ∂u/∂θ`` with ``∂u/∂θ`` by automatic
-differentiation and ``∂y/∂u = C·Bd`` the model's one-sample gain (file units; tiny over
-one sample: pair it with a larger learning rate).  The update differentiates the output
-``u_{k−1}`` the system responded to (inputs ``x_{k−1}`` are kept in the controller
-state).
-
-Momentum (8.33), read as the usual filtered increment: ``Δθ(k) = m Δθ(k−1) + (1 − m)
-g(k)``, ``θ(k+1) = θ(k) + Δθ(k)`` (the OCR'd ``θ(k+1) = m θ(k) + (1 − m) θ̂(k+1)``
-taken literally would only scale every step by ``1 − m``).  Spreads are kept at or
-above 1e-3 of their initial value.
+Its M rules come from M input–output pairs recorded in a run of another controller of
+the study; centres and spreads adapt once per sample by gradient descent of ``½e²``,
+``e = −y₁``, with the dissertation's sign approximations (``gradient = "sign"``,
+``"difference"``) or the model's gradient (``"model"``), with momentum.
 
 Controller state ``z`` = [θ (ū, x̄₁, x̄₂, σ₁, σ₂; M each), Δθ (5M), x_{k−1} (2, file
-units), y_{k−1} (file units), u_{k−1}, u_{k−2} (applied commands, SI)].
+units), y_{k−1} (file units), u_{k−1}, u_{k−2} (applied commands, SI)].  The update
+rules, the reading of the dissertation's equations and of its momentum are set out in
+the documentation's theory chapter, "Controllers", section "Adaptive fuzzy control"
+(``docs/theory/controllers.rst``).
 """
 
 from __future__ import annotations

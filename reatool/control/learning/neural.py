@@ -2,42 +2,18 @@
 
 The specialized learning architecture (Figs. 7.3–7.6): a two-layer network — a hidden
 layer of ``hidden`` tanh neurons and one tanh output neuron per plant input, no biases —
-maps the scaled output errors to the command; the plant is a fixed extra layer.
+maps the scaled outputs ``x = Ki ∘ y`` to the command ``u = Ko ∘ tanh(W2 tanh(W1 x))``
+and learns on line by back-propagating the output error ``e = −y₁`` (model-file units)
+through the plant, whose gradient is estimated from the changes between samples
+(``gradient = "sign"``, the dissertation's reading; ``"difference"``, the literal one) or
+taken from the model (``"model"``).
 
-Reading of the dissertation's (OCR-garbled) equations, as implemented:
-
-- network inputs ``x = Ki ∘ (y − d)`` with ``d = 0`` (the displacement, and optionally
-  the velocity, relative to the desired zero, Fig. 7.6).  The sign: reatool's ``u`` is
-  the force on the damper (its reaction ``−u`` acts on the structure, the dissertation's
-  proportional ``u = +K·y``), so with all weights +1 this network starts as a
-  stabilising, saturating proportional feedback — the dissertation's untrained network of
-  Ex. 7.1 (the dissertation's control force is the one on the structure, Fig. 7.10, hence its
-  "error" input).  The dissertation's extra input "desired displacement (zero)" is identically
-  zero and changes neither the output nor any update, so it is left out;
-- ``h = tanh(W1 x)``, ``a = tanh(W2 h)``, command ``u = Ko ∘ a`` (``Ko = G``, the output
-  gain of Fig. 7.5 placed between network and plant, set by the dissertation to the peak force of
-  an LQ design), then the ``force_limit`` saturation;
-- output error ``e = d − y₁ = −y₁`` of the first input's output, **in the model file's
-  units** (inches in Ex. 7.1: the dissertation's learning rate 1.0 refers to them);
-- eq. 7.9: ``δ2 = f'(n2) ∘ e·s`` with ``s ≈ ∂y/∂a``; eq. 7.5: ``δ1 = f'(n1) ∘ W2ᵀ δ2``;
-  eq. 7.7: ``ΔW2 = η δ2 hᵀ``, ``ΔW1 = η δ1 xᵀ`` (``f' = 1 − tanh²``);
-- ``gradient = "sign"`` (the dissertation, eqs. 7.8–7.10, changes between samples):
-  ``s = −sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})``.  The estimate from the changes
-  follows the closed-loop trajectory (Fig. 7.10), whose slope has the sign of the
-  feedback (+ here, − in the dissertation's force-on-the-structure convention), opposite to the
-  plant's ∂y/∂u; the minus sign gives the dissertation's reading of it (∂y/∂u < 0 "most of the
-  time") and reproduces Table 7.1 (peak displacement 1.0079 in against 1.0078).
-  ``gradient = "difference"`` runs the ratio literally, ``+sign(Δy)·sign(Δu)``: the
-  network then unlearns (peak 4.0 in, worse than passive) — kept to show it;
-  ``gradient = "model"`` (beyond the dissertation): ``s = ∂y₁/∂a`` of the model — the one-sample
-  zero-order-hold gain ``C·Bd`` of the linearisation times ``Ko``, in file units per unit
-  of network output (much smaller than 1: pair it with a larger learning rate);
-- timing: at sample ``k`` the error ``e_k`` is back-propagated through the forward pass
-  that produced ``u_{k−1}`` (inputs ``x_{k−1}`` kept in the controller state), the
-  weights are updated, and ``u_k`` is the new network's response to ``x_k``.
-
-Controller state ``z`` = [W1 (row-major), W2 (row-major), x_{k−1}, y_{k−1} (file units),
-u_{k−1}, u_{k−2} (applied commands, SI)].
+The weights are controller state, so the learning runs inside the symbolic loop:
+``z`` = [W1 (row-major), W2 (row-major), x_{k−1}, y_{k−1} (file units), u_{k−1},
+u_{k−2} (applied commands, SI)].  How the dissertation's equations are read (the sign
+convention, the gradient estimates, the timing of an update) is set out in the
+documentation's theory chapter, "Controllers", section "Neural network"
+(``docs/theory/controllers.rst``).
 """
 
 from __future__ import annotations

@@ -1,57 +1,17 @@
 """The linear MPC formulation shared by every back end.
 
 A :class:`MPCProblem` holds a discrete linear prediction model
+``x[k+1] = Ad x[k] + Bd u[k] + Ed w[k]`` (zero-order hold over the controller sample
+time), a quadratic cost with the discrete LQR's Riccati solution as terminal weight, and
+the constraints of a regenerative-actuator installation: the force limit (hard), the
+damper stroke (soft, an exact L1 penalty, the hard problem tried first), the actuator
+power and generation only (bilinear: the velocity frozen at a reference trajectory) and
+an energy store over the horizon.  The solvers see nondimensional variables.
 
-    x[k+1] = Ad x[k] + Bd u[k] + Ed w[k]
-
-(zero-order hold of u and w over the controller sample time), a quadratic cost
-
-    sum_{k<N} x'Q x + 2 x'M u + u'R u  +  x[N]' P x[N]
-
-(P the discrete LQR's Riccati solution by default) and the constraints of a
-regenerative-actuator installation:
-
-- force (or torque) limit ``|u_j| <= u_max`` on every move (hard);
-- damper stroke ``|Cs x[k]| <= s_max`` for k = 1..N (soft: a slack per sample with an
-  exact L1 penalty, so that the problem is always feasible; violations are reported);
-  the penalty (default 100 in the normalised units below) must exceed the hard
-  problem's multipliers to be exact: the back ends therefore solve the hard problem
-  first and fall back to the penalty only when it is infeasible;
-- actuator power ``|u_j v_j| <= P_max`` and generation only ``u_j v_j <= 0`` with
-  ``v = Cv x`` the velocity conjugate to each input (the stroke velocity for a force
-  input).  These are bilinear.  They are imposed at both ends of each hold interval
-  (``v[k]`` and ``v[k+1]``) with the velocity frozen at a reference trajectory (the
-  previous solution's prediction, shifted, re-simulated from the measured state), which
-  turns them into bounds on ``u[k]``;
-- an energy store ``E[k+1] = E[k] - sum_j u_j[k] * integral(v_j dt over hold k)`` with
-  ``0 <= E <= capacity`` over the horizon, the integral also taken on the reference.
-
-What is guaranteed (linear back ends), for the prediction model:
-
-- the *applied* first move meets the force limit exactly (it is clipped to the bounds);
-  the power and generation-only constraints exactly at the sample instant
-  (``v[0] = Cv x0`` is measured, not predicted); and the store: the energy after the
-  first hold, quadratic in u[0], is computed exactly (disturbance held at its preview or
-  measured value) and the move is shrunk toward zero until it stays in bounds;
-- the stroke limit holds on the whole prediction whenever that is feasible (the hard
-  problem is solved first; the soft one only when the hard one is infeasible, and then
-  the slack is reported);
-- on the *predicted* trajectory the linearised products ``u[k] v_ref[k]``,
-  ``u[k] v_ref[k+1]`` and the linearised store rows meet their limits (to the solver's
-  tolerance).
-
-Not guaranteed: the true products ``u[k] v[k]`` of the new prediction (counted in
-:attr:`MPCSolution.violations`; successive re-linearisation, ``sl_iterations``, reduces
-them only a little — the frozen velocity is a poor model where the move reverses it),
-the product ``u[k] v[k+1]`` at the end of the applied hold (it depends on the move and
-on the unknown disturbance), anything *between* samples, and anything where the plant
-departs from the linear prediction model (nonlinearity, delay, unpreviewed wind).  For
-the exact bilinear problem see :class:`reatool.control.mpc.nlp.IpoptMPC`.
-
-Scaling.  The solvers see nondimensional variables: each input divided by its limit
-(or a typical magnitude), each state by the response a full input produces over the
-horizon, strokes by their limit, energies by the capacity, and the cost divided by the
-mean diagonal of the scaled Hessian.  The stroke penalty is given in those units.
+What is guaranteed for the applied move and the prediction, and what is only counted
+(:attr:`~reatool.control.mpc.backend.MPCSolution.violations`), is set out in the
+documentation's theory chapter, "Controllers", section "Model predictive control"
+(``docs/theory/controllers.rst``).
 """
 
 from __future__ import annotations
