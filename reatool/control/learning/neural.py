@@ -45,7 +45,18 @@ CasADi 3.6 (``hidden`` = 20,000, one input, one plant input: 48 MB)."""
 
 def network_bytes(n_hidden: int, n_in: int, n_out: int) -> float:
     """An upper estimate of the memory [bytes] a network of these sizes needs to design
-    and run: :data:`_BYTES_PER_WEIGHT` per weight (``n_hidden (n_in + n_out)``)."""
+    and run: :data:`_BYTES_PER_WEIGHT` per weight (``n_hidden (n_in + n_out)``).
+
+    Parameters
+    ----------
+    n_hidden, n_in, n_out : int
+        The numbers of hidden neurons, inputs and outputs.
+
+    Returns
+    -------
+    float
+        The estimate [bytes].
+    """
     return float(_BYTES_PER_WEIGHT) * n_hidden * (n_in + n_out)
 
 

@@ -280,6 +280,11 @@ class MPCController(Controller):
         ----------
         ctx : DesignContext
             The plant, its linearisation and the run's sample time, step and delay.
+
+        Returns
+        -------
+        None
+            The design is kept on the controller (:attr:`problem`, :attr:`backend`).
         """
         key = f"controller.{self.name}"
         lin = ctx.linear
