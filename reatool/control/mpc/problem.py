@@ -38,7 +38,7 @@ __all__ = ["DiscreteModel", "MPCProblem", "discretize", "output_weights"]
 
 
 class MPCProblem:
-    """Linear MPC on plain matrices (see the module docstring for the formulation).
+    """Linear MPC on plain matrices (the formulation: see the module docstring).
 
     Parameters
     ----------
