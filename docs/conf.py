@@ -64,6 +64,32 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 add_module_names = False
 
+
+def _modules_first(import_by_name):
+    """autosummary's importer, taking a name that is a reatool module for the module:
+    ``reatool.simulate`` and ``reatool.optimize`` are subpackages and, on the package,
+    also functions (``rt.simulate``), which autosummary would otherwise document in
+    place of the subpackage (and then none of its modules)."""
+
+    def wrapped(name: str, grouped_exception: bool = True):
+        if name.startswith("reatool."):
+            try:
+                module = importlib.import_module(name)
+            except ImportError:
+                pass
+            else:
+                return module, None, name
+        return import_by_name(name, grouped_exception)
+
+    wrapped.reatool_modules_first = True
+    return wrapped
+
+
+import sphinx.ext.autosummary as _autosummary  # noqa: E402
+
+if not getattr(_autosummary._import_by_name, "reatool_modules_first", False):
+    _autosummary._import_by_name = _modules_first(_autosummary._import_by_name)
+
 # --- gallery ---------------------------------------------------------------------
 RUN_GALLERY = os.environ.get("REATOOL_DOCS_GALLERY", "1") not in ("", "0")
 if not RUN_GALLERY:
