@@ -197,6 +197,7 @@ class ControllerSpec:
         Parameters
         ----------
         member : str
+            The key: one value (every input) or a list of one per input.
         what : str
             What the values are, for the message (``"command"``: "expected one command
             or 2 (one per input)").
@@ -207,6 +208,11 @@ class ControllerSpec:
         -------
         ndarray, (n_u,)
             The values [N or N·m].
+
+        Raises
+        ------
+        InputError
+            A list of the wrong length, or a value that is not a force/torque.
         """
         t = self.table if table is None else table
         n_u = self.plant.n_u
