@@ -1,46 +1,21 @@
 """Adaptive fuzzy control with on-line adaptation (dissertation chapter 8).
 
 A fuzzy system with product inference, singleton fuzzifier, centre-average defuzzifier
-and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs
-``x₁, x₂`` (model-file units, e.g. the structure's displacement and velocity) to the
-command ``u`` (file units of force or torque)::
+and Gaussian membership functions (eqs. 8.7–8.9) maps two measured outputs ``x₁, x₂``
+(model-file units) to the command ``u`` (file units of force or torque)::
 
     μ_ji = exp(−((x_j − x̄_ji) / σ_ji)²),  Z_i = μ_1i μ_2i,  u = Σ ū_i Z_i / Σ Z_i
 
-(the OCR drops the factor inside the exponential; the factor 2 in the dissertation's derivatives
-8.20/8.24 fits ``exp(−((x − x̄)/σ)²)`` — under the sign approximation the factor
-changes no update, only the meaning of ``width``).  Where every ``Z_i`` underflows to 0
-the output is 0.
-
-Its M rules come from M input–output pairs recorded, evenly spaced in time, in a run of
-another controller of the study (the dissertation: 50 pairs of a proportional controller): the
-pair gives the rule's input centres and output centre; every spread starts at ``width``.
-
-Adaptation, once per sample, on the system output error ``e = d − y₁ = −y₁`` of the
-first input (file units), by gradient descent of ``½e²`` (eqs. 8.3–8.6) with the
-dissertation's sign approximations (8.26–8.31; ``Z_i``, ``b``, ``σ`` are positive)::
-
-    Δū_i  = η e s
-    Δx̄_ji = η e s · sign((ū_i − u)(x_j − x̄_ji))
-    Δσ_ji = η e s · sign(ū_i − u)
-
-with ``s`` the estimate of ``sign(∂y/∂u)`` (8.32): ``gradient = "sign"``:
-``−sign(Δy)·sign(Δu)``, the reading of :mod:`reatool.control.learning.neural` (the ratio of the
-changes follows the closed-loop trajectory, whose slope is opposite to the plant's
-∂y/∂u); ``"difference"``: the literal ``+sign(Δy)·sign(Δu)``; ``"model"`` (beyond the
-seed): the exact gradient ``η e (∂y/∂u) ∂u/∂θ`` with ``∂u/∂θ`` by automatic
-differentiation and ``∂y/∂u = C·Bd`` the model's one-sample gain (file units; tiny over
-one sample: pair it with a larger learning rate).  The update differentiates the output
-``u_{k−1}`` the system responded to (inputs ``x_{k−1}`` are kept in the controller
-state).
-
-Momentum (8.33), read as the usual filtered increment: ``Δθ(k) = m Δθ(k−1) + (1 − m)
-g(k)``, ``θ(k+1) = θ(k) + Δθ(k)`` (the OCR'd ``θ(k+1) = m θ(k) + (1 − m) θ̂(k+1)``
-taken literally would only scale every step by ``1 − m``).  Spreads are kept at or
-above 1e-3 of their initial value.
+Its M rules come from M input–output pairs recorded in a run of another controller of
+the study; centres and spreads adapt once per sample by gradient descent of ``½e²``,
+``e = −y₁``, with the dissertation's sign approximations (``gradient = "sign"``,
+``"difference"``) or the model's gradient (``"model"``), with momentum.
 
 Controller state ``z`` = [θ (ū, x̄₁, x̄₂, σ₁, σ₂; M each), Δθ (5M), x_{k−1} (2, file
-units), y_{k−1} (file units), u_{k−1}, u_{k−2} (applied commands, SI)].
+units), y_{k−1} (file units), u_{k−1}, u_{k−2} (applied commands, SI)].  The update
+rules, the reading of the dissertation's equations and of its momentum are set out in
+the documentation's theory chapter, "Controllers", section "Adaptive fuzzy control"
+(``docs/theory/controllers.rst``).
 """
 
 from __future__ import annotations
@@ -161,7 +136,18 @@ class FuzzyController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> FuzzyController:
-        """Keys: see the class notes."""
+        """Keys: see the class notes.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        FuzzyController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         names = t.raw("inputs")
         if (not isinstance(names, list) or len(names) != 2
@@ -215,7 +201,13 @@ class FuzzyController(Controller):
         return self.trainer is not None
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Output rows, rule base (training run where needed), model gradient."""
+        """Output rows, rule base (training run where needed), model gradient.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         super().compute_design(ctx)
         if ctx.plant.n_u != 1:
             raise InputError("the fuzzy controller drives one input; this model has "
@@ -248,7 +240,25 @@ class FuzzyController(Controller):
     def record_rules(self, ctx: DesignContext) -> np.ndarray:
         """``pairs`` rows ``[x₁, x₂, u]`` (file units), evenly spaced in time, from a run of
         the training controller under the design context's excitation
-        (``ctx.trial_run``)."""
+        (``ctx.trial_run``).
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            A context with a trial run (a design inside a closed loop).
+
+        Returns
+        -------
+        ndarray, (pairs, 3)
+            The rules' input centres and output centre, one row per rule.
+
+        Raises
+        ------
+        ComputationError
+            A context without a trial run.
+        InputError
+            No training duration, or more pairs than the training run has samples.
+        """
         if ctx.trial_run is None:
             raise ComputationError(f"fuzzy controller {self.name!r}: the training run needs "
                                    "the run's excitation (design inside a closed loop)")
@@ -271,17 +281,48 @@ class FuzzyController(Controller):
         return np.column_stack([x1, x2, u])
 
     def initial_state(self) -> np.ndarray:
-        """The rule base, zero increments, zero previous samples."""
+        """The rule base, zero increments, zero previous samples.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            ``θ`` of the rule base, then zeros.
+        """
         return np.concatenate([self.theta0, np.zeros(5 * self.M + 5)])
 
     # --- the law -----------------------------------------------------------------------
     def split(self, theta):
-        """``(ū, x̄₁, x̄₂, σ₁, σ₂)`` from a parameter vector."""
+        """``(ū, x̄₁, x̄₂, σ₁, σ₂)`` from a parameter vector.
+
+        Parameters
+        ----------
+        theta : array-like or casadi.SX, (5M,)
+            The rule parameters, in that order.
+
+        Returns
+        -------
+        tuple of 5 arrays or casadi expressions, (M,) each
+        """
         M = self.M
         return tuple(theta[i * M:(i + 1) * M] for i in range(5))
 
     def output(self, x1, x2, theta):
-        """Fuzzy output (file units) and degrees of fulfilment for parameters ``theta``."""
+        """Fuzzy output (file units) and degrees of fulfilment for parameters ``theta``.
+
+        Parameters
+        ----------
+        x1, x2 : scalar
+            The two inputs (file units).
+        theta : array-like or casadi.SX, (5M,)
+            The rule parameters (:meth:`split`).
+
+        Returns
+        -------
+        u : scalar
+            The output (file units).
+        Z : column (M,)
+            The rules' degrees of fulfilment.
+        """
         return fuzzy_output(x1, x2, *self.split(theta))
 
     def _increment(self, xp, theta, e, s):
@@ -324,5 +365,24 @@ class FuzzyController(Controller):
         return u, zn
 
     def law(self, x, w, z, t):
-        """One sample: adapt on the new error, then command ``u_k`` (SX or numbers)."""
+        """One sample: adapt on the new error, then command ``u_k`` (SX or numbers).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self._law(x, w, z, t)

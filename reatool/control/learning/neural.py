@@ -2,42 +2,18 @@
 
 The specialized learning architecture (Figs. 7.3–7.6): a two-layer network — a hidden
 layer of ``hidden`` tanh neurons and one tanh output neuron per plant input, no biases —
-maps the scaled output errors to the command; the plant is a fixed extra layer.
+maps the scaled outputs ``x = Ki ∘ y`` to the command ``u = Ko ∘ tanh(W2 tanh(W1 x))``
+and learns on line by back-propagating the output error ``e = −y₁`` (model-file units)
+through the plant, whose gradient is estimated from the changes between samples
+(``gradient = "sign"``, the dissertation's reading; ``"difference"``, the literal one) or
+taken from the model (``"model"``).
 
-Reading of the dissertation's (OCR-garbled) equations, as implemented:
-
-- network inputs ``x = Ki ∘ (y − d)`` with ``d = 0`` (the displacement, and optionally
-  the velocity, relative to the desired zero, Fig. 7.6).  The sign: reatool's ``u`` is
-  the force on the damper (its reaction ``−u`` acts on the structure, the dissertation's
-  proportional ``u = +K·y``), so with all weights +1 this network starts as a
-  stabilising, saturating proportional feedback — the dissertation's untrained network of
-  Ex. 7.1 (the dissertation's control force is the one on the structure, Fig. 7.10, hence its
-  "error" input).  The dissertation's extra input "desired displacement (zero)" is identically
-  zero and changes neither the output nor any update, so it is left out;
-- ``h = tanh(W1 x)``, ``a = tanh(W2 h)``, command ``u = Ko ∘ a`` (``Ko = G``, the output
-  gain of Fig. 7.5 placed between network and plant, set by the dissertation to the peak force of
-  an LQ design), then the ``force_limit`` saturation;
-- output error ``e = d − y₁ = −y₁`` of the first input's output, **in the model file's
-  units** (inches in Ex. 7.1: the dissertation's learning rate 1.0 refers to them);
-- eq. 7.9: ``δ2 = f'(n2) ∘ e·s`` with ``s ≈ ∂y/∂a``; eq. 7.5: ``δ1 = f'(n1) ∘ W2ᵀ δ2``;
-  eq. 7.7: ``ΔW2 = η δ2 hᵀ``, ``ΔW1 = η δ1 xᵀ`` (``f' = 1 − tanh²``);
-- ``gradient = "sign"`` (the dissertation, eqs. 7.8–7.10, changes between samples):
-  ``s = −sign(y_k − y_{k−1}) · sign(u_{k−1} − u_{k−2})``.  The estimate from the changes
-  follows the closed-loop trajectory (Fig. 7.10), whose slope has the sign of the
-  feedback (+ here, − in the dissertation's force-on-the-structure convention), opposite to the
-  plant's ∂y/∂u; the minus sign gives the dissertation's reading of it (∂y/∂u < 0 "most of the
-  time") and reproduces Table 7.1 (peak displacement 1.0079 in against 1.0078).
-  ``gradient = "difference"`` runs the ratio literally, ``+sign(Δy)·sign(Δu)``: the
-  network then unlearns (peak 4.0 in, worse than passive) — kept to show it;
-  ``gradient = "model"`` (beyond the dissertation): ``s = ∂y₁/∂a`` of the model — the one-sample
-  zero-order-hold gain ``C·Bd`` of the linearisation times ``Ko``, in file units per unit
-  of network output (much smaller than 1: pair it with a larger learning rate);
-- timing: at sample ``k`` the error ``e_k`` is back-propagated through the forward pass
-  that produced ``u_{k−1}`` (inputs ``x_{k−1}`` kept in the controller state), the
-  weights are updated, and ``u_k`` is the new network's response to ``x_k``.
-
-Controller state ``z`` = [W1 (row-major), W2 (row-major), x_{k−1}, y_{k−1} (file units),
-u_{k−1}, u_{k−2} (applied commands, SI)].
+The weights are controller state, so the learning runs inside the symbolic loop:
+``z`` = [W1 (row-major), W2 (row-major), x_{k−1}, y_{k−1} (file units), u_{k−1},
+u_{k−2} (applied commands, SI)].  How the dissertation's equations are read (the sign
+convention, the gradient estimates, the timing of an update) is set out in the
+documentation's theory chapter, "Controllers", section "Neural network"
+(``docs/theory/controllers.rst``).
 """
 
 from __future__ import annotations
@@ -69,7 +45,18 @@ CasADi 3.6 (``hidden`` = 20,000, one input, one plant input: 48 MB)."""
 
 def network_bytes(n_hidden: int, n_in: int, n_out: int) -> float:
     """An upper estimate of the memory [bytes] a network of these sizes needs to design
-    and run: :data:`_BYTES_PER_WEIGHT` per weight (``n_hidden (n_in + n_out)``)."""
+    and run: :data:`_BYTES_PER_WEIGHT` per weight (``n_hidden (n_in + n_out)``).
+
+    Parameters
+    ----------
+    n_hidden, n_in, n_out : int
+        The numbers of hidden neurons, inputs and outputs.
+
+    Returns
+    -------
+    float
+        The estimate [bytes].
+    """
     return float(_BYTES_PER_WEIGHT) * n_hidden * (n_in + n_out)
 
 
@@ -87,6 +74,25 @@ def initial_weights(n_hidden: int, n_in: int, n_out: int, value: float | str = 1
 
     ``value`` a number: every weight equals it (the dissertation: 1.0); ``"random"``: uniform
     in [−1, 1) from ``numpy.random.default_rng(seed)`` (W1 first, row-major, then W2).
+
+    Parameters
+    ----------
+    n_hidden, n_in, n_out : int
+        The numbers of hidden neurons, inputs and outputs.
+    value : float or "random"
+        The value of every weight, or ``"random"``.
+    seed : int
+        The random generator's seed (for ``"random"``).
+
+    Returns
+    -------
+    W1 : ndarray, (n_hidden, n_in)
+    W2 : ndarray, (n_out, n_hidden)
+
+    Raises
+    ------
+    InputError
+        A string other than ``random``.
     """
     if isinstance(value, str):
         if value != "random":
@@ -164,7 +170,18 @@ class NeuralController(Controller):
 
     @classmethod
     def from_table(cls, spec: ControllerSpec) -> NeuralController:
-        """Keys: see the class notes."""
+        """Keys: see the class notes.
+
+        Parameters
+        ----------
+        spec : ControllerSpec
+            The ``[[controller]]`` table, with its plant and the model file's units.
+
+        Returns
+        -------
+        NeuralController
+            Not yet designed.
+        """
         pl, t = spec.plant, spec.table
         names = _names(spec, "inputs")
         hidden = t.raw("hidden", 7)
@@ -198,7 +215,13 @@ class NeuralController(Controller):
                    force_limit=spec.force_limit())
 
     def compute_design(self, ctx: DesignContext) -> None:
-        """Output rows, file-unit scale of the error, model gradient, state layout."""
+        """Output rows, file-unit scale of the error, model gradient, state layout.
+
+        Parameters
+        ----------
+        ctx : DesignContext
+            The plant, its linearisation and the run's sample time, step and delay.
+        """
         super().compute_design(ctx)
         key = f"controller.{self.name}.inputs"
         self.C, scales = output_rows(ctx, self.inputs, key)
@@ -234,13 +257,32 @@ class NeuralController(Controller):
                                 self.n_state)
 
     def initial_state(self) -> np.ndarray:
-        """Initial weights, zero previous samples."""
+        """Initial weights, zero previous samples.
+
+        Returns
+        -------
+        ndarray, (n_state,)
+            ``W1`` and ``W2`` (row-major), then zeros for the previous inputs, output and
+            commands.
+        """
         n_in, n_h, n_u = self._sizes()
         return np.concatenate([self.W1_0.ravel(), self.W2_0.ravel(),
                                np.zeros(n_in + 1 + 2 * n_u)])
 
     def unpack(self, z):
-        """``(W1, W2, x_prev, y_prev, u_prev, u_prev2)`` from the controller state."""
+        """``(W1, W2, x_prev, y_prev, u_prev, u_prev2)`` from the controller state.
+
+        Parameters
+        ----------
+        z : casadi.SX, (n_state,)
+            The controller's state.
+
+        Returns
+        -------
+        tuple of casadi expressions
+            The weights ``W1 (n_hidden, n_in)``, ``W2 (n_u, n_hidden)``, the previous inputs,
+            output and the commands one and two samples before.
+        """
         n_in, n_h, n_u = self._sizes()
         i = 0
         W1 = ca.reshape(z[i:i + n_h * n_in], n_in, n_h).T
@@ -255,7 +297,22 @@ class NeuralController(Controller):
         return W1, W2, xp, yp, up, up2
 
     def forward(self, W1, W2, xin):
-        """``(h, a)`` of the network for inputs ``xin``."""
+        """``(h, a)`` of the network for inputs ``xin``.
+
+        Parameters
+        ----------
+        W1, W2 : casadi expression
+            The weights.
+        xin : casadi expression, (n_in,)
+            The scaled inputs.
+
+        Returns
+        -------
+        h : casadi expression, (n_hidden,)
+            The hidden layer's outputs, ``tanh(W1 xin)``.
+        a : casadi expression, (n_u,)
+            The output layer's, ``tanh(W2 h)`` (before the output gain).
+        """
         h = ca.tanh(ca.mtimes(W1, xin))
         return h, ca.tanh(ca.mtimes(W2, h))
 
@@ -283,7 +340,26 @@ class NeuralController(Controller):
         return u, zn
 
     def law(self, x, w, z, t):
-        """One sample: learn from the new error, then command ``u_k`` (SX or numbers)."""
+        """One sample: learn from the new error, then command ``u_k`` (SX or numbers).
+
+        Parameters
+        ----------
+        x : array-like or casadi.SX, (n_measured,)
+            The measured mechanical state (SI).
+        w : array-like or casadi.SX, (n_w,)
+            The disturbance (SI).
+        z : array-like or casadi.SX, (n_state,)
+            The controller's state.
+        t : float or casadi.SX
+            Time [s].
+
+        Returns
+        -------
+        u : array-like, shape (n_u,)
+            The commanded input (before the engine's saturation and delay).
+        z_next : array-like, shape (n_state,)
+            The next controller state.
+        """
         return self._law(x, w, z, t)
 
 
