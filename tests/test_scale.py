@@ -365,7 +365,7 @@ def test_auto_takes_the_cheapest_admissible_engine_and_it_is_correct():
         for kw in ({}, {"calls": 50}, {"columns": 44}):
             assert loop.engine("auto", **kw) == _cheapest_available(loop, **kw)
     short = RunOptions(1.0, 0.01, 0.01)
-    loop = ClosedLoop(big, design(Passive(), big, short), short)
+    loop = ClosedLoop(big, design(big, Passive(), short), short)
     ex = [quake(3, 1.0)]
     chosen = loop.engine("auto", columns=44)
     same(loop.run_batch([ex], engine=chosen)[0], loop.run(ex, engine="blas"), 1e-9)

@@ -205,7 +205,7 @@ def ideal_summary(result) -> dict:
     if result.work.shape[1] > 2:
         dw = np.diff(result.work[:, 2])
     else:  # energy flows not integrated: rectangle rule on the power outputs
-        names = [n for n in result.output_names if n.endswith(".power")]
+        names = [n for n, s in result.signals.items() if s.quantity == "power"]
         p = result.y[:, [result.output_names.index(n) for n in names]].sum(axis=1)
         dw = p * result.dt
     mech = float(dw.sum())

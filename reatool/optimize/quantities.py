@@ -112,7 +112,7 @@ def resolve_quantity(name: str, plant) -> str:
 
 
 def _members(group: str, plant) -> list[str]:
-    return [n for n in plant.output_names if n.rsplit(".", 1)[-1] == group]
+    return [s.name for s in plant.outputs_of(group)]
 
 
 def _parse(name: str, plant) -> tuple[str, list[str]]:

@@ -93,15 +93,17 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     dt, n_sub, N = options.dt, options.n_sub, options.n_samples
     (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, dt)
     all_names = lin.output_names
-    power_all = [n for n in all_names if n.endswith(".power")]
-    force_rows = [all_names.index(n.replace(".power", ".force")) for n in power_all]
-    vel_rows = [all_names.index(n.replace(".power", ".stroke_velocity")) for n in power_all]
+    powers = plant.outputs_of("power")
+    power_all = [s.name for s in powers]
+    force_rows = [all_names.index(plant.output_of(s.element, "force").name) for s in powers]
+    vel_rows = [all_names.index(plant.output_of(s.element, "stroke_velocity").name)
+                for s in powers]
     names = list(all_names) if outputs is None else list(outputs)
     for n in names:
         if n not in all_names:
             raise KeyError(f"unknown output {n!r}; known: {', '.join(all_names)}")
     sel = [all_names.index(n) for n in names]
-    power_rows = [i for i, n in enumerate(names) if n.endswith(".power")]
+    power_rows = [i for i, n in enumerate(names) if n in power_all]
     power_of = [power_all.index(names[i]) for i in power_rows]
     C, D, Dw = lin.C[sel], lin.D[sel], lin.Dw[sel]
     Cf, Df, Cv = lin.C[force_rows], lin.D[force_rows], lin.C[vel_rows]

@@ -620,7 +620,8 @@ class ClosedLoop:
         res = Result(self.controller.name, t, X, Y, U, work, state.x, list(pl.state_names),
                      list(pl.output_names), list(pl.input_names), self.options.dt,
                      {"engine": engine, "sample_time": self.options.Ts,
-                      "delay": self.options.delay}, final=state)
+                      "delay": self.options.delay}, final=state,
+                     signals={s.name: s for s in (*pl.outputs, *pl.inputs)})
         self.check(res)
         res.electrical = self.actuator.histories(rec, state.a, t)
         return res

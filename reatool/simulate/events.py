@@ -213,7 +213,8 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
                   np.vstack([r.u for r in parts]),
                   np.vstack([r.work[:-1] for r in parts[:-1]] + [last.work]),
                   last.x_final, list(first.state_names), list(first.output_names),
-                  list(first.input_names), first.dt, info, final=last.final)
+                  list(first.input_names), first.dt, info, final=last.final,
+                  signals=first.signals)
 
 
 def _stored(plant, x: np.ndarray, p: np.ndarray) -> float:

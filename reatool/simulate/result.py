@@ -8,19 +8,13 @@ from typing import Any
 
 import numpy as np
 
+from reatool.dynamics.plant import state_kind
 from reatool.errors import unknown_name
 from reatool.units import UnitSystem
 
-__all__ = ["Result", "DeferredOutputs", "FLOW_NAMES", "OUTPUT_KINDS_BY_SUFFIX"]
+__all__ = ["Result", "DeferredOutputs", "FLOW_NAMES"]
 
 FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic", "screw")
-
-OUTPUT_KINDS_BY_SUFFIX = {".drift": "length", ".disp": "length", ".stroke": "length",
-                          ".vel": "velocity", ".stroke_velocity": "velocity",
-                          ".acc": "acceleration", ".force": "force", ".torque": "torque",
-                          ".power": "power"}
-"""Kind of quantity of an output by its name's last part (what :meth:`Result.units`
-assumes when it is not given the plant's own ``output_kinds``)."""
 
 
 class DeferredOutputs:
@@ -79,6 +73,9 @@ class Result:
     electrical : dict
         ``{damper: ElectricalHistory}`` of the actuators with an electrical model in the
         loop (:mod:`reatool.simulate.electrical`); empty otherwise.
+    signals : dict
+        ``{name: Signal}`` of every output and input (the plant's descriptors: element,
+        quantity, kind and unit).
 
     Examples
     --------
@@ -106,6 +103,7 @@ class Result:
     info: dict = field(default_factory=dict)
     final: Any = None
     electrical: dict = field(default_factory=dict)
+    signals: dict = field(default_factory=dict)
 
     def rows(self, start: int, stop: int) -> Result:
         """The part of the run from step ``start`` to step ``stop`` (exclusive)."""
@@ -113,7 +111,7 @@ class Result:
         return Result(self.controller, self.t[start:stop], self.x[start:stop],
                       self.y[start:stop], self.u[start:stop], self.work[start:stop + 1],
                       final, self.state_names, self.output_names, self.input_names, self.dt,
-                      dict(self.info))
+                      dict(self.info), signals=self.signals)
 
     def output(self, name: str) -> np.ndarray:
         """The time history of a named output.
@@ -210,22 +208,26 @@ class Result:
         Parameters
         ----------
         plant : Plant, optional
-            The run's plant: its ``output_kinds`` give the outputs' units; without it they
-            follow from the name's last part (:data:`OUTPUT_KINDS_BY_SUFFIX`; an unknown
-            one gives ``""``).
+            The run's plant, whose signal descriptors give the units where the result
+            does not carry them (:attr:`signals`); a signal neither knows gets ``""``.
+
+        Returns
+        -------
+        dict
+            ``{signal name: SI unit}``.
         """
         si = UnitSystem()
-        kinds = {} if plant is None else dict(zip(plant.output_names, plant.output_kinds,
-                                                  strict=True))
+        signals = dict(self.signals)
+        if plant is not None:
+            signals.update({s.name: s for s in (*plant.outputs, *plant.inputs)})
         out: dict[str, str] = {}
         for n in self.output_names:
-            kind = kinds.get(n) or OUTPUT_KINDS_BY_SUFFIX.get("." + n.rpartition(".")[2])
-            out[n] = si.label(kind) if kind else ""
+            out[n] = signals[n].unit if n in signals else ""
         for n in self.input_names:
-            out[f"{n}.applied"] = si.label("torque" if n.endswith(".torque") else "force")
+            out[f"{n}.applied"] = signals[n].unit if n in signals else ""
         for n in self.state_names:
-            out[f"state:{n}"] = (si.label("length") if n.endswith(".z") else
-                                 si.label("velocity") if n.endswith(".v") else "-")
+            kind = state_kind(n)
+            out[f"state:{n}"] = "-" if kind == "dimensionless" else si.label(kind)
         for n in FLOW_NAMES[:self.work.shape[1]]:
             out[f"work.{n}"] = si.label("energy")
         return out
@@ -307,7 +309,7 @@ class Result:
         import matplotlib.pyplot as plt
 
         if not names:
-            names = tuple(n for n in self.output_names if n.endswith(".disp"))
+            names = tuple(n for n, s in self.signals.items() if s.quantity == "disp")
         if ax is None:
             fig, ax = plt.subplots(figsize=(8, 3.5))
         else:
