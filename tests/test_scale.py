@@ -353,14 +353,14 @@ def test_auto_takes_the_cheapest_admissible_engine_and_it_is_correct():
         assert loop.run(ex, path="stepping").info["engine"] == "blas"
     big = building(100)
     opt = RunOptions(20.0, 0.01, 0.01, delay=0.01)  # a delay: no modal engine
-    loop = ClosedLoop(big, design(Passive(), big, opt), opt)
+    loop = ClosedLoop(big, design(big, Passive(), opt), opt)
     assert set(loop.estimates()) == {"vm", "blas", "compiled"}  # a delayed loop's
     for kw in ({}, {"calls": 50}):
         assert loop.engine("auto", **kw) == _cheapest_available(loop, **kw)
     # without the delay the modal engine is a candidate too
     for duration in (20.0, 2.0):
         opt = RunOptions(duration, 0.01, 0.01)
-        loop = ClosedLoop(big, design(Passive(), big, opt), opt)
+        loop = ClosedLoop(big, design(big, Passive(), opt), opt)
         assert set(loop.estimates()) == {"vm", "blas", "compiled", "modal"}
         for kw in ({}, {"calls": 50}, {"columns": 44}):
             assert loop.engine("auto", **kw) == _cheapest_available(loop, **kw)
