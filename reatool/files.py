@@ -44,7 +44,7 @@ from reatool.errors import ComputationError, InputError
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = ["check_output_dir", "staged", "atomic_write", "atomic_write_text", "write_error",
            "DirectoryLock", "LOCK_NAME", "regular_file", "read_input_text", "file_mode"]

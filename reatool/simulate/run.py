@@ -77,7 +77,7 @@ def excitation_list(excitations: Any) -> list:
     if excitations is None:
         return []
     if isinstance(excitations, str | PurePath):
-        return [load_record(excitations)]
+        return [load_record(str(excitations))]
     if hasattr(excitations, "force") or hasattr(excitations, "at"):
         return [excitations]
     try:
@@ -87,7 +87,7 @@ def excitation_list(excitations: Any) -> list:
     out = []
     for ex in items:
         if isinstance(ex, str | PurePath):
-            ex = load_record(ex)
+            ex = load_record(str(ex))
         if not (hasattr(ex, "force") or hasattr(ex, "at")):
             raise InputError(f"expected an excitation (a Wind, a GroundRecord, a record's "
                              f"name or path) or a list of them, got {type(ex).__name__} "
