@@ -7,9 +7,11 @@ is a failure of the computation itself (a divergence, a solver that gives up): e
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["InputError", "ComputationError"]
+__all__ = ["InputError", "ComputationError", "nearest", "unknown_key"]
 
 
 class InputError(ValueError):
@@ -68,3 +70,63 @@ class ComputationError(RuntimeError):
     ...     print(exc)
     the run diverged at t = 3 s
     """
+
+
+def nearest(name: str, accepted: Iterable[str]) -> str | None:
+    """The accepted key nearest to ``name`` (a likely typo's intent), or None.
+
+    Parameters
+    ----------
+    name : str
+        A key as written.
+    accepted : iterable of str
+        The keys the table accepts.
+
+    Returns
+    -------
+    str or None
+        The closest accepted key (``difflib`` ratio at least 0.75), None if none is close.
+
+    Examples
+    --------
+    >>> from reatool.errors import nearest
+    >>> nearest("stifness", ["mass", "stiffness", "damping"])
+    'stiffness'
+    """
+    if not isinstance(name, str):
+        return None
+    choices = sorted({a for a in accepted if isinstance(a, str) and a != name})
+    found = difflib.get_close_matches(name, choices, n=1, cutoff=0.75)
+    return found[0] if found else None
+
+
+def unknown_key(name: str, accepted: Iterable[str], listing: str | None = None) -> str:
+    """The reason of an unknown key: ``"unknown key"``, with the nearest accepted one.
+
+    Parameters
+    ----------
+    name : str
+        The key as written.
+    accepted : iterable of str
+        The keys the table accepts.
+    listing : str, optional
+        Said in parentheses when no accepted key is near (``"accepted: a, b"``).
+
+    Returns
+    -------
+    str
+        ``"unknown key (did you mean stiffness?)"``, else ``"unknown key (listing)"`` or
+        ``"unknown key"``.
+
+    Examples
+    --------
+    >>> from reatool.errors import unknown_key
+    >>> unknown_key("stifness", ["mass", "stiffness"])
+    'unknown key (did you mean stiffness?)'
+    >>> unknown_key("colour", ["mass", "stiffness"], "accepted: mass, stiffness")
+    'unknown key (accepted: mass, stiffness)'
+    """
+    near = nearest(name, accepted)
+    if near is not None:
+        return f"unknown key (did you mean {near}?)"
+    return "unknown key" if listing is None else f"unknown key ({listing})"

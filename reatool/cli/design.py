@@ -214,7 +214,7 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
         summary = c.design_summary(sample_time=T)
     except InputError as exc:
         err = _cli_key(exc, kind)
-        if err.reason == "unknown key" and err.key in options:
+        if err.reason.startswith("unknown key") and err.key in options:
             raise InputError(f"does not apply to --controller {kind}", key=err.key) from None
         raise err from None
     rep = {"controller": kind, "sample_time": T, "hold": T_hold,

@@ -40,7 +40,7 @@ from reatool.electrical.averaged import AveragedModel
 from reatool.electrical.build import actuator_electrical
 from reatool.electrical.motion import PrescribedMotion, held_signal
 from reatool.electrical.switching import SwitchingModel
-from reatool.errors import InputError
+from reatool.errors import InputError, unknown_key
 from reatool.units import finite_number
 
 __all__ = ["FIDELITY_CHOICES", "ELECTRICAL_KEYS", "ElectricalSettings", "electrical_settings",
@@ -129,8 +129,9 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
         if k in dampers:
             continue
         if k not in ELECTRICAL_KEYS:
-            raise InputError(f"unknown key (accepted: {', '.join(ELECTRICAL_KEYS)}, or a damper "
-                             f"name: {', '.join(dampers) or 'none'})", fname, key)
+            raise InputError(unknown_key(k, [*ELECTRICAL_KEYS, *dampers],
+                                         f"accepted: {', '.join(ELECTRICAL_KEYS)}, or a damper "
+                                         f"name: {', '.join(dampers) or 'none'}"), fname, key)
         if k == "fidelity":
             if v not in FIDELITY_CHOICES:
                 raise InputError(f"must be one of {', '.join(FIDELITY_CHOICES)}, got {v!r}",
@@ -172,7 +173,8 @@ def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path
         if mine is not None:
             for k in mine:
                 if k not in ("machine", "drive", "storage"):
-                    raise InputError("unknown key (accepted: machine, drive, storage)", fname,
+                    raise InputError(unknown_key(k, ("machine", "drive", "storage"),
+                                                 "accepted: machine, drive, storage"), fname,
                                      f"electrical.{name}.{k}")
             tables.update({k: dict(v) if isinstance(v, Mapping) else v
                            for k, v in mine.items()})

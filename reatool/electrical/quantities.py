@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from reatool.errors import InputError
+from reatool.errors import InputError, unknown_key
 from reatool.units import DIMENSIONS, UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["ELECTRICAL_UNITS", "REQUIRED", "MAX_INT", "quantity_to_si", "Field", "read_fields"]
@@ -133,7 +133,7 @@ def read_fields(table: Mapping[str, Any], fields: list[Field], units: UnitSystem
     known = {f.name for f in fields} | set(ignore)
     for k in table:
         if k not in known:
-            raise InputError(f"unknown key (accepted: {', '.join(sorted(known))})", fname,
+            raise InputError(unknown_key(k, known, f"accepted: {', '.join(sorted(known))}"), fname,
                              f"{key}.{k}")
     out: dict[str, Any] = {}
     for f in fields:

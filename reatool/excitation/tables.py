@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from reatool.errors import InputError
+from reatool.errors import InputError, unknown_key
 from reatool.units import UnitSystem, angular_frequency_to_si, finite_number
 
 __all__ = ["subkey", "check_keys", "is_number", "finite", "numbers", "angular_frequency"]
@@ -25,7 +25,7 @@ def check_keys(table: dict, allowed: Sequence[str], file: Any, key: str | None) 
         raise InputError(f"expected a table, got {type(table).__name__}", file, key)
     for name in table:
         if name not in allowed:
-            raise InputError(f"unknown key (allowed: {', '.join(allowed)})", file,
+            raise InputError(unknown_key(name, allowed, f"allowed: {', '.join(allowed)}"), file,
                              subkey(key, name))
 
 

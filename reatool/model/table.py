@@ -9,13 +9,14 @@ number (a mass, a gain, a weight) can overflow converting it.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from reatool.errors import InputError
+from reatool.errors import InputError, nearest, unknown_key
 from reatool.units import UnitSystem, finite_number, to_si
 
-__all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH"]
+__all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH", "nearest", "unknown_key"]
 
 _MISSING = object()
 
@@ -131,6 +132,10 @@ class Table:
         if name in self.data:
             return self.data[name]
         if default is _MISSING:
+            # a typo of a required key is reported as the unknown key it is
+            typo = nearest(name, [k for k in self.data if k not in self._used])
+            if typo is not None and nearest(typo, [name]) == name:
+                raise self.error(typo, f"unknown key (did you mean {name}?)")
             raise self.error(name, "missing required key")
         return default
 
@@ -191,8 +196,15 @@ class Table:
         return [Table(v, self.file, f"{self.key(name)}[{i + 1}]", self.units)
                 for i, v in enumerate(value)]
 
-    def finish(self) -> None:
-        """Raise on the first key that was never read (an unknown key)."""
+    def finish(self, accepted: Iterable[str] = ()) -> None:
+        """Raise on the first key that was never read (an unknown key).
+
+        Parameters
+        ----------
+        accepted : iterable of str, optional
+            Keys the table accepts besides those read (the nearest of them and of the
+            keys read is named in the message).
+        """
         for name in self.data:
             if name not in self._used:
-                raise self.error(name, "unknown key")
+                raise self.error(name, unknown_key(name, set(self._used) | set(accepted)))

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS
-from reatool.errors import InputError
+from reatool.errors import InputError, unknown_key
 from reatool.optimize.quantities import check_quantity, si_unit
 from reatool.sweep.paths import RUN_OPTIONS
 from reatool.units import quantity_to
@@ -174,8 +174,8 @@ def _number(v: Any, file, key: str) -> float:
 def _keys(table: dict, known: tuple, file, key: str) -> None:
     unknown = sorted(set(table) - set(known))
     if unknown:
-        raise _err(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(known)})", file,
-                   key)
+        raise _err(unknown_key(unknown[0], known, f"known: {', '.join(known)}"), file,
+                   f"{key}.{unknown[0]}")
 
 
 def _variable(t: Any, file, key: str) -> Variable:

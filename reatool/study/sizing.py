@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from reatool.electrical.storage import Battery, Store, Supercapacitor, store_from_table
-from reatool.errors import ComputationError, InputError
+from reatool.errors import ComputationError, InputError, unknown_key
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, ElectricalActuators, design
 from reatool.study.study import study_from_dict
@@ -191,7 +191,8 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
         raise _err("missing [sizing] table", path, "sizing")
     for k in sz:
         if k not in _SIZING_KEYS:
-            raise _err(f"unknown key (accepted: {', '.join(_SIZING_KEYS)})", path, f"sizing.{k}")
+            raise _err(unknown_key(k, _SIZING_KEYS, f"accepted: {', '.join(_SIZING_KEYS)}"), path,
+                       f"sizing.{k}")
     cases_raw = sz.get("case")
     if not isinstance(cases_raw, list) or not cases_raw:
         raise _err("expected one or more [[sizing.case]] tables", path, "sizing.case")
@@ -202,7 +203,8 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
             raise _err("expected a table", path, key)
         for k in c:
             if k not in ("name", "duration", "excitation"):
-                raise _err("unknown key (accepted: name, duration, excitation)", path,
+                raise _err(unknown_key(k, ("name", "duration", "excitation"),
+                                       "accepted: name, duration, excitation"), path,
                            f"{key}.{k}")
         d = copy.deepcopy(data)
         if "excitation" not in c:
@@ -273,7 +275,8 @@ def sizing_spec(sz: Any, study: Any, file: Any = None) -> SizingSpec:
         raise _err("expected a table", path, "sizing")
     for k in sz:
         if k not in _SIZING_KEYS:
-            raise _err(f"unknown key (accepted: {', '.join(_SIZING_KEYS)})", path, f"sizing.{k}")
+            raise _err(unknown_key(k, _SIZING_KEYS, f"accepted: {', '.join(_SIZING_KEYS)}"), path,
+                       f"sizing.{k}")
     if study.electrical is None or not study.electrical.coupled:
         raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
                    path, "electrical.fidelity")
