@@ -5,13 +5,18 @@ and ``reatool check STUDY``."""
 from __future__ import annotations
 
 import copy
+import time
 from pathlib import Path
 
 import pytest
 
+from reatool.cli import main
 from reatool.errors import InputError
 from reatool.model import model_from_dict
-from reatool.study import study_from_dict
+from reatool.study import load_study, study_from_dict
+from reatool.study.sections import read_sizing
+from reatool.sweep import prepare_sweep
+from reatool.units import UnitSystem
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "studies"
@@ -85,3 +90,111 @@ def test_a_typo_in_an_excitation_table_names_the_nearest(tmp_path):
         load(d, tmp_path)
     assert info.value.key == "excitation[1].frequncy"
     assert "did you mean frequency?" in info.value.reason
+
+
+# --- sweeps: values and size checked when the study is read ----------------------------
+
+def _sweep_study(tmp_path: Path, sweep: str, top: str = "") -> Path:
+    p = tmp_path / "sweep.toml"
+    p.write_text(f'model = "{MODEL}"\nhysteresis = false\nnonlinear = false\n{top}'
+                 'duration = 1.0\ndt = 0.01\n'
+                 '[[excitation]]\nkind = "wind"\namplitude = 9.75\nfrequency = "1 rad/s"\n'
+                 '[[controller]]\nname = "passive"\nkind = "passive"\n' + sweep,
+                 encoding="utf-8")
+    return p
+
+
+def test_sweep_values_that_are_not_numbers_are_refused_when_read(tmp_path, capsys):
+    p = _sweep_study(tmp_path, '[[sweep]]\npath = "damper.tmd.stiffness"\n'
+                     'values = ["a", "b"]\n')
+    with pytest.raises(InputError) as info:
+        load_study(p)
+    assert info.value.key == "sweep[1].values[1]"
+    assert "'a' is not a number with a unit" in info.value.reason
+    assert main(["sweep", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "sweep[1].values[1]" in err
+
+
+def test_sweep_values_of_the_wrong_kind_are_refused_before_the_run(tmp_path):
+    p = _sweep_study(tmp_path, '[[sweep]]\npath = "damper.tmd.stiffness"\n'
+                     'values = ["1 kg", "2 kg"]\n')
+    with pytest.raises(InputError) as info:
+        prepare_sweep(p)
+    assert info.value.key == "sweep[1].values[1]"
+
+
+def test_sweep_values_with_units_of_the_path_kind_are_kept(tmp_path):
+    p = _sweep_study(tmp_path, '[[sweep]]\npath = "damper.tmd.stiffness"\n'
+                     'values = ["1 kip/in", 2.0]\n')
+    setup = prepare_sweep(p)
+    assert [pt["damper.tmd.stiffness"] for pt in setup.points] == ["1 kip/in", 2.0]
+
+
+@pytest.mark.parametrize(("sweep", "count"), [
+    ('[[sweep]]\npath = "damper.tmd.stiffness"\nlinspace = [1, 2, 1000000]\n', 1_000_000),
+    ("".join(f'[[sweep]]\npath = "{p}"\nlinspace = [1, 2, 1000]\n'
+             for p in ("damper.tmd.stiffness", "damper.tmd.mass", "damper.tmd.damping")),
+     1_000_000_000),
+    ('[[sweep]]\npath = "damper.tmd.stiffness"\nvalues = [' + ", ".join(["1.0"] * 200_000)
+     + "]\n", 200_000),
+])
+def test_a_sweep_too_large_is_refused_with_its_count_before_allocation(tmp_path, sweep,
+                                                                       count):
+    p = _sweep_study(tmp_path, sweep)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as info:
+        load_study(p)
+    assert time.perf_counter() - t0 < 5.0
+    assert f"{count:,} sweep points exceed the limit of 100,000" in info.value.reason
+    assert "sweep_max_points" in info.value.reason
+
+
+def test_sweep_max_points_allows_a_larger_sweep(tmp_path):
+    sweep = "".join(f'[[sweep]]\npath = "{p}"\nlinspace = [1, 2, 400]\n'
+                    for p in ("damper.tmd.stiffness", "damper.tmd.mass"))
+    with pytest.raises(InputError, match="160,000 sweep points"):
+        load_study(_sweep_study(tmp_path, sweep))
+    st = load_study(_sweep_study(tmp_path, sweep, "sweep_max_points = 200000\n"))
+    assert st.sweep.max_points == 200_000
+    assert len(st.sweep.points()) == 400 * 400
+
+
+def test_sweep_mode_without_a_sweep_is_refused(tmp_path):
+    with pytest.raises(InputError) as info:
+        load_study(_sweep_study(tmp_path, "", 'sweep_mode = "zip"\n'))
+    assert info.value.key == "sweep_mode"
+
+
+# --- other sections read with the study ---------------------------------------------------
+
+def test_evaluation_keys_are_read_with_the_study(tmp_path):
+    st = load(base(baseline="passive", tail="2 s", criteria=["J1", "J3"]), tmp_path)
+    assert st.evaluation.baseline == "passive" and st.evaluation.tail == 2.0
+    assert st.evaluation.criteria == ("J1", "J3")
+    with pytest.raises(InputError) as info:
+        load(base(criteria=["J1", "J99"]), tmp_path)
+    assert info.value.key == "criteria[2]"
+    with pytest.raises(InputError) as info:
+        load(base(tail=-1.0), tmp_path)
+    assert info.value.key == "tail"
+
+
+def test_sensitivity_tables_are_read_with_the_study(tmp_path):
+    st = load(base(sensitivity={"wrt": "damper.tmd.stiffness", "metric": ["floor1.disp.rms"]}),
+              tmp_path)
+    (t,) = st.sensitivity.tables
+    assert t.wrt == ("damper.tmd.stiffness",) and t.metric == ("floor1.disp.rms",)
+    with pytest.raises(InputError) as info:
+        load(base(sensitivity={"wrt": "damper.tmd.stiffness", "metrc": ["x"]}), tmp_path)
+    assert info.value.key == "sensitivity.metrc"
+    assert info.value.reason == "unknown key (did you mean metric?)"
+
+
+def test_two_sizing_cases_of_one_name_are_refused():
+    wind = [{"kind": "wind", "amplitude": 1.0, "frequency": "1 rad/s"}]
+    sz = {"case": [{"name": "wind", "excitation": wind}, {"name": "wind", "excitation": wind}]}
+    with pytest.raises(InputError) as info:
+        read_sizing(sz, None, UnitSystem(), "s.toml")
+    assert str(info.value) == ("s.toml: sizing.case[2].name: case name 'wind' given twice "
+                               "(also sizing.case[1])")

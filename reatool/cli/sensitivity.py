@@ -21,6 +21,7 @@ from reatool.jsonsafe import json_safe
 from reatool.report.sensitivity_plots import plot_all, sensitivity_table
 from reatool.simulate.memory import require_run_memory
 from reatool.study import load_study
+from reatool.study.sections import SensitivityTable
 
 __all__ = ["configure", "run"]
 
@@ -52,44 +53,29 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _jobs(study, args) -> list[tuple[list[str], list[str], str, float | None]]:
     """(wrt, metrics, smooth, sharpness) per job: the command line's, or one per table of
-    the study's ``[sensitivity]`` / ``[[sensitivity]]``."""
-    raw = study.raw.get("sensitivity")
-    tables = raw if isinstance(raw, list) else [] if raw is None else [raw]
+    the study's ``[sensitivity]`` / ``[[sensitivity]]`` (read with the study)."""
+    section = study.sensitivity
+    tables = [] if section is None else list(section.tables)
     if args.wrt and args.metric:
-        tables = [{}]
+        tables = [SensitivityTable("sensitivity")]
     if not tables:
         flag = "--wrt" if not args.wrt else "--metric"
         raise InputError(f"give {flag} (or a [sensitivity] table with wrt and metric in the "
                          "study)", study.path, flag)
     jobs = []
-    for k, table in enumerate(tables):
-        key = "sensitivity" if not isinstance(raw, list) else f"sensitivity[{k + 1}]"
-        if not isinstance(table, dict):
-            raise InputError("expected a table with wrt and metric", study.path, key)
-
-        def strings(name: str, given, table=table, key=key):
+    for table in tables:
+        def strings(name: str, given, value, key=table.key):
             if given:
                 return list(given)
-            v = table.get(name)
-            v = [v] if isinstance(v, str) else v
-            if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
+            if value is None:
                 raise InputError("expected a string or a list of strings", study.path,
                                  f"{key}.{name}")
-            return v
+            return list(value)
 
-        wrt = strings("wrt", args.wrt)
-        metric = strings("metric", args.metric)
-        smooth = args.smooth or table.get("smooth", "pnorm")
-        sharp = args.sharpness if args.sharpness is not None else table.get("sharpness")
-        if sharp is not None and (isinstance(sharp, bool)
-                                  or not isinstance(sharp, int | float)):
-            raise InputError("expected a positive number", study.path, f"{key}.sharpness")
-        if not isinstance(smooth, str):
-            raise InputError("expected \"pnorm\" or \"lse\"", study.path, f"{key}.smooth")
-        unknown = set(table) - {"wrt", "metric", "smooth", "sharpness"}
-        if unknown:
-            raise InputError(f"unknown key(s) {', '.join(sorted(unknown))} (known: wrt, "
-                             "metric, smooth, sharpness)", study.path, key)
+        wrt = strings("wrt", args.wrt, table.wrt)
+        metric = strings("metric", args.metric, table.metric)
+        smooth = args.smooth or table.smooth or "pnorm"
+        sharp = args.sharpness if args.sharpness is not None else table.sharpness
         jobs.append((wrt, metric, smooth, None if sharp is None else float(sharp)))
     return jobs
 

@@ -52,8 +52,7 @@ from reatool.excitation.scaling import scale_list
 from reatool.excitation.suite import RecordSuite, load_suite
 from reatool.simulate import RunOptions, design
 from reatool.study import Study, load_study
-from reatool.study.sizing import SizingSpec, sizing_spec
-from reatool.units import to_si
+from reatool.study.sections import SizingSpec
 
 __all__ = ["EvaluationSetup", "EvaluationContext", "prepare_evaluation", "context",
            "DEFAULT_TAIL", "STUDY_EXCITATION"]
@@ -147,30 +146,16 @@ class EvaluationSetup:
         return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-def _string(study: Study, key: str) -> str | None:
-    v = study.raw.get(key)
-    if v is None:
-        return None
-    if not isinstance(v, str) or not v.strip():
-        raise InputError("expected a non-empty string", study.path, key)
-    return v
-
-
 def _tail(study: Study) -> float:
-    if "tail" not in study.raw:
-        return DEFAULT_TAIL
-    v = to_si(study.raw["tail"], "time", study.model.units, key="tail",
-              file=None if study.path is None else str(study.path))
-    if not (math.isfinite(v) and v >= 0.0):
-        raise InputError(f"must not be negative, got {study.raw['tail']!r}", study.path, "tail")
-    return v
+    tail = study.evaluation.tail
+    return DEFAULT_TAIL if tail is None else tail
 
 
 def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str | None]:
     """(the suite spec resolved, the key it came from)."""
     if suite is not None:
         return str(suite), "--suite"
-    spec = _string(study, "suite")
+    spec = study.evaluation.suite
     if spec is None:
         return None, None
     if ":" not in spec and not Path(spec).expanduser().is_absolute():
@@ -229,7 +214,7 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
     spec, key = _suite_spec(st, suite)
     rs = _load_suite(st, spec, key)
     names = [c.name for c in st.controllers]
-    base = _string(st, "baseline")
+    base = st.evaluation.baseline
     if base is not None and base not in names:
         raise InputError(f"no controller named {base!r} in the study (controllers: "
                          f"{', '.join(names)})", file, "baseline")
@@ -262,12 +247,8 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
     storage = [] if sizing is None else list(sizing.kinds)
     if criteria is not None:
         crit = check_criteria(list(criteria), key="--criteria")
-    elif "criteria" in st.raw:
-        value = st.raw["criteria"]
-        if not isinstance(value, list):
-            raise InputError("expected a list of criterion names such as [\"J1\", \"J3\"]",
-                             file, "criteria")
-        crit = check_criteria(value, file, "criteria")
+    elif st.evaluation.criteria is not None:
+        crit = list(st.evaluation.criteria)
     else:
         crit = criterion_names(wind=wind, electrical=coupled, storage=storage)
     notes = ["the study's excitations are replaced by each record of the suite"
@@ -317,9 +298,7 @@ def _point_names(names: list[str], pairs: dict[str, list[str]]) -> list[str]:
 
 def sizing_of(study: Study) -> SizingSpec | None:
     """The study's ``[sizing]`` table read (None without one)."""
-    if "sizing" not in study.raw:
-        return None
-    return sizing_spec(study.raw["sizing"], study)
+    return study.sizing
 
 
 class EvaluationContext:

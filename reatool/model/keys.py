@@ -37,6 +37,7 @@ from reatool.electrical.quantities import Field
 from reatool.electrical.storage import STORAGE_FIELDS
 
 __all__ = ["REQUIRED", "Computed", "Key", "KeyTable", "fields_table", "key_table",
+           "STORAGE_MEANINGS",
            "MODEL_FILE"]
 
 
@@ -211,6 +212,8 @@ _STORAGE = {
     "esr": "Equivalent series resistance.",
     "initial_voltage": "Voltage at the start (default: the middle of the range).",
 }
+STORAGE_MEANINGS: Mapping[str, str] = _STORAGE
+"""One line per key of an energy store's table (``[damper.actuator.storage]``)."""
 _STORAGE_KIND = Key("kind", "string", "source", "The kind of store.",
                     tuple(STORAGE_FIELDS))
 

@@ -258,7 +258,7 @@ def _axes_table(study, sig) -> list[str]:
                                   if isinstance(pt, dict)))
         shown = ", ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in vals)
         rows.append([f"`{pp.path}`", unit, shown])
-    mode = study.raw.get("sweep_mode", "grid")
+    mode = "grid" if study.sweep is None else study.sweep.mode
     return ["## Sweep", "", f"Mode: {mode}.", "",
             markdown_table(["path", "unit", "values"], rows), ""]
 

@@ -28,7 +28,15 @@ from reatool.control.learning.common import GRADIENTS
 from reatool.control.mpc.controller import BACKENDS
 from reatool.control.registry import CONTROLLER_KINDS
 from reatool.electrical.coupling import FIDELITY_CHOICES
-from reatool.model.keys import REQUIRED, Computed, Key, KeyTable
+from reatool.electrical.storage import STORAGE_FIELDS
+from reatool.model.keys import (
+    REQUIRED,
+    STORAGE_MEANINGS,
+    Computed,
+    Key,
+    KeyTable,
+    fields_table,
+)
 
 __all__ = ["STUDY_FILE", "controller_kinds", "OTHER_TOOLS"]
 
@@ -37,6 +45,7 @@ OTHER_TOOLS = {
               "(:doc:`../howto/sweeps`)."),
     "sweep_mode": ("string", "``\"grid\"`` (default) or ``\"zip\"`` "
                    "(:doc:`../howto/sweeps`)."),
+    "sweep_max_points": ("integer", "The largest sweep accepted (default 100,000 points)."),
     "sensitivity": ("array of tables", "Sensitivities of ``reatool sensitivity`` "
                     "(:doc:`../howto/sensitivities`)."),
     "sizing": ("table", "Storage sizing of ``reatool size-storage``."),
@@ -48,7 +57,19 @@ OTHER_TOOLS = {
     "optimize": ("table", "The design problem of ``reatool optimize``: variables, "
                  "objective, constraints, start (:doc:`../howto/optimize`)."),
 }
-"""Top-level keys read by other commands (kept by the study loader, not validated)."""
+"""Top-level keys read by other commands (read into the study's sections,
+:mod:`reatool.study.sections`)."""
+
+
+def _sizing_tables() -> list[KeyTable]:
+    out = []
+    for kind, size in (("battery", "capacity"), ("supercapacitor", "capacitance")):
+        meanings = {**STORAGE_MEANINGS, size: "Left out: the size the sizing finds."}
+        out.append(fields_table(f"sizing.{kind}", f"[sizing] {kind} = {{ … }}",
+                                f"The {kind} whose size ``reatool size-storage`` finds: "
+                                "its other keys, held fixed.", STORAGE_FIELDS[kind],
+                                meanings))
+    return out
 
 
 def controller_kinds() -> list[str]:
@@ -332,3 +353,4 @@ STUDY_FILE: tuple[KeyTable, ...] = (
              )),
 )
 """Every table of a study file, in the order of a file."""
+STUDY_FILE = (*STUDY_FILE, *_sizing_tables())

@@ -172,7 +172,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     settings = study.electrical
     if not histories:
         if not any(d.actuator is not None for d in study.model.dampers) \
-                and "electrical" not in study.raw:
+                and not study.electrical_given:
             return None  # force inputs, no actuator: nothing electrical to account for
         return ideal_summary(result)
     per = {name: h.summary() for name, h in histories.items()}

@@ -45,19 +45,16 @@ import math
 from pathlib import Path
 from typing import Any
 
-from reatool.electrical.storage import Battery, Store, Supercapacitor, store_from_table
+from reatool.electrical.storage import Battery, Store, Supercapacitor
 from reatool.errors import ComputationError, InputError, unknown_key
 from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, ElectricalActuators, design
+from reatool.study.sections import SIZING_CASE_KEYS, SIZING_KEYS, SizingSpec, read_sizing
 from reatool.study.study import study_from_dict
 
 __all__ = ["SizingCase", "SizingSpec", "sizing_spec", "size_run", "size_store", "usable_energy",
            "run_sizing", "write_report"]
 
-_KINDS = ("battery", "supercapacitor")
-_SIZE_KEY = {"battery": "capacity", "supercapacitor": "capacitance"}
-_SIZING_KEYS = ("damper", "soc_window", "initial_soc", "kinds", "battery", "supercapacitor",
-                "case", "tolerance", "max_iterations")
 
 
 @dataclasses.dataclass
@@ -70,19 +67,6 @@ class SizingCase:
 
 def _err(reason: str, file: Any, key: str) -> InputError:
     return InputError(reason, None if file is None else str(file), key)
-
-
-def _template(kind: str, table: Any, units: Any, file: Any) -> Store:
-    key = f"sizing.{kind}"
-    if not isinstance(table, dict):
-        raise _err("expected a table (the store without its size)", file, key)
-    size = _SIZE_KEY[kind]
-    if size in table:
-        raise _err(f"leave out {size}: it is what the sizing finds", file, f"{key}.{size}")
-    t = {**table, "kind": kind, size: 1.0}
-    if kind == "battery":
-        t.setdefault("initial_soc", 0.5)
-    return store_from_table(t, units, file, key)
 
 
 def _with(store: Store, size: float, s0: float) -> Store:
@@ -190,8 +174,8 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
     if not isinstance(sz, dict):
         raise _err("missing [sizing] table", path, "sizing")
     for k in sz:
-        if k not in _SIZING_KEYS:
-            raise _err(unknown_key(k, _SIZING_KEYS, f"accepted: {', '.join(_SIZING_KEYS)}"), path,
+        if k not in SIZING_KEYS:
+            raise _err(unknown_key(k, SIZING_KEYS, f"accepted: {', '.join(SIZING_KEYS)}"), path,
                        f"sizing.{k}")
     cases_raw = sz.get("case")
     if not isinstance(cases_raw, list) or not cases_raw:
@@ -202,8 +186,8 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
         if not isinstance(c, dict):
             raise _err("expected a table", path, key)
         for k in c:
-            if k not in ("name", "duration", "excitation"):
-                raise _err(unknown_key(k, ("name", "duration", "excitation"),
+            if k not in SIZING_CASE_KEYS:
+                raise _err(unknown_key(k, SIZING_CASE_KEYS,
                                        "accepted: name, duration, excitation"), path,
                            f"{key}.{k}")
         d = copy.deepcopy(data)
@@ -225,36 +209,8 @@ def _read(path: Path) -> tuple[dict, dict, list[SizingCase]]:
     return data, sz, cases
 
 
-@dataclasses.dataclass(frozen=True)
-class SizingSpec:
-    """A study's ``[sizing]`` table without its cases (see the module docstring).
-
-    Attributes
-    ----------
-    damper : str
-        The damper whose store is sized.
-    window : (float, float)
-        State-of-charge window.
-    initial_soc : float or "optimal"
-    kinds : tuple of str
-        ``"battery"``, ``"supercapacitor"``.
-    templates : dict
-        ``{kind: Store}`` (the size is replaced).
-    tolerance : float
-    max_iterations : int
-    """
-
-    damper: str
-    window: tuple[float, float]
-    initial_soc: float | str
-    kinds: tuple[str, ...]
-    templates: dict
-    tolerance: float = 0.005
-    max_iterations: int = 30
-
-
 def sizing_spec(sz: Any, study: Any, file: Any = None) -> SizingSpec:
-    """Read a ``[sizing]`` table (its cases are not read) against a coupled study.
+    """Read a ``[sizing]`` table (its cases are not loaded) against a coupled study.
 
     Parameters
     ----------
@@ -265,50 +221,18 @@ def sizing_spec(sz: Any, study: Any, file: Any = None) -> SizingSpec:
     file : str or Path, optional
         Where the table came from (messages; default the study's file).
 
+    Returns
+    -------
+    SizingSpec
+        As :func:`reatool.study.sections.read_sizing`.
+
     Raises
     ------
     InputError
         A bad key or value, naming ``sizing.…``.
     """
-    path = study.path if file is None else file
-    if not isinstance(sz, dict):
-        raise _err("expected a table", path, "sizing")
-    for k in sz:
-        if k not in _SIZING_KEYS:
-            raise _err(unknown_key(k, _SIZING_KEYS, f"accepted: {', '.join(_SIZING_KEYS)}"), path,
-                       f"sizing.{k}")
-    if study.electrical is None or not study.electrical.coupled:
-        raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
-                   path, "electrical.fidelity")
-    dampers = list(study.electrical.tables)
-    damper = sz.get("damper", dampers[0] if len(dampers) == 1 else None)
-    if damper not in dampers:
-        raise _err(f"name the damper to size (electrical actuators: {', '.join(dampers)})",
-                   path, "sizing.damper")
-    win = sz.get("soc_window", [0.1, 0.9])
-    if (not isinstance(win, list) or len(win) != 2
-            or not all(isinstance(v, int | float) for v in win)
-            or not 0.0 <= win[0] < win[1] <= 1.0):
-        raise _err(f"expected [lo, hi] with 0 <= lo < hi <= 1, got {win!r}", path,
-                   "sizing.soc_window")
-    s0 = sz.get("initial_soc", 0.5)
-    if s0 != "optimal" and (isinstance(s0, bool) or not isinstance(s0, int | float)
-                            or not win[0] < s0 < win[1]):
-        raise _err(f"expected \"optimal\" or a number inside soc_window, got {s0!r}", path,
-                   "sizing.initial_soc")
-    kinds = sz.get("kinds", list(_KINDS))
-    if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
-        raise _err(f"expected a list of {', '.join(_KINDS)}", path, "sizing.kinds")
-    tol = sz.get("tolerance", 0.005)
-    if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 < tol < 1.0:
-        raise _err(f"expected a number between 0 and 1, got {tol!r}", path, "sizing.tolerance")
-    its = sz.get("max_iterations", 30)
-    if isinstance(its, bool) or not isinstance(its, int) or its < 1:
-        raise _err(f"expected a positive whole number, got {its!r}", path,
-                   "sizing.max_iterations")
-    templates = {k: _template(k, sz.get(k, {}), study.model.units, path) for k in kinds}
-    return SizingSpec(str(damper), (float(win[0]), float(win[1])), s0, tuple(kinds),
-                      templates, float(tol), int(its))
+    return read_sizing(sz, study.electrical, study.model.units,
+                       study.path if file is None else file)
 
 
 def size_run(study: Any, controller: Any, spec: SizingSpec, kind: str) -> dict:
@@ -355,7 +279,7 @@ def run_sizing(path: str | Path) -> dict:
     path = Path(path)
     data, sz, cases = _read(path)
     st0 = cases[0].study
-    spec = sizing_spec(sz, st0, path)
+    spec = st0.sizing
     results = []
     for ci, ctl in enumerate(st0.controllers):
         for kind in spec.kinds:
@@ -383,7 +307,7 @@ def _stiff_like(model, template: Store):
 
 def _describe(store: Store) -> dict:
     d = dataclasses.asdict(store)
-    d.pop(_SIZE_KEY["battery" if isinstance(store, Battery) else "supercapacitor"], None)
+    d.pop("capacity" if isinstance(store, Battery) else "capacitance", None)
     return {k: v for k, v in d.items() if not (isinstance(v, float) and not math.isfinite(v))}
 
 

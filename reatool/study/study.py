@@ -36,9 +36,11 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     "floor1.disp.peak" = 0.9765      # metric name = value (display units, or a string
                                      # with its own unit)
 
-Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
-``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``) are
-accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
+Tables that other commands run (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
+``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``;
+``[optimize]``) are read with the study into typed sections (``sweep``, ``sensitivity``,
+``sizing``, ``evaluation``, :mod:`reatool.study.sections`; ``[optimize]`` is read by
+:func:`reatool.optimize.problem_from_study`).  Any other unknown key, a missing model, a
 non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
 excitation or controller raises :class:`~reatool.errors.InputError` naming the study
 file and the key.
@@ -62,12 +64,22 @@ from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
+from reatool.study.sections import (
+    EvaluationSection,
+    SensitivitySection,
+    SizingSpec,
+    SweepSection,
+    read_evaluation,
+    read_sensitivity,
+    read_sizing,
+    read_sweep,
+)
 from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
 __all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
 
-OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
-                              "suite", "criteria", "optimize"}
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sweep_max_points", "sensitivity",
+                              "sizing", "baseline", "tail", "suite", "criteria", "optimize"}
 """Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
 suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
 :mod:`reatool.evaluation.setup`); kept, not validated here."""
@@ -99,7 +111,22 @@ class Study:
     display_units : UnitSystem
         Units of human output (the model's unless ``display_units`` is given).
     raw : dict
-        The parsed file.
+        The parsed file (kept for rebuilding a study with changed values, a sweep's
+        points; commands read the typed sections, not this).
+    excitation_tables : list of dict
+        The raw ``[[excitation]]`` tables.
+    sweep : SweepSection or None
+        The ``[[sweep]]`` tables.
+    sensitivity : SensitivitySection or None
+        The ``[sensitivity]`` tables.
+    evaluation : EvaluationSection
+        ``baseline``, ``tail``, ``suite``, ``criteria``.
+    sizing : SizingSpec or None
+        The ``[sizing]`` table.
+    hysteresis : bool
+        Whether the model's Bouc–Wen tables are kept.
+    electrical_given : bool
+        Whether the file has an ``[electrical]`` table.
     """
 
     path: Path | None
@@ -121,6 +148,13 @@ class Study:
     table (fidelity ``"ideal"`` when absent)."""
     events: list = field(default_factory=list)
     """:class:`reatool.simulate.events.Event` from the ``[[event]]`` tables."""
+    excitation_tables: list[dict] = field(default_factory=list)
+    sweep: SweepSection | None = None
+    sensitivity: SensitivitySection | None = None
+    evaluation: EvaluationSection = field(default_factory=EvaluationSection)
+    sizing: SizingSpec | None = None
+    hysteresis: bool = True
+    electrical_given: bool = False
     warnings: list[str] = field(default_factory=list)
     """Settings that are legitimate but almost certainly mistakes, one line each
     (``file: key: reason``): an excitation that never acts during the run, a delay at least
@@ -356,11 +390,18 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     for k in OTHER_TOOLS_KEYS:
         top.raw(k, None)
     top.finish()
+    sizing = None if data.get("sizing") is None else read_sizing(data["sizing"], electrical,
+                                                                 model.units, file)
     return Study(path=p, name=name, model=model, plant=plant, options=options,
                  nonlinear=nonlinear, excitations=excitations, controllers=controllers,
                  controller_tables=tables, reference=reference, reference_source=source,
                  display_units=display, description=description, raw=data,
                  electrical=electrical, events=events,
+                 excitation_tables=[dict(t) for t in data.get("excitation", [])],
+                 sweep=read_sweep(data, file), sensitivity=read_sensitivity(data, file),
+                 evaluation=read_evaluation(data, model.units, file), sizing=sizing,
+                 hysteresis=data.get("hysteresis", True),
+                 electrical_given=data.get("electrical") is not None,
                  warnings=list(model.warnings) + _warnings(file, options, excitations))
 
 

@@ -44,17 +44,16 @@ from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
-from reatool.model.table import read_toml
 from reatool.simulate import ClosedLoop, design
 from reatool.simulate.memory import require_run_memory
 from reatool.study import Study, load_study, run_controller, study_from_dict
 from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.cluster import close_client, dask_client
-from reatool.sweep.grid import sweep_axes, sweep_points
 from reatool.sweep.paths import ParamPath, apply_values, resolve_path
 from reatool.sweep.pool import batch_size, pool_size, run_in_pool
 from reatool.sweep.store import SweepStore
+from reatool.units import to_si
 
 __all__ = ["SweepSetup", "prepare_sweep", "sweep_setup", "point_study", "run_point", "run_sweep",
            "batchable", "dask_client", "Progress"]
@@ -91,6 +90,7 @@ class SweepSetup:
     controllers: list[str]
     state_names: list[str] = field(default_factory=list)
     input_names: list[str] = field(default_factory=list)
+    hysteresis: bool = True
 
     def resolved(self) -> list[ParamPath]:
         """The swept paths, resolved."""
@@ -136,14 +136,17 @@ def prepare_sweep(study) -> SweepSetup:
 
     st = _load(study)
     file = None if st.path is None else str(st.path)
-    raw = copy.deepcopy(st.raw)
-    axes = sweep_axes(raw, file)
-    mode = raw.get("sweep_mode", "grid")
-    points = sweep_points(axes, mode, file)
+    section = st.sweep
+    if section is None:
+        raise InputError("the study has no [[sweep]] table", file, "sweep")
+    axes = list(section.axes)
+    points = section.points(file)
     base = sweep_setup(st, [a.path for a in axes], [f"{a.key}.path" for a in axes])
     model_raw, states, inputs = base.model_raw, base.state_names, base.input_names
     mp = Path(base.model_path)
     resolved = base.resolved()
+    for axis, pp in zip(axes, resolved, strict=True):
+        _check_kind(axis, pp, st, file)
     names = [c.name for c in st.controllers]
     if all(pp.target == "controller" for pp in resolved):
         swept = {pp.controller for pp in resolved}
@@ -155,9 +158,19 @@ def prepare_sweep(study) -> SweepSetup:
         chosen = [n for n in names if n in swept]
     else:
         chosen = names
-    return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
+    return SweepSetup(study_raw=base.study_raw, study_path=file, model_raw=model_raw,
                       model_path=str(mp), paths=[a.path for a in axes], points=points,
-                      controllers=chosen, state_names=states, input_names=inputs)
+                      controllers=chosen, state_names=states, input_names=inputs,
+                      hysteresis=st.hysteresis)
+
+
+def _check_kind(axis, pp: ParamPath, st: Study, file: str | None) -> None:
+    """A quantity string of a swept value has the kind of its path (before any run)."""
+    if pp.kind is None:
+        return
+    for i, v in enumerate(axis.values):
+        if isinstance(v, str):
+            to_si(v, pp.kind, st.model.units, key=f"{axis.key}.values[{i + 1}]", file=file)
 
 
 def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> SweepSetup:
@@ -180,10 +193,11 @@ def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> Sweep
     st = _load(study)
     file = None if st.path is None else str(st.path)
     raw = copy.deepcopy(st.raw)
-    mp = Path(raw["model"]).expanduser()
-    if not mp.is_absolute():
-        mp = st.base_dir / mp
-    model_raw = read_toml(mp)
+    if st.model.source is None or not st.model.raw:
+        raise InputError("a sweep applies its values to the study's model file; this "
+                         "study's model was not read from one", file, "model")
+    mp = Path(st.model.source)  # the model file as the study read it
+    model_raw = copy.deepcopy(st.model.raw)
     states = list(st.plant.measured_state_names)
     inputs = list(st.plant.input_names)
     keys = keys or ["path"] * len(paths)
@@ -192,13 +206,13 @@ def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> Sweep
     return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
                       model_path=str(mp), paths=list(paths), points=[],
                       controllers=[c.name for c in st.controllers], state_names=states,
-                      input_names=inputs)
+                      input_names=inputs, hysteresis=st.hysteresis)
 
 
 def _point_model(setup: SweepSetup, model_raw: dict):
     """The validated model of a point (without Bouc–Wen where the study says so)."""
     model = model_from_dict(model_raw, source=setup.model_path)
-    if not setup.study_raw.get("hysteresis", True):
+    if not setup.hysteresis:
         model = model.without_hysteresis()
     return model
 

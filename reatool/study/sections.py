@@ -1,0 +1,596 @@
+"""The sections of a study file that other commands run, read once with the study.
+
+:func:`reatool.study.load_study` reads every section of the file when it loads it, so
+that a bad key or value in a table only ``reatool sweep``, ``evaluate``, ``sensitivity``
+or ``size-storage`` runs is found by ``reatool check STUDY`` and by every command that
+reads the study, one line naming the key (a typo with the key it is nearest to).  The
+sections are frozen dataclasses; the commands take them from :class:`Study
+<reatool.study.Study>` (``study.sweep``, ``study.evaluation``, ``study.sensitivity``,
+``study.sizing``) instead of reading the parsed file again.  One reader per section,
+one naming style: ``read_<section>(data, …, file) -> Section`` (None where the file has
+no such section).
+
+What a section names in the rest of the study or its model (a parameter path, a
+controller, a criterion of a suite) is checked by the command's own set-up
+(:func:`reatool.sweep.prepare_sweep`, :func:`reatool.evaluation.prepare_evaluation` …),
+which ``reatool check STUDY`` also runs.
+
+**Sweeps** (``[[sweep]]`` tables and ``sweep_mode``)::
+
+    sweep_mode = "grid"                 # default: every combination; "zip": side by side
+    sweep_max_points = 100000           # optional: a larger sweep is refused unless raised
+
+    [[sweep]]
+    path = "controller.P.gain"
+    values = [5, 10, 15]                # or
+    # linspace = [a, b, n]              # numpy.linspace(a, b, n)
+    # logspace = [a, b, n]              # numpy.logspace(a, b, n): exponents, 10**a … 10**b
+
+Values are bare numbers in the model file's units or strings with a unit (``values``
+only).  Points are numbered from 0 in grid order (the last sweep varies fastest).  The
+number of points is counted before any value list is made: a sweep of more than
+:data:`MAX_SWEEP_POINTS` points (a ``linspace`` with n = 10⁶, a 1000³ grid) is refused,
+the count named, unless ``sweep_max_points`` allows it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+
+from reatool.analysis.criteria import check_criteria
+from reatool.electrical.storage import Store, store_from_table
+from reatool.errors import InputError, unknown_key
+from reatool.units import UnitSystem, parse_quantity, to_si
+
+__all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_sweep",
+           "sweep_axes", "sweep_points", "EVALUATION_KEYS", "EvaluationSection",
+           "read_evaluation", "SENSITIVITY_KEYS", "SensitivityTable", "SensitivitySection",
+           "read_sensitivity", "SIZING_KEYS", "SIZING_CASE_KEYS", "SizingSpec", "read_sizing"]
+
+MAX_SWEEP_POINTS = 100_000
+"""The largest sweep accepted without ``sweep_max_points`` (points, every controller's)."""
+
+SWEEP_KEYS = ("path", "values", "linspace", "logspace")
+"""The keys of a ``[[sweep]]`` table."""
+
+
+def _err(reason: str, file: Any, key: str | None) -> InputError:
+    return InputError(reason, None if file is None else str(file), key)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# --- sweeps ----------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class SweepAxis:
+    """One ``[[sweep]]`` table: a path and its values.
+
+    Attributes
+    ----------
+    path : str
+    values : list
+        Python numbers (or quantity strings).
+    key : str
+        Key path of the table in the study (``sweep[1]``).
+    """
+
+    path: str
+    values: list
+    key: str
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSection:
+    """The study's sweep: its axes, how they combine, its size.
+
+    Attributes
+    ----------
+    axes : tuple of SweepAxis
+    mode : {"grid", "zip"}
+    max_points : int
+        The largest number of points accepted.
+    """
+
+    axes: tuple[SweepAxis, ...]
+    mode: str = "grid"
+    max_points: int = MAX_SWEEP_POINTS
+
+    @property
+    def paths(self) -> list[str]:
+        """The swept parameter paths, in table order."""
+        return [a.path for a in self.axes]
+
+    def points(self, file: str | None = None) -> list[dict[str, Any]]:
+        """``{path: value}`` per point, in order (see :func:`sweep_points`)."""
+        return sweep_points(list(self.axes), self.mode, file, self.max_points)
+
+
+def _max_points(data: dict, file: Any) -> int:
+    v = data.get("sweep_max_points", MAX_SWEEP_POINTS)
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise _err(f"expected a positive whole number, got {v!r}", file, "sweep_max_points")
+    return v
+
+
+def _too_many(n: int, limit: int, file: Any, key: str) -> InputError:
+    return _err(f"{n:,} sweep points exceed the limit of {limit:,} (raise it with "
+                f"sweep_max_points = {n} at the study's top level if it is meant)", file, key)
+
+
+def _spaced(spec: Any, kind: str, file: str | None, key: str, limit: int) -> list[float]:
+    if (not isinstance(spec, list) or len(spec) != 3 or not all(_number(v) for v in spec)):
+        raise _err(f"expected [a, b, n] (numbers, n a whole number), got {spec!r}", file, key)
+    a, b, n = spec
+    if isinstance(n, float) and not n.is_integer() or n < 1:
+        raise _err(f"n must be a positive whole number, got {n!r}", file, key)
+    if n > limit:  # before numpy allocates the values
+        raise _too_many(int(n), limit, file, key)
+    fn = np.linspace if kind == "linspace" else np.logspace
+    return [float(v) for v in fn(float(a), float(b), int(n))]
+
+
+def _axis_values(t: dict, how: str, file: Any, key: str, limit: int) -> list:
+    if how != "values":
+        return _spaced(t[how], how, file, f"{key}.{how}", limit)
+    vals = t["values"]
+    if not isinstance(vals, list):
+        vals = [vals]
+    if not vals:
+        raise _err("empty value list", file, f"{key}.values")
+    for i, v in enumerate(vals):
+        if isinstance(v, str):
+            try:
+                parse_quantity(v)
+            except InputError as exc:
+                raise _err(f"{v!r} is not a number with a unit ({exc.reason})", file,
+                           f"{key}.values[{i + 1}]") from None
+        elif not _number(v):
+            raise _err(f"expected numbers or quantity strings, got {v!r}", file,
+                       f"{key}.values")
+    return [float(v) if isinstance(v, float) else v for v in vals]
+
+
+def sweep_axes(study_raw: dict, file: str | None = None) -> list[SweepAxis]:
+    """The ``[[sweep]]`` tables of a parsed study.
+
+    Parameters
+    ----------
+    study_raw : dict
+        The parsed study file.
+    file : str, optional
+        The study file (messages).
+
+    Returns
+    -------
+    list of SweepAxis
+
+    Raises
+    ------
+    InputError
+        No sweep, a table without ``path`` or with none or several of ``values``,
+        ``linspace``, ``logspace``, an empty value list, a string value that is not a
+        number with a unit, unknown keys, a path swept twice, a ``linspace``/``logspace``
+        of more points than the sweep may have.
+    """
+    tabs = study_raw.get("sweep")
+    if tabs is None:
+        raise _err("the study has no [[sweep]] table", file, "sweep")
+    if isinstance(tabs, dict):
+        tabs = [tabs]
+    if not isinstance(tabs, list) or not tabs:
+        raise _err("expected one or more [[sweep]] tables", file, "sweep")
+    limit = _max_points(study_raw, file)
+    axes, seen = [], set()
+    for i, t in enumerate(tabs):
+        key = f"sweep[{i + 1}]"
+        if not isinstance(t, dict):
+            raise _err("expected a table", file, key)
+        extra = sorted(set(t) - set(SWEEP_KEYS))
+        if extra:
+            raise _err(unknown_key(extra[0], SWEEP_KEYS, "expected path and one of values, "
+                                   "linspace, logspace"), file, f"{key}.{extra[0]}")
+        path = t.get("path")
+        if not isinstance(path, str) or not path:
+            raise _err("missing (a parameter path such as controller.LQ.R)", file,
+                       f"{key}.path")
+        given = [k for k in ("values", "linspace", "logspace") if k in t]
+        if len(given) != 1:
+            raise _err("give exactly one of values, linspace, logspace", file, key)
+        values = _axis_values(t, given[0], file, key, limit)
+        if path in seen:
+            raise _err(f"path {path!r} is swept twice", file, f"{key}.path")
+        seen.add(path)
+        axes.append(SweepAxis(path, values, key))
+    return axes
+
+
+def sweep_points(axes: list[SweepAxis], mode: str = "grid", file: str | None = None,
+                 max_points: int = MAX_SWEEP_POINTS) -> list[dict[str, Any]]:
+    """The points of a sweep: one ``{path: value}`` per point, in order.
+
+    Parameters
+    ----------
+    axes : list of SweepAxis
+    mode : {"grid", "zip"}
+        ``grid``: the product of the axes (the last varies fastest); ``zip``: the i-th
+        value of every axis together (equal lengths).
+    file : str, optional
+        The study file (messages).
+    max_points : int, optional
+        The largest number of points accepted (counted before the points are made).
+
+    Returns
+    -------
+    list of dict
+    """
+    if mode not in ("grid", "zip"):
+        raise _err(f"expected \"grid\" or \"zip\", got {mode!r}", file, "sweep_mode")
+    paths = [a.path for a in axes]
+    if mode == "zip":
+        n = {len(a.values) for a in axes}
+        if len(n) > 1:
+            raise _err("sweep_mode = \"zip\" needs value lists of one length, got "
+                       + ", ".join(f"{a.path}: {len(a.values)}" for a in axes),
+                       file, "sweep_mode")
+        count = n.pop() if n else 0
+    else:
+        count = math.prod(len(a.values) for a in axes)
+    if count > max_points:
+        raise _too_many(count, max_points, file, "sweep")
+    if mode == "zip":
+        combos: Any = zip(*[a.values for a in axes], strict=True)
+    else:
+        combos = itertools.product(*[a.values for a in axes])
+    return [dict(zip(paths, c, strict=True)) for c in combos]
+
+
+def read_sweep(data: dict, file: str | None = None) -> SweepSection | None:
+    """The study's sweep section (None without ``[[sweep]]`` tables).
+
+    Parameters
+    ----------
+    data : dict
+        The parsed study file.
+    file : str, optional
+        The study file (messages).
+
+    Returns
+    -------
+    SweepSection or None
+
+    Raises
+    ------
+    InputError
+        As :func:`sweep_axes`; a bad ``sweep_mode``; more points than ``sweep_max_points``
+        (default :data:`MAX_SWEEP_POINTS`), counted before they are made.
+    """
+    if data.get("sweep") is None:
+        for k in ("sweep_mode", "sweep_max_points"):
+            if k in data:
+                raise _err("applies to [[sweep]] tables; the study has none", file, k)
+        return None
+    axes = sweep_axes(data, file)
+    mode = data.get("sweep_mode", "grid")
+    section = SweepSection(tuple(axes), mode, _max_points(data, file))
+    if mode not in ("grid", "zip"):
+        raise _err(f"expected \"grid\" or \"zip\", got {mode!r}", file, "sweep_mode")
+    if mode == "zip":
+        sweep_points(axes, mode, file, section.max_points)  # lengths agree
+    else:
+        count = math.prod(len(a.values) for a in axes)
+        if count > section.max_points:
+            raise _too_many(count, section.max_points, file, "sweep")
+    return section
+
+
+# --- evaluations -----------------------------------------------------------------------
+EVALUATION_KEYS = ("baseline", "tail", "suite", "criteria")
+"""The study's top-level keys read by ``reatool evaluate``; a key added here is read
+by :func:`read_evaluation` into the field of :class:`EvaluationSection` of its name."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationSection:
+    """What ``reatool evaluate`` reads of the study's top level (None: not given).
+
+    Attributes
+    ----------
+    baseline : str or None
+        The controller the criteria are normalised by.
+    tail : float or None
+        Free vibration after each record [s].
+    suite : str or None
+        The default record suite, as written (relative to the study file).
+    criteria : tuple of str or None
+        The criteria reported.
+    """
+
+    baseline: str | None = None
+    tail: float | None = None
+    suite: str | None = None
+    criteria: tuple[str, ...] | None = None
+
+
+def _string(data: dict, key: str, file: Any) -> str | None:
+    v = data.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, str) or not v.strip():
+        raise _err("expected a non-empty string", file, key)
+    return v
+
+
+def read_evaluation(data: dict, units: UnitSystem, file: str | None = None
+                    ) -> EvaluationSection:
+    """The study's evaluation keys (``baseline``, ``tail``, ``suite``, ``criteria``).
+
+    Parameters
+    ----------
+    data : dict
+        The parsed study file.
+    units : UnitSystem
+        The model's units (a bare ``tail``).
+    file : str, optional
+        The study file (messages).
+
+    Returns
+    -------
+    EvaluationSection
+
+    Raises
+    ------
+    InputError
+        A baseline or suite that is not a non-empty string, a negative or non-finite
+        tail, criteria that are not a list of known criterion names.
+    """
+    tail = None
+    if data.get("tail") is not None:
+        tail = to_si(data["tail"], "time", units, key="tail", file=file)
+        if not (math.isfinite(tail) and tail >= 0.0):
+            raise _err(f"must not be negative, got {data['tail']!r}", file, "tail")
+    criteria = None
+    if data.get("criteria") is not None:
+        value = data["criteria"]
+        if not isinstance(value, list):
+            raise _err("expected a list of criterion names such as [\"J1\", \"J3\"]", file,
+                       "criteria")
+        criteria = tuple(check_criteria(value, file, "criteria"))
+    return EvaluationSection(baseline=_string(data, "baseline", file), tail=tail,
+                             suite=_string(data, "suite", file), criteria=criteria)
+
+
+# --- sensitivities ---------------------------------------------------------------------
+SENSITIVITY_KEYS = ("wrt", "metric", "smooth", "sharpness")
+"""The keys of a ``[sensitivity]`` table."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SensitivityTable:
+    """One ``[sensitivity]`` / ``[[sensitivity]]`` table (None: not given).
+
+    Attributes
+    ----------
+    key : str
+        Its key path (``sensitivity`` or ``sensitivity[2]``).
+    wrt : tuple of str or None
+        Parameter paths.
+    metric : tuple of str or None
+        Metric names.
+    smooth : str or None
+        The smooth peak (``"pnorm"``, ``"lse"``).
+    sharpness : float or None
+    """
+
+    key: str
+    wrt: tuple[str, ...] | None = None
+    metric: tuple[str, ...] | None = None
+    smooth: str | None = None
+    sharpness: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class SensitivitySection:
+    """The study's sensitivity tables, in file order."""
+
+    tables: tuple[SensitivityTable, ...]
+
+
+def _strings(table: dict, name: str, file: Any, key: str) -> tuple[str, ...] | None:
+    if name not in table:
+        return None
+    v = table[name]
+    v = [v] if isinstance(v, str) else v
+    if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
+        raise _err("expected a string or a list of strings", file, f"{key}.{name}")
+    return tuple(v)
+
+
+def read_sensitivity(data: dict, file: str | None = None) -> SensitivitySection | None:
+    """The study's ``[sensitivity]`` or ``[[sensitivity]]`` tables (None without).
+
+    Parameters
+    ----------
+    data : dict
+        The parsed study file.
+    file : str, optional
+        The study file (messages).
+
+    Returns
+    -------
+    SensitivitySection or None
+
+    Raises
+    ------
+    InputError
+        A table that is not one, an unknown key, ``wrt`` or ``metric`` not a string or a
+        list of strings, ``smooth`` not a string, ``sharpness`` not a positive number.
+    """
+    raw = data.get("sensitivity")
+    if raw is None:
+        return None
+    listed = isinstance(raw, list)
+    tables = []
+    for k, table in enumerate(raw if listed else [raw]):
+        key = f"sensitivity[{k + 1}]" if listed else "sensitivity"
+        if not isinstance(table, dict):
+            raise _err("expected a table with wrt and metric", file, key)
+        for name in table:
+            if name not in SENSITIVITY_KEYS:
+                raise _err(unknown_key(name, SENSITIVITY_KEYS, "known: wrt, metric, smooth, "
+                                       "sharpness"), file, f"{key}.{name}")
+        smooth = table.get("smooth")
+        if smooth is not None and not isinstance(smooth, str):
+            raise _err("expected \"pnorm\" or \"lse\"", file, f"{key}.smooth")
+        sharp = table.get("sharpness")
+        if sharp is not None and (not _number(sharp) or not sharp > 0):
+            raise _err("expected a positive number", file, f"{key}.sharpness")
+        tables.append(SensitivityTable(key, _strings(table, "wrt", file, key),
+                                       _strings(table, "metric", file, key), smooth,
+                                       None if sharp is None else float(sharp)))
+    return SensitivitySection(tuple(tables))
+
+
+# --- storage sizing --------------------------------------------------------------------
+SIZING_KEYS = ("damper", "soc_window", "initial_soc", "kinds", "battery", "supercapacitor",
+               "case", "tolerance", "max_iterations")
+"""The keys of a ``[sizing]`` table (see :mod:`reatool.study.sizing`)."""
+SIZING_CASE_KEYS = ("name", "duration", "excitation")
+"""The keys of a ``[[sizing.case]]`` table."""
+_STORE_KINDS = ("battery", "supercapacitor")
+_SIZE_KEY = {"battery": "capacity", "supercapacitor": "capacitance"}
+
+
+@dataclasses.dataclass(frozen=True)
+class SizingSpec:
+    """A study's ``[sizing]`` table without its cases (see :mod:`reatool.study.sizing`).
+
+    Attributes
+    ----------
+    damper : str
+        The damper whose store is sized.
+    window : (float, float)
+        State-of-charge window.
+    initial_soc : float or "optimal"
+    kinds : tuple of str
+        ``"battery"``, ``"supercapacitor"``.
+    templates : dict
+        ``{kind: Store}`` (the size is replaced).
+    tolerance : float
+    max_iterations : int
+    """
+
+    damper: str
+    window: tuple[float, float]
+    initial_soc: float | str
+    kinds: tuple[str, ...]
+    templates: dict
+    tolerance: float = 0.005
+    max_iterations: int = 30
+
+
+def _template(kind: str, table: Any, units: Any, file: Any) -> Store:
+    key = f"sizing.{kind}"
+    if not isinstance(table, dict):
+        raise _err("expected a table (the store without its size)", file, key)
+    size = _SIZE_KEY[kind]
+    if size in table:
+        raise _err(f"leave out {size}: it is what the sizing finds", file, f"{key}.{size}")
+    t = {**table, "kind": kind, size: 1.0}
+    if kind == "battery":
+        t.setdefault("initial_soc", 0.5)
+    return store_from_table(t, units, file, key)
+
+
+def _check_cases(sz: dict, file: Any) -> None:
+    cases = sz.get("case")
+    if cases is None:
+        return
+    if not isinstance(cases, list):
+        raise _err("expected one or more [[sizing.case]] tables", file, "sizing.case")
+    seen: dict[str, str] = {}
+    for i, c in enumerate(cases):
+        key = f"sizing.case[{i + 1}]"
+        if not isinstance(c, dict):
+            raise _err("expected a table", file, key)
+        for k in c:
+            if k not in SIZING_CASE_KEYS:
+                raise _err(unknown_key(k, SIZING_CASE_KEYS, "accepted: name, duration, "
+                                       "excitation"), file, f"{key}.{k}")
+        name = str(c.get("name", f"case{i + 1}"))
+        if name in seen:  # the sizes are kept by case name: one would be dropped
+            raise _err(f"case name {name!r} given twice (also {seen[name]})", file,
+                       f"{key}.name")
+        seen[name] = key
+
+
+def read_sizing(sz: Any, electrical: Any, units: UnitSystem, file: Any = None
+                ) -> SizingSpec:
+    """Read a ``[sizing]`` table (its cases' keys and names checked, not loaded).
+
+    Parameters
+    ----------
+    sz : dict
+        The ``[sizing]`` table.
+    electrical : ElectricalSettings or None
+        The study's ``[electrical]`` settings (fidelity ``"averaged"``, a machine).
+    units : UnitSystem
+        The model's units.
+    file : str or Path, optional
+        Where the table came from (messages).
+
+    Returns
+    -------
+    SizingSpec
+
+    Raises
+    ------
+    InputError
+        A bad key or value, naming ``sizing.…``; a study that is not coupled.
+    """
+    path = file
+    if not isinstance(sz, dict):
+        raise _err("expected a table", path, "sizing")
+    for k in sz:
+        if k not in SIZING_KEYS:
+            raise _err(unknown_key(k, SIZING_KEYS, f"accepted: {', '.join(SIZING_KEYS)}"), path,
+                       f"sizing.{k}")
+    _check_cases(sz, path)
+    if electrical is None or not electrical.coupled:
+        raise _err("sizing needs fidelity = \"averaged\" and an actuator machine",
+                   path, "electrical.fidelity")
+    dampers = list(electrical.tables)
+    damper = sz.get("damper", dampers[0] if len(dampers) == 1 else None)
+    if damper not in dampers:
+        raise _err(f"name the damper to size (electrical actuators: {', '.join(dampers)})",
+                   path, "sizing.damper")
+    win = sz.get("soc_window", [0.1, 0.9])
+    if (not isinstance(win, list) or len(win) != 2
+            or not all(isinstance(v, int | float) for v in win)
+            or not 0.0 <= win[0] < win[1] <= 1.0):
+        raise _err(f"expected [lo, hi] with 0 <= lo < hi <= 1, got {win!r}", path,
+                   "sizing.soc_window")
+    s0 = sz.get("initial_soc", 0.5)
+    if s0 != "optimal" and (isinstance(s0, bool) or not isinstance(s0, int | float)
+                            or not win[0] < s0 < win[1]):
+        raise _err(f"expected \"optimal\" or a number inside soc_window, got {s0!r}", path,
+                   "sizing.initial_soc")
+    kinds = sz.get("kinds", list(_STORE_KINDS))
+    if not isinstance(kinds, list) or not kinds or any(k not in _STORE_KINDS for k in kinds):
+        raise _err(f"expected a list of {', '.join(_STORE_KINDS)}", path, "sizing.kinds")
+    tol = sz.get("tolerance", 0.005)
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 < tol < 1.0:
+        raise _err(f"expected a number between 0 and 1, got {tol!r}", path, "sizing.tolerance")
+    its = sz.get("max_iterations", 30)
+    if isinstance(its, bool) or not isinstance(its, int) or its < 1:
+        raise _err(f"expected a positive whole number, got {its!r}", path,
+                   "sizing.max_iterations")
+    templates = {k: _template(k, sz.get(k, {}), units, path) for k in kinds}
+    return SizingSpec(str(damper), (float(win[0]), float(win[1])), s0, tuple(kinds),
+                      templates, float(tol), int(its))
