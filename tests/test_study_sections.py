@@ -5,14 +5,17 @@ and ``reatool check STUDY``."""
 from __future__ import annotations
 
 import copy
+import json
 import time
 from pathlib import Path
 
 import pytest
+from toml_fuzz import to_toml
 
 from reatool.cli import main
 from reatool.errors import InputError
 from reatool.model import model_from_dict
+from reatool.optimize import problem_from_study
 from reatool.study import load_study, study_from_dict
 from reatool.study.sections import read_sizing
 from reatool.sweep import prepare_sweep
@@ -198,3 +201,67 @@ def test_two_sizing_cases_of_one_name_are_refused():
         read_sizing(sz, None, UnitSystem(), "s.toml")
     assert str(info.value) == ("s.toml: sizing.case[2].name: case name 'wind' given twice "
                                "(also sizing.case[1])")
+
+
+_OPTIMIZE = {"objective": "floor1.disp.rms",
+             "variable": [{"path": "damper.tmd.stiffness", "lower": 1.0, "upper": 100.0}]}
+
+
+def test_optimize_cases_suite_without_a_suite_is_refused(tmp_path):
+    st = load(base(optimize={**_OPTIMIZE, "cases": "suite"}), tmp_path)
+    with pytest.raises(InputError) as info:
+        problem_from_study(st)
+    assert info.value.key == "optimize.cases"
+    assert "the study has no suite" in info.value.reason
+
+
+def test_optimize_table_is_read_with_the_study(tmp_path):
+    st = load(base(optimize=_OPTIMIZE), tmp_path)
+    assert st.optimize.variables[0].path == "damper.tmd.stiffness"
+    with pytest.raises(InputError) as info:
+        load(base(optimize={**_OPTIMIZE, "max_iteration": 5}), tmp_path)
+    assert info.value.key == "optimize.max_iteration"
+    assert info.value.reason == "unknown key (did you mean max_iterations?)"
+    bad = {**_OPTIMIZE, "variable": [{"path": "damper.tmd.stiffness", "lower": 5.0,
+                                      "upper": 1.0}]}
+    with pytest.raises(InputError) as info:
+        load(base(optimize=bad), tmp_path)
+    assert info.value.key == "optimize.variable[1].upper"
+
+
+# --- reatool check STUDY ----------------------------------------------------------------
+
+def test_check_a_shipped_study_reports_its_sections(capsys):
+    assert main(["check", str(STUDIES / "sweep_lqr_R.toml"), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["kind"] == "study" and rep["controllers"] == ["LQ"]
+    assert rep["sections"]["sweep"]["paths"] == ["controller.LQ.R"]
+    assert rep["sections"]["sweep"]["points"] == 9
+    assert main(["check", str(STUDIES / "quickstart.toml")]) == 0
+    assert "a study, valid" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("over", "key", "reason"), [
+    ({"criteria": ["J1", "J99"]}, "criteria[2]", "unknown criterion 'J99'"),
+    ({"baseline": "nobody"}, "baseline", "no controller named 'nobody'"),
+    ({"optimize": {"controller": "nobody", "objective": "floor1.disp.rms"},
+      "variable": None}, "optimize.controller", "no controller 'nobody'"),
+    ({"sensitivity": {"wrt": "damper.tmd.stifness", "metric": "floor1.disp.rms"}},
+     "sensitivity.wrt", "unknown parameter 'damper.tmd.stifness'"),
+    ({"sensitivity": {"wrt": "damper.tmd.stiffness", "metric": "floor1.dsp.rms"}},
+     "sensitivity.metric", "cannot differentiate metric 'floor1.dsp.rms'"),
+    ({"sweep": [{"path": "damper.tmd.stifness", "values": [1.0]}]}, "sweep[1].path",
+     "unknown parameter path 'damper.tmd.stifness'"),
+])
+def test_check_a_study_finds_what_only_its_commands_read(tmp_path, capsys, over, key, reason):
+    d = base(**{k: v for k, v in over.items() if k != "variable"})
+    if "optimize" in over:
+        d["optimize"] = dict(over["optimize"])
+        d["optimize"]["variable"] = [{"path": "damper.tmd.stiffness", "lower": 1.0,
+                                      "upper": 100.0}]
+    p = tmp_path / "study.toml"
+    p.write_text(to_toml(d), encoding="utf-8")
+    assert main(["check", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"{p}: {key}: " in err and reason in err, err

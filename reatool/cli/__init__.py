@@ -37,7 +37,7 @@ if not any(v in os.environ for v in _BLAS_THREADS):
 __all__ = ["COMMANDS", "ArgumentParser", "build_parser", "main", "run_guarded"]
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "check": ("reatool.cli.check", "validate a model file and summarise it"),
+    "check": ("reatool.cli.check", "validate a model or study file and summarise it"),
     "design": ("reatool.cli.design",
                "design a controller on a model and print its gain and closed-loop poles"),
     "run": ("reatool.cli.run", "run every controller of a study and report its metrics"),

@@ -1,4 +1,13 @@
-"""``reatool check MODEL [--json]``: validate a model file and summarise it."""
+"""``reatool check FILE [--json]``: validate a model or a study file and summarise it.
+
+A study file (one with a ``model`` key) is loaded as every command loads it, and each of
+its sections is checked as far as the command that runs it would before any run: the
+sweep's paths and values (:func:`reatool.sweep.prepare_sweep`), the evaluation's suite,
+baseline and criteria (:func:`reatool.evaluation.prepare_evaluation`), the optimisation
+problem and its variables' paths (:func:`reatool.optimize.problem_from_study`), the
+sensitivities' parameters and metrics, the storage sizing.  The first problem is one
+line naming the file and the key (exit 2).
+"""
 
 from __future__ import annotations
 
@@ -8,16 +17,24 @@ import sys
 
 import numpy as np
 
+from reatool.analysis.sensitivity import metric_outputs
 from reatool.control.tmd import detuning_warnings
 from reatool.dynamics import build_plant, linearize, modal_analysis
+from reatool.errors import InputError
+from reatool.evaluation import prepare_evaluation
 from reatool.model import load_model
+from reatool.model.table import read_toml
+from reatool.optimize import problem_from_study
+from reatool.study import Study, load_study
+from reatool.study.sizing import load_sizing
+from reatool.sweep import prepare_sweep, sweep_setup
 
-__all__ = ["configure", "run", "undamped_frequencies_hz"]
+__all__ = ["configure", "run", "undamped_frequencies_hz", "check_study"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The options of ``reatool check``."""
-    p.add_argument("model", help="model file (TOML)")
+    p.add_argument("model", metavar="FILE", help="model or study file (TOML)")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI)")
 
 
@@ -45,8 +62,140 @@ def _damping_line(model) -> str | None:
             f"beta = {beta:.6g} s{asked}")
 
 
+def _check_sensitivity(study: Study) -> list[dict]:
+    """The ``[sensitivity]`` tables' parameters and metrics, as far as known before a
+    controller is designed (a controller's tunables are checked when it is)."""
+    out = []
+    model_paths = study.plant.parameter_paths()
+    names = [c.name for c in study.controllers]
+    for t in study.sensitivity.tables:
+        for i, p in enumerate(t.wrt or ()):
+            key = f"{t.key}.wrt" if len(t.wrt) == 1 else f"{t.key}.wrt[{i + 1}]"
+            head = p.split(".")
+            if head[0] == "controller":
+                if len(head) < 3 or head[1] not in names:
+                    raise InputError(f"unknown parameter {p!r}: no controller "
+                                     f"{head[1] if len(head) > 1 else ''!r} (the study has "
+                                     f"{', '.join(names)})", study.path, key)
+            elif p not in model_paths:
+                raise InputError(f"unknown parameter {p!r}; valid: "
+                                 f"{', '.join(model_paths)}", study.path, key)
+        for i, m in enumerate(t.metric or ()):
+            key = f"{t.key}.metric" if len(t.metric) == 1 else f"{t.key}.metric[{i + 1}]"
+            try:
+                metric_outputs(m, study.plant)
+            except InputError as exc:
+                raise InputError(exc.reason, study.path, key) from None
+        out.append({"key": t.key, "wrt": list(t.wrt or ()), "metric": list(t.metric or ())})
+    return out
+
+
+def check_study(path: str) -> dict:
+    """Load a study and check every section it has as its command would.
+
+    Parameters
+    ----------
+    path : str
+        The study file.
+
+    Returns
+    -------
+    dict
+        ``{"kind": "study", "name", "model", "controllers", "excitations", "sections",
+        "warnings"}``; ``sections`` has an entry per section present.
+
+    Raises
+    ------
+    InputError
+        The first problem, naming the file and the key.
+    """
+    data = read_toml(path)
+    if data.get("sizing") is not None and "excitation" not in data:
+        return _check_sizing_study(path)
+    st = load_study(path)
+    sections: dict = {}
+    if st.sweep is not None:
+        setup = prepare_sweep(st)
+        sections["sweep"] = {"paths": setup.paths, "mode": st.sweep.mode,
+                             "points": len(setup.points), "controllers": setup.controllers}
+    ev = st.evaluation
+    if any(v is not None for v in (ev.baseline, ev.tail, ev.suite, ev.criteria)):
+        es = prepare_evaluation(st)
+        sections["evaluation"] = {"suite": es.suite, "baseline": es.baseline,
+                                  "records": len(es.records), "scales": list(es.scales),
+                                  "criteria": es.criteria}
+    if st.optimize is not None:
+        pr = problem_from_study(st)
+        run_vars = [v for v in pr.variables if not v.path.startswith("electrical.")]
+        sweep_setup(st, [v.path for v in run_vars], [f"{v.key}.path" for v in run_vars])
+        sections["optimize"] = {"controller": pr.controller,
+                                "variables": [v.path for v in pr.variables],
+                                "objective": pr.objective.quantity,
+                                "constraints": [c.quantity for c in pr.constraints],
+                                "cases": pr.cases.kind}
+    if st.sensitivity is not None:
+        sections["sensitivity"] = _check_sensitivity(st)
+    if st.sizing is not None:
+        sections["sizing"] = {"damper": st.sizing.damper, "kinds": list(st.sizing.kinds)}
+    return {"kind": "study", "name": st.name, "model": st.model.name,
+            "model_file": st.model.source, "states": st.plant.n_x,
+            "controllers": [c.name for c in st.controllers],
+            "excitations": len(st.excitations), "events": len(st.events),
+            "sections": sections, "warnings": list(st.warnings)}
+
+
+def _check_sizing_study(path: str) -> dict:
+    """A sizing study (its excitations in ``[[sizing.case]]`` tables)."""
+    spec, cases = load_sizing(path)
+    st = cases[0].study
+    return {"kind": "study", "name": st.name, "model": st.model.name,
+            "model_file": st.model.source, "states": st.plant.n_x,
+            "controllers": [c.name for c in st.controllers],
+            "excitations": sum(len(c.study.excitations) for c in cases),
+            "events": len(st.events),
+            "sections": {"sizing": {"damper": spec.damper, "kinds": list(spec.kinds),
+                                    "cases": [c.name for c in cases]}},
+            "warnings": [w for c in cases for w in c.study.warnings]}
+
+
+def _is_study(path: str) -> bool:
+    try:
+        data = read_toml(path)
+    except InputError:
+        return False  # load_model names the problem
+    return "model" in data
+
+
+def _print_study(rep: dict, path: str) -> None:
+    print(f"{rep['name']}  ({path}): a study, valid")
+    print(f"  model: {rep['model']} ({rep['model_file']}), {rep['states']} states")
+    print(f"  controllers: {', '.join(rep['controllers'])}")
+    print(f"  excitations: {rep['excitations']};  events: {rep['events']}")
+    sec = rep["sections"]
+    if "sweep" in sec:
+        s = sec["sweep"]
+        print(f"  sweep: {', '.join(s['paths'])} ({s['mode']}, {s['points']} points)")
+    if "evaluation" in sec:
+        e = sec["evaluation"]
+        print(f"  evaluation: suite {e['suite'] or 'the study excitations'}, "
+              f"{e['records']} records x {len(e['scales'])} scales, baseline {e['baseline']}")
+    if "optimize" in sec:
+        o = sec["optimize"]
+        print(f"  optimize: {o['objective']} over {', '.join(o['variables'])} "
+              f"({len(o['constraints'])} constraints, cases: {o['cases']})")
+    for t in sec.get("sensitivity", []):
+        print(f"  {t['key']}: {', '.join(t['metric']) or '(--metric)'} w.r.t. "
+              f"{', '.join(t['wrt']) or '(--wrt)'}")
+    if "sizing" in sec:
+        z = sec["sizing"]
+        print(f"  sizing: the store of {z['damper']} ({', '.join(z['kinds'])})")
+
+
 def run(args: argparse.Namespace) -> int:
     """Validate a model and print masses, states, frequencies and damping ratios.
+
+    A study file is validated section by section instead (:func:`check_study`) and
+    summarised.
 
     Frequencies are |λ|/2π of the damped system linearised at rest (``frequencies_hz``,
     with ``damping_ratios`` −Re λ/|λ|) and of the same system with every dashpot removed
@@ -54,6 +203,15 @@ def run(args: argparse.Namespace) -> int:
     moves its frequency more than 5 % from its passive tuning is warned about (stderr,
     and ``warnings`` in the JSON).
     """
+    if _is_study(args.model):
+        rep = check_study(args.model)
+        for w in rep["warnings"]:
+            print(f"reatool check: warning: {w}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(rep))
+        else:
+            _print_study(rep, args.model)
+        return 0
     model = load_model(args.model)
     plant = build_plant(model)
     modes = modal_analysis(linearize(plant))

@@ -43,22 +43,16 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS
-from reatool.errors import InputError, unknown_key
+from reatool.analysis.smooth import DEFAULT_SHARPNESS
+from reatool.errors import InputError
 from reatool.optimize.quantities import check_quantity, si_unit
+from reatool.study.sections import AGGREGATES, CasesSpec, VariableSpec
 from reatool.sweep.paths import RUN_OPTIONS
 from reatool.units import quantity_to
 
 __all__ = ["Variable", "Objective", "Constraint", "Cases", "OptimizeProblem",
            "problem_from_study", "AGGREGATES"]
 
-AGGREGATES = ("max", "mean", "percentile")
-
-_TOP_KEYS = ("controller", "objective", "variable", "constraint", "smooth", "sharpness",
-             "cases", "records", "scale", "max_iterations", "tolerance", "check")
-_VAR_KEYS = ("path", "lower", "upper", "log", "start")
-_QUANTITY_KEYS = ("quantity", "aggregate", "percentile", "from")
-_CONSTRAINT_KEYS = _QUANTITY_KEYS + ("upper", "lower")
 
 
 @dataclass
@@ -171,71 +165,6 @@ def _number(v: Any, file, key: str) -> float:
     return float(v)
 
 
-def _keys(table: dict, known: tuple, file, key: str) -> None:
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise _err(unknown_key(unknown[0], known, f"known: {', '.join(known)}"), file,
-                   f"{key}.{unknown[0]}")
-
-
-def _variable(t: Any, file, key: str) -> Variable:
-    if not isinstance(t, dict):
-        raise _err("expected a table with path, lower, upper", file, key)
-    _keys(t, _VAR_KEYS, file, key)
-    for k in ("path", "lower", "upper"):
-        if k not in t:
-            raise _err("missing required key", file, f"{key}.{k}")
-    path = t["path"]
-    if not isinstance(path, str) or not path:
-        raise _err("expected a parameter path such as \"damper.tmd.stiffness\"", file,
-                   f"{key}.path")
-    if path in RUN_OPTIONS:
-        raise _err(f"{path} is a whole number of steps, not differentiable; sweep it instead "
-                   "(reatool sweep)", file, f"{key}.path")
-    lo = _number(t["lower"], file, f"{key}.lower")
-    hi = _number(t["upper"], file, f"{key}.upper")
-    if not lo < hi:
-        raise _err(f"the bounds are reversed or empty: lower = {lo:g} >= upper = {hi:g}",
-                   file, f"{key}.upper")
-    log = t.get("log", False)
-    if not isinstance(log, bool):
-        raise _err("expected true or false", file, f"{key}.log")
-    if log and lo <= 0:
-        raise _err(f"a log-scaled variable needs lower > 0, got {lo:g}", file, f"{key}.lower")
-    start = None
-    if "start" in t:
-        start = _number(t["start"], file, f"{key}.start")
-        if not lo <= start <= hi:
-            raise _err(f"start {start:g} is outside [{lo:g}, {hi:g}]", file, f"{key}.start")
-    return Variable(path, lo, hi, log, start, key)
-
-
-def _quantity(t: Any, file, key: str, cls, known: tuple):
-    if isinstance(t, str):
-        t = {"quantity": t}
-    if not isinstance(t, dict):
-        raise _err("expected a quantity name or a table with quantity = …", file, key)
-    _keys(t, known, file, key)
-    if "quantity" not in t:
-        raise _err("missing required key", file, f"{key}.quantity")
-    q = t["quantity"]
-    if not isinstance(q, str):
-        raise _err("expected a quantity name such as \"floor1.drift.rms\"", file,
-                   f"{key}.quantity")
-    agg = t.get("aggregate", "max")
-    if agg not in AGGREGATES:
-        raise _err(f"unknown aggregate {agg!r} (known: {', '.join(AGGREGATES)})", file,
-                   f"{key}.aggregate")
-    pct = _number(t.get("percentile", 84.0), file, f"{key}.percentile")
-    if not 0 <= pct <= 100:
-        raise _err(f"expected a percentile in [0, 100], got {pct:g}", file, f"{key}.percentile")
-    t0 = t.get("from", 0.0)
-    if isinstance(t0, str):
-        t0 = quantity_to(t0, "s", what="time", file=file, key=f"{key}.from")
-    t0 = _number(t0, file, f"{key}.from")
-    return cls(q, agg, pct, t0, key), t
-
-
 def _limit(v: Any, quantity: str, plant, file, key: str) -> float:
     if isinstance(v, str):
         unit = si_unit(quantity, plant)
@@ -243,38 +172,23 @@ def _limit(v: Any, quantity: str, plant, file, key: str) -> float:
     return _number(v, file, key)
 
 
-def _cases(raw: dict, study, file) -> Cases:
-    c = raw.get("cases")
-    records = raw.get("records")
-    scale = raw.get("scale", 1.0)
-    if c is None:
-        if records is not None:
-            raise _err("records need cases = \"suite\"", file, "optimize.records")
-        return Cases()
-    if c == "suite":
-        if records is not None and (not isinstance(records, list) or not records
-                                    or not all(isinstance(r, str) for r in records)):
-            raise _err("expected a non-empty list of record names", file, "optimize.records")
-        sc = _number(scale, file, "optimize.scale")
-        if not sc > 0:
-            raise _err(f"must be positive, got {sc:g}", file, "optimize.scale")
-        return Cases("suite", records=records, scale=sc)
-    if not isinstance(c, dict):
-        raise _err("expected \"suite\" or a table { key = …, values = [...] }", file,
-                   "optimize.cases")
-    _keys(c, ("key", "values"), file, "optimize.cases")
-    exc = study.raw.get("excitation")
-    if not isinstance(exc, list) or len(exc) != 1:
+def _cases(spec: CasesSpec, study, file) -> Cases:
+    if spec.kind == "suite" and study.evaluation.suite is None:
+        raise _err("cases = \"suite\" runs the records of the study's suite; the study has "
+                   "no suite = … key", file, "optimize.cases")
+    if spec.kind == "excitation" and len(study.excitation_tables) != 1:
         raise _err("cases = { key, values } varies the study's one [[excitation]] table; the "
-                   "study has " + str(len(exc) if isinstance(exc, list) else 0), file,
-                   "optimize.cases")
-    k, vals = c.get("key"), c.get("values")
-    if not isinstance(k, str) or k == "kind":
-        raise _err("expected the name of a key of the [[excitation]] table", file,
-                   "optimize.cases.key")
-    if not isinstance(vals, list) or not vals:
-        raise _err("expected a non-empty list of values", file, "optimize.cases.values")
-    return Cases("excitation", key=k, values=list(vals))
+                   f"study has {len(study.excitation_tables)}", file, "optimize.cases")
+    return Cases(spec.kind, key=spec.key, values=list(spec.values),
+                 records=None if spec.records is None else list(spec.records),
+                 scale=spec.scale)
+
+
+def _variable(spec: VariableSpec, file) -> Variable:
+    if spec.path in RUN_OPTIONS:
+        raise _err(f"{spec.path} is a whole number of steps, not differentiable; sweep it "
+                   "instead (reatool sweep)", file, f"{spec.key}.path")
+    return Variable(spec.path, spec.lower, spec.upper, spec.log, spec.start, spec.key)
 
 
 def problem_from_study(study) -> OptimizeProblem:
@@ -301,12 +215,11 @@ def problem_from_study(study) -> OptimizeProblem:
     [('floor1.drift.peak', 0.023), ('tmd.line_voltage.peak', 700.0)]
     """
     file = None if study.path is None else str(study.path)
-    raw = study.raw.get("optimize")
-    if not isinstance(raw, dict):
+    sec = study.optimize
+    if sec is None:
         raise _err("the study has no [optimize] table", file, "optimize")
-    _keys(raw, _TOP_KEYS, file, "optimize")
     names = [c.name for c in study.controllers]
-    name = raw.get("controller")
+    name = sec.controller
     if name is None:
         if len(names) != 1:
             raise _err(f"name the controller whose runs are optimised (the study has "
@@ -315,66 +228,25 @@ def problem_from_study(study) -> OptimizeProblem:
     if name not in names:
         raise _err(f"no controller {name!r} (the study has {', '.join(names)})", file,
                    "optimize.controller")
-    tabs = raw.get("variable")
-    if not isinstance(tabs, list) or not tabs:
-        raise _err("give at least one [[optimize.variable]] table", file, "optimize.variable")
-    variables = [_variable(t, file, f"optimize.variable[{i + 1}]") for i, t in enumerate(tabs)]
-    seen = set()
-    for v in variables:
-        if v.path in seen:
-            raise _err(f"variable {v.path!r} given twice", file, f"{v.key}.path")
-        seen.add(v.path)
-    if "objective" not in raw:
-        raise _err("missing required key", file, "optimize.objective")
-    objective, _ = _quantity(raw["objective"], file, "optimize.objective", Objective,
-                             _QUANTITY_KEYS)
+    variables = [_variable(v, file) for v in sec.variables]
+    o = sec.objective
+    objective = Objective(o.quantity, o.aggregate, o.percentile, o.start_time, o.key)
     check_quantity(objective.quantity, study.plant, file, f"{objective.key}")
     constraints = []
-    ctabs = raw.get("constraint", [])
-    if not isinstance(ctabs, list):
-        raise _err("expected [[optimize.constraint]] tables", file, "optimize.constraint")
-    for i, t in enumerate(ctabs):
-        key = f"optimize.constraint[{i + 1}]"
-        con, t = _quantity(t, file, key, Constraint, _CONSTRAINT_KEYS)
+    for q in sec.constraints:
+        key = q.key
+        con = Constraint(q.quantity, q.aggregate, q.percentile, q.start_time, key)
         check_quantity(con.quantity, study.plant, file, key)
         for side in ("upper", "lower"):
-            if side in t:
-                setattr(con, side, _limit(t[side], con.quantity, study.plant, file,
-                                          f"{key}.{side}"))
-        if con.upper is None and con.lower is None:
-            raise _err("give upper or lower (or both)", file, key)
+            v = getattr(q, side)
+            if v is not None:
+                setattr(con, side, _limit(v, con.quantity, study.plant, file, f"{key}.{side}"))
         if con.upper is not None and con.lower is not None and not con.lower < con.upper:
             raise _err(f"the limits are reversed: lower = {con.lower:g} >= upper = "
                        f"{con.upper:g}", file, f"{key}.upper")
         constraints.append(con)
-    smooth = raw.get("smooth", "pnorm")
-    if smooth not in SMOOTH_KINDS:
-        raise _err(f"unknown smooth peak {smooth!r} (known: {', '.join(SMOOTH_KINDS)})", file,
-                   "optimize.smooth")
-    sharp = raw.get("sharpness")
-    if sharp is not None:
-        sharp = _number(sharp, file, "optimize.sharpness")
-        if not sharp > 0:
-            raise _err(f"must be positive, got {sharp:g}", file, "optimize.sharpness")
-    iters = raw.get("max_iterations", 100)
-    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
-        raise _err(f"expected a positive whole number, got {iters!r}", file,
-                   "optimize.max_iterations")
-    tol = _number(raw.get("tolerance", 1e-6), file, "optimize.tolerance")
-    if not tol > 0:
-        raise _err(f"must be positive, got {tol:g}", file, "optimize.tolerance")
-    check = raw.get("check", {})
-    if not isinstance(check, dict):
-        raise _err("expected a table { span = 0.02, points = 2 }", file, "optimize.check")
-    _keys(check, ("span", "points"), file, "optimize.check")
-    span = _number(check.get("span", 0.02), file, "optimize.check.span")
-    pts = check.get("points", 2)
-    if isinstance(pts, bool) or not isinstance(pts, int) or pts < 0:
-        raise _err(f"expected a whole number >= 0, got {pts!r}", file, "optimize.check.points")
-    if not 0 < span < 1:
-        raise _err(f"expected a relative span in (0, 1), got {span:g}", file,
-                   "optimize.check.span")
     return OptimizeProblem(controller=name, variables=variables, objective=objective,
-                           constraints=constraints, cases=_cases(raw, study, file),
-                           smooth=smooth, sharpness=sharp, max_iterations=iters,
-                           tolerance=tol, check_span=span, check_points=pts, file=file)
+                           constraints=constraints, cases=_cases(sec.cases, study, file),
+                           smooth=sec.smooth, sharpness=sec.sharpness,
+                           max_iterations=sec.max_iterations, tolerance=sec.tolerance,
+                           check_span=sec.check_span, check_points=sec.check_points, file=file)

@@ -43,14 +43,17 @@ from typing import Any
 import numpy as np
 
 from reatool.analysis.criteria import check_criteria
+from reatool.analysis.smooth import SMOOTH_KINDS
 from reatool.electrical.storage import Store, store_from_table
 from reatool.errors import InputError, unknown_key
-from reatool.units import UnitSystem, parse_quantity, to_si
+from reatool.units import UnitSystem, parse_quantity, quantity_to, to_si
 
 __all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_sweep",
            "sweep_axes", "sweep_points", "EVALUATION_KEYS", "EvaluationSection",
            "read_evaluation", "SENSITIVITY_KEYS", "SensitivityTable", "SensitivitySection",
-           "read_sensitivity", "SIZING_KEYS", "SIZING_CASE_KEYS", "SizingSpec", "read_sizing"]
+           "read_sensitivity", "SIZING_KEYS", "SIZING_CASE_KEYS", "SizingSpec", "read_sizing",
+           "OPTIMIZE_KEYS", "VARIABLE_KEYS", "QUANTITY_KEYS", "CONSTRAINT_KEYS", "AGGREGATES",
+           "VariableSpec", "QuantitySpec", "CasesSpec", "OptimizeSection", "read_optimize"]
 
 MAX_SWEEP_POINTS = 100_000
 """The largest sweep accepted without ``sweep_max_points`` (points, every controller's)."""
@@ -594,3 +597,256 @@ def read_sizing(sz: Any, electrical: Any, units: UnitSystem, file: Any = None
     templates = {k: _template(k, sz.get(k, {}), units, path) for k in kinds}
     return SizingSpec(str(damper), (float(win[0]), float(win[1])), s0, tuple(kinds),
                       templates, float(tol), int(its))
+
+
+# --- optimisation ----------------------------------------------------------------------
+OPTIMIZE_KEYS = ("controller", "objective", "variable", "constraint", "smooth", "sharpness",
+                 "cases", "records", "scale", "max_iterations", "tolerance", "check")
+"""The keys of the ``[optimize]`` table (see :mod:`reatool.optimize.problem`)."""
+VARIABLE_KEYS = ("path", "lower", "upper", "log", "start")
+"""The keys of an ``[[optimize.variable]]`` table."""
+QUANTITY_KEYS = ("quantity", "aggregate", "percentile", "from")
+"""The keys of an objective given as a table."""
+CONSTRAINT_KEYS = QUANTITY_KEYS + ("upper", "lower")
+"""The keys of an ``[[optimize.constraint]]`` table."""
+AGGREGATES = ("max", "mean", "percentile")
+"""How a quantity is aggregated over the cases."""
+
+
+@dataclasses.dataclass(frozen=True)
+class VariableSpec:
+    """An ``[[optimize.variable]]`` table (file units, as the sweep's values)."""
+
+    path: str
+    lower: float
+    upper: float
+    log: bool = False
+    start: float | None = None
+    key: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class QuantitySpec:
+    """The objective or a constraint as written; limits as given (converted to SI
+    against the plant by :func:`reatool.optimize.problem_from_study`)."""
+
+    quantity: str
+    aggregate: str = "max"
+    percentile: float = 84.0
+    start_time: float = 0.0
+    key: str = "optimize.objective"
+    upper: Any = None
+    lower: Any = None
+
+
+@dataclasses.dataclass(frozen=True)
+class CasesSpec:
+    """What the quantities are computed over: ``"study"``, ``"excitation"`` (``key``,
+    ``values``) or ``"suite"`` (``records``, ``scale``)."""
+
+    kind: str = "study"
+    key: str | None = None
+    values: tuple = ()
+    records: tuple[str, ...] | None = None
+    scale: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizeSection:
+    """The ``[optimize]`` table, read (see :mod:`reatool.optimize.problem`)."""
+
+    controller: str | None
+    variables: tuple[VariableSpec, ...]
+    objective: QuantitySpec
+    constraints: tuple[QuantitySpec, ...]
+    cases: CasesSpec
+    smooth: str = "pnorm"
+    sharpness: float | None = None
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    check_span: float = 0.02
+    check_points: int = 2
+
+
+def _finite(v: Any, file: Any, key: str) -> float:
+    if not _number(v):
+        raise _err(f"expected a finite number, got {v!r}", file, key)
+    return float(v)
+
+
+def _keys(table: dict, known: tuple, file: Any, key: str) -> None:
+    unknown = sorted(set(table) - set(known), key=str)
+    if unknown:
+        raise _err(unknown_key(unknown[0], known, f"known: {', '.join(known)}"), file,
+                   f"{key}.{unknown[0]}")
+
+
+def _variable(t: Any, file: Any, key: str) -> VariableSpec:
+    if not isinstance(t, dict):
+        raise _err("expected a table with path, lower, upper", file, key)
+    _keys(t, VARIABLE_KEYS, file, key)
+    for k in ("path", "lower", "upper"):
+        if k not in t:
+            raise _err("missing required key", file, f"{key}.{k}")
+    path = t["path"]
+    if not isinstance(path, str) or not path:
+        raise _err("expected a parameter path such as \"damper.tmd.stiffness\"", file,
+                   f"{key}.path")
+    lo = _finite(t["lower"], file, f"{key}.lower")
+    hi = _finite(t["upper"], file, f"{key}.upper")
+    if not lo < hi:
+        raise _err(f"the bounds are reversed or empty: lower = {lo:g} >= upper = {hi:g}",
+                   file, f"{key}.upper")
+    log = t.get("log", False)
+    if not isinstance(log, bool):
+        raise _err("expected true or false", file, f"{key}.log")
+    if log and lo <= 0:
+        raise _err(f"a log-scaled variable needs lower > 0, got {lo:g}", file, f"{key}.lower")
+    start = None
+    if "start" in t:
+        start = _finite(t["start"], file, f"{key}.start")
+        if not lo <= start <= hi:
+            raise _err(f"start {start:g} is outside [{lo:g}, {hi:g}]", file, f"{key}.start")
+    return VariableSpec(path, lo, hi, log, start, key)
+
+
+def _quantity(t: Any, file: Any, key: str, known: tuple) -> QuantitySpec:
+    if isinstance(t, str):
+        t = {"quantity": t}
+    if not isinstance(t, dict):
+        raise _err("expected a quantity name or a table with quantity = …", file, key)
+    _keys(t, known, file, key)
+    if "quantity" not in t:
+        raise _err("missing required key", file, f"{key}.quantity")
+    q = t["quantity"]
+    if not isinstance(q, str):
+        raise _err("expected a quantity name such as \"floor1.drift.rms\"", file,
+                   f"{key}.quantity")
+    agg = t.get("aggregate", "max")
+    if agg not in AGGREGATES:
+        raise _err(f"unknown aggregate {agg!r} (known: {', '.join(AGGREGATES)})", file,
+                   f"{key}.aggregate")
+    pct = _finite(t.get("percentile", 84.0), file, f"{key}.percentile")
+    if not 0 <= pct <= 100:
+        raise _err(f"expected a percentile in [0, 100], got {pct:g}", file, f"{key}.percentile")
+    t0 = t.get("from", 0.0)
+    if isinstance(t0, str):
+        t0 = quantity_to(t0, "s", what="time", file=file, key=f"{key}.from")
+    t0 = _finite(t0, file, f"{key}.from")
+    return QuantitySpec(q, agg, pct, t0, key, t.get("upper"), t.get("lower"))
+
+
+def _optimize_cases(raw: dict, file: Any) -> CasesSpec:
+    c = raw.get("cases")
+    records = raw.get("records")
+    scale = raw.get("scale", 1.0)
+    if c is None:
+        if records is not None:
+            raise _err("records need cases = \"suite\"", file, "optimize.records")
+        return CasesSpec()
+    if c == "suite":
+        if records is not None and (not isinstance(records, list) or not records
+                                    or not all(isinstance(r, str) for r in records)):
+            raise _err("expected a non-empty list of record names", file, "optimize.records")
+        sc = _finite(scale, file, "optimize.scale")
+        if not sc > 0:
+            raise _err(f"must be positive, got {sc:g}", file, "optimize.scale")
+        return CasesSpec("suite", records=None if records is None else tuple(records),
+                         scale=sc)
+    if not isinstance(c, dict):
+        raise _err("expected \"suite\" or a table { key = …, values = [...] }", file,
+                   "optimize.cases")
+    _keys(c, ("key", "values"), file, "optimize.cases")
+    k, vals = c.get("key"), c.get("values")
+    if not isinstance(k, str) or k == "kind":
+        raise _err("expected the name of a key of the [[excitation]] table", file,
+                   "optimize.cases.key")
+    if not isinstance(vals, list) or not vals:
+        raise _err("expected a non-empty list of values", file, "optimize.cases.values")
+    return CasesSpec("excitation", key=k, values=tuple(vals))
+
+
+def read_optimize(data: dict, file: str | None = None) -> OptimizeSection | None:
+    """The study's ``[optimize]`` table (None without one).
+
+    What it names elsewhere (the controller, the quantities, the variables' paths, the
+    suite) is checked by :func:`reatool.optimize.problem_from_study` and the problem's
+    set-up.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed study file.
+    file : str, optional
+        The study file (messages).
+
+    Returns
+    -------
+    OptimizeSection or None
+
+    Raises
+    ------
+    InputError
+        An unknown key, reversed bounds, a start outside its bounds, a bad aggregate,
+        percentile, smooth peak, sharpness, iteration count, tolerance, check or case list.
+    """
+    raw = data.get("optimize")
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise _err("expected a table ([optimize])", file, "optimize")
+    _keys(raw, OPTIMIZE_KEYS, file, "optimize")
+    name = raw.get("controller")
+    if name is not None and (not isinstance(name, str) or not name):
+        raise _err("expected a controller's name", file, "optimize.controller")
+    tabs = raw.get("variable")
+    if not isinstance(tabs, list) or not tabs:
+        raise _err("give at least one [[optimize.variable]] table", file, "optimize.variable")
+    variables = [_variable(t, file, f"optimize.variable[{i + 1}]") for i, t in enumerate(tabs)]
+    seen = set()
+    for v in variables:
+        if v.path in seen:
+            raise _err(f"variable {v.path!r} given twice", file, f"{v.key}.path")
+        seen.add(v.path)
+    if "objective" not in raw:
+        raise _err("missing required key", file, "optimize.objective")
+    objective = _quantity(raw["objective"], file, "optimize.objective", QUANTITY_KEYS)
+    ctabs = raw.get("constraint", [])
+    if not isinstance(ctabs, list):
+        raise _err("expected [[optimize.constraint]] tables", file, "optimize.constraint")
+    constraints = []
+    for i, t in enumerate(ctabs):
+        key = f"optimize.constraint[{i + 1}]"
+        con = _quantity(t, file, key, CONSTRAINT_KEYS)
+        if con.upper is None and con.lower is None:
+            raise _err("give upper or lower (or both)", file, key)
+        constraints.append(con)
+    smooth = raw.get("smooth", "pnorm")
+    if smooth not in SMOOTH_KINDS:
+        raise _err(f"unknown smooth peak {smooth!r} (known: {', '.join(SMOOTH_KINDS)})", file,
+                   "optimize.smooth")
+    sharp = raw.get("sharpness")
+    if sharp is not None:
+        sharp = _finite(sharp, file, "optimize.sharpness")
+        if not sharp > 0:
+            raise _err(f"must be positive, got {sharp:g}", file, "optimize.sharpness")
+    iters = raw.get("max_iterations", 100)
+    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
+        raise _err(f"expected a positive whole number, got {iters!r}", file,
+                   "optimize.max_iterations")
+    tol = _finite(raw.get("tolerance", 1e-6), file, "optimize.tolerance")
+    if not tol > 0:
+        raise _err(f"must be positive, got {tol:g}", file, "optimize.tolerance")
+    check = raw.get("check", {})
+    if not isinstance(check, dict):
+        raise _err("expected a table { span = 0.02, points = 2 }", file, "optimize.check")
+    _keys(check, ("span", "points"), file, "optimize.check")
+    span = _finite(check.get("span", 0.02), file, "optimize.check.span")
+    pts = check.get("points", 2)
+    if isinstance(pts, bool) or not isinstance(pts, int) or pts < 0:
+        raise _err(f"expected a whole number >= 0, got {pts!r}", file, "optimize.check.points")
+    if not 0 < span < 1:
+        raise _err(f"expected a relative span in (0, 1), got {span:g}", file,
+                   "optimize.check.span")
+    return OptimizeSection(name, tuple(variables), objective, tuple(constraints),
+                           _optimize_cases(raw, file), smooth, sharp, iters, tol, span, pts)

@@ -52,8 +52,8 @@ from reatool.simulate import ClosedLoop, ElectricalActuators, design
 from reatool.study.sections import SIZING_CASE_KEYS, SIZING_KEYS, SizingSpec, read_sizing
 from reatool.study.study import study_from_dict
 
-__all__ = ["SizingCase", "SizingSpec", "sizing_spec", "size_run", "size_store", "usable_energy",
-           "run_sizing", "write_report"]
+__all__ = ["SizingCase", "SizingSpec", "sizing_spec", "load_sizing", "size_run", "size_store",
+           "usable_energy", "run_sizing", "write_report"]
 
 
 
@@ -267,6 +267,27 @@ def size_run(study: Any, controller: Any, spec: SizingSpec, kind: str) -> dict:
                       max_iterations=spec.max_iterations)
 
 
+def load_sizing(path: str | Path) -> tuple[SizingSpec, list[SizingCase]]:
+    """Read a sizing study: its ``[sizing]`` table and each case loaded as a study.
+
+    Parameters
+    ----------
+    path : str or Path
+        The study file (a ``[sizing]`` table with ``[[sizing.case]]`` tables).
+
+    Returns
+    -------
+    (SizingSpec, list of SizingCase)
+
+    Raises
+    ------
+    InputError
+        A bad table, case or study, naming the file and the key.
+    """
+    _, _, cases = _read(Path(path))
+    return cases[0].study.sizing, cases
+
+
 def run_sizing(path: str | Path) -> dict:
     """Size the stores for every controller of a sizing study (see the module docstring).
 
@@ -277,9 +298,8 @@ def run_sizing(path: str | Path) -> dict:
         "usable_energy", "cases": {case: {...}}}]}`` (SI).
     """
     path = Path(path)
-    data, sz, cases = _read(path)
+    spec, cases = load_sizing(path)
     st0 = cases[0].study
-    spec = st0.sizing
     results = []
     for ci, ctl in enumerate(st0.controllers):
         for kind in spec.kinds:

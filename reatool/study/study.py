@@ -39,11 +39,10 @@ TOML; paths relative to the study file; bare numbers in the model's units::
 Tables that other commands run (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
 ``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``;
 ``[optimize]``) are read with the study into typed sections (``sweep``, ``sensitivity``,
-``sizing``, ``evaluation``, :mod:`reatool.study.sections`; ``[optimize]`` is read by
-:func:`reatool.optimize.problem_from_study`).  Any other unknown key, a missing model, a
-non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
-excitation or controller raises :class:`~reatool.errors.InputError` naming the study
-file and the key.
+``sizing``, ``evaluation``, ``optimize``, :mod:`reatool.study.sections`).  Any other
+unknown key, a missing model, a non-positive ``dt``, a sample time that is not a whole
+multiple of ``dt``, a bad excitation or controller raises
+:class:`~reatool.errors.InputError` naming the study file and the key.
 """
 
 from __future__ import annotations
@@ -66,10 +65,12 @@ from reatool.simulate.options import RunOptions
 from reatool.study.events import events_from_tables
 from reatool.study.sections import (
     EvaluationSection,
+    OptimizeSection,
     SensitivitySection,
     SizingSpec,
     SweepSection,
     read_evaluation,
+    read_optimize,
     read_sensitivity,
     read_sizing,
     read_sweep,
@@ -123,6 +124,8 @@ class Study:
         ``baseline``, ``tail``, ``suite``, ``criteria``.
     sizing : SizingSpec or None
         The ``[sizing]`` table.
+    optimize : OptimizeSection or None
+        The ``[optimize]`` table.
     hysteresis : bool
         Whether the model's Bouc–Wen tables are kept.
     electrical_given : bool
@@ -153,6 +156,7 @@ class Study:
     sensitivity: SensitivitySection | None = None
     evaluation: EvaluationSection = field(default_factory=EvaluationSection)
     sizing: SizingSpec | None = None
+    optimize: OptimizeSection | None = None
     hysteresis: bool = True
     electrical_given: bool = False
     warnings: list[str] = field(default_factory=list)
@@ -400,6 +404,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                  excitation_tables=[dict(t) for t in data.get("excitation", [])],
                  sweep=read_sweep(data, file), sensitivity=read_sensitivity(data, file),
                  evaluation=read_evaluation(data, model.units, file), sizing=sizing,
+                 optimize=read_optimize(data, file),
                  hysteresis=data.get("hysteresis", True),
                  electrical_given=data.get("electrical") is not None,
                  warnings=list(model.warnings) + _warnings(file, options, excitations))
