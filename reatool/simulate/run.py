@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 from reatool.control.base import Controller
 from reatool.errors import InputError
+from reatool.model.table import Table
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
@@ -17,11 +19,12 @@ from reatool.simulate.options import RunOptions
 from reatool.simulate.result import Result
 from reatool.units import UnitSystem, to_si
 
-__all__ = ["simulate", "run_options", "excitation_list"]
+__all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list"]
 
 _SI = UnitSystem()
-_KINDS = {"duration": "time", "dt": "time", "sample_time": "time", "delay": "time",
-          "power_limit": "power"}
+RUN_OPTION_KEYS = ("duration", "dt", "sample_time", "delay", "method", "substeps",
+                   "power_limit")
+"""The run options a study file gives at its top level (and ``run_options`` takes)."""
 
 
 def excitation_list(excitations: Any) -> list:
@@ -33,37 +36,88 @@ def excitation_list(excitations: Any) -> list:
     return list(excitations)
 
 
+def read_run_options(t: Table) -> RunOptions:
+    """The run options of a table: a study file's top level, or keywords.
+
+    The one reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units).
+
+    Parameters
+    ----------
+    t : Table
+        The table (its other keys are left to the caller).
+
+    Returns
+    -------
+    RunOptions
+
+    Raises
+    ------
+    InputError
+        A missing duration or dt, a non-positive time, a negative delay, an unknown
+        method, substeps not a positive whole number, a sample time or delay that is not
+        a whole multiple of dt; located at the table's file and key.
+    """
+    duration = t.quantity("duration", "time", positive=True)
+    dt = t.quantity("dt", "time", positive=True)
+    ts = t.quantity("sample_time", "time", None, positive=True)
+    delay = t.quantity("delay", "time", 0.0, nonnegative=True)
+    method = t.string("method", "auto", ("auto", "exact", "rk4"))
+    # a limit on |force × stroke velocity| of every damper, applied by the engine to
+    # every controller's command at each sample
+    power_limit = t.quantity("power_limit", "power", None, positive=True)
+    substeps = t.raw("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise t.error("substeps", f"expected a positive whole number, got {substeps!r}")
+    try:
+        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
+                          method=method, substeps=substeps, power_limit=power_limit)
+    except InputError as exc:
+        raise exc.located(t.file) from None
+
+
 def run_options(plant=None, **keys: Any) -> RunOptions:
     """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
 
     Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
-    inputs are torques (``"2 kN*m"``).
+    inputs are torques (``"2 kN*m"``).  Read as a study file's options are
+    (:func:`read_run_options`).
+
+    Parameters
+    ----------
+    plant : Plant, optional
+        Tells whether ``force_limit`` is a torque.
+    **keys
+        ``duration``, ``dt``, ``sample_time``, ``delay``, ``method``, ``substeps``,
+        ``power_limit``, ``force_limit``, ``energy`` (None: not given).
+
+    Returns
+    -------
+    RunOptions
 
     Examples
     --------
     >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
     10
     """
-    out: dict[str, Any] = {}
-    for k, v in keys.items():
-        if v is None:
-            continue
-        if k in _KINDS:
-            out[k] = to_si(v, _KINDS[k], _SI, key=k)
-        elif k == "force_limit":
-            kind = "force"
-            if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
-                kind = "torque"
-            out[k] = to_si(v, kind, _SI, key=k)
-        elif k in ("method", "substeps", "energy"):
-            out[k] = v
-        else:
+    given = {k: v for k, v in keys.items() if v is not None}
+    for k in given:
+        if k not in RUN_OPTION_KEYS and k not in ("force_limit", "energy"):
             raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
                              "force_limit, power_limit, method, substeps, energy)", key=k)
     for k in ("duration", "dt"):
-        if k not in out:
+        if k not in given:
             raise InputError("missing run option (give options= or duration and dt)", key=k)
-    return RunOptions(**out)
+    opts = read_run_options(Table({k: v for k, v in given.items() if k in RUN_OPTION_KEYS},
+                                  None, "", _SI))
+    extra: dict[str, Any] = {}
+    if "force_limit" in given:
+        kind = "force"
+        if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
+            kind = "torque"
+        extra["force_limit"] = to_si(given["force_limit"], kind, _SI, key="force_limit")
+    if "energy" in given:
+        extra["energy"] = given["energy"]
+    return replace(opts, **extra) if extra else opts
 
 
 def simulate(plant, controller: Controller, excitations: Any,

@@ -62,6 +62,7 @@ from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.options import RunOptions
+from reatool.simulate.run import read_run_options
 from reatool.study.events import events_from_tables
 from reatool.study.sections import (
     EvaluationSection,
@@ -211,10 +212,6 @@ def load_study(path: str | Path) -> Study:
     return study_from_dict(read_toml(p), p)
 
 
-def _located(exc: InputError, file: Any) -> InputError:
-    return exc.located(file)
-
-
 def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
     value = top.raw("model")
     if not isinstance(value, str) or not value.strip():
@@ -245,22 +242,7 @@ def _display_units(top: Table, model: Model) -> UnitSystem:
 
 
 def _options(top: Table) -> RunOptions:
-    duration = top.quantity("duration", "time", positive=True)
-    dt = top.quantity("dt", "time", positive=True)
-    ts = top.quantity("sample_time", "time", None, positive=True)
-    delay = top.quantity("delay", "time", 0.0, nonnegative=True)
-    method = top.string("method", "auto", ("auto", "exact", "rk4"))
-    # a limit on |force × stroke velocity| of every damper, applied by the engine to
-    # every controller's command at each sample
-    power_limit = top.quantity("power_limit", "power", None, positive=True)
-    substeps = top.raw("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise top.error("substeps", f"expected a positive whole number, got {substeps!r}")
-    try:
-        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
-                          method=method, substeps=substeps, power_limit=power_limit)
-    except InputError as exc:
-        raise _located(exc, top.file) from None
+    return read_run_options(top)
 
 
 def _excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
