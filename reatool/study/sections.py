@@ -6,9 +6,12 @@ or ``size-storage`` runs is found by ``reatool check STUDY`` and by every comman
 reads the study, one line naming the key (a typo with the key it is nearest to).  The
 sections are frozen dataclasses; the commands take them from :class:`Study
 <reatool.study.Study>` (``study.sweep``, ``study.evaluation``, ``study.sensitivity``,
-``study.sizing``) instead of reading the parsed file again.  One reader per section,
-one naming style: ``read_<section>(data, …, file) -> Section`` (None where the file has
-no such section).
+``study.sizing``, ``study.optimize``) instead of reading the parsed file again.  One
+reader per section, one naming style: ``read_<section>(data, …, file) -> Section``
+(None where the file has no such section); the sections a run needs are read the same
+way (:func:`reatool.simulate.run.read_run_options`, and in :mod:`reatool.study.study`
+``read_excitations``, ``read_controllers``, ``read_reference``, ``read_electrical``,
+``read_events``).
 
 What a section names in the rest of the study or its model (a parameter path, a
 controller, a criterion of a suite) is checked by the command's own set-up

@@ -78,7 +78,9 @@ from reatool.study.sections import (
 )
 from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
-__all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale"]
+__all__ = ["Study", "load_study", "study_from_dict", "OTHER_TOOLS_KEYS", "display_scale",
+           "read_excitations", "read_controllers", "read_reference", "read_electrical",
+           "read_events"]
 
 OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sweep_max_points", "sensitivity",
                               "sizing", "baseline", "tail", "suite", "criteria", "optimize"}
@@ -241,11 +243,24 @@ def _display_units(top: Table, model: Model) -> UnitSystem:
     return units if acc is None else replace(units, acceleration=acc.strip())
 
 
-def _options(top: Table) -> RunOptions:
-    return read_run_options(top)
+def read_excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
+    """The ``[[excitation]]`` tables of a study, read against its plant.
 
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    duration : float
+        The run's length [s] (synthetic records' default).
+    base_dir : Path
+        Directory of relative record paths.
 
-def _excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
+    Returns
+    -------
+    list
+        Wind and ground-motion objects, in file order.
+    """
     out = []
     n_levels = len(plant.loaded_levels)
     for t in top.subs("excitation", required=True):
@@ -292,8 +307,25 @@ def display_scale(kind: str, units: UnitSystem) -> tuple[float, str]:
     return units.scale(kind), units.label(kind)
 
 
-def _reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
-               ) -> tuple[dict[str, dict[str, float]], str | None]:
+def read_reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
+                   ) -> tuple[dict[str, dict[str, float]], str | None]:
+    """The ``[reference]`` table: published values by controller and metric.
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    names : list of str
+        The study's controllers.
+    units : UnitSystem
+        The display units (bare numbers).
+
+    Returns
+    -------
+    (dict, str or None)
+        ``{controller: {metric: value (SI)}}`` and the ``source``.
+    """
     t = top.sub("reference", None)
     if t is None:
         return {}, None
@@ -347,7 +379,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     model, _ = _model(top, base_dir)
     top.units = model.units
     plant = build_plant(model)
-    options = _options(top)
+    options = read_run_options(top)
     nonlinear = top.boolean("nonlinear", True)
     lossy = [d.name for d in model.dampers if d.actuator is not None and d.actuator.lossy]
     if lossy and not nonlinear:
@@ -357,22 +389,11 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                         'actuator screw_model = "seed-ratio" (the dissertation\'s lossless '
                         'reading)')
     display = _display_units(top, model)
-    excitations = _excitations(top, plant, options.duration, base_dir)
-    controllers, tables, seen = [], [], {}
-    cts = top.subs("controller", required=True)
-    siblings = [ct.data for ct in cts]  # where one controller names another
-    for ct in cts:
-        c = make_controller(ct.data, plant, file=file, key=ct.path, options=options,
-                            base_dir=base_dir, siblings=siblings)
-        if c.name in seen:
-            raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
-                             file, f"{ct.path}.name")
-        seen[c.name] = ct.path
-        controllers.append(c)
-        tables.append(dict(ct.data))
-    reference, source = _reference(top, plant, [c.name for c in controllers], display)
-    electrical = _electrical(top, model)
-    events = events_from_tables(top.subs("event"), plant)
+    excitations = read_excitations(top, plant, options.duration, base_dir)
+    controllers, tables = read_controllers(top, plant, options, base_dir)
+    reference, source = read_reference(top, plant, [c.name for c in controllers], display)
+    electrical = read_electrical(top, model)
+    events = read_events(top, plant)
     for k in OTHER_TOOLS_KEYS:
         top.raw(k, None)
     top.finish()
@@ -392,9 +413,71 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                  warnings=list(model.warnings) + _warnings(file, options, excitations))
 
 
-def _electrical(top: Table, model: Model) -> Any:
-    """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`)."""
+def read_controllers(top: Table, plant: Plant, options: RunOptions, base_dir: Path
+                     ) -> tuple[list[Controller], list[dict]]:
+    """The ``[[controller]]`` tables of a study (undesigned controllers).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    options : RunOptions
+    base_dir : Path
+        Directory of relative paths.
+
+    Returns
+    -------
+    (list of Controller, list of dict)
+        The controllers in file order and their raw tables.
+    """
+    controllers, tables, seen = [], [], {}
+    cts = top.subs("controller", required=True)
+    siblings = [ct.data for ct in cts]  # where one controller names another
+    for ct in cts:
+        c = make_controller(ct.data, plant, file=top.file, key=ct.path, options=options,
+                            base_dir=base_dir, siblings=siblings)
+        if c.name in seen:
+            raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
+                             top.file, f"{ct.path}.name")
+        seen[c.name] = ct.path
+        controllers.append(c)
+        tables.append(dict(ct.data))
+    return controllers, tables
+
+
+def read_electrical(top: Table, model: Model) -> Any:
+    """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    model : Model
+
+    Returns
+    -------
+    ElectricalSettings
+        Fidelity ``"ideal"`` when the table is absent.
+    """
     return electrical_settings(top.raw("electrical", None), model, top.file)
+
+
+def read_events(top: Table, plant: Plant) -> list:
+    """The ``[[event]]`` tables (see :mod:`reatool.study.events`).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+
+    Returns
+    -------
+    list
+        :class:`~reatool.simulate.events.Event` and fault objects, in file order.
+    """
+    return events_from_tables(top.subs("event"), plant)
 
 
 # --- warnings: legitimate settings that are almost certainly mistakes --------------------
