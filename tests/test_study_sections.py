@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import time
 from pathlib import Path
 
@@ -14,7 +15,8 @@ from toml_fuzz import to_toml
 
 from reatool.cli import main
 from reatool.errors import InputError
-from reatool.model import model_from_dict
+from reatool.model import load_model, model_from_dict
+from reatool.model.table import read_toml
 from reatool.optimize import problem_from_study
 from reatool.study import load_study, study_from_dict
 from reatool.study.sections import read_sizing
@@ -265,3 +267,28 @@ def test_check_a_study_finds_what_only_its_commands_read(tmp_path, capsys, over,
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
     assert f"{p}: {key}: " in err and reason in err, err
+
+
+# --- files that are not regular files, byte-order marks ---------------------------------
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    p = tmp_path / "m.toml"
+    p.write_text("\ufeff" + 'units = { length = "m", force = "N", time = "s" }\n'
+                 "[[story]]\nmass = 1000.0\nstiffness = 4.0e5\n", encoding="utf-8")
+    assert load_model(p).stories[0].mass == 1000.0
+
+
+def test_a_device_as_the_model_is_refused_at_once(tmp_path):
+    d = base(model="/dev/zero")
+    with pytest.raises(InputError) as info:
+        load(d, tmp_path)
+    assert info.value.key == "model" and "not a regular file" in info.value.reason
+    with pytest.raises(InputError, match="not a regular file"):
+        read_toml("/dev/zero")
+
+
+def test_a_fifo_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "m.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        read_toml(fifo)

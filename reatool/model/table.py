@@ -56,10 +56,27 @@ def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_
 def read_toml(path: str | Path) -> dict:
     """Read a TOML file, turning I/O and syntax errors into one-line InputErrors.
 
-    Also refused with one line: a directory, a file that is not UTF-8, nesting deeper
-    than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
+    Also refused with one line: a directory, what is not a regular file (a FIFO or a
+    device such as ``/dev/zero``, which would block or never end), a file that is not
+    UTF-8, nesting deeper than :data:`MAX_DEPTH`, integers too long for Python to read
+    (over 4300 digits).  A UTF-8 byte-order mark at the start is accepted.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        The parsed file.
     """
     p = Path(path)
+    try:
+        special = p.exists() and not p.is_file() and not p.is_dir()
+    except (OSError, ValueError):  # read_text below says why
+        special = False
+    if special:
+        raise InputError("is not a regular file (a FIFO or a device?)", p)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -73,6 +90,8 @@ def read_toml(path: str | Path) -> dict:
                          f"{exc.start})", p) from None
     except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
         raise InputError(f"cannot read the file ({exc})", p) from None
+    if text.startswith("\ufeff"):  # a byte-order mark some editors write
+        text = text[1:]
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

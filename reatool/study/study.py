@@ -226,6 +226,8 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
         mp = base_dir / mp
     if mp.is_dir():
         raise top.error("model", f"{mp} is a directory, not a model file")
+    if mp.exists() and not mp.is_file():
+        raise top.error("model", f"{mp} is not a regular file (a FIFO or a device?)")
     if not mp.is_file():
         raise top.error("model", f"model file {mp} not found")
     model = model_from_dict(read_toml(mp), source=str(mp))
