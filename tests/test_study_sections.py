@@ -292,3 +292,15 @@ def test_a_fifo_is_refused_without_blocking(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(InputError, match="not a regular file"):
         read_toml(fifo)
+
+
+def test_an_unknown_sweep_or_event_path_names_the_nearest(tmp_path):
+    p = _sweep_study(tmp_path, '[[sweep]]\npath = "damper.tmd.stifness"\nvalues = [1.0]\n')
+    with pytest.raises(InputError) as info:
+        prepare_sweep(p)
+    assert "(did you mean damper.tmd.stiffness?; valid: " in info.value.reason
+    d = base(event=[{"time": 1.0, "path": "damper.tmd.stifness", "factor": 0.5}])
+    with pytest.raises(InputError) as info:
+        load(d, tmp_path)
+    assert info.value.key == "event[1].path"
+    assert "(did you mean damper.tmd.stiffness?)" in info.value.reason

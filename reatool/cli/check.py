@@ -20,7 +20,7 @@ import numpy as np
 from reatool.analysis.sensitivity import metric_outputs
 from reatool.control.tmd import detuning_warnings
 from reatool.dynamics import build_plant, linearize, modal_analysis
-from reatool.errors import InputError
+from reatool.errors import InputError, nearest
 from reatool.evaluation import prepare_evaluation
 from reatool.model import load_model
 from reatool.model.table import read_toml
@@ -78,7 +78,9 @@ def _check_sensitivity(study: Study) -> list[dict]:
                                      f"{head[1] if len(head) > 1 else ''!r} (the study has "
                                      f"{', '.join(names)})", study.path, key)
             elif p not in model_paths:
-                raise InputError(f"unknown parameter {p!r}; valid: "
+                near = nearest(p, model_paths)
+                hint = "" if near is None else f" (did you mean {near}?)"
+                raise InputError(f"unknown parameter {p!r}{hint}; valid: "
                                  f"{', '.join(model_paths)}", study.path, key)
         for i, m in enumerate(t.metric or ()):
             key = f"{t.key}.metric" if len(t.metric) == 1 else f"{t.key}.metric[{i + 1}]"

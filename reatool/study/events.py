@@ -24,7 +24,7 @@ building before the first event (see :mod:`reatool.simulate.events` and
 
 from __future__ import annotations
 
-from reatool.errors import InputError
+from reatool.errors import InputError, nearest
 from reatool.model.table import Table
 from reatool.simulate.events import Event
 from reatool.simulate.faults import ActuatorFault, SensorFault
@@ -86,7 +86,9 @@ def events_from_tables(tables: list[Table], plant) -> list:
             continue
         path = t.string("path")
         if path not in paths:
-            raise t.error("path", f"unknown model parameter {path!r}; known: "
+            near = nearest(path, paths)
+            hint = "" if near is None else f" (did you mean {near}?)"
+            raise t.error("path", f"unknown model parameter {path!r}{hint}; known: "
                           f"{', '.join(paths)}")
         if t.has("factor") == t.has("value"):
             raise t.error(None, "give either factor or value")

@@ -27,7 +27,7 @@ import copy
 from dataclasses import dataclass
 from typing import Any
 
-from reatool.errors import InputError
+from reatool.errors import InputError, nearest
 
 __all__ = ["RUN_OPTIONS", "ParamPath", "resolve_path", "valid_paths", "apply_values"]
 
@@ -192,8 +192,10 @@ def resolve_path(path: str, study_raw: dict, model_raw: dict, state_names: list[
     """
     def unknown(why: str = "") -> InputError:
         valid = valid_paths(study_raw, model_raw, state_names, input_names)
-        return InputError(f"unknown parameter path {path!r}{why} (valid: {', '.join(valid)})",
-                          file, key)
+        near = nearest(path, valid)
+        hint = "" if near is None else f"did you mean {near}?; "
+        return InputError(f"unknown parameter path {path!r}{why} ({hint}valid: "
+                          f"{', '.join(valid)})", file, key)
 
     if not isinstance(path, str) or not path:
         raise InputError("expected a parameter path (a string)", file, key)
