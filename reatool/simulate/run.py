@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 from typing import Any
 
-from reatool.control.base import Controller
+import numpy as np
+
+from reatool.control.base import Controller, plant_and_controller
+from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.model.table import Table
 from reatool.simulate.actuator import Actuator
@@ -15,31 +17,59 @@ from reatool.simulate.design import design
 from reatool.simulate.electrical import ElectricalActuators
 from reatool.simulate.events import Event, run_with_events
 from reatool.simulate.memory import require_run_memory
-from reatool.simulate.options import RunOptions
+from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
-from reatool.units import UnitSystem, to_si
 
-__all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list"]
+__all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
+           "vector"]
 
-_SI = UnitSystem()
 RUN_OPTION_KEYS = ("duration", "dt", "sample_time", "delay", "method", "substeps",
                    "power_limit")
-"""The run options a study file gives at its top level (and ``run_options`` takes)."""
+"""The run options a study file gives at its top level."""
 
 
-def excitation_list(excitations: Any) -> list:
-    """One excitation object (wind, ground record) or a sequence of them, as a list."""
-    if excitations is None:
-        return []
-    if hasattr(excitations, "force") or hasattr(excitations, "at"):
-        return [excitations]
-    return list(excitations)
+def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
+    """A run's vector argument (``p``, ``x0``) as n finite floats, or None when not given.
+
+    Parameters
+    ----------
+    value : array-like or None
+        What the caller gave.
+    n : int
+        The length it must have.
+    key : str
+        The argument's name, for the message.
+    what : str
+        What its entries are, for the message.
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Not numbers, the wrong length, or not finite.
+    """
+    if value is None:
+        return None
+    try:
+        v = np.asarray(value, float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"expected {n} numbers ({what}), got {type(value).__name__}",
+                         key=key) from None
+    if v.size != n:
+        raise InputError(f"expected {n} numbers ({what}), got {v.size}", key=key)
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"entry {int(np.flatnonzero(~np.isfinite(v))[0])} is not finite",
+                         key=key)
+    return v
 
 
 def read_run_options(t: Table) -> RunOptions:
-    """The run options of a table: a study file's top level, or keywords.
+    """The run options of a table: a study file's top level.
 
-    The one reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units).
+    The reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units).
 
     Parameters
     ----------
@@ -75,52 +105,16 @@ def read_run_options(t: Table) -> RunOptions:
         raise exc.located(t.file) from None
 
 
-def run_options(plant=None, **keys: Any) -> RunOptions:
-    """:class:`RunOptions` from keywords, quantity strings accepted (``"100 s"``).
-
-    Bare numbers are SI.  ``force_limit`` is a force, or a torque where the plant's
-    inputs are torques (``"2 kN*m"``).  Read as a study file's options are
-    (:func:`read_run_options`).
-
-    Parameters
-    ----------
-    plant : Plant, optional
-        Tells whether ``force_limit`` is a torque.
-    **keys
-        ``duration``, ``dt``, ``sample_time``, ``delay``, ``method``, ``substeps``,
-        ``power_limit``, ``force_limit``, ``energy`` (None: not given).
-
-    Returns
-    -------
-    RunOptions
-
-    Examples
-    --------
-    >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
-    10
-    """
-    given = {k: v for k, v in keys.items() if v is not None}
-    for k in given:
-        if k not in RUN_OPTION_KEYS and k not in ("force_limit", "energy"):
-            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
-                             "force_limit, power_limit, method, substeps, energy)", key=k)
-    for k in ("duration", "dt"):
-        if k not in given:
-            raise InputError("missing run option (give options= or duration and dt)", key=k)
-    opts = read_run_options(Table({k: v for k, v in given.items() if k in RUN_OPTION_KEYS},
-                                  None, "", _SI))
-    extra: dict[str, Any] = {}
-    if "force_limit" in given:
-        kind = "force"
-        if plant is not None and all(n.endswith(".torque") for n in plant.input_names):
-            kind = "torque"
-        extra["force_limit"] = to_si(given["force_limit"], kind, _SI, key="force_limit")
-    if "energy" in given:
-        extra["energy"] = given["energy"]
-    return replace(opts, **extra) if extra else opts
+def excitation_list(excitations: Any) -> list:
+    """One excitation object (wind, ground record) or a sequence of them, as a list."""
+    if excitations is None:
+        return []
+    if hasattr(excitations, "force") or hasattr(excitations, "at"):
+        return [excitations]
+    return list(excitations)
 
 
-def simulate(plant, controller: Controller, excitations: Any,
+def simulate(plant: Plant, controller: Controller, excitations: Any,
              options: RunOptions | None = None, *, nonlinear: bool = True,
              path: str = "auto", compile: bool = False, p=None, x0=None,
              electrical: Mapping | None = None, actuator: Actuator | None = None,
@@ -180,11 +174,19 @@ def simulate(plant, controller: Controller, excitations: Any,
     >>> round(float(abs(res.output("floor1.disp")).max()) / 0.0254, 4)   # in
     0.9149
     """
+    plant, controller = plant_and_controller(plant, controller, "simulate")
+    if excitations is None:
+        raise InputError("no excitation given: pass a Wind, a ground record or a list of "
+                         "them ([] for a free vibration from x0)", key="excitations")
     if options is None:
         options = run_options(plant, **run_keys)
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    p = vector(p, len(plant.p0), "p", "the plant's parameters (plant.param_names)")
+    x0 = vector(x0, plant.n_x, "x0", "the plant's states (plant.state_names)")
+    if isinstance(events, Event):
+        events = [events]
     excitations = excitation_list(excitations)
     if electrical is not None:
         if actuator is not None:
@@ -192,7 +194,7 @@ def simulate(plant, controller: Controller, excitations: Any,
         actuator = ElectricalActuators(plant, electrical, options.dt)
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
                        symbolic=controller.symbolic and path != "stepping")
-    design(controller, plant, options, excitations, nonlinear=nonlinear, p=p)
+    design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
     if events:
         return run_with_events(plant, controller, excitations, options, events,
                                nonlinear=nonlinear, path=path, compile=compile, p=p, x0=x0,
