@@ -353,4 +353,80 @@ STUDY_FILE: tuple[KeyTable, ...] = (
              )),
 )
 """Every table of a study file, in the order of a file."""
-STUDY_FILE = (*STUDY_FILE, *_sizing_tables())
+
+_SECTION_TABLES = (
+    KeyTable("sweep", "[[sweep]]", "A swept parameter of ``reatool sweep`` "
+             "(:doc:`../howto/sweeps`): a path and one of values, linspace, logspace.", (
+                 _k("path", "string", REQUIRED, "A parameter path (``controller.LQ.R``, "
+                    "``damper.tmd.mass`` …)."),
+                 _k("values", "list", None, "The values (numbers in the model's units, or "
+                    "strings with a unit)."),
+                 _k("linspace", "list", None, "``[a, b, n]``: numpy.linspace(a, b, n)."),
+                 _k("logspace", "list", None, "``[a, b, n]``: numpy.logspace(a, b, n)."),
+             )),
+    KeyTable("sensitivity", "[[sensitivity]]", "Derivatives of ``reatool sensitivity`` "
+             "(:doc:`../howto/sensitivities`).", (
+                 _k("wrt", "value", None, "Parameter paths (a string or a list)."),
+                 _k("metric", "value", None, "Metric names (a string or a list)."),
+                 _k("smooth", "string", "pnorm", "The smooth peak.", ("pnorm", "lse")),
+                 _k("sharpness", "number", None, "Its sharpness (default the form's)."),
+             )),
+    KeyTable("optimize", "[optimize]", "The design problem of ``reatool optimize`` "
+             "(:doc:`../howto/optimize`).", (
+                 _k("controller", "string", Computed("the study's only controller"),
+                    "Whose runs are optimised."),
+                 _k("objective", "value", REQUIRED, "A quantity name, or a table "
+                    "{ quantity, aggregate, percentile, from }."),
+                 _k("variable", "array of tables", REQUIRED, "The design variables, see "
+                    "``[[optimize.variable]]``."),
+                 _k("constraint", "array of tables", None, "Limits on quantities, see "
+                    "``[[optimize.constraint]]``."),
+                 _k("smooth", "string", "pnorm", "Surrogate of peaks while optimising."),
+                 _k("sharpness", "number", None, "Its sharpness (default the form's)."),
+                 _k("cases", "value", None, "``\"suite\"`` or { key, values }: what the "
+                    "quantities are computed over (default the study's excitations)."),
+                 _k("records", "list", None, "With cases = \"suite\": a subset by name."),
+                 _k("scale", "number", 1.0, "With cases = \"suite\": the intensity "
+                    "factor."),
+                 _k("max_iterations", "integer", 100, "IPOPT's iteration limit."),
+                 _k("tolerance", "number", 1e-6, "IPOPT's tol (scaled problem)."),
+                 _k("check", "table", None, "The local sweep around the optimum "
+                    "{ span = 0.02, points = 2 }."),
+             )),
+    KeyTable("optimize.variable", "[[optimize.variable]]", "A design variable (file "
+             "units, as a sweep's values).", (
+                 _k("path", "string", REQUIRED, "A parameter path, as in sweeps."),
+                 _k("lower", "number", REQUIRED, "Lower bound."),
+                 _k("upper", "number", REQUIRED, "Upper bound."),
+                 _k("log", "boolean", False, "Optimise log(value)."),
+                 _k("start", "number", Computed("the study's value"), "Starting value."),
+             )),
+    KeyTable("optimize.constraint", "[[optimize.constraint]]", "A limit on a quantity "
+             "aggregated over the cases.", (
+                 _k("quantity", "string", REQUIRED, "The quantity (``tmd.stroke.peak``)."),
+                 _k("aggregate", "string", "max", "Over the cases.",
+                    ("max", "mean", "percentile")),
+                 _k("percentile", "number", 84.0, "With aggregate = \"percentile\"."),
+                 _k("from", "time", 0.0, "Samples before this time are left out."),
+                 _k("upper", "value", None, "Upper limit (a quantity string, or SI)."),
+                 _k("lower", "value", None, "Lower limit (a quantity string, or SI)."),
+             )),
+    KeyTable("sizing", "[sizing]", "Storage sizing of ``reatool size-storage`` and "
+             "``reatool evaluate``.", (
+                 _k("damper", "string", Computed("the one actuator with a machine"),
+                    "The damper whose store is sized."),
+                 _k("soc_window", "list", [0.1, 0.9], "The state of charge must stay "
+                    "inside."),
+                 _k("initial_soc", "value", 0.5, "A number, or \"optimal\"."),
+                 _k("kinds", "list", ["battery", "supercapacitor"], "The stores sized."),
+                 _k("battery", "table", None, "The battery without its capacity."),
+                 _k("supercapacitor", "table", None, "The supercapacitor without its "
+                    "capacitance."),
+                 _k("case", "array of tables", None, "Runs of a sizing study, each "
+                    "{ name, duration, excitation } replacing the study's excitations."),
+                 _k("tolerance", "number", 0.005, "Relative tolerance of the size."),
+                 _k("max_iterations", "integer", 30, "Fixed-point iterations."),
+             )),
+)
+
+STUDY_FILE = (*STUDY_FILE, *_SECTION_TABLES, *_sizing_tables())

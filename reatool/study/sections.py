@@ -49,6 +49,9 @@ from reatool.analysis.criteria import check_criteria
 from reatool.analysis.smooth import SMOOTH_KINDS
 from reatool.electrical.storage import Store, store_from_table
 from reatool.errors import InputError, unknown_key
+from reatool.model.keys import Computed, key_table
+from reatool.model.table import Table
+from reatool.study.keys import STUDY_FILE
 from reatool.units import UnitSystem, parse_quantity, quantity_to, to_si
 
 __all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_sweep",
@@ -61,8 +64,26 @@ __all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_
 MAX_SWEEP_POINTS = 100_000
 """The largest sweep accepted without ``sweep_max_points`` (points, every controller's)."""
 
-SWEEP_KEYS = ("path", "values", "linspace", "logspace")
-"""The keys of a ``[[sweep]]`` table."""
+
+
+def _names(path: str) -> tuple[str, ...]:
+    return tuple(k.name for k in key_table(STUDY_FILE, path).keys)
+
+
+def _declared(table: dict, path: str, file: Any, key: str) -> None:
+    """Look every declared key of a checked table up through :class:`Table` with its
+    declared default: the declarations (:mod:`reatool.study.keys`) are the keys the
+    readers accept, and the file reference's contract test sees them read."""
+    t = Table(table, file, key, UnitSystem())
+    for k in key_table(STUDY_FILE, path).keys:
+        if k.required:
+            t.raw(k.name)
+        else:
+            t.raw(k.name, None if isinstance(k.default, Computed) else k.default)
+
+
+SWEEP_KEYS = _names("sweep")
+"""The keys of a ``[[sweep]]`` table (declared in :mod:`reatool.study.keys`)."""
 
 
 def _err(reason: str, file: Any, key: str | None) -> InputError:
@@ -214,6 +235,7 @@ def sweep_axes(study_raw: dict, file: str | None = None) -> list[SweepAxis]:
             raise _err(f"path {path!r} is swept twice", file, f"{key}.path")
         seen.add(path)
         axes.append(SweepAxis(path, values, key))
+        _declared(t, "sweep", file, key)
     return axes
 
 
@@ -373,8 +395,8 @@ def read_evaluation(data: dict, units: UnitSystem, file: str | None = None
 
 
 # --- sensitivities ---------------------------------------------------------------------
-SENSITIVITY_KEYS = ("wrt", "metric", "smooth", "sharpness")
-"""The keys of a ``[sensitivity]`` table."""
+SENSITIVITY_KEYS = _names("sensitivity")
+"""The keys of a ``[sensitivity]`` table (declared in :mod:`reatool.study.keys`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -457,6 +479,7 @@ def read_sensitivity(data: dict, file: str | None = None) -> SensitivitySection 
         sharp = table.get("sharpness")
         if sharp is not None and (not _number(sharp) or not sharp > 0):
             raise _err("expected a positive number", file, f"{key}.sharpness")
+        _declared(table, "sensitivity", file, key)
         tables.append(SensitivityTable(key, _strings(table, "wrt", file, key),
                                        _strings(table, "metric", file, key), smooth,
                                        None if sharp is None else float(sharp)))
@@ -464,8 +487,7 @@ def read_sensitivity(data: dict, file: str | None = None) -> SensitivitySection 
 
 
 # --- storage sizing --------------------------------------------------------------------
-SIZING_KEYS = ("damper", "soc_window", "initial_soc", "kinds", "battery", "supercapacitor",
-               "case", "tolerance", "max_iterations")
+SIZING_KEYS = _names("sizing")
 """The keys of a ``[sizing]`` table (see :mod:`reatool.study.sizing`)."""
 SIZING_CASE_KEYS = ("name", "duration", "excitation")
 """The keys of a ``[[sizing.case]]`` table."""
@@ -598,20 +620,20 @@ def read_sizing(sz: Any, electrical: Any, units: UnitSystem, file: Any = None
         raise _err(f"expected a positive whole number, got {its!r}", path,
                    "sizing.max_iterations")
     templates = {k: _template(k, sz.get(k, {}), units, path) for k in kinds}
+    _declared(sz, "sizing", path, "sizing")
     return SizingSpec(str(damper), (float(win[0]), float(win[1])), s0, tuple(kinds),
                       templates, float(tol), int(its))
 
 
 # --- optimisation ----------------------------------------------------------------------
-OPTIMIZE_KEYS = ("controller", "objective", "variable", "constraint", "smooth", "sharpness",
-                 "cases", "records", "scale", "max_iterations", "tolerance", "check")
+OPTIMIZE_KEYS = _names("optimize")
 """The keys of the ``[optimize]`` table (see :mod:`reatool.optimize.problem`)."""
-VARIABLE_KEYS = ("path", "lower", "upper", "log", "start")
+VARIABLE_KEYS = _names("optimize.variable")
 """The keys of an ``[[optimize.variable]]`` table."""
-QUANTITY_KEYS = ("quantity", "aggregate", "percentile", "from")
-"""The keys of an objective given as a table."""
-CONSTRAINT_KEYS = QUANTITY_KEYS + ("upper", "lower")
+CONSTRAINT_KEYS = _names("optimize.constraint")
 """The keys of an ``[[optimize.constraint]]`` table."""
+QUANTITY_KEYS = tuple(k for k in CONSTRAINT_KEYS if k not in ("upper", "lower"))
+"""The keys of an objective given as a table."""
 AGGREGATES = ("max", "mean", "percentile")
 """How a quantity is aggregated over the cases."""
 
@@ -851,5 +873,10 @@ def read_optimize(data: dict, file: str | None = None) -> OptimizeSection | None
     if not 0 < span < 1:
         raise _err(f"expected a relative span in (0, 1), got {span:g}", file,
                    "optimize.check.span")
+    _declared(raw, "optimize", file, "optimize")
+    for i, t in enumerate(tabs):
+        _declared(t, "optimize.variable", file, f"optimize.variable[{i + 1}]")
+    for i, t in enumerate(ctabs):
+        _declared(t, "optimize.constraint", file, f"optimize.constraint[{i + 1}]")
     return OptimizeSection(name, tuple(variables), objective, tuple(constraints),
                            _optimize_cases(raw, file), smooth, sharp, iters, tol, span, pts)
