@@ -183,6 +183,10 @@ def test_evaluation_keys_are_read_with_the_study(tmp_path):
     with pytest.raises(InputError) as info:
         load(base(tail=-1.0), tmp_path)
     assert info.value.key == "tail"
+    assert load(base(weight="structure"), tmp_path).evaluation.weight == "structure"
+    with pytest.raises(InputError) as info:
+        load(base(weight="heavy"), tmp_path)
+    assert info.value.key == "weight"
 
 
 def test_sensitivity_tables_are_read_with_the_study(tmp_path):

@@ -17,7 +17,8 @@ Bouc–Wen variables ``ν`` of the hysteretic stories (eq. 3.11–3.12).
 
 Outputs (``Plant.output_names``): per level ``<level>.drift``, ``.disp``, ``.vel``
 (relative to the ground), ``.acc`` (absolute); per damper ``.stroke``,
-``.stroke_velocity``, ``.force`` (``n·Te`` with an actuator), ``.torque``, ``.power``;
+``.stroke_velocity``, ``.force`` (the screw's transmitted force with an actuator, ``n·Te``
+at η = 1), ``.torque``, ``.power`` (the machine's ``Te θ'`` with an actuator);
 then per level ``<level>.drift_ratio`` (drift / story height, stories with a
 ``height``) and ``<level>.shear``, the force the story carries, ``c r' + k r`` (the
 Bouc–Wen restoring force where the story has one): positive with a positive drift,
@@ -42,6 +43,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import scipy.sparse
 
 from reatool.dynamics.screw import screw_torque
 from reatool.dynamics.topology import Topology, topology
@@ -481,6 +483,8 @@ def build_plant(model: Model | str | Path, hysteresis: bool = True) -> Plant:
     if not isinstance(model, Model):
         raise InputError(f"build_plant: expected a model (reatool.load_model(path)) or a "
                          f"model file's path, got {type(model).__name__}", key="model")
+    if not isinstance(hysteresis, bool):
+        raise InputError(f"expected True or False, got {hysteresis!r}", key="hysteresis")
     if not hysteresis:
         model = model.without_hysteresis()
     return _Builder(model).plant()
@@ -496,6 +500,9 @@ class _Builder:
         self.P = topo.relative if model.coordinates == "interstory" else np.eye(topo.n)
         self.plan = model.plan
         self.levels, self.dampers, self.links = topo.levels, topo.dampers, topo.links
+        self.own: dict[int, list[int]] = {}  # each mass's links (indices), in order
+        for li, lk in enumerate(self.links):
+            self.own.setdefault(lk.mass, []).append(li)
 
     def plant(self) -> Plant:
         self.parameters()
@@ -527,7 +534,7 @@ class _Builder:
 
         for j, m in enumerate(topo.masses):
             el = m.element
-            own = [lk for lk in self.links if lk.mass == j]
+            own = [self.links[li] for li in self.own.get(j, [])]
             if m.is_plan:  # mass, inertia and centre of mass, then each element's line
                 pre = _prefix(el)
                 idx[m.name] = {"mass": par.add(f"{pre}.mass", el.mass),
@@ -576,11 +583,12 @@ class _Builder:
         self.ags = [self.w[self.n_lv_w * len(self.levels) + i] for i in range(n_g)]
         self.iotas = ([topo.ground_influence((1.0, 0.0)), topo.ground_influence((0.0, 1.0))]
                       if self.plan else [topo.ground_influence()])
-        Pinv = ca.DM(np.linalg.inv(self.P))
+        Pinv = _dm(np.linalg.inv(self.P) if self.model.coordinates == "interstory"
+                   else self.P)  # P = I in ground coordinates
         self.q = ca.mtimes(Pinv, self.z)
         self.qd = ca.mtimes(Pinv, self.zd)
-        self.r = ca.mtimes(ca.DM(self.T), self.q)
-        self.rd = ca.mtimes(ca.DM(self.T), self.qd)
+        self.r = ca.mtimes(_dm(self.T), self.q)
+        self.rd = ca.mtimes(_dm(self.T), self.qd)
 
     def mass_times(self, v) -> ca.SX:
         """The mass matrix times a column of coordinates."""
@@ -621,7 +629,7 @@ class _Builder:
         """Generalised forces: links, Rayleigh's α M, the dampers' control forces and the
         actuators' reflected damping; the reflected inertias as rank-one mass updates."""
         topo, T = self.topo, self.T
-        self.Q = -ca.mtimes(ca.DM(T.T), self.F_link)
+        self.Q = -ca.mtimes(_dm(T.T), self.F_link)
         if self.model.rayleigh is not None:
             self.rayleigh_mass_damping()
         self.reflected: list[tuple[np.ndarray, ca.SX]] = []
@@ -706,7 +714,7 @@ class _Builder:
             self.mass = ca.vertcat(*[self.param(m.name, "mass") for m in topo.masses])
             self.Q += f_lv - self.mass * self.ags[0]
             self.qdd = _solve_rank_one_updates(lambda b: b / self.mass, self.reflected, self.Q)
-        zdd = ca.mtimes(ca.DM(self.P), self.qdd)
+        zdd = ca.mtimes(_dm(self.P), self.qdd)
         self.xdot = ca.vertcat(self.zd, zdd, *self.nudot)
 
     # -- outputs -------------------------------------------------------------------------
@@ -770,11 +778,10 @@ class _Builder:
             self.out(nm, key, qd[dof], kind)
         self.out(nm, "acc_x", qdd[ix] + self.ags[0], "acceleration")
         self.out(nm, "acc_y", qdd[iy] + self.ags[1], "acceleration")
-        for li, lk in enumerate(self.links):
-            if lk.mass == j:
-                self.out(lk.name, "drift", self.r[li], "length")
+        for li in self.own.get(j, []):
+            self.out(self.links[li].name, "drift", self.r[li], "length")
         # the level's motion relative to the one below, at the plate's corners
-        dq = ca.mtimes(ca.DM(self.topo.relative[list(mj.dofs)]), q)
+        dq = ca.mtimes(_dm(self.topo.relative[list(mj.dofs)]), q)
         x0, x1, y0, y1 = self.model.plate
         for corner, (cx, cy) in (("sw", (x0, y0)), ("se", (x1, y0)), ("ne", (x1, y1)),
                                  ("nw", (x0, y1))):
@@ -791,7 +798,7 @@ class _Builder:
     def plan_story_forces(self, j: int) -> None:
         """A story in plan: each element's drift ratio and force, the shears and torsion."""
         lv, links, F_link = self.topo.masses[j].element, self.links, self.F_link
-        own = [li for li, lk in enumerate(links) if lk.mass == j]
+        own = self.own.get(j, [])
         if lv.height is not None:
             for li in own:
                 self.out(links[li].name, "drift_ratio", self.r[li] / lv.height,
@@ -920,6 +927,12 @@ class _MassBlock:
         b3 = b[2] + self.ey * b[0] - self.ex * b[1]
         y1, y2, y3 = b[0] / self.m, b[1] / self.m, b3 / self.J
         return ca.vertcat(y1 + self.ey * y3, y2 - self.ex * y3, y3)
+
+
+def _dm(a: np.ndarray) -> ca.DM:
+    """A constant matrix as a sparse DM: its zeros are not stored, so that a product with
+    it costs its nonzeros (a building's link and coordinate maps are banded), not n²."""
+    return ca.DM(scipy.sparse.csc_matrix(np.asarray(a, float)))
 
 
 def _solve_rank_one_updates(base, updates: list[tuple[np.ndarray, ca.SX]],

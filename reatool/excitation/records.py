@@ -1,7 +1,13 @@
 """Ground-acceleration records: the embedded El Centro record, PEER AT2 files, text/CSV files.
 
 A :class:`GroundRecord` is a uniformly sampled ground acceleration [m/s²] starting at time
-``start`` [s].  Readers:
+``start`` [s].  As a function of time (:meth:`GroundRecord.at`) it is its samples joined
+by straight lines (a first-order hold), with a zero sample one record step before the
+first and one after the last: zero before and after the record, rising from zero over
+the record step before its first sample and returning to zero over the record step
+after its last (a record that does not end at zero does not jump).  Runs integrate this
+signal exactly where the record's samples fall on the run's steps
+(:mod:`reatool.simulate.disturbance`).  Readers:
 
 - :func:`read_at2` — PEER NGA AT2: four header lines, the fourth holding ``NPTS`` and ``DT``
   (``NPTS= 5372, DT= .0100 SEC``, or the older ``5372 0.01 NPTS, DT``), then values in g
@@ -67,7 +73,9 @@ class GroundRecord:
     source : str
         Where it came from (citation or path).
     start : float
-        Time of the first sample [s]; the record is zero before it and after its end.
+        Time of the first sample [s].  The record is zero one record step before it and
+        one record step after its last sample, straight lines between (see the module
+        notes).
     meta : dict
         What else is known of the record (a FEMA P695 set's event, station, PGV and
         normalisation factor; see :mod:`reatool.excitation.fema`).
@@ -196,9 +204,42 @@ class GroundRecord:
         t_new = self.start + dt * np.arange(m)
         return replace(self, dt=dt, acc=np.interp(t_new, self.time, self.acc))
 
+    @property
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The times [s] and accelerations [m/s²] that :meth:`at` joins by straight lines:
+        the samples with a zero sample one step before the first and one after the last."""
+        t = self.start + self.dt * np.arange(-1, self.n + 1)
+        return t, np.concatenate([[0.0], self.acc, [0.0]])
+
     def at(self, t: np.ndarray | float) -> np.ndarray:
-        """Acceleration at times ``t`` [m/s²], linear interpolation, zero outside the record."""
-        return np.interp(np.asarray(t, dtype=float), self.time, self.acc, left=0.0, right=0.0)
+        """Acceleration at times ``t`` [m/s²]: the samples joined by straight lines, zero
+        from one record step beyond either end (:attr:`knots`).
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> rec.at([0.005, 0.01, 0.015, 0.02, 0.05]).tolist()
+        [1.5, 2.0, 1.0, 0.0, 0.0]
+        """
+        tk, ak = self.knots
+        return np.interp(np.asarray(t, dtype=float), tk, ak, left=0.0, right=0.0)
+
+    def integral(self, t: np.ndarray | float) -> np.ndarray:
+        """The integral of :meth:`at` from the record's beginning to ``t`` [m/s].
+
+        Examples
+        --------
+        >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
+        >>> [round(float(v), 12) for v in rec.integral([0.0, 0.01, 1.0])]
+        [0.005, 0.02, 0.03]
+        """
+        tk, ak = self.knots
+        t = np.asarray(t, dtype=float)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * self.dt * (ak[1:] + ak[:-1]))])
+        j = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+        tau = np.clip(t - tk[j], 0.0, self.dt)
+        slope = (ak[j + 1] - ak[j]) / self.dt
+        return cum[j] + ak[j] * tau + 0.5 * slope * tau * tau
 
     # -- study files -----------------------------------------------------------------------
     @classmethod
@@ -300,19 +341,7 @@ def _parse_at2(text: str, path: Any, file: Any, key: str | None) -> tuple[float,
         raise _fail("not an AT2 record (fewer than 5 lines: 4 header lines, then data)", path,
                     file, key)
     header = lines[3]
-    m_n = re.search(r"NPTS\s*=\s*(\d+)", header, re.I)
-    m_dt = re.search(r"DT\s*=\s*([-+0-9.EeDd]+)", header, re.I)
-    try:
-        if m_n and m_dt:
-            npts, dt = int(m_n.group(1)), float(m_dt.group(1).replace("D", "E"))
-        else:  # older NGA format: "5372   0.0100   NPTS, DT"
-            numbers = re.findall(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][-+]?\d+)?", header)
-            npts, dt = int(float(numbers[0])), float(numbers[1].replace("D", "E"))
-    except (ValueError, IndexError):
-        raise _fail(f"AT2 header line 4 does not give NPTS and DT: {header.strip()!r}", path,
-                    file, key) from None
-    if not math.isfinite(dt) or dt <= 0.0:
-        raise _fail(f"AT2 header gives DT = {dt}; it must be positive", path, file, key)
+    npts, dt = _at2_header(header, path, file, key)
     values = []
     for lineno, line in enumerate(lines[4:], start=5):
         for token in line.split():
@@ -329,6 +358,49 @@ def _parse_at2(text: str, path: Any, file: Any, key: str | None) -> tuple[float,
     acc = np.asarray(values) * G0
     _check_values(acc, path, file, key)
     return dt, acc, lines[1].strip()
+
+
+AT2_DT_RANGE = (1e-5, 1.0)
+"""The sample steps [s] accepted in an AT2 header: recorded and synthetic accelerograms
+are sampled at 1 ms to 0.05 s; outside 10 µs to 1 s the header is a typing error."""
+
+_AT2_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][-+]?\d+)?"
+
+
+def _at2_header(header: str, path: Any, file: Any, key: str | None) -> tuple[int, float]:
+    """``(NPTS, DT)`` of an AT2 header's fourth line: ``NPTS= 5372, DT= .0100 SEC`` or
+    the older ``5372   0.0100   NPTS, DT``; refused with one line where the line is not
+    such a line (a truncated or shifted header), NPTS is not a whole number of samples
+    or DT lies outside :data:`AT2_DT_RANGE`."""
+    shown = header.strip()[:80]
+    m_n = re.search(rf"NPTS\s*=\s*({_AT2_NUMBER})", header, re.I)
+    m_dt = re.search(rf"DT\s*=\s*({_AT2_NUMBER})", header, re.I)
+    if m_n and m_dt:
+        n_text, dt_text = m_n.group(1), m_dt.group(1)
+    else:  # older NGA format: "5372   0.0100   NPTS, DT"
+        numbers = re.findall(_AT2_NUMBER, header)
+        if not re.search(r"NPTS", header, re.I) or not re.search(r"\bDT\b", header, re.I) \
+                or len(numbers) < 2:
+            raise _fail(f"AT2 header line 4 does not give NPTS and DT (the header is truncated "
+                        f"or unreadable): {shown!r}", path, file, key)
+        n_text, dt_text = numbers[0], numbers[1]
+    try:
+        n_value = float(n_text.replace("D", "E").replace("d", "e"))
+        dt = float(dt_text.replace("D", "E").replace("d", "e"))
+    except ValueError:
+        raise _fail(f"AT2 header line 4 does not give NPTS and DT (the header is truncated "
+                    f"or unreadable): {shown!r}", path, file, key) from None
+    if not math.isfinite(n_value) or n_value != int(n_value) or n_value < 1 \
+            or not re.fullmatch(r"[+]?\d+\.?0*", n_text):
+        raise _fail(f"AT2 header gives NPTS = {n_text}; it must be a whole number of samples",
+                    path, file, key)
+    lo, hi = AT2_DT_RANGE
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise _fail(f"AT2 header gives DT = {dt_text}; it must be positive", path, file, key)
+    if not lo <= dt <= hi:
+        raise _fail(f"AT2 header gives DT = {dt_text} s, outside {lo:g} to {hi:g} s (the steps "
+                    "of recorded accelerograms): a damaged header?", path, file, key)
+    return int(n_value), dt
 
 
 def _check_values(acc: np.ndarray, path: Any, file: Any, key: str | None) -> None:

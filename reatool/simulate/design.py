@@ -23,7 +23,7 @@ from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.numerics import blas_threads
 from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.disturbance import disturbance_preview
+from reatool.simulate.disturbance import disturbance_preview, loaded_entries
 from reatool.simulate.options import RunOptions, design_options
 from reatool.simulate.result import Result
 
@@ -65,7 +65,9 @@ def design_context(plant: Plant, options: RunOptions, excitations: Sequence = ()
 
     return DesignContext(plant=plant, linear=mechanical(linearize(plant, p=pv)),
                          sample_time=options.Ts, dt=options.dt, delay=options.delay,
-                         extra={"disturbance": disturbance_preview(excitations, plant)},
+                         extra={"disturbance": disturbance_preview(excitations, plant),
+                                "loaded": (loaded_entries(excitations, plant) if excitations
+                                           else None)},
                          trial_run=trial_run)
 
 

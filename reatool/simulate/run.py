@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import PurePath
 from typing import Any
 
 import numpy as np
@@ -10,6 +11,7 @@ import numpy as np
 from reatool.control.base import Controller, plant_and_controller
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
+from reatool.excitation import load_record
 from reatool.model.table import Table
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -21,7 +23,7 @@ from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
 
 __all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
-           "vector"]
+           "vector", "initial_state"]
 
 RUN_OPTION_KEYS = ("duration", "dt", "sample_time", "delay", "method", "substeps",
                    "power_limit")
@@ -106,12 +108,70 @@ def read_run_options(t: Table) -> RunOptions:
 
 
 def excitation_list(excitations: Any) -> list:
-    """One excitation object (wind, ground record) or a sequence of them, as a list."""
+    """One excitation object (wind, ground record) or a sequence of them, as a list.
+
+    A string or path is a shortcut for the ground record it names
+    (:func:`reatool.excitation.load_record`: ``"elcentro"``, or an AT2 file).
+
+    Raises
+    ------
+    InputError
+        Anything that is not an excitation (named with what was expected).
+    """
     if excitations is None:
         return []
+    if isinstance(excitations, str | PurePath):
+        return [load_record(excitations)]
     if hasattr(excitations, "force") or hasattr(excitations, "at"):
         return [excitations]
-    return list(excitations)
+    try:
+        items = list(excitations)
+    except TypeError:
+        items = [excitations]
+    out = []
+    for ex in items:
+        if isinstance(ex, str | PurePath):
+            ex = load_record(ex)
+        if not (hasattr(ex, "force") or hasattr(ex, "at")):
+            raise InputError(f"expected an excitation (a Wind, a GroundRecord, a record's "
+                             f"name or path) or a list of them, got {type(ex).__name__} "
+                             f"{ex!r:.60}", key="excitations")
+        out.append(ex)
+    return out
+
+
+def initial_state(plant, x0) -> np.ndarray | None:
+    """``x0`` checked: one finite value per state of the plant (None: at rest).
+
+    Parameters
+    ----------
+    plant : Plant
+    x0 : array-like or None
+
+    Returns
+    -------
+    numpy.ndarray or None
+
+    Raises
+    ------
+    InputError
+        Keyed ``x0``: not numbers, the wrong length, NaN or infinite entries.
+    """
+    if x0 is None:
+        return None
+    try:
+        x = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"expected {plant.n_x} numbers (the state), got {x0!r}",
+                         key="x0") from None
+    if x.size != plant.n_x:
+        raise InputError(f"expected {plant.n_x} values (one per state: "
+                         f"{', '.join(plant.state_names)}), got {x.size}", key="x0")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InputError(f"{bad.size} NaN or infinite value(s) (first: "
+                         f"{plant.state_names[bad[0]]} = {x[bad[0]]})", key="x0")
+    return x
 
 
 def simulate(plant: Plant, controller: Controller, excitations: Any,
@@ -129,7 +189,8 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
         Designed here for this run (its design context: the plant at ``p``, the run's
         sample time, step, delay and excitations).
     excitations : excitation or sequence
-        Wind and ground-motion objects acting together.
+        Wind and ground-motion objects acting together (a string or path: the ground
+        record it names, :func:`reatool.excitation.load_record`).
     options : RunOptions, optional
         The run options; or give them as keywords (``duration="100 s"``, ``dt``,
         ``sample_time``, ``delay``, ``force_limit``, ``power_limit``, ``method``,
@@ -160,7 +221,9 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
     ------
     InputError
         A run that needs more memory than the machine has available
-        (:func:`reatool.simulate.memory.require_run_memory`), and bad options.
+        (:func:`reatool.simulate.memory.require_run_memory`), bad options (also
+        :meth:`RunOptions.check_plant`: ``method = "exact"`` with hysteresis), an
+        ``x0`` of the wrong length or with NaN or infinite entries.
 
     Examples
     --------
@@ -183,8 +246,9 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
     elif run_keys:
         raise InputError(f"give the run options either as options= or as keywords, not "
                          f"both ({', '.join(run_keys)})")
+    options.check_plant(plant, nonlinear)
     p = vector(p, len(plant.p0), "p", "the plant's parameters (plant.param_names)")
-    x0 = vector(x0, plant.n_x, "x0", "the plant's states (plant.state_names)")
+    x0 = initial_state(plant, x0)
     if isinstance(events, Event):
         events = [events]
     excitations = excitation_list(excitations)

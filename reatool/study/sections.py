@@ -56,7 +56,8 @@ from reatool.units import UnitSystem, parse_quantity, quantity_to, to_si
 
 __all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_sweep",
            "sweep_axes", "sweep_points", "EVALUATION_KEYS", "EvaluationSection",
-           "read_evaluation", "SENSITIVITY_KEYS", "SensitivityTable", "SensitivitySection",
+           "read_evaluation", "EVALUATION_WEIGHTS", "SENSITIVITY_KEYS", "SensitivityTable",
+           "SensitivitySection",
            "read_sensitivity", "SIZING_KEYS", "SIZING_CASE_KEYS", "SizingSpec", "read_sizing",
            "OPTIMIZE_KEYS", "VARIABLE_KEYS", "QUANTITY_KEYS", "CONSTRAINT_KEYS", "AGGREGATES",
            "VariableSpec", "QuantitySpec", "CasesSpec", "OptimizeSection", "read_optimize"]
@@ -319,9 +320,11 @@ def read_sweep(data: dict, file: str | None = None) -> SweepSection | None:
 
 
 # --- evaluations -----------------------------------------------------------------------
-EVALUATION_KEYS = ("baseline", "tail", "suite", "criteria")
+EVALUATION_KEYS = ("baseline", "tail", "suite", "criteria", "weight")
 """The study's top-level keys read by ``reatool evaluate``; a key added here is read
 by :func:`read_evaluation` into the field of :class:`EvaluationSection` of its name."""
+EVALUATION_WEIGHTS = ("total", "structure")
+"""The seismic weights of the criteria (``weight``): every mass, or the levels' only."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -338,12 +341,15 @@ class EvaluationSection:
         The default record suite, as written (relative to the study file).
     criteria : tuple of str or None
         The criteria reported.
+    weight : str or None
+        The seismic weight of J11, J13, J14: ``"total"`` or ``"structure"``.
     """
 
     baseline: str | None = None
     tail: float | None = None
     suite: str | None = None
     criteria: tuple[str, ...] | None = None
+    weight: str | None = None
 
 
 def _string(data: dict, key: str, file: Any) -> str | None:
@@ -357,7 +363,8 @@ def _string(data: dict, key: str, file: Any) -> str | None:
 
 def read_evaluation(data: dict, units: UnitSystem, file: str | None = None
                     ) -> EvaluationSection:
-    """The study's evaluation keys (``baseline``, ``tail``, ``suite``, ``criteria``).
+    """The study's evaluation keys (``baseline``, ``tail``, ``suite``, ``criteria``,
+    ``weight``).
 
     Parameters
     ----------
@@ -390,8 +397,13 @@ def read_evaluation(data: dict, units: UnitSystem, file: str | None = None
             raise _err("expected a list of criterion names such as [\"J1\", \"J3\"]", file,
                        "criteria")
         criteria = tuple(check_criteria(value, file, "criteria"))
+    weight = data.get("weight")
+    if weight is not None and weight not in EVALUATION_WEIGHTS:
+        raise _err(f"expected \"total\" (every mass, dampers included) or \"structure\" "
+                   f"(without the dampers), got {weight!r}", file, "weight")
     return EvaluationSection(baseline=_string(data, "baseline", file), tail=tail,
-                             suite=_string(data, "suite", file), criteria=criteria)
+                             suite=_string(data, "suite", file), criteria=criteria,
+                             weight=weight)
 
 
 # --- sensitivities ---------------------------------------------------------------------

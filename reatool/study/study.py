@@ -61,6 +61,7 @@ from reatool.excitation import Wind, excitation_from_table, silent_reason
 from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
+from reatool.simulate.disturbance import record_step_notes
 from reatool.simulate.options import RunOptions
 from reatool.simulate.run import read_run_options
 from reatool.study.events import events_from_tables
@@ -83,7 +84,8 @@ __all__ = ["Study", "load_study", "as_study", "study_from_dict", "OTHER_TOOLS_KE
            "read_electrical", "read_events"]
 
 OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sweep_max_points", "sensitivity",
-                              "sizing", "baseline", "tail", "suite", "criteria", "optimize"}
+                              "sizing", "baseline", "tail", "suite", "criteria", "optimize",
+                              "weight"}
 """Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
 suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
 :mod:`reatool.evaluation.setup`); kept, not validated here."""
@@ -514,6 +516,8 @@ def _warnings(file: str | None, options: RunOptions, excitations: list) -> list[
         if silent is not None:
             member, reason = silent
             out.append(str(InputError(reason, file, f"excitation[{i + 1}].{member}")))
+        for note in record_step_notes([ex], options):
+            out.append(str(InputError(note, file, f"excitation[{i + 1}]")))
     if options.delay >= options.duration:
         out.append(str(InputError(f"the actuator delay ({options.delay:g} s) is at least the "
                                   f"run's duration ({options.duration:g} s): no controller "
