@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from reatool.errors import InputError, nearest, unknown_key
+from reatool.files import read_input_text
 from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["Table", "read_toml", "check_structure", "MAX_DEPTH", "nearest", "unknown_key"]
@@ -56,42 +57,12 @@ def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_
 def read_toml(path: str | Path) -> dict:
     """Read a TOML file, turning I/O and syntax errors into one-line InputErrors.
 
-    Also refused with one line: a directory, what is not a regular file (a FIFO or a
-    device such as ``/dev/zero``, which would block or never end), a file that is not
-    UTF-8, nesting deeper than :data:`MAX_DEPTH`, integers too long for Python to read
-    (over 4300 digits).  A UTF-8 byte-order mark at the start is accepted.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    dict
-        The parsed file.
+    Also refused with one line: a directory, a FIFO or device (not a regular file), a
+    file that is not UTF-8 (a UTF-8 byte-order mark is accepted), nesting deeper
+    than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
     """
     p = Path(path)
-    try:
-        special = p.exists() and not p.is_file() and not p.is_dir()
-    except (OSError, ValueError):  # read_text below says why
-        special = False
-    if special:
-        raise InputError("is not a regular file (a FIFO or a device?)", p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", p) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a TOML file", p) from None
-    except PermissionError:
-        raise InputError("cannot be read (permission denied)", p) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
-                         f"{exc.start})", p) from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
-        raise InputError(f"cannot read the file ({exc})", p) from None
-    if text.startswith("\ufeff"):  # a byte-order mark some editors write
-        text = text[1:]
+    text = read_input_text(p, what="TOML file")  # a regular file; a byte-order mark dropped
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

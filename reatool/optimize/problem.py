@@ -7,6 +7,7 @@
     objective = "floor1.drift.rms"     # or { quantity = "J1", aggregate = "max" }
     smooth = "pnorm"                   # surrogate of peaks while optimising ("lse")
     sharpness = 16
+    peak_limits = "samples"            # a limit on a peak: on every sample ("smooth")
     cases = { key = "frequency", values = ["5 rad/s", "6 rad/s"] }   # or "suite"
     max_iterations = 100
     tolerance = 1e-6                   # IPOPT's tol (scaled problem)
@@ -35,6 +36,15 @@ exactly in epigraph form, one constraint per case), ``mean`` or ``percentile`` (
 
 Values of variables are what the files hold (bare numbers in the model file's units);
 every bad entry is an :class:`~reatool.errors.InputError` naming the file and key.
+
+**Limits on peaks** (a peak, or a group's largest RMS, with an ``upper`` limit and
+aggregated by ``max``) are posed exactly by default, ``peak_limits = "samples"``: one
+smooth limit ``-L <= y_k <= L`` per sample (per case), so that the optimum is the exact
+problem's.  ``peak_limits = "smooth"`` puts the limit on the surrogate instead (one row
+per case; cheaper for very long runs).  Every limit the samples cannot express (a lower
+limit on a peak, a mean or percentile of peaks over cases, or ``"smooth"``) is put on
+the surrogate and its bound corrected by the measured gap between the exact and the
+smooth value until the exact value meets it (:func:`reatool.optimize.optimize`).
 """
 
 from __future__ import annotations
@@ -46,13 +56,14 @@ from typing import Any
 from reatool.analysis.smooth import DEFAULT_SHARPNESS
 from reatool.errors import InputError
 from reatool.optimize.quantities import check_quantity, si_unit
-from reatool.study.sections import AGGREGATES, CasesSpec, VariableSpec
+from reatool.study.sections import AGGREGATES, PEAK_LIMIT_CHOICES, CasesSpec, VariableSpec
 from reatool.sweep.paths import RUN_OPTIONS
 from reatool.units import quantity_to
 
 __all__ = ["Variable", "Objective", "Constraint", "Cases", "OptimizeProblem",
-           "problem_from_study", "AGGREGATES"]
+           "problem_from_study", "AGGREGATES", "PEAK_LIMITS"]
 
+PEAK_LIMITS = PEAK_LIMIT_CHOICES
 
 
 @dataclass
@@ -148,6 +159,7 @@ class OptimizeProblem:
     check_span: float = 0.02
     check_points: int = 2
     file: str | None = None
+    peak_limits: str = "samples"
 
     @property
     def sharpness_used(self) -> float:
@@ -249,4 +261,5 @@ def problem_from_study(study) -> OptimizeProblem:
                            constraints=constraints, cases=_cases(sec.cases, study, file),
                            smooth=sec.smooth, sharpness=sec.sharpness,
                            max_iterations=sec.max_iterations, tolerance=sec.tolerance,
-                           check_span=sec.check_span, check_points=sec.check_points, file=file)
+                           check_span=sec.check_span, check_points=sec.check_points, file=file,
+                           peak_limits=sec.peak_limits)

@@ -395,6 +395,8 @@ _SECTION_TABLES = (
                  _k("tolerance", "number", 1e-6, "IPOPT's tol (scaled problem)."),
                  _k("check", "table", None, "The local sweep around the optimum "
                     "{ span = 0.02, points = 2 }."),
+                 _k("peak_limits", "string", "samples", "A limit on a peak: on every "
+                    "sample (exact), or on the smooth surrogate.", ("samples", "smooth")),
              )),
     KeyTable("optimize.variable", "[[optimize.variable]]", "A design variable (file "
              "units, as a sweep's values).", (

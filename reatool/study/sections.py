@@ -60,6 +60,7 @@ __all__ = ["MAX_SWEEP_POINTS", "SWEEP_KEYS", "SweepAxis", "SweepSection", "read_
            "SensitivitySection",
            "read_sensitivity", "SIZING_KEYS", "SIZING_CASE_KEYS", "SizingSpec", "read_sizing",
            "OPTIMIZE_KEYS", "VARIABLE_KEYS", "QUANTITY_KEYS", "CONSTRAINT_KEYS", "AGGREGATES",
+           "PEAK_LIMIT_CHOICES",
            "VariableSpec", "QuantitySpec", "CasesSpec", "OptimizeSection", "read_optimize"]
 
 MAX_SWEEP_POINTS = 100_000
@@ -648,6 +649,8 @@ QUANTITY_KEYS = tuple(k for k in CONSTRAINT_KEYS if k not in ("upper", "lower"))
 """The keys of an objective given as a table."""
 AGGREGATES = ("max", "mean", "percentile")
 """How a quantity is aggregated over the cases."""
+PEAK_LIMIT_CHOICES = ("samples", "smooth")
+"""Where a limit on a peak is posed: on every sample, or on the smooth surrogate."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -703,6 +706,7 @@ class OptimizeSection:
     tolerance: float = 1e-6
     check_span: float = 0.02
     check_points: int = 2
+    peak_limits: str = "samples"
 
 
 def _finite(v: Any, file: Any, key: str) -> float:
@@ -885,10 +889,15 @@ def read_optimize(data: dict, file: str | None = None) -> OptimizeSection | None
     if not 0 < span < 1:
         raise _err(f"expected a relative span in (0, 1), got {span:g}", file,
                    "optimize.check.span")
+    peak_limits = raw.get("peak_limits", "samples")
+    if peak_limits not in PEAK_LIMIT_CHOICES:
+        raise _err(f"expected one of {', '.join(map(repr, PEAK_LIMIT_CHOICES))}, got "
+                   f"{peak_limits!r}", file, "optimize.peak_limits")
     _declared(raw, "optimize", file, "optimize")
     for i, t in enumerate(tabs):
         _declared(t, "optimize.variable", file, f"optimize.variable[{i + 1}]")
     for i, t in enumerate(ctabs):
         _declared(t, "optimize.constraint", file, f"optimize.constraint[{i + 1}]")
     return OptimizeSection(name, tuple(variables), objective, tuple(constraints),
-                           _optimize_cases(raw, file), smooth, sharp, iters, tol, span, pts)
+                           _optimize_cases(raw, file), smooth, sharp, iters, tol, span, pts,
+                           peak_limits)
