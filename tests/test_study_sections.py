@@ -205,8 +205,8 @@ def test_two_sizing_cases_of_one_name_are_refused():
     sz = {"case": [{"name": "wind", "excitation": wind}, {"name": "wind", "excitation": wind}]}
     with pytest.raises(InputError) as info:
         read_sizing(sz, None, UnitSystem(), "s.toml")
-    assert str(info.value) == ("s.toml: sizing.case[2].name: case name 'wind' given twice "
-                               "(also sizing.case[1])")
+    assert str(info.value) == ("s.toml: sizing.case[2].name: duplicate case name 'wind' "
+                               "(also sizing.case[1]); every case needs its own name")
 
 
 _OPTIMIZE = {"objective": "floor1.disp.rms",

@@ -566,8 +566,8 @@ def _check_cases(sz: dict, file: Any) -> None:
                                        "excitation"), file, f"{key}.{k}")
         name = str(c.get("name", f"case{i + 1}"))
         if name in seen:  # the sizes are kept by case name: one would be dropped
-            raise _err(f"case name {name!r} given twice (also {seen[name]})", file,
-                       f"{key}.name")
+            raise _err(f"duplicate case name {name!r} (also {seen[name]}); every case needs "
+                       "its own name", file, f"{key}.name")
         seen[name] = key
 
 
