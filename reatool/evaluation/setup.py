@@ -60,8 +60,7 @@ from reatool.simulate import RunOptions, design
 from reatool.simulate.disturbance import record_step_notes
 from reatool.simulate.memory import require_run_memory
 from reatool.study import Study, load_study
-from reatool.study.sizing import SizingSpec, sizing_spec
-from reatool.units import to_si
+from reatool.study.sections import SizingSpec
 
 __all__ = ["EvaluationSetup", "EvaluationContext", "prepare_evaluation", "context",
            "DEFAULT_TAIL", "STUDY_EXCITATION", "UNCONTROLLED", "WEIGHTS"]
@@ -167,23 +166,9 @@ class EvaluationSetup:
         return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-def _string(study: Study, key: str) -> str | None:
-    v = study.raw.get(key)
-    if v is None:
-        return None
-    if not isinstance(v, str) or not v.strip():
-        raise InputError("expected a non-empty string", study.path, key)
-    return v
-
-
 def _tail(study: Study) -> float:
-    if "tail" not in study.raw:
-        return DEFAULT_TAIL
-    v = to_si(study.raw["tail"], "time", study.model.units, key="tail",
-              file=None if study.path is None else str(study.path))
-    if not (math.isfinite(v) and v >= 0.0):
-        raise InputError(f"must not be negative, got {study.raw['tail']!r}", study.path, "tail")
-    return v
+    tail = study.evaluation.tail
+    return DEFAULT_TAIL if tail is None else tail
 
 
 def _record_step_notes(study: Study, suite: RecordSuite | None, tail: float) -> list[str]:
@@ -207,12 +192,7 @@ def _record_step_notes(study: Study, suite: RecordSuite | None, tail: float) -> 
 
 
 def _weight(study: Study) -> str:
-    v = study.raw.get("weight", "total")
-    if v not in WEIGHTS:
-        raise InputError(f"expected \"total\" (every mass, dampers included) or "
-                         f"\"structure\" (without the dampers), got {v!r}", study.path,
-                         "weight")
-    return v
+    return study.evaluation.weight or "total"  # checked when the study is read
 
 
 def _require_length(study: Study, suite: RecordSuite | None, tail: float) -> None:
@@ -237,7 +217,7 @@ def _suite_spec(study: Study, suite: str | Path | None) -> tuple[str | None, str
     """(the suite spec resolved, the key it came from)."""
     if suite is not None:
         return str(suite), "--suite"
-    spec = _string(study, "suite")
+    spec = study.evaluation.suite
     if spec is None:
         return None, None
     if ":" not in spec and not Path(spec).expanduser().is_absolute():
@@ -296,7 +276,7 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
     spec, key = _suite_spec(st, suite)
     rs = _load_suite(st, spec, key)
     names = [c.name for c in st.controllers]
-    base = _string(st, "baseline")
+    base = st.evaluation.baseline
     uncontrolled = base == UNCONTROLLED
     if uncontrolled and UNCONTROLLED in names:
         raise InputError(f"a controller of the study is named {UNCONTROLLED!r}, the name of "
@@ -340,12 +320,8 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
     storage = [] if sizing is None else list(sizing.kinds)
     if criteria is not None:
         crit = check_criteria(list(criteria), key="--criteria")
-    elif "criteria" in st.raw:
-        value = st.raw["criteria"]
-        if not isinstance(value, list):
-            raise InputError("expected a list of criterion names such as [\"J1\", \"J3\"]",
-                             file, "criteria")
-        crit = check_criteria(value, file, "criteria")
+    elif st.evaluation.criteria is not None:
+        crit = list(st.evaluation.criteria)
     else:
         crit = criterion_names(wind=wind, electrical=coupled, storage=storage)
     notes = ["the study's excitations are replaced by each record of the suite"
@@ -408,9 +384,7 @@ def _point_names(names: list[str], pairs: dict[str, list[str]]) -> list[str]:
 
 def sizing_of(study: Study) -> SizingSpec | None:
     """The study's ``[sizing]`` table read (None without one)."""
-    if "sizing" not in study.raw:
-        return None
-    return sizing_spec(study.raw["sizing"], study)
+    return study.sizing
 
 
 class EvaluationContext:

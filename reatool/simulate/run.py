@@ -13,6 +13,7 @@ from reatool.dynamics import linearize
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.excitation import load_record
+from reatool.model.table import Table
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
@@ -22,7 +23,12 @@ from reatool.simulate.memory import require_run_memory
 from reatool.simulate.options import RunOptions, run_options
 from reatool.simulate.result import Result
 
-__all__ = ["simulate", "run_options", "excitation_list", "vector", "initial_state"]
+__all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
+           "vector", "initial_state"]
+
+RUN_OPTION_KEYS = ("duration", "dt", "sample_time", "delay", "method", "substeps",
+                   "power_limit")
+"""The run options a study file gives at its top level."""
 
 
 def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
@@ -61,6 +67,45 @@ def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
         raise InputError(f"entry {int(np.flatnonzero(~np.isfinite(v))[0])} is not finite",
                          key=key)
     return v
+
+
+def read_run_options(t: Table) -> RunOptions:
+    """The run options of a table: a study file's top level.
+
+    The reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units).
+
+    Parameters
+    ----------
+    t : Table
+        The table (its other keys are left to the caller).
+
+    Returns
+    -------
+    RunOptions
+
+    Raises
+    ------
+    InputError
+        A missing duration or dt, a non-positive time, a negative delay, an unknown
+        method, substeps not a positive whole number, a sample time or delay that is not
+        a whole multiple of dt; located at the table's file and key.
+    """
+    duration = t.quantity("duration", "time", positive=True)
+    dt = t.quantity("dt", "time", positive=True)
+    ts = t.quantity("sample_time", "time", None, positive=True)
+    delay = t.quantity("delay", "time", 0.0, nonnegative=True)
+    method = t.string("method", "auto", ("auto", "exact", "rk4"))
+    # a limit on |force × stroke velocity| of every damper, applied by the engine to
+    # every controller's command at each sample
+    power_limit = t.quantity("power_limit", "power", None, positive=True)
+    substeps = t.raw("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise t.error("substeps", f"expected a positive whole number, got {substeps!r}")
+    try:
+        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
+                          method=method, substeps=substeps, power_limit=power_limit)
+    except InputError as exc:
+        raise exc.located(t.file) from None
 
 
 def excitation_list(excitations: Any) -> list:

@@ -36,12 +36,13 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     "floor1.disp.peak" = 0.9765      # metric name = value (display units, or a string
                                      # with its own unit)
 
-Tables that other tools read (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
-``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``) are
-accepted and kept in :attr:`Study.raw`.  Any other unknown key, a missing model, a
-non-positive ``dt``, a sample time that is not a whole multiple of ``dt``, a bad
-excitation or controller raises :class:`~reatool.errors.InputError` naming the study
-file and the key.
+Tables that other commands run (``[[sweep]]``, ``sweep_mode``, ``[[sensitivity]]``,
+``[sizing]``; ``baseline``, ``tail``, ``suite``, ``criteria`` of ``reatool evaluate``;
+``[optimize]``) are read with the study into typed sections (``sweep``, ``sensitivity``,
+``sizing``, ``evaluation``, ``optimize``, :mod:`reatool.study.sections`).  Any other
+unknown key, a missing model, a non-positive ``dt``, a sample time that is not a whole
+multiple of ``dt``, a bad excitation or controller raises
+:class:`~reatool.errors.InputError` naming the study file and the key.
 """
 
 from __future__ import annotations
@@ -63,14 +64,29 @@ from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
 from reatool.simulate.disturbance import record_step_notes
 from reatool.simulate.options import RunOptions
+from reatool.simulate.run import read_run_options
 from reatool.study.events import events_from_tables
+from reatool.study.sections import (
+    EvaluationSection,
+    OptimizeSection,
+    SensitivitySection,
+    SizingSpec,
+    SweepSection,
+    read_evaluation,
+    read_optimize,
+    read_sensitivity,
+    read_sizing,
+    read_sweep,
+)
 from reatool.units import UnitSystem, finite_number, is_unit_of, to_si
 
 __all__ = ["Study", "load_study", "as_study", "study_from_dict", "OTHER_TOOLS_KEYS",
-           "display_scale"]
+           "display_scale", "read_excitations", "read_controllers", "read_reference",
+           "read_electrical", "read_events"]
 
-OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sensitivity", "sizing", "baseline", "tail",
-                              "suite", "criteria", "optimize", "weight"}
+OTHER_TOOLS_KEYS: set[str] = {"sweep", "sweep_mode", "sweep_max_points", "sensitivity",
+                              "sizing", "baseline", "tail", "suite", "criteria", "optimize",
+                              "weight"}
 """Top-level keys read by other tools (sweeps, sensitivities, evaluations over record
 suites: ``baseline``, ``tail``, ``suite``, ``criteria``, see
 :mod:`reatool.evaluation.setup`); kept, not validated here."""
@@ -102,7 +118,24 @@ class Study:
     display_units : UnitSystem
         Units of human output (the model's unless ``display_units`` is given).
     raw : dict
-        The parsed file.
+        The parsed file (kept for rebuilding a study with changed values, a sweep's
+        points; commands read the typed sections, not this).
+    excitation_tables : list of dict
+        The raw ``[[excitation]]`` tables.
+    sweep : SweepSection or None
+        The ``[[sweep]]`` tables.
+    sensitivity : SensitivitySection or None
+        The ``[sensitivity]`` tables.
+    evaluation : EvaluationSection
+        ``baseline``, ``tail``, ``suite``, ``criteria``.
+    sizing : SizingSpec or None
+        The ``[sizing]`` table.
+    optimize : OptimizeSection or None
+        The ``[optimize]`` table.
+    hysteresis : bool
+        Whether the model's Bouc–Wen tables are kept.
+    electrical_given : bool
+        Whether the file has an ``[electrical]`` table.
     """
 
     path: Path | None
@@ -124,6 +157,14 @@ class Study:
     table (fidelity ``"ideal"`` when absent)."""
     events: list = field(default_factory=list)
     """:class:`reatool.simulate.events.Event` from the ``[[event]]`` tables."""
+    excitation_tables: list[dict] = field(default_factory=list)
+    sweep: SweepSection | None = None
+    sensitivity: SensitivitySection | None = None
+    evaluation: EvaluationSection = field(default_factory=EvaluationSection)
+    sizing: SizingSpec | None = None
+    optimize: OptimizeSection | None = None
+    hysteresis: bool = True
+    electrical_given: bool = False
     warnings: list[str] = field(default_factory=list)
     """Settings that are legitimate but almost certainly mistakes, one line each
     (``file: key: reason``): an excitation that never acts during the run, a delay at least
@@ -199,10 +240,6 @@ def as_study(study: Study | str | Path) -> Study:
     return study if isinstance(study, Study) else load_study(study)
 
 
-def _located(exc: InputError, file: Any) -> InputError:
-    return exc.located(file)
-
-
 def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
     value = top.raw("model")
     if not isinstance(value, str) or not value.strip():
@@ -233,26 +270,24 @@ def _display_units(top: Table, model: Model) -> UnitSystem:
     return units if acc is None else replace(units, acceleration=acc.strip())
 
 
-def _options(top: Table) -> RunOptions:
-    duration = top.quantity("duration", "time", positive=True)
-    dt = top.quantity("dt", "time", positive=True)
-    ts = top.quantity("sample_time", "time", None, positive=True)
-    delay = top.quantity("delay", "time", 0.0, nonnegative=True)
-    method = top.string("method", "auto", ("auto", "exact", "rk4"))
-    # a limit on |force × stroke velocity| of every damper, applied by the engine to
-    # every controller's command at each sample
-    power_limit = top.quantity("power_limit", "power", None, positive=True)
-    substeps = top.raw("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise top.error("substeps", f"expected a positive whole number, got {substeps!r}")
-    try:
-        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
-                          method=method, substeps=substeps, power_limit=power_limit)
-    except InputError as exc:
-        raise _located(exc, top.file) from None
+def read_excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
+    """The ``[[excitation]]`` tables of a study, read against its plant.
 
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    duration : float
+        The run's length [s] (synthetic records' default).
+    base_dir : Path
+        Directory of relative record paths.
 
-def _excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
+    Returns
+    -------
+    list
+        Wind and ground-motion objects, in file order.
+    """
     out = []
     n_levels = len(plant.loaded_levels)
     for t in top.subs("excitation", required=True):
@@ -299,8 +334,25 @@ def display_scale(kind: str, units: UnitSystem) -> tuple[float, str]:
     return units.scale(kind), units.label(kind)
 
 
-def _reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
-               ) -> tuple[dict[str, dict[str, float]], str | None]:
+def read_reference(top: Table, plant: Plant, names: list[str], units: UnitSystem
+                   ) -> tuple[dict[str, dict[str, float]], str | None]:
+    """The ``[reference]`` table: published values by controller and metric.
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    names : list of str
+        The study's controllers.
+    units : UnitSystem
+        The display units (bare numbers).
+
+    Returns
+    -------
+    (dict, str or None)
+        ``{controller: {metric: value (SI)}}`` and the ``source``.
+    """
     t = top.sub("reference", None)
     if t is None:
         return {}, None
@@ -354,7 +406,7 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     model, _ = _model(top, base_dir)
     top.units = model.units
     plant = build_plant(model)
-    options = _options(top)
+    options = read_run_options(top)
     nonlinear = top.boolean("nonlinear", True)
     lossy = [d.name for d in model.dampers if d.actuator is not None and d.actuator.lossy]
     if lossy and not nonlinear:
@@ -364,36 +416,95 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
                         'actuator screw_model = "ratio" (the dissertation\'s lossless '
                         'reading)')
     display = _display_units(top, model)
-    excitations = _excitations(top, plant, options.duration, base_dir)
-    controllers, tables, seen = [], [], {}
-    cts = top.subs("controller", required=True)
-    siblings = [ct.data for ct in cts]  # where one controller names another
-    for ct in cts:
-        c = make_controller(ct.data, plant, file=file, key=ct.path, options=options,
-                            base_dir=base_dir, siblings=siblings)
-        if c.name in seen:
-            raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
-                             file, f"{ct.path}.name")
-        seen[c.name] = ct.path
-        controllers.append(c)
-        tables.append(dict(ct.data))
-    reference, source = _reference(top, plant, [c.name for c in controllers], display)
-    electrical = _electrical(top, model)
-    events = events_from_tables(top.subs("event"), plant)
+    excitations = read_excitations(top, plant, options.duration, base_dir)
+    controllers, tables = read_controllers(top, plant, options, base_dir)
+    reference, source = read_reference(top, plant, [c.name for c in controllers], display)
+    electrical = read_electrical(top, model)
+    events = read_events(top, plant)
     for k in OTHER_TOOLS_KEYS:
         top.raw(k, None)
     top.finish()
+    sizing = None if data.get("sizing") is None else read_sizing(data["sizing"], electrical,
+                                                                 model.units, file)
     return Study(path=p, name=name, model=model, plant=plant, options=options,
                  nonlinear=nonlinear, excitations=excitations, controllers=controllers,
                  controller_tables=tables, reference=reference, reference_source=source,
                  display_units=display, description=description, raw=data,
                  electrical=electrical, events=events,
+                 excitation_tables=[dict(t) for t in data.get("excitation", [])],
+                 sweep=read_sweep(data, file), sensitivity=read_sensitivity(data, file),
+                 evaluation=read_evaluation(data, model.units, file), sizing=sizing,
+                 optimize=read_optimize(data, file),
+                 hysteresis=data.get("hysteresis", True),
+                 electrical_given=data.get("electrical") is not None,
                  warnings=list(model.warnings) + _warnings(file, options, excitations))
 
 
-def _electrical(top: Table, model: Model) -> Any:
-    """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`)."""
+def read_controllers(top: Table, plant: Plant, options: RunOptions, base_dir: Path
+                     ) -> tuple[list[Controller], list[dict]]:
+    """The ``[[controller]]`` tables of a study (undesigned controllers).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+    options : RunOptions
+    base_dir : Path
+        Directory of relative paths.
+
+    Returns
+    -------
+    (list of Controller, list of dict)
+        The controllers in file order and their raw tables.
+    """
+    controllers, tables, seen = [], [], {}
+    cts = top.subs("controller", required=True)
+    siblings = [ct.data for ct in cts]  # where one controller names another
+    for ct in cts:
+        c = make_controller(ct.data, plant, file=top.file, key=ct.path, options=options,
+                            base_dir=base_dir, siblings=siblings)
+        if c.name in seen:
+            raise InputError(f"duplicate controller name {c.name!r} (also {seen[c.name]})",
+                             top.file, f"{ct.path}.name")
+        seen[c.name] = ct.path
+        controllers.append(c)
+        tables.append(dict(ct.data))
+    return controllers, tables
+
+
+def read_electrical(top: Table, model: Model) -> Any:
+    """The ``[electrical]`` table (see :mod:`reatool.electrical.coupling`).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    model : Model
+
+    Returns
+    -------
+    ElectricalSettings
+        Fidelity ``"ideal"`` when the table is absent.
+    """
     return electrical_settings(top.raw("electrical", None), model, top.file)
+
+
+def read_events(top: Table, plant: Plant) -> list:
+    """The ``[[event]]`` tables (see :mod:`reatool.study.events`).
+
+    Parameters
+    ----------
+    top : Table
+        The study's top level.
+    plant : Plant
+
+    Returns
+    -------
+    list
+        :class:`~reatool.simulate.events.Event` and fault objects, in file order.
+    """
+    return events_from_tables(top.subs("event"), plant)
 
 
 # --- warnings: legitimate settings that are almost certainly mistakes --------------------
