@@ -489,7 +489,8 @@ def test_one_diverging_controller_keeps_the_others(tmp_path, capsys):
     line = one_line(err)
     assert line == (f"reatool run: {failures[0].reason} (the results of passive, FF are in "
                     f"{out}/)")
-    assert {p.name for p in out.iterdir()} == {"passive.npz", "FF.npz", "metrics.csv"}
+    assert {p.name for p in out.iterdir()} == {"passive.npz", "FF.npz", "metrics.csv",
+                                               "reatool-run.json"}
     csv_text = (out / "metrics.csv").read_text()
     assert "\nFF," in csv_text and "\nP," not in csv_text
     peak = doc["runs"][1]["metrics"]["floor1.disp"]["peak"]
