@@ -36,7 +36,7 @@ import numpy as np
 
 from reatool.export import write_c
 from reatool.export.mpc_c import write_mpc_c
-from reatool.simulate import ClosedLoop, design
+from reatool.simulation import ClosedLoop, design
 from reatool.study import run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

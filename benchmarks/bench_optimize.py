@@ -13,7 +13,7 @@ Cases:
   sweep (studies/optimize_den_hartog.toml, 37 forcing frequencies).
 
 Every method works on the same normalised variables and the same closed-loop runs
-(:class:`reatool.optimize.DesignEvaluator`):
+(:class:`reatool.optimization.DesignEvaluator`):
 
 - ``reatool optimize`` (IPOPT, limited-memory Hessian, exact gradients; each iteration's
   values and gradients over every case one batched call);
@@ -48,7 +48,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from reatool.errors import ComputationError
-from reatool.optimize import DesignEvaluator, aggregate, optimize, problem_from_study
+from reatool.optimization import DesignEvaluator, aggregate, optimize, problem_from_study
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -54,18 +54,18 @@ from reatool.excitation import Wind  # noqa: E402
 from reatool.excitation.synthetic import kanai_tajimi  # noqa: E402
 from reatool.model import model_from_dict  # noqa: E402
 from reatool.numerics import blas_threads, zoh  # noqa: E402
-from reatool.simulate import (  # noqa: E402
+from reatool.simulation import (  # noqa: E402
     ClosedLoop,
     batch_state_feedback,  # noqa: E402
     design,
 )
-from reatool.simulate._matrix_loop import (  # noqa: E402
+from reatool.simulation._matrix_loop import (  # noqa: E402
     active_entries,
     compact_w3,
     step_disturbance,
 )
-from reatool.simulate.disturbance import sample_data  # noqa: E402
-from reatool.simulate.options import RunOptions  # noqa: E402
+from reatool.simulation.disturbance import sample_data  # noqa: E402
+from reatool.simulation.options import RunOptions  # noqa: E402
 
 LINES: list[str] = []
 NS = (1, 2, 5, 10, 20, 50, 100, 200)

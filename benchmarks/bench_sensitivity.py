@@ -46,7 +46,7 @@ from reatool.analysis.sensitivity import (
 )
 from reatool.model.table import read_toml
 from reatool.numerics import jit_options
-from reatool.simulate import ClosedLoop
+from reatool.simulation import ClosedLoop
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

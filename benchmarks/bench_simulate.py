@@ -34,10 +34,10 @@ from reatool.dynamics import build_plant, linearize
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
 from reatool.numerics import blas_threads, zoh_quadratic
-from reatool.simulate import ClosedLoop, batch_state_feedback, design
-from reatool.simulate._matrix_loop import step_disturbance
-from reatool.simulate.disturbance import sample_data
-from reatool.simulate.options import RunOptions
+from reatool.simulation import ClosedLoop, batch_state_feedback, design
+from reatool.simulation._matrix_loop import step_disturbance
+from reatool.simulation.disturbance import sample_data
+from reatool.simulation.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP = 4448.2216152605

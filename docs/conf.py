@@ -65,31 +65,6 @@ numpydoc_xref_param_type = False
 add_module_names = False
 
 
-def _modules_first(import_by_name):
-    """autosummary's importer, taking a name that is a reatool module for the module:
-    ``reatool.simulate`` and ``reatool.optimize`` are subpackages and, on the package,
-    also functions (``rt.simulate``), which autosummary would otherwise document in
-    place of the subpackage (and then none of its modules)."""
-
-    def wrapped(name: str, grouped_exception: bool = True):
-        if name.startswith("reatool."):
-            try:
-                module = importlib.import_module(name)
-            except ImportError:
-                pass
-            else:
-                return module, None, name
-        return import_by_name(name, grouped_exception)
-
-    wrapped.reatool_modules_first = True
-    return wrapped
-
-
-import sphinx.ext.autosummary as _autosummary  # noqa: E402
-
-if not getattr(_autosummary._import_by_name, "reatool_modules_first", False):
-    _autosummary._import_by_name = _modules_first(_autosummary._import_by_name)
-
 # --- gallery ---------------------------------------------------------------------
 RUN_GALLERY = os.environ.get("REATOOL_DOCS_GALLERY", "1") not in ("", "0")
 if not RUN_GALLERY:
@@ -147,8 +122,8 @@ def write_public_api(path: Path) -> None:
              "The public namespace", "====================", "",
              "``import reatool as rt`` offers these names (imported on first use, so that",
              "``import reatool`` stays cheap).  Each name is the function or class itself",
-             "(``rt.simulate`` is :func:`~reatool.simulate.run.simulate`, ``rt.optimize``",
-             ":func:`~reatool.optimize.solve.optimize`) and links to its documentation in",
+             "(``rt.simulate`` is :func:`~reatool.simulation.run.simulate`, ``rt.optimize``",
+             ":func:`~reatool.optimization.solve.optimize`) and links to its documentation in",
              "the module that defines it.", ""]
     for module, items in groups.items():
         names = ", ".join(f"``rt.{name}``" for name, _ in items)

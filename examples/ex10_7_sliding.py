@@ -28,7 +28,7 @@ from reatool.errors import InputError
 from reatool.model.table import read_toml
 from reatool.report.figure import new_figure, save_figure
 from reatool.report.markdown import records_table
-from reatool.simulate import simulate
+from reatool.simulation import simulate
 from reatool.study import Study, load_study, run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

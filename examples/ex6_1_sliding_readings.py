@@ -38,7 +38,7 @@ from reatool.cli import ArgumentParser, run_guarded
 from reatool.control.registry import make_controller
 from reatool.errors import ComputationError
 from reatool.report.markdown import records_table
-from reatool.simulate import simulate
+from reatool.simulation import simulate
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

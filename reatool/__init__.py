@@ -11,17 +11,14 @@ The public API, in the order of the data flow::
     res.plot("floor1.disp")                            # a matplotlib Figure
 
 Names are imported on first use, so ``import reatool`` stays cheap.  Every name is the
-function or class itself: ``rt.simulate`` and ``rt.optimize`` are the functions
-:func:`reatool.simulate.run.simulate` and :func:`reatool.optimize.solve.optimize` (their
-subpackages, :mod:`reatool.simulate` and :mod:`reatool.optimize`, are imported by name:
-``from reatool.simulate import ClosedLoop``).
+function or class itself: ``rt.simulate`` is :func:`reatool.simulation.run.simulate` (the
+closed loop lives in :mod:`reatool.simulation`) and ``rt.optimize`` is
+:func:`reatool.optimization.solve.optimize` (:mod:`reatool.optimization`).
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import Any
 
 __version__ = "0.1.0"
@@ -58,15 +55,15 @@ _API: dict[str, str] = {
     "fuzzy": "reatool.control.factories",
     "tune_tmd": "reatool.control.tmd",
     # simulation
-    "simulate": "reatool.simulate",
-    "design": "reatool.simulate",
-    "run_options": "reatool.simulate",
-    "ClosedLoop": "reatool.simulate",
-    "RunOptions": "reatool.simulate",
-    "Result": "reatool.simulate",
-    "Event": "reatool.simulate",
-    "ActuatorFault": "reatool.simulate.faults",
-    "SensorFault": "reatool.simulate.faults",
+    "simulate": "reatool.simulation",
+    "design": "reatool.simulation",
+    "run_options": "reatool.simulation",
+    "ClosedLoop": "reatool.simulation",
+    "RunOptions": "reatool.simulation",
+    "Result": "reatool.simulation",
+    "Event": "reatool.simulation",
+    "ActuatorFault": "reatool.simulation.faults",
+    "SensorFault": "reatool.simulation.faults",
     # analysis
     "run_metrics": "reatool.analysis",
     "energy_balance": "reatool.analysis",
@@ -89,7 +86,7 @@ _API: dict[str, str] = {
     "run_evaluation": "reatool.evaluation",
     "evaluation_json": "reatool.evaluation",
     # design by optimisation
-    "optimize": "reatool.optimize",
+    "optimize": "reatool.optimization",
     # errors
     "InputError": "reatool.errors",
     "ComputationError": "reatool.errors",
@@ -105,37 +102,6 @@ def __getattr__(name: str) -> Any:
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value
-
-
-_SHADOWED = ("simulate", "optimize")
-"""Public functions named as the subpackage that defines them."""
-
-
-class _Namespace(types.ModuleType):
-    """``reatool``'s module type: ``rt.simulate`` and ``rt.optimize`` stay the functions.
-
-    Importing a subpackage sets it as an attribute of its parent package; for the two
-    subpackages named as their public function that would hide the function behind
-    the package, so their attributes are properties: the import machinery's assignment
-    keeps the subpackage aside (in ``sys.modules`` as always) and reading the name
-    gives the function.
-    """
-
-
-def _shadowed(name: str) -> property:
-    def get(module: types.ModuleType) -> Any:
-        return __getattr__(name) if name not in module.__dict__ else module.__dict__[name]
-
-    def put(module: types.ModuleType, value: Any) -> None:
-        if not isinstance(value, types.ModuleType):  # the function, from __getattr__
-            module.__dict__[name] = value
-
-    return property(get, put)
-
-
-for _name in _SHADOWED:
-    setattr(_Namespace, _name, _shadowed(_name))
-sys.modules[__name__].__class__ = _Namespace
 
 
 def __dir__() -> list[str]:

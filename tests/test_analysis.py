@@ -28,9 +28,9 @@ from reatool.control.basic import Passive, StateFeedback
 from reatool.dynamics import build_plant
 from reatool.excitation import Wind, load_record
 from reatool.model import load_model, model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
-from reatool.simulate.result import Result
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
+from reatool.simulation.result import Result
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 KIP, INCH = 4448.2216152605, 0.0254

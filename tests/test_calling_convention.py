@@ -39,8 +39,8 @@ def _sdof_ab(plant):
 
 
 def test_simulate_and_optimize_are_functions_with_their_signatures():
-    import reatool.optimize  # noqa: F401  (importing the subpackages must not hide them)
-    import reatool.simulate.closed_loop  # noqa: F401
+    import reatool.optimization  # noqa: F401  (importing the subpackages must not hide them)
+    import reatool.simulation.closed_loop  # noqa: F401
 
     for f in (rt.simulate, rt.optimize):
         assert inspect.isfunction(f), f

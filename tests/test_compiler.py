@@ -15,7 +15,7 @@ from reatool.dynamics import build_plant
 from reatool.electrical import compiled as electrical_compiled
 from reatool.export import compile_shared, write_c
 from reatool.model import load_model
-from reatool.simulate import RunOptions, design
+from reatool.simulation import RunOptions, design
 
 ROOT = Path(__file__).resolve().parents[1]
 GCC = shutil.which("gcc") or shutil.which("cc")

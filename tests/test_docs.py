@@ -105,7 +105,7 @@ def test_public_api_page_lists_every_name():
     text = (DOCS / "api" / "public.rst").read_text()
     for name in reatool._API:
         assert f"``rt.{name}``" in text
-    assert "   ~reatool.simulate.run.simulate" in text
+    assert "   ~reatool.simulation.run.simulate" in text
     assert "   ~reatool.model.load.load_model" in text
 
 
@@ -121,7 +121,7 @@ def test_docs_build_without_warnings(tmp_path):
     assert out.returncode == 0, out.stderr[-4000:]
     html = tmp_path / "html"
     assert (html / "theory" / "mechanics.html").is_file()
-    assert (html / "api" / "generated" / "reatool.simulate.closed_loop.html").is_file()
+    assert (html / "api" / "generated" / "reatool.simulation.closed_loop.html").is_file()
     assert "reatool.model.load.load_model" in (html / "api" / "public.html").read_text()
     if SLOW:  # the executed gallery: printed tables and figures on the page
         page = (html / "auto_examples" / "plot_seed_tables.html").read_text()

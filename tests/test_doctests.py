@@ -47,7 +47,7 @@ MODULES = _with_examples()
 
 
 def test_examples_are_found():
-    assert {"reatool.model.keys", "reatool.simulate.run"} <= set(MODULES)
+    assert {"reatool.model.keys", "reatool.simulation.run"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

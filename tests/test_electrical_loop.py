@@ -1,6 +1,6 @@
-"""The electrical model inside the mechanical closed loop (reatool.simulate.electrical).
+"""The electrical model inside the mechanical closed loop (reatool.simulation.electrical).
 
-Anchors: the ideal-actuator engine run (`reatool.simulate.simulate`) for a lossless,
+Anchors: the ideal-actuator engine run (`reatool.simulation.simulate`) for a lossless,
 very fast drive; the plant's own integrated actuator work; the store's energy from its
 state of charge by the closed form ``Q (V_e s + (V_f - V_e) s²/2)`` written here; copper
 and store losses re-summed from the time histories (``2 Rs (Te/kt)²``, ``R i²`` with
@@ -20,8 +20,8 @@ from conftest import load_example
 from reatool.cli import main
 from reatool.electrical import AveragedModel, BLDCMachine, PWMControl, TorqueDrive
 from reatool.electrical.storage import Battery, Supercapacitor, VoltageSource
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 from reatool.study import load_study, run_study
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -23,7 +23,7 @@ from reatool.cli import main
 from reatool.control.base import Controller
 from reatool.evaluation import prepare_evaluation, run_batch, run_evaluation
 from reatool.excitation import load_record
-from reatool.simulate import ClosedLoop, design
+from reatool.simulation import ClosedLoop, design
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,7 @@ from reatool.cli import main
 from reatool.electrical.storage import Battery
 from reatool.evaluation import run_evaluation
 from reatool.excitation import load_record
-from reatool.simulate import ClosedLoop, ElectricalActuators, design
+from reatool.simulation import ClosedLoop, ElectricalActuators, design
 from reatool.study import load_study, run_study
 from reatool.study.sizing import size_store
 

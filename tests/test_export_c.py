@@ -20,7 +20,7 @@ import pytest
 
 from reatool.export import compile_shared, write_c
 from reatool.export.mpc_c import write_mpc_c
-from reatool.simulate import ClosedLoop
+from reatool.simulation import ClosedLoop
 from reatool.study import run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,7 +18,7 @@ import scipy.io
 
 from reatool.cli import main
 from reatool.export import compile_shared, write_c
-from reatool.simulate import design
+from reatool.simulation import design
 from reatool.study import study_from_dict
 
 M = [3.0e5, 2.8e5, 2.5e5]

@@ -19,9 +19,9 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.disturbance import disturbance_preview
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.disturbance import disturbance_preview
+from reatool.simulation.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP, INCH = 4448.2216152605, 0.0254

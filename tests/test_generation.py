@@ -20,8 +20,8 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 from reatool.study import load_study, run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -26,7 +26,7 @@ from reatool.evaluation.run import pool_size
 from reatool.excitation import load_record, read_at2
 from reatool.excitation.scaling import scale_list
 from reatool.model import load_model, model_from_dict
-from reatool.simulate import simulate
+from reatool.simulation import simulate
 from reatool.study import run_study, study_from_dict
 from reatool.units import UnitSystem, direction_vector, to_si
 

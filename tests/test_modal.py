@@ -17,11 +17,11 @@ from reatool import numerics
 from reatool.control.basic import Passive, StateFeedback
 from reatool.control.lqr import LQRController
 from reatool.errors import ComputationError
-from reatool.simulate import ClosedLoop, design
-from reatool.simulate import _modal as modal
-from reatool.simulate._modal import affine_law, modal_form
-from reatool.simulate.disturbance import step_data
-from reatool.simulate.options import RunOptions
+from reatool.simulation import ClosedLoop, design
+from reatool.simulation import _modal as modal
+from reatool.simulation._modal import affine_law, modal_form
+from reatool.simulation.disturbance import step_data
+from reatool.simulation.options import RunOptions
 
 
 def same(r1, r2, tol: float) -> None:

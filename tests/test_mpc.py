@@ -615,8 +615,8 @@ def test_engine_run_with_an_actuator_plant():
     from reatool.dynamics import build_plant
     from reatool.excitation import Wind
     from reatool.model import load_model
-    from reatool.simulate import simulate
-    from reatool.simulate.options import RunOptions
+    from reatool.simulation import simulate
+    from reatool.simulation.options import RunOptions
 
     plant = build_plant(load_model(ROOT / "models" / "sdof_tmd_rea.toml"))
     n = 2 * np.pi * 1.0 / 3.3e-3

@@ -19,8 +19,8 @@ from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP, INCH = 4448.2216152605, 0.0254
@@ -170,13 +170,13 @@ def test_ex7_1_peak_displacement_reproduces_table_7_1():
     assert peak == pytest.approx(1.0078, rel=0.01)          # seed Table 7.1
 
 
-# --- a parameter step during a run (reatool.simulate.events) -------------------------------
+# --- a parameter step during a run (reatool.simulation.events) -------------------------------
 
 def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
     from scipy.integrate import solve_ivp
 
     from reatool.control.base import Controller
-    from reatool.simulate import Event
+    from reatool.simulation import Event
 
     opt = RunOptions(duration=40.0, dt=0.01, sample_time=0.1)
     res = simulate(plant, Controller(), [wind()], opt,
@@ -203,7 +203,7 @@ def test_stiffness_step_of_a_passive_run_matches_solve_ivp(plant):
 
 
 def test_a_unit_step_joins_to_the_uninterrupted_learning_run(plant):
-    from reatool.simulate import Event
+    from reatool.simulation import Event
 
     opt = RunOptions(duration=20.0, dt=0.01, sample_time=0.1, method="rk4")
     c = network(plant, "sign", 1.0)

@@ -28,7 +28,7 @@ from conftest import elcentro_windows
 
 import reatool as rt
 from reatool.cli import main
-from reatool.optimize import DesignEvaluator, optimize, problem_from_study
+from reatool.optimization import DesignEvaluator, optimize, problem_from_study
 from reatool.study import load_study
 from reatool.sweep import point_study, sweep_setup
 
@@ -180,7 +180,7 @@ def test_gradients_equal_central_differences(tmp_path):
 def test_records_of_different_lengths_in_one_call(tmp_path):
     """A suite whose records differ in length is one mapped call over its cases: each
     case's exact values equal a separate simulation of its record at its own length
-    (``reatool.simulate``, no optimisation code), and each case's gradient equals
+    (``reatool.simulation``, no optimisation code), and each case's gradient equals
     central differences of its own smooth values."""
     rec = tmp_path / "rec"
     files = (elcentro_windows(rec, 1, 4.0, start=100, prefix="A")
@@ -417,7 +417,7 @@ def test_exact_violation_is_a_failure_with_exit_1(tmp_path, monkeypatch, capsys)
     """Where the exact value does not meet a limit (here: the q-mean's bound corrected
     only by the gap at a lightly damped start, 0.4 % short of the gap at the optimum),
     the result is no success and the command exits 1 naming it."""
-    monkeypatch.setattr(importlib.import_module("reatool.optimize.solve"), "MAX_CORRECTIONS", 0)
+    monkeypatch.setattr(importlib.import_module("reatool.optimization.solve"), "MAX_CORRECTIONS", 0)
     p = _w_study(tmp_path, ['peak_limits = "smooth"'], damping=300.0)
     assert main(["optimize", str(p), "--json", "--no-check"]) == 1
     out = capsys.readouterr()

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from reatool.cli import main
-from reatool.optimize import DesignEvaluator, problem_from_study
+from reatool.optimization import DesignEvaluator, problem_from_study
 from reatool.study import load_study, run_study
 
 ROOT = Path(__file__).resolve().parent.parent

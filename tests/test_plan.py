@@ -20,8 +20,8 @@ from reatool.dynamics import build_plant, linearize, modal_analysis
 from reatool.errors import InputError
 from reatool.excitation import Wind, load_record
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 
 M = [3.0e5, 2.8e5, 2.5e5]          # floor masses [kg]
 KX = [4.0e8, 3.5e8, 3.0e8]         # total x stiffness per story [N/m]

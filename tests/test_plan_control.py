@@ -23,8 +23,8 @@ from reatool.control.tmd import tune_tmd
 from reatool.electrical import AveragedModel, BLDCMachine, TorqueDrive
 from reatool.electrical.storage import Battery
 from reatool.model import model_from_dict
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

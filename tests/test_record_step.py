@@ -20,8 +20,8 @@ import reatool as rt
 from reatool.control.base import Controller
 from reatool.evaluation import run_batch
 from reatool.excitation import GroundRecord, load_record
-from reatool.simulate import ClosedLoop, RunOptions, design
-from reatool.simulate.disturbance import record_step_notes
+from reatool.simulation import ClosedLoop, RunOptions, design
+from reatool.simulation.disturbance import record_step_notes
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "sdof_tmd.toml"

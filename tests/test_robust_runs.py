@@ -30,7 +30,7 @@ from reatool.control.mpc.model import condensed_bytes
 from reatool.control.mpc.problem import MPCProblem
 from reatool.errors import ComputationError, InputError
 from reatool.resources import available_memory, format_bytes, require_memory
-from reatool.simulate.diagnosis import RK4_LIMIT
+from reatool.simulation.diagnosis import RK4_LIMIT
 from reatool.study import load_study, run_study, run_study_failures
 from reatool.study.checks import DRIFT_RATIO_LIMIT, run_checks
 
@@ -170,7 +170,7 @@ def peak():
         pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 from reatool.study import load_study, run_study
-from reatool.simulate.memory import run_memory
+from reatool.simulation.memory import run_memory
 s = load_study({str(study)!r})
 est = run_memory(s.plant, s.options, nonlinear=s.nonlinear).total
 r0 = peak()
@@ -251,7 +251,7 @@ def test_batched_chunks_shrink_to_the_memory(tmp_path, monkeypatch):
     """A model sweep of fixed gains on the Bouc–Wen plant runs batched; with room for two
     points per call the results are those of the unconstrained batch."""
     import reatool.sweep.pool as pool
-    from reatool.simulate.memory import run_memory
+    from reatool.simulation.memory import run_memory
     from reatool.sweep import batchable, prepare_sweep, run_sweep
 
     study = tmp_path / "s.toml"

@@ -19,7 +19,7 @@ from reatool.control.base import Controller
 from reatool.errors import InputError
 from reatool.evaluation import prepare_evaluation
 from reatool.excitation.suite import load_suite
-from reatool.simulate import ClosedLoop, RunOptions, design
+from reatool.simulation import ClosedLoop, RunOptions, design
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "sdof_tmd.toml"

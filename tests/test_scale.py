@@ -21,9 +21,9 @@ from reatool.excitation import Wind
 from reatool.excitation.synthetic import kanai_tajimi
 from reatool.model import model_from_dict
 from reatool.numerics import care
-from reatool.simulate import ClosedLoop, design
-from reatool.simulate.closed_loop import ENGINES
-from reatool.simulate.options import RunOptions
+from reatool.simulation import ClosedLoop, design
+from reatool.simulation.closed_loop import ENGINES
+from reatool.simulation.options import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 KIP = 4448.2216152605

@@ -23,7 +23,7 @@ from reatool.dynamics import build_plant, linearize, modal_analysis
 from reatool.errors import InputError
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
-from reatool.simulate import ClosedLoop
+from reatool.simulation import ClosedLoop
 from reatool.study import run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

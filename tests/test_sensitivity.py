@@ -4,7 +4,7 @@ The reference values come from runs that do not use the code under test: the pla
 nominal parameters replaced (``dataclasses.replace(plant, p0=…)``, so that the ordinary
 linearisation, scipy's ``expm`` discretisation and the LQR redesign all follow), or the
 controller rebuilt with a perturbed gain/weight, run by
-:func:`reatool.simulate.closed_loop.simulate`, with the metrics of
+:func:`reatool.simulation.closed_loop.simulate`, with the metrics of
 :mod:`reatool.analysis.metrics` / :mod:`reatool.analysis.energy` or written out here with
 numpy.
 """
@@ -29,7 +29,7 @@ from reatool.control.proportional import Proportional
 from reatool.errors import InputError
 from reatool.model.table import read_toml
 from reatool.numerics import expm_mx
-from reatool.simulate import ClosedLoop, design, simulate
+from reatool.simulation import ClosedLoop, design, simulate
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

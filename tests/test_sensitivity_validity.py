@@ -19,7 +19,7 @@ import pytest
 from reatool.analysis.sensitivity import sensitivities
 from reatool.control.sliding import SlidingController
 from reatool.errors import InputError
-from reatool.simulate import ClosedLoop, design
+from reatool.simulation import ClosedLoop, design
 from reatool.study import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

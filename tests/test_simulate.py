@@ -17,9 +17,9 @@ from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
-from reatool.simulate import _batch as batch
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import _batch as batch
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 KIP, INCH = 4448.2216152605, 0.0254
@@ -233,7 +233,7 @@ def test_batch_compiled_loop_equals_the_numpy_loop(monkeypatch):
 
 def test_run_function_maps_over_parameter_sets():
     """The compiled run is a Function of the plant parameters: Function.map batches it."""
-    from reatool.simulate import ClosedLoop, design
+    from reatool.simulation import ClosedLoop, design
 
     plant = sdof(False)
     opt = RunOptions(10.0, 0.01, 0.1, method="rk4", energy=False)

@@ -21,7 +21,7 @@ from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant
 from reatool.errors import ComputationError
 from reatool.model import load_model
-from reatool.simulate import design_context
+from reatool.simulation import design_context
 from reatool.study import load_study, run_study, study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -22,8 +22,8 @@ from reatool.control.stability import (
 from reatool.dynamics import build_plant
 from reatool.errors import ComputationError
 from reatool.model import load_model
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 
 MS, CS, KS, MD, CD, KD = 104.0, 2.08, 104.0, 2.08, 0.137, 1.73  # kip, in, s
 IN = 0.0254

@@ -27,8 +27,8 @@ from reatool.electrical import (
 )
 from reatool.electrical.motion import PrescribedMotion
 from reatool.electrical.storage import Battery, Supercapacitor, VoltageSource
-from reatool.simulate import simulate
-from reatool.simulate.options import RunOptions
+from reatool.simulation import simulate
+from reatool.simulation.options import RunOptions
 from reatool.study import load_study
 
 MC = BLDCMachine(Rs=0.11, Ls=50e-6, Kb=0.24588, poles=2, rated_power=50e3, voltage=500.0)

@@ -17,7 +17,7 @@ from reatool.errors import InputError
 from reatool.excitation import load_record
 from reatool.model import model_from_dict
 from reatool.model.table import read_toml
-from reatool.simulate.disturbance import disturbance
+from reatool.simulation.disturbance import disturbance
 from reatool.study import study_from_dict
 
 G0 = 9.80665

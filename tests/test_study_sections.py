@@ -17,7 +17,7 @@ from reatool.cli import main
 from reatool.errors import InputError
 from reatool.model import load_model, model_from_dict
 from reatool.model.table import read_toml
-from reatool.optimize import problem_from_study
+from reatool.optimization import problem_from_study
 from reatool.study import load_study, study_from_dict
 from reatool.study.sections import read_sizing
 from reatool.sweep import prepare_sweep

@@ -15,7 +15,7 @@ and negative while it generates.  From it (dissertation chapters 4 and 10):
 - ``recovered = Σ_d ∫ max(−p_d, 0) dt`` (so ``E(T) = without − recovered``);
 - ``reduction = 100 · (without_regen_peak − net_peak) / without_regen_peak`` [%].
 
-Integrals are trapezoidal on the samples given.  For a :class:`~reatool.simulate.Result`
+Integrals are trapezoidal on the samples given.  For a :class:`~reatool.simulation.Result`
 :func:`power_samples` supplies both one-sided limits at every step boundary (the input
 is held within a step and jumps at its end), so that the trapezoid of each step uses the
 input of that step only.
@@ -253,7 +253,7 @@ def energy_balance(result, plant, p=None) -> EnergyBalance:
     plant : Plant
     p : array-like, optional
         Parameter values of the run at its end (default: after the run's events, see
-        :func:`reatool.simulate.run_with_events`, else ``plant.p0``).
+        :func:`reatool.simulation.run_with_events`, else ``plant.p0``).
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 The whole closed-loop run is one CasADi Function of the plant parameters ``p`` and of a
 vector ``θ`` of controller numbers (:meth:`ClosedLoop.differentiable_function
-<reatool.simulate.ClosedLoop.differentiable_function>`); a metric ``J`` is an
+<reatool.simulation.ClosedLoop.differentiable_function>`); a metric ``J`` is an
 MX expression of its outputs, and ``dJ/dP`` comes from algorithmic differentiation of
 that graph, in forward mode (one directional derivative per parameter) or reverse
 (adjoint) mode (one sweep back through the ``mapaccum`` for all parameters), chosen by
@@ -69,7 +69,7 @@ from reatool.control.base import Controller, DesignContext
 from reatool.control.tunables import Tunables
 from reatool.errors import InputError
 from reatool.numerics import compile_function
-from reatool.simulate import ClosedLoop, design_context
+from reatool.simulation import ClosedLoop, design_context
 
 __all__ = ["SensitivityRun", "sensitivities", "metric_expression", "metric_outputs",
            "FORWARD_MAX", "SENSITIVITY_METRICS", "refusal"]

@@ -4,7 +4,7 @@ A study file (one with a ``model`` key) is loaded as every command loads it, and
 its sections is checked as far as the command that runs it would before any run: the
 sweep's paths and values (:func:`reatool.sweep.prepare_sweep`), the evaluation's suite,
 baseline and criteria (:func:`reatool.evaluation.prepare_evaluation`), the optimisation
-problem and its variables' paths (:func:`reatool.optimize.problem_from_study`), the
+problem and its variables' paths (:func:`reatool.optimization.problem_from_study`), the
 sensitivities' parameters and metrics, the storage sizing.  The first problem is one
 line naming the file and the key (exit 2).
 """
@@ -28,7 +28,7 @@ from reatool.errors import ComputationError, InputError, nearest
 from reatool.evaluation import prepare_evaluation
 from reatool.model import load_model
 from reatool.model.table import read_toml
-from reatool.optimize import problem_from_study
+from reatool.optimization import problem_from_study
 from reatool.study import Study, load_study
 from reatool.study.sizing import load_sizing
 from reatool.sweep import prepare_sweep, sweep_setup

@@ -20,7 +20,7 @@ from reatool.files import atomic_write_text, check_output_dir, regular_file
 from reatool.jsonsafe import json_safe
 from reatool.model import load_model
 from reatool.model.table import read_toml
-from reatool.simulate import design
+from reatool.simulation import design
 from reatool.study import load_study, run_study
 from reatool.sweep import SweepStore, read_points
 from reatool.sweep.store import read_signature

@@ -1,6 +1,6 @@
 """``reatool optimize STUDY [--out DIR] [--json]``.
 
-Solve the study's ``[optimize]`` problem (see :mod:`reatool.optimize`): IPOPT with exact
+Solve the study's ``[optimize]`` problem (see :mod:`reatool.optimization`): IPOPT with exact
 gradients through the closed-loop runs.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from reatool.errors import InputError
 from reatool.jsonsafe import json_safe
-from reatool.optimize import optimize
+from reatool.optimization import optimize
 from reatool.report.optimize_plots import history_csv, optimize_table, plot_convergence
 from reatool.study import load_study
 

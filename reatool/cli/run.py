@@ -20,7 +20,7 @@ from reatool.report.tables import (
     write_metrics_csv,
     write_time_history,
 )
-from reatool.simulate.closed_loop import ENGINES
+from reatool.simulation.closed_loop import ENGINES
 from reatool.study import load_study, run_study_failures
 
 __all__ = ["configure", "run", "MANIFEST"]
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     a metrics table in the model's display units beside the study's reference values, or
     with --json {"runs": [{"controller", "metrics", "energy",
     "energy_balance_residual", "engine"}], "warnings"} in SI; the engine each run was
-    computed on (vm, jit, blas, compiled, modal: see reatool.simulate.closed_loop.ENGINES) also
+    computed on (vm, jit, blas, compiled, modal: see reatool.simulation.closed_loop.ENGINES) also
     below the table.  MPC runs add "solver" {"median_ms",
     "max_ms", "fallbacks"} and "violations" {"force", "stroke", "power", "storage",
     "generation"} (to the JSON, and as one line each below the table) and a figure

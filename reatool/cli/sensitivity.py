@@ -19,7 +19,7 @@ from reatool.errors import InputError
 from reatool.files import check_output_dir, staged
 from reatool.jsonsafe import json_safe
 from reatool.report.sensitivity_plots import plot_all, sensitivity_table
-from reatool.simulate.memory import require_run_memory
+from reatool.simulation.memory import require_run_memory
 from reatool.study import load_study
 from reatool.study.sections import SensitivityTable
 

@@ -4,8 +4,8 @@ Each function takes the plant first and the controller's keys as a study's
 ``[[controller]]`` table would give them: **weights and gains in the model file's
 units**, weights by state name with a ``default`` (``Q={"floor1.z": 2000, "default":
 1}``), quantity strings wherever a file accepts them (``force_limit="37 kip"``).  They
-return an undesigned controller; :func:`reatool.simulate.simulate` (or
-:func:`reatool.simulate.design`) designs it for its run.
+return an undesigned controller; :func:`reatool.simulation.simulate` (or
+:func:`reatool.simulation.design`) designs it for its run.
 
 Examples
 --------
@@ -61,7 +61,8 @@ def controller(plant: Plant, kind: str, *, name: str | None = None, **keys: Any)
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Raises
     ------
@@ -95,7 +96,8 @@ def passive(plant: Plant, *, name: str = "passive") -> Controller:
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -128,7 +130,8 @@ def open_loop(plant: Plant, signal: Any, *, name: str = "open-loop",
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -159,7 +162,8 @@ def state_feedback(plant: Plant, gain: Any, *, name: str = "state-feedback",
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -192,7 +196,8 @@ def lqr(plant: Plant, Q: Any, R: Any, *, name: str = "LQ", discrete: bool = Fals
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -226,7 +231,8 @@ def proportional(plant: Plant, output: str, gain: Any, *, name: str = "P",
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -260,7 +266,8 @@ def feedforward(plant: Plant, gain: Any, *, name: str = "FF", disturbance: str |
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------
@@ -346,7 +353,8 @@ def generation(plant: Plant, command: Any, *, name: str = "GEN", band: Any = Non
     Returns
     -------
     Controller
-        Not yet designed (:func:`reatool.design` or :func:`reatool.simulate` designs it).
+        Not yet designed (:func:`~reatool.simulation.design.design` or
+        :func:`~reatool.simulation.run.simulate` designs it).
 
     Examples
     --------

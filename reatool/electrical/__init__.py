@@ -10,7 +10,7 @@
 - `motion`: prescribed rotor motion and command signals (standalone runs).
 - `build`: an actuator's machine/drive/storage tables to a model of the chosen fidelity.
 - `coupling`: a study's ``[electrical]`` table (fidelity ideal/averaged/switching); the
-  coupled closed loop itself is `reatool.simulate.electrical`.
+  coupled closed loop itself is `reatool.simulation.electrical`.
 
 Storage sizing runs studies: `reatool.study.sizing` (``reatool size-storage``).  The
 dissertation's Ex. 10.6 and 10.7 are scripts in ``examples/`` at the repository root.

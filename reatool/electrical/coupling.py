@@ -19,7 +19,7 @@ A study file chooses the fidelity of the actuators' electrical side::
 Every damper whose actuator has a ``machine`` table (in the model or here) gets an
 electrical model; the others keep the ideal actuator.  ``"ideal"``: the torque follows
 the command and the energy drawn is mechanical (the engine's `simulate`); ``"averaged"``:
-`reatool.simulate.electrical` couples one `AveragedModel` per actuator into the
+`reatool.simulation.electrical` couples one `AveragedModel` per actuator into the
 closed loop; ``"switching"``: the averaged coupled run, plus a PWM-resolved replay
 (`SwitchingModel`) of a ``window`` around the run's largest link power, with the motion
 and torque command of the coupled run, whose energies are reported beside the averaged

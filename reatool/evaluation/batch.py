@@ -2,7 +2,7 @@
 
 :func:`run_batch` is the one entry point of the evaluation's runs: the records as
 columns of one state matrix (:meth:`ClosedLoop.run_batch
-<reatool.simulate.ClosedLoop.run_batch>`, equal to separate runs to round-off), on a
+<reatool.simulation.ClosedLoop.run_batch>`, equal to separate runs to round-off), on a
 loop as long as the longest run (each column is cut to its own duration: by causality
 the start of a longer run is the shorter run).
 """
@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from reatool.simulate import ClosedLoop, Result
+from reatool.simulation import ClosedLoop, Result
 
 __all__ = ["run_batch"]
 

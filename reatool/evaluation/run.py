@@ -35,7 +35,7 @@ from reatool.analysis.criteria import run_responses
 from reatool.errors import ComputationError, InputError
 from reatool.evaluation.batch import run_batch
 from reatool.evaluation.setup import EvaluationSetup, context, prepare_evaluation
-from reatool.simulate import ClosedLoop
+from reatool.simulation import ClosedLoop
 from reatool.study.run import run_controller
 from reatool.study.sizing import size_run
 from reatool.sweep import Progress, SweepStore

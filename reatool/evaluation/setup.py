@@ -56,9 +56,9 @@ from reatool.errors import InputError
 from reatool.excitation import GroundRecord, Wind, scaled_excitation
 from reatool.excitation.scaling import scale_list
 from reatool.excitation.suite import RecordSuite, load_suite
-from reatool.simulate import RunOptions, design
-from reatool.simulate.disturbance import record_step_notes
-from reatool.simulate.memory import require_run_memory
+from reatool.simulation import RunOptions, design
+from reatool.simulation.disturbance import record_step_notes
+from reatool.simulation.memory import require_run_memory
 from reatool.study import Study, load_study
 from reatool.study.sections import SizingSpec
 
@@ -173,7 +173,7 @@ def _tail(study: Study) -> float:
 
 def _record_step_notes(study: Study, suite: RecordSuite | None, tail: float) -> list[str]:
     """A note where records of the suite have samples inside the runs' integration steps
-    (:func:`reatool.simulate.disturbance.record_step_notes`)."""
+    (:func:`reatool.simulation.disturbance.record_step_notes`)."""
     if suite is None:
         return []
     opt = study.options

@@ -7,7 +7,7 @@ first and one after the last: zero before and after the record, rising from zero
 the record step before its first sample and returning to zero over the record step
 after its last (a record that does not end at zero does not jump).  Runs integrate this
 signal exactly where the record's samples fall on the run's steps
-(:mod:`reatool.simulate.disturbance`).  Readers:
+(:mod:`reatool.simulation.disturbance`).  Readers:
 
 - :func:`read_at2` — PEER NGA AT2: four header lines, the fourth holding ``NPTS`` and ``DT``
   (``NPTS= 5372, DT= .0100 SEC``, or the older ``5372 0.01 NPTS, DT``), then values in g

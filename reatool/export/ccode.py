@@ -26,7 +26,7 @@ controller also gets ``int NAME_drive(const double *u, const double *x, double
 *u_applied)``: the two-quadrant drive rule that gives the held command its sign from the
 stroke velocity of the moment (call it at the drive's own rate).
 
-The law is :meth:`ClosedLoop.law_function <reatool.simulate.ClosedLoop.law_function>`
+The law is :meth:`ClosedLoop.law_function <reatool.simulation.ClosedLoop.law_function>`
 with the run's limits (:attr:`ClosedLoop.limit`) — the same expression graph the
 Python closed loop evaluates, so the C commands agree with it to round-off.
 """
@@ -46,7 +46,7 @@ from reatool.errors import ComputationError, InputError
 from reatool.export.names import disturbance_units, input_units, state_units
 from reatool.files import atomic_write_text
 from reatool.numerics import c_compiler
-from reatool.simulate import ClosedLoop, RunOptions
+from reatool.simulation import ClosedLoop, RunOptions
 
 __all__ = ["CExport", "c_identifier", "write_c", "law_functions", "compile_shared",
            "c_literal", "header_lines", "check_identifiers", "c_comment", "c_string",
@@ -306,7 +306,7 @@ def write_c(plant, controller, out_dir: str | Path, *, options: RunOptions | Non
     plant : Plant
         The plant the controller was designed on.
     controller : Controller
-        Designed (:func:`reatool.simulate.design.design`), written in CasADi.
+        Designed (:func:`reatool.simulation.design.design`), written in CasADi.
     out_dir : str or Path
         An existing directory.
     options : RunOptions, optional

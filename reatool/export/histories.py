@@ -2,7 +2,7 @@
 
 - :func:`write_netcdf`: the runs of a study as one NetCDF file (h5netcdf): variable
   ``history`` with dims ``controller × time × signal`` (:meth:`Result.to_xarray
-  <reatool.simulate.result.Result.to_xarray>`: outputs by name, applied inputs as
+  <reatool.simulation.result.Result.to_xarray>`: outputs by name, applied inputs as
   ``<input>.applied``, states as ``state:<name>``, energy flows ``work.<flow>``), the SI
   unit of each signal in the coordinate ``unit``, the time in s;
 - :func:`write_history`: one run as CSV (the header ``name [unit]``) or NPZ (arrays and
@@ -27,7 +27,7 @@ import numpy as np
 from reatool.analysis.metrics import metric_kind
 from reatool.errors import InputError
 from reatool.files import atomic_write, atomic_write_text
-from reatool.simulate.result import FLOW_NAMES
+from reatool.simulation.result import FLOW_NAMES
 from reatool.units import UnitSystem
 
 __all__ = ["history_dataset", "write_netcdf", "write_history", "write_table",
@@ -74,7 +74,7 @@ def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Pa
     ``input_names``, ``flow_names`` and beside them their SI units (``state_units``,
     ``output_units``, ``input_units``, ``flow_units``, ``t_unit``).  ``csv``: one row per
     step, columns ``t`` and :meth:`Result.signal_names
-    <reatool.simulate.result.Result.signal_names>` (outputs by name, applied inputs as
+    <reatool.simulation.result.Result.signal_names>` (outputs by name, applied inputs as
     ``<input>.applied``, states as ``state:<name>``, the cumulative flows at the start of
     the step as ``work.<flow>``), each header ``name [unit]``: no two columns share a
     name.

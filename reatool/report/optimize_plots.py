@@ -1,7 +1,7 @@
 """The convergence plot and the text table of an optimisation (``reatool optimize``).
 
 Both read the ``reatool optimize --json`` object (:meth:`OptimizeResult.as_json
-<reatool.optimize.OptimizeResult.as_json>`), so that they also draw a stored result.
+<reatool.optimization.OptimizeResult.as_json>`), so that they also draw a stored result.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ loop whose response grows for the whole run, a drift no building survives, a str
 beyond the damper's travel.  :func:`run_checks` reports, for one controller's run:
 
 - ``spectral_radius``: of the sampled, delayed linear loop of a linear design
-  (:func:`reatool.simulate.diagnosis.loop_spectral_radius`; None for controllers that are
+  (:func:`reatool.simulation.diagnosis.loop_spectral_radius`; None for controllers that are
   not a linear feedback) — a warning above one;
 - ``drift_ratio``: the peak interstory drift over the story height, worst story, where
   the model gives heights (the ``<floor>.drift_ratio`` outputs, or ``height`` of each
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-from reatool.simulate.diagnosis import loop_spectral_radius
+from reatool.simulation.diagnosis import loop_spectral_radius
 
 __all__ = ["run_checks", "DRIFT_RATIO_LIMIT"]
 

@@ -18,16 +18,16 @@
     sensor_fault = "floor1.z"         # a measured state reads its value at 70 s from then on
 
 The run switches at the sample boundary; controllers keep the design made for the
-building before the first event (see :mod:`reatool.simulate.events` and
-:mod:`reatool.simulate.faults`).
+building before the first event (see :mod:`reatool.simulation.events` and
+:mod:`reatool.simulation.faults`).
 """
 
 from __future__ import annotations
 
 from reatool.errors import InputError, nearest
 from reatool.model.table import Table
-from reatool.simulate.events import Event
-from reatool.simulate.faults import ActuatorFault, SensorFault
+from reatool.simulation.events import Event
+from reatool.simulation.faults import ActuatorFault, SensorFault
 
 __all__ = ["events_from_tables", "parameter_kind"]
 

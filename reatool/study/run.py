@@ -14,8 +14,8 @@ from reatool.analysis.sensitivity import SensitivityRun, sensitivities
 from reatool.control.base import Controller
 from reatool.electrical.coupling import ideal_summary, switching_window
 from reatool.errors import ComputationError, InputError
-from reatool.simulate import simulate
-from reatool.simulate.result import Result
+from reatool.simulation import simulate
+from reatool.simulation.result import Result
 from reatool.study.checks import run_checks
 from reatool.study.study import Study, as_study
 
@@ -92,7 +92,7 @@ class StudyRun:
     def as_json(self) -> dict:
         """The run's entry of ``reatool run --json`` (SI): the metrics'
         (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "engine" (how the run was
-        computed: :data:`reatool.simulate.closed_loop.ENGINES`), "warnings" where the
+        computed: :data:`reatool.simulation.closed_loop.ENGINES`), "warnings" where the
         checks found something (:attr:`warnings`), plus "solver" and "violations" for MPC
         runs."""
         out = self.metrics.as_json()
@@ -123,7 +123,7 @@ def run_controller(study: Study, controller: Controller, *, engine: str = "auto"
     study : Study
     controller : Controller
     engine : {"auto", "vm", "jit", "blas", "compiled", "modal"}
-        The engine (see :func:`reatool.simulate.simulate`).
+        The engine (see :func:`reatool.simulation.simulate`).
     compile : bool
         ``auto``: take a compiled engine.
     path : str, optional
@@ -172,7 +172,7 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     stores minus plant actuator work, losses and magnetic change, over the largest term;
     exact only when every actuator has an electrical model); ``fidelity``; per damper
     the full summary under ``dampers``
-    (:meth:`reatool.simulate.ElectricalHistory.summary`); with fidelity
+    (:meth:`reatool.simulation.ElectricalHistory.summary`); with fidelity
     "switching" a PWM-resolved replay under ``switching_window``.  Ideal actuators: the
     source delivers the mechanical work, no losses; None for a study whose dampers take
     forces (no actuator) and that has no ``[electrical]`` table.

@@ -9,7 +9,7 @@ sections are frozen dataclasses; the commands take them from :class:`Study
 ``study.sizing``, ``study.optimize``) instead of reading the parsed file again.  One
 reader per section, one naming style: ``read_<section>(data, …, file) -> Section``
 (None where the file has no such section); the sections a run needs are read the same
-way (:func:`reatool.simulate.run.read_run_options`, and in :mod:`reatool.study.study`
+way (:func:`reatool.simulation.run.read_run_options`, and in :mod:`reatool.study.study`
 ``read_excitations``, ``read_controllers``, ``read_reference``, ``read_electrical``,
 ``read_events``).
 
@@ -640,7 +640,7 @@ def read_sizing(sz: Any, electrical: Any, units: UnitSystem, file: Any = None
 
 # --- optimisation ----------------------------------------------------------------------
 OPTIMIZE_KEYS = _names("optimize")
-"""The keys of the ``[optimize]`` table (see :mod:`reatool.optimize.problem`)."""
+"""The keys of the ``[optimize]`` table (see :mod:`reatool.optimization.problem`)."""
 VARIABLE_KEYS = _names("optimize.variable")
 """The keys of an ``[[optimize.variable]]`` table."""
 CONSTRAINT_KEYS = _names("optimize.constraint")
@@ -668,7 +668,7 @@ class VariableSpec:
 @dataclasses.dataclass(frozen=True)
 class QuantitySpec:
     """The objective or a constraint as written; limits as given (converted to SI
-    against the plant by :func:`reatool.optimize.problem_from_study`)."""
+    against the plant by :func:`reatool.optimization.problem_from_study`)."""
 
     quantity: str
     aggregate: str = "max"
@@ -693,7 +693,7 @@ class CasesSpec:
 
 @dataclasses.dataclass(frozen=True)
 class OptimizeSection:
-    """The ``[optimize]`` table, read (see :mod:`reatool.optimize.problem`)."""
+    """The ``[optimize]`` table, read (see :mod:`reatool.optimization.problem`)."""
 
     controller: str | None
     variables: tuple[VariableSpec, ...]
@@ -811,7 +811,7 @@ def read_optimize(data: dict, file: str | None = None) -> OptimizeSection | None
     """The study's ``[optimize]`` table (None without one).
 
     What it names elsewhere (the controller, the quantities, the variables' paths, the
-    suite) is checked by :func:`reatool.optimize.problem_from_study` and the problem's
+    suite) is checked by :func:`reatool.optimization.problem_from_study` and the problem's
     set-up.
 
     Parameters

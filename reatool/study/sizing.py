@@ -24,7 +24,7 @@ drive) plus a ``[sizing]`` table::
 The store templates are `store_from_table` tables without their size (``capacity`` /
 ``capacitance``; resistance and voltages are held fixed while the size changes).  The size
 ``X`` (charge capacity [C] or capacitance [F]) is found per controller and case by a
-fixed point on the coupled run (`reatool.simulate.electrical`): the state-of-charge
+fixed point on the coupled run (`reatool.simulation.electrical`): the state-of-charge
 excursion of a run with size ``X`` scales ``X`` to the size whose excursion just fills the
 window, ``X ← X · max((s0 - min s)/(s0 - lo), (max s - s0)/(hi - s0))``, starting from a
 store a thousand times too large (stiff); the stored content's excursion depends on ``X``
@@ -49,7 +49,7 @@ from reatool.electrical.storage import Battery, Store, Supercapacitor
 from reatool.errors import ComputationError, InputError, unknown_key
 from reatool.files import atomic_write_text
 from reatool.model.table import read_toml
-from reatool.simulate import ClosedLoop, ElectricalActuators, design
+from reatool.simulation import ClosedLoop, ElectricalActuators, design
 from reatool.study.sections import SIZING_CASE_KEYS, SIZING_KEYS, SizingSpec, read_sizing
 from reatool.study.study import study_from_dict
 

@@ -62,9 +62,9 @@ from reatool.files import regular_file
 from reatool.model import Model, model_from_dict
 from reatool.model.load import unit_system
 from reatool.model.table import Table, read_toml
-from reatool.simulate.disturbance import record_step_notes
-from reatool.simulate.options import RunOptions
-from reatool.simulate.run import read_run_options
+from reatool.simulation.disturbance import record_step_notes
+from reatool.simulation.options import RunOptions
+from reatool.simulation.run import read_run_options
 from reatool.study.events import events_from_tables
 from reatool.study.sections import (
     EvaluationSection,
@@ -156,7 +156,7 @@ class Study:
     """:class:`reatool.electrical.coupling.ElectricalSettings` from the ``[electrical]``
     table (fidelity ``"ideal"`` when absent)."""
     events: list = field(default_factory=list)
-    """:class:`reatool.simulate.events.Event` from the ``[[event]]`` tables."""
+    """:class:`reatool.simulation.events.Event` from the ``[[event]]`` tables."""
     excitation_tables: list[dict] = field(default_factory=list)
     sweep: SweepSection | None = None
     sensitivity: SensitivitySection | None = None
@@ -502,7 +502,7 @@ def read_events(top: Table, plant: Plant) -> list:
     Returns
     -------
     list
-        :class:`~reatool.simulate.events.Event` and fault objects, in file order.
+        :class:`~reatool.simulation.events.Event` and fault objects, in file order.
     """
     return events_from_tables(top.subs("event"), plant)
 

@@ -1,7 +1,7 @@
 """Worker processes of a sweep: their number, their memory, their lifetime.
 
 A pool of ``--workers`` processes runs one point each at a time; each needs a point's run
-(:func:`reatool.simulate.memory.run_memory`) and the interpreter (:data:`WORKER_BYTES`):
+(:func:`reatool.simulation.memory.run_memory`) and the interpreter (:data:`WORKER_BYTES`):
 :func:`pool_size` refuses a pool that would not fit in the memory available, and
 :func:`batch_size` shrinks a batched call's points to what fits.  Workers end with their
 parent (:func:`die_with_parent`, the pool's initializer); :func:`run_in_pool` is the one
@@ -20,7 +20,7 @@ import threading
 import time
 
 from reatool.resources import available_memory, format_bytes, require_memory
-from reatool.simulate.memory import run_memory
+from reatool.simulation.memory import run_memory
 
 __all__ = ["die_with_parent", "run_in_pool", "WORKER_BYTES", "point_bytes", "batch_size",
            "pool_size"]

@@ -11,7 +11,7 @@ controller run, its design does not depend on the model (:attr:`Controller.depen
 ``state-feedback`` (fixed gains), ``feedforward``, ``proportional`` on a displacement,
 drift, velocity or stroke, ``generation`` whose safety controller is one of these) and the
 actuators have no electrical model in the loop: the points are the columns of one batch,
-:meth:`ClosedLoop.run_columns <reatool.simulate.ClosedLoop.run_columns>` — the
+:meth:`ClosedLoop.run_columns <reatool.simulation.ClosedLoop.run_columns>` — the
 controller designed once, each point's plant at its own parameters (a linear run's exact
 discretisation at them), the columns on threads (``workers``), the loop compiled once for
 all of them where a compiler is there.
@@ -45,8 +45,8 @@ from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.model import model_from_dict
-from reatool.simulate import ClosedLoop, design
-from reatool.simulate.memory import require_run_memory
+from reatool.simulation import ClosedLoop, design
+from reatool.simulation.memory import require_run_memory
 from reatool.study import Study, as_study, run_controller, study_from_dict
 from reatool.study.checks import run_checks
 from reatool.study.run import StudyRun, electrical_summary
@@ -333,7 +333,7 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
            workers: int, cache: dict | None = None
            ) -> dict[int, tuple[dict | None, list[dict], str | None]]:
     """Run one controller at several points as one batch
-    (:meth:`reatool.simulate.ClosedLoop.run_columns`).
+    (:meth:`reatool.simulation.ClosedLoop.run_columns`).
 
     ``cache`` keeps the controller's design and closed loop between calls.
     Returns ``{pid: (run_json | None, rows, failure reason | None)}``.

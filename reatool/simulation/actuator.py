@@ -1,6 +1,6 @@
 """Actuator models: how the delayed, held command becomes the plant's input in a step.
 
-The closed loop (:class:`~reatool.simulate.closed_loop.ClosedLoop`) hands each
+The closed loop (:class:`~reatool.simulation.closed_loop.ClosedLoop`) hands each
 integration step's command to its actuator model, which applies it and integrates the
 plant over the step::
 
@@ -19,7 +19,7 @@ Implementations:
 - :class:`Actuator`: ideal (the input is the command);
 - :class:`DriveRule`: a drive rule of the controller applied continuously (the
   2-quadrant generation mode: the sign opposing the stroke velocity at every stage);
-- :class:`~reatool.simulate.electrical.ElectricalActuators`: the averaged electrical
+- :class:`~reatool.simulation.electrical.ElectricalActuators`: the averaged electrical
   model of each electrical actuator (machine, drive, store) in the loop.
 """
 

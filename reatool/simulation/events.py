@@ -1,12 +1,12 @@
 """Runs in which the building changes: model-parameter events and faults at sample instants.
 
 An :class:`Event` changes one model parameter at a time ``t`` (a loss of story
-stiffness, a heavier damper); an :class:`~reatool.simulate.faults.ActuatorFault` stops
-a damper's actuator, a :class:`~reatool.simulate.faults.SensorFault` holds a measured
-state at its value (:mod:`reatool.simulate.faults`).  The run is integrated in segments
+stiffness, a heavier damper); an :class:`~reatool.simulation.faults.ActuatorFault` stops
+a damper's actuator, a :class:`~reatool.simulation.faults.SensorFault` holds a measured
+state at its value (:mod:`reatool.simulation.faults`).  The run is integrated in segments
 between events: each segment is a closed loop of the plant at that segment's parameters
 (its exact discretisation, or RK4, as the run asks), with the faults so far, started from
-the previous segment's final :class:`~reatool.simulate.layout.RunState` — plant,
+the previous segment's final :class:`~reatool.simulation.layout.RunState` — plant,
 controller state (learned weights), delay line and energy counters carry over.  The
 controller is designed once, for the building before the first event, and is not
 redesigned: a fixed design faces the changed building; learning controllers keep
@@ -23,11 +23,11 @@ import numpy as np
 
 from reatool.control.base import Controller
 from reatool.errors import InputError
-from reatool.simulate.actuator import Actuator, actuator_for
-from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.faults import ActuatorFault, HeldMeasurements, PassiveInputs, SensorFault
-from reatool.simulate.options import RunOptions
-from reatool.simulate.result import Result
+from reatool.simulation.actuator import Actuator, actuator_for
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.faults import ActuatorFault, HeldMeasurements, PassiveInputs, SensorFault
+from reatool.simulation.options import RunOptions
+from reatool.simulation.result import Result
 
 __all__ = ["Event", "run_with_events"]
 
@@ -150,7 +150,7 @@ def run_with_events(plant, controller: Controller, excitations: Sequence,
     options : RunOptions
     events : sequence of Event, ActuatorFault, SensorFault
     nonlinear, engine, compile, p, x0, path
-        As :func:`reatool.simulate.simulate`.
+        As :func:`reatool.simulation.simulate`.
     actuator : Actuator, optional
         The actuator model (ideal or the controller's drive rule by default; electrical
         actuator models are not supported across events).

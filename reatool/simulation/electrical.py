@@ -23,7 +23,7 @@ model (:class:`~reatool.electrical.averaged.AveragedModel`):
 
 Dampers without an electrical model keep the ideal actuator (input = command).  The
 drive has its own 2-quadrant mode; a controller's continuous drive rule is not applied
-on top of it.  A run's :attr:`Result.electrical <reatool.simulate.result.Result>` holds,
+on top of it.  A run's :attr:`Result.electrical <reatool.simulation.result.Result>` holds,
 per electrical damper, an :class:`ElectricalHistory` with its time histories and
 :class:`~reatool.electrical.energy.EnergyAccount`.
 """
@@ -39,7 +39,7 @@ import numpy as np
 from reatool.electrical.averaged import OUTPUT_NAMES, STATE_NAMES, AveragedModel
 from reatool.electrical.energy import EnergyAccount
 from reatool.errors import ComputationError, InputError
-from reatool.simulate.actuator import Actuator
+from reatool.simulation.actuator import Actuator
 
 __all__ = ["ElectricalActuators", "ElectricalHistory"]
 

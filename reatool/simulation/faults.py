@@ -1,6 +1,6 @@
 """Faults during a run: an actuator that stops, a sensor that sticks.
 
-Two events besides the model-parameter changes of :mod:`reatool.simulate.events`, both at
+Two events besides the model-parameter changes of :mod:`reatool.simulation.events`, both at
 a sample instant and lasting to the end of the run:
 
 - :class:`ActuatorFault` (``actuator_fault = "tmd"``): the damper's actuator produces no
@@ -22,7 +22,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from reatool.simulate.actuator import Actuator
+from reatool.simulation.actuator import Actuator
 
 __all__ = ["ActuatorFault", "SensorFault", "PassiveInputs", "HeldMeasurements"]
 

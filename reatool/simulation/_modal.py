@@ -1,7 +1,7 @@
 """Linear closed loops in modal coordinates: the ``modal`` engine.
 
 A loop whose plant steps exactly (``x⁺ = P1 x + U1 u + W1 w3``,
-:class:`~reatool.simulate._matrices.LoopMatrices`) under a command that is affine in the
+:class:`~reatool.simulation._matrices.LoopMatrices`) under a command that is affine in the
 state and the disturbance (``u = Kx x + Kw w + u0``: state feedback, LQR, proportional
 feedback and feedforward without limits), with no controller state, no delay and one
 integration step per sample, is the linear recurrence
@@ -12,14 +12,14 @@ In the eigenvectors of ``A = V Λ V⁻¹`` every mode steps alone, ``ξ⁺ = λ 
 g0)``: O(n) per column and step instead of the O(n²) of the product with ``A``.  The
 run keeps the states in real modal coordinates ``q`` (real and imaginary parts of the
 real modes and of one mode of each complex pair) and gives them as ``x = Vq q`` when read
-(:class:`~reatool.simulate.result.DeferredOutputs`); the inputs ``U = (Kx Vq) q + …``
+(:class:`~reatool.simulation.result.DeferredOutputs`); the inputs ``U = (Kx Vq) q + …``
 and the outputs ``Y = (C Vq) q + D U + Dw w`` are products with ``q`` directly.  A
 record suite read by its peaks never forms the states.
 
 The eigenvector basis must be well conditioned (:data:`MAX_CONDITION`); the results
 equal the other engines' to round-off times its condition number.  A column whose
 bound on ``|x|`` (:meth:`ModalForm.bound`) exceeds
-:data:`~reatool.simulate.layout.BLOWUP` has its states formed, so that divergence is
+:data:`~reatool.simulation.layout.BLOWUP` has its states formed, so that divergence is
 found and reported as on the other engines.
 """
 
@@ -35,11 +35,11 @@ import numpy as np
 import scipy.linalg as sl
 
 from reatool.numerics import c_source, load_compiled
-from reatool.simulate._cloop import FLAGS, FORCING_IN_LOOP
-from reatool.simulate._matrices import LoopMatrices, OutputMap, agrees
-from reatool.simulate._matrix_loop import ColumnRun, column_outputs, column_run
-from reatool.simulate.layout import BLOWUP, RunLayout
-from reatool.simulate.result import DeferredOutputs
+from reatool.simulation._cloop import FLAGS, FORCING_IN_LOOP
+from reatool.simulation._matrices import LoopMatrices, OutputMap, agrees
+from reatool.simulation._matrix_loop import ColumnRun, column_outputs, column_run
+from reatool.simulation.layout import BLOWUP, RunLayout
+from reatool.simulation.result import DeferredOutputs
 
 __all__ = ["AffineLaw", "MAX_CONDITION", "ModalForm", "ModalLoop", "affine_law",
            "modal_form"]
@@ -217,7 +217,7 @@ class ModalLoop:
 
     def run(self, W3: np.ndarray, init: np.ndarray, n_samples, active: np.ndarray
             ) -> list[ColumnRun]:
-        """Run every column (arguments as :meth:`~reatool.simulate._matrix_loop.MatrixLoop.run`:
+        """Run every column (arguments as :meth:`~reatool.simulation._matrix_loop.MatrixLoop.run`:
         ``W3`` compact, holding the entries ``active``; one step per sample).
 
         The call steps every column for its inputs, its final state and the bound on its

@@ -7,7 +7,7 @@ disturbance (for controllers that look ahead) and a *trial run*
 (``ctx.trial_run(controller, duration, nonlinear=True) -> Result``: another controller
 run under the same excitations, step, sample time and delay, e.g. the training run of a
 fuzzy rule base).  :func:`design` builds the context and designs; the closed loop
-(:class:`~reatool.simulate.closed_loop.ClosedLoop`) then takes the designed controller.
+(:class:`~reatool.simulation.closed_loop.ClosedLoop`) then takes the designed controller.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from reatool.dynamics import LinearPlant, linearize, mechanical
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.numerics import blas_threads
-from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.disturbance import disturbance_preview, loaded_entries
-from reatool.simulate.options import RunOptions, design_options
-from reatool.simulate.result import Result
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.disturbance import disturbance_preview, loaded_entries
+from reatool.simulation.options import RunOptions, design_options
+from reatool.simulation.result import Result
 
 __all__ = ["design_context", "design"]
 

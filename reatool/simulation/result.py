@@ -72,7 +72,7 @@ class Result:
         models): a run started from it continues this one.
     electrical : dict
         ``{damper: ElectricalHistory}`` of the actuators with an electrical model in the
-        loop (:mod:`reatool.simulate.electrical`); empty otherwise.
+        loop (:mod:`reatool.simulation.electrical`); empty otherwise.
     signals : dict
         ``{name: Signal}`` of every output and input (the plant's descriptors: element,
         quantity, kind and unit).

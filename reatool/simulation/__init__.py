@@ -22,16 +22,16 @@ Examples
 2000
 """
 
-from reatool.simulate._batch import BatchMetrics, batch_state_feedback
-from reatool.simulate.actuator import Actuator, DriveRule
-from reatool.simulate.closed_loop import ENGINES, ClosedLoop
-from reatool.simulate.design import design, design_context
-from reatool.simulate.electrical import ElectricalActuators, ElectricalHistory
-from reatool.simulate.events import Event, run_with_events
-from reatool.simulate.layout import BLOWUP, RunLayout, RunState
-from reatool.simulate.options import RunOptions
-from reatool.simulate.result import FLOW_NAMES, Result
-from reatool.simulate.run import run_options, simulate
+from reatool.simulation._batch import BatchMetrics, batch_state_feedback
+from reatool.simulation.actuator import Actuator, DriveRule
+from reatool.simulation.closed_loop import ENGINES, ClosedLoop
+from reatool.simulation.design import design, design_context
+from reatool.simulation.electrical import ElectricalActuators, ElectricalHistory
+from reatool.simulation.events import Event, run_with_events
+from reatool.simulation.layout import BLOWUP, RunLayout, RunState
+from reatool.simulation.options import RunOptions
+from reatool.simulation.result import FLOW_NAMES, Result
+from reatool.simulation.run import run_options, simulate
 
 __all__ = ["simulate", "design", "design_context", "ClosedLoop", "Actuator", "DriveRule",
            "ElectricalActuators", "ElectricalHistory", "Event", "run_with_events",

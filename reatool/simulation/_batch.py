@@ -5,7 +5,7 @@ For a linear plant the exact step is a matrix map, so ``B`` gain sets run togeth
 step (BLAS), the disturbance's part ``F`` shared by the batch and computed for the whole
 run at once — while peaks, sums of squares and the actuator energies accumulate for
 chunks of steps (matrix–matrix products again; no time histories are kept).  Up to
-:data:`~reatool.simulate._cloop.OWN_KERNEL_STATES` states (where BLAS products of so few
+:data:`~reatool.simulation._cloop.OWN_KERNEL_STATES` states (where BLAS products of so few
 columns cost mostly their calls) the same loop runs as C compiled for the sizes, in blocks
 of 16 gain sets (four vectors of four) that each run the whole run in registers and the
 first-level cache.
@@ -22,10 +22,10 @@ import numpy as np
 
 from reatool.dynamics import linearize
 from reatool.numerics import blas_threads, c_source, load_compiled, zoh_quadratic
-from reatool.simulate._cloop import FLAGS, OWN_KERNEL_STATES
-from reatool.simulate._matrix_loop import step_disturbance
-from reatool.simulate.disturbance import sample_data
-from reatool.simulate.options import RunOptions
+from reatool.simulation._cloop import FLAGS, OWN_KERNEL_STATES
+from reatool.simulation._matrix_loop import step_disturbance
+from reatool.simulation.disturbance import sample_data
+from reatool.simulation.options import RunOptions
 
 __all__ = ["BatchMetrics", "batch_state_feedback"]
 
@@ -88,7 +88,7 @@ def batch_state_feedback(plant, gains: np.ndarray, excitations: Sequence,
     Bn, nu, nx = K.shape
     if options.delay:
         raise ValueError("batch_state_feedback has no actuator delay; use "
-                         "reatool.simulate.ClosedLoop")
+                         "reatool.simulation.ClosedLoop")
     lin = linearize(plant)
     dt, n_sub, N = options.dt, options.n_sub, options.n_samples
     (_, _, _), (Phi, Gu, Gw) = zoh_quadratic(lin.A, lin.B, lin.H, dt)

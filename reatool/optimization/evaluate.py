@@ -6,7 +6,7 @@ controller is designed at the point and its differentiable numbers read
 (:meth:`Controller.tunables <reatool.control.base.Controller.tunables>`).  The whole
 closed-loop run is one CasADi Function of ``v = [p, θ]`` and the disturbance data
 (:meth:`ClosedLoop.differentiable_function
-<reatool.simulate.ClosedLoop.differentiable_function>`, built once from the starting
+<reatool.simulation.ClosedLoop.differentiable_function>`, built once from the starting
 design: the plant's structure does not change with the values), mapped over the cases
 (records, frequencies: ``F.map``), so that a point's values of every case are one call
 and its values with their gradients another: a reverse (adjoint) sweep per quantity
@@ -37,8 +37,8 @@ from reatool.analysis.sensitivity import refusal
 from reatool.control.tunables import Tunables
 from reatool.errors import ComputationError, InputError
 from reatool.evaluation import EvaluationContext, prepare_evaluation
-from reatool.optimize.problem import OptimizeProblem
-from reatool.optimize.quantities import (
+from reatool.optimization.problem import OptimizeProblem
+from reatool.optimization.quantities import (
     ElectricalParameters,
     electrical_dampers,
     is_maximum,
@@ -46,7 +46,7 @@ from reatool.optimize.quantities import (
     quantity_outputs,
     quantity_samples,
 )
-from reatool.simulate import ClosedLoop, design_context
+from reatool.simulation import ClosedLoop, design_context
 from reatool.study import study_from_dict
 from reatool.sweep import point_study, sweep_setup
 
@@ -124,7 +124,7 @@ class DesignEvaluator:
         The derivative mode chosen ("reverse" or "forward").
     sampled : list of int
         The quantities (indices into ``quantities``) whose upper limits are posed on
-        every sample (:func:`~reatool.optimize.quantities.quantity_samples`): the
+        every sample (:func:`~reatool.optimization.quantities.quantity_samples`): the
         constraints on a maximum (a peak, a group's largest RMS) with an upper limit,
         aggregated by ``max`` (or over one case), unless ``peak_limits = "smooth"``.
     sample_slices : dict
@@ -143,7 +143,7 @@ class DesignEvaluator:
 
     >>> import numpy as np
     >>> from reatool.study import load_study
-    >>> from reatool.optimize import problem_from_study
+    >>> from reatool.optimization import problem_from_study
     >>> st = load_study("studies/optimize_rea_energy.toml")
     >>> ev = DesignEvaluator(st, problem_from_study(st))
     >>> ev.quantities

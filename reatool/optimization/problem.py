@@ -44,7 +44,7 @@ problem's.  ``peak_limits = "smooth"`` puts the limit on the surrogate instead (
 per case; cheaper for very long runs).  Every limit the samples cannot express (a lower
 limit on a peak, a mean or percentile of peaks over cases, or ``"smooth"``) is put on
 the surrogate and its bound corrected by the measured gap between the exact and the
-smooth value until the exact value meets it (:func:`reatool.optimize.optimize`).
+smooth value until the exact value meets it (:func:`reatool.optimization.optimize`).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ from typing import Any
 
 from reatool.analysis.smooth import DEFAULT_SHARPNESS
 from reatool.errors import InputError
-from reatool.optimize.quantities import check_quantity, si_unit
+from reatool.optimization.quantities import check_quantity, si_unit
 from reatool.study.sections import AGGREGATES, PEAK_LIMIT_CHOICES, CasesSpec, VariableSpec
 from reatool.sweep.paths import RUN_OPTIONS
 from reatool.units import quantity_to
@@ -92,7 +92,7 @@ class Variable:
 
 @dataclass
 class Objective:
-    """A quantity (:mod:`reatool.optimize.quantities`) aggregated over the cases.
+    """A quantity (:mod:`reatool.optimization.quantities`) aggregated over the cases.
 
     Attributes
     ----------

@@ -55,7 +55,7 @@ class RunOptions:
 
     Examples
     --------
-    >>> from reatool.simulate import RunOptions
+    >>> from reatool.simulation import RunOptions
     >>> opts = RunOptions(duration=10.0, dt=0.01, sample_time=0.1)
     >>> opts.n_sub, opts.n_samples
     (10, 100)

@@ -1,6 +1,6 @@
 """The symbolic pieces of one closed-loop sample (CasADi).
 
-One sample of :class:`~reatool.simulate.closed_loop.ClosedLoop`: the ``n_sub``
+One sample of :class:`~reatool.simulation.closed_loop.ClosedLoop`: the ``n_sub``
 integration steps with the delayed, held command (:func:`integration_steps`), the plant
 part of the sample as a Function (:func:`plant_sample`; with a matrix form of an exact
 step from its constant matrices: :func:`matrix_step`, :func:`matrix_outputs`), the
@@ -16,9 +16,9 @@ from collections.abc import Callable, Sequence
 
 import casadi as ca
 
-from reatool.simulate._matrices import LoopMatrices
-from reatool.simulate._matrix_loop import EXPAND_STATES
-from reatool.simulate.step import flow_terms
+from reatool.simulation._matrices import LoopMatrices
+from reatool.simulation._matrix_loop import EXPAND_STATES
+from reatool.simulation.step import flow_terms
 
 __all__ = ["integration_steps", "limits", "matrix_outputs", "matrix_step", "plant_sample",
            "sample_function"]
@@ -89,7 +89,7 @@ def plant_sample(loop) -> ca.Function:
 
 def matrix_step(loop, mats: LoopMatrices) -> Callable:
     """The exact step with its constant matrices: ``(x, u, w3, p) -> (x_next, flows)``
-    (MX), the flows by Simpson's rule as :func:`~reatool.simulate.step.step_function`."""
+    (MX), the flows by Simpson's rule as :func:`~reatool.simulation.step.step_function`."""
     DM, nw, dt = ca.DM, loop.plant.n_w, loop.options.dt
     P1, U1, W1, Pm, Um, Wm = (DM(m) for m in (mats.P1, mats.U1, mats.W1, mats.Pm,
                                                mats.Um, mats.Wm))

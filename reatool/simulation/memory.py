@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from reatool.resources import MATRIX_BYTES, require_memory
-from reatool.simulate.options import RunOptions
-from reatool.simulate.step import N_FLOWS, uses_linear_model
+from reatool.simulation.options import RunOptions
+from reatool.simulation.step import N_FLOWS, uses_linear_model
 
 __all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "MAPACCUM_BYTES"]
 

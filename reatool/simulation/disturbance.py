@@ -208,7 +208,7 @@ def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0
     W3 : numpy.ndarray, shape (n_columns, n_samples n_sub, 3 n_a)
         Per column and step the values at its start, middle and end of the entries
         ``active`` (the values :func:`sample_data` holds, in the order of
-        :func:`reatool.simulate._matrix_loop.step_disturbance`, the other entries left out).
+        :func:`reatool.simulation._matrix_loop.step_disturbance`, the other entries left out).
     active : numpy.ndarray of int, shape (n_a,)
     """
     sets = [list(s) for s in excitation_sets]

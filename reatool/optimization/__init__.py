@@ -5,22 +5,22 @@ with exact gradients through the closed-loop runs.
 >>> res = rt.optimize("studies/optimize_warburton.toml")   # doctest: +SKIP
 >>> res.optimum, res.as_json()["constraints"]                # doctest: +SKIP
 
-- :mod:`reatool.optimize.problem`: the study's ``[optimize]`` table;
-- :mod:`reatool.optimize.quantities`: what can be optimised or constrained;
-- :mod:`reatool.optimize.evaluate`: values and exact AD gradients at a design point;
-- :mod:`reatool.optimize.solve`: the NLP, IPOPT, multipliers and the local check.
+- :mod:`reatool.optimization.problem`: the study's ``[optimize]`` table;
+- :mod:`reatool.optimization.quantities`: what can be optimised or constrained;
+- :mod:`reatool.optimization.evaluate`: values and exact AD gradients at a design point;
+- :mod:`reatool.optimization.solve`: the NLP, IPOPT, multipliers and the local check.
 """
 
-from reatool.optimize.evaluate import Case, DesignEvaluator, PointValues
-from reatool.optimize.problem import (
+from reatool.optimization.evaluate import Case, DesignEvaluator, PointValues
+from reatool.optimization.problem import (
     Constraint,
     Objective,
     OptimizeProblem,
     Variable,
     problem_from_study,
 )
-from reatool.optimize.quantities import CRITERION_QUANTITIES, GROUPS, check_quantity
-from reatool.optimize.solve import OptimizeResult, aggregate, local_check, optimize
+from reatool.optimization.quantities import CRITERION_QUANTITIES, GROUPS, check_quantity
+from reatool.optimization.solve import OptimizeResult, aggregate, local_check, optimize
 
 __all__ = ["Case", "DesignEvaluator", "PointValues", "Constraint", "Objective",
            "OptimizeProblem", "Variable", "problem_from_study", "CRITERION_QUANTITIES",

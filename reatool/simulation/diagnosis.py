@@ -123,7 +123,7 @@ def _step_hint(loop) -> str:
 
 
 def divergence_hint(loop) -> str:
-    """What fits a diverged run of a :class:`~reatool.simulate.closed_loop.ClosedLoop`.
+    """What fits a diverged run of a :class:`~reatool.simulation.closed_loop.ClosedLoop`.
 
     A linear feedback: the spectral radius of its sampled, delayed loop (above one:
     unstable; else the parts the linear loop leaves out, and the step).  Any other

@@ -14,14 +14,14 @@ from reatool.dynamics.plant import Plant
 from reatool.errors import InputError
 from reatool.excitation import load_record
 from reatool.model.table import Table
-from reatool.simulate.actuator import Actuator
-from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.design import design
-from reatool.simulate.electrical import ElectricalActuators
-from reatool.simulate.events import Event, run_with_events
-from reatool.simulate.memory import require_run_memory
-from reatool.simulate.options import RunOptions, run_options
-from reatool.simulate.result import Result
+from reatool.simulation.actuator import Actuator
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.design import design
+from reatool.simulation.electrical import ElectricalActuators
+from reatool.simulation.events import Event, run_with_events
+from reatool.simulation.memory import require_run_memory
+from reatool.simulation.options import RunOptions, run_options
+from reatool.simulation.result import Result
 
 __all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
            "vector", "initial_state"]
@@ -208,12 +208,12 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
         Parameter values and initial state.
     electrical : mapping, optional
         ``{damper: AveragedModel}``: the electrical models of actuators in the loop
-        (:mod:`reatool.simulate.electrical`); the result's ``electrical`` holds their
+        (:mod:`reatool.simulation.electrical`); the result's ``electrical`` holds their
         histories.
     actuator : Actuator, optional
         Another actuator model (default: ideal, or the controller's drive rule).
     events : sequence of Event
-        Model-parameter changes during the run (:mod:`reatool.simulate.events`); the
+        Model-parameter changes during the run (:mod:`reatool.simulation.events`); the
         controller is designed for the building before the first.
     path : str, optional
         Deprecated: the former name of ``engine``.
@@ -226,7 +226,7 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
     ------
     InputError
         A run that needs more memory than the machine has available
-        (:func:`reatool.simulate.memory.require_run_memory`), bad options (also
+        (:func:`reatool.simulation.memory.require_run_memory`), bad options (also
         :meth:`RunOptions.check_plant`: ``method = "exact"`` with hysteresis), an
         ``x0`` of the wrong length or with NaN or infinite entries.
 

@@ -2,10 +2,10 @@
 
 Every engine takes columns — per column the excitations acting together, the run state
 it starts from and the samples it runs — and returns per column its records
-(:class:`~reatool.simulate._matrix_loop.ColumnRun`): the states, outputs, inputs and energy
+(:class:`~reatool.simulation._matrix_loop.ColumnRun`): the states, outputs, inputs and energy
 flows of every step and the run state after its last sample.  The loop
-(:class:`~reatool.simulate.closed_loop.ClosedLoop`) turns those into results in one
-place (:meth:`~reatool.simulate.closed_loop.ClosedLoop.result_from_records`: times,
+(:class:`~reatool.simulation.closed_loop.ClosedLoop`) turns those into results in one
+place (:meth:`~reatool.simulation.closed_loop.ClosedLoop.result_from_records`: times,
 energies, the divergence check), whatever the engine.
 
 Engines (``Result.info["engine"]``, :data:`ENGINES`):
@@ -19,13 +19,13 @@ Engines (``Result.info["engine"]``, :data:`ENGINES`):
     The whole-run Function compiled by the system C compiler.
 ``blas``
     The loop with the plant part in matrix form, many columns at once, the products by
-    numpy/BLAS (:class:`~reatool.simulate._matrix_loop.MatrixLoop`).
+    numpy/BLAS (:class:`~reatool.simulation._matrix_loop.MatrixLoop`).
 ``compiled``
     That loop as C with the controller's generated code
-    (:class:`~reatool.simulate._cloop.CLoop`).
+    (:class:`~reatool.simulation._cloop.CLoop`).
 ``modal``
     A linear loop under an affine command stepped mode by mode
-    (:class:`~reatool.simulate._modal.ModalLoop`).
+    (:class:`~reatool.simulation._modal.ModalLoop`).
 
 ``engine="auto"`` takes, among the engines the loop admits (:func:`candidates`), the one
 with the least estimated time (:meth:`Engine.cost`).
@@ -39,9 +39,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from reatool.numerics import compiler_available
-from reatool.simulate._matrix_loop import EXPAND_STATES, ColumnRun
-from reatool.simulate.disturbance import step_data
-from reatool.simulate.layout import BLOWUP
+from reatool.simulation._matrix_loop import EXPAND_STATES, ColumnRun
+from reatool.simulation.disturbance import step_data
+from reatool.simulation.layout import BLOWUP
 
 __all__ = ["ENGINES", "MODAL_STATES", "Engine", "candidates", "choose"]
 
@@ -50,7 +50,7 @@ ENGINES = ("vm", "jit", "blas", "compiled", "modal")
 
 MODAL_STATES = EXPAND_STATES
 """Above this many states ``auto`` may choose the ``modal`` engine (below, the stepping
-engines give the symbolic graph's bits: :data:`~reatool.simulate._matrix_loop.EXPAND_STATES`)."""
+engines give the symbolic graph's bits: :data:`~reatool.simulation._matrix_loop.EXPAND_STATES`)."""
 
 _OLD_PATHS = ("symbolic", "stepping")
 """The former ``path`` values that are not engine names (``auto``, ``compiled`` and

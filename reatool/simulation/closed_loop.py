@@ -7,12 +7,12 @@ One controller sample (``Ts = n_sub·dt``) is the unit of every run:
 2. limits (saturation, power limit) are applied and the command enters the actuator's
    delay line (``delay`` in whole steps of ``dt``);
 3. ``n_sub`` integration steps, each handing the delayed, held command to the actuator
-   model (:mod:`reatool.simulate.actuator`), which applies it and integrates the plant.
+   model (:mod:`reatool.simulation.actuator`), which applies it and integrates the plant.
 
 The run state between samples and the per-step records are laid out by one
-:class:`~reatool.simulate.layout.RunLayout`; the symbolic pieces of the sample are built
-by :mod:`reatool.simulate._sample`.  The loop runs on one of the engines of
-:mod:`reatool.simulate._engines` (:data:`ENGINES`: the whole run as one CasADi Function,
+:class:`~reatool.simulation.layout.RunLayout`; the symbolic pieces of the sample are built
+by :mod:`reatool.simulation._sample`.  The loop runs on one of the engines of
+:mod:`reatool.simulation._engines` (:data:`ENGINES`: the whole run as one CasADi Function,
 ``vm``/``jit``, batchable with ``map`` and differentiable with respect to the parameters,
 :meth:`ClosedLoop.function`, :meth:`ClosedLoop.differentiable_function`; the matrix-form
 loop on numpy, ``blas``, or as C, ``compiled``; the modal loop, ``modal``), chosen by
@@ -36,20 +36,20 @@ from reatool.control.base import Controller
 from reatool.dynamics import linearize
 from reatool.errors import ComputationError, InputError
 from reatool.numerics import blas_threads, compile_function
-from reatool.simulate._cloop import CLoop
-from reatool.simulate._engines import ENGINES, candidates, choose, engine_name
-from reatool.simulate._matrices import LoopMatrices, loop_matrices
-from reatool.simulate._matrix_loop import MatrixLoop
-from reatool.simulate._modal import ModalLoop
-from reatool.simulate._sample import limits, plant_sample, sample_function
-from reatool.simulate.actuator import Actuator, actuator_for
-from reatool.simulate.diagnosis import divergence_hint
-from reatool.simulate.disturbance import sample_data
-from reatool.simulate.layout import BLOWUP, RunLayout, RunState, first_divergence
-from reatool.simulate.options import RunOptions
-from reatool.simulate.result import Result
-from reatool.simulate.rows import RowCall
-from reatool.simulate.step import (
+from reatool.simulation._cloop import CLoop
+from reatool.simulation._engines import ENGINES, candidates, choose, engine_name
+from reatool.simulation._matrices import LoopMatrices, loop_matrices
+from reatool.simulation._matrix_loop import MatrixLoop
+from reatool.simulation._modal import ModalLoop
+from reatool.simulation._sample import limits, plant_sample, sample_function
+from reatool.simulation.actuator import Actuator, actuator_for
+from reatool.simulation.diagnosis import divergence_hint
+from reatool.simulation.disturbance import sample_data
+from reatool.simulation.layout import BLOWUP, RunLayout, RunState, first_divergence
+from reatool.simulation.options import RunOptions
+from reatool.simulation.result import Result
+from reatool.simulation.rows import RowCall
+from reatool.simulation.step import (
     N_FLOWS,
     linear_view,
     parametric_step,
@@ -68,7 +68,7 @@ class ClosedLoop:
     plant : Plant
         The symbolic plant (:func:`reatool.dynamics.build_plant`).
     controller : Controller
-        A designed controller (:func:`reatool.simulate.design`).
+        A designed controller (:func:`reatool.simulation.design`).
     options : RunOptions
     nonlinear : bool
         False: run the linearisation at rest instead of the plant.
@@ -101,7 +101,7 @@ class ClosedLoop:
                  t0: float = 0.0, linearization=None):
         if not getattr(controller, "designed", True):
             raise ValueError(f"controller {controller.name!r} is not designed; design it "
-                             "first (reatool.simulate.design) or use reatool.simulate")
+                             "first (reatool.simulation.design) or use reatool.simulation")
         self.options = opt = options
         self.plant = plant
         self.controller = controller
@@ -137,14 +137,14 @@ class ClosedLoop:
     @cached_property
     def step(self) -> ca.Function:
         """The plant step ``(x_next, flows) = step(x, u, w3, p)`` (symbolic; exact for a
-        linear run, RK4 otherwise: :func:`reatool.simulate.step.step_function`)."""
+        linear run, RK4 otherwise: :func:`reatool.simulation.step.step_function`)."""
         opt = self.options
         return step_function(self.model_plant, opt.dt, opt.method, opt.substeps,
                              opt.energy, self.actuator.stage_rule)
 
     @cached_property
     def matrices(self) -> LoopMatrices | None:
-        """The plant part in matrix form (:func:`reatool.simulate._matrices.loop_matrices`),
+        """The plant part in matrix form (:func:`reatool.simulation._matrices.loop_matrices`),
         or None: an actuator model other than the ideal one, a continuous drive rule, or a
         plant without one."""
         if type(self.actuator) is not Actuator:
@@ -160,7 +160,7 @@ class ClosedLoop:
     @cached_property
     def plant_sample(self) -> ca.Function:
         """The plant part of one sample ``(x, buf, W, p, E, a, pa) -> (x_next, E_next,
-        a_next, records)`` (:func:`reatool.simulate._sample.plant_sample`)."""
+        a_next, records)`` (:func:`reatool.simulation._sample.plant_sample`)."""
         return plant_sample(self)
 
     @cached_property
@@ -199,7 +199,7 @@ class ClosedLoop:
     # --- data -------------------------------------------------------------------
     def data(self, excitations: Sequence) -> np.ndarray:
         """Disturbance on the half-step grid, one column per sample
-        (:func:`reatool.simulate.disturbance.sample_data`)."""
+        (:func:`reatool.simulation.disturbance.sample_data`)."""
         return sample_data(excitations, self.plant, self.options, self.t0)
 
     def data_shape(self) -> tuple[int, int]:
@@ -264,7 +264,7 @@ class ClosedLoop:
 
         Unlike :meth:`function`, the plant's dynamics follow ``p`` everywhere: a linear
         run's exact discretisation is rebuilt from the linearisation at rest *as a
-        function of p* (:func:`reatool.simulate.step.parametric_step`); an RK4 run
+        function of p* (:func:`reatool.simulation.step.parametric_step`); an RK4 run
         integrates ``plant.f`` with ``p``.  At ``p = self.p`` the outputs equal those of
         :meth:`function` to round-off.
 
@@ -382,14 +382,14 @@ class ClosedLoop:
     @property
     def modal_possible(self) -> bool:
         """Whether the loop's structure admits the ``modal`` engine: a symbolic
-        controller and :meth:`ModalLoop.admits <reatool.simulate._modal.ModalLoop.admits>`
+        controller and :meth:`ModalLoop.admits <reatool.simulation._modal.ModalLoop.admits>`
         (whether the command is affine and the modes well conditioned is
         :attr:`modal_loop`'s to find)."""
         return self.controller.symbolic and ModalLoop.admits(self.matrices, self.layout)
 
     @cached_property
     def modal_loop(self) -> ModalLoop | None:
-        """The loop in modal coordinates (:class:`~reatool.simulate._modal.ModalLoop`), or
+        """The loop in modal coordinates (:class:`~reatool.simulation._modal.ModalLoop`), or
         None where it has none."""
         if not self.modal_possible:
             return None
@@ -397,13 +397,13 @@ class ClosedLoop:
 
     @cached_property
     def c_loop(self) -> CLoop:
-        """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulate._cloop.
+        """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulation._cloop.
         CLoop`; compiled when first used, cached by its source)."""
         return CLoop(self.matrix_loop, self.control)
 
     @cached_property
     def matrix_loop(self) -> MatrixLoop:
-        """The matrix-form engine of this loop (:class:`~reatool.simulate._matrix_loop.
+        """The matrix-form engine of this loop (:class:`~reatool.simulation._matrix_loop.
         MatrixLoop`) with the controller evaluated on every column."""
         offsets = [self.offset(j) for j in range(self.n_sub)]
         if self.controller.symbolic:
@@ -429,13 +429,13 @@ class ClosedLoop:
         """The engine (:data:`ENGINES`) a run takes: ``engine`` itself, or for ``auto``
         the least estimated time among those the loop admits (:meth:`estimates`) for
         ``columns`` columns in one call and a compile shared by ``calls`` calls
-        (:func:`reatool.simulate._engines.choose`)."""
+        (:func:`reatool.simulation._engines.choose`)."""
         return choose(self, engine_name(engine, None), compile, calls, columns).name
 
     def estimates(self, calls: int = 1, columns: int = 1, compile: bool = False
                   ) -> dict[str, float]:
         """Estimated seconds per run (column) of each engine ``auto`` chooses among
-        (:func:`reatool.simulate._engines.candidates`; ``compiled`` with its compile
+        (:func:`reatool.simulation._engines.candidates`; ``compiled`` with its compile
         spread over ``calls`` calls, ``modal`` with its set-up spread over ``columns``
         columns in one call)."""
         return {e.name: e.cost(calls, columns) for e in candidates(self, compile)}
@@ -628,9 +628,9 @@ class ClosedLoop:
 
     def check(self, res: Result) -> None:
         """Raise :class:`ComputationError` if a run diverged (a state beyond
-        :data:`~reatool.simulate.layout.BLOWUP` or a non-finite output), naming what
+        :data:`~reatool.simulation.layout.BLOWUP` or a non-finite output), naming what
         diverged and when, with what fits the case
-        (:func:`~reatool.simulate.diagnosis.divergence_hint`)."""
+        (:func:`~reatool.simulation.diagnosis.divergence_hint`)."""
         # outputs not yet computed are linear in finite, bounded states, inputs and data:
         # finite; they are computed only to name what diverged.  States not yet computed
         # are bounded by their deferred bound (the modal engine's)

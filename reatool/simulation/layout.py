@@ -38,7 +38,7 @@ class RunState:
     """The state a run carries between samples (SI), e.g. at its end.
 
     A run started from a ``RunState`` (:meth:`ClosedLoop.run
-    <reatool.simulate.closed_loop.ClosedLoop.run>` with ``initial=``) continues the
+    <reatool.simulation.closed_loop.ClosedLoop.run>` with ``initial=``) continues the
     run that ended in it: plant, controller (learned weights), delay line, energy
     counters and actuator models.
     """

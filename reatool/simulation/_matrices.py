@@ -18,7 +18,7 @@ whose structure does not fit (a nonlinear element that is not Bouc–Wen) has no
 form (:func:`loop_matrices` returns None) and runs on the symbolic graph.
 
 :class:`LoopMatrices` evaluates these pieces on many rows at once (one row per step and
-column): the engines (:mod:`reatool.simulate._matrix_loop`) step the state and compute outputs
+column): the engines (:mod:`reatool.simulation._matrix_loop`) step the state and compute outputs
 and energies after the loop as matrix–matrix products.
 """
 
@@ -32,8 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from reatool.numerics import zoh_quadratic
-from reatool.simulate.rows import RowCall
-from reatool.simulate.step import N_FLOWS, flow_terms
+from reatool.simulation.rows import RowCall
+from reatool.simulation.step import N_FLOWS, flow_terms
 
 __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "agrees", "loop_matrices",
            "output_map", "quadratic_forms"]
@@ -306,8 +306,8 @@ def quadratic_forms(fun: ca.Function, n_z: int, points: list[np.ndarray]
 
 
 def _flow_function(plant, p: np.ndarray) -> ca.Function:
-    """``z = [x; u; w] -> `` the :data:`~reatool.simulate.step.N_FLOWS` energy flows
-    (:func:`~reatool.simulate.step.flow_terms`) at ``p``."""
+    """``z = [x; u; w] -> `` the :data:`~reatool.simulation.step.N_FLOWS` energy flows
+    (:func:`~reatool.simulation.step.flow_terms`) at ``p``."""
     nx, nu = plant.n_x, plant.n_u
     z = ca.SX.sym("z", nx + nu + plant.n_w)
     e = flow_terms(plant, z[:nx], z[nx:nx + nu], z[nx + nu:], ca.DM(p))
@@ -394,7 +394,7 @@ class LoopMatrices:
         ``exact``: ``W1 w3`` (rows of length n_x); ``rk4``: ``H w`` at the step's start,
         middle and end (rows of length 3 n_x).  ``W3``: rows of ``w3`` (leading axes
         kept), all entries of ``w`` or, given ``active``, only those (compact rows of
-        length 3 n_a, :func:`reatool.simulate._matrix_loop.compact_w3`; the others are zero
+        length 3 n_a, :func:`reatool.simulation._matrix_loop.compact_w3`; the others are zero
         and skipped — a ground motion leaves every wind force zero).
         """
         M = self.forcing_matrix(active)
@@ -421,7 +421,7 @@ class LoopMatrices:
 
         ``Fw``: :meth:`forcing` rows, ``w3``: the disturbance at start, middle, end.
         Returns the next states and the flows integrated over the step (rows ×
-        :data:`~reatool.simulate.step.N_FLOWS`, zeros without energy).
+        :data:`~reatool.simulation.step.N_FLOWS`, zeros without energy).
         """
         nx, nw, dt, n = self.n_x, self.n_w, self.dt, self.substeps
         Hw = (Fw[:, :nx], Fw[:, nx:2 * nx], Fw[:, 2 * nx:])
@@ -467,7 +467,7 @@ def loop_matrices(plant, model_plant, lin, dt: float, method: str, substeps: int
         The symbolic plant.
     model_plant : Plant
         What the loop integrates: ``plant`` or its linear view
-        (:func:`reatool.simulate.step.linear_view`).
+        (:func:`reatool.simulation.step.linear_view`).
     lin : LinearPlant
         The linearisation at rest at ``p``.
     dt, method, substeps, energy

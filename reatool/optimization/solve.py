@@ -4,7 +4,7 @@ The NLP is posed in normalised variables ``z ∈ [0, 1]`` (``x = lower + z (uppe
 lower)``, or geometrically for a log-scaled variable), the objective divided by its value
 at the start and each constraint by its limit.  The objective and constraints are one
 CasADi callback whose Jacobian is the evaluator's exact AD gradient
-(:class:`~reatool.optimize.evaluate.DesignEvaluator`: one batched value-and-gradient
+(:class:`~reatool.optimization.evaluate.DesignEvaluator`: one batched value-and-gradient
 evaluation of every case per point, cached, so that IPOPT's ``f``, ``g`` and their
 Jacobians at one point cost one evaluation).  The Hessian is IPOPT's limited-memory
 quasi-Newton approximation.
@@ -41,9 +41,9 @@ import casadi as ca
 import numpy as np
 
 from reatool.errors import ComputationError, InputError
-from reatool.optimize.evaluate import DesignEvaluator, PointValues
-from reatool.optimize.problem import Objective, OptimizeProblem, problem_from_study
-from reatool.optimize.quantities import is_maximum, resolve_quantity, si_unit
+from reatool.optimization.evaluate import DesignEvaluator, PointValues
+from reatool.optimization.problem import Objective, OptimizeProblem, problem_from_study
+from reatool.optimization.quantities import is_maximum, resolve_quantity, si_unit
 from reatool.study import Study, load_study
 
 __all__ = ["OptimizeResult", "optimize", "aggregate", "ACTIVE_TOL", "MAX_CORRECTIONS",
@@ -66,7 +66,7 @@ def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
     Examples
     --------
     >>> import numpy as np
-    >>> from reatool.optimize import Objective
+    >>> from reatool.optimization import Objective
     >>> aggregate(np.array([1.0, 3.0, 2.0]), Objective("J1", aggregate="max"))
     (3.0, None)
     >>> aggregate(np.array([1.0, 3.0, 2.0]), Objective("J1", aggregate="percentile",
@@ -421,7 +421,7 @@ class _Jac(ca.Callback):
 
 def optimize(study, *, max_iterations: int | None = None, check: bool = True,
              print_level: int = 0) -> OptimizeResult:
-    """Solve a study's ``[optimize]`` problem (see :mod:`reatool.optimize`).
+    """Solve a study's ``[optimize]`` problem (see :mod:`reatool.optimization`).
 
     Parameters
     ----------
