@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import PurePath
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -90,10 +90,10 @@ def read_run_options(t: Table) -> RunOptions:
         method, substeps not a positive whole number, a sample time or delay that is not
         a whole multiple of dt; located at the table's file and key.
     """
-    duration = t.quantity("duration", "time", positive=True)
-    dt = t.quantity("dt", "time", positive=True)
+    duration = cast(float, t.quantity("duration", "time", positive=True))  # required
+    dt = cast(float, t.quantity("dt", "time", positive=True))
     ts = t.quantity("sample_time", "time", None, positive=True)
-    delay = t.quantity("delay", "time", 0.0, nonnegative=True)
+    delay = cast(float, t.quantity("delay", "time", 0.0, nonnegative=True))
     method = t.string("method", "auto", ("auto", "exact", "rk4"))
     # a limit on |force × stroke velocity| of every damper, applied by the engine to
     # every controller's command at each sample
