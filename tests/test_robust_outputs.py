@@ -376,14 +376,17 @@ values = [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
 
 
 def _children(pid: int) -> set[int]:
-    """Live processes whose parent is ``pid`` (from /proc/*/stat)."""
+    """Live Python processes whose parent is ``pid`` (from /proc/*/stat): the pool's
+    workers, not a compiler the parent runs for a moment (``cc --version``, a JIT)."""
     out = set()
     for p in Path("/proc").glob("[0-9]*"):
         try:
-            fields = (p / "stat").read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
+            head, rest = (p / "stat").read_text().rsplit(")", 1)
+            fields = rest.split()
+        except (OSError, IndexError, ValueError):
             continue
-        if int(fields[1]) == pid and fields[0] not in ("Z", "X"):
+        comm = head.split("(", 1)[-1]
+        if int(fields[1]) == pid and fields[0] not in ("Z", "X") and comm.startswith("python"):
             out.add(int(p.name))
     return out
 
