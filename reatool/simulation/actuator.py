@@ -48,15 +48,44 @@ class Actuator:
     """Whether a run through this model can be differentiated with respect to ``p``."""
 
     def initial_state(self) -> np.ndarray:
-        """The model's state at the start of a run."""
+        """The model's state at the start of a run.
+
+        Returns
+        -------
+        numpy.ndarray
+            Length :attr:`n_state` (zeros here).
+        """
         return np.zeros(self.n_state)
 
     def params(self) -> np.ndarray:
-        """Numeric parameters, an input of the compiled run."""
+        """Numeric parameters, an input of the compiled run.
+
+        Returns
+        -------
+        numpy.ndarray
+            The parameter vector (empty here).
+        """
         return np.zeros(0)
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
         """One integration step with the command ``u_cmd`` held (CasADi expressions).
+
+        Parameters
+        ----------
+        u_cmd : casadi.SX or casadi.MX
+            The delayed, held command (n_u).
+        x : casadi.SX or casadi.MX
+            Plant state at the step's start.
+        a : casadi.SX or casadi.MX
+            The model's state at the step's start (length :attr:`n_state`).
+        params : casadi.SX or casadi.MX
+            The model's numeric parameters (:meth:`params`).
+        p : casadi.SX or casadi.MX
+            The plant's parameters.
+        w3 : casadi.SX or casadi.MX
+            The disturbance at the step's start, middle and end.
+        integrate : callable
+            ``integrate(u) -> (x_next, flows)``: the plant's step with ``u`` held.
 
         Returns
         -------
@@ -67,7 +96,23 @@ class Actuator:
         return u_cmd, x1, flows, a, []
 
     def histories(self, records: dict, a_final: np.ndarray, t: np.ndarray) -> dict:
-        """Named time histories of the model from a run's unpacked records (none here)."""
+        """Named time histories of the model from a run's unpacked records (none here).
+
+        Parameters
+        ----------
+        records : dict of str to numpy.ndarray
+            The run's per-step records (:meth:`RunLayout.unpack
+            <reatool.simulation.layout.RunLayout.unpack>`).
+        a_final : numpy.ndarray
+            The model's state after the last sample.
+        t : numpy.ndarray
+            The step instants [s].
+
+        Returns
+        -------
+        dict
+            Name to history (empty here).
+        """
         return {}
 
 
@@ -94,14 +139,39 @@ class DriveRule(Actuator):
         self.stage_rule = ca.Function("actuation", [u, x], [ca.vec(rule(u, x[:n_measured]))])
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
-        """The rule at the step's start is recorded; the step integrates it per stage."""
+        """The rule at the step's start is recorded; the step integrates it per stage.
+
+        Parameters
+        ----------
+        u_cmd, x, a, params, p, w3, integrate
+            As :meth:`Actuator.apply`.
+
+        Returns
+        -------
+        u_applied, x_next, flows, a_next, records
+            ``u_applied`` the rule at the step's start; no records.
+        """
         x1, flows = integrate(u_cmd)
         return self.stage_rule(u_cmd, x), x1, flows, a, []
 
 
 def actuator_for(controller, plant, n_x: int) -> Actuator:
     """The actuator model a controller asks for: a :class:`DriveRule` where it has a
-    continuous drive rule (``actuation(u, x)``), else the ideal :class:`Actuator`."""
+    continuous drive rule (``actuation(u, x)``), else the ideal :class:`Actuator`.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    plant : Plant
+        The run's plant.
+    n_x : int
+        Length of the state the loop integrates (the model plant's).
+
+    Returns
+    -------
+    Actuator
+    """
     rule = getattr(controller, "actuation", None)
     if rule is None:
         return Actuator()

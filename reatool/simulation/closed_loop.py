@@ -154,7 +154,19 @@ class ClosedLoop:
                              opt.substeps, opt.energy, self.p)
 
     def offset(self, j: int) -> int:
-        """Which delay-line entry (0: this sample's command) acts in sub-step ``j``."""
+        """Which delay-line entry (0: this sample's command) acts in sub-step ``j``.
+
+        Parameters
+        ----------
+        j : int
+            Integration step within the sample (0 to ``n_sub - 1``).
+
+        Returns
+        -------
+        int
+            Index into the delay line (0 the newest command), ``-floor((j - D) / n_sub)`` for
+            a delay of ``D`` steps.
+        """
         return -((j - self.D) // self.n_sub)
 
     @cached_property
@@ -182,6 +194,12 @@ class ClosedLoop:
             CasADi operations; default the controller's own ``law`` (``theta`` unused).
         n_theta : int
             Length of ``theta``.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x`` (n_x), ``w`` (n_w), ``z`` (controller state), ``t``, ``theta``;
+            outputs ``u`` (n_u, before the limits) and ``z_next``.
         """
         c, pl = self.controller, self.plant
         x = ca.SX.sym("x", pl.n_x)
@@ -199,7 +217,18 @@ class ClosedLoop:
     # --- data -------------------------------------------------------------------
     def data(self, excitations: Sequence) -> np.ndarray:
         """Disturbance on the half-step grid, one column per sample
-        (:func:`reatool.simulation.disturbance.sample_data`)."""
+        (:func:`reatool.simulation.disturbance.sample_data`).
+
+        Parameters
+        ----------
+        excitations : sequence
+            Wind and ground-motion objects acting together.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape :meth:`data_shape`, SI.
+        """
         return sample_data(excitations, self.plant, self.options, self.t0)
 
     def data_shape(self) -> tuple[int, int]:
@@ -208,7 +237,18 @@ class ClosedLoop:
 
     def initial_state(self, initial: RunState | np.ndarray | None = None) -> np.ndarray:
         """The run-state vector at the first sample: at rest (``x0``), the controller's
-        and actuator's initial states — or a given :class:`RunState` (or its vector)."""
+        and actuator's initial states — or a given :class:`RunState` (or its vector).
+
+        Parameters
+        ----------
+        initial : RunState or numpy.ndarray, optional
+            The state to start from (a vector is returned as given); default at rest.
+
+        Returns
+        -------
+        numpy.ndarray
+            The run-state vector (:attr:`layout`).
+        """
         if isinstance(initial, np.ndarray):
             return initial
         if initial is not None:
@@ -243,6 +283,12 @@ class ClosedLoop:
             :func:`reatool.numerics.compile_function`).
         initial : RunState, optional
             Start from this state instead of rest.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``p`` (n_p) and ``pa`` (the actuator parameters, absent when there are
+            none); outputs ``acc`` and ``out``.
         """
         if not self.controller.symbolic:
             raise ValueError(f"controller {self.controller.name!r} is not symbolic")
@@ -329,6 +375,12 @@ class ClosedLoop:
             Index into ``plant.output_names``.
         outputs : sequence of int, optional
             The ``outputs`` the run was built with (default: the full layout).
+
+        Returns
+        -------
+        numpy.ndarray or casadi.MX
+            Of the type of ``O``: a 1-D array for numbers, a 1 × n_samples·n_sub row for
+            CasADi expressions.
         """
         if outputs is None:
             return self.layout.record_matrix(O, "Y")[output, :]
@@ -429,7 +481,24 @@ class ClosedLoop:
         """The engine (:data:`ENGINES`) a run takes: ``engine`` itself, or for ``auto``
         the least estimated time among those the loop admits (:meth:`estimates`) for
         ``columns`` columns in one call and a compile shared by ``calls`` calls
-        (:func:`reatool.simulation._engines.choose`)."""
+        (:func:`reatool.simulation._engines.choose`).
+
+        Parameters
+        ----------
+        engine : str
+            An engine name of :data:`ENGINES`, or ``"auto"`` (a former ``path`` name reads too).
+        compile : bool
+            ``auto``: allow a compiled engine.
+        calls : int
+            Calls sharing one compile (spreads the compile time).
+        columns : int
+            Columns run in one call (spreads the modal engine's set-up).
+
+        Returns
+        -------
+        str
+            The engine's name.
+        """
         return choose(self, engine_name(engine, None), compile, calls, columns).name
 
     def estimates(self, calls: int = 1, columns: int = 1, compile: bool = False
@@ -437,7 +506,22 @@ class ClosedLoop:
         """Estimated seconds per run (column) of each engine ``auto`` chooses among
         (:func:`reatool.simulation._engines.candidates`; ``compiled`` with its compile
         spread over ``calls`` calls, ``modal`` with its set-up spread over ``columns``
-        columns in one call)."""
+        columns in one call).
+
+        Parameters
+        ----------
+        calls : int
+            Calls sharing one compile.
+        columns : int
+            Columns run in one call.
+        compile : bool
+            Whether the compiled engine is a candidate.
+
+        Returns
+        -------
+        dict of str to float
+            Per engine name, estimated seconds per column.
+        """
         return {e.name: e.cost(calls, columns) for e in candidates(self, compile)}
 
     def run(self, excitations: Sequence, engine: str = "auto", compile: bool = False, *,
@@ -461,6 +545,11 @@ class ClosedLoop:
         path : str, optional
             Deprecated: the former name of ``engine`` (``"symbolic"``, ``"stepping"``
             and the engine names still read).
+
+        Returns
+        -------
+        Result
+            ``info["engine"]`` names the engine that ran.
 
         Raises
         ------
@@ -528,6 +617,27 @@ class ClosedLoop:
 
         ``workers``: threads for groups of columns with their own parameters (default:
         the machine's cores).
+
+        Parameters
+        ----------
+        excitation_sets : sequence of sequences
+            Per column, the excitations acting together.
+        durations : sequence of float, optional
+            Per column a duration [s] up to the loop's (as :meth:`run_batch`).
+        parameters : array-like, shape (n_p, k), optional
+            Per column the plant's parameter values (default: this loop's).
+        engine : str
+            As :meth:`run`.
+        workers : int, optional
+            Threads for groups of columns with their own parameters (default: the machine's
+            cores).
+        path : str, optional
+            Deprecated: the former name of ``engine``.
+
+        Returns
+        -------
+        list of Result or ComputationError
+            In column order; a diverged column's error in its place.
         """
         return self._columns(excitation_sets, durations, parameters,
                              engine_name(engine, path), workers)
@@ -579,7 +689,24 @@ class ClosedLoop:
     def group_results(self, excitation_sets: Sequence[Sequence], n_samples: Sequence[int],
                       engine: str = "auto", calls: int = 1
                       ) -> list[Result | ComputationError]:
-        """Columns at this loop's parameters (see :meth:`run_columns`)."""
+        """Columns at this loop's parameters (see :meth:`run_columns`).
+
+        Parameters
+        ----------
+        excitation_sets : sequence of sequences
+            Per column, the excitations acting together.
+        n_samples : sequence of int
+            Per column, the samples to run (up to the loop's).
+        engine : str
+            An engine name or ``"auto"``.
+        calls : int
+            Calls sharing one compile (for ``auto``'s choice).
+
+        Returns
+        -------
+        list of Result or ComputationError
+            In column order; a diverged column's error in its place.
+        """
         eng = choose(self, engine, calls=calls, columns=len(excitation_sets))
         init = np.repeat(self.initial_state()[None, :], len(excitation_sets), axis=0)
         with blas_threads(1):
@@ -598,6 +725,19 @@ class ClosedLoop:
         """The :class:`Result` of a run's records (one column per sample) and final run
         state.
 
+        Parameters
+        ----------
+        O : numpy.ndarray, shape (record_size, n_samples)
+            The run's records (:attr:`layout`).
+        final : numpy.ndarray
+            The run-state vector after the last sample.
+        engine : str
+            The engine's name, recorded in ``info["engine"]``.
+
+        Returns
+        -------
+        Result
+
         Raises
         ------
         ComputationError
@@ -609,7 +749,28 @@ class ClosedLoop:
                             engine: str) -> Result:
         """The :class:`Result` of per-step records ``{name: (n_steps, size)}`` and the
         final run state (see :meth:`result`): the one place where every engine's columns
-        become results (times, energies, electrical histories, the divergence check)."""
+        become results (times, energies, electrical histories, the divergence check).
+
+        Parameters
+        ----------
+        rec : dict of str to numpy.ndarray
+            Per record name, its history with one row per integration step
+            (:meth:`RunLayout.unpack <reatool.simulation.layout.RunLayout.unpack>`).
+        final : numpy.ndarray
+            The run-state vector after the last sample.
+        engine : str
+            The engine's name, recorded in ``info["engine"]``.
+
+        Returns
+        -------
+        Result
+            With its electrical histories (``electrical``).
+
+        Raises
+        ------
+        ComputationError
+            The run diverged.
+        """
         pl, lay = self.plant, self.layout
         X, Y, U, Ew = rec["X"], rec["Y"], rec["U"], rec["Ework"]
         n = U.shape[0]  # X may be deferred (the modal engine)
@@ -630,7 +791,18 @@ class ClosedLoop:
         """Raise :class:`ComputationError` if a run diverged (a state beyond
         :data:`~reatool.simulation.layout.BLOWUP` or a non-finite output), naming what
         diverged and when, with what fits the case
-        (:func:`~reatool.simulation.diagnosis.divergence_hint`)."""
+        (:func:`~reatool.simulation.diagnosis.divergence_hint`).
+
+        Parameters
+        ----------
+        res : Result
+            A run of this loop.
+
+        Raises
+        ------
+        ComputationError
+            The run diverged.
+        """
         # outputs not yet computed are linear in finite, bounded states, inputs and data:
         # finite; they are computed only to name what diverged.  States not yet computed
         # are bounded by their deferred bound (the modal engine's)
@@ -658,7 +830,20 @@ class ClosedLoop:
 
     def check_states(self, acc: np.ndarray, out: np.ndarray) -> None:
         """:meth:`check` for a run given as its run states (one column per sample) and
-        outputs, e.g. of :meth:`differentiable_function`."""
+        outputs, e.g. of :meth:`differentiable_function`.
+
+        Parameters
+        ----------
+        acc : numpy.ndarray
+            Run states, one column per sample (:attr:`layout`).
+        out : numpy.ndarray
+            The run's ``out`` (any layout: only its finiteness is checked).
+
+        Raises
+        ------
+        ComputationError
+            The run diverged.
+        """
         x = self.layout.split(np.asarray(acc, float))["x"]
         hit = first_divergence(x.T, None)
         if hit is None and np.all(np.isfinite(out)):

@@ -35,6 +35,11 @@ negative real axis at −2.785 and the imaginary axis at ±2.83)."""
 def linear_gain(controller) -> np.ndarray | None:
     """The SI gain ``K`` (``u = −K x``, measured states) of a designed linear feedback.
 
+    Parameters
+    ----------
+    controller : Controller
+        A controller, designed or not.
+
     Returns
     -------
     numpy.ndarray or None
@@ -90,7 +95,18 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
 
 
 def fastest_mode(A) -> float:
-    """The largest eigenvalue magnitude of ``A`` [rad/s] (0 for an empty matrix)."""
+    """The largest eigenvalue magnitude of ``A`` [rad/s] (0 for an empty matrix).
+
+    Parameters
+    ----------
+    A : array-like, shape (n, n)
+        A state matrix (e.g. a linearisation's ``A``) [1/s].
+
+    Returns
+    -------
+    float
+        0 also for a matrix with a non-finite entry.
+    """
     A = np.atleast_2d(np.asarray(A, float))
     if A.size == 0 or not np.all(np.isfinite(A)):
         return 0.0
@@ -129,6 +145,16 @@ def divergence_hint(loop) -> str:
     unstable; else the parts the linear loop leaves out, and the step).  Any other
     controller (passive, open loop, feed-forward, nonlinear laws): the step against the
     fastest mode (RK4 runs) or the plant and excitation (exactly integrated linear runs).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop whose run diverged.
+
+    Returns
+    -------
+    str
+        One clause, to follow the message's ``;``.
     """
     c, opt = loop.controller, loop.options
     K = linear_gain(c)

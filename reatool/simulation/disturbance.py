@@ -43,7 +43,25 @@ def _loadings(excitations: Sequence, plant) -> list[tuple[object, str, np.ndarra
 
 
 def loaded_entries(excitations: Sequence, plant) -> np.ndarray:
-    """The entries of ``w`` that the excitations load (the others stay zero), sorted."""
+    """The entries of ``w`` that the excitations load (the others stay zero), sorted.
+
+    Parameters
+    ----------
+    excitations : sequence
+        Wind and ground-motion objects acting together.
+    plant : Plant
+        The plant whose ``w`` they load.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Indices into ``w``, ascending.
+
+    Raises
+    ------
+    TypeError
+        An object that is no excitation.
+    """
     rows: set[int] = set()
     for _, kind, L in _loadings(excitations, plant):
         rows.update(int(r) for r in np.flatnonzero(L.any(axis=1) if kind == "force" else L))
@@ -227,6 +245,13 @@ def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0
 
 def disturbance_preview(excitations: Sequence, plant):
     """The run's disturbance as a function of time, for controllers with a preview.
+
+    Parameters
+    ----------
+    excitations : sequence
+        Wind and ground-motion objects acting together.
+    plant : Plant
+        The plant whose ``w`` they load.
 
     Returns
     -------

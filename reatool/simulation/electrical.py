@@ -80,11 +80,22 @@ class ElectricalHistory:
     energy: EnergyAccount
 
     def store_energy(self) -> np.ndarray:
-        """The store's energy at ``t`` and at the end [J] (its `Store.energy`)."""
+        """The store's energy at ``t`` and at the end [J] (its `Store.energy`).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N+1,)
+        """
         return np.asarray(self.model.store.energy(self.states[:, 1]), float)
 
     def state_of_charge(self) -> np.ndarray:
-        """State of charge at ``t`` and at the end (NaN for a plain voltage source)."""
+        """State of charge at ``t`` and at the end (NaN for a plain voltage source).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N+1,)
+            Between 0 and 1, or NaN.
+        """
         soc = self.model.store.state_of_charge(self.states[:, 1])
         return np.broadcast_to(np.asarray(soc, float), self.states[:, 1].shape).copy()
 
@@ -102,6 +113,10 @@ class ElectricalHistory:
         magnetic_change``, J), ``terminal_residual`` (``-store_change - store_loss -
         dc``, J) and ``unmet`` (what the link needed beyond what the store served, J;
         round-off, the drive cutting its current where the store cannot serve a step).
+
+        Returns
+        -------
+        dict of str to float or int or None
         """
         e = self.energy
         dE = np.diff(self.store_energy())
@@ -168,6 +183,11 @@ class ElectricalActuators(Actuator):
         stores): their parameters are inputs of the compiled run, so a loop built with
         this actuator model runs them without a rebuild.
 
+        Parameters
+        ----------
+        models : mapping
+            ``{damper name: AveragedModel}`` for the same dampers, in the same order.
+
         Raises
         ------
         ValueError
@@ -182,13 +202,25 @@ class ElectricalActuators(Actuator):
         self.models = new
 
     def initial_state(self) -> np.ndarray:
-        """Every model's initial state (zero torque, store at its initial state)."""
+        """Every model's initial state (zero torque, store at its initial state).
+
+        Returns
+        -------
+        numpy.ndarray
+            Length :attr:`n_state` (9 per damper, in the order of :attr:`dampers`).
+        """
         if not self.models:
             return np.zeros(0)
         return np.concatenate([m.initial_state() for m in self.models.values()])
 
     def params(self) -> np.ndarray:
-        """Every model's parameter vector, concatenated."""
+        """Every model's parameter vector, concatenated.
+
+        Returns
+        -------
+        numpy.ndarray
+            The models' ``p0``, in the order of :attr:`dampers`.
+        """
         if not self.models:
             return np.zeros(0)
         return np.concatenate([m.p0 for m in self.models.values()])
@@ -199,7 +231,21 @@ class ElectricalActuators(Actuator):
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
         """The drives' mean torques for the step, cut where a store cannot serve the
         step's link demand, the plant's step with them, then the electrical states with
-        the work the plant received."""
+        the work the plant received.
+
+        Parameters
+        ----------
+        u_cmd, x, a, params, p, w3, integrate
+            As :meth:`Actuator.apply <reatool.simulation.actuator.Actuator.apply>`; ``a`` the
+            electrical states and ``params`` the models' parameters (:meth:`params`).
+
+        Returns
+        -------
+        u_applied, x_next, flows, a_next, records
+            ``u_applied`` the command with each electrical damper's torque replaced by its
+            (cut) mean torque; ``records`` the electrical states at the step's start, the
+            step's electrical outputs and the command.
+        """
         h, nw, nu = self.plant.h, self.plant.n_w, self.plant.n_u
         pes, o = [], 0
         for s in self.sizes:
@@ -248,6 +294,19 @@ class ElectricalActuators(Actuator):
     def histories(self, records: dict, a_final: np.ndarray, t: np.ndarray
                   ) -> dict[str, ElectricalHistory]:
         """``{damper: ElectricalHistory}`` from a run's unpacked records.
+
+        Parameters
+        ----------
+        records : dict of str to numpy.ndarray
+            The run's per-step records (``XE``, ``YE``, ``C`` and ``U`` used).
+        a_final : numpy.ndarray
+            The electrical states after the last sample.
+        t : numpy.ndarray
+            The step instants [s].
+
+        Returns
+        -------
+        dict of str to ElectricalHistory
 
         Raises
         ------

@@ -82,13 +82,31 @@ class Event:
                              key=key)
 
     def apply(self, p: np.ndarray, index: int) -> np.ndarray:
-        """The parameter vector after the event."""
+        """The parameter vector after the event.
+
+        Parameters
+        ----------
+        p : numpy.ndarray
+            The parameter vector before the event (SI).
+        index : int
+            The entry of the event's parameter (:attr:`path`).
+
+        Returns
+        -------
+        numpy.ndarray
+            A copy with that entry changed.
+        """
         q = np.array(p, float)
         q[index] = q[index] * self.factor if self.factor is not None else self.value
         return q
 
     def describe(self) -> dict:
-        """``{"time", "path", "factor" | "value"}`` (SI)."""
+        """``{"time", "path", "factor" | "value"}`` (SI).
+
+        Returns
+        -------
+        dict
+        """
         out: dict = {"time": self.time, "path": self.path}
         if self.factor is not None:
             out["factor"] = self.factor

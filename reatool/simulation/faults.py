@@ -51,7 +51,12 @@ class ActuatorFault:
     key: str | None = None
 
     def describe(self) -> dict:
-        """``{"time", "actuator_fault"}``."""
+        """``{"time", "actuator_fault"}``.
+
+        Returns
+        -------
+        dict
+        """
         return {"time": self.time, "actuator_fault": self.damper}
 
 
@@ -79,7 +84,12 @@ class SensorFault:
     key: str | None = None
 
     def describe(self) -> dict:
-        """``{"time", "sensor_fault"}``."""
+        """``{"time", "sensor_fault"}``.
+
+        Returns
+        -------
+        dict
+        """
         return {"time": self.time, "sensor_fault": self.state}
 
 
@@ -115,18 +125,52 @@ class PassiveInputs(Actuator):
                                           [self._keep * rule(self._keep * u, x)])
 
     def initial_state(self) -> np.ndarray:
+        """The inner model's initial state.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return self.inner.initial_state()
 
     def params(self) -> np.ndarray:
+        """The inner model's parameters.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return self.inner.params()
 
     def apply(self, u_cmd, x, a, *, params, p, w3, integrate):
-        """The inner model's step with the faulted inputs' commands at zero."""
+        """The inner model's step with the faulted inputs' commands at zero.
+
+        Parameters
+        ----------
+        u_cmd, x, a, params, p, w3, integrate
+            As :meth:`Actuator.apply <reatool.simulation.actuator.Actuator.apply>`.
+
+        Returns
+        -------
+        u_applied, x_next, flows, a_next, records
+            The inner model's, with the faulted inputs at zero.
+        """
         u_a, x1, flows, a1, rec = self.inner.apply(self._keep * u_cmd, x, a, params=params,
                                                    p=p, w3=w3, integrate=integrate)
         return self._keep * u_a, x1, flows, a1, rec
 
     def histories(self, records: dict, a_final: np.ndarray, t: np.ndarray) -> dict:
+        """The inner model's histories.
+
+        Parameters
+        ----------
+        records, a_final, t
+            As :meth:`Actuator.histories <reatool.simulation.actuator.Actuator.histories>`.
+
+        Returns
+        -------
+        dict
+        """
         return self.inner.histories(records, a_final, t)
 
 
@@ -152,7 +196,18 @@ class HeldMeasurements:
         return getattr(self.inner, name)
 
     def measured(self, x):
-        """``x`` with the held entries replaced (numpy or CasADi)."""
+        """``x`` with the held entries replaced (numpy or CasADi).
+
+        Parameters
+        ----------
+        x : numpy.ndarray or casadi.SX or casadi.MX or casadi.DM
+            The measured state (SI).
+
+        Returns
+        -------
+        numpy.ndarray or casadi expression
+            Of the type of ``x`` (a copy for numpy).
+        """
         if isinstance(x, ca.SX | ca.MX | ca.DM):
             n = x.shape[0]
             keep = np.ones(n)
@@ -166,5 +221,22 @@ class HeldMeasurements:
         return xh
 
     def law(self, x, w, z, t):
-        """The wrapped controller's law on the measured state with the held entries."""
+        """The wrapped controller's law on the measured state with the held entries.
+
+        Parameters
+        ----------
+        x : numpy.ndarray or casadi expression
+            The measured state.
+        w : numpy.ndarray or casadi expression
+            The measured disturbance.
+        z : numpy.ndarray or casadi expression
+            The controller's internal state.
+        t : float or casadi expression
+            Time [s].
+
+        Returns
+        -------
+        u, z_next
+            The wrapped controller's command and next internal state.
+        """
         return self.inner.law(self.measured(x), w, z, t)

@@ -50,7 +50,13 @@ class RunState:
     a: np.ndarray
 
     def vector(self) -> np.ndarray:
-        """``[x, z, buf, E, a]`` as one vector."""
+        """``[x, z, buf, E, a]`` as one vector.
+
+        Returns
+        -------
+        numpy.ndarray
+            Length :attr:`RunLayout.size` of the layout the state came from.
+        """
         return np.concatenate([self.x, self.z, self.buf, self.E, self.a])
 
 
@@ -94,14 +100,36 @@ class RunLayout:
         return self.n_sub * sum(s for _, s in self.records)
 
     def pack(self, x, z, buf, E, a):
-        """The run-state vector from its blocks (numpy arrays or CasADi expressions)."""
+        """The run-state vector from its blocks (numpy arrays or CasADi expressions).
+
+        Parameters
+        ----------
+        x, z, buf, E, a : numpy.ndarray or casadi.SX or casadi.MX
+            Plant state, controller state, delay line, energy flows [J] and actuator state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The stacked vector (CasADi when any block is symbolic).
+        """
         parts = (x, z, buf, E, a)
         if any(isinstance(v, ca.SX | ca.MX) for v in parts):
             return ca.vertcat(*parts)
         return np.concatenate([np.asarray(v, float).ravel() for v in parts])
 
     def split(self, acc) -> dict:
-        """The blocks of a run-state vector (or of a matrix of them, one per column)."""
+        """The blocks of a run-state vector (or of a matrix of them, one per column).
+
+        Parameters
+        ----------
+        acc : numpy.ndarray or casadi.SX or casadi.MX or casadi.DM
+            A run-state vector, or a matrix with one run state per column.
+
+        Returns
+        -------
+        dict
+            ``{"x", "z", "buf", "E", "a"}``: each block's rows (of every column for a matrix).
+        """
         out, r = {}, 0
         matrix = isinstance(acc, ca.SX | ca.MX | ca.DM) or np.ndim(acc) == 2
         for name, s in self.sizes.items():
@@ -110,12 +138,35 @@ class RunLayout:
         return out
 
     def state(self, acc: np.ndarray) -> RunState:
-        """A :class:`RunState` from a run-state vector."""
+        """A :class:`RunState` from a run-state vector.
+
+        Parameters
+        ----------
+        acc : numpy.ndarray
+            A run-state vector (length :attr:`size`).
+
+        Returns
+        -------
+        RunState
+            Its blocks, copied.
+        """
         b = self.split(np.asarray(acc, float).ravel())
         return RunState(**{k: np.array(v) for k, v in b.items()})
 
     def record_column(self, blocks: dict):
-        """One sample's column of records from ``{name: [column per step]}`` (CasADi)."""
+        """One sample's column of records from ``{name: [column per step]}`` (CasADi).
+
+        Parameters
+        ----------
+        blocks : dict
+            Per record name (every name of :attr:`records`), a list of ``n_sub`` CasADi columns,
+            one per integration step.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX
+            The column (length :attr:`record_size`), blocks in the order of :attr:`records`.
+        """
         return ca.vertcat(*[ca.vec(ca.horzcat(*blocks[name])) for name, _ in self.records])
 
     def unpack(self, O: np.ndarray) -> dict[str, np.ndarray]:
@@ -124,6 +175,11 @@ class RunLayout:
         Parameters
         ----------
         O : numpy.ndarray, shape (record_size, n_samples)
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            Per record name, its history with one row per integration step.
         """
         cols, r, out = O.shape[1], 0, {}
         for name, s in self.records:
@@ -134,7 +190,25 @@ class RunLayout:
 
     def record_matrix(self, O, name: str):
         """One record block of a run's output as a (size, n_samples·n_sub) matrix, columns
-        in time order; ``O`` numeric or a CasADi expression."""
+        in time order; ``O`` numeric or a CasADi expression.
+
+        Parameters
+        ----------
+        O : numpy.ndarray or casadi.SX or casadi.MX or casadi.DM
+            A run's records, one column per sample (``record_size`` rows).
+        name : str
+            The record block (a name of :attr:`records`, e.g. ``"Y"``).
+
+        Returns
+        -------
+        numpy.ndarray or casadi expression
+            Shape ``(size, n_samples·n_sub)``, of the type of ``O``.
+
+        Raises
+        ------
+        KeyError
+            No record of that name.
+        """
         r = 0
         for n, s in self.records:
             if n == name:

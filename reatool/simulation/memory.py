@@ -80,6 +80,11 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
         The run takes the symbolic path (``mapaccum``), not the stepping loop.
     columns : int
         Runs computed at once (a batched sweep's points).
+
+    Returns
+    -------
+    RunMemory
+        The estimate's parts [bytes].
     """
     N, n_sub = int(options.n_samples), int(options.n_sub)
     steps = N * n_sub
@@ -109,6 +114,18 @@ def require_run_memory(plant, options: RunOptions, *, nonlinear: bool = True,
                        actuator=None, symbolic: bool = True, columns: int = 1,
                        what: str = "the run") -> RunMemory:
     """:func:`run_memory`, refused with the figure where it exceeds the memory available.
+
+    Parameters
+    ----------
+    plant, options, nonlinear, actuator, symbolic, columns
+        As :func:`run_memory`.
+    what : str
+        What the message calls the computation (``"the run"``).
+
+    Returns
+    -------
+    RunMemory
+        The estimate, where it fits.
 
     Raises
     ------

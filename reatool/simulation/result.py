@@ -106,7 +106,22 @@ class Result:
     signals: dict = field(default_factory=dict)
 
     def rows(self, start: int, stop: int) -> Result:
-        """The part of the run from step ``start`` to step ``stop`` (exclusive)."""
+        """The part of the run from step ``start`` to step ``stop`` (exclusive).
+
+        Parameters
+        ----------
+        start : int
+            First step (a row of :attr:`t`).
+        stop : int
+            The step after the last.
+
+        Returns
+        -------
+        Result
+            Its work rows ``start`` to ``stop`` inclusive (the flows at the part's end); its
+            final state the state at step ``stop`` (the run's own at the end); ``info`` copied,
+            no ``final`` run state and no electrical histories.
+        """
         final = self.x_final if stop >= len(self.t) else self.x[stop]
         return Result(self.controller, self.t[start:stop], self.x[start:stop],
                       self.y[start:stop], self.u[start:stop], self.work[start:stop + 1],
@@ -150,7 +165,13 @@ class Result:
     def state_bound(self) -> float:
         """An upper bound on the magnitude of every state of the run (the largest one
         where :attr:`x` is computed; else the deferred states' bound, ``inf`` when none
-        is known, ``nan`` when a value is not finite)."""
+        is known, ``nan`` when a value is not finite).
+
+        Returns
+        -------
+        float
+            [m, m/s and the other states' SI units].
+        """
         x = self.__dict__["_x"]
         if isinstance(x, DeferredOutputs):
             return x.bound
@@ -242,6 +263,15 @@ class Result:
         states as ``state:<name>``, energy flows as ``work.<flow>``), all SI; their units
         in ``df.attrs["units"]`` (:meth:`units`).
 
+        Parameters
+        ----------
+        plant : Plant, optional
+            See :meth:`units`.
+
+        Returns
+        -------
+        pandas.DataFrame
+
         Examples
         --------
         >>> df = result.to_pandas()          # doctest: +SKIP
@@ -268,6 +298,10 @@ class Result:
         ----------
         plant : Plant, optional
             See :meth:`units`.
+
+        Returns
+        -------
+        xarray.DataArray
         """
         try:
             import xarray as xr

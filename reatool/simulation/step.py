@@ -33,7 +33,19 @@ N_FLOWS = 6
 
 
 def flow_terms(plant, x, u, w, p):
-    """The energy flows (wind, ground, actuator, viscous, hysteretic, screw) at a point."""
+    """The energy flows (wind, ground, actuator, viscous, hysteretic, screw) at a point.
+
+    Parameters
+    ----------
+    plant : Plant
+    x, u, w, p : casadi.SX or casadi.MX
+        State, input, disturbance and parameters.
+
+    Returns
+    -------
+    casadi.SX or casadi.MX
+        The six power flows [W].
+    """
     e = plant.energy(x, u, w, p)
     return ca.vertcat(e[2], e[3], e[4], e[5], e[6], e[7])
 
@@ -45,6 +57,17 @@ def linear_view(plant, lin):
     input).  The outputs keep the plant's ``h``: every output is linear in the state
     (Bouc–Wen forces are linear in the drift and ν) except the power, force × stroke
     velocity, which stays that product.
+
+    Parameters
+    ----------
+    plant : Plant
+    lin : LinearPlant
+        Its linearisation (:func:`reatool.dynamics.linearize`).
+
+    Returns
+    -------
+    Plant
+        A shallow copy with ``f`` replaced and ``linear = lin``.
     """
     import copy
 
@@ -131,6 +154,17 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
         ``actuation(u, x) -> u_applied``: a rule of the drive that acts continuously on
         the held command (e.g. the 2-quadrant mode's sign opposing the stroke velocity);
         integrated by RK4 at every stage.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``x``, ``u``, ``w3``, ``p``; outputs ``x_next`` and ``flows`` (the energy
+        flows over the step [J], empty without ``energy``).
+
+    Raises
+    ------
+    InputError
+        ``method="exact"`` for a plant that is not a linear view.
     """
     if actuation is not None:
         return _rk4(plant, dt, substeps, energy, actuation)
@@ -149,7 +183,20 @@ def step_function(plant, dt: float, method: str = "auto", substeps: int = 1,
 def uses_linear_model(plant, nonlinear: bool, method: str) -> bool:
     """Whether a run integrates the linearisation at rest (exactly) rather than the
     plant's own equations: ``nonlinear = false``, or no hysteresis, unless RK4 is asked
-    for a nonlinear run."""
+    for a nonlinear run.
+
+    Parameters
+    ----------
+    plant : Plant
+    nonlinear : bool
+        The run's ``nonlinear`` option.
+    method : str
+        The run's integration method (``"auto"``, ``"exact"``, ``"rk4"``).
+
+    Returns
+    -------
+    bool
+    """
     linear = (not nonlinear) or not plant.hysteretic
     if method == "rk4" and nonlinear:
         linear = False
@@ -159,6 +206,21 @@ def uses_linear_model(plant, nonlinear: bool, method: str) -> bool:
 def parametric_step(plant, model_plant, dt: float, method: str = "auto", substeps: int = 1,
                     energy: bool = True):
     """The plant step with its discretisation as a function of the parameters.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (its Jacobians at rest give a linear view's matrices).
+    model_plant : Plant
+        The plant the run integrates: ``plant`` or its :func:`linear_view`.
+    dt : float
+        The integration step [s].
+    method : {"auto", "exact", "rk4"}
+        As :func:`step_function`.
+    substeps : int
+        RK4 sub-steps per ``dt``.
+    energy : bool
+        Also integrate the energy flows.
 
     Returns
     -------
