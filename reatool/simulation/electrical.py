@@ -94,7 +94,8 @@ class ElectricalHistory:
         Returns
         -------
         numpy.ndarray, shape (N+1,)
-            Between 0 and 1, or NaN.
+            The store's own measure (:meth:`Store.state_of_charge
+            <reatool.electrical.storage.Store.state_of_charge>`).
         """
         soc = self.model.store.state_of_charge(self.states[:, 1])
         return np.broadcast_to(np.asarray(soc, float), self.states[:, 1].shape).copy()

@@ -37,7 +37,19 @@ _POSITIVE = ("mass", "stiffness", "yield_displacement", "inertia", "screw_pitch"
 
 
 def parameter_kind(path: str) -> str:
-    """The kind of quantity of a model-parameter path (for its units)."""
+    """The kind of quantity of a model-parameter path (for its units).
+
+    Parameters
+    ----------
+    path : str
+        A model-parameter path (``"story.floor1.stiffness"``).
+
+    Returns
+    -------
+    str
+        A quantity kind of :mod:`reatool.units` (``"stiffness"``, ``"rotary_damping"``;
+        ``"dimensionless"`` for a name it does not know).
+    """
     parts = path.split(".")
     last = parts[-1]
     if last == "damping" and len(parts) > 1 and parts[-2] == "actuator":
@@ -47,6 +59,13 @@ def parameter_kind(path: str) -> str:
 
 def events_from_tables(tables: list[Table], plant) -> list:
     """The study's events, validated against the plant's parameters (SI values).
+
+    Parameters
+    ----------
+    tables : list of Table
+        The study file's ``[[event]]`` tables.
+    plant : Plant
+        The study's plant (its parameter paths, dampers and measured states).
 
     Returns
     -------

@@ -76,7 +76,12 @@ def _sizing_tables() -> list[KeyTable]:
 
 
 def controller_kinds() -> list[str]:
-    """Every controller kind, in the order of :data:`STUDY_FILE`."""
+    """Every controller kind, in the order of :data:`STUDY_FILE`.
+
+    Returns
+    -------
+    list of str
+    """
     return list(CONTROLLER_KINDS)
 
 

@@ -54,7 +54,12 @@ class StudyRun:
     def segments(self) -> list[dict]:
         """Per segment between the study's events: ``{"start", "end", "outputs"}`` with
         ``outputs`` as :func:`reatool.analysis.metrics.output_statistics` over the segment
-        (SI); empty without events."""
+        (SI); empty without events.
+
+        Returns
+        -------
+        list of dict
+        """
         out = []
         for seg in self.result.info.get("segments", []):
             part = self.result.rows(*seg["rows"])
@@ -69,7 +74,12 @@ class StudyRun:
 
     def solver_summary(self) -> dict | None:
         """{"median_ms", "max_ms", "fallbacks"} of a controller that solves a problem on
-        line (MPC: :meth:`~reatool.control.mpc.MPCController.solver_report`); else None."""
+        line (MPC: :meth:`~reatool.control.mpc.MPCController.solver_report`); else None.
+
+        Returns
+        -------
+        dict or None
+        """
         report = getattr(self.controller, "solver_report", None)
         return None if report is None else dict(report())
 
@@ -94,7 +104,12 @@ class StudyRun:
         (:meth:`~reatool.analysis.metrics.RunMetrics.as_json`), "engine" (how the run was
         computed: :data:`reatool.simulation.closed_loop.ENGINES`), "warnings" where the
         checks found something (:attr:`warnings`), plus "solver" and "violations" for MPC
-        runs."""
+        runs.
+
+        Returns
+        -------
+        dict
+        """
         out = self.metrics.as_json()
         engine = self.result.info.get("engine")
         if engine is not None:
@@ -128,6 +143,12 @@ def run_controller(study: Study, controller: Controller, *, engine: str = "auto"
         ``auto``: take a compiled engine.
     path : str, optional
         Deprecated: the former name of ``engine``.
+
+    Returns
+    -------
+    StudyRun
+        The run with its metrics, checks and (where the study has one) electrical
+        account.
 
     Raises
     ------
@@ -176,6 +197,20 @@ def electrical_summary(study: Study, result: Result, histories: dict | None
     "switching" a PWM-resolved replay under ``switching_window``.  Ideal actuators: the
     source delivers the mechanical work, no losses; None for a study whose dampers take
     forces (no actuator) and that has no ``[electrical]`` table.
+
+    Parameters
+    ----------
+    study : Study
+        The study of the run (its ``[electrical]`` settings and dampers).
+    result : Result
+        The run.
+    histories : dict or None
+        ``{damper: ElectricalHistory}`` of a coupled run; None or empty for ideal
+        actuators.
+
+    Returns
+    -------
+    dict or None
     """
     settings = study.electrical
     if not histories:
@@ -222,7 +257,12 @@ class StudyFailure:
     """The one-line reason (the :class:`~reatool.errors.ComputationError`'s message)."""
 
     def as_json(self) -> dict:
-        """``{"controller", "reason"}``."""
+        """``{"controller", "reason"}``.
+
+        Returns
+        -------
+        dict
+        """
         return {"controller": self.controller, "reason": self.reason}
 
 

@@ -80,7 +80,21 @@ def _with(store: Store, size: float, s0: float) -> Store:
 
 
 def usable_energy(store: Store, lo: float, hi: float) -> float:
-    """Energy between states of charge ``lo`` and ``hi`` [J]."""
+    """Energy between states of charge ``lo`` and ``hi`` [J].
+
+    Parameters
+    ----------
+    store : Battery or Supercapacitor
+        The store (its size and voltages).
+    lo, hi : float
+        States of charge, 0 to 1 (a supercapacitor's on the squared voltage between its
+        minimum and maximum).
+
+    Returns
+    -------
+    float
+        [J]; negative where ``hi < lo``.
+    """
     if isinstance(store, Battery):
         v = lambda s: store.voltage_empty * s + 0.5 * (  # noqa: E731
             store.voltage_full - store.voltage_empty) * s * s
@@ -298,6 +312,11 @@ def load_sizing(path: str | Path) -> tuple[SizingSpec, list[SizingCase]]:
 def run_sizing(path: str | Path) -> dict:
     """Size the stores for every controller of a sizing study (see the module docstring).
 
+    Parameters
+    ----------
+    path : str or Path
+        The sizing study file (a ``[sizing]`` table with ``[[sizing.case]]`` tables).
+
     Returns
     -------
     dict
@@ -339,7 +358,20 @@ def _describe(store: Store) -> dict:
 
 
 def write_report(res: dict, out: Path) -> list[Path]:
-    """``sizing.json`` and ``sizing.md`` (a table per controller and store) in ``out``."""
+    """``sizing.json`` and ``sizing.md`` (a table per controller and store) in ``out``.
+
+    Parameters
+    ----------
+    res : dict
+        :func:`run_sizing`'s result.
+    out : Path
+        The directory (created where missing).
+
+    Returns
+    -------
+    list of Path
+        The two files written.
+    """
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "sizing.json", out / "sizing.md"]
     atomic_write_text(files[0], json.dumps(res, indent=1, default=float))
