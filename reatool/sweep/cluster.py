@@ -23,6 +23,16 @@ SCHEDULER_TIMEOUT = 10.0
 def scheduler_address(text: str) -> tuple[str, str, int]:
     """``(scheme, host, port)`` of a scheduler address ``[scheme://]host:port``.
 
+    Parameters
+    ----------
+    text : str
+        The address (``tcp://127.0.0.1:8786``; without a scheme, ``tcp``).
+
+    Returns
+    -------
+    (str, str, int)
+        Scheme, host (an IPv6 literal without its brackets) and port.
+
     Raises
     ------
     InputError
@@ -54,6 +64,20 @@ def probe_scheduler(host: str, port: int, timeout: float) -> str | None:
     A Dask server writes its handshake as soon as a connection is accepted: a message
     whose first 8 bytes are its length (little-endian).  A web server writes nothing
     until it gets a request.
+
+    Parameters
+    ----------
+    host : str
+        Host name or address.
+    port : int
+        TCP port.
+    timeout : float
+        Seconds to wait for the connection and for the handshake's first 8 bytes.
+
+    Returns
+    -------
+    str or None
+        The reason, one clause, for a message.
     """
     head, connected = b"", False
     try:
@@ -84,6 +108,19 @@ def probe_scheduler(host: str, port: int, timeout: float) -> str | None:
 def dask_client(scheduler, timeout: float | None = None):
     """``(client, owned)``: the given client, or a new one connected to an address.
 
+    Parameters
+    ----------
+    scheduler : str or distributed.Client
+        A scheduler address (:func:`scheduler_address`) or a connected client.
+    timeout : float, optional
+        Seconds to wait for the scheduler (default :data:`SCHEDULER_TIMEOUT`).
+
+    Returns
+    -------
+    (distributed.Client, bool)
+        The client, and whether it was made here (the caller closes it:
+        :func:`close_client`).
+
     Raises
     ------
     InputError
@@ -113,5 +150,12 @@ def dask_client(scheduler, timeout: float | None = None):
 
 
 def close_client(client) -> None:
+    """Close a client :func:`dask_client` connected (not one it was given).
+
+    Parameters
+    ----------
+    client : (Client, bool) or None
+        :func:`dask_client`'s ``(client, owned)``; None: nothing to close.
+    """
     if client is not None and client[1]:
         client[0].close()

@@ -65,12 +65,36 @@ WORKER_BYTES = 150 * 2 ** 20
 
 
 def point_bytes(st) -> float:
-    """The estimated memory of one point's run (the nominal study's)."""
+    """The estimated memory of one point's run (the nominal study's).
+
+    Parameters
+    ----------
+    st : Study
+        The sweep's nominal study (its plant and run options).
+
+    Returns
+    -------
+    float
+        [bytes] (:func:`reatool.simulation.memory.run_memory`).
+    """
     return run_memory(st.plant, st.options, nonlinear=st.nonlinear).total
 
 
 def batch_size(st, chunk: int) -> int:
-    """At most ``chunk`` points per mapped call, fewer where their runs would not fit."""
+    """At most ``chunk`` points per mapped call, fewer where their runs would not fit.
+
+    Parameters
+    ----------
+    st : Study
+        The sweep's nominal study.
+    chunk : int
+        The points asked for per call.
+
+    Returns
+    -------
+    int
+        At least 1; ``chunk`` where the available memory is not known.
+    """
     avail = available_memory()
     if avail is None:
         return chunk
@@ -79,6 +103,20 @@ def batch_size(st, chunk: int) -> int:
 
 def pool_size(st, workers: int, n_points: int) -> int:
     """Processes of the pool: no more than points; refused where they would not fit.
+
+    Parameters
+    ----------
+    st : Study
+        The sweep's nominal study.
+    workers : int
+        The processes asked for (``--workers``).
+    n_points : int
+        The points to run.
+
+    Returns
+    -------
+    int
+        At least 1.
 
     Raises
     ------
@@ -104,6 +142,17 @@ def run_in_pool(fn, calls, workers: int, finish) -> None:
     ``__main__``: scripts without a main guard work; no start-up import of casadi in
     every worker), else spawned; each ends with its parent (:func:`die_with_parent`).
     An error (or an interrupt) cancels the calls not yet started and is raised.
+
+    Parameters
+    ----------
+    fn : callable
+        A picklable function (a module's top-level function where processes are spawned).
+    calls : iterable of tuple
+        The argument tuples, one call each.
+    workers : int
+        Processes.
+    finish : callable
+        ``finish(result)``, called in this process in the order the calls complete.
     """
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),

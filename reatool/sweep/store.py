@@ -37,12 +37,34 @@ FIXED_COLUMNS = ("controller", "metric", "value", "status", "reason")
 
 
 def rows_of(record: dict) -> list[dict]:
-    """The tidy rows of a point record (see the module docstring)."""
+    """The tidy rows of a point record (see the module docstring).
+
+    Parameters
+    ----------
+    record : dict
+        A point record (a line of ``points.jsonl``).
+
+    Returns
+    -------
+    list of dict
+        Its ``rows`` (a copy of the list; empty where it has none).
+    """
     return list(record.get("rows", []))
 
 
 def read_points(path: Path) -> dict[int, dict]:
-    """Complete point records of a ``points.jsonl`` (a cut-off last line is ignored)."""
+    """Complete point records of a ``points.jsonl`` (a cut-off last line is ignored).
+
+    Parameters
+    ----------
+    path : Path
+        The ``points.jsonl`` file (missing: no records).
+
+    Returns
+    -------
+    dict of int to dict
+        Per point id, its first complete record; lines that are not JSON are skipped.
+    """
     out: dict[int, dict] = {}
     if not path.is_file():
         return out
@@ -63,6 +85,15 @@ def read_points(path: Path) -> dict[int, dict]:
 
 def read_signature(path: str | Path) -> dict | None:
     """The ``sweep.json`` of a directory (None if there is none).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``sweep.json`` file.
+
+    Returns
+    -------
+    dict or None
 
     Raises
     ------
@@ -237,10 +268,21 @@ class SweepStore:
     def write(self, record: dict) -> bool:
         """Append a finished point (ignored if that point is already stored).
 
+        Parameters
+        ----------
+        record : dict
+            ``{"point", "params", "status", "reason", "runs", "rows"}`` of the point.
+
         Returns
         -------
         bool
             True if it was new.
+
+        Raises
+        ------
+        ComputationError
+            The files could not be written (one line naming the directory; the points
+            written before are kept).
         """
         pid = record["point"]
         if pid in self.records:
@@ -261,7 +303,12 @@ class SweepStore:
         return True
 
     def dataframe(self):
-        """The tidy table as a pandas DataFrame (columns as in ``results.csv``)."""
+        """The tidy table as a pandas DataFrame (columns as in ``results.csv``).
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
         import pandas as pd
 
         rows = []
@@ -276,7 +323,12 @@ class SweepStore:
         return pd.DataFrame(rows, columns=self.columns)
 
     def points_json(self) -> dict:
-        """``{"points": [{"params", "status", "reason", "runs"}]}`` in point order."""
+        """``{"points": [{"params", "status", "reason", "runs"}]}`` in point order.
+
+        Returns
+        -------
+        dict
+        """
         return {"points": [{"point": pid, "params": self.records[pid]["params"],
                             "status": self.records[pid]["status"],
                             "reason": self.records[pid].get("reason", ""),
