@@ -140,6 +140,13 @@ def _batch(ctx, name: str, items: list[tuple[int, dict]], loops: dict) -> dict[i
 def run_points(setup: EvaluationSetup, items: list[tuple[int, dict]]) -> list[dict]:
     """Run a batch of points (in-process, in a pool worker or on a Dask worker).
 
+    Parameters
+    ----------
+    setup : EvaluationSetup
+        The evaluation (study, suite, controllers, criteria).
+    items : list of (int, dict)
+        Point ids with their parameters (``{"record", "scale"}``).
+
     Returns
     -------
     list of dict
@@ -188,7 +195,23 @@ def _record(setup: EvaluationSetup, pid: int, params: dict, runs: dict[str, dict
 def evaluation_store(setup: EvaluationSetup, out: str | Path | None, resume: bool = False,
                      overwrite: bool = False) -> SweepStore:
     """The evaluation's files (the sweep's store with the evaluation's names; it holds
-    the directory's lock until closed)."""
+    the directory's lock until closed).
+
+    Parameters
+    ----------
+    setup : EvaluationSetup
+        The evaluation (its signature).
+    out : str or Path or None
+        Output directory (None: memory only).
+    resume : bool
+        Keep the complete points of a previous run of the same evaluation.
+    overwrite : bool
+        Replace the results of a different evaluation held in ``out``.
+
+    Returns
+    -------
+    SweepStore
+    """
     return SweepStore(out, setup.signature(), resume=resume, overwrite=overwrite, files=FILES,
                       quantity="criterion", point_column=False, what="evaluation",
                       owner="reatool evaluate")

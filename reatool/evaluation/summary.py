@@ -26,7 +26,18 @@ __all__ = ["statistics", "summary", "evaluation_json", "runs_of", "uses_heights"
 
 
 def statistics(values: Iterable[float | None]) -> dict[str, float | None]:
-    """``{"max", "median", "p84"}`` of the values that are not None."""
+    """``{"max", "median", "p84"}`` of the values that are not None.
+
+    Parameters
+    ----------
+    values : iterable of float or None
+        The values of one criterion (None and non-finite values are left out).
+
+    Returns
+    -------
+    dict of str to float or None
+        All None where no value is left.
+    """
     v = np.array([x for x in values if x is not None], float)
     v = v[np.isfinite(v)]
     if not v.size:
@@ -36,12 +47,36 @@ def statistics(values: Iterable[float | None]) -> dict[str, float | None]:
 
 
 def runs_of(records: dict[int, dict]) -> list[dict]:
-    """Every run entry of the stored points, in point order."""
+    """Every run entry of the stored points, in point order.
+
+    Parameters
+    ----------
+    records : dict of int to dict
+        The stored point records (``SweepStore.records``).
+
+    Returns
+    -------
+    list of dict
+    """
     return [r for pid in sorted(records) for r in records[pid].get("runs", [])]
 
 
 def summary(runs: list[dict], controllers: list[str], criteria: list[str]) -> dict:
-    """``{controller: {J: {"max", "median", "p84"}}}`` over the runs given."""
+    """``{controller: {J: {"max", "median", "p84"}}}`` over the runs given.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Run entries (:func:`runs_of`); runs without criteria (failed ones) are left out.
+    controllers : list of str
+        The controllers to summarise.
+    criteria : list of str
+        The criteria (``"J1"``…).
+
+    Returns
+    -------
+    dict
+    """
     out = {}
     for c in controllers:
         mine = [r for r in runs if r["controller"] == c and r.get("criteria")]
@@ -50,7 +85,18 @@ def summary(runs: list[dict], controllers: list[str], criteria: list[str]) -> di
 
 
 def uses_heights(runs: list[dict]) -> bool:
-    """Whether J1/J4 are drift ratios (every story had a height) in these runs."""
+    """Whether J1/J4 are drift ratios (every story had a height) in these runs.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Run entries (:func:`runs_of`).
+
+    Returns
+    -------
+    bool
+        True also where no run has responses.
+    """
     flags = [r["responses"]["uses_heights"] for r in runs if r.get("responses")]
     return all(flags) if flags else True
 
