@@ -263,7 +263,18 @@ class DesignEvaluator:
         return e
 
     def electrical_parameters(self, e) -> dict[str, ElectricalParameters]:
-        """``{damper: ElectricalParameters}`` from the electrical part ``e`` of ``v``."""
+        """``{damper: ElectricalParameters}`` from the electrical part ``e`` of ``v``.
+
+        Parameters
+        ----------
+        e : numpy.ndarray or casadi.MX
+            ``Rs``, ``Kb``, ``on_state_drop`` of each damper the quantities need, in turn
+            (numbers, or a symbolic column of ``v``).
+
+        Returns
+        -------
+        dict of str to ElectricalParameters
+        """
         out = {}
         for j, d in enumerate(dict.fromkeys(d for d, _ in self._e_names)):
             out[d] = ElectricalParameters(Rs=e[3 * j], Kb=e[3 * j + 1], poles=self._poles[d],
@@ -466,6 +477,17 @@ class DesignEvaluator:
         """The quantities (and their smooth gradients) at ``x`` (file units): one call
         of the batched value (and value-and-Jacobian) function over every case.
 
+        Parameters
+        ----------
+        x : array-like
+            The variables (file units, in the order of :attr:`paths`).
+        gradient : bool
+            Also the smooth quantities' derivatives (and the samples').
+
+        Returns
+        -------
+        PointValues
+
         Raises
         ------
         InputError
@@ -505,5 +527,15 @@ class DesignEvaluator:
         return PointValues(x, ex, sm, G, y, dY)
 
     def describe(self, x) -> str:
-        """``path = value, …`` (file units)."""
+        """``path = value, …`` (file units).
+
+        Parameters
+        ----------
+        x : array-like
+            The variables (file units).
+
+        Returns
+        -------
+        str
+        """
         return ", ".join(f"{p} = {float(v):.6g}" for p, v in zip(self.paths, x, strict=True))

@@ -104,7 +104,20 @@ _SI = {"length": "m", "velocity": "m/s", "acceleration": "m/s^2", "force": "N", 
 
 
 def resolve_quantity(name: str, plant) -> str:
-    """A criterion's quantity (``J1`` → ``drift_ratio.peak``), else the name itself."""
+    """A criterion's quantity (``J1`` → ``drift_ratio.peak``), else the name itself.
+
+    Parameters
+    ----------
+    name : str
+        A quantity name or a criterion (``"J1"``).
+    plant : Plant
+        The run's plant (without story heights, ``drift_ratio.*`` becomes ``drift.*``).
+
+    Returns
+    -------
+    str
+        The quantity's name (not checked: :func:`check_quantity`).
+    """
     q = CRITERION_QUANTITIES.get(name, name)
     if q.startswith("drift_ratio.") and not _members("drift_ratio", plant):
         q = "drift." + q.split(".", 1)[1]
@@ -137,7 +150,24 @@ def _parse(name: str, plant) -> tuple[str, list[str]]:
 
 
 def check_quantity(name: str, plant, file=None, key: str = "quantity") -> None:
-    """Raise an InputError (located) unless ``name`` is a differentiable quantity."""
+    """Raise an InputError (located) unless ``name`` is a differentiable quantity.
+
+    Parameters
+    ----------
+    name : str
+        A quantity name or a criterion.
+    plant : Plant
+        The run's plant (its outputs and dampers).
+    file : str or Path, optional
+        The file the name was read from (messages).
+    key : str
+        The key it was read from (messages).
+
+    Raises
+    ------
+    InputError
+        ``name`` is not a quantity of this plant.
+    """
     try:
         _parse(name, plant)
     except ValueError:
@@ -149,7 +179,25 @@ def check_quantity(name: str, plant, file=None, key: str = "quantity") -> None:
 
 
 def si_unit(name: str, plant) -> str:
-    """The SI unit of a quantity (``""`` for ratios)."""
+    """The SI unit of a quantity (``""`` for ratios).
+
+    Parameters
+    ----------
+    name : str
+        A quantity (:func:`check_quantity`).
+    plant : Plant
+        The run's plant.
+
+    Returns
+    -------
+    str
+        ``"m"``, ``"N"``, ``"J"``, ``"V"``…
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a quantity of this plant.
+    """
     stat, outs = _parse(name, plant)
     if stat in ("drawn", "drawn_electrical"):
         return "J"
@@ -161,19 +209,74 @@ def si_unit(name: str, plant) -> str:
 def is_maximum(name: str, plant) -> bool:
     """Whether a quantity is a maximum (a peak, or the largest RMS over a group): its
     exact value ``max_k |y_k|`` is not differentiable, its smooth one a surrogate, and a
-    limit on it is posed exactly as one limit per sample (:func:`quantity_samples`)."""
+    limit on it is posed exactly as one limit per sample (:func:`quantity_samples`).
+
+    Parameters
+    ----------
+    name : str
+        A quantity (:func:`check_quantity`).
+    plant : Plant
+        The run's plant.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a quantity of this plant.
+    """
     stat, outs = _parse(name, plant)
     return stat in ("peak", "voltage") or (stat == "rms" and len(outs) > 1)
 
 
 def electrical_dampers(name: str, plant) -> list[str]:
-    """The dampers whose machine parameters a quantity needs (none: ``[]``)."""
+    """The dampers whose machine parameters a quantity needs (none: ``[]``).
+
+    Parameters
+    ----------
+    name : str
+        A quantity (:func:`check_quantity`).
+    plant : Plant
+        The run's plant.
+
+    Returns
+    -------
+    list of str
+        Damper names.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a quantity of this plant.
+    """
     stat, outs = _parse(name, plant)
     return outs if stat in ("drawn_electrical", "voltage") else []
 
 
 def quantity_outputs(name: str, plant) -> list[int]:
-    """The plant outputs (indices) a quantity reads."""
+    """The plant outputs (indices) a quantity reads.
+
+    Parameters
+    ----------
+    name : str
+        A quantity (:func:`check_quantity`).
+    plant : Plant
+        The run's plant.
+
+    Returns
+    -------
+    list of int
+        Indices into ``plant.output_names`` (an energy reads every damper's force or
+        torque and stroke velocity; a line voltage its dampers' torque and stroke
+        velocity).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a quantity of this plant.
+    """
     stat, outs = _parse(name, plant)
     if stat == "voltage":
         return [plant.output_index(f"{d}.{k}") for d in outs

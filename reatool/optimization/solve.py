@@ -63,6 +63,22 @@ def aggregate(values: np.ndarray, q: Objective, grads: np.ndarray | None = None
               ) -> tuple[float, np.ndarray | None]:
     """A quantity over the cases (max, mean or percentile) and its gradient.
 
+    Parameters
+    ----------
+    values : numpy.ndarray, shape (n_cases,)
+        The quantity's value in each case (SI).
+    q : Objective
+        The objective or constraint (its ``aggregate``: ``"max"``, ``"mean"`` or
+        ``"percentile"``, and ``percentile``, with linear interpolation between cases).
+    grads : numpy.ndarray, shape (n_cases, n), optional
+        Each case's gradient (rows as ``values``).
+
+    Returns
+    -------
+    value : float
+    gradient : numpy.ndarray, shape (n,), or None
+        The same weights applied to ``grads`` (None without ``grads``).
+
     Examples
     --------
     >>> import numpy as np
@@ -151,13 +167,31 @@ class OptimizeResult:
     rounds: int = 1
 
     def objective(self, which: str = "optimum", kind: str = "exact") -> float:
-        """The aggregated objective at the start or optimum (exact or smooth)."""
+        """The aggregated objective at the start or optimum (exact or smooth).
+
+        Parameters
+        ----------
+        which : {"optimum", "start"}
+            The point.
+        kind : {"exact", "smooth"}
+            The exact value or the optimiser's smooth surrogate.
+
+        Returns
+        -------
+        float
+            SI.
+        """
         pv = self.optimum_values if which == "optimum" else self.start_values
         arr = pv.exact if kind == "exact" else pv.smooth
         return aggregate(arr[0], self.problem.objective)[0]
 
     def as_json(self) -> dict:
-        """The ``reatool optimize --json`` object (SI quantities, file-unit variables)."""
+        """The ``reatool optimize --json`` object (SI quantities, file-unit variables).
+
+        Returns
+        -------
+        dict
+        """
         pr = self.problem
         names = ["objective"] + [f"constraint[{i + 1}]" for i in range(len(pr.constraints))]
         quants = [pr.objective] + list(pr.constraints)
