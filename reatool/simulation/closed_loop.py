@@ -232,7 +232,12 @@ class ClosedLoop:
         return sample_data(excitations, self.plant, self.options, self.t0)
 
     def data_shape(self) -> tuple[int, int]:
-        """The shape of :meth:`data`: ``(n_w·(2 n_sub + 1), n_samples)``."""
+        """The shape of :meth:`data`: ``(n_w·(2 n_sub + 1), n_samples)``.
+
+        Returns
+        -------
+        (int, int)
+        """
         return self.plant.n_w * (2 * self.n_sub + 1), self.N
 
     def initial_state(self, initial: RunState | np.ndarray | None = None) -> np.ndarray:
@@ -258,7 +263,12 @@ class ClosedLoop:
                         np.zeros(lay.n_e), self.actuator.initial_state())
 
     def times(self) -> np.ndarray:
-        """The sample instants [s]."""
+        """The sample instants [s].
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_samples,)
+        """
         t = np.arange(self.N) * self.options.Ts
         return t + self.t0 if self.t0 else t
 

@@ -218,6 +218,10 @@ class Result:
         delay, the limits and the actuator model — never the same name as the output),
         then every state as ``state:<name>`` (``state:floor1.z``), then the cumulative
         energy flows at the start of each step as ``work.<flow>`` [J].
+
+        Returns
+        -------
+        list of str
         """
         return ([*self.output_names] + [f"{n}.applied" for n in self.input_names]
                 + [f"state:{n}" for n in self.state_names]
