@@ -27,6 +27,7 @@ import reatool.electrical.drive as drive_mod
 import reatool.electrical.machine as machine_mod
 import reatool.electrical.storage as storage_mod
 import reatool.excitation.records as records_mod
+import reatool.excitation.stochastic as stochastic_mod
 import reatool.excitation.synthetic as synthetic_mod
 import reatool.excitation.wind as wind_mod
 from reatool.electrical.coupling import ELECTRICAL_KEYS
@@ -125,7 +126,7 @@ def _install(monkeypatch, rec: Recorder):
             return f"excitation:{table.get('kind')}"
         return p
 
-    for mod in (wind_mod, records_mod, synthetic_mod):
+    for mod in (wind_mod, records_mod, synthetic_mod, stochastic_mod):
         original = mod.check_keys
 
         def check_keys(table, allowed, file, key, _original=original):
@@ -289,6 +290,20 @@ kind = "synthetic"
 ground_frequency = "15 rad/s"
 ground_damping = 0.6
 peak = "1 m/s^2"
+envelope = {{ rise = 0.1, hold = 0.3, decay = 2.0 }}
+
+[[excitation]]
+kind = "clough-penzien"
+frequency = "15 rad/s"
+damping = 0.6
+filter_frequency = "1.5 rad/s"
+filter_damping = 0.6
+pga = "0.1 g"
+peak_factor = 2.5
+record_dt = 0.01
+seed = 1
+start = 0.0
+duration = 1.0
 envelope = {{ rise = 0.1, hold = 0.3, decay = 2.0 }}
 
 [[controller]]

@@ -48,6 +48,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "choose model, actuator and controller numbers by optimisation (IPOPT)"),
     "evaluate": ("reatool.cli.evaluate",
                  "evaluate a study's controllers over a record suite (benchmark criteria)"),
+    "rms": ("reatool.cli.rms",
+            "stationary RMS of every output of a study's linear loops under random ground "
+            "motion"),
     "spectrum": ("reatool.cli.spectrum",
                  "response spectra of a record or suite (median, 16th/84th percentiles, ASCE 7)"),
     "report": ("reatool.cli.report",

@@ -6,7 +6,10 @@ Study files list ``[[excitation]]`` tables; :func:`excitation_from_table` reads 
 - ``"wind"`` → :class:`Wind` (forces on the levels, see :mod:`reatool.excitation.wind`);
 - ``"ground"`` → :class:`GroundRecord` from a record (``record = "elcentro"`` or a path);
 - ``"synthetic"`` → :class:`GroundRecord`, a Kanai–Tajimi realisation
-  (:func:`kanai_tajimi`, keys in :func:`kanai_tajimi_from_table`).
+  (:func:`kanai_tajimi`, keys in :func:`kanai_tajimi_from_table`);
+- ``"kanai-tajimi"``, ``"clough-penzien"`` → :class:`StochasticRecord`, a realisation of
+  a stationary ground motion that carries its shaping filter
+  (:mod:`reatool.excitation.stochastic`, keys in :func:`stochastic_from_table`).
 
 Record suites (:mod:`reatool.excitation.suite`: suite files, AT2 directories, the FEMA
 P695 sets of :mod:`reatool.excitation.fema`), their scaling
@@ -42,6 +45,15 @@ from reatool.excitation.spectra import (
     spectral_acceleration,
     suite_spectra,
 )
+from reatool.excitation.stochastic import (
+    STOCHASTIC_KINDS,
+    ShapingFilter,
+    StochasticRecord,
+    clough_penzien_filter,
+    kanai_tajimi_filter,
+    stochastic_from_table,
+    stochastic_ground,
+)
 from reatool.excitation.suite import RecordSuite, load_suite, suite_from_dict
 from reatool.excitation.synthetic import (
     Envelope,
@@ -60,9 +72,10 @@ __all__ = ["Wind", "GroundRecord", "load_record", "read_at2", "read_text", "kana
            "load_suite", "suite_from_dict", "ScaleTarget", "scale_factors",
            "scale_target_from_table", "Spectrum", "SuiteSpectra", "response_spectrum",
            "sdof_response", "spectral_acceleration", "suite_spectra", "asce7_design_spectrum",
-           "scaled_excitation"]
+           "scaled_excitation", "ShapingFilter", "StochasticRecord", "kanai_tajimi_filter",
+           "clough_penzien_filter", "stochastic_ground", "stochastic_from_table"]
 
-EXCITATION_KINDS = ("wind", "ground", "synthetic")
+EXCITATION_KINDS = ("wind", "ground", "synthetic", *STOCHASTIC_KINDS)
 
 SHORT_RECORD = 10
 """A record of fewer samples acts for an instant: :func:`silent_reason` warns of it."""
@@ -110,6 +123,9 @@ def excitation_from_table(table: dict, units: UnitSystem, file: Any = None,
         return replace(GroundRecord.from_table(table, units, file, key, base_dir), **where)
     if kind == "synthetic":
         return replace(kanai_tajimi_from_table(table, units, file, key, duration=duration),
+                       **where)
+    if kind in STOCHASTIC_KINDS:
+        return replace(stochastic_from_table(table, units, file, key, duration=duration),
                        **where)
     raise InputError(f"unknown excitation kind {kind!r} (known: "
                      f"{', '.join(EXCITATION_KINDS)})", file, subkey(key, "kind"))

@@ -15,9 +15,11 @@ Discretisation: ``w`` is held constant over each step ``dt``, with independent
 ``N(0, 2π S0 / dt)`` values (this has the right spectral level ``S0`` at frequencies well
 below ``π/dt``: the hold multiplies it by ``sinc²(ω dt / 2)``); the filter is discretised
 exactly for that piecewise-constant input (zero-order hold) and ``a_g`` is sampled at the
-step times.  The filter starts at rest ``10 / (ζ_g ω_g)`` seconds before ``t = 0`` (this
-burn-in is discarded), so the record is stationary from its first sample.  The same seed
-gives the same record.
+step times (:meth:`reatool.excitation.stochastic.ShapingFilter.realisation`, the one
+generator of filtered white noise; the record carries its filter,
+:class:`~reatool.excitation.stochastic.StochasticRecord`).  The filter starts at rest
+``10 / (ζ_g ω_g)`` seconds before ``t = 0`` (this burn-in is discarded), so the record is
+stationary from its first sample.  The same seed gives the same record.
 
 Study tables: ``[[excitation]]`` with ``kind = "synthetic"`` (see
 :func:`kanai_tajimi_from_table`).
@@ -27,26 +29,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from reatool.errors import InputError
 from reatool.excitation.records import GroundRecord
+from reatool.excitation.stochastic import (
+    DEFAULT_RECORD_DT,
+    MAX_SAMPLES,
+    Envelope,
+    StochasticRecord,
+    envelope_from_table,
+    kanai_tajimi_filter,
+    spectral_intensity,
+)
 from reatool.excitation.tables import angular_frequency, check_keys, is_number, subkey
-from reatool.units import UnitSystem, finite_number, quantity_to, to_si
+from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",
            "kanai_tajimi_from_table", "MAX_SAMPLES"]
 
 _SYNTHETIC_KEYS = ("kind", "model", "ground_frequency", "ground_damping", "intensity", "peak",
                    "duration", "record_dt", "seed", "envelope", "start")
-_ENVELOPE_KEYS = ("rise", "hold", "decay")
-MAX_SAMPLES = 10**8
-"""Most samples (record plus burn-in) of a synthetic record: 0.8 GB of noise."""
-DEFAULT_RECORD_DT = 0.01
-"""Sample step [s] of synthetic records when a study table gives no ``record_dt``."""
 
 
 def kanai_tajimi_psd(omega: np.ndarray | float, intensity: float, ground_frequency: float,
@@ -63,40 +68,6 @@ def kanai_tajimi_variance(intensity: float, ground_frequency: float,
     """Variance of the Kanai–Tajimi acceleration, ``π S0 ω_g (1 + 4ζ_g²) / (2ζ_g)``."""
     return math.pi * intensity * ground_frequency * (1.0 + 4.0 * ground_damping**2) / (
         2.0 * ground_damping)
-
-
-@dataclass(frozen=True)
-class Envelope:
-    """Piecewise envelope (Jennings, Housner & Tsai, 1968) for a nonstationary record.
-
-    ``e(t) = (t/rise)²`` for ``t < rise``, 1 for ``rise <= t < rise + hold``, then
-    ``exp(−decay (t − rise − hold))``; ``t`` measured from the record's first sample.
-
-    Parameters
-    ----------
-    rise, hold : float
-        Durations [s], >= 0.
-    decay : float
-        Decay rate [1/s], >= 0.
-    """
-
-    rise: float
-    hold: float
-    decay: float
-
-    def __post_init__(self) -> None:
-        for name in ("rise", "hold", "decay"):
-            value = getattr(self, name)
-            if not is_number(value) or not math.isfinite(value) or value < 0:
-                raise InputError(f"must be a non-negative number, got {value!r}", None,
-                                 f"envelope.{name}")
-
-    def __call__(self, t: np.ndarray) -> np.ndarray:
-        t = np.asarray(t, dtype=float)
-        t1, t2 = self.rise, self.rise + self.hold
-        rising = (t / t1) ** 2 if t1 > 0 else np.ones_like(t)
-        decaying = np.exp(-self.decay * np.maximum(t - t2, 0.0))  # no overflow before t2
-        return np.where(t < t1, rising, np.where(t < t2, 1.0, decaying))
 
 
 def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequency: float,
@@ -154,15 +125,8 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
         raise InputError(f"must be positive, got {peak!r}", None, "peak")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
-    from scipy import signal  # imported here: scipy.signal takes ~0.5 s to import
-
     wg, zg = float(ground_frequency), float(ground_damping)
-    a = np.array([[0.0, 1.0], [-wg * wg, -2.0 * zg * wg]])
-    b = np.array([[0.0], [-1.0]])
-    c = np.array([[-wg * wg, -2.0 * zg * wg]])
-    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), dt, method="zoh")
-    num, den = signal.ss2tf(ad, bd, cd, dd)
-
+    process = kanai_tajimi_filter(wg, zg, level)
     n_float = math.floor(duration / dt + 1e-9) + 1.0
     burn_float = math.ceil(10.0 / (zg * wg * dt))
     if not n_float + burn_float <= MAX_SAMPLES:
@@ -170,27 +134,15 @@ def kanai_tajimi(duration: float, dt: float = DEFAULT_RECORD_DT, *, ground_frequ
                          f"(duration / dt, plus a burn-in of 10 / (zeta_g omega_g dt)); at most "
                          f"{MAX_SAMPLES:.0e} are generated", None, "duration")
     n, n_burn = int(n_float), int(burn_float)
-    noise = rng.normal(0.0, math.sqrt(2.0 * math.pi * level / dt), size=n_burn + n)
-    acc = signal.lfilter(num[0], den, noise)[n_burn:]
+    acc = process.realisation(n, dt, rng, n_burn)
     if envelope is not None:
         acc = acc * np.asarray(envelope(dt * np.arange(n)), dtype=float)
     seed_text = "a generator" if isinstance(seed, np.random.Generator) else str(seed)
     source = (f"Kanai-Tajimi synthetic: omega_g = {wg:g} rad/s, zeta_g = {zg:g}, "
               f"S0 = {level:g} m^2/s^3, seed = {seed_text}")
-    record = GroundRecord(dt=float(dt), acc=acc, name=name, start=float(start), source=source)
+    record = StochasticRecord(dt=float(dt), acc=acc, name=name, start=float(start),
+                              source=source, process=process, enveloped=envelope is not None)
     return record if peak is None else record.scaled(float(peak))
-
-
-def _spectral_intensity(value: Any, units: UnitSystem, file: Any, key: str) -> float:
-    """S0 in m²/s³ (acceleration² per rad/s); bare numbers in the model's length²/time³."""
-    fname = None if file is None else str(file)
-    if is_number(value):
-        return finite_number(value, file=fname, key=key) * units.scale("acceleration") ** 2 \
-            * units.scale("time")
-    if not isinstance(value, str):
-        raise InputError(f"expected a number or a quantity string, got {value!r}", file, key)
-    return quantity_to(value, "m**2/s**3", what="a spectral intensity (acceleration² per "
-                       "rad/s, e.g. \"0.01 m^2/s^3\")", file=fname, key=key, gravity_g=True)
 
 
 def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
@@ -233,7 +185,7 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
                          subkey(key, "intensity"))
     intensity = peak = None
     if "intensity" in table:
-        intensity = _spectral_intensity(table["intensity"], units, file,
+        intensity = spectral_intensity(table["intensity"], units, file,
                                         subkey(key, "intensity"))
         if not math.isfinite(intensity) or intensity <= 0:
             raise InputError("must be positive", file, subkey(key, "intensity"))
@@ -259,19 +211,8 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
     seed = table.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise InputError(f"expected an integer >= 0, got {seed!r}", file, subkey(key, "seed"))
-    envelope = None
-    if "envelope" in table and table["envelope"] not in ("none", None):
-        env_key = subkey(key, "envelope")
-        env = table["envelope"]
-        check_keys(env, _ENVELOPE_KEYS, file, env_key)
-        values = {}
-        for name, kind_ in (("rise", "time"), ("hold", "time"), ("decay", "frequency")):
-            if name not in env:
-                raise InputError("missing required key", file, subkey(env_key, name))
-            values[name] = to_si(env[name], kind_, units, key=subkey(env_key, name), file=file)
-            if not math.isfinite(values[name]) or values[name] < 0:
-                raise InputError("must be non-negative", file, subkey(env_key, name))
-        envelope = Envelope(**values)
+    envelope = envelope_from_table(table.get("envelope"), units, file,
+                                   subkey(key, "envelope"))
     start = 0.0
     if "start" in table:
         start = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)

@@ -29,6 +29,7 @@ from reatool.control.mpc.controller import BACKENDS
 from reatool.control.registry import CONTROLLER_KINDS
 from reatool.electrical.coupling import FIDELITY_CHOICES
 from reatool.electrical.storage import STORAGE_FIELDS
+from reatool.excitation.stochastic import STOCHASTIC_KINDS
 from reatool.model.keys import (
     REQUIRED,
     STORAGE_MEANINGS,
@@ -122,7 +123,8 @@ _TOP = (
 )
 
 _EXCITATION_COMMON = (
-    _k("kind", "string", REQUIRED, "The kind of load.", ("wind", "ground", "synthetic")),
+    _k("kind", "string", REQUIRED, "The kind of load.", ("wind", "ground", "synthetic",
+                                                         *STOCHASTIC_KINDS)),
     _k("start", "time", 0.0, "The load starts at this time."),
 )
 
@@ -293,6 +295,29 @@ STUDY_FILE: tuple[KeyTable, ...] = (
                  _k("seed", "integer", 0, "Random seed."),
                  _k("envelope", "table", None, "Amplitude envelope, see ``envelope``."),
              )),
+    *(KeyTable(f"excitation:{kind}", f'[[excitation]] kind = "{kind}"', meaning, (
+        *_EXCITATION_COMMON,
+        _k("frequency", "frequency", REQUIRED, "ω_g of the soil filter."),
+        _k("damping", "number", REQUIRED, "ζ_g of the soil filter (> 0)."),
+        *extra,
+        _k("S0", "value", Computed("one of S0 and pga"), "Two-sided intensity of the "
+           "bedrock white noise per rad/s (acceleration²/time, ``\"0.01 m^2/s^3\"``)."),
+        _k("pga", "acceleration", Computed("one of S0 and pga"), "Instead of S0: "
+           "peak_factor × the stationary RMS of the ground acceleration."),
+        _k("peak_factor", "number", 3.0, "With pga: the peak factor."),
+        _k("duration", "time", Computed("the study's"), "Length of the record."),
+        _k("record_dt", "time", 0.01, "Sample step of the record."),
+        _k("seed", "integer", 0, "Random seed of the record."),
+        _k("envelope", "table", None, "Amplitude envelope of the record, see "
+           "``envelope``."),
+    )) for kind, meaning, extra in (
+        ("kanai-tajimi", "Stationary Kanai–Tajimi ground motion (filtered white noise; "
+         "``reatool rms``: its stationary response).", ()),
+        ("clough-penzien", "Stationary Clough–Penzien ground motion: Kanai–Tajimi "
+         "through a high-pass filter.", (
+             _k("filter_frequency", "frequency", REQUIRED, "ω_f of the high-pass filter."),
+             _k("filter_damping", "number", REQUIRED, "ζ_f of the high-pass filter (> 0)."),
+         )))),
     KeyTable("excitation.envelope", "envelope = { rise, hold, decay }", "A synthetic "
              "record's envelope: a rise, a hold and an exponential decay.", (
                  _k("rise", "time", REQUIRED, "Duration of the rise."),

@@ -1,0 +1,349 @@
+"""Stationary RMS responses of a linear closed loop under random ground motion.
+
+The loop of a run — the plant linearised at rest, ``x' = A x + B u + H w``,
+``y = C x + D u + Dw w``, and a controller whose sampled command is affine in the state
+and the measured disturbance, ``u_k = Kx x_k + Kw w_k`` (passive, state feedback, LQR,
+proportional, feedforward; no limits) held over the sample time ``Ts = n_sub·dt`` — is
+augmented with the shaping filter of each stationary ground excitation
+(:class:`~reatool.excitation.stochastic.ShapingFilter`: ``z' = A_f z + B_f n``,
+``a_g = C_f z``, ``n`` white with two-sided intensity ``S0``), which enters ``w`` along
+the plant's ground loading ``g``: with ``ξ = (x, z)``,
+
+    ξ' = A_a ξ + B_a u + G_a n,    A_a = [[A, H g C_f], [0, A_f]],  B_a = [B; 0],
+    G_a = [0; B_f],    u_k = K_a ξ_k,  K_a = [Kx, Kw g C_f].
+
+Over one step ``τ`` with ``u`` held the exact discretisation is ``ξ(t + τ) = Φ(τ) ξ(t) +
+Γ(τ) u + e``, ``Φ = e^{A_a τ}``, ``Γ = ∫₀^τ e^{A_a s} ds B_a``, and the noise's part ``e``
+is Gaussian with covariance
+
+    Q(τ) = ∫₀^τ e^{A_a s} G_a (2π S0) G_aᵀ e^{A_aᵀ s} ds
+
+(Van Loan's block exponential; the factor 2π: ``E[n(t) n(t + s)] = 2π S0 δ(s)`` for a
+two-sided intensity per rad/s).  The sampled loop ``ξ_{k+1} = M ξ_k + e_k``,
+``M = Φ(Ts) + Γ(Ts) K_a``, has the stationary covariance ``P = M P Mᵀ + Q(Ts)`` (the
+discrete Lyapunov equation) where its spectral radius is below one.  The outputs a run
+records at the ``n_sub`` steps of a sample, ``y(t_k + j dt) = L_j ξ_k + C_a e_j``,
+``L_j = C_a (Φ(j dt) + Γ(j dt) K_a) + D K_a``, ``C_a = [C, Dw g C_f]``, have the
+covariances ``Σ_j = L_j P L_jᵀ + C_a Q(j dt) C_aᵀ``; the stationary mean square of an
+output over a run is the mean of ``Σ_j`` over ``j`` (what the ergodic RMS of a long run
+converges to).  An output that is the product of two linear ones (an actuator's power,
+force × stroke velocity) is Gaussian-quadratic: ``E[ab] = Σ_ab`` and, by Isserlis'
+theorem, ``E[(ab)²] = Σ_aa Σ_bb + 2 Σ_ab²``.
+
+What the analysis refuses (:class:`NotLinearLoop`, one line): force or power limits, a
+controller that is not affine or has a state (sliding, MPC, learning), a plant that is
+not linear (Bouc–Wen stories; ``nonlinear = true`` on a nonlinear plant), an actuator
+model other than the ideal one, an actuator delay, events.  Those loops need a Monte
+Carlo of ``reatool run`` with the stochastic excitation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.errors import InputError
+from reatool.excitation.stochastic import StochasticRecord
+from reatool.simulate.actuator import Actuator
+from reatool.simulate.closed_loop import ClosedLoop
+from reatool.simulate.design import design
+from reatool.simulate.modal import affine_law
+from reatool.simulate.options import RunOptions
+
+__all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
+           "LoopModel", "stochastic_excitations", "discretise", "MONTE_CARLO"]
+
+MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
+               "for this loop")
+"""The pointer of every refusal."""
+
+
+class NotLinearLoop(InputError):
+    """A loop that covariance analysis cannot take (not linear, or not modelled)."""
+
+
+@dataclass
+class LoopModel:
+    """The augmented continuous loop of :mod:`reatool.analysis.covariance` (SI).
+
+    Attributes
+    ----------
+    A, B, G : numpy.ndarray
+        ``ξ' = A ξ + B u + G n``, ``ξ = (x, z)``.
+    W : numpy.ndarray
+        Covariance intensity of ``n``: ``diag(2π S0_i)``.
+    K : numpy.ndarray
+        ``u_k = K ξ_k``.
+    C, D : numpy.ndarray
+        The outputs' linear map: ``y = C ξ + D u``.
+    n_x : int
+        Plant states (the first of ``ξ``).
+    products : list of (int, int, int)
+        ``(r, a, b)``: output ``r`` is ``y_a y_b``.
+    nonlinear_rows : list of int
+        Outputs neither linear nor products (not computed).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    W: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    n_x: int
+    products: list = field(default_factory=list)
+    nonlinear_rows: list = field(default_factory=list)
+
+
+@dataclass
+class StationaryResponse:
+    """The stationary response of one controller's loop.
+
+    Attributes
+    ----------
+    controller : str
+    outputs : list of str
+        Every output of the plant.
+    rms : dict
+        ``{output: RMS}`` (SI) of the outputs computed (linear ones and products).
+    mean : dict
+        ``{output: mean}`` of the product outputs (the others have zero mean).
+    skipped : dict
+        ``{output: reason}`` of the outputs not computed.
+    covariance : numpy.ndarray
+        Output covariance averaged over the sample's steps (linear outputs; product
+        and skipped rows hold what their linear maps give).
+    state_covariance : numpy.ndarray
+        ``P``: the augmented state ``(x, z)`` at the sample instants.
+    spectral_radius : float
+        Of the sampled loop ``M``.
+    method : str
+    """
+
+    controller: str
+    outputs: list[str]
+    rms: dict[str, float]
+    mean: dict[str, float]
+    skipped: dict[str, str]
+    covariance: np.ndarray
+    state_covariance: np.ndarray
+    spectral_radius: float
+    method: str
+
+    def as_json(self) -> dict:
+        """``{"controller", "rms", "method"}`` (SI), plus ``"mean"`` (the products') and
+        ``"skipped"`` where not empty."""
+        out: dict = {"controller": self.controller, "rms": dict(self.rms),
+                     "method": self.method}
+        if self.mean:
+            out["mean"] = dict(self.mean)
+        if self.skipped:
+            out["skipped"] = dict(self.skipped)
+        return out
+
+
+def stochastic_excitations(excitations: Sequence) -> list[StochasticRecord]:
+    """The excitations as stationary random ground motions, or InputError.
+
+    Parameters
+    ----------
+    excitations : sequence
+
+    Returns
+    -------
+    list of StochasticRecord
+    """
+    excitations = list(excitations)
+    if not excitations:
+        raise InputError("no excitation: covariance analysis needs a stochastic ground "
+                         "motion (kind = \"kanai-tajimi\" or \"clough-penzien\")",
+                         key="excitation")
+    for i, ex in enumerate(excitations):
+        if not isinstance(ex, StochasticRecord) or ex.process is None:
+            what = getattr(ex, "name", "") or type(ex).__name__
+            raise InputError(f"{what} is not a stochastic excitation: the stationary RMS "
+                             "needs every load as a shaping filter (kind = \"kanai-tajimi\" "
+                             "or \"clough-penzien\")", key=f"excitation[{i + 1}].kind")
+    return excitations
+
+
+def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> LoopModel:
+    """The augmented continuous loop of a linear closed loop and its excitations' filters.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        A loop of a designed controller.
+    excitations : sequence of StochasticRecord
+
+    Returns
+    -------
+    LoopModel
+
+    Raises
+    ------
+    NotLinearLoop
+        The loop is not linear or has parts the analysis does not model.
+    """
+    c, opt, plant = loop.controller, loop.options, loop.plant
+    name = f"controller {c.name!r}"
+    if not loop.linear:
+        raise NotLinearLoop(f"{name}: the plant is not linear (hysteresis, or nonlinear = "
+                            f"true on a nonlinear plant); {MONTE_CARLO}")
+    if type(loop.actuator) is not Actuator:
+        raise NotLinearLoop(f"{name}: its actuator model is not the ideal one; "
+                            f"{MONTE_CARLO}")
+    if opt.delay_steps:
+        raise NotLinearLoop(f"{name}: the actuator delay is not modelled by the "
+                            f"covariance analysis; {MONTE_CARLO}")
+    if opt.force_limit is not None or opt.power_limit is not None:
+        raise NotLinearLoop(f"{name}: force and power limits are not linear; {MONTE_CARLO}")
+    mats = loop.matrices
+    if mats is None or mats.kind != "exact":
+        raise NotLinearLoop(f"{name}: the loop has no exact linear step; {MONTE_CARLO}")
+    if not c.symbolic:
+        raise NotLinearLoop(f"{name}: a {c.kind} controller is not a linear law; "
+                            f"{MONTE_CARLO}")
+    law = affine_law(loop.control, loop.p)
+    if law is None or np.any(law.u0 != 0.0):
+        raise NotLinearLoop(f"{name}: a {c.kind} controller (with its limits) is not a "
+                            f"linear law of the state; {MONTE_CARLO}")
+    lin, om = loop.lin, mats.outputs
+    A = np.asarray(lin.A, float)
+    nx = A.shape[0]
+    B = np.asarray(lin.B, float).reshape(nx, -1)
+    H = np.asarray(lin.H, float).reshape(nx, -1)
+    filters = [ex.process for ex in excitations]
+    nz = sum(f.n for f in filters)
+    Af = np.zeros((nz, nz))
+    Bf = np.zeros((nz, len(filters)))
+    GC = np.zeros((plant.n_w, nz))  # w = GC z
+    W = np.zeros((len(filters), len(filters)))
+    i = 0
+    for k, (ex, f) in enumerate(zip(excitations, filters, strict=True)):
+        g = np.asarray(plant.ground_loading(getattr(ex, "direction", None)), float)
+        Af[i:i + f.n, i:i + f.n] = f.A
+        Bf[i:i + f.n, k] = f.B[:, 0]
+        GC[:, i:i + f.n] = np.outer(g, f.C[0])
+        W[k, k] = 2.0 * np.pi * f.intensity
+        i += f.n
+    Aa = np.block([[A, H @ GC], [np.zeros((nz, nx)), Af]])
+    Ba = np.vstack([B, np.zeros((nz, B.shape[1]))])
+    Ga = np.vstack([np.zeros((nx, len(filters))), Bf])
+    Ka = np.hstack([law.Kx, law.Kw @ GC])
+    Ca = np.hstack([np.asarray(om.C, float), np.asarray(om.Dw, float) @ GC])
+    return LoopModel(Aa, Ba, Ga, W, Ka, Ca, np.asarray(om.D, float), nx,
+                     list(om.products), list(om.rows))
+
+
+def discretise(A: np.ndarray, B: np.ndarray, G: np.ndarray, W: np.ndarray, tau: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact step of ``ξ' = A ξ + B u + G n`` over ``tau`` with ``u`` held and ``n``
+    white of covariance intensity ``W`` (``E[n(t) n(s)ᵀ] = W δ(t − s)``).
+
+    Parameters
+    ----------
+    A, B, G, W : numpy.ndarray
+    tau : float
+        [s].
+
+    Returns
+    -------
+    Phi, Gamma, Q : numpy.ndarray
+        ``e^{Aτ}``, ``∫₀^τ e^{As} ds B`` and ``∫₀^τ e^{As} G W Gᵀ e^{Aᵀs} ds``.
+    """
+    n, m = A.shape[0], B.shape[1]
+    E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * tau)
+    Phi, Gamma = E[:n, :n], E[:n, n:]
+    V = sla.expm(np.block([[-A, G @ W @ G.T], [np.zeros((n, n)), A.T]]) * tau)
+    Q = Phi @ V[:n, n:]  # Van Loan (1978): F22ᵀ F12
+    return Phi, Gamma, 0.5 * (Q + Q.T)
+
+
+def _covariances(model: LoopModel, dt: float, n_sub: int
+                 ) -> tuple[list[np.ndarray], np.ndarray, float]:
+    """The output covariances at the ``n_sub`` steps of a sample, ``P`` and ``ρ(M)``."""
+    P1, G1, Q1 = discretise(model.A, model.B, model.G, model.W, dt)
+    n = model.A.shape[0]
+    Phi, Gam, Q = np.eye(n), np.zeros_like(G1), np.zeros((n, n))
+    steps = []
+    for _ in range(n_sub):
+        steps.append((Phi, Gam, Q))
+        Phi, Gam, Q = P1 @ Phi, P1 @ Gam + G1, P1 @ Q @ P1.T + Q1
+    M = Phi + Gam @ model.K
+    rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if n else 0.0
+    if not rho < 1.0:
+        return [], np.full((n, n), np.nan), rho
+    P = sla.solve_discrete_lyapunov(M, 0.5 * (Q + Q.T))
+    P = 0.5 * (P + P.T)
+    out = []
+    for Ph, Ga, Qj in steps:
+        L = model.C @ (Ph + Ga @ model.K) + model.D @ model.K
+        S = L @ P @ L.T + model.C @ Qj @ model.C.T
+        out.append(0.5 * (S + S.T))
+    return out, P, rho
+
+
+def stationary_response(plant, controller, options: RunOptions, excitations: Sequence, *,
+                        nonlinear: bool = False, p=None) -> StationaryResponse:
+    """The stationary RMS of every output of a linear closed loop under random ground motion.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+        Designed here for the run (as :func:`reatool.simulate.simulate` does).
+    options : RunOptions
+        The run's step, sample time (and no delay, no limits).
+    excitations : sequence of StochasticRecord
+        Stationary ground motions (independent of each other).
+    nonlinear : bool
+        The run's model (a linear plant is linear either way).
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+
+    Returns
+    -------
+    StationaryResponse
+
+    Raises
+    ------
+    InputError
+        An excitation that is not stochastic.
+    NotLinearLoop
+        A loop the analysis cannot take (module notes).
+    ComputationError
+        From the controller's design.
+    """
+    excitations = stochastic_excitations(excitations)
+    design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
+    loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
+    model = loop_model(loop, excitations)
+    sigmas, P, rho = _covariances(model, options.dt, options.n_sub)
+    if not sigmas:
+        raise NotLinearLoop(f"controller {controller.name!r}: the sampled linear loop is "
+                            f"unstable (spectral radius {rho:.6g} >= 1): no stationary "
+                            "response")
+    S = np.mean(sigmas, axis=0)
+    names = list(plant.output_names)
+    special = {r for r, _, _ in model.products} | set(model.nonlinear_rows)
+    rms = {nm: float(np.sqrt(max(S[i, i], 0.0))) for i, nm in enumerate(names)
+           if i not in special}
+    mean = {}
+    for r, a, b in model.products:
+        mean[names[r]] = float(np.mean([s[a, b] for s in sigmas]))
+        ms = np.mean([s[a, a] * s[b, b] + 2.0 * s[a, b] ** 2 for s in sigmas])
+        rms[names[r]] = float(np.sqrt(ms))
+    rms = {nm: rms[nm] for nm in names if nm in rms}  # the plant's order
+    skipped = {names[r]: "not linear in the state, nor a product of two linear outputs"
+               for r in model.nonlinear_rows}
+    method = (f"discrete Lyapunov equation of the sampled loop (zero-order hold, sample "
+              f"time {options.Ts:g} s, step {options.dt:g} s) with the excitations' "
+              f"shaping filters ({', '.join(ex.process.name for ex in excitations)})")
+    if any(ex.enveloped for ex in excitations):
+        method += "; stationary: the records' envelopes are not part of it"
+    return StationaryResponse(controller.name, names, rms, mean, skipped, S, P, rho, method)

@@ -1,0 +1,91 @@
+"""``reatool rms STUDY [--json]``: the stationary RMS of every output of a study's linear
+loops under its stochastic ground motion (covariance analysis,
+:mod:`reatool.analysis.covariance`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from reatool.analysis.covariance import NotLinearLoop, stationary_response, stochastic_excitations
+from reatool.analysis.metrics import metric_kind
+from reatool.errors import InputError
+from reatool.jsonsafe import json_safe
+from reatool.study import load_study
+from reatool.study.study import display_scale
+
+__all__ = ["configure", "run"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of ``reatool rms``."""
+    p.add_argument("study", help="study file (TOML) with a kanai-tajimi or clough-penzien "
+                   "excitation")
+    p.add_argument("--json", action="store_true",
+                   help='print {"runs": [{"controller", "rms": {output: value}, "method"}], '
+                   '"refused"} (SI)')
+
+
+def _table(study, responses) -> str:
+    units, plant = study.display_units, study.plant
+    lines = [study.name, f"  stationary RMS, display units ({units.length}, {units.force}, "
+             f"{units.time})", ""]
+    names = [r.controller for r in responses]
+    head = f"  {'output':<22} {'unit':<10}" + "".join(f" {n:>12}" for n in names)
+    lines += [head, "  " + "-" * (len(head) - 2)]
+    for out in plant.output_names:
+        if not any(out in r.rms for r in responses):
+            continue
+        scale, label = display_scale(metric_kind(f"{out}.rms", plant), units)
+        row = f"  {out:<22} {label:<10}"
+        for r in responses:
+            v = r.rms.get(out)
+            row += f" {'-' if v is None else format(v / scale, '.5g'):>12}"
+        lines.append(row)
+    for r in responses:
+        lines.append(f"\n  {r.controller}: {r.method} (spectral radius "
+                     f"{r.spectral_radius:.6g})")
+        for out, m in r.mean.items():
+            scale, label = display_scale(metric_kind(f"{out}.rms", plant), units)
+            lines.append(f"  {r.controller}: mean {out} = {m / scale:.5g} {label}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """The stationary RMS of every output, for every linear controller of a study.
+
+    The study's excitations must all be stationary random ground motions
+    (kind = "kanai-tajimi" or "clough-penzien"); each linear loop (passive, state
+    feedback, LQR, proportional, feedforward, without limits or delay, on a linear
+    plant) is augmented with their shaping filters and its exact stationary covariance
+    solved from the discrete Lyapunov equation of the sampled loop.  Prints a table of
+    the RMS of every output in display units (the actuator powers' means below it), or
+    with --json {"runs": [{"controller", "rms": {output: value}, "method", "mean"}],
+    "refused": [{"controller", "reason"}]} in SI.  A loop that is not linear (limits,
+    sliding, MPC, learning, Bouc–Wen stories) is refused with one line on stderr that
+    points to reatool run with the stochastic excitation (a Monte Carlo); if every loop
+    is refused, or the study's excitation is not stochastic, the exit status is 2.
+    """
+    study = load_study(args.study)
+    try:
+        excitations = stochastic_excitations(study.excitations)
+    except InputError as exc:
+        raise exc.located(study.path) from None
+    if study.events:
+        raise InputError("events change the building during the run: no stationary "
+                         "response; use reatool run", study.path, "event")
+    responses, refused = [], []
+    for c in study.controllers:
+        try:
+            responses.append(stationary_response(study.plant, c, study.options, excitations,
+                                                 nonlinear=study.nonlinear))
+        except NotLinearLoop as exc:
+            refused.append({"controller": c.name, "reason": exc.reason})
+            print(f"reatool rms: {exc.reason}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(json_safe({"runs": [r.as_json() for r in responses],
+                                    "refused": refused})))
+    elif responses:
+        print(_table(study, responses))
+    return 0 if responses else 2
