@@ -327,3 +327,34 @@ def test_rms_command_refusals_and_bad_input(tmp_path, capsys):
         assert main(["rms", str(_write(tmp_path, bad))]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and key in err[0], err
+
+
+def test_warburton_optimum_minimises_the_covariance_rms():
+    """Warburton (1982): under white-noise ground acceleration the primary's RMS
+    displacement of an undamped SDOF with a TMD of mass ratio μ is least at the frequency
+    ratio sqrt(1 − μ/2)/(1 + μ) and damping ratio sqrt(μ(1 − μ/4)/(4(1 + μ)(1 − μ/2))).
+    A Kanai–Tajimi filter at ω_g = 500 rad/s is white within 1e-4 at the primary's 2π rad/s."""
+    from scipy.optimize import minimize
+
+    plant = rt.build_plant(rt.load_model(ROOT / "models" / "sdof_warburton.toml"),
+                           hysteresis=False)
+    ground = [stochastic_ground(kanai_tajimi_filter(500.0, 0.6, 1e-3), 1.0, 0.01)]
+    opts = rt.RunOptions(duration=1.0, dt=0.01)
+    mu, md = 0.02, 200.0
+    ws = math.sqrt(394784.176 / 1e4)
+    f = math.sqrt(1 - mu / 2) / (1 + mu)
+    z = math.sqrt(mu * (1 - mu / 4) / (4 * (1 + mu) * (1 - mu / 2)))
+    k_opt, c_opt = md * (f * ws) ** 2, 2 * z * md * f * ws
+    names = plant.param_names
+    ik, ic = names.index("damper.tmd.stiffness"), names.index("damper.tmd.damping")
+
+    def rms(v):
+        p = np.array(plant.p0, float)
+        p[ik], p[ic] = math.exp(v[0]), math.exp(v[1])
+        return stationary_response(plant, rt.passive(plant), opts, ground,
+                                   p=p).rms["floor1.drift"]
+
+    res = minimize(rms, [math.log(7000.0), math.log(300.0)], method="Nelder-Mead",
+                   options={"xatol": 1e-5, "fatol": 1e-14})
+    assert math.exp(res.x[0]) == pytest.approx(k_opt, rel=1e-4)
+    assert math.exp(res.x[1]) == pytest.approx(c_opt, rel=1e-4)
