@@ -207,6 +207,8 @@ def _independent(st, controller):
     Phi, Gam, Q = step(opt.Ts)
     M = Phi + Gam @ Ka
     P = sla.solve_discrete_lyapunov(M, Q)
+    d = np.sqrt(np.diag(P))
+    assert np.all(np.abs(M @ P @ M.T + Q - P) <= 1e-10 * np.outer(d, d))  # solved
     out = []
     for j in range(opt.n_sub):
         Ph, Gm, Qj = step(j * opt.dt)
@@ -238,17 +240,19 @@ def test_covariance_equals_an_independent_lyapunov_solution(sample_time):
     assert r.rms["tmd.force"] > 0 and r.mean["tmd.power"] != 0.0  # LQ acts
 
 
-def test_covariance_equals_a_long_run():
-    """The ergodic RMS of a 2000 s run (LQ, held over 4 steps) within its sampling
-    tolerance: 8 runs of this length scatter by about 0.5 % (standard error of their
-    mean) around the covariance RMS; one run is within 5 %."""
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_covariance_equals_a_long_run(delay):
+    """The ergodic RMS of a 2000 s run (LQ, held over 4 steps; an actuator delay of 10
+    steps, 2.5 samples, raises the force's RMS by 15 %) within its sampling tolerance:
+    6 to 8 runs of this length scatter by about 0.5 % (standard error of their mean)
+    around the covariance RMS; one run is within 5 %."""
     st = _study(0.02)
-    c = st.controllers[1]
-    r = stationary_response(st.plant, c, st.options, st.excitations)
     T, dt = 2000.0, st.options.dt
+    opts = rt.RunOptions(duration=T, dt=dt, sample_time=0.02, delay=delay)
+    c = st.controllers[1]
+    r = stationary_response(st.plant, c, opts, st.excitations)
     rec = stochastic_ground(st.excitations[0].process, T, dt, seed=7)
-    res = rt.simulate(st.plant, c, [rec], rt.RunOptions(duration=T, dt=dt, sample_time=0.02),
-                      nonlinear=False)
+    res = rt.simulate(st.plant, c, [rec], opts, nonlinear=False)
     y = res.y[int(50.0 / dt):]                    # the start from rest left out
     names = st.plant.output_names
     for nm in ("floor1.drift", "floor8.disp", "floor8.acc", "tmd.stroke", "tmd.force",

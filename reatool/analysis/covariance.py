@@ -30,10 +30,16 @@ converges to).  An output that is the product of two linear ones (an actuator's 
 force × stroke velocity) is Gaussian-quadratic: ``E[ab] = Σ_ab`` and, by Isserlis'
 theorem, ``E[(ab)²] = Σ_aa Σ_bb + 2 Σ_ab²``.
 
+An actuator delay of ``D`` steps: step ``j`` of a sample applies the command of
+``o_j = −⌊(j − D)/n_sub⌋`` samples before (:meth:`ClosedLoop.offset
+<reatool.simulate.closed_loop.ClosedLoop.offset>`); the sampled state then carries the
+last ``m = max o_j`` commands, ``η_k = (ξ_k, u_{k−1}, …, u_{k−m})``, each step is
+``ξ ← Φ(dt) ξ + Γ(dt) u_{k−o_j} + e`` and ``M`` the map of ``η_k`` to ``η_{k+1}``.
+
 What the analysis refuses (:class:`NotLinearLoop`, one line): force or power limits, a
 controller that is not affine or has a state (sliding, MPC, learning), a plant that is
 not linear (Bouc–Wen stories; ``nonlinear = true`` on a nonlinear plant), an actuator
-model other than the ideal one, an actuator delay, events.  Those loops need a Monte
+model other than the ideal one, events.  Those loops need a Monte
 Carlo of ``reatool run`` with the stochastic excitation.
 """
 
@@ -45,7 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from reatool.errors import InputError
+from reatool.errors import ComputationError, InputError
 from reatool.excitation.stochastic import StochasticRecord
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
@@ -54,11 +60,16 @@ from reatool.simulate.modal import affine_law
 from reatool.simulate.options import RunOptions
 
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
-           "LoopModel", "stochastic_excitations", "discretise", "MONTE_CARLO"]
+           "LoopModel", "stochastic_excitations", "discretise", "MONTE_CARLO", "LYAPUNOV_ACCEPT"]
 
 MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
                "for this loop")
 """The pointer of every refusal."""
+
+
+LYAPUNOV_ACCEPT = 1e-8
+"""The largest residual of the discrete Lyapunov equation accepted, entry by entry
+relative to ``sqrt(P_ii P_jj) + |Q_ij|``."""
 
 
 class NotLinearLoop(InputError):
@@ -197,20 +208,17 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     if type(loop.actuator) is not Actuator:
         raise NotLinearLoop(f"{name}: its actuator model is not the ideal one; "
                             f"{MONTE_CARLO}")
-    if opt.delay_steps:
-        raise NotLinearLoop(f"{name}: the actuator delay is not modelled by the "
-                            f"covariance analysis; {MONTE_CARLO}")
     if opt.force_limit is not None or opt.power_limit is not None:
         raise NotLinearLoop(f"{name}: force and power limits are not linear; {MONTE_CARLO}")
     mats = loop.matrices
     if mats is None or mats.kind != "exact":
         raise NotLinearLoop(f"{name}: the loop has no exact linear step; {MONTE_CARLO}")
     if not c.symbolic:
-        raise NotLinearLoop(f"{name}: a {c.kind} controller is not a linear law; "
+        raise NotLinearLoop(f"{name} (kind {c.kind}) is not a linear law; "
                             f"{MONTE_CARLO}")
     law = affine_law(loop.control, loop.p)
     if law is None or np.any(law.u0 != 0.0):
-        raise NotLinearLoop(f"{name}: a {c.kind} controller (with its limits) is not a "
+        raise NotLinearLoop(f"{name} (kind {c.kind}, with its limits) is not a "
                             f"linear law of the state; {MONTE_CARLO}")
     lin, om = loop.lin, mats.outputs
     A = np.asarray(lin.A, float)
@@ -264,28 +272,73 @@ def discretise(A: np.ndarray, B: np.ndarray, G: np.ndarray, W: np.ndarray, tau: 
     return Phi, Gamma, 0.5 * (Q + Q.T)
 
 
-def _covariances(model: LoopModel, dt: float, n_sub: int
+def _covariances(model: LoopModel, dt: float, offsets: Sequence[int]
                  ) -> tuple[list[np.ndarray], np.ndarray, float]:
-    """The output covariances at the ``n_sub`` steps of a sample, ``P`` and ``ρ(M)``."""
+    """The output covariances at the steps of a sample, ``P`` and ``ρ`` of the sampled loop.
+
+    ``offsets[j]``: which command acts in step ``j`` (0: this sample's, 1: the previous
+    one's …; the actuator delay line, :meth:`ClosedLoop.offset`).  The sampled state is
+    ``η_k = (ξ_k, u_{k−1}, …, u_{k−m})``, ``m = max(offsets)``.
+    """
     P1, G1, Q1 = discretise(model.A, model.B, model.G, model.W, dt)
-    n = model.A.shape[0]
-    Phi, Gam, Q = np.eye(n), np.zeros_like(G1), np.zeros((n, n))
+    n, nu = model.A.shape[0], model.B.shape[1]
+    m = max(offsets)
+    ne = n + m * nu
+    U = []  # the command of each delay-line entry as rows of η
+    for o in range(m + 1):
+        r = np.zeros((nu, ne))
+        if o == 0:
+            r[:, :n] = model.K
+        else:
+            r[:, n + (o - 1) * nu:n + o * nu] = np.eye(nu)
+        U.append(r)
+    Xi = np.hstack([np.eye(n), np.zeros((n, m * nu))])
+    Q = np.zeros((n, n))
     steps = []
-    for _ in range(n_sub):
-        steps.append((Phi, Gam, Q))
-        Phi, Gam, Q = P1 @ Phi, P1 @ Gam + G1, P1 @ Q @ P1.T + Q1
-    M = Phi + Gam @ model.K
-    rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if n else 0.0
+    for o in offsets:
+        steps.append((Xi, Q, o))
+        Xi, Q = P1 @ Xi + G1 @ U[o], P1 @ Q @ P1.T + Q1
+    M = np.zeros((ne, ne))
+    M[:n] = Xi
+    if m:
+        M[n:n + nu] = U[0]
+        M[n + nu:, n:n + (m - 1) * nu] = np.eye((m - 1) * nu)
+    Qe = np.zeros((ne, ne))
+    Qe[:n, :n] = 0.5 * (Q + Q.T)
+    rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if ne else 0.0
     if not rho < 1.0:
-        return [], np.full((n, n), np.nan), rho
-    P = sla.solve_discrete_lyapunov(M, 0.5 * (Q + Q.T))
-    P = 0.5 * (P + P.T)
+        return [], np.full((ne, ne), np.nan), rho
+    P = _stein(M, Qe)
     out = []
-    for Ph, Ga, Qj in steps:
-        L = model.C @ (Ph + Ga @ model.K) + model.D @ model.K
+    for Xj, Qj, o in steps:
+        L = model.C @ Xj + model.D @ U[o]
         S = L @ P @ L.T + model.C @ Qj @ model.C.T
         out.append(0.5 * (S + S.T))
     return out, P, rho
+
+
+def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``P = M P Mᵀ + Q`` for a stable ``M``, solved on the balanced ``T⁻¹ M T`` (states
+    of very different scales: metres beside newtons of a delay line) and checked.
+
+    Raises
+    ------
+    ComputationError
+        A solution whose residual exceeds :data:`LYAPUNOV_ACCEPT` of the scale of ``P``.
+    """
+    Mb, (t, _) = sla.matrix_balance(M, permute=False, separate=True)
+    Qb = Q / np.outer(t, t)
+    Pb = sla.solve_discrete_lyapunov(Mb, 0.5 * (Qb + Qb.T))
+    P = np.outer(t, t) * 0.5 * (Pb + Pb.T)
+    d = np.sqrt(np.abs(np.diag(P)))
+    scale = np.outer(d, d) + np.abs(Q)
+    R = np.abs(M @ P @ M.T + Q - P)
+    worst = float(np.max(np.where(scale > 0, R / np.where(scale > 0, scale, 1.0), R)))
+    if not worst <= LYAPUNOV_ACCEPT:
+        raise ComputationError(f"the stationary covariance has a residual of {worst:.3g} "
+                               "of its scale: the sampled loop is too close to instability "
+                               "(or too badly scaled) for an accurate solution")
+    return P
 
 
 def stationary_response(plant, controller, options: RunOptions, excitations: Sequence, *,
@@ -298,7 +351,7 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     controller : Controller
         Designed here for the run (as :func:`reatool.simulate.simulate` does).
     options : RunOptions
-        The run's step, sample time (and no delay, no limits).
+        The run's step, sample time and actuator delay (no limits).
     excitations : sequence of StochasticRecord
         Stationary ground motions (independent of each other).
     nonlinear : bool
@@ -323,7 +376,8 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
     model = loop_model(loop, excitations)
-    sigmas, P, rho = _covariances(model, options.dt, options.n_sub)
+    offsets = [loop.offset(j) for j in range(options.n_sub)]
+    sigmas, P, rho = _covariances(model, options.dt, offsets)
     if not sigmas:
         raise NotLinearLoop(f"controller {controller.name!r}: the sampled linear loop is "
                             f"unstable (spectral radius {rho:.6g} >= 1): no stationary "

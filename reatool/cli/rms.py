@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     The study's excitations must all be stationary random ground motions
     (kind = "kanai-tajimi" or "clough-penzien"); each linear loop (passive, state
-    feedback, LQR, proportional, feedforward, without limits or delay, on a linear
+    feedback, LQR, proportional, feedforward, without limits, on a linear
     plant) is augmented with their shaping filters and its exact stationary covariance
     solved from the discrete Lyapunov equation of the sampled loop.  Prints a table of
     the RMS of every output in display units (the actuator powers' means below it), or
