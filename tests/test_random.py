@@ -274,6 +274,11 @@ def test_nonlinear_loops_and_deterministic_loads_are_refused():
     sliding = rt.sliding(st.plant, method="quadratic", Q={"default": 1.0})
     with pytest.raises(NotLinearLoop, match="reatool run"):
         stationary_response(st.plant, sliding, st.options, st.excitations)
+    hysteretic = rt.build_plant(rt.load_model(ROOT / "models" / "sdof_tmd.toml"))
+    with pytest.raises(NotLinearLoop, match="not linear.*reatool run"):
+        stationary_response(hysteretic, rt.passive(hysteretic),
+                            rt.RunOptions(duration=1.0, dt=0.01), st.excitations,
+                            nonlinear=True)
     wind = rt.Wind("10 kN", "1 rad/s")
     with pytest.raises(InputError, match="not a stochastic excitation"):
         stationary_response(st.plant, st.controllers[0], st.options, [wind])

@@ -225,7 +225,9 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     nx = A.shape[0]
     B = np.asarray(lin.B, float).reshape(nx, -1)
     H = np.asarray(lin.H, float).reshape(nx, -1)
-    filters = [ex.process for ex in excitations]
+    filters = [ex.process for ex in excitations if ex.process is not None]
+    if len(filters) != len(excitations):
+        raise InputError("an excitation without its shaping filter", key="excitation")
     nz = sum(f.n for f in filters)
     Af = np.zeros((nz, nz))
     Bf = np.zeros((nz, len(filters)))
@@ -395,9 +397,10 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     rms = {nm: rms[nm] for nm in names if nm in rms}  # the plant's order
     skipped = {names[r]: "not linear in the state, nor a product of two linear outputs"
                for r in model.nonlinear_rows}
+    kinds = ", ".join(ex.process.name for ex in excitations if ex.process is not None)
     method = (f"discrete Lyapunov equation of the sampled loop (zero-order hold, sample "
               f"time {options.Ts:g} s, step {options.dt:g} s) with the excitations' "
-              f"shaping filters ({', '.join(ex.process.name for ex in excitations)})")
+              f"shaping filters ({kinds})")
     if any(ex.enveloped for ex in excitations):
         method += "; stationary: the records' envelopes are not part of it"
     return StationaryResponse(controller.name, names, rms, mean, skipped, S, P, rho, method)

@@ -277,14 +277,14 @@ class StochasticRecord(GroundRecord):
         out = super().times(factor)
         if self.process is None:
             return out
-        return replace(out, process=self.process.scaled(factor))
+        return replace(self, acc=out.acc, process=self.process.scaled(factor))
 
     def scaled(self, peak: float | str) -> GroundRecord:
         """The record scaled to a peak; its process with it."""
         out = super().scaled(peak)
         if self.process is None:
             return out
-        return replace(out, process=self.process.scaled(out.peak / self.peak))
+        return replace(self, acc=out.acc, process=self.process.scaled(out.peak / self.peak))
 
 
 @dataclass(frozen=True)
