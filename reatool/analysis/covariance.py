@@ -48,6 +48,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
@@ -56,11 +57,11 @@ from reatool.excitation.stochastic import StochasticRecord
 from reatool.simulate.actuator import Actuator
 from reatool.simulate.closed_loop import ClosedLoop
 from reatool.simulate.design import design
-from reatool.simulate.modal import affine_law
 from reatool.simulate.options import RunOptions
 
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
-           "LoopModel", "stochastic_excitations", "discretise", "MONTE_CARLO", "LYAPUNOV_ACCEPT"]
+           "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
+           "LYAPUNOV_ACCEPT"]
 
 MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
                "for this loop")
@@ -216,10 +217,11 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     if not c.symbolic:
         raise NotLinearLoop(f"{name} (kind {c.kind}) is not a linear law; "
                             f"{MONTE_CARLO}")
-    law = affine_law(loop.control, loop.p)
-    if law is None or np.any(law.u0 != 0.0):
+    law = linear_law(loop.control, loop.p)
+    if law is None:
         raise NotLinearLoop(f"{name} (kind {c.kind}, with its limits) is not a "
                             f"linear law of the state; {MONTE_CARLO}")
+    Kx, Kw = law
     lin, om = loop.lin, mats.outputs
     A = np.asarray(lin.A, float)
     nx = A.shape[0]
@@ -244,10 +246,57 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     Aa = np.block([[A, H @ GC], [np.zeros((nz, nx)), Af]])
     Ba = np.vstack([B, np.zeros((nz, B.shape[1]))])
     Ga = np.vstack([np.zeros((nx, len(filters))), Bf])
-    Ka = np.hstack([law.Kx, law.Kw @ GC])
+    Ka = np.hstack([Kx, Kw @ GC])
     Ca = np.hstack([np.asarray(om.C, float), np.asarray(om.Dw, float) @ GC])
     return LoopModel(Aa, Ba, Ga, W, Ka, Ca, np.asarray(om.D, float), nx,
                      list(om.products), list(om.rows))
+
+
+def linear_law(control: ca.Function, p: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """A loop's sampled command as ``u = Kx x + Kw w``, or None.
+
+    Parameters
+    ----------
+    control : casadi.Function
+        ``(x, w, z, t, p) -> (u, z_next)``, the limited command of one sample
+        (:attr:`ClosedLoop.control <reatool.simulate.closed_loop.ClosedLoop.control>`).
+    p : numpy.ndarray
+        The parameter values.
+
+    Returns
+    -------
+    (Kx, Kw) or None
+        None where the controller has a state, the command depends on time, its Jacobian
+        with respect to ``(x, w)`` is not constant (a limit, a switch), it is not zero at
+        rest, or it is not ``Kx x + Kw w`` at random points of several magnitudes.
+    """
+    if control.size1_in(2) != 0:
+        return None
+    x = ca.SX.sym("x", control.size1_in(0))
+    w = ca.SX.sym("w", control.size1_in(1))
+    t = ca.SX.sym("t")
+    try:
+        u = control(x, w, ca.SX(0, 1), t, ca.DM(p))[0]
+    except RuntimeError:  # a control that does not take SX
+        return None
+    xw = ca.vertcat(x, w)
+    J = ca.jacobian(u, xw)
+    if ca.depends_on(u, t) or ca.depends_on(J, ca.vertcat(xw, t)):
+        return None
+    f = ca.Function("linear_law", [xw], [J, u])
+    Jv, u0 = (np.array(v, float) for v in f(np.zeros(xw.numel())))
+    if not (np.all(np.isfinite(Jv)) and np.all(u0 == 0.0)):
+        return None
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1.0, 1e3):
+        pt = rng.normal(size=xw.numel()) * scale
+        got = np.array(f(pt)[1], float).ravel()
+        if not np.allclose(got, Jv @ pt, rtol=1e-9, atol=1e-12 * (np.abs(Jv) @ np.abs(pt))
+                           .max(initial=0.0)):
+            return None
+    n = x.numel()
+    return Jv[:, :n], Jv[:, n:]
 
 
 def discretise(A: np.ndarray, B: np.ndarray, G: np.ndarray, W: np.ndarray, tau: float
