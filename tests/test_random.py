@@ -367,3 +367,29 @@ def test_warburton_optimum_minimises_the_covariance_rms():
                    options={"xatol": 1e-5, "fatol": 1e-14})
     assert math.exp(res.x[0]) == pytest.approx(k_opt, rel=1e-4)
     assert math.exp(res.x[1]) == pytest.approx(c_opt, rel=1e-4)
+
+
+def test_two_independent_ground_motions_along_the_plan_axes():
+    """A plan building (LQR) under two independent Kanai–Tajimi motions of different
+    spectra along x and y: each along its direction, the RMS of a 1500 s run within 6 %."""
+    from dataclasses import replace
+
+    st = rt.load_study(ROOT / "studies" / "plan_fixed8_ecc5_quake.toml")
+    kx, ky = kanai_tajimi_filter(15.6, 0.6, 0.01), kanai_tajimi_filter(10.0, 0.4, 0.005)
+    T, dt = 1500.0, 0.01
+    opts = rt.RunOptions(duration=T, dt=dt)
+    ex = [replace(stochastic_ground(kx, T, dt, seed=1), direction=(1.0, 0.0)),
+          replace(stochastic_ground(ky, T, dt, seed=2), direction=(0.0, 1.0))]
+    c = st.controllers[1]
+    r = stationary_response(st.plant, c, opts, ex)
+    res = rt.simulate(st.plant, c, ex, opts, nonlinear=False)
+    y = res.y[int(50.0 / dt):]
+    names = st.plant.output_names
+    for nm in ("floor8.disp_x", "floor8.disp_y", "floor8.rot", "floor1.shear_x",
+               "floor1.shear_y"):
+        assert math.sqrt(np.mean(y[:, names.index(nm)] ** 2)) == pytest.approx(
+            r.rms[nm], rel=0.06), nm
+    swapped = stationary_response(st.plant, c, opts, [replace(ex[0], direction=(0.0, 1.0)),
+                                                      replace(ex[1], direction=(1.0, 0.0))])
+    assert swapped.rms["floor8.disp_x"] < 0.9 * r.rms["floor8.disp_x"]   # the weaker one
+    assert swapped.rms["floor8.disp_y"] > 1.1 * r.rms["floor8.disp_y"]
