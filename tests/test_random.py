@@ -393,3 +393,10 @@ def test_two_independent_ground_motions_along_the_plan_axes():
                                                       replace(ex[1], direction=(1.0, 0.0))])
     assert swapped.rms["floor8.disp_x"] < 0.9 * r.rms["floor8.disp_x"]   # the weaker one
     assert swapped.rms["floor8.disp_y"] > 1.1 * r.rms["floor8.disp_y"]
+
+
+def test_examples_list_names_rms_for_the_stochastic_study(capsys):
+    assert main(["examples", "list", "--json"]) == 0
+    listed = {e["name"]: e for e in json.loads(capsys.readouterr().out)["examples"]}
+    assert listed["rms_kanai_tajimi"]["commands"] == ["run", "rms"]
+    assert "rms" not in listed["plan_fixed8_ecc5_quake"]["commands"]  # a record too

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from reatool.errors import InputError
+from reatool.excitation.stochastic import STOCHASTIC_KINDS
 
 __all__ = ["Example", "configure", "copy_example", "example_path", "examples_root",
            "find_example", "list_examples", "referenced_files", "run"]
@@ -112,6 +113,10 @@ def _commands(table: dict) -> tuple[str, ...]:
         out.append("sweep")
     if "sensitivity" in table:
         out.append("sensitivity")
+    loads = table.get("excitation")
+    if isinstance(loads, list) and loads and all(
+            isinstance(t, dict) and t.get("kind") in STOCHASTIC_KINDS for t in loads):
+        out.append("rms")
     return tuple(out)
 
 
