@@ -32,7 +32,7 @@ theorem, ``E[(ab)²] = Σ_aa Σ_bb + 2 Σ_ab²``.
 
 An actuator delay of ``D`` steps: step ``j`` of a sample applies the command of
 ``o_j = −⌊(j − D)/n_sub⌋`` samples before (:meth:`ClosedLoop.offset
-<reatool.simulate.closed_loop.ClosedLoop.offset>`); the sampled state then carries the
+<reatool.simulation.closed_loop.ClosedLoop.offset>`); the sampled state then carries the
 last ``m = max o_j`` commands, ``η_k = (ξ_k, u_{k−1}, …, u_{k−m})``, each step is
 ``ξ ← Φ(dt) ξ + Γ(dt) u_{k−o_j} + e`` and ``M`` the map of ``η_k`` to ``η_{k+1}``.
 
@@ -54,10 +54,10 @@ import scipy.linalg as sla
 
 from reatool.errors import ComputationError, InputError
 from reatool.excitation.stochastic import StochasticRecord
-from reatool.simulate.actuator import Actuator
-from reatool.simulate.closed_loop import ClosedLoop
-from reatool.simulate.design import design
-from reatool.simulate.options import RunOptions
+from reatool.simulation.actuator import Actuator
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.design import design
+from reatool.simulation.options import RunOptions
 
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
            "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
@@ -260,7 +260,7 @@ def linear_law(control: ca.Function, p: np.ndarray
     ----------
     control : casadi.Function
         ``(x, w, z, t, p) -> (u, z_next)``, the limited command of one sample
-        (:attr:`ClosedLoop.control <reatool.simulate.closed_loop.ClosedLoop.control>`).
+        (:attr:`ClosedLoop.control <reatool.simulation.closed_loop.ClosedLoop.control>`).
     p : numpy.ndarray
         The parameter values.
 
@@ -400,7 +400,7 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     ----------
     plant : Plant
     controller : Controller
-        Designed here for the run (as :func:`reatool.simulate.simulate` does).
+        Designed here for the run (as :func:`reatool.simulation.run.simulate` does).
     options : RunOptions
         The run's step, sample time and actuator delay (no limits).
     excitations : sequence of StochasticRecord
