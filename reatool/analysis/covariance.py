@@ -1,0 +1,455 @@
+"""Stationary RMS responses of a linear closed loop under random ground motion.
+
+The loop of a run — the plant linearised at rest, ``x' = A x + B u + H w``,
+``y = C x + D u + Dw w``, and a controller whose sampled command is affine in the state
+and the measured disturbance, ``u_k = Kx x_k + Kw w_k`` (passive, state feedback, LQR,
+proportional, feedforward; no limits) held over the sample time ``Ts = n_sub·dt`` — is
+augmented with the shaping filter of each stationary ground excitation
+(:class:`~reatool.excitation.stochastic.ShapingFilter`: ``z' = A_f z + B_f n``,
+``a_g = C_f z``, ``n`` white with two-sided intensity ``S0``), which enters ``w`` along
+the plant's ground loading ``g``: with ``ξ = (x, z)``,
+
+    ξ' = A_a ξ + B_a u + G_a n,    A_a = [[A, H g C_f], [0, A_f]],  B_a = [B; 0],
+    G_a = [0; B_f],    u_k = K_a ξ_k,  K_a = [Kx, Kw g C_f].
+
+Over one step ``τ`` with ``u`` held the exact discretisation is ``ξ(t + τ) = Φ(τ) ξ(t) +
+Γ(τ) u + e``, ``Φ = e^{A_a τ}``, ``Γ = ∫₀^τ e^{A_a s} ds B_a``, and the noise's part ``e``
+is Gaussian with covariance
+
+    Q(τ) = ∫₀^τ e^{A_a s} G_a (2π S0) G_aᵀ e^{A_aᵀ s} ds
+
+(Van Loan's block exponential; the factor 2π: ``E[n(t) n(t + s)] = 2π S0 δ(s)`` for a
+two-sided intensity per rad/s).  The sampled loop ``ξ_{k+1} = M ξ_k + e_k``,
+``M = Φ(Ts) + Γ(Ts) K_a``, has the stationary covariance ``P = M P Mᵀ + Q(Ts)`` (the
+discrete Lyapunov equation) where its spectral radius is below one.  The outputs a run
+records at the ``n_sub`` steps of a sample, ``y(t_k + j dt) = L_j ξ_k + C_a e_j``,
+``L_j = C_a (Φ(j dt) + Γ(j dt) K_a) + D K_a``, ``C_a = [C, Dw g C_f]``, have the
+covariances ``Σ_j = L_j P L_jᵀ + C_a Q(j dt) C_aᵀ``; the stationary mean square of an
+output over a run is the mean of ``Σ_j`` over ``j`` (what the ergodic RMS of a long run
+converges to).  An output that is the product of two linear ones (an actuator's power,
+force × stroke velocity) is Gaussian-quadratic: ``E[ab] = Σ_ab`` and, by Isserlis'
+theorem, ``E[(ab)²] = Σ_aa Σ_bb + 2 Σ_ab²``.
+
+An actuator delay of ``D`` steps: step ``j`` of a sample applies the command of
+``o_j = −⌊(j − D)/n_sub⌋`` samples before (:meth:`ClosedLoop.offset
+<reatool.simulation.closed_loop.ClosedLoop.offset>`); the sampled state then carries the
+last ``m = max o_j`` commands, ``η_k = (ξ_k, u_{k−1}, …, u_{k−m})``, each step is
+``ξ ← Φ(dt) ξ + Γ(dt) u_{k−o_j} + e`` and ``M`` the map of ``η_k`` to ``η_{k+1}``.
+
+What the analysis refuses (:class:`NotLinearLoop`, one line): force or power limits, a
+controller that is not affine or has a state (sliding, MPC, learning), a plant that is
+not linear (Bouc–Wen stories; ``nonlinear = true`` on a nonlinear plant), an actuator
+model other than the ideal one, events.  Those loops need a Monte
+Carlo of ``reatool run`` with the stochastic excitation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from reatool.errors import ComputationError, InputError
+from reatool.excitation.stochastic import StochasticRecord
+from reatool.simulation.actuator import Actuator
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.design import design
+from reatool.simulation.options import RunOptions
+
+__all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
+           "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
+           "LYAPUNOV_ACCEPT"]
+
+MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
+               "for this loop")
+"""The pointer of every refusal."""
+
+
+LYAPUNOV_ACCEPT = 1e-8
+"""The largest residual of the discrete Lyapunov equation accepted, entry by entry
+relative to ``sqrt(P_ii P_jj) + |Q_ij|``."""
+
+
+class NotLinearLoop(InputError):
+    """A loop that covariance analysis cannot take (not linear, or not modelled)."""
+
+
+@dataclass
+class LoopModel:
+    """The augmented continuous loop of :mod:`reatool.analysis.covariance` (SI).
+
+    Attributes
+    ----------
+    A, B, G : numpy.ndarray
+        ``ξ' = A ξ + B u + G n``, ``ξ = (x, z)``.
+    W : numpy.ndarray
+        Covariance intensity of ``n``: ``diag(2π S0_i)``.
+    K : numpy.ndarray
+        ``u_k = K ξ_k``.
+    C, D : numpy.ndarray
+        The outputs' linear map: ``y = C ξ + D u``.
+    n_x : int
+        Plant states (the first of ``ξ``).
+    products : list of (int, int, int)
+        ``(r, a, b)``: output ``r`` is ``y_a y_b``.
+    nonlinear_rows : list of int
+        Outputs neither linear nor products (not computed).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    W: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    n_x: int
+    products: list = field(default_factory=list)
+    nonlinear_rows: list = field(default_factory=list)
+
+
+@dataclass
+class StationaryResponse:
+    """The stationary response of one controller's loop.
+
+    Attributes
+    ----------
+    controller : str
+    outputs : list of str
+        Every output of the plant.
+    rms : dict
+        ``{output: RMS}`` (SI) of the outputs computed (linear ones and products).
+    mean : dict
+        ``{output: mean}`` of the product outputs (the others have zero mean).
+    skipped : dict
+        ``{output: reason}`` of the outputs not computed.
+    covariance : numpy.ndarray
+        Output covariance averaged over the sample's steps (linear outputs; product
+        and skipped rows hold what their linear maps give).
+    state_covariance : numpy.ndarray
+        ``P``: the augmented state ``(x, z)`` at the sample instants.
+    spectral_radius : float
+        Of the sampled loop ``M``.
+    method : str
+    """
+
+    controller: str
+    outputs: list[str]
+    rms: dict[str, float]
+    mean: dict[str, float]
+    skipped: dict[str, str]
+    covariance: np.ndarray
+    state_covariance: np.ndarray
+    spectral_radius: float
+    method: str
+
+    def as_json(self) -> dict:
+        """``{"controller", "rms", "method"}`` (SI), plus ``"mean"`` (the products') and
+        ``"skipped"`` where not empty."""
+        out: dict = {"controller": self.controller, "rms": dict(self.rms),
+                     "method": self.method}
+        if self.mean:
+            out["mean"] = dict(self.mean)
+        if self.skipped:
+            out["skipped"] = dict(self.skipped)
+        return out
+
+
+def stochastic_excitations(excitations: Sequence) -> list[StochasticRecord]:
+    """The excitations as stationary random ground motions, or InputError.
+
+    Parameters
+    ----------
+    excitations : sequence
+
+    Returns
+    -------
+    list of StochasticRecord
+    """
+    excitations = list(excitations)
+    if not excitations:
+        raise InputError("no excitation: covariance analysis needs a stochastic ground "
+                         "motion (kind = \"kanai-tajimi\" or \"clough-penzien\")",
+                         key="excitation")
+    for i, ex in enumerate(excitations):
+        if not isinstance(ex, StochasticRecord) or ex.process is None:
+            what = getattr(ex, "name", "") or type(ex).__name__
+            raise InputError(f"{what} is not a stochastic excitation: the stationary RMS "
+                             "needs every load as a shaping filter (kind = \"kanai-tajimi\" "
+                             "or \"clough-penzien\")", key=f"excitation[{i + 1}].kind")
+    return excitations
+
+
+def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> LoopModel:
+    """The augmented continuous loop of a linear closed loop and its excitations' filters.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        A loop of a designed controller.
+    excitations : sequence of StochasticRecord
+
+    Returns
+    -------
+    LoopModel
+
+    Raises
+    ------
+    NotLinearLoop
+        The loop is not linear or has parts the analysis does not model.
+    """
+    c, opt, plant = loop.controller, loop.options, loop.plant
+    name = f"controller {c.name!r}"
+    if not loop.linear:
+        raise NotLinearLoop(f"{name}: the plant is not linear (hysteresis, or nonlinear = "
+                            f"true on a nonlinear plant); {MONTE_CARLO}")
+    if type(loop.actuator) is not Actuator:
+        raise NotLinearLoop(f"{name}: its actuator model is not the ideal one; "
+                            f"{MONTE_CARLO}")
+    if opt.force_limit is not None or opt.power_limit is not None:
+        raise NotLinearLoop(f"{name}: force and power limits are not linear; {MONTE_CARLO}")
+    mats = loop.matrices
+    if mats is None or mats.kind != "exact":
+        raise NotLinearLoop(f"{name}: the loop has no exact linear step; {MONTE_CARLO}")
+    if not c.symbolic:
+        raise NotLinearLoop(f"{name} (kind {c.kind}) is not a linear law; "
+                            f"{MONTE_CARLO}")
+    law = linear_law(loop.control, loop.p)
+    if law is None:
+        raise NotLinearLoop(f"{name} (kind {c.kind}, with its limits) is not a "
+                            f"linear law of the state; {MONTE_CARLO}")
+    Kx, Kw = law
+    lin, om = loop.lin, mats.outputs
+    A = np.asarray(lin.A, float)
+    nx = A.shape[0]
+    B = np.asarray(lin.B, float).reshape(nx, -1)
+    H = np.asarray(lin.H, float).reshape(nx, -1)
+    filters = [ex.process for ex in excitations if ex.process is not None]
+    if len(filters) != len(excitations):
+        raise InputError("an excitation without its shaping filter", key="excitation")
+    nz = sum(f.n for f in filters)
+    Af = np.zeros((nz, nz))
+    Bf = np.zeros((nz, len(filters)))
+    GC = np.zeros((plant.n_w, nz))  # w = GC z
+    W = np.zeros((len(filters), len(filters)))
+    i = 0
+    for k, (ex, f) in enumerate(zip(excitations, filters, strict=True)):
+        g = np.asarray(plant.ground_loading(getattr(ex, "direction", None)), float)
+        Af[i:i + f.n, i:i + f.n] = f.A
+        Bf[i:i + f.n, k] = f.B[:, 0]
+        GC[:, i:i + f.n] = np.outer(g, f.C[0])
+        W[k, k] = 2.0 * np.pi * f.intensity
+        i += f.n
+    Aa = np.block([[A, H @ GC], [np.zeros((nz, nx)), Af]])
+    Ba = np.vstack([B, np.zeros((nz, B.shape[1]))])
+    Ga = np.vstack([np.zeros((nx, len(filters))), Bf])
+    Ka = np.hstack([Kx, Kw @ GC])
+    Ca = np.hstack([np.asarray(om.C, float), np.asarray(om.Dw, float) @ GC])
+    return LoopModel(Aa, Ba, Ga, W, Ka, Ca, np.asarray(om.D, float), nx,
+                     list(om.products), list(om.rows))
+
+
+def linear_law(control: ca.Function, p: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """A loop's sampled command as ``u = Kx x + Kw w``, or None.
+
+    Parameters
+    ----------
+    control : casadi.Function
+        ``(x, w, z, t, p) -> (u, z_next)``, the limited command of one sample
+        (:attr:`ClosedLoop.control <reatool.simulation.closed_loop.ClosedLoop.control>`).
+    p : numpy.ndarray
+        The parameter values.
+
+    Returns
+    -------
+    (Kx, Kw) or None
+        None where the controller has a state, the command depends on time, its Jacobian
+        with respect to ``(x, w)`` is not constant (a limit, a switch), it is not zero at
+        rest, or it is not ``Kx x + Kw w`` at random points of several magnitudes.
+    """
+    if control.size1_in(2) != 0:
+        return None
+    x = ca.SX.sym("x", control.size1_in(0))
+    w = ca.SX.sym("w", control.size1_in(1))
+    t = ca.SX.sym("t")
+    try:
+        u = control(x, w, ca.SX(0, 1), t, ca.DM(p))[0]
+    except RuntimeError:  # a control that does not take SX
+        return None
+    xw = ca.vertcat(x, w)
+    J = ca.jacobian(u, xw)
+    if ca.depends_on(u, t) or ca.depends_on(J, ca.vertcat(xw, t)):
+        return None
+    f = ca.Function("linear_law", [xw], [J, u])
+    Jv, u0 = (np.array(v, float) for v in f(np.zeros(xw.numel())))
+    if not (np.all(np.isfinite(Jv)) and np.all(u0 == 0.0)):
+        return None
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1.0, 1e3):
+        pt = rng.normal(size=xw.numel()) * scale
+        got = np.array(f(pt)[1], float).ravel()
+        if not np.allclose(got, Jv @ pt, rtol=1e-9, atol=1e-12 * (np.abs(Jv) @ np.abs(pt))
+                           .max(initial=0.0)):
+            return None
+    n = x.numel()
+    return Jv[:, :n], Jv[:, n:]
+
+
+def discretise(A: np.ndarray, B: np.ndarray, G: np.ndarray, W: np.ndarray, tau: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact step of ``ξ' = A ξ + B u + G n`` over ``tau`` with ``u`` held and ``n``
+    white of covariance intensity ``W`` (``E[n(t) n(s)ᵀ] = W δ(t − s)``).
+
+    Parameters
+    ----------
+    A, B, G, W : numpy.ndarray
+    tau : float
+        [s].
+
+    Returns
+    -------
+    Phi, Gamma, Q : numpy.ndarray
+        ``e^{Aτ}``, ``∫₀^τ e^{As} ds B`` and ``∫₀^τ e^{As} G W Gᵀ e^{Aᵀs} ds``.
+    """
+    n, m = A.shape[0], B.shape[1]
+    E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * tau)
+    Phi, Gamma = E[:n, :n], E[:n, n:]
+    V = sla.expm(np.block([[-A, G @ W @ G.T], [np.zeros((n, n)), A.T]]) * tau)
+    Q = Phi @ V[:n, n:]  # Van Loan (1978): F22ᵀ F12
+    return Phi, Gamma, 0.5 * (Q + Q.T)
+
+
+def _covariances(model: LoopModel, dt: float, offsets: Sequence[int]
+                 ) -> tuple[list[np.ndarray], np.ndarray, float]:
+    """The output covariances at the steps of a sample, ``P`` and ``ρ`` of the sampled loop.
+
+    ``offsets[j]``: which command acts in step ``j`` (0: this sample's, 1: the previous
+    one's …; the actuator delay line, :meth:`ClosedLoop.offset`).  The sampled state is
+    ``η_k = (ξ_k, u_{k−1}, …, u_{k−m})``, ``m = max(offsets)``.
+    """
+    P1, G1, Q1 = discretise(model.A, model.B, model.G, model.W, dt)
+    n, nu = model.A.shape[0], model.B.shape[1]
+    m = max(offsets)
+    ne = n + m * nu
+    U = []  # the command of each delay-line entry as rows of η
+    for o in range(m + 1):
+        r = np.zeros((nu, ne))
+        if o == 0:
+            r[:, :n] = model.K
+        else:
+            r[:, n + (o - 1) * nu:n + o * nu] = np.eye(nu)
+        U.append(r)
+    Xi = np.hstack([np.eye(n), np.zeros((n, m * nu))])
+    Q = np.zeros((n, n))
+    steps = []
+    for o in offsets:
+        steps.append((Xi, Q, o))
+        Xi, Q = P1 @ Xi + G1 @ U[o], P1 @ Q @ P1.T + Q1
+    M = np.zeros((ne, ne))
+    M[:n] = Xi
+    if m:
+        M[n:n + nu] = U[0]
+        M[n + nu:, n:n + (m - 1) * nu] = np.eye((m - 1) * nu)
+    Qe = np.zeros((ne, ne))
+    Qe[:n, :n] = 0.5 * (Q + Q.T)
+    rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if ne else 0.0
+    if not rho < 1.0:
+        return [], np.full((ne, ne), np.nan), rho
+    P = _stein(M, Qe)
+    out = []
+    for Xj, Qj, o in steps:
+        L = model.C @ Xj + model.D @ U[o]
+        S = L @ P @ L.T + model.C @ Qj @ model.C.T
+        out.append(0.5 * (S + S.T))
+    return out, P, rho
+
+
+def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``P = M P Mᵀ + Q`` for a stable ``M``, solved on the balanced ``T⁻¹ M T`` (states
+    of very different scales: metres beside newtons of a delay line) and checked.
+
+    Raises
+    ------
+    ComputationError
+        A solution whose residual exceeds :data:`LYAPUNOV_ACCEPT` of the scale of ``P``.
+    """
+    Mb, (t, _) = sla.matrix_balance(M, permute=False, separate=True)
+    Qb = Q / np.outer(t, t)
+    Pb = sla.solve_discrete_lyapunov(Mb, 0.5 * (Qb + Qb.T))
+    P = np.outer(t, t) * 0.5 * (Pb + Pb.T)
+    d = np.sqrt(np.abs(np.diag(P)))
+    scale = np.outer(d, d) + np.abs(Q)
+    R = np.abs(M @ P @ M.T + Q - P)
+    worst = float(np.max(np.where(scale > 0, R / np.where(scale > 0, scale, 1.0), R)))
+    if not worst <= LYAPUNOV_ACCEPT:
+        raise ComputationError(f"the stationary covariance has a residual of {worst:.3g} "
+                               "of its scale: the sampled loop is too close to instability "
+                               "(or too badly scaled) for an accurate solution")
+    return P
+
+
+def stationary_response(plant, controller, options: RunOptions, excitations: Sequence, *,
+                        nonlinear: bool = False, p=None) -> StationaryResponse:
+    """The stationary RMS of every output of a linear closed loop under random ground motion.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+        Designed here for the run (as :func:`reatool.simulation.run.simulate` does).
+    options : RunOptions
+        The run's step, sample time and actuator delay (no limits).
+    excitations : sequence of StochasticRecord
+        Stationary ground motions (independent of each other).
+    nonlinear : bool
+        The run's model (a linear plant is linear either way).
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+
+    Returns
+    -------
+    StationaryResponse
+
+    Raises
+    ------
+    InputError
+        An excitation that is not stochastic.
+    NotLinearLoop
+        A loop the analysis cannot take (module notes).
+    ComputationError
+        From the controller's design.
+    """
+    excitations = stochastic_excitations(excitations)
+    design(plant, controller, options, excitations, nonlinear=nonlinear, p=p)
+    loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
+    model = loop_model(loop, excitations)
+    offsets = [loop.offset(j) for j in range(options.n_sub)]
+    sigmas, P, rho = _covariances(model, options.dt, offsets)
+    if not sigmas:
+        raise NotLinearLoop(f"controller {controller.name!r}: the sampled linear loop is "
+                            f"unstable (spectral radius {rho:.6g} >= 1): no stationary "
+                            "response")
+    S = np.mean(sigmas, axis=0)
+    names = list(plant.output_names)
+    special = {r for r, _, _ in model.products} | set(model.nonlinear_rows)
+    rms = {nm: float(np.sqrt(max(S[i, i], 0.0))) for i, nm in enumerate(names)
+           if i not in special}
+    mean = {}
+    for r, a, b in model.products:
+        mean[names[r]] = float(np.mean([s[a, b] for s in sigmas]))
+        ms = np.mean([s[a, a] * s[b, b] + 2.0 * s[a, b] ** 2 for s in sigmas])
+        rms[names[r]] = float(np.sqrt(ms))
+    rms = {nm: rms[nm] for nm in names if nm in rms}  # the plant's order
+    skipped = {names[r]: "not linear in the state, nor a product of two linear outputs"
+               for r in model.nonlinear_rows}
+    kinds = ", ".join(ex.process.name for ex in excitations if ex.process is not None)
+    method = (f"discrete Lyapunov equation of the sampled loop (zero-order hold, sample "
+              f"time {options.Ts:g} s, step {options.dt:g} s) with the excitations' "
+              f"shaping filters ({kinds})")
+    if any(ex.enveloped for ex in excitations):
+        method += "; stationary: the records' envelopes are not part of it"
+    return StationaryResponse(controller.name, names, rms, mean, skipped, S, P, rho, method)
