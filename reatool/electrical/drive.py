@@ -77,7 +77,23 @@ class PWMControl:
         return 0.5 / self.frequency
 
     def gains(self, machine: BLDCMachine) -> tuple[Any, Any]:
-        """``(kp, ki)`` with the defaults filled in."""
+        """``(kp, ki)`` with the defaults filled in.
+
+        The defaults: ``kp = Ls 2π f / 10`` (a current loop a tenth of the carrier frequency)
+        and ``ki = kp Rs / Ls`` (the PI zero on the winding's pole).
+
+        Parameters
+        ----------
+        machine : BLDCMachine
+            The machine the controller drives.
+
+        Returns
+        -------
+        kp : float or casadi.SX
+            Proportional gain [V/A].
+        ki : float or casadi.SX
+            Integral gain [V/(A·s)].
+        """
         kp = self.kp
         if isinstance(kp, float) and math.isnan(kp):
             kp = machine.Ls * 2.0 * math.pi * self.frequency / 10.0
@@ -87,7 +103,19 @@ class PWMControl:
         return kp, ki
 
     def bandwidth(self, machine: BLDCMachine, v_dc: Any = None) -> Any:
-        """Current (and torque) loop bandwidth ``kp/Ls`` [rad/s]."""
+        """Current (and torque) loop bandwidth ``kp/Ls`` [rad/s].
+
+        Parameters
+        ----------
+        machine : BLDCMachine
+            The machine the controller drives.
+        v_dc : float, optional
+            The link voltage [V] (unused: the PI loop's bandwidth does not depend on it).
+
+        Returns
+        -------
+        float or casadi.SX
+        """
         return self.gains(machine)[0] / machine.Ls
 
 
@@ -113,6 +141,18 @@ class HysteresisControl:
 
         A step of ``I`` takes about ``2 Ls I / V_dc`` (two windings in series across the
         link); ``I`` is the rated current, or 100 A when the rating is unknown.
+
+        Parameters
+        ----------
+        machine : BLDCMachine
+            The machine the controller drives.
+        v_dc : float or casadi.SX
+            The link voltage [V].
+
+        Returns
+        -------
+        float or casadi.SX
+            ``V_dc / (2 Ls I)``.
         """
         i_ref = machine.rated_current
         if isinstance(i_ref, float) and not math.isfinite(i_ref):
@@ -121,7 +161,20 @@ class HysteresisControl:
 
 
 def generation_command(magnitude: Any, omega_m: Any) -> Any:
-    """2-quadrant generation command: ``-magnitude · sign(omega_m)`` [N·m] (seed 10.2)."""
+    """2-quadrant generation command: ``-magnitude · sign(omega_m)`` [N·m] (seed 10.2).
+
+    Parameters
+    ----------
+    magnitude : float or casadi.SX
+        The torque magnitude [N·m].
+    omega_m : float or casadi.SX
+        The machine's shaft speed [rad/s].
+
+    Returns
+    -------
+    float or casadi.SX
+        A torque that always opposes the motion (the machine generates).
+    """
     return -magnitude * m.sign(omega_m)
 
 
@@ -164,6 +217,28 @@ class TorqueDrive:
         (frequency; default 25 kHz), ``kp`` [V/A], ``ki`` [V/(A·s)], ``band`` [A] (required
         for hysteresis), ``quadrants`` (4 or 2), ``torque_limit`` (torque), ``on_state_drop``
         [V].
+
+        Parameters
+        ----------
+        table : mapping
+            The table, as read from TOML.
+        machine : BLDCMachine
+            The machine the drive drives.
+        units : UnitSystem, optional
+            The model file's units (default SI).
+        file : str or Path, optional
+            The file the table is from (named in errors).
+        key : str
+            The table's key (named in errors).
+
+        Returns
+        -------
+        TorqueDrive
+
+        Raises
+        ------
+        InputError
+            An unknown key, an invalid value, ``band`` with PWM or without it for hysteresis.
         """
         vals = read_fields(table, DRIVE_FIELDS, units or UnitSystem(), file, key)
         fname = None if file is None else str(file)
@@ -182,11 +257,34 @@ class TorqueDrive:
 
     # -- commands ------------------------------------------------------------------------
     def current_amplitude(self, te: Any) -> Any:
-        """``I = Te/(P Kb)`` [A] (two phases conducting)."""
+        """``I = Te/(P Kb)`` [A] (two phases conducting).
+
+        Parameters
+        ----------
+        te : float or casadi.SX
+            The torque [N·m].
+
+        Returns
+        -------
+        float or casadi.SX
+        """
         return te / self.machine.torque_constant
 
     def current_references(self, te: Any, theta_e: Any) -> Any:
-        """Phase-current commands ``I* g_k(theta_e)`` [A] for a torque ``te``."""
+        """Phase-current commands ``I* g_k(theta_e)`` [A] for a torque ``te``.
+
+        Parameters
+        ----------
+        te : float or casadi.SX
+            The torque [N·m].
+        theta_e : float or casadi.SX
+            The electrical angle [rad].
+
+        Returns
+        -------
+        array or casadi.SX
+            The three phase currents [A] (a 3-vector, or along a last axis of length 3).
+        """
         g = conduction_pattern(theta_e)
         i = self.current_amplitude(te)
         if not m.symbolic(i, g):
@@ -196,7 +294,21 @@ class TorqueDrive:
         return g * i
 
     def mode_command(self, te_cmd: Any, omega_m: Any) -> Any:
-        """The command after the torque limit and, with 2 quadrants, the motoring block."""
+        """The command after the torque limit and, with 2 quadrants, the motoring block.
+
+        Parameters
+        ----------
+        te_cmd : float or casadi.SX
+            The torque command [N·m].
+        omega_m : float or casadi.SX
+            The machine's shaft speed [rad/s].
+
+        Returns
+        -------
+        float or casadi.SX
+            The command clipped to ``±torque_limit``; with 2 quadrants 0 where it would
+            motor (``te ω > 0``).
+        """
         te = te_cmd
         if not (isinstance(self.torque_limit, float) and math.isinf(self.torque_limit)):
             te = m.clip(te, -self.torque_limit, self.torque_limit)
@@ -213,6 +325,17 @@ class TorqueDrive:
         largest scale of the torque whose link power stays within the store's charge or
         discharge power limit (the losses scale with the square of the torque, so this is a
         root of a quadratic, not a ratio of powers).
+
+        Parameters
+        ----------
+        te_cmd : float or casadi.SX
+            The torque command [N·m].
+        omega_m : float or casadi.SX
+            The machine's shaft speed [rad/s].
+        store : Store
+            The store on the link.
+        x_store : float or casadi.SX
+            The store's state.
 
         Returns
         -------
@@ -251,6 +374,22 @@ class TorqueDrive:
         ``E = Kb omega_e`` and ``v_dc = V_oc`` (``R = 0``: a stiff link at ``v_dc``).  Above
         base speed (``2E > V_oc``) the upper bound is negative: the diodes rectify and the
         machine brakes whatever the command.
+
+        Parameters
+        ----------
+        te : float or casadi.SX
+            The torque reference [N·m].
+        omega_m : float or casadi.SX
+            The machine's shaft speed [rad/s].
+        v_dc : float or casadi.SX
+            The store's open-circuit voltage [V].
+        source_resistance : float or casadi.SX, optional
+            The store's series resistance [Ω] (default 0: a stiff link).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``te`` clipped to the torques of that current range [N·m].
         """
         mc = self.machine
         e2 = 2.0 * mc.Kb * mc.pole_pairs * omega_m
@@ -267,6 +406,19 @@ class TorqueDrive:
         conducting pair's line voltage switching between 0 and ``V_dc`` at duty
         ``D = |2E + 2 Rs I|/V_dc`` the pair's ripple is ``V_dc D(1-D) T/(4 Ls)`` peak to
         peak (``T`` the carrier period) and the idle phase's ``V_dc D T/(12 Ls)``.
+
+        Parameters
+        ----------
+        te : float or casadi.SX
+            The torque [N·m].
+        omega_m : float or casadi.SX
+            The machine's shaft speed [rad/s].
+        v_dc : float or casadi.SX
+            The link voltage [V].
+
+        Returns
+        -------
+        float or casadi.SX
         """
         mc = self.machine
         if isinstance(self.control, HysteresisControl):
@@ -280,7 +432,17 @@ class TorqueDrive:
         return mc.Rs * (2.0 * pair * pair + idle * idle) / 12.0
 
     def bandwidth(self, v_dc: Any) -> Any:
-        """The current controller's equivalent bandwidth [rad/s]."""
+        """The current controller's equivalent bandwidth [rad/s].
+
+        Parameters
+        ----------
+        v_dc : float or casadi.SX
+            The link voltage [V].
+
+        Returns
+        -------
+        float or casadi.SX
+        """
         return self.control.bandwidth(self.machine, v_dc)
 
 

@@ -16,68 +16,224 @@ _CA = (ca.SX, ca.MX, ca.DM)
 
 
 def symbolic(*xs: Any) -> bool:
-    """Whether any argument is a CasADi matrix (SX, MX or DM)."""
+    """Whether any argument is a CasADi matrix (SX, MX or DM).
+
+    Parameters
+    ----------
+    *xs : object
+        The values to look at.
+
+    Returns
+    -------
+    bool
+    """
     return any(isinstance(x, _CA) for x in xs)
 
 
 def floor(x: Any) -> Any:
+    """Round down, elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.floor(x)`` for a CasADi argument, else ``numpy.floor(x)``.
+    """
     return ca.floor(x) if symbolic(x) else np.floor(x)
 
 
 def fabs(x: Any) -> Any:
+    """The absolute value, elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.fabs(x)`` for a CasADi argument, else ``numpy.abs(x)``.
+    """
     return ca.fabs(x) if symbolic(x) else np.abs(x)
 
 
 def sign(x: Any) -> Any:
+    """The sign (-1, 0 or 1), elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.sign(x)`` for a CasADi argument, else ``numpy.sign(x)``.
+    """
     return ca.sign(x) if symbolic(x) else np.sign(x)
 
 
 def exp(x: Any) -> Any:
+    """The exponential, elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.exp(x)`` for a CasADi argument, else ``numpy.exp(x)``.
+    """
     return ca.exp(x) if symbolic(x) else np.exp(x)
 
 
 def sqrt(x: Any) -> Any:
+    """The square root, elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.sqrt(x)`` for a CasADi argument, else ``numpy.sqrt(x)``.
+    """
     return ca.sqrt(x) if symbolic(x) else np.sqrt(x)
 
 
 def fmin(a: Any, b: Any) -> Any:
+    """The elementwise minimum of ``a`` and ``b``.
+
+    Parameters
+    ----------
+    a, b : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.fmin(a, b)`` where either is CasADi, else ``numpy.minimum(a, b)``.
+    """
     return ca.fmin(a, b) if symbolic(a, b) else np.minimum(a, b)
 
 
 def fmax(a: Any, b: Any) -> Any:
+    """The elementwise maximum of ``a`` and ``b``.
+
+    Parameters
+    ----------
+    a, b : float, array or casadi.SX
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``casadi.fmax(a, b)`` where either is CasADi, else ``numpy.maximum(a, b)``.
+    """
     return ca.fmax(a, b) if symbolic(a, b) else np.maximum(a, b)
 
 
 def clip(x: Any, lo: Any, hi: Any) -> Any:
+    """``x`` limited to ``[lo, hi]``, elementwise.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+    lo, hi : float, array or casadi.SX
+        The bounds.
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``fmin(fmax(x, lo), hi)``.
+    """
     return fmin(fmax(x, lo), hi)
 
 
 def if_else(cond: Any, a: Any, b: Any) -> Any:
-    """``a`` where ``cond`` else ``b`` (both evaluated)."""
+    """``a`` where ``cond`` else ``b`` (both evaluated).
+
+    Parameters
+    ----------
+    cond : bool, array or casadi.SX
+        The condition (elementwise).
+    a, b : float, array or casadi.SX
+        The values where it holds and where it does not.
+
+    Returns
+    -------
+    float, array or casadi.SX
+    """
     if symbolic(cond, a, b):
         return ca.if_else(cond, a, b)
     return np.where(cond, a, b)
 
 
 def as_float(x: Any) -> Any:
-    """Comparison results as 0.0/1.0 (numpy booleans become floats)."""
+    """Comparison results as 0.0/1.0 (numpy booleans become floats).
+
+    Parameters
+    ----------
+    x : bool, array or casadi.SX
+        A comparison's result.
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``x`` itself for a CasADi argument, else a float array.
+    """
     return x if symbolic(x) else np.asarray(x, dtype=float)
 
 
 def wrap(x: Any, period: float) -> Any:
-    """``x`` modulo ``period`` in [0, period)."""
+    """``x`` modulo ``period`` in [0, period).
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+    period : float
+        The period (e.g. ``2π`` for an angle).
+
+    Returns
+    -------
+    float, array or casadi.SX
+    """
     return x - period * floor(x / period)
 
 
 def stack3(a: Any, b: Any, c: Any) -> Any:
-    """Three phase quantities as a 3-vector (CasADi) or along a last axis (numpy)."""
+    """Three phase quantities as a 3-vector (CasADi) or along a last axis (numpy).
+
+    Parameters
+    ----------
+    a, b, c : float, array or casadi.SX
+        The quantities of phases a, b and c.
+
+    Returns
+    -------
+    float, array or casadi.SX
+        A 3×1 CasADi vector, or an array whose last axis has length 3.
+    """
     if symbolic(a, b, c):
         return ca.vertcat(a, b, c)
     return np.stack(np.broadcast_arrays(a, b, c), axis=-1)
 
 
 def split3(x: Any) -> tuple[Any, Any, Any]:
-    """The three phase components of a 3-vector or of an array with last axis 3."""
+    """The three phase components of a 3-vector or of an array with last axis 3.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+        A 3-vector (CasADi) or an array whose last axis has length 3.
+
+    Returns
+    -------
+    a, b, c : float, array or casadi.SX
+        The components of phases a, b and c.
+    """
     if symbolic(x):
         return x[0], x[1], x[2]
     x = np.asarray(x, dtype=float)
@@ -85,7 +241,17 @@ def split3(x: Any) -> tuple[Any, Any, Any]:
 
 
 def total3(x: Any) -> Any:
-    """Sum over the three phases."""
+    """Sum over the three phases.
+
+    Parameters
+    ----------
+    x : float, array or casadi.SX
+        A 3-vector (CasADi) or an array whose last axis has length 3.
+
+    Returns
+    -------
+    float, array or casadi.SX
+    """
     a, b, c = split3(x)
     return a + b + c
 
@@ -100,6 +266,18 @@ def first_crossing(a: Any, b: Any, h: Any) -> Any:
     :data:`NO_LIMIT` where it never does.  The roots are taken in the form without
     cancellation: ``2h/(a + √(a² + 4bh))`` for ``a > 0``, ``(√(a² + 4bh) − a)/(2b)``
     where the quadratic first dips (``a ≤ 0 < b``).
+
+    Parameters
+    ----------
+    a, b : float, array or casadi.SX
+        The linear and quadratic coefficients.
+    h : float, array or casadi.SX
+        The level, at least 0.
+
+    Returns
+    -------
+    float, array or casadi.SX
+        ``σ``, or :data:`NO_LIMIT`.
     """
     disc = a * a + 4.0 * b * h
     s = sqrt(fmax(disc, 0.0))

@@ -54,47 +54,171 @@ class Store:
 
     # to be provided by subclasses
     def initial_state(self) -> float:  # pragma: no cover - interface
+        """The state at the start of a run.
+
+        Returns
+        -------
+        float
+            In the state's unit.
+        """
         raise NotImplementedError
 
     def open_circuit_voltage(self, x: Any) -> Any:  # pragma: no cover - interface
+        """The open-circuit voltage ``V_oc(x)`` [V].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            Of the store's internal source.
+        """
         raise NotImplementedError
 
     def derivative(self, x: Any, i: Any) -> Any:  # pragma: no cover - interface
+        """The state's rate ``dx/dt`` for a DC current ``i``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+        i : float or casadi.SX
+            The DC current [A], positive while discharging.
+
+        Returns
+        -------
+        float or casadi.SX
+            In the state's unit per second.
+        """
         raise NotImplementedError
 
     def energy(self, x: Any) -> Any:  # pragma: no cover - interface
+        """The stored energy [J], up to a constant.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            Its fall over a run is the energy the internal source delivered.
+        """
         raise NotImplementedError
 
     def state_of_charge(self, x: Any) -> Any:  # pragma: no cover - interface
+        """The state of charge.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (NaN for a store without one).
+        """
         raise NotImplementedError
 
     def charge_headroom(self, x: Any) -> Any:
-        """1 far from full, falling linearly to 0 at full."""
+        """1 far from full, falling linearly to 0 at full.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its charging
+            torque by it. The store's curtailment band.
+        """
         return 1.0 + 0.0 * x
 
     def discharge_headroom(self, x: Any) -> Any:
-        """1 far from empty, falling linearly to 0 at empty."""
+        """1 far from empty, falling linearly to 0 at empty.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its motoring
+            torque by it. The store's curtailment band.
+        """
         return 1.0 + 0.0 * x
 
     def clamp(self, x: Any) -> Any:
-        """The state limited to its physical range."""
+        """The state limited to its physical range.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``x`` itself for a store without limits.
+        """
         return x
 
     def voltage_per_charge(self) -> Any:
         """``k = -dV_oc/dq`` [V/C]: how much the open-circuit voltage falls per coulomb
-        delivered (0 for a voltage source).  Every store's ``V_oc`` is linear in the
-        charge, so a step of constant current ``i`` over ``dt`` takes exactly
-        ``V_oc i dt − k (i dt)²/2`` out of the internal source."""
+        delivered.
+
+        Every store's ``V_oc`` is linear in the charge, so a step of constant current ``i``
+        over ``dt`` takes exactly ``V_oc i dt − k (i dt)²/2`` out of the internal source.
+
+        Returns
+        -------
+        float or casadi.SX
+            0 (a voltage source).
+        """
         return 0.0
 
     def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
-        """The DC currents that keep the state within its range over a step ``dt``:
-        ``(most negative, most positive)`` (charging, discharging) [A]."""
+        """The DC currents that keep the state within its range over a step ``dt``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        lowest, highest : float or casadi.SX
+            The most negative (charging) and most positive (discharging) current [A]
+            (``∓BIG_CURRENT`` for a store without limits).
+        """
         return -BIG_CURRENT + 0.0 * x, BIG_CURRENT + 0.0 * x
 
     # shared ------------------------------------------------------------------------------
     def terminal_voltage(self, x: Any, i: Any) -> Any:
-        """``V_oc(x) - R i`` [V]."""
+        """The terminal voltage ``V_oc(x) - R i`` [V].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+        i : float or casadi.SX
+            The DC current [A], positive while discharging.
+
+        Returns
+        -------
+        float or casadi.SX
+        """
         return self.open_circuit_voltage(x) - self.resistance * i
 
     def current_for_power(self, x: Any, power: Any, extra_resistance: Any = 0.0
@@ -108,6 +232,24 @@ class Store:
         voltage): ``k dt/2`` makes the served energy ``P dt`` exactly what the step's
         constant current takes from the internal source less ``R i² dt``
         (:meth:`voltage_per_charge`).
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+        power : float or casadi.SX
+            The power drawn from the terminals [W] (negative: charging).
+        extra_resistance : float or casadi.SX, optional
+            Added to ``R`` in the power equation (not in the terminal voltage) [Ω].
+
+        Returns
+        -------
+        i : float or casadi.SX
+            The DC current [A].
+        voltage : float or casadi.SX
+            The terminal voltage [V].
+        served : float or casadi.SX
+            The power served [W]: ``power``, or the maximum ``V_oc²/(4R)`` below it.
         """
         voc = self.open_circuit_voltage(x)
         r = self.resistance + extra_resistance
@@ -118,7 +260,19 @@ class Store:
         return i, voc - self.resistance * i, p
 
     def charge_power_limit(self, x: Any) -> Any:
-        """Largest charging power with the terminal voltage at most ``voltage_max`` [W]."""
+        """Largest charging power with the terminal voltage at most ``voltage_max`` [W].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``voltage_max (voltage_max - V_oc) / R``, at most ``BIG_POWER`` (which it is
+            without a limit).
+        """
         voc = self.open_circuit_voltage(x)
         vmax = self.voltage_max
         if isinstance(vmax, float) and math.isinf(vmax):
@@ -130,6 +284,16 @@ class Store:
         """Largest drawn power with the terminal voltage at least ``voltage_min`` [W].
 
         Never above the maximum power transfer ``V_oc²/(4R)``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (its own meaning per store).
+
+        Returns
+        -------
+        float or casadi.SX
+            At most ``BIG_POWER``.
         """
         voc = self.open_circuit_voltage(x)
         r = m.fmax(self.resistance, _R_MIN)
@@ -169,18 +333,75 @@ class VoltageSource(Store):
         _ordered(self, "voltage_min", "voltage_max")
 
     def initial_state(self) -> float:
+        """The state at the start of a run.
+
+        Returns
+        -------
+        float
+            0 (no charge delivered yet).
+        """
         return 0.0
 
     def open_circuit_voltage(self, x: Any) -> Any:
+        """The open-circuit voltage ``V_oc(x)`` [V].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (charge delivered [C]).
+
+        Returns
+        -------
+        float or casadi.SX
+            The source voltage, whatever the state.
+        """
         return self.voltage + 0.0 * x
 
     def derivative(self, x: Any, i: Any) -> Any:
+        """The state's rate ``dx/dt`` for a DC current ``i``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (charge delivered [C]).
+        i : float or casadi.SX
+            The DC current [A], positive while discharging.
+
+        Returns
+        -------
+        float or casadi.SX
+            ``i`` [C/s].
+        """
         return i + 0.0 * x
 
     def energy(self, x: Any) -> Any:
+        """The stored energy ``-voltage x`` [J], zero at the start.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (charge delivered [C]).
+
+        Returns
+        -------
+        float or casadi.SX
+            Its fall over a run is the energy the internal source delivered.
+        """
         return -self.voltage * x
 
     def state_of_charge(self, x: Any) -> Any:
+        """The state of charge.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (charge delivered [C]).
+
+        Returns
+        -------
+        float or casadi.SX
+            NaN: a source has none.
+        """
         return math.nan + 0.0 * x
 
 
@@ -224,35 +445,151 @@ class Battery(Store):
         _ordered(self, "voltage_min", "voltage_max")
 
     def initial_state(self) -> float:
+        """The state at the start of a run.
+
+        Returns
+        -------
+        float
+            ``initial_soc``.
+        """
         return float(self.initial_soc)
 
     def open_circuit_voltage(self, x: Any) -> Any:
+        """The open-circuit voltage ``V_oc(x)`` [V].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``voltage_empty + (voltage_full - voltage_empty) x``.
+        """
         return self.voltage_empty + (self.voltage_full - self.voltage_empty) * x
 
     def derivative(self, x: Any, i: Any) -> Any:
+        """The state's rate ``dx/dt`` for a DC current ``i``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+        i : float or casadi.SX
+            The DC current [A], positive while discharging.
+
+        Returns
+        -------
+        float or casadi.SX
+            ``-i / capacity`` [1/s].
+        """
         return -i / self.capacity + 0.0 * x
 
     def energy(self, x: Any) -> Any:
-        """Stored energy above empty, ``capacity ∫0^soc V_oc``, [J]."""
+        """Stored energy above empty, ``capacity ∫0^soc V_oc``, [J].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            Its fall over a run is the energy the internal source delivered.
+        """
         return self.capacity * (self.voltage_empty * x
                                 + 0.5 * (self.voltage_full - self.voltage_empty) * x * x)
 
     def state_of_charge(self, x: Any) -> Any:
+        """The state of charge.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            The state itself.
+        """
         return x
 
     def charge_headroom(self, x: Any) -> Any:
+        """1 far from full, falling linearly to 0 at full.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its charging
+            torque by it. Over ``band`` of SOC.
+        """
         return _ramp(1.0 - x, self.band)
 
     def discharge_headroom(self, x: Any) -> Any:
+        """1 far from empty, falling linearly to 0 at empty.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its motoring
+            torque by it. Over ``band`` of SOC.
+        """
         return _ramp(x, self.band)
 
     def clamp(self, x: Any) -> Any:
+        """The state limited to its physical range.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``x`` clipped to [0, 1].
+        """
         return m.clip(x, 0.0, 1.0)
 
     def voltage_per_charge(self) -> Any:
+        """``k = -dV_oc/dq`` [V/C]: how much the open-circuit voltage falls per coulomb
+        delivered.
+
+        Returns
+        -------
+        float or casadi.SX
+            ``(voltage_full - voltage_empty) / capacity``.
+        """
         return (self.voltage_full - self.voltage_empty) / self.capacity
 
     def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
+        """The DC currents that keep the state within its range over a step ``dt``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (state of charge, in [0, 1]).
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        lowest, highest : float or casadi.SX
+            The most negative (charging) and most positive (discharging) current [A].
+        """
         return -(1.0 - x) * self.capacity / dt, x * self.capacity / dt
 
 
@@ -296,36 +633,152 @@ class Supercapacitor(Store):
                                  f"got {v0}")
 
     def initial_state(self) -> float:
+        """The state at the start of a run.
+
+        Returns
+        -------
+        float
+            ``initial_voltage`` [V], or ``voltage_max`` where it is not given.
+        """
         v0 = self.initial_voltage
         return float(self.voltage_max if math.isnan(v0) else v0)
 
     def open_circuit_voltage(self, x: Any) -> Any:
+        """The open-circuit voltage ``V_oc(x)`` [V].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            The capacitor voltage itself.
+        """
         return x
 
     def derivative(self, x: Any, i: Any) -> Any:
+        """The state's rate ``dx/dt`` for a DC current ``i``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+        i : float or casadi.SX
+            The DC current [A], positive while discharging.
+
+        Returns
+        -------
+        float or casadi.SX
+            ``-i / capacitance`` [V/s].
+        """
         return -i / self.capacitance + 0.0 * x
 
     def energy(self, x: Any) -> Any:
-        """``C v²/2`` [J]."""
+        """``C v²/2`` [J].
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            Its fall over a run is the energy the internal source delivered.
+        """
         return 0.5 * self.capacitance * x * x
 
     def state_of_charge(self, x: Any) -> Any:
+        """The state of charge.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            The usable-energy fraction ``(v² - v_min²)/(v_max² - v_min²)``.
+        """
         lo2 = self.voltage_min ** 2
         return (x * x - lo2) / (self.voltage_max ** 2 - lo2)
 
     def charge_headroom(self, x: Any) -> Any:
+        """1 far from full, falling linearly to 0 at full.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its charging
+            torque by it. Over ``band`` of the voltage window.
+        """
         return _ramp(self.voltage_max - x, self.band * (self.voltage_max - self.voltage_min))
 
     def discharge_headroom(self, x: Any) -> Any:
+        """1 far from empty, falling linearly to 0 at empty.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            In [0, 1] (1 for a store without limits); the drive scales its motoring
+            torque by it. Over ``band`` of the voltage window.
+        """
         return _ramp(x - self.voltage_min, self.band * (self.voltage_max - self.voltage_min))
 
     def clamp(self, x: Any) -> Any:
+        """The state limited to its physical range.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+
+        Returns
+        -------
+        float or casadi.SX
+            ``x`` clipped to ``[voltage_min, voltage_max]``.
+        """
         return m.clip(x, self.voltage_min, self.voltage_max)
 
     def voltage_per_charge(self) -> Any:
+        """``k = -dV_oc/dq`` [V/C]: how much the open-circuit voltage falls per coulomb
+        delivered.
+
+        Returns
+        -------
+        float or casadi.SX
+            ``1 / capacitance``.
+        """
         return 1.0 / self.capacitance
 
     def current_range(self, x: Any, dt: float) -> tuple[Any, Any]:
+        """The DC currents that keep the state within its range over a step ``dt``.
+
+        Parameters
+        ----------
+        x : float or casadi.SX
+            The store's state (capacitor voltage [V]).
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        lowest, highest : float or casadi.SX
+            The most negative (charging) and most positive (discharging) current [A].
+        """
         c = self.capacitance / dt
         return -(self.voltage_max - x) * c, (x - self.voltage_min) * c
 
@@ -377,6 +830,18 @@ STORAGE_FIELDS: dict[str, list[Field]] = {
 def store_or_source(store: Store | None, machine: Any) -> Store:
     """``store``, or a stiff voltage source at the machine's rated voltage.
 
+    Parameters
+    ----------
+    store : Store or None
+        The damper's store, if it has one.
+    machine : BLDCMachine
+        The damper's machine (its ``voltage`` is the rated voltage [V]).
+
+    Returns
+    -------
+    Store
+        ``store``, or ``VoltageSource(machine.voltage)``.
+
     Raises
     ------
     InputError
@@ -399,6 +864,27 @@ def store_from_table(table: Mapping[str, Any], units: UnitSystem | None = None,
     ``band``) or ``"supercapacitor"`` (``capacitance``, ``esr``, ``voltage_max``,
     ``voltage_min``, ``initial_voltage``, ``band``); sources and batteries also take
     ``voltage_max``/``voltage_min`` (terminal limits).  Electrical bare numbers are SI.
+
+    Parameters
+    ----------
+    table : mapping
+        The table, as read from TOML.
+    units : UnitSystem, optional
+        The model file's units (default SI); electrical bare numbers are SI anyway.
+    file : str or Path, optional
+        The file the table is from (named in errors).
+    key : str
+        The table's key (named in errors).
+
+    Returns
+    -------
+    Store
+        A `VoltageSource`, `Battery` or `Supercapacitor`.
+
+    Raises
+    ------
+    InputError
+        An unknown kind or key, a missing or invalid value (naming the file and key).
     """
     fname = None if file is None else str(file)
     if not isinstance(table, Mapping):
