@@ -172,20 +172,39 @@ class AveragedModel:
 
     def structure_key(self) -> tuple:
         """What fixes the model's compiled graph (fidelity options, store kind, limits):
-        two models with equal keys differ only in :attr:`p0`."""
+        two models with equal keys differ only in :attr:`p0`.
+
+        Returns
+        -------
+        tuple
+            Hashable; a cache key for compiled loops.
+        """
         return self._key
 
     # -- building blocks ---------------------------------------------------------------
     @property
     def state_names(self) -> list[str]:
+        """The state's names (`STATE_NAMES`): torque, store state, energy accumulators."""
         return list(STATE_NAMES)
 
     @property
     def output_names(self) -> list[str]:
+        """The outputs' names (`OUTPUT_NAMES`), in the order of ``y``."""
         return list(OUTPUT_NAMES)
 
     def initial_state(self, torque: float = 0.0) -> np.ndarray:
-        """Torque ``torque``, store at its initial state, energies zero."""
+        """Torque ``torque``, store at its initial state, energies zero.
+
+        Parameters
+        ----------
+        torque : float, optional
+            The electromagnetic torque at the start [N·m] (default 0).
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (`STATE_NAMES`).
+        """
         x0 = np.zeros(_NX)
         x0[0] = torque
         x0[1] = self.store.initial_state()
@@ -256,6 +275,12 @@ class AveragedModel:
 
         The torque's time constant ``1/bandwidth`` (about 60 µs) is far below a structural
         step: integrate it with an implicit or exact scheme, or use `step_function`.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``torque_command`` [N·m], ``omega_m`` [rad/s], ``p`` (:attr:`p0`);
+            outputs ``xdot`` and ``y`` (`OUTPUT_NAMES`).
         """
         drive, store = self._twin
         x, te_cmd, w, p = self._symbols()
@@ -290,6 +315,17 @@ class AveragedModel:
         the step to what it can (`cut_function`), so that ``W_unmet`` stays at round-off
         (see the module notes).  With an infinite bandwidth the torque jumps to the
         reference at the step's start (the jump's magnetic energy is drawn in that step).
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``torque_command`` [N·m], ``omega_m`` [rad/s], ``p``; outputs
+            ``x_next`` and ``y`` (`OUTPUT_NAMES`, at the step's end).
         """
         x, te_cmd, w, p = self._symbols()
         nom = self._nominal(dt, x, te_cmd, w)
@@ -308,6 +344,16 @@ class AveragedModel:
         can serve (1 where it can serve the uncut step).  Exact where the plant's step is
         affine in its input (a linear plant, exact or RK4 steps); for a hysteretic plant
         the stroke between those two steps is interpolated.
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            ``C`` above.
         """
         x, te_cmd, w, p = self._symbols()
         w0 = ca.SX.sym("omega_work0")
@@ -330,6 +376,16 @@ class AveragedModel:
         the step; the mechanical work of the step is ``ω_work · ∫Te dt``, so with
         ``ω_work = n Δstroke/dt`` from the plant's own step it is the work the plant
         received, ``Te_mean · n · Δstroke``.
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            ``F`` above.
         """
         x, te_cmd, w, p = self._symbols()
         w_work = ca.SX.sym("omega_work")
@@ -489,6 +545,20 @@ class AveragedModel:
             Rotor motion (speed read at each step's middle) or a constant speed [rad/s].
         dt : float
             Step [s] (any size: the torque lag is integrated exactly).
+        chunk : int
+            Steps per call of the compiled loop.
+        x0 : numpy.ndarray, optional
+            The initial state (default :meth:`initial_state`).
+
+        Returns
+        -------
+        AveragedResult
+            States, outputs and the run's energy account.
+
+        Raises
+        ------
+        ComputationError
+            The state became non-finite.
         """
         if not isinstance(motion, PrescribedMotion):
             motion = PrescribedMotion.constant_speed(float(motion))
@@ -536,6 +606,15 @@ def couple_to_mechanics(model: AveragedModel) -> ca.Function:
     either build the model with ``bandwidth=math.inf`` (torque = reference, algebraic) for
     an explicit integrator, or step the electrical part with
     `AveragedModel.step_function` once per integration step (exact lag, held inputs).
+
+    Parameters
+    ----------
+    model : AveragedModel
+
+    Returns
+    -------
+    casadi.Function
+        ``g`` above.
     """
     f = model.ode()
     x = ca.SX.sym("x_el", _NX)

@@ -76,6 +76,16 @@ def conduction_pattern(theta_e: Any) -> Any:
     In each 60-degree sector the two phases whose emf is on its flat top carry the current,
     with the emf's sign; the phase whose emf is ramping carries none.  Sectors start at 30
     degrees (half-open), so exactly two phases conduct at every angle.
+
+    Parameters
+    ----------
+    theta_e : float, array or casadi.SX
+        The electrical angle [rad].
+
+    Returns
+    -------
+    array (..., 3) or casadi 3-vector
+        The three phases' factors.
     """
     s = m.floor(m.wrap(theta_e - math.pi / 6, 2 * math.pi) / (math.pi / 3))
     s = m.clip(s, 0.0, 5.0)
@@ -132,6 +142,21 @@ class BLDCMachine:
         Keys: ``rated_power`` (power, file units when bare), ``voltage`` [V], ``Rs`` [Ω],
         ``Ls`` [H], ``Kb`` [V·s/rad], ``poles`` (optional, default 2).
 
+        Parameters
+        ----------
+        table : mapping
+            The table, as read from TOML.
+        units : UnitSystem, optional
+            The model file's units (default SI).
+        file : str or Path, optional
+            The file the table is from (named in errors).
+        key : str
+            The table's key (named in errors).
+
+        Returns
+        -------
+        BLDCMachine
+
         Raises
         ------
         InputError
@@ -166,21 +191,68 @@ class BLDCMachine:
 
     # -- relations -----------------------------------------------------------------------
     def electrical_angle(self, theta_m: Any) -> Any:
-        """Electrical angle ``(P/2) theta_m`` [rad] from the mechanical rotor angle."""
+        """Electrical angle ``(P/2) theta_m`` [rad] from the mechanical rotor angle.
+
+        Parameters
+        ----------
+        theta_m : float, array or casadi.SX
+            The mechanical rotor angle [rad].
+
+        Returns
+        -------
+        float, array or casadi.SX
+        """
         return self.pole_pairs * theta_m
 
     def back_emf(self, theta_e: Any, omega_m: Any) -> Any:
-        """Phase emfs ``e_k = f_k(theta_e) Kb (P/2) omega_m`` [V] (eqs. 10.54-10.56)."""
+        """Phase emfs ``e_k = f_k(theta_e) Kb (P/2) omega_m`` [V] (eqs. 10.54-10.56).
+
+        Parameters
+        ----------
+        theta_e : float, array or casadi.SX
+            The electrical angle [rad].
+        omega_m : float, array or casadi.SX
+            The mechanical (shaft) speed [rad/s].
+
+        Returns
+        -------
+        array (..., 3) or casadi 3-vector
+            The three phase emfs [V].
+        """
         f = emf_shape(theta_e)
         return f * (self.Kb * self.pole_pairs * _col(omega_m, f))
 
     def torque(self, i: Any, theta_e: Any) -> Any:
-        """Electromagnetic torque ``(P/2) Kb sum f_k i_k`` [N·m] (eq. 10.57)."""
+        """Electromagnetic torque ``(P/2) Kb sum f_k i_k`` [N·m] (eq. 10.57).
+
+        Parameters
+        ----------
+        i : array (..., 3) or casadi 3-vector
+            The phase currents [A].
+        theta_e : float, array or casadi.SX
+            The electrical angle [rad].
+
+        Returns
+        -------
+        float, array or casadi.SX
+        """
         f = emf_shape(theta_e)
         return self.pole_pairs * self.Kb * m.total3(f * i)
 
     def neutral_voltage(self, v_leg: Any, e: Any) -> Any:
-        """Star-point voltage ``(sum v_kG - sum e_k)/3`` of the 3-wire connection [V]."""
+        """Star-point voltage ``(sum v_kG - sum e_k)/3`` of the 3-wire connection [V].
+
+        Parameters
+        ----------
+        v_leg : array (..., 3) or casadi 3-vector
+            Inverter leg voltages relative to the negative DC rail [V].
+        e : array (..., 3) or casadi 3-vector
+            The phase emfs [V].
+
+        Returns
+        -------
+        float, array or casadi.SX
+        """
         return (m.total3(v_leg) - m.total3(e)) / 3.0
 
     def phase_current_derivative(self, i: Any, v_leg: Any, theta_e: Any, omega_m: Any) -> Any:
@@ -188,21 +260,36 @@ class BLDCMachine:
 
         Parameters
         ----------
-        i : array (..., 3) or 3-vector
+        i : array (..., 3) or casadi 3-vector
             Phase currents [A] (summing to zero).
-        v_leg : array (..., 3) or 3-vector
+        v_leg : array (..., 3) or casadi 3-vector
             Inverter leg voltages relative to the negative DC rail [V].
         theta_e : float or array
             Electrical angle [rad].
         omega_m : float or array
             Mechanical speed [rad/s].
+
+        Returns
+        -------
+        array (..., 3) or casadi 3-vector
+            The phase currents' rates [A/s].
         """
         e = self.back_emf(theta_e, omega_m)
         vn = self.neutral_voltage(v_leg, e)
         return (v_leg - _col(vn, e) - self.Rs * i - e) / self.Ls
 
     def magnetic_energy(self, i: Any) -> Any:
-        """Stored magnetic energy ``Ls/2 sum i_k^2`` [J] (exact for ``sum i = 0``)."""
+        """Stored magnetic energy ``Ls/2 sum i_k^2`` [J] (exact for ``sum i = 0``).
+
+        Parameters
+        ----------
+        i : array (..., 3) or casadi 3-vector
+            The phase currents [A].
+
+        Returns
+        -------
+        float, array or casadi.SX
+        """
         return 0.5 * self.Ls * m.total3(i * i)
 
 

@@ -33,14 +33,42 @@ class PrescribedMotion:
 
     @classmethod
     def constant_speed(cls, omega: float, theta0: float = 0.0) -> PrescribedMotion:
-        """Uniform rotation (``omega = 0`` holds the rotor at ``theta0``)."""
+        """Uniform rotation (``omega = 0`` holds the rotor at ``theta0``).
+
+        Parameters
+        ----------
+        omega : float
+            The speed [rad/s].
+        theta0 : float, optional
+            The rotor angle at ``t = 0`` [rad] (default 0).
+
+        Returns
+        -------
+        PrescribedMotion
+        """
         return cls(lambda t: theta0 + omega * np.asarray(t, float),
                    lambda t: omega + 0.0 * np.asarray(t, float))
 
     @classmethod
     def sinusoidal(cls, peak_speed: float, frequency: float, theta0: float = 0.0,
                    phase: float = 0.0) -> PrescribedMotion:
-        """``omega = peak sin(2π f t + phase)``, angle its integral from ``theta0``."""
+        """``omega = peak sin(2π f t + phase)``, angle its integral from ``theta0``.
+
+        Parameters
+        ----------
+        peak_speed : float
+            The speed's amplitude [rad/s].
+        frequency : float
+            Its frequency [Hz].
+        theta0 : float, optional
+            The rotor angle at ``t = 0`` [rad] (default 0).
+        phase : float, optional
+            The speed's phase at ``t = 0`` [rad] (default 0).
+
+        Returns
+        -------
+        PrescribedMotion
+        """
         w = 2.0 * np.pi * frequency
 
         def angle(t: Any) -> np.ndarray:
@@ -51,7 +79,21 @@ class PrescribedMotion:
 
     @classmethod
     def from_samples(cls, t: Any, omega: Any, theta0: float = 0.0) -> PrescribedMotion:
-        """Speed samples, linearly interpolated; the angle is their exact integral."""
+        """Speed samples, linearly interpolated; the angle is their exact integral.
+
+        Parameters
+        ----------
+        t : array-like
+            Sample times [s], increasing (at least two).
+        omega : array-like
+            The speed at those times [rad/s].
+        theta0 : float, optional
+            The rotor angle at ``t = 0`` [rad] (default 0).
+
+        Returns
+        -------
+        PrescribedMotion
+        """
         t = np.asarray(t, float)
         w = np.asarray(omega, float)
         th = theta0 + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))])
@@ -68,7 +110,26 @@ class PrescribedMotion:
     @classmethod
     def from_stroke(cls, t: Any, stroke: Any, stroke_velocity: Any, ratio: float,
                     theta0: float = 0.0) -> PrescribedMotion:
-        """From a mechanical run: ``theta_m = theta0 + n·stroke``, ``omega_m = n·velocity``."""
+        """From a mechanical run: ``theta_m = theta0 + n·stroke``, ``omega_m = n·velocity``.
+
+        Parameters
+        ----------
+        t : array-like
+            The run's times [s].
+        stroke : array-like
+            The damper's stroke at those times [m].
+        stroke_velocity : array-like
+            Its velocity [m/s].
+        ratio : float
+            The screw's ratio ``n``: shaft angle per stroke [rad/m].
+        theta0 : float, optional
+            The rotor angle at ``t = 0`` [rad] (default 0).
+
+        Returns
+        -------
+        PrescribedMotion
+            Both signals linearly interpolated between the samples.
+        """
         t = np.asarray(t, float)
         s = np.asarray(stroke, float)
         v = np.asarray(stroke_velocity, float)
@@ -77,7 +138,21 @@ class PrescribedMotion:
 
 
 def held_signal(t: Any, values: Any) -> Signal:
-    """Zero-order hold of ``values[k]`` on ``[t[k], t[k+1])`` (the last value after)."""
+    """Zero-order hold of ``values[k]`` on ``[t[k], t[k+1])`` (the last value after).
+
+    Parameters
+    ----------
+    t : array-like
+        Sample times [s], increasing.
+    values : array-like
+        The value from each sample time on.
+
+    Returns
+    -------
+    Signal
+        A function of time (an array of times [s]) returning an array of values.
+        Before ``t[0]`` it gives ``values[0]``.
+    """
     t = np.asarray(t, float)
     v = np.asarray(values, float)
 
@@ -92,6 +167,18 @@ def square_wave(amplitude: float, period: float) -> Signal:
     """``+amplitude`` over the first half of every period, ``-amplitude`` over the second
     (a square torque command such as the dissertation's Ex. 10.6 test signal).
 
+    Parameters
+    ----------
+    amplitude : float
+        The wave's amplitude (in the unit of the signal, e.g. N·m).
+    period : float
+        Its period [s].
+
+    Returns
+    -------
+    Signal
+        A function of time (an array of times [s]) returning an array of values.
+
     Examples
     --------
     >>> f = square_wave(50.0, 0.01)
@@ -103,7 +190,18 @@ def square_wave(amplitude: float, period: float) -> Signal:
 
 
 def as_signal(x: Any) -> Signal:
-    """A constant, a callable of time, or ``(t, values)`` held samples, as a callable."""
+    """A constant, a callable of time, or ``(t, values)`` held samples, as a callable.
+
+    Parameters
+    ----------
+    x : float, callable or tuple
+        A constant value, a function of time, or ``(t, values)`` (:func:`held_signal`).
+
+    Returns
+    -------
+    Signal
+        A function of time (an array of times [s]) returning an array of values.
+    """
     if callable(x):
         return lambda t: np.broadcast_to(np.asarray(x(np.asarray(t, float)), float),
                                          np.shape(t)).copy()

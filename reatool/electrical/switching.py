@@ -108,7 +108,13 @@ class SwitchingResult:
     dt: float
 
     def switching_frequency(self) -> np.ndarray:
-        """Average switching frequency of each leg [Hz] (on-off transitions / 2 / time)."""
+        """Average switching frequency of each leg [Hz] (on-off transitions / 2 / time).
+
+        Returns
+        -------
+        numpy.ndarray (3,)
+            One frequency per leg.
+        """
         s = np.round(self.switches) if self.switches.size else self.switches
         edges = np.abs(np.diff(s, axis=0)).sum(axis=0)
         return edges / 2.0 / (self.t[-1] - self.t[0] + self.dt)
@@ -170,7 +176,14 @@ class SwitchingModel:
 
     # -- the sample step -----------------------------------------------------------------
     def step_function(self) -> ca.Function:
-        """``step(x, u, p) -> (x_next, y)`` over one sample; ``y`` is ``len(_Y) × substeps``."""
+        """``step(x, u, p) -> (x_next, y)`` over one sample; ``y`` is ``len(_Y) × substeps``.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x`` (the state), ``u`` (:attr:`n_inputs` values, :meth:`inputs`) and
+            ``p`` (:attr:`p0`); outputs ``x_next`` and ``y`` (a column per sub-step).
+        """
         drive, store = self._twin
         x = ca.SX.sym("x", _NX)
         u = ca.SX.sym("u", self.n_inputs)
@@ -180,7 +193,14 @@ class SwitchingModel:
                            ["x", "u", "p"], ["x_next", "y"])
 
     def initial_state(self) -> np.ndarray:
-        """Zero currents and energies, store at its initial state."""
+        """Zero currents and energies, store at its initial state.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (PWM legs start at half duty; the link voltage at the store's
+            open-circuit voltage).
+        """
         x0 = np.zeros(_NX)
         xs = self.store.initial_state()
         x0[6:9] = 0.5 if isinstance(self.drive.control, PWMControl) else 0.0
@@ -190,7 +210,25 @@ class SwitchingModel:
 
     def inputs(self, duration: float, torque_command: Any, motion: PrescribedMotion
                ) -> tuple[int, np.ndarray]:
-        """Number of sub-steps asked for and the input matrix (a column per sample)."""
+        """Number of sub-steps asked for and the input matrix (a column per sample).
+
+        Parameters
+        ----------
+        duration : float
+            Window length [s].
+        torque_command : float, callable or (t, values)
+            Torque command ``Te*(t)`` [N·m], read at each sample's start.
+        motion : PrescribedMotion
+            The rotor's motion.
+
+        Returns
+        -------
+        n : int
+            Sub-steps that cover ``duration``.
+        u : numpy.ndarray (n_inputs, samples)
+            Per sample: the command, the carrier direction, the electrical angles at the
+            sub-step boundaries and the speeds at the sub-step middles.
+        """
         n = int(math.ceil(duration / self.dt - 1e-9))
         ns = self.substeps
         n_smp = -(-n // ns)
@@ -210,6 +248,18 @@ class SwitchingModel:
         Per sample: the inputs, the angle and speed temporaries, the compiled loop's
         outputs and their reshaped copy, the result's histories (``len(_Y)`` values per
         sub-step, twice, and about ten more per sub-step); rounded up to whole chunks.
+
+        Parameters
+        ----------
+        duration : float
+            Window length [s].
+        chunk : int
+            Samples per compiled call.
+
+        Returns
+        -------
+        float
+            Bytes.
         """
         ns = self.substeps
         n = math.ceil(float(duration) / self.dt - 1e-9) if duration > 0 else 0
@@ -221,6 +271,15 @@ class SwitchingModel:
     def require_memory(self, duration: float, key: str | None = "duration",
                        chunk: int = 250) -> None:
         """Refuse a window whose `memory` exceeds :data:`MAX_BYTES` or what is available.
+
+        Parameters
+        ----------
+        duration : float
+            Window length [s].
+        key : str or None
+            The key named in the error.
+        chunk : int
+            Samples per compiled call.
 
         Raises
         ------
@@ -252,6 +311,16 @@ class SwitchingModel:
             Samples per compiled call.
         x0 : ndarray, optional
             Initial state (`initial_state` by default).
+
+        Returns
+        -------
+        SwitchingResult
+            Histories at the sub-step ends and the window's energy account.
+
+        Raises
+        ------
+        InputError
+            The window needs more memory than allowed (:meth:`require_memory`).
         """
         if not isinstance(motion, PrescribedMotion):
             motion = PrescribedMotion.constant_speed(float(motion))
