@@ -42,6 +42,18 @@ def actuator_electrical(machine: Mapping[str, Any], drive: Mapping[str, Any] | N
         The model file, for messages.
     key : str
         The actuator's key path (``damper[1].actuator``).
+
+    Returns
+    -------
+    drive : TorqueDrive
+        The machine with its drive.
+    store : Store
+        The table's store, or a stiff source at the machine's rated voltage.
+
+    Raises
+    ------
+    InputError
+        A bad key or value in any of the tables.
     """
     u = units or UnitSystem()
     mc = BLDCMachine.from_table(machine, u, file, f"{key}.machine")
@@ -55,7 +67,28 @@ def actuator_electrical(machine: Mapping[str, Any], drive: Mapping[str, Any] | N
 
 def electrical_model(drive: TorqueDrive, store: Store, fidelity: str = "averaged",
                      **options: Any) -> AveragedModel | SwitchingModel:
-    """An `AveragedModel` or a `SwitchingModel` (``options`` go to its constructor)."""
+    """An `AveragedModel` or a `SwitchingModel` (``options`` go to its constructor).
+
+    Parameters
+    ----------
+    drive : TorqueDrive
+        The machine with its drive.
+    store : Store
+        The DC-link store.
+    fidelity : {"averaged", "switching"}
+        Which model.
+    **options
+        Keywords of that model's constructor.
+
+    Returns
+    -------
+    AveragedModel or SwitchingModel
+
+    Raises
+    ------
+    InputError
+        An unknown fidelity.
+    """
     if fidelity == "averaged":
         return AveragedModel(drive, store, **options)
     if fidelity == "switching":

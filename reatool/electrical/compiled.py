@@ -60,7 +60,24 @@ class ChunkedLoop:
         self.jit = use_jit
 
     def run(self, x0: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States after each step (n × nx) and outputs of each step (n × ny × ny2)."""
+        """States after each step (n × nx) and outputs of each step (n × ny × ny2).
+
+        Parameters
+        ----------
+        x0 : numpy.ndarray (nx,)
+            The state at the start.
+        u : numpy.ndarray (nu, n)
+            The inputs, a column per step (the last chunk is padded with the last column).
+        p : numpy.ndarray (np,)
+            The parameter values, the same at every step.
+
+        Returns
+        -------
+        states : numpy.ndarray (n, nx)
+            The state after each step.
+        outputs : numpy.ndarray (n, ny, ny2)
+            Each step's outputs.
+        """
         n = u.shape[1]
         nchunks = -(-n // self.chunk)
         pad = nchunks * self.chunk - n
@@ -81,7 +98,23 @@ class ChunkedLoop:
 
 def cached_loop(key: Hashable, build: Callable[[], ca.Function], chunk: int,
                 jit: bool | None = None) -> ChunkedLoop:
-    """The loop for ``key``, building and compiling it on first use."""
+    """The loop for ``key``, building and compiling it on first use.
+
+    Parameters
+    ----------
+    key : hashable
+        What identifies the step's graph (a model's structure key and step).
+    build : callable
+        Builds the step function ``(x, u, p) -> (x_next, y)``; called on a cache miss only.
+    chunk : int
+        Steps per compiled call.
+    jit : bool, optional
+        Compile with the C compiler (default: if one is found).
+
+    Returns
+    -------
+    ChunkedLoop
+    """
     k = (key, chunk, jit)
     if k not in _CACHE:
         _CACHE[k] = ChunkedLoop(build(), chunk, jit)

@@ -93,6 +93,11 @@ class ElectricalSettings:
         ----------
         storage : mapping, optional
             ``{damper: Store}`` replacing the tables' stores (storage sizing).
+
+        Returns
+        -------
+        dict of str to AveragedModel
+            With this table's bandwidth, voltage limit, ripple loss and link options.
         """
         out = {}
         for name, t in self.tables.items():
@@ -111,6 +116,19 @@ class ElectricalSettings:
 def electrical_settings(table: Mapping[str, Any] | None, model, file: str | Path | None = None
                         ) -> ElectricalSettings:
     """Read a study's ``[electrical]`` table (None: ideal) against its model.
+
+    Parameters
+    ----------
+    table : mapping or None
+        The study's ``[electrical]`` table, as read from TOML.
+    model : Model
+        The study's structure model (its dampers and their actuator tables).
+    file : str or Path, optional
+        The study file (named in errors).
+
+    Returns
+    -------
+    ElectricalSettings
 
     Raises
     ------
@@ -203,6 +221,17 @@ def ideal_summary(result) -> dict:
     its positive/negative increments per integration step (the dampers share one source,
     so a damper that regenerates feeds one that motors in the same step); no losses, no
     state of charge.
+
+    Parameters
+    ----------
+    result : Result
+        A run's result.
+
+    Returns
+    -------
+    dict
+        The account's terms [J] (``fidelity`` ``"ideal"``; losses 0; ``soc_min``,
+        ``soc_max`` None).
     """
     if result.work.shape[1] > 2:
         dw = np.diff(result.work[:, 2])
@@ -225,6 +254,25 @@ def switching_window(hist, result, ratio: float, window: float,
     stroke (``θ = n·stroke``) and the drive the run's torque command; the switching model
     starts from zero currents.  Returns both models' energies over the window [J], the
     window's start [s] and the relative difference of the DC energies.
+
+    Parameters
+    ----------
+    hist : ElectricalHistory
+        One damper's averaged-model histories of the run.
+    result : Result
+        The run's result (its stroke and stroke velocity).
+    ratio : float
+        The screw's ratio: shaft angle per stroke [rad/m].
+    window : float
+        The replay's length [s].
+    file : str or Path, optional
+        The study, for messages.
+
+    Returns
+    -------
+    dict
+        ``start`` and ``duration`` [s], the ``averaged`` and ``switching`` energies [J],
+        ``dc_relative_difference`` and the switching run's ``v_dc_min``, ``v_dc_max`` [V].
 
     Raises
     ------

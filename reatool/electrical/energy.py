@@ -54,13 +54,25 @@ class EnergyAccount:
     unmet: float = 0.0
 
     def residual(self) -> float:
-        """``dc + unmet - copper - converter - mechanical - magnetic_change`` [J]."""
+        """``dc + unmet - copper - converter - mechanical - magnetic_change`` [J].
+
+        Returns
+        -------
+        float
+            The link side's balance (zero but for round-off).
+        """
         return (self.dc + self.unmet - self.copper - self.converter - self.mechanical
                 - self.magnetic_change)
 
     def store_residual(self) -> float:
         """``-store_change - store_loss - dc`` [J] (round-off: the store's current is
-        limited to its range, see :mod:`reatool.electrical.averaged`)."""
+        limited to its range, see :mod:`reatool.electrical.averaged`).
+
+        Returns
+        -------
+        float
+            The store side's balance.
+        """
         return -self.store_change - self.store_loss - self.dc
 
     def scale(self) -> float:
@@ -68,7 +80,13 @@ class EnergyAccount:
         return max(abs(v) for v in asdict(self).values()) or 1.0
 
     def as_dict(self) -> dict[str, float]:
-        """All terms plus both residuals, SI."""
+        """All terms plus both residuals, SI.
+
+        Returns
+        -------
+        dict of str to float
+            The fields, ``residual`` and ``store_residual`` [J].
+        """
         d = asdict(self)
         d["residual"] = self.residual()
         d["store_residual"] = self.store_residual()

@@ -22,9 +22,17 @@ __all__ = ["symbolic_twin", "structure_key"]
 def symbolic_twin(obj: Any, prefix: str) -> tuple[Any, list[ca.SX], list[str], list[float]]:
     """Replace the finite float fields of ``obj`` (recursively) by SX symbols.
 
+    Parameters
+    ----------
+    obj : dataclass instance
+        A drive, machine or store (nested dataclasses are visited).
+    prefix : str
+        The symbols' name prefix (``"drive"`` gives ``drive.machine.Rs``).
+
     Returns
     -------
     twin, symbols, names, values
+        The copy with symbols, the symbols, their dotted names and the replaced values.
     """
     syms: list[ca.SX] = []
     names: list[str] = []
@@ -52,7 +60,18 @@ def symbolic_twin(obj: Any, prefix: str) -> tuple[Any, list[ca.SX], list[str], l
 
 
 def structure_key(obj: Any) -> tuple:
-    """What fixes the graph's structure: types and the non-float (or non-finite) fields."""
+    """What fixes the graph's structure: types and the non-float (or non-finite) fields.
+
+    Parameters
+    ----------
+    obj : object
+        A dataclass instance (visited recursively), or any hashable value.
+
+    Returns
+    -------
+    tuple
+        Equal for two objects that differ only in finite float fields.
+    """
     if not dataclasses.is_dataclass(obj):
         return (obj,)
     key: list[Any] = [type(obj).__name__]

@@ -54,6 +54,11 @@ def quantity_to_si(value: Any, kind: str, units: UnitSystem, *, file: str | Path
     file, key : str, optional
         Location for error messages.
 
+    Returns
+    -------
+    float
+        The value in SI (`ELECTRICAL_UNITS`, or the mechanical kind's SI unit).
+
     Raises
     ------
     InputError
