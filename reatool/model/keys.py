@@ -131,7 +131,22 @@ class KeyTable:
         return {k.name for k in self.keys}
 
     def key(self, name: str) -> Key:
-        """A key by name (KeyError if not declared)."""
+        """A key by name (KeyError if not declared).
+
+        Parameters
+        ----------
+        name : str
+            The key's name.
+
+        Returns
+        -------
+        Key
+
+        Raises
+        ------
+        KeyError
+            The table declares no such key.
+        """
         for k in self.keys:
             if k.name == name:
                 return k
@@ -139,7 +154,24 @@ class KeyTable:
 
 
 def key_table(tables: Iterable[KeyTable], path: str) -> KeyTable:
-    """The table of ``tables`` at ``path`` (KeyError if none)."""
+    """The table of ``tables`` at ``path`` (KeyError if none).
+
+    Parameters
+    ----------
+    tables : iterable of KeyTable
+        The declarations to look in.
+    path : str
+        The table's key path (``""`` for the top level).
+
+    Returns
+    -------
+    KeyTable
+
+    Raises
+    ------
+    KeyError
+        None of ``tables`` is at ``path``.
+    """
     for t in tables:
         if t.path == path:
             return t
@@ -155,6 +187,25 @@ def fields_table(path: str, heading: str, meaning: str, fields: Sequence[Field],
 
     The kinds and defaults are the fields' own; ``meanings`` gives each field's line (a
     field without one raises KeyError, so that a new field cannot go undocumented).
+
+    Parameters
+    ----------
+    path : str
+        The table's key path.
+    heading : str
+        Its heading in the reference (``"[damper.actuator.machine]"``).
+    meaning : str
+        What the table is, one sentence.
+    fields : sequence of Field
+        The reader's fields.
+    meanings : mapping of str to str
+        One line per field name.
+    extra : sequence of Key
+        Keys declared before the fields (read by other code).
+
+    Returns
+    -------
+    KeyTable
 
     Examples
     --------

@@ -87,7 +87,24 @@ def _units(top: Table) -> UnitSystem:
 
 
 def unit_system(t: Table | None, default: UnitSystem) -> UnitSystem:
-    """Read a ``{length, force, time}`` table (missing members from ``default``)."""
+    """Read a ``{length, force, time}`` table (missing members from ``default``).
+
+    Parameters
+    ----------
+    t : Table or None
+        The ``[units]`` table (None: ``default`` itself).
+    default : UnitSystem
+        The units of the members not given.
+
+    Returns
+    -------
+    UnitSystem
+
+    Raises
+    ------
+    InputError
+        A unit that is not one of its kind, an unknown key.
+    """
     if t is None:
         return default
     names = {}
@@ -260,7 +277,18 @@ def _plan_level(t: Table, name: str, is_base: bool) -> Level:
 
 def plate(levels) -> tuple[float, float, float, float]:
     """The plan's bounding box ``(x_min, x_max, y_min, y_max)`` [m]: of the points of
-    every element of a plan model (the corners where corner drifts are reported)."""
+    every element of a plan model (the corners where corner drifts are reported).
+
+    Parameters
+    ----------
+    levels : sequence of Level
+        A plan model's levels.
+
+    Returns
+    -------
+    tuple of float
+        ``(x_min, x_max, y_min, y_max)`` [m].
+    """
     pts = np.array([e.position for lv in levels for e in lv.elements], float).reshape(-1, 2)
     return (float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()),
             float(pts[:, 1].max()))
@@ -332,7 +360,18 @@ def _electrical_tables(t: Table, tables: dict) -> None:
 
 def story_modes(levels: list[Level]) -> np.ndarray:
     """Natural circular frequencies [rad/s] of the stories on a fixed base (the base level,
-    if any, held; no dampers), ascending: ``K φ = ω² M φ`` of the shear building."""
+    if any, held; no dampers), ascending: ``K φ = ω² M φ`` of the shear building.
+
+    Parameters
+    ----------
+    levels : list of Level
+        The model's levels (a base level is left out).
+
+    Returns
+    -------
+    numpy.ndarray
+        One per degree of freedom (three per story of a plan model) [rad/s].
+    """
     stories = [lv for lv in levels if not lv.is_base]
     if stories and stories[0].plan:
         return _plan_story_modes(stories)

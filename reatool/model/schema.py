@@ -60,7 +60,20 @@ def direction_row(direction: tuple[float, float], position: tuple[float, float]
                   ) -> tuple[float, float, float]:
     """The row ``a = [c, s, s·pₓ − c·p_y]`` of a line with unit direction ``(c, s)``
     through ``(pₓ, p_y)``: the displacement along the line of the point of a rigid plate
-    that moves by ``q = (uₓ, u_y, θ)`` at the plan origin is ``aᵀ q`` (small rotations)."""
+    that moves by ``q = (uₓ, u_y, θ)`` at the plan origin is ``aᵀ q`` (small rotations).
+
+    Parameters
+    ----------
+    direction : tuple of float
+        The line's unit direction ``(c, s)``.
+    position : tuple of float
+        A point of the line ``(pₓ, p_y)`` [m].
+
+    Returns
+    -------
+    tuple of float
+        ``(c, s, s·pₓ − c·p_y)``.
+    """
     c, s = direction
     px, py = position
     return (c, s, s * px - c * py)
@@ -117,7 +130,13 @@ class Level:
 
     def mass_matrix(self) -> list[list[float]]:
         """A plan level's mass matrix about the plan origin, ``[[m, 0, −m e_y], [0, m,
-        m eₓ], [−m e_y, m eₓ, J + m(eₓ² + e_y²)]]`` (``J`` about the centre of mass)."""
+        m eₓ], [−m e_y, m eₓ, J + m(eₓ² + e_y²)]]`` (``J`` about the centre of mass).
+
+        Returns
+        -------
+        list of list of float
+            3×3, in kg and kg·m², for ``(uₓ, u_y, θ)``.
+        """
         m, J = self.mass, self.rotational_inertia or 0.0
         ex, ey = self.center_of_mass
         return [[m, 0.0, -m * ey], [0.0, m, m * ex], [-m * ey, m * ex, J + m * (ex * ex + ey * ey)]]

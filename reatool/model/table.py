@@ -30,6 +30,15 @@ def check_structure(data: Any, file: str | Path | None = None, limit: int = MAX_
 
     An iterative walk (it cannot itself run out of stack).
 
+    Parameters
+    ----------
+    data : dict or list
+        A file's parsed content.
+    file : str or Path, optional
+        The file (named in errors).
+    limit : int
+        The deepest nesting accepted.
+
     Raises
     ------
     InputError
@@ -60,6 +69,21 @@ def read_toml(path: str | Path) -> dict:
     Also refused with one line: a directory, a FIFO or device (not a regular file), a
     file that is not UTF-8 (a UTF-8 byte-order mark is accepted), nesting deeper
     than :data:`MAX_DEPTH`, integers too long for Python to read (over 4300 digits).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    dict
+        The file's tables.
+
+    Raises
+    ------
+    InputError
+        Any of the above, naming the file.
     """
     p = Path(path)
     text = read_input_text(p, what="TOML file")  # a regular file; a byte-order mark dropped
@@ -105,19 +129,74 @@ class Table:
         self._used: set[str] = set()
 
     def key(self, name: str) -> str:
-        """Full key path of a member."""
+        """Full key path of a member.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+
+        Returns
+        -------
+        str
+            ``path.name`` (``name`` alone at the top level).
+        """
         return f"{self.path}.{name}" if self.path else name
 
     def error(self, name: str | None, reason: str) -> InputError:
-        """An InputError located at a member (or at the table itself)."""
+        """An InputError located at a member (or at the table itself).
+
+        Parameters
+        ----------
+        name : str or None
+            The member's key (None: the table itself).
+        reason : str
+            What is wrong.
+
+        Returns
+        -------
+        InputError
+            Not raised: the caller raises it.
+        """
         return InputError(reason, self.file, self.key(name) if name else (self.path or None))
 
     def has(self, name: str) -> bool:
-        """Whether the member is present."""
+        """Whether the member is present.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+
+        Returns
+        -------
+        bool
+        """
         return name in self.data
 
     def raw(self, name: str, default: Any = _MISSING) -> Any:
-        """The member as read, or ``default``; missing and required → InputError."""
+        """The member as read, or ``default``; missing and required → InputError.
+
+        Marks the member as read (:meth:`finish`).  A required member that is missing while
+        a key close to its name is present is reported as that unknown key.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+
+        Returns
+        -------
+        object
+            The value as TOML gave it.
+
+        Raises
+        ------
+        InputError
+            The member is missing and required.
+        """
         self._used.add(name)
         if name in self.data:
             return self.data[name]
@@ -131,7 +210,30 @@ class Table:
 
     def quantity(self, name: str, kind: str, default: Any = _MISSING, *, positive: bool = False,
                  nonnegative: bool = False) -> float | None:
-        """A physical quantity in SI (bare numbers in the file's units)."""
+        """A physical quantity in SI (bare numbers in the file's units).
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        kind : str
+            The quantity's kind (a key of `reatool.units.DIMENSIONS`: ``"length"``, ``"mass"``, …).
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+        positive, nonnegative : bool
+            Refuse values that are not above zero / below zero.
+
+        Returns
+        -------
+        float or None
+            The value in SI; None where the member (or its default) is None.
+
+        Raises
+        ------
+        InputError
+            Missing and required, unreadable, of the wrong dimension, not finite, or out of
+            the sign asked for.
+        """
         value = self.raw(name, default)
         if value is None:
             return None
@@ -146,13 +248,52 @@ class Table:
 
     def number(self, name: str, default: Any = _MISSING, *, positive: bool = False,
                nonnegative: bool = False) -> float:
-        """A dimensionless number."""
+        """A dimensionless number.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+        positive, nonnegative : bool
+            Refuse values that are not above zero / below zero.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        InputError
+            The member is missing and required, or its value is of the wrong type.
+        """
         return self.quantity(name, "dimensionless", default, positive=positive,
                              nonnegative=nonnegative)
 
     def string(self, name: str, default: Any = _MISSING, choices: tuple[str, ...] | None = None
                ) -> str:
-        """A string member, optionally one of ``choices``."""
+        """A string member, optionally one of ``choices``.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+        choices : tuple of str, optional
+            The accepted values.
+
+        Returns
+        -------
+        str or None
+            None only where the member is absent and ``default`` is None.
+
+        Raises
+        ------
+        InputError
+            Missing and required, not a string, or not one of ``choices``.
+        """
         value = self.raw(name, default)
         if value is None and default is None:
             return None
@@ -163,21 +304,74 @@ class Table:
         return value
 
     def boolean(self, name: str, default: Any = _MISSING) -> bool:
-        """A boolean member."""
+        """A boolean member.
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+
+        Returns
+        -------
+        bool
+
+        Raises
+        ------
+        InputError
+            The member is missing and required, or its value is of the wrong type.
+        """
         value = self.raw(name, default)
         if not isinstance(value, bool):
             raise self.error(name, f"expected true or false, got {value!r}")
         return value
 
     def sub(self, name: str, default: Any = _MISSING) -> Table | None:
-        """A sub-table (or None where absent and ``default`` is None)."""
+        """A sub-table (or None where absent and ``default`` is None).
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        default : object, optional
+            The value where the member is absent (without one, the member is required).
+
+        Returns
+        -------
+        Table or None
+            With this table's file and units; its path is the member's key.
+
+        Raises
+        ------
+        InputError
+            The member is missing and required, or its value is of the wrong type.
+        """
         value = self.raw(name, default)
         if value is None:
             return None
         return Table(value, self.file, self.key(name), self.units)
 
     def subs(self, name: str, *, required: bool = False) -> list[Table]:
-        """An array of tables (``[[story]]``)."""
+        """An array of tables (``[[story]]``).
+
+        Parameters
+        ----------
+        name : str
+            The member's key in this table.
+        required : bool
+            Refuse an absent or empty array.
+
+        Returns
+        -------
+        list of Table
+            Their paths ``name[1]``, ``name[2]``, … (counted from 1).
+
+        Raises
+        ------
+        InputError
+            The member is missing and required, or its value is of the wrong type.
+        """
         value = self.raw(name, _MISSING if required else [])
         if not isinstance(value, list):
             raise self.error(name, "expected an array of tables ([[" + name + "]])")
