@@ -143,6 +143,13 @@ def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str
     zeros or of fewer than :data:`SHORT_RECORD` samples): the study loader turns this
     into a warning.
 
+    Parameters
+    ----------
+    excitation : Wind or GroundRecord
+        One of the run's excitations.
+    duration : float
+        The run's length [s].
+
     Returns
     -------
     (member, reason) or None
@@ -175,7 +182,19 @@ def silent_reason(excitation: Wind | GroundRecord, duration: float) -> tuple[str
 
 
 def scaled_excitation(excitation: Wind | GroundRecord, factor: float) -> Wind | GroundRecord:
-    """An excitation times ``factor``: a record's accelerations, a wind's amplitude."""
+    """An excitation times ``factor``: a record's accelerations, a wind's amplitude.
+
+    Parameters
+    ----------
+    excitation : Wind or GroundRecord
+    factor : float
+        The factor (at least 0).
+
+    Returns
+    -------
+    Wind or GroundRecord
+        A scaled copy, of the same type.
+    """
     if isinstance(excitation, Wind):
         return replace(excitation, amplitude=excitation.amplitude * float(factor))
     return excitation.times(factor)

@@ -178,25 +178,74 @@ class GroundRecord:
         return replace(self, acc=self.acc * (peak_si / self.peak))
 
     def times(self, factor: float) -> GroundRecord:
-        """The record with every acceleration multiplied by ``factor`` (≥ 0)."""
+        """The record with every acceleration multiplied by ``factor`` (≥ 0).
+
+        Parameters
+        ----------
+        factor : float
+            The factor, finite and at least 0.
+
+        Returns
+        -------
+        GroundRecord
+
+        Raises
+        ------
+        InputError
+            A negative or non-finite factor.
+        """
         factor = float(factor)
         if not math.isfinite(factor) or factor < 0.0:
             raise InputError(f"a scale factor must be non-negative and finite, got {factor}")
         return replace(self, acc=self.acc * factor)
 
     def truncated(self, duration: float) -> GroundRecord:
-        """The record's first ``duration`` seconds (at least two samples)."""
+        """The record's first ``duration`` seconds (at least two samples).
+
+        Parameters
+        ----------
+        duration : float
+            The length to keep [s].
+
+        Returns
+        -------
+        GroundRecord
+        """
         m = max(2, int(math.floor(float(duration) / self.dt * (1.0 + 1e-12) + 1e-9)) + 1)
         return replace(self, acc=self.acc[:m].copy())
 
     def shifted(self, offset: float) -> GroundRecord:
-        """The record delayed by ``offset`` [s] (it starts at ``start + offset``)."""
+        """The record delayed by ``offset`` [s] (it starts at ``start + offset``).
+
+        Parameters
+        ----------
+        offset : float
+            The delay [s] (negative: earlier).
+
+        Returns
+        -------
+        GroundRecord
+        """
         return replace(self, start=self.start + float(offset))
 
     def resampled(self, dt: float) -> GroundRecord:
         """The record on a new step ``dt`` [s] by linear interpolation.
 
         The new samples are at ``start + j dt`` up to the last original sample time.
+
+        Parameters
+        ----------
+        dt : float
+            The new step [s], positive.
+
+        Returns
+        -------
+        GroundRecord
+
+        Raises
+        ------
+        InputError
+            A step that is not positive and finite.
         """
         dt = float(dt)
         if not math.isfinite(dt) or dt <= 0.0:
@@ -216,6 +265,16 @@ class GroundRecord:
         """Acceleration at times ``t`` [m/s²]: the samples joined by straight lines, zero
         from one record step beyond either end (:attr:`knots`).
 
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            The accelerations [m/s²], of the shape of ``t``.
+
         Examples
         --------
         >>> rec = GroundRecord(dt=0.01, acc=[1.0, 2.0])
@@ -227,6 +286,16 @@ class GroundRecord:
 
     def integral(self, t: np.ndarray | float) -> np.ndarray:
         """The integral of :meth:`at` from the record's beginning to ``t`` [m/s].
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            The ground velocity [m/s] (from rest), of the shape of ``t``.
 
         Examples
         --------
@@ -253,6 +322,23 @@ class GroundRecord:
         ``record_dt`` (one-column text records: the step; a bare number is in the model's
         time unit), ``peak`` (scale to this peak: ``"17.53 in/s^2"``, ``"0.3 g"`` or a bare
         number in the model's length/time²), ``start`` (time shift of the record).
+
+        Parameters
+        ----------
+        table : dict
+            The ``[[excitation]]`` table, as read from TOML.
+        units : UnitSystem
+            The model's units (bare numbers).
+        file : str or Path, optional
+            The study file (named in errors).
+        key : str, optional
+            The table's key (``excitation[1]``).
+        base_dir : str or Path, optional
+            Where relative record paths start (default: the current directory).
+
+        Returns
+        -------
+        GroundRecord
 
         Raises
         ------
@@ -428,6 +514,11 @@ def read_at2(path: str | Path, *, file: Any = None, key: str | None = None) -> G
     file, key : optional
         The study file and excitation key that named it; errors are then located there.
 
+    Returns
+    -------
+    GroundRecord
+        Named after the file's stem; ``source`` holds the path and the file's title line.
+
     Raises
     ------
     InputError
@@ -457,6 +548,11 @@ def read_text(path: str | Path, unit: str, record_dt: float | None = None, *,
         agree with the time column if given.
     file, key : optional
         The study file and excitation key that named it; errors are then located there.
+
+    Returns
+    -------
+    GroundRecord
+        In m/s², named after the file's stem.
 
     Raises
     ------

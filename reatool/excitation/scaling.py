@@ -69,7 +69,23 @@ class ScaleTarget:
         return self.period == FIRST_MODE
 
     def resolved(self, first_mode_period: float | None) -> ScaleTarget:
-        """The target with ``"first-mode"`` replaced by ``first_mode_period`` [s]."""
+        """The target with ``"first-mode"`` replaced by ``first_mode_period`` [s].
+
+        Parameters
+        ----------
+        first_mode_period : float or None
+            The model's first-mode period [s] (None where there is no model).
+
+        Returns
+        -------
+        ScaleTarget
+            ``self`` where the period is not ``"first-mode"``.
+
+        Raises
+        ------
+        InputError
+            The period is ``"first-mode"`` and ``first_mode_period`` is None.
+        """
         if not self.needs_first_mode:
             return self
         if first_mode_period is None:
@@ -78,7 +94,13 @@ class ScaleTarget:
         return replace(self, period=float(first_mode_period))
 
     def describe(self) -> str:
-        """One line for reports."""
+        """One line for reports.
+
+        Returns
+        -------
+        str
+            The method and the target in g (``"each record scaled to PGA = 0.4 g"``).
+        """
         g = 9.80665
         if self.method == "pga":
             return f"each record scaled to PGA = {self.value / g:.4g} g"
@@ -104,6 +126,20 @@ def _acc(value: Any, file: Any, key: str) -> float:
 def scale_target_from_table(table: Any, file: Any = None, key: str = "scale_to"
                             ) -> ScaleTarget:
     """Read a ``scale_to`` table (see the module docstring).
+
+    Parameters
+    ----------
+    table : mapping
+        The ``scale_to`` table, as read from TOML.
+    file : str or Path, optional
+        The file (named in errors).
+    key : str
+        The table's key (named in errors).
+
+    Returns
+    -------
+    ScaleTarget
+        Accelerations in m/s², the period in s (or ``"first-mode"``).
 
     Raises
     ------
@@ -172,6 +208,20 @@ def scale_factors(records: Sequence[GroundRecord], target: ScaleTarget,
                   first_mode_period: float | None = None) -> list[float]:
     """The factor of each record that brings it to ``target``.
 
+    Parameters
+    ----------
+    records : sequence of GroundRecord
+        The records to scale.
+    target : ScaleTarget
+        What to scale them to.
+    first_mode_period : float, optional
+        The model's first-mode period [s], for a ``"first-mode"`` period.
+
+    Returns
+    -------
+    list of float
+        One factor per record, in order.
+
     Raises
     ------
     InputError
@@ -215,7 +265,27 @@ scaled records by a few tenths to a few tens)."""
 
 def scale_list(values: Any, file: Any = None, key: str = "scales") -> tuple[float, ...]:
     """A list of intensity factors: positive finite numbers up to :data:`MAX_SCALE`, at
-    least one, no repeats."""
+    least one, no repeats.
+
+    Parameters
+    ----------
+    values : list or tuple
+        The ``scales`` value, as read from TOML.
+    file : str or Path, optional
+        The file (named in errors).
+    key : str
+        The key (named in errors).
+
+    Returns
+    -------
+    tuple of float
+
+    Raises
+    ------
+    InputError
+        Not a non-empty list, a value that is not a positive number up to
+        :data:`MAX_SCALE`, a repeat.
+    """
     if not isinstance(values, list | tuple) or not values:
         raise InputError("expected a list of positive numbers such as [0.5, 1.0, 1.5]", file,
                          key)
