@@ -37,7 +37,19 @@ __all__ = ["Spectrum", "SuiteSpectra", "recurrence", "sdof_response", "response_
 
 def default_periods(n: int = 120, shortest: float = 0.02, longest: float = 10.0
                     ) -> np.ndarray:
-    """Log-spaced periods [s] from ``shortest`` to ``longest``."""
+    """Log-spaced periods [s] from ``shortest`` to ``longest``.
+
+    Parameters
+    ----------
+    n : int
+        How many.
+    shortest, longest : float
+        The first and last period [s].
+
+    Returns
+    -------
+    numpy.ndarray (n,)
+    """
     return np.logspace(math.log10(shortest), math.log10(longest), n)
 
 
@@ -54,6 +66,25 @@ def recurrence(period: float, damping: float, dt: float) -> tuple[np.ndarray, np
     ``[u, u']_{k+1} = A [u, u']_k + B [a_k, a_{k+1}]ᵀ`` exactly, for
     ``u'' + 2ξωu' + ω²u = −a(t)`` with ``a`` linear over the step (Nigam & Jennings,
     1969, eqs. for the underdamped oscillator, 0 ≤ ξ < 1).
+
+    Parameters
+    ----------
+    period : float
+        The oscillator's period [s].
+    damping : float
+        Its damping ratio (0 ≤ ξ < 1).
+    dt : float
+        The step [s].
+
+    Returns
+    -------
+    A, B : numpy.ndarray (2, 2)
+        The state and input matrices of the step.
+
+    Raises
+    ------
+    InputError
+        A period that is not positive and finite, a damping ratio outside [0, 1).
     """
     _check(period, damping)
     w, z = 2.0 * math.pi / period, damping
@@ -95,6 +126,12 @@ def sdof_response(acc: np.ndarray, dt: float, period: float, damping: float = 0.
         Sample step [s].
     period, damping : float
         Period [s] and damping ratio (0 ≤ ξ < 1).
+
+    Returns
+    -------
+    numpy.ndarray (N,)
+        The displacement relative to the ground at ``k dt`` [m] (Nigam–Jennings, exact for
+        a ground acceleration linear between samples).
     """
     acc = np.asarray(acc, float)
     A, B = recurrence(period, damping, dt)
@@ -149,7 +186,13 @@ class Spectrum:
         return self.omega ** 2 * self.sd
 
     def as_json(self) -> dict:
-        """``{"name", "damping", "period", "sd", "psv", "psa"}`` (SI lists)."""
+        """``{"name", "damping", "period", "sd", "psv", "psa"}`` (SI lists).
+
+        Returns
+        -------
+        dict
+            Plain lists and floats (JSON-ready).
+        """
         return {"name": self.name, "damping": self.damping,
                 "period": self.periods.tolist(), "sd": self.sd.tolist(),
                 "psv": self.psv.tolist(), "psa": self.psa.tolist()}
@@ -195,7 +238,22 @@ def response_spectrum(record, periods: Sequence[float] | None = None,
 
 
 def spectral_acceleration(record, period: float, damping: float = 0.05) -> float:
-    """Pseudo-spectral acceleration ``PSA(T)`` [m/s²] of a record at one period."""
+    """Pseudo-spectral acceleration ``PSA(T)`` [m/s²] of a record at one period.
+
+    Parameters
+    ----------
+    record : GroundRecord or (acc, dt)
+        The ground acceleration [m/s²] and its step [s].
+    period : float
+        The period [s].
+    damping : float
+        Damping ratio (default 5 %).
+
+    Returns
+    -------
+    float
+        [m/s²].
+    """
     return float(response_spectrum(record, [period], damping).psa[0])
 
 
@@ -208,7 +266,20 @@ class SuiteSpectra:
     spectra: tuple[Spectrum, ...]
 
     def percentile(self, q: float, what: str = "psa") -> np.ndarray:
-        """The ``q``-th percentile over the records of ``psa``, ``psv`` or ``sd``."""
+        """The ``q``-th percentile over the records of ``psa``, ``psv`` or ``sd``.
+
+        Parameters
+        ----------
+        q : float
+            The percentile, in [0, 100].
+        what : {"psa", "psv", "sd"}
+            Which ordinate.
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per period (SI).
+        """
         return np.percentile(np.array([getattr(s, what) for s in self.spectra]), q, axis=0)
 
     @property
@@ -217,7 +288,13 @@ class SuiteSpectra:
         return self.percentile(50.0)
 
     def as_json(self) -> dict:
-        """``{"damping", "period", "records": [...], "median"/"p16"/"p84": {psa, psv, sd}}``."""
+        """``{"damping", "period", "records": [...], "median"/"p16"/"p84": {psa, psv, sd}}``.
+
+        Returns
+        -------
+        dict
+            Plain lists and floats (JSON-ready), SI.
+        """
         out = {"damping": self.damping, "period": self.periods.tolist(),
                "records": [s.as_json() for s in self.spectra]}
         for key, q in (("p16", 16.0), ("median", 50.0), ("p84", 84.0)):
@@ -227,7 +304,21 @@ class SuiteSpectra:
 
 def suite_spectra(records: Sequence, periods: Sequence[float] | None = None,
                   damping: float = 0.05) -> SuiteSpectra:
-    """Every record's spectrum at the same periods and their percentiles."""
+    """Every record's spectrum at the same periods and their percentiles.
+
+    Parameters
+    ----------
+    records : sequence of GroundRecord or (acc, dt)
+        The suite's records.
+    periods : sequence of float, optional
+        Periods [s] (default :func:`default_periods`).
+    damping : float
+        Damping ratio (default 5 %).
+
+    Returns
+    -------
+    SuiteSpectra
+    """
     T = default_periods() if periods is None else np.asarray(periods, float).ravel()
     return SuiteSpectra(T, float(damping),
                         tuple(response_spectrum(r, T, damping) for r in records))

@@ -134,22 +134,64 @@ class RecordSuite:
         return self.scale_to is not None and self.scale_to.needs_first_mode
 
     def factors(self, first_mode_period: float | None = None) -> list[float]:
-        """Each record's ``scale_to`` factor (1 without a target)."""
+        """Each record's ``scale_to`` factor (1 without a target).
+
+        Parameters
+        ----------
+        first_mode_period : float, optional
+            The model's first-mode period [s], for a ``scale_to`` period of ``"first-mode"``.
+
+        Returns
+        -------
+        list of float
+            One per record, in order.
+        """
         if self.scale_to is None:
             return [1.0] * len(self.records)
         return scale_factors(self.records, self.scale_to, first_mode_period)
 
     def scaled(self, first_mode_period: float | None = None) -> list[GroundRecord]:
-        """The records scaled to ``scale_to`` (the factor in ``meta["scale_factor"]``)."""
+        """The records scaled to ``scale_to`` (the factor in ``meta["scale_factor"]``).
+
+        Parameters
+        ----------
+        first_mode_period : float, optional
+            The model's first-mode period [s], for a ``scale_to`` period of ``"first-mode"``.
+
+        Returns
+        -------
+        list of GroundRecord
+        """
         return [replace(r.times(f), meta={**r.meta, "scale_factor": f})
                 for r, f in zip(self.records, self.factors(first_mode_period), strict=True)]
 
     def with_scales(self, scales) -> RecordSuite:
-        """The same suite with another intensity list."""
+        """The same suite with another intensity list.
+
+        Parameters
+        ----------
+        scales : iterable of float
+            The intensity factors (:func:`~reatool.excitation.scaling.scale_list`).
+
+        Returns
+        -------
+        RecordSuite
+
+        Raises
+        ------
+        InputError
+            A bad list (named ``--scales``).
+        """
         return replace(self, scales=scale_list(list(scales), key="--scales"))
 
     def describe(self) -> str:
-        """One line for reports."""
+        """One line for reports.
+
+        Returns
+        -------
+        str
+            The name, the number of records, how they are scaled and the intensity factors.
+        """
         how = self.scale_to.describe() if self.scale_to is not None else "records as given"
         sc = ", ".join(f"{s:g}" for s in self.scales)
         return f"{self.name}: {len(self.records)} records; {how}; intensity factors {sc}"
@@ -264,7 +306,25 @@ def _string(table: dict, name: str, file: Any, key: str) -> str:
 
 
 def suite_from_dict(data: dict, path: str | Path | None = None) -> RecordSuite:
-    """A suite from a parsed suite file (see the module docstring)."""
+    """A suite from a parsed suite file (see the module docstring).
+
+    Parameters
+    ----------
+    data : dict
+        The suite file's tables.
+    path : str or Path, optional
+        The file (relative record paths start at its directory; default: the current
+        directory; its stem is the default name).
+
+    Returns
+    -------
+    RecordSuite
+
+    Raises
+    ------
+    InputError
+        An unknown key, a bad record, set, selection or scale (naming the file and key).
+    """
     p = None if path is None else Path(path)
     file = None if p is None else str(p)
     base = Path(".") if p is None else p.parent

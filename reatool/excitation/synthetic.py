@@ -51,7 +51,24 @@ DEFAULT_RECORD_DT = 0.01
 
 def kanai_tajimi_psd(omega: np.ndarray | float, intensity: float, ground_frequency: float,
                      ground_damping: float) -> np.ndarray:
-    """Two-sided Kanai–Tajimi PSD per rad/s at angular frequencies ``omega`` [rad/s]."""
+    """Two-sided Kanai–Tajimi PSD per rad/s at angular frequencies ``omega`` [rad/s].
+
+    Parameters
+    ----------
+    omega : float or numpy.ndarray
+        Angular frequencies [rad/s].
+    intensity : float
+        ``S0``, the two-sided white-noise intensity per rad/s [m²/s³].
+    ground_frequency : float
+        The soil filter's frequency ``ω_g`` [rad/s].
+    ground_damping : float
+        Its damping ratio ``ζ_g`` (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        The PSD [m²/s³] (acceleration² per rad/s), of the shape of ``omega``.
+    """
     w = np.asarray(omega, dtype=float)
     wg2 = ground_frequency**2
     c = 4.0 * ground_damping**2 * wg2 * w**2
@@ -60,7 +77,22 @@ def kanai_tajimi_psd(omega: np.ndarray | float, intensity: float, ground_frequen
 
 def kanai_tajimi_variance(intensity: float, ground_frequency: float,
                           ground_damping: float) -> float:
-    """Variance of the Kanai–Tajimi acceleration, ``π S0 ω_g (1 + 4ζ_g²) / (2ζ_g)``."""
+    """Variance of the Kanai–Tajimi acceleration, ``π S0 ω_g (1 + 4ζ_g²) / (2ζ_g)``.
+
+    Parameters
+    ----------
+    intensity : float
+        ``S0``, the two-sided white-noise intensity per rad/s [m²/s³].
+    ground_frequency : float
+        The soil filter's frequency ``ω_g`` [rad/s].
+    ground_damping : float
+        Its damping ratio ``ζ_g`` (> 0).
+
+    Returns
+    -------
+    float
+        [m²/s⁴].
+    """
     return math.pi * intensity * ground_frequency * (1.0 + 4.0 * ground_damping**2) / (
         2.0 * ground_damping)
 
@@ -206,6 +238,30 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
     argument, the study's), ``record_dt`` (sample step, default 0.01 s), ``seed``
     (integer >= 0, default 0), ``envelope`` (``{rise, hold, decay}``: times and a rate
     [1/time]; none by default), ``start`` (time shift).
+
+    Parameters
+    ----------
+    table : dict
+        The ``[[excitation]]`` table, as read from TOML.
+    units : UnitSystem
+        The model's units (bare numbers).
+    file : str or Path, optional
+        The study file (named in errors).
+    key : str, optional
+        The table's key (``excitation[1]``).
+    duration : float, optional
+        The study's duration [s], the record's length where the table gives none.
+
+    Returns
+    -------
+    GroundRecord
+        The realisation (with its burn-in dropped), in m/s².
+
+    Raises
+    ------
+    InputError
+        Unknown keys, missing or bad values, both or neither of ``intensity`` and
+        ``peak``, no duration, too many samples.
     """
     check_keys(table, _SYNTHETIC_KEYS, file, key)
     kind = table.get("kind", "synthetic")

@@ -164,6 +164,16 @@ class Wind:
     def level_weights(self, n_levels: int) -> np.ndarray:
         """Weight ``w_i`` of each of ``n_levels`` loaded levels (bottom up), shape ``(n,)``.
 
+        Parameters
+        ----------
+        n_levels : int
+            How many levels the wind loads (at least 1).
+
+        Returns
+        -------
+        numpy.ndarray (n_levels,)
+            1 for ``"uniform"``, ``i/n`` for ``"linear"``, else the profile's weights.
+
         Raises
         ------
         InputError
@@ -185,6 +195,11 @@ class Wind:
     def harmonic_terms(self, n_levels: int) -> list[tuple[np.ndarray, float, float]]:
         """The sinusoids, for exact discretisation of a linear plant.
 
+        Parameters
+        ----------
+        n_levels : int
+            How many levels the wind loads (at least 1).
+
         Returns
         -------
         list of (weights, omega_k, amplitude_k)
@@ -198,7 +213,18 @@ class Wind:
                 for k, h in enumerate(self.harmonics, start=1)]
 
     def active(self, t: np.ndarray | float) -> np.ndarray:
-        """Boolean mask, ``start <= t < stop``."""
+        """Boolean mask, ``start <= t < stop``.
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Of the shape of ``t``.
+        """
         t = np.asarray(t, dtype=float)
         mask = np.ones(t.shape, dtype=bool)
         if self.start is not None:
@@ -209,7 +235,18 @@ class Wind:
 
     # -- evaluation ------------------------------------------------------------------------
     def scalar(self, t: np.ndarray | float) -> np.ndarray:
-        """The undistributed force ``f(t)`` [N] (weight 1), zero outside the window."""
+        """The undistributed force ``f(t)`` [N] (weight 1), zero outside the window.
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            [N], of the shape of ``t``.
+        """
         t = np.asarray(t, dtype=float)
         total = np.zeros(t.shape)
         for k, h in enumerate(self.harmonics, start=1):
@@ -217,7 +254,20 @@ class Wind:
         return np.where(self.active(t), self.amplitude * total, 0.0)
 
     def force(self, t: np.ndarray | float, n_levels: int) -> np.ndarray:
-        """Force on each loaded level [N], shape ``(n_levels, len(t))``."""
+        """Force on each loaded level [N], shape ``(n_levels, len(t))``.
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Times [s].
+        n_levels : int
+            How many levels the wind loads (at least 1).
+
+        Returns
+        -------
+        numpy.ndarray (n_levels, len(t))
+            [N].
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float)).ravel()
         return np.outer(self.level_weights(n_levels), self.scalar(t))
 
@@ -225,6 +275,18 @@ class Wind:
         """The same force as a CasADi column ``(n_levels, 1)`` of a scalar time ``t``.
 
         ``t`` may be ``casadi.SX``, ``casadi.MX`` or a number (then a ``DM`` is returned).
+
+        Parameters
+        ----------
+        t : casadi.SX, casadi.MX or float
+            The time [s].
+        n_levels : int
+            How many levels the wind loads (at least 1).
+
+        Returns
+        -------
+        casadi.SX, casadi.MX or casadi.DM
+            The force on each level [N], a column ``(n_levels, 1)``.
         """
         total = 0
         for k, h in enumerate(self.harmonics, start=1):
@@ -249,6 +311,22 @@ class Wind:
         per second), ``harmonics`` (list, default ``[3, 7, 5, 4]``), ``profile``
         (``"uniform"`` default, ``"linear"`` or a list of weights), ``start``, ``stop``
         (times), ``levels`` (kept for the caller).
+
+        Parameters
+        ----------
+        table : dict
+            The ``[[excitation]]`` table, as read from TOML.
+        units : UnitSystem
+            The model's units (bare numbers).
+        file : str or Path, optional
+            The study file (named in errors).
+        key : str, optional
+            The table's key (``excitation[1]``).
+
+        Returns
+        -------
+        Wind
+            SI (force in N, frequency in rad/s, times in s).
 
         Raises
         ------
