@@ -80,7 +80,13 @@ class CExport:
     include_dirs: list[Path] = field(default_factory=list)
 
     def sources(self) -> list[Path]:
-        """Every C file to compile."""
+        """Every C file to compile.
+
+        Returns
+        -------
+        list of Path
+            ``NAME.c`` and the extra sources.
+        """
         return [self.c_path, *self.extra_sources]
 
     def as_json(self) -> dict:
@@ -97,7 +103,18 @@ def c_identifier(name: str) -> str:
     then starts with a digit (or is empty) gets ``c_`` before it (``NN-model`` →
     ``NN_model``, ``LQ+-1`` → ``LQ_1``, ``1st`` → ``c_1st``) — a name CasADi's code
     generator takes (a letter first, no ``__``) for ``NAME_law``.  Two names with one
-    prefix are refused where both could be exported (:func:`check_identifiers`)."""
+    prefix are refused where both could be exported (:func:`check_identifiers`).
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    str
+        The C prefix.
+    """
     out = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
     return f"c_{out}".rstrip("_") if not out or out[0].isdigit() else out
 
@@ -105,6 +122,15 @@ def c_identifier(name: str) -> str:
 def check_identifiers(names, what: str = "controller", key: str | None = None) -> None:
     """Refuse names that share a C prefix (:func:`c_identifier`, also compared without
     regard to case: ``LQ.c`` and ``lq.c`` are one file where case is not significant).
+
+    Parameters
+    ----------
+    names : iterable of str
+        The names.
+    what : str
+        What they name (in the message: ``"controller"``).
+    key : str, optional
+        The key named in the message.
 
     Raises
     ------
@@ -124,12 +150,36 @@ def check_identifiers(names, what: str = "controller", key: str | None = None) -
 
 def c_comment(text: str) -> str:
     """``text`` (a model's free-text name) as it may stand inside a C ``/* */`` comment:
-    ``repr`` (no newline, no control character) with every ``*/`` broken up."""
+    ``repr`` (no newline, no control character) with every ``*/`` broken up.
+
+    Parameters
+    ----------
+    text : str
+        Any text.
+
+    Returns
+    -------
+    str
+    """
     return repr(str(text)).replace("*/", "* /").replace("/*", "/ *")
 
 
 def c_string(text: str) -> str:
-    """``text`` as a C string literal (quotes, backslashes and non-ASCII escaped)."""
+    """``text`` as a C string literal (quotes, backslashes and non-ASCII escaped).
+
+    Non-ASCII characters are written as octal escapes of their UTF-8 bytes, and ``?`` too
+    (no trigraphs).
+
+    Parameters
+    ----------
+    text : str
+        Any text.
+
+    Returns
+    -------
+    str
+        The literal, with its double quotes.
+    """
     out = []
     for ch in str(text):
         if ch in '"\\':
@@ -142,12 +192,33 @@ def c_string(text: str) -> str:
 
 
 def header_guard(name: str) -> str:
-    """The include guard of ``NAME.h`` (keeps the prefix's case)."""
+    """The include guard of ``NAME.h`` (keeps the prefix's case).
+
+    Parameters
+    ----------
+    name : str
+        The C prefix.
+
+    Returns
+    -------
+    str
+        ``REATOOL_NAME_H``.
+    """
     return f"REATOOL_{name}_H"
 
 
 def c_literal(v: float) -> str:
-    """A double as a C literal that reads back exactly (``repr``; inf/nan as macros)."""
+    """A double as a C literal that reads back exactly (``repr``; inf/nan as macros).
+
+    Parameters
+    ----------
+    v : float
+
+    Returns
+    -------
+    str
+        ``repr(v)``, ``NAN``, ``INFINITY`` or ``(-INFINITY)``.
+    """
     v = float(v)
     if np.isnan(v):
         return "NAN"
@@ -166,6 +237,19 @@ def default_options(controller) -> RunOptions:
 def law_functions(controller, plant, options: RunOptions | None = None, *, p=None,
                   nonlinear: bool = True) -> tuple[ca.Function, bool, ca.Function | None]:
     """The sample law on the measured states with the run's limits, as CasADi Functions.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    plant : Plant
+        The plant it was designed for.
+    options : RunOptions, optional
+        The run's options (limits, sample time; default :func:`default_options`).
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    nonlinear : bool
+        Use the nonlinear plant model for the closed loop's limits.
 
     Returns
     -------
@@ -236,7 +320,30 @@ def _index_macros(prefix: str, names) -> list[str]:
 
 def header_lines(name: str, controller, plant, sizes: dict, uses_d: bool,
                  sample_time: float, note: str = "") -> list[str]:
-    """The common part of ``NAME.h``: sizes, index macros and name arrays."""
+    """The common part of ``NAME.h``: sizes, index macros and name arrays.
+
+    Parameters
+    ----------
+    name : str
+        The C prefix.
+    controller : Controller
+        The exported controller.
+    plant : Plant
+        Its plant (state, disturbance and input names).
+    sizes : dict
+        ``{"NX", "ND", "NZ", "NU"}``.
+    uses_d : bool
+        Whether the law reads the measured disturbance.
+    sample_time : float
+        The law's sample time [s].
+    note : str
+        A further comment line.
+
+    Returns
+    -------
+    list of str
+        The header's lines, up to the function declarations.
+    """
     guard = header_guard(name)
     xs, ds, us = plant.measured_state_names, plant.disturbance_names, plant.input_names
     lines = [f"/* {name}.h: controller {c_comment(controller.name)} ({controller.kind}) of "
@@ -391,6 +498,13 @@ def write_c(plant, controller, out_dir: str | Path, *, options: RunOptions | Non
 def check_not_other(h_path: Path, controller_name: str) -> None:
     """Refuse to overwrite ``NAME.h`` (and ``NAME.c``) written for another controller
     whose name gives the same prefix (``LQ-1`` after ``LQ_1``).
+
+    Parameters
+    ----------
+    h_path : Path
+        The header about to be written.
+    controller_name : str
+        The controller being exported.
 
     Raises
     ------

@@ -44,7 +44,25 @@ def _need(module: str, what: str):
 
 def history_dataset(results: Sequence, plant):
     """The runs as an :class:`xarray.Dataset` with the variable ``history``
-    (``controller × time × signal``) and the coordinates of :meth:`Result.to_xarray`."""
+    (``controller × time × signal``) and the coordinates of :meth:`Result.to_xarray`.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        The runs (one per controller), of one plant and step.
+    plant : Plant
+        Their plant (signal units, the model's name).
+
+    Returns
+    -------
+    xarray.Dataset
+        With the attributes ``title``, ``units``, ``dt`` and ``conventions``.
+
+    Raises
+    ------
+    InputError
+        xarray is not installed.
+    """
     xr = _need("xarray", "a labelled time history")
     arrays = [r.to_xarray(plant) for r in results]
     da = xr.concat(arrays, dim="controller", coords="minimal", compat="override")
@@ -58,7 +76,27 @@ def history_dataset(results: Sequence, plant):
 
 
 def write_netcdf(results: Sequence, plant, path: str | Path) -> Path:
-    """Write runs as one NetCDF file (engine h5netcdf); see :func:`history_dataset`."""
+    """Write runs as one NetCDF file (engine h5netcdf); see :func:`history_dataset`.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        The runs (one per controller), of one plant and step.
+    plant : Plant
+        Their plant (signal units, the model's name).
+    path : str or Path
+        The file (its directory must exist).
+
+    Returns
+    -------
+    Path
+        The file written (whole or not at all).
+
+    Raises
+    ------
+    InputError
+        xarray or h5netcdf is not installed, or the directory does not exist.
+    """
     _need("h5netcdf", "NetCDF output")
     path = Path(path)
     _check_parent(path)
@@ -83,8 +121,22 @@ def write_history(path: str | Path, result, plant, fmt: str | None = None) -> Pa
     ----------
     path : str or Path
         The file, exactly (its directory must exist).
+    result : Result
+        The run.
+    plant : Plant
+        Its plant (the signals' units).
     fmt : {"npz", "csv"}, optional
         Default from the suffix.
+
+    Returns
+    -------
+    Path
+        The file written (whole or not at all).
+
+    Raises
+    ------
+    InputError
+        An unknown format, or the directory does not exist.
     """
     path = Path(path)
     _check_parent(path)
@@ -154,7 +206,20 @@ def write_table(df, path: str | Path, units: Mapping[str, str], *,
 
 
 def metric_units(metrics: Sequence[str], plant) -> dict[str, str]:
-    """The SI unit of every metric name (``floor1.drift.peak`` → ``m``)."""
+    """The SI unit of every metric name (``floor1.drift.peak`` → ``m``).
+
+    Parameters
+    ----------
+    metrics : sequence of str
+        Metric names.
+    plant : Plant or None
+        The plant the metrics are of (None: every unit empty).
+
+    Returns
+    -------
+    dict of str to str
+        ``{metric: unit}``; ``""`` for a metric whose kind is not known.
+    """
     si = UnitSystem()
     out = {}
     for name in metrics:
@@ -176,7 +241,27 @@ def write_sweep_table(store, plant, path: str | Path) -> tuple[Path, Path]:
     """Write a sweep's tidy table (:meth:`SweepStore.dataframe`) as Parquet with a units
     sidecar: ``value`` is SI with its unit per metric in the sidecar's ``metrics``
     (also a ``unit`` column of the table); swept values are as written in the study
-    (the model file's units)."""
+    (the model file's units).
+
+    Parameters
+    ----------
+    store : SweepStore
+        The sweep's results.
+    plant : Plant or None
+        The study's plant (the metrics' units; None: none known).
+    path : str or Path
+        The ``.parquet`` file.
+
+    Returns
+    -------
+    (Path, Path)
+        The Parquet file and the sidecar.
+
+    Raises
+    ------
+    InputError
+        pyarrow is not installed, or the directory does not exist.
+    """
     df = store.dataframe()
     mu = metric_units(sorted(set(df["metric"])), plant)
     df["unit"] = [mu.get(m, "") for m in df["metric"]]

@@ -73,11 +73,24 @@ class LinearModel:
     controller: dict | None = field(default=None)
 
     def matrices(self) -> dict[str, np.ndarray]:
-        """``{"A": A, …, "F": F}``."""
+        """``{"A": A, …, "F": F}``.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The six matrices (SI), by name.
+        """
         return {k: getattr(self, k) for k in MATRIX_NAMES}
 
     def as_dict(self) -> dict:
-        """Everything as JSON-able lists (the ``json`` format)."""
+        """Everything as JSON-able lists (the ``json`` format).
+
+        Returns
+        -------
+        dict
+            The name, the equations, the name and unit lists, the matrices as nested lists and,
+            with a controller, its design.
+        """
         out: dict = {"name": self.name,
                      "equations": "x' = A x + B u + E w, y = C x + D u + F w (SI)",
                      "states": self.states, "inputs": self.inputs,
@@ -97,6 +110,18 @@ class LinearModel:
         or a ``controller`` struct (``mat``).
 
         The file is written whole or not at all (:func:`reatool.files.atomic_write`).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file.
+        fmt : {"npz", "mat", "json"}, optional
+            Default from the suffix.
+
+        Returns
+        -------
+        Path
+            The file written.
 
         Raises
         ------
@@ -135,6 +160,18 @@ class LinearModel:
 def controller_design(controller) -> dict:
     """A designed controller's gain or surface in SI (its design summary's ``si`` entry)
     with ``name``, ``kind`` and ``sample_time``.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+
+    Returns
+    -------
+    dict
+        ``name``, ``kind``, ``states``, the summary's SI entries (gain, surface, …),
+        ``sample_time`` [s] (None for a continuous law) and, for MPC, ``horizon``
+        (JSON-safe).
 
     Raises
     ------

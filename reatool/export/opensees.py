@@ -84,7 +84,23 @@ def opensees_model(model) -> dict:
     A plan model (``"plan": True``): each level also has ``rotational_inertia`` (about its
     centre of mass), ``center_of_mass`` and ``elements`` (``name``, ``direction``,
     ``position``, ``stiffness``, ``damping``, ``hysteresis``), each damper its
-    ``position`` and ``dof`` (1 along x, 2 along y)."""
+    ``position`` and ``dof`` (1 along x, 2 along y).
+
+    Parameters
+    ----------
+    model : Model
+        The structure model (:func:`reatool.model.load_model`).
+
+    Returns
+    -------
+    dict
+        The ``MODEL`` table (plain lists and numbers).
+
+    Raises
+    ------
+    InputError
+        A model-level Rayleigh or damping table, a plan damper not along x or y.
+    """
     if model.rayleigh is not None:
         raise InputError("the OpenSees export takes the stories' (elements') own dashpots; "
                          "a model-level rayleigh or damping table is not exported",

@@ -16,7 +16,13 @@ UNITS: dict = {}
 
 def import_opensees():
     """openseespy.opensees; if the Linux wheel cannot find its bundled BLAS/LAPACK
-    (libblas.so.3 not found), load them from the wheel's own lib/ folder and retry."""
+    (libblas.so.3 not found), load them from the wheel's own lib/ folder and retry.
+
+    Returns
+    -------
+    module
+        ``openseespy.opensees`` (the script exits with a message where it is missing).
+    """
     try:
         import openseespy.opensees as ops
         return ops
@@ -43,7 +49,22 @@ def import_opensees():
 
 def read_record(path, record_dt=None):
     """(dt, values) of a PEER AT2 file (NPTS/DT on header line 4, values in g) or a text
-    file: one column (give --record-dt) or two columns t, a (constant step)."""
+    file: one column (give --record-dt) or two columns t, a (constant step).
+
+    Parameters
+    ----------
+    path : str
+        The record file.
+    record_dt : float, optional
+        The step of a one-column text file [s].
+
+    Returns
+    -------
+    dt : float
+        The record's step [s].
+    values : list of float
+        The values, in the file's unit.
+    """
     try:
         with open(path, encoding="utf-8", errors="replace") as fh:
             lines = fh.read().splitlines()
@@ -82,7 +103,17 @@ def read_record(path, record_dt=None):
 
 
 def story_material(ops, mat, item):
-    """The uniaxial material of a story or plan element: Elastic, or BoucWen."""
+    """The uniaxial material of a story or plan element: Elastic, or BoucWen.
+
+    Parameters
+    ----------
+    ops : module
+        ``openseespy.opensees``.
+    mat : int
+        The material's tag.
+    item : dict
+        A level or element of ``MODEL`` (``stiffness``, ``hysteresis``).
+    """
     hy = item["hysteresis"]
     if hy is None:
         ops.uniaxialMaterial("Elastic", mat, item["stiffness"])
@@ -93,7 +124,18 @@ def story_material(ops, mat, item):
 
 
 def build(ops):
-    """The building: nodes (1 the ground), masses, shear springs and dashpots, dampers."""
+    """The building: nodes (1 the ground), masses, shear springs and dashpots, dampers.
+
+    Parameters
+    ----------
+    ops : module
+        ``openseespy.opensees``.
+
+    Returns
+    -------
+    dict of str to int
+        Node tags by level and damper name (``"ground"``: 1).
+    """
     ops.wipe()
     ops.model("basic", "-ndm", 1, "-ndf", 1)
     ops.node(1, 0.0)
@@ -141,7 +183,18 @@ def build_plan(ops):
     position, the upper one rigidly linked to the level's node, the lower one to the
     level below's (fixed on the ground), joined by zeroLength springs and dashpots along
     the element's direction; per damper a node on its host point (rigidly linked) and
-    the damper's node, free along its axis only, joined as in the planar building."""
+    the damper's node, free along its axis only, joined as in the planar building.
+
+    Parameters
+    ----------
+    ops : module
+        ``openseespy.opensees``.
+
+    Returns
+    -------
+    dict of str to int
+        Node tags by level (its centre-of-mass node) and damper name.
+    """
     ops.wipe()
     ops.model("basic", "-ndm", 2, "-ndf", 3)
     nodes = [0]
@@ -211,7 +264,20 @@ def columns():
 
 def response(ops, tag):
     """The row of :func:`columns` at the current step (plan: the centre-of-mass node's
-    motion carried to the origin, u_o = u + th e_y, v_o = v - th e_x)."""
+    motion carried to the origin, u_o = u + th e_y, v_o = v - th e_x).
+
+    Parameters
+    ----------
+    ops : module
+        ``openseespy.opensees``.
+    tag : dict of str to int
+        Node tags by level or damper name (:func:`build`, :func:`build_plan`).
+
+    Returns
+    -------
+    list of float
+        Displacements [m] (and rotations [rad]).
+    """
     if not MODEL["plan"]:
         return [ops.nodeDisp(tag[lv["name"]], 1) for lv in MODEL["levels"]]
     row = []
@@ -224,7 +290,27 @@ def response(ops, tag):
 
 def analyse(ops, tag, records, dt, duration):
     """Uniform-excitation transient analysis, one pattern per record ``(direction,
-    dt_rec, acc)``; rows [t, :func:`columns`...]."""
+    dt_rec, acc)``; rows [t, :func:`columns`...].
+
+    Parameters
+    ----------
+    ops : module
+        ``openseespy.opensees``.
+    tag : dict of str to int
+        Node tags by level or damper name (:func:`build`, :func:`build_plan`).
+    records : list of tuple
+        ``(direction, dt_rec, acc)``: the DOF (1 x, 2 y), the record's step [s] and its
+        accelerations [m/s^2].
+    dt : float
+        The analysis step [s].
+    duration : float
+        The analysed time [s].
+
+    Returns
+    -------
+    list of list of float
+        One row per step from t = 0: the time [s] and :func:`columns`.
+    """
     for i, (direction, dt_rec, acc) in enumerate(records, start=1):
         ops.timeSeries("Path", i, "-dt", dt_rec, "-values", *acc)
         ops.pattern("UniformExcitation", i, direction, "-accel", i)
@@ -249,7 +335,26 @@ def analyse(ops, tag, records, dt, duration):
 
 
 def scaled_record(path, unit, peak, record_dt):
-    """(dt, accelerations [m/s^2]) of a record file in ``unit``, scaled to ``peak``."""
+    """(dt, accelerations [m/s^2]) of a record file in ``unit``, scaled to ``peak``.
+
+    Parameters
+    ----------
+    path : str
+        The record file.
+    unit : str or None
+        The unit of its values (a key of ``UNITS``; default g for AT2 files).
+    peak : float or None
+        Scale the record to this peak (in ``unit``).
+    record_dt : float or None
+        The step of a one-column text file [s].
+
+    Returns
+    -------
+    dt : float
+        The record's step [s].
+    acc : list of float
+        The accelerations [m/s^2].
+    """
     unit = unit or ("g" if path.lower().endswith(".at2") else None)
     if unit not in UNITS:
         sys.exit(f"model.py: --unit must be one of {', '.join(UNITS)} (got {unit!r})")
@@ -264,6 +369,18 @@ def scaled_record(path, unit, peak, record_dt):
 
 
 def main(argv=None):
+    """Run the script: parse the command line, analyse, write the CSV.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 (errors exit with a message).
+    """
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--record", required=True,
                    help="ground-acceleration record (AT2 or text); along x in a plan model")

@@ -120,6 +120,22 @@ def controller_gains(controller, *, ignore_limits: bool = False
     """``(Kx, Kw, dt)`` of a linear law ``u = Kx x + Kw w`` (SI; x the measured states,
     w the disturbances) and its sample time (None: continuous).
 
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    ignore_limits : bool
+        Accept a law with limits: the law while no limit is active.
+
+    Returns
+    -------
+    Kx : numpy.ndarray (n_u, n_measured)
+        The gain on the measured states.
+    Kw : numpy.ndarray (n_u, n_w)
+        The gain on the disturbances (zero but for a feedforward).
+    dt : float or None
+        The sample time [s] (None: continuous).
+
     Raises
     ------
     InputError
@@ -167,6 +183,23 @@ def controller_system(controller, *, ignore_limits: bool = False):
     feedforward), named as in :func:`to_control`; outputs: the actuator commands
     (``tmd__force``).  A sampled design (discrete LQR, MPC) gets its sample time as
     ``dt``.  See :func:`controller_gains` for what is linear.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    ignore_limits : bool
+        Accept a law with limits: the law while no limit is active.
+
+    Returns
+    -------
+    control.StateSpace
+        With no states: ``u = D [x; w]`` (``dt`` 0 for a continuous law).
+
+    Raises
+    ------
+    InputError
+        As :func:`controller_gains`; python-control is not installed.
 
     Examples
     --------
