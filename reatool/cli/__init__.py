@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 
@@ -66,6 +67,13 @@ class ArgumentParser(argparse.ArgumentParser):
     """``argparse.ArgumentParser`` whose usage errors are bad input: one line, exit 2."""
 
     def error(self, message: str):
+        """Print the usage error as one line and exit with status 2.
+
+        Parameters
+        ----------
+        message : str
+            What is wrong with the command line.
+        """
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
@@ -74,6 +82,15 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
 
     Every command is listed with its help line; only the command named first in ``argv``
     (if any) is imported and given its options, so that the parser is cheap to build.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line without the program name (only its first item is looked at).
+
+    Returns
+    -------
+    ArgumentParser
     """
     chosen = argv[0] if argv else None
     parser = ArgumentParser(prog="reatool", description=__doc__.splitlines()[0])
@@ -84,10 +101,18 @@ def build_parser(argv: Sequence[str] = ()) -> ArgumentParser:
             sub.add_parser(name, help=help_)
             continue
         module = importlib.import_module(module_name)
-        p = sub.add_parser(name, help=help_, description=(module.run.__doc__ or help_).strip())
+        p = sub.add_parser(name, help=help_, description=_description(module.run.__doc__, help_))
         module.configure(p)
         p.set_defaults(command_run=module.run)
     return parser
+
+
+def _description(doc: str | None, default: str) -> str:
+    """A command's ``--help`` description: its ``run`` docstring up to the numpydoc
+    sections (``Parameters``, ``Returns``), which describe the Python function."""
+    text = doc or default
+    section = re.search(r"\n[ \t]*(Parameters|Returns)[ \t]*\n[ \t]*-+[ \t]*\n", text)
+    return (text if section is None else text[:section.start()]).strip()
 
 
 def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
@@ -99,6 +124,18 @@ def run_guarded(prog: str, fn: Callable[[], int | None]) -> int:
     one line and 1; otherwise the status ``fn`` returns (``None`` is 0).
     Floating-point warnings are silenced (a computation that goes wrong says so with a
     ``ComputationError``).
+
+    Parameters
+    ----------
+    prog : str
+        The program's name for messages (``"reatool run"``).
+    fn : callable
+        The command, without arguments; returns an exit status or None.
+
+    Returns
+    -------
+    int
+        The exit status.
     """
     import numpy as np  # here, not above: `reatool --help` starts without numpy
 
@@ -137,7 +174,19 @@ def _quiet_stdout() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script ``reatool`` (and of ``python -m reatool``)."""
+    """Entry point of the console script ``reatool`` (and of ``python -m reatool``).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command line without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 1 (a computation or a run failed), 2 (bad input) or 130
+        (interrupted).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(argv).parse_args(argv)
     return run_guarded(f"reatool {args.command}", lambda: args.command_run(args))

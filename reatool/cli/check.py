@@ -45,14 +45,31 @@ MODES_SHOWN = 20
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool check``."""
+    """The options of ``reatool check``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("model", metavar="FILE", help="model or study file (TOML)")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI)")
 
 
 def undamped_frequencies_hz(plant) -> np.ndarray:
     """Natural frequencies [Hz] of the plant linearised at rest with every dashpot (story,
-    base, damper, rotor and Rayleigh damping) removed, ascending."""
+    base, damper, rotor and Rayleigh damping) removed, ascending.
+
+    Parameters
+    ----------
+    plant : Plant
+        The symbolic plant.
+
+    Returns
+    -------
+    numpy.ndarray
+        [Hz], one per oscillating mode.
+    """
     return modal_analysis(linearize(plant, p=_undamped_p(plant))).frequencies_hz
 
 
@@ -264,6 +281,17 @@ def run(args: argparse.Namespace) -> int:
     moves its frequency more than 5 % from its passive tuning is warned about (stderr,
     and ``warnings`` in the JSON).  A model of more than :data:`DENSE_LIMIT` degrees of
     freedom reports its :data:`MODES_SHOWN` lowest modes (``modes_note`` in the JSON).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     if _is_study(args.model):
         rep = check_study(args.model)

@@ -30,7 +30,13 @@ FILE_UNIT_KEYS = ("gain", "surface", "SA", "SB", "feedforward_gain")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool design``."""
+    """The options of ``reatool design``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--controller", choices=DESIGN_KINDS,
                    help="controller family (or --tmd to tune a damper)")
@@ -229,7 +235,20 @@ def si_report(summary: dict, plant) -> dict:
     """A design summary with its gain, surface and feedforward gain in SI at the top level
     (as every ``--json``) and the file-unit values beside them under ``file_units``
     (``{"units": {state, input, gain labels}, "gain" | "surface", "SA", "SB",
-    "feedforward_gain"}``); the summary's ``si`` entry is folded into the top level."""
+    "feedforward_gain"}``); the summary's ``si`` entry is folded into the top level.
+
+    Parameters
+    ----------
+    summary : dict
+        A designed controller's ``design_summary()``.
+    plant : Plant
+        Its plant (the input kinds, for the unit labels).
+
+    Returns
+    -------
+    dict
+        The ``reatool design --json`` object.
+    """
     out = dict(summary)
     si = out.pop("si", {})
     file_units = {"units": out.pop("units")}
@@ -265,7 +284,27 @@ def tmd_report(model_path: str, damper: str, rule: str = "den-hartog",
                mass_ratio: float | None = None, mode: int = 1) -> dict:
     """The ``reatool design --tmd --json`` object: the tuning (SI, see
     :class:`reatool.control.tmd.TMDTuning`) and under ``"file_units"`` the mass,
-    stiffness and damping in the model file's units."""
+    stiffness and damping in the model file's units.
+
+    Parameters
+    ----------
+    model_path : str
+        The model file.
+    damper : str
+        The damper to tune.
+    rule : str
+        The tuning rule (``"den-hartog"`` by default; :func:`reatool.control.tmd.tune_tmd`).
+    mass_ratio : float, optional
+        ``μ``: the damper's effective mass ``m_d + J n²`` over the mode's modal mass
+        (default: the model's damper mass).
+    mode : int
+        The host structure's mode to tune to (1: the first).
+
+    Returns
+    -------
+    dict
+        The tuning (SI) with ``host_frequency_hz``, ``frequency_hz`` and ``file_units``.
+    """
     model = load_model(model_path)
     t = tune_tmd(model, damper, rule, mass_ratio=mass_ratio, mode=mode)
     U = model.units
@@ -306,6 +345,18 @@ def stability(summary: dict, sample_time: float | None) -> dict:
     A sampled loop is unstable when its spectral radius, the largest ``|z|`` of its
     discrete poles, exceeds one; a continuous one when a closed-loop pole has a positive
     real part.  Sliding surfaces (no gain) are not judged here.
+
+    Parameters
+    ----------
+    summary : dict
+        A gain design's ``design_summary()`` (its poles).
+    sample_time : float or None
+        The design's sample time [s] (named in the warning of a sampled loop).
+
+    Returns
+    -------
+    dict
+        ``warnings`` (list of str) and, for a sampled design, ``spectral_radius``.
     """
     if "gain" not in summary or "surface" in summary:
         return {"warnings": []}
@@ -334,6 +385,17 @@ def run(args: argparse.Namespace) -> int:
     the model file's units under "file_units". A sampled design (--sample-time) also gives
     its discrete poles, mapped to continuous ones by log(z)/T.  --Q and --R also take
     weights by name: --Q floor1.z=2000,default=1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     if args.tmd is not None:
         if args.controller is not None:

@@ -118,6 +118,11 @@ def _commands(table: dict) -> tuple[str, ...]:
 def list_examples() -> list[Example]:
     """Every shipped study (``studies/*.toml``), sorted by name.
 
+    Returns
+    -------
+    list of Example
+        Name, title, path and the commands that run it.
+
     Examples
     --------
     >>> from reatool.cli.examples import list_examples
@@ -134,6 +139,15 @@ def list_examples() -> list[Example]:
 
 def find_example(name: str) -> Example:
     """The shipped study called ``name`` (a stem, or a stem with ``.toml``).
+
+    Parameters
+    ----------
+    name : str
+        The example's name (``"quickstart"`` or ``"quickstart.toml"``).
+
+    Returns
+    -------
+    Example
 
     Raises
     ------
@@ -163,7 +177,18 @@ def _strings(value) -> list[str]:
 
 def referenced_files(study: Path) -> list[str]:
     """The string values of a study that name an existing file relative to it (the
-    model, record files), in order of appearance, each once."""
+    model, record files), in order of appearance, each once.
+
+    Parameters
+    ----------
+    study : Path
+        The study file.
+
+    Returns
+    -------
+    list of str
+        The strings as written in the study (relative paths).
+    """
     table = tomllib.loads(study.read_text(encoding="utf-8"))
     out: list[str] = []
     for s in _strings(table):
@@ -244,7 +269,13 @@ def copy_example(name: str, directory: str | Path = ".", *, force: bool = False
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool examples``."""
+    """The options of ``reatool examples``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     sub = p.add_subparsers(dest="action", required=True, parser_class=type(p))
     ls = sub.add_parser("list", help="the shipped example studies and the commands that "
                         "run them")
@@ -260,7 +291,19 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """List the shipped example studies, or copy one (with the model files it needs)
-    into a directory where ``reatool run`` runs it."""
+    into a directory where ``reatool run`` runs it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
+    """
     if args.action == "list":
         examples = list_examples()
         if args.json:

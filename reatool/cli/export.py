@@ -32,7 +32,13 @@ FORMATS = ("npz", "mat", "json", "python-control", "scipy", "c", "opensees", "ne
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool export``."""
+    """The options of ``reatool export``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("input", metavar="MODEL|STUDY|SWEEP_DIR",
                    help="model file, study file (TOML) or sweep output directory")
     p.add_argument("--format", required=True, choices=FORMATS, help="what to write")
@@ -231,6 +237,17 @@ def run(args: argparse.Namespace) -> int:
     through OSQP's code generation).  opensees: an OpenSeesPy script of the building
     (run it with --record FILE --out OUT.csv).  netcdf | csv: time histories of the
     study's runs.  parquet: a sweep output directory's table with a units sidecar.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     summary = export(args)
     if args.json:

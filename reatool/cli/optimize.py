@@ -21,7 +21,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool optimize``."""
+    """The options of ``reatool optimize``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML) with an [optimize] table")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write optimize.json, history.csv and convergence.png into DIR")
@@ -43,6 +49,17 @@ def run(args: argparse.Namespace) -> int:
     (dJ*/dlimit), the iteration count and a local check; exit 1 (one line) when the
     constraints cannot be met, or when the optimum's exact values do not meet them (after
     the outputs: the violation named).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 1 when the optimum does not meet the limits (bad input
+        raises InputError, which the command line reports with status 2).
     """
     if args.max_iterations is not None and args.max_iterations < 1:
         raise InputError(f"expected a positive whole number, got {args.max_iterations}",

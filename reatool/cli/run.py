@@ -30,7 +30,13 @@ MANIFEST = "reatool-run.json"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool run``."""
+    """The options of ``reatool run``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output directory (default out/<study stem>)")
@@ -141,6 +147,17 @@ def run(args: argparse.Namespace) -> int:
     was).  DIR/reatool-run.json lists them; the files an earlier run listed there and
     this one does not write again (another study's controllers, figures not drawn now)
     are removed, so that DIR holds this run's results only (other files are left alone).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 1 when a run failed (bad input raises InputError, which
+        the command line reports with status 2).
     """
     study = load_study(args.study)
     out = check_output_dir(Path(args.out) if args.out else Path("out") / study.stem)

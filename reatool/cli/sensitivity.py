@@ -27,7 +27,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool sensitivity``."""
+    """The options of ``reatool sensitivity``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--wrt", nargs="+", metavar="PARAM",
                    help="parameter paths: story.<i or name>.<key>, base.<key>, "
@@ -88,6 +94,17 @@ def run(args: argparse.Namespace) -> int:
     ranked by |elasticity| and bar plots sensitivity_<metric>.png in DIR; with --json
     {"runs": [{"controller", "metric", "value", "gradient": {P: dJ/dP},
     "elasticity": {P: (P/J)·dJ/dP}, "parameters": {P: value}, "mode"}]} in SI.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     study = load_study(args.study)
     jobs = _jobs(study, args)

@@ -15,7 +15,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool size-storage``."""
+    """The options of ``reatool size-storage``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML) with a [sizing] table")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output directory of sizing.json and sizing.md "
@@ -32,6 +38,17 @@ def run(args: argparse.Namespace) -> int:
     loop.  Writes DIR/sizing.json (SI) and DIR/sizing.md and prints the Markdown table,
     or with --json {"study", "damper", "window", "initial_soc", "templates", "results":
     [{"controller", "kind", "size", "unit", "initial_soc", "usable_energy", "cases"}]}.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     out = check_output_dir(Path(args.out) if args.out else Path("out") / Path(args.study).stem)
     res = run_sizing(args.study)

@@ -23,7 +23,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool spectrum``."""
+    """The options of ``reatool spectrum``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("source", metavar="RECORD|SUITE",
                    help="a record (elcentro, an AT2 file), a suite file, a directory of AT2 "
                    "files, fema-p695:far-field or fema-p695:near-field")
@@ -83,6 +89,17 @@ def run(args: argparse.Namespace) -> int:
     suite's median and 16/84 % spectra, and the ASCE 7 design spectrum from --sds, --sd1
     and --tl beside them. Writes DIR/spectrum.png; --json prints the spectra (SI:
     periods in s, PSA in m/s^2, PSV in m/s, Sd in m).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status (0; bad input raises InputError, which the command line reports
+        with status 2).
     """
     if not 0.0 <= args.damping < 1.0:
         raise InputError(f"must lie in [0, 1), got {args.damping}", key="--damping")

@@ -20,7 +20,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool sweep``."""
+    """The options of ``reatool sweep``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML) with [[sweep]] tables")
     p.add_argument("--workers", metavar="N", type=int, default=1,
                    help="processes for point-by-point runs, threads of a batched run "
@@ -90,6 +96,17 @@ def run(args: argparse.Namespace) -> int:
     every point failed, with a one-line summary — the records stay in DIR). One sweep
     writes into DIR at a time (DIR/.reatool.lock); DIR holding a different sweep is
     refused unless --overwrite.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options of :func:`configure`).
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 1 when every point failed (bad input raises InputError,
+        which the command line reports with status 2).
     """
     if args.workers < 1:
         raise InputError(f"must be a positive whole number, got {args.workers}",
