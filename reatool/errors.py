@@ -43,7 +43,20 @@ class InputError(ValueError):
         super().__init__(self.__str__())
 
     def located(self, file: str | Path | None = None, key: str | None = None) -> InputError:
-        """Return a copy with the file and/or key filled in where still missing."""
+        """Return a copy with the file and/or key filled in where still missing.
+
+        Parameters
+        ----------
+        file : str or Path, optional
+            The file, used where the error names none.
+        key : str, optional
+            The key, used where the error names none.
+
+        Returns
+        -------
+        InputError
+            The same reason; the error's own file and key where it had them.
+        """
         return InputError(self.reason, self.file or file, self.key or key)
 
     def __str__(self) -> str:

@@ -67,7 +67,22 @@ class _WriteFailed(ComputationError):
 
 
 def write_error(exc: OSError, path: str | Path, note: str = "") -> ComputationError:
-    """The one-line error of a failed write (a full disk, a vanished directory)."""
+    """The one-line error of a failed write (a full disk, a vanished directory).
+
+    Parameters
+    ----------
+    exc : OSError
+        The failure.
+    path : str or Path
+        The file or directory being written.
+    note : str
+        Added in parentheses (``"the file was left as it was"``).
+
+    Returns
+    -------
+    ComputationError
+        Not raised: the caller raises it.
+    """
     return _WriteFailed(f"cannot write {path}: {_reason(exc)}" + (f" ({note})" if note
                                                                    else ""), exc)
 
@@ -78,6 +93,18 @@ def check_output_dir(path: str | Path, *, key: str | None = "--out") -> Path:
     Nothing is created: an existing directory is probed by creating and removing a
     temporary file in it; a missing one by the same probe in its nearest existing
     ancestor.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output directory (``~`` expanded).
+    key : str or None
+        The option named in errors.
+
+    Returns
+    -------
+    Path
+        ``path``, expanded.
 
     Raises
     ------
@@ -114,6 +141,16 @@ def staged(out: str | Path) -> Iterator[Path]:
     file system).  On success every file written there (not subdirectories) replaces
     its namesake in ``out``; on any failure the staging directory is removed and ``out``
     keeps what it held (or, if it was created here, is removed again when empty).
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory (created if missing).
+
+    Yields
+    ------
+    Path
+        The staging directory.
 
     Raises
     ------
@@ -219,6 +256,18 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename: the
     file is either the old one or the new one, never a part (see :func:`atomic_write`).
 
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    text : str
+        Its new content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
     Raises
     ------
     ComputationError
@@ -283,6 +332,20 @@ def read_input_text(path: str | Path, file: str | Path | None = None,
                     key: str | None = None, what: str = "file") -> str:
     """The UTF-8 text of an input file, checked by :func:`regular_file` first; a
     byte-order mark at its start is dropped (editors on Windows write one).
+
+    Parameters
+    ----------
+    path : str or Path
+        The input file.
+    file, key : optional
+        Where the path was given (a study file and its key), for the messages.
+    what : str
+        What the file should be, for the messages (``"TOML file"``).
+
+    Returns
+    -------
+    str
+        The file's text, without a byte-order mark.
 
     Raises
     ------
