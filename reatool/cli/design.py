@@ -158,7 +158,33 @@ def design_report(model_path: str, kind: str, *, Q: str | None = None, R: str | 
     model and reports itself (:meth:`Controller.design_summary
     <reatool.control.base.Controller.design_summary>`).
 
-    Parameters are the command-line options as strings (comma-separated lists).
+    Parameters
+    ----------
+    model_path : str
+        The model file.
+    kind : str
+        The controller kind (``DESIGN_KINDS``: ``"lqr"``, ``"sliding"``, …).
+    Q : str, optional
+        ``--Q``: the state weight, comma-separated (``q``, a diagonal, a full matrix, or
+        by state name ``floor1.z=2000,default=1``), in the model file's units.
+    R : str, optional
+        ``--R``: the input weight, the same way.
+    output : str, optional
+        ``--output``: the fed-back output (proportional).
+    gain : str, optional
+        ``--gain``: the gain, one or one per input, in the file's units.
+    poles : str, optional
+        ``--poles``: the sliding-motion poles [1/s] (complex as ``-1+2j``).
+    method : str, optional
+        ``--method``: the sliding surface design (``"pole-placement"``,
+        ``"quadratic"``).
+    sample_time : str, optional
+        ``--sample-time``: design for the sampled plant (bare numbers in the model's
+        time unit).
+    horizon : int, optional
+        ``--horizon``: the MPC horizon [samples].
+    hold : str, optional
+        ``--hold``: the sample time a continuous design will run at (warnings only).
 
     Returns
     -------

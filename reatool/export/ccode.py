@@ -249,7 +249,8 @@ def law_functions(controller, plant, options: RunOptions | None = None, *, p=Non
     p : array-like, optional
         Parameter values (default ``plant.p0``).
     nonlinear : bool
-        Use the nonlinear plant model for the closed loop's limits.
+        False: the closed loop the law is taken from runs the linearisation at rest
+        instead of the plant.
 
     Returns
     -------
@@ -423,6 +424,9 @@ def write_c(plant, controller, out_dir: str | Path, *, options: RunOptions | Non
         The C prefix (default :func:`c_identifier` of the controller's name).
     p : array-like, optional
         Parameter values the power limit is evaluated at (default ``plant.p0``).
+    nonlinear : bool
+        False: the law's closed loop is built on the linearisation at rest instead of
+        the plant (as the design's run, :func:`law_functions`).
 
     Returns
     -------
