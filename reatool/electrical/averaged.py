@@ -1,41 +1,22 @@
 """Averaged model of the drive, machine and store (whole runs; CasADi expressions).
 
 Over times long against the switching period the drive is a torque source with the
-current loop's bandwidth ``ω_c``: ``dTe/dt = ω_c (Te_ref - Te)``, where ``Te_ref`` is the
-command after the drive's mode, limit and store protection (`TorqueDrive.reference`) and,
-optionally, the link-voltage limit (`TorqueDrive.voltage_limited`).  With two phases
-conducting ``I = Te/(P Kb)``:
-
-    copper     2 Rs I² (+ the ripple estimate `TorqueDrive.ripple_loss`)
-    converter  2 V_on |I|
-    magnetic   Ls I²  (stored; its rate 2 Ls I dI/dt is drawn from the link)
-    link       P_dc = Te ω_m + copper + converter + d(Ls I²)/dt
-    store      i_dc from P_dc = (V_oc - R i_dc) i_dc; dx/dt = store.derivative(x, i_dc)
+current loop's bandwidth: ``dTe/dt = ω_c (Te_ref - Te)``, ``Te_ref`` the command after
+the drive's mode, limit and store protection (`TorqueDrive.reference`) and, optionally,
+the link-voltage limit (`TorqueDrive.voltage_limited`); the link power covers the
+mechanical work, copper, converter and magnetic energy, and the store serves it.  Where a
+step would take the store past its limits the drive cuts its current over the step
+(`AveragedModel.cut_function`), so the unmet energy is round-off.  The equations, the
+cut and the energy account are in the documentation's theory chapter, "The electrical
+side", sections "Two models of one drive" and "The store at its limits"
+(``docs/theory/electrical.rst``).
 
 State ``x = [Te, store state, W_dc, W_store, W_copper, W_converter, W_mechanical,
 W_store_loss, W_unmet]`` (the last seven are energy accumulators [J]); inputs ``Te*``
-and ``ω_m``.
-
-Energy at the store's limits (the discrete step, `AveragedModel.step_function`): the
-step's constant link current takes exactly ``V_oc i dt − k (i dt)²/2`` out of the store's
-internal source (``k`` its :meth:`~reatool.electrical.storage.Store.voltage_per_charge`),
-of which ``R i² dt`` heats its resistance and the rest is served to the link; the store
-can serve link energies in ``[L, H]``, those of the currents that keep it within its
-range over the step (and below its maximum power transfer).  The drive curtails its
-torque ahead of the limits (`TorqueDrive.reference`); where a step would still overrun
-them it cuts its whole current over the step by ``σ ∈ [0, 1]`` (the magnetic energy of
-the start current above the cut goes back to the link, or freewheels into the windings
-where the store could not take it), ``σ`` the first where the step's link demand, a
-quadratic ``e(σ)``, leaves ``[L, H]`` (`AveragedModel.cut_function`; in the closed loop
-the plant steps with the cut torque).  So ``W_unmet`` (what the link
-needed beyond what the store served) is round-off, the store side closes in every step,
-``W_store = W_dc + W_store_loss``, and the link side
-``W_dc + W_unmet = W_mechanical + W_copper + W_converter + magnetic change``.
-The continuous `AveragedModel.ode` has no cut (its ``W_unmet`` rate is the demand beyond
-the store's maximum power).
-`AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a symbolic closed loop,
-`AveragedModel.step_function` the exact-lag discrete step for a held input, and
-`couple_to_mechanics` the form the mechanical plant needs (input: stroke velocity).
+and ``ω_m``.  `AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a
+symbolic closed loop, `AveragedModel.step_function` the exact-lag discrete step for a
+held input, and `couple_to_mechanics` the form the mechanical plant needs (input: stroke
+velocity).
 """
 
 from __future__ import annotations
@@ -274,7 +255,8 @@ class AveragedModel:
         """``f(x, Te*, ω_m, p) -> (dx/dt, y)`` (continuous time; stiff in ``Te``).
 
         The torque's time constant ``1/bandwidth`` (about 60 µs) is far below a structural
-        step: integrate it with an implicit or exact scheme, or use `step_function`.
+        step: integrate it with an implicit or exact scheme, or use `step_function`.  It
+        has no cut: its ``W_unmet`` rate is the demand beyond the store's maximum power.
 
         Returns
         -------
@@ -313,8 +295,9 @@ class AveragedModel:
         loss (integrals of ``Te`` and ``Te²``); where the store cannot serve the step's
         link demand (empty, full, at its maximum power) the drive cuts its current within
         the step to what it can (`cut_function`), so that ``W_unmet`` stays at round-off
-        (see the module notes).  With an infinite bandwidth the torque jumps to the
-        reference at the step's start (the jump's magnetic energy is drawn in that step).
+        (the theory chapter's "The store at its limits").  With an infinite bandwidth the
+        torque jumps to the reference at the step's start (the jump's magnetic energy is
+        drawn in that step).
 
         Parameters
         ----------
