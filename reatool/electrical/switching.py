@@ -198,8 +198,8 @@ class SwitchingModel:
         Returns
         -------
         numpy.ndarray
-            The state vector (PWM legs start at half duty; the link voltage at the store's
-            open-circuit voltage).
+            The state vector (PWM: the held leg duties at one half; the measured link
+            voltage at the store's open-circuit voltage).
         """
         x0 = np.zeros(_NX)
         xs = self.store.initial_state()

@@ -232,7 +232,7 @@ _MACHINE = {
     "Rs": "Phase winding resistance; bare numbers in ohm.",
     "Ls": "Phase winding inductance; bare numbers in H.",
     "Kb": "Back-emf (and torque) constant; bare numbers in V·s/rad.",
-    "poles": "Number of pole pairs P (electrical angle P θ).",
+    "poles": "Number of poles P, even (electrical angle (P/2) θ).",
 }
 _DRIVE = {
     "control": "Current control of the inverter: carrier PWM with PI, or hysteresis "
