@@ -64,6 +64,7 @@ def undamped_frequencies_hz(plant) -> np.ndarray:
     ----------
     plant : Plant
         The symbolic plant.
+        The symbolic plant.
 
     Returns
     -------
@@ -92,6 +93,7 @@ def sparse_modes(plant, p=None, count: int = MODES_SHOWN) -> tuple[np.ndarray, n
     Parameters
     ----------
     plant : Plant
+        The symbolic plant.
     p : array-like, optional
         Parameter values (default ``plant.p0``).
     count : int

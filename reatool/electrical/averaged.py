@@ -94,6 +94,7 @@ class AveragedModel:
     Parameters
     ----------
     drive : TorqueDrive
+        The machine with its inverter and current controller.
     store : Store, optional
         Default: a stiff source at the machine's rated voltage.
     bandwidth : float, optional
@@ -593,6 +594,7 @@ def couple_to_mechanics(model: AveragedModel) -> ca.Function:
     Parameters
     ----------
     model : AveragedModel
+        The electrical model of one damper's actuator.
 
     Returns
     -------

@@ -36,6 +36,7 @@ def floor(x: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The argument (numbers or a CasADi expression).
 
     Returns
     -------
@@ -51,6 +52,7 @@ def fabs(x: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The argument (numbers or a CasADi expression).
 
     Returns
     -------
@@ -66,6 +68,7 @@ def sign(x: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The argument (numbers or a CasADi expression).
 
     Returns
     -------
@@ -81,6 +84,7 @@ def exp(x: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The argument (numbers or a CasADi expression).
 
     Returns
     -------
@@ -96,6 +100,7 @@ def sqrt(x: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The argument (numbers or a CasADi expression).
 
     Returns
     -------
@@ -111,6 +116,7 @@ def fmin(a: Any, b: Any) -> Any:
     Parameters
     ----------
     a, b : float, array or casadi.SX
+        The two arguments (broadcast against each other).
 
     Returns
     -------
@@ -126,6 +132,7 @@ def fmax(a: Any, b: Any) -> Any:
     Parameters
     ----------
     a, b : float, array or casadi.SX
+        The two arguments (broadcast against each other).
 
     Returns
     -------
@@ -141,6 +148,7 @@ def clip(x: Any, lo: Any, hi: Any) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The value to limit.
     lo, hi : float, array or casadi.SX
         The bounds.
 
@@ -193,6 +201,7 @@ def wrap(x: Any, period: float) -> Any:
     Parameters
     ----------
     x : float, array or casadi.SX
+        The value to wrap (e.g. an angle [rad]).
     period : float
         The period (e.g. ``2π`` for an angle).
 

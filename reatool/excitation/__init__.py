@@ -187,6 +187,7 @@ def scaled_excitation(excitation: Wind | GroundRecord, factor: float) -> Wind | 
     Parameters
     ----------
     excitation : Wind or GroundRecord
+        The excitation to scale.
     factor : float
         The factor (at least 0).
 

@@ -109,6 +109,7 @@ def fema_p695_records(set_name: str) -> list[GroundRecord]:
     Parameters
     ----------
     set_name : {"far-field", "near-field", "near-field-pulse", "near-field-no-pulse"}
+        The set.
 
     Raises
     ------

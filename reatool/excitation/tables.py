@@ -65,6 +65,7 @@ def is_number(value: Any) -> bool:
     Parameters
     ----------
     value : object
+        A value as read from TOML (or a numpy scalar).
 
     Returns
     -------
@@ -80,6 +81,7 @@ def finite(value: float, file: Any, key: str) -> float:
     Parameters
     ----------
     value : float
+        The number to check.
     file : str or Path, optional
         The file (named in errors).
     key : str

@@ -213,6 +213,7 @@ def c_literal(v: float) -> str:
     Parameters
     ----------
     v : float
+        The number.
 
     Returns
     -------
@@ -534,6 +535,7 @@ def compile_shared(exports, lib_path: str | Path, *, flags=("-O2",),
     Parameters
     ----------
     exports : CExport or sequence of CExport
+        What :func:`write_c` (or the MPC export) wrote.
     lib_path : str or Path
         The ``.so`` to write.
     flags : sequence of str

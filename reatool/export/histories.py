@@ -180,6 +180,7 @@ def write_table(df, path: str | Path, units: Mapping[str, str], *,
     Parameters
     ----------
     df : pandas.DataFrame
+        The table.
     path : str or Path
         The ``.parquet`` file.
     units : mapping

@@ -197,6 +197,7 @@ def linear_model(plant, *, p=None, controller=None) -> LinearModel:
     Parameters
     ----------
     plant : Plant
+        The symbolic plant (:func:`reatool.dynamics.build_plant`).
     p : array-like, optional
         Parameter values (default ``plant.p0``).
     controller : Controller, optional

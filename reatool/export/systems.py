@@ -51,6 +51,7 @@ def to_control(plant, *, p=None, disturbances: bool = True):
     Parameters
     ----------
     plant : Plant or LinearModel
+        The symbolic plant, or its linear model (:func:`reatool.export.linear_model`).
     p : array-like, optional
         Parameter values (default ``plant.p0``).
     disturbances : bool
