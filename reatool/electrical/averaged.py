@@ -1,41 +1,22 @@
 """Averaged model of the drive, machine and store (whole runs; CasADi expressions).
 
 Over times long against the switching period the drive is a torque source with the
-current loop's bandwidth ``ω_c``: ``dTe/dt = ω_c (Te_ref - Te)``, where ``Te_ref`` is the
-command after the drive's mode, limit and store protection (`TorqueDrive.reference`) and,
-optionally, the link-voltage limit (`TorqueDrive.voltage_limited`).  With two phases
-conducting ``I = Te/(P Kb)``:
-
-    copper     2 Rs I² (+ the ripple estimate `TorqueDrive.ripple_loss`)
-    converter  2 V_on |I|
-    magnetic   Ls I²  (stored; its rate 2 Ls I dI/dt is drawn from the link)
-    link       P_dc = Te ω_m + copper + converter + d(Ls I²)/dt
-    store      i_dc from P_dc = (V_oc - R i_dc) i_dc; dx/dt = store.derivative(x, i_dc)
+current loop's bandwidth: ``dTe/dt = ω_c (Te_ref - Te)``, ``Te_ref`` the command after
+the drive's mode, limit and store protection (`TorqueDrive.reference`) and, optionally,
+the link-voltage limit (`TorqueDrive.voltage_limited`); the link power covers the
+mechanical work, copper, converter and magnetic energy, and the store serves it.  Where a
+step would take the store past its limits the drive cuts its current over the step
+(`AveragedModel.cut_function`), so the unmet energy is round-off.  The equations, the
+cut and the energy account are in the documentation's theory chapter, "The electrical
+side", sections "Two models of one drive" and "The store at its limits"
+(``docs/theory/electrical.rst``).
 
 State ``x = [Te, store state, W_dc, W_store, W_copper, W_converter, W_mechanical,
 W_store_loss, W_unmet]`` (the last seven are energy accumulators [J]); inputs ``Te*``
-and ``ω_m``.
-
-Energy at the store's limits (the discrete step, `AveragedModel.step_function`): the
-step's constant link current takes exactly ``V_oc i dt − k (i dt)²/2`` out of the store's
-internal source (``k`` its :meth:`~reatool.electrical.storage.Store.voltage_per_charge`),
-of which ``R i² dt`` heats its resistance and the rest is served to the link; the store
-can serve link energies in ``[L, H]``, those of the currents that keep it within its
-range over the step (and below its maximum power transfer).  The drive curtails its
-torque ahead of the limits (`TorqueDrive.reference`); where a step would still overrun
-them it cuts its whole current over the step by ``σ ∈ [0, 1]`` (the magnetic energy of
-the start current above the cut goes back to the link, or freewheels into the windings
-where the store could not take it), ``σ`` the first where the step's link demand, a
-quadratic ``e(σ)``, leaves ``[L, H]`` (`AveragedModel.cut_function`; in the closed loop
-the plant steps with the cut torque).  So ``W_unmet`` (what the link
-needed beyond what the store served) is round-off, the store side closes in every step,
-``W_store = W_dc + W_store_loss``, and the link side
-``W_dc + W_unmet = W_mechanical + W_copper + W_converter + magnetic change``.
-The continuous `AveragedModel.ode` has no cut (its ``W_unmet`` rate is the demand beyond
-the store's maximum power).
-`AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a symbolic closed loop,
-`AveragedModel.step_function` the exact-lag discrete step for a held input, and
-`couple_to_mechanics` the form the mechanical plant needs (input: stroke velocity).
+and ``ω_m``.  `AveragedModel.ode` gives ``(x, Te*, ω_m, p) -> (dx/dt, y)`` for a
+symbolic closed loop, `AveragedModel.step_function` the exact-lag discrete step for a
+held input, and `couple_to_mechanics` the form the mechanical plant needs (input: stroke
+velocity).
 """
 
 from __future__ import annotations
@@ -113,6 +94,7 @@ class AveragedModel:
     Parameters
     ----------
     drive : TorqueDrive
+        The machine with its inverter and current controller.
     store : Store, optional
         Default: a stiff source at the machine's rated voltage.
     bandwidth : float, optional
@@ -172,20 +154,39 @@ class AveragedModel:
 
     def structure_key(self) -> tuple:
         """What fixes the model's compiled graph (fidelity options, store kind, limits):
-        two models with equal keys differ only in :attr:`p0`."""
+        two models with equal keys differ only in :attr:`p0`.
+
+        Returns
+        -------
+        tuple
+            Hashable; a cache key for compiled loops.
+        """
         return self._key
 
     # -- building blocks ---------------------------------------------------------------
     @property
     def state_names(self) -> list[str]:
+        """The state's names (`STATE_NAMES`): torque, store state, energy accumulators."""
         return list(STATE_NAMES)
 
     @property
     def output_names(self) -> list[str]:
+        """The outputs' names (`OUTPUT_NAMES`), in the order of ``y``."""
         return list(OUTPUT_NAMES)
 
     def initial_state(self, torque: float = 0.0) -> np.ndarray:
-        """Torque ``torque``, store at its initial state, energies zero."""
+        """Torque ``torque``, store at its initial state, energies zero.
+
+        Parameters
+        ----------
+        torque : float, optional
+            The electromagnetic torque at the start [N·m] (default 0).
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (`STATE_NAMES`).
+        """
         x0 = np.zeros(_NX)
         x0[0] = torque
         x0[1] = self.store.initial_state()
@@ -255,7 +256,14 @@ class AveragedModel:
         """``f(x, Te*, ω_m, p) -> (dx/dt, y)`` (continuous time; stiff in ``Te``).
 
         The torque's time constant ``1/bandwidth`` (about 60 µs) is far below a structural
-        step: integrate it with an implicit or exact scheme, or use `step_function`.
+        step: integrate it with an implicit or exact scheme, or use `step_function`.  It
+        has no cut: its ``W_unmet`` rate is the demand beyond the store's maximum power.
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``torque_command`` [N·m], ``omega_m`` [rad/s], ``p`` (:attr:`p0`);
+            outputs ``xdot`` and ``y`` (`OUTPUT_NAMES`).
         """
         drive, store = self._twin
         x, te_cmd, w, p = self._symbols()
@@ -288,8 +296,20 @@ class AveragedModel:
         loss (integrals of ``Te`` and ``Te²``); where the store cannot serve the step's
         link demand (empty, full, at its maximum power) the drive cuts its current within
         the step to what it can (`cut_function`), so that ``W_unmet`` stays at round-off
-        (see the module notes).  With an infinite bandwidth the torque jumps to the
-        reference at the step's start (the jump's magnetic energy is drawn in that step).
+        (the theory chapter's "The store at its limits").  With an infinite bandwidth the
+        torque jumps to the reference at the step's start (the jump's magnetic energy is
+        drawn in that step).
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            Inputs ``x``, ``torque_command`` [N·m], ``omega_m`` [rad/s], ``p``; outputs
+            ``x_next`` and ``y`` (`OUTPUT_NAMES`, at the step's end).
         """
         x, te_cmd, w, p = self._symbols()
         nom = self._nominal(dt, x, te_cmd, w)
@@ -308,6 +328,16 @@ class AveragedModel:
         can serve (1 where it can serve the uncut step).  Exact where the plant's step is
         affine in its input (a linear plant, exact or RK4 steps); for a hysteretic plant
         the stroke between those two steps is interpolated.
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            ``C`` above.
         """
         x, te_cmd, w, p = self._symbols()
         w0 = ca.SX.sym("omega_work0")
@@ -330,6 +360,16 @@ class AveragedModel:
         the step; the mechanical work of the step is ``ω_work · ∫Te dt``, so with
         ``ω_work = n Δstroke/dt`` from the plant's own step it is the work the plant
         received, ``Te_mean · n · Δstroke``.
+
+        Parameters
+        ----------
+        dt : float
+            The step [s].
+
+        Returns
+        -------
+        casadi.Function
+            ``F`` above.
         """
         x, te_cmd, w, p = self._symbols()
         w_work = ca.SX.sym("omega_work")
@@ -489,6 +529,20 @@ class AveragedModel:
             Rotor motion (speed read at each step's middle) or a constant speed [rad/s].
         dt : float
             Step [s] (any size: the torque lag is integrated exactly).
+        chunk : int
+            Steps per call of the compiled loop.
+        x0 : numpy.ndarray, optional
+            The initial state (default :meth:`initial_state`).
+
+        Returns
+        -------
+        AveragedResult
+            States, outputs and the run's energy account.
+
+        Raises
+        ------
+        ComputationError
+            The state became non-finite.
         """
         if not isinstance(motion, PrescribedMotion):
             motion = PrescribedMotion.constant_speed(float(motion))
@@ -536,6 +590,16 @@ def couple_to_mechanics(model: AveragedModel) -> ca.Function:
     either build the model with ``bandwidth=math.inf`` (torque = reference, algebraic) for
     an explicit integrator, or step the electrical part with
     `AveragedModel.step_function` once per integration step (exact lag, held inputs).
+
+    Parameters
+    ----------
+    model : AveragedModel
+        The electrical model of one damper's actuator.
+
+    Returns
+    -------
+    casadi.Function
+        ``g`` above.
     """
     f = model.ode()
     x = ca.SX.sym("x_el", _NX)

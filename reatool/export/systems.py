@@ -51,6 +51,7 @@ def to_control(plant, *, p=None, disturbances: bool = True):
     Parameters
     ----------
     plant : Plant or LinearModel
+        The symbolic plant, or its linear model (:func:`reatool.export.linear_model`).
     p : array-like, optional
         Parameter values (default ``plant.p0``).
     disturbances : bool
@@ -120,6 +121,22 @@ def controller_gains(controller, *, ignore_limits: bool = False
     """``(Kx, Kw, dt)`` of a linear law ``u = Kx x + Kw w`` (SI; x the measured states,
     w the disturbances) and its sample time (None: continuous).
 
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    ignore_limits : bool
+        Accept a law with limits: the law while no limit is active.
+
+    Returns
+    -------
+    Kx : numpy.ndarray (n_u, n_measured)
+        The gain on the measured states.
+    Kw : numpy.ndarray (n_u, n_w)
+        The gain on the disturbances (zero but for a feedforward).
+    dt : float or None
+        The sample time [s] (None: continuous).
+
     Raises
     ------
     InputError
@@ -167,6 +184,23 @@ def controller_system(controller, *, ignore_limits: bool = False):
     feedforward), named as in :func:`to_control`; outputs: the actuator commands
     (``tmd__force``).  A sampled design (discrete LQR, MPC) gets its sample time as
     ``dt``.  See :func:`controller_gains` for what is linear.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    ignore_limits : bool
+        Accept a law with limits: the law while no limit is active.
+
+    Returns
+    -------
+    control.StateSpace
+        With no states: ``u = D [x; w]`` (``dt`` 0 for a continuous law).
+
+    Raises
+    ------
+    InputError
+        As :func:`controller_gains`; python-control is not installed.
 
     Examples
     --------
