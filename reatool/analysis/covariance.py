@@ -148,7 +148,13 @@ class StationaryResponse:
 
     def as_json(self) -> dict:
         """``{"controller", "rms", "method"}`` (SI), plus ``"mean"`` (the products') and
-        ``"skipped"`` where not empty."""
+        ``"skipped"`` where not empty.
+
+    Returns
+    -------
+    dict
+        JSON-safe, SI.
+    """
         out: dict = {"controller": self.controller, "rms": dict(self.rms),
                      "method": self.method}
         if self.mean:

@@ -104,7 +104,21 @@ def criterion_names(*, wind: bool = False, electrical: bool = False,
                     storage: Sequence[str] = ()) -> list[str]:
     """The criteria computed for a run: the wind set only for wind excitations, the
     electrical account (E1–E4) only for coupled runs, the store sizes (R4–R7) only for
-    the store kinds given (a ``[sizing]`` table's ``kinds``)."""
+    the store kinds given (a ``[sizing]`` table's ``kinds``).
+
+    Parameters
+    ----------
+    wind : bool
+        Add the wind set W1–W12.
+    electrical : bool
+        Add the electrical account E1–E4.
+    storage : sequence of str
+        The store kinds whose sizes R4–R7 to add (``"battery"``, ``"supercapacitor"``).
+
+    Returns
+    -------
+    list of str
+    """
     sizes = [j for k in STORAGE_KINDS if k in storage for j in STORAGE_KINDS[k]]
     return (list(CRITERIA) + list(REGENERATION) + sizes
             + (list(ELECTRICAL) if electrical else []) + (list(WIND) if wind else []))
@@ -112,6 +126,20 @@ def criterion_names(*, wind: bool = False, electrical: bool = False,
 
 def check_criteria(names: Sequence[str], file=None, key: str = "criteria") -> list[str]:
     """Validate a list of criterion names (``["J1", "J3"]``).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The criteria asked for.
+    file : str or Path, optional
+        Where they were given, for messages.
+    key : str
+        The key or option that gave them.
+
+    Returns
+    -------
+    list of str
+        The names, checked, in the order given.
 
     Raises
     ------
@@ -131,7 +159,19 @@ def check_criteria(names: Sequence[str], file=None, key: str = "criteria") -> li
 
 
 def describe_criteria(names: Sequence[str], uses_heights: bool = True) -> dict[str, str]:
-    """``{J: description}``; without story heights J1 and J4 say they use drifts."""
+    """``{J: description}``; without story heights J1 and J4 say they use drifts.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Criterion names.
+    uses_heights : bool
+        Whether every story has a height (J1 and J4 are drift ratios).
+
+    Returns
+    -------
+    dict
+    """
     out = {n: ALL_CRITERIA[n] for n in names}
     if not uses_heights:
         for n, what in (("J1", "peak drift max|d_i| / baseline (no story heights: drifts, "
@@ -158,6 +198,17 @@ def measured_count(controller, plant) -> int:
     vector on which the command or the controller's next state depends structurally
     (CasADi's Jacobian sparsity); for a law that solves a problem on line, the full
     measured state (plus the disturbance for a preview); 0 for a passive controller.
+
+    Parameters
+    ----------
+    controller : Controller
+        A designed controller.
+    plant : Plant
+        Its plant.
+
+    Returns
+    -------
+    int
     """
     if getattr(controller, "kind", "passive") == "passive":
         return 0
@@ -189,6 +240,13 @@ def plan_histories(result, model) -> dict:
     components at the plan origin (``acc_x``, ``acc_y`` …).  ``base_shear``: ``base.shear``,
     or ``base.shear_x`` and ``base.shear_y``.  ``ductility``: drift / Dy of every Bouc–Wen
     story (planar) or element (plan).
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    model : Model
+        The run's model (planar or plan; heights, Bouc–Wen stories).
     """
     stories, levels = list(model.stories), list(model.levels)
     out = result.output

@@ -138,7 +138,13 @@ class SensitivityRun:
         return out
 
     def ranked(self) -> list[tuple[str, float, float | None, float | None]]:
-        """``(path, P, dJ/dP, elasticity)`` by decreasing |elasticity| (undefined last)."""
+        """``(path, P, dJ/dP, elasticity)`` by decreasing |elasticity| (undefined last).
+
+    Returns
+    -------
+    list of tuple
+        ``(path, value, derivative, elasticity)`` rows.
+    """
         rows = [(k, self.parameters[k], self.gradient[k], self.elasticity[k])
                 for k in self.gradient]
         return sorted(rows, key=lambda r: -1.0 if r[3] is None else -abs(r[3]))
@@ -151,7 +157,19 @@ class SensitivityRun:
 # --- metrics ------------------------------------------------------------------------------------
 
 def metric_outputs(metric: str, plant) -> list[int]:
-    """The plant outputs (indices) a metric reads."""
+    """The plant outputs (indices) a metric reads.
+
+    Parameters
+    ----------
+    metric : str
+        A metric name (:data:`SENSITIVITY_METRICS`).
+    plant : Plant
+        The run's plant.
+
+    Returns
+    -------
+    list of int
+    """
     what, out = _parse_metric(metric, plant)
     if what == "drawn":
         return [plant.output_index(f"{d.name}.{k}") for d in plant.model.dampers
@@ -370,7 +388,18 @@ def sensitivities(study, wrt: Sequence[str], metrics: Sequence[str], *,
 
 def refusal(c: Controller) -> str | None:
     """Why a controller's runs have no derivative (None: they have): a controller solved
-    on line (MPC) or a law that switches discontinuously."""
+    on line (MPC) or a law that switches discontinuously.
+
+    Parameters
+    ----------
+    c : Controller
+        A controller.
+
+    Returns
+    -------
+    str or None
+        The reason, or None when the runs are differentiable.
+    """
     if not c.symbolic:
         return (f"a {c.kind} controller solves a problem at every sample outside the "
                 "differentiable run (MPC); sweep the parameter instead (reatool sweep)")

@@ -19,7 +19,13 @@ __all__ = ["configure", "run"]
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The options of ``reatool rms``."""
+    """The options of ``reatool rms``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("study", help="study file (TOML) with a kanai-tajimi or clough-penzien "
                    "excitation")
     p.add_argument("--json", action="store_true",
@@ -66,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
     sliding, MPC, learning, Bouc–Wen stories) is refused with one line on stderr that
     points to reatool run with the stochastic excitation (a Monte Carlo); if every loop
     is refused, or the study's excitation is not stochastic, the exit status is 2.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
     """
     study = load_study(args.study)
     try:

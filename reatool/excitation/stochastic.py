@@ -126,7 +126,12 @@ class ShapingFilter:
         return out if np.ndim(omega) else out[0]
 
     def state_covariance(self) -> np.ndarray:
-        """Stationary covariance of ``z``: ``A P + P Aᵀ + 2π S0 B Bᵀ = 0``."""
+        """Stationary covariance of ``z``: ``A P + P Aᵀ + 2π S0 B Bᵀ = 0``.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
         from scipy.linalg import solve_continuous_lyapunov  # scipy.linalg is cheap; lazy
 
         return solve_continuous_lyapunov(self.A, -2.0 * math.pi * self.intensity
@@ -145,7 +150,12 @@ class ShapingFilter:
         return float((self.C @ self.state_covariance() @ self.C.T)[0, 0])
 
     def rms(self) -> float:
-        """Stationary RMS of the output [m/s²]."""
+        """Stationary RMS of the output [m/s²].
+
+    Returns
+    -------
+    float
+    """
         return math.sqrt(self.variance())
 
     @property
@@ -154,7 +164,17 @@ class ShapingFilter:
         return float(-np.max(np.linalg.eigvals(self.A).real))
 
     def scaled(self, factor: float) -> ShapingFilter:
-        """The filter of the output times ``factor`` (``S0 × factor²``)."""
+        """The filter of the output times ``factor`` (``S0 × factor²``).
+
+    Parameters
+    ----------
+    factor : float
+        The factor on the output.
+
+    Returns
+    -------
+    ShapingFilter
+    """
         return replace(self, intensity=self.intensity * float(factor) ** 2)
 
     def realisation(self, n: int, dt: float, rng: np.random.Generator,
@@ -273,14 +293,34 @@ class StochasticRecord(GroundRecord):
     enveloped: bool = False
 
     def times(self, factor: float) -> GroundRecord:
-        """The record times ``factor``; its process's ``S0`` times ``factor²``."""
+        """The record times ``factor``; its process's ``S0`` times ``factor²``.
+
+    Parameters
+    ----------
+    factor : float
+        The factor on every acceleration (>= 0).
+
+    Returns
+    -------
+    GroundRecord
+    """
         out = super().times(factor)
         if self.process is None:
             return out
         return replace(self, acc=out.acc, process=self.process.scaled(factor))
 
     def scaled(self, peak: float | str) -> GroundRecord:
-        """The record scaled to a peak; its process with it."""
+        """The record scaled to a peak; its process with it.
+
+    Parameters
+    ----------
+    peak : float or str
+        The target peak [m/s²] or a quantity string (``"0.35 g"``).
+
+    Returns
+    -------
+    GroundRecord
+    """
         out = super().scaled(peak)
         if self.process is None:
             return out
