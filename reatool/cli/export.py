@@ -89,6 +89,9 @@ def _out_file(out: Path) -> Path:
         raise InputError("is a directory; give the file to write", str(out), "--out")
     if out.exists() and not out.is_file():
         raise InputError("exists and is not a regular file", str(out), "--out")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError(f"{out.parent} is not a directory (a file is there)", str(out),
+                         "--out")
     if not out.parent.is_dir():
         raise InputError("the output directory does not exist", str(out), "--out")
     return out

@@ -44,7 +44,7 @@ import numpy as np
 from reatool.control.base import plant_and_controller
 from reatool.errors import ComputationError, InputError
 from reatool.export.names import disturbance_units, input_units, state_units
-from reatool.files import atomic_write_text
+from reatool.files import staged
 from reatool.numerics import c_compiler
 from reatool.simulation import ClosedLoop, RunOptions
 
@@ -495,8 +495,9 @@ def write_c(plant, controller, out_dir: str | Path, *, options: RunOptions | Non
                  f"  return {name}_drive_law(arg_d, res_d, iw_d, w_d, 0);", "}", ""]
     c_path, h_path = out / f"{name}.c", out / f"{name}.h"
     check_not_other(h_path, controller.name)
-    atomic_write_text(h_path, "\n".join(h))  # whole files or the old ones (a full disk)
-    atomic_write_text(c_path, "\n".join(body))
+    with staged(out) as stage:  # both whole files or both old ones (a full disk)
+        (stage / h_path.name).write_text("\n".join(h), encoding="utf-8")
+        (stage / c_path.name).write_text("\n".join(body), encoding="utf-8")
     return CExport(name, c_path, h_path, sizes, uses_d)
 
 

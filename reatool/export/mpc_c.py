@@ -51,7 +51,7 @@ from reatool.export.ccode import (
     header_guard,
     header_lines,
 )
-from reatool.files import atomic_write_text
+from reatool.files import staged
 from reatool.numerics import c_source
 
 __all__ = ["write_mpc_c", "osqp_version", "OSQP_MIN"]
@@ -234,8 +234,9 @@ def write_mpc_c(plant, controller, out_dir: str | Path, *, options=None,
              + ", ".join(c_string(s) for s in plant.input_names) + "};",
              sub(c_source("mpc_step.c"))]
     c_path, h_path = out / f"{name}.c", out / f"{name}.h"
-    atomic_write_text(c_path, "\n".join(body))  # whole files or the old ones
-    atomic_write_text(h_path, "\n".join(h))
+    with staged(out) as stage:  # both whole files or both old ones (a full disk)
+        (stage / c_path.name).write_text("\n".join(body), encoding="utf-8")
+        (stage / h_path.name).write_text("\n".join(h), encoding="utf-8")
     srcs = sorted((osqp_dir / "src").glob("*.c")) + [osqp_dir / f"{name}_{tag}_workspace.c"
                                                      for tag, _ in qps]
     incs = [osqp_dir, osqp_dir / "inc" / "public", osqp_dir / "inc" / "private"]
