@@ -5,6 +5,9 @@
   the header no longer describes) or a header without its source.
 - ``export --out DIR/FILE`` where ``DIR`` is a file names that file, not a missing
   directory.
+- ``Wind(None, …)`` and other values that are not numbers (a list, a boolean, an integer
+  too large for a float) are one clear InputError naming the argument, not a bare
+  TypeError or OverflowError from ``float`` — nor, for ``True``, a wind of 1 N.
 """
 
 from __future__ import annotations
@@ -15,10 +18,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import MODELS_DIR
 
 from reatool.cli import main
+from reatool.errors import InputError
+from reatool.excitation import Wind
 
 ROOT = Path(__file__).resolve().parent.parent
 LIMIT = 4096  # bytes: the 8-story LQ.h (about 2.2 kB) fits, its LQ.c (about 6.5 kB) not
@@ -73,3 +79,22 @@ def test_export_out_below_a_file_names_the_file(tmp_path, capsys):
     assert code == 2 and len(err.splitlines()) == 1
     assert f"{blocker} is not a directory" in err and "does not exist" not in err
     assert blocker.read_text() == "x"
+
+
+NOT_NUMBERS = {"None": None, "list": [1.0], "bool": True, "huge int": 10 ** 400}
+WIND_CASES = [(arg, bad) for arg in ("amplitude", "frequency", "start")
+              for bad in NOT_NUMBERS if not (arg == "start" and bad == "None")]  # the default
+
+
+@pytest.mark.parametrize(("arg", "bad"), WIND_CASES, ids=[f"{a}-{b}" for a, b in WIND_CASES])
+def test_wind_numbers_that_are_not_numbers_are_refused(arg, bad):
+    kw = {"amplitude": 1.0, "frequency": 1.0, arg: NOT_NUMBERS[bad]}
+    with pytest.raises(InputError, match=arg):
+        Wind(**kw)
+
+
+def test_wind_numpy_numbers_and_quantities_are_accepted():
+    w = Wind(np.int64(3), np.float32(0.5), start=np.float64(1.5))
+    assert (w.amplitude, w.frequency, w.start) == (3.0, 0.5, 1.5)
+    assert Wind("1 kip", "1 Hz").amplitude == pytest.approx(4448.2216152605)  # 1 kip in N
+    assert Wind("1 kip", "1 Hz").frequency == pytest.approx(2 * np.pi)

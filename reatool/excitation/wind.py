@@ -40,6 +40,35 @@ _WIND_KEYS = ("kind", "amplitude", "frequency", "harmonics", "profile", "start",
               "levels")
 
 
+def _real(value: Any, file: Any, key: str) -> float:
+    """``value`` (a number: Python's or numpy's, not a boolean) as a float.
+
+    Parameters
+    ----------
+    value : object
+        As given to :class:`Wind` (quantity strings are converted before).
+    file, key : optional
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InputError
+        ``value`` is not a number (None, a list, a boolean ...).
+    """
+    if not is_number(value):
+        raise InputError(f"expected a number or a quantity string, got "
+                         f"{type(value).__name__}", file, key)
+    try:
+        return float(value)
+    except OverflowError:
+        raise InputError("too large for a number (at most about 1.8e308)", file,
+                         key) from None
+
+
 @dataclass
 class Wind:
     """A sum-of-sinusoids wind force, eq. 3.166, on ``n`` levels.
@@ -104,8 +133,10 @@ class Wind:
             if isinstance(getattr(self, name), str):
                 setattr(self, name, to_si(getattr(self, name), "time", si,
                                           key=subkey(k, name), file=f))
-        self.amplitude = finite(float(self.amplitude), f, subkey(k, "amplitude"))
-        self.frequency = finite(float(self.frequency), f, subkey(k, "frequency"))
+        self.amplitude = finite(_real(self.amplitude, f, subkey(k, "amplitude")), f,
+                                subkey(k, "amplitude"))
+        self.frequency = finite(_real(self.frequency, f, subkey(k, "frequency")), f,
+                                subkey(k, "frequency"))
         if self.frequency <= 0.0:
             raise InputError(f"must be positive, got {self.frequency}", f,
                              subkey(k, "frequency"))
@@ -128,7 +159,8 @@ class Wind:
         for name in ("start", "stop"):
             value = getattr(self, name)
             if value is not None:
-                setattr(self, name, finite(float(value), f, subkey(k, name)))
+                setattr(self, name, finite(_real(value, f, subkey(k, name)), f,
+                                           subkey(k, name)))
         if self.start is not None and self.stop is not None and self.stop <= self.start:
             raise InputError(f"stop ({self.stop} s) must be after start ({self.start} s)", f,
                              subkey(k, "stop"))
