@@ -1,7 +1,7 @@
 """Controllers: one module per family, each kind reading its own study table.
 
 - :mod:`.base`: the contract (:class:`~.base.Controller`, :class:`~.base.DesignContext`);
-  :mod:`.spec` what a kind reads from its table; :mod:`.registry` kind names → classes;
+  :mod:`._spec` what a kind reads from its table; :mod:`.registry` kind names → classes;
   :mod:`.tunables` and :mod:`.summary` what sensitivities and ``reatool design`` ask;
 - :mod:`.basic` (passive, open-loop, state feedback), :mod:`.proportional`
   (proportional, feedforward), :mod:`.lqr`, :mod:`.sliding`, :mod:`.generation`;

@@ -19,8 +19,8 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec, has_bool
 from reatool.control.base import Controller, DesignContext
-from reatool.control.spec import ControllerSpec, has_bool
 from reatool.control.summary import feedback_summary
 from reatool.control.tunables import Tunables, add_limit_path, gain_law, unit_vector
 from reatool.control.weights import gain_to_si

@@ -44,8 +44,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
-from reatool.control.spec import ControllerSpec
 from reatool.control.tunables import limit_entries
 from reatool.errors import ComputationError, InputError
 from reatool.units import to_si

@@ -24,9 +24,9 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
 from reatool.control.basic import state_gain_law
-from reatool.control.spec import ControllerSpec
 from reatool.control.summary import feedback_summary
 from reatool.control.tunables import Tunables, add_limit_path
 from reatool.control.weights import definiteness_problem, weight_matrix

@@ -18,8 +18,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
-from reatool.control.spec import ControllerSpec
 from reatool.control.summary import feedback_summary, input_labels, input_scales
 from reatool.control.tunables import Tunables, add_limit_path, add_vector_gain_paths, gain_law
 from reatool.errors import InputError

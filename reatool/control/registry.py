@@ -2,7 +2,7 @@
 
 The registry only knows which class implements each kind (:data:`CONTROLLER_KINDS`,
 ``kind → "module:Class"``); each class reads its own table in ``from_table`` (see
-:class:`reatool.control.spec.ControllerSpec` and the class's documentation for its
+:class:`reatool.control._spec.ControllerSpec` and the class's documentation for its
 keys).  A kind's module is imported when a table first names it, so importing this
 module stays cheap and a kind whose optional third-party dependency is missing is
 reported as such, while any other failure to import is a bug and propagates as it is.
@@ -20,8 +20,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller
-from reatool.control.spec import ControllerSpec
 from reatool.errors import InputError
 from reatool.model.table import Table
 

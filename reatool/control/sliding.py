@@ -24,8 +24,8 @@ import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
 from scipy.signal import place_poles
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
-from reatool.control.spec import ControllerSpec
 from reatool.control.summary import (
     input_labels,
     input_scales,

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from reatool.electrical import ops as m
+from reatool.electrical import _ops as m
 from reatool.electrical.machine import BLDCMachine, conduction_pattern
 from reatool.electrical.quantities import Field, read_fields
 from reatool.electrical.storage import Store

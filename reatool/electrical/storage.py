@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from reatool.electrical import ops as m
+from reatool.electrical import _ops as m
 from reatool.electrical.quantities import Field, read_fields
 from reatool.errors import InputError
 from reatool.units import UnitSystem

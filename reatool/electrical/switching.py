@@ -35,13 +35,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from reatool.electrical import ops as m
+from reatool.electrical import _ops as m
+from reatool.electrical._params import structure_key, symbolic_twin
 from reatool.electrical.compiled import cached_loop
 from reatool.electrical.drive import HysteresisControl, PWMControl, TorqueDrive
 from reatool.electrical.energy import EnergyAccount
 from reatool.electrical.machine import emf_shape
 from reatool.electrical.motion import PrescribedMotion, as_signal
-from reatool.electrical.params import structure_key, symbolic_twin
 from reatool.electrical.storage import Store, store_or_source
 from reatool.errors import ComputationError, InputError
 from reatool.resources import MATRIX_BYTES, available_memory, format_bytes

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
+from reatool.excitation._tables import subkey
 from reatool.excitation.records import (
     EMBEDDED_RECORDS,
     GroundRecord,
@@ -62,7 +63,6 @@ from reatool.excitation.synthetic import (
     kanai_tajimi_psd,
     kanai_tajimi_variance,
 )
-from reatool.excitation.tables import subkey
 from reatool.excitation.wind import Wind
 from reatool.units import UnitSystem, direction_vector, to_si
 

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.excitation.tables import check_keys, subkey
+from reatool.excitation._tables import check_keys, subkey
 from reatool.files import regular_file
 from reatool.units import G0, UnitSystem, to_si, unit_scale_of
 

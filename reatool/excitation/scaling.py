@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
+from reatool.excitation._tables import check_keys, is_number, subkey
 from reatool.excitation.records import GroundRecord
 from reatool.excitation.spectra import spectral_acceleration
-from reatool.excitation.tables import check_keys, is_number, subkey
 from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["ScaleTarget", "scale_target_from_table", "scale_factors", "scale_list",

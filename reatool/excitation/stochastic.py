@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
+from reatool.excitation._tables import angular_frequency, check_keys, is_number, subkey
 from reatool.excitation.records import GroundRecord
-from reatool.excitation.tables import angular_frequency, check_keys, is_number, subkey
 from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
 __all__ = ["ShapingFilter", "kanai_tajimi_filter", "clough_penzien_filter",

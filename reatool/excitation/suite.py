@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any
 
 from reatool.errors import InputError
+from reatool.excitation._tables import check_keys, is_number
 from reatool.excitation.fema import FEMA_SETS, fema_p695_records
 from reatool.excitation.records import EMBEDDED_RECORDS, GroundRecord, load_record, read_at2
 from reatool.excitation.scaling import (
@@ -71,7 +72,6 @@ from reatool.excitation.scaling import (
     scale_list,
     scale_target_from_table,
 )
-from reatool.excitation.tables import check_keys, is_number
 from reatool.files import read_input_text, regular_file
 from reatool.units import UnitSystem, finite_number, to_si
 

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
+from reatool.excitation._tables import angular_frequency, check_keys, is_number, subkey
 from reatool.excitation.records import GroundRecord
 from reatool.excitation.stochastic import (
     DEFAULT_RECORD_DT,
@@ -44,7 +45,6 @@ from reatool.excitation.stochastic import (
     kanai_tajimi_filter,
     spectral_intensity,
 )
-from reatool.excitation.tables import angular_frequency, check_keys, is_number, subkey
 from reatool.units import UnitSystem, finite_number, to_si
 
 __all__ = ["kanai_tajimi", "kanai_tajimi_psd", "kanai_tajimi_variance", "Envelope",

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.excitation.tables import (
+from reatool.excitation._tables import (
     angular_frequency,
     check_keys,
     finite,

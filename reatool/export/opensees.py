@@ -53,7 +53,7 @@ RECORD_UNITS = {"g": 9.80665, "m/s^2": 1.0, "cm/s^2": 0.01, "mm/s^2": 1e-3,
                 "in/s^2": 0.0254, "ft/s^2": 0.3048}
 """Units of the record values the script accepts (SI value of one unit)."""
 
-_RUNNER = Path(__file__).with_name("opensees_script.py")
+_RUNNER = Path(__file__).with_name("_opensees_script.py")
 
 
 def _hysteresis(hy) -> dict | None:

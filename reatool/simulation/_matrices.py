@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from reatool.numerics import zoh_quadratic
-from reatool.simulation.rows import RowCall
+from reatool.simulation._rows import RowCall
 from reatool.simulation.step import N_FLOWS, flow_terms
 
 __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "agrees", "loop_matrices",

@@ -41,6 +41,7 @@ from reatool.simulation._engines import ENGINES, candidates, choose, engine_name
 from reatool.simulation._matrices import LoopMatrices, loop_matrices
 from reatool.simulation._matrix_loop import MatrixLoop
 from reatool.simulation._modal import ModalLoop
+from reatool.simulation._rows import RowCall
 from reatool.simulation._sample import limits, plant_sample, sample_function
 from reatool.simulation.actuator import Actuator, actuator_for
 from reatool.simulation.diagnosis import divergence_hint
@@ -48,7 +49,6 @@ from reatool.simulation.disturbance import sample_data
 from reatool.simulation.layout import BLOWUP, RunLayout, RunState, first_divergence
 from reatool.simulation.options import RunOptions
 from reatool.simulation.result import Result
-from reatool.simulation.rows import RowCall
 from reatool.simulation.step import (
     N_FLOWS,
     linear_view,

@@ -26,6 +26,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
 from reatool.control.learning.common import (
     GRADIENTS,
@@ -34,7 +35,6 @@ from reatool.control.learning.common import (
     output_rows,
     sign_estimate,
 )
-from reatool.control.spec import ControllerSpec
 from reatool.errors import ComputationError, InputError
 
 __all__ = ["FuzzyController", "fuzzy_output", "PARAMETERS", "ADAPTABLE"]

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
 from reatool.control.learning.common import (
     GRADIENTS,
@@ -31,7 +32,6 @@ from reatool.control.learning.common import (
     output_rows,
     sign_estimate,
 )
-from reatool.control.spec import ControllerSpec
 from reatool.errors import InputError
 from reatool.resources import require_memory
 

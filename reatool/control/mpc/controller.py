@@ -27,6 +27,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
 from reatool.control.mpc.backend import MPCBackend, MPCSolution
 from reatool.control.mpc.cvxpy_backend import CvxpyMPC
@@ -34,7 +35,6 @@ from reatool.control.mpc.model import discretize, output_weights
 from reatool.control.mpc.nlp import IpoptMPC, nmpc_ipopt
 from reatool.control.mpc.osqp_backend import OSQPMPC
 from reatool.control.mpc.problem import MPCProblem
-from reatool.control.spec import ControllerSpec
 from reatool.control.summary import feedback_summary
 from reatool.control.weights import weight_matrix
 from reatool.errors import ComputationError, InputError
