@@ -26,7 +26,6 @@ as failed with its reason; the others go on.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import math
@@ -41,17 +40,16 @@ from typing import Any
 import numpy as np
 
 from reatool.analysis.metrics import metric_names, run_metrics
-from reatool.control.registry import make_controller
-from reatool.dynamics import build_plant, linearize, mechanical
+from reatool.dynamics import linearize, mechanical
 from reatool.errors import ComputationError, InputError
-from reatool.model import model_from_dict
 from reatool.simulation import ClosedLoop, design
 from reatool.simulation.memory import require_run_memory
-from reatool.study import Study, as_study, run_controller, study_from_dict
+from reatool.study import Study, as_study, run_controller
 from reatool.study.checks import run_checks
+from reatool.study.paths import StudySource, study_source
 from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.cluster import close_client, dask_client
-from reatool.sweep.paths import ParamPath, apply_values, resolve_path
+from reatool.sweep.paths import ParamPath
 from reatool.sweep.pool import batch_size, pool_size, run_in_pool
 from reatool.sweep.store import SweepStore
 from reatool.units import to_si
@@ -63,15 +61,14 @@ __all__ = ["SweepSetup", "prepare_sweep", "sweep_setup", "point_study", "run_poi
 
 @dataclass
 class SweepSetup:
-    """What every point needs (picklable: plain dicts and strings).
+    """What every point needs (picklable: the study's source and plain lists).
 
     Attributes
     ----------
-    study_raw : dict
-        The parsed study file.
+    source : StudySource
+        The study as its files hold it (values are applied to it, its digest is the
+        inputs' fingerprint).
     study_path : str or None
-    model_raw : dict
-        The parsed model file.
     model_path : str
     paths : list of str
         Swept parameter paths.
@@ -83,9 +80,8 @@ class SweepSetup:
         Measured states and inputs of the nominal plant (weight entries by name).
     """
 
-    study_raw: dict
+    source: StudySource
     study_path: str | None
-    model_raw: dict
     model_path: str
     paths: list[str]
     points: list[dict]
@@ -95,9 +91,13 @@ class SweepSetup:
     hysteresis: bool = True
 
     def resolved(self) -> list[ParamPath]:
-        """The swept paths, resolved."""
-        return [resolve_path(p, self.study_raw, self.model_raw, self.state_names,
-                             self.input_names, file=self.study_path) for p in self.paths]
+        """The swept paths, resolved.
+
+        Returns
+        -------
+        list of ParamPath
+        """
+        return [self.source.resolve(p) for p in self.paths]
 
     @property
     def model_only(self) -> bool:
@@ -105,14 +105,18 @@ class SweepSetup:
         return all(pp.target == "model" for pp in self.resolved())
 
     def signature(self) -> dict:
-        """What is swept (stored beside the results; resume checks it)."""
+        """What is swept (stored beside the results; resume checks it).
+
+        Returns
+        -------
+        dict
+            The study file, paths, points, controllers and the digest of the study's
+            inputs (a resumed sweep must compute the same thing, not only sweep the same
+            values).
+        """
         study = None if self.study_path is None else str(Path(self.study_path).resolve())
-        # the contents of the study and model files: a resumed sweep must compute the
-        # same thing, not only sweep the same values
-        text = json.dumps([self.study_raw, self.model_raw], sort_keys=True, default=str)
         return {"study": study, "paths": self.paths, "points": self.points,
-                "controllers": self.controllers,
-                "inputs": hashlib.sha256(text.encode()).hexdigest()}
+                "controllers": self.controllers, "inputs": self.source.digest()}
 
 
 def _load(study):
@@ -141,8 +145,6 @@ def prepare_sweep(study) -> SweepSetup:
     axes = list(section.axes)
     points = section.points(file)
     base = sweep_setup(st, [a.path for a in axes], [f"{a.key}.path" for a in axes])
-    model_raw, states, inputs = base.model_raw, base.state_names, base.input_names
-    mp = Path(base.model_path)
     resolved = base.resolved()
     for axis, pp in zip(axes, resolved, strict=True):
         _check_kind(axis, pp, st, file)
@@ -157,10 +159,7 @@ def prepare_sweep(study) -> SweepSetup:
         chosen = [n for n in names if n in swept]
     else:
         chosen = names
-    return SweepSetup(study_raw=base.study_raw, study_path=file, model_raw=model_raw,
-                      model_path=str(mp), paths=[a.path for a in axes], points=points,
-                      controllers=chosen, state_names=states, input_names=inputs,
-                      hysteresis=st.hysteresis)
+    return replace(base, paths=[a.path for a in axes], points=points, controllers=chosen)
 
 
 def _check_kind(axis, pp: ParamPath, st: Study, file: str | None) -> None:
@@ -191,33 +190,33 @@ def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> Sweep
     """
     st = _load(study)
     file = None if st.path is None else str(st.path)
-    raw = copy.deepcopy(st.raw)
-    if st.model.source is None or not st.model.raw:
+    try:
+        source = study_source(st)
+    except InputError:
         raise InputError("a sweep applies its values to the study's model file; this "
-                         "study's model was not read from one", file, "model")
-    mp = Path(st.model.source)  # the model file as the study read it
-    model_raw = copy.deepcopy(st.model.raw)
-    states = list(st.plant.measured_state_names)
-    inputs = list(st.plant.input_names)
+                         "study's model was not read from one", file, "model") from None
     keys = keys or ["path"] * len(paths)
     for path, key in zip(paths, keys, strict=True):
-        resolve_path(path, raw, model_raw, states, inputs, file=file, key=key)
-    return SweepSetup(study_raw=raw, study_path=file, model_raw=model_raw,
-                      model_path=str(mp), paths=list(paths), points=[],
-                      controllers=[c.name for c in st.controllers], state_names=states,
-                      input_names=inputs, hysteresis=st.hysteresis)
+        source.resolve(path, key=key)
+    return SweepSetup(source=source, study_path=file, model_path=source.model_path,
+                      paths=list(paths), points=[],
+                      controllers=[c.name for c in st.controllers],
+                      state_names=source.state_names, input_names=source.input_names,
+                      hysteresis=st.hysteresis)
 
 
-def _point_model(setup: SweepSetup, model_raw: dict):
-    """The validated model of a point (without Bouc–Wen where the study says so)."""
-    model = model_from_dict(model_raw, source=setup.model_path)
-    if not setup.hysteresis:
-        model = model.without_hysteresis()
-    return model
-
-
-def point_study(setup: SweepSetup, params: dict):
+def point_study(setup: SweepSetup, params: dict) -> Study:
     """The study of one point: its values applied, loaded and validated.
+
+    Parameters
+    ----------
+    setup : SweepSetup
+    params : dict
+        ``{path: value}`` of the swept paths.
+
+    Returns
+    -------
+    Study
 
     Raises
     ------
@@ -225,21 +224,7 @@ def point_study(setup: SweepSetup, params: dict):
         A value the study or model does not accept (a negative mass, a delay that is not
         a multiple of dt).
     """
-
-    pps = setup.resolved()
-    assignment = [(pp, params[pp.path]) for pp in pps]
-    s_raw, m_raw = apply_values(setup.study_raw, setup.model_raw, assignment,
-                                setup.state_names, setup.input_names)
-    study = study_from_dict(s_raw, setup.study_path)
-    if not any(pp.target == "model" for pp in pps):
-        return study
-    model = _point_model(setup, m_raw)
-    plant = build_plant(model)
-    controllers = [make_controller(t, plant, file=setup.study_path, key=f"controller[{i + 1}]",
-                                   options=study.options, base_dir=study.base_dir,
-                                   siblings=study.controller_tables)
-                   for i, t in enumerate(study.controller_tables)]
-    return replace(study, model=model, plant=plant, controllers=controllers)
+    return setup.source.with_values({p: params[p] for p in setup.paths})
 
 
 def _reason(exc: BaseException) -> str:
@@ -344,10 +329,7 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
     pps = setup.resolved()
     for pid, params in items:
         try:
-            _, m_raw = apply_values(setup.study_raw, setup.model_raw,
-                                    [(pp, params[pp.path]) for pp in pps],
-                                    setup.state_names, setup.input_names)
-            plant = build_plant(_point_model(setup, m_raw))
+            plant = setup.source.plant_with_values({pp.path: params[pp.path] for pp in pps})
             if plant.param_names != study.plant.param_names:
                 raise ComputationError("the point's model has other parameters")
         except Exception as exc:  # noqa: BLE001
