@@ -67,7 +67,8 @@ import numpy as np
 from reatool.analysis.smooth import DEFAULT_SHARPNESS, SMOOTH_KINDS, smooth_peak
 from reatool.control.base import Controller, DesignContext
 from reatool.control.tunables import Tunables
-from reatool.errors import InputError
+from reatool.dynamics.paths import is_model_value
+from reatool.errors import InputError, nearest
 from reatool.numerics import compile_function
 from reatool.simulation import ClosedLoop, design_context
 
@@ -284,7 +285,12 @@ def _resolve(study, paths: Sequence[str], loops: dict) -> None:
         if head[0] == "controller" and len(head) > 1 and head[1] not in names:
             raise InputError(f"unknown parameter {p!r}: no controller {head[1]!r} (the study "
                              f"has {', '.join(sorted(names))})", study.path, "--wrt")
-        raise InputError(f"unknown parameter {p!r}; valid: {', '.join(valid)}",
+        if is_model_value(p, study.plant):  # a story's height: not a parameter
+            raise InputError(f"{p} is a model value, not a parameter of the plant: it can be "
+                             "swept (reatool sweep), not differentiated", study.path, "--wrt")
+        near = nearest(p, valid)
+        hint = "" if near is None else f" (did you mean {near}?)"
+        raise InputError(f"unknown parameter {p!r}; valid: {', '.join(valid)}{hint}",
                          study.path, "--wrt")
 
 

@@ -12,24 +12,23 @@ bottom, ``story.<…>.hysteresis.<key>``, ``base.<key>``, ``damper.<name>.<key>`
 story's ``height``, a plan level's ``radius_of_gyration`` and ``center_of_mass`` (the
 file's pair), an element's ``position``, a Bouc–Wen table's keys.
 
-:func:`resolve_model_path` resolves a path to a :class:`ModelPath` (``index`` into ``p``,
-or None for a model value; the file location where the model file holds the number);
-:func:`parameter_index` is the form for runs that change ``p`` (events,
-sensitivities), which refuse a model value that is not a parameter with that reason.
-:func:`apply_model_values` applies values to a model file's contents.
+:func:`model_paths` lists them (with their index into ``p``, None for a model value),
+:func:`file_location` finds a path's number in a model file and
+:func:`apply_model_values` sets it; :func:`parameter_index` is the form for runs that
+change ``p`` (events, sensitivities), which refuse a model value that is not a
+parameter with that reason.  :mod:`reatool.study.paths` composes these with the
+controller, run-option and excitation paths into the one resolver.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 from reatool.errors import InputError, nearest
 
-__all__ = ["ModelPath", "model_paths", "file_model_paths", "resolve_model_path",
-           "parameter_index", "apply_model_values", "model_path_kind", "unknown_path",
-           "file_location"]
+__all__ = ["model_paths", "file_model_paths", "parameter_index", "apply_model_values",
+           "model_path_kind", "unknown_path", "file_location", "is_model_value"]
 
 _MODEL_KINDS = {"mass": "mass", "damping": "damping", "stiffness": "stiffness",
                 "yield_displacement": "length", "inertia": "inertia",
@@ -41,33 +40,6 @@ _PLANT_KINDS = {"rotational_inertia": "inertia", "x": "length", "y": "length",
                 "height": "length", "radius_of_gyration": "length",
                 "center_of_mass": "length", "position": "length"}
 _NOT_PARAMETERS = {"name", "host", "direction"}
-
-
-@dataclass(frozen=True)
-class ModelPath:
-    """A resolved model path.
-
-    Attributes
-    ----------
-    path : str
-        As written.
-    index : int or None
-        Its entry of the plant's parameter vector ``p`` (None: a model value that is not
-        a parameter, such as a story's height).
-    location : tuple or None
-        ``(section, index, sub, key)`` of the number in the model file (``section`` in
-        base/story/damper, ``index`` into its list, None for base; ``sub`` "",
-        "hysteresis", "actuator" or the steps ``("element", i[, "hysteresis"])``), None
-        where the file does not hold it in this form (a plan level's
-        ``rotational_inertia``, a default).
-    kind : str or None
-        Kind of quantity of a value (``"mass"`` …).
-    """
-
-    path: str
-    index: int | None
-    location: tuple | None
-    kind: str | None = None
 
 
 def _story_names(model_raw: Mapping) -> list[str]:
@@ -149,7 +121,22 @@ def file_model_paths(model_raw: Mapping) -> list[str]:
 
 
 def file_location(path: str, model_raw: Mapping) -> tuple[tuple, str | None] | None:
-    """``((section, index, sub, key), kind)`` of a path in a model file, or None."""
+    """Where a model path's number is in a model file.
+
+    Parameters
+    ----------
+    path : str
+    model_raw : mapping
+        The parsed model file.
+
+    Returns
+    -------
+    ((str, int or None, str or tuple, str), str or None) or None
+        ``((section, index, sub, key), kind)``: ``section`` in base/story/damper,
+        ``index`` into its list (None for base), ``sub`` "", "hysteresis", "actuator"
+        or the steps ``("element", i[, "hysteresis"])``; the value's kind of quantity
+        where known.  None where the file holds no such number.
+    """
     parts = path.split(".")
     head = parts[0]
     if head in ("story", "base") and "element" in parts[1:3]:  # plan: an element's key
@@ -254,37 +241,6 @@ def model_paths(plant: Any) -> dict[str, int | None]:
     return out
 
 
-def resolve_model_path(path: str, plant: Any, *, file: str | None = None,
-                       key: str | None = None) -> ModelPath:
-    """Resolve a model path against a plant and its model file.
-
-    Parameters
-    ----------
-    path : str
-        The path as written.
-    plant : Plant
-    file, key : str, optional
-        Where the path was written (messages).
-
-    Returns
-    -------
-    ModelPath
-
-    Raises
-    ------
-    InputError
-        An unknown path, naming the nearest accepted one.
-    """
-    known = model_paths(plant)
-    raw = getattr(plant.model, "raw", None) or {}
-    index = plant.parameter_paths().get(path) if isinstance(path, str) else None
-    found = file_location(path, raw) if isinstance(path, str) else None
-    if index is None and found is None:
-        raise unknown_path(path, list(known), file, key)
-    location, kind = (None, None) if found is None else found
-    return ModelPath(path, index, location, kind or model_path_kind(path))
-
-
 def unknown_path(path: object, valid: list[str], file: str | None = None,
                  key: str | None = None, what: str = "parameter path") -> InputError:
     """The error for an unknown path: the nearest accepted one, then every valid one.
@@ -335,11 +291,37 @@ def parameter_index(path: str, plant: Any, *, file: str | None = None,
         An unknown path (with the nearest accepted one), or a model value that is not a
         parameter of the plant (a story's height: it can be swept, not {use}).
     """
-    mp = resolve_model_path(path, plant, file=file, key=key)
-    if mp.index is None:
+    params = plant.parameter_paths()
+    if isinstance(path, str) and path in params:
+        return params[path]
+    if is_model_value(path, plant):
         raise InputError(f"{path} is a model value, not a parameter of the plant: it can be "
                          f"swept (reatool sweep), not {use}", file, key)
-    return mp.index
+    known = model_paths(plant)
+    near = nearest(path, known) if isinstance(path, str) else None
+    hint = "" if near is None else f" (did you mean {near}?)"
+    raise InputError(f"unknown model parameter {path!r}{hint}; known: {', '.join(known)}",
+                     file, key)
+
+
+def is_model_value(path: object, plant: Any) -> bool:
+    """Whether a path names a number of the model file that is not a plant parameter.
+
+    Parameters
+    ----------
+    path : object
+        The path as written.
+    plant : Plant
+
+    Returns
+    -------
+    bool
+        True for a story's height, a plan level's radius of gyration … (in either story
+        form, ``story.1.height`` or ``story.floor1.height``).
+    """
+    if not isinstance(path, str) or path in plant.parameter_paths():
+        return False
+    return file_location(path, getattr(plant.model, "raw", None) or {}) is not None
 
 
 def apply_model_values(model_raw: dict, assignment: list[tuple[tuple, Any]]) -> None:

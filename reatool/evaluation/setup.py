@@ -60,6 +60,7 @@ from reatool.simulation import RunOptions, design
 from reatool.simulation.disturbance import record_step_notes
 from reatool.simulation.memory import require_run_memory
 from reatool.study import Study, load_study
+from reatool.study.paths import study_inputs
 from reatool.study.sections import SizingSpec
 
 __all__ = ["EvaluationSetup", "EvaluationContext", "prepare_evaluation", "context",
@@ -238,7 +239,7 @@ def _load_suite(study: Study, spec: str | None, key: str | None) -> RecordSuite 
 
 def _inputs(study: Study, suite: RecordSuite | None) -> str:
     h = hashlib.sha256()
-    h.update(json.dumps([study.raw, study.model.raw], sort_keys=True, default=str).encode())
+    h.update(study_inputs(study))
     for r in ([] if suite is None else suite.records):
         h.update(r.name.encode())
         h.update(repr(r.dt).encode())

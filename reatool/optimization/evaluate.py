@@ -24,7 +24,6 @@ they do not change the run (its actuator is the ideal torque source).
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -47,7 +46,6 @@ from reatool.optimization.quantities import (
     quantity_samples,
 )
 from reatool.simulation import ClosedLoop, design_context
-from reatool.study import study_from_dict
 from reatool.sweep import point_study, sweep_setup
 
 __all__ = ["Case", "PointValues", "DesignEvaluator", "MAPACCUM_BASE", "ELECTRICAL_FIELDS"]
@@ -289,11 +287,9 @@ class DesignEvaluator:
         if cs.kind == "excitation":
             out = []
             for i, val in enumerate(cs.values):
-                raw = copy.deepcopy(st.raw)
-                raw["excitation"][0][cs.key] = val
-                raw.pop("optimize", None)
                 try:
-                    s = study_from_dict(raw, st.path)
+                    s = self.setup.source.with_values({f"excitation.1.{cs.key}": val},
+                                                      without=("optimize",))
                 except InputError as exc:
                     raise InputError(f"case {i + 1} ({cs.key} = {val!r}): {exc.reason}",
                                      self.file, f"optimize.cases.values[{i + 1}]") from None

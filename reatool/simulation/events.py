@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reatool.control.base import Controller
+from reatool.dynamics.paths import parameter_index
 from reatool.errors import InputError
 from reatool.simulation.actuator import Actuator, actuator_for
 from reatool.simulation.closed_loop import ClosedLoop
@@ -130,10 +131,9 @@ def _target(ev, plant, paths: dict) -> int:
             raise InputError(f"unknown measured state {ev.state!r}; known: "
                              f"{', '.join(names)}", key=f"{key}.sensor_fault")
         return names.index(ev.state)
-    if ev.path not in paths:
-        raise InputError(f"unknown model parameter {ev.path!r}; known: "
-                         f"{', '.join(paths)}", key=f"{key}.path")
-    return paths[ev.path]
+    if ev.path in paths:
+        return paths[ev.path]
+    return parameter_index(ev.path, plant, key=f"{key}.path", use="changed by an event")
 
 
 def _segments(events: Sequence, plant, options: RunOptions) -> list[tuple[int, list]]:

@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 
 from reatool.errors import InputError
-from reatool.units import UnitSystem, to_si
+from reatool.model.table import Table
+from reatool.units import UnitSystem
 
-__all__ = ["RunOptions", "run_options", "design_options"]
+__all__ = ["RunOptions", "run_options", "design_options", "read_options"]
 
 
 @dataclass(frozen=True)
@@ -183,26 +184,82 @@ def run_options(plant=None, **keys: Any) -> RunOptions:
     >>> run_options(duration="100 s", dt="10 ms", sample_time=0.1).n_sub
     10
     """
+    given = {k: v for k, v in keys.items() if v is not None}
+    return read_options(Table(given, None, "", _SI), plant, keywords=True)
+
+
+_KEYWORDS = ("duration", "dt", "sample_time", "delay", "force_limit", "power_limit",
+             "method", "substeps", "energy")
+
+
+def read_options(t: Table, plant: Any = None, *, keywords: bool = False) -> RunOptions:
+    """The one reader of run options: a study file's top level, or Python keywords.
+
+    A study file's table (:func:`reatool.simulation.read_run_options`) gives bare numbers
+    in its units; :func:`run_options` puts its keywords in a table of SI units.  Both
+    give quantity strings with their own unit.
+
+    Parameters
+    ----------
+    t : Table
+        The table.  A study file's other keys are left to the caller; keywords must all
+        be run options.
+    plant : Plant, optional
+        Tells a torque limit from a force limit (keywords: ``force_limit``).
+    keywords : bool
+        The table holds Python keywords: every option of :func:`run_options` (``force_limit``
+        and ``energy`` too), an unknown one refused, and ``method``/``substeps`` checked
+        by :class:`RunOptions`; otherwise the study file's keys
+        (:data:`reatool.simulation.RUN_OPTION_KEYS`) checked where they are read.
+
+    Returns
+    -------
+    RunOptions
+
+    Raises
+    ------
+    InputError
+        A missing duration or dt, a non-positive time, a negative delay, an unknown
+        method or option, substeps not a positive whole number, a sample time or delay
+        that is not a whole multiple of dt, a value of the wrong dimension; located at
+        the table's file and key.
+    """
     out: dict[str, Any] = {}
-    for k, v in keys.items():
-        if v is None:
-            continue
-        if k in _KINDS:
-            out[k] = to_si(v, _KINDS[k], _SI, key=k)
-        elif k == "force_limit":
-            kind = "force"
-            if plant is not None and plant.torque_inputs:
-                kind = "torque"
-            out[k] = to_si(v, kind, _SI, key=k)
-        elif k in ("method", "substeps", "energy"):
-            out[k] = v
-        else:
-            raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, delay, "
-                             "force_limit, power_limit, method, substeps, energy)", key=k)
-    for k in ("duration", "dt"):
-        if k not in out:
-            raise InputError("missing run option (give options= or duration and dt)", key=k)
-    return RunOptions(**out)
+    if keywords:
+        for k in t.data:
+            if k not in _KEYWORDS:
+                raise InputError(f"unknown run option {k!r} (duration, dt, sample_time, "
+                                 "delay, force_limit, power_limit, method, substeps, energy)",
+                                 key=k)
+        for k in ("duration", "dt"):
+            if not t.has(k):
+                raise InputError("missing run option (give options= or duration and dt)",
+                                 key=k)
+        for k in t.data:
+            if k in _KINDS:
+                out[k] = t.quantity(k, _KINDS[k])
+            elif k == "force_limit":
+                torque = plant is not None and plant.torque_inputs
+                out[k] = t.quantity(k, "torque" if torque else "force")
+            else:
+                out[k] = t.raw(k)
+        return RunOptions(**out)
+    out["duration"] = t.quantity("duration", "time", positive=True)  # required
+    out["dt"] = t.quantity("dt", "time", positive=True)
+    out["sample_time"] = t.quantity("sample_time", "time", None, positive=True)
+    out["delay"] = t.quantity("delay", "time", 0.0, nonnegative=True)
+    out["method"] = t.string("method", "auto", ("auto", "exact", "rk4"))
+    # a limit on |force × stroke velocity| of every damper, applied by the engine to
+    # every controller's command at each sample
+    out["power_limit"] = t.quantity("power_limit", "power", None, positive=True)
+    substeps = t.raw("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise t.error("substeps", f"expected a positive whole number, got {substeps!r}")
+    out["substeps"] = substeps
+    try:
+        return RunOptions(**out)
+    except InputError as exc:
+        raise exc.located(t.file) from None
 
 
 def design_options(plant=None, **keys: Any) -> RunOptions:

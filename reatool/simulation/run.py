@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import PurePath
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from reatool.simulation.design import design
 from reatool.simulation.electrical import ElectricalActuators
 from reatool.simulation.events import Event, run_with_events
 from reatool.simulation.memory import require_run_memory
-from reatool.simulation.options import RunOptions, run_options
+from reatool.simulation.options import RunOptions, read_options, run_options
 from reatool.simulation.result import Result
 
 __all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
@@ -72,7 +72,9 @@ def vector(value: Any, n: int, key: str, what: str) -> np.ndarray | None:
 def read_run_options(t: Table) -> RunOptions:
     """The run options of a table: a study file's top level.
 
-    The reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units).
+    The reader of :data:`RUN_OPTION_KEYS` (bare numbers in the table's units): the one
+    reader of run options, :func:`reatool.simulation.options.read_options`, which
+    :func:`run_options` calls on its keywords.
 
     Parameters
     ----------
@@ -90,22 +92,7 @@ def read_run_options(t: Table) -> RunOptions:
         method, substeps not a positive whole number, a sample time or delay that is not
         a whole multiple of dt; located at the table's file and key.
     """
-    duration = cast(float, t.quantity("duration", "time", positive=True))  # required
-    dt = cast(float, t.quantity("dt", "time", positive=True))
-    ts = t.quantity("sample_time", "time", None, positive=True)
-    delay = cast(float, t.quantity("delay", "time", 0.0, nonnegative=True))
-    method = t.string("method", "auto", ("auto", "exact", "rk4"))
-    # a limit on |force × stroke velocity| of every damper, applied by the engine to
-    # every controller's command at each sample
-    power_limit = t.quantity("power_limit", "power", None, positive=True)
-    substeps = t.raw("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise t.error("substeps", f"expected a positive whole number, got {substeps!r}")
-    try:
-        return RunOptions(duration=duration, dt=dt, sample_time=ts, delay=delay,
-                          method=method, substeps=substeps, power_limit=power_limit)
-    except InputError as exc:
-        raise exc.located(t.file) from None
+    return read_options(t)
 
 
 def excitation_list(excitations: Any) -> list:

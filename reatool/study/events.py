@@ -24,15 +24,14 @@ building before the first event (see :mod:`reatool.simulation.events` and
 
 from __future__ import annotations
 
-from reatool.errors import InputError, nearest
+from reatool.dynamics.paths import model_path_kind, parameter_index
+from reatool.errors import InputError
 from reatool.model.table import Table
 from reatool.simulation.events import Event
 from reatool.simulation.faults import ActuatorFault, SensorFault
 
 __all__ = ["events_from_tables", "parameter_kind"]
 
-_KINDS = {"mass": "mass", "damping": "damping", "stiffness": "stiffness",
-          "yield_displacement": "length", "inertia": "inertia", "screw_pitch": "length"}
 _POSITIVE = ("mass", "stiffness", "yield_displacement", "inertia", "screw_pitch")
 
 
@@ -42,7 +41,8 @@ def parameter_kind(path: str) -> str:
     Parameters
     ----------
     path : str
-        A model-parameter path (``"story.floor1.stiffness"``).
+        A model-parameter path (``"story.floor1.stiffness"``; see
+        :func:`reatool.dynamics.paths.model_path_kind`).
 
     Returns
     -------
@@ -50,11 +50,7 @@ def parameter_kind(path: str) -> str:
         A quantity kind of :mod:`reatool.units` (``"stiffness"``, ``"rotary_damping"``;
         ``"dimensionless"`` for a name it does not know).
     """
-    parts = path.split(".")
-    last = parts[-1]
-    if last == "damping" and len(parts) > 1 and parts[-2] == "actuator":
-        return "rotary_damping"
-    return _KINDS.get(last, "dimensionless")
+    return model_path_kind(path)
 
 
 def events_from_tables(tables: list[Table], plant) -> list:
@@ -78,7 +74,6 @@ def events_from_tables(tables: list[Table], plant) -> list:
         more than one of ``path``, ``actuator_fault`` and ``sensor_fault``; a value the
         model would not accept (a non-positive mass or stiffness); an unknown key.
     """
-    paths = plant.parameter_paths()
     out = []
     for t in tables:
         time = t.quantity("time", "time", nonnegative=True)
@@ -104,11 +99,8 @@ def events_from_tables(tables: list[Table], plant) -> list:
             out.append(SensorFault(time, state, key=t.path))
             continue
         path = t.string("path")
-        if path not in paths:
-            near = nearest(path, paths)
-            hint = "" if near is None else f" (did you mean {near}?)"
-            raise t.error("path", f"unknown model parameter {path!r}{hint}; known: "
-                          f"{', '.join(paths)}")
+        parameter_index(path, plant, file=t.file, key=t.key("path"),
+                        use="changed by an event")
         if t.has("factor") == t.has("value"):
             raise t.error(None, "give either factor or value")
         last = path.split(".")[-1]

@@ -55,7 +55,7 @@ from reatool.study.study import Study, study_from_dict
 from reatool.units import to_si
 
 __all__ = ["RUN_OPTIONS", "WEIGHT_KEYS", "ParamPath", "resolve_path", "valid_paths",
-           "apply_values", "StudySource", "study_source", "study_with_values"]
+           "apply_values", "StudySource", "study_source", "study_with_values", "study_inputs"]
 
 RUN_OPTIONS: dict[str, str] = {"delay": "time", "sample_time": "time", "dt": "time",
                                "duration": "time"}
@@ -78,7 +78,7 @@ class ParamPath:
         ``("controller", index, key, rest)`` with ``rest`` a state/input name or a dotted
         sub-path (or ""); ``("run", key)``; ``("excitation", index, key)``;
         ``("model", section, index, sub, key)`` for a number of the model file (see
-        :class:`reatool.dynamics.paths.ModelPath`), ``("parameter", index)`` for a plant
+        :func:`reatool.dynamics.paths.file_location`), ``("parameter", index)`` for a plant
         parameter the file does not hold in that form.
     controller : str or None
         The controller's name (controller paths).
@@ -363,8 +363,7 @@ class StudySource:
             Hex digest (a resumed sweep or evaluation checks that it computes the same
             thing, not only the same values).
         """
-        text = json.dumps([self.study_data, self.model_data], sort_keys=True, default=str)
-        return hashlib.sha256(text.encode()).hexdigest()
+        return hashlib.sha256(_inputs_text(self.study_data, self.model_data)).hexdigest()
 
     def with_values(self, values: Mapping[str, Any], *, without: tuple[str, ...] = ()
                     ) -> Study:
@@ -445,6 +444,26 @@ class StudySource:
                                       else float(v) * model.units.scale(kind))
             plant = replace(plant, p0=p0)
         return plant
+
+
+def _inputs_text(study_data: Mapping, model_data: Mapping) -> bytes:
+    return json.dumps([study_data, model_data], sort_keys=True, default=str).encode()
+
+
+def study_inputs(study: Study) -> bytes:
+    """A study's inputs as canonical text: its parsed study and model files as JSON with
+    sorted keys (what a fingerprint of the inputs hashes, :meth:`StudySource.digest`).
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    bytes
+        UTF-8 JSON.
+    """
+    return _inputs_text(study.raw, study.model.raw)
 
 
 def study_source(study: Study) -> StudySource:
