@@ -118,8 +118,9 @@ class Study:
     display_units : UnitSystem
         Units of human output (the model's unless ``display_units`` is given).
     raw : dict
-        The parsed file (kept for rebuilding a study with changed values, a sweep's
-        points; commands read the typed sections, not this).
+        The parsed file: the source of :func:`reatool.study.paths.study_source` (a study
+        with values applied, the digest of the inputs); commands read the typed
+        sections, nothing else reads this.
     excitation_tables : list of dict
         The raw ``[[excitation]]`` tables.
     sweep : SweepSection or None

@@ -1,7 +1,7 @@
 """Running a sweep: a batch of columns, process pool or Dask cluster.
 
 Every point is the study with the point's values applied to its files
-(:mod:`reatool.sweep.paths`), loaded and validated as a study, and run with
+(:mod:`reatool.study.paths`), loaded and validated as a study, and run with
 :func:`reatool.study.run_controller`.  Where a swept value only changes the closed loop's
 parameter vector ``p``, the points of a controller are one call instead:
 
@@ -46,10 +46,9 @@ from reatool.simulation import ClosedLoop, design
 from reatool.simulation.memory import require_run_memory
 from reatool.study import Study, as_study, run_controller
 from reatool.study.checks import run_checks
-from reatool.study.paths import StudySource, study_source
+from reatool.study.paths import ParamPath, StudySource, study_source
 from reatool.study.run import StudyRun, electrical_summary
 from reatool.sweep.cluster import close_client, dask_client
-from reatool.sweep.paths import ParamPath
 from reatool.sweep.pool import batch_size, pool_size, run_in_pool
 from reatool.sweep.store import SweepStore
 from reatool.units import to_si
@@ -179,7 +178,7 @@ def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> Sweep
     ----------
     study : str, Path or Study
     paths : list of str
-        Parameter paths (see :mod:`reatool.sweep.paths`).
+        Parameter paths (see :mod:`reatool.study.paths`).
     keys : list of str, optional
         The study key of each path, for error messages (default ``"path"``).
 
