@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from reatool.analysis.sensitivity import sensitivities
+from reatool.cli import main
 from reatool.dynamics.paths import model_paths, parameter_index
 from reatool.errors import InputError
 from reatool.model.table import Table
@@ -156,3 +157,14 @@ def test_an_event_on_a_plant_parameter_the_file_does_not_hold(plan, tmp_path):
     st = study_from_dict(data, tmp_path / "s.toml")
     ev = st.events[0]
     assert ev.path == "story.1.rotational_inertia" and ev.value == pytest.approx(2e9)
+
+
+def test_check_refuses_a_model_value_as_a_sensitivity_parameter(tmp_path, capsys):
+    text = SDOF.read_text(encoding="utf-8").replace(
+        '"../models/sdof_tmd.toml"', json.dumps(str(ROOT / "models" / "sdof_tmd.toml")))
+    text = text.replace('wrt = ["story.1.mass",', 'wrt = ["story.floor1.hysteresis.alpha",')
+    p = tmp_path / "s.toml"
+    p.write_text(text, encoding="utf-8")
+    assert main(["check", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{p}: sensitivity.wrt[1]: story.floor1.hysteresis.alpha is a model value" in err

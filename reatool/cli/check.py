@@ -24,6 +24,7 @@ import scipy.sparse.linalg
 from reatool.analysis.sensitivity import metric_outputs
 from reatool.control.tmd import detuning_warnings
 from reatool.dynamics import build_plant, linearize, modal_analysis
+from reatool.dynamics.paths import is_model_value
 from reatool.errors import ComputationError, InputError, nearest
 from reatool.evaluation import prepare_evaluation
 from reatool.model import load_model
@@ -155,6 +156,10 @@ def _check_sensitivity(study: Study) -> list[dict]:
                     raise InputError(f"unknown parameter {p!r}: no controller "
                                      f"{head[1] if len(head) > 1 else ''!r} (the study has "
                                      f"{', '.join(names)})", study.path, key)
+            elif is_model_value(p, study.plant):
+                raise InputError(f"{p} is a model value, not a parameter of the plant: it "
+                                 "can be swept (reatool sweep), not differentiated",
+                                 study.path, key)
             elif p not in model_paths:
                 near = nearest(p, model_paths)
                 hint = "" if near is None else f" (did you mean {near}?)"
