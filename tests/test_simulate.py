@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import tomllib
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
 from reatool.simulation import _batch as batch
-from reatool.simulation import simulate
+from reatool.simulation import simulate, step
 from reatool.simulation.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -313,3 +314,24 @@ def test_former_path_values_still_run_with_a_deprecation_warning():
             np.testing.assert_array_equal(old.y, new[engine].y)
     with pytest.raises(ValueError, match="not both"):
         simulate(plant, StateFeedback(K), [wind()], opt, engine="vm", path="stepping")
+
+
+def test_a_run_decides_once_whether_it_integrates_the_linear_model(monkeypatch):
+    """The memory estimate and the loop share one decision: the plant's hysteresis is
+    asked once per run."""
+    calls = []
+    real = step.uses_linear_model
+
+    def counted(*args):
+        calls.append(args)
+        return real(*args)
+
+    for mod in ("run", "memory", "closed_loop"):
+        module = importlib.import_module(f"reatool.simulation.{mod}")
+        if hasattr(module, "uses_linear_model"):
+            monkeypatch.setattr(module, "uses_linear_model", counted)
+    plant = sdof(True)
+    K = si_gain(plant, [-128.0780, 1.8746, 37.5252, 5.8866])
+    r = simulate(plant, StateFeedback(K), [wind()], RunOptions(2.0, 0.01, 0.1),
+                 nonlinear=False)
+    assert len(calls) == 1 and len(r.t) == 200

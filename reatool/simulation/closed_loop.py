@@ -83,6 +83,10 @@ class ClosedLoop:
     linearization : LinearPlant, optional
         :func:`reatool.dynamics.linearize` of the plant at ``p``, where the caller has it
         (default: taken here).
+    linear : bool, optional
+        Whether the run integrates that linearisation
+        (:func:`~reatool.simulation.step.uses_linear_model`), where the caller has it
+        (default: computed here).
 
     Examples
     --------
@@ -98,7 +102,7 @@ class ClosedLoop:
 
     def __init__(self, plant, controller: Controller, options: RunOptions, *,
                  nonlinear: bool = True, p=None, x0=None, actuator: Actuator | None = None,
-                 t0: float = 0.0, linearization=None):
+                 t0: float = 0.0, linearization=None, linear: bool | None = None):
         if not getattr(controller, "designed", True):
             raise ValueError(f"controller {controller.name!r} is not designed; design it "
                              "first (reatool.simulation.design) or use reatool.simulation")
@@ -110,7 +114,8 @@ class ClosedLoop:
         # the exact discretisation uses these values (the run's design may hand them over)
         self.lin = linearize(plant, p=self.p) if linearization is None else linearization
         self.nonlinear = bool(nonlinear)
-        self.linear = uses_linear_model(plant, nonlinear, opt.method)
+        self.linear = (uses_linear_model(plant, nonlinear, opt.method) if linear is None
+                       else bool(linear))
         lossy = plant.screw_losses(self.p)
         if lossy and not self.nonlinear:
             raise InputError(f"the ball screw of {', '.join(lossy)} loses energy (efficiency "

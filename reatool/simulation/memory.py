@@ -65,7 +65,8 @@ def _nodes(f) -> int:
 
 
 def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=None,
-               symbolic: bool = True, columns: int = 1) -> RunMemory:
+               symbolic: bool = True, columns: int = 1,
+               linear: bool | None = None) -> RunMemory:
     """Estimate the memory of a run (see the module docstring).
 
     Parameters
@@ -80,6 +81,15 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
         The run takes the symbolic path (``mapaccum``), not the stepping loop.
     columns : int
         Runs computed at once (a batched sweep's points).
+    linear : bool, optional
+        The run integrates the plant's linearisation at rest
+        (:func:`~reatool.simulation.step.uses_linear_model`, computed from ``nonlinear``
+        and the method where not given: a caller that builds the loop too passes its
+        value).
+
+    Returns
+    -------
+    RunMemory
     """
     N, n_sub = int(options.n_samples), int(options.n_sub)
     steps = N * n_sub
@@ -95,7 +105,8 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
                                                     + n_sub * values + 1)
     disturbance = MATRIX_BYTES * 2.0 * steps * (2 + 3 * plant.n_w)
     rk4 = (getattr(actuator, "stage_rule", None) is not None or options.method == "rk4"
-           or not uses_linear_model(plant, nonlinear, options.method))
+           or not (uses_linear_model(plant, nonlinear, options.method) if linear is None
+                   else linear))
     f, e, h = _nodes(plant.f), _nodes(plant.energy), _nodes(plant.h)
     if rk4:
         per_step = 4 * int(options.substeps) * (f + (e if n_e else 0))
@@ -107,8 +118,19 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
 
 def require_run_memory(plant, options: RunOptions, *, nonlinear: bool = True,
                        actuator=None, symbolic: bool = True, columns: int = 1,
-                       what: str = "the run") -> RunMemory:
+                       what: str = "the run", linear: bool | None = None) -> RunMemory:
     """:func:`run_memory`, refused with the figure where it exceeds the memory available.
+
+    Parameters
+    ----------
+    plant, options, nonlinear, actuator, symbolic, columns, linear
+        See :func:`run_memory`.
+    what : str
+        What the message names (default ``"the run"``).
+
+    Returns
+    -------
+    RunMemory
 
     Raises
     ------
@@ -117,7 +139,7 @@ def require_run_memory(plant, options: RunOptions, *, nonlinear: bool = True,
         ``sample_time`` (the unrolled graph of one sample does).
     """
     m = run_memory(plant, options, nonlinear=nonlinear, actuator=actuator, symbolic=symbolic,
-                   columns=columns)
+                   columns=columns, linear=linear)
     if m.graph > m.history + m.disturbance:
         key = "substeps" if options.substeps > 1 else "sample_time"
         detail = (f" (its symbolic sample unrolls {options.n_sub:,} steps × "

@@ -22,6 +22,7 @@ from reatool.simulation.events import Event, run_with_events
 from reatool.simulation.memory import require_run_memory
 from reatool.simulation.options import RunOptions, run_options
 from reatool.simulation.result import Result
+from reatool.simulation.step import uses_linear_model
 
 __all__ = ["simulate", "run_options", "read_run_options", "RUN_OPTION_KEYS", "excitation_list",
            "vector", "initial_state"]
@@ -261,9 +262,10 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
         if actuator is not None:
             raise InputError("give either electrical models or an actuator model")
         actuator = ElectricalActuators(plant, electrical, options.dt)
+    linear = uses_linear_model(plant, nonlinear, options.method)  # memory and loop
     require_run_memory(plant, options, nonlinear=nonlinear, actuator=actuator,
                        symbolic=controller.symbolic
-                       and (path or engine) not in ("stepping", "blas"))
+                       and (path or engine) not in ("stepping", "blas"), linear=linear)
     lin = linearize(plant, p=p)  # once: the design and the loop take it
     design(plant, controller, options, excitations, nonlinear=nonlinear, p=p,
            linearization=lin)
@@ -272,5 +274,5 @@ def simulate(plant: Plant, controller: Controller, excitations: Any,
                                nonlinear=nonlinear, engine=engine, compile=compile, p=p,
                                x0=x0, actuator=actuator, path=path)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p, x0=x0,
-                      actuator=actuator, linearization=lin)
+                      actuator=actuator, linearization=lin, linear=linear)
     return loop.run(excitations, engine, compile, path=path)
