@@ -18,8 +18,9 @@ from reatool.dynamics import build_plant, linearize
 from reatool.errors import ComputationError, InputError
 from reatool.excitation import Wind
 from reatool.model import model_from_dict
+from reatool.simulation import ClosedLoop, design, simulate, step
 from reatool.simulation import _batch as batch
-from reatool.simulation import simulate, step
+from reatool.simulation._engines import Engine, choose
 from reatool.simulation.options import RunOptions
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -299,6 +300,39 @@ def test_every_engine_gives_the_same_metrics_and_the_batch_its_energies():
         assert bm.rms[0, i] == pytest.approx(ref.value(f"{n}.rms"), rel=1e-9, abs=1e-300)
     assert bm.energy_net[0] == pytest.approx(ref.energy.drawn, rel=1e-9)
     assert bm.energy_without_regen[0] == pytest.approx(ref.energy.without_regen_peak, rel=1e-9)
+    # the batch behind the engine protocol, its columns gain sets: each column's metrics
+    # equal every engine's for the same gains, by the C loop and by the numpy loop
+    softer = simulate(plant, StateFeedback(0.7 * K), [wind()], opt, engine="vm")
+    refs = [metrics, {"vm": run_metrics(softer, plant)}]
+    kept = [n for n in names if n.endswith((".peak", ".rms"))
+            and n.rpartition(".")[0] in plant.output_names]
+    kept += ["energy.drawn", "energy.without_regen_peak"]
+    for kernel in (True, False):
+        with pytest.MonkeyPatch.context() as mp:
+            if not kernel:
+                mp.setattr(batch, "_kernel", lambda *sizes: None)
+            engine = batch.GainSetEngine(plant, [wind()], opt)
+            assert isinstance(engine, Engine) and engine.compiled == (
+                kernel and numerics.compiler_available())
+            cols = engine.run_columns([K[0], 0.7 * K[0]], np.zeros((2, plant.n_x)),
+                                      [opt.n_samples] * 2)
+        assert [c.n_samples for c in cols] == [opt.n_samples] * 2
+        assert all(c.records == {} for c in cols)  # no histories kept
+        for col, by_engine in zip(cols, refs, strict=True):
+            for e, m in by_engine.items():
+                for n in kept:
+                    assert col.value(n) == pytest.approx(m.value(n), rel=1e-9,
+                                                         abs=1e-300), (kernel, e, n)
+    with pytest.raises(KeyError, match="energy.drawn"):
+        cols[0].value("floor1.drift.smooth_peak")
+    with pytest.raises(ValueError, match="at rest"):
+        engine.run_columns([K[0]], np.ones((1, plant.n_x)), [opt.n_samples])
+    # the estimate: the C batch of many gain sets is cheaper per set than a compiled run
+    if numerics.compiler_available():
+        engine = batch.GainSetEngine(plant, [wind()], opt)
+        loop = ClosedLoop(plant, design(plant, StateFeedback(K), opt), opt)
+        loop_cost = choose(loop, "compiled").cost()
+        assert 0 < engine.cost(columns=1000) < loop_cost
 
 
 def test_former_path_values_still_run_with_a_deprecation_warning():

@@ -27,6 +27,10 @@ Engines (``Result.info["engine"]``, :data:`ENGINES`):
     A linear loop under an affine command stepped mode by mode
     (:class:`~reatool.simulation._modal.ModalLoop`).
 
+The gain-set batch (:class:`~reatool.simulation._batch.GainSetEngine`, ``batch``)
+implements the protocol with columns that are gain sets instead of excitations, and
+per column metrics instead of records (it keeps no histories).
+
 ``engine="auto"`` takes, among the engines the loop admits (:func:`candidates`), the one
 with the least estimated time (:meth:`Engine.cost`).
 """
@@ -101,7 +105,8 @@ class Engine:
         Parameters
         ----------
         inputs : sequence of sequences
-            Per column the excitations acting together.
+            Per column its data: the excitations acting together (the gain-set
+            engine: a gain set).
         initial : numpy.ndarray, shape (columns, layout.size)
             Per column the run state at its first sample.
         n_samples : sequence of int
