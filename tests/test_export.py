@@ -23,6 +23,7 @@ from reatool.export import (
     controller_gains,
     from_control_name,
     linear_model,
+    signal_units,
     to_control_name,
 )
 from reatool.sweep import SweepStore
@@ -260,3 +261,18 @@ def test_mpc_export_needs_osqp_1(tmp_path, capsys, monkeypatch):
     rc, _, err = _cli(capsys, str(study), "--format", "c", "--controller", "MPC", "--out",
                       str(tmp_path / "c"))
     assert rc == 2 and "osqp >= 1.0" in err and len(err.splitlines()) == 1
+
+
+def test_plan_units_follow_the_signal_kinds():
+    """A plan model's wind moments are torques and its ground accelerations
+    accelerations; its rotations are angles (rad) and the linear model keeps the same."""
+    pl = rt.build_plant(rt.load_model(ROOT / "models" / "plan8_ecc5_rea.toml"),
+                        hysteresis=False)
+    units = signal_units(pl)
+    assert units["floor3.wind_moment"] == "N*m" and units["floor3.wind_x"] == "N"
+    assert units["ground.acc_x"] == units["ground.acc_y"] == "m/s^2"
+    assert units["floor3.th"] == "rad" and units["floor3.vth"] == "1/s"
+    assert units["floor3.ux"] == "m" and units["floor3.vy"] == "m/s"
+    lm = linear_model(pl)
+    assert lm.units["disturbances"] == [units[n] for n in lm.disturbances]
+    assert lm.units["states"] == [units[n] for n in lm.states]

@@ -90,7 +90,7 @@ def sparse_modes(plant, p=None, count: int = MODES_SHOWN) -> tuple[np.ndarray, n
     rate = plant.f(x, np.zeros(plant.n_u), np.zeros(plant.n_w), p)
     J = ca.Function("A", [x], [ca.jacobian(rate, x)])
     A = scipy.sparse.csc_matrix(J(np.zeros(plant.n_x)).sparse())
-    nm = sum(not s.endswith(".bw") for s in plant.state_names)
+    nm = plant.n_mechanical
     n = nm // 2
     if nm < plant.n_x:  # ν = G z along every motion from rest (see mechanical)
         G = A[nm:, n:nm]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from reatool.dynamics.plant import Plant
+from reatool.dynamics.plant import Plant, Signal
 
 __all__ = ["LinearPlant", "linearize", "mechanical", "mechanical_parameter_jacobians"]
 
@@ -24,7 +24,10 @@ __all__ = ["LinearPlant", "linearize", "mechanical", "mechanical_parameter_jacob
 class LinearPlant:
     """``x' = A x + B u + H w``, ``y = C x + D u + Dw w`` (deviations from the point).
 
-    Attributes carry the plant's names so that weights and outputs can be picked by name.
+    Attributes carry the plant's names so that weights and outputs can be picked by name,
+    and its signal descriptors (:class:`~reatool.dynamics.plant.Signal`: ``states``,
+    ``inputs``, ``disturbances``, ``outputs``, in the order of the names) so that what a
+    row or column is (its quantity and kind) is data, not read from its name.
     """
 
     A: np.ndarray
@@ -40,6 +43,25 @@ class LinearPlant:
     x0: np.ndarray
     u0: np.ndarray
     w0: np.ndarray
+    states: tuple[Signal, ...] = ()
+    inputs: tuple[Signal, ...] = ()
+    disturbances: tuple[Signal, ...] = ()
+    outputs: tuple[Signal, ...] = ()
+
+    @property
+    def n_mechanical(self) -> int:
+        """Number of mechanical states (displacements, velocities): the states that are
+        not Bouc–Wen variables.
+
+        Raises
+        ------
+        ValueError
+            A linearisation made without state descriptors (``states``).
+        """
+        if len(self.states) != len(self.state_names):
+            raise ValueError("this LinearPlant has no state descriptors (states=): build it "
+                             "with reatool.dynamics.linearize")
+        return sum(s.quantity != "bw" for s in self.states)
 
     def output_index(self, name: str) -> int:
         """Row of a named output in C, D and Dw.
@@ -94,7 +116,8 @@ def linearize(plant: Plant, x0=None, u0=None, w0=None, p=None) -> LinearPlant:
     A, B, H, C, D, Dw = (m.copy() for m in cache.points[key])
     return LinearPlant(A, B, H, C, D, Dw, list(plant.state_names), list(plant.input_names),
                        list(plant.disturbance_names), list(plant.output_names), x0.copy(),
-                       u0.copy(), w0.copy())
+                       u0.copy(), w0.copy(), tuple(plant.states), tuple(plant.inputs),
+                       tuple(plant.disturbances), tuple(plant.outputs))
 
 
 _KEEP = 8
@@ -163,7 +186,7 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     >>> mech.A.shape, mech.state_names
     ((4, 4), ['floor1.z', 'tmd.z', 'floor1.v', 'tmd.v'])
     """
-    n_mech = sum(1 for s in lin.state_names if not s.endswith(".bw"))
+    n_mech = lin.n_mechanical
     if n_mech == len(lin.state_names):
         return lin
     n = n_mech // 2
@@ -174,7 +197,8 @@ def mechanical(lin: LinearPlant) -> LinearPlant:
     return LinearPlant(
         (lin.A @ T)[:n_mech], lin.B[:n_mech], lin.H[:n_mech], lin.C @ T, lin.D, lin.Dw,
         lin.state_names[:n_mech], list(lin.input_names), list(lin.disturbance_names),
-        list(lin.output_names), lin.x0[:n_mech], lin.u0, lin.w0)
+        list(lin.output_names), lin.x0[:n_mech], lin.u0, lin.w0, lin.states[:n_mech],
+        lin.inputs, lin.disturbances, lin.outputs)
 
 
 def mechanical_parameter_jacobians(plant: Plant, p=None) -> tuple[np.ndarray, np.ndarray]:

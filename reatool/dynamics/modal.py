@@ -43,7 +43,7 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
     lin : LinearPlant
     n_dof : int, optional
         Number of displacement states (default: half the states that are not Bouc–Wen
-        variables ``*.bw``).
+        variables, :attr:`~reatool.dynamics.linearize.LinearPlant.n_mechanical`).
 
     Returns
     -------
@@ -66,7 +66,7 @@ def modal_analysis(lin: LinearPlant, n_dof: int | None = None) -> Modes:
     (array([7.13, 6.07]), array([0.028, 0.018]))
     """
     if n_dof is None:
-        n_dof = sum(not name.endswith(".bw") for name in lin.state_names) // 2
+        n_dof = lin.n_mechanical // 2
     if not np.all(np.isfinite(lin.A)):
         raise ComputationError("the linearised plant has non-finite entries (overflow: "
                                "check the magnitudes of masses and stiffnesses)")

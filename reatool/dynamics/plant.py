@@ -100,6 +100,8 @@ class Signal:
         ``power``, ``drift_ratio``, ``shear`` (``shear_x``/``shear_y``), ``torsion``.
         Inputs: ``force`` or ``torque``.  Disturbances: ``wind`` (``wind_x``,
         ``wind_y``, ``wind_moment`` in plan) and ``acc`` (``acc_x``, ``acc_y``).
+        States: ``z``, ``v`` (``ux``, ``uy``, ``th``, ``vx``, ``vy``, ``vth`` in plan)
+        and ``bw``, a hysteretic story's Bouc–Wen variable.
     kind : str
         Its physical dimension, a kind of :mod:`reatool.units` (``length``,
         ``velocity``, ``acceleration``, ``force``, ``torque``, ``power``,
@@ -172,6 +174,9 @@ class Plant:
     """Every input's descriptor (a damper's ``force``, or its machine's ``torque``)."""
     disturbances: tuple[Signal, ...] = ()
     """Every disturbance channel's descriptor (wind on a level, the ground)."""
+    states: tuple[Signal, ...] = ()
+    """Every state's descriptor, in the order of :attr:`state_names` (its ``kind`` as
+    :func:`state_kind`; the Bouc–Wen variables' quantity ``bw``)."""
     hysteretic: bool = False
     """Whether ``f`` has terms that its linearisation at rest drops
     (:attr:`nonlinear_terms`): runs with ``nonlinear = true`` then integrate ``f`` itself
@@ -190,6 +195,12 @@ class Plant:
     def n_measured(self) -> int:
         """Number of mechanical states (displacements, velocities) that controllers see."""
         return 2 * self.topology.n
+
+    @property
+    def n_mechanical(self) -> int:
+        """Number of mechanical states (displacements, velocities): the states that are
+        not Bouc–Wen variables (:attr:`states`)."""
+        return sum(s.quantity != "bw" for s in self.states)
 
     @property
     def measured_state_names(self) -> list[str]:
@@ -987,23 +998,19 @@ class _Builder:
                             "P_viscous", "P_hysteretic", "P_screw"])
 
     # -- names and unit scales -----------------------------------------------------------
-    def state_names(self) -> tuple[list[str], np.ndarray]:
+    def states(self) -> tuple[list[Signal], np.ndarray]:
         """Positions, velocities, Bouc–Wen variables; one model-file unit of each in SI."""
         U = self.model.units
-        pos_names, vel_names, pos_scale, vel_scale = [], [], [], []
+        pos, vel = [], []
         for m in self.topo.masses:
-            if m.is_plan:
-                pos_names += [f"{m.name}.ux", f"{m.name}.uy", f"{m.name}.th"]
-                vel_names += [f"{m.name}.vx", f"{m.name}.vy", f"{m.name}.vth"]
-                pos_scale += [U.scale("length"), U.scale("length"), 1.0]
-                vel_scale += [U.scale("velocity"), U.scale("velocity"), U.scale("frequency")]
-            else:
-                pos_names.append(f"{m.name}.z")
-                vel_names.append(f"{m.name}.v")
-                pos_scale.append(U.scale("length"))
-                vel_scale.append(U.scale("velocity"))
-        names = pos_names + vel_names + [f"{self.links[j].name}.bw" for j in self.hyst]
-        return names, np.array(pos_scale + vel_scale + [1.0] * len(self.hyst))
+            qs = (("ux", "uy", "th"), ("vx", "vy", "vth")) if m.is_plan else (("z",), ("v",))
+            pos += [Signal(f"{m.name}.{q}", m.name, q, _STATE_KINDS[q]) for q in qs[0]]
+            vel += [Signal(f"{m.name}.{q}", m.name, q, _STATE_KINDS[q]) for q in qs[1]]
+        bw = [Signal(f"{self.links[j].name}.bw", self.links[j].name, "bw", "dimensionless")
+              for j in self.hyst]
+        states = pos + vel + bw
+        return states, np.array([1.0 if s.quantity in ("th", "bw") else U.scale(s.kind)
+                                 for s in states])
 
     def inputs(self) -> list[Signal]:
         """A torque per actuated damper, a force per other damper."""
@@ -1030,7 +1037,7 @@ class _Builder:
     def assemble(self) -> Plant:
         x, u, w, p = self.x, self.u, self.w, self.p
         U = self.model.units
-        state_names, state_scale = self.state_names()
+        states, state_scale = self.states()
         inputs, disturbances = self.inputs(), self.disturbances()
         y = ca.vertcat(*self.out_exprs)
         return Plant(
@@ -1039,14 +1046,14 @@ class _Builder:
             f=ca.Function("f", [x, u, w, p], [self.xdot], ["x", "u", "w", "p"], ["xdot"]),
             h=ca.Function("h", [x, u, w, p], [y], ["x", "u", "w", "p"], ["y"]),
             energy=self.energy(),
-            state_names=state_names, input_names=[s.name for s in inputs],
+            state_names=[s.name for s in states], input_names=[s.name for s in inputs],
             disturbance_names=[s.name for s in disturbances],
             output_names=self.out_names, param_names=self.par.names,
             state_scale=state_scale, input_scale=np.array([U.scale(s.kind) for s in inputs]),
             disturbance_scale=np.array([U.scale(s.kind) for s in disturbances]),
             output_scale=np.array([U.scale(k) for k in self.out_kinds]),
             output_kinds=self.out_kinds, outputs=tuple(self.outs), inputs=tuple(inputs),
-            disturbances=tuple(disturbances),
+            disturbances=tuple(disturbances), states=tuple(states),
             hysteretic=len(self.hyst) > 0 or bool(self.lossy),
             nonlinear_terms=tuple([f"hysteresis of {self.links[j].name}" for j in self.hyst]
                                   + [f"screw loss of {name}" for name in self.lossy]),

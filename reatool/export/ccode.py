@@ -251,8 +251,9 @@ def header_lines(name: str, controller, plant, sizes: dict, uses_d: bool,
         lines.append(f"#define {name}_{k} {sizes[k]}")
     lines += [f"#define {name}_USES_D {int(uses_d)}",
               f"#define {name}_SAMPLE_TIME {c_literal(sample_time)}  /* s */", ""]
-    for pre, names, units in (("X", xs, state_units(xs)), ("D", ds, disturbance_units(ds)),
-                              ("U", us, input_units(us))):
+    for pre, names, units in (("X", xs, state_units(plant.states[:plant.n_measured])),
+                              ("D", ds, disturbance_units(plant.disturbances)),
+                              ("U", us, input_units(plant.inputs))):
         macros = _index_macros(f"{name}_{pre}", names)
         for i, (nm, un, m) in enumerate(zip(names, units, macros, strict=True)):
             lines.append(f"#define {name}_{pre}_{m} {i}  /* {c_comment(nm)} [{un}] */")

@@ -182,8 +182,8 @@ def linear_model(plant, *, p=None, controller=None) -> LinearModel:
             ((lin.A, (n, n)), (lin.B, (n, m)), (lin.H, (n, nw)), (lin.C, (ny, n)),
              (lin.D, (ny, m)), (lin.Dw, (ny, nw)))]
     mats = [M + 0.0 for M in mats]  # no negative zeros in the files
-    units = {"states": state_units(lin.state_names), "inputs": input_units(lin.input_names),
-             "disturbances": disturbance_units(lin.disturbance_names),
+    units = {"states": state_units(lin.states), "inputs": input_units(lin.inputs),
+             "disturbances": disturbance_units(lin.disturbances),
              "outputs": output_units(plant, lin.output_names)}
     return LinearModel(*mats, list(lin.state_names), list(lin.input_names),
                        list(lin.disturbance_names), list(lin.output_names), units,

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from reatool.dynamics.plant import state_kind
+from reatool.dynamics.plant import Signal
 from reatool.errors import InputError
 from reatool.units import UnitSystem
 
@@ -90,22 +90,62 @@ def docstring_text(text: str) -> str:
     return repr(str(text)).replace("\\", "\\\\").replace('"', '\\"')
 
 
-def state_units(names: Sequence[str]) -> list[str]:
-    """SI units of states: ``.z`` m, ``.v`` m/s, ``.bw`` (Bouc–Wen, dimensionless) ``-``;
-    plan models ``.ux``/``.uy`` m, ``.th`` rad, ``.vx``/``.vy`` m/s, ``.vth`` 1/s."""
-    kinds = [state_kind(n) for n in names]
-    return [_SI.label(k) if k != "dimensionless" else "rad" if n.endswith(".th") else "-"
-            for n, k in zip(names, kinds, strict=True)]
+def state_units(states: Sequence[Signal]) -> list[str]:
+    """SI units of states from their descriptors (:attr:`Plant.states
+    <reatool.dynamics.plant.Plant.states>`, :class:`~reatool.dynamics.linearize.LinearPlant`
+    ``.states``): lengths m, velocities m/s, rotations (quantity ``th``) rad, rotation
+    rates 1/s, the Bouc–Wen variables ``-``.
+
+    Parameters
+    ----------
+    states : sequence of Signal
+
+    Returns
+    -------
+    list of str
+    """
+    return [_label(s) for s in states]
 
 
-def input_units(names: Sequence[str]) -> list[str]:
-    """SI units of inputs: ``.force`` N, ``.torque`` N*m."""
-    return [_SI.label("torque" if n.endswith(".torque") else "force") for n in names]
+def input_units(inputs: Sequence[Signal]) -> list[str]:
+    """SI units of inputs from their descriptors (:attr:`Plant.inputs
+    <reatool.dynamics.plant.Plant.inputs>`): a force N, a machine torque N*m.
+
+    Parameters
+    ----------
+    inputs : sequence of Signal
+
+    Returns
+    -------
+    list of str
+    """
+    return [_label(s) for s in inputs]
 
 
-def disturbance_units(names: Sequence[str]) -> list[str]:
-    """SI units of disturbances: floor forces ``.wind`` N, ``ground.acc`` m/s^2."""
-    return [_SI.label("acceleration" if n == "ground.acc" else "force") for n in names]
+def disturbance_units(disturbances: Sequence[Signal]) -> list[str]:
+    """SI units of disturbances from their descriptors (:attr:`Plant.disturbances
+    <reatool.dynamics.plant.Plant.disturbances>`): floor forces N, a plan level's wind
+    moment N*m, the ground acceleration m/s^2.
+
+    Parameters
+    ----------
+    disturbances : sequence of Signal
+
+    Returns
+    -------
+    list of str
+    """
+    return [_label(s) for s in disturbances]
+
+
+def _label(s: Signal) -> str:
+    if s.kind == "dimensionless":
+        return "rad" if s.quantity in _ANGLES else "-"
+    return _SI.label(s.kind)
+
+
+_ANGLES = ("th",)
+"""The state quantities that are angles (dimensionless, shown in rad)."""
 
 
 def output_units(plant, names: Sequence[str] | None = None) -> list[str]:
@@ -115,11 +155,21 @@ def output_units(plant, names: Sequence[str] | None = None) -> list[str]:
 
 
 def signal_units(plant) -> dict[str, str]:
-    """``{name: SI unit}`` of every state, input, disturbance and output of a plant."""
+    """``{name: SI unit}`` of every state, input, disturbance and output of a plant
+    (from its signal descriptors).
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    dict of str to str
+    """
     out: dict[str, str] = {}
-    out.update(zip(plant.state_names, state_units(plant.state_names), strict=True))
-    out.update(zip(plant.input_names, input_units(plant.input_names), strict=True))
-    out.update(zip(plant.disturbance_names, disturbance_units(plant.disturbance_names),
+    out.update(zip(plant.state_names, state_units(plant.states), strict=True))
+    out.update(zip(plant.input_names, input_units(plant.inputs), strict=True))
+    out.update(zip(plant.disturbance_names, disturbance_units(plant.disturbances),
                    strict=True))
     out.update(zip(plant.output_names, output_units(plant), strict=True))
     return out
