@@ -18,6 +18,7 @@ import pytest
 
 from reatool.cli import main
 from reatool.errors import InputError
+from reatool.report.sweep_plots import parameter_label
 from reatool.study import load_study, run_study
 from reatool.sweep import (
     apply_values,
@@ -365,3 +366,25 @@ if given is not None:
         pts = sweep_points(sweep_axes(raw))
         assert len(pts) == int(np.prod(sizes))
         assert len({tuple(sorted(p.items())) for p in pts}) == len(pts)
+
+
+def test_state_weight_labels_take_the_state_unit(tmp_path):
+    """An LQ weight on a displacement is per length², on a velocity per velocity²
+    (the SDOF model's file units: inches and inches per second)."""
+    p = _study(tmp_path, LQ_CTRL + '[[sweep]]\npath = "controller.LQ.Q.floor1.z"\n'
+               'values = [2000]\n[[sweep]]\npath = "controller.LQ.Q.tmd.v"\nvalues = [1]\n')
+    study = load_study(p)
+    labels = [parameter_label(pp, study) for pp in prepare_sweep(study).resolved()]
+    assert labels == ["controller.LQ.Q.floor1.z [1/(in)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.tmd.v [1/(in/s)^2 (LQ cost weight)]"]
+    # a plan model (SI file units): a rotation is an angle, a plan displacement a length
+    lq = '[[controller]]\nname = "LQ"\nkind = "lqr"\nQ = 1\nR = 1e-12\n'
+    p = _study(tmp_path, lq + '[[sweep]]\npath = "controller.LQ.Q.floor3.th"\nvalues = [2]\n'
+               '[[sweep]]\npath = "controller.LQ.Q.floor3.ux"\nvalues = [2]\n'
+               '[[sweep]]\npath = "controller.LQ.Q.floor3.vth"\nvalues = [2]\n',
+               model=SDOF.parent / "plan8_ecc5_rea.toml", duration=10, name="plan.toml")
+    study = load_study(p)
+    labels = [parameter_label(pp, study) for pp in prepare_sweep(study).resolved()]
+    assert labels == ["controller.LQ.Q.floor3.th [1/(rad)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.floor3.ux [1/(m)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.floor3.vth [1/(1/s)^2 (LQ cost weight)]"]

@@ -80,9 +80,11 @@ def parameter_label(pp, study) -> str:
             unit = f"1/{U.label(inp)}^2 (LQ cost weight)"
         elif key == "Q":
             rest = pp.location[3]
-            if rest:
-                kind = "length" if rest.endswith(".z") else "velocity"
-                unit = f"1/({U.label(kind)})^2 (LQ cost weight)"
+            pl = study.plant
+            if rest in pl.state_names:  # a weight on a state: 1/(its unit)^2
+                state = pl.states[pl.state_index(rest)]
+                lab = "rad" if state.kind == "dimensionless" else U.label(state.kind)
+                unit = f"1/({lab})^2 (LQ cost weight)"
             else:
                 unit = "LQ cost weight, model-file units"
     elif pp.kind == "dimensionless":
