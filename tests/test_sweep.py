@@ -18,6 +18,7 @@ import pytest
 
 from reatool.cli import main
 from reatool.errors import InputError
+from reatool.report.markdown import sweep_report
 from reatool.report.sweep_plots import parameter_label
 from reatool.study import load_study, run_study
 from reatool.sweep import (
@@ -388,3 +389,24 @@ def test_state_weight_labels_take_the_state_unit(tmp_path):
     assert labels == ["controller.LQ.Q.floor3.th [1/(rad)^2 (LQ cost weight)]",
                       "controller.LQ.Q.floor3.ux [1/(m)^2 (LQ cost weight)]",
                       "controller.LQ.Q.floor3.vth [1/(1/s)^2 (LQ cost weight)]"]
+
+
+def test_report_without_the_study_shows_peaks_by_their_output_quantity(tmp_path):
+    """The records' rows say what each metric is (its output's quantity and statistic):
+    without the study file the report shows the displacement, stroke and force peaks
+    and the energy drawn, with the stored values."""
+    p = _study(tmp_path, P_CTRL + '[[sweep]]\npath = "controller.P.gain"\nvalues = [10]\n',
+               duration=5.0)
+    out = tmp_path / "out"
+    df = run_sweep(p, out=out)
+    rows = [json.loads(line) for line in (out / "points.jsonl").read_text().splitlines()]
+    kinds = {r["metric"]: (r["output_quantity"], r["statistic"]) for r in rows[0]["rows"]}
+    assert kinds["tmd.stroke.rms"] == ("stroke", "rms") and kinds["energy.drawn"] == ("", "")
+    p.unlink()
+    text = sweep_report(out)
+    head = next(line for line in text.splitlines() if line.startswith("| point"))
+    shown = [c.strip().split(" [")[0] for c in head.strip("|").split("|")][3:]
+    assert shown == ["floor1.disp.peak", "tmd.stroke.peak", "tmd.force.peak", "energy.drawn"]
+    row = next(line for line in text.splitlines() if line.startswith("| 0"))
+    value = float(row.strip("|").split("|")[3])
+    assert value == pytest.approx(_value(df, "floor1.disp.peak"), rel=1e-4)

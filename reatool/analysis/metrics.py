@@ -31,7 +31,7 @@ from reatool.analysis.energy import (
 __all__ = ["peak", "rms", "output_statistics", "edge_drift_statistics", "top_displacements",
            "drift_name",
            "displacement_force_ratio", "RunMetrics",
-           "run_metrics", "metric_names", "metric_kind", "ENERGY_METRICS"]
+           "run_metrics", "metric_names", "metric_kind", "metric_quantity", "ENERGY_METRICS"]
 
 ENERGY_METRICS = ("net_peak", "without_regen_peak", "recovered", "drawn", "reduction")
 """Names ``energy.<name>`` of the actuator-energy metrics."""
@@ -300,8 +300,7 @@ def metric_names(plant) -> list[str]:
         ``<output>.peak``/``.rms`` for every output (and the edge drifts of a plan model),
         the ``energy.*`` metrics, ``disp_force_ratio`` and ``energy_balance.residual``.
     """
-    outs = list(plant.output_names) + ([f"{lv.name}.edge_drift" for lv in plant.model.levels]
-                                       if plant.plan else [])
+    outs = list(plant.output_names) + list(_edge_drifts(plant))
     names = [f"{o}.{s}" for o in outs for s in ("peak", "rms")]
     return names + [f"energy.{e}" for e in ENERGY_METRICS] + ["disp_force_ratio",
                                                               "energy_balance.residual"]
@@ -337,6 +336,46 @@ def metric_kind(name: str, plant) -> str:
     out, _, stat = name.rpartition(".")
     if stat in ("peak", "rms") and out in plant.output_names:
         return plant.output_kinds[plant.output_index(out)]
-    if stat in ("peak", "rms") and plant.plan and out.endswith(".edge_drift"):
+    if stat in ("peak", "rms") and out in _edge_drifts(plant):
         return "length"
     raise KeyError(f"unknown metric {name!r}")
+
+
+def metric_quantity(name: str, plant) -> tuple[str, str]:
+    """What a metric summarises: the quantity of its output (the output's
+    :attr:`Signal.quantity <reatool.dynamics.plant.Signal.quantity>`, ``"edge_drift"``
+    for a plan model's edge drift) and its statistic (``"peak"``, ``"rms"``).
+
+    Parameters
+    ----------
+    name : str
+        A metric's name (:func:`metric_names`).
+    plant : Plant
+
+    Returns
+    -------
+    quantity, statistic : str
+        Both ``""`` for a metric of no one output (the energies, ``disp_force_ratio``,
+        ``energy_balance.residual``).
+
+    Raises
+    ------
+    KeyError
+        An unknown metric name.
+    """
+    metric_kind(name, plant)  # refuses an unknown name
+    out, _, stat = name.rpartition(".")
+    if stat not in ("peak", "rms"):
+        return "", ""
+    if out in plant.output_names:
+        return plant.outputs[plant.output_index(out)].quantity, stat
+    if out in _edge_drifts(plant):
+        return "edge_drift", stat
+    return "", ""
+
+
+def _edge_drifts(plant) -> dict[str, str]:
+    """``{<level>.edge_drift: level}`` of a plan model (empty for a planar one)."""
+    if not plant.plan:
+        return {}
+    return {f"{lv.name}.edge_drift": lv.name for lv in plant.model.levels}

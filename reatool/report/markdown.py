@@ -310,6 +310,11 @@ def _axes_table(study, sig) -> list[str]:
             markdown_table(["path", "unit", "values"], rows), ""]
 
 
+_SHOWN_PEAKS = ("disp", "stroke", "force")
+"""Without the study: the output quantities whose peaks the results table shows (a
+record's rows carry each metric's output quantity and statistic)."""
+
+
 def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
     """Metrics of the results table and their (scale, unit label)."""
     if study is None:
@@ -317,8 +322,8 @@ def _shown(study, records) -> tuple[list[str], list[tuple[float, str]]]:
         for rec in records.values():
             for r in rec.get("rows", []):
                 m = r.get("metric", "")
-                if m and (m.endswith(".disp.peak") or m.endswith(".stroke.peak")
-                          or m.endswith(".force.peak") or m == "energy.drawn"):
+                peak = r.get("output_quantity") in _SHOWN_PEAKS and r.get("statistic") == "peak"
+                if m and (peak or m == "energy.drawn"):
                     names.append(m)
         names = list(dict.fromkeys(names))
         return names, [(1.0, "SI")] * len(names)

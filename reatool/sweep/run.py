@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from reatool.analysis.metrics import metric_names, run_metrics
+from reatool.analysis.metrics import metric_names, metric_quantity, run_metrics
 from reatool.control.registry import make_controller
 from reatool.dynamics import build_plant, linearize, mechanical
 from reatool.errors import ComputationError, InputError
@@ -253,9 +253,11 @@ def _rows(name: str, metrics, plant) -> list[dict]:
     rows = []
     for m in metric_names(plant):
         v = metrics.value(m)
+        quantity, stat = metric_quantity(m, plant)  # what it is, as data for the reports
         rows.append({"controller": name, "metric": m,
                      "value": None if v is None or not math.isfinite(v) else float(v),
-                     "status": "ok", "reason": ""})
+                     "status": "ok", "reason": "", "output_quantity": quantity,
+                     "statistic": stat})
     return rows
 
 
