@@ -18,6 +18,8 @@ import pytest
 
 from reatool.cli import main
 from reatool.errors import InputError
+from reatool.report.markdown import sweep_report
+from reatool.report.sweep_plots import parameter_label
 from reatool.study import load_study, run_study
 from reatool.sweep import (
     apply_values,
@@ -365,3 +367,46 @@ if given is not None:
         pts = sweep_points(sweep_axes(raw))
         assert len(pts) == int(np.prod(sizes))
         assert len({tuple(sorted(p.items())) for p in pts}) == len(pts)
+
+
+def test_state_weight_labels_take_the_state_unit(tmp_path):
+    """An LQ weight on a displacement is per length², on a velocity per velocity²
+    (the SDOF model's file units: inches and inches per second)."""
+    p = _study(tmp_path, LQ_CTRL + '[[sweep]]\npath = "controller.LQ.Q.floor1.z"\n'
+               'values = [2000]\n[[sweep]]\npath = "controller.LQ.Q.tmd.v"\nvalues = [1]\n')
+    study = load_study(p)
+    labels = [parameter_label(pp, study) for pp in prepare_sweep(study).resolved()]
+    assert labels == ["controller.LQ.Q.floor1.z [1/(in)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.tmd.v [1/(in/s)^2 (LQ cost weight)]"]
+    # a plan model (SI file units): a rotation is an angle, a plan displacement a length
+    lq = '[[controller]]\nname = "LQ"\nkind = "lqr"\nQ = 1\nR = 1e-12\n'
+    p = _study(tmp_path, lq + '[[sweep]]\npath = "controller.LQ.Q.floor3.th"\nvalues = [2]\n'
+               '[[sweep]]\npath = "controller.LQ.Q.floor3.ux"\nvalues = [2]\n'
+               '[[sweep]]\npath = "controller.LQ.Q.floor3.vth"\nvalues = [2]\n',
+               model=SDOF.parent / "plan8_ecc5_rea.toml", duration=10, name="plan.toml")
+    study = load_study(p)
+    labels = [parameter_label(pp, study) for pp in prepare_sweep(study).resolved()]
+    assert labels == ["controller.LQ.Q.floor3.th [1/(rad)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.floor3.ux [1/(m)^2 (LQ cost weight)]",
+                      "controller.LQ.Q.floor3.vth [1/(1/s)^2 (LQ cost weight)]"]
+
+
+def test_report_without_the_study_shows_peaks_by_their_output_quantity(tmp_path):
+    """The records' rows say what each metric is (its output's quantity and statistic):
+    without the study file the report shows the displacement, stroke and force peaks
+    and the energy drawn, with the stored values."""
+    p = _study(tmp_path, P_CTRL + '[[sweep]]\npath = "controller.P.gain"\nvalues = [10]\n',
+               duration=5.0)
+    out = tmp_path / "out"
+    df = run_sweep(p, out=out)
+    rows = [json.loads(line) for line in (out / "points.jsonl").read_text().splitlines()]
+    kinds = {r["metric"]: (r["output_quantity"], r["statistic"]) for r in rows[0]["rows"]}
+    assert kinds["tmd.stroke.rms"] == ("stroke", "rms") and kinds["energy.drawn"] == ("", "")
+    p.unlink()
+    text = sweep_report(out)
+    head = next(line for line in text.splitlines() if line.startswith("| point"))
+    shown = [c.strip().split(" [")[0] for c in head.strip("|").split("|")][3:]
+    assert shown == ["floor1.disp.peak", "tmd.stroke.peak", "tmd.force.peak", "energy.drawn"]
+    row = next(line for line in text.splitlines() if line.startswith("| 0"))
+    value = float(row.strip("|").split("|")[3])
+    assert value == pytest.approx(_value(df, "floor1.disp.peak"), rel=1e-4)

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from reatool.analysis.metrics import metric_names, run_metrics
+from reatool.analysis.metrics import metric_names, metric_quantity, run_metrics
 from reatool.dynamics import linearize, mechanical
 from reatool.errors import ComputationError, InputError
 from reatool.simulation import ClosedLoop, design
@@ -237,9 +237,11 @@ def _rows(name: str, metrics, plant) -> list[dict]:
     rows = []
     for m in metric_names(plant):
         v = metrics.value(m)
+        quantity, stat = metric_quantity(m, plant)  # what it is, as data for the reports
         rows.append({"controller": name, "metric": m,
                      "value": None if v is None or not math.isfinite(v) else float(v),
-                     "status": "ok", "reason": ""})
+                     "status": "ok", "reason": "", "output_quantity": quantity,
+                     "statistic": stat})
     return rows
 
 
