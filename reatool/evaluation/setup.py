@@ -152,7 +152,13 @@ class EvaluationSetup:
         return [{"record": r, "scale": s} for s in self.scales for r in self.records]
 
     def signature(self) -> dict:
-        """Stored beside the results (``evaluation.json``); resume checks it."""
+        """Stored beside the results (``evaluation.json``); resume checks it.
+
+    Returns
+    -------
+    dict
+        JSON-safe.
+    """
         return {"study": str(Path(self.study_path).resolve()), "suite": self.suite,
                 "paths": ["record", "scale"], "points": self.points,
                 "controllers": self.controllers, "baseline": self.baseline,
@@ -263,6 +269,11 @@ def prepare_evaluation(study: str | Path | Study, suite: str | Path | None = Non
         Intensity factors (``--scales``), replacing the suite's ``scales``.
     criteria : sequence of str, optional
         Criteria (``--criteria``), replacing the study's ``criteria``.
+
+    Returns
+    -------
+    EvaluationSetup
+        What the evaluation runs (picklable: workers take it).
 
     Raises
     ------
@@ -409,18 +420,51 @@ class EvaluationContext:
                            if setup.uncontrolled_baseline else None)
 
     def uncontrolled(self, name: str) -> bool:
-        """Whether ``name`` is the baseline of the building without its dampers."""
+        """Whether ``name`` is the baseline of the building without its dampers.
+
+    Parameters
+    ----------
+    name : str
+        A controller's name.
+
+    Returns
+    -------
+    bool
+    """
         return self.setup.uncontrolled_baseline and name == self.setup.baseline
 
     def plant_of(self, name: str):
         """The plant a controller runs on: the study's, or the building without its
-        dampers for the uncontrolled baseline."""
+        dampers for the uncontrolled baseline.
+
+    Parameters
+    ----------
+    name : str
+        A controller's name.
+
+    Returns
+    -------
+    Plant
+    """
         return self.bare_plant if self.uncontrolled(name) else self.study.plant
 
     # --- records and run options ---------------------------------------------------
     def excitations(self, record: str, scale: float) -> list:
         """The excitations of a point: the record at the intensity factor (a plan
-        model's pair: its first component along x, its second along y)."""
+        model's pair: its first component along x, its second along y).
+
+    Parameters
+    ----------
+    record : str
+        The record's name (or a pair's), or the study's own excitation.
+    scale : float
+        The intensity factor.
+
+    Returns
+    -------
+    list
+        Excitation objects.
+    """
         if record == STUDY_EXCITATION and not self.base_records:
             return [scaled_excitation(e, scale) for e in self.study.excitations]
         if record in self.setup.pairs:
@@ -429,7 +473,18 @@ class EvaluationContext:
         return [self.base_records[record].times(scale)]
 
     def duration(self, excitations: list) -> float:
-        """A point's run length: the record's end plus the tail, whole samples."""
+        """A point's run length: the record's end plus the tail, whole samples.
+
+    Parameters
+    ----------
+    excitations : list
+        The point's excitations.
+
+    Returns
+    -------
+    float
+        [s].
+    """
         opt = self.study.options
         if any(not isinstance(e, GroundRecord) for e in excitations):
             return opt.duration
@@ -438,12 +493,32 @@ class EvaluationContext:
         return max(1, n) * opt.Ts
 
     def options(self, duration: float) -> RunOptions:
-        """The study's run options with another duration."""
+        """The study's run options with another duration.
+
+    Parameters
+    ----------
+    duration : float
+        The run length [s].
+
+    Returns
+    -------
+    RunOptions
+    """
         return replace(self.study.options, duration=duration)
 
     def study_for(self, excitations: list) -> Study:
         """The study with a point's excitations and run length: what ``reatool run``
-        would run (its electrical coupling; its events before the run's end)."""
+        would run (its electrical coupling; its events before the run's end).
+
+    Parameters
+    ----------
+    excitations : list
+        The point's excitations.
+
+    Returns
+    -------
+    Study
+    """
         st = self.study
         duration = self.duration(excitations)
         events = [e for e in st.events if e.time < duration * (1 - 1e-12)]
@@ -452,7 +527,17 @@ class EvaluationContext:
 
     # --- controllers -----------------------------------------------------------------
     def fresh(self, name: str) -> Controller:
-        """A new, undesigned controller (the passive baseline or the study's table)."""
+        """A new, undesigned controller (the passive baseline or the study's table).
+
+    Parameters
+    ----------
+    name : str
+        A controller's name.
+
+    Returns
+    -------
+    Controller
+    """
         st = self.study
         if name == self.setup.baseline and (self.setup.passive_baseline
                                             or self.setup.uncontrolled_baseline):
@@ -463,14 +548,36 @@ class EvaluationContext:
                                base_dir=st.base_dir, siblings=st.controller_tables)
 
     def per_record(self, name: str) -> bool:
-        """Whether the controller's design reads the excitation (designed per point)."""
+        """Whether the controller's design reads the excitation (designed per point).
+
+    Parameters
+    ----------
+    name : str
+        A controller's name.
+
+    Returns
+    -------
+    bool
+    """
         if name == self.setup.baseline and (self.setup.passive_baseline
                                             or self.setup.uncontrolled_baseline):
             return False
         return bool(self.study.controller(name).depends_on_excitation)
 
     def designed(self, name: str, excitations: list | None = None) -> Controller:
-        """The designed controller: once per process, or for these excitations."""
+        """The designed controller: once per process, or for these excitations.
+
+    Parameters
+    ----------
+    name : str
+        A controller's name.
+    excitations : list, optional
+        Design for these (a controller whose design reads the excitation).
+
+    Returns
+    -------
+    Controller
+    """
         st = self.study
         if excitations is not None:
             c = self.fresh(name)
@@ -507,7 +614,17 @@ def _setup_from_json(text: str) -> EvaluationSetup:
 
 
 def context(setup: EvaluationSetup) -> EvaluationContext:
-    """The evaluation's context in this process (loaded once per setup)."""
+    """The evaluation's context in this process (loaded once per setup).
+
+    Parameters
+    ----------
+    setup : EvaluationSetup
+        The evaluation.
+
+    Returns
+    -------
+    EvaluationContext
+    """
     return _cached(setup.token, json.dumps(asdict(setup), default=_default))
 
 

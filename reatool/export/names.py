@@ -31,6 +31,15 @@ def to_control_name(name: str) -> str:
     """A reatool signal name as a valid python-control name (``tmd.force`` →
     ``tmd__force``).
 
+    Parameters
+    ----------
+    name : str
+        A reatool signal name.
+
+    Returns
+    -------
+    str
+
     Raises
     ------
     InputError
@@ -68,7 +77,17 @@ def from_control_name(name: str) -> str:
 
 
 def control_names(names: Sequence[str]) -> list[str]:
-    """:func:`to_control_name` of every name."""
+    """:func:`to_control_name` of every name.
+
+    Parameters
+    ----------
+    names : sequence of str
+        reatool signal names.
+
+    Returns
+    -------
+    list of str
+    """
     return [to_control_name(n) for n in names]
 
 
@@ -80,6 +99,15 @@ def docstring_text(text: str) -> str:
     string of a generated Python file: every backslash doubled and every double quote
     escaped, so that no name (a model's free-text ``name``) can end the string and
     become code.
+
+    Parameters
+    ----------
+    text : str
+        Any text.
+
+    Returns
+    -------
+    str
 
     Examples
     --------
@@ -149,7 +177,19 @@ _ANGLES = ("th",)
 
 
 def output_units(plant, names: Sequence[str] | None = None) -> list[str]:
-    """SI units of the plant's outputs (from its ``output_kinds``)."""
+    """SI units of the plant's outputs (from its ``output_kinds``).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    names : sequence of str, optional
+        The outputs (default: all).
+
+    Returns
+    -------
+    list of str
+    """
     kinds = dict(zip(plant.output_names, plant.output_kinds, strict=True))
     return [_SI.label(kinds[n]) for n in (plant.output_names if names is None else names)]
 

@@ -210,6 +210,10 @@ def problem_from_study(study) -> OptimizeProblem:
     ----------
     study : Study
 
+    Returns
+    -------
+    OptimizeProblem
+
     Raises
     ------
     InputError

@@ -65,16 +65,15 @@ def parameter_label(pp, study) -> str:
     U = study.model.units
     unit = None
     if pp.target == "controller":
-        tab = study.controller_tables[[c.name for c in study.controllers].index(pp.controller)]
+        ctrl = study.controller(pp.controller)
         key = pp.location[2]
         inp = "torque" if "torque" in study.plant.input_kinds else "force"
         if key == "force_limit":
             unit = U.label(inp)
-        elif key == "gain" and tab.get("kind") == "proportional":
-            out = tab.get("output", "")
-            kind = study.plant.output_kinds[study.plant.output_index(out)]
+        elif key == "gain" and ctrl.kind == "proportional":
+            kind = study.plant.output_kinds[study.plant.output_index(ctrl.output)]
             unit = f"{U.label(inp)}/{U.label(kind)}"
-        elif key == "gain" and tab.get("kind") == "feedforward":
+        elif key == "gain" and ctrl.kind == "feedforward":
             unit = f"{U.label(inp)}/{U.label('force')}"
         elif key == "R":
             unit = f"1/{U.label(inp)}^2 (LQ cost weight)"

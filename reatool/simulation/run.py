@@ -102,6 +102,15 @@ def excitation_list(excitations: Any) -> list:
     A string or path is a shortcut for the ground record it names
     (:func:`reatool.excitation.load_record`: ``"elcentro"``, or an AT2 file).
 
+    Parameters
+    ----------
+    excitations : object
+        An excitation, a record's name or path, or a sequence of them.
+
+    Returns
+    -------
+    list
+
     Raises
     ------
     InputError

@@ -137,7 +137,17 @@ class SweepSection:
         return [a.path for a in self.axes]
 
     def points(self, file: str | None = None) -> list[dict[str, Any]]:
-        """``{path: value}`` per point, in order (see :func:`sweep_points`)."""
+        """``{path: value}`` per point, in order (see :func:`sweep_points`).
+
+    Parameters
+    ----------
+    file : str, optional
+        The study file, for messages.
+
+    Returns
+    -------
+    list of dict
+    """
         return sweep_points(list(self.axes), self.mode, file, self.max_points)
 
 

@@ -183,7 +183,17 @@ class Study:
         return self.path.stem if self.path is not None else self.name
 
     def controller(self, name: str) -> Controller:
-        """A controller by name."""
+        """A controller by name.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    Controller
+    """
         for c in self.controllers:
             if c.name == name:
                 return c
@@ -324,6 +334,18 @@ def display_scale(kind: str, units: UnitSystem) -> tuple[float, str]:
 
     ``kind`` is an output kind (``"length"`` …) or one of ``"percent"``,
     ``"length/force"``, ``"dimensionless"`` (see :func:`reatool.analysis.metric_kind`).
+
+    Parameters
+    ----------
+    kind : str
+        A metric kind.
+    units : UnitSystem
+        The display units.
+
+    Returns
+    -------
+    tuple
+        ``(scale, label)``.
     """
     if kind == "percent":
         return 1.0, "%"
@@ -397,6 +419,10 @@ def study_from_dict(data: dict, path: str | Path | None = None) -> Study:
     data : dict
     path : str or Path, optional
         The study file (relative paths and messages).
+
+    Returns
+    -------
+    Study
     """
     p = None if path is None else Path(path)
     file = None if p is None else str(p)

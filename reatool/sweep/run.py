@@ -129,6 +129,10 @@ def prepare_sweep(study) -> SweepSetup:
     ----------
     study : str, Path or Study
 
+    Returns
+    -------
+    SweepSetup
+
     Raises
     ------
     InputError
@@ -181,6 +185,10 @@ def sweep_setup(study, paths: list[str], keys: list[str] | None = None) -> Sweep
         Parameter paths (see :mod:`reatool.study.paths`).
     keys : list of str, optional
         The study key of each path, for error messages (default ``"path"``).
+
+    Returns
+    -------
+    SweepSetup
 
     Raises
     ------
@@ -259,6 +267,15 @@ def _record(pid: int, params: dict, runs: list[dict], rows: list[dict],
 def run_point(setup: SweepSetup, pid: int, params: dict) -> dict:
     """Run one point (in-process, in a pool worker or on a Dask worker).
 
+    Parameters
+    ----------
+    setup : SweepSetup
+        The sweep.
+    pid : int
+        The point's number.
+    params : dict
+        ``{path: value}`` of the point.
+
     Returns
     -------
     dict
@@ -298,6 +315,11 @@ def batchable(setup: SweepSetup, study, name: str) -> tuple[bool, str]:
         The nominal study.
     name : str
         The controller.
+
+    Returns
+    -------
+    tuple
+        ``(batchable, reason)``.
     """
     if not setup.model_only:
         return False, "a controller or run option is swept (one design per point)"
@@ -402,6 +424,13 @@ class Progress:
         self.label = label
 
     def update(self, n: int = 1) -> None:
+        """Count ``n`` more points done and redraw the bar.
+
+        Parameters
+        ----------
+        n : int
+            Points finished since the last call.
+        """
         self.done += n
         if not self.enabled or self.total <= 0:
             return
@@ -414,6 +443,7 @@ class Progress:
         sys.stderr.flush()
 
     def close(self) -> None:
+        """End the bar's line (where one was drawn)."""
         if self.enabled and self.total > 0:
             sys.stderr.write("\n")
             sys.stderr.flush()
