@@ -47,7 +47,7 @@ from reatool.excitation._tables import angular_frequency, check_keys, is_number,
 from reatool.excitation.records import GroundRecord
 from reatool.units import UnitSystem, finite_number, quantity_to, to_si
 
-__all__ = ["ShapingFilter", "kanai_tajimi_filter", "clough_penzien_filter",
+__all__ = ["ShapingFilter", "kanai_tajimi_filter", "clough_penzien_filter", "record_timing",
            "StochasticRecord", "Envelope", "envelope_from_table", "spectral_intensity",
            "stochastic_ground", "stochastic_from_table", "STOCHASTIC_KINDS", "PEAK_FACTOR",
            "BURN_IN"]
@@ -496,6 +496,61 @@ def _positive_key(table: dict, name: str, file: Any, key: str | None, *,
     return float(value)
 
 
+def record_timing(table: dict, units: UnitSystem, file: Any, key: str | None,
+                  duration: float | None) -> tuple[float, float, int, Envelope | None, float]:
+    """The keys every generated record's table shares: its length and step, its seed, its
+    envelope and its start.
+
+    Parameters
+    ----------
+    table : dict
+        The excitation table.
+    units : UnitSystem
+        The file's units, for bare numbers.
+    file : str or Path, optional
+        The study file, for messages.
+    key : str, optional
+        The table's key path, for messages.
+    duration : float or None
+        The study's duration, the default of ``duration``.
+
+    Returns
+    -------
+    tuple
+        ``(duration, record_dt, seed, envelope, start)`` (SI; ``envelope`` None when not
+        given).
+
+    Raises
+    ------
+    InputError
+        A missing or non-positive duration, a record step beyond the duration, a seed that
+        is not a whole number >= 0, a bad envelope.
+    """
+    if "duration" in table:
+        duration = to_si(table["duration"], "time", units, key=subkey(key, "duration"),
+                         file=file)
+    if duration is None:
+        raise InputError("missing required key (no study duration to default to)", file,
+                         subkey(key, "duration"))
+    if not math.isfinite(duration) or duration <= 0:
+        raise InputError("must be positive", file, subkey(key, "duration"))
+    dt = DEFAULT_RECORD_DT
+    if "record_dt" in table:
+        dt = to_si(table["record_dt"], "time", units, key=subkey(key, "record_dt"), file=file)
+        if not math.isfinite(dt) or dt <= 0 or dt > duration:
+            raise InputError("must be positive and at most the duration", file,
+                             subkey(key, "record_dt"))
+    seed = table.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise InputError(f"expected an integer >= 0, got {seed!r}", file, subkey(key, "seed"))
+    envelope = envelope_from_table(table.get("envelope"), units, file,
+                                   subkey(key, "envelope"))
+    start = 0.0
+    if "start" in table:
+        start = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)
+    return duration, dt, seed, envelope, start
+
+
 def stochastic_from_table(table: dict, units: UnitSystem, file: Any = None,
                           key: str | None = None, *,
                           duration: float | None = None) -> StochasticRecord:
@@ -558,28 +613,7 @@ def stochastic_from_table(table: dict, units: UnitSystem, file: Any = None,
             pf = _positive_key(table, "peak_factor", file, key, frequency=False, units=units)
         s0 = (pga / pf) ** 2 / process.variance()  # the unit filter's variance
     process = replace(process, intensity=s0)
-    if "duration" in table:
-        duration = to_si(table["duration"], "time", units, key=subkey(key, "duration"),
-                         file=file)
-    if duration is None:
-        raise InputError("missing required key (no study duration to default to)", file,
-                         subkey(key, "duration"))
-    if not math.isfinite(duration) or duration <= 0:
-        raise InputError("must be positive", file, subkey(key, "duration"))
-    dt = DEFAULT_RECORD_DT
-    if "record_dt" in table:
-        dt = to_si(table["record_dt"], "time", units, key=subkey(key, "record_dt"), file=file)
-        if not math.isfinite(dt) or dt <= 0 or dt > duration:
-            raise InputError("must be positive and at most the duration", file,
-                             subkey(key, "record_dt"))
-    seed = table.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise InputError(f"expected an integer >= 0, got {seed!r}", file, subkey(key, "seed"))
-    envelope = envelope_from_table(table.get("envelope"), units, file,
-                                   subkey(key, "envelope"))
-    start = 0.0
-    if "start" in table:
-        start = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)
+    duration, dt, seed, envelope, start = record_timing(table, units, file, key, duration)
     try:
         return stochastic_ground(process, duration, dt, seed=seed, envelope=envelope,
                                  start=start)

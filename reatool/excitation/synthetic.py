@@ -41,8 +41,8 @@ from reatool.excitation.stochastic import (
     MAX_SAMPLES,
     Envelope,
     StochasticRecord,
-    envelope_from_table,
     kanai_tajimi_filter,
+    record_timing,
     spectral_intensity,
 )
 from reatool.units import UnitSystem, finite_number, to_si
@@ -250,28 +250,7 @@ def kanai_tajimi_from_table(table: dict, units: UnitSystem, file: Any = None,
                      gravity_g=True)
         if not math.isfinite(peak) or peak <= 0:
             raise InputError("must be positive", file, subkey(key, "peak"))
-    if "duration" in table:
-        duration = to_si(table["duration"], "time", units, key=subkey(key, "duration"),
-                         file=file)
-    if duration is None:
-        raise InputError("missing required key (no study duration to default to)", file,
-                         subkey(key, "duration"))
-    if not math.isfinite(duration) or duration <= 0:
-        raise InputError("must be positive", file, subkey(key, "duration"))
-    dt = DEFAULT_RECORD_DT
-    if "record_dt" in table:
-        dt = to_si(table["record_dt"], "time", units, key=subkey(key, "record_dt"), file=file)
-        if not math.isfinite(dt) or dt <= 0 or dt > duration:
-            raise InputError("must be positive and at most the duration", file,
-                             subkey(key, "record_dt"))
-    seed = table.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise InputError(f"expected an integer >= 0, got {seed!r}", file, subkey(key, "seed"))
-    envelope = envelope_from_table(table.get("envelope"), units, file,
-                                   subkey(key, "envelope"))
-    start = 0.0
-    if "start" in table:
-        start = to_si(table["start"], "time", units, key=subkey(key, "start"), file=file)
+    duration, dt, seed, envelope, start = record_timing(table, units, file, key, duration)
     try:
         return kanai_tajimi(duration, dt, ground_frequency=wg, ground_damping=float(zg),
                             intensity=intensity, peak=peak, seed=seed, envelope=envelope,
