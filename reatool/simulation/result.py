@@ -146,11 +146,15 @@ class Result:
         InputError
             An unknown name (the message lists the nearest valid ones).
         """
-        if name not in self.output_names:
-            raise unknown_name(name, self.output_names, "output", where="Result.output_names")
-        i = self.output_names.index(name)
-        y = self.__dict__["_y"]
-        return y.row(i) if isinstance(y, DeferredOutputs) else y[:, i]
+        return self._column("_y", self.output_names, name, "output")
+
+    def _column(self, attr: str, names: list[str], name: str, what: str) -> np.ndarray:
+        """One named column of the outputs (``_y``) or states (``_x``), deferred or not."""
+        if name not in names:
+            raise unknown_name(name, names, what, where=f"Result.{what}_names")
+        i = names.index(name)
+        data = self.__dict__[attr]
+        return data.row(i) if isinstance(data, DeferredOutputs) else data[:, i]
 
     @property
     def outputs_computed(self) -> bool:
@@ -204,11 +208,7 @@ class Result:
         InputError
             An unknown name (the message lists the nearest valid ones).
         """
-        if name not in self.state_names:
-            raise unknown_name(name, self.state_names, "state", where="Result.state_names")
-        i = self.state_names.index(name)
-        x = self.__dict__["_x"]
-        return x.row(i) if isinstance(x, DeferredOutputs) else x[:, i]
+        return self._column("_x", self.state_names, name, "state")
 
     def signal_names(self) -> list[str]:
         """The labelled signals of :meth:`to_pandas` and :meth:`to_xarray`, in order.
