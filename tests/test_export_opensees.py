@@ -181,11 +181,12 @@ def test_script_bad_arguments(tmp_path):
     assert res.returncode != 0 and "--unit" in res.stderr
 
 
-def test_a_model_level_damping_table_is_refused(tmp_path):
+def test_a_base_relative_rayleigh_mass_term_is_refused(tmp_path):
     from reatool.errors import InputError
     from reatool.model import model_from_dict
 
     model = model_from_dict({"story": [{"name": "floor1", "mass": 1e5, "stiffness": 1e7}],
+                             "base": {"mass": 1e5, "stiffness": 1e6},
                              "rayleigh": {"alpha": 0.1, "beta": 1e-3}})
     with pytest.raises(InputError, match="rayleigh"):
         write_opensees(model, tmp_path / "m.py")

@@ -1,5 +1,6 @@
 """``reatool export MODEL|STUDY|SWEEP_DIR --format FORMAT --out PATH [--controller NAME]
-[--json]``: hand a model, a designed controller or results to other tools."""
+[--ignore-limits] [--c-name PREFIX] [--json]``: hand a model, a designed controller or
+results to other tools."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import argparse
 import json
 import pprint
 from pathlib import Path
+
+import numpy as np
 
 from reatool.dynamics import build_plant
 from reatool.errors import InputError
@@ -46,6 +49,12 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="file to write (a directory for --format c)")
     p.add_argument("--controller", metavar="NAME",
                    help="a controller of the study (its gain, its C code, its run)")
+    p.add_argument("--ignore-limits", action="store_true",
+                   help="python-control | scipy: write a limited controller's law while "
+                   "no limit (force, stroke, power, storage) is active")
+    p.add_argument("--c-name", metavar="PREFIX",
+                   help="--format c: the C prefix of the files and functions (default: "
+                   "the controller's name made an identifier)")
     p.add_argument("--json", action="store_true",
                    help="print what was written as one JSON object")
 
@@ -108,19 +117,26 @@ def _sweep_plant(src: Path, sig: dict):
     return load_study(study).plant
 
 
-def _script(kind: str, lm, controller) -> str:
-    mats = {k: v.tolist() for k, v in lm.matrices().items()}
+def _array(M) -> str:
+    """A matrix as a numpy literal, one row a line, exact (``repr`` of each float)."""
+    M = np.asarray(M, float)
+    rows = "".join(f"    {row!r},\n" for row in M.tolist())
+    return f"np.array([\n{rows}], dtype=float).reshape{M.shape!r}"
+
+
+def _script(kind: str, lm, controller, *, ignore_limits: bool = False) -> str:
+    mats = lm.matrices()
     lines = [f'"""{kind} model of {docstring_text(lm.name)}, written by reatool (SI): '
              "x' = A x + B u + E w, y = C x + D u + F w.", "",
              "The system's inputs are [u, w]; signal names with '.' written as '__' "
              "(reatool.export.names).", '"""', "", "import numpy as np"]
     lines.append("import control" if kind == "python-control" else "import scipy.signal")
-    lines += ["", *[f"{k} = np.array({pprint.pformat(v, width=92)})" for k, v in mats.items()],
+    lines += ["", *[f"{k} = {_array(v)}" for k, v in mats.items()],
               f"STATES = {control_names(lm.states)!r}",
               f"INPUTS = {control_names(lm.inputs)!r}",
               f"DISTURBANCES = {control_names(lm.disturbances)!r}",
               f"OUTPUTS = {control_names(lm.outputs)!r}",
-              f"UNITS = {pprint.pformat(lm.units, width=92)}", ""]
+              f"UNITS = {pprint.pformat(lm.units, width=92, compact=True)}", ""]
     if kind == "python-control":
         lines += ["sys = control.ss(A, np.hstack([B, E]), C, np.hstack([D, F]),",
                   "                 inputs=INPUTS + DISTURBANCES, outputs=OUTPUTS, "
@@ -128,10 +144,15 @@ def _script(kind: str, lm, controller) -> str:
     else:
         lines += ["sys = scipy.signal.StateSpace(A, np.hstack([B, E]), C, np.hstack([D, F]))"]
     if controller is not None:
-        Kx, Kw, dt = controller_gains(controller)
+        try:
+            Kx, Kw, dt = controller_gains(controller, ignore_limits=ignore_limits)
+        except InputError as exc:  # name the command line's flag, not Python's argument
+            raise InputError(str(exc.reason).replace("pass ignore_limits=True",
+                                                     "give --ignore-limits"),
+                             exc.file, exc.key) from None
         lines += ["", f"# controller {controller.name!r} ({controller.kind}): "
                   "u = KX x + KW w (SI)",
-                  f"KX = np.array({Kx.tolist()!r})", f"KW = np.array({Kw.tolist()!r})",
+                  f"KX = {_array(Kx)}", f"KW = {_array(Kw)}",
                   f"CONTROLLER_DT = {dt!r}  # None: continuous"]
         if kind == "python-control":
             lines += ["ctrl = control.ss(np.zeros((0, 0)), np.zeros((0, KX.shape[1] + "
@@ -193,7 +214,7 @@ def _export(args: argparse.Namespace) -> dict:
                 "controller": None if c is None else c.name}
     if fmt in ("python-control", "scipy"):
         lm = linear_model(plant)
-        atomic_write_text(out, _script(fmt, lm, c))
+        atomic_write_text(out, _script(fmt, lm, c, ignore_limits=args.ignore_limits))
         return {"format": fmt, "files": [str(out)]}
     if fmt == "c":
         if c is None:
@@ -204,9 +225,10 @@ def _export(args: argparse.Namespace) -> dict:
         except OSError as exc:
             raise InputError(f"cannot be created ({exc.strerror})", str(out), "--out") from None
         if c.kind == "mpc":
-            e = write_mpc_c(plant, c, out, options=study.options)
+            e = write_mpc_c(plant, c, out, options=study.options, name=args.c_name)
         else:
-            e = write_c(plant, c, out, options=study.options, nonlinear=study.nonlinear)
+            e = write_c(plant, c, out, options=study.options, nonlinear=study.nonlinear,
+                        name=args.c_name)
         return e.as_json()
     if fmt == "opensees":
         return {"format": fmt, "files": [str(write_opensees(plant.model, out))]}

@@ -174,6 +174,10 @@ def build(ops):
         if d["inertance"] > 0:  # the rotor's reflected inertia J n^2 on the stroke
             ele += 1
             ops.element("inerter", ele, i, j, "-dir", 1, "-inertance", d["inertance"])
+    alpha = MODEL.get("rayleigh", {}).get("alpha", 0.0)
+    if alpha > 0:  # the model's Rayleigh alpha M: the story nodes only, not the dampers
+        ops.region(1, "-nodeOnly", *[tag[lv["name"]] for lv in MODEL["levels"]],
+                   "-rayleigh", alpha, 0.0, 0.0, 0.0)
     return tag
 
 

@@ -11,8 +11,12 @@ degradation) and a ``Viscous`` one (the story's dashpot); each damper on its hos
 its spring and dashpot, plus, with an actuator, the rotor's reflected damping ``B n²``
 (added to the dashpot) and reflected inertia ``J n²`` (an ``inerter`` element between
 damper and host) — the passive building with the actuator idle (zero torque).  Masses
-and everything else in SI.  A model-level ``rayleigh`` or ``damping`` table is refused
-(the script has the stories' own dashpots only).
+and everything else in SI.  A model-level ``rayleigh`` or ``damping`` table (reatool's
+``C = α M + β K`` on the stories only) becomes, as in reatool, a dashpot ``β k`` added to
+each story's own and OpenSees' Rayleigh mass term ``α`` on the story nodes only
+(``ops.region(..., "-rayleigh", α, 0, 0, 0)``, the dampers' nodes undamped); OpenSees
+damps a node's velocity relative to the ground, reatool's ``α M`` the stories' relative
+to the base, so ``α > 0`` is refused for a base-isolated building or a plan model.
 
 A plan model (``plan = true``) is a rigid plate per level in a 2-D OpenSees domain (x, y
 and the rotation about z): a node at the level's centre of mass with the masses m, m and
@@ -84,7 +88,9 @@ def opensees_model(model) -> dict:
     A plan model (``"plan": True``): each level also has ``rotational_inertia`` (about its
     centre of mass), ``center_of_mass`` and ``elements`` (``name``, ``direction``,
     ``position``, ``stiffness``, ``damping``, ``hysteresis``), each damper its
-    ``position`` and ``dof`` (1 along x, 2 along y).
+    ``position`` and ``dof`` (1 along x, 2 along y).  ``rayleigh``: ``alpha`` [1/s] of the
+    story nodes' mass-proportional damping (``beta`` [s], for the record: already in the
+    stories' ``damping`` as ``beta k``).
 
     Parameters
     ----------
@@ -99,16 +105,24 @@ def opensees_model(model) -> dict:
     Raises
     ------
     InputError
-        A model-level Rayleigh or damping table, a plan damper not along x or y.
+        A model-level Rayleigh or damping table with ``alpha > 0`` on a base-isolated or
+        plan building, a plan damper not along x or y.
     """
-    if model.rayleigh is not None:
-        raise InputError("the OpenSees export takes the stories' (elements') own dashpots; "
-                         "a model-level rayleigh or damping table is not exported",
+    alpha, beta = model.rayleigh if model.rayleigh is not None else (0.0, 0.0)
+    if alpha > 0 and (model.plan or any(lv.is_base for lv in model.levels)):
+        raise InputError("reatool's Rayleigh alpha M acts on the stories' velocities "
+                         "relative to the base (plan models: the plates), OpenSees' on "
+                         "every node's relative to the ground: not exported with alpha > 0",
                          model.source, "rayleigh" if model.damping_request is None
                          else "damping")
+
+    def damping(lv, c: float, k: float) -> float:  # beta K: a dashpot beta k per story
+        return c if lv.is_base else c + beta * k
+
     levels = []
     for lv in model.levels:
-        row = {"name": lv.name, "mass": lv.mass, "damping": lv.damping,
+        row = {"name": lv.name, "mass": lv.mass,
+               "damping": damping(lv, lv.damping, lv.stiffness),
                "stiffness": lv.stiffness, "hysteresis": _hysteresis(lv.hysteresis)}
         if model.plan:
             row.update({
@@ -116,7 +130,8 @@ def opensees_model(model) -> dict:
                 "center_of_mass": [float(v) for v in lv.center_of_mass],
                 "elements": [{"name": e.name, "direction": [float(v) for v in e.direction],
                               "position": [float(v) for v in e.position],
-                              "stiffness": e.stiffness, "damping": e.damping,
+                              "stiffness": e.stiffness,
+                              "damping": damping(lv, e.damping, e.stiffness),
                               "hysteresis": _hysteresis(e.hysteresis)}
                              for e in lv.elements]})
         levels.append(row)
@@ -132,7 +147,7 @@ def opensees_model(model) -> dict:
                         "dof": _axis(model, d)})
         dampers.append(row)
     return {"name": model.name, "plan": bool(model.plan), "levels": levels,
-            "dampers": dampers}
+            "dampers": dampers, "rayleigh": {"alpha": float(alpha), "beta": float(beta)}}
 
 
 def write_opensees(model, path: str | Path) -> Path:
