@@ -159,3 +159,37 @@ def test_opensees_rayleigh_decay_matches(tmp_path, alpha, beta):
     i0, i1 = peaks[0], peaks[-1]
     decay = np.log(x[i0] / x[i1]) / (tt[i1] - tt[i0])  # zeta w
     assert decay / w == pytest.approx(zeta, rel=0.01)
+
+
+@pytest.mark.skipif(not OPENSEES, reason="openseespy is not installed")
+def test_opensees_rayleigh_building_with_tmd_matches_the_linearisation(tmp_path):
+    """Two stories and a mass damper: alpha M and beta K on the stories only (the
+    damper's node and link undamped by them), as in reatool's linearisation."""
+    import scipy.signal
+
+    model = model_from_dict({
+        "story": [{"name": "floor1", "mass": 2.0e5, "stiffness": 8.0e7},
+                  {"name": "floor2", "mass": 1.5e5, "stiffness": 6.0e7}],
+        "damper": [{"name": "tmd", "host": "floor2", "mass": 1.0e4, "stiffness": 1.6e6,
+                    "damping": 2.0e4}],
+        "rayleigh": {"alpha": 0.3, "beta": 2.0e-3}})
+    lm = rt.linear_model(rt.build_plant(model))
+    dt = 0.001
+    t = np.arange(0.0, 8.0, dt)
+    acc = np.where(t < 0.1, 2.0, 0.0)
+    j = lm.disturbances.index("ground.acc")
+    rows = [lm.outputs.index(f"floor{i}.disp") for i in (1, 2)]
+    sys_ = scipy.signal.StateSpace(lm.A, lm.E[:, [j]], lm.C[rows], lm.F[rows][:, [j]])
+    _, ref, _ = scipy.signal.lsim(sys_, acc, t)
+    script = write_opensees(model, tmp_path / "m.py")
+    rec = tmp_path / "pulse.txt"
+    rec.write_text("".join(f"{a:.6f} {b:.6f}\n" for a, b in zip(t, acc, strict=True)))
+    out = tmp_path / "out.csv"
+    subprocess.run([sys.executable, str(script), "--record", str(rec), "--unit", "m/s^2",
+                    "--dt", repr(dt), "--out", str(out)], check=True, capture_output=True)
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    n = min(len(t), data.shape[0])
+    got = data[:n, 1:3]
+    scale = np.abs(ref[:n]).max(axis=0)
+    err = np.abs(got - ref[:n]).max(axis=0) / scale
+    assert err.max() < 0.01, err
