@@ -568,6 +568,9 @@ class UnitSystem:
     acceleration : str, optional
         A unit for accelerations other than length/time² (a study's ``display_units =
         { acceleration = "g" }``; ``g`` is standard gravity, 9.80665 m/s²).
+    power, energy : str, optional
+        Units for powers and energies (display units: ``"kW"``, ``"kJ"``, ``"kWh"``);
+        None: force·length/time and force·length.  Torques keep force·length.
     """
 
     length: str = "m"
@@ -576,6 +579,16 @@ class UnitSystem:
     acceleration: str | None = None
     """Optional unit of accelerations (display units: ``"g"`` is standard gravity here,
     never the gram); None: length/time²."""
+    power: str | None = None
+    """Optional unit of powers (``"kW"``); None: force·length/time."""
+    energy: str | None = None
+    """Optional unit of energies (``"kJ"``, ``"kWh"``); None: force·length."""
+
+    def _own(self, kind: str) -> str | None:
+        """The unit given for ``kind`` itself (acceleration, power, energy), if any."""
+        if kind in ("acceleration", "power", "energy"):
+            return getattr(self, kind)
+        return None
 
     def unit(self, kind: str) -> str:
         """The unit expression of a kind of quantity in this system (``"kip/in"``).
@@ -590,8 +603,9 @@ class UnitSystem:
         str
             A pint unit expression (``"dimensionless"`` for a kind without dimension).
         """
-        if kind == "acceleration" and self.acceleration is not None:
-            return parse_unit(self.acceleration, gravity_g=True)
+        own = self._own(kind)
+        if own is not None:
+            return parse_unit(own, gravity_g=kind == "acceleration")
         el, ef, et = DIMENSIONS[kind]
         parts = []
         for name, e in ((self.length, el), (self.force, ef), (self.time, et)):
@@ -627,8 +641,9 @@ class UnitSystem:
         str
             The label (``"-"`` for a dimensionless kind).
         """
-        if kind == "acceleration" and self.acceleration is not None:
-            return self.acceleration
+        own = self._own(kind)
+        if own is not None:
+            return own
         el, ef, et = DIMENSIONS[kind]
         num, den = [], []
         for name, e in ((self.force, ef), (self.length, el), (self.time, et)):

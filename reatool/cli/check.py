@@ -366,7 +366,8 @@ def run(args: argparse.Namespace) -> int:
                      + (f"/{act.backdrive:g} back-driven, a loss" if act.lossy else "")
                      + (" in the ratio (screw_model = 'ratio')" if act.screw_model == "ratio"
                         else ""))
-            extra.append(f"actuator: J·n² = {act.inertia * act.ratio ** 2 / ms:.4g}, "
+            extra.append(f"actuator: J·n² = {act.inertia * act.ratio ** 2 / ms:.4g} "
+                         f"{U.label('mass')}, "
                          f"B·n² = {act.damping * act.ratio ** 2 / U.scale('damping'):.4g} "
                          f"{U.label('damping')}, n = {act.ratio:.4g} rad/m, {screw}")
         note = f"  ({'; '.join(extra)})" if extra else ""

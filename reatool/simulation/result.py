@@ -338,7 +338,7 @@ class Result:
             Divide each history by this (one number, or ``{name: number}``), e.g. the SI
             value of a display unit.
         unit : str, optional
-            Label of the y axis' unit (default SI).
+            Label of the y axis' unit (default: the SI unit of the histories).
 
         Returns
         -------
@@ -360,12 +360,33 @@ class Result:
             s = scale.get(n, 1.0) if isinstance(scale, dict) else (scale or 1.0)
             ax.plot(self.t, y / s, label=n, lw=1.0)
         ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"[{unit}]" if unit else "SI")
+        ax.set_ylabel(self._axis_label(names, unit))
         ax.set_title(self.controller)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
         fig.tight_layout()
         return fig
+
+
+    def _axis_label(self, names: tuple[str, ...], unit: str | None) -> str:
+        """The y axis' label: the histories' quantity (when they share one) and unit."""
+        kinds, units = set(), set()
+        si_units = self.units()
+        for n in names:
+            sig = self.signals.get(n)
+            if sig is not None:
+                kinds.add(sig.kind)
+            elif n in self.state_names:
+                kinds.add(state_kind(n))
+            else:
+                kinds.add("")
+            units.add(si_units.get(n) or si_units.get(f"state:{n}", ""))
+        kind = kinds.pop().replace("_", " ") if len(kinds) == 1 else ""
+        if not unit:
+            unit = units.pop() if len(units) == 1 else ""
+        if not unit:
+            return kind or "value"
+        return f"{kind} [{unit}]" if kind else f"[{unit}]"
 
 
 def _deferred(key: str, doc: str) -> property:

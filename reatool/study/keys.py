@@ -257,6 +257,10 @@ STUDY_FILE: tuple[KeyTable, ...] = (
                  _k("time", "string", Computed("the model's"), "Unit of time."),
                  _k("acceleration", "string", None, "Unit of acceleration (``\"g\"``: "
                     "standard gravity)."),
+                 _k("power", "string", Computed("kW with a kN force unit, else W"),
+                    "Unit of power (``\"W\"``, ``\"kW\"``, ``\"MW\"``)."),
+                 _k("energy", "string", Computed("kJ with a kN force unit, else J"),
+                    "Unit of energy (``\"J\"``, ``\"kJ\"``, ``\"MJ\"``, ``\"kWh\"``)."),
              )),
     KeyTable("excitation:wind", '[[excitation]] kind = "wind"', "Wind as a sum of "
              "sinusoids f(t) = p Σ h_k sin(k ω t) (eq. 3.166).", (

@@ -17,7 +17,9 @@ TOML; paths relative to the study file; bare numbers in the model's units::
     substeps = 1                     # optional: RK4 sub-steps per dt
     display_units = { length = "cm" }   # optional: units of printed tables and plots
                                         # (default the model's); also
-                                        # acceleration = "g" (standard gravity)
+                                        # acceleration = "g" (standard gravity),
+                                        # power = "kW", energy = "kJ" (default
+                                        # kW and kJ with a kN force unit, else W, J)
 
     [[excitation]]  …                # one or more, see reatool.excitation
     [[controller]]  …                # one or more, see reatool.control.registry
@@ -272,13 +274,38 @@ def _model(top: Table, base_dir: Path) -> tuple[Model, Path]:
     return model, mp
 
 
+def _default_power_energy(force: str) -> tuple[str, str]:
+    """The display units of power and energy where ``display_units`` gives none.
+
+    Parameters
+    ----------
+    force : str
+        The display unit of force.
+
+    Returns
+    -------
+    tuple
+        ``("kW", "kJ")`` when the force unit is ``"kN"`` (or larger: ``"MN"``, ``"kip"``),
+        else the SI ``("W", "J")``.
+    """
+    return ("kW", "kJ") if force.strip() in ("kN", "MN", "kip") else ("W", "J")
+
+
 def _display_units(top: Table, model: Model) -> UnitSystem:
     t = top.sub("display_units", None)
     acc = None if t is None else t.string("acceleration", None)  # "g": standard gravity
     if acc is not None and acc.strip() != "g" and not is_unit_of(acc, "acceleration"):
         raise t.error("acceleration", f"{acc!r} is not a unit of acceleration")
-    units = unit_system(t, model.units)
-    return units if acc is None else replace(units, acceleration=acc.strip())
+    own = {}
+    for kind in ("power", "energy"):
+        unit = None if t is None else t.string(kind, None)
+        if unit is not None and not is_unit_of(unit, kind):
+            raise t.error(kind, f"{unit!r} is not a unit of {kind}")
+        own[kind] = None if unit is None else unit.strip()
+    units = unit_system(t, replace(model.units, acceleration=None, power=None, energy=None))
+    power, energy = _default_power_energy(units.force)
+    return replace(units, acceleration=None if acc is None else acc.strip(),
+                   power=own["power"] or power, energy=own["energy"] or energy)
 
 
 def read_excitations(top: Table, plant: Plant, duration: float, base_dir: Path) -> list:
