@@ -61,7 +61,7 @@ from reatool.simulation.options import RunOptions
 
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
            "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
-           "LYAPUNOV_ACCEPT"]
+           "LYAPUNOV_ACCEPT", "LinearLoop", "linear_loop"]
 
 MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
                "for this loop")
@@ -207,7 +207,81 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     NotLinearLoop
         The loop is not linear or has parts the analysis does not model.
     """
-    c, opt, plant = loop.controller, loop.options, loop.plant
+    plant = loop.plant
+    ll = linear_loop(loop)
+    A, B, H, Kx, Kw, nx = ll.A, ll.B, ll.H, ll.Kx, ll.Kw, ll.A.shape[0]
+    filters = [ex.process for ex in excitations if ex.process is not None]
+    if len(filters) != len(excitations):
+        raise InputError("an excitation without its shaping filter", key="excitation")
+    nz = sum(f.n for f in filters)
+    Af = np.zeros((nz, nz))
+    Bf = np.zeros((nz, len(filters)))
+    GC = np.zeros((plant.n_w, nz))  # w = GC z
+    W = np.zeros((len(filters), len(filters)))
+    i = 0
+    for k, (ex, f) in enumerate(zip(excitations, filters, strict=True)):
+        g = np.asarray(plant.ground_loading(getattr(ex, "direction", None)), float)
+        Af[i:i + f.n, i:i + f.n] = f.A
+        Bf[i:i + f.n, k] = f.B[:, 0]
+        GC[:, i:i + f.n] = np.outer(g, f.C[0])
+        W[k, k] = 2.0 * np.pi * f.intensity
+        i += f.n
+    Aa = np.block([[A, H @ GC], [np.zeros((nz, nx)), Af]])
+    Ba = np.vstack([B, np.zeros((nz, B.shape[1]))])
+    Ga = np.vstack([np.zeros((nx, len(filters))), Bf])
+    Ka = np.hstack([Kx, Kw @ GC])
+    Ca = np.hstack([ll.C, ll.Dw @ GC])
+    return LoopModel(Aa, Ba, Ga, W, Ka, Ca, ll.D, nx, ll.products, ll.nonlinear_rows)
+
+
+@dataclass
+class LinearLoop:
+    """A linear closed loop's continuous plant and sampled law (SI).
+
+    Attributes
+    ----------
+    A, B, H : numpy.ndarray
+        ``x' = A x + B u + H w`` (the linearisation at rest).
+    C, D, Dw : numpy.ndarray
+        ``y = C x + D u + Dw w`` (the loop's output rows).
+    Kx, Kw : numpy.ndarray
+        ``u_k = Kx x_k + Kw w_k``.
+    products : list of (int, int, int)
+        ``(r, a, b)``: output ``r`` is ``y_a y_b``.
+    nonlinear_rows : list of int
+        Outputs neither linear nor products.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    H: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Dw: np.ndarray
+    Kx: np.ndarray
+    Kw: np.ndarray
+    products: list = field(default_factory=list)
+    nonlinear_rows: list = field(default_factory=list)
+
+
+def linear_loop(loop: ClosedLoop) -> LinearLoop:
+    """The matrices of a linear closed loop, or :class:`NotLinearLoop`.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        A loop of a designed controller.
+
+    Returns
+    -------
+    LinearLoop
+
+    Raises
+    ------
+    NotLinearLoop
+        The loop is not linear or has parts the analysis does not model.
+    """
+    c, opt = loop.controller, loop.options
     name = f"controller {c.name!r}"
     if not loop.linear:
         raise NotLinearLoop(f"{name}: the plant is not linear (hysteresis, or nonlinear = "
@@ -233,29 +307,9 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord]) -> Loo
     nx = A.shape[0]
     B = np.asarray(lin.B, float).reshape(nx, -1)
     H = np.asarray(lin.H, float).reshape(nx, -1)
-    filters = [ex.process for ex in excitations if ex.process is not None]
-    if len(filters) != len(excitations):
-        raise InputError("an excitation without its shaping filter", key="excitation")
-    nz = sum(f.n for f in filters)
-    Af = np.zeros((nz, nz))
-    Bf = np.zeros((nz, len(filters)))
-    GC = np.zeros((plant.n_w, nz))  # w = GC z
-    W = np.zeros((len(filters), len(filters)))
-    i = 0
-    for k, (ex, f) in enumerate(zip(excitations, filters, strict=True)):
-        g = np.asarray(plant.ground_loading(getattr(ex, "direction", None)), float)
-        Af[i:i + f.n, i:i + f.n] = f.A
-        Bf[i:i + f.n, k] = f.B[:, 0]
-        GC[:, i:i + f.n] = np.outer(g, f.C[0])
-        W[k, k] = 2.0 * np.pi * f.intensity
-        i += f.n
-    Aa = np.block([[A, H @ GC], [np.zeros((nz, nx)), Af]])
-    Ba = np.vstack([B, np.zeros((nz, B.shape[1]))])
-    Ga = np.vstack([np.zeros((nx, len(filters))), Bf])
-    Ka = np.hstack([Kx, Kw @ GC])
-    Ca = np.hstack([np.asarray(om.C, float), np.asarray(om.Dw, float) @ GC])
-    return LoopModel(Aa, Ba, Ga, W, Ka, Ca, np.asarray(om.D, float), nx,
-                     list(om.products), list(om.rows))
+    return LinearLoop(A, B, H, np.asarray(om.C, float), np.asarray(om.D, float),
+                      np.asarray(om.Dw, float), np.asarray(Kx, float), np.asarray(Kw, float),
+                      list(om.products), list(om.rows))
 
 
 def linear_law(control: ca.Function, p: np.ndarray

@@ -52,6 +52,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "rms": ("reatool.cli.rms",
             "stationary RMS of every output of a study's linear loops under random ground "
             "motion"),
+    "frequency": ("reatool.cli.frequency",
+                  "frequency responses (Bode, H2, Hinf) of a study's linear loops"),
     "spectrum": ("reatool.cli.spectrum",
                  "response spectra of a record or suite (median, 16th/84th percentiles, ASCE 7)"),
     "report": ("reatool.cli.report",

@@ -1,0 +1,288 @@
+"""Frequency responses of a study's linear loops from one input to one output.
+
+The loop is read as :func:`reatool.analysis.covariance.linear_loop` reads it: the plant
+linearised at rest, ``x' = A x + B u + H w``, ``y = C x + D u + Dw w``, and the law
+``u = Kx x + Kw w``.  The input is a disturbance channel ``w = e s`` (``ground``: the
+ground loading ``g`` of a ground acceleration; ``wind``: a unit force on every loaded
+level at once; or one disturbance by name, ``floor8.wind``) or an actuator input added to
+the command, ``u = Kx x + Kw w + e s`` (``tmd.force``).
+
+``form = "continuous"``: the law acts continuously (a continuous design: passive, state
+feedback, continuous LQR, proportional, feedforward; the run's sample-and-hold is not
+part of it), ``G(s) = C_c (sI − A_c)⁻¹ B_c + D_c`` with ``A_c = A + B Kx``.
+``form = "sampled"``: the controller is designed in discrete time (``discrete = true``),
+and the loop is the exact zero-order-hold discretisation at its sample time ``Ts``
+(input held too), ``G(z)`` at ``z = e^{jωTs}``, ``x_{k+1} = (Φ + Γ_u Kx) x_k + …``.
+The actuator delay is not part of either form.
+
+H2 norm: ``sqrt(tr(C_c P C_cᵀ))`` with ``A_c P + P A_cᵀ + B_c B_cᵀ = 0`` (infinite where
+``D_c ≠ 0``; discrete: ``P = A P Aᵀ + B Bᵀ`` and ``+ D Dᵀ``); H∞ norm: the largest
+``|G|`` over a dense grid holding the poles' frequencies, refined by a bounded search
+(continuous: all frequencies; sampled: up to Nyquist).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from matplotlib.figure import Figure
+from scipy.optimize import minimize_scalar
+
+from reatool.analysis.covariance import MONTE_CARLO, NotLinearLoop, linear_loop
+from reatool.dynamics import linearize
+from reatool.errors import InputError
+from reatool.simulation.closed_loop import ClosedLoop
+from reatool.simulation.design import design
+from reatool.simulation.options import RunOptions
+
+__all__ = ["FrequencyResponse", "frequency_response", "default_grid", "bode_figure"]
+
+
+@dataclass
+class FrequencyResponse:
+    """One loop's response of one output to one input (SI).
+
+    Attributes
+    ----------
+    controller, output, input : str
+    frequency_hz, magnitude, phase_deg : numpy.ndarray
+        ``|G|`` (output unit per input unit) and ``angle(G)`` in (−180, 180] degrees.
+    h2, hinf : float
+    form : str
+        ``"continuous"`` or ``"sampled"``.
+    sample_time : float or None
+        ``Ts`` [s] of the sampled form.
+    """
+
+    controller: str
+    output: str
+    input: str
+    frequency_hz: np.ndarray
+    magnitude: np.ndarray
+    phase_deg: np.ndarray
+    h2: float
+    hinf: float
+    form: str
+    sample_time: float | None = None
+
+    def as_json(self) -> dict:
+        """The run as JSON (SI).
+
+        Returns
+        -------
+        dict
+            ``{"controller", "frequency_hz", "magnitude", "phase_deg", "h2", "hinf",
+            "form"}``.
+        """
+        return {"controller": self.controller, "frequency_hz": self.frequency_hz.tolist(),
+                "magnitude": self.magnitude.tolist(), "phase_deg": self.phase_deg.tolist(),
+                "h2": self.h2, "hinf": self.hinf, "form": self.form}
+
+
+def default_grid(plant, p=None, points: int = 500, fmin: float | None = None,
+                 fmax: float | None = None, nyquist: float | None = None) -> np.ndarray:
+    """A log-spaced grid [Hz] from a tenth of the lowest mode to ten times the highest.
+
+    Parameters
+    ----------
+    plant : Plant
+    p : array-like, optional
+        Parameter values (default ``plant.p0``).
+    points : int
+    fmin, fmax : float, optional
+        [Hz]; override the ends.
+    nyquist : float, optional
+        [Hz]; the default upper end is kept below it.
+
+    Returns
+    -------
+    numpy.ndarray
+
+    Raises
+    ------
+    InputError
+        No points, or ends not ``0 < fmin < fmax``.
+    """
+    if points < 1:
+        raise InputError(f"--points {points}: the frequency grid has no points",
+                         key="points")
+    if fmin is None or fmax is None:
+        lam = np.linalg.eigvals(np.asarray(linearize(plant, p=p).A, float))
+        f = np.abs(lam[np.abs(lam.imag) > 0]) / (2 * np.pi)
+        if f.size == 0:
+            f = np.abs(lam[lam != 0]) / (2 * np.pi)
+        lo, hi = (f.min(), f.max()) if f.size else (0.1, 10.0)
+        fmin = lo / 10.0 if fmin is None else fmin
+        if fmax is None:
+            fmax = hi * 10.0
+            if nyquist is not None:
+                fmax = min(fmax, 0.999 * nyquist)
+    if not (np.isfinite(fmin) and np.isfinite(fmax) and 0 < fmin < fmax) and points > 1:
+        raise InputError(f"--fmin {fmin:g} Hz, --fmax {fmax:g} Hz: the frequency grid has "
+                         "no points (need 0 < fmin < fmax)", key="fmin")
+    if points == 1:
+        return np.array([float(fmin)])
+    return np.logspace(np.log10(fmin), np.log10(fmax), points)
+
+
+def frequency_response(plant, controller, options: RunOptions, output: str, input: str,
+                       frequency_hz: Sequence[float] | None = None, *,
+                       nonlinear: bool = False, p=None, excitations: Sequence = ()
+                       ) -> FrequencyResponse:
+    """The response of ``output`` to ``input`` of one controller's linear loop.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+        Designed here (with ``excitations`` for a feedforward's design).
+    options : RunOptions
+    output : str
+        An output of the plant (``floor8.acc``).
+    input : str
+        ``ground``, ``wind``, a disturbance name or an actuator input (``tmd.force``).
+    frequency_hz : sequence of float, optional
+        Default :func:`default_grid`.
+    nonlinear : bool
+    p : array-like, optional
+    excitations : sequence
+        The study's excitations (for the design).
+
+    Returns
+    -------
+    FrequencyResponse
+
+    Raises
+    ------
+    InputError
+        An unknown output or input, an empty grid.
+    NotLinearLoop
+        A loop that is not linear.
+    """
+    if output not in plant.output_names:
+        raise InputError(f"output {output!r} does not exist (outputs: "
+                         f"{', '.join(plant.output_names)})", key="output")
+    design(plant, controller, options, list(excitations), nonlinear=nonlinear, p=p)
+    loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
+    try:
+        ll = linear_loop(loop)
+    except NotLinearLoop as exc:
+        raise NotLinearLoop(exc.reason.replace(f"; {MONTE_CARLO}", "") + ": it has no "
+                            "transfer function (simulate it with reatool run)") from None
+    row = list(plant.output_names).index(output)
+    if row in ll.nonlinear_rows or row in {r for r, _, _ in ll.products}:
+        raise NotLinearLoop(f"output {output!r} is not linear in the state")
+    nx, nw = ll.A.shape[0], ll.H.shape[1]
+    e_w, e_u = np.zeros(nw), np.zeros(ll.B.shape[1])
+    if input == "ground":
+        e_w = np.asarray(plant.ground_loading(), float)
+    elif input == "wind":
+        e_w = np.asarray(plant.wind_loading(), float) @ np.ones(len(plant.loaded_levels))
+    elif input in plant.disturbance_names:
+        e_w[list(plant.disturbance_names).index(input)] = 1.0
+    elif input in plant.input_names:
+        e_u[list(plant.input_names).index(input)] = 1.0
+    else:
+        raise InputError(f"input {input!r} does not exist (ground, wind, "
+                         f"{', '.join(list(plant.disturbance_names) + list(plant.input_names))})",
+                         key="input")
+    Ac = ll.A + ll.B @ ll.Kx
+    Bc = (ll.H @ e_w + ll.B @ (ll.Kw @ e_w + e_u)).reshape(nx, 1)
+    Cc = (ll.C[row] + ll.D[row] @ ll.Kx).reshape(1, nx)
+    Dc = float(ll.Dw[row] @ e_w + ll.D[row] @ (ll.Kw @ e_w + e_u))
+    sampled = bool(getattr(controller, "discrete", False))
+    Ts = float(options.Ts) if sampled else None
+    if sampled:
+        nu = ll.B.shape[1]
+        Bd = np.hstack([ll.B, (ll.H @ e_w + ll.B @ e_u).reshape(nx, 1)])
+        E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
+        Phi, Gu, Gs = E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu:]
+        Ac = Phi + Gu @ ll.Kx
+        Bc = Gs + Gu @ (ll.Kw @ e_w).reshape(-1, 1)
+    if frequency_hz is None:
+        frequency_hz = default_grid(plant, p, nyquist=None if Ts is None else 0.5 / Ts)
+    f = np.asarray(frequency_hz, float).ravel()
+    if f.size == 0:
+        raise InputError("the frequency grid has no points", key="points")
+    G = _evaluate(Ac, Bc, Cc, Dc, f, Ts)
+    h2, hinf = _norms(Ac, Bc, Cc, Dc, Ts, f, np.abs(G))
+    return FrequencyResponse(controller.name, output, input, f, np.abs(G),
+                             np.degrees(np.angle(G)), h2, hinf,
+                             "sampled" if sampled else "continuous", Ts)
+
+
+def _evaluate(A, B, C, D, f, Ts) -> np.ndarray:
+    """``C (sI − A)⁻¹ B + D`` at ``s = jω`` (or ``z = e^{jωTs}``), via the Hessenberg form."""
+    H, Q = sla.hessenberg(A, calc_q=True)
+    b, c = Q.T @ B[:, 0], C[0] @ Q
+    w = 2 * np.pi * f
+    s = np.exp(1j * w * Ts) if Ts is not None else 1j * w
+    n = A.shape[0]
+    out = np.empty(f.size, complex)
+    for k, sk in enumerate(s):
+        out[k] = c @ np.linalg.solve(sk * np.eye(n) - H, b) + D
+    return out
+
+
+def _norms(A, B, C, D, Ts, f, mag) -> tuple[float, float]:
+    """H2 and H∞ norms of a stable loop (``inf`` where unstable)."""
+    lam = np.linalg.eigvals(A)
+    stable = np.all(np.abs(lam) < 1.0) if Ts is not None else np.all(lam.real < 0)
+    if not stable:
+        return float("inf"), float("inf")
+    if Ts is None:
+        P = sla.solve_continuous_lyapunov(A, -B @ B.T)
+        h2 = float("inf") if D != 0 else float(np.sqrt(max((C @ P @ C.T)[0, 0], 0.0)))
+        wp = np.abs(lam.imag)
+        top = max(10 * np.abs(lam).max(), 1.0)
+    else:
+        P = sla.solve_discrete_lyapunov(A, B @ B.T)
+        h2 = float(np.sqrt(max((C @ P @ C.T)[0, 0] + D * D, 0.0)))
+        wp = np.abs(np.angle(lam)) / Ts
+        top = np.pi / Ts
+    grid = np.unique(np.concatenate([np.logspace(-6, 0, 2000) * top, wp[wp <= top], [0.0]]))
+    m = np.abs(_evaluate(A, B, C, D, grid / (2 * np.pi), Ts))
+    k = int(np.argmax(m))
+    best = max(float(m[k]), float(np.max(mag, initial=0.0)))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    if hi > lo:
+        r = minimize_scalar(lambda w: -abs(_evaluate(A, B, C, D, np.array([w / (2 * np.pi)]),
+                                                     Ts)[0]),
+                            bounds=(lo, hi), method="bounded", options={"xatol": 1e-12 * hi})
+        best = max(best, -float(r.fun))
+    if Ts is None and D != 0:
+        best = max(best, abs(D))
+    return h2, best
+
+
+def bode_figure(responses: Sequence[FrequencyResponse], title: str = "") -> Figure:
+    """A Bode plot (magnitude, unwrapped phase) of several loops' responses.
+
+    Parameters
+    ----------
+    responses : sequence of FrequencyResponse
+    title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = Figure(figsize=(7, 6))
+    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    for r in responses:
+        label = f"{r.controller} ({r.form})"
+        ax_m.loglog(r.frequency_hz, r.magnitude, label=label)
+        ax_p.semilogx(r.frequency_hz, np.degrees(np.unwrap(np.radians(r.phase_deg))),
+                      label=label)
+    if responses:
+        ax_m.set_title(title or f"{responses[0].output} / {responses[0].input}")
+    ax_m.set_ylabel("magnitude (SI)")
+    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_xlabel("frequency [Hz]")
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_m.legend()
+    return fig

@@ -1,0 +1,170 @@
+"""Frequency responses of a study's linear loops (``reatool frequency``), checked against
+python-control on systems built here from the exported linearisation and gains."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+import reatool as rt
+from reatool.analysis.frequency import bode_figure, frequency_response
+from reatool.cli import main
+
+control = pytest.importorskip("control")
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDY = ROOT / "studies" / "rms_kanai_tajimi.toml"
+LQ = ('[[controller]]\nname = "LQ"\nkind = "lqr"\nQ = { default = 0.0, "floor1.z" = 1e5, '
+      '"floor8.z" = 1e5 }\nR = 0.0001\n')
+
+
+def _write(tmp_path, controllers, dt=0.01, sample_time=0.01):
+    f = tmp_path / "s.toml"
+    f.write_text(f'model = "{ROOT / "models" / "fixed8_tmd.toml"}"\nnonlinear = false\n'
+                 f"duration = 10.0\ndt = {dt}\nsample_time = {sample_time}\n\n"
+                 '[[excitation]]\nkind = "kanai-tajimi"\nfrequency = "15.6 rad/s"\n'
+                 f'damping = 0.6\nS0 = "0.01 m^2/s^3"\nrecord_dt = {dt}\n\n{controllers}')
+    return f
+
+
+def _reference(study, ctrl, output, e_w, e_u):
+    """The loop as control.ss from rt.linear_model and rt.controller_system."""
+    lm = rt.linear_model(study.plant)
+    A, B, E = (np.asarray(m, float) for m in (lm.A, lm.B, lm.E))
+    C, D, F = (np.asarray(m, float) for m in (lm.C, lm.D, lm.F))
+    Kx = np.zeros((B.shape[1], A.shape[0]))
+    Kw = np.zeros((B.shape[1], E.shape[1]))
+    dist = [s.replace(".", "__") for s in lm.disturbances]
+    states = [s.replace(".", "__") for s in lm.states]
+    if ctrl.kind != "passive":  # passive: no law (u = 0)
+        K = rt.controller_system(ctrl)
+        for j, lab in enumerate(K.input_labels):
+            if lab in dist:
+                Kw[:, dist.index(lab)] = K.D[:, j]
+            else:
+                Kx[:, states.index(lab)] = K.D[:, j]
+    r = list(lm.outputs).index(output)
+    bs = E @ e_w + B @ (Kw @ e_w + e_u)
+    sys = control.ss(A + B @ Kx, bs.reshape(-1, 1), (C[r] + D[r] @ Kx).reshape(1, -1),
+                     [[F[r] @ e_w + D[r] @ (Kw @ e_w + e_u)]])
+    return sys, (A, B, E, C, D, F, Kx, Kw, r)
+
+
+def _close(r, G, tol=1e-9):
+    """Magnitude and phase of ``r`` against the complex ``G``: the response to ``tol`` of
+    its peak, the phase to ``tol`` rad where ``|G|`` is above 1e-3 of the peak (further
+    below, the rounding of a cancellation shows in the angle)."""
+    peak = np.abs(G).max()
+    assert np.max(np.abs(r.magnitude * np.exp(1j * np.radians(r.phase_deg)) - G)) \
+        <= tol * peak
+    assert np.max(np.abs(r.magnitude - np.abs(G))) <= tol * peak
+    big = np.abs(G) > 1e-3 * peak
+    dphi = np.angle(np.exp(1j * (np.radians(r.phase_deg[big]) - np.angle(G[big]))))
+    assert np.max(np.abs(dphi)) < tol
+
+
+@pytest.mark.parametrize("inp", ["ground", "tmd.force"])
+def test_continuous_loops_equal_python_control(inp):
+    study = rt.load_study(STUDY)
+    plant = study.plant
+    f = np.logspace(-2, 1.5, 300)
+    nw, nu = plant.n_w, plant.n_u
+    e_w = np.asarray(plant.ground_loading(), float) if inp == "ground" else np.zeros(nw)
+    e_u = np.zeros(nu) if inp == "ground" else np.eye(nu)[plant.input_names.index(inp)]
+    for c in study.controllers:
+        r = frequency_response(plant, c, study.options, "floor8.acc", inp, f,
+                               nonlinear=study.nonlinear, excitations=study.excitations)
+        sys, (A, B, E, C, D, F, Kx, Kw, row) = _reference(study, c, "floor8.acc", e_w, e_u)
+        resp = control.frequency_response(sys, 2 * np.pi * f)
+        G = np.asarray(resp.complex).ravel()
+        assert r.form == "continuous"
+        _close(r, G)
+        # H2 from a Lyapunov solution here; Hinf above the max of a dense grid
+        Ac = sys.A
+        if abs(sys.D[0, 0]) == 0:
+            P = sla.solve_continuous_lyapunov(Ac, -sys.B @ sys.B.T)
+            assert r.h2 == pytest.approx(float(np.sqrt((sys.C @ P @ sys.C.T)[0, 0])),
+                                         rel=1e-8)
+        else:
+            assert r.h2 == np.inf
+        dense = np.abs(np.asarray(control.frequency_response(
+            sys, np.logspace(-3, 3, 200000)).complex).ravel()).max()
+        assert dense <= r.hinf * (1 + 1e-9)
+        assert r.hinf == pytest.approx(dense, rel=1e-5)
+
+
+def test_sampled_lqr_equals_discretised_loop(tmp_path):
+    f = _write(tmp_path, LQ.replace('R = 0.0001\n', 'R = 0.0001\ndiscrete = true\n'),
+               dt=0.02, sample_time=0.02)
+    study = rt.load_study(f)
+    plant, c = study.plant, study.controllers[0]
+    fr = np.logspace(-2, np.log10(20.0), 200)
+    r = frequency_response(plant, c, study.options, "floor8.disp", "ground", fr,
+                           nonlinear=False, excitations=study.excitations)
+    assert r.form == "sampled" and r.sample_time == pytest.approx(0.02)
+    lm = rt.linear_model(plant)
+    A, B, E = (np.asarray(m, float) for m in (lm.A, lm.B, lm.E))
+    C, D = np.asarray(lm.C, float), np.asarray(lm.D, float)
+    K = rt.controller_system(c)
+    Kx = np.zeros((B.shape[1], A.shape[0]))
+    names = [s.replace(".", "__") for s in lm.states]
+    for j, lab in enumerate(K.input_labels):
+        Kx[:, names.index(lab)] = K.D[:, j]
+    g = np.asarray(plant.ground_loading(), float)
+    row = list(lm.outputs).index("floor8.disp")
+    open_loop = control.ss(A, np.hstack([B, (E @ g).reshape(-1, 1)]), C[row:row + 1],
+                           np.hstack([D[row:row + 1], [[0.0]]]))
+    d = control.c2d(open_loop, 0.02, "zoh")
+    nu = B.shape[1]
+    loop = control.ss(d.A + d.B[:, :nu] @ Kx, d.B[:, nu:], d.C + d.D[:, :nu] @ Kx,
+                      d.D[:, nu:], 0.02)
+    G = np.asarray(control.frequency_response(loop, 2 * np.pi * fr).complex).ravel()
+    _close(r, G)
+    P = sla.solve_discrete_lyapunov(loop.A, loop.B @ loop.B.T)
+    h2 = float(np.sqrt((loop.C @ P @ loop.C.T + loop.D @ loop.D.T)[0, 0]))
+    assert r.h2 == pytest.approx(h2, rel=1e-8)
+    w = np.linspace(0, np.pi / 0.02, 200001)
+    dense = np.abs(np.asarray(control.frequency_response(loop, w).complex).ravel()).max()
+    assert dense <= r.hinf * (1 + 1e-9) and r.hinf == pytest.approx(dense, rel=1e-5)
+
+
+def test_frequency_command_json_and_figure(tmp_path, capsys):
+    assert main(["frequency", str(STUDY), "--output", "floor8.acc", "--input", "ground",
+                 "--points", "40", "--json", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["controller"] for r in out["runs"]] == ["passive", "LQ"]
+    for r in out["runs"]:
+        assert len(r["frequency_hz"]) == len(r["magnitude"]) == len(r["phase_deg"]) == 40
+        assert r["form"] == "continuous" and r["hinf"] >= max(r["magnitude"])
+    # the LQ loop damps the resonance of the passive one
+    assert out["runs"][1]["hinf"] < out["runs"][0]["hinf"]
+    assert (tmp_path / "bode.png").stat().st_size > 0
+    study = rt.load_study(STUDY)
+    fig = bode_figure([frequency_response(study.plant, study.controllers[0], study.options,
+                                          "floor8.acc", "ground", [0.5, 1.0])])
+    assert len(fig.axes) == 2
+
+
+@pytest.mark.parametrize("args, what", [
+    (["--output", "floor99.acc", "--input", "ground"], "floor99.acc"),
+    (["--output", "floor8.acc", "--input", "roof.force"], "roof.force"),
+    (["--output", "floor8.acc", "--input", "ground", "--points", "0"], "no points"),
+    (["--output", "floor8.acc", "--input", "ground", "--fmin", "2", "--fmax", "1"],
+     "no points"),
+])
+def test_bad_input_is_one_line(args, what, capsys):
+    assert main(["frequency", str(STUDY), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and what in err and "Traceback" not in err
+
+
+def test_nonlinear_controller_is_refused(tmp_path, capsys):
+    f = _write(tmp_path, LQ.replace("R = 0.0001\n", "R = 0.0001\nforce_limit = 100.0\n"))
+    assert main(["frequency", str(f), "--output", "floor8.acc", "--input", "ground"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not a linear law" in err
+    assert "transfer function" in err
