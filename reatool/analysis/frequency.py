@@ -129,7 +129,7 @@ def default_grid(plant, p=None, points: int = 500, fmin: float | None = None,
 
 
 def frequency_response(plant, controller, options: RunOptions, output: str, input: str,
-                       frequency_hz: Sequence[float] | None = None, *,
+                       frequency_hz: Sequence[float] | np.ndarray | None = None, *,
                        nonlinear: bool = False, p=None, excitations: Sequence = ()
                        ) -> FrequencyResponse:
     """The response of ``output`` to ``input`` of one controller's linear loop.
@@ -202,9 +202,8 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
         Phi, Gu, Gs = E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu:]
         Ac = Phi + Gu @ ll.Kx
         Bc = Gs + Gu @ (ll.Kw @ e_w).reshape(-1, 1)
-    if frequency_hz is None:
-        frequency_hz = default_grid(plant, p, nyquist=None if Ts is None else 0.5 / Ts)
-    f = np.asarray(frequency_hz, float).ravel()
+    f = (default_grid(plant, p, nyquist=None if Ts is None else 0.5 / Ts)
+         if frequency_hz is None else np.asarray(frequency_hz, float).ravel())
     if f.size == 0:
         raise InputError("the frequency grid has no points", key="points")
     G = _evaluate(Ac, Bc, Cc, Dc, f, Ts)
@@ -278,7 +277,7 @@ def bode_figure(responses: Sequence[FrequencyResponse], title: str = "") -> Figu
         ax_p.semilogx(r.frequency_hz, np.degrees(np.unwrap(np.radians(r.phase_deg))),
                       label=label)
     if responses:
-        ax_m.set_title(title or f"{responses[0].output} / {responses[0].input}")
+        ax_m.set_title(title or f"{responses[0].output} / {responses[0].input}", fontsize=9)
     ax_m.set_ylabel("magnitude (SI)")
     ax_p.set_ylabel("phase [deg]")
     ax_p.set_xlabel("frequency [Hz]")

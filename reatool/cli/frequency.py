@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and runs:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        bode_figure(runs, f"{study.name}: {args.output} / {args.input}").savefig(
+        bode_figure(runs, f"{study.name}\n{args.output} / {args.input}").savefig(
             out / "bode.png", dpi=120)
     if args.json:
         print(json.dumps(json_safe({"runs": [r.as_json() for r in runs],
