@@ -307,14 +307,16 @@ def test_evaluate_refuses_an_empty_criteria_list(tmp_path, capsys):
 def test_evaluate_refuses_to_resume_for_criteria_it_did_not_compute(tmp_path, capsys):
     out = str(tmp_path / "e")
     base = ["evaluate", QUAKE, "--suite", "elcentro", "--out", out, "--no-plots"]
-    assert main([*base, "--criteria", "J1"]) == 0
-    capsys.readouterr()
+    assert main([*base, "--criteria", "J1", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
     assert main([*base, "--criteria", "J2", "--resume"]) == 2
     err = capsys.readouterr().err
     assert "the finished points have no J2" in err and err.count("\n") == 1
     assert main([*base, "--criteria", "J1", "--resume", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["summary"]["LQ"]["J1"]["max"] is not None
+    j1 = doc["summary"]["LQ"]["J1"]["max"]  # the stored value, not a dash
+    assert isinstance(j1, float) and j1 > 0
+    assert j1 == first["summary"]["LQ"]["J1"]["max"]
 
 
 def test_the_pool_is_no_larger_than_the_work_and_the_cpus(tmp_path, monkeypatch):
