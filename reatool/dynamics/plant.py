@@ -361,6 +361,12 @@ class Plant:
         return cache[key]
 
     @cached_property
+    def signals(self) -> dict[str, Signal]:
+        """``{name: Signal}`` of every output and input (built once per plant; a run's
+        :attr:`Result.signals <reatool.simulation.result.Result>` is this dict)."""
+        return {s.name: s for s in (*self.outputs, *self.inputs)}
+
+    @cached_property
     def _output_functions(self) -> dict:
         return {}
 

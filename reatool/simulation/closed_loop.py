@@ -797,7 +797,7 @@ class ClosedLoop:
                      list(pl.output_names), list(pl.input_names), self.options.dt,
                      {"engine": engine, "sample_time": self.options.Ts,
                       "delay": self.options.delay}, final=state,
-                     signals={s.name: s for s in (*pl.outputs, *pl.inputs)})
+                     signals=pl.signals)
         self.check(res)
         res.electrical = self.actuator.histories(rec, state.a, t)
         return res

@@ -244,7 +244,7 @@ class Result:
         si = UnitSystem()
         signals = dict(self.signals)
         if plant is not None:
-            signals.update({s.name: s for s in (*plant.outputs, *plant.inputs)})
+            signals.update(plant.signals)
         out: dict[str, str] = {}
         for n in self.output_names:
             out[n] = signals[n].unit if n in signals else ""
