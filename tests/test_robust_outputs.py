@@ -446,7 +446,9 @@ def test_second_sweep_into_one_directory_is_refused_and_a_killed_ones_lock_is_st
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc (Linux)")
 def test_workers_end_when_their_parent_is_killed(tmp_path):
-    study = write_study(tmp_path, duration="100.0", extra=MPC_SWEEP)
+    # long enough that the workers are still busy when the parent is killed (a point of
+    # 100 s took about 0.15 s here, so the whole sweep ended before the check)
+    study = write_study(tmp_path, duration="2000.0", extra=MPC_SWEEP)
     parent = _reatool("sweep", study, "--no-plots", "--workers", "2", "--out", tmp_path / "o")
     try:
         _wait_for(lambda: len(_children(parent.pid)) >= 2, 120, "two workers")
