@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -215,6 +216,27 @@ def test_a_killed_evaluation_resumes_with_nothing_lost_or_duplicated(tmp_path):
     _, clean = run_evaluation(study, suite)
     for pid, rec_ in clean.records.items():
         assert store.records[pid]["runs"] == json.loads(json.dumps(rec_["runs"]))
+
+
+
+def test_a_resumed_batch_of_fewer_points_gives_the_same_bits(tmp_path):
+    """A resumed evaluation's last batch holds fewer points than the batches before it:
+    each point's numbers must not depend on that (the engine, and so the last bits, is
+    chosen for the whole evaluation, not per batch: a passive Bouc–Wen loop runs a few
+    columns on CasADi's virtual machine and many compiled, equal only to ~1e-15)."""
+    study = _study(tmp_path, hyst="true", nonlin="true", dt="0.005", ts="0.01")
+    suite = _suite(tmp_path, "scales = [1.0, 1.8]\n", n=4, seconds=6.0)
+    full = tmp_path / "full"
+    _, clean = run_evaluation(study, suite, out=full)
+    part = tmp_path / "part"
+    shutil.copytree(full, part)
+    lines = (part / "runs.jsonl").read_text().splitlines()
+    assert len(lines) == 8
+    (part / "runs.jsonl").write_text("\n".join(lines[:5]) + "\n")  # 3 points to run
+    _, resumed = run_evaluation(study, suite, out=part, resume=True)
+    for pid in range(5, 8):
+        assert resumed.records[pid]["runs"] == json.loads(json.dumps(
+            clean.records[pid]["runs"])), pid
 
 
 BAD_MODEL_HEIGHT = '''

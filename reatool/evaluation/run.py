@@ -107,8 +107,8 @@ def _run_one(ctx, name: str, params: dict, loops: dict) -> dict:
             res = ClosedLoop(st.plant, c, ctx.options(ctx.duration(ex)),
                              nonlinear=st.nonlinear).run(ex)
         else:
-            c, loop, n_measured = _loop(ctx, name, loops)
-            res = run_batch(loop, [ex], durations=[ctx.duration(ex)])[0]
+            c, loop, n_measured, engine = _loop(ctx, name, loops)
+            res = run_batch(loop, [ex], durations=[ctx.duration(ex)], engine=engine)[0]
             return {"status": "ok", "reason": "", "responses": run_responses(
                 res, ctx.plant_of(name), c, n_measured=n_measured)}
         return {"status": "ok", "reason": "",
@@ -124,22 +124,27 @@ def _loop(ctx, name: str, loops: dict):
     """A controller's designed loop, as long as the suite's longest run (each batch cuts
     its columns to their own durations), built once per process, with the number of
     measured quantities its law reads (criterion J16: the same for every run of the loop)
-    → ``(controller, loop, n_measured)``."""
+    and the engine every batch of it runs on → ``(controller, loop, n_measured, engine)``.
+
+    The engine is chosen once for all the evaluation's points (one compile serves them
+    all), not per batch: a point's numbers — to the last bit — do not depend on the batch
+    it ran in (a resumed evaluation's last batch holds fewer points)."""
     if name not in loops:
         c = ctx.designed(name)
         st = ctx.study
         longest = max([st.options.duration] + [ctx.duration([r])
                                                 for r in ctx.base_records.values()])
         plant = ctx.plant_of(name)
-        loops[name] = (c, ClosedLoop(plant, c, ctx.options(longest), nonlinear=st.nonlinear),
-                       measured_count(c, plant))
+        loop = ClosedLoop(plant, c, ctx.options(longest), nonlinear=st.nonlinear)
+        loops[name] = (c, loop, measured_count(c, plant),
+                       loop.engine("auto", columns=len(ctx.setup.points)))
     return loops[name]
 
 
 def _batch(ctx, name: str, items: list[tuple[int, dict]], loops: dict) -> dict[int, dict]:
     """One controller designed once at every point of a batch (records as columns)."""
     try:
-        c, loop, n_measured = _loop(ctx, name, loops)
+        c, loop, n_measured, engine = _loop(ctx, name, loops)
     except Exception as exc:  # noqa: BLE001 - the design failed: every point fails
         reason = f"controller {name!r}: {_reason(exc)}"
         return {pid: {"status": "failed", "reason": reason, "responses": None}
@@ -148,7 +153,7 @@ def _batch(ctx, name: str, items: list[tuple[int, dict]], loops: dict) -> dict[i
     durations = [ctx.duration(ex) for ex in sets]
     plant = ctx.plant_of(name)
     try:
-        results = run_columns(loop, sets, durations=durations)
+        results = run_columns(loop, sets, durations=durations, engine=engine)
     except Exception:  # noqa: BLE001 - find which runs fail, one by one
         return {pid: _run_one(ctx, name, params, loops) for pid, params in items}
     # a diverged column is run again on its own: its reason as a point run alone gives it
