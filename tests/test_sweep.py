@@ -221,6 +221,28 @@ def test_model_sweep_batched_matches_the_study_loaded_from_an_edited_model(tmp_p
             != _value(df, "floor1.disp.peak", "passive", damper__tmd__mass=4.16))
 
 
+
+def test_a_resumed_batched_sweep_gives_the_same_bits(tmp_path):
+    """A model sweep's points run as the columns of one batch; a resumed sweep's batch
+    holds fewer points, and each point's numbers must not depend on that (the engine is
+    chosen for the whole sweep: the Bouc-Wen SDOF runs compiled for eight points and would
+    run on CasADi's virtual machine for four, equal only to ~1e-15)."""
+    body = ('[[controller]]\nname = "passive"\nkind = "passive"\n'
+            '[[sweep]]\npath = "damper.tmd.mass"\n'
+            'values = [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5]\n')
+    p = _study(tmp_path, body, duration=20.0, linear=False)
+    out = tmp_path / "out"
+    full = run_sweep(p, out=out)
+    lines = (out / "points.jsonl").read_text().splitlines(keepends=True)
+    assert len(lines) == 8
+    (out / "points.jsonl").write_text("".join(lines[:4]))
+    computed = []
+    df = run_sweep(p, out=out, resume=True, on_point=lambda r: computed.append(r["point"]))
+    assert sorted(computed) == [4, 5, 6, 7]
+    a = full.set_index(["point", "metric"])["value"]
+    b = df.set_index(["point", "metric"])["value"]
+    np.testing.assert_array_equal(b.loc[a.index].to_numpy(), a.to_numpy())
+
 def test_failing_points_are_recorded_and_the_others_go_on(tmp_path):
     """A negative mass (invalid model) and a destabilising gain (below the critical
     gain -2.54 of seed Ex. 4.1) fail with their reasons; the other point runs."""

@@ -411,11 +411,14 @@ def _batch(setup: SweepSetup, study, name: str, items: list[tuple[int, dict]],
         ctrl = design(study.plant, study.controller(name), study.options, study.excitations,
                       nonlinear=study.nonlinear)
         loop = ClosedLoop(study.plant, ctrl, study.options, nonlinear=study.nonlinear)
-        cache[name] = (ctrl, loop)
-    ctrl, loop = cache[name]
+        # one engine for all the sweep's points (each its own parameter group, one compile
+        # shared by all): a point's last bits do not depend on the batch it ran in (a
+        # resumed sweep's last batch holds fewer points)
+        cache[name] = (ctrl, loop, loop.engine("auto", calls=len(setup.points)))
+    ctrl, loop, engine = cache[name]
     n = len(good)
     results = loop.run_columns([study.excitations] * n, parameters=np.column_stack(cols),
-                               workers=max(1, workers))
+                               engine=engine, workers=max(1, workers))
     for j, (pid, plant) in enumerate(good):
         try:
             res = results[j]
