@@ -48,7 +48,10 @@ Parameters (the sweeps' parameter paths, SI values):
   Riccati derivative (:mod:`reatool.control.estimator_tunables`).
 
 A model parameter moves the plant *and* the designs that follow it: a continuous LQR
-is redesigned (its ``dK/dp`` from the same Riccati derivative with ``dA, dB``), so the
+is redesigned (its ``dK/dp`` from the same Riccati derivative with ``dA, dB``), an
+estimator too (its sampled model, a Kalman filter's gains through their Riccati
+derivative, an observer's placed gain on one reading; the readings are the plant's
+outputs at the run's parameters), so the
 derivative is the slope of a sweep of that parameter.  Gains given in the study (state
 feedback, proportional, feedforward) do not depend on the model.  Other symbolic
 controllers (sliding mode with a boundary layer, neural, fuzzy, discrete LQR) are

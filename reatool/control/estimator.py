@@ -73,6 +73,7 @@ import numpy as np
 
 from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
+from reatool.control.estimator_model import sampled_model_derivative
 from reatool.control.estimator_tunables import (
     output_feedback_tunables,
     sensor_feedback_tunables,
@@ -889,7 +890,8 @@ class OutputFeedback(Controller):
                   if self.estimator == "kalman" else [])
         delay = min(float(ctx.delay), T)
         return output_feedback_tunables(
-            self, ctx, lambda sa: sampled_model(ctx.linear, sa, T, shaped, delay))
+            self, ctx, lambda sa: sampled_model(ctx.linear, sa, T, shaped, delay),
+            lambda sa, d: sampled_model_derivative(ctx.linear, sa, d, T, shaped, delay))
 
     def parts(self) -> tuple[EstimatorDesign, SensorArray]:
         """The designed estimator and sensors (after :meth:`design`).

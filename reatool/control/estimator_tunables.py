@@ -7,7 +7,7 @@ The law of a controller on an estimate is written as a function of
 .. math::
 
    \theta = [\theta_\mathrm{inner},\ \text{gain},\ (N),\ \text{noise RMS},\
-   \text{bias},\ \text{gain error},\ (\text{filters},\ \text{model})]
+   \text{bias},\ \text{gain error},\ (\text{filters}),\ (\text{model}),\ p]
 
 (matrices row by row)
 
@@ -16,8 +16,9 @@ The law of a controller on an estimate is written as a function of
 form), then, per sensor, the RMS of its noise (the sensors that have noise: the noise
 stream is a fixed, seeded sequence of unit draws scaled by the RMS), its bias and its
 gain error; with a Kalman filter on filtered sensors also the filters' matrices
-``Af, Bf, Cf, Df`` and the estimator's model ``A, B, Bp, C, Dp`` (which hold the
-filters).  Paths (SI values):
+``Af, Bf, Cf, Df``; where the estimator follows the model, its model
+``A, B, Bp, C, Dp`` (which holds the filters); last, the plant's parameters ``p`` at
+which the sensors read the plant (their output expressions).  Paths (SI values):
 
 - ``sensor.<name>.noise``: the reading's noise *and* the Kalman filter designed with it
   (:math:`R_v = \mathrm{noise}^2 + \mathrm{step}^2/12`), through the implicit
@@ -36,11 +37,27 @@ filters).  Paths (SI values):
   the run's noise is unchanged);
 - the inner law's paths (``controller.<name>.Q.<state>``, ``.R``, ``.force_limit``).
 
-A model parameter moves the inner law's design as without an estimator; the estimator's
-model and gains, and the sensors' output equations (read at the nominal parameters),
-are held fixed for it (a note says so).  The readings are the plant's
-own output expressions at the run's state, as in a run; a plant whose sensors read
-states beyond the measured ones (a hysteretic story's) keeps its design fixed.
+A model parameter :math:`p_i` (``story.<i>.stiffness``, ``damper.<name>.mass`` …) moves
+the plant *and* the designs on it, so that the derivative is the slope of a sweep of
+:math:`p_i` with the designs redone at every point:
+
+- the readings: the plant's own output expressions at the run's state and parameters
+  (the :math:`p` block of :math:`\theta`), as in a run;
+- the inner law's design, as without an estimator (a continuous LQR's Riccati
+  derivative);
+- the estimator's model: the linearisation's and the sensors' rows' derivatives by AD of
+  the plant's symbolic equations, the sampled model's by the Fréchet derivative of the
+  zero-order hold's (and the shaping filters' Van Loan) exponential
+  (:mod:`reatool.control.estimator_model`);
+- its gains: a Kalman filter's through the Riccati derivative with the model's change
+  (:func:`kalman_gain_derivative`, with the change of the shaping filters' sampled
+  noise), an observer's on one reading by the implicit function of the placement
+  (:func:`observer_gain_derivative`: its poles held).
+
+Held fixed (a note says so): an observer on several readings (scipy's robust placement
+picks one of the many gains that place the same poles, not a smooth function of the
+model) or with repeated poles keeps its model and gains; a plant whose sensors read
+states beyond the measured ones (a hysteretic story's) keeps its whole design fixed.
 """
 
 from __future__ import annotations
@@ -53,6 +70,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from reatool.control.estimator_model import parameter_directions
 from reatool.control.tunables import (
     Tunables,
     add_limit_path,
@@ -61,8 +79,8 @@ from reatool.control.tunables import (
     unit_vector,
 )
 
-__all__ = ["kalman_gain_derivative", "filter_derivative", "output_feedback_tunables",
-           "sensor_feedback_tunables"]
+__all__ = ["kalman_gain_derivative", "filter_derivative", "observer_gain_derivative",
+           "output_feedback_tunables", "sensor_feedback_tunables"]
 
 
 def kalman_gain_derivative(A: np.ndarray, G: np.ndarray, C: np.ndarray, F: np.ndarray,
@@ -197,8 +215,8 @@ def filter_derivative(kind: str, order: int, cutoff: float, T: float
     return dA, np.zeros((n, 1)), dC, np.array([[db[0]]])
 
 
-def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None
-                             ) -> Tunables:
+def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None,
+                             model_derivative: Callable | None = None) -> Tunables:
     r"""The law of an output-feedback controller as a function of :math:`\theta` (the
     module docstring).
 
@@ -212,6 +230,11 @@ def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None
         ``model_of(sensors) -> SampledModel``: the estimator's model built on sensors
         with other filter matrices (as designed otherwise); with it, a Kalman filter on
         filtered sensors has the paths ``sensor.<name>.filter.cutoff``.
+    model_derivative : callable, optional
+        ``model_derivative(sensors, d) -> dict``: the change of the estimator's model for
+        a change ``d`` of the linearisation and of the sensors' rows
+        (:func:`reatool.control.estimator_model.sampled_model_derivative`); with it, the
+        estimator follows a model parameter (its model and gains redesigned).
 
     Returns
     -------
@@ -236,12 +259,20 @@ def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None
     specs = sa.specs
     kalman = d.kind == "kalman" and getattr(d, "covariances", None) is not None
     filtered = kalman and sa.n_filter > 0 and model_of is not None
+    # the estimator follows a model parameter: a Kalman filter (its Riccati derivative),
+    # an observer on one reading (its placed gain is unique); an observer on several
+    # readings is placed by scipy's robust iteration among many gains of the same poles
+    placed_one = d.kind == "observer" and p == 1 and _distinct(np.asarray(d.poles))
+    follows = model_derivative is not None and (kalman or placed_one)
     filt = [np.asarray(v, float) for v in (sa.Af, sa.Bf, sa.Cf, sa.Df)] if filtered else []
-    mats = ([np.asarray(v, float) for v in (m.A, m.B, m.Bp, m.C, m.Dp)] if filtered else [])
+    mats = ([np.asarray(v, float) for v in (m.A, m.B, m.Bp, m.C, m.Dp)]
+            if filtered or follows else [])
+    p0 = np.asarray(pl.p0, float)
     blocks = [ti.theta0, G1.ravel()] + ([Nc.ravel()] if current else []) + [
         np.array([specs[i].noise for i in sa.noisy], float),
         np.array([s.bias for s in specs], float),
-        np.array([s.gain_error for s in specs], float)] + [v.ravel() for v in filt + mats]
+        np.array([s.gain_error for s in specs], float)] + [v.ravel() for v in filt + mats] \
+        + [p0]
     theta0 = np.concatenate(blocks)
     nt = theta0.size
     o_g = n_i
@@ -251,20 +282,20 @@ def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None
     o_e = o_b + ns
     o_f = o_e + ns
     o_m = o_f + sum(v.size for v in filt)
+    o_p = o_m + sum(v.size for v in mats)  # the plant's parameters the sensors read
     inner_law = ti.law
     if inner_law is None:
         def inner_law(x, w, z, t, th):
             return c.inner.law(x, w, z, t)
     measure = sa.measurement_function(pl)
-    p0 = np.asarray(pl.p0, float)
     fixed = [ca.DM(np.asarray(v, float)) for v in (m.A, m.B, m.Bp, m.C, m.Dp)]
 
     def law(x, w, z, t, th):
         z = ca.vec(z)
         xh, up = z[:nx], z[nx:nx + nu]
         s, zi = z[nx + nu:nx + nu + nss], z[nx + nu + nss:]
-        y = measure(x, up, w, p0)
-        Am, Bm, Bpm, Cm, Dpm = _unpack(th, o_m, mats) if filtered else fixed
+        y = measure(x, up, w, th[o_p:])
+        Am, Bm, Bpm, Cm, Dpm = _unpack(th, o_m, mats) if mats else fixed
         r, s1 = sa.read(x, up, w, s, y, noise=th[o_s:o_b] if nn else None,
                         bias=th[o_b:o_e], gain_error=th[o_e:o_f],
                         filters=tuple(_unpack(th, o_f, filt)) if filtered else None)
@@ -300,28 +331,46 @@ def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None
     if gain_dir is not None:
         _process_paths(c, d, pl, paths, gain_dir)
     if filtered and gain_dir is not None and model_of is not None:
-        _cutoff_paths(sa, d, nt, o_f, o_m, paths, gain_dir, model_of)
-    model_dtheta = None
-    if ti.model_dtheta is not None:
-        inner_dtheta = ti.model_dtheta
+        _cutoff_paths(sa, d, nt, o_f, o_m, o_p, paths, gain_dir, model_of)
+    inner_dtheta = ti.model_dtheta
+    estimator_dtheta = None
+    if follows and model_derivative is not None:
+        of = parameter_directions(pl, measure)
+        if kalman:
+            assert gain_dir is not None
+            estimator_dtheta = _kalman_model_direction(sa, d, nt, o_m, gain_dir, of,
+                                                       model_derivative)
+        else:
+            estimator_dtheta = _observer_model_direction(sa, d, nt, o_g, o_n, o_m, of,
+                                                         model_derivative)
 
-        def model_dtheta(i: int) -> np.ndarray:
-            return np.concatenate([inner_dtheta(i), pad])
-    note = (f"controller {c.name!r}: its estimator (model and gains) and its sensors' "
-            "output equations are held at the nominal model with respect to model "
-            "parameters")
+    def model_dtheta(i: int) -> np.ndarray:
+        dth = (np.concatenate([inner_dtheta(i), pad]) if inner_dtheta is not None
+               else np.zeros(nt))
+        if estimator_dtheta is not None:
+            dth = dth + estimator_dtheta(i)
+        dth[o_p + i] = 1.0  # the readings: the plant's outputs at the run's parameters
+        return dth
+
+    note = None
+    if not follows:
+        why = ("an observer on several readings (its gain is one of many that place "
+               "the same poles)" if d.kind == "observer" else "its estimator")
+        note = (f"controller {c.name!r}: {why}: its model and gains are held at the "
+                "nominal model with respect to model parameters")
     if ti.note:
-        note = f"{ti.note}; {note}"
+        note = ti.note if note is None else f"{ti.note}; {note}"
     return Tunables(theta0, law, paths, model_dtheta, note)
 
 
 def sensor_feedback_tunables(c: Any, ctx: Any) -> Tunables:
     r"""The law :math:`u = \mathrm{sat}(K r)` of a proportional controller on one
     sensor's reading as a function of :math:`\theta = [K,\ (\text{force limit}),\
-    (\text{noise RMS}),\ \text{bias},\ \text{gain error},\ (\text{filter})]`:
+    (\text{noise RMS}),\ \text{bias},\ \text{gain error},\ (\text{filter}),\ p]`:
     paths ``controller.<name>.gain`` (``.gain.<input>``), ``.force_limit`` and the
     sensor's ``noise``, ``bias``, ``gain_error`` and ``filter.cutoff`` (its digital
-    filter, :func:`filter_derivative`).
+    filter, :func:`filter_derivative`); a model parameter moves the reading (the plant's
+    output expression at the run's parameters ``p``), not the given gain.
 
     Parameters
     ----------
@@ -347,20 +396,21 @@ def sensor_feedback_tunables(c: Any, ctx: Any) -> Tunables:
     spec = sa.specs[0]
     filt = [np.asarray(v, float) for v in (sa.Af, sa.Bf, sa.Cf, sa.Df)] \
         if sa.n_filter else []
+    p0 = np.asarray(pl.p0, float)
     theta0 = np.concatenate([K0, lim, [spec.noise] * nn, [spec.bias, spec.gain_error]]
-                            + [v.ravel() for v in filt])
+                            + [v.ravel() for v in filt] + [p0])
     nt = theta0.size
     o_l = nu
     o_s = o_l + lim.size
     o_b = o_s + nn
     o_f = o_b + 2
+    o_p = nt - p0.size  # the plant's parameters the sensor reads
     measure = sa.measurement_function(pl)
-    p0 = np.asarray(pl.p0, float)
 
     def law(x, w, z, t, th):
         z = ca.vec(z)
         up, s = z[:nu], z[nu:nu + nss]
-        r, s1 = sa.read(x, up, w, s, measure(x, up, w, p0),
+        r, s1 = sa.read(x, up, w, s, measure(x, up, w, th[o_p:]),
                         noise=th[o_s:o_b] if nn else None, bias=th[o_b:o_b + 1],
                         gain_error=th[o_b + 1:o_f],
                         filters=tuple(_unpack(th, o_f, filt)) if filt else None)
@@ -383,12 +433,14 @@ def sensor_feedback_tunables(c: Any, ctx: Any) -> Tunables:
     if filt:
         f = spec.filter
         dth = np.zeros(nt)
-        dth[o_f:] = np.concatenate([np.asarray(v, float).ravel() for v in
-                                    filter_derivative(f.kind, f.order, f.cutoff, sa.T)])
+        dth[o_f:o_p] = np.concatenate([np.asarray(v, float).ravel() for v in
+                                       filter_derivative(f.kind, f.order, f.cutoff, sa.T)])
         paths[f"sensor.{spec.name}.filter.cutoff"] = (float(f.cutoff), dth)
-    return Tunables(theta0, law, paths, note=(
-        f"controller {c.name!r}: its sensor's output equation is held at the nominal model "
-        "with respect to model parameters"))
+
+    def model_dtheta(i: int) -> np.ndarray:  # the reading follows; the gain is given
+        return unit_vector(nt, o_p + i)
+
+    return Tunables(theta0, law, paths, model_dtheta)
 
 
 def _unpack(th, offset: int, like: list) -> list:
@@ -402,7 +454,7 @@ def _unpack(th, offset: int, like: list) -> list:
     return out
 
 
-def _cutoff_paths(sa, d, nt: int, o_f: int, o_m: int, paths: dict, gain_dir,
+def _cutoff_paths(sa, d, nt: int, o_f: int, o_m: int, o_p: int, paths: dict, gain_dir,
                   model_of: Callable) -> None:
     """``sensor.<name>.filter.cutoff``: the filter in the reading, the estimator's model
     (linear in the filter's matrices: its change is the model built on the filter's
@@ -437,8 +489,108 @@ def _cutoff_paths(sa, d, nt: int, o_f: int, o_m: int, paths: dict, gain_dir,
                        dA=dmod["A"], dG=dmod["G"], dC=dmod["C"],
                        dF=dmod["F"].reshape(m.C.shape[0], nw))
         dth[o_f:o_m] = np.concatenate([v.ravel() for v in dPhi])
-        dth[o_m:] = np.concatenate([dmod[n].ravel() for n in ("A", "B", "Bp", "C", "Dp")])
+        dth[o_m:o_p] = np.concatenate([dmod[n].ravel() for n in ("A", "B", "Bp", "C", "Dp")])
         paths[f"sensor.{spec.name}.filter.cutoff"] = (float(f.cutoff), dth)
+
+
+def _model_block(dm: dict) -> np.ndarray:
+    """The change of the model's block of θ: ``A, B, Bp, C, Dp`` row by row."""
+    return np.concatenate([np.asarray(dm[n], float).ravel()
+                           for n in ("A", "B", "Bp", "C", "Dp")])
+
+
+def _kalman_model_direction(sa, d, nt: int, o_m: int, gain_dir, of: Callable,
+                            model_derivative: Callable) -> Callable:
+    """``dtheta(i)`` of a Kalman filter for model parameter ``i``: its model's change and
+    its gains redesigned on it (the Riccati derivative with the model's change and the
+    change of the shaping filters' sampled noise)."""
+    m = d.model
+    nw, ns = m.G.shape[1], sa.n_sensors
+    o_p = o_m + sum(np.size(getattr(m, n)) for n in ("A", "B", "Bp", "C", "Dp"))
+
+    def dtheta(i: int) -> np.ndarray:
+        dm = model_derivative(sa, of(i))
+        out = gain_dir(np.zeros((nw, nw)), np.zeros((ns, ns)), dA=dm["A"], dG=dm["G"],
+                       dC=dm["C"], dF=dm["F"].reshape(m.C.shape[0], nw), dQx=dm["Qn"])
+        out[o_m:o_p] = _model_block(dm)
+        return out
+
+    return dtheta
+
+
+def observer_gain_derivative(A: np.ndarray, C: np.ndarray, L: np.ndarray,
+                             dA: np.ndarray, dC: np.ndarray) -> np.ndarray:
+    r"""The change of the gain :math:`L` that places the poles of :math:`A - L C` (one
+    reading) for a change of :math:`A` and :math:`C`, the poles held.
+
+    With :math:`A_L = A - L C = V \Lambda V^{-1}` (distinct poles; :math:`u_j` the rows of
+    :math:`V^{-1}`), each pole's change
+    :math:`u_j (\mathrm{d}A - \mathrm{d}L\,C - L\,\mathrm{d}C) v_j` is zero: :math:`n`
+    equations :math:`(u_j\,\mathrm{d}L)(C v_j) = u_j (\mathrm{d}A - L\,\mathrm{d}C) v_j`
+    for the :math:`n` entries of :math:`\mathrm{d}L` (the implicit function of the
+    placement; one reading's gain is unique).
+
+    Parameters
+    ----------
+    A, C, L : numpy.ndarray
+        ``(n, n)``, ``(1, n)``, ``(n, 1)``: the model and the placed gain.
+    dA, dC : numpy.ndarray
+        The model's change.
+
+    Returns
+    -------
+    numpy.ndarray, (n, 1)
+        :math:`\mathrm{d}L`.
+
+    Raises
+    ------
+    ValueError
+        Repeated poles (their eigenvectors do not determine the change) or more than
+        one reading.
+    """
+    if C.shape[0] != 1:
+        raise ValueError("the placed gain of several readings is not unique")
+    lam, V = np.linalg.eig(A - L @ C)
+    if not _distinct(lam):
+        raise ValueError("repeated observer poles")
+    U = np.linalg.inv(V)
+    c = (C @ V).ravel()
+    rhs = np.einsum("ij,jk,ki->i", U, dA - L @ dC, V)
+    dL = np.linalg.solve(U * c[:, None], rhs)
+    return np.real(dL).reshape(-1, 1)
+
+
+def _distinct(lam: np.ndarray) -> bool:
+    """Whether the poles are distinct (relative gap above 1e-9)."""
+    if lam.size < 2:
+        return True
+    gap = np.abs(lam[:, None] - lam[None, :]) + np.diag(np.full(lam.size, np.inf))
+    return bool(gap.min() > 1e-9 * max(1.0, float(np.abs(lam).max())))
+
+
+def _observer_model_direction(sa, d, nt: int, o_g: int, o_n: int, o_m: int, of: Callable,
+                              model_derivative: Callable) -> Callable:
+    """``dtheta(i)`` of an observer on one reading for model parameter ``i``: its model's
+    change and its gain placed again on it (:func:`observer_gain_derivative`; the current
+    form's :math:`M = A^{-1} L`)."""
+    m = d.model
+    A, C = (np.asarray(v, float) for v in (m.A, m.C))
+    L = np.asarray(d.L, float).reshape(A.shape[0], 1)
+    M = np.asarray(d.M, float).reshape(A.shape[0], 1)
+    o_p = o_m + sum(np.size(getattr(m, n)) for n in ("A", "B", "Bp", "C", "Dp"))
+
+    def dtheta(i: int) -> np.ndarray:
+        dm = model_derivative(sa, of(i))
+        dL = observer_gain_derivative(A, C, L, dm["A"], dm["C"])
+        out = np.zeros(nt)
+        if d.form == "current":  # N = 0 stays
+            out[o_g:o_n] = np.linalg.solve(A, dL - dm["A"] @ M).ravel()
+        else:
+            out[o_g:o_n] = dL.ravel()
+        out[o_m:o_p] = _model_block(dm)
+        return out
+
+    return dtheta
 
 
 def _gain_directions(d, nt: int, o_g: int, o_n: int, current: bool) -> Callable:
