@@ -22,6 +22,7 @@ import scipy.signal as ss
 import reatool as rt
 from reatool.analysis.energy import result_energy
 from reatool.control.estimator_tunables import observer_gain_derivative
+from reatool.control.kalman_noise import noise_terms, noise_terms_change
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -227,3 +228,25 @@ def test_proportional_feedback_of_a_reading_follows_the_model(tmp_path):
         fd = (_metric(study((par, P + h)), "floor1.drift.rms")
               - _metric(study((par, P - h)), "floor1.drift.rms")) / (2 * h * par[3])
         assert r.gradient[par[0]] == pytest.approx(fd, rel=1e-5), par[0]
+
+
+def test_noise_terms_and_their_change():
+    """Q, S, R as written out here; their change equals central differences (whose error
+    is O(h^2) of these cubic forms: 1e-8 at h = 1e-4)."""
+    rng = np.random.default_rng(7)
+    n, nw, p = 4, 2, 3
+    G, F = rng.normal(size=(n, nw)), rng.normal(size=(p, nw))
+    W = rng.normal(size=(nw, nw))
+    Qw, Rv, Qx = W @ W.T, np.diag(rng.uniform(1, 2, p)), np.diag(rng.uniform(0, 1, n))
+    Q, S, R = noise_terms(G, Qw, F, Rv, Qx)
+    assert np.allclose(Q, G @ Qw @ G.T + Qx, rtol=1e-14, atol=0)
+    assert np.allclose(S, G @ Qw @ F.T, rtol=1e-14, atol=0)
+    assert np.allclose(R, Rv + F @ Qw @ F.T, rtol=1e-14, atol=0)
+    dG, dF, dQw = rng.normal(size=G.shape), rng.normal(size=F.shape), np.eye(nw)
+    dRv, dQx = np.eye(p), np.eye(n)
+    h = 1e-4
+    hi = noise_terms(G + h * dG, Qw + h * dQw, F + h * dF, Rv + h * dRv, Qx + h * dQx)
+    lo = noise_terms(G - h * dG, Qw - h * dQw, F - h * dF, Rv - h * dRv, Qx - h * dQx)
+    got = noise_terms_change(G, Qw, F, dQw, dRv, dQx, dG, dF)
+    for a, b, c in zip(got, hi, lo, strict=True):
+        assert np.allclose(a, (b - c) / (2 * h), rtol=1e-6, atol=1e-7)

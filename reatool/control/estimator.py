@@ -78,6 +78,7 @@ from reatool.control.estimator_tunables import (
     output_feedback_tunables,
     sensor_feedback_tunables,
 )
+from reatool.control.kalman_noise import noise_terms
 from reatool.control.lqr import LQRController
 from reatool.control.margins import loop_margins
 from reatool.control.summary import continuous_poles, poles_json
@@ -391,9 +392,7 @@ def _filter_noise(A, G, C, Qw, Rv, F, Qx):
     A, G, C = (np.atleast_2d(np.asarray(m, float)) for m in (A, G, C))
     p = C.shape[0]
     F = np.zeros((p, G.shape[1])) if F is None else np.asarray(F, float).reshape(p, -1)
-    Q = G @ Qw @ G.T + (0 if Qx is None else Qx)
-    S = G @ Qw @ F.T
-    R = np.asarray(Rv, float) + F @ Qw @ F.T
+    Q, S, R = noise_terms(G, Qw, F, Rv, Qx)
     return A, C, Q, S, R
 
 

@@ -71,6 +71,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.control.estimator_model import parameter_directions
+from reatool.control.kalman_noise import noise_terms, noise_terms_change
 from reatool.control.tunables import (
     Tunables,
     add_limit_path,
@@ -140,16 +141,7 @@ def kalman_gain_derivative(A: np.ndarray, G: np.ndarray, C: np.ndarray, F: np.nd
     P, Sig, M, N, L = (np.asarray(gains[k], float) for k in ("P", "Sigma", "M", "N", "L"))
     dA = np.zeros_like(A) if dA is None else dA
     dC = np.zeros_like(C) if dC is None else dC
-    dQ = G @ dQw @ G.T + (0 if dQx is None else dQx)
-    dS = G @ dQw @ F.T
-    dR = dRv + F @ dQw @ F.T
-    if dG is not None or dF is not None:
-        dG = np.zeros_like(G) if dG is None else dG
-        dF = np.zeros_like(F) if dF is None else dF
-        Qw = np.asarray(Qw, float)
-        dQ = dQ + dG @ Qw @ G.T + G @ Qw @ dG.T
-        dS = dS + dG @ Qw @ F.T + G @ Qw @ dF.T
-        dR = dR + dF @ Qw @ F.T + F @ Qw @ dF.T
+    dQ, dS, dR = noise_terms_change(G, Qw, F, dQw, dRv, dQx, dG, dF)
     AL = A - L @ C
     dW = dA @ P @ C.T + A @ P @ dC.T + dS
     dS0 = dC @ P @ C.T + C @ P @ dC.T + dR
@@ -621,8 +613,7 @@ def _kalman(d, cov: dict) -> dict:
     A, G, C = (np.asarray(v, float) for v in (m.A, m.G, m.C))
     F = np.asarray(m.F, float).reshape(C.shape[0], G.shape[1])
     Qw, Rv = (np.asarray(cov[k], float) for k in ("Qw", "Rv"))
-    S = G @ Qw @ F.T
-    R = Rv + F @ Qw @ F.T
+    _, S, R = noise_terms(G, Qw, F, Rv)
     P = np.asarray(cov["P"], float)
     Sig = C @ P @ C.T + R
     M = np.linalg.solve(Sig.T, (P @ C.T).T).T
