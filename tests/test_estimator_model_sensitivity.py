@@ -23,6 +23,7 @@ import reatool as rt
 from reatool.analysis.energy import result_energy
 from reatool.control.estimator_tunables import observer_gain_derivative
 from reatool.control.kalman_noise import noise_terms, noise_terms_change
+from reatool.optimization import DesignEvaluator, problem_from_study
 from reatool.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -250,3 +251,28 @@ def test_noise_terms_and_their_change():
     got = noise_terms_change(G, Qw, F, dQw, dRv, dQx, dG, dF)
     for a, b, c in zip(got, hi, lo, strict=True):
         assert np.allclose(a, (b - c) / (2 * h), rtol=1e-6, atol=1e-7)
+
+
+def test_optimising_a_model_parameter_redesigns_the_estimator(tmp_path):
+    """An ``[[optimize.variable]]`` on the structure: at a point away from the study's
+    value the run is that of the study rebuilt there (the Kalman filter's model and
+    gains, the readings at that point, not the first design's), and its gradient the
+    differences of such runs."""
+    case = {**KALMAN, "filter": FILTER}
+    st = _study(tmp_path, "sdof_tmd.toml", case)
+    text = st.path.read_text() + ('\n[optimize]\nobjective = "floor1.drift.rms"\n'
+                                  '[[optimize.variable]]\npath = "story.1.stiffness"\n'
+                                  'lower = 50.0\nupper = 200.0\n')
+    st.path.write_text(text)
+    st = load_study(st.path)
+    ev = DesignEvaluator(st, problem_from_study(st))
+    k = 120.0
+    pv = ev.evaluate(np.array([k]))
+    at = _study(tmp_path, "sdof_tmd.toml", case, change=(STIFFNESS, k))
+    assert pv.smooth[0, 0] == pytest.approx(_metric(at, "floor1.drift.rms"), rel=1e-10)
+    h = 3e-4 * k
+    fd = (_metric(_study(tmp_path, "sdof_tmd.toml", case, change=(STIFFNESS, k + h)),
+                  "floor1.drift.rms")
+          - _metric(_study(tmp_path, "sdof_tmd.toml", case, change=(STIFFNESS, k - h)),
+                    "floor1.drift.rms")) / (2 * h)
+    assert pv.gradient[0, 0][0] == pytest.approx(fd, rel=1e-5)
