@@ -871,7 +871,8 @@ class OutputFeedback(Controller):
         return g
 
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
-        """The law with the sensors' and the Kalman filter's numbers as parameters
+        """The law with the sensors' and the Kalman filter's numbers as parameters, the
+        estimator's model and gains following a model parameter
         (:func:`reatool.control.estimator_tunables.output_feedback_tunables`).
 
         Parameters
