@@ -154,7 +154,7 @@ def test_an_observer_on_several_readings_is_held_and_says_so(tmp_path):
                                     'observer_poles = [-8, -9, -10, -11]')}
     st = _study(tmp_path, "sdof_tmd.toml", case)
     (r,) = rt.sensitivities(st, ["story.1.stiffness"], ["floor1.drift.rms"])
-    assert any("several readings" in n and "held at the nominal model" in n
+    assert any("held at the nominal model" in n and "several readings" in n
                for n in r.notes), r.notes
 
 

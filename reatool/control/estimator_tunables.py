@@ -346,10 +346,12 @@ def output_feedback_tunables(c: Any, ctx: Any, model_of: Callable | None = None,
 
     note = None
     if not follows:
-        why = ("an observer on several readings (its gain is one of many that place "
-               "the same poles)" if d.kind == "observer" else "its estimator")
-        note = (f"controller {c.name!r}: {why}: its model and gains are held at the "
-                "nominal model with respect to model parameters")
+        why = ""
+        if d.kind == "observer":
+            why = (" (an observer on several readings: its gain is one of many that place "
+                   "the same poles)" if p > 1 else " (an observer with repeated poles)")
+        note = (f"controller {c.name!r}: its estimator's model and gains are held at the "
+                f"nominal model with respect to model parameters{why}")
     if ti.note:
         note = ti.note if note is None else f"{ti.note}; {note}"
     return Tunables(theta0, law, paths, model_dtheta, note)
