@@ -276,3 +276,11 @@ def test_optimising_a_model_parameter_redesigns_the_estimator(tmp_path):
           - _metric(_study(tmp_path, "sdof_tmd.toml", case, change=(STIFFNESS, k - h)),
                     "floor1.drift.rms")) / (2 * h)
     assert pv.gradient[0, 0][0] == pytest.approx(fd, rel=1e-5)
+
+
+def test_a_hysteretic_story_keeps_the_design_and_says_so(tmp_path):
+    st = _study(tmp_path, "sdof_tmd.toml", KALMAN)
+    st.path.write_text(st.path.read_text().replace("hysteresis = false", "hysteresis = true"))
+    st = load_study(st.path)
+    (r,) = rt.sensitivities(st, ["story.1.stiffness"], ["floor1.drift.rms"])
+    assert any("hysteretic story" in n and "held fixed" in n for n in r.notes), r.notes
