@@ -100,7 +100,12 @@ def _study(tmp_path, model: str, case: dict, form: str = "current", change=None)
     m = tmp_path / f"m{n}.toml"
     m.write_text(text)
     s = tmp_path / f"s{n}.toml"
-    s.write_text(STUDY.format(model=m.as_posix(), form=form, **case))
+    text = STUDY.format(model=m.as_posix(), form=form,
+                        **{k: v for k, v in case.items() if k != "given"})
+    if case.get("given"):  # the inner law a given gain
+        text = text.replace('kind = "lqg"\nQ = [2000, 1, 1, 1]\nR = 0.1',
+                            'kind = "state-feedback"\ngain = [-15.0, 0, 0, 0]')
+    s.write_text(text)
     return load_study(s)
 
 
@@ -134,6 +139,14 @@ def _check(tmp_path, model, case, params, metrics, form="current"):
 def test_an_estimator_follows_the_structure(tmp_path, name, form):
     _check(tmp_path, "sdof_tmd.toml", CASES[name], [STIFFNESS, TMD_MASS],
            ["floor1.drift.rms"], form)
+
+
+def test_a_given_gain_on_a_kalman_estimate(tmp_path):
+    """The gain stays (u = +15 floor1.z, a state-feedback law); the filter follows."""
+    case = {**KALMAN, "estimator": 'estimator = "kalman"\nprocess_noise = 1.0',
+            "given": True}
+    assert "state-feedback" in _study(tmp_path, "sdof_tmd.toml", case).path.read_text()
+    _check(tmp_path, "sdof_tmd.toml", case, [STIFFNESS, TMD_MASS], ["floor1.drift.rms"])
 
 
 def test_a_kalman_filter_on_a_shaping_filter_with_a_delay(tmp_path):
