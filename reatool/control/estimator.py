@@ -73,10 +73,12 @@ import numpy as np
 
 from reatool.control._spec import ControllerSpec
 from reatool.control.base import Controller, DesignContext
+from reatool.control.estimator_model import sampled_model_derivative
 from reatool.control.estimator_tunables import (
     output_feedback_tunables,
     sensor_feedback_tunables,
 )
+from reatool.control.kalman_noise import noise_terms
 from reatool.control.lqr import LQRController
 from reatool.control.margins import loop_margins
 from reatool.control.summary import continuous_poles, poles_json
@@ -390,9 +392,7 @@ def _filter_noise(A, G, C, Qw, Rv, F, Qx):
     A, G, C = (np.atleast_2d(np.asarray(m, float)) for m in (A, G, C))
     p = C.shape[0]
     F = np.zeros((p, G.shape[1])) if F is None else np.asarray(F, float).reshape(p, -1)
-    Q = G @ Qw @ G.T + (0 if Qx is None else Qx)
-    S = G @ Qw @ F.T
-    R = np.asarray(Rv, float) + F @ Qw @ F.T
+    Q, S, R = noise_terms(G, Qw, F, Rv, Qx)
     return A, C, Q, S, R
 
 
@@ -871,7 +871,8 @@ class OutputFeedback(Controller):
         return g
 
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
-        """The law with the sensors' and the Kalman filter's numbers as parameters
+        """The law with the sensors' and the Kalman filter's numbers as parameters, the
+        estimator's model and gains following a model parameter
         (:func:`reatool.control.estimator_tunables.output_feedback_tunables`).
 
         Parameters
@@ -889,7 +890,8 @@ class OutputFeedback(Controller):
                   if self.estimator == "kalman" else [])
         delay = min(float(ctx.delay), T)
         return output_feedback_tunables(
-            self, ctx, lambda sa: sampled_model(ctx.linear, sa, T, shaped, delay))
+            self, ctx, lambda sa: sampled_model(ctx.linear, sa, T, shaped, delay),
+            lambda sa, d: sampled_model_derivative(ctx.linear, sa, d, T, shaped, delay))
 
     def parts(self) -> tuple[EstimatorDesign, SensorArray]:
         """The designed estimator and sensors (after :meth:`design`).
