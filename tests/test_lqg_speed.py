@@ -246,3 +246,34 @@ def test_an_engine_the_loop_refuses_is_one_line_exit_2(tmp_path, capsys):
     assert code == 2 and len(lines) == 1, err
     assert str(study) in lines[0] and ": engine: " in lines[0]
     assert "one step per sample" in lines[0] and "Traceback" not in err
+
+
+# --- the compiled engine: the estimator's matrix as data -----------------------------------
+
+def test_the_compiled_lqg_takes_the_estimators_matrix_as_data(tall):
+    """The estimate's update with its state matrix (the sampled model's, scipy's expm
+    of the building here) is a product with data in the compiled loop, not generated
+    code: the library's source is not much larger than the LQR's (the matrix's
+    ~1000 entries as code made it five times as large), and the runs of one and three
+    columns (a matrix-vector and a matrix-matrix product) equal the blas engine's,
+    which evaluates the law with the product in CasADi, to 1e-12."""
+    if not compiler_available():
+        pytest.skip("no C compiler")
+    loop, lq = tall["LQG"], tall["LQ"]
+    c = loop.controller
+    n = loop.plant.n_x
+    lin = rt.mechanical(rt.linearize(loop.plant))
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = lin.A, lin.B
+    A = loop.estimate_product
+    assert A is not None and A.shape == (c.parts()[0].model.A.shape[0],) * 2
+    np.testing.assert_allclose(A[:n, :n], sla.expm(M * 0.01)[:n, :n], rtol=0, atol=1e-12)
+    assert len(loop.c_loop.source) < 2 * len(lq.c_loop.source)
+    sets = [[quake(1, 8.0)], [quake(2, 8.0).scaled(2.0)], [wind8()]]
+    for batch in (sets[:1], sets):
+        got = loop.run_batch(batch, engine="compiled")
+        ref = loop.run_batch(batch, engine="blas")
+        for a, b in zip(got, ref, strict=True):
+            assert a.info["engine"] == "compiled"
+            same(a, b, 1e-12)
+            assert rel(a.final.z[:A.shape[0]], b.final.z[:A.shape[0]]) < 1e-12

@@ -916,7 +916,7 @@ class OutputFeedback(Controller):
                                np.asarray(self.inner.initial_state(), float).ravel()])
 
     # --- the law ------------------------------------------------------------------
-    def law(self, x, w, z, t, outputs=None):
+    def law(self, x, w, z, t, outputs=None, product=None):
         r"""Read the sensors, update the estimate, run the inner law on it.
 
         Parameters
@@ -937,6 +937,9 @@ class OutputFeedback(Controller):
             previous command after the run's force and power limits, which this
             controller does not know — in place of ``u_prev``); default the design rows
             of the nominal linearisation at ``u_prev``.
+        product : callable, optional
+            ``product(A, v)``: the term :math:`A v` of the estimate's update with
+            :attr:`estimate_matrix` (see :meth:`reading_law`).
 
         Returns
         -------
@@ -958,10 +961,10 @@ class OutputFeedback(Controller):
         s, zi = z[nx + nu:nx + nu + ns], z[nx + nu + ns:]
         r, s1 = sa.read(x, up, w, s, None if outputs is None else outputs(up))
         if sym:
-            u, zc1 = self.reading_law(r, ca.vertcat(xh, up, zi), w, t)
+            u, zc1 = self.reading_law(r, ca.vertcat(xh, up, zi), w, t, product)
             parts = [zc1[:nx + nu], s1] + ([zc1[nx + nu:]] if self.inner.n_state else [])
             return u, ca.vertcat(*parts)
-        u, zc1 = self.reading_law(r, np.concatenate([xh, up, zi]), w, t)
+        u, zc1 = self.reading_law(r, np.concatenate([xh, up, zi]), w, t, product)
         parts = [zc1[:nx + nu], np.asarray(s1, float).ravel()]
         if self.inner.n_state:
             parts.append(zc1[nx + nu:])
@@ -986,7 +989,16 @@ class OutputFeedback(Controller):
         return np.concatenate([np.zeros(d.model.A.shape[0] + self.n_input),
                                np.asarray(self.inner.initial_state(), float).ravel()])
 
-    def reading_law(self, r, zc, w, t):
+    @property
+    def estimate_matrix(self) -> np.ndarray:
+        r"""The estimator's state matrix :math:`A_{a}` (after :meth:`design`): the
+        estimate's update is :math:`\hat{x}^{+} = A_{a} v + \ldots` with ``v`` the estimate
+        the law reads (:meth:`reading_law`), the first entries of the next state.  A
+        compiled loop may take the product :math:`A_{a} v` as a product with data
+        (``product`` of :meth:`law`) instead of generated code."""
+        return self.parts()[0].model.A
+
+    def reading_law(self, r, zc, w, t, product=None):
         r"""One sample from the sensors' readings: update the estimate, run the inner law
         on it — what a controller on hardware computes (the sensors, their filters and
         noise being the instruments', outside it).
@@ -1001,6 +1013,9 @@ class OutputFeedback(Controller):
             Handed to the inner law (a law on the estimate reads none).
         t : float or casadi.SX
             Time [s].
+        product : callable, optional
+            ``product(A, v) -> A v`` for the term of :attr:`estimate_matrix` in the
+            estimate's update, added last (default the product itself, added first).
 
         Returns
         -------
@@ -1034,11 +1049,17 @@ class OutputFeedback(Controller):
         u, zi1 = self.inner.law(xr[:m.n_m], w, zi, t)
         if sym:
             u = ca.vec(ca.SX(u) if not isinstance(u, ca.SX | ca.MX) else u)
-            xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+            if product is None:
+                xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+            else:
+                xn = mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov) + product(m.A, xr)
             parts = [xn, u] + ([ca.vec(zi1)] if self.inner.n_state else [])
             return u, ca.vertcat(*parts)
         u = np.asarray(u, float).ravel()
-        xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+        if product is None:
+            xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+        else:
+            xn = mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov) + product(m.A, xr)
         parts = [xn, u]
         if self.inner.n_state:
             parts.append(np.asarray(zi1, float).ravel())
@@ -1387,7 +1408,16 @@ class SensorFeedback(Controller):
         self.require_design()
         return np.zeros(self.n_input)
 
-    def reading_law(self, r, zc, w, t):
+    @property
+    def estimate_matrix(self) -> np.ndarray:
+        r"""The estimator's state matrix :math:`A_{a}` (after :meth:`design`): the
+        estimate's update is :math:`\hat{x}^{+} = A_{a} v + \ldots` with ``v`` the estimate
+        the law reads (:meth:`reading_law`), the first entries of the next state.  A
+        compiled loop may take the product :math:`A_{a} v` as a product with data
+        (``product`` of :meth:`law`) instead of generated code."""
+        return self.parts()[0].model.A
+
+    def reading_law(self, r, zc, w, t, product=None):
         r""":math:`u = \operatorname{sat}(K r)` from the sensor's reading (what a controller on
         hardware computes).
 

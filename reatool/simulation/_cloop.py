@@ -92,14 +92,24 @@ class CLoop:
     ----------
     matrix_loop : MatrixLoop
     control : casadi.Function
-        ``(x, w, z, t, p) -> (u, z_next)`` of one column (the loop's control Function).
+        ``(x, w, z, t, p) -> (u, z_next)`` of one column (the loop's control Function);
+        with ``estimate``, ``(u, z_next, v)``: ``z_next`` without the product
+        :math:`A v` in its first rows, which the loop adds.
+    estimate : numpy.ndarray, optional
+        The matrix ``A`` of that product (an estimator's state matrix), data of the
+        library as the step's matrices are: the code does not change with its values.
     """
 
-    def __init__(self, matrix_loop: MatrixLoop, control: ca.Function):
+    def __init__(self, matrix_loop: MatrixLoop, control: ca.Function,
+                 estimate: np.ndarray | None = None):
         self.ml = matrix_loop
         self.control = control
         self._constants: dict[bytes, tuple] = {}
         self._dummy = np.zeros(1)
+        # the estimate's product: rows are the next state's first entries, A as Aᵀ
+        # row-major (the kernel's layout of the step's matrices)
+        self.estimate_T = None if estimate is None else np.ascontiguousarray(
+            np.asarray(estimate, float).T)
 
     @cached_property
     def source(self) -> str:
@@ -121,6 +131,7 @@ class CLoop:
             "NH": mats.n_h if mats.kind == "rk4" else 0, "NU0": mats.nu0,
             "EXACT": int(mats.kind == "exact"), "OWNK": OWN_KERNEL_STATES,
             "NSTEPS": mats.substeps, "DT": repr(float(mats.dt)), "BLOWUP_": repr(BLOWUP),
+            "NEST": 0 if self.estimate_T is None else self.estimate_T.shape[0],
         }
         head = "".join(f"#define {k} {v}\n" for k, v in defs.items())
         offs = ", ".join(str(o) for o in ml.offsets)
@@ -139,6 +150,9 @@ class CLoop:
         # the arrays as addresses (c_void_p): converting 27 typed pointers per call cost
         # as much as a small run's loop; :meth:`core` makes each of the right dtype
         lib.run.argtypes = [ctypes.c_int] * 6 + [ctypes.c_void_p] * 33
+        if self.estimate_T is not None:
+            lib.set_estimate.restype = None
+            lib.set_estimate.argtypes = [ctypes.c_void_p]
         return lib
 
     def constants(self, active: np.ndarray) -> tuple[bool, tuple, list]:
@@ -214,6 +228,8 @@ class CLoop:
                  f0, f0 + d * c * nx, f0 + d * c * (nx + nz), i0, i0 + i * c, _p(X), _p(U),
                  _p(Fl), _p(Zs), _p(Bs), f0 + d * c * (nx + nz + nb), _blas("dgemm"),
                  _blas("dgemv"), _p(ns), qzr, qf)
+        if self.estimate_T is not None:  # the estimator's matrix (this thread's)
+            lib.set_estimate(_p(self.estimate_T))
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
             F = (np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub, active))

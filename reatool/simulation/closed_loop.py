@@ -194,7 +194,7 @@ class ClosedLoop:
         return ca.Function("limit", [u, x, p], [limits(self, u, x, p)])
 
     def law_function(self, law: Callable | None = None, n_theta: int = 0, *,
-                     held: bool = False) -> ca.Function:
+                     held: bool = False, deferred: bool = False) -> ca.Function:
         """The controller's sample law as a Function ``(x, w, z, t, theta) -> (u, z_next)``
         of the full plant state (the controller reads the measured part).
 
@@ -211,12 +211,17 @@ class ClosedLoop:
             at which a controller's sensors read the plant (:meth:`reads_held`).  Without
             it they read at the controller's own previous command (before the run's
             limits: the same where no run-level limit cuts it).
+        deferred : bool
+            For an estimator (:attr:`estimate_product`): ``z_next`` without the term of
+            the estimator's state matrix, and a third output ``estimate``, the vector it
+            multiplies (the compiled loop adds the product, the matrix as data).
 
         Returns
         -------
         casadi.Function
             Inputs ``x`` (n_x), ``w`` (n_w), ``z`` (controller state), ``t``, ``theta``
-            [, ``u_held``]; outputs ``u`` (n_u, before the limits) and ``z_next``.
+            [, ``u_held``]; outputs ``u`` (n_u, before the limits) and ``z_next``
+            [, ``estimate``].
         """
         c, pl = self.controller, self.plant
         x = ca.SX.sym("x", pl.n_x)
@@ -225,16 +230,39 @@ class ClosedLoop:
         t = ca.SX.sym("t")
         th = ca.SX.sym("theta", n_theta)
         uh = ca.SX.sym("u_held", pl.n_u)
+        taken: list = []
+        kw = {}
+        if deferred:
+            def product(A, v):  # the term left out, its vector an output
+                taken.append(ca.vec(v))
+                return ca.SX.zeros(A.shape[0], 1)
+
+            kw = {"product": product}
         if law is None:
             u, zn = c.law(x[:pl.n_measured], w, z, t,
-                          **self._reads(x, w, uh if held else None))
+                          **self._reads(x, w, uh if held else None), **kw)
         else:
             u, zn = law(x[:pl.n_measured], w, z, t, th)
         ins, names = [x, w, z, t, th], ["x", "w", "z", "t", "theta"]
         if held:
             ins, names = ins + [uh], names + ["u_held"]
-        return ca.Function("law", ins, [ca.vec(ca.SX(u)), ca.vec(ca.SX(zn))],
-                           names, ["u", "z_next"])
+        outs, onames = [ca.vec(ca.SX(u)), ca.vec(ca.SX(zn))], ["u", "z_next"]
+        if deferred:
+            if len(taken) != 1:  # pragma: no cover - a law that skips its product
+                raise ComputationError(f"controller {c.name!r}: its law took "
+                                       f"{len(taken)} estimator products, not one")
+            outs, onames = outs + taken, onames + ["estimate"]
+        return ca.Function("law", ins, outs, names, onames)
+
+    @property
+    def estimate_product(self) -> np.ndarray | None:
+        """The estimator's state matrix whose product with the estimate the compiled
+        loop takes as data (a controller whose ``law`` takes ``product``: its
+        ``estimate_matrix``, updating the first entries of its state), or None."""
+        c = self.controller
+        if not c.symbolic or "product" not in inspect.signature(c.law).parameters:
+            return None
+        return np.asarray(c.estimate_matrix, float)
 
     @cached_property
     def reads_held(self) -> bool:
@@ -503,9 +531,10 @@ class ClosedLoop:
         for unlimited loops without delay, where the two are the same input."""
         return self._control(False)
 
-    def _control(self, held: bool) -> ca.Function:
+    def _control(self, held: bool, deferred: bool = False) -> ca.Function:
         """:attr:`control`, with the input ``u_held`` or (``held`` false) with the
-        sensors reading at the controller's own previous command."""
+        sensors reading at the controller's own previous command; ``deferred``: with
+        the estimator's product left out (:meth:`law_function`)."""
         pl, c = self.plant, self.controller
         x = ca.SX.sym("x", self.model_plant.n_x)
         w = ca.SX.sym("w", pl.n_w)
@@ -514,13 +543,15 @@ class ClosedLoop:
         p = ca.SX.sym("p", pl.n_p)
         uh = ca.SX.sym("u_held", pl.n_u)
         ins, names = [x, w, z, t, p], ["x", "w", "z", "t", "p"]
+        extra: list = []
         if held:
-            u, zn = self.law_function(held=True)(x, w, z, t, ca.SX(0, 1), uh)
+            u, zn, *extra = self.law_function(held=True, deferred=deferred)(
+                x, w, z, t, ca.SX(0, 1), uh)
             ins, names = ins + [uh], names + ["u_held"]
         else:
-            u, zn = self.law_function()(x, w, z, t, ca.SX(0, 1))
-        return ca.Function("control", ins, [self.limit(u, x, p), zn], names,
-                           ["u", "z_next"])
+            u, zn, *extra = self.law_function(deferred=deferred)(x, w, z, t, ca.SX(0, 1))
+        return ca.Function("control", ins, [self.limit(u, x, p), zn, *extra], names,
+                           ["u", "z_next"] + ["estimate"] * len(extra))
 
     @property
     def modal_possible(self) -> bool:
@@ -542,8 +573,13 @@ class ClosedLoop:
     @cached_property
     def c_loop(self) -> CLoop:
         """The compiled core of :attr:`matrix_loop` (:class:`~reatool.simulation._cloop.
-        CLoop`; compiled when first used, cached by its source)."""
-        return CLoop(self.matrix_loop, self.control)
+        CLoop`; compiled when first used, cached by its source).  An estimator's update
+        with its state matrix is a product with data there (:attr:`estimate_product`):
+        the code does not hold the filter's gains' largest matrix."""
+        A = self.estimate_product
+        if A is None:
+            return CLoop(self.matrix_loop, self.control)
+        return CLoop(self.matrix_loop, self._control(self.reads_held, deferred=True), A)
 
     @cached_property
     def mpc_c_loop(self) -> MPCCLoop:
@@ -557,14 +593,14 @@ class ClosedLoop:
         MatrixLoop`) with the controller evaluated on every column."""
         offsets = [self.offset(j) for j in range(self.n_sub)]
         if self.controller.symbolic:
-            F, p, calls = self.control, self.p, {}
-
-            held = F.n_in() > 5
+            p, calls = self.p, {}
+            held = self.reads_held  # the Function built when first called (the
+            # compiled engine builds its own)
 
             def control(X, w0, Z, t, Uh):
                 c = X.shape[0]
                 if c not in calls:  # mapped over the columns, t and p shared
-                    calls[c] = RowCall(F, c, shared=(3, 4))
+                    calls[c] = RowCall(self.control, c, shared=(3, 4))
                 return calls[c](X, w0, Z, t, p, *((Uh,) if held else ()))
         else:
             def control(X, w0, Z, t, Uh):

@@ -55,6 +55,22 @@ static void forms(const int* qp, const int* qi, const double* qv, const int* zr,
 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
+#if NEST > 0
+/* An estimator's update with its state matrix A (NEST x NEST, given as A^T row-major),
+   data of the loop: the control's third output v, and zn[0:NEST] += A v per column.
+   Set per thread before a run (set_estimate), so the run's signature is the loop's. */
+static _Thread_local const double* EST_AT = NULL;
+void set_estimate(const double* AT) { EST_AT = AT; }
+
+static void estimate_product(void* fp, void* fv, int c, const double* v, double* av,
+                             double* zn) {
+  memset(av, 0, sizeof(double) * (size_t)c * NEST);
+  gemm(NEST > OWNK ? fp : NULL, fv, c, NEST, NEST, v, EST_AT, av);
+  for (int b = 0; b < c; ++b)
+    for (int i = 0; i < NEST; ++i) zn[(size_t)b * NZC + i] += av[(size_t)b * NEST + i];
+}
+#endif
+
 int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const double* FM,
         const double* F, const double* W3, const double* times,
         const double* p, const double* M1, const double* M2,
@@ -87,6 +103,10 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   double* y = malloc(sizeof(double) * (c * NX + 1));
   double* ujs = malloc(sizeof(double) * (c * NU + 1));
   double* wfull = calloc(NW + 1, sizeof(double));  /* one column's w (the others zero) */
+#if NEST > 0
+  double* ev = calloc((size_t)c * NEST, sizeof(double));  /* the estimates v */
+  double* eav = malloc(sizeof(double) * (size_t)c * NEST);  /* their products A v */
+#endif
   double* xc = x;  /* the current state: x or the scratch y (swapped each step) */
   int n_alive = 0;
   for (int b = 0; b < c; ++b) n_alive += alive[b];
@@ -111,8 +131,14 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
       arg[5] = buf + (size_t)b * NB;  /* the delay line's newest entry */
       res[0] = ucmd + (size_t)b * NU;
       res[1] = zn + (size_t)b * NZC;
+#if NEST > 0
+      res[2] = ev + (size_t)b * NEST;
+#endif
       reatool_control(arg, res, iw, w, 0);
     }
+#if NEST > 0
+    estimate_product(gemm_fp, gemv_fp, c, ev, eav, zn);
+#endif
     for (int b = 0; b < c; ++b) {  /* the delay line */
       if (!alive[b]) continue;
       double* bb = buf + (size_t)b * NB;
@@ -225,6 +251,9 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   if (xc != x) { memcpy(x, xc, sizeof(double) * c * NX); y = xc; }
   free(arg); free(res); free(iw); free(w); free(ucmd); free(zn); free(y); free(ujs);
   free(wfull);
+#if NEST > 0
+  free(ev); free(eav);
+#endif
 #if NH > 0
   free(rarg); free(rres); free(riw); free(rw);
 #endif
