@@ -277,3 +277,37 @@ def test_the_compiled_lqg_takes_the_estimators_matrix_as_data(tall):
             assert a.info["engine"] == "compiled"
             same(a, b, 1e-12)
             assert rel(a.final.z[:A.shape[0]], b.final.z[:A.shape[0]]) < 1e-12
+
+
+def test_a_state_law_folds_an_estimators_product_given_as_data():
+    """A controller whose next state lacks the product ``A v`` (the compiled loop's
+    form): the state law is that of the whole law, written out here by hand."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 2), ("w", 1), ("z", 3), ("t", 1),
+                                                   ("p", 1)))
+    A = np.array([[0.9, 0.2], [-0.1, 0.3]])
+    u = -3.0 * x[0] - 0.5 * z[0] + 2.0 * w[0] + z[2] ** 2
+    v = ca.vertcat(z[0] + x[1], z[1] - w[0])
+    zn = ca.vertcat(x[0], 0.5 * z[1], ca.fmod(7.0 * z[2], 11.0))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn, v]), np.zeros(1),
+                    np.array([0.0, 0.0, 3.0]), A)
+    assert law is not None
+    assert law.lin.tolist() == [0, 1] and law.exo.tolist() == [2] and law.out.size == 0
+    np.testing.assert_allclose(law.K, [[-3.0, 0.0, -0.5, 0.0], [1.0, 0.9, 0.9, 0.2],
+                                       [0.0, -0.1, -0.1, 0.8]], rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(law.Kw, [[2.0], [-0.2], [-0.3]], rtol=1e-15, atol=1e-15)
+    ZE, E = law.sequence(np.array([3.0]), np.arange(3) * 0.1)
+    H = law.c + E @ law.P.T
+    np.testing.assert_allclose(H[:, 0], np.array([3.0, 10.0, 4.0]) ** 2, rtol=1e-14)
+    np.testing.assert_allclose(H[:, 1:], 0.0, rtol=0, atol=1e-14)
+
+
+def test_the_modal_lqg_folds_the_estimators_product(tall):
+    """The modal engine's state law of an LQG is built from the law without the
+    estimator's product and that product's matrix: its run equals the blas engine's
+    (which evaluates the whole law) to 1e-9, as before."""
+    loop = tall["LQG"]
+    assert loop.estimate_product is not None
+    ml = loop.modal_loop
+    assert ml is not None and ml.state is not None
+    ex = [quake(5, 8.0)]
+    same(loop.run(ex, engine="modal"), loop.run(ex, engine="blas"), 1e-9)

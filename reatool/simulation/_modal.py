@@ -187,7 +187,8 @@ class StateLaw:
         return ZE, np.array(H, float).reshape(-1, N).T
 
 
-def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw | None:
+def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
+              estimate: np.ndarray | None = None) -> StateLaw | None:
     """The command and next state of a controller with a state as a :class:`StateLaw`,
     or None.
 
@@ -195,12 +196,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     ----------
     control : casadi.Function
         ``(x, w, z, t, p) -> (u, z_next)``
-        (:attr:`ClosedLoop.control_at_own_command`).
+        (:attr:`ClosedLoop.control_at_own_command`); with ``estimate``, ``(u, z_next,
+        v)`` where the next state's first entries lack the product ``estimate @ v``
+        (the compiled loop's form of an estimator, :meth:`ClosedLoop.law_function`).
     p : numpy.ndarray
         The parameter values.
     z0 : numpy.ndarray
         A state the controller starts from (the free entries at which the law is
         checked to be affine in the others).
+    estimate : numpy.ndarray, optional
+        The matrix of that product (an estimator's state matrix): the Jacobians and
+        terms are those of ``[u; z_next; v]``, a small graph, folded with it.
 
     Returns
     -------
@@ -213,10 +219,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     x, w, z = ca.SX.sym("x", nx), ca.SX.sym("w", nw), ca.SX.sym("z", nz)
     t = ca.SX.sym("t")
     try:
-        u, zn = control(x, w, z, t, ca.DM(p))
+        u, zn, *ev = control(x, w, z, t, ca.DM(p))
     except RuntimeError:  # pragma: no cover - a control that does not take SX
         return None
-    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, ca.vertcat(x, w, z)), 1), float) != 0
+    A = np.zeros((0, 0)) if estimate is None else np.asarray(estimate, float)
+    ev = ev[0] if estimate is not None else ca.SX(0, 1)
+    ne = A.shape[0]
+    xwz = ca.vertcat(x, w, z)
+    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, xwz), 1), float) != 0
+    if ne:  # the product's rows read what v reads
+        rv = np.array(ca.DM(ca.jacobian_sparsity(ev, xwz), 1), float)
+        reads[:ne] |= ((A != 0).astype(float) @ rv) != 0
     # the free entries: read neither the plant, the disturbance nor a stepped entry
     free = ~reads[:, :nx + nw].any(axis=1)
     while True:
@@ -226,7 +239,15 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
         free &= ~bound
     lin, exo = np.flatnonzero(~free), np.flatnonzero(free)
     zl, ze = z[lin.tolist()], z[exo.tolist()]
-    y = ca.vertcat(u, zn[lin.tolist()])
+    y = ca.vertcat(u, zn[lin.tolist()], ev)
+    nu = u.numel()
+    ny = nu + lin.size
+    # y of the law = S y here: the rows of the estimate gain A times v's rows
+    S = None
+    if ne:
+        S = np.hstack([np.eye(ny), np.zeros((ny, ne))])
+        est = np.flatnonzero(lin < ne)
+        S[nu + est, ny:] = A[lin[est]]
     v = ca.vertcat(x, zl, w)
     f = ca.Function("law", [v, ze, t], [y])
     ze0 = np.asarray(z0, float).ravel()[exo]
@@ -255,8 +276,9 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     if not np.all(agrees(got, Jv @ pts + h0, np.abs(Jv) @ np.abs(pts) + np.abs(h0)
                          + np.abs(got))):
         return None
+    if S is not None:  # the law's Jacobian (a zero column stays exactly zero)
+        Jv = S @ Jv
     # the entries nothing reads (their columns zero): formed, not stepped
-    nu = u.numel()
     col = np.abs(Jv[:, nx:nx + lin.size]).sum(axis=0) != 0
     unread = ~col
     while True:  # an entry read only by unread ones is unread too
@@ -271,12 +293,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     cols = np.r_[np.arange(nx), nx + keep]
     Jo = Jv[order]
     n = nx + lin.size
-    h = h[order.tolist()]
+    if S is None:
+        h = h[order.tolist()]
+        fold = np.eye(h.numel())
+    else:  # h of the law = S h here, in the order of its rows
+        fold = S[order]
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
-    P, c = np.eye(h.numel()), np.zeros(h.numel())
+    P, c = fold, np.zeros(fold.shape[0])
     cut = _directions(residual, ze, t, h, zn[exo.tolist()], ze0)
     if cut is not None:
         rows, P, c = cut
+        P, c = (P, c) if S is None else (fold @ P, fold @ c)
         residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h[rows.tolist()]])
     return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual, P, c)
 
@@ -447,7 +474,8 @@ class ModalLoop:
 
     @classmethod
     def build(cls, mats: LoopMatrices | None, layout: RunLayout, control: ca.Function,
-              z0: np.ndarray | None = None) -> ModalLoop | None:
+              z0: np.ndarray | None = None, estimate: np.ndarray | None = None
+              ) -> ModalLoop | None:
         """The modal loop of a closed loop's pieces, or None where it has none (see the
         module notes).
 
@@ -459,6 +487,9 @@ class ModalLoop:
             ``(x, w, z, t, p) -> (u, z_next)``.
         z0 : numpy.ndarray, optional
             The controller's initial state (default zero; see :func:`state_law`).
+        estimate : numpy.ndarray, optional
+            An estimator's state matrix whose product ``control`` leaves out (see
+            :func:`state_law`).
 
         Returns
         -------
@@ -472,7 +503,8 @@ class ModalLoop:
                 return None
             form = modal_form(mats.P1 + mats.U1 @ law.Kx)
             return None if form is None else cls(mats, layout, law, form)
-        state = state_law(control, mats.p, np.zeros(layout.n_z) if z0 is None else z0)
+        state = state_law(control, mats.p, np.zeros(layout.n_z) if z0 is None else z0,
+                          estimate)
         if state is None:
             return None
         nu = mats.n_u

@@ -567,8 +567,12 @@ class ClosedLoop:
         None where it has none."""
         if not self.modal_possible:
             return None
-        return ModalLoop.build(self.matrices, self.layout, self.control_at_own_command,
-                               self.layout.split(self.initial_state())["z"])
+        z0 = self.layout.split(self.initial_state())["z"]
+        A = self.estimate_product
+        if A is not None:  # the law's graph without the estimator's product (folded)
+            return ModalLoop.build(self.matrices, self.layout,
+                                   self._control(False, deferred=True), z0, A)
+        return ModalLoop.build(self.matrices, self.layout, self.control_at_own_command, z0)
 
     @cached_property
     def c_loop(self) -> CLoop:
