@@ -311,3 +311,26 @@ def test_the_modal_lqg_folds_the_estimators_product(tall):
     assert ml is not None and ml.state is not None
     ex = [quake(5, 8.0)]
     same(loop.run(ex, engine="modal"), loop.run(ex, engine="blas"), 1e-9)
+
+
+def test_a_long_noise_sequence_is_the_generators_recurrence():
+    """The free part stepped over more samples than one call takes (in chunks): the
+    states are Park and Miller's recurrence computed here in integers, the terms the
+    command reads their function, sample by sample."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 1), ("w", 1), ("z", 2), ("t", 1),
+                                                   ("p", 1)))
+    a, m = 48271, 2 ** 31 - 1
+    u = -2.0 * x[0] - z[0] + 1e-9 * z[1]
+    zn = ca.vertcat(0.5 * z[0] + x[0], ca.fmod(a * z[1], m))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1),
+                    np.array([0.0, 12345.0]))
+    assert law is not None and law.exo.tolist() == [1]
+    N = 2345
+    ZE, E = law.sequence(np.array([12345.0]), np.arange(N) * 0.01)
+    seq = [12345]
+    for _ in range(N):
+        seq.append(a * seq[-1] % m)
+    assert ZE.shape == (N + 1, 1) and E.shape[0] == N
+    np.testing.assert_array_equal(ZE.ravel(), np.array(seq, float))
+    H = law.c + E @ law.P.T
+    np.testing.assert_allclose(H[:, 0], 1e-9 * np.array(seq[:N], float), rtol=1e-14)

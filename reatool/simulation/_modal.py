@@ -117,6 +117,10 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
 
 
+SEQUENCE_CHUNK = 1000
+"""Samples of a :class:`StateLaw`'s free part stepped per call."""
+
+
 @dataclass(eq=False)
 class StateLaw:
     r"""A controller with a state whose command and next state are affine in the plant
@@ -173,18 +177,27 @@ class StateLaw:
         E : numpy.ndarray, shape (N, n_e')
         """
         N = int(times.size)
-        if N not in self._runs:  # accumulated in zₑ where there is one, else mapped
-            r = self.residual
-            self._runs[N] = r.mapaccum("sequence", N) if self.exo.size else r.map(N)
-        F = self._runs[N]
-        T = ca.DM(np.asarray(times, float)[None, :])
-        if self.exo.size:
-            Zn, H = F(ca.DM(np.asarray(ze0, float)), T)
-            ZE = np.vstack([np.asarray(ze0, float)[None, :], np.array(Zn, float).T])
-        else:
-            H = F(ca.DM.zeros(0, N), T)[1]
-            ZE = np.zeros((N + 1, 0))
-        return ZE, np.array(H, float).reshape(-1, N).T
+        times = np.asarray(times, float)
+        if not self.exo.size:
+            if N not in self._runs:
+                self._runs[N] = self.residual.map(N)
+            H = self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1]
+            return np.zeros((N + 1, 0)), np.array(H, float).reshape(-1, N).T
+        # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
+        # to build than to run; the same evaluations)
+        state = ca.DM(np.asarray(ze0, float))
+        Zs, Hs = [np.asarray(ze0, float)[None, :]], []
+        for k0 in range(0, N, SEQUENCE_CHUNK):
+            n = min(N, k0 + SEQUENCE_CHUNK) - k0
+            if n not in self._runs:
+                self._runs[n] = self.residual.mapaccum("sequence", n)
+            Zn, H = self._runs[n](state, ca.DM(times[None, k0:k0 + n]))
+            Zn = np.array(Zn, float)
+            state = ca.DM(Zn[:, -1])
+            Zs.append(Zn.T)
+            Hs.append(np.array(H, float).reshape(-1, n).T)
+        H = np.vstack(Hs) if Hs else np.zeros((0, self.residual.size1_out(1)))
+        return np.vstack(Zs), H
 
 
 def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
@@ -358,8 +371,7 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
     if not np.all(np.isfinite(D)) or np.any(np.abs(D).sum(axis=0) == 0):
         return None
     D = D / np.abs(D).max(axis=0)
-    _, _, piv = sl.qr(D.T, pivoting=True)
-    rows = np.sort(piv[:ne])
+    rows = _cheap_rows(h, D, ne)
     DR = D[rows]
     if np.linalg.cond(DR) > 1e6:
         return None
@@ -372,6 +384,31 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
         if not np.all(agrees(got, hv, np.abs(c) + np.abs(P) @ np.abs(e) + np.abs(hv))):
             return None
     return rows, P, c - P @ c[rows]
+
+
+CHEAP_CONDITION = 1e3
+"""The condition of the rows :func:`_cheap_rows` takes among the cheapest ones."""
+
+
+def _cheap_rows(h, D: np.ndarray, ne: int) -> np.ndarray:
+    """``ne`` rows of ``D`` (the directions, one column per free entry) that tell the
+    free entries apart: among the rows of ``h`` with the smallest graphs (an estimate's
+    row reads the noise through a few gains, a command's through the whole law) where
+    some of them are conditioned within :data:`CHEAP_CONDITION`, else the best of all
+    (pivoted QR) — the rows are evaluated at every sample."""
+    cost = np.array([ca.n_nodes(h[i]) for i in range(h.numel())])
+    order = np.argsort(cost, kind="stable")
+    live = order[np.abs(D[order]).sum(axis=1) > 0]
+    k = ne
+    while k < live.size:
+        cand = live[:k]
+        _, _, piv = sl.qr(D[cand].T, pivoting=True)
+        rows = np.sort(cand[piv[:ne]])
+        if np.linalg.cond(D[rows]) <= CHEAP_CONDITION:
+            return rows
+        k *= 2
+    _, _, piv = sl.qr(D.T, pivoting=True)
+    return np.sort(piv[:ne])
 
 
 @dataclass(frozen=True)
