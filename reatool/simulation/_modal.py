@@ -313,7 +313,9 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
         fold = S[order]
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
     P, c = fold, np.zeros(fold.shape[0])
-    cut = _directions(residual, ze, t, h, zn[exo.tolist()], ze0)
+    # the estimate's rows (the product's vector) first: the cheapest to evaluate
+    cut = _directions(residual, ze, t, h, zn[exo.tolist()], ze0,
+                      None if S is None else np.arange(ny, ny + ne))
     if cut is not None:
         rows, P, c = cut
         P, c = (P, c) if S is None else (fold @ P, fold @ c)
@@ -351,7 +353,8 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     return [out[:, j] for j in range(npt)]
 
 
-def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
+def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray,
+                prefer: np.ndarray | None = None):
     r"""``(rows, P, c)`` with
     :math:`h(z_e) = c + P\,(h(z_e)_{\mathrm{rows}} - c_{\mathrm{rows}})` where each free entry
     moves ``h``
@@ -371,7 +374,7 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
     if not np.all(np.isfinite(D)) or np.any(np.abs(D).sum(axis=0) == 0):
         return None
     D = D / np.abs(D).max(axis=0)
-    rows = _cheap_rows(h, D, ne)
+    rows = _cheap_rows(D, ne, np.zeros(0, int) if prefer is None else prefer)
     DR = D[rows]
     if np.linalg.cond(DR) > 1e6:
         return None
@@ -390,23 +393,18 @@ CHEAP_CONDITION = 1e3
 """The condition of the rows :func:`_cheap_rows` takes among the cheapest ones."""
 
 
-def _cheap_rows(h, D: np.ndarray, ne: int) -> np.ndarray:
+def _cheap_rows(D: np.ndarray, ne: int, prefer: np.ndarray) -> np.ndarray:
     """``ne`` rows of ``D`` (the directions, one column per free entry) that tell the
-    free entries apart: among the rows of ``h`` with the smallest graphs (an estimate's
-    row reads the noise through a few gains, a command's through the whole law) where
-    some of them are conditioned within :data:`CHEAP_CONDITION`, else the best of all
-    (pivoted QR) — the rows are evaluated at every sample."""
-    cost = np.array([ca.n_nodes(h[i]) for i in range(h.numel())])
-    order = np.argsort(cost, kind="stable")
-    live = order[np.abs(D[order]).sum(axis=1) > 0]
-    k = ne
-    while k < live.size:
-        cand = live[:k]
+    free entries apart: among the rows ``prefer`` where some of them are conditioned
+    within :data:`CHEAP_CONDITION` (an estimate's rows: the noise through a few gains,
+    where a command reads it through the whole law — the rows are evaluated at every
+    sample), else the best of all (pivoted QR)."""
+    cand = prefer[np.abs(D[prefer]).sum(axis=1) > 0]
+    if cand.size >= ne:
         _, _, piv = sl.qr(D[cand].T, pivoting=True)
         rows = np.sort(cand[piv[:ne]])
         if np.linalg.cond(D[rows]) <= CHEAP_CONDITION:
             return rows
-        k *= 2
     _, _, piv = sl.qr(D.T, pivoting=True)
     return np.sort(piv[:ne])
 
