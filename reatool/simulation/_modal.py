@@ -117,7 +117,7 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
 
 
-SEQUENCE_CHUNK = 1000
+SEQUENCE_CHUNK = 500
 """Samples of a :class:`StateLaw`'s free part stepped per call."""
 
 
@@ -176,28 +176,64 @@ class StateLaw:
             :math:`z_e` at each sample's start and after the last.
         E : numpy.ndarray, shape (N, n_e')
         """
-        N = int(times.size)
-        times = np.asarray(times, float)
-        if not self.exo.size:
+        ZE, E = self.sequences(np.asarray(ze0, float)[None, :], times)
+        return ZE[0], E[0]
+
+    def sequences(self, ze0: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sequence` of several columns at once (the columns of one call stepped
+        together: one evaluation of the free part per sample for all of them).
+
+        Parameters
+        ----------
+        ze0 : numpy.ndarray, shape (columns, n_e)
+        times : numpy.ndarray, shape (N,)
+
+        Returns
+        -------
+        ZE : numpy.ndarray, shape (columns, N + 1, n_e)
+        E : numpy.ndarray, shape (columns, N, n_e')
+        """
+        ze0 = np.asarray(ze0, float)
+        c, ne = ze0.shape
+        N = int(np.size(times))
+        times = np.asarray(times, float).ravel()
+        nh = self.residual.size1_out(1)
+        if not ne:
             if N not in self._runs:
                 self._runs[N] = self.residual.map(N)
-            H = self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1]
-            return np.zeros((N + 1, 0)), np.array(H, float).reshape(-1, N).T
+            H = np.array(self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1],
+                         float).reshape(-1, N).T
+            return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
-        # to build than to run; the same evaluations)
-        state = ca.DM(np.asarray(ze0, float))
-        Zs, Hs = [np.asarray(ze0, float)[None, :]], []
+        # to build than to run), every column in one call per sample; the same
+        # evaluations as one column at a time
+        ZE, E = np.empty((N + 1, c, ne)), np.empty((N, c, nh))  # sample-major: the
+        # layout of a mapaccum's outputs (column-major ne x columns per sample)
+        ZE[0] = ze0
+        T = np.ascontiguousarray(np.repeat(times, c))
         for k0 in range(0, N, SEQUENCE_CHUNK):
             n = min(N, k0 + SEQUENCE_CHUNK) - k0
-            if n not in self._runs:
-                self._runs[n] = self.residual.mapaccum("sequence", n)
-            Zn, H = self._runs[n](state, ca.DM(times[None, k0:k0 + n]))
-            Zn = np.array(Zn, float)
-            state = ca.DM(Zn[:, -1])
-            Zs.append(Zn.T)
-            Hs.append(np.array(H, float).reshape(-1, n).T)
-        H = np.vstack(Hs) if Hs else np.zeros((0, self.residual.size1_out(1)))
-        return np.vstack(Zs), H
+            if (c, n) not in self._runs:
+                self._runs[(c, n)] = self._columns(c).mapaccum("sequence", n)
+            buf, run = self._runs[(c, n)].buffer()  # evaluated in place: no conversions
+            buf.set_arg(0, memoryview(ZE[k0]))
+            buf.set_arg(1, memoryview(T[k0 * c:(k0 + n) * c]))
+            buf.set_res(0, memoryview(ZE[k0 + 1:k0 + n + 1]))
+            buf.set_res(1, memoryview(E[k0:k0 + n]))
+            run()
+        ZE, E = ZE.transpose(1, 0, 2), E.transpose(1, 0, 2)
+        return ZE, E
+
+    def _columns(self, c: int) -> ca.Function:
+        """:attr:`residual` of ``c`` columns side by side as one SX Function (a mapped
+        Function's mapaccum costs ten times as much to build)."""
+        if c == 1:
+            return self.residual
+        r = self.residual
+        Z, T = ca.SX.sym("z", r.size1_in(0), c), ca.SX.sym("t", 1, c)
+        outs = [r(Z[:, b], T[b]) for b in range(c)]
+        return ca.Function("residual", [Z, T], [ca.hcat([o[0] for o in outs]),
+                                                 ca.hcat([o[1] for o in outs])])
 
 
 def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
@@ -612,10 +648,8 @@ class ModalLoop:
             z0 = blocks["z"].T
             if times is None:
                 times = np.arange(S) * mats.dt
-            seqs = [st.sequence(z0[b, st.exo], np.asarray(times[:S], float))
-                    for b in range(c)]
-            ZE = [sq[0] for sq in seqs]
-            H = np.ascontiguousarray(np.stack([sq[1] for sq in seqs]))
+            ZE, H = st.sequences(z0[:, st.exo], np.asarray(times[:S], float))
+            H = np.ascontiguousarray(H)
             x0 = np.hstack([x0, z0[:, st.lin]])
         Q, U, q_last, q_max = self.core(W3, x0, active, steps, store=False, H=H)
 
