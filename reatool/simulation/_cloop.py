@@ -8,7 +8,9 @@ the library serves every parameter set of the same structure, and the code does 
 grow with the building (compile time independent of its size).  Products of the exact
 step go through the BLAS that scipy links (its ``dgemm``/``dgemv``, as function
 pointers) above :data:`OWN_KERNEL_STATES` states and through a small vectorised kernel
-below; the RK4 step multiplies the sparse :math:`A_0` row by row.
+below; the RK4 step multiplies the sparse :math:`A_0` row by row.  An estimator's update
+with its state matrix is such a product too (the matrix an argument, set per thread): the
+generated code holds the rest of its law only, not the matrix as thousands of constants.
 
 The library is compiled by :func:`reatool.numerics.compile_shared` (a temporary
 directory, cached by a hash of the source) and called through ``ctypes`` for chunks

@@ -26,6 +26,10 @@ generators, :class:`StateLaw`): the command and :math:`z_l^{+}` are affine in :m
 with a term :math:`h(z_e, t)` (the noise) that is computed beforehand for every sample, an
 additional input sequence.  The plant and :math:`z_l` are then one linear sampled system,
 stepped in the modes of :math:`\begin{bmatrix} P_1 + U_1 K_x & U_1 K_z \\ Z_x & Z_z \end{bmatrix}`.
+An estimator's update with its state matrix (the largest part of its law) is not
+differentiated through: the law is taken without that product and the product's matrix
+folded in (:func:`state_law`'s ``estimate``); the noise terms are read from the rows of the
+estimate, the cheapest to evaluate, every column's generators stepped in one call per sample.
 
 The eigenvector basis must be well conditioned (:data:`MAX_CONDITION`); the results
 equal the other engines' to round-off times its condition number.  A column whose
