@@ -27,21 +27,26 @@ stepping only (the engine's run of the columns on a loop already set up), the be
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
 What the run of results/sensors.txt shows (a 2-core machine shared with other jobs, load
-~6: differences below ~30 % on the 8-story's 0.1 s runs are noise):
+~4, one BLAS thread: ``OPENBLAS_NUM_THREADS=1``, which the header states — with more, idle
+BLAS threads spinning under load made the CPU seconds meaningless; wall-clock differences
+below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier):
 
-- the 8-story loops are dominated by fixed costs: the compiled LQG and LQG-disp run at
-  or below the LQR's time end to end and stepping (target met);
-- the 60-story compiled LQG runs at ~1.6x the LQR end to end and ~1.4x stepping: the
-  estimator's 127-state update each sample (about as many products as the plant's own
-  step, as generated scalar code), its codegen (~0.3 s) and its Kalman design (~0.3 s);
-- the modal engine runs an LQG at 1.8x-2.9x the LQR's modal time (end to end and
-  stepping; 1.0x-1.7x in quieter runs while developing it): the noise terms are
-  evaluated for every sample in CasADi's virtual machine (about as long as the whole
-  modal step of a small building) and its set-up is an eigen-decomposition of plant and
-  estimate together (249 states on the 60-story: ~8x the plant's alone) and the law's
-  Jacobian: target not met there;
+- compiled: every LQG at or below 1.25x the LQR's CPU time, end to end and stepping
+  (target met).  The estimator's update with its state matrix (127 x 127 on the 60-story)
+  is a product with data in the compiled loop (own kernel or BLAS), no longer generated
+  code: the library's source went from 1.2 MB to 142 kB, a fresh compile of a new design
+  from 17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample;
+- modal: the 60-story LQG at ~1.5-1.6x the LQR's CPU time end to end and ~1.5x stepping
+  (was 2.3x / 1.6x): plant and estimate are one system of 249 states against the
+  plant's 122, so the modes, and the states formed from them for the energy balance,
+  cost twice the LQR's; the law's Jacobian no longer goes through the estimator's
+  product (folded in as a matrix) and the noise terms are read from the estimate's
+  rows (114 instructions a sample instead of 1778), every column's generators in one
+  call per sample.  The 8-story LQG-disp at ~1.4x stepping and ~1.7x end to end (its
+  runs are 0.03-0.06 s: the state law's set-up is a third of it).  Target not met there;
 - the modal engine refuses an LQG from accelerometers behind anti-aliasing filters (its
-  eigenvector basis has a condition of 1e10): such loops run compiled.
+  eigenvector basis has a condition of 1e10: the filters' poles twice, in the loop and
+  in the estimate): such loops run compiled.
 """
 
 from __future__ import annotations
@@ -157,35 +162,38 @@ def tall(tmp: Path) -> Path:
 def measure(path: Path, name: str, sets, durations, engine: str, repeats: int) -> dict:
     """End-to-end and stepping times of one controller on one engine (best of repeats),
     and its first column's command history."""
-    ends, steps, u = [], [], None
+    ends, steps, cpus, scpus, u = [], [], [], [], None
     info = ""
     for rep in range(repeats + 1):  # the first a warm-up (imports, libraries loaded)
         st = load_study(path)
         opt = st.options if durations is None else _options(st, max(durations))
         c = st.controller(name)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         design(st.plant, c, opt, sets[0], nonlinear=st.nonlinear)
         loop = ClosedLoop(st.plant, c, opt, nonlinear=st.nonlinear)
         try:
             res = loop.run_batch(sets, durations=durations, engine=engine)
         except ValueError as exc:  # the engine does not admit the loop
             return {"refused": str(exc).split(" (")[0][:90], "why": _why(loop)}
-        end = time.perf_counter() - t0
+        end, cpu = time.perf_counter() - t0, time.process_time() - c0
         u = res[0].u.copy()
         eng = choose(loop, engine)
         init = np.repeat(loop.initial_state()[None, :], len(sets), axis=0)
         n = [loop.N] * len(sets) if durations is None else [
             round(d / opt.Ts) for d in durations]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with blas_threads(1):  # as a run's call
             eng.run_columns(sets, init, n)
         if rep:
             ends.append(end)
             steps.append(time.perf_counter() - t0)
+            cpus.append(cpu)
+            scpus.append(time.process_time() - c0)
         info = f"{loop.layout.n_x} + {loop.layout.n_z} states"
         if engine == "modal":
             info += f", cond {loop.modal_loop.form.condition:.0e}"
     return {"end": min(ends, default=np.nan), "step": min(steps, default=np.nan), "u": u,
+            "cpu": min(cpus, default=np.nan), "scpu": min(scpus, default=np.nan),
             "info": info}
 
 
@@ -219,12 +227,15 @@ def table(title: str, path: Path, names: list[str], sets, durations, repeats: in
             if "refused" in g:
                 say(f"  {engine:9s} {n:9s} refused: {g['why']}")
                 continue
-            line = (f"  {engine:9s} {n:9s} ({g['info']:>28s})  end to end {g['end']:7.3f} s"
-                    f"   stepping {g['step']:7.3f} s")
+            line = (f"  {engine:9s} {n:9s} ({g['info']:>28s})  end to end {g['end']:6.3f} s"
+                    f"  stepping {g['step']:6.3f} s  cpu {g['cpu']:6.3f} / {g['scpu']:6.3f} s")
             if n != names[0] and "refused" not in base:
                 re, rs = g["end"] / base["end"], g["step"] / base["step"]
+                rc, rsc = g["cpu"] / base["cpu"], g["scpu"] / base["scpu"]
                 ok = "met" if max(re, rs) <= TARGET else "NOT met"
-                line += f"   ratio {re:5.2f} / {rs:5.2f}  ({ok})"
+                ok_cpu = "met" if max(rc, rsc) <= TARGET else "NOT met"
+                line += (f"  ratio {re:4.2f} / {rs:4.2f} ({ok})  cpu ratio {rc:4.2f} / "
+                         f"{rsc:4.2f} ({ok_cpu})")
             say(line)
         compiled = {n: g for n, g in got.items() if "u" in g}
         if engine == "modal":
@@ -240,6 +251,8 @@ def main() -> None:
     say("Output feedback benchmark: LQG vs full-state LQR on the compiled and modal engines")
     say(f"python {platform.python_version()}, {platform.machine()}, casadi {version('casadi')}, "
         f"numpy {np.__version__}, {os.cpu_count()} cores")
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    say(f"BLAS threads: {threads} (the stepping runs on one, as a run's call does)")
     load0 = os.getloadavg()
     say(f"load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -264,6 +277,8 @@ def main() -> None:
         "(2 cores shared with other jobs: times are wall-clock)")
     say("ratio = LQG / LQR on the same engine and problem, end to end / stepping; "
         f"target <= {TARGET}")
+    say("cpu = CPU seconds of this process, end to end / stepping (less sensitive to the "
+        "other jobs' load than wall-clock); cpu ratio = LQG / LQR of those")
     out = ROOT / "benchmarks" / "results" / "sensors.txt"
     out.write_text("\n".join(LINES) + "\n")
 
