@@ -1408,16 +1408,7 @@ class SensorFeedback(Controller):
         self.require_design()
         return np.zeros(self.n_input)
 
-    @property
-    def estimate_matrix(self) -> np.ndarray:
-        r"""The estimator's state matrix :math:`A_{a}` (after :meth:`design`): the
-        estimate's update is :math:`\hat{x}^{+} = A_{a} v + \ldots` with ``v`` the estimate
-        the law reads (:meth:`reading_law`), the first entries of the next state.  A
-        compiled loop may take the product :math:`A_{a} v` as a product with data
-        (``product`` of :meth:`law`) instead of generated code."""
-        return self.parts()[0].model.A
-
-    def reading_law(self, r, zc, w, t, product=None):
+    def reading_law(self, r, zc, w, t):
         r""":math:`u = \operatorname{sat}(K r)` from the sensor's reading (what a controller on
         hardware computes).
 

@@ -220,10 +220,10 @@ class StateLaw:
             if (c, n) not in self._runs:
                 self._runs[(c, n)] = self._columns(c).mapaccum("sequence", n)
             buf, run = self._runs[(c, n)].buffer()  # evaluated in place: no conversions
-            buf.set_arg(0, memoryview(ZE[k0]))
-            buf.set_arg(1, memoryview(T[k0 * c:(k0 + n) * c]))
-            buf.set_res(0, memoryview(ZE[k0 + 1:k0 + n + 1]))
-            buf.set_res(1, memoryview(E[k0:k0 + n]))
+            buf.set_arg(0, ZE[k0].data)
+            buf.set_arg(1, T[k0 * c:(k0 + n) * c].data)
+            buf.set_res(0, ZE[k0 + 1:k0 + n + 1].data)
+            buf.set_res(1, E[k0:k0 + n].data)
             run()
         ZE, E = ZE.transpose(1, 0, 2), E.transpose(1, 0, 2)
         return ZE, E
@@ -272,16 +272,16 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     x, w, z = ca.SX.sym("x", nx), ca.SX.sym("w", nw), ca.SX.sym("z", nz)
     t = ca.SX.sym("t")
     try:
-        u, zn, *ev = control(x, w, z, t, ca.DM(p))
+        u, zn, *rest = control(x, w, z, t, ca.DM(p))
     except RuntimeError:  # pragma: no cover - a control that does not take SX
         return None
     A = np.zeros((0, 0)) if estimate is None else np.asarray(estimate, float)
-    ev = ev[0] if estimate is not None else ca.SX(0, 1)
+    ev: ca.SX = rest[0] if estimate is not None else ca.SX(0, 1)
     ne = A.shape[0]
     xwz = ca.vertcat(x, w, z)
     reads = np.array(ca.DM(ca.jacobian_sparsity(zn, xwz), 1), float) != 0
     if ne:  # the product's rows read what v reads
-        rv = np.array(ca.DM(ca.jacobian_sparsity(ev, xwz), 1), float)
+        rv = ca.DM(ca.jacobian_sparsity(ev, xwz), 1).full()
         reads[:ne] |= ((A != 0).astype(float) @ rv) != 0
     # the free entries: read neither the plant, the disturbance nor a stepped entry
     free = ~reads[:, :nx + nw].any(axis=1)

@@ -262,7 +262,8 @@ class ClosedLoop:
         c = self.controller
         if not c.symbolic or "product" not in inspect.signature(c.law).parameters:
             return None
-        return np.asarray(c.estimate_matrix, float)
+        A = getattr(c, "estimate_matrix", None)
+        return None if A is None else np.asarray(A, float)
 
     @cached_property
     def reads_held(self) -> bool:
