@@ -246,3 +246,91 @@ def test_an_engine_the_loop_refuses_is_one_line_exit_2(tmp_path, capsys):
     assert code == 2 and len(lines) == 1, err
     assert str(study) in lines[0] and ": engine: " in lines[0]
     assert "one step per sample" in lines[0] and "Traceback" not in err
+
+
+# --- the compiled engine: the estimator's matrix as data -----------------------------------
+
+def test_the_compiled_lqg_takes_the_estimators_matrix_as_data(tall):
+    """The estimate's update with its state matrix (the sampled model's, scipy's expm
+    of the building here) is a product with data in the compiled loop, not generated
+    code: the library's source is not much larger than the LQR's (the matrix's
+    ~1000 entries as code made it five times as large), and the runs of one and three
+    columns (a matrix-vector and a matrix-matrix product) equal the blas engine's,
+    which evaluates the law with the product in CasADi, to 1e-12."""
+    if not compiler_available():
+        pytest.skip("no C compiler")
+    loop, lq = tall["LQG"], tall["LQ"]
+    c = loop.controller
+    n = loop.plant.n_x
+    lin = rt.mechanical(rt.linearize(loop.plant))
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = lin.A, lin.B
+    A = loop.estimate_product
+    assert A is not None and A.shape == (c.parts()[0].model.A.shape[0],) * 2
+    np.testing.assert_allclose(A[:n, :n], sla.expm(M * 0.01)[:n, :n], rtol=0, atol=1e-12)
+    assert len(loop.c_loop.source) < 2 * len(lq.c_loop.source)
+    sets = [[quake(1, 8.0)], [quake(2, 8.0).scaled(2.0)], [wind8()]]
+    for batch in (sets[:1], sets):
+        got = loop.run_batch(batch, engine="compiled")
+        ref = loop.run_batch(batch, engine="blas")
+        for a, b in zip(got, ref, strict=True):
+            assert a.info["engine"] == "compiled"
+            same(a, b, 1e-12)
+            assert rel(a.final.z[:A.shape[0]], b.final.z[:A.shape[0]]) < 1e-12
+
+
+def test_a_state_law_folds_an_estimators_product_given_as_data():
+    """A controller whose next state lacks the product ``A v`` (the compiled loop's
+    form): the state law is that of the whole law, written out here by hand."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 2), ("w", 1), ("z", 3), ("t", 1),
+                                                   ("p", 1)))
+    A = np.array([[0.9, 0.2], [-0.1, 0.3]])
+    u = -3.0 * x[0] - 0.5 * z[0] + 2.0 * w[0] + z[2] ** 2
+    v = ca.vertcat(z[0] + x[1], z[1] - w[0])
+    zn = ca.vertcat(x[0], 0.5 * z[1], ca.fmod(7.0 * z[2], 11.0))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn, v]), np.zeros(1),
+                    np.array([0.0, 0.0, 3.0]), A)
+    assert law is not None
+    assert law.lin.tolist() == [0, 1] and law.exo.tolist() == [2] and law.out.size == 0
+    np.testing.assert_allclose(law.K, [[-3.0, 0.0, -0.5, 0.0], [1.0, 0.9, 0.9, 0.2],
+                                       [0.0, -0.1, -0.1, 0.8]], rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(law.Kw, [[2.0], [-0.2], [-0.3]], rtol=1e-15, atol=1e-15)
+    ZE, E = law.sequence(np.array([3.0]), np.arange(3) * 0.1)
+    H = law.c + E @ law.P.T
+    np.testing.assert_allclose(H[:, 0], np.array([3.0, 10.0, 4.0]) ** 2, rtol=1e-14)
+    np.testing.assert_allclose(H[:, 1:], 0.0, rtol=0, atol=1e-14)
+
+
+def test_the_modal_lqg_folds_the_estimators_product(tall):
+    """The modal engine's state law of an LQG is built from the law without the
+    estimator's product and that product's matrix: its run equals the blas engine's
+    (which evaluates the whole law) to 1e-9, as before."""
+    loop = tall["LQG"]
+    assert loop.estimate_product is not None
+    ml = loop.modal_loop
+    assert ml is not None and ml.state is not None
+    ex = [quake(5, 8.0)]
+    same(loop.run(ex, engine="modal"), loop.run(ex, engine="blas"), 1e-9)
+
+
+def test_a_long_noise_sequence_is_the_generators_recurrence():
+    """The free part stepped over more samples than one call takes (in chunks): the
+    states are Park and Miller's recurrence computed here in integers, the terms the
+    command reads their function, sample by sample."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 1), ("w", 1), ("z", 2), ("t", 1),
+                                                   ("p", 1)))
+    a, m = 48271, 2 ** 31 - 1
+    u = -2.0 * x[0] - z[0] + 1e-9 * z[1]
+    zn = ca.vertcat(0.5 * z[0] + x[0], ca.fmod(a * z[1], m))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1),
+                    np.array([0.0, 12345.0]))
+    assert law is not None and law.exo.tolist() == [1]
+    N = 2345
+    ZE, E = law.sequence(np.array([12345.0]), np.arange(N) * 0.01)
+    seq = [12345]
+    for _ in range(N):
+        seq.append(a * seq[-1] % m)
+    assert ZE.shape == (N + 1, 1) and E.shape[0] == N
+    np.testing.assert_array_equal(ZE.ravel(), np.array(seq, float))
+    H = law.c + E @ law.P.T
+    np.testing.assert_allclose(H[:, 0], 1e-9 * np.array(seq[:N], float), rtol=1e-14)

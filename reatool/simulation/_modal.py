@@ -26,6 +26,10 @@ generators, :class:`StateLaw`): the command and :math:`z_l^{+}` are affine in :m
 with a term :math:`h(z_e, t)` (the noise) that is computed beforehand for every sample, an
 additional input sequence.  The plant and :math:`z_l` are then one linear sampled system,
 stepped in the modes of :math:`\begin{bmatrix} P_1 + U_1 K_x & U_1 K_z \\ Z_x & Z_z \end{bmatrix}`.
+An estimator's update with its state matrix (the largest part of its law) is not
+differentiated through: the law is taken without that product and the product's matrix
+folded in (:func:`state_law`'s ``estimate``); the noise terms are read from the rows of the
+estimate, the cheapest to evaluate, every column's generators stepped in one call per sample.
 
 The eigenvector basis must be well conditioned (:data:`MAX_CONDITION`); the results
 equal the other engines' to round-off times its condition number.  A column whose
@@ -117,6 +121,10 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
 
 
+SEQUENCE_CHUNK = 500
+"""Samples of a :class:`StateLaw`'s free part stepped per call."""
+
+
 @dataclass(eq=False)
 class StateLaw:
     r"""A controller with a state whose command and next state are affine in the plant
@@ -172,22 +180,68 @@ class StateLaw:
             :math:`z_e` at each sample's start and after the last.
         E : numpy.ndarray, shape (N, n_e')
         """
-        N = int(times.size)
-        if N not in self._runs:  # accumulated in zₑ where there is one, else mapped
-            r = self.residual
-            self._runs[N] = r.mapaccum("sequence", N) if self.exo.size else r.map(N)
-        F = self._runs[N]
-        T = ca.DM(np.asarray(times, float)[None, :])
-        if self.exo.size:
-            Zn, H = F(ca.DM(np.asarray(ze0, float)), T)
-            ZE = np.vstack([np.asarray(ze0, float)[None, :], np.array(Zn, float).T])
-        else:
-            H = F(ca.DM.zeros(0, N), T)[1]
-            ZE = np.zeros((N + 1, 0))
-        return ZE, np.array(H, float).reshape(-1, N).T
+        ZE, E = self.sequences(np.asarray(ze0, float)[None, :], times)
+        return ZE[0], E[0]
+
+    def sequences(self, ze0: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sequence` of several columns at once (the columns of one call stepped
+        together: one evaluation of the free part per sample for all of them).
+
+        Parameters
+        ----------
+        ze0 : numpy.ndarray, shape (columns, n_e)
+        times : numpy.ndarray, shape (N,)
+
+        Returns
+        -------
+        ZE : numpy.ndarray, shape (columns, N + 1, n_e)
+        E : numpy.ndarray, shape (columns, N, n_e')
+        """
+        ze0 = np.asarray(ze0, float)
+        c, ne = ze0.shape
+        N = int(np.size(times))
+        times = np.asarray(times, float).ravel()
+        nh = self.residual.size1_out(1)
+        if not ne:
+            if N not in self._runs:
+                self._runs[N] = self.residual.map(N)
+            H = np.array(self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1],
+                         float).reshape(-1, N).T
+            return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
+        # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
+        # to build than to run), every column in one call per sample; the same
+        # evaluations as one column at a time
+        ZE, E = np.empty((N + 1, c, ne)), np.empty((N, c, nh))  # sample-major: the
+        # layout of a mapaccum's outputs (column-major ne x columns per sample)
+        ZE[0] = ze0
+        T = np.ascontiguousarray(np.repeat(times, c))
+        for k0 in range(0, N, SEQUENCE_CHUNK):
+            n = min(N, k0 + SEQUENCE_CHUNK) - k0
+            if (c, n) not in self._runs:
+                self._runs[(c, n)] = self._columns(c).mapaccum("sequence", n)
+            buf, run = self._runs[(c, n)].buffer()  # evaluated in place: no conversions
+            buf.set_arg(0, ZE[k0].data)
+            buf.set_arg(1, T[k0 * c:(k0 + n) * c].data)
+            buf.set_res(0, ZE[k0 + 1:k0 + n + 1].data)
+            buf.set_res(1, E[k0:k0 + n].data)
+            run()
+        ZE, E = ZE.transpose(1, 0, 2), E.transpose(1, 0, 2)
+        return ZE, E
+
+    def _columns(self, c: int) -> ca.Function:
+        """:attr:`residual` of ``c`` columns side by side as one SX Function (a mapped
+        Function's mapaccum costs ten times as much to build)."""
+        if c == 1:
+            return self.residual
+        r = self.residual
+        Z, T = ca.SX.sym("z", r.size1_in(0), c), ca.SX.sym("t", 1, c)
+        outs = [r(Z[:, b], T[b]) for b in range(c)]
+        return ca.Function("residual", [Z, T], [ca.hcat([o[0] for o in outs]),
+                                                 ca.hcat([o[1] for o in outs])])
 
 
-def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw | None:
+def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
+              estimate: np.ndarray | None = None) -> StateLaw | None:
     """The command and next state of a controller with a state as a :class:`StateLaw`,
     or None.
 
@@ -195,12 +249,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     ----------
     control : casadi.Function
         ``(x, w, z, t, p) -> (u, z_next)``
-        (:attr:`ClosedLoop.control_at_own_command`).
+        (:attr:`ClosedLoop.control_at_own_command`); with ``estimate``, ``(u, z_next,
+        v)`` where the next state's first entries lack the product ``estimate @ v``
+        (the compiled loop's form of an estimator, :meth:`ClosedLoop.law_function`).
     p : numpy.ndarray
         The parameter values.
     z0 : numpy.ndarray
         A state the controller starts from (the free entries at which the law is
         checked to be affine in the others).
+    estimate : numpy.ndarray, optional
+        The matrix of that product (an estimator's state matrix): the Jacobians and
+        terms are those of ``[u; z_next; v]``, a small graph, folded with it.
 
     Returns
     -------
@@ -213,10 +272,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     x, w, z = ca.SX.sym("x", nx), ca.SX.sym("w", nw), ca.SX.sym("z", nz)
     t = ca.SX.sym("t")
     try:
-        u, zn = control(x, w, z, t, ca.DM(p))
+        u, zn, *rest = control(x, w, z, t, ca.DM(p))
     except RuntimeError:  # pragma: no cover - a control that does not take SX
         return None
-    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, ca.vertcat(x, w, z)), 1), float) != 0
+    A = np.zeros((0, 0)) if estimate is None else np.asarray(estimate, float)
+    ev: ca.SX = rest[0] if estimate is not None else ca.SX(0, 1)
+    ne = A.shape[0]
+    xwz = ca.vertcat(x, w, z)
+    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, xwz), 1), float) != 0
+    if ne:  # the product's rows read what v reads
+        rv = ca.DM(ca.jacobian_sparsity(ev, xwz), 1).full()
+        reads[:ne] |= ((A != 0).astype(float) @ rv) != 0
     # the free entries: read neither the plant, the disturbance nor a stepped entry
     free = ~reads[:, :nx + nw].any(axis=1)
     while True:
@@ -226,7 +292,15 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
         free &= ~bound
     lin, exo = np.flatnonzero(~free), np.flatnonzero(free)
     zl, ze = z[lin.tolist()], z[exo.tolist()]
-    y = ca.vertcat(u, zn[lin.tolist()])
+    y = ca.vertcat(u, zn[lin.tolist()], ev)
+    nu = u.numel()
+    ny = nu + lin.size
+    # y of the law = S y here: the rows of the estimate gain A times v's rows
+    S = None
+    if ne:
+        S = np.hstack([np.eye(ny), np.zeros((ny, ne))])
+        est = np.flatnonzero(lin < ne)
+        S[nu + est, ny:] = A[lin[est]]
     v = ca.vertcat(x, zl, w)
     f = ca.Function("law", [v, ze, t], [y])
     ze0 = np.asarray(z0, float).ravel()[exo]
@@ -255,8 +329,9 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     if not np.all(agrees(got, Jv @ pts + h0, np.abs(Jv) @ np.abs(pts) + np.abs(h0)
                          + np.abs(got))):
         return None
+    if S is not None:  # the law's Jacobian (a zero column stays exactly zero)
+        Jv = S @ Jv
     # the entries nothing reads (their columns zero): formed, not stepped
-    nu = u.numel()
     col = np.abs(Jv[:, nx:nx + lin.size]).sum(axis=0) != 0
     unread = ~col
     while True:  # an entry read only by unread ones is unread too
@@ -271,12 +346,19 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray) -> StateLaw |
     cols = np.r_[np.arange(nx), nx + keep]
     Jo = Jv[order]
     n = nx + lin.size
-    h = h[order.tolist()]
+    if S is None:
+        h = h[order.tolist()]
+        fold = np.eye(h.numel())
+    else:  # h of the law = S h here, in the order of its rows
+        fold = S[order]
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
-    P, c = np.eye(h.numel()), np.zeros(h.numel())
-    cut = _directions(residual, ze, t, h, zn[exo.tolist()], ze0)
+    P, c = fold, np.zeros(fold.shape[0])
+    # the estimate's rows (the product's vector) first: the cheapest to evaluate
+    cut = _directions(residual, ze, t, h, zn[exo.tolist()], ze0,
+                      None if S is None else np.arange(ny, ny + ne))
     if cut is not None:
         rows, P, c = cut
+        P, c = (P, c) if S is None else (fold @ P, fold @ c)
         residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h[rows.tolist()]])
     return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual, P, c)
 
@@ -311,7 +393,8 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     return [out[:, j] for j in range(npt)]
 
 
-def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
+def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray,
+                prefer: np.ndarray | None = None):
     r"""``(rows, P, c)`` with
     :math:`h(z_e) = c + P\,(h(z_e)_{\mathrm{rows}} - c_{\mathrm{rows}})` where each free entry
     moves ``h``
@@ -331,8 +414,7 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
     if not np.all(np.isfinite(D)) or np.any(np.abs(D).sum(axis=0) == 0):
         return None
     D = D / np.abs(D).max(axis=0)
-    _, _, piv = sl.qr(D.T, pivoting=True)
-    rows = np.sort(piv[:ne])
+    rows = _cheap_rows(D, ne, np.zeros(0, int) if prefer is None else prefer)
     DR = D[rows]
     if np.linalg.cond(DR) > 1e6:
         return None
@@ -345,6 +427,26 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray):
         if not np.all(agrees(got, hv, np.abs(c) + np.abs(P) @ np.abs(e) + np.abs(hv))):
             return None
     return rows, P, c - P @ c[rows]
+
+
+CHEAP_CONDITION = 1e3
+"""The condition of the rows :func:`_cheap_rows` takes among the cheapest ones."""
+
+
+def _cheap_rows(D: np.ndarray, ne: int, prefer: np.ndarray) -> np.ndarray:
+    """``ne`` rows of ``D`` (the directions, one column per free entry) that tell the
+    free entries apart: among the rows ``prefer`` where some of them are conditioned
+    within :data:`CHEAP_CONDITION` (an estimate's rows: the noise through a few gains,
+    where a command reads it through the whole law — the rows are evaluated at every
+    sample), else the best of all (pivoted QR)."""
+    cand = prefer[np.abs(D[prefer]).sum(axis=1) > 0]
+    if cand.size >= ne:
+        _, _, piv = sl.qr(D[cand].T, pivoting=True)
+        rows = np.sort(cand[piv[:ne]])
+        if np.linalg.cond(D[rows]) <= CHEAP_CONDITION:
+            return rows
+    _, _, piv = sl.qr(D.T, pivoting=True)
+    return np.sort(piv[:ne])
 
 
 @dataclass(frozen=True)
@@ -447,7 +549,8 @@ class ModalLoop:
 
     @classmethod
     def build(cls, mats: LoopMatrices | None, layout: RunLayout, control: ca.Function,
-              z0: np.ndarray | None = None) -> ModalLoop | None:
+              z0: np.ndarray | None = None, estimate: np.ndarray | None = None
+              ) -> ModalLoop | None:
         """The modal loop of a closed loop's pieces, or None where it has none (see the
         module notes).
 
@@ -459,6 +562,9 @@ class ModalLoop:
             ``(x, w, z, t, p) -> (u, z_next)``.
         z0 : numpy.ndarray, optional
             The controller's initial state (default zero; see :func:`state_law`).
+        estimate : numpy.ndarray, optional
+            An estimator's state matrix whose product ``control`` leaves out (see
+            :func:`state_law`).
 
         Returns
         -------
@@ -472,7 +578,8 @@ class ModalLoop:
                 return None
             form = modal_form(mats.P1 + mats.U1 @ law.Kx)
             return None if form is None else cls(mats, layout, law, form)
-        state = state_law(control, mats.p, np.zeros(layout.n_z) if z0 is None else z0)
+        state = state_law(control, mats.p, np.zeros(layout.n_z) if z0 is None else z0,
+                          estimate)
         if state is None:
             return None
         nu = mats.n_u
@@ -545,10 +652,8 @@ class ModalLoop:
             z0 = blocks["z"].T
             if times is None:
                 times = np.arange(S) * mats.dt
-            seqs = [st.sequence(z0[b, st.exo], np.asarray(times[:S], float))
-                    for b in range(c)]
-            ZE = [sq[0] for sq in seqs]
-            H = np.ascontiguousarray(np.stack([sq[1] for sq in seqs]))
+            ZE, H = st.sequences(z0[:, st.exo], np.asarray(times[:S], float))
+            H = np.ascontiguousarray(H)
             x0 = np.hstack([x0, z0[:, st.lin]])
         Q, U, q_last, q_max = self.core(W3, x0, active, steps, store=False, H=H)
 
