@@ -248,23 +248,31 @@ def test_study_runs_match_the_spectral_integral_and_the_stated_numbers(study):
     assert loss == pytest.approx(0.035, abs=0.001)
 
 
-def test_rms_command_computes_the_static_loops_and_says_why_not_the_others(study, capsys):
-    """``reatool rms`` on the study: passive and LQ by its covariance analysis (the wind's
-    rational low-rank model: within 6 % of the exact spectral integral, as for the
-    full-state study), LQG and H2 refused in one line each because their controllers
-    have a state (the estimator) — not for limits the study does not have."""
+def test_rms_command_computes_every_loop_with_the_sensor_noise(study, capsys):
+    """``reatool rms`` on the study: every loop by its covariance analysis, the LQG and H2
+    with their estimators and the sensors' noise, within 6 % of the exact spectral
+    integral (the wind's rational low-rank model, as for the full-state study), and the
+    part of the sensors' noise as the spectral integral gives it for the LQG (0.9 %)."""
     from reatool.cli import main
     st, raw = study
-    assert main(["rms", str(STUDY), "--json"]) == 0
+    with blas_threads(1):
+        assert main(["rms", str(STUDY), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    by = {r["controller"]: r["rms"]["floor60.acc"] for r in doc["runs"]}
-    assert sorted(by) == ["LQ", "passive"]
-    for name, v in by.items():
-        assert v == pytest.approx(STATIONARY[name][0], rel=0.06), name
-    refused = {r["controller"]: r["reason"] for r in doc["refused"]}
-    assert sorted(refused) == ["H2", "LQG"]
-    for reason in refused.values():
-        assert "has a state of its own" in reason and "limits" not in reason
+    assert doc["refused"] == []
+    by = {r["controller"]: r for r in doc["runs"]}
+    assert sorted(by) == ["H2", "LQ", "LQG", "passive"]
+    for name, r in by.items():
+        for out, v in zip(OUTPUTS, STATIONARY[name], strict=True):
+            assert r["rms"][out] == pytest.approx(v, rel=0.06, abs=1e-9), (name, out)
+        assert ("rms_without_noise" in r) == (name in ("LQG", "H2")), name
+    for name in ("LQG", "H2"):
+        r = by[name]
+        assert "readings of a60, a45, a30, a15, encoder, current" in r["method"]
+        noise = r["rms"]["floor60.acc"] / r["rms_without_noise"]["floor60.acc"] - 1
+        assert 0 < noise < 0.02, name
+    lqg = by["LQG"]
+    assert lqg["rms"]["floor60.acc"] / lqg["rms_without_noise"]["floor60.acc"] - 1 == (
+        pytest.approx(0.009, abs=0.002))
 
 
 def test_the_kalman_filters_wind_noise_is_the_best_of_those_tried(study):

@@ -89,6 +89,13 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from reatool.analysis.reading_loop import (
+    MONTE_CARLO,
+    NotLinearLoop,
+    ReadingLoop,
+    reading_loop,
+    reads_sensors,
+)
 from reatool.errors import ComputationError, InputError
 from reatool.excitation.stochastic import StochasticRecord
 from reatool.excitation.turbulence import TurbulentWind
@@ -112,11 +119,6 @@ VAN_LOAN_DECAY = 10.0
 covariance over a halved step and doubles it (``e^{10}`` is the growth Van Loan's block
 may carry at full precision)."""
 
-MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
-               "for this loop")
-"""The pointer of every refusal."""
-
-
 LYAPUNOV_ACCEPT = 1e-8
 """The largest residual of the discrete Lyapunov equation accepted, entry by entry
 relative to ``sqrt(P_ii P_jj) + |Q_ij|``."""
@@ -125,9 +127,14 @@ relative to ``sqrt(P_ii P_jj) + |Q_ij|``."""
 WIND_SHAPES = 3
 """Modes of the plant whose generalised forces a wind model is fitted on."""
 
+REFINE_STEPS = 3
+"""Corrections of a Stein solution whose residual is above :data:`LYAPUNOV_ACCEPT`, each
+from its residual in extended precision."""
 
-class NotLinearLoop(InputError):
-    """A loop that covariance analysis cannot take (not linear, or not modelled)."""
+CONVERTER_SIGMAS = 4.0
+"""A converter whose reading's stationary mean plus this many RMS reaches its range
+clips too often for the rounding-noise model (a Gaussian beyond 4 RMS: 6e-5 of the
+samples)."""
 
 
 @dataclass
@@ -156,6 +163,11 @@ class LoopModel:
         The mean disturbance :math:`\bar w` of the winds' mean forces (None: zero).
     feedthrough_rows : list of int
         Outputs with a direct feedthrough of white noise (infinite variance).
+    reader : ReadingLoop or None
+        A controller that reads sensors (:mod:`reatool.analysis.reading_loop`; ``K`` is
+        then zero and the law is this).
+    GC : numpy.ndarray or None
+        The disturbance of the filters' states, :math:`w = G_C z` (with a reader).
     """
 
     A: np.ndarray
@@ -171,6 +183,8 @@ class LoopModel:
     wind_filters: list = field(default_factory=list)
     mean_w: np.ndarray | None = None
     feedthrough_rows: list = field(default_factory=list)
+    reader: ReadingLoop | None = None
+    GC: np.ndarray | None = None
 
 
 @dataclass
@@ -199,6 +213,10 @@ class StationaryResponse:
     fit_error : float or None
         The largest relative error of a turbulent wind's rational model (None: no
         wind; :mod:`reatool.excitation.wind_filter`).
+    rms_without_noise : dict or None
+        ``{output: RMS}`` of the same loop with the sensors' noise off (the same
+        controller): the loss from noisy measurement is ``rms`` against it (None: a
+        controller without sensors).
     """
 
     controller: str
@@ -211,11 +229,13 @@ class StationaryResponse:
     spectral_radius: float
     method: str
     fit_error: float | None = None
+    rms_without_noise: dict[str, float] | None = None
 
     def as_json(self) -> dict:
         """``{"controller", "rms", "method"}`` (SI), plus ``"mean"`` (the products', and
         every output's under a mean wind), ``"skipped"`` where not empty and
-        ``"fit_error"`` under turbulent wind.
+        ``"fit_error"`` under turbulent wind and ``"rms_without_noise"`` for a controller
+        that reads sensors.
 
     Returns
     -------
@@ -230,6 +250,8 @@ class StationaryResponse:
             out["skipped"] = dict(self.skipped)
         if self.fit_error is not None:
             out["fit_error"] = self.fit_error
+        if self.rms_without_noise is not None:
+            out["rms_without_noise"] = dict(self.rms_without_noise)
         return out
 
 
@@ -348,8 +370,13 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord | Turbul
         The loop is not linear or has parts the analysis does not model.
     """
     plant = loop.plant
-    ll = linear_loop(loop)
+    reads = reads_sensors(loop.controller)
+    ll = linear_loop(loop, law=False) if reads else linear_loop(loop)
+    reader = reading_loop(loop) if reads else None
     A, B, H, Kx, Kw, nx = ll.A, ll.B, ll.H, ll.Kx, ll.Kw, ll.A.shape[0]
+    if reader is not None and reader.Cy.shape[1] != nx:
+        raise NotLinearLoop(f"controller {loop.controller.name!r}: its sensors read a plant "
+                            f"state of another size than the loop's; {MONTE_CARLO}")
     blocks = []  # per excitation (A_f, B_f, w-map of its states, noise intensity)
     winds = []
     mean_w = np.zeros(plant.n_w)
@@ -387,6 +414,15 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord | Turbul
         GD[:, k:k + r] = gd
         i, k = i + m, k + r
     feed = []
+    if np.any(GD) and reader is not None:
+        scale = 1e-12 * np.abs(GD).max() * max(np.abs(reader.Fy).max(initial=0.0),
+                                                 np.abs(reader.Kw).max(initial=0.0), 1e-300)
+        if (np.abs(reader.Fy @ GD).max(initial=0.0) > scale
+                or np.abs(reader.Kw @ GD).max(initial=0.0) > scale):
+            raise NotLinearLoop(f"controller {loop.controller.name!r}: its sensors read the "
+                                "white-noise ground acceleration directly: the reading has "
+                                "an infinite variance (use a shaping filter, kind = "
+                                "\"kanai-tajimi\")")
     if np.any(GD):
         if np.any(Kw @ GD):
             raise NotLinearLoop(f"controller {loop.controller.name!r} measures the white-noise "
@@ -400,7 +436,7 @@ def loop_model(loop: ClosedLoop, excitations: Sequence[StochasticRecord | Turbul
     Ka = np.hstack([Kx, Kw @ GC])
     Ca = np.hstack([ll.C, ll.Dw @ GC])
     return LoopModel(Aa, Ba, Ga, W, Ka, Ca, ll.D, nx, ll.products, ll.nonlinear_rows,
-                     winds, mean_w if np.any(mean_w) else None, feed)
+                     winds, mean_w if np.any(mean_w) else None, feed, reader, GC)
 
 
 def _static(loop: ClosedLoop, mean_w: np.ndarray) -> np.ndarray:
@@ -446,13 +482,16 @@ class LinearLoop:
     nonlinear_rows: list = field(default_factory=list)
 
 
-def linear_loop(loop: ClosedLoop) -> LinearLoop:
+def linear_loop(loop: ClosedLoop, *, law: bool = True) -> LinearLoop:
     """The matrices of a linear closed loop, or :class:`NotLinearLoop`.
 
     Parameters
     ----------
     loop : ClosedLoop
         A loop of a designed controller.
+    law : bool
+        False: only the plant's part (``Kx``, ``Kw`` zero), for a controller whose law
+        :func:`~reatool.analysis.reading_loop.reading_loop` reads.
 
     Returns
     -------
@@ -476,6 +515,9 @@ def linear_loop(loop: ClosedLoop) -> LinearLoop:
     mats = loop.matrices
     if mats is None or mats.kind != "exact":
         raise NotLinearLoop(f"{name}: the loop has no exact linear step; {MONTE_CARLO}")
+    if not law:
+        return _plant_matrices(loop, np.zeros((loop.plant.n_u, loop.lin.A.shape[0])),
+                               np.zeros((loop.plant.n_u, loop.plant.n_w)))
     if not c.symbolic:
         raise NotLinearLoop(f"{name} (kind {c.kind}) is not a linear law; "
                             f"{MONTE_CARLO}")
@@ -487,8 +529,12 @@ def linear_loop(loop: ClosedLoop) -> LinearLoop:
     if law is None:
         raise NotLinearLoop(f"{name} (kind {c.kind}, with its limits) is not a "
                             f"linear law of the state; {MONTE_CARLO}")
-    Kx, Kw = law
-    lin, om = loop.lin, mats.outputs
+    return _plant_matrices(loop, *law)
+
+
+def _plant_matrices(loop: ClosedLoop, Kx: np.ndarray, Kw: np.ndarray) -> LinearLoop:
+    """The plant's matrices of a loop checked linear, with the law ``(Kx, Kw)``."""
+    lin, om = loop.lin, loop.matrices.outputs
     A = np.asarray(lin.A, float)
     nx = A.shape[0]
     B = np.asarray(lin.B, float).reshape(nx, -1)
@@ -625,10 +671,24 @@ def _covariances(model: LoopModel, dt: float, offsets: Sequence[int]
     return out, P, rho
 
 
+def _stein_residual(M: np.ndarray, P: np.ndarray, Q: np.ndarray, dtype
+                    ) -> tuple[float, np.ndarray]:
+    """The largest residual of :math:`P = M P M^T + Q` relative to the scale of each
+    entry, and the residual (computed in ``dtype``)."""
+    Ml, Pl, Ql = (np.asarray(a, dtype) for a in (M, P, Q))
+    R = np.asarray(Ml @ Pl @ Ml.T + Ql - Pl, float)
+    d = np.sqrt(np.abs(np.diag(P)))
+    scale = np.outer(d, d) + np.abs(Q)
+    Ra = np.abs(R)
+    return float(np.max(np.where(scale > 0, Ra / np.where(scale > 0, scale, 1.0), Ra))), R
+
+
 def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
     r""":math:`P = M P M^{\mathsf T} + Q` for a stable ``M``, solved on the balanced
     :math:`T^{-1} M T` (states
-    of very different scales: metres beside newtons of a delay line) and checked.
+    of very different scales: metres beside newtons of a delay line), refined from its
+    residual in extended precision where that is above :data:`LYAPUNOV_ACCEPT`
+    (at most :data:`REFINE_STEPS` times) and checked.
 
     Raises
     ------
@@ -639,15 +699,110 @@ def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
     Qb = Q / np.outer(t, t)
     Pb = sla.solve_discrete_lyapunov(Mb, 0.5 * (Qb + Qb.T))
     P = np.outer(t, t) * 0.5 * (Pb + Pb.T)
-    d = np.sqrt(np.abs(np.diag(P)))
-    scale = np.outer(d, d) + np.abs(Q)
-    R = np.abs(M @ P @ M.T + Q - P)
-    worst = float(np.max(np.where(scale > 0, R / np.where(scale > 0, scale, 1.0), R)))
+    worst, R = _stein_residual(M, P, Q, np.float64)
+    for _ in range(REFINE_STEPS if not worst <= LYAPUNOV_ACCEPT else 0):
+        # a loop of states of very different variances (an estimate beside the state it
+        # tracks, wind forces beside drifts): the residual in extended precision, and the
+        # correction it asks for
+        worst, R = _stein_residual(M, P, Q, np.longdouble)
+        if worst <= LYAPUNOV_ACCEPT:
+            break
+        Rb = R / np.outer(t, t)
+        D = sla.solve_discrete_lyapunov(Mb, 0.5 * (Rb + Rb.T))
+        P = P + np.outer(t, t) * 0.5 * (D + D.T)
+        worst, R = _stein_residual(M, P, Q, np.longdouble)
     if not worst <= LYAPUNOV_ACCEPT:
         raise ComputationError(f"the stationary covariance has a residual of {worst:.3g} "
                                "of its scale: the sampled loop is too close to instability "
                                "(or too badly scaled) for an accurate solution")
     return P
+
+
+@dataclass
+class _ReadingMoments:
+    """What :func:`_reading_covariances` gives (module notes of the reading loop)."""
+
+    total: list          # output covariance of each step of a sample
+    quiet: list          # the same without the sensors' noise
+    ybar: np.ndarray     # the outputs' mean (bias, mean wind)
+    P: np.ndarray        # the sampled loop state's covariance
+    rho: float
+    reading_mean: np.ndarray
+    reading_var: np.ndarray
+
+
+def _reading_covariances(model: LoopModel, ll: LinearLoop, dt: float, offsets: Sequence[int],
+                         mean_w: np.ndarray | None) -> _ReadingMoments | float:
+    r"""The output covariances of a loop whose controller reads sensors.
+
+    The sampled state is :math:`\eta_k = (\xi_k, \zeta_k, s_k, u_{k-1}, \ldots, u_{k-m})`
+    (plant and excitation filters, the controller's state, the sensors' filters, the
+    delay line with at least the previous command, which the sensors read), driven by the
+    excitation's noise over the sample and the readings' noise :math:`v_k`; every map is
+    written on :math:`\chi = (\eta, v, 1)`, the last entry carrying the constants (the
+    readings' bias, the mean wind), whose stationary mean solves
+    :math:`\bar\eta = M \bar\eta + b`.  Returns the spectral radius alone where the
+    sampled loop is not stable.
+    """
+    rd = model.reader
+    assert rd is not None and model.GC is not None
+    n, nu, nx = model.A.shape[0], model.B.shape[1], model.n_x
+    ns, nq, nf = rd.Kr.shape[1], rd.n_zeta, rd.n_filter
+    m = max(max(offsets), 1)
+    ne = n + nq + nf + m * nu
+    nc = ne + ns + 1
+    wbar = np.zeros(ll.H.shape[1]) if mean_w is None else np.asarray(mean_w, float)
+    hw = np.concatenate([ll.H @ wbar, np.zeros(n - nx)])
+    P1, G1, Q1 = discretise(model.A, np.column_stack([model.B, hw]), model.G, model.W, dt)
+
+    def sel(start: int, size: int) -> np.ndarray:
+        r = np.zeros((size, nc))
+        r[:, start:start + size] = np.eye(size)
+        return r
+
+    Sxi, Sz, Ss = sel(0, n), sel(n, nq), sel(n + nq, nf)
+    Sd = [None] + [sel(n + nq + nf + (o - 1) * nu, nu) for o in range(1, m + 1)]
+    Sv, S1 = sel(ne, ns), sel(nc - 1, 1)
+    Wr = np.zeros((ll.H.shape[1], nc))
+    Wr[:, nx:n] = model.GC
+    Wr[:, -1] = wbar
+    Y = rd.Cy @ Sxi[:nx] + rd.Dy @ Sd[1] + rd.Fy @ Wr
+    Rr = rd.gain[:, None] * (rd.Cf @ Ss + rd.Df @ Y) + Sv + np.outer(rd.bias, S1)
+    U0 = rd.Kr @ Rr + rd.Kz @ Sz + rd.Kw @ Wr
+    U = [U0] + Sd[1:]
+    Xi, Q = Sxi.copy(), np.zeros((n, n))
+    steps = []
+    for o in offsets:
+        steps.append((Xi, Q, o))
+        Xi = P1 @ Xi + G1[:, :nu] @ U[o] + np.outer(G1[:, nu], S1)
+        Q = P1 @ Q @ P1.T + Q1
+    Mf = np.vstack([Xi, rd.Ar @ Rr + rd.Az @ Sz + rd.Aw @ Wr, rd.Af @ Ss + rd.Bf @ Y, U0]
+                   + Sd[1:m])
+    M, Mv, b = Mf[:, :ne], Mf[:, ne:ne + ns], Mf[:, -1]
+    rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+    if not rho < 1.0 - MARGINAL:
+        return rho
+    R = np.diag(rd.noise)
+    Qe = np.zeros((ne, ne))
+    Qe[:n, :n] = 0.5 * (Q + Q.T)
+    Pe = _stein(M, Qe)
+    Qn = Mv @ R @ Mv.T
+    Pn = _stein(M, 0.5 * (Qn + Qn.T)) if np.any(Qn) else np.zeros((ne, ne))
+    eta = np.linalg.solve(np.eye(ne) - M, b) if np.any(b) else np.zeros(ne)
+    dwb = ll.Dw @ wbar
+    total, quiet, ybar = [], [], []
+    for Xj, Qj, o in steps:
+        L = model.C @ Xj + model.D @ U[o] + np.outer(dwb, S1)
+        Le, Lv = L[:, :ne], L[:, ne:ne + ns]
+        Se = Le @ Pe @ Le.T + model.C @ Qj @ model.C.T
+        Sn = Le @ Pn @ Le.T + Lv @ R @ Lv.T
+        quiet.append(0.5 * (Se + Se.T))
+        total.append(0.5 * (Se + Se.T + Sn + Sn.T))
+        ybar.append(Le @ eta + L[:, -1])
+    Re = Rr[:, :ne]
+    rvar = np.einsum("ij,jk,ik->i", Re, Pe + Pn, Re) + rd.noise
+    return _ReadingMoments(total, quiet, np.mean(ybar, axis=0), Pe + Pn, rho,
+                           Re @ eta + Rr[:, -1], rvar)
 
 
 def stationary_response(plant, controller, options: RunOptions, excitations: Sequence, *,
@@ -686,7 +841,14 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
     model = loop_model(loop, excitations)
     offsets = [loop.offset(j) for j in range(options.n_sub)]
-    sigmas, P, rho = _covariances(model, options.dt, offsets)
+    rd, quiet = model.reader, None
+    if rd is None:
+        sigmas, P, rho = _covariances(model, options.dt, offsets)
+    else:
+        got = _reading_covariances(model, linear_loop(loop, law=False), options.dt, offsets,
+                                   model.mean_w)
+        sigmas, P, rho = ([], None, got) if isinstance(got, float) else (got.total, got.P,
+                                                                         got.rho)
     if not sigmas:
         raise NotLinearLoop(f"controller {controller.name!r}: the sampled linear loop is "
                             f"not stable (spectral radius {rho:.12g}, not below 1 - "
@@ -696,23 +858,17 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     feed = set(model.feedthrough_rows)
     feed |= {r for r, a, b in model.products if a in feed or b in feed}
     special = {r for r, _, _ in model.products} | set(model.nonlinear_rows) | feed
-    ybar = np.zeros(len(names)) if model.mean_w is None else _static(loop, model.mean_w)
+    if rd is None:
+        ybar = np.zeros(len(names)) if model.mean_w is None else _static(loop, model.mean_w)
+        with_mean = model.mean_w is not None
+    else:
+        ybar, with_mean = got.ybar.copy(), model.mean_w is not None or bool(np.any(rd.bias))
+        _check_converters(controller.name, rd, got)
     ybar[np.abs(ybar) <= 1e-12 * np.sqrt(np.abs(np.diag(S)))] = 0.0  # rounding of zero
-    rms = {nm: float(np.sqrt(max(S[i, i], 0.0) + ybar[i] ** 2)) for i, nm in enumerate(names)
-           if i not in special}
-    mean = {}
-    if model.mean_w is not None:
-        mean = {nm: float(ybar[i]) for i, nm in enumerate(names) if i not in special}
-    for r, a, b in model.products:
-        if r in feed:
-            continue
-        ma, mb = ybar[a], ybar[b]
-        mean[names[r]] = float(np.mean([s[a, b] for s in sigmas]) + ma * mb)
-        ms = np.mean([s[a, a] * s[b, b] + 2.0 * s[a, b] ** 2 + ma**2 * s[b, b]
-                      + mb**2 * s[a, a] + 4.0 * ma * mb * s[a, b] for s in sigmas])
-        rms[names[r]] = float(np.sqrt(ms + (ma * mb) ** 2))
-    rms = {nm: rms[nm] for nm in names if nm in rms}  # the plant's order
-    mean = {nm: mean[nm] for nm in names if nm in mean}
+    rms, mean = _moments(names, sigmas, ybar, special, feed, model.products, with_mean)
+    if rd is not None:
+        quiet = _moments(names, got.quiet, ybar, special, feed, model.products,
+                         with_mean)[0]
     skipped = {names[r]: "not linear in the state, nor a product of two linear outputs"
                for r in model.nonlinear_rows}
     skipped.update({names[r]: "a direct feedthrough of white noise: infinite variance"
@@ -727,6 +883,58 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
         method += "; plus the static response to the mean wind"
     if any(getattr(ex, "enveloped", False) for ex in excitations):
         method += "; stationary: the records' envelopes are not part of it"
+    if rd is not None:
+        method += _reading_method(rd)
     err = max((wf.error for wf in model.wind_filters), default=None)
     return StationaryResponse(controller.name, names, rms, mean, skipped, S, P, rho, method,
-                              err)
+                              err, quiet)
+
+
+def _moments(names: list, sigmas: list, ybar: np.ndarray, special: set, feed: set,
+             products: list, with_mean: bool) -> tuple[dict, dict]:
+    """The RMS and means of the outputs from the steps' covariances and the mean."""
+    S = np.mean(sigmas, axis=0)
+    rms = {nm: float(np.sqrt(max(S[i, i], 0.0) + ybar[i] ** 2)) for i, nm in enumerate(names)
+           if i not in special}
+    mean = {}
+    if with_mean:
+        mean = {nm: float(ybar[i]) for i, nm in enumerate(names) if i not in special}
+    for r, a, b in products:
+        if r in feed:
+            continue
+        ma, mb = ybar[a], ybar[b]
+        mean[names[r]] = float(np.mean([s[a, b] for s in sigmas]) + ma * mb)
+        ms = np.mean([s[a, a] * s[b, b] + 2.0 * s[a, b] ** 2 + ma**2 * s[b, b]
+                      + mb**2 * s[a, a] + 4.0 * ma * mb * s[a, b] for s in sigmas])
+        rms[names[r]] = float(np.sqrt(ms + (ma * mb) ** 2))
+    rms = {nm: rms[nm] for nm in names if nm in rms}  # the plant's order
+    mean = {nm: mean[nm] for nm in names if nm in mean}
+    return rms, mean
+
+
+def _check_converters(controller: str, rd: ReadingLoop, got: _ReadingMoments) -> None:
+    """Refuse a converter whose rounding is not white noise or whose range clips."""
+    for i, full in rd.ranges.items():
+        sd = float(np.sqrt(max(got.reading_var[i], 0.0)))
+        step = rd.steps[i]
+        name = f"controller {controller!r}: sensor {rd.sensors[i]!r}"
+        if abs(got.reading_mean[i]) + CONVERTER_SIGMAS * sd > full:
+            raise NotLinearLoop(f"{name}: its reading's stationary mean ± {CONVERTER_SIGMAS:g} "
+                                f"RMS ({abs(got.reading_mean[i]):.4g} ± "
+                                f"{CONVERTER_SIGMAS:g} × {sd:.4g}) reaches the converter's "
+                                f"range {full:.4g}: the clipping is not linear; "
+                                f"{MONTE_CARLO}")
+        if sd < step:
+            raise NotLinearLoop(f"{name}: its reading's stationary RMS {sd:.4g} is below "
+                                f"one converter step {step:.4g}: the rounding is not white "
+                                f"noise; {MONTE_CARLO}")
+
+
+def _reading_method(rd: ReadingLoop) -> str:
+    """What the method says of the sensors."""
+    text = (f"; the controller's linear law on the readings of {', '.join(rd.sensors)} "
+            "with their white noise (noise² per sample")
+    if rd.quantized:
+        text += (f", plus the rounding step²/12 of the converters of "
+                 f"{', '.join(rd.quantized)}")
+    return text + ")"
