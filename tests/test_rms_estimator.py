@@ -16,6 +16,7 @@ Independent references, all computed here:
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -24,6 +25,7 @@ import scipy.linalg as sla
 
 import reatool as rt
 from reatool.analysis.covariance import stationary_response
+from reatool.cli import main
 
 control = pytest.importorskip("control")
 
@@ -57,12 +59,12 @@ def _q_table(q):
 
 
 def _study(tmp_path, *, dt=0.01, ts=0.01, duration=10.0, sensors=None, controllers=None,
-           seed=3):
+           seed=3, extra=""):
     (tmp_path / "m.toml").write_text(MODEL)
     if sensors is None:
         sensors = [("a1", "floor1.acc", NA), ("s1", "tmd.stroke", NS)]
     text = (f'model = "{tmp_path / "m.toml"}"\nnonlinear = false\nduration = {duration!r}\n'
-            f'dt = {dt!r}\nsample_time = {ts!r}\n\n[[excitation]]\nkind = "white-noise"\n'
+            f'dt = {dt!r}\nsample_time = {ts!r}\n{extra}\n[[excitation]]\nkind = "white-noise"\n'
             f'S0 = {S0!r}\nrecord_dt = {dt!r}\nseed = {seed}\n')
     for i, (name, what, noise) in enumerate(sensors):
         text += (f'\n[[sensor]]\nname = "{name}"\nmeasures = "{what}"\nnoise = {noise!r}\n'
@@ -162,3 +164,120 @@ def test_lqg_rms_equals_the_loop_built_by_hand(tmp_path):
     assert "readings of a1, s1" in r.method
     assert r.as_json()["rms_without_noise"]["floor1.acc"] == pytest.approx(
         quiet["floor1.acc"], rel=1e-8)
+
+
+ALL_STATES = [("d1", "floor1.disp", 1.0), ("v1", "floor1.vel", 1.0),
+              ("s1", "tmd.stroke", 1.0), ("w1", "tmd.stroke_velocity", 1.0)]
+LQR = (f'name = "LQR"\nkind = "lqr"\nQ = {_q_table(Q_LQR)}\nR = {R_LQR!r}\n'
+       'discrete = true\n')
+
+
+def test_vanishing_noise_on_every_state_tends_to_the_lqr(tmp_path):
+    """Every state measured (displacement, velocity, stroke, stroke velocity), the
+    noise shrinking: the LQG's stationary RMS tends to the full-state LQR's, the gap
+    shrinking with the noise.  The Kalman filter has process noise on every state (with
+    the held ground noise alone its model's noise spans one direction, and the part of
+    the true continuous noise outside it stays in the estimate whatever the sensors'
+    noise: a 0.6 % gap)."""
+    gaps = []
+    for k, eps in enumerate((1e-5, 1e-7)):
+        sensors = [(n, m, eps) for n, m, _ in ALL_STATES]
+        names = ", ".join(f'"{s[0]}"' for s in sensors)
+        lqg = (f'name = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\nR = {R_LQR!r}\n'
+               f'discrete = true\nsensors = [{names}]\nprocess_noise = {QW!r}\n'
+               'state_noise = 1e-3\n')
+        d = tmp_path / str(k)
+        d.mkdir()
+        st = rt.load_study(_study(d, sensors=sensors, controllers=[lqg, LQR]))
+        got = [stationary_response(st.plant, c, st.options, st.excitations)
+               for c in st.controllers]
+        assert got[1].rms_without_noise is None  # the full-state loop has no sensors
+        gaps.append(max(abs(got[0].rms[o] / got[1].rms[o] - 1)
+                        for o in ("floor1.drift", "floor1.acc", "tmd.stroke", "tmd.force")))
+    # the noise's variance: the gap falls with its square (2.3e-4, 2.3e-8)
+    assert gaps[0] < 1e-3 and gaps[1] < 1e-7
+    assert gaps[1] < gaps[0] / 3000
+
+
+def _batch_means(y, batches):
+    """Mean square of ``y`` and its standard error from ``batches`` batch means."""
+    ms = np.mean(np.square(y[: y.size // batches * batches]).reshape(batches, -1), axis=1)
+    return float(ms.mean()), float(ms.std(ddof=1) / math.sqrt(batches))
+
+
+@pytest.mark.parametrize("form", ["current", "predictor"])
+def test_a_long_run_with_the_sensor_noise_agrees_within_its_standard_error(tmp_path, form):
+    """``reatool run`` of the LQG loop — two steps per sample, an actuator delay of one
+    step, the sensors' seeded noise, 2000 s of white ground motion — against the
+    stationary RMS: each output's mean square within 4 standard errors of its batch
+    means (the first 20 s left out).  The step is short (2.5 ms) because the record is
+    white noise interpolated between its samples, which the run's high frequencies
+    feel: at 10 ms the full-state LQR's floor acceleration runs 5 % low, 9 standard
+    errors."""
+    from reatool.study import run_study
+    names = '"a1", "s1"'
+    lqg = (f'name = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\nR = {R_LQR!r}\n'
+           f'discrete = true\nsensors = [{names}]\nprocess_noise = {QW!r}\nform = "{form}"\n')
+    st = rt.load_study(_study(tmp_path, dt=0.0025, ts=0.005, duration=2000.0, controllers=lqg,
+                              extra="delay = 0.0025\n", seed=5))
+    r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
+    run = run_study(st, progress=False)[0].result
+    skip = int(20.0 / st.options.dt)
+    for out in ("floor1.drift", "floor1.acc", "tmd.stroke", "tmd.force"):
+        ms, se = _batch_means(run.output(out)[skip:], 40)
+        assert abs(ms - r.rms[out] ** 2) < 4 * se, (out, math.sqrt(ms), r.rms[out], se / ms)
+        assert se / ms < 0.05  # a test that can fail
+    # the sensors' noise matters in this loop (7 % of the floor's mean square
+    # acceleration): the noise-free RMS is outside the band
+    ms, se = _batch_means(run.output("floor1.acc")[skip:], 40)
+    assert abs(ms - r.rms_without_noise["floor1.acc"] ** 2) > 4 * se
+
+
+def test_cli_prints_the_quiet_column_and_json(tmp_path, capsys):
+    path = _study(tmp_path, controllers=[LQR, (
+        'name = "LQG"\nkind = "lqg"\n'
+        f'Q = {_q_table(Q_LQR)}\nR = {R_LQR!r}\ndiscrete = true\nsensors = ["a1", "s1"]\n'
+        f'process_noise = {QW!r}\n')])
+    assert main(["rms", str(path)]) == 0
+    out = capsys.readouterr().out
+    head = next(ln for ln in out.splitlines() if ln.strip().startswith("output"))
+    assert head.split()[2:] == ["LQR", "LQG", "LQG", "quiet"]
+    total, quiet = _hand_lqg(0.01, [NA, NS], _acc_stroke)
+    row = next(ln for ln in out.splitlines() if ln.strip().startswith("floor1.drift"))
+    vals = [float(v) for v in row.split()[2:]]
+    assert vals[1:] == pytest.approx([total["floor1.drift"], quiet["floor1.drift"]],
+                                     rel=1e-4)
+    assert "quiet: the same loop with its sensors' noise off" in out
+    assert main(["rms", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    lqr, lqg = doc["runs"]
+    assert "rms_without_noise" not in lqr
+    assert lqg["rms_without_noise"]["tmd.stroke"] == pytest.approx(quiet["tmd.stroke"],
+                                                                   rel=1e-8)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"sensor": 'saturation = 0.5\n'}, "sensor 'a1' saturates"),
+    ({"controller": 'force_limit = 10.0\n'}, "law on the sensors' readings is not linear"),
+    ({"measures": "ground.acc"}, "read the white-noise ground acceleration"),
+    ({"sensor": 'quantization = { bits = 8, range = 0.01 }\n'}, "reaches the converter's"),
+    ({"sensor": 'quantization = { bits = 4, range = 1000.0 }\n'}, "below one converter step"),
+])
+def test_what_is_not_linear_is_refused_in_one_line(tmp_path, capsys, change, match):
+    """A saturating sensor, a limit on the law, a reading of white noise, a converter
+    that clips or whose step is larger than the reading's spread: one line, exit 2."""
+    (tmp_path / "m.toml").write_text(MODEL)
+    what = change.get("measures", "floor1.acc")
+    text = (f'model = "{tmp_path / "m.toml"}"\nnonlinear = false\nduration = 10.0\n'
+            f'dt = 0.01\nsample_time = 0.01\n\n[[excitation]]\nkind = "white-noise"\n'
+            f'S0 = {S0!r}\nrecord_dt = 0.01\n\n[[sensor]]\nname = "a1"\n'
+            f'measures = "{what}"\nnoise = {NA!r}\n{change.get("sensor", "")}'
+            f'\n[[sensor]]\nname = "s1"\nmeasures = "tmd.stroke"\nnoise = {NS!r}\n'
+            f'\n[[controller]]\nname = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\n'
+            f'R = {R_LQR!r}\ndiscrete = true\nsensors = ["a1", "s1"]\n'
+            f'process_noise = {QW!r}\n{change.get("controller", "")}')
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    assert main(["rms", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and "\n" not in err and "Traceback" not in err

@@ -32,7 +32,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    "turbulent-wind excitation")
     p.add_argument("--json", action="store_true",
                    help='print {"runs": [{"controller", "rms": {output: value}, "method"}], '
-                   '"refused"} (SI; "fit_error" under turbulent wind)')
+                   '"refused"} (SI; "fit_error" under turbulent wind, "rms_without_noise" '
+                   'for a controller that reads sensors)')
 
 
 def _table(study, responses, comfort) -> str:
@@ -45,6 +46,8 @@ def _table(study, responses, comfort) -> str:
     names = []
     for r, m in zip(responses, with_mean, strict=True):
         names += [r.controller] + ([f"{r.controller} mean"] if m else [])
+        if r.rms_without_noise is not None:  # the loss from the sensors' noise beside it
+            names.append(f"{r.controller} quiet")
     head = f"  {'output':<22} {'unit':<10}" + "".join(f" {n:>12}" for n in names)
     lines += [head, "  " + "-" * (len(head) - 2)]
     for out in plant.output_names:
@@ -53,7 +56,10 @@ def _table(study, responses, comfort) -> str:
         scale, label = display_scale(metric_kind(f"{out}.rms", plant), units)
         row = f"  {out:<22} {label:<10}"
         for r, m in zip(responses, with_mean, strict=True):
-            for v in ([r.rms.get(out), r.mean.get(out)] if m else [r.rms.get(out)]):
+            values = [r.rms.get(out), r.mean.get(out)] if m else [r.rms.get(out)]
+            if r.rms_without_noise is not None:
+                values.append(r.rms_without_noise.get(out))
+            for v in values:
                 row += f" {'-' if v is None else format(v / scale, '.5g'):>12}"
         lines.append(row)
     skipped: dict[str, list[str]] = {}  # reason -> outputs, over every run
@@ -64,6 +70,8 @@ def _table(study, responses, comfort) -> str:
     if skipped:
         lines.append("  not in the table: " + "; ".join(
             f"{', '.join(outs)} ({reason})" for reason, outs in skipped.items()))
+    if any(r.rms_without_noise is not None for r in responses):
+        lines.append("  quiet: the same loop with its sensors' noise off")
     for r, m in zip(responses, with_mean, strict=True):
         lines.append(f"\n  {r.controller}: {r.method} (spectral radius "
                      f"{r.spectral_radius:.6g})")
@@ -86,11 +94,14 @@ def run(args: argparse.Namespace) -> int:
     "turbulent-wind": its rational low-rank model, whose error "fit_error" states, and
     the static response to its mean part); each linear loop (passive, state
     feedback, LQR, proportional, feedforward, without limits, on a linear
-    plant) is augmented with their shaping filters and its exact stationary covariance
-    solved from the discrete Lyapunov equation of the sampled loop.  Prints a table of
-    the RMS of every output in display units (the actuator powers' means below it), or
-    with --json {"runs": [{"controller", "rms": {output: value}, "method", "mean"}],
-    "refused": [{"controller", "reason"}]} in SI.  A loop that is not linear (limits,
+    plant; LQG, H2 and observer loops on their sensors' readings, with the readings'
+    white noise) is augmented with their shaping filters and its exact stationary
+    covariance solved from the discrete Lyapunov equation of the sampled loop.  Prints a
+    table of the RMS of every output in display units (the actuator powers' means below
+    it; a "quiet" column, the RMS with the sensors' noise off, beside a controller that
+    reads sensors), or with --json {"runs": [{"controller", "rms": {output: value},
+    "method", "mean", "rms_without_noise"}], "refused": [{"controller", "reason"}]} in
+    SI.  A loop that is not linear (limits, a saturating sensor, a converter that clips,
     sliding, MPC, learning, Bouc–Wen stories) is refused with one line on stderr that
     points to reatool run with the stochastic excitation (a Monte Carlo); if every loop
     is refused, or the study's excitation is not stochastic, the exit status is 2.
