@@ -281,3 +281,18 @@ def test_what_is_not_linear_is_refused_in_one_line(tmp_path, capsys, change, mat
     assert main(["rms", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and "\n" not in err and "Traceback" not in err
+
+
+def test_the_gradient_of_an_estimator_loop_is_refused_not_wrong(tmp_path):
+    """The differentiated RMS (rms objectives) does not model the estimator: one line,
+    not the gradient of a loop without it."""
+    from reatool.analysis.covariance_grad import StationaryGradient
+    from reatool.errors import InputError
+    from reatool.simulation.design import design
+    st = rt.load_study(_study(tmp_path))
+    c = st.controllers[0]
+    design(st.plant, c, st.options, st.excitations, nonlinear=False)
+    loop = rt.ClosedLoop(st.plant, c, st.options, nonlinear=False)
+    with pytest.raises(InputError, match="reads sensors: the gradient") as err:
+        StationaryGradient(loop, st.excitations, [0])
+    assert "\n" not in str(err.value)

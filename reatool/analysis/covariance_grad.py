@@ -39,7 +39,8 @@ one reverse sweep, whatever the number of parameters.
 The model is checked against :func:`reatool.analysis.covariance.loop_model` at the
 starting values (the same loop, built the other way), and a loop that covariance
 analysis refuses (limits, a controller with a state, a nonlinear plant) is refused here
-with the same one line.
+with the same one line; so is a controller that reads sensors (an estimator), whose
+RMS covariance analysis gives but whose gradient is not modelled here.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ import scipy.linalg as sla
 
 from reatool.analysis.covariance import (
     LYAPUNOV_ACCEPT,
+    NotLinearLoop,
     loop_model,
     stochastic_excitations,
 )
@@ -180,6 +182,10 @@ class StationaryGradient:
                              "only: a turbulent wind's model is not differentiated (reatool "
                              "rms gives its RMS)", key="excitation")
         model = loop_model(loop, excitations)   # refuses a loop that is not linear
+        if model.reader is not None:
+            raise NotLinearLoop(f"controller {loop.controller.name!r} reads sensors: the "
+                                "gradient of its stationary RMS is not modelled (reatool "
+                                "rms gives the RMS; a sweep or an optimisation on runs)")
         plant = loop.plant
         names = list(plant.output_names)
         products = {r: (a, b) for r, a, b in model.products}
