@@ -89,9 +89,9 @@ def _sensor_rows(study, raw):
     return ll, sc * C, sc * D, sc * Dw, np.array(var), [r[0] for r in rows]
 
 
-def stationary_rms(study, raw, controller, outputs):
+def stationary_rms(study, raw, controller, outputs, csd=None):
     """The stationary RMS of ``outputs`` of one controller's sampled loop (see the module
-    docstring), SI."""
+    docstring), SI; ``csd(f)`` in place of the wind's cross-spectral matrix."""
     ll, Cs, Ds, Fs, var, names = _sensor_rows(study, raw)
     design(study.plant, controller, study.options, study.excitations, nonlinear=False)
     L = study.plant.wind_loading()
@@ -132,7 +132,8 @@ def stationary_rms(study, raw, controller, outputs):
     P0, P1, Pv = (np.linalg.solve(V, X) for X in (B0, B1, Bv))
     f = np.concatenate([np.linspace(1e-4, 1.0, 4000), np.linspace(1.0, 0.5 / T, 1000)[1:]])
     wind = study.excitations[0]
-    csd = [wind.force_csd(f[s:s + 250]) for s in range(0, f.size, 250)]
+    csd = [(wind.force_csd if csd is None else csd)(f[s:s + 250])
+           for s in range(0, f.size, 250)]
     out = {}
     for name in outputs:
         _, Cy, Dy, Dwy = _plant_rows(study, [name])
@@ -273,6 +274,36 @@ def test_rms_command_computes_every_loop_with_the_sensor_noise(study, capsys):
     lqg = by["LQG"]
     assert lqg["rms"]["floor60.acc"] / lqg["rms_without_noise"]["floor60.acc"] - 1 == (
         pytest.approx(0.009, abs=0.002))
+
+
+def test_rms_of_the_estimator_loops_is_the_spectral_integral_of_its_wind_model(study):
+    """The covariance analysis of the LQG and H2 loops (plant, wind filter, sensors and
+    their noise, Kalman filter, held command) equals the spectral integral above with the
+    rational wind model's own cross-spectra in place of the exact ones,
+    ``G(f) = 4π H Hᴴ``, ``H = C (2πif − A)⁻¹ B`` (unit two-sided white noise per rad/s):
+    what is left of the 4 % between ``reatool rms`` and the exact integral is the wind
+    model's, as for the full-state loops.  Within 0.5 %, the passive loop's own
+    difference (0.33 % on the roof acceleration, 0.02 % on the force: the integral stops
+    at the Nyquist frequency, and the accelerations carry the force directly)."""
+    from reatool.analysis.covariance import loop_model, stationary_response
+    st, raw = study
+    lq = st.controllers[1]
+    design(st.plant, lq, st.options, st.excitations, nonlinear=False)
+    wf = loop_model(ClosedLoop(st.plant, lq, st.options, nonlinear=False),
+                    st.excitations).wind_filters[0]
+
+    def csd(f):
+        eye = np.eye(wf.A.shape[0])
+        H = np.array([wf.C @ np.linalg.solve(2j * np.pi * fk * eye - wf.A, wf.B) for fk in f])
+        return 4 * np.pi * H @ np.conj(np.transpose(H, (0, 2, 1)))
+
+    with blas_threads(1):
+        for c in (st.controllers[0], st.controllers[2], st.controllers[3]):
+            spectral = stationary_rms(st, raw, c, OUTPUTS, csd=csd)
+            got = stationary_response(st.plant, c, st.options, st.excitations).rms
+            for out in OUTPUTS:
+                assert got[out] == pytest.approx(spectral[out], rel=5e-3, abs=1e-9), (
+                    c.name, out, got[out] / max(spectral[out], 1e-300) - 1)
 
 
 def test_the_kalman_filters_wind_noise_is_the_best_of_those_tried(study):
