@@ -73,8 +73,22 @@ is
 :math:`\xi \leftarrow \Phi(\mathrm{d}t)\,\xi + \Gamma(\mathrm{d}t)\,u_{k-o_j} + e` and ``M`` the map
 of :math:`\eta_k` to :math:`\eta_{k+1}`.
 
+A controller that reads sensors (an estimator: ``kind = "lqg"``, ``"h2"``, ``estimator =
+"kalman"`` or ``"observer"``; a proportional law on a sensor) with a linear law on the
+readings is part of the sampled loop (:mod:`reatool.analysis.reading_loop`): the sampled
+state :math:`\eta_k = (\xi_k, \zeta_k, s_k, u_{k-1}, \ldots, u_{k-m})` adds the
+controller's state :math:`\zeta`, the sensors' filters ``s`` and at least the previous
+command (the sensors read it), the readings' white noise :math:`v_k` (covariance ``R``:
+noise² per sample, plus a converter's step²/12) enters through :math:`M_v`,
+:math:`P = M P M^{\mathsf T} + Q_e + M_v R M_v^{\mathsf T}`, and the steps' outputs carry it
+through the command.  :attr:`StationaryResponse.rms_without_noise` is the same loop's RMS
+with the noise off.  A bias or a mean wind gives the loop a mean,
+:math:`\bar\eta = M \bar\eta + b`.
+
 What the analysis refuses (:class:`NotLinearLoop`, one line): force or power limits, a
-controller that is not affine or has a state (sliding, MPC, learning), a plant that is
+controller that is not affine or has a state (sliding, MPC, learning) other than a linear
+law on sensors' readings, a saturating sensor, a converter whose reading reaches its
+range or whose step exceeds the reading's RMS, a plant that is
 not linear (Bouc–Wen stories; ``nonlinear = true`` on a nonlinear plant), an actuator
 model other than the ideal one, events.  Those loops need a Monte
 Carlo of ``reatool run`` with the stochastic excitation.
