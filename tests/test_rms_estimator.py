@@ -296,3 +296,96 @@ def test_the_gradient_of_an_estimator_loop_is_refused_not_wrong(tmp_path):
     with pytest.raises(InputError, match="reads sensors: the gradient") as err:
         StationaryGradient(loop, st.excitations, [0])
     assert "\n" not in str(err.value)
+
+
+FC = 8.0        # Hz: the accelerometer's Butterworth filter
+GE = 0.03       # its gain error
+BIAS = 5e-3     # m: the stroke sensor's bias
+
+
+def _hand_filtered_lqg(T):
+    """The LQG loop with a second-order Butterworth filter on the accelerometer (its
+    transfer function from scipy's ``butter`` in ``ba`` form, realised by ``tf2ss``),
+    a gain error on it and a bias on the stroke, which the Kalman filter (designed on
+    the nominal sensors and the filter) does not know.  Returns the RMS and the means."""
+    import scipy.signal as ss
+    A, B, Hg = _plant()
+    Ad, Bd = _zoh(A, B, T)
+    _, Gd = _zoh(A, Hg, T)
+    Qd = _van_loan(A, Hg @ Hg.T * 2 * math.pi * S0, T)
+    Qx = np.diag([Q_LQR[k] for k in ("floor1.z", "tmd.z", "floor1.v", "tmd.v")])
+    P = sla.solve_discrete_are(Ad, Bd, Qx, np.array([[R_LQR]]))
+    K = np.linalg.solve(R_LQR + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    Cs, Ds = _acc_stroke(A, B)
+    b, a = ss.butter(2, FC, fs=1.0 / T)
+    af, bf, cf, df = ss.tf2ss(b, a)
+    nf = af.shape[0]
+    # the sensors' filters: the accelerometer filtered, the stroke read as it is
+    Af, Bf = af, np.hstack([bf, np.zeros((nf, 1))])
+    Cf = np.vstack([cf, np.zeros((1, nf))])
+    Df = np.diag([df[0, 0], 1.0])
+    n = 4
+    # the estimator's model: the plant and the filters, reading Ca xa + Dp u_prev
+    Aa = np.block([[Ad, np.zeros((n, nf))], [Bf @ Cs, Af]])
+    Ba = np.vstack([Bd, np.zeros((nf, 1))])
+    Bp = np.vstack([np.zeros((n, 1)), Bf @ Ds])
+    Ga = np.vstack([Gd, np.zeros((nf, 1))])
+    Ca, Dp = np.hstack([Df @ Cs, Cf]), Df @ Ds
+    Rv = np.diag([NA**2, NS**2])
+    _, Pk, _ = control.dlqe(Aa, Ga, Ca, np.array([[QW**2]]), Rv)
+    Mk = Pk @ Ca.T @ np.linalg.inv(Ca @ Pk @ Ca.T + Rv)
+    Ka = np.hstack([K, np.zeros((1, nf))])
+    # the loop on chi = (x, s, xa, u_prev, v, 1): one row block per quantity
+    na = n + nf
+    nc = n + nf + na + 1 + 2 + 1
+    X = np.eye(nc)[:n]
+    S = np.eye(nc)[n:n + nf]
+    XA = np.eye(nc)[n + nf:n + nf + na]
+    UP = np.eye(nc)[n + nf + na:n + nf + na + 1]
+    V = np.eye(nc)[nc - 3:nc - 1]
+    ONE = np.eye(nc)[nc - 1:]
+    gain = np.diag([1 + GE, 1.0])
+    y = Cs @ X + Ds @ UP
+    r = gain @ (Cf @ S + Df @ y) + V + np.outer([0.0, BIAS], ONE)
+    e = r - Ca @ XA - Dp @ UP
+    xc = XA + Mk @ e
+    u = -Ka @ xc
+    Mfull = np.vstack([Ad @ X + Bd @ u, Af @ S + Bf @ y, Aa @ xc + Ba @ u + Bp @ UP, u])
+    ne = nc - 3
+    Mx, Mv, bvec = Mfull[:, :ne], Mfull[:, ne:ne + 2], Mfull[:, -1]
+    assert np.abs(np.linalg.eigvals(Mx)).max() < 1
+    Qe = np.zeros((ne, ne))
+    Qe[:n, :n] = Qd
+    Pc = sla.solve_discrete_lyapunov(Mx, Qe + Mv @ Rv @ Mv.T, method="bilinear")
+    mean = np.linalg.solve(np.eye(ne) - Mx, bvec)
+    Cy, Dy, names = _outputs(A, B)
+    L = Cy @ X + Dy @ u
+    Le, Lv, l1 = L[:, :ne], L[:, ne:ne + 2], L[:, -1]
+    var = np.diag(Le @ Pc @ Le.T + Lv @ Rv @ Lv.T)
+    ybar = Le @ mean + l1
+    return (dict(zip(names, np.sqrt(var + ybar**2), strict=True)),
+            dict(zip(names, ybar, strict=True)))
+
+
+def test_a_filtered_biased_sensor_with_a_gain_error_equals_the_loop_built_by_hand(tmp_path):
+    """A Butterworth filter on the accelerometer (states of the loop and of the Kalman
+    filter's model), a 3 % gain error on it and a bias on the stroke sensor (neither known
+    to the estimator): the RMS, with the mean the bias gives, to 1e-8."""
+    (tmp_path / "m.toml").write_text(MODEL)
+    text = _study(tmp_path).read_text()
+    text = text.replace('measures = "floor1.acc"\n',
+                        'measures = "floor1.acc"\n'
+                        f'filter = {{ kind = "butterworth", order = 2, cutoff = "{FC} Hz" }}\n'
+                        f'gain_error = {GE!r}\n')
+    text = text.replace('measures = "tmd.stroke"\n',
+                        f'measures = "tmd.stroke"\nbias = {BIAS!r}\n')
+    path = tmp_path / "f.toml"
+    path.write_text(text)
+    st = rt.load_study(path)
+    r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
+    rms, mean = _hand_filtered_lqg(0.01)
+    for name in rms:
+        assert r.rms[name] == pytest.approx(rms[name], rel=1e-8), name
+        assert r.mean[name] == pytest.approx(mean[name], rel=1e-8, abs=1e-12 * rms[name]), name
+    # the bias shows in the stroke (the force is internal: no mean drift)
+    assert abs(mean["tmd.stroke"]) > 0.01 * rms["tmd.stroke"]
