@@ -389,3 +389,31 @@ def test_a_filtered_biased_sensor_with_a_gain_error_equals_the_loop_built_by_han
         assert r.mean[name] == pytest.approx(mean[name], rel=1e-8, abs=1e-12 * rms[name]), name
     # the bias shows in the stroke (the force is internal: no mean drift)
     assert abs(mean["tmd.stroke"]) > 0.01 * rms["tmd.stroke"]
+
+
+def test_proportional_feedback_of_a_noisy_sensor_equals_the_loop_built_by_hand(tmp_path):
+    """``kind = "proportional"`` on the stroke-velocity sensor (no estimator), noise
+    0.05 m/s: u = K (v2 - v1 + noise), the loop x' = Ad x + Bd u + e by hand."""
+    gain, noise = -200.0, 0.05
+    ctrl = (f'name = "P"\nkind = "proportional"\noutput = "tmd.stroke_velocity"\n'
+            f'gain = {gain!r}\nsensors = ["w1"]\n')
+    st = rt.load_study(_study(tmp_path, sensors=[("w1", "tmd.stroke_velocity", noise)],
+                              controllers=ctrl))
+    r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
+    A, B, Hg = _plant()
+    T = 0.01
+    Ad, Bd = _zoh(A, B, T)
+    Qd = _van_loan(A, Hg @ Hg.T * 2 * math.pi * S0, T)
+    Cv = np.array([[0.0, 0.0, -1.0, 1.0]])
+    Acl = Ad + gain * Bd @ Cv
+    Bv = gain * Bd
+    Pq = sla.solve_discrete_lyapunov(Acl, Qd, method="bilinear")
+    Pn = sla.solve_discrete_lyapunov(Acl, noise**2 * Bv @ Bv.T, method="bilinear")
+    Cy, Dy, names = _outputs(A, B)
+    L, Lv = Cy + gain * Dy @ Cv, gain * Dy
+    quiet = np.diag(L @ Pq @ L.T)
+    total = quiet + np.diag(L @ Pn @ L.T) + noise**2 * np.diag(Lv @ Lv.T)
+    for i, name in enumerate(names):
+        assert r.rms[name] == pytest.approx(math.sqrt(total[i]), rel=1e-8), name
+        assert r.rms_without_noise[name] == pytest.approx(math.sqrt(quiet[i]), rel=1e-8)
+    assert r.rms["tmd.force"] > 1.01 * r.rms_without_noise["tmd.force"]
