@@ -205,10 +205,16 @@ def _batch_means(y, batches):
     return float(ms.mean()), float(ms.std(ddof=1) / math.sqrt(batches))
 
 
-@pytest.mark.parametrize("form", ["current", "predictor"])
-def test_a_long_run_with_the_sensor_noise_agrees_within_its_standard_error(tmp_path, form):
+OBSERVER = 'estimator = "observer"\nobserver_poles = [-30.0, -32.0, -34.0, -36.0]\n'
+
+
+@pytest.mark.parametrize("form, estimator", [("current", ""), ("predictor", ""),
+                                             ("current", OBSERVER)])
+def test_a_long_run_with_the_sensor_noise_agrees_within_its_standard_error(tmp_path, form,
+                                                                           estimator):
     """``reatool run`` of the LQG loop — two steps per sample, an actuator delay of one
-    step, the sensors' seeded noise, 2000 s of white ground motion — against the
+    step, the sensors' seeded noise, 2000 s of white ground motion; the Kalman filter's
+    two forms and a Luenberger observer — against the
     stationary RMS: each output's mean square within 4 standard errors of its batch
     means (the first 20 s left out).  The step is short (2.5 ms) because the record is
     white noise interpolated between its samples, which the run's high frequencies
@@ -217,7 +223,8 @@ def test_a_long_run_with_the_sensor_noise_agrees_within_its_standard_error(tmp_p
     from reatool.study import run_study
     names = '"a1", "s1"'
     lqg = (f'name = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\nR = {R_LQR!r}\n'
-           f'discrete = true\nsensors = [{names}]\nprocess_noise = {QW!r}\nform = "{form}"\n')
+           f'discrete = true\nsensors = [{names}]\nform = "{form}"\n'
+           + (estimator or f"process_noise = {QW!r}\n"))
     st = rt.load_study(_study(tmp_path, dt=0.0025, ts=0.005, duration=2000.0, controllers=lqg,
                               extra="delay = 0.0025\n", seed=5))
     r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
