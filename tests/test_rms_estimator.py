@@ -424,3 +424,17 @@ def test_proportional_feedback_of_a_noisy_sensor_equals_the_loop_built_by_hand(t
         assert r.rms[name] == pytest.approx(math.sqrt(total[i]), rel=1e-8), name
         assert r.rms_without_noise[name] == pytest.approx(math.sqrt(quiet[i]), rel=1e-8)
     assert r.rms["tmd.force"] > 1.01 * r.rms_without_noise["tmd.force"]
+
+
+@pytest.mark.parametrize("inner", [
+    'kind = "mpc"\nhorizon = 10\nQ = { default = 1e4 }\nR = 1e-4\nforce_limit = 20.0\n'
+    'estimator = "kalman"\n',
+    'kind = "sliding"\nmethod = "quadratic"\nQ = { default = 1.0 }\nestimator = "kalman"\n',
+])
+def test_a_switching_or_constrained_law_on_an_estimate_is_refused(tmp_path, capsys, inner):
+    """MPC and sliding mode on a Kalman estimate: not linear, one line, exit 2."""
+    ctrl = f'name = "C"\n{inner}sensors = ["a1", "s1"]\nprocess_noise = {QW!r}\n'
+    path = _study(tmp_path, controllers=ctrl)
+    assert main(["rms", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "law on the sensors' readings is not linear" in err and "\n" not in err
