@@ -438,3 +438,38 @@ def test_a_switching_or_constrained_law_on_an_estimate_is_refused(tmp_path, caps
     assert main(["rms", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "law on the sensors' readings is not linear" in err and "\n" not in err
+
+
+def test_the_mean_wind_on_an_estimator_loop_is_the_static_sway_it_cannot_see(tmp_path):
+    """A mean wind on the SDOF + TMD with the accelerometer and the stroke: at rest
+    neither reads the static sway, so the Kalman filter's estimate stays at zero and the
+    LQG's mean command is zero: the mean drift is the floor's force over the story's
+    stiffness, F / k1, the mean stroke and force zero (the LQR, reading the true drift,
+    holds a mean force and a mean stroke instead; its force is internal: the same drift)."""
+    (tmp_path / "m.toml").write_text(MODEL.replace(f"stiffness = {K1!r}\n",
+                                                   f"stiffness = {K1!r}\nheight = 4.0\n"))
+    names = '"a1", "s1"'
+    text = (f'model = "{tmp_path / "m.toml"}"\nnonlinear = false\nduration = 60.0\n'
+            'dt = 0.01\nsample_time = 0.01\n\n[[excitation]]\nkind = "turbulent-wind"\n'
+            'speed = "12 m/s"\nreference_height = "10 m"\nalpha = 0.25\nspectrum = "kaimal"\n'
+            'intensity = 0.25\nwidth = "10 m"\nmean = true\nrecord_dt = 0.01\nseed = 1\n'
+            '\n[[sensor]]\nname = "a1"\nmeasures = "floor1.acc"\nnoise = 0.001\n'
+            '\n[[sensor]]\nname = "s1"\nmeasures = "tmd.stroke"\nnoise = 1e-4\n'
+            f'\n[[controller]]\n{LQR}'
+            f'\n[[controller]]\nname = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\n'
+            f'R = {R_LQR!r}\ndiscrete = true\nsensors = [{names}]\nprocess_noise = 100.0\n')
+    path = tmp_path / "w.toml"
+    path.write_text(text)
+    st = rt.load_study(path)
+    ex = st.excitations[0]
+    w = np.asarray(st.plant.wind_loading(ex.direction, ex.position), float) @ ex.mean_forces
+    force = float(w[list(st.plant.disturbance_names).index("floor1.wind")])  # N
+    lqr, lqg = (stationary_response(st.plant, c, st.options, st.excitations)
+                for c in st.controllers)
+    assert lqg.mean["floor1.drift"] == pytest.approx(force / K1, rel=1e-9)
+    assert lqr.mean["floor1.drift"] == pytest.approx(force / K1, rel=1e-9)
+    assert lqg.mean["tmd.stroke"] == 0.0 and lqg.mean["tmd.force"] == 0.0
+    assert abs(lqr.mean["tmd.stroke"]) > 0.1
+    for r in (lqr, lqg):
+        assert r.rms["floor1.drift"] > abs(r.mean["floor1.drift"])
+    assert lqg.rms_without_noise["floor1.drift"] < lqg.rms["floor1.drift"]
