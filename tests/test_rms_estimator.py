@@ -473,3 +473,23 @@ def test_the_mean_wind_on_an_estimator_loop_is_the_static_sway_it_cannot_see(tmp
     for r in (lqr, lqg):
         assert r.rms["floor1.drift"] > abs(r.mean["floor1.drift"])
     assert lqg.rms_without_noise["floor1.drift"] < lqg.rms["floor1.drift"]
+
+
+def test_a_converter_enters_as_its_rounding_noise(tmp_path):
+    """An 8-bit converter of ±5 m/s² on the accelerometer: the reading's noise is
+    noise² + step²/12 (step 10/256 m/s²), in the loop as in the Kalman filter — the loop
+    by hand with that variance; the method names it."""
+    step = 10.0 / 256
+    (tmp_path / "m.toml").write_text(MODEL)
+    text = _study(tmp_path).read_text().replace(
+        'measures = "floor1.acc"\n',
+        'measures = "floor1.acc"\nquantization = { bits = 8, range = 5.0 }\n')
+    path = tmp_path / "q.toml"
+    path.write_text(text)
+    st = rt.load_study(path)
+    r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
+    total, quiet = _hand_lqg(0.01, [math.sqrt(NA**2 + step**2 / 12), NS], _acc_stroke)
+    for name in total:
+        assert r.rms[name] == pytest.approx(total[name], rel=1e-8), name
+        assert r.rms_without_noise[name] == pytest.approx(quiet[name], rel=1e-8), name
+    assert "step²/12 of the converters of a1" in r.method
