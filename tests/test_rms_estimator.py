@@ -265,7 +265,7 @@ def test_cli_prints_the_quiet_column_and_json(tmp_path, capsys):
 
 @pytest.mark.parametrize("change, match", [
     ({"sensor": 'saturation = 0.5\n'}, "sensor 'a1' saturates"),
-    ({"controller": 'force_limit = 10.0\n'}, "law on the sensors' readings is not linear"),
+    ({"controller": 'force_limit = 10.0\n'}, "its force limit is not linear"),
     ({"measures": "ground.acc"}, "read the white-noise ground acceleration"),
     ({"sensor": 'quantization = { bits = 8, range = 0.01 }\n'}, "reaches the converter's"),
     ({"sensor": 'quantization = { bits = 4, range = 1000.0 }\n'}, "below one converter step"),
@@ -427,7 +427,7 @@ def test_proportional_feedback_of_a_noisy_sensor_equals_the_loop_built_by_hand(t
 
 
 @pytest.mark.parametrize("inner", [
-    'kind = "mpc"\nhorizon = 10\nQ = { default = 1e4 }\nR = 1e-4\nforce_limit = 20.0\n'
+    'kind = "mpc"\nhorizon = 10\nQ = { default = 1e4 }\nR = 1e-4\n'
     'estimator = "kalman"\n',
     'kind = "sliding"\nmethod = "quadratic"\nQ = { default = 1.0 }\nestimator = "kalman"\n',
 ])

@@ -127,7 +127,7 @@ def reads_sensors(controller) -> bool:
             and isinstance(getattr(controller, "sensor_array", None), SensorArray))
 
 
-def affine_map(outputs, inputs: list, point_scale: float = 1.0) -> np.ndarray | None:
+def affine_map(outputs, inputs: list) -> np.ndarray | None:
     """The constant Jacobian of symbolic ``outputs`` in ``inputs``, or None where the map
     is not linear (a Jacobian that depends on the inputs, a value at zero that is not zero,
     a value at random points that is not the Jacobian's product).
@@ -138,8 +138,6 @@ def affine_map(outputs, inputs: list, point_scale: float = 1.0) -> np.ndarray | 
         A column.
     inputs : list of casadi.SX
         Columns; nothing else may be free in ``outputs``.
-    point_scale : float
-        A scale of the random points (they span 1e-3 to 1e3 of it).
 
     Returns
     -------
@@ -159,7 +157,7 @@ def affine_map(outputs, inputs: list, point_scale: float = 1.0) -> np.ndarray | 
         return None
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1.0, 1e3):
-        pt = rng.normal(size=v.numel()) * scale * point_scale
+        pt = rng.normal(size=v.numel()) * scale
         got = np.array(f(pt)[1], float).ravel()
         tol = 1e-12 * (np.abs(Jv) @ np.abs(pt)).max(initial=0.0)
         if not np.allclose(got, Jv @ pt, rtol=1e-9, atol=tol):
@@ -188,6 +186,9 @@ def reading_loop(loop) -> ReadingLoop:
     c, plant = loop.controller, loop.plant
     name = f"controller {c.name!r}"
     sa = c.sensor_array
+    if c.force_limit is not None or getattr(c.inner, "force_limit", None) is not None:
+        raise NotLinearLoop(f"{name} (kind {c.kind}): its force limit is not linear; "
+                            f"{MONTE_CARLO}")
     for s in sa.specs:
         if s.saturation is not None:
             raise NotLinearLoop(f"{name}: sensor {s.name!r} saturates (saturation), which "
