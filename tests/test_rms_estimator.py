@@ -493,3 +493,62 @@ def test_a_converter_enters_as_its_rounding_noise(tmp_path):
         assert r.rms[name] == pytest.approx(total[name], rel=1e-8), name
         assert r.rms_without_noise[name] == pytest.approx(quiet[name], rel=1e-8), name
     assert "step²/12 of the converters of a1" in r.method
+
+
+WG, ZG = 15.6, 0.6   # rad/s, -: the Kanai-Tajimi ground
+
+
+def test_lqg_on_its_kanai_tajimi_model_equals_the_loop_built_by_hand(tmp_path):
+    """Kanai-Tajimi ground motion: the Kalman filter models the ground's filter (its
+    states in the estimate, driven by the sampled white noise, no process_noise) and
+    the true loop is driven by it: both built here on the augmented model
+    ``[A, H_g C_f; 0, A_f]`` (the filter written in its own coordinates: the ground's
+    displacement-like state ``q_g`` with ``q_g'' + 2 ζ ω q_g' + ω² q_g = n`` and
+    ``a_g = 2 ζ ω q_g' + ω² q_g``), python-control's ``dlqe`` with the Van Loan noise."""
+    (tmp_path / "m.toml").write_text(MODEL)
+    text = _study(tmp_path).read_text()
+    text = text.replace('kind = "white-noise"\n',
+                        f'kind = "kanai-tajimi"\nfrequency = {WG!r}\ndamping = {ZG!r}\n')
+    text = text.replace(f"process_noise = {QW!r}\n", "")
+    path = tmp_path / "kt.toml"
+    path.write_text(text)
+    st = rt.load_study(path)
+    r = stationary_response(st.plant, st.controllers[0], st.options, st.excitations)
+    T = 0.01
+    A, B, Hg = _plant()
+    Af = np.array([[0.0, 1.0], [-WG**2, -2 * ZG * WG]])
+    Bf = np.array([[0.0], [1.0]])
+    Cf = np.array([[WG**2, 2 * ZG * WG]])
+    Ac = np.block([[A, Hg @ Cf], [np.zeros((2, 4)), Af]])
+    Bc = np.vstack([B, np.zeros((2, 1))])
+    Bn = np.vstack([np.zeros((4, 1)), Bf])
+    Ad, Bd = _zoh(Ac, Bc, T)
+    Qn = _van_loan(Ac, Bn @ Bn.T * 2 * math.pi * S0, T)
+    Qx = np.diag([Q_LQR[k] for k in ("floor1.z", "tmd.z", "floor1.v", "tmd.v")])
+    P = sla.solve_discrete_are(Ad[:4, :4], Bd[:4], Qx, np.array([[R_LQR]]))
+    K = np.linalg.solve(R_LQR + Bd[:4].T @ P @ Bd[:4], Bd[:4].T @ P @ Ad[:4, :4])
+    Ka = np.hstack([K, np.zeros((1, 2))])
+    Cs4, Ds = _acc_stroke(A, B)
+    Cs = np.hstack([Cs4, np.zeros((2, 2))])   # neither reads the ground (ground coordinates)
+    Rv = np.diag([NA**2, NS**2])
+    _, Pk, _ = control.dlqe(Ad, np.eye(6), Cs, Qn, Rv)
+    Mk = Pk @ Cs.T @ np.linalg.inv(Cs @ Pk @ Cs.T + Rv)
+    n = 6
+    Ux, Uh, Uv = -Ka @ Mk @ Cs, -Ka @ (np.eye(n) - Mk @ Cs), -Ka @ Mk
+    Acl = np.block([[Ad + Bd @ Ux, Bd @ Uh, np.zeros((n, 1))],
+                    [Ad @ Mk @ Cs + Bd @ Ux, Ad @ (np.eye(n) - Mk @ Cs) + Bd @ Uh,
+                     np.zeros((n, 1))],
+                    [Ux, Uh, np.zeros((1, 1))]])
+    Bw = np.vstack([np.eye(n), np.zeros((n + 1, n))])
+    Bv = np.vstack([Bd @ Uv, Ad @ Mk + Bd @ Uv, Uv])
+    Pq = sla.solve_discrete_lyapunov(Acl, Bw @ Qn @ Bw.T, method="bilinear")
+    Pn = sla.solve_discrete_lyapunov(Acl, Bv @ Rv @ Bv.T, method="bilinear")
+    Cy4, Dy, names = _outputs(A, B)
+    Cy = np.hstack([Cy4, np.zeros((4, 2))])
+    L = np.hstack([Cy + Dy @ Ux, Dy @ Uh, np.zeros((4, 1))])
+    quiet = np.diag(L @ Pq @ L.T)
+    total = quiet + np.diag(L @ Pn @ L.T + (Dy @ Uv) @ Rv @ (Dy @ Uv).T)
+    for i, name in enumerate(names):
+        assert r.rms[name] == pytest.approx(math.sqrt(total[i]), rel=1e-8), name
+        assert r.rms_without_noise[name] == pytest.approx(math.sqrt(quiet[i]), rel=1e-8)
+    assert "kanai-tajimi" in r.method
