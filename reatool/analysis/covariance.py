@@ -121,7 +121,7 @@ from reatool.simulation.options import RunOptions
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
            "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
            "LYAPUNOV_ACCEPT", "LinearLoop", "linear_loop", "fundamental_frequency",
-           "modal_force_shapes", "WIND_SHAPES"]
+           "modal_force_shapes", "WIND_SHAPES", "REFINE_STEPS", "CONVERTER_SIGMAS"]
 
 MARGINAL = 1e-10
 """A sampled loop whose spectral radius is within this of one has no stationary response
@@ -539,16 +539,18 @@ def linear_loop(loop: ClosedLoop, *, law: bool = True) -> LinearLoop:
         raise NotLinearLoop(f"{name} (kind {c.kind}) has a state of its own (an estimator, "
                             f"a filter or a memory), not a static law of the state; "
                             f"{MONTE_CARLO}")
-    law = linear_law(loop.control, loop.p)
-    if law is None:
+    gains = linear_law(loop.control, loop.p)
+    if gains is None:
         raise NotLinearLoop(f"{name} (kind {c.kind}, with its limits) is not a "
                             f"linear law of the state; {MONTE_CARLO}")
-    return _plant_matrices(loop, *law)
+    return _plant_matrices(loop, *gains)
 
 
 def _plant_matrices(loop: ClosedLoop, Kx: np.ndarray, Kw: np.ndarray) -> LinearLoop:
     """The plant's matrices of a loop checked linear, with the law ``(Kx, Kw)``."""
-    lin, om = loop.lin, loop.matrices.outputs
+    mats = loop.matrices
+    assert mats is not None  # checked by linear_loop
+    lin, om = loop.lin, mats.outputs
     A = np.asarray(lin.A, float)
     nx = A.shape[0]
     B = np.asarray(lin.B, float).reshape(nx, -1)
@@ -855,14 +857,17 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
     model = loop_model(loop, excitations)
     offsets = [loop.offset(j) for j in range(options.n_sub)]
-    rd, quiet = model.reader, None
+    rd, got, quiet = model.reader, None, None
     if rd is None:
         sigmas, P, rho = _covariances(model, options.dt, offsets)
     else:
-        got = _reading_covariances(model, linear_loop(loop, law=False), options.dt, offsets,
+        res = _reading_covariances(model, linear_loop(loop, law=False), options.dt, offsets,
                                    model.mean_w)
-        sigmas, P, rho = ([], None, got) if isinstance(got, float) else (got.total, got.P,
-                                                                         got.rho)
+        if isinstance(res, float):
+            sigmas, P, rho = [], np.zeros((0, 0)), res
+        else:
+            got = res
+            sigmas, P, rho = got.total, got.P, got.rho
     if not sigmas:
         raise NotLinearLoop(f"controller {controller.name!r}: the sampled linear loop is "
                             f"not stable (spectral radius {rho:.12g}, not below 1 - "
@@ -872,7 +877,7 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
     feed = set(model.feedthrough_rows)
     feed |= {r for r, a, b in model.products if a in feed or b in feed}
     special = {r for r, _, _ in model.products} | set(model.nonlinear_rows) | feed
-    if rd is None:
+    if rd is None or got is None:
         ybar = np.zeros(len(names)) if model.mean_w is None else _static(loop, model.mean_w)
         with_mean = model.mean_w is not None
     else:
@@ -880,7 +885,7 @@ def stationary_response(plant, controller, options: RunOptions, excitations: Seq
         _check_converters(controller.name, rd, got)
     ybar[np.abs(ybar) <= 1e-12 * np.sqrt(np.abs(np.diag(S)))] = 0.0  # rounding of zero
     rms, mean = _moments(names, sigmas, ybar, special, feed, model.products, with_mean)
-    if rd is not None:
+    if got is not None:
         quiet = _moments(names, got.quiet, ybar, special, feed, model.products,
                          with_mean)[0]
     skipped = {names[r]: "not linear in the state, nor a product of two linear outputs"
