@@ -269,10 +269,13 @@ def test_cli_prints_the_quiet_column_and_json(tmp_path, capsys):
     ({"measures": "ground.acc"}, "read the white-noise ground acceleration"),
     ({"sensor": 'quantization = { bits = 8, range = 0.01 }\n'}, "reaches the converter's"),
     ({"sensor": 'quantization = { bits = 4, range = 1000.0 }\n'}, "below one converter step"),
+    ({"controller": 'estimator = "observer"\nobserver_poles = [5.0, 6.0, 7.0, 8.0]\n'},
+     "the sampled linear loop is not stable"),
 ])
 def test_what_is_not_linear_is_refused_in_one_line(tmp_path, capsys, change, match):
     """A saturating sensor, a limit on the law, a reading of white noise, a converter
-    that clips or whose step is larger than the reading's spread: one line, exit 2."""
+    that clips or whose step is larger than the reading's spread, an unstable observer:
+    one line, exit 2."""
     (tmp_path / "m.toml").write_text(MODEL)
     what = change.get("measures", "floor1.acc")
     text = (f'model = "{tmp_path / "m.toml"}"\nnonlinear = false\nduration = 10.0\n'
@@ -282,7 +285,8 @@ def test_what_is_not_linear_is_refused_in_one_line(tmp_path, capsys, change, mat
             f'\n[[sensor]]\nname = "s1"\nmeasures = "tmd.stroke"\nnoise = {NS!r}\n'
             f'\n[[controller]]\nname = "LQG"\nkind = "lqg"\nQ = {_q_table(Q_LQR)}\n'
             f'R = {R_LQR!r}\ndiscrete = true\nsensors = ["a1", "s1"]\n'
-            f'process_noise = {QW!r}\n{change.get("controller", "")}')
+            + ("" if "observer" in change.get("controller", "") else
+               f'process_noise = {QW!r}\n') + change.get("controller", ""))
     path = tmp_path / "s.toml"
     path.write_text(text)
     assert main(["rms", str(path)]) == 2
