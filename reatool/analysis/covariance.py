@@ -716,11 +716,12 @@ def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
     Pb = sla.solve_discrete_lyapunov(Mb, 0.5 * (Qb + Qb.T))
     P = np.outer(t, t) * 0.5 * (Pb + Pb.T)
     worst, R = _stein_residual(M, P, Q, np.float64)
-    for _ in range(REFINE_STEPS if not worst <= LYAPUNOV_ACCEPT else 0):
+    if not worst <= LYAPUNOV_ACCEPT:
         # a loop of states of very different variances (an estimate beside the state it
         # tracks, wind forces beside drifts): the residual in extended precision, and the
-        # correction it asks for
+        # corrections it asks for
         worst, R = _stein_residual(M, P, Q, np.longdouble)
+    for _ in range(REFINE_STEPS):
         if worst <= LYAPUNOV_ACCEPT:
             break
         Rb = R / np.outer(t, t)
