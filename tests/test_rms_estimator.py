@@ -502,15 +502,21 @@ def test_a_converter_enters_as_its_rounding_noise(tmp_path):
 WG, ZG = 15.6, 0.6   # rad/s, -: the Kanai-Tajimi ground
 
 
-def test_lqg_on_its_kanai_tajimi_model_equals_the_loop_built_by_hand(tmp_path):
+@pytest.mark.parametrize("ground", [False, True])
+def test_lqg_on_its_kanai_tajimi_model_equals_the_loop_built_by_hand(tmp_path, ground):
     """Kanai-Tajimi ground motion: the Kalman filter models the ground's filter (its
     states in the estimate, driven by the sampled white noise, no process_noise) and
     the true loop is driven by it: both built here on the augmented model
     ``[A, H_g C_f; 0, A_f]`` (the filter written in its own coordinates: the ground's
     displacement-like state ``q_g`` with ``q_g'' + 2 ζ ω q_g' + ω² q_g = n`` and
-    ``a_g = 2 ζ ω q_g' + ω² q_g``), python-control's ``dlqe`` with the Van Loan noise."""
+    ``a_g = 2 ζ ω q_g' + ω² q_g``), python-control's ``dlqe`` with the Van Loan noise.
+    With a third sensor on the ground acceleration itself (a reading of the filter's
+    states)."""
     (tmp_path / "m.toml").write_text(MODEL)
-    text = _study(tmp_path).read_text()
+    sensors = [("a1", "floor1.acc", NA), ("s1", "tmd.stroke", NS)]
+    if ground:
+        sensors.append(("g", "ground.acc", NA))
+    text = _study(tmp_path, sensors=sensors).read_text()
     text = text.replace('kind = "white-noise"\n',
                         f'kind = "kanai-tajimi"\nfrequency = {WG!r}\ndamping = {ZG!r}\n')
     text = text.replace(f"process_noise = {QW!r}\n", "")
@@ -535,6 +541,9 @@ def test_lqg_on_its_kanai_tajimi_model_equals_the_loop_built_by_hand(tmp_path):
     Cs4, Ds = _acc_stroke(A, B)
     Cs = np.hstack([Cs4, np.zeros((2, 2))])   # neither reads the ground (ground coordinates)
     Rv = np.diag([NA**2, NS**2])
+    if ground:
+        Cs = np.vstack([Cs, np.hstack([np.zeros((1, 4)), Cf])])
+        Rv = np.diag([NA**2, NS**2, NA**2])
     _, Pk, _ = control.dlqe(Ad, np.eye(6), Cs, Qn, Rv)
     Mk = Pk @ Cs.T @ np.linalg.inv(Cs @ Pk @ Cs.T + Rv)
     n = 6
