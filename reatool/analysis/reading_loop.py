@@ -142,7 +142,7 @@ def affine_map(outputs, inputs: list) -> np.ndarray | None:
     Returns
     -------
     numpy.ndarray or None
-        ``(n_out, sum of the inputs' sizes)``.
+        Shape: the outputs by the inputs' entries, in order.
     """
     v = ca.vertcat(*inputs)
     J = ca.jacobian(outputs, v)
