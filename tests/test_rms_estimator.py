@@ -565,3 +565,26 @@ def test_lqg_on_its_kanai_tajimi_model_equals_the_loop_built_by_hand(tmp_path, g
         assert r.rms[name] == pytest.approx(math.sqrt(total[i]), rel=1e-8), name
         assert r.rms_without_noise[name] == pytest.approx(math.sqrt(quiet[i]), rel=1e-8)
     assert "kanai-tajimi" in r.method
+
+
+def test_the_lqg_rms_does_not_depend_on_the_model_coordinates(tmp_path):
+    """The same SDOF + TMD written in interstory coordinates (the TMD's state its stroke,
+    the accelerometer's absolute acceleration the relative one plus the ground's): the
+    same LQG (its weight on the floor's drift only), the same RMS to 1e-10."""
+    got = {}
+    for coords in ("ground", "interstory"):
+        d = tmp_path / coords
+        d.mkdir()
+        q = {"floor1.z": 1e6, "default": 0.0}
+        lqg = (f'name = "LQG"\nkind = "lqg"\nQ = {_q_table(q)}\nR = {R_LQR!r}\n'
+               f'discrete = true\nsensors = ["a1", "s1"]\nprocess_noise = {QW!r}\n')
+        path = _study(d, controllers=lqg)
+        (d / "m.toml").write_text(MODEL.replace('coordinates = "ground"',
+                                                f'coordinates = "{coords}"'))
+        st = rt.load_study(path)
+        got[coords] = stationary_response(st.plant, st.controllers[0], st.options,
+                                          st.excitations)
+    for out in ("floor1.drift", "floor1.acc", "tmd.stroke", "tmd.force"):
+        assert got["interstory"].rms[out] == pytest.approx(got["ground"].rms[out], rel=1e-10)
+        assert got["interstory"].rms_without_noise[out] == pytest.approx(
+            got["ground"].rms_without_noise[out], rel=1e-10)
