@@ -9,7 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from reatool.simulation import ClosedLoop, design_context
+from reatool.simulation import ClosedLoop, design, design_context
+from reatool.simulation._sample import sample_function
 from reatool.simulation.accumulate import accumulate
 from reatool.simulation.step import parametric_step
 from reatool.study import load_study
@@ -114,3 +115,38 @@ def test_differentiable_run_holds_its_fixed_inputs_once():
     repeated = (st.plant.n_p + n_d + tun.theta0.size) * loop.N
     for G in (F, F.forward(1), F.reverse(1)):
         assert G.sz_w() < repeated / 2, G.name()
+
+
+STUDIES = ROOT / "studies"
+
+
+@pytest.mark.parametrize(("study", "controller"), [
+    ("ex4_1_wind.toml", "P"),  # exact step, ten steps per sample
+    ("ex5_4_fixed8_lqr.toml", "LQ"),  # 8-story, one step per sample
+    ("ex10_1_rea.toml", "SM"),  # sliding mode through the actuator's limits
+    ("faults_sdof.toml", "LQ"),  # an actuator model with parameters (pa)
+])
+def test_whole_run_equals_casadis_mapaccum_bit_for_bit(study, controller):
+    """The vm engine's run (:meth:`ClosedLoop.function`, accumulated with p and pa passed
+    once) against CasADi's own ``mapaccum`` of the same sample, which repeats them over
+    the samples: the same numbers bit for bit, over 437 samples (a tower of 100, 10 and 1
+    steps) and in every run state after a sample."""
+    st = load_study(STUDIES / study)
+    opts = dataclasses.replace(st.options, duration=437 * st.options.Ts)
+    c = design(st.plant, st.controller(controller), opts, st.excitations,
+               nonlinear=st.nonlinear)
+    loop = ClosedLoop(st.plant, c, opts, nonlinear=st.nonlinear)
+    W = loop.data(st.excitations)
+    F = loop.function(W)
+    sample = sample_function(loop, loop.law_function(held=True), None, 0, 0, None)
+    P, PA = ca.MX.sym("p", loop.plant.n_p), ca.MX.sym("pa", loop.actuator.params().size)
+    A, O = sample.mapaccum("run", loop.N)(ca.DM(loop.initial_state()), ca.DM(W),
+                                          ca.DM(loop.times()[None, :]), P,
+                                          *([PA] if PA.numel() else []))
+    G = ca.Function("reference", [P, PA], [A, O])
+    pa = loop.actuator.params()
+    got, want = F(loop.p, pa), G(loop.p, pa)
+    assert loop.N == 437 and np.array(got[1]).shape[1] == 437
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(np.array(g), np.array(w))
+    assert np.isfinite(np.array(got[1])).all() and np.abs(np.array(got[1])).max() > 0

@@ -36,6 +36,7 @@ from reatool.study.checks import DRIFT_RATIO_LIMIT, run_checks
 
 ROOT = Path(__file__).resolve().parents[1]
 SDOF = (ROOT / "models" / "sdof_tmd.toml").as_posix()
+FIXED8 = (ROOT / "models" / "fixed8_tmd.toml").as_posix()
 KIP_PER_IN = 4448.2216152605 / 0.0254  # kip/in, kip*s/in, kip*s^2/in -> SI
 
 STUDY = """\
@@ -150,14 +151,19 @@ def test_condensed_bytes_bounds_what_the_problem_allocates():
     assert peak <= est <= 3 * peak, (peak, est)
 
 
-def test_run_estimate_follows_the_measured_peak(tmp_path):
-    """A 100 000-step symbolic run: the estimate against the growth of the peak resident
-    size (the kernel's VmHWM) during the run, in a fresh interpreter.
+@pytest.mark.parametrize("model,duration,sample_time", [
+    (SDOF, "1000.0", "0.1"),  # 100 000 steps, ten per sample
+    (SDOF, "1000.0", "0.01"),  # 100 000 samples of one step
+    (FIXED8, "200.0", "0.1"),  # 20 000 steps of the 8-story plant
+])
+def test_run_estimate_follows_the_measured_peak(model, duration, sample_time, tmp_path):
+    """A long symbolic run: the estimate against the growth of the peak resident size
+    (the kernel's VmHWM) during the run, in a fresh interpreter.
 
     Not ru_maxrss: Linux keeps it across fork and exec, so a child of a large pytest
     process starts with the parent's peak and a run smaller than that shows no growth
     (seen in the full suite: 0 bytes)."""
-    study = write_study(tmp_path, duration="1000.0")
+    study = write_study(tmp_path, duration=duration, sample_time=sample_time, model=model)
     code = f"""
 import json, resource
 def peak():
@@ -183,10 +189,10 @@ print(json.dumps([est, r1 - r0]))
     assert proc.returncode == 0, proc.stderr[-2000:]
     est, grown = json.loads(proc.stdout)
     assert grown > 100e6  # the run is large enough to be measured
-    # never much below the peak; above it by at most 4x (alone the peak is 0.94x the
-    # estimate; with other processes busy it was seen at 0.37x: not every page CasADi
-    # allocates for mapaccum is touched)
-    assert 0.8 * grown <= est <= 4.0 * grown, (format_bytes(est), format_bytes(grown))
+    # never much below the peak, nor far above it (alone the estimate is 1.06-1.15x the
+    # peak; a whole run built with mapaccum, which repeats the parameters over the
+    # samples, peaked at 5.3-5.4x the memory of this one)
+    assert 0.8 * grown <= est <= 2.0 * grown, (format_bytes(est), format_bytes(grown))
 
 
 def test_available_memory_is_the_kernels_figure():

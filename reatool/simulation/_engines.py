@@ -12,7 +12,7 @@ Engines (``Result.info["engine"]``, :data:`ENGINES`):
 
 ``vm``
     CasADi's virtual machine: for a symbolic controller the whole run as one Function
-    (``mapaccum`` over the samples, :meth:`ClosedLoop.function`); for a controller
+    (accumulated over the samples, :meth:`ClosedLoop.function`); for a controller
     evaluated from Python (MPC, callables) a loop over the samples that calls the
     plant's sample Function.
 ``jit``

@@ -355,7 +355,9 @@ class ClosedLoop:
         if not self.controller.symbolic:
             raise ValueError(f"controller {self.controller.name!r} is not symbolic")
         sample = sample_function(self, self.law_function(held=True), None, 0, 0, None)
-        run = sample.mapaccum("run", self.N)
+        # the disturbance and the times change from sample to sample; p (and pa) are
+        # passed once, not repeated over the samples (as mapaccum would)
+        run = accumulate(sample, self.N, 2, base=10)
         P = ca.MX.sym("p", self.plant.n_p)
         PA = ca.MX.sym("pa", self.actuator.params().size)
         args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self.times()[None, :]),

@@ -7,12 +7,14 @@ matrix, its NumPy copy, the unpacked histories); besides, the run state after ev
 sample (twice), the disturbance on the half-step grid with the arrays that gather it,
 the symbolic graph of one sample (``n_sub`` steps, each ``substeps`` RK4 steps of
 four evaluations of the plant's equations, unrolled; about 150 bytes per node, twice:
-the plant's sample and the closed loop's) and, on the symbolic path, CasADi's
-``mapaccum`` over the samples, which while it is built holds about
-:data:`MAPACCUM_BYTES` per value of a sample's inputs and outputs for each of
-``10**floor(log10(n_samples))`` samples (measured with CasADi 3.8 and its default base
-10: 86 MB for 1000 to 9999 samples of the SDOF run, 0.84 GB for 10 000 to 99 999, 8 GB
-for 100 000 — the largest part of a long symbolic run).
+the plant's sample and the closed loop's) and, on the symbolic path (the whole run as
+one CasADi Function of the samples, :func:`~reatool.simulation.accumulate.accumulate`),
+about :data:`RUN_BYTES` more per recorded value: the run's work vector holds every
+sample's records and joins them, its output matrix carries a sparsity pattern of one
+index per value, and the conversion of that matrix to NumPy copies it again (measured
+with CasADi 3.8 from 40 000 to 300 000 steps: 52–59 bytes per recorded value beyond the
+three copies, on the SDOF and the 8-story plants, exact and RK4 steps, one and ten
+steps per sample; shorter runs add a few MB that the other parts cover).
 :func:`require_run_memory` refuses, with the figure, a run that needs more than the
 machine has (:mod:`reatool.resources`).
 """
@@ -25,14 +27,14 @@ from reatool.resources import MATRIX_BYTES, require_memory
 from reatool.simulation.options import RunOptions
 from reatool.simulation.step import N_FLOWS, uses_linear_model
 
-__all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "MAPACCUM_BYTES"]
+__all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "RUN_BYTES"]
 
 NODE_BYTES = 150
 """Bytes per node of a CasADi SX graph (measured ~100 with the Function around it)."""
 
-MAPACCUM_BYTES = 300
-"""Bytes per value of a sample's inputs and outputs, per power-of-ten block of samples,
-that CasADi's ``mapaccum`` holds while the symbolic run is built (measured 240–310)."""
+RUN_BYTES = 64
+"""Bytes per recorded value (step and record) that the symbolic run holds beyond the
+histories' three copies (measured 52–59)."""
 
 
 @dataclass(frozen=True)
@@ -44,8 +46,8 @@ class RunMemory:
     values: int
     """Values recorded per step."""
     history: float
-    """Time histories (records with their copies, the run states) and the symbolic
-    run's ``mapaccum``."""
+    """Time histories (records with their copies, the run states) and, on the symbolic
+    path, what the run's Function holds of them."""
     disturbance: float
     """The disturbance on the half-step grid and the arrays that gather it."""
     graph: float
@@ -78,7 +80,8 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
     actuator : Actuator, optional
         The actuator model (its records and state count).
     symbolic : bool
-        The run takes the symbolic path (``mapaccum``), not the stepping loop.
+        The run takes the symbolic path (the whole run as one Function), not the
+        stepping loop.
     columns : int
         Runs computed at once (a batched sweep's points).
     linear : bool, optional
@@ -100,10 +103,8 @@ def run_memory(plant, options: RunOptions, *, nonlinear: bool = True, actuator=N
     n_buf = plant.n_u * (options.delay_steps // max(n_sub, 1) + 2)
     state = plant.n_x + n_buf + n_e + int(getattr(actuator, "n_state", 0)) + 16
     history = columns * MATRIX_BYTES * (3.0 * steps * values + 2.0 * N * state)
-    if symbolic:  # per sample: the run state in and out, its disturbance and records
-        block = 10 ** (len(str(N)) - 1) if N > 0 else 0  # 10**floor(log10(N))
-        history += MAPACCUM_BYTES * float(block) * (2.0 * state + plant.n_w * (2 * n_sub + 1)
-                                                    + n_sub * values + 1)
+    if symbolic:  # one column at a time: the run's work vector, output and conversion
+        history += RUN_BYTES * float(steps) * values
     disturbance = MATRIX_BYTES * 2.0 * steps * (2 + 3 * plant.n_w)
     rk4 = (getattr(actuator, "stage_rule", None) is not None or options.method == "rk4"
            or not (uses_linear_model(plant, nonlinear, options.method) if linear is None
