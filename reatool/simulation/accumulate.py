@@ -10,7 +10,10 @@ forward derivative then took ~9 s and its reverse one ~5 s, and one evaluation ~
 ``mapaccum`` does, but passes the fixed inputs unchanged to every call, so that neither
 the run nor its derivatives ever hold them repeated (the same run: ~0.03 s to build, its
 forward derivative in four directions ~0.8 s, one evaluation ~0.05 s, the same numbers
-bit for bit: each step is the same call on the same numbers, in the same order).
+bit for bit: each step is the same call on the same numbers, in the same order).  The
+``vm`` and ``jit`` engines' run (:meth:`~reatool.simulation.closed_loop.ClosedLoop.function`)
+is built the same way: a 100 000-step SDOF run then peaks at ~170 MiB instead of
+~920 MiB (most of it ``mapaccum``'s build), in a quarter of the CPU time.
 """
 
 from __future__ import annotations

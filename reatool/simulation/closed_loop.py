@@ -331,7 +331,9 @@ class ClosedLoop:
 
         ``acc`` (run state after each sample, one column per sample) and ``out`` (the
         records, one column per sample) are laid out by :attr:`layout`.  The
-        disturbance data and initial conditions are constants of the graph.  With the
+        disturbance data and initial conditions are constants of the graph; the sample
+        Function is accumulated over the run with ``p`` and ``pa`` passed to every sample
+        once (:func:`~reatool.simulation.accumulate.accumulate`).  With the
         exact discretisation (linear runs) the step matrices are numbers computed at this
         loop's parameters, so ``p`` then acts only on the outputs: map or differentiate
         over ``p`` with ``RunOptions(method="rk4")`` or :meth:`differentiable_function`.
