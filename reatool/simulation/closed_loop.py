@@ -360,7 +360,9 @@ class ClosedLoop:
 
         ``acc`` (run state after each sample, one column per sample) and ``out`` (the
         records, one column per sample) are laid out by :attr:`layout`.  The
-        disturbance data and initial conditions are constants of the graph.  With the
+        disturbance data and initial conditions are constants of the graph; the sample
+        Function is accumulated over the run with ``p`` and ``pa`` passed to every sample
+        once (:func:`~reatool.simulation.accumulate.accumulate`).  With the
         exact discretisation (linear runs) the step matrices are numbers computed at this
         loop's parameters, so ``p`` then acts only on the outputs: map or differentiate
         over ``p`` with ``RunOptions(method="rk4")`` or :meth:`differentiable_function`.
@@ -384,7 +386,9 @@ class ClosedLoop:
         if not self.controller.symbolic:
             raise ValueError(f"controller {self.controller.name!r} is not symbolic")
         sample = sample_function(self, self.law_function(held=True), None, 0, 0, None)
-        run = sample.mapaccum("run", self.N)
+        # the disturbance and the times change from sample to sample; p (and pa) are
+        # passed once, not repeated over the samples (as mapaccum would)
+        run = accumulate(sample, self.N, 2, base=10)
         P = ca.MX.sym("p", self.plant.n_p)
         PA = ca.MX.sym("pa", self.actuator.params().size)
         args = [ca.DM(self.initial_state(initial)), ca.DM(W), ca.DM(self.times()[None, :]),
