@@ -11,6 +11,8 @@ pointers) above :data:`OWN_KERNEL_STATES` states and through a small vectorised 
 below; the RK4 step multiplies the sparse :math:`A_0` row by row.  An estimator's update
 with its state matrix is such a product too (the matrix an argument, set per thread): the
 generated code holds the rest of its law only, not the matrix as thousands of constants.
+A continuous drive rule (the 2-quadrant generation mode) is generated code too,
+evaluated at every RK4 stage with that stage's state (``NDRIVE``).
 
 The library is compiled by :func:`reatool.numerics.compile_shared` (a temporary
 directory, cached by a hash of the source) and called through ``ctypes`` for chunks
@@ -120,6 +122,9 @@ class CLoop:
         funs = [_renamed(self.control, "reatool_control")]
         if mats.kind == "rk4" and mats.n_h:
             funs.append(_renamed(mats.rate, "reatool_rate"))
+        drive = mats.kind == "rk4" and mats.drive is not None
+        if drive:  # the drive rule at every RK4 stage: (u_held, x) -> u_applied
+            funs.append(_renamed(mats.drive, "reatool_drive"))
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         for f in funs:
             cg.add(f)
@@ -132,6 +137,7 @@ class CLoop:
             "NFORM_": n_forms if mats.kind == "rk4" else 0,
             "NH": mats.n_h if mats.kind == "rk4" else 0, "NU0": mats.nu0,
             "EXACT": int(mats.kind == "exact"), "OWNK": OWN_KERNEL_STATES,
+            "NDRIVE": int(drive),
             "NSTEPS": mats.substeps, "DT": repr(float(mats.dt)), "BLOWUP_": repr(BLOWUP),
             "NEST": 0 if self.estimate_T is None else self.estimate_T.shape[0],
         }

@@ -227,7 +227,9 @@ class BlasEngine(Engine):
         if mats.kind == "exact":
             return N * 10e-6 + S * (5e-6 + 1e-9 * n * n)
         nnz = mats.A0.nnz + n
-        return N * 10e-6 + S * mats.substeps * (150e-6 + 4e-9 * nnz)
+        # a drive rule: one mapped call of it per stage (and one for the step's record)
+        drive = 0.0 if mats.drive is None else 5 * 20e-6
+        return N * 10e-6 + S * mats.substeps * (150e-6 + drive + 4e-9 * nnz)
 
     def core(self):
         """The loop's core (None: :meth:`MatrixLoop.core_blas`)."""
@@ -255,7 +257,8 @@ class CompiledEngine(BlasEngine):
             run_c = N * 0.3e-6 + S * (0.1e-6 + 0.5e-9 * n * n)
         else:
             nnz = mats.A0.nnz + n
-            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
+            drive = 0.0 if mats.drive is None else 0.1e-6 + 1e-9 * mats.n_u * n
+            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + drive + 1e-9 * nnz)
         return run_c + 0.4 / max(1, calls * columns)
 
     def core(self):

@@ -433,6 +433,11 @@ class LoopMatrices:
         hysteresis.
     nu0 : int
         RK4: the first Bouc–Wen row of the state.
+    drive : casadi.Function or None
+        RK4: a continuous drive rule ``(u_held, x) -> u_applied`` applied at every
+        stage with that stage's state (:attr:`Actuator.stage_rule
+        <reatool.simulation.actuator.Actuator.stage_rule>`, the 2-quadrant generation
+        mode); None: the input is the held command.
     outputs : OutputMap
     flows : QuadraticForms or None
         The energy flows (None: a run without energy).
@@ -461,8 +466,21 @@ class LoopMatrices:
     R: np.ndarray | None = None
     rate: ca.Function | None = None
     nu0: int = 0
+    drive: ca.Function | None = None
     calls: dict = field(default_factory=dict, repr=False, compare=False)
     """Mapped, buffered calls of :attr:`rate` by number of rows."""
+    drive_calls: dict = field(default_factory=dict, repr=False, compare=False)
+    """Mapped, buffered calls of :attr:`drive` by number of rows."""
+
+    def applied(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The input the plant receives for the held command ``u`` at states ``x``
+        (rows, one per column): :attr:`drive` applied row by row, or ``u`` itself."""
+        if self.drive is None:
+            return u
+        c = x.shape[0]
+        if c not in self.drive_calls:
+            self.drive_calls[c] = RowCall(self.drive, c)
+        return self.drive_calls[c](u, x)[0]
 
     @property
     def n_h(self) -> int:
@@ -512,12 +530,13 @@ class LoopMatrices:
 
         ``Fw``: :meth:`forcing` rows, ``w3``: the disturbance at start, middle, end.
         Returns the next states and the flows integrated over the step (rows ×
-        :data:`~reatool.simulation.step.N_FLOWS`, zeros without energy).
+        :data:`~reatool.simulation.step.N_FLOWS`, zeros without energy).  With a
+        :attr:`drive` rule the input of each stage is the rule at that stage's state.
         """
         nx, nw, dt, n = self.n_x, self.n_w, self.dt, self.substeps
         Hw = (Fw[:, :nx], Fw[:, nx:2 * nx], Fw[:, 2 * nx:])
         wa, wm, wb = w3[:, :nw], w3[:, nw:2 * nw], w3[:, 2 * nw:]
-        Bu = u @ self.B.T
+        Bu = None if self.drive is not None else u @ self.B.T
         rate = None
         if self.rate is not None:
             c = x.shape[0]
@@ -527,13 +546,16 @@ class LoopMatrices:
 
         def rhs(xx, s):
             ca_, cm, cb = (2 * s - 1) * (s - 1), 4 * s * (1 - s), s * (2 * s - 1)
-            dx = (self.A0 @ xx.T).T + Bu + (Hw[0] * ca_ + Hw[1] * cm + Hw[2] * cb)
+            # a drive rule acts at every stage on the state of that stage
+            uu = u if self.drive is None else self.applied(u, xx)
+            Bs = Bu if Bu is not None else uu @ self.B.T
+            dx = (self.A0 @ xx.T).T + Bs + (Hw[0] * ca_ + Hw[1] * cm + Hw[2] * cb)
             if self.rate is not None:
                 dx[:, self.nu0:] = rate(xx @ self.R.T, xx[:, self.nu0:], self.p)[0]
             if self.flows is None:
                 return dx, 0.0
             w = wa * ca_ + wm * cm + wb * cb
-            return dx, self.flows(np.hstack([xx, u, w]))
+            return dx, self.flows(np.hstack([xx, uu, w]))
 
         h = 1.0 / n
         e = np.zeros((x.shape[0], N_FLOWS))

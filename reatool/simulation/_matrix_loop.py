@@ -327,7 +327,7 @@ class MatrixLoop:
                 o = self.offsets[j]
                 uj = buf[:, o * nu:(o + 1) * nu]
                 X[:, s] = x
-                U[:, s] = uj
+                U[:, s] = uj if mats.drive is None else mats.applied(uj, x)
                 if ordered:  # (P1 x + U1 u) + W1 w3, as the expanded graph
                     if o not in u_terms:
                         u_terms[o] = _ordered_rows(uj, U1T)

@@ -28,6 +28,7 @@ import inspect
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from functools import cached_property
 
 import casadi as ca
@@ -47,7 +48,7 @@ from reatool.simulation._mpc_loop import MPCCLoop
 from reatool.simulation._rows import RowCall
 from reatool.simulation._sample import limits, plant_sample, sample_function
 from reatool.simulation.accumulate import accumulate
-from reatool.simulation.actuator import Actuator, actuator_for
+from reatool.simulation.actuator import Actuator, DriveRule, actuator_for
 from reatool.simulation.diagnosis import divergence_hint
 from reatool.simulation.disturbance import sample_data
 from reatool.simulation.layout import BLOWUP, RunLayout, RunState, first_divergence
@@ -155,13 +156,21 @@ class ClosedLoop:
     @cached_property
     def matrices(self) -> LoopMatrices | None:
         """The plant part in matrix form (:func:`reatool.simulation._matrices.loop_matrices`),
-        or None: an actuator model other than the ideal one, a continuous drive rule, or a
-        plant without one, or ``method = "cvodes"``."""
-        if type(self.actuator) is not Actuator or self.options.method == "cvodes":
+        or None: an actuator model other than the ideal one or a continuous drive rule, a
+        plant without one, or ``method = "cvodes"``.  A continuous drive rule
+        (:class:`~reatool.simulation.actuator.DriveRule`) makes the step RK4, as
+        :func:`~reatool.simulation.step.step_function` integrates it, with the rule
+        applied at every stage (:attr:`LoopMatrices.drive`)."""
+        drive = type(self.actuator) is DriveRule
+        if ((type(self.actuator) is not Actuator and not drive)
+                or self.options.method == "cvodes"):
             return None
         opt = self.options
-        return loop_matrices(self.plant, self.model_plant, self.lin, opt.dt, opt.method,
-                             opt.substeps, opt.energy, self.p)
+        mats = loop_matrices(self.plant, self.model_plant, self.lin, opt.dt,
+                             "rk4" if drive else opt.method, opt.substeps, opt.energy, self.p)
+        if mats is None or not drive:
+            return mats
+        return replace(mats, drive=self.actuator.stage_rule, drive_calls={})
 
     def offset(self, j: int) -> int:
         r"""Which delay-line entry (0: this sample's command) acts in sub-step ``j``.

@@ -98,6 +98,15 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   casadi_int* riw = work_alloc(sr_iw, sizeof(casadi_int));
   double* rw = work_alloc(sr_w, sizeof(double));
 #endif
+#if NDRIVE
+  /* the drive rule (u_held, x) -> u_applied, at every RK4 stage */
+  casadi_int sd_arg, sd_res, sd_iw, sd_w;
+  reatool_drive_work(&sd_arg, &sd_res, &sd_iw, &sd_w);
+  const double** darg = work_alloc(sd_arg, sizeof(double*));
+  double** dres = work_alloc(sd_res, sizeof(double*));
+  casadi_int* diw = work_alloc(sd_iw, sizeof(casadi_int));
+  double* dw = work_alloc(sd_w, sizeof(double));
+#endif
   double* ucmd = malloc(sizeof(double) * (c * NU + 1));
   double* zn = malloc(sizeof(double) * (c * NZC + 1));
   double* y = malloc(sizeof(double) * (c * NX + 1));
@@ -155,6 +164,12 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
         memcpy(ujs + (size_t)b * NU, buf + (size_t)b * NB + o * NU, sizeof(double) * NU);
         memcpy(X + ((size_t)b * S + sg) * NX, xc + (size_t)b * NX, sizeof(double) * NX);
         memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
+#if NDRIVE
+        /* the input applied at the step's start: the drive rule at that state */
+        darg[0] = ujs + (size_t)b * NU; darg[1] = xc + (size_t)b * NX;
+        dres[0] = U + ((size_t)b * S + sg) * NU;
+        reatool_drive(darg, dres, diw, dw, 0);
+#endif
       }
 #if EXACT
       for (int b = 0; b < c; ++b) {  /* the forcing: given (F) or FM w3 of the entries */
@@ -200,6 +215,18 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
             const double cA = (2 * s - 1) * (s - 1), cM = 4 * s * (1 - s), cB = s * (2 * s - 1);
             const double fac = st == 0 ? 0.0 : (st == 3 ? DT * h : 0.5 * DT * h);
             for (int i = 0; i < NX; ++i) xs[i] = st == 0 ? xb[i] : xb[i] + fac * kk[st - 1][i];
+#if NDRIVE
+            /* the drive rule at this stage's state gives the stage's input */
+            double ua[NU > 0 ? NU : 1];
+            darg[0] = ub; darg[1] = xs; dres[0] = ua;
+            reatool_drive(darg, dres, diw, dw, 0);
+            for (int i = 0; i < NX; ++i) Bu[i] = 0.0;
+            for (int q = 0; q < NU; ++q)
+              for (int i = 0; i < NX; ++i) Bu[i] += M1[q * NX + i] * ua[q];
+            const double* us = ua;
+#else
+            const double* us = ub;
+#endif
             double* d = kk[st];
             for (int i = 0; i < NX; ++i) {
               double a = 0.0;
@@ -219,7 +246,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
 #endif
             if (NFORM > 0) {
               for (int i = 0; i < NX; ++i) zz[i] = xs[i];
-              for (int q = 0; q < NU; ++q) zz[NX + q] = ub[q];
+              for (int q = 0; q < NU; ++q) zz[NX + q] = us[q];
               for (int q = 0; q < NW; ++q) zz[NX + NU + q] = 0.0;
               for (int q = 0; q < NA; ++q)
                 zz[NX + NU + AIDX[q]] = wb[q] * cA + wb[NA + q] * cM + wb[2 * NA + q] * cB;
@@ -256,6 +283,9 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
 #endif
 #if NH > 0
   free(rarg); free(rres); free(riw); free(rw);
+#endif
+#if NDRIVE
+  free(darg); free(dres); free(diw); free(dw);
 #endif
   return n_alive;
 }
