@@ -63,6 +63,12 @@ static inline double reatool_pow(double x, double y) {
 """
 
 
+def with_pow_products(code: str) -> str:
+    """CasADi-generated ``code`` with its ``pow`` calls as :data:`_POW_C`'s products
+    (the Bouc–Wen rates' exponents), that function's definition in front."""
+    return _POW_C + _POW.sub("reatool_pow(", code)
+
+
 @functools.cache
 def _blas(name: str) -> int | None:
     """The address of scipy's BLAS routine ``name`` (Fortran interface), or None."""

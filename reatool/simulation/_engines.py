@@ -275,11 +275,10 @@ class MPCCompiledEngine(BlasEngine):
     @staticmethod
     def admits(loop) -> bool:
         """Whether a loop can run so: a C compiler, a designed MPC whose solver has a C
-        form (:func:`~reatool.control.mpc.csolver.mpc_solver_support`) and a linear plant
-        part in matrix form."""
+        form (:func:`~reatool.control.mpc.csolver.mpc_solver_support`) and a plant part
+        in matrix form (linear, or RK4 with Bouc–Wen rows)."""
         mats = loop.matrices
         return (compiler_available() and mats is not None
-                and not (mats.kind == "rk4" and mats.n_h)
                 and mpc_solver_support(loop.controller) is None)
 
     def cost(self, calls: int = 1, columns: int = 1) -> float:
@@ -328,7 +327,7 @@ def candidates(loop, compile: bool = False) -> list[Engine]:
     loop's structure admits it) — with ``compile`` only ``compiled``.  A ``cvodes`` run:
     ``vm`` only (CasADi's integrator is neither compiled nor in matrix form).  Without a matrix
     form ``vm`` (``jit`` with ``compile``).  An MPC whose solver has a C form on a
-    linear plant part in matrix form: ``compiled``.  Another controller evaluated from
+    plant part in matrix form (linear or Bouc–Wen): ``compiled``.  Another controller evaluated from
     Python: ``blas`` with a matrix form, else ``vm``.
 
     Parameters

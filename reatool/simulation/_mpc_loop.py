@@ -42,7 +42,7 @@ import numpy as np
 from reatool.control.mpc.csolver import mpc_of, write_mpc_solver
 from reatool.errors import ComputationError
 from reatool.numerics import c_compiler, c_source, compiled_path
-from reatool.simulation._cloop import FLAGS, OWN_KERNEL_STATES, CLoop
+from reatool.simulation._cloop import FLAGS, OWN_KERNEL_STATES, CLoop, with_pow_products
 from reatool.simulation.layout import BLOWUP
 
 __all__ = ["MPCCLoop", "ESTIMATE_FLAGS"]
@@ -237,12 +237,15 @@ class MPCCLoop(CLoop):
         """The loop's C source: sizes, the limits' generated code, the glue, the loop (the
         solver's files are compiled with it)."""
         ml, mats, lay = self.ml, self.ml.mats, self.ml.layout
-        if mats.kind == "rk4" and mats.n_h:
-            raise ComputationError("the compiled MPC loop steps linear plants only")
         limit = self.control
         args = limit.sx_in() if limit.is_a("SXFunction") else limit.mx_in()
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         cg.add(ca.Function("reatool_limit", list(args), list(limit.call(args))))
+        n_h = mats.n_h if mats.kind == "rk4" else 0
+        if n_h:  # the Bouc–Wen rows of the RK4 step, as the other controllers' loop
+            rate = mats.rate
+            rargs = rate.sx_in() if rate.is_a("SXFunction") else rate.mx_in()
+            cg.add(ca.Function("reatool_rate", list(rargs), list(rate.call(rargs))))
         pb = self.mpc.problem
         assert pb is not None  # designed (mpc_solver_support)
         extra = {"NXM": pb.n_x}
@@ -261,7 +264,7 @@ class MPCCLoop(CLoop):
             "NSUB": lay.n_sub, "NZ": mats.n_x + mats.n_u + mats.n_w,
             "NFORM": n_forms if mats.kind == "rk4" else 0,
             "NFORM_": n_forms if mats.kind == "rk4" else 0,
-            "NH": 0, "NU0": mats.nu0, "EXACT": int(mats.kind == "exact"),
+            "NH": n_h, "NU0": mats.nu0, "EXACT": int(mats.kind == "exact"),
             "OWNK": OWN_KERNEL_STATES, "NSTEPS": mats.substeps, "DT": repr(float(mats.dt)),
             "BLOWUP_": repr(BLOWUP), **extra,
         }
@@ -277,7 +280,10 @@ class MPCCLoop(CLoop):
             head += (f"int {_PREFIX}_read_step(const double *r, const double *zc, "
                      "const double *d, double *u, double *zc_next, double *x_used);\n")
         glue = _GLUE_ESTIMATE if self.estimates else _GLUE
-        return head + cg.dump() + _RECORDS + glue + c_source("cloop.c")
+        body = cg.dump()
+        if n_h:  # the Bouc–Wen exponents as products, as the other controllers' loop
+            body = with_pow_products(body)
+        return head + body + _RECORDS + glue + c_source("cloop.c")
 
     @property
     def flags(self) -> tuple[str, ...]:
