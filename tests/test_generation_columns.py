@@ -13,17 +13,23 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import MODELS_DIR
+from conftest import MODELS_DIR, elcentro_windows
 
+import reatool as rt
+from reatool.analysis.criteria import criteria, run_responses
+from reatool.control.base import Controller
 from reatool.control.generation import Generation, SafetyMonitor
 from reatool.control.lqr import LQRController
 from reatool.dynamics import build_plant, linearize, mechanical
+from reatool.evaluation import run_evaluation
 from reatool.excitation.synthetic import kanai_tajimi
 from reatool.model import model_from_dict
 from reatool.simulation import ClosedLoop, design
+from reatool.simulation._engines import SymbolicEngine
 from reatool.simulation._matrix_loop import expand_w3
 from reatool.simulation.disturbance import step_data
 from reatool.simulation.options import RunOptions
+from reatool.study import load_study
 
 FIELDS = ("x", "y", "u", "work", "x_final")
 IN = 0.0254
@@ -204,3 +210,76 @@ def test_held_command_never_motors_within_a_hold_as_columns(engine):
         work = res.work[:, 2]
         assert np.all(np.diff(work) <= 1e-12 * np.abs(work).max())
         assert work[-1] < 0
+
+
+IDA_STUDY = """
+model = "{model}"
+nonlinear = true
+duration = 10.0
+dt = 0.005
+sample_time = 0.01
+tail = 1.0
+
+[[excitation]]
+kind = "ground"
+record = "elcentro"
+
+[[controller]]
+name = "LQ"
+kind = "lqr"
+Q = [2000, 1, 1, 1]
+R = 0.1
+
+[[controller]]
+name = "GEN"
+kind = "generation"
+command = 3.0
+safety = {{ output = "floor1.disp", limit = 1.0, controller = "LQ" }}
+"""
+
+
+def _alone(study, record, scale: float, name: str) -> dict:
+    """One controller on one scaled record, designed and run on its own on the
+    symbolic engine (``reatool.simulate``, no evaluation code)."""
+    st = load_study(study)
+    rec = record.times(scale)
+    duration = np.ceil((rec.end + 1.0) / 0.01 - 1e-9) * 0.01
+    c = Controller(name="passive") if name == "passive" else st.controller(name)
+    res = rt.simulate(st.plant, c, [rec], duration=duration, dt=0.005, sample_time=0.01,
+                      nonlinear=True, engine="vm")
+    return run_responses(res, st.plant, c)
+
+
+def test_a_generation_mode_ida_runs_as_columns_and_equals_runs_alone(tmp_path, monkeypatch):
+    """An incremental analysis of the Bouc–Wen REA SDOF with the generation mode (and its
+    safety hand-over): the evaluation runs it without CasADi's virtual machine (the
+    symbolic engine refuses here), and every point's criteria equal those of its runs
+    made alone on the symbolic engine to 1e-12."""
+    study = tmp_path / "ida.toml"
+    study.write_text(IDA_STUDY.format(model=(MODELS_DIR / "sdof_tmd_rea.toml").as_posix()))
+    elcentro_windows(tmp_path / "rec", 3, 4.0)
+    suite = tmp_path / "suite.toml"
+    suite.write_text('directory = "rec"\nscale_to = { pga = "3 g" }\n')
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the evaluation ran on the vm engine")
+
+    with monkeypatch.context() as m:
+        m.setattr(SymbolicEngine, "run_columns", refuse)
+        setup, store = run_evaluation(study, suite, scales=[0.1, 0.5])
+    assert setup.controllers == ["passive", "LQ", "GEN"]
+    recs = {r.name: r for r in rt.load_suite(suite).scaled()}
+    ok = 0
+    for point in store.records.values():
+        assert point["status"] == "ok", point["reason"]
+        params = point["params"]
+        base = _alone(study, recs[params["record"]], params["scale"], "passive")
+        for run in point["runs"]:
+            mine = _alone(study, recs[params["record"]], params["scale"], run["controller"])
+            for j, v in criteria(mine, base, list(run["criteria"])).items():
+                if v is None:
+                    assert run["criteria"][j] is None
+                else:
+                    assert run["criteria"][j] == pytest.approx(v, rel=1e-12, abs=1e-300), j
+            ok += 1
+    assert ok == 3 * 2 * 3
