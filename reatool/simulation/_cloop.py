@@ -128,9 +128,9 @@ class CLoop:
         funs = [_renamed(self.control, "reatool_control")]
         if mats.kind == "rk4" and mats.n_h:
             funs.append(_renamed(mats.rate, "reatool_rate"))
-        drive = mats.kind == "rk4" and mats.drive is not None
-        if drive:  # the drive rule at every RK4 stage: (u_held, x) -> u_applied
-            funs.append(_renamed(mats.drive, "reatool_drive"))
+        drive = mats.drive if mats.kind == "rk4" else None
+        if drive is not None:  # the drive rule at every RK4 stage: (u_held, x) -> u_applied
+            funs.append(_renamed(drive, "reatool_drive"))
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         for f in funs:
             cg.add(f)
@@ -143,7 +143,7 @@ class CLoop:
             "NFORM_": n_forms if mats.kind == "rk4" else 0,
             "NH": mats.n_h if mats.kind == "rk4" else 0, "NU0": mats.nu0,
             "EXACT": int(mats.kind == "exact"), "OWNK": OWN_KERNEL_STATES,
-            "NDRIVE": int(drive),
+            "NDRIVE": int(drive is not None),
             "NSTEPS": mats.substeps, "DT": repr(float(mats.dt)), "BLOWUP_": repr(BLOWUP),
             "NEST": 0 if self.estimate_T is None else self.estimate_T.shape[0],
         }

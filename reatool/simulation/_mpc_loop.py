@@ -241,11 +241,11 @@ class MPCCLoop(CLoop):
         args = limit.sx_in() if limit.is_a("SXFunction") else limit.mx_in()
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         cg.add(ca.Function("reatool_limit", list(args), list(limit.call(args))))
-        n_h = mats.n_h if mats.kind == "rk4" else 0
-        if n_h:  # the Bouc–Wen rows of the RK4 step, as the other controllers' loop
-            rate = mats.rate
-            rargs = rate.sx_in() if rate.is_a("SXFunction") else rate.mx_in()
-            cg.add(ca.Function("reatool_rate", list(rargs), list(rate.call(rargs))))
+        rate = mats.rate if mats.kind == "rk4" else None
+        n_h = mats.n_h if rate is not None else 0
+        if rate is not None:  # the Bouc–Wen rows of the RK4 step, as the other loop's
+            rargs = rate.sx_in()  # the plant's rates are SX (Plant.hysteresis_rates)
+            cg.add(ca.Function("reatool_rate", rargs, rate.call(rargs)))
         pb = self.mpc.problem
         assert pb is not None  # designed (mpc_solver_support)
         extra = {"NXM": pb.n_x}

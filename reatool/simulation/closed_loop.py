@@ -161,16 +161,17 @@ class ClosedLoop:
         (:class:`~reatool.simulation.actuator.DriveRule`) makes the step RK4, as
         :func:`~reatool.simulation.step.step_function` integrates it, with the rule
         applied at every stage (:attr:`LoopMatrices.drive`)."""
-        drive = type(self.actuator) is DriveRule
-        if ((type(self.actuator) is not Actuator and not drive)
+        rule = self.actuator.stage_rule if type(self.actuator) is DriveRule else None
+        if ((type(self.actuator) is not Actuator and rule is None)
                 or self.options.method == "cvodes"):
             return None
         opt = self.options
         mats = loop_matrices(self.plant, self.model_plant, self.lin, opt.dt,
-                             "rk4" if drive else opt.method, opt.substeps, opt.energy, self.p)
-        if mats is None or not drive:
+                             "rk4" if rule is not None else opt.method, opt.substeps,
+                             opt.energy, self.p)
+        if mats is None or not isinstance(rule, ca.Function):
             return mats
-        return replace(mats, drive=self.actuator.stage_rule, drive_calls={})
+        return replace(mats, drive=rule, drive_calls={})
 
     def offset(self, j: int) -> int:
         r"""Which delay-line entry (0: this sample's command) acts in sub-step ``j``.
