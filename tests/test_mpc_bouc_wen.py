@@ -94,3 +94,29 @@ def test_records_as_columns_equal_separate_runs(runs):
         np.testing.assert_array_equal(r.u, alone.u)
         np.testing.assert_array_equal(r.x, alone.x)
     np.testing.assert_array_equal(batch[1].x, cr.result.x[:batch[1].x.shape[0]])
+
+
+def test_an_mpc_on_an_estimate_on_a_bouc_wen_plant():
+    """A Kalman filter on a filtered accelerometer and a stroke sensor feeding the MPC,
+    the story beyond yield: compiled (the sensors' generated code, the estimator's
+    update and the solver in C) as the Python loop to the solver's tolerance."""
+    sensors = [{"name": "a1", "measures": "floor1.acc", "noise": 0.05, "seed": 3,
+                "filter": {"kind": "butterworth", "order": 2, "cutoff": "8 Hz"}},
+               {"name": "s", "measures": "tmd.stroke", "noise": 1e-3, "seed": 4}]
+    mpc = {"name": "MPC", "kind": "mpc", "horizon": 20, "Q": [2000, 1, 1, 1], "R": 0.1,
+           "force_limit": 20.0, "stroke_limit": 20.0, "sensors": ["a1", "s"],
+           "estimator": "kalman", "process_noise": 1.0}
+    st = study_from_dict({
+        "model": str(ROOT / "models" / "sdof_tmd.toml"), "hysteresis": True,
+        "nonlinear": True, "duration": 10.0, "dt": 0.01, "sample_time": 0.02,
+        "excitation": [{"kind": "ground", "record": "elcentro", "peak": "120 in/s^2"}],
+        "sensor": sensors, "controller": [mpc]},
+        path=ROOT / "studies" / "mpc_bouc_wen_estimate_test.toml")
+    py = run_controller(st, st.controller("MPC"), engine="blas").result
+    cr = run_controller(st, st.controller("MPC"))  # auto
+    res = cr.result
+    assert res.info["engine"] == "compiled"
+    limit = float(cr.controller.inner.problem.u_max.max())
+    np.testing.assert_allclose(res.u, py.u, rtol=0, atol=1e-4 * limit)
+    assert np.abs(res.x - py.x).max() <= 1e-5 * np.abs(py.x).max()
+    assert np.abs(res.output("floor1.drift")).max() > 2.0 * IN
