@@ -136,6 +136,17 @@ def test_bouc_wen_building_with_delay_and_substeps_as_columns():
                                 [4.0, 2.0], "compiled")
 
 
+def test_band_and_force_limit_as_columns():
+    """The smooth shape sat(stroke velocity / band) with the saturated command as
+    magnitude, on the Bouc–Wen REA SDOF: compiled columns equal ``vm``."""
+    plant = rea_plant(True)
+    opt = RunOptions(4.0, 0.01, 0.02)
+    gen = Generation(8.0 * KIPIN, band=0.02, force_limit=5.0 * KIPIN, name="GEN")
+    q = [quake(s, 4.0) for s in range(2)]
+    columns_equal_separate_runs(plant, gen, opt, True, [[q[0]], [q[1].scaled(2.0)]],
+                                [4.0, 3.0], "compiled")
+
+
 def test_auto_takes_the_columns_for_a_suite():
     plant = rea_plant(True)
     opt = RunOptions(30.0, 0.005, 0.01)
