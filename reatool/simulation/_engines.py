@@ -227,7 +227,9 @@ class BlasEngine(Engine):
         if mats.kind == "exact":
             return N * 10e-6 + S * (5e-6 + 1e-9 * n * n)
         nnz = mats.A0.nnz + n
-        return N * 10e-6 + S * mats.substeps * (150e-6 + 4e-9 * nnz)
+        # a drive rule: one mapped call of it per stage (and one for the step's record)
+        drive = 0.0 if mats.drive is None else 5 * 20e-6
+        return N * 10e-6 + S * mats.substeps * (150e-6 + drive + 4e-9 * nnz)
 
     def core(self):
         """The loop's core (None: :meth:`MatrixLoop.core_blas`)."""
@@ -255,7 +257,8 @@ class CompiledEngine(BlasEngine):
             run_c = N * 0.3e-6 + S * (0.1e-6 + 0.5e-9 * n * n)
         else:
             nnz = mats.A0.nnz + n
-            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + 1e-9 * nnz)
+            drive = 0.0 if mats.drive is None else 0.1e-6 + 1e-9 * mats.n_u * n
+            run_c = N * 0.3e-6 + S * mats.substeps * 4 * (0.2e-6 + drive + 1e-9 * nnz)
         return run_c + 0.4 / max(1, calls * columns)
 
     def core(self):
@@ -272,11 +275,10 @@ class MPCCompiledEngine(BlasEngine):
     @staticmethod
     def admits(loop) -> bool:
         """Whether a loop can run so: a C compiler, a designed MPC whose solver has a C
-        form (:func:`~reatool.control.mpc.csolver.mpc_solver_support`) and a linear plant
-        part in matrix form."""
+        form (:func:`~reatool.control.mpc.csolver.mpc_solver_support`) and a plant part
+        in matrix form (linear, or RK4 with Bouc–Wen rows)."""
         mats = loop.matrices
         return (compiler_available() and mats is not None
-                and not (mats.kind == "rk4" and mats.n_h)
                 and mpc_solver_support(loop.controller) is None)
 
     def cost(self, calls: int = 1, columns: int = 1) -> float:
@@ -325,7 +327,7 @@ def candidates(loop, compile: bool = False) -> list[Engine]:
     loop's structure admits it) — with ``compile`` only ``compiled``.  A ``cvodes`` run:
     ``vm`` only (CasADi's integrator is neither compiled nor in matrix form).  Without a matrix
     form ``vm`` (``jit`` with ``compile``).  An MPC whose solver has a C form on a
-    linear plant part in matrix form: ``compiled``.  Another controller evaluated from
+    plant part in matrix form (linear or Bouc–Wen): ``compiled``.  Another controller evaluated from
     Python: ``blas`` with a matrix form, else ``vm``.
 
     Parameters
