@@ -3,11 +3,13 @@
 from reatool.analysis.energy import (
     ActuatorEnergy,
     EnergyBalance,
+    EnergyTotals,
     actuator_energy,
     cumulative_trapezoid,
     energy_balance,
     power_samples,
     result_energy,
+    result_energy_totals,
     running_max,
 )
 from reatool.analysis.metrics import (
@@ -22,7 +24,8 @@ from reatool.analysis.metrics import (
     run_metrics,
 )
 
-__all__ = ["ActuatorEnergy", "EnergyBalance", "actuator_energy", "cumulative_trapezoid",
-           "energy_balance", "power_samples", "result_energy", "running_max", "ENERGY_METRICS",
+__all__ = ["ActuatorEnergy", "EnergyBalance", "EnergyTotals", "actuator_energy",
+           "cumulative_trapezoid", "energy_balance", "power_samples", "result_energy",
+           "result_energy_totals", "running_max", "ENERGY_METRICS",
            "RunMetrics", "displacement_force_ratio", "metric_kind", "metric_names",
            "output_statistics", "peak", "rms", "run_metrics"]

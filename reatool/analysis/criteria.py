@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from reatool.analysis.energy import result_energy
+from reatool.analysis.energy import result_energy_totals
 from reatool.errors import InputError
 from reatool.units import G0
 
@@ -332,9 +332,11 @@ def run_responses(result, plant, controller=None, p=None, *,
     dampers = list(model.dampers)
     force_names = [f"{dm.name}.force" for dm in dampers]
     stroke_names = [f"{dm.name}.stroke" for dm in dampers]
+    power_names = [f"{dm.name}.power" for dm in dampers]
     st_ = _stats_by_name(result, [n for cols in names["drifts"] for n in cols]
                          + [n for k in ("acc", "disp", "vel") for cols in names[k]
-                            for n in cols] + names["base_shear"] + force_names + stroke_names)
+                            for n in cols] + names["base_shear"] + force_names + stroke_names
+                         + power_names)
     # a story's drift ratios d / h: their peak is the drifts' divided by h (division by a
     # positive number keeps the order), their RMS the drifts' divided by h
     scale = [h if uses_heights else 1.0 for h in heights]
@@ -362,9 +364,7 @@ def run_responses(result, plant, controller=None, p=None, *,
     f_peak = np.array([st_[n][0] for n in force_names])
     s_peak = [st_[n][0] for n in stroke_names]
     s_rms = [st_[n][1] for n in stroke_names]
-    pw = (np.column_stack([result.output(f"{dm.name}.power") for dm in dampers])
-          if dampers else np.zeros((n_steps, 0)))
-    energy = result_energy(result, plant, p, start_power=pw if dampers else None)
+    energy = result_energy_totals(result, plant, p)
     t_f = float(result.t[-1] + result.dt)
     st = model.structure  # from matrices: the mass moving with the ground, ιᵀ M ι
     structure = (sum(lv.mass for lv in levels) if st is None else
@@ -386,7 +386,7 @@ def run_responses(result, plant, controller=None, p=None, *,
         "input_energy": input_energy,
         "force_peak": float(f_peak.max()) if dampers else 0.0,
         "stroke_peak": float(max(s_peak)) if dampers else 0.0,
-        "power_peak": float(np.maximum(pw, 0.0).sum(axis=1).max()) if dampers else 0.0,
+        "power_peak": float(energy.power_peak) if dampers else 0.0,
         "power_mean": float(energy.without_regen_peak / t_f),
         "disp_peak": float(overall("disp", 0)),
         "vel_peak": float(overall("vel", 0)),
@@ -401,7 +401,7 @@ def run_responses(result, plant, controller=None, p=None, *,
         "recovered": float(energy.recovered),
         "without_regen": float(energy.without_regen_peak),
         "net": float(energy.drawn),
-        "store_range": float(energy.net.max() - energy.net.min()) if energy.net.size else 0.0,
+        "store_range": float(energy.net_peak - energy.net_min) if n_steps else 0.0,
         "floors": [lv.name for lv in levels],
         "stories": [st.name for st in stories],
         "drift_ratio_profile": [float(v) for v in ratio_peak],
@@ -410,8 +410,8 @@ def run_responses(result, plant, controller=None, p=None, *,
         "disp_rms_floors": level("disp", 1),
         "disp_peak_floors": level("disp", 0),
         "stroke_rms": float(max(s_rms)) if dampers else 0.0,
-        "power_rms": float(_rms(pw).max()) if dampers else 0.0,
-        "power_abs_peak": float(_peak(pw).max()) if dampers else 0.0,
+        "power_rms": float(max(st_[n][1] for n in power_names)) if dampers else 0.0,
+        "power_abs_peak": float(max(st_[n][0] for n in power_names)) if dampers else 0.0,
     }
 
 

@@ -43,7 +43,8 @@ import numpy as np
 from reatool.errors import InputError
 
 __all__ = ["cumulative_trapezoid", "running_max", "ActuatorEnergy", "actuator_energy",
-           "power_samples", "result_energy", "EnergyBalance", "energy_balance"]
+           "power_samples", "result_energy", "EnergyTotals", "result_energy_totals",
+           "EnergyBalance", "energy_balance"]
 
 
 def cumulative_trapezoid(t: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -310,6 +311,67 @@ def result_energy(result, plant, p=None, *, start_power: np.ndarray | None = Non
     ActuatorEnergy
     """
     return actuator_energy(*power_samples(result, plant, p, start_power=start_power))
+
+
+@dataclass(frozen=True)
+class EnergyTotals:
+    r"""The numbers of a run's :class:`ActuatorEnergy` without its curves (SI: J, W).
+
+    Attributes
+    ----------
+    net_peak, net_min : float
+        The largest and smallest energy drawn with regeneration over the run (0 at the
+        start counted).
+    without_regen_peak, recovered, drawn : float
+        As :class:`ActuatorEnergy`.
+    power_peak : float
+        The largest over the steps' starts of :math:`\sum_d \max(p_d, 0)`.
+    """
+
+    net_peak: float
+    net_min: float
+    without_regen_peak: float
+    recovered: float
+    drawn: float
+    power_peak: float
+
+
+def result_energy_totals(result, plant, p=None) -> EnergyTotals:
+    """The totals of :func:`result_energy` and the peak actuator power of a run.
+
+    Computed in one pass over the engine's records where it kept them
+    (:meth:`Result.step_integrals <reatool.simulation.Result.step_integrals>`), else
+    from :func:`result_energy`'s curves: the same numbers to round-off.
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    plant : Plant
+        Its plant.
+    p : array-like, optional
+        Parameter values of the run (default ``plant.p0``).
+
+    Returns
+    -------
+    EnergyTotals
+    """
+    names = [f"{d}.power" for d in _damper_names(plant)]
+    if not names:
+        return EnergyTotals(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    pv = plant.p0 if p is None else np.asarray(p, float)
+    got = result.step_integrals(names, pv) if result.t.size else None
+    if got is not None:
+        return EnergyTotals(net_peak=got.sum_max, net_min=got.sum_min,
+                            without_regen_peak=float(np.sum(got.positive)),
+                            recovered=float(np.sum(got.negative)),
+                            drawn=float(np.sum(got.total)),
+                            power_peak=got.start_positive_peak)
+    pw = np.column_stack([result.output(n) for n in names])
+    e = result_energy(result, plant, p, start_power=pw)
+    return EnergyTotals(net_peak=e.net_peak, net_min=float(e.net.min()),
+                        without_regen_peak=e.without_regen_peak, recovered=e.recovered,
+                        drawn=e.drawn, power_peak=float(np.maximum(pw, 0.0).sum(axis=1).max()))
 
 
 @dataclass(frozen=True)

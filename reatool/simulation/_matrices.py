@@ -38,6 +38,7 @@ import scipy.sparse as sp
 
 from reatool.numerics import c_source, load_compiled, zoh_quadratic
 from reatool.simulation._rows import RowCall
+from reatool.simulation.result import StepIntegrals
 from reatool.simulation.step import N_FLOWS, flow_terms
 
 __all__ = ["LoopMatrices", "OutputMap", "QuadraticForms", "agrees", "loop_matrices",
@@ -186,6 +187,68 @@ class OutputMap:
                       out.ctypes.data, out[nr:].ctypes.data, work.ctypes.data)
         return out[:nr], np.sqrt(out[nr:] / S)
 
+    def step_integrals(self, rows: Sequence[int], X: np.ndarray, U: np.ndarray,
+                       W: np.ndarray, active: np.ndarray, x_final: np.ndarray,
+                       t: np.ndarray, dt: float) -> StepIntegrals | None:
+        r"""Trapezoidal integrals over many steps of outputs ``rows`` from their values at
+        each step's start and end with the step's input held, without forming their
+        histories (compiled: one pass over the records).
+
+        The samples are :math:`t_0, t_0 + \mathrm{d}t, t_1, t_1 + \mathrm{d}t, \ldots`
+        with the values :math:`y(x_i, u_i, w_i)` and :math:`y(x_{i+1}, u_i, 0)` (the last
+        step's end: ``x_final``); the trapezoids of :math:`y`, :math:`\max(y, 0)` and
+        :math:`\max(-y, 0)` are summed in order, as numpy's cumulative sum.
+
+        Parameters
+        ----------
+        rows : sequence of int
+            Outputs (linear rows or products of two).
+        X, U : numpy.ndarray
+            States and inputs of the steps (rows).
+        W : numpy.ndarray
+            Rows whose first ``len(active)`` entries are the entries ``active`` of ``w``
+            at each step's start.
+        active : numpy.ndarray of int
+        x_final : numpy.ndarray
+            The state after the last step.
+        t : numpy.ndarray
+            The steps' start times.
+        dt : float
+            The step.
+
+        Returns
+        -------
+        StepIntegrals or None
+            None where the kernel does not apply (a row from the plant's own
+            expressions, no compiler).
+        """
+        rows = [int(r) for r in rows]
+        S = X.shape[0]
+        lib = _ends_kernel()
+        if lib is None or any(r in self.rows for r in rows):
+            return None
+        active = np.asarray(active, int)
+        lp, li, lv, ra, rb = self._stats_plan(tuple(rows), tuple(active.tolist()))
+        X = np.ascontiguousarray(X, float)
+        U = np.ascontiguousarray(U, float)
+        na = active.size
+        if W.ndim != 2 or W.shape[0] != S or W.shape[1] < na or W.strides[1] != 8:
+            W = np.ascontiguousarray(np.reshape(W, (S, -1))[:, :na], float)
+        if na == 0 or S == 0:
+            W = np.zeros((max(S, 1), 1))
+        xf = np.ascontiguousarray(x_final, float)
+        t = np.ascontiguousarray(t, float)
+        nr = len(rows)
+        out = np.empty(3 * nr + 3)
+        work = np.empty(lp.size - 1 + 4 * nr + 1)
+        lib.out_ends(S, X.shape[1], U.shape[1], W.strides[0] // 8, X.ctypes.data,
+                     U.ctypes.data, W.ctypes.data, xf.ctypes.data, t.ctypes.data,
+                     float(dt), lp.size - 1, lp.ctypes.data, li.ctypes.data, lv.ctypes.data,
+                     nr, ra.ctypes.data, rb.ctypes.data, out.ctypes.data, work.ctypes.data)
+        return StepIntegrals(out[:nr].copy(), out[nr:2 * nr].copy(), out[2 * nr:3 * nr].copy(),
+                             float(out[3 * nr]), float(out[3 * nr + 1]),
+                             float(out[3 * nr + 2]))
+
     def _stats_plan(self, rows: tuple[int, ...], active: tuple[int, ...]) -> tuple:
         """The kernel's description of ``rows`` (cached): the CSR of the linear rows they
         read over ``(x, u, w[active])`` and per row its one or two linear rows."""
@@ -226,6 +289,17 @@ class OutputMap:
             Y[:, self.rows] = np.array(self.h_rows(X.T, U.T, Wa.T, p), float).reshape(
                 len(self.rows), -1).T
         return Y
+
+
+@functools.cache
+def _ends_kernel() -> ctypes.CDLL | None:
+    """The compiled kernel of :meth:`OutputMap.step_integrals` (None without a compiler;
+    products not fused into multiply-adds: numpy's rounding of the trapezoids)."""
+    return load_compiled(c_source("outends.c"), ("-O2", "-ffp-contract=off"),
+                         "reatool_outends", "out_ends",
+                         [ctypes.c_int] * 4 + [ctypes.c_void_p] * 5 + [ctypes.c_double]
+                         + [ctypes.c_int] + [ctypes.c_void_p] * 3 + [ctypes.c_int]
+                         + [ctypes.c_void_p] * 4)
 
 
 _STATS_BLOCK, _STATS_LANES = 64, 8

@@ -117,11 +117,16 @@ def column_outputs(om, X, U, W3, active, p) -> DeferredOutputs | np.ndarray:
         out[:, active] = W3[:, :len(active)]
         return out
 
+    def integrals(rows, t, dt, x_final, p_end):  # the run's own X and p only
+        if callable(X) or t.size != X.shape[0] or not np.array_equal(p_end, p):
+            return None
+        return om.step_integrals(rows, X, U, W3, active, x_final, t, dt)
+
     if om.rows:
         return om(states(), U, w(), p)
     return DeferredOutputs(lambda: om(states(), U, w(), p), lambda r: om.row(
         r, states(), U, w() if om.uses_disturbance(r) else None, p),
-        stats=lambda rows: om.stats(rows, states(), U, W3, active))
+        stats=lambda rows: om.stats(rows, states(), U, W3, active), integrals=integrals)
 
 
 def column_energy(mats: LoopMatrices, X: np.ndarray, U: np.ndarray, W3: np.ndarray,

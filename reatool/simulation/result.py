@@ -13,12 +13,39 @@ from reatool.dynamics.plant import state_kind
 from reatool.errors import unknown_name
 from reatool.units import UnitSystem
 
-__all__ = ["Result", "DeferredOutputs", "FLOW_NAMES"]
+__all__ = ["Result", "DeferredOutputs", "FLOW_NAMES", "StepIntegrals"]
 
 HTML_ROWS = 40
 """Rows of the notebook summaries (``_repr_html_``) before the rest is counted, not shown."""
 
 FLOW_NAMES = ("wind", "ground", "actuator", "viscous", "hysteretic", "screw")
+
+
+@dataclass(frozen=True)
+class StepIntegrals:
+    r"""Trapezoidal integrals of outputs over a run (:meth:`Result.step_integrals`), from
+    their values at each step's start, :math:`y(x_i, u_i, w_i)`, and end with the
+    step's input held, :math:`y(x_{i+1}, u_i, 0)`, at the samples
+    :math:`t_0, t_0 + \mathrm{d}t, t_1, t_1 + \mathrm{d}t, \ldots`
+
+    Attributes
+    ----------
+    total, positive, negative : numpy.ndarray
+        Per output the integrals of :math:`y`, :math:`\max(y, 0)` and :math:`\max(-y, 0)`
+        over the run.
+    sum_max, sum_min : float
+        Over the samples, the largest and smallest sum over the outputs of their running
+        integrals of :math:`y` (0 at the start counted).
+    start_positive_peak : float
+        The largest over the steps' starts of :math:`\sum \max(y, 0)` over the outputs.
+    """
+
+    total: np.ndarray
+    positive: np.ndarray
+    negative: np.ndarray
+    sum_max: float
+    sum_min: float
+    start_positive_peak: float
 
 
 class DeferredOutputs:
@@ -39,14 +66,21 @@ class DeferredOutputs:
         ``stats(rows) -> (peak, rms)`` or None: the largest magnitude and the RMS over the steps
         of outputs ``rows`` without forming their histories (None where it does not
         apply; :meth:`Result.output_stats` then reads the histories).
+    integrals : callable, optional
+        ``integrals(rows, t, dt, x_final, p) -> StepIntegrals`` or None:
+        :meth:`Result.step_integrals` of outputs ``rows`` over the steps starting at ``t``
+        (the last one ending in ``x_final``), their ends at parameters ``p`` (None where
+        it does not apply, e.g. ``p`` is not the run's).
     """
 
     def __init__(self, every: Callable[[], np.ndarray], row: Callable[[int], np.ndarray],
                  bound: float = np.inf,
                  stats: Callable[[list[int]], tuple[np.ndarray, np.ndarray] | None]
-                 | None = None):
+                 | None = None,
+                 integrals: Callable[..., StepIntegrals | None] | None = None):
         self.every, self.row, self.bound = every, row, float(bound)
         self.stats = stats
+        self.integrals = integrals
 
 
 @dataclass
@@ -196,6 +230,41 @@ class Result:
             peak[k] = np.max(np.abs(y)) if y.size else 0.0
             rms[k] = np.sqrt(np.mean(np.square(y))) if y.size else np.nan
         return peak, rms
+
+    def step_integrals(self, names: Sequence[str], p: np.ndarray) -> StepIntegrals | None:
+        """Trapezoidal integrals of named outputs over the run from their values at each
+        step's start and at its end with the step's input held and no disturbance (as
+        the actuator energy integrates the power), computed from the engine's records in
+        one pass without forming the histories.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Outputs of :attr:`output_names`.
+        p : numpy.ndarray
+            The parameters of the outputs at the steps' ends.
+
+        Returns
+        -------
+        StepIntegrals or None
+            None where the engine kept no such records (the caller then integrates the
+            histories), or ``p`` is not the run's own.
+
+        Raises
+        ------
+        InputError
+            An unknown name (the message lists the nearest valid ones).
+        """
+        names = list(names)
+        for name in names:
+            if name not in self.output_names:
+                raise unknown_name(name, self.output_names, "output",
+                                   where="Result.output_names")
+        data = self.__dict__["_y"]
+        if not isinstance(data, DeferredOutputs) or data.integrals is None:
+            return None
+        return data.integrals([self.output_names.index(n) for n in names], self.t,
+                              float(self.dt), self.x_final, np.asarray(p, float))
 
     def _column(self, attr: str, names: list[str], name: str, what: str) -> np.ndarray:
         """One named column of the outputs (``_y``) or states (``_x``), deferred or not."""
