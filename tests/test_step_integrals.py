@@ -1,6 +1,7 @@
 """The actuator energy of a run integrated from the engine's records in one compiled pass
 (no power history formed): against scipy's trapezoids of the power the plant's own output
-expressions give at each step's start and end on the symbolic engine's run."""
+expressions give at each step's start and end on the symbolic engine's run; the energy
+flows of the compiled RK4 step under several disturbances against the symbolic run's."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from reatool.control.lqr import LQRController
 from reatool.dynamics import build_plant
 from reatool.errors import InputError
 from reatool.excitation.synthetic import kanai_tajimi
+from reatool.excitation.wind import Wind
 from reatool.model import model_from_dict
 from reatool.numerics import compiler_available
 from reatool.simulation import ClosedLoop, design
@@ -111,3 +113,24 @@ def test_step_integrals_only_of_the_runs_own_records_and_parameters(case):
     assert col.step_integrals(["tmd1.power"], p) is None  # not the run's parameters
     with pytest.raises(InputError, match="tmd9.power"):
         col.step_integrals(["tmd9.power"], plant.p0)
+
+
+def test_energy_flows_of_ground_and_wind_together_equal_the_symbolic_runs(case):
+    """The compiled RK4 step integrates the flows of the disturbance entries that act
+    only (the others are zero at every step): under the ground motion and wind together
+    every flow — the wind's work too — equals the symbolic engine's to 1e-12."""
+    plant, col, _ = case
+    quake = kanai_tajimi(3.0, 0.01, ground_frequency=15.6, ground_damping=0.6, peak=2.0,
+                         seed=5)
+    ex = [quake, Wind(amplitude=60e3, frequency=1.2, profile="linear")]
+    c = design(plant, LQRController(np.eye(plant.n_measured), 1e-9 * np.eye(plant.n_u),
+                                    force_limit=40e3), RunOptions(3.0, 0.005, 0.02), ())
+    loop = ClosedLoop(plant, c, RunOptions(3.0, 0.005, 0.02), nonlinear=True)
+    a = loop.run_batch([ex, [quake]], engine="compiled")
+    b = [loop.run(ex, engine="vm"), loop.run([quake], engine="vm")]
+    for r, ref in zip(a, b, strict=True):
+        assert r.info["engine"] == "compiled"
+        scale = np.abs(ref.work).max(axis=0) + 1e-300
+        assert np.max(np.abs(r.work - ref.work) / scale) < 1e-12
+    assert abs(a[0].work[-1, 0]) > 1e-6 * np.abs(a[0].work[-1]).max()  # the wind's work
+    assert a[1].work[-1, 0] == 0.0  # no wind

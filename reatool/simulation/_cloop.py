@@ -164,7 +164,13 @@ class CLoop:
         a3 = _csr(A, mats.n_x)
         r3 = _csr(R, max(mats.n_h, 0))
         if mats.flows is not None and not exact:
-            q3, qz = _form_rows(sp.vstack(mats.flows.upper).tocsr(), len(mats.flows.upper))
+            # the entries of w that do not act are zero at every step: their terms dropped
+            # (each kept term summed in its order as before, so the same bits)
+            keep = np.ones(mats.n_x + mats.n_u + mats.n_w, bool)
+            keep[mats.n_x + mats.n_u:] = False
+            keep[mats.n_x + mats.n_u + act] = True
+            q3, qz = _form_rows(sp.vstack([_kept(U, keep) for U in mats.flows.upper]).tocsr(),
+                                len(mats.flows.upper))
         else:
             q3, qz = _csr(None, 1), (np.zeros(1, np.int32), np.zeros(2, np.int32))
         p = np.ascontiguousarray(mats.p, float)
@@ -229,6 +235,13 @@ class CLoop:
                 f = finals[b]
                 out.append((f[:nx].copy(), f[nx:nx + nz].copy(), f[nx + nz:].copy()))
         return done.astype(int), out
+
+
+def _kept(U: sp.csr_matrix, keep: np.ndarray) -> sp.csr_matrix:
+    """``U`` with its entries in rows or columns not ``keep`` removed."""
+    C = sp.coo_matrix(U)
+    m = keep[C.row] & keep[C.col]
+    return sp.csr_matrix((C.data[m], (C.row[m], C.col[m])), shape=U.shape)
 
 
 def _form_rows(Q: sp.csr_matrix, n_forms: int) -> tuple[tuple, tuple]:
