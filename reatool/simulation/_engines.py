@@ -235,7 +235,7 @@ class BlasEngine(Engine):
 
     def run_columns(self, inputs, initial, n_samples, actuator_params=None):
         loop = self.loop
-        W3, active = step_data(inputs, loop.plant, loop.options, loop.t0)
+        W3, active = step_data(inputs, loop.plant, loop.options, loop.t0, max(n_samples))
         return loop.matrix_loop.run(W3, initial, loop.times(), n_samples, self.core(),
                                     active)
 
@@ -311,7 +311,7 @@ class ModalEngine(Engine):
 
     def run_columns(self, inputs, initial, n_samples, actuator_params=None):
         loop = self.loop
-        W3, active = step_data(inputs, loop.plant, loop.options, loop.t0)
+        W3, active = step_data(inputs, loop.plant, loop.options, loop.t0, max(n_samples))
         return loop.modal_loop.run(W3, initial, n_samples, active, loop.times())
 
 

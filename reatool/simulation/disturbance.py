@@ -209,8 +209,8 @@ def _half_grid(options, t0: float) -> np.ndarray:
     return t + t0 if t0 else t
 
 
-def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0.0
-              ) -> tuple[np.ndarray, np.ndarray]:
+def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0.0,
+              n_samples: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The disturbance of runs per integration step, only the entries of ``w`` some set
     loads: what the matrix-form engines read.
 
@@ -222,6 +222,9 @@ def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0
     options : RunOptions
     t0 : float
         Time of the first sample [s].
+    n_samples : int, optional
+        Only the first ``n_samples`` samples (the longest column of a batch shorter than
+        the run; default all of ``options``).
 
     Returns
     -------
@@ -234,8 +237,9 @@ def step_data(excitation_sets: Sequence[Sequence], plant, options, t0: float = 0
     sets = [list(s) for s in excitation_sets]
     active = np.array(sorted(set().union(*(loaded_entries(s, plant).tolist()
                                           for s in sets))), int)
-    t = _half_grid(options, t0)
-    S = options.n_sub * options.n_samples
+    N = options.n_samples if n_samples is None else min(int(n_samples), options.n_samples)
+    S = options.n_sub * N
+    t = _half_grid(options, t0)[:2 * S + 1]
     na = len(active)
     W3 = np.empty((len(sets), S, 3 * na))
     for c, s in enumerate(sets):
