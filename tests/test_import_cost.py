@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-HEAVY = ("osqp", "scipy.optimize", "scipy.fft", "scipy.special")
+HEAVY = ("osqp", "scipy.optimize", "scipy.fft", "scipy.special", "scipy.io")
 
 
 @pytest.mark.parametrize("module", ["reatool.cli", "reatool.cli.evaluate", "reatool"])

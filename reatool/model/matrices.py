@@ -17,7 +17,6 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 import scipy.linalg
 import scipy.sparse
 from numpy.typing import ArrayLike
@@ -447,6 +446,8 @@ def read_matrix(value, base: Path, source: str | None, key: str) -> np.ndarray:
         if suffix == ".npy":
             A = np.load(path, allow_pickle=False)
         elif suffix == ".mat":
+            import scipy.io  # only for MATLAB files (its import costs a run that has none)
+
             data = {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
             if variable is None:
                 if len(data) != 1:
