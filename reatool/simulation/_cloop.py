@@ -166,10 +166,10 @@ class CLoop:
         if mats.flows is not None and not exact:
             # the entries of w that do not act are zero at every step: their terms dropped
             # (each kept term summed in its order as before, so the same bits)
-            keep = np.ones(mats.n_x + mats.n_u + mats.n_w, bool)
-            keep[mats.n_x + mats.n_u:] = False
-            keep[mats.n_x + mats.n_u + act] = True
-            q3, qz = _form_rows(sp.vstack([_kept(U, keep) for U in mats.flows.upper]).tocsr(),
+            acts = np.ones(mats.n_x + mats.n_u + mats.n_w, bool)
+            acts[mats.n_x + mats.n_u:] = False
+            acts[mats.n_x + mats.n_u + act] = True
+            q3, qz = _form_rows(sp.vstack([_kept(U, acts) for U in mats.flows.upper]).tocsr(),
                                 len(mats.flows.upper))
         else:
             q3, qz = _csr(None, 1), (np.zeros(1, np.int32), np.zeros(2, np.int32))
