@@ -152,9 +152,9 @@ def test_condensed_bytes_bounds_what_the_problem_allocates():
 
 
 @pytest.mark.parametrize("model,duration,sample_time", [
-    (SDOF, "1000.0", "0.1"),  # 100 000 steps, ten per sample
+    (SDOF, "1500.0", "0.1"),  # 150 000 steps, ten per sample
     (SDOF, "1000.0", "0.01"),  # 100 000 samples of one step
-    (FIXED8, "200.0", "0.1"),  # 20 000 steps of the 8-story plant
+    (FIXED8, "300.0", "0.1"),  # 30 000 steps of the 8-story plant
 ])
 def test_run_estimate_follows_the_measured_peak(model, duration, sample_time, tmp_path):
     """A long symbolic run: the estimate against the growth of the peak resident size
@@ -189,7 +189,7 @@ print(json.dumps([est, r1 - r0]))
     assert proc.returncode == 0, proc.stderr[-2000:]
     est, grown = json.loads(proc.stdout)
     assert grown > 100e6  # the run is large enough to be measured
-    # never much below the peak, nor far above it (alone the estimate is 1.06-1.15x the
+    # never much below the peak, nor far above it (alone the estimate is 1.15-1.45x the
     # peak; a whole run built with mapaccum, which repeats the parameters over the
     # samples, peaked at 5.3-5.4x the memory of this one)
     assert 0.8 * grown <= est <= 2.0 * grown, (format_bytes(est), format_bytes(grown))

@@ -141,6 +141,66 @@ def _sizes(loop) -> tuple[int, int, int]:
     return n, loop.N, loop.N * loop.n_sub
 
 
+def evaluate_into_arrays(F, args: Sequence) -> list[np.ndarray]:
+    """Evaluate a CasADi Function with its outputs written straight into NumPy arrays.
+
+    ``F(*args)`` returns CasADi matrices, and their conversion (``np.array``) costs a
+    whole run's records more than once again in time and memory; evaluated through
+    :meth:`casadi.Function.buffer` with NumPy memory as its results, each output is
+    written once, in place, by the same evaluation (the same numbers bit for bit).
+
+    Parameters
+    ----------
+    F : casadi.Function
+        Inputs dense (a run's parameters).
+    args : sequence of array_like
+        Per input of ``F`` its numbers (as many as the input has entries, column-major
+        where it is a matrix).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Per output of ``F`` its dense matrix (Fortran-ordered, shape ``F.size_out(i)``;
+        entries outside a sparse output's pattern zero).
+
+    Raises
+    ------
+    ValueError
+        An input of the wrong size or a sparse input.
+    RuntimeError
+        The evaluation failed.
+    """
+    buf, evaluate = F.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        sp = F.sparsity_in(i)
+        v = np.asarray(a, dtype=float)
+        v = np.ascontiguousarray(v.T if v.ndim == 2 else v).ravel()  # column-major
+        if not sp.is_dense() or v.size != sp.numel():
+            raise ValueError(f"{F.name()}: input {F.name_in(i)!r} has {v.size} numbers, "
+                             f"expected a dense {sp.size1()}x{sp.size2()}")
+        keep.append(v)
+        buf.set_arg(i, memoryview(v))
+    outs, scatter = [], []
+    for i in range(F.n_out()):
+        sp = F.sparsity_out(i)
+        # C-ordered transpose: CasADi's column-major order; written whole where dense
+        full = (np.empty if sp.is_dense() else np.zeros)((sp.size2(), sp.size1()))
+        if sp.is_dense():
+            buf.set_res(i, memoryview(full))
+        else:
+            nz = np.empty(sp.nnz())
+            buf.set_res(i, memoryview(nz))
+            scatter.append((full, nz, sp))
+        outs.append(full.T)
+    evaluate()
+    if buf.ret() != 0:
+        raise RuntimeError(f"{F.name()}: evaluation failed (status {buf.ret()})")
+    for full, nz, sp in scatter:
+        full[np.asarray(sp.get_col(), int), np.asarray(sp.row(), int)] = nz
+    return outs
+
+
 class SymbolicEngine(Engine):
     """``vm``: the whole run as one CasADi Function (:meth:`ClosedLoop.function`)."""
 
@@ -160,9 +220,10 @@ class SymbolicEngine(Engine):
         out = []
         for ex, init, n in zip(inputs, initial, n_samples, strict=True):
             F = loop.function(loop.data(ex), compile=self.compile, initial=init)
-            A, O = F(loop.p, pa)
-            O, A = np.array(O)[:, :n], np.array(A)[:, :n]
-            out.append(ColumnRun(loop.layout.unpack(O), A[:, -1], int(n)))
+            A, O = evaluate_into_arrays(F, [loop.p, pa])
+            final = A[:, n - 1].copy()  # the run state after the last sample asked for
+            del A
+            out.append(ColumnRun(loop.layout.unpack(O[:, :n]), final, int(n)))
         return out
 
 

@@ -2,19 +2,22 @@
 
 A run keeps, for every integration step (``n_samples * n_sub`` of them), one column of
 records — the state, outputs, applied inputs, energy flows and the actuator model's
-records, 8 bytes each — and holds them three times at its peak (the engine's output
-matrix, its NumPy copy, the unpacked histories); besides, the run state after every
+records, 8 bytes each — and holds them about three times at its peak (the engine's
+output matrix, the unpacked histories and what the result derives from them); besides, the run state after every
 sample (twice), the disturbance on the half-step grid with the arrays that gather it,
 the symbolic graph of one sample (``n_sub`` steps, each ``substeps`` RK4 steps of
 four evaluations of the plant's equations, unrolled; about 150 bytes per node, twice:
 the plant's sample and the closed loop's) and, on the symbolic path (the whole run as
 one CasADi Function of the samples, :func:`~reatool.simulation.accumulate.accumulate`),
 about :data:`RUN_BYTES` more per recorded value: the run's work vector holds every
-sample's records and joins them, its output matrix carries a sparsity pattern of one
-index per value, and the conversion of that matrix to NumPy copies it again (measured
-with CasADi 3.8 from 40 000 to 300 000 steps: 52–59 bytes per recorded value beyond the
-three copies, on the SDOF and the 8-story plants, exact and RK4 steps, one and ten
-steps per sample; shorter runs add a few MB that the other parts cover).
+sample's records and joins them while the Function writes its output straight into
+NumPy memory (no CasADi matrix of the records, no conversion).  Measured with CasADi
+3.8 over 16 runs of 20 000 to 300 000 steps on the SDOF and the 8-story plants, exact
+and RK4 steps, one and ten steps per sample: 17–56 bytes per recorded value beyond the
+three copies; the spread follows the number of samples (the accumulated run's tower of
+loops: a count of samples with many non-zero digits adds loops whose outputs the work
+vector joins, e.g. 10 000 samples 18 bytes, 12 000 samples 39, 137 000 one-step samples
+55); shorter runs add a few MB that the other parts cover.
 :func:`require_run_memory` refuses, with the figure, a run that needs more than the
 machine has (:mod:`reatool.resources`).
 """
@@ -32,9 +35,9 @@ __all__ = ["RunMemory", "run_memory", "require_run_memory", "NODE_BYTES", "RUN_B
 NODE_BYTES = 150
 """Bytes per node of a CasADi SX graph (measured ~100 with the Function around it)."""
 
-RUN_BYTES = 64
+RUN_BYTES = 48
 """Bytes per recorded value (step and record) that the symbolic run holds beyond the
-histories' three copies (measured 52–59)."""
+histories' three copies (measured 17–56)."""
 
 
 @dataclass(frozen=True)
