@@ -5,6 +5,9 @@ matrices converted by NumPy."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -93,3 +96,61 @@ def test_jit_engine_equals_the_converted_call_bit_for_bit():
     for name, want in records.items():
         assert np.array_equal(got.records[name], want), name
     assert np.array_equal(got.final, np.array(A)[:, -1])
+
+
+PEAK = r"""
+import json, sys
+from pathlib import Path
+import numpy as np
+from reatool.simulation import ClosedLoop, design, _engines
+from reatool.study import load_study
+
+
+def status(key):
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) * 1024
+
+
+st = load_study(Path(sys.argv[1]))
+c = design(st.plant, st.controller("P"), st.options, st.excitations, nonlinear=st.nonlinear)
+loop = ClosedLoop(st.plant, c, st.options, nonlinear=st.nonlinear)
+if sys.argv[2] == "converted":  # the former evaluation: the call, its matrices converted
+    _engines.evaluate_into_arrays = lambda F, args: [np.array(m) for m in F(*args)]
+engine = _engines.SymbolicEngine(loop)
+engine.run_columns([st.excitations], [None], [5])  # the loop's one-time set-up
+with open("/proc/self/clear_refs", "w") as fh:  # reset the peak resident size (VmHWM)
+    fh.write("5")
+r0 = status("VmRSS")
+(col,) = engine.run_columns([st.excitations], [None], [loop.N])
+grown = status("VmHWM") - r0
+print(json.dumps(grown / sum(v.nbytes for v in col.records.values())))
+"""
+
+
+def _writable_clear_refs() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _writable_clear_refs(), reason="no resettable peak resident size")
+def test_whole_run_peak_is_a_few_copies_of_its_records(tmp_path):
+    """100 000 SDOF steps (10 000 samples of ten): after the loop's one-time set-up, the
+    peak resident size grows over the engine's run by less than seven times its records'
+    bytes (measured 4.7x: the run's work vector joins them, the Function writes them
+    once into NumPy); evaluated by the call with its matrices converted it grew 10.8x."""
+    text = (STUDIES / "ex4_1_wind.toml").read_text(encoding="utf-8")
+    long = text.replace('model = "../models/', f'model = "{(ROOT / "models").as_posix()}/')
+    long = long.replace("duration = 100.0", "duration = 1000.0")
+    assert long.count((ROOT / "models").as_posix()) == 1 and "duration = 1000.0" in long
+    study = tmp_path / "long.toml"
+    study.write_text(long, encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-c", PEAK, str(study), "buffers"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout) < 7.0

@@ -3,12 +3,13 @@
 A run keeps, for every integration step (``n_samples * n_sub`` of them), one column of
 records — the state, outputs, applied inputs, energy flows and the actuator model's
 records, 8 bytes each — and holds them about three times at its peak (the engine's
-output matrix, the unpacked histories and what the result derives from them); besides, the run state after every
-sample (twice), the disturbance on the half-step grid with the arrays that gather it,
-the symbolic graph of one sample (``n_sub`` steps, each ``substeps`` RK4 steps of
-four evaluations of the plant's equations, unrolled; about 150 bytes per node, twice:
-the plant's sample and the closed loop's) and, on the symbolic path (the whole run as
-one CasADi Function of the samples, :func:`~reatool.simulation.accumulate.accumulate`),
+output matrix, the unpacked histories and what the result derives from them); besides,
+the run state after every sample (twice), the disturbance on the half-step grid with the
+arrays that gather it, the symbolic graph of one sample (``n_sub`` steps, each
+``substeps`` RK4 steps of four evaluations of the plant's equations, unrolled; about 150
+bytes per node, twice: the plant's sample and the closed loop's) and, on the symbolic
+path (the whole run as one CasADi Function of the samples,
+:func:`~reatool.simulation.accumulate.accumulate`),
 about :data:`RUN_BYTES` more per recorded value: the run's work vector holds every
 sample's records and joins them while the Function writes its output straight into
 NumPy memory (no CasADi matrix of the records, no conversion).  Measured with CasADi
