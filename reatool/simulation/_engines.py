@@ -43,6 +43,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 
+import casadi as ca
 import numpy as np
 
 from reatool.control.mpc.csolver import mpc_solver_support
@@ -141,7 +142,7 @@ def _sizes(loop) -> tuple[int, int, int]:
     return n, loop.N, loop.N * loop.n_sub
 
 
-def evaluate_into_arrays(F, args: Sequence) -> list[np.ndarray]:
+def evaluate_into_arrays(F: ca.Function, args: Sequence) -> list[np.ndarray]:
     """Evaluate a CasADi Function with its outputs written straight into NumPy arrays.
 
     ``F(*args)`` returns CasADi matrices, and their conversion (``np.array``) costs a
@@ -170,6 +171,7 @@ def evaluate_into_arrays(F, args: Sequence) -> list[np.ndarray]:
     RuntimeError
         The evaluation failed.
     """
+    # (CasADi's stubs list a byte size after each buffer; the binding takes the buffer's)
     buf, evaluate = F.buffer()
     keep = []
     for i, a in enumerate(args):
@@ -180,17 +182,17 @@ def evaluate_into_arrays(F, args: Sequence) -> list[np.ndarray]:
             raise ValueError(f"{F.name()}: input {F.name_in(i)!r} has {v.size} numbers, "
                              f"expected a dense {sp.size1()}x{sp.size2()}")
         keep.append(v)
-        buf.set_arg(i, memoryview(v))
+        buf.set_arg(i, v.data)  # type: ignore[call-arg]
     outs, scatter = [], []
     for i in range(F.n_out()):
         sp = F.sparsity_out(i)
         # C-ordered transpose: CasADi's column-major order; written whole where dense
         full = (np.empty if sp.is_dense() else np.zeros)((sp.size2(), sp.size1()))
         if sp.is_dense():
-            buf.set_res(i, memoryview(full))
+            buf.set_res(i, full.data)  # type: ignore[call-arg]
         else:
             nz = np.empty(sp.nnz())
-            buf.set_res(i, memoryview(nz))
+            buf.set_res(i, nz.data)  # type: ignore[call-arg]
             scatter.append((full, nz, sp))
         outs.append(full.T)
     evaluate()
