@@ -13,7 +13,8 @@ forward derivative in four directions ~0.8 s, one evaluation ~0.05 s, the same n
 bit for bit: each step is the same call on the same numbers, in the same order).  The
 ``vm`` and ``jit`` engines' run (:meth:`~reatool.simulation.closed_loop.ClosedLoop.function`)
 is built the same way: a 100 000-step SDOF run then peaks at ~170 MiB instead of
-~920 MiB (most of it ``mapaccum``'s build), in a quarter of the CPU time.
+~920 MiB (most of it ``mapaccum``'s build), in a quarter of the CPU time, and at ~100 MiB
+where the engine evaluates it straight into numpy arrays.
 """
 
 from __future__ import annotations
