@@ -334,3 +334,24 @@ def test_a_long_noise_sequence_is_the_generators_recurrence():
     np.testing.assert_array_equal(ZE.ravel(), np.array(seq, float))
     H = law.c + E @ law.P.T
     np.testing.assert_allclose(H[:, 0], 1e-9 * np.array(seq[:N], float), rtol=1e-14)
+
+
+def test_a_state_law_of_a_dense_linear_law_is_its_matrices():
+    """A controller written as dense matrices (every entry read): the state law's
+    matrices are those matrices, exactly; the same law with a bilinear term (its
+    Jacobian depends on the point) is not affine."""
+    rng = np.random.default_rng(3)
+    nx, nw, nz = 5, 2, 4
+    Ku, Kz = rng.normal(size=(1, nx + nz)), rng.normal(size=(nz, nx + nz)) * 0.3
+    Wu, Wz = rng.normal(size=(1, nw)), rng.normal(size=(nz, nw))
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", nx), ("w", nw), ("z", nz),
+                                                   ("t", 1), ("p", 1)))
+    xz = ca.vertcat(x, z)
+    u = ca.mtimes(ca.DM(Ku), xz) + ca.mtimes(ca.DM(Wu), w)
+    zn = ca.mtimes(ca.DM(Kz), xz) + ca.mtimes(ca.DM(Wz), w)
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1), np.zeros(nz))
+    assert law is not None and law.lin.tolist() == list(range(nz)) and law.exo.size == 0
+    np.testing.assert_allclose(law.K, np.vstack([Ku, Kz]), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(law.Kw, np.vstack([Wu, Wz]), rtol=1e-15, atol=1e-15)
+    bilinear = ca.Function("c", [x, w, z, t, p], [u + 1e-3 * x[0] * z[1], zn])
+    assert state_law(bilinear, np.zeros(1), np.zeros(nz)) is None

@@ -304,14 +304,16 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     v = ca.vertcat(x, zl, w)
     f = ca.Function("law", [v, ze, t], [y])
     ze0 = np.asarray(z0, float).ravel()[exo]
-    # the Jacobian by forward derivatives evaluated at a point, one direction per column
-    # (exact as a symbolic one, without building its graph); constant where the law is
-    # affine, which the points below check
+    # the Jacobian by forward derivatives, one direction per column that may be non-zero
+    # (exact as a symbolic one, without building its graph); where their graph reads the
+    # point it is taken at a second point too (a limit's differs); below the law at
+    # points of many magnitudes (a switching law's Jacobian is zero)
     rng = np.random.default_rng(0)
-    # the same Jacobian at a second point (a limit's is not), and below the law at points
-    # of many magnitudes (a switching law's Jacobian is zero)
-    Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
-                                                  rng.normal(size=v.numel()) * 1e3]), ze0)
+    Jv = _constant_jacobian(f, ze0)
+    other = Jv
+    if Jv is None:
+        Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
+                                                      rng.normal(size=v.numel()) * 1e3]), ze0)
     h = ca.substitute(y, v, ca.DM.zeros(v.numel()))
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
     if not np.all(np.isfinite(Jv)):
@@ -361,6 +363,26 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
         P, c = (P, c) if S is None else (fold @ P, fold @ c)
         residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h[rows.tolist()]])
     return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual, P, c)
+
+
+def _constant_jacobian(f: ca.Function, ze: np.ndarray) -> np.ndarray | None:
+    r""":math:`\partial f / \partial v` of :math:`f(v, z_e, t)` at :math:`(z_e, 0)` where
+    its forward derivative's graph does not read ``v`` (a constant Jacobian), else None.
+
+    The directional derivative is one small graph of the seed alone (no point, no
+    nominal output as inputs), evaluated along every unit direction: the same tangents,
+    in the same order, as :func:`_jacobians` at any point."""
+    n, ny = f.size1_in(0), f.size1_out(0)
+    v, ze_s, t = ca.SX.sym("v", n), ca.SX.sym("ze", f.size1_in(1)), ca.SX.sym("t")
+    y = f(v, ze_s, t)
+    seed = ca.SX.sym("s", n)
+    d = ca.jtimes(y, v, seed)
+    if ca.depends_on(d, v):
+        return None
+    if not (n and ny):
+        return np.zeros((ny, n))
+    g = ca.Function("tangent", [seed, ze_s, t], [d])
+    return g.map(n)(np.eye(n), ca.DM(ze), 0.0).full()
 
 
 def _jacobian(f: ca.Function, i: int, v: np.ndarray, ze: np.ndarray) -> np.ndarray:
