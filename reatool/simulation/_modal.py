@@ -106,13 +106,13 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     if ca.depends_on(u, t) or ca.depends_on(J, ca.vertcat(xw, t)):
         return None
     f = ca.Function("affine", [xw], [J, u])
-    Jv, u0 = (np.array(v, float) for v in f(np.zeros(xw.numel())))
+    Jv, u0 = (v.full() for v in f(np.zeros(xw.numel())))
     if not (np.all(np.isfinite(Jv)) and np.all(np.isfinite(u0))):
         return None
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1.0, 1e3):  # the law at points of several magnitudes
         pt = rng.normal(size=xw.numel()) * scale
-        got = np.array(f(pt)[1], float).ravel()
+        got = f(pt)[1].full().ravel()
         lin = Jv @ pt + u0.ravel()
         if not np.all(agrees(got, lin, np.abs(Jv) @ np.abs(pt) + np.abs(u0.ravel())
                              + np.abs(got))):
@@ -205,8 +205,8 @@ class StateLaw:
         if not ne:
             if N not in self._runs:
                 self._runs[N] = self.residual.map(N)
-            H = np.array(self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1],
-                         float).reshape(-1, N).T
+            H = self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1]
+            H = H.full().reshape(-1, N).T
             return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
@@ -279,9 +279,9 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     ev: ca.SX = rest[0] if estimate is not None else ca.SX(0, 1)
     ne = A.shape[0]
     xwz = ca.vertcat(x, w, z)
-    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, xwz), 1), float) != 0
+    reads = _pattern(ca.jacobian_sparsity(zn, xwz))
     if ne:  # the product's rows read what v reads
-        rv = ca.DM(ca.jacobian_sparsity(ev, xwz), 1).full()
+        rv = _pattern(ca.jacobian_sparsity(ev, xwz)).astype(float)
         reads[:ne] |= ((A != 0).astype(float) @ rv) != 0
     # the free entries: read neither the plant, the disturbance nor a stepped entry
     free = ~reads[:, :nx + nw].any(axis=1)
@@ -309,7 +309,7 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     # point it is taken at a second point too (a limit's differs); below the law at
     # points of many magnitudes (a switching law's Jacobian is zero)
     rng = np.random.default_rng(0)
-    Jv = _constant_jacobian(f, ze0)
+    Jv = _constant_jacobian(y, v, ze, t, ze0)
     other = Jv
     if Jv is None:
         Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
@@ -323,8 +323,8 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     k = 24
     pts = rng.normal(size=(v.numel(), k)) * 10.0 ** rng.uniform(-6, 6, size=k)
     tk = rng.uniform(0, 10, size=(1, k))
-    got = np.array(f.map(k)(pts, np.repeat(ze0[:, None], k, axis=1), tk), float)
-    h0 = np.array(residual.map(k)(np.repeat(ze0[:, None], k, axis=1), tk)[1], float)
+    got = f.map(k)(pts, np.repeat(ze0[:, None], k, axis=1), tk).full()
+    h0 = residual.map(k)(np.repeat(ze0[:, None], k, axis=1), tk)[1].full()
     got, h0 = got.reshape(-1, k), h0.reshape(-1, k)
     if not (np.all(np.isfinite(got)) and np.all(np.isfinite(h0))):
         return None
@@ -365,24 +365,31 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual, P, c)
 
 
-def _constant_jacobian(f: ca.Function, ze: np.ndarray) -> np.ndarray | None:
-    r""":math:`\partial f / \partial v` of :math:`f(v, z_e, t)` at :math:`(z_e, 0)` where
+def _pattern(sp: ca.Sparsity) -> np.ndarray:
+    """A sparsity pattern as a dense boolean array."""
+    out = np.zeros(sp.shape, bool)
+    rows, cols = sp.get_triplet()
+    out[rows, cols] = True
+    return out
+
+
+def _constant_jacobian(y: ca.SX, v: ca.SX, ze: ca.SX, t: ca.SX, ze0: np.ndarray
+                       ) -> np.ndarray | None:
+    r""":math:`\partial y / \partial v` of :math:`y(v, z_e, t)` at :math:`(z_e^0, 0)` where
     its forward derivative's graph does not read ``v`` (a constant Jacobian), else None.
 
     The directional derivative is one small graph of the seed alone (no point, no
     nominal output as inputs), evaluated along every unit direction: the same tangents,
     in the same order, as :func:`_jacobians` at any point."""
-    n, ny = f.size1_in(0), f.size1_out(0)
-    v, ze_s, t = ca.SX.sym("v", n), ca.SX.sym("ze", f.size1_in(1)), ca.SX.sym("t")
-    y = f(v, ze_s, t)
+    n, ny = v.numel(), y.numel()
     seed = ca.SX.sym("s", n)
     d = ca.jtimes(y, v, seed)
     if ca.depends_on(d, v):
         return None
     if not (n and ny):
         return np.zeros((ny, n))
-    g = ca.Function("tangent", [seed, ze_s, t], [d])
-    return g.map(n)(np.eye(n), ca.DM(ze), 0.0).full()
+    g = ca.Function("tangent", [seed, ze, t], [d])
+    return g.map(n)(np.eye(n), ca.DM(ze0), 0.0).full()
 
 
 def _jacobian(f: ca.Function, i: int, v: np.ndarray, ze: np.ndarray) -> np.ndarray:
@@ -405,13 +412,13 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     if n == 0 or ny == 0:
         return [np.zeros((ny, n)) for _ in range(npt)]
     k = n
-    y0 = np.array(f.map(npt)(V, np.repeat(ze[:, None], npt, axis=1), np.zeros((1, npt))),
-                  float).reshape(ny, npt)
+    y0 = f.map(npt)(V, np.repeat(ze[:, None], npt, axis=1), np.zeros((1, npt)))
+    y0 = y0.full().reshape(ny, npt)
     args = [np.repeat(V, k, axis=1), np.repeat(ze[:, None], k * npt, axis=1),
             np.zeros((1, k * npt)), np.repeat(y0, k, axis=1)]
     seeds = [np.zeros((f.size1_in(j), k * npt)) for j in range(3)]
     seeds[i] = np.tile(np.eye(n), npt)
-    out = np.array(f.forward(1).map(k * npt)(*args, *seeds), float).reshape(ny, npt, n)
+    out = f.forward(1).map(k * npt)(*args, *seeds).full().reshape(ny, npt, n)
     return [out[:, j] for j in range(npt)]
 
 
