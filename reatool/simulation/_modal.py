@@ -392,12 +392,6 @@ def _constant_jacobian(y: ca.SX, v: ca.SX, ze: ca.SX, t: ca.SX, ze0: np.ndarray
     return g.map(n)(np.eye(n), ca.DM(ze0), 0.0).full()
 
 
-def _jacobian(f: ca.Function, i: int, v: np.ndarray, ze: np.ndarray) -> np.ndarray:
-    r""":math:`\partial f / \partial (\text{input } i)` of :math:`f(v, z_e, t)` at
-    :math:`(v, z_e, 0)` (:func:`_jacobians`)."""
-    return _jacobians(f, i, v[:, None], ze)[0]
-
-
 def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np.ndarray]:
     r""":math:`\partial f / \partial (\text{input } i)` of :math:`f(v, z_e, t)` at
     :math:`(v, z_e, 0)` for each column ``v`` of ``V``, by forward derivatives (one per
@@ -437,9 +431,12 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray,
     points, hs = [np.asarray(ze0, float)], []
     for _ in range(6):  # states the generators pass through
         zn_, hv = step(points[-1])
-        hs.append(np.array(hv, float).ravel())
-        points.append(np.array(zn_, float).ravel())
-    D = _jacobian(ca.Function("h", [ca.SX(0, 1), ze, t], [h]), 1, np.zeros(0), points[0])
+        hs.append(hv.full().ravel())
+        points.append(zn_.full().ravel())
+    # the Jacobian at the first point by forward derivatives along each free entry
+    seed = ca.SX.sym("s", ne)
+    tangent = ca.Function("tangent", [seed, ze], [ca.jtimes(h, ze, seed)])
+    D = tangent.map(ne)(np.eye(ne), points[0]).full()
     if not np.all(np.isfinite(D)) or np.any(np.abs(D).sum(axis=0) == 0):
         return None
     D = D / np.abs(D).max(axis=0)
