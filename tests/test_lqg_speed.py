@@ -355,3 +355,20 @@ def test_a_state_law_of_a_dense_linear_law_is_its_matrices():
     np.testing.assert_allclose(law.Kw, np.vstack([Wu, Wz]), rtol=1e-15, atol=1e-15)
     bilinear = ca.Function("c", [x, w, z, t, p], [u + 1e-3 * x[0] * z[1], zn])
     assert state_law(bilinear, np.zeros(1), np.zeros(nz)) is None
+
+
+def test_a_law_whose_tangent_reads_the_point_is_checked_at_two():
+    """A limit far beyond every checked point (the tangent's graph reads the point): the
+    Jacobian is taken at two points and the law admitted with its matrices; the same
+    limit within reach is refused."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 2), ("w", 1), ("z", 1), ("t", 1),
+                                                   ("p", 1)))
+    u = -3.0 * x[0] - 0.5 * z[0] + 2.0 * w[0]
+    zn = 0.9 * z[0] + x[1]
+    far = state_law(ca.Function("c", [x, w, z, t, p], [ca.fmin(u, 1e30), zn]),
+                    np.zeros(1), np.zeros(1))
+    assert far is not None
+    np.testing.assert_array_equal(far.K, [[-3.0, 0.0, -0.5], [0.0, 1.0, 0.9]])
+    np.testing.assert_array_equal(far.Kw, [[2.0], [0.0]])
+    near = ca.Function("c", [x, w, z, t, p], [ca.fmin(u, 1e2), zn])
+    assert state_law(near, np.zeros(1), np.zeros(1)) is None

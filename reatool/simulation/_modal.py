@@ -424,11 +424,17 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     if n == 0 or ny == 0:
         return [np.zeros((ny, n)) for _ in range(npt)]
     k = n
-    y0 = f.map(npt)(V, np.repeat(ze[:, None], npt, axis=1), np.zeros((1, npt)))
+
+    def free(m: int):  # the free state, every column (as the input's shape: no entries
+        # make a 1 x 0 input that a numpy array does not fit)
+        return (np.repeat(ze[:, None], m, axis=1) if f.nnz_in(1)
+                else ca.DM.zeros(f.size1_in(1), f.size2_in(1) * m))
+
+    y0 = f.map(npt)(V, free(npt), np.zeros((1, npt)))
     y0 = y0.full().reshape(ny, npt)
-    args = [np.repeat(V, k, axis=1), np.repeat(ze[:, None], k * npt, axis=1),
-            np.zeros((1, k * npt)), np.repeat(y0, k, axis=1)]
-    seeds = [np.zeros((f.size1_in(j), k * npt)) for j in range(3)]
+    args = [np.repeat(V, k, axis=1), free(k * npt), np.zeros((1, k * npt)),
+            np.repeat(y0, k, axis=1)]
+    seeds = [ca.DM.zeros(f.size1_in(j), f.size2_in(j) * k * npt) for j in range(3)]
     seeds[i] = np.tile(np.eye(n), npt)
     out = f.forward(1).map(k * npt)(*args, *seeds).full().reshape(ny, npt, n)
     return [out[:, j] for j in range(npt)]
