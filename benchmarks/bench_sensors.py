@@ -26,24 +26,29 @@ stepping only (the engine's run of the columns on a loop already set up), the be
 
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
-What the run of results/sensors.txt shows (a 2-core machine shared with other jobs, load
-~4, one BLAS thread: ``OPENBLAS_NUM_THREADS=1``, which the header states — with more, idle
+What the runs of results/sensors.txt show (a 2-core machine shared with other jobs, load
+~1-4, one BLAS thread: ``OPENBLAS_NUM_THREADS=1``, which the header states — with more, idle
 BLAS threads spinning under load made the CPU seconds meaningless; wall-clock differences
 below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier):
 
 - compiled: every LQG at or below 1.25x the LQR's CPU time, end to end and stepping
-  (target met).  The estimator's update with its state matrix (127 x 127 on the 60-story)
+  (target met) in an earlier run; the latest run measured the 8-story LQG (with
+  filters) at 1.66x / 1.63x (0.078 s against 0.047 s), the same as a run of the code
+  before the modal changes of that run, which leave the compiled engine alone.  The
+  estimator's update with its state matrix (127 x 127 on the 60-story)
   is a product with data in the compiled loop (own kernel or BLAS), no longer generated
   code: the library's source went from 1.2 MB to 142 kB, a fresh compile of a new design
   from 17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample;
-- modal: the 60-story LQG at ~1.5-1.6x the LQR's CPU time end to end and ~1.5x stepping
-  (was 2.3x / 1.6x): plant and estimate are one system of 249 states against the
-  plant's 122, so the modes, and the states formed from them for the energy balance,
-  cost twice the LQR's; the law's Jacobian no longer goes through the estimator's
-  product (folded in as a matrix) and the noise terms are read from the estimate's
-  rows (114 instructions a sample instead of 1778), every column's generators in one
-  call per sample.  The 8-story LQG-disp at ~1.4x stepping and ~1.7x end to end (its
-  runs are 0.03-0.06 s: the state law's set-up is a third of it).  Target not met there;
+- modal: the 60-story LQG at 1.33x the LQR's CPU time end to end and 1.26x stepping,
+  the 8-story LQG-disp at 1.32x / 1.42x (target met; were 1.59 / 1.52 and 1.66 / 1.38).
+  The state law's Jacobian is one tangent graph of the seed alone (checked not to read
+  the point: the Jacobian is constant), evaluated along every direction and read from
+  the evaluation buffer — the same numbers bit for bit as the forward derivatives at two
+  points it replaces (60-story set-up of the law ~0.07 -> ~0.02 s CPU).  What remains
+  is that plant and estimate are one system of 249 states against the plant's 122: its
+  eigen-decomposition (~0.045 s against ~0.006 s), the forcing's product and the
+  states formed from the modes for the energy balance (twice the LQR's), the noise
+  generators' sequence (8-story: ~4 ms of its 0.036 s stepping);
 - the modal engine refuses an LQG from accelerometers behind anti-aliasing filters (its
   eigenvector basis has a condition of 1e10: the filters' poles twice, in the loop and
   in the estimate): such loops run compiled.
