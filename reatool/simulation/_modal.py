@@ -309,9 +309,10 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     # point it is taken at a second point too (a limit's differs); below the law at
     # points of many magnitudes (a switching law's Jacobian is zero)
     rng = np.random.default_rng(0)
-    Jv = _constant_jacobian(y, v, ze, t, ze0)
-    other = Jv
-    if Jv is None:
+    const = _constant_jacobian(y, v, ze, t, ze0)
+    if const is not None:
+        Jv = other = const
+    else:
         Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
                                                       rng.normal(size=v.numel()) * 1e3]), ze0)
     h = ca.substitute(y, v, ca.DM.zeros(v.numel()))
@@ -404,8 +405,8 @@ def _evaluate(f: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray:
     out = np.empty((f.size2_out(0), f.size1_out(0)))
     buf, run = f.buffer()
     for i, a in enumerate(data):
-        buf.set_arg(i, a.data)
-    buf.set_res(0, out.data)
+        buf.set_arg(i, a.data)  # type: ignore[call-arg]  # (its size read from the buffer)
+    buf.set_res(0, out.data)  # type: ignore[call-arg]
     run()
     return out.T
 
@@ -434,7 +435,7 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     y0 = y0.full().reshape(ny, npt)
     args = [np.repeat(V, k, axis=1), free(k * npt), np.zeros((1, k * npt)),
             np.repeat(y0, k, axis=1)]
-    seeds = [ca.DM.zeros(f.size1_in(j), f.size2_in(j) * k * npt) for j in range(3)]
+    seeds: list = [ca.DM.zeros(f.size1_in(j), f.size2_in(j) * k * npt) for j in range(3)]
     seeds[i] = np.tile(np.eye(n), npt)
     out = f.forward(1).map(k * npt)(*args, *seeds).full().reshape(ny, npt, n)
     return [out[:, j] for j in range(npt)]
