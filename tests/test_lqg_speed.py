@@ -372,3 +372,27 @@ def test_a_law_whose_tangent_reads_the_point_is_checked_at_two():
     np.testing.assert_array_equal(far.Kw, [[2.0], [0.0]])
     near = ca.Function("c", [x, w, z, t, p], [ca.fmin(u, 1e2), zn])
     assert state_law(near, np.zeros(1), np.zeros(1)) is None
+
+
+def test_columns_with_the_same_seeds_have_the_same_noise():
+    """Several columns, two of them from the same generator state: each column's
+    states are Park and Miller's recurrence from its own start, computed here in
+    integers (those stepped once for the two that share it)."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 1), ("w", 1), ("z", 2), ("t", 1),
+                                                   ("p", 1)))
+    a, m = 48271, 2 ** 31 - 1
+    u = -2.0 * x[0] - z[0] + 1e-9 * z[1]
+    zn = ca.vertcat(0.5 * z[0] + x[0], ca.fmod(a * z[1], m))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1),
+                    np.array([0.0, 12345.0]))
+    assert law is not None
+    N, starts = 1234, [12345, 777, 12345]
+    ZE, E = law.sequences(np.array(starts, float)[:, None], np.arange(N) * 0.01)
+    assert ZE.shape == (3, N + 1, 1) and E.shape[:2] == (3, N)
+    for b, s0 in enumerate(starts):
+        seq = [s0]
+        for _ in range(N):
+            seq.append(a * seq[-1] % m)
+        np.testing.assert_array_equal(ZE[b, :, 0], np.array(seq, float))
+    np.testing.assert_array_equal(E[0], E[2])
+    assert not np.array_equal(E[0], E[1])

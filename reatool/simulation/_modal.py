@@ -185,7 +185,8 @@ class StateLaw:
 
     def sequences(self, ze0: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sequence` of several columns at once (the columns of one call stepped
-        together: one evaluation of the free part per sample for all of them).
+        together: one evaluation of the free part per sample for all of them; columns
+        with the same initial state once).
 
         Parameters
         ----------
@@ -208,6 +209,13 @@ class StateLaw:
             H = self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1]
             H = H.full().reshape(-1, N).T
             return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
+        # columns that start from the same free state (the same seeds) step through the
+        # same states: stepped once
+        first, inverse = np.unique(ze0, axis=0, return_inverse=True)
+        if 0 < first.shape[0] < c and np.all(np.isfinite(first)):
+            ZE1, E1 = self.sequences(first, times)
+            inverse = np.asarray(inverse).reshape(-1)
+            return ZE1[inverse], E1[inverse]
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
         # evaluations as one column at a time
@@ -217,9 +225,11 @@ class StateLaw:
         T = np.ascontiguousarray(np.repeat(times, c))
         for k0 in range(0, N, SEQUENCE_CHUNK):
             n = min(N, k0 + SEQUENCE_CHUNK) - k0
-            if (c, n) not in self._runs:
-                self._runs[(c, n)] = self._columns(c).mapaccum("sequence", n)
-            buf, run = self._runs[(c, n)].buffer()  # evaluated in place: no conversions
+            if (c, n) not in self._runs:  # evaluated in place (no conversions), its
+                # buffer kept (making one allocates the chunk's work space)
+                fn = self._columns(c).mapaccum("sequence", n)
+                self._runs[(c, n)] = (fn, *fn.buffer())
+            _, buf, run = self._runs[(c, n)]
             buf.set_arg(0, ZE[k0].data)
             buf.set_arg(1, T[k0 * c:(k0 + n) * c].data)
             buf.set_res(0, ZE[k0 + 1:k0 + n + 1].data)
