@@ -210,10 +210,11 @@ class StateLaw:
             H = H.full().reshape(-1, N).T
             return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
         # columns that start from the same free state (the same seeds) step through the
-        # same states: stepped once
-        first, inverse = np.unique(ze0, axis=0, return_inverse=True)
-        if 0 < first.shape[0] < c and np.all(np.isfinite(first)):
-            ZE1, E1 = self.sequences(first, times)
+        # same states: stepped once (the same bits: -0.0 is not 0.0 here)
+        bits = np.ascontiguousarray(ze0).view(np.int64)
+        _, first, inverse = np.unique(bits, axis=0, return_index=True, return_inverse=True)
+        if 0 < first.size < c:
+            ZE1, E1 = self.sequences(ze0[first], times)
             inverse = np.asarray(inverse).reshape(-1)
             return ZE1[inverse], E1[inverse]
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
