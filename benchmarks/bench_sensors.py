@@ -32,23 +32,25 @@ BLAS threads spinning under load made the CPU seconds meaningless; wall-clock di
 below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier):
 
 - compiled: every LQG at or below 1.25x the LQR's CPU time, end to end and stepping
-  (target met) in an earlier run; the latest run measured the 8-story LQG (with
-  filters) at 1.66x / 1.63x (0.078 s against 0.047 s), the same as a run of the code
-  before the modal changes of that run, which leave the compiled engine alone.  The
-  estimator's update with its state matrix (127 x 127 on the 60-story)
-  is a product with data in the compiled loop (own kernel or BLAS), no longer generated
+  (target met) in an earlier run; the latest runs measured the 8-story LQG (with
+  filters) at 1.56-1.66x (~0.08 s against ~0.05 s), as did the code before the modal
+  engine's changes measured with them (they leave the compiled engine alone).  The
+  estimator's update with its state matrix (127 x 127 on the 60-story) is a product with
+  data in the compiled loop (own kernel or BLAS), no longer generated
   code: the library's source went from 1.2 MB to 142 kB, a fresh compile of a new design
   from 17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample;
-- modal: the 60-story LQG at 1.33x the LQR's CPU time end to end and 1.26x stepping,
-  the 8-story LQG-disp at 1.32x / 1.42x (target met; were 1.59 / 1.52 and 1.66 / 1.38).
+- modal: the 60-story LQG at 1.37x the LQR's CPU time end to end and 1.19x stepping,
+  the 8-story LQG-disp at 1.28x / 1.21x (target met; were 1.59 / 1.52 and 1.66 / 1.38;
+  an earlier run of the same code 1.33 / 1.26 and 1.32 / 1.42).
   The state law's Jacobian is one tangent graph of the seed alone (checked not to read
   the point: the Jacobian is constant), evaluated along every direction and read from
   the evaluation buffer — the same numbers bit for bit as the forward derivatives at two
   points it replaces (60-story set-up of the law ~0.07 -> ~0.02 s CPU).  What remains
   is that plant and estimate are one system of 249 states against the plant's 122: its
   eigen-decomposition (~0.045 s against ~0.006 s), the forcing's product and the
-  states formed from the modes for the energy balance (twice the LQR's), the noise
-  generators' sequence (8-story: ~4 ms of its 0.036 s stepping);
+  states formed from the modes for the energy balance (twice the LQR's).  The noise
+  generators' sequence is stepped once for columns that start from the same state (a
+  record suite: 8-story 8.0 -> 1.3 ms), its evaluation buffers kept;
 - the modal engine refuses an LQG from accelerometers behind anti-aliasing filters (its
   eigenvector basis has a condition of 1e10: the filters' poles twice, in the loop and
   in the estimate): such loops run compiled.
