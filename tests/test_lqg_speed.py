@@ -334,3 +334,65 @@ def test_a_long_noise_sequence_is_the_generators_recurrence():
     np.testing.assert_array_equal(ZE.ravel(), np.array(seq, float))
     H = law.c + E @ law.P.T
     np.testing.assert_allclose(H[:, 0], 1e-9 * np.array(seq[:N], float), rtol=1e-14)
+
+
+def test_a_state_law_of_a_dense_linear_law_is_its_matrices():
+    """A controller written as dense matrices (every entry read): the state law's
+    matrices are those matrices, exactly; the same law with a bilinear term (its
+    Jacobian depends on the point) is not affine."""
+    rng = np.random.default_rng(3)
+    nx, nw, nz = 5, 2, 4
+    Ku, Kz = rng.normal(size=(1, nx + nz)), rng.normal(size=(nz, nx + nz)) * 0.3
+    Wu, Wz = rng.normal(size=(1, nw)), rng.normal(size=(nz, nw))
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", nx), ("w", nw), ("z", nz),
+                                                   ("t", 1), ("p", 1)))
+    xz = ca.vertcat(x, z)
+    u = ca.mtimes(ca.DM(Ku), xz) + ca.mtimes(ca.DM(Wu), w)
+    zn = ca.mtimes(ca.DM(Kz), xz) + ca.mtimes(ca.DM(Wz), w)
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1), np.zeros(nz))
+    assert law is not None and law.lin.tolist() == list(range(nz)) and law.exo.size == 0
+    np.testing.assert_allclose(law.K, np.vstack([Ku, Kz]), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(law.Kw, np.vstack([Wu, Wz]), rtol=1e-15, atol=1e-15)
+    bilinear = ca.Function("c", [x, w, z, t, p], [u + 1e-3 * x[0] * z[1], zn])
+    assert state_law(bilinear, np.zeros(1), np.zeros(nz)) is None
+
+
+def test_a_law_whose_tangent_reads_the_point_is_checked_at_two():
+    """A limit far beyond every checked point (the tangent's graph reads the point): the
+    Jacobian is taken at two points and the law admitted with its matrices; the same
+    limit within reach is refused."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 2), ("w", 1), ("z", 1), ("t", 1),
+                                                   ("p", 1)))
+    u = -3.0 * x[0] - 0.5 * z[0] + 2.0 * w[0]
+    zn = 0.9 * z[0] + x[1]
+    far = state_law(ca.Function("c", [x, w, z, t, p], [ca.fmin(u, 1e30), zn]),
+                    np.zeros(1), np.zeros(1))
+    assert far is not None
+    np.testing.assert_array_equal(far.K, [[-3.0, 0.0, -0.5], [0.0, 1.0, 0.9]])
+    np.testing.assert_array_equal(far.Kw, [[2.0], [0.0]])
+    near = ca.Function("c", [x, w, z, t, p], [ca.fmin(u, 1e2), zn])
+    assert state_law(near, np.zeros(1), np.zeros(1)) is None
+
+
+def test_columns_with_the_same_seeds_have_the_same_noise():
+    """Several columns, two of them from the same generator state: each column's
+    states are Park and Miller's recurrence from its own start, computed here in
+    integers (those stepped once for the two that share it)."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 1), ("w", 1), ("z", 2), ("t", 1),
+                                                   ("p", 1)))
+    a, m = 48271, 2 ** 31 - 1
+    u = -2.0 * x[0] - z[0] + 1e-9 * z[1]
+    zn = ca.vertcat(0.5 * z[0] + x[0], ca.fmod(a * z[1], m))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1),
+                    np.array([0.0, 12345.0]))
+    assert law is not None
+    N, starts = 1234, [12345, 777, 12345]
+    ZE, E = law.sequences(np.array(starts, float)[:, None], np.arange(N) * 0.01)
+    assert ZE.shape == (3, N + 1, 1) and E.shape[:2] == (3, N)
+    for b, s0 in enumerate(starts):
+        seq = [s0]
+        for _ in range(N):
+            seq.append(a * seq[-1] % m)
+        np.testing.assert_array_equal(ZE[b, :, 0], np.array(seq, float))
+    np.testing.assert_array_equal(E[0], E[2])
+    assert not np.array_equal(E[0], E[1])

@@ -106,13 +106,13 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
     if ca.depends_on(u, t) or ca.depends_on(J, ca.vertcat(xw, t)):
         return None
     f = ca.Function("affine", [xw], [J, u])
-    Jv, u0 = (np.array(v, float) for v in f(np.zeros(xw.numel())))
+    Jv, u0 = (v.full() for v in f(np.zeros(xw.numel())))
     if not (np.all(np.isfinite(Jv)) and np.all(np.isfinite(u0))):
         return None
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1.0, 1e3):  # the law at points of several magnitudes
         pt = rng.normal(size=xw.numel()) * scale
-        got = np.array(f(pt)[1], float).ravel()
+        got = f(pt)[1].full().ravel()
         lin = Jv @ pt + u0.ravel()
         if not np.all(agrees(got, lin, np.abs(Jv) @ np.abs(pt) + np.abs(u0.ravel())
                              + np.abs(got))):
@@ -185,7 +185,8 @@ class StateLaw:
 
     def sequences(self, ze0: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sequence` of several columns at once (the columns of one call stepped
-        together: one evaluation of the free part per sample for all of them).
+        together: one evaluation of the free part per sample for all of them; columns
+        with the same initial state once).
 
         Parameters
         ----------
@@ -205,9 +206,17 @@ class StateLaw:
         if not ne:
             if N not in self._runs:
                 self._runs[N] = self.residual.map(N)
-            H = np.array(self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1],
-                         float).reshape(-1, N).T
+            H = self._runs[N](ca.DM.zeros(0, N), ca.DM(times[None, :]))[1]
+            H = H.full().reshape(-1, N).T
             return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
+        # columns that start from the same free state (the same seeds) step through the
+        # same states: stepped once (the same bits: -0.0 is not 0.0 here)
+        bits = np.ascontiguousarray(ze0).view(np.int64)
+        _, first, inverse = np.unique(bits, axis=0, return_index=True, return_inverse=True)
+        if 0 < first.size < c:
+            ZE1, E1 = self.sequences(ze0[first], times)
+            inverse = np.asarray(inverse).reshape(-1)
+            return ZE1[inverse], E1[inverse]
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
         # evaluations as one column at a time
@@ -217,9 +226,11 @@ class StateLaw:
         T = np.ascontiguousarray(np.repeat(times, c))
         for k0 in range(0, N, SEQUENCE_CHUNK):
             n = min(N, k0 + SEQUENCE_CHUNK) - k0
-            if (c, n) not in self._runs:
-                self._runs[(c, n)] = self._columns(c).mapaccum("sequence", n)
-            buf, run = self._runs[(c, n)].buffer()  # evaluated in place: no conversions
+            if (c, n) not in self._runs:  # evaluated in place (no conversions), its
+                # buffer kept (making one allocates the chunk's work space)
+                fn = self._columns(c).mapaccum("sequence", n)
+                self._runs[(c, n)] = (fn, *fn.buffer())
+            _, buf, run = self._runs[(c, n)]
             buf.set_arg(0, ZE[k0].data)
             buf.set_arg(1, T[k0 * c:(k0 + n) * c].data)
             buf.set_res(0, ZE[k0 + 1:k0 + n + 1].data)
@@ -279,9 +290,9 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     ev: ca.SX = rest[0] if estimate is not None else ca.SX(0, 1)
     ne = A.shape[0]
     xwz = ca.vertcat(x, w, z)
-    reads = np.array(ca.DM(ca.jacobian_sparsity(zn, xwz), 1), float) != 0
+    reads = _pattern(ca.jacobian_sparsity(zn, xwz))
     if ne:  # the product's rows read what v reads
-        rv = ca.DM(ca.jacobian_sparsity(ev, xwz), 1).full()
+        rv = _pattern(ca.jacobian_sparsity(ev, xwz)).astype(float)
         reads[:ne] |= ((A != 0).astype(float) @ rv) != 0
     # the free entries: read neither the plant, the disturbance nor a stepped entry
     free = ~reads[:, :nx + nw].any(axis=1)
@@ -304,14 +315,17 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     v = ca.vertcat(x, zl, w)
     f = ca.Function("law", [v, ze, t], [y])
     ze0 = np.asarray(z0, float).ravel()[exo]
-    # the Jacobian by forward derivatives evaluated at a point, one direction per column
-    # (exact as a symbolic one, without building its graph); constant where the law is
-    # affine, which the points below check
+    # the Jacobian by forward derivatives, one direction per column that may be non-zero
+    # (exact as a symbolic one, without building its graph); where their graph reads the
+    # point it is taken at a second point too (a limit's differs); below the law at
+    # points of many magnitudes (a switching law's Jacobian is zero)
     rng = np.random.default_rng(0)
-    # the same Jacobian at a second point (a limit's is not), and below the law at points
-    # of many magnitudes (a switching law's Jacobian is zero)
-    Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
-                                                  rng.normal(size=v.numel()) * 1e3]), ze0)
+    const = _constant_jacobian(y, v, ze, t, ze0)
+    if const is not None:
+        Jv = other = const
+    else:
+        Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
+                                                      rng.normal(size=v.numel()) * 1e3]), ze0)
     h = ca.substitute(y, v, ca.DM.zeros(v.numel()))
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
     if not np.all(np.isfinite(Jv)):
@@ -321,8 +335,8 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     k = 24
     pts = rng.normal(size=(v.numel(), k)) * 10.0 ** rng.uniform(-6, 6, size=k)
     tk = rng.uniform(0, 10, size=(1, k))
-    got = np.array(f.map(k)(pts, np.repeat(ze0[:, None], k, axis=1), tk), float)
-    h0 = np.array(residual.map(k)(np.repeat(ze0[:, None], k, axis=1), tk)[1], float)
+    got = f.map(k)(pts, np.repeat(ze0[:, None], k, axis=1), tk).full()
+    h0 = residual.map(k)(np.repeat(ze0[:, None], k, axis=1), tk)[1].full()
     got, h0 = got.reshape(-1, k), h0.reshape(-1, k)
     if not (np.all(np.isfinite(got)) and np.all(np.isfinite(h0))):
         return None
@@ -363,10 +377,49 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual, P, c)
 
 
-def _jacobian(f: ca.Function, i: int, v: np.ndarray, ze: np.ndarray) -> np.ndarray:
-    r""":math:`\partial f / \partial (\text{input } i)` of :math:`f(v, z_e, t)` at
-    :math:`(v, z_e, 0)` (:func:`_jacobians`)."""
-    return _jacobians(f, i, v[:, None], ze)[0]
+def _pattern(sp: ca.Sparsity) -> np.ndarray:
+    """A sparsity pattern as a dense boolean array."""
+    out = np.zeros(sp.shape, bool)
+    rows, cols = sp.get_triplet()
+    out[rows, cols] = True
+    return out
+
+
+def _constant_jacobian(y: ca.SX, v: ca.SX, ze: ca.SX, t: ca.SX, ze0: np.ndarray
+                       ) -> np.ndarray | None:
+    r""":math:`\partial y / \partial v` of :math:`y(v, z_e, t)` at :math:`(z_e^0, 0)` where
+    its forward derivative's graph does not read ``v`` (a constant Jacobian), else None.
+
+    The directional derivative is one small graph of the seed alone (no point, no
+    nominal output as inputs), evaluated along every unit direction: the same tangents,
+    in the same order, as :func:`_jacobians` at any point."""
+    n, ny = v.numel(), y.numel()
+    seed = ca.SX.sym("s", n)
+    d = ca.jtimes(y, v, seed)
+    if ca.depends_on(d, v):
+        return None
+    if not (n and ny):
+        return np.zeros((ny, n))
+    g = ca.Function("tangent", [seed, ze, t], [ca.densify(d)]).map(n)
+    return _evaluate(g, [np.eye(n), np.repeat(np.asarray(ze0, float)[:, None], n, axis=1),
+                         np.zeros((1, n))])
+
+
+def _evaluate(f: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray:
+    """The first output of a Function of dense inputs as an array, evaluated in place
+    (a DM's conversion goes element by element)."""
+    data = [np.ascontiguousarray(np.asarray(a, float).T) for a in args]  # column-major
+    dense = f.sparsity_out(0).is_dense() and all(
+        a.size == f.nnz_in(i) and f.sparsity_in(i).is_dense() for i, a in enumerate(data))
+    if not dense:
+        return f(*args).full()
+    out = np.empty((f.size2_out(0), f.size1_out(0)))
+    buf, run = f.buffer()
+    for i, a in enumerate(data):
+        buf.set_arg(i, a.data)  # type: ignore[call-arg]  # (its size read from the buffer)
+    buf.set_res(0, out.data)  # type: ignore[call-arg]
+    run()
+    return out.T
 
 
 def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np.ndarray]:
@@ -383,13 +436,19 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     if n == 0 or ny == 0:
         return [np.zeros((ny, n)) for _ in range(npt)]
     k = n
-    y0 = np.array(f.map(npt)(V, np.repeat(ze[:, None], npt, axis=1), np.zeros((1, npt))),
-                  float).reshape(ny, npt)
-    args = [np.repeat(V, k, axis=1), np.repeat(ze[:, None], k * npt, axis=1),
-            np.zeros((1, k * npt)), np.repeat(y0, k, axis=1)]
-    seeds = [np.zeros((f.size1_in(j), k * npt)) for j in range(3)]
+
+    def free(m: int):  # the free state, every column (as the input's shape: no entries
+        # make a 1 x 0 input that a numpy array does not fit)
+        return (np.repeat(ze[:, None], m, axis=1) if f.nnz_in(1)
+                else ca.DM.zeros(f.size1_in(1), f.size2_in(1) * m))
+
+    y0 = f.map(npt)(V, free(npt), np.zeros((1, npt)))
+    y0 = y0.full().reshape(ny, npt)
+    args = [np.repeat(V, k, axis=1), free(k * npt), np.zeros((1, k * npt)),
+            np.repeat(y0, k, axis=1)]
+    seeds: list = [ca.DM.zeros(f.size1_in(j), f.size2_in(j) * k * npt) for j in range(3)]
     seeds[i] = np.tile(np.eye(n), npt)
-    out = np.array(f.forward(1).map(k * npt)(*args, *seeds), float).reshape(ny, npt, n)
+    out = f.forward(1).map(k * npt)(*args, *seeds).full().reshape(ny, npt, n)
     return [out[:, j] for j in range(npt)]
 
 
@@ -408,9 +467,12 @@ def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray,
     points, hs = [np.asarray(ze0, float)], []
     for _ in range(6):  # states the generators pass through
         zn_, hv = step(points[-1])
-        hs.append(np.array(hv, float).ravel())
-        points.append(np.array(zn_, float).ravel())
-    D = _jacobian(ca.Function("h", [ca.SX(0, 1), ze, t], [h]), 1, np.zeros(0), points[0])
+        hs.append(hv.full().ravel())
+        points.append(zn_.full().ravel())
+    # the Jacobian at the first point by forward derivatives along each free entry
+    seed = ca.SX.sym("s", ne)
+    tangent = ca.Function("tangent", [seed, ze], [ca.jtimes(h, ze, seed)])
+    D = tangent.map(ne)(np.eye(ne), points[0]).full()
     if not np.all(np.isfinite(D)) or np.any(np.abs(D).sum(axis=0) == 0):
         return None
     D = D / np.abs(D).max(axis=0)
