@@ -214,14 +214,10 @@ class Result:
         InputError
             An unknown name (the message lists the nearest valid ones).
         """
-        names = list(names)
-        for name in names:
-            if name not in self.output_names:
-                raise unknown_name(name, self.output_names, "output",
-                                   where="Result.output_names")
+        names, rows = self._output_rows(names)
         data = self.__dict__["_y"]
         if isinstance(data, DeferredOutputs) and data.stats is not None and names:
-            got = data.stats([self.output_names.index(n) for n in names])
+            got = data.stats(rows)
             if got is not None:
                 return got
         peak, rms = np.zeros(len(names)), np.zeros(len(names))
@@ -255,16 +251,22 @@ class Result:
         InputError
             An unknown name (the message lists the nearest valid ones).
         """
+        _, rows = self._output_rows(names)
+        data = self.__dict__["_y"]
+        if not isinstance(data, DeferredOutputs) or data.integrals is None:
+            return None
+        return data.integrals(rows, self.t, float(self.dt), self.x_final,
+                              np.asarray(p, float))
+
+    def _output_rows(self, names: Sequence[str]) -> tuple[list[str], list[int]]:
+        """The names as a list and their rows in :attr:`output_names` (an unknown name
+        raises, with the nearest valid ones)."""
         names = list(names)
         for name in names:
             if name not in self.output_names:
                 raise unknown_name(name, self.output_names, "output",
                                    where="Result.output_names")
-        data = self.__dict__["_y"]
-        if not isinstance(data, DeferredOutputs) or data.integrals is None:
-            return None
-        return data.integrals([self.output_names.index(n) for n in names], self.t,
-                              float(self.dt), self.x_final, np.asarray(p, float))
+        return names, [self.output_names.index(n) for n in names]
 
     def _column(self, attr: str, names: list[str], name: str, what: str) -> np.ndarray:
         """One named column of the outputs (``_y``) or states (``_x``), deferred or not."""
