@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from reatool.dynamics.sensors import SensorArray
+from reatool.control.estimator import reads_sensors
 from reatool.errors import InputError
 
 __all__ = ["ReadingLoop", "reading_loop", "reads_sensors", "NotLinearLoop", "MONTE_CARLO",
@@ -110,21 +110,6 @@ class ReadingLoop:
     def n_filter(self) -> int:
         """States of the sensors' filters."""
         return self.Af.shape[0]
-
-
-def reads_sensors(controller) -> bool:
-    """Whether a controller reads ``[[sensor]]`` readings through its own law.
-
-    Parameters
-    ----------
-    controller : Controller
-
-    Returns
-    -------
-    bool
-    """
-    return (callable(getattr(controller, "reading_law", None))
-            and isinstance(getattr(controller, "sensor_array", None), SensorArray))
 
 
 def affine_map(outputs, inputs: list) -> np.ndarray | None:

@@ -94,6 +94,7 @@ __all__ = ["ESTIMATORS", "FORMS", "ESTIMATOR_KEYS", "WRAPPABLE_KINDS", "SampledM
            "ESTIMATOR_TIMES", "continuous_kalman_gains",
            "observer_gains", "observability", "check_pair",
            "EstimatorDesign", "OutputFeedback", "LQGController", "SensorFeedback",
+           "reads_sensors",
            "output_feedback"]
 
 ESTIMATORS = ("kalman", "observer")
@@ -1552,3 +1553,19 @@ class LQGController(OutputFeedback):
         c.__class__ = cls
         c.kind = "lqg"
         return c
+
+
+def reads_sensors(controller: Any) -> bool:
+    """Whether a designed controller reads ``[[sensor]]`` readings through its own law (an
+    estimator, or a proportional law on one reading) rather than the state.
+
+    Parameters
+    ----------
+    controller : Controller
+
+    Returns
+    -------
+    bool
+    """
+    return (callable(getattr(controller, "reading_law", None))
+            and isinstance(getattr(controller, "sensor_array", None), SensorArray))

@@ -63,6 +63,7 @@ import casadi as ca
 import numpy as np
 
 from reatool.control.base import plant_and_controller
+from reatool.control.estimator import reads_sensors
 from reatool.errors import ComputationError, InputError
 from reatool.export.names import disturbance_units, input_units, output_units, state_units
 from reatool.files import staged
@@ -300,20 +301,6 @@ def law_functions(controller, plant, options: RunOptions | None = None, *, p=Non
                             ["u", "x"], ["u_applied"])
     return law, uses_d, drive
 
-
-def reads_sensors(controller) -> bool:
-    """Whether a controller reads sensors (an estimator, or a proportional law on one
-    reading) rather than the state: then its C takes the readings.
-
-    Parameters
-    ----------
-    controller : Controller
-
-    Returns
-    -------
-    bool
-    """
-    return callable(getattr(controller, "reading_law", None))
 
 
 def reading_law_function(controller, plant, options: RunOptions | None = None, *, p=None,
