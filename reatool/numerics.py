@@ -53,7 +53,7 @@ __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "solve_care", "
            "jit_options", "blas_threads", "compile_function", "compile_shared",
            "load_compiled", "cache_directory", "compiler_available", "c_compiler",
            "c_literal",
-           "c_source"]
+           "c_source", "evaluate_into_arrays"]
 
 CARE_SMALL = 64
 """Systems up to this many states start from scipy's ``solve_continuous_are`` (QZ of the
@@ -688,6 +688,66 @@ def expm_mx(M: Any, norm0: float) -> Any:
     for _ in range(s):
         E = ca.mtimes(E, E)
     return E
+
+
+def evaluate_into_arrays(F: Any, args: Sequence) -> list[np.ndarray]:
+    """Evaluate a CasADi Function with its outputs written straight into NumPy arrays.
+
+    ``F(*args)`` returns CasADi matrices, and their conversion (``np.array``) costs a
+    whole run's records more than once again in time and memory; evaluated through
+    :meth:`casadi.Function.buffer` with NumPy memory as its results, each output is
+    written once, in place, by the same evaluation (the same numbers bit for bit).
+
+    Parameters
+    ----------
+    F : casadi.Function
+        Its inputs dense.
+    args : sequence of array_like
+        Per input of ``F`` its numbers (as many as the input has entries, column-major
+        where it is a matrix).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Per output of ``F`` its dense matrix (Fortran-ordered, shape ``F.size_out(i)``;
+        entries outside a sparse output's pattern zero).
+
+    Raises
+    ------
+    ValueError
+        An input of the wrong size or a sparse input.
+    RuntimeError
+        The evaluation failed.
+    """
+    buf, evaluate = F.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        sp = F.sparsity_in(i)
+        v = np.asarray(a, dtype=float)
+        v = np.ascontiguousarray(v.T if v.ndim == 2 else v).ravel()  # column-major
+        if not sp.is_dense() or v.size != sp.numel():
+            raise ValueError(f"{F.name()}: input {F.name_in(i)!r} has {v.size} numbers, "
+                             f"expected a dense {sp.size1()}x{sp.size2()}")
+        keep.append(v)
+        buf.set_arg(i, v.data)
+    outs, scatter = [], []
+    for i in range(F.n_out()):
+        sp = F.sparsity_out(i)
+        # C-ordered transpose: CasADi's column-major order; written whole where dense
+        full = (np.empty if sp.is_dense() else np.zeros)((sp.size2(), sp.size1()))
+        if sp.is_dense():
+            buf.set_res(i, full.data)
+        else:
+            nz = np.empty(sp.nnz())
+            buf.set_res(i, nz.data)
+            scatter.append((full, nz, sp))
+        outs.append(full.T)
+    evaluate()
+    if buf.ret() != 0:
+        raise RuntimeError(f"{F.name()}: evaluation failed (status {buf.ret()})")
+    for full, nz, sp in scatter:
+        full[np.asarray(sp.get_col(), int), np.asarray(sp.row(), int)] = nz
+    return outs
 
 
 def jit_options(compile: bool = True, flags: tuple[str, ...] = ("-O2",)) -> dict:

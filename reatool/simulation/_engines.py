@@ -43,12 +43,11 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 
-import casadi as ca
 import numpy as np
 
 from reatool.control.mpc.csolver import mpc_solver_support
 from reatool.errors import InputError
-from reatool.numerics import compiler_available
+from reatool.numerics import compiler_available, evaluate_into_arrays
 from reatool.simulation._matrix_loop import EXPAND_STATES, ColumnRun
 from reatool.simulation.disturbance import step_data
 from reatool.simulation.layout import BLOWUP
@@ -140,67 +139,6 @@ class Engine:
 def _sizes(loop) -> tuple[int, int, int]:
     n = loop.layout.n_x
     return n, loop.N, loop.N * loop.n_sub
-
-
-def evaluate_into_arrays(F: ca.Function, args: Sequence) -> list[np.ndarray]:
-    """Evaluate a CasADi Function with its outputs written straight into NumPy arrays.
-
-    ``F(*args)`` returns CasADi matrices, and their conversion (``np.array``) costs a
-    whole run's records more than once again in time and memory; evaluated through
-    :meth:`casadi.Function.buffer` with NumPy memory as its results, each output is
-    written once, in place, by the same evaluation (the same numbers bit for bit).
-
-    Parameters
-    ----------
-    F : casadi.Function
-        Inputs dense (a run's parameters).
-    args : sequence of array_like
-        Per input of ``F`` its numbers (as many as the input has entries, column-major
-        where it is a matrix).
-
-    Returns
-    -------
-    list of numpy.ndarray
-        Per output of ``F`` its dense matrix (Fortran-ordered, shape ``F.size_out(i)``;
-        entries outside a sparse output's pattern zero).
-
-    Raises
-    ------
-    ValueError
-        An input of the wrong size or a sparse input.
-    RuntimeError
-        The evaluation failed.
-    """
-    # (CasADi's stubs list a byte size after each buffer; the binding takes the buffer's)
-    buf, evaluate = F.buffer()
-    keep = []
-    for i, a in enumerate(args):
-        sp = F.sparsity_in(i)
-        v = np.asarray(a, dtype=float)
-        v = np.ascontiguousarray(v.T if v.ndim == 2 else v).ravel()  # column-major
-        if not sp.is_dense() or v.size != sp.numel():
-            raise ValueError(f"{F.name()}: input {F.name_in(i)!r} has {v.size} numbers, "
-                             f"expected a dense {sp.size1()}x{sp.size2()}")
-        keep.append(v)
-        buf.set_arg(i, v.data)  # type: ignore[call-arg]
-    outs, scatter = [], []
-    for i in range(F.n_out()):
-        sp = F.sparsity_out(i)
-        # C-ordered transpose: CasADi's column-major order; written whole where dense
-        full = (np.empty if sp.is_dense() else np.zeros)((sp.size2(), sp.size1()))
-        if sp.is_dense():
-            buf.set_res(i, full.data)  # type: ignore[call-arg]
-        else:
-            nz = np.empty(sp.nnz())
-            buf.set_res(i, nz.data)  # type: ignore[call-arg]
-            scatter.append((full, nz, sp))
-        outs.append(full.T)
-    evaluate()
-    if buf.ret() != 0:
-        raise RuntimeError(f"{F.name()}: evaluation failed (status {buf.ret()})")
-    for full, nz, sp in scatter:
-        full[np.asarray(sp.get_col(), int), np.asarray(sp.row(), int)] = nz
-    return outs
 
 
 class SymbolicEngine(Engine):

@@ -49,7 +49,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sl
 
-from reatool.numerics import c_source, load_compiled
+from reatool.numerics import c_source, evaluate_into_arrays, load_compiled
 from reatool.simulation._cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulation._matrices import LoopMatrices, OutputMap, agrees
 from reatool.simulation._matrix_loop import ColumnRun, column_outputs, column_run
@@ -401,25 +401,8 @@ def _constant_jacobian(y: ca.SX, v: ca.SX, ze: ca.SX, t: ca.SX, ze0: np.ndarray
     if not (n and ny):
         return np.zeros((ny, n))
     g = ca.Function("tangent", [seed, ze, t], [ca.densify(d)]).map(n)
-    return _evaluate(g, [np.eye(n), np.repeat(np.asarray(ze0, float)[:, None], n, axis=1),
-                         np.zeros((1, n))])
-
-
-def _evaluate(f: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray:
-    """The first output of a Function of dense inputs as an array, evaluated in place
-    (a DM's conversion goes element by element)."""
-    data = [np.ascontiguousarray(np.asarray(a, float).T) for a in args]  # column-major
-    dense = f.sparsity_out(0).is_dense() and all(
-        a.size == f.nnz_in(i) and f.sparsity_in(i).is_dense() for i, a in enumerate(data))
-    if not dense:
-        return f(*args).full()
-    out = np.empty((f.size2_out(0), f.size1_out(0)))
-    buf, run = f.buffer()
-    for i, a in enumerate(data):
-        buf.set_arg(i, a.data)  # type: ignore[call-arg]  # (its size read from the buffer)
-    buf.set_res(0, out.data)  # type: ignore[call-arg]
-    run()
-    return out.T
+    return evaluate_into_arrays(g, [np.eye(n), np.repeat(np.asarray(ze0, float)[:, None], n,
+                                                            axis=1), np.zeros((1, n))])[0]
 
 
 def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np.ndarray]:
