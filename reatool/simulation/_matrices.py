@@ -169,13 +169,8 @@ class OutputMap:
         active = np.asarray(active, int)
         plan = self._stats_plan(tuple(rows), tuple(active.tolist()))
         lp, li, lv, ra, rb = plan
-        X = np.ascontiguousarray(X, float)
-        U = np.ascontiguousarray(U, float)
+        X, U, W = _kernel_records(X, U, W, active.size)
         na = active.size
-        if W.ndim != 2 or W.shape[0] != S or W.shape[1] < na or W.strides[1] != 8:
-            W = np.ascontiguousarray(np.reshape(W, (S, -1))[:, :na], float)
-        if na == 0:
-            W = np.zeros((S, 1))
         nr = len(rows)
         out = np.empty(2 * nr)
         # the kernel's blocks of _STATS_BLOCK steps and _STATS_LANES partial sums
@@ -229,13 +224,7 @@ class OutputMap:
             return None
         active = np.asarray(active, int)
         lp, li, lv, ra, rb = self._stats_plan(tuple(rows), tuple(active.tolist()))
-        X = np.ascontiguousarray(X, float)
-        U = np.ascontiguousarray(U, float)
-        na = active.size
-        if W.ndim != 2 or W.shape[0] != S or W.shape[1] < na or W.strides[1] != 8:
-            W = np.ascontiguousarray(np.reshape(W, (S, -1))[:, :na], float)
-        if na == 0 or S == 0:
-            W = np.zeros((max(S, 1), 1))
+        X, U, W = _kernel_records(X, U, W, active.size)
         xf = np.ascontiguousarray(x_final, float)
         t = np.ascontiguousarray(t, float)
         nr = len(rows)
@@ -289,6 +278,21 @@ class OutputMap:
             Y[:, self.rows] = np.array(self.h_rows(X.T, U.T, Wa.T, p), float).reshape(
                 len(self.rows), -1).T
         return Y
+
+
+def _kernel_records(X: np.ndarray, U: np.ndarray, W: np.ndarray, na: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States, inputs and disturbance rows as the compiled output kernels read them:
+    contiguous, ``W`` with its first ``na`` entries per row at a row stride (a dummy row
+    of zeros where none act or there are no steps)."""
+    S = X.shape[0]
+    X = np.ascontiguousarray(X, float)
+    U = np.ascontiguousarray(U, float)
+    if W.ndim != 2 or W.shape[0] != S or W.shape[1] < na or W.strides[1] != 8:
+        W = np.ascontiguousarray(np.reshape(W, (S, -1))[:, :na], float)
+    if na == 0 or S == 0:
+        W = np.zeros((max(S, 1), 1))
+    return X, U, W
 
 
 @functools.cache
