@@ -29,7 +29,7 @@ FROM_A_WHEEL = ["python -m pip wheel --no-deps -w dist .",
                 "reatool examples copy quickstart demo",
                 "reatool run demo/quickstart.toml"]
 FOR_THE_TESTS = ['python -m pip install -e ".[dev]"',
-                 "python -m pytest -q"]
+                 "python -m pytest -q -n 2"]
 
 
 def install_blocks() -> list[list[str]]:
@@ -41,6 +41,8 @@ def install_blocks() -> list[list[str]]:
 
 def test_readme_install_blocks_are_the_tested_ones():
     assert install_blocks() == [FROM_A_CLONE, FROM_A_WHEEL, FOR_THE_TESTS]
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert FOR_THE_TESTS[-1] in ci  # CI runs the README's test command
     assert "pip install reatool" not in (ROOT / "README.md").read_text(encoding="utf-8")
 
 
