@@ -217,3 +217,114 @@ def test_frequency_command_says_why_h2_is_infinite(capsys):
     assert main(["frequency", str(STUDY), "--output", "floor8.acc", "--input", "ground",
                  "--points", "20"]) == 0
     assert "feedthrough" not in capsys.readouterr().out
+
+
+_SENSORS = [{"name": "a1", "measures": "floor1.acc", "noise": 0.05, "seed": 3,
+             "filter": {"kind": "butterworth", "order": 2, "cutoff": "8 Hz"},
+             "gain_error": 0.03},
+            {"name": "s", "measures": "tmd.stroke", "noise": 1e-3, "seed": 4}]
+
+
+def _reading_reference(plant, c, output, e_w, e_u, T):
+    """The sampled loop of a controller on sensors, interconnected by python-control from
+    the zero-order-hold plant (control.c2d of rt.linear_model), a one-sample delay of the
+    held input where the sensors read it, the sensors' filters and gain errors, and the
+    exported controller from readings to command (rt.controller_system)."""
+    lm = rt.linear_model(plant)
+    A, B, E = (np.asarray(m, float) for m in (lm.A, lm.B, lm.E))
+    C, D, F = (np.asarray(m, float) for m in (lm.C, lm.D, lm.F))
+    sa = c.sensor_array
+    rows = [list(lm.outputs).index(s.measures) for s in sa.specs]
+    r = list(lm.outputs).index(output)
+    nu, ns = B.shape[1], len(rows)
+    g = (E @ e_w).reshape(-1, 1)
+    # plant inputs: the applied input, the channel in; outputs: the measured signals without
+    # their input term (the sensors read the held input: added through the delay), the output
+    P = control.c2d(control.ss(A, np.hstack([B, g]), np.vstack([C[rows], C[r:r + 1]]),
+                               np.vstack([np.hstack([0 * D[rows], F[rows] @ e_w[:, None]]),
+                                          np.hstack([D[r:r + 1], F[r:r + 1] @ e_w[:, None]])])),
+                    T, "zoh")
+    P = control.ss(P.A, P.B, P.C, P.D, T, inputs=[f"ua{i}" for i in range(nu)] + ["in"],
+                   outputs=[f"m0_{i}" for i in range(ns)] + ["y"])
+    delay = control.ss(np.zeros((nu, nu)), np.eye(nu), np.eye(nu), np.zeros((nu, nu)), T,
+                       inputs=[f"ua{i}" for i in range(nu)],
+                       outputs=[f"up{i}" for i in range(nu)])
+    Dm = control.ss([], [], [], np.hstack([np.eye(ns), D[rows]]), T,
+                    inputs=[f"m0_{i}" for i in range(ns)] + [f"up{i}" for i in range(nu)],
+                    outputs=[f"m{i}" for i in range(ns)])
+    gain = np.diag([1.0 + s.gain_error for s in sa.specs])
+    K = rt.controller_system(c)
+    filt = control.ss(sa.Af, sa.Bf, gain @ sa.Cf, gain @ sa.Df, T,
+                      inputs=[f"m{i}" for i in range(ns)], outputs=list(K.input_labels))
+    add = control.ss([], [], [], np.hstack([np.eye(nu), e_u[:, None]]), T,
+                     inputs=list(K.output_labels) + ["in"],
+                     outputs=[f"ua{i}" for i in range(nu)])
+    return control.interconnect([P, delay, Dm, filt, K, add], inplist=["in"], outlist=["y"],
+                                dt=T)
+
+
+@pytest.mark.parametrize("kind,form,inp", [("lqg", "current", "ground"),
+                                           ("lqg", "predictor", "tmd.force"),
+                                           ("h2", "current", "ground")])
+def test_loops_on_sensors_equal_the_interconnected_sampled_loop(kind, form, inp):
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    T = 0.02
+    if kind == "lqg":
+        c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1,
+                          sensors=_SENSORS, process_noise=1.0, form=form)
+    else:
+        c = rt.controller(plant, "h2", name="H2", R=0.1, sensors=_SENSORS, form=form,
+                          output_weights={"floor1.drift": 2000.0, "floor1.acc": 1.0},
+                          process_noise=1.0)
+    opts = rt.RunOptions(duration=10.0, dt=T, sample_time=T)
+    nw, nu = plant.n_w, plant.n_u
+    e_w = np.asarray(plant.ground_loading(), float) if inp == "ground" else np.zeros(nw)
+    e_u = np.zeros(nu) if inp == "ground" else np.eye(nu)[plant.input_names.index(inp)]
+    fr = np.logspace(-2, np.log10(0.49 / T), 300)
+    r = frequency_response(plant, c, opts, "floor1.disp", inp, fr, nonlinear=False)
+    assert r.form == "sampled" and r.sample_time == pytest.approx(T)
+    ref = _reading_reference(plant, c, "floor1.disp", e_w, e_u, T)
+    G = np.asarray(control.frequency_response(ref, 2 * np.pi * fr).complex).ravel()
+    _close(r, G, tol=1e-8)
+    # H2 as the impulse response's energy (its gains span seven decades in SI: a Lyapunov
+    # solution of the unbalanced loop keeps only a few digits)
+    x, energy = ref.B[:, 0].copy(), float(ref.D[0, 0]) ** 2
+    for _ in range(20000):
+        energy += float(ref.C[0] @ x) ** 2
+        x = ref.A @ x
+    assert r.h2 == pytest.approx(np.sqrt(energy), rel=1e-8)
+    w = np.linspace(0, np.pi / T, 100001)
+    dense = np.abs(np.asarray(control.frequency_response(ref, w).complex).ravel()).max()
+    assert dense <= r.hinf * (1 + 1e-9) and r.hinf == pytest.approx(dense, rel=1e-5)
+
+
+def test_shipped_lqg_study_gives_every_loop_a_response(capsys):
+    code = main(["frequency", str(ROOT / "studies" / "eval_fixed8_rea_lqg.toml"), "--output",
+                 "floor8.drift", "--input", "ground", "--points", "40", "--json"])
+    assert code == 0
+    runs = {r["controller"]: r for r in json.loads(capsys.readouterr().out)["runs"]}
+    assert set(runs) == {"passive", "LQ", "LQG", "H2", "LQG-roof"}
+    for name in ("LQG", "H2", "LQG-roof"):
+        assert runs[name]["form"] == "sampled" and 0 < runs[name]["h2"] < np.inf
+
+
+def test_a_gain_error_of_the_stroke_sensor_destabilises_the_lqg():
+    """The claim of the sensors page: the loop's spectral radius (of the matrix the
+    interconnected reference steps) 0.994 without, 1.005 with a 3 % stroke gain error; the
+    frequency response's norms are then infinite."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    T = 0.02
+    opts = rt.RunOptions(duration=10.0, dt=T, sample_time=T)
+    e_w = np.asarray(plant.ground_loading(), float)
+    radius = {}
+    for err in (0.0, 0.03):
+        sensors = [dict(_SENSORS[0], gain_error=0.0), dict(_SENSORS[1], gain_error=err)]
+        c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1,
+                          sensors=sensors, process_noise=1.0)
+        r = frequency_response(plant, c, opts, "floor1.disp", "ground", [0.5],
+                               nonlinear=False)
+        ref = _reading_reference(plant, c, "floor1.disp", e_w, np.zeros(plant.n_u), T)
+        radius[err] = float(np.abs(np.linalg.eigvals(ref.A)).max())
+        assert (r.h2 == np.inf) == (radius[err] > 1)
+    assert radius[0.0] == pytest.approx(0.994, abs=5e-4)
+    assert radius[0.03] == pytest.approx(1.005, abs=5e-4)

@@ -108,6 +108,7 @@ from reatool.analysis.reading_loop import (
     NotLinearLoop,
     ReadingLoop,
     reading_loop,
+    reading_rows,
     reads_sensors,
 )
 from reatool.errors import ComputationError, InputError
@@ -783,9 +784,8 @@ def _reading_covariances(model: LoopModel, ll: LinearLoop, dt: float, offsets: S
     Wr = np.zeros((ll.H.shape[1], nc))
     Wr[:, nx:n] = model.GC
     Wr[:, -1] = wbar
-    Y = rd.Cy @ Sxi[:nx] + rd.Dy @ Sd[1] + rd.Fy @ Wr
-    Rr = rd.gain[:, None] * (rd.Cf @ Ss + rd.Df @ Y) + Sv + np.outer(rd.bias, S1)
-    U0 = rd.Kr @ Rr + rd.Kz @ Sz + rd.Kw @ Wr
+    rows = reading_rows(rd, Sxi[:nx], Sz, Ss, Sd[1], Wr, Sv, S1)
+    Rr, U0 = rows.r, rows.u
     U = [U0] + Sd[1:]
     Xi, Q = Sxi.copy(), np.zeros((n, n))
     steps = []
@@ -793,8 +793,7 @@ def _reading_covariances(model: LoopModel, ll: LinearLoop, dt: float, offsets: S
         steps.append((Xi, Q, o))
         Xi = P1 @ Xi + G1[:, :nu] @ U[o] + np.outer(G1[:, nu], S1)
         Q = P1 @ Q @ P1.T + Q1
-    Mf = np.vstack([Xi, rd.Ar @ Rr + rd.Az @ Sz + rd.Aw @ Wr, rd.Af @ Ss + rd.Bf @ Y, U0]
-                   + Sd[1:m])
+    Mf = np.vstack([Xi, rows.z_next, rows.s_next, U0] + Sd[1:m])
     M, Mv, b = Mf[:, :ne], Mf[:, ne:ne + ns], Mf[:, -1]
     rho = float(np.max(np.abs(np.linalg.eigvals(M))))
     if not rho < 1.0 - MARGINAL:

@@ -15,6 +15,15 @@ and the loop is the exact zero-order-hold discretisation at its sample time ``Ts
 (input held too), ``G(z)`` at :math:`z = e^{j\omega T_s}`,
 :math:`x_{k+1} = (\Phi + \Gamma_u K_x) x_k + \ldots`. The actuator delay is not part of either form.
 
+A controller that reads sensors (LQG, H2, any law on an estimate, a proportional law on
+a reading) is always sampled: its law on the readings is read as
+:func:`reatool.analysis.reading_loop.reading_loop` reads it, and the loop steps
+:math:`\eta = (x, \zeta, s_f, u_{k-1})` (the plant, the controller's state, the sensors'
+digital filters, the input the actuator holds, which the sensors read) with the
+readings' gain errors and without their noise and bias (neither is part of a transfer
+function).  The input ``s`` is held over the sample as above; an actuator input is
+added to the command and held with it.
+
 H2 norm: :math:`\sqrt{\mathrm{tr}(C_c P C_c^{\mathsf T})}` with
 :math:`A_c P + P A_c^{\mathsf T} + B_c B_c^{\mathsf T} = 0` (infinite where
 :math:`D_c \ne 0`; discrete: :math:`P = A P A^{\mathsf T} + B B^{\mathsf T}` and
@@ -32,7 +41,8 @@ import numpy as np
 import scipy.linalg as sla
 from matplotlib.figure import Figure
 
-from reatool.analysis.covariance import MONTE_CARLO, NotLinearLoop, linear_loop
+from reatool.analysis.covariance import MONTE_CARLO, LinearLoop, NotLinearLoop, linear_loop
+from reatool.analysis.reading_loop import ReadingLoop, reading_loop, reading_rows, reads_sensors
 from reatool.dynamics import linearize
 from reatool.errors import InputError
 from reatool.simulation.closed_loop import ClosedLoop
@@ -168,8 +178,10 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
                          f"{', '.join(plant.output_names)})", key="output")
     design(plant, controller, options, list(excitations), nonlinear=nonlinear, p=p)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
+    reads = reads_sensors(controller)
     try:
-        ll = linear_loop(loop)
+        ll = linear_loop(loop, law=not reads)
+        rd = reading_loop(loop) if reads else None
     except NotLinearLoop as exc:
         raise NotLinearLoop(exc.reason.replace(f"; {MONTE_CARLO}", "") + ": it has no "
                             "transfer function (simulate it with reatool run)") from None
@@ -194,9 +206,11 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
     Bc = (ll.H @ e_w + ll.B @ (ll.Kw @ e_w + e_u)).reshape(nx, 1)
     Cc = (ll.C[row] + ll.D[row] @ ll.Kx).reshape(1, nx)
     Dc = float(ll.Dw[row] @ e_w + ll.D[row] @ (ll.Kw @ e_w + e_u))
-    sampled = bool(getattr(controller, "discrete", False))
+    sampled = bool(getattr(controller, "discrete", False)) or rd is not None
     Ts = float(options.Ts) if sampled else None
-    if sampled:
+    if rd is not None:
+        Ac, Bc, Cc, Dc = _reading_sampled(ll, rd, row, e_w, e_u, float(options.Ts))
+    elif sampled:
         nu = ll.B.shape[1]
         Bd = np.hstack([ll.B, (ll.H @ e_w + ll.B @ e_u).reshape(nx, 1)])
         E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
@@ -215,6 +229,30 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
                              "sampled" if sampled else "continuous", Ts)
 
 
+def _reading_sampled(ll: LinearLoop, rd: ReadingLoop, row: int, e_w: np.ndarray,
+                     e_u: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                           float]:
+    r"""The sampled loop of a controller that reads sensors, from the input ``s`` to one
+    output: state :math:`\eta = (x, \zeta, s_f, u_{k-1})` (the plant, the controller's
+    state, the sensors' filters, the input the actuator holds), ``(A, B, C, D)``."""
+    nx, nu = ll.A.shape[0], ll.B.shape[1]
+    nq, nf, ns = rd.n_zeta, rd.n_filter, rd.Kr.shape[1]
+    n = nx + nq + nf + nu
+    eye = np.eye(n + 1)  # on chi = (eta, s)
+    X, Z, S, Up, In = (eye[:nx], eye[nx:nx + nq], eye[nx + nq:nx + nq + nf],
+                       eye[nx + nq + nf:n], eye[n])
+    rows = reading_rows(rd, X, Z, S, Up, np.outer(e_w, In), np.zeros((ns, n + 1)),
+                        np.zeros((1, n + 1)))
+    applied = rows.u + np.outer(e_u, In)  # the command, and the input added to it
+    Bd = np.hstack([ll.B, (ll.H @ e_w).reshape(nx, 1)])
+    E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
+    Phi, Gu, Gw = E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu]
+    M = np.vstack([Phi @ X + Gu @ applied + np.outer(Gw, In), rows.z_next, rows.s_next,
+                   applied])
+    L = ll.C[row] @ X + ll.D[row] @ applied + (ll.Dw[row] @ e_w) * In
+    return M[:, :n], M[:, n:], L[:n].reshape(1, n), float(L[n])
+
+
 #: The largest eigenvector condition number for which the modal form is used; above it (a
 #: nearly defective loop) the response is a batched solve of the Hessenberg form.
 _COND_MAX = 1e6
@@ -229,10 +267,16 @@ class _Resolvent:
     eigen-decomposition; its
     rounding error grows with ``cond(V)``, so a loop whose eigenvectors are worse
     conditioned than ``_COND_MAX`` is evaluated by a batched solve of its Hessenberg form.
+    Either is taken of the balanced loop (:func:`scipy.linalg.matrix_balance`).
     """
 
     def __init__(self, A, B, C, D, Ts) -> None:
         self.Ts, self.D = Ts, float(D)
+        # balanced first (a diagonal similarity of powers of two, exact): a loop whose
+        # entries span many magnitudes (an estimator's large gains in SI) keeps its digits
+        A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+        B, C = B / scale[:, None], C * scale[None, :]
+        self.A, self.B, self.C = A, B, C
         lam, V = np.linalg.eig(A)
         self.lam = lam
         self.modal = bool(np.all(np.isfinite(V))) and np.linalg.cond(V) < _COND_MAX
@@ -271,7 +315,7 @@ def _evaluate(A, B, C, D, f, Ts) -> np.ndarray:
 def _norms(A, B, C, D, Ts, f, mag, G: _Resolvent | None = None) -> tuple[float, float]:
     """H2 and H∞ norms of a stable loop (``inf`` where unstable)."""
     G = _Resolvent(A, B, C, D, Ts) if G is None else G
-    lam = G.lam
+    A, B, C, lam = G.A, G.B, G.C, G.lam  # balanced: the Lyapunov solutions keep their digits
     stable = np.all(np.abs(lam) < 1.0) if Ts is not None else np.all(lam.real < 0)
     if not stable:
         return float("inf"), float("inf")

@@ -44,8 +44,8 @@ import numpy as np
 from reatool.control.estimator import reads_sensors
 from reatool.errors import InputError
 
-__all__ = ["ReadingLoop", "reading_loop", "reads_sensors", "NotLinearLoop", "MONTE_CARLO",
-           "affine_map"]
+__all__ = ["ReadingLoop", "ReadingRows", "reading_loop", "reading_rows", "reads_sensors",
+           "NotLinearLoop", "MONTE_CARLO", "affine_map"]
 
 MONTE_CARLO = ("use reatool run with the stochastic excitation (a Monte Carlo over seeds) "
                "for this loop")
@@ -110,6 +110,57 @@ class ReadingLoop:
     def n_filter(self) -> int:
         """States of the sensors' filters."""
         return self.Af.shape[0]
+
+
+@dataclass
+class ReadingRows:
+    r"""One sample of a reading loop as rows on a stacked vector :math:`\chi`
+    (:func:`reading_rows`).
+
+    Attributes
+    ----------
+    y, r, u : numpy.ndarray
+        The measured signals :math:`y_k`, the readings :math:`r_k` and the command
+        :math:`u_k`.
+    z_next, s_next : numpy.ndarray
+        The controller's next state :math:`\zeta_{k+1}` and the filters'
+        :math:`s_{k+1}`.
+    """
+
+    y: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    z_next: np.ndarray
+    s_next: np.ndarray
+
+
+def reading_rows(rd: ReadingLoop, X: np.ndarray, Z: np.ndarray, S: np.ndarray,
+                 U_prev: np.ndarray, W: np.ndarray, V: np.ndarray,
+                 one: np.ndarray) -> ReadingRows:
+    r"""The module docstring's equations of one sample as linear maps of a vector
+    :math:`\chi` that stacks what the caller steps (a loop's state, its inputs, a constant).
+
+    Parameters
+    ----------
+    rd : ReadingLoop
+        The readings and the law.
+    X, Z, S, U_prev, W, V : numpy.ndarray
+        The rows that give the plant's state :math:`x_k`, the controller's state
+        :math:`\zeta_k`, the filters' :math:`s_k`, the held input :math:`u_{k-1}`, the
+        disturbance :math:`w_k` and the readings' noise :math:`v_k` from :math:`\chi`
+        (each: its entries by the entries of :math:`\chi`).
+    one : numpy.ndarray
+        The row that gives the constant 1 (zeros: no bias).
+
+    Returns
+    -------
+    ReadingRows
+        The rows of :math:`y_k, r_k, u_k, \zeta_{k+1}, s_{k+1}`.
+    """
+    Y = rd.Cy @ X + rd.Dy @ U_prev + rd.Fy @ W
+    R = rd.gain[:, None] * (rd.Cf @ S + rd.Df @ Y) + V + np.outer(rd.bias, one)
+    U = rd.Kr @ R + rd.Kz @ Z + rd.Kw @ W
+    return ReadingRows(Y, R, U, rd.Ar @ R + rd.Az @ Z + rd.Aw @ W, rd.Af @ S + rd.Bf @ Y)
 
 
 def affine_map(outputs, inputs: list) -> np.ndarray | None:

@@ -45,11 +45,13 @@ def run(args: argparse.Namespace) -> int:
     """Frequency responses of every linear controller of a study.
 
     For the open loop (passive) and every linear closed loop (state feedback, LQR,
-    proportional, feedforward, without limits): magnitude and phase from --input to
-    --output over a log-spaced grid (default: a tenth of the lowest mode to ten times
-    the highest), and the channel's H2 and H∞ norms.  A continuous law gives the
-    continuous transfer function ("form": "continuous"); a discrete design its sampled
-    loop's zero-order-hold transfer function ("form": "sampled").  A loop that is not
+    proportional, feedforward, without limits; LQG, H2 and the other laws on an
+    estimate of the sensors' readings): magnitude and phase from --input to --output
+    over a log-spaced grid (default: a tenth of the lowest mode to ten times the
+    highest), and the channel's H2 and H∞ norms.  A continuous law gives the continuous
+    transfer function ("form": "continuous"); a discrete design, and a controller that
+    reads sensors (with their filters, without their noise), its sampled loop's
+    zero-order-hold transfer function ("form": "sampled").  A loop that is not
     linear is refused with one line on stderr; if every loop is, or an output or input
     does not exist, or the grid has no points, the exit status is 2.
 
