@@ -328,3 +328,28 @@ def test_a_gain_error_of_the_stroke_sensor_destabilises_the_lqg():
         assert (r.h2 == np.inf) == (radius[err] > 1)
     assert radius[0.0] == pytest.approx(0.994, abs=5e-4)
     assert radius[0.03] == pytest.approx(1.005, abs=5e-4)
+
+
+def test_lqg_on_every_state_with_vanishing_noise_tends_to_the_sampled_lqr():
+    """Every state measured, the noise shrinking: the LQG's sampled loop tends to the
+    discrete LQR's, whose response the other branch of the command gives (the gap falls
+    with the noise's variance)."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    T = 0.02
+    opts = rt.RunOptions(duration=10.0, dt=T, sample_time=T)
+    fr = np.logspace(-1, np.log10(0.45 / T), 120)
+    lqr = rt.controller(plant, "lqr", name="LQR", Q=[2000, 1, 1, 1], R=0.1, discrete=True)
+    want = frequency_response(plant, lqr, opts, "floor1.drift", "ground", fr, nonlinear=False)
+    G = want.magnitude * np.exp(1j * np.radians(want.phase_deg))
+    gaps = []
+    for eps in (1e-4, 1e-6):
+        sensors = [{"name": n, "measures": m, "noise": eps, "seed": i + 1}
+                   for i, (n, m) in enumerate((("d1", "floor1.disp"), ("v1", "floor1.vel"),
+                                               ("s1", "tmd.stroke"),
+                                               ("w1", "tmd.stroke_velocity")))]
+        c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1, discrete=True,
+                          sensors=sensors, process_noise=1.0, state_noise=1e-3)
+        r = frequency_response(plant, c, opts, "floor1.drift", "ground", fr, nonlinear=False)
+        got = r.magnitude * np.exp(1j * np.radians(r.phase_deg))
+        gaps.append(float(np.max(np.abs(got - G)) / np.max(np.abs(G))))
+    assert gaps[1] < 1e-9 and gaps[1] < gaps[0] / 3000  # 5.1e-8, 5.7e-12
