@@ -32,8 +32,8 @@ import scipy.linalg as sla
 import scipy.optimize
 
 import reatool as rt
-from reatool.analysis.covariance import stationary_response
-from reatool.analysis.covariance_grad import StationaryGradient, stein
+from reatool.analysis.covariance import stationary_response, stein
+from reatool.analysis.covariance_grad import StationaryGradient
 from reatool.cli import main
 from reatool.optimization import DesignEvaluator, optimize, problem_from_study
 from reatool.report.optimize_plots import optimize_table

@@ -122,7 +122,7 @@ from reatool.simulation.options import RunOptions
 __all__ = ["StationaryResponse", "NotLinearLoop", "stationary_response", "loop_model",
            "LoopModel", "stochastic_excitations", "discretise", "linear_law", "MONTE_CARLO",
            "LYAPUNOV_ACCEPT", "LinearLoop", "linear_loop", "fundamental_frequency",
-           "modal_force_shapes", "WIND_SHAPES", "REFINE_STEPS", "CONVERTER_SIGMAS"]
+           "modal_force_shapes", "WIND_SHAPES", "REFINE_STEPS", "CONVERTER_SIGMAS", "stein"]
 
 MARGINAL = 1e-10
 """A sampled loop whose spectral radius is within this of one has no stationary response
@@ -679,7 +679,7 @@ def _covariances(model: LoopModel, dt: float, offsets: Sequence[int]
     rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if ne else 0.0
     if not rho < 1.0 - MARGINAL:
         return [], np.full((ne, ne), np.nan), rho
-    P = _stein(M, Qe)
+    P = stein(M, Qe)
     out = []
     for Xj, Qj, o in steps:
         L = model.C @ Xj + model.D @ U[o]
@@ -700,12 +700,24 @@ def _stein_residual(M: np.ndarray, P: np.ndarray, Q: np.ndarray, dtype
     return float(np.max(np.where(scale > 0, Ra / np.where(scale > 0, scale, 1.0), Ra))), R
 
 
-def _stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
+def stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
     r""":math:`P = M P M^{\mathsf T} + Q` for a stable ``M``, solved on the balanced
     :math:`T^{-1} M T` (states
     of very different scales: metres beside newtons of a delay line), refined from its
     residual in extended precision where that is above :data:`LYAPUNOV_ACCEPT`
     (at most :data:`REFINE_STEPS` times) and checked.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        A matrix with spectral radius below one.
+    Q : numpy.ndarray
+        A symmetric matrix of the same size.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``P`` (symmetric).
 
     Raises
     ------
@@ -801,9 +813,9 @@ def _reading_covariances(model: LoopModel, ll: LinearLoop, dt: float, offsets: S
     R = np.diag(rd.noise)
     Qe = np.zeros((ne, ne))
     Qe[:n, :n] = 0.5 * (Q + Q.T)
-    Pe = _stein(M, Qe)
+    Pe = stein(M, Qe)
     Qn = Mv @ R @ Mv.T
-    Pn = _stein(M, 0.5 * (Qn + Qn.T)) if np.any(Qn) else np.zeros((ne, ne))
+    Pn = stein(M, 0.5 * (Qn + Qn.T)) if np.any(Qn) else np.zeros((ne, ne))
     eta = np.linalg.solve(np.eye(ne) - M, b) if np.any(b) else np.zeros(ne)
     dwb = ll.Dw @ wbar
     total, quiet, ybar = [], [], []

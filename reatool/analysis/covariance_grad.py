@@ -53,9 +53,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from reatool.analysis.covariance import (
-    LYAPUNOV_ACCEPT,
     NotLinearLoop,
     loop_model,
+    stein,
     stochastic_excitations,
 )
 from reatool.errors import ComputationError, InputError
@@ -63,7 +63,7 @@ from reatool.excitation.turbulence import TurbulentWind
 from reatool.numerics import expm_mx
 from reatool.simulation.closed_loop import ClosedLoop
 
-__all__ = ["StationaryGradient", "StationaryValues", "stein", "MODEL_MATCH", "MARGINAL"]
+__all__ = ["StationaryGradient", "StationaryValues", "MODEL_MATCH", "MARGINAL"]
 
 MARGINAL = 1e-10
 """A sampled loop whose spectral radius is within this of one is taken as not stable (an
@@ -72,44 +72,6 @@ integrator, such as a Bouc–Wen variable linearised at rest, rounds to either s
 MODEL_MATCH = 1e-9
 """Largest relative difference accepted between the differentiable loop model and
 :func:`~reatool.analysis.covariance.loop_model` at the starting values."""
-
-
-def stein(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    r""":math:`P = M P M^{\mathsf T} + Q` for a stable ``M``, solved on the balanced
-    :math:`T^{-1} M T` and
-    checked (the residual within :data:`~reatool.analysis.covariance.LYAPUNOV_ACCEPT`).
-
-    Parameters
-    ----------
-    M : numpy.ndarray
-        A matrix with spectral radius below one.
-    Q : numpy.ndarray
-        A symmetric matrix of the same size.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``P`` (symmetric).
-
-    Raises
-    ------
-    ComputationError
-        A solution whose residual exceeds the accepted one.
-    """
-    Mb, (t, _) = sla.matrix_balance(M, permute=False, separate=True)
-    Qb = Q / np.outer(t, t)
-    Pb = sla.solve_discrete_lyapunov(Mb, 0.5 * (Qb + Qb.T))
-    P = np.outer(t, t) * 0.5 * (Pb + Pb.T)
-    d = np.sqrt(np.abs(np.diag(P)))
-    scale = np.outer(d, d) + np.abs(Q)
-    R = np.abs(M @ P @ M.T + Q - P)
-    worst = float(np.max(np.where(scale > 0, R / np.where(scale > 0, scale, 1.0), R),
-                         initial=0.0))
-    if not worst <= LYAPUNOV_ACCEPT:
-        raise ComputationError(f"the stationary covariance has a residual of {worst:.3g} "
-                               "of its scale: the sampled loop is too close to instability "
-                               "(or too badly scaled) for an accurate solution")
-    return P
 
 
 @dataclass
