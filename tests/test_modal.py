@@ -72,9 +72,11 @@ def test_modal_form_reconstructs_the_matrix_and_its_powers():
     kept = np.sort_complex(np.r_[form.lam, form.lam[form.lam.imag > 0].conj()])
     assert np.allclose(kept, ev, atol=1e-12)
     assert m == 9 - int((ev.imag < 0).sum())
-    # a Jordan block has no basis of eigenvectors: refused
+    # a Jordan block has no basis of eigenvectors: refused by the diagonal form, one
+    # dense block of the block form
     J = np.array([[0.9, 1.0], [0.0, 0.9]])
-    assert modal_form(J) is None
+    assert modal_form(J, kind="diagonal") is None
+    assert [b.shape for b in modal_form(J).blocks] == [(2, 2)]
 
 
 def test_a_switching_law_with_a_zero_jacobian_is_not_affine():

@@ -496,39 +496,126 @@ def _cheap_rows(D: np.ndarray, ne: int, prefer: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ModalForm:
-    r""":math:`A = V \Lambda V^{-1}` with one mode of each complex pair.
+    r""":math:`A = V \Lambda V^{-1}` with one mode of each complex pair, or the real
+    block-diagonal form :math:`A = X \operatorname{diag}(\Lambda, B_1, \ldots) X^{-1}` where
+    clusters of close or repeated eigenvalues are kept together as small dense blocks
+    :math:`B_c` (:func:`modal_form`).
 
     Attributes
     ----------
     lam : numpy.ndarray, complex, shape (m,)
-        The eigenvalues kept: the real ones and one of each conjugate pair.
-    Vq : numpy.ndarray, shape (n, 2 m)
+        The eigenvalues kept as modes: the real ones and one of each conjugate pair.
+    Vq : numpy.ndarray, shape (n, 2 m + n_b)
         :math:`x = V_q q` for the real modal coordinates ``q`` (the real parts of the kept
-        modes, then their imaginary parts).
+        modes, then their imaginary parts, then the blocks' coordinates).
     Winv : numpy.ndarray, complex, shape (m, n)
         The rows of ``V⁻¹`` of the kept modes: :math:`\xi = W^{-1} x`.
     condition : float
-        The 1-norm condition number of ``V``.
+        The 1-norm condition number of ``V`` (block form: of ``X`` in the balanced
+        coordinates of :func:`modal_form`, which differ by exact powers of two).
+    blocks : tuple of numpy.ndarray
+        The dense blocks :math:`B_c` (square, real), in the order of their coordinates.
+    Wb : numpy.ndarray, shape (n_b, n)
+        The rows of ``X⁻¹`` of the blocks' coordinates (real).
     """
 
     lam: np.ndarray
     Vq: np.ndarray
     Winv: np.ndarray
     condition: float
+    blocks: tuple[np.ndarray, ...] = ()
+    Wb: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    @property
+    def n_block(self) -> int:
+        """The blocks' coordinates: the sum of their sizes."""
+        return sum(b.shape[0] for b in self.blocks)
+
+    @property
+    def size(self) -> int:
+        """The real modal coordinates: ``2 m + n_b``."""
+        return 2 * self.lam.size + self.n_block
 
     def bound(self, q_max: float) -> float:
         """An upper bound on ``|x|`` for modal coordinates of magnitude at most
         ``q_max``."""
         return float(np.abs(self.Vq).sum(axis=1).max()) * q_max
 
+    def columns(self, M: np.ndarray) -> np.ndarray:
+        """The real modal coordinates of the columns (or the vector) ``M`` (rows: the
+        states): shape (``size``,) + ``M.shape[1:]``."""
+        xi = self.Winv @ M
+        parts = [xi.real, xi.imag]
+        if self.blocks:
+            parts.append(self.Wb @ M)
+        return np.concatenate(parts)
 
-def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION) -> ModalForm | None:
-    """The :class:`ModalForm` of a real matrix, or None where its eigenvector basis is
-    worse conditioned than ``max_condition`` (or defective)."""
+    def rows(self, X: np.ndarray) -> np.ndarray:
+        """The real modal coordinates of the rows of ``X`` (columns: the states): shape
+        (rows, ``size``)."""
+        xi = X @ self.Winv.T
+        parts = [xi.real, xi.imag]
+        if self.blocks:
+            parts.append(X @ self.Wb.T)
+        return np.hstack(parts)
+
+    def block_matrix(self) -> np.ndarray:
+        """The blocks as one block-diagonal matrix (``n_b`` × ``n_b``)."""
+        return sl.block_diag(*self.blocks) if self.blocks else np.zeros((0, 0))
+
+
+CLUSTER_TOLERANCES = (1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 0.1)
+"""The distances between eigenvalues (relative to the spectral radius) within which the
+block form keeps them in one cluster, tried in turn until its transform is conditioned
+within the bound (:func:`modal_form`)."""
+
+
+def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION,
+               kind: str = "auto") -> ModalForm | None:
+    r"""The :class:`ModalForm` of a real matrix, or None where neither form's transform
+    is conditioned within ``max_condition``.
+
+    The diagonal form takes the eigenvectors (the 1-norm condition of ``V``).  Where
+    they are worse conditioned (repeated or close eigenvalues of a nearly defective
+    matrix: the same filter in the loop and in its estimate), the block form keeps
+    clusters of eigenvalues together: on the balanced matrix :math:`D^{-1} A D` (``D``
+    powers of two: an exact scaling of the states), eigenvalues closer than a distance
+    (:data:`CLUSTER_TOLERANCES`, the least that gives a conditioned transform) form a
+    cluster whose invariant subspace's orthonormal basis (the ordered real Schur form)
+    and its block :math:`B_c` (that Schur form's leading block) replace the
+    eigenvectors; single real eigenvalues and single conjugate pairs stay modes of
+    their own.  The columns of the transform are scaled to a unit 1-norm in the
+    balanced coordinates, where its condition is taken.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+    max_condition : float
+        The largest condition taken.
+    kind : {"auto", "diagonal", "block"}
+        ``auto``: the diagonal form where it is conditioned within the bound, else the
+        block form; or only the one named.
+
+    Returns
+    -------
+    ModalForm or None
+    """
     A = np.asarray(A, float)
     n = A.shape[0]
     if n == 0 or not np.all(np.isfinite(A)):
         return None
+    if kind not in ("auto", "diagonal", "block"):
+        raise ValueError(f"kind must be auto, diagonal or block, got {kind!r}")
+    if kind != "block":
+        form = _diagonal_form(A, max_condition)
+        if form is not None or kind == "diagonal":
+            return form
+    return _block_form(A, max_condition)
+
+
+def _diagonal_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
+    """The eigenvector form of :func:`modal_form` (None: worse conditioned, defective)."""
+    n = A.shape[0]
     lam, V = sl.eig(A)
     pos, neg = lam.imag > 0, lam.imag < 0
     if pos.sum() != neg.sum():  # pragma: no cover - LAPACK returns conjugate pairs
@@ -548,6 +635,109 @@ def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION) -> ModalForm
     Vq[:, :m] = Vk.real * scale
     Vq[:, m:] = -Vk.imag * scale
     return ModalForm(lam[keep], Vq, Vinv[keep], cond)
+
+
+def _block_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
+    """The block form of :func:`modal_form` (None: no cluster tolerance gives a
+    conditioned transform)."""
+    B, (d, _) = sl.matrix_balance(A, permute=False, separate=True)
+    lam, V = sl.eig(B)
+    if (lam.imag > 0).sum() != (lam.imag < 0).sum():  # pragma: no cover
+        return None
+    # the members: a real eigenvalue, or a conjugate pair (LAPACK: the one with the
+    # positive imaginary part first, its conjugate next)
+    members = [[i, i + 1] if lam[i].imag > 0 else [i] for i in range(lam.size)
+               if lam[i].imag >= 0]
+    rho = max(float(np.abs(lam).max()), np.finfo(float).tiny)
+    tried: set = set()
+    for tol in CLUSTER_TOLERANCES:
+        groups = _clusters(lam, members, tol * rho)
+        key = tuple(tuple(i for m in g for i in m) for g in groups)
+        if key in tried:
+            continue
+        tried.add(key)
+        form = _assembled(B, d, lam, V, groups, tol * rho, max_condition)
+        if form is not None:
+            return form
+    return None
+
+
+def _clusters(lam: np.ndarray, members: list[list[int]], tol: float) -> list[list[list[int]]]:
+    """The members (lists of eigenvalue indices) grouped by single linkage: two in one
+    group where their eigenvalues (of a pair the one of positive imaginary part) are
+    within ``tol``."""
+    reps = np.array([lam[m[0]] for m in members])
+    parent = np.arange(reps.size)
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = int(parent[i])
+        return i
+
+    close = np.abs(reps[:, None] - reps[None, :]) <= tol
+    for i, j in zip(*np.nonzero(np.triu(close, 1)), strict=True):
+        parent[root(int(i))] = root(int(j))
+    roots = np.array([root(i) for i in range(reps.size)])
+    return [[members[k] for k in np.flatnonzero(roots == r)] for r in np.unique(roots)]
+
+
+def _assembled(B: np.ndarray, d: np.ndarray, lam: np.ndarray, V: np.ndarray,
+               groups: list[list[list[int]]], tol: float, max_condition: float
+               ) -> ModalForm | None:
+    """The block form of the balanced matrix ``B`` (:math:`A = D B D^{-1}`, ``d`` the
+    diagonal of ``D``) for the clusters ``groups`` of its eigenvalues ``lam``
+    (eigenvectors ``V``), or None (a cluster's Schur form not separable, the transform
+    worse conditioned than ``max_condition``)."""
+    n = B.shape[0]
+    modes: list[int] = []  # the eigenvalues kept as modes (a pair's first)
+    single: list[int] = []  # their columns, a pair's both
+    bases, blocks = [], []
+    for g in groups:
+        idx = [i for m in g for i in m]
+        if len(g) == 1 and not (len(idx) == 2 and 2 * abs(lam[idx[0]].imag) <= tol):
+            modes.append(idx[0])
+            single.extend(idx)
+            continue
+        inside, others = lam[idx], np.delete(lam, idx)
+
+        def select(x: float, y: float, inside=inside, others=others) -> bool:
+            z = x + 1j * y  # nearer the cluster than any other eigenvalue
+            near = np.abs(others - z).min() if others.size else np.inf
+            return bool(np.abs(inside - z).min() < near)
+
+        try:
+            T, Z, sdim = sl.schur(B, output="real", sort=select)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        k = len(idx)
+        if sdim != k:
+            return None
+        s = 1.0 / np.abs(Z[:, :k]).sum(axis=0)  # unit 1-norm columns
+        bases.append(Z[:, :k] * s)
+        blocks.append(T[:k, :k] * (s[None, :] / s[:, None]))
+    Vs = V[:, single]
+    Vs = Vs / np.abs(Vs).sum(axis=0)
+    X = np.hstack([Vs, *bases]) if bases else Vs
+    try:
+        Xinv = np.linalg.inv(X)
+    except np.linalg.LinAlgError:
+        return None
+    cond = float(np.linalg.norm(X, 1) * np.linalg.norm(Xinv, 1))
+    if not np.isfinite(cond) or cond > max_condition:
+        return None
+    XA, XinvA = X * d[:, None], Xinv / d[None, :]  # back to A's states (exact)
+    pos = {j: c for c, j in enumerate(single)}
+    kept = [pos[j] for j in modes]
+    Vk = XA[:, kept]
+    scale = np.where(lam[modes].imag > 0, 2.0, 1.0)
+    m, nb = len(modes), n - len(single)
+    Vq = np.empty((n, 2 * m + nb))
+    Vq[:, :m] = Vk.real * scale
+    Vq[:, m:2 * m] = -Vk.imag * scale
+    Vq[:, 2 * m:] = XA[:, len(single):].real
+    return ModalForm(lam[modes], Vq, XinvA[kept].astype(complex), cond, tuple(blocks),
+                     np.ascontiguousarray(XinvA[len(single):].real))
 
 
 class ModalLoop:
@@ -651,8 +841,9 @@ class ModalLoop:
         return np.concatenate([M, np.zeros((extra,) + M.shape[1:])]) if extra else M
 
     def forcing_matrix(self, active: np.ndarray) -> np.ndarray:
-        """``G`` of the module notes in modal coordinates for the disturbance entries
-        ``active`` (rows of ``3 n_a`` values: start, middle, end): shape (m, 3 n_a)."""
+        """``G`` of the module notes in real modal coordinates
+        (:meth:`ModalForm.columns`) for the disturbance entries ``active`` (rows of
+        ``3 n_a`` values: start, middle, end): shape (2m + n_b, 3 n_a)."""
         mats, law = self.mats, self.law
         G = self._stacked(mats.forcing_matrix(active).copy())
         na = len(active)
@@ -660,17 +851,22 @@ class ModalLoop:
         if self.state is not None:  # and so does the controller's next state
             nl = G.shape[0] - mats.n_x
             G[mats.n_x:, :na] += self.state.Kw[mats.n_u:mats.n_u + nl][:, active]
-        return self.form.Winv @ G
+        return self.form.columns(G)
 
-    def sequence_matrix(self) -> np.ndarray:
-        """The terms ``h`` of a :class:`StateLaw` in modal coordinates: ``Winv [[U1, 0],
-        [0, I]]``, shape (m, n_u + n_l)."""
-        mats = self.mats
-        nl = self.form.Vq.shape[0] - mats.n_x
+    def sequence_matrix(self, P: np.ndarray) -> np.ndarray:
+        """The inputs ``e`` of a :class:`StateLaw`'s terms ``h`` (:math:`h = c + P e`) in
+        real modal coordinates: ``(Winv [[U1, 0], [0, I]]) P`` (and ``Wb``'s rows), shape
+        (2m + n_b, n_e')."""
+        mats, form = self.mats, self.form
+        nl = form.Vq.shape[0] - mats.n_x
         M = np.zeros((mats.n_x + nl, mats.n_u + nl))
         M[:mats.n_x, :mats.n_u] = mats.U1
         M[mats.n_x:, mats.n_u:] = np.eye(nl)
-        return self.form.Winv @ M
+        xi = (form.Winv @ M) @ P
+        parts = [xi.real, xi.imag]
+        if form.blocks:
+            parts.append((form.Wb @ M) @ P)
+        return np.concatenate(parts)
 
     def run(self, W3: np.ndarray, init: np.ndarray, n_samples, active: np.ndarray,
             times: np.ndarray | None = None) -> list[ColumnRun]:
@@ -705,7 +901,7 @@ class ModalLoop:
         @functools.cache
         def buffer() -> np.ndarray:  # one allocation for the columns stepped again (its
             # pages are touched column by column, as they are read)
-            return np.empty((c, S + 1, 2 * form.lam.size))
+            return np.empty((c, S + 1, form.size))
 
         out = []
         Vx = self.Vx
@@ -756,8 +952,8 @@ class ModalLoop:
 
     def _restepped(self, W3b: np.ndarray, x0b: np.ndarray, active: np.ndarray, n: int,
                    slot: Callable[[], np.ndarray]):
-        """``coords() -> q`` (n × 2m) of one column, stepped again into ``slot()`` (1 ×
-        steps + 1 × 2m) when first called."""
+        """``coords() -> q`` (n × 2m + n_b) of one column, stepped again into ``slot()``
+        (1 × steps + 1 × 2m + n_b) when first called."""
 
         @functools.cache
         def coords() -> np.ndarray:
@@ -772,18 +968,18 @@ class ModalLoop:
         """Step every column from its compact disturbance ``W3`` and initial state ``x0``
         (rows: columns; with a :class:`StateLaw` :math:`[x; z_l]`) for its ``n_steps``:
         compiled C where a compiler is there, else numpy.  ``out``: where to keep ``Q``
-        (columns × steps + 1 × 2m, C-contiguous).  ``H``: a :class:`StateLaw`'s terms
-        (columns × steps × (n_u + n_l)), further inputs of the steps (the forcing then
+        (columns × steps + 1 × 2m + n_b, C-contiguous).  ``H``: a :class:`StateLaw`'s
+        terms (columns × steps × (n_u + n_l)), further inputs of the steps (the forcing then
         computed beforehand).
 
         Returns
         -------
-        Q : numpy.ndarray (columns × steps + 1 × 2m) or None
+        Q : numpy.ndarray (columns × steps + 1 × 2m + n_b) or None
             The modal coordinates at every step (compiled: None unless ``store`` or the
             forcing was computed beforehand; numpy: always).
         U : numpy.ndarray (columns × steps × n_u)
             The inputs (rows past a column's steps undefined).
-        q_last : numpy.ndarray (columns × 2m)
+        q_last : numpy.ndarray (columns × 2m + n_b)
             The coordinates after each column's last step.
         q_max : numpy.ndarray (columns,)
             The largest magnitude of a coordinate over each column's steps (before the
@@ -792,8 +988,8 @@ class ModalLoop:
         form, law = self.form, self.law
         c, S = W3.shape[:2]
         na = len(active)
-        m = form.lam.size
-        Gc = self.forcing_matrix(active)  # (m, 3 na), complex
+        m, mt = form.lam.size, form.size
+        Gr = self.forcing_matrix(active)  # (2m + n_b, 3 na)
         g = self._stacked(self.mats.U1 @ law.u0)
         Kw = np.zeros((law.u0.size, 3 * na))
         Kw[:, :na] = law.Kw[:, active]  # the command reads w at the step's start
@@ -802,48 +998,59 @@ class ModalLoop:
             assert st is not None
             nh = form.Vq.shape[0] - nx + nu
             W3 = np.concatenate([W3, H[:, :S]], axis=2)
-            Gc = np.hstack([Gc, self.sequence_matrix() @ st.P[:nh]])
+            Gr = np.hstack([Gr, self.sequence_matrix(st.P[:nh])])
             Kw = np.hstack([Kw, st.P[:nu]])
             g[nx:] += st.c[nu:nh]
-        g0 = form.Winv @ g
-        xi0 = x0 @ form.Winv.T
-        q0 = np.hstack([xi0.real, xi0.imag])
+        g0r = form.columns(g)
+        q0 = form.rows(x0)
         U = np.empty((c, S, law.u0.size))
         steps = np.ascontiguousarray(n_steps, np.int32)
         lib = _kernel()
         if lib is None:
             Xi = np.empty((c, S + 1, m), complex)
-            Xi[:, 0] = xi0
-            Xi[:, 1:] = W3 @ Gc.T + g0
+            Xi[:, 0] = q0[:, :m] + 1j * q0[:, m:2 * m]
+            Gc = Gr[:m] + 1j * Gr[m:2 * m]
+            Xi[:, 1:] = W3 @ Gc.T + (g0r[:m] + 1j * g0r[m:2 * m])
             tmp = np.empty((c, m), complex)
             for k in range(S):  # ξ_{k+1} = λ ξ_k + f_k
                 np.multiply(Xi[:, k], form.lam, out=tmp)
                 Xi[:, k + 1] += tmp
-            Q = np.concatenate([Xi.real, Xi.imag], axis=2)
+            parts = [Xi.real, Xi.imag]
+            if form.blocks:  # the blocks' coordinates: q_{k+1} = B q_k + f_k
+                Qb = np.empty((c, S + 1, mt - 2 * m))
+                Qb[:, 0] = q0[:, 2 * m:]
+                Qb[:, 1:] = W3 @ Gr[2 * m:].T + g0r[2 * m:]
+                BT = form.block_matrix().T
+                for k in range(S):
+                    Qb[:, k + 1] += Qb[:, k] @ BT
+                parts.append(Qb)
+            Q = np.concatenate(parts, axis=2)
             U[...] = Q[:, :S] @ self._KV + W3 @ Kw.T + law.u0
             q_last = np.array([Q[b, n] for b, n in enumerate(steps)])
             q_max = np.array([np.abs(Q[b, :n]).max() if n else 0.0
                               for b, n in enumerate(steps)])
             q_max[~np.isfinite(q_last).all(axis=1)] = np.nan
             return Q, U, q_last, q_max
-        GT = np.vstack([Gc.real, Gc.imag]).T  # (3 na, 2m): per value of w, its row
-        g0r = np.concatenate([g0.real, g0.imag])
+        GT = Gr.T  # (3 na, 2m + n_b): per value of w, its row
         # the forcing of few entries (a ground motion) in the loop, of many (wind on every
         # story) beforehand as one product (BLAS), kept in Q
         given = 3 * na > FORCING_IN_LOOP or H is not None
         Q = None
         if store or given:
-            Q = np.empty((c, S + 1, 2 * m)) if out is None else out
+            Q = np.empty((c, S + 1, mt)) if out is None else out
         if given:
             np.matmul(W3, GT, out=Q[:, 1:])
             Q[:, 1:] += g0r
-        q_last, q_max = np.empty((c, 2 * m)), np.empty(c)
+        q_last, q_max = np.empty((c, mt)), np.empty(c)
+        sizes = np.array([b.shape[0] for b in form.blocks], np.int32)
+        packed = np.concatenate([np.zeros(0)] + [b.ravel() for b in form.blocks])
         args = [np.ascontiguousarray(a, float) for a in
-                (W3, GT, g0r, np.concatenate([form.lam.real, form.lam.imag]), self._KV.T,
-                 Kw, law.u0, q0)]
-        lib.modal_run(c, S, m, W3.shape[2], law.u0.size, int(given), steps.ctypes.data,
-                      *(a.ctypes.data for a in args), None if Q is None else Q.ctypes.data,
-                      q_last.ctypes.data, q_max.ctypes.data, U.ctypes.data)
+                (W3, GT, g0r, np.concatenate([form.lam.real, form.lam.imag]), packed,
+                 self._KV.T, Kw, law.u0, q0)]
+        lib.modal_run(c, S, m, sizes.size, W3.shape[2], law.u0.size, int(given),
+                      steps.ctypes.data, sizes.ctypes.data, *(a.ctypes.data for a in args),
+                      None if Q is None else Q.ctypes.data, q_last.ctypes.data,
+                      q_max.ctypes.data, U.ctypes.data)
         return Q, U, q_last, q_max
 
 
@@ -851,4 +1058,4 @@ class ModalLoop:
 def _kernel() -> ctypes.CDLL | None:
     """The compiled step kernel of :meth:`ModalLoop.core` (None without a compiler)."""
     return load_compiled(c_source("modal.c"), FLAGS, "reatool_modal", "modal_run",
-                         [ctypes.c_int] * 6 + [ctypes.c_void_p] * 13)
+                         [ctypes.c_int] * 7 + [ctypes.c_void_p] * 15)
