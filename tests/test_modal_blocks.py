@@ -182,3 +182,17 @@ def test_the_filtered_8_story_lqg_runs_modal_as_compiled(tmp_path, energy):
             assert a.shape == b.shape
             peak = np.maximum(np.abs(b).max(axis=0), 1e-300)
             assert (np.abs(a - b).max(axis=0) / peak).max() <= 1e-9, f
+
+
+def test_clusters_above_the_largest_block_and_forms_without_one_are_refused(monkeypatch):
+    """A cluster larger than MAX_BLOCK is refused (its dense block is the product with
+    the whole matrix); so is an ill-conditioned basis without close eigenvalues (the
+    eigenvectors the diagonal form refuses: the other engines run such a loop)."""
+    A = jordan()
+    assert modal_form(A) is not None
+    monkeypatch.setattr(modal, "MAX_BLOCK", 2)
+    assert modal_form(A) is None
+    B = np.array([[0.5, 1e6], [0.0, 0.7]])  # eigenvector basis conditioned ~1e7
+    lam, V = np.linalg.eig(B)
+    assert np.linalg.cond(V, 1) > 1e6
+    assert modal_form(B) is None

@@ -32,7 +32,15 @@ folded in (:func:`state_law`'s ``estimate``); the noise terms are read from the 
 estimate, the cheapest to evaluate, every column's generators stepped in one call per sample.
 
 The eigenvector basis must be well conditioned (:data:`MAX_CONDITION`); the results
-equal the other engines' to round-off times its condition number.  A column whose
+equal the other engines' to round-off times its condition number.  Where it is not
+because eigenvalues repeat or nearly do (the same anti-aliasing filter behind several
+sensors, its poles in the loop's filter states and again in the estimate's: a nearly
+defective matrix), the loop takes a real block-diagonal form instead,
+:math:`A = X \operatorname{diag}(\Lambda, B_1, \ldots) X^{-1}` (:func:`modal_form`):
+each cluster of close eigenvalues is one small dense block :math:`B_c` on an orthonormal
+basis of its invariant subspace, stepped as :math:`q_c^{+} = B_c q_c + \ldots` (a product
+of its size), while the other modes keep their eigenvalues; states, inputs and outputs
+are read through :math:`V_q` as above.  A column whose
 bound on ``|x|`` (:meth:`ModalForm.bound`) exceeds
 :data:`~reatool.simulation.layout.BLOWUP` has its states formed, so that divergence is
 found and reported as on the other engines.
@@ -56,8 +64,8 @@ from reatool.simulation._matrix_loop import ColumnRun, column_outputs, column_ru
 from reatool.simulation.layout import BLOWUP, RunLayout
 from reatool.simulation.result import DeferredOutputs
 
-__all__ = ["AffineLaw", "MAX_CONDITION", "ModalForm", "ModalLoop", "StateLaw", "affine_law",
-           "modal_form", "state_law"]
+__all__ = ["AffineLaw", "CLUSTER_TOLERANCES", "MAX_BLOCK", "MAX_CONDITION", "ModalForm",
+           "ModalLoop", "StateLaw", "affine_law", "modal_form", "state_law"]
 
 MAX_CONDITION = 1e5
 """The largest 1-norm condition number of the eigenvector basis the modal engine takes
@@ -569,6 +577,10 @@ CLUSTER_TOLERANCES = (1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 0.1)
 block form keeps them in one cluster, tried in turn until its transform is conditioned
 within the bound (:func:`modal_form`)."""
 
+MAX_BLOCK = 24
+"""The largest cluster (real dimension) the block form takes: a larger dense block
+costs the product with the whole matrix that the other engines make."""
+
 
 def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION,
                kind: str = "auto") -> ModalForm | None:
@@ -584,8 +596,12 @@ def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION,
     cluster whose invariant subspace's orthonormal basis (the ordered real Schur form)
     and its block :math:`B_c` (that Schur form's leading block) replace the
     eigenvectors; single real eigenvalues and single conjugate pairs stay modes of
-    their own.  The columns of the transform are scaled to a unit 1-norm in the
-    balanced coordinates, where its condition is taken.
+    their own.  A cluster of more than :data:`MAX_BLOCK` is refused, and so is a form
+    without a cluster (the eigenvectors the diagonal form refused).  The columns of
+    the transform are scaled to a unit 1-norm in the balanced coordinates, where its
+    condition is taken: rounding in :math:`x = D (X_b q)` is that of :math:`X_b q`,
+    the scaling being exact (the 8-story LQG behind filtered accelerometers: 5e4
+    there, its eigenvectors' 5.7e10).
 
     Parameters
     ----------
@@ -653,12 +669,14 @@ def _block_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
     for tol in CLUSTER_TOLERANCES:
         groups = _clusters(lam, members, tol * rho)
         key = tuple(tuple(i for m in g for i in m) for g in groups)
+        if max(len(k) for k in key) > MAX_BLOCK:  # and at every larger distance
+            return None
         if key in tried:
             continue
         tried.add(key)
         form = _assembled(B, d, lam, V, groups, tol * rho, max_condition)
-        if form is not None:
-            return form
+        if form is not None and form.blocks:  # without a cluster: the eigenvectors,
+            return form  # which the diagonal form refused
     return None
 
 
