@@ -198,7 +198,10 @@ def measure(path: Path, name: str, sets, durations, engine: str, repeats: int) -
             scpus.append(time.process_time() - c0)
         info = f"{loop.layout.n_x} + {loop.layout.n_z} states"
         if engine == "modal":
-            info += f", cond {loop.modal_loop.form.condition:.0e}"
+            form = loop.modal_loop.form
+            info += f", cond {form.condition:.0e}"
+            if form.blocks:
+                info += f", blocks {'+'.join(str(b.shape[0]) for b in form.blocks)}"
     return {"end": min(ends, default=np.nan), "step": min(steps, default=np.nan), "u": u,
             "cpu": min(cpus, default=np.nan), "scpu": min(scpus, default=np.nan),
             "info": info}
@@ -220,7 +223,8 @@ def _why(loop) -> str:
     lam, V = np.linalg.eig(A)
     cond = np.linalg.norm(V, 1) * np.linalg.norm(np.linalg.inv(V), 1)
     assert modal_form(A) is None
-    return f"its eigenvector basis has condition {cond:.1e} (> 1e5)"
+    return (f"its eigenvector basis has condition {cond:.1e} (> 1e5), and no block form "
+            "within it")
 
 
 def table(title: str, path: Path, names: list[str], sets, durations, repeats: int) -> None:
@@ -234,7 +238,7 @@ def table(title: str, path: Path, names: list[str], sets, durations, repeats: in
             if "refused" in g:
                 say(f"  {engine:9s} {n:9s} refused: {g['why']}")
                 continue
-            line = (f"  {engine:9s} {n:9s} ({g['info']:>28s})  end to end {g['end']:6.3f} s"
+            line = (f"  {engine:9s} {n:9s} ({g['info']:>38s})  end to end {g['end']:6.3f} s"
                     f"  stepping {g['step']:6.3f} s  cpu {g['cpu']:6.3f} / {g['scpu']:6.3f} s")
             if n != names[0] and "refused" not in base:
                 re, rs = g["end"] / base["end"], g["step"] / base["step"]

@@ -622,20 +622,22 @@ def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION,
         return None
     if kind not in ("auto", "diagonal", "block"):
         raise ValueError(f"kind must be auto, diagonal or block, got {kind!r}")
+    lam, V = sl.eig(A)
+    if (lam.imag > 0).sum() != (lam.imag < 0).sum():  # pragma: no cover - LAPACK
+        return None  # returns conjugate pairs
     if kind != "block":
-        form = _diagonal_form(A, max_condition)
+        form = _diagonal_form(lam, V, max_condition)
         if form is not None or kind == "diagonal":
             return form
-    return _block_form(A, max_condition)
+    return _block_form(A, lam, V, max_condition)
 
 
-def _diagonal_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
-    """The eigenvector form of :func:`modal_form` (None: worse conditioned, defective)."""
-    n = A.shape[0]
-    lam, V = sl.eig(A)
+def _diagonal_form(lam: np.ndarray, V: np.ndarray, max_condition: float
+                   ) -> ModalForm | None:
+    """The eigenvector form of :func:`modal_form` from the eigenvalues and eigenvectors
+    (None: worse conditioned, defective)."""
+    n = V.shape[0]
     pos, neg = lam.imag > 0, lam.imag < 0
-    if pos.sum() != neg.sum():  # pragma: no cover - LAPACK returns conjugate pairs
-        return None
     try:
         Vinv = np.linalg.inv(V)
     except np.linalg.LinAlgError:
@@ -653,13 +655,12 @@ def _diagonal_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
     return ModalForm(lam[keep], Vq, Vinv[keep], cond)
 
 
-def _block_form(A: np.ndarray, max_condition: float) -> ModalForm | None:
-    """The block form of :func:`modal_form` (None: no cluster tolerance gives a
-    conditioned transform)."""
+def _block_form(A: np.ndarray, lam: np.ndarray, V: np.ndarray, max_condition: float
+                ) -> ModalForm | None:
+    """The block form of :func:`modal_form` from ``A``'s eigenvalues and eigenvectors
+    (None: no cluster tolerance gives a conditioned transform)."""
     B, (d, _) = sl.matrix_balance(A, permute=False, separate=True)
-    lam, V = sl.eig(B)
-    if (lam.imag > 0).sum() != (lam.imag < 0).sum():  # pragma: no cover
-        return None
+    V = V / d[:, None]  # the balanced matrix's eigenvectors (an exact scaling)
     # the members: a real eigenvalue, or a conjugate pair (LAPACK: the one with the
     # positive imaginary part first, its conjugate next)
     members = [[i, i + 1] if lam[i].imag > 0 else [i] for i in range(lam.size)
