@@ -666,6 +666,12 @@ def _block_form(A: np.ndarray, lam: np.ndarray, V: np.ndarray, max_condition: fl
     members = [[i, i + 1] if lam[i].imag > 0 else [i] for i in range(lam.size)
                if lam[i].imag >= 0]
     rho = max(float(np.abs(lam).max()), np.finfo(float).tiny)
+    T, Z = sl.schur(B, output="real")
+    rows = np.diag(T).astype(complex)  # the eigenvalue of each row of T
+    pair = np.flatnonzero(np.diag(T, -1) != 0)
+    im = np.sqrt(np.abs(T[pair, pair + 1] * T[pair + 1, pair]))
+    rows[pair] += 1j * im
+    rows[pair + 1] -= 1j * im
     tried: set = set()
     for tol in CLUSTER_TOLERANCES:
         groups = _clusters(lam, members, tol * rho)
@@ -675,7 +681,7 @@ def _block_form(A: np.ndarray, lam: np.ndarray, V: np.ndarray, max_condition: fl
         if key in tried:
             continue
         tried.add(key)
-        form = _assembled(B, d, lam, V, groups, tol * rho, max_condition)
+        form = _assembled(B, d, lam, V, (T, Z, rows), groups, tol * rho, max_condition)
         if form is not None and form.blocks:  # without a cluster: the eigenvectors,
             return form  # which the diagonal form refused
     return None
@@ -702,13 +708,17 @@ def _clusters(lam: np.ndarray, members: list[list[int]], tol: float) -> list[lis
 
 
 def _assembled(B: np.ndarray, d: np.ndarray, lam: np.ndarray, V: np.ndarray,
+               schur: tuple[np.ndarray, np.ndarray, np.ndarray],
                groups: list[list[list[int]]], tol: float, max_condition: float
                ) -> ModalForm | None:
     """The block form of the balanced matrix ``B`` (:math:`A = D B D^{-1}`, ``d`` the
     diagonal of ``D``) for the clusters ``groups`` of its eigenvalues ``lam``
-    (eigenvectors ``V``), or None (a cluster's Schur form not separable, the transform
+    (eigenvectors ``V``; ``schur``: its real Schur form ``T``, ``Z`` and the eigenvalue
+    of each row of ``T``), or None (a cluster's Schur form not separable, the transform
     worse conditioned than ``max_condition``)."""
     n = B.shape[0]
+    T, Z, rows = schur
+    nearest = np.abs(rows[:, None] - lam[None, :]).argmin(axis=1)  # per row of T
     modes: list[int] = []  # the eigenvalues kept as modes (a pair's first)
     single: list[int] = []  # their columns, a pair's both
     bases, blocks = [], []
@@ -718,23 +728,15 @@ def _assembled(B: np.ndarray, d: np.ndarray, lam: np.ndarray, V: np.ndarray,
             modes.append(idx[0])
             single.extend(idx)
             continue
-        inside, others = lam[idx], np.delete(lam, idx)
-
-        def select(x: float, y: float, inside=inside, others=others) -> bool:
-            z = x + 1j * y  # nearer the cluster than any other eigenvalue
-            near = np.abs(others - z).min() if others.size else np.inf
-            return bool(np.abs(inside - z).min() < near)
-
-        try:
-            T, Z, sdim = sl.schur(B, output="real", sort=select)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
+        # the cluster's rows of T (their eigenvalue nearest one of it) moved to the top
+        select = np.isin(nearest, idx).astype(np.int32)
         k = len(idx)
-        if sdim != k:
+        Tk, Zk, *_, m, _, _, info = sl.lapack.dtrsen(select, T, Z, job="N")
+        if info != 0 or m != k:
             return None
-        s = 1.0 / np.abs(Z[:, :k]).sum(axis=0)  # unit 1-norm columns
-        bases.append(Z[:, :k] * s)
-        blocks.append(T[:k, :k] * (s[None, :] / s[:, None]))
+        s = 1.0 / np.abs(Zk[:, :k]).sum(axis=0)  # unit 1-norm columns
+        bases.append(Zk[:, :k] * s)
+        blocks.append(Tk[:k, :k] * (s[None, :] / s[:, None]))
     Vs = V[:, single]
     Vs = Vs / np.abs(Vs).sum(axis=0)
     X = np.hstack([Vs, *bases]) if bases else Vs
