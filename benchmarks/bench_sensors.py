@@ -51,9 +51,19 @@ below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier
   states formed from the modes for the energy balance (twice the LQR's).  The noise
   generators' sequence is stepped once for columns that start from the same state (a
   record suite: 8-story 8.0 -> 1.3 ms), its evaluation buffers kept;
-- the modal engine refuses an LQG from accelerometers behind anti-aliasing filters (its
-  eigenvector basis has a condition of 1e10: the filters' poles twice, in the loop and
-  in the estimate): such loops run compiled.
+- the modal engine took no LQG from accelerometers behind anti-aliasing filters (its
+  eigenvector basis has a condition of 5.7e10: the filters' pole pair five times, in the
+  loop's filter states and in the estimate's).  It now runs it in a block-diagonal form
+  (one 10-state block for that cluster, the other modes by their eigenvalues; the
+  transform's condition 5e4 in the balanced coordinates), its commands within 1.3e-11
+  of the compiled engine's.  The 8-story LQG's CPU ratio to the LQ on the modal engine:
+  1.39 / 1.34 in results/sensors.txt (its LQ measured slow there); runs of the three
+  contestants interleaved, 15 rounds each, best of each: 1.47-1.57 end to end, 1.34-1.38
+  stepping (LQG-disp 1.24-1.31 / 1.17-1.18; the compiled LQG 1.60 / 1.63 in the same
+  way).  What the LQG adds to the LQ's ~30 ms: the state law and its Function (~10 ms,
+  as LQG-disp), the filtered Kalman design (~2 ms), the noise sequences (~2 ms) and the
+  block form (~1.2 ms beyond the eigenvectors: a real Schur form, the cluster moved up
+  by LAPACK's trsen, an inverse); its stepping is a 10 x 10 product a sample.
 """
 
 from __future__ import annotations
