@@ -51,9 +51,19 @@ below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier
   states formed from the modes for the energy balance (twice the LQR's).  The noise
   generators' sequence is stepped once for columns that start from the same state (a
   record suite: 8-story 8.0 -> 1.3 ms), its evaluation buffers kept;
-- the modal engine refuses an LQG from accelerometers behind anti-aliasing filters (its
-  eigenvector basis has a condition of 1e10: the filters' poles twice, in the loop and
-  in the estimate): such loops run compiled.
+- the modal engine took no LQG from accelerometers behind anti-aliasing filters (its
+  eigenvector basis has a condition of 5.7e10: the filters' pole pair five times, in the
+  loop's filter states and in the estimate's).  It now runs it in a block-diagonal form
+  (one 10-state block for that cluster, the other modes by their eigenvalues; the
+  transform's condition 5e4 in the balanced coordinates), its commands within 1.3e-11
+  of the compiled engine's.  The 8-story LQG's CPU ratio to the LQ on the modal engine:
+  1.39 / 1.34 in results/sensors.txt (its LQ measured slow there); runs of the three
+  contestants interleaved, 15 rounds each, best of each: 1.47-1.57 end to end, 1.34-1.38
+  stepping (LQG-disp 1.24-1.31 / 1.17-1.18; the compiled LQG 1.60 / 1.63 in the same
+  way).  What the LQG adds to the LQ's ~30 ms: the state law and its Function (~10 ms,
+  as LQG-disp), the filtered Kalman design (~2 ms), the noise sequences (~2 ms) and the
+  block form (~1.2 ms beyond the eigenvectors: a real Schur form, the cluster moved up
+  by LAPACK's trsen, an inverse); its stepping is a 10 x 10 product a sample.
 """
 
 from __future__ import annotations
@@ -198,7 +208,10 @@ def measure(path: Path, name: str, sets, durations, engine: str, repeats: int) -
             scpus.append(time.process_time() - c0)
         info = f"{loop.layout.n_x} + {loop.layout.n_z} states"
         if engine == "modal":
-            info += f", cond {loop.modal_loop.form.condition:.0e}"
+            form = loop.modal_loop.form
+            info += f", cond {form.condition:.0e}"
+            if form.blocks:
+                info += f", blocks {'+'.join(str(b.shape[0]) for b in form.blocks)}"
     return {"end": min(ends, default=np.nan), "step": min(steps, default=np.nan), "u": u,
             "cpu": min(cpus, default=np.nan), "scpu": min(scpus, default=np.nan),
             "info": info}
@@ -220,7 +233,8 @@ def _why(loop) -> str:
     lam, V = np.linalg.eig(A)
     cond = np.linalg.norm(V, 1) * np.linalg.norm(np.linalg.inv(V), 1)
     assert modal_form(A) is None
-    return f"its eigenvector basis has condition {cond:.1e} (> 1e5)"
+    return (f"its eigenvector basis has condition {cond:.1e} (> 1e5), and no block form "
+            "within it")
 
 
 def table(title: str, path: Path, names: list[str], sets, durations, repeats: int) -> None:
@@ -234,7 +248,7 @@ def table(title: str, path: Path, names: list[str], sets, durations, repeats: in
             if "refused" in g:
                 say(f"  {engine:9s} {n:9s} refused: {g['why']}")
                 continue
-            line = (f"  {engine:9s} {n:9s} ({g['info']:>28s})  end to end {g['end']:6.3f} s"
+            line = (f"  {engine:9s} {n:9s} ({g['info']:>38s})  end to end {g['end']:6.3f} s"
                     f"  stepping {g['step']:6.3f} s  cpu {g['cpu']:6.3f} / {g['scpu']:6.3f} s")
             if n != names[0] and "refused" not in base:
                 re, rs = g["end"] / base["end"], g["step"] / base["step"]
