@@ -1167,6 +1167,50 @@ class OutputFeedback(Controller):
         C = -np.hstack([Dk @ Cp, Ck])
         return A, B, C, np.zeros((nu, nu))
 
+    def loop_matrix(self, plant: Any = None, linear: Any = None) -> np.ndarray | None:
+        r"""The one-sample map of the sampled closed loop as it runs, for a linear law.
+
+        The plant's mechanical states, the sensors' filters and the held input, with the
+        readings the sensors give (their gain errors: :math:`(1+\epsilon)` times the nominal
+        row), fed to the controller from the readings to the commands
+        (:meth:`reading_system`, designed on the nominal sensors and model).  Unlike the
+        separated poles of :meth:`design_summary`, a gain error or a plant other than the
+        design's moves them.
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            The run's plant, with ``linear``, where it is not the design's.
+        linear : LinearPlant, optional
+            The run's mechanical linearisation (continuous, SI).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The transition matrix of :math:`[x, s_f, u_{k-1}, \zeta]`; None for a law that
+            is not a linear gain.
+        """
+        K = self._linear_gain()
+        if K is None:
+            return None
+        d, sa = self.parts()
+        m = d.model
+        nu = K.shape[0]
+        if linear is not None and plant is not None and self.context is not None \
+                and linear is not self.context.linear:
+            sa = SensorArray(sa.specs, plant, linear, m.T)
+            m = sampled_model(linear, sa, m.T, delay=m.delay)
+        keep = np.r_[np.arange(m.n_m), m.n_m + m.n_p + np.arange(m.n_f)]
+        Ap = np.block([[m.A[np.ix_(keep, keep)], m.Bp[keep]],
+                       [np.zeros((nu, keep.size + nu))]])
+        Bpl = np.vstack([m.B[keep], np.eye(nu)])
+        gain = np.diag([1.0 + float(s.gain_error) for s in sa.specs])
+        Cp = gain @ np.hstack([m.C[:, keep], m.Dp])
+        ks = self.reading_system()
+        assert ks is not None
+        Ak, Bk, Ck, Dk = ks
+        return np.block([[Ap + Bpl @ Dk @ Cp, Bpl @ Ck], [Bk @ Cp, Ak]])
+
     def state_feedback_loop(self) -> tuple[np.ndarray, ...] | None:
         """:math:`L(z) = K (z I - A)^{-1} B` of the same gain on the true (sampled) state: the
         margins the estimator costs are the difference.

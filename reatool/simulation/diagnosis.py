@@ -67,8 +67,13 @@ def linear_gain(controller) -> np.ndarray | None:
 
 
 def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
-                         linear=None) -> float | None:
+                         linear=None, plant=None) -> float | None:
     """Spectral radius of the sampled, delayed linear loop of a designed controller.
+
+    A linear law on an estimate is judged on its whole loop (the plant, the sensors'
+    filters and gain errors, the estimator and the gain:
+    :meth:`~reatool.control.estimator.OutputFeedback.loop_matrix`), not on its gain
+    applied to the true state.
 
     Parameters
     ----------
@@ -81,6 +86,8 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     linear : LinearPlant, optional
         The loop's plant (mechanical linearisation) where it is not the design's (a
         fixed gain on another building).
+    plant : Plant, optional
+        The run's plant with ``linear`` (the sensors' rows of a loop on an estimate).
 
     Returns
     -------
@@ -90,6 +97,12 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     K = linear_gain(controller)
     if K is None:
         return None
+    if isinstance(controller, OutputFeedback):
+        try:
+            F = controller.loop_matrix(plant, linear)
+        except (InputError, ComputationError, np.linalg.LinAlgError, ValueError):
+            return None
+        return None if F is None else spectral_radius(F)
     lin = controller.context.linear if linear is None else linear
     A, B = np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(lin.A.shape[0], -1)
     if K.shape != (B.shape[1], A.shape[0]):

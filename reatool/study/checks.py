@@ -103,7 +103,8 @@ def run_checks(study, controller, metrics, *, plant=None, linear=None
     """
     plant, opt = study.plant if plant is None else plant, study.options
     warnings: list[str] = []
-    rho = loop_spectral_radius(controller, opt.Ts, opt.delay, linear=linear)
+    rho = loop_spectral_radius(controller, opt.Ts, opt.delay, linear=linear,
+                               plant=plant if linear is not None else None)
     if rho is not None and rho > 1.0 + 1e-9:
         warnings.append(f"the sampled linear loop of this {controller.kind} design is "
                         f"unstable (spectral radius {rho:.6g} > 1 at sample time {opt.Ts:g} "
