@@ -121,3 +121,26 @@ def test_a_nominal_lqg_on_a_stiffer_building(tmp_path):
     rho = loop_spectral_radius(c, T, linear=mechanical(linearize(stiff)), plant=stiff)
     assert rho == pytest.approx(_reference_radius(0.0, ks_true=130.0), rel=1e-9)
     assert rho != pytest.approx(_reference_radius(0.0), rel=1e-6)
+
+
+@pytest.mark.parametrize("gain_error", [0.0, 0.2])
+def test_proportional_feedback_of_a_filtered_reading_is_judged_with_its_filter(gain_error):
+    """u = +K r of a displacement sensor behind a 2 Hz Butterworth filter: the filter's lag
+    makes the loop unstable (1.0007 against 0.9997 on the true displacement)."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    sensor = {"name": "d", "measures": "floor1.disp", "noise": 1e-3, "seed": 1,
+              "gain_error": gain_error,
+              "filter": {"kind": "butterworth", "order": 2, "cutoff": "2 Hz"}}
+    c = rt.controller(plant, "proportional", name="P", output="floor1.disp", gain=100.0,
+                      sensors=[sensor])
+    rt.design(plant, c, sample_time=T)
+    A, B, _ = _plant(104.0)
+    Ad, Bd = _zoh(A, B)
+    b, a = ss.butter(2, 2.0, fs=1 / T)
+    Af, Bf, Cf, Df = (np.atleast_2d(v) for v in ss.tf2ss(b, a))
+    Cy = np.array([[1.0, 0, 0, 0]])
+    g = 100.0 * (1 + gain_error)
+    F = np.block([[Ad + g * Bd @ Df @ Cy, g * Bd @ Cf], [Bf @ Cy, Af]])
+    ref = float(np.abs(np.linalg.eigvals(F)).max())
+    assert ref > 1.0
+    assert loop_spectral_radius(c, T) == pytest.approx(ref, rel=1e-9)

@@ -1483,6 +1483,39 @@ class SensorFeedback(Controller):
         u = np.asarray(self.saturate(K * float(np.ravel(r)[0])), float).ravel()
         return u, u
 
+    def loop_matrix(self, plant: Any = None, linear: Any = None, delay: float = 0.0
+                    ) -> np.ndarray:
+        r"""The one-sample map of the sampled loop :math:`u_{k} = K r_{k}` as it runs.
+
+        The plant's mechanical states, the sensor's filter and the held input it reads,
+        with the sensor's gain error :math:`(1+\epsilon)`; no limit, converter or noise.
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            The run's plant, with ``linear``, where it is not the design's.
+        linear : LinearPlant, optional
+            The run's mechanical linearisation (continuous, SI).
+        delay : float
+            The run's actuator delay [s], at most one sample.
+
+        Returns
+        -------
+        numpy.ndarray
+            The transition matrix of :math:`[x, s_f, u_{k-1}]`.
+        """
+        self.require_design()
+        sa = self.sensor_array
+        assert sa is not None and self.context is not None
+        if linear is None or plant is None:
+            linear, plant = self.context.linear, self.context.plant
+        else:
+            sa = SensorArray(sa.specs, plant, linear, sa.T)
+        m = sampled_model(linear, sa, sa.T, delay=min(float(delay), sa.T))
+        K = np.asarray(self.inner.K, float).reshape(-1, 1) * (1.0 + sa.specs[0].gain_error)
+        return np.block([[m.A + m.B @ K @ m.C, m.Bp + m.B @ K @ m.Dp],
+                         [K @ m.C, K @ m.Dp]])
+
     def design_summary(self, units=None, *, sample_time: float | None = None) -> dict:
         """The proportional law's summary with the sensor's noise model.
 

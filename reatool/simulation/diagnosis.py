@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reatool.control.estimator import OutputFeedback
+from reatool.control.estimator import OutputFeedback, SensorFeedback
 from reatool.control.stability import sampled_loop, spectral_radius
 from reatool.errors import ComputationError, InputError
 
@@ -70,9 +70,10 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
                          linear=None, plant=None) -> float | None:
     """Spectral radius of the sampled, delayed linear loop of a designed controller.
 
-    A linear law on an estimate is judged on its whole loop (the plant, the sensors'
-    filters and gain errors, the estimator and the gain:
-    :meth:`~reatool.control.estimator.OutputFeedback.loop_matrix`), not on its gain
+    A linear law on an estimate or on a sensor's reading is judged on its whole loop
+    (the plant, the sensors' filters and gain errors, the estimator and the gain:
+    :meth:`~reatool.control.estimator.OutputFeedback.loop_matrix`,
+    :meth:`~reatool.control.estimator.SensorFeedback.loop_matrix`), not on its gain
     applied to the true state.
 
     Parameters
@@ -97,9 +98,10 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     K = linear_gain(controller)
     if K is None:
         return None
-    if isinstance(controller, OutputFeedback):
+    if isinstance(controller, OutputFeedback | SensorFeedback):
         try:
-            F = controller.loop_matrix(plant, linear)
+            F = (controller.loop_matrix(plant, linear) if isinstance(controller, OutputFeedback)
+                 else controller.loop_matrix(plant, linear, delay))
         except (InputError, ComputationError, np.linalg.LinAlgError, ValueError):
             return None
         return None if F is None else spectral_radius(F)
