@@ -301,7 +301,9 @@ def resolve_path(path: str, study_raw: Mapping, model_raw: Mapping, state_names:
             names_ok = state_names if k == "Q" else input_names
             if rest not in names_ok or k not in tab:
                 raise unknown()
-        elif rest:
+        elif rest and not (isinstance(tab.get(k), dict) and rest in tab[k]):
+            # (a key that holds dots itself, "ground.acc" of a process_noise table, is
+            # one entry; otherwise the dots walk nested tables)
             sub = tab.get(k)
             for r in parts[3:-1]:
                 sub = sub.get(r) if isinstance(sub, dict) else None
@@ -392,6 +394,8 @@ def apply_values(study_raw: Mapping, model_raw: Mapping,
             tab = s["controller"][idx]
             if k in WEIGHT_KEYS and rest:
                 _set_weight(tab, k, rest, state_names if k == "Q" else input_names, value)
+            elif rest and isinstance(tab[k], dict) and rest in tab[k]:
+                tab[k][rest] = value
             elif rest:
                 sub = tab[k]
                 parts = rest.split(".")
