@@ -30,9 +30,9 @@ def _sensors(gain_error):
              "gain_error": gain_error}]
 
 
-def _zoh(A, B):
+def _zoh(A, B, tau=T):
     n, m = B.shape
-    E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * T)
+    E = sla.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * tau)
     return E[:n, :n], E[:n, n:]
 
 
@@ -48,8 +48,9 @@ def _plant(ks):
     return A, B, G
 
 
-def _reference_radius(gain_error, ks_true=104.0):
-    """Spectral radius of the sampled LQG loop: state [x, s_f, u_{k-1}, x_hat (6)]."""
+def _reference_radius(gain_error, ks_true=104.0, delay=0.0):
+    """Spectral radius of the sampled LQG loop: state [x, s_f, u_{k-1}, x_hat (6)]; an
+    actuator delay d <= T applies u_{k-1} over the first d of each sample."""
     A, B, G = _plant(104.0)
     K, _, _ = control.lqr(A, B, np.diag([2000.0, 1, 1, 1]), np.array([[0.1]]))
     b, a = ss.butter(2, 8.0, fs=1 / T)
@@ -58,11 +59,13 @@ def _reference_radius(gain_error, ks_true=104.0):
     def model(A, B, G):
         Ad, BG = _zoh(A, np.hstack([B, G]))
         Bd, Gd = BG[:, :1], BG[:, 1:]
+        E0, Bd = _zoh(A, B, T - delay)
+        B1 = E0 @ _zoh(A, B, delay)[1]
         cacc, dacc = A[2], B[2, 0]          # floor1's absolute acceleration
         Aa = np.zeros((6, 6))
         Aa[:4, :4], Aa[4:, :4], Aa[4:, 4:] = Ad, Bf @ cacc[None], Af
         Ba = np.vstack([Bd, np.zeros((2, 1))])
-        Bp = np.vstack([np.zeros((4, 1)), Bf * dacc])      # the held input u_{k-1}
+        Bp = np.vstack([B1, Bf * dacc])      # the held input u_{k-1}
         Ga = np.vstack([Gd, Bf @ np.array([[G[2, 0], 0.0]])])  # the wind reaches the filter
         Ca = np.zeros((2, 6))
         Ca[0, :4], Ca[0, 4:], Ca[1, 1] = Df[0, 0] * cacc, Cf[0], 1.0
@@ -144,3 +147,23 @@ def test_proportional_feedback_of_a_filtered_reading_is_judged_with_its_filter(g
     ref = float(np.abs(np.linalg.eigvals(F)).max())
     assert ref > 1.0
     assert loop_spectral_radius(c, T) == pytest.approx(ref, rel=1e-9)
+
+
+@pytest.mark.parametrize("delay", [0.005, 0.02])
+def test_a_delayed_lqg_loop(delay):
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1,
+                      sensors=_sensors(0.03), process_noise=1.0)
+    rt.design(plant, c, sample_time=T, delay=delay, dt=0.005, duration=1.0)
+    ref = _reference_radius(0.03, delay=delay)
+    assert loop_spectral_radius(c, T, delay) == pytest.approx(ref, rel=1e-9)
+
+
+def test_no_radius_for_a_delay_the_estimator_does_not_model():
+    """Beyond a sample the estimator's model holds one sample of the delay: its loop is
+    not the run's, and no spectral radius is given for it."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1,
+                      sensors=_sensors(0.0), process_noise=1.0)
+    rt.design(plant, c, sample_time=T, delay=0.03, dt=0.005, duration=1.0)
+    assert loop_spectral_radius(c, T, 0.03) is None

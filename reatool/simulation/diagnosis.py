@@ -74,7 +74,8 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     (the plant, the sensors' filters and gain errors, the estimator and the gain:
     :meth:`~reatool.control.estimator.OutputFeedback.loop_matrix`,
     :meth:`~reatool.control.estimator.SensorFeedback.loop_matrix`), not on its gain
-    applied to the true state.
+    applied to the true state; for a delay longer than a sample, which these loops model
+    as one sample, none is given.
 
     Parameters
     ----------
@@ -99,6 +100,8 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     if K is None:
         return None
     if isinstance(controller, OutputFeedback | SensorFeedback):
+        if delay > float(sample_time) * (1 + 1e-9):  # the estimator holds one sample of it
+            return None
         try:
             F = (controller.loop_matrix(plant, linear) if isinstance(controller, OutputFeedback)
                  else controller.loop_matrix(plant, linear, delay))
@@ -186,9 +189,13 @@ def divergence_hint(loop) -> str:
             return (f"the sampled linear loop of this {c.kind} design is unstable "
                     f"(spectral radius {rho:.6g} > 1 at sample time {opt.Ts:g} s, delay "
                     f"{opt.delay:g} s): lower the gain, the sample time or the delay")
-        shown = "" if rho is None else f" (spectral radius {rho:.6g})"
-        return (f"the sampled linear loop of this {c.kind} design is stable{shown}; what it "
-                f"leaves out (saturation, hysteresis, the actuator model) or the step: {step}")
+        if rho is None:
+            return (f"the sampled linear loop of this {c.kind} design has no spectral "
+                    f"radius here (a loop on sensors with a delay beyond one sample is not "
+                    f"modelled); the step: {step}")
+        return (f"the sampled linear loop of this {c.kind} design is stable (spectral radius "
+                f"{rho:.6g}); what it leaves out (saturation, hysteresis, the actuator model) "
+                f"or the step: {step}")
     if K is None:
         law = ("; an adaptive or switching law may itself be unstable"
                if c.n_state or c.depends_on_model else "")
