@@ -54,7 +54,7 @@ __all__ = ["FrequencyResponse", "frequency_response", "default_grid", "bode_figu
 
 @dataclass
 class FrequencyResponse:
-    """One loop's response of one output to one input (SI).
+    r"""One loop's response of one output to one input (SI).
 
     Attributes
     ----------
@@ -62,6 +62,9 @@ class FrequencyResponse:
     frequency_hz, magnitude, phase_deg : numpy.ndarray
         ``|G|`` (output unit per input unit) and ``angle(G)`` in (−180, 180] degrees.
     h2, hinf : float
+        A sampled loop's H2 norm is the discrete one (its impulse response's samples:
+        about :math:`\sqrt{T_s}` times a continuous loop's); :attr:`h2_continuous` is on a
+        continuous loop's scale.
     form : str
         ``"continuous"`` or ``"sampled"``.
     sample_time : float or None
@@ -79,18 +82,34 @@ class FrequencyResponse:
     form: str
     sample_time: float | None = None
 
+    @property
+    def h2_continuous(self) -> float:
+        r"""The H2 norm on a continuous loop's scale: :attr:`h2` of a continuous loop,
+        :math:`\|G\|_2 / \sqrt{T_s}` of a sampled one (the RMS response to a white input
+        of unit intensity held over the samples, whose variance is :math:`1/T_s`; it
+        tends to the continuous loop's norm as :math:`T_s 	o 0`).
+
+        Returns
+        -------
+        float
+        """
+        if self.form != "sampled" or not self.sample_time:
+            return self.h2
+        return self.h2 / float(np.sqrt(self.sample_time))
+
     def as_json(self) -> dict:
         """The run as JSON (SI).
 
         Returns
         -------
         dict
-            ``{"controller", "frequency_hz", "magnitude", "phase_deg", "h2", "hinf",
-            "form"}``.
+            ``{"controller", "frequency_hz", "magnitude", "phase_deg", "h2",
+            "h2_continuous", "hinf", "form"}``.
         """
         return {"controller": self.controller, "frequency_hz": self.frequency_hz.tolist(),
                 "magnitude": self.magnitude.tolist(), "phase_deg": self.phase_deg.tolist(),
-                "h2": self.h2, "hinf": self.hinf, "form": self.form}
+                "h2": self.h2, "h2_continuous": self.h2_continuous, "hinf": self.hinf,
+                "form": self.form}
 
 
 def default_grid(plant, p=None, points: int = 500, fmin: float | None = None,

@@ -37,7 +37,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--points", type=int, default=500, help="grid points (log-spaced)")
     p.add_argument("--json", action="store_true",
                    help='print {"runs": [{"controller", "frequency_hz", "magnitude", '
-                   '"phase_deg", "h2", "hinf", "form"}]} (SI)')
+                   '"phase_deg", "h2", "h2_continuous", "hinf", "form"}]} (SI; a '
+                   'sampled loop\'s h2 is discrete, h2_continuous = h2/sqrt(Ts))')
     p.add_argument("--out", default=None, help="directory for the Bode figure (bode.png)")
 
 
@@ -91,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
             # H2 infinite on a stable loop (finite Hinf): the input reaches the output
             why = (" (direct feedthrough of the input)"
                    if math.isinf(r.h2) and math.isfinite(r.hinf) else "")
-            print(f"{r.controller} ({r.form}): H2 = {r.h2:.6g}{why}, Hinf = {r.hinf:.6g}, "
-                  f"peak on the grid {r.magnitude[k]:.6g} at {r.frequency_hz[k]:.4g} Hz")
+            scale = ""
+            if r.form == "sampled" and math.isfinite(r.h2) and r.h2 != r.h2_continuous:
+                # the discrete norm is ~sqrt(Ts) times a continuous loop's
+                scale = f" (discrete; H2/sqrt(Ts) = {r.h2_continuous:.6g} on the continuous scale)"
+            print(f"{r.controller} ({r.form}): H2 = {r.h2:.6g}{why}{scale}, "
+                  f"Hinf = {r.hinf:.6g}, peak on the grid {r.magnitude[k]:.6g} at "
+                  f"{r.frequency_hz[k]:.4g} Hz")
     return 0 if runs else 2
