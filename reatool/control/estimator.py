@@ -1512,7 +1512,8 @@ class SensorFeedback(Controller):
         else:
             sa = SensorArray(sa.specs, plant, linear, sa.T)
         m = sampled_model(linear, sa, sa.T, delay=min(float(delay), sa.T))
-        K = np.asarray(self.inner.K, float).reshape(-1, 1) * (1.0 + sa.specs[0].gain_error)
+        inner: Any = self.inner
+        K = np.array(inner.K, dtype=float).reshape(-1, 1) * (1.0 + sa.specs[0].gain_error)
         return np.block([[m.A + m.B @ K @ m.C, m.Bp + m.B @ K @ m.Dp],
                          [K @ m.C, K @ m.Dp]])
 
