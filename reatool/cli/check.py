@@ -22,6 +22,8 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from reatool.analysis.sensitivity import metric_outputs
+from reatool.control.estimator import OutputFeedback, SensorFeedback
+from reatool.control.lqr import LQRController
 from reatool.control.tmd import detuning_warnings
 from reatool.dynamics import build_plant, linearize, mechanical, modal_analysis
 from reatool.dynamics.paths import is_model_value
@@ -31,6 +33,7 @@ from reatool.evaluation import prepare_evaluation
 from reatool.model import load_model
 from reatool.model.table import read_toml
 from reatool.optimization import problem_from_study
+from reatool.simulation.design import design
 from reatool.study import Study, load_study
 from reatool.study.sizing import load_sizing
 from reatool.sweep import prepare_sweep, sweep_setup
@@ -227,11 +230,30 @@ def check_study(path: str) -> dict:
     reductions = _check_reductions(st)
     if reductions:
         sections["reduction"] = reductions
+    warnings = list(st.warnings) + _check_estimators(st)
     return {"kind": "study", "name": st.name, "model": st.model.name,
             "model_file": st.model.source, "states": st.plant.n_x,
             "controllers": [c.name for c in st.controllers],
             "excitations": len(st.excitations), "events": len(st.events),
-            "sections": sections, "warnings": list(st.warnings)}
+            "sections": sections, "warnings": warnings}
+
+
+def _check_estimators(st: Study) -> list[str]:
+    """Design the loops on sensors whose design is a gain and an estimator (LQG, H2, a
+    gain on an estimate, a proportional law on a reading), as a run would first: the
+    refusals of a Kalman filter or observer (a sensor without noise, no process model, a
+    mode the sensors do not see) come here, not at run time.  Returns their warnings."""
+    out: list[str] = []
+    for c in st.controllers:
+        if not (isinstance(c, SensorFeedback) or (isinstance(c, OutputFeedback)
+                                                  and isinstance(c.inner, LQRController))):
+            continue
+        try:
+            design(st.plant, c, st.options, st.excitations, nonlinear=st.nonlinear)
+        except InputError as exc:
+            raise exc.located(st.path) from None
+        out += [w for w in c.warnings if w not in out]
+    return out
 
 
 def _check_reductions(st: Study) -> dict:
