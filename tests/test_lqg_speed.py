@@ -45,9 +45,10 @@ def _lqg(plant, sensors, **keys):
 
 
 def test_the_run_checks_read_an_lqg_gain_without_its_margins(plant8, monkeypatch):
-    """The spectral radius a run reports for an LQG is its LQR gain's on the sampled
-    model (scipy's expm and eigenvalues here); the margins' sweep of 4000 frequencies
-    (most of an LQG run's time) is not needed for it."""
+    """The spectral radius a run reports for a nominal LQG (its whole loop's) equals its
+    LQR gain's on the sampled model, the estimator's poles being faster (scipy's expm and
+    eigenvalues here); the margins' sweep of 4000 frequencies (most of an LQG run's time)
+    is not needed for it."""
     sensors = [{"name": "a8", "measures": "floor8.acc", "noise": 0.02, "seed": 1},
                {"name": "s", "measures": "tmd.stroke", "noise": 1e-4, "seed": 2}]
     c = rt.design(plant8, _lqg(plant8, sensors), sample_time=0.01, nonlinear=False)
