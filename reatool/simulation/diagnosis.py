@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reatool.control.estimator import OutputFeedback
+from reatool.control.estimator import OutputFeedback, SensorFeedback
 from reatool.control.stability import sampled_loop, spectral_radius
 from reatool.errors import ComputationError, InputError
 
@@ -67,8 +67,15 @@ def linear_gain(controller) -> np.ndarray | None:
 
 
 def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
-                         linear=None) -> float | None:
+                         linear=None, plant=None) -> float | None:
     """Spectral radius of the sampled, delayed linear loop of a designed controller.
+
+    A linear law on an estimate or on a sensor's reading is judged on its whole loop
+    (the plant, the sensors' filters and gain errors, the estimator and the gain:
+    :meth:`~reatool.control.estimator.OutputFeedback.loop_matrix`,
+    :meth:`~reatool.control.estimator.SensorFeedback.loop_matrix`), not on its gain
+    applied to the true state; for a delay longer than a sample, which these loops model
+    as one sample, none is given.
 
     Parameters
     ----------
@@ -81,6 +88,8 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     linear : LinearPlant, optional
         The loop's plant (mechanical linearisation) where it is not the design's (a
         fixed gain on another building).
+    plant : Plant, optional
+        The run's plant with ``linear`` (the sensors' rows of a loop on an estimate).
 
     Returns
     -------
@@ -90,6 +99,15 @@ def loop_spectral_radius(controller, sample_time: float, delay: float = 0.0, *,
     K = linear_gain(controller)
     if K is None:
         return None
+    if isinstance(controller, OutputFeedback | SensorFeedback):
+        if delay > float(sample_time) * (1 + 1e-9):  # the estimator holds one sample of it
+            return None
+        try:
+            F = (controller.loop_matrix(plant, linear) if isinstance(controller, OutputFeedback)
+                 else controller.loop_matrix(plant, linear, delay))
+        except (InputError, ComputationError, np.linalg.LinAlgError, ValueError):
+            return None
+        return None if F is None else spectral_radius(F)
     lin = controller.context.linear if linear is None else linear
     A, B = np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(lin.A.shape[0], -1)
     if K.shape != (B.shape[1], A.shape[0]):
@@ -171,9 +189,13 @@ def divergence_hint(loop) -> str:
             return (f"the sampled linear loop of this {c.kind} design is unstable "
                     f"(spectral radius {rho:.6g} > 1 at sample time {opt.Ts:g} s, delay "
                     f"{opt.delay:g} s): lower the gain, the sample time or the delay")
-        shown = "" if rho is None else f" (spectral radius {rho:.6g})"
-        return (f"the sampled linear loop of this {c.kind} design is stable{shown}; what it "
-                f"leaves out (saturation, hysteresis, the actuator model) or the step: {step}")
+        if rho is None:
+            return (f"the sampled linear loop of this {c.kind} design has no spectral "
+                    f"radius here (a loop on sensors with a delay beyond one sample is not "
+                    f"modelled); the step: {step}")
+        return (f"the sampled linear loop of this {c.kind} design is stable (spectral radius "
+                f"{rho:.6g}); what it leaves out (saturation, hysteresis, the actuator model) "
+                f"or the step: {step}")
     if K is None:
         law = ("; an adaptive or switching law may itself be unstable"
                if c.n_state or c.depends_on_model else "")
