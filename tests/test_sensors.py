@@ -150,11 +150,12 @@ def test_filter_cutoff_quantization_saturation(sdof, lin):
                              "bias": 0.5, "gain_error": 0.1}])
     gi = sdof.disturbance_names.index("ground.acc")
     step = 2 * 10.0 * 0.0254 / 2 ** 8
-    for a in (0.0123, -0.0456, 0.3, 9.0):
+    # an 8-bit two's-complement converter: the codes -128 ... 127 (256 of them)
+    for a in (0.0123, -0.0456, 0.3, 9.0, -9.0, 0.254 - 0.4 * step, -0.254 + 0.4 * step):
         w = np.zeros(sdof.n_w)
         w[gi] = a
         r, _ = sa.read(np.zeros(4), np.zeros(1), w, sa.initial_state())
-        assert np.isclose(r[0], step * np.round(min(a, 0.254) / step), atol=1e-15)
+        assert np.isclose(r[0], step * np.clip(np.round(a / step), -128, 127), atol=1e-15)
         bias = 0.5 * 0.0254
         assert np.isclose(r[1], np.clip(1.1 * a + bias, -0.0254, 0.0254), rtol=1e-14)
 

@@ -585,9 +585,9 @@ class SensorArray:
                     2.0 * math.pi * g2 / LCG_MODULUS)
                 seeds.append(g2)
             q = spec.quantization
-            if q is not None:
-                r = fmin(fmax(r, -q.range), q.range)
-                r = q.step * floor(r / q.step + 0.5)
+            if q is not None:  # the nearest of 2^bits codes, -range to range - step
+                half = 2.0 ** (q.bits - 1)
+                r = q.step * fmin(fmax(floor(r / q.step + 0.5), -half), half - 1.0)
             if spec.saturation is not None:
                 r = fmin(fmax(r, -spec.saturation), spec.saturation)
             rows.append(r)
