@@ -11,6 +11,12 @@ pointers) above :data:`OWN_KERNEL_STATES` states and through a small vectorised 
 below; the RK4 step multiplies the sparse :math:`A_0` row by row.  An estimator's update
 with its state matrix is such a product too (the matrix an argument, set per thread): the
 generated code holds the rest of its law only, not the matrix as thousands of constants.
+A linear controller with a state (an LQG behind filtered accelerometers: affine in the
+plant state, the disturbance and its own stepped state, its noise generators stepping on
+their own) is data altogether (:class:`LinearLaw`): per column and sample one product
+with its row in registers, the generators stepped beforehand in the library once per
+distinct starting state, no generated law.  ``fmod`` of whole numbers (the generators'
+congruence) is the integers' remainder, the same number without libm's long division.
 A continuous drive rule (the 2-quadrant generation mode) is generated code too,
 evaluated at every RK4 stage with that stage's state (``NDRIVE``).
 
@@ -26,6 +32,7 @@ import ctypes
 import functools
 import re
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -35,13 +42,21 @@ from reatool.numerics import c_source, compile_shared, compiled_path, compiler_a
 from reatool.simulation._matrix_loop import MatrixLoop
 from reatool.simulation.layout import BLOWUP
 
-__all__ = ["CLoop", "FORCING_IN_LOOP", "OWN_KERNEL_STATES", "FLAGS"]
+__all__ = ["CLoop", "FORCING_IN_LOOP", "OWN_KERNEL_STATES", "FLAGS", "LAW_ROWS",
+           "LinearLaw", "held_control"]
 
 OWN_KERNEL_STATES = 32
 """Up to this many states the exact step's products use the loop's own kernel (a BLAS
 call costs more than the product)."""
 
 FLAGS = ("-O3", "-march=native")
+
+LAW_ROWS = 64
+"""Up to this many rows (command and controller state) the compiled loop runs a linear
+controller as data (:class:`LinearLaw`: one product per column and sample, its row in
+registers); above (a tall building's estimator), the generated law with the
+estimator's product, which keeps the law's structure (a few readings of the plant
+state, not a dense product with it)."""
 
 FORCING_IN_LOOP = 12
 """Up to this many disturbance values per step (3 per entry of ``w`` that acts) the
@@ -59,6 +74,20 @@ static inline double reatool_pow(double x, double y) {
   if (y == 1.0) return x;
   if (y == 2.0) return x * x;
   return pow(x, y);
+}
+"""
+
+_FMOD = re.compile(r"\bfmod\(")
+_FMOD_C = """/* fmod of positive whole numbers below 2^53 (a noise generator's congruence) as the
+   integers' remainder: the same number (fmod is exact), without libm's long division
+   of the mantissas, most of a generator's step; zero (its sign), fractions, negative,
+   huge and non-finite arguments by libm */
+static inline double reatool_fmod(double x, double y) {
+  if (x > 0.0 && y > 0.0 && x < 9007199254740992.0 && y < 9007199254740992.0) {
+    const long long a = (long long)x, b = (long long)y;
+    if ((double)a == x && (double)b == y) return (double)(a % b);
+  }
+  return fmod(x, y);
 }
 """
 
@@ -108,12 +137,20 @@ class CLoop:
     estimate : numpy.ndarray, optional
         The matrix ``A`` of that product (an estimator's state matrix), data of the
         library as the step's matrices are: the code does not change with its values.
+    law : LinearLaw, optional
+        The controller as data (:attr:`ClosedLoop.linear_law
+        <reatool.simulation.closed_loop.ClosedLoop.linear_law>`): the loop steps it as
+        one product per column and sample, its noise terms computed beforehand, and
+        holds no generated law (``control`` and ``estimate`` then unused by the code).
     """
 
     def __init__(self, matrix_loop: MatrixLoop, control: ca.Function,
-                 estimate: np.ndarray | None = None):
+                 estimate: np.ndarray | None = None, law: LinearLaw | None = None):
         self.ml = matrix_loop
         self.control = control
+        self.law = law
+        if law is not None:
+            estimate = None  # folded into the law's matrix
         self._constants: dict[bytes, tuple] = {}
         self._dummy = np.zeros(1)
         # the estimate's product: rows are the next state's first entries, A as Aᵀ
@@ -125,7 +162,9 @@ class CLoop:
     def source(self) -> str:
         """The C source (sizes, the generated controller and rates, the loop)."""
         ml, mats, lay = self.ml, self.ml.mats, self.ml.layout
-        funs = [_renamed(self.control, "reatool_control")]
+        law = self.law
+        funs = ([_renamed(law.law.residual, "reatool_free")] if law is not None
+                else [_renamed(self.control, "reatool_control")])
         if mats.kind == "rk4" and mats.n_h:
             funs.append(_renamed(mats.rate, "reatool_rate"))
         drive = mats.drive if mats.kind == "rk4" else None
@@ -134,10 +173,11 @@ class CLoop:
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         for f in funs:
             cg.add(f)
-        body = _POW.sub("reatool_pow(", cg.dump())
+        body = _FMOD.sub("reatool_fmod(", _POW.sub("reatool_pow(", cg.dump()))
         n_forms = 0 if mats.flows is None else len(mats.flows.upper)
         defs = {
-            "NX": mats.n_x, "NU": mats.n_u, "NW": mats.n_w, "NZC": lay.n_z, "NB": lay.n_buf,
+            "NX": mats.n_x, "NU": mats.n_u, "NW": mats.n_w, "NB": lay.n_buf,
+            "NZC": lay.n_z if law is None else law.n_state,
             "NSUB": lay.n_sub, "NZ": mats.n_x + mats.n_u + mats.n_w,
             "NFORM": n_forms if mats.kind == "rk4" else 0,
             "NFORM_": n_forms if mats.kind == "rk4" else 0,
@@ -146,11 +186,15 @@ class CLoop:
             "NDRIVE": int(drive is not None),
             "NSTEPS": mats.substeps, "DT": repr(float(mats.dt)), "BLOWUP_": repr(BLOWUP),
             "NEST": 0 if self.estimate_T is None else self.estimate_T.shape[0],
+            "NLAW": int(law is not None),
         }
+        if law is not None:  # the sizes of the law's product (its values are data)
+            defs.update({"NL": law.n_read, "NR": law.rows, "NE": law.n_inputs,
+                         "NEZ": law.law.exo.size})
         head = "".join(f"#define {k} {v}\n" for k, v in defs.items())
         offs = ", ".join(str(o) for o in ml.offsets)
         head += f"static const int OFFSETS[{len(ml.offsets)}] = {{{offs}}};\n"
-        return head + _POW_C + body + c_source("cloop.c")
+        return head + _POW_C + _FMOD_C + body + c_source("cloop.c")
 
     def cached(self) -> bool:
         """Whether the library is compiled already (in the cache)."""
@@ -167,6 +211,11 @@ class CLoop:
         if self.estimate_T is not None:
             lib.set_estimate.restype = None
             lib.set_estimate.argtypes = [ctypes.c_void_p]
+        if self.law is not None:
+            lib.set_law.restype = None
+            lib.set_law.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
+            lib.law_sequence.restype = ctypes.c_int
+            lib.law_sequence.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 4
         return lib
 
     def constants(self, active: np.ndarray) -> tuple[bool, tuple, list]:
@@ -218,11 +267,14 @@ class CLoop:
         (per column), a column ends after its own last sample — it is not stepped on to
         the batch's longest (its records stop there, ``done`` is its length and its
         finals are its run state then)."""
-        lay = self.ml.layout
+        lay, law = self.ml.layout, self.law
         lib = self.library
         n_sub = lay.n_sub
         c = state[0].shape[0]
         nx, nz, nb = lay.n_x, lay.n_z, lay.n_buf
+        if law is not None:  # the loop steps the law's own state r (held input, z_l, z_o)
+            z_full, state = state[1], (state[0], law.compact(state[1], state[2]), state[2])
+            nz = law.n_state
         # the loop's state and its finals in one buffer, the flags in another (each
         # array's address costs a microsecond to look up: a small run's fixed cost)
         fbuf = np.zeros(c * 2 * (nx + nz + nb))
@@ -244,12 +296,20 @@ class CLoop:
         S = X.shape[1]
         W3 = np.ascontiguousarray(W3, float)
         Fl = flows if flows is not None else self._dummy
+        if ns is not None:  # each column ends at its own last sample in the loop: the
+            # controller's state at every sample's start is read by nothing
+            Zs = Bs = None
         fixed = (_p(W3), _p(times), pp, m1, m2, ap, ai, av, rp, ri, rv, qp, qi, qv,
                  f0, f0 + d * c * nx, f0 + d * c * (nx + nz), i0, i0 + i * c, _p(X), _p(U),
                  _p(Fl), _p(Zs), _p(Bs), f0 + d * c * (nx + nz + nb), _blas("dgemm"),
                  _blas("dgemv"), _p(ns), qzr, qf)
         if self.estimate_T is not None:  # the estimator's matrix (this thread's)
             lib.set_estimate(_p(self.estimate_T))
+        if law is not None:  # its data, the free part's terms of every sample and column
+            ZE, E, col = self._sequences(z_full, buf[:, :self.ml.mats.n_u], times[:N])
+            LT, I = law.read(active)
+            lib.set_law(_p(LT), _p(law.c), _p(E), _p(I), I.size if np.any(LT) else 0,
+                        _p(col))
         for k0 in range(0, N, chunk):
             k1 = min(N, k0 + chunk)
             F = (np.ascontiguousarray(self.ml.forcing(W3, k0 * n_sub, k1 * n_sub, active))
@@ -260,11 +320,175 @@ class CLoop:
         out = []
         for b in range(c):
             if alive[b]:
-                out.append((x[b], z[b], buf[b]))
+                fin = (x[b], z[b], buf[b])
             else:
                 f = finals[b]
-                out.append((f[:nx].copy(), f[nx:nx + nz].copy(), f[nx + nz:].copy()))
+                fin = (f[:nx].copy(), f[nx:nx + nz].copy(), f[nx + nz:].copy())
+            if law is not None:  # the controller's whole state (its free part stepped)
+                fin = (fin[0], law.expand(fin[1], ZE[col[b], done[b]]), fin[2])
+            out.append(fin)
         return done.astype(int), out
+
+    def _sequences(self, z: np.ndarray, held: np.ndarray, times: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The law's free part stepped over the samples ``times`` in the library, once
+        per distinct starting state among the columns (controller states ``z``, held
+        inputs ``held``): per sequence its states (samples + 1, ·) and inputs (samples,
+        ·), and per column its sequence."""
+        law, lib = self.law, self.library
+        assert law is not None
+        exo = np.asarray(law.law.exo, int)
+        ze0 = np.ascontiguousarray(np.hstack([z, held])[:, exo], dtype=np.float64)
+        _, first, col = np.unique(ze0.view(np.int64) if ze0.size else
+                                  np.zeros((ze0.shape[0], 1), np.int64), axis=0,
+                                  return_index=True, return_inverse=True)
+        N, ne, nez = times.size, law.n_inputs, ze0.shape[1]
+        ZE = np.empty((first.size, N + 1, nez))
+        E = np.empty((first.size, N, ne))
+        for j, b in enumerate(first):
+            lib.law_sequence(N, _p(ze0[b]), _p(times), _p(ZE[j]), _p(E[j]))
+        return ZE, (E if E.size else np.zeros(1)), np.ascontiguousarray(
+            np.asarray(col).reshape(-1), np.int32)
+
+
+class LinearLaw:
+    r"""A controller with a state, affine in the loop's state, as data of the compiled
+    loop (from a :class:`~reatool.simulation._modal.StateLaw` of its control with the
+    held input as a last entry of its state, :func:`held_control`)::
+
+        r_k = [u_k; z_{l,k+1}; z_{o,k+1}] = c + L [x_k; r_{k-1}; w_k; e_k]
+
+    the loop's state ``r`` the command (the next sample's held input) and the
+    controller's entries that step with the plant (:math:`z_l`, read by ``L``) and those
+    only formed from it (:math:`z_o`); ``e_k`` the free part's inputs of each sample and
+    column (the noise generators' terms, stepped beforehand: once for columns that
+    start from the same state).
+
+    Parameters
+    ----------
+    law : StateLaw
+        Of ``(x, w, [z; u_held], t, p) -> (u, [z_next; u])`` (the modal module's
+        class, which imports this one: not named in the annotation).
+    n_z : int
+        The controller's state entries (``u_held`` after them).
+    n_x : int
+        Plant states.
+
+    Raises
+    ------
+    ValueError
+        The law's rows of the held input are not its command's (not such a law).
+    """
+
+    def __init__(self, law: Any, n_z: int, n_x: int):
+        self.law, self.n_z, self.n_x = law, n_z, n_x
+        K, Kw, c, P = law.K, law.Kw, np.asarray(law.c, float), np.asarray(law.P, float)
+        nu = K.shape[0] - law.lin.size - law.out.size
+        self.n_u = nu
+        order = np.r_[law.lin, law.out]  # the entries of the rows after the command's
+        held = order >= n_z
+        # the held input's rows are the command's (its next value is the command)
+        rows_h = nu + np.flatnonzero(held)
+        src = order[held] - n_z
+        for r, q in zip(rows_h, src, strict=True):
+            if not (np.array_equal(K[r], K[q]) and np.array_equal(Kw[r], Kw[q])
+                    and c[r] == c[q] and np.array_equal(P[r], P[q])):
+                raise ValueError("the held input's rows are not the command's")
+        keep = np.r_[np.arange(nu), nu + np.flatnonzero(~held)]
+        self.lin = law.lin[law.lin < n_z]
+        self.out = law.out[law.out < n_z]
+        # the columns of r_{k-1} that L reads: the held input's (where the law reads
+        # it), then z_l's
+        lin_pos = {int(e): q for q, e in enumerate(law.lin)}
+        cols = np.zeros((K.shape[0], nu + self.lin.size))
+        for j in range(nu):
+            q = lin_pos.get(n_z + j)
+            if q is not None:
+                cols[:, j] = K[:, n_x + q]
+        for m, e in enumerate(self.lin):
+            cols[:, nu + m] = K[:, n_x + lin_pos[int(e)]]
+        self.K = np.hstack([K[keep, :n_x], cols[keep]])
+        self.Kw = Kw[keep]
+        n = keep.size
+        # the rows padded with zero rows to a multiple of 8 (whole vector registers)
+        self.rows = -(-n // 8) * 8
+        self.c = np.zeros(self.rows)
+        self.c[:n] = c[keep]
+        self.P = np.zeros((self.rows, P.shape[1] if P.ndim == 2 else 0))
+        self.P[:n] = P[keep]
+        self._read: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def n_read(self) -> int:
+        """The entries of the loop's state that ``L`` reads: the held input and
+        :math:`z_l`."""
+        return int(self.n_u + self.lin.size)
+
+    @property
+    def n_state(self) -> int:
+        """The loop's state ``r``: the command, :math:`z_l` and :math:`z_o`."""
+        return int(self.n_u + self.lin.size + self.out.size)
+
+    @property
+    def n_inputs(self) -> int:
+        """The free part's inputs per sample (``e``)."""
+        return int(self.P.shape[1])
+
+    def read(self, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For the acting entries ``active`` of ``w``: :math:`L^T` of the entries of
+        ``[x; r_{k-1}; w_active; e]`` it reads (row-major, its rows padded) and their
+        indices there (none: one zero row and index, read by nothing)."""
+        act = np.asarray(active, int)
+        key = act.tobytes()
+        hit = self._read.get(key)
+        if hit is None:
+            K, n0 = self.K, self.K.shape[1] + act.size
+            L = np.zeros((self.rows, n0 + self.n_inputs))
+            L[:K.shape[0], :n0] = np.hstack([K, self.Kw[:, act]])
+            L[:, n0:] = self.P
+            cols = np.flatnonzero(np.any(L != 0, axis=0))
+            LT = np.ascontiguousarray(L[:, cols].T) if cols.size else np.zeros((1, 1))
+            hit = (LT, np.ascontiguousarray(cols if cols.size else [0], np.int32))
+            self._read[key] = hit
+        return hit
+
+    def compact(self, z: np.ndarray, buf: np.ndarray) -> np.ndarray:
+        """The loop's state ``r`` of columns of controller states ``z`` and delay lines
+        ``buf`` (their newest entry the held input)."""
+        return np.ascontiguousarray(np.hstack([buf[:, :self.n_u], z[:, self.lin],
+                                               z[:, self.out]]), float)
+
+    def expand(self, r: np.ndarray, ze: np.ndarray) -> np.ndarray:
+        """The controller's state from the loop's ``r`` and the free part ``ze``."""
+        out = np.empty(self.n_z + self.n_u)
+        out[self.lin] = r[self.n_u:self.n_read]
+        out[self.out] = r[self.n_read:]
+        out[self.law.exo] = ze
+        return out[:self.n_z]
+
+
+def held_control(control: ca.Function) -> ca.Function:
+    """The compiled loop's control with the held input as a last entry of the state:
+    ``(x, w, [z; u_held], t, p) -> (u, [z_next; u][, v])`` (the form of
+    :func:`~reatool.simulation._modal.state_law` for :class:`LinearLaw`).
+
+    Parameters
+    ----------
+    control : casadi.Function
+        ``(x, w, z, t, p[, u_held]) -> (u, z_next[, v])`` (:attr:`CLoop.control`).
+
+    Returns
+    -------
+    casadi.Function
+    """
+    nx, nw, nz = (control.size1_in(i) for i in range(3))
+    nu = control.size1_out(0)
+    x, w = ca.SX.sym("x", nx), ca.SX.sym("w", nw)
+    zh, t = ca.SX.sym("z", nz + nu), ca.SX.sym("t")
+    pp = ca.SX.sym("p", control.size1_in(4))
+    args = [x, w, zh[:nz], t, pp] + ([zh[nz:]] if control.n_in() > 5 else [])
+    u, zn, *rest = control(*args)
+    return ca.Function("control", [x, w, zh, t, pp], [u, ca.vertcat(zn, u), *rest])
 
 
 def _kept(U: sp.csr_matrix, keep: np.ndarray) -> sp.csr_matrix:

@@ -39,11 +39,11 @@ from reatool.dynamics import linearize
 from reatool.dynamics.sensors import SensorArray
 from reatool.errors import ComputationError, InputError
 from reatool.numerics import blas_threads, compile_function
-from reatool.simulation._cloop import CLoop
+from reatool.simulation._cloop import LAW_ROWS, CLoop, LinearLaw, held_control
 from reatool.simulation._engines import ENGINES, candidates, choose, engine_name
 from reatool.simulation._matrices import LoopMatrices, loop_matrices
 from reatool.simulation._matrix_loop import MatrixLoop
-from reatool.simulation._modal import ModalLoop
+from reatool.simulation._modal import ModalLoop, state_law
 from reatool.simulation._mpc_loop import MPCCLoop
 from reatool.simulation._rows import RowCall
 from reatool.simulation._sample import limits, plant_sample, sample_function
@@ -598,7 +598,34 @@ class ClosedLoop:
         A = self.estimate_product
         if A is None:
             return CLoop(self.matrix_loop, self.control)
-        return CLoop(self.matrix_loop, self._control(self.reads_held, deferred=True), A)
+        return CLoop(self.matrix_loop, self._deferred_control, A, law=self.linear_law)
+
+    @cached_property
+    def _deferred_control(self) -> ca.Function:
+        """The compiled loop's control with the estimator's product left out."""
+        return self._control(self.reads_held, deferred=True)
+
+    @cached_property
+    def linear_law(self) -> LinearLaw | None:
+        """The compiled loop's controller as data (:class:`~reatool.simulation._cloop.
+        LinearLaw`: an estimator's loop whose command and next state are affine in the
+        plant state, the disturbance and the stepped controller state, its noise
+        generators stepping on their own), or None (not affine, or no estimator)."""
+        A = self.estimate_product
+        # rows beyond LAW_ROWS run the generated law: a state far larger (its free
+        # part, the noise generators, is a few entries) is not tried
+        if A is None or self.plant.n_u + self.controller.n_state > 2 * LAW_ROWS:
+            return None
+        st = self.layout.split(self.initial_state())
+        g = held_control(self._deferred_control)
+        law = state_law(g, self.p, np.r_[st["z"], st["buf"][:self.plant.n_u]], A)
+        if law is None or law.K.shape[0] != self.plant.n_u + law.lin.size + law.out.size:
+            return None
+        try:
+            out = LinearLaw(law, self.controller.n_state, self.layout.n_x)
+        except ValueError:  # pragma: no cover - a held input that is not the command
+            return None
+        return out if out.rows <= LAW_ROWS else None
 
     @cached_property
     def mpc_c_loop(self) -> MPCCLoop:

@@ -55,6 +55,61 @@ static void forms(const int* qp, const int* qi, const double* qv, const int* zr,
 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
+#if NLAW
+/* A linear controller as data (the law affine in the loop's state): per column the
+   row r = c + L v of its command u and next state, v = [x; z; w_active; e_k] (of z the
+   first NL entries, of v the NV entries L reads: LAW_I), e_k the free part's inputs of
+   the sample (the noise generators' terms, stepped beforehand once per distinct
+   starting state: law_sequence).  The state the loop keeps is that row, r = [u; z]:
+   its first entries are the held input.  Set per thread before a run (set_law), so the
+   run's signature is the loop's. */
+static _Thread_local const double* LAW_LT = NULL;  /* L^T of the read entries, row-major */
+static _Thread_local const double* LAW_C = NULL;
+static _Thread_local const double* LAW_E = NULL;  /* (sequences, NT, NE) */
+static _Thread_local const int* LAW_I = NULL;  /* NV indices into v */
+static _Thread_local const int* LAW_COL = NULL;  /* per column its sequence in LAW_E */
+static _Thread_local int NV = 0;  /* the entries L reads */
+void set_law(const double* LT, const double* C, const double* E, const int* I, int nv,
+             const int* col) {
+  LAW_LT = LT; LAW_C = C; LAW_E = E; LAW_I = I; NV = nv; LAW_COL = col;
+}
+
+/* r (NR) = c + L v of one column (L^T as LT, the nv entries read I), v's entries
+   gathered first, the row in registers (NR a constant) */
+static inline void law_row(const double* restrict v, double* restrict r,
+                           double* restrict vg, const double* restrict LT,
+                           const double* restrict C, const int* restrict I, int nv) {
+  for (int k = 0; k < nv; ++k) vg[k] = v[I[k]];
+  double acc[NR];
+  for (int i = 0; i < NR; ++i) acc[i] = C[i];
+  for (int k = 0; k < nv; ++k) {
+    const double s = vg[k];
+    const double* restrict a = LT + (size_t)k * NR;
+    for (int i = 0; i < NR; ++i) acc[i] += a[i] * s;
+  }
+  for (int i = 0; i < NR; ++i) r[i] = acc[i];
+}
+
+/* The free part's sequence from ze0 over N samples: ZE (N + 1 rows of NEZ, ZE[0] = ze0)
+   and the inputs E (N rows of NE), the generated (ze, t) -> (ze+, e) of each sample */
+int law_sequence(int N, const double* ze0, const double* times, double* ZE, double* E) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  reatool_free_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const double** arg = work_alloc(sz_arg < 2 ? 2 : sz_arg, sizeof(double*));
+  double** res = work_alloc(sz_res < 2 ? 2 : sz_res, sizeof(double*));
+  casadi_int* iw = work_alloc(sz_iw, sizeof(casadi_int));
+  double* w = work_alloc(sz_w, sizeof(double));
+  if (NEZ > 0) memcpy(ZE, ze0, sizeof(double) * NEZ);
+  for (int k = 0; k < N; ++k) {
+    arg[0] = ZE + (size_t)k * NEZ; arg[1] = times + k;
+    res[0] = ZE + (size_t)(k + 1) * NEZ; res[1] = E + (size_t)k * NE;
+    reatool_free(arg, res, iw, w, 0);
+  }
+  free(arg); free(res); free(iw); free(w);
+  return 0;
+}
+#endif
+
 #if NEST > 0
 /* An estimator's update with its state matrix A (NEST x NEST, given as A^T row-major),
    data of the loop: the control's third output v, and zn[0:NEST] += A v per column.
@@ -83,6 +138,14 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   /* NS: per column the samples it runs (NULL: all); a column ends after its last sample
      or the sample where it diverged (alive 0, done its samples, finals its run state)
      and is not stepped further */
+#if NLAW
+  double* lr = malloc(sizeof(double) * ((size_t)c * NR + 1));  /* per column its row r */
+  double vall[NX + NL + NW + NE + 1];  /* one column's v */
+  double vg[NX + NL + NW + NE + 1];  /* its entries L reads */
+  /* this thread's law, read once */
+  const double* LT = LAW_LT; const double* LC = LAW_C; const double* LE = LAW_E;
+  const int* LI = LAW_I; const int* LCOL = LAW_COL; const int nv = NV;
+#else
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   reatool_control_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   /* at least 6: arg[5] is the held input, a sixth input where sensors read it */
@@ -90,6 +153,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   double** res = work_alloc(sz_res, sizeof(double*));
   casadi_int* iw = work_alloc(sz_iw, sizeof(casadi_int));
   double* w = work_alloc(sz_w, sizeof(double));
+#endif
 #if NH > 0
   casadi_int sr_arg, sr_res, sr_iw, sr_w;
   reatool_rate_work(&sr_arg, &sr_res, &sr_iw, &sr_w);
@@ -128,6 +192,21 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
         memcpy(BS + ((size_t)b * NT + k) * NB, buf + (size_t)b * NB, sizeof(double) * NB);
       }
     }
+#if NLAW
+    for (int b = 0; b < c; ++b) {  /* the command and next state of every column */
+      if (!alive[b]) continue;
+      const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
+      const double* eb = LE + ((size_t)LCOL[b] * NT + k) * NE;
+      memcpy(vall, xc + (size_t)b * NX, sizeof(double) * NX);
+      memcpy(vall + NX, z + (size_t)b * NZC, sizeof(double) * NL);
+      for (int a = 0; a < NA; ++a) vall[NX + NL + a] = wk[a];
+      for (int j = 0; j < NE; ++j) vall[NX + NL + NA + j] = eb[j];
+      double* rb = lr + (size_t)b * NR;
+      law_row(vall, rb, vg, LT, LC, LI, nv);
+      memcpy(ucmd + (size_t)b * NU, rb, sizeof(double) * NU);
+      memcpy(zn + (size_t)b * NZC, rb, sizeof(double) * NZC);
+    }
+#else
     for (int b = 0; b < c; ++b) {  /* the command of every column */
       if (!alive[b]) continue;
       const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
@@ -147,6 +226,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
     }
 #if NEST > 0
     estimate_product(gemm_fp, gemv_fp, c, ev, eav, zn);
+#endif
 #endif
     for (int b = 0; b < c; ++b) {  /* the delay line */
       if (!alive[b]) continue;
@@ -276,7 +356,12 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
     }
   }
   if (xc != x) { memcpy(x, xc, sizeof(double) * c * NX); y = xc; }
-  free(arg); free(res); free(iw); free(w); free(ucmd); free(zn); free(y); free(ujs);
+#if NLAW
+  free(lr);
+#else
+  free(arg); free(res); free(iw); free(w);
+#endif
+  free(ucmd); free(zn); free(y); free(ujs);
   free(wfull);
 #if NEST > 0
   free(ev); free(eav);
