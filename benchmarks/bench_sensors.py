@@ -31,14 +31,23 @@ What the runs of results/sensors.txt show (a 2-core machine shared with other jo
 BLAS threads spinning under load made the CPU seconds meaningless; wall-clock differences
 below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier):
 
-- compiled: every LQG at or below 1.25x the LQR's CPU time, end to end and stepping
-  (target met) in an earlier run; the latest runs measured the 8-story LQG (with
-  filters) at 1.56-1.66x (~0.08 s against ~0.05 s), as did the code before the modal
-  engine's changes measured with them (they leave the compiled engine alone).  The
-  estimator's update with its state matrix (127 x 127 on the 60-story) is a product with
-  data in the compiled loop (own kernel or BLAS), no longer generated
-  code: the library's source went from 1.2 MB to 142 kB, a fresh compile of a new design
-  from 17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample;
+- compiled: every LQG within the target; the 8-story LQG behind filtered
+  accelerometers at 1.45x the LQR's CPU time end to end and 1.16x stepping (was
+  1.56 / 1.65 with its law generated: per column and sample the readings, filters,
+  estimator terms and four noise generators, whose libm fmod was most of the law's
+  time).  Where the controller is affine in the plant state, the disturbance and its
+  own stepped state (the modal engine's state law, the held input a state entry), the
+  loop runs it as data: one product per column and sample, its row in registers, the
+  noise generators stepped beforehand in the library once per distinct starting state
+  (the C run 12.2 -> 5.5 ms against the LQR's 2.3).  What remains end to end is the
+  set-up the LQR has not: the estimator's design and law (~5 ms), the state law
+  (~5 ms).  Above 64 rows (the 60-story's estimator) the law stays generated code with
+  the estimator's update a product with data (127 x 127, own kernel or BLAS; the
+  library's source went from 1.2 MB to 142 kB, a fresh compile of a new design from
+  17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample); fmod of whole
+  numbers is the integers' remainder in all generated code (bit-identical; 60-story
+  LQG stepping 0.191 -> 0.158 s CPU, old and new code measured one after the other).
+  The compiled lines of results/sensors.txt are from a run at load ~1.2-1.5;
 - modal: the 60-story LQG at 1.37x the LQR's CPU time end to end and 1.19x stepping,
   the 8-story LQG-disp at 1.28x / 1.21x (target met; were 1.59 / 1.52 and 1.66 / 1.38;
   an earlier run of the same code 1.33 / 1.26 and 1.32 / 1.42).
