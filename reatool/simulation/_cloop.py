@@ -266,7 +266,9 @@ class CLoop:
         forcing of the entries ``active`` computed in the loop).  Given ``n_samples``
         (per column), a column ends after its own last sample — it is not stepped on to
         the batch's longest (its records stop there, ``done`` is its length and its
-        finals are its run state then)."""
+        finals are its run state then), and ``Zs``, ``Bs`` (read by nothing then) are
+        not filled; nor are they with a linear law (:class:`LinearLaw`, whose loop
+        state is not the controller's: ``n_samples`` then tells the short columns)."""
         lay, law = self.ml.layout, self.law
         lib = self.library
         n_sub = lay.n_sub
@@ -296,8 +298,9 @@ class CLoop:
         S = X.shape[1]
         W3 = np.ascontiguousarray(W3, float)
         Fl = flows if flows is not None else self._dummy
-        if ns is not None:  # each column ends at its own last sample in the loop: the
-            # controller's state at every sample's start is read by nothing
+        if ns is not None or law is not None:  # each column ends at its own last
+            # sample in the loop: the controller's state at every sample's start is read
+            # by nothing
             Zs = Bs = None
         fixed = (_p(W3), _p(times), pp, m1, m2, ap, ai, av, rp, ri, rv, qp, qi, qv,
                  f0, f0 + d * c * nx, f0 + d * c * (nx + nz), i0, i0 + i * c, _p(X), _p(U),
