@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 from test_scale import quake, rel
 
+import reatool as rt
 from reatool.numerics import compile_shared, compiler_available
 from reatool.simulation import ClosedLoop, design
 from reatool.simulation._cloop import _FMOD_C
+from reatool.simulation.options import RunOptions
 from reatool.study.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -155,3 +157,26 @@ def test_a_law_that_is_not_affine_runs_the_generated_code(tmp_path):
     assert "int reatool_control(const" in loop.c_loop.source
     ex = [quake(6, 3.0)]
     same(loop.run(ex, engine="compiled"), loop.run(ex, engine="blas"), 1e-12)
+
+
+def test_an_lqg_of_two_dampers_runs_compiled_as_data_equal_to_the_blas_engine():
+    """Two dampers (a plan-irregular building, accelerometers in both directions): the
+    held input's two entries are the law's first two rows, and the compiled runs of two
+    columns of different lengths equal the blas engine's to 1e-12."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/plan8_ecc5_rea.toml"),
+                           hysteresis=False)
+    outs = ["floor4.acc_x", "floor8.acc_y", "tmd_x.stroke", "tmd_y.stroke"]
+    sens = [{"name": f"s{i}", "measures": m, "noise": 0.01 if "acc" in m else 1e-3,
+             "seed": i + 1} for i, m in enumerate(outs)]
+    c = rt.controller(plant, "lqg", name="LQG", Q={"default": 1.0}, R=1e-3, sensors=sens,
+                      process_noise={"default": 1.0})
+    opt = RunOptions(3.0, 0.01, 0.01)
+    design(plant, c, opt, [quake(1, 3.0)])
+    loop = ClosedLoop(plant, c, opt)
+    assert plant.n_u == 2 and loop.linear_law is not None
+    sets = [[quake(1, 3.0)], [quake(2, 3.0)]]
+    got = loop.run_batch(sets, durations=[3.0, 2.0], engine="compiled")
+    ref = loop.run_batch(sets, durations=[3.0, 2.0], engine="blas")
+    for a, b in zip(got, ref, strict=True):
+        same(a, b, 1e-12)
+        assert np.abs(a.final.buf - b.final.buf).max() <= 1e-12 * np.abs(b.u).max()
