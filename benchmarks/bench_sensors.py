@@ -22,7 +22,8 @@ Problems (every contestant in the same run, the same machine and load):
 Per contestant and engine: end to end (the design, the loop's set-up and the run of
 every column: a fresh controller each repeat, compiled code in the disk cache) and
 stepping only (the engine's run of the columns on a loop already set up), the best of
-``--repeats`` (default 3); the LQG's ratio to the LQR's on the same engine and problem.
+``--repeats`` rounds (default 3) in which the contestants of a problem and engine run in
+turn after one warm-up each; the LQG's ratio to the LQR's on the same engine and problem.
 
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
@@ -187,12 +188,14 @@ def tall(tmp: Path) -> Path:
     return study_file(tmp, "wind_60story.toml", edit)
 
 
-def measure(path: Path, name: str, sets, durations, engine: str, repeats: int) -> dict:
-    """End-to-end and stepping times of one controller on one engine (best of repeats),
-    and its first column's command history."""
+def measure(path: Path, name: str, sets, durations, engine: str, repeats: int,
+            warm: bool = True) -> dict:
+    """End-to-end and stepping times of one controller on one engine (best of repeats,
+    after a warm-up run unless ``warm`` is False), and its first column's command
+    history."""
     ends, steps, cpus, scpus, u = [], [], [], [], None
     info = ""
-    for rep in range(repeats + 1):  # the first a warm-up (imports, libraries loaded)
+    for rep in range(0 if warm else 1, repeats + 1):  # 0: a warm-up (imports, libraries)
         st = load_study(path)
         opt = st.options if durations is None else _options(st, max(durations))
         c = st.controller(name)
@@ -252,7 +255,17 @@ def table(title: str, path: Path, names: list[str], sets, durations, repeats: in
     say()
     say(title)
     for engine in ("compiled", "modal"):
-        got = {n: measure(path, n, sets, durations, engine, repeats) for n in names}
+        # warmed up once each, then measured in turn round by round (the best of each), so
+        # that a change of the machine's load meets every contestant alike
+        got = {n: measure(path, n, sets, durations, engine, 0) for n in names}
+        for _ in range(repeats):
+            for n in names:
+                if "refused" in got[n]:
+                    continue
+                g = measure(path, n, sets, durations, engine, 1, warm=False)
+                for k in ("end", "step", "cpu", "scpu"):
+                    got[n][k] = np.fmin(got[n][k], g[k])
+                got[n]["u"], got[n]["info"] = g["u"], g["info"]
         base = got[names[0]]
         for n in names:
             g = got[n]

@@ -49,6 +49,7 @@ transform.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from dataclasses import dataclass
@@ -332,12 +333,21 @@ def _filter_ss(f: FilterSpec, T: float, spec: SensorSpec
         raise InputError(f"filter cutoff {f.cutoff:g} Hz is not below the Nyquist frequency "
                          f"{nyquist:g} Hz of the sample time {T:g} s", spec.file,
                          f"{spec.key}.filter.cutoff")
+    A, B, C, D = _digital_filter(f.kind, f.order, f.cutoff, T)
+    return A.copy(), B.copy(), C.copy(), D.copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _digital_filter(kind: str, order: int, cutoff: float, T: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The digital filter of a kind, order and cutoff [Hz] at ``T`` (designed once: the
+    same filter behind several sensors, a sweep's repeated designs)."""
     import scipy.signal as ss  # on first use: importing it costs a run's set-up
 
-    if f.kind == "butterworth":
-        zpk = ss.butter(f.order, f.cutoff, fs=1.0 / T, output="zpk")
+    if kind == "butterworth":
+        zpk = ss.butter(order, cutoff, fs=1.0 / T, output="zpk")
     else:
-        zpk = ss.bessel(f.order, f.cutoff, fs=1.0 / T, output="zpk", norm="mag")
+        zpk = ss.bessel(order, cutoff, fs=1.0 / T, output="zpk", norm="mag")
     A, B, C, D = ss.zpk2ss(*zpk)
     return (np.atleast_2d(A), np.asarray(B).reshape(-1, 1), np.asarray(C).reshape(1, -1),
             np.asarray(D).reshape(1, 1))
