@@ -63,6 +63,7 @@ actuator delay :math:`d \le T` is in the model (:math:`x_{k+1} = A x + B_{0} u_{
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import warnings
 from dataclasses import dataclass
@@ -109,6 +110,13 @@ ESTIMATOR_KEYS = ("sensors", "estimator", "form", "process_noise", "state_noise"
 """The keys an output-feedback controller reads besides its inner law's."""
 WRAPPABLE_KINDS = ("lqr", "state-feedback", "sliding", "generation", "mpc", "neural")
 """The kinds whose law reads the state and may read an estimate instead."""
+
+SAFETY_ON_ESTIMATE = (
+    "a generation mode with a safety monitor cannot run on an estimate: its drive hands "
+    "over on the true response at every integration stage and then applies the held "
+    "generation command as a 4-quadrant torque, which the estimator's model does not know "
+    "(drop the safety monitor or the estimator)")
+"""Why :class:`OutputFeedback` refuses a law with a safety monitor."""
 
 UNOBSERVABLE = 1e-10
 """A mode whose measure (see :func:`observability`) is below this is not seen."""
@@ -698,6 +706,8 @@ class OutputFeedback(Controller):
             # a drive rule of the held command (the generation mode's 2-quadrant drive):
             # the drive's own, at every integration stage, as without an estimator
             self.actuation = inner.actuation
+        if getattr(inner, "safety", None) is not None:
+            raise InputError(SAFETY_ON_ESTIMATE, key=f"{self.key}.safety")
 
     @property
     def depends_on_model(self) -> bool:
@@ -748,7 +758,7 @@ class OutputFeedback(Controller):
             self.warnings.append(f"{self.key}: the actuator delay ({delay:g} s) is longer "
                                  f"than a sample ({T:g} s); the estimator's model holds one "
                                  "sample of it")
-        model = sampled_model(ctx.linear, sa, T, shaped, min(delay, T))
+        model = sampled_model(self.model_linear(ctx), sa, T, shaped, min(delay, T))
         names = sa.names
         if self.estimator == "kalman":
             zero = [s.name for s in self.sensors if not s.noise_variance > 0]
@@ -871,6 +881,35 @@ class OutputFeedback(Controller):
                              f"and noise ({exc})", key=key) from None
         return g
 
+    def _drive_gain(self) -> np.ndarray | None:
+        gain = getattr(self.inner, "drive_gain", None)
+        return np.asarray(gain(), float) if callable(gain) else None
+
+    def model_linear(self, ctx: DesignContext) -> Any:
+        r"""The continuous model the estimator is designed on: the mechanical
+        linearisation, with a 2-quadrant drive's brake (a law with ``drive_gain``, the
+        generation mode) in it.
+
+        The generation drive does not apply the command: within its band it brakes the
+        stroke velocity of the moment, input :math:`= -K x` at every instant, so the
+        estimator's model is :math:`\dot{x} = (A - B K) x + H w` and its input the drive's
+        input beyond the brake (zero within the band).
+
+        Parameters
+        ----------
+        ctx : DesignContext
+
+        Returns
+        -------
+        LinearPlant
+        """
+        K = self._drive_gain()
+        lin = ctx.linear
+        if K is None:
+            return lin
+        return dataclasses.replace(lin, A=np.asarray(lin.A, float)
+                                   - np.asarray(lin.B, float) @ K)
+
     def tunables(self, ctx: DesignContext | None = None) -> Tunables:
         """The law with the sensors' and the Kalman filter's numbers as parameters, the
         estimator's model and gains following a model parameter
@@ -884,12 +923,20 @@ class OutputFeedback(Controller):
         Returns
         -------
         Tunables
+
+        Raises
+        ------
+        InputError
+            A generation mode (its estimator's model holds the drive's brake).
         """
         ctx = self.context_or_last(ctx)
         T = float(ctx.sample_time)
         shaped = (shaping_filters(ctx.plant, ctx.extra.get("excitations", ()))
                   if self.estimator == "kalman" else [])
         delay = min(float(ctx.delay), T)
+        if self._drive_gain() is not None:
+            raise InputError("a generation mode on an estimate has no tunable numbers: its "
+                             "estimator's model holds the drive's brake", key=self.key)
         return output_feedback_tunables(
             self, ctx, lambda sa: sampled_model(ctx.linear, sa, T, shaped, delay),
             lambda sa, d: sampled_model_derivative(ctx.linear, sa, d, T, shaped, delay))
@@ -1050,23 +1097,44 @@ class OutputFeedback(Controller):
         else:
             xr, Nn = xh, d.L
         u, zi1 = self.inner.law(xr[:m.n_m], w, zi, t)
+        K = self._drive_gain()
         if sym:
             u = ca.vec(ca.SX(u) if not isinstance(u, ca.SX | ca.MX) else u)
+            ub, Bpu = (u, mv(m.Bp, up)) if K is None else self._drive_input(u, xr, up, mv)
             if product is None:
-                xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+                xn = mv(m.A, xr) + mv(m.B, ub) + Bpu + mv(Nn, innov)
             else:
-                xn = mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov) + product(m.A, xr)
-            parts = [xn, u] + ([ca.vec(zi1)] if self.inner.n_state else [])
+                xn = mv(m.B, ub) + Bpu + mv(Nn, innov) + product(m.A, xr)
+            un = u if K is None else ca.vec(self.inner.drive_rule(u, xn[:m.n_m]))
+            parts = [xn, un] + ([ca.vec(zi1)] if self.inner.n_state else [])
             return u, ca.vertcat(*parts)
         u = np.asarray(u, float).ravel()
+        ub, Bpu = (u, mv(m.Bp, up)) if K is None else self._drive_input(u, xr, up, mv)
         if product is None:
-            xn = mv(m.A, xr) + mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov)
+            xn = mv(m.A, xr) + mv(m.B, ub) + Bpu + mv(Nn, innov)
         else:
-            xn = mv(m.B, u) + mv(m.Bp, up) + mv(Nn, innov) + product(m.A, xr)
-        parts = [xn, u]
+            xn = mv(m.B, ub) + Bpu + mv(Nn, innov) + product(m.A, xr)
+        un = u if K is None else np.asarray(self.inner.drive_rule(u, xn[:m.n_m]), float).ravel()
+        parts = [xn, un]
         if self.inner.n_state:
             parts.append(np.asarray(zi1, float).ravel())
         return u, np.concatenate(parts)
+
+    def _drive_input(self, u, xr, up, mv):
+        r"""A 2-quadrant drive's input terms of the estimate's update (:meth:`model_linear`):
+        the drive's input beyond its brake, :math:`u_{d}(\hat{x}) + K \hat{x}` (the drive
+        rule at the estimate the law reads; zero within the band), held, and the previous
+        sample's: the register holds the input the drive applied at the sample (the drive
+        rule at the predicted estimate), which the sensors' direct terms and filters read,
+        and the delayed part of the model takes its part beyond the brake."""
+        m = self.parts()[0].model
+        K = self._drive_gain()
+        nm = m.n_m
+        ub = self.inner.drive_rule(u, xr[:nm]) + mv(K, xr[:nm])
+        Bm, Bf = m.Bp.copy(), m.Bp.copy()
+        Bm[nm:] = 0.0
+        Bf[:nm] = 0.0
+        return ub, mv(Bm, up + mv(K, xr[:nm])) + mv(Bf, up)
 
     # --- reports ------------------------------------------------------------------
     def controller_poles(self) -> np.ndarray | None:
@@ -1572,6 +1640,8 @@ def output_feedback(inner: Controller, spec: ControllerSpec, *, default: str | N
         raise t.error("estimator" if t.has("estimator") else "sensors",
                       f"a {spec.kind} controller does not read the state: it cannot run on "
                       f"an estimate (kinds that can: {', '.join(WRAPPABLE_KINDS)})")
+    if getattr(inner, "safety", None) is not None:
+        raise t.error("safety", SAFETY_ON_ESTIMATE)
     estimator = t.string("estimator", default, ESTIMATORS)
     if estimator is None:
         raise t.error("estimator", "missing required key (sensors are given: "

@@ -354,22 +354,90 @@ class Generation(Controller):
         casadi expression, (n_u,)
             The input the drive applies.
         """
-        v = ca.mtimes(ca.DM(self.Csv), x)
-        if self._band is None:
+        gen = self.drive_rule(u, x)
+        if self.safety is None:
+            return gen
+        return ca.if_else(self.handed_over(x), u, gen)
+
+    def _magnitude(self) -> np.ndarray:
+        """The band rule's magnitude: the command, saturated."""
+        if self.force_limit is None:
+            return self._cmd
+        return np.minimum(self._cmd, np.broadcast_to(
+            np.asarray(limit_entries(self.force_limit), float), self._cmd.shape))
+
+    def drive_band(self, u):
+        r"""The stroke-velocity band :math:`v_{b}` of the drive rule, per input.
+
+        Parameters
+        ----------
+        u : array-like or casadi.SX, (n_u,)
+            The held command.
+
+        Returns
+        -------
+        ndarray or casadi expression, (n_u,)
+            ``band``, or :math:`\max(2 |u| g \, \mathit{dt}, 10^{-12})` without one: within it
+            the drive is the linear brake of :meth:`drive_gain`.
+        """
+        if self._band is not None:
+            return ca.DM(self._band) if _is_casadi(u) else self._band
+        if _is_casadi(u):
+            return ca.fmax(2 * ca.fabs(u) * ca.DM(self._g) * self._dt, 1e-12)
+        return np.maximum(2 * np.abs(np.asarray(u, float).ravel()) * self._g * self._dt,
+                          1e-12)
+
+    def drive_rule(self, u, x):
+        r"""The generation drive's input at state :math:`x` (numpy or CasADi), without the
+        safety hand-over: :math:`-|u| \operatorname{sat}(\dot{s}/v_{b})` (with a ``band``:
+        :math:`-M \operatorname{sat}(\dot{s}/\text{band})`).
+
+        Parameters
+        ----------
+        u : array-like or casadi.SX, (n_u,)
+            The held command.
+        x : array-like or casadi.SX, (n_measured,)
+            The mechanical state.
+
+        Returns
+        -------
+        ndarray or casadi expression, (n_u,)
+        """
+        if self.Csv is None:
+            raise ComputationError(f"controller {self.name!r} used before design()")
+        vb = self.drive_band(u)
+        if _is_casadi(u) or _is_casadi(x):
             # sgn(ṡ) regularised over the velocity the command would stop in two steps
             # (v_b = 2 |u| g dt, g = dṡ'/du): below it the drive brakes like a damper
             # that holds the stroke, so the integration stays stable and the energy
             # consistent even when the command is large enough to lock the damper
-            vb = ca.fmax(2 * ca.fabs(u) * ca.DM(self._g) * self._dt, 1e-12)
-            gen = -ca.fabs(u) * ca.fmin(ca.fmax(v / vb, -1), 1)
-        else:  # magnitude: the command, saturated; shape: sat(ṡ / band)
-            mag = ca.DM(self._cmd)
-            if self.force_limit is not None:
-                mag = ca.fmin(mag, ca.DM(limit_entries(self.force_limit)))
-            gen = -mag * ca.fmin(ca.fmax(v / ca.DM(self._band), -1), 1)
-        if self.safety is None:
-            return gen
-        return ca.if_else(self.handed_over(x), u, gen)
+            v = ca.mtimes(ca.DM(self.Csv), x)
+            mag = ca.fabs(u) if self._band is None else ca.DM(self._magnitude())
+            return -mag * ca.fmin(ca.fmax(v / vb, -1), 1)
+        v = self.Csv @ np.asarray(x, float).ravel()
+        mag = np.abs(np.asarray(u, float).ravel()) if self._band is None else self._magnitude()
+        return -mag * np.clip(v / vb, -1.0, 1.0)
+
+    def drive_gain(self) -> np.ndarray:
+        r"""The drive within its band as a linear brake: input :math:`= -K x`.
+
+        Without a ``band`` :math:`K_{i} = \text{C}_{\dot{s},i} / (2 g_{i} \, \mathit{dt})`, the
+        same for every command (the drive brakes the stroke velocity to rest in two steps);
+        with one :math:`K_{i} = M_{i} \, \text{C}_{\dot{s},i} / \text{band}_{i}`.  A state
+        estimator models the generation mode with it (the input the drive applies is not
+        the command but this brake of the true stroke velocity).
+
+        Returns
+        -------
+        ndarray, (n_u, n_measured)
+        """
+        if self.Csv is None:
+            raise ComputationError(f"controller {self.name!r} used before design()")
+        if self._band is None:
+            k = 1.0 / (2.0 * np.maximum(self._g, 1e-300) * self._dt)
+        else:
+            k = self._magnitude() / self._band
+        return k[:, None] * self.Csv
 
     def handed_over(self, x) -> bool | Any:
         """Whether the safety controller acts at state :math:`x` (numpy or CasADi).
