@@ -33,6 +33,12 @@ at the sample for the command, and by the drive rule at the state of each stage;
 to generation as soon as the response is within the limit).  The switch is a CasADi ``if_else``, so
 the whole controller stays symbolic; the other controller must be symbolic too.  Its internal state
 (if any) is carried and updated at every sample, so that it is warm when it takes over.
+
+On a state estimate (``sensors`` and ``estimator``) the estimator is designed on the model
+braked by the drive (:meth:`Generation.drive_gain`: within its band the drive is the linear
+brake :math:`-K x` for every command), not with the command as the applied input.  A safety
+monitor is refused there: the drive hands over on the true response at every stage, which
+the controller deciding on its estimate does not know.
 """
 
 from __future__ import annotations
