@@ -9,6 +9,7 @@ goes to zero.
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,9 @@ import scipy.linalg as sla
 
 import reatool as rt
 from reatool.errors import InputError
+from reatool.export.ccode import compile_shared, write_c
+from reatool.numerics import compiler_available
+from reatool.simulation import RunOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -137,3 +141,39 @@ def test_estimator_model_holds_the_drive_brake(tmp_path):
     # its fastest mode: the stroke velocity braked at the rate 1 / (2 dt)
     rate = np.min(np.log(np.abs(np.linalg.eigvals(Ad)))) / 0.01
     assert rate == pytest.approx(-50.0, rel=2e-3)
+
+
+@pytest.mark.skipif(not compiler_available(), reason="no C compiler")
+def test_c_step_holds_the_drive_model(tmp_path):
+    """The exported C step (from the readings) computes the braked estimator as the
+    Python sample law does: commands and estimator states along readings of a run."""
+    st = rt.load_study(_study(tmp_path))
+    c = {k.name: k for k in st.controllers}["GENK"]
+    opts = RunOptions(duration=5.0, dt=0.01, sample_time=0.01)
+    run = rt.simulate(st.plant, c, st.excitations, opts, nonlinear=False)
+    # readings of the run's states at the samples (no direct terms), with noise
+    sa = c.sensor_array
+    rng = np.random.default_rng(1)
+    Y = (run.x @ sa.C.T) + rng.normal(0.0, 1.0, (len(run.t), sa.n_sensors)) * np.sqrt(
+        sa.noise_variances)
+    e = write_c(st.plant, c, tmp_path, options=opts, nonlinear=False)
+    lib = ctypes.CDLL(str(compile_shared(e, tmp_path / "lib.so")))
+    D = ctypes.POINTER(ctypes.c_double)
+    step = getattr(lib, f"{e.name}_step")
+    step.argtypes = [D, D, D]
+    z = np.zeros(e.sizes["NZ"])
+    assert getattr(lib, f"{e.name}_init")(z.ctypes.data_as(D)) == 0
+    zp = c.reading_state()
+    u = np.zeros(st.plant.n_u)
+    nw = st.plant.n_w
+    worst = 0.0
+    for k, y in enumerate(Y):
+        y = np.ascontiguousarray(y)
+        assert step(y.ctypes.data_as(D), z.ctypes.data_as(D), u.ctypes.data_as(D)) == 0
+        up, zp = c.reading_law(y, zp, np.zeros(nw), run.t[k])
+        assert np.max(np.abs(u - up)) <= 1e-12 * max(1.0, float(np.max(np.abs(up))))
+        worst = max(worst, float(np.max(np.abs(z - zp) / (np.abs(zp) + 1e-300))))
+    assert worst <= 1e-9
+    # the held-input register is the drive's input (a brake of a few N*m), not the
+    # command of 5.65 kN*m
+    assert 0 < np.max(np.abs(zp[4:])) < 100.0
