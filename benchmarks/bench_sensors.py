@@ -27,55 +27,38 @@ turn after one warm-up each; the LQG's ratio to the LQR's on the same engine and
 
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
-What the runs of results/sensors.txt show (a 2-core machine shared with other jobs, load
-~1-4, one BLAS thread: ``OPENBLAS_NUM_THREADS=1``, which the header states — with more, idle
-BLAS threads spinning under load made the CPU seconds meaningless; wall-clock differences
-below ~30 % on the 8-story's 0.05 s runs are noise, the CPU seconds are steadier):
+What results/sensors.txt shows (``--repeats 7``, one BLAS thread:
+``OPENBLAS_NUM_THREADS=1``, which the header states; the machine quiet, load 0.5-0.7 —
+under load the LQR's times rise more than the LQG's and the ratios look better than they
+are: the same code measured 1.03 / 0.96 and 1.45 / 1.27 at load ~1):
 
-- compiled: every LQG within the target; the 8-story LQG behind filtered
-  accelerometers at 1.44x the LQR's CPU time end to end and 1.16x stepping (another
-  run 1.45 / 1.16; interleaved rounds best of 10: 1.47 / 1.21; was 1.56 / 1.65 and
-  1.53 / 1.60 with its law generated: per column and sample the readings, filters,
-  estimator terms and four noise generators, whose libm fmod was most of the law's
-  time).  Where the controller is affine in the plant state, the disturbance and its
-  own stepped state (the modal engine's state law, the held input a state entry), the
-  loop runs it as data: one product per column and sample, its row in registers, the
-  noise generators stepped beforehand in the library once per distinct starting state
-  (the C run 12.2 -> 5.5 ms against the LQR's 2.3).  What remains end to end is the
-  set-up the LQR has not: the estimator's design and law (~5 ms), the state law
-  (~5 ms).  Above 64 rows (the 60-story's estimator) the law stays generated code with
-  the estimator's update a product with data (127 x 127, own kernel or BLAS; the
-  library's source went from 1.2 MB to 142 kB, a fresh compile of a new design from
-  17.6 s to 0.5 s, the loop's step from ~13 us to ~2 us a sample); fmod of whole
-  numbers is the integers' remainder in all generated code (bit-identical; 60-story
-  LQG stepping 0.191 -> 0.158 s CPU, old and new code measured one after the other).
-  results/sensors.txt: ``--repeats 5`` at load ~1.2-1.8;
-- modal: the 60-story LQG at 1.37x the LQR's CPU time end to end and 1.19x stepping,
-  the 8-story LQG-disp at 1.28x / 1.21x (target met; were 1.59 / 1.52 and 1.66 / 1.38;
-  an earlier run of the same code 1.33 / 1.26 and 1.32 / 1.42).
-  The state law's Jacobian is one tangent graph of the seed alone (checked not to read
-  the point: the Jacobian is constant), evaluated along every direction and read from
-  the evaluation buffer — the same numbers bit for bit as the forward derivatives at two
-  points it replaces (60-story set-up of the law ~0.07 -> ~0.02 s CPU).  What remains
-  is that plant and estimate are one system of 249 states against the plant's 122: its
-  eigen-decomposition (~0.045 s against ~0.006 s), the forcing's product and the
-  states formed from the modes for the energy balance (twice the LQR's).  The noise
-  generators' sequence is stepped once for columns that start from the same state (a
-  record suite: 8-story 8.0 -> 1.3 ms), its evaluation buffers kept;
-- the modal engine took no LQG from accelerometers behind anti-aliasing filters (its
-  eigenvector basis has a condition of 5.7e10: the filters' pole pair five times, in the
-  loop's filter states and in the estimate's).  It now runs it in a block-diagonal form
-  (one 10-state block for that cluster, the other modes by their eigenvalues; the
-  transform's condition 5e4 in the balanced coordinates), its commands within 1.3e-11
-  of the compiled engine's.  The 8-story LQG's CPU ratio to the LQ on the modal engine:
-  1.39 / 1.34 in an earlier results/sensors.txt (its LQ measured slow there; 1.13 / 0.96
-  in the current one); runs of the three
-  contestants interleaved, 15 rounds each, best of each: 1.47-1.57 end to end, 1.34-1.38
-  stepping (LQG-disp 1.24-1.31 / 1.17-1.18; the compiled LQG 1.60 / 1.63 in the same
-  way).  What the LQG adds to the LQ's ~30 ms: the state law and its Function (~10 ms,
-  as LQG-disp), the filtered Kalman design (~2 ms), the noise sequences (~2 ms) and the
-  block form (~1.2 ms beyond the eigenvectors: a real Schur form, the cluster moved up
-  by LAPACK's trsen, an inverse); its stepping is a 10 x 10 product a sample.
+- stepping: every LQG within the target on both engines (8-story behind filters:
+  compiled 1.38, modal 1.41; 60-story 1.14 and 1.26; LQG-disp 1.09 and 1.23);
+- end to end: the 60-story LQG at 1.30 (compiled) and 1.29 (modal), the 8-story LQG-disp
+  at 1.38 and 1.36 — met; **the 8-story LQG behind filtered accelerometers at 1.50
+  (compiled) and 1.56 (modal): not met.**  What it adds to the LQR's 30 ms is set-up the
+  LQR has not (~15 ms): the estimator's design (~2 ms), its law's graph and the
+  Functions around it (~5 ms), the state law that finds it affine (~5-7 ms), the noise
+  sequences and, on the modal engine, the block form (~2.6 ms).  Its stepping is at
+  1.4x; on a record suite longer than this one's 28000 samples the end-to-end ratio
+  tends to it.
+
+How the engines run it.  Compiled: where the controller is affine in the plant state,
+the disturbance and its own stepped state (the modal engine's state law, the held input
+a state entry), the loop runs it as data, one product per column and sample, the noise
+generators stepped beforehand in the library once per distinct starting state (the C
+run 12.2 -> 5.5 ms against the LQR's 2.3; it was generated code, 1.56 / 1.65); above 64
+rows (the 60-story's estimator) the law stays generated code with the estimator's update
+a product with data (127 x 127; a fresh compile of a new design 17.6 s -> 0.5 s), and
+fmod of whole numbers is the integers' remainder in all generated code (bit-identical;
+60-story LQG stepping 0.191 -> 0.158 s).  Modal: plant and controller state are one
+sampled system; the filters' pole pair appears five times (in the loop's filter states
+and in the estimate's), so the eigenvector basis has condition 5.7e10, and the engine
+takes a block-diagonal form instead (one 10-state block for that cluster, the other
+modes by their eigenvalues; the transform's condition 5e4 in balanced coordinates), its
+commands within 1.3e-11 of the compiled engine's.  The contestants of a problem and
+engine run in turn, round by round (a change of load meets them alike; measured back to
+back, the modal 8-story LQG's ratio moved between 1.39 and 1.62 from run to run).
 """
 
 from __future__ import annotations
