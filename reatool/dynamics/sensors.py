@@ -384,6 +384,7 @@ class SensorArray:
 
     def __init__(self, specs, plant: Plant, linear, sample_time: float):
         self.specs = tuple(specs)
+        self._initial_states: dict[int, np.ndarray] = {}
         self.T = float(sample_time)
         n_m = np.asarray(linear.A).shape[0]
         names = list(linear.output_names)
@@ -463,13 +464,16 @@ class SensorArray:
         -------
         ndarray, (n_state,)
         """
-        seeds = []
-        for i in self.noisy:
-            s = self.specs[i]
-            entropy = [int(s.seed), i] + ([int(stream)] if stream else [])
-            word = np.random.SeedSequence(entropy).generate_state(1, np.uint64)[0]
-            seeds.append(float(1 + int(word) % (int(LCG_MODULUS) - 1)))
-        return np.concatenate([np.zeros(self.n_filter), np.array(seeds, float)])
+        cache = self._initial_states
+        if stream not in cache:  # the seeds' states, drawn once per stream
+            seeds = []
+            for i in self.noisy:
+                s = self.specs[i]
+                entropy = [int(s.seed), i] + ([int(stream)] if stream else [])
+                word = np.random.SeedSequence(entropy).generate_state(1, np.uint64)[0]
+                seeds.append(float(1 + int(word) % (int(LCG_MODULUS) - 1)))
+            cache[stream] = np.concatenate([np.zeros(self.n_filter), np.array(seeds, float)])
+        return cache[stream].copy()
 
     def measurement_function(self, plant: Plant) -> ca.Function:
         """The measured signals as the plant's own output expressions:
