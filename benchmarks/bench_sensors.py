@@ -27,21 +27,23 @@ turn after one warm-up each; the LQG's ratio to the LQR's on the same engine and
 
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
-What results/sensors.txt shows (``--repeats 7``, one BLAS thread:
-``OPENBLAS_NUM_THREADS=1``, which the header states; the machine quiet, load 0.5-0.7 —
+What results/sensors.txt shows (``--repeats 9``, one BLAS thread:
+``OPENBLAS_NUM_THREADS=1``, which the header states; the machine quiet, load 0.6-0.8 —
 under load the LQR's times rise more than the LQG's and the ratios look better than they
-are: the same code measured 1.03 / 0.96 and 1.45 / 1.27 at load ~1):
+are: similar code measured 1.03 / 0.96 and 1.45 / 1.27 at load ~1):
 
 - stepping: every LQG within the target on both engines (8-story behind filters:
-  compiled 1.38, modal 1.41; 60-story 1.14 and 1.26; LQG-disp 1.09 and 1.23);
-- end to end: the 60-story LQG at 1.30 (compiled) and 1.29 (modal), the 8-story LQG-disp
-  at 1.38 and 1.36 — met; **the 8-story LQG behind filtered accelerometers at 1.50
-  (compiled) and 1.56 (modal): not met.**  What it adds to the LQR's 30 ms is set-up the
-  LQR has not (~15 ms): the estimator's design (~2 ms), its law's graph and the
-  Functions around it (~5 ms), the state law that finds it affine (~5-7 ms), the noise
-  sequences and, on the modal engine, the block form (~2.6 ms).  Its stepping is at
-  1.4x; on a record suite longer than this one's 28000 samples the end-to-end ratio
-  tends to it.
+  compiled 1.23, modal 1.45; 60-story 1.16 and 1.26; LQG-disp 1.16 and 1.21);
+- end to end: the 60-story LQG at 1.27 (compiled) and 1.37 (modal), the 8-story LQG-disp
+  at 1.31 and 1.35, the 8-story LQG behind filtered accelerometers at 1.44 on the
+  compiled engine — met; **the same LQG on the modal engine at 1.56 (1.52 in the run
+  before): not met.**  What it adds to the LQR's 29 ms is set-up the LQR has not
+  (~16 ms): the estimator's design (~2.4 ms beyond the LQR's), its law's graph and the
+  Functions around it (~5 ms), the state law that finds it affine (~7 ms, the
+  compiled engine's too), the noise sequence on CasADi's virtual machine (~2.5 ms; the
+  compiled engine steps it in its library, 0.8 ms) and the block form (~2.4 ms).  Its
+  stepping is at 1.45x; on a record suite longer than this one's 28000 samples the
+  end-to-end ratio tends to it.
 
 How the engines run it.  Compiled: where the controller is affine in the plant state,
 the disturbance and its own stepped state (the modal engine's state law, the held input
