@@ -632,19 +632,30 @@ def modal_form(A: np.ndarray, max_condition: float = MAX_CONDITION,
     return _block_form(A, lam, V, max_condition)
 
 
+def _conditioned_inverse(X: np.ndarray, max_condition: float
+                         ) -> tuple[np.ndarray, float] | None:
+    """The inverse of a transform and its 1-norm condition number, or None where it is
+    singular or worse conditioned than ``max_condition``."""
+    try:
+        Xinv = np.linalg.inv(X)
+    except np.linalg.LinAlgError:
+        return None
+    cond = float(np.linalg.norm(X, 1) * np.linalg.norm(Xinv, 1))
+    if not np.isfinite(cond) or cond > max_condition:
+        return None
+    return Xinv, cond
+
+
 def _diagonal_form(lam: np.ndarray, V: np.ndarray, max_condition: float
                    ) -> ModalForm | None:
     """The eigenvector form of :func:`modal_form` from the eigenvalues and eigenvectors
     (None: worse conditioned, defective)."""
     n = V.shape[0]
     pos, neg = lam.imag > 0, lam.imag < 0
-    try:
-        Vinv = np.linalg.inv(V)
-    except np.linalg.LinAlgError:
+    inverse = _conditioned_inverse(V, max_condition)
+    if inverse is None:
         return None
-    cond = float(np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1))
-    if not np.isfinite(cond) or cond > max_condition:
-        return None
+    Vinv, cond = inverse
     keep = ~neg
     Vk = V[:, keep]
     scale = np.where(pos[keep], 2.0, 1.0)  # a pair's two modes: twice the real part
@@ -740,13 +751,10 @@ def _assembled(B: np.ndarray, d: np.ndarray, lam: np.ndarray, V: np.ndarray,
     Vs = V[:, single]
     Vs = Vs / np.abs(Vs).sum(axis=0)
     X = np.hstack([Vs, *bases]) if bases else Vs
-    try:
-        Xinv = np.linalg.inv(X)
-    except np.linalg.LinAlgError:
+    inverse = _conditioned_inverse(X, max_condition)
+    if inverse is None:
         return None
-    cond = float(np.linalg.norm(X, 1) * np.linalg.norm(Xinv, 1))
-    if not np.isfinite(cond) or cond > max_condition:
-        return None
+    Xinv, cond = inverse
     XA, XinvA = X * d[:, None], Xinv / d[None, :]  # back to A's states (exact)
     pos = {j: c for c, j in enumerate(single)}
     kept = [pos[j] for j in modes]
