@@ -32,7 +32,7 @@ from reatool.errors import ComputationError, InputError
 from reatool.resources import available_memory, format_bytes, require_memory
 from reatool.simulation.diagnosis import RK4_LIMIT
 from reatool.study import load_study, run_study, run_study_failures
-from reatool.study.checks import DRIFT_RATIO_LIMIT, run_checks
+from reatool.study.checks import BALANCE_LIMIT, DRIFT_RATIO_LIMIT, run_checks
 
 ROOT = Path(__file__).resolve().parents[1]
 SDOF = (ROOT / "models" / "sdof_tmd.toml").as_posix()
@@ -391,6 +391,28 @@ def test_drift_ratio_check_with_and_without_heights():
                                   _Metrics({"floor1.drift.peak": 9.0}))
     assert checks["drift_ratio"].startswith("skipped: the model gives no story heights")
     assert warnings == []
+
+
+def test_an_energy_balance_that_does_not_close_is_a_warning(tmp_path):
+    """The generation mode of Ex. 10.1 hands over to its LQ inside integration steps: its
+    energy balance closes to 3.8 % only, and the run says so; the residual falls with the
+    step (as the warning says) and the exact runs beside it close to round-off."""
+    text = (ROOT / "studies" / "ex10_1_rea.toml").read_text().replace(
+        'model = "../models/', f'model = "{ROOT}/models/').replace("duration = 50.0",
+                                                                  "duration = 20.0")
+    residuals = {}
+    for dt in ("0.01", "0.0025"):
+        f = tmp_path / f"s{dt}.toml"
+        f.write_text(text.replace("\ndt = 0.01\n", f"\ndt = {dt}\n"))
+        runs = {r.name: r for r in run_study(load_study(f), controllers=["LQ", "GEN"])}
+        gen = runs["GEN"]
+        residuals[dt] = abs(gen.metrics.balance.residual)
+        assert (residuals[dt] > BALANCE_LIMIT) == any(
+            "the energy balance closes only to" in w for w in gen.warnings)
+        assert abs(runs["LQ"].metrics.balance.residual) < 1e-9
+        assert not any("energy balance" in w for w in runs["LQ"].warnings)
+    assert residuals["0.01"] > BALANCE_LIMIT
+    assert residuals["0.0025"] < residuals["0.01"] / 2
 
 
 def test_stroke_beyond_the_mpc_limit_is_a_warning(tmp_path):

@@ -12,7 +12,11 @@ beyond the damper's travel.  :func:`run_checks` reports, for one controller's ru
   story) — a warning above :data:`DRIFT_RATIO_LIMIT`; without heights the check is
   skipped and says so;
 - ``stroke``: each damper's peak stroke against the controller's ``stroke_limit`` (MPC)
-  — a warning beyond it (relative 1e-6, as the violation counts).
+  — a warning beyond it (relative 1e-6, as the violation counts);
+- the energy balance: a warning where its residual exceeds :data:`BALANCE_LIMIT` of the
+  energy that flowed (an exact run closes to ~1e-10, an RK4 run of a smooth plant to
+  ~1e-4; beyond, the integration is that inaccurate: a drive or law that switches within
+  the steps, or too long a step).
 
 Every warning is one line, ``<study file>: controller.<name>: <what>``.
 """
@@ -23,10 +27,13 @@ import math
 
 from reatool.simulation.diagnosis import loop_spectral_radius
 
-__all__ = ["run_checks", "DRIFT_RATIO_LIMIT"]
+__all__ = ["run_checks", "DRIFT_RATIO_LIMIT", "BALANCE_LIMIT"]
 
 DRIFT_RATIO_LIMIT = 0.10
 """A peak interstory drift ratio above 10 % is beyond collapse for any structure."""
+
+BALANCE_LIMIT = 1e-3
+"""The largest relative residual of a run's energy balance taken without a warning."""
 
 
 def _drift_ratio(plant, metrics) -> tuple[dict | str, str | None]:
@@ -115,6 +122,13 @@ def run_checks(study, controller, metrics, *, plant=None, linear=None
         warnings.append(w)
     stroke, ws = _strokes(controller, plant, metrics)
     warnings += ws
+    balance = getattr(metrics, "balance", None)
+    residual = None if balance is None else balance.residual
+    if residual is not None and math.isfinite(residual) and abs(residual) > BALANCE_LIMIT:
+        warnings.append(f"the energy balance closes only to {100 * abs(residual):.2g} % of "
+                        "the energy that flowed: the run's integration is that inaccurate (a "
+                        "drive or law that switches within its steps, or too long a step; a "
+                        "smaller dt reduces it)")
     where = f"{study.path}: " if study.path else ""
     lines = [f"{where}controller.{controller.name}: {w}" for w in warnings]
     return {"spectral_radius": rho, "drift_ratio": drift, "stroke": stroke}, lines
