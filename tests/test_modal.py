@@ -105,11 +105,15 @@ def test_the_affine_law_of_state_feedback_passive_and_a_limited_lqr(loop15):
     limited = lqr(plant, opt, force_limit=1e4)
     assert affine_law(limited.control, limited.p) is None
     assert limited.modal_loop is None
-    with pytest.raises(ValueError, match="modal engine needs"):
+    name = limited.controller.name
+    with pytest.raises(ValueError, match=f"modal engine cannot run controller '{name}' "
+                       r"\(kind lqr\): its command is not affine"):
         limited.run([wind8()], engine="modal")
     delayed = ClosedLoop(plant, loop15.controller,
                          RunOptions(8.0, 0.01, 0.01, delay=0.02, energy=False))
     assert not delayed.modal_possible and delayed.engine(columns=44) != "modal"
+    with pytest.raises(ValueError, match="its loop is not one linear sampled system here"):
+        delayed.run([wind8()], engine="modal")
 
 
 def test_modal_runs_equal_the_direct_product_engines(loop15):

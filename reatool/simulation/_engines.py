@@ -49,6 +49,7 @@ from reatool.control.mpc.csolver import mpc_solver_support
 from reatool.errors import InputError
 from reatool.numerics import compiler_available, evaluate_into_arrays
 from reatool.simulation._matrix_loop import EXPAND_STATES, ColumnRun
+from reatool.simulation._modal import MAX_CONDITION
 from reatool.simulation.disturbance import step_data
 from reatool.simulation.layout import BLOWUP
 
@@ -399,11 +400,18 @@ def named(loop, engine: str) -> Engine:
     if engine != "modal":
         raise ValueError(f"engine must be one of auto, {', '.join(ENGINES)}, got {engine!r}")
     if not c.symbolic or loop.modal_loop is None:
-        raise InputError("the modal engine needs a linear plant stepped exactly, an ideal "
-                         "actuator, one step per sample, no delay and a command affine "
-                         "in the state and disturbance (a controller state: stepping "
-                         "linearly, or on its own as a noise generator), with "
-                         "well-conditioned modes", key="engine")
+        who = f"controller {c.name!r} (kind {c.kind})"
+        if not c.symbolic:
+            why = "its law is not written in CasADi"
+        elif not loop.modal_possible:
+            why = ("its loop is not one linear sampled system here (the modal engine needs a "
+                   "plant stepped exactly, an ideal actuator, one step per sample, no delay)")
+        else:
+            why = ("its command is not affine in the state and disturbance (a limit, a "
+                   "switch, a converter; a controller state must step linearly or on its own "
+                   "as a noise generator), or its modes are not conditioned within "
+                   f"{MAX_CONDITION:g} even in block form")
+        raise InputError(f"the modal engine cannot run {who}: {why}", key="engine")
     return ModalEngine(loop)
 
 
