@@ -12,6 +12,7 @@ import pytest
 import scipy.linalg as sla
 
 import reatool as rt
+from reatool.analysis.covariance import NotLinearLoop
 from reatool.analysis.frequency import _Resolvent, bode_figure, frequency_response
 from reatool.cli import main
 
@@ -353,3 +354,15 @@ def test_lqg_on_every_state_with_vanishing_noise_tends_to_the_sampled_lqr():
         got = r.magnitude * np.exp(1j * np.radians(r.phase_deg))
         gaps.append(float(np.max(np.abs(got - G)) / np.max(np.abs(G))))
     assert gaps[1] < 1e-9 and gaps[1] < gaps[0] / 3000  # 5.1e-8, 5.7e-12
+
+
+def test_a_loop_on_sensors_with_a_delay_is_refused_in_one_line():
+    """Its estimator models the delay, which the transfer function leaves out: the loop
+    without it would not be the one that runs."""
+    plant = rt.build_plant(rt.load_model(ROOT / "models/sdof_tmd.toml"), hysteresis=False)
+    c = rt.controller(plant, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1,
+                      sensors=_SENSORS, process_noise=1.0)
+    opts = rt.RunOptions(duration=10.0, dt=0.01, sample_time=0.02, delay=0.01)
+    with pytest.raises(NotLinearLoop, match="actuator delay of 0.01 s: its estimator's "
+                       "model holds the delay"):
+        frequency_response(plant, c, opts, "floor1.disp", "ground", [0.5], nonlinear=False)

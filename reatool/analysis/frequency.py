@@ -22,7 +22,8 @@ a reading) is always sampled: its law on the readings is read as
 digital filters, the input the actuator holds, which the sensors read) with the
 readings' gain errors and without their noise and bias (neither is part of a transfer
 function).  The input ``s`` is held over the sample as above; an actuator input is
-added to the command and held with it.
+added to the command and held with it.  Such a loop with an actuator delay is refused:
+its estimator's model holds the delay, so the loop without it would not be the run's.
 
 H2 norm: :math:`\sqrt{\mathrm{tr}(C_c P C_c^{\mathsf T})}` with
 :math:`A_c P + P A_c^{\mathsf T} + B_c B_c^{\mathsf T} = 0` (infinite where
@@ -198,6 +199,12 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
     design(plant, controller, options, list(excitations), nonlinear=nonlinear, p=p)
     loop = ClosedLoop(plant, controller, options, nonlinear=nonlinear, p=p)
     reads = reads_sensors(controller)
+    if reads and float(options.delay) > 0:
+        raise NotLinearLoop(f"controller {controller.name!r} (kind {controller.kind}) reads "
+                            f"sensors with an actuator delay of {float(options.delay):g} s: "
+                            "its estimator's model holds the delay, which the transfer "
+                            "function leaves out, so the loop without it is not the run's "
+                            "(simulate it with reatool run)")
     try:
         ll = linear_loop(loop, law=not reads)
         rd = reading_loop(loop) if reads else None
