@@ -237,12 +237,9 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
     if rd is not None:
         Ac, Bc, Cc, Dc = _reading_sampled(ll, rd, row, e_w, e_u, float(options.Ts))
     elif sampled:
-        nu = ll.B.shape[1]
-        Bd = np.hstack([ll.B, (ll.H @ e_w + ll.B @ e_u).reshape(nx, 1)])
-        E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
-        Phi, Gu, Gs = E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu:]
+        Phi, Gu, Gs = _held_step(ll, ll.H @ e_w + ll.B @ e_u, Ts)
         Ac = Phi + Gu @ ll.Kx
-        Bc = Gs + Gu @ (ll.Kw @ e_w).reshape(-1, 1)
+        Bc = Gs.reshape(nx, 1) + Gu @ (ll.Kw @ e_w).reshape(-1, 1)
     f = (default_grid(plant, p, nyquist=None if Ts is None else 0.5 / Ts)
          if frequency_hz is None else np.asarray(frequency_hz, float).ravel())
     if f.size == 0:
@@ -253,6 +250,16 @@ def frequency_response(plant, controller, options: RunOptions, output: str, inpu
     return FrequencyResponse(controller.name, output, input, f, np.abs(G),
                              np.degrees(np.angle(G)), h2, hinf,
                              "sampled" if sampled else "continuous", Ts)
+
+
+def _held_step(ll: LinearLoop, g: np.ndarray, Ts: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The exact zero-order-hold step over ``Ts`` of the plant with its inputs and the
+    channel ``g`` (a column of forcing) held: :math:`(\Phi, \Gamma_u, \Gamma_g)`."""
+    nx, nu = ll.A.shape[0], ll.B.shape[1]
+    Bd = np.hstack([ll.B, np.asarray(g, float).reshape(nx, 1)])
+    E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
+    return E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu]
 
 
 def _reading_sampled(ll: LinearLoop, rd: ReadingLoop, row: int, e_w: np.ndarray,
@@ -270,9 +277,7 @@ def _reading_sampled(ll: LinearLoop, rd: ReadingLoop, row: int, e_w: np.ndarray,
     rows = reading_rows(rd, X, Z, S, Up, np.outer(e_w, In), np.zeros((ns, n + 1)),
                         np.zeros((1, n + 1)))
     applied = rows.u + np.outer(e_u, In)  # the command, and the input added to it
-    Bd = np.hstack([ll.B, (ll.H @ e_w).reshape(nx, 1)])
-    E = sla.expm(np.block([[ll.A, Bd], [np.zeros((nu + 1, nx + nu + 1))]]) * Ts)
-    Phi, Gu, Gw = E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu]
+    Phi, Gu, Gw = _held_step(ll, ll.H @ e_w, Ts)
     M = np.vstack([Phi @ X + Gu @ applied + np.outer(Gw, In), rows.z_next, rows.s_next,
                    applied])
     L = ll.C[row] @ X + ll.D[row] @ applied + (ll.Dw[row] @ e_w) * In
