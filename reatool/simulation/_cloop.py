@@ -43,7 +43,7 @@ from reatool.simulation._matrix_loop import MatrixLoop
 from reatool.simulation.layout import BLOWUP
 
 __all__ = ["CLoop", "FORCING_IN_LOOP", "OWN_KERNEL_STATES", "FLAGS", "LAW_ROWS",
-           "LinearLaw", "held_control"]
+           "LinearLaw", "held_control", "renamed"]
 
 OWN_KERNEL_STATES = 32
 """Up to this many states the exact step's products use the loop's own kernel (a BLAS
@@ -163,13 +163,13 @@ class CLoop:
         """The C source (sizes, the generated controller and rates, the loop)."""
         ml, mats, lay = self.ml, self.ml.mats, self.ml.layout
         law = self.law
-        funs = ([_renamed(law.law.residual, "reatool_free")] if law is not None
-                else [_renamed(self.control, "reatool_control")])
+        funs = ([renamed(law.law.residual, "reatool_free")] if law is not None
+                else [renamed(self.control, "reatool_control")])
         if mats.kind == "rk4" and mats.n_h:
-            funs.append(_renamed(mats.rate, "reatool_rate"))
+            funs.append(renamed(mats.rate, "reatool_rate"))
         drive = mats.drive if mats.kind == "rk4" else None
         if drive is not None:  # the drive rule at every RK4 stage: (u_held, x) -> u_applied
-            funs.append(_renamed(drive, "reatool_drive"))
+            funs.append(renamed(drive, "reatool_drive"))
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
         for f in funs:
             cg.add(f)
@@ -522,7 +522,7 @@ def _p(a):
     return None if a is None else a.ctypes.data
 
 
-def _renamed(f: ca.Function, name: str) -> ca.Function:
+def renamed(f: ca.Function, name: str) -> ca.Function:
     """``f`` under another name (the C symbol of its generated code)."""
     args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())

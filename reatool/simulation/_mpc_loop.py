@@ -42,7 +42,13 @@ import numpy as np
 from reatool.control.mpc.csolver import mpc_of, write_mpc_solver
 from reatool.errors import ComputationError
 from reatool.numerics import c_compiler, c_source, compiled_path
-from reatool.simulation._cloop import FLAGS, OWN_KERNEL_STATES, CLoop, with_pow_products
+from reatool.simulation._cloop import (
+    FLAGS,
+    OWN_KERNEL_STATES,
+    CLoop,
+    renamed,
+    with_pow_products,
+)
 from reatool.simulation.layout import BLOWUP
 
 __all__ = ["MPCCLoop", "ESTIMATE_FLAGS"]
@@ -237,15 +243,12 @@ class MPCCLoop(CLoop):
         """The loop's C source: sizes, the limits' generated code, the glue, the loop (the
         solver's files are compiled with it)."""
         ml, mats, lay = self.ml, self.ml.mats, self.ml.layout
-        limit = self.control
-        args = limit.sx_in() if limit.is_a("SXFunction") else limit.mx_in()
         cg = ca.CodeGenerator("reatool_loop.c", {"with_header": False})
-        cg.add(ca.Function("reatool_limit", list(args), list(limit.call(args))))
+        cg.add(renamed(self.control, "reatool_limit"))
         rate = mats.rate if mats.kind == "rk4" else None
         n_h = mats.n_h if rate is not None else 0
         if rate is not None:  # the Bouc–Wen rows of the RK4 step, as the other loop's
-            rargs = rate.sx_in()  # the plant's rates are SX (Plant.hysteresis_rates)
-            cg.add(ca.Function("reatool_rate", rargs, rate.call(rargs)))
+            cg.add(renamed(rate, "reatool_rate"))
         pb = self.mpc.problem
         assert pb is not None  # designed (mpc_solver_support)
         extra = {"NXM": pb.n_x}
