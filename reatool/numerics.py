@@ -53,7 +53,7 @@ __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "solve_care", "
            "jit_options", "blas_threads", "compile_function", "compile_shared",
            "load_compiled", "cache_directory", "compiler_available", "c_compiler",
            "c_literal",
-           "c_source", "evaluate_into_arrays"]
+           "c_source", "evaluate_into_arrays", "distinct_rows"]
 
 CARE_SMALL = 64
 """Systems up to this many states start from scipy's ``solve_continuous_are`` (QZ of the
@@ -688,6 +688,27 @@ def expm_mx(M: Any, norm0: float) -> Any:
     for _ in range(s):
         E = ca.mtimes(E, E)
     return E
+
+
+def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a real array, compared bit for bit (``-0.0`` is not ``0.0``):
+    runs from equal states step through the same numbers, so they are computed once.
+
+    Parameters
+    ----------
+    a : numpy.ndarray, shape (rows, n)
+
+    Returns
+    -------
+    first : numpy.ndarray of int
+        The first row of each distinct one, in the order of their bits.
+    inverse : numpy.ndarray of int, shape (rows,)
+        Each row's index in ``first``.
+    """
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    bits = a.view(np.int64) if a.shape[1] else np.zeros((a.shape[0], 1), np.int64)
+    _, first, inverse = np.unique(bits, axis=0, return_index=True, return_inverse=True)
+    return first, np.asarray(inverse).reshape(-1)
 
 
 def evaluate_into_arrays(F: Any, args: Sequence) -> list[np.ndarray]:

@@ -38,7 +38,13 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from reatool.numerics import c_source, compile_shared, compiled_path, compiler_available
+from reatool.numerics import (
+    c_source,
+    compile_shared,
+    compiled_path,
+    compiler_available,
+    distinct_rows,
+)
 from reatool.simulation._matrix_loop import MatrixLoop
 from reatool.simulation.layout import BLOWUP
 
@@ -342,16 +348,13 @@ class CLoop:
         assert law is not None
         exo = np.asarray(law.law.exo, int)
         ze0 = np.ascontiguousarray(np.hstack([z, held])[:, exo], dtype=np.float64)
-        _, first, col = np.unique(ze0.view(np.int64) if ze0.size else
-                                  np.zeros((ze0.shape[0], 1), np.int64), axis=0,
-                                  return_index=True, return_inverse=True)
+        first, col = distinct_rows(ze0)
         N, ne, nez = times.size, law.n_inputs, ze0.shape[1]
         ZE = np.empty((first.size, N + 1, nez))
         E = np.empty((first.size, N, ne))
         for j, b in enumerate(first):
             lib.law_sequence(N, _p(ze0[b]), _p(times), _p(ZE[j]), _p(E[j]))
-        return ZE, (E if E.size else np.zeros(1)), np.ascontiguousarray(
-            np.asarray(col).reshape(-1), np.int32)
+        return ZE, (E if E.size else np.zeros(1)), np.ascontiguousarray(col, np.int32)
 
 
 class LinearLaw:

@@ -57,7 +57,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sl
 
-from reatool.numerics import c_source, evaluate_into_arrays, load_compiled
+from reatool.numerics import c_source, distinct_rows, evaluate_into_arrays, load_compiled
 from reatool.simulation._cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulation._matrices import LoopMatrices, OutputMap, agrees
 from reatool.simulation._matrix_loop import ColumnRun, column_outputs, column_run
@@ -219,11 +219,9 @@ class StateLaw:
             return np.zeros((c, N + 1, 0)), np.repeat(H[None], c, axis=0)
         # columns that start from the same free state (the same seeds) step through the
         # same states: stepped once (the same bits: -0.0 is not 0.0 here)
-        bits = np.ascontiguousarray(ze0).view(np.int64)
-        _, first, inverse = np.unique(bits, axis=0, return_index=True, return_inverse=True)
+        first, inverse = distinct_rows(ze0)
         if 0 < first.size < c:
             ZE1, E1 = self.sequences(ze0[first], times)
-            inverse = np.asarray(inverse).reshape(-1)
             return ZE1[inverse], E1[inverse]
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
