@@ -53,7 +53,7 @@ __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "solve_care", "
            "jit_options", "blas_threads", "compile_function", "compile_shared",
            "load_compiled", "cache_directory", "compiler_available", "c_compiler",
            "c_literal",
-           "c_source", "evaluate_into_arrays", "distinct_rows"]
+           "c_source", "evaluate_into_arrays", "distinct_rows", "block_diagonal"]
 
 CARE_SMALL = 64
 """Systems up to this many states start from scipy's ``solve_continuous_are`` (QZ of the
@@ -688,6 +688,29 @@ def expm_mx(M: Any, norm0: float) -> Any:
     for _ in range(s):
         E = ca.mtimes(E, E)
     return E
+
+
+def block_diagonal(*blocks: np.ndarray) -> np.ndarray:
+    """The matrices ``blocks`` along the diagonal of one (as ``scipy.linalg.block_diag``
+    for 2-D arrays, without its per-call overhead: a design builds several for its
+    sensors' filters).
+
+    Parameters
+    ----------
+    *blocks : numpy.ndarray, 2-D
+        Each may have zero rows or columns.
+
+    Returns
+    -------
+    numpy.ndarray, shape (sum of rows, sum of columns)
+    """
+    mats = [np.asarray(b, float) for b in blocks]
+    out = np.zeros((sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)))
+    r = c = 0
+    for m in mats:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
 
 
 def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

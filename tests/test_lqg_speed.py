@@ -4,6 +4,7 @@ loop (plant, sensor filters, estimate) with the sensor noise as an input sequenc
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import casadi as ca
@@ -397,3 +398,63 @@ def test_columns_with_the_same_seeds_have_the_same_noise():
         np.testing.assert_array_equal(ZE[b, :, 0], np.array(seq, float))
     np.testing.assert_array_equal(E[0], E[2])
     assert not np.array_equal(E[0], E[1])
+
+
+def test_the_generators_sequence_is_their_recurrence_and_box_muller():
+    """The noise generators stepped over every sample at once: the states are Park and
+    Miller's recurrence, two steps a sample, computed here in Python's integers, and the
+    draws the Box–Muller transform of each sample's two states with Python's math (to a
+    unit in the last place: numpy's logarithm is vectorised)."""
+    from reatool.dynamics.sensors import generator_sequence
+    a, m = 48271, 2 ** 31 - 1
+    starts, N = [[12345.0, 1.0], [m - 1.0, 777.0]], 3001
+    G, D = generator_sequence(np.array(starts), N)
+    assert G.shape == (2, N + 1, 2) and D.shape == (2, N, 2)
+    for b, row in enumerate(starts):
+        for j, g0 in enumerate(row):
+            g, states, draws = int(g0), [int(g0)], []
+            for _ in range(N):
+                g1 = a * g % m
+                g = a * g1 % m
+                states.append(g)
+                draws.append(math.sqrt(-2.0 * math.log(g1 / m))
+                             * math.cos(2.0 * math.pi * g / m))
+            np.testing.assert_array_equal(G[b, :, j], np.array(states, float))
+            np.testing.assert_allclose(D[b, :, j], draws, rtol=4e-16, atol=4e-16)
+
+
+def test_an_lqgs_noise_terms_are_affine_in_the_draws(tall):
+    """The modal engine's state law of an LQG takes its sensors' draws as the terms'
+    inputs: the terms it forms from the draws equal the law's own terms evaluated
+    sample by sample (the state law found without the generators named: the graph's
+    rows at each generator state) to 1e-12 of their size."""
+    loop = tall["LQG"]
+    ml = loop.modal_loop
+    assert ml is not None and ml.state is not None and ml.state.noise
+    st = ml.state
+    assert np.array_equal(loop.noise_entries, st.exo)
+    z0 = loop.layout.split(loop.initial_state())["z"]
+    generic = state_law(loop._control(False, deferred=True), loop.p, z0,
+                        loop.estimate_product)
+    assert generic is not None and not generic.noise
+    np.testing.assert_array_equal(generic.K, st.K)
+    times = np.arange(400) * 0.01
+    ZE, E = st.sequence(z0[st.exo], times)
+    ZEg, Eg = generic.sequence(z0[st.exo], times)
+    np.testing.assert_array_equal(ZE, ZEg)
+    H, Hg = st.c + E @ st.P.T, generic.c + Eg @ generic.P.T
+    assert np.abs(H - Hg).max() <= 1e-12 * np.abs(Hg).max()
+
+
+def test_a_free_part_that_is_not_the_generators_is_stepped_as_before():
+    """Entries named as noise generators that step otherwise (a recurrence of their
+    own): the state law steps its free part through its graph, its terms as before."""
+    x, w, z, t, p = (ca.SX.sym(n, k) for n, k in (("x", 2), ("w", 1), ("z", 2), ("t", 1),
+                                                   ("p", 1)))
+    u = -3.0 * x[0] - 0.5 * z[0] + 2.0 * w[0] + z[1] ** 2
+    zn = ca.vertcat(0.9 * z[0] + x[1], ca.fmod(7.0 * z[1], 11.0))
+    law = state_law(ca.Function("c", [x, w, z, t, p], [u, zn]), np.zeros(1),
+                    np.array([0.0, 3.0]), noise=np.array([1]))
+    assert law is not None and not law.noise
+    ZE, E = law.sequence(np.array([3.0]), np.arange(4) * 0.1)
+    np.testing.assert_array_equal(ZE.ravel(), [3.0, 10.0, 4.0, 6.0, 9.0])

@@ -1040,6 +1040,15 @@ class OutputFeedback(Controller):
                                np.asarray(self.inner.initial_state(), float).ravel()])
 
     @property
+    def noise_entries(self) -> np.ndarray:
+        r"""The entries of the state that are the sensors' noise generators (after
+        :meth:`design`; :attr:`SensorArray.noise_entries
+        <reatool.dynamics.sensors.SensorArray.noise_entries>` after :math:`[\hat{x},
+        u_{k-1}]`)."""
+        d, sa = self.parts()
+        return d.model.A.shape[0] + self.n_input + sa.noise_entries
+
+    @property
     def estimate_matrix(self) -> np.ndarray:
         r"""The estimator's state matrix :math:`A_{a}` (after :meth:`design`): the
         estimate's update is :math:`\hat{x}^{+} = A_{a} v + \ldots` with ``v`` the estimate
@@ -1460,6 +1469,15 @@ class SensorFeedback(Controller):
         assert self.sensor_array is not None
         return np.concatenate([np.zeros(self.n_input),
                                self.sensor_array.initial_state(self.noise_stream)])
+
+    @property
+    def noise_entries(self) -> np.ndarray:
+        r"""The entries of the state that are the sensors' noise generators (after
+        :meth:`design`; :attr:`SensorArray.noise_entries
+        <reatool.dynamics.sensors.SensorArray.noise_entries>` after :math:`u_{k-1}`)."""
+        self.require_design()
+        assert self.sensor_array is not None
+        return self.n_input + self.sensor_array.noise_entries
 
     def law(self, x, w, z, t, outputs=None):
         r""":math:`u = \operatorname{sat}(K r)` with :math:`r` the sensor's reading.

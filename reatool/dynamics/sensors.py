@@ -57,16 +57,17 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from reatool.dynamics.plant import Plant
 from reatool.errors import InputError, nearest
 from reatool.model.table import Table
+from reatool.numerics import block_diagonal
 from reatool.units import UnitSystem, to_si
 
 __all__ = ["SENSOR_KEYS", "FILTER_KEYS", "QUANTIZATION_KEYS", "FILTER_KINDS", "FilterSpec",
            "Quantization", "SensorSpec", "SensorArray", "measurable_signals", "read_sensor",
-           "sensor_from_table", "noise_stream", "LCG_MULTIPLIER", "LCG_MODULUS"]
+           "sensor_from_table", "noise_stream", "box_muller", "generator_sequence",
+           "gaussian_draws", "LCG_MULTIPLIER", "LCG_MODULUS"]
 
 SENSOR_KEYS = ("name", "measures", "noise", "seed", "bias", "gain_error", "filter",
                "quantization", "saturation")
@@ -82,6 +83,91 @@ LCG_MULTIPLIER = 48271.0
 """Multiplier of the noise generator (Park–Miller minimal standard, revised)."""
 LCG_MODULUS = 2147483647.0
 """Its modulus, ``2³¹ − 1``."""
+
+
+def box_muller(g, fmod=np.fmod, log=np.log, cos=np.cos, sqrt=np.sqrt):
+    r"""One standard normal draw from a noise generator's state: two steps of the
+    recurrence :math:`g \leftarrow a g \bmod m` (:data:`LCG_MULTIPLIER`,
+    :data:`LCG_MODULUS`) and the Box–Muller transform of the two states,
+    :math:`\sqrt{-2 \ln(g_1 / m)} \cos(2 \pi g_2 / m)`.
+
+    Works on numpy values and (with CasADi's ``fmod``, ``log``, ``cos``, ``sqrt``) on
+    symbols: the same operations.
+
+    Parameters
+    ----------
+    g : array-like or casadi.SX
+        The generators' states (whole numbers in :math:`[1, m - 1]`).
+    fmod, log, cos, sqrt : callable
+        The operations (default numpy's).
+
+    Returns
+    -------
+    radius, cosine :
+        The draw's two factors: the draw is ``radius * cosine``.
+    g_next :
+        The generators' next states (:math:`g_2`).
+    """
+    g1 = fmod(LCG_MULTIPLIER * g, LCG_MODULUS)
+    g2 = fmod(LCG_MULTIPLIER * g1, LCG_MODULUS)
+    return sqrt(-2.0 * log(g1 / LCG_MODULUS)), cos(2.0 * math.pi * g2 / LCG_MODULUS), g2
+
+
+def gaussian_draws(g):
+    """The standard normal draws of the generators' states ``g`` (a CasADi column:
+    :func:`box_muller`'s product of its two factors, elementwise).
+
+    Parameters
+    ----------
+    g : casadi.SX, (k, 1)
+
+    Returns
+    -------
+    casadi.SX, (k, 1)
+    """
+    radius, cosine, _ = box_muller(g, ca.fmod, ca.log, ca.cos, ca.sqrt)
+    return radius * cosine
+
+
+def generator_sequence(g0: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    r"""Noise generators stepped over ``n`` samples from the states ``g0``, every sample
+    at once: the states (the recurrence of :func:`box_muller`, two steps a sample, in
+    integers: :math:`g_k = a^{2k} g_0 \bmod m`, the powers by doubling) and the draws
+    (:func:`box_muller` of each sample's state, numpy's functions).
+
+    The states are those a run steps through, exactly (the recurrence's products stay
+    below :math:`2^{53}`, so the floating-point ``fmod`` is exact too); a draw may differ
+    from the generated code's in its last bit (numpy's vectorised logarithm).
+
+    Parameters
+    ----------
+    g0 : numpy.ndarray, shape (columns, k)
+        Whole numbers in :math:`[1, m - 1]`.
+    n : int
+
+    Returns
+    -------
+    G : numpy.ndarray, shape (columns, n + 1, k)
+        The states at each sample's start and after the last.
+    D : numpy.ndarray, shape (columns, n, k)
+        Each sample's draws.
+    """
+    m, a = int(LCG_MODULUS), int(LCG_MULTIPLIER)
+    g0 = np.asarray(g0, float)
+    a2 = a * a % m
+    powers = np.empty(n + 1, np.int64)  # a^(2k) mod m, filled by doubling
+    powers[0] = 1
+    filled = 1
+    while filled < n + 1:
+        more = min(filled, n + 1 - filled)
+        powers[filled:filled + more] = powers[:more] * pow(a2, filled, m) % m
+        filled += more
+    G = powers[None, :, None] * g0.astype(np.int64)[:, None, :] % m
+    g1 = (G[:, :-1] * a % m).astype(float)
+    g2 = G[:, 1:].astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = np.sqrt(-2.0 * np.log(g1 / LCG_MODULUS))
+    return G.astype(float), radius * np.cos(2.0 * math.pi * g2 / LCG_MODULUS)
 
 
 @dataclass(frozen=True)
@@ -418,10 +504,8 @@ class SensorArray:
                                np.ones((1, 1))))
             else:
                 blocks.append(_filter_ss(s.filter, self.T, s))
-        self.Af = sla.block_diag(*[b[0] for b in blocks]) if blocks else np.zeros((0, 0))
-        self.Bf = sla.block_diag(*[b[1] for b in blocks]) if blocks else np.zeros((0, 0))
-        self.Cf = sla.block_diag(*[b[2] for b in blocks]) if blocks else np.zeros((0, 0))
-        self.Df = sla.block_diag(*[b[3] for b in blocks]) if blocks else np.zeros((0, 0))
+        self.Af, self.Bf, self.Cf, self.Df = (block_diagonal(*[b[k] for b in blocks])
+                                              for k in range(4))
         nf = sum(b[0].shape[0] for b in blocks)
         self.Af = self.Af.reshape(nf, nf)
         self.Bf = self.Bf.reshape(nf, ns)
@@ -445,6 +529,12 @@ class SensorArray:
     def names(self) -> list[str]:
         """The sensors' names, in the order of the readings."""
         return [s.name for s in self.specs]
+
+    @property
+    def noise_entries(self) -> np.ndarray:
+        """The entries of the sensors' state that are noise generators (one per noisy
+        sensor, after the filters' states)."""
+        return self.n_filter + np.arange(self.n_noise)
 
     @property
     def noise_variances(self) -> np.ndarray:
@@ -585,29 +675,37 @@ class SensorArray:
         xi = s[:nf]
         phi = (mv(Cf, xi) + mv(Df, y)) if nf else mv(Df, y)
         xi_next = mv(Af, xi) + mv(Bf, y) if nf else xi
-        rows, seeds = [], []
-        for i, spec in enumerate(self.specs):
-            ge = spec.gain_error if gain_error is None else gain_error[i]
-            r = (1.0 + ge) * phi[i] + (spec.bias if bias is None else bias[i])
-            if spec.noise > 0:
-                j = self.noisy.index(i)
-                g = s[nf + j]
-                g1 = fmod(LCG_MULTIPLIER * g, LCG_MODULUS)
-                g2 = fmod(LCG_MULTIPLIER * g1, LCG_MODULUS)
-                rms = spec.noise if noise is None else noise[j]
-                r = r + rms * sqrt(-2.0 * log(g1 / LCG_MODULUS)) * cos(
-                    2.0 * math.pi * g2 / LCG_MODULUS)
-                seeds.append(g2)
-            q = spec.quantization
-            if q is not None:  # the nearest of 2^bits codes, -range to range - step
-                half = 2.0 ** (q.bits - 1)
-                r = q.step * fmin(fmax(floor(r / q.step + 0.5), -half), half - 1.0)
-            if spec.saturation is not None:
-                r = fmin(fmax(r, -spec.saturation), spec.saturation)
-            rows.append(r)
-        r = vec(*rows) if ns else (ca.DM.zeros(0, 1) if sym else np.zeros(0))
+        # every sensor at once (one operation a step: a symbolic one costs the same for a
+        # column as for a number), elementwise the same operations as one at a time
+        def column(values):  # numbers or symbols, a list or a column
+            if isinstance(values, ca.SX | ca.MX):
+                return ca.vec(values)
+            return ca.vertcat(*values) if sym else np.asarray(values, float).ravel()
+
+        ge = column([sp.gain_error for sp in self.specs] if gain_error is None else gain_error)
+        bs = column([sp.bias for sp in self.specs] if bias is None else bias)
+        r = (1.0 + ge) * phi + bs if ns else phi
+        seeds = None
+        if self.noisy:
+            radius, cosine, seeds = box_muller(s[nf:], fmod, log, cos, sqrt)
+            rms = column([self.specs[i].noise for i in self.noisy] if noise is None else noise)
+            r[self.noisy] = r[self.noisy] + rms * radius * cosine
+        if any(sp.quantization is not None or sp.saturation is not None for sp in self.specs):
+            rows = [r[i] for i in range(ns)]
+            for i, spec in enumerate(self.specs):
+                q = spec.quantization
+                if q is not None:  # the nearest of 2^bits codes, -range to range - step
+                    half = 2.0 ** (q.bits - 1)
+                    rows[i] = q.step * fmin(fmax(floor(rows[i] / q.step + 0.5), -half),
+                                            half - 1.0)
+                if spec.saturation is not None:
+                    rows[i] = fmin(fmax(rows[i], -spec.saturation), spec.saturation)
+            r = vec(*rows)
+        if not ns:
+            r = ca.DM.zeros(0, 1) if sym else np.zeros(0)
         # no filter, no xi part (a 1-by-1 CasADi state sliced [:0] is 1-by-0, not 0-by-1)
-        s_next = vec(*([xi_next] if nf else []), *seeds) if (nf or seeds) else s
+        s_next = vec(*([xi_next] if nf else []), *([] if seeds is None else [seeds])) if (
+            nf or seeds is not None) else s
         return r, s_next
 
     def noise_model(self) -> dict:

@@ -57,6 +57,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sl
 
+from reatool.dynamics.sensors import LCG_MODULUS, gaussian_draws, generator_sequence
 from reatool.numerics import c_source, distinct_rows, evaluate_into_arrays, load_compiled
 from reatool.simulation._cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulation._matrices import LoopMatrices, OutputMap, agrees
@@ -144,10 +145,13 @@ class StateLaw:
     with :math:`z_o` (``out``) the entries that are affine too but read by nothing (the
     register of the held input where no sensor reads it directly): they are not stepped
     (a mode of their own at zero would be a defective basis), only formed at the end.
-    The terms are :math:`h = c + P e` with ``e`` the outputs of :attr:`residual`: where each
-    free entry moves ``h`` along a direction of its own (a sensor's noise generator, the
-    reading's noise), ``e`` is ``h`` at as many rows as there are free entries, whose
-    graph is a small part of the law's (:func:`state_law`); else ``h`` itself.
+    The terms are :math:`h = c + P e` with ``e`` the outputs of :attr:`residual`: where the
+    free entries are the sensors' noise generators and ``h`` is affine in their draws,
+    ``e`` is the draws (``noise``: the sequence computed at once,
+    :func:`~reatool.dynamics.sensors.generator_sequence`); else, where each free entry
+    moves ``h`` along a direction of its own, ``e`` is ``h`` at as many rows as there
+    are free entries, whose graph is a small part of the law's (:func:`state_law`);
+    else ``h`` itself.
 
     Attributes
     ----------
@@ -160,6 +164,8 @@ class StateLaw:
         :math:`(z_e, t) \mapsto (z_e^{+}, e)`.
     P : numpy.ndarray, shape (n_u + n_l + n_o, n_e')
     c : numpy.ndarray, shape (n_u + n_l + n_o,)
+    noise : bool
+        Whether :math:`z_e` are noise generators and ``e`` their draws.
     """
 
     K: np.ndarray
@@ -170,6 +176,7 @@ class StateLaw:
     residual: ca.Function
     P: np.ndarray
     c: np.ndarray
+    noise: bool = False
     _runs: dict = field(default_factory=dict, repr=False)
 
     def sequence(self, ze0: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -223,6 +230,8 @@ class StateLaw:
         if 0 < first.size < c:
             ZE1, E1 = self.sequences(ze0[first], times)
             return ZE1[inverse], E1[inverse]
+        if self.noise:  # every sample at once
+            return generator_sequence(ze0, N)
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
         # evaluations as one column at a time
@@ -258,7 +267,8 @@ class StateLaw:
 
 
 def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
-              estimate: np.ndarray | None = None) -> StateLaw | None:
+              estimate: np.ndarray | None = None, noise: np.ndarray | None = None
+              ) -> StateLaw | None:
     """The command and next state of a controller with a state as a :class:`StateLaw`,
     or None.
 
@@ -277,6 +287,11 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     estimate : numpy.ndarray, optional
         The matrix of that product (an estimator's state matrix): the Jacobians and
         terms are those of ``[u; z_next; v]``, a small graph, folded with it.
+    noise : numpy.ndarray of int, optional
+        The entries of ``z`` that are sensors' noise generators
+        (:func:`~reatool.dynamics.sensors.box_muller`): where they are the free entries,
+        step as those generators and the terms are affine in their draws, the terms'
+        inputs are the draws (checked at a few samples).
 
     Returns
     -------
@@ -333,7 +348,6 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
         Jv, other = _jacobians(f, 0, np.column_stack([np.zeros(v.numel()),
                                                       rng.normal(size=v.numel()) * 1e3]), ze0)
     h = ca.substitute(y, v, ca.DM.zeros(v.numel()))
-    residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
     if not np.all(np.isfinite(Jv)):
         return None
     if not np.all(agrees(other, Jv, np.abs(Jv))):
@@ -341,9 +355,11 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
     k = 24
     pts = rng.normal(size=(v.numel(), k)) * 10.0 ** rng.uniform(-6, 6, size=k)
     tk = rng.uniform(0, 10, size=(1, k))
-    got = f.map(k)(pts, np.repeat(ze0[:, None], k, axis=1), tk).full()
-    h0 = residual.map(k)(np.repeat(ze0[:, None], k, axis=1), tk)[1].full()
-    got, h0 = got.reshape(-1, k), h0.reshape(-1, k)
+    # the law at the points and at v = 0 (its terms h) in one call
+    both = f.map(2 * k)(np.hstack([pts, np.zeros_like(pts)]),
+                        np.repeat(ze0[:, None], 2 * k, axis=1), np.hstack([tk, tk]))
+    both = both.full().reshape(-1, 2 * k)
+    got, h0 = both[:, :k], both[:, k:]
     if not (np.all(np.isfinite(got)) and np.all(np.isfinite(h0))):
         return None
     if not np.all(agrees(got, Jv @ pts + h0, np.abs(Jv) @ np.abs(pts) + np.abs(h0)
@@ -371,6 +387,13 @@ def state_law(control: ca.Function, p: np.ndarray, z0: np.ndarray,
         fold = np.eye(h.numel())
     else:  # h of the law = S h here, in the order of its rows
         fold = S[order]
+    drawn = None
+    if noise is not None and np.array_equal(exo, np.sort(np.asarray(noise, int))):
+        drawn = _noise_terms(ze, t, h, zn[exo.tolist()], ze0)
+    if drawn is not None:
+        Pd, cd, residual = drawn
+        return StateLaw(Jo[:, cols], Jo[:, n:], lin[keep], lin[unread], exo, residual,
+                        fold @ Pd, fold @ cd, noise=True)
     residual = ca.Function("residual", [ze, t], [zn[exo.tolist()], h])
     P, c = fold, np.zeros(fold.shape[0])
     # the estimate's rows (the product's vector) first: the cheapest to evaluate
@@ -439,6 +462,38 @@ def _jacobians(f: ca.Function, i: int, V: np.ndarray, ze: np.ndarray) -> list[np
     seeds[i] = np.tile(np.eye(n), npt)
     out = f.forward(1).map(k * npt)(*args, *seeds).full().reshape(ny, npt, n)
     return [out[:, j] for j in range(npt)]
+
+
+NOISE_POINTS = 6
+"""The samples beyond the draws' number at which :func:`_noise_terms` checks its terms."""
+
+
+def _noise_terms(ze, t, h, ze_next, ze0: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, ca.Function] | None:
+    r"""``(P, c, residual)`` with :math:`h(z_e) = c + P\,d(z_e)`, ``d`` the standard
+    normal draws of noise generators in the states :math:`z_e`
+    (:func:`~reatool.dynamics.sensors.box_muller`) and ``residual`` :math:`(z_e, t)
+    \mapsto (z_e^{+}, d)`; or None where :math:`z_e` do not step as those generators from
+    ``ze0`` or ``h`` is not affine in their draws (at the samples they step through)
+    or reads the time."""
+    ne = ze.numel()
+    g0 = np.asarray(ze0, float)
+    if (not ne or ca.depends_on(h, t) or ca.depends_on(ze_next, t)
+            or not np.all((g0 >= 1) & (g0 < LCG_MODULUS) & (g0 == np.round(g0)))):
+        return None
+    k = ne + 1 + NOISE_POINTS
+    G, D = generator_sequence(g0[None, :], k)
+    G, D = G[0], D[0]
+    step = ca.Function("g", [ze], [ze_next, h]).map(k)
+    zn_, hv = (v.full().T for v in step(G[:k].T))
+    if not np.array_equal(zn_, G[1:]) or not np.all(np.isfinite(hv)):
+        return None
+    X = np.linalg.lstsq(np.hstack([np.ones((k, 1)), D]), hv, rcond=None)[0]
+    c, P = X[0], X[1:].T
+    got = c + D @ P.T
+    if not np.all(agrees(got, hv, np.abs(c) + np.abs(D) @ np.abs(P.T) + np.abs(hv))):
+        return None
+    return P, c, ca.Function("residual", [ze, t], [ze_next, gaussian_draws(ze)])
 
 
 def _directions(residual: ca.Function, ze, t, h, ze_next, ze0: np.ndarray,
@@ -811,8 +866,8 @@ class ModalLoop:
 
     @classmethod
     def build(cls, mats: LoopMatrices | None, layout: RunLayout, control: ca.Function,
-              z0: np.ndarray | None = None, estimate: np.ndarray | None = None
-              ) -> ModalLoop | None:
+              z0: np.ndarray | None = None, estimate: np.ndarray | None = None,
+              noise: np.ndarray | None = None) -> ModalLoop | None:
         """The modal loop of a closed loop's pieces, or None where it has none (see the
         module notes).
 
@@ -827,6 +882,8 @@ class ModalLoop:
         estimate : numpy.ndarray, optional
             An estimator's state matrix whose product ``control`` leaves out (see
             :func:`state_law`).
+        noise : numpy.ndarray of int, optional
+            The controller state's noise generators (see :func:`state_law`).
 
         Returns
         -------
@@ -841,7 +898,7 @@ class ModalLoop:
             form = modal_form(mats.P1 + mats.U1 @ law.Kx)
             return None if form is None else cls(mats, layout, law, form)
         state = state_law(control, mats.p, np.zeros(layout.n_z) if z0 is None else z0,
-                          estimate)
+                          estimate, noise)
         if state is None:
             return None
         nu = mats.n_u
@@ -1058,12 +1115,13 @@ class ModalLoop:
                               for b, n in enumerate(steps)])
             q_max[~np.isfinite(q_last).all(axis=1)] = np.nan
             return Q, U, q_last, q_max
-        GT = Gr.T  # (3 na, 2m + n_b): per value of w, its row
+        GT = Gr.T  # (3 na + n_e', 2m + n_b): per value of w (and term input), its row
         # the forcing of few entries (a ground motion) in the loop, of many (wind on every
-        # story) beforehand as one product (BLAS), kept in Q
-        given = 3 * na > FORCING_IN_LOOP or H is not None
+        # story) beforehand as one product (BLAS), kept in Q; with the terms' inputs Q is
+        # kept (stepping a column again would need them)
+        given = W3.shape[2] > FORCING_IN_LOOP
         Q = None
-        if store or given:
+        if store or given or H is not None:
             Q = np.empty((c, S + 1, mt)) if out is None else out
         if given:
             np.matmul(W3, GT, out=Q[:, 1:])

@@ -265,6 +265,13 @@ class ClosedLoop:
         return ca.Function("law", ins, outs, names, onames)
 
     @property
+    def noise_entries(self) -> np.ndarray | None:
+        """The controller state's entries that are its sensors' noise generators (a
+        controller that reads ``[[sensor]]`` readings: its ``noise_entries``), or None."""
+        entries = getattr(self.controller, "noise_entries", None)
+        return None if entries is None else np.asarray(entries, int)
+
+    @property
     def estimate_product(self) -> np.ndarray | None:
         """The estimator's state matrix whose product with the estimate the compiled
         loop takes as data (a controller whose ``law`` takes ``product``: its
@@ -586,8 +593,10 @@ class ClosedLoop:
         A = self.estimate_product
         if A is not None:  # the law's graph without the estimator's product (folded)
             return ModalLoop.build(self.matrices, self.layout,
-                                   self._control(False, deferred=True), z0, A)
-        return ModalLoop.build(self.matrices, self.layout, self.control_at_own_command, z0)
+                                   self._control(False, deferred=True), z0, A,
+                                   self.noise_entries)
+        return ModalLoop.build(self.matrices, self.layout, self.control_at_own_command, z0,
+                               noise=self.noise_entries)
 
     @cached_property
     def c_loop(self) -> CLoop:
@@ -618,7 +627,8 @@ class ClosedLoop:
             return None
         st = self.layout.split(self.initial_state())
         g = held_control(self._deferred_control)
-        law = state_law(g, self.p, np.r_[st["z"], st["buf"][:self.plant.n_u]], A)
+        law = state_law(g, self.p, np.r_[st["z"], st["buf"][:self.plant.n_u]], A,
+                        self.noise_entries)
         if law is None or law.K.shape[0] != self.plant.n_u + law.lin.size + law.out.size:
             return None
         try:
