@@ -240,6 +240,17 @@ class ClosedLoop:
         t = ca.SX.sym("t")
         th = ca.SX.sym("theta", n_theta)
         uh = ca.SX.sym("u_held", pl.n_u)
+        ins, names = [x, w, z, t, th], ["x", "w", "z", "t", "theta"]
+        if held:
+            ins, names = ins + [uh], names + ["u_held"]
+        outs, onames = self._law_terms(x, w, z, t, th, uh if held else None, law, deferred)
+        return ca.Function("law", ins, outs, names, onames)
+
+    def _law_terms(self, x, w, z, t, th, uh, law: Callable | None, deferred: bool
+                   ) -> tuple[list, list[str]]:
+        """The outputs of :meth:`law_function` (and their names) on the symbols given:
+        ``uh`` the held input the sensors read (None: the controller's own command)."""
+        c, pl = self.controller, self.plant
         taken: list = []
         kw = {}
         if deferred:
@@ -249,20 +260,16 @@ class ClosedLoop:
 
             kw = {"product": product}
         if law is None:
-            u, zn = c.law(x[:pl.n_measured], w, z, t,
-                          **self._reads(x, w, uh if held else None), **kw)
+            u, zn = c.law(x[:pl.n_measured], w, z, t, **self._reads(x, w, uh), **kw)
         else:
             u, zn = law(x[:pl.n_measured], w, z, t, th)
-        ins, names = [x, w, z, t, th], ["x", "w", "z", "t", "theta"]
-        if held:
-            ins, names = ins + [uh], names + ["u_held"]
         outs, onames = [ca.vec(ca.SX(u)), ca.vec(ca.SX(zn))], ["u", "z_next"]
         if deferred:
             if len(taken) != 1:  # pragma: no cover - a law that skips its product
                 raise ComputationError(f"controller {c.name!r}: its law took "
                                        f"{len(taken)} estimator products, not one")
             outs, onames = outs + taken, onames + ["estimate"]
-        return ca.Function("law", ins, outs, names, onames)
+        return outs, onames
 
     @property
     def noise_entries(self) -> np.ndarray | None:
@@ -565,13 +572,11 @@ class ClosedLoop:
         p = ca.SX.sym("p", pl.n_p)
         uh = ca.SX.sym("u_held", pl.n_u)
         ins, names = [x, w, z, t, p], ["x", "w", "z", "t", "p"]
-        extra: list = []
+        # the law's terms on these symbols (the law's Function not built and called)
+        u, zn, *extra = self._law_terms(x, w, z, t, ca.SX(0, 1), uh if held else None,
+                                        None, deferred)[0]
         if held:
-            u, zn, *extra = self.law_function(held=True, deferred=deferred)(
-                x, w, z, t, ca.SX(0, 1), uh)
             ins, names = ins + [uh], names + ["u_held"]
-        else:
-            u, zn, *extra = self.law_function(deferred=deferred)(x, w, z, t, ca.SX(0, 1))
         return ca.Function("control", ins, [self.limit(u, x, p), zn, *extra], names,
                            ["u", "z_next"] + ["estimate"] * len(extra))
 
