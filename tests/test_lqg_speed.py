@@ -458,3 +458,21 @@ def test_a_free_part_that_is_not_the_generators_is_stepped_as_before():
     assert law is not None and not law.noise
     ZE, E = law.sequence(np.array([3.0]), np.arange(4) * 0.1)
     np.testing.assert_array_equal(ZE.ravel(), [3.0, 10.0, 4.0, 6.0, 9.0])
+
+
+def test_generator_states_that_are_not_whole_numbers_are_stepped_through_the_graph(tall):
+    """A start that no generator reaches (not a whole number): the free part is stepped
+    through its graph (the recurrence and draws of ``fmod`` on those numbers, here in
+    Python's floating point), not the integers' closed form."""
+    st = tall["LQG"].modal_loop.state
+    start = np.array([12345.5, 7.25, 99.0])
+    ZE, E = st.sequence(start, np.arange(5) * 0.01)
+    a, m = 48271.0, 2147483647.0
+    g = start.copy()
+    for k in range(5):
+        g1 = np.fmod(a * g, m)
+        g2 = np.fmod(a * g1, m)
+        np.testing.assert_allclose(E[k], np.sqrt(-2.0 * np.log(g1 / m))
+                                   * np.cos(2.0 * math.pi * g2 / m), rtol=1e-13)
+        g = g2
+        np.testing.assert_array_equal(ZE[k + 1], g)

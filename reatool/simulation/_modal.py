@@ -230,7 +230,7 @@ class StateLaw:
         if 0 < first.size < c:
             ZE1, E1 = self.sequences(ze0[first], times)
             return ZE1[inverse], E1[inverse]
-        if self.noise:  # every sample at once
+        if self.noise and _generator_states(ze0):  # every sample at once
             return generator_sequence(ze0, N)
         # accumulated in zₑ, in chunks of samples (a mapaccum of many samples costs more
         # to build than to run), every column in one call per sample; the same
@@ -468,6 +468,13 @@ NOISE_POINTS = 6
 """The samples beyond the draws' number at which :func:`_noise_terms` checks its terms."""
 
 
+def _generator_states(g: np.ndarray) -> bool:
+    """Whether every entry is a noise generator's state: a whole number in
+    :math:`[1, m - 1]` (else the free part is stepped through its graph)."""
+    g = np.asarray(g, float)
+    return bool(np.all((g >= 1) & (g < LCG_MODULUS) & (g == np.floor(g))))
+
+
 def _noise_terms(ze, t, h, ze_next, ze0: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, ca.Function] | None:
     r"""``(P, c, residual)`` with :math:`h(z_e) = c + P\,d(z_e)`, ``d`` the standard
@@ -478,8 +485,7 @@ def _noise_terms(ze, t, h, ze_next, ze0: np.ndarray
     or reads the time."""
     ne = ze.numel()
     g0 = np.asarray(ze0, float)
-    if (not ne or ca.depends_on(h, t) or ca.depends_on(ze_next, t)
-            or not np.all((g0 >= 1) & (g0 < LCG_MODULUS) & (g0 == np.round(g0)))):
+    if not ne or ca.depends_on(h, t) or ca.depends_on(ze_next, t) or not _generator_states(g0):
         return None
     k = ne + 1 + NOISE_POINTS
     G, D = generator_sequence(g0[None, :], k)
