@@ -28,22 +28,26 @@ turn after one warm-up each; the LQG's ratio to the LQR's on the same engine and
 Run: ``python benchmarks/bench_sensors.py`` (writes benchmarks/results/sensors.txt).
 
 What results/sensors.txt shows (``--repeats 9``, one BLAS thread:
-``OPENBLAS_NUM_THREADS=1``, which the header states; the machine quiet, load 0.6-0.8 —
-under load the LQR's times rise more than the LQG's and the ratios look better than they
-are: similar code measured 1.03 / 0.96 and 1.45 / 1.27 at load ~1):
+``OPENBLAS_NUM_THREADS=1``, which the header states; 2 cores shared with other jobs, whose
+load slows every contestant ~1.6x at times — the ratios of one run are measured in the
+same rounds, so a change of load meets them alike):
 
-- stepping: every LQG within the target on both engines (8-story behind filters:
-  compiled 1.23, modal 1.45; 60-story 1.16 and 1.26; LQG-disp 1.16 and 1.21);
-- end to end: the 60-story LQG at 1.27 (compiled) and 1.37 (modal), the 8-story LQG-disp
-  at 1.31 and 1.35, the 8-story LQG behind filtered accelerometers at 1.44 on the
-  compiled engine — met; **the same LQG on the modal engine at 1.56 (1.52 in the run
-  before): not met.**  What it adds to the LQR's 29 ms is set-up the LQR has not
-  (~16 ms): the estimator's design (~2.4 ms beyond the LQR's), its law's graph and the
-  Functions around it (~5 ms), the state law that finds it affine (~7 ms, the
-  compiled engine's too), the noise sequence on CasADi's virtual machine (~2.5 ms; the
-  compiled engine steps it in its library, 0.8 ms) and the block form (~2.4 ms).  Its
-  stepping is at 1.45x; on a record suite longer than this one's 28000 samples the
-  end-to-end ratio tends to it.
+- every LQG within the target on both engines, end to end and stepping: the 8-story LQG
+  behind filtered accelerometers at 1.39 / 1.23 (compiled) and 1.34 / 1.32 (modal), the
+  8-story LQG-disp at 1.26 / 1.10 and 1.23 / 1.12, the 60-story LQG at 1.30 / 1.15 and
+  1.29 / 1.15.  Seven runs during the last changes, on one day, put the modal 8-story
+  filtered LQG at 1.34 to 1.43 end to end and 1.26 to 1.32 stepping, once at 1.50 / 1.43
+  (a load that slowed every contestant 1.7x); the version before them measured 1.52 to
+  1.59 / 1.35 to 1.45.
+- What the modal LQG adds to the LQR's time is mostly set-up: the estimator's design
+  (~1 ms), its law's graph (~2 ms: a CasADi operation costs ~22 us a Python call
+  whatever its size, so the sensors' readings are formed for all sensors at once), the
+  state law that finds it affine (~3.5 ms), the block form (~1.8 ms beyond the LQR's
+  eigenvectors); in the stepping, 50 modal coordinates instead of 18 (the plant's states
+  formed from them, ~3 ms) and the noise draws (0.7 ms: the generators' integer
+  recurrence in closed form and numpy's Box-Muller for every sample at once, where the
+  virtual machine took 2 to 2.7 ms one sample after another).  On a record suite longer
+  than this one's 28000 samples the end-to-end ratio tends to the stepping one.
 
 How the engines run it.  Compiled: where the controller is affine in the plant state,
 the disturbance and its own stepped state (the modal engine's state law, the held input
@@ -60,7 +64,7 @@ takes a block-diagonal form instead (one 10-state block for that cluster, the ot
 modes by their eigenvalues; the transform's condition 5e4 in balanced coordinates), its
 commands within 1.3e-11 of the compiled engine's.  The contestants of a problem and
 engine run in turn, round by round (a change of load meets them alike; measured back to
-back, the modal 8-story LQG's ratio moved between 1.39 and 1.62 from run to run).
+back instead, the modal 8-story LQG's ratio moved by 0.2 from run to run).
 """
 
 from __future__ import annotations
