@@ -55,6 +55,32 @@ static void forms(const int* qp, const int* qi, const double* qv, const int* zr,
 
 static void* work_alloc(casadi_int n, size_t size) { return calloc(n > 0 ? n : 1, size); }
 
+/* A generated function's work vectors, of the sizes its _work function states (at least
+   min_arg and min_res pointers) */
+typedef struct {
+  const double** arg;
+  double** res;
+  casadi_int* iw;
+  double* w;
+} Work;
+typedef int (*WorkSizes)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
+
+static Work work_new(WorkSizes sizes, casadi_int min_arg, casadi_int min_res) {
+  casadi_int sa, sr, si, sw;
+  sizes(&sa, &sr, &si, &sw);
+  Work k = {work_alloc(sa < min_arg ? min_arg : sa, sizeof(double*)),
+            work_alloc(sr < min_res ? min_res : sr, sizeof(double*)),
+            work_alloc(si, sizeof(casadi_int)), work_alloc(sw, sizeof(double))};
+  return k;
+}
+
+static void work_free(Work k) {
+  free((void*)k.arg);
+  free(k.res);
+  free(k.iw);
+  free(k.w);
+}
+
 #if NLAW
 /* A linear controller as data (the law affine in the loop's state): per column the
    row r = c + L v of its command u and next state, v = [x; z; w_active; e_k] (of z the
@@ -93,19 +119,14 @@ static inline void law_row(const double* restrict v, double* restrict r,
 /* The free part's sequence from ze0 over N samples: ZE (N + 1 rows of NEZ, ZE[0] = ze0)
    and the inputs E (N rows of NE), the generated (ze, t) -> (ze+, e) of each sample */
 int law_sequence(int N, const double* ze0, const double* times, double* ZE, double* E) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  reatool_free_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  const double** arg = work_alloc(sz_arg < 2 ? 2 : sz_arg, sizeof(double*));
-  double** res = work_alloc(sz_res < 2 ? 2 : sz_res, sizeof(double*));
-  casadi_int* iw = work_alloc(sz_iw, sizeof(casadi_int));
-  double* w = work_alloc(sz_w, sizeof(double));
+  Work fk = work_new(reatool_free_work, 2, 2);
   if (NEZ > 0) memcpy(ZE, ze0, sizeof(double) * NEZ);
   for (int k = 0; k < N; ++k) {
-    arg[0] = ZE + (size_t)k * NEZ; arg[1] = times + k;
-    res[0] = ZE + (size_t)(k + 1) * NEZ; res[1] = E + (size_t)k * NE;
-    reatool_free(arg, res, iw, w, 0);
+    fk.arg[0] = ZE + (size_t)k * NEZ; fk.arg[1] = times + k;
+    fk.res[0] = ZE + (size_t)(k + 1) * NEZ; fk.res[1] = E + (size_t)k * NE;
+    reatool_free(fk.arg, fk.res, fk.iw, fk.w, 0);
   }
-  free(arg); free(res); free(iw); free(w);
+  work_free(fk);
   return 0;
 }
 #endif
@@ -146,30 +167,15 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   const double* LT = LAW_LT; const double* LC = LAW_C; const double* LE = LAW_E;
   const int* LI = LAW_I; const int* LCOL = LAW_COL; const int nv = NV;
 #else
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  reatool_control_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  /* at least 6: arg[5] is the held input, a sixth input where sensors read it */
-  const double** arg = work_alloc(sz_arg < 6 ? 6 : sz_arg, sizeof(double*));
-  double** res = work_alloc(sz_res, sizeof(double*));
-  casadi_int* iw = work_alloc(sz_iw, sizeof(casadi_int));
-  double* w = work_alloc(sz_w, sizeof(double));
+  /* at least 6 arguments: arg[5] is the held input, a sixth input where sensors read it */
+  Work ck = work_new(reatool_control_work, 6, 0);
 #endif
 #if NH > 0
-  casadi_int sr_arg, sr_res, sr_iw, sr_w;
-  reatool_rate_work(&sr_arg, &sr_res, &sr_iw, &sr_w);
-  const double** rarg = work_alloc(sr_arg, sizeof(double*));
-  double** rres = work_alloc(sr_res, sizeof(double*));
-  casadi_int* riw = work_alloc(sr_iw, sizeof(casadi_int));
-  double* rw = work_alloc(sr_w, sizeof(double));
+  Work rk = work_new(reatool_rate_work, 0, 0);
 #endif
 #if NDRIVE
   /* the drive rule (u_held, x) -> u_applied, at every RK4 stage */
-  casadi_int sd_arg, sd_res, sd_iw, sd_w;
-  reatool_drive_work(&sd_arg, &sd_res, &sd_iw, &sd_w);
-  const double** darg = work_alloc(sd_arg, sizeof(double*));
-  double** dres = work_alloc(sd_res, sizeof(double*));
-  casadi_int* diw = work_alloc(sd_iw, sizeof(casadi_int));
-  double* dw = work_alloc(sd_w, sizeof(double));
+  Work dk = work_new(reatool_drive_work, 0, 0);
 #endif
   double* ucmd = malloc(sizeof(double) * (c * NU + 1));
   double* zn = malloc(sizeof(double) * (c * NZC + 1));
@@ -211,18 +217,18 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
       if (!alive[b]) continue;
       const double* wk = W3 + ((size_t)b * S + (size_t)k * NSUB) * 3 * NA;
       for (int a = 0; a < NA; ++a) wfull[AIDX[a]] = wk[a];
-      arg[0] = xc + (size_t)b * NX;
-      arg[1] = wfull;
-      arg[2] = z + (size_t)b * NZC;
-      arg[3] = &t;
-      arg[4] = p;
-      arg[5] = buf + (size_t)b * NB;  /* the delay line's newest entry */
-      res[0] = ucmd + (size_t)b * NU;
-      res[1] = zn + (size_t)b * NZC;
+      ck.arg[0] = xc + (size_t)b * NX;
+      ck.arg[1] = wfull;
+      ck.arg[2] = z + (size_t)b * NZC;
+      ck.arg[3] = &t;
+      ck.arg[4] = p;
+      ck.arg[5] = buf + (size_t)b * NB;  /* the delay line's newest entry */
+      ck.res[0] = ucmd + (size_t)b * NU;
+      ck.res[1] = zn + (size_t)b * NZC;
 #if NEST > 0
-      res[2] = ev + (size_t)b * NEST;
+      ck.res[2] = ev + (size_t)b * NEST;
 #endif
-      reatool_control(arg, res, iw, w, 0);
+      reatool_control(ck.arg, ck.res, ck.iw, ck.w, 0);
     }
 #if NEST > 0
     estimate_product(gemm_fp, gemv_fp, c, ev, eav, zn);
@@ -246,9 +252,9 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
         memcpy(U + ((size_t)b * S + sg) * NU, ujs + (size_t)b * NU, sizeof(double) * NU);
 #if NDRIVE
         /* the input applied at the step's start: the drive rule at that state */
-        darg[0] = ujs + (size_t)b * NU; darg[1] = xc + (size_t)b * NX;
-        dres[0] = U + ((size_t)b * S + sg) * NU;
-        reatool_drive(darg, dres, diw, dw, 0);
+        dk.arg[0] = ujs + (size_t)b * NU; dk.arg[1] = xc + (size_t)b * NX;
+        dk.res[0] = U + ((size_t)b * S + sg) * NU;
+        reatool_drive(dk.arg, dk.res, dk.iw, dk.w, 0);
 #endif
       }
 #if EXACT
@@ -298,8 +304,8 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
 #if NDRIVE
             /* the drive rule at this stage's state gives the stage's input */
             double ua[NU > 0 ? NU : 1];
-            darg[0] = ub; darg[1] = xs; dres[0] = ua;
-            reatool_drive(darg, dres, diw, dw, 0);
+            dk.arg[0] = ub; dk.arg[1] = xs; dk.res[0] = ua;
+            reatool_drive(dk.arg, dk.res, dk.iw, dk.w, 0);
             for (int i = 0; i < NX; ++i) Bu[i] = 0.0;
             for (int q = 0; q < NU; ++q)
               for (int i = 0; i < NX; ++i) Bu[i] += M1[q * NX + i] * ua[q];
@@ -320,9 +326,9 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
               for (int q = rp[r]; q < rp[r + 1]; ++q) a += rv[q] * xs[ri[q]];
               rd[r] = a;
             }
-            rarg[0] = rd; rarg[1] = xs + NU0; rarg[2] = p;
-            rres[0] = d + NU0;
-            reatool_rate(rarg, rres, riw, rw, 0);
+            rk.arg[0] = rd; rk.arg[1] = xs + NU0; rk.arg[2] = p;
+            rk.res[0] = d + NU0;
+            reatool_rate(rk.arg, rk.res, rk.iw, rk.w, 0);
 #endif
             if (NFORM > 0) {
               for (int i = 0; i < NX; ++i) zz[i] = xs[i];
@@ -359,7 +365,7 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
 #if NLAW
   free(lr);
 #else
-  free(arg); free(res); free(iw); free(w);
+  work_free(ck);
 #endif
   free(ucmd); free(zn); free(y); free(ujs);
   free(wfull);
@@ -367,10 +373,10 @@ int run(int k0, int k1, int c, int S, int NT, int NA, const int* AIDX, const dou
   free(ev); free(eav);
 #endif
 #if NH > 0
-  free(rarg); free(rres); free(riw); free(rw);
+  work_free(rk);
 #endif
 #if NDRIVE
-  free(darg); free(dres); free(diw); free(dw);
+  work_free(dk);
 #endif
   return n_alive;
 }
