@@ -380,6 +380,50 @@ def test_margins_at_the_actuator_input(sdof, form):
     assert mg["sensitivity_peak"] > sf["sensitivity_peak"]
 
 
+@pytest.mark.parametrize("form", ["current", "predictor"])
+def test_margins_are_found_on_the_response_not_the_grid(sdof, form):
+    """The crossings and peaks that the grid brackets are solved on the response: the
+    loop scaled by the gain margin has a pole on the unit circle (numpy's eigenvalues at
+    1e-8 either side), the loop's magnitude is 1 at the phase margin's frequency and its
+    phase gives the margin (python-control's evalfr), and the sensitivity peak and the
+    disk margin are those of python-control on a grid 10,000 times denser around them."""
+    import warnings
+
+    T = 0.02
+    c = rt.controller(sdof, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1, form=form,
+                      sensors=[{"name": "a", "measures": "floor1.acc", "noise": 0.05},
+                               {"name": "s", "measures": "tmd.stroke", "noise": 0.01,
+                                "filter": {"order": 2, "cutoff": "10 Hz"}}],
+                      process_noise=1.0)
+    rt.design(sdof, c, sample_time=T)
+    A, B, C, D = c.loop_at_input()
+    mg = c.design_summary()["margins"]
+    loop = mg["loops"][0]
+    L = control.ss(A, B, C, D, T)
+    g = loop["gain_margin"][1]
+
+    def radius(k):
+        return np.max(np.abs(np.linalg.eigvals(A - B @ np.linalg.solve(
+            np.eye(1) + k * D, k * C))))
+
+    assert radius(g * (1 - 1e-8)) < 1 < radius(g * (1 + 1e-8))
+    lc = control.evalfr(L, np.exp(1j * loop["gain_crossover_rad_s"] * T))
+    assert abs(abs(lc) - 1) < 1e-10
+    assert abs(180 - abs(np.degrees(np.angle(lc))) - loop["phase_margin_deg"]) < 1e-8
+    w = np.logspace(-3, np.log10(np.pi / T), 4000)
+    fine = np.linspace(0.999, 1.001, 20001) * mg["sensitivity_peak_rad_s"]
+    peak = np.max([abs(1 / (1 + control.evalfr(L, np.exp(1j * x * T)))) for x in fine])
+    assert peak * (1 - 1e-12) <= mg["sensitivity_peak"] <= peak * (1 + 1e-9)
+    S = np.array([1 / (1 + control.evalfr(L, np.exp(1j * x * T))) for x in w])
+    w0 = w[np.argmax(np.abs(S - 0.5))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dm_grid = control.disk_margins(L, w)[0]
+        dm_fine = control.disk_margins(L, np.linspace(0.998, 1.002, 40001) * w0)[0]
+    assert dm_fine * (1 - 1e-9) <= loop["disk_margin"] <= dm_fine * (1 + 1e-12)
+    assert loop["disk_margin"] <= dm_grid  # the grid's is optimistic, if at all
+
+
 def test_h2_regulator_weights_outputs_with_their_direct_terms(plant8, quake):
     W = {**{f"floor{i}.drift": 1e6 for i in range(1, 9)}, "floor8.acc": 1.0}
     sens = [{"name": f"a{i}", "measures": f"floor{i}.acc", "noise": 0.02, "seed": i}
@@ -429,9 +473,9 @@ def test_mimo_margins_two_dampers_in_plan():
         for g in (high, low):
             if 0 < g < np.inf:  # loop i alone scaled to its margin: stability ends there
                 inside = np.ones(2)
-                inside[i] = g * (1 - 1e-3) if g > 1 else g * (1 + 1e-3)
+                inside[i] = g * (1 - 1e-7) if g > 1 else g * (1 + 1e-7)
                 outside = np.ones(2)
-                outside[i] = g * (1 + 1e-3) if g > 1 else g * (1 - 1e-3)
+                outside[i] = g * (1 + 1e-7) if g > 1 else g * (1 - 1e-7)
                 assert radius(inside) < 1 < radius(outside)
                 checked += 1
     assert checked >= 2

@@ -17,13 +17,22 @@ frequency :math:`\pi/T` this module reports, with :math:`S = (I + L)^{-1}`:
   independent changes at every input within it keep the loop stable);
 - the sensitivity peak :math:`\|S\|_{\infty} = \max \bar{\sigma}(S)`.
 
+The grid brackets each crossing and each peak; the crossings are then found on the
+response itself (Brent's root finder between the two grid points) and the peaks
+maximised on it (bounded Brent between the grid point's neighbours), so the margins do
+not depend on the grid's spacing (a peak between two grid points would make a margin
+optimistic).
+
 The margins are those of the linear loop; a loop that is not stable as it stands has none
 (``stable`` is false and the margins are left out).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["loop_margins", "frequency_grid", "disk_range", "frequency_response"]
 
@@ -103,22 +112,39 @@ def _response(A, B, C, D, z):
     return out
 
 
-def _crossings(f: np.ndarray, w: np.ndarray) -> list[tuple[int, float]]:
-    """Indices and linearly interpolated abscissae where :math:`f` changes sign."""
+XTOL = 1e-12
+"""The relative frequency tolerance of the crossings and peaks found on the response."""
+
+
+def _crossings(f: np.ndarray, w: np.ndarray, g: Callable[[float], float]) -> list[float]:
+    """The frequencies where :math:`g` (sampled as ``f`` on the grid ``w``) changes sign:
+    its roots between each pair of grid points where ``f`` does."""
     s = np.sign(f)
-    out = []
-    for i in np.flatnonzero(s[:-1] * s[1:] < 0):
-        t = f[i] / (f[i] - f[i + 1])
-        out.append((int(i), float(w[i] + t * (w[i + 1] - w[i]))))
-    return out
+    return [float(brentq(g, w[i], w[i + 1], xtol=XTOL * w[i + 1], rtol=4 * np.finfo(float).eps))
+            for i in np.flatnonzero(s[:-1] * s[1:] < 0)]
 
 
-def _classical(l: np.ndarray, w: np.ndarray) -> dict:
-    """Gain and phase margins of one loop's response :math:`l` on the grid :math:`w`."""
+def _peak(f: np.ndarray, w: np.ndarray, g: Callable[[float], float]) -> tuple[float, float]:
+    """The largest value of :math:`g` (sampled as ``f`` on the grid ``w``) and its
+    frequency: maximised between the neighbours of the grid's largest point (never below
+    that point's value)."""
+    k = int(np.argmax(f))
+    best = (float(f[k]), float(w[k]))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+    if hi > lo:
+        r = minimize_scalar(lambda x: -g(x), bounds=(lo, hi), method="bounded",
+                            options={"xatol": XTOL * hi})
+        if -r.fun > best[0]:
+            best = (float(-r.fun), float(r.x))
+    return best
+
+
+def _classical(l: np.ndarray, w: np.ndarray, li: Callable[[float], complex]) -> dict:
+    """Gain and phase margins of one loop's response :math:`l` on the grid :math:`w`,
+    its crossings found on the response ``li(omega)``."""
     lower, upper, gm_w = 0.0, float("inf"), []
-    for i, wx in _crossings(l.imag, w):
-        t = (wx - w[i]) / (w[i + 1] - w[i])
-        v = l[i] + t * (l[i + 1] - l[i])
+    for wx in _crossings(l.imag, w, lambda x: li(x).imag):
+        v = li(wx)
         if v.real < 0:
             g = 1.0 / abs(v.real)
             gm_w.append(wx)
@@ -127,10 +153,8 @@ def _classical(l: np.ndarray, w: np.ndarray) -> dict:
             else:
                 lower = max(lower, g)
     pm, pm_w = float("inf"), None
-    for i, wx in _crossings(np.abs(l) - 1.0, w):
-        t = (wx - w[i]) / (w[i + 1] - w[i])
-        v = l[i] + t * (l[i + 1] - l[i])
-        p = 180.0 - abs(np.degrees(np.angle(v)))
+    for wx in _crossings(np.abs(l) - 1.0, w, lambda x: abs(li(x)) - 1.0):
+        p = 180.0 - abs(np.degrees(np.angle(li(wx))))
         if p < pm:
             pm, pm_w = float(p), wx
     return {"gain_margin": [lower, upper], "phase_margin_deg": pm,
@@ -174,21 +198,31 @@ def loop_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: 
         out["note"] += "; the loop is not stable: no margins"
         return out
     w = frequency_grid(A, T) if omega is None else np.asarray(omega, float)
+    eye = np.eye(m)
+
+    def S_at(x: float) -> np.ndarray:  # the sensitivity at one frequency
+        return np.linalg.inv(eye + _response(A, B, C, D, np.exp(1j * np.array([x]) * T))[0])
+
+    def sigma(M: np.ndarray) -> float:
+        return float(np.linalg.svd(M, compute_uv=False)[0])
+
     Lw = _response(A, B, C, D, np.exp(1j * w * T))
-    S = np.linalg.inv(np.eye(m)[None] + Lw)
+    S = np.linalg.inv(eye[None] + Lw)
     sig_S = np.linalg.svd(S, compute_uv=False)[:, 0]
-    half = np.linalg.svd(S - 0.5 * np.eye(m)[None], compute_uv=False)[:, 0]
+    half = np.linalg.svd(S - 0.5 * eye[None], compute_uv=False)[:, 0]
     loops = []
     for i in range(m):
-        li = 1.0 / S[:, i, i] - 1.0
-        c = _classical(li, w)
-        a = float(1.0 / np.max(np.abs(S[:, i, i] - 0.5)))
+        c = _classical(1.0 / S[:, i, i] - 1.0, w,
+                       lambda x, i=i: complex(1.0 / S_at(x)[i, i] - 1.0))
+        a = 1.0 / _peak(np.abs(S[:, i, i] - 0.5), w,
+                        lambda x, i=i: float(abs(S_at(x)[i, i] - 0.5)))[0]
         g, p = disk_range(a)
         loops.append({"input": names[i], **c, "disk_margin": a, "disk_gain_margin": g,
                       "disk_phase_margin_deg": p})
-    k = int(np.argmax(sig_S))
-    out.update({"loops": loops, "disk_margin": float(1.0 / half.max()),
-                "sensitivity_peak": float(sig_S[k]), "sensitivity_peak_rad_s": float(w[k]),
+    peak, w_peak = _peak(sig_S, w, lambda x: sigma(S_at(x)))
+    out.update({"loops": loops,
+                "disk_margin": 1.0 / _peak(half, w, lambda x: sigma(S_at(x) - 0.5 * eye))[0],
+                "sensitivity_peak": peak, "sensitivity_peak_rad_s": w_peak,
                 "frequencies": [float(w[0]), float(w[-1])]})
     g, p = disk_range(out["disk_margin"])
     out["disk_gain_margin"], out["disk_phase_margin_deg"] = g, p
