@@ -53,7 +53,8 @@ __all__ = ["zoh", "zoh_with_integrals", "zoh_quadratic", "care", "solve_care", "
            "jit_options", "blas_threads", "compile_function", "compile_shared",
            "load_compiled", "cache_directory", "compiler_available", "c_compiler",
            "c_literal",
-           "c_source", "evaluate_into_arrays", "distinct_rows", "block_diagonal"]
+           "c_source", "evaluate_into_arrays", "distinct_rows", "block_diagonal",
+           "affine_part"]
 
 CARE_SMALL = 64
 """Systems up to this many states start from scipy's ``solve_continuous_are`` (QZ of the
@@ -688,6 +689,56 @@ def expm_mx(M: Any, norm0: float) -> Any:
     for _ in range(s):
         E = ca.mtimes(E, E)
     return E
+
+
+AFFINE_RTOL = 1e-9
+"""How closely a map must equal its Jacobian's product at random points to be taken as
+affine (:func:`affine_part`), relative to the terms' magnitudes."""
+
+
+def affine_part(y: Any, v: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    r"""The Jacobian :math:`J` and the value :math:`y_0` at zero of a CasADi expression that is
+    affine in ``v`` (:math:`y = J v + y_0`), or None.
+
+    None where the Jacobian depends on ``v`` (a limit), ``y`` has free symbols besides
+    ``v``, its numbers are not finite, or at random points of magnitudes 1e-3, 1 and 1e3
+    ``y`` is not :math:`J v + y_0` to :data:`AFFINE_RTOL` of the terms (a switching law: ``sign``
+    and branches with constant values have a zero Jacobian).
+
+    Parameters
+    ----------
+    y : casadi.SX
+        A column.
+    v : casadi.SX
+        A column of symbols.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray) or None
+        ``J`` (rows of ``y`` by entries of ``v``) and ``y0``.
+    """
+    import casadi as ca  # on first use
+
+    J = ca.jacobian(y, v)
+    if ca.depends_on(J, v):
+        return None
+    f = ca.Function("affine_part", [v], [J, y])
+    try:
+        J0, y0 = f(np.zeros(v.numel()))
+    except RuntimeError:  # a free symbol besides v
+        return None
+    Jv = np.array(J0, float).reshape(y.numel(), v.numel())
+    y0 = np.array(y0, float).ravel()
+    if not (np.all(np.isfinite(Jv)) and np.all(np.isfinite(y0))):
+        return None
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1.0, 1e3):  # the map at points of several magnitudes
+        pt = rng.normal(size=v.numel()) * scale
+        got = np.array(f(pt)[1], float).ravel()
+        scale_terms = np.abs(Jv) @ np.abs(pt) + np.abs(y0) + np.abs(got)
+        if not np.all(np.abs(got - (Jv @ pt + y0)) <= AFFINE_RTOL * scale_terms + 1e-300):
+            return None
+    return Jv, y0
 
 
 def block_diagonal(*blocks: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ import numpy as np
 
 from reatool.control.estimator import reads_sensors
 from reatool.errors import InputError
+from reatool.numerics import affine_part
 
 __all__ = ["ReadingLoop", "ReadingRows", "reading_loop", "reading_rows", "reads_sensors",
            "NotLinearLoop", "MONTE_CARLO", "affine_map"]
@@ -180,25 +181,10 @@ def affine_map(outputs, inputs: list) -> np.ndarray | None:
     numpy.ndarray or None
         Shape: the outputs by the inputs' entries, in order.
     """
-    v = ca.vertcat(*inputs)
-    J = ca.jacobian(outputs, v)
-    if ca.depends_on(J, v):
+    part = affine_part(outputs, ca.vertcat(*inputs))
+    if part is None or not np.all(part[1] == 0.0):
         return None
-    f = ca.Function("affine_map", [v], [J, outputs])
-    try:
-        Jv, y0 = (np.array(a, float) for a in f(np.zeros(v.numel())))
-    except RuntimeError:  # a free symbol besides the inputs
-        return None
-    if not (np.all(np.isfinite(Jv)) and np.all(y0 == 0.0)):
-        return None
-    rng = np.random.default_rng(0)
-    for scale in (1e-3, 1.0, 1e3):
-        pt = rng.normal(size=v.numel()) * scale
-        got = np.array(f(pt)[1], float).ravel()
-        tol = 1e-12 * (np.abs(Jv) @ np.abs(pt)).max(initial=0.0)
-        if not np.allclose(got, Jv @ pt, rtol=1e-9, atol=tol):
-            return None
-    return Jv.reshape(outputs.numel(), v.numel())
+    return part[0]
 
 
 def reading_loop(loop) -> ReadingLoop:

@@ -58,7 +58,13 @@ import numpy as np
 import scipy.linalg as sl
 
 from reatool.dynamics.sensors import LCG_MODULUS, gaussian_draws, generator_sequence
-from reatool.numerics import c_source, distinct_rows, evaluate_into_arrays, load_compiled
+from reatool.numerics import (
+    affine_part,
+    c_source,
+    distinct_rows,
+    evaluate_into_arrays,
+    load_compiled,
+)
 from reatool.simulation._cloop import FLAGS, FORCING_IN_LOOP
 from reatool.simulation._matrices import LoopMatrices, OutputMap, agrees
 from reatool.simulation._matrix_loop import ColumnRun, column_outputs, column_run
@@ -110,24 +116,14 @@ def affine_law(control: ca.Function, p: np.ndarray) -> AffineLaw | None:
         u = control(x, w, ca.SX(0, 1), t, ca.DM(p))[0]
     except RuntimeError:  # pragma: no cover - a control that does not take SX
         return None
-    xw = ca.vertcat(x, w)
-    J = ca.jacobian(u, xw)
-    if ca.depends_on(u, t) or ca.depends_on(J, ca.vertcat(xw, t)):
+    if ca.depends_on(u, t):
         return None
-    f = ca.Function("affine", [xw], [J, u])
-    Jv, u0 = (v.full() for v in f(np.zeros(xw.numel())))
-    if not (np.all(np.isfinite(Jv)) and np.all(np.isfinite(u0))):
+    part = affine_part(u, ca.vertcat(x, w))
+    if part is None:
         return None
-    rng = np.random.default_rng(0)
-    for scale in (1e-3, 1.0, 1e3):  # the law at points of several magnitudes
-        pt = rng.normal(size=xw.numel()) * scale
-        got = f(pt)[1].full().ravel()
-        lin = Jv @ pt + u0.ravel()
-        if not np.all(agrees(got, lin, np.abs(Jv) @ np.abs(pt) + np.abs(u0.ravel())
-                             + np.abs(got))):
-            return None
+    Jv, u0 = part
     n = x.numel()
-    return AffineLaw(Jv[:, :n], Jv[:, n:], u0.ravel())
+    return AffineLaw(Jv[:, :n], Jv[:, n:], u0)
 
 
 SEQUENCE_CHUNK = 500
