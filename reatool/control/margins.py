@@ -32,7 +32,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["loop_margins", "frequency_grid", "disk_range", "frequency_response"]
 
@@ -119,6 +118,8 @@ XTOL = 1e-12
 def _crossings(f: np.ndarray, w: np.ndarray, g: Callable[[float], float]) -> list[float]:
     """The frequencies where :math:`g` (sampled as ``f`` on the grid ``w``) changes sign:
     its roots between each pair of grid points where ``f`` does."""
+    from scipy.optimize import brentq  # on first use (a run that needs no margins)
+
     s = np.sign(f)
     return [float(brentq(g, w[i], w[i + 1], xtol=XTOL * w[i + 1], rtol=4 * np.finfo(float).eps))
             for i in np.flatnonzero(s[:-1] * s[1:] < 0)]
@@ -128,6 +129,8 @@ def _peak(f: np.ndarray, w: np.ndarray, g: Callable[[float], float]) -> tuple[fl
     """The largest value of :math:`g` (sampled as ``f`` on the grid ``w``) and its
     frequency: maximised between the neighbours of the grid's largest point (never below
     that point's value)."""
+    from scipy.optimize import minimize_scalar  # on first use
+
     k = int(np.argmax(f))
     best = (float(f[k]), float(w[k]))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
