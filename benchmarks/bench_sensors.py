@@ -33,12 +33,12 @@ load slows every contestant ~1.6x at times — the ratios of one run are measure
 same rounds, so a change of load meets them alike):
 
 - every LQG within the target on both engines, end to end and stepping: the 8-story LQG
-  behind filtered accelerometers at 1.39 / 1.23 (compiled) and 1.34 / 1.32 (modal), the
-  8-story LQG-disp at 1.26 / 1.10 and 1.23 / 1.12, the 60-story LQG at 1.30 / 1.15 and
-  1.29 / 1.15.  Seven runs during the last changes, on one day, put the modal 8-story
-  filtered LQG at 1.34 to 1.43 end to end and 1.26 to 1.32 stepping, once at 1.50 / 1.43
-  (a load that slowed every contestant 1.7x); the version before them measured 1.52 to
-  1.59 / 1.35 to 1.45.
+  behind filtered accelerometers at 1.37 / 1.22 (compiled) and 1.43 / 1.24 (modal), the
+  8-story LQG-disp at 1.27 / 1.11 and 1.23 / 1.09, the 60-story LQG at 1.30 / 1.17 and
+  1.32 / 1.33.  Eight runs on one day, during the last changes and after them, put the
+  modal 8-story filtered LQG at 1.34 to 1.43 end to end and 1.24 to 1.32 stepping, once
+  at 1.50 / 1.43 (a load that slowed every contestant 1.7x); the version before them
+  measured 1.52 to 1.59 / 1.35 to 1.45.
 - What the modal LQG adds to the LQR's time is mostly set-up: the estimator's design
   (~1 ms), its law's graph (~2 ms: a CasADi operation costs ~22 us a Python call
   whatever its size, so the sensors' readings are formed for all sensors at once), the
