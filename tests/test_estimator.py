@@ -336,17 +336,24 @@ def test_kalman_with_the_shaping_filter_of_a_random_ground_motion(plant8):
     assert np.all(np.isfinite(r.output("floor8.drift")))
 
 
-@pytest.mark.parametrize("form", ["current", "predictor"])
-def test_margins_at_the_actuator_input(sdof, form):
-    import warnings
-
-    T = 0.02
+def _filtered_lqg(sdof, form: str, T: float):
+    """The SDOF LQG of the margin tests, designed: an accelerometer and the stroke behind a
+    10 Hz filter, in the estimator's ``form``."""
     c = rt.controller(sdof, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1, form=form,
                       sensors=[{"name": "a", "measures": "floor1.acc", "noise": 0.05},
                                {"name": "s", "measures": "tmd.stroke", "noise": 0.01,
                                 "filter": {"order": 2, "cutoff": "10 Hz"}}],
                       process_noise=1.0)
     rt.design(sdof, c, sample_time=T)
+    return c
+
+
+@pytest.mark.parametrize("form", ["current", "predictor"])
+def test_margins_at_the_actuator_input(sdof, form):
+    import warnings
+
+    T = 0.02
+    c = _filtered_lqg(sdof, form, T)
     A, B, C, D = c.loop_at_input()
     # the loop closed again has the separated poles (and the held-input registers at 0)
     Acl = A - B @ C
@@ -390,12 +397,7 @@ def test_margins_are_found_on_the_response_not_the_grid(sdof, form):
     import warnings
 
     T = 0.02
-    c = rt.controller(sdof, "lqg", name="LQG", Q=[2000, 1, 1, 1], R=0.1, form=form,
-                      sensors=[{"name": "a", "measures": "floor1.acc", "noise": 0.05},
-                               {"name": "s", "measures": "tmd.stroke", "noise": 0.01,
-                                "filter": {"order": 2, "cutoff": "10 Hz"}}],
-                      process_noise=1.0)
-    rt.design(sdof, c, sample_time=T)
+    c = _filtered_lqg(sdof, form, T)
     A, B, C, D = c.loop_at_input()
     mg = c.design_summary()["margins"]
     loop = mg["loops"][0]

@@ -16,6 +16,7 @@ from test_scale import FIELDS, building, quake, rel, wind8
 import reatool as rt
 from reatool.cli import main
 from reatool.control import estimator, margins
+from reatool.dynamics.sensors import generator_sequence
 from reatool.numerics import compiler_available
 from reatool.simulation import ClosedLoop, design
 from reatool.simulation._modal import state_law
@@ -405,7 +406,6 @@ def test_the_generators_sequence_is_their_recurrence_and_box_muller():
     Miller's recurrence, two steps a sample, computed here in Python's integers, and the
     draws the Box–Muller transform of each sample's two states with Python's math (to a
     unit in the last place: numpy's logarithm is vectorised)."""
-    from reatool.dynamics.sensors import generator_sequence
     a, m = 48271, 2 ** 31 - 1
     starts, N = [[12345.0, 1.0], [m - 1.0, 777.0]], 3001
     G, D = generator_sequence(np.array(starts), N)
