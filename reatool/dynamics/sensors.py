@@ -684,7 +684,7 @@ class SensorArray:
 
         ge = column([sp.gain_error for sp in self.specs] if gain_error is None else gain_error)
         bs = column([sp.bias for sp in self.specs] if bias is None else bias)
-        r = (1.0 + ge) * phi + bs if ns else phi
+        r = (1.0 + ge) * phi + bs if ns else (ca.DM.zeros(0, 1) if sym else np.zeros(0))
         seeds = None
         if self.noisy:
             radius, cosine, seeds = box_muller(s[nf:], fmod, log, cos, sqrt)
@@ -701,12 +701,9 @@ class SensorArray:
                 if spec.saturation is not None:
                     rows[i] = fmin(fmax(rows[i], -spec.saturation), spec.saturation)
             r = vec(*rows)
-        if not ns:
-            r = ca.DM.zeros(0, 1) if sym else np.zeros(0)
         # no filter, no xi part (a 1-by-1 CasADi state sliced [:0] is 1-by-0, not 0-by-1)
-        s_next = vec(*([xi_next] if nf else []), *([] if seeds is None else [seeds])) if (
-            nf or seeds is not None) else s
-        return r, s_next
+        parts = ([xi_next] if nf else []) + ([] if seeds is None else [seeds])
+        return r, (vec(*parts) if parts else s)
 
     def noise_model(self) -> dict:
         """What the readings' noise is, for reports.
