@@ -87,7 +87,7 @@ from reatool.control.tunables import Tunables
 from reatool.dynamics.sensors import SensorArray, SensorSpec, read_sensor
 from reatool.errors import ComputationError, InputError
 from reatool.model.table import Table
-from reatool.numerics import solve_care, solve_dare, zoh
+from reatool.numerics import block_diagonal, solve_care, solve_dare, zoh
 from reatool.units import is_unit_of, parse_quantity, to_si
 
 __all__ = ["ESTIMATORS", "FORMS", "ESTIMATOR_KEYS", "WRAPPABLE_KINDS", "SampledModel",
@@ -864,10 +864,9 @@ class OutputFeedback(Controller):
                 blocks_A.append(sh.A)
                 blocks_Q.append(2.0 * np.pi * sh.intensity * np.outer(sh.B, sh.B))
                 mask |= sh.g != 0
-            import scipy.linalg as sla  # on first use
-            A = sla.block_diag(*blocks_A)
+            A = block_diagonal(*blocks_A)
             A[:n, n:] = np.hstack(top)
-            Qx = sla.block_diag(*blocks_Q)
+            Qx = block_diagonal(*blocks_Q)
             C = np.hstack(cols_C)
             H, F = H.copy(), F.copy()
             H[:, mask] = 0.0

@@ -60,6 +60,7 @@ import scipy.linalg as sl
 from reatool.dynamics.sensors import LCG_MODULUS, gaussian_draws, generator_sequence
 from reatool.numerics import (
     affine_part,
+    block_diagonal,
     c_source,
     distinct_rows,
     evaluate_into_arrays,
@@ -624,7 +625,7 @@ class ModalForm:
 
     def block_matrix(self) -> np.ndarray:
         """The blocks as one block-diagonal matrix (``n_b`` × ``n_b``)."""
-        return sl.block_diag(*self.blocks) if self.blocks else np.zeros((0, 0))
+        return block_diagonal(*self.blocks)
 
 
 CLUSTER_TOLERANCES = (1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 0.1)
